@@ -1,0 +1,106 @@
+# handpilot default flight profile: a living room, a DJI Ryze Tello, a 640x480 laptop webcam.
+# Every key carries its unit. docs/profile-schema.md documents each one.
+name: default
+description: Living room, DJI Ryze Tello, laptop webcam at 640x480.
+
+camera:
+  width_px: 640
+  height_px: 480
+  horizontal_fov_deg: 60.0     # used when fx_px/fy_px/cx_px/cy_px are not given
+  fps: 30.0
+
+perception:
+  model_path: null             # null: the bundle provisioned by tools/setup (see README)
+  num_hands: 1
+  min_detection_confidence: 0.5
+  min_presence_confidence: 0.5
+  min_tracking_confidence: 0.5
+  filter:
+    enabled: true
+    process_noise_px_per_s2: 3000.0
+    measurement_noise_px: 1.5
+    gate_sigma: 6.0
+    max_prediction_s: 0.2
+    drop_after_s: 0.5
+
+gestures:
+  model_path: null             # null: the shipped recogniser
+  min_confidence: 0.6
+  release_confidence: 0.4
+  hold_s: 0.4
+  release_s: 0.25
+  lost_timeout_s: 0.3
+  command_map:
+    open_palm: detect
+    ok: ok
+    fist: stop
+    thumbs_down: land
+    point_up: up
+    point_down: down
+    point_left: left
+    point_right: right
+    v_sign: forward
+    three: backward
+
+trajectory:
+  method: pnp
+  smoothing: ridge
+  ridge_degree: 7
+  ridge_lambda: 1.0e-10
+  hand_size_scale: 1.0
+  min_points: 15
+  min_duration_s: 0.5
+  min_length_m: 0.05
+  max_gap_s: 0.5
+
+flight_volume:
+  right_m: [-1.0, 1.0]
+  forward_m: [-1.0, 1.0]
+  up_m: [0.5, 2.0]
+  min_altitude_m: 0.3
+  takeoff_height_m: 0.8
+  target_size_m: 1.0
+  axis_map: ["-x", "-z", "-y"]  # drone right, forward, up from camera axes (user's point of view)
+  on_violation: scale
+
+limits:
+  max_velocity_mps: [0.5, 0.5, 0.4]
+  max_acceleration_mps2: [1.0, 1.0, 0.8]
+  max_jerk_mps3: [4.0, 4.0, 3.0]
+  max_yaw_rate_dps: 60.0
+
+control:
+  rate_hz: 20.0
+  controller: closed-loop
+  retiming: keep-speed
+  position_gain_per_s: 1.5
+  max_correction_mps: 0.3
+  jog_speed_mps: 0.2
+  confirm_timeout_s: 10.0
+
+safety:
+  battery_takeoff_min_pct: 30.0
+  battery_land_pct: 15.0
+  telemetry_timeout_s: 0.5
+  telemetry_land_after_s: 3.0
+  keepalive_period_s: 5.0
+  hand_lost_pause_s: 1.0
+  hand_lost_discard_s: 5.0
+  max_flight_time_s: 300.0
+
+backend:
+  uri: sim
+  connect_timeout_s: 5.0
+  command_retries: 3
+  sim:
+    velocity_gain: 0.78
+    velocity_time_constant_s: 0.25
+    telemetry_rate_hz: 10.0
+    velocity_noise_mps: 0.01
+    drift_mps: 0.005
+    battery_pct: 90.0
+    battery_drain_pct_per_min: 8.0
+    takeoff_duration_s: 3.0
+    land_duration_s: 2.5
+    auto_land_after_s: 15.0
+    seed: 0

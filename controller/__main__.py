@@ -1,0 +1,5 @@
+"""``python -m controller`` is the ``handpilot`` command."""
+
+from controller.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,251 @@
+"""The small frozen values that flow between the stages of the pipeline.
+
+Every stage receives and returns these values; no stage reaches into another. Units are in the
+field names and SI throughout. Times are seconds on the one injected monotonic clock.
+
+Frames of reference (the one place that says so):
+- image: the camera image as captured, NOT mirrored; normalised x right in [0, 1], y down in [0, 1],
+  exactly as MediaPipe reports landmarks. A selfie preview would be mirrored; nothing here is.
+- camera: metres, x right, y down, z away from the camera (OpenCV's pinhole convention).
+- drone: metres, x right, y forward, z up, origin on the ground at the takeoff point, as seen from
+  the drone's starting heading. Device units (cm/s integers, dm/s telemetry) exist only inside a
+  backend.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+LANDMARK_COUNT = 21
+
+
+def frozen_array(values: object, shape: tuple[int, ...] | None = None) -> FloatArray:
+    """A read-only float64 copy of ``values``, checked against ``shape`` (``-1`` = any length)."""
+    array = np.array(values, dtype=np.float64)
+    if shape is not None and (
+        array.ndim != len(shape) or any(want not in (-1, got) for want, got in zip(shape, array.shape, strict=True))
+    ):
+        raise ValueError(f"expected an array of shape {shape}, got {array.shape}")
+    array.setflags(write=False)
+    return array
+
+
+class Pose(StrEnum):
+    """Static hand poses the recogniser can name; ``NONE`` when it will not guess."""
+
+    OPEN_PALM = "open_palm"
+    FIST = "fist"
+    OK = "ok"
+    THUMBS_UP = "thumbs_up"
+    THUMBS_DOWN = "thumbs_down"
+    POINT_UP = "point_up"
+    POINT_DOWN = "point_down"
+    POINT_LEFT = "point_left"
+    POINT_RIGHT = "point_right"
+    V_SIGN = "v_sign"
+    THREE = "three"
+    NONE = "none"
+
+
+class Command(StrEnum):
+    """The seed's ten commands, produced from held poses through the profile's map."""
+
+    DETECT = "detect"
+    OK = "ok"
+    STOP = "stop"
+    LAND = "land"
+    UP = "up"
+    DOWN = "down"
+    LEFT = "left"
+    RIGHT = "right"
+    FORWARD = "forward"
+    BACKWARD = "backward"
+
+
+@dataclass(frozen=True, slots=True)
+class HandObservation:
+    """One hand as the landmarker saw it in one image."""
+
+    handedness: str  # "Left" or "Right": the person's own hand, for the unmirrored image
+    score: float  # handedness / presence confidence in [0, 1]
+    image: FloatArray  # (21, 3): normalised x, y (image frame) and MediaPipe's relative z
+    world_m: FloatArray | None = None  # (21, 3): metric landmarks about the hand's centre
+
+
+@dataclass(frozen=True, slots=True)
+class HandFrame:
+    """Everything perception knows about one captured image."""
+
+    t_s: float  # capture time on the monotonic clock (video: container timestamp)
+    frame_index: int
+    width_px: int
+    height_px: int
+    hands: tuple[HandObservation, ...] = ()
+    source: str = ""
+
+    @property
+    def hand(self) -> HandObservation | None:
+        """The hand the pipeline follows (the first one), or None."""
+        return self.hands[0] if self.hands else None
+
+
+@dataclass(frozen=True, slots=True)
+class FingerStates:
+    """Extended (True) or curled (False), thumb to pinky."""
+
+    thumb: bool
+    index: bool
+    middle: bool
+    ring: bool
+    pinky: bool
+
+    def count(self) -> int:
+        return sum((self.thumb, self.index, self.middle, self.ring, self.pinky))
+
+    def as_dict(self) -> dict[str, bool]:
+        return {
+            "thumb": self.thumb,
+            "index": self.index,
+            "middle": self.middle,
+            "ring": self.ring,
+            "pinky": self.pinky,
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class GestureReading:
+    """The gesture stage's verdict for one tick.
+
+    ``pose`` is this frame's instantaneous pose; ``held_pose`` is the debounced pose (held long enough
+    above the confidence threshold, with hysteresis); ``command`` is what the profile maps the held
+    pose to, and ``command_started`` is True only on the tick the command begins.
+    """
+
+    t_s: float
+    pose: Pose = Pose.NONE
+    confidence: float = 0.0
+    fingers: FingerStates | None = None
+    center_norm: tuple[float, float] | None = None
+    handedness: str | None = None
+    held_pose: Pose = Pose.NONE
+    command: Command | None = None
+    command_started: bool = False
+
+    @property
+    def hand_present(self) -> bool:
+        return self.fingers is not None
+
+
+@dataclass(frozen=True, slots=True)
+class HandPose:
+    """The palm's metric pose in the camera frame for one frame."""
+
+    t_s: float
+    position_m: FloatArray  # (3,) palm centre: mean of wrist and the four finger MCP joints
+    rotation: FloatArray  # (3, 3) hand-to-camera rotation; column 2 is the palm normal
+    method: str = "pnp"
+
+    @property
+    def normal(self) -> FloatArray:
+        return frozen_array(self.rotation[:, 2])
+
+
+@dataclass(frozen=True, slots=True)
+class Trajectory:
+    """A timed 3-D path: samples keep the times the user drew them at."""
+
+    t_s: FloatArray  # (N,), increasing
+    position_m: FloatArray  # (N, 3)
+    frame: str = "camera"  # "camera" or "drone"
+    normal: FloatArray | None = None  # (N, 3) palm normals, camera frame, when known
+
+    def __post_init__(self) -> None:
+        if self.position_m.shape != (len(self.t_s), 3):
+            raise ValueError(f"position_m must be ({len(self.t_s)}, 3), got {self.position_m.shape}")
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_s[-1] - self.t_s[0]) if len(self.t_s) else 0.0
+
+    @property
+    def length_m(self) -> float:
+        return float(np.linalg.norm(np.diff(self.position_m, axis=0), axis=1).sum())
+
+
+@dataclass(frozen=True, slots=True)
+class FlightPlan:
+    """Position, velocity and acceleration every control period, drone frame.
+
+    ``t_s`` starts at 0 at the beginning of the path; ``position_m[0]`` is the hover point the drone
+    reaches after takeoff.
+    """
+
+    dt_s: float
+    t_s: FloatArray  # (N,)
+    position_m: FloatArray  # (N, 3)
+    velocity_mps: FloatArray  # (N, 3)
+    acceleration_mps2: FloatArray  # (N, 3)
+    scale: float = 1.0  # drone metres per hand metre
+    notes: tuple[str, ...] = ()
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_s[-1] - self.t_s[0]) if len(self.t_s) else 0.0
+
+    @property
+    def length_m(self) -> float:
+        return float(np.linalg.norm(np.diff(self.position_m, axis=0), axis=1).sum())
+
+
+class FlightPhase(StrEnum):
+    """What the drone itself is doing, as its backend knows it."""
+
+    DISCONNECTED = "disconnected"
+    LANDED = "landed"
+    TAKING_OFF = "taking_off"
+    FLYING = "flying"
+    LANDING = "landing"
+    EMERGENCY = "emergency"
+
+
+@dataclass(frozen=True, slots=True)
+class Telemetry:
+    """The drone's latest reported state, in SI and the drone frame."""
+
+    t_s: float  # when this state was received
+    phase: FlightPhase
+    velocity_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)  # right, forward, up
+    height_m: float = 0.0
+    battery_pct: float = 100.0
+    yaw_deg: float = 0.0
+    pitch_deg: float = 0.0
+    roll_deg: float = 0.0
+    flight_time_s: float = 0.0
+    extra: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def airborne(self) -> bool:
+        return self.phase in (FlightPhase.TAKING_OFF, FlightPhase.FLYING, FlightPhase.LANDING)
+
+
+@dataclass(frozen=True, slots=True)
+class VelocitySetpoint:
+    """One velocity command in the drone frame; backends convert to device units."""
+
+    right_mps: float = 0.0
+    forward_mps: float = 0.0
+    up_mps: float = 0.0
+    yaw_rate_dps: float = 0.0
+
+    @staticmethod
+    def hover() -> VelocitySetpoint:
+        return VelocitySetpoint()
+
+    def as_array(self) -> FloatArray:
+        return np.array([self.right_mps, self.forward_mps, self.up_mps], dtype=np.float64)

@@ -1,0 +1,257 @@
+"""Recording files: hand frames as JSON Lines, written line by line and replayed exactly.
+
+Format (version 1), documented in docs/recording-format.md:
+- line 1, the header: ``{"format": "handpilot-recording", "version": 1, "handpilot_version": ...,
+  "created_utc": ..., "source": ..., "camera": {width_px, height_px, fx_px, fy_px, cx_px, cy_px,
+  distortion}, "profile": {...} | null, "extra": {...}}``
+- then one line per frame: ``{"t_s": ..., "frame": n, "width": w, "height": h, "hands": [{"handedness":
+  "Left"|"Right", "score": s, "image": [[x, y, z] x 21], "world_m": [[x, y, z] x 21] | null}]}``
+
+Floats are written with Python's shortest round-trip repr, so a replay reproduces every value
+bit for bit. Each line is flushed as it is written: a crash loses at most the line being written.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+import numpy as np
+
+from controller.errors import RecordingError
+from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
+from controller.perception.camera import CameraModel
+
+FORMAT_NAME = "handpilot-recording"
+FORMAT_VERSION = 1
+RECORDING_FILE_NAME = "recording.jsonl"
+
+
+@dataclass(frozen=True, slots=True)
+class RecordingHeader:
+    """What a recording says about itself: where it came from and the camera that saw it."""
+
+    camera: CameraModel
+    source: str = ""
+    profile: dict[str, Any] | None = None
+    created_utc: str = ""
+    handpilot_version: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT_NAME,
+            "version": FORMAT_VERSION,
+            "handpilot_version": self.handpilot_version,
+            "created_utc": self.created_utc,
+            "source": self.source,
+            "camera": self.camera.to_json(),
+            "profile": self.profile,
+            "extra": self.extra,
+        }
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("handpilot")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def resolve_recording_path(path: str | Path) -> Path:
+    """A recording is a .jsonl file, or a folder holding ``recording.jsonl``."""
+    candidate = Path(path)
+    return candidate / RECORDING_FILE_NAME if candidate.is_dir() else candidate
+
+
+def frame_to_json(frame: HandFrame) -> dict[str, Any]:
+    return {
+        "t_s": frame.t_s,
+        "frame": frame.frame_index,
+        "width": frame.width_px,
+        "height": frame.height_px,
+        "hands": [
+            {
+                "handedness": hand.handedness,
+                "score": hand.score,
+                "image": hand.image.tolist(),
+                "world_m": None if hand.world_m is None else hand.world_m.tolist(),
+            }
+            for hand in frame.hands
+        ],
+    }
+
+
+def _landmarks(value: Any, what: str) -> np.ndarray:
+    array = np.asarray(value, dtype=np.float64)
+    if array.shape != (LANDMARK_COUNT, 3):
+        raise ValueError(f"{what} must be 21 [x, y, z] triples, got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{what} holds a value that is not a finite number")
+    return array
+
+
+def frame_from_json(data: Any, source: str = "") -> HandFrame:
+    """One frame line back into a HandFrame; raises ValueError naming what is wrong."""
+    if not isinstance(data, dict):
+        raise ValueError("a frame line must be a JSON object")
+    try:
+        t_s = float(data["t_s"])
+        index = int(data["frame"])
+        hands_data = data.get("hands", [])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"missing or bad field {exc}") from None
+    if not math.isfinite(t_s):
+        raise ValueError("t_s is not a finite number")
+    hands = []
+    for number, hand in enumerate(hands_data):
+        world = hand.get("world_m")
+        hands.append(
+            HandObservation(
+                handedness=str(hand["handedness"]),
+                score=float(hand["score"]),
+                image=frozen_array(_landmarks(hand["image"], f"hands[{number}].image")),
+                world_m=None if world is None else frozen_array(_landmarks(world, f"hands[{number}].world_m")),
+            )
+        )
+    return HandFrame(
+        t_s=t_s,
+        frame_index=index,
+        width_px=int(data.get("width", 0)),
+        height_px=int(data.get("height", 0)),
+        hands=tuple(hands),
+        source=source,
+    )
+
+
+class RecordingWriter:
+    """Writes a recording line by line, flushing each, so nothing written is lost on a crash."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        camera: CameraModel,
+        source: str = "",
+        profile: dict[str, Any] | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> None:
+        target = Path(path)
+        if target.is_dir() or not target.suffix:
+            target.mkdir(parents=True, exist_ok=True)
+            target = target / RECORDING_FILE_NAME
+        else:
+            target.parent.mkdir(parents=True, exist_ok=True)
+        self.path = target
+        self.header = RecordingHeader(
+            camera=camera,
+            source=source,
+            profile=profile,
+            created_utc=datetime.now(UTC).isoformat(timespec="seconds"),
+            handpilot_version=_version(),
+            extra=extra or {},
+        )
+        self._file: IO[str] | None = target.open("w", encoding="utf-8")
+        self._write(self.header.to_json())
+        self.frames_written = 0
+
+    def _write(self, obj: dict[str, Any]) -> None:
+        if self._file is None:
+            raise ValueError("the recording is closed")
+        self._file.write(json.dumps(obj, separators=(",", ":"), allow_nan=False) + "\n")
+        self._file.flush()
+
+    def write(self, frame: HandFrame) -> None:
+        self._write(frame_to_json(frame))
+        self.frames_written += 1
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+def read_header(path: str | Path) -> RecordingHeader:
+    """The header of a recording; RecordingError if the file is not one."""
+    file = resolve_recording_path(path)
+    if not file.exists():
+        raise RecordingError(
+            f"{file}: recording not found", "give a .jsonl recording or a folder holding recording.jsonl"
+        )
+    with file.open("r", encoding="utf-8", errors="replace") as handle:
+        first = handle.readline()
+    return _parse_header(first, file)
+
+
+def _parse_header(line: str, file: Path) -> RecordingHeader:
+    try:
+        data = json.loads(line)
+    except json.JSONDecodeError:
+        data = None
+    if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
+        raise RecordingError(
+            f"{file}: line 1: not a handpilot recording (no header)",
+            "record one with `handpilot run ... --record DIR` or `handpilot synth`",
+            line_number=1,
+        )
+    if data.get("version") != FORMAT_VERSION:
+        raise RecordingError(
+            f"{file}: line 1: recording format version {data.get('version')!r} is not supported "
+            f"(this handpilot reads version {FORMAT_VERSION})",
+            line_number=1,
+        )
+    try:
+        camera = CameraModel.from_json(data["camera"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise RecordingError(f"{file}: line 1: bad camera in header: {exc}", line_number=1) from None
+    return RecordingHeader(
+        camera=camera,
+        source=str(data.get("source", "")),
+        profile=data.get("profile"),
+        created_utc=str(data.get("created_utc", "")),
+        handpilot_version=str(data.get("handpilot_version", "")),
+        extra=dict(data.get("extra") or {}),
+    )
+
+
+def iter_frames(path: str | Path) -> Iterator[HandFrame]:
+    """Frames of a recording in order; a bad line raises RecordingError naming it, after every good one."""
+    file = resolve_recording_path(path)
+    header = read_header(file)
+    source = header.source or str(file)
+    with file.open("r", encoding="utf-8", errors="replace") as handle:
+        handle.readline()
+        for number, line in enumerate(handle, start=2):
+            if not line.strip():
+                continue
+            truncated = not line.endswith("\n")
+            try:
+                frame = frame_from_json(json.loads(line), source)
+            except (json.JSONDecodeError, ValueError, KeyError, TypeError) as exc:
+                state = "truncated" if truncated else "corrupt"
+                raise RecordingError(
+                    f"{file}: line {number}: {state} frame ({exc}); the {number - 2} frames before it are intact",
+                    "the recording was probably cut off while being written; frames up to this line can be replayed",
+                    line_number=number,
+                ) from None
+            yield frame
+
+
+def load_recording(path: str | Path) -> tuple[RecordingHeader, list[HandFrame]]:
+    """The whole recording in memory (header, frames); RecordingError on the first bad line."""
+    return read_header(path), list(iter_frames(path))

@@ -1,0 +1,424 @@
+"""Flight profiles: frozen pydantic models, one YAML loader with clear errors, environment overrides.
+
+A profile holds everything that differs between rooms, drones and users. Every key carries its
+unit in its name. YAML is read with YAML 1.2 scalar rules (``1e-3`` is a number, ``off`` is a
+string), and booleans and numbers are validated strictly, so the YAML 1.1 traps become errors that
+name the field instead of silent surprises. docs/profile-schema.md documents every key.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, model_validator
+
+from controller.errors import ProfileError
+from controller.messages import Command, Pose
+
+ENV_PREFIX = "HANDPILOT_"
+REPO_CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+DEFAULT_PROFILE_PATH = REPO_CONFIG_DIR / "default.yaml"
+
+StrictBool = Annotated[bool, Strict()]
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+Fraction = Annotated[float, Field(ge=0, le=1)]
+Vec3 = tuple[float, float, float]
+PositiveVec3 = tuple[Positive, Positive, Positive]
+
+
+class Section(BaseModel):
+    """Base of every profile section: immutable, unknown keys rejected, numbers strict."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
+
+
+class CameraProfile(Section):
+    """The camera's image size and pinhole model (intrinsics win over the field of view)."""
+
+    width_px: Annotated[int, Field(gt=0)] = 640
+    height_px: Annotated[int, Field(gt=0)] = 480
+    horizontal_fov_deg: Annotated[float, Field(gt=10, lt=170)] = 60.0
+    fx_px: Positive | None = None
+    fy_px: Positive | None = None
+    cx_px: float | None = None
+    cy_px: float | None = None
+    distortion: tuple[float, ...] = ()
+    fps: Positive = 30.0
+
+    @model_validator(mode="after")
+    def _intrinsics_all_or_none(self) -> CameraProfile:
+        given = [v is not None for v in (self.fx_px, self.fy_px, self.cx_px, self.cy_px)]
+        if any(given) and not all(given):
+            raise ValueError("give all of fx_px, fy_px, cx_px, cy_px, or none (then horizontal_fov_deg is used)")
+        return self
+
+
+class LandmarkFilterProfile(Section):
+    """Constant-velocity Kalman filter over the 21 image landmarks."""
+
+    enabled: StrictBool = True
+    process_noise_px_per_s2: Positive = 3000.0
+    measurement_noise_px: Positive = 1.5
+    gate_sigma: Positive = 6.0
+    max_prediction_s: NonNegative = 0.2
+    drop_after_s: Positive = 0.5
+
+
+class PerceptionProfile(Section):
+    """MediaPipe hand landmarker settings and the landmark filter."""
+
+    model_path: str | None = None  # None: the bundle provisioned by tools/setup into the cache
+    num_hands: Annotated[int, Field(ge=1, le=4)] = 1
+    min_detection_confidence: Fraction = 0.5
+    min_presence_confidence: Fraction = 0.5
+    min_tracking_confidence: Fraction = 0.5
+    filter: LandmarkFilterProfile = LandmarkFilterProfile()
+
+
+def _default_command_map() -> dict[Pose, Command]:
+    return {
+        Pose.OPEN_PALM: Command.DETECT,
+        Pose.OK: Command.OK,
+        Pose.FIST: Command.STOP,
+        Pose.THUMBS_DOWN: Command.LAND,
+        Pose.POINT_UP: Command.UP,
+        Pose.POINT_DOWN: Command.DOWN,
+        Pose.POINT_LEFT: Command.LEFT,
+        Pose.POINT_RIGHT: Command.RIGHT,
+        Pose.V_SIGN: Command.FORWARD,
+        Pose.THREE: Command.BACKWARD,
+    }
+
+
+class GesturesProfile(Section):
+    """Pose recognition, the pose-to-command map, and hold/debounce timing."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=False)
+
+    model_path: str | None = None  # None: the shipped rule-based recogniser
+    min_confidence: Fraction = 0.6
+    release_confidence: Fraction = 0.4  # hysteresis: a held pose drops only below this
+    hold_s: NonNegative = 0.4
+    release_s: NonNegative = 0.25  # a flicker shorter than this does not drop a held pose
+    lost_timeout_s: NonNegative = 0.3
+    command_map: dict[Pose, Command] = Field(default_factory=_default_command_map)
+
+    @model_validator(mode="after")
+    def _one_pose_per_command(self) -> GesturesProfile:
+        commands = list(self.command_map.values())
+        doubled = sorted({c.value for c in commands if commands.count(c) > 1})
+        if doubled:
+            raise ValueError(f"each command needs exactly one pose; mapped more than once: {doubled}")
+        return self
+
+
+class TrajectoryProfile(Section):
+    """Hand pose estimation and smoothing of the drawn path."""
+
+    method: Literal["pnp", "seed"] = "pnp"
+    smoothing: Literal["ridge", "spline", "rts"] = "ridge"
+    ridge_degree: Annotated[int, Field(ge=1, le=15)] = 7
+    ridge_lambda: NonNegative = 1e-10
+    spline_smoothing: NonNegative = 1.0
+    rts_process_noise_mps3: Positive = 5.0
+    hand_size_scale: Positive = 1.0  # the user's hand relative to the model hand
+    min_points: Annotated[int, Field(ge=3)] = 15
+    min_duration_s: Positive = 0.5
+    min_length_m: Positive = 0.05
+    max_gap_s: Positive = 0.5
+    resample_hz: Positive = 30.0
+
+
+class FlightVolumeProfile(Section):
+    """The box the drone may fly in, drone frame, metres from the takeoff point."""
+
+    right_m: tuple[float, float] = (-1.0, 1.0)
+    forward_m: tuple[float, float] = (-1.0, 1.0)
+    up_m: tuple[float, float] = (0.5, 2.0)
+    min_altitude_m: Positive = 0.3
+    takeoff_height_m: Positive = 0.8
+    target_size_m: Positive = 1.0  # the drawn path's largest extent is scaled to this
+    axis_map: tuple[str, str, str] = ("-x", "-z", "-y")  # drone right/forward/up from camera axes
+    on_violation: Literal["scale", "refuse"] = "scale"
+
+    @model_validator(mode="after")
+    def _boxes_are_ordered(self) -> FlightVolumeProfile:
+        for name in ("right_m", "forward_m", "up_m"):
+            low, high = getattr(self, name)
+            if not low < high:
+                raise ValueError(f"{name} must be (low, high) with low < high")
+        if self.up_m[0] < self.min_altitude_m:
+            raise ValueError("up_m lower bound is below min_altitude_m")
+        if not self.up_m[0] <= self.takeoff_height_m <= self.up_m[1]:
+            raise ValueError("takeoff_height_m must lie inside up_m")
+        valid = {"x", "-x", "y", "-y", "z", "-z"}
+        if any(a not in valid for a in self.axis_map) or len({a.lstrip("-") for a in self.axis_map}) != 3:
+            raise ValueError("axis_map needs each of x, y, z once, each optionally negated, e.g. ['-x', '-z', '-y']")
+        return self
+
+
+class LimitsProfile(Section):
+    """The drone's kinematic limits per drone axis (right, forward, up)."""
+
+    max_velocity_mps: PositiveVec3 = (0.5, 0.5, 0.4)
+    max_acceleration_mps2: PositiveVec3 = (1.0, 1.0, 0.8)
+    max_jerk_mps3: PositiveVec3 = (4.0, 4.0, 3.0)
+    max_yaw_rate_dps: Positive = 60.0
+
+
+class ControlProfile(Section):
+    """The control loop and the tracker."""
+
+    rate_hz: Annotated[float, Field(ge=1, le=100)] = 20.0
+    controller: Literal["closed-loop", "open-loop"] = "closed-loop"
+    retiming: Literal["keep-speed", "time-optimal"] = "keep-speed"
+    position_gain_per_s: NonNegative = 1.5
+    max_correction_mps: NonNegative = 0.3
+    jog_speed_mps: Positive = 0.2
+    confirm_timeout_s: Positive = 10.0
+
+
+class SafetyProfile(Section):
+    """Guards that always win over the plan."""
+
+    battery_takeoff_min_pct: Annotated[float, Field(ge=0, le=100)] = 30.0
+    battery_land_pct: Annotated[float, Field(ge=0, le=100)] = 15.0
+    telemetry_timeout_s: Positive = 0.5
+    telemetry_land_after_s: Positive = 3.0
+    keepalive_period_s: Positive = 5.0
+    hand_lost_pause_s: Positive = 1.0
+    hand_lost_discard_s: Positive = 5.0
+    max_flight_time_s: Positive = 300.0
+
+    @model_validator(mode="after")
+    def _thresholds_ordered(self) -> SafetyProfile:
+        if self.battery_land_pct >= self.battery_takeoff_min_pct:
+            raise ValueError("battery_land_pct must be below battery_takeoff_min_pct")
+        if self.keepalive_period_s >= 15.0:
+            raise ValueError("keepalive_period_s must be under the Tello's 15 s auto-land")
+        if self.hand_lost_discard_s < self.hand_lost_pause_s:
+            raise ValueError("hand_lost_discard_s must not be shorter than hand_lost_pause_s")
+        return self
+
+
+class SimProfile(Section):
+    """The simulated Tello's physics and faults (also used by the mock Tello)."""
+
+    velocity_gain: Positive = 0.78
+    velocity_time_constant_s: Positive = 0.25
+    telemetry_rate_hz: Positive = 10.0
+    velocity_noise_mps: NonNegative = 0.01
+    drift_mps: NonNegative = 0.005
+    battery_pct: Annotated[float, Field(ge=0, le=100)] = 90.0
+    battery_drain_pct_per_min: NonNegative = 8.0
+    takeoff_duration_s: NonNegative = 3.0
+    land_duration_s: NonNegative = 2.5
+    auto_land_after_s: Positive = 15.0
+    seed: int = 0
+
+
+class BackendProfile(Section):
+    """Which drone to fly and how to reach it."""
+
+    uri: str = "sim"
+    connect_timeout_s: Positive = 5.0
+    command_retries: Annotated[int, Field(ge=0, le=10)] = 3
+    sim: SimProfile = SimProfile()
+
+
+class Profile(Section):
+    """A whole flight profile."""
+
+    name: str = "default"
+    description: str = ""
+    camera: CameraProfile = CameraProfile()
+    perception: PerceptionProfile = PerceptionProfile()
+    gestures: GesturesProfile = GesturesProfile()
+    trajectory: TrajectoryProfile = TrajectoryProfile()
+    flight_volume: FlightVolumeProfile = FlightVolumeProfile()
+    limits: LimitsProfile = LimitsProfile()
+    control: ControlProfile = ControlProfile()
+    safety: SafetyProfile = SafetyProfile()
+    backend: BackendProfile = BackendProfile()
+
+
+# --- YAML 1.2 scalars on top of PyYAML's safe loader -----------------------------------------------
+
+
+class _Yaml12Loader(yaml.SafeLoader):
+    """SafeLoader with YAML 1.2 core-schema booleans, floats and integers."""
+
+
+_Yaml12Loader.yaml_implicit_resolvers = {
+    key: [
+        (tag, regexp)
+        for tag, regexp in resolvers
+        if tag not in ("tag:yaml.org,2002:bool", "tag:yaml.org,2002:float", "tag:yaml.org,2002:int")
+    ]
+    for key, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_Yaml12Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:bool", re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"), list("tTfF")
+)
+_Yaml12Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:int", re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$"), list("-+0123456789")
+)
+_Yaml12Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"
+    ),
+    list("-+0123456789."),
+)
+
+
+def _construct_int12(loader: yaml.SafeLoader, node: yaml.Node) -> int:
+    text = str(loader.construct_scalar(node))  # type: ignore[arg-type]
+    if text.startswith("0o"):
+        return int(text[2:], 8)
+    if text.startswith("0x"):
+        return int(text[2:], 16)
+    return int(text, 10)
+
+
+_Yaml12Loader.add_constructor("tag:yaml.org,2002:int", _construct_int12)
+
+
+def parse_yaml(text: str) -> Any:
+    """Parse YAML text with YAML 1.2 scalar rules."""
+    return yaml.load(text, Loader=_Yaml12Loader)
+
+
+# --- loading --------------------------------------------------------------------------------------
+
+
+def _format_location(loc: tuple[int | str, ...]) -> str:
+    return ".".join(str(part) for part in loc) or "(top level)"
+
+
+def _env_overrides(environ: Mapping[str, str]) -> tuple[dict[str, Any], list[str]]:
+    """Nested overrides from ``HANDPILOT_SECTION__KEY=value`` variables (values parsed as YAML)."""
+    overrides: dict[str, Any] = {}
+    problems: list[str] = []
+    for name, raw in sorted(environ.items()):
+        if not name.startswith(ENV_PREFIX) or "__" not in name:
+            continue
+        path = [part.lower() for part in name[len(ENV_PREFIX) :].split("__")]
+        try:
+            value = parse_yaml(raw) if raw.strip() else raw
+        except yaml.YAMLError:
+            value = raw
+        node = overrides
+        for part in path[:-1]:
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                problems.append(f"{name}: conflicts with another override")
+                break
+            node = child
+        else:
+            node[path[-1]] = value
+    return overrides, problems
+
+
+def _merge(base: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in overrides.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = _merge(dict(merged[key]), value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def load_profile(path: str | Path | None = None, environ: Mapping[str, str] | None = None) -> Profile:
+    """Load and validate a profile (default: config/default.yaml), applying environment overrides.
+
+    Raises ProfileError listing every problem as ``FILE: field.path: message (got VALUE)``.
+    """
+    file = Path(path) if path is not None else DEFAULT_PROFILE_PATH
+    label = str(file)
+    if not file.exists():
+        raise ProfileError([f"{label}: file not found (give a profile such as config/default.yaml)"])
+    if file.is_dir():
+        raise ProfileError([f"{label}: is a folder, not a YAML profile"])
+    try:
+        text = file.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProfileError([f"{label}: cannot be read: {exc}"]) from None
+    try:
+        data = parse_yaml(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ProfileError([f"{label}: invalid YAML: {where}{problem}"]) from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ProfileError([f"{label}: a profile must be a mapping of sections, got {type(data).__name__}"])
+    overrides, problems = _env_overrides(os.environ if environ is None else environ)
+    if problems:
+        raise ProfileError([f"{label}: {p}" for p in problems])
+    return validate_profile(_merge(data, overrides), label)
+
+
+def _tuplify(value: Any) -> Any:
+    """YAML has sequences but the models hold tuples (strict mode wants them as tuples)."""
+    if isinstance(value, list):
+        return tuple(_tuplify(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _tuplify(v) for k, v in value.items()}
+    return value
+
+
+def validate_profile(data: Mapping[str, Any], label: str = "profile") -> Profile:
+    """Validate a mapping as a profile, raising ProfileError with one line per problem."""
+    try:
+        return Profile.model_validate(_tuplify(dict(data)))
+    except ValidationError as exc:
+        lines = []
+        for error in exc.errors():
+            got = error.get("input")
+            got_text = "" if error["type"] == "missing" else f" (got {got!r})"
+            if error["type"] == "extra_forbidden":
+                message = "unknown key (check its spelling and section in docs/profile-schema.md)"
+            else:
+                message = error["msg"]
+            lines.append(f"{label}: {_format_location(error['loc'])}: {message}{got_text}")
+        raise ProfileError(lines) from None
+
+
+def fmt3(values: tuple[float, ...]) -> str:
+    """Numbers joined for a summary line: ``-1 / 1``."""
+    return " / ".join(f"{x:g}" for x in values)
+
+
+def profile_summary(profile: Profile, label: str) -> str:
+    """A one-screen summary of a valid profile."""
+    c, v, lim, ctl, s = profile.camera, profile.flight_volume, profile.limits, profile.control, profile.safety
+    g, t, b = profile.gestures, profile.trajectory, profile.backend
+    return "\n".join(
+        [
+            f"{label}: OK  (profile '{profile.name}')",
+            f"  camera       {c.width_px}x{c.height_px} px, {c.fps:g} fps, "
+            + (f"fx={c.fx_px:g} fy={c.fy_px:g}" if c.fx_px else f"hfov {c.horizontal_fov_deg:g} deg"),
+            f"  gestures     hold {g.hold_s:g} s at confidence >= {g.min_confidence:g}, "
+            f"{len(g.command_map)} commands mapped",
+            f"  trajectory   {t.method} pose, {t.smoothing} smoothing (degree {t.ridge_degree}, "
+            f"lambda {t.ridge_lambda:g})",
+            f"  volume       right {fmt3(v.right_m)} m, forward {fmt3(v.forward_m)} m, up {fmt3(v.up_m)} m, "
+            f"min altitude {v.min_altitude_m:g} m",
+            f"  limits       v {fmt3(lim.max_velocity_mps)} m/s, a {fmt3(lim.max_acceleration_mps2)} m/s2, "
+            f"j {fmt3(lim.max_jerk_mps3)} m/s3",
+            f"  control      {ctl.rate_hz:g} Hz, {ctl.controller}, {ctl.retiming} retiming",
+            f"  safety       takeoff >= {s.battery_takeoff_min_pct:g}%, land < {s.battery_land_pct:g}%, "
+            f"telemetry timeout {s.telemetry_timeout_s:g} s",
+            f"  backend      {b.uri}",
+        ]
+    )

@@ -1,0 +1,66 @@
+"""Trajectory files (TRAJ.json): the smoothed path a plan is made from, with its raw samples."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.errors import UsageError
+from controller.messages import Trajectory, frozen_array
+
+FORMAT_NAME = "handpilot-trajectory"
+FORMAT_VERSION = 1
+
+
+def trajectory_to_json(trajectory: Trajectory, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    return {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "frame": trajectory.frame,
+        "t_s": trajectory.t_s.tolist(),
+        "position_m": trajectory.position_m.tolist(),
+        "normal": None if trajectory.normal is None else trajectory.normal.tolist(),
+        **(extra or {}),
+    }
+
+
+def save_trajectory(path: str | Path, trajectory: Trajectory, extra: dict[str, Any] | None = None) -> None:
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(json.dumps(trajectory_to_json(trajectory, extra)) + "\n", encoding="utf-8")
+
+
+def trajectory_from_json(data: Any, label: str = "trajectory") -> Trajectory:
+    if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
+        raise UsageError(
+            f"{label}: not a handpilot trajectory", "make one with `handpilot trajectory REC --out TRAJ.json`"
+        )
+    try:
+        t_s = np.asarray(data["t_s"], dtype=np.float64)
+        position = np.asarray(data["position_m"], dtype=np.float64)
+        normal = None if data.get("normal") is None else np.asarray(data["normal"], dtype=np.float64)
+        trajectory = Trajectory(
+            t_s=frozen_array(t_s, (-1,)),
+            position_m=frozen_array(position, (-1, 3)),
+            frame=str(data.get("frame", "camera")),
+            normal=None if normal is None else frozen_array(normal, (-1, 3)),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UsageError(f"{label}: malformed trajectory: {exc}") from None
+    if len(t_s) < 2 or not np.all(np.diff(t_s) > 0) or not np.all(np.isfinite(position)):
+        raise UsageError(f"{label}: a trajectory needs at least 2 samples with increasing times and finite positions")
+    return trajectory
+
+
+def load_trajectory(path: str | Path) -> Trajectory:
+    file = Path(path)
+    try:
+        data = json.loads(file.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UsageError(f"{file}: file not found") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise UsageError(f"{file}: not a readable JSON trajectory: {exc}") from None
+    return trajectory_from_json(data, str(file))
