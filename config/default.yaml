@@ -15,6 +15,9 @@ perception:
   min_detection_confidence: 0.5
   min_presence_confidence: 0.5
   min_tracking_confidence: 0.5
+  retry_passes: [pad, flip]    # a frame with no hand is retried: padded inside a border, then mirrored
+  retry_pad_fraction: 0.25     # that border per side, as a fraction of the longer image side
+  retry_in_video: false        # retry in video mode too (up to 3x the cost on frames without a hand)
   filter:
     enabled: true
     process_noise_px_per_s2: 3000.0
@@ -104,3 +107,9 @@ backend:
     land_duration_s: 2.5
     auto_land_after_s: 15.0
     seed: 0
+    takeoff_height_m: 0.8                # m, where the drone hovers after its own takeoff
+    drift_time_constant_s: 10.0          # s, correlation time of the slow drift (drift_mps is its std)
+    height_noise_m: 0.005                # m, noise on the reported height (h, tof)
+    battery_idle_drain_pct_per_min: 0.5  # %/min with motors off
+    takeoff_min_battery_pct: 10.0        # %, below it takeoff answers 'error motor stop'
+    auto_land_battery_pct: 5.0           # %, the drone lands itself below this

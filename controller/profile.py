@@ -73,11 +73,17 @@ class LandmarkFilterProfile(Section):
 class PerceptionProfile(Section):
     """MediaPipe hand landmarker settings and the landmark filter."""
 
-    model_path: str | None = None  # None: the bundle provisioned by tools/setup into the cache
+    model_path: str | None = None  # None: $HANDPILOT_MODEL, else the bundle `handpilot setup` caches
     num_hands: Annotated[int, Field(ge=1, le=4)] = 1
     min_detection_confidence: Fraction = 0.5
     min_presence_confidence: Fraction = 0.5
     min_tracking_confidence: Fraction = 0.5
+    # A frame with no hand is tried again, in this order until one finds it: "pad" (the image shrunk
+    # inside a black border, for hands that fill or leave the frame) and "flip" (mirrored, since the
+    # palm detector is not symmetric; x and handedness are mirrored back).
+    retry_passes: tuple[Literal["pad", "flip"], ...] = ("pad", "flip")
+    retry_pad_fraction: Annotated[float, Field(gt=0, le=1)] = 0.25  # border per side, of the longer image side
+    retry_in_video: StrictBool = False  # also retry in video mode (up to 3x the cost on frames without a hand)
     filter: LandmarkFilterProfile = LandmarkFilterProfile()
 
 
@@ -221,6 +227,12 @@ class SimProfile(Section):
     land_duration_s: NonNegative = 2.5
     auto_land_after_s: Positive = 15.0
     seed: int = 0
+    takeoff_height_m: Positive = 0.8  # where the drone hovers after its own takeoff
+    drift_time_constant_s: Positive = 10.0  # correlation time of the slow drift
+    height_noise_m: NonNegative = 0.005  # noise on the reported height (h, tof)
+    battery_idle_drain_pct_per_min: NonNegative = 0.5  # drain with motors off
+    takeoff_min_battery_pct: Annotated[float, Field(ge=0, le=100)] = 10.0  # below: 'error motor stop'
+    auto_land_battery_pct: Annotated[float, Field(ge=0, le=100)] = 5.0  # the drone lands itself below this
 
 
 class BackendProfile(Section):

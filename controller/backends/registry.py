@@ -1,0 +1,51 @@
+"""Backends chosen by URI: a table of factories, each owning a URI scheme and refusing the rest.
+
+``open_backend("sim", profile, clock)`` makes the simulator; ``sim:SEED`` the simulator with that
+noise seed. Another backend registers by adding one ``(scheme, factory)`` row to ``FACTORIES``; a
+factory raises BackendError(BAD_URI) for a URI of its scheme that it cannot parse.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from controller.backends.base import Backend
+from controller.backends.errors import BackendError, BackendResult
+from controller.backends.sim import SimBackend
+from controller.clock import Clock
+from controller.profile import Profile
+
+Factory = Callable[[str, Profile, Clock], Backend]
+
+
+def _open_sim(uri: str, profile: Profile, clock: Clock) -> Backend:
+    """``sim`` (seed from the profile) or ``sim:SEED`` (an integer seed)."""
+    _, _, rest = uri.partition(":")
+    if not rest:
+        return SimBackend(profile.backend.sim, clock, uri=uri)
+    try:
+        seed = int(rest)
+    except ValueError:
+        raise BackendError(
+            BackendResult.BAD_URI, "open_backend()", f"{uri!r}: the seed must be an integer", "e.g. sim or sim:7"
+        ) from None
+    return SimBackend(profile.backend.sim, clock, uri=uri, seed=seed)
+
+
+FACTORIES: dict[str, Factory] = {
+    "sim": _open_sim,
+}
+
+
+def open_backend(uri: str, profile: Profile, clock: Clock) -> Backend:
+    """The backend that owns ``uri`` (its scheme is the part before the first ':')."""
+    scheme = uri.partition(":")[0].strip().lower()
+    factory = FACTORIES.get(scheme)
+    if factory is None:
+        raise BackendError(
+            BackendResult.BAD_URI,
+            "open_backend()",
+            f"no backend owns {uri!r}",
+            "known: " + ", ".join(sorted(FACTORIES)) + " (e.g. sim, sim:7, tello:192.168.10.1)",
+        )
+    return factory(uri, profile, clock)

@@ -1,0 +1,134 @@
+"""The simulator backend: a TelloPhysics drone behind the Backend interface, on the injected clock.
+
+It talks to the physics exactly as the Tello backend talks to a drone: SI setpoints become integer
+cm/s rc values (rounded, clamped to -100..100), and telemetry is decoded from the Tello state fields
+(dm/s velocities, cm heights) at the drone's telemetry rate. The physics advances lazily to
+``clock.now_s()`` on every call, so a FakeClock runs a flight faster than real time.
+"""
+
+from __future__ import annotations
+
+import math
+
+from controller.backends.errors import BackendError, BackendResult
+from controller.clock import Clock
+from controller.messages import FlightPhase, FloatArray, Telemetry, VelocitySetpoint
+from controller.profile import SimProfile
+from controller.sim.tello_physics import RC_LIMIT, StateValue, TelloPhysics
+
+
+def rc_from_setpoint(setpoint: VelocitySetpoint) -> tuple[int, int, int, int]:
+    """The Tello's ``rc lr fb ud yaw``: cm/s (deg/s for yaw) rounded to integers and clamped to -100..100."""
+
+    def device(value: float) -> int:
+        if not math.isfinite(value):
+            return 0
+        return max(-RC_LIMIT, min(RC_LIMIT, round(value)))
+
+    return (
+        device(setpoint.right_mps * 100.0),
+        device(setpoint.forward_mps * 100.0),
+        device(setpoint.up_mps * 100.0),
+        device(setpoint.yaw_rate_dps),
+    )
+
+
+def telemetry_from_state(t_s: float, phase: FlightPhase, fields: dict[str, StateValue]) -> Telemetry:
+    """Tello state fields -> SI Telemetry: (right, forward, up) = (vgy, vgx, -vgz) / 10, heights cm -> m."""
+    return Telemetry(
+        t_s=t_s,
+        phase=phase,
+        velocity_mps=(float(fields["vgy"]) / 10.0, float(fields["vgx"]) / 10.0, -float(fields["vgz"]) / 10.0),
+        height_m=float(fields["h"]) / 100.0,
+        battery_pct=float(fields["bat"]),
+        yaw_deg=float(fields["yaw"]),
+        pitch_deg=float(fields["pitch"]),
+        roll_deg=float(fields["roll"]),
+        flight_time_s=float(fields["time"]),
+        extra={"tof_m": float(fields["tof"]) / 100.0, "baro_m": float(fields["baro"])},
+    )
+
+
+class SimBackend:
+    """A simulated Tello; ``truth_position_m`` / ``truth_velocity_mps`` are for evaluation only."""
+
+    def __init__(self, sim: SimProfile, clock: Clock, uri: str = "sim", seed: int | None = None) -> None:
+        self.uri = uri
+        self.sim = sim
+        self.clock = clock
+        self.physics = TelloPhysics(sim, seed=seed)
+        self._connected = False
+        self._period_s = 1.0 / sim.telemetry_rate_hz
+        self._start_s = clock.now_s()
+        self._last_sample_index = -1
+        self._telemetry: Telemetry | None = None
+        self.last_rc: tuple[int, int, int, int] = (0, 0, 0, 0)
+
+    def _now(self) -> float:
+        """Clock time since the backend was made (the physics' own time line), physics advanced to it.
+
+        On the way, the state is sampled at the latest telemetry instant passed (k / telemetry_rate_hz),
+        so telemetry does not depend on how often the backend is called.
+        """
+        t_s = self.clock.now_s() - self._start_s
+        index = math.floor(t_s / self._period_s + 1e-9)
+        if self._connected and index > self._last_sample_index:
+            sample_s = index * self._period_s
+            fields = self.physics.state_fields(sample_s)
+            self._telemetry = telemetry_from_state(self._start_s + sample_s, self.physics.phase, fields)
+            self._last_sample_index = index
+        self.physics.advance(t_s)
+        return t_s
+
+    def connect(self) -> None:
+        t_s = self._now()
+        self.physics.note_command(t_s)
+        self._last_sample_index = math.floor(t_s / self._period_s + 1e-9) - 1  # first sample: now
+        self._connected = True
+
+    def _require_connected(self, origin: str) -> float:
+        if not self._connected:
+            raise BackendError(BackendResult.CONNECTION_FAILED, origin, "not connected", "call connect() first")
+        return self._now()
+
+    def takeoff(self) -> None:
+        refusal = self.physics.takeoff(self._require_connected("takeoff()"))
+        if refusal is not None:
+            result = BackendResult.LOW_BATTERY if "motor stop" in refusal else BackendResult.COMMAND_REFUSED
+            raise BackendError(result, "takeoff()", refusal, "charge the battery" if "motor" in refusal else None)
+
+    def land(self) -> None:
+        self.physics.land(self._require_connected("land()"))
+
+    def emergency(self) -> None:
+        self.physics.emergency(self._require_connected("emergency()"))
+
+    def send_velocity(self, setpoint: VelocitySetpoint) -> None:
+        self.last_rc = rc_from_setpoint(setpoint)
+        self.physics.rc(self._require_connected("send_velocity()"), *self.last_rc)
+
+    def telemetry(self) -> Telemetry | None:
+        """The latest 10 Hz state sample (decoded as the Tello backend decodes it), None before connect."""
+        if not self._connected:
+            return None
+        self._now()
+        return self._telemetry
+
+    def close(self) -> None:
+        if self._connected and self.physics.phase in (FlightPhase.TAKING_OFF, FlightPhase.FLYING):
+            self.physics.land(self._now())
+        self._connected = False
+
+    @property
+    def phase(self) -> FlightPhase:
+        return self.physics.phase if self._connected else FlightPhase.DISCONNECTED
+
+    @property
+    def truth_position_m(self) -> FloatArray:
+        self._now()
+        return self.physics.position_m
+
+    @property
+    def truth_velocity_mps(self) -> FloatArray:
+        self._now()
+        return self.physics.velocity_mps

@@ -1,0 +1,112 @@
+"""Generated documentation pages: the state diagram and the profile schema, made from the code itself."""
+
+from __future__ import annotations
+
+import types
+import typing
+from typing import Any
+
+from pydantic import BaseModel
+
+from controller.flight.statemachine import FlightStateMachine, mermaid_diagram
+from controller.profile import Profile
+
+STATE_PROSE = """# The flight state machine
+
+Generated from `controller/flight/statemachine.py` by `uv run python tools/make_docs.py`; a test fails when
+this page and the code disagree. The machine is strict (python-statemachine `StateMachine`): an event that
+has no transition from the current state raises, and exceptions in callbacks propagate.
+
+- **idle**: on the ground, waiting for the detect pose (open palm held).
+- **detecting**: the open palm draws the path; only open-palm frames add points. Hand lost for
+  `safety.hand_lost_pause_s` pauses the capture, for `safety.hand_lost_discard_s` discards it.
+  `ok` held ends the capture: the path is smoothed and planned (`finish_capture`, guard `plan_ready`).
+  `stop` (fist) or `land` cancels.
+- **confirm**: the plan's summary is shown; a second held `ok` within `control.confirm_timeout_s` takes
+  off (`confirm_plan`, guard `takeoff_allowed`: battery over `safety.battery_takeoff_min_pct` and fresh
+  telemetry); `stop` cancels; the timeout discards the plan.
+- **executing**: takeoff, then the tracker flies the plan at `control.rate_hz`. `stop` halts into hover,
+  `land` lands. A lost hand does not matter here: the recorded plan continues.
+- **hover**: airborne and still; direction commands jog the drone at `control.jog_speed_mps` while held
+  (never out of the volume); `land` lands; the end of the source lands.
+- **landing**: waiting for the drone to report it is on the ground.
+- **failsafe**: a guard forced a landing (battery, telemetry lost, geofence, flight time); the run then
+  ends with exit code 3 once the drone is down.
+
+Guards that always win (controller/flight/safety.py), most severe first: emergency (second SIGINT) >
+land (battery under `safety.battery_land_pct`, telemetry lost for `safety.telemetry_land_after_s`,
+outside the volume, flight time over `safety.max_flight_time_s`, first SIGINT/SIGTERM) > hover
+(telemetry older than `safety.telemetry_timeout_s`) > warn.
+
+```mermaid
+{diagram}```
+
+## Transitions
+
+| event | from | to | guard |
+|---|---|---|---|
+{table}
+"""
+
+
+def state_machine_markdown() -> str:
+    rows = []
+    machine = FlightStateMachine()
+    for state in machine.states:
+        for transition in state.transitions:
+            guards = ", ".join(str(c) for c in transition.cond) if transition.cond else ""
+            rows.append(f"| `{transition.event}` | {transition.source.id} | {transition.target.id} | {guards} |")
+    return STATE_PROSE.format(diagram=mermaid_diagram(), table="\n".join(rows))
+
+
+def _type_name(annotation: Any) -> str:
+    origin = typing.get_origin(annotation)
+    if origin is typing.Annotated:
+        base, *meta = typing.get_args(annotation)
+        symbols = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
+        limits = [
+            f"{symbols[key]} {getattr(m, key)}" for m in meta for key in symbols if getattr(m, key, None) is not None
+        ]
+        return _type_name(base) + (f" ({', '.join(limits)})" if limits else "")
+    if origin in (types.UnionType, typing.Union):
+        return " or ".join(_type_name(a) for a in typing.get_args(annotation))
+    if origin is typing.Literal:
+        return " | ".join(repr(a) for a in typing.get_args(annotation))
+    if origin is not None:
+        args = ", ".join("..." if a is Ellipsis else _type_name(a) for a in typing.get_args(annotation))
+        return f"{getattr(origin, '__name__', str(origin))}[{args}]"
+    if annotation is type(None):
+        return "null"
+    return getattr(annotation, "__name__", str(annotation))
+
+
+def _section_rows(model: type[BaseModel], prefix: str, out: list[str]) -> None:
+    doc = (model.__doc__ or "").strip().splitlines()[0] if model.__doc__ else ""
+    out.append(f"\n## `{prefix or '(top level)'}`\n\n{doc}\n\n| key | type | default |\n|---|---|---|")
+    nested: list[tuple[str, type[BaseModel]]] = []
+    for name, info in model.model_fields.items():
+        annotation = info.annotation
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            nested.append((name, annotation))
+            continue
+        default = info.get_default(call_default_factory=True)
+        if isinstance(default, dict):
+            default = {getattr(k, "value", k): getattr(v, "value", v) for k, v in default.items()}
+        out.append(f"| `{name}` | {_type_name(info.rebuild_annotation())} | `{default!r}` |")
+    for name, child in nested:
+        _section_rows(child, f"{prefix}.{name}" if prefix else name, out)
+
+
+def profile_schema_markdown() -> str:
+    out = [
+        "# Flight profile schema",
+        "",
+        "Generated from `controller/profile.py` by `uv run python tools/make_docs.py`; a test fails when it is out",
+        "of date. Every key carries its unit in its name (SI). Unknown keys are errors. YAML is read with 1.2",
+        "rules (`1e-3` is a number, `off` is not a boolean: write `true`/`false`). Any key can be overridden",
+        "from the environment: `HANDPILOT_SECTION__KEY=value` (e.g. `HANDPILOT_CONTROL__RATE_HZ=25`,",
+        "`HANDPILOT_BACKEND__SIM__SEED=3`), the value parsed as YAML. Check a file with",
+        "`handpilot profile check FILE`.",
+    ]
+    _section_rows(Profile, "", out)
+    return "\n".join(out) + "\n"

@@ -1,0 +1,436 @@
+"""One control tick of the daemon: hand frame -> gestures -> events -> guards -> tracker -> one command.
+
+The controller is pure given its inputs: it reads the clock only through ``now_s`` and does no I/O.
+The daemon feeds it the latest hand frame and telemetry each tick and carries out the one
+``DroneCommand`` it returns. That makes every scenario testable with a fake clock and makes a replay
+give the same command stream every time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+from controller.errors import HandpilotError
+from controller.flight.safety import Failsafe, SafetyInputs, SafetySupervisor, SafetyVerdict
+from controller.flight.statemachine import Facts, FlightStateMachine, Transition
+from controller.gestures.reader import GestureReader
+from controller.messages import (
+    Command,
+    FlightPhase,
+    FlightPlan,
+    FloatArray,
+    GestureReading,
+    HandFrame,
+    Pose,
+    Telemetry,
+    VelocitySetpoint,
+)
+from controller.perception.camera import CameraModel
+from controller.planning.estimator import PositionEstimator
+from controller.planning.planner import make_plan
+from controller.planning.tracker import Tracker, make_tracker
+from controller.profile import Profile
+from controller.trajectory.handpose import estimate_hand_pose
+from controller.trajectory.path import PathRecorder
+from controller.trajectory.smoothing import smooth
+
+JOG_DIRECTIONS: dict[Command, tuple[float, float, float]] = {
+    Command.RIGHT: (1.0, 0.0, 0.0),
+    Command.LEFT: (-1.0, 0.0, 0.0),
+    Command.FORWARD: (0.0, 1.0, 0.0),
+    Command.BACKWARD: (0.0, -1.0, 0.0),
+    Command.UP: (0.0, 0.0, 1.0),
+    Command.DOWN: (0.0, 0.0, -1.0),
+}
+HOVER_REACHED_FRACTION = 0.8  # of the takeoff height: when the tracker may start after takeoff
+
+
+class Action(StrEnum):
+    """What the daemon must do with the backend this tick."""
+
+    NONE = "none"
+    VELOCITY = "velocity"
+    TAKEOFF = "takeoff"
+    LAND = "land"
+    EMERGENCY = "emergency"
+
+
+@dataclass(frozen=True, slots=True)
+class DroneCommand:
+    action: Action
+    setpoint: VelocitySetpoint | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class TickOutput:
+    """Everything one tick decided, for the backend and the flight log."""
+
+    t_s: float
+    state: str
+    reading: GestureReading
+    command: DroneCommand
+    verdict: SafetyVerdict
+    transitions: tuple[Transition, ...]
+    estimate_m: FloatArray | None
+    reference_m: FloatArray | None = None  # where the plan wants the drone now (executing only)
+    messages: tuple[str, ...] = ()
+    finished: bool = False  # the run is over: landed (or never flew) with nothing left to do
+    exit_reason: str = ""
+
+
+@dataclass(slots=True)
+class _Capture:
+    """The path being drawn while detecting."""
+
+    recorder: PathRecorder
+    last_hand_s: float
+    last_frame_index: int = -1
+    paused: bool = False
+
+
+@dataclass(slots=True)
+class _Flight:
+    """The plan being flown and the tracker that flies it."""
+
+    plan: FlightPlan
+    tracker: Tracker | None = None
+    start_s: float | None = None
+
+    def reference_m(self, t_s: float) -> FloatArray | None:
+        if self.start_s is None:
+            return None
+        k = int(round((t_s - self.start_s) / self.plan.dt_s))
+        return np.array(self.plan.position_m[min(max(k, 0), len(self.plan.t_s) - 1)])
+
+
+@dataclass(slots=True)
+class _RunState:
+    interrupts_seen: int = 0
+    failsafe_reason: str = ""
+    emergency_sent: bool = False
+    ended_by: str = ""
+    flew: bool = False
+    messages: list[str] = field(default_factory=list)
+
+
+class FlightController:
+    """The per-tick decision logic; owns the state machine, the guards and the stage objects."""
+
+    def __init__(self, profile: Profile, camera: CameraModel, gestures: GestureReader | None = None) -> None:
+        self.profile = profile
+        self.camera = camera
+        self.gestures = gestures or GestureReader(profile.gestures)
+        self.machine = FlightStateMachine()
+        self.supervisor = SafetySupervisor(profile.safety, profile.flight_volume)
+        self.estimator = PositionEstimator()
+        self.plan: FlightPlan | None = None
+        self._capture: _Capture | None = None
+        self._flight: _Flight | None = None
+        self._confirm_entered_s = 0.0
+        self._last_command_s: float | None = None
+        self._run = _RunState()
+
+    # --- the tick -----------------------------------------------------------------------------
+
+    def tick(
+        self,
+        now_s: float,
+        frame: HandFrame | None,
+        telemetry: Telemetry | None,
+        *,
+        interrupts: int = 0,
+        source_finished: bool = False,
+    ) -> TickOutput:
+        reading = self.gestures.update(now_s, frame)
+        history_before = len(self.machine.history)
+        self._run.messages = []
+        airborne = telemetry is not None and telemetry.airborne
+        estimate = self.estimator.update(telemetry) if telemetry is not None else self.estimator.position_m
+        verdict = self.supervisor.update(
+            now_s,
+            SafetyInputs(
+                airborne=airborne or self.machine.state_id in ("executing", "hover"),
+                telemetry=telemetry,
+                estimate_m=estimate,
+                interrupts=interrupts,
+                last_command_s=self._last_command_s,
+            ),
+        )
+        command = self._decide(now_s, frame, telemetry, reading, verdict, interrupts, source_finished)
+        if command.action is not Action.NONE:
+            self._last_command_s = now_s
+        finished = self._finished(telemetry, source_finished, interrupts)
+        return TickOutput(
+            t_s=now_s,
+            state=self.machine.state_id,
+            reading=reading,
+            command=command,
+            verdict=verdict,
+            transitions=tuple(self.machine.history[history_before:]),
+            estimate_m=None if estimate is None else np.array(estimate),
+            reference_m=self._flight.reference_m(now_s)
+            if self._flight is not None and self.machine.state_id == "executing"
+            else None,
+            messages=tuple(self._run.messages),
+            finished=finished,
+            exit_reason=self._run.ended_by if finished else "",
+        )
+
+    @property
+    def failsafe_reason(self) -> str:
+        return self._run.failsafe_reason
+
+    # --- decisions ----------------------------------------------------------------------------
+
+    def _decide(
+        self,
+        now_s: float,
+        frame: HandFrame | None,
+        telemetry: Telemetry | None,
+        reading: GestureReading,
+        verdict: SafetyVerdict,
+        interrupts: int,
+        source_finished: bool,
+    ) -> DroneCommand:
+        m = self.machine
+        started = reading.command if reading.command_started else None
+
+        # Guards that always win: emergency, then a forced landing, then the operator's interrupt.
+        if verdict.level is Failsafe.EMERGENCY:
+            if m.can("trip"):
+                self._trip(verdict.reason)
+            if not self._run.emergency_sent:
+                self._run.emergency_sent = True
+                self._run.ended_by = "emergency"
+                return DroneCommand(Action.EMERGENCY)
+            return DroneCommand(Action.NONE)
+        if interrupts > self._run.interrupts_seen:
+            self._run.interrupts_seen = interrupts
+            self._run.ended_by = self._run.ended_by or "interrupted"
+            return self._on_interrupt()
+        if verdict.level is Failsafe.LAND and m.state_id in ("executing", "hover"):
+            self._trip(verdict.reason)
+            return DroneCommand(Action.LAND)
+
+        state = m.state_id
+        if state == "idle":
+            return self._idle(now_s, frame, reading, started)
+        if state == "detecting":
+            return self._detecting(now_s, frame, reading, started, source_finished)
+        if state == "confirm":
+            return self._confirm(now_s, telemetry, started, source_finished)
+        if state == "executing":
+            return self._executing(now_s, telemetry, started, verdict)
+        if state == "hover":
+            return self._hover(now_s, telemetry, reading, started, verdict, source_finished)
+        # landing or failsafe: wait for the ground, keep nothing else going
+        if telemetry is not None and telemetry.phase in (FlightPhase.LANDED, FlightPhase.EMERGENCY):
+            m.fire("landed", f"drone reports {telemetry.phase.value}")
+        return DroneCommand(Action.NONE)
+
+    def _on_interrupt(self) -> DroneCommand:
+        m = self.machine
+        if m.state_id in ("detecting", "confirm"):
+            m.fire("cancel", "interrupt")
+        elif m.can("land") and m.state_id != "landing":
+            m.fire("land", "interrupt: landing before exit")
+            return DroneCommand(Action.LAND)
+        return DroneCommand(Action.NONE)
+
+    def _trip(self, reason: str) -> None:
+        self._run.failsafe_reason = reason
+        self._run.ended_by = self._run.ended_by or "failsafe"
+        self.machine.fire("trip", reason)
+        self._run.messages.append(f"FAILSAFE: {reason}")
+
+    def _idle(
+        self, now_s: float, frame: HandFrame | None, reading: GestureReading, started: Command | None
+    ) -> DroneCommand:
+        if started is Command.DETECT:
+            self._capture = _Capture(recorder=PathRecorder(), last_hand_s=now_s)
+            self.machine.fire("start_capture", "detect pose held")
+            self._add_capture_sample(frame, reading)
+        return DroneCommand(Action.NONE)
+
+    def _detecting(
+        self,
+        now_s: float,
+        frame: HandFrame | None,
+        reading: GestureReading,
+        started: Command | None,
+        source_finished: bool,
+    ) -> DroneCommand:
+        capture = self._capture
+        assert capture is not None
+        m = self.machine
+        if started in (Command.STOP, Command.LAND):
+            m.fire("cancel", f"{started.value} held during capture")
+            return DroneCommand(Action.NONE)
+        if started is Command.OK:
+            self._finish_capture(capture)
+            return DroneCommand(Action.NONE)
+        if reading.hand_present:
+            capture.last_hand_s = now_s
+            capture.paused = False
+            self._add_capture_sample(frame, reading)
+        else:
+            lost_s = now_s - capture.last_hand_s
+            if lost_s > self.profile.safety.hand_lost_discard_s:
+                m.fire("discard_capture", f"hand lost for {lost_s:.1f} s during capture")
+            elif lost_s > self.profile.safety.hand_lost_pause_s and not capture.paused:
+                capture.paused = True
+                self._run.messages.append("capture paused: hand lost")
+        if source_finished and m.state_id == "detecting":
+            m.fire("cancel", "source ended during capture")
+        return DroneCommand(Action.NONE)
+
+    def _add_capture_sample(self, frame: HandFrame | None, reading: GestureReading) -> None:
+        capture = self._capture
+        if capture is None or frame is None or frame.hand is None or reading.pose is not Pose.OPEN_PALM:
+            return
+        if frame.frame_index == capture.last_frame_index:
+            return  # the same frame seen on a second tick adds nothing
+        capture.last_frame_index = frame.frame_index
+        pose = estimate_hand_pose(
+            frame.hand, self.camera, frame.t_s, hand_size_scale=self.profile.trajectory.hand_size_scale
+        )
+        if pose is not None:
+            capture.recorder.add(frame.t_s, pose)
+
+    def _finish_capture(self, capture: _Capture) -> None:
+        facts = Facts(plan_ready=False)
+        cause = "ok held"
+        try:
+            raw = capture.recorder.finish(self.profile.trajectory)
+            self.plan = make_plan(smooth(raw, self.profile.trajectory), self.profile)
+            facts = Facts(plan_ready=True)
+            cause = f"ok held: plan of {self.plan.duration_s:.1f} s, {self.plan.length_m:.2f} m"
+            self._run.messages.append(plan_summary(self.plan))
+        except HandpilotError as exc:
+            cause = f"path rejected: {exc.message}"
+            self._run.messages.append(cause)
+        transition = self.machine.fire("finish_capture", cause, facts)
+        if transition.target == "confirm":
+            self._confirm_entered_s = capture.last_hand_s
+
+    def _confirm(
+        self, now_s: float, telemetry: Telemetry | None, started: Command | None, source_finished: bool
+    ) -> DroneCommand:
+        m = self.machine
+        if started is Command.OK:
+            allowed, why = self.supervisor.takeoff_check(now_s, telemetry)
+            cause = "second ok held: taking off" if allowed else f"takeoff refused: {why}"
+            if not allowed:
+                self._run.messages.append(cause)
+            transition = m.fire("confirm_plan", cause, Facts(takeoff_allowed=allowed))
+            if transition.target == "executing":
+                assert self.plan is not None
+                self._flight = _Flight(plan=self.plan)
+                self._run.flew = True
+                return DroneCommand(Action.TAKEOFF)
+            return DroneCommand(Action.NONE)
+        if started in (Command.STOP, Command.LAND):
+            m.fire("cancel", f"{started.value} held: plan cancelled")
+        elif now_s - self._confirm_entered_s > self.profile.control.confirm_timeout_s:
+            m.fire("confirm_timeout", f"no second ok within {self.profile.control.confirm_timeout_s:g} s")
+        elif source_finished:
+            m.fire("cancel", "source ended before confirmation")
+        return DroneCommand(Action.NONE)
+
+    def _executing(
+        self, now_s: float, telemetry: Telemetry | None, started: Command | None, verdict: SafetyVerdict
+    ) -> DroneCommand:
+        m = self.machine
+        flight = self._flight
+        assert flight is not None
+        if started is Command.LAND:
+            m.fire("land", "land held")
+            return DroneCommand(Action.LAND)
+        if started is Command.STOP:
+            m.fire("halt", "stop held: hovering")
+            return DroneCommand(Action.VELOCITY, VelocitySetpoint.hover())
+        if flight.tracker is None:
+            if not self._hover_reached(telemetry):
+                return DroneCommand(Action.NONE)  # the takeoff is still climbing
+            flight.tracker = make_tracker(flight.plan, self.profile)
+            flight.tracker.start(now_s)
+            flight.start_s = now_s
+        setpoint = flight.tracker.step(now_s, telemetry)
+        if flight.tracker.finished(now_s):
+            m.fire("plan_complete", f"plan flown in {flight.plan.duration_s:.1f} s")
+            setpoint = VelocitySetpoint.hover()
+        if verdict.level is Failsafe.HOVER:
+            setpoint = VelocitySetpoint.hover()
+        return DroneCommand(Action.VELOCITY, setpoint)
+
+    def _hover_reached(self, telemetry: Telemetry | None) -> bool:
+        if telemetry is None or telemetry.phase is not FlightPhase.FLYING:
+            return False
+        return telemetry.height_m >= HOVER_REACHED_FRACTION * self.profile.flight_volume.takeoff_height_m
+
+    def _hover(
+        self,
+        now_s: float,
+        telemetry: Telemetry | None,
+        reading: GestureReading,
+        started: Command | None,
+        verdict: SafetyVerdict,
+        source_finished: bool,
+    ) -> DroneCommand:
+        m = self.machine
+        if started is Command.LAND:
+            m.fire("land", "land held")
+            return DroneCommand(Action.LAND)
+        if source_finished:
+            m.fire("land", "source ended: landing")
+            return DroneCommand(Action.LAND)
+        setpoint = VelocitySetpoint.hover()
+        direction = JOG_DIRECTIONS.get(reading.command) if reading.command is not None else None
+        if direction is not None and verdict.level < Failsafe.HOVER:
+            setpoint = self._jog(direction)
+        return DroneCommand(Action.VELOCITY, setpoint)
+
+    def _jog(self, direction: tuple[float, float, float]) -> VelocitySetpoint:
+        """A jog at the profile speed, refused along any axis that would leave the volume."""
+        speed = self.profile.control.jog_speed_mps
+        velocity = np.array(direction) * speed
+        position = self.estimator.position_m
+        if position is not None:
+            v = self.profile.flight_volume
+            low = np.array([v.right_m[0], v.forward_m[0], max(v.up_m[0], v.min_altitude_m)])
+            high = np.array([v.right_m[1], v.forward_m[1], v.up_m[1]])
+            ahead = position + velocity * 0.5  # half a second of travel must stay inside
+            velocity[(ahead < low) & (velocity < 0)] = 0.0
+            velocity[(ahead > high) & (velocity > 0)] = 0.0
+        return VelocitySetpoint(float(velocity[0]), float(velocity[1]), float(velocity[2]))
+
+    def _finished(self, telemetry: Telemetry | None, source_finished: bool, interrupts: int) -> bool:
+        if self.machine.state_id != "idle":
+            return False
+        on_ground = telemetry is None or not telemetry.airborne
+        if not on_ground:
+            return False
+        if self._run.ended_by in ("failsafe", "emergency", "interrupted"):
+            return True
+        if interrupts:
+            self._run.ended_by = "interrupted"
+            return True
+        if source_finished:
+            self._run.ended_by = self._run.ended_by or ("flight complete" if self._run.flew else "source ended")
+            return True
+        return False
+
+
+def plan_summary(plan: FlightPlan) -> str:
+    """The plan as the user sees it in confirm: size, duration, speed."""
+    extent = np.ptp(plan.position_m, axis=0)
+    speed = np.linalg.norm(plan.velocity_mps, axis=1)
+    return (
+        f"plan: {plan.duration_s:.1f} s, {plan.length_m:.2f} m, box {extent[0]:.2f} x {extent[1]:.2f} x "
+        f"{extent[2]:.2f} m (right x forward x up), max speed {speed.max():.2f} m/s, scale {plan.scale:.2f}"
+        + (f" ({'; '.join(plan.notes)})" if plan.notes else "")
+        + " - hold ok to fly, fist to cancel"
+    )

@@ -1,0 +1,267 @@
+"""The headless daemon: wires a hand feed, the flight controller and a backend on a hard-timed loop.
+
+Each tick reads the newest hand frame and telemetry (neither blocks), lets the FlightController decide,
+carries out its one command, and writes one flight-log line. Signals only set a counter: the first
+SIGINT/SIGTERM lands and ends the run, a second one stops the motors. Whatever escapes the loop,
+the backend is closed, which lands a drone that is still airborne.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any, TextIO
+
+from controller.backends.base import Backend
+from controller.clock import Clock
+from controller.flight.controller import Action, DroneCommand, FlightController, TickOutput
+from controller.flight.ticker import Ticker
+from controller.messages import HandFrame, Telemetry
+from controller.perception.camera import CameraModel
+from controller.perception.feed import HandFeed
+from controller.perception.recording import RecordingWriter
+from controller.profile import Profile
+from controller.report.flightlog import FlightLogWriter
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_USAGE = 2
+EXIT_FAILSAFE = 3
+
+
+class InterruptCounter:
+    """Counts SIGINT/SIGTERM; the loop reads ``count`` each tick (thread-safe, signal-safe)."""
+
+    def __init__(self) -> None:
+        self._count = 0
+        self._lock = threading.Lock()
+
+    @property
+    def count(self) -> int:
+        return self._count
+
+    def interrupt(self) -> None:
+        with self._lock:
+            self._count += 1
+
+
+@contextmanager
+def signals_counted(counter: InterruptCounter) -> Iterator[None]:
+    """Route SIGINT and SIGTERM to ``counter`` for the duration (main thread only)."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        counter.interrupt()
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+@dataclass(slots=True)
+class RunSummary:
+    """The figures of one run; ``as_json`` gives the ``--json-summary`` line."""
+
+    ticks: int = 0
+    overruns: int = 0
+    period_jitter_p99_ms: float = 0.0
+    tick_compute_p99_ms: float = 0.0
+    states_visited: list[str] = field(default_factory=list)
+    landed: bool = True
+    exit_reason: str = ""
+    exit_code: int = EXIT_OK
+    failsafe_reason: str = ""
+    duration_s: float = 0.0
+    feed: dict[str, float | int] = field(default_factory=dict)
+
+    def as_json(self) -> dict[str, Any]:
+        return {
+            "ticks": self.ticks,
+            "overruns": self.overruns,
+            "period_jitter_p99_ms": round(self.period_jitter_p99_ms, 3),
+            "tick_compute_p99_ms": round(self.tick_compute_p99_ms, 3),
+            "states_visited": self.states_visited,
+            "landed": self.landed,
+            "exit_reason": self.exit_reason,
+            "exit_code": self.exit_code,
+            "failsafe_reason": self.failsafe_reason,
+            "duration_s": round(self.duration_s, 3),
+            "feed": self.feed,
+        }
+
+
+def tick_record(out: TickOutput, index: int, telemetry: Telemetry | None, truth: Any = None) -> dict[str, Any]:
+    """One flight-log line for a tick."""
+    r = out.reading
+    sp = out.command.setpoint
+    return {
+        "tick": index,
+        "t_s": out.t_s,
+        "state": out.state,
+        "gesture": {
+            "pose": r.pose.value,
+            "confidence": round(r.confidence, 4),
+            "held": r.held_pose.value,
+            "command": None if r.command is None else r.command.value,
+            "started": r.command_started,
+        },
+        "action": out.command.action.value,
+        "setpoint": None
+        if sp is None
+        else {"right_mps": sp.right_mps, "forward_mps": sp.forward_mps, "up_mps": sp.up_mps, "yaw_rate_dps": sp.yaw_rate_dps},
+        "telemetry": None
+        if telemetry is None
+        else {
+            "t_s": telemetry.t_s,
+            "phase": telemetry.phase.value,
+            "velocity_mps": list(telemetry.velocity_mps),
+            "height_m": telemetry.height_m,
+            "battery_pct": telemetry.battery_pct,
+            "yaw_deg": telemetry.yaw_deg,
+        },
+        "estimate_m": None if out.estimate_m is None else [float(x) for x in out.estimate_m],
+        "reference_m": None if out.reference_m is None else [float(x) for x in out.reference_m],
+        "truth_m": None if truth is None else [float(x) for x in truth],
+        "safety": {"level": out.verdict.level.name.lower(), "reasons": list(out.verdict.reasons)},
+        "transitions": [
+            {"event": t.event, "from": t.source, "to": t.target, "cause": t.cause} for t in out.transitions
+        ],
+        "messages": list(out.messages),
+    }
+
+
+class StatusLine:
+    """A one-line live status on a terminal (state, pose, battery, loop rate); silent elsewhere."""
+
+    def __init__(self, stream: TextIO, enabled: bool | None = None) -> None:
+        self.stream = stream
+        self.enabled = stream.isatty() if enabled is None else enabled
+        self._last_s = -1.0
+
+    def show(self, out: TickOutput, telemetry: Telemetry | None, rate_hz: float) -> None:
+        for message in out.messages:
+            self._print_line(message)
+        if not self.enabled or out.t_s - self._last_s < 0.2:
+            return
+        self._last_s = out.t_s
+        battery = "--" if telemetry is None else f"{telemetry.battery_pct:.0f}%"
+        phase = "--" if telemetry is None else telemetry.phase.value
+        self.stream.write(
+            f"\r{out.state:<10} pose {out.reading.pose.value:<11} held {out.reading.held_pose.value:<11} "
+            f"drone {phase:<10} battery {battery:>4}  {rate_hz:4.1f} Hz \x1b[K"
+        )
+        self.stream.flush()
+
+    def _print_line(self, text: str) -> None:
+        if self.enabled:
+            self.stream.write("\r\x1b[K")
+        self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def execute(backend: Backend, command: DroneCommand) -> None:
+    """Carry out the tick's one command."""
+    if command.action is Action.VELOCITY and command.setpoint is not None:
+        backend.send_velocity(command.setpoint)
+    elif command.action is Action.TAKEOFF:
+        backend.takeoff()
+    elif command.action is Action.LAND:
+        backend.land()
+    elif command.action is Action.EMERGENCY:
+        backend.emergency()
+
+
+def run_daemon(
+    profile: Profile,
+    feed: HandFeed,
+    backend: Backend,
+    clock: Clock,
+    *,
+    log_dir: Path | None = None,
+    record_path: Path | None = None,
+    interrupts: InterruptCounter | None = None,
+    status: StatusLine | None = None,
+    max_duration_s: float | None = None,
+    camera: CameraModel | None = None,
+) -> RunSummary:
+    """Fly until the run is over; returns the summary (never raises for a failsafe)."""
+    counter = interrupts or InterruptCounter()
+    camera = camera or CameraModel.from_profile(profile.camera)
+    controller = FlightController(profile, camera)
+    log = FlightLogWriter(log_dir) if log_dir is not None else None
+    recorder: RecordingWriter | None = None
+    status = status or StatusLine(sys.stderr, enabled=False)
+    summary = RunSummary()
+    visited: list[str] = [controller.machine.state_id]
+    last_frame: HandFrame | None = None
+    start_s = clock.now_s()
+    airborne = False
+    try:
+        backend.connect()
+        feed.start()
+        ticker = Ticker(clock, profile.control.rate_hz)
+        while True:
+            tick = ticker.next()
+            now_s = tick.deadline_s  # the tick's logical time: replays stay exact
+            frame = feed.latest(now_s)
+            if record_path is not None and frame is not None and frame is not last_frame:
+                recorder = recorder or RecordingWriter(record_path, camera, source=frame.source)
+                recorder.write(frame)
+            last_frame = frame
+            telemetry = backend.telemetry()
+            out = controller.tick(
+                now_s, frame, telemetry, interrupts=counter.count, source_finished=feed.finished
+            )
+            execute(backend, out.command)
+            airborne = telemetry is not None and telemetry.airborne
+            visited.extend(t.target for t in out.transitions if t.target not in visited)
+            if log is not None:
+                log.write(tick_record(out, tick.index, telemetry, backend_truth(backend)))
+            status.show(out, telemetry, 1.0 / ticker.period_s)
+            summary.ticks += 1
+            if out.finished:
+                summary.exit_reason = out.exit_reason
+                break
+            if max_duration_s is not None and now_s - start_s > max_duration_s and not airborne:
+                summary.exit_reason = f"stopped after {max_duration_s:g} s"
+                break
+        summary.overruns = ticker.stats.overruns
+        summary.period_jitter_p99_ms = ticker.stats.period_jitter_p99_ms()
+        summary.tick_compute_p99_ms = ticker.stats.tick_compute_p99_ms()
+        summary.failsafe_reason = controller.failsafe_reason
+        if summary.exit_reason in ("failsafe", "emergency"):
+            summary.exit_code = EXIT_FAILSAFE
+    finally:
+        feed.stop()
+        final = backend.telemetry()
+        summary.landed = final is None or not final.airborne
+        backend.close()
+        if recorder is not None:
+            recorder.close()
+        if log is not None:
+            log.close()
+        status.close()
+    summary.states_visited = visited
+    summary.duration_s = clock.now_s() - start_s
+    summary.feed = feed.stats()
+    if summary.exit_code == EXIT_FAILSAFE and not summary.landed:
+        summary.exit_code = EXIT_FAILURE
+    return summary
+
+
+def backend_truth(backend: Backend) -> Any:
+    """The simulator's true position, for evaluation only (None for a real drone)."""
+    return getattr(backend, "truth_position_m", None)

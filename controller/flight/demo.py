@@ -1,0 +1,118 @@
+"""``handpilot demo``: the whole idea end to end with no camera, no drone and no network.
+
+A synthetic hand (with ground truth) draws a curve with an open palm, holds OK to end the capture and OK
+again to confirm; the recording is replayed through the real daemon (gestures, path capture, smoothing,
+volume fit, retiming, tracking) against the simulated Tello on a simulated-time 20 Hz loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from controller.backends.sim import SimBackend
+from controller.clock import FakeClock
+from controller.flight.daemon import RunSummary, run_daemon
+from controller.perception.camera import CameraModel
+from controller.perception.feed import ReplayFeed
+from controller.perception.recording import RecordingWriter
+from controller.profile import Profile
+from controller.report.flightlog import read_flight_log
+from controller.report.plots import plot_paths_3d
+from controller.sim.synthetic_hand import shape_path, synthesize
+
+DEMO_SHAPE = "figure8"
+DEMO_SEED = 7
+
+
+@dataclass(frozen=True, slots=True)
+class DemoResult:
+    summary: RunSummary
+    out_dir: Path
+    log_path: Path
+    plot_path: Path
+    recording_path: Path
+    flown_duration_s: float
+    drawn_length_m: float
+    flown_length_m: float
+    max_speed_mps: float
+    tracking_rmse_m: float | None
+
+
+def run_demo(profile: Profile, out_dir: Path) -> DemoResult:
+    """Synthesize the scripted hand, fly it in the simulator, write the log and the picture."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    camera = CameraModel.from_profile(profile.camera)
+    path_t_s, path_m = shape_path(DEMO_SHAPE)
+    synth = synthesize(
+        path_t_s, path_m, script="full", camera=camera, noise_px=1.0, dropout=0.02, seed=DEMO_SEED, fps=profile.camera.fps
+    )
+    recording_path = out_dir / "recording.jsonl"
+    with RecordingWriter(recording_path, camera, source=f"synthetic:{DEMO_SHAPE}", extra={"phases": synth.phases}) as w:
+        for frame in synth.frames:
+            w.write(frame)
+    clock = FakeClock()
+    backend = SimBackend(profile.backend.sim, clock)
+    feed = ReplayFeed(recording_path, start_s=clock.now_s())
+    summary = run_daemon(profile, feed, backend, clock, log_dir=out_dir, camera=camera)
+    log_path = out_dir / "flight.jsonl"
+    records = read_flight_log(log_path)
+    plot_path = out_dir / "trajectory.png"
+    drawn, flown = _drawn_and_flown(records)
+    paths = [("flown (simulated Tello)", flown[0], flown[1])]
+    # The drone repeats what the hand drew: show the plan (the drawn path in the drone frame).
+    if drawn is not None:
+        paths.insert(0, ("drawn (plan)", drawn[0], drawn[1]))
+    plot_paths_3d(
+        paths,
+        plot_path,
+        title="handpilot demo: the drawn path and the flown one",
+        axis_labels=("right (m)", "forward (m)", "up (m)"),
+    )
+    speeds = [np.linalg.norm(r["telemetry"]["velocity_mps"]) for r in records if r.get("telemetry")]
+    return DemoResult(
+        summary=summary,
+        out_dir=out_dir,
+        log_path=log_path,
+        plot_path=plot_path,
+        recording_path=recording_path,
+        flown_duration_s=float(flown[0][-1] - flown[0][0]) if len(flown[0]) > 1 else 0.0,
+        drawn_length_m=_length(drawn[1]) if drawn is not None else 0.0,
+        flown_length_m=_length(flown[1]),
+        max_speed_mps=float(max(speeds, default=0.0)),
+        tracking_rmse_m=_tracking_rmse(records),
+    )
+
+
+def _length(position_m: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(position_m, axis=0), axis=1).sum()) if len(position_m) > 1 else 0.0
+
+
+def _drawn_and_flown(
+    records: list[dict[str, object]],
+) -> tuple[tuple[np.ndarray, np.ndarray] | None, tuple[np.ndarray, np.ndarray]]:
+    flying = [r for r in records if r.get("truth_m") is not None and r["state"] in ("executing", "hover", "landing")]
+    flown_t = np.array([r["t_s"] for r in flying], dtype=float)
+    flown_p = np.array([r["truth_m"] for r in flying], dtype=float).reshape(-1, 3)
+    planned = [r for r in flying if r.get("reference_m") is not None]
+    drawn = None
+    if planned:
+        drawn = (
+            np.array([r["t_s"] for r in planned], dtype=float),
+            np.array([r["reference_m"] for r in planned], dtype=float).reshape(-1, 3),
+        )
+    return drawn, (flown_t, flown_p)
+
+
+def _tracking_rmse(records: list[dict[str, object]]) -> float | None:
+    pairs = [
+        (np.array(r["reference_m"], dtype=float), np.array(r["truth_m"], dtype=float))
+        for r in records
+        if r.get("reference_m") is not None and r.get("truth_m") is not None
+    ]
+    if not pairs:
+        return None
+    errors = np.array([np.linalg.norm(ref - truth) for ref, truth in pairs])
+    return float(np.sqrt(np.mean(errors**2)))

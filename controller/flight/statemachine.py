@@ -1,0 +1,97 @@
+"""The flight state machine: every state, named event and guard of the controller, in one place.
+
+Strict by construction (python-statemachine's ``StateMachine``): an event with no transition from the
+current state raises ``TransitionNotAllowed`` and an exception in a callback propagates; nothing is
+swallowed. Guards read a ``Facts`` value passed with each event, so the machine holds no hidden
+inputs. docs/state-machine.md shows the diagram generated from this class (tests keep it in sync).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from statemachine import State, StateMachine
+
+
+@dataclass(frozen=True, slots=True)
+class Facts:
+    """What the guards may look at when an event is sent."""
+
+    plan_ready: bool = False  # a valid flight plan was made from the captured path
+    takeoff_allowed: bool = False  # battery above the takeoff minimum and telemetry fresh
+
+
+@dataclass(frozen=True, slots=True)
+class Transition:
+    """One transition taken: for the flight log."""
+
+    event: str
+    source: str
+    target: str
+    cause: str
+
+
+class FlightStateMachine(StateMachine):
+    """idle -> detecting -> confirm -> executing -> landing, with an airborne hover and a failsafe."""
+
+    idle = State("Idle", initial=True)
+    detecting = State("Detecting")
+    confirm = State("Confirm")
+    executing = State("Executing")
+    hover = State("Hover")
+    landing = State("Landing")
+    failsafe = State("Failsafe")
+
+    start_capture = idle.to(detecting)
+    finish_capture = detecting.to(confirm, cond="plan_ready") | detecting.to(idle)
+    discard_capture = detecting.to(idle)
+    cancel = detecting.to(idle) | confirm.to(idle)
+    confirm_plan = confirm.to(executing, cond="takeoff_allowed") | confirm.to(idle)
+    confirm_timeout = confirm.to(idle)
+    plan_complete = executing.to(hover)
+    halt = executing.to(hover)
+    land = executing.to(landing) | hover.to(landing)
+    landed = landing.to(idle) | failsafe.to(idle)
+    trip = executing.to(failsafe) | hover.to(failsafe) | landing.to(failsafe)
+
+    def __init__(self) -> None:
+        self.history: list[Transition] = []
+        super().__init__()
+
+    # Guards: ``facts`` is injected by name from the keyword arguments of ``send``.
+    def plan_ready(self, facts: Facts) -> bool:
+        return facts.plan_ready
+
+    def takeoff_allowed(self, facts: Facts) -> bool:
+        return facts.takeoff_allowed
+
+    def on_transition(self, event: object, source: State, target: State, cause: str = "") -> None:
+        name = str(getattr(event, "id", event))
+        self.history.append(Transition(event=name, source=source.id, target=target.id, cause=cause))
+
+    @property
+    def state_id(self) -> str:
+        (state,) = self.configuration
+        return str(state.id)
+
+    def fire(self, event: str, cause: str, facts: Facts | None = None) -> Transition:
+        """Send ``event`` (strict: raises if not allowed here) and return the transition taken."""
+        kwargs: dict[str, Any] = {"cause": cause, "facts": facts or Facts()}
+        self.send(event, **kwargs)
+        return self.history[-1]
+
+    def can(self, event: str) -> bool:
+        """Whether ``event`` has a transition from the current state (guards not evaluated)."""
+        return any(e.id == event for e in self.allowed_events)
+
+
+AIRBORNE_STATES = frozenset({"executing", "hover", "landing", "failsafe"})
+MAIN_STATES = ("idle", "detecting", "confirm", "executing", "landing")
+
+
+def mermaid_diagram() -> str:
+    """The state diagram as mermaid text, generated from the class (no active-state styling)."""
+    text = f"{FlightStateMachine():mermaid}"
+    lines = [line for line in text.splitlines() if "classDef" not in line and ":::" not in line]
+    return "\n".join(lines).rstrip() + "\n"

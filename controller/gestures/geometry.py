@@ -1,0 +1,145 @@
+"""Hand geometry that does not depend on who, which hand, how far or how rotated.
+
+Everything here works on a ``(21, D)`` array of landmark positions (D = 2 for image pixels, 3 for
+metric world landmarks) and only uses ratios of lengths and angles between bones, so it is the same
+for a left or right hand, any rotation in the image plane, any distance and any hand size.
+
+The two principles behind the finger reading:
+- a straight finger is a straight chain of bones, and a straight chain stays straight in any
+  projection; a curled finger's chain folds (its end-to-end length is much shorter than its bones);
+- an extended finger continues the palm outward, a curled one turns back towards the wrist.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.messages import FingerStates, FloatArray, HandObservation
+
+WRIST = 0
+THUMB = (1, 2, 3, 4)  # CMC, MCP, IP, TIP
+INDEX = (5, 6, 7, 8)  # MCP, PIP, DIP, TIP
+MIDDLE = (9, 10, 11, 12)
+RING = (13, 14, 15, 16)
+PINKY = (17, 18, 19, 20)
+FINGERS = {"thumb": THUMB, "index": INDEX, "middle": MIDDLE, "ring": RING, "pinky": PINKY}
+PALM = (WRIST, 5, 9, 13, 17)  # wrist and the four finger MCP joints: the palm centre is their mean
+
+BONES: tuple[tuple[int, int], ...] = (
+    (0, 1), (1, 2), (2, 3), (3, 4),
+    (0, 5), (5, 6), (6, 7), (7, 8),
+    (5, 9), (9, 10), (10, 11), (11, 12),
+    (9, 13), (13, 14), (14, 15), (15, 16),
+    (13, 17), (0, 17), (17, 18), (18, 19), (19, 20),
+)  # fmt: skip
+
+_EPS = 1e-9
+
+# Finger reading thresholds (dimensionless ratios and cosines), from hand anatomy rather than data:
+# a finger whose PIP and DIP joints each bend ~30 degrees keeps ~93% of its length end to end
+# (straightness 0.93); a curled finger (PIP ~90, DIP ~60 degrees) keeps ~45%. The midpoint 0.78 separates
+# them. An extended finger continues the palm axis (cosine near 1); the knuckle alone can bend a
+# straight finger ~100 degrees (pointing down from a level hand), a curled finger turns back further,
+# so the outward cue only vetoes fingers turned back by more than ~110 degrees (cosine -0.3).
+STRAIGHT_MID = 0.78
+STRAIGHT_WIDTH = 0.05
+OUTWARD_MID = -0.3
+OUTWARD_WIDTH = 0.12
+# The thumb is extended when its tip stands free of the other fingers: tucked across the palm or the
+# fingers, or touching them, its tip lies within ~0.2 palm widths (index MCP to pinky MCP) of some
+# landmark of the other four fingers; held out it is ~0.5-1 palm widths from the nearest.
+THUMB_FREE_MID = 0.38
+THUMB_FREE_WIDTH = 0.07
+
+
+def _sigmoid(x: float) -> float:
+    return float(1.0 / (1.0 + np.exp(-np.clip(x, -40.0, 40.0))))
+
+
+def _norm(v: FloatArray) -> float:
+    return float(np.linalg.norm(v))
+
+
+def _cos(a: FloatArray, b: FloatArray) -> float:
+    na, nb = _norm(a), _norm(b)
+    if na < _EPS or nb < _EPS:
+        return 0.0
+    return float(np.dot(a, b) / (na * nb))
+
+
+def image_points_px(hand: HandObservation, width_px: int, height_px: int) -> FloatArray:
+    """The 21 image landmarks in pixels (x right, y down), so that angles are true to the image."""
+    return np.column_stack((hand.image[:, 0] * width_px, hand.image[:, 1] * height_px))
+
+
+def palm_center_norm(hand: HandObservation) -> tuple[float, float]:
+    """The palm centre (mean of wrist and finger MCPs) in normalised image coordinates."""
+    centre = hand.image[list(PALM), :2].mean(axis=0)
+    return float(centre[0]), float(centre[1])
+
+
+def straightness(points: FloatArray, chain: tuple[int, ...]) -> float:
+    """End-to-end length of a chain of joints over the sum of its bone lengths: 1 straight, ~0.4 curled."""
+    path = points[list(chain)]
+    bones = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    if bones < _EPS:
+        return 0.0
+    return _norm(path[-1] - path[0]) / bones
+
+
+@dataclass(frozen=True, slots=True)
+class FingerReading:
+    """How extended each finger is, as a probability in [0, 1], thumb to pinky."""
+
+    thumb: float
+    index: float
+    middle: float
+    ring: float
+    pinky: float
+
+    def as_tuple(self) -> tuple[float, float, float, float, float]:
+        return (self.thumb, self.index, self.middle, self.ring, self.pinky)
+
+    def states(self) -> FingerStates:
+        return FingerStates(*(p >= 0.5 for p in self.as_tuple()))
+
+
+def _finger_extension(points: FloatArray, chain: tuple[int, int, int, int]) -> float:
+    mcp, _, _, tip = chain
+    straight = straightness(points, chain)
+    outward = _cos(points[tip] - points[mcp], points[mcp] - points[WRIST])
+    p_straight = _sigmoid((straight - STRAIGHT_MID) / STRAIGHT_WIDTH)
+    p_outward = _sigmoid((outward - OUTWARD_MID) / OUTWARD_WIDTH)
+    return p_straight * p_outward
+
+
+def palm_width(points: FloatArray) -> float:
+    """Index MCP to pinky MCP: a hand-size unit that does not change when fingers bend."""
+    return _norm(points[INDEX[0]] - points[PINKY[0]])
+
+
+def _thumb_extension(points: FloatArray) -> float:
+    width = palm_width(points)
+    if width < _EPS:
+        return 0.0
+    others = points[INDEX[0] :]
+    clearance = float(np.min(np.linalg.norm(others - points[THUMB[3]], axis=1))) / width
+    return _sigmoid((clearance - THUMB_FREE_MID) / THUMB_FREE_WIDTH)
+
+
+def read_fingers(points: FloatArray) -> FingerReading:
+    """Extension probabilities of the five fingers from 21 landmark positions (2-D or 3-D)."""
+    return FingerReading(
+        thumb=_thumb_extension(points),
+        index=_finger_extension(points, INDEX),
+        middle=_finger_extension(points, MIDDLE),
+        ring=_finger_extension(points, RING),
+        pinky=_finger_extension(points, PINKY),
+    )
+
+
+def direction_angle_deg(vector: FloatArray) -> float:
+    """Angle of an image vector (x right, y down) measured counter-clockwise from image right, degrees."""
+    return float(np.degrees(np.arctan2(-vector[1], vector[0])))

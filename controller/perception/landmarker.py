@@ -1,0 +1,188 @@
+"""MediaPipe's Tasks API HandLandmarker, wrapped to turn BGR images into HandFrames.
+
+Handedness: on unmirrored images the Tasks API already reports the person's own hand (checked on
+MediaPipe's sample photos: the right hand in thumbs-up.png is "Right", the left hand in
+hand_thumb_up.jpg is "Left"), which is what messages.HandObservation wants, so labels pass through.
+"""
+
+from __future__ import annotations
+
+from types import TracebackType
+from typing import Any, Literal
+
+import numpy as np
+
+from controller.errors import HandpilotError
+from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
+from controller.perception.model import resolve_model_path
+from controller.profile import PerceptionProfile
+
+RunMode = Literal["image", "video"]
+
+
+def _observations(result: Any) -> list[HandObservation]:
+    """MediaPipe's result as HandObservations, in MediaPipe's order."""
+    hands = []
+    for number, landmarks in enumerate(result.hand_landmarks):
+        if len(landmarks) != LANDMARK_COUNT:
+            continue
+        category = result.handedness[number][0]
+        world = result.hand_world_landmarks[number] if number < len(result.hand_world_landmarks) else None
+        hands.append(
+            HandObservation(
+                handedness=str(category.category_name),
+                score=float(category.score),
+                image=frozen_array([[p.x, p.y, p.z] for p in landmarks]),
+                world_m=None if world is None else frozen_array([[p.x, p.y, p.z] for p in world]),
+            )
+        )
+    return hands
+
+
+def _mirrored(hand: HandObservation) -> HandObservation:
+    """A hand seen in a mirrored image, mapped back to the original image (x and handedness flipped)."""
+    image = np.array(hand.image)
+    image[:, 0] = 1.0 - image[:, 0]
+    world = None
+    if hand.world_m is not None:
+        world = np.array(hand.world_m)
+        world[:, 0] = -world[:, 0]
+    handedness = {"Left": "Right", "Right": "Left"}.get(hand.handedness, hand.handedness)
+    return HandObservation(handedness, hand.score, frozen_array(image), None if world is None else frozen_array(world))
+
+
+def _unpadded(hand: HandObservation, border_px: int, width_px: int, height_px: int) -> HandObservation:
+    """A hand found in the image padded by ``border_px`` per side, in the original image's coordinates."""
+    image = np.array(hand.image)
+    padded_w, padded_h = width_px + 2 * border_px, height_px + 2 * border_px
+    image[:, 0] = (image[:, 0] * padded_w - border_px) / width_px
+    image[:, 1] = (image[:, 1] * padded_h - border_px) / height_px
+    image[:, 2] = image[:, 2] * padded_w / width_px  # MediaPipe's z has the scale of x
+    return HandObservation(hand.handedness, hand.score, frozen_array(image), hand.world_m)
+
+
+class Landmarker:
+    """Hand landmarks for one image at a time; a context manager that closes MediaPipe's landmarker.
+
+    ``mode="video"`` tracks the hand from frame to frame (cheaper, steadier; frames must come with
+    increasing ``t_s``); ``mode="image"`` runs the palm detector on every image. A frame where nothing
+    is found is tried again with the profile's ``retry_passes`` (always in image mode, in video mode
+    only with ``retry_in_video``); docs/perception.md gives what they buy.
+    """
+
+    def __init__(
+        self,
+        perception: PerceptionProfile,
+        mode: RunMode = "video",
+        model_path: str | None = None,
+    ) -> None:
+        from mediapipe.tasks.python import vision
+        from mediapipe.tasks.python.core.base_options import BaseOptions
+
+        if mode not in ("image", "video"):
+            raise ValueError(f"mode must be 'image' or 'video', got {mode!r}")
+        self.mode: RunMode = mode
+        self.perception = perception
+        self.model_path = resolve_model_path(model_path or perception.model_path)
+        self.retries_attempted = 0
+        self.retries_succeeded = 0
+        self._last_timestamp_ms = -1
+        self._closed = False
+        wants_retry = bool(perception.retry_passes) and (mode == "image" or perception.retry_in_video)
+
+        def create(running_mode: Any) -> Any:
+            return vision.HandLandmarker.create_from_options(
+                vision.HandLandmarkerOptions(
+                    base_options=BaseOptions(model_asset_path=str(self.model_path)),
+                    running_mode=running_mode,
+                    num_hands=perception.num_hands,
+                    min_hand_detection_confidence=perception.min_detection_confidence,
+                    min_hand_presence_confidence=perception.min_presence_confidence,
+                    min_tracking_confidence=perception.min_tracking_confidence,
+                )
+            )
+
+        try:
+            if mode == "video":
+                self._landmarker = create(vision.RunningMode.VIDEO)
+                self._image_landmarker = create(vision.RunningMode.IMAGE) if wants_retry else None
+            else:
+                self._landmarker = create(vision.RunningMode.IMAGE)
+                self._image_landmarker = self._landmarker if wants_retry else None
+        except (RuntimeError, ValueError) as exc:
+            raise HandpilotError(
+                f"MediaPipe cannot load the hand landmarker model {self.model_path}: {exc}",
+                "run `uv run handpilot setup --force`, or pass --model PATH to a hand_landmarker.task",
+            ) from None
+
+    def detect(self, image_bgr: np.ndarray, t_s: float, frame_index: int = 0, source: str = "") -> HandFrame:
+        """The hands in one BGR image captured at ``t_s`` (seconds; video mode needs them increasing)."""
+        if self._closed:
+            raise ValueError("the landmarker is closed")
+        if image_bgr.ndim != 3 or image_bgr.shape[2] != 3 or image_bgr.dtype != np.uint8:
+            raise ValueError(f"expected an HxWx3 uint8 BGR image, got {image_bgr.shape} {image_bgr.dtype}")
+        height, width = image_bgr.shape[:2]
+        rgb = np.ascontiguousarray(image_bgr[:, :, ::-1])
+        if self.mode == "video":
+            # VIDEO mode wants strictly increasing integer milliseconds; equal stamps would be refused.
+            timestamp_ms = max(round(t_s * 1000.0), self._last_timestamp_ms + 1)
+            self._last_timestamp_ms = timestamp_ms
+            hands = self._run_video(rgb, timestamp_ms)
+        else:
+            hands = self._run_image(rgb)
+        if not hands and self._image_landmarker is not None:
+            hands = self._retry(rgb)
+        return HandFrame(
+            t_s=float(t_s),
+            frame_index=frame_index,
+            width_px=width,
+            height_px=height,
+            hands=tuple(hands),
+            source=source,
+        )
+
+    def _run_video(self, rgb: np.ndarray, timestamp_ms: int) -> list[HandObservation]:
+        import mediapipe as mp
+
+        image = mp.Image(image_format=mp.ImageFormat.SRGB, data=rgb)
+        return _observations(self._landmarker.detect_for_video(image, timestamp_ms))
+
+    def _run_image(self, rgb: np.ndarray) -> list[HandObservation]:
+        import mediapipe as mp
+
+        landmarker = self._image_landmarker or self._landmarker
+        return _observations(landmarker.detect(mp.Image(image_format=mp.ImageFormat.SRGB, data=rgb)))
+
+    def _retry(self, rgb: np.ndarray) -> list[HandObservation]:
+        """The profile's retry passes on a frame with no hand, in order; the first that finds one wins."""
+        import cv2
+
+        height, width = rgb.shape[:2]
+        self.retries_attempted += 1
+        for name in self.perception.retry_passes:
+            if name == "pad":
+                border = max(1, round(self.perception.retry_pad_fraction * max(width, height)))
+                padded = cv2.copyMakeBorder(rgb, border, border, border, border, cv2.BORDER_CONSTANT, value=(0, 0, 0))
+                hands = [_unpadded(h, border, width, height) for h in self._run_image(padded)]
+            else:
+                hands = [_mirrored(h) for h in self._run_image(np.ascontiguousarray(rgb[:, ::-1]))]
+            if hands:
+                self.retries_succeeded += 1
+                return hands
+        return []
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._landmarker.close()
+        if self._image_landmarker is not None and self._image_landmarker is not self._landmarker:
+            self._image_landmarker.close()
+
+    def __enter__(self) -> Landmarker:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()

@@ -1,0 +1,72 @@
+"""The flight log: one JSON object per control tick, written and flushed line by line.
+
+Each line: ``{"tick", "t_s", "state", "gesture": {...}, "action", "setpoint": {...} | null,
+"telemetry": {...} | null, "estimate_m", "truth_m", "safety": {...}, "transitions": [...]}``.
+Transitions taken during the tick are listed in it with their event and cause, so the log holds
+every tick and every transition. docs/flight-log.md describes the fields.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+from controller.errors import UsageError
+
+FLIGHT_LOG_NAME = "flight.jsonl"
+
+
+class FlightLogWriter:
+    """Appends tick records to ``DIR/flight.jsonl`` (or the given .jsonl path)."""
+
+    def __init__(self, path: str | Path) -> None:
+        target = Path(path)
+        if target.suffix != ".jsonl":
+            target.mkdir(parents=True, exist_ok=True)
+            target = target / FLIGHT_LOG_NAME
+        else:
+            target.parent.mkdir(parents=True, exist_ok=True)
+        self.path = target
+        self._file: IO[str] | None = target.open("w", encoding="utf-8")
+        self.records_written = 0
+
+    def write(self, record: dict[str, Any]) -> None:
+        if self._file is None:
+            raise ValueError("the flight log is closed")
+        self._file.write(json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n")
+        self._file.flush()
+        self.records_written += 1
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def __enter__(self) -> FlightLogWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+def read_flight_log(path: str | Path) -> list[dict[str, Any]]:
+    """All tick records of a flight log; a broken line raises UsageError naming it."""
+    file = Path(path)
+    if file.is_dir():
+        file = file / FLIGHT_LOG_NAME
+    if not file.exists():
+        raise UsageError(f"{file}: flight log not found")
+    records = []
+    with file.open("r", encoding="utf-8") as handle:
+        for number, line in enumerate(handle, start=1):
+            if not line.strip():
+                continue
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError as exc:
+                raise UsageError(f"{file}: line {number}: not JSON ({exc.msg}); {number - 1} lines before it are intact") from None
+    return records

@@ -1,0 +1,161 @@
+"""Faults the mock Tello injects, parsed from a SPEC string, and the seeded dice that decide them.
+
+SPEC is ``key=value`` pairs joined by commas, e.g. ``drop=0.1,duplicate=0.05,delay-ms=300``:
+
+- ``drop=P``               each datagram (command, reply, state packet) is lost with probability P; a lost
+                           reply means the command ran but the client never hears so
+- ``duplicate=P``          each reply is sent twice with probability P (the reply-desync trap)
+- ``delay-ms=MS``          every reply is held back MS milliseconds (longer than the client's timeout = a late reply)
+- ``error-rate=P``         each control command is refused with an ``error ...`` reply instead of running
+- ``state-stop-after-s=S`` the state stream stops for good S seconds after the client entered SDK mode
+- ``garbage=N``            N non-ASCII packets replace state packets, the first 2 s after takeoff, then every 5 s
+- ``battery-sag=F``        while the motors run, the reported charge is the true charge times (1 - F)
+- ``battery-pct=PCT``      the battery starts at PCT percent (below 10 a real Tello answers ``error motor stop``)
+- ``emergency-reply=P``    probability that ``emergency`` gets an ``ok`` (real drones mostly stay silent)
+
+Unset keys inject nothing. Probabilities are per event, drawn from seeded RNG streams (one per kind of
+fault), so a seed reproduces the same faults for the same sequence of events.
+"""
+
+from __future__ import annotations
+
+import random
+import threading
+from dataclasses import dataclass, fields
+
+from controller.errors import UsageError
+
+_HINT = "write SPEC as key=value pairs joined by commas, e.g. drop=0.1,duplicate=0.05,delay-ms=300"
+
+
+@dataclass(frozen=True, slots=True)
+class FaultSpec:
+    """What to break and how often; the defaults break nothing."""
+
+    drop: float = 0.0
+    duplicate: float = 0.0
+    delay_ms: float = 0.0
+    error_rate: float = 0.0
+    state_stop_after_s: float | None = None
+    garbage: int = 0
+    battery_sag: float = 0.0
+    battery_pct: float | None = None
+    emergency_reply: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        """True if this spec injects anything at all."""
+        return self != FaultSpec()
+
+    def describe(self) -> str:
+        """The spec back as a SPEC string (only the keys that differ from no faults)."""
+        parts = []
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value != f.default:
+                parts.append(f"{f.name.replace('_', '-')}={value:g}")
+        return ",".join(parts) or "none"
+
+
+_PROBABILITIES = ("drop", "duplicate", "error_rate", "battery_sag", "emergency_reply")
+
+
+def parse_fault_spec(spec: str | None) -> FaultSpec:
+    """Parse a SPEC string (see the module docstring); empty, None or ``none`` means no faults.
+
+    Raises UsageError naming the bad key or value.
+    """
+    if spec is None or spec.strip() in ("", "none"):
+        return FaultSpec()
+    known = {f.name: f for f in fields(FaultSpec)}
+    values: dict[str, float | int | None] = {}
+    for part in spec.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        key, sep, raw = part.partition("=")
+        name = key.strip().replace("-", "_")
+        if not sep or name not in known:
+            valid = ", ".join(n.replace("_", "-") for n in known)
+            raise UsageError(f"fault SPEC: unknown or malformed item {part!r} (known keys: {valid})", _HINT)
+        try:
+            number = float(raw)
+        except ValueError:
+            raise UsageError(f"fault SPEC: {key.strip()} needs a number, got {raw.strip()!r}", _HINT) from None
+        if number != number or number < 0:
+            raise UsageError(f"fault SPEC: {key.strip()} must be a number >= 0, got {raw.strip()!r}", _HINT)
+        if name in _PROBABILITIES and number > 1:
+            raise UsageError(f"fault SPEC: {key.strip()} is a probability in [0, 1], got {number:g}", _HINT)
+        if name == "battery_pct" and number > 100:
+            raise UsageError(f"fault SPEC: battery-pct is a percentage in [0, 100], got {number:g}", _HINT)
+        if name == "garbage":
+            if number != int(number):
+                raise UsageError(f"fault SPEC: garbage is a packet count, got {number:g}", _HINT)
+            values[name] = int(number)
+        else:
+            values[name] = number
+    return FaultSpec(**values)  # type: ignore[arg-type]
+
+
+class FaultDice:
+    """The seeded random draws behind every fault, counted so a run can report what it injected."""
+
+    def __init__(self, spec: FaultSpec, seed: int | None = None) -> None:
+        self.spec = spec
+        self._seed = seed
+        self._streams: dict[str, random.Random] = {}
+        self._lock = threading.Lock()
+        self.injected: dict[str, int] = {}
+
+    def _rng(self, stream: str) -> random.Random:
+        """One RNG per kind of draw, so the draws of one channel do not shift with another's timing."""
+        rng = self._streams.get(stream)
+        if rng is None:
+            rng = self._streams[stream] = random.Random(f"{self._seed}/{stream}" if self._seed is not None else None)
+        return rng
+
+    def _roll(self, name: str, probability: float) -> bool:
+        with self._lock:
+            hit = probability > 0.0 and self._rng(name).random() < probability
+        if hit:
+            self.count(name)
+        return hit
+
+    def count(self, name: str) -> None:
+        """Record one injected fault of kind ``name``."""
+        with self._lock:
+            self.injected[name] = self.injected.get(name, 0) + 1
+
+    def drop_command(self) -> bool:
+        return self._roll("drop_command", self.spec.drop)
+
+    def drop_reply(self) -> bool:
+        return self._roll("drop_reply", self.spec.drop)
+
+    def drop_state(self) -> bool:
+        return self._roll("drop_state", self.spec.drop)
+
+    def duplicate_reply(self) -> bool:
+        return self._roll("duplicate", self.spec.duplicate)
+
+    def refuse_command(self) -> bool:
+        return self._roll("error", self.spec.error_rate)
+
+    def reply_to_emergency(self) -> bool:
+        with self._lock:
+            return self.spec.emergency_reply > 0.0 and self._rng("emergency").random() < self.spec.emergency_reply
+
+    def choice(self, options: tuple[str, ...]) -> str:
+        with self._lock:
+            return options[self._rng("choice").randrange(len(options))]
+
+    def garbage_bytes(self) -> bytes:
+        """A state-sized packet that is not ASCII (what froze djitellopy's state thread in the field)."""
+        with self._lock:
+            rng = self._rng("garbage_bytes")
+            return bytes(rng.randrange(128, 256) for _ in range(48))
+
+    @property
+    def total_injected(self) -> int:
+        with self._lock:
+            return sum(self.injected.values())

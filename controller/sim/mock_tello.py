@@ -1,0 +1,454 @@
+"""A mock DJI Ryze Tello that speaks SDK 2.0 over real UDP, flown by the Tello physics, with faults.
+
+It behaves like the drone as the real djitellopy sees it (../shared/notes/tello-sdk-and-djitellopy.md):
+commands arrive on one UDP port and are answered to the sender; ``rc`` gets no reply and
+``emergency`` usually none; read commands answer integers; ``takeoff`` and ``land`` answer when the
+manoeuvre is over; the ASCII state string goes out at 10 Hz from the mock's own address to the
+client's port 8890; with no command for 15 s the drone lands by itself; the battery drains. Faults
+come from a :class:`~controller.sim.faults.FaultSpec` with a seeded RNG.
+
+On one machine the mock binds 127.0.0.x on any port but 8889 (djitellopy holds ("", 8889)) and the
+client overrides ``Tello.address``; in a network namespace it binds 0.0.0.0:8889 like a real drone.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import queue
+import socket
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+from controller.clock import Clock, MonotonicClock
+from controller.errors import UsageError
+from controller.messages import FlightPhase
+from controller.profile import SimProfile
+from controller.sim.faults import FaultDice, FaultSpec
+from controller.sim.tello_physics import TelloPhysics, format_state
+
+STATE_PERIOD_S = 0.1  # the Tello sends its state string at 10 Hz
+CLIENT_STATE_PORT = 8890
+GARBAGE_FIRST_AFTER_TAKEOFF_S = 2.0
+GARBAGE_PERIOD_S = 5.0
+MANOEUVRE_TIMEOUT_S = 30.0
+_REFUSALS = ("error", "error Not joystick", "error Run timeout")
+_TAKEOFF_REFUSALS = (*_REFUSALS, "error motor stop")
+_MOVES = {"up", "down", "left", "right", "forward", "back"}
+_SERIAL_NUMBER = "0TQZMOCK000001"
+
+
+@dataclass(frozen=True, slots=True)
+class PathSample:
+    """Where the mock drone was at one state tick (drone frame, metres)."""
+
+    t_s: float
+    phase: FlightPhase
+    position_m: tuple[float, float, float]
+    yaw_deg: float
+    battery_pct: float
+
+
+@dataclass(slots=True)
+class MockCounters:
+    """What happened on the link, for the fault-suite figures."""
+
+    commands_received: int = 0
+    rc_received: int = 0
+    replies_sent: int = 0
+    state_packets_sent: int = 0
+    takeoffs: int = 0
+    landings: int = 0
+    emergencies: int = 0
+    max_airborne_silence_s: float = 0.0
+    events: list[str] = field(default_factory=list)
+
+
+class MockTello:
+    """A Tello on ``host:port``; ``start()`` binds and runs it on threads, ``stop()`` ends it."""
+
+    def __init__(
+        self,
+        sim: SimProfile,
+        faults: FaultSpec | None = None,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 9889,
+        seed: int | None = None,
+        state_port: int = CLIENT_STATE_PORT,
+        clock: Clock | None = None,
+    ) -> None:
+        self.faults = faults or FaultSpec()
+        if self.faults.battery_pct is not None:
+            sim = sim.model_copy(update={"battery_pct": self.faults.battery_pct})
+        self.sim = sim
+        self.host = host
+        self.port = port
+        self.state_port = state_port
+        self._clock: Clock = clock or MonotonicClock()
+        self._t0_s = self._clock.now_s()  # the physics counts seconds from the mock's power-on
+        self._dice = FaultDice(self.faults, seed)
+        self._physics = TelloPhysics(sim, seed=seed)
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._jobs: queue.Queue[tuple[str, tuple[str, int]] | None] = queue.Queue()
+        self._threads: list[threading.Thread] = []
+        self._timers: list[threading.Timer] = []
+        self._command_socket: socket.socket | None = None
+        self._state_socket: socket.socket | None = None
+        self._client_ip: str | None = None
+        self._sdk_mode_since_s: float | None = None
+        self._first_takeoff_s: float | None = None
+        self._garbage_sent = 0
+        self._state_stopped = False
+        self._last_command_s = 0.0
+        self._speed_cm_s = 100
+        self.counters = MockCounters()
+        self.path: list[PathSample] = []
+
+    # --- life cycle -----------------------------------------------------------------------------
+
+    @property
+    def address(self) -> tuple[str, int]:
+        """The (host, port) the mock listens on (the real port once started, if 0 was asked)."""
+        return self.host, self.port
+
+    def start(self) -> None:
+        """Bind the command socket and start the receiver, executor and state threads."""
+        command_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            command_socket.bind((self.host, self.port))
+        except OSError as exc:
+            command_socket.close()
+            raise UsageError(
+                f"mock-tello: cannot bind {self.host}:{self.port}: {exc}",
+                "pick a free port other than 8889 (djitellopy binds 8889 on every address) and a 127.0.0.x host",
+            ) from None
+        command_socket.settimeout(0.2)
+        self.port = command_socket.getsockname()[1]
+        state_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        state_socket.bind(("" if self.host == "0.0.0.0" else self.host, 0))
+        self._command_socket, self._state_socket = command_socket, state_socket
+        self._last_command_s = self._now_s()
+        for target, name in ((self._receive_loop, "rx"), (self._execute_loop, "exec"), (self._state_loop, "state")):
+            thread = threading.Thread(target=target, name=f"mock-tello-{name}", daemon=True)
+            thread.start()
+            self._threads.append(thread)
+
+    def stop(self) -> None:
+        """Stop the threads and close the sockets (the drone is simply switched off)."""
+        self._stop.set()
+        self._jobs.put(None)
+        for timer in self._timers:
+            timer.cancel()
+        for thread in self._threads:
+            thread.join(timeout=2.0)
+        for sock in (self._command_socket, self._state_socket):
+            if sock is not None:
+                sock.close()
+
+    def __enter__(self) -> MockTello:
+        self.start()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.stop()
+
+    def _now_s(self) -> float:
+        return self._clock.now_s() - self._t0_s
+
+    # --- views for tests and reports ---------------------------------------------------------------
+
+    @property
+    def phase(self) -> FlightPhase:
+        with self._lock:
+            return self._physics.phase
+
+    @property
+    def faults_injected(self) -> dict[str, int]:
+        return dict(self._dice.injected)
+
+    def summary(self) -> dict[str, Any]:
+        """Counters, injected faults and the final state, as plain JSON-able values."""
+        with self._lock:
+            c = self.counters
+            heights = [s.position_m[2] for s in self.path]
+            return {
+                "faults": self.faults.describe(),
+                "faults_injected": dict(self._dice.injected),
+                "commands_received": c.commands_received,
+                "rc_received": c.rc_received,
+                "replies_sent": c.replies_sent,
+                "state_packets_sent": c.state_packets_sent,
+                "takeoffs": c.takeoffs,
+                "landings": c.landings,
+                "auto_landings": sum(1 for _, what in self._physics.events if what.startswith("auto-land")),
+                "emergencies": c.emergencies,
+                "max_airborne_silence_s": round(c.max_airborne_silence_s, 3),
+                "max_height_m": round(max(heights), 3) if heights else 0.0,
+                "final_phase": self._physics.phase.value,
+                "battery_pct": round(self._physics.battery_pct, 2),
+                "events": sorted(c.events + [f"{t:.2f} {what}" for t, what in self._physics.events]),
+            }
+
+    # --- the command side -------------------------------------------------------------------------
+
+    def _receive_loop(self) -> None:
+        assert self._command_socket is not None
+        while not self._stop.is_set():
+            try:
+                data, sender = self._command_socket.recvfrom(1024)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            if self._dice.drop_command():  # the datagram is lost on the way in
+                continue
+            now_s = self._now_s()
+            text = data.decode("utf-8", errors="replace").strip()
+            with self._lock:
+                self.counters.commands_received += 1
+                self._last_command_s = now_s
+                self._physics.note_command(now_s)  # any command resets the 15 s auto-land timer
+            if text.startswith("rc ") or text == "rc":
+                self._on_rc(now_s, text)
+            elif text == "emergency":
+                self._on_emergency(now_s, sender)
+            else:
+                self._jobs.put((text, sender))
+
+    def _on_rc(self, now_s: float, text: str) -> None:
+        """``rc a b c d``: set the stick velocities at once; never answered (a real Tello is silent)."""
+        parts = text.split()
+        try:
+            values = [int(p) for p in parts[1:]]
+        except ValueError:
+            return
+        if len(values) != 4 or any(abs(v) > 100 for v in values) or self._sdk_mode_since_s is None:
+            return
+        with self._lock:
+            self.counters.rc_received += 1
+            self._physics.rc(now_s, values[0], values[1], values[2], values[3])
+
+    def _on_emergency(self, now_s: float, sender: tuple[str, int]) -> None:
+        with self._lock:
+            self._physics.emergency(now_s)
+            self.counters.emergencies += 1
+            self.counters.events.append(f"{now_s:.2f} emergency")
+        if self._dice.reply_to_emergency():
+            self._reply("ok", sender)
+
+    def _execute_loop(self) -> None:
+        """Run non-rc commands one at a time, as the drone does, and answer each."""
+        while not self._stop.is_set():
+            job = self._jobs.get()
+            if job is None:
+                return
+            text, sender = job
+            reply = self._execute(text, sender)
+            if reply is not None:
+                self._reply(reply, sender)
+
+    def _execute(self, text: str, sender: tuple[str, int]) -> str | None:
+        words = text.split()
+        if not words:
+            return None
+        verb, args = words[0], words[1:]
+        if verb == "command":
+            with self._lock:
+                if self._sdk_mode_since_s is None:
+                    self._sdk_mode_since_s = self._now_s()
+                self._client_ip = sender[0]  # state goes to whoever entered SDK mode
+            return "ok"
+        if self._sdk_mode_since_s is None:
+            return None  # not in SDK mode: the drone ignores everything but "command"
+        if verb.endswith("?"):
+            return self._read(verb)
+        if self._dice.refuse_command():
+            return self._dice.choice(_TAKEOFF_REFUSALS if verb == "takeoff" else _REFUSALS)
+        if verb == "takeoff":
+            return self._takeoff()
+        if verb == "land":
+            return self._land()
+        if verb in ("stop", "keepalive"):
+            with self._lock:
+                if verb == "stop" and self._physics.phase is FlightPhase.FLYING:
+                    self._physics.rc(self._now_s(), 0, 0, 0, 0)
+            return "ok"
+        if verb == "speed" and len(args) == 1 and args[0].isdigit() and 10 <= int(args[0]) <= 100:
+            self._speed_cm_s = int(args[0])
+            return "ok"
+        if verb in _MOVES and len(args) == 1 and args[0].isdigit() and 20 <= int(args[0]) <= 500:
+            return self._move(verb, int(args[0]))
+        if verb in ("streamon", "streamoff", "motoron", "motoroff"):
+            return "ok" if verb.startswith("stream") else "error"
+        return f"unknown command: {text}"
+
+    def _read(self, verb: str) -> str:
+        with self._lock:
+            p = self._physics
+            fields = p.state_fields(self._now_s())
+            values: dict[str, str] = {
+                "battery?": str(int(self._reported_battery_pct())),
+                "speed?": str(self._speed_cm_s),
+                "time?": str(int(p.flight_time_s)),
+                "height?": str(round(p.height_m * 100)),
+                "temp?": str(int(fields.get("temph", 60))),
+                "baro?": str(round(float(fields.get("baro", 0.0)))),
+                "tof?": f"{int(fields.get('tof', 10)) * 10}mm",
+                "attitude?": f"pitch:{int(fields.get('pitch', 0))};roll:{int(fields.get('roll', 0))};"
+                f"yaw:{int(fields.get('yaw', 0))};",
+                "wifi?": "90",
+                "sdk?": "20",
+                "sn?": _SERIAL_NUMBER,
+            }
+        return values.get(verb, f"unknown command: {verb}")
+
+    def _reported_battery_pct(self) -> float:
+        true_pct = self._physics.battery_pct
+        motors_on = self._physics.phase in (FlightPhase.TAKING_OFF, FlightPhase.FLYING, FlightPhase.LANDING)
+        return true_pct * (1.0 - self.faults.battery_sag) if motors_on else true_pct
+
+    def _wait_while(self, phase: FlightPhase) -> FlightPhase:
+        """Block the executor until the physics leaves ``phase`` (advanced by the state thread)."""
+        deadline_s = self._now_s() + MANOEUVRE_TIMEOUT_S
+        while not self._stop.is_set() and self._now_s() < deadline_s:
+            with self._lock:
+                current = self._physics.phase
+            if current is not phase:
+                return current
+            self._stop.wait(0.02)
+        with self._lock:
+            return self._physics.phase
+
+    def _takeoff(self) -> str:
+        with self._lock:
+            now_s = self._now_s()
+            refusal = self._physics.takeoff(now_s)
+            if refusal is not None:
+                return refusal
+            self.counters.takeoffs += 1
+            self.counters.events.append(f"{now_s:.2f} takeoff")
+            if self._first_takeoff_s is None:
+                self._first_takeoff_s = now_s
+        return "ok" if self._wait_while(FlightPhase.TAKING_OFF) is FlightPhase.FLYING else "error"
+
+    def _land(self) -> str:
+        with self._lock:
+            now_s = self._now_s()
+            was_landing = self._physics.phase is FlightPhase.LANDING
+            refusal = self._physics.land(now_s)
+            if refusal is not None:
+                return refusal
+            if was_landing:  # already coming down (an auto-land): the drone answers when it is down
+                return "ok" if self._wait_while(FlightPhase.LANDING) is FlightPhase.LANDED else "error"
+            self.counters.landings += 1
+            self.counters.events.append(f"{now_s:.2f} land")
+        return "ok" if self._wait_while(FlightPhase.LANDING) is FlightPhase.LANDED else "error"
+
+    def _move(self, direction: str, distance_cm: int) -> str:
+        """A relative move flown with the sticks until the physics has covered the distance."""
+        axis, sign = {
+            "right": (0, 1),
+            "left": (0, -1),
+            "forward": (1, 1),
+            "back": (1, -1),
+            "up": (2, 1),
+            "down": (2, -1),
+        }[direction]
+        with self._lock:
+            if self._physics.phase is not FlightPhase.FLYING:
+                return "error"
+            start_m = self._physics.position_m[axis]
+        sticks = [0, 0, 0, 0]
+        sticks[axis] = sign * self._speed_cm_s
+        deadline_s = self._now_s() + MANOEUVRE_TIMEOUT_S
+        while not self._stop.is_set() and self._now_s() < deadline_s:
+            with self._lock:
+                if self._physics.phase is not FlightPhase.FLYING:
+                    return "error"
+                if abs(self._physics.position_m[axis] - start_m) * 100.0 >= distance_cm:
+                    self._physics.rc(self._now_s(), 0, 0, 0, 0)
+                    return "ok"
+                self._physics.rc(self._now_s(), sticks[0], sticks[1], sticks[2], sticks[3])
+            self._stop.wait(0.05)
+        return "error Run timeout"
+
+    def _reply(self, text: str, sender: tuple[str, int]) -> None:
+        """Answer ``sender``, through the reply faults: drop, delay, duplicate."""
+        if self._dice.drop_reply():
+            return
+        copies = 2 if self._dice.duplicate_reply() else 1
+        payload = text.encode("utf-8")
+        delay_s = self.faults.delay_ms / 1000.0
+        if delay_s > 0:
+            self._dice.count("delay")
+            timer = threading.Timer(delay_s, self._send, args=(payload, sender, copies))
+            timer.daemon = True
+            self._timers = [t for t in self._timers if t.is_alive()] + [timer]
+            timer.start()
+        else:
+            self._send(payload, sender, copies)
+
+    def _send(self, payload: bytes, sender: tuple[str, int], copies: int) -> None:
+        sock = self._command_socket
+        if sock is None or self._stop.is_set():
+            return
+        for _ in range(copies):
+            with contextlib.suppress(OSError):
+                sock.sendto(payload, sender)
+                with self._lock:
+                    self.counters.replies_sent += 1
+
+    # --- the state side ---------------------------------------------------------------------------
+
+    def _state_loop(self) -> None:
+        """Advance the physics and send the state string every 100 ms on absolute deadlines."""
+        next_s = self._clock.now_s()
+        while not self._stop.is_set():
+            next_s += STATE_PERIOD_S
+            self._clock.sleep_until(next_s)
+            now_s = self._now_s()
+            packet = self._state_tick(now_s)
+            if packet is not None and self._client_ip is not None and self._state_socket is not None:
+                with contextlib.suppress(OSError):
+                    self._state_socket.sendto(packet, (self._client_ip, self.state_port))
+                    with self._lock:
+                        self.counters.state_packets_sent += 1
+
+    def _state_tick(self, now_s: float) -> bytes | None:
+        with self._lock:
+            p = self._physics
+            p.advance(now_s)
+            airborne = p.phase in (FlightPhase.TAKING_OFF, FlightPhase.FLYING, FlightPhase.LANDING)
+            silence_s = now_s - self._last_command_s
+            if airborne:
+                self.counters.max_airborne_silence_s = max(self.counters.max_airborne_silence_s, silence_s)
+            x, y, z = (float(v) for v in p.position_m)
+            self.path.append(PathSample(now_s, p.phase, (x, y, z), float(p.yaw_deg), float(p.battery_pct)))
+            if self._sdk_mode_since_s is None:
+                return None
+            stop_after_s = self.faults.state_stop_after_s
+            if stop_after_s is not None and now_s - self._sdk_mode_since_s >= stop_after_s:
+                if not self._state_stopped:
+                    self._state_stopped = True
+                    self._dice.count("state_stop")
+                    self.counters.events.append(f"{now_s:.2f} state stream stopped")
+                return None
+            if self._garbage_due(now_s):
+                self._garbage_sent += 1
+                self._dice.count("garbage")
+                self.counters.events.append(f"{now_s:.2f} garbage state packet")
+                return self._dice.garbage_bytes()
+            if self._dice.drop_state():
+                return None
+            fields = p.state_fields(now_s)
+            if "bat" in fields:
+                fields["bat"] = int(self._reported_battery_pct())
+        return format_state(fields).encode("ascii")
+
+    def _garbage_due(self, now_s: float) -> bool:
+        if self._garbage_sent >= self.faults.garbage or self._first_takeoff_s is None:
+            return False
+        due_s = self._first_takeoff_s + GARBAGE_FIRST_AFTER_TAKEOFF_S + GARBAGE_PERIOD_S * self._garbage_sent
+        return now_s >= due_s

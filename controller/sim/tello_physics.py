@@ -1,0 +1,336 @@
+"""A DJI Ryze Tello as physics: what the drone does with its commands, with explicit times, no clock.
+
+The model (docs/simulator.md has the figures and the reasons):
+- Velocity: each axis follows ``gain * command`` through a first-order lag (time constant
+  ``velocity_time_constant_s``), integrated exactly between events. ``gain`` is the seed's measured
+  0.78: a commanded 15 cm/s flew at about 11.7 cm/s.
+- Drift: an Ornstein-Uhlenbeck ground velocity per horizontal axis (std ``drift_mps``, correlation
+  time ``drift_time_constant_s``), piecewise constant on a fixed 0.1 s grid, so the flown path does
+  not depend on how often ``advance`` is called.
+- rc arrives in device units (integers, cm/s, -100..100, body frame: lr = right, fb = forward,
+  ud = up; yaw in deg/s) and holds until the next rc, as on the real drone.
+- Telemetry (``state_fields``) has exactly the Tello state-string fields and units, with white noise
+  on the velocities (``velocity_noise_mps``) and heights (``height_noise_m``), quantised as the drone
+  quantises them (vgx/vgy/vgz integer dm/s, h/tof integer cm).
+- Takeoff rises to ``takeoff_height_m`` in ``takeoff_duration_s``; landing descends in
+  ``land_duration_s``; no command for ``auto_land_after_s`` while airborne lands the drone (any
+  command counts, rc included); takeoff below ``takeoff_min_battery_pct`` is refused ('error motor
+  stop'); the battery drains (faster with motors on) and below ``auto_land_battery_pct`` the drone
+  lands itself.
+
+Sign conventions of the reported state (the Tello backend converts them back):
+- vgx = forward, vgy = right, vgz = DOWN (forward-right-down, the aerospace body convention), in the
+  takeoff-heading frame, dm/s. So drone-frame velocity (right, forward, up) = (vgy, vgx, -vgz) / 10.
+- agx/agy/agz: specific force in 0.001 g, forward-right-down body axes: at rest agz = -1000.
+- pitch > 0 nose up (accelerating forward pitches the nose down), roll > 0 right side down, yaw > 0
+  clockwise seen from above (the direction ``cw`` and positive rc yaw turn), all in degrees.
+- h: height above the takeoff point, cm; tof: distance to the floor, cm (never below 10, as the
+  real sensor); baro: pressure altitude in metres, 2 decimals; time: seconds with motors on.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controller.messages import FlightPhase, FloatArray
+from controller.profile import SimProfile
+
+StateValue = int | float | str
+GRAVITY_MPS2 = 9.81
+RC_LIMIT = 100
+DRIFT_STEP_S = 0.1  # the drift velocity changes on this fixed grid
+MAX_SUBSTEP_S = 0.02  # yaw rotates the body frame: integrate in short pieces
+MIN_FLYING_HEIGHT_M = 0.2  # the Tello's downward sensor stops a descent about here
+BARO_GROUND_M = 0.0  # pressure altitude of the floor in the simulated room
+_AIRBORNE = (FlightPhase.TAKING_OFF, FlightPhase.FLYING, FlightPhase.LANDING)
+
+
+def _smoothstep(u: float) -> tuple[float, float]:
+    """Value and derivative of 3u^2 - 2u^3 on [0, 1]: a rest-to-rest ramp."""
+    u = min(max(u, 0.0), 1.0)
+    return 3.0 * u * u - 2.0 * u**3, 6.0 * u * (1.0 - u)
+
+
+def format_state(fields: dict[str, StateValue]) -> str:
+    """The Tello state string for ``fields`` (from ``state_fields``), byte for byte as the drone sends it."""
+    f = fields
+    return (
+        f"mid:{f['mid']};x:{f['x']};y:{f['y']};z:{f['z']};mpry:{f['mpry']};"
+        f"pitch:{f['pitch']};roll:{f['roll']};yaw:{f['yaw']};vgx:{f['vgx']};vgy:{f['vgy']};vgz:{f['vgz']};"
+        f"templ:{f['templ']};temph:{f['temph']};tof:{f['tof']};h:{f['h']};bat:{f['bat']};"
+        f"baro:{float(f['baro']):.2f};time:{f['time']};"
+        f"agx:{float(f['agx']):.2f};agy:{float(f['agy']):.2f};agz:{float(f['agz']):.2f};\r\n"
+    )
+
+
+class TelloPhysics:
+    """One simulated Tello. Call ``advance(t_s)`` or any command with the current time; times never go back.
+
+    Truth (``position_m``, ``velocity_mps``) is in the drone frame: right, forward, up, metres, origin
+    on the floor at the takeoff point, axes of the takeoff heading. ``seed`` (default: ``sim.seed``)
+    makes drift and telemetry noise repeat exactly.
+    """
+
+    def __init__(self, sim: SimProfile, seed: int | None = None) -> None:
+        self.sim = sim
+        streams = np.random.SeedSequence(sim.seed if seed is None else seed).spawn(2)
+        self._drift_rng = np.random.default_rng(streams[0])
+        self._noise_rng = np.random.default_rng(streams[1])
+        self._t_s = 0.0
+        self._phase = FlightPhase.LANDED
+        self._position_m = np.zeros(3)
+        self._air_velocity_mps = np.zeros(3)  # the lagged response to commands, drone frame
+        self._acceleration_mps2 = np.zeros(3)
+        self._drift_mps = np.zeros(3)  # horizontal only; z stays 0
+        self._next_drift_s = DRIFT_STEP_S
+        self._rc_body_mps = np.zeros(3)  # commanded right, forward, up in the body frame
+        self._yaw_rate_dps = 0.0
+        self._yaw_deg = 0.0
+        self._battery_pct = float(sim.battery_pct)
+        self._flight_time_s = 0.0
+        self._last_command_s = 0.0
+        self._manoeuvre_start_s = 0.0
+        self._manoeuvre_start_height_m = 0.0
+        self.events: list[tuple[float, str]] = []  # (time, what happened): auto-land, low battery, ...
+
+    # --- read-only state -------------------------------------------------------------------------
+
+    @property
+    def t_s(self) -> float:
+        return self._t_s
+
+    @property
+    def phase(self) -> FlightPhase:
+        return self._phase
+
+    @property
+    def position_m(self) -> FloatArray:
+        return self._position_m.copy()
+
+    @property
+    def velocity_mps(self) -> FloatArray:
+        """True ground velocity: the commanded response plus drift."""
+        return self._ground_velocity()
+
+    @property
+    def battery_pct(self) -> float:
+        return self._battery_pct
+
+    @property
+    def height_m(self) -> float:
+        return float(self._position_m[2])
+
+    @property
+    def yaw_deg(self) -> float:
+        return self._yaw_deg
+
+    @property
+    def flight_time_s(self) -> float:
+        return self._flight_time_s
+
+    @property
+    def last_command_s(self) -> float:
+        return self._last_command_s
+
+    # --- commands (device semantics) -------------------------------------------------------------
+
+    def note_command(self, t_s: float) -> None:
+        """Any command the drone received (queries included): resets the auto-land timer."""
+        self.advance(t_s)
+        self._last_command_s = t_s
+
+    def takeoff(self, t_s: float) -> str | None:
+        """Start a takeoff; returns None when accepted, else the drone's refusal (e.g. 'error motor stop')."""
+        self.note_command(t_s)
+        if self._phase in _AIRBORNE:
+            return "error already flying"
+        if self._battery_pct < self.sim.takeoff_min_battery_pct:
+            return "error motor stop"
+        self._begin(FlightPhase.TAKING_OFF)
+        self._yaw_deg = 0.0
+        return None
+
+    def land(self, t_s: float) -> str | None:
+        """Start landing; None when accepted, else a refusal (not flying)."""
+        self.note_command(t_s)
+        if self._phase not in (FlightPhase.FLYING, FlightPhase.TAKING_OFF):
+            return "error not flying" if self._phase != FlightPhase.LANDING else None
+        self._begin(FlightPhase.LANDING)
+        return None
+
+    def emergency(self, t_s: float) -> None:
+        """Motors off now: the drone drops to the floor and stays there until the next takeoff."""
+        self.note_command(t_s)
+        if self._phase in _AIRBORNE:
+            self.events.append((t_s, "emergency"))
+        self._phase = FlightPhase.EMERGENCY
+        self._position_m[2] = 0.0
+        self._air_velocity_mps[:] = 0.0
+        self._acceleration_mps2[:] = 0.0
+        self._rc_body_mps[:] = 0.0
+        self._yaw_rate_dps = 0.0
+
+    def rc(self, t_s: float, lr_cm_s: int, fb_cm_s: int, ud_cm_s: int, yaw_dps: int) -> None:
+        """``rc a b c d``: body-frame velocity in cm/s (and yaw rate), each clamped to -100..100; holds until the next."""
+        self.note_command(t_s)
+        values = [max(-RC_LIMIT, min(RC_LIMIT, int(v))) for v in (lr_cm_s, fb_cm_s, ud_cm_s, yaw_dps)]
+        if self._phase == FlightPhase.FLYING:
+            self._rc_body_mps = np.array(values[:3], dtype=np.float64) / 100.0
+            self._yaw_rate_dps = float(values[3])
+
+    # --- time ------------------------------------------------------------------------------------
+
+    def advance(self, t_s: float) -> None:
+        """Integrate to ``t_s`` (no-op when ``t_s`` is not later than the current time)."""
+        while self._t_s < t_s:
+            end_s = min(t_s, self._next_drift_s, self._t_s + MAX_SUBSTEP_S, self._next_event_s())
+            self._integrate(max(end_s - self._t_s, 0.0))
+            self._t_s = max(end_s, self._t_s)
+            if self._t_s >= self._next_drift_s - 1e-12:
+                self._step_drift()
+            self._handle_events()
+
+    def state_fields(self, t_s: float) -> dict[str, StateValue]:
+        """The drone's state at ``t_s``: exactly the Tello state-string fields, in its units (see module doc)."""
+        self.advance(t_s)
+        velocity = self._ground_velocity() + self._noise_rng.normal(0.0, self.sim.velocity_noise_mps, 3)
+        height_cm = 100.0 * (self.height_m + self._noise_rng.normal(0.0, self.sim.height_noise_m))
+        yaw_rad = math.radians(self._yaw_deg)
+        forward, right = math.cos(yaw_rad), math.sin(yaw_rad)
+        accel = self._acceleration_mps2
+        a_fwd = float(accel[1] * forward + accel[0] * right)  # into the body frame
+        a_right = float(accel[0] * forward - accel[1] * right)
+        motors_on = self._phase in _AIRBORNE
+        temperature_c = 60 + min(25, int(self._flight_time_s / 20.0))
+        return {
+            "mid": -2,
+            "x": -200,
+            "y": -200,
+            "z": -200,
+            "mpry": "0,0,0",
+            "pitch": round(-math.degrees(math.atan2(a_fwd, GRAVITY_MPS2))) if motors_on else 0,
+            "roll": round(math.degrees(math.atan2(a_right, GRAVITY_MPS2))) if motors_on else 0,
+            "yaw": round((self._yaw_deg + 180.0) % 360.0 - 180.0),
+            "vgx": round(10.0 * velocity[1]),
+            "vgy": round(10.0 * velocity[0]),
+            "vgz": round(-10.0 * velocity[2]),
+            "templ": temperature_c,
+            "temph": temperature_c + 3,
+            "tof": max(10, round(height_cm)),
+            "h": max(0, round(height_cm)) if motors_on else 0,
+            "bat": max(0, math.ceil(self._battery_pct - 1e-9)),
+            "baro": round(BARO_GROUND_M + height_cm / 100.0, 2),
+            "time": int(self._flight_time_s),
+            "agx": round(1000.0 * a_fwd / GRAVITY_MPS2, 2),
+            "agy": round(1000.0 * a_right / GRAVITY_MPS2, 2),
+            "agz": round(-1000.0 - 1000.0 * float(accel[2]) / GRAVITY_MPS2, 2),
+        }
+
+    # --- internals -------------------------------------------------------------------------------
+
+    def _begin(self, phase: FlightPhase) -> None:
+        self._phase = phase
+        self._manoeuvre_start_s = self._t_s
+        self._manoeuvre_start_height_m = self.height_m
+        self._rc_body_mps[:] = 0.0
+        self._yaw_rate_dps = 0.0
+
+    def _ground_velocity(self) -> FloatArray:
+        if self._phase == FlightPhase.TAKING_OFF or self._phase == FlightPhase.LANDING:
+            return self._air_velocity_mps + self._drift_mps + np.array([0.0, 0.0, self._vertical_ramp_mps()])
+        if self._phase == FlightPhase.FLYING:
+            return self._air_velocity_mps + self._drift_mps
+        return np.zeros(3)
+
+    def _vertical_ramp_mps(self) -> float:
+        if self._phase == FlightPhase.TAKING_OFF:
+            duration_s, rise_m = self.sim.takeoff_duration_s, self.sim.takeoff_height_m
+        else:
+            duration_s, rise_m = self.sim.land_duration_s, -self._manoeuvre_start_height_m
+        if duration_s <= 0:
+            return 0.0
+        _, slope = _smoothstep((self._t_s - self._manoeuvre_start_s) / duration_s)
+        return rise_m * slope / duration_s
+
+    def _next_event_s(self) -> float:
+        """The next time the phase may change by itself (manoeuvre end, idle auto-land, battery)."""
+        candidates = [math.inf]
+        if self._phase == FlightPhase.TAKING_OFF:
+            candidates.append(self._manoeuvre_start_s + self.sim.takeoff_duration_s)
+        elif self._phase == FlightPhase.LANDING:
+            candidates.append(self._manoeuvre_start_s + self.sim.land_duration_s)
+        if self._phase in (FlightPhase.TAKING_OFF, FlightPhase.FLYING):
+            candidates.append(self._last_command_s + self.sim.auto_land_after_s)
+            drain = self.sim.battery_drain_pct_per_min / 60.0
+            if drain > 0 and self._battery_pct > self.sim.auto_land_battery_pct:
+                candidates.append(self._t_s + (self._battery_pct - self.sim.auto_land_battery_pct) / drain)
+        return max(min(candidates), self._t_s)
+
+    def _integrate(self, dt_s: float) -> None:
+        if dt_s <= 0.0:
+            return
+        airborne = self._phase in _AIRBORNE
+        drain = self.sim.battery_drain_pct_per_min if airborne else self.sim.battery_idle_drain_pct_per_min
+        self._battery_pct = max(0.0, self._battery_pct - drain * dt_s / 60.0)
+        if not airborne:
+            return
+        self._flight_time_s += dt_s
+        yaw_mid_rad = math.radians(self._yaw_deg + 0.5 * self._yaw_rate_dps * dt_s)
+        self._yaw_deg += self._yaw_rate_dps * dt_s
+        cos_y, sin_y = math.cos(yaw_mid_rad), math.sin(yaw_mid_rad)
+        lr, fb, ud = self._rc_body_mps
+        target = self.sim.velocity_gain * np.array([lr * cos_y + fb * sin_y, fb * cos_y - lr * sin_y, ud])
+        if self._phase != FlightPhase.FLYING:
+            target[:] = 0.0  # takeoff and landing ignore rc; the vertical ramp is added on top
+        tau_s = self.sim.velocity_time_constant_s
+        decay = math.exp(-dt_s / tau_s)
+        start_v = self._air_velocity_mps
+        displacement = target * dt_s + (start_v - target) * tau_s * (1.0 - decay)
+        self._air_velocity_mps = target + (start_v - target) * decay
+        self._acceleration_mps2 = (target - self._air_velocity_mps) / tau_s
+        self._position_m += displacement + self._drift_mps * dt_s
+        if self._phase in (FlightPhase.TAKING_OFF, FlightPhase.LANDING):
+            self._position_m[2] = self._ramp_height(self._t_s + dt_s)
+            self._acceleration_mps2[2] = 0.0
+        elif self._position_m[2] < MIN_FLYING_HEIGHT_M:
+            self._position_m[2] = MIN_FLYING_HEIGHT_M
+            self._air_velocity_mps[2] = max(self._air_velocity_mps[2], 0.0)
+
+    def _ramp_height(self, t_s: float) -> float:
+        if self._phase == FlightPhase.TAKING_OFF:
+            duration_s, start_m, end_m = self.sim.takeoff_duration_s, 0.0, self.sim.takeoff_height_m
+        else:
+            duration_s, start_m, end_m = self.sim.land_duration_s, self._manoeuvre_start_height_m, 0.0
+        value, _ = _smoothstep((t_s - self._manoeuvre_start_s) / duration_s) if duration_s > 0 else (1.0, 0.0)
+        return start_m + (end_m - start_m) * value
+
+    def _step_drift(self) -> None:
+        """One Ornstein-Uhlenbeck step of the horizontal drift (exact discretisation)."""
+        keep = math.exp(-DRIFT_STEP_S / self.sim.drift_time_constant_s)
+        shock = self._drift_rng.normal(0.0, 1.0, 2) * self.sim.drift_mps * math.sqrt(1.0 - keep * keep)
+        if self._phase in _AIRBORNE:
+            self._drift_mps[:2] = keep * self._drift_mps[:2] + shock
+        else:
+            self._drift_mps[:] = 0.0
+        self._next_drift_s += DRIFT_STEP_S
+
+    def _handle_events(self) -> None:
+        t = self._t_s
+        if self._phase == FlightPhase.TAKING_OFF and t >= self._manoeuvre_start_s + self.sim.takeoff_duration_s:
+            self._phase = FlightPhase.FLYING
+            self._position_m[2] = self.sim.takeoff_height_m
+        elif self._phase == FlightPhase.LANDING and t >= self._manoeuvre_start_s + self.sim.land_duration_s:
+            self._phase = FlightPhase.LANDED
+            self._position_m[2] = 0.0
+            self._air_velocity_mps[:] = 0.0
+            self._acceleration_mps2[:] = 0.0
+            self._drift_mps[:] = 0.0
+        if self._phase in (FlightPhase.TAKING_OFF, FlightPhase.FLYING):
+            if t >= self._last_command_s + self.sim.auto_land_after_s:
+                self.events.append((t, f"auto-land: no command for {self.sim.auto_land_after_s:g} s"))
+                self._begin(FlightPhase.LANDING)
+            elif self._battery_pct <= self.sim.auto_land_battery_pct:
+                self.events.append((t, f"auto-land: battery {self._battery_pct:.1f}%"))
+                self._begin(FlightPhase.LANDING)

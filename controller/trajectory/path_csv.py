@@ -1,0 +1,57 @@
+"""Timed 3-D paths as CSV (``t_s,x_m,y_m,z_m``, camera frame): synth's --path input and its TRUTH.csv output."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from controller.errors import UsageError
+from controller.messages import FloatArray
+
+HEADER = ("t_s", "x_m", "y_m", "z_m")
+
+
+def save_path_csv(path: str | Path, t_s: FloatArray, position_m: FloatArray) -> Path:
+    """Write samples with round-trip float precision; returns the file written."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with target.open("w", encoding="utf-8", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(HEADER)
+        for t, (x, y, z) in zip(t_s.tolist(), position_m.tolist(), strict=True):
+            writer.writerow([repr(t), repr(x), repr(y), repr(z)])
+    return target
+
+
+def load_path_csv(path: str | Path) -> tuple[FloatArray, FloatArray]:
+    """Read ``t_s,x_m,y_m,z_m`` rows: (t_s (N,), position_m (N, 3)); UsageError naming the problem."""
+    file = Path(path)
+    try:
+        with file.open("r", encoding="utf-8", newline="") as handle:
+            rows = list(csv.reader(handle))
+    except FileNotFoundError:
+        raise UsageError(f"{file}: file not found", "give a CSV with columns t_s,x_m,y_m,z_m") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"{file}: cannot be read: {exc}") from None
+    if not rows or tuple(c.strip() for c in rows[0]) != HEADER:
+        raise UsageError(f"{file}: line 1 must be the header {','.join(HEADER)}")
+    values = []
+    for number, row in enumerate(rows[1:], start=2):
+        if not row:
+            continue
+        try:
+            values.append([float(v) for v in row])
+        except ValueError:
+            raise UsageError(f"{file}: line {number}: not four numbers: {','.join(row)}") from None
+        if len(values[-1]) != 4:
+            raise UsageError(f"{file}: line {number}: expected 4 columns, got {len(values[-1])}")
+    data = np.asarray(values, dtype=np.float64).reshape(-1, 4)
+    if len(data) < 2:
+        raise UsageError(f"{file}: a path needs at least 2 rows")
+    if not np.all(np.isfinite(data)):
+        raise UsageError(f"{file}: holds a value that is not a finite number")
+    if not np.all(np.diff(data[:, 0]) > 0):
+        raise UsageError(f"{file}: t_s must increase from row to row")
+    return data[:, 0].copy(), data[:, 1:4].copy()

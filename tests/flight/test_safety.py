@@ -1,0 +1,78 @@
+"""Each safety guard on its own, with time passed in."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controller.flight.safety import Failsafe, SafetyInputs, SafetySupervisor
+from controller.messages import FlightPhase, Telemetry
+from controller.profile import Profile
+
+PROFILE = Profile()
+
+
+def supervisor() -> SafetySupervisor:
+    return SafetySupervisor(PROFILE.safety, PROFILE.flight_volume)
+
+
+def flying(t_s: float, battery_pct: float = 80.0) -> Telemetry:
+    return Telemetry(t_s=t_s, phase=FlightPhase.FLYING, height_m=1.0, battery_pct=battery_pct)
+
+
+def test_that_a_healthy_flight_raises_nothing() -> None:
+    verdict = supervisor().update(10.0, SafetyInputs(airborne=True, telemetry=flying(9.95), last_command_s=9.95))
+    assert verdict.level is Failsafe.NONE
+
+
+def test_that_takeoff_needs_battery_and_fresh_telemetry() -> None:
+    s = supervisor()
+    assert s.takeoff_check(1.0, None)[0] is False
+    ok, why = s.takeoff_check(1.0, Telemetry(t_s=0.9, phase=FlightPhase.LANDED, battery_pct=25.0))
+    assert not ok and "takeoff minimum" in why
+    ok, why = s.takeoff_check(5.0, Telemetry(t_s=0.9, phase=FlightPhase.LANDED, battery_pct=90.0))
+    assert not ok and "old" in why
+    assert s.takeoff_check(1.0, Telemetry(t_s=0.95, phase=FlightPhase.LANDED, battery_pct=90.0))[0]
+
+
+def test_that_low_battery_in_flight_lands() -> None:
+    verdict = supervisor().update(10.0, SafetyInputs(airborne=True, telemetry=flying(9.95, battery_pct=12.0)))
+    assert verdict.level is Failsafe.LAND
+    assert "battery" in verdict.reason
+
+
+def test_that_stale_telemetry_hovers_then_lands() -> None:
+    s = supervisor()
+    timeout = PROFILE.safety.telemetry_timeout_s
+    land_after = PROFILE.safety.telemetry_land_after_s
+    assert s.update(10.0 + timeout * 0.5, SafetyInputs(True, flying(10.0))).level is Failsafe.NONE
+    assert s.update(10.0 + timeout * 1.5, SafetyInputs(True, flying(10.0))).level is Failsafe.HOVER
+    assert s.update(10.0 + land_after + 0.1, SafetyInputs(True, flying(10.0))).level is Failsafe.LAND
+
+
+def test_that_leaving_the_volume_lands() -> None:
+    s = supervisor()
+    inside = SafetyInputs(True, flying(10.0), estimate_m=np.array([0.5, 0.0, 1.0]))
+    outside = SafetyInputs(True, flying(10.0), estimate_m=np.array([1.5, 0.0, 1.0]))
+    assert s.update(10.0, inside).level is Failsafe.NONE
+    assert s.update(10.0, outside).level is Failsafe.LAND
+
+
+def test_that_a_second_interrupt_is_an_emergency_that_latches() -> None:
+    s = supervisor()
+    assert s.update(1.0, SafetyInputs(True, flying(1.0), interrupts=1)).level is Failsafe.LAND
+    assert s.update(1.1, SafetyInputs(True, flying(1.1), interrupts=2)).level is Failsafe.EMERGENCY
+    assert s.update(5.0, SafetyInputs(False, None, interrupts=0)).level is Failsafe.EMERGENCY
+    assert s.takeoff_check(5.0, Telemetry(t_s=5.0, phase=FlightPhase.LANDED))[0] is False
+
+
+def test_that_the_most_severe_guard_wins_and_all_reasons_are_kept() -> None:
+    verdict = supervisor().update(20.0, SafetyInputs(True, flying(10.0, battery_pct=10.0)))
+    assert verdict.level is Failsafe.LAND
+    assert len(verdict.reasons) >= 2
+
+
+def test_that_a_flight_too_long_lands() -> None:
+    s = supervisor()
+    s.update(0.0, SafetyInputs(True, flying(0.0), last_command_s=0.0))
+    late = PROFILE.safety.max_flight_time_s + 1.0
+    assert s.update(late, SafetyInputs(True, flying(late), last_command_s=late)).level is Failsafe.LAND

@@ -1,0 +1,106 @@
+"""Profile loading: defaults, every shipped profile, environment overrides and every bad-input case."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from controller.errors import ProfileError
+from controller.profile import REPO_CONFIG_DIR, Profile, load_profile, parse_yaml
+
+SHIPPED = sorted(REPO_CONFIG_DIR.glob("*.yaml"))
+
+
+def write(tmp_path: Path, text: str, name: str = "p.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def problems_of(path: Path, environ: dict[str, str] | None = None) -> list[str]:
+    with pytest.raises(ProfileError) as caught:
+        load_profile(path, environ or {})
+    return caught.value.problems
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_that_every_shipped_profile_loads(path: Path) -> None:
+    profile = load_profile(path, {})
+    assert isinstance(profile, Profile)
+    assert profile.control.rate_hz > 0
+
+
+def test_that_the_default_file_matches_the_model_defaults() -> None:
+    loaded = load_profile(None, {})
+    assert loaded.model_copy(update={"description": ""}) == Profile()
+
+
+def test_that_profiles_are_frozen() -> None:
+    profile = load_profile(None, {})
+    with pytest.raises(Exception):  # noqa: B017 - pydantic raises ValidationError on assignment
+        profile.control.rate_hz = 50.0  # type: ignore[misc]
+
+
+def test_that_a_partial_profile_keeps_defaults_for_the_rest(tmp_path: Path) -> None:
+    profile = load_profile(write(tmp_path, "limits:\n  max_velocity_mps: [0.2, 0.3, 0.1]\n"), {})
+    assert profile.limits.max_velocity_mps == (0.2, 0.3, 0.1)
+    assert profile.control.rate_hz == 20.0
+
+
+def test_that_a_wrong_type_and_an_unknown_key_are_both_named(tmp_path: Path) -> None:
+    path = write(tmp_path, "control:\n  rate_hz: fast\n  bogus_key: 1\n")
+    problems = problems_of(path)
+    assert any(p.startswith(f"{path}: control.rate_hz: ") and "(got 'fast')" in p for p in problems)
+    assert any(p.startswith(f"{path}: control.bogus_key: unknown key") for p in problems)
+
+
+def test_that_a_missing_file_is_a_clear_error(tmp_path: Path) -> None:
+    (problem,) = problems_of(tmp_path / "nope.yaml")
+    assert "file not found" in problem
+
+
+def test_that_invalid_yaml_names_the_line(tmp_path: Path) -> None:
+    (problem,) = problems_of(write(tmp_path, "control:\n  rate_hz: [1, 2\n"))
+    assert "invalid YAML" in problem and "line" in problem
+
+
+def test_that_a_non_mapping_profile_is_refused(tmp_path: Path) -> None:
+    (problem,) = problems_of(write(tmp_path, "- a\n- b\n"))
+    assert "mapping" in problem
+
+
+def test_that_yaml_1_1_traps_do_not_apply() -> None:
+    data = parse_yaml("a: 1e-3\nb: off\nc: 012\nd: yes\ne: true\n")
+    assert data == {"a": 0.001, "b": "off", "c": 12, "d": "yes", "e": True}
+
+
+def test_that_off_for_a_boolean_is_an_error_not_false(tmp_path: Path) -> None:
+    problems = problems_of(write(tmp_path, "perception:\n  filter:\n    enabled: off\n"))
+    assert any("perception.filter.enabled" in p and "'off'" in p for p in problems)
+
+
+def test_that_an_exponent_number_is_read_as_a_number(tmp_path: Path) -> None:
+    profile = load_profile(write(tmp_path, "trajectory:\n  ridge_lambda: 1e-3\n"), {})
+    assert profile.trajectory.ridge_lambda == pytest.approx(1e-3)
+
+
+def test_that_a_quoted_number_is_not_silently_converted(tmp_path: Path) -> None:
+    problems = problems_of(write(tmp_path, "trajectory:\n  ridge_lambda: '1e-3'\n"))
+    assert any("trajectory.ridge_lambda" in p for p in problems)
+
+
+def test_that_environment_overrides_apply_and_are_validated(tmp_path: Path) -> None:
+    path = write(tmp_path, "")
+    profile = load_profile(path, {"HANDPILOT_CONTROL__RATE_HZ": "25", "HANDPILOT_FLIGHT_VOLUME__UP_M": "[0.5, 1.5]"})
+    assert profile.control.rate_hz == 25.0
+    assert profile.flight_volume.up_m == (0.5, 1.5)
+    problems = problems_of(path, {"HANDPILOT_CONTROL__RATE_HZ": "fast"})
+    assert any("control.rate_hz" in p for p in problems)
+
+
+def test_that_inconsistent_values_are_refused(tmp_path: Path) -> None:
+    problems = problems_of(write(tmp_path, "safety:\n  battery_land_pct: 50\n  battery_takeoff_min_pct: 40\n"))
+    assert any("battery_land_pct must be below" in p for p in problems)
+    problems = problems_of(write(tmp_path, "flight_volume:\n  right_m: [1.0, -1.0]\n"))
+    assert any("low < high" in p for p in problems)

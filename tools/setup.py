@@ -1,0 +1,48 @@
+"""Set handpilot up on a fresh machine: uv, the locked environment, the hand landmarker model.
+
+Needs only Python >= 3.11 and the package index. Idempotent: a second run takes seconds.
+Usage: python3 tools/setup.py        (the README's Quick start runs it, then the demo)
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _run(command: list[str]) -> None:
+    print("+", " ".join(command), flush=True)
+    subprocess.run(command, cwd=ROOT, check=True)
+
+
+def _uv() -> list[str]:
+    """A command that runs uv: `python -m uv` (installed with pip if missing), else a uv on PATH."""
+    probe = subprocess.run([sys.executable, "-m", "uv", "--version"], capture_output=True, check=False)
+    if probe.returncode == 0:
+        return [sys.executable, "-m", "uv"]
+    print("uv is missing: installing it with pip", flush=True)
+    for extra in ([], ["--user"], ["--user", "--break-system-packages"]):
+        attempt = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", *extra, "uv"], check=False)
+        if attempt.returncode == 0:
+            return [sys.executable, "-m", "uv"]
+    on_path = shutil.which("uv")
+    if on_path:
+        return [on_path]
+    sys.exit("could not install uv: install it (https://docs.astral.sh/uv/) and run this again")
+
+
+def main() -> None:
+    if sys.version_info < (3, 11):
+        sys.exit(f"handpilot needs Python >= 3.11 (this is {sys.version.split()[0]})")
+    uv = _uv()
+    _run([*uv, "sync", "--frozen"])
+    _run([*uv, "run", "handpilot", "setup"])
+    print("handpilot is set up. Try: python3 -m uv run handpilot demo", flush=True)
+
+
+if __name__ == "__main__":
+    main()
