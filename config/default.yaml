@@ -20,9 +20,10 @@ perception:
   retry_in_video: false        # retry in video mode too (up to 3x the cost on frames without a hand)
   filter:
     enabled: true
-    process_noise_px_per_s2: 3000.0
-    measurement_noise_px: 1.5
-    gate_sigma: 6.0
+    process_noise_px_per_s2: 1000.0  # std of the landmarks' acceleration, px/s^2
+    measurement_noise_px: 3.0    # std of MediaPipe's landmark noise, px
+    gate_hand_sizes: 1.0         # a jump of more than this many hand sizes in one frame is an outlier
+    gate_reset_frames: 2         # rejected (outlier) frames in a row that restart the track
     max_prediction_s: 0.2
     drop_after_s: 0.5
 
@@ -47,9 +48,11 @@ gestures:
 
 trajectory:
   method: pnp
-  smoothing: ridge
-  ridge_degree: 7
-  ridge_lambda: 1.0e-10
+  smoothing: rts                # rts (default), spline, or ridge: the seed's global polynomial (docs/trajectory.md)
+  ridge_degree: 7              # ridge: polynomial degree in normalised arc length (the seed's 7)
+  ridge_lambda: 1.0e-10        # ridge: penalty (the seed's 1e-10)
+  spline_smoothing: 1.0        # spline: s = this x N x measured noise variance (dimensionless)
+  rts_process_noise_mps3: 3.0  # rts: RMS jerk expected of the hand, m/s^3 (measurement noise is measured)
   hand_size_scale: 1.0
   min_points: 15
   min_duration_s: 0.5
@@ -64,7 +67,8 @@ flight_volume:
   takeoff_height_m: 0.8
   target_size_m: 1.0
   axis_map: ["-x", "-z", "-y"]  # drone right, forward, up from camera axes (user's point of view)
-  on_violation: scale
+  on_violation: scale          # scale (shrink about the hover point) or refuse a path that leaves the box
+  margin_m: 0.1                # m, plans keep this far inside the box (room for tracking error)
 
 limits:
   max_velocity_mps: [0.5, 0.5, 0.4]
@@ -76,8 +80,11 @@ control:
   rate_hz: 20.0
   controller: closed-loop
   retiming: keep-speed
-  position_gain_per_s: 1.5
-  max_correction_mps: 0.3
+  position_gain_per_s: 1.5      # 1/s, closed-loop position feedback gain
+  max_correction_mps: 0.3       # m/s, cap of the position feedback per axis
+  response_lag_s: 0.25          # s, the drone's assumed first-order velocity lag (feed-forward, estimator)
+  initial_velocity_gain: 0.78   # flown/commanded speed until learned online (the seed measured 0.78 on a Tello)
+  settle_s: 1.0                 # s, the tracker holds the final point this long after the plan ends
   jog_speed_mps: 0.2
   confirm_timeout_s: 10.0
 
@@ -90,6 +97,7 @@ safety:
   hand_lost_pause_s: 1.0
   hand_lost_discard_s: 5.0
   max_flight_time_s: 300.0
+  land_timeout_s: 10.0         # no telemetry after a land command: assume down after this
 
 backend:
   uri: sim
@@ -100,7 +108,7 @@ backend:
     velocity_time_constant_s: 0.25
     telemetry_rate_hz: 10.0
     velocity_noise_mps: 0.01
-    drift_mps: 0.005
+    drift_mps: 0.002                     # m/s, std of the slow drift (truth motion the telemetry cannot see)
     battery_pct: 90.0
     battery_drain_pct_per_min: 8.0
     takeoff_duration_s: 3.0
@@ -113,3 +121,11 @@ backend:
     battery_idle_drain_pct_per_min: 0.5  # %/min with motors off
     takeoff_min_battery_pct: 10.0        # %, below it takeoff answers 'error motor stop'
     auto_land_battery_pct: 5.0           # %, the drone lands itself below this
+  tello:                                 # the real drone through djitellopy (docs/tello.md)
+    takeoff_timeout_s: 20.0              # s, wait for takeoff's 'ok' (sent once the drone hovers)
+    land_timeout_s: 10.0                 # s, wait for land's 'ok', per attempt
+    no_motion_retry_s: 2.5               # s, no climb/descent in the state this long: command was lost, resend
+    retry_pause_s: 0.5                   # s, pause before repeating a refused or unanswered command
+    phase_from_state_s: 1.0              # s, a height held this long overrides the phase (auto-land)
+    restart_state_thread: true           # restart djitellopy's state receiver when it dies
+    state_thread_check_s: 0.5            # s, how often to check that receiver

@@ -75,6 +75,35 @@ def _cmd_setup(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_landmarks(sub: argparse._SubParsersAction[_Parser]) -> None:
+    parser = sub.add_parser("landmarks", help="print MediaPipe hand landmarks for images, folders, videos or a webcam")
+    parser.add_argument("inputs", nargs="+", metavar="INPUT", help="image, folder, video, webcam:N or replay:FILE")
+    parser.add_argument("--json", action="store_true", help="one JSON object per image or frame (else one text line)")
+    parser.add_argument("--profile", metavar="FILE", help="profile YAML (default: config/default.yaml)")
+    parser.add_argument("--model", metavar="PATH", help="a hand_landmarker.task bundle (default: the cached one)")
+    parser.add_argument("--filter", action="store_true", help="apply the profile's landmark filter to videos")
+    parser.add_argument("--max-frames", type=int, metavar="N", help="stop each input after N frames")
+    parser.set_defaults(handler=_cmd_landmarks)
+
+
+def _cmd_landmarks(args: argparse.Namespace) -> int:
+    from controller.perception.offline import frame_json, landmark_frames
+    from controller.perception.quiet import native_stderr_silenced
+    from controller.profile import load_profile
+
+    if args.max_frames is not None and args.max_frames < 1:
+        raise UsageError("--max-frames must be at least 1")
+    profile = load_profile(args.profile)
+    with native_stderr_silenced():
+        for frame in landmark_frames(args.inputs, profile, args.model, args.filter, args.max_frames):
+            if args.json:
+                _print_json(frame_json(frame))
+            else:
+                hands = ", ".join(f"{h.handedness} {h.score:.2f}" for h in frame.hands) or "no hand"
+                print(f"{frame.source} frame {frame.frame_index} t={frame.t_s:.3f}s: {hands}", flush=True)
+    return 0
+
+
 # --- run and demo ----------------------------------------------------------------------------------
 
 
@@ -155,13 +184,376 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return s.exit_code
 
 
+# --- synth, trajectory, calibrate-hand (3-D trajectories) ------------------------------------------
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH such as 640x480, got {text!r}") from None
+    if width <= 0 or height <= 0:
+        raise argparse.ArgumentTypeError("width and height must be positive")
+    return width, height
+
+
+def _add_synth(sub: argparse._SubParsersAction[_Parser]) -> None:
+    parser = sub.add_parser("synth", help="write a synthetic hand recording and its ground truth (TRUTH.csv)")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--path", type=Path, help="CSV t_s,x_m,y_m,z_m: the palm centre's path, camera frame")
+    what.add_argument("--shape", choices=("circle", "figure8", "spiral", "line", "star", "zigzag"))
+    parser.add_argument("--script", choices=("path", "full"), default="path",
+                        help="path: open palm throughout; full: appear, draw, OK, pause, OK, lower (default: path)")
+    parser.add_argument("--out", type=Path, required=True, help="the recording (.jsonl file or folder)")
+    parser.add_argument("--truth", type=Path, required=True, help="where to write TRUTH.csv")
+    parser.add_argument("--hand-scale", type=float, default=1.0, help="hand size relative to the model hand")
+    parser.add_argument("--noise-px", type=float, default=0.0, help="landmark noise sigma, pixels")
+    parser.add_argument("--dropout", type=float, default=0.0, help="probability a frame misses the hand")
+    parser.add_argument("--outliers", type=float, default=0.0, help="probability a frame's landmarks are grossly wrong")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (same seed, same bytes)")
+    parser.add_argument("--fov-deg", type=float, default=60.0, help="horizontal field of view, degrees")
+    parser.add_argument("--size", type=_size, default=(640, 480), help="image size WxH (default 640x480)")
+    parser.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
+    parser.add_argument("--duration-s", type=float, default=6.0, help="--shape: drawing time, s")
+    parser.add_argument("--depth-m", type=float, default=0.6, help="--shape: distance from the camera, m")
+    parser.add_argument("--size-m", type=float, default=0.25, help="--shape: extent of the shape, m")
+    parser.set_defaults(handler=_cmd_synth)  # fmt: skip
+
+
+def _cmd_synth(args: argparse.Namespace) -> int:
+    from controller.sim.synthetic_hand import SynthOptions, synth_to_files
+
+    options = SynthOptions(
+        path_csv=args.path, shape=args.shape, script=args.script, hand_scale=args.hand_scale,
+        noise_px=args.noise_px, dropout=args.dropout, outliers=args.outliers, seed=args.seed,
+        fov_deg=args.fov_deg, size=args.size, fps=args.fps, duration_s=args.duration_s,
+        depth_m=args.depth_m, size_m=args.size_m,
+    )  # fmt: skip
+    recording, frames, with_hand = synth_to_files(options, args.out, args.truth)
+    print(f"handpilot synth: wrote {recording} ({frames} frames, hand in {with_hand}) and {args.truth}")
+    return 0
+
+
+def _add_trajectory(sub: argparse._SubParsersAction[_Parser]) -> None:
+    parser = sub.add_parser("trajectory", help="the smoothed metric 3-D path drawn in a recording, with diagnostics")
+    parser.add_argument("recording", type=Path, help="a recording (.jsonl file or folder)")
+    parser.add_argument("--profile", default=None, help="flight profile YAML (default: config/default.yaml)")
+    parser.add_argument("--method", choices=("pnp", "seed"), default=None, help="hand pose method (default: profile)")
+    parser.add_argument("--smoothing", choices=("ridge", "spline", "rts"), default=None, help="smoother (default: profile)")
+    parser.add_argument("--hand-size-scale", type=float, default=None, help="your hand relative to the model hand")
+    parser.add_argument("--truth", type=Path, default=None, help="TRUTH.csv to measure the error against")
+    parser.add_argument("--drawing-frames", choices=("auto", "classifier", "header", "all"), default="auto",
+                        help="which frames draw: the open-palm classifier, the header's pose intervals, or every "
+                        "frame with a hand (default auto: the first available)")  # fmt: skip
+    parser.add_argument("--out", type=Path, default=None, help="write the smoothed path as TRAJ.json")
+    parser.add_argument("--plot", type=Path, default=None, help="write a 3-D picture (PNG): raw and smoothed")
+    parser.add_argument("--json", dest="json_summary", action="store_true", help="print the summary as JSON")
+    parser.set_defaults(handler=_cmd_trajectory)
+
+
+def _cmd_trajectory(args: argparse.Namespace) -> int:
+    from controller.profile import load_profile
+    from controller.trajectory.pipeline import format_summary, run_trajectory
+
+    summary = run_trajectory(
+        args.recording, load_profile(args.profile), method=args.method, smoothing=args.smoothing,
+        hand_size_scale=args.hand_size_scale, truth_csv=args.truth, out_json=args.out, plot_png=args.plot,
+        detect_source=args.drawing_frames,
+    )  # fmt: skip
+    if args.json_summary:
+        _print_json(summary)
+    else:
+        print(format_summary(summary))
+    return 0
+
+
+def _add_calibrate_hand(sub: argparse._SubParsersAction[_Parser]) -> None:
+    parser = sub.add_parser(
+        "calibrate-hand", help="your hand's size relative to the model hand (trajectory.hand_size_scale)"
+    )
+    parser.add_argument("recording", type=Path, nargs="?", help="a recording of the open palm held still")
+    parser.add_argument("--distance-m", type=float, default=None, help="the palm's measured distance from the camera, m")
+    parser.add_argument("--hand-length-m", type=float, default=None, help="wrist crease to middle fingertip, m (a ruler)")
+    parser.add_argument("--json", dest="json_summary", action="store_true", help="print the result as JSON")
+    parser.set_defaults(handler=_cmd_calibrate_hand)
+
+
+def _cmd_calibrate_hand(args: argparse.Namespace) -> int:
+    from controller.trajectory.calibration import calibrate_hand
+
+    result = calibrate_hand(args.recording, distance_m=args.distance_m, hand_length_m=args.hand_length_m)
+    if args.json_summary:
+        _print_json(result)
+    else:
+        print(f"handpilot calibrate-hand: hand_size_scale = {result['hand_size_scale']:.3f}  ({result['from']})")
+        print(f"  put it in your profile:  trajectory:\n    hand_size_scale: {result['hand_size_scale']:.3f}")
+    return 0
+
+
+# --- classify and gestures (pose recognition) ------------------------------------------------------
+
+
+def _gesture_settings(args: argparse.Namespace) -> tuple[Any, Any]:
+    """The profile's perception and gestures sections, with --model (a trained gesture model) applied."""
+    from controller.profile import load_profile
+
+    profile = load_profile(args.profile)
+    gestures = profile.gestures
+    if getattr(args, "model", None) is not None:
+        gestures = gestures.model_copy(update={"model_path": str(args.model)})
+    return profile.perception, gestures
+
+
+def _add_gesture_common(parser: argparse.ArgumentParser, model: bool = True) -> None:
+    parser.add_argument("--profile", default=None, help="flight profile YAML (default: config/default.yaml)")
+    parser.add_argument("--landmarker", default=None, help="hand_landmarker.task (default: the provisioned bundle)")
+    if model:
+        parser.add_argument("--model", type=Path, default=None,
+                            help="a trained gesture model (default: the profile's gestures.model_path, else the rules)")  # fmt: skip
+
+
+def _add_classify(sub: argparse._SubParsersAction[_Parser]) -> None:
+    parser = sub.add_parser("classify", help="name the pose of every hand in images, videos, webcams or recordings")
+    parser.add_argument("inputs", nargs="+", metavar="INPUT",
+                        help="image, folder, video, webcam:N or recording (.jsonl); see docs/gestures.md")  # fmt: skip
+    parser.add_argument("--json", action="store_true", help="one JSON object per image or frame")
+    _add_gesture_common(parser)
+    parser.set_defaults(handler=_cmd_classify)
+
+
+def _cmd_classify(args: argparse.Namespace) -> int:
+    from controller.gestures.tasks import classify_inputs
+
+    perception, gestures = _gesture_settings(args)
+    for item in classify_inputs(args.inputs, perception, gestures, args.landmarker):
+        if args.json:
+            _print_json(item)
+            continue
+        hands = "; ".join(
+            f"{h['handedness']} {h['pose']} {h['confidence']:.2f} -> {h['command'] or '-'}" for h in item["hands"]
+        )
+        print(f"{item['source']} #{item['frame']}: {hands or 'no hand'}", flush=True)
+    return 0
+
+
+def _add_gestures(sub: argparse._SubParsersAction[_Parser]) -> None:
+    parser = sub.add_parser("gestures", help="record labelled landmark rows, train and evaluate pose models")
+    gsub = parser.add_subparsers(dest="gestures_command", required=True, parser_class=_Parser)
+    rec = gsub.add_parser("record", help="append one labelled row (42 features) per detected hand to a CSV")
+    rec.add_argument("--label", required=True, help="the pose shown, e.g. open_palm, fist, point_up")
+    rec.add_argument("--source", nargs="+", required=True, help="webcam:N, video, images, folder or recording")
+    rec.add_argument("--out", type=Path, default=Path("gestures.csv"), help="the data set CSV (appended; default gestures.csv)")
+    rec.add_argument("--every", type=int, default=1, help="keep every N-th frame (default 1)")
+    rec.add_argument("--max-rows", type=int, default=None, help="stop after this many rows")
+    _add_gesture_common(rec, model=False)
+    rec.set_defaults(handler=_cmd_gestures_record)
+    tr = gsub.add_parser("train", help="train a small MLP pose model (JSON) on recorded rows")
+    tr.add_argument("data", type=Path, metavar="DATA.csv", help="rows written by `gestures record`")
+    tr.add_argument("--out", type=Path, required=True, metavar="MODEL", help="the model file to write (JSON)")
+    tr.add_argument("--hidden", default="64,32", help="hidden layer sizes (default 64,32)")
+    tr.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    tr.set_defaults(handler=_cmd_gestures_train)
+    ev = gsub.add_parser("eval", help="per-class precision/recall/F1, confusion matrix and mistakes")
+    ev.add_argument("data", metavar="INPUT",
+                    help="a data set CSV, or a folder of images (sub-folders named by pose, or --labels)")  # fmt: skip
+    ev.add_argument("--labels", type=Path, default=None, help="CSV with filename,label for a folder of images")
+    ev.add_argument("--png", type=Path, default=Path("gesture-confusion.png"),
+                    help="where to draw the confusion matrix (default gesture-confusion.png)")  # fmt: skip
+    ev.add_argument("--max-mistakes", type=int, default=50, help="how many mistakes to list (default 50)")
+    _add_gesture_common(ev)
+    ev.set_defaults(handler=_cmd_gestures_eval)
+
+
+def _cmd_gestures_record(args: argparse.Namespace) -> int:
+    from controller.gestures.tasks import record
+
+    perception, _ = _gesture_settings(args)
+    summary = record(args.label, args.source, args.out, perception, args.every, args.max_rows, args.landmarker)
+    print(f"handpilot gestures record: {summary.rows} rows of {args.label} from {summary.frames} frames -> {summary.out}")
+    return 0
+
+
+def _cmd_gestures_train(args: argparse.Namespace) -> int:
+    from controller.gestures.evaluate import report_text
+    from controller.gestures.tasks import train
+
+    try:
+        hidden = tuple(int(v) for v in args.hidden.split(",") if v.strip())
+    except ValueError:
+        raise UsageError(f"--hidden {args.hidden!r}: expected sizes such as 64,32") from None
+    if not hidden or min(hidden) < 1:
+        raise UsageError("--hidden needs at least one positive layer size")
+    summary = train(args.data, args.out, hidden, args.seed)
+    print(f"handpilot gestures train: {summary.rows} rows, labels {', '.join(summary.labels)} -> {summary.out}")
+    if summary.holdout is not None:
+        print(report_text(summary.holdout, "held-out fifth (model trained on the rest):", max_mistakes=10))
+    return 0
+
+
+def _cmd_gestures_eval(args: argparse.Namespace) -> int:
+    from controller.gestures.evaluate import report_text, save_confusion_png
+    from controller.gestures.model import load_recognizer
+    from controller.gestures.tasks import eval_csv, eval_images, image_labels
+
+    perception, gestures = _gesture_settings(args)
+    recognizer = load_recognizer(gestures)
+    if Path(args.data).is_dir():
+        result = eval_images(image_labels(args.data, args.labels), recognizer, perception, args.landmarker)
+    else:
+        result = eval_csv(args.data, recognizer)
+    title = f"{args.data} with the {recognizer.name} recogniser"
+    print(report_text(result, title, args.max_mistakes))
+    save_confusion_png(result, args.png, title)
+    print(f"confusion matrix drawn in {args.png}")
+    return 0
+
+
+# --- mock-tello ------------------------------------------------------------------------------------
+
+
+def _add_mock_tello(sub: argparse._SubParsersAction[_Parser]) -> None:
+    parser = sub.add_parser(
+        "mock-tello",
+        help="a mock DJI Tello on UDP (SDK 2.0, physics, faults) for djitellopy and the tello backend",
+        description="Serve a simulated Tello over UDP until Ctrl-C. On one machine use a 127.0.0.x host and a port "
+        "other than 8889, and fly it with --backend tello:HOST:PORT; as root inside a network namespace use "
+        "--host 0.0.0.0 --port 8889. Prints a JSON summary (faults injected, takeoffs, landings) on exit.",
+    )
+    parser.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    parser.add_argument("--port", type=int, default=9889, help="command port (default 9889; 8889 is djitellopy's)")
+    parser.add_argument(
+        "--faults",
+        default="",
+        metavar="SPEC",
+        help="e.g. drop=0.1,duplicate=0.05,delay-ms=300,error-rate=0.05,state-stop-after-s=20,garbage=1,"
+        "battery-sag=0.5 (docs/tello.md lists every key)",
+    )
+    parser.add_argument("--seed", type=int, default=None, help="seed for the physics noise and the faults")
+    parser.add_argument("--profile", default=None, help="profile whose backend.sim section drives the physics")
+    parser.add_argument("--duration-s", type=float, default=None, help="stop after this long (default: Ctrl-C)")
+    parser.add_argument("--trace", type=Path, default=None, help="write the flown path to this CSV on exit")
+    parser.set_defaults(handler=_cmd_mock_tello)
+
+
+def _cmd_mock_tello(args: argparse.Namespace) -> int:
+    from controller.profile import load_profile
+    from controller.sim.faults import parse_fault_spec
+    from controller.sim.mock_tello import MockTello, serve
+
+    faults = parse_fault_spec(args.faults)
+    sim = load_profile(args.profile).backend.sim
+
+    def ready(mock: MockTello) -> None:
+        host, port = mock.address
+        print(f"mock-tello: listening on {host}:{port} (faults: {faults.describe()}); state to the client's :8890")
+        print(f"  fly it with: handpilot run --backend tello:{host}:{port} ...  (Ctrl-C stops)", flush=True)
+
+    summary = serve(
+        sim,
+        faults,
+        host=args.host,
+        port=args.port,
+        seed=args.seed,
+        duration_s=args.duration_s,
+        trace_path=args.trace,
+        on_ready=ready,
+    )
+    _print_json(summary)
+    return 0
+
+
+# --- plan and fly ---------------------------------------------------------------------------------
+
+
+def _add_plan(sub: argparse._SubParsersAction[_Parser]) -> None:
+    parser = sub.add_parser(
+        "plan", help="a flight plan from a smoothed path: axis map, fit into the flight volume, ruckig retiming"
+    )
+    parser.add_argument("trajectory", type=Path, help="TRAJ.json (camera frame), from `handpilot trajectory --out`")
+    parser.add_argument("--profile", default=None, help="flight profile YAML (default: config/default.yaml)")
+    parser.add_argument("--retiming", choices=("keep-speed", "time-optimal"), default=None, help="default: profile")
+    parser.add_argument("--out", type=Path, required=True, help="write the plan here (PLAN.json)")
+    parser.add_argument("--json", dest="json_summary", action="store_true", help="print the summary as JSON")
+    parser.set_defaults(handler=_cmd_plan)
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from controller.planning.plan_io import save_plan
+    from controller.planning.planner import make_plan, plan_summary
+    from controller.profile import load_profile
+    from controller.trajectory.io import load_trajectory
+
+    profile = load_profile(args.profile)
+    if args.retiming is not None:
+        profile = profile.model_copy(
+            update={"control": profile.control.model_copy(update={"retiming": args.retiming})}
+        )
+    plan = make_plan(load_trajectory(args.trajectory), profile)
+    save_plan(args.out, plan)
+    summary = plan_summary(plan)
+    if args.json_summary:
+        _print_json(summary)
+    else:
+        print(f"handpilot plan: wrote {args.out}: {summary['duration_s']} s, {summary['length_m']} m")
+        for note in plan.notes:
+            print(f"  {note}")
+    return 0
+
+
+def _add_fly(sub: argparse._SubParsersAction[_Parser]) -> None:
+    parser = sub.add_parser(
+        "fly",
+        help="fly a flight plan on the simulator (simulated time: runs faster than real time) and score it",
+        description="Take off, fly PLAN.json with the tracker at the control rate, land, and score the flight "
+        "against the simulator's truth. Runs on a simulated clock (FakeClock), so it finishes faster than real time.",
+    )
+    parser.add_argument("plan", type=Path, help="PLAN.json from `handpilot plan`")
+    parser.add_argument("--profile", default=None, help="flight profile YAML (default: config/default.yaml)")
+    parser.add_argument("--backend", default="sim", help="sim or sim:SEED (default: sim, seed from the profile)")
+    parser.add_argument("--controller", choices=("closed-loop", "open-loop"), default=None, help="default: profile")
+    parser.add_argument("--plot", type=Path, default=None, help="write planned against flown as a 3-D PNG")
+    parser.add_argument("--error-plot", type=Path, default=None, help="write the error against time as a PNG")
+    parser.add_argument("--json", dest="json_summary", action="store_true", help="print the score as JSON")
+    parser.set_defaults(handler=_cmd_fly)
+
+
+def _cmd_fly(args: argparse.Namespace) -> int:
+    from controller.flight.fly_plan import run_fly
+    from controller.planning.plan_io import load_plan
+    from controller.profile import load_profile
+
+    if not args.backend.startswith("sim"):
+        raise UsageError(f"handpilot fly: backend {args.backend!r} is not a simulator", "use --backend sim or sim:SEED")
+    score = run_fly(
+        load_plan(args.plan), load_profile(args.profile), args.backend, args.controller, args.plot, args.error_plot
+    )
+    if args.json_summary:
+        _print_json(score)
+    else:
+        print(
+            f"handpilot fly: {score['duration_s']} s, tracking rmse {100 * score['tracking_rmse_m']:.1f} cm, "
+            f"max {100 * score['max_error_m']:.1f} cm, {score['limit_violations']} limit violations, "
+            f"{score['geofence_breaches']} geofence breaches"
+        )
+    return 0
+
+
 # --- wiring ----------------------------------------------------------------------------------------
 
 _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction[_Parser]], None]] = [
     _add_profile,
     _add_setup,
+    _add_landmarks,
     _add_run,
     _add_demo,
+    _add_synth,
+    _add_trajectory,
+    _add_calibrate_hand,
+    _add_classify,
+    _add_gestures,
+    _add_mock_tello,
+    _add_plan,
+    _add_fly,
 ]
 
 

@@ -63,9 +63,10 @@ class LandmarkFilterProfile(Section):
     """Constant-velocity Kalman filter over the 21 image landmarks."""
 
     enabled: StrictBool = True
-    process_noise_px_per_s2: Positive = 3000.0
-    measurement_noise_px: Positive = 1.5
-    gate_sigma: Positive = 6.0
+    process_noise_px_per_s2: Positive = 1000.0  # std of the landmarks' acceleration, px/s^2
+    measurement_noise_px: Positive = 3.0  # std of MediaPipe's landmark noise, px
+    gate_hand_sizes: Positive = 1.0  # a jump of more than this many hand sizes in one frame is an outlier
+    gate_reset_frames: Annotated[int, Field(ge=1)] = 2  # this many rejected frames in a row restart the track
     max_prediction_s: NonNegative = 0.2
     drop_after_s: Positive = 0.5
 
@@ -128,11 +129,11 @@ class TrajectoryProfile(Section):
     """Hand pose estimation and smoothing of the drawn path."""
 
     method: Literal["pnp", "seed"] = "pnp"
-    smoothing: Literal["ridge", "spline", "rts"] = "ridge"
+    smoothing: Literal["ridge", "spline", "rts"] = "rts"  # ridge: the seed's global fit (docs/trajectory.md)
     ridge_degree: Annotated[int, Field(ge=1, le=15)] = 7
     ridge_lambda: NonNegative = 1e-10
     spline_smoothing: NonNegative = 1.0
-    rts_process_noise_mps3: Positive = 5.0
+    rts_process_noise_mps3: Positive = 3.0  # RMS jerk the RTS smoother expects of the hand
     hand_size_scale: Positive = 1.0  # the user's hand relative to the model hand
     min_points: Annotated[int, Field(ge=3)] = 15
     min_duration_s: Positive = 0.5
@@ -152,6 +153,7 @@ class FlightVolumeProfile(Section):
     target_size_m: Positive = 1.0  # the drawn path's largest extent is scaled to this
     axis_map: tuple[str, str, str] = ("-x", "-z", "-y")  # drone right/forward/up from camera axes
     on_violation: Literal["scale", "refuse"] = "scale"
+    margin_m: NonNegative = 0.1  # plans keep this far inside the box, room for tracking error
 
     @model_validator(mode="after")
     def _boxes_are_ordered(self) -> FlightVolumeProfile:
@@ -186,6 +188,9 @@ class ControlProfile(Section):
     retiming: Literal["keep-speed", "time-optimal"] = "keep-speed"
     position_gain_per_s: NonNegative = 1.5
     max_correction_mps: NonNegative = 0.3
+    response_lag_s: Positive = 0.25  # the drone's assumed first-order velocity lag (feed-forward, estimator)
+    initial_velocity_gain: Positive = 0.78  # flown/commanded speed before it is learned (the seed measured 0.78)
+    settle_s: NonNegative = 1.0  # the tracker holds the final point this long after the plan ends
     jog_speed_mps: Positive = 0.2
     confirm_timeout_s: Positive = 10.0
 
@@ -201,6 +206,7 @@ class SafetyProfile(Section):
     hand_lost_pause_s: Positive = 1.0
     hand_lost_discard_s: Positive = 5.0
     max_flight_time_s: Positive = 300.0
+    land_timeout_s: Positive = 10.0  # after a land command with no telemetry to confirm it, assume the drone is down
 
     @model_validator(mode="after")
     def _thresholds_ordered(self) -> SafetyProfile:
@@ -220,7 +226,7 @@ class SimProfile(Section):
     velocity_time_constant_s: Positive = 0.25
     telemetry_rate_hz: Positive = 10.0
     velocity_noise_mps: NonNegative = 0.01
-    drift_mps: NonNegative = 0.005
+    drift_mps: NonNegative = 0.002  # std of the slow drift the telemetry cannot see (docs/simulator.md)
     battery_pct: Annotated[float, Field(ge=0, le=100)] = 90.0
     battery_drain_pct_per_min: NonNegative = 8.0
     takeoff_duration_s: NonNegative = 3.0
@@ -235,6 +241,18 @@ class SimProfile(Section):
     auto_land_battery_pct: Annotated[float, Field(ge=0, le=100)] = 5.0  # the drone lands itself below this
 
 
+class TelloProfile(Section):
+    """The real Tello link through djitellopy (docs/tello.md)."""
+
+    takeoff_timeout_s: Positive = 20.0  # wait for takeoff's 'ok' (the drone answers once it hovers)
+    land_timeout_s: Positive = 10.0  # wait for land's 'ok' per attempt
+    no_motion_retry_s: Positive = 2.5  # no climb/descent in the state this long after takeoff/land: send again
+    retry_pause_s: NonNegative = 0.5  # pause before repeating a refused or unanswered command
+    phase_from_state_s: Positive = 1.0  # a height held this long overrides the phase (auto-land, lost reply)
+    restart_state_thread: StrictBool = True  # start djitellopy's state receiver again when it dies
+    state_thread_check_s: Positive = 0.5  # how often to check that receiver
+
+
 class BackendProfile(Section):
     """Which drone to fly and how to reach it."""
 
@@ -242,6 +260,7 @@ class BackendProfile(Section):
     connect_timeout_s: Positive = 5.0
     command_retries: Annotated[int, Field(ge=0, le=10)] = 3
     sim: SimProfile = SimProfile()
+    tello: TelloProfile = TelloProfile()
 
 
 class Profile(Section):

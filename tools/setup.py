@@ -36,7 +36,7 @@ def _uv() -> list[str]:
 
 
 def main() -> None:
-    if sys.version_info < (3, 11):
+    if sys.version_info < (3, 11):  # noqa: UP036 - runs under any python3 before the environment exists
         sys.exit(f"handpilot needs Python >= 3.11 (this is {sys.version.split()[0]})")
     uv = _uv()
     _run([*uv, "sync", "--frozen"])

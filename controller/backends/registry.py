@@ -32,8 +32,16 @@ def _open_sim(uri: str, profile: Profile, clock: Clock) -> Backend:
     return SimBackend(profile.backend.sim, clock, uri=uri, seed=seed)
 
 
+def _open_tello(uri: str, profile: Profile, clock: Clock) -> Backend:
+    """``tello`` (192.168.10.1:8889), ``tello:HOST``, ``tello:HOST:PORT`` (PORT: the drone's command port)."""
+    from controller.backends.tello import open_tello  # djitellopy (and PyAV) load only when a Tello is wanted
+
+    return open_tello(uri, profile, clock)
+
+
 FACTORIES: dict[str, Factory] = {
     "sim": _open_sim,
+    "tello": _open_tello,
 }
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Protocol
 
 import numpy as np
 
@@ -46,6 +47,12 @@ JOG_DIRECTIONS: dict[Command, tuple[float, float, float]] = {
     Command.DOWN: (0.0, 0.0, -1.0),
 }
 HOVER_REACHED_FRACTION = 0.8  # of the takeoff height: when the tracker may start after takeoff
+
+
+class GestureSource(Protocol):
+    """Turns the newest hand frame into a gesture reading each tick (controller/gestures/reader.py)."""
+
+    def update(self, t_s: float, frame: HandFrame | None) -> GestureReading: ...
 
 
 class Action(StrEnum):
@@ -102,7 +109,7 @@ class _Flight:
     def reference_m(self, t_s: float) -> FloatArray | None:
         if self.start_s is None:
             return None
-        k = int(round((t_s - self.start_s) / self.plan.dt_s))
+        k = round((t_s - self.start_s) / self.plan.dt_s)
         return np.array(self.plan.position_m[min(max(k, 0), len(self.plan.t_s) - 1)])
 
 
@@ -119,7 +126,7 @@ class _RunState:
 class FlightController:
     """The per-tick decision logic; owns the state machine, the guards and the stage objects."""
 
-    def __init__(self, profile: Profile, camera: CameraModel, gestures: GestureReader | None = None) -> None:
+    def __init__(self, profile: Profile, camera: CameraModel, gestures: GestureSource | None = None) -> None:
         self.profile = profile
         self.camera = camera
         self.gestures = gestures or GestureReader(profile.gestures)
@@ -131,6 +138,7 @@ class FlightController:
         self._flight: _Flight | None = None
         self._confirm_entered_s = 0.0
         self._last_command_s: float | None = None
+        self._land_sent_s = 0.0
         self._run = _RunState()
 
     # --- the tick -----------------------------------------------------------------------------
@@ -162,7 +170,9 @@ class FlightController:
         command = self._decide(now_s, frame, telemetry, reading, verdict, interrupts, source_finished)
         if command.action is not Action.NONE:
             self._last_command_s = now_s
-        finished = self._finished(telemetry, source_finished, interrupts)
+        if command.action in (Action.LAND, Action.EMERGENCY):
+            self._land_sent_s = now_s
+        finished = self._finished(now_s, telemetry, source_finished, interrupts)
         return TickOutput(
             t_s=now_s,
             state=self.machine.state_id,
@@ -182,6 +192,14 @@ class FlightController:
     @property
     def failsafe_reason(self) -> str:
         return self._run.failsafe_reason
+
+    def backend_failed(self, action: Action, error: HandpilotError) -> None:
+        """The backend refused or failed a command: airborne, that is a failsafe; on the ground, nothing flies."""
+        reason = f"{action.value} failed: {error.message}"
+        if self.machine.can("trip"):
+            self._trip(reason)
+        else:
+            self._run.messages.append(reason)
 
     # --- decisions ----------------------------------------------------------------------------
 
@@ -206,6 +224,7 @@ class FlightController:
                 self._run.emergency_sent = True
                 self._run.ended_by = "emergency"
                 return DroneCommand(Action.EMERGENCY)
+            self._await_ground(now_s, telemetry)
             return DroneCommand(Action.NONE)
         if interrupts > self._run.interrupts_seen:
             self._run.interrupts_seen = interrupts
@@ -226,10 +245,20 @@ class FlightController:
             return self._executing(now_s, telemetry, started, verdict)
         if state == "hover":
             return self._hover(now_s, telemetry, reading, started, verdict, source_finished)
-        # landing or failsafe: wait for the ground, keep nothing else going
-        if telemetry is not None and telemetry.phase in (FlightPhase.LANDED, FlightPhase.EMERGENCY):
-            m.fire("landed", f"drone reports {telemetry.phase.value}")
+        self._await_ground(now_s, telemetry)  # landing or failsafe: nothing else going
         return DroneCommand(Action.NONE)
+
+    def _await_ground(self, now_s: float, telemetry: Telemetry | None) -> None:
+        """Landing or failsafe ends when the drone reports the ground, or, with no telemetry to say so,
+        after ``safety.land_timeout_s`` (the Tello also lands by itself 15 s after the last command)."""
+        m = self.machine
+        if not m.can("landed"):
+            return
+        fresh = telemetry is not None and now_s - telemetry.t_s <= self.profile.safety.telemetry_timeout_s
+        if fresh and telemetry is not None and telemetry.phase in (FlightPhase.LANDED, FlightPhase.EMERGENCY):
+            m.fire("landed", f"drone reports {telemetry.phase.value}")
+        elif not fresh and now_s - self._land_sent_s > self.profile.safety.land_timeout_s:
+            m.fire("landed", f"assumed down: no telemetry {self.profile.safety.land_timeout_s:g} s after landing")
 
     def _on_interrupt(self) -> DroneCommand:
         m = self.machine
@@ -407,11 +436,18 @@ class FlightController:
             velocity[(ahead > high) & (velocity > 0)] = 0.0
         return VelocitySetpoint(float(velocity[0]), float(velocity[1]), float(velocity[2]))
 
-    def _finished(self, telemetry: Telemetry | None, source_finished: bool, interrupts: int) -> bool:
+    def on_ground(self, now_s: float, telemetry: Telemetry | None) -> bool:
+        """On the ground as far as anyone can know: telemetry says so, or none is arriving and the
+        state machine has seen the landing through (see ``_await_ground``)."""
+        if telemetry is None or not telemetry.airborne:
+            return True
+        stale = now_s - telemetry.t_s > self.profile.safety.telemetry_timeout_s
+        return stale and self.machine.state_id == "idle"
+
+    def _finished(self, now_s: float, telemetry: Telemetry | None, source_finished: bool, interrupts: int) -> bool:
         if self.machine.state_id != "idle":
             return False
-        on_ground = telemetry is None or not telemetry.airborne
-        if not on_ground:
+        if not self.on_ground(now_s, telemetry):
             return False
         if self._run.ended_by in ("failsafe", "emergency", "interrupted"):
             return True

@@ -20,7 +20,8 @@ from typing import Any, TextIO
 
 from controller.backends.base import Backend
 from controller.clock import Clock
-from controller.flight.controller import Action, DroneCommand, FlightController, TickOutput
+from controller.errors import HandpilotError
+from controller.flight.controller import Action, DroneCommand, FlightController, GestureSource, TickOutput
 from controller.flight.ticker import Ticker
 from controller.messages import HandFrame, Telemetry
 from controller.perception.camera import CameraModel
@@ -76,6 +77,7 @@ class RunSummary:
     tick_compute_p99_ms: float = 0.0
     states_visited: list[str] = field(default_factory=list)
     landed: bool = True
+    landing_confirmed: bool = True  # the drone itself reported the ground (False: assumed after land_timeout_s)
     exit_reason: str = ""
     exit_code: int = EXIT_OK
     failsafe_reason: str = ""
@@ -90,6 +92,7 @@ class RunSummary:
             "tick_compute_p99_ms": round(self.tick_compute_p99_ms, 3),
             "states_visited": self.states_visited,
             "landed": self.landed,
+            "landing_confirmed": self.landing_confirmed,
             "exit_reason": self.exit_reason,
             "exit_code": self.exit_code,
             "failsafe_reason": self.failsafe_reason,
@@ -116,7 +119,12 @@ def tick_record(out: TickOutput, index: int, telemetry: Telemetry | None, truth:
         "action": out.command.action.value,
         "setpoint": None
         if sp is None
-        else {"right_mps": sp.right_mps, "forward_mps": sp.forward_mps, "up_mps": sp.up_mps, "yaw_rate_dps": sp.yaw_rate_dps},
+        else {
+            "right_mps": sp.right_mps,
+            "forward_mps": sp.forward_mps,
+            "up_mps": sp.up_mps,
+            "yaw_rate_dps": sp.yaw_rate_dps,
+        },
         "telemetry": None
         if telemetry is None
         else {
@@ -160,6 +168,9 @@ class StatusLine:
         )
         self.stream.flush()
 
+    def show_message(self, text: str) -> None:
+        self._print_line(text)
+
     def _print_line(self, text: str) -> None:
         if self.enabled:
             self.stream.write("\r\x1b[K")
@@ -196,11 +207,12 @@ def run_daemon(
     status: StatusLine | None = None,
     max_duration_s: float | None = None,
     camera: CameraModel | None = None,
+    gestures: GestureSource | None = None,
 ) -> RunSummary:
     """Fly until the run is over; returns the summary (never raises for a failsafe)."""
     counter = interrupts or InterruptCounter()
     camera = camera or CameraModel.from_profile(profile.camera)
-    controller = FlightController(profile, camera)
+    controller = FlightController(profile, camera, gestures)
     log = FlightLogWriter(log_dir) if log_dir is not None else None
     recorder: RecordingWriter | None = None
     status = status or StatusLine(sys.stderr, enabled=False)
@@ -222,11 +234,13 @@ def run_daemon(
                 recorder.write(frame)
             last_frame = frame
             telemetry = backend.telemetry()
-            out = controller.tick(
-                now_s, frame, telemetry, interrupts=counter.count, source_finished=feed.finished
-            )
-            execute(backend, out.command)
-            airborne = telemetry is not None and telemetry.airborne
+            out = controller.tick(now_s, frame, telemetry, interrupts=counter.count, source_finished=feed.finished)
+            try:
+                execute(backend, out.command)
+            except HandpilotError as exc:
+                controller.backend_failed(out.command.action, exc)
+                status.show_message(f"backend: {exc.message}")
+            airborne = not controller.on_ground(now_s, telemetry)
             visited.extend(t.target for t in out.transitions if t.target not in visited)
             if log is not None:
                 log.write(tick_record(out, tick.index, telemetry, backend_truth(backend)))
@@ -242,12 +256,16 @@ def run_daemon(
         summary.period_jitter_p99_ms = ticker.stats.period_jitter_p99_ms()
         summary.tick_compute_p99_ms = ticker.stats.tick_compute_p99_ms()
         summary.failsafe_reason = controller.failsafe_reason
-        if summary.exit_reason in ("failsafe", "emergency"):
+        if summary.exit_reason == "failsafe":
             summary.exit_code = EXIT_FAILSAFE
+        elif summary.exit_reason == "emergency":
+            summary.exit_code = EXIT_FAILURE  # the motors were stopped in the air: not a safe landing
     finally:
         feed.stop()
         final = backend.telemetry()
-        summary.landed = final is None or not final.airborne
+        end_s = clock.now_s()
+        summary.landed = controller.on_ground(end_s, final)
+        summary.landing_confirmed = final is None or not final.airborne
         backend.close()
         if recorder is not None:
             recorder.close()

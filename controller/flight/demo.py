@@ -47,7 +47,14 @@ def run_demo(profile: Profile, out_dir: Path) -> DemoResult:
     camera = CameraModel.from_profile(profile.camera)
     path_t_s, path_m = shape_path(DEMO_SHAPE)
     synth = synthesize(
-        path_t_s, path_m, script="full", camera=camera, noise_px=1.0, dropout=0.02, seed=DEMO_SEED, fps=profile.camera.fps
+        path_t_s,
+        path_m,
+        script="full",
+        camera=camera,
+        noise_px=1.0,
+        dropout=0.02,
+        seed=DEMO_SEED,
+        fps=profile.camera.fps,
     )
     recording_path = out_dir / "recording.jsonl"
     with RecordingWriter(recording_path, camera, source=f"synthetic:{DEMO_SHAPE}", extra={"phases": synth.phases}) as w:

@@ -47,6 +47,13 @@ STRAIGHT_MID = 0.78
 STRAIGHT_WIDTH = 0.05
 OUTWARD_MID = -0.3
 OUTWARD_WIDTH = 0.12
+# A straight line keeps the ratios of its parts in any (affine) projection, so an extended finger
+# shows its anatomical proportions: middle + distal phalanx about 1.1 times the proximal one
+# (log ratio 0.1). A curled finger seen so that it looks straight has its parts foreshortened
+# unevenly. Allowed: log ratio within PROPORTION_TOLERANCE (a factor of ~2) of the anatomical value.
+PROPORTION_LOG = 0.1
+PROPORTION_TOLERANCE = 0.75
+PROPORTION_WIDTH = 0.1
 # The thumb is extended when its tip stands free of the other fingers: tucked across the palm or the
 # fingers, or touching them, its tip lies within ~0.2 palm widths (index MCP to pinky MCP) of some
 # landmark of the other four fingers; held out it is ~0.5-1 palm widths from the nearest.
@@ -110,9 +117,13 @@ def _finger_extension(points: FloatArray, chain: tuple[int, int, int, int]) -> f
     mcp, _, _, tip = chain
     straight = straightness(points, chain)
     outward = _cos(points[tip] - points[mcp], points[mcp] - points[WRIST])
+    proximal = _norm(points[chain[1]] - points[mcp])
+    distal = _norm(points[chain[2]] - points[chain[1]]) + _norm(points[tip] - points[chain[2]])
+    log_ratio = float(np.log(max(distal, _EPS) / max(proximal, _EPS)))
     p_straight = _sigmoid((straight - STRAIGHT_MID) / STRAIGHT_WIDTH)
     p_outward = _sigmoid((outward - OUTWARD_MID) / OUTWARD_WIDTH)
-    return p_straight * p_outward
+    p_proportion = _sigmoid((PROPORTION_TOLERANCE - abs(log_ratio - PROPORTION_LOG)) / PROPORTION_WIDTH)
+    return p_straight * p_outward * p_proportion
 
 
 def palm_width(points: FloatArray) -> float:

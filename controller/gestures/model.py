@@ -122,8 +122,8 @@ def train_model(
     classifier = MLPClassifier(
         hidden_layer_sizes=hidden_layers,
         alpha=1e-3,
-        max_iter=600,
-        early_stopping=len(x) >= 50,
+        max_iter=1000,
+        early_stopping=len(x) >= 1000,  # hold out 10% to stop early only when that is enough rows
         random_state=seed,
     )
     classifier.fit((x - mean) / scale, y)

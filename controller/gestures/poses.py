@@ -29,6 +29,9 @@ from controller.gestures.geometry import (
 from controller.messages import FingerStates, FloatArray, HandObservation, Pose
 
 MIN_POSE_SCORE = 0.3  # below this the recogniser answers Pose.NONE
+# A palm narrower than this fraction of the hand's extent is seen exactly edge-on (or the landmarks
+# have collapsed): its fingers cannot be read, so the answer is NONE.
+MIN_PALM_FRACTION = 0.05
 # A direction counts fully within DIRECTION_FULL_DEG of its axis, half at DIRECTION_HALF_DEG, and
 # not at all from DIRECTION_ZERO_DEG: pointing diagonally is ambiguous, so it is never confident.
 DIRECTION_FULL_DEG = 30.0
@@ -135,10 +138,11 @@ class RuleRecognizer:
     """The shipped recogniser: finger geometry and direction rules, no training.
 
     ``use_world``: read the finger states from MediaPipe's metric 3-D world landmarks when the hand
-    has them (more robust to fingers pointing at the camera); directions always come from the image.
+    has them instead of the 2-D image landmarks. Off by default: on real webcam frames the image
+    landmarks count fingers better (docs/gesture-eval.md); directions always come from the image.
     """
 
-    use_world: bool = True
+    use_world: bool = False
     min_score: float = MIN_POSE_SCORE
     name: str = "rules"
 
@@ -150,6 +154,9 @@ class RuleRecognizer:
 
     def classify(self, hand: HandObservation, width_px: int, height_px: int) -> PoseEstimate:
         image_px, reading = self.reading(hand, width_px, height_px)
+        extent = float(np.ptp(image_px, axis=0).max())
+        if extent <= 0.0 or palm_width(image_px) < MIN_PALM_FRACTION * extent:
+            return PoseEstimate(Pose.NONE, 1.0, reading.states(), palm_center_norm(hand))
         pose, confidence = decide(pose_scores(image_px, reading), self.min_score)
         return PoseEstimate(pose, confidence, reading.states(), palm_center_norm(hand))
 

@@ -22,6 +22,8 @@ from controller.gestures.poses import PoseEstimate, PoseRecognizer
 from controller.messages import GestureReading, HandFrame, Pose
 from controller.profile import GesturesProfile
 
+_EPS_S = 1e-6  # tolerance on time comparisons, so 8 ticks of 0.05 s count as the 0.4 s they are
+
 
 @dataclass(slots=True)
 class _Track:
@@ -65,7 +67,7 @@ class GestureReader:
     def update(self, t_s: float, frame: HandFrame | None) -> GestureReading:
         """One tick: read the frame if it is new, advance the timing, return the verdict."""
         fresh = self._observe(t_s, frame)
-        lost = self._hand_seen_s is None or t_s - self._hand_seen_s > self.gestures.lost_timeout_s
+        lost = self._hand_seen_s is None or t_s - self._hand_seen_s > self.gestures.lost_timeout_s + _EPS_S
         if lost:
             self._estimate = None
             self._handedness = None
@@ -118,17 +120,17 @@ class GestureReader:
             if pose != Pose.NONE and confidence >= g.min_confidence:
                 if self._candidate is not None and self._candidate.pose == pose:
                     self._candidate.last_seen_s = t_s
-                elif self._candidate is None or t_s - self._candidate.last_seen_s > g.release_s:
+                elif self._candidate is None or t_s - self._candidate.last_seen_s > g.release_s + _EPS_S:
                     self._candidate = _Track(pose, t_s, t_s)
-        if self._held is not None and t_s - self._held.last_seen_s > g.release_s:
+        if self._held is not None and t_s - self._held.last_seen_s > g.release_s + _EPS_S:
             self._held = None
-        if self._candidate is not None and t_s - self._candidate.last_seen_s > g.release_s:
+        if self._candidate is not None and t_s - self._candidate.last_seen_s > g.release_s + _EPS_S:
             self._candidate = None
         candidate = self._candidate
         if (
             candidate is not None
             and (self._held is None or self._held.pose != candidate.pose)
-            and t_s - candidate.since_s >= g.hold_s
+            and t_s - candidate.since_s >= g.hold_s - _EPS_S
             and candidate.last_seen_s == t_s
         ):
             self._held = _Track(candidate.pose, candidate.since_s, t_s)

@@ -6,7 +6,8 @@ but in x/y every 0.1 m/s quantum of rounding integrates into position error.
 
 ``CommandAidedEstimator`` adds what the controller knows, the commands it sent: the drone's velocity
 is modelled as ``gain * lag(command)`` (first-order lag, the gain learned online per axis by
-recursive least squares from the reported velocities), and the reported velocities only correct the
+recursive least squares from the reported velocities, one gain for the horizontal axes and one
+for up), and the reported velocities only correct the
 model's slow residual (drift, model error) through a low-pass filter. The model carries the fast
 part, so quantisation noise averages out instead of being integrated sample by sample.
 """
@@ -14,6 +15,7 @@ part, so quantisation noise averages out instead of being integrated sample by s
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -21,6 +23,11 @@ from controller.messages import FloatArray, Telemetry
 
 MIN_GAIN = 0.3
 MAX_GAIN = 2.0
+VELOCITY_STEP_MPS = 0.1  # the Tello reports vgx/vgy/vgz in whole dm/s
+CELL_SLACK_MPS = 0.025  # reported-velocity noise allowed beyond the rounding cell (about 2.5 sigma)
+GAIN_MIN_SPEED_MPS = 0.1  # modelled speeds below this do not enter the gain estimate
+PRIOR_HALF_WIDTH = 0.1  # how far the true gain may plausibly be from the prior
+GAIN_MIN_SAMPLES = 5  # samples (per gain) before a learned gain replaces the initial one
 
 
 class PositionEstimator:
@@ -55,7 +62,17 @@ class PositionEstimator:
 
 
 class CommandAidedEstimator:
-    """Position from sent commands through a learned drone model, corrected slowly by telemetry.
+    """Position from sent commands through a learned drone model, corrected by telemetry.
+
+    x, y: position = start + gain * (displacement of the unit-gain model) + (integrated slow
+    residual). Because the learned gain multiplies the whole displacement, a better gain corrects
+    the past too. z: the model's prediction pulled towards the reported height.
+
+    The gain is learned by set membership, as a quantised sensor demands: a reported velocity y
+    says the truth lay in y +- half a step (0.05 m/s), so the gain is the middle of the range
+    consistent with every recent sample and with the prior (``initial_gain`` +- 0.1), or with the
+    samples alone once they exclude the prior (or, when noise makes the samples inconsistent, the
+    gain closest to all cells in least squares). One gain serves both horizontal axes (pooled), one serves up.
 
     ``propagate(t_s, command_mps)`` moves the model to ``t_s`` with the command held since the last
     call and then holds ``command_mps`` (the velocity actually sent, after rc rounding and clamping);
@@ -70,26 +87,29 @@ class CommandAidedEstimator:
         lag_s: float,
         initial_gain: float = 1.0,
         bias_time_constant_s: float = 3.0,
-        gain_memory_s: float = 20.0,
+        gain_window: int = 300,
         height_weight: float = 0.3,
     ) -> None:
-        self._position_m = np.array(start_m, dtype=np.float64)
+        self._start_m = np.array(start_m, dtype=np.float64)
         self._t_s = t_s
         self._lag_s = lag_s
         self._model_mps = np.zeros(3)  # lag(command) with unit gain
+        self._model_displacement_m = np.zeros(3)  # its integral
         self._command_mps = np.zeros(3)
+        self._initial_gain = initial_gain
         self._gain = np.full(3, initial_gain)
         self._bias_mps = np.zeros(3)
+        self._bias_displacement_m = np.zeros(3)
+        self._z_m = float(start_m[2])
         self._bias_time_constant_s = bias_time_constant_s
-        self._gain_memory_s = gain_memory_s
         self._height_weight = height_weight
-        self._sum_ym = np.zeros(3)  # discounted sums for the least-squares gain
-        self._sum_mm = np.zeros(3)
+        self._samples: list[deque[tuple[float, float]]] = [deque(maxlen=gain_window), deque(maxlen=gain_window)]
         self._last_telemetry_s = -math.inf
 
     @property
     def position_m(self) -> FloatArray:
-        return self._position_m.copy()
+        xy = self._start_m[:2] + self._gain[:2] * self._model_displacement_m[:2] + self._bias_displacement_m[:2]
+        return np.array([xy[0], xy[1], self._z_m])
 
     @property
     def gain(self) -> FloatArray:
@@ -100,13 +120,26 @@ class CommandAidedEstimator:
         """The modelled ground velocity now."""
         return self._gain * self._model_mps + self._bias_mps
 
+    def command_bounds(self, dt_s: float, max_velocity_mps: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The command range (per axis) whose modelled response stays within +-max_velocity after ``dt_s``.
+
+        The lag means a command may exceed the speed it produces: this bounds the speed, not the command.
+        """
+        alpha = 1.0 - math.exp(-dt_s / self._lag_s)
+        limit = np.asarray(max_velocity_mps) / self._gain
+        low = self._model_mps + (-limit - self._model_mps) / alpha
+        high = self._model_mps + (limit - self._model_mps) / alpha
+        return low, high
+
     def propagate(self, t_s: float, command_mps: FloatArray | None = None) -> None:
         dt_s = t_s - self._t_s
         if dt_s > 0.0:
             decay = math.exp(-dt_s / self._lag_s)
             u = self._command_mps
             displacement = u * dt_s + (self._model_mps - u) * self._lag_s * (1.0 - decay)
-            self._position_m += self._gain * displacement + self._bias_mps * dt_s
+            self._model_displacement_m += displacement
+            self._bias_displacement_m += self._bias_mps * dt_s
+            self._z_m += float(self._gain[2] * displacement[2])
             self._model_mps = u + (self._model_mps - u) * decay
             self._t_s = t_s
         if command_mps is not None:
@@ -119,12 +152,50 @@ class CommandAidedEstimator:
         dt_s = 0.1 if math.isinf(self._last_telemetry_s) else telemetry.t_s - self._last_telemetry_s
         self._last_telemetry_s = telemetry.t_s
         measured = np.array(telemetry.velocity_mps, dtype=np.float64)
-        keep = math.exp(-dt_s / self._gain_memory_s)
-        self._sum_ym = keep * self._sum_ym + measured * self._model_mps
-        self._sum_mm = keep * self._sum_mm + self._model_mps**2
-        informed = self._sum_mm > 0.05  # enough excitation (m^2/s^2 summed) to trust a gain
-        self._gain[informed] = np.clip(self._sum_ym[informed] / self._sum_mm[informed], MIN_GAIN, MAX_GAIN)
-        residual = measured - self._gain * self._model_mps
-        self._bias_mps += (1.0 - math.exp(-dt_s / self._bias_time_constant_s)) * (residual - self._bias_mps)
+        for axis in range(3):
+            if abs(self._model_mps[axis]) >= GAIN_MIN_SPEED_MPS:
+                self._samples[0 if axis < 2 else 1].append((float(self._model_mps[axis]), float(measured[axis])))
+        learned = [_set_membership_gain(samples, self._initial_gain) for samples in self._samples]
+        horizontal = learned[0] if learned[0] is not None else learned[1]
+        vertical = learned[1] if learned[1] is not None else learned[0]
+        if horizontal is not None and vertical is not None:
+            self._gain = np.array([horizontal, horizontal, vertical])
+        # A reported value v means the truth lay within v +- half a step: correct only a prediction
+        # outside that cell, by how far it is outside (a quantised sensor cannot say more).
+        predicted = self._gain * self._model_mps + self._bias_mps
+        half_cell = 0.5 * VELOCITY_STEP_MPS + CELL_SLACK_MPS
+        outside = predicted - np.clip(predicted, measured - half_cell, measured + half_cell)
+        self._bias_mps -= (1.0 - math.exp(-dt_s / self._bias_time_constant_s)) * outside
         self._bias_mps[2] = 0.0  # z has an absolute measurement instead
-        self._position_m[2] += self._height_weight * (telemetry.height_m - self._position_m[2])
+        self._z_m += self._height_weight * (telemetry.height_m - self._z_m)
+
+
+def _set_membership_gain(samples: deque[tuple[float, float]], prior: float) -> float | None:
+    """The gain nearest ``prior`` that puts g * model inside every reported cell, else the closest in least squares."""
+    if len(samples) < GAIN_MIN_SAMPLES:
+        return None
+    data = np.array(samples)
+    model, measured = data[:, 0], data[:, 1]
+    half_cell = 0.5 * VELOCITY_STEP_MPS + CELL_SLACK_MPS
+    bounds = np.sort(np.stack([(measured - half_cell) / model, (measured + half_cell) / model]), axis=0)
+    low, high = float(bounds[0].max()), float(bounds[1].min())
+    if low <= high:
+        # The prior is itself a measurement (about +- PRIOR_HALF_WIDTH): the middle of what both allow,
+        # or of what the data allow once they exclude the prior.
+        both_low, both_high = max(low, prior - PRIOR_HALF_WIDTH), min(high, prior + PRIOR_HALF_WIDTH)
+        if both_low <= both_high:
+            low, high = both_low, both_high
+        return float(np.clip(0.5 * (low + high), MIN_GAIN, MAX_GAIN))
+
+    def slope(g: float) -> float:  # derivative of the squared distance to all cells, increasing in g
+        v = g * model
+        return float(np.sum(model * (v - np.clip(v, measured - half_cell, measured + half_cell))))
+
+    lo, hi = MIN_GAIN, MAX_GAIN
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if slope(mid) < 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)

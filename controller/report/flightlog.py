@@ -68,5 +68,7 @@ def read_flight_log(path: str | Path) -> list[dict[str, Any]]:
             try:
                 records.append(json.loads(line))
             except json.JSONDecodeError as exc:
-                raise UsageError(f"{file}: line {number}: not JSON ({exc.msg}); {number - 1} lines before it are intact") from None
+                raise UsageError(
+                    f"{file}: line {number}: not JSON ({exc.msg}); {number - 1} lines before it are intact"
+                ) from None
     return records

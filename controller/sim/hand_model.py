@@ -60,15 +60,20 @@ class HandShape:
 
 OPEN_PALM = HandShape(flex_deg={f: (3.0, 4.0, 2.0) for f in FINGERS}, thumb_abduction_deg=42.0)
 OK_SIGN = HandShape(
-    flex_deg={"index": (45.0, 72.0, 48.0), "middle": (4.0, 5.0, 3.0), "ring": (6.0, 6.0, 3.0), "pinky": (8.0, 8.0, 4.0)},
+    flex_deg={
+        "index": (45.0, 72.0, 48.0),
+        "middle": (4.0, 5.0, 3.0),
+        "ring": (6.0, 6.0, 3.0),
+        "pinky": (8.0, 8.0, 4.0),
+    },
     thumb_to_index=True,
 )
-RELAXED = HandShape(
+RELAXED = HandShape(  # fingers half bent, neither extended nor curled: a recogniser should name no pose
     flex_deg={
-        "index": (22.0, 38.0, 20.0),
-        "middle": (32.0, 50.0, 28.0),
-        "ring": (42.0, 62.0, 35.0),
-        "pinky": (50.0, 70.0, 40.0),
+        "index": (25.0, 55.0, 38.0),
+        "middle": (30.0, 55.0, 38.0),
+        "ring": (35.0, 56.0, 39.0),
+        "pinky": (40.0, 57.0, 40.0),
     },
     thumb_flex_deg=(10.0, 20.0, 15.0),
     thumb_abduction_deg=22.0,
@@ -80,7 +85,9 @@ def _unit(vector: FloatArray) -> FloatArray:
     return vector / norm if norm > 0 else vector
 
 
-def _chain(base: FloatArray, direction: FloatArray, lengths: tuple[float, ...], flex_deg: tuple[float, ...]) -> list[FloatArray]:
+def _chain(
+    base: FloatArray, direction: FloatArray, lengths: tuple[float, ...], flex_deg: tuple[float, ...]
+) -> list[FloatArray]:
     """Joints of a planar chain bending from ``direction`` toward the palm normal."""
     points = []
     point = base
@@ -92,7 +99,9 @@ def _chain(base: FloatArray, direction: FloatArray, lengths: tuple[float, ...], 
     return points
 
 
-def _two_link(base: FloatArray, target: FloatArray, a: float, b: float, bend_hint: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _two_link(
+    base: FloatArray, target: FloatArray, a: float, b: float, bend_hint: FloatArray
+) -> tuple[FloatArray, FloatArray]:
     """Middle joint and tip of a two-link chain from ``base`` reaching for ``target`` (clamped to reach)."""
     offset = target - base
     distance = float(np.clip(np.linalg.norm(offset), abs(a - b) + 1e-6, a + b - 1e-6))

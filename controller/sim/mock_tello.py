@@ -14,10 +14,13 @@ client overrides ``Tello.address``; in a network namespace it binds 0.0.0.0:8889
 from __future__ import annotations
 
 import contextlib
+import math
 import queue
 import socket
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from controller.clock import Clock, MonotonicClock
@@ -32,8 +35,7 @@ CLIENT_STATE_PORT = 8890
 GARBAGE_FIRST_AFTER_TAKEOFF_S = 2.0
 GARBAGE_PERIOD_S = 5.0
 MANOEUVRE_TIMEOUT_S = 30.0
-_REFUSALS = ("error", "error Not joystick", "error Run timeout")
-_TAKEOFF_REFUSALS = (*_REFUSALS, "error motor stop")
+_REFUSALS = ("error", "error Not joystick", "error Run timeout")  # 'error motor stop' comes from a low battery
 _MOVES = {"up", "down", "left", "right", "forward", "back"}
 _SERIAL_NUMBER = "0TQZMOCK000001"
 
@@ -60,7 +62,8 @@ class MockCounters:
     takeoffs: int = 0
     landings: int = 0
     emergencies: int = 0
-    max_airborne_silence_s: float = 0.0
+    max_flying_silence_s: float = 0.0
+    last_rc: tuple[int, int, int, int] = (0, 0, 0, 0)
     events: list[str] = field(default_factory=list)
 
 
@@ -102,6 +105,7 @@ class MockTello:
         self._garbage_sent = 0
         self._state_stopped = False
         self._last_command_s = 0.0
+        self._flying_since_s: float | None = None
         self._speed_cm_s = 100
         self.counters = MockCounters()
         self.path: list[PathSample] = []
@@ -157,6 +161,11 @@ class MockTello:
     def _now_s(self) -> float:
         return self._clock.now_s() - self._t0_s
 
+    @property
+    def clock_offset_s(self) -> float:
+        """Add to a path sample's ``t_s`` to get the injected clock's time (monotonic for the real clock)."""
+        return self._t0_s
+
     # --- views for tests and reports ---------------------------------------------------------------
 
     @property
@@ -178,13 +187,14 @@ class MockTello:
                 "faults_injected": dict(self._dice.injected),
                 "commands_received": c.commands_received,
                 "rc_received": c.rc_received,
+                "last_rc": list(c.last_rc),
                 "replies_sent": c.replies_sent,
                 "state_packets_sent": c.state_packets_sent,
                 "takeoffs": c.takeoffs,
                 "landings": c.landings,
                 "auto_landings": sum(1 for _, what in self._physics.events if what.startswith("auto-land")),
                 "emergencies": c.emergencies,
-                "max_airborne_silence_s": round(c.max_airborne_silence_s, 3),
+                "max_flying_silence_s": round(c.max_flying_silence_s, 3),
                 "max_height_m": round(max(heights), 3) if heights else 0.0,
                 "final_phase": self._physics.phase.value,
                 "battery_pct": round(self._physics.battery_pct, 2),
@@ -228,6 +238,7 @@ class MockTello:
             return
         with self._lock:
             self.counters.rc_received += 1
+            self.counters.last_rc = (values[0], values[1], values[2], values[3])
             self._physics.rc(now_s, values[0], values[1], values[2], values[3])
 
     def _on_emergency(self, now_s: float, sender: tuple[str, int]) -> None:
@@ -265,7 +276,7 @@ class MockTello:
         if verb.endswith("?"):
             return self._read(verb)
         if self._dice.refuse_command():
-            return self._dice.choice(_TAKEOFF_REFUSALS if verb == "takeoff" else _REFUSALS)
+            return self._dice.choice(_REFUSALS)
         if verb == "takeoff":
             return self._takeoff()
         if verb == "land":
@@ -289,7 +300,7 @@ class MockTello:
             p = self._physics
             fields = p.state_fields(self._now_s())
             values: dict[str, str] = {
-                "battery?": str(int(self._reported_battery_pct())),
+                "battery?": str(max(0, math.ceil(self._reported_battery_pct() - 1e-9))),
                 "speed?": str(self._speed_cm_s),
                 "time?": str(int(p.flight_time_s)),
                 "height?": str(round(p.height_m * 100)),
@@ -328,6 +339,8 @@ class MockTello:
             if refusal is not None:
                 return refusal
             self.counters.takeoffs += 1
+            if self.faults.battery_sag > 0:
+                self._dice.count("battery_sag")  # the charge reads low from now until the motors stop
             self.counters.events.append(f"{now_s:.2f} takeoff")
             if self._first_takeoff_s is None:
                 self._first_takeoff_s = now_s
@@ -420,10 +433,13 @@ class MockTello:
         with self._lock:
             p = self._physics
             p.advance(now_s)
-            airborne = p.phase in (FlightPhase.TAKING_OFF, FlightPhase.FLYING, FlightPhase.LANDING)
-            silence_s = now_s - self._last_command_s
-            if airborne:
-                self.counters.max_airborne_silence_s = max(self.counters.max_airborne_silence_s, silence_s)
+            if p.phase is FlightPhase.FLYING and self._flying_since_s is None:
+                self._flying_since_s = now_s
+            elif p.phase is not FlightPhase.FLYING:
+                self._flying_since_s = None
+            if self._flying_since_s is not None:  # takeoff and landing fly themselves; hovering needs commands
+                silence_s = now_s - max(self._last_command_s, self._flying_since_s)
+                self.counters.max_flying_silence_s = max(self.counters.max_flying_silence_s, silence_s)
             x, y, z = (float(v) for v in p.position_m)
             self.path.append(PathSample(now_s, p.phase, (x, y, z), float(p.yaw_deg), float(p.battery_pct)))
             if self._sdk_mode_since_s is None:
@@ -443,8 +459,8 @@ class MockTello:
             if self._dice.drop_state():
                 return None
             fields = p.state_fields(now_s)
-            if "bat" in fields:
-                fields["bat"] = int(self._reported_battery_pct())
+            if self.faults.battery_sag > 0 and "bat" in fields:
+                fields["bat"] = max(0, math.ceil(self._reported_battery_pct() - 1e-9))
         return format_state(fields).encode("ascii")
 
     def _garbage_due(self, now_s: float) -> bool:
@@ -452,3 +468,49 @@ class MockTello:
             return False
         due_s = self._first_takeoff_s + GARBAGE_FIRST_AFTER_TAKEOFF_S + GARBAGE_PERIOD_S * self._garbage_sent
         return now_s >= due_s
+
+
+def serve(
+    sim: SimProfile,
+    faults: FaultSpec,
+    *,
+    host: str,
+    port: int,
+    seed: int | None,
+    duration_s: float | None = None,
+    trace_path: Path | None = None,
+    on_ready: Callable[[MockTello], None] | None = None,
+) -> dict[str, Any]:
+    """Run one mock Tello until ``duration_s`` passes or KeyboardInterrupt; returns its summary.
+
+    ``trace_path`` receives the flown path as CSV (t_s, phase, right_m, forward_m, up_m, yaw_deg, battery_pct).
+    """
+    mock = MockTello(sim, faults, host=host, port=port, seed=seed)
+    mock.start()
+    try:
+        if on_ready is not None:
+            on_ready(mock)
+        done = threading.Event()
+        with contextlib.suppress(KeyboardInterrupt):
+            done.wait(duration_s)
+    finally:
+        mock.stop()
+    if trace_path is not None:
+        write_path_csv(mock.path, trace_path, mock.clock_offset_s)
+    return mock.summary()
+
+
+def write_path_csv(path: list[PathSample], out: Path, clock_offset_s: float = 0.0) -> None:
+    """The mock's flown path, one row per state tick; ``clock_s`` = ``t_s`` + ``clock_offset_s``.
+
+    With the mock's ``clock_offset_s`` that is time.monotonic(), the same time line as a daemon's log.
+    """
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("w", encoding="utf-8") as f:
+        f.write("t_s,clock_s,phase,right_m,forward_m,up_m,yaw_deg,battery_pct\n")
+        for s in path:
+            x, y, z = s.position_m
+            f.write(
+                f"{s.t_s:.3f},{s.t_s + clock_offset_s:.4f},{s.phase.value},{x:.4f},{y:.4f},{z:.4f},"
+                f"{s.yaw_deg:.2f},{s.battery_pct:.2f}\n"
+            )

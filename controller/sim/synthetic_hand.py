@@ -22,7 +22,15 @@ from controller.errors import UsageError
 from controller.messages import LANDMARK_COUNT, FloatArray, HandFrame, HandObservation, Pose, frozen_array
 from controller.perception.camera import CameraModel
 from controller.perception.recording import RecordingWriter
-from controller.sim.hand_model import FINGERS, OK_SIGN, OPEN_PALM, RELAXED, HandShape, hand_landmarks_m, interpolate_shapes
+from controller.sim.hand_model import (
+    FINGERS,
+    OK_SIGN,
+    OPEN_PALM,
+    RELAXED,
+    HandShape,
+    hand_landmarks_m,
+    interpolate_shapes,
+)
 from controller.trajectory.path_csv import save_path_csv
 
 Script = Literal["path", "full"]
@@ -112,7 +120,9 @@ def shape_path(
     return t_s, points
 
 
-def _smooth_noise(rng: np.random.Generator, t_s: FloatArray, amplitude: float, count: int, low_hz: float, high_hz: float) -> FloatArray:
+def _smooth_noise(
+    rng: np.random.Generator, t_s: FloatArray, amplitude: float, count: int, low_hz: float, high_hz: float
+) -> FloatArray:
     """``count`` independent smooth random signals over ``t_s`` (sums of sines), each of RMS ~ amplitude."""
     signals = np.zeros((len(t_s), count))
     for column in range(count):
@@ -130,7 +140,7 @@ def _rotation_xyz(angles_rad: FloatArray) -> FloatArray:
     rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
     ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
     rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return rz @ ry @ rx
+    return np.asarray(rz @ ry @ rx, dtype=np.float64)
 
 
 def _script(script: Script, draw_s: float) -> list[_Segment]:
@@ -220,7 +230,9 @@ def synthesize(
     segments = _script(script, draw_s)
     interpolate = PchipInterpolator(path_t_s - path_t_s[0], path_m, axis=0)
     start_m, end_m = path_m[0], path_m[-1]
-    below_m = np.array([0.0, 0.45 * start_m[2], 0.0])  # far enough down to leave the image
+    lowest_y_m = float(max(start_m[2], end_m[2])) * (camera.height_px - camera.cy_px) / camera.fy_px + 0.25
+    start_below_m = np.array([0.0, max(lowest_y_m - float(start_m[1]), 0.0), 0.0])  # the whole hand below the image
+    end_below_m = np.array([0.0, max(lowest_y_m - float(end_m[1]), 0.0), 0.0])
 
     phases: list[tuple[str, float, float]] = []
     clock = 0.0
@@ -228,7 +240,7 @@ def synthesize(
         phases.append((segment.name, round(clock, 9), round(clock + segment.duration_s, 9)))
         clock = round(clock + segment.duration_s, 9)
     total_s = clock
-    count = int(math.floor(total_s * fps + 1e-9)) + 1
+    count = math.floor(total_s * fps + 1e-9) + 1
     t_s = np.arange(count) / fps
     tilt_rad = np.radians(_smooth_noise(rng, t_s, 7.0, 3, 0.08, 0.4))
     jitter_deg = _smooth_noise(rng, t_s, 2.5, 12, 0.3, 1.5)
@@ -241,13 +253,13 @@ def synthesize(
         if name == "draw":
             centre = interpolate(min(t - start, draw_s))
         elif name in ("enter",):
-            centre = start_m + below_m * (1.0 - float(_ease(np.array(min(progress / 0.7, 1.0)))))
+            centre = start_m + start_below_m * (1.0 - float(_ease(np.array(min(progress / 0.7, 1.0)))))
         elif name == "palm_hold":
             centre = start_m
         elif name == "lower":
-            centre = end_m + below_m * float(_ease(np.array(progress)))
+            centre = end_m + end_below_m * float(_ease(np.array(progress)))
         elif name == "gone":
-            centre = end_m + below_m
+            centre = end_m + end_below_m
         else:
             centre = end_m
         truth[index] = centre
@@ -257,9 +269,23 @@ def synthesize(
         camera_points = centre + (hand_scale * hand_m) @ rotation.T
         world_m = (hand_m - hand_m.mean(axis=0)) @ rotation.T
         frames.append(
-            _observe(camera, camera_points, world_m, float(t), index, rng, noise_px, world_sigma_m, dropout, outliers, handedness)
+            _observe(
+                camera,
+                camera_points,
+                world_m,
+                float(t),
+                index,
+                rng,
+                noise_px,
+                world_sigma_m,
+                dropout,
+                outliers,
+                handedness,
+            )
         )
-    pose_intervals = [(str(s.pose.value), p[1], p[2]) for s, p in zip(segments, phases, strict=True) if s.pose is not None]
+    pose_intervals = [
+        (str(s.pose.value), p[1], p[2]) for s, p in zip(segments, phases, strict=True) if s.pose is not None
+    ]
     return SynthResult(frames, t_s, truth, phases, _merge_intervals(pose_intervals))
 
 
@@ -300,7 +326,9 @@ def _observe(
     if missed or np.any(points_m[:, 2] < 0.05):
         return empty
     pixels = camera.project(points_m)
-    inside = (pixels[:, 0] >= 0) & (pixels[:, 0] < camera.width_px) & (pixels[:, 1] >= 0) & (pixels[:, 1] < camera.height_px)
+    inside = (
+        (pixels[:, 0] >= 0) & (pixels[:, 0] < camera.width_px) & (pixels[:, 1] >= 0) & (pixels[:, 1] < camera.height_px)
+    )
     if int(inside.sum()) < MIN_VISIBLE_LANDMARKS:
         return empty
     pixels = pixels + pixel_noise
@@ -342,3 +370,65 @@ def write_synthetic(
         written = writer.path
     save_path_csv(truth_path, result.truth_t_s, result.truth_m)
     return written
+
+
+@dataclass(frozen=True, slots=True)
+class SynthOptions:
+    """What `handpilot synth` was asked for: a path CSV or a named shape, the camera and the faults."""
+
+    path_csv: Path | None = None
+    shape: str | None = None
+    script: Script = "path"
+    hand_scale: float = 1.0
+    noise_px: float = 0.0
+    dropout: float = 0.0
+    outliers: float = 0.0
+    seed: int = 0
+    fov_deg: float = 60.0
+    size: tuple[int, int] = (640, 480)
+    fps: float = 30.0
+    duration_s: float = 6.0
+    depth_m: float = 0.6
+    size_m: float = 0.25
+
+
+def synth_to_files(options: SynthOptions, recording_path: str | Path, truth_path: str | Path) -> tuple[Path, int, int]:
+    """Synthesize per ``options`` and write recording + TRUTH.csv: (recording file, frames, frames with a hand)."""
+    from controller.trajectory.path_csv import load_path_csv
+
+    if not 10.0 < options.fov_deg < 170.0:
+        raise UsageError(f"--fov-deg must be between 10 and 170, got {options.fov_deg:g}")
+    camera = CameraModel.from_fov(options.size[0], options.size[1], options.fov_deg)
+    if options.path_csv is not None:
+        path_t_s, path_m = load_path_csv(options.path_csv)
+        source = f"synthetic:{options.path_csv.name}"
+    elif options.shape is not None:
+        path_t_s, path_m = shape_path(options.shape, options.duration_s, options.depth_m, options.size_m)
+        source = f"synthetic:{options.shape}"
+    else:
+        raise UsageError("give --path CSV or --shape NAME")
+    result = synthesize(
+        path_t_s,
+        path_m,
+        script=options.script,
+        camera=camera,
+        hand_scale=options.hand_scale,
+        noise_px=options.noise_px,
+        dropout=options.dropout,
+        outliers=options.outliers,
+        seed=options.seed,
+        fps=options.fps,
+    )
+    settings = {
+        "path_csv": None if options.path_csv is None else str(options.path_csv),
+        "shape": options.shape,
+        "script": options.script,
+        "hand_scale": options.hand_scale,
+        "noise_px": options.noise_px,
+        "dropout": options.dropout,
+        "outliers": options.outliers,
+        "seed": options.seed,
+        "fps": options.fps,
+    }
+    written = write_synthetic(result, recording_path, truth_path, camera, source=source, settings=settings)
+    return written, len(result.frames), sum(1 for frame in result.frames if frame.hands)

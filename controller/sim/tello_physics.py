@@ -239,9 +239,10 @@ class TelloPhysics:
 
     def _ground_velocity(self) -> FloatArray:
         if self._phase == FlightPhase.TAKING_OFF or self._phase == FlightPhase.LANDING:
-            return self._air_velocity_mps + self._drift_mps + np.array([0.0, 0.0, self._vertical_ramp_mps()])
+            ramp = np.array([0.0, 0.0, self._vertical_ramp_mps()])
+            return np.asarray(self._air_velocity_mps + self._drift_mps + ramp, dtype=np.float64)
         if self._phase == FlightPhase.FLYING:
-            return self._air_velocity_mps + self._drift_mps
+            return np.asarray(self._air_velocity_mps + self._drift_mps, dtype=np.float64)
         return np.zeros(3)
 
     def _vertical_ramp_mps(self) -> float:

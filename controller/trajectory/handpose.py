@@ -54,7 +54,7 @@ def estimate_hand_pose(
     if not ok:
         return None
     rvec, tvec = cv2.solvePnPRefineLM(object_m, image_px, camera.matrix, distortion, rvec, tvec)
-    rotation, _ = cv2.Rodrigues(rvec)
+    rotation = np.asarray(cv2.Rodrigues(rvec)[0], dtype=np.float64)
     translation = tvec.reshape(3)
     projected, _ = cv2.projectPoints(object_m, rvec, tvec, camera.matrix, distortion)
     residual_px = float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - image_px) ** 2, axis=1))))
@@ -66,4 +66,6 @@ def estimate_hand_pose(
         orientation = palm_rotation(object_m @ rotation.T + translation, hand.handedness)
     else:
         orientation = rotation  # the model's axes are the hand frame's
-    return HandPose(t_s=t_s, position_m=frozen_array(centre_m, (3,)), rotation=frozen_array(orientation, (3, 3)), method="pnp")
+    return HandPose(
+        t_s=t_s, position_m=frozen_array(centre_m, (3,)), rotation=frozen_array(orientation, (3, 3)), method="pnp"
+    )

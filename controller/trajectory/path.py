@@ -8,33 +8,72 @@ a path that is too short, too brief or too sparse to fly.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
+from numpy.typing import NDArray
 
 from controller.errors import UsageError
 from controller.messages import FloatArray, HandPose, Trajectory, frozen_array
 from controller.profile import TrajectoryProfile
+from controller.trajectory.smoothing import noise_sigma
 
-OUTLIER_WINDOW = 5  # samples either side for the running median
-OUTLIER_SIGMA = 5.0  # a residual beyond this many robust sigmas is an outlier
+OUTLIER_NEIGHBOURS = 3  # samples either side a sample is predicted from (a quadratic in time)
+OUTLIER_SIGMA = 6.0  # a prediction error beyond this many noise sigmas (of its axis) is an outlier ...
+OUTLIER_STEPS = (
+    2.0  # ... and beyond this many of its axis's large steps (90th percentile): a sharp corner is no outlier
+)
+OUTLIER_ROUNDS = 10
 MIN_RATE_HZ = 5.0  # fewer samples per second than this is too sparse to follow the hand
+BoolArray = NDArray[np.bool_]
 
 
-def running_median(values: FloatArray, half_window: int) -> FloatArray:
-    """Per-column median over ``half_window`` samples either side (the window shrinks at the ends)."""
-    count = len(values)
-    padded = np.pad(values, ((half_window, half_window), (0, 0)), mode="edge")
-    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * half_window + 1, axis=0)
-    return np.asarray(np.median(windows[:count], axis=-1), dtype=np.float64)
+def neighbour_prediction(t_s: FloatArray, position_m: FloatArray) -> FloatArray:
+    """Each sample predicted from its OUTLIER_NEIGHBOURS neighbours either side (itself left out) by a
+    least-squares quadratic in time; at the ends the window slides inward."""
+    count = len(t_s)
+    half = OUTLIER_NEIGHBOURS
+    width = 2 * half + 1
+    centre = np.clip(np.arange(count) - half, 0, count - width)[:, None] + np.arange(width)[None, :]
+    own = np.arange(count)[:, None]
+    others = np.where(centre == own, -1, centre)
+    offsets = np.sort(others, axis=1)[:, 1:]  # drop the one slot that held the sample itself
+    dt = t_s[offsets] - t_s[:, None]
+    design = np.stack([np.ones_like(dt), dt, dt * dt], axis=-1)  # (N, 2*half, 3)
+    normal = np.transpose(design, (0, 2, 1)) @ design
+    rhs = np.transpose(design, (0, 2, 1)) @ position_m[offsets]
+    coefficients = np.linalg.solve(normal + 1e-12 * np.eye(3), rhs)
+    return np.asarray(coefficients[:, 0, :], dtype=np.float64)  # the fit's value at the sample's own time
 
 
-def outlier_mask(position_m: FloatArray) -> FloatArray:
-    """True where a sample sits more than OUTLIER_SIGMA robust sigmas from its neighbours' median, on any axis."""
-    if len(position_m) < 2 * OUTLIER_WINDOW + 1:
-        return np.zeros(len(position_m), dtype=bool)
-    residual = position_m - running_median(position_m, OUTLIER_WINDOW)
-    sigma = 1.4826 * np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
-    sigma = np.maximum(sigma, 1e-4 * max(float(np.ptp(position_m, axis=0).max()), 1e-6))
-    return np.asarray(np.any(np.abs(residual) > OUTLIER_SIGMA * sigma, axis=1))
+def outlier_mask(t_s: FloatArray, position_m: FloatArray) -> BoolArray:
+    """True for gross outliers: samples far from what their neighbours predict, in noise sigmas of their
+    axis and in that axis's large steps (a clean sharp corner is mispredicted by about one step).
+
+    Each round drops the worst sample of every cluster of exceedances (a local maximum among its
+    neighbours) and predicts again without it, so one wild sample does not take its neighbours with it.
+    """
+    count = len(t_s)
+    mask = np.zeros(count, dtype=bool)
+    window = 2 * OUTLIER_NEIGHBOURS + 1
+    if count < 3 * window:
+        return mask
+    extent = max(float(np.ptp(position_m, axis=0).max()), 1e-9)
+    step = np.percentile(np.abs(np.diff(position_m, axis=0)), 90, axis=0)
+    tolerance = np.maximum(np.maximum(OUTLIER_SIGMA * noise_sigma(position_m), OUTLIER_STEPS * step), 1e-3 * extent)
+    for _ in range(OUTLIER_ROUNDS):
+        kept = np.flatnonzero(~mask)
+        if len(kept) < 3 * window:
+            break
+        points = position_m[kept]
+        score = np.max(np.abs(points - neighbour_prediction(t_s[kept], points)) / tolerance, axis=1)
+        padded = np.pad(score, OUTLIER_NEIGHBOURS, mode="constant")
+        local_max = score >= np.max(np.lib.stride_tricks.sliding_window_view(padded, window), axis=1)
+        worst = (score > 1.0) & local_max
+        if not worst.any():
+            break
+        mask[kept[worst]] = True
+    return mask
 
 
 class PathRecorder:
@@ -78,7 +117,7 @@ class PathRecorder:
         normal = np.vstack(self._normal)
         keep = self._longest_piece(t_s, profile.max_gap_s)
         t_s, position, normal = t_s[keep], position[keep], normal[keep]
-        outliers = outlier_mask(position)
+        outliers = outlier_mask(t_s, position)
         if outliers.any():
             self.notes.append(f"dropped {int(outliers.sum())} outlier sample(s)")
             t_s, position, normal = t_s[~outliers], position[~outliers], normal[~outliers]
@@ -95,7 +134,7 @@ class PathRecorder:
         if len(breaks) == 0:
             return slice(0, len(t_s))
         edges = [0, *breaks.tolist(), len(t_s)]
-        pieces = [(t_s[b - 1] - t_s[a], a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+        pieces = [(t_s[b - 1] - t_s[a], a, b) for a, b in itertools.pairwise(edges)]
         _, start, stop = max(pieces)
         self.notes.append(
             f"the hand was lost for more than {max_gap_s:g} s {len(breaks)} time(s); kept the longest piece, "
@@ -110,7 +149,9 @@ class PathRecorder:
             raise UsageError(f"path too short: {len(t_s)} samples (at least {profile.min_points} needed)", hint)
         duration = float(t_s[-1] - t_s[0])
         if duration < profile.min_duration_s:
-            raise UsageError(f"path too short: {duration:.2f} s drawn (at least {profile.min_duration_s:g} s needed)", hint)
+            raise UsageError(
+                f"path too short: {duration:.2f} s drawn (at least {profile.min_duration_s:g} s needed)", hint
+            )
         rate = (len(t_s) - 1) / duration
         if rate < MIN_RATE_HZ:
             raise UsageError(

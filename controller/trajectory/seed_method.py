@@ -96,4 +96,6 @@ class SeedPoseEstimator:
         centre_px = points.mean(axis=0)
         position = np.array([centre_px[0] / width, (height - centre_px[1]) / width, depth])
         tilt = _rotation(orientation).T @ PALM_FACING_CAMERA
-        return HandPose(t_s=t_s, position_m=frozen_array(position, (3,)), rotation=frozen_array(tilt, (3, 3)), method="seed")
+        return HandPose(
+            t_s=t_s, position_m=frozen_array(position, (3,)), rotation=frozen_array(tilt, (3, 3)), method="seed"
+        )

@@ -54,4 +54,3 @@ def test_that_the_documented_diagram_matches_the_code() -> None:
     assert mermaid_diagram() in DOC.read_text(encoding="utf-8"), (
         "docs/state-machine.md is out of date: run `uv run python tools/make_docs.py`"
     )
-

@@ -1,0 +1,569 @@
+"""The DJI Ryze Tello backend: djitellopy wrapped so the control loop never blocks and never believes a lie.
+
+djitellopy 2.5.0 traps (../shared/notes/tello-sdk-and-djitellopy.md) and what this module does about them:
+- ``takeoff``/``land`` block for seconds: they run on one worker thread; progress shows in the phase.
+- Timeouts come back as an "Aborting ..." string, not an exception: every reply is classified here,
+  and a missing reply is checked against the state stream (a takeoff whose ``ok`` was lost still flew).
+- Stale replies are never flushed (one extra ``ok`` shifts every later reply): the reply queue is
+  drained before each command, and no read command is used at all (battery and height come from state).
+- Its state receiver thread dies for good on one bad packet: a watcher notices, stamps every state
+  packet with its RECEIVE time on the injected clock (so a stale state keeps its old ``t_s`` and the
+  daemon's telemetry-loss guard fires) and starts djitellopy's own receiver again.
+- ``@enforce_types`` raises on floats: rc values are rounded integers, clamped to -100..100.
+- One process can hold one client (UDP 8889/8890 bound once): connect() says so clearly if taken.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import ipaddress
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from controller.backends.errors import BackendError, BackendResult
+from controller.backends.sim import rc_from_setpoint, telemetry_from_state
+from controller.clock import Clock
+from controller.messages import FlightPhase, Telemetry, VelocitySetpoint
+from controller.profile import Profile, TelloProfile
+
+TELLO_HOST = "192.168.10.1"
+TELLO_COMMAND_PORT = 8889
+REQUIRED_STATE_FIELDS = ("vgx", "vgy", "vgz", "h", "bat", "yaw", "pitch", "roll", "time", "tof", "baro")
+AIRBORNE_HEIGHT_M = 0.2  # state height above this: the drone is in the air whatever the replies said
+ON_GROUND_HEIGHT_M = 0.05
+CLIMB_DONE_SPEED_MPS = 0.1  # a takeoff whose climb has slowed below this is over
+WATCH_PERIOD_S = 0.01
+REPLY_POLL_S = 0.01
+HOVER_RC_PERIOD_S = 0.5  # while landing, a hover rc this often (stops a lost 'land' from drifting on)
+MOTION_SEEN_M = 0.05  # a climb or descent of this much shows the drone acted on takeoff/land
+INTERRUPTED = "(wait interrupted)"
+STATE_THREAD_NAME = "udp_state_receiver"
+_AIRBORNE = (FlightPhase.TAKING_OFF, FlightPhase.FLYING, FlightPhase.LANDING)
+_URI_HINT = (
+    "use tello (192.168.10.1), tello:HOST or tello:HOST:PORT with a literal IPv4 address, e.g. tello:127.0.0.1:9889"
+)
+
+
+@dataclass(frozen=True, slots=True)
+class TelloAddress:
+    """Where the drone listens for commands (the state always comes to our port 8890)."""
+
+    host: str = TELLO_HOST
+    port: int = TELLO_COMMAND_PORT
+
+
+def parse_tello_uri(uri: str) -> TelloAddress:
+    """``tello``, ``tello:HOST`` or ``tello:HOST:PORT`` -> address; BackendError(BAD_URI) otherwise.
+
+    The host must be a literal IPv4 address: djitellopy matches replies by source IP, so a name such
+    as ``localhost`` would time out on every command.
+    """
+    scheme, _, rest = uri.strip().partition(":")
+    if scheme.lower() != "tello":
+        raise BackendError(BackendResult.BAD_URI, "parse_tello_uri()", f"{uri!r} is not a tello URI", _URI_HINT)
+    if not rest:
+        return TelloAddress()
+    host, _, port_text = rest.partition(":")
+    try:
+        ipaddress.IPv4Address(host)
+    except ValueError:
+        raise BackendError(
+            BackendResult.BAD_URI, "parse_tello_uri()", f"{host!r} is not a literal IPv4 address", _URI_HINT
+        ) from None
+    if not port_text:
+        return TelloAddress(host)
+    if not port_text.isdigit() or not 1 <= int(port_text) <= 65535:
+        raise BackendError(BackendResult.BAD_URI, "parse_tello_uri()", f"bad port {port_text!r}", _URI_HINT)
+    return TelloAddress(host, int(port_text))
+
+
+def classify_reply(reply: str) -> str:
+    """One word for a reply: ``ok``, ``timeout``, ``interrupted``, ``motor_stop``, ``not_joystick``, ``error``, ``other``."""
+    text = reply.strip().lower()
+    if text == "ok":
+        return "ok"
+    if reply == INTERRUPTED:
+        return "interrupted"
+    if text.startswith("aborting") or "did not receive a response" in text:
+        return "timeout"
+    if "motor stop" in text:
+        return "motor_stop"
+    if "not joystick" in text:
+        return "not_joystick"
+    if text.startswith("error") or "decode error" in text:
+        return "error"
+    return "other"
+
+
+class TelloBackend:
+    """A Tello through djitellopy: non-blocking takeoff/land, rc every tick, SI telemetry stamped on receipt."""
+
+    def __init__(
+        self,
+        address: TelloAddress,
+        settings: TelloProfile,
+        clock: Clock,
+        *,
+        uri: str = "tello",
+        connect_timeout_s: float = 5.0,
+        command_retries: int = 3,
+    ) -> None:
+        self.uri = uri
+        self.address = address
+        self.settings = settings
+        self.clock = clock
+        self.connect_timeout_s = connect_timeout_s
+        self.command_retries = command_retries
+        self.last_error: BackendError | None = None
+        self._last_reply = ""
+        self._next_hover_rc_s = 0.0
+        self._tello: Any = None
+        self._lock = threading.Lock()
+        self._command_lock = threading.Lock()
+        self._phase = FlightPhase.DISCONNECTED
+        self._jobs: queue.Queue[str | None] = queue.Queue()
+        self._worker: threading.Thread | None = None
+        self._watcher: threading.Thread | None = None
+        self._closing = threading.Event()
+        self._abort = threading.Event()  # set by emergency(): the worker stops what it is doing
+        self._last_raw_state: object = None
+        self._fields: dict[str, Any] = {}
+        self._state_t_s: float | None = None
+        self._low_since_s: float | None = None
+        self._high_since_s: float | None = None
+        self._counters = {
+            "state_packets": 0,
+            "incomplete_state_packets": 0,
+            "state_thread_restarts": 0,
+            "stale_replies_drained": 0,
+            "command_timeouts": 0,
+            "command_errors": 0,
+            "rc_sent": 0,
+            "rc_skipped": 0,
+        }
+
+    # --- the Backend interface ------------------------------------------------------------------
+
+    def connect(self) -> None:
+        """Enter SDK mode and wait for the first state packet; BackendError with a hint if either fails."""
+        from djitellopy import Tello
+
+        Tello.LOGGER.setLevel(logging.WARNING)  # djitellopy logs every command at INFO, 20 times a second
+        try:
+            self._tello = Tello(self.address.host, retry_count=max(1, self.command_retries))
+        except OSError as exc:
+            raise BackendError(
+                BackendResult.CONNECTION_FAILED,
+                "connect()",
+                f"cannot bind UDP port {TELLO_COMMAND_PORT}: {exc}",
+                "another process already holds a Tello client on this machine; only one can run at a time",
+            ) from None
+        self._tello.address = (self.address.host, self.address.port)
+        self._closing.clear()
+        self._watcher = threading.Thread(target=self._watch, name="tello-state-watch", daemon=True)
+        self._watcher.start()
+        where = f"{self.address.host}:{self.address.port}"
+        reply = self._command_with_retries("command", self.connect_timeout_s)
+        if reply != "ok":
+            self._shutdown_threads()
+            raise BackendError(
+                BackendResult.CONNECTION_FAILED,
+                "connect()",
+                f"no 'ok' to 'command' from {where} (last reply: {self._last_reply!r})",
+                "join the laptop to the Tello's Wi-Fi (TELLO-XXXXXX), switch the drone on, and retry",
+            )
+        deadline_s = self.clock.now_s() + self.connect_timeout_s
+        while self._state_t_s is None and self.clock.now_s() < deadline_s:
+            self._closing.wait(0.05)
+        if self._state_t_s is None:
+            self._shutdown_threads()
+            raise BackendError(
+                BackendResult.CONNECTION_FAILED,
+                "connect()",
+                f"{where} answered but sent no state packet to UDP port 8890 within {self.connect_timeout_s:g} s",
+                "check that no other program holds UDP port 8890 and that a firewall lets UDP 8890 in",
+            )
+        airborne = self._height_m() > AIRBORNE_HEIGHT_M  # connected to a drone already in the air
+        with self._lock:
+            self._phase = FlightPhase.FLYING if airborne else FlightPhase.LANDED
+        self._worker = threading.Thread(target=self._work, name="tello-worker", daemon=True)
+        self._worker.start()
+
+    def takeoff(self) -> None:
+        """Start a takeoff on the worker thread (ignored unless landed)."""
+        self._require_connected("takeoff()")
+        with self._lock:
+            if self._phase is not FlightPhase.LANDED:
+                return
+            self._phase = FlightPhase.TAKING_OFF
+            self._abort.clear()
+        self._jobs.put("takeoff")
+
+    def land(self) -> None:
+        """Start landing on the worker thread; safe in any phase (a takeoff in progress lands after it)."""
+        if self._tello is None:
+            return
+        with self._lock:
+            if self._phase not in (FlightPhase.TAKING_OFF, FlightPhase.FLYING):
+                return
+            was_flying = self._phase is FlightPhase.FLYING
+            if was_flying:
+                self._phase = FlightPhase.LANDING
+        if was_flying:  # an rc holds until the next one: stop the last velocity now, not after a queue
+            with contextlib.suppress(OSError):
+                self._tello.send_rc_control(0, 0, 0, 0)
+        self._jobs.put("land")
+
+    def emergency(self) -> None:
+        """Motors off now. Sent twice without waiting (a real Tello rarely answers it)."""
+        if self._tello is None:
+            return
+        self._abort.set()
+        for _ in range(2):
+            with contextlib.suppress(OSError):
+                self._tello.send_command_without_return("emergency")
+        with self._lock:
+            self._phase = FlightPhase.EMERGENCY
+
+    def send_velocity(self, setpoint: VelocitySetpoint) -> None:
+        """``rc`` with integer cm/s (and deg/s yaw), only while flying; it also keeps the drone from auto-landing."""
+        if self._tello is None:
+            return
+        with self._lock:
+            flying = self._phase is FlightPhase.FLYING
+        if not flying:
+            self._counters["rc_skipped"] += 1
+            return
+        lr, fb, ud, yaw = rc_from_setpoint(setpoint)
+        with contextlib.suppress(OSError):
+            self._tello.send_rc_control(lr, fb, ud, yaw)
+            self._counters["rc_sent"] += 1
+
+    def telemetry(self) -> Telemetry | None:
+        """The latest state packet in SI, stamped with its receive time; None before the first one."""
+        with self._lock:
+            if self._state_t_s is None or self._tello is None:
+                return None
+            telemetry = telemetry_from_state(self._state_t_s, self._phase, self._fields)
+            extra = dict(telemetry.extra)
+            extra.update({name: float(value) for name, value in self._counters.items()})
+            extra["state_thread_alive"] = 1.0 if _state_thread_alive() else 0.0
+        return Telemetry(
+            t_s=telemetry.t_s,
+            phase=telemetry.phase,
+            velocity_mps=telemetry.velocity_mps,
+            height_m=telemetry.height_m,
+            battery_pct=telemetry.battery_pct,
+            yaw_deg=telemetry.yaw_deg,
+            pitch_deg=telemetry.pitch_deg,
+            roll_deg=telemetry.roll_deg,
+            flight_time_s=telemetry.flight_time_s,
+            extra=extra,
+        )
+
+    def close(self) -> None:
+        """Land if airborne (bounded wait), stop the threads, and end djitellopy's client cleanly."""
+        if self._tello is None:
+            return
+        self.land()
+        limit_s = self.settings.takeoff_timeout_s + self.settings.land_timeout_s * (1 + self.command_retries)
+        deadline_s = self.clock.now_s() + limit_s
+        while self.phase in _AIRBORNE and self.clock.now_s() < deadline_s:
+            self._closing.wait(0.05)
+        self._shutdown_threads()
+        tello, self._tello = self._tello, None
+        tello.is_flying = False  # djitellopy's own flag is never set (we do not use its takeoff()); keep end() quiet
+        with contextlib.suppress(Exception):
+            tello.end()
+        with self._lock:
+            self._phase = FlightPhase.DISCONNECTED
+
+    # --- views ------------------------------------------------------------------------------------
+
+    @property
+    def phase(self) -> FlightPhase:
+        with self._lock:
+            return self._phase
+
+    @property
+    def counters(self) -> dict[str, int]:
+        return dict(self._counters)
+
+    # --- the worker: takeoff and land, with retries and the real replies ---------------------------
+
+    def _work(self) -> None:
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            if job == "takeoff":
+                self._do_takeoff()
+            elif job == "land":
+                self._do_land()
+
+    def _do_takeoff(self) -> None:
+        for attempt in range(1 + self.command_retries):
+            if self._abort.is_set() or self._closing.is_set():
+                return
+            start_m, sent_s = self._height_m(), time.monotonic()
+            reply = self._command(
+                "takeoff",
+                self.settings.takeoff_timeout_s,
+                until=functools.partial(self._takeoff_over_or_lost, start_m, sent_s),
+            )
+            kind = classify_reply(reply)
+            if kind == "interrupted" and self._takeoff_wait_over():
+                return  # the state showed the climb ended (phase already FLYING), or an emergency
+            if (kind == "ok" and self._state_confirms(airborne=True)) or self._height_m() > AIRBORNE_HEIGHT_M:
+                self._set_phase_unless_aborted(FlightPhase.FLYING)
+                return
+            if kind == "motor_stop":  # low battery: retrying will not charge it
+                self._fail("takeoff()", BackendResult.LOW_BATTERY, reply, "charge the battery (the drone refused)")
+                return
+            if attempt < self.command_retries:
+                self._closing.wait(self.settings.retry_pause_s)
+        result = BackendResult.TIMEOUT if classify_reply(reply) == "timeout" else BackendResult.COMMAND_REFUSED
+        self._fail("takeoff()", result, reply, "check the battery, the propellers and the room's light")
+
+    def _do_land(self) -> None:
+        with self._lock:
+            if self._phase not in _AIRBORNE:
+                return
+            self._phase = FlightPhase.LANDING
+        with contextlib.suppress(OSError):
+            self._tello.send_rc_control(0, 0, 0, 0)
+        for attempt in range(1 + self.command_retries):
+            if self._abort.is_set():
+                return
+            start_m, sent_s = self._height_m(), time.monotonic()
+            reply = self._command(
+                "land",
+                self.settings.land_timeout_s,
+                until=functools.partial(self._land_over_or_lost, start_m, sent_s),
+            )
+            if classify_reply(reply) == "interrupted" and self._land_wait_over():
+                return
+            if (classify_reply(reply) == "ok" and self._state_confirms(airborne=False)) or self._on_ground():
+                self._set_phase_unless_aborted(FlightPhase.LANDED)
+                return
+            if attempt < self.command_retries:
+                self._closing.wait(self.settings.retry_pause_s)
+        # No 'ok' after every retry: stay LANDING. The watcher sees the ground in the state; with no
+        # commands at all the drone lands itself after 15 s.
+        self._fail("land()", BackendResult.TIMEOUT, self._last_reply, None, keep_phase=True)
+
+    def _takeoff_wait_over(self) -> bool:
+        return self._abort.is_set() or self.phase is not FlightPhase.TAKING_OFF
+
+    def _land_wait_over(self) -> bool:
+        """Landing is over (or aborted); meanwhile re-send a hover rc so a lost 'land' leaves the drone still."""
+        now_s = time.monotonic()
+        if now_s >= self._next_hover_rc_s:
+            self._next_hover_rc_s = now_s + HOVER_RC_PERIOD_S
+            with contextlib.suppress(OSError):
+                self._tello.send_rc_control(0, 0, 0, 0)
+        return self._abort.is_set() or self.phase is not FlightPhase.LANDING
+
+    def _takeoff_over_or_lost(self, start_height_m: float, sent_s: float) -> bool:
+        return self._takeoff_wait_over() or self._no_motion(start_height_m, sent_s, climbing=True)
+
+    def _land_over_or_lost(self, start_height_m: float, sent_s: float) -> bool:
+        return self._land_wait_over() or self._no_motion(start_height_m, sent_s, climbing=False)
+
+    def _no_motion(self, start_height_m: float, sent_s: float, climbing: bool) -> bool:
+        """Fresh state shows no climb (or descent) ``no_motion_retry_s`` after the command: it was lost."""
+        if time.monotonic() - sent_s < self.settings.no_motion_retry_s:
+            return False
+        with self._lock:
+            fresh = self._state_t_s is not None and self.clock.now_s() - self._state_t_s < 1.0
+            height_m = float(self._fields.get("h", 0.0)) / 100.0
+        moved_m = height_m - start_height_m if climbing else start_height_m - height_m
+        return fresh and moved_m < MOTION_SEEN_M
+
+    def _fail(self, origin: str, result: BackendResult, reply: str, hint: str | None, keep_phase: bool = False) -> None:
+        self.last_error = BackendError(result, origin, reply, hint)
+        if not keep_phase:
+            self._set_phase_unless_aborted(FlightPhase.LANDED)
+
+    def _set_phase_unless_aborted(self, phase: FlightPhase) -> None:
+        with self._lock:
+            if not self._abort.is_set():
+                self._phase = phase
+
+    # --- commands ---------------------------------------------------------------------------------
+
+    def _command(self, command: str, timeout_s: float, until: Callable[[], bool] | None = None) -> str:
+        """Send one command through djitellopy's socket and wait for its reply in djitellopy's reply queue.
+
+        Stale replies are drained first (the desync trap). The wait is our own, not
+        ``send_command_with_return``'s, because that one cannot be interrupted: a takeoff whose 'ok'
+        was lost would block a landing for 20 s. ``until`` ends the wait early (returns 'interrupted').
+        Link timeouts run on the wall clock: they measure the radio, not the control loop's time.
+        """
+        with self._command_lock:
+            responses: list[bytes] = self._tello.get_own_udp_object()["responses"]
+            stale = len(responses)
+            if stale:
+                del responses[:stale]
+                self._counters["stale_replies_drained"] += stale
+            self._tello.send_command_without_return(command)
+            deadline_s = time.monotonic() + timeout_s
+            while True:
+                if responses:
+                    reply = responses.pop(0).decode("utf-8", errors="replace").rstrip("\r\n")
+                    break
+                if until is not None and until():
+                    reply = INTERRUPTED
+                    break
+                if time.monotonic() > deadline_s or self._closing.is_set():
+                    reply = f"Aborting command '{command}'. Did not receive a response after {timeout_s:g} seconds"
+                    break
+                self._closing.wait(REPLY_POLL_S)
+        kind = classify_reply(reply)
+        if kind == "timeout":
+            self._counters["command_timeouts"] += 1
+        elif kind not in ("ok", "interrupted"):
+            self._counters["command_errors"] += 1
+        self._last_reply = reply
+        return reply
+
+    def _command_with_retries(self, command: str, timeout_s: float) -> str:
+        for attempt in range(1 + self.command_retries):
+            reply = self._command(command, timeout_s)
+            if classify_reply(reply) == "ok":
+                return "ok"
+            if attempt < self.command_retries:
+                self._closing.wait(self.settings.retry_pause_s)
+        return reply
+
+    def _require_connected(self, origin: str) -> None:
+        if self._tello is None or self._worker is None:
+            raise BackendError(BackendResult.CONNECTION_FAILED, origin, "not connected", "call connect() first")
+
+    # --- the state watcher ------------------------------------------------------------------------
+
+    def _watch(self) -> None:
+        """Stamp each new state packet on receipt, revive a dead receiver, and read the phase from the state."""
+        next_revive_check_s = 0.0
+        while not self._closing.is_set():
+            tello = self._tello
+            if tello is None:
+                return
+            raw = tello.get_own_udp_object()["state"] if tello.address[0] in _drones() else None
+            now_s = self.clock.now_s()
+            if raw is not None and raw is not self._last_raw_state:
+                self._last_raw_state = raw
+                if raw:
+                    self._on_state(now_s, raw)
+            if now_s >= next_revive_check_s:
+                next_revive_check_s = now_s + self.settings.state_thread_check_s
+                if not _state_thread_alive() and self.settings.restart_state_thread:
+                    _start_state_thread()
+                    self._counters["state_thread_restarts"] += 1
+            self._closing.wait(WATCH_PERIOD_S)
+
+    def _on_state(self, now_s: float, raw: dict[str, Any]) -> None:
+        merged = {**self._fields, **{k: v for k, v in raw.items() if isinstance(v, int | float)}}
+        complete = all(name in merged for name in REQUIRED_STATE_FIELDS)
+        with self._lock:
+            self._counters["state_packets"] += 1
+            if not all(name in raw for name in REQUIRED_STATE_FIELDS):
+                self._counters["incomplete_state_packets"] += 1
+            if not complete:
+                return
+            self._fields = merged
+            self._state_t_s = now_s
+            self._phase_from_state(now_s, float(merged["h"]) / 100.0, abs(float(merged["vgz"])) / 10.0)
+
+    def _phase_from_state(self, now_s: float, height_m: float, vertical_speed_mps: float) -> None:
+        """What the drone does on its own (auto-land, a takeoff whose reply was lost) shows in its height.
+
+        A climb that has ended (high, no vertical speed) means the takeoff is over even before its
+        ``ok`` arrives: the loop may start sending rc at once, which keeps the drone from its 15 s auto-land.
+        """
+        hold_s = self.settings.phase_from_state_s
+        low = height_m <= ON_GROUND_HEIGHT_M
+        high = height_m >= AIRBORNE_HEIGHT_M and (
+            self._phase is not FlightPhase.TAKING_OFF or vertical_speed_mps < CLIMB_DONE_SPEED_MPS
+        )
+        self._low_since_s = None if not low else now_s if self._low_since_s is None else self._low_since_s
+        self._high_since_s = None if not high else now_s if self._high_since_s is None else self._high_since_s
+        low_held = self._low_since_s is not None and now_s - self._low_since_s >= hold_s
+        high_held = self._high_since_s is not None and now_s - self._high_since_s >= hold_s
+        if self._phase in (FlightPhase.FLYING, FlightPhase.LANDING) and low_held:
+            self._phase = FlightPhase.LANDED
+        elif self._phase in (FlightPhase.LANDED, FlightPhase.TAKING_OFF) and high_held:
+            self._phase = FlightPhase.FLYING  # airborne although we thought not: the daemon must land it
+
+    def _state_confirms(self, airborne: bool) -> bool:
+        """Does the state agree with an 'ok' (a late or duplicated 'ok' can belong to another command)?
+
+        Waits up to ``phase_from_state_s`` for the height to agree; without fresh state the reply is trusted.
+        """
+        deadline_s = self.clock.now_s() + self.settings.phase_from_state_s
+        while True:
+            with self._lock:
+                fresh = self._state_t_s is not None and self.clock.now_s() - self._state_t_s < 1.0
+                height_m = float(self._fields.get("h", 0.0)) / 100.0
+            if not fresh:
+                return True
+            if (height_m > AIRBORNE_HEIGHT_M) if airborne else (height_m <= ON_GROUND_HEIGHT_M):
+                return True
+            if self.clock.now_s() >= deadline_s or self._closing.is_set():
+                return False
+            self._closing.wait(0.05)
+
+    def _height_m(self) -> float:
+        with self._lock:
+            return float(self._fields.get("h", 0.0)) / 100.0
+
+    def _on_ground(self) -> bool:
+        with self._lock:
+            fresh = self._state_t_s is not None and self.clock.now_s() - self._state_t_s < 1.0
+            return fresh and float(self._fields.get("h", 0.0)) / 100.0 <= ON_GROUND_HEIGHT_M
+
+    def _shutdown_threads(self) -> None:
+        self._closing.set()
+        self._jobs.put(None)
+        for thread in (self._worker, self._watcher):
+            if thread is not None and thread is not threading.current_thread():
+                thread.join(timeout=2.0)
+        self._worker = self._watcher = None
+
+
+def _drones() -> dict[str, Any]:
+    import djitellopy.tello as tello_module
+
+    drones: dict[str, Any] | None = tello_module.drones
+    return drones if drones is not None else {}
+
+
+def _state_thread_alive() -> bool:
+    return any(STATE_THREAD_NAME in t.name and t.is_alive() for t in threading.enumerate())
+
+
+def _start_state_thread() -> None:
+    """Start djitellopy's own state receiver again (its socket closed with the dead thread)."""
+    from djitellopy import Tello
+
+    thread = threading.Thread(target=Tello.udp_state_receiver, name=f"handpilot-{STATE_THREAD_NAME}", daemon=True)
+    thread.start()
+
+
+def open_tello(uri: str, profile: Profile, clock: Clock) -> TelloBackend:
+    """The registry's factory for ``tello``, ``tello:HOST``, ``tello:HOST:PORT``."""
+    backend = profile.backend
+    return TelloBackend(
+        parse_tello_uri(uri),
+        backend.tello,
+        clock,
+        uri=uri,
+        connect_timeout_s=backend.connect_timeout_s,
+        command_retries=backend.command_retries,
+    )

@@ -1,0 +1,134 @@
+"""Labelled landmark rows on disk: the CSV that ``gestures record`` writes and ``train``/``eval`` read.
+
+One header line, then one row per hand: ``label``, the 42 seed features (``x0, y0 ... x20, y20``,
+see features.py), then ``handedness``, ``source`` and ``frame`` for tracing a row back to its
+picture. Rows are appended and flushed to disk one at a time, so a crash loses nothing already
+written, and recording again into the same file adds to it.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import IO
+
+import numpy as np
+
+from controller.errors import UsageError
+from controller.gestures.features import FEATURE_COUNT, FEATURE_NAMES
+from controller.messages import FloatArray, Pose
+
+LABEL_COLUMN = "label"
+META_COLUMNS = ("handedness", "source", "frame")
+HEADER = (LABEL_COLUMN, *FEATURE_NAMES, *META_COLUMNS)
+
+
+def parse_label(text: str) -> Pose:
+    """A pose name as a Pose, or UsageError listing the valid names."""
+    try:
+        return Pose(text.strip().lower())
+    except ValueError:
+        raise UsageError(f"unknown pose label {text!r}", f"use one of: {', '.join(p.value for p in Pose)}") from None
+
+
+@dataclass(frozen=True)
+class LabelledRows:
+    """Rows read from a data set: features (N, 42), labels, and where each row came from."""
+
+    features: FloatArray
+    labels: tuple[Pose, ...]
+    sources: tuple[str, ...]
+    frames: tuple[int, ...]
+    handedness: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+
+class RowWriter:
+    """Appends labelled rows to a CSV, each one flushed and synced before the next."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        if self.path.is_dir():
+            raise UsageError(f"{self.path} is a folder", "give a CSV file name, e.g. data/gestures.csv")
+        existing = self.path.exists() and self.path.stat().st_size > 0
+        if existing:
+            with self.path.open("r", encoding="utf-8", newline="") as handle:
+                first = next(csv.reader(handle), [])
+            if tuple(first) != HEADER:
+                raise UsageError(
+                    f"{self.path} exists but is not a handpilot gesture data set", "record into a new file"
+                )
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._handle: IO[str] = self.path.open("a", encoding="utf-8", newline="")
+        except OSError as exc:
+            raise UsageError(f"cannot write {self.path}: {exc}") from None
+        self._writer = csv.writer(self._handle)
+        self.rows_written = 0
+        if not existing:
+            self._emit(HEADER)
+
+    def _emit(self, row: tuple[object, ...] | list[object]) -> None:
+        self._writer.writerow(row)
+        self._handle.flush()
+        os.fsync(self._handle.fileno())
+
+    def write(self, label: Pose, features: FloatArray, handedness: str = "", source: str = "", frame: int = 0) -> None:
+        values = np.asarray(features, dtype=np.float64)
+        if values.shape != (FEATURE_COUNT,):
+            raise ValueError(f"expected {FEATURE_COUNT} features, got shape {values.shape}")
+        self._emit([label.value, *(repr(float(v)) for v in values), handedness, source, frame])
+        self.rows_written += 1
+
+    def close(self) -> None:
+        if not self._handle.closed:
+            self._handle.close()
+
+    def __enter__(self) -> RowWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+def read_rows(path: str | Path) -> LabelledRows:
+    """Every row of a data set; UsageError names the file and line of the first bad row."""
+    file = Path(path)
+    if not file.is_file():
+        raise UsageError(
+            f"{file}: no such data set", "record one with `handpilot gestures record --label L --source ...`"
+        )
+    features: list[FloatArray] = []
+    labels: list[Pose] = []
+    sources: list[str] = []
+    frames: list[int] = []
+    hands: list[str] = []
+    with file.open("r", encoding="utf-8", newline="") as handle:
+        reader = csv.DictReader(handle)
+        missing = [c for c in (LABEL_COLUMN, *FEATURE_NAMES) if c not in (reader.fieldnames or [])]
+        if missing:
+            raise UsageError(
+                f"{file}: not a gesture data set (missing columns {', '.join(missing[:4])}...)",
+                "the header must be label, x0, y0 ... x20, y20 as `handpilot gestures record` writes it",
+            )
+        for line, row in enumerate(reader, start=2):
+            try:
+                labels.append(parse_label(row[LABEL_COLUMN] or ""))
+                features.append(np.array([float(row[c] or "nan") for c in FEATURE_NAMES]))
+            except (UsageError, ValueError, TypeError) as exc:
+                raise UsageError(f"{file}, line {line}: bad row ({exc})") from None
+            if not np.all(np.isfinite(features[-1])):
+                raise UsageError(f"{file}, line {line}: a feature is empty or not a finite number")
+            sources.append(row.get("source") or "")
+            frames.append(int(row.get("frame") or 0))
+            hands.append(row.get("handedness") or "")
+    if not labels:
+        raise UsageError(f"{file}: holds no rows")
+    return LabelledRows(np.array(features), tuple(labels), tuple(sources), tuple(frames), tuple(hands))

@@ -1,0 +1,187 @@
+"""What the gesture subcommands do: classify inputs, record labelled rows, train and evaluate models.
+
+The CLI only parses arguments and prints; everything it calls lives here so it can be tested.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.errors import UsageError
+from controller.gestures.dataset import RowWriter, parse_label, read_rows
+from controller.gestures.evaluate import Evaluation, evaluate
+from controller.gestures.features import hand_features, observation_from_features
+from controller.gestures.inputs import hand_frames
+from controller.gestures.model import load_recognizer, save_model, train_model
+from controller.gestures.poses import PoseRecognizer
+from controller.messages import HandFrame, Pose
+from controller.profile import GesturesProfile, PerceptionProfile
+
+NO_HAND = "no_hand"  # the prediction for a labelled image in which MediaPipe finds no hand
+
+
+def frame_json(frame: HandFrame, recognizer: PoseRecognizer, gestures: GesturesProfile) -> dict[str, Any]:
+    """One frame as ``classify --json`` prints it; ``command`` is what the pose maps to when held."""
+    hands = []
+    for hand in frame.hands:
+        estimate = recognizer.classify(hand, frame.width_px, frame.height_px)
+        command = gestures.command_map.get(estimate.pose)
+        hands.append(
+            {
+                "center": [round(estimate.center_norm[0], 5), round(estimate.center_norm[1], 5)],
+                "handedness": hand.handedness,
+                "pose": estimate.pose.value,
+                "confidence": round(estimate.confidence, 4),
+                "fingers": estimate.fingers.as_dict(),
+                "command": command.value if command is not None else None,
+            }
+        )
+    return {"source": frame.source, "frame": frame.frame_index, "hands": hands}
+
+
+def classify_inputs(
+    inputs: Sequence[str], perception: PerceptionProfile, gestures: GesturesProfile, landmarker_model: str | None = None
+) -> Iterator[dict[str, Any]]:
+    """``frame_json`` for every frame of every input, in order."""
+    recognizer = load_recognizer(gestures)
+    for spec in inputs:
+        for frame in hand_frames(spec, perception, landmarker_model):
+            yield frame_json(frame, recognizer, gestures)
+
+
+@dataclass(frozen=True)
+class RecordSummary:
+    frames: int
+    rows: int
+    out: Path
+
+
+def record(
+    label: str,
+    sources: Sequence[str],
+    out: str | Path,
+    perception: PerceptionProfile,
+    every: int = 1,
+    max_rows: int | None = None,
+    landmarker_model: str | None = None,
+) -> RecordSummary:
+    """Append one row per detected hand (the first in each frame, every ``every``-th frame) to ``out``."""
+    pose = parse_label(label)
+    if every < 1:
+        raise UsageError("--every must be at least 1")
+    frames = 0
+    with RowWriter(out) as writer:
+        for spec in sources:
+            for frame in hand_frames(spec, perception, landmarker_model):
+                frames += 1
+                hand = frame.hand
+                if hand is None or (frame.frame_index % every):
+                    continue
+                features = hand_features(hand, frame.width_px, frame.height_px)
+                writer.write(pose, features, hand.handedness, frame.source, frame.frame_index)
+                if max_rows is not None and writer.rows_written >= max_rows:
+                    return RecordSummary(frames, writer.rows_written, writer.path)
+        return RecordSummary(frames, writer.rows_written, writer.path)
+
+
+@dataclass(frozen=True)
+class TrainSummary:
+    rows: int
+    labels: tuple[str, ...]
+    holdout: Evaluation | None  # scores on a held-out fifth of the rows, when there are enough
+    out: Path
+
+
+def train(
+    data_csv: str | Path, out: str | Path, hidden_layers: tuple[int, ...] = (64, 32), seed: int = 0
+) -> TrainSummary:
+    """Train on a recorded data set, score it on a held-out fifth, then refit on all rows and save."""
+    rows = read_rows(data_csv)
+    labels = rows.labels
+    holdout = None
+    if len(rows) >= 25:
+        rng = np.random.default_rng(seed)
+        test = np.zeros(len(rows), dtype=bool)
+        for name in sorted(set(labels)):
+            members = np.flatnonzero([label == name for label in labels])
+            rng.shuffle(members)
+            test[members[: len(members) // 5]] = True
+        if test.any() and len({labels[i] for i in np.flatnonzero(~test)}) >= 2:
+            trial = train_model(rows.features[~test], [labels[i] for i in np.flatnonzero(~test)], hidden_layers, seed)
+            predicted, _ = trial.predict(rows.features[test])
+            holdout = evaluate([labels[i].value for i in np.flatnonzero(test)], [p.value for p in predicted])
+    model = train_model(rows.features, labels, hidden_layers, seed)
+    save_model(model, out)
+    return TrainSummary(len(rows), tuple(p.value for p in model.labels), holdout, Path(out))
+
+
+def eval_csv(data_csv: str | Path, recognizer: PoseRecognizer) -> Evaluation:
+    """Score a recogniser on a recorded data set (rows rebuilt as hands from their 42 features)."""
+    rows = read_rows(data_csv)
+    predicted = []
+    for features, handedness in zip(rows.features, rows.handedness, strict=True):
+        estimate = recognizer.classify(observation_from_features(features, handedness), 1, 1)
+        predicted.append(estimate.pose.value)
+    items = [f"{s or data_csv}#{f}" for s, f in zip(rows.sources, rows.frames, strict=True)]
+    return evaluate([p.value for p in rows.labels], predicted, items)
+
+
+def image_labels(folder: str | Path, labels_csv: str | Path | None) -> list[tuple[Path, Pose]]:
+    """Labelled images: from a CSV (``filename`` and ``label`` columns) or from sub-folders named by pose."""
+    from controller.perception.sources import IMAGE_SUFFIXES
+
+    root = Path(folder)
+    if not root.is_dir():
+        raise UsageError(f"{root}: not a folder of images")
+    if labels_csv is not None:
+        file = Path(labels_csv)
+        if not file.is_file():
+            raise UsageError(f"{file}: no such labels file")
+        with file.open("r", encoding="utf-8", newline="") as handle:
+            reader = csv.DictReader(handle)
+            if not {"filename", "label"} <= set(reader.fieldnames or []):
+                raise UsageError(f"{file}: needs the columns filename and label")
+            return [(root / row["filename"], parse_label(row["label"])) for row in reader]
+    labelled: list[tuple[Path, Pose]] = []
+    for sub in sorted(p for p in root.iterdir() if p.is_dir()):
+        pose = parse_label(sub.name)
+        labelled.extend((image, pose) for image in sorted(sub.iterdir()) if image.suffix.lower() in IMAGE_SUFFIXES)
+    if not labelled:
+        raise UsageError(
+            f"{root}: no labelled images",
+            "put images in sub-folders named by pose (open_palm/, fist/, ...) or give --labels LABELS.csv",
+        )
+    return labelled
+
+
+def eval_images(
+    labelled: Sequence[tuple[Path, Pose]],
+    recognizer: PoseRecognizer,
+    perception: PerceptionProfile,
+    landmarker_model: str | None = None,
+) -> Evaluation:
+    """Score a recogniser on labelled images; an image without a detected hand counts as ``no_hand``."""
+    import cv2
+
+    from controller.perception.landmarker import Landmarker
+    from controller.perception.quiet import native_stderr_silenced
+
+    truth, predicted, items = [], [], []
+    with native_stderr_silenced(), Landmarker(perception, "image", landmarker_model) as landmarker:
+        for index, (path, pose) in enumerate(labelled):
+            image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if image is None:
+                raise UsageError(f"{path}: not a readable image")
+            frame = landmarker.detect(image, 0.0, index, str(path))
+            hand = frame.hand
+            guess = NO_HAND if hand is None else recognizer.classify(hand, frame.width_px, frame.height_px).pose.value
+            truth.append(pose.value)
+            predicted.append(guess)
+            items.append(str(path))
+    return evaluate(truth, predicted, items)

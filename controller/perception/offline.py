@@ -1,0 +1,69 @@
+"""Landmarks for files and cameras frame by frame, as fast as they come: no pacing, nothing dropped.
+
+What ``handpilot landmarks`` prints and what the tests and benchmarks measure. Stills run in
+MediaPipe's IMAGE mode (each image on its own); videos and webcams in VIDEO mode (tracking from
+frame to frame), with a fresh landmarker per video so timestamps start again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+from controller.messages import HandFrame
+from controller.perception.filter import LandmarkFilter
+from controller.perception.landmarker import Landmarker
+from controller.perception.recording import frame_to_json, iter_frames
+from controller.perception.sources import FrameSource, open_source, parse_source
+from controller.profile import Profile
+
+
+def frame_json(frame: HandFrame) -> dict[str, Any]:
+    """The ``landmarks --json`` object for one frame: the recording's frame line led by its source."""
+    return {"source": frame.source, **frame_to_json(frame)}
+
+
+def _frames_of(source: FrameSource, landmarker: Landmarker, max_frames: int | None) -> Iterator[HandFrame]:
+    for count, captured in enumerate(source):
+        if max_frames is not None and count >= max_frames:
+            return
+        yield landmarker.detect(captured.image_bgr, captured.t_s, captured.index, captured.source)
+
+
+def landmark_frames(
+    inputs: Sequence[str],
+    profile: Profile,
+    model_path: str | None = None,
+    filtered: bool = False,
+    max_frames: int | None = None,
+) -> Iterator[HandFrame]:
+    """HandFrames for every image, video frame or webcam frame of ``inputs`` in order.
+
+    ``filtered`` runs the profile's landmark filter over each video (not over stills, which are
+    unrelated images); ``max_frames`` caps each input (a webcam otherwise runs until interrupted).
+    A recording (``replay:PATH`` or ``.jsonl``) yields its recorded frames.
+    """
+    specs = [parse_source(text) for text in inputs]  # every spec checked before any work starts
+    image_landmarker: Landmarker | None = None
+    camera = profile.camera
+    try:
+        for spec in specs:
+            if spec.kind == "replay":
+                for count, frame in enumerate(iter_frames(spec.target)):
+                    if max_frames is not None and count >= max_frames:
+                        break
+                    yield frame
+                continue
+            with open_source(spec, fps=camera.fps, width_px=camera.width_px, height_px=camera.height_px) as source:
+                if spec.kind == "images":
+                    if image_landmarker is None:
+                        image_landmarker = Landmarker(profile.perception, mode="image", model_path=model_path)
+                    yield from _frames_of(source, image_landmarker, max_frames)
+                    continue
+                with Landmarker(profile.perception, mode="video", model_path=model_path) as landmarker:
+                    landmark_filter = LandmarkFilter(profile.perception.filter) if filtered else None
+                    for frame in _frames_of(source, landmarker, max_frames):
+                        yield landmark_filter.step(frame) if landmark_filter is not None else frame
+    finally:
+        if image_landmarker is not None:
+            image_landmarker.close()

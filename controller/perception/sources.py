@@ -1,0 +1,244 @@
+"""Where frames come from: webcams, video files, images and folders of images, named by a spec string.
+
+Spec strings: ``webcam:N``, ``video:PATH``, ``images:PATH`` (an image or a folder), ``replay:PATH`` (a
+recording: already landmarks, so it has no frame source here; see feed.py), or a bare path whose
+extension or kind decides. Each source yields CapturedFrames with a capture time ``t_s``: a video
+file's container timestamps (seconds from its first frame), a webcam's clock time when the frame
+arrived, or ``index / fps`` for a sequence of still images (stills carry no capture time).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal
+
+import numpy as np
+
+from controller.errors import UsageError
+
+IMAGE_SUFFIXES = frozenset({".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff"})
+VIDEO_SUFFIXES = frozenset({".mp4", ".mov", ".mkv", ".avi", ".webm", ".m4v", ".hevc", ".h264", ".h265", ".ts"})
+RECORDING_SUFFIXES = frozenset({".jsonl"})
+
+SourceKind = Literal["webcam", "video", "images", "replay"]
+
+
+class SourceError(UsageError):
+    """A source that cannot be opened or read (missing file, undecodable video, vanished camera)."""
+
+
+@dataclass(frozen=True, slots=True)
+class SourceSpec:
+    """A parsed source spec: its kind and its target (a path, or the webcam's index as text)."""
+
+    kind: SourceKind
+    target: str
+
+    def __str__(self) -> str:
+        return f"{self.kind}:{self.target}"
+
+
+@dataclass(frozen=True, slots=True)
+class CapturedFrame:
+    """One image from a source with its capture time."""
+
+    image_bgr: np.ndarray
+    t_s: float
+    index: int
+    source: str
+
+
+def parse_source(spec: str) -> SourceSpec:
+    """``webcam:N``, ``video:PATH``, ``images:PATH``, ``replay:PATH`` or a bare path (kind from what it is)."""
+    prefix, sep, rest = spec.partition(":")
+    if sep and prefix in ("webcam", "video", "images", "replay"):
+        if not rest:
+            raise SourceError(f"source {spec!r} names no {'camera index' if prefix == 'webcam' else 'path'}")
+        if prefix == "webcam" and not rest.isdigit():
+            raise SourceError(f"source {spec!r}: the webcam index must be a number", "e.g. webcam:0")
+        return SourceSpec(prefix, rest)  # type: ignore[arg-type]
+    path = Path(spec)
+    if path.is_dir():
+        return SourceSpec("replay", spec) if (path / "recording.jsonl").is_file() else SourceSpec("images", spec)
+    suffix = path.suffix.lower()
+    if suffix in IMAGE_SUFFIXES:
+        return SourceSpec("images", spec)
+    if suffix in RECORDING_SUFFIXES:
+        return SourceSpec("replay", spec)
+    if suffix in VIDEO_SUFFIXES:
+        return SourceSpec("video", spec)
+    if not path.exists():
+        raise SourceError(
+            f"source {spec!r}: no such file or folder", "give webcam:N, video:PATH, images:PATH, replay:PATH or a path"
+        )
+    return SourceSpec("video", spec)  # an unknown extension: let the decoder judge it
+
+
+def image_paths(target: str | Path) -> list[Path]:
+    """An image file, or every image in a folder in name order."""
+    path = Path(target)
+    if path.is_dir():
+        found = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+        if not found:
+            raise SourceError(f"{path}: the folder holds no images ({', '.join(sorted(IMAGE_SUFFIXES))})")
+        return found
+    if not path.is_file():
+        raise SourceError(f"{path}: no such image")
+    return [path]
+
+
+class FrameSource:
+    """Base of the sources: an iterator of CapturedFrames that is also a context manager."""
+
+    name: str = ""
+    fps: float = 0.0
+
+    def __iter__(self) -> Iterator[CapturedFrame]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release the device or file; safe to call twice."""
+
+    def __enter__(self) -> FrameSource:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+class ImageSource(FrameSource):
+    """Still images (a file or a folder), as a sequence at ``fps`` frames per second."""
+
+    def __init__(self, target: str | Path, fps: float = 30.0) -> None:
+        self.paths = image_paths(target)
+        self.name = str(target)
+        self.fps = fps
+
+    def __iter__(self) -> Iterator[CapturedFrame]:
+        import cv2
+
+        for index, path in enumerate(self.paths):
+            image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if image is None:
+                raise SourceError(f"{path}: not a readable image (corrupt or unsupported format)")
+            yield CapturedFrame(image, index / self.fps, index, str(path))
+
+
+class VideoFileSource(FrameSource):
+    """A video file decoded by OpenCV's FFmpeg backend (H.264, HEVC, ...), stamped by its container."""
+
+    def __init__(self, path: str | Path) -> None:
+        import cv2
+
+        self.path = Path(path)
+        self.name = str(path)
+        if not self.path.is_file():
+            raise SourceError(f"{self.path}: no such video file")
+        self._capture: Any = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+        if not self._capture.isOpened():
+            self._capture.release()
+            raise SourceError(f"{self.path}: cannot be decoded as a video (corrupt, or a codec FFmpeg lacks)")
+        self.fps = float(self._capture.get(cv2.CAP_PROP_FPS)) or 30.0
+        self.frame_count = int(self._capture.get(cv2.CAP_PROP_FRAME_COUNT))
+
+    def __iter__(self) -> Iterator[CapturedFrame]:
+        import cv2
+
+        index = 0
+        first_ms: float | None = None
+        last_t_s = -1.0
+        while self._capture is not None:
+            ok, image = self._capture.read()
+            if not ok or image is None:
+                if index == 0:
+                    raise SourceError(f"{self.path}: no frame could be decoded")
+                return
+            position_ms = float(self._capture.get(cv2.CAP_PROP_POS_MSEC))
+            if first_ms is None:
+                first_ms = position_ms
+            t_s = (position_ms - first_ms) / 1000.0
+            if t_s <= last_t_s:  # a container without usable timestamps: fall back to the frame rate
+                t_s = last_t_s + 1.0 / self.fps
+            last_t_s = t_s
+            yield CapturedFrame(image, t_s, index, self.name)
+            index += 1
+
+    def close(self) -> None:
+        if self._capture is not None:
+            self._capture.release()
+            self._capture = None
+
+
+class WebcamSource(FrameSource):
+    """A V4L2/OpenCV camera; each frame is stamped with ``now_s()`` as it arrives.
+
+    A camera that stops delivering (unplugged) ends the iteration with a SourceError after
+    ``max_failed_reads`` failed reads in a row.
+    """
+
+    def __init__(
+        self,
+        index: int,
+        width_px: int | None = None,
+        height_px: int | None = None,
+        fps: float | None = None,
+        now_s: Callable[[], float] = time.monotonic,
+        max_failed_reads: int = 5,
+        capture_factory: Callable[[int], Any] | None = None,
+    ) -> None:
+        import cv2
+
+        self.index = index
+        self.name = f"webcam:{index}"
+        self._now_s = now_s
+        self._max_failed_reads = max_failed_reads
+        self._capture: Any = capture_factory(index) if capture_factory else cv2.VideoCapture(index)
+        if not self._capture.isOpened():
+            self._capture.release()
+            raise SourceError(
+                f"webcam {index} cannot be opened", "check that it is plugged in and not in use (ls /dev/video*)"
+            )
+        if width_px:
+            self._capture.set(cv2.CAP_PROP_FRAME_WIDTH, width_px)
+        if height_px:
+            self._capture.set(cv2.CAP_PROP_FRAME_HEIGHT, height_px)
+        if fps:
+            self._capture.set(cv2.CAP_PROP_FPS, fps)
+        self.fps = float(self._capture.get(cv2.CAP_PROP_FPS)) or (fps or 30.0)
+
+    def __iter__(self) -> Iterator[CapturedFrame]:
+        index = 0
+        failures = 0
+        while self._capture is not None:
+            ok, image = self._capture.read()
+            t_s = self._now_s()
+            if not ok or image is None:
+                failures += 1
+                if failures >= self._max_failed_reads:
+                    raise SourceError(f"webcam {self.index} stopped delivering frames (unplugged?)")
+                continue
+            failures = 0
+            yield CapturedFrame(image, t_s, index, self.name)
+            index += 1
+
+    def close(self) -> None:
+        if self._capture is not None:
+            self._capture.release()
+            self._capture = None
+
+
+def open_source(spec: SourceSpec, fps: float = 30.0, width_px: int | None = None, height_px: int | None = None) -> FrameSource:
+    """The frame source for a parsed spec; ``fps`` paces still images, sizes go to a webcam."""
+    if spec.kind == "webcam":
+        return WebcamSource(int(spec.target), width_px, height_px, fps)
+    if spec.kind == "video":
+        return VideoFileSource(spec.target)
+    if spec.kind == "images":
+        return ImageSource(spec.target, fps)
+    raise SourceError(f"{spec}: a recording holds landmarks, not images", "replay it with replay:PATH in a feed")

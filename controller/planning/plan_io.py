@@ -1,0 +1,75 @@
+"""Flight plan files (PLAN.json): every control period's position, velocity and acceleration, drone frame."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.errors import UsageError
+from controller.messages import FlightPlan, frozen_array
+
+FORMAT_NAME = "handpilot-plan"
+FORMAT_VERSION = 1
+
+
+def plan_to_json(plan: FlightPlan, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    return {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "frame": "drone",
+        "dt_s": plan.dt_s,
+        "scale": plan.scale,
+        "notes": list(plan.notes),
+        "t_s": np.round(plan.t_s, 6).tolist(),
+        "position_m": np.round(plan.position_m, 6).tolist(),
+        "velocity_mps": np.round(plan.velocity_mps, 6).tolist(),
+        "acceleration_mps2": np.round(plan.acceleration_mps2, 6).tolist(),
+        **(extra or {}),
+    }
+
+
+def save_plan(path: str | Path, plan: FlightPlan, extra: dict[str, Any] | None = None) -> None:
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(json.dumps(plan_to_json(plan, extra)) + "\n", encoding="utf-8")
+
+
+def plan_from_json(data: Any, label: str = "plan") -> FlightPlan:
+    if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
+        raise UsageError(
+            f"{label}: not a handpilot flight plan", "make one with `handpilot plan TRAJ.json --out PLAN.json`"
+        )
+    try:
+        t_s = frozen_array(data["t_s"], (-1,))
+        n = len(t_s)
+        plan = FlightPlan(
+            dt_s=float(data["dt_s"]),
+            t_s=t_s,
+            position_m=frozen_array(data["position_m"], (n, 3)),
+            velocity_mps=frozen_array(data["velocity_mps"], (n, 3)),
+            acceleration_mps2=frozen_array(data["acceleration_mps2"], (n, 3)),
+            scale=float(data.get("scale", 1.0)),
+            notes=tuple(str(note) for note in data.get("notes", [])),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UsageError(f"{label}: malformed flight plan: {exc}") from None
+    arrays = (plan.t_s, plan.position_m, plan.velocity_mps, plan.acceleration_mps2)
+    if n < 2 or plan.dt_s <= 0 or not all(np.all(np.isfinite(a)) for a in arrays):
+        raise UsageError(f"{label}: a flight plan needs at least 2 finite samples and a positive dt_s")
+    if not np.allclose(np.diff(plan.t_s), plan.dt_s, atol=1e-4):
+        raise UsageError(f"{label}: samples must be exactly dt_s = {plan.dt_s:g} s apart")
+    return plan
+
+
+def load_plan(path: str | Path) -> FlightPlan:
+    file = Path(path)
+    try:
+        data = json.loads(file.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UsageError(f"{file}: file not found") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise UsageError(f"{file}: not a readable JSON flight plan: {exc}") from None
+    return plan_from_json(data, str(file))

@@ -1,0 +1,98 @@
+"""The planner: a smoothed hand path (camera frame) -> a verified flight plan (drone frame).
+
+Axis map and shape-keeping fit into the flight volume (volume.py), ruckig retiming within the
+profile's limits (retiming.py), then a check of the whole plan against the box and the minimum
+altitude. A plan that cannot be made safe raises PlanRefused with the reason; it is never flown.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controller.messages import FlightPlan, Trajectory, frozen_array
+from controller.planning.retiming import retime
+from controller.planning.volume import PlanRefused, describe_breach, fit_into_volume, outside_box
+from controller.profile import Profile
+
+SHRINK_STEP = 0.9  # when ruckig's chain grazes the box, the path is shrunk by this and retimed
+MAX_SHRINKS = 5
+LIMIT_TOLERANCE = 1e-6  # relative: ruckig's own numerical slack
+
+
+def make_plan(trajectory: Trajectory, profile: Profile) -> FlightPlan:
+    """Plan ``trajectory`` (frame "camera") for ``profile``; the plan starts at the hover point at rest."""
+    if trajectory.frame != "camera":
+        raise PlanRefused(
+            f"the planner takes a camera-frame trajectory, got frame {trajectory.frame!r}",
+            "pass the smoothed hand path (handpilot trajectory ... --out TRAJ.json)",
+        )
+    if len(trajectory.t_s) < 2:
+        raise PlanRefused("the trajectory needs at least 2 samples")
+    volume, limits = profile.flight_volume, profile.limits
+    fitted = fit_into_volume(trajectory.position_m, volume)
+    anchor = np.array([0.0, 0.0, volume.takeoff_height_m])
+    relative = fitted.position_m - anchor
+    scale = fitted.scale
+    notes = list(fitted.notes)
+    t_s = np.asarray(trajectory.t_s, dtype=np.float64)
+    for attempt in range(MAX_SHRINKS + 1):
+        shrink = SHRINK_STEP**attempt
+        path = anchor + relative * shrink
+        retimed = retime(path, t_s - t_s[0], limits, profile.control.rate_hz, profile.control.retiming)
+        # The chain may cut corners by a centimetre: it must stay inside the box less half the margin.
+        if not outside_box(retimed.position_m, volume, 0.5 * volume.margin_m).any():
+            break
+        if attempt == MAX_SHRINKS:
+            raise PlanRefused(
+                "the retimed plan leaves the flight volume ("
+                + describe_breach(retimed.position_m, volume, 0.5 * volume.margin_m)
+                + ")",
+                "lower limits.max_velocity_mps or flight_volume.target_size_m",
+            )
+    if shrink < 1.0:
+        notes.append(f"shrunk x{shrink:.3g} more: the retimed plan grazed the box")
+    _check_limits(retimed.velocity_mps, retimed.acceleration_mps2, profile)
+    stretch = retimed.t_s[-1] / max(retimed.drawn_duration_s, 1e-9)
+    notes.append(
+        f"{profile.control.retiming}: {retimed.t_s[-1]:.2f} s to fly (drawn in {retimed.drawn_duration_s:.2f} s,"
+        f" x{stretch:.2f})"
+    )
+    return FlightPlan(
+        dt_s=retimed.dt_s,
+        t_s=frozen_array(retimed.t_s, (-1,)),
+        position_m=frozen_array(retimed.position_m, (-1, 3)),
+        velocity_mps=frozen_array(retimed.velocity_mps, (-1, 3)),
+        acceleration_mps2=frozen_array(retimed.acceleration_mps2, (-1, 3)),
+        scale=scale * shrink,
+        notes=tuple(notes),
+    )
+
+
+def _check_limits(velocity_mps: np.ndarray, acceleration_mps2: np.ndarray, profile: Profile) -> None:
+    """Refuse a plan whose samples exceed a velocity or acceleration limit (ruckig should never allow it)."""
+    limits = profile.limits
+    for name, values, bound in (
+        ("velocity", velocity_mps, limits.max_velocity_mps),
+        ("acceleration", acceleration_mps2, limits.max_acceleration_mps2),
+    ):
+        peak = np.max(np.abs(values), axis=0)
+        over = peak > np.array(bound) * (1.0 + LIMIT_TOLERANCE) + 1e-9
+        if over.any():
+            axis = ("right", "forward", "up")[int(np.argmax(over))]
+            raise PlanRefused(f"the plan exceeds the {name} limit on {axis} ({peak.max():.3f})")
+
+
+def plan_summary(plan: FlightPlan) -> dict[str, object]:
+    """The figures ``handpilot plan --json`` prints."""
+    low, high = plan.position_m.min(axis=0), plan.position_m.max(axis=0)
+    return {
+        "duration_s": round(plan.duration_s, 3),
+        "length_m": round(plan.length_m, 4),
+        "samples": len(plan.t_s),
+        "dt_s": plan.dt_s,
+        "scale": round(plan.scale, 4),
+        "max_speed_mps": [round(float(v), 4) for v in np.abs(plan.velocity_mps).max(axis=0)],
+        "max_acceleration_mps2": [round(float(v), 4) for v in np.abs(plan.acceleration_mps2).max(axis=0)],
+        "bounds_m": [[round(float(v), 4) for v in low], [round(float(v), 4) for v in high]],
+        "notes": list(plan.notes),
+    }

@@ -1,0 +1,119 @@
+"""From the hand's camera frame into the flight volume: the axis map, the shape-keeping scale, the box check.
+
+The profile's ``flight_volume.axis_map`` names, for drone right, forward and up, the camera axis
+(optionally negated) that drives it. The default ``["-x", "-z", "-y"]`` makes the drone repeat the
+motion as the user drew it from the user's own point of view, facing the camera: the user's right
+(the camera's -x, the image is not mirrored) is the drone's right, a hand moving towards the camera
+(-z) flies forward, and up (-y, the image y points down) is up.
+
+One uniform scale keeps the drawn shape: the path's largest extent becomes ``target_size_m``, its
+first point is anchored at the hover point (0, 0, takeoff_height_m), and when it then leaves the box
+(shrunk by ``margin_m`` for tracking error) it is scaled down about the anchor, or refused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.errors import UsageError
+from controller.messages import FloatArray
+from controller.profile import FlightVolumeProfile
+
+MIN_FITTED_EXTENT_M = 0.05  # a path the box squeezes below this is refused, not flown as a dot
+
+
+class PlanRefused(UsageError):
+    """A plan that cannot be made safe; the message names the reason."""
+
+
+def axis_matrix(axis_map: tuple[str, str, str]) -> FloatArray:
+    """The 3x3 matrix M with drone = M @ camera for an axis map such as ("-x", "-z", "-y")."""
+    matrix = np.zeros((3, 3))
+    for row, name in enumerate(axis_map):
+        matrix[row, "xyz".index(name.lstrip("-"))] = -1.0 if name.startswith("-") else 1.0
+    return matrix
+
+
+def camera_to_drone(position_m: FloatArray, axis_map: tuple[str, str, str]) -> FloatArray:
+    """Camera-frame points (N, 3) re-expressed on the drone's axes (no scale, no offset)."""
+    return np.asarray(position_m, dtype=np.float64) @ axis_matrix(axis_map).T
+
+
+def box_bounds(volume: FlightVolumeProfile, margin_m: float = 0.0) -> tuple[FloatArray, FloatArray]:
+    """Low and high corners of the flight volume (up starts at the higher of up_m and min_altitude_m)."""
+    low = np.array([volume.right_m[0], volume.forward_m[0], max(volume.up_m[0], volume.min_altitude_m)])
+    high = np.array([volume.right_m[1], volume.forward_m[1], volume.up_m[1]])
+    return low + margin_m, high - margin_m
+
+
+def outside_box(position_m: FloatArray, volume: FlightVolumeProfile, margin_m: float = 0.0) -> np.ndarray:
+    """A boolean per point (N,): True where the point lies outside the (shrunk) volume."""
+    low, high = box_bounds(volume, margin_m)
+    points = np.atleast_2d(position_m)
+    return np.asarray(np.any((points < low - 1e-9) | (points > high + 1e-9), axis=1))
+
+
+def describe_breach(position_m: FloatArray, volume: FlightVolumeProfile, margin_m: float = 0.0) -> str:
+    """Which bound the points cross first and by how much, for a refusal message."""
+    low, high = box_bounds(volume, margin_m)
+    names = ("right", "forward", "up")
+    worst = ""
+    worst_m = 0.0
+    for axis, name in enumerate(names):
+        below = float(low[axis] - position_m[:, axis].min())
+        above = float(position_m[:, axis].max() - high[axis])
+        if below > worst_m:
+            worst, worst_m = f"{name} below {low[axis]:.2f} m", below
+        if above > worst_m:
+            worst, worst_m = f"{name} above {high[axis]:.2f} m", above
+    return f"{worst} by {worst_m:.3f} m" if worst else "inside"
+
+
+@dataclass(frozen=True, slots=True)
+class FittedPath:
+    """The drawn path in the drone frame, scaled and anchored; ``scale`` is drone metres per hand metre."""
+
+    position_m: FloatArray  # (N, 3)
+    scale: float
+    notes: tuple[str, ...]
+
+
+def fit_into_volume(camera_position_m: FloatArray, volume: FlightVolumeProfile) -> FittedPath:
+    """Axis-map, scale to ``target_size_m``, anchor at the hover point, and fit inside the box or refuse."""
+    drone = camera_to_drone(camera_position_m, volume.axis_map)
+    relative = drone - drone[0]
+    extent_m = float(np.max(np.ptp(relative, axis=0)))
+    if extent_m <= 1e-6:
+        raise PlanRefused("the drawn path has no extent (all its points are the same)", "draw a larger path")
+    anchor = np.array([0.0, 0.0, volume.takeoff_height_m])
+    low, high = box_bounds(volume, volume.margin_m)
+    if np.any(anchor < low) or np.any(anchor > high):
+        raise PlanRefused(
+            "the hover point (0, 0, takeoff_height_m) is not inside the flight volume less its margin",
+            "widen flight_volume or lower flight_volume.margin_m",
+        )
+    scale = volume.target_size_m / extent_m
+    notes = [f"scaled x{scale:.3g} so the largest extent is {volume.target_size_m:g} m"]
+    # Largest scale that keeps every point inside the box, the anchor fixed.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        room_high = np.where(relative > 0, (high - anchor) / relative, np.inf)
+        room_low = np.where(relative < 0, (low - anchor) / relative, np.inf)
+    fits_scale = float(min(room_high.min(), room_low.min()))
+    if fits_scale < scale:
+        fitted = anchor + relative * scale
+        breach = describe_breach(fitted, volume, volume.margin_m)
+        if volume.on_violation == "refuse":
+            raise PlanRefused(
+                f"the path at {volume.target_size_m:g} m leaves the flight volume ({breach})",
+                "set flight_volume.on_violation: scale, lower target_size_m, or draw from a different start",
+            )
+        notes.append(f"scaled down to x{fits_scale:.3g} to stay inside the flight volume ({breach} before)")
+        scale = fits_scale
+    if extent_m * scale < MIN_FITTED_EXTENT_M:
+        raise PlanRefused(
+            f"inside the flight volume the path would be only {100 * extent_m * scale:.1f} cm across",
+            "start drawing nearer the middle of the movement, or widen the flight volume",
+        )
+    return FittedPath(position_m=anchor + relative * scale, scale=scale, notes=tuple(notes))

@@ -1,0 +1,71 @@
+"""`handpilot calibrate-hand`: the user's hand size relative to the model hand (trajectory.hand_size_scale).
+
+Two ways, both plain: a ruler (wrist crease to middle fingertip, compared with the model hand's
+length), or a recording of the open palm held still at a measured distance from the camera (PnP
+depth scales linearly with the assumed hand size, so scale = measured / estimated distance).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.errors import UsageError
+from controller.perception.recording import load_recording
+from controller.sim.hand_model import model_hand_length_m
+from controller.trajectory.handpose import estimate_hand_pose
+
+MIN_FRAMES = 10
+
+
+def scale_from_length(hand_length_m: float) -> float:
+    if not 0.08 <= hand_length_m <= 0.3:
+        raise UsageError(
+            f"--hand-length-m {hand_length_m:g} is not a hand length",
+            "measure wrist crease to middle fingertip, e.g. 0.19",
+        )
+    return hand_length_m / model_hand_length_m()
+
+
+def scale_from_recording(recording: Path, distance_m: float) -> tuple[float, int, float]:
+    """(scale, frames used, spread of the per-frame estimates as a fraction) from a still open palm."""
+    if not 0.1 <= distance_m <= 3.0:
+        raise UsageError(f"--distance-m {distance_m:g} is outside 0.1-3 m")
+    header, frames = load_recording(recording)
+    depths = []
+    for frame in frames:
+        if frame.hand is None:
+            continue
+        pose = estimate_hand_pose(frame.hand, header.camera, frame.t_s, 1.0)
+        if pose is not None:
+            depths.append(float(np.linalg.norm(pose.position_m)))
+    if len(depths) < MIN_FRAMES:
+        raise UsageError(
+            f"{recording}: only {len(depths)} frames with a hand pose (at least {MIN_FRAMES} needed)",
+            "record the open palm held still, facing the camera, for a few seconds",
+        )
+    estimate = float(np.median(depths))
+    spread = float((np.percentile(depths, 90) - np.percentile(depths, 10)) / estimate)
+    return distance_m / estimate, len(depths), spread
+
+
+def calibrate_hand(recording: Path | None, *, distance_m: float | None, hand_length_m: float | None) -> dict[str, Any]:
+    """{"hand_size_scale", "from", ...} by ruler or by recording; UsageError when neither is given."""
+    if hand_length_m is not None:
+        return {"hand_size_scale": scale_from_length(hand_length_m), "from": "hand length", "hand_length_m": hand_length_m,
+                "model_hand_length_m": model_hand_length_m()}  # fmt: skip
+    if recording is None or distance_m is None:
+        raise UsageError(
+            "give --hand-length-m L, or a RECORDING of the still open palm and its --distance-m D",
+            "e.g. handpilot calibrate-hand --hand-length-m 0.19",
+        )
+    scale, used, spread = scale_from_recording(recording, distance_m)
+    return {
+        "hand_size_scale": scale,
+        "from": "recording",
+        "frames_used": used,
+        "distance_m": distance_m,
+        "spread": spread,
+    }

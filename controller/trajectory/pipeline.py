@@ -1,0 +1,285 @@
+"""A recording to a smoothed trajectory, offline: what `handpilot trajectory` runs and the benchmarks measure.
+
+Frames count as drawing when the detect pose (open palm) is held: judged by the gesture stage's
+``classify_hand`` when it is installed, otherwise by pose intervals the recording's header declares
+(``extra.pose_intervals``, e.g. from `handpilot synth`), otherwise every frame with a hand.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from controller.errors import UsageError
+from controller.messages import FloatArray, HandFrame, HandObservation, Pose, Trajectory
+from controller.perception.camera import CameraModel
+from controller.perception.recording import RecordingHeader, load_recording
+from controller.profile import Profile, TrajectoryProfile
+from controller.trajectory.diagnostics import ridge_degree_table, smoothing_residuals, truth_errors
+from controller.trajectory.handpose import estimate_hand_pose
+from controller.trajectory.io import save_trajectory, trajectory_to_json
+from controller.trajectory.path import PathRecorder
+from controller.trajectory.path_csv import load_path_csv
+from controller.trajectory.seed_method import SeedPoseEstimator
+from controller.trajectory.smoothing import smooth
+
+Method = Literal["pnp", "seed"]
+DetectTest = Callable[[HandFrame, HandObservation], bool]
+
+
+def _classifier() -> DetectTest | None:
+    """The gesture stage's open-palm test, when that stage is installed."""
+    try:
+        from controller.gestures.poses import classify_hand  # type: ignore[attr-defined,unused-ignore]
+    except ImportError:
+        return None
+
+    def is_open_palm(frame: HandFrame, hand: HandObservation) -> bool:
+        return bool(classify_hand(hand, frame.width_px, frame.height_px).pose == Pose.OPEN_PALM)
+
+    return is_open_palm
+
+
+def _declared(header: RecordingHeader) -> DetectTest | None:
+    """Open-palm intervals the recording declares in its header, if any."""
+    intervals = [
+        (float(start), float(end))
+        for pose, start, end in header.extra.get("pose_intervals", [])
+        if pose == Pose.OPEN_PALM.value
+    ]
+    if not intervals:
+        return None
+
+    def in_interval(frame: HandFrame, hand: HandObservation) -> bool:
+        return any(start <= frame.t_s < end for start, end in intervals)
+
+    return in_interval
+
+
+def detect_test(header: RecordingHeader, source: str = "auto") -> tuple[str, DetectTest]:
+    """Which frames draw: ("classifier" | "header" | "all", test). ``source`` forces one."""
+    if source in ("auto", "classifier"):
+        test = _classifier()
+        if test is not None:
+            return "classifier", test
+        if source == "classifier":
+            raise UsageError("the gesture classifier (controller.gestures.poses.classify_hand) is not installed")
+    if source in ("auto", "header"):
+        test = _declared(header)
+        if test is not None:
+            return "header", test
+        if source == "header":
+            raise UsageError("the recording's header declares no open_palm pose intervals")
+    return "all", lambda frame, hand: True
+
+
+@dataclass(frozen=True, slots=True)
+class TrajectoryResult:
+    """Everything `handpilot trajectory` reports."""
+
+    frames: int
+    used: int
+    method: str
+    smoothing: str
+    detect_source: str
+    raw: Trajectory
+    smoothed: Trajectory
+    fit: dict[str, Any]
+    notes: tuple[str, ...] = ()
+    errors: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        smoothed = self.errors.get("smoothed", {})
+        metric = self.method != "seed"
+        return {
+            "frames": self.frames,
+            "used": self.used,
+            "method": self.method,
+            "smoothing": self.smoothing,
+            "detect_frames": self.detect_source,
+            "duration_s": self.smoothed.duration_s,
+            "rmse_m": smoothed.get("rmse_m") if metric else None,
+            "shape_rmse_m": smoothed.get("shape_rmse_m"),
+            "max_error_m": smoothed.get("max_error_m") if metric else None,
+            "raw_errors": self.errors.get("raw"),
+            "fit": self.fit,
+            "notes": list(self.notes),
+        }
+
+
+def poses_to_path(
+    frames: Sequence[HandFrame],
+    camera: CameraModel,
+    is_drawing: DetectTest,
+    method: Method,
+    hand_size_scale: float,
+) -> tuple[PathRecorder, int]:
+    """A PathRecorder fed with one pose per drawing frame; also the number of frames that gave a pose."""
+    recorder = PathRecorder()
+    seed = SeedPoseEstimator(camera)
+    used = 0
+    for frame in frames:
+        hand = frame.hand
+        if hand is None or not is_drawing(frame, hand):
+            continue
+        pose = (
+            seed.estimate(hand, frame.t_s)
+            if method == "seed"
+            else estimate_hand_pose(hand, camera, frame.t_s, hand_size_scale)
+        )
+        if pose is not None:
+            recorder.add(frame.t_s, pose)
+            used += 1
+    return recorder, used
+
+
+def trajectory_from_frames(
+    header: RecordingHeader,
+    frames: Sequence[HandFrame],
+    profile: TrajectoryProfile,
+    *,
+    truth: tuple[FloatArray, FloatArray] | None = None,
+    detect_source: str = "auto",
+) -> TrajectoryResult:
+    """Pose, record, clean, smooth and diagnose one recording's path."""
+    camera = header.camera
+    if (
+        frames
+        and frames[0].width_px
+        and (frames[0].width_px, frames[0].height_px) != (camera.width_px, camera.height_px)
+    ):
+        scale_x = frames[0].width_px / camera.width_px
+        scale_y = frames[0].height_px / camera.height_px
+        camera = CameraModel(
+            frames[0].width_px, frames[0].height_px, camera.fx_px * scale_x, camera.fy_px * scale_y,
+            camera.cx_px * scale_x, camera.cy_px * scale_y, camera.distortion,
+        )  # fmt: skip
+    source, test = detect_test(header, detect_source)
+    recorder, used = poses_to_path(frames, camera, test, profile.method, profile.hand_size_scale)
+    raw = recorder.finish(profile)
+    smoothed = smooth(raw, profile, ray=False if profile.method == "seed" else None)  # seed depth is not metric
+    raw_position = np.asarray(raw.position_m)
+    fit = {
+        "ridge_degrees": ridge_degree_table(raw_position),
+        **smoothing_residuals(raw_position, np.asarray(smoothed.position_m)),
+    }
+    errors: dict[str, Any] = {}
+    if truth is not None:
+        truth_t, truth_m = truth
+        errors["smoothed"] = truth_errors(
+            np.asarray(smoothed.t_s), np.asarray(smoothed.position_m), truth_t, truth_m
+        ).as_dict()
+        errors["raw"] = truth_errors(np.asarray(raw.t_s), raw_position, truth_t, truth_m).as_dict()
+    return TrajectoryResult(
+        frames=len(frames),
+        used=len(raw.t_s),
+        method=profile.method,
+        smoothing=profile.smoothing,
+        detect_source=source,
+        raw=raw,
+        smoothed=smoothed,
+        fit=fit,
+        notes=tuple(recorder.notes) + ((f"{used} frames gave a pose",) if used != len(raw.t_s) else ()),
+        errors=errors,
+    )
+
+
+def run_trajectory(
+    recording: Path,
+    profile: Profile,
+    *,
+    method: str | None = None,
+    smoothing: str | None = None,
+    hand_size_scale: float | None = None,
+    truth_csv: Path | None = None,
+    out_json: Path | None = None,
+    plot_png: Path | None = None,
+    detect_source: str = "auto",
+) -> dict[str, Any]:
+    """`handpilot trajectory`: load, compute, optionally write TRAJ.json and a plot; the summary dict."""
+    overrides: dict[str, Any] = {}
+    if method is not None:
+        overrides["method"] = method
+    if smoothing is not None:
+        overrides["smoothing"] = smoothing
+    if hand_size_scale is not None:
+        if hand_size_scale <= 0:
+            raise UsageError(f"--hand-size-scale must be positive, got {hand_size_scale:g}")
+        overrides["hand_size_scale"] = hand_size_scale
+    settings = profile.trajectory.model_copy(update=overrides)
+    header, frames = load_recording(recording)
+    truth = load_path_csv(truth_csv) if truth_csv is not None else None
+    result = trajectory_from_frames(header, frames, settings, truth=truth, detect_source=detect_source)
+    summary = result.summary()
+    if out_json is not None:
+        save_trajectory(out_json, result.smoothed, {"raw": trajectory_to_json(result.raw), "summary": summary})
+        summary["out"] = str(out_json)
+    if plot_png is not None:
+        plot_result(result, plot_png, truth)
+        summary["plot"] = str(plot_png)
+    return summary
+
+
+def plot_result(result: TrajectoryResult, out_png: Path, truth: tuple[FloatArray, FloatArray] | None = None) -> Path:
+    """Raw and smoothed path (and the truth over the same time span) with palm-normal arrows."""
+    from controller.report.plots import plot_paths_3d
+
+    raw, smoothed = result.raw, result.smoothed
+    paths = [
+        ("raw", np.asarray(raw.t_s), np.asarray(raw.position_m)),
+        ("smoothed", np.asarray(smoothed.t_s), np.asarray(smoothed.position_m)),
+    ]
+    if truth is not None and result.method != "seed":
+        inside = (truth[0] >= raw.t_s[0]) & (truth[0] <= raw.t_s[-1])
+        paths.append(("truth", truth[0][inside], truth[1][inside]))
+    normals = None
+    if smoothed.normal is not None:
+        every = max(1, len(smoothed.t_s) // 25)
+        normals = (np.asarray(smoothed.position_m)[::every], np.asarray(smoothed.normal)[::every])
+    unit = "image widths" if result.method == "seed" else "m"
+    return plot_paths_3d(
+        paths,
+        out_png,
+        title=f"{result.method} pose, {result.smoothing} smoothing: {result.used} samples",
+        normals=normals,
+        axis_labels=(f"x ({unit})", f"y ({unit})", f"z ({unit})"),
+        speed_label=f"speed ({unit}/s)",
+    )
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """A few readable lines of the summary."""
+
+    def cm(value: float | None) -> str:
+        return "n/a" if value is None else f"{100 * value:.2f} cm"
+
+    lines = [
+        f"handpilot trajectory: {summary['used']} of {summary['frames']} frames, {summary['duration_s']:.2f} s, "
+        f"{summary['method']} pose, {summary['smoothing']} smoothing (drawing frames by {summary['detect_frames']})",
+    ]
+    if summary.get("shape_rmse_m") is not None:
+        lines.append(
+            f"  vs truth    rmse {cm(summary['rmse_m'])}, shape rmse {cm(summary['shape_rmse_m'])}, "
+            f"max {cm(summary['max_error_m'])}"
+        )
+    residual = summary["fit"]["residual_rms"]
+    lines.append(
+        "  residual    "
+        + ", ".join(f"{a} {cm(v)}" for a, v in zip("xyz", residual, strict=True))
+        + " (smoothed vs raw)"
+    )
+    table = summary["fit"]["ridge_degrees"]["degrees"]
+    lines.append("  ridge fit   degree: adj R2 x/y/z, RMSE x/y/z (cm)")
+    for row in table:
+        adj = "/".join(f"{v:.3f}" for v in row["adj_r2"])
+        rmse = "/".join(f"{100 * v:.2f}" for v in row["rmse"])
+        lines.append(f"              {row['degree']}: {adj}, {rmse}")
+    lines.extend(f"  note        {note}" for note in summary["notes"])
+    for key in ("out", "plot"):
+        if key in summary:
+            lines.append(f"  wrote       {summary[key]}")
+    return "\n".join(lines)

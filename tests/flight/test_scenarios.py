@@ -1,0 +1,300 @@
+"""Whole-daemon scenarios on simulated time: the real controller, planner, tracker and simulated Tello.
+
+The happy path and the signal scenarios run the real gesture reader on a synthetic hand. Scenarios that
+need a gesture the scripted hand does not make (a fist mid-capture, say) script the gesture readings
+over the same synthetic frames, so the path capture still sees real landmarks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.backends.sim import SimBackend
+from controller.clock import FakeClock
+from controller.flight.daemon import EXIT_FAILSAFE, EXIT_OK, InterruptCounter, RunSummary, run_daemon
+from controller.messages import Command, GestureReading, HandFrame, Telemetry
+from controller.perception.camera import CameraModel
+from controller.profile import Profile
+from controller.report.flightlog import read_flight_log
+from controller.sim.synthetic_hand import SynthResult, shape_path, synthesize
+
+PROFILE = Profile()
+CAMERA = CameraModel.from_profile(PROFILE.camera)
+
+
+@pytest.fixture(scope="module")
+def full_script() -> SynthResult:
+    t_s, path_m = shape_path("circle")
+    return synthesize(t_s, path_m, script="full", camera=CAMERA, noise_px=1.0, seed=3)
+
+
+class ListFeed:
+    """A feed over frames in memory, on the caller's clock (like a replay feed)."""
+
+    def __init__(self, frames: list[HandFrame], end_s: float | None = None) -> None:
+        self.frames = frames
+        self.times = np.array([f.t_s for f in frames])
+        self.end_s = end_s if end_s is not None else (float(self.times[-1]) if frames else 0.0)
+        self._now_s = 0.0
+
+    def start(self) -> None:
+        pass
+
+    def latest(self, now_s: float) -> HandFrame | None:
+        self._now_s = now_s
+        k = int(np.searchsorted(self.times, now_s, side="right")) - 1
+        return self.frames[k] if k >= 0 else None
+
+    @property
+    def finished(self) -> bool:
+        return self._now_s > self.end_s
+
+    def stats(self) -> dict[str, float | int]:
+        return {"frames": len(self.frames)}
+
+    def stop(self) -> None:
+        pass
+
+
+@dataclass(frozen=True)
+class Hold:
+    """A scripted command held from start_s to end_s (pose implied by the default map)."""
+
+    command: Command
+    start_s: float
+    end_s: float
+
+
+POSE_OF = {command: pose for pose, command in PROFILE.gestures.command_map.items()}
+
+
+class ScriptedGestures:
+    """Gesture readings from a timeline of held commands (edge on the first tick of each hold)."""
+
+    def __init__(self, holds: list[Hold]) -> None:
+        self.holds = holds
+        self._active: Hold | None = None
+
+    def update(self, t_s: float, frame: HandFrame | None) -> GestureReading:
+        hold = next((h for h in self.holds if h.start_s <= t_s < h.end_s), None)
+        started = hold is not None and hold is not self._active
+        self._active = hold
+        if hold is None:
+            return GestureReading(t_s=t_s)
+        pose = POSE_OF[hold.command]
+        return GestureReading(
+            t_s=t_s,
+            pose=pose,
+            confidence=0.9,
+            held_pose=pose,
+            command=hold.command,
+            command_started=started,
+            fingers=None if frame is None or frame.hand is None else _any_fingers(),
+        )
+
+
+def _any_fingers():  # type: ignore[no-untyped-def]
+    from controller.messages import FingerStates
+
+    return FingerStates(True, True, True, True, True)
+
+
+def phase(script: SynthResult, name: str) -> tuple[float, float]:
+    (start, end) = next((s, e) for n, s, e in script.phases if n == name)
+    return start, end
+
+
+def fly(
+    tmp_path: Path,
+    frames: list[HandFrame],
+    *,
+    profile: Profile = PROFILE,
+    gestures: ScriptedGestures | None = None,
+    backend_wrapper: Callable[[SimBackend], object] | None = None,
+    interrupts_at: tuple[float, ...] = (),
+    end_s: float | None = None,
+) -> tuple[RunSummary, list[dict[str, object]]]:
+    clock = FakeClock()
+    sim = SimBackend(profile.backend.sim, clock)
+    backend = backend_wrapper(sim) if backend_wrapper else sim
+    counter = InterruptCounter()
+    feed = _InterruptingFeed(ListFeed(frames, end_s), counter, interrupts_at)
+    summary = run_daemon(
+        profile,
+        feed,
+        backend,
+        clock,
+        log_dir=tmp_path,
+        camera=CAMERA,
+        interrupts=counter,  # type: ignore[arg-type]
+        gestures=gestures,
+        max_duration_s=600.0,
+    )
+    return summary, read_flight_log(tmp_path)
+
+
+class _InterruptingFeed(ListFeed):
+    """Delivers SIGINT-like interrupts at given times, as a signal would between ticks."""
+
+    def __init__(self, inner: ListFeed, counter: InterruptCounter, at_s: tuple[float, ...]) -> None:
+        super().__init__(inner.frames, inner.end_s)
+        self.counter = counter
+        self.pending = sorted(at_s)
+
+    def latest(self, now_s: float) -> HandFrame | None:
+        while self.pending and now_s >= self.pending[0]:
+            self.pending.pop(0)
+            self.counter.interrupt()
+        return super().latest(now_s)
+
+
+def transitions(records: list[dict[str, object]]) -> list[tuple[str, str]]:
+    return [(t["event"], t["to"]) for r in records for t in r["transitions"]]  # type: ignore[index, union-attr]
+
+
+def test_that_capture_confirm_fly_land_visits_the_five_main_states(tmp_path: Path, full_script: SynthResult) -> None:
+    summary, records = fly(tmp_path, full_script.frames)
+    assert summary.exit_code == EXIT_OK, summary
+    assert summary.landed
+    for state in ("idle", "detecting", "confirm", "executing", "landing"):
+        assert state in summary.states_visited
+    assert summary.overruns == 0
+    flown = [r for r in records if r["state"] == "executing" and r["reference_m"] is not None]
+    errors = [np.linalg.norm(np.subtract(r["reference_m"], r["truth_m"])) for r in flown]  # type: ignore[arg-type]
+    assert len(flown) > 40
+    assert float(np.sqrt(np.mean(np.square(errors)))) < 0.05
+
+
+def test_that_the_same_recording_gives_the_same_command_stream(tmp_path: Path, full_script: SynthResult) -> None:
+    _, first = fly(tmp_path / "a", full_script.frames)
+    _, second = fly(tmp_path / "b", full_script.frames)
+    assert [(r["action"], r["setpoint"]) for r in first] == [(r["action"], r["setpoint"]) for r in second]
+
+
+def scripted(script: SynthResult, extra: list[Hold], *, drop_after: str | None = None) -> ScriptedGestures:
+    """The full script's gestures as holds, cut where a scenario intervenes, plus extra holds."""
+    palm = phase(script, "palm_hold")[0]
+    draw_end = phase(script, "palm_end")[1]
+    ok1 = phase(script, "ok")
+    ok2 = phase(script, "ok_confirm")
+    holds = [
+        Hold(Command.DETECT, palm + 0.4, draw_end),
+        Hold(Command.OK, ok1[0] + 0.4, ok1[1]),
+        Hold(Command.OK, ok2[0] + 0.4, ok2[1]),
+    ]
+    if drop_after is not None:
+        cut = {"detect": 1, "ok": 2}[drop_after]
+        holds = holds[:cut]
+    return ScriptedGestures(holds + extra)
+
+
+def test_that_a_fist_during_capture_cancels_it(tmp_path: Path, full_script: SynthResult) -> None:
+    draw = phase(full_script, "draw")
+    mid = (draw[0] + draw[1]) / 2
+    gestures = scripted(full_script, [Hold(Command.STOP, mid, mid + 0.5)], drop_after="detect")
+    gestures.holds[0] = Hold(Command.DETECT, gestures.holds[0].start_s, mid)
+    summary, records = fly(tmp_path, full_script.frames, gestures=gestures)
+    assert ("cancel", "idle") in transitions(records)
+    assert "executing" not in summary.states_visited
+    assert summary.exit_code == EXIT_OK
+
+
+def test_that_a_fist_in_confirm_cancels_the_plan(tmp_path: Path, full_script: SynthResult) -> None:
+    relax = phase(full_script, "relax")
+    gestures = scripted(full_script, [Hold(Command.STOP, relax[0] + 0.1, relax[0] + 0.6)], drop_after="ok")
+    summary, records = fly(tmp_path, full_script.frames, gestures=gestures)
+    assert ("finish_capture", "confirm") in transitions(records)
+    assert ("cancel", "idle") in transitions(records)
+    assert "executing" not in summary.states_visited
+
+
+def test_that_confirm_times_out_without_a_second_ok(tmp_path: Path, full_script: SynthResult) -> None:
+    gestures = scripted(full_script, [], drop_after="ok")
+    summary, records = fly(tmp_path, full_script.frames, gestures=gestures, end_s=full_script.frames[-1].t_s + 15)
+    assert ("confirm_timeout", "idle") in transitions(records)
+    assert "executing" not in summary.states_visited
+
+
+def test_that_stop_during_execution_hovers_then_the_end_of_the_source_lands(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    ok2_end = phase(full_script, "ok_confirm")[1]
+    stop_at = ok2_end + 6.0  # takeoff takes 3 s: the plan is under way
+    gestures = scripted(full_script, [Hold(Command.STOP, stop_at, stop_at + 0.5)])
+    summary, records = fly(tmp_path, full_script.frames, gestures=gestures, end_s=stop_at + 3.0)
+    assert ("halt", "hover") in transitions(records)
+    hovering = [r for r in records if r["state"] == "hover" and r["action"] == "velocity"]
+    assert hovering and all(r["setpoint"]["right_mps"] == 0.0 for r in hovering)  # type: ignore[index]
+    assert summary.landed and summary.exit_code == EXIT_OK
+
+
+def test_that_land_during_execution_lands_at_once(tmp_path: Path, full_script: SynthResult) -> None:
+    ok2_end = phase(full_script, "ok_confirm")[1]
+    land_at = ok2_end + 6.0
+    gestures = scripted(full_script, [Hold(Command.LAND, land_at, land_at + 0.5)])
+    summary, records = fly(tmp_path, full_script.frames, gestures=gestures)
+    land_ticks = [r for r in records if r["action"] == "land"]
+    assert land_ticks and abs(float(land_ticks[0]["t_s"]) - land_at) < 0.06  # type: ignore[arg-type]
+    assert summary.landed and summary.exit_code == EXIT_OK
+
+
+def test_that_a_low_battery_in_flight_lands_and_exits_3(tmp_path: Path, full_script: SynthResult) -> None:
+    sim = PROFILE.backend.sim.model_copy(update={"battery_pct": 32.0, "battery_drain_pct_per_min": 240.0})
+    profile = PROFILE.model_copy(update={"backend": PROFILE.backend.model_copy(update={"sim": sim})})
+    summary, records = fly(tmp_path, full_script.frames, profile=profile)
+    assert ("trip", "failsafe") in transitions(records)
+    assert "battery" in summary.failsafe_reason
+    assert summary.landed and summary.exit_code == EXIT_FAILSAFE
+
+
+class TelemetryCut:
+    """Wraps a backend: after ``cut_s`` its telemetry stops arriving (the last one stays, going stale)."""
+
+    def __init__(self, inner: SimBackend, clock_of: Callable[[], float], cut_s: float) -> None:
+        self.inner = inner
+        self.clock_of = clock_of
+        self.cut_s = cut_s
+        self.uri = inner.uri
+        self._last: Telemetry | None = None
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.inner, name)
+
+    def telemetry(self) -> Telemetry | None:
+        if self.clock_of() < self.cut_s:
+            self._last = self.inner.telemetry()
+        return self._last
+
+
+def test_that_telemetry_loss_hovers_then_lands(tmp_path: Path, full_script: SynthResult) -> None:
+    cut_s = phase(full_script, "ok_confirm")[1] + 6.0
+    summary, records = fly(
+        tmp_path,
+        full_script.frames,
+        backend_wrapper=lambda sim: TelemetryCut(sim, sim.clock.now_s, cut_s),
+    )
+    levels = [r["safety"]["level"] for r in records if float(r["t_s"]) > cut_s]  # type: ignore[index, arg-type]
+    assert "hover" in levels and "land" in levels
+    assert levels.index("hover") < levels.index("land")
+    assert ("trip", "failsafe") in transitions(records)
+    assert summary.exit_code == EXIT_FAILSAFE
+
+
+def test_that_a_first_interrupt_lands_and_exits_0(tmp_path: Path, full_script: SynthResult) -> None:
+    at = phase(full_script, "ok_confirm")[1] + 6.0
+    summary, records = fly(tmp_path, full_script.frames, interrupts_at=(at,))
+    assert ("land", "landing") in transitions(records)
+    assert summary.landed and summary.exit_code == EXIT_OK and summary.exit_reason == "interrupted"
+
+
+def test_that_a_second_interrupt_stops_the_motors(tmp_path: Path, full_script: SynthResult) -> None:
+    at = phase(full_script, "ok_confirm")[1] + 6.0
+    summary, records = fly(tmp_path, full_script.frames, interrupts_at=(at, at + 0.2))
+    assert [r["action"] for r in records].count("emergency") == 1
+    assert summary.exit_reason == "emergency"
+    assert summary.exit_code == 1  # motors stopped in the air is not a safe landing

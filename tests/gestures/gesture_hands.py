@@ -1,0 +1,61 @@
+"""Test hands: the kinematic model hand (controller.sim.hand_model) in chosen shapes, seen by a pinhole camera."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controller.gestures.examples import finger_shape, hand_points_m
+from controller.messages import FloatArray, HandFrame, HandObservation, frozen_array
+from controller.sim.hand_model import OK_SIGN, OPEN_PALM, HandShape
+
+WIDTH_PX, HEIGHT_PX, FOCAL_PX = 640, 480, 550.0
+SHAPES: dict[str, tuple[HandShape, bool]] = {
+    "open_palm": (OPEN_PALM, False),
+    "ok": (OK_SIGN, False),
+    "fist": finger_shape("", thumb_out=False),
+    "thumb_only": finger_shape("", thumb_out=True),
+    "index_only": finger_shape("index", thumb_out=False),
+    "v_sign": finger_shape("index middle", thumb_out=False),
+    "three": finger_shape("index middle ring", thumb_out=False),
+    "four": finger_shape("index middle ring pinky", thumb_out=False),
+    "shaka": finger_shape("pinky", thumb_out=True),
+}
+
+
+def _rotation_z(angle_deg: float) -> FloatArray:
+    a = math.radians(angle_deg)
+    return np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+
+
+def observe(
+    name: str,
+    *,
+    handedness: str = "Right",
+    roll_deg: float = 0.0,
+    distance_m: float = 0.5,
+    centre_norm: tuple[float, float] = (0.5, 0.5),
+    scale: float = 1.0,
+    back_to_camera: bool = False,
+) -> HandObservation:
+    """The hand, palm (or back) to the camera, fingers rotated ``roll_deg`` clockwise from up in the image."""
+    points = hand_points_m(*SHAPES[name], scale, handedness)
+    facing = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # fingers up, palm to the camera
+    if back_to_camera:
+        facing = facing @ np.diag([-1.0, 1.0, -1.0])
+    rotation = _rotation_z(roll_deg) @ facing
+    cx = centre_norm[0] * WIDTH_PX
+    cy = centre_norm[1] * HEIGHT_PX
+    camera = points @ rotation.T + np.array(
+        [(cx - WIDTH_PX / 2) * distance_m / FOCAL_PX, (cy - HEIGHT_PX / 2) * distance_m / FOCAL_PX, distance_m]
+    )
+    u = FOCAL_PX * camera[:, 0] / camera[:, 2] + WIDTH_PX / 2
+    v = FOCAL_PX * camera[:, 1] / camera[:, 2] + HEIGHT_PX / 2
+    z = (camera[:, 2] - camera[0, 2]) * FOCAL_PX / distance_m / WIDTH_PX
+    image = np.column_stack((u / WIDTH_PX, v / HEIGHT_PX, z))
+    return HandObservation(handedness, 0.95, frozen_array(image), frozen_array(points @ rotation.T))
+
+
+def frame(hand: HandObservation | None, t_s: float, index: int) -> HandFrame:
+    return HandFrame(t_s, index, WIDTH_PX, HEIGHT_PX, () if hand is None else (hand,), source="test")

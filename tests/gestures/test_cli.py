@@ -1,0 +1,108 @@
+"""The classify and gestures subcommands end to end: recordings, data sets, models, real images."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from gesture_hands import HEIGHT_PX, WIDTH_PX, frame, observe
+
+from controller.cli import main
+from controller.gestures.dataset import RowWriter, read_rows
+from controller.gestures.features import hand_features
+from controller.messages import Pose
+from controller.perception.camera import CameraModel
+from controller.perception.model import bundle_problem, cached_model_path
+from controller.perception.recording import RecordingWriter
+
+SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+needs_landmarker = pytest.mark.skipif(
+    bundle_problem(cached_model_path()) is not None, reason="no hand landmarker bundle (run `handpilot setup`)"
+)
+
+
+def _recording(path: Path) -> Path:
+    with RecordingWriter(path, CameraModel.from_fov(WIDTH_PX, HEIGHT_PX, 60.0), source="test") as writer:
+        writer.write(frame(observe("open_palm", handedness="Left"), 0.0, 0))
+        writer.write(frame(None, 0.033, 1))
+        writer.write(frame(observe("index_only", roll_deg=-90.0), 0.066, 2))
+    return path
+
+
+def test_that_classify_prints_one_json_object_per_frame(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    recording = _recording(tmp_path / "hands.jsonl")
+    assert main(["classify", str(recording), "--json"]) == 0
+    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [item["frame"] for item in lines] == [0, 1, 2]
+    first = lines[0]["hands"][0]
+    assert set(first) == {"center", "handedness", "pose", "confidence", "fingers", "command"}
+    assert first["pose"] == "open_palm" and first["command"] == "detect" and first["handedness"] == "Left"
+    assert first["fingers"] == {"thumb": True, "index": True, "middle": True, "ring": True, "pinky": True}
+    assert all(0.0 <= v <= 1.0 for v in first["center"])
+    assert lines[1]["hands"] == []
+    assert lines[2]["hands"][0]["pose"] == "point_right" and lines[2]["hands"][0]["command"] == "right"
+
+
+def test_that_a_broken_model_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    recording = _recording(tmp_path / "hands.jsonl")
+    (tmp_path / "model.json").write_text('{"format": "handpilot-gesture-mlp", "version": 1}')
+    assert main(["classify", str(recording), "--model", str(tmp_path / "model.json")]) == 2
+    err = capsys.readouterr().err
+    assert "gesture model" in err and "hint:" in err and "Traceback" not in err
+
+
+def test_that_record_from_a_recording_then_train_then_eval_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    recording = _recording(tmp_path / "hands.jsonl")
+    rows = tmp_path / "rows.csv"
+    assert main(["gestures", "record", "--label", "open_palm", "--source", str(recording), "--out", str(rows)]) == 0
+    assert read_rows(rows).labels == (Pose.OPEN_PALM, Pose.OPEN_PALM)  # two frames have a hand
+    rng = np.random.default_rng(0)
+    with RowWriter(rows) as writer:
+        for name, pose in (("fist", Pose.FIST), ("v_sign", Pose.V_SIGN), ("open_palm", Pose.OPEN_PALM)):
+            for k in range(12):
+                hand = observe(name, roll_deg=rng.uniform(-20, 20))
+                writer.write(pose, hand_features(hand, WIDTH_PX, HEIGHT_PX), "Right", name, k)
+    model = tmp_path / "model.json"
+    assert main(["gestures", "train", str(rows), "--out", str(model), "--hidden", "16"]) == 0
+    assert "held-out fifth" in capsys.readouterr().out
+    png = tmp_path / "confusion.png"
+    assert main(["gestures", "eval", str(rows), "--model", str(model), "--png", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "precision" in out and "confusion matrix" in out and png.stat().st_size > 0
+
+
+def test_that_bad_labels_and_inputs_are_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    recording = _recording(tmp_path / "hands.jsonl")
+    assert (
+        main(["gestures", "record", "--label", "wave", "--source", str(recording), "--out", str(tmp_path / "r.csv")])
+        == 2
+    )
+    assert "unknown pose label" in capsys.readouterr().err
+    assert main(["gestures", "eval", str(tmp_path / "missing.csv")]) == 2
+    assert main(["gestures", "train", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "m.json")]) == 2
+
+
+@needs_landmarker
+def test_that_real_thumbs_up_photos_are_thumbs_up(capsys: pytest.CaptureFixture[str]) -> None:
+    images = SHARED / "images" / "mediapipe-samples"
+    if not images.is_dir():
+        pytest.skip("../shared/data not found")
+    assert main(["classify", str(images / "thumbs-up.png"), str(images / "hand_thumb_up.jpg"), "--json"]) == 0
+    poses = [json.loads(line)["hands"][0]["pose"] for line in capsys.readouterr().out.splitlines()]
+    assert poses == ["thumbs_up", "thumbs_up"]
+
+
+@needs_landmarker
+def test_that_labelled_image_folders_are_scored(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    images = SHARED / "images" / "mediapipe-samples"
+    if not images.is_dir():
+        pytest.skip("../shared/data not found")
+    labels = tmp_path / "labels.csv"
+    labels.write_text("filename,label\nthumbs-up.png,thumbs_up\nhand_victory.jpg,v_sign\n")
+    assert main(["gestures", "eval", str(images), "--labels", str(labels), "--png", str(tmp_path / "c.png")]) == 0
+    out = capsys.readouterr().out
+    assert "2 items" in out and "v_sign -> no_hand" in out  # MediaPipe finds no hand in that close-up

@@ -1,0 +1,111 @@
+"""The shipped recogniser: the right pose for any hand, rotation, distance and person; NONE rather than a guess."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gesture_hands import HEIGHT_PX, WIDTH_PX, observe
+
+from controller.gestures.poses import RuleRecognizer, classify_hand
+from controller.messages import HandObservation, Pose, frozen_array
+
+HANDS = ("Right", "Left")
+SIDES = (False, True)  # palm or back of the hand to the camera
+
+
+@pytest.mark.parametrize(
+    ("name", "pose"),
+    [
+        ("open_palm", Pose.OPEN_PALM),
+        ("four", Pose.OPEN_PALM),
+        ("fist", Pose.FIST),
+        ("ok", Pose.OK),
+        ("v_sign", Pose.V_SIGN),
+        ("three", Pose.THREE),
+    ],
+)
+@pytest.mark.parametrize("handedness", HANDS)
+@pytest.mark.parametrize("back", SIDES)
+@pytest.mark.parametrize("roll_deg", [0.0, 35.0, 90.0, 180.0, -120.0])
+def test_that_direction_free_poses_survive_hand_side_and_rotation(
+    name: str, pose: Pose, handedness: str, back: bool, roll_deg: float
+) -> None:
+    estimate = classify_hand(
+        observe(name, handedness=handedness, roll_deg=roll_deg, back_to_camera=back), WIDTH_PX, HEIGHT_PX
+    )
+    assert estimate.pose == pose
+    assert estimate.confidence > 0.6
+
+
+@pytest.mark.parametrize(
+    ("roll_deg", "pose"),
+    [(0.0, Pose.POINT_UP), (180.0, Pose.POINT_DOWN), (90.0, Pose.POINT_LEFT), (-90.0, Pose.POINT_RIGHT)],
+)
+@pytest.mark.parametrize("handedness", HANDS)
+def test_that_pointing_is_named_from_the_users_point_of_view(roll_deg: float, pose: Pose, handedness: str) -> None:
+    # roll 90: the finger points to image right (+x), which is the left of a user facing the camera.
+    estimate = classify_hand(observe("index_only", handedness=handedness, roll_deg=roll_deg), WIDTH_PX, HEIGHT_PX)
+    assert estimate.pose == pose
+    assert estimate.fingers.index and not estimate.fingers.middle
+
+
+@pytest.mark.parametrize(("roll_deg", "pose"), [(0.0, Pose.THUMBS_UP), (180.0, Pose.THUMBS_DOWN)])
+@pytest.mark.parametrize("handedness", HANDS)
+def test_that_the_thumb_direction_tells_up_from_down(roll_deg: float, pose: Pose, handedness: str) -> None:
+    estimate = classify_hand(observe("thumb_only", handedness=handedness, roll_deg=roll_deg), WIDTH_PX, HEIGHT_PX)
+    assert estimate.pose == pose
+
+
+def test_that_diagonal_pointing_is_never_confident() -> None:
+    # Sweep the hand from pointing up to pointing to the user's left: confident at both ends, not between.
+    sweep = [classify_hand(observe("index_only", roll_deg=r), WIDTH_PX, HEIGHT_PX) for r in range(0, 91, 3)]
+    assert sweep[0].confidence > 0.6 and sweep[-1].confidence > 0.6
+    assert min(e.confidence for e in sweep) < 0.6
+    assert {sweep[0].pose, sweep[-1].pose} == {Pose.POINT_UP, Pose.POINT_LEFT}
+
+
+def test_that_an_unlisted_hand_shape_is_none() -> None:
+    estimate = classify_hand(observe("shaka"), WIDTH_PX, HEIGHT_PX)  # thumb and little finger out
+    assert estimate.pose == Pose.NONE
+    assert estimate.fingers.thumb and estimate.fingers.pinky and not estimate.fingers.index
+
+
+@pytest.mark.parametrize("name", ["open_palm", "fist", "ok", "v_sign"])
+def test_that_distance_size_and_position_do_not_matter(name: str) -> None:
+    poses = {
+        classify_hand(observe(name, distance_m=d, scale=s, centre_norm=c), WIDTH_PX, HEIGHT_PX).pose
+        for d, s, c in [(0.3, 0.85, (0.3, 0.4)), (0.6, 1.0, (0.5, 0.5)), (1.5, 1.15, (0.8, 0.7))]
+    }
+    assert len(poses) == 1
+
+
+def test_that_finger_states_are_read_thumb_to_pinky() -> None:
+    fingers = classify_hand(observe("three"), WIDTH_PX, HEIGHT_PX).fingers
+    assert fingers.as_dict() == {"thumb": False, "index": True, "middle": True, "ring": True, "pinky": False}
+    assert fingers.count() == 3
+
+
+def test_that_the_centre_is_the_palm_centre_in_normalised_image_coordinates() -> None:
+    hand = observe("fist", centre_norm=(0.25, 0.75))
+    cx, cy = classify_hand(hand, WIDTH_PX, HEIGHT_PX).center_norm
+    expected = hand.image[[0, 5, 9, 13, 17], :2].mean(axis=0)
+    assert (cx, cy) == pytest.approx(tuple(expected))
+    assert abs(cx - 0.25) < 0.05 and abs(cy - 0.75) < 0.05
+
+
+def test_that_the_aspect_ratio_is_corrected() -> None:
+    # The index points ~30 degrees from up in a 640x480 image. The same normalised landmarks in an
+    # image three times as wide lean ~60 degrees: only the pixel geometry tells them apart.
+    hand = observe("index_only", roll_deg=23.0)
+    assert classify_hand(hand, WIDTH_PX, HEIGHT_PX).pose == Pose.POINT_UP
+    assert classify_hand(hand, 3 * WIDTH_PX, HEIGHT_PX).pose == Pose.POINT_LEFT
+
+
+def test_that_world_landmarks_can_drive_the_finger_reading() -> None:
+    hand = observe("v_sign", roll_deg=30.0)
+    assert RuleRecognizer(use_world=True).classify(hand, WIDTH_PX, HEIGHT_PX).pose == Pose.V_SIGN
+
+
+def test_that_collapsed_landmarks_give_none_not_an_error() -> None:
+    hand = HandObservation("Right", 0.9, frozen_array(np.full((21, 3), 0.5)))
+    assert classify_hand(hand, WIDTH_PX, HEIGHT_PX).pose == Pose.NONE

@@ -1,0 +1,173 @@
+"""One hardware-in-the-loop flight in its own process: a mock Tello and the tello backend over real UDP.
+
+Run by tests/hil/test_hil_backend.py as ``python tests/hil/fly_backend.py SCENARIO --port P [--faults SPEC]``
+(djitellopy binds UDP 8889/8890 once per process and never lets go, so every flight gets a fresh process).
+Prints one JSON line: what the backend saw and the mock's summary. Scenarios drive the backend
+directly, without the daemon.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Callable
+from typing import Any
+
+from controller.backends.registry import open_backend
+from controller.backends.tello import TelloBackend
+from controller.clock import MonotonicClock
+from controller.messages import FlightPhase, VelocitySetpoint
+from controller.profile import Profile, load_profile
+from controller.sim.faults import parse_fault_spec
+from controller.sim.mock_tello import MockTello
+
+TICK_S = 0.05
+
+
+def wait_for(predicate: Callable[[], bool], timeout_s: float) -> bool:
+    deadline_s = time.monotonic() + timeout_s
+    while time.monotonic() < deadline_s:
+        if predicate():
+            return True
+        time.sleep(0.02)
+    return predicate()
+
+
+def fly_for(backend: TelloBackend, setpoint: VelocitySetpoint, duration_s: float) -> None:
+    """Send ``setpoint`` every control tick for ``duration_s``, as the daemon does."""
+    end_s = time.monotonic() + duration_s
+    while time.monotonic() < end_s:
+        backend.send_velocity(setpoint)
+        time.sleep(TICK_S)
+
+
+def take_off(backend: TelloBackend) -> bool:
+    backend.takeoff()
+    return wait_for(lambda: backend.phase is not FlightPhase.TAKING_OFF, 30.0) and backend.phase is FlightPhase.FLYING
+
+
+def land(backend: TelloBackend) -> bool:
+    backend.land()
+    return wait_for(lambda: backend.phase is FlightPhase.LANDED, 40.0)
+
+
+def scenario_basic(backend: TelloBackend, mock: MockTello, out: dict[str, Any]) -> None:
+    """Take off, fly forward at 0.3 m/s for 2 s with float setpoints, land."""
+    out["took_off"] = take_off(backend)
+    fly_for(backend, VelocitySetpoint(right_mps=0.0, forward_mps=0.3, up_mps=0.0), 2.0)
+    telemetry = backend.telemetry()
+    assert telemetry is not None
+    out["forward_velocity_mps"] = telemetry.velocity_mps[1]
+    out["height_m"] = telemetry.height_m
+    out["telemetry_age_s"] = backend.clock.now_s() - telemetry.t_s
+    backend.send_velocity(VelocitySetpoint(right_mps=5.0, forward_mps=-5.0, up_mps=0.004, yaw_rate_dps=250.0))
+    time.sleep(0.2)
+    out["clamped_rc"] = list(mock.counters.last_rc)
+    out["landed"] = land(backend)
+
+
+def scenario_state_stop(backend: TelloBackend, mock: MockTello, out: dict[str, Any]) -> None:
+    """The state stream stops mid-flight: telemetry keeps its old receive time; landing still works."""
+    out["took_off"] = take_off(backend)
+    fly_for(backend, VelocitySetpoint.hover(), 3.0)
+    first = backend.telemetry()
+    fly_for(backend, VelocitySetpoint.hover(), 1.0)
+    second = backend.telemetry()
+    assert first is not None and second is not None
+    out["t_s_advanced"] = second.t_s - first.t_s
+    out["telemetry_age_s"] = backend.clock.now_s() - second.t_s
+    backend.land()
+    out["landed"] = wait_for(lambda: mock.phase is FlightPhase.LANDED, 30.0)
+    out["backend_phase"] = backend.phase.value
+
+
+def scenario_garbage(backend: TelloBackend, mock: MockTello, out: dict[str, Any]) -> None:
+    """A non-ASCII state packet kills djitellopy's state thread; the backend starts it again."""
+    out["took_off"] = take_off(backend)
+    fly_for(backend, VelocitySetpoint.hover(), 4.0)  # the garbage comes 2 s after takeoff
+    telemetry = backend.telemetry()
+    assert telemetry is not None
+    out["telemetry_age_s"] = backend.clock.now_s() - telemetry.t_s
+    out["state_thread_restarts"] = backend.counters["state_thread_restarts"]
+    out["landed"] = land(backend)
+
+
+def scenario_low_battery(backend: TelloBackend, mock: MockTello, out: dict[str, Any]) -> None:
+    """Below 10 % the drone answers takeoff with 'error motor stop': no retry, back to LANDED, an error."""
+    backend.takeoff()
+    wait_for(lambda: backend.phase is not FlightPhase.TAKING_OFF, 30.0)
+    out["phase"] = backend.phase.value
+    out["error"] = backend.last_error.result.value if backend.last_error else None
+    telemetry = backend.telemetry()
+    out["battery_pct"] = telemetry.battery_pct if telemetry else None
+
+
+def scenario_emergency(backend: TelloBackend, mock: MockTello, out: dict[str, Any]) -> None:
+    out["took_off"] = take_off(backend)
+    backend.emergency()
+    out["phase"] = backend.phase.value
+    out["mock_phase_after"] = wait_for(lambda: mock.phase is FlightPhase.EMERGENCY, 2.0) and mock.phase.value
+
+
+def scenario_auto_land(backend: TelloBackend, mock: MockTello, out: dict[str, Any]) -> None:
+    """No command for the auto-land time: the drone lands itself; the backend reads it from the state."""
+    out["took_off"] = take_off(backend)
+    out["landed"] = wait_for(lambda: backend.phase is FlightPhase.LANDED, 20.0)
+    out["mock_auto_landings"] = mock.summary()["auto_landings"]
+
+
+def scenario_desync(backend: TelloBackend, mock: MockTello, out: dict[str, Any]) -> None:
+    """Every reply comes twice and late: stale replies are drained, not taken for the next command's."""
+    out["took_off"] = take_off(backend)
+    fly_for(backend, VelocitySetpoint.hover(), 1.0)
+    out["landed"] = land(backend)
+    out["stale_replies_drained"] = backend.counters["stale_replies_drained"]
+
+
+SCENARIOS: dict[str, Callable[[TelloBackend, MockTello, dict[str, Any]], None]] = {
+    "basic": scenario_basic,
+    "state-stop": scenario_state_stop,
+    "garbage": scenario_garbage,
+    "low-battery": scenario_low_battery,
+    "emergency": scenario_emergency,
+    "auto-land": scenario_auto_land,
+    "desync": scenario_desync,
+}
+
+
+def hil_profile(auto_land_after_s: float) -> Profile:
+    base = load_profile(None)
+    sim = base.backend.sim.model_copy(update={"auto_land_after_s": auto_land_after_s})
+    tello = base.backend.tello.model_copy(update={"takeoff_timeout_s": 8.0, "land_timeout_s": 6.0})
+    backend = base.backend.model_copy(update={"sim": sim, "tello": tello, "connect_timeout_s": 3.0})
+    return base.model_copy(update={"backend": backend})
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("scenario", choices=sorted(SCENARIOS))
+    parser.add_argument("--host", default="127.0.0.1")
+    parser.add_argument("--port", type=int, required=True)
+    parser.add_argument("--faults", default="")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--auto-land-after-s", type=float, default=15.0)
+    args = parser.parse_args()
+    profile = hil_profile(args.auto_land_after_s)
+    mock = MockTello(profile.backend.sim, parse_fault_spec(args.faults), host=args.host, port=args.port, seed=args.seed)
+    out: dict[str, Any] = {"scenario": args.scenario}
+    with mock:
+        backend = open_backend(f"tello:{args.host}:{mock.port}", profile, MonotonicClock())
+        assert isinstance(backend, TelloBackend)
+        backend.connect()
+        try:
+            SCENARIOS[args.scenario](backend, mock, out)
+        finally:
+            backend.close()
+        out["backend_counters"] = backend.counters
+        out["mock"] = mock.summary()
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

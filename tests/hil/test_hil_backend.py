@@ -1,0 +1,94 @@
+"""Hardware-in-the-loop: the tello backend flies the mock Tello through the real djitellopy over UDP.
+
+Each flight runs in its own process (tests/hil/fly_backend.py): djitellopy binds UDP 8889/8890 once
+per process. The lock fixture keeps HIL flights on this machine one at a time.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytestmark = [pytest.mark.hil, pytest.mark.usefixtures("udp_8889_lock")]
+
+FLY_BACKEND = Path(__file__).resolve().parent / "fly_backend.py"
+FLIGHT_TIMEOUT_S = 60.0
+Fly = Callable[..., dict[str, Any]]
+
+
+@pytest.fixture
+def fly(hil_run: Any, free_port: Callable[[], int]) -> Fly:
+    """``fly(scenario, *args)``: one scenario flight in a fresh process; its JSON result."""
+
+    def run(scenario: str, *extra: str) -> dict[str, Any]:
+        argv = [sys.executable, str(FLY_BACKEND), scenario, "--port", str(free_port()), *extra]
+        code, out, stderr = hil_run(argv, timeout_s=FLIGHT_TIMEOUT_S)
+        assert code == 0, f"{scenario} flight failed (exit {code}):\n{stderr[-3000:]}"
+        assert out.get("scenario") == scenario, stderr[-3000:]
+        return out
+
+    return run
+
+
+def test_that_a_plain_flight_takes_off_flies_forward_in_si_and_lands(fly: Fly) -> None:
+    out = fly("basic")
+    assert out["took_off"] and out["landed"]
+    assert out["mock"]["final_phase"] == "landed"
+    # 0.3 m/s commanded -> rc 30 cm/s -> the physics flies ~0.78 of it; telemetry comes back in m/s, forward positive
+    assert 0.15 < out["forward_velocity_mps"] < 0.35
+    assert 0.6 < out["height_m"] < 1.0
+    assert out["telemetry_age_s"] < 0.5
+    assert out["clamped_rc"] == [100, -100, 0, 100]  # floats rounded and clamped to integers in -100..100
+    assert out["mock"]["rc_received"] >= 30  # one rc per tick while flying, none answered
+    assert out["mock"]["replies_sent"] == 3  # command, takeoff, land: rc gets no reply
+
+
+def test_that_a_stopped_state_stream_leaves_telemetry_with_its_old_receive_time(fly: Fly) -> None:
+    out = fly("state-stop", "--faults", "state-stop-after-s=5")
+    assert out["took_off"]
+    assert out["t_s_advanced"] == 0.0  # no new packet: the same t_s, so the daemon can see the age
+    assert out["telemetry_age_s"] > 1.0
+    assert out["landed"]  # the land command still works without state
+    assert out["mock"]["faults_injected"] == {"state_stop": 1}
+
+
+def test_that_a_garbage_state_packet_does_not_freeze_telemetry(fly: Fly) -> None:
+    out = fly("garbage", "--faults", "garbage=1")
+    assert out["mock"]["faults_injected"] == {"garbage": 1}
+    assert out["state_thread_restarts"] >= 1  # djitellopy's receiver died on the non-ASCII packet and was restarted
+    assert out["telemetry_age_s"] < 0.5
+    assert out["landed"]
+
+
+def test_that_a_low_battery_takeoff_refusal_is_not_retried_and_reported(fly: Fly) -> None:
+    out = fly("low-battery", "--faults", "battery-pct=5")
+    assert out["phase"] == "landed"
+    assert out["error"] == "low_battery"
+    assert out["battery_pct"] == pytest.approx(5.0, abs=1.0)
+    assert out["mock"]["takeoffs"] == 0
+    assert out["mock"]["commands_received"] == 2  # 'command' and one 'takeoff': 'error motor stop' is final
+
+
+def test_that_emergency_stops_the_motors_without_waiting_for_a_reply(fly: Fly) -> None:
+    out = fly("emergency")
+    assert out["took_off"]
+    assert out["phase"] == "emergency"
+    assert out["mock_phase_after"] == "emergency"
+
+
+def test_that_the_drones_own_auto_land_shows_as_landed(fly: Fly) -> None:
+    out = fly("auto-land", "--auto-land-after-s", "3")
+    assert out["took_off"]
+    assert out["mock_auto_landings"] == 1
+    assert out["landed"]
+
+
+def test_that_duplicated_late_replies_are_drained_not_taken_for_the_next_command(fly: Fly) -> None:
+    out = fly("desync", "--faults", "duplicate=1,delay-ms=200")
+    assert out["took_off"] and out["landed"]
+    assert out["stale_replies_drained"] >= 1
+    assert out["mock"]["final_phase"] == "landed"

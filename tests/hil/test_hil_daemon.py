@@ -1,0 +1,114 @@
+"""Hardware-in-the-loop: the whole daemon flies a scripted recording against the mock Tello and lands.
+
+``handpilot run --backend tello:127.0.0.1:PORT --source replay:REC`` runs in a subprocess (it holds
+djitellopy's ports); the mock runs here, so the test reads the path it really flew and compares it
+with the plan the daemon logged (``reference_m``), on the one monotonic time line both share.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from controller.messages import FlightPhase
+from controller.profile import load_profile
+from controller.sim.faults import parse_fault_spec
+from controller.sim.mock_tello import MockTello
+
+pytestmark = [pytest.mark.hil, pytest.mark.usefixtures("udp_8889_lock")]
+
+RUN_TIMEOUT_S = 90.0
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A scripted synthetic recording: appear, draw a circle, OK, pause, OK, lower the hand."""
+    out = tmp_path_factory.mktemp("hil-rec")
+    rec, truth = out / "rec.jsonl", out / "truth.csv"
+    from controller.cli import main
+
+    assert (
+        main(
+            ["synth", "--shape", "circle", "--script", "full", "--seed", "1", "--out", str(rec), "--truth", str(truth)]
+        )
+        == 0
+    )
+    return rec
+
+
+@pytest.fixture
+def mock_factory(free_port: Callable[[], int]) -> Iterator[Callable[[str, int], MockTello]]:
+    started: list[MockTello] = []
+
+    def make(spec: str, seed: int) -> MockTello:
+        mock = MockTello(load_profile(None).backend.sim, parse_fault_spec(spec), port=free_port(), seed=seed)
+        mock.start()
+        started.append(mock)
+        return mock
+
+    yield make
+    for mock in started:
+        mock.stop()
+
+
+def fly_daemon(hil_run: Any, recording: Path, mock: MockTello, log_dir: Path) -> tuple[int, dict[str, Any], str]:
+    host, port = mock.address
+    argv = [
+        sys.executable, "-m", "controller", "run",
+        "--source", f"replay:{recording}",
+        "--backend", f"tello:{host}:{port}",
+        "--log", str(log_dir), "--json-summary", "--status", "off",
+    ]  # fmt: skip
+    result: tuple[int, dict[str, Any], str] = hil_run(argv, timeout_s=RUN_TIMEOUT_S)
+    return result
+
+
+def flown_vs_plan_m(mock: MockTello, log_dir: Path) -> tuple[float, float, float]:
+    """Max and RMS distance between where the mock flew and the plan's reference, and the extent ratio."""
+    rows = [json.loads(line) for line in (log_dir / "flight.jsonl").read_text().splitlines() if line.strip()]
+    executing = [r for r in rows if r.get("reference_m") is not None]
+    assert executing, "the daemon never flew the plan"
+    t_s = np.array([r["t_s"] for r in executing])
+    reference = np.array([r["reference_m"] for r in executing])
+    path_t = np.array([s.t_s for s in mock.path]) + mock.clock_offset_s
+    path_p = np.array([s.position_m for s in mock.path])
+    flown = np.column_stack([np.interp(t_s, path_t, path_p[:, i]) for i in range(3)])
+    error = np.linalg.norm(flown - reference, axis=1)
+    extent_ratio = float(np.ptp(flown[:, :2], axis=0).max() / np.ptp(reference[:, :2], axis=0).max())
+    return float(error.max()), float(np.sqrt(np.mean(error**2))), extent_ratio
+
+
+def test_that_the_daemon_flies_the_recording_through_djitellopy_and_lands(
+    hil_run: Any, recording: Path, mock_factory: Callable[[str, int], MockTello], tmp_path: Path
+) -> None:
+    mock = mock_factory("", 1)
+    code, summary, stderr = fly_daemon(hil_run, recording, mock, tmp_path)
+    assert code == 0, stderr[-3000:]
+    assert summary["landed"] is True and summary["exit_reason"] == "flight complete"
+    assert "executing" in summary["states_visited"]
+    report = mock.summary()
+    assert mock.phase is FlightPhase.LANDED
+    assert report["takeoffs"] == 1 and report["landings"] == 1 and report["auto_landings"] == 0
+    assert report["max_flying_silence_s"] < 1.0  # an rc every tick while flying
+    max_m, rms_m, extent_ratio = flown_vs_plan_m(mock, tmp_path)
+    assert max_m < 0.15 and rms_m < 0.08, (max_m, rms_m)
+    assert 0.8 < extent_ratio < 1.2
+
+
+def test_that_the_daemon_under_link_faults_keeps_control_or_fails_safe_and_lands(
+    hil_run: Any, recording: Path, mock_factory: Callable[[str, int], MockTello], tmp_path: Path
+) -> None:
+    mock = mock_factory("drop=0.05,duplicate=0.05,delay-ms=100,error-rate=0.05", 3)
+    code, summary, stderr = fly_daemon(hil_run, recording, mock, tmp_path)
+    assert code in (0, 3), stderr[-3000:]  # a normal end, or a failsafe that landed safely
+    assert summary["landed"] is True
+    report = mock.summary()
+    assert sum(report["faults_injected"].values()) > 0
+    assert mock.phase in (FlightPhase.LANDED, FlightPhase.EMERGENCY)
+    assert report["max_flying_silence_s"] < 15.0  # never left airborne without commands

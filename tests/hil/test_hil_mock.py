@@ -1,0 +1,207 @@
+"""The mock Tello on the wire, seen from a plain UDP socket: replies, silence, state rate and format, faults.
+
+These tests do not use djitellopy (the state goes to a free port instead of 8890), so they hold no
+shared port and run anywhere.
+"""
+
+from __future__ import annotations
+
+import socket
+import time
+from collections.abc import Callable, Iterator
+
+import pytest
+from djitellopy import Tello
+
+from controller.profile import SimProfile, load_profile
+from controller.sim.faults import parse_fault_spec
+from controller.sim.mock_tello import MockTello
+
+
+class Client:
+    """A laptop on the Tello's Wi-Fi: a command socket and a state socket."""
+
+    def __init__(self, mock: MockTello, state_sock: socket.socket) -> None:
+        self.mock = mock
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.state = state_sock
+
+    def send(self, text: str) -> None:
+        self.sock.sendto(text.encode(), self.mock.address)
+
+    def replies(self, wait_s: float) -> list[tuple[bytes, str]]:
+        got: list[tuple[bytes, str]] = []
+        end_s = time.monotonic() + wait_s
+        while (remaining_s := end_s - time.monotonic()) > 0:
+            self.sock.settimeout(remaining_s)
+            try:
+                data, sender = self.sock.recvfrom(1024)
+            except TimeoutError:
+                break
+            got.append((data, sender[0]))
+        return got
+
+    def ask(self, text: str, wait_s: float = 1.0) -> str | None:
+        self.send(text)
+        got = self.replies(wait_s)
+        return got[0][0].decode() if got else None
+
+    def state_packets(self, wait_s: float) -> list[tuple[bytes, str]]:
+        got: list[tuple[bytes, str]] = []
+        end_s = time.monotonic() + wait_s
+        while (remaining_s := end_s - time.monotonic()) > 0:
+            self.state.settimeout(remaining_s)
+            try:
+                data, sender = self.state.recvfrom(1024)
+            except TimeoutError:
+                break
+            got.append((data, sender[0]))
+        return got
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+Connect = Callable[..., Client]
+
+
+@pytest.fixture
+def connect() -> Iterator[Connect]:
+    made: list[tuple[MockTello, Client]] = []
+
+    def make(spec: str = "", sim: SimProfile | None = None, host: str = "127.0.0.2") -> Client:
+        state_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        state_sock.bind(("127.0.0.1", 0))
+        sim = sim or load_profile(None).backend.sim.model_copy(
+            update={"takeoff_duration_s": 0.5, "land_duration_s": 0.5}
+        )
+        mock = MockTello(sim, parse_fault_spec(spec), host=host, port=0, seed=4, state_port=state_sock.getsockname()[1])
+        mock.start()
+        client = Client(mock, state_sock)
+        made.append((mock, client))
+        return client
+
+    yield make
+    for mock, client in made:
+        mock.stop()
+        client.close()
+        client.state.close()
+
+
+def test_that_only_command_is_answered_before_sdk_mode_and_no_state_flows(connect: Connect) -> None:
+    client = connect()
+    assert client.ask("battery?", 0.3) is None
+    assert client.state_packets(0.3) == []
+    assert client.ask("command") == "ok"
+
+
+def test_that_replies_come_from_the_drones_address_and_read_commands_answer_integers(connect: Connect) -> None:
+    client = connect()
+    client.send("command")
+    assert client.replies(1.0) == [(b"ok", "127.0.0.2")]
+    for query in ("battery?", "speed?", "time?", "height?"):
+        answer = client.ask(query)
+        assert answer is not None and int(answer) >= 0, query
+    assert client.ask("flyaway") == "unknown command: flyaway"
+
+
+def test_that_rc_and_emergency_get_no_reply(connect: Connect) -> None:
+    client = connect()
+    client.ask("command")
+    client.send("rc 0 10 0 0")
+    client.send("emergency")
+    assert client.replies(0.5) == []
+
+
+def test_that_state_comes_at_10_hz_from_the_drone_in_the_tello_format(connect: Connect) -> None:
+    client = connect()
+    client.ask("command")
+    client.state_packets(0.15)  # skip to a steady stream
+    packets = client.state_packets(2.0)
+    assert 18 <= len(packets) <= 22
+    assert {sender for _, sender in packets} == {"127.0.0.2"}
+    text = packets[-1][0].decode("ascii")
+    assert text.endswith(";\r\n")
+    fields = Tello.parse_state(text)
+    assert set(Tello.INT_STATE_FIELDS) | set(Tello.FLOAT_STATE_FIELDS) <= set(fields)
+    assert fields["h"] == 0 and fields["bat"] > 0
+
+
+def test_that_takeoff_answers_once_hovering_and_the_state_shows_the_height(connect: Connect) -> None:
+    client = connect()
+    client.ask("command")
+    start_s = time.monotonic()
+    assert client.ask("takeoff", 3.0) == "ok"
+    assert time.monotonic() - start_s >= 0.4  # the drone answers when the climb is over
+    client.state_packets(0.15)
+    fields = Tello.parse_state(client.state_packets(0.3)[-1][0].decode("ascii"))
+    assert fields["h"] > 50
+    assert client.ask("takeoff") is not None and client.ask("takeoff", 0.5) != "ok"  # already flying
+    assert client.ask("land", 3.0) == "ok"
+
+
+def test_that_the_drone_lands_itself_without_commands(connect: Connect) -> None:
+    sim = load_profile(None).backend.sim.model_copy(
+        update={"takeoff_duration_s": 0.3, "land_duration_s": 0.3, "auto_land_after_s": 1.0}
+    )
+    client = connect(sim=sim)
+    client.ask("command")
+    assert client.ask("takeoff", 2.0) == "ok"
+    time.sleep(1.8)
+    assert client.mock.summary()["auto_landings"] == 1
+    assert client.mock.phase.value == "landed"
+
+
+@pytest.mark.parametrize(
+    ("spec", "replies_to_command"),
+    [("duplicate=1", [b"ok", b"ok"]), ("drop=1", []), ("error-rate=1", None)],
+)
+def test_that_reply_faults_double_lose_or_refuse(
+    connect: Connect, spec: str, replies_to_command: list[bytes] | None
+) -> None:
+    client = connect(spec)
+    client.send("command")
+    got = [data for data, _ in client.replies(0.5)]
+    if replies_to_command is not None:
+        assert got == replies_to_command
+    else:
+        assert len(got) == 1 and got[0].startswith(b"error")
+    assert sum(client.mock.faults_injected.values()) >= 1
+
+
+def test_that_a_late_reply_arrives_after_the_delay(connect: Connect) -> None:
+    client = connect("delay-ms=400")
+    client.send("command")
+    assert client.replies(0.25) == []
+    assert [data for data, _ in client.replies(0.5)] == [b"ok"]
+
+
+def test_that_garbage_replaces_a_state_packet_after_takeoff(connect: Connect) -> None:
+    client = connect("garbage=1")
+    client.ask("command")
+    assert client.ask("takeoff", 3.0) == "ok"
+    packets = client.state_packets(2.5)
+    bad = [data for data, _ in packets if not data.isascii()]
+    assert len(bad) == 1
+    assert client.mock.faults_injected == {"garbage": 1}
+
+
+def test_that_the_state_stream_stops_when_told(connect: Connect) -> None:
+    client = connect("state-stop-after-s=0.5")
+    client.ask("command")
+    assert len(client.state_packets(0.4)) >= 2
+    time.sleep(0.3)
+    client.state_packets(0.05)
+    assert client.state_packets(0.5) == []
+
+
+def test_that_battery_sag_reads_low_under_load_and_low_battery_refuses_takeoff(connect: Connect) -> None:
+    sagging = connect("battery-pct=60,battery-sag=0.5")
+    sagging.ask("command")
+    assert int(sagging.ask("battery?") or 0) == 60
+    assert sagging.ask("takeoff", 3.0) == "ok"
+    assert int(sagging.ask("battery?") or 0) == 30
+    empty = connect("battery-pct=5", host="127.0.0.3")
+    empty.ask("command")
+    assert empty.ask("takeoff", 2.0) == "error motor stop"

@@ -1,0 +1,50 @@
+"""`handpilot plan` and `handpilot fly`: files in, JSON out, clear errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from controller.cli import main
+from controller.trajectory.io import save_trajectory
+from planning_paths import shape
+
+FLY_KEYS = {
+    "duration_s",
+    "tracking_rmse_m",
+    "max_error_m",
+    "final_error_m",
+    "max_speed_mps",
+    "limit_violations",
+    "geofence_breaches",
+}
+
+
+def test_that_plan_then_fly_prints_the_score_as_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    save_trajectory(tmp_path / "traj.json", shape("zigzag"))
+    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["duration_s"] > 0 and (tmp_path / "plan.json").exists()
+    code = main(["fly", str(tmp_path / "plan.json"), "--backend", "sim:2", "--plot", str(tmp_path / "fly.png"), "--json"])
+    assert code == 0
+    score = json.loads(capsys.readouterr().out)
+    assert set(score) == FLY_KEYS and len(score["max_speed_mps"]) == 3
+    assert score["tracking_rmse_m"] < 0.05 and score["geofence_breaches"] == 0
+    assert (tmp_path / "fly.png").stat().st_size > 1000
+
+
+def test_that_fly_refuses_a_backend_without_truth(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    save_trajectory(tmp_path / "traj.json", shape("line"))
+    main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json")])
+    assert main(["fly", str(tmp_path / "plan.json"), "--backend", "tello:192.168.10.1"]) == 2
+    assert "simulator" in capsys.readouterr().err
+
+
+def test_that_plan_reports_a_missing_trajectory_without_a_traceback(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["plan", str(tmp_path / "none.json"), "--out", str(tmp_path / "plan.json")]) == 2
+    err = capsys.readouterr().err
+    assert "not found" in err and "Traceback" not in err

@@ -1,0 +1,65 @@
+"""Retimed plans are within the limits, on the path, at the drawn speed where it fits, rest to rest."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller.planning.planner import make_plan
+from controller.planning.volume import fit_into_volume, outside_box
+from controller.profile import ControlProfile, Profile
+from controller.sim.synthetic_hand import SHAPES
+from planning_paths import shape
+
+
+@pytest.mark.parametrize("name", SHAPES)
+def test_that_every_plan_is_within_the_limits_inside_the_box_and_rest_to_rest(name: str) -> None:
+    profile = Profile()
+    plan = make_plan(shape(name), profile)
+    limits = profile.limits
+    assert np.all(np.abs(plan.velocity_mps).max(axis=0) <= np.array(limits.max_velocity_mps) + 1e-6)
+    assert np.all(np.abs(plan.acceleration_mps2).max(axis=0) <= np.array(limits.max_acceleration_mps2) + 1e-6)
+    jerk = np.abs(np.diff(plan.acceleration_mps2, axis=0) / plan.dt_s).max(axis=0)
+    assert np.all(jerk <= np.array(limits.max_jerk_mps3) * 1.01)
+    assert not outside_box(plan.position_m, profile.flight_volume).any()
+    assert np.allclose(np.diff(plan.t_s), 1.0 / profile.control.rate_hz)
+    assert np.allclose(plan.position_m[0], [0.0, 0.0, profile.flight_volume.takeoff_height_m])
+    assert np.allclose(plan.velocity_mps[[0, -1]], 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", SHAPES)
+def test_that_the_plan_stays_on_the_fitted_path(name: str) -> None:
+    profile = Profile()
+    trajectory = shape(name)
+    plan = make_plan(trajectory, profile)
+    fitted = fit_into_volume(trajectory.position_m, profile.flight_volume).position_m
+    shrink = plan.scale / fit_into_volume(trajectory.position_m, profile.flight_volume).scale
+    anchor = fitted[0]
+    path = anchor + (fitted - anchor) * shrink
+    distance = np.min(np.linalg.norm(plan.position_m[:, None, :] - path[None, :, :], axis=2), axis=1)
+    assert distance.max() < 0.02
+
+
+def test_that_keep_speed_keeps_the_drawn_timing_when_it_fits_the_limits() -> None:
+    profile = Profile()
+    slow = shape("circle", duration_s=20.0, size_m=0.25)  # about 0.1 m/s once scaled: well within limits
+    plan = make_plan(slow, profile)
+    assert plan.duration_s == pytest.approx(slow.duration_s, rel=0.05)
+
+
+def test_that_time_optimal_is_faster_than_keep_speed_on_a_slow_drawing() -> None:
+    base = Profile()
+    fast = base.model_copy(update={"control": ControlProfile(retiming="time-optimal")})
+    slow = shape("figure8", duration_s=30.0)
+    keep = make_plan(slow, base)
+    optimal = make_plan(slow, fast)
+    assert optimal.duration_s < 0.6 * keep.duration_s
+    assert np.abs(optimal.velocity_mps).max() <= max(base.limits.max_velocity_mps) + 1e-6
+
+
+def test_that_a_drawing_faster_than_the_limits_is_slowed_only_as_needed() -> None:
+    profile = Profile()
+    quick = shape("line", duration_s=1.0)  # 1 m in a second: twice the speed limit
+    plan = make_plan(quick, profile)
+    assert plan.duration_s > 1.5
+    assert np.abs(plan.velocity_mps).max(axis=0).max() > 0.8 * max(profile.limits.max_velocity_mps)

@@ -1,0 +1,123 @@
+"""Closed-loop tracking on the simulated Tello (gain 0.78, lag, dm/s telemetry) against the seed's open loop.
+
+Errors are measured against the simulator's truth, never the tracker's estimate.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import pytest
+
+from controller.backends.sim import SimBackend
+from controller.clock import FakeClock
+from controller.errors import UsageError
+from controller.flight.fly_plan import FlightScore, FlownPath, fly_plan, score_flight
+from controller.messages import FlightPhase, FlightPlan, Telemetry
+from controller.planning.planner import make_plan
+from controller.planning.seed_paths import load_seed_trajectory
+from controller.planning.tracker import ClosedLoopTracker, make_tracker
+from controller.profile import Profile, SimProfile
+from planning_paths import SEED_FILES, seed_file, shape
+
+
+def fly(plan: FlightPlan, controller: str, seed: int = 1, sim: SimProfile | None = None) -> tuple[FlownPath, FlightScore]:
+    profile = Profile()
+    clock = FakeClock()
+    backend = SimBackend(sim or profile.backend.sim, clock, seed=seed)
+    path = fly_plan(plan, profile, backend, clock, controller)
+    return path, score_flight(path, profile)
+
+
+@cache
+def shape_plan(name: str) -> FlightPlan:
+    return make_plan(shape(name), Profile())
+
+
+NO_DRIFT = SimProfile(drift_mps=0.0)  # gain 0.78, lag, noise, dm/s telemetry; no unobservable drift
+
+
+@pytest.mark.parametrize("name", ["figure8", "star"])
+def test_that_closed_loop_tracks_within_3_cm_with_the_default_simulator(name: str) -> None:
+    _, closed = fly(shape_plan(name), "closed-loop")
+    assert closed.tracking_rmse_m <= 0.03
+    assert closed.limit_violations == 0 and closed.geofence_breaches == 0
+
+
+@pytest.mark.parametrize("name", ["figure8", "star"])
+def test_that_closed_loop_beats_open_loop_fourfold_on_the_same_plan(name: str) -> None:
+    plan = shape_plan(name)
+    _, closed = fly(plan, "closed-loop", sim=NO_DRIFT)
+    _, open_loop = fly(plan, "open-loop", sim=NO_DRIFT)
+    assert closed.tracking_rmse_m <= 0.25 * open_loop.tracking_rmse_m
+
+
+def test_that_open_loop_shrinks_the_path_by_the_velocity_gain() -> None:
+    plan = shape_plan("line")
+    path, _ = fly(plan, "open-loop", sim=SimProfile(drift_mps=0.0))
+    planned_extent = np.ptp(plan.position_m, axis=0)
+    flown_extent = np.ptp(path.flown_m, axis=0)
+    assert flown_extent[0] / planned_extent[0] == pytest.approx(0.78, abs=0.04)
+
+
+def test_that_closed_loop_learns_a_gain_it_was_not_told() -> None:
+    plan = shape_plan("figure8")
+    _, score = fly(plan, "closed-loop", sim=SimProfile(velocity_gain=0.85, drift_mps=0.0))
+    assert score.tracking_rmse_m <= 0.03
+
+
+def test_that_commands_are_whole_cm_per_s_within_the_rc_range() -> None:
+    path, _ = fly(shape_plan("star"), "closed-loop")
+    cm_s = path.command_mps * 100.0
+    assert np.allclose(cm_s, np.round(cm_s), atol=1e-9)
+    assert np.abs(cm_s).max() <= 100
+
+
+def test_that_saturation_keeps_the_flown_speed_within_the_limit() -> None:
+    """A plan faster than the limits (made by hand, the planner never makes one) must not make the drone fly faster."""
+    profile = Profile()
+    plan = shape_plan("line")
+    count = len(plan.position_m[::2])  # the same path at twice the speed: past the velocity limit
+    fast = FlightPlan(
+        dt_s=plan.dt_s,
+        t_s=plan.t_s[:count],
+        position_m=plan.position_m[::2],
+        velocity_mps=plan.velocity_mps[::2] * 2.0,
+        acceleration_mps2=plan.acceleration_mps2[::2] * 4.0,
+    )
+    path, score = fly(fast, "closed-loop", sim=SimProfile(drift_mps=0.0, velocity_noise_mps=0.0))
+    assert np.abs(path.flown_velocity_mps).max(axis=0).max() <= max(profile.limits.max_velocity_mps) * 1.05
+    assert score.limit_violations == 0
+    assert score.final_error_m < 0.03  # and it still arrives once the plan ends
+
+
+def test_that_the_tracker_holds_the_end_and_reports_finished_after_settling() -> None:
+    plan = shape_plan("line")
+    tracker = make_tracker(plan, Profile())
+    tracker.start(10.0)
+    assert not tracker.finished(10.0 + plan.duration_s)
+    assert tracker.finished(10.0 + plan.duration_s + Profile().control.settle_s)
+    telemetry = Telemetry(t_s=10.0 + plan.duration_s + 5.0, phase=FlightPhase.FLYING, height_m=0.8)
+    setpoint = tracker.step(10.0 + plan.duration_s + 5.0, telemetry)
+    assert isinstance(tracker, ClosedLoopTracker)
+    assert np.all(np.abs(setpoint.as_array()) <= Profile().control.max_correction_mps + 1e-9)
+
+
+def test_that_an_unknown_controller_or_an_unstarted_tracker_is_a_usage_error() -> None:
+    with pytest.raises(UsageError, match="unknown controller"):
+        make_tracker(shape_plan("line"), Profile(), "pid")
+    with pytest.raises(UsageError, match="before start"):
+        make_tracker(shape_plan("line"), Profile()).step(0.0, None)
+
+
+@pytest.mark.parametrize("name", SEED_FILES)
+def test_that_the_seeds_own_trajectories_fly_within_3_cm_closed_loop(name: str) -> None:
+    plan = make_plan(load_seed_trajectory(seed_file(name)), Profile())
+    path, closed = fly(plan, "closed-loop")
+    _, steady = fly(plan, "closed-loop", sim=NO_DRIFT)
+    _, open_loop = fly(plan, "open-loop", sim=NO_DRIFT)
+    assert closed.tracking_rmse_m <= 0.03
+    assert steady.tracking_rmse_m <= 0.25 * open_loop.tracking_rmse_m
+    assert closed.limit_violations == 0 and closed.geofence_breaches == 0
+    assert path.flown_m[:, 2].min() > Profile().flight_volume.min_altitude_m

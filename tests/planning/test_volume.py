@@ -1,0 +1,69 @@
+"""The axis map and the fit into the flight volume keep the drawn shape and never leave the box."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller.messages import Trajectory, frozen_array
+from controller.planning.planner import make_plan
+from controller.planning.volume import PlanRefused, axis_matrix, camera_to_drone, fit_into_volume, outside_box
+from controller.profile import FlightVolumeProfile, Profile
+
+
+def test_that_the_default_axis_map_repeats_the_motion_from_the_users_point_of_view() -> None:
+    volume = FlightVolumeProfile()
+    # camera frame: x right in the (unmirrored) image, y down, z away from the camera
+    users_right = camera_to_drone(np.array([[-1.0, 0.0, 0.0]]), volume.axis_map)[0]
+    towards_camera = camera_to_drone(np.array([[0.0, 0.0, -1.0]]), volume.axis_map)[0]
+    up = camera_to_drone(np.array([[0.0, -1.0, 0.0]]), volume.axis_map)[0]
+    assert np.allclose(users_right, [1, 0, 0]) and np.allclose(towards_camera, [0, 1, 0]) and np.allclose(up, [0, 0, 1])
+
+
+def test_that_an_axis_map_is_a_signed_permutation() -> None:
+    matrix = axis_matrix(("z", "-x", "y"))
+    assert np.allclose(matrix @ matrix.T, np.eye(3))
+    assert np.allclose(matrix @ [1.0, 2.0, 3.0], [3.0, -1.0, 2.0])
+
+
+def _square(size_m: float) -> np.ndarray:
+    corners = np.array([[0, 0, 0], [size_m, 0, 0], [size_m, -size_m, 0], [0, -size_m, 0], [0, 0, 0]], float)
+    return corners + [0.0, 0.0, 0.6]
+
+
+def test_that_the_fit_anchors_the_start_at_the_hover_point_and_keeps_the_shape() -> None:
+    volume = FlightVolumeProfile(target_size_m=0.6)
+    camera = _square(0.2)  # right then up in the image: drone left then up
+    fitted = fit_into_volume(camera, volume)
+    assert np.allclose(fitted.position_m[0], [0.0, 0.0, volume.takeoff_height_m])
+    drone = camera_to_drone(camera, volume.axis_map)
+    assert np.allclose(fitted.position_m - fitted.position_m[0], (drone - drone[0]) * fitted.scale)
+    assert np.max(np.ptp(fitted.position_m, axis=0)) == pytest.approx(0.6)
+    assert not outside_box(fitted.position_m, volume, volume.margin_m).any()
+
+
+def test_that_a_path_leaving_the_volume_is_scaled_down_to_fit() -> None:
+    volume = FlightVolumeProfile(target_size_m=1.0)
+    downward = np.array([[0.0, 0.0, 0.6], [0.0, 0.5, 0.6]])  # straight down in the image
+    fitted = fit_into_volume(downward, volume)
+    low = max(volume.up_m[0], volume.min_altitude_m) + volume.margin_m
+    assert fitted.position_m[:, 2].min() == pytest.approx(low)
+    assert any("scaled down" in note for note in fitted.notes)
+
+
+def test_that_a_path_leaving_the_volume_is_refused_with_the_reason_when_asked() -> None:
+    volume = FlightVolumeProfile(on_violation="refuse")
+    downward = np.array([[0.0, 0.0, 0.6], [0.0, 0.5, 0.6]])
+    with pytest.raises(PlanRefused, match="up below"):
+        fit_into_volume(downward, volume)
+
+
+def test_that_a_path_without_extent_is_refused() -> None:
+    with pytest.raises(PlanRefused, match="no extent"):
+        fit_into_volume(np.zeros((5, 3)), FlightVolumeProfile())
+
+
+def test_that_the_planner_refuses_a_drone_frame_trajectory() -> None:
+    trajectory = Trajectory(frozen_array([0.0, 1.0]), frozen_array(_square(0.2)[:2]), frame="drone")
+    with pytest.raises(PlanRefused, match="camera-frame"):
+        make_plan(trajectory, Profile())

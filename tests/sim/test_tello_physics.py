@@ -1,0 +1,178 @@
+"""The simulated Tello behaves like the drone: lag, gain, device units, auto-land, battery, seeds."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+
+from controller.messages import FlightPhase
+from controller.profile import SimProfile
+from controller.sim.tello_physics import TelloPhysics, format_state
+
+TELLO_FIELDS = (
+    "mid x y z mpry pitch roll yaw vgx vgy vgz templ temph tof h bat baro time agx agy agz".split()
+)
+
+
+def flying(sim: SimProfile | None = None, seed: int = 1) -> TelloPhysics:
+    drone = TelloPhysics(sim or SimProfile(), seed=seed)
+    assert drone.takeoff(0.0) is None
+    drone.advance(drone.sim.takeoff_duration_s + 0.01)
+    assert drone.phase is FlightPhase.FLYING
+    return drone
+
+
+def hold_rc(drone: TelloPhysics, start_s: float, end_s: float, rc: tuple[int, int, int, int], period_s: float = 0.05) -> None:
+    t = start_s
+    while t < end_s - 1e-9:
+        drone.rc(t, *rc)
+        t += period_s
+    drone.advance(end_s)
+
+
+def test_that_a_steady_rc_flies_at_the_gain_times_the_command() -> None:
+    quiet = SimProfile(drift_mps=0.0, velocity_noise_mps=0.0)
+    drone = flying(quiet)
+    t0 = drone.t_s
+    hold_rc(drone, t0, t0 + 3.0, (0, 50, 0, 0))
+    assert drone.velocity_mps[1] == pytest.approx(0.78 * 0.5, abs=1e-3)
+    assert abs(drone.velocity_mps[0]) < 1e-9
+
+
+def test_that_the_velocity_follows_a_first_order_lag() -> None:
+    quiet = SimProfile(drift_mps=0.0, velocity_gain=1.0, velocity_time_constant_s=0.4)
+    drone = flying(quiet)
+    t0 = drone.t_s
+    hold_rc(drone, t0, t0 + 0.4, (40, 0, 0, 0), period_s=0.01)
+    assert drone.velocity_mps[0] == pytest.approx(0.4 * (1 - math.exp(-1)), rel=1e-3)
+
+
+def test_that_the_state_has_exactly_the_tello_fields_in_device_units() -> None:
+    drone = flying(SimProfile(drift_mps=0.0, velocity_noise_mps=0.0, height_noise_m=0.0))
+    t0 = drone.t_s
+    hold_rc(drone, t0, t0 + 3.0, (0, 40, 30, 0))  # forward and up
+    fields = drone.state_fields(drone.t_s)
+    assert list(fields) == TELLO_FIELDS
+    assert fields["vgx"] == round(10 * 0.78 * 0.4)  # forward, dm/s
+    assert fields["vgy"] == 0  # right
+    assert fields["vgz"] == -round(10 * 0.78 * 0.3)  # vgz points down
+    assert fields["h"] == round(100 * drone.height_m)  # cm
+    assert fields["agz"] == pytest.approx(-1000.0, abs=5.0)  # specific force at steady speed
+    assert (fields["mid"], fields["x"], fields["y"], fields["z"]) == (-2, -200, -200, -200)
+    assert all(isinstance(fields[k], int) for k in TELLO_FIELDS if k not in ("mpry", "baro", "agx", "agy", "agz"))
+
+
+def test_that_the_state_string_has_the_tello_layout() -> None:
+    drone = flying()
+    text = format_state(drone.state_fields(drone.t_s))
+    pattern = (
+        r"mid:-?\d+;x:-?\d+;y:-?\d+;z:-?\d+;mpry:-?\d+,-?\d+,-?\d+;pitch:-?\d+;roll:-?\d+;yaw:-?\d+;"
+        r"vgx:-?\d+;vgy:-?\d+;vgz:-?\d+;templ:\d+;temph:\d+;tof:\d+;h:\d+;bat:\d+;baro:-?\d+\.\d\d;time:\d+;"
+        r"agx:-?\d+\.\d\d;agy:-?\d+\.\d\d;agz:-?\d+\.\d\d;\r\n"
+    )
+    assert re.fullmatch(pattern, text), text
+
+
+def test_that_the_drone_lands_itself_after_15_s_without_any_command() -> None:
+    drone = flying()
+    last_s = drone.last_command_s
+    drone.advance(last_s + 14.9)
+    assert drone.phase is FlightPhase.FLYING
+    drone.advance(last_s + 15.05)
+    assert drone.phase is FlightPhase.LANDING
+    assert any("auto-land" in what for _, what in drone.events)
+
+
+def test_that_an_rc_command_resets_the_auto_land_timer() -> None:
+    drone = flying()
+    for k in range(1, 5):
+        drone.rc(drone.last_command_s + 10.0, 0, 0, 0, 0)
+    drone.advance(drone.last_command_s + 10.0)
+    assert drone.phase is FlightPhase.FLYING
+
+
+def test_that_takeoff_is_refused_on_a_low_battery() -> None:
+    drone = TelloPhysics(SimProfile(battery_pct=8.0))
+    assert drone.takeoff(0.0) == "error motor stop"
+    assert drone.phase is FlightPhase.LANDED
+
+
+def test_that_the_battery_drains_faster_in_flight_and_a_low_battery_lands() -> None:
+    sim = SimProfile(battery_pct=12.0, battery_drain_pct_per_min=6.0, auto_land_battery_pct=5.0)
+    idle = TelloPhysics(sim)
+    idle.advance(60.0)
+    drone = flying(sim)
+    start_pct = drone.battery_pct
+    t0 = drone.t_s
+    hold_rc(drone, t0, t0 + 60.0, (0, 0, 0, 0), period_s=1.0)
+    assert 12.0 - idle.battery_pct == pytest.approx(sim.battery_idle_drain_pct_per_min, rel=1e-6)
+    assert start_pct - drone.battery_pct == pytest.approx(6.0, rel=1e-3)
+    hold_rc(drone, drone.t_s, drone.t_s + 30.0, (0, 0, 0, 0), period_s=1.0)
+    assert drone.phase in (FlightPhase.LANDING, FlightPhase.LANDED)
+    assert any("battery" in what for _, what in drone.events)
+
+
+def test_that_takeoff_and_landing_take_their_configured_times() -> None:
+    sim = SimProfile(takeoff_duration_s=2.0, land_duration_s=1.5, takeoff_height_m=0.7)
+    drone = TelloPhysics(sim)
+    drone.takeoff(0.0)
+    drone.advance(1.0)
+    assert drone.phase is FlightPhase.TAKING_OFF and 0.0 < drone.height_m < 0.7
+    drone.advance(2.01)
+    assert drone.phase is FlightPhase.FLYING and drone.height_m == pytest.approx(0.7)
+    drone.land(3.0)
+    drone.advance(4.4)
+    assert drone.phase is FlightPhase.LANDING
+    drone.advance(4.51)
+    assert drone.phase is FlightPhase.LANDED and drone.height_m == 0.0
+
+
+def test_that_emergency_drops_the_drone_and_ignores_rc() -> None:
+    drone = flying()
+    drone.emergency(drone.t_s)
+    drone.rc(drone.t_s + 0.1, 0, 50, 0, 0)
+    drone.advance(drone.t_s + 1.0)
+    assert drone.phase is FlightPhase.EMERGENCY
+    assert drone.height_m == 0.0 and np.allclose(drone.velocity_mps, 0.0)
+
+
+def test_that_a_seed_repeats_drift_and_noise_exactly_and_another_seed_differs() -> None:
+    def run(seed: int) -> tuple[np.ndarray, list[int]]:
+        drone = flying(seed=seed)
+        readings = []
+        for k in range(100):
+            drone.rc(drone.t_s, 20, 0, 0, 0)
+            readings.append(int(drone.state_fields(drone.t_s + 0.1)["vgy"]))
+        return drone.position_m, readings
+
+    first, again, other = run(3), run(3), run(4)
+    assert np.array_equal(first[0], again[0]) and first[1] == again[1]
+    assert not np.array_equal(first[0], other[0])
+
+
+def test_that_the_flown_path_does_not_depend_on_how_often_it_is_advanced() -> None:
+    coarse, fine = flying(seed=5), flying(seed=5)
+    t0 = coarse.t_s
+    for k in range(40):
+        t = t0 + 0.05 * k
+        coarse.rc(t, 30, -20, 10, 0)
+        fine.rc(t, 30, -20, 10, 0)
+        for j in range(1, 5):
+            fine.advance(t + 0.01 * j)
+    coarse.advance(t0 + 2.0)
+    fine.advance(t0 + 2.0)
+    assert np.allclose(coarse.position_m, fine.position_m, atol=1e-12)
+
+
+def test_that_yaw_turns_the_body_frame() -> None:
+    drone = flying(SimProfile(drift_mps=0.0, velocity_noise_mps=0.0))
+    t0 = drone.t_s
+    hold_rc(drone, t0, t0 + 1.5, (0, 0, 0, 60))  # 90 degrees clockwise
+    assert drone.yaw_deg == pytest.approx(90.0, abs=1e-6)
+    start = drone.position_m
+    hold_rc(drone, drone.t_s, drone.t_s + 3.0, (0, 50, 0, 0))  # body forward is now drone-frame right
+    moved = drone.position_m - start
+    assert moved[0] > 0.5 and abs(moved[1]) < 0.01

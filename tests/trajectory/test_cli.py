@@ -1,0 +1,103 @@
+"""`handpilot synth`, `trajectory` and `calibrate-hand` end to end, through the real CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.cli import main
+from controller.trajectory.io import load_trajectory
+from controller.trajectory.path_csv import save_path_csv
+
+
+def _synth(tmp_path: Path, *extra: str, shape: str = "figure8") -> tuple[Path, Path]:
+    recording, truth = tmp_path / "rec", tmp_path / "TRUTH.csv"
+    code = main(
+        ["synth", "--shape", shape, "--out", str(recording), "--truth", str(truth), "--duration-s", "4",
+         "--noise-px", "1.5", "--dropout", "0.05", "--seed", "3", *extra]
+    )  # fmt: skip
+    assert code == 0
+    return recording, truth
+
+
+def _summary(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict[str, object]:
+    capsys.readouterr()
+    assert main(argv) == 0
+    return dict(json.loads(capsys.readouterr().out))
+
+
+def test_that_a_synthetic_path_comes_back_in_metres_within_a_centimetre(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    recording, truth = _synth(tmp_path)
+    out = tmp_path / "TRAJ.json"
+    summary = _summary(capsys, ["trajectory", str(recording), "--truth", str(truth), "--out", str(out), "--json"])
+    for key in ("frames", "used", "method", "smoothing", "rmse_m", "shape_rmse_m", "max_error_m", "fit"):
+        assert key in summary
+    assert summary["method"] == "pnp" and summary["smoothing"] == "rts"
+    assert isinstance(summary["rmse_m"], float) and summary["rmse_m"] < 0.01
+    trajectory = load_trajectory(out)
+    assert len(trajectory.t_s) == summary["used"]
+
+
+def test_that_a_larger_hand_keeps_its_shape_and_the_seed_method_reports_beside_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    recording, truth = _synth(tmp_path, "--hand-scale", "1.1", shape="spiral")
+    ours = _summary(capsys, ["trajectory", str(recording), "--truth", str(truth), "--json"])
+    seed = _summary(capsys, ["trajectory", str(recording), "--truth", str(truth), "--method", "seed", "--json"])
+    assert isinstance(ours["shape_rmse_m"], float) and ours["shape_rmse_m"] < 0.008
+    assert seed["method"] == "seed" and seed["rmse_m"] is None  # the seed's depth is not metric
+    assert isinstance(seed["shape_rmse_m"], float) and ours["shape_rmse_m"] < seed["shape_rmse_m"]
+
+
+def test_that_the_full_script_is_cut_to_the_open_palm_and_plotted(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    recording, truth = _synth(tmp_path, "--script", "full", shape="line")
+    plot = tmp_path / "path.png"
+    summary = _summary(capsys, ["trajectory", str(recording), "--truth", str(truth), "--plot", str(plot), "--json"])
+    assert isinstance(summary["used"], int) and isinstance(summary["frames"], int)
+    assert summary["used"] < 0.6 * summary["frames"]
+    assert isinstance(summary["rmse_m"], float) and summary["rmse_m"] < 0.01
+    assert plot.stat().st_size < 150_000
+
+
+def test_that_a_too_short_path_is_a_clear_usage_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "tiny.csv"
+    save_path_csv(path, np.array([0.0, 0.2]), np.array([[0.0, 0.0, 0.6], [0.01, 0.0, 0.6]]))
+    assert main(["synth", "--path", str(path), "--out", str(tmp_path / "r"), "--truth", str(tmp_path / "t.csv")]) == 0
+    capsys.readouterr()
+    assert main(["trajectory", str(tmp_path / "r")]) == 2
+    error = capsys.readouterr().err
+    assert "path too short" in error and "hint" in error
+
+
+def test_that_a_bad_path_csv_is_a_clear_usage_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "bad.csv"
+    path.write_text("t,x,y,z\n0,0,0,1\n", encoding="utf-8")
+    assert main(["synth", "--path", str(path), "--out", str(tmp_path / "r"), "--truth", str(tmp_path / "t.csv")]) == 2
+    assert "header t_s,x_m,y_m,z_m" in capsys.readouterr().err
+
+
+def test_that_calibrate_hand_finds_a_larger_hand_from_a_still_palm(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "still.csv"
+    save_path_csv(path, np.array([0.0, 2.0]), np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.5]]))
+    recording = tmp_path / "still"
+    argv = ["synth", "--path", str(path), "--out", str(recording), "--truth", str(tmp_path / "t.csv"),
+            "--hand-scale", "1.1", "--noise-px", "1.0"]  # fmt: skip
+    assert main(argv) == 0
+    result = _summary(capsys, ["calibrate-hand", str(recording), "--distance-m", "0.5", "--json"])
+    assert result["hand_size_scale"] == pytest.approx(1.1, abs=0.02)
+    by_ruler = _summary(capsys, ["calibrate-hand", "--hand-length-m", "0.2", "--json"])
+    assert isinstance(by_ruler["hand_size_scale"], float) and 1.0 < by_ruler["hand_size_scale"] < 1.2
+
+
+def test_that_calibrate_hand_without_a_measure_says_what_to_give(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["calibrate-hand"]) == 2
+    assert "--hand-length-m" in capsys.readouterr().err

@@ -1,0 +1,145 @@
+"""Benchmark of planning and tracking: plan timing, retiming quality, closed- against open-loop flights.
+
+    uv run python tools/bench/planning.py            # everything (about a minute on 2 cores)
+    uv run python tools/bench/planning.py --quick    # one simulator seed
+    uv run python tools/bench/planning.py --only timing|retiming|tracking
+
+Three parts, each printed as a markdown table (docs/planning.md quotes them):
+1. timing: make_plan on 60 s drawings (the issue's budget: 50 ms), median of 7 runs, both retimings.
+2. retiming: per path, drawn and planned duration, the plan's peak speed per axis against the limit,
+   and its largest distance from the fitted geometric path.
+3. tracking: each plan flown on the simulated Tello (gain 0.78, lag 0.25 s, dm/s telemetry, noise),
+   closed loop and the seed's open loop side by side, truth against plan, for simulator seeds 1-3,
+   without drift and with the default (unobservable) drift.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from controller.backends.sim import SimBackend
+from controller.clock import FakeClock
+from controller.flight.fly_plan import FlightScore, fly_plan, score_flight
+from controller.messages import FlightPlan, Trajectory, frozen_array
+from controller.planning.planner import make_plan
+from controller.planning.seed_paths import load_seed_trajectory
+from controller.planning.volume import fit_into_volume
+from controller.profile import ControlProfile, Profile, SimProfile
+from controller.sim.synthetic_hand import SHAPES, shape_path
+
+SEED_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "trajectories" / "seed-thesis"
+SEED_FILES = ("10_original.csv", "data_trajectory_1_data.csv", "data_trajectory_2_data.csv", "data_trajectory_3_data.csv")
+
+
+def _shape(name: str, duration_s: float = 6.0) -> Trajectory:
+    t_s, position_m = shape_path(name, duration_s=duration_s, rate_hz=30.0)
+    return Trajectory(frozen_array(t_s), frozen_array(position_m))
+
+
+def paths() -> dict[str, Trajectory]:
+    found = {name: _shape(name) for name in SHAPES}
+    for file in SEED_FILES:
+        if (SEED_DIR / file).exists():
+            found["seed " + file.removesuffix(".csv").removesuffix("_data")] = load_seed_trajectory(SEED_DIR / file)
+    return found
+
+
+def bench_timing() -> None:
+    print("| 60 s drawing (30 fps) | retiming | plan samples | make_plan median (ms) | max (ms) |")
+    print("|---|---|---|---|---|")
+    for name in ("spiral", "figure8", "zigzag"):
+        drawing = _shape(name, duration_s=60.0)
+        for retiming in ("keep-speed", "time-optimal"):
+            profile = Profile().model_copy(update={"control": ControlProfile(retiming=retiming)})
+            make_plan(drawing, profile)  # warm ruckig's first call
+            times_ms = []
+            for _ in range(7):
+                start = time.perf_counter()
+                plan = make_plan(drawing, profile)
+                times_ms.append(1e3 * (time.perf_counter() - start))
+            print(f"| {name} | {retiming} | {len(plan.t_s)} | {statistics.median(times_ms):.1f} | {max(times_ms):.1f} |")
+
+
+def _deviation_m(trajectory: Trajectory, plan: FlightPlan, profile: Profile) -> float:
+    fitted = fit_into_volume(trajectory.position_m, profile.flight_volume)
+    shrink = plan.scale / fitted.scale
+    corners = fitted.position_m[0] + (fitted.position_m - fitted.position_m[0]) * shrink
+    weights = np.linspace(0.0, 1.0, 20, endpoint=False)[:, None, None]  # the polyline, densified
+    path = (corners[:-1] * (1.0 - weights) + corners[1:] * weights).reshape(-1, 3)
+    distance = np.min(np.linalg.norm(plan.position_m[:, None, :] - path[None, :, :], axis=2), axis=1)
+    return float(distance.max())
+
+
+def bench_retiming(found: dict[str, Trajectory]) -> None:
+    profile = Profile()
+    limits = np.array(profile.limits.max_velocity_mps)
+    print(f"Limits: v {profile.limits.max_velocity_mps} m/s, a {profile.limits.max_acceleration_mps2} m/s2, "
+          f"j {profile.limits.max_jerk_mps3} m/s3.\n")  # fmt: skip
+    print("| path | drawn (s) | planned (s) | scale | peak speed / limit (r, f, u) | off the fitted path (cm) |")
+    print("|---|---|---|---|---|---|")
+    for name, trajectory in found.items():
+        plan = make_plan(trajectory, profile)
+        ratio = np.abs(plan.velocity_mps).max(axis=0) / limits
+        print(
+            f"| {name} | {trajectory.duration_s:.1f} | {plan.duration_s:.1f} | {plan.scale:.2f} | "
+            f"{', '.join(f'{r:.2f}' for r in ratio)} | {100 * _deviation_m(trajectory, plan, profile):.2f} |"
+        )
+
+
+def _fly(plan: FlightPlan, controller: str, sim: SimProfile, seed: int) -> FlightScore:
+    profile = Profile()
+    clock = FakeClock()
+    return score_flight(fly_plan(plan, profile, SimBackend(sim, clock, seed=seed), clock, controller), profile)
+
+
+def bench_tracking(found: dict[str, Trajectory], seeds: list[int]) -> None:
+    profile = Profile()
+    default = profile.backend.sim
+    for label, sim in (("no drift", default.model_copy(update={"drift_mps": 0.0})), ("default", default)):
+        print(f"\nSimulator {label}: gain {sim.velocity_gain}, lag {sim.velocity_time_constant_s} s, "
+              f"noise {sim.velocity_noise_mps} m/s, drift {sim.drift_mps} m/s; seeds {seeds}.\n")  # fmt: skip
+        print("| path | closed rmse (cm) mean / worst | closed max (cm) | open rmse (cm) | closed / open worst |"
+              " violations | breaches |")  # fmt: skip
+        print("|---|---|---|---|---|---|---|")
+        all_closed: list[float] = []
+        for name, trajectory in found.items():
+            plan = make_plan(trajectory, profile)
+            closed = [_fly(plan, "closed-loop", sim, seed) for seed in seeds]
+            opened = [_fly(plan, "open-loop", sim, seed) for seed in seeds]
+            rmse = [s.tracking_rmse_m for s in closed]
+            ratios = [c.tracking_rmse_m / o.tracking_rmse_m for c, o in zip(closed, opened, strict=True)]
+            all_closed += rmse
+            print(
+                f"| {name} | {100 * statistics.mean(rmse):.2f} / {100 * max(rmse):.2f} | "
+                f"{100 * max(s.max_error_m for s in closed):.1f} | "
+                f"{100 * statistics.mean(s.tracking_rmse_m for s in opened):.1f} | {max(ratios):.2f} | "
+                f"{sum(s.limit_violations for s in closed + opened)} | {sum(s.geofence_breaches for s in closed + opened)} |"
+            )
+        print(f"\nAll closed-loop flights: mean rmse {100 * statistics.mean(all_closed):.2f} cm, "
+              f"worst {100 * max(all_closed):.2f} cm.")  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="one simulator seed")
+    parser.add_argument("--only", choices=("timing", "retiming", "tracking"), default=None)
+    args = parser.parse_args()
+    found = paths()
+    if args.only in (None, "timing"):
+        print("## Planning time\n")
+        bench_timing()
+    if args.only in (None, "retiming"):
+        print("\n## Retiming\n")
+        bench_retiming(found)
+    if args.only in (None, "tracking"):
+        print("\n## Tracking")
+        bench_tracking(found, [1] if args.quick else [1, 2, 3])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,210 @@
+"""Benchmark of the 3-D trajectory stage against the synthetic hand's ground truth, side by side with the seed.
+
+    uv run python tools/bench/trajectory.py            # everything (about 2 minutes on 2 cores)
+    uv run python tools/bench/trajectory.py --quick    # one seed, fewer cases
+    uv run python tools/bench/trajectory.py --only smoothers|timing|poses
+
+Three parts, each printed as a markdown table (docs/trajectory.md quotes them):
+1. poses: synthetic recordings (shapes at 0.4/0.6/0.8 m, 1.5 px noise, 5% dropouts, the hand matched
+   or 10% larger than the model) through pose + path + smoothing, ours (PnP) and the seed's method,
+   error against the truth in cm: rmse (metric) and shape rmse (after the best similarity alignment).
+2. smoothers: each smoother alone on the TRUE paths (no pose estimation) sampled at 30 fps, without
+   noise and with noise like PnP's (x, y 1 mm, depth 6 mm): how far each smoothed path is from the truth.
+3. timing: smoothing plus diagnostics of a 60 s path at 30 fps (the issue's budget: 20 ms).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from controller.messages import FloatArray, Trajectory, frozen_array
+from controller.perception.camera import CameraModel
+from controller.perception.recording import RecordingHeader
+from controller.profile import TrajectoryProfile
+from controller.sim.synthetic_hand import SHAPES, shape_path, synthesize
+from controller.trajectory.diagnostics import ridge_degree_table, smoothing_residuals, truth_errors
+from controller.trajectory.pipeline import detect_test, poses_to_path
+from controller.trajectory.smoothing import smooth, smooth_positions
+
+CAMERA = CameraModel.from_fov(640, 480, 60.0)
+DEPTHS = ((0.4, 0.15), (0.6, 0.25), (0.8, 0.30))  # (distance from the camera, path size) in metres
+SMOOTHERS = ("ridge", "spline", "rts")
+
+
+def _cm(values: Iterable[float]) -> str:
+    data = [100.0 * v for v in values]
+    return f"{statistics.median(data):.2f} / {max(data):.2f}"
+
+
+def bench_poses(seeds: list[int], shapes: tuple[str, ...]) -> None:
+    """Part 1: whole pipeline from synthetic recordings, ours vs the seed's method."""
+    rows: dict[tuple[str, float], dict[str, list[float]]] = {}
+    for shape in shapes:
+        for depth, size in DEPTHS:
+            t_s, points = shape_path(shape, duration_s=6.0, depth_m=depth, size_m=size)
+            for hand_scale in (1.0, 1.1):
+                for seed in seeds:
+                    result = synthesize(
+                        t_s, points, camera=CAMERA, hand_scale=hand_scale, noise_px=1.5, dropout=0.05, seed=seed
+                    )
+                    header = RecordingHeader(
+                        camera=CAMERA, extra={"pose_intervals": [list(p) for p in result.pose_intervals]}
+                    )
+                    _, test = detect_test(header, "header")
+                    cell = rows.setdefault((shape, hand_scale), {})
+                    for method in ("pnp", "seed"):
+                        recorder, _ = poses_to_path(result.frames, CAMERA, test, method, 1.0)  # type: ignore[arg-type]
+                        raw = recorder.finish(TrajectoryProfile(method=method))  # type: ignore[arg-type]
+                        for smoothing in SMOOTHERS:
+                            profile = TrajectoryProfile(method=method, smoothing=smoothing)  # type: ignore[arg-type]
+                            smoothed = smooth(raw, profile, ray=False if method == "seed" else None)
+                            errors = truth_errors(
+                                np.asarray(smoothed.t_s),
+                                np.asarray(smoothed.position_m),
+                                result.truth_t_s,
+                                result.truth_m,
+                            )
+                            cell.setdefault(f"{method}-{smoothing}-rmse", []).append(errors.rmse_m)
+                            cell.setdefault(f"{method}-{smoothing}-shape", []).append(errors.shape_rmse_m)
+    print("\n### Pose + path + smoothing against the truth (cm, median / max over depths 0.4-0.8 m and seeds)\n")
+    print(
+        "| shape | hand | ours rts rmse | ours rts shape | ours ridge shape | ours spline shape | seed ridge shape | seed rts shape | ours/seed shape |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    totals: dict[str, list[float]] = {}
+    for (shape, hand_scale), cell in rows.items():
+        ratio = [a / b for a, b in zip(cell["pnp-rts-shape"], cell["seed-ridge-shape"], strict=True)]
+        for key, values in cell.items():
+            totals.setdefault(f"{hand_scale}-{key}", []).extend(values)
+        totals.setdefault(f"{hand_scale}-ratio", []).extend(ratio)
+        print(
+            f"| {shape} | x{hand_scale:g} | {_cm(cell['pnp-rts-rmse'])} | {_cm(cell['pnp-rts-shape'])} | "
+            f"{_cm(cell['pnp-ridge-shape'])} | {_cm(cell['pnp-spline-shape'])} | {_cm(cell['seed-ridge-shape'])} | "
+            f"{_cm(cell['seed-rts-shape'])} | {statistics.median(ratio):.2f} |"
+        )
+    for hand_scale in (1.0, 1.1):
+        t = totals
+        print(
+            f"| **all** | x{hand_scale:g} | {_cm(t[f'{hand_scale}-pnp-rts-rmse'])} | {_cm(t[f'{hand_scale}-pnp-rts-shape'])} | "
+            f"{_cm(t[f'{hand_scale}-pnp-ridge-shape'])} | {_cm(t[f'{hand_scale}-pnp-spline-shape'])} | "
+            f"{_cm(t[f'{hand_scale}-seed-ridge-shape'])} | {_cm(t[f'{hand_scale}-seed-rts-shape'])} | "
+            f"{statistics.median(t[f'{hand_scale}-ratio']):.2f} |"
+        )
+
+
+def _sampled(shape: str, depth: float, size: float) -> tuple[FloatArray, FloatArray]:
+    t_s, points = shape_path(shape, duration_s=6.0, depth_m=depth, size_m=size)
+    frames = np.arange(0.0, t_s[-1] + 1e-9, 1.0 / 30.0)
+    return frames, np.column_stack([np.interp(frames, t_s, points[:, a]) for a in range(3)])
+
+
+def _sharp_zigzag(depth: float, size: float) -> tuple[FloatArray, FloatArray]:
+    """A zig-zag drawn at constant speed straight through its corners: the hardest turns a hand makes."""
+    half = size / 2.0
+    xs = np.linspace(-half, half, 6)
+    corners = np.column_stack([xs, 0.6 * half * np.array([-1, 1, -1, 1, -1, 1]), depth + 0.4 * xs])
+    lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(corners, axis=0), axis=1))])
+    t_s = np.arange(0.0, 5.0 + 1e-9, 1.0 / 30.0)
+    along = lengths[-1] * t_s / 5.0
+    return t_s, np.column_stack([np.interp(along, lengths, corners[:, a]) for a in range(3)])
+
+
+def bench_smoothers(seeds: list[int], shapes: tuple[str, ...]) -> None:
+    """Part 2: each smoother alone on true paths, clean and with PnP-like noise."""
+    sigma_m = np.array([0.001, 0.001, 0.006])
+    print("\n### Smoothers alone on the true paths at 30 fps (cm from the truth, median / max over depths and seeds)\n")
+    print("| shape | noise | ridge (seed: degree 7, 1e-10) | spline | rts (default) |")
+    print("|---|---|---|---|---|")
+    cases = [*shapes, "zigzag-sharp"]
+    for shape in cases:
+        for noisy in (False, True):
+            errors: dict[str, list[float]] = {s: [] for s in SMOOTHERS}
+            for depth, size in DEPTHS:
+                t_s, truth = _sharp_zigzag(depth, size) if shape == "zigzag-sharp" else _sampled(shape, depth, size)
+                for seed in seeds if noisy else seeds[:1]:
+                    noise = np.random.default_rng(seed).normal(0.0, 1.0, truth.shape) * sigma_m if noisy else 0.0
+                    observed = truth + noise
+                    for smoothing in SMOOTHERS:
+                        fitted = smooth_positions(t_s, observed, TrajectoryProfile(smoothing=smoothing))  # type: ignore[arg-type]
+                        errors[smoothing].append(float(np.sqrt(np.mean(np.sum((fitted - truth) ** 2, axis=1)))))
+            label = "1/1/6 mm" if noisy else "none"
+            print(f"| {shape} | {label} | " + " | ".join(_cm(errors[s]) for s in SMOOTHERS) + " |")
+
+
+def bench_timing(repeats: int) -> None:
+    """Part 3: smoothing plus diagnostics of 60 s at 30 fps."""
+    t_s = np.arange(1800) / 30.0
+    truth = np.column_stack([0.1 * np.sin(t_s), 0.1 * np.sin(0.7 * t_s), 0.6 + 0.05 * np.cos(0.3 * t_s)])
+    noisy = truth + np.random.default_rng(0).normal(0.0, 1.0, truth.shape) * np.array([0.001, 0.001, 0.006])
+    raw = Trajectory(frozen_array(t_s), frozen_array(noisy), normal=frozen_array(np.tile([0.0, 0.0, -1.0], (1800, 1))))
+    print("\n### Smoothing + diagnostics, 60 s at 30 fps (1800 samples), ms (median of runs; budget 20 ms)\n")
+    print("| smoothing | smooth | + diagnostics (ridge degrees 2-9, residuals) | total |")
+    print("|---|---|---|---|")
+    for smoothing in SMOOTHERS:
+        profile = TrajectoryProfile(smoothing=smoothing)  # type: ignore[arg-type]
+        smooth_ms, total_ms = [], []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            smoothed = smooth(raw, profile)
+            middle = time.perf_counter()
+            ridge_degree_table(noisy)
+            smoothing_residuals(noisy, np.asarray(smoothed.position_m))
+            end = time.perf_counter()
+            smooth_ms.append(1000 * (middle - start))
+            total_ms.append(1000 * (end - start))
+        s, total = statistics.median(smooth_ms), statistics.median(total_ms)
+        print(f"| {smoothing} | {s:.1f} | {total - s:.1f} | {total:.1f} |")
+
+
+def write_figures(folder: Path) -> None:
+    """The pictures in docs/trajectory.md: a noisy spiral through PnP + RTS and the seed's method, and the
+    smoothers on a clean star."""
+    from controller.report.plots import plot_paths_3d
+    from controller.trajectory.pipeline import plot_result, trajectory_from_frames
+
+    t_s, points = shape_path("spiral", duration_s=6.0, depth_m=0.6, size_m=0.25)
+    result = synthesize(t_s, points, camera=CAMERA, noise_px=1.5, dropout=0.05, seed=1)
+    header = RecordingHeader(camera=CAMERA, extra={"pose_intervals": [list(p) for p in result.pose_intervals]})
+    truth = (result.truth_t_s, result.truth_m)
+    for method in ("pnp", "seed"):
+        smoothing = "ridge" if method == "seed" else "rts"  # the seed's whole pipeline beside ours
+        profile = TrajectoryProfile(method=method, smoothing=smoothing)  # type: ignore[arg-type]
+        run = trajectory_from_frames(header, result.frames, profile, truth=truth, detect_source="header")
+        print(f"wrote {plot_result(run, folder / f'trajectory-spiral-{method}.png', truth)}")
+    t_s, truth_m = _sampled("star", 0.6, 0.25)
+    paths = [("truth", t_s, truth_m)]
+    for smoothing in ("ridge", "rts"):
+        fitted = smooth_positions(t_s, truth_m, TrajectoryProfile(smoothing=smoothing))  # type: ignore[arg-type]
+        paths.append((f"{smoothing} of the clean path", t_s, fitted))
+    out = plot_paths_3d(paths, folder / "trajectory-star-smoothers.png", title="clean star: seed ridge vs rts")
+    print(f"wrote {out}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="one seed and three shapes")
+    parser.add_argument("--only", choices=("poses", "smoothers", "timing"), default=None)
+    parser.add_argument("--figures", type=Path, default=None, help="write the doc figures into this folder and stop")
+    args = parser.parse_args()
+    if args.figures is not None:
+        write_figures(args.figures)
+        return 0
+    seeds = [1] if args.quick else [1, 2, 3]
+    shapes = ("circle", "spiral", "star") if args.quick else SHAPES
+    if args.only in (None, "timing"):
+        bench_timing(5 if args.quick else 20)
+    if args.only in (None, "smoothers"):
+        bench_smoothers(seeds, shapes)
+    if args.only in (None, "poses"):
+        bench_poses(seeds, shapes)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
