@@ -446,7 +446,8 @@ def _cmd_mock_tello(args: argparse.Namespace) -> int:
     def ready(mock: MockTello) -> None:
         host, port = mock.address
         print(f"mock-tello: listening on {host}:{port} (faults: {faults.describe()}); state to the client's :8890")
-        print(f"  fly it with: handpilot run --backend tello:{host}:{port} ...  (Ctrl-C stops)", flush=True)
+        uri = "tello" if (host, port) == ("0.0.0.0", 8889) else f"tello:{host}:{port}"
+        print(f"  fly it with: handpilot run --backend {uri} ...  (Ctrl-C stops)", flush=True)
 
     summary = serve(
         sim,

@@ -35,7 +35,7 @@ FAULT_SPECS = (
     "delay-ms=300",
     "delay-ms=1500",
     "error-rate=0.2",
-    "state-stop-after-s=20",
+    "state-stop-after-s=16",
     "garbage=2",
     "battery-pct=32,battery-sag=0.6",
     "battery-pct=8",

@@ -23,3 +23,5 @@ class BackendError(HandpilotError):
         super().__init__(f"{origin}: {result.value}" + (f": {detail}" if detail else ""), hint)
         self.result = result
         self.origin = origin
+        if result is BackendResult.BAD_URI:
+            self.exit_code = 2  # a backend URI nothing owns is bad usage

@@ -195,6 +195,13 @@ class TelloBackend:
         self._worker = threading.Thread(target=self._work, name="tello-worker", daemon=True)
         self._worker.start()
 
+    def start_video(self) -> None:
+        """Ask the drone to stream its camera to UDP 11111 (read it with TelloVideoSource); blocks for the reply."""
+        self._require_connected("start_video()")
+        reply = self._command_with_retries("streamon", self.connect_timeout_s)
+        if reply != "ok":
+            raise BackendError(BackendResult.COMMAND_REFUSED, "start_video()", reply, "update the Tello's firmware")
+
     def takeoff(self) -> None:
         """Start a takeoff on the worker thread (ignored unless landed)."""
         self._require_connected("takeoff()")

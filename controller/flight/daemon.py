@@ -22,7 +22,7 @@ from controller.backends.base import Backend
 from controller.clock import Clock
 from controller.errors import HandpilotError
 from controller.flight.controller import Action, DroneCommand, FlightController, GestureSource, TickOutput
-from controller.flight.ticker import Ticker
+from controller.flight.ticker import Ticker, TickStats
 from controller.messages import HandFrame, Telemetry
 from controller.perception.camera import CameraModel
 from controller.perception.feed import HandFeed
@@ -83,6 +83,7 @@ class RunSummary:
     failsafe_reason: str = ""
     duration_s: float = 0.0
     feed: dict[str, float | int] = field(default_factory=dict)
+    timing: TickStats = field(default_factory=TickStats)  # every tick's lateness and compute time
 
     def as_json(self) -> dict[str, Any]:
         return {
@@ -252,6 +253,7 @@ def run_daemon(
             if max_duration_s is not None and now_s - start_s > max_duration_s and not airborne:
                 summary.exit_reason = f"stopped after {max_duration_s:g} s"
                 break
+        summary.timing = ticker.stats
         summary.overruns = ticker.stats.overruns
         summary.period_jitter_p99_ms = ticker.stats.period_jitter_p99_ms()
         summary.tick_compute_p99_ms = ticker.stats.tick_compute_p99_ms()

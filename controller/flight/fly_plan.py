@@ -8,6 +8,7 @@ tracker's own estimate.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -19,7 +20,7 @@ from controller.backends.errors import BackendError, BackendResult
 from controller.clock import Clock
 from controller.errors import UsageError
 from controller.flight.ticker import Ticker
-from controller.messages import FlightPhase, FlightPlan, FloatArray, VelocitySetpoint
+from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, VelocitySetpoint
 from controller.planning.tracker import make_tracker
 from controller.planning.volume import outside_box
 from controller.profile import Profile
@@ -92,7 +93,9 @@ def score_flight(path: FlownPath, profile: Profile) -> FlightScore:
     )
 
 
-def _wait_for(backend: Backend, ticker: Ticker, done: Any, timeout_s: float, origin: str) -> None:
+def _wait_for(
+    backend: Backend, ticker: Ticker, done: Callable[[Telemetry], bool], timeout_s: float, origin: str
+) -> None:
     """Tick (hovering) until ``done(telemetry)`` holds, or raise after ``timeout_s``."""
     deadline_s = ticker.clock.now_s() + timeout_s
     while True:

@@ -45,8 +45,8 @@ EXAMPLES: dict[Pose, tuple[tuple[HandShape, bool], float]] = {
     Pose.OPEN_PALM: ((OPEN_PALM, False), 0.0),
     Pose.FIST: (finger_shape("", thumb_out=False), 0.0),
     Pose.OK: ((OK_SIGN, False), 0.0),
-    Pose.THUMBS_UP: (finger_shape("", thumb_out=True), 0.0),
-    Pose.THUMBS_DOWN: (finger_shape("", thumb_out=True), 180.0),
+    Pose.THUMBS_UP: (finger_shape("", thumb_out=True), -45.0),  # the model thumb stands 45 degrees off
+    Pose.THUMBS_DOWN: (finger_shape("", thumb_out=True), 135.0),
     Pose.POINT_UP: (finger_shape("index", thumb_out=False), 0.0),
     Pose.POINT_DOWN: (finger_shape("index", thumb_out=False), 180.0),
     Pose.POINT_LEFT: (finger_shape("index", thumb_out=False), 90.0),  # image right = the user's left

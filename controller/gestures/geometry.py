@@ -59,6 +59,9 @@ PROPORTION_WIDTH = 0.1
 # landmark of the other four fingers; held out it is ~0.5-1 palm widths from the nearest.
 THUMB_FREE_MID = 0.38
 THUMB_FREE_WIDTH = 0.07
+# ... and a thumb folded across the palm has its tip inside the palm (the polygon of the wrist and
+# the four knuckles), where no other landmark lies to measure the clearance against.
+PALM_OUTSIDE_WIDTH = 0.05  # palm widths
 
 
 def _sigmoid(x: float) -> float:
@@ -135,9 +138,26 @@ def _thumb_extension(points: FloatArray) -> float:
     width = palm_width(points)
     if width < _EPS:
         return 0.0
-    others = points[INDEX[0] :]
-    clearance = float(np.min(np.linalg.norm(others - points[THUMB[3]], axis=1))) / width
-    return _sigmoid((clearance - THUMB_FREE_MID) / THUMB_FREE_WIDTH)
+    tip = points[THUMB[3]]
+    clearance = float(np.min(np.linalg.norm(points[INDEX[0] :] - tip, axis=1))) / width
+    outside = _signed_distance_outside(points[list(PALM)][:, :2], tip[:2]) / width
+    return _sigmoid((clearance - THUMB_FREE_MID) / THUMB_FREE_WIDTH) * _sigmoid(outside / PALM_OUTSIDE_WIDTH)
+
+
+def _signed_distance_outside(polygon: FloatArray, point: FloatArray) -> float:
+    """Distance from ``point`` to a closed 2-D polygon's boundary, negative inside (even-odd rule)."""
+    inside = False
+    nearest = np.inf
+    for a, b in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
+        edge = b - a
+        length2 = float(edge @ edge)
+        u = 0.0 if length2 == 0.0 else float(np.clip((point - a) @ edge / length2, 0.0, 1.0))
+        nearest = min(nearest, _norm(point - (a + u * edge)))
+        if (a[1] > point[1]) != (b[1] > point[1]):
+            crossing_x = a[0] + (point[1] - a[1]) * edge[0] / edge[1]
+            if point[0] < crossing_x:
+                inside = not inside
+    return -nearest if inside else nearest
 
 
 def read_fingers(points: FloatArray) -> FingerReading:

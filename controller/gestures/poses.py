@@ -45,7 +45,7 @@ OK_TOUCH_WIDTH = 0.08
 Pattern = tuple[bool | None, bool | None, bool | None, bool | None, bool | None]
 _PATTERNS: dict[Pose, tuple[Pattern, ...]] = {
     Pose.OPEN_PALM: ((None, True, True, True, True),),  # the thumb may rest against the index
-    Pose.FIST: ((False, False, False, False, False),),
+    Pose.FIST: ((None, False, False, False, False),),  # thumb tucked, or out but not a thumbs-up/down
     Pose.THUMBS_UP: ((True, False, False, False, False),),
     Pose.THUMBS_DOWN: ((True, False, False, False, False),),
     Pose.POINT_UP: ((None, True, False, False, False),),
@@ -110,10 +110,13 @@ def pose_scores(image_px: FloatArray, reading: FingerReading) -> dict[Pose, floa
         pose: max(pattern_probability(reading, p) for p in patterns) for pose, patterns in _PATTERNS.items()
     }
     thumb = image_px[THUMB[3]] - image_px[THUMB[1]]
+    up, down = direction_confidence(thumb, (0.0, -1.0)), direction_confidence(thumb, (0.0, 1.0))
     thumb_only = best.pop(Pose.THUMBS_UP)
     best.pop(Pose.THUMBS_DOWN)
-    best[Pose.THUMBS_UP] = thumb_only * direction_confidence(thumb, (0.0, -1.0))
-    best[Pose.THUMBS_DOWN] = thumb_only * direction_confidence(thumb, (0.0, 1.0))
+    best[Pose.THUMBS_UP] = thumb_only * up
+    best[Pose.THUMBS_DOWN] = thumb_only * down
+    # A fist is four curled fingers with the thumb anywhere except held out up or down.
+    best[Pose.FIST] *= 1.0 - reading.thumb * max(up, down)
     index = image_px[INDEX[3]] - image_px[INDEX[0]]
     pointing = best.pop(Pose.POINT_UP)
     for pose, target in _POINTS.items():

@@ -199,10 +199,10 @@ def _capture_loop(
     slot.finish()
 
 
-def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[str, Any]], None], stop: threading.Event) -> None:
+def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], stop: threading.Event) -> None:
     """Open the source and the landmarker, then process the newest image until the source ends."""
     from controller.perception.filter import LandmarkFilter
-    from controller.perception.landmarker import Landmarker
+    from controller.perception.landmarker import Landmarker, RunMode
     from controller.perception.sources import open_source
 
     camera = config.profile.camera
@@ -216,11 +216,11 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[str, Any]], None], 
     slot = _LatestSlot()
     capture: threading.Thread | None = None
     try:
-        mode = "image" if config.spec.kind == "images" else "video"
+        mode: RunMode = "image" if config.spec.kind == "images" else "video"
         with Landmarker(config.profile.perception, mode=mode, model_path=config.model_path) as landmarker:
             landmark_filter = LandmarkFilter(config.profile.perception.filter)
-            # A video starts when asked, or once the model is loaded if that is later: no frame is lost to startup.
-            start_mono_s = max(config.start_mono_s, time.monotonic())
+            # A paced video starts when asked, or once the model is loaded if that is later: no frame is lost to startup.
+            start_mono_s = max(config.start_mono_s, time.monotonic()) if config.realtime else config.start_mono_s
             emit(("ready", {"fps": source.fps, "start_mono_s": start_mono_s}))
             capture = threading.Thread(
                 target=_capture_loop, args=(config, source, slot, stop, start_mono_s), daemon=True
@@ -297,7 +297,7 @@ def _process_main(config: _WorkerConfig, connection: Any, control: Any) -> None:
 
     threading.Thread(target=watch_parent, daemon=True).start()
 
-    def emit(message: tuple[str, Any]) -> None:
+    def emit(message: tuple[Any, ...]) -> None:
         with contextlib.suppress(BrokenPipeError, EOFError, OSError):
             connection.send(message)
 
@@ -533,7 +533,7 @@ class LiveFeed:
                 self.error = message
             self._done = True
 
-    def _handle(self, message: tuple[str, Any]) -> None:
+    def _handle(self, message: tuple[Any, ...]) -> None:
         kind = message[0]
         if kind == "ready":
             if message[1]["start_mono_s"] != self._requested_start_mono_s:  # the model loaded after start_s
@@ -542,10 +542,8 @@ class LiveFeed:
             self._ready = True
         elif kind == "frame":
             frame = frame_from_json(message[1], str(self.spec))
-            if self.spec.kind == "webcam":
-                t_s = frame.t_s + self._offset_s  # webcam stamps are time.monotonic() of arrival
-            else:
-                t_s = self._video_start_s + frame.t_s  # container timestamps from the video's start
+            # Webcam stamps are time.monotonic() of arrival; video and stills count from their start.
+            t_s = frame.t_s + self._offset_s if self.spec.kind == "webcam" else self._video_start_s + frame.t_s
             frame = dataclasses.replace(frame, t_s=t_s)
             with self._lock:
                 self._frames.append(frame)

@@ -147,7 +147,10 @@ class LandmarkFilter:
         if self._position_px is None or len(hands) == 1:
             return list(hands)
         centre = self._position_px[:, :2].mean(axis=0)
-        distances = [float(np.linalg.norm((np.asarray(h.image)[:, :2] * self._scale_px[:2]).mean(axis=0) - centre)) for h in hands]
+        distances = [
+            float(np.linalg.norm((np.asarray(h.image)[:, :2] * self._scale_px[:2]).mean(axis=0) - centre))
+            for h in hands
+        ]
         ranked = sorted(range(len(hands)), key=distances.__getitem__)
         return [hands[i] for i in ranked]
 

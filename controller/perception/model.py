@@ -18,7 +18,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from controller.errors import HandpilotError
+from controller.errors import HandpilotError, UsageError
 
 MODEL_ENV_VAR = "HANDPILOT_MODEL"
 MODEL_FILE_NAME = "hand_landmarker.task"
@@ -34,7 +34,9 @@ WHEEL_MEMBERS = {
     "mediapipe/modules/hand_landmark/hand_landmark_full.tflite": LANDMARKS_MEMBER,
 }
 
-SETUP_HINT = "run `uv run handpilot setup` (needs the package index once), or pass --model PATH to a hand_landmarker.task"
+SETUP_HINT = (
+    "run `uv run handpilot setup` (needs the package index once), or pass --model PATH to a hand_landmarker.task"
+)
 _TFLITE_MAGIC = b"TFL3"  # the FlatBuffer file identifier at bytes 4..8 of every TFLite model
 _MIN_MODEL_BYTES = 100_000
 
@@ -93,12 +95,18 @@ def resolve_model_path(model_path: str | None) -> Path:
     else:
         path, origin = cached_model_path(), "the model cache"
     problem = bundle_problem(path)
-    if problem is not None:
-        hint = SETUP_HINT
-        if origin == "the model cache" and problem != "not found":
-            hint = "run `uv run handpilot setup --force` to rebuild the cached bundle"
-        raise HandpilotError(f"hand landmarker model {path} (from {origin}) {problem}", hint)
-    return path
+    if problem is None:
+        return path
+    message = f"hand landmarker model {path} (from {origin}) {problem}"
+    if origin == "the model cache":
+        hint = (
+            SETUP_HINT
+            if problem == "not found"
+            else "run `uv run handpilot setup --force` to rebuild the cached bundle"
+        )
+        raise HandpilotError(message, hint)
+    # A path the user named is bad input (exit 2).
+    raise UsageError(message, "give the path of a hand_landmarker.task bundle, or drop it to use `handpilot setup`'s")
 
 
 def _pip_command() -> list[str]:
@@ -155,7 +163,9 @@ def build_bundle(wheel: Path, destination: Path) -> Path:
         with zipfile.ZipFile(wheel) as archive:
             payloads = {name: archive.read(member) for member, name in WHEEL_MEMBERS.items()}
     except KeyError as exc:
-        raise HandpilotError(f"{wheel} does not hold the hand models ({exc})", f"use the {WHEEL_REQUIREMENT} wheel") from None
+        raise HandpilotError(
+            f"{wheel} does not hold the hand models ({exc})", f"use the {WHEEL_REQUIREMENT} wheel"
+        ) from None
     except (zipfile.BadZipFile, OSError) as exc:
         raise HandpilotError(f"{wheel} is not a readable wheel: {exc}", "download it again") from None
     destination.parent.mkdir(parents=True, exist_ok=True)

@@ -20,7 +20,8 @@ from controller.profile import Profile
 
 def frame_json(frame: HandFrame) -> dict[str, Any]:
     """The ``landmarks --json`` object for one frame: the recording's frame line led by its source."""
-    return {"source": frame.source, **frame_to_json(frame)}
+    line = frame_to_json(frame)
+    return {"source": frame.source, "frame": line.pop("frame"), "t_s": line.pop("t_s"), **line}
 
 
 def _frames_of(source: FrameSource, landmarker: Landmarker, max_frames: int | None) -> Iterator[HandFrame]:

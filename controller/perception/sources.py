@@ -233,7 +233,9 @@ class WebcamSource(FrameSource):
             self._capture = None
 
 
-def open_source(spec: SourceSpec, fps: float = 30.0, width_px: int | None = None, height_px: int | None = None) -> FrameSource:
+def open_source(
+    spec: SourceSpec, fps: float = 30.0, width_px: int | None = None, height_px: int | None = None
+) -> FrameSource:
     """The frame source for a parsed spec; ``fps`` paces still images, sizes go to a webcam."""
     if spec.kind == "webcam":
         return WebcamSource(int(spec.target), width_px, height_px, fps)

@@ -56,13 +56,20 @@ def _arc_length(position_m: FloatArray) -> FloatArray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(position_m, axis=0), axis=1))])
 
 
-def speed_profile(
-    position_m: FloatArray,
-    t_s: FloatArray,
-    limits: LimitsProfile,
-    mode: Retiming,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Knots along the path: arc length, position, unit tangent, curvature vector, speed, time."""
+@dataclass(frozen=True, slots=True)
+class SpeedProfile:
+    """Knots evenly spaced along the path, with the speed each may be flown at and when it is reached."""
+
+    s_m: FloatArray  # (K,) arc length
+    position_m: FloatArray  # (K, 3)
+    tangent: FloatArray  # (K, 3) unit
+    curvature_per_m: FloatArray  # (K, 3) curvature vector (towards the centre, length 1/radius)
+    speed_mps: FloatArray  # (K,) 0 at both ends
+    t_s: FloatArray  # (K,) from 0
+
+
+def speed_profile(position_m: FloatArray, t_s: FloatArray, limits: LimitsProfile, mode: Retiming) -> SpeedProfile:
+    """The speed along the path: drawn (keep-speed) or as fast as allowed, within the limits, rest to rest."""
     s_all = _arc_length(position_m)
     keep = np.concatenate([[True], np.diff(s_all) > 1e-6])
     s_raw, p_raw, t_raw = s_all[keep], position_m[keep], t_s[keep]
@@ -108,13 +115,31 @@ def speed_profile(
         cap = np.minimum(cap, drawn)
     speed = np.maximum(cap, MIN_SPEED_MPS)
     speed[0] = speed[-1] = 0.0
-    for i in range(1, count):  # forward pass: accelerate no harder than the budget
-        speed[i] = min(speed[i], np.sqrt(speed[i - 1] ** 2 + 2.0 * tangential_budget[i - 1] * ds))
-    for i in range(count - 2, -1, -1):  # backward pass: brake no harder either
-        speed[i] = min(speed[i], np.sqrt(speed[i + 1] ** 2 + 2.0 * tangential_budget[i + 1] * ds))
+    jerk_share = ACCELERATION_SHARE * np.min(j_max / np.maximum(np.abs(tangent), 1e-9), axis=1)
+    _accelerate_within(speed, tangential_budget, jerk_share, ds)  # forward: speeding up
+    reverse = slice(None, None, -1)
+    _accelerate_within(speed[reverse], tangential_budget[reverse], jerk_share[reverse], ds)  # backward: braking
     dt = 2.0 * ds / np.maximum(speed[:-1] + speed[1:], 1e-9)
     times = np.concatenate([[0.0], np.cumsum(dt)])
-    return s, points, tangent, curvature, speed, times
+    return SpeedProfile(s, points, tangent, curvature, speed, times)
+
+
+def _accelerate_within(speed: FloatArray, a_budget: FloatArray, j_budget: FloatArray, ds: float) -> None:
+    """One pass along ``speed`` (in place, a view may run backwards): speed up within acceleration and jerk.
+
+    The tangential acceleration may grow by at most ``j_budget * dt`` per knot (dt = ds / v), so the
+    profile ramps into and out of its accelerations as ruckig can follow, instead of switching at once.
+    """
+    acceleration = 0.0
+    for i in range(1, len(speed)):
+        dt = ds / max(speed[i - 1], MIN_SPEED_MPS)
+        allowed = min(float(a_budget[i - 1]), acceleration + float(j_budget[i - 1]) * dt)
+        reachable = float(np.sqrt(speed[i - 1] ** 2 + 2.0 * allowed * ds))
+        if speed[i] > reachable:
+            speed[i] = reachable
+            acceleration = allowed
+        else:
+            acceleration = max((speed[i] ** 2 - speed[i - 1] ** 2) / (2.0 * ds), 0.0)
 
 
 def retime(
@@ -125,7 +150,9 @@ def retime(
     mode: Retiming = "keep-speed",
 ) -> RetimedPath:
     """The fitted path (drone frame) with its drawn times -> states every 1/rate_hz within the limits."""
-    s, points, tangent, curvature, speed, times = speed_profile(position_m, t_s, limits, mode)
+    profile = speed_profile(position_m, t_s, limits, mode)
+    s, points, speed, times = profile.s_m, profile.position_m, profile.speed_mps, profile.t_s
+    tangent, curvature = profile.tangent, profile.curvature_per_m
     ds = s[1] - s[0]
     speed_sq_slope = np.gradient(0.5 * speed**2, ds)  # d(v^2/2)/ds = tangential acceleration
     a_max = np.array(limits.max_acceleration_mps2)

@@ -4,7 +4,8 @@ It behaves like the drone as the real djitellopy sees it (../shared/notes/tello-
 commands arrive on one UDP port and are answered to the sender; ``rc`` gets no reply and
 ``emergency`` usually none; read commands answer integers; ``takeoff`` and ``land`` answer when the
 manoeuvre is over; the ASCII state string goes out at 10 Hz from the mock's own address to the
-client's port 8890; with no command for 15 s the drone lands by itself; the battery drains. Faults
+client's port 8890; with no command for 15 s the drone lands by itself; the battery drains; after ``streamon`` an
+H.264 stream goes to the client's port 11111 in 1460-byte datagrams. Faults
 come from a :class:`~controller.sim.faults.FaultSpec` with a seeded RNG.
 
 On one machine the mock binds 127.0.0.x on any port but 8889 (djitellopy holds ("", 8889)) and the
@@ -16,10 +17,12 @@ from __future__ import annotations
 import contextlib
 import math
 import queue
+import signal
 import socket
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +35,10 @@ from controller.sim.tello_physics import TelloPhysics, format_state
 
 STATE_PERIOD_S = 0.1  # the Tello sends its state string at 10 Hz
 CLIENT_STATE_PORT = 8890
+CLIENT_VIDEO_PORT = 11111
+VIDEO_SIZE_PX = (480, 360)  # a real Tello streams 960x720 at 30 fps; smaller keeps the mock light
+VIDEO_FPS = 15
+VIDEO_DATAGRAM_BYTES = 1460  # the Tello cuts its H.264 stream into datagrams of this size
 GARBAGE_FIRST_AFTER_TAKEOFF_S = 2.0
 GARBAGE_PERIOD_S = 5.0
 MANOEUVRE_TIMEOUT_S = 30.0
@@ -79,6 +86,7 @@ class MockTello:
         port: int = 9889,
         seed: int | None = None,
         state_port: int = CLIENT_STATE_PORT,
+        video_port: int = CLIENT_VIDEO_PORT,
         clock: Clock | None = None,
     ) -> None:
         self.faults = faults or FaultSpec()
@@ -88,6 +96,9 @@ class MockTello:
         self.host = host
         self.port = port
         self.state_port = state_port
+        self.video_port = video_port
+        self._video: threading.Thread | None = None
+        self._video_on = threading.Event()
         self._clock: Clock = clock or MonotonicClock()
         self._t0_s = self._clock.now_s()  # the physics counts seconds from the mock's power-on
         self._dice = FaultDice(self.faults, seed)
@@ -142,10 +153,11 @@ class MockTello:
     def stop(self) -> None:
         """Stop the threads and close the sockets (the drone is simply switched off)."""
         self._stop.set()
+        self._video_on.clear()
         self._jobs.put(None)
         for timer in self._timers:
             timer.cancel()
-        for thread in self._threads:
+        for thread in [*self._threads, *([self._video] if self._video is not None else [])]:
             thread.join(timeout=2.0)
         for sock in (self._command_socket, self._state_socket):
             if sock is not None:
@@ -291,8 +303,12 @@ class MockTello:
             return "ok"
         if verb in _MOVES and len(args) == 1 and args[0].isdigit() and 20 <= int(args[0]) <= 500:
             return self._move(verb, int(args[0]))
-        if verb in ("streamon", "streamoff", "motoron", "motoroff"):
-            return "ok" if verb.startswith("stream") else "error"
+        if verb == "streamon":
+            self._start_video()
+            return "ok"
+        if verb == "streamoff":
+            self._video_on.clear()
+            return "ok"
         return f"unknown command: {text}"
 
     def _read(self, verb: str) -> str:
@@ -386,6 +402,51 @@ class MockTello:
                 self._physics.rc(self._now_s(), sticks[0], sticks[1], sticks[2], sticks[3])
             self._stop.wait(0.05)
         return "error Run timeout"
+
+    def _start_video(self) -> None:
+        self._video_on.set()
+        if self._video is None or not self._video.is_alive():
+            self._video = threading.Thread(target=self._video_loop, name="mock-tello-video", daemon=True)
+            self._video.start()
+
+    def _video_loop(self) -> None:
+        """H.264 to the client's video port while streaming is on, cut in datagrams as the Tello cuts them."""
+        import av
+        import cv2
+        import numpy as np
+
+        codec = av.CodecContext.create("libx264", "w")
+        codec.width, codec.height = VIDEO_SIZE_PX
+        codec.pix_fmt = "yuv420p"
+        codec.time_base = Fraction(1, VIDEO_FPS)
+        codec.framerate = Fraction(VIDEO_FPS, 1)
+        codec.options = {"preset": "ultrafast", "tune": "zerolatency", "g": str(VIDEO_FPS)}  # a keyframe every second
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(("" if self.host == "0.0.0.0" else self.host, 0))
+        index = 0
+        next_s = self._clock.now_s()
+        try:
+            while self._video_on.is_set() and not self._stop.is_set():
+                with self._lock:
+                    height_m, yaw_deg = self._physics.height_m, self._physics.yaw_deg
+                image = np.full((VIDEO_SIZE_PX[1], VIDEO_SIZE_PX[0], 3), 90, dtype=np.uint8)
+                x_px = int(index * 4 % VIDEO_SIZE_PX[0])
+                cv2.rectangle(image, (x_px, 150), (x_px + 40, 210), (40, 200, 40), -1)
+                cv2.putText(image, f"mock tello h {height_m:.2f} m yaw {yaw_deg:.0f}", (10, 30), 0, 0.6, (255, 255, 255))
+                frame = av.VideoFrame.from_ndarray(image, format="bgr24")
+                frame.pts = index
+                client = self._client_ip
+                for packet in codec.encode(frame):
+                    data = bytes(packet)
+                    for start in range(0, len(data), VIDEO_DATAGRAM_BYTES):
+                        if client is not None:
+                            with contextlib.suppress(OSError):
+                                sock.sendto(data[start : start + VIDEO_DATAGRAM_BYTES], (client, self.video_port))
+                index += 1
+                next_s += 1.0 / VIDEO_FPS
+                self._clock.sleep_until(next_s)
+        finally:
+            sock.close()
 
     def _reply(self, text: str, sender: tuple[str, int]) -> None:
         """Answer ``sender``, through the reply faults: drop, delay, duplicate."""
@@ -487,10 +548,12 @@ def serve(
     """
     mock = MockTello(sim, faults, host=host, port=port, seed=seed)
     mock.start()
+    done = threading.Event()
+    if threading.current_thread() is threading.main_thread():  # SIGTERM ends it as cleanly as Ctrl-C
+        signal.signal(signal.SIGTERM, lambda *_: done.set())
     try:
         if on_ready is not None:
             on_ready(mock)
-        done = threading.Event()
         with contextlib.suppress(KeyboardInterrupt):
             done.wait(duration_s)
     finally:

@@ -85,7 +85,7 @@ def test_that_a_low_battery_takeoff_raises_low_battery() -> None:
 
 
 def test_that_close_lands_an_airborne_drone() -> None:
-    backend, clock = airborne()
+    backend, _ = airborne()
     backend.close()
     assert backend.physics.phase is FlightPhase.LANDING
 

@@ -49,11 +49,20 @@ def test_that_pointing_is_named_from_the_users_point_of_view(roll_deg: float, po
     assert estimate.fingers.index and not estimate.fingers.middle
 
 
-@pytest.mark.parametrize(("roll_deg", "pose"), [(0.0, Pose.THUMBS_UP), (180.0, Pose.THUMBS_DOWN)])
+@pytest.mark.parametrize(("up_deg", "pose"), [(0.0, Pose.THUMBS_UP), (180.0, Pose.THUMBS_DOWN)])
 @pytest.mark.parametrize("handedness", HANDS)
-def test_that_the_thumb_direction_tells_up_from_down(roll_deg: float, pose: Pose, handedness: str) -> None:
+def test_that_the_thumb_direction_tells_up_from_down(up_deg: float, pose: Pose, handedness: str) -> None:
+    # The model hand's thumb stands 45 degrees off its fingers: turn the fist so the thumb is vertical.
+    roll_deg = up_deg + (-45.0 if handedness == "Right" else 45.0)
     estimate = classify_hand(observe("thumb_only", handedness=handedness, roll_deg=roll_deg), WIDTH_PX, HEIGHT_PX)
     assert estimate.pose == pose
+
+
+def test_that_a_fist_with_the_thumb_out_sideways_is_a_fist() -> None:
+    # Thumb horizontal: neither thumbs up nor down; four curled fingers make it a fist.
+    estimate = classify_hand(observe("thumb_only", roll_deg=45.0), WIDTH_PX, HEIGHT_PX)
+    assert estimate.pose == Pose.FIST
+    assert estimate.fingers.thumb  # the finger reading still says the thumb is out
 
 
 def test_that_diagonal_pointing_is_never_confident() -> None:

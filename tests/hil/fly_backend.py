@@ -125,6 +125,15 @@ def scenario_desync(backend: TelloBackend, mock: MockTello, out: dict[str, Any])
     out["stale_replies_drained"] = backend.counters["stale_replies_drained"]
 
 
+def scenario_hop(backend: TelloBackend, out: dict[str, Any]) -> None:
+    """Take off, fly right for a second, land: needs no mock in this process (a drone elsewhere)."""
+    out["took_off"] = take_off(backend)
+    fly_for(backend, VelocitySetpoint(right_mps=0.3), 1.0)
+    telemetry = backend.telemetry()
+    out["right_velocity_mps"] = telemetry.velocity_mps[0] if telemetry else None
+    out["landed"] = land(backend)
+
+
 SCENARIOS: dict[str, Callable[[TelloBackend, MockTello, dict[str, Any]], None]] = {
     "basic": scenario_basic,
     "state-stop": scenario_state_stop,
@@ -146,14 +155,26 @@ def hil_profile(auto_land_after_s: float) -> Profile:
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("scenario", choices=sorted(SCENARIOS))
+    parser.add_argument("scenario", choices=[*sorted(SCENARIOS), "hop"])
     parser.add_argument("--host", default="127.0.0.1")
-    parser.add_argument("--port", type=int, required=True)
+    parser.add_argument("--port", type=int, default=0)
     parser.add_argument("--faults", default="")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--auto-land-after-s", type=float, default=15.0)
+    parser.add_argument("--uri", default=None, help="fly the 'hop' scenario against this drone, no mock here")
     args = parser.parse_args()
     profile = hil_profile(args.auto_land_after_s)
+    if args.uri is not None:
+        external = open_backend(args.uri, profile, MonotonicClock())
+        assert isinstance(external, TelloBackend)
+        external.connect()
+        result: dict[str, Any] = {"scenario": "hop"}
+        try:
+            scenario_hop(external, result)
+        finally:
+            external.close()
+        print(json.dumps(result))
+        return
     mock = MockTello(profile.backend.sim, parse_fault_spec(args.faults), host=args.host, port=args.port, seed=args.seed)
     out: dict[str, Any] = {"scenario": args.scenario}
     with mock:

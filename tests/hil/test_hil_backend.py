@@ -81,7 +81,7 @@ def test_that_emergency_stops_the_motors_without_waiting_for_a_reply(fly: Fly) -
 
 
 def test_that_the_drones_own_auto_land_shows_as_landed(fly: Fly) -> None:
-    out = fly("auto-land", "--auto-land-after-s", "3")
+    out = fly("auto-land", "--auto-land-after-s", "5")
     assert out["took_off"]
     assert out["mock_auto_landings"] == 1
     assert out["landed"]

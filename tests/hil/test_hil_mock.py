@@ -6,6 +6,7 @@ shared port and run anywhere.
 
 from __future__ import annotations
 
+import itertools
 import socket
 import time
 from collections.abc import Callable, Iterator
@@ -30,10 +31,10 @@ class Client:
     def send(self, text: str) -> None:
         self.sock.sendto(text.encode(), self.mock.address)
 
-    def replies(self, wait_s: float) -> list[tuple[bytes, str]]:
+    def replies(self, wait_s: float, first_only: bool = False) -> list[tuple[bytes, str]]:
         got: list[tuple[bytes, str]] = []
         end_s = time.monotonic() + wait_s
-        while (remaining_s := end_s - time.monotonic()) > 0:
+        while (remaining_s := end_s - time.monotonic()) > 0 and not (first_only and got):
             self.sock.settimeout(remaining_s)
             try:
                 data, sender = self.sock.recvfrom(1024)
@@ -44,7 +45,7 @@ class Client:
 
     def ask(self, text: str, wait_s: float = 1.0) -> str | None:
         self.send(text)
-        got = self.replies(wait_s)
+        got = self.replies(wait_s, first_only=True)
         return got[0][0].decode() if got else None
 
     def state_packets(self, wait_s: float) -> list[tuple[bytes, str]]:
@@ -153,21 +154,21 @@ def test_that_the_drone_lands_itself_without_commands(connect: Connect) -> None:
     assert client.mock.phase.value == "landed"
 
 
-@pytest.mark.parametrize(
-    ("spec", "replies_to_command"),
-    [("duplicate=1", [b"ok", b"ok"]), ("drop=1", []), ("error-rate=1", None)],
-)
-def test_that_reply_faults_double_lose_or_refuse(
-    connect: Connect, spec: str, replies_to_command: list[bytes] | None
-) -> None:
+@pytest.mark.parametrize(("spec", "replies"), [("duplicate=1", [b"ok", b"ok"]), ("drop=1", [])])
+def test_that_reply_faults_double_or_lose_replies(connect: Connect, spec: str, replies: list[bytes]) -> None:
     client = connect(spec)
     client.send("command")
-    got = [data for data, _ in client.replies(0.5)]
-    if replies_to_command is not None:
-        assert got == replies_to_command
-    else:
-        assert len(got) == 1 and got[0].startswith(b"error")
+    assert [data for data, _ in client.replies(0.5)] == replies
     assert sum(client.mock.faults_injected.values()) >= 1
+
+
+def test_that_refused_commands_answer_an_error_and_do_not_run(connect: Connect) -> None:
+    client = connect("error-rate=1")
+    assert client.ask("command") == "ok"  # entering SDK mode is never refused
+    reply = client.ask("takeoff", 2.0)
+    assert reply is not None and reply.startswith("error")
+    assert client.mock.phase.value == "landed"
+    assert client.mock.faults_injected == {"error": 1}
 
 
 def test_that_a_late_reply_arrives_after_the_delay(connect: Connect) -> None:
@@ -205,3 +206,38 @@ def test_that_battery_sag_reads_low_under_load_and_low_battery_refuses_takeoff(c
     empty = connect("battery-pct=5", host="127.0.0.3")
     empty.ask("command")
     assert empty.ask("takeoff", 2.0) == "error motor stop"
+
+
+def test_that_streamon_sends_h264_that_the_tello_video_source_decodes() -> None:
+    from controller.backends.tello_video import TelloVideoSource
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        video_port = probe.getsockname()[1]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as state_sink:
+        state_sink.bind(("127.0.0.1", 0))
+        mock = MockTello(
+            load_profile(None).backend.sim,
+            host="127.0.0.2",
+            port=0,
+            state_port=state_sink.getsockname()[1],
+            video_port=video_port,
+        )
+        with mock, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.settimeout(2.0)
+            for command in ("command", "streamon"):
+                sock.sendto(command.encode(), mock.address)
+                assert sock.recvfrom(64)[0] == b"ok"
+            source = TelloVideoSource(video_port, open_timeout_s=5.0)
+            try:
+                frames = []
+                for frame in source:
+                    frames.append(frame)
+                    if len(frames) == 5:
+                        break
+            finally:
+                source.close()
+    assert [f.index for f in frames] == [0, 1, 2, 3, 4]
+    assert frames[0].image_bgr.shape == (360, 480, 3)
+    assert all(b.t_s >= a.t_s for a, b in itertools.pairwise(frames))
+    assert abs(int(frames[-1].image_bgr.mean()) - 90) < 30  # the mock's grey picture, decoded

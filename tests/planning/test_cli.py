@@ -6,10 +6,10 @@ import json
 from pathlib import Path
 
 import pytest
+from planning_paths import shape
 
 from controller.cli import main
 from controller.trajectory.io import save_trajectory
-from planning_paths import shape
 
 FLY_KEYS = {
     "duration_s",
@@ -27,7 +27,9 @@ def test_that_plan_then_fly_prints_the_score_as_json(tmp_path: Path, capsys: pyt
     assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json"), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["duration_s"] > 0 and (tmp_path / "plan.json").exists()
-    code = main(["fly", str(tmp_path / "plan.json"), "--backend", "sim:2", "--plot", str(tmp_path / "fly.png"), "--json"])
+    code = main(
+        ["fly", str(tmp_path / "plan.json"), "--backend", "sim:2", "--plot", str(tmp_path / "fly.png"), "--json"]
+    )
     assert code == 0
     score = json.loads(capsys.readouterr().out)
     assert set(score) == FLY_KEYS and len(score["max_speed_mps"]) == 3

@@ -44,7 +44,9 @@ def test_that_the_command_aided_estimator_learns_the_gain_from_quantised_reports
         estimator.propagate(t)
         if k % 2 == 0:
             reported = np.round((true_v + rng.normal(0, 0.01, 3)) * 10) / 10
-            estimator.correct(Telemetry(t_s=t, phase=FlightPhase.FLYING, velocity_mps=tuple(reported), height_m=true_p[2]))
+            estimator.correct(
+                Telemetry(t_s=t, phase=FlightPhase.FLYING, velocity_mps=tuple(reported), height_m=true_p[2])
+            )
     assert np.allclose(estimator.gain, 0.78, atol=0.03)
 
 

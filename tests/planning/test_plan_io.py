@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from planning_paths import shape
 
 from controller.errors import UsageError
 from controller.planning.plan_io import load_plan, plan_to_json, save_plan
 from controller.planning.planner import make_plan
 from controller.profile import Profile
-from planning_paths import shape
 
 
 def test_that_a_plan_round_trips_through_its_file(tmp_path: Path) -> None:

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from planning_paths import shape
 
 from controller.planning.planner import make_plan
 from controller.planning.volume import fit_into_volume, outside_box
 from controller.profile import ControlProfile, Profile
 from controller.sim.synthetic_hand import SHAPES
-from planning_paths import shape
 
 
 @pytest.mark.parametrize("name", SHAPES)

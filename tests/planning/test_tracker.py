@@ -9,6 +9,7 @@ from functools import cache
 
 import numpy as np
 import pytest
+from planning_paths import SEED_FILES, seed_file, shape
 
 from controller.backends.sim import SimBackend
 from controller.clock import FakeClock
@@ -19,10 +20,11 @@ from controller.planning.planner import make_plan
 from controller.planning.seed_paths import load_seed_trajectory
 from controller.planning.tracker import ClosedLoopTracker, make_tracker
 from controller.profile import Profile, SimProfile
-from planning_paths import SEED_FILES, seed_file, shape
 
 
-def fly(plan: FlightPlan, controller: str, seed: int = 1, sim: SimProfile | None = None) -> tuple[FlownPath, FlightScore]:
+def fly(
+    plan: FlightPlan, controller: str, seed: int = 1, sim: SimProfile | None = None
+) -> tuple[FlownPath, FlightScore]:
     profile = Profile()
     clock = FakeClock()
     backend = SimBackend(sim or profile.backend.sim, clock, seed=seed)

@@ -28,7 +28,7 @@ def test_that_an_axis_map_is_a_signed_permutation() -> None:
 
 def _square(size_m: float) -> np.ndarray:
     corners = np.array([[0, 0, 0], [size_m, 0, 0], [size_m, -size_m, 0], [0, -size_m, 0], [0, 0, 0]], float)
-    return corners + [0.0, 0.0, 0.6]
+    return corners + np.array([0.0, 0.0, 0.6])
 
 
 def test_that_the_fit_anchors_the_start_at_the_hover_point_and_keeps_the_shape() -> None:

@@ -12,9 +12,10 @@ from controller.messages import FlightPhase
 from controller.profile import SimProfile
 from controller.sim.tello_physics import TelloPhysics, format_state
 
-TELLO_FIELDS = (
-    "mid x y z mpry pitch roll yaw vgx vgy vgz templ temph tof h bat baro time agx agy agz".split()
-)
+TELLO_FIELDS = [
+    "mid", "x", "y", "z", "mpry", "pitch", "roll", "yaw", "vgx", "vgy", "vgz",
+    "templ", "temph", "tof", "h", "bat", "baro", "time", "agx", "agy", "agz",
+]  # fmt: skip
 
 
 def flying(sim: SimProfile | None = None, seed: int = 1) -> TelloPhysics:
@@ -25,7 +26,9 @@ def flying(sim: SimProfile | None = None, seed: int = 1) -> TelloPhysics:
     return drone
 
 
-def hold_rc(drone: TelloPhysics, start_s: float, end_s: float, rc: tuple[int, int, int, int], period_s: float = 0.05) -> None:
+def hold_rc(
+    drone: TelloPhysics, start_s: float, end_s: float, rc: tuple[int, int, int, int], period_s: float = 0.05
+) -> None:
     t = start_s
     while t < end_s - 1e-9:
         drone.rc(t, *rc)
@@ -88,7 +91,7 @@ def test_that_the_drone_lands_itself_after_15_s_without_any_command() -> None:
 
 def test_that_an_rc_command_resets_the_auto_land_timer() -> None:
     drone = flying()
-    for k in range(1, 5):
+    for _ in range(4):
         drone.rc(drone.last_command_s + 10.0, 0, 0, 0, 0)
     drone.advance(drone.last_command_s + 10.0)
     assert drone.phase is FlightPhase.FLYING
@@ -143,7 +146,7 @@ def test_that_a_seed_repeats_drift_and_noise_exactly_and_another_seed_differs() 
     def run(seed: int) -> tuple[np.ndarray, list[int]]:
         drone = flying(seed=seed)
         readings = []
-        for k in range(100):
+        for _ in range(100):
             drone.rc(drone.t_s, 20, 0, 0, 0)
             readings.append(int(drone.state_fields(drone.t_s + 0.1)["vgy"]))
         return drone.position_m, readings

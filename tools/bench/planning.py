@@ -33,7 +33,12 @@ from controller.profile import ControlProfile, Profile, SimProfile
 from controller.sim.synthetic_hand import SHAPES, shape_path
 
 SEED_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "trajectories" / "seed-thesis"
-SEED_FILES = ("10_original.csv", "data_trajectory_1_data.csv", "data_trajectory_2_data.csv", "data_trajectory_3_data.csv")
+SEED_FILES = (
+    "10_original.csv",
+    "data_trajectory_1_data.csv",
+    "data_trajectory_2_data.csv",
+    "data_trajectory_3_data.csv",
+)
 
 
 def _shape(name: str, duration_s: float = 6.0) -> Trajectory:
@@ -62,7 +67,9 @@ def bench_timing() -> None:
                 start = time.perf_counter()
                 plan = make_plan(drawing, profile)
                 times_ms.append(1e3 * (time.perf_counter() - start))
-            print(f"| {name} | {retiming} | {len(plan.t_s)} | {statistics.median(times_ms):.1f} | {max(times_ms):.1f} |")
+            print(
+                f"| {name} | {retiming} | {len(plan.t_s)} | {statistics.median(times_ms):.1f} | {max(times_ms):.1f} |"
+            )
 
 
 def _deviation_m(trajectory: Trajectory, plan: FlightPlan, profile: Profile) -> float:

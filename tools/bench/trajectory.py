@@ -2,7 +2,7 @@
 
     uv run python tools/bench/trajectory.py            # everything (about 2 minutes on 2 cores)
     uv run python tools/bench/trajectory.py --quick    # one seed, fewer cases
-    uv run python tools/bench/trajectory.py --only smoothers|timing|poses
+    uv run python tools/bench/trajectory.py --only smoothers|timing|poses|parameters
 
 Three parts, each printed as a markdown table (docs/trajectory.md quotes them):
 1. poses: synthetic recordings (shapes at 0.4/0.6/0.8 m, 1.5 px noise, 5% dropouts, the hand matched
@@ -11,6 +11,7 @@ Three parts, each printed as a markdown table (docs/trajectory.md quotes them):
 2. smoothers: each smoother alone on the TRUE paths (no pose estimation) sampled at 30 fps, without
    noise and with noise like PnP's (x, y 1 mm, depth 6 mm): how far each smoothed path is from the truth.
 3. timing: smoothing plus diagnostics of a 60 s path at 30 fps (the issue's budget: 20 ms).
+4. parameters: the rts jerk and spline factor sweep behind the defaults, on part 1's PnP paths.
 """
 
 from __future__ import annotations
@@ -95,6 +96,46 @@ def bench_poses(seeds: list[int], shapes: tuple[str, ...]) -> None:
             f"{_cm(t[f'{hand_scale}-pnp-ridge-shape'])} | {_cm(t[f'{hand_scale}-pnp-spline-shape'])} | "
             f"{_cm(t[f'{hand_scale}-seed-ridge-shape'])} | {_cm(t[f'{hand_scale}-seed-rts-shape'])} | "
             f"{statistics.median(t[f'{hand_scale}-ratio']):.2f} |"
+        )
+
+
+def bench_parameters(seeds: list[int], shapes: tuple[str, ...]) -> None:
+    """Part 4: the smoothing parameter sweep behind the defaults (PnP raw paths as in part 1, matched hand)."""
+    cases = []
+    for shape in shapes:
+        for depth, size in DEPTHS:
+            t_s, points = shape_path(shape, duration_s=6.0, depth_m=depth, size_m=size)
+            for seed in seeds:
+                result = synthesize(t_s, points, camera=CAMERA, noise_px=1.5, dropout=0.05, seed=seed)
+                header = RecordingHeader(
+                    camera=CAMERA, extra={"pose_intervals": [list(p) for p in result.pose_intervals]}
+                )
+                _, test = detect_test(header, "header")
+                recorder, _ = poses_to_path(result.frames, CAMERA, test, "pnp", 1.0)
+                cases.append((recorder.finish(TrajectoryProfile()), result))
+    settings = [("rts", {"rts_process_noise_mps3": q}) for q in (0.3, 1.0, 3.0, 10.0, 30.0, 100.0)]
+    settings += [("spline", {"spline_smoothing": f}) for f in (0.5, 1.0, 2.0)]
+    print("\n### Smoothing parameters on the pose benchmark's paths (rmse cm, mean / max; matched hand)\n")
+    print("| smoothing | parameter | rmse mean / max | star | spiral |")
+    print("|---|---|---|---|---|")
+    for smoothing, values in settings:
+        profile = TrajectoryProfile(smoothing=smoothing, **values)  # type: ignore[arg-type]
+        errors: dict[str, list[float]] = {}
+        for (raw, result), shape in zip(
+            cases, [c for c in shapes for _ in range(len(DEPTHS) * len(seeds))], strict=True
+        ):
+            smoothed = smooth(raw, profile)
+            e = truth_errors(
+                np.asarray(smoothed.t_s), np.asarray(smoothed.position_m), result.truth_t_s, result.truth_m
+            )
+            errors.setdefault(shape, []).append(e.rmse_m)
+        every = [v for values_ in errors.values() for v in values_]
+        name, value = next(iter(values.items()))
+        star = statistics.mean(errors.get("star", [float("nan")]))
+        spiral = statistics.mean(errors.get("spiral", [float("nan")]))
+        print(
+            f"| {smoothing} | {name} = {value:g} | {100 * statistics.mean(every):.2f} / {100 * max(every):.2f} | "
+            f"{100 * star:.2f} | {100 * spiral:.2f} |"
         )
 
 
@@ -189,7 +230,7 @@ def write_figures(folder: Path) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="one seed and three shapes")
-    parser.add_argument("--only", choices=("poses", "smoothers", "timing"), default=None)
+    parser.add_argument("--only", choices=("poses", "smoothers", "timing", "parameters"), default=None)
     parser.add_argument("--figures", type=Path, default=None, help="write the doc figures into this folder and stop")
     args = parser.parse_args()
     if args.figures is not None:
@@ -203,6 +244,8 @@ def main() -> int:
         bench_smoothers(seeds, shapes)
     if args.only in (None, "poses"):
         bench_poses(seeds, shapes)
+    if args.only in (None, "parameters"):
+        bench_parameters(seeds, shapes)
     return 0
 
 

@@ -1,0 +1,61 @@
+"""`handpilot run` and `handpilot demo` from the command line, as a user types them."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from controller.cli import main
+from controller.report.flightlog import read_flight_log
+
+
+def test_that_a_synthetic_full_script_replays_through_all_five_states_and_lands(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    recording, truth = tmp_path / "rec.jsonl", tmp_path / "truth.csv"
+    args = ["synth", "--shape", "circle", "--script", "full", "--out", str(recording), "--truth", str(truth)]
+    assert main([*args, "--noise-px", "1.5", "--seed", "4"]) == 0
+    capsys.readouterr()
+    code = main(
+        ["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(tmp_path / "log"), "--json-summary"]
+    )
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert code == 0
+    for key in ("ticks", "overruns", "period_jitter_p99_ms", "tick_compute_p99_ms", "states_visited", "landed",
+                "exit_reason"):
+        assert key in summary
+    assert {"idle", "detecting", "confirm", "executing", "landing"} <= set(summary["states_visited"])
+    assert summary["landed"] is True
+    records = read_flight_log(tmp_path / "log")
+    assert len(records) == summary["ticks"]
+    assert all({"t_s", "state", "gesture", "setpoint", "telemetry"} <= set(r) for r in records)
+
+
+def test_that_run_refuses_a_missing_recording_and_a_bad_backend(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["run", "--source", f"replay:{tmp_path / 'nope.jsonl'}", "--backend", "sim"]) == 2
+    assert "not found" in capsys.readouterr().err
+    recording = tmp_path / "rec.jsonl"
+    assert main(["synth", "--shape", "line", "--out", str(recording), "--truth", str(tmp_path / "t.csv")]) == 0
+    assert main(["run", "--source", f"replay:{recording}", "--backend", "warp-drive"]) == 2
+    err = capsys.readouterr().err
+    assert "warp-drive" in err and "Traceback" not in err
+
+
+def test_that_the_demo_writes_its_log_and_picture_from_a_fresh_process(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    done = subprocess.run(
+        [sys.executable, "-m", "controller", "demo", "--out", str(out)], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert "tracking" in done.stdout and "landed: True" in done.stdout
+    records = read_flight_log(out / "flight.jsonl")
+    assert len(records) >= 40
+    assert {"idle", "detecting", "confirm", "executing", "landing"} <= {r["state"] for r in records}
+    picture = (out / "trajectory.png").read_bytes()
+    assert picture[:8] == b"\x89PNG\r\n\x1a\n" and len(picture) > 10_000

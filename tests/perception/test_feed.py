@@ -1,0 +1,110 @@
+"""The live feed: capture and MediaPipe off the caller's thread, newest frame wins, failures end it."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from controller.clock import FakeClock, MonotonicClock
+from controller.perception.feed import HandFeed, LiveFeed, _LatestSlot, open_feed
+from controller.perception.sources import SourceError
+from controller.profile import Profile
+
+
+def _run_until_finished(feed: LiveFeed, clock: FakeClock | MonotonicClock, timeout_s: float) -> list[int]:
+    """Poll like the control loop does; return the frame indices seen."""
+    seen: list[int] = []
+    deadline = time.monotonic() + timeout_s
+    while not feed.finished and time.monotonic() < deadline:
+        frame = feed.latest(clock.now_s() if isinstance(clock, MonotonicClock) else 1e9)
+        if frame is not None and (not seen or seen[-1] != frame.frame_index):
+            seen.append(frame.frame_index)
+        time.sleep(0.02)
+    return seen
+
+
+def test_that_every_frame_of_a_video_is_processed_in_order_when_not_paced(
+    shared_data: Path, model_path: Path, profile: Profile
+) -> None:
+    clock = FakeClock(50.0)
+    feed = LiveFeed(
+        str(shared_data / "video" / "open_hand_moving_640x360.mp4"), profile, clock, 50.0, realtime=False, use_process=False
+    )
+    assert isinstance(feed, HandFeed)
+    feed.start()
+    _run_until_finished(feed, clock, timeout_s=120.0)
+    feed.stop()
+    stats = feed.stats()
+    assert feed.finished and feed.error is None
+    assert stats["frames_processed"] == 202 and stats["frames_dropped"] == 0
+    assert stats["frames_with_hand"] == 202
+    last = feed.latest(1e9)
+    assert last is not None and last.frame_index == 201
+    assert last.t_s == pytest.approx(50.0 + 8.04)  # the container's last timestamp, on the caller's clock
+    assert feed.latest(49.9) is None
+    assert feed.camera is not None and feed.camera.width_px == 640
+
+
+def test_that_a_paced_process_feed_delivers_frames_on_the_callers_clock(
+    shared_data: Path, model_path: Path, profile: Profile
+) -> None:
+    clock = MonotonicClock()
+    feed = LiveFeed(str(shared_data / "images" / "mediapipe-samples"), profile, clock)
+    feed.start()
+    seen = _run_until_finished(feed, clock, timeout_s=120.0)
+    feed.stop()
+    assert feed.error is None and feed.finished
+    assert seen and seen == sorted(seen)
+    stats = feed.stats()
+    assert stats["frames_captured"] == 5
+    assert stats["frames_processed"] + stats["frames_dropped"] == 5
+    last = feed.latest(clock.now_s())
+    assert last is not None and last.t_s <= clock.now_s()
+
+
+@pytest.mark.parametrize("use_process", [False, True])
+def test_that_an_unreadable_video_ends_the_feed_with_an_error_not_a_hang(
+    tmp_path: Path, profile: Profile, use_process: bool
+) -> None:
+    broken = tmp_path / "broken.mp4"
+    broken.write_bytes(b"\x00garbage" * 500)
+    clock = MonotonicClock()
+    feed = LiveFeed(str(broken), profile, clock, use_process=use_process)
+    feed.start()
+    _run_until_finished(feed, clock, timeout_s=60.0)
+    feed.stop()
+    assert feed.finished
+    assert feed.error is not None and "cannot be decoded" in feed.error
+    assert feed.latest(clock.now_s()) is None
+
+
+def test_that_a_missing_model_ends_the_feed_with_the_setup_hint(
+    shared_data: Path, profile: Profile, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("HANDPILOT_MODEL", str(tmp_path / "missing.task"))
+    clock = MonotonicClock()
+    feed = LiveFeed(str(shared_data / "video" / "open_hand_moving_640x360.mp4"), profile, clock, use_process=False)
+    feed.start()
+    _run_until_finished(feed, clock, timeout_s=30.0)
+    feed.stop()
+    assert feed.finished and feed.error is not None and "missing.task" in feed.error
+
+
+def test_that_a_slow_consumer_drops_frames_and_counts_them() -> None:
+    slot = _LatestSlot()
+    stop = threading.Event()
+    for item in range(5):
+        slot.put(item, wait_if_full=False, stop=stop)
+    assert slot.take(timeout_s=0.0) == 4
+    assert (slot.captured, slot.dropped) == (5, 4)
+    assert slot.take(timeout_s=0.0) is None
+    slot.finish()
+    assert slot.done and slot.take(timeout_s=1.0) is None
+
+
+def test_that_open_feed_refuses_a_bad_spec(profile: Profile) -> None:
+    with pytest.raises(SourceError):
+        open_feed("webcam:left", profile, FakeClock(), 0.0)

@@ -1,0 +1,112 @@
+"""The landmark Kalman filter: less jitter on a still hand, tracking of a moving one, gating, misses."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controller.messages import HandFrame, HandObservation, frozen_array
+from controller.perception.filter import LandmarkFilter
+from controller.profile import LandmarkFilterProfile
+
+WIDTH_PX, HEIGHT_PX = 640, 480
+FPS = 30.0
+
+
+def _hand_shape() -> np.ndarray:
+    """21 landmarks spread like a hand about 120 px across, in pixels, centred on the origin."""
+    angles = np.linspace(-0.9, 0.9, 21)
+    radii = np.linspace(20.0, 120.0, 21)
+    return np.c_[radii * np.sin(angles), -radii * np.cos(angles), np.zeros(21)]
+
+
+def _frame(t_s: float, index: int, centre_px: np.ndarray | None, noise_px: np.ndarray | None = None) -> HandFrame:
+    if centre_px is None:
+        return HandFrame(t_s=t_s, frame_index=index, width_px=WIDTH_PX, height_px=HEIGHT_PX)
+    points_px = _hand_shape() + np.r_[centre_px, 0.0]
+    if noise_px is not None:
+        points_px = points_px + noise_px
+    image = points_px / np.array([WIDTH_PX, HEIGHT_PX, WIDTH_PX])
+    world = frozen_array(np.zeros((21, 3)))
+    hand = HandObservation(handedness="Right", score=0.9, image=frozen_array(image), world_m=world)
+    return HandFrame(t_s=t_s, frame_index=index, width_px=WIDTH_PX, height_px=HEIGHT_PX, hands=(hand,))
+
+
+def _px(frame: HandFrame) -> np.ndarray:
+    assert frame.hand is not None
+    return np.asarray(frame.hand.image[:, :2]) * np.array([WIDTH_PX, HEIGHT_PX])
+
+
+def test_that_a_still_hand_jitters_less_after_the_filter() -> None:
+    rng = np.random.default_rng(1)
+    landmark_filter = LandmarkFilter(LandmarkFilterProfile())
+    centre = np.array([320.0, 300.0])
+    raw, filtered = [], []
+    for index in range(90):
+        frame = _frame(index / FPS, index, centre, rng.normal(0.0, 2.0, size=(21, 3)))
+        raw.append(_px(frame))
+        filtered.append(_px(landmark_filter.step(frame)))
+    def jitter(series: list[np.ndarray]) -> float:
+        return float(np.sqrt((np.diff(np.array(series[30:]), axis=0) ** 2).sum(axis=2).mean()))
+
+    assert jitter(filtered) < 0.7 * jitter(raw)
+
+
+def test_that_a_hand_moving_at_constant_speed_is_followed_without_lag() -> None:
+    landmark_filter = LandmarkFilter(LandmarkFilterProfile())
+    velocity_px_per_s = np.array([300.0, -120.0])
+    errors = []
+    for index in range(60):
+        centre = np.array([100.0, 400.0]) + velocity_px_per_s * index / FPS
+        out = landmark_filter.step(_frame(index / FPS, index, centre))
+        errors.append(float(np.abs(_px(out) - (_hand_shape()[:, :2] + centre)).max()))
+    assert max(errors[20:]) < 0.5  # after settling, well under a pixel behind
+
+
+def test_that_a_one_frame_jump_is_gated_and_a_lasting_one_restarts_the_track() -> None:
+    settings = LandmarkFilterProfile(gate_reset_frames=2)
+    landmark_filter = LandmarkFilter(settings)
+    home, away = np.array([200.0, 240.0]), np.array([520.0, 240.0])
+    for index in range(10):
+        landmark_filter.step(_frame(index / FPS, index, home))
+    glitch = landmark_filter.step(_frame(10 / FPS, 10, away))
+    assert np.abs(_px(glitch).mean(axis=0) - (_hand_shape()[:, :2].mean(axis=0) + home)).max() < 1.0
+    assert landmark_filter.stats.gated == 1
+    lasting = landmark_filter.step(_frame(11 / FPS, 11, away))
+    assert np.abs(_px(lasting).mean(axis=0) - (_hand_shape()[:, :2].mean(axis=0) + away)).max() < 1.0
+    assert landmark_filter.stats.tracks_started == 2
+
+
+def test_that_a_short_miss_is_predicted_and_a_long_one_drops_the_track() -> None:
+    settings = LandmarkFilterProfile(max_prediction_s=0.2, drop_after_s=0.5)
+    landmark_filter = LandmarkFilter(settings)
+    velocity_px_per_s = np.array([150.0, 0.0])
+    for index in range(30):
+        landmark_filter.step(_frame(index / FPS, index, np.array([100.0, 200.0]) + velocity_px_per_s * index / FPS))
+    last_t_s = 29 / FPS
+    predicted = landmark_filter.step(_frame(last_t_s + 0.1, 30, None))
+    expected = np.array([100.0, 200.0]) + velocity_px_per_s * (last_t_s + 0.1)
+    assert predicted.hand is not None
+    assert np.abs(_px(predicted).mean(axis=0) - (_hand_shape()[:, :2].mean(axis=0) + expected)).max() < 2.0
+    assert landmark_filter.step(_frame(last_t_s + 0.3, 31, None)).hands == ()
+    assert landmark_filter.tracking
+    assert landmark_filter.step(_frame(last_t_s + 0.6, 32, None)).hands == ()
+    assert not landmark_filter.tracking
+    fresh = landmark_filter.step(_frame(last_t_s + 0.7, 33, np.array([400.0, 100.0])))
+    assert np.abs(_px(fresh) - (_hand_shape()[:, :2] + [400.0, 100.0])).max() < 1e-6
+    assert landmark_filter.stats.tracks_started == 2 and landmark_filter.stats.tracks_dropped == 1
+
+
+def test_that_a_disabled_filter_passes_frames_through() -> None:
+    landmark_filter = LandmarkFilter(LandmarkFilterProfile(enabled=False))
+    frame = _frame(0.0, 0, np.array([10.0, 10.0]))
+    assert landmark_filter.step(frame) is frame
+
+
+def test_that_the_filter_keeps_frame_fields_and_the_measured_hand_details() -> None:
+    landmark_filter = LandmarkFilter(LandmarkFilterProfile())
+    frame = _frame(1.25, 37, np.array([300.0, 200.0]))
+    out = landmark_filter.step(frame)
+    assert (out.t_s, out.frame_index, out.width_px, out.height_px) == (1.25, 37, WIDTH_PX, HEIGHT_PX)
+    assert out.hand is not None and frame.hand is not None
+    assert out.hand.handedness == "Right" and out.hand.score == 0.9 and out.hand.world_m is frame.hand.world_m
+    assert not out.hand.image.flags.writeable

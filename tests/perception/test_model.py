@@ -1,0 +1,119 @@
+"""Model provisioning: the bundle is found, checked, built from the 0.10.21 wheel's files, and cached."""
+
+from __future__ import annotations
+
+import shutil
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from controller.errors import HandpilotError, UsageError
+from controller.perception import model
+from controller.perception.model import (
+    DETECTOR_MEMBER,
+    LANDMARKS_MEMBER,
+    WHEEL_MEMBERS,
+    build_bundle,
+    bundle_problem,
+    provision_model,
+    resolve_model_path,
+)
+
+
+def _fake_tflite(size: int, seed: int) -> bytes:
+    """Bytes laid out like a TFLite flatbuffer header (the identifier at bytes 4..8), then filler."""
+    return b"\x1c\x00\x00\x00TFL3" + bytes((seed + i) % 251 for i in range(size - 8))
+
+
+def _fake_wheel(path: Path) -> dict[str, bytes]:
+    payloads = {member: _fake_tflite(150_000 + 1000 * n, n) for n, member in enumerate(WHEEL_MEMBERS)}
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as wheel:
+        wheel.writestr("mediapipe/__init__.py", "")
+        for member, payload in payloads.items():
+            wheel.writestr(member, payload)
+    return payloads
+
+
+def test_that_a_bundle_is_built_uncompressed_with_the_task_api_names(tmp_path: Path) -> None:
+    payloads = _fake_wheel(tmp_path / "mediapipe-0.10.21-cp311-cp311-manylinux_2_28_x86_64.whl")
+    bundle = build_bundle(tmp_path / "mediapipe-0.10.21-cp311-cp311-manylinux_2_28_x86_64.whl", tmp_path / "out.task")
+    with zipfile.ZipFile(bundle) as archive:
+        infos = {info.filename: info for info in archive.infolist()}
+        assert set(infos) == {DETECTOR_MEMBER, LANDMARKS_MEMBER}
+        assert all(info.compress_type == zipfile.ZIP_STORED for info in infos.values())
+        for member, name in WHEEL_MEMBERS.items():
+            assert archive.read(name) == payloads[member]
+    assert bundle_problem(bundle) is None
+
+
+def test_that_a_wheel_without_the_models_is_refused(tmp_path: Path) -> None:
+    wheel = tmp_path / "other.whl"
+    with zipfile.ZipFile(wheel, "w") as archive:
+        archive.writestr("mediapipe/__init__.py", "")
+    with pytest.raises(HandpilotError, match="does not hold the hand models"):
+        build_bundle(wheel, tmp_path / "out.task")
+    assert not (tmp_path / "out.task").exists()
+
+
+def test_that_provisioning_is_idempotent_and_does_not_download_when_cached(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    wheel = tmp_path / "mediapipe.whl"
+    _fake_wheel(wheel)
+    first = provision_model(wheel=wheel)
+    assert first == tmp_path / "cache" / "handpilot" / "hand_landmarker.task"
+
+    def no_download(target_dir: Path, timeout_s: float = 300.0) -> Path:
+        raise AssertionError("provision_model downloaded although the cache was sound")
+
+    monkeypatch.setattr(model, "download_wheel", no_download)
+    started = time.perf_counter()
+    assert provision_model() == first
+    assert time.perf_counter() - started < 0.5
+
+
+def test_that_a_corrupt_cached_bundle_is_rebuilt(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    wheel = tmp_path / "mediapipe.whl"
+    _fake_wheel(wheel)
+    cached = provision_model(wheel=wheel)
+    cached.write_bytes(cached.read_bytes()[:5000])
+    assert bundle_problem(cached) is not None
+    downloads: list[Path] = []
+
+    def local_download(target_dir: Path, timeout_s: float = 300.0) -> Path:
+        downloads.append(target_dir)
+        return Path(shutil.copy(wheel, target_dir / wheel.name))
+
+    monkeypatch.setattr(model, "download_wheel", local_download)
+    assert bundle_problem(provision_model()) is None
+    assert len(downloads) == 1
+
+
+def test_that_a_missing_cache_says_to_run_setup(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("HANDPILOT_MODEL", raising=False)
+    with pytest.raises(HandpilotError, match="not found") as caught:
+        resolve_model_path(None)
+    assert caught.value.hint is not None and "handpilot setup" in caught.value.hint
+
+
+def test_that_an_explicit_truncated_model_is_bad_input(tmp_path: Path) -> None:
+    truncated = tmp_path / "hand_landmarker.task"
+    truncated.write_bytes(b"PK\x03\x04" + b"\x00" * 100)
+    with pytest.raises(UsageError, match="not a model bundle"):
+        resolve_model_path(str(truncated))
+
+
+def test_that_the_environment_variable_names_the_model(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("HANDPILOT_MODEL", str(tmp_path / "nope.task"))
+    with pytest.raises(HandpilotError, match=r"\$HANDPILOT_MODEL"):
+        resolve_model_path(None)
+
+
+def test_that_the_real_bundle_is_sound(model_path: Path) -> None:
+    assert bundle_problem(model_path) is None
+    assert resolve_model_path(str(model_path)) == model_path

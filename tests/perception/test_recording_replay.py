@@ -1,0 +1,145 @@
+"""Recordings of real hand frames replay exactly; broken files keep what came before the bad line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.clock import FakeClock
+from controller.errors import RecordingError
+from controller.messages import HandFrame
+from controller.perception.camera import CameraModel
+from controller.perception.feed import HandFeed, ReplayFeed, open_feed
+from controller.perception.filter import LandmarkFilter
+from controller.perception.landmarker import Landmarker
+from controller.perception.recording import RecordingWriter, iter_frames, read_header
+from controller.perception.sources import VideoFileSource
+from controller.profile import Profile
+
+SOURCE = "video:open_hand_moving_640x360.mp4"
+
+
+def assert_same_frames(got: list[HandFrame], want: list[HandFrame]) -> None:
+    assert len(got) == len(want)
+    for a, b in zip(got, want, strict=True):
+        assert (a.t_s, a.frame_index, a.width_px, a.height_px, a.source) == (
+            b.t_s,
+            b.frame_index,
+            b.width_px,
+            b.height_px,
+            b.source,
+        )
+        assert len(a.hands) == len(b.hands)
+        for ha, hb in zip(a.hands, b.hands, strict=True):
+            assert (ha.handedness, ha.score) == (hb.handedness, hb.score)
+            assert np.array_equal(ha.image, hb.image)
+            assert (ha.world_m is None) == (hb.world_m is None)
+            if ha.world_m is not None and hb.world_m is not None:
+                assert np.array_equal(ha.world_m, hb.world_m)
+
+
+@pytest.fixture(scope="module")
+def real_frames(shared_data: Path, model_path: Path, profile: Profile) -> list[HandFrame]:
+    """40 frames of the moving-hand video through MediaPipe and the filter, plus a frame with no hand."""
+    frames = []
+    landmark_filter = LandmarkFilter(profile.perception.filter)
+    with VideoFileSource(shared_data / "video" / "open_hand_moving_640x360.mp4") as source, Landmarker(
+        profile.perception, mode="video"
+    ) as landmarker:
+        for captured in source:
+            if captured.index >= 40:
+                break
+            frames.append(landmark_filter.step(landmarker.detect(captured.image_bgr, captured.t_s, captured.index, SOURCE)))
+    frames.append(HandFrame(t_s=frames[-1].t_s + 0.04, frame_index=40, width_px=640, height_px=360, source=SOURCE))
+    return frames
+
+
+def _record(frames: list[HandFrame], folder: Path, profile: Profile) -> Path:
+    camera = CameraModel.from_profile(profile.camera, 640, 360)
+    with RecordingWriter(folder, camera, source=SOURCE, profile=profile.model_dump(mode="json")) as writer:
+        for frame in frames:
+            writer.write(frame)
+    return writer.path
+
+
+def test_that_a_recording_replays_to_identical_hand_frames(
+    real_frames: list[HandFrame], tmp_path: Path, profile: Profile
+) -> None:
+    path = _record(real_frames, tmp_path / "run", profile)
+    assert path == tmp_path / "run" / "recording.jsonl"
+    header = read_header(tmp_path / "run")
+    assert header.camera.width_px == 640 and header.source == SOURCE and header.profile is not None
+    assert_same_frames(list(iter_frames(path)), real_frames)
+
+
+def test_that_a_replay_feed_started_at_the_first_stamp_returns_the_recorded_frames(
+    real_frames: list[HandFrame], tmp_path: Path, profile: Profile
+) -> None:
+    path = _record(real_frames, tmp_path, profile)
+    feed = ReplayFeed(path, start_s=real_frames[0].t_s)
+    assert isinstance(feed, HandFeed)
+    feed.start()
+    got = [feed.latest(frame.t_s) for frame in real_frames]
+    assert all(frame is not None for frame in got)
+    assert_same_frames([f for f in got if f is not None], real_frames)
+    assert feed.finished and feed.error is None
+    assert feed.stats()["frames_returned"] == len(real_frames)
+
+
+def test_that_a_replay_on_a_fake_clock_is_rebased_and_the_same_every_run(
+    real_frames: list[HandFrame], tmp_path: Path, profile: Profile
+) -> None:
+    path = _record(real_frames, tmp_path, profile)
+
+    def run() -> list[tuple[float, int]]:
+        clock = FakeClock(100.0)
+        feed = open_feed(f"replay:{path}", profile, clock, start_s=100.0)
+        feed.start()
+        seen = []
+        while not feed.finished:
+            frame = feed.latest(clock.now_s())
+            if frame is not None:
+                seen.append((frame.t_s, frame.frame_index))
+            clock.advance(0.05)
+        feed.stop()
+        return seen
+
+    first = run()
+    assert first == run()
+    assert first[0] == (100.0, 0)
+    duration_s = real_frames[-1].t_s - real_frames[0].t_s
+    assert first[-1] == (pytest.approx(100.0 + duration_s), 40)
+    assert all(t_s <= 100.0 + 0.05 * n + 1e-9 for n, (t_s, _) in enumerate(first))
+
+
+def test_that_nothing_is_returned_before_the_first_frame(real_frames: list[HandFrame], tmp_path: Path, profile: Profile) -> None:
+    feed = ReplayFeed(_record(real_frames, tmp_path, profile), start_s=10.0)
+    assert feed.latest(9.99) is None
+    assert not feed.finished
+
+
+def test_that_a_truncated_recording_names_the_line_and_keeps_the_frames_before(
+    real_frames: list[HandFrame], tmp_path: Path, profile: Profile
+) -> None:
+    path = _record(real_frames, tmp_path, profile)
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(lines[:-1]) + lines[-1][: len(lines[-1]) // 2])  # cut in the last frame line
+    kept: list[HandFrame] = []
+    with pytest.raises(RecordingError, match="line 42: truncated") as caught:
+        kept.extend(iter_frames(path))
+    assert caught.value.line_number == 42
+    assert_same_frames(kept, real_frames[:40])
+    feed = ReplayFeed(path, start_s=real_frames[0].t_s)
+    assert feed.error is not None and "line 42" in feed.error
+    assert len(feed.frames) == 40
+
+
+def test_that_a_corrupt_line_in_the_middle_is_named(real_frames: list[HandFrame], tmp_path: Path, profile: Profile) -> None:
+    path = _record(real_frames, tmp_path, profile)
+    lines = path.read_text().splitlines(keepends=True)
+    lines[5] = lines[5].replace('"image"', '"imag"', 1) if '"image"' in lines[5] else "{oops\n"
+    path.write_text("".join(lines))
+    with pytest.raises(RecordingError, match="line 6: corrupt"):
+        list(iter_frames(path))

@@ -1,0 +1,166 @@
+"""Benchmark of pose recognition on the two real data sets (docs/gesture-eval.md quotes it).
+
+    uv run python tools/bench/gestures.py                 # the shipped rules, both data sets
+    uv run python tools/bench/gestures.py --figures       # also redraw docs/figures/gesture-eval-*.png
+    uv run python tools/bench/gestures.py --model M.json  # a trained model instead of the rules
+    uv run python tools/bench/gestures.py --world         # finger states from MediaPipe's 3-D world landmarks
+
+1. ../shared/data/landmarks/kazuhito00/keypoint.csv: 4450 rows of mirrored 2-D pixel landmarks
+   (wrist-relative, scaled by the largest coordinate), labels Open / Close / Pointer. The rows are
+   un-mirrored (x negated) and classified as they are; Pointer counts as right for any point_* pose.
+2. ../shared/data/images/webcam-fingers: 240 webcam frames, N-hand = N raised fingers. MediaPipe's
+   hand landmarker (image mode, default profile) runs once; its landmarks are cached under
+   $TMPDIR/handpilot-bench (never in the repository). Scored: the extended-finger count, and
+   0/1/5-hand as fist / any point_* / open_palm.
+Neither data set was used to train anything; see docs/gesture-eval.md for what was looked at.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import tempfile
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO))
+
+from controller.gestures.evaluate import Evaluation, evaluate, report_text, save_confusion_png  # noqa: E402
+from controller.gestures.model import TrainedRecognizer, load_model  # noqa: E402
+from controller.gestures.poses import PoseRecognizer, RuleRecognizer  # noqa: E402
+from controller.messages import HandObservation, frozen_array  # noqa: E402
+
+SHARED = REPO.parent / "shared" / "data"
+KAZUHITO = SHARED / "landmarks" / "kazuhito00" / "keypoint.csv"
+WEBCAM = SHARED / "images" / "webcam-fingers"
+FIGURES = REPO / "docs" / "figures"
+KAZUHITO_CLASSES = {0: "open", 1: "close", 2: "pointer"}
+
+
+def kazuhito_group(pose: str) -> str:
+    """A pose in the data set's own classes (anything else keeps its pose name)."""
+    if pose.startswith("point_"):
+        return "pointer"
+    return {"open_palm": "open", "fist": "close"}.get(pose, pose)
+
+
+def bench_kazuhito(recognizer: PoseRecognizer) -> Evaluation:
+    data = np.loadtxt(KAZUHITO, delimiter=",")
+    truth, predicted, items = [], [], []
+    direction: Counter[str] = Counter()
+    for row_number, row in enumerate(data, start=1):
+        points = row[1:].reshape(21, 2).copy()
+        points[:, 0] = -points[:, 0]  # the data set's frames were mirrored
+        hand = HandObservation("", 1.0, frozen_array(np.column_stack((points, np.zeros(21)))))
+        pose = recognizer.classify(hand, 1, 1).pose.value
+        if int(row[0]) == 2 and pose.startswith("point_"):
+            direction[pose] += 1
+        truth.append(KAZUHITO_CLASSES[int(row[0])])
+        predicted.append(kazuhito_group(pose))
+        items.append(f"row {row_number}")
+    result = evaluate(truth, predicted, items)
+    print(report_text(result, f"Kazuhito00 keypoint.csv, {recognizer.name}", max_mistakes=0))
+    print(f"pointer rows by direction: {dict(direction.most_common())}")
+    for name in ("open", "close", "pointer"):
+        print(f"  {name}: {result.recall_of(name):.3f} of rows read as the right pose (target >= 0.97)")
+    return result
+
+
+def webcam_landmarks() -> list[dict[str, object]]:
+    """MediaPipe's landmarks for every labelled frame, from the cache when it is there."""
+    cache = Path(os.environ.get("TMPDIR", tempfile.gettempdir())) / "handpilot-bench" / "webcam-fingers.json"
+    if cache.is_file():
+        cached: list[dict[str, object]] = json.loads(cache.read_text())
+        return cached
+    import cv2
+
+    from controller.perception.landmarker import Landmarker
+    from controller.perception.quiet import native_stderr_silenced
+    from controller.profile import PerceptionProfile
+
+    with (WEBCAM / "labels.csv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    out: list[dict[str, object]] = []
+    with native_stderr_silenced(), Landmarker(PerceptionProfile(), mode="image") as landmarker:
+        for index, row in enumerate(rows):
+            image = cv2.imread(str(WEBCAM / row["filename"]))
+            frame = landmarker.detect(image, 0.0, index, row["filename"])
+            hands = [
+                {"handedness": h.handedness, "image": h.image.tolist(),
+                 "world": None if h.world_m is None else h.world_m.tolist()}
+                for h in frame.hands
+            ]  # fmt: skip
+            out.append({"file": row["filename"], "fingers": int(row["class"][0]), "w": frame.width_px,
+                        "h": frame.height_px, "hands": hands})  # fmt: skip
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    cache.write_text(json.dumps(out))
+    return out
+
+
+def bench_webcam(recognizer: PoseRecognizer) -> tuple[Evaluation, Evaluation]:
+    frames = webcam_landmarks()
+    truth, counted, items = [], [], []
+    pose_truth, pose_predicted, pose_items = [], [], []
+    poses_by_class: dict[int, Counter[str]] = {n: Counter() for n in range(6)}
+    missed = 0
+    for item in frames:
+        hands = item["hands"]
+        assert isinstance(hands, list)
+        if not hands:
+            missed += 1
+            continue
+        h = hands[0]
+        world = frozen_array(h["world"]) if h["world"] is not None else None
+        hand = HandObservation(h["handedness"], 1.0, frozen_array(h["image"]), world)
+        estimate = recognizer.classify(hand, int(str(item["w"])), int(str(item["h"])))
+        n = int(str(item["fingers"]))
+        truth.append(f"{n} fingers")
+        counted.append(f"{estimate.fingers.count()} fingers")
+        items.append(str(item["file"]))
+        poses_by_class[n][estimate.pose.value] += 1
+        if n in (0, 1, 5):
+            pose_truth.append({0: "fist", 1: "point_*", 5: "open_palm"}[n])
+            pose_predicted.append("point_*" if estimate.pose.value.startswith("point_") else estimate.pose.value)
+            pose_items.append(str(item["file"]))
+    counts = evaluate(truth, counted, items)
+    poses = evaluate(pose_truth, pose_predicted, pose_items)
+    print(f"webcam-fingers: {len(frames)} frames, hand detected in {len(frames) - missed}")
+    print(report_text(counts, f"extended-finger count, {recognizer.name}", max_mistakes=30))
+    print(f"  finger count right for {counts.accuracy:.3f} of detected hands (target >= 0.95)")
+    print(report_text(poses, f"0/1/5-hand as fist / point_* / open_palm, {recognizer.name}", max_mistakes=30))
+    print(f"  right pose for {poses.accuracy:.3f} of detected 0/1/5-hand frames (target >= 0.99)")
+    print("poses read per class:")
+    for n, found in poses_by_class.items():
+        print(f"  {n}-hand: {dict(found.most_common())}")
+    return counts, poses
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--model", type=Path, default=None, help="a trained gesture model instead of the rules")
+    parser.add_argument("--world", action="store_true", help="rules read fingers from the 3-D world landmarks")
+    parser.add_argument("--figures", action="store_true", help="redraw docs/figures/gesture-eval-*.png")
+    args = parser.parse_args()
+    if not SHARED.is_dir():
+        print("../shared/data not found", file=sys.stderr)
+        return 2
+    rules = RuleRecognizer(use_world=args.world)
+    recognizer: PoseRecognizer = TrainedRecognizer(load_model(args.model), rules) if args.model else rules
+    kazuhito = bench_kazuhito(recognizer)
+    print()
+    counts, _ = bench_webcam(recognizer)
+    if args.figures:
+        save_confusion_png(kazuhito, FIGURES / "gesture-eval-kazuhito.png", "Kazuhito00 keypoint.csv (rules)")
+        save_confusion_png(counts, FIGURES / "gesture-eval-webcam-counts.png", "webcam-fingers: finger count (rules)")
+        print(f"figures written to {FIGURES}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
