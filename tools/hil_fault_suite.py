@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from controller.cli import main as handpilot
 from controller.messages import FlightPhase
 from controller.profile import load_profile
@@ -57,6 +59,7 @@ class Flight:
     max_telemetry_age_s: float
     wall_s: float
     crashed: bool = field(default=False)
+    path_error_m: tuple[float, float] | None = None  # max and RMS distance flown vs planned, while executing
 
     @property
     def completed(self) -> bool:
@@ -112,6 +115,23 @@ def max_telemetry_age_s(log_file: Path) -> float:
     return worst
 
 
+def path_error_m(mock: MockTello, log_file: Path) -> tuple[float, float] | None:
+    """Max and RMS distance between the mock's true position and the plan's reference at each executing tick."""
+    if not log_file.exists() or not mock.path:
+        return None
+    rows = [json.loads(line) for line in log_file.read_text().splitlines()]
+    executing = [r for r in rows if r.get("reference_m") is not None]
+    if not executing:
+        return None
+    t_s = np.array([r["t_s"] for r in executing])
+    reference = np.array([r["reference_m"] for r in executing])
+    path_t = np.array([s.t_s for s in mock.path]) + mock.clock_offset_s
+    path_p = np.array([s.position_m for s in mock.path])
+    flown = np.column_stack([np.interp(t_s, path_t, path_p[:, i]) for i in range(3)])
+    error = np.linalg.norm(flown - reference, axis=1)
+    return float(error.max()), float(np.sqrt(np.mean(error**2)))
+
+
 def fly(spec: str, seed: int, recording: Path, work: Path) -> Flight:
     sim = load_profile(None).backend.sim
     mock = MockTello(sim, parse_fault_spec(spec), host="127.0.0.1", port=0, seed=seed)
@@ -130,9 +150,10 @@ def fly(spec: str, seed: int, recording: Path, work: Path) -> Flight:
     lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
     summary = json.loads(lines[-1]) if lines else {}
     crashed = not summary or done.returncode not in (0, 3) or "Traceback" in done.stderr
+    log_file = log_dir / "flight.jsonl"
     return Flight(
-        spec, seed, done.returncode, summary, mock.summary(), max_telemetry_age_s(log_dir / "flight.jsonl"),
-        time.monotonic() - start_s, crashed,
+        spec, seed, done.returncode, summary, mock.summary(), max_telemetry_age_s(log_file),
+        time.monotonic() - start_s, crashed, path_error_m(mock, log_file),
     )  # fmt: skip
 
 
@@ -146,11 +167,19 @@ def lost_data(flights: list[Flight]) -> dict[str, int]:
     return lost
 
 
+def path_text(flights: list[Flight]) -> str:
+    errors = [f.path_error_m for f in flights if f.path_error_m is not None]
+    if not errors:
+        return "-"
+    return f"{max(e[0] for e in errors):.3f} / {max(e[1] for e in errors):.3f}"
+
+
 def table(flights: list[Flight]) -> str:
     header = (
         "| faults (SPEC) | flights | faults injected | took off | completed | safe landings | "
-        "failsafe exits | crashes | left flying without commands | lost cmd / reply / state | max telemetry age s |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "failsafe exits | crashes | left flying without commands | lost cmd / reply / state | max telemetry age s | "
+        "path error max / RMS m |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     rows = []
     for spec in dict.fromkeys(f.spec for f in flights):
@@ -161,7 +190,7 @@ def table(flights: list[Flight]) -> str:
             f"| `{spec}` | {len(group)} | {injected} | {sum(f.took_off for f in group)} | {sum(f.completed for f in group)} | "
             f"{sum(f.landed_safely for f in group)} | {sum(f.exit_code == 3 for f in group)} | {sum(f.crashed for f in group)} | "
             f"{sum(f.left_without_commands for f in group)} | {lost['commands']} / {lost['replies']} / {lost['state packets']} | "
-            f"{max(f.max_telemetry_age_s for f in group):.2f} |"
+            f"{max(f.max_telemetry_age_s for f in group):.2f} | {path_text(group)} |"
         )
     lost = lost_data(flights)
     total = (
@@ -169,7 +198,7 @@ def table(flights: list[Flight]) -> str:
         f"{sum(f.took_off for f in flights)} | {sum(f.completed for f in flights)} | {sum(f.landed_safely for f in flights)} | "
         f"{sum(f.exit_code == 3 for f in flights)} | {sum(f.crashed for f in flights)} | "
         f"{sum(f.left_without_commands for f in flights)} | {lost['commands']} / {lost['replies']} / {lost['state packets']} | "
-        f"{max(f.max_telemetry_age_s for f in flights):.2f} |"
+        f"{max(f.max_telemetry_age_s for f in flights):.2f} | {path_text(flights)} |"
     )
     return header + "\n".join([*rows, total]) + "\n"
 
@@ -202,7 +231,14 @@ def main() -> int:
     print(
         json.dumps(
             [
-                {"spec": f.spec, "seed": f.seed, "exit_code": f.exit_code, "summary": f.summary, "mock": f.mock}
+                {
+                    "spec": f.spec,
+                    "seed": f.seed,
+                    "exit_code": f.exit_code,
+                    "summary": f.summary,
+                    "mock": f.mock,
+                    "path_error_m": f.path_error_m,
+                }
                 for f in flights
             ]
         )

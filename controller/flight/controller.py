@@ -33,6 +33,7 @@ from controller.perception.camera import CameraModel
 from controller.planning.estimator import PositionEstimator
 from controller.planning.planner import make_plan
 from controller.planning.tracker import Tracker, make_tracker
+from controller.planning.volume import box_bounds
 from controller.profile import Profile
 from controller.trajectory.handpose import estimate_hand_pose
 from controller.trajectory.path import PathRecorder
@@ -428,9 +429,7 @@ class FlightController:
         velocity = np.array(direction) * speed
         position = self.estimator.position_m
         if position is not None:
-            v = self.profile.flight_volume
-            low = np.array([v.right_m[0], v.forward_m[0], max(v.up_m[0], v.min_altitude_m)])
-            high = np.array([v.right_m[1], v.forward_m[1], v.up_m[1]])
+            low, high = box_bounds(self.profile.flight_volume)
             ahead = position + velocity * 0.5  # half a second of travel must stay inside
             velocity[(ahead < low) & (velocity < 0)] = 0.0
             velocity[(ahead > high) & (velocity > 0)] = 0.0

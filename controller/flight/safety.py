@@ -15,6 +15,7 @@ from enum import IntEnum
 import numpy as np
 
 from controller.messages import FloatArray, Telemetry
+from controller.planning.volume import box_bounds
 from controller.profile import FlightVolumeProfile, SafetyProfile
 
 GEOFENCE_MARGIN_M = 0.15  # how far past the volume's wall the estimate may stray before landing
@@ -129,8 +130,7 @@ class SafetySupervisor:
         The floor is not a breach here: takeoff and landing pass through it, and plans are checked
         against the minimum altitude before any flight.
         """
-        v = self.volume
-        low = np.array([v.right_m[0], v.forward_m[0], -np.inf])
-        high = np.array([v.right_m[1], v.forward_m[1], v.up_m[1]])
+        low, high = box_bounds(self.volume)
+        low[2] = -np.inf
         outside = np.maximum(low - position_m, 0.0) + np.maximum(position_m - high, 0.0)
         return float(np.linalg.norm(outside))

@@ -93,6 +93,10 @@ def speed_profile(position_m: FloatArray, t_s: FloatArray, limits: LimitsProfile
     curvature = d2_normal / speed_param[:, None] ** 2
     kappa = np.linalg.norm(curvature, axis=1)
     normal = np.where(kappa[:, None] > 1e-9, curvature / np.maximum(kappa, 1e-12)[:, None], 0.0)
+    # A sharp corner can turn between two knots: the tangent's turn over each interval bounds the
+    # curvature from below, so corners slow down even where the knots straddle them.
+    turn_per_m = np.arccos(np.clip(np.sum(tangent[:-1] * tangent[1:], axis=1), -1.0, 1.0)) / ds
+    kappa = np.maximum(kappa, np.maximum(np.concatenate([[0.0], turn_per_m]), np.concatenate([turn_per_m, [0.0]])))
 
     v_max = np.array(limits.max_velocity_mps)
     a_max = np.array(limits.max_acceleration_mps2)

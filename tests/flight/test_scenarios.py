@@ -298,3 +298,19 @@ def test_that_a_second_interrupt_stops_the_motors(tmp_path: Path, full_script: S
     assert [r["action"] for r in records].count("emergency") == 1
     assert summary.exit_reason == "emergency"
     assert summary.exit_code == 1  # motors stopped in the air is not a safe landing
+
+
+def test_that_direction_commands_jog_while_hovering_and_never_leave_the_volume(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    stop_at = phase(full_script, "ok_confirm")[1] + 6.0
+    jog_up = Hold(Command.UP, stop_at + 1.0, stop_at + 31.0)  # long enough to reach the ceiling
+    gestures = scripted(full_script, [Hold(Command.STOP, stop_at, stop_at + 0.5), jog_up])
+    summary, records = fly(tmp_path, full_script.frames, gestures=gestures, end_s=stop_at + 32.0)
+    jogging = [r for r in records if r["state"] == "hover" and jog_up.start_s + 0.2 < float(r["t_s"]) < jog_up.end_s]
+    ups = [r["setpoint"]["up_mps"] for r in jogging]  # type: ignore[index]
+    assert ups[0] == pytest.approx(PROFILE.control.jog_speed_mps)
+    assert ups[-1] == 0.0  # the ceiling stopped the jog
+    ceiling = PROFILE.flight_volume.up_m[1]
+    assert max(r["truth_m"][2] for r in records if r["truth_m"]) <= ceiling  # type: ignore[index]
+    assert summary.landed

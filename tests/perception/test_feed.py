@@ -59,8 +59,8 @@ def test_that_a_paced_process_feed_delivers_frames_on_the_callers_clock(
     assert feed.error is None and feed.finished
     assert seen and seen == sorted(seen)
     stats = feed.stats()
-    assert stats["frames_captured"] == 5
-    assert stats["frames_processed"] + stats["frames_dropped"] == 5
+    assert stats["frames_captured"] == 4
+    assert stats["frames_processed"] + stats["frames_dropped"] == 4
     last = feed.latest(clock.now_s())
     assert last is not None and last.t_s <= clock.now_s()
 

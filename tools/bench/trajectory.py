@@ -116,8 +116,14 @@ def bench_parameters(seeds: list[int], shapes: tuple[str, ...]) -> None:
     settings = [("rts", {"rts_process_noise_mps3": q}) for q in (0.3, 1.0, 3.0, 10.0, 30.0, 100.0)]
     settings += [("spline", {"spline_smoothing": f}) for f in (0.5, 1.0, 2.0)]
     print("\n### Smoothing parameters on the pose benchmark's paths (rmse cm, mean / max; matched hand)\n")
-    print("| smoothing | parameter | rmse mean / max | star | spiral |")
-    print("|---|---|---|---|---|")
+    sharp = []
+    for depth, size in DEPTHS:
+        t_s, truth = _sharp_zigzag(depth, size)
+        for seed in seeds:
+            noise = np.random.default_rng(seed).normal(0.0, 1.0, truth.shape) * np.array([0.001, 0.001, 0.006])
+            sharp.append((t_s, truth, truth + noise))
+    print("| smoothing | parameter | rmse mean / max | star | spiral | zigzag-sharp (true path + 1/1/6 mm noise) |")
+    print("|---|---|---|---|---|---|")
     for smoothing, values in settings:
         profile = TrajectoryProfile(smoothing=smoothing, **values)  # type: ignore[arg-type]
         errors: dict[str, list[float]] = {}
@@ -133,9 +139,13 @@ def bench_parameters(seeds: list[int], shapes: tuple[str, ...]) -> None:
         name, value = next(iter(values.items()))
         star = statistics.mean(errors.get("star", [float("nan")]))
         spiral = statistics.mean(errors.get("spiral", [float("nan")]))
+        sharp_error = statistics.mean(
+            float(np.sqrt(np.mean(np.sum((smooth_positions(t, noisy, profile) - truth) ** 2, axis=1))))
+            for t, truth, noisy in sharp
+        )
         print(
             f"| {smoothing} | {name} = {value:g} | {100 * statistics.mean(every):.2f} / {100 * max(every):.2f} | "
-            f"{100 * star:.2f} | {100 * spiral:.2f} |"
+            f"{100 * star:.2f} | {100 * spiral:.2f} | {100 * sharp_error:.2f} |"
         )
 
 
