@@ -104,6 +104,37 @@ def _cmd_landmarks(args: argparse.Namespace) -> int:
     return 0
 
 
+def _board(text: str) -> tuple[int, int]:
+    columns, sep, rows = text.lower().partition("x")
+    if not sep or not columns.isdigit() or not rows.isdigit():
+        raise argparse.ArgumentTypeError(f"expected COLUMNSxROWS of inner corners, e.g. 9x6, got {text!r}")
+    return int(columns), int(rows)
+
+
+def _add_calibrate(sub: argparse._SubParsersAction[_Parser]) -> None:
+    parser = sub.add_parser("calibrate", help="camera intrinsics from a chessboard video; prints the profile's camera")
+    parser.add_argument("input", metavar="INPUT", help="a video (or folder of images) of a chessboard at many angles")
+    parser.add_argument("--board", type=_board, required=True, help="inner corners COLUMNSxROWS, e.g. 9x6")
+    parser.add_argument("--square-mm", type=float, required=True, help="the side of one square, millimetres")
+    parser.add_argument("--max-views", type=int, default=30, help="boards used in the fit (default 30)")
+    parser.add_argument("--json", action="store_true", help="print the camera as JSON instead of YAML")
+    parser.set_defaults(handler=_cmd_calibrate)
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from controller.perception.calibration import calibrate
+
+    if args.max_views < 3:
+        raise UsageError("--max-views must be at least 3")
+    columns, rows = args.board
+    result = calibrate(args.input, columns, rows, args.square_mm / 1000.0, max_views=args.max_views)
+    if args.json:
+        _print_json({**result.camera.to_json(), "rms_reprojection_px": result.rms_reprojection_px, "views": result.views_used})
+    else:
+        print(result.profile_yaml())
+    return 0
+
+
 # --- run and demo ----------------------------------------------------------------------------------
 
 
@@ -545,6 +576,7 @@ _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction[_Parser]], None]] = [
     _add_profile,
     _add_setup,
     _add_landmarks,
+    _add_calibrate,
     _add_run,
     _add_demo,
     _add_synth,

@@ -171,7 +171,7 @@ class TelloBackend:
         where = f"{self.address.host}:{self.address.port}"
         reply = self._command_with_retries("command", self.connect_timeout_s)
         if reply != "ok":
-            self._shutdown_threads()
+            self._release()
             raise BackendError(
                 BackendResult.CONNECTION_FAILED,
                 "connect()",
@@ -182,7 +182,7 @@ class TelloBackend:
         while self._state_t_s is None and self.clock.now_s() < deadline_s:
             self._closing.wait(0.05)
         if self._state_t_s is None:
-            self._shutdown_threads()
+            self._release()
             raise BackendError(
                 BackendResult.CONNECTION_FAILED,
                 "connect()",
@@ -283,11 +283,16 @@ class TelloBackend:
         deadline_s = self.clock.now_s() + limit_s
         while self.phase in _AIRBORNE and self.clock.now_s() < deadline_s:
             self._closing.wait(0.05)
+        self._release()
+
+    def _release(self) -> None:
+        """Stop our threads and end djitellopy's client (its sockets stay bound: djitellopy never closes them)."""
         self._shutdown_threads()
         tello, self._tello = self._tello, None
-        tello.is_flying = False  # djitellopy's own flag is never set (we do not use its takeoff()); keep end() quiet
-        with contextlib.suppress(Exception):
-            tello.end()
+        if tello is not None:
+            tello.is_flying = False  # never set by us (we do not call its takeoff()); keeps end() from sending land
+            with contextlib.suppress(Exception):
+                tello.end()
         with self._lock:
             self._phase = FlightPhase.DISCONNECTED
 
@@ -335,7 +340,8 @@ class TelloBackend:
                 return
             if attempt < self.command_retries:
                 self._closing.wait(self.settings.retry_pause_s)
-        result = BackendResult.TIMEOUT if classify_reply(reply) == "timeout" else BackendResult.COMMAND_REFUSED
+        unanswered = classify_reply(reply) in ("timeout", "interrupted")
+        result = BackendResult.TIMEOUT if unanswered else BackendResult.COMMAND_REFUSED
         self._fail("takeoff()", result, reply, "check the battery, the propellers and the room's light")
 
     def _do_land(self) -> None:

@@ -21,6 +21,7 @@ from controller.clock import Clock
 from controller.errors import UsageError
 from controller.flight.ticker import Ticker
 from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, VelocitySetpoint
+from controller.planning.planner import verify_plan
 from controller.planning.tracker import make_tracker
 from controller.planning.volume import outside_box
 from controller.profile import Profile
@@ -175,6 +176,7 @@ def run_fly(
     from controller.backends.registry import open_backend
     from controller.clock import FakeClock
 
+    verify_plan(plan, profile)  # never fly a plan that leaves the box or the limits
     clock = FakeClock()
     backend = open_backend(backend_uri, profile, clock)
     if not hasattr(backend, "truth_position_m"):

@@ -79,6 +79,7 @@ class RowWriter:
         os.fsync(self._handle.fileno())
 
     def write(self, label: Pose, features: FloatArray, handedness: str = "", source: str = "", frame: int = 0) -> None:
+        """Append one row (42 features) and sync it to disk before returning."""
         values = np.asarray(features, dtype=np.float64)
         if values.shape != (FEATURE_COUNT,):
             raise ValueError(f"expected {FEATURE_COUNT} features, got shape {values.shape}")

@@ -16,6 +16,8 @@ from numpy.typing import NDArray
 
 @dataclass(frozen=True)
 class ClassScore:
+    """One class's precision, recall and F1, and how many items truly belong to it."""
+
     name: str
     precision: float
     recall: float
@@ -41,6 +43,7 @@ class Evaluation:
         return float(np.trace(self.confusion)) / self.total if self.total else 0.0
 
     def recall_of(self, name: str) -> float:
+        """The recall of class ``name`` (the fraction of its items predicted right)."""
         return next(s.recall for s in self.scores if s.name == name)
 
 

@@ -64,7 +64,8 @@ THUMB_FREE_WIDTH = 0.07
 PALM_OUTSIDE_WIDTH = 0.05  # palm widths
 
 
-def _sigmoid(x: float) -> float:
+def sigmoid(x: float) -> float:
+    """The logistic step used for every soft threshold."""
     return float(1.0 / (1.0 + np.exp(-np.clip(x, -40.0, 40.0))))
 
 
@@ -123,9 +124,9 @@ def _finger_extension(points: FloatArray, chain: tuple[int, int, int, int]) -> f
     proximal = _norm(points[chain[1]] - points[mcp])
     distal = _norm(points[chain[2]] - points[chain[1]]) + _norm(points[tip] - points[chain[2]])
     log_ratio = float(np.log(max(distal, _EPS) / max(proximal, _EPS)))
-    p_straight = _sigmoid((straight - STRAIGHT_MID) / STRAIGHT_WIDTH)
-    p_outward = _sigmoid((outward - OUTWARD_MID) / OUTWARD_WIDTH)
-    p_proportion = _sigmoid((PROPORTION_TOLERANCE - abs(log_ratio - PROPORTION_LOG)) / PROPORTION_WIDTH)
+    p_straight = sigmoid((straight - STRAIGHT_MID) / STRAIGHT_WIDTH)
+    p_outward = sigmoid((outward - OUTWARD_MID) / OUTWARD_WIDTH)
+    p_proportion = sigmoid((PROPORTION_TOLERANCE - abs(log_ratio - PROPORTION_LOG)) / PROPORTION_WIDTH)
     return p_straight * p_outward * p_proportion
 
 
@@ -141,7 +142,7 @@ def _thumb_extension(points: FloatArray) -> float:
     tip = points[THUMB[3]]
     clearance = float(np.min(np.linalg.norm(points[INDEX[0] :] - tip, axis=1))) / width
     outside = _signed_distance_outside(points[list(PALM)][:, :2], tip[:2]) / width
-    return _sigmoid((clearance - THUMB_FREE_MID) / THUMB_FREE_WIDTH) * _sigmoid(outside / PALM_OUTSIDE_WIDTH)
+    return sigmoid((clearance - THUMB_FREE_MID) / THUMB_FREE_WIDTH) * sigmoid(outside / PALM_OUTSIDE_WIDTH)
 
 
 def _signed_distance_outside(polygon: FloatArray, point: FloatArray) -> float:
@@ -169,8 +170,3 @@ def read_fingers(points: FloatArray) -> FingerReading:
         ring=_finger_extension(points, RING),
         pinky=_finger_extension(points, PINKY),
     )
-
-
-def direction_angle_deg(vector: FloatArray) -> float:
-    """Angle of an image vector (x right, y down) measured counter-clockwise from image right, degrees."""
-    return float(np.degrees(np.arctan2(-vector[1], vector[0])))

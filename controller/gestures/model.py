@@ -138,6 +138,7 @@ def train_model(
 
 
 def save_model(model: MlpModel, path: str | Path) -> None:
+    """Write ``model`` as JSON (see the module docstring for the format)."""
     Path(path).write_text(json.dumps(model.to_json()), encoding="utf-8")
 
 

@@ -25,10 +25,11 @@ from controller.gestures.geometry import (
     palm_center_norm,
     palm_width,
     read_fingers,
+    sigmoid,
 )
 from controller.messages import FingerStates, FloatArray, HandObservation, Pose
 
-MIN_POSE_SCORE = 0.3  # below this the recogniser answers Pose.NONE
+MIN_POSE_SCORE = 0.5  # a pose is named only when more likely than not; below: Pose.NONE
 # A palm narrower than this fraction of the hand's extent is seen exactly edge-on (or the landmarks
 # have collapsed): its fingers cannot be read, so the answer is NONE.
 MIN_PALM_FRACTION = 0.05
@@ -100,10 +101,6 @@ def direction_confidence(vector: FloatArray, target: tuple[float, float]) -> flo
     return float(np.interp(off_deg, [DIRECTION_FULL_DEG, DIRECTION_HALF_DEG, DIRECTION_ZERO_DEG], [1.0, 0.5, 0.0]))
 
 
-def _sigmoid(x: float) -> float:
-    return float(1.0 / (1.0 + np.exp(-np.clip(x, -40.0, 40.0))))
-
-
 def pose_scores(image_px: FloatArray, reading: FingerReading) -> dict[Pose, float]:
     """The score of every pose (not NONE) for one hand: finger pattern times direction."""
     best: dict[Pose, float] = {
@@ -123,7 +120,7 @@ def pose_scores(image_px: FloatArray, reading: FingerReading) -> dict[Pose, floa
         best[pose] = pointing * direction_confidence(index, target)
     width = palm_width(image_px)
     touch = float(np.linalg.norm(image_px[THUMB[3]] - image_px[INDEX[3]])) / width if width > 0 else np.inf
-    best[Pose.OK] *= _sigmoid((OK_TOUCH_MID - touch) / OK_TOUCH_WIDTH)
+    best[Pose.OK] *= sigmoid((OK_TOUCH_MID - touch) / OK_TOUCH_WIDTH)
     return best
 
 

@@ -108,6 +108,10 @@ class ReplayFeed:
         self._returned.add(index)
         return self._frames[index]
 
+    def frames_after(self, after_s: float, now_s: float) -> list[HandFrame]:
+        """Every frame with ``after_s < t_s <= now_s``, oldest first (to record all, not just the newest)."""
+        return self._frames[bisect.bisect_right(self._times_s, after_s) : bisect.bisect_right(self._times_s, now_s)]
+
     @property
     def finished(self) -> bool:
         return not self._frames or self._last_now_s >= self._times_s[-1]
@@ -432,6 +436,15 @@ class LiveFeed:
                         self._last_returned_index = frame.frame_index
                     return frame
             return None
+
+    def frames_after(self, after_s: float, now_s: float) -> list[HandFrame]:
+        """Every buffered frame with ``after_s < t_s <= now_s``, oldest first; never blocks.
+
+        For recording every processed frame rather than the newest per tick; the buffer holds the
+        last ``buffer_frames`` frames, so call it at least every few seconds.
+        """
+        with self._lock:
+            return [frame for frame in self._frames if after_s < frame.t_s <= now_s]
 
     @property
     def finished(self) -> bool:

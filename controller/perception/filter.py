@@ -3,8 +3,10 @@
 Each of the 63 coordinates (x, y and MediaPipe's z, all in pixels of the image width/height) is a
 position-velocity pair with the same model, and all are measured together, so they share one 2x2
 covariance: the filter is a handful of numpy operations per frame (no per-landmark Python loop).
-filterpy supplies the discrete white-noise acceleration matrix Q; its 2.0 update() is not used
-(it mis-shapes 1-D measurements).
+The maths is filterpy's (``KalmanFilter`` with ``Q_discrete_white_noise(dim=2)``), written out in
+numpy: 63 filterpy filters would cost ~1 ms a frame, its 2.0 ``update()`` mis-shapes 1-D
+measurements, and even its Q helper costs ~25 us a call (scipy's block_diag) on the per-frame path;
+tests/perception/test_filter.py checks this filter against filterpy's, step by step.
 
 Per frame:
 - gating: a measurement whose landmarks (their median) land further than ``gate_hand_sizes``
@@ -25,8 +27,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
-
 from controller.messages import HandFrame, HandObservation, frozen_array
 from controller.profile import LandmarkFilterProfile
 
@@ -131,7 +131,7 @@ class LandmarkFilter:
             return
         transition = np.array([[1.0, dt_s], [0.0, 1.0]])
         self._position_px = self._position_px + self._velocity_px_per_s * dt_s
-        noise = Q_discrete_white_noise(dim=2, dt=dt_s, var=self.settings.process_noise_px_per_s2**2)
+        noise = white_noise_acceleration(dt_s, self.settings.process_noise_px_per_s2**2)
         self._covariance = transition @ self._covariance @ transition.T + noise
         self._t_s = t_s
 
@@ -174,6 +174,12 @@ class LandmarkFilter:
             world_m=measured.world_m,
         )
         return _with_hands(frame, [filtered, *others])
+
+
+def white_noise_acceleration(dt_s: float, variance: float) -> np.ndarray:
+    """Process noise of a position-velocity pair driven by white acceleration noise (filterpy's
+    ``Q_discrete_white_noise(dim=2, dt, var)``)."""
+    return variance * np.array([[dt_s**4 / 4.0, dt_s**3 / 2.0], [dt_s**3 / 2.0, dt_s**2]])
 
 
 def _hand_size_px(landmarks_px: np.ndarray) -> float:

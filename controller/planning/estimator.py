@@ -5,11 +5,11 @@ velocities (``PositionEstimator``) is the plain dead reckoning: drift-free in z 
 but in x/y every 0.1 m/s quantum of rounding integrates into position error.
 
 ``CommandAidedEstimator`` adds what the controller knows, the commands it sent: the drone's velocity
-is modelled as ``gain * lag(command)`` (first-order lag, the gain learned online per axis by
-recursive least squares from the reported velocities, one gain for the horizontal axes and one
-for up), and the reported velocities only correct the
-model's slow residual (drift, model error) through a low-pass filter. The model carries the fast
-part, so quantisation noise averages out instead of being integrated sample by sample.
+is modelled as ``gain * lag(command)`` (first-order lag; the gain learned online by set membership
+from the reported velocities, one gain for the horizontal axes and one for up), and the reported
+velocities only correct the model's slow residual (drift, model error) where the model falls outside
+the reported rounding cell. The model carries the motion, so the rounding is not integrated sample
+by sample.
 """
 
 from __future__ import annotations
@@ -116,10 +116,6 @@ class CommandAidedEstimator:
         """The learned velocity gain per axis (flown / commanded)."""
         return self._gain.copy()
 
-    def velocity_mps(self) -> FloatArray:
-        """The modelled ground velocity now."""
-        return self._gain * self._model_mps + self._bias_mps
-
     def command_bounds(self, dt_s: float, max_velocity_mps: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The command range (per axis) whose modelled response stays within +-max_velocity after ``dt_s``.
 
@@ -171,7 +167,10 @@ class CommandAidedEstimator:
 
 
 def _set_membership_gain(samples: deque[tuple[float, float]], prior: float) -> float | None:
-    """The gain nearest ``prior`` that puts g * model inside every reported cell, else the closest in least squares."""
+    """The middle of the gains that put g * model inside every reported cell (and the prior band if they allow it).
+
+    When noise makes the cells inconsistent: the gain closest to all of them in least squares.
+    """
     if len(samples) < GAIN_MIN_SAMPLES:
         return None
     data = np.array(samples)

@@ -17,6 +17,7 @@ from controller.profile import Profile
 SHRINK_STEP = 0.9  # when ruckig's chain grazes the box, the path is shrunk by this and retimed
 MAX_SHRINKS = 5
 LIMIT_TOLERANCE = 1e-6  # relative: ruckig's own numerical slack
+START_TOLERANCE_M = 0.05  # a plan must start this close to the hover point
 
 
 def make_plan(trajectory: Trajectory, profile: Profile) -> FlightPlan:
@@ -51,13 +52,12 @@ def make_plan(trajectory: Trajectory, profile: Profile) -> FlightPlan:
             )
     if shrink < 1.0:
         notes.append(f"shrunk x{shrink:.3g} more: the retimed plan grazed the box")
-    _check_limits(retimed.velocity_mps, retimed.acceleration_mps2, profile)
     stretch = retimed.t_s[-1] / max(retimed.drawn_duration_s, 1e-9)
     notes.append(
         f"{profile.control.retiming}: {retimed.t_s[-1]:.2f} s to fly (drawn in {retimed.drawn_duration_s:.2f} s,"
         f" x{stretch:.2f})"
     )
-    return FlightPlan(
+    plan = FlightPlan(
         dt_s=retimed.dt_s,
         t_s=frozen_array(retimed.t_s, (-1,)),
         position_m=frozen_array(retimed.position_m, (-1, 3)),
@@ -66,20 +66,44 @@ def make_plan(trajectory: Trajectory, profile: Profile) -> FlightPlan:
         scale=scale * shrink,
         notes=tuple(notes),
     )
+    verify_plan(plan, profile)
+    return plan
 
 
-def _check_limits(velocity_mps: np.ndarray, acceleration_mps2: np.ndarray, profile: Profile) -> None:
-    """Refuse a plan whose samples exceed a velocity or acceleration limit (ruckig should never allow it)."""
-    limits = profile.limits
+def verify_plan(plan: FlightPlan, profile: Profile) -> None:
+    """Refuse (PlanRefused, with the reason) a plan that is not safe to fly with ``profile``.
+
+    Every sample inside the flight volume and above the minimum altitude, velocity and acceleration
+    within the limits, the control period matching the profile's rate, and the start at the hover
+    point: ``make_plan`` output always passes; a hand-made or foreign PLAN.json may not.
+    """
+    volume, limits = profile.flight_volume, profile.limits
+    if outside_box(plan.position_m, volume).any():
+        raise PlanRefused(
+            f"the plan leaves the flight volume ({describe_breach(plan.position_m, volume)})",
+            "re-plan it with this profile: handpilot plan TRAJ.json --profile ...",
+        )
     for name, values, bound in (
-        ("velocity", velocity_mps, limits.max_velocity_mps),
-        ("acceleration", acceleration_mps2, limits.max_acceleration_mps2),
+        ("velocity", plan.velocity_mps, limits.max_velocity_mps),
+        ("acceleration", plan.acceleration_mps2, limits.max_acceleration_mps2),
     ):
         peak = np.max(np.abs(values), axis=0)
         over = peak > np.array(bound) * (1.0 + LIMIT_TOLERANCE) + 1e-9
         if over.any():
-            axis = ("right", "forward", "up")[int(np.argmax(over))]
-            raise PlanRefused(f"the plan exceeds the {name} limit on {axis} ({peak.max():.3f})")
+            axis = int(np.argmax(over))
+            raise PlanRefused(
+                f"the plan exceeds the {name} limit on {('right', 'forward', 'up')[axis]}"
+                f" ({peak[axis]:.3f} > {bound[axis]:g})",
+                "re-plan it with this profile's limits",
+            )
+    if abs(plan.dt_s * profile.control.rate_hz - 1.0) > 1e-6:
+        raise PlanRefused(
+            f"the plan's period {plan.dt_s:g} s does not match control.rate_hz {profile.control.rate_hz:g}"
+        )
+    hover = np.array([0.0, 0.0, volume.takeoff_height_m])
+    if np.linalg.norm(plan.position_m[0] - hover) > START_TOLERANCE_M:
+        raise PlanRefused(f"the plan does not start at the hover point {hover.tolist()} (it starts at "
+                          f"{np.round(plan.position_m[0], 3).tolist()})")  # fmt: skip
 
 
 def plan_summary(plan: FlightPlan) -> dict[str, object]:

@@ -86,11 +86,11 @@ def speed_profile(position_m: FloatArray, t_s: FloatArray, limits: LimitsProfile
         d2 = np.gradient(d1, ds, axis=0)
     else:
         points, d1, d2 = spline(s), spline(s, 1), spline(s, 2)
-    speed_param = np.maximum(np.linalg.norm(d1, axis=1), 1e-9)
-    tangent = d1 / speed_param[:, None]
+    d1_norm = np.maximum(np.linalg.norm(d1, axis=1), 1e-9)
+    tangent = d1 / d1_norm[:, None]
     # curvature vector: the part of d2 normal to the tangent, over |d1|^2
     d2_normal = d2 - np.sum(d2 * tangent, axis=1)[:, None] * tangent
-    curvature = d2_normal / speed_param[:, None] ** 2
+    curvature = d2_normal / d1_norm[:, None] ** 2
     kappa = np.linalg.norm(curvature, axis=1)
     normal = np.where(kappa[:, None] > 1e-9, curvature / np.maximum(kappa, 1e-12)[:, None], 0.0)
     # A sharp corner can turn between two knots: the tangent's turn over each interval bounds the
@@ -100,15 +100,16 @@ def speed_profile(position_m: FloatArray, t_s: FloatArray, limits: LimitsProfile
 
     v_max = np.array(limits.max_velocity_mps)
     a_max = np.array(limits.max_acceleration_mps2)
+    j_max = np.array(limits.max_jerk_mps3)
     with np.errstate(divide="ignore"):
         axis_cap = VELOCITY_MARGIN * np.min(v_max / np.maximum(np.abs(tangent), 1e-9), axis=1)
         lateral_budget = ACCELERATION_SHARE * np.min(a_max / np.maximum(np.abs(normal), 1e-9), axis=1)
         curve_cap = np.sqrt(lateral_budget / np.maximum(kappa, 1e-9))
         tangential_budget = ACCELERATION_SHARE * np.min(a_max / np.maximum(np.abs(tangent), 1e-9), axis=1)
         # Turning at speed v on curvature kappa rotates the centripetal acceleration: jerk = v^3 kappa^2.
-        j_max = np.array(limits.max_jerk_mps3)
-        jerk_budget = ACCELERATION_SHARE * np.min(j_max / np.maximum(np.abs(normal), 1e-9), axis=1)
-        turn_cap = np.cbrt(jerk_budget / np.maximum(kappa, 1e-9) ** 2)
+        lateral_jerk_budget = ACCELERATION_SHARE * np.min(j_max / np.maximum(np.abs(normal), 1e-9), axis=1)
+        turn_cap = np.cbrt(lateral_jerk_budget / np.maximum(kappa, 1e-9) ** 2)
+        tangential_jerk_budget = ACCELERATION_SHARE * np.min(j_max / np.maximum(np.abs(tangent), 1e-9), axis=1)
     cap = np.minimum(np.minimum(axis_cap, curve_cap), turn_cap)
     if mode == "keep-speed":
         t_knots = np.interp(s, s_raw, t_raw)
@@ -119,10 +120,9 @@ def speed_profile(position_m: FloatArray, t_s: FloatArray, limits: LimitsProfile
         cap = np.minimum(cap, drawn)
     speed = np.maximum(cap, MIN_SPEED_MPS)
     speed[0] = speed[-1] = 0.0
-    jerk_share = ACCELERATION_SHARE * np.min(j_max / np.maximum(np.abs(tangent), 1e-9), axis=1)
-    _accelerate_within(speed, tangential_budget, jerk_share, ds)  # forward: speeding up
-    reverse = slice(None, None, -1)
-    _accelerate_within(speed[reverse], tangential_budget[reverse], jerk_share[reverse], ds)  # backward: braking
+    _accelerate_within(speed, tangential_budget, tangential_jerk_budget, ds)  # forward: speeding up
+    back = slice(None, None, -1)
+    _accelerate_within(speed[back], tangential_budget[back], tangential_jerk_budget[back], ds)  # backward: braking
     dt = 2.0 * ds / np.maximum(speed[:-1] + speed[1:], 1e-9)
     times = np.concatenate([[0.0], np.cumsum(dt)])
     return SpeedProfile(s, points, tangent, curvature, speed, times)

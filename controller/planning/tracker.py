@@ -92,15 +92,10 @@ class ClosedLoopTracker:
         self._initial_gain = control.initial_velocity_gain
         self._max_velocity_mps = np.array(profile.limits.max_velocity_mps)
         self._estimator: CommandAidedEstimator | None = None
-        self._last_command_mps = np.zeros(3)
 
     @property
     def estimate_m(self) -> FloatArray | None:
         return None if self._estimator is None else self._estimator.position_m
-
-    @property
-    def learned_gain(self) -> FloatArray | None:
-        return None if self._estimator is None else self._estimator.gain
 
     def start(self, t_s: float) -> None:
         self._clock.start_s = t_s
@@ -126,7 +121,6 @@ class ClosedLoopTracker:
         low, high = estimator.command_bounds(self._plan.dt_s, self._max_velocity_mps)
         command = quantise_rc(np.clip(feed_forward + correction, low, high))
         estimator.propagate(t_s, command)
-        self._last_command_mps = command
         return VelocitySetpoint(float(command[0]), float(command[1]), float(command[2]))
 
     def finished(self, t_s: float) -> bool:

@@ -5,7 +5,7 @@ the path at every frame time, turns it a little the way a real hand turns, jitte
 projects it, and adds the faults a landmarker shows (pixel noise, missed frames, gross outliers). The
 frames are ordinary HandFrames, written as an ordinary recording, so every stage downstream sees
 what it would see from a webcam; TRUTH.csv holds the palm centre at every frame time. The same
-arguments and seed give the same bytes.
+arguments and seed give the same frames and truth, byte for byte.
 """
 
 from __future__ import annotations
@@ -209,7 +209,8 @@ def synthesize(
     (its world landmarks stay model-sized, as MediaPipe's do). ``noise_px`` is the image landmark
     noise (sigma, pixels, per coordinate); ``world_noise_m`` the world-landmark noise (default 1 mm
     per pixel of ``noise_px``). ``dropout`` and ``outliers`` are per-frame probabilities of a missed
-    hand and of a grossly wrong landmark set.
+    hand and of a grossly wrong landmark set. Frame times run from 0 at ``fps``; with the "path"
+    script the path's first sample is drawn at t = 0, with "full" at the start of the "draw" phase.
     """
     path_t_s = np.asarray(path_t_s, dtype=np.float64)
     path_m = np.asarray(path_m, dtype=np.float64)

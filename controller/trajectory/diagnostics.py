@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from controller.messages import FloatArray
-from controller.trajectory.smoothing import arc_length_parameter, noise_sigma, ridge_fit, single_thread_blas
+from controller.trajectory.smoothing import arc_length_parameter, nested_ridge_fits, noise_sigma, single_thread_blas
 
 AXES = ("x", "y", "z")
 DEGREES = tuple(range(2, 10))
@@ -39,11 +39,9 @@ def ridge_degree_table(
 ) -> dict[str, Any]:
     """The seed's table: per degree, the ridge on arc length's R², adjusted R² and RMSE per axis."""
     u = arc_length_parameter(position)
-    rows = []
     with single_thread_blas():
-        for degree in degrees:
-            stats = fit_statistics(position, ridge_fit(u, position, degree, lambda_), degree + 1)
-            rows.append({"degree": degree, **stats})
+        fits = nested_ridge_fits(u, position, degrees, lambda_)
+    rows = [{"degree": degree, **fit_statistics(position, fits[degree], degree + 1)} for degree in degrees]
     return {"lambda": lambda_, "axes": list(AXES), "degrees": rows}
 
 

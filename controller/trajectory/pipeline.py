@@ -252,10 +252,14 @@ def plot_result(result: TrajectoryResult, out_png: Path, truth: tuple[FloatArray
 
 
 def format_summary(summary: dict[str, Any]) -> str:
-    """A few readable lines of the summary."""
+    """A few readable lines of the summary (the seed's own units are shown as % of the image width)."""
+    unit = "% of width" if summary["method"] == "seed" else "cm"
 
     def cm(value: float | None) -> str:
         return "n/a" if value is None else f"{100 * value:.2f} cm"
+
+    def own(value: float) -> str:
+        return f"{100 * value:.2f} {unit}"
 
     lines = [
         f"handpilot trajectory: {summary['used']} of {summary['frames']} frames, {summary['duration_s']:.2f} s, "
@@ -269,11 +273,11 @@ def format_summary(summary: dict[str, Any]) -> str:
     residual = summary["fit"]["residual_rms"]
     lines.append(
         "  residual    "
-        + ", ".join(f"{a} {cm(v)}" for a, v in zip("xyz", residual, strict=True))
+        + ", ".join(f"{a} {own(v)}" for a, v in zip("xyz", residual, strict=True))
         + " (smoothed vs raw)"
     )
     table = summary["fit"]["ridge_degrees"]["degrees"]
-    lines.append("  ridge fit   degree: adj R2 x/y/z, RMSE x/y/z (cm)")
+    lines.append(f"  ridge fit   degree: adj R2 x/y/z, RMSE x/y/z ({unit})")
     for row in table:
         adj = "/".join(f"{v:.3f}" for v in row["adj_r2"])
         rmse = "/".join(f"{100 * v:.2f}" for v in row["rmse"])

@@ -67,6 +67,26 @@ def ridge_fit(u: FloatArray, values: FloatArray, degree: int, lambda_: float) ->
     return np.asarray(centred @ coefficients + values_mean, dtype=np.float64)
 
 
+def nested_ridge_fits(
+    u: FloatArray, values: FloatArray, degrees: tuple[int, ...], lambda_: float
+) -> dict[int, FloatArray]:
+    """Fitted values of ``ridge_fit`` for every degree at once, exactly, from one QR decomposition.
+
+    The degree-k design is the first k columns of the highest degree's (powers of ``u``, centred), and
+    its penalty rows are the first k of sqrt(lambda) I (the others are zero in those columns), so the
+    first k columns of one QR of the augmented matrix span each degree's fit.
+    """
+    highest = max(degrees)
+    design = ridge_design(u, highest)
+    centred = design - design.mean(axis=0)
+    augmented = np.vstack([centred, np.sqrt(lambda_) * np.eye(highest)])
+    q, _ = np.linalg.qr(augmented)
+    data_q = q[: len(u)]
+    target = values - values.mean(axis=0)
+    coordinates = data_q.T @ target  # (highest, axes): the penalty rows of the target are zero
+    return {k: np.asarray(data_q[:, :k] @ coordinates[:k] + values.mean(axis=0), dtype=np.float64) for k in degrees}
+
+
 def smooth_ridge(t_s: FloatArray, position_m: FloatArray, degree: int, lambda_: float) -> FloatArray:
     return ridge_fit(arc_length_parameter(position_m), position_m, degree, lambda_)
 

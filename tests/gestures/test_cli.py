@@ -106,3 +106,9 @@ def test_that_labelled_image_folders_are_scored(tmp_path: Path, capsys: pytest.C
     assert main(["gestures", "eval", str(images), "--labels", str(labels), "--png", str(tmp_path / "c.png")]) == 0
     out = capsys.readouterr().out
     assert "2 items" in out and "v_sign -> no_hand" in out  # MediaPipe finds no hand in that close-up
+
+
+def test_that_a_missing_input_is_a_usage_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["classify", str(tmp_path / "nothing.png"), "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "nothing.png" in err and "Traceback" not in err

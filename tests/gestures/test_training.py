@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -59,6 +61,22 @@ def test_that_every_row_is_on_disk_before_the_writer_closes(tmp_path: Path) -> N
     assert rows.labels == (Pose.FIST, Pose.OK) and rows.frames == (3, 4)
     assert np.allclose(rows.features[0], np.linspace(-1, 1, 42))
     writer.close()
+
+
+def test_that_a_crashed_recorder_loses_nothing_it_wrote(tmp_path: Path) -> None:
+    path = tmp_path / "rows.csv"
+    script = (
+        "import os, sys, numpy as np\n"
+        "from controller.gestures.dataset import RowWriter\n"
+        "from controller.messages import Pose\n"
+        "writer = RowWriter(sys.argv[1])\n"
+        "for k in range(3):\n"
+        "    writer.write(Pose.FIST, np.full(42, 0.1 * k), 'Right', 'cam', k)\n"
+        "os._exit(9)  # die without closing or flushing anything\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script, str(path)], check=False, timeout=60)
+    assert done.returncode == 9
+    assert read_rows(path).frames == (0, 1, 2)
 
 
 def test_that_recording_again_appends_under_the_same_header(tmp_path: Path) -> None:

@@ -70,7 +70,7 @@ def scenario_basic(backend: TelloBackend, mock: MockTello, out: dict[str, Any]) 
 def scenario_state_stop(backend: TelloBackend, mock: MockTello, out: dict[str, Any]) -> None:
     """The state stream stops mid-flight: telemetry keeps its old receive time; landing still works."""
     out["took_off"] = take_off(backend)
-    fly_for(backend, VelocitySetpoint.hover(), 3.0)
+    fly_for(backend, VelocitySetpoint.hover(), 1.5)
     first = backend.telemetry()
     fly_for(backend, VelocitySetpoint.hover(), 1.0)
     second = backend.telemetry()
@@ -85,7 +85,7 @@ def scenario_state_stop(backend: TelloBackend, mock: MockTello, out: dict[str, A
 def scenario_garbage(backend: TelloBackend, mock: MockTello, out: dict[str, Any]) -> None:
     """A non-ASCII state packet kills djitellopy's state thread; the backend starts it again."""
     out["took_off"] = take_off(backend)
-    fly_for(backend, VelocitySetpoint.hover(), 4.0)  # the garbage comes 2 s after takeoff
+    fly_for(backend, VelocitySetpoint.hover(), 3.0)  # the garbage comes 2 s after takeoff
     telemetry = backend.telemetry()
     assert telemetry is not None
     out["telemetry_age_s"] = backend.clock.now_s() - telemetry.t_s
@@ -147,7 +147,8 @@ SCENARIOS: dict[str, Callable[[TelloBackend, MockTello, dict[str, Any]], None]] 
 
 def hil_profile(auto_land_after_s: float) -> Profile:
     base = load_profile(None)
-    sim = base.backend.sim.model_copy(update={"auto_land_after_s": auto_land_after_s})
+    quick = {"auto_land_after_s": auto_land_after_s, "takeoff_duration_s": 1.5, "land_duration_s": 1.2}
+    sim = base.backend.sim.model_copy(update=quick)  # shorter manoeuvres keep the HIL suite short
     tello = base.backend.tello.model_copy(update={"takeoff_timeout_s": 8.0, "land_timeout_s": 6.0})
     backend = base.backend.model_copy(update={"sim": sim, "tello": tello, "connect_timeout_s": 3.0})
     return base.model_copy(update={"backend": backend})

@@ -48,7 +48,7 @@ def test_that_a_plain_flight_takes_off_flies_forward_in_si_and_lands(fly: Fly) -
 
 
 def test_that_a_stopped_state_stream_leaves_telemetry_with_its_old_receive_time(fly: Fly) -> None:
-    out = fly("state-stop", "--faults", "state-stop-after-s=5")
+    out = fly("state-stop", "--faults", "state-stop-after-s=2.5")
     assert out["took_off"]
     assert out["t_s_advanced"] == 0.0  # no new packet: the same t_s, so the daemon can see the age
     assert out["telemetry_age_s"] > 1.0

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 
 from controller.clock import FakeClock, MonotonicClock
 from controller.perception.feed import HandFeed, LiveFeed, _LatestSlot, open_feed
-from controller.perception.sources import SourceError
+from controller.perception import sources
+from controller.perception.sources import CapturedFrame, FrameSource, SourceError
 from controller.profile import Profile
 
 
@@ -31,7 +35,12 @@ def test_that_every_frame_of_a_video_is_processed_in_order_when_not_paced(
 ) -> None:
     clock = FakeClock(50.0)
     feed = LiveFeed(
-        str(shared_data / "video" / "open_hand_moving_640x360.mp4"), profile, clock, 50.0, realtime=False, use_process=False
+        str(shared_data / "video" / "open_hand_moving_640x360.mp4"),
+        profile,
+        clock,
+        50.0,
+        realtime=False,
+        use_process=False,
     )
     assert isinstance(feed, HandFeed)
     feed.start()
@@ -44,6 +53,7 @@ def test_that_every_frame_of_a_video_is_processed_in_order_when_not_paced(
     last = feed.latest(1e9)
     assert last is not None and last.frame_index == 201
     assert last.t_s == pytest.approx(50.0 + 8.04)  # the container's last timestamp, on the caller's clock
+    assert [f.frame_index for f in feed.frames_after(50.0, 1e9)] == list(range(1, 202))  # all after the first
     assert feed.latest(49.9) is None
     assert feed.camera is not None and feed.camera.width_px == 640
 
@@ -108,3 +118,36 @@ def test_that_a_slow_consumer_drops_frames_and_counts_them() -> None:
 def test_that_open_feed_refuses_a_bad_spec(profile: Profile) -> None:
     with pytest.raises(SourceError):
         open_feed("webcam:left", profile, FakeClock(), 0.0)
+
+
+class _HangingCamera(FrameSource):
+    """Like a webcam whose driver stops answering: one frame, then read() blocks until closed."""
+
+    def __init__(self, image: np.ndarray) -> None:
+        self.name = "webcam:0"
+        self.fps = 30.0
+        self._image = image
+        self._closed = threading.Event()
+
+    def __iter__(self) -> Iterator[CapturedFrame]:
+        yield CapturedFrame(self._image, time.monotonic(), 0, self.name)
+        self._closed.wait()  # blocks like a V4L2 read on a vanished device
+
+    def close(self) -> None:
+        self._closed.set()
+
+
+def test_that_a_camera_that_stops_answering_ends_the_feed_instead_of_hanging(
+    shared_data: Path, model_path: Path, profile: Profile, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    image = cv2.imread(str(shared_data / "images" / "mediapipe-samples" / "hand_thumb_up.jpg"))
+    assert image is not None
+    monkeypatch.setattr(sources, "open_source", lambda spec, **kwargs: _HangingCamera(image))
+    clock = MonotonicClock()
+    feed = LiveFeed("webcam:0", profile, clock, use_process=False, stall_timeout_s=0.5)
+    feed.start()
+    _run_until_finished(feed, clock, timeout_s=60.0)
+    feed.stop()
+    assert feed.finished
+    assert feed.error is not None and "no frame for 0.5 s" in feed.error
+    assert feed.stats()["frames_processed"] == 1

@@ -16,7 +16,7 @@ def _hand_shape() -> np.ndarray:
     """21 landmarks spread like a hand about 120 px across, in pixels, centred on the origin."""
     angles = np.linspace(-0.9, 0.9, 21)
     radii = np.linspace(20.0, 120.0, 21)
-    return np.c_[radii * np.sin(angles), -radii * np.cos(angles), np.zeros(21)]
+    return np.column_stack([radii * np.sin(angles), -radii * np.cos(angles), np.zeros(21)])
 
 
 def _frame(t_s: float, index: int, centre_px: np.ndarray | None, noise_px: np.ndarray | None = None) -> HandFrame:
@@ -33,7 +33,8 @@ def _frame(t_s: float, index: int, centre_px: np.ndarray | None, noise_px: np.nd
 
 def _px(frame: HandFrame) -> np.ndarray:
     assert frame.hand is not None
-    return np.asarray(frame.hand.image[:, :2]) * np.array([WIDTH_PX, HEIGHT_PX])
+    scaled: np.ndarray = np.asarray(frame.hand.image[:, :2], dtype=np.float64) * np.array([WIDTH_PX, HEIGHT_PX])
+    return scaled
 
 
 def test_that_a_still_hand_jitters_less_after_the_filter() -> None:
@@ -45,6 +46,7 @@ def test_that_a_still_hand_jitters_less_after_the_filter() -> None:
         frame = _frame(index / FPS, index, centre, rng.normal(0.0, 2.0, size=(21, 3)))
         raw.append(_px(frame))
         filtered.append(_px(landmark_filter.step(frame)))
+
     def jitter(series: list[np.ndarray]) -> float:
         return float(np.sqrt((np.diff(np.array(series[30:]), axis=0) ** 2).sum(axis=2).mean()))
 
@@ -110,3 +112,32 @@ def test_that_the_filter_keeps_frame_fields_and_the_measured_hand_details() -> N
     assert out.hand is not None and frame.hand is not None
     assert out.hand.handedness == "Right" and out.hand.score == 0.9 and out.hand.world_m is frame.hand.world_m
     assert not out.hand.image.flags.writeable
+
+
+def test_that_the_vectorised_filter_matches_filterpy_coordinate_by_coordinate() -> None:
+    from filterpy.common import Q_discrete_white_noise
+    from filterpy.kalman import KalmanFilter
+
+    settings = LandmarkFilterProfile()
+    rng = np.random.default_rng(7)
+    times_s = np.cumsum(rng.uniform(0.025, 0.045, size=40))
+    centres = np.c_[200.0 + 250.0 * times_s, 300.0 - 90.0 * times_s**2]
+    frames = [_frame(float(t), i, centres[i], rng.normal(0.0, 2.0, size=(21, 3))) for i, t in enumerate(times_s)]
+    landmark_filter = LandmarkFilter(settings)
+    ours = [_px(landmark_filter.step(frame)) for frame in frames]
+
+    measured = [float(_px(frame)[5, 0]) for frame in frames]  # landmark 5, x
+    reference = KalmanFilter(dim_x=2, dim_z=1)
+    reference.x = np.array([[measured[0]], [0.0]])
+    reference.P = np.diag([settings.measurement_noise_px**2, 1000.0**2])
+    reference.H = np.array([[1.0, 0.0]])
+    reference.R = np.array([[settings.measurement_noise_px**2]])
+    theirs = [measured[0]]
+    for previous_s, t_s, z in zip(times_s[:-1], times_s[1:], measured[1:], strict=True):
+        dt_s = float(t_s - previous_s)
+        reference.F = np.array([[1.0, dt_s], [0.0, 1.0]])
+        reference.Q = Q_discrete_white_noise(dim=2, dt=dt_s, var=settings.process_noise_px_per_s2**2)
+        reference.predict()
+        reference.update(np.array([[z]]))
+        theirs.append(float(reference.x[0, 0]))
+    assert np.allclose([o[5, 0] for o in ours], theirs, rtol=0, atol=1e-6)

@@ -79,6 +79,7 @@ def test_that_the_labelled_hand_is_found_in_97_percent_of_webcam_frames_without_
     with Landmarker(profile.perception, mode="image") as landmarker:
         for index, row in enumerate(rows):
             image = cv2.imread(str(folder / row["filename"]))
+            assert image is not None, row["filename"]
             frame = landmarker.detect(image, 0.0, index, row["filename"])
             box = (float(row["xmin"]), float(row["ymin"]), float(row["xmax"]), float(row["ymax"]))
             inside = _centre_in_box(frame, box)
@@ -93,9 +94,10 @@ def test_that_a_hand_is_found_in_every_frame_of_the_moving_hand_video(
 ) -> None:
     frames = 0
     missing: list[int] = []
-    with VideoFileSource(shared_data / "video" / "open_hand_moving_640x360.mp4") as source, Landmarker(
-        profile.perception, mode="video"
-    ) as landmarker:
+    with (
+        VideoFileSource(shared_data / "video" / "open_hand_moving_640x360.mp4") as source,
+        Landmarker(profile.perception, mode="video") as landmarker,
+    ):
         for captured in source:
             frame = landmarker.detect(captured.image_bgr, captured.t_s, captured.index)
             frames += 1

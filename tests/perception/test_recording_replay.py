@@ -45,13 +45,16 @@ def real_frames(shared_data: Path, model_path: Path, profile: Profile) -> list[H
     """40 frames of the moving-hand video through MediaPipe and the filter, plus a frame with no hand."""
     frames = []
     landmark_filter = LandmarkFilter(profile.perception.filter)
-    with VideoFileSource(shared_data / "video" / "open_hand_moving_640x360.mp4") as source, Landmarker(
-        profile.perception, mode="video"
-    ) as landmarker:
+    with (
+        VideoFileSource(shared_data / "video" / "open_hand_moving_640x360.mp4") as source,
+        Landmarker(profile.perception, mode="video") as landmarker,
+    ):
         for captured in source:
             if captured.index >= 40:
                 break
-            frames.append(landmark_filter.step(landmarker.detect(captured.image_bgr, captured.t_s, captured.index, SOURCE)))
+            frames.append(
+                landmark_filter.step(landmarker.detect(captured.image_bgr, captured.t_s, captured.index, SOURCE))
+            )
     frames.append(HandFrame(t_s=frames[-1].t_s + 0.04, frame_index=40, width_px=640, height_px=360, source=SOURCE))
     return frames
 
@@ -110,11 +113,13 @@ def test_that_a_replay_on_a_fake_clock_is_rebased_and_the_same_every_run(
     assert first == run()
     assert first[0] == (100.0, 0)
     duration_s = real_frames[-1].t_s - real_frames[0].t_s
-    assert first[-1] == (pytest.approx(100.0 + duration_s), 40)
+    assert first[-1][1] == 40 and first[-1][0] == pytest.approx(100.0 + duration_s)
     assert all(t_s <= 100.0 + 0.05 * n + 1e-9 for n, (t_s, _) in enumerate(first))
 
 
-def test_that_nothing_is_returned_before_the_first_frame(real_frames: list[HandFrame], tmp_path: Path, profile: Profile) -> None:
+def test_that_nothing_is_returned_before_the_first_frame(
+    real_frames: list[HandFrame], tmp_path: Path, profile: Profile
+) -> None:
     feed = ReplayFeed(_record(real_frames, tmp_path, profile), start_s=10.0)
     assert feed.latest(9.99) is None
     assert not feed.finished
@@ -136,10 +141,21 @@ def test_that_a_truncated_recording_names_the_line_and_keeps_the_frames_before(
     assert len(feed.frames) == 40
 
 
-def test_that_a_corrupt_line_in_the_middle_is_named(real_frames: list[HandFrame], tmp_path: Path, profile: Profile) -> None:
+def test_that_a_corrupt_line_in_the_middle_is_named(
+    real_frames: list[HandFrame], tmp_path: Path, profile: Profile
+) -> None:
     path = _record(real_frames, tmp_path, profile)
     lines = path.read_text().splitlines(keepends=True)
     lines[5] = lines[5].replace('"image"', '"imag"', 1) if '"image"' in lines[5] else "{oops\n"
     path.write_text("".join(lines))
     with pytest.raises(RecordingError, match="line 6: corrupt"):
         list(iter_frames(path))
+
+
+def test_that_frames_after_gives_every_frame_in_a_window(
+    real_frames: list[HandFrame], tmp_path: Path, profile: Profile
+) -> None:
+    feed = ReplayFeed(_record(real_frames, tmp_path, profile), start_s=0.0)
+    window = feed.frames_after(0.1, 0.3)
+    assert [f.frame_index for f in window] == [i for i, f in enumerate(feed.frames) if 0.1 < f.t_s <= 0.3]
+    assert window and feed.frames_after(0.3, 0.3) == []

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from controller.perception.sources import (
+    CapturedFrame,
     ImageSource,
     SourceError,
     SourceSpec,
@@ -70,7 +71,7 @@ def test_that_a_folder_of_images_plays_in_name_order_and_a_bad_image_is_named(tm
     assert [Path(f.source).name for f in frames] == ["a.png", "b.png"]
     assert [f.t_s for f in frames] == [0.0, 0.1]
     (tmp_path / "c.png").write_bytes(b"truncated")
-    with pytest.raises(SourceError, match="c.png"):
+    with pytest.raises(SourceError, match=r"c\.png"):
         list(ImageSource(tmp_path))
 
 
@@ -81,7 +82,7 @@ class _UnpluggedCamera:
         self.good_frames = good_frames
         self.released = False
 
-    def isOpened(self) -> bool:  # noqa: N802 - OpenCV's name
+    def isOpened(self) -> bool:  # OpenCV's name
         return True
 
     def set(self, prop: int, value: float) -> bool:
@@ -104,7 +105,7 @@ def test_that_an_unplugged_webcam_ends_with_a_clear_error() -> None:
     camera = _UnpluggedCamera(good_frames=3)
     clock = iter([1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0])
     source = WebcamSource(0, now_s=lambda: next(clock), capture_factory=lambda index: camera)
-    received = []
+    received: list[CapturedFrame] = []
     with pytest.raises(SourceError, match="stopped delivering"):
         received.extend(source)
     assert [f.t_s for f in received] == [1.0, 1.5, 2.0]

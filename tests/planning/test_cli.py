@@ -50,3 +50,15 @@ def test_that_plan_reports_a_missing_trajectory_without_a_traceback(
     assert main(["plan", str(tmp_path / "none.json"), "--out", str(tmp_path / "plan.json")]) == 2
     err = capsys.readouterr().err
     assert "not found" in err and "Traceback" not in err
+
+
+def test_that_fly_refuses_a_plan_that_leaves_the_volume(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    save_trajectory(tmp_path / "traj.json", shape("line"))
+    main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json")])
+    data = json.loads((tmp_path / "plan.json").read_text())
+    data["position_m"][len(data["position_m"]) // 2][2] = 3.0  # edited by hand: 3 m up
+    (tmp_path / "plan.json").write_text(json.dumps(data))
+    capsys.readouterr()
+    assert main(["fly", str(tmp_path / "plan.json"), "--json"]) == 2
+    captured = capsys.readouterr()
+    assert "leaves the flight volume" in captured.err and "up above" in captured.err and captured.out == ""

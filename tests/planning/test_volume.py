@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from controller.messages import Trajectory, frozen_array
-from controller.planning.planner import make_plan
+from controller.planning.planner import make_plan, verify_plan
 from controller.planning.volume import PlanRefused, axis_matrix, camera_to_drone, fit_into_volume, outside_box
 from controller.profile import FlightVolumeProfile, Profile
 
@@ -67,3 +67,27 @@ def test_that_the_planner_refuses_a_drone_frame_trajectory() -> None:
     trajectory = Trajectory(frozen_array([0.0, 1.0]), frozen_array(_square(0.2)[:2]), frame="drone")
     with pytest.raises(PlanRefused, match="camera-frame"):
         make_plan(trajectory, Profile())
+
+
+def test_that_a_plan_made_for_another_profile_is_refused_before_flight() -> None:
+    plan = make_plan(_line_trajectory(), Profile())
+    slower = Profile().model_copy(
+        update={"limits": Profile().limits.model_copy(update={"max_velocity_mps": (0.1, 0.1, 0.1)})}
+    )
+    with pytest.raises(PlanRefused, match="velocity limit"):
+        verify_plan(plan, slower)
+    faster_loop = Profile().model_copy(update={"control": Profile().control.model_copy(update={"rate_hz": 50.0})})
+    with pytest.raises(PlanRefused, match="rate_hz"):
+        verify_plan(plan, faster_loop)
+    higher = Profile().model_copy(
+        update={"flight_volume": Profile().flight_volume.model_copy(update={"takeoff_height_m": 1.2})}
+    )
+    with pytest.raises(PlanRefused, match="hover point"):
+        verify_plan(plan, higher)
+    verify_plan(plan, Profile())  # the profile it was made for accepts it
+
+
+def _line_trajectory() -> Trajectory:
+    t_s = np.linspace(0.0, 3.0, 61)
+    position = np.column_stack([-0.1 * t_s, -0.02 * t_s, 0.6 + 0.0 * t_s])
+    return Trajectory(frozen_array(t_s), frozen_array(position))

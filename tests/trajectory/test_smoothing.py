@@ -10,6 +10,7 @@ from controller.profile import TrajectoryProfile
 from controller.trajectory.smoothing import (
     _rts_axis,
     from_ray_coordinates,
+    nested_ridge_fits,
     noise_sigma,
     ridge_design,
     ridge_fit,
@@ -107,3 +108,11 @@ def test_that_the_banded_solve_equals_filterpys_kalman_rts_smoother() -> None:
     means, covariances, _, _ = kf.batch_filter(values[:, None, None])
     smoothed, *_ = kf.rts_smoother(means, covariances)
     assert np.allclose(_rts_axis(t_s, values, variance, jerk_psd), smoothed[:, 0, 0], atol=1e-6)
+
+
+def test_that_the_nested_ridge_fits_equal_one_ridge_per_degree() -> None:
+    u = np.sort(np.random.default_rng(4).uniform(0.0, 1.0, 300))
+    values = np.column_stack([np.sin(6 * u), np.cos(3 * u), u**3]) + np.random.default_rng(5).normal(0, 0.01, (300, 3))
+    fits = nested_ridge_fits(u, values, (2, 5, 9), 1e-4)
+    for degree in (2, 5, 9):
+        assert np.allclose(fits[degree], ridge_fit(u, values, degree, 1e-4), atol=1e-8)

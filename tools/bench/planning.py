@@ -5,7 +5,8 @@
     uv run python tools/bench/planning.py --only timing|retiming|tracking
 
 Three parts, each printed as a markdown table (docs/planning.md quotes them):
-1. timing: make_plan on 60 s drawings (the issue's budget: 50 ms), median of 7 runs, both retimings.
+1. timing: make_plan on 60 s drawings (the issue's budget: 50 ms), median of 7 runs, both retimings;
+   and the closed-loop tracker's compute per control tick.
 2. retiming: per path, drawn and planned duration, the plan's peak speed per axis against the limit,
    and its largest distance from the fitted geometric path.
 3. tracking: each plan flown on the simulated Tello (gain 0.78, lag 0.25 s, dm/s telemetry, noise),
@@ -28,6 +29,7 @@ from controller.flight.fly_plan import FlightScore, fly_plan, score_flight
 from controller.messages import FlightPlan, Trajectory, frozen_array
 from controller.planning.planner import make_plan
 from controller.planning.seed_paths import load_seed_trajectory
+from controller.planning.tracker import make_tracker
 from controller.planning.volume import fit_into_volume
 from controller.profile import ControlProfile, Profile, SimProfile
 from controller.sim.synthetic_hand import SHAPES, shape_path
@@ -70,6 +72,29 @@ def bench_timing() -> None:
             print(
                 f"| {name} | {retiming} | {len(plan.t_s)} | {statistics.median(times_ms):.1f} | {max(times_ms):.1f} |"
             )
+
+
+def bench_step_cost() -> None:
+    """The closed-loop tracker's compute per tick over a 30 s plan (the loop's budget is one 50 ms period)."""
+    profile = Profile()
+    plan = make_plan(_shape("figure8", duration_s=30.0), profile)
+    clock = FakeClock()
+    backend = SimBackend(profile.backend.sim, clock)
+    backend.connect()
+    backend.takeoff()
+    clock.advance(profile.backend.sim.takeoff_duration_s + 0.5)
+    tracker = make_tracker(plan, profile)
+    tracker.start(clock.now_s())
+    costs_ms = []
+    for _ in range(len(plan.t_s)):
+        telemetry = backend.telemetry()
+        start = time.perf_counter()
+        setpoint = tracker.step(clock.now_s(), telemetry)
+        costs_ms.append(1e3 * (time.perf_counter() - start))
+        backend.send_velocity(setpoint)
+        clock.advance(plan.dt_s)
+    print(f"\nClosed-loop tracker.step over a {plan.duration_s:.0f} s plan ({len(costs_ms)} ticks): median "
+          f"{statistics.median(costs_ms):.3f} ms, p99 {np.percentile(costs_ms, 99):.3f} ms, max {max(costs_ms):.3f} ms.")  # fmt: skip
 
 
 def _deviation_m(trajectory: Trajectory, plan: FlightPlan, profile: Profile) -> float:
@@ -140,6 +165,7 @@ def main() -> None:
     if args.only in (None, "timing"):
         print("## Planning time\n")
         bench_timing()
+        bench_step_cost()
     if args.only in (None, "retiming"):
         print("\n## Retiming\n")
         bench_retiming(found)

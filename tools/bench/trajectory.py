@@ -30,6 +30,7 @@ from controller.perception.recording import RecordingHeader
 from controller.profile import TrajectoryProfile
 from controller.sim.synthetic_hand import SHAPES, shape_path, synthesize
 from controller.trajectory.diagnostics import ridge_degree_table, smoothing_residuals, truth_errors
+from controller.trajectory.handpose import estimate_hand_pose
 from controller.trajectory.pipeline import detect_test, poses_to_path
 from controller.trajectory.smoothing import smooth, smooth_positions
 
@@ -211,6 +212,17 @@ def bench_timing(repeats: int) -> None:
             total_ms.append(1000 * (end - start))
         s, total = statistics.median(smooth_ms), statistics.median(total_ms)
         print(f"| {smoothing} | {s:.1f} | {total - s:.1f} | {total:.1f} |")
+    t_path, points = shape_path("circle")
+    hands = [
+        f.hand for f in synthesize(t_path, points, camera=CAMERA, noise_px=1.5, seed=1).frames if f.hand is not None
+    ]
+    pose_ms = []
+    for hand in hands * 3:
+        start = time.perf_counter()
+        estimate_hand_pose(hand, CAMERA, 0.0)
+        pose_ms.append(1000 * (time.perf_counter() - start))
+    print(f"\nestimate_hand_pose (PnP) per frame: median {statistics.median(pose_ms):.2f} ms, "
+          f"p99 {float(np.percentile(pose_ms, 99)):.2f} ms over {len(pose_ms)} frames")  # fmt: skip
 
 
 def write_figures(folder: Path) -> None:

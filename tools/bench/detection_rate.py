@@ -1,0 +1,67 @@
+"""Benchmark: how often the labelled hand is found in the 240 webcam frames, per retry setting.
+
+    uv run python tools/bench/detection_rate.py
+
+../shared/data/images/webcam-fingers/labels.csv gives each frame's hand box. A frame counts as found
+when a detected hand's landmark centre lies in the box; a false hand is any hand whose centre lies
+outside it, or any hand beyond the first. Each image is its own picture (IMAGE mode). Compared: no
+retry (bare MediaPipe with default settings), each retry pass alone, and the profile's default.
+docs/perception.md quotes the figures. Needs ../shared/data and the model (uv run handpilot setup).
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+import cv2
+
+from controller.perception.landmarker import Landmarker
+from controller.perception.quiet import native_stderr_silenced
+from controller.profile import load_profile
+
+FOLDER = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "images" / "webcam-fingers"
+
+
+def main() -> None:
+    if not FOLDER.is_dir():
+        raise SystemExit(f"{FOLDER} not found")
+    with (FOLDER / "labels.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    images = [cv2.imread(str(FOLDER / row["filename"])) for row in rows]
+    profile = load_profile()
+    variants: list[tuple[str, tuple[str, ...]]] = [
+        ("no retry (bare MediaPipe, default thresholds)", ()),
+        ("retry: pad", ("pad",)),
+        ("retry: flip", ("flip",)),
+        (f"retry: {', '.join(profile.perception.retry_passes)} (profile default)", profile.perception.retry_passes),
+    ]
+    with native_stderr_silenced():
+        for label, passes in variants:
+            perception = profile.perception.model_copy(update={"retry_passes": passes})
+            found = false_hands = 0
+            missed: list[str] = []
+            started = time.perf_counter()
+            with Landmarker(perception, mode="image") as landmarker:
+                for index, (row, image) in enumerate(zip(rows, images, strict=True)):
+                    frame = landmarker.detect(image, 0.0, index, row["filename"])
+                    box = [float(row[k]) for k in ("xmin", "ymin", "xmax", "ymax")]
+                    inside = [
+                        box[0] <= float(h.image[:, 0].mean()) * frame.width_px <= box[2]
+                        and box[1] <= float(h.image[:, 1].mean()) * frame.height_px <= box[3]
+                        for h in frame.hands
+                    ]
+                    found += any(inside)
+                    false_hands += sum(not i for i in inside) + max(0, len(frame.hands) - 1)
+                    if not any(inside):
+                        missed.append(row["filename"])
+            cost_ms = 1000.0 * (time.perf_counter() - started) / len(rows)
+            print(
+                f"{label}: found {found}/{len(rows)} = {100.0 * found / len(rows):.1f}%, false hands {false_hands}, "
+                f"{cost_ms:.1f} ms/image; missed: {' '.join(missed)}"
+            )
+
+
+if __name__ == "__main__":
+    main()
