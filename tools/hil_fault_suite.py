@@ -33,15 +33,15 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 FAULT_SPECS = (
     "none",
     "drop=0.1",
-    "duplicate=0.2",
+    "duplicate=0.3",
     "delay-ms=300",
-    "delay-ms=1500",
-    "error-rate=0.2",
+    "delay-ms=8000",
+    "error-rate=0.5",
     "state-stop-after-s=16",
     "garbage=2",
     "battery-pct=32,battery-sag=0.6",
     "battery-pct=8",
-    "drop=0.1,duplicate=0.05,delay-ms=300,error-rate=0.05,garbage=1",
+    "drop=0.1,duplicate=0.3,delay-ms=300,error-rate=0.3,garbage=1",
 )
 RUN_TIMEOUT_S = 150.0
 AUTO_LAND_S = 15.0

@@ -23,7 +23,7 @@ from controller.clock import Clock
 from controller.errors import HandpilotError
 from controller.flight.controller import Action, DroneCommand, FlightController, GestureSource, TickOutput
 from controller.flight.ticker import Ticker, TickStats
-from controller.messages import HandFrame, Telemetry
+from controller.messages import Telemetry
 from controller.perception.camera import CameraModel
 from controller.perception.feed import HandFeed
 from controller.perception.recording import RecordingWriter
@@ -219,7 +219,7 @@ def run_daemon(
     status = status or StatusLine(sys.stderr, enabled=False)
     summary = RunSummary()
     visited: list[str] = [controller.machine.state_id]
-    last_frame: HandFrame | None = None
+    recorded_until_s = float("-inf")
     start_s = clock.now_s()
     airborne = False
     try:
@@ -230,10 +230,18 @@ def run_daemon(
             tick = ticker.next()
             now_s = tick.deadline_s  # the tick's logical time: replays stay exact
             frame = feed.latest(now_s)
-            if record_path is not None and frame is not None and frame is not last_frame:
-                recorder = recorder or RecordingWriter(record_path, camera, source=frame.source)
-                recorder.write(frame)
-            last_frame = frame
+            seen_camera = feed.camera
+            if seen_camera is not None and seen_camera != controller.camera:
+                controller.camera = seen_camera  # PnP needs the intrinsics of the image actually seen
+            if record_path is not None:
+                new_frames = feed.frames_after(recorded_until_s, now_s)
+                if new_frames:
+                    recorder = recorder or RecordingWriter(
+                        record_path, controller.camera, source=new_frames[0].source, profile=profile.model_dump(mode="json")
+                    )
+                    for new_frame in new_frames:
+                        recorder.write(new_frame)
+                    recorded_until_s = new_frames[-1].t_s
             telemetry = backend.telemetry()
             out = controller.tick(now_s, frame, telemetry, interrupts=counter.count, source_finished=feed.finished)
             try:

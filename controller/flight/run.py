@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from datetime import UTC, datetime
 from pathlib import Path
@@ -10,10 +11,20 @@ from controller.backends.registry import open_backend
 from controller.clock import Clock, FakeClock, MonotonicClock
 from controller.errors import UsageError
 from controller.flight.daemon import InterruptCounter, RunSummary, StatusLine, run_daemon, signals_counted
-from controller.perception.feed import open_feed
+from controller.perception.feed import LiveFeed, open_feed
 from controller.profile import load_profile
 
 DEFAULT_LOG_ROOT = Path("handpilot-logs")
+
+
+def keep_loop_off_the_perception_core() -> None:
+    """The live feed's worker process pins itself to the last core; the loop keeps the others, which is
+    what holds the 20 Hz deadlines while MediaPipe runs flat out (docs/perception.md)."""
+    if not hasattr(os, "sched_getaffinity"):
+        return
+    cores = sorted(os.sched_getaffinity(0))
+    if len(cores) >= 2:
+        os.sched_setaffinity(0, set(cores[:-1]))
 
 
 def choose_clock(clock_kind: str, source: str, backend_uri: str) -> Clock:
@@ -45,6 +56,8 @@ def run_command(
     clock = choose_clock(clock_kind, source, uri)
     log_dir = log_dir or DEFAULT_LOG_ROOT / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
     feed = open_feed(source, profile, clock, start_s=clock.now_s())
+    if isinstance(feed, LiveFeed):
+        keep_loop_off_the_perception_core()
     backend = open_backend(uri, profile, clock)
     status_line = StatusLine(sys.stderr, enabled=None if status == "auto" else status == "on")
     counter = InterruptCounter()

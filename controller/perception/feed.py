@@ -38,6 +38,7 @@ from controller.perception.sources import SourceSpec, parse_source
 from controller.profile import Profile
 
 Stats = dict[str, float | int]
+_FIRST_FRAME_ALLOWANCE_S = 7.0  # on top of stall_timeout_s, for the first frame of a source
 
 
 @runtime_checkable
@@ -60,6 +61,15 @@ class HandFeed(Protocol):
     def stats(self) -> Stats: ...
 
     def stop(self) -> None: ...
+
+    @property
+    def camera(self) -> CameraModel | None:
+        """The camera that saw the frames (a recording's header; a live source's real image size)."""
+        ...
+
+    def frames_after(self, after_s: float, now_s: float) -> list[HandFrame]:
+        """Every frame with ``after_s < t_s <= now_s``, oldest first (to record all, not just the newest)."""
+        ...
 
 
 # --- replay ----------------------------------------------------------------------------------------
@@ -152,7 +162,12 @@ class _LatestSlot:
         self.dropped = 0
         self.done = False
         self.error: str | None = None
-        self.last_capture_mono_s = time.monotonic()
+        self.last_progress_mono_s = time.monotonic()  # when capture last delivered, or is due to
+
+    def expect_by(self, due_mono_s: float) -> None:
+        """A paced source is waiting, on purpose, for its next timestamp: that is no stall."""
+        with self._condition:
+            self.last_progress_mono_s = max(self.last_progress_mono_s, due_mono_s)
 
     def put(self, item: Any, wait_if_full: bool, stop: threading.Event) -> None:
         with self._condition:
@@ -162,7 +177,7 @@ class _LatestSlot:
                 self.dropped += 1
             self._item = item
             self.captured += 1
-            self.last_capture_mono_s = time.monotonic()
+            self.last_progress_mono_s = time.monotonic()
             self._condition.notify_all()
 
     def finish(self, error: str | None = None) -> None:
@@ -180,6 +195,10 @@ class _LatestSlot:
             return item
 
 
+def _one_line(error: HandpilotError) -> str:
+    return f"{error.message} (hint: {error.hint})" if error.hint else error.message
+
+
 def _capture_loop(
     config: _WorkerConfig, source: Any, slot: _LatestSlot, stop: threading.Event, start_mono_s: float
 ) -> None:
@@ -190,12 +209,14 @@ def _capture_loop(
             if stop.is_set():
                 break
             if paced:
-                delay_s = start_mono_s + frame.t_s - time.monotonic()
+                due_mono_s = start_mono_s + frame.t_s
+                slot.expect_by(due_mono_s)
+                delay_s = due_mono_s - time.monotonic()
                 if delay_s > 0 and stop.wait(delay_s):
                     break
             slot.put(frame, wait_if_full=not config.realtime, stop=stop)
     except HandpilotError as exc:
-        slot.finish(exc.message)
+        slot.finish(_one_line(exc))
         return
     except Exception as exc:  # a decoder failure must end the feed, not hang it
         slot.finish(f"{config.spec}: capture failed: {type(exc).__name__}: {exc}")
@@ -213,7 +234,7 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
     try:
         source = open_source(config.spec, fps=camera.fps, width_px=camera.width_px, height_px=camera.height_px)
     except HandpilotError as exc:
-        emit(("error", exc.message))
+        emit(("error", _one_line(exc)))
         return
     processed = with_hand = 0
     inference_s = 0.0
@@ -229,6 +250,7 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
             capture = threading.Thread(
                 target=_capture_loop, args=(config, source, slot, stop, start_mono_s), daemon=True
             )
+            slot.expect_by(time.monotonic() + _FIRST_FRAME_ALLOWANCE_S)  # a webcam may take a moment to wake
             capture.start()
             last_stats_mono_s = time.monotonic()
 
@@ -253,7 +275,7 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
                     if slot.done:
                         emit(("error", slot.error) if slot.error else ("end", stats()))
                         return
-                    if now_mono_s - slot.last_capture_mono_s > config.stall_timeout_s:
+                    if now_mono_s - slot.last_progress_mono_s > config.stall_timeout_s:
                         emit(("error", f"{config.spec}: no frame for {config.stall_timeout_s:g} s (camera unplugged?)"))
                         return
                     if now_mono_s - last_stats_mono_s > 0.5:
@@ -269,7 +291,7 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
                 emit(("frame", frame_to_json(hand_frame), stats()))
                 last_stats_mono_s = now_mono_s
     except HandpilotError as exc:
-        emit(("error", exc.message))
+        emit(("error", _one_line(exc)))
     except Exception as exc:
         emit(("error", f"{config.spec}: perception failed: {type(exc).__name__}: {exc}"))
     finally:

@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from controller.messages import HandFrame, HandObservation, frozen_array
 from controller.profile import LandmarkFilterProfile
 

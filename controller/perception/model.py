@@ -174,7 +174,10 @@ def build_bundle(wheel: Path, destination: Path) -> Path:
     try:
         with zipfile.ZipFile(temporary, "w", compression=zipfile.ZIP_STORED) as bundle:
             for name, payload in payloads.items():
-                bundle.writestr(name, payload)
+                # A fixed date makes the bundle byte-identical wherever it is built.
+                info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+                info.external_attr = 0o644 << 16
+                bundle.writestr(info, payload, compress_type=zipfile.ZIP_STORED)
         problem = bundle_problem(Path(temporary))
         if problem is not None:
             raise HandpilotError(f"the bundle built from {wheel} {problem}", "download the wheel again")

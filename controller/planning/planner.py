@@ -1,27 +1,34 @@
 """The planner: a smoothed hand path (camera frame) -> a verified flight plan (drone frame).
 
 Axis map and shape-keeping fit into the flight volume (volume.py), ruckig retiming within the
-profile's limits (retiming.py), then a check of the whole plan against the box and the minimum
-altitude. A plan that cannot be made safe raises PlanRefused with the reason; it is never flown.
+profile's limits (retiming.py), an approach from the hover point to the path's start when the fit
+had to move the path away from it, then a check of the whole plan (approach included) against the
+box and the minimum altitude. A plan that cannot be made safe raises PlanRefused with the reason;
+it is never flown.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from controller.messages import FlightPlan, Trajectory, frozen_array
-from controller.planning.retiming import retime
-from controller.planning.volume import PlanRefused, describe_breach, fit_into_volume, outside_box
+from controller.messages import FlightPlan, FloatArray, Trajectory, frozen_array
+from controller.planning.retiming import RetimedPath, approach, retime
+from controller.planning.volume import PlanRefused, describe_breach, fit_into_volume, hover_point, outside_box
 from controller.profile import Profile
 
 SHRINK_STEP = 0.9  # when ruckig's chain grazes the box, the path is shrunk by this and retimed
 MAX_SHRINKS = 5
 LIMIT_TOLERANCE = 1e-6  # relative: ruckig's own numerical slack
 START_TOLERANCE_M = 0.05  # a plan must start this close to the hover point
+APPROACH_MIN_M = 1e-3  # a path starting closer than this to the hover point is flown without an approach
 
 
 def make_plan(trajectory: Trajectory, profile: Profile) -> FlightPlan:
-    """Plan ``trajectory`` (frame "camera") for ``profile``; the plan starts at the hover point at rest."""
+    """Plan ``trajectory`` (frame "camera") for ``profile``; the plan starts at the hover point at rest.
+
+    When the fitted path does not start at the hover point, the plan begins with a straight
+    approach to its start, arriving at rest; the path follows from rest.
+    """
     if trajectory.frame != "camera":
         raise PlanRefused(
             f"the planner takes a camera-frame trajectory, got frame {trajectory.frame!r}",
@@ -29,45 +36,75 @@ def make_plan(trajectory: Trajectory, profile: Profile) -> FlightPlan:
         )
     if len(trajectory.t_s) < 2:
         raise PlanRefused("the trajectory needs at least 2 samples")
-    volume, limits = profile.flight_volume, profile.limits
-    fitted = fit_into_volume(trajectory.position_m, volume)
-    anchor = np.array([0.0, 0.0, volume.takeoff_height_m])
-    relative = fitted.position_m - anchor
-    scale = fitted.scale
-    notes = list(fitted.notes)
+    volume, limits, rate_hz = profile.flight_volume, profile.limits, profile.control.rate_hz
+    hover = hover_point(volume)
     t_s = np.asarray(trajectory.t_s, dtype=np.float64)
     for attempt in range(MAX_SHRINKS + 1):
         shrink = SHRINK_STEP**attempt
-        path = anchor + relative * shrink
-        retimed = retime(path, t_s - t_s[0], limits, profile.control.rate_hz, profile.control.retiming)
+        fitted = fit_into_volume(trajectory.position_m, volume, shrink)
+        retimed = retime(fitted.position_m, t_s - t_s[0], limits, rate_hz, profile.control.retiming)
+        reach = fitted.position_m[0] - hover
+        lead_in = (
+            approach(hover, fitted.position_m[0], limits, rate_hz) if np.linalg.norm(reach) > APPROACH_MIN_M else None
+        )
+        whole = _joined(lead_in, retimed)
         # The chain may cut corners by a centimetre: it must stay inside the box less half the margin.
-        if not outside_box(retimed.position_m, volume, 0.5 * volume.margin_m).any():
+        if not outside_box(whole[1], volume, 0.5 * volume.margin_m).any():
             break
         if attempt == MAX_SHRINKS:
             raise PlanRefused(
                 "the retimed plan leaves the flight volume ("
-                + describe_breach(retimed.position_m, volume, 0.5 * volume.margin_m)
+                + describe_breach(whole[1], volume, 0.5 * volume.margin_m)
                 + ")",
                 "lower limits.max_velocity_mps or flight_volume.target_size_m",
             )
+    notes = list(fitted.notes)
     if shrink < 1.0:
         notes.append(f"shrunk x{shrink:.3g} more: the retimed plan grazed the box")
+    if lead_in is not None:
+        moves = ", ".join(
+            f"{abs(d):.2f} m {names[int(d < 0)]}"
+            for d, names in zip(reach, (("right", "left"), ("forward", "back"), ("up", "down")), strict=True)
+            if abs(d) >= 0.005
+        )
+        notes.append(
+            f"approach {float(np.linalg.norm(reach)):.2f} m ({moves}) in {lead_in.t_s[-1]:.2f} s from the hover point"
+            f" to the path's start {np.round(fitted.position_m[0], 3).tolist()}"
+        )
     stretch = retimed.t_s[-1] / max(retimed.drawn_duration_s, 1e-9)
     notes.append(
-        f"{profile.control.retiming}: {retimed.t_s[-1]:.2f} s to fly (drawn in {retimed.drawn_duration_s:.2f} s,"
-        f" x{stretch:.2f})"
+        f"{profile.control.retiming}: {retimed.t_s[-1]:.2f} s to fly the path (drawn in"
+        f" {retimed.drawn_duration_s:.2f} s, x{stretch:.2f})"
     )
+    t_plan, position, velocity, acceleration = whole
     plan = FlightPlan(
         dt_s=retimed.dt_s,
-        t_s=frozen_array(retimed.t_s, (-1,)),
-        position_m=frozen_array(retimed.position_m, (-1, 3)),
-        velocity_mps=frozen_array(retimed.velocity_mps, (-1, 3)),
-        acceleration_mps2=frozen_array(retimed.acceleration_mps2, (-1, 3)),
-        scale=scale * shrink,
+        t_s=frozen_array(t_plan, (-1,)),
+        position_m=frozen_array(position, (-1, 3)),
+        velocity_mps=frozen_array(velocity, (-1, 3)),
+        acceleration_mps2=frozen_array(acceleration, (-1, 3)),
+        scale=fitted.scale,
         notes=tuple(notes),
     )
     verify_plan(plan, profile)
     return plan
+
+
+def _joined(lead_in: RetimedPath | None, path: RetimedPath) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Times, positions, velocities, accelerations of the approach (if any) then the path, on one grid.
+
+    The approach's last sample is the path's first (both at rest at the path's start): it is kept once.
+    """
+    if lead_in is None:
+        return path.t_s, path.position_m, path.velocity_mps, path.acceleration_mps2
+    head = len(lead_in.t_s) - 1
+    count = head + len(path.t_s)
+    return (
+        np.arange(count, dtype=np.float64) * path.dt_s,
+        np.concatenate([lead_in.position_m[:head], path.position_m]),
+        np.concatenate([lead_in.velocity_mps[:head], path.velocity_mps]),
+        np.concatenate([lead_in.acceleration_mps2[:head], path.acceleration_mps2]),
+    )
 
 
 def verify_plan(plan: FlightPlan, profile: Profile) -> None:
@@ -100,7 +137,7 @@ def verify_plan(plan: FlightPlan, profile: Profile) -> None:
         raise PlanRefused(
             f"the plan's period {plan.dt_s:g} s does not match control.rate_hz {profile.control.rate_hz:g}"
         )
-    hover = np.array([0.0, 0.0, volume.takeoff_height_m])
+    hover = hover_point(volume)
     if np.linalg.norm(plan.position_m[0] - hover) > START_TOLERANCE_M:
         raise PlanRefused(f"the plan does not start at the hover point {hover.tolist()} (it starts at "
                           f"{np.round(plan.position_m[0], 3).tolist()})")  # fmt: skip

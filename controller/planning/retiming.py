@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
 from scipy.interpolate import CubicSpline
 
 from controller.errors import UsageError
@@ -201,6 +201,48 @@ def retime(
         acceleration_mps2=out_a,
         profile_duration_s=float(times[-1]),
         drawn_duration_s=float(t_s[-1] - t_s[0]),
+    )
+
+
+def approach(start_m: FloatArray, end_m: FloatArray, limits: LimitsProfile, rate_hz: float) -> RetimedPath:
+    """A straight flight from rest at ``start_m`` to rest at ``end_m``, sampled every 1/rate_hz.
+
+    One ruckig point-to-point segment, phase-synchronised (so all axes move together, on the
+    line), within the path's own budgets (``VELOCITY_MARGIN`` of the velocity limit,
+    ``ACCELERATION_SHARE`` of the acceleration and jerk limits) so the tracker has room to correct.
+    Its duration is stretched to whole control periods by slowing time uniformly (ruckig's
+    ``minimum_duration`` would give up the phase synchronisation and leave the line): the last
+    sample is ``end_m`` at rest, exactly on the grid, and the path can follow from there.
+    """
+    otg = Ruckig(3)
+    inp = InputParameter(3)
+    inp.max_velocity = (VELOCITY_MARGIN * np.array(limits.max_velocity_mps)).tolist()
+    inp.max_acceleration = (ACCELERATION_SHARE * np.array(limits.max_acceleration_mps2)).tolist()
+    inp.max_jerk = (ACCELERATION_SHARE * np.array(limits.max_jerk_mps3)).tolist()
+    inp.synchronization = Synchronization.Phase
+    inp.current_position = np.asarray(start_m, dtype=np.float64).tolist()
+    inp.current_velocity = inp.current_acceleration = [0.0, 0.0, 0.0]
+    zero = np.zeros(3)
+    dt_s = 1.0 / rate_hz
+    segment = _join(otg, inp, np.asarray(end_m, dtype=np.float64), zero, zero, 0.0)
+    if segment is None:
+        raise UsageError("ruckig could not plan the approach to the path's start")
+    periods = max(int(np.ceil(segment.duration / dt_s - 1e-9)), 1)
+    grid = np.arange(periods + 1, dtype=np.float64) * dt_s
+    slow = segment.duration / (periods * dt_s)  # <= 1: velocity x slow, acceleration x slow^2
+    states = [segment.at_time(min(t * slow, segment.duration)) for t in grid]
+    position, velocity, acceleration = (np.array([state[k] for state in states]) for k in range(3))
+    velocity *= slow
+    acceleration *= slow**2
+    position[-1], velocity[-1], acceleration[-1] = end_m, 0.0, 0.0
+    return RetimedPath(
+        dt_s=dt_s,
+        t_s=grid,
+        position_m=position,
+        velocity_mps=velocity,
+        acceleration_mps2=acceleration,
+        profile_duration_s=float(segment.duration),
+        drawn_duration_s=0.0,
     )
 
 

@@ -6,9 +6,11 @@ motion as the user drew it from the user's own point of view, facing the camera:
 (the camera's -x, the image is not mirrored) is the drone's right, a hand moving towards the camera
 (-z) flies forward, and up (-y, the image y points down) is up.
 
-One uniform scale keeps the drawn shape: the path's largest extent becomes ``target_size_m``, its
-first point is anchored at the hover point (0, 0, takeoff_height_m), and when it then leaves the box
-(shrunk by ``margin_m`` for tracking error) it is scaled down about the anchor, or refused.
+One uniform scale keeps the drawn shape: the path's largest extent becomes ``target_size_m``. The
+scaled path is then placed inside the box (shrunk by ``margin_m`` for tracking error) as near the
+hover point (0, 0, takeoff_height_m) as it fits: its first point stays at the hover point when the
+whole path fits from there, and is moved the least distance per axis otherwise (the planner then
+flies an approach to it). Only a path larger than the box on some axis is scaled down, or refused.
 """
 
 from __future__ import annotations
@@ -71,49 +73,76 @@ def describe_breach(position_m: FloatArray, volume: FlightVolumeProfile, margin_
     return f"{worst} by {worst_m:.3f} m" if worst else "inside"
 
 
+def hover_point(volume: FlightVolumeProfile) -> FloatArray:
+    """Where the drone hovers after takeoff, and where every plan starts: (0, 0, takeoff_height_m)."""
+    return np.array([0.0, 0.0, volume.takeoff_height_m])
+
+
 @dataclass(frozen=True, slots=True)
 class FittedPath:
-    """The drawn path in the drone frame, scaled and anchored; ``scale`` is drone metres per hand metre."""
+    """The drawn path in the drone frame, scaled and placed; ``scale`` is drone metres per hand metre."""
 
     position_m: FloatArray  # (N, 3)
     scale: float
     notes: tuple[str, ...]
 
 
-def fit_into_volume(camera_position_m: FloatArray, volume: FlightVolumeProfile) -> FittedPath:
-    """Axis-map, scale to ``target_size_m``, anchor at the hover point, and fit inside the box or refuse."""
+def place_in_box(shape_m: FloatArray, volume: FlightVolumeProfile) -> FloatArray:
+    """Where the path's first point goes: the point nearest the hover point (per axis) that keeps
+    ``shape_m`` (the path relative to its first point) inside the box less its margin.
+
+    The path must fit (its extent at most the box's on every axis).
+    """
+    low, high = box_bounds(volume, volume.margin_m)
+    lowest = low - shape_m.min(axis=0)
+    highest = high - shape_m.max(axis=0)
+    return np.asarray(np.clip(hover_point(volume), lowest, np.maximum(highest, lowest)), dtype=np.float64)
+
+
+def fit_into_volume(camera_position_m: FloatArray, volume: FlightVolumeProfile, shrink: float = 1.0) -> FittedPath:
+    """Axis-map, scale to ``target_size_m`` (then by ``shrink``), place inside the box, or refuse.
+
+    A path that is larger than the box less its margin on some axis is scaled down until it fits
+    (``on_violation: scale``) or refused (``refuse``); a smaller one keeps its target size.
+    """
     drone = camera_to_drone(camera_position_m, volume.axis_map)
     relative = drone - drone[0]
-    extent_m = float(np.max(np.ptp(relative, axis=0)))
-    if extent_m <= 1e-6:
+    extent_m = np.ptp(relative, axis=0)
+    largest_m = float(extent_m.max())
+    if largest_m <= 1e-6:
         raise PlanRefused("the drawn path has no extent (all its points are the same)", "draw a larger path")
-    anchor = np.array([0.0, 0.0, volume.takeoff_height_m])
     low, high = box_bounds(volume, volume.margin_m)
-    if np.any(anchor < low) or np.any(anchor > high):
+    hover = hover_point(volume)
+    if np.any(hover < low) or np.any(hover > high):
         raise PlanRefused(
             "the hover point (0, 0, takeoff_height_m) is not inside the flight volume less its margin",
             "widen flight_volume or lower flight_volume.margin_m",
         )
-    scale = volume.target_size_m / extent_m
+    scale = volume.target_size_m / largest_m
     notes = [f"scaled x{scale:.3g} so the largest extent is {volume.target_size_m:g} m"]
-    # Largest scale that keeps every point inside the box, the anchor fixed.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        room_high = np.where(relative > 0, (high - anchor) / relative, np.inf)
-        room_low = np.where(relative < 0, (low - anchor) / relative, np.inf)
-    fits_scale = float(min(room_high.min(), room_low.min()))
+    room_m = high - low
+    with np.errstate(divide="ignore"):
+        fits_per_axis = np.where(extent_m > 1e-12, room_m / np.maximum(extent_m, 1e-12), np.inf)
+    tightest = int(np.argmin(fits_per_axis))
+    fits_scale = float(fits_per_axis[tightest])
     if fits_scale < scale:
-        fitted = anchor + relative * scale
-        breach = describe_breach(fitted, volume, volume.margin_m)
+        axis = ("right", "forward", "up")[tightest]
+        too_big = (
+            f"{axis} extent {extent_m[tightest] * scale:.3f} m > {room_m[tightest]:.3f} m, the box less its margin"
+        )
         if volume.on_violation == "refuse":
             raise PlanRefused(
-                f"the path at {volume.target_size_m:g} m leaves the flight volume ({breach})",
-                "set flight_volume.on_violation: scale, lower target_size_m, or draw from a different start",
+                f"the path at {volume.target_size_m:g} m does not fit the flight volume ({too_big})",
+                "set flight_volume.on_violation: scale, lower target_size_m, or widen flight_volume",
             )
-        notes.append(f"scaled down to x{fits_scale:.3g} to stay inside the flight volume ({breach} before)")
+        notes.append(f"scaled down to x{fits_scale:.3g} to fit the flight volume ({too_big})")
         scale = fits_scale
-    if extent_m * scale < MIN_FITTED_EXTENT_M:
+    scale *= shrink
+    if largest_m * scale < MIN_FITTED_EXTENT_M:
         raise PlanRefused(
-            f"inside the flight volume the path would be only {100 * extent_m * scale:.1f} cm across",
-            "start drawing nearer the middle of the movement, or widen the flight volume",
+            f"inside the flight volume the path would be only {100 * largest_m * scale:.1f} cm across",
+            "widen the flight volume or raise flight_volume.target_size_m",
         )
-    return FittedPath(position_m=anchor + relative * scale, scale=scale, notes=tuple(notes))
+    shape_m = relative * scale
+    start_m = place_in_box(shape_m, volume)
+    return FittedPath(position_m=start_m + shape_m, scale=scale, notes=tuple(notes))

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from controller.cli import main
@@ -59,3 +60,27 @@ def test_that_the_demo_writes_its_log_and_picture_from_a_fresh_process(tmp_path:
     assert {"idle", "detecting", "confirm", "executing", "landing"} <= {r["state"] for r in records}
     picture = (out / "trajectory.png").read_bytes()
     assert picture[:8] == b"\x89PNG\r\n\x1a\n" and len(picture) > 10_000
+
+
+def test_that_run_records_every_frame_it_sees_and_the_recording_replays_identically(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from controller.perception.recording import load_recording
+
+    source = tmp_path / "source.jsonl"
+    assert main(["synth", "--shape", "line", "--out", str(source), "--truth", str(tmp_path / "t.csv"),
+                 "--size", "1280x720", "--seed", "2"]) == 0
+    copy = tmp_path / "copy"
+    assert main(["run", "--source", f"replay:{source}", "--backend", "sim", "--record", str(copy),
+                 "--log", str(tmp_path / "log")]) == 0
+    header_in, frames_in = load_recording(source)
+    header_out, frames_out = load_recording(copy)
+    assert header_out.camera == header_in.camera  # the camera that saw the frames, not the profile's 640x480
+    assert len(frames_out) == len(frames_in)
+    for a, b in zip(frames_out, frames_in, strict=True):
+        assert [h.handedness for h in a.hands] == [h.handedness for h in b.hands]
+        for hand_a, hand_b in zip(a.hands, b.hands, strict=True):
+            assert np.array_equal(hand_a.image, hand_b.image)
+            assert hand_a.world_m is not None and hand_b.world_m is not None
+            assert np.array_equal(hand_a.world_m, hand_b.world_m)
+    assert [f.t_s - frames_out[0].t_s for f in frames_out] == pytest.approx([f.t_s for f in frames_in], abs=1e-9)

@@ -36,6 +36,8 @@ def full_script() -> SynthResult:
 class ListFeed:
     """A feed over frames in memory, on the caller's clock (like a replay feed)."""
 
+    error: str | None = None
+
     def __init__(self, frames: list[HandFrame], end_s: float | None = None) -> None:
         self.frames = frames
         self.times = np.array([f.t_s for f in frames])
@@ -56,6 +58,13 @@ class ListFeed:
 
     def stats(self) -> dict[str, float | int]:
         return {"frames": len(self.frames)}
+
+    @property
+    def camera(self) -> CameraModel:
+        return CAMERA
+
+    def frames_after(self, after_s: float, now_s: float) -> list[HandFrame]:
+        return [f for f in self.frames if after_s < f.t_s <= now_s]
 
     def stop(self) -> None:
         pass

@@ -101,14 +101,18 @@ def test_that_the_daemon_flies_the_recording_through_djitellopy_and_lands(
     assert 0.8 < extent_ratio < 1.2
 
 
-def test_that_the_daemon_under_link_faults_keeps_control_or_fails_safe_and_lands(
+def test_that_the_daemon_flies_through_refusals_duplicates_late_replies_and_garbage_and_lands(
     hil_run: Any, recording: Path, mock_factory: Callable[[str, int], MockTello], tmp_path: Path
 ) -> None:
-    mock = mock_factory("drop=0.05,duplicate=0.05,delay-ms=100,error-rate=0.05", 3)
+    # Seed 8 of this SPEC (the dice are seeded per kind): 'command' gets through, the first takeoff and the
+    # first land are refused, the first replies all come twice and 300 ms late, one garbage state packet.
+    mock = mock_factory("drop=0.1,duplicate=0.3,delay-ms=300,error-rate=0.3,garbage=1", 8)
     code, summary, stderr = fly_daemon(hil_run, recording, mock, tmp_path)
-    assert code in (0, 3), stderr[-3000:]  # a normal end, or a failsafe that landed safely
-    assert summary["landed"] is True
+    assert code == 0, stderr[-3000:]
+    assert summary["landed"] is True and summary["exit_reason"] == "flight complete"
     report = mock.summary()
-    assert sum(report["faults_injected"].values()) > 0
-    assert mock.phase in (FlightPhase.LANDED, FlightPhase.EMERGENCY)
-    assert report["max_flying_silence_s"] < 15.0  # never left airborne without commands
+    injected = report["faults_injected"]
+    assert injected.get("error", 0) >= 2 and injected.get("duplicate", 0) >= 2 and injected.get("garbage") == 1
+    assert report["takeoffs"] == 1 and report["auto_landings"] == 0
+    assert mock.phase is FlightPhase.LANDED
+    assert report["max_flying_silence_s"] < 1.0  # rc kept flowing: never left flying without commands

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from controller.clock import FakeClock, MonotonicClock
-from controller.perception.feed import HandFeed, LiveFeed, _LatestSlot, open_feed
 from controller.perception import sources
+from controller.perception.feed import HandFeed, LiveFeed, _LatestSlot, open_feed
 from controller.perception.sources import CapturedFrame, FrameSource, SourceError
 from controller.profile import Profile
 

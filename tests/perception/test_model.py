@@ -117,3 +117,11 @@ def test_that_the_environment_variable_names_the_model(tmp_path: Path, monkeypat
 def test_that_the_real_bundle_is_sound(model_path: Path) -> None:
     assert bundle_problem(model_path) is None
     assert resolve_model_path(str(model_path)) == model_path
+
+
+def test_that_the_bundle_is_byte_identical_wherever_it_is_built(tmp_path: Path) -> None:
+    wheel = tmp_path / "mediapipe.whl"
+    _fake_wheel(wheel)
+    first = build_bundle(wheel, tmp_path / "a" / "hand_landmarker.task").read_bytes()
+    time.sleep(2.1)  # zip timestamps have a 2 s resolution
+    assert build_bundle(wheel, tmp_path / "b" / "hand_landmarker.task").read_bytes() == first

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from planning_paths import shape
+from planning_paths import circle_from, distance_to_polyline, shape
 
 from controller.planning.planner import make_plan
-from controller.planning.volume import fit_into_volume, outside_box
+from controller.planning.volume import fit_into_volume, hover_point, outside_box
 from controller.profile import ControlProfile, Profile
 from controller.sim.synthetic_hand import SHAPES
 
@@ -28,21 +28,20 @@ def test_that_every_plan_is_within_the_limits_inside_the_box_and_rest_to_rest(na
 
 
 @pytest.mark.parametrize("name", SHAPES)
-def test_that_the_plan_stays_on_the_fitted_path(name: str) -> None:
+def test_that_the_plan_stays_on_the_approach_and_the_fitted_path(name: str) -> None:
     profile = Profile()
     trajectory = shape(name)
     plan = make_plan(trajectory, profile)
-    fitted = fit_into_volume(trajectory.position_m, profile.flight_volume).position_m
-    shrink = plan.scale / fit_into_volume(trajectory.position_m, profile.flight_volume).scale
-    anchor = fitted[0]
-    path = anchor + (fitted - anchor) * shrink
-    distance = np.min(np.linalg.norm(plan.position_m[:, None, :] - path[None, :, :], axis=2), axis=1)
-    assert distance.max() < 0.02
+    volume = profile.flight_volume
+    shrink = plan.scale / fit_into_volume(trajectory.position_m, volume).scale
+    fitted = fit_into_volume(trajectory.position_m, volume, shrink).position_m
+    corners = np.concatenate([hover_point(volume)[None, :], fitted])  # the straight approach, then the path
+    assert distance_to_polyline(plan.position_m, corners).max() < 0.02
 
 
 def test_that_keep_speed_keeps_the_drawn_timing_when_it_fits_the_limits() -> None:
     profile = Profile()
-    slow = shape("circle", duration_s=20.0, size_m=0.25)  # about 0.1 m/s once scaled: well within limits
+    slow = circle_from(top=False, duration_s=20.0)  # 0.16 m/s once scaled: well within limits; no approach
     plan = make_plan(slow, profile)
     assert plan.duration_s == pytest.approx(slow.duration_s, rel=0.05)
 

@@ -4,10 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from planning_paths import circle_from
 
 from controller.messages import Trajectory, frozen_array
 from controller.planning.planner import make_plan, verify_plan
-from controller.planning.volume import PlanRefused, axis_matrix, camera_to_drone, fit_into_volume, outside_box
+from controller.planning.volume import (
+    PlanRefused,
+    axis_matrix,
+    box_bounds,
+    camera_to_drone,
+    fit_into_volume,
+    outside_box,
+)
 from controller.profile import FlightVolumeProfile, Profile
 
 
@@ -28,10 +36,10 @@ def test_that_an_axis_map_is_a_signed_permutation() -> None:
 
 def _square(size_m: float) -> np.ndarray:
     corners = np.array([[0, 0, 0], [size_m, 0, 0], [size_m, -size_m, 0], [0, -size_m, 0], [0, 0, 0]], float)
-    return corners + np.array([0.0, 0.0, 0.6])
+    return np.asarray(corners + np.array([0.0, 0.0, 0.6]), dtype=np.float64)
 
 
-def test_that_the_fit_anchors_the_start_at_the_hover_point_and_keeps_the_shape() -> None:
+def test_that_a_path_that_fits_from_the_hover_point_starts_there_and_keeps_its_shape() -> None:
     volume = FlightVolumeProfile(target_size_m=0.6)
     camera = _square(0.2)  # right then up in the image: drone left then up
     fitted = fit_into_volume(camera, volume)
@@ -42,20 +50,35 @@ def test_that_the_fit_anchors_the_start_at_the_hover_point_and_keeps_the_shape()
     assert not outside_box(fitted.position_m, volume, volume.margin_m).any()
 
 
-def test_that_a_path_leaving_the_volume_is_scaled_down_to_fit() -> None:
-    volume = FlightVolumeProfile(target_size_m=1.0)
+def test_that_a_path_too_big_for_the_box_keeps_its_size_elsewhere_but_not_here() -> None:
     downward = np.array([[0.0, 0.0, 0.6], [0.0, 0.5, 0.6]])  # straight down in the image
+    fits = fit_into_volume(downward, FlightVolumeProfile(target_size_m=1.0))  # 1 m of the 1.3 m of up room
+    assert np.ptp(fits.position_m[:, 2]) == pytest.approx(1.0)
+    assert not any("scaled down" in note for note in fits.notes)
+    volume = FlightVolumeProfile(target_size_m=1.5)  # more than the 1.3 m: scaled down to fill it
     fitted = fit_into_volume(downward, volume)
-    low = max(volume.up_m[0], volume.min_altitude_m) + volume.margin_m
-    assert fitted.position_m[:, 2].min() == pytest.approx(low)
-    assert any("scaled down" in note for note in fitted.notes)
+    low, high = box_bounds(volume, volume.margin_m)
+    assert fitted.position_m[:, 2].min() == pytest.approx(low[2]) and fitted.position_m[:, 2].max() == pytest.approx(
+        high[2]
+    )
+    assert any("scaled down" in note and "up extent 1.500 m > 1.300 m" in note for note in fitted.notes)
 
 
-def test_that_a_path_leaving_the_volume_is_refused_with_the_reason_when_asked() -> None:
-    volume = FlightVolumeProfile(on_violation="refuse")
+def test_that_a_path_too_big_for_the_box_is_refused_with_the_reason_when_asked() -> None:
+    volume = FlightVolumeProfile(target_size_m=1.5, on_violation="refuse")
     downward = np.array([[0.0, 0.0, 0.6], [0.0, 0.5, 0.6]])
-    with pytest.raises(PlanRefused, match="up below"):
+    with pytest.raises(PlanRefused, match=r"does not fit the flight volume \(up extent"):
         fit_into_volume(downward, volume)
+
+
+def test_that_a_path_that_cannot_fit_from_the_hover_point_is_moved_the_least_distance() -> None:
+    volume = FlightVolumeProfile()
+    fitted = fit_into_volume(circle_from(top=True).position_m, volume)
+    low, _ = box_bounds(volume, volume.margin_m)
+    assert np.max(np.ptp(fitted.position_m, axis=0)) == pytest.approx(volume.target_size_m)  # the target size kept
+    assert fitted.position_m[:, 2].min() == pytest.approx(low[2])  # lifted just enough: the bottom on the margin
+    assert np.allclose(fitted.position_m[0, :2], 0.0)  # no sideways move: it fits there
+    assert not outside_box(fitted.position_m, volume, volume.margin_m).any()
 
 
 def test_that_a_path_without_extent_is_refused() -> None:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import tempfile
 import threading
 import time
@@ -25,6 +24,7 @@ import numpy as np
 from controller.backends.sim import SimBackend
 from controller.clock import MonotonicClock
 from controller.flight.daemon import run_daemon
+from controller.flight.run import keep_loop_off_the_perception_core
 from controller.flight.ticker import TickStats
 from controller.perception.camera import CameraModel
 from controller.perception.feed import LiveFeed, ReplayFeed
@@ -97,9 +97,7 @@ def main() -> None:
         for frame in synth.frames:
             writer.write(frame)
 
-    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-    if len(cores) >= 2:  # the perception worker takes the last core; the loop keeps the others
-        os.sched_setaffinity(0, set(cores[:-1]))
+    keep_loop_off_the_perception_core()
 
     total = TickStats()
     replays = 0

@@ -30,6 +30,9 @@ def main() -> None:
     with (FOLDER / "labels.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     images = [cv2.imread(str(FOLDER / row["filename"])) for row in rows]
+    unreadable = [row["filename"] for row, image in zip(rows, images, strict=True) if image is None]
+    if unreadable:
+        raise SystemExit(f"unreadable images: {' '.join(unreadable)}")
     profile = load_profile()
     variants: list[tuple[str, tuple[str, ...]]] = [
         ("no retry (bare MediaPipe, default thresholds)", ()),
@@ -45,6 +48,7 @@ def main() -> None:
             started = time.perf_counter()
             with Landmarker(perception, mode="image") as landmarker:
                 for index, (row, image) in enumerate(zip(rows, images, strict=True)):
+                    assert image is not None
                     frame = landmarker.detect(image, 0.0, index, row["filename"])
                     box = [float(row[k]) for k in ("xmin", "ymin", "xmax", "ymax")]
                     inside = [

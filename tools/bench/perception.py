@@ -123,7 +123,7 @@ def _poll_live(source: str, profile: Profile, timeout_s: float) -> dict[str, Any
         next_tick_s += 0.05
         clock.sleep_until(next_tick_s)
     feed.stop()
-    stats = feed.stats()
+    stats: dict[str, Any] = dict(feed.stats())
     stats["latest_p99_us"] = 1e6 * float(np.percentile(latest_costs, 99))
     stats["latest_max_us"] = 1e6 * max(latest_costs)
     stats["error"] = feed.error or ""

@@ -11,7 +11,7 @@ Three parts, each printed as a markdown table (docs/planning.md quotes them):
    and its largest distance from the fitted geometric path.
 3. tracking: each plan flown on the simulated Tello (gain 0.78, lag 0.25 s, dm/s telemetry, noise),
    closed loop and the seed's open loop side by side, truth against plan, for simulator seeds 1-3,
-   without drift and with the default (unobservable) drift.
+   without drift and with 0.002 and 0.005 m/s of (unobservable) drift.
 """
 
 from __future__ import annotations
@@ -26,15 +26,16 @@ import numpy as np
 from controller.backends.sim import SimBackend
 from controller.clock import FakeClock
 from controller.flight.fly_plan import FlightScore, fly_plan, score_flight
-from controller.messages import FlightPlan, Trajectory, frozen_array
+from controller.messages import FlightPlan, FloatArray, Trajectory, frozen_array
 from controller.planning.planner import make_plan
 from controller.planning.seed_paths import load_seed_trajectory
 from controller.planning.tracker import make_tracker
-from controller.planning.volume import fit_into_volume
+from controller.planning.volume import fit_into_volume, hover_point
 from controller.profile import ControlProfile, Profile, SimProfile
 from controller.sim.synthetic_hand import SHAPES, shape_path
 
 SEED_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "trajectories" / "seed-thesis"
+DRIFTS_MPS = (0.0, 0.002, 0.005)  # the simulator's unobservable drift, m/s std: none, and the two candidates
 SEED_FILES = (
     "10_original.csv",
     "data_trajectory_1_data.csv",
@@ -97,14 +98,28 @@ def bench_step_cost() -> None:
           f"{statistics.median(costs_ms):.3f} ms, p99 {np.percentile(costs_ms, 99):.3f} ms, max {max(costs_ms):.3f} ms.")  # fmt: skip
 
 
-def _deviation_m(trajectory: Trajectory, plan: FlightPlan, profile: Profile) -> float:
-    fitted = fit_into_volume(trajectory.position_m, profile.flight_volume)
-    shrink = plan.scale / fitted.scale
-    corners = fitted.position_m[0] + (fitted.position_m - fitted.position_m[0]) * shrink
-    weights = np.linspace(0.0, 1.0, 20, endpoint=False)[:, None, None]  # the polyline, densified
-    path = (corners[:-1] * (1.0 - weights) + corners[1:] * weights).reshape(-1, 3)
-    distance = np.min(np.linalg.norm(plan.position_m[:, None, :] - path[None, :, :], axis=2), axis=1)
+def _fitted_path(trajectory: Trajectory, plan: FlightPlan, profile: Profile) -> FloatArray:
+    """The fitted path the plan flies (with the planner's extra shrink, if it needed one)."""
+    volume = profile.flight_volume
+    shrink = plan.scale / fit_into_volume(trajectory.position_m, volume).scale
+    return fit_into_volume(trajectory.position_m, volume, shrink).position_m
+
+
+def _deviation_m(plan: FlightPlan, fitted_m: FloatArray, profile: Profile) -> float:
+    """The plan's largest distance from the straight approach followed by the fitted path (polyline)."""
+    corners = np.concatenate([hover_point(profile.flight_volume)[None, :], fitted_m])
+    start, step = corners[:-1], np.diff(corners, axis=0)  # the polyline's segments
+    offset = plan.position_m[:, None, :] - start[None, :, :]
+    along = np.clip(np.sum(offset * step, axis=2) / np.maximum(np.sum(step * step, axis=1), 1e-18), 0.0, 1.0)
+    distance = np.linalg.norm(offset - along[:, :, None] * step[None, :, :], axis=2).min(axis=1)
     return float(distance.max())
+
+
+def _path_start(plan: FlightPlan, fitted_m: FloatArray) -> int:
+    """The sample where the path begins: the first at rest on its first point (0 without an approach)."""
+    there = np.linalg.norm(plan.position_m - fitted_m[0], axis=1) < 1e-9
+    resting = np.linalg.norm(plan.velocity_mps, axis=1) < 1e-9
+    return int(np.flatnonzero(there & resting)[0])
 
 
 def bench_retiming(found: dict[str, Trajectory]) -> None:
@@ -112,14 +127,20 @@ def bench_retiming(found: dict[str, Trajectory]) -> None:
     limits = np.array(profile.limits.max_velocity_mps)
     print(f"Limits: v {profile.limits.max_velocity_mps} m/s, a {profile.limits.max_acceleration_mps2} m/s2, "
           f"j {profile.limits.max_jerk_mps3} m/s3.\n")  # fmt: skip
-    print("| path | drawn (s) | planned (s) | scale | peak speed / limit (r, f, u) | off the fitted path (cm) |")
-    print("|---|---|---|---|---|---|")
+    print("| path | drawn (s) | planned (s) | approach (m / s) | path extent (m) | scale |"
+          " peak speed / limit (r, f, u) | off approach + fitted path (cm) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
     for name, trajectory in found.items():
         plan = make_plan(trajectory, profile)
+        fitted_m = _fitted_path(trajectory, plan, profile)
+        start = _path_start(plan, fitted_m)
+        reach_m = float(np.linalg.norm(plan.position_m[start] - plan.position_m[0]))
         ratio = np.abs(plan.velocity_mps).max(axis=0) / limits
         print(
-            f"| {name} | {trajectory.duration_s:.1f} | {plan.duration_s:.1f} | {plan.scale:.2f} | "
-            f"{', '.join(f'{r:.2f}' for r in ratio)} | {100 * _deviation_m(trajectory, plan, profile):.2f} |"
+            f"| {name} | {trajectory.duration_s:.1f} | {plan.duration_s:.1f} | "
+            f"{f'{reach_m:.2f} / {plan.t_s[start]:.2f}' if start else 'none'} | "
+            f"{np.ptp(plan.position_m[start:], axis=0).max():.2f} | {plan.scale:.2f} | "
+            f"{', '.join(f'{r:.2f}' for r in ratio)} | {100 * _deviation_m(plan, fitted_m, profile):.2f} |"
         )
 
 
@@ -132,8 +153,11 @@ def _fly(plan: FlightPlan, controller: str, sim: SimProfile, seed: int) -> Fligh
 def bench_tracking(found: dict[str, Trajectory], seeds: list[int]) -> None:
     profile = Profile()
     default = profile.backend.sim
-    for label, sim in (("no drift", default.model_copy(update={"drift_mps": 0.0})), ("default", default)):
-        print(f"\nSimulator {label}: gain {sim.velocity_gain}, lag {sim.velocity_time_constant_s} s, "
+    for drift_mps in DRIFTS_MPS:
+        sim = default.model_copy(update={"drift_mps": drift_mps})
+        label = "no drift" if drift_mps == 0.0 else f"drift {drift_mps:g} m/s"
+        label += ", the default" if drift_mps == default.drift_mps else ""
+        print(f"\nSimulator ({label}): gain {sim.velocity_gain}, lag {sim.velocity_time_constant_s} s, "
               f"noise {sim.velocity_noise_mps} m/s, drift {sim.drift_mps} m/s; seeds {seeds}.\n")  # fmt: skip
         print("| path | closed rmse (cm) mean / worst | closed max (cm) | open rmse (cm) | closed / open worst |"
               " violations | breaches |")  # fmt: skip
