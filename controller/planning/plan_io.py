@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from controller.errors import UsageError
+from controller.jsonfile import read_json_file
 from controller.messages import FlightPlan, frozen_array
 
 FORMAT_NAME = "handpilot-plan"
@@ -65,11 +66,5 @@ def plan_from_json(data: Any, label: str = "plan") -> FlightPlan:
 
 
 def load_plan(path: str | Path) -> FlightPlan:
-    file = Path(path)
-    try:
-        data = json.loads(file.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UsageError(f"{file}: file not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UsageError(f"{file}: not a readable JSON flight plan: {exc}") from None
-    return plan_from_json(data, str(file))
+    data = read_json_file(path, "flight plan")
+    return plan_from_json(data, str(path))

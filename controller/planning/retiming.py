@@ -36,6 +36,8 @@ MAX_KNOTS = 6000
 WAYPOINT_SPACING_S = 0.2
 LOOKAHEAD_WAYPOINTS = 4  # how many waypoints ahead a segment may reach
 STRETCH_ACCEPTED = 1.2  # a segment up to this many times the profile's time is taken at once
+import os
+TANGENTIAL_REST = os.environ.get('HP_TR') == '1'
 MIN_SPEED_MPS = 0.02  # a pause in the drawing is flown this slowly, not stopped forever
 
 
@@ -119,6 +121,14 @@ def speed_profile(position_m: FloatArray, t_s: FloatArray, limits: LimitsProfile
         drawn[1:-1] = 0.5 * (interval_speed[:-1] + interval_speed[1:])
         cap = np.minimum(cap, drawn)
     speed = np.maximum(cap, MIN_SPEED_MPS)
+    if TANGENTIAL_REST:
+        with np.errstate(divide="ignore"):
+            lateral_full = np.min(a_max / np.maximum(np.abs(normal), 1e-9), axis=1)
+            lateral_jerk_full = np.min(j_max / np.maximum(np.abs(normal), 1e-9), axis=1)
+        used = np.clip(speed**2 * kappa / lateral_full, 0.0, 1.0 - ACCELERATION_SHARE)
+        used_jerk = np.clip(speed**3 * kappa**2 / lateral_jerk_full, 0.0, 1.0 - ACCELERATION_SHARE)
+        tangential_budget = tangential_budget / ACCELERATION_SHARE * (1.0 - used)
+        tangential_jerk_budget = tangential_jerk_budget / ACCELERATION_SHARE * (1.0 - used_jerk)
     speed[0] = speed[-1] = 0.0
     _accelerate_within(speed, tangential_budget, tangential_jerk_budget, ds)  # forward: speeding up
     back = slice(None, None, -1)

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from controller.errors import UsageError
+from controller.jsonfile import read_json_file
 from controller.messages import Trajectory, frozen_array
 
 FORMAT_NAME = "handpilot-trajectory"
@@ -56,11 +57,5 @@ def trajectory_from_json(data: Any, label: str = "trajectory") -> Trajectory:
 
 
 def load_trajectory(path: str | Path) -> Trajectory:
-    file = Path(path)
-    try:
-        data = json.loads(file.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UsageError(f"{file}: file not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UsageError(f"{file}: not a readable JSON trajectory: {exc}") from None
-    return trajectory_from_json(data, str(file))
+    data = read_json_file(path, "trajectory")
+    return trajectory_from_json(data, str(path))

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import threading
 import time
@@ -39,8 +40,9 @@ DEFAULT_VIDEO = ROOT.parent / "shared" / "data" / "video" / "open_hand_moving_64
 class PerceptionLoad:
     """Keeps a LiveFeed running on a video for as long as the benchmark lasts."""
 
-    def __init__(self, video: Path, profile: Profile) -> None:
+    def __init__(self, video: Path, profile: Profile, worker_cpu: int | None) -> None:
         self.video = video
+        self.worker_cpu = worker_cpu
         self.profile = profile
         self.stop_event = threading.Event()
         self.frames_processed = 0
@@ -51,7 +53,7 @@ class PerceptionLoad:
     def _run(self) -> None:
         clock = MonotonicClock()
         while not self.stop_event.is_set():
-            feed = LiveFeed(f"video:{self.video}", self.profile, clock)
+            feed = LiveFeed(f"video:{self.video}", self.profile, clock, worker_cpu=self.worker_cpu)
             feed.start()
             while not feed.finished and not self.stop_event.is_set():
                 feed.latest(clock.now_s())
@@ -97,13 +99,15 @@ def main() -> None:
         for frame in synth.frames:
             writer.write(frame)
 
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    worker_cpu = cores[-1] if len(cores) >= 2 else None
     keep_loop_off_the_perception_core()
 
     total = TickStats()
     replays = 0
     states: set[str] = set()
     exit_codes: list[int] = []
-    load = None if args.no_perception or not args.video.exists() else PerceptionLoad(args.video, profile)
+    load = None if args.no_perception or not args.video.exists() else PerceptionLoad(args.video, profile, worker_cpu)
     started = time.monotonic()
     if load is not None:
         load.__enter__()

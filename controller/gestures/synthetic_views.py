@@ -1,0 +1,87 @@
+"""Labelled synthetic hands seen from any direction: the training data of the shipped pose prior.
+
+Each sample is the kinematic model hand (controller.sim.hand_model) with randomised joint angles,
+proportions, thumb, hand side and size, turned to a uniformly random 3-D orientation (palm, back,
+side or fingers towards the camera, any roll), projected by a pinhole camera at 0.3-0.9 m and given
+pixel noise. Its label is the hand's *family*: ``open`` (four fingers extended), ``fist`` (four
+curled), ``point`` (index only) or ``other`` (any other pattern, or a finger half bent). Nothing
+here comes from a recorded data set; the same seed gives the same samples.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from controller.gestures.examples import hand_points_m
+from controller.messages import FloatArray
+from controller.sim.hand_model import FINGERS, HandShape
+
+FAMILIES = ("open", "fist", "point", "other")
+_PATTERNS = {"open": (True, True, True, True), "fist": (False, False, False, False), "point": (True, False, False, False)}
+_OTHER_PATTERNS = (
+    (True, True, False, False),
+    (True, True, True, False),
+    (False, True, True, True),
+    (False, False, False, True),
+    (True, False, False, True),
+    (False, True, False, False),
+)
+# Joint flexion ranges (MCP, PIP, DIP) in degrees; "half" is neither extended nor curled.
+_EXTENDED_DEG = ((-15.0, 35.0), (0.0, 25.0), (0.0, 20.0))
+_CURLED_DEG = ((45.0, 100.0), (65.0, 115.0), (25.0, 85.0))
+_HALF_DEG = ((20.0, 45.0), (35.0, 60.0), (20.0, 45.0))
+FOCAL_PX = 600.0
+
+
+def _flex(rng: np.random.Generator, ranges: tuple[tuple[float, float], ...]) -> tuple[float, float, float]:
+    mcp, pip, dip = (float(rng.uniform(lo, hi)) for lo, hi in ranges)
+    return mcp, pip, dip
+
+
+def sample_family(rng: np.random.Generator) -> tuple[str, HandShape, bool]:
+    """A random family, a hand shape of it and whether the thumb is tucked across the palm."""
+    roll = rng.random()
+    family = FAMILIES[min(int(roll / 0.26), 3)]  # open, fist, point 26% each; other 22%
+    half: int | None = None
+    if family == "other":
+        pattern = _OTHER_PATTERNS[int(rng.integers(len(_OTHER_PATTERNS)))]
+        if rng.random() < 0.4:  # one finger half bent makes any pattern "other"
+            half = int(rng.integers(4))
+            pattern = _PATTERNS[FAMILIES[int(rng.integers(3))]]
+    else:
+        pattern = _PATTERNS[family]
+    flex = {}
+    for number, (finger, extended) in enumerate(zip(FINGERS, pattern, strict=True)):
+        ranges = _HALF_DEG if number == half else (_EXTENDED_DEG if extended else _CURLED_DEG)
+        flex[finger] = _flex(rng, ranges)
+    thumb = HandShape(
+        flex,
+        thumb_flex_deg=_flex(rng, ((0.0, 30.0), (0.0, 30.0), (0.0, 30.0))),
+        thumb_abduction_deg=float(rng.uniform(10.0, 75.0)),
+    )
+    return family, thumb, bool(rng.random() < 0.4)
+
+
+def sample_view(rng: np.random.Generator) -> tuple[str, FloatArray]:
+    """One labelled sample: its family and its (21, 2) image points in pixels."""
+    family, shape, tucked = sample_family(rng)
+    handedness = "Right" if rng.random() < 0.5 else "Left"
+    points = hand_points_m(shape, tucked, float(rng.uniform(0.85, 1.15)), handedness)
+    points = points * rng.uniform(0.93, 1.07, size=(1, 3))  # proportions differ between people
+    rotation = Rotation.random(random_state=int(rng.integers(2**31))).as_matrix()
+    camera = points @ rotation.T + np.array([0.0, 0.0, rng.uniform(0.3, 0.9)])
+    image_px: FloatArray = FOCAL_PX * camera[:, :2] / camera[:, 2:3]
+    image_px = image_px + rng.normal(0.0, rng.uniform(0.5, 3.0), size=image_px.shape)
+    return family, image_px
+
+
+def sample_views(count: int, seed: int = 0) -> tuple[list[str], list[FloatArray]]:
+    """``count`` labelled samples (families, image points in pixels), reproducible from ``seed``."""
+    rng = np.random.default_rng(seed)
+    families, points = [], []
+    for _ in range(count):
+        family, image_px = sample_view(rng)
+        families.append(family)
+        points.append(image_px)
+    return families, points
