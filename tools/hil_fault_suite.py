@@ -60,6 +60,7 @@ class Flight:
     wall_s: float
     crashed: bool = field(default=False)
     path_error_m: tuple[float, float] | None = None  # max and RMS distance flown vs planned, while executing
+    stderr_tail: str = ""
 
     @property
     def completed(self) -> bool:
@@ -153,7 +154,7 @@ def fly(spec: str, seed: int, recording: Path, work: Path) -> Flight:
     log_file = log_dir / "flight.jsonl"
     return Flight(
         spec, seed, done.returncode, summary, mock.summary(), max_telemetry_age_s(log_file),
-        time.monotonic() - start_s, crashed, path_error_m(mock, log_file),
+        time.monotonic() - start_s, crashed, path_error_m(mock, log_file), done.stderr[-400:] if done.returncode else "",
     )  # fmt: skip
 
 
@@ -224,6 +225,8 @@ def main() -> int:
                     file=sys.stderr,
                     flush=True,
                 )
+                if flight.stderr_tail:
+                    print(f"  stderr: {flight.stderr_tail}", file=sys.stderr, flush=True)
     text = table(flights)
     if args.out is not None:
         args.out.write_text(text)

@@ -12,6 +12,7 @@ The two principles behind the finger reading:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,20 +65,22 @@ THUMB_FREE_WIDTH = 0.07
 PALM_OUTSIDE_WIDTH = 0.05  # palm widths
 
 
+# Plain-float arithmetic (math, not numpy, for these scalars) keeps a hand's reading well under the
+# tick budget: numpy's per-call overhead dominates on 21 points.
 def sigmoid(x: float) -> float:
     """The logistic step used for every soft threshold."""
-    return float(1.0 / (1.0 + np.exp(-np.clip(x, -40.0, 40.0))))
+    return 1.0 / (1.0 + math.exp(-min(max(float(x), -40.0), 40.0)))
 
 
 def _norm(v: FloatArray) -> float:
-    return float(np.linalg.norm(v))
+    return math.sqrt(float(v @ v))
 
 
 def _cos(a: FloatArray, b: FloatArray) -> float:
     na, nb = _norm(a), _norm(b)
     if na < _EPS or nb < _EPS:
         return 0.0
-    return float(np.dot(a, b) / (na * nb))
+    return float(a @ b) / (na * nb)
 
 
 def image_points_px(hand: HandObservation, width_px: int, height_px: int) -> FloatArray:
@@ -148,15 +151,17 @@ def _thumb_extension(points: FloatArray) -> float:
 def _signed_distance_outside(polygon: FloatArray, point: FloatArray) -> float:
     """Distance from ``point`` to a closed 2-D polygon's boundary, negative inside (even-odd rule)."""
     inside = False
-    nearest = np.inf
-    for a, b in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
-        edge = b - a
-        length2 = float(edge @ edge)
-        u = 0.0 if length2 == 0.0 else float(np.clip((point - a) @ edge / length2, 0.0, 1.0))
-        nearest = min(nearest, _norm(point - (a + u * edge)))
-        if (a[1] > point[1]) != (b[1] > point[1]):
-            crossing_x = a[0] + (point[1] - a[1]) * edge[0] / edge[1]
-            if point[0] < crossing_x:
+    nearest = math.inf
+    px, py = float(point[0]), float(point[1])
+    corners = [(float(x), float(y)) for x, y in polygon[:, :2]]
+    for (ax, ay), (bx, by) in zip(corners, corners[1:] + corners[:1], strict=True):
+        ex, ey = bx - ax, by - ay
+        length2 = ex * ex + ey * ey
+        u = 0.0 if length2 == 0.0 else min(max(((px - ax) * ex + (py - ay) * ey) / length2, 0.0), 1.0)
+        nearest = min(nearest, math.hypot(px - (ax + u * ex), py - (ay + u * ey)))
+        if (ay > py) != (by > py):
+            crossing_x = ax + (py - ay) * ex / ey
+            if px < crossing_x:
                 inside = not inside
     return -nearest if inside else nearest
 

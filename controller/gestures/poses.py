@@ -4,7 +4,10 @@ A pose is a pattern of finger states (extended or curled, thumb to pinky) plus, 
 thumb poses, a direction in the image. Each pose's score is the probability that the fingers match
 its pattern (the product of the per-finger probabilities from ``geometry.read_fingers``) times how
 clearly it points the way it should. The best pose wins only if its score is at least
-``MIN_POSE_SCORE``; otherwise the answer is ``Pose.NONE``: it never forces a pose.
+``MIN_POSE_SCORE``. When no pose reaches it, the shipped pose prior (prior.py, an MLP trained only on
+synthetic hands) looks at the whole hand: if it is sure (``PRIOR_MIN_PROBABILITY``) that the hand
+is an open palm, a fist or a pointing hand, that family is named (the thumb and the pointing
+direction still decide which member); otherwise the answer is ``Pose.NONE``: it never forces a pose.
 
 Directions are the user's own: the user faces the camera, so their left is the image's right (+x in
 the unmirrored image). ``point_left`` means the index finger points to the user's left.
@@ -12,7 +15,9 @@ the unmirrored image). ``point_left`` means the index finger points to the user'
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -27,6 +32,7 @@ from controller.gestures.geometry import (
     read_fingers,
     sigmoid,
 )
+from controller.gestures.prior import PRIOR_PATH, load_prior
 from controller.messages import FingerStates, FloatArray, HandObservation, Pose
 
 MIN_POSE_SCORE = 0.5  # a pose is named only when more likely than not; below: Pose.NONE
@@ -41,6 +47,9 @@ DIRECTION_ZERO_DEG = 60.0
 # OK: the thumb and index tips touch; their distance in palm widths (index MCP to pinky MCP).
 OK_TOUCH_MID = 0.45
 OK_TOUCH_WIDTH = 0.08
+# The prior names a family only when it gives it at least this probability (the reader's default
+# min_confidence), so an in-between hand the rules cannot read stays NONE unless the prior is sure.
+PRIOR_MIN_PROBABILITY = 0.6
 
 # Finger patterns, thumb to pinky: True extended, False curled, None either.
 Pattern = tuple[bool | None, bool | None, bool | None, bool | None, bool | None]
@@ -59,6 +68,11 @@ _POINTS = {  # image direction (x right, y down) of each pointing pose, from the
     Pose.POINT_DOWN: (0.0, 1.0),
     Pose.POINT_LEFT: (1.0, 0.0),  # the user's left is the image's right
     Pose.POINT_RIGHT: (-1.0, 0.0),
+}
+# The poses of the prior's families (pointing aside); the first is the answer when the rules' scores tie.
+_FAMILIES: dict[str, tuple[Pose, ...]] = {
+    "open": (Pose.OPEN_PALM,),
+    "fist": (Pose.FIST, Pose.THUMBS_UP, Pose.THUMBS_DOWN),
 }
 
 
@@ -93,12 +107,15 @@ def pattern_probability(reading: FingerReading, pattern: Pattern) -> float:
 
 def direction_confidence(vector: FloatArray, target: tuple[float, float]) -> float:
     """1 when ``vector`` points along ``target`` (within 30 degrees), 0.5 at 45, 0 from 60 degrees."""
-    norm = float(np.linalg.norm(vector))
+    x, y = float(vector[0]), float(vector[1])
+    norm = math.hypot(x, y)
     if norm == 0.0:
         return 0.0
-    cosine = float(np.dot(vector, target)) / norm
-    off_deg = float(np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))))
-    return float(np.interp(off_deg, [DIRECTION_FULL_DEG, DIRECTION_HALF_DEG, DIRECTION_ZERO_DEG], [1.0, 0.5, 0.0]))
+    cosine = (x * target[0] + y * target[1]) / norm
+    off_deg = math.degrees(math.acos(min(max(cosine, -1.0), 1.0)))
+    if off_deg <= DIRECTION_HALF_DEG:
+        return 1.0 - 0.5 * max(off_deg - DIRECTION_FULL_DEG, 0.0) / (DIRECTION_HALF_DEG - DIRECTION_FULL_DEG)
+    return 0.5 * max(DIRECTION_ZERO_DEG - off_deg, 0.0) / (DIRECTION_ZERO_DEG - DIRECTION_HALF_DEG)
 
 
 def pose_scores(image_px: FloatArray, reading: FingerReading) -> dict[Pose, float]:
@@ -133,18 +150,53 @@ def decide(scores: dict[Pose, float], min_score: float = MIN_POSE_SCORE) -> tupl
     return pose, score
 
 
+def prior_decision(
+    image_px: FloatArray, scores: dict[Pose, float], prior_file: str | Path = PRIOR_PATH
+) -> tuple[Pose, float] | None:
+    """The prior's pose for a hand the rules left undecided, and its confidence; None if it is not sure.
+
+    A fist-family hand becomes the fist, thumbs-up or thumbs-down that the rules score highest; a
+    pointing hand points the way its index does (``direction_confidence``, so a diagonal finger is
+    still not named).
+    """
+    probabilities = load_prior(prior_file).probabilities(image_px)
+    family = max(probabilities, key=probabilities.__getitem__)
+    probability = probabilities[family]
+    if probability < PRIOR_MIN_PROBABILITY:
+        return None
+    if family == "point":
+        index = image_px[INDEX[3]] - image_px[INDEX[0]]
+        pose, clarity = max(
+            ((p, direction_confidence(index, target)) for p, target in _POINTS.items()), key=lambda pc: pc[1]
+        )
+        confidence = probability * clarity
+        return (pose, confidence) if confidence >= MIN_POSE_SCORE else None
+    members = _FAMILIES.get(family)
+    if members is None:  # "other": a shape none of the prior's families has
+        return None
+    return max(members, key=scores.__getitem__), probability  # max keeps the first of equals
+
+
 @dataclass(frozen=True, slots=True)
 class RuleRecognizer:
-    """The shipped recogniser: finger geometry and direction rules, no training.
+    """The shipped recogniser: finger geometry and direction rules, no training on recorded data.
 
     ``use_world``: read the finger states from MediaPipe's metric 3-D world landmarks when the hand
     has them instead of the 2-D image landmarks. Off by default: on real webcam frames the image
     landmarks count fingers better (docs/gesture-eval.md); directions always come from the image.
+    ``use_prior``: ask the shipped pose prior (trained on synthetic hands only) about hands the rules
+    leave undecided; off gives the rules alone. ``prior_file``: another prior (e.g. one trained
+    with other generator settings by tools/train_gesture_prior.py), for comparisons.
     """
 
     use_world: bool = False
+    use_prior: bool = True
+    prior_file: str | Path = PRIOR_PATH
     min_score: float = MIN_POSE_SCORE
-    name: str = "rules"
+
+    @property
+    def name(self) -> str:
+        return "rules + prior" if self.use_prior else "rules"
 
     def reading(self, hand: HandObservation, width_px: int, height_px: int) -> tuple[FloatArray, FingerReading]:
         """The hand's image points in pixels and its finger reading."""
@@ -157,7 +209,10 @@ class RuleRecognizer:
         extent = float(np.ptp(image_px, axis=0).max())
         if extent <= 0.0 or palm_width(image_px) < MIN_PALM_FRACTION * extent:
             return PoseEstimate(Pose.NONE, 1.0, reading.states(), palm_center_norm(hand))
-        pose, confidence = decide(pose_scores(image_px, reading), self.min_score)
+        scores = pose_scores(image_px, reading)
+        pose, confidence = decide(scores, self.min_score)
+        if pose == Pose.NONE and self.use_prior:
+            pose, confidence = prior_decision(image_px, scores, self.prior_file) or (pose, confidence)
         return PoseEstimate(pose, confidence, reading.states(), palm_center_norm(hand))
 
 

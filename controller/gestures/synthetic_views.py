@@ -18,7 +18,11 @@ from controller.messages import FloatArray
 from controller.sim.hand_model import FINGERS, HandShape
 
 FAMILIES = ("open", "fist", "point", "other")
-_PATTERNS = {"open": (True, True, True, True), "fist": (False, False, False, False), "point": (True, False, False, False)}
+_PATTERNS = {
+    "open": (True, True, True, True),
+    "fist": (False, False, False, False),
+    "point": (True, False, False, False),
+}
 _OTHER_PATTERNS = (
     (True, True, False, False),
     (True, True, True, False),
@@ -32,6 +36,7 @@ _EXTENDED_DEG = ((-15.0, 35.0), (0.0, 25.0), (0.0, 20.0))
 _CURLED_DEG = ((45.0, 100.0), (65.0, 115.0), (25.0, 85.0))
 _HALF_DEG = ((20.0, 45.0), (35.0, 60.0), (20.0, 45.0))
 FOCAL_PX = 600.0
+HALF_BENT_SHARE = 0.4  # of the "other" hands: a main pattern with one finger half bent
 
 
 def _flex(rng: np.random.Generator, ranges: tuple[tuple[float, float], ...]) -> tuple[float, float, float]:
@@ -39,14 +44,14 @@ def _flex(rng: np.random.Generator, ranges: tuple[tuple[float, float], ...]) -> 
     return mcp, pip, dip
 
 
-def sample_family(rng: np.random.Generator) -> tuple[str, HandShape, bool]:
+def sample_family(rng: np.random.Generator, half_bent_share: float = HALF_BENT_SHARE) -> tuple[str, HandShape, bool]:
     """A random family, a hand shape of it and whether the thumb is tucked across the palm."""
     roll = rng.random()
     family = FAMILIES[min(int(roll / 0.26), 3)]  # open, fist, point 26% each; other 22%
     half: int | None = None
     if family == "other":
         pattern = _OTHER_PATTERNS[int(rng.integers(len(_OTHER_PATTERNS)))]
-        if rng.random() < 0.4:  # one finger half bent makes any pattern "other"
+        if rng.random() < half_bent_share:  # one finger half bent makes any pattern "other"
             half = int(rng.integers(4))
             pattern = _PATTERNS[FAMILIES[int(rng.integers(3))]]
     else:
@@ -55,17 +60,17 @@ def sample_family(rng: np.random.Generator) -> tuple[str, HandShape, bool]:
     for number, (finger, extended) in enumerate(zip(FINGERS, pattern, strict=True)):
         ranges = _HALF_DEG if number == half else (_EXTENDED_DEG if extended else _CURLED_DEG)
         flex[finger] = _flex(rng, ranges)
-    thumb = HandShape(
+    shape = HandShape(
         flex,
         thumb_flex_deg=_flex(rng, ((0.0, 30.0), (0.0, 30.0), (0.0, 30.0))),
         thumb_abduction_deg=float(rng.uniform(10.0, 75.0)),
     )
-    return family, thumb, bool(rng.random() < 0.4)
+    return family, shape, bool(rng.random() < 0.4)
 
 
-def sample_view(rng: np.random.Generator) -> tuple[str, FloatArray]:
+def sample_view(rng: np.random.Generator, half_bent_share: float = HALF_BENT_SHARE) -> tuple[str, FloatArray]:
     """One labelled sample: its family and its (21, 2) image points in pixels."""
-    family, shape, tucked = sample_family(rng)
+    family, shape, tucked = sample_family(rng, half_bent_share)
     handedness = "Right" if rng.random() < 0.5 else "Left"
     points = hand_points_m(shape, tucked, float(rng.uniform(0.85, 1.15)), handedness)
     points = points * rng.uniform(0.93, 1.07, size=(1, 3))  # proportions differ between people
@@ -76,12 +81,25 @@ def sample_view(rng: np.random.Generator) -> tuple[str, FloatArray]:
     return family, image_px
 
 
-def sample_views(count: int, seed: int = 0) -> tuple[list[str], list[FloatArray]]:
+def sample_views(
+    count: int, seed: int = 0, half_bent_share: float = HALF_BENT_SHARE
+) -> tuple[list[str], list[FloatArray]]:
     """``count`` labelled samples (families, image points in pixels), reproducible from ``seed``."""
     rng = np.random.default_rng(seed)
     families, points = [], []
     for _ in range(count):
-        family, image_px = sample_view(rng)
+        family, image_px = sample_view(rng, half_bent_share)
         families.append(family)
         points.append(image_px)
     return families, points
+
+
+def in_between_views(count: int, seed: int = 0) -> list[FloatArray]:
+    """``count`` hands with one finger half bent (image points in pixels): no pose should be named."""
+    rng = np.random.default_rng(seed)
+    points: list[FloatArray] = []
+    while len(points) < count:
+        family, image_px = sample_view(rng, half_bent_share=1.0)
+        if family == "other":
+            points.append(image_px)
+    return points

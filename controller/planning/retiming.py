@@ -36,9 +36,8 @@ MAX_KNOTS = 6000
 WAYPOINT_SPACING_S = 0.2
 LOOKAHEAD_WAYPOINTS = 4  # how many waypoints ahead a segment may reach
 STRETCH_ACCEPTED = 1.2  # a segment up to this many times the profile's time is taken at once
-import os
-TANGENTIAL_REST = os.environ.get('HP_TR') == '1'
 MIN_SPEED_MPS = 0.02  # a pause in the drawing is flown this slowly, not stopped forever
+APPROACH_VELOCITY_SHARE = 0.75  # of the velocity limit: the approach is flown before the gain is learned
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,14 +120,6 @@ def speed_profile(position_m: FloatArray, t_s: FloatArray, limits: LimitsProfile
         drawn[1:-1] = 0.5 * (interval_speed[:-1] + interval_speed[1:])
         cap = np.minimum(cap, drawn)
     speed = np.maximum(cap, MIN_SPEED_MPS)
-    if TANGENTIAL_REST:
-        with np.errstate(divide="ignore"):
-            lateral_full = np.min(a_max / np.maximum(np.abs(normal), 1e-9), axis=1)
-            lateral_jerk_full = np.min(j_max / np.maximum(np.abs(normal), 1e-9), axis=1)
-        used = np.clip(speed**2 * kappa / lateral_full, 0.0, 1.0 - ACCELERATION_SHARE)
-        used_jerk = np.clip(speed**3 * kappa**2 / lateral_jerk_full, 0.0, 1.0 - ACCELERATION_SHARE)
-        tangential_budget = tangential_budget / ACCELERATION_SHARE * (1.0 - used)
-        tangential_jerk_budget = tangential_jerk_budget / ACCELERATION_SHARE * (1.0 - used_jerk)
     speed[0] = speed[-1] = 0.0
     _accelerate_within(speed, tangential_budget, tangential_jerk_budget, ds)  # forward: speeding up
     back = slice(None, None, -1)
@@ -218,15 +209,17 @@ def approach(start_m: FloatArray, end_m: FloatArray, limits: LimitsProfile, rate
     """A straight flight from rest at ``start_m`` to rest at ``end_m``, sampled every 1/rate_hz.
 
     One ruckig point-to-point segment, phase-synchronised (so all axes move together, on the
-    line), within the path's own budgets (``VELOCITY_MARGIN`` of the velocity limit,
-    ``ACCELERATION_SHARE`` of the acceleration and jerk limits) so the tracker has room to correct.
+    line), at ``APPROACH_VELOCITY_SHARE`` of the velocity limit and ``ACCELERATION_SHARE`` of the
+    acceleration and jerk limits: it is the first motion after takeoff, flown while the tracker
+    still assumes the prior velocity gain, so a drone up to a third faster than assumed stays
+    within its limits.
     Its duration is stretched to whole control periods by slowing time uniformly (ruckig's
     ``minimum_duration`` would give up the phase synchronisation and leave the line): the last
     sample is ``end_m`` at rest, exactly on the grid, and the path can follow from there.
     """
     otg = Ruckig(3)
     inp = InputParameter(3)
-    inp.max_velocity = (VELOCITY_MARGIN * np.array(limits.max_velocity_mps)).tolist()
+    inp.max_velocity = (APPROACH_VELOCITY_SHARE * np.array(limits.max_velocity_mps)).tolist()
     inp.max_acceleration = (ACCELERATION_SHARE * np.array(limits.max_acceleration_mps2)).tolist()
     inp.max_jerk = (ACCELERATION_SHARE * np.array(limits.max_jerk_mps3)).tolist()
     inp.synchronization = Synchronization.Phase

@@ -5,7 +5,8 @@ Closed loop, per axis, every tick:
 The feed-forward inverts the drone's first-order response (``response_lag_s``) and its velocity gain,
 which the estimator learns online from the reported velocities (the seed measured 0.78); the
 position feedback removes what the model misses. The command is saturated so the expected flown
-speed (through the modelled lag) stays within the profile's velocity limit, and rounded to the Tello's integer cm/s rc steps;
+speed (through the modelled lag, with the learned gain raised by ``GAIN_GUARD`` against a learned
+gain that is a little low) stays within the profile's velocity limit, and rounded to the Tello's integer cm/s rc steps;
 the estimator is told the command actually sent. There is no integrator, so saturation cannot wind
 anything up, and the gain learner never sees a command that was not flown.
 
@@ -27,6 +28,7 @@ from controller.profile import Profile
 RC_STEP_MPS = 0.01  # the Tello's rc takes integer cm/s
 RC_LIMIT_MPS = 1.0  # rc -100..100
 KINDS = ("closed-loop", "open-loop")
+GAIN_GUARD = 1.05  # saturate as if the drone were this much faster than the learned gain says
 
 
 class Tracker(Protocol):
@@ -90,7 +92,9 @@ class ClosedLoopTracker:
         self._max_correction_mps = control.max_correction_mps
         self._lag_s = control.response_lag_s
         self._initial_gain = control.initial_velocity_gain
-        self._max_velocity_mps = np.array(profile.limits.max_velocity_mps)
+        # The learned gain can be a few per cent low (seen: 5 %); the guard keeps the flown speed
+        # within the limit then too.
+        self._max_velocity_mps = np.array(profile.limits.max_velocity_mps) / GAIN_GUARD
         self._estimator: CommandAidedEstimator | None = None
 
     @property

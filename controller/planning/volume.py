@@ -121,11 +121,10 @@ def fit_into_volume(camera_position_m: FloatArray, volume: FlightVolumeProfile, 
     scale = volume.target_size_m / largest_m
     notes = [f"scaled x{scale:.3g} so the largest extent is {volume.target_size_m:g} m"]
     room_m = high - low
-    with np.errstate(divide="ignore"):
-        fits_per_axis = np.where(extent_m > 1e-12, room_m / np.maximum(extent_m, 1e-12), np.inf)
+    fits_per_axis = np.where(extent_m > 1e-12, room_m / np.maximum(extent_m, 1e-12), np.inf)
     tightest = int(np.argmin(fits_per_axis))
     fits_scale = float(fits_per_axis[tightest])
-    if fits_scale < scale:
+    if fits_scale < scale * (1.0 - 1e-9):  # not for a path that exactly fills the box
         axis = ("right", "forward", "up")[tightest]
         too_big = (
             f"{axis} extent {extent_m[tightest] * scale:.3f} m > {room_m[tightest]:.3f} m, the box less its margin"

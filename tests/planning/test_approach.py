@@ -8,7 +8,7 @@ from planning_paths import circle_from, distance_to_polyline
 
 from controller.messages import FlightPlan
 from controller.planning.planner import make_plan, verify_plan
-from controller.planning.volume import fit_into_volume, hover_point, outside_box
+from controller.planning.volume import PlanRefused, fit_into_volume, hover_point, outside_box
 from controller.profile import Profile
 
 
@@ -59,3 +59,16 @@ def test_that_a_path_that_fits_from_the_hover_point_needs_no_approach() -> None:
     assert np.allclose(plan.position_m[0], hover_point(profile.flight_volume))
     assert not any(note.startswith("approach") for note in plan.notes)
     assert np.max(np.ptp(plan.position_m, axis=0)) == pytest.approx(profile.flight_volume.target_size_m, abs=0.02)
+
+
+def test_that_refuse_only_refuses_a_path_that_fits_nowhere_in_the_box() -> None:
+    strict = Profile().model_copy(
+        update={"flight_volume": Profile().flight_volume.model_copy(update={"on_violation": "refuse"})}
+    )
+    plan = make_plan(circle_from(top=True), strict)  # leaves the box from the hover point, fits higher up
+    assert np.max(np.ptp(plan.position_m, axis=0)) == pytest.approx(1.0, abs=0.02)
+    too_big = strict.model_copy(
+        update={"flight_volume": strict.flight_volume.model_copy(update={"target_size_m": 1.5})}
+    )  # 1.5 m tall: more than the 1.3 m of up room less the margins
+    with pytest.raises(PlanRefused, match="up extent"):
+        make_plan(circle_from(top=True), too_big)

@@ -1,6 +1,8 @@
 """Benchmark of pose recognition on the two real data sets (docs/gesture-eval.md quotes it).
 
-    uv run python tools/bench/gestures.py                 # the shipped rules, both data sets
+    uv run python tools/bench/gestures.py                 # the shipped recogniser (rules + prior), both data sets
+    uv run python tools/bench/gestures.py --no-prior      # the rules alone, without the synthetic pose prior
+    uv run python tools/bench/gestures.py --prior P.json  # another prior (tools/train_gesture_prior.py --out P.json)
     uv run python tools/bench/gestures.py --figures       # also redraw docs/figures/gesture-eval-*.png
     uv run python tools/bench/gestures.py --model M.json  # a trained model instead of the rules
     uv run python tools/bench/gestures.py --world         # finger states from MediaPipe's 3-D world landmarks
@@ -12,6 +14,9 @@
    hand landmarker (image mode, default profile) runs once; its landmarks are cached under
    $TMPDIR/handpilot-bench (never in the repository). Scored: the extended-finger count, and
    0/1/5-hand as fist / any point_* / open_palm.
+3. Synthetic in-between hands (controller.gestures.synthetic_views, one finger half bent, seed 5):
+   how many are named a pose at the reader's min_confidence (they should not be); our own data.
+Also timed: classify per hand (mean and p99 over the Kazuhito rows, this machine).
 Neither data set was used to train anything; see docs/gesture-eval.md for what was looked at.
 """
 
@@ -23,6 +28,7 @@ import json
 import os
 import sys
 import tempfile
+import time
 from collections import Counter
 from pathlib import Path
 
@@ -34,6 +40,7 @@ sys.path.insert(0, str(REPO))
 from controller.gestures.evaluate import Evaluation, evaluate, report_text, save_confusion_png  # noqa: E402
 from controller.gestures.model import TrainedRecognizer, load_model  # noqa: E402
 from controller.gestures.poses import PoseRecognizer, RuleRecognizer  # noqa: E402
+from controller.gestures.prior import PRIOR_PATH  # noqa: E402
 from controller.messages import HandObservation, frozen_array  # noqa: E402
 
 SHARED = REPO.parent / "shared" / "data"
@@ -54,11 +61,14 @@ def bench_kazuhito(recognizer: PoseRecognizer) -> Evaluation:
     data = np.loadtxt(KAZUHITO, delimiter=",")
     truth, predicted, items = [], [], []
     direction: Counter[str] = Counter()
+    durations_s = []
     for row_number, row in enumerate(data, start=1):
         points = row[1:].reshape(21, 2).copy()
         points[:, 0] = -points[:, 0]  # the data set's frames were mirrored
         hand = HandObservation("", 1.0, frozen_array(np.column_stack((points, np.zeros(21)))))
+        start_s = time.perf_counter()
         pose = recognizer.classify(hand, 1, 1).pose.value
+        durations_s.append(time.perf_counter() - start_s)
         if int(row[0]) == 2 and pose.startswith("point_"):
             direction[pose] += 1
         truth.append(KAZUHITO_CLASSES[int(row[0])])
@@ -67,6 +77,8 @@ def bench_kazuhito(recognizer: PoseRecognizer) -> Evaluation:
     result = evaluate(truth, predicted, items)
     print(report_text(result, f"Kazuhito00 keypoint.csv, {recognizer.name}", max_mistakes=0))
     print(f"pointer rows by direction: {dict(direction.most_common())}")
+    mean_ms, p99_ms = 1e3 * float(np.mean(durations_s)), 1e3 * float(np.percentile(durations_s, 99))
+    print(f"classify per hand: mean {mean_ms:.3f} ms, p99 {p99_ms:.3f} ms (budget < 1 ms)")
     for name in ("open", "close", "pointer"):
         print(f"  {name}: {result.recall_of(name):.3f} of rows read as the right pose (target >= 0.97)")
     return result
@@ -141,23 +153,44 @@ def bench_webcam(recognizer: PoseRecognizer) -> tuple[Evaluation, Evaluation]:
     return counts, poses
 
 
+def bench_in_between(recognizer: PoseRecognizer, count: int = 400) -> float:
+    """The share of synthetic half-bent hands named a pose at confidence >= 0.6 (lower is safer)."""
+    from controller.gestures.synthetic_views import in_between_views
+
+    named = 0
+    for points in in_between_views(count, seed=5):
+        hand = HandObservation("", 1.0, frozen_array(np.column_stack((points, np.zeros(21)))))
+        estimate = recognizer.classify(hand, 1, 1)
+        named += estimate.pose.value != "none" and estimate.confidence >= 0.6
+    share = named / count
+    print(f"synthetic in-between hands (one finger half bent) named a pose: {share:.3f} of {count}")
+    return share
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--model", type=Path, default=None, help="a trained gesture model instead of the rules")
     parser.add_argument("--world", action="store_true", help="rules read fingers from the 3-D world landmarks")
+    parser.add_argument("--no-prior", action="store_true", help="the rules alone, without the synthetic pose prior")
+    parser.add_argument(
+        "--prior", type=Path, default=PRIOR_PATH, help="another pose prior file (train_gesture_prior.py)"
+    )
     parser.add_argument("--figures", action="store_true", help="redraw docs/figures/gesture-eval-*.png")
     args = parser.parse_args()
     if not SHARED.is_dir():
         print("../shared/data not found", file=sys.stderr)
         return 2
-    rules = RuleRecognizer(use_world=args.world)
+    rules = RuleRecognizer(use_world=args.world, use_prior=not args.no_prior, prior_file=args.prior)
     recognizer: PoseRecognizer = TrainedRecognizer(load_model(args.model), rules) if args.model else rules
     kazuhito = bench_kazuhito(recognizer)
     print()
     counts, _ = bench_webcam(recognizer)
+    print()
+    bench_in_between(recognizer)
     if args.figures:
-        save_confusion_png(kazuhito, FIGURES / "gesture-eval-kazuhito.png", "Kazuhito00 keypoint.csv (rules)")
-        save_confusion_png(counts, FIGURES / "gesture-eval-webcam-counts.png", "webcam-fingers: finger count (rules)")
+        name = "rules" if args.no_prior else "rules + prior"
+        save_confusion_png(kazuhito, FIGURES / "gesture-eval-kazuhito.png", f"Kazuhito00 keypoint.csv ({name})")
+        save_confusion_png(counts, FIGURES / "gesture-eval-webcam-counts.png", f"webcam-fingers: finger count ({name})")
         print(f"figures written to {FIGURES}")
     return 0
 

@@ -2,7 +2,8 @@
 
     uv run python tools/bench/planning.py            # everything (about a minute on 2 cores)
     uv run python tools/bench/planning.py --quick    # one simulator seed
-    uv run python tools/bench/planning.py --only timing|retiming|tracking
+    uv run python tools/bench/planning.py --only timing|retiming|tracking|gain
+    uv run python tools/bench/planning.py --only tracking --seeds 10   # ten simulator seeds per flight
 
 Three parts, each printed as a markdown table (docs/planning.md quotes them):
 1. timing: make_plan on 60 s drawings (the issue's budget: 50 ms), median of 7 runs, both retimings;
@@ -12,6 +13,7 @@ Three parts, each printed as a markdown table (docs/planning.md quotes them):
 3. tracking: each plan flown on the simulated Tello (gain 0.78, lag 0.25 s, dm/s telemetry, noise),
    closed loop and the seed's open loop side by side, truth against plan, for simulator seeds 1-3,
    without drift and with 0.002 and 0.005 m/s of (unobservable) drift.
+4. gain: closed-loop flights of a drone whose velocity gain differs from the prior the tracker starts with.
 """
 
 from __future__ import annotations
@@ -163,6 +165,7 @@ def bench_tracking(found: dict[str, Trajectory], seeds: list[int]) -> None:
               " violations | breaches |")  # fmt: skip
         print("|---|---|---|---|---|---|---|")
         all_closed: list[float] = []
+        all_ratios: list[float] = []
         for name, trajectory in found.items():
             plan = make_plan(trajectory, profile)
             closed = [_fly(plan, "closed-loop", sim, seed) for seed in seeds]
@@ -170,20 +173,38 @@ def bench_tracking(found: dict[str, Trajectory], seeds: list[int]) -> None:
             rmse = [s.tracking_rmse_m for s in closed]
             ratios = [c.tracking_rmse_m / o.tracking_rmse_m for c, o in zip(closed, opened, strict=True)]
             all_closed += rmse
+            all_ratios += ratios
             print(
                 f"| {name} | {100 * statistics.mean(rmse):.2f} / {100 * max(rmse):.2f} | "
                 f"{100 * max(s.max_error_m for s in closed):.1f} | "
                 f"{100 * statistics.mean(s.tracking_rmse_m for s in opened):.1f} | {max(ratios):.2f} | "
                 f"{sum(s.limit_violations for s in closed + opened)} | {sum(s.geofence_breaches for s in closed + opened)} |"
             )
-        print(f"\nAll closed-loop flights: mean rmse {100 * statistics.mean(all_closed):.2f} cm, "
-              f"worst {100 * max(all_closed):.2f} cm.")  # fmt: skip
+        over = sum(rmse > 0.03 for rmse in all_closed)
+        print(f"\nAll {len(all_closed)} closed-loop flights: mean rmse {100 * statistics.mean(all_closed):.2f} cm, "
+              f"worst {100 * max(all_closed):.2f} cm, {over} above 3 cm; closed / open above 0.25 in "
+              f"{sum(r > 0.25 for r in all_ratios)}.")  # fmt: skip
+
+
+def bench_gain_prior() -> None:
+    """A drone whose gain differs from the prior (0.78): the six shapes, seeds 1 and 2, no drift."""
+    profile = Profile()
+    plans = {name: make_plan(_shape(name), profile) for name in SHAPES}
+    print("| drone gain | closed rmse (cm) mean | worst | violations |")
+    print("|---|---|---|---|")
+    for gain in (0.65, 0.78, 0.9, 1.0):
+        sim = profile.backend.sim.model_copy(update={"drift_mps": 0.0, "velocity_gain": gain})
+        scores = [_fly(plan, "closed-loop", sim, seed) for plan in plans.values() for seed in (1, 2)]
+        rmse = [s.tracking_rmse_m for s in scores]
+        print(f"| {gain:g} | {100 * statistics.mean(rmse):.2f} | {100 * max(rmse):.2f} | "
+              f"{sum(s.limit_violations for s in scores)} |")  # fmt: skip
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one simulator seed")
-    parser.add_argument("--only", choices=("timing", "retiming", "tracking"), default=None)
+    parser.add_argument("--seeds", type=int, default=3, help="simulator seeds 1..N per flight (default 3)")
+    parser.add_argument("--only", choices=("timing", "retiming", "tracking", "gain"), default=None)
     args = parser.parse_args()
     found = paths()
     if args.only in (None, "timing"):
@@ -195,7 +216,10 @@ def main() -> None:
         bench_retiming(found)
     if args.only in (None, "tracking"):
         print("\n## Tracking")
-        bench_tracking(found, [1] if args.quick else [1, 2, 3])
+        bench_tracking(found, [1] if args.quick else list(range(1, args.seeds + 1)))
+    if args.only in (None, "gain"):
+        print("\n## A drone gain other than the prior\n")
+        bench_gain_prior()
 
 
 if __name__ == "__main__":
