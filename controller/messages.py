@@ -182,8 +182,9 @@ class Trajectory:
 class FlightPlan:
     """Position, velocity and acceleration every control period, drone frame.
 
-    ``t_s`` starts at 0 at the beginning of the path; ``position_m[0]`` is the hover point the drone
-    reaches after takeoff.
+    ``t_s`` starts at 0 when the tracker takes over after takeoff; ``position_m[0]`` is the hover point
+    the drone reaches after takeoff, from which an approach (when the path needs one) leads to the
+    drawn path placed in the flight volume.
     """
 
     dt_s: float

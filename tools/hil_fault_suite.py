@@ -72,8 +72,9 @@ class Flight:
 
     @property
     def landed_safely(self) -> bool:
-        """On the ground at the end, by a landing (not motors cut), and the daemon says so."""
-        return bool(self.summary.get("landed")) and self.mock.get("final_phase") == FlightPhase.LANDED.value
+        """Took off, and is on the ground at the end by a landing (not motors cut), and the daemon says so."""
+        landed = bool(self.summary.get("landed")) and self.mock.get("final_phase") == FlightPhase.LANDED.value
+        return self.took_off and landed
 
     @property
     def left_without_commands(self) -> bool:
@@ -177,7 +178,7 @@ def path_text(flights: list[Flight]) -> str:
 
 def table(flights: list[Flight]) -> str:
     header = (
-        "| faults (SPEC) | flights | faults injected | took off | completed | safe landings | "
+        "| faults (SPEC) | runs | faults injected | took off | completed | safe landings | "
         "failsafe exits | crashes | left flying without commands | lost cmd / reply / state | max telemetry age s | "
         "path error max / RMS m |\n"
         "|---|---|---|---|---|---|---|---|---|---|---|---|\n"

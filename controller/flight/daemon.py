@@ -8,6 +8,7 @@ the backend is closed, which lands a drone that is still airborne.
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 import threading
@@ -102,12 +103,15 @@ class RunSummary:
         }
 
 
-def tick_record(out: TickOutput, index: int, telemetry: Telemetry | None, truth: Any = None) -> dict[str, Any]:
-    """One flight-log line for a tick."""
+def tick_record(
+    out: TickOutput, index: int, telemetry: Telemetry | None, truth: Any = None, skipped: int = 0
+) -> dict[str, Any]:
+    """One flight-log line for a tick (``skipped``: periods lost to an overrun just before it)."""
     r = out.reading
     sp = out.command.setpoint
     return {
         "tick": index,
+        "skipped": skipped,
         "t_s": out.t_s,
         "state": out.state,
         "gesture": {
@@ -225,6 +229,10 @@ def run_daemon(
     try:
         backend.connect()
         feed.start()
+        # Everything alive now (libraries, models, a replay's frames) moves out of the collector's
+        # reach: a full collection over it would stall one tick by several milliseconds.
+        gc.collect()
+        gc.freeze()
         ticker = Ticker(clock, profile.control.rate_hz)
         while True:
             tick = ticker.next()
@@ -252,7 +260,7 @@ def run_daemon(
             airborne = not controller.on_ground(now_s, telemetry)
             visited.extend(t.target for t in out.transitions if t.target not in visited)
             if log is not None:
-                log.write(tick_record(out, tick.index, telemetry, backend_truth(backend)))
+                log.write(tick_record(out, tick.index, telemetry, backend_truth(backend), tick.skipped))
             status.show(out, telemetry, 1.0 / ticker.period_s)
             summary.ticks += 1
             if out.finished:
@@ -271,6 +279,7 @@ def run_daemon(
         elif summary.exit_reason == "emergency":
             summary.exit_code = EXIT_FAILURE  # the motors were stopped in the air: not a safe landing
     finally:
+        gc.unfreeze()
         feed.stop()
         final = backend.telemetry()
         end_s = clock.now_s()

@@ -14,7 +14,9 @@
    hand landmarker (image mode, default profile) runs once; its landmarks are cached under
    $TMPDIR/handpilot-bench (never in the repository). Scored: the extended-finger count, and
    0/1/5-hand as fist / any point_* / open_palm.
-3. Synthetic in-between hands (controller.gestures.synthetic_views, one finger half bent, seed 5):
+3. ../shared/data/video/*.mp4: frames in time ranges labelled by eye this session (VIDEO_LABELS;
+   transitions between poses left out), MediaPipe in video mode, landmarks cached like the webcam's.
+4. Synthetic in-between hands (controller.gestures.synthetic_views, one finger half bent, seed 5):
    how many are named a pose at the reader's min_confidence (they should not be); our own data.
 Also timed: classify per hand (mean and p99 over the Kazuhito rows, this machine).
 Neither data set was used to train anything; see docs/gesture-eval.md for what was looked at.
@@ -48,6 +50,16 @@ KAZUHITO = SHARED / "landmarks" / "kazuhito00" / "keypoint.csv"
 WEBCAM = SHARED / "images" / "webcam-fingers"
 FIGURES = REPO / "docs" / "figures"
 KAZUHITO_CLASSES = {0: "open", 1: "close", 2: "pointer"}
+VIDEOS = SHARED / "video"
+# (first frame, last frame, pose) per video, labelled by eye from contact sheets; frames between
+# the ranges are transitions (half-closed hands, the hand entering) and are not scored.
+VIDEO_LABELS: dict[str, tuple[tuple[int, int, str], ...]] = {
+    "open_hand_moving_640x360.mp4": ((36, 201, "open_palm"),),
+    "raise_fist_thumbsup_1280x720.mp4": ((32, 44, "fist"), (56, 194, "thumbs_up")),
+    "selfie_palm_fist_wave_720x1280_hevc.mp4": (
+        (0, 24, "open_palm"), (28, 34, "fist"), (54, 120, "open_palm"), (130, 134, "fist"), (156, 177, "thumbs_up"),
+    ),
+}  # fmt: skip
 
 
 def kazuhito_group(pose: str) -> str:
@@ -102,6 +114,8 @@ def webcam_landmarks() -> list[dict[str, object]]:
     with native_stderr_silenced(), Landmarker(PerceptionProfile(), mode="image") as landmarker:
         for index, row in enumerate(rows):
             image = cv2.imread(str(WEBCAM / row["filename"]))
+            if image is None:
+                raise SystemExit(f"{WEBCAM / row['filename']}: not a readable image")
             frame = landmarker.detect(image, 0.0, index, row["filename"])
             hands = [
                 {"handedness": h.handedness, "image": h.image.tolist(),
@@ -153,6 +167,50 @@ def bench_webcam(recognizer: PoseRecognizer) -> tuple[Evaluation, Evaluation]:
     return counts, poses
 
 
+def video_landmarks() -> dict[str, list[dict[str, object]]]:
+    """MediaPipe's landmarks (video mode) for every frame of the labelled videos, cached."""
+    cache = Path(os.environ.get("TMPDIR", tempfile.gettempdir())) / "handpilot-bench" / "videos.json"
+    if cache.is_file():
+        cached: dict[str, list[dict[str, object]]] = json.loads(cache.read_text())
+        return cached
+    from controller.gestures.inputs import hand_frames
+    from controller.profile import PerceptionProfile
+
+    out: dict[str, list[dict[str, object]]] = {}
+    for name in VIDEO_LABELS:
+        out[name] = [
+            {"frame": f.frame_index, "w": f.width_px, "h": f.height_px,
+             "image": None if f.hand is None else f.hand.image.tolist()}
+            for f in hand_frames(str(VIDEOS / name), PerceptionProfile())
+        ]  # fmt: skip
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    cache.write_text(json.dumps(out))
+    return out
+
+
+def bench_videos(recognizer: PoseRecognizer) -> Evaluation:
+    """Poses read in the labelled frame ranges of the shared videos (a frame without a hand: no_hand)."""
+    truth, predicted, items = [], [], []
+    for name, frames in video_landmarks().items():
+        for item in frames:
+            index = int(str(item["frame"]))
+            label = next((pose for first, last, pose in VIDEO_LABELS[name] if first <= index <= last), None)
+            if label is None:
+                continue
+            image = item["image"]
+            if image is None:
+                guess = "no_hand"
+            else:
+                hand = HandObservation("", 1.0, frozen_array(image))
+                guess = recognizer.classify(hand, int(str(item["w"])), int(str(item["h"]))).pose.value
+            truth.append(label)
+            predicted.append(guess)
+            items.append(f"{name}#{index}")
+    result = evaluate(truth, predicted, items)
+    print(report_text(result, f"shared videos, frames labelled by eye, {recognizer.name}", max_mistakes=20))
+    return result
+
+
 def bench_in_between(recognizer: PoseRecognizer, count: int = 400) -> float:
     """The share of synthetic half-bent hands named a pose at confidence >= 0.6 (lower is safer)."""
     from controller.gestures.synthetic_views import in_between_views
@@ -185,6 +243,8 @@ def main() -> int:
     kazuhito = bench_kazuhito(recognizer)
     print()
     counts, _ = bench_webcam(recognizer)
+    print()
+    bench_videos(recognizer)
     print()
     bench_in_between(recognizer)
     if args.figures:
