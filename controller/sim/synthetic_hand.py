@@ -31,7 +31,7 @@ from controller.sim.hand_model import (
     hand_landmarks_m,
     interpolate_shapes,
 )
-from controller.trajectory.path_csv import save_path_csv
+from controller.sim.path_csv import save_path_csv
 
 Script = Literal["path", "full"]
 SHAPES = ("circle", "figure8", "spiral", "line", "star", "zigzag")
@@ -395,7 +395,7 @@ class SynthOptions:
 
 def synth_to_files(options: SynthOptions, recording_path: str | Path, truth_path: str | Path) -> tuple[Path, int, int]:
     """Synthesize per ``options`` and write recording + TRUTH.csv: (recording file, frames, frames with a hand)."""
-    from controller.trajectory.path_csv import load_path_csv
+    from controller.sim.path_csv import load_path_csv
 
     if not 10.0 < options.fov_deg < 170.0:
         raise UsageError(f"--fov-deg must be between 10 and 170, got {options.fov_deg:g}")

@@ -19,11 +19,11 @@ from controller.messages import FloatArray, HandFrame, HandObservation, Pose, Tr
 from controller.perception.camera import CameraModel
 from controller.perception.recording import RecordingHeader, load_recording
 from controller.profile import Profile, TrajectoryProfile
+from controller.sim.path_csv import load_path_csv
 from controller.trajectory.diagnostics import ridge_degree_table, smoothing_residuals, truth_errors
 from controller.trajectory.handpose import estimate_hand_pose
 from controller.trajectory.io import save_trajectory, trajectory_to_json
 from controller.trajectory.path import PathRecorder
-from controller.trajectory.path_csv import load_path_csv
 from controller.trajectory.seed_method import SeedPoseEstimator
 from controller.trajectory.smoothing import smooth
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from controller.cli import main
+from controller.sim.path_csv import save_path_csv
 from controller.trajectory.io import load_trajectory
-from controller.trajectory.path_csv import save_path_csv
 
 
 def _synth(tmp_path: Path, *extra: str, shape: str = "figure8") -> tuple[Path, Path]:
