@@ -63,6 +63,10 @@ THUMB_FREE_WIDTH = 0.07
 # ... and a thumb folded across the palm has its tip inside the palm (the polygon of the wrist and
 # the four knuckles), where no other landmark lies to measure the clearance against.
 PALM_OUTSIDE_WIDTH = 0.05  # palm widths
+# A thumbs-up (or down) needs the thumb to stand out of the fist (thumb_standout) by at least half
+# of its two free phalanges (~0.9 palm widths), not merely lie free along the side of the fist.
+THUMB_STANDOUT_MID = 0.45  # palm widths
+THUMB_STANDOUT_WIDTH = 0.08
 
 
 # Plain-float arithmetic (math, not numpy, for these scalars) keeps a hand's reading well under the
@@ -164,6 +168,22 @@ def _signed_distance_outside(polygon: FloatArray, point: FloatArray) -> float:
             if px < crossing_x:
                 inside = not inside
     return -nearest if inside else nearest
+
+
+def thumb_standout(points: FloatArray) -> float:
+    """How far the thumb tip stands beyond the four fingers along the thumb's own direction, in palm widths.
+
+    Measured from the thumb MCP towards its tip: the tip's reach minus the furthest reach of any
+    landmark of the other fingers. A thumbs-up thumb stands out of the fist by about its two free
+    phalanges (~0.9 palm widths); a thumb resting on the curled fingers hardly stands out at all.
+    """
+    width = palm_width(points)
+    direction = points[THUMB[3]] - points[THUMB[1]]
+    length = _norm(direction)
+    if width < _EPS or length < _EPS:
+        return 0.0
+    reach = (points[INDEX[0] :] - points[THUMB[1]]) @ (direction / length)
+    return (length - float(reach.max())) / width
 
 
 def read_fingers(points: FloatArray) -> FingerReading:

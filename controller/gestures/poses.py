@@ -6,8 +6,8 @@ its pattern (the product of the per-finger probabilities from ``geometry.read_fi
 clearly it points the way it should. The best pose wins only if its score is at least
 ``MIN_POSE_SCORE``. When no pose reaches it, the shipped pose prior (prior.py, an MLP trained only on
 synthetic hands) looks at the whole hand: if it is sure (``PRIOR_MIN_PROBABILITY``) that the hand
-is an open palm, a fist or a pointing hand, that family is named (the thumb and the pointing
-direction still decide which member); otherwise the answer is ``Pose.NONE``: it never forces a pose.
+is an open palm, a fist or a pointing hand, that family is named (the index's direction decides
+which pointing pose); otherwise the answer is ``Pose.NONE``: it never forces a pose.
 
 Directions are the user's own: the user faces the camera, so their left is the image's right (+x in
 the unmirrored image). ``point_left`` means the index finger points to the user's left.
@@ -25,12 +25,15 @@ import numpy as np
 from controller.gestures.geometry import (
     INDEX,
     THUMB,
+    THUMB_STANDOUT_MID,
+    THUMB_STANDOUT_WIDTH,
     FingerReading,
     image_points_px,
     palm_center_norm,
     palm_width,
     read_fingers,
     sigmoid,
+    thumb_standout,
 )
 from controller.gestures.prior import PRIOR_PATH, load_prior
 from controller.messages import FingerStates, FloatArray, HandObservation, Pose
@@ -69,11 +72,9 @@ _POINTS = {  # image direction (x right, y down) of each pointing pose, from the
     Pose.POINT_LEFT: (1.0, 0.0),  # the user's left is the image's right
     Pose.POINT_RIGHT: (-1.0, 0.0),
 }
-# The poses of the prior's families (pointing aside); the first is the answer when the rules' scores tie.
-_FAMILIES: dict[str, tuple[Pose, ...]] = {
-    "open": (Pose.OPEN_PALM,),
-    "fist": (Pose.FIST, Pose.THUMBS_UP, Pose.THUMBS_DOWN),
-}
+# What the prior's families are named. A fist-family hand is a plain fist: thumbs-up and thumbs-down
+# (which carries `land`) come only from the rules, which check that the thumb stands out of the fist.
+_FAMILY_POSES = {"open": Pose.OPEN_PALM, "fist": Pose.FIST}
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,10 +126,12 @@ def pose_scores(image_px: FloatArray, reading: FingerReading) -> dict[Pose, floa
     }
     thumb = image_px[THUMB[3]] - image_px[THUMB[1]]
     up, down = direction_confidence(thumb, (0.0, -1.0)), direction_confidence(thumb, (0.0, 1.0))
+    # A thumbs-up or -down thumb must stand out of the fist, not just lie free along its side.
+    standing_out = sigmoid((thumb_standout(image_px) - THUMB_STANDOUT_MID) / THUMB_STANDOUT_WIDTH)
     thumb_only = best.pop(Pose.THUMBS_UP)
     best.pop(Pose.THUMBS_DOWN)
-    best[Pose.THUMBS_UP] = thumb_only * up
-    best[Pose.THUMBS_DOWN] = thumb_only * down
+    best[Pose.THUMBS_UP] = thumb_only * up * standing_out
+    best[Pose.THUMBS_DOWN] = thumb_only * down * standing_out
     # A fist is four curled fingers with the thumb anywhere except held out up or down.
     best[Pose.FIST] *= 1.0 - reading.thumb * max(up, down)
     index = image_px[INDEX[3]] - image_px[INDEX[0]]
@@ -150,14 +153,11 @@ def decide(scores: dict[Pose, float], min_score: float = MIN_POSE_SCORE) -> tupl
     return pose, score
 
 
-def prior_decision(
-    image_px: FloatArray, scores: dict[Pose, float], prior_file: str | Path = PRIOR_PATH
-) -> tuple[Pose, float] | None:
+def prior_decision(image_px: FloatArray, prior_file: str | Path = PRIOR_PATH) -> tuple[Pose, float] | None:
     """The prior's pose for a hand the rules left undecided, and its confidence; None if it is not sure.
 
-    A fist-family hand becomes the fist, thumbs-up or thumbs-down that the rules score highest; a
-    pointing hand points the way its index does (``direction_confidence``, so a diagonal finger is
-    still not named).
+    An open or fist-family hand is named ``open_palm`` or ``fist``; a pointing hand points the way its
+    index does (``direction_confidence``, so a diagonal finger is still not named).
     """
     probabilities = load_prior(prior_file).probabilities(image_px)
     family = max(probabilities, key=probabilities.__getitem__)
@@ -171,10 +171,8 @@ def prior_decision(
         )
         confidence = probability * clarity
         return (pose, confidence) if confidence >= MIN_POSE_SCORE else None
-    members = _FAMILIES.get(family)
-    if members is None:  # "other": a shape none of the prior's families has
-        return None
-    return max(members, key=scores.__getitem__), probability  # max keeps the first of equals
+    named = _FAMILY_POSES.get(family)  # None for "other": a shape none of the named families has
+    return None if named is None else (named, probability)
 
 
 @dataclass(frozen=True, slots=True)
@@ -209,10 +207,9 @@ class RuleRecognizer:
         extent = float(np.ptp(image_px, axis=0).max())
         if extent <= 0.0 or palm_width(image_px) < MIN_PALM_FRACTION * extent:
             return PoseEstimate(Pose.NONE, 1.0, reading.states(), palm_center_norm(hand))
-        scores = pose_scores(image_px, reading)
-        pose, confidence = decide(scores, self.min_score)
+        pose, confidence = decide(pose_scores(image_px, reading), self.min_score)
         if pose == Pose.NONE and self.use_prior:
-            pose, confidence = prior_decision(image_px, scores, self.prior_file) or (pose, confidence)
+            pose, confidence = prior_decision(image_px, self.prior_file) or (pose, confidence)
         return PoseEstimate(pose, confidence, reading.states(), palm_center_norm(hand))
 
 

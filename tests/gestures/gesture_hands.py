@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from controller.gestures.examples import finger_shape, hand_points_m
+from controller.gestures.examples import CURLED_DEG, finger_shape, hand_points_m
 from controller.messages import FloatArray, HandFrame, HandObservation, frozen_array
-from controller.sim.hand_model import OK_SIGN, OPEN_PALM, HandShape
+from controller.sim.hand_model import FINGERS, OK_SIGN, OPEN_PALM, HandShape
 
 WIDTH_PX, HEIGHT_PX, FOCAL_PX = 640, 480, 550.0
 SHAPES: dict[str, tuple[HandShape, bool]] = {
@@ -21,6 +21,11 @@ SHAPES: dict[str, tuple[HandShape, bool]] = {
     "three": finger_shape("index middle ring", thumb_out=False),
     "four": finger_shape("index middle ring pinky", thumb_out=False),
     "shaka": finger_shape("pinky", thumb_out=True),
+    # curled fingers, the thumb barely spread and a little bent: it lies up along the side of the fist
+    "thumb_along": (
+        HandShape({f: CURLED_DEG for f in FINGERS}, thumb_flex_deg=(10.0, 30.0, 20.0), thumb_abduction_deg=20.0),
+        False,
+    ),
 }
 
 

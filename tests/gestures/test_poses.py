@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from gesture_hands import HEIGHT_PX, WIDTH_PX, observe
 
+from controller.gestures.geometry import thumb_standout
 from controller.gestures.poses import RuleRecognizer, classify_hand
 from controller.messages import HandObservation, Pose, frozen_array
 
@@ -63,6 +66,31 @@ def test_that_a_fist_with_the_thumb_out_sideways_is_a_fist() -> None:
     estimate = classify_hand(observe("thumb_only", roll_deg=45.0), WIDTH_PX, HEIGHT_PX)
     assert estimate.pose == Pose.FIST
     assert estimate.fingers.thumb  # the finger reading still says the thumb is out
+
+
+@pytest.mark.parametrize("handedness", HANDS)
+@pytest.mark.parametrize("down", [False, True])
+def test_that_a_thumb_held_along_the_fist_is_a_fist_not_thumbs_up_or_down(handedness: str, down: bool) -> None:
+    # The thumb lies up along the side of the fist: its tip stands free of the other landmarks (so the
+    # finger reading says "out"), but it does not stand out of the fist.
+    upright = observe("thumb_along", handedness=handedness)
+    thumb = (upright.image[4, :2] - upright.image[2, :2]) * (WIDTH_PX, HEIGHT_PX)
+    roll_deg = -math.degrees(math.atan2(thumb[0], -thumb[1])) + (180.0 if down else 0.0)  # thumb vertical
+    hand = observe("thumb_along", handedness=handedness, roll_deg=roll_deg)
+    points = hand.image[:, :2] * (WIDTH_PX, HEIGHT_PX)
+    assert thumb_standout(points) < 0.3
+    rules = RuleRecognizer(use_prior=False).classify(hand, WIDTH_PX, HEIGHT_PX)
+    assert rules.fingers.thumb and rules.pose == Pose.NONE  # no thumbs-up/down, and no clean fist either
+    assert classify_hand(hand, WIDTH_PX, HEIGHT_PX).pose == Pose.FIST  # the prior sees a fist
+
+
+def test_that_the_thumb_standout_is_in_palm_widths_whatever_the_size_and_roll() -> None:
+    hand = observe("thumb_only")
+    points = hand.image[:, :2] * (WIDTH_PX, HEIGHT_PX)
+    a = math.radians(70.0)
+    turned = 3.0 * points @ np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]).T
+    assert thumb_standout(turned) == pytest.approx(thumb_standout(points))
+    assert thumb_standout(points) > 0.6  # the model hand's thumbs-up thumb stands well out of the fist
 
 
 def test_that_diagonal_pointing_is_never_confident() -> None:

@@ -71,6 +71,7 @@ def test_that_the_prior_decides_only_what_the_rules_leave_undecided() -> None:
             estimate = with_prior.classify(hand, 1, 1)
             if estimate.pose != Pose.NONE:
                 assert estimate.confidence >= 0.5
+                assert estimate.pose not in (Pose.THUMBS_UP, Pose.THUMBS_DOWN)  # those only from the rules
                 named.append(_family(estimate.pose) == family)
     assert len(named) >= 20  # the rules leave many synthetic views undecided ...
     assert sum(named) / len(named) > 0.8  # ... and the prior names most of them right

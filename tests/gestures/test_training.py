@@ -170,7 +170,7 @@ def test_that_the_scores_are_precision_recall_and_f1() -> None:
     result = evaluate(truth, predicted, ["a", "b", "c", "d", "e"])
     fist = next(s for s in result.scores if s.name == "fist")
     ok = next(s for s in result.scores if s.name == "ok")
-    assert (fist.precision, fist.recall) == (1.0, pytest.approx(2 / 3))
+    assert fist.precision == 1.0 and fist.recall == pytest.approx(2 / 3)
     assert (ok.precision, ok.recall, ok.f1) == (0.5, 0.5, 0.5)
     assert result.classes == ("fist", "ok", "none")
     assert result.confusion.tolist() == [[2, 1, 0], [0, 1, 1], [0, 0, 0]]
