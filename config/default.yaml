@@ -18,6 +18,7 @@ perception:
   retry_passes: [pad, flip]    # a frame with no hand is retried: padded inside a border, then mirrored
   retry_pad_fraction: 0.25     # that border per side, as a fraction of the longer image side
   retry_in_video: false        # retry in video mode too (up to 3x the cost on frames without a hand)
+  image_mirror_ensemble: true  # stills only: also run on the mirrored image, keep the surer view per hand (2x cost)
   filter:
     enabled: true
     process_noise_px_per_s2: 1000.0  # std of the landmarks' acceleration, px/s^2

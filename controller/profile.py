@@ -85,6 +85,9 @@ class PerceptionProfile(Section):
     retry_passes: tuple[Literal["pad", "flip"], ...] = ("pad", "flip")
     retry_pad_fraction: Annotated[float, Field(gt=0, le=1)] = 0.25  # border per side, of the longer image side
     retry_in_video: StrictBool = False  # also retry in video mode (up to 3x the cost on frames without a hand)
+    # IMAGE mode (stills) only: run every pass on the mirrored image too and keep, per hand, the view
+    # with the higher handedness confidence (the landmark model is not mirror-symmetric); 2x the cost.
+    image_mirror_ensemble: StrictBool = True
     filter: LandmarkFilterProfile = LandmarkFilterProfile()
 
 

@@ -55,7 +55,7 @@ def run_command(
     uri = backend_uri or profile.backend.uri
     clock = choose_clock(clock_kind, source, uri)
     log_dir = log_dir or DEFAULT_LOG_ROOT / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    feed = open_feed(source, profile, clock, start_s=clock.now_s())
+    feed = open_feed(source, profile, clock, start_s=None)  # placed when the loop starts, after connecting
     if isinstance(feed, LiveFeed):
         keep_loop_off_the_perception_core()
     backend = open_backend(uri, profile, clock)

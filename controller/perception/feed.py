@@ -78,25 +78,37 @@ class HandFeed(Protocol):
 class ReplayFeed:
     """A recording replayed on the caller's clock, its first frame at ``start_s``.
 
+    With ``start_s=None`` the first frame is placed at ``clock.now_s()`` when ``start`` is called, so
+    time spent before the loop starts (connecting to a drone) does not eat into the recording.
     A recording cut off or corrupt part-way plays up to the bad line; ``error`` then names the line.
     """
 
-    def __init__(self, recording_path: str | Path, start_s: float) -> None:
+    def __init__(self, recording_path: str | Path, start_s: float | None, clock: Clock | None = None) -> None:
+        if start_s is None and clock is None:
+            raise ValueError("a replay placed at start() needs the clock to read then")
         self.path = Path(recording_path)
         self.header: RecordingHeader = read_header(self.path)
         self.error: str | None = None
-        frames: list[HandFrame] = []
+        self._recorded: list[HandFrame] = []
         try:
-            frames.extend(iter_frames(self.path))
+            self._recorded.extend(iter_frames(self.path))
         except RecordingError as exc:
             self.error = str(exc)
-        offset_s = start_s - frames[0].t_s if frames else 0.0
-        # Adding an offset of exactly 0.0 leaves every t_s bit-identical to the recording.
-        self._frames = [dataclasses.replace(f, t_s=f.t_s + offset_s) for f in frames] if offset_s else frames
-        self._times_s = [f.t_s for f in self._frames]
+        self._clock = clock
+        self._frames: list[HandFrame] = []
+        self._times_s: list[float] = []
         self._last_now_s = float("-inf")
         self._returned: set[int] = set()
         self._started = False
+        if start_s is not None:
+            self._place(start_s)
+
+    def _place(self, start_s: float) -> None:
+        frames = self._recorded
+        offset_s = start_s - frames[0].t_s if frames else 0.0
+        # Adding an offset of exactly 0.0 leaves every t_s bit-identical to the recording.
+        self._frames = [dataclasses.replace(f, t_s=f.t_s + offset_s) for f in frames] if offset_s else list(frames)
+        self._times_s = [f.t_s for f in self._frames]
 
     @property
     def camera(self) -> CameraModel:
@@ -108,6 +120,8 @@ class ReplayFeed:
         return list(self._frames)
 
     def start(self) -> None:
+        if not self._started and self._clock is not None and not self._times_s:
+            self._place(self._clock.now_s())
         self._started = True
 
     def latest(self, now_s: float) -> HandFrame | None:
@@ -599,9 +613,12 @@ class LiveFeed:
 # --- choosing a feed ----------------------------------------------------------------------------------
 
 
-def open_feed(source_spec: str, profile: Profile, clock: Clock, start_s: float) -> HandFeed:
-    """A feed for ``webcam:N``, ``video:PATH``, ``images:PATH``, ``replay:PATH`` or a bare path."""
+def open_feed(source_spec: str, profile: Profile, clock: Clock, start_s: float | None) -> HandFeed:
+    """A feed for ``webcam:N``, ``video:PATH``, ``images:PATH``, ``replay:PATH`` or a bare path.
+
+    ``start_s=None``: the source's first frame is placed when the feed is started.
+    """
     spec = parse_source(source_spec)
     if spec.kind == "replay":
-        return ReplayFeed(spec.target, start_s)
+        return ReplayFeed(spec.target, start_s, clock)
     return LiveFeed(source_spec, profile, clock, start_s)

@@ -3,6 +3,11 @@
 Handedness: on unmirrored images the Tasks API already reports the person's own hand (checked on
 MediaPipe's sample photos: the right hand in thumbs-up.png is "Right", the left hand in
 hand_thumb_up.jpg is "Left"), which is what messages.HandObservation wants, so labels pass through.
+
+Mirror ensemble (IMAGE mode, ``perception.image_mirror_ensemble``): every pass also runs on the
+mirrored image; when both views see the same hand, the one MediaPipe is surer of (handedness
+confidence) is kept. The landmark model is not mirror-symmetric, and on a few photos one view draws a
+raised finger curled; docs/perception.md gives what it buys.
 """
 
 from __future__ import annotations
@@ -51,6 +56,33 @@ def _mirrored(hand: HandObservation) -> HandObservation:
     return HandObservation(handedness, hand.score, frozen_array(image), None if world is None else frozen_array(world))
 
 
+def _center_inside(hand: HandObservation, other: HandObservation) -> bool:
+    """Whether the centre of ``hand``'s landmarks lies in the box of ``other``'s (image x, y)."""
+    center = hand.image[:, :2].mean(axis=0)
+    return bool(np.all(other.image[:, :2].min(axis=0) <= center) and np.all(center <= other.image[:, :2].max(axis=0)))
+
+
+def merge_mirror_views(direct: list[HandObservation], mirrored: list[HandObservation]) -> list[HandObservation]:
+    """The hands of an image and of its mirror (already mapped back), one per hand.
+
+    A direct hand and a mirrored one are the same hand when each one's landmark centre lies in the
+    other's landmark box; of the two, the higher handedness confidence wins (ties: the direct view),
+    a criterion that needs no labels. Mirrored hands with no direct twin count only when the direct
+    view found nothing (as the ``flip`` retry does), so the mirror never adds a hand beside one found.
+    """
+    if not direct:
+        return list(mirrored)
+    merged = []
+    unused = list(mirrored)
+    for hand in direct:
+        twin = next((m for m in unused if _center_inside(hand, m) and _center_inside(m, hand)), None)
+        if twin is not None:
+            unused.remove(twin)
+            hand = twin if twin.score > hand.score else hand
+        merged.append(hand)
+    return merged
+
+
 def _unpadded(hand: HandObservation, border_px: int, width_px: int, height_px: int) -> HandObservation:
     """A hand found in the image padded by ``border_px`` per side, in the original image's coordinates."""
     image = np.array(hand.image)
@@ -65,9 +97,10 @@ class Landmarker:
     """Hand landmarks for one image at a time; a context manager that closes MediaPipe's landmarker.
 
     ``mode="video"`` tracks the hand from frame to frame (cheaper, steadier; frames must come with
-    increasing ``t_s``); ``mode="image"`` runs the palm detector on every image. A frame where nothing
-    is found is tried again with the profile's ``retry_passes`` (always in image mode, in video mode
-    only with ``retry_in_video``); docs/perception.md gives what they buy.
+    increasing ``t_s``); ``mode="image"`` runs the palm detector on every image, and with the profile's
+    ``image_mirror_ensemble`` every pass on the mirrored image too (twice the cost; video mode never).
+    A frame where nothing is found is tried again with the profile's ``retry_passes`` (always in image
+    mode, in video mode only with ``retry_in_video``); docs/perception.md gives what they buy.
     """
 
     def __init__(
@@ -88,6 +121,7 @@ class Landmarker:
         self.retries_succeeded = 0
         self._last_timestamp_ms = -1
         self._closed = False
+        self._mirror_ensemble = mode == "image" and perception.image_mirror_ensemble
         wants_retry = bool(perception.retry_passes) and (mode == "image" or perception.retry_in_video)
 
         def create(running_mode: Any) -> Any:
@@ -130,6 +164,8 @@ class Landmarker:
             timestamp_ms = max(round(t_s * 1000.0), self._last_timestamp_ms + 1)
             self._last_timestamp_ms = timestamp_ms
             hands = self._run_video(rgb, timestamp_ms)
+        elif self._mirror_ensemble:
+            hands = self._both_views(rgb, "direct")
         else:
             hands = self._run_image(rgb)
         if not hands and self._image_landmarker is not None:
@@ -155,19 +191,38 @@ class Landmarker:
         landmarker = self._image_landmarker or self._landmarker
         return _observations(landmarker.detect(mp.Image(image_format=mp.ImageFormat.SRGB, data=rgb)))
 
-    def _retry(self, rgb: np.ndarray) -> list[HandObservation]:
-        """The profile's retry passes on a frame with no hand, in order; the first that finds one wins."""
+    def _run_pass(self, rgb: np.ndarray, name: Literal["direct", "pad", "flip"]) -> list[HandObservation]:
+        """One image-mode pass over an RGB image, landmarks mapped back to that image's coordinates."""
+        if name == "direct":
+            return self._run_image(rgb)
+        if name == "flip":
+            return [_mirrored(h) for h in self._run_image(np.ascontiguousarray(rgb[:, ::-1]))]
         import cv2
 
         height, width = rgb.shape[:2]
+        border = max(1, round(self.perception.retry_pad_fraction * max(width, height)))
+        padded = cv2.copyMakeBorder(rgb, border, border, border, border, cv2.BORDER_CONSTANT, value=(0, 0, 0))
+        return [_unpadded(h, border, width, height) for h in self._run_image(padded)]
+
+    def _both_views(self, rgb: np.ndarray, name: Literal["direct", "pad"]) -> list[HandObservation]:
+        """A pass over the image and over its mirror, merged (``merge_mirror_views``)."""
+        mirrored = [_mirrored(h) for h in self._run_pass(np.ascontiguousarray(rgb[:, ::-1]), name)]
+        return merge_mirror_views(self._run_pass(rgb, name), mirrored)
+
+    def _retry(self, rgb: np.ndarray) -> list[HandObservation]:
+        """The profile's retry passes on a frame with no hand, in order; the first that finds one wins.
+
+        With the mirror ensemble each pass runs on both views, so ``flip`` (the mirror of the direct
+        pass, already run) is skipped.
+        """
         self.retries_attempted += 1
         for name in self.perception.retry_passes:
-            if name == "pad":
-                border = max(1, round(self.perception.retry_pad_fraction * max(width, height)))
-                padded = cv2.copyMakeBorder(rgb, border, border, border, border, cv2.BORDER_CONSTANT, value=(0, 0, 0))
-                hands = [_unpadded(h, border, width, height) for h in self._run_image(padded)]
+            if self._mirror_ensemble:
+                if name == "flip":
+                    continue
+                hands = self._both_views(rgb, name)
             else:
-                hands = [_mirrored(h) for h in self._run_image(np.ascontiguousarray(rgb[:, ::-1]))]
+                hands = self._run_pass(rgb, name)
             if hands:
                 self.retries_succeeded += 1
                 return hands

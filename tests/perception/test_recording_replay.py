@@ -159,3 +159,21 @@ def test_that_frames_after_gives_every_frame_in_a_window(
     window = feed.frames_after(0.1, 0.3)
     assert [f.frame_index for f in window] == [i for i, f in enumerate(feed.frames) if 0.1 < f.t_s <= 0.3]
     assert window and feed.frames_after(0.3, 0.3) == []
+
+
+def test_that_a_replay_opened_without_a_start_is_placed_when_started(tmp_path: Path) -> None:
+    from controller.clock import FakeClock
+    from controller.messages import HandFrame
+    from controller.perception.camera import CameraModel
+    from controller.perception.recording import RecordingWriter
+
+    path = tmp_path / "rec.jsonl"
+    with RecordingWriter(path, CameraModel.from_fov(640, 480, 60.0)) as writer:
+        for k in range(5):
+            writer.write(HandFrame(t_s=100.0 + k / 30, frame_index=k, width_px=640, height_px=480))
+    clock = FakeClock(3.0)
+    feed = ReplayFeed(path, start_s=None, clock=clock)
+    clock.advance(8.0)  # a slow connect to the drone before the loop starts
+    feed.start()
+    first = feed.latest(clock.now_s())
+    assert first is not None and first.frame_index == 0 and first.t_s == 11.0

@@ -5,7 +5,8 @@
 ../shared/data/images/webcam-fingers/labels.csv gives each frame's hand box. A frame counts as found
 when a detected hand's landmark centre lies in the box; a false hand is any hand whose centre lies
 outside it, or any hand beyond the first. Each image is its own picture (IMAGE mode). Compared: no
-retry (bare MediaPipe with default settings), each retry pass alone, and the profile's default.
+retry (bare MediaPipe with default settings), each retry pass alone, both passes, all without the
+mirror ensemble, and the profile's default (both passes with the mirror ensemble).
 docs/perception.md quotes the figures. Needs ../shared/data and the model (uv run handpilot setup).
 """
 
@@ -34,15 +35,21 @@ def main() -> None:
     if unreadable:
         raise SystemExit(f"unreadable images: {' '.join(unreadable)}")
     profile = load_profile()
-    variants: list[tuple[str, tuple[str, ...]]] = [
-        ("no retry (bare MediaPipe, default thresholds)", ()),
-        ("retry: pad", ("pad",)),
-        ("retry: flip", ("flip",)),
-        (f"retry: {', '.join(profile.perception.retry_passes)} (profile default)", profile.perception.retry_passes),
+    default = profile.perception
+    variants: list[tuple[str, tuple[str, ...], bool]] = [
+        ("no retry (bare MediaPipe, default thresholds)", (), False),
+        ("retry: pad", ("pad",), False),
+        ("retry: flip", ("flip",), False),
+        ("retry: pad, flip", ("pad", "flip"), False),
+        (
+            f"retry: {', '.join(default.retry_passes)}, mirror ensemble {default.image_mirror_ensemble} (profile default)",
+            default.retry_passes,
+            default.image_mirror_ensemble,
+        ),
     ]
     with native_stderr_silenced():
-        for label, passes in variants:
-            perception = profile.perception.model_copy(update={"retry_passes": passes})
+        for label, passes, ensemble in variants:
+            perception = default.model_copy(update={"retry_passes": passes, "image_mirror_ensemble": ensemble})
             found = false_hands = 0
             missed: list[str] = []
             started = time.perf_counter()

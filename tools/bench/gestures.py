@@ -6,13 +6,15 @@
     uv run python tools/bench/gestures.py --figures       # also redraw docs/figures/gesture-eval-*.png
     uv run python tools/bench/gestures.py --model M.json  # a trained model instead of the rules
     uv run python tools/bench/gestures.py --world         # finger states from MediaPipe's 3-D world landmarks
+    uv run python tools/bench/gestures.py --perception image_mirror_ensemble=false   # another perception setting
 
 1. ../shared/data/landmarks/kazuhito00/keypoint.csv: 4450 rows of mirrored 2-D pixel landmarks
    (wrist-relative, scaled by the largest coordinate), labels Open / Close / Pointer. The rows are
    un-mirrored (x negated) and classified as they are; Pointer counts as right for any point_* pose.
 2. ../shared/data/images/webcam-fingers: 240 webcam frames, N-hand = N raised fingers. MediaPipe's
    hand landmarker (image mode, default profile) runs once; its landmarks are cached under
-   $TMPDIR/handpilot-bench (never in the repository). Scored: the extended-finger count, and
+   $TMPDIR/handpilot-bench (never in the repository), keyed by the perception settings and the
+   landmarker's source, so a perception change is measured afresh. Scored: the extended-finger count, and
    0/1/5-hand as fist / any point_* / open_palm.
 3. ../shared/data/video/*.mp4: frames in time ranges labelled by eye this session (VIDEO_LABELS;
    transitions between poses left out), MediaPipe in video mode, landmarks cached like the webcam's.
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
 import os
 import sys
@@ -35,6 +38,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
@@ -44,6 +48,7 @@ from controller.gestures.model import TrainedRecognizer, load_model  # noqa: E40
 from controller.gestures.poses import PoseRecognizer, RuleRecognizer  # noqa: E402
 from controller.gestures.prior import PRIOR_PATH  # noqa: E402
 from controller.messages import HandObservation, frozen_array  # noqa: E402
+from controller.profile import PerceptionProfile  # noqa: E402
 
 SHARED = REPO.parent / "shared" / "data"
 KAZUHITO = SHARED / "landmarks" / "kazuhito00" / "keypoint.csv"
@@ -96,9 +101,17 @@ def bench_kazuhito(recognizer: PoseRecognizer) -> Evaluation:
     return result
 
 
-def webcam_landmarks() -> list[dict[str, object]]:
+def landmark_cache(name: str, perception: PerceptionProfile) -> Path:
+    """Where landmarks of ``name`` are cached: one file per perception setting and landmarker source."""
+    digest = hashlib.sha256(perception.model_dump_json().encode())
+    digest.update((REPO / "controller" / "perception" / "landmarker.py").read_bytes())
+    folder = Path(os.environ.get("TMPDIR", tempfile.gettempdir())) / "handpilot-bench"
+    return folder / f"{name}-{digest.hexdigest()[:12]}.json"
+
+
+def webcam_landmarks(perception: PerceptionProfile) -> list[dict[str, object]]:
     """MediaPipe's landmarks for every labelled frame, from the cache when it is there."""
-    cache = Path(os.environ.get("TMPDIR", tempfile.gettempdir())) / "handpilot-bench" / "webcam-fingers.json"
+    cache = landmark_cache("webcam-fingers", perception)
     if cache.is_file():
         cached: list[dict[str, object]] = json.loads(cache.read_text())
         return cached
@@ -106,12 +119,11 @@ def webcam_landmarks() -> list[dict[str, object]]:
 
     from controller.perception.landmarker import Landmarker
     from controller.perception.quiet import native_stderr_silenced
-    from controller.profile import PerceptionProfile
 
     with (WEBCAM / "labels.csv").open(newline="") as handle:
         rows = list(csv.DictReader(handle))
     out: list[dict[str, object]] = []
-    with native_stderr_silenced(), Landmarker(PerceptionProfile(), mode="image") as landmarker:
+    with native_stderr_silenced(), Landmarker(perception, mode="image") as landmarker:
         for index, row in enumerate(rows):
             image = cv2.imread(str(WEBCAM / row["filename"]))
             if image is None:
@@ -129,8 +141,8 @@ def webcam_landmarks() -> list[dict[str, object]]:
     return out
 
 
-def bench_webcam(recognizer: PoseRecognizer) -> tuple[Evaluation, Evaluation]:
-    frames = webcam_landmarks()
+def bench_webcam(recognizer: PoseRecognizer, perception: PerceptionProfile) -> tuple[Evaluation, Evaluation]:
+    frames = webcam_landmarks(perception)
     truth, counted, items = [], [], []
     pose_truth, pose_predicted, pose_items = [], [], []
     poses_by_class: dict[int, Counter[str]] = {n: Counter() for n in range(6)}
@@ -167,31 +179,30 @@ def bench_webcam(recognizer: PoseRecognizer) -> tuple[Evaluation, Evaluation]:
     return counts, poses
 
 
-def video_landmarks() -> dict[str, list[dict[str, object]]]:
+def video_landmarks(perception: PerceptionProfile) -> dict[str, list[dict[str, object]]]:
     """MediaPipe's landmarks (video mode) for every frame of the labelled videos, cached."""
-    cache = Path(os.environ.get("TMPDIR", tempfile.gettempdir())) / "handpilot-bench" / "videos.json"
+    cache = landmark_cache("videos", perception)
     if cache.is_file():
         cached: dict[str, list[dict[str, object]]] = json.loads(cache.read_text())
         return cached
     from controller.gestures.inputs import hand_frames
-    from controller.profile import PerceptionProfile
 
     out: dict[str, list[dict[str, object]]] = {}
     for name in VIDEO_LABELS:
         out[name] = [
             {"frame": f.frame_index, "w": f.width_px, "h": f.height_px,
              "image": None if f.hand is None else f.hand.image.tolist()}
-            for f in hand_frames(str(VIDEOS / name), PerceptionProfile())
+            for f in hand_frames(str(VIDEOS / name), perception)
         ]  # fmt: skip
     cache.parent.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps(out))
     return out
 
 
-def bench_videos(recognizer: PoseRecognizer) -> Evaluation:
+def bench_videos(recognizer: PoseRecognizer, perception: PerceptionProfile) -> Evaluation:
     """Poses read in the labelled frame ranges of the shared videos (a frame without a hand: no_hand)."""
     truth, predicted, items = [], [], []
-    for name, frames in video_landmarks().items():
+    for name, frames in video_landmarks(perception).items():
         for item in frames:
             index = int(str(item["frame"]))
             label = next((pose for first, last, pose in VIDEO_LABELS[name] if first <= index <= last), None)
@@ -234,7 +245,21 @@ def main() -> int:
         "--prior", type=Path, default=PRIOR_PATH, help="another pose prior file (train_gesture_prior.py)"
     )
     parser.add_argument("--figures", action="store_true", help="redraw docs/figures/gesture-eval-*.png")
+    parser.add_argument(
+        "--perception", action="append", default=[], metavar="KEY=VALUE",
+        help="a perception profile setting for the landmarker (YAML value; repeatable)",
+    )  # fmt: skip
     args = parser.parse_args()
+    settings = {}
+    for setting in args.perception:
+        key, equals, value = setting.partition("=")
+        if not equals:
+            parser.error(f"--perception wants KEY=VALUE, got {setting!r}")
+        settings[key] = yaml.safe_load(value)
+    try:
+        perception = PerceptionProfile.model_validate(settings)
+    except ValueError as exc:  # pydantic's ValidationError is a ValueError
+        parser.error(f"--perception: {exc}")
     if not SHARED.is_dir():
         print("../shared/data not found", file=sys.stderr)
         return 2
@@ -242,9 +267,9 @@ def main() -> int:
     recognizer: PoseRecognizer = TrainedRecognizer(load_model(args.model), rules) if args.model else rules
     kazuhito = bench_kazuhito(recognizer)
     print()
-    counts, _ = bench_webcam(recognizer)
+    counts, _ = bench_webcam(recognizer, perception)
     print()
-    bench_videos(recognizer)
+    bench_videos(recognizer, perception)
     print()
     bench_in_between(recognizer)
     if args.figures:

@@ -9,8 +9,9 @@
    says) + LandmarkFilter.step; which runs first alternates frame by frame, so load and caches hit
    both alike. Reported: mean and median ms per frame of each and their ratio (goal <= 1.10).
 2. Drops at 30 fps: a LiveFeed (worker process pinned to one core) plays the 30 fps HEVC clip and the
-   240 webcam frames as a 30 fps stream in real time while this process polls it at 20 Hz like the
-   control loop; reported: frames captured / processed / dropped, and how long latest() took.
+   240 webcam frames as a 30 fps stream (with and without the IMAGE-mode mirror ensemble) in real time
+   while this process polls it at 20 Hz like the control loop; reported: frames captured / processed /
+   dropped, and how long latest() took.
 docs/perception.md quotes the figures. Needs ../shared/data and the model (uv run handpilot setup).
 """
 
@@ -133,11 +134,17 @@ def _poll_live(source: str, profile: Profile, timeout_s: float) -> dict[str, Any
 def live_drops(profile: Profile) -> None:
     print("2. LiveFeed in real time at 30 fps (worker process pinned to one core, polled at 20 Hz)")
     stream = profile.model_copy(update={"camera": profile.camera.model_copy(update={"fps": 30.0})})
-    for label, source in (
-        ("HEVC 720x1280 video, 30 fps", str(DATA / "video" / "selfie_palm_fist_wave_720x1280_hevc.mp4")),
-        ("240 webcam stills as a 30 fps stream (image mode + retries)", str(DATA / "images" / "webcam-fingers")),
+    ensemble = stream.perception.image_mirror_ensemble
+    single = stream.model_copy(
+        update={"perception": stream.perception.model_copy(update={"image_mirror_ensemble": not ensemble})}
+    )
+    stills = str(DATA / "images" / "webcam-fingers")
+    for label, source, settings in (
+        ("HEVC 720x1280 video, 30 fps", str(DATA / "video" / "selfie_palm_fist_wave_720x1280_hevc.mp4"), stream),
+        (f"240 webcam stills as a 30 fps stream (image mode + retries, mirror ensemble {ensemble})", stills, stream),
+        (f"the same stills, mirror ensemble {not ensemble}", stills, single),
     ):
-        stats = _poll_live(source, stream, timeout_s=60.0)
+        stats = _poll_live(source, settings, timeout_s=60.0)
         captured = int(stats.get("frames_captured", 0))
         dropped = int(stats.get("frames_dropped", 0))
         print(
