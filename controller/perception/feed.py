@@ -549,7 +549,14 @@ class LiveFeed:
                 self._done = True
 
     def _receive_loop(self) -> None:
-        """Drain the worker's pipe; notice a dead or silent worker."""
+        """Drain the worker's pipe; notice a dead or silent worker.
+
+        This thread lives in the caller's process but runs on the worker's core: on the loop's core it
+        would be scheduled against the loop and make ticks late by the scheduler's time slice.
+        """
+        if self._worker_cpu is not None and hasattr(os, "sched_setaffinity"):
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(0, {self._worker_cpu})  # 0: this thread only
         last_message_mono_s = time.monotonic()
         while True:
             try:

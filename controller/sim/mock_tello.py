@@ -432,7 +432,9 @@ class MockTello:
                 image = np.full((VIDEO_SIZE_PX[1], VIDEO_SIZE_PX[0], 3), 90, dtype=np.uint8)
                 x_px = int(index * 4 % VIDEO_SIZE_PX[0])
                 cv2.rectangle(image, (x_px, 150), (x_px + 40, 210), (40, 200, 40), -1)
-                cv2.putText(image, f"mock tello h {height_m:.2f} m yaw {yaw_deg:.0f}", (10, 30), 0, 0.6, (255, 255, 255))
+                cv2.putText(
+                    image, f"mock tello h {height_m:.2f} m yaw {yaw_deg:.0f}", (10, 30), 0, 0.6, (255, 255, 255)
+                )
                 frame = av.VideoFrame.from_ndarray(image, format="bgr24")
                 frame.pts = index
                 client = self._client_ip

@@ -323,3 +323,18 @@ def test_that_direction_commands_jog_while_hovering_and_never_leave_the_volume(
     ceiling = PROFILE.flight_volume.up_m[1]
     assert max(r["truth_m"][2] for r in records if r["truth_m"]) <= ceiling  # type: ignore[index]
     assert summary.landed
+
+
+def test_that_a_hand_lost_while_detecting_pauses_then_discards_the_capture(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    draw = phase(full_script, "draw")
+    lost_at = (draw[0] + draw[1]) / 2
+    gestures = scripted(full_script, [], drop_after="detect")
+    gestures.holds[0] = Hold(Command.DETECT, gestures.holds[0].start_s, lost_at)  # then no hand at all
+    summary, records = fly(tmp_path, full_script.frames, gestures=gestures, end_s=lost_at + 10.0)
+    paused = [float(r["t_s"]) for r in records if "capture paused: hand lost" in r["messages"]]  # type: ignore[operator, arg-type]
+    discarded = [float(r["t_s"]) for r in records for t in r["transitions"] if t["event"] == "discard_capture"]  # type: ignore[index, union-attr]
+    assert paused and paused[0] - lost_at == pytest.approx(PROFILE.safety.hand_lost_pause_s, abs=0.1)
+    assert discarded and discarded[0] - lost_at == pytest.approx(PROFILE.safety.hand_lost_discard_s, abs=0.1)
+    assert "confirm" not in summary.states_visited

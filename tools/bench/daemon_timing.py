@@ -51,6 +51,9 @@ class PerceptionLoad:
         self.thread = threading.Thread(target=self._run, daemon=True)
 
     def _run(self) -> None:
+        # This bookkeeping thread belongs to the perception side: keep it off the loop's core.
+        if self.worker_cpu is not None:
+            os.sched_setaffinity(0, {self.worker_cpu})
         clock = MonotonicClock()
         while not self.stop_event.is_set():
             feed = LiveFeed(f"video:{self.video}", self.profile, clock, worker_cpu=self.worker_cpu)
