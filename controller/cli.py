@@ -205,7 +205,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             [
                 f"handpilot demo: {' -> '.join(s.states_visited)}  ({s.exit_reason}, landed: {s.landed})",
                 f"  flight      {result.flown_duration_s:.1f} s simulated, {s.ticks} ticks at 20 Hz",
-                f"  path        drawn {result.drawn_length_m:.2f} m, flown {result.flown_length_m:.2f} m",
+                f"  path        planned {result.drawn_length_m:.2f} m, flown {result.flown_length_m:.2f} m "
+                "(while tracking the plan)",
                 f"  max speed   {result.max_speed_mps:.2f} m/s",
                 f"  tracking    rmse {rmse} (flown against the plan)",
                 f"  wrote       {result.log_path}, {result.plot_path}, {result.recording_path}",
