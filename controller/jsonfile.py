@@ -18,3 +18,10 @@ def read_json_file(path: str | Path, what: str) -> Any:
         raise UsageError(f"{file}: file not found") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise UsageError(f"{file}: not a readable JSON {what}: {exc}") from None
+
+
+def write_json_file(path: str | Path, obj: Any) -> None:
+    """Write ``obj`` as one line of JSON, making the folder if needed."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(json.dumps(obj) + "\n", encoding="utf-8")

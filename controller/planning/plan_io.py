@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from controller.errors import UsageError
-from controller.jsonfile import read_json_file
+from controller.jsonfile import read_json_file, write_json_file
 from controller.messages import FlightPlan, frozen_array
 
 FORMAT_NAME = "handpilot-plan"
@@ -33,9 +32,7 @@ def plan_to_json(plan: FlightPlan, extra: dict[str, Any] | None = None) -> dict[
 
 
 def save_plan(path: str | Path, plan: FlightPlan, extra: dict[str, Any] | None = None) -> None:
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_text(json.dumps(plan_to_json(plan, extra)) + "\n", encoding="utf-8")
+    write_json_file(path, plan_to_json(plan, extra))
 
 
 def plan_from_json(data: Any, label: str = "plan") -> FlightPlan:

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from controller.errors import UsageError
-from controller.jsonfile import read_json_file
+from controller.jsonfile import read_json_file, write_json_file
 from controller.messages import Trajectory, frozen_array
 
 FORMAT_NAME = "handpilot-trajectory"
@@ -29,9 +28,7 @@ def trajectory_to_json(trajectory: Trajectory, extra: dict[str, Any] | None = No
 
 
 def save_trajectory(path: str | Path, trajectory: Trajectory, extra: dict[str, Any] | None = None) -> None:
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_text(json.dumps(trajectory_to_json(trajectory, extra)) + "\n", encoding="utf-8")
+    write_json_file(path, trajectory_to_json(trajectory, extra))
 
 
 def trajectory_from_json(data: Any, label: str = "trajectory") -> Trajectory:
