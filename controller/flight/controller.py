@@ -48,6 +48,8 @@ JOG_DIRECTIONS: dict[Command, tuple[float, float, float]] = {
     Command.DOWN: (0.0, 0.0, -1.0),
 }
 HOVER_REACHED_FRACTION = 0.8  # of the takeoff height: when the tracker may start after takeoff
+TAKEOFF_STATE_GRACE_S = 1.0  # a state this long after the takeoff command must show it under way
+TAKEOFF_GIVE_UP_S = 25.0  # djitellopy allows a takeoff 20 s
 
 
 class GestureSource(Protocol):
@@ -104,6 +106,7 @@ class _Flight:
     """The plan being flown and the tracker that flies it."""
 
     plan: FlightPlan
+    takeoff_sent_s: float
     tracker: Tracker | None = None
     start_s: float | None = None
 
@@ -300,7 +303,7 @@ class FlightController:
             m.fire("cancel", f"{started.value} held during capture")
             return DroneCommand(Action.NONE)
         if started is Command.OK:
-            self._finish_capture(capture)
+            self._finish_capture(now_s, capture)
             return DroneCommand(Action.NONE)
         if reading.hand_present:
             capture.last_hand_s = now_s
@@ -330,7 +333,7 @@ class FlightController:
         if pose is not None:
             capture.recorder.add(frame.t_s, pose)
 
-    def _finish_capture(self, capture: _Capture) -> None:
+    def _finish_capture(self, now_s: float, capture: _Capture) -> None:
         facts = Facts(plan_ready=False)
         cause = "ok held"
         try:
@@ -344,7 +347,7 @@ class FlightController:
             self._run.messages.append(cause)
         transition = self.machine.fire("finish_capture", cause, facts)
         if transition.target == "confirm":
-            self._confirm_entered_s = capture.last_hand_s
+            self._confirm_entered_s = now_s
 
     def _confirm(
         self, now_s: float, telemetry: Telemetry | None, started: Command | None, source_finished: bool
@@ -358,7 +361,7 @@ class FlightController:
             transition = m.fire("confirm_plan", cause, Facts(takeoff_allowed=allowed))
             if transition.target == "executing":
                 assert self.plan is not None
-                self._flight = _Flight(plan=self.plan)
+                self._flight = _Flight(plan=self.plan, takeoff_sent_s=now_s)
                 self._run.flew = True
                 return DroneCommand(Action.TAKEOFF)
             return DroneCommand(Action.NONE)
@@ -383,6 +386,10 @@ class FlightController:
             m.fire("halt", "stop held: hovering")
             return DroneCommand(Action.VELOCITY, VelocitySetpoint.hover())
         if flight.tracker is None:
+            failure = self._takeoff_failure(now_s, flight.takeoff_sent_s, telemetry)
+            if failure:
+                self._trip(failure)
+                return DroneCommand(Action.LAND)
             if not self._hover_reached(telemetry):
                 return DroneCommand(Action.NONE)  # the takeoff is still climbing
             flight.tracker = make_tracker(flight.plan, self.profile)
@@ -395,6 +402,16 @@ class FlightController:
         if verdict.level is Failsafe.HOVER:
             setpoint = VelocitySetpoint.hover()
         return DroneCommand(Action.VELOCITY, setpoint)
+
+    def _takeoff_failure(self, now_s: float, sent_s: float, telemetry: Telemetry | None) -> str:
+        """Why the takeoff has failed ("" while it may still succeed): the drone, reporting well after the
+        command, is still on the ground, or it has not reached hover height in ``TAKEOFF_GIVE_UP_S``."""
+        if telemetry is not None and telemetry.t_s > sent_s + TAKEOFF_STATE_GRACE_S:
+            if telemetry.phase is FlightPhase.LANDED:
+                return "takeoff failed: the drone is still on the ground"
+        if now_s - sent_s > TAKEOFF_GIVE_UP_S:
+            return f"takeoff failed: no hover height after {TAKEOFF_GIVE_UP_S:g} s"
+        return ""
 
     def _hover_reached(self, telemetry: Telemetry | None) -> bool:
         if telemetry is None or telemetry.phase is not FlightPhase.FLYING:

@@ -250,7 +250,10 @@ def run_daemon(
                 new_frames = feed.frames_after(recorded_until_s, now_s)
                 if new_frames:
                     recorder = recorder or RecordingWriter(
-                        record_path, controller.camera, source=new_frames[0].source, profile=profile.model_dump(mode="json")
+                        record_path,
+                        controller.camera,
+                        source=new_frames[0].source,
+                        profile=profile.model_dump(mode="json"),
                     )
                     for new_frame in new_frames:
                         recorder.write(new_frame)

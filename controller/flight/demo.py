@@ -88,7 +88,9 @@ def run_demo(profile: Profile, out_dir: Path) -> DemoResult:
         flown_duration_s=float(flown[0][-1] - flown[0][0]) if len(flown[0]) > 1 else 0.0,
         drawn_length_m=_length(drawn[1]) if drawn is not None else 0.0,
         flown_length_m=_length(
-            np.array([r["truth_m"] for r in records if r.get("reference_m") is not None and r.get("truth_m")]).reshape(-1, 3)
+            np.array([r["truth_m"] for r in records if r.get("reference_m") is not None and r.get("truth_m")]).reshape(
+                -1, 3
+            )
         ),
         max_speed_mps=float(max(speeds, default=0.0)),
         tracking_rmse_m=_tracking_rmse(records),

@@ -26,8 +26,15 @@ def test_that_a_synthetic_full_script_replays_through_all_five_states_and_lands(
     )
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert code == 0
-    for key in ("ticks", "overruns", "period_jitter_p99_ms", "tick_compute_p99_ms", "states_visited", "landed",
-                "exit_reason"):
+    for key in (
+        "ticks",
+        "overruns",
+        "period_jitter_p99_ms",
+        "tick_compute_p99_ms",
+        "states_visited",
+        "landed",
+        "exit_reason",
+    ):
         assert key in summary
     assert {"idle", "detecting", "confirm", "executing", "landing"} <= set(summary["states_visited"])
     assert summary["landed"] is True
@@ -68,11 +75,41 @@ def test_that_run_records_every_frame_it_sees_and_the_recording_replays_identica
     from controller.perception.recording import load_recording
 
     source = tmp_path / "source.jsonl"
-    assert main(["synth", "--shape", "line", "--out", str(source), "--truth", str(tmp_path / "t.csv"),
-                 "--size", "1280x720", "--seed", "2"]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--shape",
+                "line",
+                "--out",
+                str(source),
+                "--truth",
+                str(tmp_path / "t.csv"),
+                "--size",
+                "1280x720",
+                "--seed",
+                "2",
+            ]
+        )
+        == 0
+    )
     copy = tmp_path / "copy"
-    assert main(["run", "--source", f"replay:{source}", "--backend", "sim", "--record", str(copy),
-                 "--log", str(tmp_path / "log")]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--source",
+                f"replay:{source}",
+                "--backend",
+                "sim",
+                "--record",
+                str(copy),
+                "--log",
+                str(tmp_path / "log"),
+            ]
+        )
+        == 0
+    )
     header_in, frames_in = load_recording(source)
     header_out, frames_out = load_recording(copy)
     assert header_out.camera == header_in.camera  # the camera that saw the frames, not the profile's 640x480

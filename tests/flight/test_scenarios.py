@@ -338,3 +338,27 @@ def test_that_a_hand_lost_while_detecting_pauses_then_discards_the_capture(
     assert paused and paused[0] - lost_at == pytest.approx(PROFILE.safety.hand_lost_pause_s, abs=0.1)
     assert discarded and discarded[0] - lost_at == pytest.approx(PROFILE.safety.hand_lost_discard_s, abs=0.1)
     assert "confirm" not in summary.states_visited
+
+
+class TakeoffIgnored:
+    """Wraps a backend whose drone never answers the takeoff (as a Tello whose takeoff was refused)."""
+
+    def __init__(self, inner: SimBackend) -> None:
+        self.inner = inner
+        self.uri = inner.uri
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.inner, name)
+
+    def takeoff(self) -> None:
+        pass
+
+
+def test_that_a_takeoff_that_never_happens_ends_in_a_failsafe_on_the_ground(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    summary, records = fly(tmp_path, full_script.frames, backend_wrapper=TakeoffIgnored)
+    assert ("trip", "failsafe") in transitions(records)
+    assert "still on the ground" in summary.failsafe_reason
+    assert summary.exit_code == EXIT_FAILSAFE and summary.landed
+    assert not any(r["truth_m"] and r["truth_m"][2] > 0.01 for r in records)  # type: ignore[index]
