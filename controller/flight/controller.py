@@ -406,9 +406,9 @@ class FlightController:
     def _takeoff_failure(self, now_s: float, sent_s: float, telemetry: Telemetry | None) -> str:
         """Why the takeoff has failed ("" while it may still succeed): the drone, reporting well after the
         command, is still on the ground, or it has not reached hover height in ``TAKEOFF_GIVE_UP_S``."""
-        if telemetry is not None and telemetry.t_s > sent_s + TAKEOFF_STATE_GRACE_S:
-            if telemetry.phase is FlightPhase.LANDED:
-                return "takeoff failed: the drone is still on the ground"
+        reported_after = telemetry is not None and telemetry.t_s > sent_s + TAKEOFF_STATE_GRACE_S
+        if reported_after and telemetry is not None and telemetry.phase is FlightPhase.LANDED:
+            return "takeoff failed: the drone is still on the ground"
         if now_s - sent_s > TAKEOFF_GIVE_UP_S:
             return f"takeoff failed: no hover height after {TAKEOFF_GIVE_UP_S:g} s"
         return ""
