@@ -129,7 +129,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     columns, rows = args.board
     result = calibrate(args.input, columns, rows, args.square_mm / 1000.0, max_views=args.max_views)
     if args.json:
-        _print_json({**result.camera.to_json(), "rms_reprojection_px": result.rms_reprojection_px, "views": result.views_used})
+        _print_json(
+            {**result.camera.to_json(), "rms_reprojection_px": result.rms_reprojection_px, "views": result.views_used}
+        )
     else:
         print(result.profile_yaml())
     return 0
@@ -234,8 +236,12 @@ def _add_synth(sub: argparse._SubParsersAction[_Parser]) -> None:
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument("--path", type=Path, help="CSV t_s,x_m,y_m,z_m: the palm centre's path, camera frame")
     what.add_argument("--shape", choices=("circle", "figure8", "spiral", "line", "star", "zigzag"))
-    parser.add_argument("--script", choices=("path", "full"), default="path",
-                        help="path: open palm throughout; full: appear, draw, OK, pause, OK, lower (default: path)")
+    parser.add_argument(
+        "--script",
+        choices=("path", "full"),
+        default="path",
+        help="path: open palm throughout; full: appear, draw, OK, pause, OK, lower (default: path)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="the recording (.jsonl file or folder)")
     parser.add_argument("--truth", type=Path, required=True, help="where to write TRUTH.csv")
     parser.add_argument("--hand-scale", type=float, default=1.0, help="hand size relative to the model hand")
@@ -271,7 +277,9 @@ def _add_trajectory(sub: argparse._SubParsersAction[_Parser]) -> None:
     parser.add_argument("recording", type=Path, help="a recording (.jsonl file or folder)")
     parser.add_argument("--profile", default=None, help="flight profile YAML (default: config/default.yaml)")
     parser.add_argument("--method", choices=("pnp", "seed"), default=None, help="hand pose method (default: profile)")
-    parser.add_argument("--smoothing", choices=("ridge", "spline", "rts"), default=None, help="smoother (default: profile)")
+    parser.add_argument(
+        "--smoothing", choices=("ridge", "spline", "rts"), default=None, help="smoother (default: profile)"
+    )
     parser.add_argument("--hand-size-scale", type=float, default=None, help="your hand relative to the model hand")
     parser.add_argument("--truth", type=Path, default=None, help="TRUTH.csv to measure the error against")
     parser.add_argument("--drawing-frames", choices=("auto", "classifier", "header", "all"), default="auto",
@@ -304,8 +312,12 @@ def _add_calibrate_hand(sub: argparse._SubParsersAction[_Parser]) -> None:
         "calibrate-hand", help="your hand's size relative to the model hand (trajectory.hand_size_scale)"
     )
     parser.add_argument("recording", type=Path, nargs="?", help="a recording of the open palm held still")
-    parser.add_argument("--distance-m", type=float, default=None, help="the palm's measured distance from the camera, m")
-    parser.add_argument("--hand-length-m", type=float, default=None, help="wrist crease to middle fingertip, m (a ruler)")
+    parser.add_argument(
+        "--distance-m", type=float, default=None, help="the palm's measured distance from the camera, m"
+    )
+    parser.add_argument(
+        "--hand-length-m", type=float, default=None, help="wrist crease to middle fingertip, m (a ruler)"
+    )
     parser.add_argument("--json", dest="json_summary", action="store_true", help="print the result as JSON")
     parser.set_defaults(handler=_cmd_calibrate_hand)
 
@@ -374,7 +386,9 @@ def _add_gestures(sub: argparse._SubParsersAction[_Parser]) -> None:
     rec = gsub.add_parser("record", help="append one labelled row (42 features) per detected hand to a CSV")
     rec.add_argument("--label", required=True, help="the pose shown, e.g. open_palm, fist, point_up")
     rec.add_argument("--source", nargs="+", required=True, help="webcam:N, video, images, folder or recording")
-    rec.add_argument("--out", type=Path, default=Path("gestures.csv"), help="the data set CSV (appended; default gestures.csv)")
+    rec.add_argument(
+        "--out", type=Path, default=Path("gestures.csv"), help="the data set CSV (appended; default gestures.csv)"
+    )
     rec.add_argument("--every", type=int, default=1, help="keep every N-th frame (default 1)")
     rec.add_argument("--max-rows", type=int, default=None, help="stop after this many rows")
     _add_gesture_common(rec, model=False)
@@ -401,7 +415,9 @@ def _cmd_gestures_record(args: argparse.Namespace) -> int:
 
     perception, _ = _gesture_settings(args)
     summary = record(args.label, args.source, args.out, perception, args.every, args.max_rows, args.landmarker)
-    print(f"handpilot gestures record: {summary.rows} rows of {args.label} from {summary.frames} frames -> {summary.out}")
+    print(
+        f"handpilot gestures record: {summary.rows} rows of {args.label} from {summary.frames} frames -> {summary.out}"
+    )
     return 0
 
 
@@ -518,9 +534,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
     profile = load_profile(args.profile)
     if args.retiming is not None:
-        profile = profile.model_copy(
-            update={"control": profile.control.model_copy(update={"retiming": args.retiming})}
-        )
+        profile = profile.model_copy(update={"control": profile.control.model_copy(update={"retiming": args.retiming})})
     plan = make_plan(load_trajectory(args.trajectory), profile)
     save_plan(args.out, plan)
     summary = plan_summary(plan)
