@@ -9,6 +9,7 @@ the backend is closed, which lands a drone that is still airborne.
 from __future__ import annotations
 
 import gc
+import math
 import signal
 import sys
 import threading
@@ -85,6 +86,7 @@ class RunSummary:
     failsafe_reason: str = ""
     duration_s: float = 0.0
     feed: dict[str, float | int] = field(default_factory=dict)
+    source_error: str | None = None  # why the hand source ended early (camera gone, unreadable file)
     timing: TickStats = field(default_factory=TickStats)  # every tick's lateness and compute time
 
     def as_json(self) -> dict[str, Any]:
@@ -100,7 +102,8 @@ class RunSummary:
             "exit_code": self.exit_code,
             "failsafe_reason": self.failsafe_reason,
             "duration_s": round(self.duration_s, 3),
-            "feed": self.feed,
+            "feed": {k: (v if math.isfinite(v) else None) for k, v in self.feed.items()},
+            "source_error": self.source_error,
         }
 
 
@@ -303,6 +306,12 @@ def run_daemon(
     summary.states_visited = visited
     summary.duration_s = clock.now_s() - start_s
     summary.feed = feed.stats()
+    if feed.error:
+        summary.source_error = feed.error
+        status.show_message(f"source: {feed.error}")
+        if summary.exit_code == EXIT_OK and visited == [visited[0]]:
+            summary.exit_code = EXIT_FAILURE  # nothing happened because the source failed
+            summary.exit_reason = "source failed"
     if summary.exit_code == EXIT_FAILSAFE and not summary.landed:
         summary.exit_code = EXIT_FAILURE
     return summary

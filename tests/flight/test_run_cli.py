@@ -121,3 +121,37 @@ def test_that_run_records_every_frame_it_sees_and_the_recording_replays_identica
             assert hand_a.world_m is not None and hand_b.world_m is not None
             assert np.array_equal(hand_a.world_m, hand_b.world_m)
     assert [f.t_s - frames_out[0].t_s for f in frames_out] == pytest.approx([f.t_s for f in frames_in], abs=1e-9)
+
+
+def test_that_a_truncated_recording_flies_what_it_holds_and_says_where_it_broke(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    recording = tmp_path / "rec.jsonl"
+    assert (
+        main(
+            [
+                "synth",
+                "--shape",
+                "circle",
+                "--script",
+                "full",
+                "--out",
+                str(recording),
+                "--truth",
+                str(tmp_path / "t.csv"),
+            ]
+        )
+        == 0
+    )
+    lines = recording.read_text(encoding="utf-8").splitlines(keepends=True)
+    recording.write_text("".join(lines[:-30]) + lines[-30][:25], encoding="utf-8")  # cut mid-line
+    capsys.readouterr()
+    code = main(
+        ["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(tmp_path / "log"), "--json-summary"]
+    )
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out.strip().splitlines()[-1])
+    assert code == 0 and summary["landed"]
+    assert "executing" in summary["states_visited"]  # the frames before the cut still flew
+    assert f"line {len(lines) - 29}" in summary["source_error"] and "truncated" in summary["source_error"]
+    assert "source:" in captured.err
