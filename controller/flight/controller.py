@@ -108,13 +108,6 @@ class _Flight:
     plan: FlightPlan
     takeoff_sent_s: float
     tracker: Tracker | None = None
-    start_s: float | None = None
-
-    def reference_m(self, t_s: float) -> FloatArray | None:
-        if self.start_s is None:
-            return None
-        k = round((t_s - self.start_s) / self.plan.dt_s)
-        return np.array(self.plan.position_m[min(max(k, 0), len(self.plan.t_s) - 1)])
 
 
 @dataclass(slots=True)
@@ -143,6 +136,7 @@ class FlightController:
         self._confirm_entered_s = 0.0
         self._last_command_s: float | None = None
         self._land_sent_s = 0.0
+        self._transitions_reported = 0
         self._run = _RunState()
 
     # --- the tick -----------------------------------------------------------------------------
@@ -157,8 +151,6 @@ class FlightController:
         source_finished: bool = False,
     ) -> TickOutput:
         reading = self.gestures.update(now_s, frame)
-        history_before = len(self.machine.history)
-        self._run.messages = []
         airborne = telemetry is not None and telemetry.airborne
         estimate = self.estimator.update(telemetry) if telemetry is not None else self.estimator.position_m
         verdict = self.supervisor.update(
@@ -183,19 +175,36 @@ class FlightController:
             reading=reading,
             command=command,
             verdict=verdict,
-            transitions=tuple(self.machine.history[history_before:]),
+            transitions=self._take_transitions(),
             estimate_m=None if estimate is None else np.array(estimate),
-            reference_m=self._flight.reference_m(now_s)
-            if self._flight is not None and self.machine.state_id == "executing"
-            else None,
-            messages=tuple(self._run.messages),
+            reference_m=self._reference_m(now_s),
+            messages=self._take_messages(),
             finished=finished,
             exit_reason=self._run.ended_by if finished else "",
         )
 
+    def _reference_m(self, now_s: float) -> FloatArray | None:
+        """The plan's position now, while a tracker is flying it."""
+        flight = self._flight
+        if flight is None or flight.tracker is None or self.machine.state_id != "executing":
+            return None
+        return np.array(flight.tracker.reference_m(now_s))
+
     @property
     def failsafe_reason(self) -> str:
         return self._run.failsafe_reason
+
+    def _take_transitions(self) -> tuple[Transition, ...]:
+        """The transitions taken since the last tick's output (between ticks too: a backend failure)."""
+        taken = tuple(self.machine.history[self._transitions_reported :])
+        self._transitions_reported = len(self.machine.history)
+        return taken
+
+    def _take_messages(self) -> tuple[str, ...]:
+        """What to tell the user this tick, including what happened since the last one."""
+        messages = tuple(self._run.messages)
+        self._run.messages.clear()
+        return messages
 
     def backend_failed(self, action: Action, error: HandpilotError) -> None:
         """The backend refused or failed a command: airborne, that is a failsafe; on the ground, nothing flies."""
@@ -394,7 +403,6 @@ class FlightController:
                 return DroneCommand(Action.NONE)  # the takeoff is still climbing
             flight.tracker = make_tracker(flight.plan, self.profile)
             flight.tracker.start(now_s)
-            flight.start_s = now_s
         setpoint = flight.tracker.step(now_s, telemetry)
         if flight.tracker.finished(now_s):
             m.fire("plan_complete", f"plan flown in {flight.plan.duration_s:.1f} s")

@@ -266,8 +266,7 @@ def run_daemon(
             try:
                 execute(backend, out.command)
             except HandpilotError as exc:
-                controller.backend_failed(out.command.action, exc)
-                status.show_message(f"backend: {exc.message}")
+                controller.backend_failed(out.command.action, exc)  # reported with the next tick
             airborne = not controller.on_ground(now_s, telemetry)
             visited.extend(t.target for t in out.transitions if t.target not in visited)
             if log is not None:

@@ -43,6 +43,10 @@ class Tracker(Protocol):
 
     def finished(self, t_s: float) -> bool: ...
 
+    def reference_m(self, t_s: float) -> FloatArray:
+        """Where the plan wants the drone at ``t_s`` (held at the end)."""
+        ...
+
 
 def quantise_rc(velocity_mps: FloatArray) -> FloatArray:
     """What the Tello will fly: rounded to whole cm/s and clamped to +-1 m/s."""
@@ -130,6 +134,9 @@ class ClosedLoopTracker:
     def finished(self, t_s: float) -> bool:
         return self._clock.finished(t_s)
 
+    def reference_m(self, t_s: float) -> FloatArray:
+        return self._clock.reference(t_s)[0]
+
 
 class OpenLoopTracker:
     """The seed's law: velocity = (next plan point - this plan point) / period, nothing fed back."""
@@ -157,6 +164,9 @@ class OpenLoopTracker:
 
     def finished(self, t_s: float) -> bool:
         return self._clock.finished(t_s)
+
+    def reference_m(self, t_s: float) -> FloatArray:
+        return self._clock.reference(t_s)[0]
 
 
 def make_tracker(plan: FlightPlan, profile: Profile, kind: str | None = None) -> ClosedLoopTracker | OpenLoopTracker:

@@ -362,3 +362,17 @@ def test_that_a_takeoff_that_never_happens_ends_in_a_failsafe_on_the_ground(
     assert "still on the ground" in summary.failsafe_reason
     assert summary.exit_code == EXIT_FAILSAFE and summary.landed
     assert not any(r["truth_m"] and r["truth_m"][2] > 0.01 for r in records)  # type: ignore[index]
+
+
+def test_that_a_takeoff_the_drone_refuses_is_a_failsafe_logged_with_its_reason(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    # The drone refuses below 35 % ('error motor stop'), the profile's own minimum is 30 %: the drone has the last word.
+    sim = PROFILE.backend.sim.model_copy(update={"battery_pct": 33.0, "takeoff_min_battery_pct": 35.0})
+    profile = PROFILE.model_copy(update={"backend": PROFILE.backend.model_copy(update={"sim": sim})})
+    summary, records = fly(tmp_path, full_script.frames, profile=profile)
+    assert ("trip", "failsafe") in transitions(records)
+    assert "takeoff failed" in summary.failsafe_reason
+    logged = [m for r in records for m in r["messages"]]  # type: ignore[attr-defined]
+    assert any("takeoff failed" in m for m in logged)
+    assert summary.exit_code == EXIT_FAILSAFE and summary.landed
