@@ -36,7 +36,6 @@ EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
 EXIT_FAILSAFE = 3
-GIL_SWITCH_INTERVAL_S = 0.0005
 
 
 class InterruptCounter:
@@ -230,7 +229,6 @@ def run_daemon(
     recorded_until_s = float("-inf")
     start_s = clock.now_s()
     airborne = False
-    switch_interval_s = sys.getswitchinterval()
     try:
         backend.connect()
         feed.start()
@@ -238,9 +236,6 @@ def run_daemon(
         # reach: a full collection over it would stall one tick by several milliseconds.
         gc.collect()
         gc.freeze()
-        # A thread beside the loop (the live feed's receiver) holding the GIL when a tick wakes would
-        # make it wait up to the switch interval (5 ms by default): ask for the GIL back sooner.
-        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         ticker = Ticker(clock, profile.control.rate_hz)
         while True:
             tick = ticker.next()
@@ -289,7 +284,6 @@ def run_daemon(
         elif summary.exit_reason == "emergency":
             summary.exit_code = EXIT_FAILURE  # the motors were stopped in the air: not a safe landing
     finally:
-        sys.setswitchinterval(switch_interval_s)
         gc.unfreeze()
         feed.stop()
         final = backend.telemetry()
