@@ -88,6 +88,7 @@ class HandFrame:
     height_px: int
     hands: tuple[HandObservation, ...] = ()
     source: str = ""
+    analysis: FrameAnalysis | None = None  # the first hand read beside perception (never recorded)
 
     @property
     def hand(self) -> HandObservation | None:
@@ -154,6 +155,28 @@ class HandPose:
     @property
     def normal(self) -> FloatArray:
         return frozen_array(self.rotation[:, 2])
+
+
+@dataclass(frozen=True, slots=True)
+class PoseEstimate:
+    """One hand's pose in one frame: the pose, how sure, the finger states and the palm centre."""
+
+    pose: Pose
+    confidence: float
+    fingers: FingerStates
+    center_norm: tuple[float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class FrameAnalysis:
+    """The per-frame reading of a frame's first hand, made where the frame is made and not on the loop.
+
+    Both parts depend only on the frame (and the profile), so the perception worker (live) or the
+    replay's loading (recordings) does them once per frame; the 20 Hz loop only reads the result.
+    """
+
+    pose: PoseEstimate
+    palm: HandPose | None  # PnP against the metric hand; None when no plausible pose
 
 
 @dataclass(frozen=True, slots=True)

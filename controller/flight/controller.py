@@ -336,9 +336,12 @@ class FlightController:
         if frame.frame_index == capture.last_frame_index:
             return  # the same frame seen on a second tick adds nothing
         capture.last_frame_index = frame.frame_index
-        pose = estimate_hand_pose(
-            frame.hand, self.camera, frame.t_s, hand_size_scale=self.profile.trajectory.hand_size_scale
-        )
+        if frame.analysis is not None:
+            pose = frame.analysis.palm  # PnP done beside perception, with the camera that saw the frame
+        else:
+            pose = estimate_hand_pose(
+                frame.hand, self.camera, frame.t_s, hand_size_scale=self.profile.trajectory.hand_size_scale
+            )
         if pose is not None:
             capture.recorder.add(frame.t_s, pose)
 

@@ -15,6 +15,7 @@ import numpy as np
 from controller.backends.sim import SimBackend
 from controller.clock import FakeClock
 from controller.flight.daemon import RunSummary, run_daemon
+from controller.flight.frame_analysis import FrameAnalyser
 from controller.perception.camera import CameraModel
 from controller.perception.feed import ReplayFeed
 from controller.perception.recording import RecordingWriter
@@ -62,7 +63,7 @@ def run_demo(profile: Profile, out_dir: Path) -> DemoResult:
             w.write(frame)
     clock = FakeClock()
     backend = SimBackend(profile.backend.sim, clock)
-    feed = ReplayFeed(recording_path, start_s=clock.now_s())
+    feed = ReplayFeed(recording_path, start_s=clock.now_s(), reader=FrameAnalyser(profile))
     summary = run_daemon(profile, feed, backend, clock, log_dir=out_dir, camera=camera)
     log_path = out_dir / "flight.jsonl"
     records = read_flight_log(log_path)

@@ -11,6 +11,7 @@ from controller.backends.registry import open_backend
 from controller.clock import Clock, FakeClock, MonotonicClock
 from controller.errors import UsageError
 from controller.flight.daemon import InterruptCounter, RunSummary, StatusLine, run_daemon, signals_counted
+from controller.flight.frame_analysis import FrameAnalyser
 from controller.perception.feed import LiveFeed, open_feed
 from controller.profile import load_profile
 
@@ -55,7 +56,8 @@ def run_command(
     uri = backend_uri or profile.backend.uri
     clock = choose_clock(clock_kind, source, uri)
     log_dir = log_dir or DEFAULT_LOG_ROOT / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    feed = open_feed(source, profile, clock, start_s=None)  # placed when the loop starts, after connecting
+    # Placed when the loop starts (after connecting); each frame's pose and PnP are done off the loop.
+    feed = open_feed(source, profile, clock, start_s=None, reader=FrameAnalyser(profile))
     if isinstance(feed, LiveFeed):
         keep_loop_off_the_perception_core()
     backend = open_backend(uri, profile, clock)

@@ -18,8 +18,8 @@ import numpy as np
 
 from controller.errors import UsageError
 from controller.gestures.features import FEATURE_COUNT, hand_features
-from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseEstimate, PoseRecognizer, RuleRecognizer
-from controller.messages import FloatArray, HandObservation, Pose
+from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer
+from controller.messages import FloatArray, HandObservation, Pose, PoseEstimate
 from controller.profile import GesturesProfile
 
 MODEL_FORMAT = "handpilot-gesture-mlp"

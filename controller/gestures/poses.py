@@ -36,7 +36,7 @@ from controller.gestures.geometry import (
     thumb_standout,
 )
 from controller.gestures.prior import PRIOR_PATH, load_prior
-from controller.messages import FingerStates, FloatArray, HandObservation, Pose
+from controller.messages import FloatArray, HandObservation, Pose, PoseEstimate
 
 MIN_POSE_SCORE = 0.5  # a pose is named only when more likely than not; below: Pose.NONE
 # A palm narrower than this fraction of the hand's extent is seen exactly edge-on (or the landmarks
@@ -75,16 +75,6 @@ _POINTS = {  # image direction (x right, y down) of each pointing pose, from the
 # What the prior's families are named. A fist-family hand is a plain fist: thumbs-up and thumbs-down
 # (which carries `land`) come only from the rules, which check that the thumb stands out of the fist.
 _FAMILY_POSES = {"open": Pose.OPEN_PALM, "fist": Pose.FIST}
-
-
-@dataclass(frozen=True, slots=True)
-class PoseEstimate:
-    """One hand's pose in one frame: the pose, how sure, the finger states and the palm centre."""
-
-    pose: Pose
-    confidence: float
-    fingers: FingerStates
-    center_norm: tuple[float, float]
 
 
 class PoseRecognizer(Protocol):

@@ -3,7 +3,8 @@
 The daemon calls ``GestureReader.update`` once per control tick with the latest HandFrame (the same
 frame again, or None, when nothing new arrived). The reader
 
-- classifies each new frame once (a repeated frame is not counted twice as new evidence);
+- classifies each new frame once (a repeated frame is not counted twice as new evidence), or takes
+  the pose the frame already carries (``HandFrame.analysis``, made beside perception);
 - makes a pose *held* only after it has been seen for ``hold_s`` at confidence >= ``min_confidence``;
   gaps shorter than ``release_s`` do not restart that count;
 - keeps a held pose while it is seen at confidence >= ``release_confidence`` (hysteresis), and drops
@@ -18,8 +19,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from controller.gestures.poses import PoseEstimate, PoseRecognizer
-from controller.messages import GestureReading, HandFrame, Pose
+from controller.gestures.poses import PoseRecognizer
+from controller.messages import GestureReading, HandFrame, Pose, PoseEstimate
 from controller.profile import GesturesProfile
 
 _EPS_S = 1e-6  # tolerance on time comparisons, so 8 ticks of 0.05 s count as the 0.4 s they are
@@ -102,7 +103,8 @@ class GestureReader:
         hand = frame.hand
         if hand is None:
             return False
-        self._estimate = self.recognizer.classify(hand, frame.width_px, frame.height_px)
+        analysed = frame.analysis  # read beside perception already (controller/flight/frame_analysis.py)
+        self._estimate = analysed.pose if analysed else self.recognizer.classify(hand, frame.width_px, frame.height_px)
         self._handedness = hand.handedness
         self._hand_seen_s = t_s
         return True

@@ -12,7 +12,9 @@ Two kinds:
   their timestamps. Failures (camera gone, unreadable file, worker crash) end the feed with
   ``finished`` True and ``error`` set; nothing blocks.
 
-Every HandFrame a feed returns carries ``t_s`` on the caller's clock.
+Every HandFrame a feed returns carries ``t_s`` on the caller's clock. Given a ``FrameReader``, a feed
+also fills in each frame's ``analysis`` where the frame is made, off the caller's thread: the worker
+process for a live source, the loading of a recording for a replay.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from typing import Any, Protocol, runtime_checkable
 
 from controller.clock import Clock
 from controller.errors import HandpilotError, RecordingError
-from controller.messages import HandFrame
+from controller.messages import FrameAnalysis, HandFrame, HandPose, frozen_array
 from controller.perception.camera import CameraModel
 from controller.perception.recording import RecordingHeader, frame_from_json, frame_to_json, iter_frames, read_header
 from controller.perception.sources import SourceSpec, parse_source
@@ -72,6 +74,27 @@ class HandFeed(Protocol):
         ...
 
 
+class FrameReader(Protocol):
+    """Per-frame work done beside perception (controller/flight/frame_analysis.py); picklable."""
+
+    def __call__(self, frame: HandFrame, camera: CameraModel) -> HandFrame: ...
+
+
+def retimed(frame: HandFrame, t_s: float) -> HandFrame:
+    """``frame`` stamped ``t_s`` on the caller's clock, its analysis's palm pose too."""
+    analysis = frame.analysis
+    if analysis is not None and analysis.palm is not None:
+        palm = analysis.palm
+        moved = HandPose(
+            t_s=palm.t_s + (t_s - frame.t_s),
+            position_m=frozen_array(palm.position_m, (3,)),  # frozen again: a pipe's copy is writable
+            rotation=frozen_array(palm.rotation, (3, 3)),
+            method=palm.method,
+        )
+        analysis = FrameAnalysis(pose=analysis.pose, palm=moved)
+    return dataclasses.replace(frame, t_s=t_s, analysis=analysis)
+
+
 # --- replay ----------------------------------------------------------------------------------------
 
 
@@ -81,9 +104,16 @@ class ReplayFeed:
     With ``start_s=None`` the first frame is placed at ``clock.now_s()`` when ``start`` is called, so
     time spent before the loop starts (connecting to a drone) does not eat into the recording.
     A recording cut off or corrupt part-way plays up to the bad line; ``error`` then names the line.
+    With ``reader`` every frame is analysed once, here, before the loop starts.
     """
 
-    def __init__(self, recording_path: str | Path, start_s: float | None, clock: Clock | None = None) -> None:
+    def __init__(
+        self,
+        recording_path: str | Path,
+        start_s: float | None,
+        clock: Clock | None = None,
+        reader: FrameReader | None = None,
+    ) -> None:
         if start_s is None and clock is None:
             raise ValueError("a replay placed at start() needs the clock to read then")
         self.path = Path(recording_path)
@@ -94,6 +124,8 @@ class ReplayFeed:
             self._recorded.extend(iter_frames(self.path))
         except RecordingError as exc:
             self.error = str(exc)
+        if reader is not None:
+            self._recorded = [reader(frame, self.header.camera) for frame in self._recorded]
         self._clock = clock
         self._frames: list[HandFrame] = []
         self._times_s: list[float] = []
@@ -107,7 +139,7 @@ class ReplayFeed:
         frames = self._recorded
         offset_s = start_s - frames[0].t_s if frames else 0.0
         # Adding an offset of exactly 0.0 leaves every t_s bit-identical to the recording.
-        self._frames = [dataclasses.replace(f, t_s=f.t_s + offset_s) for f in frames] if offset_s else list(frames)
+        self._frames = [retimed(f, f.t_s + offset_s) for f in frames] if offset_s else list(frames)
         self._times_s = [f.t_s for f in self._frames]
 
     @property
@@ -164,6 +196,7 @@ class _WorkerConfig:
     stall_timeout_s: float
     worker_cpu: int | None
     silence_native_logs: bool
+    reader: FrameReader | None = None
 
 
 class _LatestSlot:
@@ -251,7 +284,8 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
         emit(("error", _one_line(exc)))
         return
     processed = with_hand = 0
-    inference_s = 0.0
+    inference_s = analysis_s = 0.0
+    cameras: dict[tuple[int, int], CameraModel] = {}
     slot = _LatestSlot()
     capture: threading.Thread | None = None
     try:
@@ -275,6 +309,7 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
                     "frames_dropped": slot.dropped,
                     "frames_with_hand": with_hand,
                     "inference_ms_mean": 1000.0 * inference_s / processed if processed else 0.0,
+                    "analysis_ms_mean": 1000.0 * analysis_s / processed if processed else 0.0,
                     "retries_attempted": landmarker.retries_attempted,
                     "retries_succeeded": landmarker.retries_succeeded,
                     "tracks_started": landmark_filter.stats.tracks_started,
@@ -300,9 +335,16 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
                 hand_frame = landmarker.detect(frame.image_bgr, frame.t_s, frame.index, str(config.spec))
                 hand_frame = landmark_filter.step(hand_frame)
                 inference_s += time.perf_counter() - started_s
+                if config.reader is not None and hand_frame.hands:
+                    started_s = time.perf_counter()
+                    size = (hand_frame.width_px, hand_frame.height_px)
+                    if size not in cameras:
+                        cameras[size] = CameraModel.from_profile(config.profile.camera, *size)
+                    hand_frame = config.reader(hand_frame, cameras[size])
+                    analysis_s += time.perf_counter() - started_s
                 processed += 1
                 with_hand += bool(hand_frame.hands)
-                emit(("frame", frame_to_json(hand_frame), stats()))
+                emit(("frame", frame_to_json(hand_frame), stats(), hand_frame.analysis))
                 last_stats_mono_s = now_mono_s
     except HandpilotError as exc:
         emit(("error", _one_line(exc)))
@@ -366,7 +408,8 @@ class LiveFeed:
     frame is placed at ``start_s`` on ``clock`` (default: when ``start`` is called), or when the model
     has loaded if that is later, so that no frame is lost to startup. With
     ``realtime=False`` every frame is processed in order as fast as possible (no pacing, no drops).
-    ``use_process=False`` runs the worker in a thread instead of a process.
+    ``use_process=False`` runs the worker in a thread instead of a process. ``reader`` analyses each
+    frame with a hand in the worker, beside MediaPipe.
     """
 
     def __init__(
@@ -383,6 +426,7 @@ class LiveFeed:
         stall_timeout_s: float = 3.0,
         startup_timeout_s: float = 60.0,
         buffer_frames: int = 256,
+        reader: FrameReader | None = None,
     ) -> None:
         self.spec = parse_source(source_spec)
         if self.spec.kind == "replay":
@@ -418,6 +462,7 @@ class LiveFeed:
         self._connection: Any = None
         self._control: Any = None
         self._stopping = False
+        self._reader = reader
 
     # The caller's side -----------------------------------------------------------------------------
 
@@ -438,6 +483,7 @@ class LiveFeed:
             stall_timeout_s=self._stall_timeout_s,
             worker_cpu=self._worker_cpu if self._use_process else None,
             silence_native_logs=not os.environ.get("HANDPILOT_DEBUG"),
+            reader=self._reader,
         )
         self._started_mono_s = time.monotonic()
         if self._use_process:
@@ -597,10 +643,10 @@ class LiveFeed:
             self._startup_s = time.monotonic() - self._started_mono_s
             self._ready = True
         elif kind == "frame":
-            frame = frame_from_json(message[1], str(self.spec))
+            frame = dataclasses.replace(frame_from_json(message[1], str(self.spec)), analysis=message[3])
             # Webcam stamps are time.monotonic() of arrival; video and stills count from their start.
             t_s = frame.t_s + self._offset_s if self.spec.kind == "webcam" else self._video_start_s + frame.t_s
-            frame = dataclasses.replace(frame, t_s=t_s)
+            frame = retimed(frame, t_s)
             with self._lock:
                 self._frames.append(frame)
                 self._received += 1
@@ -620,12 +666,14 @@ class LiveFeed:
 # --- choosing a feed ----------------------------------------------------------------------------------
 
 
-def open_feed(source_spec: str, profile: Profile, clock: Clock, start_s: float | None) -> HandFeed:
+def open_feed(
+    source_spec: str, profile: Profile, clock: Clock, start_s: float | None, reader: FrameReader | None = None
+) -> HandFeed:
     """A feed for ``webcam:N``, ``video:PATH``, ``images:PATH``, ``replay:PATH`` or a bare path.
 
     ``start_s=None``: the source's first frame is placed when the feed is started.
     """
     spec = parse_source(source_spec)
     if spec.kind == "replay":
-        return ReplayFeed(spec.target, start_s, clock)
-    return LiveFeed(source_spec, profile, clock, start_s)
+        return ReplayFeed(spec.target, start_s, clock, reader)
+    return LiveFeed(source_spec, profile, clock, start_s, reader=reader)

@@ -16,8 +16,11 @@ import pytest
 
 from controller.backends.sim import SimBackend
 from controller.clock import FakeClock
+from controller.flight.controller import GestureSource
 from controller.flight.daemon import EXIT_FAILSAFE, EXIT_OK, InterruptCounter, RunSummary, run_daemon
-from controller.messages import Command, GestureReading, HandFrame, Telemetry
+from controller.flight.frame_analysis import FrameAnalyser
+from controller.gestures.reader import GestureReader
+from controller.messages import Command, GestureReading, HandFrame, HandObservation, PoseEstimate, Telemetry
 from controller.perception.camera import CameraModel
 from controller.profile import Profile
 from controller.report.flightlog import read_flight_log
@@ -123,7 +126,7 @@ def fly(
     frames: list[HandFrame],
     *,
     profile: Profile = PROFILE,
-    gestures: ScriptedGestures | None = None,
+    gestures: GestureSource | None = None,
     backend_wrapper: Callable[[SimBackend], object] | None = None,
     interrupts_at: tuple[float, ...] = (),
     end_s: float | None = None,
@@ -183,6 +186,36 @@ def test_that_the_same_recording_gives_the_same_command_stream(tmp_path: Path, f
     _, first = fly(tmp_path / "a", full_script.frames)
     _, second = fly(tmp_path / "b", full_script.frames)
     assert [(r["action"], r["setpoint"]) for r in first] == [(r["action"], r["setpoint"]) for r in second]
+
+
+class RefusingRecognizer:
+    """A recogniser that must never be asked: the frames carry their pose already."""
+
+    name = "refusing"
+
+    def classify(self, hand: HandObservation, width_px: int, height_px: int) -> PoseEstimate:
+        raise AssertionError("the loop classified a frame that was read beside perception")
+
+
+def test_that_frames_read_beside_perception_fly_exactly_as_frames_read_on_the_loop(
+    tmp_path: Path, full_script: SynthResult, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    analyser = FrameAnalyser(PROFILE)
+    analysed = [analyser(f, CAMERA) for f in full_script.frames]
+    with_hand = [f for f in analysed if f.hand is not None]
+    assert len(with_hand) > 100 and all(f.analysis is not None for f in with_hand)
+    _, on_loop = fly(tmp_path / "loop", full_script.frames)
+
+    def no_pnp_on_the_loop(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the loop ran PnP on a frame that was read beside perception")
+
+    monkeypatch.setattr("controller.flight.controller.estimate_hand_pose", no_pnp_on_the_loop)
+    reader = GestureReader(PROFILE.gestures, recognizer=RefusingRecognizer())
+    _, beside = fly(tmp_path / "beside", analysed, gestures=reader)
+    assert any(r["state"] == "executing" for r in beside)
+    assert [(r["state"], r["action"], r["setpoint"]) for r in on_loop] == [
+        (r["state"], r["action"], r["setpoint"]) for r in beside
+    ]
 
 
 def scripted(script: SynthResult, extra: list[Hold], *, drop_after: str | None = None) -> ScriptedGestures:

@@ -8,9 +8,8 @@ import numpy as np
 from gesture_hands import frame, observe
 
 from controller.clock import FakeClock
-from controller.gestures.poses import PoseEstimate
 from controller.gestures.reader import GestureReader
-from controller.messages import Command, FingerStates, GestureReading, HandFrame, HandObservation, Pose
+from controller.messages import Command, FingerStates, GestureReading, HandFrame, HandObservation, Pose, PoseEstimate
 from controller.profile import GesturesProfile
 
 TICK_S = 0.05  # the daemon's 20 Hz

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from controller.clock import FakeClock, MonotonicClock
+from controller.flight.frame_analysis import FrameAnalyser
 from controller.perception import sources
 from controller.perception.feed import HandFeed, LiveFeed, _LatestSlot, open_feed
 from controller.perception.sources import CapturedFrame, FrameSource, SourceError
@@ -41,6 +42,7 @@ def test_that_every_frame_of_a_video_is_processed_in_order_when_not_paced(
         50.0,
         realtime=False,
         use_process=False,
+        reader=FrameAnalyser(profile),
     )
     assert isinstance(feed, HandFeed)
     feed.start()
@@ -56,13 +58,16 @@ def test_that_every_frame_of_a_video_is_processed_in_order_when_not_paced(
     assert [f.frame_index for f in feed.frames_after(50.0, 1e9)] == list(range(1, 202))  # all after the first
     assert feed.latest(49.9) is None
     assert feed.camera is not None and feed.camera.width_px == 640
+    # Each frame was read in the worker: its pose, and its palm pose stamped on the caller's clock.
+    assert last.analysis is not None and last.analysis.palm is not None
+    assert last.analysis.palm.t_s == last.t_s and stats["analysis_ms_mean"] > 0.0
 
 
 def test_that_a_paced_process_feed_delivers_frames_on_the_callers_clock(
     shared_data: Path, model_path: Path, profile: Profile
 ) -> None:
     clock = MonotonicClock()
-    feed = LiveFeed(str(shared_data / "images" / "mediapipe-samples"), profile, clock)
+    feed = LiveFeed(str(shared_data / "images" / "mediapipe-samples"), profile, clock, reader=FrameAnalyser(profile))
     feed.start()
     seen = _run_until_finished(feed, clock, timeout_s=120.0)
     feed.stop()
@@ -73,6 +78,9 @@ def test_that_a_paced_process_feed_delivers_frames_on_the_callers_clock(
     assert stats["frames_processed"] + stats["frames_dropped"] == 4
     last = feed.latest(clock.now_s())
     assert last is not None and last.t_s <= clock.now_s()
+    # The reader crossed into the worker process and its readings came back with the frames.
+    assert all(f.analysis is not None for f in feed.frames_after(float("-inf"), clock.now_s()) if f.hands)
+    assert any(f.analysis is not None for f in feed.frames_after(float("-inf"), clock.now_s()))
 
 
 @pytest.mark.parametrize("use_process", [False, True])

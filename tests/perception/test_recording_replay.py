@@ -177,3 +177,25 @@ def test_that_a_replay_opened_without_a_start_is_placed_when_started(tmp_path: P
     feed.start()
     first = feed.latest(clock.now_s())
     assert first is not None and first.frame_index == 0 and first.t_s == 11.0
+
+
+def test_that_a_replay_with_a_frame_reader_analyses_every_hand_once_with_the_recordings_camera(
+    real_frames: list[HandFrame], tmp_path: Path, profile: Profile
+) -> None:
+    from controller.flight.frame_analysis import FrameAnalyser
+    from controller.trajectory.handpose import estimate_hand_pose
+
+    path = _record(real_frames, tmp_path, profile)
+    feed = ReplayFeed(path, start_s=500.0, reader=FrameAnalyser(profile))
+    camera = read_header(path).camera
+    frames = feed.frames
+    assert [f.hand is not None for f in frames] == [f.analysis is not None for f in frames]
+    for frame in frames:
+        if frame.analysis is None or frame.hand is None:
+            continue
+        # The palm pose is the loop's own PnP with the recording's camera, stamped on the caller's clock.
+        want = estimate_hand_pose(frame.hand, camera, frame.t_s, profile.trajectory.hand_size_scale)
+        palm = frame.analysis.palm
+        assert want is not None and palm is not None
+        assert palm.t_s == pytest.approx(frame.t_s) and frame.t_s >= 500.0
+        assert np.allclose(palm.position_m, want.position_m) and not palm.position_m.flags.writeable

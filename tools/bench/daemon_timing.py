@@ -25,6 +25,7 @@ import numpy as np
 from controller.backends.sim import SimBackend
 from controller.clock import MonotonicClock
 from controller.flight.daemon import run_daemon
+from controller.flight.frame_analysis import FrameAnalyser
 from controller.flight.run import keep_loop_off_the_perception_core
 from controller.flight.ticker import TickStats
 from controller.perception.camera import CameraModel
@@ -40,8 +41,9 @@ DEFAULT_VIDEO = ROOT.parent / "shared" / "data" / "video" / "open_hand_moving_64
 class PerceptionLoad:
     """Keeps a LiveFeed running on a video for as long as the benchmark lasts."""
 
-    def __init__(self, video: Path, profile: Profile, worker_cpu: int | None) -> None:
+    def __init__(self, video: Path, profile: Profile, worker_cpu: int | None, on_loop: bool) -> None:
         self.video = video
+        self.on_loop = on_loop
         self.worker_cpu = worker_cpu
         self.profile = profile
         self.stop_event = threading.Event()
@@ -56,7 +58,13 @@ class PerceptionLoad:
             os.sched_setaffinity(0, {self.worker_cpu})
         clock = MonotonicClock()
         while not self.stop_event.is_set():
-            feed = LiveFeed(f"video:{self.video}", self.profile, clock, worker_cpu=self.worker_cpu)
+            feed = LiveFeed(
+                f"video:{self.video}",
+                self.profile,
+                clock,
+                worker_cpu=self.worker_cpu,
+                reader=None if self.on_loop else FrameAnalyser(self.profile),
+            )
             feed.start()
             while not feed.finished and not self.stop_event.is_set():
                 feed.latest(clock.now_s())
@@ -90,6 +98,11 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=5.0, help="how long to replay (default 5)")
     parser.add_argument("--video", type=Path, default=DEFAULT_VIDEO, help="the video perception runs on")
     parser.add_argument("--no-perception", action="store_true", help="the loop alone, for comparison")
+    parser.add_argument(
+        "--analysis-on-loop",
+        action="store_true",
+        help="classify and PnP each frame on the loop's thread (as before the frame reader), for comparison",
+    )
     args = parser.parse_args()
 
     profile = load_profile(None)
@@ -110,7 +123,11 @@ def main() -> None:
     replays = 0
     states: set[str] = set()
     exit_codes: list[int] = []
-    load = None if args.no_perception or not args.video.exists() else PerceptionLoad(args.video, profile, worker_cpu)
+    load = (
+        None
+        if args.no_perception or not args.video.exists()
+        else PerceptionLoad(args.video, profile, worker_cpu, args.analysis_on_loop)
+    )
     started = time.monotonic()
     if load is not None:
         load.__enter__()
@@ -119,7 +136,8 @@ def main() -> None:
         while time.monotonic() - started < args.minutes * 60.0:
             clock = MonotonicClock()
             backend = SimBackend(profile.backend.sim, clock)
-            feed = ReplayFeed(recording, start_s=clock.now_s())
+            reader = None if args.analysis_on_loop else FrameAnalyser(profile)
+            feed = ReplayFeed(recording, start_s=clock.now_s(), reader=reader)
             summary = run_daemon(profile, feed, backend, clock, log_dir=workdir / f"run{replays}", camera=camera)
             total.lateness_s.extend(summary.timing.lateness_s)
             total.compute_s.extend(summary.timing.compute_s)
