@@ -56,7 +56,12 @@ class FlownPath:
 
 @dataclass(frozen=True, slots=True)
 class FlightScore:
-    """How faithfully and safely the plan was flown (truth against plan)."""
+    """How faithfully and safely the plan was flown (truth against plan).
+
+    The ``estimate_*`` figures split the error: the tracker against its own dead-reckoned estimate
+    (what any controller with the Tello's telemetry can correct) and the estimate's distance from the
+    truth at the end (the simulator's slow drift, which that telemetry cannot see; docs/simulator.md).
+    """
 
     duration_s: float
     tracking_rmse_m: float
@@ -65,6 +70,8 @@ class FlightScore:
     max_speed_mps: tuple[float, float, float]
     limit_violations: int
     geofence_breaches: int
+    estimate_tracking_rmse_m: float = float("nan")
+    estimate_error_final_m: float = float("nan")
 
     def as_json(self) -> dict[str, Any]:
         return {
@@ -75,7 +82,13 @@ class FlightScore:
             "max_speed_mps": [round(v, 4) for v in self.max_speed_mps],
             "limit_violations": self.limit_violations,
             "geofence_breaches": self.geofence_breaches,
+            "estimate_tracking_rmse_m": _rounded_or_none(self.estimate_tracking_rmse_m),
+            "estimate_error_final_m": _rounded_or_none(self.estimate_error_final_m),
         }
+
+
+def _rounded_or_none(value: float) -> float | None:
+    return round(value, 4) if np.isfinite(value) else None
 
 
 def score_flight(path: FlownPath, profile: Profile) -> FlightScore:
@@ -83,6 +96,8 @@ def score_flight(path: FlownPath, profile: Profile) -> FlightScore:
     error = np.linalg.norm(path.flown_m - path.planned_m, axis=1)
     speed = np.abs(path.flown_velocity_mps)
     over = speed > np.array(profile.limits.max_velocity_mps) * (1.0 + LIMIT_TOLERANCE)
+    known = np.all(np.isfinite(path.estimate_m), axis=1)
+    estimate_error = np.linalg.norm(path.estimate_m[known] - path.planned_m[known], axis=1)
     return FlightScore(
         duration_s=float(path.t_s[-1] - path.t_s[0]),
         tracking_rmse_m=float(np.sqrt(np.mean(error**2))),
@@ -91,6 +106,10 @@ def score_flight(path: FlownPath, profile: Profile) -> FlightScore:
         max_speed_mps=(float(speed[:, 0].max()), float(speed[:, 1].max()), float(speed[:, 2].max())),
         limit_violations=int(np.any(over, axis=1).sum()),
         geofence_breaches=int(outside_box(path.flown_m, profile.flight_volume).sum()),
+        estimate_tracking_rmse_m=float(np.sqrt(np.mean(estimate_error**2))) if known.any() else float("nan"),
+        estimate_error_final_m=float(np.linalg.norm(path.estimate_m[-1] - path.flown_m[-1]))
+        if known[-1]
+        else float("nan"),
     )
 
 

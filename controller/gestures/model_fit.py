@@ -97,7 +97,7 @@ def _palm_affine(points_px: FloatArray) -> FloatArray:
     return affine
 
 
-def fit_costs(points_px: FloatArray) -> tuple[FloatArray, float] | None:
+def fit_costs(points_px: FloatArray, bone_scale: float = 1.0) -> tuple[FloatArray, float] | None:
     """Squared fit error of each finger over the joint grid: (2 palm solutions, 4 fingers, MCP, PIP), and the tilt.
 
     In squared model metres; None when the palm has no usable image.
@@ -124,7 +124,7 @@ def fit_costs(points_px: FloatArray) -> tuple[FloatArray, float] | None:
     pp = np.einsum("fk,fk->f", p, p)[:, None]
     pq = (p @ q)[:, None]
     qq = float(q @ q)
-    length = _BONES_M
+    length = _BONES_M * bone_scale
     costs = []
     for sign in (1.0, -1.0):  # the two depth-mirror palm solutions: the normal's image is +q or -q
         lin = length * bp  # (4, 3)

@@ -35,6 +35,7 @@ from controller.gestures.geometry import (
     sigmoid,
     thumb_standout,
 )
+from controller.gestures.model_fit import fit_hand
 from controller.gestures.prior import PRIOR_PATH, load_prior
 from controller.messages import FloatArray, HandObservation, Pose, PoseEstimate
 
@@ -175,16 +176,20 @@ class RuleRecognizer:
     ``use_prior``: ask the shipped pose prior (trained on synthetic hands only) about hands the rules
     leave undecided; off gives the rules alone. ``prior_file``: another prior (e.g. one trained
     with other generator settings by tools/train_gesture_prior.py), for comparisons.
+    ``use_model_fit``: for hands that neither the rules nor the prior name, read index..pinky from
+    the 3-D model hand fitted to the points (model_fit.py) and score the poses again. Off by
+    default: on the real data sets it changed a handful of hands (docs/gesture-eval.md).
     """
 
     use_world: bool = False
     use_prior: bool = True
     prior_file: str | Path = PRIOR_PATH
     min_score: float = MIN_POSE_SCORE
+    use_model_fit: bool = False
 
     @property
     def name(self) -> str:
-        return "rules + prior" if self.use_prior else "rules"
+        return ("rules + prior" if self.use_prior else "rules") + (" + model fit" if self.use_model_fit else "")
 
     def reading(self, hand: HandObservation, width_px: int, height_px: int) -> tuple[FloatArray, FingerReading]:
         """The hand's image points in pixels and its finger reading."""
@@ -200,6 +205,13 @@ class RuleRecognizer:
         pose, confidence = decide(pose_scores(image_px, reading), self.min_score)
         if pose == Pose.NONE and self.use_prior:
             pose, confidence = prior_decision(image_px, self.prior_file) or (pose, confidence)
+        if pose == Pose.NONE and self.use_model_fit:
+            fit = fit_hand(image_px)
+            if fit is not None:
+                fitted = FingerReading(reading.thumb, *fit.extension)
+                fitted_pose, fitted_confidence = decide(pose_scores(image_px, fitted), self.min_score)
+                if fitted_pose != Pose.NONE:
+                    pose, confidence, reading = fitted_pose, fitted_confidence, fitted
         return PoseEstimate(pose, confidence, reading.states(), palm_center_norm(hand))
 
 

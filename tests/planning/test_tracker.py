@@ -49,10 +49,10 @@ def test_that_closed_loop_tracks_the_demo_figure8_within_3_cm_with_the_default_s
 def test_that_under_drift_the_closed_loop_keeps_its_estimate_on_the_plan() -> None:
     """The drift the telemetry cannot see is all that separates truth from plan (docs/planning.md)."""
     path, closed = fly(shape_plan("star"), "closed-loop")  # a 19 s plan: 2-3.4 cm rmse, seed to seed
-    followed = np.sqrt(np.mean(np.sum((path.estimate_m - path.planned_m) ** 2, axis=1)))
     missed = np.sqrt(np.mean(np.sum((path.estimate_m - path.flown_m) ** 2, axis=1)))
-    assert followed <= 0.01  # the tracker holds its estimate on the plan ...
-    assert missed > 2.0 * followed  # ... and what is left is the estimate's unseen drift
+    assert closed.estimate_tracking_rmse_m <= 0.01  # the tracker holds its estimate on the plan ...
+    assert missed > 2.0 * closed.estimate_tracking_rmse_m  # ... and what is left is the estimate's unseen drift
+    assert closed.estimate_error_final_m > 0.01
     assert closed.limit_violations == 0 and closed.geofence_breaches == 0
 
 

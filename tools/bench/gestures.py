@@ -6,6 +6,7 @@
     uv run python tools/bench/gestures.py --figures       # also redraw docs/figures/gesture-eval-*.png
     uv run python tools/bench/gestures.py --model M.json  # a trained model instead of the rules
     uv run python tools/bench/gestures.py --world         # finger states from MediaPipe's 3-D world landmarks
+    uv run python tools/bench/gestures.py --model-fit     # + the 3-D model-hand fit for hands nobody names
     uv run python tools/bench/gestures.py --perception image_mirror_ensemble=false   # another perception setting
 
 1. ../shared/data/landmarks/kazuhito00/keypoint.csv: 4450 rows of mirrored 2-D pixel landmarks
@@ -242,6 +243,9 @@ def main() -> int:
     parser.add_argument("--world", action="store_true", help="rules read fingers from the 3-D world landmarks")
     parser.add_argument("--no-prior", action="store_true", help="the rules alone, without the synthetic pose prior")
     parser.add_argument(
+        "--model-fit", action="store_true", help="hands nobody names: fingers read from the fitted 3-D model hand"
+    )
+    parser.add_argument(
         "--prior", type=Path, default=PRIOR_PATH, help="another pose prior file (train_gesture_prior.py)"
     )
     parser.add_argument("--figures", action="store_true", help="redraw docs/figures/gesture-eval-*.png")
@@ -263,7 +267,9 @@ def main() -> int:
     if not SHARED.is_dir():
         print("../shared/data not found", file=sys.stderr)
         return 2
-    rules = RuleRecognizer(use_world=args.world, use_prior=not args.no_prior, prior_file=args.prior)
+    rules = RuleRecognizer(
+        use_world=args.world, use_prior=not args.no_prior, prior_file=args.prior, use_model_fit=args.model_fit
+    )
     recognizer: PoseRecognizer = TrainedRecognizer(load_model(args.model), rules) if args.model else rules
     kazuhito = bench_kazuhito(recognizer)
     print()
