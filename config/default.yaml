@@ -88,6 +88,7 @@ control:
   settle_s: 1.0                 # s, the tracker holds the final point this long after the plan ends
   jog_speed_mps: 0.2
   confirm_timeout_s: 10.0
+  realtime_priority: 10         # SCHED_FIFO priority of the loop on the real clock (1-99; 0: normal priority)
 
 safety:
   battery_takeoff_min_pct: 30.0

@@ -142,7 +142,6 @@ class TrajectoryProfile(Section):
     min_duration_s: Positive = 0.5
     min_length_m: Positive = 0.05
     max_gap_s: Positive = 0.5
-    resample_hz: Positive = 30.0
 
 
 class FlightVolumeProfile(Section):
@@ -196,6 +195,8 @@ class ControlProfile(Section):
     settle_s: NonNegative = 1.0  # the tracker holds the final point this long after the plan ends
     jog_speed_mps: Positive = 0.2
     confirm_timeout_s: Positive = 10.0
+    # SCHED_FIFO priority of the loop's thread on the real clock (controller/flight/scheduling.py); 0: normal
+    realtime_priority: Annotated[int, Field(ge=0, le=99)] = 10
 
 
 class SafetyProfile(Section):

@@ -8,6 +8,7 @@ the backend is closed, which lands a drone that is still airborne.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import math
 import signal
@@ -24,6 +25,7 @@ from controller.backends.base import Backend
 from controller.clock import Clock
 from controller.errors import HandpilotError
 from controller.flight.controller import Action, DroneCommand, FlightController, GestureSource, TickOutput
+from controller.flight.scheduling import realtime_priority as realtime_priority_of_loop
 from controller.flight.ticker import Ticker, TickStats
 from controller.messages import Telemetry
 from controller.perception.camera import CameraModel
@@ -86,6 +88,7 @@ class RunSummary:
     duration_s: float = 0.0
     feed: dict[str, float | int] = field(default_factory=dict)
     source_error: str | None = None  # why the hand source ended early (camera gone, unreadable file)
+    realtime_priority: int = 0  # the loop's SCHED_FIFO priority while it ran (0: normal priority)
     timing: TickStats = field(default_factory=TickStats)  # every tick's lateness and compute time
 
     def as_json(self) -> dict[str, Any]:
@@ -103,6 +106,7 @@ class RunSummary:
             "duration_s": round(self.duration_s, 3),
             "feed": {k: (v if math.isfinite(v) else None) for k, v in self.feed.items()},
             "source_error": self.source_error,
+            "realtime_priority": self.realtime_priority,
         }
 
 
@@ -216,8 +220,13 @@ def run_daemon(
     max_duration_s: float | None = None,
     camera: CameraModel | None = None,
     gestures: GestureSource | None = None,
+    realtime_priority: int = 0,
 ) -> RunSummary:
-    """Fly until the run is over; returns the summary (never raises for a failsafe)."""
+    """Fly until the run is over; returns the summary (never raises for a failsafe).
+
+    ``realtime_priority`` > 0 runs the loop's thread at that SCHED_FIFO priority (real clock only:
+    on a simulated clock the loop never sleeps and would starve the core).
+    """
     counter = interrupts or InterruptCounter()
     camera = camera or CameraModel.from_profile(profile.camera)
     controller = FlightController(profile, camera, gestures)
@@ -229,6 +238,7 @@ def run_daemon(
     recorded_until_s = float("-inf")
     start_s = clock.now_s()
     airborne = False
+    loop_priority = contextlib.ExitStack()
     try:
         backend.connect()
         feed.start()
@@ -236,6 +246,10 @@ def run_daemon(
         # reach: a full collection over it would stall one tick by several milliseconds.
         gc.collect()
         gc.freeze()
+        refused = loop_priority.enter_context(realtime_priority_of_loop(realtime_priority))
+        summary.realtime_priority = 0 if refused else realtime_priority
+        if refused:
+            status.show_message(refused)
         ticker = Ticker(clock, profile.control.rate_hz)
         while True:
             tick = ticker.next()
@@ -284,6 +298,7 @@ def run_daemon(
         elif summary.exit_reason == "emergency":
             summary.exit_code = EXIT_FAILURE  # the motors were stopped in the air: not a safe landing
     finally:
+        loop_priority.close()
         gc.unfreeze()
         feed.stop()
         final = backend.telemetry()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import sys
 from datetime import UTC, datetime
 from pathlib import Path
@@ -12,20 +11,11 @@ from controller.clock import Clock, FakeClock, MonotonicClock
 from controller.errors import UsageError
 from controller.flight.daemon import InterruptCounter, RunSummary, StatusLine, run_daemon, signals_counted
 from controller.flight.frame_analysis import FrameAnalyser
+from controller.flight.scheduling import keep_loop_off_the_perception_core
 from controller.perception.feed import LiveFeed, open_feed
 from controller.profile import load_profile
 
 DEFAULT_LOG_ROOT = Path("handpilot-logs")
-
-
-def keep_loop_off_the_perception_core() -> None:
-    """The live feed's worker process pins itself to the last core; the loop keeps the others, which is
-    what holds the 20 Hz deadlines while MediaPipe runs flat out (docs/perception.md)."""
-    if not hasattr(os, "sched_getaffinity"):
-        return
-    cores = sorted(os.sched_getaffinity(0))
-    if len(cores) >= 2:
-        os.sched_setaffinity(0, set(cores[:-1]))
 
 
 def choose_clock(clock_kind: str, source: str, backend_uri: str) -> Clock:
@@ -74,4 +64,5 @@ def run_command(
             interrupts=counter,
             status=status_line,
             max_duration_s=max_duration_s,
+            realtime_priority=profile.control.realtime_priority if isinstance(clock, MonotonicClock) else 0,
         )

@@ -16,14 +16,17 @@ the palm, like a curled finger seen from the knuckle side. Here the articulated 
    at the angle the joints give it, over a grid of knuckle (MCP) and middle-joint (PIP) flexions
    within anatomical limits, the last joint following the middle one (DIP = 2/3 PIP, the usual
    coupling of the two). Bone lengths in proportion are what break the 2-D ambiguity: a straight
-   finger towards the camera foreshortens its three bones alike and stays collinear with the palm
-   normal's image; a curled one does not.
+   finger, however it points, foreshortens its three bones alike and keeps them on one line; a
+   curled one does not.
 3. **Reading.** The finger is extended if its best fit with the PIP joint straight (PIP under
    ``EXTENDED_PIP_MAX_DEG``) explains the points better than its best fit curled; the residual
    margin, in units of the expected landmark error, gives the probability. The two palm solutions
    are weighted by how well each explains all four fingers.
 
-Everything is a few dot products per bone on a fixed angle grid (numpy), well under a millisecond.
+Everything is a few dot products per bone on a fixed angle grid (numpy): ~0.7 ms per hand on the
+project's 2-core machine (p99 ~1.4 ms). ``RuleRecognizer(use_model_fit=True)`` asks it about hands
+that neither the rules nor the prior name; it is off by default (docs/gesture-eval.md: on the real
+data sets the fit reads the failing hands the way the rules do).
 """
 
 from __future__ import annotations
@@ -97,12 +100,13 @@ def _palm_affine(points_px: FloatArray) -> FloatArray:
     return affine
 
 
-def fit_costs(points_px: FloatArray, bone_scale: float = 1.0) -> tuple[FloatArray, float] | None:
-    """Squared fit error of each finger over the joint grid: (2 palm solutions, 4 fingers, MCP, PIP), and the tilt.
+def _grid_costs(points: FloatArray) -> tuple[FloatArray, float] | None:
+    """Squared fit error of each finger over the joint grid, (2 palm solutions, 4 fingers, MCP, PIP), and the tilt.
 
     In squared model metres; None when the palm has no usable image.
     """
-    points = np.asarray(points_px, dtype=np.float64)[:, :2]
+    if not np.all(np.isfinite(points)):
+        return None
     affine = _palm_affine(points)
     _, singular, vt = np.linalg.svd(affine)
     scale = float(singular[0])
@@ -124,7 +128,7 @@ def fit_costs(points_px: FloatArray, bone_scale: float = 1.0) -> tuple[FloatArra
     pp = np.einsum("fk,fk->f", p, p)[:, None]
     pq = (p @ q)[:, None]
     qq = float(q @ q)
-    length = _BONES_M * bone_scale
+    length = _BONES_M
     costs = []
     for sign in (1.0, -1.0):  # the two depth-mirror palm solutions: the normal's image is +q or -q
         lin = length * bp  # (4, 3)
@@ -145,19 +149,18 @@ def fit_costs(points_px: FloatArray, bone_scale: float = 1.0) -> tuple[FloatArra
 
 
 def fit_hand(points_px: FloatArray) -> ModelFit | None:
-    """Fit the model hand to 21 image points (pixels); None when the palm has no usable image."""
-    fitted = fit_costs(points_px)
+    """Fit the model hand to 21 image points (pixels, x right, y down); None when the palm has no usable image."""
+    fitted = _grid_costs(np.asarray(points_px, dtype=np.float64)[:, :2])
     if fitted is None:
         return None
     both, tilt_deg = fitted
-    extended = both[:, :, :, _EXTENDED].min(axis=(2, 3))  # (2, 4)
-    curled = both[:, :, :, ~_EXTENDED].min(axis=(2, 3))
-    best = np.minimum(extended, curled)
+    extended = both[:, :, :, _EXTENDED].min(axis=(2, 3))  # (2 solutions, 4 fingers): best fit straight
+    curled = both[:, :, :, ~_EXTENDED].min(axis=(2, 3))  # ... and best fit curled
     two_sigma2 = 2.0 * LANDMARK_SIGMA_M**2
-    total = best.sum(axis=1)  # (2,)
-    weights = np.exp(-(total - total.min()) / two_sigma2)
+    total = np.minimum(extended, curled).sum(axis=1)  # each palm solution's best fit of the whole hand
+    weights = np.exp(-(total - total.min()) / two_sigma2)  # Gaussian landmark errors: likelihood ratios
     weights /= weights.sum()
-    margin = np.clip((curled - extended) / two_sigma2, -40.0, 40.0)
+    margin = np.clip((curled - extended) / two_sigma2, -40.0, 40.0)  # log likelihood ratio, extended : curled
     p_extended = (weights[:, None] / (1.0 + np.exp(-margin))).sum(axis=0)
     residual = math.sqrt(max(float(total.min()), 0.0) / 12.0) / LANDMARK_SIGMA_M
     ext = tuple(float(v) for v in p_extended)

@@ -409,7 +409,8 @@ class LiveFeed:
     has loaded if that is later, so that no frame is lost to startup. With
     ``realtime=False`` every frame is processed in order as fast as possible (no pacing, no drops).
     ``use_process=False`` runs the worker in a thread instead of a process. ``reader`` analyses each
-    frame with a hand in the worker, beside MediaPipe.
+    frame with a hand in the worker, beside MediaPipe. ``receiver_priority`` > 0: the thread that takes
+    the worker's frames runs at that SCHED_FIFO priority, if allowed (docs/realtime.md).
     """
 
     def __init__(
@@ -427,6 +428,7 @@ class LiveFeed:
         startup_timeout_s: float = 60.0,
         buffer_frames: int = 256,
         reader: FrameReader | None = None,
+        receiver_priority: int = 0,
     ) -> None:
         self.spec = parse_source(source_spec)
         if self.spec.kind == "replay":
@@ -463,6 +465,7 @@ class LiveFeed:
         self._control: Any = None
         self._stopping = False
         self._reader = reader
+        self._receiver_priority = receiver_priority
 
     # The caller's side -----------------------------------------------------------------------------
 
@@ -603,6 +606,10 @@ class LiveFeed:
         if self._worker_cpu is not None and hasattr(os, "sched_setaffinity"):
             with contextlib.suppress(OSError):
                 os.sched_setaffinity(0, {self._worker_cpu})  # 0: this thread only
+        if self._receiver_priority > 0 and hasattr(os, "sched_setscheduler"):
+            # Above MediaPipe, so it is never preempted while it holds the GIL the loop is waiting for.
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._receiver_priority))
         last_message_mono_s = time.monotonic()
         while True:
             try:

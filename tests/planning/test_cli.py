@@ -32,7 +32,7 @@ def test_that_plan_then_fly_prints_the_score_as_json(tmp_path: Path, capsys: pyt
     )
     assert code == 0
     score = json.loads(capsys.readouterr().out)
-    assert FLY_KEYS <= set(score) and len(score["max_speed_mps"]) == 3
+    assert set(score) >= FLY_KEYS and len(score["max_speed_mps"]) == 3
     assert 0.0 <= score["estimate_tracking_rmse_m"] < 0.05 and score["estimate_error_final_m"] >= 0.0
     assert score["tracking_rmse_m"] < 0.05 and score["geofence_breaches"] == 0
     assert (tmp_path / "fly.png").stat().st_size > 1000

@@ -26,7 +26,7 @@ from controller.backends.sim import SimBackend
 from controller.clock import MonotonicClock
 from controller.flight.daemon import run_daemon
 from controller.flight.frame_analysis import FrameAnalyser
-from controller.flight.run import keep_loop_off_the_perception_core
+from controller.flight.scheduling import keep_loop_off_the_perception_core
 from controller.flight.ticker import TickStats
 from controller.perception.camera import CameraModel
 from controller.perception.feed import LiveFeed, ReplayFeed
@@ -41,9 +41,12 @@ DEFAULT_VIDEO = ROOT.parent / "shared" / "data" / "video" / "open_hand_moving_64
 class PerceptionLoad:
     """Keeps a LiveFeed running on a video for as long as the benchmark lasts."""
 
-    def __init__(self, video: Path, profile: Profile, worker_cpu: int | None, on_loop: bool) -> None:
+    def __init__(
+        self, video: Path, profile: Profile, worker_cpu: int | None, on_loop: bool, receiver_priority: int
+    ) -> None:
         self.video = video
         self.on_loop = on_loop
+        self.receiver_priority = receiver_priority
         self.worker_cpu = worker_cpu
         self.profile = profile
         self.stop_event = threading.Event()
@@ -64,6 +67,7 @@ class PerceptionLoad:
                 clock,
                 worker_cpu=self.worker_cpu,
                 reader=None if self.on_loop else FrameAnalyser(self.profile),
+                receiver_priority=self.receiver_priority,
             )
             feed.start()
             while not feed.finished and not self.stop_event.is_set():
@@ -99,6 +103,18 @@ def main() -> None:
     parser.add_argument("--video", type=Path, default=DEFAULT_VIDEO, help="the video perception runs on")
     parser.add_argument("--no-perception", action="store_true", help="the loop alone, for comparison")
     parser.add_argument(
+        "--priority",
+        type=int,
+        default=load_profile(None).control.realtime_priority,
+        help="the loop's SCHED_FIFO priority (0: normal priority, for comparison; default: the profile's)",
+    )
+    parser.add_argument(
+        "--receiver-priority",
+        type=int,
+        default=0,
+        help="SCHED_FIFO priority of the thread that takes the perception worker's frames (0: normal)",
+    )
+    parser.add_argument(
         "--analysis-on-loop",
         action="store_true",
         help="classify and PnP each frame on the loop's thread (as before the frame reader), for comparison",
@@ -126,7 +142,7 @@ def main() -> None:
     load = (
         None
         if args.no_perception or not args.video.exists()
-        else PerceptionLoad(args.video, profile, worker_cpu, args.analysis_on_loop)
+        else PerceptionLoad(args.video, profile, worker_cpu, args.analysis_on_loop, args.receiver_priority)
     )
     started = time.monotonic()
     if load is not None:
@@ -138,7 +154,15 @@ def main() -> None:
             backend = SimBackend(profile.backend.sim, clock)
             reader = None if args.analysis_on_loop else FrameAnalyser(profile)
             feed = ReplayFeed(recording, start_s=clock.now_s(), reader=reader)
-            summary = run_daemon(profile, feed, backend, clock, log_dir=workdir / f"run{replays}", camera=camera)
+            summary = run_daemon(
+                profile,
+                feed,
+                backend,
+                clock,
+                log_dir=workdir / f"run{replays}",
+                camera=camera,
+                realtime_priority=args.priority,
+            )
             total.lateness_s.extend(summary.timing.lateness_s)
             total.compute_s.extend(summary.timing.compute_s)
             total.overruns += summary.overruns

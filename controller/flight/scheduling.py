@@ -1,0 +1,55 @@
+"""How the control loop gets the CPU: a core of its own beside perception, and a real-time priority.
+
+On a laptop the 20 Hz loop shares the machine with MediaPipe and whatever else runs. Two things keep
+its deadlines (docs/realtime.md, measured there): the perception worker pins itself to the last core
+and the loop's process keeps the others; and the loop's thread asks the kernel for a fixed real-time
+priority (SCHED_FIFO), so a woken tick preempts ordinary work at once instead of waiting for the
+fair scheduler. That priority needs CAP_SYS_NICE or an rtprio limit (``ulimit -r``); without it the
+loop runs at normal priority and says so.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+
+
+def keep_loop_off_the_perception_core() -> None:
+    """The live feed's worker process pins itself to the last core; the loop keeps the others."""
+    if not hasattr(os, "sched_getaffinity"):
+        return
+    cores = sorted(os.sched_getaffinity(0))
+    if len(cores) >= 2:
+        os.sched_setaffinity(0, set(cores[:-1]))
+
+
+@contextlib.contextmanager
+def realtime_priority(priority: int) -> Iterator[str]:
+    """Run the calling thread at SCHED_FIFO ``priority`` (1-99; 0: leave it as it is) for the duration.
+
+    Yields what happened, for the log: "" when granted or not asked, else why not. Threads started
+    inside inherit the policy, so start helpers (feeds, drone links) before entering.
+    """
+    if priority <= 0:
+        yield ""
+        return
+    if not hasattr(os, "sched_setscheduler"):
+        yield "real-time priority is not available on this system: the loop runs at normal priority"
+        return
+    previous_policy = os.sched_getscheduler(0)
+    previous_param = os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        yield (
+            f"real-time priority {priority} refused ({exc.strerror or exc}): the loop runs at normal priority; "
+            f"allow it with an rtprio limit (a line `USER - rtprio {priority}` in /etc/security/limits.conf) "
+            "or CAP_SYS_NICE, or set control.realtime_priority: 0 to stop asking"
+        )
+        return
+    try:
+        yield ""
+    finally:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, previous_policy, previous_param)
