@@ -47,7 +47,10 @@ def run_command(
     clock = choose_clock(clock_kind, source, uri)
     log_dir = log_dir or DEFAULT_LOG_ROOT / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
     # Placed when the loop starts (after connecting); each frame's pose and PnP are done off the loop.
-    feed = open_feed(source, profile, clock, start_s=None, reader=FrameAnalyser(profile))
+    priority = profile.control.realtime_priority if isinstance(clock, MonotonicClock) else 0
+    feed = open_feed(
+        source, profile, clock, start_s=None, reader=FrameAnalyser(profile), receiver_priority=max(priority - 1, 0)
+    )
     if isinstance(feed, LiveFeed):
         keep_loop_off_the_perception_core()
     backend = open_backend(uri, profile, clock)
@@ -64,5 +67,5 @@ def run_command(
             interrupts=counter,
             status=status_line,
             max_duration_s=max_duration_s,
-            realtime_priority=profile.control.realtime_priority if isinstance(clock, MonotonicClock) else 0,
+            realtime_priority=priority,
         )

@@ -28,8 +28,10 @@ def keep_loop_off_the_perception_core() -> None:
 def realtime_priority(priority: int) -> Iterator[str]:
     """Run the calling thread at SCHED_FIFO ``priority`` (1-99; 0: leave it as it is) for the duration.
 
-    Yields what happened, for the log: "" when granted or not asked, else why not. Threads started
-    inside inherit the policy, so start helpers (feeds, drone links) before entering.
+    Yields what happened, for the log: "" when granted or not asked, else why not. Threads and
+    processes started inside do NOT inherit it (SCHED_RESET_ON_FORK): a helper that spins at the
+    loop's priority would starve the loop, and one that waits on a normal thread pinned to its core
+    would livelock (seen with a perception worker spawned from a real-time thread).
     """
     if priority <= 0:
         yield ""
@@ -40,7 +42,8 @@ def realtime_priority(priority: int) -> Iterator[str]:
     previous_policy = os.sched_getscheduler(0)
     previous_param = os.sched_getparam(0)
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
     except (PermissionError, OSError) as exc:
         yield (
             f"real-time priority {priority} refused ({exc.strerror or exc}): the loop runs at normal priority; "

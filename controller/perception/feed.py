@@ -409,8 +409,8 @@ class LiveFeed:
     has loaded if that is later, so that no frame is lost to startup. With
     ``realtime=False`` every frame is processed in order as fast as possible (no pacing, no drops).
     ``use_process=False`` runs the worker in a thread instead of a process. ``reader`` analyses each
-    frame with a hand in the worker, beside MediaPipe. ``receiver_priority`` > 0: the thread that takes
-    the worker's frames runs at that SCHED_FIFO priority, if allowed (docs/realtime.md).
+    frame with a hand in the worker, beside MediaPipe. ``receiver_priority`` > 0: the thread that
+    takes the worker's frames runs at that SCHED_FIFO priority if allowed (for a real-time loop).
     """
 
     def __init__(
@@ -607,9 +607,11 @@ class LiveFeed:
             with contextlib.suppress(OSError):
                 os.sched_setaffinity(0, {self._worker_cpu})  # 0: this thread only
         if self._receiver_priority > 0 and hasattr(os, "sched_setscheduler"):
-            # Above MediaPipe, so it is never preempted while it holds the GIL the loop is waiting for.
+            # Above MediaPipe on its core: preempted there while holding the GIL, this thread would hold
+            # up a real-time loop that waits for it (priority inversion: 30-65 ms stalls, docs/realtime.md).
             with contextlib.suppress(OSError):
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._receiver_priority))
+                policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+                os.sched_setscheduler(0, policy, os.sched_param(self._receiver_priority))
         last_message_mono_s = time.monotonic()
         while True:
             try:
@@ -674,7 +676,12 @@ class LiveFeed:
 
 
 def open_feed(
-    source_spec: str, profile: Profile, clock: Clock, start_s: float | None, reader: FrameReader | None = None
+    source_spec: str,
+    profile: Profile,
+    clock: Clock,
+    start_s: float | None,
+    reader: FrameReader | None = None,
+    receiver_priority: int = 0,
 ) -> HandFeed:
     """A feed for ``webcam:N``, ``video:PATH``, ``images:PATH``, ``replay:PATH`` or a bare path.
 
@@ -683,4 +690,4 @@ def open_feed(
     spec = parse_source(source_spec)
     if spec.kind == "replay":
         return ReplayFeed(spec.target, start_s, clock, reader)
-    return LiveFeed(source_spec, profile, clock, start_s, reader=reader)
+    return LiveFeed(source_spec, profile, clock, start_s, reader=reader, receiver_priority=receiver_priority)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import os
+import threading
 
 import pytest
 
 from controller.flight.scheduling import realtime_priority
 
+RESET_ON_FORK = getattr(os, "SCHED_RESET_ON_FORK", 0)
 pytestmark = pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="no POSIX scheduling here")
 
 
@@ -20,12 +22,17 @@ def test_that_priority_zero_leaves_the_thread_as_it_is() -> None:
 
 def test_that_a_real_time_priority_is_granted_for_the_loop_only_or_refused_with_the_fix() -> None:
     before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    helper_policy: list[int] = []
     with realtime_priority(7) as refused:
-        during = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+        during = (os.sched_getscheduler(0) & ~RESET_ON_FORK, os.sched_getparam(0).sched_priority)
+        helper = threading.Thread(target=lambda: helper_policy.append(os.sched_getscheduler(0)))
+        helper.start()
+        helper.join()
     after = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
     if refused:  # an unprivileged user: told why and how to allow it, and nothing changed
         assert "rtprio" in refused and "realtime_priority: 0" in refused
-        assert during == before
+        assert during == (before[0] & ~RESET_ON_FORK, before[1])
     else:
         assert during == (os.SCHED_FIFO, 7)
+        assert helper_policy == [os.SCHED_OTHER]  # a thread started by the loop does not inherit it
     assert after == before

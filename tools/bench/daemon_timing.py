@@ -6,6 +6,10 @@ its own process (restarted whenever the video ends), as a webcam would load the 
 overruns, the loop's lateness past each absolute deadline (period jitter) and the compute time per tick,
 as p50/p99/max over every tick of every replay.
 
+The loop and the frame receiver run at the priorities ``handpilot run`` gives them (SCHED_FIFO 10 and 9);
+``--priority 0``, ``--receiver-priority 0``, ``--analysis-on-loop`` and ``--no-perception`` measure the
+alternatives (docs/realtime.md).
+
 Run: uv run python tools/bench/daemon_timing.py [--minutes 5] [--video PATH]
 Needs the model (uv run handpilot setup) and ../shared/data/video for the perception load.
 """
@@ -13,6 +17,7 @@ Needs the model (uv run handpilot setup) and ../shared/data/video for the percep
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import tempfile
@@ -42,10 +47,17 @@ class PerceptionLoad:
     """Keeps a LiveFeed running on a video for as long as the benchmark lasts."""
 
     def __init__(
-        self, video: Path, profile: Profile, worker_cpu: int | None, on_loop: bool, receiver_priority: int
+        self,
+        video: Path,
+        profile: Profile,
+        worker_cpu: int | None,
+        on_loop: bool,
+        loop_priority: int,
+        receiver_priority: int,
     ) -> None:
         self.video = video
         self.on_loop = on_loop
+        self.loop_priority = loop_priority
         self.receiver_priority = receiver_priority
         self.worker_cpu = worker_cpu
         self.profile = profile
@@ -59,6 +71,12 @@ class PerceptionLoad:
         # This bookkeeping thread belongs to the perception side: keep it off the loop's core.
         if self.worker_cpu is not None:
             os.sched_setaffinity(0, {self.worker_cpu})
+        if self.loop_priority > 2:
+            # A real daemon has no such thread. At normal priority on the busy perception core it would
+            # be preempted while holding the GIL and stall a real-time loop (priority inversion).
+            with contextlib.suppress(OSError):
+                policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+                os.sched_setscheduler(0, policy, os.sched_param(self.loop_priority - 2))
         clock = MonotonicClock()
         while not self.stop_event.is_set():
             feed = LiveFeed(
@@ -111,8 +129,9 @@ def main() -> None:
     parser.add_argument(
         "--receiver-priority",
         type=int,
-        default=0,
-        help="SCHED_FIFO priority of the thread that takes the perception worker's frames (0: normal)",
+        default=None,
+        help="SCHED_FIFO priority of the thread that takes the worker's frames (default: the loop's - 1, as "
+        "handpilot run does; 0: normal, for comparison)",
     )
     parser.add_argument(
         "--analysis-on-loop",
@@ -142,7 +161,14 @@ def main() -> None:
     load = (
         None
         if args.no_perception or not args.video.exists()
-        else PerceptionLoad(args.video, profile, worker_cpu, args.analysis_on_loop, args.receiver_priority)
+        else PerceptionLoad(
+            args.video,
+            profile,
+            worker_cpu,
+            args.analysis_on_loop,
+            args.priority,
+            max(args.priority - 1, 0) if args.receiver_priority is None else args.receiver_priority,
+        )
     )
     started = time.monotonic()
     if load is not None:
@@ -153,7 +179,7 @@ def main() -> None:
             clock = MonotonicClock()
             backend = SimBackend(profile.backend.sim, clock)
             reader = None if args.analysis_on_loop else FrameAnalyser(profile)
-            feed = ReplayFeed(recording, start_s=clock.now_s(), reader=reader)
+            feed = ReplayFeed(recording, start_s=None, clock=clock, reader=reader)  # placed when the loop starts
             summary = run_daemon(
                 profile,
                 feed,
