@@ -409,3 +409,17 @@ def test_that_a_takeoff_the_drone_refuses_is_a_failsafe_logged_with_its_reason(
     logged = [m for r in records for m in r["messages"]]  # type: ignore[attr-defined]
     assert any("takeoff failed" in m for m in logged)
     assert summary.exit_code == EXIT_FAILSAFE and summary.landed
+
+
+def test_that_a_battery_under_the_takeoff_minimum_never_takes_off(tmp_path: Path, full_script: SynthResult) -> None:
+    # 25 %: the drone itself would fly (its own minimum is lower), the profile's 30 % minimum says no.
+    sim = PROFILE.backend.sim.model_copy(update={"battery_pct": 25.0})
+    profile = PROFILE.model_copy(update={"backend": PROFILE.backend.model_copy(update={"sim": sim})})
+    assert sim.takeoff_min_battery_pct < 25.0 < profile.safety.battery_takeoff_min_pct
+    summary, records = fly(tmp_path, full_script.frames, profile=profile)
+    refused = [t for r in records for t in r["transitions"] if t["event"] == "confirm_plan"]  # type: ignore[attr-defined]
+    assert len(refused) == 1 and refused[0]["to"] == "idle" and "takeoff refused" in refused[0]["cause"]
+    assert "executing" not in summary.states_visited
+    assert all(r["action"] != "takeoff" for r in records)
+    assert not any(r["truth_m"] and r["truth_m"][2] > 0.01 for r in records)  # type: ignore[index]
+    assert summary.exit_code == EXIT_OK and summary.landed
