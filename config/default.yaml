@@ -100,6 +100,7 @@ safety:
   hand_lost_discard_s: 5.0
   max_flight_time_s: 300.0
   land_timeout_s: 10.0         # no telemetry after a land command: assume down after this
+  geofence_lookahead_s: 0.25   # s, the estimate this far ahead at its velocity must stay inside the volume
 
 backend:
   uri: sim

@@ -211,6 +211,8 @@ class SafetyProfile(Section):
     hand_lost_discard_s: Positive = 5.0
     max_flight_time_s: Positive = 300.0
     land_timeout_s: Positive = 10.0  # after a land command with no telemetry to confirm it, assume the drone is down
+    # land when the estimate carried on this long at the reported velocity leaves the volume (the drone's lag)
+    geofence_lookahead_s: NonNegative = 0.25
 
     @model_validator(mode="after")
     def _thresholds_ordered(self) -> SafetyProfile:

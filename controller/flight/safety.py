@@ -18,7 +18,6 @@ from controller.messages import FloatArray, Telemetry
 from controller.planning.volume import box_bounds
 from controller.profile import FlightVolumeProfile, SafetyProfile
 
-GEOFENCE_MARGIN_M = 0.15  # how far past the volume's wall the estimate may stray before landing
 BATTERY_WARN_MARGIN_PCT = 5.0
 
 
@@ -117,12 +116,38 @@ class SafetySupervisor:
         if self._airborne_since_s is not None and now_s - self._airborne_since_s > s.max_flight_time_s:
             found.append((Failsafe.LAND, f"flight time over {s.max_flight_time_s:.0f} s"))
         if inputs.estimate_m is not None:
-            breach = self.geofence_breach_m(inputs.estimate_m)
-            if breach > GEOFENCE_MARGIN_M:
-                found.append((Failsafe.LAND, f"outside the flight volume by {breach:.2f} m"))
+            found.extend(self._geofence_checks(now_s, inputs.estimate_m, telemetry))
         if inputs.last_command_s is not None and now_s - inputs.last_command_s > s.keepalive_period_s:
             found.append((Failsafe.WARN, f"no command for {now_s - inputs.last_command_s:.1f} s"))
         return found
+
+    def _geofence_checks(
+        self, now_s: float, estimate_m: FloatArray, telemetry: Telemetry | None
+    ) -> list[tuple[Failsafe, str]]:
+        """Land when the estimate is outside the volume, or will be once a stop takes effect.
+
+        The drone answers a new command only after its response lag, so the position that counts is the
+        estimate carried on at the reported velocity for ``safety.geofence_lookahead_s``. Plans keep
+        ``flight_volume.margin_m`` inside the walls and brake towards their extremes, which keeps that
+        lookahead inside the box on every plan the planner makes (docs/realtime.md).
+        """
+        breach_m = self.geofence_breach_m(estimate_m)
+        if breach_m > 0.0:
+            return [(Failsafe.LAND, f"outside the flight volume by {breach_m:.2f} m")]
+        fresh = telemetry is not None and now_s - telemetry.t_s <= self.safety.telemetry_timeout_s
+        if not fresh or telemetry is None:
+            return []
+        ahead_m = estimate_m + np.asarray(telemetry.velocity_mps) * self.safety.geofence_lookahead_s
+        ahead_breach_m = self.geofence_breach_m(ahead_m)
+        if ahead_breach_m > 0.0:
+            return [
+                (
+                    Failsafe.LAND,
+                    f"leaving the flight volume: {100 * ahead_breach_m:.1f} cm out within "
+                    f"{self.safety.geofence_lookahead_s:g} s at the current velocity",
+                )
+            ]
+        return []
 
     def geofence_breach_m(self, position_m: FloatArray) -> float:
         """How far ``position_m`` lies outside the flight volume's walls and ceiling (0 inside).

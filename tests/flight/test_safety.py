@@ -57,6 +57,22 @@ def test_that_leaving_the_volume_lands() -> None:
     assert s.update(10.0, outside).level is Failsafe.LAND
 
 
+def test_that_heading_out_of_the_volume_lands_before_the_wall_and_braking_inside_does_not() -> None:
+    lookahead_s = PROFILE.safety.geofence_lookahead_s
+    wall_m = PROFILE.flight_volume.right_m[1]
+    near = np.array([wall_m - 0.05, 0.0, 1.0])  # inside, 5 cm from the right wall
+    fast = Telemetry(t_s=10.0, phase=FlightPhase.FLYING, velocity_mps=(0.05 / lookahead_s + 0.1, 0.0, 0.0))
+    slow = Telemetry(t_s=10.0, phase=FlightPhase.FLYING, velocity_mps=(0.05 / lookahead_s - 0.1, 0.0, 0.0))
+    away = Telemetry(t_s=10.0, phase=FlightPhase.FLYING, velocity_mps=(-0.5, 0.0, 0.0))
+    verdict = supervisor().update(10.0, SafetyInputs(True, fast, estimate_m=near))
+    assert verdict.level is Failsafe.LAND and "leaving the flight volume" in verdict.reason
+    assert supervisor().update(10.0, SafetyInputs(True, slow, estimate_m=near)).level is Failsafe.NONE
+    assert supervisor().update(10.0, SafetyInputs(True, away, estimate_m=near)).level is Failsafe.NONE
+    # A velocity from stale telemetry predicts nothing (that case is the telemetry guard's).
+    stale = Telemetry(t_s=9.0, phase=FlightPhase.FLYING, velocity_mps=fast.velocity_mps)
+    assert "leaving" not in supervisor().update(10.0, SafetyInputs(True, stale, estimate_m=near)).reason
+
+
 def test_that_a_second_interrupt_is_an_emergency_that_latches() -> None:
     s = supervisor()
     assert s.update(1.0, SafetyInputs(True, flying(1.0), interrupts=1)).level is Failsafe.LAND

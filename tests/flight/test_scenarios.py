@@ -20,7 +20,15 @@ from controller.flight.controller import GestureSource
 from controller.flight.daemon import EXIT_FAILSAFE, EXIT_OK, InterruptCounter, RunSummary, run_daemon
 from controller.flight.frame_analysis import FrameAnalyser
 from controller.gestures.reader import GestureReader
-from controller.messages import Command, GestureReading, HandFrame, HandObservation, PoseEstimate, Telemetry
+from controller.messages import (
+    Command,
+    GestureReading,
+    HandFrame,
+    HandObservation,
+    PoseEstimate,
+    Telemetry,
+    VelocitySetpoint,
+)
 from controller.perception.camera import CameraModel
 from controller.profile import Profile
 from controller.report.flightlog import read_flight_log
@@ -423,3 +431,42 @@ def test_that_a_battery_under_the_takeoff_minimum_never_takes_off(tmp_path: Path
     assert all(r["action"] != "takeoff" for r in records)
     assert not any(r["truth_m"] and r["truth_m"][2] > 0.01 for r in records)  # type: ignore[index]
     assert summary.exit_code == EXIT_OK and summary.landed
+
+
+def test_that_a_plan_that_does_not_fit_the_volume_is_refused_with_the_reason_and_never_flown(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    volume = PROFILE.flight_volume.model_copy(update={"target_size_m": 3.0, "on_violation": "refuse"})
+    profile = PROFILE.model_copy(update={"flight_volume": volume})
+    summary, records = fly(tmp_path, full_script.frames, profile=profile)
+    finished = [t for r in records for t in r["transitions"] if t["event"] == "finish_capture"]  # type: ignore[attr-defined]
+    assert len(finished) == 1 and finished[0]["to"] == "idle"
+    assert "does not fit the flight volume" in finished[0]["cause"]
+    assert "executing" not in summary.states_visited and all(r["action"] != "takeoff" for r in records)
+    assert summary.exit_code == EXIT_OK and summary.landed
+
+
+class DriftingAway:
+    """A drone that, once airborne, flies forward at 0.4 m/s whatever it is told (and reports it honestly)."""
+
+    def __init__(self, sim: SimBackend) -> None:
+        self.sim = sim
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.sim, name)
+
+    def send_velocity(self, setpoint: VelocitySetpoint) -> None:
+        self.sim.send_velocity(VelocitySetpoint(forward_mps=0.4))
+
+
+def test_that_a_drone_leaving_the_volume_is_landed_by_the_geofence(tmp_path: Path, full_script: SynthResult) -> None:
+    summary, records = fly(tmp_path, full_script.frames, backend_wrapper=DriftingAway)
+    assert ("trip", "failsafe") in transitions(records)
+    assert "volume" in summary.failsafe_reason
+    tripped = next(i for i, r in enumerate(records) if any(t["event"] == "trip" for t in r["transitions"]))  # type: ignore[attr-defined]
+    assert records[tripped]["action"] == "land"
+    wall_m = PROFILE.flight_volume.forward_m[1]
+    assert wall_m - 0.2 < records[tripped]["estimate_m"][1] < wall_m  # type: ignore[index]  # landed before the wall
+    furthest_m = max(r["truth_m"][1] for r in records if r["truth_m"])  # type: ignore[index]
+    assert furthest_m < wall_m + 0.05  # and what the lag carries it on is a few cm
+    assert summary.exit_code == EXIT_FAILSAFE and summary.landed
