@@ -133,3 +133,18 @@ def test_that_the_seeds_own_trajectories_fly_within_3_cm_closed_loop(name: str) 
     assert steady.tracking_rmse_m <= 0.25 * open_loop.tracking_rmse_m
     assert closed.limit_violations == 0 and closed.geofence_breaches == 0
     assert path.flown_m[:, 2].min() > Profile().flight_volume.min_altitude_m
+
+
+@pytest.mark.parametrize("name", ["spiral", "zigzag", "line"])
+def test_that_the_geofence_lookahead_never_trips_on_a_planned_flight(name: str) -> None:
+    """The paths that come closest to the walls: where the drone heads in 0.25 s stays well inside."""
+    from controller.flight.safety import SafetySupervisor
+
+    profile = Profile()
+    supervisor = SafetySupervisor(profile.safety, profile.flight_volume)
+    path, _ = fly(shape_plan(name), "closed-loop")
+    ahead_m = path.estimate_m + path.flown_velocity_mps * profile.safety.geofence_lookahead_s
+    assert max(supervisor.geofence_breach_m(p) for p in ahead_m) == 0.0
+    shrunk = profile.flight_volume.model_copy(update={"right_m": (-0.95, 0.95), "forward_m": (-0.95, 0.95)})
+    tighter = SafetySupervisor(profile.safety, shrunk)  # and not by a hair: 5 cm less room still holds
+    assert max(tighter.geofence_breach_m(p) for p in ahead_m) == 0.0
