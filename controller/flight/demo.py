@@ -17,8 +17,8 @@ from controller.clock import FakeClock
 from controller.flight.daemon import RunSummary, run_daemon
 from controller.flight.frame_analysis import FrameAnalyser
 from controller.perception.camera import CameraModel
-from controller.perception.feed import ReplayFeed
 from controller.perception.recording import RecordingWriter
+from controller.perception.replay_feed import ReplayFeed
 from controller.profile import Profile
 from controller.report.flightlog import read_flight_log
 from controller.report.plots import plot_paths_3d

@@ -14,7 +14,9 @@ import pytest
 from controller.clock import FakeClock, MonotonicClock
 from controller.flight.frame_analysis import FrameAnalyser
 from controller.perception import sources
-from controller.perception.feed import HandFeed, LiveFeed, _LatestSlot, open_feed
+from controller.perception.feed import HandFeed
+from controller.perception.live_feed import LiveFeed, _LatestSlot
+from controller.perception.open_feed import open_feed
 from controller.perception.sources import CapturedFrame, FrameSource, SourceError
 from controller.profile import Profile
 

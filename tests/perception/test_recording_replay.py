@@ -11,10 +11,12 @@ from controller.clock import FakeClock
 from controller.errors import RecordingError
 from controller.messages import HandFrame
 from controller.perception.camera import CameraModel
-from controller.perception.feed import HandFeed, ReplayFeed, open_feed
+from controller.perception.feed import HandFeed
 from controller.perception.filter import LandmarkFilter
 from controller.perception.landmarker import Landmarker
+from controller.perception.open_feed import open_feed
 from controller.perception.recording import RecordingWriter, iter_frames, read_header
+from controller.perception.replay_feed import ReplayFeed
 from controller.perception.sources import VideoFileSource
 from controller.profile import Profile
 

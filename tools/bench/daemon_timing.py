@@ -34,8 +34,9 @@ from controller.flight.frame_analysis import FrameAnalyser
 from controller.flight.scheduling import keep_loop_off_the_perception_core
 from controller.flight.ticker import TickStats
 from controller.perception.camera import CameraModel
-from controller.perception.feed import LiveFeed, ReplayFeed
+from controller.perception.live_feed import LiveFeed
 from controller.perception.recording import RecordingWriter
+from controller.perception.replay_feed import ReplayFeed
 from controller.profile import Profile, load_profile
 from controller.sim.synthetic_hand import shape_path, synthesize
 

@@ -27,9 +27,9 @@ import cv2
 import numpy as np
 
 from controller.clock import MonotonicClock
-from controller.perception.feed import LiveFeed
 from controller.perception.filter import LandmarkFilter
 from controller.perception.landmarker import Landmarker
+from controller.perception.live_feed import LiveFeed
 from controller.perception.model import resolve_model_path
 from controller.perception.quiet import native_stderr_silenced
 from controller.perception.sources import VideoFileSource

@@ -1,0 +1,521 @@
+"""The live feed: capture, MediaPipe and the landmark filter off the caller's thread, newest frame wins.
+
+By default the work runs in a separate process pinned to one CPU core (measured in
+../shared/notes/libraries.md to keep a 20 Hz loop on the other core on time; a thread shares the GIL
+and MediaPipe's worker threads with it). Capture keeps only the newest image: when inference is slower
+than the camera, older images are dropped and counted, never queued. Video files and image sequences
+are paced in real time by their timestamps. Failures (camera gone, unreadable file, worker crash) end
+the feed with ``finished`` True and ``error`` set; nothing blocks.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import dataclasses
+import multiprocessing
+import os
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from controller.clock import Clock
+from controller.errors import HandpilotError
+from controller.messages import HandFrame
+from controller.perception.camera import CameraModel
+from controller.perception.feed import FrameReader, Stats, retimed
+from controller.perception.recording import frame_from_json, frame_to_json
+from controller.perception.sources import SourceSpec, parse_source
+from controller.profile import Profile
+
+_FIRST_FRAME_ALLOWANCE_S = 7.0  # on top of stall_timeout_s, for the first frame of a source
+
+
+# --- live: the worker (runs in a child process or a thread) -----------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class _WorkerConfig:
+    spec: SourceSpec
+    profile: Profile
+    model_path: str | None
+    start_mono_s: float  # where a video's t=0 falls on time.monotonic()
+    realtime: bool
+    stall_timeout_s: float
+    worker_cpu: int | None
+    silence_native_logs: bool
+    reader: FrameReader | None = None
+
+
+class _LatestSlot:
+    """One-image mailbox between capture and inference: a new image replaces an unprocessed one."""
+
+    def __init__(self) -> None:
+        self._condition = threading.Condition()
+        self._item: Any = None
+        self.captured = 0
+        self.dropped = 0
+        self.done = False
+        self.error: str | None = None
+        self.last_progress_mono_s = time.monotonic()  # when capture last delivered, or is due to
+
+    def expect_by(self, due_mono_s: float) -> None:
+        """A paced source is waiting, on purpose, for its next timestamp: that is no stall."""
+        with self._condition:
+            self.last_progress_mono_s = max(self.last_progress_mono_s, due_mono_s)
+
+    def put(self, item: Any, wait_if_full: bool, stop: threading.Event) -> None:
+        with self._condition:
+            while wait_if_full and self._item is not None and not stop.is_set():
+                self._condition.wait(0.1)
+            if self._item is not None:
+                self.dropped += 1
+            self._item = item
+            self.captured += 1
+            self.last_progress_mono_s = time.monotonic()
+            self._condition.notify_all()
+
+    def finish(self, error: str | None = None) -> None:
+        with self._condition:
+            self.done = True
+            self.error = error
+            self._condition.notify_all()
+
+    def take(self, timeout_s: float) -> Any:
+        with self._condition:
+            if self._item is None and not self.done:
+                self._condition.wait(timeout_s)
+            item, self._item = self._item, None
+            self._condition.notify_all()
+            return item
+
+
+def _one_line(error: HandpilotError) -> str:
+    return f"{error.message} (hint: {error.hint})" if error.hint else error.message
+
+
+def _capture_loop(
+    config: _WorkerConfig, source: Any, slot: _LatestSlot, stop: threading.Event, start_mono_s: float
+) -> None:
+    """Read the source into the slot; video and stills wait for their timestamp when ``realtime``."""
+    paced = config.realtime and config.spec.kind in ("video", "images")
+    try:
+        for frame in source:
+            if stop.is_set():
+                break
+            if paced:
+                due_mono_s = start_mono_s + frame.t_s
+                slot.expect_by(due_mono_s)
+                delay_s = due_mono_s - time.monotonic()
+                if delay_s > 0 and stop.wait(delay_s):
+                    break
+            slot.put(frame, wait_if_full=not config.realtime, stop=stop)
+    except HandpilotError as exc:
+        slot.finish(_one_line(exc))
+        return
+    except Exception as exc:  # a decoder failure must end the feed, not hang it
+        slot.finish(f"{config.spec}: capture failed: {type(exc).__name__}: {exc}")
+        return
+    slot.finish()
+
+
+def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], stop: threading.Event) -> None:
+    """Open the source and the landmarker, then process the newest image until the source ends."""
+    from controller.perception.filter import LandmarkFilter
+    from controller.perception.landmarker import Landmarker, RunMode
+    from controller.perception.sources import open_source
+
+    camera = config.profile.camera
+    try:
+        source = open_source(config.spec, fps=camera.fps, width_px=camera.width_px, height_px=camera.height_px)
+    except HandpilotError as exc:
+        emit(("error", _one_line(exc)))
+        return
+    processed = with_hand = 0
+    inference_s = analysis_s = 0.0
+    cameras: dict[tuple[int, int], CameraModel] = {}
+    slot = _LatestSlot()
+    capture: threading.Thread | None = None
+    try:
+        mode: RunMode = "image" if config.spec.kind == "images" else "video"
+        with Landmarker(config.profile.perception, mode=mode, model_path=config.model_path) as landmarker:
+            landmark_filter = LandmarkFilter(config.profile.perception.filter)
+            # A paced video starts when asked, or once the model is loaded if that is later: no frame is lost to startup.
+            start_mono_s = max(config.start_mono_s, time.monotonic()) if config.realtime else config.start_mono_s
+            emit(("ready", {"fps": source.fps, "start_mono_s": start_mono_s}))
+            capture = threading.Thread(
+                target=_capture_loop, args=(config, source, slot, stop, start_mono_s), daemon=True
+            )
+            slot.expect_by(time.monotonic() + _FIRST_FRAME_ALLOWANCE_S)  # a webcam may take a moment to wake
+            capture.start()
+            last_stats_mono_s = time.monotonic()
+
+            def stats() -> Stats:
+                return {
+                    "frames_captured": slot.captured,
+                    "frames_processed": processed,
+                    "frames_dropped": slot.dropped,
+                    "frames_with_hand": with_hand,
+                    "inference_ms_mean": 1000.0 * inference_s / processed if processed else 0.0,
+                    "analysis_ms_mean": 1000.0 * analysis_s / processed if processed else 0.0,
+                    "retries_attempted": landmarker.retries_attempted,
+                    "retries_succeeded": landmarker.retries_succeeded,
+                    "tracks_started": landmark_filter.stats.tracks_started,
+                    "frames_gated": landmark_filter.stats.gated,
+                    "frames_predicted": landmark_filter.stats.predicted,
+                }
+
+            while not stop.is_set():
+                frame = slot.take(timeout_s=0.1)
+                now_mono_s = time.monotonic()
+                if frame is None:
+                    if slot.done:
+                        emit(("error", slot.error) if slot.error else ("end", stats()))
+                        return
+                    if now_mono_s - slot.last_progress_mono_s > config.stall_timeout_s:
+                        emit(("error", f"{config.spec}: no frame for {config.stall_timeout_s:g} s (camera unplugged?)"))
+                        return
+                    if now_mono_s - last_stats_mono_s > 0.5:
+                        emit(("stats", stats()))
+                        last_stats_mono_s = now_mono_s
+                    continue
+                started_s = time.perf_counter()
+                hand_frame = landmarker.detect(frame.image_bgr, frame.t_s, frame.index, str(config.spec))
+                hand_frame = landmark_filter.step(hand_frame)
+                inference_s += time.perf_counter() - started_s
+                if config.reader is not None and hand_frame.hands:
+                    started_s = time.perf_counter()
+                    size = (hand_frame.width_px, hand_frame.height_px)
+                    if size not in cameras:
+                        cameras[size] = CameraModel.from_profile(config.profile.camera, *size)
+                    hand_frame = config.reader(hand_frame, cameras[size])
+                    analysis_s += time.perf_counter() - started_s
+                processed += 1
+                with_hand += bool(hand_frame.hands)
+                emit(("frame", frame_to_json(hand_frame), stats(), hand_frame.analysis))
+                last_stats_mono_s = now_mono_s
+    except HandpilotError as exc:
+        emit(("error", _one_line(exc)))
+    except Exception as exc:
+        emit(("error", f"{config.spec}: perception failed: {type(exc).__name__}: {exc}"))
+    finally:
+        stop.set()
+        if capture is not None:
+            capture.join(timeout=2.0)
+        source.close()
+
+
+def _process_main(config: _WorkerConfig, connection: Any, control: Any) -> None:
+    """Entry point of the worker process: pin to a core, silence native logs, run, report.
+
+    ``control`` is the read end of a pipe from the parent: a message or its closing (the parent
+    stopped or died) stops the worker. A pipe, not a multiprocessing.Event: setting an Event that a
+    dead process was waiting on blocks forever.
+    """
+    if config.worker_cpu is not None and hasattr(os, "sched_setaffinity"):
+        with contextlib.suppress(OSError):
+            os.sched_setaffinity(0, {config.worker_cpu})
+    if config.silence_native_logs:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 2)
+    local_stop = threading.Event()
+
+    def watch_parent() -> None:
+        with contextlib.suppress(EOFError, OSError):
+            control.recv()
+        local_stop.set()
+
+    threading.Thread(target=watch_parent, daemon=True).start()
+
+    def emit(message: tuple[Any, ...]) -> None:
+        with contextlib.suppress(BrokenPipeError, EOFError, OSError):
+            connection.send(message)
+
+    try:
+        _run_worker(config, emit, local_stop)
+    finally:
+        with contextlib.suppress(OSError):
+            connection.close()
+
+
+def _default_worker_cpu() -> int | None:
+    """The last core this process may use, when there are at least two (the loop keeps the others)."""
+    if not hasattr(os, "sched_getaffinity"):
+        return None
+    cores = sorted(os.sched_getaffinity(0))
+    return cores[-1] if len(cores) > 1 else None
+
+
+# --- live: the feed the caller holds ------------------------------------------------------------------
+
+
+class LiveFeed:
+    """Capture + MediaPipe + filter off the caller's thread, newest frame wins.
+
+    ``source_spec``: ``webcam:N``, ``video:PATH``, ``images:PATH`` or a bare path. A video's first
+    frame is placed at ``start_s`` on ``clock`` (default: when ``start`` is called), or when the model
+    has loaded if that is later, so that no frame is lost to startup. With
+    ``realtime=False`` every frame is processed in order as fast as possible (no pacing, no drops).
+    ``use_process=False`` runs the worker in a thread instead of a process. ``reader`` analyses each
+    frame with a hand in the worker, beside MediaPipe. ``receiver_priority`` > 0: the thread that
+    takes the worker's frames runs at that SCHED_FIFO priority if allowed (for a real-time loop).
+    """
+
+    def __init__(
+        self,
+        source_spec: str,
+        profile: Profile,
+        clock: Clock,
+        start_s: float | None = None,
+        *,
+        model_path: str | None = None,
+        realtime: bool = True,
+        use_process: bool = True,
+        worker_cpu: int | None = -1,
+        stall_timeout_s: float = 3.0,
+        startup_timeout_s: float = 60.0,
+        buffer_frames: int = 256,
+        reader: FrameReader | None = None,
+        receiver_priority: int = 0,
+    ) -> None:
+        self.spec = parse_source(source_spec)
+        if self.spec.kind == "replay":
+            raise HandpilotError(f"{source_spec}: a recording is replayed by ReplayFeed", "use open_feed()")
+        self.profile = profile
+        self.clock = clock
+        self.error: str | None = None
+        self._start_s = start_s
+        self._model_path = model_path
+        self._realtime = realtime
+        self._use_process = use_process
+        self._worker_cpu = _default_worker_cpu() if worker_cpu == -1 else worker_cpu
+        self._stall_timeout_s = stall_timeout_s
+        self._startup_timeout_s = startup_timeout_s
+        self._frames: collections.deque[HandFrame] = collections.deque(maxlen=buffer_frames)
+        self._lock = threading.Lock()
+        self._worker_stats: Stats = {}
+        self._received = 0
+        self._returned = 0
+        self._last_returned_index = -1
+        self._last_now_s = float("-inf")
+        self._ready = False
+        self._started_mono_s = 0.0
+        self._startup_s = float("nan")
+        self._done = False
+        self._size: tuple[int, int] | None = None
+        self._offset_s = 0.0  # caller's clock minus time.monotonic()
+        self._video_start_s = 0.0
+        self._requested_start_mono_s = 0.0
+        self._stop_event: Any = None
+        self._worker: Any = None
+        self._receiver: threading.Thread | None = None
+        self._connection: Any = None
+        self._control: Any = None
+        self._stopping = False
+        self._reader = reader
+        self._receiver_priority = receiver_priority
+
+    # The caller's side -----------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Start the worker; returns at once (frames appear once the model is loaded, ~1-2 s)."""
+        if self._worker is not None:
+            return
+        now_s = self.clock.now_s()
+        self._offset_s = now_s - time.monotonic()
+        self._video_start_s = now_s if self._start_s is None else self._start_s
+        self._requested_start_mono_s = self._video_start_s - self._offset_s
+        config = _WorkerConfig(
+            spec=self.spec,
+            profile=self.profile,
+            model_path=self._model_path,
+            start_mono_s=self._requested_start_mono_s,
+            realtime=self._realtime,
+            stall_timeout_s=self._stall_timeout_s,
+            worker_cpu=self._worker_cpu if self._use_process else None,
+            silence_native_logs=not os.environ.get("HANDPILOT_DEBUG"),
+            reader=self._reader,
+        )
+        self._started_mono_s = time.monotonic()
+        if self._use_process:
+            context = multiprocessing.get_context("spawn")  # fork is unsafe beside MediaPipe's threads
+            receive_end, send_end = context.Pipe(duplex=False)
+            control_receive, control_send = context.Pipe(duplex=False)
+            self._worker = context.Process(
+                target=_process_main, args=(config, send_end, control_receive), name="handpilot-perception", daemon=True
+            )
+            self._worker.start()
+            send_end.close()
+            control_receive.close()
+            self._connection = receive_end
+            self._control = control_send
+            self._receiver = threading.Thread(target=self._receive_loop, name="handpilot-feed-receiver", daemon=True)
+            self._receiver.start()
+        else:
+            self._stop_event = threading.Event()
+            self._worker = threading.Thread(
+                target=self._thread_main, args=(config,), name="handpilot-perception", daemon=True
+            )
+            self._worker.start()
+
+    def latest(self, now_s: float) -> HandFrame | None:
+        with self._lock:
+            self._last_now_s = max(self._last_now_s, now_s)
+            for index in range(len(self._frames) - 1, -1, -1):
+                frame = self._frames[index]
+                if frame.t_s <= now_s:
+                    if frame.frame_index != self._last_returned_index:
+                        self._returned += 1
+                        self._last_returned_index = frame.frame_index
+                    return frame
+            return None
+
+    def frames_after(self, after_s: float, now_s: float) -> list[HandFrame]:
+        """Every buffered frame with ``after_s < t_s <= now_s``, oldest first; never blocks.
+
+        For recording every processed frame rather than the newest per tick; the buffer holds the
+        last ``buffer_frames`` frames, so call it at least every few seconds.
+        """
+        with self._lock:
+            return [frame for frame in self._frames if after_s < frame.t_s <= now_s]
+
+    @property
+    def finished(self) -> bool:
+        with self._lock:
+            if not self._done:
+                return False
+            return not self._frames or self._frames[-1].t_s <= self._last_now_s
+
+    @property
+    def ready(self) -> bool:
+        """The source is open and the model loaded."""
+        return self._ready
+
+    @property
+    def camera(self) -> CameraModel | None:
+        """The profile's camera at the source's real image size, once the first frame is in."""
+        if self._size is None:
+            return None
+        return CameraModel.from_profile(self.profile.camera, *self._size)
+
+    def stats(self) -> Stats:
+        with self._lock:
+            merged: Stats = dict(self._worker_stats)
+            merged["frames_received"] = self._received
+            merged["frames_returned"] = self._returned
+            merged["startup_s"] = self._startup_s
+            return merged
+
+    def stop(self) -> None:
+        """Stop the worker and wait for it (at most a few seconds, then it is terminated)."""
+        self._stopping = True
+        if self._stop_event is not None:
+            self._stop_event.set()
+        if self._control is not None:
+            with contextlib.suppress(OSError):
+                self._control.close()  # the worker's watcher sees the pipe close and stops
+            self._control = None
+        worker = self._worker
+        if worker is not None:
+            worker.join(timeout=3.0)
+            if self._use_process and worker.is_alive():
+                worker.terminate()
+                worker.join(timeout=2.0)
+        if self._receiver is not None:
+            self._receiver.join(timeout=2.0)
+        if self._connection is not None:
+            self._connection.close()
+            self._connection = None
+        with self._lock:
+            self._done = True
+
+    def __enter__(self) -> LiveFeed:
+        self.start()
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.stop()
+
+    # The worker's side -----------------------------------------------------------------------------
+
+    def _thread_main(self, config: _WorkerConfig) -> None:
+        try:
+            _run_worker(config, self._handle, self._stop_event)
+        finally:
+            with self._lock:
+                self._done = True
+
+    def _receive_loop(self) -> None:
+        """Drain the worker's pipe; notice a dead or silent worker.
+
+        This thread lives in the caller's process but runs on the worker's core: on the loop's core it
+        would be scheduled against the loop and make ticks late by the scheduler's time slice.
+        """
+        if self._worker_cpu is not None and hasattr(os, "sched_setaffinity"):
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(0, {self._worker_cpu})  # 0: this thread only
+        if self._receiver_priority > 0 and hasattr(os, "sched_setscheduler"):
+            # Above MediaPipe on its core: preempted there while holding the GIL, this thread would hold
+            # up a real-time loop that waits for it (priority inversion: 30-65 ms stalls, docs/realtime.md).
+            with contextlib.suppress(OSError):
+                policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+                os.sched_setscheduler(0, policy, os.sched_param(self._receiver_priority))
+        last_message_mono_s = time.monotonic()
+        while True:
+            try:
+                has_data = self._connection.poll(0.2)
+                message = self._connection.recv() if has_data else None
+            except (EOFError, OSError):
+                message = None
+                if not self._done:
+                    code = self._worker.exitcode if self._worker is not None else None
+                    if not self._stopping:
+                        self._fail(f"the perception worker exited unexpectedly (exit code {code})")
+                with self._lock:
+                    self._done = True
+                return
+            now_mono_s = time.monotonic()
+            if message is not None:
+                last_message_mono_s = now_mono_s
+                self._handle(message)
+                if self._done:
+                    return
+                continue
+            limit_s = self._startup_timeout_s if not self._ready else max(10.0, 3 * self._stall_timeout_s)
+            if now_mono_s - last_message_mono_s > limit_s:
+                self._fail(f"the perception worker has not answered for {limit_s:g} s")
+                return
+
+    def _fail(self, message: str) -> None:
+        with self._lock:
+            if self.error is None:
+                self.error = message
+            self._done = True
+
+    def _handle(self, message: tuple[Any, ...]) -> None:
+        kind = message[0]
+        if kind == "ready":
+            if message[1]["start_mono_s"] != self._requested_start_mono_s:  # the model loaded after start_s
+                self._video_start_s = message[1]["start_mono_s"] + self._offset_s
+            self._startup_s = time.monotonic() - self._started_mono_s
+            self._ready = True
+        elif kind == "frame":
+            frame = dataclasses.replace(frame_from_json(message[1], str(self.spec)), analysis=message[3])
+            # Webcam stamps are time.monotonic() of arrival; video and stills count from their start.
+            t_s = frame.t_s + self._offset_s if self.spec.kind == "webcam" else self._video_start_s + frame.t_s
+            frame = retimed(frame, t_s)
+            with self._lock:
+                self._frames.append(frame)
+                self._received += 1
+                self._worker_stats = message[2]
+                self._size = (frame.width_px, frame.height_px)
+        elif kind == "stats":
+            with self._lock:
+                self._worker_stats = message[1]
+        elif kind == "end":
+            with self._lock:
+                self._worker_stats = message[1]
+                self._done = True
+        elif kind == "error":
+            self._fail(str(message[1]))
