@@ -128,8 +128,8 @@ class SafetySupervisor:
 
         The drone answers a new command only after its response lag, so the position that counts is the
         estimate carried on at the reported velocity for ``safety.geofence_lookahead_s``. Plans keep
-        ``flight_volume.margin_m`` inside the walls and brake towards their extremes, which keeps that
-        lookahead inside the box on every plan the planner makes (docs/realtime.md).
+        ``flight_volume.margin_m`` inside the walls and brake towards their extremes, which kept that
+        lookahead at least 8 cm inside the box on every planned flight measured (docs/realtime.md).
         """
         breach_m = self.geofence_breach_m(estimate_m)
         if breach_m > 0.0:
