@@ -195,7 +195,7 @@ class ControlProfile(Section):
     settle_s: NonNegative = 1.0  # the tracker holds the final point this long after the plan ends
     jog_speed_mps: Positive = 0.2
     confirm_timeout_s: Positive = 10.0
-    # SCHED_FIFO priority of the loop's thread on the real clock (controller/flight/scheduling.py); 0: normal
+    # SCHED_FIFO priority of the loop's thread on the real clock (controller/scheduling.py); 0: normal
     realtime_priority: Annotated[int, Field(ge=0, le=99)] = 10
 
 

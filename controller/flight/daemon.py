@@ -25,7 +25,6 @@ from controller.backends.base import Backend
 from controller.clock import Clock
 from controller.errors import HandpilotError
 from controller.flight.controller import Action, DroneCommand, FlightController, GestureSource, TickOutput
-from controller.flight.scheduling import realtime_priority as realtime_priority_of_loop
 from controller.flight.ticker import Ticker, TickStats
 from controller.messages import Telemetry
 from controller.perception.camera import CameraModel
@@ -33,6 +32,7 @@ from controller.perception.feed import HandFeed
 from controller.perception.recording import RecordingWriter
 from controller.profile import Profile
 from controller.report.flightlog import FlightLogWriter
+from controller.scheduling import realtime_priority as realtime_priority_of_loop
 
 EXIT_OK = 0
 EXIT_FAILURE = 1

@@ -11,10 +11,10 @@ from controller.clock import Clock, FakeClock, MonotonicClock
 from controller.errors import UsageError
 from controller.flight.daemon import InterruptCounter, RunSummary, StatusLine, run_daemon, signals_counted
 from controller.flight.frame_analysis import FrameAnalyser
-from controller.flight.scheduling import keep_loop_off_the_perception_core
 from controller.perception.live_feed import LiveFeed
 from controller.perception.open_feed import open_feed
 from controller.profile import load_profile
+from controller.scheduling import keep_loop_off_the_perception_core
 
 DEFAULT_LOG_ROOT = Path("handpilot-logs")
 

@@ -28,6 +28,7 @@ from controller.perception.feed import FrameReader, Stats, retimed
 from controller.perception.recording import frame_from_json, frame_to_json
 from controller.perception.sources import SourceSpec, parse_source
 from controller.profile import Profile
+from controller.scheduling import set_realtime_priority
 
 _FIRST_FRAME_ALLOWANCE_S = 7.0  # on top of stall_timeout_s, for the first frame of a source
 
@@ -455,12 +456,11 @@ class LiveFeed:
         if self._worker_cpu is not None and hasattr(os, "sched_setaffinity"):
             with contextlib.suppress(OSError):
                 os.sched_setaffinity(0, {self._worker_cpu})  # 0: this thread only
-        if self._receiver_priority > 0 and hasattr(os, "sched_setscheduler"):
+        if self._receiver_priority > 0:
             # Above MediaPipe on its core: preempted there while holding the GIL, this thread would hold
             # up a real-time loop that waits for it (priority inversion: 30-65 ms stalls, docs/realtime.md).
-            with contextlib.suppress(OSError):
-                policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
-                os.sched_setscheduler(0, policy, os.sched_param(self._receiver_priority))
+            # Not allowed: it runs at normal priority, as the loop says once.
+            set_realtime_priority(self._receiver_priority)
         last_message_mono_s = time.monotonic()
         while True:
             try:

@@ -17,7 +17,6 @@ Needs the model (uv run handpilot setup) and ../shared/data/video for the percep
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import tempfile
@@ -31,13 +30,13 @@ from controller.backends.sim import SimBackend
 from controller.clock import MonotonicClock
 from controller.flight.daemon import run_daemon
 from controller.flight.frame_analysis import FrameAnalyser
-from controller.flight.scheduling import keep_loop_off_the_perception_core
 from controller.flight.ticker import TickStats
 from controller.perception.camera import CameraModel
 from controller.perception.live_feed import LiveFeed
 from controller.perception.recording import RecordingWriter
 from controller.perception.replay_feed import ReplayFeed
 from controller.profile import Profile, load_profile
+from controller.scheduling import keep_loop_off_the_perception_core, set_realtime_priority
 from controller.sim.synthetic_hand import shape_path, synthesize
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -75,9 +74,7 @@ class PerceptionLoad:
         if self.loop_priority > 2:
             # A real daemon has no such thread. At normal priority on the busy perception core it would
             # be preempted while holding the GIL and stall a real-time loop (priority inversion).
-            with contextlib.suppress(OSError):
-                policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
-                os.sched_setscheduler(0, policy, os.sched_param(self.loop_priority - 2))
+            set_realtime_priority(self.loop_priority - 2)
         clock = MonotonicClock()
         while not self.stop_event.is_set():
             feed = LiveFeed(

@@ -7,7 +7,7 @@ import threading
 
 import pytest
 
-from controller.flight.scheduling import realtime_priority
+from controller.scheduling import realtime_priority
 
 RESET_ON_FORK = getattr(os, "SCHED_RESET_ON_FORK", 0)
 pytestmark = pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="no POSIX scheduling here")

@@ -1,0 +1,65 @@
+"""How the control loop gets the CPU: a core of its own beside perception, and a real-time priority.
+
+On a laptop the 20 Hz loop shares the machine with MediaPipe and whatever else runs. Two things keep
+its deadlines (docs/realtime.md, measured there): the perception worker pins itself to the last core
+and the loop's process keeps the others; and the loop's thread asks the kernel for a fixed real-time
+priority (SCHED_FIFO), so a woken tick preempts ordinary work at once instead of waiting for the
+fair scheduler. The thread that receives the perception worker's frames runs just below it (it holds
+the GIL the loop waits for). That priority needs CAP_SYS_NICE or an rtprio limit (``ulimit -r``);
+without it the loop runs at normal priority and says so.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+
+
+def keep_loop_off_the_perception_core() -> None:
+    """The live feed's worker process pins itself to the last core; the loop keeps the others."""
+    if not hasattr(os, "sched_getaffinity"):
+        return
+    cores = sorted(os.sched_getaffinity(0))
+    if len(cores) >= 2:
+        os.sched_setaffinity(0, set(cores[:-1]))
+
+
+def set_realtime_priority(priority: int) -> str:
+    """Put the calling thread at SCHED_FIFO ``priority`` (1-99) for good; "" when granted, else why not.
+
+    Threads and processes it starts afterwards do NOT inherit the priority (SCHED_RESET_ON_FORK): a
+    helper that spins at it would starve the loop, and one that waits on a normal thread pinned to its
+    core would livelock (seen with a perception worker spawned from a real-time thread).
+    """
+    if not hasattr(os, "sched_setscheduler"):
+        return "real-time priority is not available on this system: the loop runs at normal priority"
+    try:
+        policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
+    except OSError as exc:
+        return (
+            f"real-time priority {priority} refused ({exc.strerror or exc}): the loop runs at normal priority; "
+            f"allow it with an rtprio limit (a line `USER - rtprio {priority}` in /etc/security/limits.conf) "
+            "or CAP_SYS_NICE, or set control.realtime_priority: 0 to stop asking"
+        )
+    return ""
+
+
+@contextlib.contextmanager
+def realtime_priority(priority: int) -> Iterator[str]:
+    """Run the calling thread at SCHED_FIFO ``priority`` (0: leave it as it is) for the duration.
+
+    Yields what happened, for the log: "" when granted or not asked, else why not (``set_realtime_priority``).
+    """
+    if priority <= 0:
+        yield ""
+        return
+    previous = (os.sched_getscheduler(0), os.sched_getparam(0)) if hasattr(os, "sched_getscheduler") else None
+    refused = set_realtime_priority(priority)
+    try:
+        yield refused
+    finally:
+        if not refused and previous is not None:
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, *previous)
