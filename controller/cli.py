@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from controller.errors import HandpilotError, ProfileError, UsageError
+from controller.errors import HandpilotError, ProfileError, UsageError, refuse_to_overwrite
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -95,7 +96,8 @@ def _cmd_landmarks(args: argparse.Namespace) -> int:
         raise UsageError("--max-frames must be at least 1")
     profile = load_profile(args.profile)
     with native_stderr_silenced():
-        for frame in landmark_frames(args.inputs, profile, args.model, args.filter, args.max_frames):
+        progress = not sys.stdout.isatty()  # on a terminal the printed frames show the progress themselves
+        for frame in landmark_frames(args.inputs, profile, args.model, args.filter, args.max_frames, progress):
             if args.json:
                 _print_json(frame_json(frame))
             else:
@@ -140,6 +142,17 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 # --- run and demo ----------------------------------------------------------------------------------
 
 
+def _positive_seconds(text: str) -> float:
+    """An argparse type: a positive, finite number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
+    return value
+
+
 def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
     parser = sub.add_parser(
         "run",
@@ -162,7 +175,8 @@ def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
         default="auto",
         help="auto: simulated time for a replay flown in the simulator (faster than real time, exact), else real",
     )
-    parser.add_argument("--max-duration-s", type=float, default=None, help="end the run after this long on the ground")
+    parser.add_argument("--max-duration-s", type=_positive_seconds, default=None,
+                        help="end the run after this long on the ground")  # fmt: skip
     parser.add_argument("--status", choices=("auto", "on", "off"), default="auto", help="the live status line")
     parser.set_defaults(handler=_cmd_run)
 
@@ -180,6 +194,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         max_duration_s=args.max_duration_s,
         status=args.status,
     )
+    landed = "landed" if summary.landed else "NOT confirmed landed"
+    written = ", ".join(p for p in (summary.flight_log, summary.flight_picture) if p)
+    print(f"handpilot run: {summary.exit_reason or 'ended'} ({landed}, exit {summary.exit_code}); wrote {written}",
+          file=sys.stderr)  # fmt: skip
     if args.json_summary:
         _print_json(summary.as_json())
     return summary.exit_code
@@ -338,14 +356,14 @@ def _cmd_calibrate_hand(args: argparse.Namespace) -> int:
 
 
 def _gesture_settings(args: argparse.Namespace) -> tuple[Any, Any]:
-    """The profile's perception and gestures sections, with --model (a trained gesture model) applied."""
+    """The profile and its gestures section, with --model (a trained gesture model) applied."""
     from controller.profile import load_profile
 
     profile = load_profile(args.profile)
     gestures = profile.gestures
     if getattr(args, "model", None) is not None:
         gestures = gestures.model_copy(update={"model_path": str(args.model)})
-    return profile.perception, gestures
+    return profile, gestures
 
 
 def _add_gesture_common(parser: argparse.ArgumentParser, model: bool = True) -> None:
@@ -368,8 +386,9 @@ def _add_classify(sub: argparse._SubParsersAction[_Parser]) -> None:
 def _cmd_classify(args: argparse.Namespace) -> int:
     from controller.gestures.tasks import classify_inputs
 
-    perception, gestures = _gesture_settings(args)
-    for item in classify_inputs(args.inputs, perception, gestures, args.landmarker):
+    profile, gestures = _gesture_settings(args)
+    progress = not sys.stdout.isatty()  # on a terminal the printed frames show the progress themselves
+    for item in classify_inputs(args.inputs, profile, gestures, args.landmarker, progress):
         if args.json:
             _print_json(item)
             continue
@@ -413,8 +432,10 @@ def _add_gestures(sub: argparse._SubParsersAction[_Parser]) -> None:
 def _cmd_gestures_record(args: argparse.Namespace) -> int:
     from controller.gestures.tasks import record
 
-    perception, _ = _gesture_settings(args)
-    summary = record(args.label, args.source, args.out, perception, args.every, args.max_rows, args.landmarker)
+    profile, _ = _gesture_settings(args)
+    summary = record(
+        args.label, args.source, args.out, profile, args.every, args.max_rows, args.landmarker, progress=True
+    )
     print(
         f"handpilot gestures record: {summary.rows} rows of {args.label} from {summary.frames} frames -> {summary.out}"
     )
@@ -443,10 +464,11 @@ def _cmd_gestures_eval(args: argparse.Namespace) -> int:
     from controller.gestures.model import load_recognizer
     from controller.gestures.tasks import eval_csv, eval_images, image_labels
 
-    perception, gestures = _gesture_settings(args)
+    profile, gestures = _gesture_settings(args)
     recognizer = load_recognizer(gestures)
     if Path(args.data).is_dir():
-        result = eval_images(image_labels(args.data, args.labels), recognizer, perception, args.landmarker)
+        labelled = image_labels(args.data, args.labels)
+        result = eval_images(labelled, recognizer, profile, args.landmarker, progress=True)
     else:
         result = eval_csv(args.data, recognizer)
     title = f"{args.data} with the {recognizer.name} recogniser"
@@ -535,6 +557,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     if args.retiming is not None:
         profile = profile.model_copy(update={"control": profile.control.model_copy(update={"retiming": args.retiming})})
+    refuse_to_overwrite(args.out, args.trajectory, "trajectory")
     plan = make_plan(load_trajectory(args.trajectory), profile)
     save_plan(args.out, plan)
     summary = plan_summary(plan)
@@ -570,7 +593,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     from controller.profile import load_profile
 
     if not args.backend.startswith("sim"):
-        raise UsageError(f"handpilot fly: backend {args.backend!r} is not a simulator", "use --backend sim or sim:SEED")
+        raise UsageError(f"backend {args.backend!r} is not a simulator", "use --backend sim or sim:SEED")
     score = run_fly(
         load_plan(args.plan), load_profile(args.profile), args.backend, args.controller, args.plot, args.error_plot
     )

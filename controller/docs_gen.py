@@ -25,10 +25,17 @@ has no transition from the current state raises, and exceptions in callbacks pro
 - **confirm**: the plan's summary is shown; a second held `ok` within `control.confirm_timeout_s` takes
   off (`confirm_plan`, guard `takeoff_allowed`: battery over `safety.battery_takeoff_min_pct` and fresh
   telemetry); `stop` cancels; the timeout discards the plan.
-- **executing**: takeoff, then the tracker flies the plan at `control.rate_hz`. `stop` halts into hover,
-  `land` lands. A lost hand does not matter here: the recorded plan continues.
+- **executing**: takeoff (or, for a plan made aloft, straight on from where the drone hovers), then the
+  tracker flies the plan at `control.rate_hz`. `stop` halts into hover, `land` lands. A lost hand does
+  not matter here: the recorded plan continues.
 - **hover**: airborne and still; direction commands jog the drone at `control.jog_speed_mps` while held
-  (never out of the volume); `land` lands; the end of the source lands.
+  (never out of the volume); the detect pose starts drawing the next path without landing; `land` lands;
+  the end of the source lands.
+- **capture_aloft**, **confirm_aloft**: detecting and confirm while the drone holds its position in the
+  air (a hover command every tick). The plan starts where the drone is (its estimated position, which
+  must be in the volume) with an approach to the path. The second `ok` flies it at once (guard
+  `flight_allowed`: the same battery minimum and fresh telemetry as a takeoff). `stop`, a lost hand, a
+  rejected path or the timeout go back to hover; `land`, the end of the source or an interrupt land.
 - **landing**: waiting for the drone to report it is on the ground.
 - **failsafe**: a guard forced a landing (battery, telemetry lost, geofence, flight time); the run then
   ends with exit code 3 once the drone is down.

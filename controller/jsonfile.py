@@ -6,22 +6,36 @@ import json
 from pathlib import Path
 from typing import Any
 
-from controller.errors import UsageError
+from controller.errors import UsageError, output_error
 
 
-def read_json_file(path: str | Path, what: str) -> Any:
-    """The parsed JSON of ``path``; UsageError naming the file when it is missing or not ``what``."""
+def read_json_file(path: str | Path, what: str, hint: str | None = None) -> Any:
+    """The parsed JSON of ``path``; UsageError naming the file (and ``hint``) when it is missing or not ``what``."""
     file = Path(path)
     try:
         return json.loads(file.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise UsageError(f"{file}: file not found") from None
+        raise UsageError(f"{file}: file not found", hint) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UsageError(f"{file}: not a readable JSON {what}: {exc}") from None
+        raise UsageError(f"{file}: not a readable JSON {what}: {exc}", hint) from None
+
+
+def check_format(data: Any, name: str, version: int, label: str, what: str, hint: str) -> dict[str, Any]:
+    """``data`` as a dict if it is a ``name`` file of ``version``; UsageError naming ``label`` otherwise."""
+    if not isinstance(data, dict) or data.get("format") != name:
+        raise UsageError(f"{label}: not a handpilot {what}", hint)
+    if data.get("version") != version:
+        raise UsageError(
+            f"{label}: {what} version {data.get('version')!r}; this handpilot reads version {version}", hint
+        )
+    return data
 
 
 def write_json_file(path: str | Path, obj: Any) -> None:
-    """Write ``obj`` as one line of JSON, making the folder if needed."""
+    """Write ``obj`` as one line of JSON, making the folder if needed; UsageError when it cannot."""
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_text(json.dumps(obj) + "\n", encoding="utf-8")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(json.dumps(obj) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise output_error(target, exc) from None

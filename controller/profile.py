@@ -335,6 +335,12 @@ def parse_yaml(text: str) -> Any:
 # --- loading --------------------------------------------------------------------------------------
 
 
+def _shortened(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters: an error line stays one line."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _format_location(loc: tuple[int | str, ...]) -> str:
     return ".".join(str(part) for part in loc) or "(top level)"
 
@@ -422,7 +428,8 @@ def validate_profile(data: Mapping[str, Any], label: str = "profile") -> Profile
         lines = []
         for error in exc.errors():
             got = error.get("input")
-            got_text = "" if error["type"] == "missing" else f" (got {got!r})"
+            # A whole section (a check across its keys, or an unknown section) is not repeated back.
+            got_text = "" if error["type"] == "missing" or isinstance(got, dict) else f" (got {_shortened(got)})"
             if error["type"] == "extra_forbidden":
                 message = "unknown key (check its spelling and section in docs/profile-schema.md)"
             else:

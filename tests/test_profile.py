@@ -104,3 +104,15 @@ def test_that_inconsistent_values_are_refused(tmp_path: Path) -> None:
     assert any("battery_land_pct must be below" in p for p in problems)
     problems = problems_of(write(tmp_path, "flight_volume:\n  right_m: [1.0, -1.0]\n"))
     assert any("low < high" in p for p in problems)
+
+
+def test_that_a_long_value_or_a_whole_section_is_not_repeated_back_in_full(tmp_path: Path) -> None:
+    steps = ", ".join(str(i) for i in range(200))
+    text = f"t_s: [{steps}]\nflight_volume:\n  right_m: [1.0, -1.0]\n"
+    problems = problems_of(write(tmp_path, text))
+    assert len(problems) == 2
+    assert all(len(p) < 250 for p in problems)
+    (unknown,) = [p for p in problems if "t_s: unknown key" in p]
+    assert unknown.endswith("...)")
+    (volume,) = [p for p in problems if "right_m must be (low, high)" in p]
+    assert "(got" not in volume

@@ -17,17 +17,35 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from controller.gestures.examples import EXAMPLES, example_image_points
 from controller.gestures.geometry import BONES, FINGERS
 from controller.gestures.poses import classify_hand
-from controller.messages import HandObservation, Pose, frozen_array
+from controller.messages import FingerStates, FloatArray, HandObservation, Pose, frozen_array
 from controller.profile import GesturesProfile
+from controller.report.plots import save_figure
 
 OUT = Path(__file__).resolve().parent.parent / "docs" / "figures"
 COLOURS = {"thumb": "#d62728", "index": "#2ca02c", "middle": "#1f77b4", "ring": "#9467bd", "pinky": "#17becf"}
+
+
+def draw_skeleton(ax: Axes, points: FloatArray, fingers: FingerStates) -> None:
+    """One hand's landmark skeleton in image coordinates (y down), extended fingers drawn thick."""
+    palm = [(a, b) for a, b in BONES if (a in (0, 5, 9, 13) and b in (5, 9, 13, 17)) or (a, b) == (0, 17)]
+    for a, b in palm:
+        ax.plot(points[[a, b], 0], points[[a, b], 1], color="0.45", lw=1.5)
+    for name, chain in FINGERS.items():
+        base = 0 if name == "thumb" else chain[0]
+        joints = [base, *chain] if name == "thumb" else list(chain)
+        width = 3.2 if getattr(fingers, name) else 1.2
+        ax.plot(points[joints, 0], points[joints, 1], "-o", color=COLOURS[name], lw=width, ms=2.5)
+    ax.plot(*points[0, :2], "ks", ms=4)
+    ax.set_aspect("equal")
+    ax.invert_yaxis()  # image y points down
+    ax.axis("off")
 
 
 def draw(pose: Pose, path: Path) -> Pose:
@@ -39,22 +57,10 @@ def draw(pose: Pose, path: Path) -> Pose:
     estimate = classify_hand(HandObservation("Right", 1.0, frozen_array(image)), 1, 1)
     command = GesturesProfile().command_map.get(estimate.pose)
     fig, ax = plt.subplots(figsize=(2.0, 2.3))
-    palm = [(a, b) for a, b in BONES if (a in (0, 5, 9, 13) and b in (5, 9, 13, 17)) or (a, b) == (0, 17)]
-    for a, b in palm:
-        ax.plot(points[[a, b], 0], points[[a, b], 1], color="0.45", lw=1.5)
-    for name, chain in FINGERS.items():
-        base = 0 if name == "thumb" else chain[0]
-        joints = [base, *chain] if name == "thumb" else list(chain)
-        width = 3.2 if getattr(estimate.fingers, name) else 1.2
-        ax.plot(points[joints, 0], points[joints, 1], "-o", color=COLOURS[name], lw=width, ms=2.5)
-    ax.plot(*points[0], "ks", ms=4)
-    ax.set_aspect("equal")
-    ax.invert_yaxis()  # image y points down
-    ax.axis("off")
+    draw_skeleton(ax, points, estimate.fingers)
     ax.set_title(f"{estimate.pose.value}\n-> {command.value if command else '(no command)'}", fontsize=8)
     fig.tight_layout(pad=0.2)
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    save_figure(fig, path, dpi=80)
     return estimate.pose
 
 

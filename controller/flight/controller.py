@@ -16,7 +16,14 @@ import numpy as np
 
 from controller.errors import HandpilotError
 from controller.flight.safety import Failsafe, SafetyInputs, SafetySupervisor, SafetyVerdict
-from controller.flight.statemachine import Facts, FlightStateMachine, Transition
+from controller.flight.statemachine import (
+    CAPTURE_STATES,
+    CONFIRM_STATES,
+    FLYING_STATES,
+    Facts,
+    FlightStateMachine,
+    Transition,
+)
 from controller.gestures.reader import GestureReader
 from controller.messages import (
     Command,
@@ -31,7 +38,7 @@ from controller.messages import (
 )
 from controller.perception.camera import CameraModel
 from controller.planning.estimator import PositionEstimator
-from controller.planning.planner import make_plan
+from controller.planning.planner import START_TOLERANCE_M, make_plan
 from controller.planning.tracker import Tracker, make_tracker
 from controller.planning.volume import box_bounds
 from controller.profile import Profile
@@ -156,7 +163,7 @@ class FlightController:
         verdict = self.supervisor.update(
             now_s,
             SafetyInputs(
-                airborne=airborne or self.machine.state_id in ("executing", "hover"),
+                airborne=airborne or self.machine.state_id in FLYING_STATES,
                 telemetry=telemetry,
                 estimate_m=estimate,
                 interrupts=interrupts,
@@ -243,21 +250,21 @@ class FlightController:
             self._run.interrupts_seen = interrupts
             self._run.ended_by = self._run.ended_by or "interrupted"
             return self._on_interrupt()
-        if verdict.level is Failsafe.LAND and m.state_id in ("executing", "hover"):
+        if verdict.level is Failsafe.LAND and m.state_id in FLYING_STATES:
             self._trip(verdict.reason)
             return DroneCommand(Action.LAND)
 
         state = m.state_id
         if state == "idle":
             return self._idle(now_s, frame, reading, started)
-        if state == "detecting":
+        if state in CAPTURE_STATES:
             return self._detecting(now_s, frame, reading, started, source_finished)
-        if state == "confirm":
+        if state in CONFIRM_STATES:
             return self._confirm(now_s, telemetry, started, source_finished)
         if state == "executing":
             return self._executing(now_s, telemetry, started, verdict)
         if state == "hover":
-            return self._hover(now_s, telemetry, reading, started, verdict, source_finished)
+            return self._hover(now_s, frame, telemetry, reading, started, verdict, source_finished)
         self._await_ground(now_s, telemetry)  # landing or failsafe: nothing else going
         return DroneCommand(Action.NONE)
 
@@ -292,9 +299,36 @@ class FlightController:
         self, now_s: float, frame: HandFrame | None, reading: GestureReading, started: Command | None
     ) -> DroneCommand:
         if started is Command.DETECT:
-            self._capture = _Capture(recorder=PathRecorder(), last_hand_s=now_s)
-            self.machine.fire("start_capture", "detect pose held")
-            self._add_capture_sample(frame, reading)
+            self._start_capture(now_s, frame, reading)
+        return DroneCommand(Action.NONE)
+
+    def _start_capture(self, now_s: float, frame: HandFrame | None, reading: GestureReading) -> None:
+        self._capture = _Capture(recorder=PathRecorder(), last_hand_s=now_s)
+        self.machine.fire("start_capture", "detect pose held")
+        self._add_capture_sample(frame, reading)
+
+    def _on_the_ground_or_holding(self) -> DroneCommand:
+        """What capture and confirm send: nothing on the ground; aloft, a hover that keeps the link alive."""
+        if self.machine.state_id in FLYING_STATES:
+            return DroneCommand(Action.VELOCITY, VelocitySetpoint.hover())
+        return DroneCommand(Action.NONE)
+
+    def _land_or_cancel(self, started: Command, cause: str) -> DroneCommand:
+        """``stop`` cancels (back to idle, or to hover aloft); ``land`` aloft lands, on the ground it cancels."""
+        m = self.machine
+        if started is Command.LAND and m.state_id in FLYING_STATES:
+            m.fire("land", f"land held: {cause}")
+            return DroneCommand(Action.LAND)
+        m.fire("cancel", f"{started.value} held: {cause}")
+        return self._on_the_ground_or_holding()
+
+    def _source_ended(self, cause: str) -> DroneCommand:
+        """The hand source ended: cancel on the ground, land in the air."""
+        m = self.machine
+        if m.state_id in FLYING_STATES:
+            m.fire("land", f"source ended {cause}: landing")
+            return DroneCommand(Action.LAND)
+        m.fire("cancel", f"source ended {cause}")
         return DroneCommand(Action.NONE)
 
     def _detecting(
@@ -309,11 +343,10 @@ class FlightController:
         assert capture is not None
         m = self.machine
         if started in (Command.STOP, Command.LAND):
-            m.fire("cancel", f"{started.value} held during capture")
-            return DroneCommand(Action.NONE)
+            return self._land_or_cancel(started, "capture cancelled")
         if started is Command.OK:
             self._finish_capture(now_s, capture)
-            return DroneCommand(Action.NONE)
+            return self._on_the_ground_or_holding()
         if reading.hand_present:
             capture.last_hand_s = now_s
             capture.paused = False
@@ -325,9 +358,9 @@ class FlightController:
             elif lost_s > self.profile.safety.hand_lost_pause_s and not capture.paused:
                 capture.paused = True
                 self._run.messages.append("capture paused: hand lost")
-        if source_finished and m.state_id == "detecting":
-            m.fire("cancel", "source ended during capture")
-        return DroneCommand(Action.NONE)
+        if source_finished and m.state_id in CAPTURE_STATES:
+            return self._source_ended("during capture")
+        return self._on_the_ground_or_holding()
 
     def _add_capture_sample(self, frame: HandFrame | None, reading: GestureReading) -> None:
         capture = self._capture
@@ -349,8 +382,13 @@ class FlightController:
         facts = Facts(plan_ready=False)
         cause = "ok held"
         try:
+            start_m = None  # on the ground: the plan starts at the hover point after takeoff
+            if self.machine.state_id in FLYING_STATES:
+                start_m = self.estimator.position_m
+                if start_m is None:
+                    raise HandpilotError("no position estimate to start the plan from")
             raw = capture.recorder.finish(self.profile.trajectory)
-            self.plan = make_plan(smooth(raw, self.profile.trajectory), self.profile)
+            self.plan = make_plan(smooth(raw, self.profile.trajectory), self.profile, start_m)
             facts = Facts(plan_ready=True)
             cause = f"ok held: plan of {self.plan.duration_s:.1f} s, {self.plan.length_m:.2f} m"
             self._run.messages.append(plan_summary(self.plan))
@@ -358,32 +396,51 @@ class FlightController:
             cause = f"path rejected: {exc.message}"
             self._run.messages.append(cause)
         transition = self.machine.fire("finish_capture", cause, facts)
-        if transition.target == "confirm":
+        if transition.target in CONFIRM_STATES:
             self._confirm_entered_s = now_s
 
     def _confirm(
         self, now_s: float, telemetry: Telemetry | None, started: Command | None, source_finished: bool
     ) -> DroneCommand:
         m = self.machine
+        aloft = m.state_id in FLYING_STATES
         if started is Command.OK:
             allowed, why = self.supervisor.takeoff_check(now_s, telemetry)
-            cause = "second ok held: taking off" if allowed else f"takeoff refused: {why}"
+            if allowed and aloft:
+                allowed, why = self._still_at_plan_start()
+            doing = "flying the new plan" if aloft else "taking off"
+            cause = f"second ok held: {doing}" if allowed else f"{'flight' if aloft else 'takeoff'} refused: {why}"
             if not allowed:
                 self._run.messages.append(cause)
-            transition = m.fire("confirm_plan", cause, Facts(takeoff_allowed=allowed))
+            facts = Facts(flight_allowed=allowed) if aloft else Facts(takeoff_allowed=allowed)
+            transition = m.fire("confirm_plan", cause, facts)
             if transition.target == "executing":
                 assert self.plan is not None
                 self._flight = _Flight(plan=self.plan, takeoff_sent_s=now_s)
                 self._run.flew = True
-                return DroneCommand(Action.TAKEOFF)
-            return DroneCommand(Action.NONE)
+                if not aloft:
+                    return DroneCommand(Action.TAKEOFF)
+                self._flight.tracker = make_tracker(self.plan, self.profile)  # airborne: no takeoff to wait for
+                self._flight.tracker.start(now_s)
+            return self._on_the_ground_or_holding()
         if started in (Command.STOP, Command.LAND):
-            m.fire("cancel", f"{started.value} held: plan cancelled")
-        elif now_s - self._confirm_entered_s > self.profile.control.confirm_timeout_s:
+            return self._land_or_cancel(started, "plan cancelled")
+        if now_s - self._confirm_entered_s > self.profile.control.confirm_timeout_s:
             m.fire("confirm_timeout", f"no second ok within {self.profile.control.confirm_timeout_s:g} s")
         elif source_finished:
-            m.fire("cancel", "source ended before confirmation")
-        return DroneCommand(Action.NONE)
+            return self._source_ended("before confirmation")
+        return self._on_the_ground_or_holding()
+
+    def _still_at_plan_start(self) -> tuple[bool, str]:
+        """Aloft, the plan starts where the drone was when it was made: it must still be there."""
+        assert self.plan is not None
+        here = self.estimator.position_m
+        if here is None:
+            return False, "no position estimate"
+        moved_m = float(np.linalg.norm(here - self.plan.position_m[0]))
+        if moved_m > START_TOLERANCE_M:
+            return False, f"the drone moved {moved_m:.2f} m since the plan was made; draw the path again"
+        return True, "ok"
 
     def _executing(
         self, now_s: float, telemetry: Telemetry | None, started: Command | None, verdict: SafetyVerdict
@@ -432,6 +489,7 @@ class FlightController:
     def _hover(
         self,
         now_s: float,
+        frame: HandFrame | None,
         telemetry: Telemetry | None,
         reading: GestureReading,
         started: Command | None,
@@ -445,6 +503,9 @@ class FlightController:
         if source_finished:
             m.fire("land", "source ended: landing")
             return DroneCommand(Action.LAND)
+        if started is Command.DETECT:  # draw the next path without landing; the drone holds its position
+            self._start_capture(now_s, frame, reading)
+            return DroneCommand(Action.VELOCITY, VelocitySetpoint.hover())
         setpoint = VelocitySetpoint.hover()
         direction = JOG_DIRECTIONS.get(reading.command) if reading.command is not None else None
         if direction is not None and verdict.level < Failsafe.HOVER:

@@ -29,7 +29,7 @@ from controller.flight.ticker import Ticker, TickStats
 from controller.messages import Telemetry
 from controller.perception.camera import CameraModel
 from controller.perception.feed import HandFeed
-from controller.perception.recording import RecordingWriter
+from controller.perception.recording import RecordingWriter, recording_file
 from controller.profile import Profile
 from controller.report.flightlog import FlightLogWriter
 from controller.scheduling import realtime_priority as realtime_priority_of_loop
@@ -89,6 +89,8 @@ class RunSummary:
     feed: dict[str, float | int] = field(default_factory=dict)
     source_error: str | None = None  # why the hand source ended early (camera gone, unreadable file)
     realtime_priority: int = 0  # the loop's SCHED_FIFO priority while it ran (0: normal priority)
+    flight_log: str | None = None  # where the tick records went
+    flight_picture: str | None = None  # the plans and flown paths drawn after the run (None: nothing flew)
     timing: TickStats = field(default_factory=TickStats)  # every tick's lateness and compute time
 
     def as_json(self) -> dict[str, Any]:
@@ -107,6 +109,8 @@ class RunSummary:
             "feed": {k: (v if math.isfinite(v) else None) for k, v in self.feed.items()},
             "source_error": self.source_error,
             "realtime_priority": self.realtime_priority,
+            "flight_log": self.flight_log,
+            "flight_picture": self.flight_picture,
         }
 
 
@@ -231,9 +235,11 @@ def run_daemon(
     camera = camera or CameraModel.from_profile(profile.camera)
     controller = FlightController(profile, camera, gestures)
     log = FlightLogWriter(log_dir) if log_dir is not None else None
+    # Checked now, not at the first frame: a bad --record must stop the run before take-off.
+    record_path = recording_file(record_path) if record_path is not None else None
     recorder: RecordingWriter | None = None
     status = status or StatusLine(sys.stderr, enabled=False)
-    summary = RunSummary()
+    summary = RunSummary(flight_log=None if log is None else str(log.path))
     visited: list[str] = [controller.machine.state_id]
     recorded_until_s = float("-inf")
     start_s = clock.now_s()

@@ -14,14 +14,15 @@ import numpy as np
 
 from controller.backends.sim import SimBackend
 from controller.clock import FakeClock
+from controller.errors import output_error
 from controller.flight.daemon import RunSummary, run_daemon
+from controller.flight.flight_picture import draw_flights, flights, path_length_m
 from controller.flight.frame_analysis import FrameAnalyser
 from controller.perception.camera import CameraModel
 from controller.perception.recording import RecordingWriter
 from controller.perception.replay_feed import ReplayFeed
 from controller.profile import Profile
 from controller.report.flightlog import read_flight_log
-from controller.report.plots import plot_paths_3d
 from controller.sim.synthetic_hand import shape_path, synthesize
 
 DEMO_SHAPE = "figure8"
@@ -44,7 +45,10 @@ class DemoResult:
 
 def run_demo(profile: Profile, out_dir: Path) -> DemoResult:
     """Synthesize the scripted hand, fly it in the simulator, write the log and the picture."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise output_error(out_dir, exc) from None
     camera = CameraModel.from_profile(profile.camera)
     path_t_s, path_m = shape_path(DEMO_SHAPE)
     synth = synthesize(
@@ -68,17 +72,9 @@ def run_demo(profile: Profile, out_dir: Path) -> DemoResult:
     log_path = out_dir / "flight.jsonl"
     records = read_flight_log(log_path)
     plot_path = out_dir / "trajectory.png"
-    drawn, flown = _drawn_and_flown(records)
-    paths = [("flown (simulated Tello)", flown[0], flown[1])]
-    # The drone repeats what the hand drew: show the plan (the drawn path in the drone frame).
-    if drawn is not None:
-        paths.insert(0, ("drawn (plan)", drawn[0], drawn[1]))
-    plot_paths_3d(
-        paths,
-        plot_path,
-        title="handpilot demo: the drawn path and the flown one",
-        axis_labels=("right (m)", "forward (m)", "up (m)"),
-    )
+    draw_flights(records, plot_path, title="handpilot demo: the drawn path (the plan) and the flown one")
+    flown = flights(records)
+    tracked = np.array([r["truth_m"] for r in records if r.get("reference_m") is not None and r.get("truth_m")])
     speeds = [np.linalg.norm(r["telemetry"]["velocity_mps"]) for r in records if r.get("telemetry")]
     return DemoResult(
         summary=summary,
@@ -86,36 +82,12 @@ def run_demo(profile: Profile, out_dir: Path) -> DemoResult:
         log_path=log_path,
         plot_path=plot_path,
         recording_path=recording_path,
-        flown_duration_s=float(flown[0][-1] - flown[0][0]) if len(flown[0]) > 1 else 0.0,
-        drawn_length_m=_length(drawn[1]) if drawn is not None else 0.0,
-        flown_length_m=_length(
-            np.array([r["truth_m"] for r in records if r.get("reference_m") is not None and r.get("truth_m")]).reshape(
-                -1, 3
-            )
-        ),
+        flown_duration_s=sum(float(f.flown_t_s[-1] - f.flown_t_s[0]) for f in flown if len(f.flown_t_s) > 1),
+        drawn_length_m=sum(f.plan_length_m for f in flown),
+        flown_length_m=path_length_m(tracked.reshape(-1, 3)),  # while tracking the plan
         max_speed_mps=float(max(speeds, default=0.0)),
         tracking_rmse_m=_tracking_rmse(records),
     )
-
-
-def _length(position_m: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(position_m, axis=0), axis=1).sum()) if len(position_m) > 1 else 0.0
-
-
-def _drawn_and_flown(
-    records: list[dict[str, object]],
-) -> tuple[tuple[np.ndarray, np.ndarray] | None, tuple[np.ndarray, np.ndarray]]:
-    flying = [r for r in records if r.get("truth_m") is not None and r["state"] in ("executing", "hover", "landing")]
-    flown_t = np.array([r["t_s"] for r in flying], dtype=float)
-    flown_p = np.array([r["truth_m"] for r in flying], dtype=float).reshape(-1, 3)
-    planned = [r for r in flying if r.get("reference_m") is not None]
-    drawn = None
-    if planned:
-        drawn = (
-            np.array([r["t_s"] for r in planned], dtype=float),
-            np.array([r["reference_m"] for r in planned], dtype=float).reshape(-1, 3),
-        )
-    return drawn, (flown_t, flown_p)
 
 
 def _tracking_rmse(records: list[dict[str, object]]) -> float | None:

@@ -8,12 +8,17 @@ from pathlib import Path
 
 from controller.backends.registry import open_backend
 from controller.clock import Clock, FakeClock, MonotonicClock
-from controller.errors import UsageError
+from controller.errors import HandpilotError, UsageError
 from controller.flight.daemon import InterruptCounter, RunSummary, StatusLine, run_daemon, signals_counted
+from controller.flight.flight_picture import FLIGHT_PICTURE_NAME, draw_flights
 from controller.flight.frame_analysis import FrameAnalyser
 from controller.perception.live_feed import LiveFeed
+from controller.perception.model import resolve_model_path
 from controller.perception.open_feed import open_feed
-from controller.profile import load_profile
+from controller.perception.recording import recording_file
+from controller.perception.sources import SourceError, open_source, parse_source
+from controller.profile import Profile, load_profile
+from controller.report.flightlog import FLIGHT_LOG_NAME, flight_log_file, read_flight_log
 from controller.scheduling import keep_loop_off_the_perception_core
 
 DEFAULT_LOG_ROOT = Path("handpilot-logs")
@@ -32,6 +37,28 @@ def choose_clock(clock_kind: str, source: str, backend_uri: str) -> Clock:
     return MonotonicClock()
 
 
+def check_live_inputs(source: str, profile: Profile) -> None:
+    """Raise UsageError (exit 2) now for what a live feed's worker would only report as a failed run.
+
+    Checked: a missing or undecodable video or image (its first frame is decoded), a webcam with no
+    device node (Linux; a camera that exists is opened by the worker only, opening it twice is slow) and
+    a bad landmarker model. A replay is read here anyway.
+    """
+    spec = parse_source(source)
+    if spec.kind == "replay":
+        return
+    device = Path(f"/dev/video{spec.target}")
+    if spec.kind == "webcam" and sys.platform.startswith("linux") and not device.exists():
+        raise SourceError(
+            f"webcam {spec.target} cannot be opened: there is no {device}",
+            "check that it is plugged in (ls /dev/video*)",
+        )
+    if spec.kind in ("video", "images"):
+        with open_source(spec) as frames:
+            next(iter(frames), None)
+    resolve_model_path(profile.perception.model_path)
+
+
 def run_command(
     *,
     profile_path: str | None,
@@ -46,6 +73,11 @@ def run_command(
     profile = load_profile(profile_path)
     uri = backend_uri or profile.backend.uri
     clock = choose_clock(clock_kind, source, uri)
+    check_live_inputs(source, profile)
+    if record_dir is not None:
+        _refuse_to_replace(recording_file(record_dir), "a recording", "--record")
+    if log_dir is not None:
+        _refuse_to_replace(flight_log_file(log_dir), "a flight log", "--log")
     log_dir = log_dir or DEFAULT_LOG_ROOT / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
     # Placed when the loop starts (after connecting); each frame's pose and PnP are done off the loop.
     priority = profile.control.realtime_priority if isinstance(clock, MonotonicClock) else 0
@@ -58,7 +90,7 @@ def run_command(
     status_line = StatusLine(sys.stderr, enabled=None if status == "auto" else status == "on")
     counter = InterruptCounter()
     with signals_counted(counter):
-        return run_daemon(
+        summary = run_daemon(
             profile,
             feed,
             backend,
@@ -70,3 +102,28 @@ def run_command(
             max_duration_s=max_duration_s,
             realtime_priority=priority,
         )
+    summary.flight_picture = draw_run_picture(flight_log_file(log_dir), status_line)
+    return summary
+
+
+def _refuse_to_replace(target: Path, what: str, flag: str) -> None:
+    """Nothing already recorded is lost: an output that exists and holds data stops the run before it starts."""
+    if target.is_file() and target.stat().st_size > 0:
+        raise UsageError(f"{target} already holds {what}", f"give {flag} a new folder, or move that one away")
+
+
+def draw_run_picture(log_file: Path, status: StatusLine) -> str | None:
+    """Draw the run's plans and flown paths next to its flight log; None if nothing flew.
+
+    The drone is down by now; a picture that cannot be drawn is reported, never an error of the run.
+    """
+    try:
+        records = read_flight_log(log_file)
+        picture = log_file.with_name(
+            FLIGHT_PICTURE_NAME if log_file.name == FLIGHT_LOG_NAME else f"{log_file.stem}.png"
+        )
+        drawn = draw_flights(records, picture, title=f"handpilot run: {log_file}")
+    except (HandpilotError, OSError, ValueError) as exc:
+        status.show_message(f"flight picture not drawn: {exc}")
+        return None
+    return None if drawn is None else str(drawn)

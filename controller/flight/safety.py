@@ -62,7 +62,7 @@ class SafetySupervisor:
         self._airborne_since_s: float | None = None
 
     def takeoff_check(self, now_s: float, telemetry: Telemetry | None) -> tuple[bool, str]:
-        """Whether a takeoff may start now, and why not."""
+        """Whether a takeoff (or, aloft, a new plan) may start now, and why not."""
         if telemetry is None:
             return False, "no telemetry from the drone yet"
         age_s = now_s - telemetry.t_s

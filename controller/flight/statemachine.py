@@ -20,6 +20,7 @@ class Facts:
 
     plan_ready: bool = False  # a valid flight plan was made from the captured path
     takeoff_allowed: bool = False  # battery above the takeoff minimum and telemetry fresh
+    flight_allowed: bool = False  # airborne: the same battery minimum and fresh telemetry for a new plan
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,27 +34,50 @@ class Transition:
 
 
 class FlightStateMachine(StateMachine):
-    """idle -> detecting -> confirm -> executing -> landing, with an airborne hover and a failsafe."""
+    """idle -> detecting -> confirm -> executing -> landing, with an airborne hover and a failsafe.
+
+    From hover the user can draw the next path without landing: capture_aloft and confirm_aloft are
+    detecting and confirm with the drone holding its position in the air; every way out of them
+    that is not a new flight leads back to hover (or down).
+    """
 
     idle = State("Idle", initial=True)
     detecting = State("Detecting")
     confirm = State("Confirm")
     executing = State("Executing")
     hover = State("Hover")
+    capture_aloft = State("Capture aloft")
+    confirm_aloft = State("Confirm aloft")
     landing = State("Landing")
     failsafe = State("Failsafe")
 
-    start_capture = idle.to(detecting)
-    finish_capture = detecting.to(confirm, cond="plan_ready") | detecting.to(idle)
-    discard_capture = detecting.to(idle)
-    cancel = detecting.to(idle) | confirm.to(idle)
-    confirm_plan = confirm.to(executing, cond="takeoff_allowed") | confirm.to(idle)
-    confirm_timeout = confirm.to(idle)
+    start_capture = idle.to(detecting) | hover.to(capture_aloft)
+    finish_capture = (
+        detecting.to(confirm, cond="plan_ready")
+        | detecting.to(idle)
+        | capture_aloft.to(confirm_aloft, cond="plan_ready")
+        | capture_aloft.to(hover)
+    )
+    discard_capture = detecting.to(idle) | capture_aloft.to(hover)
+    cancel = detecting.to(idle) | confirm.to(idle) | capture_aloft.to(hover) | confirm_aloft.to(hover)
+    confirm_plan = (
+        confirm.to(executing, cond="takeoff_allowed")
+        | confirm.to(idle)
+        | confirm_aloft.to(executing, cond="flight_allowed")
+        | confirm_aloft.to(hover)
+    )
+    confirm_timeout = confirm.to(idle) | confirm_aloft.to(hover)
     plan_complete = executing.to(hover)
     halt = executing.to(hover)
-    land = executing.to(landing) | hover.to(landing)
+    land = executing.to(landing) | hover.to(landing) | capture_aloft.to(landing) | confirm_aloft.to(landing)
     landed = landing.to(idle) | failsafe.to(idle)
-    trip = executing.to(failsafe) | hover.to(failsafe) | landing.to(failsafe)
+    trip = (
+        executing.to(failsafe)
+        | hover.to(failsafe)
+        | capture_aloft.to(failsafe)
+        | confirm_aloft.to(failsafe)
+        | landing.to(failsafe)
+    )
 
     def __init__(self) -> None:
         self.history: list[Transition] = []
@@ -65,6 +89,9 @@ class FlightStateMachine(StateMachine):
 
     def takeoff_allowed(self, facts: Facts) -> bool:
         return facts.takeoff_allowed
+
+    def flight_allowed(self, facts: Facts) -> bool:
+        return facts.flight_allowed
 
     def on_transition(self, event: object, source: State, target: State, cause: str = "") -> None:
         name = str(getattr(event, "id", event))
@@ -86,7 +113,10 @@ class FlightStateMachine(StateMachine):
         return any(e.id == event for e in self.allowed_events)
 
 
-AIRBORNE_STATES = frozenset({"executing", "hover", "landing", "failsafe"})
+AIRBORNE_STATES = frozenset({"executing", "hover", "capture_aloft", "confirm_aloft", "landing", "failsafe"})
+FLYING_STATES = frozenset({"executing", "hover", "capture_aloft", "confirm_aloft"})  # in the air under our control
+CAPTURE_STATES = frozenset({"detecting", "capture_aloft"})
+CONFIRM_STATES = frozenset({"confirm", "confirm_aloft"})
 MAIN_STATES = ("idle", "detecting", "confirm", "executing", "landing")
 
 

@@ -9,6 +9,7 @@ written, and recording again into the same file adds to it.
 from __future__ import annotations
 
 import csv
+import io
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +18,7 @@ from typing import IO
 
 import numpy as np
 
-from controller.errors import UsageError
+from controller.errors import UsageError, output_error
 from controller.gestures.features import FEATURE_COUNT, FEATURE_NAMES
 from controller.messages import FloatArray, Pose
 
@@ -56,9 +57,13 @@ class RowWriter:
         if self.path.is_dir():
             raise UsageError(f"{self.path} is a folder", "give a CSV file name, e.g. data/gestures.csv")
         existing = self.path.exists() and self.path.stat().st_size > 0
+        cut_off = False  # the last row was cut off mid-line (an interrupted record): start a new line
         if existing:
-            with self.path.open("r", encoding="utf-8", newline="") as handle:
+            with self.path.open("r", encoding="utf-8", errors="replace", newline="") as handle:
                 first = next(csv.reader(handle), [])
+            with self.path.open("rb") as raw:
+                raw.seek(-1, os.SEEK_END)
+                cut_off = raw.read(1) not in (b"\n", b"\r")
             if tuple(first) != HEADER:
                 raise UsageError(
                     f"{self.path} exists but is not a handpilot gesture data set", "record into a new file"
@@ -66,8 +71,10 @@ class RowWriter:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._handle: IO[str] = self.path.open("a", encoding="utf-8", newline="")
+            if cut_off:
+                self._handle.write("\r\n")  # csv's own line ending; the cut row stays as it was
         except OSError as exc:
-            raise UsageError(f"cannot write {self.path}: {exc}") from None
+            raise output_error(self.path, exc) from None
         self._writer = csv.writer(self._handle)
         self.rows_written = 0
         if not existing:
@@ -111,7 +118,14 @@ def read_rows(path: str | Path) -> LabelledRows:
     sources: list[str] = []
     frames: list[int] = []
     hands: list[str] = []
-    with file.open("r", encoding="utf-8", newline="") as handle:
+    try:
+        text = file.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(
+            f"{file}: not a readable gesture data set CSV ({exc})",
+            "give the CSV that `handpilot gestures record --out` writes",
+        ) from None
+    with io.StringIO(text, newline="") as handle:
         reader = csv.DictReader(handle)
         missing = [c for c in (LABEL_COLUMN, *FEATURE_NAMES) if c not in (reader.fieldnames or [])]
         if missing:
@@ -126,7 +140,10 @@ def read_rows(path: str | Path) -> LabelledRows:
             except (UsageError, ValueError, TypeError) as exc:
                 raise UsageError(f"{file}, line {line}: bad row ({exc})") from None
             if not np.all(np.isfinite(features[-1])):
-                raise UsageError(f"{file}, line {line}: a feature is empty or not a finite number")
+                raise UsageError(
+                    f"{file}, line {line}: a feature is empty or not a finite number",
+                    "fix or delete that line (an interrupted record can leave its last row cut off)",
+                )
             sources.append(row.get("source") or "")
             frames.append(int(row.get("frame") or 0))
             hands.append(row.get("handedness") or "")

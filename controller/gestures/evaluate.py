@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from controller.report.plots import save_figure
+
 
 @dataclass(frozen=True)
 class ClassScore:
@@ -119,5 +121,4 @@ def save_confusion_png(result: Evaluation, path: str | Path, title: str = "") ->
     ax.set_ylabel("truth")
     ax.set_title(title or f"accuracy {result.accuracy:.3f}", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path, dpi=90)

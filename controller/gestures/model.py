@@ -19,6 +19,7 @@ import numpy as np
 from controller.errors import UsageError
 from controller.gestures.features import FEATURE_COUNT, hand_features
 from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer
+from controller.jsonfile import write_json_file
 from controller.messages import FloatArray, HandObservation, Pose, PoseEstimate
 from controller.profile import GesturesProfile
 
@@ -138,8 +139,8 @@ def train_model(
 
 
 def save_model(model: MlpModel, path: str | Path) -> None:
-    """Write ``model`` as JSON (see the module docstring for the format)."""
-    Path(path).write_text(json.dumps(model.to_json()), encoding="utf-8")
+    """Write ``model`` as JSON (see the module docstring for the format); UsageError when it cannot."""
+    write_json_file(path, model.to_json())
 
 
 def load_model(path: str | Path) -> MlpModel:

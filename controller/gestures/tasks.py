@@ -6,6 +6,7 @@ The CLI only parses arguments and prints; everything it calls lives here so it c
 from __future__ import annotations
 
 import csv
+import io
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,15 +14,17 @@ from typing import Any
 
 import numpy as np
 
-from controller.errors import UsageError
+from controller.errors import UsageError, refuse_to_overwrite
 from controller.gestures.dataset import RowWriter, parse_label, read_rows
 from controller.gestures.evaluate import Evaluation, evaluate
 from controller.gestures.features import hand_features, observation_from_features
-from controller.gestures.inputs import hand_frames
 from controller.gestures.model import load_recognizer, save_model, train_model
 from controller.gestures.poses import PoseRecognizer
 from controller.messages import HandFrame, Pose
-from controller.profile import GesturesProfile, PerceptionProfile
+from controller.perception.offline import landmark_frames
+from controller.perception.quiet import native_stderr_silenced
+from controller.profile import GesturesProfile, Profile
+from controller.report.progress import with_progress
 
 NO_HAND = "no_hand"  # the prediction for a labelled image in which MediaPipe finds no hand
 
@@ -46,12 +49,19 @@ def frame_json(frame: HandFrame, recognizer: PoseRecognizer, gestures: GesturesP
 
 
 def classify_inputs(
-    inputs: Sequence[str], perception: PerceptionProfile, gestures: GesturesProfile, landmarker_model: str | None = None
+    inputs: Sequence[str],
+    profile: Profile,
+    gestures: GesturesProfile,
+    landmarker_model: str | None = None,
+    progress: bool = False,
 ) -> Iterator[dict[str, Any]]:
-    """``frame_json`` for every frame of every input, in order."""
+    """``frame_json`` for every frame of every input, in order (``progress``: see ``landmark_frames``).
+
+    ``gestures`` is the profile's section with any command-line model applied.
+    """
     recognizer = load_recognizer(gestures)
-    for spec in inputs:
-        for frame in hand_frames(spec, perception, landmarker_model):
+    with native_stderr_silenced():
+        for frame in landmark_frames(inputs, profile, landmarker_model, progress=progress):
             yield frame_json(frame, recognizer, gestures)
 
 
@@ -66,27 +76,27 @@ def record(
     label: str,
     sources: Sequence[str],
     out: str | Path,
-    perception: PerceptionProfile,
+    profile: Profile,
     every: int = 1,
     max_rows: int | None = None,
     landmarker_model: str | None = None,
+    progress: bool = False,
 ) -> RecordSummary:
     """Append one row per detected hand (the first in each frame, every ``every``-th frame) to ``out``."""
     pose = parse_label(label)
     if every < 1:
         raise UsageError("--every must be at least 1")
     frames = 0
-    with RowWriter(out) as writer:
-        for spec in sources:
-            for frame in hand_frames(spec, perception, landmarker_model):
-                frames += 1
-                hand = frame.hand
-                if hand is None or (frame.frame_index % every):
-                    continue
-                features = hand_features(hand, frame.width_px, frame.height_px)
-                writer.write(pose, features, hand.handedness, frame.source, frame.frame_index)
-                if max_rows is not None and writer.rows_written >= max_rows:
-                    return RecordSummary(frames, writer.rows_written, writer.path)
+    with RowWriter(out) as writer, native_stderr_silenced():
+        for frame in landmark_frames(sources, profile, landmarker_model, progress=progress):
+            frames += 1
+            hand = frame.hand
+            if hand is None or (frame.frame_index % every):
+                continue
+            features = hand_features(hand, frame.width_px, frame.height_px)
+            writer.write(pose, features, hand.handedness, frame.source, frame.frame_index)
+            if max_rows is not None and writer.rows_written >= max_rows:
+                break
         return RecordSummary(frames, writer.rows_written, writer.path)
 
 
@@ -102,6 +112,7 @@ def train(
     data_csv: str | Path, out: str | Path, hidden_layers: tuple[int, ...] = (64, 32), seed: int = 0
 ) -> TrainSummary:
     """Train on a recorded data set, score it on a held-out fifth, then refit on all rows and save."""
+    refuse_to_overwrite(out, data_csv, "data set")
     rows = read_rows(data_csv)
     labels = rows.labels
     holdout = None
@@ -143,7 +154,13 @@ def image_labels(folder: str | Path, labels_csv: str | Path | None) -> list[tupl
         file = Path(labels_csv)
         if not file.is_file():
             raise UsageError(f"{file}: no such labels file")
-        with file.open("r", encoding="utf-8", newline="") as handle:
+        try:
+            text = file.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UsageError(
+                f"{file}: not a readable labels CSV ({exc})", "give a CSV with columns filename,label"
+            ) from None
+        with io.StringIO(text, newline="") as handle:
             reader = csv.DictReader(handle)
             if not {"filename", "label"} <= set(reader.fieldnames or []):
                 raise UsageError(f"{file}: needs the columns filename and label")
@@ -163,22 +180,17 @@ def image_labels(folder: str | Path, labels_csv: str | Path | None) -> list[tupl
 def eval_images(
     labelled: Sequence[tuple[Path, Pose]],
     recognizer: PoseRecognizer,
-    perception: PerceptionProfile,
+    profile: Profile,
     landmarker_model: str | None = None,
+    progress: bool = False,
 ) -> Evaluation:
     """Score a recogniser on labelled images; an image without a detected hand counts as ``no_hand``."""
-    import cv2
-
-    from controller.perception.landmarker import Landmarker
-    from controller.perception.quiet import native_stderr_silenced
-
     truth, predicted, items = [], [], []
-    with native_stderr_silenced(), Landmarker(perception, "image", landmarker_model) as landmarker:
-        for index, (path, pose) in enumerate(labelled):
-            image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if image is None:
-                raise UsageError(f"{path}: not a readable image")
-            frame = landmarker.detect(image, 0.0, index, str(path))
+    with native_stderr_silenced():
+        frames = landmark_frames([f"images:{path}" for path, _ in labelled], profile, landmarker_model)
+        if progress:
+            frames = with_progress(frames, len(labelled), "labelled images")
+        for frame, (path, pose) in zip(frames, labelled, strict=True):
             hand = frame.hand
             guess = NO_HAND if hand is None else recognizer.classify(hand, frame.width_px, frame.height_px).pose.value
             truth.append(pose.value)

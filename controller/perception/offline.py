@@ -7,15 +7,16 @@ frame to frame), with a fresh landmarker per video so timestamps start again.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from typing import Any
 
 from controller.messages import HandFrame
 from controller.perception.filter import LandmarkFilter
 from controller.perception.landmarker import Landmarker
 from controller.perception.recording import frame_to_json, iter_frames
-from controller.perception.sources import FrameSource, open_source, parse_source
+from controller.perception.sources import CapturedFrame, FrameSource, open_source, parse_source
 from controller.profile import Profile
+from controller.report.progress import with_progress
 
 
 def frame_json(frame: HandFrame) -> dict[str, Any]:
@@ -24,8 +25,15 @@ def frame_json(frame: HandFrame) -> dict[str, Any]:
     return {"source": frame.source, "frame": line.pop("frame"), "t_s": line.pop("t_s"), **line}
 
 
-def _frames_of(source: FrameSource, landmarker: Landmarker, max_frames: int | None) -> Iterator[HandFrame]:
-    for count, captured in enumerate(source):
+def _frames_of(
+    source: FrameSource, landmarker: Landmarker, max_frames: int | None, progress: bool
+) -> Iterator[HandFrame]:
+    frames: Iterable[CapturedFrame] = source
+    if progress:
+        expected = source.expected_frames
+        total = expected if max_frames is None or expected is None else min(expected, max_frames)
+        frames = with_progress(source, total, source.name)
+    for count, captured in enumerate(frames):
         if max_frames is not None and count >= max_frames:
             return
         yield landmarker.detect(captured.image_bgr, captured.t_s, captured.index, captured.source)
@@ -37,12 +45,14 @@ def landmark_frames(
     model_path: str | None = None,
     filtered: bool = False,
     max_frames: int | None = None,
+    progress: bool = False,
 ) -> Iterator[HandFrame]:
     """HandFrames for every image, video frame or webcam frame of ``inputs`` in order.
 
     ``filtered`` runs the profile's landmark filter over each video (not over stills, which are
     unrelated images); ``max_frames`` caps each input (a webcam otherwise runs until interrupted).
-    A recording (``replay:PATH`` or ``.jsonl``) yields its recorded frames.
+    A recording (``replay:PATH`` or ``.jsonl``) yields its recorded frames. ``progress`` shows how
+    far through each image folder or video the work is, on a terminal (controller.report.progress).
     """
     specs = [parse_source(text) for text in inputs]  # every spec checked before any work starts
     image_landmarker: Landmarker | None = None
@@ -59,11 +69,11 @@ def landmark_frames(
                 if spec.kind == "images":
                     if image_landmarker is None:
                         image_landmarker = Landmarker(profile.perception, mode="image", model_path=model_path)
-                    yield from _frames_of(source, image_landmarker, max_frames)
+                    yield from _frames_of(source, image_landmarker, max_frames, progress)
                     continue
                 with Landmarker(profile.perception, mode="video", model_path=model_path) as landmarker:
                     landmark_filter = LandmarkFilter(profile.perception.filter) if filtered else None
-                    for frame in _frames_of(source, landmarker, max_frames):
+                    for frame in _frames_of(source, landmarker, max_frames, progress):
                         yield landmark_filter.step(frame) if landmark_filter is not None else frame
     finally:
         if image_landmarker is not None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -24,7 +25,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from controller.errors import RecordingError
+from controller.errors import RecordingError, output_error
 from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
 from controller.perception.camera import CameraModel
 
@@ -132,6 +133,25 @@ def frame_from_json(data: Any, source: str = "") -> HandFrame:
     )
 
 
+def recording_file(path: str | Path) -> Path:
+    """Where a recording at ``path`` goes (a folder gets recording.jsonl), its folder made and writable.
+
+    Raises UsageError naming the path when the folder cannot be made or written.
+    """
+    target = Path(path)
+    try:
+        if target.is_dir() or not target.suffix:
+            target.mkdir(parents=True, exist_ok=True)
+            target = target / RECORDING_FILE_NAME
+        else:
+            target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise output_error(path, exc) from None
+    if not os.access(target.parent, os.W_OK):
+        raise output_error(path, PermissionError(13, "Permission denied"))
+    return target
+
+
 class RecordingWriter:
     """Writes a recording line by line, flushing each, so nothing written is lost on a crash."""
 
@@ -143,12 +163,7 @@ class RecordingWriter:
         profile: dict[str, Any] | None = None,
         extra: dict[str, Any] | None = None,
     ) -> None:
-        target = Path(path)
-        if target.is_dir() or not target.suffix:
-            target.mkdir(parents=True, exist_ok=True)
-            target = target / RECORDING_FILE_NAME
-        else:
-            target.parent.mkdir(parents=True, exist_ok=True)
+        target = recording_file(path)
         self.path = target
         self.header = RecordingHeader(
             camera=camera,
@@ -158,7 +173,10 @@ class RecordingWriter:
             handpilot_version=_version(),
             extra=extra or {},
         )
-        self._file: IO[str] | None = target.open("w", encoding="utf-8")
+        try:
+            self._file: IO[str] | None = target.open("w", encoding="utf-8")
+        except OSError as exc:
+            raise output_error(target, exc) from None
         self._write(self.header.to_json())
         self.frames_written = 0
 

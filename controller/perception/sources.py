@@ -96,6 +96,7 @@ class FrameSource:
 
     name: str = ""
     fps: float = 0.0
+    expected_frames: int | None = None  # how many frames it will give, where that is known in advance
 
     def __iter__(self) -> Iterator[CapturedFrame]:
         raise NotImplementedError
@@ -119,6 +120,7 @@ class ImageSource(FrameSource):
         self.paths = image_paths(target)
         self.name = str(target)
         self.fps = fps
+        self.expected_frames = len(self.paths)
 
     def __iter__(self) -> Iterator[CapturedFrame]:
         import cv2
@@ -145,7 +147,8 @@ class VideoFileSource(FrameSource):
             self._capture.release()
             raise SourceError(f"{self.path}: cannot be decoded as a video (corrupt, or a codec FFmpeg lacks)")
         self.fps = float(self._capture.get(cv2.CAP_PROP_FPS)) or 30.0
-        self.frame_count = int(self._capture.get(cv2.CAP_PROP_FRAME_COUNT))
+        frame_count = int(self._capture.get(cv2.CAP_PROP_FRAME_COUNT))  # 0 or less: the container does not say
+        self.expected_frames = frame_count if frame_count > 0 else None
 
     def __iter__(self) -> Iterator[CapturedFrame]:
         import cv2

@@ -8,11 +8,12 @@ from typing import Any
 import numpy as np
 
 from controller.errors import UsageError
-from controller.jsonfile import read_json_file, write_json_file
+from controller.jsonfile import check_format, read_json_file, write_json_file
 from controller.messages import FlightPlan, frozen_array
 
 FORMAT_NAME = "handpilot-plan"
 FORMAT_VERSION = 1
+MAKE_PLAN_HINT = "make one with `handpilot plan TRAJ.json --out PLAN.json`"
 
 
 def plan_to_json(plan: FlightPlan, extra: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -36,10 +37,7 @@ def save_plan(path: str | Path, plan: FlightPlan, extra: dict[str, Any] | None =
 
 
 def plan_from_json(data: Any, label: str = "plan") -> FlightPlan:
-    if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
-        raise UsageError(
-            f"{label}: not a handpilot flight plan", "make one with `handpilot plan TRAJ.json --out PLAN.json`"
-        )
+    data = check_format(data, FORMAT_NAME, FORMAT_VERSION, label, "flight plan", MAKE_PLAN_HINT)
     try:
         t_s = frozen_array(data["t_s"], (-1,))
         n = len(t_s)
@@ -52,8 +50,10 @@ def plan_from_json(data: Any, label: str = "plan") -> FlightPlan:
             scale=float(data.get("scale", 1.0)),
             notes=tuple(str(note) for note in data.get("notes", [])),
         )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise UsageError(f"{label}: malformed flight plan: {exc}") from None
+    except KeyError as exc:
+        raise UsageError(f"{label}: malformed flight plan: no {exc} key", MAKE_PLAN_HINT) from None
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"{label}: malformed flight plan: {exc}", MAKE_PLAN_HINT) from None
     arrays = (plan.t_s, plan.position_m, plan.velocity_mps, plan.acceleration_mps2)
     if n < 2 or plan.dt_s <= 0 or not all(np.all(np.isfinite(a)) for a in arrays):
         raise UsageError(f"{label}: a flight plan needs at least 2 finite samples and a positive dt_s")
@@ -63,5 +63,5 @@ def plan_from_json(data: Any, label: str = "plan") -> FlightPlan:
 
 
 def load_plan(path: str | Path) -> FlightPlan:
-    data = read_json_file(path, "flight plan")
+    data = read_json_file(path, "flight plan", MAKE_PLAN_HINT)
     return plan_from_json(data, str(path))

@@ -19,15 +19,18 @@ from controller.profile import Profile
 SHRINK_STEP = 0.9  # when ruckig's chain grazes the box, the path is shrunk by this and retimed
 MAX_SHRINKS = 5
 LIMIT_TOLERANCE = 1e-6  # relative: ruckig's own numerical slack
-START_TOLERANCE_M = 0.05  # a plan must start this close to the hover point
-APPROACH_MIN_M = 1e-3  # a path starting closer than this to the hover point is flown without an approach
+START_TOLERANCE_M = 0.05  # a plan must start this close to where the drone is
+APPROACH_MIN_M = 1e-3  # a path starting closer than this to the drone is flown without an approach
 
 
-def make_plan(trajectory: Trajectory, profile: Profile) -> FlightPlan:
-    """Plan ``trajectory`` (frame "camera") for ``profile``; the plan starts at the hover point at rest.
+def make_plan(trajectory: Trajectory, profile: Profile, start_m: FloatArray | None = None) -> FlightPlan:
+    """Plan ``trajectory`` (frame "camera") for ``profile``; the plan starts at ``start_m`` at rest.
 
-    When the fitted path does not start at the hover point, the plan begins with a straight
-    approach to its start, arriving at rest; the path follows from rest.
+    ``start_m`` is where the drone is (drone frame): by default the hover point after takeoff, or,
+    for a path drawn while the drone hovers, its estimated position (which must be in the volume).
+    When the fitted path does not start there, the plan begins with a straight approach to its
+    start, arriving at rest; the path follows from rest. The box is convex, so the approach between
+    two points inside it stays inside.
     """
     if trajectory.frame != "camera":
         raise PlanRefused(
@@ -37,15 +40,20 @@ def make_plan(trajectory: Trajectory, profile: Profile) -> FlightPlan:
     if len(trajectory.t_s) < 2:
         raise PlanRefused("the trajectory needs at least 2 samples")
     volume, limits, rate_hz = profile.flight_volume, profile.limits, profile.control.rate_hz
-    hover = hover_point(volume)
+    start = hover_point(volume) if start_m is None else np.asarray(start_m, dtype=np.float64)
+    if outside_box(start, volume).any():
+        raise PlanRefused(
+            f"the drone is outside the flight volume ({describe_breach(start, volume)})",
+            "land, or jog it back inside first",
+        )
     t_s = np.asarray(trajectory.t_s, dtype=np.float64)
     for attempt in range(MAX_SHRINKS + 1):
         shrink = SHRINK_STEP**attempt
         fitted = fit_into_volume(trajectory.position_m, volume, shrink)
         retimed = retime(fitted.position_m, t_s - t_s[0], limits, rate_hz, profile.control.retiming)
-        reach = fitted.position_m[0] - hover
+        reach = fitted.position_m[0] - start
         lead_in = (
-            approach(hover, fitted.position_m[0], limits, rate_hz) if np.linalg.norm(reach) > APPROACH_MIN_M else None
+            approach(start, fitted.position_m[0], limits, rate_hz) if np.linalg.norm(reach) > APPROACH_MIN_M else None
         )
         whole = _joined(lead_in, retimed)
         # The chain may cut corners by a centimetre: it must stay inside the box less half the margin.
@@ -68,7 +76,8 @@ def make_plan(trajectory: Trajectory, profile: Profile) -> FlightPlan:
             if abs(d) >= 0.005
         )
         notes.append(
-            f"approach {float(np.linalg.norm(reach)):.2f} m ({moves}) in {lead_in.t_s[-1]:.2f} s from the hover point"
+            f"approach {float(np.linalg.norm(reach)):.2f} m ({moves}) in {lead_in.t_s[-1]:.2f} s from"
+            f" {'the hover point' if start_m is None else 'where the drone hovers'}"
             f" to the path's start {np.round(fitted.position_m[0], 3).tolist()}"
         )
     stretch = retimed.t_s[-1] / max(retimed.drawn_duration_s, 1e-9)
@@ -86,7 +95,7 @@ def make_plan(trajectory: Trajectory, profile: Profile) -> FlightPlan:
         scale=fitted.scale,
         notes=tuple(notes),
     )
-    verify_plan(plan, profile)
+    verify_plan(plan, profile, start)
     return plan
 
 
@@ -107,12 +116,13 @@ def _joined(lead_in: RetimedPath | None, path: RetimedPath) -> tuple[FloatArray,
     )
 
 
-def verify_plan(plan: FlightPlan, profile: Profile) -> None:
+def verify_plan(plan: FlightPlan, profile: Profile, start_m: FloatArray | None = None) -> None:
     """Refuse (PlanRefused, with the reason) a plan that is not safe to fly with ``profile``.
 
     Every sample inside the flight volume and above the minimum altitude, velocity and acceleration
-    within the limits, the control period matching the profile's rate, and the start at the hover
-    point: ``make_plan`` output always passes; a hand-made or foreign PLAN.json may not.
+    within the limits, the control period matching the profile's rate, and the start where the
+    drone is (``start_m``, by default the hover point): ``make_plan`` output always passes; a
+    hand-made or foreign PLAN.json may not.
     """
     volume, limits = profile.flight_volume, profile.limits
     if outside_box(plan.position_m, volume).any():
@@ -137,9 +147,10 @@ def verify_plan(plan: FlightPlan, profile: Profile) -> None:
         raise PlanRefused(
             f"the plan's period {plan.dt_s:g} s does not match control.rate_hz {profile.control.rate_hz:g}"
         )
-    hover = hover_point(volume)
-    if np.linalg.norm(plan.position_m[0] - hover) > START_TOLERANCE_M:
-        raise PlanRefused(f"the plan does not start at the hover point {hover.tolist()} (it starts at "
+    start = hover_point(volume) if start_m is None else np.asarray(start_m, dtype=np.float64)
+    if np.linalg.norm(plan.position_m[0] - start) > START_TOLERANCE_M:
+        where = "the hover point" if start_m is None else "where the drone is"
+        raise PlanRefused(f"the plan does not start at {where} {np.round(start, 3).tolist()} (it starts at "
                           f"{np.round(plan.position_m[0], 3).tolist()})")  # fmt: skip
 
 

@@ -13,23 +13,28 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
-from controller.errors import UsageError
+from controller.errors import UsageError, output_error
 
 FLIGHT_LOG_NAME = "flight.jsonl"
+
+
+def flight_log_file(path: str | Path) -> Path:
+    """Where a flight log at ``path`` goes: ``path`` itself if it names a .jsonl file, else ``path/flight.jsonl``."""
+    target = Path(path)
+    return target if target.suffix == ".jsonl" else target / FLIGHT_LOG_NAME
 
 
 class FlightLogWriter:
     """Appends tick records to ``DIR/flight.jsonl`` (or the given .jsonl path)."""
 
     def __init__(self, path: str | Path) -> None:
-        target = Path(path)
-        if target.suffix != ".jsonl":
-            target.mkdir(parents=True, exist_ok=True)
-            target = target / FLIGHT_LOG_NAME
-        else:
+        target = flight_log_file(path)
+        try:
             target.parent.mkdir(parents=True, exist_ok=True)
+            self._file: IO[str] | None = target.open("w", encoding="utf-8")
+        except OSError as exc:
+            raise output_error(path, exc) from None
         self.path = target
-        self._file: IO[str] | None = target.open("w", encoding="utf-8")
         self.records_written = 0
 
     def write(self, record: dict[str, Any]) -> None:

@@ -7,14 +7,32 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
-from controller.errors import UsageError
+from controller.errors import UsageError, output_error
 from controller.messages import FloatArray
 
+SPEED_SCALE_PERCENTILE = 99.0  # the speed at the top of the colour scale
 LINESTYLES: tuple[Literal["-", "--", ":", "-."], ...] = ("-", "--", ":", "-.")
+
+
+def save_figure(figure: Any, out_png: str | Path, dpi: int = 100) -> Path:
+    """Write a matplotlib figure to exactly ``out_png`` as PNG (folder made) and close it; UsageError if it cannot."""
+    import matplotlib.pyplot as plt
+
+    target = Path(out_png)
+    try:
+        if target.is_dir():
+            raise IsADirectoryError(21, "Is a directory", str(target))
+        target.parent.mkdir(parents=True, exist_ok=True)
+        figure.savefig(target, dpi=dpi, format="png")  # the format given: no ".png" appended to the name
+    except OSError as exc:
+        raise output_error(target, exc) from None
+    finally:
+        plt.close(figure)
+    return target
 
 
 def path_speed_mps(t_s: FloatArray, position_m: FloatArray) -> FloatArray:
@@ -50,7 +68,9 @@ def plot_paths_3d(
         raise UsageError("nothing to plot: every path has fewer than 2 samples")
     speeds = [path_speed_mps(t, p) for _, t, p in usable]
     every = np.concatenate(speeds)
-    norm = Normalize(vmin=float(every.min()), vmax=float(max(every.max(), every.min() + 1e-9)))
+    # The top percent saturates: a few noisy steps (a dead-reckoned height jump) must not wash out the scale.
+    top = float(np.percentile(every, SPEED_SCALE_PERCENTILE))
+    norm = Normalize(vmin=float(every.min()), vmax=max(top, float(every.min()) + 1e-9))
     figure = plt.figure(figsize=(6.4, 5.0), dpi=100)
     axes = figure.add_subplot(projection="3d")
     handles = []
@@ -80,11 +100,7 @@ def plot_paths_3d(
     axes.legend(handles=handles, loc="upper left", fontsize=8)
     colourbar = figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=axes, shrink=0.6, pad=0.1)
     colourbar.set_label(speed_label)
-    target = Path(out_png)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(target, dpi=100)
-    plt.close(figure)
-    return target
+    return save_figure(figure, out_png)
 
 
 def plot_errors_vs_time(
@@ -113,8 +129,4 @@ def plot_errors_vs_time(
     if title:
         axes.set_title(title, fontsize=10)
     figure.tight_layout()
-    target = Path(out_png)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(target, dpi=100)
-    plt.close(figure)
-    return target
+    return save_figure(figure, out_png)

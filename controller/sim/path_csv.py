@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.errors import UsageError
+from controller.errors import UsageError, output_error
 from controller.messages import FloatArray
 
 HEADER = ("t_s", "x_m", "y_m", "z_m")
@@ -16,8 +16,12 @@ HEADER = ("t_s", "x_m", "y_m", "z_m")
 def save_path_csv(path: str | Path, t_s: FloatArray, position_m: FloatArray) -> Path:
     """Write samples with round-trip float precision; returns the file written."""
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with target.open("w", encoding="utf-8", newline="") as handle:
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        handle = target.open("w", encoding="utf-8", newline="")
+    except OSError as exc:
+        raise output_error(target, exc) from None
+    with handle:
         writer = csv.writer(handle)
         writer.writerow(HEADER)
         for t, (x, y, z) in zip(t_s.tolist(), position_m.tolist(), strict=True):

@@ -90,8 +90,10 @@ def shape_path(
     """
     if shape not in SHAPES:
         raise UsageError(f"unknown shape {shape!r}", f"choose one of {', '.join(SHAPES)}")
-    if duration_s <= 0 or depth_m <= 0 or size_m <= 0:
-        raise UsageError("duration_s, depth_m and size_m must be positive")
+    if not all(math.isfinite(v) and v > 0 for v in (duration_s, depth_m, size_m)):
+        raise UsageError(
+            f"duration_s, depth_m and size_m must be positive numbers, got {duration_s}, {depth_m}, {size_m}"
+        )
     half = size_m / 2.0
     if shape in ("star", "zigzag", "line"):
         if shape == "star":
@@ -223,8 +225,10 @@ def synthesize(
     for name, value in (("dropout", dropout), ("outliers", outliers)):
         if not 0.0 <= value < 1.0:
             raise UsageError(f"{name} must be a probability in [0, 1), got {value}")
-    if hand_scale <= 0 or noise_px < 0 or fps <= 0:
-        raise UsageError("hand_scale and fps must be positive and noise_px not negative")
+    if not (math.isfinite(hand_scale) and hand_scale > 0 and math.isfinite(fps) and fps > 0):
+        raise UsageError(f"hand_scale and fps must be positive numbers, got {hand_scale}, {fps}")
+    if not (math.isfinite(noise_px) and noise_px >= 0):
+        raise UsageError(f"noise_px must be a number not below 0, got {noise_px}")
     world_sigma_m = 0.001 * noise_px if world_noise_m is None else world_noise_m
     rng = np.random.default_rng(seed)
     draw_s = float(path_t_s[-1] - path_t_s[0])

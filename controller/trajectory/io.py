@@ -8,11 +8,12 @@ from typing import Any
 import numpy as np
 
 from controller.errors import UsageError
-from controller.jsonfile import read_json_file, write_json_file
+from controller.jsonfile import check_format, read_json_file, write_json_file
 from controller.messages import Trajectory, frozen_array
 
 FORMAT_NAME = "handpilot-trajectory"
 FORMAT_VERSION = 1
+MAKE_TRAJECTORY_HINT = "make one with `handpilot trajectory REC --out TRAJ.json`"
 
 
 def trajectory_to_json(trajectory: Trajectory, extra: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -32,10 +33,7 @@ def save_trajectory(path: str | Path, trajectory: Trajectory, extra: dict[str, A
 
 
 def trajectory_from_json(data: Any, label: str = "trajectory") -> Trajectory:
-    if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
-        raise UsageError(
-            f"{label}: not a handpilot trajectory", "make one with `handpilot trajectory REC --out TRAJ.json`"
-        )
+    data = check_format(data, FORMAT_NAME, FORMAT_VERSION, label, "trajectory", MAKE_TRAJECTORY_HINT)
     try:
         t_s = np.asarray(data["t_s"], dtype=np.float64)
         position = np.asarray(data["position_m"], dtype=np.float64)
@@ -46,13 +44,15 @@ def trajectory_from_json(data: Any, label: str = "trajectory") -> Trajectory:
             frame=str(data.get("frame", "camera")),
             normal=None if normal is None else frozen_array(normal, (-1, 3)),
         )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise UsageError(f"{label}: malformed trajectory: {exc}") from None
+    except KeyError as exc:
+        raise UsageError(f"{label}: malformed trajectory: no {exc} key", MAKE_TRAJECTORY_HINT) from None
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"{label}: malformed trajectory: {exc}", MAKE_TRAJECTORY_HINT) from None
     if len(t_s) < 2 or not np.all(np.diff(t_s) > 0) or not np.all(np.isfinite(position)):
         raise UsageError(f"{label}: a trajectory needs at least 2 samples with increasing times and finite positions")
     return trajectory
 
 
 def load_trajectory(path: str | Path) -> Trajectory:
-    data = read_json_file(path, "trajectory")
+    data = read_json_file(path, "trajectory", MAKE_TRAJECTORY_HINT)
     return trajectory_from_json(data, str(path))

@@ -7,6 +7,7 @@ Frames count as drawing when the detect pose (open palm) is held: judged by the 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,10 +15,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from controller.errors import UsageError
+from controller.errors import UsageError, refuse_to_overwrite
 from controller.messages import FloatArray, HandFrame, HandObservation, Pose, Trajectory
 from controller.perception.camera import CameraModel
-from controller.perception.recording import RecordingHeader, load_recording
+from controller.perception.recording import RecordingHeader, load_recording, resolve_recording_path
 from controller.profile import Profile, TrajectoryProfile
 from controller.sim.path_csv import load_path_csv
 from controller.trajectory.diagnostics import ridge_degree_table, smoothing_residuals, truth_errors
@@ -207,10 +208,13 @@ def run_trajectory(
     if smoothing is not None:
         overrides["smoothing"] = smoothing
     if hand_size_scale is not None:
-        if hand_size_scale <= 0:
+        if not (math.isfinite(hand_size_scale) and hand_size_scale > 0):
             raise UsageError(f"--hand-size-scale must be positive, got {hand_size_scale:g}")
         overrides["hand_size_scale"] = hand_size_scale
     settings = profile.trajectory.model_copy(update=overrides)
+    for output in (out_json, plot_png):
+        refuse_to_overwrite(output, resolve_recording_path(recording), "recording")
+        refuse_to_overwrite(output, truth_csv, "truth CSV")
     header, frames = load_recording(recording)
     truth = load_path_csv(truth_csv) if truth_csv is not None else None
     result = trajectory_from_frames(header, frames, settings, truth=truth, detect_source=detect_source)

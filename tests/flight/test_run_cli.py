@@ -14,6 +14,24 @@ from controller.cli import main
 from controller.report.flightlog import read_flight_log
 
 
+def full_script_recording(tmp_path: Path) -> Path:
+    """A synthetic hand's whole interaction (draw a circle, OK, OK, lower the hand), as a recording."""
+    recording = tmp_path / "rec.jsonl"
+    args = [
+        "synth",
+        "--shape",
+        "circle",
+        "--script",
+        "full",
+        "--out",
+        str(recording),
+        "--truth",
+        str(tmp_path / "t.csv"),
+    ]
+    assert main(args) == 0
+    return recording
+
+
 def test_that_a_synthetic_full_script_replays_through_all_five_states_and_lands(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -41,6 +59,9 @@ def test_that_a_synthetic_full_script_replays_through_all_five_states_and_lands(
     records = read_flight_log(tmp_path / "log")
     assert len(records) == summary["ticks"]
     assert all({"t_s", "state", "gesture", "setpoint", "telemetry"} <= set(r) for r in records)
+    assert summary["flight_log"] == str(tmp_path / "log" / "flight.jsonl")
+    assert summary["flight_picture"] == str(tmp_path / "log" / "flight.png")
+    assert (tmp_path / "log" / "flight.png").read_bytes().startswith(b"\x89PNG")
 
 
 def test_that_run_refuses_a_missing_recording_and_a_bad_backend(
@@ -126,23 +147,7 @@ def test_that_run_records_every_frame_it_sees_and_the_recording_replays_identica
 def test_that_a_truncated_recording_flies_what_it_holds_and_says_where_it_broke(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    recording = tmp_path / "rec.jsonl"
-    assert (
-        main(
-            [
-                "synth",
-                "--shape",
-                "circle",
-                "--script",
-                "full",
-                "--out",
-                str(recording),
-                "--truth",
-                str(tmp_path / "t.csv"),
-            ]
-        )
-        == 0
-    )
+    recording = full_script_recording(tmp_path)
     lines = recording.read_text(encoding="utf-8").splitlines(keepends=True)
     recording.write_text("".join(lines[:-30]) + lines[-30][:25], encoding="utf-8")  # cut mid-line
     capsys.readouterr()
@@ -155,3 +160,15 @@ def test_that_a_truncated_recording_flies_what_it_holds_and_says_where_it_broke(
     assert "executing" in summary["states_visited"]  # the frames before the cut still flew
     assert f"line {len(lines) - 29}" in summary["source_error"] and "truncated" in summary["source_error"]
     assert "source:" in captured.err
+
+
+def test_that_a_log_named_as_a_file_gets_its_picture_beside_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    recording, log = full_script_recording(tmp_path), tmp_path / "logs" / "first.jsonl"
+    assert (
+        main(["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(log), "--json-summary"]) == 0
+    )
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["flight_log"] == str(log) and summary["flight_picture"] == str(log.with_suffix(".png"))
+    assert log.with_suffix(".png").read_bytes().startswith(b"\x89PNG")

@@ -7,6 +7,7 @@ over the same synthetic frames, so the path capture still sees real landmarks.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -470,3 +471,99 @@ def test_that_a_drone_leaving_the_volume_is_landed_by_the_geofence(tmp_path: Pat
     furthest_m = max(r["truth_m"][1] for r in records if r["truth_m"])  # type: ignore[index]
     assert furthest_m < wall_m + 0.05  # and what the lag carries it on is a few cm
     assert summary.exit_code == EXIT_FAILSAFE and summary.landed
+
+
+def drawn_twice(script: SynthResult) -> tuple[list[HandFrame], float]:
+    """The full script, then the same again once the first plan has been flown: frames and the offset."""
+    offset_s = script.frames[-1].t_s + 30.0  # the first plan is flown and the drone hovers by then
+    again = [
+        dataclasses.replace(f, t_s=f.t_s + offset_s, frame_index=f.frame_index + len(script.frames))
+        for f in script.frames
+    ]
+    return [*script.frames, *again], offset_s
+
+
+def test_that_a_path_drawn_while_hovering_is_flown_without_landing(tmp_path: Path, full_script: SynthResult) -> None:
+    frames, _ = drawn_twice(full_script)
+    summary, records = fly(tmp_path, frames)
+    taken = transitions(records)
+    assert summary.exit_code == EXIT_OK and summary.landed, summary
+    assert ("start_capture", "capture_aloft") in taken and ("finish_capture", "confirm_aloft") in taken
+    assert taken.count(("confirm_plan", "executing")) == 2
+    assert [r["action"] for r in records].count("takeoff") == 1
+    states = [r["state"] for r in records]
+    second_start = states.index("capture_aloft")
+    assert "landing" not in states[:second_start] and "idle" not in states[states.index("executing") : second_start]
+    aloft = [r for r in records if r["state"] in ("capture_aloft", "confirm_aloft")]
+    assert aloft and all(r["action"] == "velocity" for r in aloft)
+    assert all(
+        r["setpoint"] == {"right_mps": 0.0, "forward_mps": 0.0, "up_mps": 0.0, "yaw_rate_dps": 0.0} for r in aloft
+    )
+    confirmed = next(r for r in records[second_start:] if r["state"] == "executing")
+    first_reference = next(r["reference_m"] for r in records[second_start:] if r["reference_m"] is not None)
+    assert np.linalg.norm(np.subtract(first_reference, confirmed["estimate_m"])) < 0.05  # type: ignore[arg-type]
+    low = [PROFILE.flight_volume.right_m[0], PROFILE.flight_volume.forward_m[0], PROFILE.flight_volume.up_m[0]]
+    high = [PROFILE.flight_volume.right_m[1], PROFILE.flight_volume.forward_m[1], PROFILE.flight_volume.up_m[1]]
+    flying = ("executing", "hover", "capture_aloft", "confirm_aloft")
+    truth = np.array([r["truth_m"] for r in records if r["truth_m"] and r["state"] in flying and r["reference_m"]])
+    assert (truth >= np.array(low) - 0.05).all() and (truth <= np.array(high) + 0.05).all()
+
+
+def test_that_stop_cancels_a_capture_aloft_into_hover_and_land_then_lands(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    stop_at = phase(full_script, "ok_confirm")[1] + 6.0
+    holds = [
+        Hold(Command.STOP, stop_at, stop_at + 0.5),
+        Hold(Command.DETECT, stop_at + 1.0, stop_at + 3.0),
+        Hold(Command.STOP, stop_at + 3.0, stop_at + 3.5),
+        Hold(Command.DETECT, stop_at + 4.0, stop_at + 5.0),
+        Hold(Command.LAND, stop_at + 5.0, stop_at + 5.5),
+    ]
+    summary, records = fly(tmp_path, full_script.frames, gestures=scripted(full_script, holds), end_s=stop_at + 20)
+    taken = transitions(records)
+    assert taken.count(("start_capture", "capture_aloft")) == 2
+    assert ("cancel", "hover") in taken and ("land", "landing") in taken
+    land_ticks = [r for r in records if r["action"] == "land"]
+    assert land_ticks and abs(float(land_ticks[0]["t_s"]) - (stop_at + 5.0)) < 0.06  # type: ignore[arg-type]
+    assert summary.landed and summary.exit_code == EXIT_OK
+
+
+def test_that_an_interrupt_during_a_capture_aloft_lands(tmp_path: Path, full_script: SynthResult) -> None:
+    stop_at = phase(full_script, "ok_confirm")[1] + 6.0
+    holds = [Hold(Command.STOP, stop_at, stop_at + 0.5), Hold(Command.DETECT, stop_at + 1.0, stop_at + 9.0)]
+    gestures = scripted(full_script, holds)
+    summary, records = fly(
+        tmp_path, full_script.frames, gestures=gestures, interrupts_at=(stop_at + 2.0,), end_s=stop_at + 20
+    )
+    assert ("start_capture", "capture_aloft") in transitions(records)
+    land_ticks = [r for r in records if r["action"] == "land"]
+    assert land_ticks and land_ticks[0]["state"] == "landing"
+    assert abs(float(land_ticks[0]["t_s"]) - (stop_at + 2.0)) < 0.06  # type: ignore[arg-type]
+    assert summary.landed and summary.exit_reason == "interrupted"
+
+
+class PushedRight:
+    """A drone pushed right at 0.3 m/s between ``start_s`` and ``end_s`` whatever it is told (reported honestly)."""
+
+    def __init__(self, sim: SimBackend, start_s: float, end_s: float) -> None:
+        self.sim, self.start_s, self.end_s = sim, start_s, end_s
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.sim, name)
+
+    def send_velocity(self, setpoint: VelocitySetpoint) -> None:
+        pushed = self.start_s <= self.sim.clock.now_s() < self.end_s
+        self.sim.send_velocity(VelocitySetpoint(right_mps=0.3) if pushed else setpoint)
+
+
+def test_that_a_drone_that_moved_after_the_plan_was_made_aloft_does_not_fly_it(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    ok_end, confirm_start = phase(full_script, "ok")[1] + offset_s, phase(full_script, "ok_confirm")[0] + offset_s
+    summary, records = fly(tmp_path, frames, backend_wrapper=lambda sim: PushedRight(sim, ok_end, confirm_start))
+    refused = [t for r in records for t in r["transitions"] if t["event"] == "confirm_plan" and t["to"] == "hover"]  # type: ignore[attr-defined, index]
+    assert refused and "moved" in refused[0]["cause"] and "draw the path again" in refused[0]["cause"]
+    assert transitions(records).count(("confirm_plan", "executing")) == 1  # only the first plan flew
+    assert summary.landed and summary.exit_code == EXIT_OK

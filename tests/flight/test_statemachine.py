@@ -54,3 +54,40 @@ def test_that_the_documented_diagram_matches_the_code() -> None:
     assert mermaid_diagram() in DOC.read_text(encoding="utf-8"), (
         "docs/state-machine.md is out of date: run `uv run python tools/make_docs.py`"
     )
+
+
+def test_that_every_way_out_of_a_capture_aloft_but_a_new_flight_or_landing_is_back_to_hover() -> None:
+    def hovering() -> FlightStateMachine:
+        m = FlightStateMachine()
+        m.fire("start_capture", "detect")
+        m.fire("finish_capture", "ok", Facts(plan_ready=True))
+        m.fire("confirm_plan", "ok", Facts(takeoff_allowed=True))
+        m.fire("plan_complete", "done")
+        return m
+
+    for events in (
+        [("finish_capture", Facts(plan_ready=False))],
+        [("discard_capture", None)],
+        [("cancel", None)],
+        [("finish_capture", Facts(plan_ready=True)), ("cancel", None)],
+        [("finish_capture", Facts(plan_ready=True)), ("confirm_timeout", None)],
+        [("finish_capture", Facts(plan_ready=True)), ("confirm_plan", Facts(flight_allowed=False))],
+    ):
+        m = hovering()
+        assert m.fire("start_capture", "detect in hover").target == "capture_aloft"
+        for event, facts in events:
+            m.fire(event, event, facts)
+        assert m.state_id == "hover", events
+    m = hovering()
+    m.fire("start_capture", "detect in hover")
+    m.fire("finish_capture", "ok", Facts(plan_ready=True))
+    assert m.fire("confirm_plan", "ok", Facts(flight_allowed=True)).target == "executing"
+    for state_events in (["start_capture"], ["start_capture", "finish_capture"]):
+        m = hovering()
+        for event in state_events:
+            m.fire(event, event, Facts(plan_ready=True))
+        assert m.fire("land", "land").target == "landing"
+        m = hovering()
+        for event in state_events:
+            m.fire(event, event, Facts(plan_ready=True))
+        assert m.fire("trip", "battery").target == "failsafe"

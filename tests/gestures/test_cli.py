@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
+import pty
+import select
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -112,3 +117,33 @@ def test_that_a_missing_input_is_a_usage_error(tmp_path: Path, capsys: pytest.Ca
     assert main(["classify", str(tmp_path / "nothing.png"), "--json"]) == 2
     err = capsys.readouterr().err
     assert "nothing.png" in err and "Traceback" not in err
+
+
+@needs_landmarker
+def test_that_classify_shows_its_progress_on_a_terminal_while_json_goes_to_a_pipe(tmp_path: Path) -> None:
+    images = SHARED / "images" / "mediapipe-samples"
+    if not images.is_dir():
+        pytest.skip("../shared/data not found")
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    for name in ("thumbs-up.png", "hand_thumb_up.jpg"):
+        (folder / name).symlink_to(images / name)
+    terminal, terminal_side = pty.openpty()
+    done = subprocess.run(
+        [sys.executable, "-m", "controller", "classify", str(folder), "--json"],
+        stdout=subprocess.PIPE, stderr=terminal_side, timeout=120, check=False,
+    )  # fmt: skip
+    os.close(terminal_side)
+    shown = b""
+    while select.select([terminal], [], [], 0.5)[0]:
+        try:
+            chunk = os.read(terminal, 4096)
+        except OSError:  # the terminal's other end is closed
+            break
+        if not chunk:
+            break
+        shown += chunk
+    os.close(terminal)
+    assert done.returncode == 0
+    assert [json.loads(line)["frame"] for line in done.stdout.decode().splitlines()] == [0, 1]
+    assert f"{folder}: 2/2 (100%)".encode() in shown

@@ -38,6 +38,10 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
 import numpy as np
 import yaml
 
@@ -45,17 +49,21 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from controller.gestures.evaluate import Evaluation, evaluate, report_text, save_confusion_png  # noqa: E402
+from controller.gestures.geometry import INDEX, OUTWARD_MID, straightness  # noqa: E402
 from controller.gestures.model import TrainedRecognizer, load_model  # noqa: E402
-from controller.gestures.poses import PoseRecognizer, RuleRecognizer  # noqa: E402
+from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer  # noqa: E402
 from controller.gestures.prior import PRIOR_PATH  # noqa: E402
-from controller.messages import HandObservation, frozen_array  # noqa: E402
+from controller.messages import FloatArray, HandObservation, frozen_array  # noqa: E402
 from controller.profile import PerceptionProfile  # noqa: E402
+from controller.report.plots import save_figure  # noqa: E402
+from tools.gesture_figures import draw_skeleton  # noqa: E402
 
 SHARED = REPO.parent / "shared" / "data"
 KAZUHITO = SHARED / "landmarks" / "kazuhito00" / "keypoint.csv"
 WEBCAM = SHARED / "images" / "webcam-fingers"
 FIGURES = REPO / "docs" / "figures"
 KAZUHITO_CLASSES = {0: "open", 1: "close", 2: "pointer"}
+TURNED_BACK_STRAIGHTNESS = 0.85  # an index this straight is no curled finger (a curled one keeps ~0.45)
 VIDEOS = SHARED / "video"
 # (first frame, last frame, pose) per video, labelled by eye from contact sheets; frames between
 # the ranges are transitions (half-closed hands, the hand entering) and are not scored.
@@ -80,9 +88,11 @@ def bench_kazuhito(recognizer: PoseRecognizer) -> Evaluation:
     truth, predicted, items = [], [], []
     direction: Counter[str] = Counter()
     durations_s = []
+    turned_back: Counter[str] = Counter()
     for row_number, row in enumerate(data, start=1):
-        points = row[1:].reshape(21, 2).copy()
-        points[:, 0] = -points[:, 0]  # the data set's frames were mirrored
+        points = kazuhito_points(row)
+        if index_turned_back(points):
+            turned_back[KAZUHITO_CLASSES[int(row[0])]] += 1
         hand = HandObservation("", 1.0, frozen_array(np.column_stack((points, np.zeros(21)))))
         start_s = time.perf_counter()
         pose = recognizer.classify(hand, 1, 1).pose.value
@@ -95,11 +105,50 @@ def bench_kazuhito(recognizer: PoseRecognizer) -> Evaluation:
     result = evaluate(truth, predicted, items)
     print(report_text(result, f"Kazuhito00 keypoint.csv, {recognizer.name}", max_mistakes=0))
     print(f"pointer rows by direction: {dict(direction.most_common())}")
+    print(f"rows with a straight index turned back over the palm: {dict(turned_back.most_common())}")
     mean_ms, p99_ms = 1e3 * float(np.mean(durations_s)), 1e3 * float(np.percentile(durations_s, 99))
     print(f"classify per hand: mean {mean_ms:.3f} ms, p99 {p99_ms:.3f} ms (budget < 1 ms)")
     for name in ("open", "close", "pointer"):
         print(f"  {name}: {result.recall_of(name):.3f} of rows read as the right pose (target >= 0.97)")
     return result
+
+
+def kazuhito_points(row: FloatArray) -> FloatArray:
+    """One keypoint.csv row's 21 landmarks, un-mirrored (the data set's frames were mirrored)."""
+    points = row[1:].reshape(21, 2).copy()
+    points[:, 0] = -points[:, 0]
+    return points
+
+
+def index_turned_back(points: FloatArray) -> bool:
+    """A straight index turned back over the palm past the outward veto: the shape of the big failures."""
+    index_direction = points[INDEX[3]] - points[INDEX[0]]
+    palm_direction = points[INDEX[0]] - points[0]
+    cosine = float(index_direction @ palm_direction) / float(
+        np.linalg.norm(index_direction) * np.linalg.norm(palm_direction)
+    )
+    return straightness(points, INDEX) > TURNED_BACK_STRAIGHTNESS and cosine < OUTWARD_MID
+
+
+def save_turned_back_png(path: Path, per_class: int = 6) -> None:
+    """Close and Pointer rows of keypoint.csv whose index is straight and turned back, side by side.
+
+    The rows are evenly spaced through each class's turned-back rows (no choosing by eye); each is
+    drawn as the recogniser reads it (extended fingers thick).
+    """
+    data = np.loadtxt(KAZUHITO, delimiter=",")
+    fig, axes = plt.subplots(2, per_class, figsize=(1.7 * per_class, 4.0))
+    for axes_row, label in zip(axes, (1, 2), strict=True):
+        rows = [i for i, row in enumerate(data) if int(row[0]) == label and index_turned_back(kazuhito_points(row))]
+        for ax, i in zip(axes_row, np.array(rows)[np.linspace(0, len(rows) - 1, per_class).astype(int)], strict=True):
+            points = kazuhito_points(data[i])
+            hand = HandObservation("", 1.0, frozen_array(np.column_stack((points, np.zeros(21)))))
+            estimate = DEFAULT_RECOGNIZER.classify(hand, 1, 1)
+            draw_skeleton(ax, points, estimate.fingers)
+            ax.set_title(f"{KAZUHITO_CLASSES[label]} row {i + 1}\nread: {estimate.pose.value}", fontsize=8)
+    fig.suptitle("Kazuhito00: a straight index turned back over the palm (top: Close, bottom: Pointer)", fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=80)
 
 
 def landmark_cache(name: str, perception: PerceptionProfile) -> Path:
@@ -186,15 +235,18 @@ def video_landmarks(perception: PerceptionProfile) -> dict[str, list[dict[str, o
     if cache.is_file():
         cached: dict[str, list[dict[str, object]]] = json.loads(cache.read_text())
         return cached
-    from controller.gestures.inputs import hand_frames
+    from controller.perception.offline import landmark_frames
+    from controller.perception.quiet import native_stderr_silenced
+    from controller.profile import Profile
 
     out: dict[str, list[dict[str, object]]] = {}
-    for name in VIDEO_LABELS:
-        out[name] = [
-            {"frame": f.frame_index, "w": f.width_px, "h": f.height_px,
-             "image": None if f.hand is None else f.hand.image.tolist()}
-            for f in hand_frames(str(VIDEOS / name), perception)
-        ]  # fmt: skip
+    with native_stderr_silenced():
+        for name in VIDEO_LABELS:
+            out[name] = [
+                {"frame": f.frame_index, "w": f.width_px, "h": f.height_px,
+                 "image": None if f.hand is None else f.hand.image.tolist()}
+                for f in landmark_frames([str(VIDEOS / name)], Profile(perception=perception))
+            ]  # fmt: skip
     cache.parent.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps(out))
     return out
@@ -282,6 +334,7 @@ def main() -> int:
         name = "rules" if args.no_prior else "rules + prior"
         save_confusion_png(kazuhito, FIGURES / "gesture-eval-kazuhito.png", f"Kazuhito00 keypoint.csv ({name})")
         save_confusion_png(counts, FIGURES / "gesture-eval-webcam-counts.png", f"webcam-fingers: finger count ({name})")
+        save_turned_back_png(FIGURES / "gesture-eval-kazuhito-turned-back.png")
         print(f"figures written to {FIGURES}")
     return 0
 

@@ -1,0 +1,114 @@
+"""`handpilot run` and `handpilot demo` given bad sources, models and output folders: exit 2, one clear message."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.cli import main
+
+
+def _recording(tmp_path: Path) -> Path:
+    recording = tmp_path / "rec.jsonl"
+    assert main(["synth", "--shape", "line", "--out", str(recording), "--truth", str(tmp_path / "t.csv")]) == 0
+    return recording
+
+
+def _error(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err
+    assert "internal error" not in err and "Traceback" not in err
+    return err
+
+
+@pytest.mark.parametrize("option", ["--record", "--log"])
+def test_that_run_refuses_an_output_folder_it_cannot_make_before_flying(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], option: str
+) -> None:
+    recording = _recording(tmp_path)
+    blocker = tmp_path / "a-file"
+    blocker.write_text("keep me\n", encoding="utf-8")
+    capsys.readouterr()
+    argv = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(tmp_path / "log")]
+    assert main([*argv, option, str(blocker / "out")]) == 2
+    err = _error(capsys)
+    assert f"cannot write {blocker / 'out'}" in err and "hint:" in err
+    assert blocker.read_text(encoding="utf-8") == "keep me\n"
+
+
+def test_that_run_refuses_a_missing_or_corrupt_file_source(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = ["--backend", "sim", "--log", str(tmp_path / "log")]
+    assert main(["run", "--source", f"video:{tmp_path / 'nope.mp4'}", *log]) == 2
+    assert "no such video file" in _error(capsys)
+    corrupt = tmp_path / "hand.jpg"
+    corrupt.write_bytes(np.random.default_rng(0).bytes(2048))
+    assert main(["run", "--source", str(corrupt), *log]) == 2
+    assert "not a readable image" in _error(capsys)
+
+
+def test_that_run_refuses_a_profile_naming_a_missing_landmarker_model(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import cv2
+
+    image = tmp_path / "hand.png"
+    assert cv2.imwrite(str(image), np.zeros((48, 64, 3), np.uint8))
+    profile = tmp_path / "profile.yaml"
+    profile.write_text(f"perception:\n  model_path: {tmp_path / 'nope.task'}\n", encoding="utf-8")
+    argv = ["run", "--source", str(image), "--backend", "sim", "--profile", str(profile)]
+    assert main([*argv, "--log", str(tmp_path / "log")]) == 2
+    err = _error(capsys)
+    assert "nope.task" in err and "not found" in err and "hint:" in err
+
+
+def test_that_demo_refuses_an_output_folder_that_is_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "demo-output"
+    blocker.write_text("", encoding="utf-8")
+    assert main(["demo", "--out", str(blocker)]) == 2
+    assert "is a file where a folder is needed" in _error(capsys)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or Path("/dev/video99").exists(), reason="needs Linux")
+def test_that_run_refuses_a_webcam_with_no_device_before_starting(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["run", "--source", "webcam:99", "--backend", "sim", "--log", str(tmp_path / "log")]) == 2
+    err = _error(capsys)
+    assert "webcam 99 cannot be opened: there is no /dev/video99" in err and "hint:" in err
+    assert not (tmp_path / "log").exists()
+
+
+def test_that_run_never_records_over_an_earlier_recording(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    recording = _recording(tmp_path)
+    folder = tmp_path / "rec"
+    folder.mkdir()
+    earlier = folder / "recording.jsonl"
+    earlier.write_bytes(recording.read_bytes())
+    capsys.readouterr()
+    argv = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(tmp_path / "log")]
+    assert main([*argv, "--record", str(folder)]) == 2
+    assert "already holds a recording" in _error(capsys)
+    assert earlier.read_bytes() == recording.read_bytes()
+
+
+def test_that_run_never_logs_over_an_earlier_flight_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    recording = _recording(tmp_path)
+    argv = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(tmp_path / "log")]
+    assert main(argv) == 0
+    earlier = (tmp_path / "log" / "flight.jsonl").read_bytes()
+    capsys.readouterr()
+    assert main(argv) == 2
+    assert "already holds a flight log" in _error(capsys)
+    assert (tmp_path / "log" / "flight.jsonl").read_bytes() == earlier
+
+
+@pytest.mark.parametrize("value", ["nan", "-1", "0", "soon"])
+def test_that_run_refuses_a_max_duration_that_is_not_a_positive_number(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], value: str
+) -> None:
+    with pytest.raises(SystemExit) as exited:
+        main(["run", "--source", f"replay:{_recording(tmp_path)}", "--backend", "sim", "--max-duration-s", value])
+    assert exited.value.code == 2
+    assert "--max-duration-s" in _error(capsys)

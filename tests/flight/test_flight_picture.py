@@ -1,0 +1,56 @@
+"""The run's picture: flights cut from the tick records, plan and flown path, truth or estimate."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.flight.flight_picture import draw_flights, flights
+
+
+def _record(t_s: float, state: str, reference: Any = None, estimate: Any = None, truth: Any = None) -> dict[str, Any]:
+    return {"t_s": t_s, "state": state, "reference_m": reference, "estimate_m": estimate, "truth_m": truth}
+
+
+def _run(with_truth: bool) -> list[dict[str, Any]]:
+    records = [_record(0.0, "idle"), _record(0.05, "confirm")]
+    for k in range(10):  # flight 1: a plan flown along x
+        position = [0.1 * k, 0.0, 1.0]
+        records.append(_record(0.1 + 0.05 * k, "executing", position, position, position if with_truth else None))
+    records.append(_record(0.7, "landing", None, [0.9, 0.0, 0.5], [0.9, 0.0, 0.5] if with_truth else None))
+    records.append(_record(0.75, "idle"))
+    for k in range(4):  # flight 2: jogging only, no plan
+        position = [0.0, 0.0, 0.2 * k]
+        records.append(_record(1.0 + 0.05 * k, "hover", None, position, position if with_truth else None))
+    return records
+
+
+def test_that_each_airborne_stretch_is_one_flight_with_its_plan() -> None:
+    first, second = flights(_run(with_truth=True))
+    assert first.flown_is_truth and [len(t) for t, _ in first.plans] == [10] and len(first.flown_m) == 11
+    assert np.isclose(first.plan_length_m, 0.9) and first.flown_length_m > first.plan_length_m
+    assert second.plans == () and np.isclose(second.flown_length_m, 0.6)
+
+
+def test_that_two_plans_flown_in_one_flight_stay_two_plans() -> None:
+    hover_then_second_plan = [_record(2.0 + 0.05 * k, "hover", None, [0.9, 0.0, 1.0]) for k in range(3)] + [
+        _record(2.2 + 0.05 * k, "executing", [0.9, 0.1 * k, 1.0], [0.9, 0.1 * k, 1.0]) for k in range(5)
+    ]
+    records = _run(with_truth=False)[:12] + hover_then_second_plan
+    (flight,) = flights(records[2:])
+    assert [len(t) for t, _ in flight.plans] == [10, 5]
+    assert np.isclose(flight.plan_length_m, 0.9 + 0.4)
+
+
+def test_that_a_real_drone_is_drawn_from_the_estimate() -> None:
+    first, _ = flights(_run(with_truth=False))
+    assert not first.flown_is_truth and len(first.flown_m) == 11
+
+
+def test_that_a_picture_is_drawn_only_when_something_flew(tmp_path: Path) -> None:
+    assert draw_flights([_record(0.0, "idle"), _record(0.05, "detecting")], tmp_path / "none.png", "t") is None
+    assert not (tmp_path / "none.png").exists()
+    drawn = draw_flights(_run(with_truth=True), tmp_path / "flight.png", "t")
+    assert drawn == tmp_path / "flight.png" and drawn.read_bytes().startswith(b"\x89PNG")

@@ -1,0 +1,79 @@
+"""Gesture data sets, labels and models that are binary, cut off or unwritable: exit 2, nothing recorded lost."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from gesture_hands import HEIGHT_PX, WIDTH_PX, observe
+
+from controller.cli import main
+from controller.errors import UsageError
+from controller.gestures.dataset import RowWriter, read_rows
+from controller.gestures.features import hand_features
+from controller.messages import Pose
+
+
+def _error(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err
+    assert "internal error" not in err and "Traceback" not in err
+    return err
+
+
+def _rows(path: Path, poses: tuple[str, ...] = ("fist", "open_palm"), each: int = 6) -> Path:
+    rng = np.random.default_rng(1)
+    with RowWriter(path) as writer:
+        for name in poses:
+            for k in range(each):
+                hand = observe(name, roll_deg=rng.uniform(-20, 20))
+                writer.write(Pose(name), hand_features(hand, WIDTH_PX, HEIGHT_PX), "Right", name, k)
+    return path
+
+
+def test_that_binary_data_sets_and_label_files_are_usage_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    binary = tmp_path / "rows.csv"
+    binary.write_bytes(b"\x89PNG\r\n\x1a\n" + np.random.default_rng(0).bytes(512))
+    assert main(["gestures", "train", str(binary), "--out", str(tmp_path / "m.json")]) == 2
+    assert "not a readable gesture data set" in _error(capsys)
+    assert main(["gestures", "eval", str(binary), "--png", str(tmp_path / "c.png")]) == 2
+    assert "not a readable gesture data set" in _error(capsys)
+    (tmp_path / "images").mkdir()
+    assert main(["gestures", "eval", str(tmp_path / "images"), "--labels", str(binary)]) == 2
+    assert "not a readable labels CSV" in _error(capsys)
+
+
+def test_that_train_and_eval_refuse_outputs_they_cannot_write(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rows = _rows(tmp_path / "rows.csv")
+    blocker = tmp_path / "a-file"
+    blocker.write_text("", encoding="utf-8")
+    assert main(["gestures", "train", str(rows), "--out", str(tmp_path), "--hidden", "8"]) == 2
+    assert "it is a folder, not a file" in _error(capsys)
+    assert main(["gestures", "eval", str(rows), "--png", str(blocker / "c.png")]) == 2
+    assert f"cannot write {blocker / 'c.png'}" in _error(capsys)
+
+
+def test_that_appending_to_a_cut_off_data_set_keeps_the_new_rows_whole(tmp_path: Path) -> None:
+    rows = _rows(tmp_path / "rows.csv", poses=("fist",), each=3)
+    text = rows.read_bytes()
+    rows.write_bytes(text[: len(text) - 200])  # an interrupted record: the last row cut mid-line
+    _rows(rows, poses=("v_sign",), each=2)
+    lines = rows.read_text(encoding="utf-8").splitlines()
+    assert len(lines) == 1 + 3 + 2
+    assert all(line.startswith("v_sign,") and len(line.split(",")) == len(lines[0].split(",")) for line in lines[-2:])
+    with pytest.raises(UsageError, match="line 4: a feature is empty"):
+        read_rows(rows)
+
+
+def test_that_train_never_writes_its_model_over_the_data_set(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rows = _rows(tmp_path / "rows.csv")
+    before = rows.read_bytes()
+    assert main(["gestures", "train", str(rows), "--out", str(rows), "--hidden", "8"]) == 2
+    assert "is the data set being read" in _error(capsys)
+    assert rows.read_bytes() == before

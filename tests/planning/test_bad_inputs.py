@@ -1,0 +1,87 @@
+"""`handpilot plan` and `handpilot fly` writing where they cannot: exit 2 naming the path, never an internal error."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from planning_paths import shape
+
+from controller.cli import main
+from controller.trajectory.io import save_trajectory
+
+
+def _error(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err
+    assert "internal error" not in err and "Traceback" not in err
+    return err
+
+
+def test_that_plan_and_fly_refuse_outputs_they_cannot_write(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    save_trajectory(tmp_path / "traj.json", shape("circle"))
+    blocker = tmp_path / "a-file"
+    blocker.write_text("", encoding="utf-8")
+    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(blocker / "plan.json")]) == 2
+    assert f"cannot write {blocker / 'plan.json'}" in _error(capsys)
+    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path)]) == 2
+    assert "it is a folder, not a file" in _error(capsys)
+    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json")]) == 0
+    for option in ("--plot", "--error-plot"):
+        assert main(["fly", str(tmp_path / "plan.json"), option, str(blocker / "fly.png")]) == 2
+        assert f"cannot write {blocker / 'fly.png'}" in _error(capsys)
+
+
+def test_that_fly_names_a_non_simulator_backend_once(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    save_trajectory(tmp_path / "traj.json", shape("circle"))
+    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json")]) == 0
+    capsys.readouterr()
+    assert main(["fly", str(tmp_path / "plan.json"), "--backend", "tello"]) == 2
+    assert _error(capsys).count("handpilot fly") == 1
+
+
+def test_that_a_cut_or_incomplete_plan_or_trajectory_says_how_to_make_a_good_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    save_trajectory(tmp_path / "traj.json", shape("circle"))
+    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json")]) == 0
+    capsys.readouterr()
+    for name, command, how in (("traj.json", "plan", "handpilot trajectory"), ("plan.json", "fly", "handpilot plan")):
+        text = (tmp_path / name).read_text(encoding="utf-8")
+        cut = tmp_path / f"cut-{name}"
+        cut.write_text(text[: len(text) // 2], encoding="utf-8")
+        extra = ["--out", str(tmp_path / "p2.json")] if command == "plan" else []
+        assert main([command, str(cut), *extra]) == 2
+        err = _error(capsys)
+        assert "not a readable JSON" in err and f"hint: make one with `{how}" in err
+        incomplete = tmp_path / f"no-t-{name}"
+        data = json.loads(text)
+        del data["t_s"]
+        incomplete.write_text(json.dumps(data), encoding="utf-8")
+        assert main([command, str(incomplete), *extra]) == 2
+        err = _error(capsys)
+        assert "no 't_s' key" in err and f"hint: make one with `{how}" in err
+
+
+def test_that_plan_and_trajectory_files_of_another_version_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    save_trajectory(tmp_path / "traj.json", shape("circle"))
+    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json")]) == 0
+    capsys.readouterr()
+    for name, command in (("traj.json", "plan"), ("plan.json", "fly")):
+        data = json.loads((tmp_path / name).read_text(encoding="utf-8"))
+        data["version"] = 99
+        future = tmp_path / f"v99-{name}"
+        future.write_text(json.dumps(data), encoding="utf-8")
+        extra = ["--out", str(tmp_path / "p2.json")] if command == "plan" else []
+        assert main([command, str(future), *extra]) == 2
+        assert "version 99; this handpilot reads version 1" in _error(capsys)
+
+
+def test_that_plan_never_writes_over_its_trajectory(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    save_trajectory(tmp_path / "traj.json", shape("circle"))
+    before = (tmp_path / "traj.json").read_bytes()
+    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "traj.json")]) == 2
+    assert "is the trajectory being read" in _error(capsys)
+    assert (tmp_path / "traj.json").read_bytes() == before

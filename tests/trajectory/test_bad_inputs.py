@@ -1,0 +1,52 @@
+"""`handpilot trajectory` and `handpilot synth` given odd numbers or unwritable outputs: exit 2, a clear message."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from controller.cli import main
+
+
+def _error(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err
+    assert "internal error" not in err and "Traceback" not in err
+    return err
+
+
+def test_that_synth_refuses_numbers_that_are_not_finite(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    base = ["synth", "--shape", "line", "--out", str(tmp_path / "rec.jsonl"), "--truth", str(tmp_path / "t.csv")]
+    for option, value in (("--fps", "nan"), ("--hand-scale", "nan"), ("--noise-px", "nan"), ("--depth-m", "inf")):
+        assert main([*base, option, value]) == 2, option
+        assert "must be" in _error(capsys)
+
+
+def test_that_trajectory_refuses_a_nan_hand_size_and_unwritable_outputs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    recording = tmp_path / "rec.jsonl"
+    assert main(["synth", "--shape", "line", "--out", str(recording), "--truth", str(tmp_path / "t.csv")]) == 0
+    capsys.readouterr()
+    assert main(["trajectory", str(recording), "--hand-size-scale", "nan"]) == 2
+    assert "--hand-size-scale must be positive" in _error(capsys)
+    blocker = tmp_path / "a-file"
+    blocker.write_text("", encoding="utf-8")
+    for option in ("--out", "--plot"):
+        assert main(["trajectory", str(recording), option, str(blocker / "x")]) == 2
+        assert f"cannot write {blocker / 'x'}" in _error(capsys)
+    assert main(["synth", "--shape", "line", "--out", str(recording), "--truth", str(blocker / "t.csv")]) == 2
+    assert f"cannot write {blocker / 't.csv'}" in _error(capsys)
+
+
+def test_that_trajectory_never_writes_over_its_recording_or_truth(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    recording, truth = tmp_path / "rec", tmp_path / "t.csv"
+    assert main(["synth", "--shape", "line", "--out", str(recording), "--truth", str(truth)]) == 0
+    kept = {path: path.read_bytes() for path in (recording / "recording.jsonl", truth)}
+    capsys.readouterr()
+    for option, target in (("--out", recording / "recording.jsonl"), ("--plot", truth)):
+        assert main(["trajectory", str(recording), "--truth", str(truth), option, str(target)]) == 2
+        assert "being read: writing there would destroy it" in _error(capsys)
+    assert {path: path.read_bytes() for path in kept} == kept
