@@ -8,6 +8,7 @@ give the same command stream every time.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Protocol
@@ -57,6 +58,7 @@ JOG_DIRECTIONS: dict[Command, tuple[float, float, float]] = {
 HOVER_REACHED_FRACTION = 0.8  # of the takeoff height: when the tracker may start after takeoff
 TAKEOFF_STATE_GRACE_S = 1.0  # a state this long after the takeoff command must show it under way
 TAKEOFF_GIVE_UP_S = 25.0  # djitellopy allows a takeoff 20 s
+LAND_RETRY_S = 3.0  # a drone still reported flying this long after a land command is told again
 
 
 class GestureSource(Protocol):
@@ -124,6 +126,7 @@ class _RunState:
     emergency_sent: bool = False
     ended_by: str = ""
     flew: bool = False
+    land_owed: bool = False  # tripped between ticks (a backend failure), so no land was sent with the trip
     messages: list[str] = field(default_factory=list)
 
 
@@ -142,7 +145,7 @@ class FlightController:
         self._flight: _Flight | None = None
         self._confirm_entered_s = 0.0
         self._last_command_s: float | None = None
-        self._land_sent_s = 0.0
+        self._land_sent_s = -math.inf  # no land sent yet
         self._transitions_reported = 0
         self._run = _RunState()
 
@@ -175,6 +178,7 @@ class FlightController:
             self._last_command_s = now_s
         if command.action in (Action.LAND, Action.EMERGENCY):
             self._land_sent_s = now_s
+            self._run.land_owed = False
         finished = self._finished(now_s, telemetry, source_finished, interrupts)
         return TickOutput(
             t_s=now_s,
@@ -218,6 +222,7 @@ class FlightController:
         reason = f"{action.value} failed: {error.message}"
         if self.machine.can("trip"):
             self._trip(reason)
+            self._run.land_owed = True
         else:
             self._run.messages.append(reason)
 
@@ -265,8 +270,25 @@ class FlightController:
             return self._executing(now_s, telemetry, started, verdict)
         if state == "hover":
             return self._hover(now_s, frame, telemetry, reading, started, verdict, source_finished)
+        if self._land_not_taken(now_s, telemetry):
+            return DroneCommand(Action.LAND)
         self._await_ground(now_s, telemetry)  # landing or failsafe: nothing else going
         return DroneCommand(Action.NONE)
+
+    def _land_not_taken(self, now_s: float, telemetry: Telemetry | None) -> bool:
+        """Landing or failsafe, yet the drone is flying with no land command taken.
+
+        A trip between ticks (a backend failure) sends no land of its own: it is owed at the next tick
+        if the drone was last seen flying. A land can also fail: while fresh telemetry still shows plain
+        flight, it is sent again ``LAND_RETRY_S`` apart (both backends ignore a land unless flying).
+        Stale telemetry proves nothing, so it never repeats a land (``_await_ground`` then waits it out).
+        """
+        if telemetry is None or telemetry.phase is not FlightPhase.FLYING:
+            return False
+        if self._run.land_owed:
+            return True
+        fresh = now_s - telemetry.t_s <= self.profile.safety.telemetry_timeout_s
+        return fresh and now_s - self._land_sent_s > LAND_RETRY_S
 
     def _await_ground(self, now_s: float, telemetry: Telemetry | None) -> None:
         """Landing or failsafe ends when the drone reports the ground, or, with no telemetry to say so,
@@ -407,7 +429,7 @@ class FlightController:
         if started is Command.OK:
             allowed, why = self.supervisor.takeoff_check(now_s, telemetry)
             if allowed and aloft:
-                allowed, why = self._still_at_plan_start()
+                allowed, why = self._aloft_flight_check(now_s)
             doing = "flying the new plan" if aloft else "taking off"
             cause = f"second ok held: {doing}" if allowed else f"{'flight' if aloft else 'takeoff'} refused: {why}"
             if not allowed:
@@ -431,8 +453,9 @@ class FlightController:
             return self._source_ended("before confirmation")
         return self._on_the_ground_or_holding()
 
-    def _still_at_plan_start(self) -> tuple[bool, str]:
-        """Aloft, the plan starts where the drone was when it was made: it must still be there."""
+    def _aloft_flight_check(self, now_s: float) -> tuple[bool, str]:
+        """Aloft, the plan starts where the drone was when it was made, so it must still be there, and
+        the whole plan must fit in the flight time left (else the guard would land it halfway)."""
         assert self.plan is not None
         here = self.estimator.position_m
         if here is None:
@@ -440,6 +463,12 @@ class FlightController:
         moved_m = float(np.linalg.norm(here - self.plan.position_m[0]))
         if moved_m > START_TOLERANCE_M:
             return False, f"the drone moved {moved_m:.2f} m since the plan was made; draw the path again"
+        left_s = self.supervisor.flight_time_left_s(now_s)
+        if self.plan.duration_s > left_s:
+            return False, (
+                f"the plan takes {self.plan.duration_s:.1f} s and only {max(left_s, 0.0):.1f} s of flight time"
+                f" (safety.max_flight_time_s) is left; land first"
+            )
         return True, "ok"
 
     def _executing(

@@ -97,6 +97,11 @@ class SafetySupervisor:
         found.sort(key=lambda item: item[0], reverse=True)
         return SafetyVerdict(found[0][0], tuple(reason for _, reason in found))
 
+    def flight_time_left_s(self, now_s: float) -> float:
+        """How long the drone may still fly before the flight-time guard lands it (all of it on the ground)."""
+        flown_s = 0.0 if self._airborne_since_s is None else now_s - self._airborne_since_s
+        return self.safety.max_flight_time_s - flown_s
+
     def _airborne_checks(self, now_s: float, inputs: SafetyInputs) -> list[tuple[Failsafe, str]]:
         s = self.safety
         found: list[tuple[Failsafe, str]] = []

@@ -41,10 +41,12 @@ def make_plan(trajectory: Trajectory, profile: Profile, start_m: FloatArray | No
         raise PlanRefused("the trajectory needs at least 2 samples")
     volume, limits, rate_hz = profile.flight_volume, profile.limits, profile.control.rate_hz
     start = hover_point(volume) if start_m is None else np.asarray(start_m, dtype=np.float64)
-    if outside_box(start, volume).any():
+    # The whole plan must keep half the margin inside the walls (below), so its start must too.
+    if outside_box(start, volume, 0.5 * volume.margin_m).any():
         raise PlanRefused(
-            f"the drone is outside the flight volume ({describe_breach(start, volume)})",
-            "land, or jog it back inside first",
+            f"the drone is too close to the edge of the flight volume to start a plan"
+            f" ({describe_breach(start, volume, 0.5 * volume.margin_m)})",
+            "jog it back inside first, or land",
         )
     t_s = np.asarray(trajectory.t_s, dtype=np.float64)
     for attempt in range(MAX_SHRINKS + 1):

@@ -60,6 +60,7 @@ def outside_box(position_m: FloatArray, volume: FlightVolumeProfile, margin_m: f
 def describe_breach(position_m: FloatArray, volume: FlightVolumeProfile, margin_m: float = 0.0) -> str:
     """Which bound the points cross first and by how much, for a refusal message."""
     low, high = box_bounds(volume, margin_m)
+    position_m = np.atleast_2d(position_m)  # one point or many
     names = ("right", "forward", "up")
     worst = ""
     worst_m = 0.0

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from controller.backends.errors import BackendError, BackendResult
 from controller.backends.sim import SimBackend
 from controller.clock import FakeClock
 from controller.flight.controller import GestureSource
@@ -566,4 +567,351 @@ def test_that_a_drone_that_moved_after_the_plan_was_made_aloft_does_not_fly_it(
     refused = [t for r in records for t in r["transitions"] if t["event"] == "confirm_plan" and t["to"] == "hover"]  # type: ignore[attr-defined, index]
     assert refused and "moved" in refused[0]["cause"] and "draw the path again" in refused[0]["cause"]
     assert transitions(records).count(("confirm_plan", "executing")) == 1  # only the first plan flew
+    assert summary.landed and summary.exit_code == EXIT_OK
+
+
+# --- Drawing aloft under the guards: every way out of capture_aloft/confirm_aloft a guard forces ---
+
+ALOFT_STATES = ("capture_aloft", "confirm_aloft")
+HOVER_SETPOINT = {"right_mps": 0.0, "forward_mps": 0.0, "up_mps": 0.0, "yaw_rate_dps": 0.0}
+
+
+def aloft_windows(script: SynthResult, offset_s: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """When the second drawing is under way (capture_aloft) and when its plan waits for the second ok."""
+    draw = phase(script, "draw")
+    return (draw[0] + offset_s, draw[1] + offset_s), (
+        phase(script, "ok")[1] + offset_s,
+        phase(script, "ok_confirm")[0] + offset_s,
+    )
+
+
+def trips(records: list[dict[str, object]]) -> list[tuple[int, dict[str, object]]]:
+    """(record index, transition) of every trip into the failsafe."""
+    return [(i, t) for i, r in enumerate(records) for t in r["transitions"] if t["event"] == "trip"]  # type: ignore[attr-defined, index]
+
+
+def assert_every_tick_aloft_holds(records: list[dict[str, object]]) -> None:
+    """A tick that ends in capture_aloft or confirm_aloft sends a hover: the link never goes quiet aloft."""
+    aloft = [r for r in records if r["state"] in ALOFT_STATES]
+    assert aloft, "never drew aloft"
+    assert all(r["action"] == "velocity" and r["setpoint"] == HOVER_SETPOINT for r in aloft)
+
+
+def assert_commanded_while_airborne(records: list[dict[str, object]]) -> None:
+    """No stretch of ticks without a command while the drone is under our control in the air."""
+    flying = ("hover", *ALOFT_STATES)
+    assert all(r["action"] != "none" for r in records if r["state"] in flying)
+
+
+class BatteryDrop:
+    """Wraps a backend whose reported battery falls to ``pct`` from ``at_s`` on (a tired cell under load)."""
+
+    def __init__(self, sim: SimBackend, at_s: float, pct: float) -> None:
+        self.sim, self.at_s, self.pct = sim, at_s, pct
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.sim, name)
+
+    def telemetry(self) -> Telemetry | None:
+        telemetry = self.sim.telemetry()
+        if telemetry is None or self.sim.clock.now_s() < self.at_s:
+            return telemetry
+        return dataclasses.replace(telemetry, battery_pct=min(telemetry.battery_pct, self.pct))
+
+
+@pytest.mark.parametrize("window", ["capture_aloft", "confirm_aloft"])
+def test_that_a_low_battery_while_drawing_aloft_lands_and_exits_3(
+    tmp_path: Path, full_script: SynthResult, window: str
+) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    capture, confirm = aloft_windows(full_script, offset_s)
+    at_s = {"capture_aloft": sum(capture) / 2, "confirm_aloft": sum(confirm) / 2}[window]
+    under = PROFILE.safety.battery_land_pct - 3.0
+    summary, records = fly(tmp_path, frames, backend_wrapper=lambda sim: BatteryDrop(sim, at_s, under))
+    (index, trip), *_ = trips(records)
+    assert trip["from"] == window and "battery" in trip["cause"]
+    assert records[index]["action"] == "land" and abs(float(records[index]["t_s"]) - at_s) < 0.06  # type: ignore[arg-type]
+    assert transitions(records).count(("confirm_plan", "executing")) == 1  # the second plan never flew
+    assert_every_tick_aloft_holds(records)
+    assert "battery" in summary.failsafe_reason
+    assert summary.landed and summary.exit_code == EXIT_FAILSAFE
+
+
+@pytest.mark.parametrize("window", ["capture_aloft", "confirm_aloft"])
+def test_that_telemetry_lost_while_drawing_aloft_hovers_then_lands(
+    tmp_path: Path, full_script: SynthResult, window: str
+) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    capture, confirm = aloft_windows(full_script, offset_s)
+    cut_s = {"capture_aloft": capture[0] + 1.0, "confirm_aloft": confirm[0] + 0.2}[window]
+    summary, records = fly(tmp_path, frames, backend_wrapper=lambda sim: TelemetryCut(sim, sim.clock.now_s, cut_s))
+    after = [r for r in records if float(r["t_s"]) > cut_s]  # type: ignore[arg-type]
+    levels = [r["safety"]["level"] for r in after]  # type: ignore[index]
+    assert "hover" in levels and "land" in levels and levels.index("hover") < levels.index("land")
+    (index, trip), *_ = trips(records)
+    assert trip["from"] in ("hover", *ALOFT_STATES) and "telemetry" in trip["cause"]
+    tripped_s = float(records[index]["t_s"])  # type: ignore[arg-type]
+    assert tripped_s - cut_s == pytest.approx(PROFILE.safety.telemetry_land_after_s, abs=0.25)
+    assert records[index]["action"] == "land"
+    # stale telemetry: the second ok must not fly the plan (no takeoff check passes on old telemetry)
+    assert transitions(records).count(("confirm_plan", "executing")) == 1
+    assert all(r["setpoint"] == HOVER_SETPOINT for r in after[:index] if r["state"] in ("hover", *ALOFT_STATES))
+    assert_every_tick_aloft_holds(records)
+    assert_commanded_while_airborne(records)
+    assert summary.exit_code == EXIT_FAILSAFE
+
+
+def test_that_a_drone_drifting_out_while_drawing_aloft_is_landed_by_the_geofence(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    capture, _ = aloft_windows(full_script, offset_s)
+    push = (capture[0] + 0.5, capture[0] + 60.0)
+    summary, records = fly(tmp_path, frames, backend_wrapper=lambda sim: PushedRight(sim, *push))
+    (index, trip), *_ = trips(records)
+    assert trip["from"] in ALOFT_STATES and "volume" in trip["cause"]
+    assert records[index]["action"] == "land"
+    wall_m = PROFILE.flight_volume.right_m[1]
+    assert wall_m - 0.2 < records[index]["estimate_m"][0] < wall_m  # type: ignore[index]
+    assert max(r["truth_m"][0] for r in records if r["truth_m"]) < wall_m + 0.05  # type: ignore[index]
+    assert transitions(records).count(("confirm_plan", "executing")) == 1
+    assert_every_tick_aloft_holds(records)
+    assert summary.exit_code == EXIT_FAILSAFE and summary.landed
+
+
+def test_that_the_flight_time_running_out_while_drawing_aloft_lands(tmp_path: Path, full_script: SynthResult) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    capture, _ = aloft_windows(full_script, offset_s)
+    airborne_from_s = phase(full_script, "ok_confirm")[0] + 0.4  # the takeoff is commanded about here
+    max_s = sum(capture) / 2 - airborne_from_s
+    profile = PROFILE.model_copy(update={"safety": PROFILE.safety.model_copy(update={"max_flight_time_s": max_s})})
+    summary, records = fly(tmp_path, frames, profile=profile)
+    (index, trip), *_ = trips(records)
+    assert trip["from"] == "capture_aloft" and "flight time" in trip["cause"]
+    assert records[index]["action"] == "land"
+    assert transitions(records).count(("confirm_plan", "executing")) == 1
+    assert_every_tick_aloft_holds(records)
+    assert summary.exit_code == EXIT_FAILSAFE and summary.landed
+
+
+@pytest.mark.parametrize("window", ["capture_aloft", "confirm_aloft"])
+def test_that_a_second_interrupt_while_drawing_aloft_stops_the_motors(
+    tmp_path: Path, full_script: SynthResult, window: str
+) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    capture, confirm = aloft_windows(full_script, offset_s)
+    at_s = {"capture_aloft": sum(capture) / 2, "confirm_aloft": confirm[0] + 0.2}[window]
+    summary, records = fly(tmp_path, frames, interrupts_at=(at_s, at_s + 0.2))
+    first = next(r for r in records if r["action"] != "velocity" and float(r["t_s"]) >= at_s)  # type: ignore[arg-type]
+    assert first["action"] == "land" and abs(float(first["t_s"]) - at_s) < 0.06  # type: ignore[arg-type]
+    assert [t["from"] for t in first["transitions"]] == [window]  # type: ignore[attr-defined, index]
+    assert [r["action"] for r in records].count("emergency") == 1
+    emergency = next(r for r in records if r["action"] == "emergency")
+    assert abs(float(emergency["t_s"]) - (at_s + 0.2)) < 0.06  # type: ignore[arg-type]
+    assert summary.exit_reason == "emergency" and summary.exit_code == 1
+
+
+def test_that_both_interrupts_in_one_tick_aloft_stop_the_motors(tmp_path: Path, full_script: SynthResult) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    capture, _ = aloft_windows(full_script, offset_s)
+    at_s = sum(capture) / 2
+    summary, records = fly(tmp_path, frames, interrupts_at=(at_s, at_s))
+    emergency = [r for r in records if r["action"] == "emergency"]
+    assert len(emergency) == 1 and abs(float(emergency[0]["t_s"]) - at_s) < 0.06  # type: ignore[arg-type]
+    assert summary.exit_reason == "emergency" and summary.exit_code == 1
+
+
+def scripted_twice(script: SynthResult, offset_s: float, extra: list[Hold], *, second: str = "ok") -> ScriptedGestures:
+    """``scripted`` for both drawings of ``drawn_twice``: the second cut after its detect or first ok."""
+    first = scripted(script, []).holds
+    again = [Hold(h.command, h.start_s + offset_s, h.end_s + offset_s) for h in first]
+    return ScriptedGestures(first + again[: {"detect": 1, "ok": 2, "all": 3}[second]] + extra)
+
+
+def test_that_confirm_aloft_times_out_into_hover_and_keeps_sending_hover_commands(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    gestures = scripted_twice(full_script, offset_s, [], second="ok")
+    end_s = frames[-1].t_s + 20.0
+    summary, records = fly(tmp_path, frames, gestures=gestures, end_s=end_s)
+    taken = transitions(records)
+    assert ("finish_capture", "confirm_aloft") in taken and ("confirm_timeout", "hover") in taken
+    entered = next(float(r["t_s"]) for r in records if r["state"] == "confirm_aloft")  # type: ignore[arg-type]
+    timed_out = next(
+        float(r["t_s"])  # type: ignore[arg-type]
+        for r in records
+        for t in r["transitions"]  # type: ignore[attr-defined]
+        if t["event"] == "confirm_timeout"  # type: ignore[index]
+    )
+    assert timed_out - entered == pytest.approx(PROFILE.control.confirm_timeout_s, abs=0.1)
+    hovering = [r for r in records if r["state"] == "hover" and float(r["t_s"]) > timed_out]  # type: ignore[arg-type]
+    assert len(hovering) > 10 * PROFILE.control.rate_hz  # 10 s and more of hover after the timeout
+    assert all(r["action"] == "velocity" and r["setpoint"] == HOVER_SETPOINT for r in hovering)
+    assert taken.count(("confirm_plan", "executing")) == 1 and ("land", "landing") in taken
+    assert_every_tick_aloft_holds(records)
+    assert summary.landed and summary.exit_code == EXIT_OK
+
+
+def test_that_land_in_confirm_aloft_lands_at_once(tmp_path: Path, full_script: SynthResult) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    _, confirm = aloft_windows(full_script, offset_s)
+    land_at = confirm[0] + 0.3
+    gestures = scripted_twice(full_script, offset_s, [Hold(Command.LAND, land_at, land_at + 0.5)], second="ok")
+    summary, records = fly(tmp_path, frames, gestures=gestures)
+    land_ticks = [r for r in records if r["action"] == "land"]
+    assert land_ticks and abs(float(land_ticks[0]["t_s"]) - land_at) < 0.06  # type: ignore[arg-type]
+    assert [(t["event"], t["from"], t["to"]) for t in land_ticks[0]["transitions"]] == [  # type: ignore[attr-defined, index]
+        ("land", "confirm_aloft", "landing")
+    ]
+    assert transitions(records).count(("confirm_plan", "executing")) == 1
+    assert_every_tick_aloft_holds(records)
+    assert summary.landed and summary.exit_code == EXIT_OK
+
+
+def test_that_a_hand_lost_while_drawing_aloft_discards_into_hover_still_sending_commands(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    capture, _ = aloft_windows(full_script, offset_s)
+    lost_at = sum(capture) / 2
+    gestures = scripted_twice(full_script, offset_s, [], second="detect")
+    gestures.holds[-1] = Hold(Command.DETECT, gestures.holds[-1].start_s, lost_at)  # then no hand at all
+    summary, records = fly(tmp_path, frames, gestures=gestures, end_s=lost_at + 12.0)
+    taken = transitions(records)
+    assert ("discard_capture", "hover") in taken and "confirm_aloft" not in summary.states_visited
+    assert_every_tick_aloft_holds(records)
+    assert_commanded_while_airborne(records)
+    assert summary.landed and summary.exit_code == EXIT_OK
+
+
+def test_that_a_path_drawn_aloft_in_a_corner_of_the_volume_stays_inside_it(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    hover_from = 31.0  # the first plan (takeoff at 11 s, 15 s of plan) is flown by then
+    jogs = [
+        Hold(Command.RIGHT, hover_from, hover_from + 6.0),
+        Hold(Command.FORWARD, hover_from + 6.0, hover_from + 12.0),
+        Hold(Command.UP, hover_from + 12.0, offset_s + 0.5),
+    ]
+    gestures = scripted_twice(full_script, offset_s, jogs, second="all")
+    summary, records = fly(tmp_path, frames, gestures=gestures)
+    low, high = (
+        np.array(b)
+        for b in zip(
+            PROFILE.flight_volume.right_m, PROFILE.flight_volume.forward_m, PROFILE.flight_volume.up_m, strict=True
+        )
+    )
+    drawn_from = next(r["estimate_m"] for r in records if r["state"] == "capture_aloft")
+    assert drawn_from[0] > 0.6 and drawn_from[1] > 0.6  # type: ignore[index]  # near the right-forward corner
+    taken = transitions(records)
+    assert taken.count(("confirm_plan", "executing")) == 2, [t for r in records for t in r["transitions"]]  # type: ignore[attr-defined]
+    second = records[next(i for i, r in enumerate(records) if r["state"] == "confirm_aloft") :]
+    reference = np.array([r["reference_m"] for r in second if r["reference_m"] is not None])
+    assert len(reference) > 20
+    margin = 0.5 * PROFILE.flight_volume.margin_m
+    assert (reference >= low + margin - 1e-9).all() and (reference <= high - margin + 1e-9).all()
+    truth = np.array([r["truth_m"] for r in second if r["truth_m"] and r["state"] == "executing"])
+    assert (truth >= low - 0.05).all() and (truth <= high + 0.05).all()
+    assert not trips(records)
+    assert summary.landed and summary.exit_code == EXIT_OK
+
+
+class FailsOnce:
+    """Wraps a backend whose rc command fails once at ``at_s`` (a link hiccup), then works again."""
+
+    def __init__(self, sim: SimBackend, at_s: float) -> None:
+        self.sim, self.at_s, self.failed = sim, at_s, False
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.sim, name)
+
+    def send_velocity(self, setpoint: VelocitySetpoint) -> None:
+        if not self.failed and self.sim.clock.now_s() >= self.at_s:
+            self.failed = True
+            raise BackendError(BackendResult.TIMEOUT, "send_velocity()", "no answer")
+        self.sim.send_velocity(setpoint)
+
+
+def test_that_a_failed_command_while_drawing_aloft_lands_the_drone_at_once(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    capture, _ = aloft_windows(full_script, offset_s)
+    at_s = sum(capture) / 2
+    summary, records = fly(tmp_path, frames, backend_wrapper=lambda sim: FailsOnce(sim, at_s))
+    (index, trip), *_ = trips(records)
+    assert trip["from"] == "capture_aloft" and "velocity failed" in trip["cause"]
+    # the failsafe lands the drone on the next tick; it is not left hanging until the Tello's own 15 s auto-land
+    assert records[index]["action"] == "land"
+    assert float(records[index]["t_s"]) - at_s < 0.11  # type: ignore[arg-type]
+    down_s = next(float(r["t_s"]) for r in records[index:] if r["truth_m"] and r["truth_m"][2] < 0.01)  # type: ignore[arg-type, index]
+    assert down_s - at_s < PROFILE.backend.sim.land_duration_s + 1.0
+    assert summary.exit_code == EXIT_FAILSAFE and summary.landed
+
+
+def test_that_the_source_ending_in_confirm_aloft_lands_and_stop_there_goes_back_to_hover(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    _, confirm = aloft_windows(full_script, offset_s)
+    stop_at = confirm[0] + 0.3
+    gestures = scripted_twice(full_script, offset_s, [Hold(Command.STOP, stop_at, stop_at + 0.5)], second="ok")
+    summary, records = fly(tmp_path / "stop", frames, gestures=gestures, end_s=stop_at + 3.0)
+    stopped = next(r for r in records if float(r["t_s"]) >= stop_at)  # type: ignore[arg-type]
+    assert [(t["event"], t["from"], t["to"]) for t in stopped["transitions"]] == [("cancel", "confirm_aloft", "hover")]  # type: ignore[attr-defined, index]
+    assert stopped["action"] == "velocity" and stopped["setpoint"] == HOVER_SETPOINT
+    assert ("land", "landing") in transitions(records) and summary.landed and summary.exit_code == EXIT_OK
+    ended_at = confirm[0] + 0.3
+    gestures = scripted_twice(full_script, offset_s, [], second="ok")
+    summary, records = fly(tmp_path / "ended", frames, gestures=gestures, end_s=ended_at)
+    land_ticks = [r for r in records if r["action"] == "land"]
+    assert land_ticks and [t["from"] for t in land_ticks[0]["transitions"]] == ["confirm_aloft"]  # type: ignore[attr-defined, index]
+    assert float(land_ticks[0]["t_s"]) - ended_at < 0.11  # type: ignore[arg-type]
+    assert_every_tick_aloft_holds(records)
+    assert summary.landed and summary.exit_code == EXIT_OK
+
+
+def test_that_a_plan_aloft_longer_than_the_flight_time_left_is_not_flown(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    frames, offset_s = drawn_twice(full_script)
+    _, confirm = aloft_windows(full_script, offset_s)
+    airborne_from_s = phase(full_script, "ok_confirm")[0] + 0.4  # the takeoff is commanded about here
+    max_s = (confirm[1] + 1.0) - airborne_from_s + 5.0  # 5 s left at the second ok: the plan takes longer
+    profile = PROFILE.model_copy(update={"safety": PROFILE.safety.model_copy(update={"max_flight_time_s": max_s})})
+    summary, records = fly(tmp_path, frames, profile=profile)
+    refused = [t for r in records for t in r["transitions"] if t["event"] == "confirm_plan" and t["to"] == "hover"]  # type: ignore[attr-defined, index]
+    assert refused and "flight time" in refused[0]["cause"] and "land first" in refused[0]["cause"]
+    assert transitions(records).count(("confirm_plan", "executing")) == 1  # the second plan never started
+    assert_every_tick_aloft_holds(records)
+    assert summary.landed
+
+
+class IgnoresFirstLand:
+    """A drone that does not take the first land command (a lost datagram): it flies on until told again."""
+
+    def __init__(self, sim: SimBackend) -> None:
+        self.sim = sim
+        self.lands = 0
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.sim, name)
+
+    def land(self) -> None:
+        self.lands += 1
+        if self.lands > 1:
+            self.sim.land()
+
+
+def test_that_a_land_the_drone_did_not_take_is_sent_again_until_it_lands(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    land_at = phase(full_script, "ok_confirm")[1] + 6.0
+    gestures = scripted(full_script, [Hold(Command.LAND, land_at, land_at + 0.5)])
+    summary, records = fly(tmp_path, full_script.frames, gestures=gestures, backend_wrapper=IgnoresFirstLand)
+    lands = [float(r["t_s"]) for r in records if r["action"] == "land"]  # type: ignore[arg-type]
+    assert len(lands) == 2 and abs(lands[0] - land_at) < 0.06
+    assert 3.0 < lands[1] - lands[0] < 3.2  # LAND_RETRY_S after the first, while the drone reports flying
     assert summary.landed and summary.exit_code == EXIT_OK

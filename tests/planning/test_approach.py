@@ -72,3 +72,19 @@ def test_that_refuse_only_refuses_a_path_that_fits_nowhere_in_the_box() -> None:
     )  # 1.5 m tall: more than the 1.3 m of up room less the margins
     with pytest.raises(PlanRefused, match="up extent"):
         make_plan(circle_from(top=True), too_big)
+
+
+def test_that_a_plan_aloft_starts_where_the_drone_is_and_not_from_the_edge_of_the_box() -> None:
+    profile = Profile()
+    volume = profile.flight_volume
+    here = np.array([0.4, -0.3, 1.2])
+    plan = make_plan(circle_from(top=True), profile, start_m=here)
+    assert np.allclose(plan.position_m[0], here) and np.allclose(plan.velocity_mps[0], 0.0)
+    verify_plan(plan, profile, here)
+    assert not outside_box(plan.position_m, volume, 0.5 * volume.margin_m).any()
+    with pytest.raises(PlanRefused, match="does not start at the hover point"):
+        verify_plan(plan, profile)  # not from the hover point
+    at_the_wall = np.array([volume.right_m[1] - 0.2 * volume.margin_m, 0.0, 1.2])
+    with pytest.raises(PlanRefused, match="too close to the edge") as refused:
+        make_plan(circle_from(top=True), profile, start_m=at_the_wall)
+    assert "jog it back inside" in str(refused.value)
