@@ -287,8 +287,11 @@ class FlightController:
             return False
         if self._run.land_owed:
             return True
-        fresh = now_s - telemetry.t_s <= self.profile.safety.telemetry_timeout_s
-        return fresh and now_s - self._land_sent_s > LAND_RETRY_S
+        return self._fresh(now_s, telemetry) and now_s - self._land_sent_s > LAND_RETRY_S
+
+    def _fresh(self, now_s: float, telemetry: Telemetry | None) -> bool:
+        """Telemetry recent enough (``safety.telemetry_timeout_s``) to say what the drone is doing now."""
+        return telemetry is not None and now_s - telemetry.t_s <= self.profile.safety.telemetry_timeout_s
 
     def _await_ground(self, now_s: float, telemetry: Telemetry | None) -> None:
         """Landing or failsafe ends when the drone reports the ground, or, with no telemetry to say so,
@@ -296,7 +299,7 @@ class FlightController:
         m = self.machine
         if not m.can("landed"):
             return
-        fresh = telemetry is not None and now_s - telemetry.t_s <= self.profile.safety.telemetry_timeout_s
+        fresh = self._fresh(now_s, telemetry)
         if fresh and telemetry is not None and telemetry.phase in (FlightPhase.LANDED, FlightPhase.EMERGENCY):
             m.fire("landed", f"drone reports {telemetry.phase.value}")
         elif not fresh and now_s - self._land_sent_s > self.profile.safety.land_timeout_s:

@@ -14,7 +14,7 @@ import numpy as np
 from controller.messages import FlightPlan, FloatArray, Trajectory, frozen_array
 from controller.planning.retiming import RetimedPath, approach, retime
 from controller.planning.volume import PlanRefused, describe_breach, fit_into_volume, hover_point, outside_box
-from controller.profile import Profile
+from controller.profile import FlightVolumeProfile, Profile
 
 SHRINK_STEP = 0.9  # when ruckig's chain grazes the box, the path is shrunk by this and retimed
 MAX_SHRINKS = 5
@@ -40,7 +40,7 @@ def make_plan(trajectory: Trajectory, profile: Profile, start_m: FloatArray | No
     if len(trajectory.t_s) < 2:
         raise PlanRefused("the trajectory needs at least 2 samples")
     volume, limits, rate_hz = profile.flight_volume, profile.limits, profile.control.rate_hz
-    start = hover_point(volume) if start_m is None else np.asarray(start_m, dtype=np.float64)
+    start = _start_of(volume, start_m)
     # The whole plan must keep half the margin inside the walls (below), so its start must too.
     if outside_box(start, volume, 0.5 * volume.margin_m).any():
         raise PlanRefused(
@@ -97,7 +97,7 @@ def make_plan(trajectory: Trajectory, profile: Profile, start_m: FloatArray | No
         scale=fitted.scale,
         notes=tuple(notes),
     )
-    verify_plan(plan, profile, start)
+    verify_plan(plan, profile, start_m)
     return plan
 
 
@@ -116,6 +116,11 @@ def _joined(lead_in: RetimedPath | None, path: RetimedPath) -> tuple[FloatArray,
         np.concatenate([lead_in.velocity_mps[:head], path.velocity_mps]),
         np.concatenate([lead_in.acceleration_mps2[:head], path.acceleration_mps2]),
     )
+
+
+def _start_of(volume: FlightVolumeProfile, start_m: FloatArray | None) -> FloatArray:
+    """Where a plan starts: ``start_m``, or by default the hover point after takeoff."""
+    return hover_point(volume) if start_m is None else np.asarray(start_m, dtype=np.float64)
 
 
 def verify_plan(plan: FlightPlan, profile: Profile, start_m: FloatArray | None = None) -> None:
@@ -149,7 +154,7 @@ def verify_plan(plan: FlightPlan, profile: Profile, start_m: FloatArray | None =
         raise PlanRefused(
             f"the plan's period {plan.dt_s:g} s does not match control.rate_hz {profile.control.rate_hz:g}"
         )
-    start = hover_point(volume) if start_m is None else np.asarray(start_m, dtype=np.float64)
+    start = _start_of(volume, start_m)
     if np.linalg.norm(plan.position_m[0] - start) > START_TOLERANCE_M:
         where = "the hover point" if start_m is None else "where the drone is"
         raise PlanRefused(f"the plan does not start at {where} {np.round(start, 3).tolist()} (it starts at "
