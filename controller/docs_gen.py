@@ -25,7 +25,8 @@ has no transition from the current state raises, and exceptions in callbacks pro
   `stop` (fist) or `land` cancels.
 - **confirm**: the plan's summary is shown; a second held `ok` within `control.confirm_timeout_s` takes
   off (`confirm_plan`, guard `takeoff_allowed`: battery over `safety.battery_takeoff_min_pct` and fresh
-  telemetry); `stop` cancels; the timeout discards the plan.
+  telemetry); `stop` cancels; the timeout discards the plan. A refusal goes back to idle; one for the battery
+  also ends the run (exit 1, `takeoff refused: battery low`): only a charge cures it.
 - **executing**: takeoff (or, for a plan made aloft, straight on from where the drone hovers), then the
   tracker flies the plan at `control.rate_hz`. `stop` halts into hover, `land` lands. A lost hand does
   not matter here: the recorded plan continues.
@@ -43,7 +44,8 @@ has no transition from the current state raises, and exceptions in callbacks pro
 - **failsafe**: a guard forced a landing (battery, telemetry lost, geofence, flight time, a takeoff that
   did not happen, a failed command); the run then ends with exit code 3 once the drone is down.
 - `fly_saved_plan` (``handpilot fly``): a saved plan, confirmed on the command line, takes off from idle
-  (guard `takeoff_allowed`, as a second `ok` would) or is refused and the run ends (exit 1).
+  (guard `takeoff_allowed`, as a second `ok` would) or is refused and the run ends (exit 1, `takeoff refused`;
+  `takeoff refused: battery low` for the battery).
 
 Failsafes are decided in one place, the safety supervisor (controller/flight/safety.py), and only carried
 out here: the most severe action wins. Its table, generated from the code: docs/failsafe.md.

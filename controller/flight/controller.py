@@ -58,6 +58,9 @@ JOG_DIRECTIONS: dict[Command, tuple[float, float, float]] = {
 P = ParamSpec("P")
 T = TypeVar("T")
 HOVER_REACHED_FRACTION = 0.8  # of the takeoff height: when the tracker may start after takeoff
+# Exit reasons of a run that ends on the ground because the takeoff was refused (exit 1); each starts with the first.
+TAKEOFF_REFUSED = "takeoff refused"
+TAKEOFF_REFUSED_BATTERY_LOW = "takeoff refused: battery low"
 
 
 class GestureSource(Protocol):
@@ -442,12 +445,12 @@ class FlightController:
         """``handpilot fly``: the saved plan is confirmed on the command line; take off now, or say why not."""
         plan, self._saved_plan = self._saved_plan, None
         assert plan is not None
-        allowed, why = self.supervisor.takeoff_check(now_s, telemetry)
-        cause = "saved plan: taking off" if allowed else f"takeoff refused: {why}"
-        self.machine.fire("fly_saved_plan", cause, Facts(takeoff_allowed=allowed))
-        if not allowed:
+        check = self.supervisor.takeoff_check(now_s, telemetry)
+        cause = "saved plan: taking off" if check.allowed else f"{TAKEOFF_REFUSED}: {check.why}"
+        self.machine.fire("fly_saved_plan", cause, Facts(takeoff_allowed=check.allowed))
+        if not check.allowed:
             self._run.messages.append(cause)
-            self._run.ended_by = "takeoff refused"
+            self._run.ended_by = TAKEOFF_REFUSED_BATTERY_LOW if check.battery_low else TAKEOFF_REFUSED
             return NOTHING
         self.plan = plan
         return self._start_flight(now_s, plan, aloft=False)
@@ -530,14 +533,19 @@ class FlightController:
         started = tick.started
         if started is Command.OK:
             assert self.plan is not None
-            allowed, why = self.supervisor.takeoff_check(tick.now_s, tick.telemetry)
+            check = self.supervisor.takeoff_check(tick.now_s, tick.telemetry)
+            allowed, why = check.allowed, check.why
             if allowed and aloft:
                 here_m = None if self.estimator is None else self.estimator.position_m
                 allowed, why = self.supervisor.aloft_plan_check(tick.now_s, self.plan, here_m)
             doing = "flying the new plan" if aloft else "taking off"
-            cause = f"second ok held: {doing}" if allowed else f"{'flight' if aloft else 'takeoff'} refused: {why}"
+            cause = (
+                f"second ok held: {doing}" if allowed else f"{'flight refused' if aloft else TAKEOFF_REFUSED}: {why}"
+            )
             if not allowed:
                 self._run.messages.append(cause)
+            if check.battery_low and not aloft:  # only a charge cures it: the run ends on the ground (exit 1)
+                self._run.ended_by = TAKEOFF_REFUSED_BATTERY_LOW
             facts = Facts(flight_allowed=allowed) if aloft else Facts(takeoff_allowed=allowed)
             transition = m.fire("confirm_plan", cause, facts)
             if transition.target == FlightStateMachine.executing.id:
@@ -646,7 +654,8 @@ class FlightController:
             return False
         if not self.on_ground(now_s, telemetry):
             return False
-        if self._run.ended_by in ("failsafe", "emergency", "interrupted", "takeoff refused"):
+        ended_by = self._run.ended_by
+        if ended_by in ("failsafe", "emergency", "interrupted") or ended_by.startswith(TAKEOFF_REFUSED):
             return True
         if interrupts:
             self._run.ended_by = "interrupted"

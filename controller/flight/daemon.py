@@ -28,6 +28,7 @@ from controller.backends.base import Backend
 from controller.clock import Clock, FakeClock
 from controller.errors import HandpilotError
 from controller.flight.controller import (
+    TAKEOFF_REFUSED,
     Action,
     DroneCommand,
     FlightController,
@@ -418,7 +419,7 @@ def run_daemon(
                 summary.identified = None if identified is None else identified.as_json()
                 if summary.exit_reason == "failsafe":
                     summary.exit_code = EXIT_FAILSAFE
-                elif summary.exit_reason in ("emergency", "takeoff refused"):
+                elif summary.exit_reason == "emergency" or summary.exit_reason.startswith(TAKEOFF_REFUSED):
                     summary.exit_code = EXIT_FAILURE  # motors stopped in the air, or the saved plan never flew
             finally:
                 if watchdog is not None:

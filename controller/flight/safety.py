@@ -240,6 +240,16 @@ class SafetyVerdict:
         return any(f.guard is guard for f in self.findings)
 
 
+@dataclass(frozen=True, slots=True)
+class TakeoffCheck:
+    """The answer to "may it take off now": ``why`` not, and ``battery_low`` when only a charge cures it
+    (the battery never rises on the ground, so waiting for it is pointless)."""
+
+    allowed: bool
+    why: str = "ok"
+    battery_low: bool = False
+
+
 class SafetySupervisor:
     """Turns the drone's state into the most severe failsafe action that applies now."""
 
@@ -257,20 +267,21 @@ class SafetySupervisor:
 
     # --- checks before a flight -------------------------------------------------------------------
 
-    def takeoff_check(self, now_s: float, telemetry: Telemetry | None) -> tuple[bool, str]:
+    def takeoff_check(self, now_s: float, telemetry: Telemetry | None) -> TakeoffCheck:
         """Whether a takeoff (or, aloft, a new plan) may start now, and why not."""
         if telemetry is None:
-            return False, "no telemetry from the drone yet"
+            return TakeoffCheck(False, "no telemetry from the drone yet")
         if not self.fresh(now_s, telemetry):
-            return False, f"telemetry is {now_s - telemetry.t_s:.1f} s old"
+            return TakeoffCheck(False, f"telemetry is {now_s - telemetry.t_s:.1f} s old")
         if telemetry.battery_pct < self.safety.battery_takeoff_min_pct:
-            return False, (
-                f"battery {telemetry.battery_pct:.0f}% is under the takeoff minimum "
-                f"{self.safety.battery_takeoff_min_pct:.0f}%"
+            why = (
+                f"battery {telemetry.battery_pct:.0f} % is below the takeoff minimum "
+                f"{self.safety.battery_takeoff_min_pct:.0f} % (safety.battery_takeoff_min_pct): charge it"
             )
+            return TakeoffCheck(False, why, battery_low=True)
         if self._emergency_reason is not None:
-            return False, f"emergency latched: {self._emergency_reason}"
-        return True, "ok"
+            return TakeoffCheck(False, f"emergency latched: {self._emergency_reason}")
+        return TakeoffCheck(True)
 
     def aloft_plan_check(self, now_s: float, plan: FlightPlan, here_m: FloatArray | None) -> tuple[bool, str]:
         """Aloft, a plan starts where the drone was when it was made, so it must still be there, and the

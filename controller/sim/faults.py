@@ -10,7 +10,8 @@ SPEC is ``key=value`` pairs joined by commas, e.g. ``drop=0.1,duplicate=0.05,del
 - ``state-stop-after-s=S`` the state stream stops for good S seconds after the client entered SDK mode
 - ``garbage=N``            N non-ASCII packets replace state packets, the first 2 s after takeoff, then every 5 s
 - ``battery-sag=F``        while the motors run, the reported charge is the true charge times (1 - F)
-- ``battery-pct=PCT``      the battery starts at PCT percent (below 10 a real Tello answers ``error motor stop``)
+- ``battery-pct=PCT``      the battery starts at PCT percent (below 10 ``takeoff`` answers a plain ``error``, as a
+                           real EDU did at bat:5, DJITelloPy #60; older firmware said ``error motor stop``, #15)
 - ``emergency-reply=P``    probability that ``emergency`` gets an ``ok`` (real drones mostly stay silent)
 - ``state-sdk=V``          the firmware's state string: 1.3 (no mission-pad prefix), 2.0 (default: pads off,
                            ``mid:-1;x:0;y:0;z:0``) or 3.0 (``mid:-2;x:-200...``)

@@ -26,12 +26,13 @@ def test_that_a_healthy_flight_raises_nothing() -> None:
 
 def test_that_takeoff_needs_battery_and_fresh_telemetry() -> None:
     s = supervisor()
-    assert s.takeoff_check(1.0, None)[0] is False
-    ok, why = s.takeoff_check(1.0, Telemetry(t_s=0.9, phase=FlightPhase.LANDED, battery_pct=25.0))
-    assert not ok and "takeoff minimum" in why
-    ok, why = s.takeoff_check(5.0, Telemetry(t_s=0.9, phase=FlightPhase.LANDED, battery_pct=90.0))
-    assert not ok and "old" in why
-    assert s.takeoff_check(1.0, Telemetry(t_s=0.95, phase=FlightPhase.LANDED, battery_pct=90.0))[0]
+    assert s.takeoff_check(1.0, None).allowed is False
+    low = s.takeoff_check(1.0, Telemetry(t_s=0.9, phase=FlightPhase.LANDED, battery_pct=25.0))
+    assert not low.allowed and low.battery_low
+    assert low.why == "battery 25 % is below the takeoff minimum 30 % (safety.battery_takeoff_min_pct): charge it"
+    stale = s.takeoff_check(5.0, Telemetry(t_s=0.9, phase=FlightPhase.LANDED, battery_pct=90.0))
+    assert not stale.allowed and "old" in stale.why and not stale.battery_low  # waiting may cure this one
+    assert s.takeoff_check(1.0, Telemetry(t_s=0.95, phase=FlightPhase.LANDED, battery_pct=90.0)).allowed
 
 
 def test_that_low_battery_in_flight_lands() -> None:
@@ -79,7 +80,7 @@ def test_that_a_second_interrupt_is_an_emergency_that_latches() -> None:
     assert s.update(1.05, SafetyInputs(False, None, interrupts=1)).level is Failsafe.CANCEL  # on the ground
     assert s.update(1.1, SafetyInputs(True, flying(1.1), interrupts=2, flying=True)).level is Failsafe.EMERGENCY
     assert s.update(5.0, SafetyInputs(False, None, interrupts=0)).level is Failsafe.EMERGENCY
-    assert s.takeoff_check(5.0, Telemetry(t_s=5.0, phase=FlightPhase.LANDED))[0] is False
+    assert s.takeoff_check(5.0, Telemetry(t_s=5.0, phase=FlightPhase.LANDED)).allowed is False
 
 
 def test_that_the_most_severe_guard_wins_and_all_reasons_are_kept() -> None:

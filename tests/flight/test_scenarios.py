@@ -20,7 +20,7 @@ from controller.backends.errors import BackendError, BackendResult
 from controller.backends.sim import SimBackend
 from controller.clock import FakeClock
 from controller.flight.controller import GestureSource
-from controller.flight.daemon import EXIT_FAILSAFE, EXIT_OK, RunSummary, run_daemon
+from controller.flight.daemon import EXIT_FAILSAFE, EXIT_FAILURE, EXIT_OK, RunSummary, run_daemon
 from controller.flight.signals import InterruptCounter
 from controller.messages import (
     Command,
@@ -450,18 +450,38 @@ def test_that_a_takeoff_the_drone_refuses_is_a_failsafe_logged_with_its_reason(
     assert summary.exit_code == EXIT_FAILSAFE and summary.landed
 
 
-def test_that_a_battery_under_the_takeoff_minimum_never_takes_off(tmp_path: Path, full_script: SynthResult) -> None:
+def test_that_a_battery_under_the_takeoff_minimum_never_takes_off_and_ends_the_run_with_exit_1(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
     # 25 %: the drone itself would fly (its own minimum is lower), the profile's 30 % minimum says no.
     sim = PROFILE.backend.sim.model_copy(update={"battery_pct": 25.0})
     profile = PROFILE.model_copy(update={"backend": PROFILE.backend.model_copy(update={"sim": sim})})
     assert sim.takeoff_min_battery_pct < 25.0 < profile.safety.battery_takeoff_min_pct
     summary, records = fly(tmp_path, full_script.frames, profile=profile)
-    refused = [t for r in records for t in r["transitions"] if t["event"] == "confirm_plan"]  # type: ignore[attr-defined]
-    assert len(refused) == 1 and refused[0]["to"] == "idle" and "takeoff refused" in refused[0]["cause"]
-    assert "executing" not in summary.states_visited
+    refused = [(r, t) for r in records for t in r["transitions"] if t["event"] == "confirm_plan"]  # type: ignore[attr-defined]
+    assert len(refused) == 1 and refused[0][1]["to"] == "idle"
+    why = "battery 25 % is below the takeoff minimum 30 % (safety.battery_takeoff_min_pct): charge it"
+    assert refused[0][1]["cause"] == f"takeoff refused: {why}"
+    assert f"takeoff refused: {why}" in refused[0][0]["messages"]  # type: ignore[operator]  # shown to the user
+    assert records[-1] is refused[0][0]  # the run ends on the refusal's tick: waiting cannot charge a battery
     assert all(r["action"] != "takeoff" for r in records)
     assert not any(r["truth_m"] and r["truth_m"][2] > 0.01 for r in records)  # type: ignore[index]
-    assert summary.exit_code == EXIT_OK and summary.landed
+    assert summary.exit_code == EXIT_FAILURE and summary.exit_reason == "takeoff refused: battery low"
+    assert summary.landed and summary.landed_by is None  # it never flew
+
+
+def test_that_stale_telemetry_at_the_second_ok_refuses_the_takeoff_but_the_run_goes_on(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    """Unlike a low battery, old telemetry may come back: back to idle, the run ends with its source (exit 0)."""
+    cut_s = phase(full_script, "ok_confirm")[0] - 1.0  # stale by the time the second ok is held
+    summary, records = fly(
+        tmp_path, full_script.frames, backend_wrapper=lambda sim: TelemetryCut(sim, sim.clock.now_s, cut_s)
+    )
+    refused = [(r, t) for r in records for t in r["transitions"] if t["event"] == "confirm_plan"]  # type: ignore[attr-defined]
+    assert len(refused) == 1 and refused[0][1]["to"] == "idle" and "telemetry is" in refused[0][1]["cause"]
+    assert records[-1] is not refused[0][0]
+    assert summary.exit_code == EXIT_OK and summary.exit_reason == "source ended"
 
 
 def test_that_a_plan_that_does_not_fit_the_volume_is_refused_with_the_reason_and_never_flown(

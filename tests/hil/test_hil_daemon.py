@@ -134,6 +134,34 @@ def test_that_fly_flies_a_saved_plan_on_the_mock_tello_with_every_guard_and_land
     assert max_m < 0.15 and rms_m < 0.08, (max_m, rms_m)
 
 
+def test_that_a_battery_below_the_takeoff_minimum_ends_run_and_fly_with_exit_1_and_the_reason_before_any_takeoff(
+    hil_run: Any, recording: Path, mock_factory: Callable[[str, int], MockTello], tmp_path: Path
+) -> None:
+    """``battery-pct=8``: the state string's ``bat`` reaches the daemon through djitellopy, which refuses the takeoff."""
+    from controller.messages import Trajectory, frozen_array
+    from controller.planning.plan_io import save_plan
+    from controller.planning.planner import make_plan
+    from controller.profile import Profile
+    from controller.sim.synthetic_hand import shape_path
+
+    t_s, path_m = shape_path("circle", duration_s=4.0, rate_hz=30.0)
+    plan = tmp_path / "plan.json"
+    save_plan(plan, make_plan(Trajectory(frozen_array(t_s), frozen_array(path_m)), Profile()))
+    why = "battery 8 % is below the takeoff minimum 30 % (safety.battery_takeoff_min_pct): charge it"
+    mock = mock_factory("battery-pct=8", 1)
+    host, port = mock.address
+    code, run, run_stderr = fly_daemon(hil_run, recording, mock, tmp_path / "run")
+    fly_argv = [sys.executable, "-m", "controller", "fly", str(plan), "--backend", f"tello:{host}:{port}", "--json",
+                "--no-report"]  # fmt: skip
+    fly_code, fly, fly_stderr = hil_run(fly_argv, timeout_s=RUN_TIMEOUT_S)
+    for exit_code, summary, stderr in ((code, run, run_stderr), (fly_code, fly, fly_stderr)):
+        assert exit_code == 1 and summary["exit_code"] == 1, stderr[-3000:]
+        assert summary["exit_reason"] == "takeoff refused: battery low"
+        assert f"takeoff refused: {why}" in stderr
+        assert "executing" not in summary["states_visited"] and "Traceback" not in stderr
+    assert mock.summary()["takeoffs"] == 0 and mock.phase is FlightPhase.LANDED
+
+
 def test_that_a_drone_that_stops_following_is_hovered_and_landed_with_the_reason(
     hil_run: Any, recording: Path, mock_factory: Callable[[str, int], MockTello], tmp_path: Path
 ) -> None:
