@@ -37,6 +37,7 @@ from controller.view.launch import open_view
 from controller.view.server import PREVIEW_WIDTH_PX, parse_view_address
 
 DEFAULT_LOG_ROOT = Path("handpilot-logs")
+CAMERA_STAGE = "starting the drone's camera"
 
 
 def choose_clock(clock_kind: str, source: str, backend_uri: str) -> Clock:
@@ -107,7 +108,7 @@ def run_command(
     except ProfileError as exc:
         _failed(summary, exc, "bad profile", "\n".join(exc.problems))
     except HandpilotError as exc:
-        _failed(summary, exc, "connect failed" if counter.stage.startswith("connecting") else "error", str(exc))
+        _failed(summary, exc, _failure_reason(counter.stage), str(exc))
     except Exception as exc:  # the drone is down (run_daemon closed the backend): report, do not crash
         if os.environ.get("HANDPILOT_DEBUG"):
             raise
@@ -119,6 +120,15 @@ def run_command(
         )
     summary.signals = list(counter.received)
     return summary
+
+
+def _failure_reason(stage: str) -> str:
+    """The ``exit_reason`` of an error raised while ``stage``: the connect, the drone's camera, or anything else."""
+    if stage.startswith("connecting"):
+        return "connect failed"
+    if stage == CAMERA_STAGE:
+        return "camera refused"
+    return "error"
 
 
 def _failed(summary: RunSummary, exc: HandpilotError, reason: str, message: str) -> None:
@@ -208,7 +218,7 @@ def _run(
             watchdog_timeout_s=profile.safety.watchdog_timeout_s if real_clock else None,
             stall=TickStall.from_env(),
             summary=summary,
-            on_connected=_start_video(backend) if spec.kind == "tello" else None,
+            on_connected=_start_video(backend, counter) if spec.kind == "tello" else None,
         )
         if hub is not None:
             hub.finish(summary.as_json())
@@ -218,13 +228,19 @@ def _run(
         summary.report = write_report_after_run(flight_log_file(log_dir), status_line, summary)
 
 
-def _start_video(backend: Backend) -> Callable[[], None]:
+def _start_video(backend: Backend, counter: InterruptCounter) -> Callable[[], None]:
     """``streamon`` once the Tello is connected: its camera is the hand source (``--source tello``)."""
     from controller.backends.tello import TelloBackend  # djitellopy loads only when a Tello is wanted
 
     if not isinstance(backend, TelloBackend):
         raise UsageError(f"--source tello needs the tello backend, not {backend.uri!r}", "give --backend tello")
-    return backend.start_video
+    tello = backend
+
+    def start() -> None:
+        counter.stage = CAMERA_STAGE  # a refusal now is the camera's (exit_reason "camera refused")
+        tello.start_video()
+
+    return start
 
 
 def _refuse_to_replace(target: Path, what: str, flag: str) -> None:

@@ -84,7 +84,7 @@ def test_that_a_refused_streamon_ends_the_run_with_a_clear_message_before_any_ta
     host, port = mock.address
     argv = run_argv(f"tello:{free_port()}", f"tello:{host}:{port}", tmp_path, "--max-duration-s", "20")
     code, summary, stderr = hil_run(argv, timeout_s=RUN_TIMEOUT_S)
-    assert code == 1, (summary, stderr[-3000:])
+    assert code == 1 and summary["exit_reason"] == "camera refused", (summary, stderr[-3000:])
     assert "refused 'streamon'" in summary["error"] and "nothing takes off" in summary["error"], summary
     assert "refused 'streamon'" in stderr and "Traceback" not in stderr and "internal error" not in stderr
     assert summary["ticks"] == 0 and summary["feed"] == {}, summary  # the loop never ran blind
