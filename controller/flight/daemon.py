@@ -16,6 +16,7 @@ import contextlib
 import gc
 import math
 import sys
+import threading
 from collections.abc import Callable
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -48,6 +49,7 @@ from controller.profile import Profile
 from controller.report.flightlog import FlightLogWriter
 from controller.scheduling import realtime_priority as realtime_priority_of_loop
 from controller.scheduling import set_realtime_priority
+from controller.trajectory.smoothing import load_numerics
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -327,6 +329,9 @@ def run_daemon(
     feed_ready_s: float | None = None  # --max-duration-s counts from here: a camera and a model can take seconds
     airborne = False
     loop_priority = contextlib.ExitStack()
+    # The planner's scipy loads while the backend connects and the feed starts, and is in before the freeze.
+    numerics = threading.Thread(target=load_numerics, name="load-numerics", daemon=True)
+    numerics.start()
     try:
         counter.stage = f"connecting to {backend.uri}"
         with backend:  # connects; leaving closes the link, which lands a drone still in the air
@@ -337,6 +342,7 @@ def run_daemon(
                 feed.start()
                 # Everything alive now (libraries, models, a replay's frames) moves out of the collector's
                 # reach: a full collection over it would stall one tick by several milliseconds.
+                numerics.join()
                 gc.collect()
                 gc.freeze()
                 refused = loop_priority.enter_context(realtime_priority_of_loop(realtime_priority))

@@ -21,7 +21,6 @@ from typing import Literal
 
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
-from scipy.interpolate import CubicSpline
 
 from controller.errors import UsageError
 from controller.messages import FloatArray
@@ -71,6 +70,8 @@ class SpeedProfile:
 
 def speed_profile(position_m: FloatArray, t_s: FloatArray, limits: LimitsProfile, mode: Retiming) -> SpeedProfile:
     """The speed along the path: drawn (keep-speed) or as fast as allowed, within the limits, rest to rest."""
+    from scipy.interpolate import CubicSpline  # here, not with the module: half of the daemon's import time
+
     s_all = _arc_length(position_m)
     keep = np.concatenate([[True], np.diff(s_all) > 1e-6])
     s_raw, p_raw, t_raw = s_all[keep], position_m[keep], t_s[keep]

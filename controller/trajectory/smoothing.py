@@ -15,13 +15,12 @@ Three smoothers, chosen by ``TrajectoryProfile.smoothing``:
 
 from __future__ import annotations
 
+import functools
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 import numpy as np
-from scipy.interpolate import UnivariateSpline
-from scipy.linalg import solveh_banded
 from threadpoolctl import ThreadpoolController
 
 from controller.errors import UsageError
@@ -30,7 +29,21 @@ from controller.profile import TrajectoryProfile
 
 NORMAL_HALF_WINDOW = 3  # samples either side when averaging palm normals
 MIN_RAY_DEPTH_M = 0.05  # ray coordinates only for a path wholly in front of the camera
-_THREADPOOLS = ThreadpoolController()
+
+
+@functools.cache
+def load_numerics() -> ThreadpoolController:
+    """Import scipy's splines and banded solver (smoothing's and retiming's; 0.3-0.7 s, once per process), then
+    find every BLAS loaded, scipy's own OpenBLAS among them (numpy has another), to limit their threads.
+
+    scipy is imported where it is used, not with this module: scipy.interpolate is half of the daemon's
+    import time, and the daemon calls this off its critical path, while it connects. A threadpool
+    controller made before scipy is loaded would neither see nor limit scipy's BLAS.
+    """
+    import scipy.interpolate
+    import scipy.linalg  # noqa: F401
+
+    return ThreadpoolController()
 
 
 def noise_sigma(values: FloatArray) -> FloatArray:
@@ -93,6 +106,8 @@ def smooth_ridge(t_s: FloatArray, position_m: FloatArray, degree: int, lambda_: 
 
 def smooth_spline(t_s: FloatArray, position_m: FloatArray, factor: float) -> FloatArray:
     """Per-axis cubic smoothing spline in time with s = factor x N x sigma^2 of that axis."""
+    from scipy.interpolate import UnivariateSpline
+
     sigma = noise_sigma(position_m)
     count = len(t_s)
     columns = []
@@ -106,6 +121,8 @@ def smooth_spline(t_s: FloatArray, position_m: FloatArray, factor: float) -> Flo
 
 def _rts_axis(t_s: FloatArray, values: FloatArray, measurement_var: float, jerk_psd: float) -> FloatArray:
     """RTS-smoothed positions of one axis: argmin of the white-jerk model's negative log-likelihood."""
+    from scipy.linalg import solveh_banded
+
     count = len(t_s)
     dt = np.diff(t_s)
     # States are scaled (p, v*tau, a*tau^2) with tau the median step, to keep the system well conditioned.
@@ -172,7 +189,7 @@ def smooth_normals(normal: FloatArray) -> FloatArray:
 def single_thread_blas() -> Iterator[None]:
     """BLAS on one thread for the small solves here: on a loaded 2-core machine a multi-threaded
     OpenBLAS spins and makes a 0.3 ms fit take 20-60 ms (and steals the control loop's core)."""
-    with _THREADPOOLS.limit(limits=1, user_api="blas"):
+    with load_numerics().limit(limits=1, user_api="blas"):
         yield
 
 

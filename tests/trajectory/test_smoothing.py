@@ -116,3 +116,26 @@ def test_that_the_nested_ridge_fits_equal_one_ridge_per_degree() -> None:
     fits = nested_ridge_fits(u, values, (2, 5, 9), 1e-4)
     for degree in (2, 5, 9):
         assert np.allclose(fits[degree], ridge_fit(u, values, degree, 1e-4), atol=1e-8)
+
+
+LAZY_SCIPY_CHECK = """
+import sys
+import threadpoolctl
+import controller.flight.daemon
+assert "scipy.interpolate" not in sys.modules and "scipy.linalg" not in sys.modules, "scipy loaded with the daemon"
+from controller.trajectory.smoothing import load_numerics, single_thread_blas
+seen = {m["filepath"] for m in load_numerics().info() if m["user_api"] == "blas"}
+loaded = {m["filepath"] for m in threadpoolctl.threadpool_info() if m["user_api"] == "blas"}
+assert seen == loaded, (seen, loaded)
+with single_thread_blas():
+    assert all(m["num_threads"] == 1 for m in threadpoolctl.threadpool_info() if m["user_api"] == "blas")
+"""
+
+
+def test_that_scipy_loads_only_when_first_needed_and_its_blas_is_then_held_to_one_thread_too() -> None:
+    """A fresh process: the daemon's import leaves scipy out; once loaded, every BLAS (scipy's own too) is limited."""
+    import subprocess
+    import sys
+
+    result = subprocess.run([sys.executable, "-c", LAZY_SCIPY_CHECK], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
