@@ -239,12 +239,40 @@ def fist_packing(points: FloatArray, world_m: FloatArray | None = None) -> float
     return Packing.of(points, world_m).probability()
 
 
+def _thumb_gap(points: FloatArray) -> float:
+    """Distance from the thumb tip to the nearest landmark of the four fingers, in the points' units."""
+    return float(np.min(np.linalg.norm(points[INDEX[0] :] - points[THUMB[3]], axis=1)))
+
+
 def thumb_clearance(points: FloatArray) -> float:
     """Distance from the thumb tip to the nearest landmark of the four fingers, in palm widths."""
     width = palm_width(points)
     if width < _EPS:
         return 0.0
-    return float(np.min(np.linalg.norm(points[INDEX[0] :] - points[THUMB[3]], axis=1))) / width
+    return _thumb_gap(points) / width
+
+
+def _segment_distance(point: FloatArray, a: FloatArray, b: FloatArray) -> float:
+    ab = b - a
+    length2 = float(ab @ ab)
+    u = 0.0 if length2 < _EPS else min(max(float((point - a) @ ab) / length2, 0.0), 1.0)
+    return _norm(point - (a + u * ab))
+
+
+def thumb_index_touch(points: FloatArray) -> tuple[float, float]:
+    """The thumb tip's distance to the index tip, and to the index's outer two phalanges, in palm sizes.
+
+    An OK ring closes where the thumb tip meets the index's end; seen from the side, or drawn by
+    MediaPipe with the tip short, the thumb tip lies against the index's last phalanges instead.
+    """
+    size = palm_size(points)
+    if size < _EPS:
+        return math.inf, math.inf
+    tip = points[THUMB[3]]
+    pip, dip, index_tip = points[INDEX[1]], points[INDEX[2]], points[INDEX[3]]
+    to_tip = _norm(tip - index_tip)
+    to_phalanges = min(_segment_distance(tip, pip, dip), _segment_distance(tip, dip, index_tip))
+    return to_tip / size, to_phalanges / size
 
 
 def thumb_held_out(points: FloatArray) -> float:
@@ -259,13 +287,18 @@ def thumb_held_out(points: FloatArray) -> float:
 
 
 def _thumb_extension(points: FloatArray) -> float:
-    width = palm_width(points)
-    if width < _EPS:
+    """Probability that the thumb is extended: its tip free of the fingers, outside the palm, away from the wrist.
+
+    Measured in palm sizes (``palm_size``), which a hand turned about its length does not shrink as it
+    shrinks the palm's width: a tucked thumb then stays tucked.
+    """
+    size = palm_size(points)
+    if size < _EPS:
         return 0.0
     tip = points[THUMB[3]]
-    clearance = thumb_clearance(points)
-    outside = _signed_distance_outside(points[list(PALM)][:, :2], tip[:2]) / width
-    reach = _norm(tip - points[WRIST]) / palm_size(points)
+    clearance = _thumb_gap(points) / size
+    outside = _signed_distance_outside(points[list(PALM)][:, :2], tip[:2]) / size
+    reach = _norm(tip - points[WRIST]) / size
     return (
         sigmoid((clearance - THUMB_FREE_MID) / THUMB_FREE_WIDTH)
         * sigmoid(outside / PALM_OUTSIDE_WIDTH)

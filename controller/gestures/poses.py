@@ -36,6 +36,7 @@ from controller.gestures.geometry import (
     read_fingers,
     sigmoid,
     thumb_held_out,
+    thumb_index_touch,
 )
 from controller.gestures.model_fit import fit_hand
 from controller.gestures.prior import PRIOR_PATH, load_prior
@@ -178,10 +179,13 @@ def pose_scores(image_px: FloatArray, reading: FingerReading, world_m: FloatArra
     for pose, target in _POINTS.items():
         best[pose] = pointing * direction_confidence(index, target)
     # The ring's touch is measured in palm sizes, which a palm turned edge-on (an OK seen from the side)
-    # does not shrink as it shrinks the palm's width.
-    size = palm_size(image_px)
-    touch = float(np.linalg.norm(image_px[THUMB[3]] - image_px[INDEX[3]])) / size if size > 0 else np.inf
-    best[Pose.OK] *= sigmoid((OK_TOUCH_MID - touch) / OK_TOUCH_WIDTH)
+    # does not shrink as it shrinks the palm's width. The ring closes at the index tip, or (seen from
+    # the side, the tip drawn short) against its last phalanges, when the index is not extended.
+    to_tip, to_phalanges = thumb_index_touch(image_px)
+    best[Pose.OK] *= max(
+        sigmoid((OK_TOUCH_MID - to_tip) / OK_TOUCH_WIDTH),
+        sigmoid((OK_TOUCH_MID - to_phalanges) / OK_TOUCH_WIDTH) * (1.0 - reading.index),
+    )
     return best
 
 

@@ -103,3 +103,19 @@ def in_between_views(count: int, seed: int = 0) -> list[FloatArray]:
         if family == "other":
             points.append(image_px)
     return points
+
+
+def turned_view(world_m: FloatArray, yaw_deg: float, distance_m: float = 0.5) -> tuple[FloatArray, FloatArray]:
+    """A real hand's 3-D landmarks turned ``yaw_deg`` about the camera's vertical axis, as a pinhole camera sees them.
+
+    ``world_m`` is MediaPipe's metric world reading of one hand (about its centre; x right, y down, z
+    away from the camera, as the image's axes). Returns the view's (21, 2) image points in pixels
+    (``FOCAL_PX``, the camera ``distance_m`` in front of the hand) and the turned 3-D landmarks: a
+    real hand seen from the side, edge-on at 90 degrees, without making up its shape.
+    """
+    a = np.radians(yaw_deg)
+    turn = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+    turned: FloatArray = np.asarray(world_m, dtype=np.float64) @ turn.T
+    depth = turned[:, 2:3] + distance_m
+    image_px: FloatArray = FOCAL_PX * turned[:, :2] / depth
+    return image_px, turned

@@ -20,6 +20,8 @@ SHAPES: dict[str, tuple[HandShape, bool]] = {
     "v_sign": finger_shape("index middle", thumb_out=False),
     "three": finger_shape("index middle ring", thumb_out=False),
     "four": finger_shape("index middle ring pinky", thumb_out=False),
+    # an open palm whose thumb lies bent against the side of the index
+    "open_thumb_in": (HandShape(OPEN_PALM.flex_deg, thumb_flex_deg=(15.0, 25.0, 15.0), thumb_abduction_deg=8.0), False),
     "shaka": finger_shape("pinky", thumb_out=True),
     # curled fingers, the thumb barely spread and a little bent: it lies up along the side of the fist
     "thumb_along": (
@@ -43,13 +45,19 @@ def observe(
     centre_norm: tuple[float, float] = (0.5, 0.5),
     scale: float = 1.0,
     back_to_camera: bool = False,
+    yaw_deg: float = 0.0,
 ) -> HandObservation:
-    """The hand, palm (or back) to the camera, fingers rotated ``roll_deg`` clockwise from up in the image."""
+    """The hand, palm (or back) to the camera, fingers rotated ``roll_deg`` clockwise from up in the image.
+
+    ``yaw_deg`` then turns it about the camera's vertical axis (90: the palm seen edge-on).
+    """
     points = hand_points_m(*SHAPES[name], scale, handedness)
     facing = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # fingers up, palm to the camera
     if back_to_camera:
         facing = facing @ np.diag([-1.0, 1.0, -1.0])
-    rotation = _rotation_z(roll_deg) @ facing
+    y = math.radians(yaw_deg)
+    yaw = np.array([[math.cos(y), 0.0, math.sin(y)], [0.0, 1.0, 0.0], [-math.sin(y), 0.0, math.cos(y)]])
+    rotation = yaw @ _rotation_z(roll_deg) @ facing
     cx = centre_norm[0] * WIDTH_PX
     cy = centre_norm[1] * HEIGHT_PX
     camera = points @ rotation.T + np.array(

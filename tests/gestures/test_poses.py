@@ -146,3 +146,36 @@ def test_that_world_landmarks_can_drive_the_finger_reading() -> None:
 def test_that_collapsed_landmarks_give_none_not_an_error() -> None:
     hand = HandObservation("Right", 0.9, frozen_array(np.full((21, 3), 0.5)))
     assert classify_hand(hand, WIDTH_PX, HEIGHT_PX).pose == Pose.NONE
+
+
+@pytest.mark.parametrize("handedness", HANDS)
+@pytest.mark.parametrize("yaw_deg", [-70.0, -50.0, -30.0, 30.0, 50.0, 70.0])
+def test_that_an_ok_ring_turned_towards_edge_on_is_still_ok(handedness: str, yaw_deg: float) -> None:
+    hand = observe("ok", handedness=handedness, yaw_deg=yaw_deg)
+    assert classify_hand(hand, WIDTH_PX, HEIGHT_PX).pose == Pose.OK
+
+
+@pytest.mark.parametrize("yaw_deg", [-60.0, 0.0, 60.0])
+def test_that_an_open_palm_with_the_thumb_against_the_index_is_no_ok(yaw_deg: float) -> None:
+    """The OK's touch may be anywhere on the index's outer phalanges, but only when the index is not extended."""
+    hand = observe("open_thumb_in", yaw_deg=yaw_deg)
+    assert classify_hand(hand, WIDTH_PX, HEIGHT_PX).pose == Pose.OPEN_PALM
+
+
+@pytest.mark.parametrize("handedness", HANDS)
+@pytest.mark.parametrize("yaw_deg", [-70.0, 0.0, 70.0])
+def test_that_an_ok_ring_closed_on_the_index_phalanx_is_ok(handedness: str, yaw_deg: float) -> None:
+    """The thumb tip against the index's last phalanx, not its tip (the tip drawn beyond the ring), is still OK."""
+    hand = observe("ok", handedness=handedness, yaw_deg=yaw_deg)
+    image = np.array(hand.image)
+    image[8, :2] += 1.5 * (image[8, :2] - image[7, :2])  # the index tip 2.5 times as far from its DIP joint
+    longer = HandObservation(hand.handedness, hand.score, frozen_array(image), hand.world_m)
+    assert classify_hand(longer, WIDTH_PX, HEIGHT_PX).pose == Pose.OK
+
+
+@pytest.mark.parametrize("handedness", HANDS)
+@pytest.mark.parametrize("yaw_deg", [-70.0, 70.0])
+def test_that_a_tucked_thumb_stays_tucked_when_the_hand_turns(handedness: str, yaw_deg: float) -> None:
+    """Four fingers and the thumb across the palm count four, also when the palm's width is foreshortened."""
+    estimate = classify_hand(observe("four", handedness=handedness, yaw_deg=yaw_deg), WIDTH_PX, HEIGHT_PX)
+    assert estimate.fingers.count() == 4

@@ -1,7 +1,7 @@
 """Robustness of the pose and finger reading to what strangers' photos do to a hand (issue 17).
 
     uv run python tools/bench/robustness.py               # every perturbation, judged (exit 1 on a miss)
-    uv run python tools/bench/robustness.py --only small,rotate+45
+    uv run python tools/bench/robustness.py --only small,rotate+45,turn+60
     uv run python tools/bench/robustness.py --write-samples /tmp/robust   # also save a few perturbed images
                                                           # (to check them with `handpilot classify --json`)
 
@@ -12,9 +12,10 @@ of ../shared/data is perturbed, read by MediaPipe (IMAGE mode, default profile, 
 
 Images (never copied into the repository; landmarks cached under $TMPDIR/handpilot-bench):
 - webcam-fingers (240 frames, N raised fingers; the hand's box from labels.csv): 0-hand fist,
-  1-hand any ``point_*``, 2-hand ``v_sign``, 5-hand ``open_palm``. 3-hand is scored for its count
-  only: about a third of its people show middle, ring and little finger with the thumb on the index,
-  which is the OK shape, not ``three``; 4-hand has no pose of its own. The count is scored for all.
+  1-hand any ``point_*``, 2-hand ``v_sign``, 5-hand ``open_palm``; the 22 3-hands that show the OK
+  sign (``WEBCAM_OK``, by eye: the thumb's tip meets the curled index's in a ring) ``ok``; the other
+  3-hands (the thumb lies across the curled index) and the 4-hands are scored for their count only.
+  The count is scored for all.
 - stills of the shared videos (every 4th frame of the ranges labelled by eye in tools/bench/gestures.py:
   open palm, fist, thumbs up), the hand's box from MediaPipe's landmarks of the unperturbed frame.
 - the MediaPipe sample thumbs-ups (one hand each).
@@ -23,17 +24,34 @@ Perturbations (each from the unperturbed image): ``small`` (the whole image scal
 about 100 px), ``crop100`` (a square around the hand's box, 1.3 times its longer side, as 100x100 px: a hand-crop
 data set's image), ``stretch-x``/``stretch-y`` (x4/3 along one axis: a 4:3 photo squeezed square),
 ``rotate±25``/``rotate±45`` (in-plane, about the hand's centre), ``mirror`` (a left hand for a right
-one), ``cut-wrist`` / ``cut-side`` (the image ends inside the hand: its lowest 30 %, or the 20 %
-on the thumb's or little finger's side of the box, is cut away), ``blur-jpeg`` (Gaussian blur
-sigma 2 px, then JPEG quality 20).
+one), ``cut-wrist`` / ``cut-left`` / ``cut-right`` (the image ends inside the hand: its lowest 30 %, or
+the 20 % on the image's left or right of the box, is cut away), ``blur-jpeg`` (Gaussian blur sigma
+2 px, then JPEG quality 20), ``occlude`` (something in front of the hand: a grey bar across 55-75 % of
+its box's height, over the palm, where an OK's ring usually closes).
+
+A cut or a bar that takes away what defines the label no longer shows that label: an image is not
+judged for its pose when a landmark defining it (``DEFINING_LANDMARKS``: a thumbs pose's thumb tip
+and IP joint, a pointing index's tip, the V's two tips, the palm's four fingertips, the OK's five
+tips) lay, in MediaPipe's reading of the unperturbed image, in the part taken away or within
+``CUT_MARGIN`` of it; its count is not judged when any fingertip did (which fingers are raised is not
+labelled). Both are reported. (The bench used to judge a thumbs-up whose thumb ``cut-right`` had
+taken away as a thumbs-up.)
+
+Turned views (``turn0``, ``turn±30``, ``turn±60``, reported, not judged): no camera takes them.
+MediaPipe's 3-D world landmarks of each unperturbed image, turned about the vertical axis and seen
+by a pinhole camera (``synthetic_views.turned_view``): an OK ring or a palm seen from the side, the
+hand's shape a real photo's, not the model hand's. ``turn0`` is their baseline: MediaPipe's world
+reading is not its image reading (about 5 % of the hand's size apart), so the turns are to be read
+against ``turn0``, not against the photos. The recogniser reads only the 2-D points for its finger
+states; the world landmarks it uses (packing) are turned with the hand, which does not change them.
 
 Direction-bound poses: at 45 degrees a pointing finger or a thumb is diagonal, which the recogniser
 refuses on purpose (a diagonal finger names no direction); so at ``rotate±45`` pointing and thumbs
 are reported, not judged.
 
-Goals (judged, exit 1 on a miss), the held-out photos' targets applied per perturbation: pose right
->= 0.95 of the detected hands under every perturbation and >= 0.97 over all; finger count right >= 0.95
-under every perturbation. Detection (MediaPipe's, not ours) is reported.
+Goals (judged, exit 1 on a miss), the held-out photos' targets applied per image perturbation: pose
+right >= 0.95 of the detected hands under every perturbation and >= 0.97 over all; finger count right
+>= 0.95 under every perturbation. Detection (MediaPipe's, not ours) is reported.
 """
 
 from __future__ import annotations
@@ -59,6 +77,7 @@ sys.path.insert(0, str(REPO))
 
 from controller.gestures.evaluate import evaluate, report_text  # noqa: E402
 from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer  # noqa: E402
+from controller.gestures.synthetic_views import turned_view  # noqa: E402
 from controller.messages import HandObservation, frozen_array  # noqa: E402
 from controller.profile import PerceptionProfile  # noqa: E402
 from tools.bench.gestures import VIDEO_LABELS  # noqa: E402
@@ -70,6 +89,32 @@ VIDEOS = SHARED / "video"
 SAMPLE_THUMBS = ("thumbs-up.png", "hand_thumb_up.jpg")
 VIDEO_STEP = 4  # every 4th frame of a labelled range becomes a still
 WEBCAM_POSES = {0: "fist", 1: "point_*", 2: "v_sign", 5: "open_palm"}
+# The 3-hand frames that show the OK sign (by eye, this session, from crops of every 3-hand frame: the
+# thumb's tip meets the curled index's tip in a ring, middle, ring and little finger up). The other 18
+# 3-hands (the thumb lies across the curled index, no ring; one too blurred to tell) stay count-only.
+WEBCAM_OK = frozenset(
+    f"{name}.jpg"
+    for name in (
+        "1528664299.56_pic00058", "1528664299.56_pic00060", "1528664299.56_pic00150", "15_pic00029", "2_pic00219",
+        "2_pic00222", "2_pic00223", "2_pic00235", "2_pic00238", "2_pic00256", "2_pic00257", "3_1528499009.07_pic00039",
+        "3_1528505750.77_pic00023", "3_1528505750.77_pic00032", "3_1528505750.77_pic00034", "3_pic00010",
+        "3_pic00013", "3_pic00024", "55_pic00029", "996_pic00052", "996_pic00055", "996_pic00056",
+    )
+)  # fmt: skip
+# What defines each label, as landmarks (MediaPipe's numbering): a cut that takes any of them away
+# leaves an image that no longer shows the label, so it is not judged as that label (thumbs: the
+# thumb's last two joints; a count: every fingertip, since which fingers are raised is not labelled).
+DEFINING_LANDMARKS: dict[str, tuple[int, ...]] = {
+    "fist": (),
+    "thumbs_up": (3, 4),
+    "thumbs_down": (3, 4),
+    "point_*": (8,),
+    "v_sign": (8, 12),
+    "open_palm": (8, 12, 16, 20),
+    "ok": (4, 8, 12, 16, 20),
+}
+COUNT_LANDMARKS = (4, 8, 12, 16, 20)
+CUT_MARGIN = 0.05  # of the hand box's longer side: a tip this close to the cut loses its fingertip's pad
 DIRECTION_BOUND = ("point_*", "thumbs_up", "thumbs_down")
 SMALL_HAND_PX = 100.0
 STRETCH = 4.0 / 3.0  # a 4:3 photo squeezed into a square (as data sets and thumbnails do), either way
@@ -134,7 +179,8 @@ def items() -> list[Item]:
         for row in csv.DictReader(handle):
             n = int(row["class"][0])
             box = (float(row["xmin"]), float(row["ymin"]), float(row["xmax"]), float(row["ymax"]))
-            out.append(Item(f"webcam/{row['filename']}", _read(WEBCAM / row["filename"]), WEBCAM_POSES.get(n), n, box))
+            pose = "ok" if row["filename"] in WEBCAM_OK else WEBCAM_POSES.get(n)
+            out.append(Item(f"webcam/{row['filename']}", _read(WEBCAM / row["filename"]), pose, n, box))
     for name, ranges in VIDEO_LABELS.items():
         stills = [(index, pose) for first, last, pose in ranges for index in range(first, last + 1, VIDEO_STEP)]
         wanted = frozenset(index for index, _ in stills)
@@ -196,21 +242,65 @@ def mirror(image: np.ndarray, box: Box) -> np.ndarray:
     return np.ascontiguousarray(image[:, ::-1])
 
 
-def cut_wrist(image: np.ndarray, box: Box) -> np.ndarray:
-    """The image ends above the wrist: the lowest 30 % of the hand's box and everything below is gone."""
-    return np.ascontiguousarray(image[: max(8, int(box[3] - 0.3 * (box[3] - box[1])))])
+@dataclass(frozen=True)
+class Cut:
+    """The image ends inside the hand: everything beyond a line ``fraction`` of the hand's box in from one side is gone.
+
+    ``side``: "bottom" (the wrist's side of an upright hand), "left" or "right" of the image.
+    """
+
+    side: str
+    fraction: float
+
+    def bound_px(self, box: Box) -> float:
+        if self.side == "bottom":
+            return box[3] - self.fraction * (box[3] - box[1])
+        if self.side == "left":
+            return box[0] + self.fraction * (box[2] - box[0])
+        return box[2] - self.fraction * (box[2] - box[0])
+
+    def __call__(self, image: np.ndarray, box: Box) -> np.ndarray:
+        bound = int(self.bound_px(box))
+        if self.side == "bottom":
+            return np.ascontiguousarray(image[: max(8, bound)])
+        if self.side == "left":
+            return np.ascontiguousarray(image[:, bound:])
+        return np.ascontiguousarray(image[:, :bound])
+
+    def kept(self, points_px: np.ndarray, box: Box) -> np.ndarray:
+        """Which of ``points_px`` (N, 2) stay in the image, ``CUT_MARGIN`` of the box clear of the cut."""
+        margin = CUT_MARGIN * max(box[2] - box[0], box[3] - box[1])
+        bound = self.bound_px(box)
+        if self.side == "bottom":
+            return np.asarray(points_px[:, 1] < bound - margin)
+        if self.side == "left":
+            return np.asarray(points_px[:, 0] > bound + margin)
+        return np.asarray(points_px[:, 0] < bound - margin)
 
 
-def cut_side(side: str) -> Callable[[np.ndarray, Box], np.ndarray]:
-    """The image ends inside the hand: 20 % of its box on the left or right of the image is cut away."""
+@dataclass(frozen=True)
+class Occluder:
+    """Something in front of the hand: a flat grey bar across its box, from ``top`` to ``bottom`` of its height."""
 
-    def perturb(image: np.ndarray, box: Box) -> np.ndarray:
-        cut = 0.2 * (box[2] - box[0])
-        if side == "left":
-            return np.ascontiguousarray(image[:, int(box[0] + cut) :])
-        return np.ascontiguousarray(image[:, : int(box[2] - cut)])
+    top: float
+    bottom: float
 
-    return perturb
+    def rows_px(self, box: Box) -> tuple[float, float]:
+        height = box[3] - box[1]
+        return box[1] + self.top * height, box[1] + self.bottom * height
+
+    def __call__(self, image: np.ndarray, box: Box) -> np.ndarray:
+        top, bottom = self.rows_px(box)
+        pad = 0.1 * (box[2] - box[0])
+        hidden = image.copy()
+        hidden[max(0, int(top)) : max(0, int(bottom)), max(0, int(box[0] - pad)) : max(0, int(box[2] + pad))] = 128
+        return hidden
+
+    def kept(self, points_px: np.ndarray, box: Box) -> np.ndarray:
+        """Which of ``points_px`` (N, 2) stay in sight, ``CUT_MARGIN`` of the box clear of the bar."""
+        margin = CUT_MARGIN * max(box[2] - box[0], box[3] - box[1])
+        top, bottom = self.rows_px(box)
+        return np.asarray((points_px[:, 1] < top - margin) | (points_px[:, 1] > bottom + margin))
 
 
 def blur_jpeg(image: np.ndarray, box: Box) -> np.ndarray:
@@ -233,12 +323,18 @@ PERTURBATIONS: dict[str, Callable[[np.ndarray, Box], np.ndarray]] = {
     "rotate+45": rotate(45.0),
     "rotate-45": rotate(-45.0),
     "mirror": mirror,
-    "cut-wrist": cut_wrist,
-    "cut-left": cut_side("left"),
-    "cut-right": cut_side("right"),
+    "cut-wrist": Cut("bottom", 0.3),
+    "cut-left": Cut("left", 0.2),
+    "cut-right": Cut("right", 0.2),
     "blur-jpeg": blur_jpeg,
+    "occlude": Occluder(0.55, 0.75),
 }
 UNJUDGED_DIRECTIONS = {"rotate+45", "rotate-45"}
+# Views no camera took: MediaPipe's 3-D world landmarks of each unperturbed image turned about the
+# vertical axis (synthetic_views.turned_view), the hand seen from its side: an OK ring edge-on, a palm
+# side-on. The hand's shape is MediaPipe's reading of a real photo, not the model hand's.
+TURNS_DEG = {"turn0": 0.0, "turn+30": 30.0, "turn-30": -30.0, "turn+60": 60.0, "turn-60": -60.0}
+TURN_IMAGE_PX = (640, 480)
 
 
 # --- landmarks, cached ---------------------------------------------------------------------------------
@@ -247,7 +343,10 @@ UNJUDGED_DIRECTIONS = {"rotate+45", "rotate-45"}
 def _cache_path(perturbation: str, perception: PerceptionProfile) -> Path:
     digest = hashlib.sha256(perception.model_dump_json().encode())
     digest.update((REPO / "controller" / "perception" / "landmarker.py").read_bytes())
-    digest.update(inspect.getsource(PERTURBATIONS[perturbation]).encode())  # what the perturbation does
+    perturb = PERTURBATIONS[perturbation]
+    hides = isinstance(perturb, Cut | Occluder)
+    source = inspect.getsource(type(perturb)) + repr(perturb) if hides else inspect.getsource(perturb)
+    digest.update(source.encode())  # what the perturbation does
     digest.update(f"{perturbation} {VIDEO_STEP} {SMALL_HAND_PX} {SAMPLE_THUMBS}".encode())
     if perturbation.startswith("stretch"):
         digest.update(f"{STRETCH}".encode())
@@ -309,6 +408,26 @@ def landmarks(
     return out
 
 
+def turned_readings(original: dict[str, dict[str, object]], yaw_deg: float) -> dict[str, dict[str, object]]:
+    """Every detected hand of ``original`` seen turned ``yaw_deg`` about the vertical axis, in the readings' format."""
+    width, height = TURN_IMAGE_PX
+    out: dict[str, dict[str, object]] = {}
+    for name, entry in original.items():
+        hands = entry["hands"]
+        assert isinstance(hands, list)
+        if not hands or hands[0]["world"] is None:
+            continue
+        image_px, world_m = turned_view(np.asarray(hands[0]["world"]), yaw_deg)
+        image = np.column_stack(((image_px[:, 0] + width / 2) / width, (image_px[:, 1] + height / 2) / height))
+        hand = {
+            "handedness": hands[0]["handedness"],
+            "image": np.column_stack((image, np.zeros(len(image)))).tolist(),
+            "world": world_m.tolist(),
+        }
+        out[name] = {"w": width, "h": height, "hands": [hand]}
+    return out
+
+
 # --- scoring --------------------------------------------------------------------------------------------
 
 
@@ -326,14 +445,40 @@ class Scores:
     count_total: int = 0
 
 
+def cut_away(
+    cut: Cut | Occluder, all_items: list[Item], original: dict[str, dict[str, object]], boxes: dict[str, Box]
+) -> tuple[set[str], set[str]]:
+    """The items whose pose, and those whose finger count, ``cut`` takes away (``DEFINING_LANDMARKS``).
+
+    Read from MediaPipe's landmarks of the unperturbed image: where the label's landmarks lay before the cut.
+    """
+    poses, counts = set(), set()
+    for item in all_items:
+        box = item.box or boxes.get(item.name)
+        entry = original.get(item.name)
+        if box is None or entry is None or not entry["hands"]:
+            continue
+        hands = entry["hands"]
+        assert isinstance(hands, list)
+        points = np.asarray(hands[0]["image"])[:, :2] * (float(str(entry["w"])), float(str(entry["h"])))
+        kept = cut.kept(points, box)
+        if item.pose is not None and not kept[list(DEFINING_LANDMARKS[item.pose])].all():
+            poses.add(item.name)
+        if item.fingers and not kept[list(COUNT_LANDMARKS)].all():
+            counts.add(item.name)
+    return poses, counts
+
+
 def score(
     perturbation: str, readings: dict[str, dict[str, object]], all_items: list[Item], recognizer: PoseRecognizer,
-    verbose: bool,
+    verbose: bool, cut: tuple[set[str], set[str]] = (set(), set()),
 ) -> Scores:  # fmt: skip
+    """Pose and count right of the detected hands; ``cut``: items whose pose / count the image no longer shows."""
     truth, predicted, names = [], [], []
     count_truth, count_read, count_names = [], [], []
     scores = Scores()
     unjudged: Counter[str] = Counter()
+    cut_poses, cut_counts = cut
     for item in all_items:
         entry = readings.get(item.name)
         if entry is None:
@@ -349,14 +494,16 @@ def score(
         hand = HandObservation(h["handedness"], 1.0, frozen_array(h["image"]), world)
         estimate = recognizer.classify(hand, int(str(entry["w"])), int(str(entry["h"])))
         read = pose_group(estimate.pose.value)
-        if item.pose is not None:
+        if item.pose is not None and item.name in cut_poses:
+            unjudged[f"{item.pose} cut away -> {read}"] += 1
+        elif item.pose is not None:
             if perturbation in UNJUDGED_DIRECTIONS and item.pose in DIRECTION_BOUND:
                 unjudged[f"{item.pose} -> {read}"] += 1
             else:
                 truth.append(item.pose)
                 predicted.append(read)
                 names.append(item.name)
-        if item.fingers is not None:
+        if item.fingers is not None and item.name not in cut_counts:
             count_truth.append(f"{item.fingers} fingers")
             count_read.append(f"{estimate.fingers.count()} fingers")
             count_names.append(item.name)
@@ -367,7 +514,9 @@ def score(
     print(f"== {perturbation}: hand found in {scores.detected} of {scores.total}")
     print(report_text(poses, f"pose, {perturbation}", max_mistakes=25 if verbose else 0))
     if unjudged:
-        print(f"  not judged (diagonal direction): {dict(unjudged.most_common())}")
+        print(f"  not judged (diagonal direction, or the label's landmarks cut away): {dict(unjudged.most_common())}")
+    if cut_counts:
+        print(f"  finger count not judged (a fingertip cut away): {len(cut_counts & set(readings))} images")
     print(report_text(counts, f"finger count (webcam-fingers), {perturbation}", max_mistakes=25 if verbose else 0))
     return scores
 
@@ -384,10 +533,11 @@ def main() -> int:
     if not SHARED.is_dir():
         print(f"robustness: {SHARED} not found (the shared data); nothing to measure", file=sys.stderr)
         return 2
-    chosen = [p for p in args.only.split(",") if p] or list(PERTURBATIONS)
-    unknown = sorted(set(chosen) - set(PERTURBATIONS))
+    known = [*PERTURBATIONS, *TURNS_DEG]
+    chosen = [p for p in args.only.split(",") if p] or known
+    unknown = sorted(set(chosen) - set(known))
     if unknown:
-        parser.error(f"--only: unknown perturbation(s) {', '.join(unknown)}; choose from {', '.join(PERTURBATIONS)}")
+        parser.error(f"--only: unknown perturbation(s) {', '.join(unknown)}; choose from {', '.join(known)}")
     judge = Judge("robustness", args.goal)
     recognizer: PoseRecognizer = (
         RuleRecognizer(use_prior=not args.no_prior, use_world=args.world)
@@ -398,20 +548,37 @@ def main() -> int:
     all_items = items()
     original = landmarks("original", all_items, {}, perception, args.write_samples)
     boxes = {name: box for name, entry in original.items() if (box := _landmark_box(entry)) is not None}
-    total = Scores()
+    total, turned = Scores(), Scores()
     for perturbation in chosen:
-        readings = original if perturbation == "original" else landmarks(
-            perturbation, all_items, boxes, perception, args.write_samples
-        )  # fmt: skip
-        s = score(perturbation, readings, all_items, recognizer, args.verbose)
+        cut: tuple[set[str], set[str]] = (set(), set())
+        if perturbation in TURNS_DEG:
+            readings = turned_readings(original, TURNS_DEG[perturbation])
+        elif perturbation == "original":
+            readings = original
+        else:
+            readings = landmarks(perturbation, all_items, boxes, perception, args.write_samples)
+            perturb = PERTURBATIONS[perturbation]
+            if isinstance(perturb, Cut | Occluder):
+                cut = cut_away(perturb, all_items, original, boxes)
+        s = score(perturbation, readings, all_items, recognizer, args.verbose, cut)
         for field in ("detected", "total", "pose_right", "pose_total", "count_right", "count_total"):
-            setattr(total, field, getattr(total, field) + getattr(s, field))
-        judge.at_least(f"pose_{perturbation}", s.pose_right / max(s.pose_total, 1), 0.95)
-        judge.at_least(f"count_{perturbation}", s.count_right / max(s.count_total, 1), 0.95)
+            into = turned if perturbation in TURNS_DEG else total
+            setattr(into, field, getattr(into, field) + getattr(s, field))
+        if perturbation in TURNS_DEG:
+            print(f"turned view {perturbation} (reported): pose {s.pose_right / max(s.pose_total, 1):.3f}, "
+                  f"count {s.count_right / max(s.count_total, 1):.3f}")  # fmt: skip
+        else:
+            judge.at_least(f"pose_{perturbation}", s.pose_right / max(s.pose_total, 1), 0.95)
+            judge.at_least(f"count_{perturbation}", s.count_right / max(s.count_total, 1), 0.95)
         print()
-    print(f"all perturbations: hand found in {total.detected} of {total.total} ({total.detected / total.total:.3f})")
-    judge.at_least("pose_overall", total.pose_right / max(total.pose_total, 1), 0.97)
-    judge.at_least("count_overall", total.count_right / max(total.count_total, 1), 0.95)
+    if total.total:
+        print(
+            f"image perturbations: hand found in {total.detected} of {total.total} ({total.detected / total.total:.3f})"
+        )
+        judge.at_least("pose_overall", total.pose_right / max(total.pose_total, 1), 0.97)
+        judge.at_least("count_overall", total.count_right / max(total.count_total, 1), 0.95)
+    if turned.total:
+        print(f"turned views (reported, not judged): pose right {turned.pose_right / max(turned.pose_total, 1):.3f}")
     return judge.verdict()
 
 
