@@ -21,8 +21,8 @@ from controller.messages import Pose
 from controller.perception.camera import CameraModel
 from controller.perception.model import bundle_problem, cached_model_path
 from controller.perception.recording import RecordingWriter
+from controller.shared_data import SHARED_DATA, shared_data_missing
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 needs_landmarker = pytest.mark.skipif(
     bundle_problem(cached_model_path()) is not None, reason="no hand landmarker bundle (run `handpilot setup`)"
 )
@@ -93,9 +93,10 @@ def test_that_bad_labels_and_inputs_are_usage_errors(tmp_path: Path, capsys: pyt
 
 @needs_landmarker
 def test_that_real_thumbs_up_photos_are_thumbs_up(capsys: pytest.CaptureFixture[str]) -> None:
-    images = SHARED / "images" / "mediapipe-samples"
-    if not images.is_dir():
-        pytest.skip("../shared/data not found")
+    images = SHARED_DATA / "images" / "mediapipe-samples"
+    missing = shared_data_missing(images)
+    if missing:
+        pytest.skip(missing)
     assert main(["classify", str(images / "thumbs-up.png"), str(images / "hand_thumb_up.jpg"), "--json"]) == 0
     poses = [json.loads(line)["hands"][0]["pose"] for line in capsys.readouterr().out.splitlines()]
     assert poses == ["thumbs_up", "thumbs_up"]
@@ -103,9 +104,10 @@ def test_that_real_thumbs_up_photos_are_thumbs_up(capsys: pytest.CaptureFixture[
 
 @needs_landmarker
 def test_that_labelled_image_folders_are_scored(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    images = SHARED / "images" / "mediapipe-samples"
-    if not images.is_dir():
-        pytest.skip("../shared/data not found")
+    images = SHARED_DATA / "images" / "mediapipe-samples"
+    missing = shared_data_missing(images)
+    if missing:
+        pytest.skip(missing)
     labels = tmp_path / "labels.csv"
     labels.write_text("filename,label\nthumbs-up.png,thumbs_up\nhand_victory.jpg,v_sign\n")
     assert main(["gestures", "eval", str(images), "--labels", str(labels), "--png", str(tmp_path / "c.png")]) == 0
@@ -117,9 +119,10 @@ def test_that_labelled_image_folders_are_scored(tmp_path: Path, capsys: pytest.C
 def test_that_a_csv_of_files_and_labels_and_finger_count_folders_are_scored(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    webcam = SHARED / "images" / "webcam-fingers"
-    if not webcam.is_dir():
-        pytest.skip("../shared/data not found")
+    webcam = SHARED_DATA / "images" / "webcam-fingers"
+    missing = shared_data_missing(webcam)
+    if missing:
+        pytest.skip(missing)
     rows = [line.split(",") for line in (webcam / "labels.csv").read_text().splitlines()[1:]]
     picked = {n: [r[0] for r in rows if r[3].startswith(f"{n}-")][:2] for n in (0, 1, 5)}  # filename,...,class
     photos = tmp_path / "photos"
@@ -153,9 +156,10 @@ def test_that_a_missing_input_is_a_usage_error(tmp_path: Path, capsys: pytest.Ca
 
 @needs_landmarker
 def test_that_classify_shows_its_progress_on_a_terminal_while_json_goes_to_a_pipe(tmp_path: Path) -> None:
-    images = SHARED / "images" / "mediapipe-samples"
-    if not images.is_dir():
-        pytest.skip("../shared/data not found")
+    images = SHARED_DATA / "images" / "mediapipe-samples"
+    missing = shared_data_missing(images)
+    if missing:
+        pytest.skip(missing)
     folder = tmp_path / "photos"
     folder.mkdir()
     for name in ("thumbs-up.png", "hand_thumb_up.jpg"):

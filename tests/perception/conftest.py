@@ -9,14 +9,14 @@ import pytest
 from controller.errors import HandpilotError
 from controller.perception.model import resolve_model_path
 from controller.profile import Profile, load_profile
-
-SHARED_DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+from controller.shared_data import SHARED_DATA, shared_data_missing
 
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
-    if not SHARED_DATA.is_dir():
-        pytest.skip("../shared/data not found (the real images and videos these tests need live there)")
+    missing = shared_data_missing()
+    if missing:
+        pytest.skip(missing)
     return SHARED_DATA
 
 

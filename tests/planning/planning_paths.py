@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from controller.messages import FloatArray, Trajectory, frozen_array
+from controller.shared_data import SHARED_DATA, shared_data_missing
 from controller.sim.synthetic_hand import shape_path
 
-SEED_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "trajectories" / "seed-thesis"
+SEED_DIR = SHARED_DATA / "trajectories" / "seed-thesis"
 
 
 def shape(name: str, duration_s: float = 6.0, size_m: float = 0.25) -> Trajectory:
@@ -20,8 +21,9 @@ def shape(name: str, duration_s: float = 6.0, size_m: float = 0.25) -> Trajector
 
 def seed_file(name: str) -> Path:
     path = SEED_DIR / name
-    if not path.exists():
-        pytest.skip(f"{path} not found (the seed trajectories live in ../shared/data)")
+    missing = shared_data_missing(path)
+    if missing:
+        pytest.skip(missing)
     return path
 
 

@@ -20,9 +20,10 @@ from controller.hands.hand_body import (
 )
 from controller.hands.hand_model import OK_SIGN, OPEN_PALM, PALM_CENTRE_INDICES, RELAXED, hand_landmarks_m
 from controller.perception.recording import load_recording
+from controller.shared_data import SHARED_DATA, shared_data_missing
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
-THUMB_UP_PHOTO = SHARED / "images" / "mediapipe-samples" / "hand_thumb_up.jpg"
+THUMB_UP_PHOTO = SHARED_DATA / "images" / "mediapipe-samples" / "hand_thumb_up.jpg"
+THUMB_UP_MISSING = shared_data_missing(THUMB_UP_PHOTO)
 
 
 def _bone_lengths(points: np.ndarray) -> np.ndarray:
@@ -110,7 +111,7 @@ def test_that_synth_takes_a_varied_hand_and_a_hand_file(tmp_path: Path, capsys: 
     assert "--hand" in capsys.readouterr().err
 
 
-@pytest.mark.skipif(not THUMB_UP_PHOTO.is_file(), reason="../shared/data (the MediaPipe sample photos) is not here")
+@pytest.mark.skipif(THUMB_UP_MISSING is not None, reason=str(THUMB_UP_MISSING))
 def test_that_a_hand_from_a_real_photo_builds_a_plausible_hand(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

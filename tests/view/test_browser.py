@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+from controller.shared_data import SHARED_DATA, shared_data_missing
 from controller.view.chromium import Chromium, find_chromium
 
 CHROMIUM = find_chromium()
@@ -114,10 +115,11 @@ def test_that_the_page_follows_a_replay_from_idle_to_executing_with_the_plan_sho
     assert "landing" in summary["states_visited"]
 
 
-VIDEO = Path(__file__).resolve().parents[3] / "shared" / "data" / "video" / "open_hand_moving_640x360.mp4"
+VIDEO = SHARED_DATA / "video" / "open_hand_moving_640x360.mp4"
+VIDEO_MISSING = shared_data_missing(VIDEO)
 
 
-@pytest.mark.skipif(not VIDEO.exists(), reason=f"{VIDEO} not found (the team's shared data)")
+@pytest.mark.skipif(VIDEO_MISSING is not None, reason=str(VIDEO_MISSING))
 def test_that_a_live_source_shows_its_camera_image_under_the_skeleton(tmp_path: Path) -> None:
     with Chromium(CHROMIUM or "") as browser:
         run = Run(["--source", f"video:{VIDEO}", "--backend", "sim", "--view", "127.0.0.1:0",

@@ -53,13 +53,14 @@ from controller.perception.live_feed import LiveFeed
 from controller.perception.replay_feed import ReplayFeed
 from controller.profile import Profile, load_profile
 from controller.scheduling import keep_loop_off_the_perception_core, set_realtime_priority
+from controller.shared_data import SHARED_DATA
 from controller.sim.interaction import write_interaction
 from controller.trajectory.hand_reader import HandReader
 from controller.view.chromium import Chromium, find_chromium
 from controller.view.hub import ViewHub
 
 ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_VIDEO = ROOT.parent / "shared" / "data" / "video" / "open_hand_moving_640x360.mp4"
+DEFAULT_VIDEO = SHARED_DATA / "video" / "open_hand_moving_640x360.mp4"
 
 
 class ReadOnTheLoop:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import csv
 import time
-from pathlib import Path
 
 import cv2
 from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
@@ -26,16 +25,18 @@ from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this
 from controller.perception.landmarker import Landmarker
 from controller.perception.quiet import native_stderr_silenced
 from controller.profile import load_profile
+from controller.shared_data import SHARED_DATA, shared_data_missing
 
-FOLDER = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "images" / "webcam-fingers"
+FOLDER = SHARED_DATA / "images" / "webcam-fingers"
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_goal_arguments(parser)
     judge = Judge("detection_rate", parser.parse_args().goal)
-    if not FOLDER.is_dir():
-        raise SystemExit(f"{FOLDER} not found")
+    missing = shared_data_missing(FOLDER)
+    if missing:
+        raise SystemExit(missing)
     with (FOLDER / "labels.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     images = [cv2.imread(str(FOLDER / row["filename"])) for row in rows]

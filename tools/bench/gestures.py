@@ -61,15 +61,15 @@ from controller.gestures.prior import PRIOR_PATH  # noqa: E402
 from controller.messages import FloatArray, HandObservation, frozen_array  # noqa: E402
 from controller.profile import PerceptionProfile  # noqa: E402
 from controller.report.plots import save_figure  # noqa: E402
+from controller.shared_data import SHARED_DATA, shared_data_missing  # noqa: E402
 from tools.gesture_figures import draw_skeleton  # noqa: E402
 
-SHARED = REPO.parent / "shared" / "data"
-KAZUHITO = SHARED / "landmarks" / "kazuhito00" / "keypoint.csv"
-WEBCAM = SHARED / "images" / "webcam-fingers"
+KAZUHITO = SHARED_DATA / "landmarks" / "kazuhito00" / "keypoint.csv"
+WEBCAM = SHARED_DATA / "images" / "webcam-fingers"
 FIGURES = REPO / "docs" / "figures"
 KAZUHITO_CLASSES = {0: "open", 1: "close", 2: "pointer"}
 TURNED_BACK_STRAIGHTNESS = 0.85  # an index this straight is no curled finger (a curled one keeps ~0.45)
-VIDEOS = SHARED / "video"
+VIDEOS = SHARED_DATA / "video"
 # (first frame, last frame, pose) per video, labelled by eye from contact sheets; frames between
 # the ranges are transitions (half-closed hands, the hand entering) and are not scored.
 VIDEO_LABELS: dict[str, tuple[tuple[int, int, str], ...]] = {
@@ -393,8 +393,9 @@ def main() -> int:
         perception = PerceptionProfile.model_validate(settings)
     except ValueError as exc:  # pydantic's ValidationError is a ValueError
         parser.error(f"--perception: {exc}")
-    if not SHARED.is_dir():
-        print("../shared/data not found", file=sys.stderr)
+    missing = shared_data_missing()
+    if missing:
+        print(missing, file=sys.stderr)
         return 2
     rules = RuleRecognizer(
         use_world=args.world, use_prior=not args.no_prior, prior_file=args.prior, use_model_fit=args.model_fit

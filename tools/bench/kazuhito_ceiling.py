@@ -35,6 +35,7 @@ from controller.gestures.features import features_from_points
 from controller.gestures.model import train_model
 from controller.gestures.prior import canonical_features
 from controller.messages import Pose
+from controller.shared_data import shared_data_missing
 from tools.bench.gestures import KAZUHITO, KAZUHITO_CLASSES, index_turned_back, kazuhito_points
 
 FOLDS = 10
@@ -45,8 +46,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_goal_arguments(parser)
     judge = Judge("kazuhito_ceiling", parser.parse_args().goal)
-    if not KAZUHITO.is_file():
-        print(f"{KAZUHITO} not found (../shared/data is needed)", file=sys.stderr)
+    missing = shared_data_missing(KAZUHITO)
+    if missing:
+        print(missing, file=sys.stderr)
         return 2
     data = np.loadtxt(KAZUHITO, delimiter=",")
     labels = data[:, 0].astype(int)

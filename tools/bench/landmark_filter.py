@@ -18,7 +18,6 @@ adds at most one 30 fps frame of lag (33 ms) and never raises the jitter of a st
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
@@ -29,8 +28,8 @@ from controller.perception.landmarker import Landmarker
 from controller.perception.quiet import native_stderr_silenced
 from controller.perception.sources import VideoFileSource
 from controller.profile import LandmarkFilterProfile, load_profile
+from controller.shared_data import SHARED_DATA, shared_data_missing
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 VIDEOS = ("open_hand_moving_640x360.mp4", "raise_fist_thumbsup_1280x720.mp4", "selfie_palm_fist_wave_720x1280_hevc.mp4")
 STILL_SPEED_PX_PER_S = 25.0
 
@@ -81,8 +80,9 @@ def main() -> int:
     add_goal_arguments(parser)
     args = parser.parse_args()
     judge = Judge("landmark_filter", args.goal)
-    if not DATA.is_dir():
-        raise SystemExit(f"{DATA} not found: the benchmark runs on the shared videos")
+    missing = shared_data_missing()
+    if missing:
+        raise SystemExit(missing)
     profile = load_profile()
     settings = [profile.perception.filter]
     if args.sweep:
@@ -94,7 +94,7 @@ def main() -> int:
         for name in VIDEOS:
             raw = []
             with (
-                VideoFileSource(DATA / "video" / name) as source,
+                VideoFileSource(SHARED_DATA / "video" / name) as source,
                 Landmarker(profile.perception, "video") as landmarker,
             ):
                 raw = [landmarker.detect(f.image_bgr, f.t_s, f.index, name) for f in source]

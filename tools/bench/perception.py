@@ -38,14 +38,14 @@ from controller.perception.model import resolve_model_path
 from controller.perception.quiet import native_stderr_silenced
 from controller.perception.sources import VideoFileSource
 from controller.profile import Profile, load_profile
+from controller.shared_data import SHARED_DATA, shared_data_missing
 from controller.trajectory.hand_reader import HandReader
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 VIDEOS = ("open_hand_moving_640x360.mp4", "raise_fist_thumbsup_1280x720.mp4", "selfie_palm_fist_wave_720x1280_hevc.mp4")
 
 
 def _decode(name: str) -> list[tuple[np.ndarray, float]]:
-    with VideoFileSource(DATA / "video" / name) as source:
+    with VideoFileSource(SHARED_DATA / "video" / name) as source:
         return [(frame.image_bgr, frame.t_s) for frame in source]
 
 
@@ -144,12 +144,12 @@ def live_drops(profile: Profile, judge: Judge) -> None:
     single = stream.model_copy(
         update={"perception": stream.perception.model_copy(update={"image_mirror_ensemble": not ensemble})}
     )
-    stills = str(DATA / "images" / "webcam-fingers")
+    stills = str(SHARED_DATA / "images" / "webcam-fingers")
     for key, label, source, settings in (
         (
             "video",
             "HEVC 720x1280 video, 30 fps",
-            str(DATA / "video" / "selfie_palm_fist_wave_720x1280_hevc.mp4"),
+            str(SHARED_DATA / "video" / "selfie_palm_fist_wave_720x1280_hevc.mp4"),
             stream,
         ),
         (
@@ -181,8 +181,9 @@ def main() -> int:
     add_goal_arguments(parser)
     args = parser.parse_args()
     judge = Judge("perception", args.goal)
-    if not DATA.is_dir():
-        raise SystemExit(f"{DATA} not found: the benchmark runs on the shared videos")
+    missing = shared_data_missing()
+    if missing:
+        raise SystemExit(missing)
     profile = load_profile()
     with native_stderr_silenced():
         cost_ratio(profile, args.rounds, judge)

@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from pathlib import Path
 
 import numpy as np
 from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
@@ -43,9 +42,10 @@ from controller.planning.seed_paths import SEED_THESIS_FILES, load_seed_trajecto
 from controller.planning.tracker import make_tracker
 from controller.planning.volume import fit_into_volume, hover_point, wall_margin_m
 from controller.profile import ControlProfile, Profile, SimProfile
+from controller.shared_data import SHARED_DATA
 from controller.sim.synthetic_hand import SHAPES, shape_path
 
-SEED_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "trajectories" / "seed-thesis"
+SEED_DIR = SHARED_DATA / "trajectories" / "seed-thesis"
 DRIFTS_MPS = (0.0, 0.002, 0.005)  # the simulator's unobservable drift, m/s std: none, and the two candidates
 # Goals per simulator drift (m/s): the worst closed-loop flight and the mean (issue 16: at the default drift a mean
 # <= 2 cm, none over 4 cm). At 0.005 m/s only safety is judged: no tracker fed by the Tello's own telemetry holds

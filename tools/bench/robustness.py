@@ -80,12 +80,12 @@ from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRe
 from controller.gestures.synthetic_views import turned_view  # noqa: E402
 from controller.messages import HandObservation, frozen_array  # noqa: E402
 from controller.profile import PerceptionProfile  # noqa: E402
+from controller.shared_data import SHARED_DATA, shared_data_missing  # noqa: E402
 from tools.bench.gestures import VIDEO_LABELS  # noqa: E402
 
-SHARED = REPO.parent / "shared" / "data"
-WEBCAM = SHARED / "images" / "webcam-fingers"
-SAMPLES = SHARED / "images" / "mediapipe-samples"
-VIDEOS = SHARED / "video"
+WEBCAM = SHARED_DATA / "images" / "webcam-fingers"
+SAMPLES = SHARED_DATA / "images" / "mediapipe-samples"
+VIDEOS = SHARED_DATA / "video"
 SAMPLE_THUMBS = ("thumbs-up.png", "hand_thumb_up.jpg")
 VIDEO_STEP = 4  # every 4th frame of a labelled range becomes a still
 WEBCAM_POSES = {0: "fist", 1: "point_*", 2: "v_sign", 5: "open_palm"}
@@ -530,8 +530,9 @@ def main() -> int:
     parser.add_argument("--write-samples", type=Path, default=None, help="save every 40th perturbed image here")
     add_goal_arguments(parser)
     args = parser.parse_args()
-    if not SHARED.is_dir():
-        print(f"robustness: {SHARED} not found (the shared data); nothing to measure", file=sys.stderr)
+    missing = shared_data_missing()
+    if missing:
+        print(f"robustness: {missing}; nothing to measure", file=sys.stderr)
         return 2
     known = [*PERTURBATIONS, *TURNS_DEG]
     chosen = [p for p in args.only.split(",") if p] or known

@@ -39,6 +39,7 @@ from controller.messages import FloatArray, HandFrame, Trajectory, frozen_array
 from controller.perception.camera import CameraModel
 from controller.perception.recording import RecordingHeader
 from controller.profile import Profile, TrajectoryProfile
+from controller.shared_data import SHARED_DATA
 from controller.sim.synthetic_hand import SHAPES, shape_path, synthesize
 from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR
 from controller.trajectory.diagnostics import ridge_degree_table, smoothing_residuals, truth_errors
@@ -242,7 +243,7 @@ def bench_timing(repeats: int, judge: Judge) -> None:
           f"p99 {float(np.percentile(pose_ms, 99)):.2f} ms over {len(pose_ms)} frames")  # fmt: skip
 
 
-SEED_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "trajectories" / "seed-thesis"
+SEED_DIR = SHARED_DATA / "trajectories" / "seed-thesis"
 VARIED_GOALS_M = (0.008, 0.012)  # shape rmse: median, 90th percentile
 
 

@@ -30,8 +30,9 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from controller.profile import PerceptionProfile  # noqa: E402
+from controller.shared_data import shared_data_missing  # noqa: E402
 from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR  # noqa: E402
-from tools.bench.gestures import SHARED, video_landmarks, webcam_landmarks  # noqa: E402
+from tools.bench.gestures import video_landmarks, webcam_landmarks  # noqa: E402
 
 RIGID = [0, 1, 5, 9, 13, 17]
 LAG_FRAMES = 10  # 0.4 s at 25 fps, 0.33 s at 30
@@ -51,8 +52,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_goal_arguments(parser)
     args = parser.parse_args()
-    if not SHARED.is_dir():
-        print(f"world_error: {SHARED} not found (the shared data); nothing to measure", file=sys.stderr)
+    missing = shared_data_missing()
+    if missing:
+        print(f"world_error: {missing}; nothing to measure", file=sys.stderr)
         return 2
     judge = Judge("world_error", args.goal)
     perception = PerceptionProfile()
