@@ -34,6 +34,8 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parents[2]
 MASTER_START_S = 30.0
 PR_SET_PDEATHSIG = 1  # prctl(2)
+# Looked up here, not in the forked child of a threaded pytest; Linux's (elsewhere the other exits still stop roscore).
+_PRCTL = getattr(ctypes.CDLL(None, use_errno=True), "prctl", None)
 _names = itertools.count()
 
 
@@ -58,7 +60,7 @@ def _free_tcp_port() -> int:
 
 def die_with_parent() -> None:
     """In a child between fork and exec: the kernel sends it SIGTERM when pytest dies, even by SIGKILL."""
-    if ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM) != 0:
+    if _PRCTL is not None and _PRCTL(PR_SET_PDEATHSIG, signal.SIGTERM) != 0:
         os._exit(127)  # pragma: no cover - prctl is Linux's and never fails with these arguments
 
 
