@@ -12,7 +12,13 @@ from gesture_hands import HEIGHT_PX, WIDTH_PX, observe
 
 from controller.gestures.poses import RuleRecognizer
 from controller.gestures.prior import PosePrior, canonical_features, shipped_prior
-from controller.gestures.synthetic_views import FAMILIES, in_between_views, sample_views
+from controller.gestures.synthetic_views import (
+    FAMILIES,
+    FOCAL_PX,
+    in_between_views,
+    sample_views,
+    turned_view,
+)
 from controller.messages import FingerStates, HandObservation, Pose, frozen_array
 
 FAMILY_OF = {Pose.OPEN_PALM: "open", Pose.FIST: "fist", Pose.THUMBS_UP: "fist", Pose.THUMBS_DOWN: "fist"}
@@ -33,6 +39,19 @@ def test_that_synthetic_views_are_reproducible_and_cover_every_family() -> None:
     assert all(np.array_equal(a, b) for a, b in zip(points, again_points, strict=True))
     assert set(families) == set(FAMILIES) and points[0].shape == (21, 2)
     assert not np.array_equal(points[0], sample_views(1, seed=8)[1][0])
+
+
+def test_that_a_turned_view_keeps_the_hands_shape_and_shows_a_palm_edge_on_at_90_degrees() -> None:
+    hand = observe("open_palm")
+    world = np.asarray(hand.world_m)
+    front, unturned = turned_view(world, 0.0)
+    assert np.allclose(unturned, world)
+    assert np.allclose(front, FOCAL_PX * world[:, :2] / (world[:, 2:3] + 0.5))
+    side_px, turned = turned_view(world, 90.0)
+    distances = np.linalg.norm(world[:, None] - world[None], axis=2)
+    assert np.allclose(np.linalg.norm(turned[:, None] - turned[None], axis=2), distances)  # a rigid turn
+    knuckles = [5, 9, 13, 17]  # nearly in a line across the palm: edge-on, they stack up in x
+    assert np.ptp(side_px[knuckles, 0]) < 0.35 * np.ptp(front[knuckles, 0])
 
 
 def test_that_canonical_features_ignore_position_size_roll_and_mirror_image() -> None:
