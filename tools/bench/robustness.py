@@ -17,7 +17,9 @@ Images (never copied into the repository; landmarks cached under $TMPDIR/handpil
   3-hands (the thumb lies across the curled index) and the 4-hands are scored for their count only.
   The count is scored for all.
 - stills of the shared videos (every 4th frame of the ranges labelled by eye in tools/bench/gestures.py:
-  open palm, fist, thumbs up), the hand's box from MediaPipe's landmarks of the unperturbed frame.
+  open palm, fist, thumbs up; a frame that the per-frame labels, VIDEO_SHAPES, call something else, a
+  transition, is left out: selfie frame 28, the first closing frame), the hand's box from MediaPipe's
+  landmarks of the unperturbed frame.
 - the MediaPipe sample thumbs-ups (one hand each).
 
 Perturbations (each from the unperturbed image): ``small`` (the whole image scaled so the hand is
@@ -81,7 +83,7 @@ from controller.gestures.synthetic_views import turned_view  # noqa: E402
 from controller.messages import HandObservation, frozen_array  # noqa: E402
 from controller.profile import PerceptionProfile  # noqa: E402
 from controller.shared_data import SHARED_DATA, shared_data_missing  # noqa: E402
-from tools.bench.gestures import VIDEO_LABELS  # noqa: E402
+from tools.bench.gestures import VIDEO_LABELS, VIDEO_SHAPES  # noqa: E402
 
 WEBCAM = SHARED_DATA / "images" / "webcam-fingers"
 SAMPLES = SHARED_DATA / "images" / "mediapipe-samples"
@@ -172,6 +174,14 @@ def _video_frame(path: Path, index: int, wanted: frozenset[int]) -> Callable[[],
     return load
 
 
+def _shown(video: str, index: int) -> str | None:
+    """What the hand shows in frame ``index`` of ``video`` by the per-frame labels (VIDEO_SHAPES), if labelled."""
+    for first, last, shape in VIDEO_SHAPES.get(video, ()):
+        if first <= index <= last:
+            return shape
+    return None
+
+
 def items() -> list[Item]:
     """Every labelled image of the shared data this bench perturbs."""
     out = []
@@ -182,7 +192,12 @@ def items() -> list[Item]:
             pose = "ok" if row["filename"] in WEBCAM_OK else WEBCAM_POSES.get(n)
             out.append(Item(f"webcam/{row['filename']}", _read(WEBCAM / row["filename"]), pose, n, box))
     for name, ranges in VIDEO_LABELS.items():
-        stills = [(index, pose) for first, last, pose in ranges for index in range(first, last + 1, VIDEO_STEP)]
+        stills = [
+            (index, pose)
+            for first, last, pose in ranges
+            for index in range(first, last + 1, VIDEO_STEP)
+            if _shown(name, index) == pose  # a frame the per-frame labels call a transition is no still of the pose
+        ]
         wanted = frozenset(index for index, _ in stills)
         for index, pose in stills:
             out.append(Item(f"video/{name}#{index}", _video_frame(VIDEOS / name, index, wanted), pose, None, None))
