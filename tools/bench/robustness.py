@@ -35,8 +35,8 @@ A cut or a bar that takes away what defines the label no longer shows that label
 judged for its pose when a landmark defining it (``DEFINING_LANDMARKS``: a thumbs pose's thumb tip
 and IP joint, a pointing index's tip, the V's two tips, the palm's four fingertips, the OK's five
 tips) lay, in MediaPipe's reading of the unperturbed image, in the part taken away or within
-``CUT_MARGIN`` of it; its count is not judged when any fingertip did (which fingers are raised is not
-labelled). Both are reported. (The bench used to judge a thumbs-up whose thumb ``cut-right`` had
+``CUT_MARGIN`` of it; its count (but a fist's 0) is not judged when any fingertip did (which fingers are
+raised is not labelled). Both are reported. (The bench used to judge a thumbs-up whose thumb ``cut-right`` had
 taken away as a thumbs-up.)
 
 Turned views (``turn0``, ``turn±30``, ``turn±60``, reported, not judged): no camera takes them.
