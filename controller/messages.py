@@ -150,6 +150,9 @@ class HandPose:
     position_m: FloatArray  # (3,) palm centre: mean of wrist and the four finger MCP joints
     rotation: FloatArray  # (3, 3) hand-to-camera rotation; column 2 is the palm normal
     method: str = "pnp"
+    # (21, 2) the landmarks' undistorted image directions (x/z, y/z) PnP solved from, so that a drawn path
+    # can be solved again against the hand learned over the whole drawing (controller/trajectory/path.py)
+    rays: FloatArray | None = None
 
     @property
     def normal(self) -> FloatArray:

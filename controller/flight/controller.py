@@ -490,7 +490,7 @@ class FlightController:
         if hand.frame.frame_index == capture.last_frame_index:
             return  # the same frame seen on a second tick adds nothing
         capture.last_frame_index = hand.frame.frame_index
-        capture.recorder.add(hand.t_s, hand.palm)
+        capture.recorder.add(hand.t_s, hand.palm, hand.frame.hand)
 
     def _submit_plan(self, capture: _Capture) -> None:
         """Hand the drawn path to the planner, off the tick (it starts where the drone is when aloft)."""

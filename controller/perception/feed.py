@@ -74,5 +74,6 @@ def retimed(reading: HandReading, t_s: float) -> HandReading:
             position_m=frozen_array(palm.position_m, (3,)),  # frozen again: a pipe's copy is writable
             rotation=frozen_array(palm.rotation, (3, 3)),
             method=palm.method,
+            rays=None if palm.rays is None else frozen_array(palm.rays, (-1, 2)),
         )
     return HandReading(dataclasses.replace(reading.frame, t_s=t_s), reading.pose, palm)

@@ -35,13 +35,13 @@ def scale_from_recording(recording: Path, distance_m: float) -> tuple[float, int
     if not 0.1 <= distance_m <= 3.0:
         raise UsageError(f"--distance-m {distance_m:g} is outside 0.1-3 m")
     header, frames = load_recording(recording)
+    hands = [(frame.t_s, frame.hand) for frame in frames if frame.hand is not None]
+    # The hand a drawn path is finally fitted against (path.py): learned from all the open palm's frames at once.
+    open_hand = OpenHandEstimator()
+    open_hand.learn(hand for _, hand in hands)
     depths = []
-    open_hand = OpenHandEstimator()  # the hand the daemon fits, learned as the daemon learns it (an open palm)
-    for frame in frames:
-        if frame.hand is None:
-            continue
-        open_hand.update(frame.hand, True)
-        pose = estimate_hand_pose(frame.hand, header.camera, frame.t_s, 1.0, open_hand.object_m(frame.hand.handedness))
+    for t_s, hand in hands:
+        pose = estimate_hand_pose(hand, header.camera, t_s, 1.0, open_hand.object_for(hand))
         if pose is not None:
             depths.append(float(np.linalg.norm(pose.position_m)))
     if len(depths) < MIN_FRAMES:

@@ -56,6 +56,5 @@ class HandReader:
             return HandReading(frame)
         pose = self.recognizer.classify(hand, frame.width_px, frame.height_px)
         self._open_hand.update(hand, pose.pose is Pose.OPEN_PALM)
-        hand_m = self._open_hand.object_m(hand.handedness)
-        palm = estimate_hand_pose(hand, camera, frame.t_s, self.hand_size_scale, hand_m)
+        palm = estimate_hand_pose(hand, camera, frame.t_s, self.hand_size_scale, self._open_hand.object_for(hand))
         return HandReading(frame, pose, palm)

@@ -18,11 +18,24 @@ from controller.messages import FloatArray, HandObservation, HandPose, frozen_ar
 from controller.perception.camera import CameraModel
 
 MAX_REPROJECTION_FRACTION = 0.12  # RMS reprojection error beyond this share of the hand's image size: no pose
+_IDENTITY = np.eye(3)  # PnP on rays: the intrinsics are already applied
 
 
 def image_points_px(hand: HandObservation, camera: CameraModel) -> FloatArray:
     """The 21 landmarks in pixels of the camera's image."""
     return np.column_stack([hand.image[:, 0] * camera.width_px, hand.image[:, 1] * camera.height_px])
+
+
+def image_rays(hand: HandObservation, camera: CameraModel) -> FloatArray:
+    """The 21 landmarks' undistorted image directions (x/z, y/z): what PnP fits, free of the camera's intrinsics."""
+    pixels = image_points_px(hand, camera)
+    if not camera.distortion:
+        return np.column_stack(
+            [(pixels[:, 0] - camera.cx_px) / camera.fx_px, (pixels[:, 1] - camera.cy_px) / camera.fy_px]
+        )
+    distortion = np.asarray(camera.distortion, dtype=np.float64)
+    undistorted = cv2.undistortPoints(pixels.reshape(-1, 1, 2), camera.matrix, distortion)
+    return np.asarray(undistorted.reshape(-1, 2), dtype=np.float64)
 
 
 def estimate_hand_pose(
@@ -38,26 +51,33 @@ def estimate_hand_pose(
     landmarks (the user's open hand from ``OpenHandEstimator``, palm_shape.py) or the 6 rigid palm
     points (``RIGID_PALM_INDICES``); default the model hand's rigid palm.
     """
-    pixels = image_points_px(hand, camera)
     hand_m = model_palm_m(hand.handedness) if object_m is None else np.asarray(object_m, dtype=np.float64)
-    indices = list(range(len(pixels))) if len(hand_m) == len(pixels) else list(RIGID_PALM_INDICES)
-    image_px = pixels[indices]
-    object_m = hand_m * hand_size_scale
-    centre_object_m = np.zeros(3)  # both objects have the palm centre at their origin
-    distortion = np.asarray(camera.distortion, dtype=np.float64) if camera.distortion else None
-    ok, rvec, tvec = cv2.solvePnP(object_m, image_px, camera.matrix, distortion, flags=cv2.SOLVEPNP_SQPNP)
+    return solve_palm_pose(image_rays(hand, camera), hand_m, t_s, hand_size_scale)
+
+
+def solve_palm_pose(
+    rays: FloatArray, object_m: FloatArray, t_s: float, hand_size_scale: float = 1.0
+) -> HandPose | None:
+    """PnP of the metric hand ``object_m`` (21 landmarks, or the 6 rigid palm points) against the 21
+    landmarks' rays (``image_rays``); None when no plausible pose fits. The pose keeps the rays."""
+    indices = list(range(len(rays))) if len(object_m) == len(rays) else list(RIGID_PALM_INDICES)
+    image = np.ascontiguousarray(rays[indices], dtype=np.float64)
+    scaled_m = np.ascontiguousarray(object_m * hand_size_scale, dtype=np.float64)
+    ok, rvec, tvec = cv2.solvePnP(scaled_m, image, _IDENTITY, None, flags=cv2.SOLVEPNP_SQPNP)
     if not ok:
         return None
-    rvec, tvec = cv2.solvePnPRefineLM(object_m, image_px, camera.matrix, distortion, rvec, tvec)
+    rvec, tvec = cv2.solvePnPRefineLM(scaled_m, image, _IDENTITY, None, rvec, tvec)
     rotation = np.asarray(cv2.Rodrigues(rvec)[0], dtype=np.float64)
-    translation = tvec.reshape(3)
-    projected, _ = cv2.projectPoints(object_m, rvec, tvec, camera.matrix, distortion)
-    residual_px = float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - image_px) ** 2, axis=1))))
-    span_px = float(np.linalg.norm(pixels.max(axis=0) - pixels.min(axis=0)))
-    centre_m = rotation @ centre_object_m + translation
-    if centre_m[2] <= 0 or residual_px > MAX_REPROJECTION_FRACTION * span_px:
+    centre_m = tvec.reshape(3)  # the object has the palm centre at its origin
+    projected, _ = cv2.projectPoints(scaled_m, rvec, tvec, _IDENTITY, None)
+    residual = float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - image) ** 2, axis=1))))
+    span = float(np.linalg.norm(rays.max(axis=0) - rays.min(axis=0)))
+    if centre_m[2] <= 0 or residual > MAX_REPROJECTION_FRACTION * span:
         return None
-    orientation = rotation  # the palm's axes are the hand frame's
     return HandPose(
-        t_s=t_s, position_m=frozen_array(centre_m, (3,)), rotation=frozen_array(orientation, (3, 3)), method="pnp"
+        t_s=t_s,
+        position_m=frozen_array(centre_m, (3,)),
+        rotation=frozen_array(rotation, (3, 3)),  # the palm's axes are the hand frame's
+        method="pnp",
+        rays=frozen_array(rays, (-1, 2)),
     )

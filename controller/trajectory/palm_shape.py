@@ -14,12 +14,13 @@ frames seen so far is the object PnP fits.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.hands.hand_model import OPEN_PALM, hand_landmarks_m, model_palm_m
-from controller.messages import FloatArray, HandObservation
+from controller.hands.hand_model import OPEN_PALM, RIGID_PALM_INDICES, hand_landmarks_m, model_palm_m
+from controller.messages import LANDMARK_COUNT, FloatArray, HandObservation, frozen_array
 
 OPEN_HAND_HISTORY_FRAMES = 900  # 30 s at 30 fps: long enough to average the slow breathing out
 # Within one open-palm stretch only its first frames teach at once (the 0.4 s hold that starts a capture,
@@ -34,19 +35,18 @@ PRIOR_FRAMES = 30
 # of the bones, the least of the four): a real open palm's are 0.90-0.97 (10th-90th percentile on the
 # shared open-hand video), a hand still opening is below; the classifier may already call it open.
 MIN_STRAIGHTNESS = 0.9
-_FINGERS = ((5, 6, 7, 8), (9, 10, 11, 12), (13, 14, 15, 16), (17, 18, 19, 20))
+_FINGER_JOINTS = np.array([(5, 6, 7, 8), (9, 10, 11, 12), (13, 14, 15, 16), (17, 18, 19, 20)])
 _WRIST, _INDEX, _MIDDLE, _RING, _PINKY = 0, 5, 9, 13, 17
 _MODEL_PALM_LENGTH_M = float(np.linalg.norm(model_palm_m()[3] - model_palm_m()[0]))
 
 
 def least_straightness(points_m: FloatArray) -> float:
     """The least straight of the four fingers: end-to-end length over the sum of its bones."""
-    least = 1.0
-    for chain in _FINGERS:
-        joints = points_m[list(chain)]
-        bones = float(np.linalg.norm(np.diff(joints, axis=0), axis=1).sum())
-        least = min(least, float(np.linalg.norm(joints[-1] - joints[0])) / bones if bones > 0 else 0.0)
-    return least
+    joints = np.asarray(points_m)[_FINGER_JOINTS]  # (4 fingers, 4 joints, 3)
+    bones = np.linalg.norm(np.diff(joints, axis=1), axis=2).sum(axis=1)
+    ends = np.linalg.norm(joints[:, -1] - joints[:, 0], axis=1)
+    ratios = np.divide(ends, bones, out=np.zeros(4), where=bones > 0)
+    return float(min(1.0, ratios.min()))
 
 
 def in_palm_frame(points_m: FloatArray, handedness: str) -> FloatArray | None:
@@ -69,6 +69,14 @@ def in_palm_frame(points_m: FloatArray, handedness: str) -> FloatArray | None:
     return np.asarray(rotated * (_MODEL_PALM_LENGTH_M / length), dtype=np.float64)
 
 
+def _teaching(hand: HandObservation) -> FloatArray | None:
+    """What an open-palm frame teaches (its world landmarks in the palm frame), or None: no world
+    landmarks, fingers not straight, or a degenerate palm."""
+    if hand.world_m is None or least_straightness(np.asarray(hand.world_m)) < MIN_STRAIGHTNESS:
+        return None
+    return in_palm_frame(np.asarray(hand.world_m, dtype=np.float64), hand.handedness)
+
+
 @dataclass
 class _Side:
     """What has been learned of one hand (left or right)."""
@@ -77,6 +85,12 @@ class _Side:
     pending: list[FloatArray] = field(default_factory=list)  # this stretch's frames, learned when it ends
     stretch: int = 0  # open-palm frames with world landmarks in the current stretch
     not_open: int = 0  # frames in a row not an open palm
+    hand_m: FloatArray | None = None  # the object of ``history``, kept until it changes (a median is not free)
+
+    def teach(self, frames: Iterable[FloatArray]) -> None:
+        """Frames' points (palm frame) into the history the object is made of."""
+        self.history.extend(frames)
+        self.hand_m = None
 
 
 class OpenHandEstimator:
@@ -100,26 +114,50 @@ class OpenHandEstimator:
         if not open_palm:
             side.not_open += 1
             if side.not_open >= STRETCH_END_FRAMES:
-                side.history.extend(side.pending)
+                side.teach(side.pending)
                 side.pending.clear()
                 side.stretch = 0
             return
         side.not_open = 0
-        if hand.world_m is None or least_straightness(np.asarray(hand.world_m)) < MIN_STRAIGHTNESS:
-            return
-        points = in_palm_frame(np.asarray(hand.world_m, dtype=np.float64), hand.handedness)
+        points = _teaching(hand)
         if points is None:
             return
-        (side.history.append if side.stretch < LEARN_FRAMES_PER_STRETCH else side.pending.append)(points)
+        if side.stretch < LEARN_FRAMES_PER_STRETCH:
+            side.teach((points,))
+        else:
+            side.pending.append(points)
         side.stretch += 1
+
+    def learn(self, hands: Iterable[HandObservation]) -> int:
+        """Learn every one of ``hands`` (open palms) at once, as one drawing's frames; how many taught."""
+        taught = 0
+        for hand in hands:
+            points = _teaching(hand)
+            if points is not None:
+                self._sides[self._left(hand.handedness)].teach((points,))
+                taught += 1
+        return taught
+
+    def object_for(self, hand: HandObservation) -> FloatArray:
+        """What PnP fits for ``hand``: the learned open hand, or only its rigid palm (6 points) when this
+        frame's world landmarks show fingers that are not straight (a hand still opening, or relaxing):
+        fingers bent away from the open hand's would pull the pose off."""
+        hand_m = self.object_m(hand.handedness)
+        if hand.world_m is None or len(hand_m) != LANDMARK_COUNT:
+            return hand_m
+        if least_straightness(np.asarray(hand.world_m)) < MIN_STRAIGHTNESS:
+            return np.asarray(hand_m[list(RIGID_PALM_INDICES)], dtype=np.float64)
+        return hand_m
 
     def object_m(self, handedness: str) -> FloatArray:
         """(21, 3) the learned open hand, or (6, 3) the model palm before any world landmarks."""
-        history = self._sides[self._left(handedness)].history
-        if not history:
+        side = self._sides[self._left(handedness)]
+        if not side.history:
             return model_palm_m(handedness)
-        model = in_palm_frame(hand_landmarks_m(OPEN_PALM, 1.0, handedness), handedness)
-        assert model is not None
-        weight = len(history) / (len(history) + PRIOR_FRAMES)
-        learned = np.median(np.stack(history), axis=0)
-        return np.asarray(model + weight * (learned - model), dtype=np.float64)
+        if side.hand_m is None:
+            model = in_palm_frame(hand_landmarks_m(OPEN_PALM, 1.0, handedness), handedness)
+            assert model is not None
+            weight = len(side.history) / (len(side.history) + PRIOR_FRAMES)
+            learned = np.median(np.stack(side.history), axis=0)
+            side.hand_m = frozen_array(model + weight * (learned - model), (LANDMARK_COUNT, 3))
+        return side.hand_m

@@ -1,6 +1,10 @@
 """Recording the drawn path: one palm pose per detect-pose frame, checked and cleaned when the capture ends.
 
-``PathRecorder.finish`` bridges short gaps (samples keep their own times; the smoother spans the
+``PathRecorder.finish`` first solves every PnP sample again against the open hand learned over the
+whole drawing (palm_shape.py): each frame was read against the hand known when it came, which for a
+first drawing is little more than the model hand (0.4 s of breathing world landmarks), and a hand
+of the wrong shape reads depth wrongly as the palm turns; the drawing's own open-palm frames teach
+the user's hand far better, and one hand for every sample keeps the path from bending. Then it bridges short gaps (samples keep their own times; the smoother spans the
 gap), cuts the path at a gap longer than ``max_gap_s`` and keeps its longest piece, drops gross
 outliers (a sample far from the running median of its neighbours), and refuses with a clear message
 a path that is too short, too brief or too sparse to fly.
@@ -14,8 +18,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.errors import UsageError
-from controller.messages import FloatArray, HandPose, Trajectory, frozen_array
+from controller.messages import FloatArray, HandObservation, HandPose, Trajectory, frozen_array
 from controller.profile import TrajectoryProfile
+from controller.trajectory.handpose import solve_palm_pose
+from controller.trajectory.palm_shape import OpenHandEstimator
 from controller.trajectory.smoothing import noise_sigma
 
 OUTLIER_NEIGHBOURS = 3  # samples either side a sample is predicted from (a quadratic in time)
@@ -81,27 +87,28 @@ class PathRecorder:
 
     def __init__(self) -> None:
         self._t_s: list[float] = []
-        self._position_m: list[FloatArray] = []
-        self._normal: list[FloatArray] = []
+        self._poses: list[HandPose] = []
+        self._hands: list[HandObservation | None] = []
         self.notes: list[str] = []
 
     def __len__(self) -> int:
         return len(self._t_s)
 
-    def add(self, t_s: float, pose: HandPose) -> None:
-        """One detect-pose frame's palm pose; a time not after the last one is ignored."""
+    def add(self, t_s: float, pose: HandPose, hand: HandObservation | None = None) -> None:
+        """One detect-pose frame's palm pose (and the hand it was solved from, whose world landmarks
+        teach the drawing's open hand); a time not after the last one is ignored."""
         if self._t_s and t_s <= self._t_s[-1]:
             return
         if not np.all(np.isfinite(pose.position_m)):
             return
         self._t_s.append(float(t_s))
-        self._position_m.append(np.asarray(pose.position_m, dtype=np.float64))
-        self._normal.append(np.asarray(pose.normal, dtype=np.float64))
+        self._poses.append(pose)
+        self._hands.append(hand)
 
     def clear(self) -> None:
         self._t_s.clear()
-        self._position_m.clear()
-        self._normal.clear()
+        self._poses.clear()
+        self._hands.clear()
         self.notes.clear()
 
     def finish(self, profile: TrajectoryProfile) -> Trajectory:
@@ -112,9 +119,9 @@ class PathRecorder:
                 f"no path: the open palm was seen in {len(self._t_s)} frame(s)",
                 "hold the open palm toward the camera while you draw, then show OK",
             )
-        t_s = np.asarray(self._t_s)
-        position = np.vstack(self._position_m)
-        normal = np.vstack(self._normal)
+        t_s, poses = self._solved_again(profile.hand_size_scale)
+        position = np.vstack([np.asarray(pose.position_m, dtype=np.float64) for pose in poses])
+        normal = np.vstack([np.asarray(pose.normal, dtype=np.float64) for pose in poses])
         keep = self._longest_piece(t_s, profile.max_gap_s)
         t_s, position, normal = t_s[keep], position[keep], normal[keep]
         outliers = outlier_mask(t_s, position)
@@ -128,6 +135,31 @@ class PathRecorder:
             frame="camera",
             normal=frozen_array(normal, (-1, 3)),
         )
+
+    def _solved_again(self, hand_size_scale: float) -> tuple[FloatArray, list[HandPose]]:
+        """Every sample solved again against the open hand learned from all the drawing's frames, when
+        each sample keeps its rays and its hand and some frame had world landmarks; else as recorded.
+        A sample no plausible pose fits against that hand is dropped (a note says how many)."""
+        t_s, poses = np.asarray(self._t_s), self._poses
+        hands = [hand for hand in self._hands if hand is not None]
+        if len(hands) < len(poses) or any(pose.rays is None for pose in poses):
+            return t_s, poses
+        drawn = OpenHandEstimator()
+        if drawn.learn(hands) == 0:
+            return t_s, poses
+        solved = [
+            solve_palm_pose(np.asarray(pose.rays), drawn.object_for(hand), pose.t_s, hand_size_scale)
+            for pose, hand in zip(poses, hands, strict=True)
+        ]
+        kept = [number for number, pose in enumerate(solved) if pose is not None]
+        if len(kept) < len(solved):
+            self.notes.append(f"{len(solved) - len(kept)} sample(s) fit no pose against the drawing's hand: dropped")
+        if len(kept) < 2:
+            raise UsageError(
+                "no path: the drawing's frames fit no pose against the hand they show",
+                "hold the open palm toward the camera, fingers straight, while you draw",
+            )
+        return t_s[kept], [pose for pose in solved if pose is not None]
 
     def _longest_piece(self, t_s: FloatArray, max_gap_s: float) -> slice:
         breaks = np.flatnonzero(np.diff(t_s) > max_gap_s) + 1

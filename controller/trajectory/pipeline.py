@@ -127,7 +127,7 @@ def poses_to_path(
             continue
         pose = seed.estimate(frame.hand, frame.t_s) if method == "seed" else reading.palm
         if pose is not None:
-            recorder.add(frame.t_s, pose)
+            recorder.add(frame.t_s, pose, frame.hand)
             used += 1
     return recorder, used
 

@@ -252,7 +252,7 @@ def test_that_a_replay_reads_every_hand_once_with_the_recordings_camera(
         if reading.palm is None:
             continue
         # The palm pose is PnP with the recording's camera, stamped on the caller's clock.
-        hand_m = open_hand.object_m(hand.handedness)
+        hand_m = open_hand.object_for(hand)
         want = estimate_hand_pose(hand, camera, reading.t_s, profile.trajectory.hand_size_scale, hand_m)
         palm = reading.palm
         assert want is not None

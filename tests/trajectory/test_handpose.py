@@ -79,3 +79,32 @@ def test_that_the_seed_method_measures_depth_from_the_first_hand() -> None:
 def test_that_the_seed_squash_cuts_the_excess_beyond_90_degrees_to_a_tenth() -> None:
     assert _squash(-10.0, 1.0) == pytest.approx(90.0 + (100.0 - 90.0) * 0.1)
     assert _squash(3.0, 1.0) == pytest.approx(-9.0)
+
+
+def test_that_a_distorted_image_is_undistorted_before_pnp_and_the_pose_keeps_its_rays() -> None:
+    import cv2
+
+    from controller.hands.hand_model import model_palm_m
+    from controller.messages import HandObservation
+    from controller.trajectory.handpose import solve_palm_pose
+
+    camera = dataclasses.replace(CAMERA, distortion=(-0.3, 0.1, 0.0, 0.0, 0.0))  # a wide lens's barrel
+    result = _frames()
+    frame, truth = result.frames[0], result.truth_m[0]
+    assert frame.hand is not None
+    undistorted = estimate_hand_pose(frame.hand, CAMERA, frame.t_s)
+    assert undistorted is not None
+    # The same hand seen through the distorting lens: its palm points projected with the distortion.
+    palm_m = model_palm_m("Right") @ undistorted.rotation.T + undistorted.position_m
+    rays = np.asarray(undistorted.rays)
+    points_m = np.column_stack([rays, np.ones(21)]) * 0.6  # every landmark along its own ray
+    points_m[[0, 1, 5, 9, 13, 17]] = palm_m
+    pixels, _ = cv2.projectPoints(points_m, np.zeros(3), np.zeros(3), camera.matrix, np.array(camera.distortion))
+    image = np.column_stack([pixels.reshape(-1, 2) / [camera.width_px, camera.height_px], np.zeros(21)])
+    hand = HandObservation("Right", 0.9, image, None)
+    pose = estimate_hand_pose(hand, camera, frame.t_s)
+    assert pose is not None and np.linalg.norm(pose.position_m - truth) < 1e-5
+    ignored = estimate_hand_pose(hand, CAMERA, frame.t_s)  # the lens not known: the palm is read elsewhere
+    assert ignored is None or np.linalg.norm(ignored.position_m - truth) > 1e-3
+    again = solve_palm_pose(np.asarray(pose.rays), model_palm_m("Right"), frame.t_s)
+    assert again is not None and np.allclose(again.position_m, pose.position_m)

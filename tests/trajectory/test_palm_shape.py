@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.hands.hand_model import model_palm_m
+from controller.hands.hand_model import RELAXED, RIGID_PALM_INDICES, hand_landmarks_m, model_palm_m
 from controller.messages import HandObservation, frozen_array
 from controller.perception.camera import CameraModel
 from controller.sim.synthetic_hand import shape_path, synthesize
@@ -88,3 +88,29 @@ def test_that_the_learned_hand_has_the_model_palms_length_whatever_the_landmarke
     model = model_palm_m("Right")
     learned_length = float(np.linalg.norm(learned[9] - learned[0]))
     assert abs(learned_length - float(np.linalg.norm(model[3] - model[0]))) < 1e-3
+
+
+def test_that_a_frame_with_bent_fingers_is_fitted_on_the_learned_palm_alone() -> None:
+    hands = _frames(world_error=False)
+    estimator = OpenHandEstimator()
+    estimator.update(hands[0], True)
+    straight = estimator.object_for(hands[0])
+    assert straight.shape == (21, 3)
+    bent_world = hand_landmarks_m(RELAXED, 1.0, "Right")  # a hand still opening, or relaxing
+    bent = HandObservation("Right", 0.9, hands[0].image, frozen_array(bent_world - bent_world.mean(axis=0)))
+    palm = estimator.object_for(bent)
+    assert np.array_equal(palm, straight[list(RIGID_PALM_INDICES)])
+
+
+def test_that_a_drawing_is_learned_at_once_from_its_straight_open_palms_only() -> None:
+    hands = _frames(world_error=True)
+    bent_world = hand_landmarks_m(RELAXED, 1.0, "Right")
+    bent = HandObservation("Right", 0.9, hands[0].image, frozen_array(bent_world))
+    at_once = OpenHandEstimator()
+    assert at_once.learn([*hands, bent]) == len(hands)  # every straight frame teaches, the bent one not
+    in_order = OpenHandEstimator()
+    for hand in hands:
+        in_order.update(hand, True)
+    for _ in range(STRETCH_END_FRAMES):
+        in_order.update(hands[0], False)
+    assert np.allclose(at_once.object_m("Right"), in_order.object_m("Right"))  # the same frames, the same hand

@@ -7,10 +7,17 @@ import pytest
 
 from controller.errors import UsageError
 from controller.messages import HandPose, frozen_array
+from controller.perception.camera import CameraModel
 from controller.profile import TrajectoryProfile
+from controller.sim.synthetic_hand import SynthResult, shape_path, synthesize
+from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR
+from controller.trajectory.diagnostics import truth_errors
+from controller.trajectory.handpose import estimate_hand_pose
+from controller.trajectory.palm_shape import OpenHandEstimator
 from controller.trajectory.path import PathRecorder
 
 PROFILE = TrajectoryProfile()
+CAMERA = CameraModel.from_fov(640, 480, 60.0)
 FACING = frozen_array(np.diag([1.0, -1.0, -1.0]))
 
 
@@ -84,3 +91,53 @@ def test_that_an_unusable_path_is_refused_saying_why(t_s: np.ndarray, scale: flo
 def test_that_no_samples_is_refused() -> None:
     with pytest.raises(UsageError, match="no path"):
         PathRecorder().finish(PROFILE)
+
+
+def _read_drawing(seed: int) -> tuple[PathRecorder, PathRecorder, SynthResult]:
+    """A varied hand drawing a star, each frame read as the hand reader does (against the open hand known
+    when it came); one recorder keeps the hands (solved again at the end), the other only the poses."""
+    t_s, path_m = shape_path("star", duration_s=6.0, depth_m=0.6, size_m=0.25)
+    result = synthesize(
+        t_s, path_m, camera=CAMERA, noise_px=1.5, dropout=0.05, seed=seed, hand_variation=0.15,
+        world_error=MEDIAPIPE_WORLD_ERROR,
+    )  # fmt: skip
+    known = OpenHandEstimator()
+    again, as_read = PathRecorder(), PathRecorder()
+    for frame in result.frames:
+        if frame.hand is None:
+            continue
+        known.update(frame.hand, True)
+        pose = estimate_hand_pose(frame.hand, CAMERA, frame.t_s, 1.0, known.object_for(frame.hand))
+        if pose is not None:
+            again.add(frame.t_s, pose, frame.hand)
+            as_read.add(frame.t_s, pose)
+    return again, as_read, result
+
+
+def test_that_a_first_drawing_is_solved_again_against_the_hand_its_own_frames_teach() -> None:
+    ratios = []
+    for seed in (0, 1):
+        again, as_read, result = _read_drawing(seed)
+        errors = []
+        for recorder in (again, as_read):
+            raw = recorder.finish(PROFILE)
+            errors.append(
+                truth_errors(
+                    np.asarray(raw.t_s), np.asarray(raw.position_m), result.truth_t_s, result.truth_m
+                ).shape_rmse_m
+            )
+        assert errors[0] < 0.008, errors
+        ratios.append(errors[0] / errors[1])
+    # measured: the raw path's shape error 0.49 and 0.54 of the one read frame by frame (seeds 0, 1)
+    assert float(np.mean(ratios)) < 0.7, ratios
+
+
+def test_that_poses_without_their_rays_are_kept_as_recorded() -> None:
+    _, _, result = _read_drawing(0)
+    hand = next(frame.hand for frame in result.frames if frame.hand is not None)
+    t_s = np.arange(90) / 30.0
+    recorder = PathRecorder()
+    for t, p in zip(t_s, _circle(t_s), strict=True):  # e.g. the seed's method: no rays to solve again
+        recorder.add(float(t), HandPose(float(t), frozen_array(p), FACING), hand)
+    trajectory = recorder.finish(PROFILE)
+    assert np.array_equal(trajectory.position_m, _circle(t_s))

@@ -2,9 +2,9 @@
 
     uv run python tools/bench/trajectory.py            # everything (about 2 minutes on 2 cores)
     uv run python tools/bench/trajectory.py --quick    # one seed, fewer cases
-    uv run python tools/bench/trajectory.py --only smoothers|timing|poses|parameters
+    uv run python tools/bench/trajectory.py --only smoothers|timing|poses|parameters|varied|hands
 
-Three parts, each printed as a markdown table (docs/trajectory.md quotes them):
+Six parts, each printed as a markdown table (docs/trajectory.md quotes them):
 1. poses: synthetic recordings (shapes at 0.4/0.6/0.8 m, 1.5 px noise, 5% dropouts, the hand matched
    or 10% larger than the model) through pose + path + smoothing, ours (PnP) and the seed's method,
    error against the truth in cm: rmse (metric) and shape rmse (after the best similarity alignment).
@@ -17,6 +17,9 @@ Three parts, each printed as a markdown table (docs/trajectory.md quotes them):
    motions (../shared/data/trajectories/seed-thesis, scaled to 0.25 m at 0.6 m), 8 seeds each, 1.5 px
    noise, 5% dropouts, the default profile's pipeline: shape rmse median <= 0.8 cm, p90 <= 1.2 cm
    (issue 17); exit 1 when missed.
+6. hands: a diagnosis of part 5 (3 seeds): the same recordings read against the varied hand's true
+   open hand, the model open hand, frame by frame as the hand reader reads them, and as shipped
+   (solved again against the hand the whole drawing teaches).
 
 Goals (judged, exit 1 on a miss; tools/bench/goals.py): our shape error at most half the seed's (median
 ratio, matched hand); the profile's smoothing plus diagnostics of 60 s within the 20 ms budget; varied
@@ -35,6 +38,8 @@ from pathlib import Path
 import numpy as np
 from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
 
+from controller.hands.hand_body import body_landmarks_m, varied_body
+from controller.hands.hand_model import OPEN_PALM, hand_landmarks_m
 from controller.messages import FloatArray, HandFrame, Trajectory, frozen_array
 from controller.perception.camera import CameraModel
 from controller.perception.recording import RecordingHeader
@@ -45,6 +50,8 @@ from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR
 from controller.trajectory.diagnostics import ridge_degree_table, smoothing_residuals, truth_errors
 from controller.trajectory.hand_reader import HandReader
 from controller.trajectory.handpose import estimate_hand_pose
+from controller.trajectory.palm_shape import OpenHandEstimator, in_palm_frame
+from controller.trajectory.path import PathRecorder
 from controller.trajectory.pipeline import detect_test, poses_to_path
 from controller.trajectory.smoothing import smooth, smooth_positions
 
@@ -330,6 +337,56 @@ def bench_varied(seeds: list[int], shapes: tuple[str, ...], judge: Judge, spread
     judge.at_most("varied_hand_shape_rmse_p90_cm", p90_cm, 100 * VARIED_GOALS_M[1], " cm")
 
 
+def bench_fitted_hand(seeds: list[int], shapes: tuple[str, ...], spread: float = 0.15) -> None:
+    """Part 6 (a diagnosis, not judged): part 5's recordings (MediaPipe-like world landmarks) read
+    against different hands, to show where the varied hands' error comes from.
+
+    The varied hand's true open hand (what no reader has), the model open hand, each frame's pose as
+    the hand reader makes it (against the hand known when the frame came), and the shipped path (those
+    poses solved again against the hand all the drawing's frames teach, PathRecorder.finish).
+    """
+    paths = {shape: shape_path(shape, duration_s=6.0, depth_m=0.6, size_m=0.25) for shape in shapes}
+    paths.update(real_motions())
+    profile = TrajectoryProfile()
+    model_hand = in_palm_frame(hand_landmarks_m(OPEN_PALM, 1.0, "Right"), "Right")
+    errors: dict[str, list[float]] = {}
+    for t_s, points in paths.values():
+        for seed in seeds:
+            body = varied_body(spread, np.random.default_rng([seed, 2]))  # the build synth --hand-variation draws
+            result = synthesize(
+                t_s, points, camera=CAMERA, noise_px=1.5, dropout=0.05, seed=seed, body=body,
+                world_error=MEDIAPIPE_WORLD_ERROR,
+            )  # fmt: skip
+            true_hand = in_palm_frame(body_landmarks_m(body, OPEN_PALM, 1.0, "Right"), "Right")
+            known = OpenHandEstimator()
+            recorders = {name: PathRecorder() for name in ("true open hand", "model open hand", "as read", "shipped")}
+            for frame in result.frames:
+                if frame.hand is None:
+                    continue
+                known.update(frame.hand, True)
+                read = estimate_hand_pose(frame.hand, CAMERA, frame.t_s, 1.0, known.object_for(frame.hand))
+                for name, hand_m in (("true open hand", true_hand), ("model open hand", model_hand)):
+                    fixed = estimate_hand_pose(frame.hand, CAMERA, frame.t_s, 1.0, hand_m)
+                    if fixed is not None:
+                        recorders[name].add(frame.t_s, fixed)
+                if read is not None:
+                    recorders["as read"].add(frame.t_s, read)
+                    recorders["shipped"].add(frame.t_s, read, frame.hand)
+            for name, recorder in recorders.items():
+                smoothed = smooth(recorder.finish(profile), profile)
+                e = truth_errors(
+                    np.asarray(smoothed.t_s), np.asarray(smoothed.position_m), result.truth_t_s, result.truth_m
+                )
+                errors.setdefault(name, []).append(100.0 * e.shape_rmse_m)
+    print(
+        f"\n### Which hand PnP fits: part 5's recordings (MediaPipe-like world landmarks), {len(seeds)} seeds, shape rmse cm\n"
+    )
+    print("| fitted against | median | 90th pct | max |")
+    print("|---|---|---|---|")
+    for name, values in errors.items():
+        print(f"| {name} | {np.median(values):.2f} | {np.percentile(values, 90):.2f} | {max(values):.2f} |")
+
+
 def write_figures(folder: Path) -> None:
     """The pictures in docs/trajectory.md: a noisy spiral through PnP + RTS and the seed's method, and the
     smoothers on a clean star."""
@@ -357,8 +414,14 @@ def write_figures(folder: Path) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="one seed and three shapes")
-    parser.add_argument("--only", choices=("poses", "smoothers", "timing", "parameters", "varied"), default=None)
+    parser.add_argument(
+        "--only", choices=("poses", "smoothers", "timing", "parameters", "varied", "hands"), default=None
+    )
     parser.add_argument("--figures", type=Path, default=None, help="write the doc figures into this folder and stop")
+    parser.add_argument(
+        "--varied-seeds", type=int, nargs=2, default=(0, 8), metavar=("FIRST", "STOP"),
+        help="part 5's seeds: range(FIRST, STOP) (default 0 8; e.g. 8 24 for seeds the defaults never saw)",
+    )  # fmt: skip
     add_goal_arguments(parser)
     args = parser.parse_args()
     judge = Judge("trajectory", args.goal)
@@ -376,7 +439,9 @@ def main() -> int:
     if args.only in (None, "parameters"):
         bench_parameters(seeds, shapes)
     if args.only in (None, "varied"):
-        bench_varied([0, 1] if args.quick else list(range(8)), shapes, judge)
+        bench_varied([0, 1] if args.quick else list(range(*args.varied_seeds)), shapes, judge)
+    if args.only in (None, "hands"):
+        bench_fitted_hand([0] if args.quick else [0, 1, 2], shapes)
     return judge.verdict()
 
 
