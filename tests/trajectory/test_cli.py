@@ -98,6 +98,26 @@ def test_that_calibrate_hand_finds_a_larger_hand_from_a_still_palm(
     assert isinstance(by_ruler["hand_size_scale"], float) and 1.0 < by_ruler["hand_size_scale"] < 1.2
 
 
+def test_that_calibrate_hand_fits_the_hand_a_drawn_path_is_finally_fitted_against(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A varied hand whose world landmarks breathe, moving slowly across at 0.5 m: the calibration's
+    distance is the drawn path's."""
+    path = tmp_path / "slow.csv"
+    save_path_csv(path, np.array([0.0, 3.0]), np.array([[-0.05, 0.0, 0.5], [0.05, 0.0, 0.5]]))
+    recording = tmp_path / "still"
+    argv = ["synth", "--path", str(path), "--out", str(recording), "--truth", str(tmp_path / "t.csv"),
+            "--hand-variation", "0.15", "--world-error", "mediapipe", "--noise-px", "1.0", "--seed", "5"]  # fmt: skip
+    assert main(argv) == 0
+    result = _summary(capsys, ["calibrate-hand", str(recording), "--distance-m", "0.5", "--json"])
+    estimated_m = 0.5 / float(result["hand_size_scale"])  # type: ignore[arg-type]
+    out = tmp_path / "TRAJ.json"
+    _summary(capsys, ["trajectory", str(recording), "--out", str(out), "--json"])
+    raw = json.loads(out.read_text())["raw"]
+    path_m = float(np.median(np.linalg.norm(np.asarray(raw["position_m"]), axis=1)))
+    assert path_m == pytest.approx(estimated_m, rel=0.003)
+
+
 def test_that_calibrate_hand_without_a_measure_says_what_to_give(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["calibrate-hand"]) == 2
     assert "--hand-length-m" in capsys.readouterr().err
