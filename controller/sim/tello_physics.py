@@ -44,9 +44,10 @@ StateValue = int | float | str
 GRAVITY_MPS2 = 9.81
 RC_LIMIT = 100
 DRIFT_STEP_S = 0.1  # the drift velocity changes on this fixed grid
-MAX_SUBSTEP_S = 0.02  # yaw rotates the body frame: integrate in short pieces
+MAX_SUBSTEP_S = 0.02  # yaw rotates the body frame: integrate in short pieces while it turns
 MIN_FLYING_HEIGHT_M = 0.2  # the Tello's downward sensor stops a descent about here
 BARO_GROUND_M = 0.0  # pressure altitude of the floor in the simulated room
+BATTERY_TOLERANCE_PCT = 1e-9
 _AIRBORNE = (FlightPhase.TAKING_OFF, FlightPhase.FLYING, FlightPhase.LANDING)
 
 
@@ -85,14 +86,16 @@ class TelloPhysics:
         self._draw_streams()
         self._t_s = 0.0
         self._phase = FlightPhase.LANDED
-        self._position_m = np.zeros(3)
-        self._air_velocity_mps = np.zeros(3)  # the lagged response to commands, drone frame
-        self._acceleration_mps2 = np.zeros(3)
-        self._drift_mps = np.zeros(3)  # horizontal only; z stays 0
+        # Three-vectors as plain floats: the simulator runs inside the loop's tick, where numpy's
+        # per-call overhead on three numbers cost more than the arithmetic.
+        self._position_m = [0.0, 0.0, 0.0]
+        self._air_velocity_mps = [0.0, 0.0, 0.0]  # the lagged response to commands, drone frame
+        self._acceleration_mps2 = [0.0, 0.0, 0.0]
+        self._drift_mps = [0.0, 0.0, 0.0]  # horizontal only; z stays 0
         self._next_drift_s = DRIFT_STEP_S
-        self._rc_body_mps = np.zeros(3)  # commanded right, forward, up in the body frame
+        self._rc_body_mps = (0.0, 0.0, 0.0)  # commanded right, forward, up in the body frame
         self._yaw_rate_dps = 0.0
-        self._rc_in_flight: deque[tuple[float, FloatArray, float]] = deque()  # (takes effect at, body, yaw)
+        self._rc_in_flight: deque[tuple[float, tuple[float, float, float], float]] = deque()  # (at, body, yaw)
         self._yaw_deg = 0.0
         self._battery_pct = float(sim.battery_pct)
         self._flight_time_s = 0.0
@@ -113,7 +116,7 @@ class TelloPhysics:
 
     @property
     def position_m(self) -> FloatArray:
-        return self._position_m.copy()
+        return np.array(self._position_m)
 
     @property
     def velocity_mps(self) -> FloatArray:
@@ -126,7 +129,7 @@ class TelloPhysics:
 
     @property
     def height_m(self) -> float:
-        return float(self._position_m[2])
+        return self._position_m[2]
 
     @property
     def yaw_deg(self) -> float:
@@ -181,9 +184,9 @@ class TelloPhysics:
             self.events.append((t_s, "emergency"))
         self._phase = FlightPhase.EMERGENCY
         self._position_m[2] = 0.0
-        self._air_velocity_mps[:] = 0.0
-        self._acceleration_mps2[:] = 0.0
-        self._rc_body_mps[:] = 0.0
+        self._air_velocity_mps = [0.0, 0.0, 0.0]
+        self._acceleration_mps2 = [0.0, 0.0, 0.0]
+        self._rc_body_mps = (0.0, 0.0, 0.0)
         self._yaw_rate_dps = 0.0
         self._rc_in_flight.clear()
 
@@ -194,7 +197,7 @@ class TelloPhysics:
         """
         self.note_command(t_s)
         values = [max(-RC_LIMIT, min(RC_LIMIT, int(v))) for v in (lr_cm_s, fb_cm_s, ud_cm_s, yaw_dps)]
-        body = np.array(values[:3], dtype=np.float64) / 100.0
+        body = (values[0] / 100.0, values[1] / 100.0, values[2] / 100.0)
         self._rc_in_flight.append((t_s + self.sim.command_delay_s, body, float(values[3])))
         self._apply_arrived_rc()
 
@@ -203,7 +206,9 @@ class TelloPhysics:
     def advance(self, t_s: float) -> None:
         """Integrate to ``t_s`` (no-op when ``t_s`` is not later than the current time)."""
         while self._t_s < t_s:
-            end_s = min(t_s, self._next_drift_s, self._t_s + MAX_SUBSTEP_S, self._next_event_s())
+            end_s = min(t_s, self._next_drift_s, self._next_event_s())
+            if self._yaw_rate_dps != 0.0:
+                end_s = min(end_s, self._t_s + MAX_SUBSTEP_S)
             self._integrate(max(end_s - self._t_s, 0.0))
             self._t_s = max(end_s, self._t_s)
             if self._t_s >= self._next_drift_s - 1e-12:
@@ -214,13 +219,14 @@ class TelloPhysics:
     def state_fields(self, t_s: float) -> dict[str, StateValue]:
         """The drone's state at ``t_s``: exactly the Tello state-string fields, in its units (see module doc)."""
         self.advance(t_s)
-        velocity = self._ground_velocity() + self._noise_rng.normal(0.0, self.sim.velocity_noise_mps, 3)
+        noise = self._noise_rng.normal(0.0, self.sim.velocity_noise_mps, 3).tolist()
+        velocity = [v + n for v, n in zip(self._ground_velocity_list(), noise, strict=True)]
         height_cm = 100.0 * (self.height_m + self._noise_rng.normal(0.0, self.sim.height_noise_m))
         yaw_rad = math.radians(self._yaw_deg)
         forward, right = math.cos(yaw_rad), math.sin(yaw_rad)
         accel = self._acceleration_mps2
-        a_fwd = float(accel[1] * forward + accel[0] * right)  # into the body frame
-        a_right = float(accel[0] * forward - accel[1] * right)
+        a_fwd = accel[1] * forward + accel[0] * right  # into the body frame
+        a_right = accel[0] * forward - accel[1] * right
         motors_on = self._phase in _AIRBORNE
         temperature_c = 60 + min(25, int(self._flight_time_s / 20.0))
         return {
@@ -244,7 +250,7 @@ class TelloPhysics:
             "time": int(self._flight_time_s),
             "agx": round(1000.0 * a_fwd / GRAVITY_MPS2, 2),
             "agy": round(1000.0 * a_right / GRAVITY_MPS2, 2),
-            "agz": round(-1000.0 - 1000.0 * float(accel[2]) / GRAVITY_MPS2, 2),
+            "agz": round(-1000.0 - 1000.0 * accel[2] / GRAVITY_MPS2, 2),
         }
 
     # --- internals -------------------------------------------------------------------------------
@@ -253,7 +259,7 @@ class TelloPhysics:
         self._phase = phase
         self._manoeuvre_start_s = self._t_s
         self._manoeuvre_start_height_m = self.height_m
-        self._rc_body_mps[:] = 0.0
+        self._rc_body_mps = (0.0, 0.0, 0.0)
         self._yaw_rate_dps = 0.0
         self._rc_in_flight.clear()
 
@@ -273,17 +279,26 @@ class TelloPhysics:
         if arrived:
             yaw_rad = math.radians(self._yaw_deg)
             cos_y, sin_y = math.cos(yaw_rad), math.sin(yaw_rad)
-            lr, fb, ud = self._rc_body_mps
-            target = self.sim.velocity_gain * np.array([lr * cos_y + fb * sin_y, fb * cos_y - lr * sin_y, ud])
-            self._acceleration_mps2 = (target - self._air_velocity_mps) / self.sim.velocity_time_constant_s
+            tau_s = self.sim.velocity_time_constant_s
+            target = self._target_mps(cos_y, sin_y)
+            self._acceleration_mps2 = [(t - v) / tau_s for t, v in zip(target, self._air_velocity_mps, strict=True)]
+
+    def _target_mps(self, cos_y: float, sin_y: float) -> tuple[float, float, float]:
+        """What the lag tends to: the gain times the body-frame rc, turned into the drone frame."""
+        gain = self.sim.velocity_gain
+        lr, fb, ud = self._rc_body_mps
+        return gain * (lr * cos_y + fb * sin_y), gain * (fb * cos_y - lr * sin_y), gain * ud
 
     def _ground_velocity(self) -> FloatArray:
+        return np.array(self._ground_velocity_list())
+
+    def _ground_velocity_list(self) -> list[float]:
+        air, drift = self._air_velocity_mps, self._drift_mps
         if self._phase == FlightPhase.TAKING_OFF or self._phase == FlightPhase.LANDING:
-            ramp = np.array([0.0, 0.0, self._vertical_ramp_mps()])
-            return np.asarray(self._air_velocity_mps + self._drift_mps + ramp, dtype=np.float64)
+            return [air[0] + drift[0] + 0.0, air[1] + drift[1] + 0.0, air[2] + drift[2] + self._vertical_ramp_mps()]
         if self._phase == FlightPhase.FLYING:
-            return np.asarray(self._air_velocity_mps + self._drift_mps, dtype=np.float64)
-        return np.zeros(3)
+            return [air[0] + drift[0], air[1] + drift[1], air[2] + drift[2]]
+        return [0.0, 0.0, 0.0]
 
     def _vertical_ramp_mps(self) -> float:
         if self._phase == FlightPhase.TAKING_OFF:
@@ -307,7 +322,7 @@ class TelloPhysics:
         if self._phase in (FlightPhase.TAKING_OFF, FlightPhase.FLYING):
             candidates.append(self._last_command_s + self.sim.auto_land_after_s)
             drain = self.sim.battery_drain_pct_per_min / 60.0
-            if drain > 0 and self._battery_pct > self.sim.auto_land_battery_pct:
+            if drain > 0 and not self._battery_low():
                 candidates.append(self._t_s + (self._battery_pct - self.sim.auto_land_battery_pct) / drain)
         return max(min(candidates), self._t_s)
 
@@ -323,23 +338,30 @@ class TelloPhysics:
         yaw_mid_rad = math.radians(self._yaw_deg + 0.5 * self._yaw_rate_dps * dt_s)
         self._yaw_deg += self._yaw_rate_dps * dt_s
         cos_y, sin_y = math.cos(yaw_mid_rad), math.sin(yaw_mid_rad)
-        lr, fb, ud = self._rc_body_mps
-        target = self.sim.velocity_gain * np.array([lr * cos_y + fb * sin_y, fb * cos_y - lr * sin_y, ud])
-        if self._phase != FlightPhase.FLYING:
-            target[:] = 0.0  # takeoff and landing ignore rc; the vertical ramp is added on top
+        # Takeoff and landing ignore rc; the vertical ramp is added on top.
+        target = self._target_mps(cos_y, sin_y) if self._phase == FlightPhase.FLYING else (0.0, 0.0, 0.0)
         tau_s = self.sim.velocity_time_constant_s
         decay = math.exp(-dt_s / tau_s)
-        start_v = self._air_velocity_mps
-        displacement = target * dt_s + (start_v - target) * tau_s * (1.0 - decay)
-        self._air_velocity_mps = target + (start_v - target) * decay
-        self._acceleration_mps2 = (target - self._air_velocity_mps) / tau_s
-        self._position_m += displacement + self._drift_mps * dt_s
+        position, drift = self._position_m, self._drift_mps
+        velocity, acceleration = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+        for axis in range(3):
+            start_v, aim = self._air_velocity_mps[axis], target[axis]
+            displacement = aim * dt_s + (start_v - aim) * tau_s * (1.0 - decay)
+            velocity[axis] = aim + (start_v - aim) * decay
+            acceleration[axis] = (aim - velocity[axis]) / tau_s
+            position[axis] += displacement + drift[axis] * dt_s
+        self._air_velocity_mps, self._acceleration_mps2 = velocity, acceleration
         if self._phase in (FlightPhase.TAKING_OFF, FlightPhase.LANDING):
             self._position_m[2] = self._ramp_height(self._t_s + dt_s)
             self._acceleration_mps2[2] = 0.0
         elif self._position_m[2] < MIN_FLYING_HEIGHT_M:
             self._position_m[2] = MIN_FLYING_HEIGHT_M
             self._air_velocity_mps[2] = max(self._air_velocity_mps[2], 0.0)
+
+    def _battery_low(self) -> bool:
+        """At the auto-land level. Within rounding of it counts: an event a few ulp ahead falls on the
+        current time, and the physics would never step past it."""
+        return self._battery_pct <= self.sim.auto_land_battery_pct + BATTERY_TOLERANCE_PCT
 
     def _ramp_height(self, t_s: float) -> float:
         if self._phase == FlightPhase.TAKING_OFF:
@@ -352,11 +374,11 @@ class TelloPhysics:
     def _step_drift(self) -> None:
         """One Ornstein-Uhlenbeck step of the horizontal drift (exact discretisation)."""
         keep = math.exp(-DRIFT_STEP_S / self.sim.drift_time_constant_s)
-        shock = self._drift_rng.normal(0.0, 1.0, 2) * self.sim.drift_mps * math.sqrt(1.0 - keep * keep)
+        shock = (self._drift_rng.normal(0.0, 1.0, 2) * self.sim.drift_mps * math.sqrt(1.0 - keep * keep)).tolist()
         if self._phase in _AIRBORNE:
-            self._drift_mps[:2] = keep * self._drift_mps[:2] + shock
+            self._drift_mps = [keep * self._drift_mps[0] + shock[0], keep * self._drift_mps[1] + shock[1], 0.0]
         else:
-            self._drift_mps[:] = 0.0
+            self._drift_mps = [0.0, 0.0, 0.0]
         self._next_drift_s += DRIFT_STEP_S
 
     def _handle_events(self) -> None:
@@ -367,13 +389,13 @@ class TelloPhysics:
         elif self._phase == FlightPhase.LANDING and t >= self._manoeuvre_start_s + self.sim.land_duration_s:
             self._phase = FlightPhase.LANDED
             self._position_m[2] = 0.0
-            self._air_velocity_mps[:] = 0.0
-            self._acceleration_mps2[:] = 0.0
-            self._drift_mps[:] = 0.0
+            self._air_velocity_mps = [0.0, 0.0, 0.0]
+            self._acceleration_mps2 = [0.0, 0.0, 0.0]
+            self._drift_mps = [0.0, 0.0, 0.0]
         if self._phase in (FlightPhase.TAKING_OFF, FlightPhase.FLYING):
             if t >= self._last_command_s + self.sim.auto_land_after_s:
                 self.events.append((t, f"auto-land: no command for {self.sim.auto_land_after_s:g} s"))
                 self._begin(FlightPhase.LANDING)
-            elif self._battery_pct <= self.sim.auto_land_battery_pct:
+            elif self._battery_low():
                 self.events.append((t, f"auto-land: battery {self._battery_pct:.1f}%"))
                 self._begin(FlightPhase.LANDING)

@@ -136,6 +136,25 @@ def test_that_takeoff_is_refused_on_a_low_battery() -> None:
     assert drone.phase is FlightPhase.LANDED
 
 
+def test_that_a_battery_a_rounding_error_above_the_auto_land_level_still_lands_and_time_moves_on() -> None:
+    # Once the physics hung here: the auto-land event fell a few ulp ahead, on the current time, and
+    # advance() stepped by zero for ever (seen after ~10 minutes of hovering from a full battery).
+    sim = SimProfile(
+        takeoff_min_battery_pct=5.0,
+        auto_land_battery_pct=5.0,
+        battery_pct=5.0 + 5e-15,
+        battery_idle_drain_pct_per_min=0.0,
+        battery_drain_pct_per_min=10.0,
+    )
+    drone = TelloPhysics(sim, seed=3)
+    drone.advance(1000.0)  # late in a session, where a few ulp of battery are less than one ulp of time
+    assert drone.takeoff(1000.0) is None
+    drone.advance(1001.0)
+    assert drone.t_s == 1001.0
+    assert drone.phase in (FlightPhase.LANDING, FlightPhase.LANDED)
+    assert any("battery" in what for _, what in drone.events)
+
+
 def test_that_the_battery_drains_faster_in_flight_and_a_low_battery_lands() -> None:
     sim = SimProfile(battery_pct=12.0, battery_drain_pct_per_min=6.0, auto_land_battery_pct=5.0)
     idle = TelloPhysics(sim)
