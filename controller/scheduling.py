@@ -5,7 +5,8 @@ its deadlines (docs/realtime.md, measured there): the perception worker pins its
 and the loop's process keeps the others; and the loop's thread asks the kernel for a fixed real-time
 priority (SCHED_FIFO), so a woken tick preempts ordinary work at once instead of waiting for the
 fair scheduler. The thread that receives the perception worker's frames runs just below it (it holds
-the GIL the loop waits for). That priority needs CAP_SYS_NICE or an rtprio limit (``ulimit -r``);
+the GIL the loop waits for), and while the loop runs a thread holding the GIL gives it up within
+``LOOP_GIL_SWITCH_INTERVAL_S`` of the woken loop asking for it. That priority needs CAP_SYS_NICE or an rtprio limit (``ulimit -r``);
 without it the loop runs at normal priority and says so.
 """
 
@@ -13,7 +14,14 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+
+# CPython makes a thread that wants the GIL wait this long before the holder must give it up (its
+# default is 5 ms): a tick woken while the live view encodes its JSON or the receiver unpickles a frame
+# waits at most this, not a fifth of its period. Two threads that both compute trade it this often.
+LOOP_GIL_SWITCH_INTERVAL_S = 0.0005
 
 
 def keep_loop_off_the_perception_core() -> None:
@@ -63,3 +71,20 @@ def realtime_priority(priority: int) -> Iterator[str]:
         if not refused and previous is not None:
             with contextlib.suppress(OSError):
                 os.sched_setscheduler(0, *previous)
+
+
+@contextlib.contextmanager
+def prompt_gil_handover(interval_s: float = LOOP_GIL_SWITCH_INTERVAL_S) -> Iterator[None]:
+    """For the duration, a thread holding the GIL hands it over ``interval_s`` after another asks for it."""
+    previous_s = sys.getswitchinterval()
+    sys.setswitchinterval(interval_s)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(previous_s)
+
+
+def started(executor: ThreadPoolExecutor) -> ThreadPoolExecutor:
+    """``executor`` with its thread already running: started by a job on the tick, it cost that tick ~10 ms."""
+    executor.submit(int).result()
+    return executor

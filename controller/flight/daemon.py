@@ -28,6 +28,7 @@ import numpy as np
 from controller.backends.base import Backend
 from controller.clock import Clock, FakeClock
 from controller.errors import HandpilotError
+from controller.flight.after_tick import AfterTick, off_tick_worker
 from controller.flight.controller import (
     TAKEOFF_REFUSED,
     Action,
@@ -39,16 +40,16 @@ from controller.flight.controller import (
 )
 from controller.flight.flight_score import FlightScore, FlownPath, TrackingRecorder, score_flight
 from controller.flight.signals import InterruptCounter
-from controller.flight.ticker import Ticker, TickStats
+from controller.flight.ticker import Tick, Ticker, TickStats
 from controller.flight.watchdog import LoopWatchdog, TickStall
-from controller.messages import FlightPhase, FlightPlan, HandReading, Telemetry, VelocitySetpoint
+from controller.messages import FlightPhase, FlightPlan, FloatArray, HandReading, Telemetry, VelocitySetpoint
 from controller.perception.camera import CameraModel
 from controller.perception.feed import HandFeed
 from controller.perception.recording import RecordingWriter, recording_file
 from controller.profile import Profile
 from controller.report.flightlog import FlightLogWriter
+from controller.scheduling import prompt_gil_handover, started
 from controller.scheduling import realtime_priority as realtime_priority_of_loop
-from controller.scheduling import set_realtime_priority
 from controller.trajectory.smoothing import load_numerics
 
 EXIT_OK = 0
@@ -273,7 +274,6 @@ def run_daemon(
     saved_plan: FlightPlan | None = None,
     tracker_kind: str | None = None,
     planner: Executor | None = None,
-    off_tick: Executor | None = None,
     watchdog_timeout_s: float | None = None,
     stall: TickStall | None = None,
     summary: RunSummary | None = None,
@@ -286,8 +286,9 @@ def run_daemon(
     on a simulated clock the loop never sleeps and would starve the core). ``observer`` (the live view)
     is handed each tick's flight-log record once the tick's command is out. Plans are made off the
     loop's thread (``planner``; by default a worker thread, or inline on a simulated clock so that
-    a replay stays exact), and so are the plant identification's fit and the flight log's lines
-    (``off_tick``, likewise: see ``off_tick_worker``). ``watchdog_timeout_s`` starts the loop watchdog (real
+    a replay stays exact), and so is what each tick leaves once its command is out: the plant
+    identification's fit, the tracking sample, the flight log's line, the view's update (``AfterTick``,
+    handed over as the tick ends; inline on a simulated clock). ``watchdog_timeout_s`` starts the loop watchdog (real
     clock only, for the same reason as the priority: a simulated drone waits for its loop). ``stall`` is the test hook that
     blocks one tick. ``summary`` is filled in even when an exception ends the run (the caller still
     reports where the drone is). ``on_connected`` runs once the backend is connected, before the feed starts.
@@ -295,11 +296,9 @@ def run_daemon(
     counter = interrupts or InterruptCounter()
     own_planner = planner is None
     planner = planner or (
-        InlineExecutor() if isinstance(clock, FakeClock) else ThreadPoolExecutor(1, thread_name_prefix="planner")
+        InlineExecutor() if isinstance(clock, FakeClock) else started(ThreadPoolExecutor(1, thread_name_prefix="planner"))
     )
-    own_off_tick = off_tick is None and not isinstance(clock, FakeClock)
-    if own_off_tick:
-        off_tick = off_tick_worker(realtime_priority)
+    off_tick = None if isinstance(clock, FakeClock) else AfterTick(off_tick_worker(realtime_priority))
     controller = FlightController(
         profile,
         gestures,
@@ -309,7 +308,7 @@ def run_daemon(
         tracker_kind=tracker_kind,
     )
     log = FlightLogWriter(log_dir) if log_dir is not None else None
-    log_lines = None if log is None else _LogLines(log, off_tick)
+    books = _TickBooks(log, observer, off_tick)
     # Checked now, not at the first frame: a bad --record must stop the run before take-off.
     record_path = recording_file(record_path) if record_path is not None else None
     recorder: RecordingWriter | None = None
@@ -322,8 +321,6 @@ def run_daemon(
         else LoopWatchdog(backend, watchdog_timeout_s, on_fire=lambda reason: status.show_message(f"FAILSAFE: {reason}"))
     )
     visited: list[str] = [controller.machine.state_id]
-    tracking = TrackingRecorder()
-    frame_ages_s: list[float] = []
     recorded_until_s = float("-inf")
     start_s = clock.now_s()
     feed_ready_s: float | None = None  # --max-duration-s counts from here: a camera and a model can take seconds
@@ -346,6 +343,8 @@ def run_daemon(
                 gc.collect()
                 gc.freeze()
                 refused = loop_priority.enter_context(realtime_priority_of_loop(realtime_priority))
+                if not isinstance(clock, FakeClock):
+                    loop_priority.enter_context(prompt_gil_handover())
                 summary.realtime_priority = 0 if refused else realtime_priority
                 if refused:
                     status.show_message(refused)
@@ -384,24 +383,14 @@ def run_daemon(
                     if stall is not None:
                         stall.maybe_block(out.state, telemetry is not None and telemetry.phase is FlightPhase.FLYING)
                     visited.extend(t.target for t in out.transitions if t.target not in visited)
-                    truth = backend_truth(backend)
-                    tracking.add(
-                        out.plan_elapsed_s,
-                        out.reference_m,
-                        truth,
+                    books.keep(
+                        _TickFacts(out, tick, telemetry, sent, hand, controller.plan, source_finished),
+                        backend_truth(backend),
                         getattr(backend, "truth_velocity_mps", None),
-                        out.estimate_m,
-                        sent,
                     )
-                    if out.frame_age_s is not None and not source_finished:
-                        frame_ages_s.append(out.frame_age_s)
-                    if log_lines is not None or observer is not None:
-                        record = tick_record(out, tick.index, telemetry, truth, tick.skipped)
-                        if log_lines is not None:
-                            log_lines.write(record)
-                        if observer is not None:
-                            observer.offer(record, hand, controller.plan)
                     status.show(out, telemetry, 1.0 / ticker.period_s)
+                    if off_tick is not None:
+                        off_tick.end_tick()
                     summary.ticks += 1
                     if out.finished:
                         summary.exit_reason = out.exit_reason
@@ -444,9 +433,9 @@ def run_daemon(
         summary.signals = list(counter.received)
         if own_planner:
             planner.shutdown(wait=False, cancel_futures=True)
-        if log_lines is not None:
-            log_lines.drain()  # every line queued is written before the log closes
-        if own_off_tick and off_tick is not None:
+        if off_tick is not None:
+            with contextlib.suppress(Exception):  # a job's own failure was raised on the tick after it
+                off_tick.drain(timeout_s=10.0)  # every line and sample queued is kept before the log closes
             off_tick.shutdown(wait=False, cancel_futures=True)
         # Landed only on evidence: after the link closed (a land owed went out), the backend says who
         # brought the drone down, from a state that showed the ground; None: it never flew.
@@ -461,9 +450,10 @@ def run_daemon(
     summary.states_visited = visited
     summary.duration_s = clock.now_s() - start_s
     summary.feed = feed.stats()
-    summary.flown = tracking.path()
+    summary.flown = books.tracking.path()
     summary.plans_flown = list(controller.plans_flown)
     summary.score = None if summary.flown is None else score_flight(summary.flown, profile)
+    frame_ages_s = books.frame_ages_s
     summary.frame_age_p99_ms = 1e3 * float(np.percentile(frame_ages_s, 99)) if frame_ages_s else None
     if feed.error:
         summary.source_error = feed.error
@@ -476,52 +466,59 @@ def run_daemon(
     return summary
 
 
-def off_tick_worker(loop_priority: int) -> ThreadPoolExecutor:
-    """The thread for the tick's heavy leftovers (the drone model's fit, the flight log's JSON and write),
-    at SCHED_FIFO two below the loop when the loop has one.
+@dataclass(frozen=True, slots=True)
+class _TickFacts:
+    """What one tick did, as the books keep it once its command is out."""
 
-    Its jobs (well under a millisecond a tick) start as the tick ends. At normal priority other
-    processes could preempt it while it holds the GIL, and the next tick would wait for it (priority
-    inversion, as with the frame receiver); just below the loop it finishes first and never delays one.
+    out: TickOutput
+    tick: Tick
+    telemetry: Telemetry | None
+    sent: VelocitySetpoint | None
+    hand: HandReading | None
+    plan: FlightPlan | None
+    source_finished: bool
+
+
+class _TickBooks:
+    """What each tick leaves on record: its tracking sample, its frame's age, its flight-log line and the
+    live view's update, kept on ``worker`` in tick order once the tick is over (at once without one).
+
+    A job that failed there (the log's disk full) is raised on the next tick, as it would have been on
+    the tick itself.
     """
 
-    def prioritise() -> None:
-        if loop_priority > 2:
-            set_realtime_priority(loop_priority - 2)  # refused like the loop's own: it runs at normal priority
-
-    return ThreadPoolExecutor(1, thread_name_prefix="off-tick", initializer=prioritise)
-
-
-class _LogLines:
-    """The flight log's lines, written on ``worker`` in tick order (at once without one).
-
-    A write that failed there (a full disk) is raised on the next tick, as a write on the tick would
-    have been; ``drain`` waits for every line queued.
-    """
-
-    def __init__(self, log: FlightLogWriter, worker: Executor | None) -> None:
+    def __init__(self, log: FlightLogWriter | None, observer: TickObserver | None, worker: Executor | None) -> None:
+        self.tracking = TrackingRecorder()
+        self.frame_ages_s: list[float] = []
         self._log = log
+        self._observer = observer
         self._worker = worker
-        self._last: Future[None] | None = None
         self._error: BaseException | None = None
 
-    def write(self, record: dict[str, Any]) -> None:
+    def keep(self, facts: _TickFacts, truth: FloatArray | None, truth_velocity: FloatArray | None) -> None:
         if self._error is not None:
             raise self._error
         if self._worker is None:
-            self._log.write(record)
-            return
-        self._last = self._worker.submit(self._log.write, record)
-        self._last.add_done_callback(self._keep_error)
+            self._keep(facts, truth, truth_velocity)
+        else:
+            self._worker.submit(self._keep, facts, truth, truth_velocity).add_done_callback(self._hold_error)
 
-    def _keep_error(self, done: Future[None]) -> None:
+    def _keep(self, facts: _TickFacts, truth: FloatArray | None, truth_velocity: FloatArray | None) -> None:
+        out = facts.out
+        self.tracking.add(out.plan_elapsed_s, out.reference_m, truth, truth_velocity, out.estimate_m, facts.sent)
+        if out.frame_age_s is not None and not facts.source_finished:
+            self.frame_ages_s.append(out.frame_age_s)
+        if self._log is None and self._observer is None:
+            return
+        record = tick_record(out, facts.tick.index, facts.telemetry, truth, facts.tick.skipped)
+        if self._log is not None:
+            self._log.write(record)
+        if self._observer is not None:
+            self._observer.offer(record, facts.hand, facts.plan)
+
+    def _hold_error(self, done: Future[None]) -> None:
         if not done.cancelled() and done.exception() is not None and self._error is None:
             self._error = done.exception()
-
-    def drain(self) -> None:
-        if self._last is not None:
-            with contextlib.suppress(Exception):  # a failed write was raised on the tick after it
-                self._last.result(timeout=10.0)
 
 
 def _record_new_frames(

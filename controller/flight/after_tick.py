@@ -1,0 +1,74 @@
+"""The tick's leftovers: work queued while a tick runs, handed to one worker thread in one piece as it ends.
+
+What a tick leaves behind once its command is out (the plant identification's fit, the flight log's
+line, the tracking sample, the live view's update) must not cost the tick. Waking a worker in the
+middle of a tick would let it contend for the GIL while the tick still has work to do, so jobs are only
+queued then, and ``end_tick`` hands them over together, in order, when the tick is done: one wake-up a
+tick, while the loop sleeps. ``off_tick_worker`` is the thread they run on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
+from typing import Any, ParamSpec, TypeVar
+
+from controller.scheduling import set_realtime_priority, started
+
+P = ParamSpec("P")
+T = TypeVar("T")
+_Job = tuple[Future[Any], Callable[..., Any], tuple[Any, ...], dict[str, Any]]
+
+
+class AfterTick(Executor):
+    """Queues jobs during a tick; ``end_tick`` runs them, in the order queued, on ``worker``."""
+
+    def __init__(self, worker: Executor) -> None:
+        self._worker = worker
+        self._queued: list[_Job] = []
+        self._last: Future[None] | None = None
+
+    def submit(self, fn: Callable[P, T], /, *args: P.args, **kwargs: P.kwargs) -> Future[T]:
+        future: Future[T] = Future()
+        self._queued.append((future, fn, args, kwargs))
+        return future
+
+    def end_tick(self) -> None:
+        """The tick is over: hand everything it queued to the worker."""
+        if self._queued:
+            jobs, self._queued = self._queued, []
+            self._last = self._worker.submit(_run_in_order, jobs)
+
+    def drain(self, timeout_s: float) -> None:
+        """Hand over what is queued and wait until every job handed over has run."""
+        self.end_tick()
+        if self._last is not None:
+            self._last.result(timeout=timeout_s)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        self._worker.shutdown(wait=wait, cancel_futures=cancel_futures)
+
+
+def _run_in_order(jobs: list[_Job]) -> None:
+    for future, fn, args, kwargs in jobs:
+        if not future.set_running_or_notify_cancel():
+            continue
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # the job's own future carries it to whoever asked
+            future.set_exception(exc)
+
+
+def off_tick_worker(loop_priority: int) -> ThreadPoolExecutor:
+    """The thread for the tick's leftovers, at SCHED_FIFO two below the loop when the loop has one.
+
+    Its jobs (well under a millisecond a tick) start as the tick ends. At normal priority other
+    processes could preempt it while it holds the GIL, and the next tick would wait for it (priority
+    inversion, as with the frame receiver); just below the loop it finishes first and never delays one.
+    """
+
+    def prioritise() -> None:
+        if loop_priority > 2:
+            set_realtime_priority(loop_priority - 2)  # refused like the loop's own: it runs at normal priority
+
+    return started(ThreadPoolExecutor(1, thread_name_prefix="off-tick", initializer=prioritise))
