@@ -315,7 +315,7 @@ class FlightController:
     def _reference_m(self, now_s: float) -> FloatArray | None:
         """The plan's position now, while a tracker is flying it."""
         flight = self._tracking(now_s)
-        return None if flight is None or flight.tracker is None else np.array(flight.tracker.reference_m(now_s))
+        return None if flight is None or flight.tracker is None else flight.tracker.reference_m(now_s)
 
     def _plan_elapsed_s(self, now_s: float) -> float | None:
         flight = self._tracking(now_s)

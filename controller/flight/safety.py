@@ -14,6 +14,8 @@ drone reports the ground or, with no telemetry to say so, after ``safety.land_ti
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 
@@ -259,6 +261,7 @@ class SafetySupervisor:
         self._emergency_reason: str | None = None
         self._airborne_since_s: float | None = None
         self._low_m, self._high_m = box_bounds(volume)
+        self._walls_m = (tuple(self._low_m.tolist()), tuple(self._high_m.tolist()))
         self._following = FollowingGuard(safety)
 
     def fresh(self, now_s: float, telemetry: Telemetry | None) -> bool:
@@ -453,7 +456,8 @@ class SafetySupervisor:
             return [self._finding(Guard.GEOFENCE, f"outside the flight volume by {breach_m:.2f} m")]
         if telemetry is None or not self.fresh(now_s, telemetry):
             return []
-        ahead_m = estimate_m + np.asarray(telemetry.velocity_mps) * self.safety.geofence_lookahead_s
+        lookahead_s = self.safety.geofence_lookahead_s
+        ahead_m = [x + v * lookahead_s for x, v in zip(estimate_m.tolist(), telemetry.velocity_mps, strict=True)]
         ahead_breach_m = self.geofence_breach_m(ahead_m)
         if ahead_breach_m > 0.0:
             return [
@@ -465,16 +469,17 @@ class SafetySupervisor:
             ]
         return []
 
-    def geofence_breach_m(self, position_m: FloatArray) -> float:
+    def geofence_breach_m(self, position_m: FloatArray | Sequence[float]) -> float:
         """How far ``position_m`` lies outside the flight volume's walls and ceiling (0 inside).
 
         The floor is not a breach here: takeoff and landing pass through it, and plans are checked
-        against the minimum altitude before any flight.
+        against the minimum altitude before any flight. Plain floats: it runs twice a tick.
         """
-        low = self._low_m.copy()
-        low[2] = -np.inf
-        outside = np.maximum(low - position_m, 0.0) + np.maximum(position_m - self._high_m, 0.0)
-        return float(np.linalg.norm(outside))
+        x, y, z = (float(value) for value in position_m)
+        (low_x, low_y, _), (high_x, high_y, high_z) = self._walls_m
+        return math.hypot(
+            max(low_x - x, 0.0) + max(x - high_x, 0.0), max(low_y - y, 0.0) + max(y - high_y, 0.0), max(z - high_z, 0.0)
+        )
 
 
 def failsafe_table() -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,10 +26,12 @@ class Tick:
 
 @dataclass(slots=True)
 class TickStats:
-    """Timing figures of a run: lateness per tick, compute time per tick, overruns."""
+    """Timing figures of a run: lateness per tick, compute time per tick (wall clock, and the loop
+    thread's own CPU time: the difference is time spent waiting, for the GIL or the core), overruns."""
 
     lateness_s: list[float] = field(default_factory=list)
     compute_s: list[float] = field(default_factory=list)
+    cpu_s: list[float] = field(default_factory=list)
     overruns: int = 0
 
     def period_jitter_p99_ms(self) -> float:
@@ -54,6 +57,7 @@ class Ticker:
         self._start_s = clock.now_s()
         self._index = 0
         self._tick_started_s: float | None = None
+        self._tick_cpu_started_s = 0.0
 
     def next(self) -> Tick:
         """Finish the current tick (if any), wait for the next deadline, and start it."""
@@ -61,6 +65,7 @@ class Ticker:
         if self._tick_started_s is not None:
             finished_s = self.clock.now_s()
             self.stats.compute_s.append(finished_s - self._tick_started_s)
+            self.stats.cpu_s.append(time.thread_time() - self._tick_cpu_started_s)
             next_deadline = self._start_s + (self._index + 1) * self.period_s
             if finished_s > next_deadline:
                 self.stats.overruns += 1
@@ -70,5 +75,6 @@ class Ticker:
         self.clock.sleep_until(deadline_s)
         started_s = self.clock.now_s()
         self._tick_started_s = started_s
+        self._tick_cpu_started_s = time.thread_time()
         self.stats.lateness_s.append(started_s - deadline_s)
         return Tick(index=self._index, deadline_s=deadline_s, started_s=started_s, skipped=skipped)

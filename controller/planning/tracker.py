@@ -49,8 +49,16 @@ class Tracker(Protocol):
         ...
 
 
+Vector3 = tuple[float, float, float]
+_AT_REST: Vector3 = (0.0, 0.0, 0.0)
+
+
 class _PlanClock:
-    """The plan's reference at a given time after ``start``: linear between samples, held at the end."""
+    """The plan's reference at a given time after ``start``: linear between samples, held at the end.
+
+    The samples are kept as plain floats: they are read several times a tick, where numpy's cost per
+    call on three numbers is most of the work.
+    """
 
     def __init__(self, plan: FlightPlan, settle_s: float) -> None:
         if len(plan.t_s) < 2:
@@ -58,23 +66,29 @@ class _PlanClock:
         self.plan = plan
         self.settle_s = settle_s
         self.start_s: float | None = None
+        self._t_s: list[float] = plan.t_s.tolist()
+        self._samples: tuple[list[list[float]], ...] = (
+            plan.position_m.tolist(),
+            plan.velocity_mps.tolist(),
+            plan.acceleration_mps2.tolist(),
+        )
 
     def elapsed(self, t_s: float) -> float:
         if self.start_s is None:
             raise UsageError("the tracker was stepped before start()")
         return t_s - self.start_s
 
-    def reference(self, t_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def reference(self, t_s: float) -> tuple[Vector3, Vector3, Vector3]:
         """Position, velocity and acceleration the plan wants at ``t_s`` (at rest after the end)."""
-        plan = self.plan
+        times, dt_s = self._t_s, self.plan.dt_s
         tau = self.elapsed(t_s)
-        if tau >= plan.t_s[-1]:
-            return plan.position_m[-1].copy(), np.zeros(3), np.zeros(3)
+        if tau >= times[-1]:
+            x, y, z = self._samples[0][-1]
+            return (x, y, z), _AT_REST, _AT_REST
         tau = max(tau, 0.0)
-        k = min(int(tau / plan.dt_s), len(plan.t_s) - 2)
-        w = (tau - plan.t_s[k]) / plan.dt_s
-        arrays = (plan.position_m, plan.velocity_mps, plan.acceleration_mps2)
-        p, v, a = ((1.0 - w) * values[k] + w * values[k + 1] for values in arrays)
+        k = min(int(tau / dt_s), len(times) - 2)
+        w = (tau - times[k]) / dt_s
+        p, v, a = (_between(values[k], values[k + 1], w) for values in self._samples)
         return p, v, a
 
     def finished(self, t_s: float) -> bool:
@@ -106,19 +120,23 @@ class ClosedLoopTracker:
         # The command acts from one delay ahead and holds for one period: aim the feed-forward at the
         # middle of that, the feedback at its start.
         _, velocity, acceleration = self._clock.reference(t_s + model.delay_s + 0.5 * self._plan.dt_s)
-        feed_forward = (velocity + model.time_constant_s * acceleration) / model.velocity_gain
         position = self._clock.reference(t_s + model.delay_s)[0]
-        error = position - estimator.predicted_m(model.delay_s)
-        correction = np.clip(self._gain_per_s * error, -self._max_correction_mps, self._max_correction_mps)
-        low, high = estimator.command_bounds(self._plan.dt_s, self._max_velocity_mps, model.delay_s)
-        command = np.clip(feed_forward + correction, low, high)
-        return VelocitySetpoint(float(command[0]), float(command[1]), float(command[2]))
+        predicted = estimator.predicted_m(model.delay_s).tolist()
+        low_mps, high_mps = estimator.command_bounds(self._plan.dt_s, self._max_velocity_mps, model.delay_s)
+        low, high = low_mps.tolist(), high_mps.tolist()
+        limit = self._max_correction_mps
+        command = [0.0, 0.0, 0.0]
+        for axis in range(3):
+            feed_forward = (velocity[axis] + model.time_constant_s * acceleration[axis]) / model.velocity_gain
+            correction = min(max(self._gain_per_s * (position[axis] - predicted[axis]), -limit), limit)
+            command[axis] = min(max(feed_forward + correction, low[axis]), high[axis])
+        return VelocitySetpoint(command[0], command[1], command[2])
 
     def finished(self, t_s: float) -> bool:
         return self._clock.finished(t_s)
 
     def reference_m(self, t_s: float) -> FloatArray:
-        return self._clock.reference(t_s)[0]
+        return np.array(self._clock.reference(t_s)[0])
 
 
 class OpenLoopTracker:
@@ -134,14 +152,23 @@ class OpenLoopTracker:
     def step(self, t_s: float, estimator: PositionEstimator) -> VelocitySetpoint:
         here, _, _ = self._clock.reference(t_s)
         ahead, _, _ = self._clock.reference(t_s + self._plan.dt_s)
-        command = (ahead - here) / self._plan.dt_s
-        return VelocitySetpoint(float(command[0]), float(command[1]), float(command[2]))
+        dt_s = self._plan.dt_s
+        return VelocitySetpoint((ahead[0] - here[0]) / dt_s, (ahead[1] - here[1]) / dt_s, (ahead[2] - here[2]) / dt_s)
 
     def finished(self, t_s: float) -> bool:
         return self._clock.finished(t_s)
 
     def reference_m(self, t_s: float) -> FloatArray:
-        return self._clock.reference(t_s)[0]
+        return np.array(self._clock.reference(t_s)[0])
+
+
+def _between(before: list[float], after: list[float], w: float) -> Vector3:
+    """``before`` and ``after`` mixed linearly: w = 0 gives ``before``, 1 ``after``."""
+    return (
+        (1.0 - w) * before[0] + w * after[0],
+        (1.0 - w) * before[1] + w * after[1],
+        (1.0 - w) * before[2] + w * after[2],
+    )
 
 
 def make_tracker(

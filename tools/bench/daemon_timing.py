@@ -299,6 +299,7 @@ def main() -> int:
             for stats in (total, by_view[viewed]):
                 stats.lateness_s.extend(summary.timing.lateness_s)
                 stats.compute_s.extend(summary.timing.compute_s)
+                stats.cpu_s.extend(summary.timing.cpu_s)
                 stats.overruns += summary.overruns
             states.update(summary.states_visited)
             exit_codes.append(summary.exit_code)
@@ -318,6 +319,7 @@ def main() -> int:
         "overruns": total.overruns,
         "period_jitter_ms": percentiles_ms(total.lateness_s),
         "tick_compute_ms": percentiles_ms(total.compute_s),
+        "tick_cpu_ms": percentiles_ms(total.cpu_s),  # the loop thread's own CPU time: wall less waiting
         "exit_codes": sorted(set(exit_codes)),
         "states_visited": sorted(states),
         "perception": None
