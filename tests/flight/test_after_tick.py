@@ -1,0 +1,62 @@
+"""What a tick leaves for after it: queued while the tick runs, run in order on the worker once it ends."""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+from controller.flight.after_tick import AfterTick
+from controller.scheduling import LOOP_GIL_SWITCH_INTERVAL_S, prompt_gil_handover, started
+
+
+def test_that_jobs_wait_for_the_tick_to_end_and_then_run_in_the_order_queued() -> None:
+    ran: list[tuple[int, str]] = []
+    after = AfterTick(ThreadPoolExecutor(1))
+    try:
+        for index in range(3):
+            after.submit(lambda i=index: ran.append((i, threading.current_thread().name)))
+        time.sleep(0.05)
+        assert ran == []  # nothing runs while the tick is still going
+        after.end_tick()
+        after.drain(timeout_s=5.0)
+        assert [index for index, _ in ran] == [0, 1, 2]
+        assert all(name != threading.current_thread().name for _, name in ran)  # on the worker, not the loop
+    finally:
+        after.shutdown()
+
+
+def test_that_a_failed_job_fails_its_own_future_and_the_jobs_after_it_still_run() -> None:
+    ran: list[str] = []
+
+    def fail() -> None:
+        raise OSError("disk full")
+
+    after = AfterTick(ThreadPoolExecutor(1))
+    try:
+        failed = after.submit(fail)
+        later = after.submit(ran.append, "later")
+        after.drain(timeout_s=5.0)
+        with pytest.raises(OSError, match="disk full"):
+            failed.result(timeout=1.0)
+        assert later.result(timeout=1.0) is None and ran == ["later"]
+    finally:
+        after.shutdown()
+
+
+def test_that_a_started_executor_has_its_thread_before_its_first_job() -> None:
+    executor = started(ThreadPoolExecutor(1, thread_name_prefix="warm-test"))
+    try:
+        assert any(thread.name.startswith("warm-test") for thread in threading.enumerate())
+    finally:
+        executor.shutdown()
+
+
+def test_that_the_gil_switch_interval_is_short_while_the_loop_runs_and_restored_after() -> None:
+    before_s = sys.getswitchinterval()
+    with prompt_gil_handover():
+        assert sys.getswitchinterval() == pytest.approx(LOOP_GIL_SWITCH_INTERVAL_S)
+    assert sys.getswitchinterval() == pytest.approx(before_s)
