@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, frozen_array
+from controller.planning.quantised import HALF_CELL_MPS, cell_moments, log_cell_mass
 from controller.planning.retiming import approach
 from controller.planning.volume import box_bounds
 from controller.profile import Profile
@@ -46,15 +47,17 @@ DELAY_STEP_S = 0.025
 MIN_EXCITATION_M2PS2 = 0.4  # sum of squared modelled unit-gain speeds before the data may be believed
 MIN_SPEED_MPS = 0.05  # a report whose every prediction is slower than this carries no information
 FORGET_S = 40.0  # the sums forget with this time constant (a battery that sags changes the gain)
-GAIN_RATE_PER_S = 1.0  # how fast the flown model may move towards the identified one
+GAIN_RATE_PER_S = 1.0  # how fast the flown model may move towards the identified one at first ...
 TIME_CONSTANT_RATE = 1.0  # s per s
 DELAY_RATE = 0.5  # s per s
+REFINE_RATE = 0.1  # ... and, once it has reached it, this fraction of those rates (refinement, not a leap)
 TIME_TOLERANCE_S = 1e-9  # instants closer than this are one instant
 HISTORY_S = 1.5  # commands older than the longest delay by this much are dropped
-GAIN_WINDOW = 300  # reports kept for the cell-consistent gain of the winning candidate
-VELOCITY_STEP_MPS = 0.1  # the Tello reports whole dm/s
-CELL_SLACK_MPS = 0.025  # reported-velocity noise allowed beyond the rounding cell (about 2.5 sigma)
-GAIN_MIN_SPEED_MPS = 0.1  # modelled speeds below this do not enter the gain
+GAIN_WINDOW = 300  # reports kept for the cell-likelihood gain of the winning candidate
+FIT_NOISE_MPS = 0.015  # noise on a velocity before it is rounded, for the gain: the report's and the model's own
+GAIN_MIN_SPEED_MPS = 0.1  # the cells fit the gain once 5 modelled speeds reach this
+DRIFT_PRIOR_MPS = 0.003  # the gain's fit holds a steady drift beside it, of about this size
+NEWTON_STEPS = 8  # the gain's fit converges in 3-5
 REPORT_NOISE_M2PS2 = 0.0025  # squared error of one 3-axis report from dm/s rounding (3 x 0.1^2 / 12)
 PRIOR_REPORTS = 2.0  # at first the prior weighs as much as this many reports at one standard deviation off ...
 PRIOR_FADE_REPORTS = 10.0  # ... and fades with the reports that carry information (it would bias the end)
@@ -88,33 +91,57 @@ class PlantModel:
         )
 
 
-def cell_consistent_gain(model: FloatArray, measured: FloatArray, fallback: float) -> float:
-    """The gain that puts ``gain * model`` inside every reported rounding cell (the middle of that range),
-    or, when noise makes the cells inconsistent, the gain closest to all of them in least squares.
+def cell_likelihood_gain(model: FloatArray, measured: FloatArray, fallback: float) -> float:
+    """The gain under which the reported rounding cells are most likely, a horizontal drift fitted beside it.
 
-    A reported value y says only that the truth lay within y +- half a step; least squares on y
-    itself is biased wherever a speed dwells in one cell (a steady 0.12 m/s is always reported 0.1).
+    ``model``, ``measured``: (reports, 3 axes), the unit-gain modelled velocities and the reports. Each
+    report y says that the truth plus the report's noise (``FIT_NOISE_MPS``) lay within y +- half a
+    step, the truth being gain x model plus, on the horizontal axes, a steady drift (a nuisance here,
+    held near 0 by its prior ``DRIFT_PRIOR_MPS``: the estimator learns the drift itself).
+    Least squares on y itself is biased wherever a speed dwells in one cell (a steady 0.12 m/s is always
+    reported 0.1); the middle of the gains consistent with every cell (the rule before) leapt when one
+    report moved an end of that range (0.787 to 0.843 in one report, seen); a drift left out of the fit
+    shows as gain on a path flown mostly one way. The log-likelihood of interval-censored Gaussian reports
+    is concave in (gain, drift): Newton's method, with halved steps, finds its maximum.
     """
-    half_cell = 0.5 * VELOCITY_STEP_MPS + CELL_SLACK_MPS
-    bounds = np.sort(np.stack([(measured - half_cell) / model, (measured + half_cell) / model]), axis=0)
-    low, high = float(bounds[0].max()), float(bounds[1].min())
-    if low <= high:
-        return float(np.clip(0.5 * (low + high), *GAIN_RANGE))
+    rows, axes = model.shape
+    # The predicted velocity is design @ (gain, drift right, drift forward): per report and axis one row.
+    per_axis = np.zeros((rows, axes, 3))
+    per_axis[:, :, 0] = model
+    per_axis[:, 0, 1] = 1.0
+    per_axis[:, 1, 2] = 1.0
+    design = per_axis.reshape(-1, 3)
+    reported = measured.reshape(-1)
+    variance = FIT_NOISE_MPS**2
+    prior = np.array([0.0, 1.0, 1.0]) / DRIFT_PRIOR_MPS**2
 
-    def slope(g: float) -> float:  # derivative of the squared distance to all cells, increasing in g
-        v = g * model
-        return float(np.sum(model * (v - np.clip(v, measured - half_cell, measured + half_cell))))
+    def objective(theta: FloatArray) -> float:
+        mean = design @ theta
+        upper = (reported + HALF_CELL_MPS - mean) / FIT_NOISE_MPS
+        lower = (reported - HALF_CELL_MPS - mean) / FIT_NOISE_MPS
+        return float(np.sum(log_cell_mass(upper, lower)) - 0.5 * np.sum(prior * theta * theta))
 
-    lo, hi = GAIN_RANGE
-    if not slope(lo) < 0.0 < slope(hi):
-        return fallback
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        if slope(mid) < 0.0:
-            lo = mid
+    theta = np.array([fallback, 0.0, 0.0])
+    value = objective(theta)
+    for _ in range(NEWTON_STEPS):
+        shift, ratio = cell_moments(design @ theta, np.full(len(reported), variance), reported)
+        gradient = design.T @ (shift / variance) - prior * theta
+        hessian = (design * ((1.0 - ratio) / variance)[:, None]).T @ design + np.diag(prior)
+        if hessian[0, 0] <= 0.0:
+            return fallback
+        step = np.linalg.solve(hessian + 1e-12 * np.eye(3), gradient)
+        for _ in range(20):  # halve the step until the likelihood rises (it is concave: it will)
+            candidate = theta + step
+            candidate_value = objective(candidate)
+            if candidate_value >= value:
+                break
+            step = 0.5 * step
         else:
-            hi = mid
-    return 0.5 * (lo + hi)
+            break
+        theta, value = candidate, candidate_value
+        if abs(step[0]) < 1e-6:
+            break
+    return float(np.clip(theta[0], *GAIN_RANGE))
 
 
 def _tilt_acceleration(telemetry: Telemetry) -> FloatArray | None:
@@ -183,6 +210,7 @@ class PlantIdentifier:
         self._pending: deque[tuple[float, FloatArray, FloatArray | None]] = deque()
         self._tilt_seen = False
         self._last_model_s: float | None = None
+        self._reached = False  # the flown model has reached the identified one once (refining from then on)
         self._identified: PlantModel | None = None
         self.reports_used = 0
 
@@ -196,7 +224,14 @@ class PlantIdentifier:
 
     @property
     def settled(self) -> bool:
-        """The flown model has reached the identified one (until then, residuals are model error)."""
+        """The flown model has reached the identified one (until then, residuals are model error); it is
+        refined from then on, at ``REFINE_RATE`` of the first rates."""
+        return self._reached
+
+    @property
+    def at_target(self) -> bool:
+        """The flown model is the identified one now (not on its way to a refinement): its residuals are
+        the drone's, not the model's own movement."""
         target = self._identified
         return target is not None and self._model == target
 
@@ -320,11 +355,9 @@ class PlantIdentifier:
             log_tau += step * _parabola_offset(cost[row, col - 1], cost[row, col], cost[row, col + 1])
         gain = float(self._sum_my[row, col] / mm[row, col])
         count = min(self._kept, GAIN_WINDOW)
-        model = self._kept_m[:count, row, col].ravel()
-        measured = self._kept_y[:count].ravel()
-        moving = np.abs(model) >= GAIN_MIN_SPEED_MPS
-        if moving.sum() >= 5:  # least squares on rounded reports is biased where the speed dwells in a cell
-            gain = cell_consistent_gain(model[moving], measured[moving], gain)
+        model = self._kept_m[:count, row, col]
+        if np.sum(np.abs(model) >= GAIN_MIN_SPEED_MPS) >= 5:
+            gain = cell_likelihood_gain(model, self._kept_y[:count], gain)
         return PlantModel(velocity_gain=gain, time_constant_s=math.exp(log_tau), delay_s=delay_s).bounded()
 
     def _advance_model(self, t_s: float) -> None:
@@ -335,11 +368,13 @@ class PlantIdentifier:
         if target is None:
             return
         current = self._model
+        scale = REFINE_RATE * dt_s if self._reached else dt_s
         self._model = PlantModel(
-            velocity_gain=_toward(current.velocity_gain, target.velocity_gain, GAIN_RATE_PER_S * dt_s),
-            time_constant_s=_toward(current.time_constant_s, target.time_constant_s, TIME_CONSTANT_RATE * dt_s),
-            delay_s=_toward(current.delay_s, target.delay_s, DELAY_RATE * dt_s),
+            velocity_gain=_toward(current.velocity_gain, target.velocity_gain, GAIN_RATE_PER_S * scale),
+            time_constant_s=_toward(current.time_constant_s, target.time_constant_s, TIME_CONSTANT_RATE * scale),
+            delay_s=_toward(current.delay_s, target.delay_s, DELAY_RATE * scale),
         ).bounded()
+        self._reached = self._reached or self._model == target
 
 
 def identification_hop(start_m: FloatArray, profile: Profile) -> FlightPlan | None:

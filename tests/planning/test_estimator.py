@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
+
 import numpy as np
 import pytest
 
 from controller.messages import FlightPhase, Telemetry
 from controller.planning.estimator import PositionEstimator
-from controller.planning.identifier import PlantIdentifier, PlantModel
+from controller.planning.identifier import GAIN_RATE_PER_S, REFINE_RATE, PlantIdentifier, PlantModel
 
 
 def _estimator(start_m: np.ndarray, gain: float = 0.78, tau_s: float = 0.25, delay_s: float = 0.0) -> PositionEstimator:
@@ -108,3 +111,47 @@ def test_that_a_command_reaches_the_position_only_after_the_delay() -> None:
     estimator.propagate(0.2)
     assert estimator.position_m[0] == pytest.approx(0.0, abs=1e-9)  # still on its way
     assert estimator.predicted_m(1.0)[0] == pytest.approx(0.3 * (1.0 - 0.1 * (1 - np.exp(-10.0))), rel=1e-6)
+
+
+def _fly_identifier(
+    identifier: PlantIdentifier, gain: float, end_s: float, start_s: float = 0.0
+) -> list[tuple[float, float, float]]:
+    """The identifier fed the commands (random levels, 20 Hz) and dm/s reports (10 Hz) of a drone of ``gain``
+    (lag 0.25 s, no delay) from rest at ``start_s``; returns (t, identified gain, flown gain) per tick."""
+    rng = np.random.default_rng(1)
+    true_v, level, seen = np.zeros(3), np.zeros(3), []
+    for k in range(1, int(end_s / 0.05) + 1):
+        t = start_s + 0.05 * k
+        true_v += (1 - np.exp(-0.05 / 0.25)) * (gain * level - true_v)
+        if k % 12 == 1:
+            level = np.round(rng.uniform(-0.4, 0.4, 3), 2)
+        if k % 2 == 0:
+            reported = np.round((true_v + rng.normal(0, 0.01, 3)) * 10) / 10
+            identifier.observe(Telemetry(t_s=t, phase=FlightPhase.FLYING, velocity_mps=tuple(reported), height_m=0.8))
+        identifier.command(t, level)
+        found = identifier.identified
+        seen.append((t, float("nan") if found is None else found.velocity_gain, identifier.model.velocity_gain))
+    return seen
+
+
+def test_that_once_identified_a_leap_of_the_fit_moves_the_flown_gain_only_at_the_refinement_rate(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The flown model first converges at GAIN_RATE_PER_S, then refines at REFINE_RATE of it: a fit that leaps
+    (to 1.6 here, a bad estimate) moves the flown gain no faster than that, so it cannot throw the loop."""
+    identifier = PlantIdentifier(PlantModel(0.78, 0.25, 0.1))
+    first = _fly_identifier(identifier, 0.6, end_s=8.0)
+    assert identifier.settled and identifier.model.velocity_gain == pytest.approx(0.6, rel=0.1)
+    converged_per_s = max(abs(b[2] - a[2]) / (b[0] - a[0]) for a, b in itertools.pairwise(first))
+    assert converged_per_s > 2 * REFINE_RATE * GAIN_RATE_PER_S  # the first convergence was quick
+    real_fit = PlantIdentifier._best_fit
+    monkeypatch.setattr(PlantIdentifier, "_best_fit", lambda self: dataclasses.replace(real_fit(self), velocity_gain=1.6))
+    before = identifier.model.velocity_gain
+    leapt = _fly_identifier(identifier, 0.6, end_s=3.0, start_s=first[-1][0])
+    assert leapt[-1][1] == 1.6  # the fit says 1.6 ...
+    refine_per_s = REFINE_RATE * GAIN_RATE_PER_S
+    moved = leapt[-1][2] - before
+    assert 0.0 < moved <= refine_per_s * (3.0 + 0.1) + 1e-9  # ... the flown gain crept towards it, no faster
+    flown = [g for _, _, g in leapt]
+    for g0, g1 in itertools.pairwise(flown):  # it moves at each report (0.1 s apart)
+        assert abs(g1 - g0) <= refine_per_s * 0.1 + 1e-9
