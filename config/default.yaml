@@ -112,6 +112,8 @@ safety:
   following_window_s: 2.0          # commanded vs measured velocity compared over this window
   following_anticorrelation: -0.5  # correlation at or under this on a commanded axis: the sign is wrong
   following_hover_s: 1.0           # hover this long after a trip, then land
+  following_velocity_error_mps: 0.1  # flying a plan: reported velocity this far beyond its cell from the commands' response ...
+  following_velocity_hold_s: 0.5     # ... for this long
 
 backend:
   uri: sim

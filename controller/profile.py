@@ -267,6 +267,10 @@ class SafetyProfile(Section):
     following_window_s: Positive = 2.0  # commanded vs measured velocity compared over this window
     following_anticorrelation: Annotated[float, Field(ge=-1, le=0)] = -0.5  # at or under: the sign is wrong
     following_hover_s: NonNegative = 1.0  # hover this long after a trip, then land
+    # while a plan is flown (its identification hop included): the reported velocity this far beyond its
+    # rounding cell from what the commands sent should produce (the identified model's response) ...
+    following_velocity_error_mps: Positive = 0.1
+    following_velocity_hold_s: Positive = 0.5  # ... for this long
 
     @model_validator(mode="after")
     def _thresholds_ordered(self) -> SafetyProfile:

@@ -258,6 +258,9 @@ class FlightController:
                 command_failed=self._run.command_failed,
                 reference_m=reference_m,
                 commanded_mps=self._sent_mps,
+                expected_mps=None
+                if self.estimator is None or telemetry is None
+                else self.estimator.modelled_velocity_mps(telemetry.t_s),
             ),
         )
         self._run.command_failed = ""  # handed to the supervisor once

@@ -10,7 +10,12 @@ sign question: DJITelloPy #96). The guard watches, on fresh telemetry only:
 - no motion: a commanded speed of at least ``following_min_command_mps`` with a measured speed under
   ``following_min_measured_mps`` for ``following_hold_s``;
 - wrong sign: over the last ``following_window_s``, on an axis that was really commanded, the
-  correlation of commanded and measured velocity at or under ``following_anticorrelation``.
+  correlation of commanded and measured velocity at or under ``following_anticorrelation``;
+- off its response: while a plan is flown (the identification hop included, whose out-and-back
+  commands hide a drone flying off from the three checks above for seconds), the reported velocity
+  more than ``following_velocity_error_mps`` beyond its rounding cell from the velocity the commands
+  sent should produce (the identified model's response, the estimator's), for
+  ``following_velocity_hold_s``. The commands are known, so what the drone should be doing is too.
 
 Once one trips, the verdict is HOVER for ``following_hover_s`` and then LAND, latched until the
 drone is on the ground, so the reason stays in the log however the readings change after the hover.
@@ -23,7 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.messages import FloatArray, Telemetry, is_fresh
+from controller.messages import FlightPhase, FloatArray, Telemetry, is_fresh
+from controller.planning.quantised import HALF_CELL_MPS
 from controller.profile import SafetyProfile
 
 AXES = ("right", "forward", "up")
@@ -45,6 +51,7 @@ class FollowingGuard:
         self._reason = ""
         self._off_plan_since_s: float | None = None
         self._still_since_s: float | None = None
+        self._off_response_since_s: float | None = None
         self._samples: deque[_Sample] = deque()
         self._last_telemetry_s: float | None = None
         self._wrong_sign_reason: str | None = None  # the verdict on the window as it is (None: not judged)
@@ -52,6 +59,7 @@ class FollowingGuard:
     def reset(self) -> None:
         """On the ground: forget everything (the next flight starts clean)."""
         self._tripped_s = self._off_plan_since_s = self._still_since_s = self._last_telemetry_s = None
+        self._off_response_since_s = None
         self._reason = ""
         self._wrong_sign_reason = None
         self._samples.clear()
@@ -63,10 +71,14 @@ class FollowingGuard:
         estimate_m: FloatArray | None,
         reference_m: FloatArray | None,
         commanded_mps: FloatArray | None,
+        expected_mps: FloatArray | None = None,
     ) -> tuple[str, str] | None:
-        """``("hover" | "land", reason)`` once tripped, else None. Call every tick while airborne."""
+        """``("hover" | "land", reason)`` once tripped, else None. Call every tick while airborne.
+
+        ``expected_mps``: the velocity the commands sent should produce at the telemetry's time.
+        """
         if self._tripped_s is None:
-            reason = self._look(now_s, telemetry, estimate_m, reference_m, commanded_mps)
+            reason = self._look(now_s, telemetry, estimate_m, reference_m, commanded_mps, expected_mps)
             if reason:
                 self._tripped_s, self._reason = now_s, reason
         if self._tripped_s is None:
@@ -82,11 +94,16 @@ class FollowingGuard:
         estimate_m: FloatArray | None,
         reference_m: FloatArray | None,
         commanded_mps: FloatArray | None,
+        expected_mps: FloatArray | None,
     ) -> str:
         s = self.safety
         if telemetry is None or not is_fresh(telemetry, now_s, s.telemetry_timeout_s):
-            self._off_plan_since_s = self._still_since_s = None  # stale: the telemetry guards speak
+            self._off_plan_since_s = self._still_since_s = self._off_response_since_s = None  # the telemetry guards
             return ""
+        flying_a_plan = reference_m is not None and telemetry.phase is FlightPhase.FLYING
+        off_response = self._off_response(now_s, telemetry, expected_mps if flying_a_plan else None)
+        if off_response:
+            return off_response
         if estimate_m is not None and reference_m is not None:
             error_m = float(np.linalg.norm(np.asarray(estimate_m) - np.asarray(reference_m)))
             if error_m > s.following_error_max_m:
@@ -115,6 +132,31 @@ class FollowingGuard:
         else:
             self._still_since_s = None
         return self._wrong_sign(now_s, telemetry, commanded, measured)
+
+    def _off_response(self, now_s: float, telemetry: Telemetry, expected_mps: FloatArray | None) -> str:
+        """The reported velocity far outside its cell from the commands' expected response, for the hold."""
+        s = self.safety
+        if expected_mps is None:
+            self._off_response_since_s = None
+            return ""
+        expected = np.asarray(expected_mps, dtype=np.float64)
+        reported = np.asarray(telemetry.velocity_mps, dtype=np.float64)
+        beyond = np.abs(expected - np.clip(expected, reported - HALF_CELL_MPS, reported + HALF_CELL_MPS))
+        axis = int(np.argmax(beyond))
+        if beyond[axis] <= s.following_velocity_error_mps:
+            self._off_response_since_s = None
+            return ""
+        since_s = self._off_response_since_s = (
+            self._off_response_since_s if self._off_response_since_s is not None else now_s
+        )
+        if now_s - since_s < s.following_velocity_hold_s:
+            return ""
+        opposed = reported[axis] * expected[axis] < 0.0 and abs(reported[axis]) > HALF_CELL_MPS
+        return (
+            f"not following the commands: {AXES[axis]} velocity {reported[axis]:.2f} m/s reported, "
+            f"{expected[axis]:.2f} m/s expected from the commands sent, for {now_s - since_s:.1f} s"
+            + (": it opposes them, check the axis convention, backend.tello.velocity_signs" if opposed else "")
+        )
 
     def _wrong_sign(self, now_s: float, telemetry: Telemetry, commanded: FloatArray, measured: FloatArray) -> str:
         """Anti-correlated commanded and measured velocity on a commanded axis, over the window."""

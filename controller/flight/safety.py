@@ -143,7 +143,10 @@ GUARDS: tuple[GuardSpec, ...] = (
         "airborne, fresh telemetry: the estimate more than `safety.following_error_max_m` off the plan, or a "
         "speed of `safety.following_min_command_mps` commanded and under `safety.following_min_measured_mps` "
         "measured, for `safety.following_hold_s`; or commanded and measured velocity anti-correlated (at or under "
-        "`safety.following_anticorrelation` over `safety.following_window_s`: a wrong axis sign)",
+        "`safety.following_anticorrelation` over `safety.following_window_s`: a wrong axis sign); or, flying a "
+        "plan (its identification hop included), the reported velocity more than "
+        "`safety.following_velocity_error_mps` beyond its cell from what the commands sent should produce, for "
+        "`safety.following_velocity_hold_s`",
         "hover for `safety.following_hover_s`, then failsafe: land, end the run (exit 3); latched until on the ground",
     ),
     GuardSpec(
@@ -215,6 +218,7 @@ class SafetyInputs:
     command_failed: str = ""  # why the backend failed a command since the last tick ("" if it did not)
     reference_m: FloatArray | None = None  # executing: where the plan wants the drone now
     commanded_mps: FloatArray | None = None  # the last velocity the backend sent
+    expected_mps: FloatArray | None = None  # what the commands sent should produce at the telemetry's time
 
 
 @dataclass(frozen=True, slots=True)
@@ -394,7 +398,9 @@ class SafetySupervisor:
             found.append(self._finding(Guard.FLIGHT_TIME, f"flight time over {s.max_flight_time_s:.0f} s"))
         if inputs.estimate_m is not None:
             found.extend(self._geofence_checks(now_s, inputs.estimate_m, telemetry))
-        following = self._following.check(now_s, telemetry, inputs.estimate_m, inputs.reference_m, inputs.commanded_mps)
+        following = self._following.check(
+            now_s, telemetry, inputs.estimate_m, inputs.reference_m, inputs.commanded_mps, inputs.expected_mps
+        )
         if following is not None:
             then, reason = following
             found.append(

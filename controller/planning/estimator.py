@@ -153,6 +153,14 @@ class PositionEstimator:
         drift = np.array([*self._drift.drift_mps, 0.0]) * horizon_s
         return np.asarray(self.position_m + self.model.velocity_gain * (ahead - now) + drift, dtype=np.float64)
 
+    def modelled_velocity_mps(self, t_s: float) -> FloatArray:
+        """The velocity the commands sent should produce at ``t_s`` (the identified model, the learnt drift)."""
+        return np.asarray(self._commanded_response_mps(t_s) + np.array([*self._drift.drift_mps, 0.0]))
+
+    def _commanded_response_mps(self, t_s: float) -> FloatArray:
+        model_mps, _ = self._unit_model(t_s)
+        return np.asarray(self.model.velocity_gain * model_mps)
+
     def command_bounds(
         self, dt_s: float, max_velocity_mps: FloatArray, lead_s: float = 0.0
     ) -> tuple[FloatArray, FloatArray]:
@@ -205,8 +213,7 @@ class PositionEstimator:
         self._last_telemetry_s = telemetry.t_s
         self.identifier.observe(telemetry)
         measured = np.array(telemetry.velocity_mps, dtype=np.float64)
-        model_mps, _ = self._unit_model(telemetry.t_s)
-        modelled = self.model.velocity_gain * model_mps
+        modelled = self._commanded_response_mps(telemetry.t_s)
         predicted = modelled + np.array([*self._drift.drift_mps, 0.0])
         half_cell = 0.5 * VELOCITY_STEP_MPS + CELL_SLACK_MPS
         outside = predicted - np.clip(predicted, measured - half_cell, measured + half_cell)

@@ -516,7 +516,8 @@ class DriftingAway(Wrapping):
 NO_FOLLOWING_GUARD = PROFILE.model_copy(
     update={
         "safety": PROFILE.safety.model_copy(
-            update={"following_error_max_m": 100.0, "following_anticorrelation": -1.0, "following_hold_s": 1e3}
+            update={"following_error_max_m": 100.0, "following_anticorrelation": -1.0, "following_hold_s": 1e3,
+                    "following_velocity_error_mps": 100.0}
         )
     }
 )
@@ -544,16 +545,15 @@ def test_that_a_drone_flying_off_whatever_it_is_told_is_caught_by_the_following_
 ) -> None:
     summary, records = fly(tmp_path, full_script.frames, backend_wrapper=DriftingAway)
     assert summary.exit_code == EXIT_FAILSAFE and summary.landed and summary.landed_by == "command"
-    assert "opposes the command" in summary.failsafe_reason or "not following" in summary.failsafe_reason
+    assert "not following the commands" in summary.failsafe_reason  # during the identification hop, by its response
     hovered = next(i for i, r in enumerate(records) if r["safety"]["level"] == "hover")  # type: ignore[index]
     tripped = next(i for i, r in enumerate(records) if any(t["event"] == "trip" for t in r["transitions"]))  # type: ignore[attr-defined]
     assert hovered < tripped and records[tripped]["action"] == "land"  # hover first, then land
     wall_m = PROFILE.flight_volume.forward_m[1]
-    # Before the geofence would (0.2 m before the wall until the identification hop: its out-and-back commands
-    # neither anticorrelate with a steady flight forward nor leave the plan's reference, so the guard sees it
-    # about 2.6 s later, at 0.915 m; the geofence would trip at the wall less 0.25 s at the reported 0.3 m/s).
-    # Reported to the following guard's owner: the guard could judge the hop as it judges the plan.
-    assert records[tripped]["estimate_m"][1] < wall_m - 0.25 * 0.3  # type: ignore[index]
+    # Well before the geofence would: the hop's out-and-back commands neither anticorrelate with a steady flight
+    # forward nor leave the plan's reference for seconds, but the response they should produce is known (the
+    # guard judges it while a plan, hop included, is flown): hovering from 0.18 m, landing from 0.49 m.
+    assert records[tripped]["estimate_m"][1] < wall_m - 0.2  # type: ignore[index]
 
 
 def drawn_twice(script: SynthResult) -> tuple[list[HandFrame], float]:

@@ -13,9 +13,11 @@
    violation, no geofence breach, and the identified gain and time constant within 20 % and the delay
    within 0.05 s of the simulator's.
 2. drift: the default simulator (drift 0.002 m/s, delay 0.1 s) on the six synthetic shapes and the
-   seed's four trajectories, simulator seeds 1..N: mean rmse <= 2 cm, none above 4 cm.
+   seed's four trajectories, simulator seeds 1..N: mean rmse <= 2 cm, none above 4 cm, no failsafe; the
+   flights run in two worker processes (``--jobs``) and the worst five are listed with their seeds.
 3. synth: ``handpilot synth --shape S --script full --seed K`` replayed through ``handpilot run
-   --backend sim`` for the six shapes and seeds 0-7: no run may end in a geofence failsafe.
+   --backend sim`` for the six shapes and seeds 0-7: no run may end in a geofence failsafe, nor in one of
+   the following guard (a drone that flies what it is told is never judged not to follow).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -70,6 +72,8 @@ def _misses(score: dict[str, Any], gain: float, tau_s: float, delay_s: float) ->
         misses.append(f"{score['limit_violations']} limit violations")
     if score["geofence_breaches"]:
         misses.append(f"{score['geofence_breaches']} geofence breaches")
+    if score["failsafe_reason"]:
+        misses.append(f"failsafe: {score['failsafe_reason']}")
     if abs(found.get("velocity_gain", 0.0) / gain - 1.0) > GAIN_TOLERANCE:
         misses.append(f"gain {found.get('velocity_gain')} vs {gain}")
     if abs(found.get("time_constant_s", 0.0) / tau_s - 1.0) > TIME_CONSTANT_TOLERANCE:
@@ -114,30 +118,47 @@ def bench_family(plans: dict[str, FlightPlan], profile: Profile, judge: Judge) -
     judge.at_most("family_flights_missed", missed, 0)
 
 
-def bench_drift(found: dict[str, FlightPlan], profile: Profile, seeds: list[int], judge: Judge) -> None:
+def _drift_flight(plan: FlightPlan, profile: Profile, seed: int) -> dict[str, Any]:
+    """One default-drift flight (in a worker process)."""
+    return run_fly(plan, profile, f"sim:{seed}")[0]
+
+
+def bench_drift(found: dict[str, FlightPlan], profile: Profile, seeds: list[int], jobs: int, judge: Judge) -> None:
     """The default simulator, drift included: mean and worst rmse over paths x seeds."""
     sim = profile.backend.sim
     print(f"\nDefault simulator: gain {sim.velocity_gain}, time constant {sim.velocity_time_constant_s} s, delay "
           f"{sim.command_delay_s} s, drift {sim.drift_mps} m/s; seeds {seeds[0]}-{seeds[-1]}.\n")  # fmt: skip
-    print("| path | rmse (cm) mean | worst | violations | breaches |")
-    print("|---|---|---|---|---|")
-    every: list[float] = []
-    bad = 0
-    for name, plan in with_progress(list(found.items()), len(found), "default drift"):
-        scores = [run_fly(plan, profile, f"sim:{seed}")[0] for seed in seeds]
-        rmse = [s["tracking_rmse_m"] for s in scores]
-        every += rmse
-        bad += sum(s["limit_violations"] + s["geofence_breaches"] for s in scores)
-        print(f"| {name} | {100 * statistics.mean(rmse):.2f} | {100 * max(rmse):.2f} | "
-              f"{sum(s['limit_violations'] for s in scores)} | {sum(s['geofence_breaches'] for s in scores)} |")  # fmt: skip
+    flights = list(itertools.product(found, seeds))
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(_drift_flight, found[name], profile, seed) for name, seed in flights]
+        scores = [f.result() for f in with_progress(futures, len(futures), "default drift")]
+    by_flight = dict(zip(flights, scores, strict=True))
+    print("| path | rmse (cm) mean | worst (seed) | violations | breaches | failsafes |")
+    print("|---|---|---|---|---|---|")
+    for name in found:
+        mine = {seed: by_flight[name, seed] for seed in seeds}
+        rmse = {seed: s["tracking_rmse_m"] for seed, s in mine.items()}
+        worst_seed = max(rmse, key=lambda k: rmse[k])
+        print(f"| {name} | {100 * statistics.mean(rmse.values()):.2f} | {100 * rmse[worst_seed]:.2f} ({worst_seed}) | "
+              f"{sum(s['limit_violations'] for s in mine.values())} | "
+              f"{sum(s['geofence_breaches'] for s in mine.values())} | "
+              f"{sum(bool(s['failsafe_reason']) for s in mine.values())} |")  # fmt: skip
+    every = [s["tracking_rmse_m"] for s in scores]
+    bad = sum(s["limit_violations"] + s["geofence_breaches"] for s in scores)
+    failsafes = sum(bool(s["failsafe_reason"]) for s in scores)
+    reasons = sorted({s["failsafe_reason"] for s in scores if s["failsafe_reason"]})
     mean_m, worst_m = statistics.mean(every), max(every)
     over = sum(r > DRIFT_WORST_GOAL_M for r in every)
-    print(f"\nAll {len(every)} flights: mean rmse {100 * mean_m:.2f} cm (goal <= {100 * DRIFT_MEAN_GOAL_M:g}), worst "
+    worst_five = sorted(by_flight.items(), key=lambda item: -item[1]["tracking_rmse_m"])[:5]
+    print("\nWorst flights: " + ", ".join(f"{name} seed {seed} {100 * s['tracking_rmse_m']:.2f} cm"
+                                          for (name, seed), s in worst_five))  # fmt: skip
+    print(f"All {len(every)} flights: mean rmse {100 * mean_m:.2f} cm (goal <= {100 * DRIFT_MEAN_GOAL_M:g}), worst "
           f"{100 * worst_m:.2f} cm, {over} above {100 * DRIFT_WORST_GOAL_M:g} cm (goal: none); "
-          f"{bad} violations or breaches (goal: none).")  # fmt: skip
+          f"{bad} violations or breaches (goal: none); {failsafes} failsafes ({'; '.join(reasons) or '-'}; goal: none).")  # fmt: skip
     judge.at_most("drift_mean_rmse_cm", 100 * mean_m, 100 * DRIFT_MEAN_GOAL_M, " cm")
     judge.at_most("drift_worst_rmse_cm", 100 * worst_m, 100 * DRIFT_WORST_GOAL_M, " cm")
     judge.at_most("drift_violations_and_breaches", bad, 0)
+    judge.at_most("drift_failsafes", failsafes, 0)
 
 
 def _synth_run(shape: str, seed: int, folder: Path) -> dict[str, Any]:
@@ -169,17 +190,20 @@ def bench_synth(shapes: tuple[str, ...], seeds: int, judge: Judge) -> None:
         summaries = [f.result() for f in with_progress(futures, len(futures), "synthetic runs")]
     print("| shape | runs | flight complete | failsafes (reason) | worst tracking rmse (cm) |")
     print("|---|---|---|---|---|")
-    geofence = 0
+    geofence = following = 0
     for shape in shapes:
         mine = [s for (name, _), s in zip(runs, summaries, strict=True) if name == shape]
         reasons = [s.get("failsafe_reason", "") for s in mine if s.get("failsafe_reason")]
         geofence += sum("flight volume" in r or "geofence" in r for r in reasons)
+        following += sum("not following" in r or "opposes the command" in r for r in reasons)
         rmse = [s["tracking_rmse_m"] for s in mine if s.get("tracking_rmse_m") is not None]
         worst = f"{100 * max(rmse):.2f}" if rmse else "-"
         print(f"| {shape} | {len(mine)} | {sum(s.get('exit_reason') == 'flight complete' for s in mine)} | "
               f"{len(reasons)} ({'; '.join(sorted(set(reasons))) or '-'}) | {worst} |")  # fmt: skip
-    print(f"\n{geofence} of {len(runs)} runs ended in a geofence failsafe (goal: none).")
+    print(f"\n{geofence} of {len(runs)} runs ended in a geofence failsafe, {following} in one of the following guard "
+          "(goal: none of either).")  # fmt: skip
     judge.at_most("synth_geofence_failsafes", geofence, 0)
+    judge.at_most("synth_following_failsafes", following, 0)
 
 
 def main() -> None:
@@ -187,6 +211,7 @@ def main() -> None:
     parser.add_argument("--only", choices=("family", "drift", "synth"), default=None)
     parser.add_argument("--seeds", type=int, default=10, help="simulator seeds 1..N for the drift part")
     parser.add_argument("--quick", action="store_true", help="one plan, two seeds, one shape: while developing")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes for the drift part")
     add_goal_arguments(parser)
     args = parser.parse_args()
     judge = Judge("tracking", args.goal)
@@ -198,7 +223,7 @@ def main() -> None:
         found = {name: make_plan(trajectory, profile) for name, trajectory in paths().items()}
         if args.quick:
             found = dict(list(found.items())[:2])
-        bench_drift(found, profile, list(range(1, (2 if args.quick else args.seeds) + 1)), judge)
+        bench_drift(found, profile, list(range(1, (2 if args.quick else args.seeds) + 1)), args.jobs, judge)
     if args.only in (None, "synth"):
         bench_synth(SHAPES[:1] if args.quick else SHAPES, 2 if args.quick else SYNTH_SEEDS, judge)
     raise SystemExit(judge.verdict())
