@@ -4,9 +4,9 @@ The Tello reports ground velocity in integer dm/s and height in integer cm (10 H
 velocities (dead reckoning) would integrate every 0.1 m/s quantum of rounding into position error, so
 ``PositionEstimator`` uses what the controller knows as well, the commands it sent: the drone's velocity
 is modelled as ``gain * lag(command sent delay ago)`` (a first-order lag; gain, time constant and delay
-identified in flight by ``identifier.PlantIdentifier``), and the reported velocities, read as the rounding
-cells they are, teach only the model's slow residual (drift, model error: ``drift.DriftFilter``). The model
-carries the motion, so the rounding is not integrated sample by sample.
+identified in flight by ``identifier.PlantIdentifier``), and the reported velocities only correct the
+model's slow residual (drift, model error) where the model falls outside the reported rounding cell.
+The model carries the motion, so the rounding is not integrated sample by sample.
 """
 
 from __future__ import annotations
@@ -17,9 +17,8 @@ import math
 import numpy as np
 
 from controller.messages import FloatArray, Telemetry
-from controller.planning.drift import DriftFilter
 from controller.planning.identifier import TIME_TOLERANCE_S, PlantIdentifier, PlantModel
-from controller.planning.quantised import VELOCITY_STEP_MPS
+from controller.planning.quantised import HALF_CELL_MPS, VELOCITY_STEP_MPS
 from controller.profile import Profile
 
 __all__ = ["VELOCITY_STEP_MPS", "PlantModel", "PositionEstimator", "flight_estimator", "prior_model"]
@@ -36,9 +35,8 @@ class PositionEstimator:
     The controller keeps one for the whole flight, from the takeoff point (the drone frame's origin):
     ``observe`` each tick with the newest telemetry, ``command_sent`` with what the backend really sent.
 
-    x, y: position = start + gain * (displacement of the unit-gain model) + (the offset the slow
-    residual carried, ``DriftFilter``, learnt from the reported cells while the flown model is the
-    identified one). The unit-gain displacement is the integral of the commands flown so far less time
+    x, y: position = start + gain * (displacement of the unit-gain model) + (integrated slow
+    residual). The unit-gain displacement is the integral of the commands flown so far less time
     constant x the lag's velocity; both are kept per command as it is sent (the integral to its
     start, the lag's velocity at its start), so a query costs the same however long the flight, and
     a better identified gain or delay corrects the past too (the gain scales the displacement, the
@@ -59,6 +57,7 @@ class PositionEstimator:
         t_s: float,
         identifier: PlantIdentifier,
         *,
+        bias_time_constant_s: float = 3.0,
         height_weight: float = 0.3,
     ) -> None:
         self.identifier = identifier
@@ -72,9 +71,11 @@ class PositionEstimator:
         self._integral_m: list[FloatArray] = [np.zeros(3)]
         self._lag_mps: list[FloatArray] = [np.zeros(3)]
         self._cache: dict[float, tuple[FloatArray, FloatArray]] = {}
-        self._drift = DriftFilter()  # the horizontal residual (drift, model error) and the offset it carried
+        self._bias_mps = np.zeros(3)
+        self._bias_displacement_m = np.zeros(3)
         self._z_m = float(start_m[2])
         self._last_displacement_m = np.zeros(3)  # the model's displacement when the estimate last moved
+        self._bias_time_constant_s = bias_time_constant_s
         self._height_weight = height_weight
         self._last_telemetry_s = -math.inf
         self._reported_mps = np.zeros(3)
@@ -143,23 +144,20 @@ class PositionEstimator:
     @property
     def position_m(self) -> FloatArray:
         _, displacement = self._unit_model(self._t_s)
-        xy = self._start_m[:2] + self.model.velocity_gain * displacement[:2] + self._drift.offset_m
+        xy = self._start_m[:2] + self.model.velocity_gain * displacement[:2] + self._bias_displacement_m[:2]
         return np.array([xy[0], xy[1], self._z_m])
 
     def predicted_m(self, horizon_s: float) -> FloatArray:
         """Where the commands already sent take the drone ``horizon_s`` from now (no new command)."""
         _, now = self._unit_model(self._t_s)
         _, ahead = self._unit_model(self._t_s + horizon_s)
-        drift = np.array([*self._drift.drift_mps, 0.0]) * horizon_s
+        drift = np.array([self._bias_mps[0], self._bias_mps[1], 0.0]) * horizon_s
         return np.asarray(self.position_m + self.model.velocity_gain * (ahead - now) + drift, dtype=np.float64)
 
     def modelled_velocity_mps(self, t_s: float) -> FloatArray:
-        """The velocity the commands sent should produce at ``t_s`` (the identified model, the learnt drift)."""
-        return np.asarray(self._commanded_response_mps(t_s) + np.array([*self._drift.drift_mps, 0.0]))
-
-    def _commanded_response_mps(self, t_s: float) -> FloatArray:
+        """The velocity the commands sent should produce at ``t_s`` (the identified model, the learnt residual)."""
         model_mps, _ = self._unit_model(t_s)
-        return np.asarray(self.model.velocity_gain * model_mps)
+        return np.asarray(self.model.velocity_gain * model_mps + self._bias_mps)
 
     def command_bounds(
         self, dt_s: float, max_velocity_mps: FloatArray, lead_s: float = 0.0
@@ -184,10 +182,11 @@ class PositionEstimator:
             gain = self.model.velocity_gain
             moved_m = gain * (displacement - self._last_displacement_m)
             self._last_displacement_m = displacement
-            drifted_m = self._drift.predict(dt_s)
+            bias_step = self._bias_mps * dt_s
             # Where the model is not believed (see ``correct``), the reported velocity carries the estimate.
-            off = self._distrusted[:2]  # z: see below
-            self._drift.shift(np.where(off, (self._reported_mps * dt_s - moved_m)[:2] - drifted_m, 0.0))
+            off = self._distrusted & np.array([True, True, False])  # z: see below
+            bias_step[off] = (self._reported_mps * dt_s - moved_m)[off]
+            self._bias_displacement_m += bias_step
             self._z_m += float(self._reported_mps[2] * dt_s if self._distrusted[2] else moved_m[2])
             self._t_s = t_s
         if command_mps is not None:
@@ -210,19 +209,27 @@ class PositionEstimator:
         """Identify the plant and learn the slow residual from the reported velocity; pull z to the height."""
         if telemetry.t_s <= self._last_telemetry_s or not telemetry.airborne:
             return
+        dt_s = 0.1 if math.isinf(self._last_telemetry_s) else telemetry.t_s - self._last_telemetry_s
         self._last_telemetry_s = telemetry.t_s
         self.identifier.observe(telemetry)
         measured = np.array(telemetry.velocity_mps, dtype=np.float64)
-        modelled = self._commanded_response_mps(telemetry.t_s)
-        predicted = modelled + np.array([*self._drift.drift_mps, 0.0])
-        half_cell = 0.5 * VELOCITY_STEP_MPS + CELL_SLACK_MPS
+        # A reported value v means the truth lay within v +- half a step: correct only a prediction
+        # outside that cell, by how far it is outside (a quantised sensor cannot say more).
+        predicted = self.modelled_velocity_mps(telemetry.t_s)
+        half_cell = HALF_CELL_MPS + CELL_SLACK_MPS
         outside = predicted - np.clip(predicted, measured - half_cell, measured + half_cell)
+        if self.identifier.at_target:  # else the residual is the model's error, which the history corrects
+            # A drift far smaller than the cell shows only where a prediction leaves the cell itself (the
+            # report's noise pushes it out either way alike, and averages out over the time constant): with
+            # the noise slack here too, the residual never saw a drift of a few mm/s (4-8 cm over a flight).
+            cell = HALF_CELL_MPS
+            beyond = predicted - np.clip(predicted, measured - cell, measured + cell)
+            self._bias_mps -= (1.0 - math.exp(-dt_s / self._bias_time_constant_s)) * beyond
+            self._bias_mps[2] = 0.0  # z has an absolute measurement instead
         # A drone far from what it was told (pushed, disobeying, a model badly wrong) moves as it reports
         # until the model is back inside the reported cell: the report is then much better than the model,
-        # and the geofence must see where the drone really goes. Elsewhere the report's cell teaches the drift.
+        # and the geofence must see where the drone really goes.
         self._distrusted = (np.abs(outside) > GROSS_MISMATCH_MPS) | (self._distrusted & (outside != 0.0))
-        if self.identifier.at_target:  # else the residual is the model's error, which the history corrects
-            self._drift.update(modelled[:2], measured[:2], ~self._distrusted[:2])
         self._reported_mps = measured
         self._z_m += self._height_weight * (telemetry.height_m - self._z_m)
 

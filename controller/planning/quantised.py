@@ -1,8 +1,8 @@
 """What a rounded report says: a Tello velocity in whole dm/s is the truth plus noise, rounded to a cell.
 
-A report y says only that the truth plus the report's noise lay within y +- half a step. Both users of
-the reports read them through this likelihood (an interval-censored Gaussian): the identifier's gain
-(``identifier.cell_likelihood_gain``) and the estimator's drift (``drift.DriftFilter``).
+A report y says only that the truth plus the report's noise lay within y +- half a step. The identifier's
+gain (``identifier.cell_likelihood_gain``) reads the reports through this likelihood (an interval-censored
+Gaussian); the estimator's residual and the following guard read the cells' ends.
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from controller.messages import FloatArray
 
 VELOCITY_STEP_MPS = 0.1  # the Tello reports vgx/vgy/vgz in whole dm/s
 HALF_CELL_MPS = 0.5 * VELOCITY_STEP_MPS
-REPORT_NOISE_MPS = 0.01  # a report's noise before it is rounded (the simulated Tello's; docs/simulator.md)
 
 
 def log_phi(z: FloatArray) -> FloatArray:
