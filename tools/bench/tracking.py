@@ -3,6 +3,7 @@
     uv run python tools/bench/tracking.py                  # all three parts (several minutes on 2 cores)
     uv run python tools/bench/tracking.py --only family    # the plant family: 54 flights
     uv run python tools/bench/tracking.py --only drift --seeds 10   # default simulator, 100 flights
+    uv run python tools/bench/tracking.py --only drift --first-seed 11   # the same on held-out drift draws
     uv run python tools/bench/tracking.py --only synth     # scripted synthetic-hand runs, 48 runs
     uv run python tools/bench/tracking.py --quick          # one plan per part, fewer seeds: while developing
 
@@ -13,7 +14,7 @@
    violation, no geofence breach, and the identified gain and time constant within 20 % and the delay
    within 0.05 s of the simulator's.
 2. drift: the default simulator (drift 0.002 m/s, delay 0.1 s) on the six synthetic shapes and the
-   seed's four trajectories, simulator seeds 1..N: mean rmse <= 2 cm, none above 4 cm, no failsafe; the
+   seed's four trajectories, simulator seeds 1..N (``--first-seed``, ``--seeds``): mean rmse <= 2 cm, none above 4 cm, no failsafe; the
    flights run in two worker processes (``--jobs``) and the worst five are listed with their seeds.
 3. synth: ``handpilot synth --shape S --script full --seed K`` replayed through ``handpilot run
    --backend sim`` for the six shapes and seeds 0-7: no run may end in a geofence failsafe, nor in one of
@@ -99,6 +100,8 @@ def bench_family(plans: dict[str, FlightPlan], profile: Profile, judge: Judge) -
     print("|---|---|---|" + "---|" * len(plans) + "---|---|")
     missed = 0
     worst_rmse = 0.0
+    every_rmse: list[float] = []
+    worst_max_error_m = worst_gain = worst_tau = worst_delay_s = 0.0
     for gain, tau_s, delay_s in with_progress(plants, len(plants), "plant family"):
         sim = _with_sim(profile, velocity_gain=gain, velocity_time_constant_s=tau_s, command_delay_s=delay_s,
                         drift_mps=0.0)  # fmt: skip
@@ -106,6 +109,13 @@ def bench_family(plans: dict[str, FlightPlan], profile: Profile, judge: Judge) -
         problems = {name: _misses(score, gain, tau_s, delay_s) for name, score in scores.items()}
         missed += sum(bool(p) for p in problems.values())
         worst_rmse = max([worst_rmse] + [s["tracking_rmse_m"] for s in scores.values()])
+        every_rmse += [s["tracking_rmse_m"] for s in scores.values()]
+        for score in scores.values():
+            found = score["identified"] or {}
+            worst_max_error_m = max(worst_max_error_m, score["max_error_m"] or 0.0)
+            worst_gain = max(worst_gain, abs(found.get("velocity_gain", 0.0) / gain - 1.0))
+            worst_tau = max(worst_tau, abs(found.get("time_constant_s", 0.0) / tau_s - 1.0))
+            worst_delay_s = max(worst_delay_s, abs(found.get("delay_s", -1.0) - delay_s))
 
         worst = max(scores.values(), key=lambda s, g=gain, t=tau_s: _relative_miss(s, g, t))["identified"]
         verdict = "; ".join(f"{name}: {', '.join(p)}" for name, p in problems.items() if p) or "pass"
@@ -113,7 +123,10 @@ def bench_family(plans: dict[str, FlightPlan], profile: Profile, judge: Judge) -
               + " | ".join(f"{100 * s['tracking_rmse_m']:.2f}" for s in scores.values())
               + f" | {worst['velocity_gain']:.3f} / {worst['time_constant_s']:.3f} / {worst['delay_s']:.3f} | {verdict} |")  # fmt: skip
     total = len(plants) * len(plans)
-    print(f"\nFamily: {total - missed} of {total} flights pass (worst rmse {100 * worst_rmse:.2f} cm); goal: all.")
+    print(f"\nFamily: {total - missed} of {total} flights pass (worst rmse {100 * worst_rmse:.2f} cm, mean "
+          f"{100 * statistics.mean(every_rmse):.2f} cm; worst error at any tick {100 * worst_max_error_m:.1f} cm); "
+          f"goal: all. Identified on every flight within {100 * worst_gain:.1f} % (gain), {100 * worst_tau:.1f} % "
+          f"(time constant), {worst_delay_s:.3f} s (delay).")  # fmt: skip
     judge.at_most("family_worst_rmse_cm", 100 * worst_rmse, 100 * RMSE_GOAL_M, " cm")
     judge.at_most("family_flights_missed", missed, 0)
 
@@ -209,7 +222,8 @@ def bench_synth(shapes: tuple[str, ...], seeds: int, judge: Judge) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", choices=("family", "drift", "synth"), default=None)
-    parser.add_argument("--seeds", type=int, default=10, help="simulator seeds 1..N for the drift part")
+    parser.add_argument("--seeds", type=int, default=10, help="how many simulator seeds for the drift part")
+    parser.add_argument("--first-seed", type=int, default=1, help="the drift part's first seed (11: held-out draws)")
     parser.add_argument("--quick", action="store_true", help="one plan, two seeds, one shape: while developing")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes for the drift part")
     add_goal_arguments(parser)
@@ -223,7 +237,8 @@ def main() -> None:
         found = {name: make_plan(trajectory, profile) for name, trajectory in paths().items()}
         if args.quick:
             found = dict(list(found.items())[:2])
-        bench_drift(found, profile, list(range(1, (2 if args.quick else args.seeds) + 1)), args.jobs, judge)
+        count = 2 if args.quick else args.seeds
+        bench_drift(found, profile, list(range(args.first_seed, args.first_seed + count)), args.jobs, judge)
     if args.only in (None, "synth"):
         bench_synth(SHAPES[:1] if args.quick else SHAPES, 2 if args.quick else SYNTH_SEEDS, judge)
     raise SystemExit(judge.verdict())
