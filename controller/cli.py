@@ -489,6 +489,9 @@ def _add_classify(sub: argparse._SubParsersAction[_Parser]) -> None:
     parser.add_argument("inputs", nargs="+", metavar="INPUT",
                         help="image, folder, video, webcam:N or recording (.jsonl); see docs/gestures.md")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="one JSON object per image or frame")
+    parser.add_argument("--augment", action="store_true",
+                        help="stills only: also read each hand turned upright and cropped square, and name the pose "
+                        "the readings' confidences favour (about 3x the time; JSON adds read, reads)")  # fmt: skip
     _add_gesture_common(parser)
     parser.set_defaults(handler=_cmd_classify)
 
@@ -498,7 +501,7 @@ def _cmd_classify(args: argparse.Namespace) -> int:
 
     profile, gestures = _gesture_settings(args)
     progress = not sys.stdout.isatty()  # on a terminal the printed frames show the progress themselves
-    for item in classify_inputs(args.inputs, profile, gestures, args.landmarker, progress):
+    for item in classify_inputs(args.inputs, profile, gestures, args.landmarker, progress, args.augment):
         if args.json:
             _print_json(item)
             continue

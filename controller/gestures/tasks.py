@@ -15,36 +15,56 @@ from typing import Any
 import numpy as np
 
 from controller.errors import UsageError, check_outputs
+from controller.gestures.combined_reads import DIRECT, combine, read_all
 from controller.gestures.dataset import RowWriter, parse_label, read_rows
 from controller.gestures.evaluate import Evaluation, evaluate
 from controller.gestures.features import hand_features, observation_from_features
 from controller.gestures.model import load_recognizer, save_model, train_model
 from controller.gestures.poses import PoseRecognizer
 from controller.messages import HandFrame
-from controller.perception.offline import landmark_frames
+from controller.perception.offline import Rereads, landmark_frames, landmark_frames_reread
 from controller.perception.quiet import native_stderr_silenced
+from controller.perception.rereads import View
 from controller.profile import GesturesProfile, Profile
 from controller.report.progress import with_progress
 
+# The views ``classify --augment`` reads a still in besides the image itself (docs/gesture-eval.md).
+AUGMENT_VIEWS: tuple[View, ...] = ("upright", "crop")
 NO_HAND = "no_hand"  # the prediction for a labelled image in which MediaPipe finds no hand
 
 
-def frame_json(frame: HandFrame, recognizer: PoseRecognizer, gestures: GesturesProfile) -> dict[str, Any]:
-    """One frame as ``classify --json`` prints it; ``command`` is what the pose maps to when held."""
+def frame_json(
+    frame: HandFrame, recognizer: PoseRecognizer, gestures: GesturesProfile, rereads: Rereads | None = None
+) -> dict[str, Any]:
+    """One frame as ``classify --json`` prints it; ``command`` is what the pose maps to when held.
+
+    ``rereads`` (``--augment``, stills): per hand, its readings in the transformed views; the pose is
+    then the readings' combination (gestures/combined_reads.py), and ``reads`` lists every reading's
+    view, pose and confidence, ``read`` the view whose reading is reported.
+    """
     hands = []
-    for hand in frame.hands:
-        estimate = recognizer.classify(hand, frame.width_px, frame.height_px)
-        command = gestures.command_map.get(estimate.pose)
-        hands.append(
-            {
-                "center": [round(estimate.center_norm[0], 5), round(estimate.center_norm[1], 5)],
-                "handedness": hand.handedness,
-                "pose": estimate.pose.value,
-                "confidence": round(estimate.confidence, 4),
-                "fingers": estimate.fingers.as_dict(),
-                "command": command.value if command is not None else None,
-            }
+    for number, hand in enumerate(frame.hands):
+        readings = read_all(
+            [(DIRECT, hand), *(rereads[number] if rereads is not None else ())], recognizer, frame.width_px, frame.height_px
         )
+        chosen = combine(readings)
+        estimate = chosen.estimate
+        command = gestures.command_map.get(estimate.pose)
+        item: dict[str, Any] = {
+            "center": [round(estimate.center_norm[0], 5), round(estimate.center_norm[1], 5)],
+            "handedness": chosen.hand.handedness,
+            "pose": estimate.pose.value,
+            "confidence": round(estimate.confidence, 4),
+            "fingers": estimate.fingers.as_dict(),
+            "command": command.value if command is not None else None,
+        }
+        if rereads is not None:
+            item["read"] = chosen.view
+            item["reads"] = [
+                {"view": r.view, "pose": r.estimate.pose.value, "confidence": round(r.estimate.confidence, 4)}
+                for r in readings
+            ]
+        hands.append(item)
     return {"source": frame.source, "frame": frame.frame_index, "hands": hands}
 
 
@@ -54,13 +74,20 @@ def classify_inputs(
     gestures: GesturesProfile,
     landmarker_model: str | None = None,
     progress: bool = False,
+    augment: bool = False,
 ) -> Iterator[dict[str, Any]]:
     """``frame_json`` for every frame of every input, in order (``progress``: see ``landmark_frames``).
 
-    ``gestures`` is the profile's section with any command-line model applied.
+    ``gestures`` is the profile's section with any command-line model applied. ``augment``: every
+    hand of a still image is also read in the ``AUGMENT_VIEWS`` and the readings combined (about three
+    times the landmarker's work per image); videos, webcams and recordings are read once as ever.
     """
     recognizer = load_recognizer(gestures)
     with native_stderr_silenced():
+        if augment:
+            for frame, rereads in landmark_frames_reread(inputs, profile, AUGMENT_VIEWS, landmarker_model, progress):
+                yield frame_json(frame, recognizer, gestures, rereads)
+            return
         for frame in landmark_frames(inputs, profile, landmarker_model, progress=progress):
             yield frame_json(frame, recognizer, gestures)
 

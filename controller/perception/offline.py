@@ -10,10 +10,11 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Any
 
-from controller.messages import HandFrame
+from controller.messages import HandFrame, HandObservation
 from controller.perception.filter import LandmarkFilter
 from controller.perception.landmarker import Landmarker
 from controller.perception.recording import frame_to_json, iter_frames
+from controller.perception.rereads import View, reread
 from controller.perception.sources import CapturedFrame, FrameSource, open_source, parse_source
 from controller.profile import Profile
 from controller.report.progress import with_progress
@@ -37,6 +38,43 @@ def _frames_of(
         if max_frames is not None and count >= max_frames:
             return
         yield landmarker.detect(captured.image_bgr, captured.t_s, captured.index, captured.source)
+
+
+Rereads = tuple[tuple[tuple[str, HandObservation], ...], ...]  # per hand of a frame: (view, hand) read again
+
+
+def landmark_frames_reread(
+    inputs: Sequence[str],
+    profile: Profile,
+    views: tuple[View, ...],
+    model_path: str | None = None,
+    progress: bool = False,
+) -> Iterator[tuple[HandFrame, Rereads]]:
+    """``landmark_frames`` with every hand of a still image read again in ``views`` (perception/rereads.py).
+
+    Frames of videos, webcams and recordings come with no rereads: only stills are read more than once.
+    """
+    specs = [parse_source(text) for text in inputs]  # every spec checked before any work starts
+    landmarker: Landmarker | None = None
+    camera = profile.camera
+    try:
+        for spec, text in zip(specs, inputs, strict=True):
+            if spec.kind != "images":
+                for frame in landmark_frames([text], profile, model_path, progress=progress):
+                    yield frame, tuple(() for _ in frame.hands)
+                continue
+            if landmarker is None:
+                landmarker = Landmarker(profile.perception, mode="image", model_path=model_path)
+            with open_source(spec, fps=camera.fps, width_px=camera.width_px, height_px=camera.height_px) as source:
+                frames: Iterable[CapturedFrame] = source
+                if progress:
+                    frames = with_progress(source, source.expected_frames, source.name)
+                for captured in frames:
+                    frame = landmarker.detect(captured.image_bgr, captured.t_s, captured.index, captured.source)
+                    yield frame, tuple(tuple(reread(landmarker, captured.image_bgr, h, views)) for h in frame.hands)
+    finally:
+        if landmarker is not None:
+            landmarker.close()
 
 
 def landmark_frames(

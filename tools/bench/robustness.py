@@ -2,6 +2,7 @@
 
     uv run python tools/bench/robustness.py               # every perturbation, judged (exit 1 on a miss)
     uv run python tools/bench/robustness.py --only small,rotate+45,turn+60
+    uv run python tools/bench/robustness.py --single      # the single read only (no augmented read beside it)
     uv run python tools/bench/robustness.py --write-samples /tmp/robust   # also save a few perturbed images
                                                           # (to check them with `handpilot classify --json`)
 
@@ -38,6 +39,10 @@ tips) lay, in MediaPipe's reading of the unperturbed image, in the part taken aw
 ``CUT_MARGIN`` of it; its count (but a fist's 0) is not judged when any fingertip did (which fingers are
 raised is not labelled). Both are reported. (The bench used to judge a thumbs-up whose thumb ``cut-right`` had
 taken away as a thumbs-up.)
+
+The augmented read (reported beside the single read, not judged; ``--single`` skips it): each
+detected hand read again as ``handpilot classify --augment`` reads a still (controller/perception/rereads.py:
+turned upright, cropped square; the pose the readings' confidences favour, gestures/combined_reads.py).
 
 Turned views (``turn0``, ``turn±30``, ``turn±60``, reported, not judged): no camera takes them.
 MediaPipe's 3-D world landmarks of each unperturbed image, turned about the vertical axis and seen
@@ -77,9 +82,11 @@ from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
+from controller.gestures.combined_reads import DIRECT, combine, read_all  # noqa: E402
 from controller.gestures.evaluate import evaluate, report_text  # noqa: E402
 from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer  # noqa: E402
 from controller.gestures.synthetic_views import turned_view  # noqa: E402
+from controller.gestures.tasks import AUGMENT_VIEWS  # noqa: E402
 from controller.messages import HandObservation, frozen_array  # noqa: E402
 from controller.profile import PerceptionProfile  # noqa: E402
 from controller.shared_data import SHARED_DATA, shared_data_missing  # noqa: E402
@@ -355,9 +362,13 @@ TURN_IMAGE_PX = (640, 480)
 # --- landmarks, cached ---------------------------------------------------------------------------------
 
 
-def _cache_path(perturbation: str, perception: PerceptionProfile) -> Path:
+def _cache_path(perturbation: str, perception: PerceptionProfile, kind: str = "robustness") -> Path:
+    """Where the readings ``kind`` ("robustness": the single read; "reread": the augmented views) are cached."""
     digest = hashlib.sha256(perception.model_dump_json().encode())
     digest.update((REPO / "controller" / "perception" / "landmarker.py").read_bytes())
+    if kind == "reread":
+        digest.update((REPO / "controller" / "perception" / "rereads.py").read_bytes())
+        digest.update(repr(AUGMENT_VIEWS).encode())
     perturb = PERTURBATIONS[perturbation]
     hides = isinstance(perturb, Cut | Occluder)
     source = inspect.getsource(type(perturb)) + repr(perturb) if hides else inspect.getsource(perturb)
@@ -366,7 +377,7 @@ def _cache_path(perturbation: str, perception: PerceptionProfile) -> Path:
     if perturbation.startswith("stretch"):
         digest.update(f"{STRETCH}".encode())
     folder = Path(os.environ.get("TMPDIR", tempfile.gettempdir())) / "handpilot-bench"
-    return folder / f"robustness-{perturbation}-{digest.hexdigest()[:12]}.json"
+    return folder / f"{kind}-{perturbation}-{digest.hexdigest()[:12]}.json"
 
 
 def _hand_json(frame: object) -> dict[str, object]:
@@ -379,6 +390,11 @@ def _hand_json(frame: object) -> dict[str, object]:
         for h in frame.hands  # type: ignore[attr-defined]
     ]
     return {"w": frame.width_px, "h": frame.height_px, "hands": hands}  # type: ignore[attr-defined]
+
+
+def _observation(hand: dict[str, object]) -> HandObservation:
+    world = hand["world"]
+    return HandObservation(str(hand["handedness"]), 1.0, frozen_array(hand["image"]), None if world is None else frozen_array(world))
 
 
 def _landmark_box(entry: dict[str, object]) -> Box | None:
@@ -420,6 +436,62 @@ def landmarks(
             out[item.name] = _hand_json(landmarker.detect(image, 0.0, index, item.name))
     cache.parent.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps(out))
+    return out
+
+
+def rereadings(
+    perturbation: str, all_items: list[Item], boxes: dict[str, Box], single: dict[str, dict[str, object]],
+    perception: PerceptionProfile,
+) -> dict[str, list[dict[str, object]]]:  # fmt: skip
+    """Each detected hand of ``single`` read again in ``AUGMENT_VIEWS`` (as ``classify --augment`` does), cached.
+
+    Item name -> the views that found the hand again (view, handedness, image, world), mapped back.
+    """
+    cache = _cache_path(perturbation, perception, "reread")
+    if cache.is_file():
+        cached: dict[str, list[dict[str, object]]] = json.loads(cache.read_text())
+        return cached
+    from controller.perception.landmarker import Landmarker
+    from controller.perception.quiet import native_stderr_silenced
+    from controller.perception.rereads import reread
+
+    perturb = PERTURBATIONS[perturbation]
+    out: dict[str, list[dict[str, object]]] = {}
+    with native_stderr_silenced(), Landmarker(perception, mode="image") as landmarker:
+        for item in all_items:
+            entry = single.get(item.name)
+            if entry is None or not entry["hands"]:
+                continue
+            hands = entry["hands"]
+            assert isinstance(hands, list)
+            image = perturb(item.load(), item.box or boxes.get(item.name) or (0.0, 0.0, 1.0, 1.0))
+            out[item.name] = [
+                {"view": view, **_hand_json_of(hand)}
+                for view, hand in reread(landmarker, image, _observation(hands[0]), AUGMENT_VIEWS)
+            ]
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    cache.write_text(json.dumps(out))
+    return out
+
+
+def _hand_json_of(hand: HandObservation) -> dict[str, object]:
+    world = None if hand.world_m is None else hand.world_m.tolist()
+    return {"handedness": hand.handedness, "image": hand.image.tolist(), "world": world}
+
+
+def augmented_readings(
+    single: dict[str, dict[str, object]], rereads: dict[str, list[dict[str, object]]], recognizer: PoseRecognizer
+) -> dict[str, dict[str, object]]:
+    """``single`` with each first hand replaced by the combination of its readings (gestures/combined_reads.py)."""
+    out = dict(single)
+    for name, views in rereads.items():
+        entry = single[name]
+        hands = entry["hands"]
+        assert isinstance(hands, list)
+        width, height = int(str(entry["w"])), int(str(entry["h"]))
+        readings = [(DIRECT, _observation(hands[0])), *((str(v["view"]), _observation(v)) for v in views)]
+        chosen = combine(read_all(readings, recognizer, width, height)).hand
+        out[name] = {**entry, "hands": [_hand_json_of(chosen), *hands[1:]]}
     return out
 
 
@@ -486,7 +558,7 @@ def cut_away(
 
 def score(
     perturbation: str, readings: dict[str, dict[str, object]], all_items: list[Item], recognizer: PoseRecognizer,
-    verbose: bool, cut: tuple[set[str], set[str]] = (set(), set()),
+    verbose: bool, cut: tuple[set[str], set[str]] = (set(), set()), title: str = "",
 ) -> Scores:  # fmt: skip
     """Pose and count right of the detected hands; ``cut``: items whose pose / count the image no longer shows."""
     truth, predicted, names = [], [], []
@@ -505,8 +577,7 @@ def score(
             continue
         scores.detected += 1
         h = hands[0]
-        world = None if h["world"] is None else frozen_array(h["world"])
-        hand = HandObservation(h["handedness"], 1.0, frozen_array(h["image"]), world)
+        hand = _observation(h)
         estimate = recognizer.classify(hand, int(str(entry["w"])), int(str(entry["h"])))
         read = pose_group(estimate.pose.value)
         if item.pose is not None and item.name in cut_poses:
@@ -526,13 +597,14 @@ def score(
     counts = evaluate(count_truth, count_read, count_names)
     scores.pose_right, scores.pose_total = int(np.trace(poses.confusion)), poses.total
     scores.count_right, scores.count_total = int(np.trace(counts.confusion)), counts.total
-    print(f"== {perturbation}: hand found in {scores.detected} of {scores.total}")
-    print(report_text(poses, f"pose, {perturbation}", max_mistakes=25 if verbose else 0))
+    title = title or perturbation
+    print(f"== {title}: hand found in {scores.detected} of {scores.total}")
+    print(report_text(poses, f"pose, {title}", max_mistakes=25 if verbose else 0))
     if unjudged:
         print(f"  not judged (diagonal direction, or the label's landmarks cut away): {dict(unjudged.most_common())}")
     if cut_counts:
         print(f"  finger count not judged (a fingertip cut away): {len(cut_counts & set(readings))} images")
-    print(report_text(counts, f"finger count (webcam-fingers), {perturbation}", max_mistakes=25 if verbose else 0))
+    print(report_text(counts, f"finger count (webcam-fingers), {title}", max_mistakes=25 if verbose else 0))
     return scores
 
 
@@ -543,6 +615,8 @@ def main() -> int:
     parser.add_argument("--no-prior", action="store_true", help="the rules alone")
     parser.add_argument("--world", action="store_true", help="finger states from MediaPipe's 3-D world landmarks")
     parser.add_argument("--write-samples", type=Path, default=None, help="save every 40th perturbed image here")
+    parser.add_argument("--single", action="store_true",
+                        help="the single read only (skip the augmented read, classify --augment, reported beside it)")  # fmt: skip
     add_goal_arguments(parser)
     args = parser.parse_args()
     missing = shared_data_missing()
@@ -564,7 +638,8 @@ def main() -> int:
     all_items = items()
     original = landmarks("original", all_items, {}, perception, args.write_samples)
     boxes = {name: box for name, entry in original.items() if (box := _landmark_box(entry)) is not None}
-    total, turned = Scores(), Scores()
+    total, turned, augmented = Scores(), Scores(), Scores()
+    side_by_side: list[tuple[str, Scores, Scores]] = []
     for perturbation in chosen:
         cut: tuple[set[str], set[str]] = (set(), set())
         if perturbation in TURNS_DEG:
@@ -577,9 +652,14 @@ def main() -> int:
             if isinstance(perturb, Cut | Occluder):
                 cut = cut_away(perturb, all_items, original, boxes)
         s = score(perturbation, readings, all_items, recognizer, args.verbose, cut)
-        for field in ("detected", "total", "pose_right", "pose_total", "count_right", "count_total"):
-            into = turned if perturbation in TURNS_DEG else total
-            setattr(into, field, getattr(into, field) + getattr(s, field))
+        _add(turned if perturbation in TURNS_DEG else total, s)
+        if perturbation not in TURNS_DEG and not args.single:  # a turned view has no image to read again
+            rereads = rereadings(perturbation, all_items, boxes, readings, perception)
+            title = f"{perturbation}, augmented (classify --augment)"
+            a = score(perturbation, augmented_readings(readings, rereads, recognizer), all_items, recognizer,
+                      args.verbose, cut, title)  # fmt: skip
+            _add(augmented, a)
+            side_by_side.append((perturbation, s, a))
         if perturbation in TURNS_DEG:
             print(f"turned view {perturbation} (reported): pose {s.pose_right / max(s.pose_total, 1):.3f}, "
                   f"count {s.count_right / max(s.count_total, 1):.3f}")  # fmt: skip
@@ -595,7 +675,25 @@ def main() -> int:
         judge.at_least("count_overall", total.count_right / max(total.count_total, 1), 0.95)
     if turned.total:
         print(f"turned views (reported, not judged): pose right {turned.pose_right / max(turned.pose_total, 1):.3f}")
+    if side_by_side:
+        _print_side_by_side([*side_by_side, ("all", total, augmented)])
     return judge.verdict()
+
+
+def _add(into: Scores, s: Scores) -> None:
+    for field in ("detected", "total", "pose_right", "pose_total", "count_right", "count_total"):
+        setattr(into, field, getattr(into, field) + getattr(s, field))
+
+
+def _print_side_by_side(rows: list[tuple[str, Scores, Scores]]) -> None:
+    """The single read (judged above) beside the augmented one (``classify --augment``; reported, not judged)."""
+    print("\nsingle read -> augmented read (classify --augment; reported, not judged): pose right, finger count right")
+    for name, single, augmented in rows:
+        pose = f"{single.pose_right / max(single.pose_total, 1):.3f} -> {augmented.pose_right / max(augmented.pose_total, 1):.3f}"
+        count = (f"{single.count_right / max(single.count_total, 1):.3f} -> "
+                 f"{augmented.count_right / max(augmented.count_total, 1):.3f}")  # fmt: skip
+        wrong = f"{single.pose_total - single.pose_right} -> {augmented.pose_total - augmented.pose_right} wrong"
+        print(f"  {name:12s} pose {pose} ({wrong} of {single.pose_total})   count {count}")
 
 
 if __name__ == "__main__":
