@@ -34,13 +34,13 @@ NO_HAND = "no_hand"  # the prediction for a labelled image in which MediaPipe fi
 
 
 def frame_json(
-    frame: HandFrame, recognizer: PoseRecognizer, gestures: GesturesProfile, rereads: Rereads | None = None
+    frame: HandFrame, recognizer: PoseRecognizer, gestures: GesturesProfile, rereads: Rereads = None
 ) -> dict[str, Any]:
     """One frame as ``classify --json`` prints it; ``command`` is what the pose maps to when held.
 
-    ``rereads`` (``--augment``, stills): per hand, its readings in the transformed views; the pose is
-    then the readings' combination (gestures/combined_reads.py), and ``reads`` lists every reading's
-    view, pose and confidence, ``read`` the view whose reading is reported.
+    ``rereads`` (``--augment``, stills only): per hand, its readings in the transformed views; the pose
+    is then the readings' combination (gestures/combined_reads.py), and the hand also carries ``reads``
+    (every reading's view, pose and confidence) and ``read`` (the view whose reading is reported).
     """
     hands = []
     for number, hand in enumerate(frame.hands):
@@ -74,13 +74,14 @@ def classify_inputs(
     gestures: GesturesProfile,
     landmarker_model: str | None = None,
     progress: bool = False,
-    augment: bool = False,
+    augment: bool = True,
 ) -> Iterator[dict[str, Any]]:
     """``frame_json`` for every frame of every input, in order (``progress``: see ``landmark_frames``).
 
-    ``gestures`` is the profile's section with any command-line model applied. ``augment``: every
-    hand of a still image is also read in the ``AUGMENT_VIEWS`` and the readings combined (about three
-    times the landmarker's work per image); videos, webcams and recordings are read once as ever.
+    ``gestures`` is the profile's section with any command-line model applied. ``augment`` (the
+    default): every hand of a still image is also read in the ``AUGMENT_VIEWS`` and the readings
+    combined (about three times the landmarker's work per image); videos, webcams and recordings are
+    read once as ever.
     """
     recognizer = load_recognizer(gestures)
     with native_stderr_silenced():

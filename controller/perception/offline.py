@@ -40,7 +40,8 @@ def _frames_of(
         yield landmarker.detect(captured.image_bgr, captured.t_s, captured.index, captured.source)
 
 
-Rereads = tuple[tuple[tuple[str, HandObservation], ...], ...]  # per hand of a frame: (view, hand) read again
+# Per hand of a still: the (view, hand) readings of it in the transformed views; None for a frame that is no still.
+Rereads = tuple[tuple[tuple[str, HandObservation], ...], ...] | None
 
 
 def landmark_frames_reread(
@@ -52,7 +53,7 @@ def landmark_frames_reread(
 ) -> Iterator[tuple[HandFrame, Rereads]]:
     """``landmark_frames`` with every hand of a still image read again in ``views`` (perception/rereads.py).
 
-    Frames of videos, webcams and recordings come with no rereads: only stills are read more than once.
+    Frames of videos, webcams and recordings come with None: only stills are read more than once.
     """
     specs = [parse_source(text) for text in inputs]  # every spec checked before any work starts
     landmarker: Landmarker | None = None
@@ -61,7 +62,7 @@ def landmark_frames_reread(
         for spec, text in zip(specs, inputs, strict=True):
             if spec.kind != "images":
                 for frame in landmark_frames([text], profile, model_path, progress=progress):
-                    yield frame, tuple(() for _ in frame.hands)
+                    yield frame, None
                 continue
             if landmarker is None:
                 landmarker = Landmarker(profile.perception, mode="image", model_path=model_path)

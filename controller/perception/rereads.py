@@ -72,7 +72,7 @@ def view_transform(view: View, hand: HandObservation, width_px: int, height_px: 
 def view_image(image_bgr: np.ndarray, transform: ViewTransform) -> np.ndarray:
     """The view's image: the original warped by ``transform``, the outside filled by its edge pixels.
 
-    (A black outside was measured too: no better on stretch-y and cut-left, docs/gesture-eval.md.)"""
+    (A black outside was measured on two perturbations: mixed, docs/gesture-eval.md.)"""
     import cv2
 
     interpolation = cv2.INTER_AREA if transform.scale < 1.0 else cv2.INTER_LINEAR

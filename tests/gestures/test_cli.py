@@ -185,26 +185,27 @@ def test_that_classify_shows_its_progress_on_a_terminal_while_json_goes_to_a_pip
     assert f"{folder}: 2/2 (100%)".encode() in shown
 
 
-def test_that_classify_augment_keeps_the_fields_and_reads_a_recording_once(
+def test_that_classify_reads_a_recording_once_with_its_fields_unchanged(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     recording = _recording(tmp_path / "hands.jsonl")
-    assert main(["classify", str(recording), "--json", "--augment"]) == 0
-    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
-    first = lines[0]["hands"][0]
-    assert set(first) == {"center", "handedness", "pose", "confidence", "fingers", "command", "read", "reads"}
-    assert first["pose"] == "open_palm" and first["read"] == "direct"
-    assert first["reads"] == [{"view": "direct", "pose": "open_palm", "confidence": first["confidence"]}]  # no image
+    for flag in ("--augment", "--no-augment"):
+        assert main(["classify", str(recording), "--json", flag]) == 0
+        first = json.loads(capsys.readouterr().out.splitlines()[0])["hands"][0]
+        assert set(first) == {"center", "handedness", "pose", "confidence", "fingers", "command"}  # no stills: no reads
 
 
 @needs_landmarker
-def test_that_classify_augment_reads_a_photo_in_every_view(capsys: pytest.CaptureFixture[str]) -> None:
+def test_that_classify_reads_a_photo_in_every_view_unless_told_not_to(capsys: pytest.CaptureFixture[str]) -> None:
     images = SHARED_DATA / "images" / "mediapipe-samples"
     missing = shared_data_missing(images)
     if missing:
         pytest.skip(missing)
-    assert main(["classify", str(images / "thumbs-up.png"), "--json", "--augment"]) == 0
+    assert main(["classify", str(images / "thumbs-up.png"), "--json"]) == 0
     hand = json.loads(capsys.readouterr().out)["hands"][0]
     assert [r["view"] for r in hand["reads"]] == ["direct", "upright", "crop"]
     assert hand["pose"] == "thumbs_up" and all(r["pose"] == "thumbs_up" for r in hand["reads"])
     assert hand["read"] in {"direct", "upright", "crop"}
+    assert main(["classify", str(images / "thumbs-up.png"), "--json", "--no-augment"]) == 0
+    once = json.loads(capsys.readouterr().out)["hands"][0]
+    assert "reads" not in once and "read" not in once and once["pose"] == "thumbs_up"

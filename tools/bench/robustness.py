@@ -4,12 +4,12 @@
     uv run python tools/bench/robustness.py --only small,rotate+45,turn+60
     uv run python tools/bench/robustness.py --single      # the single read only (no augmented read beside it)
     uv run python tools/bench/robustness.py --write-samples /tmp/robust   # also save a few perturbed images
-                                                          # (to check them with `handpilot classify --json`)
+                                                          # (to check them with `handpilot classify --json --no-augment`)
 
 The held-out photos that issue 17 measures on (other people, phones and webcams) are kept away on
 purpose; this bench makes their known troubles from the shared photos instead: every labelled image
 of ../shared/data is perturbed, read by MediaPipe (IMAGE mode, default profile, exactly as
-``handpilot classify`` reads a photo: ``Landmarker.detect`` then the shipped recogniser) and scored.
+``handpilot classify --no-augment`` reads a photo: ``Landmarker.detect`` then the shipped recogniser) and scored.
 
 Images (never copied into the repository; landmarks cached under $TMPDIR/handpilot-bench):
 - webcam-fingers (240 frames, N raised fingers; the hand's box from labels.csv): 0-hand fist,
@@ -41,8 +41,9 @@ raised is not labelled). Both are reported. (The bench used to judge a thumbs-up
 taken away as a thumbs-up.)
 
 The augmented read (reported beside the single read, not judged; ``--single`` skips it): each
-detected hand read again as ``handpilot classify --augment`` reads a still (controller/perception/rereads.py:
-turned upright, cropped square; the pose the readings' confidences favour, gestures/combined_reads.py).
+detected hand read again as ``handpilot classify`` (its default, ``--augment``) reads a still
+(controller/perception/rereads.py: turned upright, cropped square; the pose the readings'
+confidences favour, gestures/combined_reads.py).
 
 Turned views (``turn0``, ``turn±30``, ``turn±60``, reported, not judged): no camera takes them.
 MediaPipe's 3-D world landmarks of each unperturbed image, turned about the vertical axis and seen
