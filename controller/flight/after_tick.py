@@ -1,7 +1,7 @@
 """The tick's leftovers: work queued while a tick runs, handed to one worker thread in one piece as it ends.
 
 What a tick leaves behind once its command is out (the plant identification's fit, the flight log's
-line, the tracking sample, the live view's update) must not cost the tick. Waking a worker in the
+line, the tracking sample, the live view's update, the garbage collection) must not cost the tick. Waking a worker in the
 middle of a tick would let it contend for the GIL while the tick still has work to do, so jobs are only
 queued then, and ``end_tick`` hands them over together, in order, when the tick is done: one wake-up a
 tick, while the loop sleeps. ``off_tick_worker`` is the thread they run on.
@@ -9,7 +9,9 @@ tick, while the loop sleeps. ``off_tick_worker`` is the thread they run on.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import gc
+from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from typing import Any, ParamSpec, TypeVar
 
@@ -47,6 +49,34 @@ class AfterTick(Executor):
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         self._worker.shutdown(wait=wait, cancel_futures=cancel_futures)
+
+
+@contextlib.contextmanager
+def collector_off_the_tick() -> Iterator[None]:
+    """For the duration, the cyclic garbage collector runs only when ``collect_garbage_due`` is called.
+
+    Left to itself it runs in whichever thread's allocation crosses a threshold: on the loop's tick, a
+    young collection cost that tick 0.1-0.3 ms (every sixth tick or so) and an older one up to 13 ms.
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def collect_garbage_due() -> None:
+    """The collection the collector's own thresholds call for now, if any (on the off-tick worker, after a tick)."""
+    young, young_collections, middle_collections = gc.get_count()
+    young_limit, middle_limit, old_limit = gc.get_threshold()
+    if middle_collections >= old_limit:
+        gc.collect(2)
+    elif young_collections >= middle_limit:
+        gc.collect(1)
+    elif young >= young_limit:
+        gc.collect(0)
 
 
 def _run_in_order(jobs: list[_Job]) -> None:

@@ -28,7 +28,7 @@ import numpy as np
 from controller.backends.base import Backend
 from controller.clock import Clock, FakeClock
 from controller.errors import HandpilotError
-from controller.flight.after_tick import AfterTick, off_tick_worker
+from controller.flight.after_tick import AfterTick, collect_garbage_due, collector_off_the_tick, off_tick_worker
 from controller.flight.controller import (
     TAKEOFF_REFUSED,
     Action,
@@ -343,8 +343,9 @@ def run_daemon(
                 gc.collect()
                 gc.freeze()
                 refused = loop_priority.enter_context(realtime_priority_of_loop(realtime_priority))
-                if not isinstance(clock, FakeClock):
+                if off_tick is not None:  # the real clock: timing matters
                     loop_priority.enter_context(prompt_gil_handover())
+                    loop_priority.enter_context(collector_off_the_tick())
                 summary.realtime_priority = 0 if refused else realtime_priority
                 if refused:
                     status.show_message(refused)
@@ -390,6 +391,7 @@ def run_daemon(
                     )
                     status.show(out, telemetry, 1.0 / ticker.period_s)
                     if off_tick is not None:
+                        off_tick.submit(collect_garbage_due)
                         off_tick.end_tick()
                     summary.ticks += 1
                     if out.finished:

@@ -9,7 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from controller.flight.after_tick import AfterTick
+from controller.flight.after_tick import AfterTick, collect_garbage_due, collector_off_the_tick
 from controller.scheduling import LOOP_GIL_SWITCH_INTERVAL_S, prompt_gil_handover, started
 
 
@@ -60,3 +60,30 @@ def test_that_the_gil_switch_interval_is_short_while_the_loop_runs_and_restored_
     with prompt_gil_handover():
         assert sys.getswitchinterval() == pytest.approx(LOOP_GIL_SWITCH_INTERVAL_S)
     assert sys.getswitchinterval() == pytest.approx(before_s)
+
+
+class _Cycle:
+    """A node that refers to itself: only the cyclic collector frees it."""
+
+    def __init__(self) -> None:
+        self.me = self
+
+
+def test_that_with_the_collector_off_the_tick_garbage_waits_for_collect_garbage_due() -> None:
+    import gc
+    import weakref
+
+    was_enabled = gc.isenabled()
+    with collector_off_the_tick():
+        assert not gc.isenabled()
+        gc.collect()
+        cycle = weakref.ref(_Cycle())
+        for _ in range(3 * gc.get_threshold()[0]):
+            _Cycle()  # allocations that would have set the collector off
+        assert cycle() is not None  # nothing collected it on the allocating thread
+        for _ in range(gc.get_threshold()[1] + 1):  # a young collection each time its threshold is crossed
+            for _ in range(gc.get_threshold()[0] + 1):
+                _Cycle()
+            collect_garbage_due()
+        assert cycle() is None
+    assert gc.isenabled() == was_enabled
