@@ -23,10 +23,10 @@ drone is on the ground, so the reason stays in the log however the readings chan
 
 from __future__ import annotations
 
+import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
-
-import numpy as np
 
 from controller.messages import FlightPhase, FloatArray, Telemetry, is_fresh
 from controller.planning.quantised import HALF_CELL_MPS
@@ -35,11 +35,19 @@ from controller.profile import SafetyProfile
 AXES = ("right", "forward", "up")
 
 
+Vector = Sequence[float] | FloatArray
+
+
 @dataclass(frozen=True, slots=True)
 class _Sample:
     t_s: float
-    commanded_mps: FloatArray
-    measured_mps: FloatArray
+    commanded_mps: tuple[float, ...]
+    measured_mps: tuple[float, ...]
+
+
+def _floats(vector: Vector) -> tuple[float, ...]:
+    """A three-vector as plain floats: the guard runs every tick, where numpy's cost per call is the work."""
+    return tuple(vector.tolist()) if hasattr(vector, "tolist") else tuple(float(value) for value in vector)
 
 
 class FollowingGuard:
@@ -105,7 +113,7 @@ class FollowingGuard:
         if off_response:
             return off_response
         if estimate_m is not None and reference_m is not None:
-            error_m = float(np.linalg.norm(np.asarray(estimate_m) - np.asarray(reference_m)))
+            error_m = math.dist(_floats(estimate_m), _floats(reference_m))
             if error_m > s.following_error_max_m:
                 self._off_plan_since_s = self._off_plan_since_s if self._off_plan_since_s is not None else now_s
                 if now_s - self._off_plan_since_s >= s.following_hold_s:
@@ -119,9 +127,8 @@ class FollowingGuard:
             self._samples.clear()
             self._wrong_sign_reason = None
             return ""
-        commanded = np.asarray(commanded_mps, dtype=np.float64)
-        measured = np.asarray(telemetry.velocity_mps, dtype=np.float64)
-        commanded_speed, measured_speed = float(np.linalg.norm(commanded)), float(np.linalg.norm(measured))
+        commanded, measured = _floats(commanded_mps), _floats(telemetry.velocity_mps)
+        commanded_speed, measured_speed = math.hypot(*commanded), math.hypot(*measured)
         if commanded_speed >= s.following_min_command_mps and measured_speed < s.following_min_measured_mps:
             self._still_since_s = self._still_since_s if self._still_since_s is not None else now_s
             if now_s - self._still_since_s >= s.following_hold_s:
@@ -139,10 +146,11 @@ class FollowingGuard:
         if expected_mps is None:
             self._off_response_since_s = None
             return ""
-        expected = np.asarray(expected_mps, dtype=np.float64)
-        reported = np.asarray(telemetry.velocity_mps, dtype=np.float64)
-        beyond = np.abs(expected - np.clip(expected, reported - HALF_CELL_MPS, reported + HALF_CELL_MPS))
-        axis = int(np.argmax(beyond))
+        expected, reported = _floats(expected_mps), _floats(telemetry.velocity_mps)
+        beyond = [
+            abs(e - min(max(e, r - HALF_CELL_MPS), r + HALF_CELL_MPS)) for e, r in zip(expected, reported, strict=True)
+        ]
+        axis = beyond.index(max(beyond))
         if beyond[axis] <= s.following_velocity_error_mps:
             self._off_response_since_s = None
             return ""
@@ -158,7 +166,9 @@ class FollowingGuard:
             + (": it opposes them, check the axis convention, backend.tello.velocity_signs" if opposed else "")
         )
 
-    def _wrong_sign(self, now_s: float, telemetry: Telemetry, commanded: FloatArray, measured: FloatArray) -> str:
+    def _wrong_sign(
+        self, now_s: float, telemetry: Telemetry, commanded: tuple[float, ...], measured: tuple[float, ...]
+    ) -> str:
         """Anti-correlated commanded and measured velocity on a commanded axis, over the window."""
         s = self.safety
         changed = False
@@ -174,16 +184,20 @@ class FollowingGuard:
             return ""
         if not changed and self._wrong_sign_reason is not None:
             return self._wrong_sign_reason  # the same window: the same verdict (and no work on this tick)
-        c = np.array([x.commanded_mps for x in self._samples])
-        m = np.array([x.measured_mps for x in self._samples])
-        c_rms, m_rms = np.sqrt(np.mean(c * c, axis=0)), np.sqrt(np.mean(m * m, axis=0))
-        judged = (c_rms >= s.following_min_command_mps) & (m_rms >= s.following_min_measured_mps)
-        correlation = np.mean(c * m, axis=0) / np.where(judged, c_rms * m_rms, 1.0)
+        count = len(self._samples)
         reason = ""
         for axis, name in enumerate(AXES):
-            if judged[axis] and correlation[axis] <= s.following_anticorrelation:
+            cc = mm = cm = 0.0
+            for sample in self._samples:
+                c, m = sample.commanded_mps[axis], sample.measured_mps[axis]
+                cc, mm, cm = cc + c * c, mm + m * m, cm + c * m
+            c_rms, m_rms = math.sqrt(cc / count), math.sqrt(mm / count)
+            if c_rms < s.following_min_command_mps or m_rms < s.following_min_measured_mps:
+                continue  # not really commanded, or not measured moving: nothing to judge on this axis
+            correlation = (cm / count) / (c_rms * m_rms)
+            if correlation <= s.following_anticorrelation:
                 reason = (
-                    f"measured {name} velocity opposes the command (correlation {correlation[axis]:.2f} over "
+                    f"measured {name} velocity opposes the command (correlation {correlation:.2f} over "
                     f"{s.following_window_s:g} s): check the axis convention, backend.tello.velocity_signs"
                 )
                 break

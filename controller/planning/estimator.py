@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -27,6 +28,26 @@ CELL_SLACK_MPS = 0.025  # reported-velocity noise allowed beyond the rounding ce
 GROSS_MISMATCH_MPS = 0.05  # a prediction this far outside the reported cell: the report carries the estimate
 HISTORY_SEGMENTS = 200  # commands kept (10 s at 20 Hz, 14 of the longest lags); the integral carries the older ones
 RELAGGED_S = 0.5  # a new time constant recomputes the lag of the commands sent this long before the oldest flown now
+
+
+Vector3 = tuple[float, float, float]
+_ZERO: Vector3 = (0.0, 0.0, 0.0)
+
+
+def _vector(values: FloatArray | Sequence[float]) -> Vector3:
+    x, y, z = (float(value) for value in values)
+    return x, y, z
+
+
+def _plus_scaled(base: Vector3, scale: float, vector: Vector3) -> Vector3:
+    """``base + scale * vector``, per axis."""
+    return base[0] + scale * vector[0], base[1] + scale * vector[1], base[2] + scale * vector[2]
+
+
+def _beyond_cells(predicted: Vector3, measured: Vector3, half_cell: float) -> Vector3:
+    """How far each predicted value lies outside its report's cell (``measured`` +- ``half_cell``), signed."""
+    x, y, z = (p - min(max(p, m - half_cell), m + half_cell) for p, m in zip(predicted, measured, strict=True))
+    return x, y, z
 
 
 class PositionEstimator:
@@ -49,6 +70,9 @@ class PositionEstimator:
     as sent at ``t_s`` (the velocity actually sent, after the backend's rounding and clamping);
     ``correct(telemetry)`` folds in a new telemetry sample (and hands it to the identifier);
     ``predicted_m(horizon_s)`` is where the commands already sent take the drone ``horizon_s`` on.
+
+    Inside, every three-vector is plain floats: the estimator runs several times a tick, where numpy's
+    cost per call on three numbers was most of the work; the arithmetic is the same, in the same order.
     """
 
     def __init__(
@@ -62,24 +86,24 @@ class PositionEstimator:
     ) -> None:
         self.identifier = identifier
         self._model = identifier.model
-        self._start_m = np.array(start_m, dtype=np.float64)
+        self._start_m = _vector(start_m)
         self._t_s = t_s
         # Command history (at rest before the first): start times, values, the integral of the commands
         # from the estimator's start to each start, and the unit-gain lag's velocity at each start.
         self._sent_s: list[float] = [t_s]
-        self._sent_mps: list[FloatArray] = [np.zeros(3)]
-        self._integral_m: list[FloatArray] = [np.zeros(3)]
-        self._lag_mps: list[FloatArray] = [np.zeros(3)]
-        self._cache: dict[float, tuple[FloatArray, FloatArray]] = {}
-        self._bias_mps = np.zeros(3)
-        self._bias_displacement_m = np.zeros(3)
+        self._sent_mps: list[Vector3] = [_ZERO]
+        self._integral_m: list[Vector3] = [_ZERO]
+        self._lag_mps: list[Vector3] = [_ZERO]
+        self._cache: dict[float, tuple[Vector3, Vector3]] = {}
+        self._bias_mps: Vector3 = _ZERO
+        self._bias_displacement_m: Vector3 = _ZERO
         self._z_m = float(start_m[2])
-        self._last_displacement_m = np.zeros(3)  # the model's displacement when the estimate last moved
+        self._last_displacement_m: Vector3 = _ZERO  # the model's displacement when the estimate last moved
         self._bias_time_constant_s = bias_time_constant_s
         self._height_weight = height_weight
         self._last_telemetry_s = -math.inf
-        self._reported_mps = np.zeros(3)
-        self._distrusted = np.zeros(3, dtype=bool)  # axes where the model is grossly off the reports
+        self._reported_mps: Vector3 = _ZERO
+        self._distrusted = (False, False, False)  # axes where the model is grossly off the reports
 
     @property
     def model(self) -> PlantModel:
@@ -99,10 +123,11 @@ class PositionEstimator:
         self._model = model
         self._cache.clear()
 
-    def _lag_at(self, i: int, t_s: float, time_constant_s: float) -> FloatArray:
+    def _lag_at(self, i: int, t_s: float, time_constant_s: float) -> Vector3:
         """The unit-gain lag's velocity at ``t_s`` (flown time) while command ``i`` is flown."""
-        command = self._sent_mps[i]
-        return command + (self._lag_mps[i] - command) * math.exp(-(t_s - self._sent_s[i]) / time_constant_s)
+        (cx, cy, cz), (lx, ly, lz) = self._sent_mps[i], self._lag_mps[i]
+        decay = math.exp(-(t_s - self._sent_s[i]) / time_constant_s)
+        return cx + (lx - cx) * decay, cy + (ly - cy) * decay, cz + (lz - cz) * decay
 
     @property
     def t_s(self) -> float:
@@ -122,7 +147,7 @@ class PositionEstimator:
         """The backend sent ``command_mps`` at ``t_s``; the model flies it from one delay on."""
         self.propagate(t_s, command_mps)
 
-    def _unit_model(self, t_s: float) -> tuple[FloatArray, FloatArray]:
+    def _unit_model(self, t_s: float) -> tuple[Vector3, Vector3]:
         """The unit-gain model's velocity and displacement since the start at ``t_s`` (commands held after now)."""
         cached = self._cache.get(t_s)
         if cached is not None:
@@ -131,11 +156,17 @@ class PositionEstimator:
         flown_s = t_s - model.delay_s  # the drone flies now what was sent this long ago
         i = bisect.bisect_right(self._sent_s, flown_s + TIME_TOLERANCE_S) - 1  # a command flown from now has started
         if i < 0:  # before the first command: at rest where it started
-            result = (np.zeros(3), np.zeros(3))
+            result = (_ZERO, _ZERO)
         else:
             velocity = self._lag_at(i, flown_s, model.time_constant_s)
-            integral = self._integral_m[i] + (flown_s - self._sent_s[i]) * self._sent_mps[i]
-            result = (velocity, integral - model.time_constant_s * velocity)
+            since_s, tau_s = flown_s - self._sent_s[i], model.time_constant_s
+            integral = _plus_scaled(self._integral_m[i], since_s, self._sent_mps[i])
+            displacement = (
+                integral[0] - tau_s * velocity[0],
+                integral[1] - tau_s * velocity[1],
+                integral[2] - tau_s * velocity[2],
+            )
+            result = (velocity, displacement)
         if len(self._cache) > 8:
             self._cache.clear()
         self._cache[t_s] = result
@@ -143,21 +174,33 @@ class PositionEstimator:
 
     @property
     def position_m(self) -> FloatArray:
+        return np.array(self._position())
+
+    def _position(self) -> Vector3:
         _, displacement = self._unit_model(self._t_s)
-        xy = self._start_m[:2] + self.model.velocity_gain * displacement[:2] + self._bias_displacement_m[:2]
-        return np.array([xy[0], xy[1], self._z_m])
+        gain, start, offset = self.model.velocity_gain, self._start_m, self._bias_displacement_m
+        return (
+            start[0] + gain * displacement[0] + offset[0],
+            start[1] + gain * displacement[1] + offset[1],
+            self._z_m,
+        )
 
     def predicted_m(self, horizon_s: float) -> FloatArray:
         """Where the commands already sent take the drone ``horizon_s`` from now (no new command)."""
         _, now = self._unit_model(self._t_s)
         _, ahead = self._unit_model(self._t_s + horizon_s)
-        drift = np.array([self._bias_mps[0], self._bias_mps[1], 0.0]) * horizon_s
-        return np.asarray(self.position_m + self.model.velocity_gain * (ahead - now) + drift, dtype=np.float64)
+        gain, here = self.model.velocity_gain, self._position()
+        drift = (self._bias_mps[0] * horizon_s, self._bias_mps[1] * horizon_s, 0.0 * horizon_s)
+        return np.array([here[axis] + gain * (ahead[axis] - now[axis]) + drift[axis] for axis in range(3)])
 
     def modelled_velocity_mps(self, t_s: float) -> FloatArray:
         """The velocity the commands sent should produce at ``t_s`` (the identified model, the learnt residual)."""
+        return np.array(self._modelled_velocity(t_s))
+
+    def _modelled_velocity(self, t_s: float) -> Vector3:
         model_mps, _ = self._unit_model(t_s)
-        return np.asarray(self.model.velocity_gain * model_mps + self._bias_mps)
+        gain, bias = self.model.velocity_gain, self._bias_mps
+        return gain * model_mps[0] + bias[0], gain * model_mps[1] + bias[1], gain * model_mps[2] + bias[2]
 
     def command_bounds(
         self, dt_s: float, max_velocity_mps: FloatArray, lead_s: float = 0.0
@@ -171,32 +214,35 @@ class PositionEstimator:
         alpha = 1.0 - math.exp(-dt_s / model.time_constant_s)
         start_mps, _ = self._unit_model(self._t_s + lead_s)
         limit = np.asarray(max_velocity_mps) / model.velocity_gain
-        low = start_mps + (-limit - start_mps) / alpha
-        high = start_mps + (limit - start_mps) / alpha
+        start = np.array(start_mps)
+        low = start + (-limit - start) / alpha
+        high = start + (limit - start) / alpha
         return low, high
 
     def propagate(self, t_s: float, command_mps: FloatArray | None = None) -> None:
         dt_s = t_s - self._t_s
         if dt_s > 0.0:
             _, displacement = self._unit_model(t_s)
-            gain = self.model.velocity_gain
-            moved_m = gain * (displacement - self._last_displacement_m)
+            gain, before, reported = self.model.velocity_gain, self._last_displacement_m, self._reported_mps
+            moved_m = [gain * (displacement[axis] - before[axis]) for axis in range(3)]
             self._last_displacement_m = displacement
-            bias_step = self._bias_mps * dt_s
             # Where the model is not believed (see ``correct``), the reported velocity carries the estimate.
-            off = self._distrusted & np.array([True, True, False])  # z: see below
-            bias_step[off] = (self._reported_mps * dt_s - moved_m)[off]
-            self._bias_displacement_m += bias_step
-            self._z_m += float(self._reported_mps[2] * dt_s if self._distrusted[2] else moved_m[2])
+            bias_step = [
+                reported[axis] * dt_s - moved_m[axis] if self._distrusted[axis] else self._bias_mps[axis] * dt_s
+                for axis in range(2)  # z: see below
+            ]
+            offset = self._bias_displacement_m
+            self._bias_displacement_m = (offset[0] + bias_step[0], offset[1] + bias_step[1], offset[2] + 0.0 * dt_s)
+            self._z_m += reported[2] * dt_s if self._distrusted[2] else moved_m[2]
             self._t_s = t_s
         if command_mps is not None:
-            command = np.array(command_mps, dtype=np.float64)
-            self.identifier.command(self._t_s, command)
+            command = _vector(command_mps)
+            self.identifier.command(self._t_s, np.array(command))
             if self._sent_s[-1] >= self._t_s:
                 self._sent_mps[-1] = command  # a second command at the same instant replaces the first
-            elif not np.array_equal(command, self._sent_mps[-1]):
+            elif command != self._sent_mps[-1]:
                 last, since_s = len(self._sent_s) - 1, self._t_s - self._sent_s[-1]
-                self._integral_m.append(self._integral_m[last] + since_s * self._sent_mps[last])
+                self._integral_m.append(_plus_scaled(self._integral_m[last], since_s, self._sent_mps[last]))
                 self._lag_mps.append(self._lag_at(last, self._t_s, self._model.time_constant_s))
                 self._sent_s.append(self._t_s)
                 self._sent_mps.append(command)
@@ -212,24 +258,28 @@ class PositionEstimator:
         dt_s = 0.1 if math.isinf(self._last_telemetry_s) else telemetry.t_s - self._last_telemetry_s
         self._last_telemetry_s = telemetry.t_s
         self.identifier.observe(telemetry)
-        measured = np.array(telemetry.velocity_mps, dtype=np.float64)
+        measured = _vector(telemetry.velocity_mps)
         # A reported value v means the truth lay within v +- half a step: correct only a prediction
         # outside that cell, by how far it is outside (a quantised sensor cannot say more).
-        predicted = self.modelled_velocity_mps(telemetry.t_s)
-        half_cell = HALF_CELL_MPS + CELL_SLACK_MPS
-        outside = predicted - np.clip(predicted, measured - half_cell, measured + half_cell)
+        predicted = self._modelled_velocity(telemetry.t_s)
+        outside = _beyond_cells(predicted, measured, HALF_CELL_MPS + CELL_SLACK_MPS)
         if self.identifier.at_target:  # else the residual is the model's error, which the history corrects
             # A drift far smaller than the cell shows only where a prediction leaves the cell itself (the
             # report's noise pushes it out either way alike, and averages out over the time constant): with
             # the noise slack here too, the residual never saw a drift of a few mm/s (4-8 cm over a flight).
-            cell = HALF_CELL_MPS
-            beyond = predicted - np.clip(predicted, measured - cell, measured + cell)
-            self._bias_mps -= (1.0 - math.exp(-dt_s / self._bias_time_constant_s)) * beyond
-            self._bias_mps[2] = 0.0  # z has an absolute measurement instead
+            beyond = _beyond_cells(predicted, measured, HALF_CELL_MPS)
+            rate = 1.0 - math.exp(-dt_s / self._bias_time_constant_s)
+            bias = self._bias_mps
+            self._bias_mps = (bias[0] - rate * beyond[0], bias[1] - rate * beyond[1], 0.0)  # z: measured outright
         # A drone far from what it was told (pushed, disobeying, a model badly wrong) moves as it reports
         # until the model is back inside the reported cell: the report is then much better than the model,
         # and the geofence must see where the drone really goes.
-        self._distrusted = (np.abs(outside) > GROSS_MISMATCH_MPS) | (self._distrusted & (outside != 0.0))
+        was = self._distrusted
+        self._distrusted = (
+            abs(outside[0]) > GROSS_MISMATCH_MPS or (was[0] and outside[0] != 0.0),
+            abs(outside[1]) > GROSS_MISMATCH_MPS or (was[1] and outside[1] != 0.0),
+            abs(outside[2]) > GROSS_MISMATCH_MPS or (was[2] and outside[2] != 0.0),
+        )
         self._reported_mps = measured
         self._z_m += self._height_weight * (telemetry.height_m - self._z_m)
 

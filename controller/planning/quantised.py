@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import special
 
 from controller.messages import FloatArray
 
@@ -28,6 +27,8 @@ def log_cell_mass(upper: FloatArray, lower: FloatArray) -> FloatArray:
     flip = lower > 0.0  # on the upper tail, Phi(u) - Phi(l) = Phi(-l) - Phi(-u)
     high = np.where(flip, -lower, upper)
     low = np.where(flip, -upper, lower)
+    from scipy import special  # here: the daemon imports this module for its constants, and scipy costs its start
+
     log_high, log_low = special.log_ndtr(high), special.log_ndtr(low)
     return np.asarray(log_high + np.log1p(-np.exp(np.minimum(log_low - log_high, -1e-300))))
 

@@ -33,15 +33,18 @@ MIN_RAY_DEPTH_M = 0.05  # ray coordinates only for a path wholly in front of the
 
 @functools.cache
 def load_numerics() -> ThreadpoolController:
-    """Import scipy's splines and banded solver (smoothing's and retiming's; 0.3-0.7 s, once per process), then
-    find every BLAS loaded, scipy's own OpenBLAS among them (numpy has another), to limit their threads.
+    """Import scipy's splines and banded solver (smoothing's and retiming's; 0.3-0.7 s, once per process) and its
+    special functions (the identifier's cell likelihood, on the off-tick worker: imported there, they would
+    hold the GIL a running loop needs), then find every BLAS loaded, scipy's own OpenBLAS among them (numpy
+    has another), to limit their threads.
 
     scipy is imported where it is used, not with this module: scipy.interpolate is half of the daemon's
     import time, and the daemon calls this off its critical path, while it connects. A threadpool
     controller made before scipy is loaded would neither see nor limit scipy's BLAS.
     """
     import scipy.interpolate
-    import scipy.linalg  # noqa: F401
+    import scipy.linalg
+    import scipy.special  # noqa: F401
 
     return ThreadpoolController()
 

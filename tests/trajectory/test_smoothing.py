@@ -122,7 +122,7 @@ LAZY_SCIPY_CHECK = """
 import sys
 import threadpoolctl
 import controller.flight.daemon
-assert "scipy.interpolate" not in sys.modules and "scipy.linalg" not in sys.modules, "scipy loaded with the daemon"
+assert not [name for name in sys.modules if name.startswith("scipy")], "scipy loaded with the daemon"
 from controller.trajectory.smoothing import load_numerics, single_thread_blas
 seen = {m["filepath"] for m in load_numerics().info() if m["user_api"] == "blas"}
 loaded = {m["filepath"] for m in threadpoolctl.threadpool_info() if m["user_api"] == "blas"}
