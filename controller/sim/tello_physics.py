@@ -48,6 +48,7 @@ MAX_SUBSTEP_S = 0.02  # yaw rotates the body frame: integrate in short pieces wh
 MIN_FLYING_HEIGHT_M = 0.2  # the Tello's downward sensor stops a descent about here
 BARO_GROUND_M = 0.0  # pressure altitude of the floor in the simulated room
 BATTERY_TOLERANCE_PCT = 1e-9
+NOISE_BLOCK = 256  # standard normals drawn at once for the telemetry's noise
 _AIRBORNE = (FlightPhase.TAKING_OFF, FlightPhase.FLYING, FlightPhase.LANDING)
 
 
@@ -168,6 +169,7 @@ class TelloPhysics:
         streams = np.random.SeedSequence([self._seed, self._flights]).spawn(2)
         self._drift_rng = np.random.default_rng(streams[0])
         self._noise_rng = np.random.default_rng(streams[1])
+        self._noise_block: list[float] = []  # the noise stream's standard normals, drawn ahead in blocks
 
     def land(self, t_s: float) -> str | None:
         """Start landing; None when accepted, else a refusal (not flying)."""
@@ -219,9 +221,9 @@ class TelloPhysics:
     def state_fields(self, t_s: float) -> dict[str, StateValue]:
         """The drone's state at ``t_s``: exactly the Tello state-string fields, in its units (see module doc)."""
         self.advance(t_s)
-        noise = self._noise_rng.normal(0.0, self.sim.velocity_noise_mps, 3).tolist()
+        noise = [0.0 + self.sim.velocity_noise_mps * self._standard_normal() for _ in range(3)]
         velocity = [v + n for v, n in zip(self._ground_velocity_list(), noise, strict=True)]
-        height_cm = 100.0 * (self.height_m + self._noise_rng.normal(0.0, self.sim.height_noise_m))
+        height_cm = 100.0 * (self.height_m + (0.0 + self.sim.height_noise_m * self._standard_normal()))
         yaw_rad = math.radians(self._yaw_deg)
         forward, right = math.cos(yaw_rad), math.sin(yaw_rad)
         accel = self._acceleration_mps2
@@ -254,6 +256,13 @@ class TelloPhysics:
         }
 
     # --- internals -------------------------------------------------------------------------------
+
+    def _standard_normal(self) -> float:
+        """The noise stream's next standard normal: the same values, in the same order, as drawing them one
+        by one (``normal(0, s)`` is ``0 + s * standard_normal()``), at a fraction of the cost per value."""
+        if not self._noise_block:
+            self._noise_block = self._noise_rng.standard_normal(NOISE_BLOCK).tolist()[::-1]
+        return self._noise_block.pop()
 
     def _begin(self, phase: FlightPhase) -> None:
         self._phase = phase
