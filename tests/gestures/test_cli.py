@@ -28,6 +28,15 @@ needs_landmarker = pytest.mark.skipif(
 )
 
 
+def mediapipe_samples() -> Path:
+    """The shared MediaPipe sample photos (the test skips, saying where they should be, without them)."""
+    images = SHARED_DATA / "images" / "mediapipe-samples"
+    missing = shared_data_missing(images)
+    if missing:
+        pytest.skip(missing)
+    return images
+
+
 def _recording(path: Path) -> Path:
     with RecordingWriter(path, CameraModel.from_fov(WIDTH_PX, HEIGHT_PX, 60.0), source="test") as writer:
         writer.write(frame(observe("open_palm", handedness="Left"), 0.0, 0))
@@ -93,10 +102,7 @@ def test_that_bad_labels_and_inputs_are_usage_errors(tmp_path: Path, capsys: pyt
 
 @needs_landmarker
 def test_that_real_thumbs_up_photos_are_thumbs_up(capsys: pytest.CaptureFixture[str]) -> None:
-    images = SHARED_DATA / "images" / "mediapipe-samples"
-    missing = shared_data_missing(images)
-    if missing:
-        pytest.skip(missing)
+    images = mediapipe_samples()
     assert main(["classify", str(images / "thumbs-up.png"), str(images / "hand_thumb_up.jpg"), "--json"]) == 0
     poses = [json.loads(line)["hands"][0]["pose"] for line in capsys.readouterr().out.splitlines()]
     assert poses == ["thumbs_up", "thumbs_up"]
@@ -104,10 +110,7 @@ def test_that_real_thumbs_up_photos_are_thumbs_up(capsys: pytest.CaptureFixture[
 
 @needs_landmarker
 def test_that_labelled_image_folders_are_scored(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    images = SHARED_DATA / "images" / "mediapipe-samples"
-    missing = shared_data_missing(images)
-    if missing:
-        pytest.skip(missing)
+    images = mediapipe_samples()
     labels = tmp_path / "labels.csv"
     labels.write_text("filename,label\nthumbs-up.png,thumbs_up\nhand_victory.jpg,v_sign\n")
     assert main(["gestures", "eval", str(images), "--labels", str(labels), "--png", str(tmp_path / "c.png")]) == 0
@@ -156,10 +159,7 @@ def test_that_a_missing_input_is_a_usage_error(tmp_path: Path, capsys: pytest.Ca
 
 @needs_landmarker
 def test_that_classify_shows_its_progress_on_a_terminal_while_json_goes_to_a_pipe(tmp_path: Path) -> None:
-    images = SHARED_DATA / "images" / "mediapipe-samples"
-    missing = shared_data_missing(images)
-    if missing:
-        pytest.skip(missing)
+    images = mediapipe_samples()
     folder = tmp_path / "photos"
     folder.mkdir()
     for name in ("thumbs-up.png", "hand_thumb_up.jpg"):
@@ -197,10 +197,7 @@ def test_that_classify_reads_a_recording_once_with_its_fields_unchanged(
 
 @needs_landmarker
 def test_that_classify_reads_a_photo_in_every_view_unless_told_not_to(capsys: pytest.CaptureFixture[str]) -> None:
-    images = SHARED_DATA / "images" / "mediapipe-samples"
-    missing = shared_data_missing(images)
-    if missing:
-        pytest.skip(missing)
+    images = mediapipe_samples()
     assert main(["classify", str(images / "thumbs-up.png"), "--json"]) == 0
     hand = json.loads(capsys.readouterr().out)["hands"][0]
     assert [r["view"] for r in hand["reads"]] == ["direct", "upright", "crop"]
