@@ -10,6 +10,11 @@ The loop and the frame receiver run at the priorities ``handpilot run`` gives th
 ``--priority 0``, ``--receiver-priority 0``, ``--analysis-on-loop`` and ``--no-perception`` measure the
 alternatives (docs/realtime.md).
 
+``--backend mock-tello`` flies each replay through the Tello backend over UDP to a mock Tello in its own
+process (``handpilot mock-tello``, restarted per replay, pinned to the perception core as a drone's own
+computer would be off the laptop): the loop as it flies a real Tello, without the simulator's physics
+computed on the tick. The default, ``sim``, flies the in-process simulator.
+
 ``--view`` measures the live view side by side: every other replay runs with the view served and its
 page open in headless Chromium (a fresh browser per replay; without Chromium, a separate process reads
 the stream), the others with no view at all. It judges the difference (docs/view.md): period jitter p99
@@ -43,6 +48,8 @@ from typing import Any
 import numpy as np
 from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
 
+from controller.backends.base import Backend
+from controller.backends.registry import open_backend
 from controller.backends.sim import SimBackend
 from controller.clock import MonotonicClock
 from controller.flight.daemon import run_daemon
@@ -185,6 +192,24 @@ def view_open(profile: Profile) -> Iterator[ViewHub]:
                   f"{hub.ticks_dropped} ticks dropped", flush=True)  # fmt: skip
 
 
+@contextlib.contextmanager
+def drone(kind: str, profile: Profile, clock: MonotonicClock, port: int, cpu: int | None) -> Iterator[Backend]:
+    """The replay's drone: the in-process simulator, or a mock Tello in a process of its own, over UDP."""
+    if kind == "sim":
+        yield SimBackend(profile.backend.sim, clock)
+        return
+    command = [sys.executable, "-m", "controller", "mock-tello", "--port", str(port), "--seed", "1"]
+    pin = (lambda: os.sched_setaffinity(0, {cpu})) if cpu is not None else None
+    mock = subprocess.Popen(command, stdout=subprocess.PIPE, text=True, preexec_fn=pin)
+    try:
+        assert mock.stdout is not None
+        mock.stdout.readline()  # "mock-tello: listening on ..."
+        yield open_backend(f"tello:127.0.0.1:{port}", profile, clock)
+    finally:
+        mock.terminate()
+        mock.wait(timeout=10)
+
+
 def percentiles_ms(values: list[float]) -> dict[str, float]:
     array = np.abs(np.array(values)) * 1e3
     return {
@@ -221,6 +246,13 @@ def main() -> int:
     parser.add_argument("--minutes", type=float, default=5.0, help="how long to replay (default 5)")
     parser.add_argument("--video", type=Path, default=DEFAULT_VIDEO, help="the video perception runs on")
     parser.add_argument("--no-perception", action="store_true", help="the loop alone, for comparison")
+    parser.add_argument(
+        "--backend",
+        choices=("sim", "mock-tello"),
+        default="sim",
+        help="the drone flown: the in-process simulator (default) or a mock Tello over UDP in its own process",
+    )
+    parser.add_argument("--mock-port", type=int, default=9889, help="the mock Tello's command port (default 9889)")
     parser.add_argument(
         "--priority",
         type=int,
@@ -281,12 +313,14 @@ def main() -> int:
     try:
         while time.monotonic() - started < args.minutes * 60.0:
             clock = MonotonicClock()
-            backend = SimBackend(profile.backend.sim, clock)
             feed: ReplayFeed | ReadOnTheLoop = ReplayFeed(recording, start_s=None, clock=clock, reader=HandReader(profile))
             if args.analysis_on_loop:  # placed when the loop starts; read again on the loop's thread
                 feed = ReadOnTheLoop(feed, HandReader(profile))
             viewed = args.view and replays % 2 == 0
-            with view_open(profile) if viewed else contextlib.nullcontext() as hub:
+            with (
+                drone(args.backend, profile, clock, args.mock_port, worker_cpu) as backend,
+                view_open(profile) if viewed else contextlib.nullcontext() as hub,
+            ):
                 summary = run_daemon(
                     profile,
                     feed,
@@ -320,6 +354,7 @@ def main() -> int:
         "period_jitter_ms": percentiles_ms(total.lateness_s),
         "tick_compute_ms": percentiles_ms(total.compute_s),
         "tick_cpu_ms": percentiles_ms(total.cpu_s),  # the loop thread's own CPU time: wall less waiting
+        "backend": args.backend,
         "exit_codes": sorted(set(exit_codes)),
         "states_visited": sorted(states),
         "perception": None
