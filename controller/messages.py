@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+Vector3 = tuple[float, float, float]  # a three-vector as plain floats, where numpy's per-call cost would dominate
 
 LANDMARK_COUNT = 21
 

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from controller.messages import FlightPhase, FloatArray, Telemetry, is_fresh
-from controller.planning.quantised import HALF_CELL_MPS
+from controller.planning.quantised import HALF_CELL_MPS, beyond_cells
 from controller.profile import SafetyProfile
 
 AXES = ("right", "forward", "up")
@@ -147,9 +147,7 @@ class FollowingGuard:
             self._off_response_since_s = None
             return ""
         expected, reported = _floats(expected_mps), _floats(telemetry.velocity_mps)
-        beyond = [
-            abs(e - min(max(e, r - HALF_CELL_MPS), r + HALF_CELL_MPS)) for e, r in zip(expected, reported, strict=True)
-        ]
+        beyond = [abs(excess) for excess in beyond_cells(expected, reported, HALF_CELL_MPS)]
         axis = beyond.index(max(beyond))
         if beyond[axis] <= s.following_velocity_error_mps:
             self._off_response_since_s = None

@@ -17,9 +17,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controller.messages import FloatArray, Telemetry
+from controller.messages import FloatArray, Telemetry, Vector3
 from controller.planning.identifier import TIME_TOLERANCE_S, PlantIdentifier, PlantModel
-from controller.planning.quantised import HALF_CELL_MPS, VELOCITY_STEP_MPS
+from controller.planning.quantised import HALF_CELL_MPS, VELOCITY_STEP_MPS, beyond_cells
 from controller.profile import Profile
 
 __all__ = ["VELOCITY_STEP_MPS", "PlantModel", "PositionEstimator", "flight_estimator", "prior_model"]
@@ -30,7 +30,6 @@ HISTORY_SEGMENTS = 200  # commands kept (10 s at 20 Hz, 14 of the longest lags);
 RELAGGED_S = 0.5  # a new time constant recomputes the lag of the commands sent this long before the oldest flown now
 
 
-Vector3 = tuple[float, float, float]
 _ZERO: Vector3 = (0.0, 0.0, 0.0)
 
 
@@ -42,12 +41,6 @@ def _vector(values: FloatArray | Sequence[float]) -> Vector3:
 def _plus_scaled(base: Vector3, scale: float, vector: Vector3) -> Vector3:
     """``base + scale * vector``, per axis."""
     return base[0] + scale * vector[0], base[1] + scale * vector[1], base[2] + scale * vector[2]
-
-
-def _beyond_cells(predicted: Vector3, measured: Vector3, half_cell: float) -> Vector3:
-    """How far each predicted value lies outside its report's cell (``measured`` +- ``half_cell``), signed."""
-    x, y, z = (p - min(max(p, m - half_cell), m + half_cell) for p, m in zip(predicted, measured, strict=True))
-    return x, y, z
 
 
 class PositionEstimator:
@@ -262,12 +255,12 @@ class PositionEstimator:
         # A reported value v means the truth lay within v +- half a step: correct only a prediction
         # outside that cell, by how far it is outside (a quantised sensor cannot say more).
         predicted = self._modelled_velocity(telemetry.t_s)
-        outside = _beyond_cells(predicted, measured, HALF_CELL_MPS + CELL_SLACK_MPS)
+        outside = beyond_cells(predicted, measured, HALF_CELL_MPS + CELL_SLACK_MPS)
         if self.identifier.at_target:  # else the residual is the model's error, which the history corrects
             # A drift far smaller than the cell shows only where a prediction leaves the cell itself (the
             # report's noise pushes it out either way alike, and averages out over the time constant): with
             # the noise slack here too, the residual never saw a drift of a few mm/s (4-8 cm over a flight).
-            beyond = _beyond_cells(predicted, measured, HALF_CELL_MPS)
+            beyond = beyond_cells(predicted, measured, HALF_CELL_MPS)
             rate = 1.0 - math.exp(-dt_s / self._bias_time_constant_s)
             bias = self._bias_mps
             self._bias_mps = (bias[0] - rate * beyond[0], bias[1] - rate * beyond[1], 0.0)  # z: measured outright

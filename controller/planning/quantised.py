@@ -8,13 +8,20 @@ Gaussian); the estimator's residual and the following guard read the cells' ends
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
-from controller.messages import FloatArray
+from controller.messages import FloatArray, Vector3
 
 VELOCITY_STEP_MPS = 0.1  # the Tello reports vgx/vgy/vgz in whole dm/s
 HALF_CELL_MPS = 0.5 * VELOCITY_STEP_MPS
+
+
+def beyond_cells(predicted: Sequence[float], reported: Sequence[float], half_cell_mps: float) -> Vector3:
+    """How far each predicted value lies outside its report's cell (``reported`` +- ``half_cell_mps``), signed."""
+    x, y, z = (p - min(max(p, r - half_cell_mps), r + half_cell_mps) for p, r in zip(predicted, reported, strict=True))
+    return x, y, z
 
 
 def log_phi(z: FloatArray) -> FloatArray:

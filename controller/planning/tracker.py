@@ -24,7 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from controller.errors import UsageError
-from controller.messages import FlightPlan, FloatArray, VelocitySetpoint
+from controller.messages import FlightPlan, FloatArray, Vector3, VelocitySetpoint
 from controller.planning.estimator import PositionEstimator
 from controller.planning.identifier import PlantIdentifier, identification_hop, joined
 from controller.profile import Profile
@@ -49,7 +49,6 @@ class Tracker(Protocol):
         ...
 
 
-Vector3 = tuple[float, float, float]
 _AT_REST: Vector3 = (0.0, 0.0, 0.0)
 
 
