@@ -26,9 +26,10 @@ def frame_json(frame: HandFrame) -> dict[str, Any]:
     return {"source": frame.source, "frame": line.pop("frame"), "t_s": line.pop("t_s"), **line}
 
 
-def _frames_of(
+def _read_frames(
     source: FrameSource, landmarker: Landmarker, max_frames: int | None, progress: bool
-) -> Iterator[HandFrame]:
+) -> Iterator[tuple[CapturedFrame, HandFrame]]:
+    """Each captured frame of ``source`` with what the landmarker found in it (``progress`` on a terminal)."""
     frames: Iterable[CapturedFrame] = source
     if progress:
         expected = source.expected_frames
@@ -37,7 +38,14 @@ def _frames_of(
     for count, captured in enumerate(frames):
         if max_frames is not None and count >= max_frames:
             return
-        yield landmarker.detect(captured.image_bgr, captured.t_s, captured.index, captured.source)
+        yield captured, landmarker.detect(captured.image_bgr, captured.t_s, captured.index, captured.source)
+
+
+def _frames_of(
+    source: FrameSource, landmarker: Landmarker, max_frames: int | None, progress: bool
+) -> Iterator[HandFrame]:
+    for _, frame in _read_frames(source, landmarker, max_frames, progress):
+        yield frame
 
 
 # Per hand of a still: the (view, hand) readings of it in the transformed views; None for a frame that is no still.
@@ -67,11 +75,7 @@ def landmark_frames_reread(
             if landmarker is None:
                 landmarker = Landmarker(profile.perception, mode="image", model_path=model_path)
             with open_source(spec, fps=camera.fps, width_px=camera.width_px, height_px=camera.height_px) as source:
-                frames: Iterable[CapturedFrame] = source
-                if progress:
-                    frames = with_progress(source, source.expected_frames, source.name)
-                for captured in frames:
-                    frame = landmarker.detect(captured.image_bgr, captured.t_s, captured.index, captured.source)
+                for captured, frame in _read_frames(source, landmarker, None, progress):
                     yield frame, tuple(tuple(reread(landmarker, captured.image_bgr, h, views)) for h in frame.hands)
     finally:
         if landmarker is not None:
