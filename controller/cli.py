@@ -245,6 +245,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             if summary.emergency_stop:
                 height = "?" if summary.emergency_height_m is None else f"{summary.emergency_height_m:.2f}"
                 landed = f"EMERGENCY STOP at {height} m, not landed"
+            elif not summary.took_off and summary.landed:
+                landed = "never took off"
             else:
                 by = f" by {summary.landed_by}" if summary.landed_by not in (None, "unknown") else ""
                 landed = f"landed{by}" if summary.landed else "NOT confirmed landed"

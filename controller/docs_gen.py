@@ -42,7 +42,11 @@ has no transition from the current state raises, and exceptions in callbacks pro
 - **landing**: waiting for the drone to report it is on the ground. A drone that fresh telemetry still
   shows in plain flight 3 s after the land command (a lost datagram) is told to land again.
 - **failsafe**: a guard forced a landing (battery, telemetry lost, geofence, flight time, a takeoff that
-  did not happen, a failed command); the run then ends with exit code 3 once the drone is down.
+  did not happen, a failed command); the run then ends with exit code 3 once the drone is down. A
+  failsafe during a takeoff that no telemetry ever showed leaving the floor (the drone refused it or never
+  answered) lands all the same, but the drone never flew: the run ends as a refused takeoff (exit 1,
+  `takeoff refused`; `takeoff refused: battery low` when the drone refused for its battery, as our own
+  minimum would).
 - `fly_saved_plan` (``handpilot fly``): a saved plan, confirmed on the command line, takes off from idle
   (guard `takeoff_allowed`, as a second `ok` would) or is refused and the run ends (exit 1, `takeoff refused`;
   `takeoff refused: battery low` for the battery).
@@ -137,7 +141,9 @@ an argument, never read from a clock, and "is the telemetry fresh?" is one funct
 (`controller.messages.is_fresh`). The flight controller only carries the action out: it trips the state
 machine into `failsafe` and sends the land, hovers, cancels the capture, or stops the motors. The
 supervisor also runs the landing monitor: a land the drone did not take is sent again, and the landing is
-over when fresh telemetry reports the ground or, with none, after `safety.land_timeout_s`.
+over when fresh telemetry reports the ground or, with none, after `safety.land_timeout_s`. A failsafe
+during a takeoff that no telemetry showed leaving the floor ends the run as a refused takeoff instead (exit 1,
+`takeoff refused`, or `takeoff refused: battery low` when the drone refused for its battery): it never flew.
 
 {table}
 """

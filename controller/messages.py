@@ -253,6 +253,9 @@ class FlightPhase(StrEnum):
     EMERGENCY = "emergency"
 
 
+ON_GROUND_HEIGHT_M = 0.05  # a reported height at or under this is the floor (a Tello's ``h`` is whole cm)
+
+
 @dataclass(frozen=True, slots=True)
 class Telemetry:
     """The drone's latest reported state, in SI and the drone frame."""
@@ -271,6 +274,12 @@ class Telemetry:
     @property
     def airborne(self) -> bool:
         return self.phase in (FlightPhase.TAKING_OFF, FlightPhase.FLYING, FlightPhase.LANDING)
+
+    @property
+    def off_the_ground(self) -> bool:
+        """Evidence that the drone has left the floor: it reports flight or a height above it (a takeoff
+        under way proves nothing until it rises)."""
+        return self.phase is FlightPhase.FLYING or self.height_m > ON_GROUND_HEIGHT_M
 
 
 def is_fresh(stamp: Telemetry | float | None, now_s: float, max_age_s: float) -> bool:

@@ -15,6 +15,7 @@ from __future__ import annotations
 from types import TracebackType
 from typing import Protocol, Self, runtime_checkable
 
+from controller.backends.errors import BackendError
 from controller.messages import Telemetry, VelocitySetpoint
 
 
@@ -55,6 +56,11 @@ class Backend(Protocol):
         self, kind: type[BaseException] | None, error: BaseException | None, trace: TracebackType | None
     ) -> None:
         self.close()
+
+    def takeoff_refusal(self) -> BackendError | None:
+        """Why the drone refused the last takeoff and stayed on the ground (``result`` LOW_BATTERY: for its
+        battery); None if it took off, was never asked, or keeps no such record."""
+        return None
 
     @property
     def landed_by(self) -> str | None:

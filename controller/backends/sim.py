@@ -35,6 +35,7 @@ class SimBackend(Backend):
         self.last_rc: tuple[int, int, int, int] = (0, 0, 0, 0)
         self._flew = False
         self._land_commanded = False  # our land reached a flying drone (since the last takeoff)
+        self._takeoff_refusal: BackendError | None = None
 
     def _now(self) -> float:
         """Clock time since the backend was made (the physics' own time line), physics advanced to it.
@@ -65,11 +66,18 @@ class SimBackend(Backend):
 
     def takeoff(self) -> None:
         refusal = self.physics.takeoff(self._require_connected("takeoff()"))
+        self._takeoff_refusal = None
         if refusal is None:
             self._flew, self._land_commanded = True, False
         if refusal is not None:
             result = BackendResult.LOW_BATTERY if "motor stop" in refusal else BackendResult.COMMAND_REFUSED
-            raise BackendError(result, "takeoff()", refusal, "charge the battery" if "motor" in refusal else None)
+            self._takeoff_refusal = BackendError(
+                result, "takeoff()", refusal, "charge the battery" if "motor" in refusal else None
+            )
+            raise self._takeoff_refusal
+
+    def takeoff_refusal(self) -> BackendError | None:
+        return self._takeoff_refusal
 
     def land(self) -> None:
         t_s = self._require_connected("land()")

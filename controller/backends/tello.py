@@ -39,7 +39,6 @@ from controller.backends.tello_replies import (
     AIRBORNE_HEIGHT_M,
     INTERRUPTED,
     LINK_ERROR_PREFIX,
-    ON_GROUND_HEIGHT_M,
     LandingWitness,
     Manoeuvre,
     ReplyKind,
@@ -49,7 +48,7 @@ from controller.backends.tello_replies import (
 )
 from controller.backends.tello_units import rc_from_setpoint, setpoint_from_rc, telemetry_from_state
 from controller.clock import Clock
-from controller.messages import FlightPhase, Telemetry, VelocitySetpoint, is_fresh
+from controller.messages import ON_GROUND_HEIGHT_M, FlightPhase, Telemetry, VelocitySetpoint, is_fresh
 from controller.profile import Profile, TelloProfile
 
 TELLO_HOST = "192.168.10.1"
@@ -125,6 +124,7 @@ class TelloBackend(Backend):
         self.connect_timeout_s = connect_timeout_s
         self.command_retries = command_retries
         self.last_error: BackendError | None = None
+        self._takeoff_refusal: BackendError | None = None
         self._last_reply = ""
         self._next_hover_rc_s = 0.0
         self._tello: Any = None
@@ -230,8 +230,12 @@ class TelloBackend(Backend):
             if self._phase is not FlightPhase.LANDED:
                 return
             self._phase = FlightPhase.TAKING_OFF
+            self._takeoff_refusal = None
             self._abort.clear()
         self._jobs.put("takeoff")
+
+    def takeoff_refusal(self) -> BackendError | None:
+        return self._takeoff_refusal
 
     def land(self) -> None:
         """Start landing on the worker thread; safe in any phase (a takeoff in progress lands after it)."""
@@ -394,6 +398,8 @@ class TelloBackend(Backend):
                 hint = "charge the battery (the drone refused)" if verdict.result is BackendResult.LOW_BATTERY else (
                     "check the battery, the propellers and the room's light")  # fmt: skip
                 self.last_error = BackendError(verdict.result, "takeoff()", f"{reply} ({verdict.why})", hint)
+                if verdict.phase is FlightPhase.LANDED:
+                    self._takeoff_refusal = self.last_error
             if not verdict.retry:
                 return
             attempt += 1

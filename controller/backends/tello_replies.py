@@ -15,10 +15,9 @@ from enum import StrEnum
 from typing import Literal
 
 from controller.backends.errors import BackendResult
-from controller.messages import FlightPhase
+from controller.messages import ON_GROUND_HEIGHT_M, FlightPhase
 
 AIRBORNE_HEIGHT_M = 0.2  # state height above this: the drone is in the air whatever the replies said
-ON_GROUND_HEIGHT_M = 0.05
 TELLO_TAKEOFF_MIN_BATTERY_PCT = 10.0  # under this a Tello refuses takeoff (SDK guides; a real EDU at 5 %: 'error')
 DESCENT_DROP_M = 0.05  # a height this far under the level it held is a descent (noise is ~1 cm)
 LAND_CAUSE_WINDOW_S = 3.0  # a land sent this long before a descent began (or during it) caused it

@@ -59,6 +59,8 @@ P = ParamSpec("P")
 T = TypeVar("T")
 HOVER_REACHED_FRACTION = 0.8  # of the takeoff height: when the tracker may start after takeoff
 # Exit reasons of a run that ends on the ground because the takeoff was refused (exit 1); each starts with the first.
+# Refused by our own check, or by the drone: a failsafe that trips during a takeoff the drone never rose from
+# (it refused, or never answered) lands it all the same, yet ends the run as refused, not as a landing.
 TAKEOFF_REFUSED = "takeoff refused"
 TAKEOFF_REFUSED_BATTERY_LOW = "takeoff refused: battery low"
 
@@ -150,6 +152,8 @@ class _RunState:
     emergency_sent: bool = False
     ended_by: str = ""
     flew: bool = False
+    took_off: bool = False  # telemetry showed the drone off the ground at some time in the run
+    rose_since_takeoff: bool = False  # ... since the last takeoff was sent
     tracked: bool = False  # a tracker has flown (so the identifier has been at work)
     land_owed: bool = False  # a command failed between ticks while in the air: a land is due
     command_failed: str = ""  # that failure, for the supervisor's next verdict
@@ -236,6 +240,8 @@ class FlightController:
     ) -> TickOutput:
         reading = self.gestures.update(now_s, hand)
         estimate = self._estimate(now_s, telemetry)
+        if telemetry is not None and telemetry.off_the_ground:
+            self._run.took_off = self._run.rose_since_takeoff = True
         traits = self.machine.traits
         capture = self._capture if traits.capturing else None
         if capture is not None and reading.hand_present:
@@ -332,6 +338,11 @@ class FlightController:
     @property
     def failsafe_reason(self) -> str:
         return self._run.failsafe_reason
+
+    @property
+    def took_off(self) -> bool:
+        """Telemetry showed the drone off the ground at some time in the run (False: it never flew)."""
+        return self._run.took_off
 
     def _take_transitions(self) -> tuple[Transition, ...]:
         """The transitions taken since the last tick's output (between ticks too: a backend failure)."""
@@ -570,6 +581,7 @@ class FlightController:
         if aloft:
             self._start_tracker(now_s, self._flight)
             return HOVER
+        self._run.rose_since_takeoff = False
         # The drone frame's origin is the takeoff point: the estimate starts there for every flight.
         telemetry_height_m = 0.0 if self.estimator is None else float(self.estimator.position_m[2])
         self.estimator = flight_estimator(
@@ -657,6 +669,8 @@ class FlightController:
             return False
         if not self.on_ground(now_s, telemetry):
             return False
+        if self._run.ended_by == "failsafe" and self._takeoff_never_rose():
+            self._run.ended_by = TAKEOFF_REFUSED
         ended_by = self._run.ended_by
         if ended_by in ("failsafe", "emergency", "interrupted") or ended_by.startswith(TAKEOFF_REFUSED):
             return True
@@ -667,6 +681,12 @@ class FlightController:
             self._run.ended_by = self._run.ended_by or ("flight complete" if self._run.flew else "source ended")
             return True
         return False
+
+    def _takeoff_never_rose(self) -> bool:
+        """The last flight ended before its tracker started, and no telemetry since its takeoff showed the
+        drone off the ground: the takeoff did not happen."""
+        flight = self._flight
+        return flight is not None and flight.tracker is None and not self._run.rose_since_takeoff
 
 
 def plan_summary(plan: FlightPlan) -> str:

@@ -26,11 +26,13 @@ from typing import Any, Protocol, TextIO
 import numpy as np
 
 from controller.backends.base import Backend
+from controller.backends.errors import BackendResult
 from controller.clock import Clock, FakeClock
 from controller.errors import HandpilotError
 from controller.flight.after_tick import AfterTick, collect_garbage_due, collector_off_the_tick, off_tick_worker
 from controller.flight.controller import (
     TAKEOFF_REFUSED,
+    TAKEOFF_REFUSED_BATTERY_LOW,
     Action,
     DroneCommand,
     FlightController,
@@ -91,6 +93,7 @@ class RunSummary:
     landing_confirmed: bool = True  # the drone itself reported the ground (False: assumed after land_timeout_s)
     # command | drone_auto_land | emergency | unknown (no telemetry after the land); None: never flew
     landed_by: str | None = None
+    took_off: bool = False  # telemetry showed the drone off the ground (False: it never flew)
     exit_reason: str = ""
     exit_code: int = EXIT_OK
     failsafe_reason: str = ""
@@ -131,6 +134,7 @@ class RunSummary:
             "emergency_stop": self.emergency_stop,
             "emergency_height_m": self.emergency_height_m,
             "landed_by": self.landed_by,
+            "took_off": self.took_off,
             "exit_reason": self.exit_reason,
             "exit_code": self.exit_code,
             "failsafe_reason": self.failsafe_reason,
@@ -412,6 +416,9 @@ def run_daemon(
                 summary.period_jitter_p99_ms = ticker.stats.period_jitter_p99_ms()
                 summary.tick_compute_p99_ms = ticker.stats.tick_compute_p99_ms()
                 summary.failsafe_reason = controller.failsafe_reason
+                refusal = backend.takeoff_refusal()  # the drone's own battery minimum ends it as ours would
+                if summary.exit_reason == TAKEOFF_REFUSED and refusal and refusal.result is BackendResult.LOW_BATTERY:
+                    summary.exit_reason = TAKEOFF_REFUSED_BATTERY_LOW
                 identified = controller.identified
                 summary.identified = None if identified is None else identified.as_json()
                 if summary.exit_reason == "failsafe":
@@ -450,6 +457,7 @@ def run_daemon(
             log.close()
         status.close()
     summary.states_visited = visited
+    summary.took_off = controller.took_off
     summary.duration_s = clock.now_s() - start_s
     summary.feed = feed.stats()
     summary.flown = books.tracking.path()

@@ -139,6 +139,7 @@ def run_fly(
             "exit_reason": summary.exit_reason,
             "failsafe_reason": summary.failsafe_reason,
             "landed": summary.landed,
+            "took_off": summary.took_off,
             "states_visited": summary.states_visited,
             "ticks": summary.ticks,
             "overruns": summary.overruns,

@@ -93,7 +93,7 @@ GUARDS: tuple[GuardSpec, ...] = (
         Guard.TAKEOFF_STILL_GROUNDED,
         Failsafe.LAND,
         f"takeoff sent, yet a state received {TAKEOFF_STATE_GRACE_S:g} s later still reports the ground",
-        "failsafe: land, end the run (exit 3)",
+        "failsafe: land; the run ends as `takeoff refused` (exit 1) if the drone never left the floor",
     ),
     GuardSpec(
         Guard.TAKEOFF_TIMEOUT,

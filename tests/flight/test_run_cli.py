@@ -201,3 +201,23 @@ def test_that_no_report_skips_the_picture_and_the_report_and_report_draws_it_lat
     assert sorted(p.name for p in log.iterdir()) == ["flight.jsonl", "plan-1.json", "profile.json"]
     assert main(["report", str(log)]) == 0  # the report of such a run, drawn later
     assert "<svg" in (log / "report.html").read_text(encoding="utf-8")
+
+
+def test_that_the_summary_line_says_never_took_off_for_a_refused_takeoff_and_landed_for_a_flight(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    recording = full_script_recording(tmp_path)
+    capsys.readouterr()
+    monkeypatch.setenv("HANDPILOT_BACKEND__SIM__BATTERY_PCT", "25")  # under the 30 % takeoff minimum
+    run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report", "--json-summary"]
+    assert main([*run, "--log", str(tmp_path / "refused")]) == 1
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out.strip().splitlines()[-1])
+    assert summary["took_off"] is False and summary["exit_reason"] == "takeoff refused: battery low"
+    assert "handpilot run: takeoff refused: battery low (never took off, exit 1)" in captured.err
+    assert "landed" not in captured.err.splitlines()[-1]
+    monkeypatch.delenv("HANDPILOT_BACKEND__SIM__BATTERY_PCT")
+    assert main([*run, "--log", str(tmp_path / "flown")]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out.strip().splitlines()[-1])["took_off"] is True
+    assert "(landed by command, exit 0)" in captured.err

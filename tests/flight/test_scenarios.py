@@ -426,17 +426,19 @@ class TakeoffIgnored(Wrapping):
         pass
 
 
-def test_that_a_takeoff_that_never_happens_ends_in_a_failsafe_on_the_ground(
+def test_that_a_takeoff_that_never_happens_is_landed_by_the_failsafe_and_ends_as_refused_with_exit_1(
     tmp_path: Path, full_script: SynthResult
 ) -> None:
     summary, records = fly(tmp_path, full_script.frames, backend_wrapper=TakeoffIgnored)
-    assert ("trip", "failsafe") in transitions(records)
+    assert ("trip", "failsafe") in transitions(records)  # the land goes out all the same
+    assert any(r["action"] == "land" for r in records)
     assert "still on the ground" in summary.failsafe_reason
-    assert summary.exit_code == EXIT_FAILSAFE and summary.landed
+    assert summary.exit_code == EXIT_FAILURE and summary.exit_reason == "takeoff refused"  # it never flew
+    assert summary.landed and not summary.took_off
     assert not any(r["truth_m"] and r["truth_m"][2] > 0.01 for r in records)  # type: ignore[index]
 
 
-def test_that_a_takeoff_the_drone_refuses_is_a_failsafe_logged_with_its_reason(
+def test_that_a_takeoff_the_drone_refuses_for_its_battery_ends_as_our_own_battery_refusal_does(
     tmp_path: Path, full_script: SynthResult
 ) -> None:
     # The drone refuses below 35 % ('error motor stop'), the profile's own minimum is 30 %: the drone has the last word.
@@ -444,10 +446,39 @@ def test_that_a_takeoff_the_drone_refuses_is_a_failsafe_logged_with_its_reason(
     profile = PROFILE.model_copy(update={"backend": PROFILE.backend.model_copy(update={"sim": sim})})
     summary, records = fly(tmp_path, full_script.frames, profile=profile)
     assert ("trip", "failsafe") in transitions(records)
-    assert "takeoff failed" in summary.failsafe_reason
+    assert "takeoff failed" in summary.failsafe_reason and "low_battery" in summary.failsafe_reason
     logged = [m for r in records for m in r["messages"]]  # type: ignore[attr-defined]
     assert any("takeoff failed" in m for m in logged)
-    assert summary.exit_code == EXIT_FAILSAFE and summary.landed
+    assert summary.exit_code == EXIT_FAILURE and summary.exit_reason == "takeoff refused: battery low"
+    assert summary.landed and not summary.took_off and summary.landed_by is None
+
+
+class SilentAfterTakeoff(Wrapping):
+    """Wraps a backend: its telemetry stops 1 s after the takeoff is sent (the last one stays, going stale)."""
+
+    def __init__(self, inner: SimBackend) -> None:
+        self.inner = inner
+        self.uri = inner.uri
+        self.takeoff_s: float | None = None
+        self._last: Telemetry | None = None
+
+    def takeoff(self) -> None:
+        self.inner.takeoff()
+        self.takeoff_s = self.inner.clock.now_s()
+
+    def telemetry(self) -> Telemetry | None:
+        if self.takeoff_s is None or self.inner.clock.now_s() < self.takeoff_s + 1.0:
+            self._last = self.inner.telemetry()
+        return self._last
+
+
+def test_that_a_failsafe_during_a_climb_that_left_the_floor_is_a_failsafe_landing_with_exit_3(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    summary, records = fly(tmp_path, full_script.frames, backend_wrapper=SilentAfterTakeoff)
+    assert ("trip", "failsafe") in transitions(records)
+    assert summary.took_off  # the last telemetry showed it rising
+    assert summary.exit_code == EXIT_FAILSAFE and summary.exit_reason == "failsafe"
 
 
 def test_that_a_battery_under_the_takeoff_minimum_never_takes_off_and_ends_the_run_with_exit_1(

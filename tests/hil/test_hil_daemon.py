@@ -162,6 +162,24 @@ def test_that_a_battery_below_the_takeoff_minimum_ends_run_and_fly_with_exit_1_a
     assert mock.summary()["takeoffs"] == 0 and mock.phase is FlightPhase.LANDED
 
 
+def test_that_a_takeoff_the_tello_refuses_for_its_battery_ends_as_our_own_battery_refusal_with_exit_1(
+    hil_run: Any, recording: Path, mock_factory: Callable[[str, int], MockTello], tmp_path: Path
+) -> None:
+    """``battery-pct=8`` under a profile whose own minimum is lower (6 %): the drone answers ``error`` to takeoff."""
+    mock = mock_factory("battery-pct=8", 1)
+    host, port = mock.address
+    argv = [sys.executable, "-m", "controller", "run", "--source", f"replay:{recording}",
+            "--backend", f"tello:{host}:{port}", "--log", str(tmp_path / "run"), "--json-summary",
+            "--status", "off", "--no-report"]  # fmt: skip
+    env = {"HANDPILOT_SAFETY__BATTERY_LAND_PCT": "5", "HANDPILOT_SAFETY__BATTERY_TAKEOFF_MIN_PCT": "6"}
+    code, summary, stderr = hil_run(argv, timeout_s=RUN_TIMEOUT_S, env=env)
+    assert code == 1 and summary["exit_code"] == 1, stderr[-3000:]
+    assert summary["exit_reason"] == "takeoff refused: battery low" and summary["took_off"] is False
+    assert "still on the ground" in summary["failsafe_reason"]
+    assert "(never took off, exit 1)" in stderr and "Traceback" not in stderr
+    assert mock.summary()["takeoffs"] == 0 and mock.phase is FlightPhase.LANDED
+
+
 def test_that_a_drone_that_stops_following_is_hovered_and_landed_with_the_reason(
     hil_run: Any, recording: Path, mock_factory: Callable[[str, int], MockTello], tmp_path: Path
 ) -> None:
