@@ -4,25 +4,18 @@ Every test that needs ROS asks for ``ros_master`` (the session's master, ROS_MAS
 process and its children) and skips with the reason when rospy or roscore is not installed. Tests use
 their own topic namespace (``namespace``), so nothing they publish meets another test's topics.
 
-roscore, its rosmaster and rosout (and each ros-sim) never outlive pytest. roscore runs in a session of
-its own (a Ctrl-C at the terminal reaches pytest only, which then stops it in order) and is stopped on
-every way out: the fixture's teardown, ``atexit``, SIGTERM or SIGHUP to pytest (then handled as before),
-and, when pytest is killed outright, the kernel's parent-death signal (SIGTERM). roscore itself stops
-rosmaster and rosout, which roslaunch starts in sessions of their own (so no process group holds them
-all); whatever of its process tree is still there 15 s later is killed. test_no_orphans.py proves it by
-killing a pytest that holds a master.
+roscore, its rosmaster and rosout (and each ros-sim) never outlive pytest: ``RosCore``
+(controller/ros/master_process.py, shared with tools/bench/ros_flight.py) stops them on every way out, the
+fixture's teardown included, and each ros-sim dies with pytest. test_no_orphans.py proves it by
+interrupting and killing a pytest that holds a master, and the ROS bench while it holds one.
 """
 
 from __future__ import annotations
 
-import atexit
-import contextlib
-import ctypes
 import itertools
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -31,11 +24,10 @@ from pathlib import Path
 
 import pytest
 
+from controller.ros.master_process import RosCore, die_with_parent, free_tcp_port
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
 MASTER_START_S = 30.0
-PR_SET_PDEATHSIG = 1  # prctl(2)
-# Looked up here, not in the forked child of a threaded pytest; Linux's (elsewhere the other exits still stop roscore).
-_PRCTL = getattr(ctypes.CDLL(None, use_errno=True), "prctl", None)
 _names = itertools.count()
 
 
@@ -52,100 +44,13 @@ def ros_missing() -> str | None:
     return None
 
 
-def _free_tcp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-def die_with_parent() -> None:
-    """In a child between fork and exec: the kernel sends it SIGTERM when pytest dies, even by SIGKILL."""
-    if _PRCTL is not None and _PRCTL(PR_SET_PDEATHSIG, signal.SIGTERM) != 0:
-        os._exit(127)  # pragma: no cover - prctl is Linux's and never fails with these arguments
-
-
-def live_parents() -> dict[int, int]:
-    """The parent of every live process, by pid, from /proc (zombies, dead but not yet reaped, left out)."""
-    parents = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):
-            continue  # it ended while we looked
-        if fields[0] != "Z":
-            parents[int(stat.parent.name)] = int(fields[1])
-    return parents
-
-
-def process_tree(root: int) -> list[int]:
-    """``root`` and every live process descended from it, ``root`` first (empty when ``root`` is gone)."""
-    parents = live_parents()
-    if root not in parents:
-        return []
-    tree = [root]
-    for pid in tree:  # grows while it is walked: breadth first
-        tree.extend(child for child, parent in parents.items() if parent == pid)
-    return tree
-
-
-class RosCore:
-    """``roscore -p PORT`` in a session of its own; ``stop()`` ends it and its process tree, once, from any exit path."""
-
-    def __init__(self, port: int) -> None:
-        self.port = port
-        self.process = subprocess.Popen(
-            ["roscore", "-p", str(port)],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-            preexec_fn=die_with_parent,
-        )
-        self._stopped = False
-        atexit.register(self.stop)
-        self._previous = {sig: signal.signal(sig, self._on_signal) for sig in (signal.SIGTERM, signal.SIGHUP)}
-
-    def _on_signal(self, signum: int, frame: object) -> None:
-        """SIGTERM or SIGHUP to pytest: stop roscore, then let the signal do what it did before."""
-        self.stop()
-        previous = self._previous.get(signal.Signals(signum))
-        if callable(previous):
-            previous(signum, frame)
-        else:
-            signal.signal(signum, signal.SIG_DFL if previous is None else previous)
-            os.kill(os.getpid(), signum)
-
-    def stop(self) -> None:
-        """SIGINT to roscore (its clean shutdown of rosmaster and rosout); SIGKILL to any of its tree left 15 s on."""
-        if self._stopped:
-            return
-        self._stopped = True
-        for sig, handler in self._previous.items():
-            if signal.getsignal(sig) == self._on_signal:
-                signal.signal(sig, handler)
-        atexit.unregister(self.stop)
-        tree = process_tree(self.process.pid)
-        with contextlib.suppress(ProcessLookupError):
-            self.process.send_signal(signal.SIGINT)
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            self.process.wait(timeout=15)
-        left = set(tree) & set(live_parents())
-        for pid in left:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGKILL)
-        if left:
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                self.process.wait(timeout=5)
-
-
 @pytest.fixture(scope="session")
 def ros_core(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosCore]:
     """A roscore this session started on a free port (stopped at the end); ROS_MASTER_URI points at it."""
     missing = ros_missing()
     if missing:
         pytest.skip(missing)
-    import rosgraph
-
-    port = _free_tcp_port()
+    port = free_tcp_port()
     uri = f"http://127.0.0.1:{port}"
     ros_home = tmp_path_factory.mktemp("ros-home")
     saved = {name: os.environ.get(name) for name in ("ROS_MASTER_URI", "ROS_HOME", "ROS_IP", "ROS_HOSTNAME")}
@@ -153,11 +58,8 @@ def ros_core(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosCore]:
     os.environ.pop("ROS_HOSTNAME", None)
     core = RosCore(port)
     try:
-        deadline_s = time.monotonic() + MASTER_START_S
-        while not rosgraph.is_master_online(uri):
-            if core.process.poll() is not None or time.monotonic() > deadline_s:
-                pytest.fail(f"roscore -p {port} did not come up (exit {core.process.poll()})")
-            time.sleep(0.2)
+        if not core.wait_online(MASTER_START_S):
+            pytest.fail(f"roscore -p {port} did not come up (exit {core.process.poll()})")
         yield core
     finally:
         core.stop()

@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .conftest import process_tree
+from controller.ros.master_process import process_tree
 
 
 def test_hold_a_master_and_a_ros_sim_until_killed(ros_core: Any, ros_sim: Callable[..., Any], namespace: str) -> None:

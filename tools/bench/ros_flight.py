@@ -15,7 +15,9 @@ period jitter p99 <= 2 ms on the ROS runs; the killed run exits 3 with a link fa
 Draws docs/figures/ros-flight.png (the first shape: plan, flown through ROS, flown on sim).
 
 Run: uv run python tools/bench/ros_flight.py [--shapes circle,figure8] [--seeds 1] [--figure PATH]
-Needs ROS 1 (docs/ros.md). About 45 s of real time per ROS flight.
+Needs ROS 1 (docs/ros.md). About 45 s of real time per ROS flight. Its roscore (with rosmaster and rosout),
+ros-sims and runs never outlive it, whether it ends, fails, is interrupted (SIGINT, SIGTERM, SIGHUP) or is
+killed (controller/ros/master_process.py; tests/ros/test_no_orphans.py).
 """
 
 from __future__ import annotations
@@ -25,16 +27,18 @@ import contextlib
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
+
+from controller.ros.master_process import RosCore, die_with_parent, free_tcp_port
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_FIGURE = ROOT / "docs" / "figures" / "ros-flight.png"
@@ -47,33 +51,17 @@ def handpilot(*argv: str) -> list[str]:
     return [sys.executable, "-m", "controller", *argv]
 
 
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 @contextlib.contextmanager
-def roscore(workdir: Path) -> Any:
-    """A roscore on a free port; ROS_MASTER_URI set for this process and the runs it starts."""
-    import rosgraph
-
-    port = free_port()
-    uri = f"http://127.0.0.1:{port}"
-    os.environ.update({"ROS_MASTER_URI": uri, "ROS_HOME": str(workdir / "ros-home"), "ROS_IP": "127.0.0.1"})
-    core = subprocess.Popen(["roscore", "-p", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)  # fmt: skip
+def roscore(workdir: Path) -> Iterator[str]:
+    """A roscore on a free port, stopped on every way out; ROS_MASTER_URI set for this process and its runs."""
+    core = RosCore(free_tcp_port())
+    os.environ.update({"ROS_MASTER_URI": core.uri, "ROS_HOME": str(workdir / "ros-home"), "ROS_IP": "127.0.0.1"})
     try:
-        deadline_s = time.monotonic() + 30.0
-        while not rosgraph.is_master_online(uri):
-            if core.poll() is not None or time.monotonic() > deadline_s:
-                raise SystemExit(f"roscore -p {port} did not start")
-            time.sleep(0.2)
-        yield uri
+        if not core.wait_online(30.0):
+            raise SystemExit(f"roscore -p {core.port} did not start")
+        yield core.uri
     finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(core.pid, signal.SIGINT)
-        core.wait(timeout=20)
+        core.stop()
 
 
 def tracking(log_dir: Path, rmse_m: float) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
@@ -90,7 +78,8 @@ def tracking(log_dir: Path, rmse_m: float) -> tuple[float, np.ndarray, np.ndarra
 
 def run(argv: list[str], kill_sim: subprocess.Popen[str] | None = None, log_dir: Path | None = None) -> dict[str, Any]:
     """One ``handpilot run``; with ``kill_sim``, SIGKILL that ros-sim once the log shows the drone up in the plan."""
-    started = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    started = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=die_with_parent)  # fmt: skip
     killed = False
     if kill_sim is not None and log_dir is not None:
         deadline_s = time.monotonic() + RUN_TIMEOUT_S
@@ -113,7 +102,8 @@ def run(argv: list[str], kill_sim: subprocess.Popen[str] | None = None, log_dir:
 
 def start_ros_sim(namespace: str, seed: int) -> subprocess.Popen[str]:
     sim = subprocess.Popen(handpilot("ros-sim", "--namespace", namespace, "--seed", str(seed)), cwd=ROOT,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           preexec_fn=die_with_parent)  # fmt: skip
     import rosgraph
 
     master = rosgraph.Master("/handpilot_bench")
@@ -234,4 +224,8 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:  # roscore and every child are stopped by now (RosCore, die_with_parent)
+        print("ros_flight: interrupted", file=sys.stderr)
+        sys.exit(130)
