@@ -19,6 +19,10 @@
    0/1/5-hand as fist / any point_* / open_palm.
 3. ../shared/data/video/*.mp4: frames in time ranges labelled by eye this session (VIDEO_LABELS;
    transitions between poses left out), MediaPipe in video mode, landmarks cached like the webcam's.
+   A guard band at every stretch boundary: a labelled frame is scored only when what the hand shows
+   (VIDEO_SHAPES, every frame by eye) is its label from BOUNDARY_GUARD_S before it to BOUNDARY_GUARD_S
+   after it; a frame in or next to a transition (a closing hand, the thumb coming out) is not judged,
+   since by eye a boundary is sure to a frame or so. The false-command check keeps no such band.
 4. Synthetic in-between hands (controller.gestures.synthetic_views, one finger half bent, seed 5):
    how many are named a pose at the reader's min_confidence (they should not be); our own data.
 Also timed: classify per hand (mean and p99 over the Kazuhito rows, this machine).
@@ -93,6 +97,25 @@ VIDEO_SHAPES: dict[str, tuple[tuple[int, int, str], ...]] = {
         (144, 153, "transition"), (154, 177, "thumbs_up"), (178, 179, "transition"),
     ),
 }  # fmt: skip
+
+
+BOUNDARY_GUARD_S = 0.05  # scored frames keep this far from any change of what the hand shows (1-2 frames)
+
+
+def video_fps(frames: list[dict[str, object]]) -> float:
+    """The frame rate of a cached video (frames per second, from its first and last time stamps)."""
+    return (len(frames) - 1) / max(float(str(frames[-1]["t_s"])) - float(str(frames[0]["t_s"])), 1e-9)
+
+
+def shown(name: str, index: int) -> str:
+    """What the hand shows in frame ``index`` of video ``name`` (VIDEO_SHAPES), "no hand" outside its stretches."""
+    return next((p for a, b, p in VIDEO_SHAPES[name] if a <= index <= b), "no hand")
+
+
+def steadily_shown(name: str, index: int, guard_frames: int) -> str | None:
+    """What the hand shows from ``guard_frames`` before frame ``index`` to as many after; None if that changes."""
+    seen = {shown(name, i) for i in range(index - guard_frames, index + guard_frames + 1)}
+    return seen.pop() if len(seen) == 1 else None
 
 
 def kazuhito_group(pose: str) -> str:
@@ -279,13 +302,19 @@ def video_landmarks(perception: PerceptionProfile) -> dict[str, list[dict[str, o
 
 
 def bench_videos(recognizer: PoseRecognizer, perception: PerceptionProfile) -> Evaluation:
-    """Poses read in the labelled frame ranges of the shared videos (a frame without a hand: no_hand)."""
+    """Poses read in the labelled frame ranges of the shared videos (a frame without a hand: no_hand), each
+    frame judged only outside the guard band of a stretch boundary (BOUNDARY_GUARD_S)."""
     truth, predicted, items = [], [], []
+    guarded = 0
     for name, frames in video_landmarks(perception).items():
+        guard_frames = round(BOUNDARY_GUARD_S * video_fps(frames))
         for item in frames:
             index = int(str(item["frame"]))
             label = next((pose for first, last, pose in VIDEO_LABELS[name] if first <= index <= last), None)
             if label is None:
+                continue
+            if steadily_shown(name, index, guard_frames) != label:
+                guarded += 1
                 continue
             hand = video_hand(item)
             if hand is None:
@@ -297,6 +326,7 @@ def bench_videos(recognizer: PoseRecognizer, perception: PerceptionProfile) -> E
             items.append(f"{name}#{index}")
     result = evaluate(truth, predicted, items)
     print(report_text(result, f"shared videos, frames labelled by eye, {recognizer.name}", max_mistakes=20))
+    print(f"({guarded} labelled frames within {BOUNDARY_GUARD_S:g} s of a stretch boundary not judged)")
     return result
 
 
@@ -336,14 +366,14 @@ def bench_video_commands(recognizer: PoseRecognizer, perception: PerceptionProfi
             reading = reader.update(frame.t_s, hand_reader(frame, camera))
             if reading.command_started and reading.command is not None:
                 fired.append((frame.frame_index, frame.t_s, reading.held_pose.value, reading.command.value))
-        fps = (len(frames) - 1) / max(float(str(frames[-1]["t_s"])) - float(str(frames[0]["t_s"])), 1e-9)
+        fps = video_fps(frames)
         for index, _, pose, command in fired:
             began = index - round(gestures.hold_s * fps)
-            shown = [next((p for a, b, p in VIDEO_SHAPES[name] if a <= i <= b), "no hand") for i in (began, index)]
-            right = shown == [pose, pose]
+            showing = [shown(name, i) for i in (began, index)]
+            right = showing == [pose, pose]
             false += not right
-            print(f"  {name} frame {index}: {command} ({pose}; the hand shows {shown[0]} at the hold's start, "
-                  f"{shown[1]} now) {'right' if right else 'FALSE'}")  # fmt: skip
+            print(f"  {name} frame {index}: {command} ({pose}; the hand shows {showing[0]} at the hold's start, "
+                  f"{showing[1]} now) {'right' if right else 'FALSE'}")  # fmt: skip
         if not fired:
             print(f"  {name}: no command")
     print(f"shared videos: {false} false command(s) (goal 0)")

@@ -91,7 +91,7 @@ from controller.gestures.tasks import AUGMENT_VIEWS  # noqa: E402
 from controller.messages import HandObservation, frozen_array  # noqa: E402
 from controller.profile import PerceptionProfile  # noqa: E402
 from controller.shared_data import SHARED_DATA, shared_data_missing  # noqa: E402
-from tools.bench.gestures import VIDEO_LABELS, VIDEO_SHAPES  # noqa: E402
+from tools.bench.gestures import VIDEO_LABELS, shown  # noqa: E402
 
 WEBCAM = SHARED_DATA / "images" / "webcam-fingers"
 SAMPLES = SHARED_DATA / "images" / "mediapipe-samples"
@@ -182,14 +182,6 @@ def _video_frame(path: Path, index: int, wanted: frozenset[int]) -> Callable[[],
     return load
 
 
-def _shown(video: str, index: int) -> str | None:
-    """What the hand shows in frame ``index`` of ``video`` by the per-frame labels (VIDEO_SHAPES), if labelled."""
-    for first, last, shape in VIDEO_SHAPES.get(video, ()):
-        if first <= index <= last:
-            return shape
-    return None
-
-
 def items() -> list[Item]:
     """Every labelled image of the shared data this bench perturbs."""
     out = []
@@ -204,7 +196,7 @@ def items() -> list[Item]:
             (index, pose)
             for first, last, pose in ranges
             for index in range(first, last + 1, VIDEO_STEP)
-            if _shown(name, index) == pose  # a frame the per-frame labels call a transition is no still of the pose
+            if shown(name, index) == pose  # a frame the per-frame labels call a transition is no still of the pose
         ]
         wanted = frozenset(index for index, _ in stills)
         for index, pose in stills:
