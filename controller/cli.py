@@ -17,9 +17,12 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from controller.errors import HandpilotError, ProfileError, UsageError, check_outputs
+
+if TYPE_CHECKING:
+    from controller.profile import Profile
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -52,14 +55,38 @@ def _cmd_profile_check(args: argparse.Namespace) -> int:
         profile = load_profile(args.file)
         check_uri(profile.backend.uri, profile)
     except ProfileError as exc:
-        for line in exc.problems:
-            print(line, file=sys.stderr)
+        print(exc, file=sys.stderr)
         return 2
     except BackendError as exc:
         print(f"{args.file}: backend.uri: {exc}", file=sys.stderr)
         return 2
+    missing = _profile_model_problems(profile, args.file)
+    for line in missing:
+        print(line, file=sys.stderr)
+    if missing:
+        return 2
     print(profile_summary(profile, args.file))
     return 0
+
+
+def _profile_model_problems(profile: Profile, file: str) -> list[str]:
+    """The model files a profile names that cannot be used, one line each (a command would refuse them later)."""
+    from controller.gestures.model import load_model
+    from controller.perception.model import bundle_problem
+
+    problems = []
+    if profile.perception.model_path:
+        path = Path(profile.perception.model_path).expanduser()
+        problem = bundle_problem(path)
+        if problem is not None:
+            problems.append(f"{file}: perception.model_path: {path} {problem} (give a hand_landmarker.task bundle, "
+                            "or null for the one `handpilot setup` provisions)")  # fmt: skip
+    if profile.gestures.model_path:
+        try:
+            load_model(profile.gestures.model_path)
+        except UsageError as exc:
+            problems.append(f"{file}: gestures.model_path: {exc.message} ({exc.hint})")
+    return problems
 
 
 # --- perception: setup ----------------------------------------------------------------------------
@@ -851,8 +878,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return handler(args)
     except ProfileError as exc:
-        for line in exc.problems:
-            print(line, file=sys.stderr)
+        print(exc, file=sys.stderr)
         return exc.exit_code
     except HandpilotError as exc:
         print(f"handpilot {args.command}: error: {exc}", file=sys.stderr)

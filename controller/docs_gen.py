@@ -122,7 +122,8 @@ def profile_schema_markdown() -> str:
         "rules (`1e-3` is a number, `off` is not a boolean: write `true`/`false`). Any key can be overridden",
         "from the environment: `HANDPILOT_SECTION__KEY=value` (e.g. `HANDPILOT_CONTROL__RATE_HZ=25`,",
         "`HANDPILOT_BACKEND__SIM__SEED=3`), the value parsed as YAML. Check a file with",
-        "`handpilot profile check FILE`.",
+        "`handpilot profile check FILE`: exit 2 listing every problem, one line each, and also the model files",
+        "`perception.model_path` and `gestures.model_path` name when they are not there or not models.",
     ]
     _section_rows(Profile, "", out)
     return "\n".join(out) + "\n"

@@ -28,11 +28,14 @@ class UsageError(HandpilotError):
     exit_code = 2
 
 
+PROFILE_HINT = "docs/profile-schema.md gives every key with its type, unit and range; fix each line above"
+
+
 class ProfileError(UsageError):
-    """A flight profile that does not load; ``problems`` holds one line per error."""
+    """A flight profile that does not load; ``problems`` holds one line per error, ``hint`` says where to look."""
 
     def __init__(self, problems: list[str]) -> None:
-        super().__init__("\n".join(problems))
+        super().__init__("\n".join(problems), PROFILE_HINT)
         self.problems = problems
 
 

@@ -16,6 +16,8 @@ def read_json_file(path: str | Path, what: str, hint: str | None = None) -> Any:
         return json.loads(file.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise UsageError(f"{file}: file not found", hint) from None
+    except IsADirectoryError:
+        raise UsageError(f"{file}: is a folder, not a JSON {what}", hint) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise UsageError(f"{file}: not a readable JSON {what}: {exc}", hint) from None
 

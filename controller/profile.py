@@ -627,8 +627,8 @@ def validate_profile(
             got_text = "" if error["type"] == "missing" or isinstance(got, dict) else f" (got {_shortened(got)})"
             if error["type"] == "extra_forbidden":
                 message = "unknown key (check its spelling and section in docs/profile-schema.md)"
-            else:
-                message = error["msg"]
+            else:  # a check of ours says it in its own words, without pydantic's "Value error, " before them
+                message = error["msg"].removeprefix("Value error, ")
             where = _origin(error["loc"], origins or {}) or label
             lines.append(f"{where}: {_format_location(error['loc'])}: {message}{got_text}")
         raise ProfileError(lines) from None

@@ -106,7 +106,7 @@ def run_command(
         summary.exit_reason = str(exc)
         summary.exit_code = EXIT_OK
     except ProfileError as exc:
-        _failed(summary, exc, "bad profile", "\n".join(exc.problems))
+        _failed(summary, exc, "bad profile", str(exc))
     except HandpilotError as exc:
         _failed(summary, exc, _failure_reason(counter.stage), str(exc))
     except Exception as exc:  # the drone is down (run_daemon closed the backend): report, do not crash

@@ -198,6 +198,9 @@ def provision_model(force: bool = False, wheel: Path | None = None) -> Path:
     if not force and wheel is None and bundle_problem(destination) is None:
         return destination
     if wheel is not None:
-        return build_bundle(wheel, destination)
+        try:
+            return build_bundle(wheel, destination)
+        except HandpilotError as exc:  # a wheel the user named that will not do is bad input (exit 2)
+            raise UsageError(exc.message, exc.hint) from None
     with tempfile.TemporaryDirectory(prefix="handpilot-wheel-") as work:
         return build_bundle(download_wheel(Path(work)), destination)

@@ -20,6 +20,7 @@ from typing import Any, Literal
 import numpy as np
 
 from controller.errors import UsageError
+from controller.perception.quiet import native_stderr_silenced
 
 IMAGE_SUFFIXES = frozenset({".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff"})
 VIDEO_SUFFIXES = frozenset({".mp4", ".mov", ".mkv", ".avi", ".webm", ".m4v", ".hevc", ".h264", ".h265", ".ts"})
@@ -90,10 +91,13 @@ def image_paths(target: str | Path) -> list[Path]:
     if path.is_dir():
         found = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
         if not found:
-            raise SourceError(f"{path}: the folder holds no images ({', '.join(sorted(IMAGE_SUFFIXES))})")
+            raise SourceError(
+                f"{path}: the folder holds no images ({', '.join(sorted(IMAGE_SUFFIXES))})",
+                "give a folder of photos, a single image or a video",
+            )
         return found
     if not path.is_file():
-        raise SourceError(f"{path}: no such image")
+        raise SourceError(f"{path}: no such image", "check the path (ls it), or give a folder or a video")
     return [path]
 
 
@@ -134,7 +138,10 @@ class ImageSource(FrameSource):
         for index, path in enumerate(self.paths):
             image = cv2.imread(str(path), cv2.IMREAD_COLOR)
             if image is None:
-                raise SourceError(f"{path}: not a readable image (corrupt or unsupported format)")
+                raise SourceError(
+                    f"{path}: not a readable image (corrupt or unsupported format)",
+                    "save it again as PNG or JPEG, or leave it out",
+                )
             yield CapturedFrame(image, index / self.fps, index, str(path))
 
 
@@ -147,11 +154,15 @@ class VideoFileSource(FrameSource):
         self.path = Path(path)
         self.name = str(path)
         if not self.path.is_file():
-            raise SourceError(f"{self.path}: no such video file")
-        self._capture: Any = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+            raise SourceError(f"{self.path}: no such video file", "check the path (ls it)")
+        with native_stderr_silenced():  # FFmpeg's and OpenCV's own lines on a file they cannot open: ours says it
+            self._capture: Any = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
         if not self._capture.isOpened():
             self._capture.release()
-            raise SourceError(f"{self.path}: cannot be decoded as a video (corrupt, or a codec FFmpeg lacks)")
+            raise SourceError(
+                f"{self.path}: cannot be decoded as a video (corrupt, or a codec FFmpeg lacks)",
+                "check that it plays, or convert it: ffmpeg -i IN -c:v libx264 OUT.mp4",
+            )
         self.fps = float(self._capture.get(cv2.CAP_PROP_FPS)) or 30.0
         frame_count = int(self._capture.get(cv2.CAP_PROP_FRAME_COUNT))  # 0 or less: the container does not say
         self.expected_frames = frame_count if frame_count > 0 else None
@@ -166,7 +177,10 @@ class VideoFileSource(FrameSource):
             ok, image = self._capture.read()
             if not ok or image is None:
                 if index == 0:
-                    raise SourceError(f"{self.path}: no frame could be decoded")
+                    raise SourceError(
+                        f"{self.path}: no frame could be decoded",
+                        "check that it plays, or convert it: ffmpeg -i IN -c:v libx264 OUT.mp4",
+                    )
                 return
             position_ms = float(self._capture.get(cv2.CAP_PROP_POS_MSEC))
             if first_ms is None:

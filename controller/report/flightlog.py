@@ -58,22 +58,30 @@ class FlightLogWriter:
         self.close()
 
 
+_LOG_HINT = "give the --log folder of a run (it holds flight.jsonl), or that flight.jsonl itself"
+
+
 def read_flight_log(path: str | Path) -> list[dict[str, Any]]:
-    """All tick records of a flight log; a broken line raises UsageError naming it."""
+    """All tick records of a flight log; a line that is not a tick record raises UsageError naming it."""
     file = Path(path)
     if file.is_dir():
         file = file / FLIGHT_LOG_NAME
     if not file.exists():
-        raise UsageError(f"{file}: flight log not found")
+        raise UsageError(f"{file}: flight log not found", _LOG_HINT)
     records = []
-    with file.open("r", encoding="utf-8") as handle:
+    with file.open("r", encoding="utf-8", errors="replace") as handle:
         for number, line in enumerate(handle, start=1):
             if not line.strip():
                 continue
             try:
-                records.append(json.loads(line))
+                record = json.loads(line)
             except json.JSONDecodeError as exc:
                 raise UsageError(
-                    f"{file}: line {number}: not JSON ({exc.msg}); {number - 1} lines before it are intact"
+                    f"{file}: line {number}: not JSON ({exc.msg}); {number - 1} lines before it are intact", _LOG_HINT
                 ) from None
+            if isinstance(record, dict) and record.get("format") == "handpilot-recording":
+                raise UsageError(f"{file}: a hand recording, not a flight log", _LOG_HINT)
+            if not isinstance(record, dict) or "t_s" not in record or "state" not in record:
+                raise UsageError(f"{file}: line {number}: not a flight log's tick record (no t_s and state)", _LOG_HINT)
+            records.append(record)
     return records

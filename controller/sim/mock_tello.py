@@ -24,12 +24,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
 from controller.clock import Clock, MonotonicClock
-from controller.errors import UsageError
+from controller.errors import UsageError, output_error
 from controller.messages import FlightPhase
 from controller.profile import SimProfile
 from controller.sim.faults import FaultDice, FaultSpec
@@ -695,8 +695,10 @@ def serve(
 ) -> dict[str, Any]:
     """Run one mock Tello until ``duration_s`` passes or KeyboardInterrupt; returns its summary.
 
-    ``trace_path`` receives the flown path as CSV (t_s, phase, right_m, forward_m, up_m, yaw_deg, battery_pct).
+    ``trace_path`` receives the flown path as CSV (t_s, phase, right_m, forward_m, up_m, yaw_deg, battery_pct);
+    it is created first, so that a path that cannot be written is refused (UsageError) before anything flies.
     """
+    trace = None if trace_path is None else open_path_csv(trace_path)
     mock = MockTello(sim, faults, host=host, port=port, seed=seed, video_port=video_port)
     mock.start()
     done = threading.Event()
@@ -709,25 +711,33 @@ def serve(
             done.wait(duration_s)
     finally:
         mock.stop()
-    if trace_path is not None:
-        write_path_csv(mock.path, trace_path, mock.clock_offset_s)
+        if trace is not None:
+            with trace:
+                write_path_csv(mock.path, trace, mock.clock_offset_s)
     return mock.summary()
 
 
-def write_path_csv(path: list[PathSample], out: Path, clock_offset_s: float = 0.0) -> None:
+def open_path_csv(out: Path) -> TextIO:
+    """The trace file, created with its folder; UsageError naming the path when it cannot be (exit 2)."""
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        return out.open("w", encoding="utf-8")
+    except OSError as exc:
+        raise output_error(out, exc) from None
+
+
+def write_path_csv(path: list[PathSample], f: TextIO, clock_offset_s: float = 0.0) -> None:
     """The mock's flown path, one row per state tick; ``clock_s`` = ``t_s`` + ``clock_offset_s``.
 
     With the mock's ``clock_offset_s`` that is time.monotonic(), the same time line as a daemon's log.
     """
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", encoding="utf-8") as f:
-        f.write("t_s,clock_s,phase,right_m,forward_m,up_m,yaw_deg,battery_pct\n")
-        for s in path:
-            x, y, z = s.position_m
-            f.write(
-                f"{s.t_s:.3f},{s.t_s + clock_offset_s:.4f},{s.phase.value},{x:.4f},{y:.4f},{z:.4f},"
-                f"{s.yaw_deg:.2f},{s.battery_pct:.2f}\n"
-            )
+    f.write("t_s,clock_s,phase,right_m,forward_m,up_m,yaw_deg,battery_pct\n")
+    for s in path:
+        x, y, z = s.position_m
+        f.write(
+            f"{s.t_s:.3f},{s.t_s + clock_offset_s:.4f},{s.phase.value},{x:.4f},{y:.4f},{z:.4f},"
+            f"{s.yaw_deg:.2f},{s.battery_pct:.2f}\n"
+        )
 
 
 def _integers(args: list[str]) -> list[int] | None:

@@ -29,6 +29,9 @@ def save_path_csv(path: str | Path, t_s: FloatArray, position_m: FloatArray) -> 
     return target
 
 
+_CSV_HINT = "give a CSV with columns t_s,x_m,y_m,z_m (as `handpilot synth --truth` writes it)"
+
+
 def load_path_csv(path: str | Path) -> tuple[FloatArray, FloatArray]:
     """Read ``t_s,x_m,y_m,z_m`` rows: (t_s (N,), position_m (N, 3)); UsageError naming the problem."""
     file = Path(path)
@@ -36,11 +39,13 @@ def load_path_csv(path: str | Path) -> tuple[FloatArray, FloatArray]:
         with file.open("r", encoding="utf-8", newline="") as handle:
             rows = list(csv.reader(handle))
     except FileNotFoundError:
-        raise UsageError(f"{file}: file not found", "give a CSV with columns t_s,x_m,y_m,z_m") from None
+        raise UsageError(f"{file}: file not found", _CSV_HINT) from None
+    except IsADirectoryError:
+        raise UsageError(f"{file}: is a folder, not a path CSV", _CSV_HINT) from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"{file}: cannot be read: {exc}") from None
+        raise UsageError(f"{file}: cannot be read: {exc}", _CSV_HINT) from None
     if not rows or tuple(c.strip() for c in rows[0]) != HEADER:
-        raise UsageError(f"{file}: line 1 must be the header {','.join(HEADER)}")
+        raise UsageError(f"{file}: line 1 must be the header {','.join(HEADER)}", _CSV_HINT)
     values = []
     for number, row in enumerate(rows[1:], start=2):
         if not row:
