@@ -15,6 +15,7 @@ import json
 import math
 import os
 import sys
+import textwrap
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -188,15 +189,37 @@ def _positive_seconds(text: str) -> float:
     return value
 
 
+# What `handpilot run` exits with; its --help prints this table and the README's table says the same words.
+RUN_EXIT_CODES: tuple[tuple[int, str], ...] = (
+    (0, "normal end: the flight complete, the source ended, or a stop signal (landed first)"),
+    (1, "anything else: a takeoff refused (our battery minimum or the drone's), a failed connect, "
+        "an emergency stop, a landing no telemetry confirmed"),
+    (2, "bad usage, input or profile"),
+    (3, "ended by a failsafe after landing safely"),
+)  # fmt: skip
+
+
+def exit_code_table(codes: tuple[tuple[int, str], ...]) -> str:
+    """The exit codes as --help prints them: one per line, the meaning wrapped under its own column."""
+    lines = ["exit codes:"]
+    for code, meaning in codes:
+        lines += textwrap.wrap(meaning, 79, initial_indent=f"  {code}  ", subsequent_indent="     ")
+    return "\n".join(lines)
+
+
 def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
     parser = sub.add_parser(
         "run",
         help="the headless daemon: watch a hand and fly",
-        description="Watch one hand and fly the drone it commands. Ctrl-C, SIGTERM, SIGHUP and SIGQUIT land "
-        "and exit (on the ground: exit), at every stage, however often they come; only a second Ctrl-C typed "
-        "at the terminal stops the motors (the drone falls). A watchdog lands the drone if the loop stops "
-        "ticking. Exit codes: 0 normal end or interrupted, 3 ended by a failsafe after landing safely, "
-        "2 bad usage or profile, 1 anything else (a failed connect, an emergency stop).",
+        description=textwrap.fill(
+            "Watch one hand and fly the drone it commands. Ctrl-C, SIGTERM, SIGHUP and SIGQUIT land "
+            "and exit (on the ground: exit), at every stage, however often they come; only a second Ctrl-C typed "
+            "at the terminal stops the motors (the drone falls). A watchdog lands the drone if the loop stops "
+            "ticking.",
+            79,
+        ),
+        epilog=exit_code_table(RUN_EXIT_CODES),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--profile", default=None, help="flight profile YAML (default: config/default.yaml)")
     parser.add_argument(

@@ -21,3 +21,15 @@ def test_that_the_failsafe_table_is_generated_from_the_code() -> None:
     assert page.exists() and page.read_text(encoding="utf-8") == failsafe_markdown(), (
         "docs/failsafe.md is out of date: run `uv run python tools/make_docs.py`"
     )
+
+
+def test_that_the_readme_s_exit_code_table_says_what_run_s_help_prints() -> None:
+    import re
+
+    from controller.cli import RUN_EXIT_CODES, build_parser, exit_code_table
+
+    readme = (DOCS.parent / "README.md").read_text(encoding="utf-8")
+    rows = re.findall(r"^\| (\d) \| (.+) \|$", readme, flags=re.MULTILINE)
+    assert [(int(code), meaning) for code, meaning in rows] == list(RUN_EXIT_CODES)
+    run = build_parser()._subparsers._group_actions[0].choices["run"]  # type: ignore[union-attr]
+    assert exit_code_table(RUN_EXIT_CODES) in run.format_help()
