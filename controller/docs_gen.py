@@ -15,8 +15,11 @@ from controller.states import FlightStateMachine, mermaid_diagram
 STATE_PROSE = """# The flight state machine
 
 Generated from `controller/states.py` by `uv run python tools/make_docs.py`; a test fails when
-this page and the code disagree. The machine is strict (python-statemachine `StateMachine`): an event that
-has no transition from the current state raises, and exceptions in callbacks propagate.
+this page and the code disagree. States, events and guards are declared with python-statemachine; the
+transitions are taken from a table compiled from those declarations (`WAYS`: the library's engine costs
+about 0.13 ms per transition, the slowest ticks of a flight), and a test checks that the table takes the
+library's transition on every state, event and guard outcome. The machine is strict: an event that has
+no transition from the current state raises, and a subclass may not add callbacks (they would never run).
 
 - **idle**: on the ground, waiting for the detect pose (open palm held).
 - **detecting**: the open palm draws the path; only open-palm frames add points. Hand lost for

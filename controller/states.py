@@ -4,10 +4,13 @@ A base module, below the loop that drives the machine (controller/flight/) and t
 that read its states from the flight log (``STATE_TRAITS``: what each state means), so that all of them
 import it and none imports the loop (tests/test_layers.py).
 
-Strict by construction (python-statemachine's ``StateMachine``): an event with no transition from the
-current state raises ``TransitionNotAllowed`` and an exception in a callback propagates; nothing is
-swallowed. Guards read a ``Facts`` value passed with each event, so the machine holds no hidden
-inputs. docs/state-machine.md shows the diagram generated from this class (tests keep it in sync).
+States, events and guards are declared with python-statemachine (its checks of the declarations, its
+diagram). Transitions are taken from ``WAYS``, a table compiled from those declarations, because the
+library's engine costs about 0.13 ms per transition (0.5-1 ms on a cold tick: the slowest ticks of a
+flight). Strict all the same: an event with no transition from the current state raises
+``TransitionNotAllowed``, and a subclass may not add callbacks that would never run. Guards read a
+``Facts`` value passed with each event, so the machine holds no hidden inputs. docs/state-machine.md
+shows the diagram generated from this class (tests keep it in sync).
 """
 
 from __future__ import annotations
@@ -16,6 +19,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from statemachine import State, StateMachine
+from statemachine.exceptions import TransitionNotAllowed
+
+_CALLBACK_PREFIXES = ("on_", "before_", "after_", "enter_", "exit_")  # the library's naming conventions
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,11 +93,19 @@ class FlightStateMachine(StateMachine):
 
     def __init__(self) -> None:
         self.history: list[Transition] = []
-        self._state_id = ""
-        self._state_id_at = -1  # len(history) when _state_id was read: every transition appends one
         super().__init__()
+        (initial,) = self.configuration
+        self._state_id = str(initial.id)
 
-    # Guards: ``facts`` is injected by name from the keyword arguments of ``send``.
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """A subclass may not add the library's callbacks: ``fire`` takes transitions from the table and would
+        never run them (per-state work belongs to the controller's table keyed by state)."""
+        super().__init_subclass__(**kwargs)
+        hooks = [name for name in vars(cls) if name.startswith(_CALLBACK_PREFIXES)]
+        if hooks:
+            raise TypeError(f"{cls.__name__} defines {', '.join(hooks)}: FlightStateMachine runs no callbacks")
+
+    # Guards, called with the ``Facts`` sent with the event.
     def plan_ready(self, facts: Facts) -> bool:
         return facts.plan_ready
 
@@ -101,30 +115,59 @@ class FlightStateMachine(StateMachine):
     def flight_allowed(self, facts: Facts) -> bool:
         return facts.flight_allowed
 
-    def on_transition(self, event: object, source: State, target: State, cause: str = "") -> None:
-        name = str(getattr(event, "id", event))
-        self.history.append(Transition(event=name, source=source.id, target=target.id, cause=cause))
-
     @property
     def state_id(self) -> str:
-        if self._state_id_at != len(self.history):  # read the library's configuration once per transition
-            (state,) = self.configuration
-            self._state_id, self._state_id_at = str(state.id), len(self.history)
         return self._state_id
 
     @property
     def traits(self) -> StateTraits:
-        return STATE_TRAITS[self.state_id]
+        return STATE_TRAITS[self._state_id]
 
     def fire(self, event: str, cause: str, facts: Facts | None = None) -> Transition:
-        """Send ``event`` (strict: raises if not allowed here) and return the transition taken."""
-        kwargs: dict[str, Any] = {"cause": cause, "facts": facts or Facts()}
-        self.send(event, **kwargs)
-        return self.history[-1]
+        """Take ``event``'s transition from here (strict: ``TransitionNotAllowed`` when it has none) and return it.
+
+        The transition comes from ``WAYS``, compiled from the declarations above, not from the library's
+        engine: the same choice (the first transition whose guards all pass), at a hundredth of the cost on
+        the tick that takes it (tests/test_states.py checks the two agree on every state, event and facts).
+        """
+        facts = facts or NO_FACTS
+        for way in WAYS.get((self._state_id, event), ()):
+            if all(getattr(self, guard)(facts) for guard in way.guards):
+                break
+        else:
+            raise TransitionNotAllowed(getattr(type(self), event, None), self.configuration)
+        transition = Transition(event=event, source=self._state_id, target=way.target, cause=cause)
+        self.current_state_value = way.target  # the library's configuration stays true for its readers
+        self._state_id = way.target
+        self.history.append(transition)
+        return transition
 
     def can(self, event: str) -> bool:
         """Whether ``event`` has a transition from the current state (guards not evaluated)."""
-        return any(e.id == event for e in self.allowed_events)
+        return (self._state_id, event) in WAYS
+
+
+@dataclass(frozen=True, slots=True)
+class Way:
+    """One declared transition out of a state on an event: where it leads, and the guards it needs."""
+
+    target: str
+    guards: tuple[str, ...]
+
+
+def compile_ways(machine: type[StateMachine]) -> dict[tuple[str, str], tuple[Way, ...]]:
+    """(state, event) -> the event's transitions from that state, in declaration order (the library's order)."""
+    ways: dict[tuple[str, str], list[Way]] = {}
+    for state in machine.states:
+        for transition in state.transitions:
+            guards = tuple(str(spec) for spec in transition.cond)
+            for event in transition.events:
+                ways.setdefault((str(state.id), str(event.id)), []).append(Way(str(transition.target.id), guards))
+    return {key: tuple(found) for key, found in ways.items()}
+
+
+NO_FACTS = Facts()
+WAYS = compile_ways(FlightStateMachine)
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import pytest
@@ -39,14 +40,47 @@ def test_that_an_event_without_a_transition_raises() -> None:
     assert m.state_id == "idle"
 
 
-def test_that_an_exception_in_a_callback_is_not_swallowed() -> None:
-    class Exploding(FlightStateMachine):
-        def on_enter_detecting(self) -> None:
-            raise RuntimeError("boom")
+def test_that_a_callback_that_would_never_run_is_refused() -> None:
+    with pytest.raises(TypeError, match="on_enter_detecting"):
 
-    m = Exploding()
-    with pytest.raises(RuntimeError, match="boom"):
-        m.fire("start_capture", "detect")
+        class Exploding(FlightStateMachine):
+            def on_enter_detecting(self) -> None:
+                raise RuntimeError("boom")
+
+
+def _at(state: str) -> FlightStateMachine:
+    m = FlightStateMachine()
+    m.current_state_value = state
+    m._state_id = state
+    return m
+
+
+def test_that_the_table_takes_the_transition_the_library_would_on_every_state_event_and_facts() -> None:
+    events = sorted({str(event.id) for state in FlightStateMachine.states for t in state.transitions for event in t.events})
+    assert len(events) >= 12
+    compared = 0
+    for state in FlightStateMachine.states:
+        allowed = {str(e.id) for e in _at(str(state.id)).allowed_events}
+        for event in events:
+            assert _at(str(state.id)).can(event) == (event in allowed), (state.id, event)
+            for flags in itertools.product((False, True), repeat=3):
+                facts = Facts(*flags)
+                ours, library = _at(str(state.id)), _at(str(state.id))
+                try:
+                    library.send(event, facts=facts, cause="")
+                    expected = str(next(iter(library.configuration)).id)
+                except TransitionNotAllowed:
+                    expected = "refused"
+                try:
+                    taken = ours.fire(event, "cause", facts)
+                    got = ours.state_id
+                    assert taken.target == got and taken.source == state.id and taken.event == event
+                    assert str(next(iter(ours.configuration)).id) == got  # the library's view stays true
+                except TransitionNotAllowed:
+                    got = "refused"
+                assert got == expected, (state.id, event, facts)
+                compared += expected != "refused"
+    assert compared > 50
 
 
 def test_that_the_documented_diagram_matches_the_code() -> None:
