@@ -2,7 +2,7 @@
 
     uv run python tools/bench/robustness.py               # every perturbation, judged (exit 1 on a miss)
     uv run python tools/bench/robustness.py --only small,rotate+45,turn+60
-    uv run python tools/bench/robustness.py --single      # the single read only (no augmented read beside it)
+    uv run python tools/bench/robustness.py --single      # the single read only, judged (no augmented read)
     uv run python tools/bench/robustness.py --write-samples /tmp/robust   # also save a few perturbed images
                                                           # (to check them with `handpilot classify --json --no-augment`)
 
@@ -38,12 +38,18 @@ and IP joint, a pointing index's tip, the V's two tips, the palm's four fingerti
 tips) lay, in MediaPipe's reading of the unperturbed image, in the part taken away or within
 ``CUT_MARGIN`` of it; its count (but a fist's 0) is not judged when any fingertip did (which fingers are
 raised is not labelled). Both are reported. (The bench used to judge a thumbs-up whose thumb ``cut-right`` had
-taken away as a thumbs-up.)
+taken away as a thumbs-up.) A label that wants fingers curled (a fist's four, a thumbs pose's four,
+a pointing hand's other three, a V's last two) also needs at least one of those fingers' bends (their
+PIP joints, ``CURLED_BENDS``) left by a cut: fingers that run into the image's edge may be curled or
+extended beyond it, which no person can tell (``cut-left`` used to judge the selfie's thumbs-ups whose
+curled fingers it cut off at their knuckles, read ``open_palm``, as thumbs-ups). A bar in front of the
+hand does not need them: an extended finger would show beyond it.
 
-The augmented read (reported beside the single read, not judged; ``--single`` skips it): each
-detected hand read again as ``handpilot classify`` (its default, ``--augment``) reads a still
+The judged read is the one ``handpilot classify`` gives by default (``--augment``), the one the held-out
+photos are measured with: each detected hand read again in transformed copies of the still
 (controller/perception/rereads.py: turned upright, cropped square; the pose the readings'
-confidences favour, gestures/combined_reads.py).
+confidences favour, gestures/combined_reads.py). The single read (``classify --no-augment``) is
+printed beside it; ``--single`` skips the augmented read and judges the single read instead.
 
 Turned views (``turn0``, ``turn±30``, ``turn±60``, reported, not judged): no camera takes them.
 MediaPipe's 3-D world landmarks of each unperturbed image, turned about the vertical axis and seen
@@ -122,6 +128,19 @@ DEFINING_LANDMARKS: dict[str, tuple[int, ...]] = {
     "v_sign": (8, 12),
     "open_palm": (8, 12, 16, 20),
     "ok": (4, 8, 12, 16, 20),
+}
+# ... and a label that wants fingers curled (a fist's four, a thumbs pose's four, a pointing hand's
+# other three, a V's last two) shows them curled by their bends: a cut or a bar that hides every one
+# of those fingers' PIP joints leaves fingers that end at the cut, which a person cannot tell curled
+# from extended beyond it. At least one of them must stay in sight.
+CURLED_BENDS: dict[str, tuple[int, ...]] = {
+    "fist": (6, 10, 14, 18),
+    "thumbs_up": (6, 10, 14, 18),
+    "thumbs_down": (6, 10, 14, 18),
+    "point_*": (10, 14, 18),
+    "v_sign": (14, 18),
+    "open_palm": (),
+    "ok": (),
 }
 COUNT_LANDMARKS = (4, 8, 12, 16, 20)
 CUT_MARGIN = 0.05  # of the hand box's longer side: a tip this close to the cut loses its fingertip's pad
@@ -533,6 +552,7 @@ def cut_away(
     Read from MediaPipe's landmarks of the unperturbed image: where the label's landmarks lay before the cut.
     """
     poses, counts = set(), set()
+    cuts = isinstance(cut, Cut)  # a bar in front of the hand leaves an extended finger in sight beyond it
     for item in all_items:
         box = item.box or boxes.get(item.name)
         entry = original.get(item.name)
@@ -542,8 +562,10 @@ def cut_away(
         assert isinstance(hands, list)
         points = np.asarray(hands[0]["image"])[:, :2] * (float(str(entry["w"])), float(str(entry["h"])))
         kept = cut.kept(points, box)
-        if item.pose is not None and not kept[list(DEFINING_LANDMARKS[item.pose])].all():
-            poses.add(item.name)
+        if item.pose is not None:
+            bends = list(CURLED_BENDS[item.pose])
+            if not kept[list(DEFINING_LANDMARKS[item.pose])].all() or (cuts and bends and not kept[bends].any()):
+                poses.add(item.name)
         if item.fingers and not kept[list(COUNT_LANDMARKS)].all():
             counts.add(item.name)
     return poses, counts
@@ -609,7 +631,7 @@ def main() -> int:
     parser.add_argument("--world", action="store_true", help="finger states from MediaPipe's 3-D world landmarks")
     parser.add_argument("--write-samples", type=Path, default=None, help="save every 40th perturbed image here")
     parser.add_argument("--single", action="store_true",
-                        help="the single read only (skip the augmented read, classify --augment, reported beside it)")  # fmt: skip
+                        help="judge the single read (classify --no-augment) and skip the augmented read, classify's default")  # fmt: skip
     add_goal_arguments(parser)
     args = parser.parse_args()
     missing = shared_data_missing()
@@ -646,26 +668,28 @@ def main() -> int:
                 cut = cut_away(perturb, all_items, original, boxes)
         s = score(perturbation, readings, all_items, recognizer, args.verbose, cut)
         _add(turned if perturbation in TURNS_DEG else total, s)
+        judged = s
         if perturbation not in TURNS_DEG and not args.single:  # a turned view has no image to read again
             rereads = rereadings(perturbation, all_items, boxes, readings, perception)
             title = f"{perturbation}, augmented (classify --augment)"
-            a = score(perturbation, augmented_readings(readings, rereads, recognizer), all_items, recognizer,
-                      args.verbose, cut, title)  # fmt: skip
-            _add(augmented, a)
-            side_by_side.append((perturbation, s, a))
+            judged = score(perturbation, augmented_readings(readings, rereads, recognizer), all_items, recognizer,
+                           args.verbose, cut, title)  # fmt: skip
+            _add(augmented, judged)
+            side_by_side.append((perturbation, s, judged))
         if perturbation in TURNS_DEG:
             print(f"turned view {perturbation} (reported): pose {s.pose_right / max(s.pose_total, 1):.3f}, "
                   f"count {s.count_right / max(s.count_total, 1):.3f}")  # fmt: skip
         else:
-            judge.at_least(f"pose_{perturbation}", s.pose_right / max(s.pose_total, 1), 0.95)
-            judge.at_least(f"count_{perturbation}", s.count_right / max(s.count_total, 1), 0.95)
+            judge.at_least(f"pose_{perturbation}", judged.pose_right / max(judged.pose_total, 1), 0.95)
+            judge.at_least(f"count_{perturbation}", judged.count_right / max(judged.count_total, 1), 0.95)
         print()
     if total.total:
         print(
             f"image perturbations: hand found in {total.detected} of {total.total} ({total.detected / total.total:.3f})"
         )
-        judge.at_least("pose_overall", total.pose_right / max(total.pose_total, 1), 0.97)
-        judge.at_least("count_overall", total.count_right / max(total.count_total, 1), 0.95)
+        overall = total if args.single else augmented
+        judge.at_least("pose_overall", overall.pose_right / max(overall.pose_total, 1), 0.97)
+        judge.at_least("count_overall", overall.count_right / max(overall.count_total, 1), 0.95)
     if turned.total:
         print(f"turned views (reported, not judged): pose right {turned.pose_right / max(turned.pose_total, 1):.3f}")
     if side_by_side:
@@ -679,8 +703,8 @@ def _add(into: Scores, s: Scores) -> None:
 
 
 def _print_side_by_side(rows: list[tuple[str, Scores, Scores]]) -> None:
-    """The single read (judged above) beside the augmented one (``classify --augment``; reported, not judged)."""
-    print("\nsingle read -> augmented read (classify --augment; reported, not judged): pose right, finger count right")
+    """The single read (``classify --no-augment``; reported) beside the augmented one (``classify``'s default; judged)."""
+    print("\nsingle read (reported) -> augmented read (classify's default; judged): pose right, finger count right")
     for name, single, augmented in rows:
         pose = f"{single.pose_right / max(single.pose_total, 1):.3f} -> {augmented.pose_right / max(augmented.pose_total, 1):.3f}"
         count = (f"{single.count_right / max(single.count_total, 1):.3f} -> "
