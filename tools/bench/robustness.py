@@ -80,7 +80,7 @@ import sys
 import tempfile
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -542,6 +542,7 @@ class Scores:
     pose_total: int = 0
     count_right: int = 0
     count_total: int = 0
+    poses: list[tuple[str, str]] = field(default_factory=list)  # (truth, read) of every judged pose
 
 
 def cut_away(
@@ -611,6 +612,7 @@ def score(
     poses = evaluate(truth, predicted, names)
     counts = evaluate(count_truth, count_read, count_names)
     scores.pose_right, scores.pose_total = int(np.trace(poses.confusion)), poses.total
+    scores.poses = list(zip(truth, predicted, strict=True))
     scores.count_right, scores.count_total = int(np.trace(counts.confusion)), counts.total
     title = title or perturbation
     print(f"== {title}: hand found in {scores.detected} of {scores.total}")
@@ -688,6 +690,9 @@ def main() -> int:
             f"image perturbations: hand found in {total.detected} of {total.total} ({total.detected / total.total:.3f})"
         )
         overall = total if args.single else augmented
+        truth, read = zip(*overall.poses, strict=True) if overall.poses else ((), ())
+        read_name = "single read" if args.single else "augmented read"
+        print(report_text(evaluate(list(truth), list(read)), f"pose, every image perturbation ({read_name})", 0))
         judge.at_least("pose_overall", overall.pose_right / max(overall.pose_total, 1), 0.97)
         judge.at_least("count_overall", overall.count_right / max(overall.count_total, 1), 0.95)
     if turned.total:
@@ -698,8 +703,9 @@ def main() -> int:
 
 
 def _add(into: Scores, s: Scores) -> None:
-    for field in ("detected", "total", "pose_right", "pose_total", "count_right", "count_total"):
-        setattr(into, field, getattr(into, field) + getattr(s, field))
+    for name in ("detected", "total", "pose_right", "pose_total", "count_right", "count_total"):
+        setattr(into, name, getattr(into, name) + getattr(s, name))
+    into.poses.extend(s.poses)
 
 
 def _print_side_by_side(rows: list[tuple[str, Scores, Scores]]) -> None:
