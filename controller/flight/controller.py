@@ -57,6 +57,8 @@ JOG_DIRECTIONS: dict[Command, tuple[float, float, float]] = {
 }
 P = ParamSpec("P")
 T = TypeVar("T")
+EXECUTING = str(FlightStateMachine.executing.id)  # the state ids the tick compares with, read once
+IDLE = str(FlightStateMachine.idle.id)
 HOVER_REACHED_FRACTION = 0.8  # of the takeoff height: when the tracker may start after takeoff
 # Exit reasons of a run that ends on the ground because the takeoff was refused (exit 1); each starts with the first.
 # Refused by our own check, or by the drone: a failsafe that trips during a takeoff the drone never rose from
@@ -246,8 +248,9 @@ class FlightController:
         capture = self._capture if traits.capturing else None
         if capture is not None and reading.hand_present:
             capture.last_hand_s = now_s
-        flight = self._flight if self.machine.state_id == FlightStateMachine.executing.id else None
-        reference_m = self._reference_m(now_s)
+        flight = self._flight if self.machine.state_id == EXECUTING else None
+        tracker = self._tracker_flying()
+        reference_m = None if tracker is None else tracker.reference_m(now_s)
         verdict = self.supervisor.update(
             now_s,
             SafetyInputs(
@@ -277,6 +280,9 @@ class FlightController:
             self._run.land_sent_s = now_s
             self._run.land_owed = False
         finished = self._finished(now_s, telemetry, source_finished, interrupts)
+        if self._tracker_flying() is not tracker:  # this tick started or ended the plan's tracking
+            tracker = self._tracker_flying()
+            reference_m = None if tracker is None else tracker.reference_m(now_s)
         return TickOutput(
             t_s=now_s,
             state=self.machine.state_id,
@@ -285,7 +291,7 @@ class FlightController:
             verdict=verdict,
             transitions=self._take_transitions(),
             estimate_m=None if self.estimator is None else self.estimator.position_m,
-            reference_m=self._reference_m(now_s),
+            reference_m=reference_m,
             plan_elapsed_s=self._plan_elapsed_s(now_s),
             frame_age_s=None if hand is None else now_s - hand.t_s,
             messages=self._take_messages(),
@@ -315,19 +321,19 @@ class FlightController:
             )
         return self.estimator.observe(now_s, telemetry)
 
-    def _tracking(self, now_s: float) -> _Flight | None:
+    def _tracking(self) -> _Flight | None:
+        """The flight, while its tracker flies the plan."""
         flight = self._flight
-        if flight is None or flight.tracker is None or self.machine.state_id != FlightStateMachine.executing.id:
+        if flight is None or flight.tracker is None or self.machine.state_id != EXECUTING:
             return None
         return flight
 
-    def _reference_m(self, now_s: float) -> FloatArray | None:
-        """The plan's position now, while a tracker is flying it."""
-        flight = self._tracking(now_s)
-        return None if flight is None or flight.tracker is None else flight.tracker.reference_m(now_s)
+    def _tracker_flying(self) -> Tracker | None:
+        flight = self._tracking()
+        return None if flight is None else flight.tracker
 
     def _plan_elapsed_s(self, now_s: float) -> float | None:
-        flight = self._tracking(now_s)
+        flight = self._tracking()
         return None if flight is None else now_s - flight.started_s
 
     @property
@@ -562,7 +568,7 @@ class FlightController:
                 self._run.ended_by = TAKEOFF_REFUSED_BATTERY_LOW
             facts = Facts(flight_allowed=allowed) if aloft else Facts(takeoff_allowed=allowed)
             transition = m.fire("confirm_plan", cause, facts)
-            if transition.target == FlightStateMachine.executing.id:
+            if transition.target == EXECUTING:
                 return self._start_flight(tick.now_s, self.plan, aloft)
             return self._holding()
         if started in (Command.STOP, Command.LAND):
@@ -662,10 +668,10 @@ class FlightController:
         state machine has seen the landing through (the supervisor's landing monitor)."""
         if telemetry is None or not telemetry.airborne:
             return True
-        return not self.supervisor.fresh(now_s, telemetry) and self.machine.state_id == FlightStateMachine.idle.id
+        return not self.supervisor.fresh(now_s, telemetry) and self.machine.state_id == IDLE
 
     def _finished(self, now_s: float, telemetry: Telemetry | None, source_finished: bool, interrupts: int) -> bool:
-        if self.machine.state_id != FlightStateMachine.idle.id or self._saved_plan is not None:
+        if self.machine.state_id != IDLE or self._saved_plan is not None:
             return False
         if not self.on_ground(now_s, telemetry):
             return False
