@@ -457,14 +457,15 @@ class SafetySupervisor:
         ``flight_volume.margin_m`` inside the walls and brake towards their extremes, which kept that
         lookahead at least 8 cm inside the box on every planned flight measured (docs/realtime.md).
         """
-        breach_m = self.geofence_breach_m(estimate_m)
+        estimate = estimate_m.tolist()  # plain floats: numpy's cost per call on three numbers is the work here
+        breach_m = self.geofence_breach_m(estimate)
         if breach_m > 0.0:
             return [self._finding(Guard.GEOFENCE, f"outside the flight volume by {breach_m:.2f} m")]
         if telemetry is None or not self.fresh(now_s, telemetry):
             return []
         lookahead_s = self.safety.geofence_lookahead_s
-        ahead_m = [x + v * lookahead_s for x, v in zip(estimate_m.tolist(), telemetry.velocity_mps, strict=True)]
-        ahead_breach_m = self.geofence_breach_m(ahead_m)
+        (x, y, z), (vx, vy, vz) = estimate, telemetry.velocity_mps
+        ahead_breach_m = self.geofence_breach_m((x + vx * lookahead_s, y + vy * lookahead_s, z + vz * lookahead_s))
         if ahead_breach_m > 0.0:
             return [
                 self._finding(
@@ -481,7 +482,7 @@ class SafetySupervisor:
         The floor is not a breach here: takeoff and landing pass through it, and plans are checked
         against the minimum altitude before any flight. Plain floats: it runs twice a tick.
         """
-        x, y, z = (float(value) for value in position_m)
+        x, y, z = position_m.tolist() if isinstance(position_m, np.ndarray) else position_m
         (low_x, low_y, _), (high_x, high_y, high_z) = self._walls_m
         return math.hypot(
             max(low_x - x, 0.0) + max(x - high_x, 0.0), max(low_y - y, 0.0) + max(y - high_y, 0.0), max(z - high_z, 0.0)
