@@ -17,18 +17,24 @@ StateValue = int | float | str  # as the state stream's fields parse
 
 def rc_from_setpoint(setpoint: VelocitySetpoint) -> tuple[int, int, int, int]:
     """The Tello's ``rc lr fb ud yaw``: cm/s (deg/s for yaw) rounded to integers and clamped to -100..100."""
-
-    def device(value: float) -> int:
-        if not math.isfinite(value):
-            return 0
-        return max(-RC_LIMIT, min(RC_LIMIT, round(value)))
-
     return (
-        device(setpoint.right_mps * 100.0),
-        device(setpoint.forward_mps * 100.0),
-        device(setpoint.up_mps * 100.0),
-        device(setpoint.yaw_rate_dps),
+        _device(setpoint.right_mps * 100.0),
+        _device(setpoint.forward_mps * 100.0),
+        _device(setpoint.up_mps * 100.0),
+        _device(setpoint.yaw_rate_dps),
     )
+
+
+def _device(value: float) -> int:
+    """``value`` rounded and clamped to -100..100, 0 when it is not finite. Comparisons in place of isfinite,
+    max and min (the same result): it runs four times a tick, where calls are the cost."""
+    if -RC_LIMIT <= value <= RC_LIMIT:
+        return round(value)
+    if RC_LIMIT < value < math.inf:
+        return RC_LIMIT
+    if -math.inf < value < -RC_LIMIT:
+        return -RC_LIMIT
+    return 0  # NaN or infinite
 
 
 def setpoint_from_rc(rc: tuple[int, int, int, int]) -> VelocitySetpoint:

@@ -249,7 +249,7 @@ class FlightController:
         if capture is not None and reading.hand_present:
             capture.last_hand_s = now_s
         flight = self._flight if self.machine.state_id == EXECUTING else None
-        tracker = self._tracker_flying()
+        tracker = None if flight is None else flight.tracker  # the tracker flying the plan, if one is
         reference_m = None if tracker is None else tracker.reference_m(now_s)
         verdict = self.supervisor.update(
             now_s,
@@ -280,8 +280,9 @@ class FlightController:
             self._run.land_sent_s = now_s
             self._run.land_owed = False
         finished = self._finished(now_s, telemetry, source_finished, interrupts)
-        if self._tracker_flying() is not tracker:  # this tick started or ended the plan's tracking
-            tracker = self._tracker_flying()
+        tracking = self._tracking()
+        if (None if tracking is None else tracking.tracker) is not tracker:  # this tick started or ended the tracking
+            tracker = None if tracking is None else tracking.tracker
             reference_m = None if tracker is None else tracker.reference_m(now_s)
         return TickOutput(
             t_s=now_s,
@@ -292,7 +293,7 @@ class FlightController:
             transitions=self._take_transitions(),
             estimate_m=None if self.estimator is None else self.estimator.position_m,
             reference_m=reference_m,
-            plan_elapsed_s=self._plan_elapsed_s(now_s),
+            plan_elapsed_s=None if tracking is None else now_s - tracking.started_s,
             frame_age_s=None if hand is None else now_s - hand.t_s,
             messages=self._take_messages(),
             identified=self.identified,
@@ -327,14 +328,6 @@ class FlightController:
         if flight is None or flight.tracker is None or self.machine.state_id != EXECUTING:
             return None
         return flight
-
-    def _tracker_flying(self) -> Tracker | None:
-        flight = self._tracking()
-        return None if flight is None else flight.tracker
-
-    def _plan_elapsed_s(self, now_s: float) -> float | None:
-        flight = self._tracking()
-        return None if flight is None else now_s - flight.started_s
 
     @property
     def identified(self) -> PlantModel | None:

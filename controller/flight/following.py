@@ -28,7 +28,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from controller.messages import FlightPhase, FloatArray, Telemetry, is_fresh
+from controller.messages import FlightPhase, FloatArray, Telemetry
 from controller.planning.quantised import HALF_CELL_MPS, beyond_cells
 from controller.profile import SafetyProfile
 
@@ -47,6 +47,8 @@ class _Sample:
 
 def _floats(vector: Vector) -> tuple[float, ...]:
     """A three-vector as plain floats: the guard runs every tick, where numpy's cost per call is the work."""
+    if isinstance(vector, tuple):  # a telemetry's velocity already is
+        return vector
     return tuple(vector.tolist()) if hasattr(vector, "tolist") else tuple(float(value) for value in vector)
 
 
@@ -76,6 +78,7 @@ class FollowingGuard:
         self,
         now_s: float,
         telemetry: Telemetry | None,
+        fresh: bool,
         estimate_m: FloatArray | None,
         reference_m: FloatArray | None,
         commanded_mps: FloatArray | None,
@@ -83,10 +86,11 @@ class FollowingGuard:
     ) -> tuple[str, str] | None:
         """``("hover" | "land", reason)`` once tripped, else None. Call every tick while airborne.
 
-        ``expected_mps``: the velocity the commands sent should produce at the telemetry's time.
+        ``fresh``: the telemetry is recent enough to judge by (the supervisor's ``fresh``); ``expected_mps``:
+        the velocity the commands sent should produce at the telemetry's time.
         """
         if self._tripped_s is None:
-            reason = self._look(now_s, telemetry, estimate_m, reference_m, commanded_mps, expected_mps)
+            reason = self._look(now_s, telemetry, fresh, estimate_m, reference_m, commanded_mps, expected_mps)
             if reason:
                 self._tripped_s, self._reason = now_s, reason
         if self._tripped_s is None:
@@ -99,17 +103,19 @@ class FollowingGuard:
         self,
         now_s: float,
         telemetry: Telemetry | None,
+        fresh: bool,
         estimate_m: FloatArray | None,
         reference_m: FloatArray | None,
         commanded_mps: FloatArray | None,
         expected_mps: FloatArray | None,
     ) -> str:
         s = self.safety
-        if telemetry is None or not is_fresh(telemetry, now_s, s.telemetry_timeout_s):
+        if telemetry is None or not fresh:
             self._off_plan_since_s = self._still_since_s = self._off_response_since_s = None  # the telemetry guards
             return ""
         flying_a_plan = reference_m is not None and telemetry.phase is FlightPhase.FLYING
-        off_response = self._off_response(now_s, telemetry, expected_mps if flying_a_plan else None)
+        measured = _floats(telemetry.velocity_mps)
+        off_response = self._off_response(now_s, measured, expected_mps if flying_a_plan else None)
         if off_response:
             return off_response
         if estimate_m is not None and reference_m is not None:
@@ -127,7 +133,7 @@ class FollowingGuard:
             self._samples.clear()
             self._wrong_sign_reason = None
             return ""
-        commanded, measured = _floats(commanded_mps), _floats(telemetry.velocity_mps)
+        commanded = _floats(commanded_mps)
         commanded_speed, measured_speed = math.hypot(*commanded), math.hypot(*measured)
         if commanded_speed >= s.following_min_command_mps and measured_speed < s.following_min_measured_mps:
             self._still_since_s = self._still_since_s if self._still_since_s is not None else now_s
@@ -140,13 +146,13 @@ class FollowingGuard:
             self._still_since_s = None
         return self._wrong_sign(now_s, telemetry, commanded, measured)
 
-    def _off_response(self, now_s: float, telemetry: Telemetry, expected_mps: FloatArray | None) -> str:
-        """The reported velocity far outside its cell from the commands' expected response, for the hold."""
+    def _off_response(self, now_s: float, reported: tuple[float, ...], expected_mps: FloatArray | None) -> str:
+        """The ``reported`` velocity far outside its cell from the commands' expected response, for the hold."""
         s = self.safety
         if expected_mps is None:
             self._off_response_since_s = None
             return ""
-        expected, reported = _floats(expected_mps), _floats(telemetry.velocity_mps)
+        expected = _floats(expected_mps)
         beyond = [abs(excess) for excess in beyond_cells(expected, reported, HALF_CELL_MPS)]
         axis = beyond.index(max(beyond))
         if beyond[axis] <= s.following_velocity_error_mps:

@@ -376,6 +376,7 @@ class SafetySupervisor:
         s = self.safety
         found: list[Finding] = []
         telemetry = inputs.telemetry
+        fresh = self.fresh(now_s, telemetry)  # once a tick: the link, the geofence and the following guard read it
         if inputs.takeoff_sent_s is not None:
             found.extend(self._takeoff_checks(now_s, inputs.takeoff_sent_s, telemetry))
         if telemetry is None:
@@ -384,7 +385,7 @@ class SafetySupervisor:
             age_s = now_s - telemetry.t_s
             if not is_fresh(telemetry, now_s, s.telemetry_land_after_s):
                 found.append(self._finding(Guard.LINK_LOST, f"telemetry lost for {age_s:.1f} s"))
-            elif not self.fresh(now_s, telemetry):
+            elif not fresh:
                 found.append(self._finding(Guard.LINK_STALE, f"telemetry stale for {age_s * 1e3:.0f} ms"))
             if telemetry.battery_pct < s.battery_land_pct:
                 found.append(
@@ -397,9 +398,9 @@ class SafetySupervisor:
         if self._airborne_since_s is not None and now_s - self._airborne_since_s > s.max_flight_time_s:
             found.append(self._finding(Guard.FLIGHT_TIME, f"flight time over {s.max_flight_time_s:.0f} s"))
         if inputs.estimate_m is not None:
-            found.extend(self._geofence_checks(now_s, inputs.estimate_m, telemetry))
+            found.extend(self._geofence_checks(inputs.estimate_m, telemetry, fresh))
         following = self._following.check(
-            now_s, telemetry, inputs.estimate_m, inputs.reference_m, inputs.commanded_mps, inputs.expected_mps
+            now_s, telemetry, fresh, inputs.estimate_m, inputs.reference_m, inputs.commanded_mps, inputs.expected_mps
         )
         if following is not None:
             then, reason = following
@@ -449,7 +450,7 @@ class SafetySupervisor:
             return f"assumed down: no telemetry {self.safety.land_timeout_s:g} s after landing"
         return ""
 
-    def _geofence_checks(self, now_s: float, estimate_m: FloatArray, telemetry: Telemetry | None) -> list[Finding]:
+    def _geofence_checks(self, estimate_m: FloatArray, telemetry: Telemetry | None, fresh: bool) -> list[Finding]:
         """Land when the estimate is outside the volume, or will be once a stop takes effect.
 
         The drone answers a new command only after its response lag, so the position that counts is the
@@ -461,7 +462,7 @@ class SafetySupervisor:
         breach_m = self.geofence_breach_m(estimate)
         if breach_m > 0.0:
             return [self._finding(Guard.GEOFENCE, f"outside the flight volume by {breach_m:.2f} m")]
-        if telemetry is None or not self.fresh(now_s, telemetry):
+        if telemetry is None or not fresh:
             return []
         lookahead_s = self.safety.geofence_lookahead_s
         (x, y, z), (vx, vy, vz) = estimate, telemetry.velocity_mps
@@ -480,12 +481,16 @@ class SafetySupervisor:
         """How far ``position_m`` lies outside the flight volume's walls and ceiling (0 inside).
 
         The floor is not a breach here: takeoff and landing pass through it, and plans are checked
-        against the minimum altitude before any flight. Plain floats: it runs twice a tick.
+        against the minimum altitude before any flight. Plain floats, and comparisons for max(d, 0.0) (the same
+        value): it runs twice a tick, where calls are the cost.
         """
         x, y, z = position_m.tolist() if isinstance(position_m, np.ndarray) else position_m
         (low_x, low_y, _), (high_x, high_y, high_z) = self._walls_m
+        below_x, above_x, below_y, above_y, above_z = low_x - x, x - high_x, low_y - y, y - high_y, z - high_z
         return math.hypot(
-            max(low_x - x, 0.0) + max(x - high_x, 0.0), max(low_y - y, 0.0) + max(y - high_y, 0.0), max(z - high_z, 0.0)
+            (0.0 if below_x < 0.0 else below_x) + (0.0 if above_x < 0.0 else above_x),
+            (0.0 if below_y < 0.0 else below_y) + (0.0 if above_y < 0.0 else above_y),
+            0.0 if above_z < 0.0 else above_z,
         )
 
 

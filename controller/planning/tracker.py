@@ -66,32 +66,47 @@ class _PlanClock:
         self.settle_s = settle_s
         self.start_s: float | None = None
         self._t_s: list[float] = plan.t_s.tolist()
-        self._samples: tuple[list[list[float]], ...] = (
-            plan.position_m.tolist(),
-            plan.velocity_mps.tolist(),
-            plan.acceleration_mps2.tolist(),
-        )
+        self._last_k = len(self._t_s) - 2  # the last sample that has a next one
+        self._position_m: list[list[float]] = plan.position_m.tolist()
+        self._velocity_mps: list[list[float]] = plan.velocity_mps.tolist()
+        self._acceleration_mps2: list[list[float]] = plan.acceleration_mps2.tolist()
 
     def elapsed(self, t_s: float) -> float:
         if self.start_s is None:
             raise UsageError("the tracker was stepped before start()")
         return t_s - self.start_s
 
-    def reference(self, t_s: float) -> tuple[Vector3, Vector3, Vector3]:
-        """Position, velocity and acceleration the plan wants at ``t_s`` (at rest after the end)."""
-        times, dt_s = self._t_s, self.plan.dt_s
+    def _place(self, t_s: float) -> tuple[int, float] | None:
+        """Where ``t_s`` falls in the plan: the sample before it and the next one's weight (None: at or after
+        the end). Comparisons stand for max() and min(): the tick reads this twice, where calls are the cost."""
         tau = self.elapsed(t_s)
-        if tau >= times[-1]:
-            x, y, z = self._samples[0][-1]
-            return (x, y, z), _AT_REST, _AT_REST
-        tau = max(tau, 0.0)
-        k = min(int(tau / dt_s), len(times) - 2)
-        w = (tau - times[k]) / dt_s
-        p, v, a = (_between(values[k], values[k + 1], w) for values in self._samples)
-        return p, v, a
+        if tau >= self._t_s[-1]:
+            return None
+        tau = 0.0 if tau < 0.0 else tau
+        k = int(tau / self.plan.dt_s)
+        k = self._last_k if self._last_k < k else k
+        return k, (tau - self._t_s[k]) / self.plan.dt_s
+
+    def position(self, t_s: float) -> Vector3:
+        """Where the plan wants the drone at ``t_s`` (held at the end)."""
+        at = self._place(t_s)
+        if at is None:
+            x, y, z = self._position_m[-1]
+            return x, y, z
+        k, w = at
+        return _between(self._position_m[k], self._position_m[k + 1], w)
+
+    def motion(self, t_s: float) -> tuple[Vector3, Vector3]:
+        """The velocity and acceleration the plan wants at ``t_s`` (at rest after the end)."""
+        at = self._place(t_s)
+        if at is None:
+            return _AT_REST, _AT_REST
+        k, w = at
+        velocity, acceleration = self._velocity_mps, self._acceleration_mps2
+        return _between(velocity[k], velocity[k + 1], w), _between(acceleration[k], acceleration[k + 1], w)
 
     def finished(self, t_s: float) -> bool:
-        return self.start_s is not None and self.elapsed(t_s) >= self.plan.t_s[-1] + self.settle_s - 1e-9
+        return self.start_s is not None and self.elapsed(t_s) >= self._t_s[-1] + self.settle_s - 1e-9
 
 
 class ClosedLoopTracker:
@@ -114,12 +129,11 @@ class ClosedLoopTracker:
         self._clock.start_s = t_s
 
     def step(self, t_s: float, estimator: PositionEstimator) -> VelocitySetpoint:
-        self._clock.elapsed(t_s)  # refuses a step before start()
         model = estimator.model
         # The command acts from one delay ahead and holds for one period: aim the feed-forward at the
-        # middle of that, the feedback at its start.
-        _, velocity, acceleration = self._clock.reference(t_s + model.delay_s + 0.5 * self._plan.dt_s)
-        position = self._clock.reference(t_s + model.delay_s)[0]
+        # middle of that, the feedback at its start (both refuse a step before start()).
+        velocity, acceleration = self._clock.motion(t_s + model.delay_s + 0.5 * self._plan.dt_s)
+        position = self._clock.position(t_s + model.delay_s)
         predicted = estimator.predicted_m(model.delay_s).tolist()
         low_mps, high_mps = estimator.command_bounds(self._plan.dt_s, self._max_velocity_mps, model.delay_s)
         low, high = low_mps.tolist(), high_mps.tolist()
@@ -127,15 +141,20 @@ class ClosedLoopTracker:
         command = [0.0, 0.0, 0.0]
         for axis in range(3):
             feed_forward = (velocity[axis] + model.time_constant_s * acceleration[axis]) / model.velocity_gain
-            correction = min(max(self._gain_per_s * (position[axis] - predicted[axis]), -limit), limit)
-            command[axis] = min(max(feed_forward + correction, low[axis]), high[axis])
+            # min(max(value, low), high) as comparisons, the same result: six clamps a tick, where calls are the cost
+            correction = self._gain_per_s * (position[axis] - predicted[axis])
+            correction = -limit if correction < -limit else correction
+            correction = limit if correction > limit else correction
+            value = feed_forward + correction
+            value = low[axis] if value < low[axis] else value
+            command[axis] = high[axis] if value > high[axis] else value
         return VelocitySetpoint(command[0], command[1], command[2])
 
     def finished(self, t_s: float) -> bool:
         return self._clock.finished(t_s)
 
     def reference_m(self, t_s: float) -> FloatArray:
-        return np.array(self._clock.reference(t_s)[0])
+        return np.array(self._clock.position(t_s))
 
 
 class OpenLoopTracker:
@@ -149,8 +168,8 @@ class OpenLoopTracker:
         self._clock.start_s = t_s
 
     def step(self, t_s: float, estimator: PositionEstimator) -> VelocitySetpoint:
-        here, _, _ = self._clock.reference(t_s)
-        ahead, _, _ = self._clock.reference(t_s + self._plan.dt_s)
+        here = self._clock.position(t_s)
+        ahead = self._clock.position(t_s + self._plan.dt_s)
         dt_s = self._plan.dt_s
         return VelocitySetpoint((ahead[0] - here[0]) / dt_s, (ahead[1] - here[1]) / dt_s, (ahead[2] - here[2]) / dt_s)
 
@@ -158,7 +177,7 @@ class OpenLoopTracker:
         return self._clock.finished(t_s)
 
     def reference_m(self, t_s: float) -> FloatArray:
-        return np.array(self._clock.reference(t_s)[0])
+        return np.array(self._clock.position(t_s))
 
 
 def _between(before: list[float], after: list[float], w: float) -> Vector3:

@@ -198,7 +198,11 @@ class TelloPhysics:
         It takes effect ``command_delay_s`` later, and only if the drone is flying then.
         """
         self.note_command(t_s)
-        values = [max(-RC_LIMIT, min(RC_LIMIT, int(v))) for v in (lr_cm_s, fb_cm_s, ud_cm_s, yaw_dps)]
+        # Clamped by comparisons, not max(min()): the same values, and an rc comes every tick, where calls are the cost.
+        values = [
+            RC_LIMIT if v > RC_LIMIT else -RC_LIMIT if v < -RC_LIMIT else v
+            for v in (int(lr_cm_s), int(fb_cm_s), int(ud_cm_s), int(yaw_dps))
+        ]
         body = (values[0] / 100.0, values[1] / 100.0, values[2] / 100.0)
         self._rc_in_flight.append((t_s + self.sim.command_delay_s, body, float(values[3])))
         self._apply_arrived_rc()
@@ -206,13 +210,20 @@ class TelloPhysics:
     # --- time ------------------------------------------------------------------------------------
 
     def advance(self, t_s: float) -> None:
-        """Integrate to ``t_s`` (no-op when ``t_s`` is not later than the current time)."""
+        """Integrate to ``t_s`` (no-op when ``t_s`` is not later than the current time).
+
+        The earliest of the step's ends is taken by comparisons, as min() and max() would take it: this runs
+        several times a tick, where calls are the cost.
+        """
         while self._t_s < t_s:
-            end_s = min(t_s, self._next_drift_s, self._next_event_s())
+            event_s = self._next_event_s()
+            end_s = self._next_drift_s if self._next_drift_s < t_s else t_s
+            end_s = event_s if event_s < end_s else end_s
             if self._yaw_rate_dps != 0.0:
-                end_s = min(end_s, self._t_s + MAX_SUBSTEP_S)
-            self._integrate(max(end_s - self._t_s, 0.0))
-            self._t_s = max(end_s, self._t_s)
+                substep_end_s = self._t_s + MAX_SUBSTEP_S
+                end_s = substep_end_s if substep_end_s < end_s else end_s
+            self._integrate(end_s - self._t_s)  # a step that is not forward integrates nothing
+            self._t_s = self._t_s if self._t_s > end_s else end_s
             if self._t_s >= self._next_drift_s - 1e-12:
                 self._step_drift()
             self._apply_arrived_rc()
@@ -320,27 +331,36 @@ class TelloPhysics:
         return rise_m * slope / duration_s
 
     def _next_event_s(self) -> float:
-        """The next time the phase may change by itself (manoeuvre end, idle auto-land, battery)."""
-        candidates = [math.inf]
+        """The next time the phase may change by itself (manoeuvre end, idle auto-land, battery), not before now.
+
+        The earliest is kept by comparisons, as min() would keep it (see ``advance``).
+        """
+        next_s = math.inf
         if self._rc_in_flight:
-            candidates.append(self._rc_in_flight[0][0])
+            arrival_s = self._rc_in_flight[0][0]
+            next_s = arrival_s if arrival_s < next_s else next_s
         if self._phase == FlightPhase.TAKING_OFF:
-            candidates.append(self._manoeuvre_start_s + self.sim.takeoff_duration_s)
+            end_s = self._manoeuvre_start_s + self.sim.takeoff_duration_s
+            next_s = end_s if end_s < next_s else next_s
         elif self._phase == FlightPhase.LANDING:
-            candidates.append(self._manoeuvre_start_s + self.sim.land_duration_s)
+            end_s = self._manoeuvre_start_s + self.sim.land_duration_s
+            next_s = end_s if end_s < next_s else next_s
         if self._phase in (FlightPhase.TAKING_OFF, FlightPhase.FLYING):
-            candidates.append(self._last_command_s + self.sim.auto_land_after_s)
+            auto_land_s = self._last_command_s + self.sim.auto_land_after_s
+            next_s = auto_land_s if auto_land_s < next_s else next_s
             drain = self.sim.battery_drain_pct_per_min / 60.0
             if drain > 0 and not self._battery_low():
-                candidates.append(self._t_s + (self._battery_pct - self.sim.auto_land_battery_pct) / drain)
-        return max(min(candidates), self._t_s)
+                empty_s = self._t_s + (self._battery_pct - self.sim.auto_land_battery_pct) / drain
+                next_s = empty_s if empty_s < next_s else next_s
+        return self._t_s if self._t_s > next_s else next_s
 
     def _integrate(self, dt_s: float) -> None:
         if dt_s <= 0.0:
             return
         airborne = self._phase in _AIRBORNE
         drain = self.sim.battery_drain_pct_per_min if airborne else self.sim.battery_idle_drain_pct_per_min
-        self._battery_pct = max(0.0, self._battery_pct - drain * dt_s / 60.0)
+        battery_pct = self._battery_pct - drain * dt_s / 60.0
+        self._battery_pct = battery_pct if battery_pct > 0.0 else 0.0  # max(0.0, battery_pct), without the call
         if not airborne:
             return
         self._flight_time_s += dt_s
