@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import sys
 from pathlib import Path
 
 
@@ -58,6 +60,12 @@ def output_error(path: object, exc: OSError) -> UsageError:
     else:
         reason = exc.strerror or str(exc)
     return UsageError(f"cannot write {path}: {reason}", "give a path in a folder you can write to")
+
+
+def warn_on_stderr(message: str) -> None:
+    """Where a damaged file's warnings go by default (a torn last line dropped): one line on standard error."""
+    with contextlib.suppress(OSError):
+        print(f"handpilot: warning: {message}", file=sys.stderr, flush=True)
 
 
 PathLike = str | Path

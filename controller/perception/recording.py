@@ -13,11 +13,9 @@ bit for bit. Each line is flushed as it is written: a crash loses at most the li
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
-import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -27,7 +25,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from controller.errors import RecordingError, output_error
+from controller.errors import RecordingError, output_error, warn_on_stderr
 from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
 from controller.perception.camera import CameraModel
 
@@ -281,12 +279,6 @@ def _parse_header(line: str, file: Path) -> RecordingHeader:
         handpilot_version=str(data.get("handpilot_version", "")),
         extra=dict(data.get("extra") or {}),
     )
-
-
-def warn_on_stderr(message: str) -> None:
-    """Where a recording's warnings go by default: one line on standard error."""
-    with contextlib.suppress(OSError):
-        print(f"handpilot: warning: {message}", file=sys.stderr, flush=True)
 
 
 def iter_frames(path: str | Path, warn: Callable[[str], None] = warn_on_stderr) -> Iterator[HandFrame]:

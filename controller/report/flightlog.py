@@ -9,11 +9,12 @@ every tick and every transition. docs/flight-log.md describes the fields.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
-from controller.errors import UsageError, output_error
+from controller.errors import UsageError, output_error, warn_on_stderr
 
 FLIGHT_LOG_NAME = "flight.jsonl"
 
@@ -61,14 +62,19 @@ class FlightLogWriter:
 _LOG_HINT = "give the --log folder of a run (it holds flight.jsonl), or that flight.jsonl itself"
 
 
-def read_flight_log(path: str | Path) -> list[dict[str, Any]]:
-    """All tick records of a flight log; a line that is not a tick record raises UsageError naming it."""
+def read_flight_log(path: str | Path, warn: Callable[[str], None] = warn_on_stderr) -> list[dict[str, Any]]:
+    """All tick records of a flight log, by the rule recordings follow (docs/flight-log.md).
+
+    A torn last line (no newline at the end and not a tick record: the run was killed mid-write) is
+    dropped with a warning naming the file and line, every record before it kept. Any other line that
+    is not a tick record raises UsageError naming the file and line.
+    """
     file = Path(path)
     if file.is_dir():
         file = file / FLIGHT_LOG_NAME
     if not file.exists():
         raise UsageError(f"{file}: flight log not found", _LOG_HINT)
-    records = []
+    records: list[dict[str, Any]] = []
     with file.open("r", encoding="utf-8", errors="replace") as handle:
         for number, line in enumerate(handle, start=1):
             if not line.strip():
@@ -76,12 +82,21 @@ def read_flight_log(path: str | Path) -> list[dict[str, Any]]:
             try:
                 record = json.loads(line)
             except json.JSONDecodeError as exc:
-                raise UsageError(
-                    f"{file}: line {number}: not JSON ({exc.msg}); {number - 1} lines before it are intact", _LOG_HINT
-                ) from None
+                record, problem = None, f"not JSON ({exc.msg})"
+            else:
+                is_tick = isinstance(record, dict) and "t_s" in record and "state" in record
+                problem = "" if is_tick else "not a flight log's tick record (no t_s and state)"
             if isinstance(record, dict) and record.get("format") == "handpilot-recording":
                 raise UsageError(f"{file}: a hand recording, not a flight log", _LOG_HINT)
-            if not isinstance(record, dict) or "t_s" not in record or "state" not in record:
-                raise UsageError(f"{file}: line {number}: not a flight log's tick record (no t_s and state)", _LOG_HINT)
+            if problem and not line.endswith("\n"):  # only the last line of a file can lack its newline
+                warn(f"{file}: line {number}: a torn last line (cut off while being written) was dropped; "
+                     f"the {len(records)} tick records before it are used")  # fmt: skip
+                break
+            if problem:
+                raise UsageError(
+                    f"{file}: line {number}: {problem}; the {number - 1} lines before it are intact",
+                    f"delete or repair line {number} (a torn last line alone would be dropped with a warning); "
+                    + _LOG_HINT,
+                )
             records.append(record)
     return records

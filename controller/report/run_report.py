@@ -147,9 +147,7 @@ tr.failsafe td { color: #d7263d; font-weight: 700; } svg { max-width: 100%; heig
 def render_report(
     records: Sequence[dict[str, Any]], profile: Profile, *, title: str, profile_from: str, summary: dict[str, Any] | None
 ) -> str:
-    """The report's HTML text."""
-    if not records:
-        raise UsageError("the flight log has no ticks: nothing to report")
+    """The report's HTML text; ``records`` holds at least one tick."""
     found = traces(records)
     volume = volume_of(profile)
     series = series_of(records, profile, found.events)
@@ -197,6 +195,12 @@ def write_run_report(
     """Write the report of the run logged at ``log`` (a folder or a .jsonl); returns where it went."""
     log_file = flight_log_file(log) if not Path(log).is_dir() else Path(log) / FLIGHT_LOG_NAME
     records = read_flight_log(log_file)
+    if not records:
+        raise UsageError(
+            f"{log_file}: the flight log has no ticks: nothing to report",
+            "the run stopped before its first tick (its exit reason says why) or the file was emptied; "
+            "give the log of a run that ran",
+        )
     profile, profile_from = run_profile(log_file, profile_path)
     text = render_report(records, profile, title=f"handpilot run: {log_file}", profile_from=profile_from,
                          summary=summary)  # fmt: skip

@@ -149,3 +149,44 @@ def test_that_fly_no_report_writes_none_and_refuses_it_with_report(
     with pytest.raises(SystemExit) as refused:
         main(["fly", str(tmp_path / "plan.json"), "--no-report", "--report", str(tmp_path / "r.html")])
     assert refused.value.code == 2 and "not allowed with argument" in capsys.readouterr().err
+
+
+def test_that_a_log_cut_off_mid_line_is_reported_with_every_whole_tick_and_a_warning_naming_the_line(
+    failsafe_run: tuple[Path, RunSummary], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log, _ = failsafe_run
+    text = (log / "flight.jsonl").read_text()
+    lines = text.splitlines(keepends=True)
+    kept = 200
+    torn = tmp_path / "flight.jsonl"
+    torn.write_text("".join(lines[:kept]) + lines[kept][: len(lines[kept]) // 2])  # killed while writing tick 201
+    records = read_flight_log(torn, warn=(warnings := []).append)
+    assert records == [json.loads(line) for line in lines[:kept]]
+    assert warnings and f"{torn}: line {kept + 1}: a torn last line" in warnings[0]
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "r.html")]) == 0
+    err = capsys.readouterr().err
+    assert f"{torn}: line {kept + 1}: a torn last line" in err and "warning" in err
+    assert (tmp_path / "r.html").read_text().startswith("<!doctype html>")
+
+
+def test_that_a_damaged_line_inside_the_log_stays_an_error_naming_file_and_line(
+    failsafe_run: tuple[Path, RunSummary], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log, _ = failsafe_run
+    lines = (log / "flight.jsonl").read_text().splitlines(keepends=True)
+    for damage in (lines[40][:30] + "\n", '{"tick": 40}\n'):  # cut, then not a tick record
+        damaged = tmp_path / "flight.jsonl"
+        damaged.write_text("".join(lines[:40]) + damage + "".join(lines[41:]))
+        assert main(["report", str(tmp_path), "--out", str(tmp_path / "r.html")]) == 2
+        err = capsys.readouterr().err
+        assert f"{damaged}: line 41:" in err and "hint:" in err and "Traceback" not in err
+        assert not (tmp_path / "r.html").exists()
+
+
+def test_that_a_log_without_ticks_is_refused_naming_the_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    for content in ("", "\n", '{"tick": 0, "t_s": 0.0, "sta'):  # empty, blank, only a torn line
+        log = tmp_path / "flight.jsonl"
+        log.write_text(content)
+        assert main(["report", str(log), "--out", str(tmp_path / "r.html")]) == 2
+        err = capsys.readouterr().err
+        assert f"{log}: the flight log has no ticks" in err and "hint:" in err
