@@ -242,6 +242,7 @@ class FlightController:
     ) -> TickOutput:
         reading = self.gestures.update(now_s, hand)
         estimate = self._estimate(now_s, telemetry)
+        estimator = self.estimator  # the one ``estimate`` is of
         if telemetry is not None and telemetry.off_the_ground:
             self._run.took_off = self._run.rose_since_takeoff = True
         traits = self.machine.traits
@@ -291,7 +292,8 @@ class FlightController:
             command=command,
             verdict=verdict,
             transitions=self._take_transitions(),
-            estimate_m=None if self.estimator is None else self.estimator.position_m,
+            # The tick's estimate, unless the tick made a new estimator (a takeoff): nothing else moves it in between.
+            estimate_m=estimate if self.estimator is estimator or self.estimator is None else self.estimator.position_m,
             reference_m=reference_m,
             plan_elapsed_s=None if tracking is None else now_s - tracking.started_s,
             frame_age_s=None if hand is None else now_s - hand.t_s,
@@ -661,7 +663,7 @@ class FlightController:
         state machine has seen the landing through (the supervisor's landing monitor)."""
         if telemetry is None or not telemetry.airborne:
             return True
-        return not self.supervisor.fresh(now_s, telemetry) and self.machine.state_id == IDLE
+        return self.machine.state_id == IDLE and not self.supervisor.fresh(now_s, telemetry)
 
     def _finished(self, now_s: float, telemetry: Telemetry | None, source_finished: bool, interrupts: int) -> bool:
         if self.machine.state_id != IDLE or self._saved_plan is not None:

@@ -387,10 +387,11 @@ def run_daemon(
                         watchdog.beat(airborne or out.command.action is Action.TAKEOFF)
                     if stall is not None:
                         stall.maybe_block(out.state, telemetry is not None and telemetry.phase is FlightPhase.FLYING)
-                    visited.extend(t.target for t in out.transitions if t.target not in visited)
+                    if out.transitions:
+                        visited.extend(t.target for t in out.transitions if t.target not in visited)
                     books.keep(
                         _TickFacts(out, tick, telemetry, sent, hand, controller.plan, source_finished),
-                        backend_truth(backend),
+                        getattr(backend, "truth_position_m", None),  # the simulator's truth, for evaluation only
                         getattr(backend, "truth_velocity_mps", None),
                     )
                     status.show(out, telemetry, 1.0 / ticker.period_s)
@@ -554,7 +555,3 @@ def _record_new_frames(
         recorder.write(new_frame)
     return recorder, new_frames[-1].t_s
 
-
-def backend_truth(backend: Backend) -> Any:
-    """The simulator's true position, for evaluation only (None for a real drone)."""
-    return getattr(backend, "truth_position_m", None)

@@ -28,6 +28,8 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from controller.messages import FlightPhase, FloatArray, Telemetry
 from controller.planning.quantised import HALF_CELL_MPS, beyond_cells
 from controller.profile import SafetyProfile
@@ -47,9 +49,11 @@ class _Sample:
 
 def _floats(vector: Vector) -> tuple[float, ...]:
     """A three-vector as plain floats: the guard runs every tick, where numpy's cost per call is the work."""
+    if isinstance(vector, np.ndarray):  # the estimate, the plan's reference, the commands
+        return tuple(vector.tolist())
     if isinstance(vector, tuple):  # a telemetry's velocity already is
         return vector
-    return tuple(vector.tolist()) if hasattr(vector, "tolist") else tuple(float(value) for value in vector)
+    return tuple(float(value) for value in vector)
 
 
 class FollowingGuard:

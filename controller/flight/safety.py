@@ -243,7 +243,8 @@ class SafetyVerdict:
         return self.findings[0] if self.findings else None
 
     def holds(self, guard: Guard) -> bool:
-        return any(f.guard is guard for f in self.findings)
+        # Asked every tick, mostly of no findings at all: then without a generator.
+        return any(f.guard is guard for f in self.findings) if self.findings else False
 
 
 @dataclass(frozen=True, slots=True)
@@ -350,7 +351,8 @@ class SafetySupervisor:
                 found.append(self._finding(Guard.LAND_NOT_TAKEN, again))
                 land_again = True
             landed = self._landing_over(now_s, inputs.telemetry, inputs.land_sent_s)
-        found.sort(key=lambda f: (-f.action, _RANK[f.guard]))
+        if found:
+            found.sort(key=lambda f: (-f.action, _RANK[f.guard]))
         level = found[0].action if found else Failsafe.NONE
         return SafetyVerdict(level, tuple(found), land_again=land_again, landed=landed)
 

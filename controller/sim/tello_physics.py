@@ -122,7 +122,7 @@ class TelloPhysics:
     @property
     def velocity_mps(self) -> FloatArray:
         """True ground velocity: the commanded response plus drift."""
-        return self._ground_velocity()
+        return np.array(self._ground_velocity_list())
 
     @property
     def battery_pct(self) -> float:
@@ -232,9 +232,15 @@ class TelloPhysics:
     def state_fields(self, t_s: float) -> dict[str, StateValue]:
         """The drone's state at ``t_s``: exactly the Tello state-string fields, in its units (see module doc)."""
         self.advance(t_s)
-        noise = [0.0 + self.sim.velocity_noise_mps * self._standard_normal() for _ in range(3)]
-        velocity = [v + n for v, n in zip(self._ground_velocity_list(), noise, strict=True)]
-        height_cm = 100.0 * (self.height_m + (0.0 + self.sim.height_noise_m * self._standard_normal()))
+        noise_mps = self.sim.velocity_noise_mps  # drawn right, forward, up, then the height's (written out, no loop)
+        noise = (
+            0.0 + noise_mps * self._standard_normal(),
+            0.0 + noise_mps * self._standard_normal(),
+            0.0 + noise_mps * self._standard_normal(),
+        )
+        ground = self._ground_velocity_list()
+        velocity = [ground[0] + noise[0], ground[1] + noise[1], ground[2] + noise[2]]
+        height_cm = 100.0 * (self._position_m[2] + (0.0 + self.sim.height_noise_m * self._standard_normal()))
         yaw_rad = math.radians(self._yaw_deg)
         forward, right = math.cos(yaw_rad), math.sin(yaw_rad)
         accel = self._acceleration_mps2
@@ -308,9 +314,6 @@ class TelloPhysics:
         gain = self.sim.velocity_gain
         lr, fb, ud = self._rc_body_mps
         return gain * (lr * cos_y + fb * sin_y), gain * (fb * cos_y - lr * sin_y), gain * ud
-
-    def _ground_velocity(self) -> FloatArray:
-        return np.array(self._ground_velocity_list())
 
     def _ground_velocity_list(self) -> list[float]:
         air, drift = self._air_velocity_mps, self._drift_mps
