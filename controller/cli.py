@@ -20,7 +20,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from controller.errors import HandpilotError, ProfileError, UsageError, check_outputs
+from controller.errors import HandpilotError, ProfileError, UsageError, check_outputs, refuse_to_replace
 
 if TYPE_CHECKING:
     from controller.profile import Profile
@@ -392,6 +392,9 @@ def _add_synth(sub: argparse._SubParsersAction[_Parser]) -> None:
     )
     parser.add_argument("--out", type=Path, required=True, help="the recording (.jsonl file or folder)")
     parser.add_argument("--truth", type=Path, required=True, help="where to write TRUTH.csv")
+    parser.add_argument(
+        "--force", action="store_true", help="write over a recording or TRUTH.csv already there (else refused)"
+    )
     parser.add_argument("--hand-scale", type=float, default=1.0, help="hand size relative to the model hand")
     parser.add_argument("--noise-px", type=float, default=0.0, help="landmark noise sigma, pixels")
     parser.add_argument("--dropout", type=float, default=0.0, help="probability a frame misses the hand")
@@ -433,6 +436,10 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     from controller.sim.synthetic_hand import SynthOptions, synth_to_files
 
     check_outputs({"--path": args.path}, {"--out": recording_target(args.out), "--truth": args.truth})
+    if not args.force:
+        hint = "give {} a new path, move that file away, or add --force to write over it"
+        refuse_to_replace(recording_target(args.out), "a recording", hint.format("--out"))
+        refuse_to_replace(args.truth, "data", hint.format("--truth"))
 
     options = SynthOptions(
         path_csv=args.path, shape=args.shape, script=args.script, hand_scale=args.hand_scale,
@@ -696,6 +703,8 @@ def _cmd_mock_tello(args: argparse.Namespace) -> int:
     from controller.sim.mock_tello import MockTello, serve
 
     check_outputs({"--profile": args.profile}, {"--trace": args.trace})
+    if args.trace is not None:
+        refuse_to_replace(args.trace, "data", "give --trace a new path, or move that file away")
     faults = parse_fault_spec(args.faults)
     sim = load_profile(args.profile).backend.sim
 
@@ -826,7 +835,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     from controller.flight.fly import run_fly
     from controller.planning.plan_io import load_plan
     from controller.profile import load_profile
-    from controller.report.flightlog import flight_log_file
+    from controller.report.flightlog import flight_log_file, refuse_earlier_log
 
     report = None if args.no_report else args.report or args.plan.with_name(f"{args.plan.stem}.report.html")
     check_outputs(
@@ -834,6 +843,8 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         {"--plot": args.plot, "--error-plot": args.error_plot, "--report": report,
          "--log": None if args.log is None else flight_log_file(args.log)},
     )  # fmt: skip
+    if args.log is not None:
+        refuse_earlier_log(args.log)
     figures, exit_code = run_fly(
         load_plan(args.plan),
         load_profile(args.profile),

@@ -97,6 +97,16 @@ def check_outputs(inputs: dict[str, PathLike | None], outputs: dict[str, PathLik
             seen[key] = (label, False)
 
 
+def refuse_to_replace(target: PathLike, what: str, hint: str) -> None:
+    """Nothing recorded is lost: an output that exists and holds data stops the command before it writes.
+
+    The rule for recordings, flight logs and traces (README, "Files a command writes"): UsageError, exit 2.
+    """
+    file = Path(target)
+    if file.is_file() and file.stat().st_size > 0:
+        raise UsageError(f"{file} already holds {what}", hint)
+
+
 def _identities(path: PathLike | None) -> list[object]:
     """What makes two paths the same file: the resolved path, and (dev, inode) when it exists."""
     if path is None or str(path) == "":

@@ -59,6 +59,52 @@ def test_that_mock_tello_refuses_a_trace_it_cannot_write_before_it_serves(
     assert "listening" not in capfd.readouterr().out and blocker.read_text(encoding="utf-8") == "keep me\n"
 
 
+def test_that_synth_never_writes_over_a_recording_or_its_truth_without_force(
+    tmp_path: Path, recording: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    truth = tmp_path / "t.csv"
+    kept = {path: path.read_bytes() for path in (recording, truth)}
+    circle = ["synth", "--shape", "circle", "--duration-s", "1"]
+    err = refused([*circle, "--out", str(recording), "--truth", str(tmp_path / "new.csv")], capfd)
+    assert f"{recording} already holds a recording" in err and "--force" in err
+    err = refused([*circle, "--out", str(tmp_path / "new.jsonl"), "--truth", str(truth)], capfd)
+    assert f"{truth} already holds data" in err and "--force" in err
+    assert {path: path.read_bytes() for path in kept} == kept
+    assert not (tmp_path / "new.jsonl").exists() and not (tmp_path / "new.csv").exists()
+    assert main([*circle, "--out", str(recording), "--truth", str(truth), "--force"]) == 0
+    assert recording.read_bytes() != kept[recording] and truth.read_bytes() != kept[truth]
+
+
+def test_that_fly_never_logs_over_an_earlier_flight_log(tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    from controller.messages import Trajectory, frozen_array
+    from controller.planning.plan_io import save_plan
+    from controller.planning.planner import make_plan
+    from controller.profile import Profile
+    from controller.sim.synthetic_hand import shape_path
+
+    t_s, path_m = shape_path("line", duration_s=2.0, rate_hz=30.0)
+    plan = tmp_path / "plan.json"
+    save_plan(plan, make_plan(Trajectory(frozen_array(t_s), frozen_array(path_m)), Profile()))
+    log = tmp_path / "log"
+    assert main(["fly", str(plan), "--log", str(log), "--no-report"]) == 0
+    earlier = (log / "flight.jsonl").read_bytes()
+    err = refused(["fly", str(plan), "--log", str(log), "--no-report"], capfd)
+    assert f"{log / 'flight.jsonl'} already holds a flight log" in err
+    assert (log / "flight.jsonl").read_bytes() == earlier
+
+
+def test_that_mock_tello_never_writes_over_an_earlier_trace(tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    trace = tmp_path / "trace.csv"
+    trace.write_text("t_s,phase,right_m,forward_m,up_m,yaw_deg,battery_pct\n0.0,landed,0,0,0,0,100\n")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    mock = ["mock-tello", "--duration-s", "30", "--port", str(port), "--video-port", str(port + 1)]
+    err = refused([*mock, "--trace", str(trace)], capfd)
+    assert f"{trace} already holds data" in err
+    assert "listening" not in capfd.readouterr().out and trace.read_text().count("\n") == 2
+
+
 def test_that_profile_check_names_model_files_that_are_not_there(
     tmp_path: Path, capfd: pytest.CaptureFixture[str]
 ) -> None:

@@ -16,7 +16,7 @@ from pathlib import Path
 from controller.backends.base import Backend
 from controller.backends.registry import open_backend
 from controller.clock import Clock, FakeClock, MonotonicClock
-from controller.errors import HandpilotError, ProfileError, UsageError, check_outputs
+from controller.errors import HandpilotError, ProfileError, UsageError, check_outputs, refuse_to_replace
 from controller.flight.daemon import EXIT_FAILURE, EXIT_OK, RunSummary, StatusLine, TickObservers, run_daemon
 from controller.flight.signals import InterruptCounter, RunInterrupted
 from controller.flight.watchdog import TickStall
@@ -28,7 +28,7 @@ from controller.perception.sources import SourceError, open_source, parse_source
 from controller.planning.plan_io import save_plan
 from controller.profile import Profile, load_profile
 from controller.report.flight_picture import FLIGHT_PICTURE_NAME, draw_flights
-from controller.report.flightlog import FLIGHT_LOG_NAME, flight_log_file, read_flight_log
+from controller.report.flightlog import FLIGHT_LOG_NAME, flight_log_file, read_flight_log, refuse_earlier_log
 from controller.report.run_report import save_run_profile, write_run_report
 from controller.ros.viz import rviz_view
 from controller.scheduling import keep_loop_off_the_perception_core
@@ -175,9 +175,9 @@ def _run(
          "--log": None if log_dir is None else flight_log_file(log_dir)},
     )  # fmt: skip
     if record_dir is not None:
-        _refuse_to_replace(recording_file(record_dir), "a recording", "--record")
+        refuse_to_replace(recording_file(record_dir), "a recording", "give --record a new folder, or move that one away")
     if log_dir is not None:
-        _refuse_to_replace(flight_log_file(log_dir), "a flight log", "--log")
+        refuse_earlier_log(log_dir)
     log_dir = log_dir or DEFAULT_LOG_ROOT / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
     # Placed when the loop starts (after connecting); each frame's pose and PnP are done off the loop.
     real_clock = isinstance(clock, MonotonicClock)
@@ -241,12 +241,6 @@ def _start_video(backend: Backend, counter: InterruptCounter) -> Callable[[], No
         tello.start_video()
 
     return start
-
-
-def _refuse_to_replace(target: Path, what: str, flag: str) -> None:
-    """Nothing already recorded is lost: an output that exists and holds data stops the run before it starts."""
-    if target.is_file() and target.stat().st_size > 0:
-        raise UsageError(f"{target} already holds {what}", f"give {flag} a new folder, or move that one away")
 
 
 def save_plans_flown(log_file: Path, summary: RunSummary, status: StatusLine) -> list[str]:

@@ -14,7 +14,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
-from controller.errors import UsageError, output_error, warn_on_stderr
+from controller.errors import UsageError, output_error, refuse_to_replace, warn_on_stderr
 
 FLIGHT_LOG_NAME = "flight.jsonl"
 
@@ -23,6 +23,13 @@ def flight_log_file(path: str | Path) -> Path:
     """Where a flight log at ``path`` goes: ``path`` itself if it names a .jsonl file, else ``path/flight.jsonl``."""
     target = Path(path)
     return target if target.suffix == ".jsonl" else target / FLIGHT_LOG_NAME
+
+
+def refuse_earlier_log(path: str | Path) -> None:
+    """``run --log`` and ``fly --log`` never write over an earlier flight's log: exit 2 before anything starts."""
+    refuse_to_replace(
+        flight_log_file(path), "a flight log", "give --log a new folder (or .jsonl name), or move that log away"
+    )
 
 
 class FlightLogWriter:
