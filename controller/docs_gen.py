@@ -148,6 +148,9 @@ supervisor also runs the landing monitor: a land the drone did not take is sent 
 over when fresh telemetry reports the ground or, with none, after `safety.land_timeout_s`. A failsafe
 during a takeoff that no telemetry showed leaving the floor ends the run as a refused takeoff instead (exit 1,
 `takeoff refused`, or `takeoff refused: battery low` when the drone refused for its battery): it never flew.
+What the user reads then says so: a takeoff the drone refused (its reply) or did not carry out (fresh telemetry
+still on the ground) prints `takeoff refused: WHY`, not `FAILSAFE: ...`; the flight log's trip transition and
+verdict keep the guard's finding (`takeoff failed: ...`).
 
 {table}
 """

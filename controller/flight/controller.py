@@ -156,6 +156,7 @@ class _RunState:
     flew: bool = False
     took_off: bool = False  # telemetry showed the drone off the ground at some time in the run
     rose_since_takeoff: bool = False  # ... since the last takeoff was sent
+    takeoff_failed: bool = False  # the backend refused or failed the last takeoff sent
     tracked: bool = False  # a tracker has flown (so the identifier has been at work)
     land_owed: bool = False  # a command failed between ticks while in the air: a land is due
     command_failed: str = ""  # that failure, for the supervisor's next verdict
@@ -360,6 +361,7 @@ class FlightController:
     def backend_failed(self, action: Action, error: HandpilotError) -> None:
         """The backend refused or failed a command: in the air, the supervisor makes it a failsafe at the next
         tick and a land is owed; on the ground, nothing flies."""
+        self._run.takeoff_failed = self._run.takeoff_failed or action is Action.TAKEOFF
         self.trip_between_ticks(f"{action.value} failed: {error.message}")
 
     def trip_between_ticks(self, reason: str) -> None:
@@ -389,7 +391,7 @@ class FlightController:
         top = verdict.top
         if verdict.level is Failsafe.EMERGENCY:
             if m.can("trip"):
-                self._trip(verdict.reason)
+                self._trip(verdict)
             if not self._run.emergency_sent:
                 self._run.emergency_sent = True
                 self._run.ended_by = "emergency"
@@ -398,7 +400,7 @@ class FlightController:
             if top.guard is Guard.INTERRUPT:
                 m.fire("land", top.reason)
             else:
-                self._trip(verdict.reason)
+                self._trip(verdict)
             return LAND
         elif verdict.level is Failsafe.CANCEL and top is not None and (m.traits.capturing or m.traits.confirming):
             self._abandon_capture()
@@ -411,11 +413,18 @@ class FlightController:
         """A failed command trips a landing under way into the failsafe too (its land may not have gone out)."""
         return top.guard is Guard.COMMAND_FAILED and self.machine.can("trip")
 
-    def _trip(self, reason: str) -> None:
+    def _trip(self, verdict: SafetyVerdict) -> None:
+        reason = verdict.reason
         self._run.failsafe_reason = reason
         self._run.ended_by = self._run.ended_by or "failsafe"
         self.machine.fire("trip", reason)
-        self._run.messages.append(f"FAILSAFE: {reason}")
+        # The user reads what happened: a takeoff refused or never carried out left the drone on the ground
+        # (the land goes out all the same; the log's transition and verdict keep the guard's finding).
+        stayed_down = self._takeoff_never_rose() and (
+            self._run.takeoff_failed or verdict.holds(Guard.TAKEOFF_STILL_GROUNDED)
+        )
+        told = f"{TAKEOFF_REFUSED}: {reason.removeprefix('takeoff failed: ')}" if stayed_down else f"FAILSAFE: {reason}"
+        self._run.messages.append(told)
 
     def _holding(self) -> DroneCommand:
         """What capture and confirm send: nothing on the ground; aloft, a hover that keeps the link alive."""
@@ -582,7 +591,7 @@ class FlightController:
         if aloft:
             self._start_tracker(now_s, self._flight)
             return HOVER
-        self._run.rose_since_takeoff = False
+        self._run.rose_since_takeoff = self._run.takeoff_failed = False
         # The drone frame's origin is the takeoff point: the estimate starts there for every flight.
         telemetry_height_m = 0.0 if self.estimator is None else float(self.estimator.position_m[2])
         self.estimator = flight_estimator(

@@ -433,6 +433,9 @@ def test_that_a_takeoff_that_never_happens_is_landed_by_the_failsafe_and_ends_as
     assert ("trip", "failsafe") in transitions(records)  # the land goes out all the same
     assert any(r["action"] == "land" for r in records)
     assert "still on the ground" in summary.failsafe_reason
+    told = [m for r in records for m in r["messages"]]  # type: ignore[attr-defined]
+    assert "takeoff refused: the drone is still on the ground" in told  # what happened, not a FAILSAFE
+    assert not any(m.startswith("FAILSAFE") for m in told)
     assert summary.exit_code == EXIT_FAILURE and summary.exit_reason == "takeoff refused"  # it never flew
     assert summary.landed and not summary.took_off
     assert not any(r["truth_m"] and r["truth_m"][2] > 0.01 for r in records)  # type: ignore[index]
@@ -447,8 +450,11 @@ def test_that_a_takeoff_the_drone_refuses_for_its_battery_ends_as_our_own_batter
     summary, records = fly(tmp_path, full_script.frames, profile=profile)
     assert ("trip", "failsafe") in transitions(records)
     assert "takeoff failed" in summary.failsafe_reason and "low_battery" in summary.failsafe_reason
-    logged = [m for r in records for m in r["messages"]]  # type: ignore[attr-defined]
-    assert any("takeoff failed" in m for m in logged)
+    told = [m for r in records for m in r["messages"]]  # type: ignore[attr-defined]
+    assert "takeoff refused: takeoff(): low_battery: error motor stop" in told  # what happened, not a FAILSAFE
+    assert not any(m.startswith("FAILSAFE") for m in told)
+    trip = next(t for r in records for t in r["transitions"] if t["event"] == "trip")  # type: ignore[attr-defined]
+    assert "takeoff failed" in trip["cause"]  # the log keeps the guard's finding
     assert summary.exit_code == EXIT_FAILURE and summary.exit_reason == "takeoff refused: battery low"
     assert summary.landed and not summary.took_off and summary.landed_by is None
 
@@ -479,6 +485,8 @@ def test_that_a_failsafe_during_a_climb_that_left_the_floor_is_a_failsafe_landin
     assert ("trip", "failsafe") in transitions(records)
     assert summary.took_off  # the last telemetry showed it rising
     assert summary.exit_code == EXIT_FAILSAFE and summary.exit_reason == "failsafe"
+    told = [m for r in records for m in r["messages"]]  # type: ignore[attr-defined]
+    assert any(m.startswith("FAILSAFE: ") for m in told) and not any(m.startswith("takeoff refused") for m in told)
 
 
 def test_that_a_battery_under_the_takeoff_minimum_never_takes_off_and_ends_the_run_with_exit_1(
