@@ -137,6 +137,7 @@ class TelloBackend(Backend):
         self._closing = threading.Event()
         self._abort = threading.Event()  # set by emergency(): the worker stops what it is doing
         self._last_raw_state: object = None
+        self._state_thread: threading.Thread | None = None  # djitellopy's state receiver, once found
         self._fields: dict[str, Any] = {}
         self._state_t_s: float | None = None
         self._low_since_s: float | None = None
@@ -292,26 +293,12 @@ class TelloBackend(Backend):
         with self._lock:
             if self._state_t_s is None or self._tello is None:
                 return None
-            signs = self.settings.velocity_signs  # the axis convention (docs/tello.md: the vgx sign)
-            fields = dict(self._fields)
-            for name, sign in zip(("vgx", "vgy", "vgz"), signs, strict=True):
-                fields[name] = sign * fields[name]
-            telemetry = telemetry_from_state(self._state_t_s, self._phase, fields)
-            extra = dict(telemetry.extra)
-            extra.update({name: float(value) for name, value in self._counters.items()})
-            extra["state_thread_alive"] = 1.0 if _state_thread_alive() else 0.0
-        return Telemetry(
-            t_s=telemetry.t_s,
-            phase=telemetry.phase,
-            velocity_mps=telemetry.velocity_mps,
-            height_m=telemetry.height_m,
-            battery_pct=telemetry.battery_pct,
-            yaw_deg=telemetry.yaw_deg,
-            pitch_deg=telemetry.pitch_deg,
-            roll_deg=telemetry.roll_deg,
-            flight_time_s=telemetry.flight_time_s,
-            extra=extra,
-        )
+            sign_x, sign_y, sign_z = self.settings.velocity_signs  # the axis convention (docs/tello.md: the vgx sign)
+            f = self._fields
+            fields = {**f, "vgx": sign_x * f["vgx"], "vgy": sign_y * f["vgy"], "vgz": sign_z * f["vgz"]}
+            extra = {name: float(value) for name, value in self._counters.items()}
+            extra["state_thread_alive"] = 1.0 if self._state_thread_alive() else 0.0
+            return telemetry_from_state(self._state_t_s, self._phase, fields, extra)
 
     def close(self) -> None:
         """Land if airborne (bounded wait), stop the threads, and end djitellopy's client cleanly."""
@@ -547,6 +534,14 @@ class TelloBackend(Backend):
                 self._closing.wait(self.settings.retry_pause_s)
         return reply
 
+    def _state_thread_alive(self) -> bool:
+        """djitellopy's state receiver is running, asked of the thread found last time while it lives (telemetry
+        asks every tick: no scan of every thread then), searched for again once it is gone."""
+        thread = self._state_thread
+        if thread is None or not thread.is_alive():
+            thread = self._state_thread = _find_state_thread()
+        return thread is not None
+
     def _require_connected(self, origin: str) -> None:
         if self._tello is None or self._worker is None:
             raise BackendError(BackendResult.CONNECTION_FAILED, origin, "not connected", "call connect() first")
@@ -569,7 +564,7 @@ class TelloBackend(Backend):
                         self._on_state(now_s, raw)
                 if now_s >= next_revive_check_s:
                     next_revive_check_s = now_s + self.settings.state_thread_check_s
-                    if not _state_thread_alive() and self.settings.restart_state_thread:
+                    if not self._state_thread_alive() and self.settings.restart_state_thread:
                         _start_state_thread()
                         self._counters["state_thread_restarts"] += 1
             except Exception:  # a bad packet or a closing client must not end the watch
@@ -630,8 +625,9 @@ def _drones() -> dict[str, Any]:
     return drones if drones is not None else {}
 
 
-def _state_thread_alive() -> bool:
-    return any(STATE_THREAD_NAME in t.name and t.is_alive() for t in threading.enumerate())
+def _find_state_thread() -> threading.Thread | None:
+    """djitellopy's state receiver, if one is running (its own, or the one ``_start_state_thread`` started)."""
+    return next((t for t in threading.enumerate() if STATE_THREAD_NAME in t.name and t.is_alive()), None)
 
 
 def _start_state_thread() -> None:

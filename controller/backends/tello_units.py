@@ -43,8 +43,12 @@ def setpoint_from_rc(rc: tuple[int, int, int, int]) -> VelocitySetpoint:
     return VelocitySetpoint(lr / 100.0, fb / 100.0, ud / 100.0, float(yaw))
 
 
-def telemetry_from_state(t_s: float, phase: FlightPhase, fields: dict[str, StateValue]) -> Telemetry:
-    """Tello state fields -> SI Telemetry: (right, forward, up) = (vgy, vgx, -vgz) / 10, heights cm -> m."""
+def telemetry_from_state(
+    t_s: float, phase: FlightPhase, fields: dict[str, StateValue], extra: dict[str, float] | None = None
+) -> Telemetry:
+    """Tello state fields -> SI Telemetry: (right, forward, up) = (vgy, vgx, -vgz) / 10, heights cm -> m.
+
+    ``extra`` adds the backend's own figures (its counters) to the state's own extras."""
     return Telemetry(
         t_s=t_s,
         phase=phase,
@@ -55,5 +59,5 @@ def telemetry_from_state(t_s: float, phase: FlightPhase, fields: dict[str, State
         pitch_deg=float(fields["pitch"]),
         roll_deg=float(fields["roll"]),
         flight_time_s=float(fields["time"]),
-        extra={"tof_m": float(fields["tof"]) / 100.0, "baro_m": float(fields["baro"])},
+        extra={"tof_m": float(fields["tof"]) / 100.0, "baro_m": float(fields["baro"]), **(extra or {})},
     )

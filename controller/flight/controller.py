@@ -354,6 +354,8 @@ class FlightController:
 
     def _take_messages(self) -> tuple[str, ...]:
         """What to tell the user this tick, including what happened since the last one."""
+        if not self._run.messages:
+            return ()
         messages = tuple(self._run.messages)
         self._run.messages.clear()
         return messages
@@ -388,7 +390,7 @@ class FlightController:
         if verdict.holds(Guard.INTERRUPT) and not self._run.interrupted:
             self._run.interrupted = True
             self._run.ended_by = self._run.ended_by or "interrupted"
-        top = verdict.top
+        top = verdict.top if verdict.level >= Failsafe.CANCEL else None  # read by a land or a cancel only
         if verdict.level is Failsafe.EMERGENCY:
             if m.can("trip"):
                 self._trip(verdict)

@@ -157,7 +157,8 @@ class FollowingGuard:
             self._off_response_since_s = None
             return ""
         expected = _floats(expected_mps)
-        beyond = [abs(excess) for excess in beyond_cells(expected, reported, HALF_CELL_MPS)]
+        beyond_x, beyond_y, beyond_z = beyond_cells(expected, reported, HALF_CELL_MPS)
+        beyond = [abs(beyond_x), abs(beyond_y), abs(beyond_z)]
         axis = beyond.index(max(beyond))
         if beyond[axis] <= s.following_velocity_error_mps:
             self._off_response_since_s = None
@@ -187,12 +188,12 @@ class FollowingGuard:
         while self._samples and now_s - self._samples[0].t_s > s.following_window_s:
             self._samples.popleft()
             changed = True
-        if len(self._samples) < 5 or now_s - self._samples[0].t_s < 0.8 * s.following_window_s:
+        count = len(self._samples)
+        if count < 5 or now_s - self._samples[0].t_s < 0.8 * s.following_window_s:
             self._wrong_sign_reason = None
             return ""
         if not changed and self._wrong_sign_reason is not None:
             return self._wrong_sign_reason  # the same window: the same verdict (and no work on this tick)
-        count = len(self._samples)
         reason = ""
         for axis, name in enumerate(AXES):
             cc = mm = cm = 0.0

@@ -400,7 +400,9 @@ class SafetySupervisor:
         if self._airborne_since_s is not None and now_s - self._airborne_since_s > s.max_flight_time_s:
             found.append(self._finding(Guard.FLIGHT_TIME, f"flight time over {s.max_flight_time_s:.0f} s"))
         if inputs.estimate_m is not None:
-            found.extend(self._geofence_checks(inputs.estimate_m, telemetry, fresh))
+            geofence = self._geofence_finding(inputs.estimate_m, telemetry, fresh)
+            if geofence is not None:
+                found.append(geofence)
         following = self._following.check(
             now_s, telemetry, fresh, inputs.estimate_m, inputs.reference_m, inputs.commanded_mps, inputs.expected_mps
         )
@@ -452,7 +454,7 @@ class SafetySupervisor:
             return f"assumed down: no telemetry {self.safety.land_timeout_s:g} s after landing"
         return ""
 
-    def _geofence_checks(self, estimate_m: FloatArray, telemetry: Telemetry | None, fresh: bool) -> list[Finding]:
+    def _geofence_finding(self, estimate_m: FloatArray, telemetry: Telemetry | None, fresh: bool) -> Finding | None:
         """Land when the estimate is outside the volume, or will be once a stop takes effect.
 
         The drone answers a new command only after its response lag, so the position that counts is the
@@ -463,21 +465,19 @@ class SafetySupervisor:
         estimate = estimate_m.tolist()  # plain floats: numpy's cost per call on three numbers is the work here
         breach_m = self.geofence_breach_m(estimate)
         if breach_m > 0.0:
-            return [self._finding(Guard.GEOFENCE, f"outside the flight volume by {breach_m:.2f} m")]
+            return self._finding(Guard.GEOFENCE, f"outside the flight volume by {breach_m:.2f} m")
         if telemetry is None or not fresh:
-            return []
+            return None
         lookahead_s = self.safety.geofence_lookahead_s
         (x, y, z), (vx, vy, vz) = estimate, telemetry.velocity_mps
         ahead_breach_m = self.geofence_breach_m((x + vx * lookahead_s, y + vy * lookahead_s, z + vz * lookahead_s))
         if ahead_breach_m > 0.0:
-            return [
-                self._finding(
-                    Guard.GEOFENCE_AHEAD,
-                    f"leaving the flight volume: {100 * ahead_breach_m:.1f} cm out within "
-                    f"{self.safety.geofence_lookahead_s:g} s at the current velocity",
-                )
-            ]
-        return []
+            return self._finding(
+                Guard.GEOFENCE_AHEAD,
+                f"leaving the flight volume: {100 * ahead_breach_m:.1f} cm out within "
+                f"{self.safety.geofence_lookahead_s:g} s at the current velocity",
+            )
+        return None
 
     def geofence_breach_m(self, position_m: FloatArray | Sequence[float]) -> float:
         """How far ``position_m`` lies outside the flight volume's walls and ceiling (0 inside).

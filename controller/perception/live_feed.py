@@ -390,10 +390,11 @@ class LiveFeed:
 
     def latest(self, now_s: float) -> HandReading | None:
         with self._lock:
-            self._last_now_s = max(self._last_now_s, now_s)
+            if now_s > self._last_now_s:  # max() without its call: every tick
+                self._last_now_s = now_s
             for index in range(len(self._frames) - 1, -1, -1):
                 reading = self._frames[index]
-                if reading.t_s <= now_s:
+                if reading.frame.t_s <= now_s:
                     if reading.frame.frame_index != self._last_returned_index:
                         self._returned += 1
                         self._last_returned_index = reading.frame.frame_index

@@ -71,7 +71,8 @@ class ReplayFeed:
         self._started = True
 
     def latest(self, now_s: float) -> HandReading | None:
-        self._last_now_s = max(self._last_now_s, now_s)
+        if now_s > self._last_now_s:  # max() without its call: every tick
+            self._last_now_s = now_s
         index = bisect.bisect_right(self._times_s, now_s) - 1
         if index < 0:
             return None
