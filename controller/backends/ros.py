@@ -122,6 +122,16 @@ def status_sample(text: str, received_s: float) -> StatusSample:
     )
 
 
+def refusal_error(commanded: FlightPhase, refusal: str) -> BackendError:
+    """The BackendError for a command the status says the robot refused: LOW_BATTERY for a takeoff refused
+    with 'motor stop' (a Tello's battery minimum, as the simulator backend reads it), else COMMAND_REFUSED."""
+    if commanded is FlightPhase.TAKING_OFF and "motor stop" in refusal.lower():
+        return BackendError(
+            BackendResult.LOW_BATTERY, commanded.value, refusal, "charge the battery (the drone refused the takeoff)"
+        )
+    return BackendError(BackendResult.COMMAND_REFUSED, commanded.value, refusal or "refused")
+
+
 class RosBackend(Backend):
     """A robot through ROS 1 topics; non-blocking takeoff/land, cmd_vel every tick, telemetry stamped on receipt."""
 
@@ -141,6 +151,7 @@ class RosBackend(Backend):
         self._truth: tuple[float, FloatArray, FloatArray] | None = None  # received_s, position, velocity
         self._pending: tuple[FlightPhase, float] | None = None  # commanded phase, when
         self._refusals_seen: int | None = None
+        self._takeoff_refusal: BackendError | None = None
         self._publishers: dict[str, Any] = {}
         self._subscribers: list[Any] = []
         self._messages: Any = None
@@ -202,7 +213,14 @@ class RosBackend(Backend):
             if self._phase_locked(self.clock.now_s()) is not FlightPhase.LANDED:
                 return
             self._pending = (FlightPhase.TAKING_OFF, self.clock.now_s())
+            self._takeoff_refusal = None
         self._publish("takeoff", self._messages[1]())
+
+    def takeoff_refusal(self) -> BackendError | None:
+        """The robot's refusal of the last takeoff, from its status (``refusal``: ``takeoff: error motor stop``
+        is the battery, LOW_BATTERY); None if it took off, was never asked or the status said nothing."""
+        with self._lock:
+            return self._takeoff_refusal
 
     def land(self) -> None:
         """Stop, then publish ``land``; safe in any phase (ignored unless taking off or flying)."""
@@ -382,9 +400,9 @@ class RosBackend(Backend):
             self._status = sample
             self.counters["status"] += 1
             if self._refusals_seen is not None and sample.refusals > self._refusals_seen and self._pending:
-                self.last_error = BackendError(
-                    BackendResult.COMMAND_REFUSED, f"{self._pending[0].value}", sample.refusal or "refused"
-                )
+                self.last_error = refusal_error(self._pending[0], sample.refusal)
+                if self._pending[0] is FlightPhase.TAKING_OFF:
+                    self._takeoff_refusal = self.last_error
                 self._pending = None
             self._refusals_seen = sample.refusals
             if self._pending is not None and sample.phase in _ACKNOWLEDGED_BY[self._pending[0]]:

@@ -64,6 +64,7 @@ def test_that_the_backend_takes_off_flies_in_the_drone_frame_and_lands(
     backend.takeoff()
     assert backend.phase is FlightPhase.TAKING_OFF  # at once, before the status says so
     assert wait_for(lambda: backend.phase is FlightPhase.FLYING)
+    assert backend.takeoff_refusal() is None
     start = backend.truth_position_m
     assert start is not None and start[2] == pytest.approx(QUICK_SIM.takeoff_height_m, abs=0.02)
     for _ in range(30):  # 1.5 s at 20 Hz: 0.2 m/s right, 0.1 m/s down
@@ -100,10 +101,13 @@ def test_that_a_takeoff_the_drone_refuses_comes_back_as_landed_with_the_reason(r
     backend = RosBackend(RosProfile(), namespace, MonotonicClock(), connect_timeout_s=10.0)
     try:
         backend.connect()
+        assert backend.takeoff_refusal() is None  # never asked
         backend.takeoff()
         assert wait_for(lambda: backend.phase is FlightPhase.LANDED)
-        assert backend.last_error is not None and backend.last_error.result is BackendResult.COMMAND_REFUSED
-        assert "motor stop" in str(backend.last_error)
+        refusal = backend.takeoff_refusal()  # the status's refusal: the daemon ends as "takeoff refused: battery low"
+        assert refusal is not None and refusal.result is BackendResult.LOW_BATTERY
+        assert "motor stop" in str(refusal) and "charge the battery" in str(refusal)
+        assert backend.last_error is refusal
     finally:
         backend.close()
         node.stop()
