@@ -194,6 +194,12 @@ STATE_TRAITS: dict[str, StateTraits] = {
 }
 AIRBORNE_STATES = frozenset(state for state, traits in STATE_TRAITS.items() if traits.airborne)
 MAIN_STATES = ("idle", "detecting", "confirm", "executing", "landing")
+# Exit reasons of a run that ends on the ground because the takeoff was refused (exit 1); each starts with the first.
+# Refused by our own check, or by the drone: a failsafe that trips during a takeoff the drone never rose from
+# (it refused, or never answered) lands it all the same, yet ends the run as refused, not as a landing. What the
+# controller then tells the user (and the flight log's ``messages`` keeps) starts with it too, so the report says so.
+TAKEOFF_REFUSED = "takeoff refused"
+TAKEOFF_REFUSED_BATTERY_LOW = "takeoff refused: battery low"
 
 
 def mermaid_diagram() -> str:

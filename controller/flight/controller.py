@@ -43,7 +43,14 @@ from controller.planning.identifier import PlantIdentifier, PlantModel
 from controller.planning.planner import make_plan
 from controller.planning.tracker import Tracker, make_tracker
 from controller.profile import Profile
-from controller.states import STATE_TRAITS, Facts, FlightStateMachine, Transition
+from controller.states import (
+    STATE_TRAITS,
+    TAKEOFF_REFUSED,
+    TAKEOFF_REFUSED_BATTERY_LOW,
+    Facts,
+    FlightStateMachine,
+    Transition,
+)
 from controller.trajectory.path import PathRecorder
 from controller.trajectory.smoothing import smooth
 
@@ -60,11 +67,6 @@ T = TypeVar("T")
 EXECUTING = str(FlightStateMachine.executing.id)  # the state ids the tick compares with, read once
 IDLE = str(FlightStateMachine.idle.id)
 HOVER_REACHED_FRACTION = 0.8  # of the takeoff height: when the tracker may start after takeoff
-# Exit reasons of a run that ends on the ground because the takeoff was refused (exit 1); each starts with the first.
-# Refused by our own check, or by the drone: a failsafe that trips during a takeoff the drone never rose from
-# (it refused, or never answered) lands it all the same, yet ends the run as refused, not as a landing.
-TAKEOFF_REFUSED = "takeoff refused"
-TAKEOFF_REFUSED_BATTERY_LOW = "takeoff refused: battery low"
 
 
 class GestureSource(Protocol):

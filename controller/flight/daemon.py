@@ -31,8 +31,6 @@ from controller.clock import Clock, FakeClock
 from controller.errors import HandpilotError
 from controller.flight.after_tick import AfterTick, collect_garbage_due, collector_off_the_tick, off_tick_worker
 from controller.flight.controller import (
-    TAKEOFF_REFUSED,
-    TAKEOFF_REFUSED_BATTERY_LOW,
     Action,
     DroneCommand,
     FlightController,
@@ -52,6 +50,7 @@ from controller.profile import Profile
 from controller.report.flightlog import FlightLogWriter
 from controller.scheduling import prompt_gil_handover, started
 from controller.scheduling import realtime_priority as realtime_priority_of_loop
+from controller.states import TAKEOFF_REFUSED, TAKEOFF_REFUSED_BATTERY_LOW
 from controller.trajectory.smoothing import load_numerics
 
 EXIT_OK = 0

@@ -1,7 +1,8 @@
 """The moments of a run that a picture must mark, read from its tick records: where and when, and why.
 
 Takeoff (the takeoff command), plan start (the first tick of each plan's reference), failsafe (the trip,
-with its reason), land (a land command, with the transition's cause) and landed (the drone down). The
+with its reason; a takeoff refused when the controller told the user the trip was one: the drone never left
+the ground), land (a land command, with the transition's cause) and landed (the drone down). The
 place is the flown position of that tick: the simulator's truth when the run has one, else the estimate.
 """
 
@@ -11,7 +12,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-EVENT_KINDS = ("takeoff", "plan start", "failsafe", "land", "landed")
+from controller.states import TAKEOFF_REFUSED
+
+EVENT_KINDS = ("takeoff", "plan start", "failsafe", TAKEOFF_REFUSED, "land", "landed")
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,7 +49,8 @@ def flight_events(records: Sequence[dict[str, Any]]) -> list[FlightEvent]:
         if has_reference and not referenced:
             happened.append(("plan start", causes.get("confirm_plan", "the tracker took over")))
         referenced = has_reference
-        named = {"trip": "failsafe", "land": "land", "landed": "landed"}
+        refused = any(m.startswith(TAKEOFF_REFUSED) for m in record.get("messages", ()))
+        named = {"trip": TAKEOFF_REFUSED if refused else "failsafe", "land": "land", "landed": "landed"}
         happened.extend(
             (named[t["event"]], t["cause"]) for t in record.get("transitions", ()) if t["event"] in named
         )

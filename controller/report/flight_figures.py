@@ -17,6 +17,7 @@ import numpy as np
 
 from controller.messages import FloatArray
 from controller.report.flight_events import FlightEvent
+from controller.states import TAKEOFF_REFUSED
 
 PLAN_STYLE: dict[str, Any] = {"color": "#1f6fd1", "linestyle": (0, (6, 3)), "linewidth": 2.0, "label": "plan"}
 ESTIMATE_STYLE: dict[str, Any] = {"color": "#f08c00", "linestyle": "-", "linewidth": 1.6, "label": "flown (estimate)"}
@@ -31,6 +32,7 @@ EVENT_STYLE: dict[str, dict[str, Any]] = {
     "takeoff": {"marker": "^", "color": "#222222", "s": 60},
     "plan start": {"marker": "o", "color": "#1f6fd1", "s": 55},
     "failsafe": {"marker": "X", "color": "#d7263d", "s": 150},
+    TAKEOFF_REFUSED: {"marker": "x", "color": "#b8860b", "s": 90},
     "land": {"marker": "v", "color": "#555555", "s": 60},
     "landed": {"marker": "s", "color": "#555555", "s": 45},
 }

@@ -27,6 +27,7 @@ from controller.report.flight_events import FlightEvent
 from controller.report.flight_figures import Series, figure_3d, figure_projections, figure_timelines, svg_text
 from controller.report.flight_picture import traces, volume_of
 from controller.report.flightlog import FLIGHT_LOG_NAME, flight_log_file, read_flight_log
+from controller.states import TAKEOFF_REFUSED
 
 REPORT_NAME = "report.html"
 PROFILE_NAME = "profile.json"
@@ -114,6 +115,10 @@ def _facts(records: Sequence[dict[str, Any]], series: Series, summary: dict[str,
     ]
     failsafes = [e for e in series.events if e.kind == "failsafe"]
     facts.append(("failsafe", "; ".join(f"{e.detail} at {e.t_s:.1f} s" for e in failsafes) or "none"))
+    refused = [e for e in series.events if e.kind == TAKEOFF_REFUSED]
+    if refused:
+        told = "; ".join(f"{e.detail} at {e.t_s:.1f} s (never left the ground)" for e in refused)
+        facts.append((TAKEOFF_REFUSED, told))
     for label, values in series.tracking_error_m.items():
         rms = _rms(values)
         if rms is not None:

@@ -190,3 +190,22 @@ def test_that_a_log_without_ticks_is_refused_naming_the_file(tmp_path: Path, cap
         assert main(["report", str(log), "--out", str(tmp_path / "r.html")]) == 2
         err = capsys.readouterr().err
         assert f"{log}: the flight log has no ticks" in err and "hint:" in err
+
+
+def test_that_a_takeoff_the_drone_refused_is_reported_as_refused_not_as_a_failsafe(tmp_path: Path) -> None:
+    # The drone refuses below 35 % ('error motor stop'), over our own 30 %: the controller trips, lands, and tells.
+    sim = BASE.backend.sim.model_copy(update={"battery_pct": 33.0, "takeoff_min_battery_pct": 35.0})
+    profile = BASE.model_copy(update={"backend": BASE.backend.model_copy(update={"sim": sim})})
+    recording = write_interaction(tmp_path / "rec.jsonl", CameraModel.from_profile(profile.camera), "circle")
+    clock = FakeClock()
+    feed = ReplayFeed(recording, start_s=clock.now_s(), reader=HandReader(profile))
+    log = tmp_path / "log"
+    summary = run_daemon(profile, feed, SimBackend(profile.backend.sim, clock), clock, log_dir=log)
+    assert summary.exit_reason == "takeoff refused: battery low" and not summary.took_off
+    records = read_flight_log(log)
+    assert any(t["event"] == "trip" for r in records for t in r["transitions"])  # the log keeps the trip
+    kinds = [e.kind for e in flight_events(records)]
+    assert "takeoff refused" in kinds and "failsafe" not in kinds
+    text = write_run_report(log).read_text()
+    assert "FAILSAFE" not in text and "<td>takeoff refused</td>" in text and "never left the ground" in text
+    assert "motor stop" in text
