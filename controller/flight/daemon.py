@@ -388,11 +388,7 @@ def run_daemon(
                         stall.maybe_block(out.state, telemetry is not None and telemetry.phase is FlightPhase.FLYING)
                     if out.transitions:
                         visited.extend(t.target for t in out.transitions if t.target not in visited)
-                    books.keep(
-                        _TickFacts(out, tick, telemetry, sent, hand, controller.plan, source_finished),
-                        getattr(backend, "truth_position_m", None),  # the simulator's truth, for evaluation only
-                        getattr(backend, "truth_velocity_mps", None),
-                    )
+                    books.keep(_TickFacts(out, tick, telemetry, sent, hand, controller.plan, source_finished), backend)
                     status.show(out, telemetry, 1.0 / ticker.period_s)
                     if off_tick is not None:
                         off_tick.submit(collect_garbage_due)
@@ -505,9 +501,15 @@ class _TickBooks:
         self._worker = worker
         self._error: BaseException | None = None
 
-    def keep(self, facts: _TickFacts, truth: FloatArray | None, truth_velocity: FloatArray | None) -> None:
+    def keep(self, facts: _TickFacts, backend: Backend) -> None:
+        """Keep this tick's facts, with the backend's truth (a simulator's, for evaluation only; None for a real
+        drone) read now, and only when something keeps it: the tracking sample, the log's line, the view."""
         if self._error is not None:
             raise self._error
+        tracking = facts.out.plan_elapsed_s is not None
+        keeps_truth = tracking or self._log is not None or self._observer is not None
+        truth = getattr(backend, "truth_position_m", None) if keeps_truth else None
+        truth_velocity = getattr(backend, "truth_velocity_mps", None) if tracking else None
         if self._worker is None:
             self._keep(facts, truth, truth_velocity)
         else:

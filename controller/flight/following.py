@@ -51,7 +51,7 @@ def _floats(vector: Vector) -> tuple[float, ...]:
     """A three-vector as plain floats: the guard runs every tick, where numpy's cost per call is the work."""
     if isinstance(vector, np.ndarray):  # the estimate, the plan's reference, the commands
         return tuple(vector.tolist())
-    if isinstance(vector, tuple):  # a telemetry's velocity already is
+    if isinstance(vector, tuple):
         return vector
     return tuple(float(value) for value in vector)
 
@@ -118,7 +118,7 @@ class FollowingGuard:
             self._off_plan_since_s = self._still_since_s = self._off_response_since_s = None  # the telemetry guards
             return ""
         flying_a_plan = reference_m is not None and telemetry.phase is FlightPhase.FLYING
-        measured = _floats(telemetry.velocity_mps)
+        measured = telemetry.velocity_mps  # plain floats already
         off_response = self._off_response(now_s, measured, expected_mps if flying_a_plan else None)
         if off_response:
             return off_response
@@ -200,9 +200,12 @@ class FollowingGuard:
             for sample in self._samples:
                 c, m = sample.commanded_mps[axis], sample.measured_mps[axis]
                 cc, mm, cm = cc + c * c, mm + m * m, cm + c * m
-            c_rms, m_rms = math.sqrt(cc / count), math.sqrt(mm / count)
-            if c_rms < s.following_min_command_mps or m_rms < s.following_min_measured_mps:
-                continue  # not really commanded, or not measured moving: nothing to judge on this axis
+            c_rms = math.sqrt(cc / count)
+            if c_rms < s.following_min_command_mps:
+                continue  # not really commanded: nothing to judge on this axis
+            m_rms = math.sqrt(mm / count)
+            if m_rms < s.following_min_measured_mps:
+                continue  # not measured moving: nothing to judge either
             correlation = (cm / count) / (c_rms * m_rms)
             if correlation <= s.following_anticorrelation:
                 reason = (

@@ -306,8 +306,12 @@ class TelloPhysics:
             yaw_rad = math.radians(self._yaw_deg)
             cos_y, sin_y = math.cos(yaw_rad), math.sin(yaw_rad)
             tau_s = self.sim.velocity_time_constant_s
-            target = self._target_mps(cos_y, sin_y)
-            self._acceleration_mps2 = [(t - v) / tau_s for t, v in zip(target, self._air_velocity_mps, strict=True)]
+            (target_x, target_y, target_z), velocity = self._target_mps(cos_y, sin_y), self._air_velocity_mps
+            self._acceleration_mps2 = [
+                (target_x - velocity[0]) / tau_s,
+                (target_y - velocity[1]) / tau_s,
+                (target_z - velocity[2]) / tau_s,
+            ]
 
     def _target_mps(self, cos_y: float, sin_y: float) -> tuple[float, float, float]:
         """What the lag tends to: the gain times the body-frame rc, turned into the drone frame."""
