@@ -271,9 +271,9 @@ class FlightController:
                 command_failed=self._run.command_failed,
                 reference_m=reference_m,
                 commanded_mps=self._sent_mps,
-                expected_mps=None  # read by the following guard only while a plan is flown
-                if self.estimator is None or telemetry is None or reference_m is None
-                else self.estimator.modelled_velocity_mps(telemetry.t_s),
+                response_mps=None  # read by the following guard only while a plan is flown
+                if self.estimator is None or reference_m is None
+                else self.estimator.modelled_velocity_mps,
             ),
         )
         self._run.command_failed = ""  # handed to the supervisor once

@@ -10,12 +10,19 @@ sign question: DJITelloPy #96). The guard watches, on fresh telemetry only:
 - no motion: a commanded speed of at least ``following_min_command_mps`` with a measured speed under
   ``following_min_measured_mps`` for ``following_hold_s``;
 - wrong sign: over the last ``following_window_s``, on an axis that was really commanded, the
-  correlation of commanded and measured velocity at or under ``following_anticorrelation``;
+  correlation of commanded (while a plan is flown: the commands' response, so that delay and lag do not
+  read as a sign) and measured velocity at or under ``following_anticorrelation``;
 - off its response: while a plan is flown (the identification hop included, whose out-and-back
   commands hide a drone flying off from the three checks above for seconds), the reported velocity
   more than ``following_velocity_error_mps`` beyond its rounding cell from the velocity the commands
   sent should produce (the identified model's response, the estimator's), for
   ``following_velocity_hold_s``. The commands are known, so what the drone should be doing is too.
+  A Wi-Fi link delays, bunches and holds datagrams both ways (docs/tello.md): a state packet after a gap
+  in the stream may have been measured up to that gap ago, and the rc sent in it may have reached the
+  drone only now. So the hold counts the telemetry's own time (ticks that re-read one late packet add
+  nothing), and for ``LINK_MEMORY_S`` after a gap the report is judged against the response at any
+  instant from the gap's lateness ago to now: a late drone is not a disobedient one. "It opposes them"
+  (the axis convention) is said only when every report of the hold opposed the expected response.
 
 Once one trips, the verdict is HOVER for ``following_hover_s`` and then LAND, latched until the
 drone is on the ground, so the reason stays in the log however the readings change after the hover.
@@ -25,25 +32,29 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from controller.messages import FlightPhase, FloatArray, Telemetry
-from controller.planning.quantised import HALF_CELL_MPS, beyond_cells
+from controller.planning.quantised import HALF_CELL_MPS
 from controller.profile import SafetyProfile
 
 AXES = ("right", "forward", "up")
 
 
 Vector = Sequence[float] | FloatArray
+Response = Callable[[float], Vector]  # the velocity the commands sent should produce at a time
+LINK_MEMORY_S = 2.0  # a gap in the state stream widens the judged response for this long (telemetry time)
+LATE_STEP_S = 0.05  # the response is read this often across the late span (a first-order lag between)
+REGULAR_GAPS = 20  # the state stream's usual period: the median of this many recent gaps
 
 
 @dataclass(frozen=True, slots=True)
 class _Sample:
     t_s: float
-    commanded_mps: tuple[float, ...]
+    expected_mps: tuple[float, ...]  # the commanded velocity, or while a plan is flown the response nearest the report
     measured_mps: tuple[float, ...]
 
 
@@ -65,7 +76,16 @@ class FollowingGuard:
         self._reason = ""
         self._off_plan_since_s: float | None = None
         self._still_since_s: float | None = None
-        self._off_response_since_s: float | None = None
+        self._off_response_since_s: float | None = None  # telemetry time of the first report off the response
+        self._opposed_throughout = False  # every report since then opposed the response on its worst axis
+        self._gaps_s: deque[float] = deque(maxlen=REGULAR_GAPS)
+        self._late: deque[tuple[float, float]] = deque()  # (telemetry time, lateness) of recent gaps
+        self._judged_s: float | None = None  # the telemetry last judged against the response
+        self._arrival_s: float | None = None  # the newest state packet's time
+        # the response nearest the newest report within its span (None: no response known): the wrong-sign
+        # window correlates the reports with it rather than with the raw commands, so delay and lag,
+        # the link's included, do not read as a wrong sign
+        self._nearest_response: tuple[float, ...] | None = None
         self._samples: deque[_Sample] = deque()
         self._last_telemetry_s: float | None = None
         self._wrong_sign_reason: str | None = None  # the verdict on the window as it is (None: not judged)
@@ -73,10 +93,12 @@ class FollowingGuard:
     def reset(self) -> None:
         """On the ground: forget everything (the next flight starts clean)."""
         self._tripped_s = self._off_plan_since_s = self._still_since_s = self._last_telemetry_s = None
-        self._off_response_since_s = None
+        self._off_response_since_s = self._judged_s = self._arrival_s = self._nearest_response = None
         self._reason = ""
         self._wrong_sign_reason = None
         self._samples.clear()
+        self._gaps_s.clear()
+        self._late.clear()
 
     def check(
         self,
@@ -86,15 +108,15 @@ class FollowingGuard:
         estimate_m: FloatArray | None,
         reference_m: FloatArray | None,
         commanded_mps: FloatArray | None,
-        expected_mps: FloatArray | None = None,
+        response: Response | None = None,
     ) -> tuple[str, str] | None:
         """``("hover" | "land", reason)`` once tripped, else None. Call every tick while airborne.
 
-        ``fresh``: the telemetry is recent enough to judge by (the supervisor's ``fresh``); ``expected_mps``:
-        the velocity the commands sent should produce at the telemetry's time.
+        ``fresh``: the telemetry is recent enough to judge by (the supervisor's ``fresh``); ``response``:
+        the velocity the commands sent should produce at a given time (None: unknown).
         """
         if self._tripped_s is None:
-            reason = self._look(now_s, telemetry, fresh, estimate_m, reference_m, commanded_mps, expected_mps)
+            reason = self._look(now_s, telemetry, fresh, estimate_m, reference_m, commanded_mps, response)
             if reason:
                 self._tripped_s, self._reason = now_s, reason
         if self._tripped_s is None:
@@ -111,7 +133,7 @@ class FollowingGuard:
         estimate_m: FloatArray | None,
         reference_m: FloatArray | None,
         commanded_mps: FloatArray | None,
-        expected_mps: FloatArray | None,
+        response: Response | None,
     ) -> str:
         s = self.safety
         if telemetry is None or not fresh:
@@ -119,7 +141,8 @@ class FollowingGuard:
             return ""
         flying_a_plan = reference_m is not None and telemetry.phase is FlightPhase.FLYING
         measured = telemetry.velocity_mps  # plain floats already
-        off_response = self._off_response(now_s, measured, expected_mps if flying_a_plan else None)
+        self._note_arrival(telemetry.t_s)
+        off_response = self._off_response(telemetry.t_s, measured, response if flying_a_plan else None)
         if off_response:
             return off_response
         if estimate_m is not None and reference_m is not None:
@@ -150,29 +173,64 @@ class FollowingGuard:
             self._still_since_s = None
         return self._wrong_sign(now_s, telemetry, commanded, measured)
 
-    def _off_response(self, now_s: float, reported: tuple[float, ...], expected_mps: FloatArray | None) -> str:
-        """The ``reported`` velocity far outside its cell from the commands' expected response, for the hold."""
+    def _note_arrival(self, t_s: float) -> None:
+        """Each new state packet: its gap after the one before, and how late a gap longer than usual made it."""
+        last_s = self._arrival_s
+        if last_s is not None and t_s <= last_s:
+            return  # the same packet again
+        self._arrival_s = t_s
+        if last_s is None:
+            return
+        gap_s = t_s - last_s
+        if self._gaps_s:
+            usual_s = sorted(self._gaps_s)[len(self._gaps_s) // 2]
+            if gap_s > 1.5 * usual_s:
+                self._late.append((t_s, gap_s - usual_s))  # held back that long, and the rc sent meanwhile too
+        self._gaps_s.append(gap_s)
+        while self._late and t_s - self._late[0][0] > LINK_MEMORY_S:
+            self._late.popleft()
+
+    def _off_response(self, t_s: float, reported: tuple[float, ...], response: Response | None) -> str:
+        """The ``reported`` velocity (telemetry time ``t_s``) far outside its cell from the commands' response.
+
+        Judged once per state packet; off for ``following_velocity_hold_s`` of telemetry time trips it."""
         s = self.safety
-        if expected_mps is None:
-            self._off_response_since_s = None
+        if response is None:
+            self._off_response_since_s = self._judged_s = self._nearest_response = None
             return ""
-        expected = _floats(expected_mps)
-        beyond_x, beyond_y, beyond_z = beyond_cells(expected, reported, HALF_CELL_MPS)
-        beyond = [abs(beyond_x), abs(beyond_y), abs(beyond_z)]
+        if t_s == self._judged_s:
+            return ""  # the same report again: no new evidence either way
+        self._judged_s = t_s
+        late_s = max((late for _, late in self._late), default=0.0)
+        low, high = _span(response, t_s, late_s)
+        self._nearest_response = tuple(min(max(r, lo), hi) for lo, hi, r in zip(low, high, reported, strict=True))
+        beyond = [
+            max(lo - (r + HALF_CELL_MPS), (r - HALF_CELL_MPS) - hi, 0.0)
+            for lo, hi, r in zip(low, high, reported, strict=True)
+        ]
         axis = beyond.index(max(beyond))
         if beyond[axis] <= s.following_velocity_error_mps:
             self._off_response_since_s = None
             return ""
-        since_s = self._off_response_since_s = (
-            self._off_response_since_s if self._off_response_since_s is not None else now_s
+        opposed = abs(reported[axis]) > HALF_CELL_MPS and (
+            (reported[axis] < 0.0 < low[axis]) or (high[axis] < 0.0 < reported[axis])
         )
-        if now_s - since_s < s.following_velocity_hold_s:
+        if self._off_response_since_s is None:
+            self._off_response_since_s, self._opposed_throughout = t_s, opposed
+        self._opposed_throughout = self._opposed_throughout and opposed
+        held_s = t_s - self._off_response_since_s
+        if held_s < s.following_velocity_hold_s - 1e-9:
             return ""
-        opposed = reported[axis] * expected[axis] < 0.0 and abs(reported[axis]) > HALF_CELL_MPS
+        expected = high[axis] if reported[axis] > high[axis] else low[axis]
+        late = f" (the link up to {late_s:.2f} s late)" if late_s > 0.0 else ""
         return (
             f"not following the commands: {AXES[axis]} velocity {reported[axis]:.2f} m/s reported, "
-            f"{expected[axis]:.2f} m/s expected from the commands sent, for {now_s - since_s:.1f} s"
-            + (": it opposes them, check the axis convention, backend.tello.velocity_signs" if opposed else "")
+            f"{expected:.2f} m/s expected from the commands sent{late}, for {held_s:.1f} s"
+            + (
+                ": it opposes them, check the axis convention, backend.tello.velocity_signs"
+                if self._opposed_throughout
+                else ""
+            )
         )
 
     def _wrong_sign(
@@ -183,7 +241,8 @@ class FollowingGuard:
         changed = False
         if telemetry.t_s != self._last_telemetry_s:  # one sample per state packet, not per tick
             self._last_telemetry_s = telemetry.t_s
-            self._samples.append(_Sample(now_s, commanded, measured))
+            expected = commanded if self._nearest_response is None else self._nearest_response
+            self._samples.append(_Sample(now_s, expected, measured))
             changed = True
         while self._samples and now_s - self._samples[0].t_s > s.following_window_s:
             self._samples.popleft()
@@ -198,7 +257,7 @@ class FollowingGuard:
         for axis, name in enumerate(AXES):
             cc = mm = cm = 0.0
             for sample in self._samples:
-                c, m = sample.commanded_mps[axis], sample.measured_mps[axis]
+                c, m = sample.expected_mps[axis], sample.measured_mps[axis]
                 cc, mm, cm = cc + c * c, mm + m * m, cm + c * m
             c_rms = math.sqrt(cc / count)
             if c_rms < s.following_min_command_mps:
@@ -215,3 +274,16 @@ class FollowingGuard:
                 break
         self._wrong_sign_reason = reason
         return reason
+
+
+def _span(response: Response, t_s: float, late_s: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Per axis, the lowest and highest response from ``late_s`` before ``t_s`` to ``t_s`` (one value if 0)."""
+    now = _floats(response(t_s))
+    if late_s <= 0.0:
+        return now, now
+    low, high = list(now), list(now)
+    steps = math.ceil(late_s / LATE_STEP_S)
+    for k in range(1, steps + 1):
+        for axis, value in enumerate(_floats(response(t_s - late_s * k / steps))):
+            low[axis], high[axis] = min(low[axis], value), max(high[axis], value)
+    return tuple(low), tuple(high)

@@ -21,7 +21,7 @@ from enum import IntEnum, StrEnum
 
 import numpy as np
 
-from controller.flight.following import FollowingGuard
+from controller.flight.following import FollowingGuard, Response
 from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, is_fresh
 from controller.planning.planner import START_TOLERANCE_M
 from controller.planning.volume import box_bounds
@@ -146,7 +146,8 @@ GUARDS: tuple[GuardSpec, ...] = (
         "`safety.following_anticorrelation` over `safety.following_window_s`: a wrong axis sign); or, flying a "
         "plan (its identification hop included), the reported velocity more than "
         "`safety.following_velocity_error_mps` beyond its cell from what the commands sent should produce, for "
-        "`safety.following_velocity_hold_s`",
+        "`safety.following_velocity_hold_s` of the telemetry's own time (after a gap in the state stream, "
+        "judged against that response at any instant the gap may have delayed it by)",
         "hover for `safety.following_hover_s`, then failsafe: land, end the run (exit 3); latched until on the ground",
     ),
     GuardSpec(
@@ -218,7 +219,7 @@ class SafetyInputs:
     command_failed: str = ""  # why the backend failed a command since the last tick ("" if it did not)
     reference_m: FloatArray | None = None  # executing: where the plan wants the drone now
     commanded_mps: FloatArray | None = None  # the last velocity the backend sent
-    expected_mps: FloatArray | None = None  # what the commands sent should produce at the telemetry's time
+    response_mps: Response | None = None  # the velocity the commands sent should produce, at a given time
 
 
 @dataclass(frozen=True, slots=True)
@@ -404,7 +405,7 @@ class SafetySupervisor:
             if geofence is not None:
                 found.append(geofence)
         following = self._following.check(
-            now_s, telemetry, fresh, inputs.estimate_m, inputs.reference_m, inputs.commanded_mps, inputs.expected_mps
+            now_s, telemetry, fresh, inputs.estimate_m, inputs.reference_m, inputs.commanded_mps, inputs.response_mps
         )
         if following is not None:
             then, reason = following

@@ -21,6 +21,12 @@ SPEC is ``key=value`` pairs joined by commas, e.g. ``drop=0.1,duplicate=0.05,del
                            drone of DJITelloPy #96 reported it)
 - ``frozen-after-s=S``     S seconds after SDK mode the drone stops following: replies and state go on,
                            ``rc`` is ignored and it holds still where it is (a drone that does not follow)
+- ``link-delay-ms=MS``     every command reaching the drone (rc included) and every state packet leaving it
+                           arrives MS milliseconds late (a busy Wi-Fi link, ``controller.sim.link``)
+- ``jitter-ms=MS``         on top, each of those datagrams a further 0..MS ms late (uniform), in order: a
+                           late one holds up the ones behind it, which then arrive bunched
+- ``stall-every-s=S``      the link stalls at random, on average every S seconds, for ``stall-ms``: what is
+- ``stall-ms=MS``          sent in a stall (both ways) arrives at once when it ends (802.11 retries, a scan)
 
 Unset keys inject nothing. Probabilities are per event, drawn from seeded RNG streams (one per kind of
 fault), so a seed reproduces the same faults for the same sequence of events.
@@ -54,6 +60,10 @@ class FaultSpec:
     reversed_vgx: float = 0.0
     state_sdk: float = 2.0
     garbage_reply: float = 0.0
+    link_delay_ms: float = 0.0
+    jitter_ms: float = 0.0
+    stall_every_s: float = 0.0
+    stall_ms: float = 0.0
 
     @property
     def active(self) -> bool:
@@ -109,6 +119,11 @@ def parse_fault_spec(spec: str | None) -> FaultSpec:
             values[name] = int(number)
         else:
             values[name] = number
+    if bool(values.get("stall_every_s")) != bool(values.get("stall_ms")):
+        raise UsageError(
+            "fault SPEC: a stall needs both stall-every-s (how often) and stall-ms (how long)",
+            "e.g. stall-every-s=5,stall-ms=300",
+        )
     return FaultSpec(**values)  # type: ignore[arg-type]
 
 
@@ -158,6 +173,13 @@ class FaultDice:
         with self._lock:
             rng = self._rng("junk_reply_bytes")
             return bytes(rng.randrange(128, 256) for _ in range(32))
+
+    def uniform(self, stream: str, high: float) -> float:
+        """A draw from 0..``high`` on its own stream (0 without a draw when ``high`` is 0)."""
+        if high <= 0.0:
+            return 0.0
+        with self._lock:
+            return self._rng(stream).uniform(0.0, high)
 
     def duplicate_reply(self) -> bool:
         return self._roll("duplicate", self.spec.duplicate)

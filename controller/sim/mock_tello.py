@@ -15,6 +15,7 @@ client overrides ``Tello.address``; in a network namespace it binds 0.0.0.0:8889
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import queue
 import signal
@@ -33,6 +34,7 @@ from controller.errors import UsageError, output_error
 from controller.messages import FlightPhase
 from controller.profile import SimProfile
 from controller.sim.faults import FaultDice, FaultSpec
+from controller.sim.link import Link, StallSchedule
 from controller.sim.tello_physics import TelloPhysics, format_state
 
 STATE_PERIOD_S = 0.1  # the Tello sends its state string at 10 Hz
@@ -113,6 +115,9 @@ class MockTello:
         self._clock: Clock = clock or MonotonicClock()
         self._t0_s = self._clock.now_s()  # the physics counts seconds from the mock's power-on
         self._dice = FaultDice(self.faults, seed)
+        stalls = StallSchedule(self.faults, self._dice, seed, self._clock.now_s())
+        self._uplink = Link("up", self.faults, self._dice, stalls, self._clock)  # commands to the drone
+        self._downlink = Link("down", self.faults, self._dice, stalls, self._clock)  # state packets from it
         self._physics = TelloPhysics(sim, seed=seed)
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -165,6 +170,8 @@ class MockTello:
         state_socket.bind(("" if self.host == "0.0.0.0" else self.host, 0))
         self._command_socket, self._state_socket = command_socket, state_socket
         self._last_command_s = self._now_s()
+        self._uplink.start()
+        self._downlink.start()
         for target, name in ((self._receive_loop, "rx"), (self._execute_loop, "exec"), (self._state_loop, "state")):
             thread = threading.Thread(target=target, name=f"mock-tello-{name}", daemon=True)
             thread.start()
@@ -179,6 +186,8 @@ class MockTello:
             timer.cancel()
         for thread in [*self._threads, *([self._video] if self._video is not None else [])]:
             thread.join(timeout=2.0)
+        self._uplink.stop()
+        self._downlink.stop()
         for sock in (self._command_socket, self._state_socket):
             if sock is not None:
                 sock.close()
@@ -246,28 +255,32 @@ class MockTello:
                 return
             if self._dice.drop_command():  # the datagram is lost on the way in
                 continue
-            now_s = self._now_s()
-            text = data.decode("utf-8", errors="replace").strip()
-            with self._lock:
-                self.counters.commands_received += 1
-                self._last_command_s = now_s
-                self._physics.note_command(now_s)  # any command resets the 15 s auto-land timer
-            verb = text.split()[0] if text.split() else ""
-            if verb == "rc":
-                self._on_rc(now_s, text)
-            elif verb == "emergency":
-                self._on_emergency(now_s, sender)
-            elif verb == "command" or (self._sdk_mode_since_s is not None and (verb == "stop" or verb.endswith("?"))):
-                reply = self._execute(text, sender)  # 'stop' works at any time; reads answer at once
-                if reply is not None:
-                    self._reply(reply, sender)
-            elif self._sdk_mode_since_s is None:
-                continue  # not in SDK mode: the drone ignores everything but "command"
-            elif self._busy.is_set():
-                self._reply(BUSY_REPLY, sender)  # one manoeuvre at a time
-            else:
-                self._busy.set()
-                self._jobs.put((text, sender))
+            self._uplink.pass_on(functools.partial(self._arrive, data, sender))
+
+    def _arrive(self, data: bytes, sender: tuple[str, int]) -> None:
+        """A command datagram that got through the link: act on it now."""
+        now_s = self._now_s()
+        text = data.decode("utf-8", errors="replace").strip()
+        with self._lock:
+            self.counters.commands_received += 1
+            self._last_command_s = now_s
+            self._physics.note_command(now_s)  # any command resets the 15 s auto-land timer
+        verb = text.split()[0] if text.split() else ""
+        if verb == "rc":
+            self._on_rc(now_s, text)
+        elif verb == "emergency":
+            self._on_emergency(now_s, sender)
+        elif verb == "command" or (self._sdk_mode_since_s is not None and (verb == "stop" or verb.endswith("?"))):
+            reply = self._execute(text, sender)  # 'stop' works at any time; reads answer at once
+            if reply is not None:
+                self._reply(reply, sender)
+        elif self._sdk_mode_since_s is None:
+            return  # not in SDK mode: the drone ignores everything but "command"
+        elif self._busy.is_set():
+            self._reply(BUSY_REPLY, sender)  # one manoeuvre at a time
+        else:
+            self._busy.set()
+            self._jobs.put((text, sender))
 
     def _on_rc(self, now_s: float, text: str) -> None:
         """``rc a b c d``: set the stick velocities at once; never answered (a real Tello is silent)."""
@@ -628,11 +641,17 @@ class MockTello:
             self._clock.sleep_until(next_s)
             now_s = self._now_s()
             packet = self._state_tick(now_s)
-            if packet is not None and self._client_ip is not None and self._state_socket is not None:
-                with contextlib.suppress(OSError):
-                    self._state_socket.sendto(packet, (self._client_ip, self.state_port))
-                    with self._lock:
-                        self.counters.state_packets_sent += 1
+            if packet is not None and self._client_ip is not None:
+                self._downlink.pass_on(functools.partial(self._send_state, packet, (self._client_ip, self.state_port)))
+
+    def _send_state(self, packet: bytes, to: tuple[str, int]) -> None:
+        sock = self._state_socket
+        if sock is None or self._stop.is_set():
+            return
+        with contextlib.suppress(OSError):
+            sock.sendto(packet, to)
+            with self._lock:
+                self.counters.state_packets_sent += 1
 
     def _state_tick(self, now_s: float) -> bytes | None:
         with self._lock:

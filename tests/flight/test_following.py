@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -41,12 +42,11 @@ def fly(
         telemetry = Telemetry(t_s=telemetry_s, phase=FlightPhase.FLYING, height_m=1.0, velocity_mps=measured,
                               battery_pct=80.0)  # fmt: skip
         command = commanded(t_s - t0_s) if callable(commanded) else commanded
-        expected = None if response is None else np.array(response(telemetry_s - t0_s))
         verdict = supervisor.update(
             t_s,
             SafetyInputs(airborne=True, telemetry=telemetry, estimate_m=estimate, last_command_s=t_s,
                          reference_m=reference if tracking else None, commanded_mps=np.array(command),
-                         expected_mps=expected),
+                         response_mps=None if response is None else lambda t, r=response: np.array(r(t - t0_s))),
         )  # fmt: skip
         out.append((t_s, verdict.level, verdict.reason))
     return out
@@ -148,3 +148,76 @@ def test_that_a_response_of_the_wrong_sign_names_the_axis_setting() -> None:
     hover_s, why = first(levels, Failsafe.HOVER)
     assert hover_s == pytest.approx(S.following_velocity_hold_s, abs=0.1)
     assert "it opposes them" in why and "velocity_signs" in why
+
+
+def judged(
+    reports: Callable[[float], tuple[float, tuple[float, float, float]]],
+    response: Callable[[float], tuple[float, float, float]],
+    duration_s: float,
+) -> list[tuple[float, Failsafe, str]]:
+    """Tick a plan's flight at 20 Hz; ``reports(t)`` is the newest state packet then: (its receive time, velocity)."""
+    s, out = supervisor(), []
+    for k in range(round(duration_s / TICK_S)):
+        t_s = k * TICK_S
+        received_s, velocity = reports(t_s)
+        telemetry = Telemetry(t_s=received_s, phase=FlightPhase.FLYING, height_m=1.0, velocity_mps=velocity,
+                              battery_pct=80.0)  # fmt: skip
+        verdict = s.update(
+            t_s,
+            SafetyInputs(airborne=True, telemetry=telemetry, estimate_m=np.array([0.0, 0.0, 1.0]), last_command_s=t_s,
+                         reference_m=np.array([0.0, 0.0, 1.0]), commanded_mps=np.array(response(t_s)),
+                         response_mps=lambda t: np.array(response(t))),
+        )  # fmt: skip
+        out.append((t_s, verdict.level, verdict.reason))
+    return out
+
+
+def up_hop(t_s: float) -> tuple[float, float, float]:
+    """The response to a vertical hop: down at 0.2 m/s until 2 s, then up at 0.2 m/s (lag left out)."""
+    return (0.0, 0.0, -0.2 if t_s < 2.0 else 0.2)
+
+
+def stalled_link(stall_from_s: float, stall_s: float, drone: Callable[[float], tuple[float, float, float]]):  # type: ignore[no-untyped-def]
+    """State packets every 0.1 s, none through from ``stall_from_s`` for ``stall_s``; then the newest, measured
+    just before the stall ends, by a drone that got the rc sent in the stall only when it ended."""
+
+    def reports(t_s: float) -> tuple[float, tuple[float, float, float]]:
+        sent_s = math.floor(t_s * 10 + 1e-9) / 10
+        if stall_from_s <= sent_s < stall_from_s + stall_s:
+            sent_s = stall_from_s - 0.1  # the stall holds everything after the last packet before it
+        return sent_s, drone(sent_s)
+
+    return reports
+
+
+def test_that_one_late_packet_read_by_many_ticks_is_one_report_not_a_hold() -> None:
+    """A stall right after the turn: the last packet before it, still showing the descent, is read by ticks
+    for 0.5 s (fresh to the end; then stale, the link guard's hover); the old guard counted those ticks as
+    0.5 s of disobedience."""
+    drone = lambda t_s: up_hop(t_s - 0.1)  # noqa: E731  (0.1 s behind the model: inside the error allowed)
+    levels = judged(stalled_link(2.1, 0.41, drone), up_hop, 4.0)
+    assert not [why for _, _, why in levels if "not following" in why]
+
+
+def test_that_a_drone_late_by_the_gap_in_the_state_stream_is_not_disobedient() -> None:
+    """A 0.4 s stall held the turn's rc too: after it the drone turns 0.4 s after the model, which the gap shows."""
+    late_drone = lambda t_s: up_hop(t_s - 0.45)  # noqa: E731
+    levels = judged(stalled_link(2.0, 0.4, late_drone), up_hop, 4.0)
+    assert all(level is Failsafe.NONE for _, level, _ in levels), [why for _, _, why in levels if why][:1]
+
+
+def test_that_a_disobedient_drone_is_caught_through_a_late_link() -> None:
+    """The same stall, but the drone keeps descending after the turn: no lateness explains it."""
+    levels = judged(stalled_link(2.0, 0.4, lambda t_s: (0.0, 0.0, -0.2)), up_hop, 4.0)
+    hover_s, why = first(levels, Failsafe.HOVER)
+    assert hover_s <= 2.0 + 0.4 + S.following_velocity_hold_s + 0.15
+    assert "up velocity -0.20 m/s reported" in why and "it opposes them" in why
+
+
+def test_that_one_opposed_report_in_a_hold_does_not_blame_the_axis_convention() -> None:
+    """Off the response for the hold, but opposed only once (a hiccup): not the axis setting's fault."""
+    drone = lambda t_s: (0.0, 0.0, -0.2) if abs(t_s - 2.3) < 0.05 else (0.0, 0.0, 0.45)  # noqa: E731
+    levels = judged(lambda t_s: (math.floor(t_s * 10 + 1e-9) / 10, drone(math.floor(t_s * 10 + 1e-9) / 10)),
+                    lambda t_s: (0.0, 0.0, 0.2), 4.0)  # fmt: skip
+    _, why = first(levels, Failsafe.HOVER)
+    assert "not following the commands" in why and "opposes" not in why

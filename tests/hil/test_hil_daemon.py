@@ -105,6 +105,21 @@ def test_that_the_daemon_flies_through_refusals_duplicates_late_replies_and_garb
     assert report["max_flying_silence_s"] < 1.0  # rc kept flowing: never left flying without commands
 
 
+def test_that_a_busy_wifi_link_late_and_bunched_both_ways_does_not_read_as_a_drone_not_following(
+    hil_run: Any, recording: Path, mock_factory: Callable[[str, int], MockTello], tmp_path: Path
+) -> None:
+    # Each rc and state packet up to 400 ms late, in order (bunched behind a late one): the guard used to
+    # land this flight ("up velocity 0.20 m/s reported, -0.06 m/s expected ... it opposes them") and the
+    # wrong-sign window read the link's delay as a reversed axis.
+    mock = mock_factory("jitter-ms=400", 1)
+    code, summary, stderr = fly_daemon(hil_run, recording, mock, tmp_path)
+    assert code == 0 and summary["exit_reason"] == "flight complete", (summary.get("failsafe_reason"), stderr[-2000:])
+    report = mock.summary()
+    assert report["faults_injected"]["late_up"] > 100 and report["faults_injected"]["late_down"] > 100
+    assert report["takeoffs"] == 1 and report["landings"] == 1 and report["auto_landings"] == 0
+    assert mock.phase is FlightPhase.LANDED
+
+
 def test_that_fly_flies_a_saved_plan_on_the_mock_tello_with_every_guard_and_lands(
     hil_run: Any, mock_factory: Callable[[str, int], MockTello], tmp_path: Path
 ) -> None:
