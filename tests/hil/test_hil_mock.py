@@ -262,3 +262,45 @@ def test_that_reversed_vgx_reports_forward_flight_as_negative_and_is_counted_onc
     fields = Tello.parse_state(client.state_packets(0.3)[-1][0].decode("ascii"))
     assert int(fields["vgx"]) <= -2  # the drone of DJITelloPy #96: forward reads negative
     assert client.mock.faults_injected == {"reversed_vgx": 1}
+
+
+def arrivals(client: Client, wait_s: float) -> list[float]:
+    """The receive times of the state packets over ``wait_s``."""
+    got: list[float] = []
+    end_s = time.monotonic() + wait_s
+    while (remaining_s := end_s - time.monotonic()) > 0:
+        client.state.settimeout(remaining_s)
+        try:
+            client.state.recvfrom(1024)
+        except TimeoutError:
+            break
+        got.append(time.monotonic())
+    return got
+
+
+def test_that_a_jittery_link_delivers_state_late_in_order_and_bunched(connect: Connect) -> None:
+    client = connect("jitter-ms=300")
+    client.ask("command", 1.0)
+    times = arrivals(client, 3.0)
+    gaps = [b - a for a, b in itertools.pairwise(times)]
+    assert 20 <= len(times) <= 31  # 10 Hz sent, none lost
+    assert max(gaps) > 0.2 and min(gaps) < 0.03  # late ones, and the ones held up behind them arriving at once
+    late = client.mock.faults_injected
+    assert late["late_down"] >= len(times) and late["late_up"] >= 1
+
+
+def test_that_a_stall_holds_the_link_both_ways_and_releases_it_at_once(connect: Connect) -> None:
+    client = connect("stall-every-s=0.5,stall-ms=400")
+    client.ask("command", 2.0)
+    times = arrivals(client, 4.0)
+    gaps = [b - a for a, b in itertools.pairwise(times)]
+    assert max(gaps) >= 0.3  # a stall: nothing through ...
+    assert sum(1 for gap in gaps if gap < 0.02) >= 2  # ... then what it held, together
+    assert client.mock.faults_injected["stall"] >= 2
+
+
+def test_that_a_stall_needs_both_how_often_and_how_long() -> None:
+    from controller.errors import UsageError
+
+    with pytest.raises(UsageError, match="stall-every-s"):
+        parse_fault_spec("stall-ms=300")
