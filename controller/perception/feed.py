@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Protocol, runtime_checkable
 
-from controller.messages import HandFrame, HandPose, HandReading, frozen_array
+from controller.messages import HandFrame, HandPose, HandReading
 from controller.perception.camera import CameraModel
 
 Stats = dict[str, float | int]
@@ -69,11 +69,15 @@ def retimed(reading: HandReading, t_s: float) -> HandReading:
     """``reading`` stamped ``t_s`` on the caller's clock: its frame and its palm pose alike."""
     palm = reading.palm
     if palm is not None:
-        palm = HandPose(
-            t_s=palm.t_s + (t_s - reading.frame.t_s),
-            position_m=frozen_array(palm.position_m, (3,)),  # frozen again: a pipe's copy is writable
-            rotation=frozen_array(palm.rotation, (3, 3)),
-            method=palm.method,
-            rays=None if palm.rays is None else frozen_array(palm.rays, (-1, 2)),
-        )
+        palm = dataclasses.replace(palm, t_s=palm.t_s + (t_s - reading.frame.t_s))
     return HandReading(dataclasses.replace(reading.frame, t_s=t_s), reading.pose, palm)
+
+
+def freeze_in_place(frame: HandFrame, palm: HandPose | None) -> None:
+    """Make the arrays of a frame and palm pose that came through a pipe read-only again (a pipe's copy is
+    writable, and nobody else holds it: no copy needed)."""
+    arrays = [array for hand in frame.hands for array in (hand.image, hand.world_m) if array is not None]
+    if palm is not None:
+        arrays += [array for array in (palm.position_m, palm.rotation, palm.rays) if array is not None]
+    for array in arrays:
+        array.flags.writeable = False

@@ -26,8 +26,7 @@ from controller.clock import Clock
 from controller.errors import HandpilotError
 from controller.messages import HandFrame, HandReading
 from controller.perception.camera import CameraModel
-from controller.perception.feed import FrameReader, Stats, retimed
-from controller.perception.recording import frame_from_json, frame_to_json
+from controller.perception.feed import FrameReader, Stats, freeze_in_place, retimed
 from controller.perception.sources import SourceSpec, parse_source
 from controller.profile import Profile
 from controller.scheduling import set_realtime_priority
@@ -211,7 +210,7 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
                 reading_s += time.perf_counter() - started_s
                 processed += 1
                 with_hand += bool(hand_frame.hands)
-                emit(("frame", frame_to_json(hand_frame), stats(), reading.pose, reading.palm))
+                emit(("frame", hand_frame, stats(), reading.pose, reading.palm))
                 last_stats_mono_s = now_mono_s
                 if config.preview_width_px > 0 and now_mono_s - last_preview_mono_s >= 1.0 / PREVIEW_RATE_HZ:
                     last_preview_mono_s = now_mono_s
@@ -534,8 +533,11 @@ class LiveFeed:
             self._startup_s = time.monotonic() - self._started_mono_s
             self._ready = True
         elif kind == "frame":
-            frame = frame_from_json(message[1], str(self.spec))
-            reading = HandReading(frame, message[3], message[4])
+            # The worker's own HandFrame, pickled whole: no parsing or checking here, where the loop may be
+            # waiting for the GIL (the landmarks' JSON form cost this thread 4x as long a frame).
+            frame, palm = message[1], message[4]
+            freeze_in_place(frame, palm)
+            reading = HandReading(frame, message[3], palm)
             # Webcam and Tello stamps are time.monotonic() of arrival; video and stills count from their start.
             arrival = self.spec.kind in ("webcam", "tello")
             t_s = frame.t_s + self._offset_s if arrival else self._video_start_s + frame.t_s
