@@ -20,6 +20,7 @@ from typing import Any
 
 from statemachine import State, StateMachine
 from statemachine.exceptions import TransitionNotAllowed
+from statemachine.transition_list import TransitionList
 
 _CALLBACK_PREFIXES = ("on_", "before_", "after_", "enter_", "exit_")  # the library's naming conventions
 
@@ -98,12 +99,17 @@ class FlightStateMachine(StateMachine):
         self._state_id = str(initial.id)
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
-        """A subclass may not add the library's callbacks: ``fire`` takes transitions from the table and would
-        never run them (per-state work belongs to the controller's table keyed by state)."""
+        """A subclass may add neither the library's callbacks nor states or transitions: ``fire`` takes
+        transitions from the table compiled from this class and would never run or take them (per-state work
+        belongs to the controller's table keyed by state)."""
         super().__init_subclass__(**kwargs)
-        hooks = [name for name in vars(cls) if name.startswith(_CALLBACK_PREFIXES)]
-        if hooks:
-            raise TypeError(f"{cls.__name__} defines {', '.join(hooks)}: FlightStateMachine runs no callbacks")
+        added = [
+            name
+            for name, value in vars(cls).items()
+            if name.startswith(_CALLBACK_PREFIXES) or isinstance(value, State | TransitionList)
+        ]
+        if added:
+            raise TypeError(f"{cls.__name__} defines {', '.join(added)}: FlightStateMachine's table would ignore them")
 
     # Guards, called with the ``Facts`` sent with the event.
     def plan_ready(self, facts: Facts) -> bool:

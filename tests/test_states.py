@@ -6,6 +6,7 @@ import itertools
 from pathlib import Path
 
 import pytest
+from statemachine import State
 from statemachine.exceptions import TransitionNotAllowed
 
 from controller.states import Facts, FlightStateMachine, mermaid_diagram
@@ -40,12 +41,17 @@ def test_that_an_event_without_a_transition_raises() -> None:
     assert m.state_id == "idle"
 
 
-def test_that_a_callback_that_would_never_run_is_refused() -> None:
+def test_that_a_callback_or_a_transition_the_table_would_ignore_is_refused() -> None:
     with pytest.raises(TypeError, match="on_enter_detecting"):
 
         class Exploding(FlightStateMachine):
             def on_enter_detecting(self) -> None:
                 raise RuntimeError("boom")
+
+    with pytest.raises(TypeError, match="parked"):  # a new state (a transition from one of ours would change ours)
+
+        class Parking(FlightStateMachine):
+            parked = State("Parked")
 
 
 def _at(state: str) -> FlightStateMachine:
