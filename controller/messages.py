@@ -14,8 +14,10 @@ Frames of reference (the one place that says so):
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,6 +26,18 @@ FloatArray = NDArray[np.float64]
 Vector3 = tuple[float, float, float]  # a three-vector as plain floats, where numpy's per-call cost would dominate
 
 LANDMARK_COUNT = 21
+
+
+def as_vector3(values: FloatArray | Sequence[float]) -> Vector3:
+    """A three-vector as plain floats (a tuple of them passes as it is): for per-tick code, where numpy's
+    cost per call on three numbers would be most of the work."""
+    if isinstance(values, tuple):
+        return cast(Vector3, values)
+    if isinstance(values, np.ndarray):
+        x, y, z = values.tolist()  # float64 elements come out as floats
+        return x, y, z
+    x, y, z = values
+    return float(x), float(y), float(z)
 
 
 def frozen_array(values: object, shape: tuple[int, ...] | None = None) -> FloatArray:

@@ -35,9 +35,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
-from controller.messages import FlightPhase, FloatArray, Telemetry
+from controller.messages import FlightPhase, FloatArray, Telemetry, as_vector3
 from controller.planning.quantised import HALF_CELL_MPS
 from controller.profile import SafetyProfile
 
@@ -56,15 +54,6 @@ class _Sample:
     t_s: float
     expected_mps: tuple[float, ...]  # the commanded velocity, or while a plan is flown the response nearest the report
     measured_mps: tuple[float, ...]
-
-
-def _floats(vector: Vector) -> tuple[float, ...]:
-    """A three-vector as plain floats: the guard runs every tick, where numpy's cost per call is the work."""
-    if isinstance(vector, np.ndarray):  # the estimate, the plan's reference, the commands
-        return tuple(vector.tolist())
-    if isinstance(vector, tuple):
-        return vector
-    return tuple(float(value) for value in vector)
 
 
 class FollowingGuard:
@@ -146,7 +135,7 @@ class FollowingGuard:
         if off_response:
             return off_response
         if estimate_m is not None and reference_m is not None:
-            error_m = math.dist(_floats(estimate_m), _floats(reference_m))
+            error_m = math.dist(as_vector3(estimate_m), as_vector3(reference_m))
             if error_m > s.following_error_max_m:
                 self._off_plan_since_s = self._off_plan_since_s if self._off_plan_since_s is not None else now_s
                 if now_s - self._off_plan_since_s >= s.following_hold_s:
@@ -160,7 +149,7 @@ class FollowingGuard:
             self._samples.clear()
             self._wrong_sign_reason = None
             return ""
-        commanded = _floats(commanded_mps)
+        commanded = as_vector3(commanded_mps)
         commanded_speed, measured_speed = math.hypot(*commanded), math.hypot(*measured)
         if commanded_speed >= s.following_min_command_mps and measured_speed < s.following_min_measured_mps:
             self._still_since_s = self._still_since_s if self._still_since_s is not None else now_s
@@ -278,12 +267,12 @@ class FollowingGuard:
 
 def _span(response: Response, t_s: float, late_s: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Per axis, the lowest and highest response from ``late_s`` before ``t_s`` to ``t_s`` (one value if 0)."""
-    now = _floats(response(t_s))
+    now = as_vector3(response(t_s))
     if late_s <= 0.0:
         return now, now
     low, high = list(now), list(now)
     steps = math.ceil(late_s / LATE_STEP_S)
     for k in range(1, steps + 1):
-        for axis, value in enumerate(_floats(response(t_s - late_s * k / steps))):
+        for axis, value in enumerate(as_vector3(response(t_s - late_s * k / steps))):
             low[axis], high[axis] = min(low[axis], value), max(high[axis], value)
     return tuple(low), tuple(high)

@@ -22,7 +22,7 @@ from enum import IntEnum, StrEnum
 import numpy as np
 
 from controller.flight.following import FollowingGuard, Response
-from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, is_fresh
+from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, as_vector3, is_fresh
 from controller.planning.planner import START_TOLERANCE_M
 from controller.planning.volume import box_bounds
 from controller.profile import FlightVolumeProfile, SafetyProfile
@@ -487,7 +487,7 @@ class SafetySupervisor:
         against the minimum altitude before any flight. Plain floats, and comparisons for max(d, 0.0) (the same
         value): it runs twice a tick, where calls are the cost.
         """
-        x, y, z = position_m.tolist() if isinstance(position_m, np.ndarray) else position_m
+        x, y, z = as_vector3(position_m)
         (low_x, low_y, _), (high_x, high_y, high_z) = self._walls_m
         below_x, above_x, below_y, above_y, above_z = low_x - x, x - high_x, low_y - y, y - high_y, z - high_z
         return math.hypot(

@@ -13,11 +13,10 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
-from controller.messages import FloatArray, Telemetry, Vector3
+from controller.messages import FloatArray, Telemetry, Vector3, as_vector3
 from controller.planning.identifier import TIME_TOLERANCE_S, PlantIdentifier, PlantModel
 from controller.planning.quantised import HALF_CELL_MPS, VELOCITY_STEP_MPS, beyond_cells
 from controller.profile import Profile
@@ -31,11 +30,6 @@ RELAGGED_S = 0.5  # a new time constant recomputes the lag of the commands sent 
 
 
 _ZERO: Vector3 = (0.0, 0.0, 0.0)
-
-
-def _vector(values: FloatArray | Sequence[float]) -> Vector3:
-    x, y, z = (float(value) for value in values)
-    return x, y, z
 
 
 def _plus_scaled(base: Vector3, scale: float, vector: Vector3) -> Vector3:
@@ -79,7 +73,7 @@ class PositionEstimator:
     ) -> None:
         self.identifier = identifier
         self._model = identifier.model
-        self._start_m = _vector(start_m)
+        self._start_m = as_vector3(start_m)
         self._t_s = t_s
         # Command history (at rest before the first): start times, values, the integral of the commands
         # from the estimator's start to each start, and the unit-gain lag's velocity at each start.
@@ -229,7 +223,7 @@ class PositionEstimator:
             self._z_m += reported[2] * dt_s if self._distrusted[2] else moved_m[2]
             self._t_s = t_s
         if command_mps is not None:
-            command = _vector(command_mps)
+            command = as_vector3(command_mps)
             self.identifier.command(self._t_s, np.array(command))
             if self._sent_s[-1] >= self._t_s:
                 self._sent_mps[-1] = command  # a second command at the same instant replaces the first
@@ -251,7 +245,7 @@ class PositionEstimator:
         dt_s = 0.1 if math.isinf(self._last_telemetry_s) else telemetry.t_s - self._last_telemetry_s
         self._last_telemetry_s = telemetry.t_s
         self.identifier.observe(telemetry)
-        measured = _vector(telemetry.velocity_mps)
+        measured = as_vector3(telemetry.velocity_mps)
         # A reported value v means the truth lay within v +- half a step: correct only a prediction
         # outside that cell, by how far it is outside (a quantised sensor cannot say more).
         predicted = self._modelled_velocity(telemetry.t_s)

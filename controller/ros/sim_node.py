@@ -24,13 +24,9 @@ from controller.backends import ros_convert as convert
 from controller.backends.ros_runtime import init_node, resolve
 from controller.backends.tello_units import rc_from_setpoint, telemetry_from_state
 from controller.clock import Clock, MonotonicClock
-from controller.messages import FlightPhase, Telemetry
+from controller.messages import FlightPhase, Telemetry, as_vector3
 from controller.profile import RosProfile, SimProfile
 from controller.sim.tello_physics import TelloPhysics
-
-
-def _vector(values: Any) -> tuple[float, float, float]:
-    return (float(values[0]), float(values[1]), float(values[2]))
 
 
 def _next_instant(previous_s: float, period_s: float, now_s: float) -> float:
@@ -284,8 +280,8 @@ class RosSimNode:
     def _publish_truth(self) -> None:
         with self._lock:
             self.physics.advance(self._t())
-            position = _vector(self.physics.position_m)
-            velocity = _vector(self.physics.velocity_mps)
+            position = as_vector3(self.physics.position_m)
+            velocity = as_vector3(self.physics.velocity_mps)
             message = self._odometry(position, velocity, (self.physics.yaw_deg, 0.0, 0.0), 0.0)
             self.counts["ground_truth"] += 1
         self._publish("ground_truth", message)
