@@ -28,7 +28,13 @@ from controller.perception.sources import SourceError, open_source, parse_source
 from controller.planning.plan_io import save_plan
 from controller.profile import Profile, load_profile
 from controller.report.flight_picture import FLIGHT_PICTURE_NAME, draw_flights
-from controller.report.flightlog import FLIGHT_LOG_NAME, flight_log_file, read_flight_log, refuse_earlier_log
+from controller.report.flightlog import (
+    FLIGHT_LOG_NAME,
+    flight_log_file,
+    new_run_folder,
+    read_flight_log,
+    refuse_earlier_log,
+)
 from controller.report.run_report import save_run_profile, write_run_report
 from controller.ros.viz import rviz_view
 from controller.scheduling import keep_loop_off_the_perception_core
@@ -178,7 +184,7 @@ def _run(
         refuse_to_replace(recording_file(record_dir), "a recording", "give --record a new folder, or move that one away")
     if log_dir is not None:
         refuse_earlier_log(log_dir)
-    log_dir = log_dir or DEFAULT_LOG_ROOT / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    log_dir = log_dir or new_run_folder(DEFAULT_LOG_ROOT, datetime.now(UTC).strftime("%Y%m%d-%H%M%S"))
     # Placed when the loop starts (after connecting); each frame's pose and PnP are done off the loop.
     real_clock = isinstance(clock, MonotonicClock)
     priority = profile.control.realtime_priority if real_clock else 0

@@ -32,6 +32,25 @@ def refuse_earlier_log(path: str | Path) -> None:
     )
 
 
+def new_run_folder(root: Path, stamp: str, attempts: int = 1000) -> Path:
+    """A folder of its own for a run given no ``--log``: ``root/STAMP``, or ``STAMP-2``, ``STAMP-3``, ... when
+    another run took that name (two runs started in the same second). Created here, atomically (mkdir fails on a
+    folder that exists), so no run ever writes into an earlier or a concurrent run's folder."""
+    for number in range(1, attempts + 1):
+        folder = root / (stamp if number == 1 else f"{stamp}-{number}")
+        try:
+            folder.mkdir(parents=True, exist_ok=False)
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise output_error(folder, exc) from None
+        return folder
+    raise UsageError(
+        f"cannot name a new log folder in {root}: {stamp} to {stamp}-{attempts} are all taken",
+        "give --log a new folder, or move earlier logs away",
+    )
+
+
 class FlightLogWriter:
     """Appends tick records to ``DIR/flight.jsonl`` (or the given .jsonl path)."""
 

@@ -5,13 +5,15 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from datetime import UTC, datetime, tzinfo
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from controller.cli import main
-from controller.report.flightlog import read_flight_log
+from controller.errors import UsageError
+from controller.report.flightlog import new_run_folder, read_flight_log
 
 
 def full_script_recording(tmp_path: Path) -> Path:
@@ -221,3 +223,35 @@ def test_that_the_summary_line_says_never_took_off_for_a_refused_takeoff_and_lan
     captured = capsys.readouterr()
     assert json.loads(captured.out.strip().splitlines()[-1])["took_off"] is True
     assert "(landed by command, exit 0)" in captured.err
+
+
+def test_that_two_runs_started_in_the_same_second_without_log_get_a_folder_each(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    recording = full_script_recording(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    frozen = datetime(2026, 5, 4, 3, 2, 1, tzinfo=UTC)
+
+    class FrozenClock(datetime):
+        @classmethod
+        def now(cls, tz: tzinfo | None = None) -> datetime:
+            return frozen
+
+    monkeypatch.setattr("controller.flight.run.datetime", FrozenClock)
+    run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report", "--json-summary"]
+    logs = []
+    for _ in range(3):
+        capsys.readouterr()
+        assert main(run) == 0
+        logs.append(json.loads(capsys.readouterr().out.strip().splitlines()[-1])["flight_log"])
+    root = Path("handpilot-logs")
+    assert logs == [str(root / name / "flight.jsonl") for name in ("20260504-030201", "20260504-030201-2",
+                                                                  "20260504-030201-3")]  # fmt: skip
+    first = read_flight_log(logs[0])
+    assert all(len(read_flight_log(log)) == len(first) > 0 for log in logs)  # none written over by a later run
+
+
+def test_that_a_file_where_the_log_root_belongs_is_a_clear_error(tmp_path: Path) -> None:
+    (tmp_path / "handpilot-logs").write_text("not a folder", encoding="utf-8")
+    with pytest.raises(UsageError, match=r"cannot write .*handpilot-logs"):
+        new_run_folder(tmp_path / "handpilot-logs", "20260504-030201")
