@@ -100,7 +100,7 @@ class PositionEstimator:
     def _refresh_model(self) -> None:
         """Take up the identifier's latest model; a new time constant re-lags the recent commands."""
         model = self.identifier.model
-        if model == self._model:
+        if model is self._model or model == self._model:  # mostly the same object: no field compared
             return
         if model.time_constant_s != self._model.time_constant_s:
             oldest_flown_s = self._t_s - max(model.delay_s, self._model.delay_s) - RELAGGED_S
@@ -124,8 +124,9 @@ class PositionEstimator:
     def observe(self, now_s: float, telemetry: Telemetry | None) -> FloatArray:
         """The tick's update: carry the model to the telemetry's time, fold it in, carry on to ``now_s``."""
         self._refresh_model()
-        if telemetry is not None:
-            self.propagate(min(max(telemetry.t_s, self._t_s), now_s))
+        if telemetry is not None:  # min(max(...)) by comparisons that pick as they pick: it runs every tick
+            sampled_s = self._t_s if self._t_s > telemetry.t_s else telemetry.t_s
+            self.propagate(now_s if now_s < sampled_s else sampled_s)
             self.correct(telemetry)
         self.propagate(now_s)
         return self.position_m
@@ -165,20 +166,23 @@ class PositionEstimator:
 
     def _position(self) -> Vector3:
         _, displacement = self._unit_model(self._t_s)
-        gain, start, offset = self.model.velocity_gain, self._start_m, self._bias_displacement_m
+        gain, start, offset = self._model.velocity_gain, self._start_m, self._bias_displacement_m
         return (
             start[0] + gain * displacement[0] + offset[0],
             start[1] + gain * displacement[1] + offset[1],
             self._z_m,
         )
 
-    def predicted_m(self, horizon_s: float) -> FloatArray:
-        """Where the commands already sent take the drone ``horizon_s`` from now (no new command)."""
+    def predicted_m(self, horizon_s: float) -> Vector3:
+        """Where the commands already sent take the drone ``horizon_s`` from now (no new command), as plain floats."""
         _, now = self._unit_model(self._t_s)
         _, ahead = self._unit_model(self._t_s + horizon_s)
-        gain, here = self.model.velocity_gain, self._position()
-        drift = (self._bias_mps[0] * horizon_s, self._bias_mps[1] * horizon_s, 0.0 * horizon_s)
-        return np.array([here[axis] + gain * (ahead[axis] - now[axis]) + drift[axis] for axis in range(3)])
+        gain, here, bias = self._model.velocity_gain, self._position(), self._bias_mps
+        return (
+            here[0] + gain * (ahead[0] - now[0]) + bias[0] * horizon_s,
+            here[1] + gain * (ahead[1] - now[1]) + bias[1] * horizon_s,
+            here[2] + gain * (ahead[2] - now[2]) + 0.0 * horizon_s,
+        )
 
     def modelled_velocity_mps(self, t_s: float) -> FloatArray:
         """The velocity the commands sent should produce at ``t_s`` (the identified model, the learnt residual)."""
@@ -186,41 +190,53 @@ class PositionEstimator:
 
     def _modelled_velocity(self, t_s: float) -> Vector3:
         model_mps, _ = self._unit_model(t_s)
-        gain, bias = self.model.velocity_gain, self._bias_mps
+        gain, bias = self._model.velocity_gain, self._bias_mps
         return gain * model_mps[0] + bias[0], gain * model_mps[1] + bias[1], gain * model_mps[2] + bias[2]
 
     def command_bounds(
-        self, dt_s: float, max_velocity_mps: FloatArray, lead_s: float = 0.0
-    ) -> tuple[FloatArray, FloatArray]:
-        """The command range (per axis) whose modelled response stays within +-max_velocity.
+        self, dt_s: float, max_velocity_mps: Vector3, lead_s: float = 0.0
+    ) -> tuple[Vector3, Vector3]:
+        """The command range (per axis, lowest and highest, plain floats) whose modelled response stays within
+        +-max_velocity.
 
         The command sent now is flown from ``lead_s`` ahead (the delay) for ``dt_s``; through the lag
         a command may exceed the speed it produces: this bounds the speed, not the command.
         """
-        model = self.model
+        model = self._model
         alpha = 1.0 - math.exp(-dt_s / model.time_constant_s)
-        start_mps, _ = self._unit_model(self._t_s + lead_s)
-        limit = np.asarray(max_velocity_mps) / model.velocity_gain
-        start = np.array(start_mps)
-        low = start + (-limit - start) / alpha
-        high = start + (limit - start) / alpha
+        start, _ = self._unit_model(self._t_s + lead_s)
+        gain = model.velocity_gain
+        limit = (max_velocity_mps[0] / gain, max_velocity_mps[1] / gain, max_velocity_mps[2] / gain)
+        low = (
+            start[0] + (-limit[0] - start[0]) / alpha,
+            start[1] + (-limit[1] - start[1]) / alpha,
+            start[2] + (-limit[2] - start[2]) / alpha,
+        )
+        high = (
+            start[0] + (limit[0] - start[0]) / alpha,
+            start[1] + (limit[1] - start[1]) / alpha,
+            start[2] + (limit[2] - start[2]) / alpha,
+        )
         return low, high
 
     def propagate(self, t_s: float, command_mps: FloatArray | None = None) -> None:
         dt_s = t_s - self._t_s
         if dt_s > 0.0:
             _, displacement = self._unit_model(t_s)
-            gain, before, reported = self.model.velocity_gain, self._last_displacement_m, self._reported_mps
-            moved_m = [gain * (displacement[axis] - before[axis]) for axis in range(3)]
+            gain, before, reported = self._model.velocity_gain, self._last_displacement_m, self._reported_mps
+            moved_x = gain * (displacement[0] - before[0])
+            moved_y = gain * (displacement[1] - before[1])
+            moved_z = gain * (displacement[2] - before[2])
             self._last_displacement_m = displacement
             # Where the model is not believed (see ``correct``), the reported velocity carries the estimate.
-            bias_step = [
-                reported[axis] * dt_s - moved_m[axis] if self._distrusted[axis] else self._bias_mps[axis] * dt_s
-                for axis in range(2)  # z: see below
-            ]
+            (distrust_x, distrust_y, distrust_z), bias = self._distrusted, self._bias_mps
             offset = self._bias_displacement_m
-            self._bias_displacement_m = (offset[0] + bias_step[0], offset[1] + bias_step[1], offset[2] + 0.0 * dt_s)
-            self._z_m += reported[2] * dt_s if self._distrusted[2] else moved_m[2]
+            self._bias_displacement_m = (
+                offset[0] + (reported[0] * dt_s - moved_x if distrust_x else bias[0] * dt_s),
+                offset[1] + (reported[1] * dt_s - moved_y if distrust_y else bias[1] * dt_s),
+                offset[2] + 0.0 * dt_s,  # z: see below
+            )
+            self._z_m += reported[2] * dt_s if distrust_z else moved_z
             self._t_s = t_s
         if command_mps is not None:
             command = as_vector3(command_mps)
@@ -245,7 +261,7 @@ class PositionEstimator:
         dt_s = 0.1 if math.isinf(self._last_telemetry_s) else telemetry.t_s - self._last_telemetry_s
         self._last_telemetry_s = telemetry.t_s
         self.identifier.observe(telemetry)
-        measured = as_vector3(telemetry.velocity_mps)
+        measured = telemetry.velocity_mps  # plain floats already
         # A reported value v means the truth lay within v +- half a step: correct only a prediction
         # outside that cell, by how far it is outside (a quantised sensor cannot say more).
         predicted = self._modelled_velocity(telemetry.t_s)

@@ -8,7 +8,6 @@ Gaussian); the estimator's residual and the following guard read the cells' ends
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
@@ -18,10 +17,22 @@ VELOCITY_STEP_MPS = 0.1  # the Tello reports vgx/vgy/vgz in whole dm/s
 HALF_CELL_MPS = 0.5 * VELOCITY_STEP_MPS
 
 
-def beyond_cells(predicted: Sequence[float], reported: Sequence[float], half_cell_mps: float) -> Vector3:
+def beyond_cells(predicted: Vector3, reported: Vector3, half_cell_mps: float) -> Vector3:
     """How far each predicted value lies outside its report's cell (``reported`` +- ``half_cell_mps``), signed."""
-    x, y, z = (p - min(max(p, r - half_cell_mps), r + half_cell_mps) for p, r in zip(predicted, reported, strict=True))
-    return x, y, z
+    return (
+        _beyond(predicted[0], reported[0], half_cell_mps),
+        _beyond(predicted[1], reported[1], half_cell_mps),
+        _beyond(predicted[2], reported[2], half_cell_mps),
+    )
+
+
+def _beyond(predicted: float, reported: float, half_cell_mps: float) -> float:
+    """``predicted - min(max(predicted, low), high)`` for the cell [low, high], by comparisons that pick as max()
+    and min() pick (the same value, signed zeros included): it runs six times a telemetry sample."""
+    low, high = reported - half_cell_mps, reported + half_cell_mps
+    inside = low if low > predicted else predicted
+    inside = high if high < inside else inside
+    return predicted - inside
 
 
 def log_phi(z: FloatArray) -> FloatArray:

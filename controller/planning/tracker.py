@@ -123,7 +123,8 @@ class ClosedLoopTracker:
         self._max_correction_mps = control.max_correction_mps
         # The learned gain can be a few per cent low (seen: 5 %); the guard keeps the flown speed
         # within the limit then too.
-        self._max_velocity_mps = np.array(profile.limits.max_velocity_mps) / GAIN_GUARD
+        x, y, z = (np.array(profile.limits.max_velocity_mps) / GAIN_GUARD).tolist()
+        self._max_velocity_mps: Vector3 = (x, y, z)
 
     def start(self, t_s: float) -> None:
         self._clock.start_s = t_s
@@ -134,9 +135,8 @@ class ClosedLoopTracker:
         # middle of that, the feedback at its start (both refuse a step before start()).
         velocity, acceleration = self._clock.motion(t_s + model.delay_s + 0.5 * self._plan.dt_s)
         position = self._clock.position(t_s + model.delay_s)
-        predicted = estimator.predicted_m(model.delay_s).tolist()
-        low_mps, high_mps = estimator.command_bounds(self._plan.dt_s, self._max_velocity_mps, model.delay_s)
-        low, high = low_mps.tolist(), high_mps.tolist()
+        predicted = estimator.predicted_m(model.delay_s)
+        low, high = estimator.command_bounds(self._plan.dt_s, self._max_velocity_mps, model.delay_s)
         limit = self._max_correction_mps
         command = [0.0, 0.0, 0.0]
         for axis in range(3):

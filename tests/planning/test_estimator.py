@@ -99,7 +99,7 @@ def test_that_the_flown_model_moves_at_a_bounded_rate_and_stays_in_bounds() -> N
 
 def test_that_command_bounds_let_the_lag_be_driven_without_flying_past_the_limit() -> None:
     estimator = PositionEstimator(np.zeros(3), 0.0, PlantIdentifier(PlantModel(0.8, 0.25, 0.0)))
-    low, high = estimator.command_bounds(0.05, np.array([0.5, 0.5, 0.4]))
+    low, high = map(np.array, estimator.command_bounds(0.05, (0.5, 0.5, 0.4)))
     assert np.all(high > 0.5 / 0.8) and np.all(low < -0.5 / 0.8)  # from rest a command may exceed the limit
     alpha = 1 - np.exp(-0.05 / 0.25)
     assert np.allclose(0.8 * alpha * high, [0.5, 0.5, 0.4])  # ... by exactly what the lag absorbs in one tick
