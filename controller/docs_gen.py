@@ -150,7 +150,8 @@ during a takeoff that no telemetry showed leaving the floor ends the run as a re
 `takeoff refused`, or `takeoff refused: battery low` when the drone refused for its battery): it never flew.
 What the user reads then says so: a takeoff the drone refused (its reply) or did not carry out (fresh telemetry
 still on the ground) prints `takeoff refused: WHY`, not `FAILSAFE: ...`; the flight log's trip transition and
-verdict keep the guard's finding (`takeoff failed: ...`).
+verdict keep the guard's finding (`takeoff failed: ...`); the report shows a `takeoff refused` event and state band, no
+failsafe (docs/view.md).
 
 {table}
 """

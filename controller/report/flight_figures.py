@@ -199,6 +199,7 @@ STATE_COLOURS = {
     "hover": "#5a9bd4",
     "landing": "#8a949e",
     "failsafe": "#d7263d",
+    TAKEOFF_REFUSED: EVENT_STYLE[TAKEOFF_REFUSED]["color"],
 }
 
 

@@ -8,7 +8,7 @@ what is known of where it went) and, in the simulator, also its true position.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,7 +18,7 @@ import numpy as np
 from controller.messages import FloatArray
 from controller.planning.volume import box_bounds
 from controller.profile import Profile
-from controller.report.flight_events import flight_events
+from controller.report.flight_events import flight_events, shown_states
 from controller.report.flight_figures import Traces, Volume, figure_3d
 from controller.report.plots import save_figure
 from controller.states import AIRBORNE_STATES
@@ -54,27 +54,35 @@ def _positions(records: Sequence[dict[str, Any]], key: str) -> tuple[FloatArray,
     return np.array([r["t_s"] for r in kept], dtype=float), np.array([r[key] for r in kept], dtype=float).reshape(-1, 3)
 
 
-def _runs(records: Sequence[dict[str, Any]], belongs: Callable[[dict[str, Any]], bool]) -> list[list[dict[str, Any]]]:
-    """The maximal runs of consecutive records for which ``belongs`` holds."""
+def _runs(records: Sequence[dict[str, Any]], belongs: Sequence[bool]) -> list[list[dict[str, Any]]]:
+    """The maximal runs of consecutive records whose ``belongs`` flag (one per record) is set."""
     runs: list[list[dict[str, Any]]] = []
     inside = False
-    for record in records:
-        if belongs(record):
+    for record, flag in zip(records, belongs, strict=True):
+        if flag:
             if not inside:
                 runs.append([])
             runs[-1].append(record)
-        inside = belongs(record)
+        inside = flag
     return runs
+
+
+def _airborne(records: Sequence[dict[str, Any]]) -> list[list[dict[str, Any]]]:
+    """The stretches of ticks in the air; a takeoff refused is none (it never left the ground)."""
+    return _runs(records, [state in AIRBORNE_STATES for state in shown_states(records)])
+
+
+def _planned(records: Sequence[dict[str, Any]]) -> list[list[dict[str, Any]]]:
+    """The stretches of ticks that fly a plan's reference."""
+    return _runs(records, [r.get("reference_m") is not None for r in records])
 
 
 def flights(records: Sequence[dict[str, Any]]) -> list[Flight]:
     """Every flight in a run's tick records, in order (a flight: consecutive ticks in airborne states)."""
     found = []
-    for stretch in _runs(records, lambda r: r["state"] in AIRBORNE_STATES):
+    for stretch in _airborne(records):
         truth = any(r.get("truth_m") is not None for r in stretch)
-        plans = tuple(
-            _positions(run, "reference_m") for run in _runs(stretch, lambda r: r.get("reference_m") is not None)
-        )
+        plans = tuple(_positions(run, "reference_m") for run in _planned(stretch))
         flown_t_s, flown_m = _positions(stretch, "truth_m" if truth else "estimate_m")
         found.append(Flight(plans, flown_t_s, flown_m, truth))
     return found
@@ -92,11 +100,11 @@ def _joined(parts: Sequence[FloatArray]) -> FloatArray:
 
 def traces(records: Sequence[dict[str, Any]]) -> Traces:
     """Plans, flown estimate and truth (every flight) and the events of a run's tick records."""
-    stretches = _runs(records, lambda r: r["state"] in AIRBORNE_STATES)
+    stretches = _airborne(records)
     plans = tuple(
         plan
         for stretch in stretches
-        for run in _runs(stretch, lambda r: r.get("reference_m") is not None)
+        for run in _planned(stretch)
         if len(plan := _positions(run, "reference_m")[1]) >= 2
     )
     estimate = _joined([_positions(s, "estimate_m")[1] for s in stretches])

@@ -23,7 +23,7 @@ import numpy as np
 from controller.errors import UsageError, output_error
 from controller.messages import FloatArray
 from controller.profile import Profile, load_profile, validate_profile
-from controller.report.flight_events import FlightEvent
+from controller.report.flight_events import FlightEvent, shown_states
 from controller.report.flight_figures import Series, figure_3d, figure_projections, figure_timelines, svg_text
 from controller.report.flight_picture import traces, volume_of
 from controller.report.flightlog import FLIGHT_LOG_NAME, flight_log_file, read_flight_log
@@ -91,7 +91,7 @@ def series_of(records: Sequence[dict[str, Any]], profile: Profile, events: Seque
         battery_pct=_telemetry(records, "battery_pct"),
         battery_land_pct=profile.safety.battery_land_pct,
         height_m=_telemetry(records, "height_m"),
-        states=[r["state"] for r in records],
+        states=shown_states(records),
         poses=[g["pose"] for g in gestures],
         held=[g["held"] for g in gestures],
         commands=[(float(t), g["command"]) for t, g in zip(t_s, gestures, strict=True) if g["started"] and g["command"]],
@@ -106,9 +106,9 @@ def _rms(values: FloatArray) -> float | None:
 
 def _facts(records: Sequence[dict[str, Any]], series: Series, summary: dict[str, Any] | None) -> list[tuple[str, str]]:
     visited: list[str] = []
-    for r in records:
-        if r["state"] not in visited:
-            visited.append(r["state"])
+    for state in series.states:
+        if state not in visited:
+            visited.append(state)
     facts = [
         ("ticks", f"{len(records)} ({series.t_s[-1]:.1f} s)"),
         ("states", " → ".join(visited)),

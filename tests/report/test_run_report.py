@@ -16,7 +16,7 @@ from controller.flight.daemon import EXIT_FAILSAFE, RunSummary, run_daemon
 from controller.perception.camera import CameraModel
 from controller.perception.replay_feed import ReplayFeed
 from controller.profile import Profile
-from controller.report.flight_events import flight_events
+from controller.report.flight_events import flight_events, shown_states
 from controller.report.flight_picture import draw_flights, traces
 from controller.report.flightlog import read_flight_log
 from controller.report.run_report import save_run_profile, write_run_report
@@ -209,3 +209,11 @@ def test_that_a_takeoff_the_drone_refused_is_reported_as_refused_not_as_a_failsa
     text = write_run_report(log).read_text()
     assert "FAILSAFE" not in text and "<td>takeoff refused</td>" in text and "never left the ground" in text
     assert "motor stop" in text
+    # The state timeline shows it as what it was: no executing or failsafe band, nothing drawn as a flight.
+    shown = shown_states(records)
+    assert {r["state"] for r in records} >= {"executing", "failsafe"}  # what the state machine went through
+    assert "failsafe" not in shown and "executing" not in shown and "takeoff refused" in shown
+    assert shown[-1] == records[-1]["state"] == "idle"
+    assert "<td>idle → detecting → confirm → takeoff refused</td>" in text
+    assert "Nothing flew in this run." in text
+    assert draw_flights(records, tmp_path / "refused.png", title="refused") is None
