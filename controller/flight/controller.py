@@ -36,7 +36,9 @@ from controller.messages import (
     HandReading,
     Pose,
     Telemetry,
+    Vector3,
     VelocitySetpoint,
+    as_vector3,
 )
 from controller.planning.estimator import PositionEstimator, flight_estimator, prior_model
 from controller.planning.identifier import PlantIdentifier, PlantModel
@@ -66,6 +68,7 @@ P = ParamSpec("P")
 T = TypeVar("T")
 EXECUTING = str(FlightStateMachine.executing.id)  # the state ids the tick compares with, read once
 IDLE = str(FlightStateMachine.idle.id)
+AT_REST: Vector3 = (0.0, 0.0, 0.0)
 HOVER_REACHED_FRACTION = 0.8  # of the takeoff height: when the tracker may start after takeoff
 
 
@@ -106,8 +109,8 @@ class TickOutput:
     command: DroneCommand
     verdict: SafetyVerdict
     transitions: tuple[Transition, ...]
-    estimate_m: FloatArray | None
-    reference_m: FloatArray | None = None  # where the plan wants the drone now (executing only)
+    estimate_m: Vector3 | None
+    reference_m: Vector3 | None = None  # where the plan wants the drone now (executing only)
     plan_elapsed_s: float | None = None  # time since the plan being tracked started (executing only)
     frame_age_s: float | None = None  # how old the hand frame this tick acted on was (capture to command)
     messages: tuple[str, ...] = ()
@@ -215,7 +218,7 @@ class FlightController:
         self._flight: _Flight | None = None
         self._confirm_entered_s = 0.0
         self._last_command_s: float | None = None
-        self._sent_mps = np.zeros(3)
+        self._sent_mps: Vector3 = AT_REST  # what the backend last sent, right, forward, up
         self._transitions_reported = 0
         self._run = _RunState()
         m = FlightStateMachine
@@ -296,7 +299,9 @@ class FlightController:
             verdict=verdict,
             transitions=self._take_transitions(),
             # The tick's estimate, unless the tick made a new estimator (a takeoff): nothing else moves it in between.
-            estimate_m=estimate if self.estimator is estimator or self.estimator is None else self.estimator.position_m,
+            estimate_m=estimate
+            if self.estimator is estimator or self.estimator is None
+            else as_vector3(self.estimator.position_m),
             reference_m=reference_m,
             plan_elapsed_s=None if tracking is None else now_s - tracking.started_s,
             frame_age_s=None if hand is None else now_s - hand.t_s,
@@ -309,15 +314,15 @@ class FlightController:
     def command_sent(self, now_s: float, command: DroneCommand, sent: VelocitySetpoint | None) -> None:
         """What the backend really did with this tick's command: the estimator models that, not the wish."""
         if command.action is Action.VELOCITY and sent is not None:
-            self._sent_mps = sent.as_array()
+            self._sent_mps = (sent.right_mps, sent.forward_mps, sent.up_mps)
         elif command.action is not Action.NONE:
-            self._sent_mps = np.zeros(3)  # takeoff, land and emergency end any rc command
+            self._sent_mps = AT_REST  # takeoff, land and emergency end any rc command
         else:
             return
         if self.estimator is not None:
             self.estimator.command_sent(now_s, self._sent_mps)
 
-    def _estimate(self, now_s: float, telemetry: Telemetry | None) -> FloatArray | None:
+    def _estimate(self, now_s: float, telemetry: Telemetry | None) -> Vector3 | None:
         """The one position estimate, updated to ``now_s``; it starts at the first telemetry, on the ground."""
         if self.estimator is None:
             if telemetry is None:

@@ -13,11 +13,12 @@ from typing import Any
 
 import numpy as np
 
-from controller.messages import FloatArray, VelocitySetpoint
+from controller.messages import FloatArray, Vector3, VelocitySetpoint, frozen_array
 from controller.planning.volume import outside_box
 from controller.profile import Profile
 
 LIMIT_TOLERANCE = 0.05  # a flown speed counts as a violation above (1 + this) x the axis limit
+_UNKNOWN = frozen_array(np.full(3, np.nan))  # a row's truth (or estimate) where there is none
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,22 +109,21 @@ class TrackingRecorder:
     def add(
         self,
         plan_elapsed_s: float | None,
-        reference_m: FloatArray | None,
+        reference_m: Vector3 | None,
         truth_m: FloatArray | None,
         truth_velocity_mps: FloatArray | None,
-        estimate_m: FloatArray | None,
+        estimate_m: Vector3 | None,
         sent: VelocitySetpoint | None,
     ) -> None:
         if plan_elapsed_s is None or reference_m is None:
             return
-        unknown = np.full(3, np.nan)
         self._rows.append(
             (
                 plan_elapsed_s,
                 np.array(reference_m, dtype=np.float64),
-                unknown if truth_m is None else np.array(truth_m, dtype=np.float64),
-                unknown if truth_velocity_mps is None else np.array(truth_velocity_mps, dtype=np.float64),
-                unknown if estimate_m is None else np.array(estimate_m, dtype=np.float64),
+                _UNKNOWN if truth_m is None else np.array(truth_m, dtype=np.float64),
+                _UNKNOWN if truth_velocity_mps is None else np.array(truth_velocity_mps, dtype=np.float64),
+                _UNKNOWN if estimate_m is None else np.array(estimate_m, dtype=np.float64),
                 np.zeros(3) if sent is None else sent.as_array(),
             )
         )

@@ -32,18 +32,17 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 
-from controller.messages import FlightPhase, FloatArray, Telemetry, as_vector3
+from controller.messages import FlightPhase, Telemetry, Vector3
 from controller.planning.quantised import HALF_CELL_MPS
 from controller.profile import SafetyProfile
 
 AXES = ("right", "forward", "up")
 
 
-Vector = Sequence[float] | FloatArray
-Response = Callable[[float], Vector]  # the velocity the commands sent should produce at a time
+Response = Callable[[float], Vector3]  # the velocity the commands sent should produce at a time
 LINK_MEMORY_S = 2.0  # a gap in the state stream widens the judged response for this long (telemetry time)
 LATE_STEP_S = 0.05  # the response is read this often across the late span (a first-order lag between)
 REGULAR_GAPS = 20  # the state stream's usual period: the median of this many recent gaps
@@ -94,9 +93,9 @@ class FollowingGuard:
         now_s: float,
         telemetry: Telemetry | None,
         fresh: bool,
-        estimate_m: FloatArray | None,
-        reference_m: FloatArray | None,
-        commanded_mps: FloatArray | None,
+        estimate_m: Vector3 | None,
+        reference_m: Vector3 | None,
+        commanded_mps: Vector3 | None,
         response: Response | None = None,
     ) -> tuple[str, str] | None:
         """``("hover" | "land", reason)`` once tripped, else None. Call every tick while airborne.
@@ -119,9 +118,9 @@ class FollowingGuard:
         now_s: float,
         telemetry: Telemetry | None,
         fresh: bool,
-        estimate_m: FloatArray | None,
-        reference_m: FloatArray | None,
-        commanded_mps: FloatArray | None,
+        estimate_m: Vector3 | None,
+        reference_m: Vector3 | None,
+        commanded_mps: Vector3 | None,
         response: Response | None,
     ) -> str:
         s = self.safety
@@ -135,7 +134,7 @@ class FollowingGuard:
         if off_response:
             return off_response
         if estimate_m is not None and reference_m is not None:
-            error_m = math.dist(as_vector3(estimate_m), as_vector3(reference_m))
+            error_m = math.dist(estimate_m, reference_m)
             if error_m > s.following_error_max_m:
                 self._off_plan_since_s = self._off_plan_since_s if self._off_plan_since_s is not None else now_s
                 if now_s - self._off_plan_since_s >= s.following_hold_s:
@@ -149,7 +148,7 @@ class FollowingGuard:
             self._samples.clear()
             self._wrong_sign_reason = None
             return ""
-        commanded = as_vector3(commanded_mps)
+        commanded = commanded_mps
         commanded_speed, measured_speed = math.hypot(*commanded), math.hypot(*measured)
         if commanded_speed >= s.following_min_command_mps and measured_speed < s.following_min_measured_mps:
             self._still_since_s = self._still_since_s if self._still_since_s is not None else now_s
@@ -179,7 +178,7 @@ class FollowingGuard:
         while self._late and t_s - self._late[0][0] > LINK_MEMORY_S:
             self._late.popleft()
 
-    def _off_response(self, t_s: float, reported: tuple[float, ...], response: Response | None) -> str:
+    def _off_response(self, t_s: float, reported: Vector3, response: Response | None) -> str:
         """The ``reported`` velocity (telemetry time ``t_s``) far outside its cell from the commands' response.
 
         Judged once per state packet; off for ``following_velocity_hold_s`` of telemetry time trips it."""
@@ -190,15 +189,21 @@ class FollowingGuard:
         if t_s == self._judged_s:
             return ""  # the same report again: no new evidence either way
         self._judged_s = t_s
-        late_s = max((late for _, late in self._late), default=0.0)
+        late_s = max(late for _, late in self._late) if self._late else 0.0
         low, high = _span(response, t_s, late_s)
-        self._nearest_response = tuple(min(max(r, lo), hi) for lo, hi, r in zip(low, high, reported, strict=True))
-        beyond = [
-            max(lo - (r + HALF_CELL_MPS), (r - HALF_CELL_MPS) - hi, 0.0)
-            for lo, hi, r in zip(low, high, reported, strict=True)
-        ]
-        axis = beyond.index(max(beyond))
-        if beyond[axis] <= s.following_velocity_error_mps:
+        (near_x, beyond_x), (near_y, beyond_y), (near_z, beyond_z) = (
+            _against_span(reported[0], low[0], high[0]),
+            _against_span(reported[1], low[1], high[1]),
+            _against_span(reported[2], low[2], high[2]),
+        )
+        self._nearest_response = (near_x, near_y, near_z)
+        # the first axis furthest beyond, as beyond.index(max(beyond)) would find it
+        axis, worst = 0, beyond_x
+        if beyond_y > worst:
+            axis, worst = 1, beyond_y
+        if beyond_z > worst:
+            axis, worst = 2, beyond_z
+        if worst <= s.following_velocity_error_mps:
             self._off_response_since_s = None
             return ""
         opposed = abs(reported[axis]) > HALF_CELL_MPS and (
@@ -265,14 +270,25 @@ class FollowingGuard:
         return reason
 
 
-def _span(response: Response, t_s: float, late_s: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+def _span(response: Response, t_s: float, late_s: float) -> tuple[Vector3, Vector3]:
     """Per axis, the lowest and highest response from ``late_s`` before ``t_s`` to ``t_s`` (one value if 0)."""
-    now = as_vector3(response(t_s))
+    now = response(t_s)
     if late_s <= 0.0:
         return now, now
     low, high = list(now), list(now)
     steps = math.ceil(late_s / LATE_STEP_S)
     for k in range(1, steps + 1):
-        for axis, value in enumerate(as_vector3(response(t_s - late_s * k / steps))):
+        for axis, value in enumerate(response(t_s - late_s * k / steps)):
             low[axis], high[axis] = min(low[axis], value), max(high[axis], value)
-    return tuple(low), tuple(high)
+    return (low[0], low[1], low[2]), (high[0], high[1], high[2])
+
+
+def _against_span(reported: float, low: float, high: float) -> tuple[float, float]:
+    """The response in [low, high] nearest ``reported``, and how far the span lies beyond the report's cell
+    (0 where they meet): ``min(max(reported, low), high)`` and ``max(low - (reported + half a cell), (reported -
+    half a cell) - high, 0.0)`` by comparisons that pick as min() and max() pick (the same values)."""
+    nearest = low if low > reported else reported
+    nearest = high if high < nearest else nearest
+    below, above = low - (reported + HALF_CELL_MPS), (reported - HALF_CELL_MPS) - high
+    beyond = above if above > below else below
+    return nearest, 0.0 if beyond < 0.0 else beyond

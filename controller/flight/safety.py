@@ -22,7 +22,7 @@ from enum import IntEnum, StrEnum
 import numpy as np
 
 from controller.flight.following import FollowingGuard, Response
-from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, as_vector3, is_fresh
+from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, Vector3, as_vector3, is_fresh
 from controller.planning.planner import START_TOLERANCE_M
 from controller.planning.volume import box_bounds
 from controller.profile import FlightVolumeProfile, SafetyProfile
@@ -208,7 +208,7 @@ class SafetyInputs:
 
     airborne: bool  # the drone is, or may be, in the air
     telemetry: Telemetry | None
-    estimate_m: FloatArray | None = None  # the flight's one position estimate
+    estimate_m: Vector3 | None = None  # the flight's one position estimate
     interrupts: int = 0  # SIGINT/SIGTERM received so far
     last_command_s: float | None = None  # when the backend last got any command
     flying: bool = False  # in the air under our control: a land can still be commanded
@@ -217,8 +217,8 @@ class SafetyInputs:
     land_sent_s: float | None = None  # landing (or failsafe): when the land or emergency was sent
     land_owed: bool = False  # a failed command between ticks sent no land of its own
     command_failed: str = ""  # why the backend failed a command since the last tick ("" if it did not)
-    reference_m: FloatArray | None = None  # executing: where the plan wants the drone now
-    commanded_mps: FloatArray | None = None  # the last velocity the backend sent
+    reference_m: Vector3 | None = None  # executing: where the plan wants the drone now
+    commanded_mps: Vector3 | None = None  # the last velocity the backend sent
     response_mps: Response | None = None  # the velocity the commands sent should produce, at a given time
 
 
@@ -455,7 +455,7 @@ class SafetySupervisor:
             return f"assumed down: no telemetry {self.safety.land_timeout_s:g} s after landing"
         return ""
 
-    def _geofence_finding(self, estimate_m: FloatArray, telemetry: Telemetry | None, fresh: bool) -> Finding | None:
+    def _geofence_finding(self, estimate_m: Vector3, telemetry: Telemetry | None, fresh: bool) -> Finding | None:
         """Land when the estimate is outside the volume, or will be once a stop takes effect.
 
         The drone answers a new command only after its response lag, so the position that counts is the
@@ -463,15 +463,14 @@ class SafetySupervisor:
         ``flight_volume.margin_m`` inside the walls and brake towards their extremes, which kept that
         lookahead at least 8 cm inside the box on every planned flight measured (docs/realtime.md).
         """
-        estimate = estimate_m.tolist()  # plain floats: numpy's cost per call on three numbers is the work here
-        breach_m = self.geofence_breach_m(estimate)
+        breach_m = self._breach_m(*estimate_m)
         if breach_m > 0.0:
             return self._finding(Guard.GEOFENCE, f"outside the flight volume by {breach_m:.2f} m")
         if telemetry is None or not fresh:
             return None
         lookahead_s = self.safety.geofence_lookahead_s
-        (x, y, z), (vx, vy, vz) = estimate, telemetry.velocity_mps
-        ahead_breach_m = self.geofence_breach_m((x + vx * lookahead_s, y + vy * lookahead_s, z + vz * lookahead_s))
+        (x, y, z), (vx, vy, vz) = estimate_m, telemetry.velocity_mps
+        ahead_breach_m = self._breach_m(x + vx * lookahead_s, y + vy * lookahead_s, z + vz * lookahead_s)
         if ahead_breach_m > 0.0:
             return self._finding(
                 Guard.GEOFENCE_AHEAD,
@@ -484,10 +483,13 @@ class SafetySupervisor:
         """How far ``position_m`` lies outside the flight volume's walls and ceiling (0 inside).
 
         The floor is not a breach here: takeoff and landing pass through it, and plans are checked
-        against the minimum altitude before any flight. Plain floats, and comparisons for max(d, 0.0) (the same
-        value): it runs twice a tick, where calls are the cost.
+        against the minimum altitude before any flight.
         """
-        x, y, z = as_vector3(position_m)
+        return self._breach_m(*as_vector3(position_m))
+
+    def _breach_m(self, x: float, y: float, z: float) -> float:
+        """``geofence_breach_m`` of plain floats, with comparisons for max(d, 0.0) (the same value): it runs twice
+        a tick, where calls are the cost."""
         (low_x, low_y, _), (high_x, high_y, high_z) = self._walls_m
         below_x, above_x, below_y, above_y, above_z = low_x - x, x - high_x, low_y - y, y - high_y, z - high_z
         return math.hypot(

@@ -121,17 +121,18 @@ class PositionEstimator:
         """The time the model has been carried to."""
         return self._t_s
 
-    def observe(self, now_s: float, telemetry: Telemetry | None) -> FloatArray:
-        """The tick's update: carry the model to the telemetry's time, fold it in, carry on to ``now_s``."""
+    def observe(self, now_s: float, telemetry: Telemetry | None) -> Vector3:
+        """The tick's update: carry the model to the telemetry's time, fold it in, carry on to ``now_s``;
+        returns the position then, as plain floats (``position_m`` as the tick's stages read it)."""
         self._refresh_model()
         if telemetry is not None:  # min(max(...)) by comparisons that pick as they pick: it runs every tick
             sampled_s = self._t_s if self._t_s > telemetry.t_s else telemetry.t_s
             self.propagate(now_s if now_s < sampled_s else sampled_s)
             self.correct(telemetry)
         self.propagate(now_s)
-        return self.position_m
+        return self._position()
 
-    def command_sent(self, t_s: float, command_mps: FloatArray) -> None:
+    def command_sent(self, t_s: float, command_mps: Vector3) -> None:
         """The backend sent ``command_mps`` at ``t_s``; the model flies it from one delay on."""
         self.propagate(t_s, command_mps)
 
@@ -184,11 +185,8 @@ class PositionEstimator:
             here[2] + gain * (ahead[2] - now[2]) + 0.0 * horizon_s,
         )
 
-    def modelled_velocity_mps(self, t_s: float) -> FloatArray:
+    def modelled_velocity_mps(self, t_s: float) -> Vector3:
         """The velocity the commands sent should produce at ``t_s`` (the identified model, the learnt residual)."""
-        return np.array(self._modelled_velocity(t_s))
-
-    def _modelled_velocity(self, t_s: float) -> Vector3:
         model_mps, _ = self._unit_model(t_s)
         gain, bias = self._model.velocity_gain, self._bias_mps
         return gain * model_mps[0] + bias[0], gain * model_mps[1] + bias[1], gain * model_mps[2] + bias[2]
@@ -219,7 +217,7 @@ class PositionEstimator:
         )
         return low, high
 
-    def propagate(self, t_s: float, command_mps: FloatArray | None = None) -> None:
+    def propagate(self, t_s: float, command_mps: FloatArray | Vector3 | None = None) -> None:
         dt_s = t_s - self._t_s
         if dt_s > 0.0:
             _, displacement = self._unit_model(t_s)
@@ -240,7 +238,7 @@ class PositionEstimator:
             self._t_s = t_s
         if command_mps is not None:
             command = as_vector3(command_mps)
-            self.identifier.command(self._t_s, np.array(command))
+            self.identifier.command(self._t_s, command)
             if self._sent_s[-1] >= self._t_s:
                 self._sent_mps[-1] = command  # a second command at the same instant replaces the first
             elif command != self._sent_mps[-1]:
@@ -264,7 +262,7 @@ class PositionEstimator:
         measured = telemetry.velocity_mps  # plain floats already
         # A reported value v means the truth lay within v +- half a step: correct only a prediction
         # outside that cell, by how far it is outside (a quantised sensor cannot say more).
-        predicted = self._modelled_velocity(telemetry.t_s)
+        predicted = self.modelled_velocity_mps(telemetry.t_s)
         outside = beyond_cells(predicted, measured, HALF_CELL_MPS + CELL_SLACK_MPS)
         if self.identifier.at_target:  # else the residual is the model's error, which the history corrects
             # A drift far smaller than the cell shows only where a prediction leaves the cell itself (the

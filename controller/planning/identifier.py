@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, frozen_array
+from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, Vector3, frozen_array
 from controller.planning.quantised import HALF_CELL_MPS, cell_moments, log_cell_mass
 from controller.planning.retiming import approach
 from controller.planning.volume import box_bounds
@@ -235,7 +235,7 @@ class PlantIdentifier:
         target = self._identified
         return target is not None and self._model == target
 
-    def command(self, t_s: float, command_mps: FloatArray) -> None:
+    def command(self, t_s: float, command_mps: FloatArray | Vector3) -> None:
         """The command sent at ``t_s``; hands everything queued since the last one to the fit."""
         self._inbox.append((t_s, np.array(command_mps, dtype=np.float64)))
         events, self._inbox = self._inbox, []

@@ -24,7 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from controller.errors import UsageError
-from controller.messages import FlightPlan, FloatArray, Vector3, VelocitySetpoint
+from controller.messages import FlightPlan, Vector3, VelocitySetpoint
 from controller.planning.estimator import PositionEstimator
 from controller.planning.identifier import PlantIdentifier, identification_hop, joined
 from controller.profile import Profile
@@ -44,8 +44,8 @@ class Tracker(Protocol):
 
     def finished(self, t_s: float) -> bool: ...
 
-    def reference_m(self, t_s: float) -> FloatArray:
-        """Where the plan wants the drone at ``t_s`` (held at the end)."""
+    def reference_m(self, t_s: float) -> Vector3:
+        """Where the plan wants the drone at ``t_s`` (held at the end), as plain floats."""
         ...
 
 
@@ -153,8 +153,8 @@ class ClosedLoopTracker:
     def finished(self, t_s: float) -> bool:
         return self._clock.finished(t_s)
 
-    def reference_m(self, t_s: float) -> FloatArray:
-        return np.array(self._clock.position(t_s))
+    def reference_m(self, t_s: float) -> Vector3:
+        return self._clock.position(t_s)
 
 
 class OpenLoopTracker:
@@ -176,8 +176,8 @@ class OpenLoopTracker:
     def finished(self, t_s: float) -> bool:
         return self._clock.finished(t_s)
 
-    def reference_m(self, t_s: float) -> FloatArray:
-        return np.array(self._clock.position(t_s))
+    def reference_m(self, t_s: float) -> Vector3:
+        return self._clock.position(t_s)
 
 
 def _between(before: list[float], after: list[float], w: float) -> Vector3:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from controller.flight.safety import Failsafe, SafetyInputs, SafetySupervisor
-from controller.messages import FlightPhase, Telemetry
+from controller.messages import FlightPhase, Telemetry, as_vector3
 from controller.profile import Profile
 
 PROFILE = Profile()
@@ -44,9 +44,9 @@ def fly(
         command = commanded(t_s - t0_s) if callable(commanded) else commanded
         verdict = supervisor.update(
             t_s,
-            SafetyInputs(airborne=True, telemetry=telemetry, estimate_m=estimate, last_command_s=t_s,
-                         reference_m=reference if tracking else None, commanded_mps=np.array(command),
-                         response_mps=None if response is None else lambda t, r=response: np.array(r(t - t0_s))),
+            SafetyInputs(airborne=True, telemetry=telemetry, estimate_m=as_vector3(estimate), last_command_s=t_s,
+                         reference_m=as_vector3(reference) if tracking else None, commanded_mps=as_vector3(command),
+                         response_mps=None if response is None else lambda t, r=response: as_vector3(r(t - t0_s))),
         )  # fmt: skip
         out.append((t_s, verdict.level, verdict.reason))
     return out
@@ -164,9 +164,9 @@ def judged(
                               battery_pct=80.0)  # fmt: skip
         verdict = s.update(
             t_s,
-            SafetyInputs(airborne=True, telemetry=telemetry, estimate_m=np.array([0.0, 0.0, 1.0]), last_command_s=t_s,
-                         reference_m=np.array([0.0, 0.0, 1.0]), commanded_mps=np.array(response(t_s)),
-                         response_mps=lambda t: np.array(response(t))),
+            SafetyInputs(airborne=True, telemetry=telemetry, estimate_m=(0.0, 0.0, 1.0), last_command_s=t_s,
+                         reference_m=(0.0, 0.0, 1.0), commanded_mps=as_vector3(response(t_s)),
+                         response_mps=lambda t: as_vector3(response(t))),
         )  # fmt: skip
         out.append((t_s, verdict.level, verdict.reason))
     return out

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from controller.flight.safety import GUARDS, Failsafe, Guard, SafetyInputs, SafetySupervisor, failsafe_table
 from controller.messages import FlightPhase, Telemetry
 from controller.profile import Profile
@@ -52,8 +50,8 @@ def test_that_stale_telemetry_hovers_then_lands() -> None:
 
 def test_that_leaving_the_volume_lands() -> None:
     s = supervisor()
-    inside = SafetyInputs(True, flying(10.0), estimate_m=np.array([0.5, 0.0, 1.0]))
-    outside = SafetyInputs(True, flying(10.0), estimate_m=np.array([1.5, 0.0, 1.0]))
+    inside = SafetyInputs(True, flying(10.0), estimate_m=(0.5, 0.0, 1.0))
+    outside = SafetyInputs(True, flying(10.0), estimate_m=(1.5, 0.0, 1.0))
     assert s.update(10.0, inside).level is Failsafe.NONE
     assert s.update(10.0, outside).level is Failsafe.LAND
 
@@ -61,7 +59,7 @@ def test_that_leaving_the_volume_lands() -> None:
 def test_that_heading_out_of_the_volume_lands_before_the_wall_and_braking_inside_does_not() -> None:
     lookahead_s = PROFILE.safety.geofence_lookahead_s
     wall_m = PROFILE.flight_volume.right_m[1]
-    near = np.array([wall_m - 0.05, 0.0, 1.0])  # inside, 5 cm from the right wall
+    near = (wall_m - 0.05, 0.0, 1.0)  # inside, 5 cm from the right wall
     fast = Telemetry(t_s=10.0, phase=FlightPhase.FLYING, velocity_mps=(0.05 / lookahead_s + 0.1, 0.0, 0.0))
     slow = Telemetry(t_s=10.0, phase=FlightPhase.FLYING, velocity_mps=(0.05 / lookahead_s - 0.1, 0.0, 0.0))
     away = Telemetry(t_s=10.0, phase=FlightPhase.FLYING, velocity_mps=(-0.5, 0.0, 0.0))
