@@ -11,9 +11,11 @@ or not root) the mock runs on 127.0.0.1 and the link cases are skipped.
 Counted per flight: faults injected, flights completed, safe landings, crashes (no summary, a traceback,
 "internal error", an exit code other than 0/1/3), drones left flying without commands, who landed it
 (``landed_by``) and whether that agrees with the mock's own count (our land: landings >= 1 and no
-auto-land; the drone's: an auto-land). Flights run one at a time (djitellopy holds UDP 8889/8890).
-Writes a markdown table (``--out``), prints JSON, exits 1 on a crash, a drone left flying or a landing
-attributed wrongly.
+auto-land; the drone's: an auto-land), and whether the run ended as a user should see it under that fault
+(``EXPECTED``: a busy Wi-Fi link, late, jittered or stalling, still completes the flight; a frozen or
+reversed drone is still caught under it). Flights run one at a time (djitellopy holds UDP 8889/8890).
+Writes a markdown table (``--out``), prints JSON, exits 1 on a crash, a drone left flying, a landing
+attributed wrongly or an ending other than the expected one.
 
     uv run python tools/hil_fault_suite.py --seeds 1 --out /tmp/hil-faults-table.md
 """
@@ -40,22 +42,54 @@ from controller.sim.mock_tello import MockTello
 from controller.sim.netns import DroneLink, netns_unavailable
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-# One flight each takes about 45 s: 13 cases keep the suite near 10 minutes (--faults adds any other SPEC).
-FAULT_SPECS = (
-    "none",
-    "no-route",
-    "link-down-s=8",
-    "frozen-after-s=17",
-    "reversed-vgx=1",
-    "garbage-reply=0.5",
-    "duplicate=0.3",
-    "delay-ms=8000",
-    "error-rate=0.5",
-    "state-stop-after-s=16",
-    "state-sdk=1.3,garbage=2",
-    "battery-pct=8",
-    "drop=0.1,duplicate=0.3,delay-ms=300,error-rate=0.3,garbage=1,garbage-reply=0.1",
-)
+
+
+@dataclass(frozen=True, slots=True)
+class Expected:
+    """How a run under a SPEC should end, as the user sees it: the exit code, and words of the summary's
+    ``exit_reason`` or ``failsafe_reason``."""
+
+    exit_code: int
+    reason: str
+
+    def met_by(self, exit_code: int, summary: dict[str, Any]) -> bool:
+        said = f"{summary.get('exit_reason') or ''} | {summary.get('failsafe_reason') or ''}"
+        return exit_code == self.exit_code and self.reason in said
+
+    def __str__(self) -> str:
+        return f"exit {self.exit_code}, {self.reason!r}"
+
+
+COMPLETES = Expected(0, "flight complete")
+CAUGHT_FROZEN = Expected(3, "not following commands")
+CAUGHT_REVERSED = Expected(3, "opposes the command")
+# A busy Wi-Fi link (controller/sim/link.py): 100 ms late each way, up to 200 ms more at random (bunched), and a
+# 400 ms stall (both ways, released at once) every 4 s on average: over telemetry_timeout_s at times, never
+# near telemetry_land_after_s.
+BUSY_WIFI = "link-delay-ms=100,jitter-ms=200,stall-every-s=4,stall-ms=400"
+# One flight each takes about 45 s: 19 cases keep the suite near 15 minutes (--faults adds any other SPEC).
+EXPECTED: dict[str, Expected] = {
+    "none": COMPLETES,
+    "no-route": Expected(1, "connect failed"),
+    "link-down-s=8": Expected(3, "telemetry lost"),
+    "frozen-after-s=17": CAUGHT_FROZEN,
+    "reversed-vgx=1": CAUGHT_REVERSED,
+    "garbage-reply=0.5": COMPLETES,
+    "duplicate=0.3": COMPLETES,
+    "delay-ms=8000": COMPLETES,
+    "error-rate=0.5": COMPLETES,
+    "state-stop-after-s=16": Expected(1, "telemetry lost"),
+    "state-sdk=1.3,garbage=2": COMPLETES,
+    "battery-pct=8": Expected(1, "takeoff refused: battery low"),
+    "drop=0.1,duplicate=0.3,delay-ms=300,error-rate=0.3,garbage=1,garbage-reply=0.1": COMPLETES,
+    "link-delay-ms=150": COMPLETES,
+    "jitter-ms=300": COMPLETES,
+    "stall-every-s=3,stall-ms=600": COMPLETES,
+    BUSY_WIFI: COMPLETES,
+    f"frozen-after-s=17,{BUSY_WIFI}": CAUGHT_FROZEN,
+    f"reversed-vgx=1,{BUSY_WIFI}": CAUGHT_REVERSED,
+}
+FAULT_SPECS = tuple(EXPECTED)
 LINK_CASES = ("no-route", "link-down-s=")
 RUN_TIMEOUT_S = 150.0
 AUTO_LAND_S = 15.0
@@ -97,6 +131,15 @@ class Flight:
             "drone_auto_land": auto >= 1,
             "emergency": int(self.mock.get("emergencies", 0)) >= 1,
         }.get(self.landed_by or "", False)
+
+    @property
+    def expected(self) -> Expected | None:
+        return EXPECTED.get(self.spec)
+
+    @property
+    def as_expected(self) -> bool:
+        """It ended as a user should see it under this fault (True for a SPEC with no expectation)."""
+        return self.expected is None or self.expected.met_by(self.exit_code, self.summary)
 
     @property
     def completed(self) -> bool:
@@ -307,8 +350,9 @@ def table(flights: list[Flight]) -> str:
     header = (
         "| faults (SPEC) | runs | faults injected | took off | completed | safe landings | "
         "failsafe exits | crashes | left flying | left flying without commands | landed by (daemon) | "
-        "attributed right | lost cmd / reply / state | max telemetry age s | path error max / RMS m |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "attributed right | expected ending | as expected | lost cmd / reply / state | max telemetry age s | "
+        "path error max / RMS m |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     rows = []
     for spec in dict.fromkeys(f.spec for f in flights):
@@ -319,7 +363,8 @@ def table(flights: list[Flight]) -> str:
             f"| `{spec}` | {len(group)} | {injected} | {sum(f.took_off for f in group)} | {sum(f.completed for f in group)} | "
             f"{sum(f.landed_safely for f in group)} | {sum(f.exit_code == 3 for f in group)} | {sum(f.crashed for f in group)} | "
             f"{sum(f.left_flying for f in group)} | {sum(f.left_without_commands for f in group)} | {landed_by_text(group)} | "
-            f"{sum(f.attributed_right for f in group)}/{len(group)} | "
+            f"{sum(f.attributed_right for f in group)}/{len(group)} | {group[0].expected or '-'} | "
+            f"{sum(f.as_expected for f in group)}/{len(group)} | "
             f"{lost['commands']} / {lost['replies']} / {lost['state packets']} | "
             f"{max(f.max_telemetry_age_s for f in group):.2f} | {path_text(group)} |"
         )
@@ -329,7 +374,8 @@ def table(flights: list[Flight]) -> str:
         f"{sum(f.took_off for f in flights)} | {sum(f.completed for f in flights)} | {sum(f.landed_safely for f in flights)} | "
         f"{sum(f.exit_code == 3 for f in flights)} | {sum(f.crashed for f in flights)} | "
         f"{sum(f.left_flying for f in flights)} | {sum(f.left_without_commands for f in flights)} | "
-        f"{landed_by_text(flights)} | {sum(f.attributed_right for f in flights)}/{len(flights)} | "
+        f"{landed_by_text(flights)} | {sum(f.attributed_right for f in flights)}/{len(flights)} | | "
+        f"{sum(f.as_expected for f in flights)}/{len(flights)} | "
         f"{lost['commands']} / {lost['replies']} / {lost['state packets']} | "
         f"{max(f.max_telemetry_age_s for f in flights):.2f} | {path_text(flights)} |"
     )
@@ -362,6 +408,7 @@ def main() -> int:
                 print(
                     f"{spec:<60} seed {seed}: exit {flight.exit_code} {flight.summary.get('exit_reason', '?')!r} "
                     f"landed={flight.landed_safely} by={flight.landed_by} right={flight.attributed_right} "
+                    f"expected={flight.as_expected} "
                     f"injected={flight.mock.get('faults_injected')} {flight.wall_s:.0f} s",
                     file=sys.stderr,
                     flush=True,
@@ -382,12 +429,18 @@ def main() -> int:
                     "summary": f.summary,
                     "mock": f.mock,
                     "path_error_m": f.path_error_m,
+                    "expected": None if f.expected is None else str(f.expected),
+                    "as_expected": f.as_expected,
                 }
                 for f in flights
             ]
         )
     )
-    bad = [f for f in flights if f.crashed or f.left_without_commands or f.left_flying or not f.attributed_right]
+    bad = [
+        f
+        for f in flights
+        if f.crashed or f.left_without_commands or f.left_flying or not f.attributed_right or not f.as_expected
+    ]
     return 0 if not bad else 1
 
 
