@@ -36,6 +36,7 @@ import numpy as np
 
 from controller.cli import main as handpilot
 from controller.messages import FlightPhase
+from controller.port_lock import PortsBusy, tello_ports
 from controller.profile import load_profile
 from controller.sim.faults import parse_fault_spec
 from controller.sim.mock_tello import MockTello
@@ -92,6 +93,7 @@ EXPECTED: dict[str, Expected] = {
 FAULT_SPECS = tuple(EXPECTED)
 LINK_CASES = ("no-route", "link-down-s=")
 RUN_TIMEOUT_S = 150.0
+PORTS_WAIT_S = 600.0  # a loopback flight waits this long for another Tello client (a HIL test) to end
 AUTO_LAND_S = 15.0
 
 
@@ -225,14 +227,16 @@ def fly(spec: str, seed: int, recording: Path, work: Path, netns: bool) -> Fligh
         return _fly_in_namespaces(spec, seed, recording, log_dir)
     sim = load_profile(None).backend.sim
     mock = MockTello(sim, parse_fault_spec(spec), host="127.0.0.1", port=0, seed=seed)
-    mock.start()
-    start_s = time.monotonic()
-    try:
-        done = subprocess.run(_run_argv(recording, log_dir, f"tello:127.0.0.1:{mock.port}"), cwd=REPO_ROOT,
-                              capture_output=True, text=True, timeout=RUN_TIMEOUT_S, check=False)  # fmt: skip
-        time.sleep(0.5)  # let the last state ticks land in the mock's path
-    finally:
-        mock.stop()
+    # On loopback the daemon's djitellopy binds this machine's UDP 8889/8890: wait for any other client first.
+    with tello_ports(PORTS_WAIT_S, f"hil_fault_suite flight {spec!r}"):
+        mock.start()
+        start_s = time.monotonic()
+        try:
+            done = subprocess.run(_run_argv(recording, log_dir, f"tello:127.0.0.1:{mock.port}"), cwd=REPO_ROOT,
+                                  capture_output=True, text=True, timeout=RUN_TIMEOUT_S, check=False)  # fmt: skip
+            time.sleep(0.5)  # let the last state ticks land in the mock's path
+        finally:
+            mock.stop()
     path = [(s.t_s + mock.clock_offset_s, s.position_m) for s in mock.path]
     return _flight(spec, seed, done.returncode, done.stdout, done.stderr, mock.summary(), path, log_dir, start_s, False)
 
@@ -403,7 +407,10 @@ def main() -> int:
         recording = make_recording(work)
         for spec in specs:
             for seed in range(1, args.seeds + 1):
-                flight = fly(spec, seed, recording, work, netns)
+                try:
+                    flight = fly(spec, seed, recording, work, netns)
+                except PortsBusy as exc:
+                    raise SystemExit(f"hil_fault_suite: {exc}") from None
                 flights.append(flight)
                 print(
                     f"{spec:<60} seed {seed}: exit {flight.exit_code} {flight.summary.get('exit_reason', '?')!r} "

@@ -12,7 +12,9 @@ djitellopy 2.5.0 traps (../shared/notes/tello-sdk-and-djitellopy.md) and what th
   packet with its RECEIVE time on the injected clock (so a stale state keeps its old ``t_s`` and the
   daemon's telemetry-loss guard fires) and starts djitellopy's own receiver again.
 - ``@enforce_types`` raises on floats: rc values are rounded integers, clamped to -100..100.
-- One process can hold one client (UDP 8889/8890 bound once): connect() says so clearly if taken.
+- One process can hold one client (UDP 8889/8890 bound once, for the process's life): connect() first holds
+  the machine's Tello ports (``controller.port_lock``, a file lock), waiting up to ``TELLO_PORTS_WAIT_S`` for
+  another client and saying so, then refusing clearly with the holder named.
 - Its sends raise OSError when there is no route (laptop off the drone's Wi-Fi, link down): every send
   is guarded here, a failed one is a ``link error:`` reply like any other, and no thread dies of it.
   A land that could not be sent stays owed and goes out again until the state shows the ground.
@@ -49,10 +51,11 @@ from controller.backends.tello_replies import (
 from controller.backends.tello_units import rc_from_setpoint, setpoint_from_rc, telemetry_from_state
 from controller.clock import Clock
 from controller.messages import ON_GROUND_HEIGHT_M, FlightPhase, Telemetry, VelocitySetpoint, is_fresh
+from controller.port_lock import FOR_THIS_PROCESS, TELLO_COMMAND_PORT, PortsBusy
 from controller.profile import Profile, TelloProfile
 
 TELLO_HOST = "192.168.10.1"
-TELLO_COMMAND_PORT = 8889
+TELLO_PORTS_WAIT_S = 10.0  # connect() waits this long for another Tello client on this machine to end
 REQUIRED_STATE_FIELDS = ("vgx", "vgy", "vgz", "h", "bat", "yaw", "pitch", "roll", "time", "tof", "baro")
 CLIMB_DONE_SPEED_MPS = 0.1  # a takeoff whose climb has slowed below this is over
 WATCH_PERIOD_S = 0.01
@@ -165,6 +168,10 @@ class TelloBackend(Backend):
         from djitellopy import Tello
 
         Tello.LOGGER.setLevel(logging.WARNING)  # djitellopy logs every command at INFO, 20 times a second
+        try:
+            FOR_THIS_PROCESS.take(TELLO_PORTS_WAIT_S, f"the Tello backend for {self.address.host}")
+        except PortsBusy as exc:
+            raise BackendError(BackendResult.CONNECTION_FAILED, "connect()", exc.message, exc.hint) from None
         try:
             self._tello = Tello(self.address.host, retry_count=max(1, self.command_retries))
         except OSError as exc:

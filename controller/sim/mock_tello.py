@@ -32,6 +32,7 @@ import numpy as np
 from controller.clock import Clock, MonotonicClock
 from controller.errors import UsageError, output_error
 from controller.messages import FlightPhase
+from controller.port_lock import TELLO_COMMAND_PORT, tello_ports
 from controller.profile import SimProfile
 from controller.sim.faults import FaultDice, FaultSpec
 from controller.sim.link import Link, StallSchedule
@@ -123,6 +124,7 @@ class MockTello:
         self._stop = threading.Event()
         self._jobs: queue.Queue[tuple[str, tuple[str, int]] | None] = queue.Queue()
         self._threads: list[threading.Thread] = []
+        self._ports = contextlib.ExitStack()  # the Tello ports' lock, held while bound to port 8889
         self._timers: list[threading.Timer] = []
         self._command_socket: socket.socket | None = None
         self._state_socket: socket.socket | None = None
@@ -154,12 +156,18 @@ class MockTello:
         return self.host, self.port
 
     def start(self) -> None:
-        """Bind the command socket and start the receiver, executor and state threads."""
+        """Bind the command socket and start the receiver, executor and state threads.
+
+        At the Tello's own port 8889 (a drone's network namespace) the mock holds that namespace's Tello ports
+        (``controller.port_lock``) until it stops: no Tello client or other mock there can take them meanwhile."""
+        if self.port == TELLO_COMMAND_PORT:
+            self._ports.enter_context(tello_ports(0.0, f"mock-tello at {self.host}:{self.port}"))
         command_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             command_socket.bind((self.host, self.port))
         except OSError as exc:
             command_socket.close()
+            self._ports.close()
             raise UsageError(
                 f"mock-tello: cannot bind {self.host}:{self.port}: {exc}",
                 "pick a free port other than 8889 (djitellopy binds 8889 on every address) and a 127.0.0.x host",
@@ -191,6 +199,7 @@ class MockTello:
         for sock in (self._command_socket, self._state_socket):
             if sock is not None:
                 sock.close()
+        self._ports.close()
 
     def __enter__(self) -> MockTello:
         self.start()

@@ -1,8 +1,10 @@
 """Shared by the hardware-in-the-loop tests: one djitellopy client per machine at a time; the namespace link.
 
 djitellopy binds UDP 8889 and 8890 on every address, so two HIL flights on one machine collide.
-Every test that starts a djitellopy process holds an exclusive lock file for its whole duration,
-which serialises them even across separate pytest runs (the lead's suite and an engineer's).
+Every test that starts a djitellopy process holds the machine's Tello ports (``controller.port_lock``, a
+file lock) for its whole duration, which serialises them across separate pytest runs (the lead's suite and
+an engineer's) and with anything else that binds them (``handpilot run --backend tello``, the fault suite,
+the timing bench); the flights the test starts run under its lock.
 
 As root, ``link`` makes a laptop and a drone network namespace (controller/sim/netns.py) and
 ``drone_mock`` runs ``handpilot mock-tello`` in the drone's at 192.168.10.1:8889, as a real Tello sits.
@@ -10,25 +12,24 @@ As root, ``link`` makes a laptop and a drone network namespace (controller/sim/n
 
 from __future__ import annotations
 
-import fcntl
+import contextlib
 import json
 import os
 import socket
 import subprocess
 import sys
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from controller.port_lock import PortsBusy, tello_ports
 from controller.profile import load_profile
 from controller.sim.faults import parse_fault_spec
 from controller.sim.mock_tello import CLIENT_VIDEO_PORT, MockTello
 from controller.sim.netns import DroneLink, netns_unavailable
 
-LOCK_PATH = Path("/tmp/handpilot-tello-udp-8889.lock")
 LOCK_WAIT_S = 240.0
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -97,23 +98,23 @@ def mock_factory(free_port: Callable[[], int]) -> Iterator[Callable[..., MockTel
         mock.stop()
 
 
+def _say_live(message: str) -> None:
+    """Past pytest's capture: a test that waits for another run's flight says so while it waits."""
+    stream = sys.__stderr__
+    if stream is not None:
+        stream.write(f"\n{message}\n")
+        stream.flush()
+
+
 @pytest.fixture
-def udp_8889_lock() -> Iterator[None]:
-    """Hold the machine-wide lock for djitellopy's ports while the test runs."""
-    with LOCK_PATH.open("a") as handle:
-        deadline_s = time.monotonic() + LOCK_WAIT_S
-        while True:
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                break
-            except BlockingIOError:
-                if time.monotonic() > deadline_s:
-                    pytest.fail(f"another HIL flight held {LOCK_PATH} for {LOCK_WAIT_S:g} s")
-                time.sleep(0.2)
+def udp_8889_lock(request: pytest.FixtureRequest) -> Iterator[None]:
+    """Hold the machine's Tello ports while the test runs (its flights in subprocesses run under it)."""
+    with contextlib.ExitStack() as held:
         try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+            held.enter_context(tello_ports(LOCK_WAIT_S, f"HIL test {request.node.nodeid}", say=_say_live))
+        except PortsBusy as exc:
+            pytest.fail(str(exc))
+        yield
 
 
 @pytest.fixture(scope="session")

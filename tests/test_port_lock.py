@@ -1,0 +1,111 @@
+"""The Tello ports' lock holds across processes, names its holder to a waiter, and lets a holder's flights run."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from controller import port_lock
+from controller.backends.errors import BackendError
+from controller.backends.tello import TelloAddress, TelloBackend
+from controller.clock import FakeClock
+from controller.port_lock import HELD_ENV, PortsBusy, tello_ports
+from controller.profile import Profile, load_profile
+from controller.sim.faults import parse_fault_spec
+from controller.sim.mock_tello import MockTello
+
+HOLDER = """
+import sys, time
+from pathlib import Path
+from controller.port_lock import tello_ports
+with tello_ports(5.0, "the holder test", path=Path(sys.argv[1])):
+    print("held", flush=True)
+    time.sleep(60)
+"""
+CHILD = """
+import sys
+from pathlib import Path
+from controller.port_lock import tello_ports
+with tello_ports(0.0, "a flight", path=Path(sys.argv[1])):
+    print("flew")
+"""
+
+
+@pytest.fixture
+def private_lock(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A lock file of the test's own, so the machine's HIL flights are never held up by these tests."""
+    path = tmp_path / "ports.lock"
+    monkeypatch.setattr(port_lock, "lock_path", lambda namespace=None: path)
+    monkeypatch.delenv(HELD_ENV, raising=False)
+    return path
+
+
+@pytest.fixture
+def other_holder(private_lock: Path) -> Iterator[subprocess.Popen[str]]:
+    """Another process (not an ancestor of this one) holding the lock until killed."""
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLDER, str(private_lock)], stdout=subprocess.PIPE, text=True, cwd=Path.cwd()
+    )
+    assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+    yield holder
+    holder.kill()
+    holder.wait(timeout=10)
+
+
+def test_that_a_waiter_is_told_who_holds_the_ports_and_times_out_naming_it(
+    other_holder: subprocess.Popen[str], private_lock: Path
+) -> None:
+    said: list[str] = []
+    start_s = time.monotonic()
+    with pytest.raises(PortsBusy) as busy, tello_ports(0.6, "the waiter", say=said.append, path=private_lock):
+        pass
+    assert time.monotonic() - start_s >= 0.6
+    assert len(said) == 1 and f"pid {other_holder.pid}" in said[0] and "the holder test" in said[0]
+    assert f"pid {other_holder.pid}" in busy.value.message and "still after 0.6 s" in busy.value.message
+    assert busy.value.hint and "one Tello client" in busy.value.hint
+
+
+def test_that_the_kernel_frees_the_ports_of_a_killed_holder(
+    other_holder: subprocess.Popen[str], private_lock: Path
+) -> None:
+    os.kill(other_holder.pid, signal.SIGKILL)
+    other_holder.wait(timeout=10)
+    with tello_ports(5.0, "the next one", path=private_lock):
+        assert f"pid {os.getpid()}" in private_lock.read_text()
+    assert private_lock.read_text() == ""  # released: no holder named
+
+
+def test_that_a_holders_own_flights_run_under_its_lock_and_a_stranger_does_not(private_lock: Path) -> None:
+    child = [sys.executable, "-c", CHILD, str(private_lock)]
+    with tello_ports(0.0, "the test", path=private_lock):
+        assert subprocess.run(child, capture_output=True, text=True, check=True).stdout.strip() == "flew"
+        stranger = {**os.environ, HELD_ENV: f"{port_lock.network_namespace()}:1"}  # not held by its own ancestor
+        refused = subprocess.run(child, capture_output=True, text=True, env=stranger, check=False)
+        assert refused.returncode != 0 and "PortsBusy" in refused.stderr and f"pid {os.getpid()}" in refused.stderr
+    assert HELD_ENV not in os.environ
+
+
+def test_that_the_tello_backend_refuses_clearly_while_another_client_holds_the_ports(
+    other_holder: subprocess.Popen[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr("controller.backends.tello.TELLO_PORTS_WAIT_S", 0.3)
+    backend = TelloBackend(TelloAddress("127.0.0.1", 9), Profile().backend.tello, FakeClock())
+    with pytest.raises(BackendError) as refused:
+        backend.connect()
+    assert "connect(): connection_failed" in str(refused.value) and f"pid {other_holder.pid}" in str(refused.value)
+    assert port_lock.FOR_THIS_PROCESS._stack is None  # nothing taken: this process holds no port
+
+
+def test_that_a_mock_at_the_tellos_port_will_not_start_while_a_client_holds_it(
+    other_holder: subprocess.Popen[str],
+) -> None:
+    mock = MockTello(load_profile(None).backend.sim, parse_fault_spec(""), host="127.0.0.1", port=8889, seed=1)
+    with pytest.raises(PortsBusy, match=f"pid {other_holder.pid}"):
+        mock.start()
