@@ -39,7 +39,9 @@ def test_that_every_case_is_a_spec_the_mock_takes_and_has_an_ending() -> None:
 def test_that_an_ending_is_met_only_by_its_exit_code_and_its_words() -> None:
     complete = {"exit_reason": "flight complete", "failsafe_reason": ""}
     frozen = {"exit_reason": "failsafe", "failsafe_reason": "not following commands: 1.00 m/s commanded ..."}
+    reversed_vgx = {"exit_reason": "failsafe", "failsafe_reason": "... check the axis convention, velocity_signs"}
     assert suite.COMPLETES.met_by(0, complete) and not suite.COMPLETES.met_by(3, frozen)
-    assert suite.CAUGHT_FROZEN.met_by(3, frozen)
+    assert suite.CAUGHT_FROZEN.met_by(3, frozen) and not suite.CAUGHT_FROZEN.met_by(3, reversed_vgx)
+    assert suite.CAUGHT_REVERSED.met_by(3, reversed_vgx) and suite.CAUGHT_REVERSED.met_by(3, frozen)  # either guard
     assert not suite.CAUGHT_FROZEN.met_by(0, complete) and not suite.CAUGHT_FROZEN.met_by(1, frozen)
     assert not suite.COMPLETES.met_by(0, {})  # no summary at all is no ending

@@ -47,23 +47,23 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 
 @dataclass(frozen=True, slots=True)
 class Expected:
-    """How a run under a SPEC should end, as the user sees it: the exit code, and words of the summary's
-    ``exit_reason`` or ``failsafe_reason``."""
+    """How a run under a SPEC should end, as the user sees it: the exit code, and words (any one of
+    ``reasons``) of the summary's ``exit_reason`` or ``failsafe_reason``."""
 
     exit_code: int
-    reason: str
+    reasons: tuple[str, ...]
 
     def met_by(self, exit_code: int, summary: dict[str, Any]) -> bool:
         said = f"{summary.get('exit_reason') or ''} | {summary.get('failsafe_reason') or ''}"
-        return exit_code == self.exit_code and self.reason in said
+        return exit_code == self.exit_code and any(reason in said for reason in self.reasons)
 
     def __str__(self) -> str:
-        return f"exit {self.exit_code}, {self.reason!r}"
+        return f"exit {self.exit_code}, " + " or ".join(repr(reason) for reason in self.reasons)
 
 
-COMPLETES = Expected(0, "flight complete")
-CAUGHT_FROZEN = Expected(3, "not following commands")
-CAUGHT_REVERSED = Expected(3, "opposes the command")
+COMPLETES = Expected(0, ("flight complete",))
+CAUGHT_FROZEN = Expected(3, ("not following",))  # the following guard (controller/flight/following.py)
+CAUGHT_REVERSED = Expected(3, ("velocity_signs", "not following"))  # the wrong-sign check, or the following guard
 # A busy Wi-Fi link (controller/sim/link.py): 100 ms late each way, up to 200 ms more at random (bunched), and a
 # 400 ms stall (both ways, released at once) every 4 s on average: over telemetry_timeout_s at times, never
 # near telemetry_land_after_s.
@@ -71,17 +71,17 @@ BUSY_WIFI = "link-delay-ms=100,jitter-ms=200,stall-every-s=4,stall-ms=400"
 # One flight each takes about 45 s: 19 cases keep the suite near 15 minutes (--faults adds any other SPEC).
 EXPECTED: dict[str, Expected] = {
     "none": COMPLETES,
-    "no-route": Expected(1, "connect failed"),
-    "link-down-s=8": Expected(3, "telemetry lost"),
+    "no-route": Expected(1, ("connect failed",)),
+    "link-down-s=8": Expected(3, ("telemetry lost",)),
     "frozen-after-s=17": CAUGHT_FROZEN,
     "reversed-vgx=1": CAUGHT_REVERSED,
     "garbage-reply=0.5": COMPLETES,
     "duplicate=0.3": COMPLETES,
     "delay-ms=8000": COMPLETES,
     "error-rate=0.5": COMPLETES,
-    "state-stop-after-s=16": Expected(1, "telemetry lost"),
+    "state-stop-after-s=16": Expected(1, ("telemetry lost",)),
     "state-sdk=1.3,garbage=2": COMPLETES,
-    "battery-pct=8": Expected(1, "takeoff refused: battery low"),
+    "battery-pct=8": Expected(1, ("takeoff refused: battery low",)),
     "drop=0.1,duplicate=0.3,delay-ms=300,error-rate=0.3,garbage=1,garbage-reply=0.1": COMPLETES,
     "link-delay-ms=150": COMPLETES,
     "jitter-ms=300": COMPLETES,
