@@ -41,11 +41,13 @@ class SimBackend(Backend):
         """Clock time since the backend was made (the physics' own time line), physics advanced to it.
 
         On the way, the state is sampled at the latest telemetry instant passed (k / telemetry_rate_hz),
-        so telemetry does not depend on how often the backend is called.
+        so telemetry does not depend on how often the backend is called. (``floor(x) > last`` is written
+        ``x >= last + 1``, the same test for a whole ``last``: the floor is taken only when a sample is due.)
         """
         t_s = self.clock.now_s() - self._start_s
-        index = math.floor(t_s / self._period_s + 1e-9)
-        if self._connected and index > self._last_sample_index:
+        periods = t_s / self._period_s + 1e-9
+        if self._connected and periods >= self._last_sample_index + 1:
+            index = math.floor(periods)
             sample_s = index * self._period_s
             fields = self.physics.state_fields(sample_s)
             self._telemetry = telemetry_from_state(self._start_s + sample_s, self.physics.phase, fields)

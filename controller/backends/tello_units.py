@@ -17,12 +17,11 @@ StateValue = int | float | str  # as the state stream's fields parse
 
 def rc_from_setpoint(setpoint: VelocitySetpoint) -> tuple[int, int, int, int]:
     """The Tello's ``rc lr fb ud yaw``: cm/s (deg/s for yaw) rounded to integers and clamped to -100..100."""
-    return (
-        _device(setpoint.right_mps * 100.0),
-        _device(setpoint.forward_mps * 100.0),
-        _device(setpoint.up_mps * 100.0),
-        _device(setpoint.yaw_rate_dps),
-    )
+    lr, fb, ud = setpoint.right_mps * 100.0, setpoint.forward_mps * 100.0, setpoint.up_mps * 100.0
+    yaw = setpoint.yaw_rate_dps
+    if -RC_LIMIT <= lr <= RC_LIMIT and -RC_LIMIT <= fb <= RC_LIMIT and -RC_LIMIT <= ud <= RC_LIMIT and yaw == 0.0:
+        return round(lr), round(fb), round(ud), 0  # the tick's usual rc: in range, no yaw (``_device``'s first case)
+    return _device(lr), _device(fb), _device(ud), _device(yaw)
 
 
 def _device(value: float) -> int:

@@ -286,14 +286,15 @@ class FlightController:
         if command.action in (Action.LAND, Action.EMERGENCY):
             self._run.land_sent_s = now_s
             self._run.land_owed = False
-        finished = self._finished(now_s, telemetry, source_finished, interrupts)
-        tracking = self._tracking()
+        state = self.machine.state_id  # where this tick's work left the machine
+        finished = self._finished(state, now_s, telemetry, source_finished, interrupts)
+        tracking = self._tracking(state)
         if (None if tracking is None else tracking.tracker) is not tracker:  # this tick started or ended the tracking
             tracker = None if tracking is None else tracking.tracker
             reference_m = None if tracker is None else tracker.reference_m(now_s)
         return TickOutput(
             t_s=now_s,
-            state=self.machine.state_id,
+            state=state,
             reading=reading,
             command=command,
             verdict=verdict,
@@ -332,10 +333,10 @@ class FlightController:
             )
         return self.estimator.observe(now_s, telemetry)
 
-    def _tracking(self) -> _Flight | None:
-        """The flight, while its tracker flies the plan."""
+    def _tracking(self, state: str) -> _Flight | None:
+        """The flight, while its tracker flies the plan (``state``: the machine's now)."""
         flight = self._flight
-        if flight is None or flight.tracker is None or self.machine.state_id != EXECUTING:
+        if flight is None or flight.tracker is None or state != EXECUTING:
             return None
         return flight
 
@@ -683,15 +684,18 @@ class FlightController:
             return True
         return self.machine.state_id == IDLE and not self.supervisor.fresh(now_s, telemetry)
 
-    def _finished(self, now_s: float, telemetry: Telemetry | None, source_finished: bool, interrupts: int) -> bool:
-        if self.machine.state_id != IDLE or self._saved_plan is not None:
+    def _finished(
+        self, state: str, now_s: float, telemetry: Telemetry | None, source_finished: bool, interrupts: int
+    ) -> bool:
+        """The run is over (``state``: the machine's now): landed, or never flew, with nothing left to do."""
+        if state != IDLE or self._saved_plan is not None:
             return False
         if not self.on_ground(now_s, telemetry):
             return False
         if self._run.ended_by == "failsafe" and self._takeoff_never_rose():
             self._run.ended_by = TAKEOFF_REFUSED
         ended_by = self._run.ended_by
-        if ended_by in ("failsafe", "emergency", "interrupted") or ended_by.startswith(TAKEOFF_REFUSED):
+        if ended_by and (ended_by in ("failsafe", "emergency", "interrupted") or ended_by.startswith(TAKEOFF_REFUSED)):
             return True
         if interrupts:
             self._run.ended_by = "interrupted"

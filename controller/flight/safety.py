@@ -342,7 +342,7 @@ class SafetySupervisor:
             if self._airborne_since_s is None:
                 self._airborne_since_s = now_s
             found.extend(self._airborne_checks(now_s, inputs))
-        else:
+        elif self._airborne_since_s is not None:  # just down: the guard, only ever checked airborne, starts clean
             self._airborne_since_s = None
             self._following.reset()
         land_again, landed = False, ""

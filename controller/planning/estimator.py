@@ -105,8 +105,15 @@ class PositionEstimator:
         if model.time_constant_s != self._model.time_constant_s:
             oldest_flown_s = self._t_s - max(model.delay_s, self._model.delay_s) - RELAGGED_S
             first = max(bisect.bisect_left(self._sent_s, oldest_flown_s), 1)
-            for i in range(first, len(self._sent_s)):
-                self._lag_mps[i] = self._lag_at(i - 1, self._sent_s[i], model.time_constant_s)
+            # ``_lag_at(i - 1, sent_s[i], tau)`` written out along the chain (each start's lag is the last one's
+            # carried on): a new time constant comes most ticks while the drone is identified.
+            sent_s, sent_mps, lag_mps, tau_s = self._sent_s, self._sent_mps, self._lag_mps, model.time_constant_s
+            lx, ly, lz = lag_mps[first - 1]
+            for i in range(first, len(sent_s)):
+                cx, cy, cz = sent_mps[i - 1]
+                decay = math.exp(-(sent_s[i] - sent_s[i - 1]) / tau_s)
+                lx, ly, lz = cx + (lx - cx) * decay, cy + (ly - cy) * decay, cz + (lz - cz) * decay
+                lag_mps[i] = (lx, ly, lz)
         self._model = model
         self._cache.clear()
 

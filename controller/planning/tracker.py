@@ -71,15 +71,12 @@ class _PlanClock:
         self._velocity_mps: list[list[float]] = plan.velocity_mps.tolist()
         self._acceleration_mps2: list[list[float]] = plan.acceleration_mps2.tolist()
 
-    def elapsed(self, t_s: float) -> float:
-        if self.start_s is None:
-            raise UsageError("the tracker was stepped before start()")
-        return t_s - self.start_s
-
     def _place(self, t_s: float) -> tuple[int, float] | None:
         """Where ``t_s`` falls in the plan: the sample before it and the next one's weight (None: at or after
-        the end). Comparisons stand for max() and min(): the tick reads this twice, where calls are the cost."""
-        tau = self.elapsed(t_s)
+        the end). Comparisons stand for max() and min(): the tick reads this three times, where calls are the cost."""
+        if self.start_s is None:
+            raise UsageError("the tracker was stepped before start()")
+        tau = t_s - self.start_s
         if tau >= self._t_s[-1]:
             return None
         tau = 0.0 if tau < 0.0 else tau
@@ -106,7 +103,7 @@ class _PlanClock:
         return _between(velocity[k], velocity[k + 1], w), _between(acceleration[k], acceleration[k + 1], w)
 
     def finished(self, t_s: float) -> bool:
-        return self.start_s is not None and self.elapsed(t_s) >= self._t_s[-1] + self.settle_s - 1e-9
+        return self.start_s is not None and t_s - self.start_s >= self._t_s[-1] + self.settle_s - 1e-9
 
 
 class ClosedLoopTracker:

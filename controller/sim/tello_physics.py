@@ -170,6 +170,7 @@ class TelloPhysics:
         self._drift_rng = np.random.default_rng(streams[0])
         self._noise_rng = np.random.default_rng(streams[1])
         self._noise_block: list[float] = []  # the noise stream's standard normals, drawn ahead in blocks
+        self._noise_next = 0  # the block's first normal not taken yet
 
     def land(self, t_s: float) -> str | None:
         """Start landing; None when accepted, else a refusal (not flying)."""
@@ -232,15 +233,13 @@ class TelloPhysics:
     def state_fields(self, t_s: float) -> dict[str, StateValue]:
         """The drone's state at ``t_s``: exactly the Tello state-string fields, in its units (see module doc)."""
         self.advance(t_s)
-        noise_mps = self.sim.velocity_noise_mps  # drawn right, forward, up, then the height's (written out, no loop)
-        noise = (
-            0.0 + noise_mps * self._standard_normal(),
-            0.0 + noise_mps * self._standard_normal(),
-            0.0 + noise_mps * self._standard_normal(),
-        )
+        noise_mps = self.sim.velocity_noise_mps
+        right, forward, up, height = self._standard_normals(4)  # drawn right, forward, up, then the height's
+        noise = (0.0 + noise_mps * right, 0.0 + noise_mps * forward, 0.0 + noise_mps * up)
         ground = self._ground_velocity_list()
         velocity = [ground[0] + noise[0], ground[1] + noise[1], ground[2] + noise[2]]
-        height_cm = 100.0 * (self._position_m[2] + (0.0 + self.sim.height_noise_m * self._standard_normal()))
+        height_cm = 100.0 * (self._position_m[2] + (0.0 + self.sim.height_noise_m * height))
+        height_whole_cm = round(height_cm)
         yaw_rad = math.radians(self._yaw_deg)
         forward, right = math.cos(yaw_rad), math.sin(yaw_rad)
         accel = self._acceleration_mps2
@@ -262,8 +261,8 @@ class TelloPhysics:
             "vgz": round(-10.0 * velocity[2]),
             "templ": temperature_c,
             "temph": temperature_c + 3,
-            "tof": max(10, round(height_cm)),
-            "h": max(0, round(height_cm)) if motors_on else 0,
+            "tof": height_whole_cm if height_whole_cm > 10 else 10,  # max(10, ...), without the call
+            "h": (height_whole_cm if height_whole_cm > 0 else 0) if motors_on else 0,
             "bat": max(0, math.ceil(self._battery_pct - 1e-9)),
             "baro": round(BARO_GROUND_M + height_cm / 100.0, 2),
             "time": int(self._flight_time_s),
@@ -274,12 +273,16 @@ class TelloPhysics:
 
     # --- internals -------------------------------------------------------------------------------
 
-    def _standard_normal(self) -> float:
-        """The noise stream's next standard normal: the same values, in the same order, as drawing them one
-        by one (``normal(0, s)`` is ``0 + s * standard_normal()``), at a fraction of the cost per value."""
-        if not self._noise_block:
-            self._noise_block = self._noise_rng.standard_normal(NOISE_BLOCK).tolist()[::-1]
-        return self._noise_block.pop()
+    def _standard_normals(self, count: int) -> list[float]:
+        """The noise stream's next ``count`` standard normals: the same values, in the same order, as drawing
+        them one by one (``normal(0, s)`` is ``0 + s * standard_normal()``), at a fraction of the cost per value."""
+        start = self._noise_next
+        if start + count > len(self._noise_block):  # the block's rest, then a new block
+            rest = self._noise_block[start:]
+            self._noise_block = rest + self._noise_rng.standard_normal(NOISE_BLOCK).tolist()
+            start = 0
+        self._noise_next = start + count
+        return self._noise_block[start : start + count]
 
     def _begin(self, phase: FlightPhase) -> None:
         self._phase = phase
