@@ -241,6 +241,9 @@ class ControlProfile(Section):
     confirm_timeout_s: Positive = 10.0
     # SCHED_FIFO priority of the loop's thread on the real clock (controller/scheduling.py); 0: normal
     realtime_priority: Annotated[int, Field(ge=0, le=99)] = 10
+    # While the loop runs on the real clock, idle CPUs poll instead of halting (controller/scheduling.py,
+    # docs/realtime.md): faster ticks for more power drawn; false: let them sleep
+    keep_cpus_awake: bool = True
 
 
 class SafetyProfile(Section):

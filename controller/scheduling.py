@@ -7,21 +7,28 @@ priority (SCHED_FIFO), so a woken tick preempts ordinary work at once instead of
 fair scheduler. The thread that receives the perception worker's frames runs just below it (it holds
 the GIL the loop waits for), and while the loop runs a thread holding the GIL gives it up within
 ``LOOP_GIL_SWITCH_INTERVAL_S`` of the woken loop asking for it. That priority needs CAP_SYS_NICE or an rtprio limit (``ulimit -r``);
-without it the loop runs at normal priority and says so.
+without it the loop runs at normal priority and says so. And while the loop runs, idle CPUs poll instead of
+halting (``cpus_awake``): a core that halted through the loop's sleep wakes slowly and with cold caches.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import struct
 import sys
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 # CPython makes a thread that wants the GIL wait this long before the holder must give it up (its
 # default is 5 ms): a tick woken while the live view encodes its JSON or the receiver unpickles a frame
 # waits at most this, not a fifth of its period. Two threads that both compute trade it this often.
 LOOP_GIL_SWITCH_INTERVAL_S = 0.0005
+
+# The kernel's PM QoS CPU latency request: held while the file is open, dropped when it is closed or the
+# process ends (however it ends), so an idle state is never left forbidden behind a crashed daemon.
+CPU_LATENCY_DEVICE = Path("/dev/cpu_dma_latency")
 
 
 def keep_loop_off_the_perception_core() -> None:
@@ -71,6 +78,33 @@ def realtime_priority(priority: int) -> Iterator[str]:
         if not refused and previous is not None:
             with contextlib.suppress(OSError):
                 os.sched_setscheduler(0, *previous)
+
+
+@contextlib.contextmanager
+def cpus_awake(enabled: bool, device: Path = CPU_LATENCY_DEVICE) -> Iterator[str]:
+    """For the duration, idle CPUs poll instead of halting (a CPU latency limit of 0 us); "" when held or not asked.
+
+    A core that halts through the loop's 49 ms sleep wakes with cold caches (in a VM, after the host ran
+    other work on it): the tick after it costs more than on a core that polled (docs/realtime.md). The
+    cost is power: idle CPUs spin while the loop runs. Yields why not when the request cannot be made.
+    """
+    if not enabled:
+        yield ""
+        return
+    try:
+        handle = os.open(device, os.O_WRONLY)
+    except OSError as exc:
+        yield (
+            f"could not keep the CPUs awake ({device}: {exc.strerror or exc}): each tick costs more after the "
+            f"loop's sleep; run as root or give the user write access to {device}, or set "
+            "control.keep_cpus_awake: false to stop asking"
+        )
+        return
+    try:
+        os.write(handle, struct.pack("=i", 0))
+        yield ""
+    finally:
+        os.close(handle)
 
 
 @contextlib.contextmanager

@@ -48,7 +48,7 @@ from controller.perception.feed import HandFeed
 from controller.perception.recording import RecordingWriter, recording_file
 from controller.profile import Profile
 from controller.report.flightlog import FlightLogWriter
-from controller.scheduling import prompt_gil_handover, started
+from controller.scheduling import cpus_awake, prompt_gil_handover, started
 from controller.scheduling import realtime_priority as realtime_priority_of_loop
 from controller.states import TAKEOFF_REFUSED, TAKEOFF_REFUSED_BATTERY_LOW
 from controller.trajectory.smoothing import load_numerics
@@ -100,6 +100,7 @@ class RunSummary:
     feed: dict[str, float | int] = field(default_factory=dict)
     source_error: str | None = None  # why the hand source ended early (camera gone, unreadable file)
     realtime_priority: int = 0  # the loop's SCHED_FIFO priority while it ran (0: normal priority)
+    cpus_awake: bool = False  # idle CPUs polled instead of halting while the loop ran (control.keep_cpus_awake)
     flight_log: str | None = None  # where the tick records went
     flight_picture: str | None = None  # the plans and flown paths drawn after the run (None: nothing flew)
     identified: dict[str, float] | None = None  # the drone's identified response at the end (None: never flew)
@@ -141,6 +142,7 @@ class RunSummary:
             "feed": {k: (v if math.isfinite(v) else None) for k, v in self.feed.items()},
             "source_error": self.source_error,
             "realtime_priority": self.realtime_priority,
+            "cpus_awake": self.cpus_awake,
             "flight_log": self.flight_log,
             "flight_picture": self.flight_picture,
             "report": self.report,
@@ -346,12 +348,16 @@ def run_daemon(
                 gc.collect()
                 gc.freeze()
                 refused = loop_priority.enter_context(realtime_priority_of_loop(realtime_priority))
+                awake_refused = ""
                 if off_tick is not None:  # the real clock: timing matters
                     loop_priority.enter_context(prompt_gil_handover())
                     loop_priority.enter_context(collector_off_the_tick())
+                    awake_refused = loop_priority.enter_context(cpus_awake(profile.control.keep_cpus_awake))
+                    summary.cpus_awake = profile.control.keep_cpus_awake and not awake_refused
                 summary.realtime_priority = 0 if refused else realtime_priority
-                if refused:
-                    status.show_message(refused)
+                for reason in (refused, awake_refused):
+                    if reason:
+                        status.show_message(reason)
                 ticker = Ticker(clock, profile.control.rate_hz)
                 counter.loop_started()
                 if watchdog is not None:

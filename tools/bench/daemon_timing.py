@@ -4,7 +4,8 @@ The daemon replays the scripted interaction (capture, confirm, flight, landing) 
 real monotonic clock against the simulated Tello, while a LiveFeed runs MediaPipe on a 30 fps video in
 its own process (restarted whenever the video ends), as a webcam would load the machine. Reports ticks,
 overruns, the loop's lateness past each absolute deadline (period jitter) and the compute time per tick,
-as p50/p99/max over every tick of every replay.
+as p50/p99/max over every tick of every replay, per state (from each replay's flight log), and lists the slowest
+ticks with their replay, tick index and state, so that a tail can be traced to what the loop was doing.
 
 The loop and the frame receiver run at the priorities ``handpilot run`` gives them (SCHED_FIFO 10 and 9);
 ``--priority 0``, ``--receiver-priority 0``, ``--analysis-on-loop`` and ``--no-perception`` measure the
@@ -42,6 +43,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Iterator
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +61,7 @@ from controller.perception.camera import CameraModel
 from controller.perception.live_feed import LiveFeed
 from controller.perception.replay_feed import ReplayFeed
 from controller.profile import Profile, load_profile
+from controller.report.flightlog import read_flight_log
 from controller.scheduling import keep_loop_off_the_perception_core, set_realtime_priority
 from controller.shared_data import SHARED_DATA
 from controller.sim.interaction import write_interaction
@@ -67,6 +70,7 @@ from controller.view.chromium import Chromium, find_chromium
 from controller.view.hub import ViewHub
 
 ROOT = Path(__file__).resolve().parents[2]
+SLOWEST_SHOWN = 8  # the slowest ticks listed, with their replay, tick index and state
 DEFAULT_VIDEO = SHARED_DATA / "video" / "open_hand_moving_640x360.mp4"
 
 
@@ -219,6 +223,36 @@ def percentiles_ms(values: list[float]) -> dict[str, float]:
     }
 
 
+@dataclass(frozen=True)
+class TickTime:
+    """One tick's timing, with the state it ran in (from the replay's flight log): where the slow ticks are."""
+
+    replay: int
+    tick: int
+    state: str
+    compute_ms: float
+    cpu_ms: float
+
+
+def tick_times(replay: int, stats: TickStats, log_dir: Path) -> list[TickTime]:
+    """Each timed tick of one replay beside its flight-log line (both in tick order)."""
+    records = read_flight_log(log_dir)
+    return [
+        TickTime(replay, int(record["tick"]), str(record["state"]), compute_s * 1e3, cpu_s * 1e3)
+        for record, compute_s, cpu_s in zip(records, stats.compute_s, stats.cpu_s, strict=False)
+    ]
+
+
+def by_state_ms(times: list[TickTime]) -> dict[str, dict[str, float]]:
+    """Tick compute p50/p99/max and tick count per state: which state's ticks make the tail."""
+    states = sorted({t.state for t in times})
+    figures = {}
+    for state in states:
+        mine = [t.compute_ms / 1e3 for t in times if t.state == state]
+        figures[state] = {**percentiles_ms(mine), "ticks": len(mine)}
+    return figures
+
+
 def frame_age_run(video: Path, profile: Profile, worker_cpu: int | None, priority: int) -> float | None:
     """The daemon flying from the video (LiveFeed, real clock): the p99 age of the frame each tick acts on, ms."""
     clock = MonotonicClock()
@@ -294,6 +328,7 @@ def main() -> int:
     replays = 0
     states: set[str] = set()
     exit_codes: list[int] = []
+    times: list[TickTime] = []
     load = (
         None
         if args.no_perception or not args.video.exists()
@@ -337,6 +372,7 @@ def main() -> int:
                 stats.overruns += summary.overruns
             states.update(summary.states_visited)
             exit_codes.append(summary.exit_code)
+            times.extend(tick_times(replays + 1, summary.timing, workdir / f"run{replays}"))
             replays += 1
             print(
                 f"replay {replays}{' (view)' if viewed else ''}: {summary.ticks} ticks, overruns {summary.overruns}, "
@@ -354,6 +390,11 @@ def main() -> int:
         "period_jitter_ms": percentiles_ms(total.lateness_s),
         "tick_compute_ms": percentiles_ms(total.compute_s),
         "tick_cpu_ms": percentiles_ms(total.cpu_s),  # the loop thread's own CPU time: wall less waiting
+        "tick_compute_by_state_ms": by_state_ms(times),
+        "slowest_ticks": [
+            {**asdict(t), "compute_ms": round(t.compute_ms, 3), "cpu_ms": round(t.cpu_ms, 3)}
+            for t in sorted(times, key=lambda t: -t.compute_ms)[:SLOWEST_SHOWN]
+        ],
         "backend": args.backend,
         "exit_codes": sorted(set(exit_codes)),
         "states_visited": sorted(states),
