@@ -312,20 +312,26 @@ class RosBackend(Backend):
         with self._lock:
             return self._phase_locked(self.clock.now_s())
 
-    @property
-    def truth_position_m(self) -> FloatArray | None:
-        """The simulator's true position now (its ground truth carried on at its velocity); None without one."""
+    def truth(self) -> tuple[FloatArray, FloatArray] | None:
+        """The simulator's true position now (its ground truth carried on at its velocity) and velocity (its
+        latest ground truth), from one reading; None without one."""
         truth = self._fresh_truth()
         if truth is None:
             return None
         age_s, position_m, velocity_mps = truth
-        return np.asarray(position_m + velocity_mps * age_s, dtype=np.float64)
+        return np.asarray(position_m + velocity_mps * age_s, dtype=np.float64), np.array(velocity_mps, dtype=np.float64)
+
+    @property
+    def truth_position_m(self) -> FloatArray | None:
+        """``truth``'s position; None without one."""
+        truth = self.truth()
+        return None if truth is None else truth[0]
 
     @property
     def truth_velocity_mps(self) -> FloatArray | None:
-        """The simulator's true velocity (its latest ground truth); None without one."""
-        truth = self._fresh_truth()
-        return None if truth is None else np.array(truth[2], dtype=np.float64)
+        """``truth``'s velocity; None without one."""
+        truth = self.truth()
+        return None if truth is None else truth[1]
 
     def _fresh_truth(self) -> tuple[float, FloatArray, FloatArray] | None:
         """(age, position, velocity) of the ground truth, None when there is none under TRUTH_MAX_AGE_S old."""

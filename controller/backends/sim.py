@@ -20,7 +20,7 @@ from controller.sim.tello_physics import TelloPhysics
 
 
 class SimBackend(Backend):
-    """A simulated Tello; ``truth_position_m`` / ``truth_velocity_mps`` are for evaluation only."""
+    """A simulated Tello; ``truth`` (``truth_position_m`` / ``truth_velocity_mps``) is for evaluation only."""
 
     def __init__(self, sim: SimProfile, clock: Clock, uri: str = "sim", seed: int | None = None) -> None:
         self.uri = uri
@@ -123,12 +123,15 @@ class SimBackend(Backend):
     def phase(self) -> FlightPhase:
         return self.physics.phase if self._connected else FlightPhase.DISCONNECTED
 
+    def truth(self) -> tuple[FloatArray, FloatArray]:
+        """The true position and velocity now, both at one instant (the daemon keeps them with each tick)."""
+        self._now()
+        return self.physics.position_m, self.physics.velocity_mps
+
     @property
     def truth_position_m(self) -> FloatArray:
-        self._now()
-        return self.physics.position_m
+        return self.truth()[0]
 
     @property
     def truth_velocity_mps(self) -> FloatArray:
-        self._now()
-        return self.physics.velocity_mps
+        return self.truth()[1]

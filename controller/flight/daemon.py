@@ -514,8 +514,10 @@ class _TickBooks:
             raise self._error
         tracking = facts.out.plan_elapsed_s is not None
         keeps_truth = tracking or self._log is not None or self._observer is not None
-        truth = getattr(backend, "truth_position_m", None) if keeps_truth else None
-        truth_velocity = getattr(backend, "truth_velocity_mps", None) if tracking else None
+        read_truth = getattr(backend, "truth", None) if keeps_truth else None  # position and velocity, one instant
+        pair = None if read_truth is None else read_truth()
+        truth = None if pair is None else pair[0]
+        truth_velocity = None if pair is None or not tracking else pair[1]
         if self._worker is None:
             self._keep(facts, truth, truth_velocity)
         else:

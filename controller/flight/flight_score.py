@@ -8,17 +8,20 @@ plan, so ``handpilot run`` and ``handpilot fly`` of the same plan report the sam
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from controller.messages import FloatArray, Vector3, VelocitySetpoint, frozen_array
+from controller.messages import FloatArray, Vector3, VelocitySetpoint
 from controller.planning.volume import outside_box
 from controller.profile import Profile
 
 LIMIT_TOLERANCE = 0.05  # a flown speed counts as a violation above (1 + this) x the axis limit
-_UNKNOWN = frozen_array(np.full(3, np.nan))  # a row's truth (or estimate) where there is none
+_UNKNOWN: Vector3 = (math.nan, math.nan, math.nan)  # a row's truth (or estimate) where there is none
+_AT_REST: Vector3 = (0.0, 0.0, 0.0)  # a row's command where none was sent
+Row = tuple[float, Vector3, FloatArray | Vector3, FloatArray | Vector3, Vector3, Vector3]
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,10 +104,14 @@ def score_flight(path: FlownPath, profile: Profile) -> FlightScore:
 
 
 class TrackingRecorder:
-    """Collects one row per tick while a plan is tracked (the truth is NaN on a drone that cannot give it)."""
+    """Collects one row per tick while a plan is tracked (the truth is NaN on a drone that cannot give it).
+
+    A row keeps the tick's values as they came (each tick's are its own: tuples, and the backend's fresh truth
+    arrays); ``path`` makes the arrays, once, for the whole flight.
+    """
 
     def __init__(self) -> None:
-        self._rows: list[tuple[float, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]] = []
+        self._rows: list[Row] = []
 
     def add(
         self,
@@ -120,11 +127,11 @@ class TrackingRecorder:
         self._rows.append(
             (
                 plan_elapsed_s,
-                np.array(reference_m, dtype=np.float64),
-                _UNKNOWN if truth_m is None else np.array(truth_m, dtype=np.float64),
-                _UNKNOWN if truth_velocity_mps is None else np.array(truth_velocity_mps, dtype=np.float64),
-                _UNKNOWN if estimate_m is None else np.array(estimate_m, dtype=np.float64),
-                np.zeros(3) if sent is None else sent.as_array(),
+                reference_m,
+                _UNKNOWN if truth_m is None else truth_m,
+                _UNKNOWN if truth_velocity_mps is None else truth_velocity_mps,
+                _UNKNOWN if estimate_m is None else estimate_m,
+                _AT_REST if sent is None else (sent.right_mps, sent.forward_mps, sent.up_mps),
             )
         )
 
@@ -132,5 +139,5 @@ class TrackingRecorder:
         """Everything flown against a plan, or None when no plan was tracked."""
         if not self._rows:
             return None
-        columns = [np.array(column) for column in zip(*self._rows, strict=True)]
+        columns = [np.array(column, dtype=np.float64) for column in zip(*self._rows, strict=True)]
         return FlownPath(*columns)

@@ -102,10 +102,11 @@ class GestureReader:
         if key == self._last_frame_key:
             return False
         self._last_frame_key = key
-        if reading.pose is None or frame.hand is None:
+        hand = frame.hand
+        if reading.pose is None or hand is None:
             return False
         self._estimate = reading.pose
-        self._handedness = frame.hand.handedness
+        self._handedness = hand.handedness
         self._hand_seen_s = t_s
         return True
 

@@ -32,11 +32,6 @@ RELAGGED_S = 0.5  # a new time constant recomputes the lag of the commands sent 
 _ZERO: Vector3 = (0.0, 0.0, 0.0)
 
 
-def _plus_scaled(base: Vector3, scale: float, vector: Vector3) -> Vector3:
-    """``base + scale * vector``, per axis."""
-    return base[0] + scale * vector[0], base[1] + scale * vector[1], base[2] + scale * vector[2]
-
-
 class PositionEstimator:
     """Position from sent commands through the identified drone model, corrected by telemetry.
 
@@ -156,7 +151,8 @@ class PositionEstimator:
         else:
             velocity = self._lag_at(i, flown_s, model.time_constant_s)
             since_s, tau_s = flown_s - self._sent_s[i], model.time_constant_s
-            integral = _plus_scaled(self._integral_m[i], since_s, self._sent_mps[i])
+            (ix, iy, iz), (cx, cy, cz) = self._integral_m[i], self._sent_mps[i]
+            integral = ix + since_s * cx, iy + since_s * cy, iz + since_s * cz
             displacement = (
                 integral[0] - tau_s * velocity[0],
                 integral[1] - tau_s * velocity[1],
@@ -250,7 +246,8 @@ class PositionEstimator:
                 self._sent_mps[-1] = command  # a second command at the same instant replaces the first
             elif command != self._sent_mps[-1]:
                 last, since_s = len(self._sent_s) - 1, self._t_s - self._sent_s[-1]
-                self._integral_m.append(_plus_scaled(self._integral_m[last], since_s, self._sent_mps[last]))
+                (ix, iy, iz), (cx, cy, cz) = self._integral_m[last], self._sent_mps[last]
+                self._integral_m.append((ix + since_s * cx, iy + since_s * cy, iz + since_s * cz))
                 self._lag_mps.append(self._lag_at(last, self._t_s, self._model.time_constant_s))
                 self._sent_s.append(self._t_s)
                 self._sent_mps.append(command)
@@ -282,11 +279,12 @@ class PositionEstimator:
         # A drone far from what it was told (pushed, disobeying, a model badly wrong) moves as it reports
         # until the model is back inside the reported cell: the report is then much better than the model,
         # and the geofence must see where the drone really goes.
-        was = self._distrusted
+        # (|outside| > the gross mismatch, written as two comparisons: the same test, without a call per axis)
+        (was_x, was_y, was_z), (out_x, out_y, out_z), gross = self._distrusted, outside, GROSS_MISMATCH_MPS
         self._distrusted = (
-            abs(outside[0]) > GROSS_MISMATCH_MPS or (was[0] and outside[0] != 0.0),
-            abs(outside[1]) > GROSS_MISMATCH_MPS or (was[1] and outside[1] != 0.0),
-            abs(outside[2]) > GROSS_MISMATCH_MPS or (was[2] and outside[2] != 0.0),
+            out_x > gross or out_x < -gross or (was_x and out_x != 0.0),
+            out_y > gross or out_y < -gross or (was_y and out_y != 0.0),
+            out_z > gross or out_z < -gross or (was_z and out_z != 0.0),
         )
         self._reported_mps = measured
         self._z_m += self._height_weight * (telemetry.height_m - self._z_m)

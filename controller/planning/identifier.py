@@ -233,7 +233,7 @@ class PlantIdentifier:
         """The flown model is the identified one now (not on its way to a refinement): its residuals are
         the drone's, not the model's own movement."""
         target = self._identified
-        return target is not None and self._model == target
+        return target is not None and (self._model is target or self._model == target)
 
     def command(self, t_s: float, command_mps: FloatArray | Vector3) -> None:
         """The command sent at ``t_s``; hands everything queued since the last one to the fit."""

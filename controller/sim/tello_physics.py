@@ -82,6 +82,13 @@ class TelloPhysics:
 
     def __init__(self, sim: SimProfile, seed: int | None = None) -> None:
         self.sim = sim
+        # The drift's exact discretisation on its fixed grid: the share of the last step kept, and the
+        # shock's scale against the stationary spread (constants of the profile, taken once).
+        self._drift_keep = math.exp(-DRIFT_STEP_S / sim.drift_time_constant_s)
+        self._drift_shock_scale = math.sqrt(1.0 - self._drift_keep * self._drift_keep)
+        # The battery level the drone lands itself at; within rounding of it counts: an event a few ulp ahead
+        # falls on the current time, and the physics would never step past it.
+        self._auto_land_at_pct = sim.auto_land_battery_pct + BATTERY_TOLERANCE_PCT
         self._seed = sim.seed if seed is None else seed
         self._flights = 0
         self._draw_streams()
@@ -359,7 +366,7 @@ class TelloPhysics:
             auto_land_s = self._last_command_s + self.sim.auto_land_after_s
             next_s = auto_land_s if auto_land_s < next_s else next_s
             drain = self.sim.battery_drain_pct_per_min / 60.0
-            if drain > 0 and not self._battery_low():
+            if drain > 0 and not (self._battery_pct <= self._auto_land_at_pct):  # not yet at the auto-land level
                 empty_s = self._t_s + (self._battery_pct - self.sim.auto_land_battery_pct) / drain
                 next_s = empty_s if empty_s < next_s else next_s
         return self._t_s if self._t_s > next_s else next_s
@@ -397,11 +404,6 @@ class TelloPhysics:
             self._position_m[2] = MIN_FLYING_HEIGHT_M
             self._air_velocity_mps[2] = max(self._air_velocity_mps[2], 0.0)
 
-    def _battery_low(self) -> bool:
-        """At the auto-land level. Within rounding of it counts: an event a few ulp ahead falls on the
-        current time, and the physics would never step past it."""
-        return self._battery_pct <= self.sim.auto_land_battery_pct + BATTERY_TOLERANCE_PCT
-
     def _ramp_height(self, t_s: float) -> float:
         if self._phase == FlightPhase.TAKING_OFF:
             duration_s, start_m, end_m = self.sim.takeoff_duration_s, 0.0, self.sim.takeoff_height_m
@@ -412,8 +414,8 @@ class TelloPhysics:
 
     def _step_drift(self) -> None:
         """One Ornstein-Uhlenbeck step of the horizontal drift (exact discretisation)."""
-        keep = math.exp(-DRIFT_STEP_S / self.sim.drift_time_constant_s)
-        shock = (self._drift_rng.normal(0.0, 1.0, 2) * self.sim.drift_mps * math.sqrt(1.0 - keep * keep)).tolist()
+        keep = self._drift_keep
+        shock = (self._drift_rng.normal(0.0, 1.0, 2) * self.sim.drift_mps * self._drift_shock_scale).tolist()
         if self._phase in _AIRBORNE:
             self._drift_mps = [keep * self._drift_mps[0] + shock[0], keep * self._drift_mps[1] + shock[1], 0.0]
         else:
@@ -435,6 +437,6 @@ class TelloPhysics:
             if t >= self._last_command_s + self.sim.auto_land_after_s:
                 self.events.append((t, f"auto-land: no command for {self.sim.auto_land_after_s:g} s"))
                 self._begin(FlightPhase.LANDING)
-            elif self._battery_low():
+            elif self._battery_pct <= self._auto_land_at_pct:
                 self.events.append((t, f"auto-land: battery {self._battery_pct:.1f}%"))
                 self._begin(FlightPhase.LANDING)

@@ -99,7 +99,7 @@ class PathRecorder:
         teach the drawing's open hand); a time not after the last one is ignored."""
         if self._t_s and t_s <= self._t_s[-1]:
             return
-        if not np.all(np.isfinite(pose.position_m)):
+        if not np.isfinite(pose.position_m).all():
             return
         self._t_s.append(float(t_s))
         self._poses.append(pose)
