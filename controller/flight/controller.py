@@ -41,7 +41,7 @@ from controller.messages import (
     as_vector3,
 )
 from controller.planning.estimator import PositionEstimator, flight_estimator, prior_model
-from controller.planning.identifier import PlantIdentifier, PlantModel
+from controller.planning.identifier import PlantIdentifier, PlantModel, with_identification_hop
 from controller.planning.planner import make_plan
 from controller.planning.tracker import Tracker, make_tracker
 from controller.profile import Profile
@@ -148,6 +148,8 @@ class _Flight:
 
     plan: FlightPlan
     takeoff_sent_s: float
+    hopped: Future[FlightPlan]  # the plan after its identification hop, made by the planner (off the tick)
+    from_the_ground: bool  # it began with a takeoff (else it began aloft, hovering where the last one ended)
     tracker: Tracker | None = None
     started_s: float = 0.0
 
@@ -595,11 +597,13 @@ class FlightController:
 
     def _start_flight(self, now_s: float, plan: FlightPlan, aloft: bool) -> DroneCommand:
         """Executing begins: aloft the tracker starts now; on the ground a takeoff first, from a new origin."""
-        self._flight = _Flight(plan=plan, takeoff_sent_s=now_s)
+        hopped = self._planner.submit(with_identification_hop, plan, self.profile)
+        self._flight = _Flight(plan=plan, takeoff_sent_s=now_s, hopped=hopped, from_the_ground=not aloft)
         self.plans_flown.append(plan)
         self._run.flew = True
         if aloft:
-            self._start_tracker(now_s, self._flight)
+            if hopped.done():  # else the tracker starts on the tick that finds it made
+                self._start_tracker(now_s, self._flight)
             return HOVER
         self._run.rose_since_takeoff = self._run.takeoff_failed = False
         # The drone frame's origin is the takeoff point: the estimate starts there for every flight.
@@ -610,7 +614,9 @@ class FlightController:
         return DroneCommand(Action.TAKEOFF)
 
     def _start_tracker(self, now_s: float, flight: _Flight) -> None:
-        flight.tracker = make_tracker(flight.plan, self.profile, self._tracker_kind, self.identifier)
+        # A planner fault in the hop leaves the tracker to make it itself: a slow tick, not a flight on the prior.
+        hopped = flight.hopped.result() if flight.hopped.exception() is None else None
+        flight.tracker = make_tracker(flight.plan, self.profile, self._tracker_kind, self.identifier, hopped)
         self._run.tracked = True
         flight.tracker.start(now_s)
         flight.started_s = now_s
@@ -627,8 +633,10 @@ class FlightController:
             m.fire("halt", "stop held: hovering")
             return HOVER
         if flight.tracker is None:
-            if not self._hover_reached(tick.telemetry):
+            if flight.from_the_ground and not self._hover_reached(tick.telemetry):
                 return NOTHING  # the takeoff is still climbing (the supervisor watches it does)
+            if not flight.hopped.done():
+                return HOVER  # aloft, the plan's identification hop still being made off the tick
             self._start_tracker(tick.now_s, flight)
         assert flight.tracker is not None and self.estimator is not None
         setpoint = flight.tracker.step(tick.now_s, self.estimator)

@@ -404,6 +404,15 @@ def identification_hop(start_m: FloatArray, profile: Profile) -> FlightPlan | No
                       notes=(f"identification hop: {amplitude_m:g} m out and back on every axis",))  # fmt: skip
 
 
+def with_identification_hop(plan: FlightPlan, profile: Profile) -> FlightPlan:
+    """``plan`` after the identification hop from its first point (``plan`` itself when the hop is disabled).
+
+    The hop is planning (ruckig legs, a joined time grid): the flight loop has it made off the tick.
+    """
+    hop = identification_hop(plan.position_m[0], profile)
+    return plan if hop is None else joined(hop, plan)
+
+
 def joined(first: FlightPlan, second: FlightPlan) -> FlightPlan:
     """``first`` then ``second`` on one time grid (``first`` ends at rest where ``second`` starts)."""
     head = len(first.t_s) - 1

@@ -26,7 +26,7 @@ import numpy as np
 from controller.errors import UsageError
 from controller.messages import FlightPlan, Vector3, VelocitySetpoint
 from controller.planning.estimator import PositionEstimator
-from controller.planning.identifier import PlantIdentifier, identification_hop, joined
+from controller.planning.identifier import PlantIdentifier, with_identification_hop
 from controller.profile import Profile
 
 KINDS = ("closed-loop", "open-loop")
@@ -109,11 +109,17 @@ class _PlanClock:
 class ClosedLoopTracker:
     """Velocity feed-forward with a learned gain and lag inversion, plus saturated position feedback."""
 
-    def __init__(self, plan: FlightPlan, profile: Profile, identifier: PlantIdentifier | None = None) -> None:
+    def __init__(
+        self,
+        plan: FlightPlan,
+        profile: Profile,
+        identifier: PlantIdentifier | None = None,
+        hopped: FlightPlan | None = None,
+    ) -> None:
+        """``hopped``: ``plan`` after its identification hop, made beforehand (else made here, when it is flown)."""
         control = profile.control
         if identifier is None or not identifier.settled:  # a drone not yet identified first hops to show who it is
-            hop = identification_hop(plan.position_m[0], profile)
-            plan = plan if hop is None else joined(hop, plan)
+            plan = hopped if hopped is not None else with_identification_hop(plan, profile)
         self._clock = _PlanClock(plan, control.settle_s)
         self._plan = plan
         self._gain_per_s = control.position_gain_per_s
@@ -187,15 +193,20 @@ def _between(before: list[float], after: list[float], w: float) -> Vector3:
 
 
 def make_tracker(
-    plan: FlightPlan, profile: Profile, kind: str | None = None, identifier: PlantIdentifier | None = None
+    plan: FlightPlan,
+    profile: Profile,
+    kind: str | None = None,
+    identifier: PlantIdentifier | None = None,
+    hopped: FlightPlan | None = None,
 ) -> ClosedLoopTracker | OpenLoopTracker:
     """The tracker ``kind`` ("closed-loop" or "open-loop"; default: the profile's control.controller).
 
     ``identifier``: what is known of this drone so far (closed loop; an identified drone needs no hop).
+    ``hopped``: ``plan`` after its identification hop, if it was made beforehand (``with_identification_hop``).
     """
     chosen = kind or profile.control.controller
     if chosen == "closed-loop":
-        return ClosedLoopTracker(plan, profile, identifier)
+        return ClosedLoopTracker(plan, profile, identifier, hopped)
     if chosen == "open-loop":
         return OpenLoopTracker(plan, profile)
     raise UsageError(f"unknown controller {chosen!r}", f"choose one of {', '.join(KINDS)}")

@@ -1085,6 +1085,21 @@ def test_that_the_tick_never_waits_for_the_planner_and_picks_the_plan_up_when_it
     assert summary.overruns == 0 and planner.futures[0].polled == 12
 
 
+def test_that_the_identification_hop_is_made_off_the_tick_and_the_drone_hovers_until_it_is(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    planner = SlowPlanner(polls=12)  # the hop, like the plan, takes 0.6 s of ticks once asked for
+    summary, records = fly(tmp_path, full_script.frames, planner=planner)
+    assert summary.exit_code == EXIT_OK and summary.landed
+    assert len(planner.futures) == 2  # the drawn path's plan, then its identification hop
+    executing = [r for r in records if r["state"] == "executing"]
+    tracked = next(i for i, r in enumerate(executing) if r["reference_m"] is not None)
+    aloft = [r for r in executing[:tracked] if r["action"] not in ("takeoff", "none")]  # climbed, not yet tracking
+    zero = {"right_mps": 0.0, "forward_mps": 0.0, "up_mps": 0.0, "yaw_rate_dps": 0.0}
+    assert len(aloft) == 11 and all(r["action"] == "velocity" and r["setpoint"] == zero for r in aloft)
+    assert planner.futures[1].polled == 12 and summary.overruns == 0
+
+
 def test_that_a_stop_while_the_plan_is_being_made_cancels_it(tmp_path: Path, full_script: SynthResult) -> None:
     ok = phase(full_script, "ok")
     planner = SlowPlanner(polls=10_000)  # never ready in this run
