@@ -11,8 +11,10 @@ dropouts, each seed's own relaxed hand (controller/hands/hand_vocabulary.py). Me
 - gestures: the frames of the `relax` phase (and the transitions around it) named a pose at the
   reader's ``min_confidence``, and every command the profile's GestureReader starts outside the
   scripted gestures' own phases (a `stop` from a relaxed hand cancels the plan);
-- flight (unless --no-fly): the recording replayed through `handpilot run --backend sim` (simulated
-  clock): it must visit executing and land normally ("flight complete").
+- flight (unless --no-fly): the recording replayed through `handpilot run --backend sim:SEED` (simulated
+  clock), SEED the run's own simulator seed derived from its shape and seed
+  (`controller.sim.interaction.simulator_seed`, printed per run), so the 48 flights meet 48 drift draws, not one:
+  it must visit executing and land normally ("flight complete"); the spread of the tracking error is printed.
 
 Goals (judged, exit 1 on a miss; tools/bench/goals.py): every interaction flies and lands; no command
 starts from a relaxed hand. Also `--script stop` runs (palm, close into a fist, open, relax): stop must
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 import tempfile
 import time
@@ -39,6 +42,7 @@ from controller.gestures.reader import GestureReader  # noqa: E402
 from controller.messages import Command, Pose  # noqa: E402
 from controller.perception.camera import CameraModel  # noqa: E402
 from controller.profile import GesturesProfile, Profile, load_profile  # noqa: E402
+from controller.sim.interaction import simulator_seed  # noqa: E402
 from controller.sim.synthetic_hand import SHAPES, SynthResult, shape_path, synthesize, write_synthetic  # noqa: E402
 from controller.trajectory.hand_reader import HandReader  # noqa: E402
 
@@ -81,11 +85,12 @@ def read_gestures(result: SynthResult, gestures: GesturesProfile) -> tuple[int, 
     return relaxed, named, started
 
 
-def fly(result: SynthResult, folder: Path) -> dict[str, object]:
+def fly(result: SynthResult, folder: Path, sim_seed: int) -> dict[str, object]:
     recording = write_synthetic(result, folder / "rec.jsonl", folder / "truth.csv", CAMERA)
-    summary = run_command(profile_path=None, source=f"replay:{recording}", backend_uri="sim", record_dir=None,
-                          log_dir=folder / "log", status="off")  # fmt: skip
-    return {"landed": summary.landed, "exit_reason": summary.exit_reason, "states": list(summary.states_visited)}
+    summary = run_command(profile_path=None, source=f"replay:{recording}", backend_uri=f"sim:{sim_seed}",
+                          record_dir=None, log_dir=folder / "log", status="off")  # fmt: skip
+    return {"landed": summary.landed, "exit_reason": summary.exit_reason, "states": list(summary.states_visited),
+            "failsafe_reason": summary.failsafe_reason, "tracking_rmse_m": summary.tracking_rmse_m}  # fmt: skip
 
 
 def main() -> int:
@@ -119,14 +124,20 @@ def main() -> int:
                 if not args.no_fly:
                     folder = Path(tmp) / f"{shape}-{seed}"
                     folder.mkdir()
-                    flown = fly(result, folder)
-                    row.update(flown)
+                    sim_seed = simulator_seed(shape, seed)
+                    flown = fly(result, folder, sim_seed)
+                    row.update(flown, sim_seed=sim_seed)
                     if not (
                         flown["landed"] and flown["exit_reason"] == "flight complete" and "executing" in flown["states"]
                     ):  # type: ignore[operator]
-                        failures.append(f"{shape} seed {seed}: {flown['exit_reason']} (states {flown['states']})")
+                        failures.append(f"{shape} seed {seed} (sim:{sim_seed}): {flown['exit_reason']} "
+                                        f"{flown['failsafe_reason']} (states {flown['states']})")  # fmt: skip
                 rows.append(row)
-                flown_text = "" if args.no_fly else f", {row['exit_reason']}, landed {row['landed']}"
+                rmse = row.get("tracking_rmse_m")
+                flown_text = "" if args.no_fly else (
+                    f", sim:{row['sim_seed']}, {row['exit_reason']}, landed {row['landed']}, tracking rmse "
+                    + ("-" if rmse is None else f"{100 * float(str(rmse)):.2f} cm")
+                )  # fmt: skip
                 print(f"{shape:8s} seed {seed} size {HAND_SCALES[seed % 3]:.2f}: relaxed frames named {named}/{relaxed}, "
                       f"commands {[c for _, c, _ in started]}{flown_text}", flush=True)  # fmt: skip
         stops = []
@@ -157,6 +168,11 @@ def main() -> int:
         reasons = Counter(str(r["exit_reason"]) for r in rows)
         flew = sum(1 for r in rows if r["landed"] and r["exit_reason"] == "flight complete")
         print(f"exit reasons: {dict(reasons)}")
+        spread = sorted(float(str(r["tracking_rmse_m"])) for r in rows if r.get("tracking_rmse_m") is not None)
+        if spread:
+            print(f"tracking rmse over {len(spread)} flights, each on its own simulator seed: min "
+                  f"{100 * spread[0]:.2f}, median {100 * statistics.median(spread):.2f}, max {100 * spread[-1]:.2f} cm "
+                  f"(stdev {100 * statistics.pstdev(spread):.2f} cm)")  # fmt: skip
         judge.at_least("interactions_flown_and_landed", flew, len(rows))
     delays = [d for d in stops if d is not None]
     if delays:

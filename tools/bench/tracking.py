@@ -17,8 +17,10 @@
    seed's four trajectories, simulator seeds 1..N (``--first-seed``, ``--seeds``): mean rmse <= 2 cm, none above 4 cm, no failsafe; the
    flights run in two worker processes (``--jobs``) and the worst five are listed with their seeds.
 3. synth: ``handpilot synth --shape S --script full --seed K`` replayed through ``handpilot run
-   --backend sim`` for the six shapes and seeds 0-7: no run may end in a geofence failsafe, nor in one of
-   the following guard (a drone that flies what it is told is never judged not to follow).
+   --backend sim:SEED`` for the six shapes and seeds 0-7, SEED each run's own simulator seed derived from S
+   and K (``controller.sim.interaction.simulator_seed``, printed): 48 drift draws, not one. No run may end in
+   a geofence failsafe, nor in one of the following guard (a drone that flies what it is told is never judged
+   not to follow); the spread of the tracking error over the runs is printed.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from controller.messages import FlightPlan
 from controller.planning.planner import make_plan
 from controller.profile import Profile
 from controller.report.progress import with_progress
+from controller.sim.interaction import simulator_seed
 from controller.sim.synthetic_hand import SHAPES
 
 GAINS = (0.55, 0.78, 1.0)
@@ -183,7 +186,8 @@ def _synth_run(shape: str, seed: int, folder: Path) -> dict[str, Any]:
         check=True, capture_output=True, cwd=ROOT,
     )  # fmt: skip
     done = subprocess.run(
-        [*handpilot, "run", "--source", f"replay:{recording}", "--backend", "sim", "--json-summary",
+        [*handpilot, "run", "--source", f"replay:{recording}", "--backend", f"sim:{simulator_seed(shape, seed)}",
+         "--json-summary",
          "--status", "off", "--clock", "simulated", "--log", str(folder / f"{shape}-{seed}")],
         capture_output=True, text=True, cwd=ROOT,
     )  # fmt: skip
@@ -193,15 +197,19 @@ def _synth_run(shape: str, seed: int, folder: Path) -> dict[str, Any]:
     return summary
 
 
-def bench_synth(shapes: tuple[str, ...], seeds: int, judge: Judge) -> None:
-    """Scripted synthetic-hand runs through the whole daemon: none may end in a geofence failsafe."""
+def bench_synth(shapes: tuple[str, ...], seeds: int, jobs: int, judge: Judge) -> None:
+    """Scripted synthetic-hand runs through the whole daemon, each on its own simulator seed: none may end in a
+    geofence failsafe."""
     runs = list(itertools.product(shapes, range(seeds)))
     print(f"\nScripted synthetic hand (--script full), {len(shapes)} shapes x seeds 0-{seeds - 1}, replayed through "
-          "handpilot run --backend sim.\n")  # fmt: skip
-    with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(max_workers=2) as pool:
+          "handpilot run --backend sim:SEED, SEED each run's own (simulator_seed(shape, seed)):")  # fmt: skip
+    for shape in shapes:
+        print(f"  {shape}: " + ", ".join(f"{k} -> sim:{simulator_seed(shape, k)}" for k in range(seeds)))
+    print()
+    with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(max_workers=jobs) as pool:
         futures = [pool.submit(_synth_run, shape, seed, Path(tmp)) for shape, seed in runs]
         summaries = [f.result() for f in with_progress(futures, len(futures), "synthetic runs")]
-    print("| shape | runs | flight complete | failsafes (reason) | worst tracking rmse (cm) |")
+    print("| shape | runs | flight complete | failsafes (reason) | tracking rmse min / median / max (cm) |")
     print("|---|---|---|---|---|")
     geofence = following = 0
     for shape in shapes:
@@ -210,13 +218,29 @@ def bench_synth(shapes: tuple[str, ...], seeds: int, judge: Judge) -> None:
         geofence += sum("flight volume" in r or "geofence" in r for r in reasons)
         following += sum("not following" in r or "opposes the command" in r for r in reasons)
         rmse = [s["tracking_rmse_m"] for s in mine if s.get("tracking_rmse_m") is not None]
-        worst = f"{100 * max(rmse):.2f}" if rmse else "-"
+        spread = f"{_spread_cm(rmse)}" if rmse else "-"
         print(f"| {shape} | {len(mine)} | {sum(s.get('exit_reason') == 'flight complete' for s in mine)} | "
-              f"{len(reasons)} ({'; '.join(sorted(set(reasons))) or '-'}) | {worst} |")  # fmt: skip
+              f"{len(reasons)} ({'; '.join(sorted(set(reasons))) or '-'}) | {spread} |")  # fmt: skip
+    flown = [(run, s) for run, s in zip(runs, summaries, strict=True) if s.get("tracking_rmse_m") is not None]
+    every = [s["tracking_rmse_m"] for _, s in flown]
+    if every:
+        worst = sorted(flown, key=lambda item: -item[1]["tracking_rmse_m"])[:5]
+        print(f"\nTracking rmse over {len(every)} runs, each on its own simulator seed: {_spread_cm(every)} cm "
+              f"(stdev {100 * statistics.pstdev(every):.2f} cm); worst: "
+              + ", ".join(f"{shape} seed {k} (sim:{simulator_seed(shape, k)}) {100 * s['tracking_rmse_m']:.2f} cm"
+                          for (shape, k), s in worst))  # fmt: skip
+    for (shape, k), s in zip(runs, summaries, strict=True):
+        if s.get("failsafe_reason"):
+            print(f"  failsafe: {shape} seed {k} (sim:{simulator_seed(shape, k)}): {s['failsafe_reason']}")
     print(f"\n{geofence} of {len(runs)} runs ended in a geofence failsafe, {following} in one of the following guard "
           "(goal: none of either).")  # fmt: skip
     judge.at_most("synth_geofence_failsafes", geofence, 0)
     judge.at_most("synth_following_failsafes", following, 0)
+
+
+def _spread_cm(values_m: list[float]) -> str:
+    """min / median / max of rmse values, in cm."""
+    return " / ".join(f"{100 * v:.2f}" for v in (min(values_m), statistics.median(values_m), max(values_m)))
 
 
 def main() -> None:
@@ -225,7 +249,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=10, help="how many simulator seeds for the drift part")
     parser.add_argument("--first-seed", type=int, default=1, help="the drift part's first seed (11: held-out draws)")
     parser.add_argument("--quick", action="store_true", help="one plan, two seeds, one shape: while developing")
-    parser.add_argument("--jobs", type=int, default=2, help="worker processes for the drift part")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (drift) and parallel runs (synth)")
     add_goal_arguments(parser)
     args = parser.parse_args()
     judge = Judge("tracking", args.goal)
@@ -240,7 +264,7 @@ def main() -> None:
         count = 2 if args.quick else args.seeds
         bench_drift(found, profile, list(range(args.first_seed, args.first_seed + count)), args.jobs, judge)
     if args.only in (None, "synth"):
-        bench_synth(SHAPES[:1] if args.quick else SHAPES, 2 if args.quick else SYNTH_SEEDS, judge)
+        bench_synth(SHAPES[:1] if args.quick else SHAPES, 2 if args.quick else SYNTH_SEEDS, args.jobs, judge)
     raise SystemExit(judge.verdict())
 
 
