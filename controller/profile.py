@@ -424,11 +424,17 @@ class _Yaml12Loader(yaml.SafeLoader):
             self._aliases += 1
             if self._aliases > MAX_ALIASES:
                 raise yaml.composer.ComposerError(
-                    None, None, f"more than {MAX_ALIASES} aliases (*name): write the values out", event.start_mark  # type: ignore[arg-type]
+                    None,
+                    None,
+                    f"more than {MAX_ALIASES} aliases (*name): write the values out",
+                    event.start_mark,  # type: ignore[arg-type]
                 )
             if event.anchor in self._composing:
                 raise yaml.composer.ComposerError(
-                    None, None, f"alias *{event.anchor} is inside the node it names (a loop)", event.start_mark  # type: ignore[arg-type]
+                    None,
+                    None,
+                    f"alias *{event.anchor} is inside the node it names (a loop)",
+                    event.start_mark,  # type: ignore[arg-type]
                 )
             return super().compose_node(parent, index)  # type: ignore[no-any-return]
         anchor = getattr(event, "anchor", None)

@@ -67,7 +67,9 @@ def back_pointing_imports(root: Path, rank: dict[str, int]) -> list[str]:
 def test_that_every_top_level_package_has_its_layer() -> None:
     names = {top_level_name(p, CONTROLLER) for p in CONTROLLER.glob("*") if p.suffix == ".py" or p.is_dir()}
     names -= {"__init__", "__pycache__"}
-    assert names == set(RANK), f"place new packages in LAYERS: {sorted(names - set(RANK))}; gone: {sorted(set(RANK) - names)}"
+    assert names == set(RANK), (
+        f"place new packages in LAYERS: {sorted(names - set(RANK))}; gone: {sorted(set(RANK) - names)}"
+    )
 
 
 def test_that_no_package_imports_one_in_its_own_layer_or_above() -> None:
@@ -83,7 +85,9 @@ def test_that_no_package_imports_one_in_its_own_layer_or_above() -> None:
         ("flight/run.py", "from controller.view.launch import open_view\n", False),  # downwards
     ],
 )
-def test_that_the_check_catches_a_back_pointing_import(tmp_path: Path, source: str, statement: str, caught: bool) -> None:
+def test_that_the_check_catches_a_back_pointing_import(
+    tmp_path: Path, source: str, statement: str, caught: bool
+) -> None:
     root = tmp_path / "controller"
     file = root / source
     file.parent.mkdir(parents=True)

@@ -150,8 +150,12 @@ def test_that_duplicate_keys_are_refused_with_their_line(tmp_path: Path) -> None
     "text",
     [
         "a: &a [*a]\n",  # a loop: RecursionError before
-        "".join(f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9) if i else '1, 2, 3, 4, 5, 6, 7, 8, 9'}]\n" for i in range(9)),
-        "".join(f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9) if i else '1, 2, 3, 4, 5, 6, 7, 8, 9'}]\n" for i in range(5)),
+        "".join(
+            f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9) if i else '1, 2, 3, 4, 5, 6, 7, 8, 9'}]\n" for i in range(9)
+        ),
+        "".join(
+            f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9) if i else '1, 2, 3, 4, 5, 6, 7, 8, 9'}]\n" for i in range(5)
+        ),
     ],
     ids=["loop", "billion-laughs", "small-bomb"],
 )

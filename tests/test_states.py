@@ -62,7 +62,9 @@ def _at(state: str) -> FlightStateMachine:
 
 
 def test_that_the_table_takes_the_transition_the_library_would_on_every_state_event_and_facts() -> None:
-    events = sorted({str(event.id) for state in FlightStateMachine.states for t in state.transitions for event in t.events})
+    events = sorted(
+        {str(event.id) for state in FlightStateMachine.states for t in state.transitions for event in t.events}
+    )
     assert len(events) >= 12
     compared = 0
     for state in FlightStateMachine.states:

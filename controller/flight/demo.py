@@ -94,7 +94,9 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
     log_path = out_dir / "flight.jsonl"
     records = read_flight_log(log_path)
     plot_path = out_dir / "trajectory.png"
-    draw_flights(records, plot_path, title="handpilot demo: the drawn path (the plan) and the flown one", profile=profile)
+    draw_flights(
+        records, plot_path, title="handpilot demo: the drawn path (the plan) and the flown one", profile=profile
+    )
     save_run_profile(log_path, profile)
     report_path = write_run_report(log_path, summary=summary.as_json())
     flown = flights(records)

@@ -181,7 +181,9 @@ def _run(
          "--log": None if log_dir is None else flight_log_file(log_dir)},
     )  # fmt: skip
     if record_dir is not None:
-        refuse_to_replace(recording_file(record_dir), "a recording", "give --record a new folder, or move that one away")
+        refuse_to_replace(
+            recording_file(record_dir), "a recording", "give --record a new folder, or move that one away"
+        )
     if log_dir is not None:
         refuse_earlier_log(log_dir)
     log_dir = log_dir or new_run_folder(DEFAULT_LOG_ROOT, datetime.now(UTC).strftime("%Y%m%d-%H%M%S"))

@@ -96,14 +96,18 @@ def mapped_back(hand: HandObservation, transform: ViewTransform, width_px: int, 
         world = np.array(hand.world_m)
         cos, sin = math.cos(-transform.angle_rad), math.sin(-transform.angle_rad)
         world[:, :2] = world[:, :2] @ np.array([[cos, -sin], [sin, cos]]).T
-    return HandObservation(hand.handedness, hand.score, frozen_array(image), None if world is None else frozen_array(world))
+    return HandObservation(
+        hand.handedness, hand.score, frozen_array(image), None if world is None else frozen_array(world)
+    )
 
 
 def _nearest(hands: tuple[HandObservation, ...], to: HandObservation) -> HandObservation | None:
     """The hand whose landmark centre lies nearest ``to``'s, if it lies within ``to``'s landmark box."""
     centre = to.image[:, :2].mean(axis=0)
     low, high = to.image[:, :2].min(axis=0), to.image[:, :2].max(axis=0)
-    inside = [h for h in hands if np.all(low <= h.image[:, :2].mean(axis=0)) and np.all(h.image[:, :2].mean(axis=0) <= high)]
+    inside = [
+        h for h in hands if np.all(low <= h.image[:, :2].mean(axis=0)) and np.all(h.image[:, :2].mean(axis=0) <= high)
+    ]
     if not inside:
         return None
     return min(inside, key=lambda h: float(np.hypot(*(h.image[:, :2].mean(axis=0) - centre))))

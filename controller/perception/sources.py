@@ -80,7 +80,8 @@ def parse_source(spec: str) -> SourceSpec:
         return SourceSpec("video", spec)
     if not path.exists():
         raise SourceError(
-            f"source {spec!r}: no such file or folder", "give webcam:N, video:PATH, images:PATH, tello, replay:PATH or a path"
+            f"source {spec!r}: no such file or folder",
+            "give webcam:N, video:PATH, images:PATH, tello, replay:PATH or a path",
         )
     return SourceSpec("video", spec)  # an unknown extension: let the decoder judge it
 

@@ -51,9 +51,7 @@ def flight_events(records: Sequence[dict[str, Any]]) -> list[FlightEvent]:
             happened.append(("plan start", causes.get("confirm_plan", "the tracker took over")))
         referenced = has_reference
         named = {"trip": TAKEOFF_REFUSED if _told_refused(record) else "failsafe", "land": "land", "landed": "landed"}
-        happened.extend(
-            (named[t["event"]], t["cause"]) for t in record.get("transitions", ()) if t["event"] in named
-        )
+        happened.extend((named[t["event"]], t["cause"]) for t in record.get("transitions", ()) if t["event"] in named)
         found.extend(FlightEvent(kind, t_s, last_position, detail) for kind, detail in happened)
     return found
 

@@ -264,7 +264,11 @@ def _gesture_rows(axes: Any, series: Series) -> None:
     palette = _pyplot().get_cmap("tab20")
     names = sorted({p for p in [*series.poses, *series.held] if p != "none"})
     colour = {name: palette(k % 20) for k, name in enumerate(names)}
-    rows = (("state", series.states, STATE_COLOURS), ("pose seen", series.poses, colour), ("pose held", series.held, colour))
+    rows = (
+        ("state", series.states, STATE_COLOURS),
+        ("pose seen", series.poses, colour),
+        ("pose held", series.held, colour),
+    )
     for row, (_, labels, colours) in enumerate(rows):
         for label, start, width in _bands(t, labels):
             if label == "none":

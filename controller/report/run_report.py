@@ -94,7 +94,9 @@ def series_of(records: Sequence[dict[str, Any]], profile: Profile, events: Seque
         states=shown_states(records),
         poses=[g["pose"] for g in gestures],
         held=[g["held"] for g in gestures],
-        commands=[(float(t), g["command"]) for t, g in zip(t_s, gestures, strict=True) if g["started"] and g["command"]],
+        commands=[
+            (float(t), g["command"]) for t, g in zip(t_s, gestures, strict=True) if g["started"] and g["command"]
+        ],
         events=tuple(dataclasses.replace(e, t_s=e.t_s - t0) for e in events),
     )
 
@@ -150,7 +152,12 @@ tr.failsafe td { color: #d7263d; font-weight: 700; } svg { max-width: 100%; heig
 
 
 def render_report(
-    records: Sequence[dict[str, Any]], profile: Profile, *, title: str, profile_from: str, summary: dict[str, Any] | None
+    records: Sequence[dict[str, Any]],
+    profile: Profile,
+    *,
+    title: str,
+    profile_from: str,
+    summary: dict[str, Any] | None,
 ) -> str:
     """The report's HTML text; ``records`` holds at least one tick."""
     found = traces(records)

@@ -21,10 +21,26 @@ def test_that_a_plan_drawn_in_run_flies_again_in_fly_with_the_same_tracking_erro
 ) -> None:
     monkeypatch.setenv("HANDPILOT_BACKEND__SIM__DRIFT_MPS", "0")  # what differs between the runs is the drift's draw
     rec, truth = tmp_path / "rec.jsonl", tmp_path / "truth.csv"
-    assert main(["synth", "--shape", "circle", "--script", "full", "--seed", "2", "--out", str(rec), "--truth", str(truth)]) == 0
+    assert (
+        main(
+            ["synth", "--shape", "circle", "--script", "full", "--seed", "2", "--out", str(rec), "--truth", str(truth)]
+        )
+        == 0
+    )
     capsys.readouterr()
     log = tmp_path / "run"
-    argv = ["run", "--source", f"replay:{rec}", "--backend", "sim", "--log", str(log), "--json-summary", "--status", "off"]
+    argv = [
+        "run",
+        "--source",
+        f"replay:{rec}",
+        "--backend",
+        "sim",
+        "--log",
+        str(log),
+        "--json-summary",
+        "--status",
+        "off",
+    ]
     assert main(argv) == 0
     run = _last_json(capsys)
     assert run["plans"] == [str(log / "plan-1.json")] and run["exit_reason"] == "flight complete"

@@ -154,7 +154,16 @@ def test_that_a_torn_recording_flies_what_it_holds_and_warns_where_it_broke(
     lines = recording.read_text(encoding="utf-8").splitlines(keepends=True)
     recording.write_text("".join(lines[:-30]) + lines[-30][:25], encoding="utf-8")  # cut mid-line: the crash case
     capsys.readouterr()
-    argv = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(tmp_path / "log"), "--json-summary"]
+    argv = [
+        "run",
+        "--source",
+        f"replay:{recording}",
+        "--backend",
+        "sim",
+        "--log",
+        str(tmp_path / "log"),
+        "--json-summary",
+    ]
     code = main([*argv, "--no-report"])
     captured = capsys.readouterr()
     summary = json.loads(captured.out.strip().splitlines()[-1])

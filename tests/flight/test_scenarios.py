@@ -555,8 +555,12 @@ class DriftingAway(Wrapping):
 NO_FOLLOWING_GUARD = PROFILE.model_copy(
     update={
         "safety": PROFILE.safety.model_copy(
-            update={"following_error_max_m": 100.0, "following_anticorrelation": -1.0, "following_hold_s": 1e3,
-                    "following_velocity_error_mps": 100.0}
+            update={
+                "following_error_max_m": 100.0,
+                "following_anticorrelation": -1.0,
+                "following_hold_s": 1e3,
+                "following_velocity_error_mps": 100.0,
+            }
         )
     }
 )

@@ -126,6 +126,7 @@ def test_that_the_stall_hook_blocks_once_and_only_airborne_in_its_state(monkeypa
     monkeypatch.setenv("HANDPILOT_TEST_STALL_TICK", "executing:0.2")
     stall = TickStall.from_env()
     assert stall is not None
+
     def took_s(state: str, flying: bool) -> float:
         start = time.monotonic()
         stall.maybe_block(state, flying=flying)

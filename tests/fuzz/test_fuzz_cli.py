@@ -55,7 +55,9 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """A good recording, trajectory and plan to break (made once by the commands themselves)."""
     out = tmp_path_factory.mktemp("fuzz")
     rec, traj, plan = out / "rec.jsonl", out / "traj.json", out / "plan.json"
-    assert main(["synth", "--shape", "line", "--duration-s", "2", "--out", str(rec), "--truth", str(out / "t.csv")]) == 0
+    assert (
+        main(["synth", "--shape", "line", "--duration-s", "2", "--out", str(rec), "--truth", str(out / "t.csv")]) == 0
+    )
     assert main(["trajectory", str(rec), "--drawing-frames", "all", "--out", str(traj)]) == 0
     assert main(["plan", str(traj), "--out", str(plan)]) == 0
     return {"recording": rec, "trajectory": traj, "plan": plan}
@@ -92,7 +94,9 @@ def broken_profile(rng: random.Random) -> tuple[str, str]:
         return text + "name: again\n", kind
     if kind == "alias-loop":
         return text + "extra: &a [*a]\n", kind
-    levels = "".join(f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9) if i else '1, 2, 3, 4, 5, 6, 7, 8, 9'}]\n" for i in range(6))
+    levels = "".join(
+        f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9) if i else '1, 2, 3, 4, 5, 6, 7, 8, 9'}]\n" for i in range(6)
+    )
     return text + levels, kind
 
 
@@ -116,14 +120,16 @@ def broken_recording(rng: random.Random, good: list[str]) -> tuple[list[str], in
     frame = json.loads(lines[at])
     hand = frame["hands"][0]
     if kind == "garbage":
-        lines[at] = "".join(rng.choice("{}[]:,\"abc\\") for _ in range(rng.randint(1, 80))) + "\n"
+        lines[at] = "".join(rng.choice('{}[]:,"abc\\') for _ in range(rng.randint(1, 80))) + "\n"
     elif kind == "nul":
         lines[at] = "\x00" * rng.randint(1, 60) + "\n"
     else:
         if kind == "nan":
             hand["image"][rng.randrange(21)][rng.randrange(3)] = float("nan")
         elif kind == "count":
-            hand["image"] = hand["image"][: rng.choice([0, 1, 20])] + ([[0.1, 0.1, 0.0]] * 2 if rng.random() < 0.3 else [])
+            hand["image"] = hand["image"][: rng.choice([0, 1, 20])] + (
+                [[0.1, 0.1, 0.0]] * 2 if rng.random() < 0.3 else []
+            )
         elif kind == "one-point":
             hand["image"] = [[rng.random(), rng.random(), 0.0]] * 21
         elif kind == "huge":
@@ -231,8 +237,17 @@ def broken_arguments(rng: random.Random, files: dict[str, Path], tmp: Path) -> l
         lambda: ["trajectory", rec, "--hand-size-scale", bad if bad not in ("", "--") else "-1"],
         lambda: ["trajectory", rec, "--out", str(tmp / "s.json"), "--plot", str(tmp / "s.json")],
         lambda: ["synth", "--shape", "circle", "--out", str(tmp / "r.jsonl"), "--truth", str(tmp / "r.jsonl")],
-        lambda: ["synth", "--shape", "circle", "--out", str(tmp / "r.jsonl"), "--truth", str(tmp / "t.csv"),
-                 "--fov-deg", rng.choice(["0", "500", "nan"])],
+        lambda: [
+            "synth",
+            "--shape",
+            "circle",
+            "--out",
+            str(tmp / "r.jsonl"),
+            "--truth",
+            str(tmp / "t.csv"),
+            "--fov-deg",
+            rng.choice(["0", "500", "nan"]),
+        ],
         lambda: ["synth", "--shape", rng.choice(["hexagon", ""]), "--out", str(tmp / "r.jsonl"), "--truth", "t.csv"],
         lambda: ["run", "--source", f"replay:{missing}", "--backend", "sim", "--json-summary"],
         lambda: ["run", "--source", f"replay:{rec}", "--backend", "", "--json-summary"],

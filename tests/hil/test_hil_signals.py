@@ -262,7 +262,10 @@ def test_that_every_signal_on_the_ground_and_during_startup_just_exits(recording
         # A signal while the libraries load (2-3 s, more on a busy machine) ends the run once they are in.
         assert outcome.exited_after_signal_s is not None and outcome.exited_after_signal_s < 15.0
         assert outcome.rows == [], "the signal was meant to come during startup"
-        assert outcome.summary["exit_reason"].startswith("interrupted by SIG") and "while" in outcome.summary["exit_reason"]
+        assert (
+            outcome.summary["exit_reason"].startswith("interrupted by SIG")
+            and "while" in outcome.summary["exit_reason"]
+        )
 
 
 def test_that_a_double_ctrl_c_typed_at_the_terminal_stops_the_motors_and_says_so(
@@ -280,7 +283,12 @@ def test_that_a_double_ctrl_c_typed_at_the_terminal_stops_the_motors_and_says_so
 
 def test_that_the_watchdog_lands_the_simulator_when_the_loop_stalls_for_3_s(recording: Path, tmp_path: Path) -> None:
     outcome = run_and_signal(
-        recording, "sim", tmp_path / "stall", lambda rows, *_: False, [], env={"HANDPILOT_TEST_STALL_TICK": "executing:3"}
+        recording,
+        "sim",
+        tmp_path / "stall",
+        lambda rows, *_: False,
+        [],
+        env={"HANDPILOT_TEST_STALL_TICK": "executing:3"},
     )
     assert_watchdog_landed(outcome)
 

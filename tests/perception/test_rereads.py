@@ -37,7 +37,9 @@ def _as_seen_in(hand: HandObservation, view: View) -> tuple[HandObservation, np.
     angle = transform.angle_rad
     world = np.array(hand.world_m)
     world[:, :2] = world[:, :2] @ np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]]).T
-    seen = HandObservation("Right", 0.9, frozen_array(np.column_stack((view_px / (width, height), z))), frozen_array(world))
+    seen = HandObservation(
+        "Right", 0.9, frozen_array(np.column_stack((view_px / (width, height), z))), frozen_array(world)
+    )
     return seen, view_px
 
 

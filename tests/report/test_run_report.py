@@ -75,7 +75,9 @@ def test_that_the_report_is_one_offline_file_marking_the_failsafe_where_and_why(
         assert legend in text
 
 
-def test_that_the_run_picture_draws_the_failsafe_and_the_volume(failsafe_run: tuple[Path, RunSummary], tmp_path: Path) -> None:
+def test_that_the_run_picture_draws_the_failsafe_and_the_volume(
+    failsafe_run: tuple[Path, RunSummary], tmp_path: Path
+) -> None:
     log, _ = failsafe_run
     records = read_flight_log(log)
     found = traces(records)
@@ -113,7 +115,9 @@ def test_that_fly_writes_its_report_beside_the_plan(tmp_path: Path, capsys: pyte
     assert f"rms {100 * score['tracking_rmse_m']:.1f} cm" in text  # the score's own figure, truth against plan
 
 
-def test_that_a_run_that_never_flew_gets_a_report_saying_so(failsafe_run: tuple[Path, RunSummary], tmp_path: Path) -> None:
+def test_that_a_run_that_never_flew_gets_a_report_saying_so(
+    failsafe_run: tuple[Path, RunSummary], tmp_path: Path
+) -> None:
     log, _ = failsafe_run
     on_the_ground = [r for r in read_flight_log(log) if r["state"] in ("idle", "detecting")][:60]
     (tmp_path / "flight.jsonl").write_text("".join(json.dumps(r) + "\n" for r in on_the_ground))
@@ -122,7 +126,9 @@ def test_that_a_run_that_never_flew_gets_a_report_saying_so(failsafe_run: tuple[
     assert "config/default.yaml (the run saved no profile" in text
 
 
-def test_that_a_real_drones_report_draws_the_estimate_alone(failsafe_run: tuple[Path, RunSummary], tmp_path: Path) -> None:
+def test_that_a_real_drones_report_draws_the_estimate_alone(
+    failsafe_run: tuple[Path, RunSummary], tmp_path: Path
+) -> None:
     log, summary = failsafe_run
     no_truth = [{**r, "truth_m": None} for r in read_flight_log(log)]  # a Tello reports no position
     (tmp_path / "flight.jsonl").write_text("".join(json.dumps(r) + "\n" for r in no_truth))
@@ -183,7 +189,9 @@ def test_that_a_damaged_line_inside_the_log_stays_an_error_naming_file_and_line(
         assert not (tmp_path / "r.html").exists()
 
 
-def test_that_a_log_without_ticks_is_refused_naming_the_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_that_a_log_without_ticks_is_refused_naming_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     for content in ("", "\n", '{"tick": 0, "t_s": 0.0, "sta'):  # empty, blank, only a torn line
         log = tmp_path / "flight.jsonl"
         log.write_text(content)

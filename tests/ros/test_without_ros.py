@@ -44,7 +44,10 @@ def recording(tmp_path: Path) -> Path:
     from controller.cli import main
 
     rec = tmp_path / "rec.jsonl"
-    assert main(["synth", "--shape", "line", "--duration-s", "1", "--out", str(rec), "--truth", str(tmp_path / "t.csv")]) == 0
+    assert (
+        main(["synth", "--shape", "line", "--duration-s", "1", "--out", str(rec), "--truth", str(tmp_path / "t.csv")])
+        == 0
+    )
     return rec
 
 

@@ -35,7 +35,9 @@ def test_that_trajectory_refuses_a_nan_hand_size_and_unwritable_outputs(
     for option in ("--out", "--plot"):
         assert main(["trajectory", str(recording), option, str(blocker / "x")]) == 2
         assert f"cannot write {blocker / 'x'}" in _error(capsys)
-    assert main(["synth", "--shape", "line", "--out", str(recording), "--truth", str(blocker / "t.csv"), "--force"]) == 2
+    assert (
+        main(["synth", "--shape", "line", "--out", str(recording), "--truth", str(blocker / "t.csv"), "--force"]) == 2
+    )
     assert f"cannot write {blocker / 't.csv'}" in _error(capsys)
 
 

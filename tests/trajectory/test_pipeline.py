@@ -101,7 +101,9 @@ def test_that_a_reading_is_drawn_by_its_pose_not_by_its_hand() -> None:
     _, test = detect_test(RecordingHeader(camera=CAMERA), "classifier")
     reading = HandReader(Profile())(frame, CAMERA)
     assert reading.pose is not None
-    fist = HandReading(frame, PoseEstimate(Pose.FIST, 1.0, reading.pose.fingers, reading.pose.center_norm), reading.palm)
+    fist = HandReading(
+        frame, PoseEstimate(Pose.FIST, 1.0, reading.pose.fingers, reading.pose.center_norm), reading.palm
+    )
     palm = HandReading(frame, PoseEstimate(Pose.OPEN_PALM, 0.2, reading.pose.fingers, reading.pose.center_norm), None)
     assert not test(fist) and test(palm)
 

@@ -128,7 +128,9 @@ def test_that_a_live_source_shows_its_camera_image_under_the_skeleton(tmp_path: 
             url, _ = run.view()
             browser.open(url)
             browser.wait_for("window.handpilot.frames >= 3", 60.0)  # JPEGs from the perception worker, decoded
-            shape = browser.evaluate("[document.getElementById('camera').width, document.getElementById('camera').height]")
+            shape = browser.evaluate(
+                "[document.getElementById('camera').width, document.getElementById('camera').height]"
+            )
             assert shape[1] == round(shape[0] * 360 / 640)  # drawn in the video's own aspect
             with urllib.request.urlopen(url + "status", timeout=5) as reply:
                 status = json.loads(reply.read())
