@@ -251,13 +251,15 @@ class FlightController:
         reading = self.gestures.update(now_s, hand)
         estimate = self._estimate(now_s, telemetry)
         estimator = self.estimator  # the one ``estimate`` is of
-        if telemetry is not None and telemetry.off_the_ground:
-            self._run.took_off = self._run.rose_since_takeoff = True
-        traits = self.machine.traits
+        run = self._run
+        if telemetry is not None and not (run.took_off and run.rose_since_takeoff) and telemetry.off_the_ground:
+            run.took_off = run.rose_since_takeoff = True
+        state = self.machine.state_id  # where the tick starts
+        traits = STATE_TRAITS[state]
         capture = self._capture if traits.capturing else None
         if capture is not None and reading.hand_present:
             capture.last_hand_s = now_s
-        flight = self._flight if self.machine.state_id == EXECUTING else None
+        flight = self._flight if state == EXECUTING else None
         tracker = None if flight is None else flight.tracker  # the tracker flying the plan, if one is
         reference_m = None if tracker is None else tracker.reference_m(now_s)
         verdict = self.supervisor.update(

@@ -313,7 +313,7 @@ def run_daemon(
         tracker_kind=tracker_kind,
     )
     log = FlightLogWriter(log_dir) if log_dir is not None else None
-    books = _TickBooks(log, observer, off_tick)
+    books = _TickBooks(log, observer, off_tick, getattr(backend, "truth", None))
     # Checked now, not at the first frame: a bad --record must stop the run before take-off.
     record_path = recording_file(record_path) if record_path is not None else None
     recorder: RecordingWriter | None = None
@@ -394,7 +394,7 @@ def run_daemon(
                         stall.maybe_block(out.state, telemetry is not None and telemetry.phase is FlightPhase.FLYING)
                     if out.transitions:
                         visited.extend(t.target for t in out.transitions if t.target not in visited)
-                    books.keep(_TickFacts(out, tick, telemetry, sent, hand, controller.plan, source_finished), backend)
+                    books.keep(_TickFacts(out, tick, telemetry, sent, hand, controller.plan, source_finished))
                     status.show(out, telemetry, 1.0 / ticker.period_s)
                     if off_tick is not None:
                         off_tick.submit(collect_garbage_due)
@@ -499,23 +499,29 @@ class _TickBooks:
     the tick itself.
     """
 
-    def __init__(self, log: FlightLogWriter | None, observer: TickObserver | None, worker: Executor | None) -> None:
+    def __init__(
+        self,
+        log: FlightLogWriter | None,
+        observer: TickObserver | None,
+        worker: Executor | None,
+        read_truth: Callable[[], tuple[FloatArray, FloatArray] | None] | None,
+    ) -> None:
         self.tracking = TrackingRecorder()
+        self._read_truth = read_truth  # the backend's truth, position and velocity at one instant (None: a real drone)
         self.frame_ages_s: list[float] = []
         self._log = log
         self._observer = observer
         self._worker = worker
         self._error: BaseException | None = None
 
-    def keep(self, facts: _TickFacts, backend: Backend) -> None:
+    def keep(self, facts: _TickFacts) -> None:
         """Keep this tick's facts, with the backend's truth (a simulator's, for evaluation only; None for a real
         drone) read now, and only when something keeps it: the tracking sample, the log's line, the view."""
         if self._error is not None:
             raise self._error
         tracking = facts.out.plan_elapsed_s is not None
         keeps_truth = tracking or self._log is not None or self._observer is not None
-        read_truth = getattr(backend, "truth", None) if keeps_truth else None  # position and velocity, one instant
-        pair = None if read_truth is None else read_truth()
+        pair = self._read_truth() if keeps_truth and self._read_truth is not None else None  # one instant
         truth = None if pair is None else pair[0]
         truth_velocity = None if pair is None or not tracking else pair[1]
         if self._worker is None:

@@ -341,7 +341,7 @@ class SafetySupervisor:
         if inputs.airborne:
             if self._airborne_since_s is None:
                 self._airborne_since_s = now_s
-            found.extend(self._airborne_checks(now_s, inputs))
+            self._airborne_checks(now_s, inputs, found)
         elif self._airborne_since_s is not None:  # just down: the guard, only ever checked airborne, starts clean
             self._airborne_since_s = None
             self._following.reset()
@@ -375,9 +375,9 @@ class SafetySupervisor:
             return [self._finding(Guard.HAND_LOST_PAUSE, "capture paused: hand lost")]
         return []
 
-    def _airborne_checks(self, now_s: float, inputs: SafetyInputs) -> list[Finding]:
+    def _airborne_checks(self, now_s: float, inputs: SafetyInputs, found: list[Finding]) -> None:
+        """Every guard of a drone that is, or may be, in the air: its findings onto ``found``."""
         s = self.safety
-        found: list[Finding] = []
         telemetry = inputs.telemetry
         fresh = self.fresh(now_s, telemetry)  # once a tick: the link, the geofence and the following guard read it
         if inputs.takeoff_sent_s is not None:
@@ -414,7 +414,6 @@ class SafetySupervisor:
             )
         if inputs.last_command_s is not None and now_s - inputs.last_command_s > s.keepalive_period_s:
             found.append(self._finding(Guard.KEEPALIVE, f"no command for {now_s - inputs.last_command_s:.1f} s"))
-        return found
 
     def _takeoff_checks(self, now_s: float, sent_s: float, telemetry: Telemetry | None) -> list[Finding]:
         """The takeoff has failed: the drone, reporting well after the command, is still on the ground,

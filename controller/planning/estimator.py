@@ -127,7 +127,11 @@ class PositionEstimator:
         """The tick's update: carry the model to the telemetry's time, fold it in, carry on to ``now_s``;
         returns the position then, as plain floats (``position_m`` as the tick's stages read it)."""
         self._refresh_model()
-        if telemetry is not None:  # min(max(...)) by comparisons that pick as they pick: it runs every tick
+        if len(self._cache) > 8:  # the memo of unit-model values (pure: what it holds changes no result) stays small
+            self._cache.clear()
+        # A sample already folded in (the off ticks of a 10 Hz stream) moves nothing, and ``correct`` ignores it.
+        if telemetry is not None and telemetry.t_s > self._last_telemetry_s:
+            # min(max(...)) by comparisons that pick as they pick: it runs every tick
             sampled_s = self._t_s if self._t_s > telemetry.t_s else telemetry.t_s
             self.propagate(now_s if now_s < sampled_s else sampled_s)
             self.correct(telemetry)
@@ -159,8 +163,6 @@ class PositionEstimator:
                 integral[2] - tau_s * velocity[2],
             )
             result = (velocity, displacement)
-        if len(self._cache) > 8:
-            self._cache.clear()
         self._cache[t_s] = result
         return result
 
