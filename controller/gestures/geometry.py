@@ -340,6 +340,33 @@ def thumb_standout(points: FloatArray) -> float:
     return (length - float(reach.max())) / width
 
 
+def hand_frame(world_m: FloatArray) -> FloatArray:
+    """The 3-D landmarks in the hand's own axes: across the palm, along it (wrist -> middle knuckle), out of it.
+
+    Any view of the hand gives the same coordinates, so cues read from them (the thumb's, in
+    ``thumb_3d``) do not change with the hand's rotation, where the image foreshortens them; the
+    palm-plane coordinates (the first two) are where the palm polygon of ``_thumb_extension`` lies.
+    """
+    points = np.asarray(world_m, dtype=np.float64)
+    along = points[MIDDLE[0]] - points[WRIST]
+    across = points[INDEX[0]] - points[PINKY[0]]
+    normal = np.cross(across, along)
+    across = np.cross(along, normal)
+    framed: FloatArray = points - points[WRIST]
+    lengths = np.array([_norm(across), _norm(along), _norm(normal)])
+    if lengths.min() < _EPS:  # collapsed landmarks: no axes to turn into
+        return framed
+    axes = np.stack((across, along, normal)) / lengths[:, None]
+    turned: FloatArray = framed @ axes.T
+    return turned
+
+
+def thumb_3d(world_m: FloatArray) -> tuple[float, float]:
+    """The thumb's extension and held-out probabilities read from the hand's 3-D landmarks (``hand_frame``)."""
+    framed = hand_frame(world_m)
+    return _thumb_extension(framed), thumb_held_out(framed)
+
+
 def read_fingers(points: FloatArray) -> FingerReading:
     """Extension probabilities of the five fingers from 21 landmark positions (2-D or 3-D)."""
     return FingerReading(

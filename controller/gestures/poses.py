@@ -35,6 +35,7 @@ from controller.gestures.geometry import (
     palm_width,
     read_fingers,
     sigmoid,
+    thumb_3d,
     thumb_held_out,
     thumb_index_touch,
 )
@@ -153,6 +154,27 @@ def _packed_probability(reading: FingerReading, pattern: Pattern, packing: Packi
     return pattern_probability(reading, pattern) * packing.probability(curled)
 
 
+def thumb_cues(
+    image_px: FloatArray, reading: FingerReading, world_m: FloatArray | None, curled: float = 1.0
+) -> tuple[float, float]:
+    """How surely the thumb is extended and held out of the fist: the image's reading, raised by the hand's 3-D one.
+
+    The image foreshortens a thumb held out towards or away from the camera and lays it over the fist
+    behind it (its clearance and standout collapse: real thumbs-ups pitched 15-30 degrees read as
+    fists); MediaPipe's metric world landmarks keep them, read in the hand's own axes
+    (``geometry.thumb_3d``), but guess where the image hides the thumb (a fist's thumb behind it drawn
+    held out). So the image's reading stands, and the 3-D one may raise it to their mean: half a say,
+    and only for the thumb the image cannot see out (docs/gesture-eval.md, tools/bench/turned_hands.py).
+    ``curled``: how surely the four fingers are curled and packed; below ``MIN_POSE_SCORE`` no thumbs
+    pose (nor fist) can be named whatever the thumb, and the 3-D reading is not worth its time.
+    """
+    extended, held_out = reading.thumb, thumb_held_out(image_px)
+    if world_m is None or curled < MIN_POSE_SCORE:
+        return extended, held_out
+    extended_3d, held_out_3d = thumb_3d(world_m)
+    return max(extended, (extended + extended_3d) / 2.0), max(held_out, (held_out + held_out_3d) / 2.0)
+
+
 def pose_scores(image_px: FloatArray, reading: FingerReading, world_m: FloatArray | None = None) -> dict[Pose, float]:
     """The score of every pose (not NONE) for one hand: finger pattern times direction.
 
@@ -162,18 +184,22 @@ def pose_scores(image_px: FloatArray, reading: FingerReading, world_m: FloatArra
     them) tells packed from half bent in any view (``fist_packing``).
     """
     packing = Packing.of(image_px, world_m)
+    # The thumbs poses (and the fist, which is no thumbs pose) read the thumb from the image and 3-D together.
+    curled = pattern_probability(reading, _PATTERNS[Pose.FIST][0]) * packing.probability()
+    thumb, held_out = thumb_cues(image_px, reading, world_m, curled)
+    thumbs_reading = FingerReading(thumb, reading.index, reading.middle, reading.ring, reading.pinky)
     best: dict[Pose, float] = {
         pose: max(_packed_probability(reading, p, packing) for p in patterns) for pose, patterns in _PATTERNS.items()
     }
     up, down = thumb_up_down(image_px)
     # A thumbs-up or -down thumb must be held out of the fist, not just lie free along its side.
-    held_out = thumb_held_out(image_px)
-    thumb_only = best.pop(Pose.THUMBS_UP)
+    best.pop(Pose.THUMBS_UP)
     best.pop(Pose.THUMBS_DOWN)
+    thumb_only = _packed_probability(thumbs_reading, _PATTERNS[Pose.THUMBS_UP][0], packing)
     best[Pose.THUMBS_UP] = thumb_only * up * held_out
     best[Pose.THUMBS_DOWN] = thumb_only * down * held_out
     # A fist is four curled fingers with the thumb anywhere except held out up or down.
-    best[Pose.FIST] *= 1.0 - reading.thumb * max(up, down)
+    best[Pose.FIST] *= 1.0 - thumb * max(up, down)
     index = image_px[INDEX[3]] - image_px[INDEX[0]]
     pointing = best.pop(Pose.POINT_UP)
     for pose, target in _POINTS.items():
@@ -226,7 +252,8 @@ def prior_decision(
     named = _FAMILY_POSES.get(family)  # None for "other": a shape none of the named families has
     if named == Pose.FIST:  # packed against the palm, as for the rules' fist
         probability *= fist_packing(image_px, world_m)
-        thumb_out = reading.thumb * thumb_held_out(image_px)
+        thumb, held = thumb_cues(image_px, reading, world_m)
+        thumb_out = thumb * held
         if thumb_out >= 0.5:  # a thumbs pose, if the rules also read the four fingers curled
             if pattern_probability(reading, (None, False, False, False, False)) < 0.5:
                 return None

@@ -105,17 +105,23 @@ def in_between_views(count: int, seed: int = 0) -> list[FloatArray]:
     return points
 
 
-def turned_view(world_m: FloatArray, yaw_deg: float, distance_m: float = 0.5) -> tuple[FloatArray, FloatArray]:
-    """A real hand's 3-D landmarks turned ``yaw_deg`` about the camera's vertical axis, as a pinhole camera sees them.
+def turned_view(
+    world_m: FloatArray, yaw_deg: float, distance_m: float = 0.5, pitch_deg: float = 0.0, roll_deg: float = 0.0
+) -> tuple[FloatArray, FloatArray]:
+    """A real hand's 3-D landmarks turned in 3-D, as a pinhole camera sees them.
 
     ``world_m`` is MediaPipe's metric world reading of one hand (about its centre; x right, y down, z
-    away from the camera, as the image's axes). Returns the view's (21, 2) image points in pixels
-    (``FOCAL_PX``, the camera ``distance_m`` in front of the hand) and the turned 3-D landmarks: a
-    real hand seen from the side, edge-on at 90 degrees, without making up its shape.
+    away from the camera, as the image's axes). The hand is turned ``yaw_deg`` about the camera's
+    vertical axis (seen from its side, edge-on at 90 degrees), then ``pitch_deg`` about the horizontal
+    one (its top away from the camera for positive angles), then ``roll_deg`` in the image plane. Returns
+    the view's (21, 2) image points in pixels (``FOCAL_PX``, the camera ``distance_m`` in front of the
+    hand) and the turned 3-D landmarks: a real hand seen from another side, without making up its shape.
     """
-    a = np.radians(yaw_deg)
-    turn = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
-    turned: FloatArray = np.asarray(world_m, dtype=np.float64) @ turn.T
+    a, b, c = np.radians(yaw_deg), np.radians(pitch_deg), np.radians(roll_deg)
+    yaw = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+    pitch = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(b), np.sin(b)], [0.0, -np.sin(b), np.cos(b)]])
+    roll = np.array([[np.cos(c), -np.sin(c), 0.0], [np.sin(c), np.cos(c), 0.0], [0.0, 0.0, 1.0]])
+    turned: FloatArray = np.asarray(world_m, dtype=np.float64) @ (roll @ pitch @ yaw).T
     depth = turned[:, 2:3] + distance_m
     image_px: FloatArray = FOCAL_PX * turned[:, :2] / depth
     return image_px, turned
