@@ -1,25 +1,28 @@
 """Real hands turned in 3-D: pose accuracy against yaw, pitch and roll (issue 17).
 
-    uv run python tools/bench/turned_hands.py            # judged (exit 1 on a miss), ~1 min
-    uv run python tools/bench/turned_hands.py --verbose  # also every view's figures per pose
+    uv run python tools/bench/turned_hands.py                # judged (exit 1 on a miss), ~30 s once cached
+    uv run python tools/bench/turned_hands.py --shape world  # the hands' shape: MediaPipe's world reading alone
+    uv run python tools/bench/turned_hands.py --verbose      # also every view's figures per pose
 
 Why: strangers hold a thumbs-up, an OK or an open palm turned every way, and the held-out photos'
 errors (thumbs-ups read as fists, palms side-on read as nothing) come from views the shared photos
 hardly show. This instrument makes those views from REAL hands, not from the synthetic hand model the
-recogniser's thresholds came from: MediaPipe's metric 3-D world landmarks of every labelled shared
-photo and still (the robustness bench's items and its cached IMAGE-mode readings of the unperturbed
-images, tools/bench/robustness.py) are turned about the hand's centre (``synthetic_views.turned_view``:
+recogniser's thresholds came from: the 3-D shape of every labelled shared photo's and still's hand
+(the robustness bench's items and its cached IMAGE-mode readings of the unperturbed images,
+tools/bench/robustness.py; ``lifted``: MediaPipe's image landmarks across the view, its metric world
+landmarks' depth along it) is turned about the hand's centre (``synthetic_views.turned_view``:
 yaw about the vertical axis, then pitch about the horizontal one, then roll in the image plane), seen
 by a pinhole camera 0.5 m away (640x480 px), given 1.5 px of image noise and 1.5 mm of world noise,
 and read by the shipped recogniser exactly as ``classify`` reads a hand (image landmarks normalised
-to the image, the turned world landmarks beside them). Each view is also mirrored (a left hand for a
+to the image, the turned 3-D landmarks beside them as its world landmarks). Each view is also mirrored (a left hand for a
 right one). Thumbs-downs are the thumbs-ups turned over (rolled 180 degrees more): real fists whose
 thumb points down.
 
 A turn can take the label away: a thumb turned past ``THUMB_VALID_DEG`` from straight up (down), in
-3-D, no longer shows a thumbs-up (down); such views are reported, not judged. The view at no turn is
-not the photo: MediaPipe's world reading differs from its image reading (robustness.py's ``turn0``),
-so each pose's figure at no turn is printed as its baseline.
+3-D, no longer shows a thumbs-up (down); such views are reported, not judged. Each pose's figure at
+no turn is printed as its baseline (lifted, it is the photo's reading but for the noise; with
+``--shape world`` it is not: MediaPipe's world reading draws other finger proportions, robustness.py's
+``turn0``).
 
 Goals (judged): over the views users show (yaw up to 60 degrees, pitch and roll up to 30, either hand),
 each pose right in at least ``GOAL`` of its judged views, and no fist, open palm or OK read as a
@@ -87,8 +90,26 @@ def observe(world_m: np.ndarray, handedness: str, turn: tuple[float, float, floa
     return HandObservation(handedness, 1.0, frozen_array(image), frozen_array(noisy_world)), turned
 
 
-def real_hands() -> list[tuple[str, str, np.ndarray, str]]:
-    """(name, label, world landmarks, handedness) of every labelled shared image MediaPipe found a hand in."""
+def lifted(image_px: np.ndarray, world_m: np.ndarray) -> np.ndarray:
+    """A real hand's 3-D shape: MediaPipe's image landmarks across the view (scaled to metres), its world depth along it.
+
+    MediaPipe's world reading draws the fingers' proportions unlike its image reading (outer over
+    proximal phalanges, log ratio: median 0.55 against 0.20 on the shared open palms, OKs and Vs), so
+    turning the world landmarks alone reads worse than the photo even unturned. Here the photo's own
+    image landmarks (centred, scaled by the least-squares fit to the world ones) give the two axes the
+    photo saw, the world landmarks only the depth it could not: unturned, the view is the photo's reading.
+    """
+    image = image_px - image_px.mean(axis=0)
+    world = world_m - world_m.mean(axis=0)
+    scale = float((image * world[:, :2]).sum() / max(float((image * image).sum()), 1e-12))
+    return np.column_stack((scale * image, world[:, 2]))
+
+
+def real_hands(shape: str = "lifted") -> list[tuple[str, str, np.ndarray, str]]:
+    """(name, label, 3-D landmarks, handedness) of every labelled shared image MediaPipe found a hand in.
+
+    ``shape``: "lifted" (``lifted``: the image reading with the world's depth) or "world" (MediaPipe's world reading).
+    """
     all_items = items()
     original = landmarks("original", all_items, {}, PerceptionProfile())
     out = []
@@ -100,6 +121,9 @@ def real_hands() -> list[tuple[str, str, np.ndarray, str]]:
         if hand["world"] is None:
             continue
         world = np.asarray(hand["world"], dtype=np.float64)
+        if shape == "lifted":
+            image_px = np.asarray(hand["image"], dtype=np.float64)[:, :2] * (float(entry["w"]), float(entry["h"]))
+            world = lifted(image_px, world)
         out.append((item.name, item.pose, world, str(hand["handedness"])))
         if item.pose == "thumbs_up":  # the same real hand turned over: a thumbs-down
             out.append((item.name + " (turned over)", "thumbs_down", world, str(hand["handedness"])))
@@ -110,6 +134,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--verbose", action="store_true", help="every view's figures per pose")
     parser.add_argument("--no-prior", action="store_true", help="the rules alone")
+    parser.add_argument("--shape", choices=("lifted", "world"), default="lifted",
+                        help="the hands' 3-D shape: the image reading lifted by the world depth (default), or the world reading")  # fmt: skip
     add_goal_arguments(parser)
     args = parser.parse_args()
     missing = shared_data_missing()
@@ -119,7 +145,7 @@ def main() -> int:
     judge = Judge("turned_hands", args.goal)
     recognizer: PoseRecognizer = RuleRecognizer(use_prior=False) if args.no_prior else DEFAULT_RECOGNIZER
     rng = np.random.default_rng(SEED)
-    hands = real_hands()
+    hands = real_hands(args.shape)
     turns = list(product(YAWS_DEG, PITCHES_DEG, ROLLS_DEG))
     right: Counter[tuple[str, str, float]] = Counter()  # (label, axis, angle) -> right
     seen: Counter[tuple[str, str, float]] = Counter()
