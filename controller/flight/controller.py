@@ -309,7 +309,7 @@ class FlightController:
             else as_vector3(self.estimator.position_m),
             reference_m=reference_m,
             plan_elapsed_s=None if tracking is None else now_s - tracking.started_s,
-            frame_age_s=None if hand is None else now_s - hand.t_s,
+            frame_age_s=None if hand is None else now_s - hand.frame.t_s,
             messages=self._take_messages(),
             identified=self.identified,
             finished=finished,
@@ -399,7 +399,7 @@ class FlightController:
         source_finished: bool,
     ) -> DroneCommand:
         m = self.machine
-        if verdict.holds(Guard.INTERRUPT) and not self._run.interrupted:
+        if verdict.findings and verdict.holds(Guard.INTERRUPT) and not self._run.interrupted:
             self._run.interrupted = True
             self._run.ended_by = self._run.ended_by or "interrupted"
         top = verdict.top if verdict.level >= Failsafe.CANCEL else None  # read by a land or a cancel only

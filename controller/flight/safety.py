@@ -248,6 +248,9 @@ class SafetyVerdict:
         return any(f.guard is guard for f in self.findings) if self.findings else False
 
 
+QUIET = SafetyVerdict(Failsafe.NONE)  # the verdict when no guard holds (frozen: one for every such tick)
+
+
 @dataclass(frozen=True, slots=True)
 class TakeoffCheck:
     """The answer to "may it take off now": ``why`` not, and ``battery_low`` when only a charge cures it
@@ -352,6 +355,8 @@ class SafetySupervisor:
                 found.append(self._finding(Guard.LAND_NOT_TAKEN, again))
                 land_again = True
             landed = self._landing_over(now_s, inputs.telemetry, inputs.land_sent_s)
+        if not found and not land_again and not landed:
+            return QUIET  # most ticks: nothing holds
         if found:
             found.sort(key=lambda f: (-f.action, _RANK[f.guard]))
         level = found[0].action if found else Failsafe.NONE

@@ -234,8 +234,10 @@ class TelloPhysics:
             self._t_s = self._t_s if self._t_s > end_s else end_s
             if self._t_s >= self._next_drift_s - 1e-12:
                 self._step_drift()
-            self._apply_arrived_rc()
-            self._handle_events()
+            if self._rc_in_flight:  # else there is nothing to arrive
+                self._apply_arrived_rc()
+            if self._phase is not FlightPhase.LANDED:  # on the floor nothing happens by itself
+                self._handle_events()
 
     def state_fields(self, t_s: float) -> dict[str, StateValue]:
         """The drone's state at ``t_s``: exactly the Tello state-string fields, in its units (see module doc)."""
