@@ -170,8 +170,10 @@ class PositionEstimator:
     def position_m(self) -> FloatArray:
         return np.array(self._position())
 
-    def _position(self) -> Vector3:
-        _, displacement = self._unit_model(self._t_s)
+    def _position(self, displacement: Vector3 | None = None) -> Vector3:
+        """The position now; ``displacement``: the unit-gain model's now, when the caller has it already."""
+        if displacement is None:
+            _, displacement = self._unit_model(self._t_s)
         gain, start, offset = self._model.velocity_gain, self._start_m, self._bias_displacement_m
         return (
             start[0] + gain * displacement[0] + offset[0],
@@ -183,7 +185,7 @@ class PositionEstimator:
         """Where the commands already sent take the drone ``horizon_s`` from now (no new command), as plain floats."""
         _, now = self._unit_model(self._t_s)
         _, ahead = self._unit_model(self._t_s + horizon_s)
-        gain, here, bias = self._model.velocity_gain, self._position(), self._bias_mps
+        gain, here, bias = self._model.velocity_gain, self._position(now), self._bias_mps
         return (
             here[0] + gain * (ahead[0] - now[0]) + bias[0] * horizon_s,
             here[1] + gain * (ahead[1] - now[1]) + bias[1] * horizon_s,
@@ -222,7 +224,7 @@ class PositionEstimator:
         )
         return low, high
 
-    def propagate(self, t_s: float, command_mps: FloatArray | Vector3 | None = None) -> None:
+    def propagate(self, t_s: float, command_mps: Vector3 | None = None) -> None:
         dt_s = t_s - self._t_s
         if dt_s > 0.0:
             _, displacement = self._unit_model(t_s)
@@ -242,17 +244,16 @@ class PositionEstimator:
             self._z_m += reported[2] * dt_s if distrust_z else moved_z
             self._t_s = t_s
         if command_mps is not None:
-            command = as_vector3(command_mps)
-            self.identifier.command(self._t_s, command)
+            self.identifier.command(self._t_s, command_mps)
             if self._sent_s[-1] >= self._t_s:
-                self._sent_mps[-1] = command  # a second command at the same instant replaces the first
-            elif command != self._sent_mps[-1]:
+                self._sent_mps[-1] = command_mps  # a second command at the same instant replaces the first
+            elif command_mps != self._sent_mps[-1]:
                 last, since_s = len(self._sent_s) - 1, self._t_s - self._sent_s[-1]
                 (ix, iy, iz), (cx, cy, cz) = self._integral_m[last], self._sent_mps[last]
                 self._integral_m.append((ix + since_s * cx, iy + since_s * cy, iz + since_s * cz))
                 self._lag_mps.append(self._lag_at(last, self._t_s, self._model.time_constant_s))
                 self._sent_s.append(self._t_s)
-                self._sent_mps.append(command)
+                self._sent_mps.append(command_mps)
             self._cache.clear()
             if len(self._sent_s) > HISTORY_SEGMENTS:
                 del self._sent_s[0], self._sent_mps[0], self._integral_m[0], self._lag_mps[0]

@@ -18,21 +18,19 @@ HALF_CELL_MPS = 0.5 * VELOCITY_STEP_MPS
 
 
 def beyond_cells(predicted: Vector3, reported: Vector3, half_cell_mps: float) -> Vector3:
-    """How far each predicted value lies outside its report's cell (``reported`` +- ``half_cell_mps``), signed."""
-    return (
-        _beyond(predicted[0], reported[0], half_cell_mps),
-        _beyond(predicted[1], reported[1], half_cell_mps),
-        _beyond(predicted[2], reported[2], half_cell_mps),
-    )
+    """How far each predicted value lies outside its report's cell (``reported`` +- ``half_cell_mps``), signed.
 
-
-def _beyond(predicted: float, reported: float, half_cell_mps: float) -> float:
-    """``predicted - min(max(predicted, low), high)`` for the cell [low, high], by comparisons that pick as max()
-    and min() pick (the same value, signed zeros included): it runs six times a telemetry sample."""
-    low, high = reported - half_cell_mps, reported + half_cell_mps
-    inside = low if low > predicted else predicted
-    inside = high if high < inside else inside
-    return predicted - inside
+    Per axis ``p - min(max(p, r - half), r + half)``, written out with comparisons that pick as max() and min()
+    pick (the same values, signed zeros included): it runs twice a telemetry sample, where calls are the cost.
+    """
+    (px, py, pz), (rx, ry, rz), half = predicted, reported, half_cell_mps
+    x = rx - half if rx - half > px else px
+    y = ry - half if ry - half > py else py
+    z = rz - half if rz - half > pz else pz
+    x = rx + half if rx + half < x else x
+    y = ry + half if ry + half < y else y
+    z = rz + half if rz + half < z else z
+    return px - x, py - y, pz - z
 
 
 def log_phi(z: FloatArray) -> FloatArray:

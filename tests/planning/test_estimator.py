@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 import pytest
 
-from controller.messages import FlightPhase, Telemetry
+from controller.messages import FlightPhase, Telemetry, as_vector3
 from controller.planning.estimator import PositionEstimator
 from controller.planning.identifier import GAIN_RATE_PER_S, REFINE_RATE, PlantIdentifier, PlantModel
 
@@ -31,8 +31,8 @@ def test_that_a_repeated_telemetry_sample_is_counted_once() -> None:
     thrice = _estimator(np.array([0.0, 0.0, 0.8]), gain=1.0)
     for k in range(1, 30):
         telemetry = Telemetry(t_s=0.1 * k, phase=FlightPhase.FLYING, velocity_mps=(0.4, 0.0, 0.0), height_m=0.8)
-        once.command_sent(0.1 * k - 0.05, np.array([0.3, 0.0, 0.0]))
-        thrice.command_sent(0.1 * k - 0.05, np.array([0.3, 0.0, 0.0]))
+        once.command_sent(0.1 * k - 0.05, (0.3, 0.0, 0.0))
+        thrice.command_sent(0.1 * k - 0.05, (0.3, 0.0, 0.0))
         once.observe(0.1 * k, telemetry)
         for _ in range(3):
             thrice.observe(0.1 * k, telemetry)
@@ -63,7 +63,7 @@ def _fly_quantised(identifier: PlantIdentifier, gain: float, tau_s: float, delay
         if k % 2 == 0:
             reported = np.round((true_v + rng.normal(0, 0.01, 3)) * 10) / 10
             estimator.correct(Telemetry(t_s=t, phase=FlightPhase.FLYING, velocity_mps=tuple(reported), height_m=0.8))
-        estimator.propagate(t, command)
+        estimator.propagate(t, as_vector3(command))
     return estimator
 
 
@@ -91,7 +91,7 @@ def test_that_the_flown_model_moves_at_a_bounded_rate_and_stays_in_bounds() -> N
     estimator = PositionEstimator(np.zeros(3), 0.0, slow)
     for k in range(1, 20):  # a drone twice as fast as assumed, reported for under a second
         t = 0.05 * k
-        estimator.propagate(t, np.array([0.5, 0.0, 0.0]))
+        estimator.propagate(t, (0.5, 0.0, 0.0))
         if k % 2 == 0 and k > 4:
             estimator.correct(Telemetry(t_s=t, phase=FlightPhase.FLYING, velocity_mps=(0.8, 0.0, 0.0), height_m=0.8))
     assert abs(slow.model.velocity_gain - 0.78) <= 1.0 * 1.0  # at most GAIN_RATE_PER_S x the time seen
@@ -107,7 +107,7 @@ def test_that_command_bounds_let_the_lag_be_driven_without_flying_past_the_limit
 
 def test_that_a_command_reaches_the_position_only_after_the_delay() -> None:
     estimator = PositionEstimator(np.zeros(3), 0.0, PlantIdentifier(PlantModel(1.0, 0.1, 0.2)))
-    estimator.propagate(0.0, np.array([0.3, 0.0, 0.0]))
+    estimator.propagate(0.0, (0.3, 0.0, 0.0))
     estimator.propagate(0.2)
     assert estimator.position_m[0] == pytest.approx(0.0, abs=1e-9)  # still on its way
     assert estimator.predicted_m(1.0)[0] == pytest.approx(0.3 * (1.0 - 0.1 * (1 - np.exp(-10.0))), rel=1e-6)
