@@ -284,7 +284,7 @@ class FlightController:
             ),
         )
         self._run.command_failed = ""  # handed to the supervisor once
-        command = self._decide(now_s, hand, telemetry, reading, verdict, source_finished)
+        command = self._decide(state, now_s, hand, telemetry, reading, verdict, source_finished)
         if command.action is not Action.NONE:
             self._last_command_s = now_s
         if command.action in (Action.LAND, Action.EMERGENCY):
@@ -391,6 +391,7 @@ class FlightController:
 
     def _decide(
         self,
+        state: str,
         now_s: float,
         hand: HandReading | None,
         telemetry: Telemetry | None,
@@ -398,6 +399,7 @@ class FlightController:
         verdict: SafetyVerdict,
         source_finished: bool,
     ) -> DroneCommand:
+        """The verdict carried out, else the work of ``state`` (the machine's state as the tick found it)."""
         m = self.machine
         if verdict.findings and verdict.holds(Guard.INTERRUPT) and not self._run.interrupted:
             self._run.interrupted = True
@@ -406,6 +408,7 @@ class FlightController:
         if verdict.level is Failsafe.EMERGENCY:
             if m.can("trip"):
                 self._trip(verdict)
+                state = m.state_id  # tripped: the state's work below is the failsafe's
             if not self._run.emergency_sent:
                 self._run.emergency_sent = True
                 self._run.ended_by = "emergency"
@@ -421,7 +424,7 @@ class FlightController:
             event = "discard_capture" if top.guard is Guard.HAND_LOST and m.traits.capturing else "cancel"
             m.fire(event, top.reason)
             return self._holding()
-        return self._work[m.state_id](_Tick(now_s, hand, telemetry, reading, verdict, source_finished))
+        return self._work[state](_Tick(now_s, hand, telemetry, reading, verdict, source_finished))
 
     def _trips_landing(self, top: Finding) -> bool:
         """A failed command trips a landing under way into the failsafe too (its land may not have gone out)."""
@@ -528,7 +531,7 @@ class FlightController:
         if hand.frame.frame_index == capture.last_frame_index:
             return  # the same frame seen on a second tick adds nothing
         capture.last_frame_index = hand.frame.frame_index
-        capture.recorder.add(hand.t_s, hand.palm, hand.frame.hand)
+        capture.recorder.add(hand.frame.t_s, hand.palm, hand.frame.hand)
 
     def _submit_plan(self, capture: _Capture) -> None:
         """Hand the drawn path to the planner, off the tick (it starts where the drone is when aloft)."""

@@ -531,7 +531,8 @@ class _TickBooks:
 
     def _keep(self, facts: _TickFacts, truth: FloatArray | None, truth_velocity: FloatArray | None) -> None:
         out = facts.out
-        self.tracking.add(out.plan_elapsed_s, out.reference_m, truth, truth_velocity, out.estimate_m, facts.sent)
+        if out.plan_elapsed_s is not None:  # a plan is being tracked: its row
+            self.tracking.add(out.plan_elapsed_s, out.reference_m, truth, truth_velocity, out.estimate_m, facts.sent)
         if out.frame_age_s is not None and not facts.source_finished:
             self.frame_ages_s.append(out.frame_age_s)
         if self._log is None and self._observer is None:

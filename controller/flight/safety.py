@@ -338,7 +338,7 @@ class SafetySupervisor:
         if inputs.interrupts >= 1:
             found.append(self._interrupt(inputs))
         if inputs.hand_lost_s is not None:
-            found.extend(self._hand_checks(inputs.hand_lost_s))
+            self._hand_checks(inputs.hand_lost_s, found)
         if inputs.command_failed and inputs.airborne:
             found.append(self._finding(Guard.COMMAND_FAILED, inputs.command_failed))
         if inputs.airborne:
@@ -373,12 +373,12 @@ class SafetySupervisor:
             return self._finding(Guard.INTERRUPT, "interrupt: exiting once landed", Failsafe.WARN)
         return self._finding(Guard.INTERRUPT, "interrupt: exiting", Failsafe.CANCEL)
 
-    def _hand_checks(self, lost_s: float) -> list[Finding]:
+    def _hand_checks(self, lost_s: float, found: list[Finding]) -> None:
+        """Capturing with no hand for ``lost_s``: its finding, if any, onto ``found``."""
         if lost_s > self.safety.hand_lost_discard_s:
-            return [self._finding(Guard.HAND_LOST, f"hand lost for {lost_s:.1f} s during capture")]
-        if lost_s > self.safety.hand_lost_pause_s:
-            return [self._finding(Guard.HAND_LOST_PAUSE, "capture paused: hand lost")]
-        return []
+            found.append(self._finding(Guard.HAND_LOST, f"hand lost for {lost_s:.1f} s during capture"))
+        elif lost_s > self.safety.hand_lost_pause_s:
+            found.append(self._finding(Guard.HAND_LOST_PAUSE, "capture paused: hand lost"))
 
     def _airborne_checks(self, now_s: float, inputs: SafetyInputs, found: list[Finding]) -> None:
         """Every guard of a drone that is, or may be, in the air: its findings onto ``found``."""

@@ -83,7 +83,8 @@ class PositionEstimator:
         self._last_displacement_m: Vector3 = _ZERO  # the model's displacement when the estimate last moved
         self._bias_time_constant_s = bias_time_constant_s
         self._height_weight = height_weight
-        self._last_telemetry_s = -math.inf
+        self._last_telemetry_s = -math.inf  # the last sample folded in (airborne)
+        self._seen_telemetry_s = -math.inf  # the last sample ``observe`` took, on the ground too
         self._reported_mps: Vector3 = _ZERO
         self._distrusted = (False, False, False)  # axes where the model is grossly off the reports
 
@@ -129,8 +130,9 @@ class PositionEstimator:
         self._refresh_model()
         if len(self._cache) > 8:  # the memo of unit-model values (pure: what it holds changes no result) stays small
             self._cache.clear()
-        # A sample already folded in (the off ticks of a 10 Hz stream) moves nothing, and ``correct`` ignores it.
-        if telemetry is not None and telemetry.t_s > self._last_telemetry_s:
+        # A sample already taken (the off ticks of a 10 Hz stream) moves nothing, and ``correct`` ignores it.
+        if telemetry is not None and telemetry.t_s > self._seen_telemetry_s:
+            self._seen_telemetry_s = telemetry.t_s
             # min(max(...)) by comparisons that pick as they pick: it runs every tick
             sampled_s = self._t_s if self._t_s > telemetry.t_s else telemetry.t_s
             self.propagate(now_s if now_s < sampled_s else sampled_s)
