@@ -117,6 +117,7 @@ class TickOutput:
     identified: PlantModel | None = None  # the drone's identified response (None before it first flew a plan)
     finished: bool = False  # the run is over: landed (or never flew) with nothing left to do
     exit_reason: str = ""
+    on_ground: bool = True  # on the ground as far as anyone can know at the tick's end (``FlightController.on_ground``)
 
 
 class InlineExecutor(Executor):
@@ -291,7 +292,8 @@ class FlightController:
             self._run.land_sent_s = now_s
             self._run.land_owed = False
         state = self.machine.state_id  # where this tick's work left the machine
-        finished = self._finished(state, now_s, telemetry, source_finished, interrupts)
+        on_ground = self.on_ground(now_s, telemetry)
+        finished = self._finished(state, on_ground, source_finished, interrupts)
         tracking = self._tracking(state)
         if (None if tracking is None else tracking.tracker) is not tracker:  # this tick started or ended the tracking
             tracker = None if tracking is None else tracking.tracker
@@ -314,6 +316,7 @@ class FlightController:
             identified=self.identified,
             finished=finished,
             exit_reason=self._run.ended_by if finished else "",
+            on_ground=on_ground,
         )
 
     def command_sent(self, now_s: float, command: DroneCommand, sent: VelocitySetpoint | None) -> None:
@@ -697,13 +700,10 @@ class FlightController:
             return True
         return self.machine.state_id == IDLE and not self.supervisor.fresh(now_s, telemetry)
 
-    def _finished(
-        self, state: str, now_s: float, telemetry: Telemetry | None, source_finished: bool, interrupts: int
-    ) -> bool:
-        """The run is over (``state``: the machine's now): landed, or never flew, with nothing left to do."""
-        if state != IDLE or self._saved_plan is not None:
-            return False
-        if not self.on_ground(now_s, telemetry):
+    def _finished(self, state: str, on_ground: bool, source_finished: bool, interrupts: int) -> bool:
+        """The run is over (``state``: the machine's now; ``on_ground``: ``on_ground`` now): landed, or never
+        flew, with nothing left to do."""
+        if state != IDLE or self._saved_plan is not None or not on_ground:
             return False
         if self._run.ended_by == "failsafe" and self._takeoff_never_rose():
             self._run.ended_by = TAKEOFF_REFUSED

@@ -387,7 +387,7 @@ def run_daemon(
                     if out.command.action is Action.EMERGENCY and not summary.emergency_stop:
                         summary.emergency_stop = True
                         summary.emergency_height_m = None if telemetry is None else round(telemetry.height_m, 3)
-                    airborne = not controller.on_ground(now_s, telemetry)
+                    airborne = not out.on_ground  # (a failed command changes nothing it reads)
                     if watchdog is not None:
                         watchdog.beat(airborne or out.command.action is Action.TAKEOFF)
                     if stall is not None:

@@ -1,0 +1,143 @@
+"""Benchmark: Python calls per control tick, by state, on a simulated-clock replay (deterministic).
+
+Tick compute time on the real loop is mostly the tick's own work on cold caches (after the 49 ms sleep each
+tick costs several times what it costs back to back), and fewer calls and fewer objects touched per tick is
+what lowered it (docs/realtime.md). Timing needs a quiet machine (tools/bench/daemon_timing.py); the count of
+calls does not: this replays the scripted figure-8 interaction (capture, confirm, flight, landing) through
+``run_daemon`` on a FakeClock against the simulated Tello and counts, with ``sys.setprofile``, every call
+made between one tick's start and the next (Python functions and C builtins alike), per state the tick ended
+in. What runs off the tick on the real clock is left out: the plant identifier's fit, the planner's jobs.
+
+Goals (judged; exit 1 when one is missed, tools/bench/goals.py): executing <= 200 calls per tick, idle and
+detecting <= 80.
+
+Run: uv run python tools/bench/tick_calls.py [--top N] [--goal NAME=LIMIT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import sys
+import tempfile
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
+
+from controller.backends.sim import SimBackend
+from controller.clock import FakeClock
+from controller.flight import controller as flight_controller
+from controller.flight import ticker
+from controller.flight.daemon import run_daemon
+from controller.perception.camera import CameraModel
+from controller.perception.replay_feed import ReplayFeed
+from controller.profile import load_profile
+from controller.sim.interaction import write_interaction
+from controller.trajectory.hand_reader import HandReader
+
+GOALS = {"executing": 200.0, "idle": 80.0, "detecting": 80.0}  # calls per tick
+OFF_THE_TICK = {  # (file, function): run on a worker or the planner on the real clock
+    ("identifier.py", "_process"),
+    ("identifier.py", "with_identification_hop"),
+    ("controller.py", "plan_the_path"),
+}
+
+
+class TickCounter:
+    """Counts the calls of each tick (between two ``Ticker.next``) and files them under the tick's state."""
+
+    def __init__(self) -> None:
+        self.ticks: collections.Counter[str] = collections.Counter()
+        self.calls: collections.Counter[str] = collections.Counter()
+        self.python_calls: collections.Counter[str] = collections.Counter()
+        self.functions: dict[str, collections.Counter[str]] = collections.defaultdict(collections.Counter)
+        self.state: str | None = None  # the state the current tick ended in (None before the first)
+        self._tick_calls = self._tick_python = 0
+        self._tick_functions: collections.Counter[str] = collections.Counter()
+        self._off_tick_depth = 0
+
+    def profile(self, frame: FrameType, event: str, arg: Any) -> None:
+        if event == "call":
+            code = frame.f_code
+            if (Path(code.co_filename).name, code.co_name) in OFF_THE_TICK:
+                self._off_tick_depth += 1
+            if self._off_tick_depth == 0:
+                self._tick_calls += 1
+                self._tick_python += 1
+                self._tick_functions[f"{Path(code.co_filename).stem}.{code.co_name}"] += 1
+        elif event == "return":
+            code = frame.f_code
+            if (Path(code.co_filename).name, code.co_name) in OFF_THE_TICK:
+                self._off_tick_depth -= 1
+        elif event == "c_call" and self._off_tick_depth == 0:
+            self._tick_calls += 1
+            self._tick_functions["C " + getattr(arg, "__qualname__", str(arg))] += 1
+
+    def end_tick(self) -> None:
+        """File the tick just over under its state, and start the next one."""
+        if self.state is not None:
+            self.ticks[self.state] += 1
+            self.calls[self.state] += self._tick_calls
+            self.python_calls[self.state] += self._tick_python
+            self.functions[self.state].update(self._tick_functions)
+        self._tick_calls = self._tick_python = self._off_tick_depth = 0
+        self._tick_functions.clear()
+
+
+def count_replay() -> TickCounter:
+    """Fly the scripted figure-8 interaction once on a FakeClock, counting every tick's calls."""
+    profile = load_profile(None)
+    recording = write_interaction(
+        Path(tempfile.mkdtemp()) / "figure8.jsonl", CameraModel.from_profile(profile.camera), "figure8"
+    )
+    clock = FakeClock()
+    feed = ReplayFeed(recording, start_s=None, clock=clock, reader=HandReader(profile))
+    counter = TickCounter()
+    next_tick, controller_tick = ticker.Ticker.next, flight_controller.FlightController.tick
+
+    def counted_next(self: ticker.Ticker) -> ticker.Tick:
+        sys.setprofile(None)  # the ticker's own bookkeeping and wait are not the tick's work
+        counter.end_tick()
+        tick = next_tick(self)
+        sys.setprofile(counter.profile)
+        return tick
+
+    def noted_tick(self: flight_controller.FlightController, *args: Any, **kwargs: Any) -> Any:
+        out = controller_tick(self, *args, **kwargs)
+        counter.state = out.state
+        return out
+
+    ticker.Ticker.next = counted_next  # type: ignore[method-assign]
+    flight_controller.FlightController.tick = noted_tick  # type: ignore[method-assign]
+    try:
+        run_daemon(profile, feed, SimBackend(profile.backend.sim, clock), clock)
+    finally:
+        sys.setprofile(None)
+        ticker.Ticker.next, flight_controller.FlightController.tick = next_tick, controller_tick  # type: ignore[method-assign]
+    return counter  # (the last tick is not filed: its calls run into the end of the run)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--top", type=int, default=0, help="also list the N functions called most per executing tick")
+    add_goal_arguments(parser)
+    args = parser.parse_args()
+    judge = Judge("tick_calls", args.goal)
+    counter = count_replay()
+    print("| state | ticks | calls per tick | of them Python functions |\n|---|---|---|---|")
+    for state, ticks in counter.ticks.items():
+        calls, python = counter.calls[state] / ticks, counter.python_calls[state] / ticks
+        print(f"| {state} | {ticks} | {calls:.1f} | {python:.1f} |")
+    for name, count in counter.functions["executing"].most_common(args.top):
+        print(f"{count / counter.ticks['executing']:7.2f} {name}")
+    print()
+    for state, limit in GOALS.items():
+        ticks = counter.ticks[state]
+        judge.at_most(f"{state}_calls_per_tick", counter.calls[state] / ticks if ticks else float("nan"), limit)
+    raise SystemExit(judge.verdict())
+
+
+if __name__ == "__main__":
+    main()
