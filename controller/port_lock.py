@@ -11,24 +11,33 @@ lock is never left stale. A waiter says who holds it; a wait that times out is a
 
 A holder's child processes (the flight a test or the suite starts) run under their parent's lock: the
 holder names itself in ``HANDPILOT_TELLO_PORTS_HELD`` for them.
+
+Every user's processes share the file (the ports are the machine's, not a user's): it is made readable and
+writable by all (mode 0666 whatever the umask) and an existing one is opened without ``O_CREAT`` (which
+``fs.protected_regular`` refuses on another user's file in /tmp); one another user left without write access
+(made by an older version) is locked read-only, which excludes as well. A holder that can removes the file as
+it lets go, still holding it, and a taker that finds the path no longer naming the file it locked starts
+over: no lock file is left behind, and no two holders ever hold files of the same name.
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import fcntl
 import os
+import pwd
 import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import IO
 
 from controller.errors import HandpilotError, warn_on_stderr
 
 TELLO_COMMAND_PORT = 8889  # the drone listens here; djitellopy binds it (and 8890, state) on every address
 HELD_ENV = "HANDPILOT_TELLO_PORTS_HELD"  # "NAMESPACE:PID" of the ancestor that holds the lock for its children
 POLL_S = 0.2
+LOCK_MODE = 0o666  # every user's Tello clients and mocks take the same lock
 
 
 class PortsBusy(HandpilotError):
@@ -70,9 +79,63 @@ def held_by_an_ancestor() -> bool:
     return namespace == network_namespace() and pid.isdigit() and int(pid) in _ancestors()
 
 
-def _holder(handle: IO[str]) -> str:
-    handle.seek(0)
-    return handle.read().strip() or "another process"
+def _owner(path: Path) -> str:
+    try:
+        uid = path.stat().st_uid
+    except OSError:
+        return "another user"
+    try:
+        return pwd.getpwuid(uid).pw_name
+    except KeyError:
+        return f"uid {uid}"
+
+
+def _open_lock(path: Path) -> tuple[int, bool]:
+    """An open descriptor of the lock file (made if missing) and whether this process may write in it.
+
+    Raises HandpilotError naming the file when it can be neither opened nor made (another user's, closed)."""
+    nofollow = getattr(os, "O_NOFOLLOW", 0)
+    while True:
+        try:
+            return os.open(path, os.O_RDWR | nofollow), True
+        except FileNotFoundError:
+            try:
+                fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL | nofollow, LOCK_MODE)
+            except FileExistsError:
+                continue  # another process made it meanwhile: open that one
+            except OSError as exc:
+                raise HandpilotError(
+                    f"cannot make the Tello ports' lock {path} ({exc.strerror or exc})",
+                    f"make {path.parent} writable for this user, or point TMPDIR at a folder that is "
+                    "(the same one for every Tello client on this machine)",
+                ) from None
+            os.fchmod(fd, LOCK_MODE)  # the umask took bits off: another user's flight must open it too
+            return fd, True
+        except OSError:
+            pass  # not writable for this user (another user's, from an older version): lock it read-only
+        try:
+            return os.open(path, os.O_RDONLY | nofollow), False  # a read-only descriptor locks as well
+        except FileNotFoundError:
+            continue  # its holder removed it as it let go: make a new one
+        except OSError as exc:
+            raise HandpilotError(
+                f"cannot open the Tello ports' lock {path} ({exc.strerror or exc}; it belongs to {_owner(path)})",
+                f"remove it as that user or root (`sudo rm {path}`) while no handpilot flight or mock Tello runs; "
+                "handpilot makes it again, open to every user",
+            ) from None
+
+
+def _names_it(path: Path, fd: int) -> bool:
+    """``path`` still names the file open at ``fd`` (its holder removes it as it lets go)."""
+    try:
+        named, held = path.stat(), os.fstat(fd)
+    except FileNotFoundError:
+        return False
+    return (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)
+
+
+def _holder(fd: int) -> str:
+    return os.pread(fd, 4096, 0).decode(errors="replace").strip() or "another process"
 
 
 def _command_line() -> str:
@@ -93,30 +156,34 @@ def tello_ports(
         yield
         return
     target = path or lock_path()
-    with target.open("a+", encoding="utf-8") as handle:
-        deadline_s = time.monotonic() + wait_s
-        told = False
-        while True:
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                break
-            except BlockingIOError:
-                holder = _holder(handle)
-                if time.monotonic() >= deadline_s:
-                    raise PortsBusy(
-                        f"the Tello's UDP ports 8889/8890 are held by {holder} (lock {target})"
-                        + (f", still after {wait_s:g} s" if wait_s > 0 else ""),
-                        "one Tello client (or mock at port 8889) runs per machine at a time: let that one end, "
-                        "or stop it; a mock Tello on loopback takes another port (--port 9889)",
-                    ) from None
-                if not told:
-                    say(f"{what}: waiting up to {wait_s:g} s for the Tello's UDP ports 8889/8890, held by {holder}")
-                    told = True
-                time.sleep(POLL_S)
-        handle.seek(0)
-        handle.truncate()
-        handle.write(f"pid {os.getpid()} ({what}: {_command_line()[:200]})\n")
-        handle.flush()
+    deadline_s = time.monotonic() + wait_s
+    told = False
+    while True:
+        fd, writable = _open_lock(target)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _holder(fd)
+            os.close(fd)
+            if time.monotonic() >= deadline_s:
+                raise PortsBusy(
+                    f"the Tello's UDP ports 8889/8890 are held by {holder} (lock {target})"
+                    + (f", still after {wait_s:g} s" if wait_s > 0 else ""),
+                    "one Tello client (or mock at port 8889) runs per machine at a time: let that one end, "
+                    "or stop it; a mock Tello on loopback takes another port (--port 9889)",
+                ) from None
+            if not told:
+                say(f"{what}: waiting up to {wait_s:g} s for the Tello's UDP ports 8889/8890, held by {holder}")
+                told = True
+            time.sleep(POLL_S)
+            continue
+        if _names_it(target, fd):
+            break
+        os.close(fd)  # its last holder removed it as it let go: the lock is the file the path names now
+    try:
+        if writable:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"pid {os.getpid()} ({what}: {_command_line()[:200]})\n".encode(), 0)
         before = os.environ.get(HELD_ENV)
         os.environ[HELD_ENV] = f"{network_namespace()}:{os.getpid()}"
         try:
@@ -126,9 +193,13 @@ def tello_ports(
                 os.environ.pop(HELD_ENV, None)
             else:
                 os.environ[HELD_ENV] = before
-            handle.seek(0)
-            handle.truncate()
-            fcntl.flock(handle, fcntl.LOCK_UN)
+    finally:
+        try:
+            target.unlink()  # still held: a taker that opened it meanwhile finds it gone and starts over
+        except OSError:  # another user's file in a sticky /tmp: leave it, emptied, for the next holder
+            if writable:
+                os.ftruncate(fd, 0)
+        os.close(fd)  # lets go of the lock
 
 
 class ProcessPortHold:
@@ -144,6 +215,7 @@ class ProcessPortHold:
         stack = contextlib.ExitStack()
         stack.enter_context(tello_ports(wait_s, what))
         self._stack = stack
+        atexit.register(stack.close)  # a normal exit removes the lock file; the kernel frees it in any case
 
 
 FOR_THIS_PROCESS = ProcessPortHold()

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import codecs
 import os
 import signal
+import stat
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -28,6 +31,14 @@ from controller.port_lock import tello_ports
 with tello_ports(5.0, "the holder test", path=Path(sys.argv[1])):
     print("held", flush=True)
     time.sleep(60)
+"""
+RELEASER = """
+import sys
+from pathlib import Path
+from controller.port_lock import tello_ports
+with tello_ports(5.0, "the releasing holder", path=Path(sys.argv[1])):
+    print("held", flush=True)
+    sys.stdin.readline()
 """
 CHILD = """
 import sys
@@ -79,7 +90,7 @@ def test_that_the_kernel_frees_the_ports_of_a_killed_holder(
     other_holder.wait(timeout=10)
     with tello_ports(5.0, "the next one", path=private_lock):
         assert f"pid {os.getpid()}" in private_lock.read_text()
-    assert private_lock.read_text() == ""  # released: no holder named
+    assert not private_lock.exists()  # released: the lock file removed with it
 
 
 def test_that_a_holders_own_flights_run_under_its_lock_and_a_stranger_does_not(private_lock: Path) -> None:
@@ -109,3 +120,86 @@ def test_that_a_mock_at_the_tellos_port_will_not_start_while_a_client_holds_it(
     mock = MockTello(load_profile(None).backend.sim, parse_fault_spec(""), host="127.0.0.1", port=8889, seed=1)
     with pytest.raises(PortsBusy, match=f"pid {other_holder.pid}"):
         mock.start()
+
+
+def test_that_the_lock_file_is_open_to_every_user_whatever_the_umask(private_lock: Path) -> None:
+    before = os.umask(0o077)
+    try:
+        with tello_ports(0.0, "a private user", path=private_lock):
+            assert stat.S_IMODE(private_lock.stat().st_mode) == 0o666  # another user's flight can open it
+    finally:
+        os.umask(before)
+
+
+def test_that_a_taker_whose_lock_file_was_removed_under_it_holds_the_new_one_alone(
+    private_lock: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    holder = subprocess.Popen(
+        [sys.executable, "-c", RELEASER, str(private_lock)],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=Path.cwd(),
+    )  # fmt: skip
+    assert holder.stdin is not None and holder.stdout is not None and holder.stdout.readline().strip() == "held"
+    real_open = port_lock._open_lock
+
+    def open_then_let_the_holder_go(path: Path) -> tuple[int, bool]:
+        opened = real_open(path)  # the holder's file, open here before the holder lets go
+        if holder.poll() is None:
+            assert holder.stdin is not None
+            holder.stdin.write("go\n")  # it removes its file as it lets go: this descriptor names no path now
+            holder.stdin.flush()
+            holder.wait(timeout=20)
+        return opened
+
+    monkeypatch.setattr(port_lock, "_open_lock", open_then_let_the_holder_go)
+    try:
+        with tello_ports(10.0, "the taker", path=private_lock):
+            assert f"pid {os.getpid()}" in private_lock.read_text()  # the path names the file this one holds
+            stranger = {**os.environ, HELD_ENV: f"{port_lock.network_namespace()}:1"}
+            child = subprocess.run(
+                [sys.executable, "-c", CHILD, str(private_lock)],
+                capture_output=True, text=True, env=stranger, check=False,
+            )  # fmt: skip
+            assert child.returncode != 0 and "PortsBusy" in child.stderr  # held by one process, not two
+    finally:
+        holder.kill()
+        holder.wait(timeout=10)
+    assert holder.returncode == 0
+
+
+def _take_as_another_user(path: Path, wait_s: float) -> str:
+    """Try the lock in a forked child as a user without write access to ``path``; what the child saw."""
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns into pytest
+        os.close(read)
+        os.environ.pop(HELD_ENV, None)  # another user's flight, not one run under the test's hold
+        try:
+            if os.geteuid() == 0:
+                codecs.lookup("ascii")  # loaded now: the interpreter's own folder may be out of nobody's reach
+                os.setgid(65534)
+                os.setuid(65534)  # nobody
+            with tello_ports(wait_s, "another user", say=lambda _: None, path=path):
+                seen = "held"
+        except PortsBusy as busy:
+            seen = f"busy: {busy.message}"
+        except BaseException as exc:  # reported to the test, whatever it is
+            seen = f"{type(exc).__name__}: {exc}"
+        os.write(write, seen.encode())
+        os._exit(0)
+    os.close(write)
+    with os.fdopen(read, "rb") as pipe:
+        seen = pipe.read().decode()
+    os.waitpid(pid, 0)
+    return seen
+
+
+def test_that_a_lock_file_another_user_cannot_write_still_excludes_and_frees() -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        os.chmod(folder, 0o1777)  # as /tmp: every user may make files, each removes only their own
+        path = Path(folder) / "ports.lock"
+        path.write_text("")
+        path.chmod(0o644 if os.geteuid() == 0 else 0o444)  # left by an older version run as another user
+        with tello_ports(0.0, "the first user", path=path):
+            seen = _take_as_another_user(path, 0.3)
+            assert seen.startswith("busy: ") and f"pid {os.getpid()}" in seen, seen
+        assert _take_as_another_user(path, 0.0) == "held"
