@@ -224,7 +224,9 @@ class TelloPhysics:
         several times a tick, where calls are the cost.
         """
         while self._t_s < t_s:
-            event_s = self._next_event_s()
+            # on the floor with no rc on its way, nothing is due by itself (``_next_event_s`` would say inf)
+            idle = self._phase is FlightPhase.LANDED and not self._rc_in_flight
+            event_s = math.inf if idle else self._next_event_s()
             end_s = self._next_drift_s if self._next_drift_s < t_s else t_s
             end_s = event_s if event_s < end_s else end_s
             if self._yaw_rate_dps != 0.0:
