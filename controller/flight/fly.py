@@ -144,6 +144,8 @@ def run_fly(
             "ticks": summary.ticks,
             "overruns": summary.overruns,
             "tick_compute_p99_ms": round(summary.tick_compute_p99_ms, 3),
+            "realtime_priority": summary.realtime_priority,
+            "cpus_awake": summary.cpus_awake,
             "flight_log": summary.flight_log,
             "report": None if report_html is None or not ticks.records else str(report_html),
             "identified": summary.identified,

@@ -36,6 +36,7 @@ def test_that_plan_then_fly_prints_the_score_as_json(tmp_path: Path, capsys: pyt
     assert 0.0 <= score["estimate_tracking_rmse_m"] < 0.05 and score["estimate_error_final_m"] >= 0.0
     assert score["tracking_rmse_m"] < 0.05 and score["geofence_breaches"] == 0
     assert (tmp_path / "fly.png").stat().st_size > 1000
+    assert score["realtime_priority"] == 0 and score["cpus_awake"] is False  # a simulated clock never asks for them
 
 
 def test_that_fly_takes_a_tello_uri_and_refuses_a_bad_one(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
