@@ -110,10 +110,11 @@ def resolve_model_path(model_path: str | None) -> Path:
 
 
 def _pip_command() -> list[str]:
-    """A pip that can download: this interpreter's, else a throw-away one from uv."""
+    """A pip that can download: this interpreter's, else a throw-away one from uv (the one that runs this
+    process, which ``uv run`` names in ``$UV``: a uv installed with ``pip --user`` is often not on PATH)."""
     if importlib.util.find_spec("pip") is not None:
         return [sys.executable, "-m", "pip"]
-    uv = shutil.which("uv")
+    uv = next((c for c in (os.environ.get("UV"), shutil.which("uv")) if c and os.access(c, os.X_OK)), None)
     if uv is not None:
         return [uv, "run", "--no-project", "--quiet", "--with", "pip", "python", "-m", "pip"]
     raise HandpilotError(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import shutil
 import time
 import zipfile
@@ -125,3 +126,20 @@ def test_that_the_bundle_is_byte_identical_wherever_it_is_built(tmp_path: Path) 
     first = build_bundle(wheel, tmp_path / "a" / "hand_landmarker.task").read_bytes()
     time.sleep(2.1)  # zip timestamps have a 2 s resolution
     assert build_bundle(wheel, tmp_path / "b" / "hand_landmarker.task").read_bytes() == first
+
+
+def test_that_setup_finds_the_uv_that_runs_it_when_uv_is_not_on_path(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if importlib.util.find_spec("pip") is not None:
+        pytest.skip("this interpreter has pip, which setup takes first")
+    uv = tmp_path / "user-bin" / "uv"  # where `pip install --user uv` puts it, off PATH
+    uv.parent.mkdir()
+    uv.write_text("#!/bin/sh\n")
+    uv.chmod(0o755)
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    monkeypatch.setenv("UV", str(uv))  # `uv run` names itself here
+    assert model._pip_command()[0] == str(uv)
+    monkeypatch.setenv("UV", str(tmp_path / "gone" / "uv"))
+    with pytest.raises(HandpilotError, match="neither pip nor uv"):
+        model._pip_command()
