@@ -16,8 +16,14 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _run(command: list[str]) -> None:
+    """Run one step; a failed one ends setup with what failed (its own message is printed above it)."""
     print("+", " ".join(command), flush=True)
-    subprocess.run(command, cwd=ROOT, check=True)
+    try:
+        code = subprocess.run(command, cwd=ROOT, check=False).returncode
+    except OSError as exc:
+        sys.exit(f"setup: cannot run {command[0]}: {exc.strerror or exc}")
+    if code != 0:
+        sys.exit(f"setup: `{' '.join(command)}` failed (exit {code}): fix what it says above, then run this again")
 
 
 def _uv() -> list[str]:
