@@ -180,6 +180,7 @@ def tello_ports(
         if _names_it(target, fd):
             break
         os.close(fd)  # its last holder removed it as it let go: the lock is the file the path names now
+    holder_pid = os.getpid()
     try:
         if writable:
             os.ftruncate(fd, 0)
@@ -194,12 +195,13 @@ def tello_ports(
             else:
                 os.environ[HELD_ENV] = before
     finally:
-        try:
-            target.unlink()  # still held: a taker that opened it meanwhile finds it gone and starts over
-        except OSError:  # another user's file in a sticky /tmp: leave it, emptied, for the next holder
-            if writable:
-                os.ftruncate(fd, 0)
-        os.close(fd)  # lets go of the lock
+        if os.getpid() == holder_pid:  # a forked child leaving the block holds nothing of its own: its parent does
+            try:
+                target.unlink()  # still held: a taker that opened it meanwhile finds it gone and starts over
+            except OSError:  # another user's file in a sticky /tmp: leave it, emptied, for the next holder
+                if writable:
+                    os.ftruncate(fd, 0)
+        os.close(fd)  # lets go of the lock (the last descriptor of it: a forked child's close does not)
 
 
 class ProcessPortHold:

@@ -203,3 +203,19 @@ def test_that_a_lock_file_another_user_cannot_write_still_excludes_and_frees() -
             seen = _take_as_another_user(path, 0.3)
             assert seen.startswith("busy: ") and f"pid {os.getpid()}" in seen, seen
         assert _take_as_another_user(path, 0.0) == "held"
+
+
+def test_that_a_forked_child_leaving_the_block_leaves_its_parents_lock_alone(private_lock: Path) -> None:
+    child = -1
+    with tello_ports(0.0, "the parent", path=private_lock):
+        child = os.fork()
+        if child != 0:
+            os.waitpid(child, 0)
+            assert private_lock.exists() and f"pid {os.getpid()}" in private_lock.read_text()
+            stranger = {**os.environ, HELD_ENV: f"{port_lock.network_namespace()}:1"}
+            refused = subprocess.run(
+                [sys.executable, "-c", CHILD, str(private_lock)], capture_output=True, text=True, env=stranger, check=False
+            )
+            assert refused.returncode != 0 and "PortsBusy" in refused.stderr  # still the parent's alone
+    if child == 0:  # the child, out of the block as its parent's copy: never back into pytest
+        os._exit(0)
