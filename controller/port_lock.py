@@ -201,7 +201,8 @@ def tello_ports(
             except OSError:  # another user's file in a sticky /tmp: leave it, emptied, for the next holder
                 if writable:
                     os.ftruncate(fd, 0)
-        os.close(fd)  # lets go of the lock (the last descriptor of it: a forked child's close does not)
+            fcntl.flock(fd, fcntl.LOCK_UN)  # now, even while a forked child still has the descriptor open
+        os.close(fd)
 
 
 class ProcessPortHold:

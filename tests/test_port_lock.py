@@ -201,7 +201,9 @@ def test_that_a_lock_file_another_user_cannot_write_still_excludes_and_frees() -
         path.chmod(0o644 if os.geteuid() == 0 else 0o444)  # left by an older version run as another user
         with tello_ports(0.0, "the first user", path=path):
             seen = _take_as_another_user(path, 0.3)
-            assert seen.startswith("busy: ") and f"pid {os.getpid()}" in seen, seen
+            # as root the holder could write its name in; otherwise it could not either (the file is 0444)
+            named = f"pid {os.getpid()}" if os.geteuid() == 0 else "held by another process"
+            assert seen.startswith("busy: ") and named in seen, seen
         assert _take_as_another_user(path, 0.0) == "held"
 
 
@@ -219,3 +221,32 @@ def test_that_a_forked_child_leaving_the_block_leaves_its_parents_lock_alone(pri
             assert refused.returncode != 0 and "PortsBusy" in refused.stderr  # still the parent's alone
     if child == 0:  # the child, out of the block as its parent's copy: never back into pytest
         os._exit(0)
+
+
+def test_that_letting_go_frees_the_lock_while_a_forked_child_still_has_it_open(tmp_path: Path) -> None:
+    folder = tmp_path / "closed"
+    folder.mkdir()
+    path = folder / "ports.lock"
+    path.write_text("")
+    folder.chmod(0o555)  # the file cannot be removed (for root it can: then the new file is free anyway)
+    read, write = os.pipe()
+    try:
+        with tello_ports(0.0, "the parent", path=path):
+            child = os.fork()
+            if child == 0:  # keeps the inherited descriptor open until told, then leaves without cleaning up
+                os.close(write)
+                os.read(read, 1)
+                os._exit(0)
+        try:
+            stranger = {**os.environ, HELD_ENV: f"{port_lock.network_namespace()}:1"}
+            taken = subprocess.run(
+                [sys.executable, "-c", CHILD, str(path)], capture_output=True, text=True, env=stranger, check=False
+            )
+            assert taken.returncode == 0 and taken.stdout.strip() == "flew", taken.stderr
+        finally:
+            os.write(write, b"x")
+            os.waitpid(child, 0)
+    finally:
+        os.close(read)
+        os.close(write)
+        folder.chmod(0o755)
