@@ -237,6 +237,9 @@ class ControlProfile(Section):
     command_delay_s: Annotated[float, Field(ge=0, le=0.35)] = 0.1  # assumed rc delay until identified in flight
     identification_hop_m: Annotated[float, Field(ge=0, le=0.3)] = 0.1  # out and back per axis before a plan; 0: none
     settle_s: NonNegative = 1.0  # the tracker holds the final point this long after the plan ends
+    # what the estimator assumes of the slow horizontal drift (a Gauss-Markov velocity; drift_filter.py)
+    drift_std_mps: NonNegative = 0.002
+    drift_time_constant_s: Positive = 10.0
     jog_speed_mps: Positive = 0.2
     confirm_timeout_s: Positive = 10.0
     # SCHED_FIFO priority of the loop's thread on the real clock (controller/scheduling.py); 0: normal

@@ -4,28 +4,36 @@ The Tello reports ground velocity in integer dm/s and height in integer cm (10 H
 velocities (dead reckoning) would integrate every 0.1 m/s quantum of rounding into position error, so
 ``PositionEstimator`` uses what the controller knows as well, the commands it sent: the drone's velocity
 is modelled as ``gain * lag(command sent delay ago)`` (a first-order lag; gain, time constant and delay
-identified in flight by ``identifier.PlantIdentifier``), and the reported velocities only correct the
-model's slow residual (drift, model error) where the model falls outside the reported rounding cell.
-The model carries the motion, so the rounding is not integrated sample by sample.
+identified in flight by ``identifier.PlantIdentifier``), and the reported velocities tell the slow drift
+beside it (``drift_filter.DriftFilter``: each report's cell as the likelihood it is). The model carries
+the motion, so the rounding is not integrated sample by sample.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
+from collections import deque
 
 import numpy as np
 
 from controller.messages import FloatArray, Telemetry, Vector3, as_vector3
+from controller.planning.drift_filter import DriftFilter
 from controller.planning.identifier import TIME_TOLERANCE_S, PlantIdentifier, PlantModel
 from controller.planning.quantised import HALF_CELL_MPS, VELOCITY_STEP_MPS, beyond_cells
-from controller.profile import Profile
+from controller.profile import ControlProfile, Profile
 
 __all__ = ["VELOCITY_STEP_MPS", "PlantModel", "PositionEstimator", "flight_estimator", "prior_model"]
 
 CELL_SLACK_MPS = 0.025  # reported-velocity noise allowed beyond the rounding cell (about 2.5 sigma)
 GROSS_MISMATCH_MPS = 0.05  # a prediction this far outside the reported cell: the report carries the estimate
 HISTORY_SEGMENTS = 200  # commands kept (10 s at 20 Hz, 14 of the longest lags); the integral carries the older ones
+REPORT_NOISE_MPS = 0.01  # a velocity report's noise before its rounding, assumed by the drift filter
+DRIFT_CATCH_UP = 4  # reports the drift filter reads per report received, while it catches up
+SILENT_SPEED_MPS = 0.01  # a modelled speed this far inside the rest cell, reported at rest, says nothing of a drift
+UNREAD_REPORTS = 300  # kept for it until the drone is identified (30 s at 10 Hz)
+TIMING_ERROR_S = 0.005  # the identified lag's and delay's error assumed by the drift filter (docs/planning.md)
+GAIN_ERROR = 0.01  # ... and the identified gain's (relative)
 RELAGGED_S = 0.5  # a new time constant recomputes the lag of the commands sent this long before the oldest flown now
 
 
@@ -38,8 +46,8 @@ class PositionEstimator:
     The controller keeps one for the whole flight, from the takeoff point (the drone frame's origin):
     ``observe`` each tick with the newest telemetry, ``command_sent`` with what the backend really sent.
 
-    x, y: position = start + gain * (displacement of the unit-gain model) + (integrated slow
-    residual). The unit-gain displacement is the integral of the commands flown so far less time
+    x, y: position = start + gain * (displacement of the unit-gain model) + (the drift filter's offset).
+    The unit-gain displacement is the integral of the commands flown so far less time
     constant x the lag's velocity; both are kept per command as it is sent (the integral to its
     start, the lag's velocity at its start), so a query costs the same however long the flight, and
     a better identified gain or delay corrects the past too (the gain scales the displacement, the
@@ -63,7 +71,7 @@ class PositionEstimator:
         t_s: float,
         identifier: PlantIdentifier,
         *,
-        bias_time_constant_s: float = 3.0,
+        drift: DriftFilter | None = None,
         height_weight: float = 0.3,
     ) -> None:
         self.identifier = identifier
@@ -77,16 +85,18 @@ class PositionEstimator:
         self._integral_m: list[Vector3] = [_ZERO]
         self._lag_mps: list[Vector3] = [_ZERO]
         self._cache: dict[float, tuple[Vector3, Vector3]] = {}
-        self._bias_mps: Vector3 = _ZERO
-        self._bias_displacement_m: Vector3 = _ZERO
+        defaults = ControlProfile()
+        self.drift = drift or DriftFilter(t_s, defaults.drift_std_mps, defaults.drift_time_constant_s)
+        self._pushed_m: Vector3 = _ZERO  # where the reports carried the estimate (a drone far from its model)
         self._z_m = float(start_m[2])
         self._last_displacement_m: Vector3 = _ZERO  # the model's displacement when the estimate last moved
-        self._bias_time_constant_s = bias_time_constant_s
         self._height_weight = height_weight
         self._last_telemetry_s = -math.inf  # the last sample folded in (airborne)
         self._seen_telemetry_s = -math.inf  # the last sample ``observe`` took, on the ground too
         self._reported_mps: Vector3 = _ZERO
         self._distrusted = (False, False, False)  # axes where the model is grossly off the reports
+        # Reports the drift filter has yet to read (time, velocity, the axes distrusted then).
+        self._unread: deque[tuple[float, Vector3, tuple[bool, bool, bool]]] = deque(maxlen=UNREAD_REPORTS)
 
     @property
     def model(self) -> PlantModel:
@@ -176,10 +186,11 @@ class PositionEstimator:
         """The position now; ``displacement``: the unit-gain model's now, when the caller has it already."""
         if displacement is None:
             _, displacement = self._unit_model(self._t_s)
-        gain, start, offset = self._model.velocity_gain, self._start_m, self._bias_displacement_m
+        gain, start, pushed = self._model.velocity_gain, self._start_m, self._pushed_m
+        drift_x, drift_y = self.drift.offset_m(self._t_s)
         return (
-            start[0] + gain * displacement[0] + offset[0],
-            start[1] + gain * displacement[1] + offset[1],
+            start[0] + gain * displacement[0] + pushed[0] + drift_x,
+            start[1] + gain * displacement[1] + pushed[1] + drift_y,
             self._z_m,
         )
 
@@ -187,18 +198,18 @@ class PositionEstimator:
         """Where the commands already sent take the drone ``horizon_s`` from now (no new command), as plain floats."""
         _, now = self._unit_model(self._t_s)
         _, ahead = self._unit_model(self._t_s + horizon_s)
-        gain, here, bias = self._model.velocity_gain, self._position(now), self._bias_mps
+        gain, here, (drift_x, drift_y) = self._model.velocity_gain, self._position(now), self.drift.drift_mps
         return (
-            here[0] + gain * (ahead[0] - now[0]) + bias[0] * horizon_s,
-            here[1] + gain * (ahead[1] - now[1]) + bias[1] * horizon_s,
+            here[0] + gain * (ahead[0] - now[0]) + drift_x * horizon_s,
+            here[1] + gain * (ahead[1] - now[1]) + drift_y * horizon_s,
             here[2] + gain * (ahead[2] - now[2]) + 0.0 * horizon_s,
         )
 
     def modelled_velocity_mps(self, t_s: float) -> Vector3:
-        """The velocity the commands sent should produce at ``t_s`` (the identified model, the learnt residual)."""
+        """The velocity the commands sent should produce at ``t_s`` (the identified model, the learnt drift)."""
         model_mps, _ = self._unit_model(t_s)
-        gain, bias = self._model.velocity_gain, self._bias_mps
-        return gain * model_mps[0] + bias[0], gain * model_mps[1] + bias[1], gain * model_mps[2] + bias[2]
+        gain, (drift_x, drift_y) = self._model.velocity_gain, self.drift.drift_mps
+        return gain * model_mps[0] + drift_x, gain * model_mps[1] + drift_y, gain * model_mps[2]
 
     def command_bounds(
         self, dt_s: float, max_velocity_mps: Vector3, lead_s: float = 0.0
@@ -235,14 +246,16 @@ class PositionEstimator:
             moved_y = gain * (displacement[1] - before[1])
             moved_z = gain * (displacement[2] - before[2])
             self._last_displacement_m = displacement
-            # Where the model is not believed (see ``correct``), the reported velocity carries the estimate.
-            (distrust_x, distrust_y, distrust_z), bias = self._distrusted, self._bias_mps
-            offset = self._bias_displacement_m
-            self._bias_displacement_m = (
-                offset[0] + (reported[0] * dt_s - moved_x if distrust_x else bias[0] * dt_s),
-                offset[1] + (reported[1] * dt_s - moved_y if distrust_y else bias[1] * dt_s),
-                offset[2] + 0.0 * dt_s,  # z: see below
-            )
+            # Where the model is not believed (see ``correct``), the reported velocity carries the estimate
+            # (less the drift, which the filter's offset carries on at its mean).
+            (distrust_x, distrust_y, distrust_z), pushed = self._distrusted, self._pushed_m
+            if distrust_x or distrust_y:
+                drift_x, drift_y = self.drift.drift_mps
+                self._pushed_m = (
+                    pushed[0] + ((reported[0] - drift_x) * dt_s - moved_x if distrust_x else 0.0),
+                    pushed[1] + ((reported[1] - drift_y) * dt_s - moved_y if distrust_y else 0.0),
+                    pushed[2] + 0.0 * dt_s,  # z: see below
+                )
             self._z_m += reported[2] * dt_s if distrust_z else moved_z
             self._t_s = t_s
         if command_mps is not None:
@@ -262,10 +275,9 @@ class PositionEstimator:
             self._refresh_model()
 
     def correct(self, telemetry: Telemetry) -> None:
-        """Identify the plant and learn the slow residual from the reported velocity; pull z to the height."""
+        """Identify the plant and learn the drift from the reported velocity; pull z to the height."""
         if telemetry.t_s <= self._last_telemetry_s or not telemetry.airborne:
             return
-        dt_s = 0.1 if math.isinf(self._last_telemetry_s) else telemetry.t_s - self._last_telemetry_s
         self._last_telemetry_s = telemetry.t_s
         self.identifier.observe(telemetry)
         measured = telemetry.velocity_mps  # plain floats already
@@ -273,14 +285,6 @@ class PositionEstimator:
         # outside that cell, by how far it is outside (a quantised sensor cannot say more).
         predicted = self.modelled_velocity_mps(telemetry.t_s)
         outside = beyond_cells(predicted, measured, HALF_CELL_MPS + CELL_SLACK_MPS)
-        if self.identifier.at_target:  # else the residual is the model's error, which the history corrects
-            # A drift far smaller than the cell shows only where a prediction leaves the cell itself (the
-            # report's noise pushes it out either way alike, and averages out over the time constant): with
-            # the noise slack here too, the residual never saw a drift of a few mm/s (4-8 cm over a flight).
-            beyond = beyond_cells(predicted, measured, HALF_CELL_MPS)
-            rate = 1.0 - math.exp(-dt_s / self._bias_time_constant_s)
-            bias = self._bias_mps
-            self._bias_mps = (bias[0] - rate * beyond[0], bias[1] - rate * beyond[1], 0.0)  # z: measured outright
         # A drone far from what it was told (pushed, disobeying, a model badly wrong) moves as it reports
         # until the model is back inside the reported cell: the report is then much better than the model,
         # and the geofence must see where the drone really goes.
@@ -291,8 +295,46 @@ class PositionEstimator:
             out_y > gross or out_y < -gross or (was_y and out_y != 0.0),
             out_z > gross or out_z < -gross or (was_z and out_z != 0.0),
         )
+        self._learn_drift(telemetry.t_s, measured)
         self._reported_mps = measured
         self._z_m += self._height_weight * (telemetry.height_m - self._z_m)
+
+    def _learn_drift(self, t_s: float, measured: Vector3) -> None:
+        """The drift filter reads the reports once the drone is identified: the reports before that wait
+        (takeoff, hop) and are read then through the identified model, a few per report (the tick's cost)."""
+        self._unread.append((t_s, measured, self._distrusted))
+        if not self.identifier.settled:
+            return
+        read = 0
+        while self._unread and read < DRIFT_CATCH_UP:
+            read_s, reported, distrusted = self._unread.popleft()
+            response = self._response(read_s)
+            if reported[0] == reported[1] == 0.0 and max(abs(response[0]), abs(response[1])) < SILENT_SPEED_MPS:
+                continue  # at rest, reported at rest: every drift the filter holds is as likely
+            self.drift.advance(read_s)
+            self.drift.update(response, reported, self._report_noise(read_s, distrusted))
+            read += 1
+
+    def _response(self, t_s: float) -> tuple[float, float]:
+        """The horizontal velocity the commands alone should produce at ``t_s`` (no drift)."""
+        model_mps, _ = self._unit_model(t_s)
+        gain = self._model.velocity_gain
+        return gain * model_mps[0], gain * model_mps[1]
+
+    def _report_noise(self, t_s: float, distrusted: tuple[bool, bool, bool]) -> tuple[float, float]:
+        """Per horizontal axis, the std of a report about the modelled response before its rounding: the
+        report's own noise and the model's error: the identified gain a little off (``GAIN_ERROR`` of the
+        speed), the lag and delay a little off (an accelerating response's change over ``TIMING_ERROR_S``).
+        A distrusted axis (``correct``) says nothing."""
+        gain = self._model.velocity_gain
+        now, _ = self._unit_model(t_s)
+        earlier, _ = self._unit_model(t_s - TIMING_ERROR_S)
+        noise = [math.inf, math.inf]
+        for axis in range(2):
+            if not distrusted[axis]:
+                timing, speed = gain * (now[axis] - earlier[axis]), GAIN_ERROR * gain * now[axis]
+                noise[axis] = math.sqrt(REPORT_NOISE_MPS**2 + timing * timing + speed * speed)
+        return noise[0], noise[1]
 
 
 def prior_model(profile: Profile) -> PlantModel:
@@ -305,4 +347,6 @@ def flight_estimator(
     profile: Profile, start_m: FloatArray, t_s: float, identifier: PlantIdentifier | None = None
 ) -> PositionEstimator:
     """The estimator a flight starts with; ``identifier`` carries what is known of the drone (default: the prior)."""
-    return PositionEstimator(start_m, t_s, identifier or PlantIdentifier(prior_model(profile)))
+    control = profile.control
+    drift = DriftFilter(t_s, control.drift_std_mps, control.drift_time_constant_s)
+    return PositionEstimator(start_m, t_s, identifier or PlantIdentifier(prior_model(profile)), drift=drift)

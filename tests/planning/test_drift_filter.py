@@ -1,0 +1,115 @@
+"""The drift filter: a Gauss-Markov drift read from whole-dm/s reports, its integral corrected with it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controller.messages import FlightPhase, Telemetry
+from controller.planning.drift_filter import DriftFilter
+from controller.planning.estimator import PositionEstimator
+from controller.planning.identifier import PlantIdentifier, PlantModel
+
+STD_MPS, TIME_CONSTANT_S = 0.002, 10.0
+
+
+def test_that_the_drift_starts_at_rest_and_spreads_as_a_gauss_markov_velocity_from_0() -> None:
+    """On the floor before its takeoff the drone has no drift: the filter knows it is 0 there, so the first
+    reports cannot teach it one; with flight time its spread grows as s sqrt(1 - exp(-2 t / tau))."""
+    drift = DriftFilter(0.0, STD_MPS, TIME_CONSTANT_S)
+    assert drift.std_mps() == (0.0, 0.0)
+    drift.update((0.046, 0.0), (0.1, 0.0), (0.002, math.inf))  # a report at a cell's edge says 4-6 mm/s ...
+    assert drift.drift_mps == (0.0, 0.0)  # ... of a drone that has not yet flown: nothing
+    for seconds in (1.0, 3.0, 10.0):
+        drift = DriftFilter(0.0, STD_MPS, TIME_CONSTANT_S)
+        for k in range(1, round(10 * seconds) + 1):
+            drift.advance(0.1 * k)
+        expected = STD_MPS * math.sqrt(1.0 - math.exp(-2.0 * seconds / TIME_CONSTANT_S))
+        assert drift.std_mps()[0] == pytest.approx(expected, rel=0.1)
+
+
+def test_that_without_reports_the_drift_relaxes_to_its_prior() -> None:
+    """A known drift decays towards 0 at the assumed time constant and spreads back to the prior's std."""
+    drift = DriftFilter(0.0, STD_MPS, TIME_CONSTANT_S)
+    flown_s = 5.0 * TIME_CONSTANT_S  # long enough for the drift to take any value of its prior
+    drift.advance(flown_s)
+    for _ in range(200):  # a drift between 4 and 6 mm/s, from reports at a cell's edge
+        drift.update((0.046, 0.0), (0.1, 0.0), (0.002, math.inf))
+        drift.update((0.044, 0.0), (0.0, 0.0), (0.002, math.inf))
+    start_mps = drift.drift_mps[0]
+    assert 0.002 < start_mps < 0.006 and drift.std_mps()[0] < 0.001
+    drift.advance(flown_s + TIME_CONSTANT_S)
+    assert drift.drift_mps[0] == pytest.approx(start_mps * math.exp(-1.0), rel=0.05)
+    for k in range(1, 600):
+        drift.advance(flown_s + TIME_CONSTANT_S + 0.1 * k)
+    assert drift.std_mps()[0] == pytest.approx(STD_MPS, rel=0.05)
+
+
+def _rounded_flight(drift_mps: float, seed: int) -> tuple[float, float]:
+    """A drone sweeping through the cells (0.4 m/s sine) over a steady drift, reported in whole dm/s at 10 Hz
+    with 0.01 m/s noise: the rms offset error of the filter and of knowing nothing, over 25 s."""
+    rng = np.random.default_rng(seed)
+    drift = DriftFilter(0.0, STD_MPS, TIME_CONSTANT_S)
+    errors, offsets = [], []
+    for k in range(1, 251):
+        t_s = 0.1 * k
+        modelled = 0.4 * math.sin(2 * math.pi * t_s / 8.0)
+        reported = round(10 * (modelled + drift_mps + rng.normal(0.0, 0.01))) / 10
+        drift.advance(t_s)
+        drift.update((modelled, 0.0), (reported, 0.0), (0.01, math.inf))
+        errors.append(drift.offset_m(t_s)[0] - drift_mps * t_s)
+        offsets.append(drift_mps * t_s)
+    rms = lambda values: math.sqrt(float(np.mean(np.square(values))))  # noqa: E731
+    return rms(errors), rms(offsets)
+
+
+def test_that_a_drift_hidden_in_the_rounding_is_learnt_and_corrects_the_past() -> None:
+    """A 4 mm/s drift (2 sigma) never moves a report by itself; where the sweep crosses a cell's edge the
+    reports show it a little. Over six noise draws the filter's offset error is well under the unlearnt
+    one (not on every draw: the cells say little, docs/planning.md)."""
+    learnt, unlearnt = zip(*(_rounded_flight(0.004, seed) for seed in range(6)), strict=True)
+    assert float(np.mean(learnt)) < 0.8 * float(np.mean(unlearnt))
+
+
+def _edge_flight(report_early: bool) -> PositionEstimator:
+    """6 s at 0.052 m/s commanded, reported as the next cell up (a drift beyond the edge); the drone is
+    identified after 4 s. ``report_early``: the first 4 s are reported too (else their telemetry is lost)."""
+    identifier = PlantIdentifier(PlantModel(1.0, 0.1, 0.0))
+    estimator = PositionEstimator(np.zeros(3), 0.0, identifier)
+    for k in range(1, 61):
+        t_s = 0.1 * k
+        if k == 41:
+            assert estimator.drift.drift_mps == (0.0, 0.0)  # nothing read: the drone is not identified
+            identifier._reached = True  # identified (the identifier's own tests cover how it gets there)
+        estimator.propagate(t_s, (0.052, 0.0, 0.0))
+        if report_early or k > 40:
+            report = Telemetry(t_s=t_s, phase=FlightPhase.FLYING, velocity_mps=(0.1, 0.0, 0.0), height_m=0.8)
+            estimator.correct(report)
+    return estimator
+
+
+def test_that_reports_before_the_drone_is_identified_are_read_once_it_is() -> None:
+    """The filter waits for the identified model, then reads what came before through it (a few per report):
+    it learns more of the drift than from the last 2 s alone, and corrects the past with it (the drift's
+    integral since the start is in the estimate; the commands alone fly 0.052 m/s x 5.8 s)."""
+    every, late = _edge_flight(report_early=True), _edge_flight(report_early=False)
+    assert every.drift.drift_mps[0] > 1.2 * late.drift.drift_mps[0] > 0.0
+    assert every.position_m[0] > late.position_m[0] + 0.002
+    assert every.position_m[0] > 0.052 * 5.8 + 0.015
+
+
+def test_that_one_long_step_carries_the_offset_as_many_short_ones_do() -> None:
+    """A hover of 40 s with nothing to read is one step: the offset a drift learnt afterwards implies for it
+    is the Gauss-Markov bridge's (about a time constant's worth), as stepping every 0.1 s gives it."""
+    long, short = DriftFilter(0.0, STD_MPS, TIME_CONSTANT_S), DriftFilter(0.0, STD_MPS, TIME_CONSTANT_S)
+    long.advance(40.0)
+    for k in range(1, 401):
+        short.advance(0.1 * k)
+    for drift in (long, short):
+        for _ in range(50):  # then a drift between 4 and 6 mm/s, from reports at a cell's edge
+            drift.update((0.046, 0.0), (0.1, 0.0), (0.002, math.inf))
+            drift.update((0.044, 0.0), (0.0, 0.0), (0.002, math.inf))
+    assert short.offset_m(40.0)[0] > 0.03  # the drift learnt now was there before: about 10 s of it
+    assert long.offset_m(40.0)[0] == pytest.approx(short.offset_m(40.0)[0], rel=0.05)
