@@ -88,6 +88,8 @@ control:
   command_delay_s: 0.1          # s, the rc delay assumed until identified in flight (docs/simulator.md)
   identification_hop_m: 0.1     # m, out and back on every axis before the first plan, to identify the drone
   settle_s: 1.0                 # s, the tracker holds the final point this long after the plan ends
+  drift_std_mps: 0.002          # m/s, the slow horizontal drift the estimator expects (Gauss-Markov, from rest at takeoff)
+  drift_time_constant_s: 10.0   # s, its correlation time (docs/planning.md, the estimate)
   jog_speed_mps: 0.2
   confirm_timeout_s: 10.0
   realtime_priority: 10         # SCHED_FIFO priority of the loop on the real clock (1-99; 0: normal priority)
