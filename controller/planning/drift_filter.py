@@ -38,35 +38,56 @@ class DriftFilter:
 
     ``advance(t_s)`` carries it to ``t_s`` (the drift's own motion); ``update(modelled, reported,
     noise)`` folds in one report per axis (``modelled``: the velocity the commands should produce,
-    ``noise``: the std of report and model error before the rounding); ``offset_m(t_s)`` and
-    ``drift_mps`` are what the estimator adds to the model. The estimates are plain floats, read
-    several times a tick.
+    ``noise``: the std of report and model error before the rounding); ``read(reports)`` does both for
+    each report of a batch, and runs off the tick (the identifier's worker on the real clock: numpy on 81
+    points is too many calls for it). ``published`` is what the estimator adds to the model, one tuple
+    replaced whole (so a tick never reads half an update): (time, offset right, offset forward, drift
+    right, drift forward); ``offset_m(t_s)`` and ``drift_mps`` read it. ``fault`` says why reading stopped.
     """
 
     def __init__(self, t_s: float, drift_std_mps: float, drift_time_constant_s: float) -> None:
         self._std_mps = drift_std_mps
         self._time_constant_s = drift_time_constant_s
-        span = GRID_SPAN_STD * max(drift_std_mps, 1e-6)
-        self._grid_mps = np.linspace(-span, span, GRID_POINTS)
+        middle = GRID_POINTS // 2
+        step = GRID_SPAN_STD * max(drift_std_mps, 1e-6) / middle
+        self._grid_mps = step * (np.arange(GRID_POINTS, dtype=np.float64) - middle)  # -span .. span
         # It starts where the drone stands on the floor, before its takeoff: no drift yet (it grows in flight).
-        at_rest = np.where(np.arange(GRID_POINTS) == GRID_POINTS // 2, 1.0, 0.0)
-        self._p = np.tile(at_rest, (AXES, 1))  # (axes, grid): the drift's distribution
+        self._p = np.zeros((AXES, GRID_POINTS))  # (axes, grid): the drift's distribution
+        self._p[:, middle] = 1.0
         self._o = np.zeros((AXES, GRID_POINTS))  # the mean offset given each drift
         self._t_s = t_s
         self._kernel_dt_s = math.nan
-        self._kernel = np.eye(GRID_POINTS)
-        self._offset_m = [0.0, 0.0]
-        self._drift_mps = [0.0, 0.0]
+        self._kernel = self._o  # (made by the first step: see _transition)
+        self.published: tuple[float, float, float, float, float] = (t_s, 0.0, 0.0, 0.0, 0.0)
+        self.fault = ""
 
     @property
     def drift_mps(self) -> tuple[float, float]:
         """The posterior mean drift, per horizontal axis."""
-        return self._drift_mps[0], self._drift_mps[1]
+        _, _, _, drift_x, drift_y = self.published
+        return drift_x, drift_y
 
     def offset_m(self, t_s: float) -> tuple[float, float]:
         """The posterior mean offset at ``t_s`` (carried on at the mean drift past the last ``advance``)."""
-        ahead_s = t_s - self._t_s
-        return self._offset_m[0] + self._drift_mps[0] * ahead_s, self._offset_m[1] + self._drift_mps[1] * ahead_s
+        at_s, offset_x, offset_y, drift_x, drift_y = self.published
+        return offset_x + drift_x * (t_s - at_s), offset_y + drift_y * (t_s - at_s)
+
+    def read(self, reports: Sequence[tuple[float, Sequence[float], Sequence[float], Sequence[float]]]) -> None:
+        """Each report of the batch in turn: ``(t_s, modelled, reported, noise)``, carried to its time and read."""
+        for t_s, modelled_mps, reported_mps, noise_mps in reports:
+            self.advance(t_s)
+            self.update(modelled_mps, reported_mps, noise_mps)
+
+    def read_guarded(self, reports: Sequence[tuple[float, Sequence[float], Sequence[float], Sequence[float]]]) -> None:
+        """``read`` on a worker: a fault stops the reading and leaves the published estimate where it was."""
+        if self.fault:
+            return
+        before = self.published
+        try:
+            self.read(reports)
+        except Exception as exc:  # nothing on the worker may reach the loop; the estimate stays as it was
+            self.published = before  # (a batch half read is not published; nothing is read after a fault)
+            self.fault = f"{type(exc).__name__}: {exc}"
 
     def std_mps(self) -> tuple[float, float]:
         """The posterior std of the drift, per horizontal axis (how much the reports have said)."""
@@ -126,5 +147,4 @@ class DriftFilter:
     def _publish(self) -> None:
         drift = self._p @ self._grid_mps
         offset = np.einsum("ak,ak->a", self._p, self._o)
-        self._drift_mps = [float(drift[0]), float(drift[1])]
-        self._offset_m = [float(offset[0]), float(offset[1])]
+        self.published = (self._t_s, float(offset[0]), float(offset[1]), float(drift[0]), float(drift[1]))

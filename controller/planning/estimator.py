@@ -32,12 +32,13 @@ REPORT_NOISE_MPS = 0.01  # a velocity report's noise before its rounding, assume
 DRIFT_CATCH_UP = 4  # reports the drift filter reads per report received, while it catches up
 SILENT_SPEED_MPS = 0.01  # a modelled speed this far inside the rest cell, reported at rest, says nothing of a drift
 UNREAD_REPORTS = 300  # kept for it until the drone is identified (30 s at 10 Hz)
-TIMING_ERROR_S = 0.005  # the identified lag's and delay's error assumed by the drift filter (docs/planning.md)
+TIMING_ERROR_S = 0.01  # the identified lag's and delay's error assumed by the drift filter (docs/planning.md)
 GAIN_ERROR = 0.01  # ... and the identified gain's (relative)
 RELAGGED_S = 0.5  # a new time constant recomputes the lag of the commands sent this long before the oldest flown now
 
 
 _ZERO: Vector3 = (0.0, 0.0, 0.0)
+DriftReading = tuple[float, tuple[float, float], Vector3, tuple[float, float]]  # time, response, report, noise
 
 
 class PositionEstimator:
@@ -85,8 +86,10 @@ class PositionEstimator:
         self._integral_m: list[Vector3] = [_ZERO]
         self._lag_mps: list[Vector3] = [_ZERO]
         self._cache: dict[float, tuple[Vector3, Vector3]] = {}
-        defaults = ControlProfile()
-        self.drift = drift or DriftFilter(t_s, defaults.drift_std_mps, defaults.drift_time_constant_s)
+        if drift is None:
+            defaults = ControlProfile()
+            drift = DriftFilter(t_s, defaults.drift_std_mps, defaults.drift_time_constant_s)
+        self.drift = drift
         self._pushed_m: Vector3 = _ZERO  # where the reports carried the estimate (a drone far from its model)
         self._z_m = float(start_m[2])
         self._last_displacement_m: Vector3 = _ZERO  # the model's displacement when the estimate last moved
@@ -95,8 +98,12 @@ class PositionEstimator:
         self._seen_telemetry_s = -math.inf  # the last sample ``observe`` took, on the ground too
         self._reported_mps: Vector3 = _ZERO
         self._distrusted = (False, False, False)  # axes where the model is grossly off the reports
-        # Reports the drift filter has yet to read (time, velocity, the axes distrusted then).
+        # Reports the drift filter has yet to read (time, velocity, the axes distrusted then); once the drone
+        # is identified (``_identified``) they go to the filter, through ``_worker`` (the identifier's).
         self._unread: deque[tuple[float, Vector3, tuple[bool, bool, bool]]] = deque(maxlen=UNREAD_REPORTS)
+        self._identified = False
+        self._worker = identifier.worker
+        self._last_reading = (-math.inf, 0.0, 0.0)  # the last report read: time, response right and forward
 
     @property
     def model(self) -> PlantModel:
@@ -187,10 +194,11 @@ class PositionEstimator:
         if displacement is None:
             _, displacement = self._unit_model(self._t_s)
         gain, start, pushed = self._model.velocity_gain, self._start_m, self._pushed_m
-        drift_x, drift_y = self.drift.offset_m(self._t_s)
+        at_s, offset_x, offset_y, drift_x, drift_y = self.drift.published  # (``offset_m`` written out: every tick)
+        ahead_s = self._t_s - at_s
         return (
-            start[0] + gain * displacement[0] + pushed[0] + drift_x,
-            start[1] + gain * displacement[1] + pushed[1] + drift_y,
+            start[0] + gain * displacement[0] + pushed[0] + offset_x + drift_x * ahead_s,
+            start[1] + gain * displacement[1] + pushed[1] + offset_y + drift_y * ahead_s,
             self._z_m,
         )
 
@@ -198,7 +206,7 @@ class PositionEstimator:
         """Where the commands already sent take the drone ``horizon_s`` from now (no new command), as plain floats."""
         _, now = self._unit_model(self._t_s)
         _, ahead = self._unit_model(self._t_s + horizon_s)
-        gain, here, (drift_x, drift_y) = self._model.velocity_gain, self._position(now), self.drift.drift_mps
+        gain, here, (_, _, _, drift_x, drift_y) = self._model.velocity_gain, self._position(now), self.drift.published
         return (
             here[0] + gain * (ahead[0] - now[0]) + drift_x * horizon_s,
             here[1] + gain * (ahead[1] - now[1]) + drift_y * horizon_s,
@@ -208,7 +216,7 @@ class PositionEstimator:
     def modelled_velocity_mps(self, t_s: float) -> Vector3:
         """The velocity the commands sent should produce at ``t_s`` (the identified model, the learnt drift)."""
         model_mps, _ = self._unit_model(t_s)
-        gain, (drift_x, drift_y) = self._model.velocity_gain, self.drift.drift_mps
+        gain, (_, _, _, drift_x, drift_y) = self._model.velocity_gain, self.drift.published
         return gain * model_mps[0] + drift_x, gain * model_mps[1] + drift_y, gain * model_mps[2]
 
     def command_bounds(
@@ -250,7 +258,7 @@ class PositionEstimator:
             # (less the drift, which the filter's offset carries on at its mean).
             (distrust_x, distrust_y, distrust_z), pushed = self._distrusted, self._pushed_m
             if distrust_x or distrust_y:
-                drift_x, drift_y = self.drift.drift_mps
+                _, _, _, drift_x, drift_y = self.drift.published
                 self._pushed_m = (
                     pushed[0] + ((reported[0] - drift_x) * dt_s - moved_x if distrust_x else 0.0),
                     pushed[1] + ((reported[1] - drift_y) * dt_s - moved_y if distrust_y else 0.0),
@@ -301,41 +309,60 @@ class PositionEstimator:
 
     def _learn_drift(self, t_s: float, measured: Vector3) -> None:
         """The drift filter reads the reports once the drone is identified: the reports before that wait
-        (takeoff, hop) and are read then through the identified model, a few per report (the tick's cost)."""
-        self._unread.append((t_s, measured, self._distrusted))
-        if not self.identifier.settled:
+        (takeoff, hop) and are read then through the identified model, a few per report. The tick works out
+        what each report is read against (the model's response and the noise); the filter reads them off it
+        (it is numpy on 81 points, many calls). Written for few calls: it runs at every report."""
+        if not self._identified:
+            self._unread.append((t_s, measured, self._distrusted))
+            if not self.identifier.settled:  # (once settled, always: the flag saves the question)
+                return
+            self._identified = True
+        elif not self._unread:  # caught up: this report alone, without the queue
+            reading = self._drift_reading(t_s, measured, self._distrusted)
+            if reading is not None:
+                self._hand_to_filter([reading])
             return
-        read = 0
-        while self._unread and read < DRIFT_CATCH_UP:
-            read_s, reported, distrusted = self._unread.popleft()
-            response = self._response(read_s)
-            if reported[0] == reported[1] == 0.0 and max(abs(response[0]), abs(response[1])) < SILENT_SPEED_MPS:
-                continue  # at rest, reported at rest: every drift the filter holds is as likely
-            self.drift.advance(read_s)
-            self.drift.update(response, reported, self._report_noise(read_s, distrusted))
-            read += 1
+        else:
+            self._unread.append((t_s, measured, self._distrusted))
+        batch: list[DriftReading] = []
+        while self._unread and len(batch) < DRIFT_CATCH_UP:
+            reading = self._drift_reading(*self._unread.popleft())
+            if reading is not None:
+                batch.append(reading)
+        if batch:
+            self._hand_to_filter(batch)
 
-    def _response(self, t_s: float) -> tuple[float, float]:
-        """The horizontal velocity the commands alone should produce at ``t_s`` (no drift)."""
+    def _hand_to_filter(self, batch: list[DriftReading]) -> None:
+        """The filter reads off the tick, where the identifier fits (at once without a worker)."""
+        if self._worker is None:
+            self.drift.read(batch)
+        else:
+            self._worker.submit(self.drift.read_guarded, batch)
+
+    def _drift_reading(self, t_s: float, reported: Vector3, distrusted: tuple[bool, bool, bool]) -> DriftReading | None:
+        """What the filter reads a report against: the horizontal velocity the commands alone should produce at
+        ``t_s`` (no drift), and per axis the std of the report about it before its rounding: the report's own
+        noise and the model's error, the identified gain a little off (``GAIN_ERROR`` of the speed) and the lag
+        and delay a little off (the response's change over ``TIMING_ERROR_S``, from its change since the last
+        report read). A distrusted axis (``correct``) says nothing; None: a report of rest while the model is at
+        rest, which says nothing of a drift."""
         model_mps, _ = self._unit_model(t_s)
         gain = self._model.velocity_gain
-        return gain * model_mps[0], gain * model_mps[1]
-
-    def _report_noise(self, t_s: float, distrusted: tuple[bool, bool, bool]) -> tuple[float, float]:
-        """Per horizontal axis, the std of a report about the modelled response before its rounding: the
-        report's own noise and the model's error: the identified gain a little off (``GAIN_ERROR`` of the
-        speed), the lag and delay a little off (an accelerating response's change over ``TIMING_ERROR_S``).
-        A distrusted axis (``correct``) says nothing."""
-        gain = self._model.velocity_gain
-        now, _ = self._unit_model(t_s)
-        earlier, _ = self._unit_model(t_s - TIMING_ERROR_S)
-        noise = [math.inf, math.inf]
-        for axis in range(2):
-            if not distrusted[axis]:
-                timing, speed = gain * (now[axis] - earlier[axis]), GAIN_ERROR * gain * now[axis]
-                noise[axis] = math.sqrt(REPORT_NOISE_MPS**2 + timing * timing + speed * speed)
-        return noise[0], noise[1]
-
+        x, y = gain * model_mps[0], gain * model_mps[1]
+        last_s, last_x, last_y = self._last_reading
+        self._last_reading = (t_s, x, y)
+        silent = SILENT_SPEED_MPS
+        if reported[0] == reported[1] == 0.0 and -silent < x < silent and -silent < y < silent:
+            return None
+        share = TIMING_ERROR_S / (t_s - last_s) if t_s > last_s else 0.0
+        timing_x, timing_y = share * (x - last_x), share * (y - last_y)
+        speed_x, speed_y = GAIN_ERROR * x, GAIN_ERROR * y
+        floor = REPORT_NOISE_MPS * REPORT_NOISE_MPS
+        noise = (
+            math.inf if distrusted[0] else (floor + timing_x * timing_x + speed_x * speed_x) ** 0.5,
+            math.inf if distrusted[1] else (floor + timing_y * timing_y + speed_y * speed_y) ** 0.5,
+        )
+        return t_s, (x, y), reported, noise
 
 def prior_model(profile: Profile) -> PlantModel:
     """What the flight assumes of a drone it has not yet identified (the profile's ``control`` section)."""

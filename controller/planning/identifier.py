@@ -219,6 +219,11 @@ class PlantIdentifier:
         return self._model
 
     @property
+    def worker(self) -> Executor | None:
+        """Where the fit runs (None: at once, on the caller's thread); the estimator's drift filter reads there too."""
+        return self._worker
+
+    @property
     def identified(self) -> PlantModel | None:
         return self._identified
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from concurrent.futures import Executor, Future
 
 import numpy as np
 import pytest
@@ -113,3 +115,37 @@ def test_that_one_long_step_carries_the_offset_as_many_short_ones_do() -> None:
             drift.update((0.044, 0.0), (0.0, 0.0), (0.002, math.inf))
     assert short.offset_m(40.0)[0] > 0.03  # the drift learnt now was there before: about 10 s of it
     assert long.offset_m(40.0)[0] == pytest.approx(short.offset_m(40.0)[0], rel=0.05)
+
+
+class _Queued(Executor):
+    """An executor that runs what it is given only when told (a worker thread that has not got to it yet)."""
+
+    def __init__(self) -> None:
+        self.waiting: list[tuple[Callable[..., object], tuple[object, ...]]] = []
+
+    def submit(self, fn: Callable[..., object], /, *args: object, **kwargs: object) -> Future[object]:
+        self.waiting.append((fn, args))
+        return Future()
+
+    def run_all(self) -> None:
+        waiting, self.waiting = self.waiting, []
+        for fn, args in waiting:
+            fn(*args)
+
+
+def test_that_the_filter_reads_on_the_identifier_s_worker_not_on_the_tick() -> None:
+    """With a worker (the real clock's), the tick only hands the reports over: the estimate moves once the
+    worker has read them, and a filter whose reading fails keeps its estimate and says why."""
+    worker = _Queued()
+    identifier = PlantIdentifier(PlantModel(1.0, 0.1, 0.0), worker)
+    identifier._reached = True  # identified (the identifier's own tests cover how it gets there)
+    estimator = PositionEstimator(np.zeros(3), 0.0, identifier)
+    for k in range(1, 41):  # 4 s at 0.052 m/s commanded, reported as the next cell up: a drift beyond the edge
+        estimator.propagate(0.1 * k, (0.052, 0.0, 0.0))
+        estimator.correct(Telemetry(t_s=0.1 * k, phase=FlightPhase.FLYING, velocity_mps=(0.1, 0.0, 0.0), height_m=0.8))
+    assert estimator.drift.drift_mps == (0.0, 0.0)  # handed over, not yet read
+    worker.run_all()
+    assert estimator.drift.drift_mps[0] > 0.002
+    learnt = estimator.drift.published
+    estimator.drift.read_guarded([(5.0, (float("nan"),), (0.1, 0.0), (0.01, 0.01))])  # a malformed reading
+    assert estimator.drift.fault and estimator.drift.published == learnt

@@ -40,6 +40,7 @@ from controller.trajectory.hand_reader import HandReader
 GOALS = {"executing": 200.0, "idle": 80.0, "detecting": 80.0}  # calls per tick
 OFF_THE_TICK = {  # (file, function): run on a worker or the planner on the real clock
     ("identifier.py", "_process"),
+    ("drift_filter.py", "read"),
     ("identifier.py", "with_identification_hop"),
     ("controller.py", "plan_the_path"),
 }
