@@ -99,6 +99,17 @@ PACKED_REACH_WIDTH = 0.05
 # from 0.6 to 0.3 of its size (a fist seen from the knuckle side is then read by its curled fingers).
 PACKED_TRUST_FULL = 0.6
 PACKED_TRUST_NONE = 0.3
+# A thumb across the palm: in the hand's own axes (``hand_frame``) its tip lies beyond the middle
+# finger's knuckle line, towards the little finger. An extended thumb, abducted or lying along the
+# index, keeps its tip on the index's side (MediaPipe's world landmarks of the shared photos: the
+# five-hands' and thumbs-ups' tips 0.4-1.1 palm widths beyond the index knuckle, 10th-90th percentile;
+# the V signs' 0.5-0.85 on the little finger's side of it, the middle knuckle ~0.33 in). The soft edge:
+# a quarter of the knuckle spacing.
+THUMB_CROSSED_WIDTH = 0.08  # palm widths
+# The 3-D reading of a finger is used only where it agrees with the image: the finger's landmarks, the
+# 3-D ones seen from the camera, within a finger's width of the image's (``world_image_gap``).
+WORLD_GAP_MID = 0.3  # palm sizes
+WORLD_GAP_WIDTH = 0.05
 
 
 # Plain-float arithmetic (math, not numpy, for these scalars) keeps a hand's reading well under the
@@ -365,6 +376,47 @@ def thumb_3d(world_m: FloatArray) -> tuple[float, float]:
     """The thumb's extension and held-out probabilities read from the hand's 3-D landmarks (``hand_frame``)."""
     framed = hand_frame(world_m)
     return _thumb_extension(framed), thumb_held_out(framed)
+
+
+def thumb_crossed(world_m: FloatArray) -> float:
+    """Probability that the thumb's tip lies across the palm, beyond the middle finger's knuckle line (3-D, ``hand_frame``).
+
+    Only a thumb folded across the palm (opposed: a V sign's thumb holding the curled fingers, a
+    tucked thumb) reaches there; an extended one keeps its tip on the index's side of the palm,
+    however it is held (``THUMB_CROSSED_WIDTH``). Read in the hand's own axes, it does not change with
+    the view, where the image spreads a thumb lying in front of the palm away from the fingers.
+    """
+    framed = hand_frame(world_m)
+    width = palm_width(framed)
+    if width < _EPS:
+        return 0.0
+    return sigmoid((float(framed[MIDDLE[0], 0]) - float(framed[THUMB[3], 0])) / (THUMB_CROSSED_WIDTH * width))
+
+
+def world_image_gap(image_px: FloatArray, world_m: FloatArray, chain: tuple[int, ...]) -> float:
+    """How far a finger's 3-D landmarks, seen from the camera, lie from where the image draws it, in palm sizes.
+
+    MediaPipe's world landmarks share the camera's axes, so their x, y (scaled and centred onto the
+    image landmarks, least squares) should fall on the image's points: on the shared photos a finger's
+    worst landmark is 0.11-0.14 palm sizes off (median; 0.24 at the 95th percentile). A finger the two
+    readings place a finger's width or more apart is two different guesses, and the 3-D one is not to be used.
+    """
+    world = np.asarray(world_m, dtype=np.float64)[:, :2]
+    world = world - world.mean(axis=0)
+    image = image_px[:, :2] - image_px[:, :2].mean(axis=0)
+    size = palm_size(image_px)
+    denominator = float((world * world).sum())
+    if size < _EPS or denominator < _EPS:
+        return math.inf
+    scale = float((world * image).sum()) / denominator
+    rows = list(chain)
+    return float(np.linalg.norm(scale * world[rows] - image[rows], axis=1).max()) / size
+
+
+def thumb_across_palm(image_px: FloatArray, world_m: FloatArray) -> float:
+    """Probability that the thumb is folded across the palm: ``thumb_crossed``, where the 3-D thumb agrees with the image."""
+    agreement = sigmoid((WORLD_GAP_MID - world_image_gap(image_px, world_m, THUMB)) / WORLD_GAP_WIDTH)
+    return agreement * thumb_crossed(world_m)
 
 
 def read_fingers(points: FloatArray) -> FingerReading:

@@ -16,7 +16,7 @@ the unmirrored image). ``point_left`` means the index finger points to the user'
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Protocol
 
@@ -36,6 +36,7 @@ from controller.gestures.geometry import (
     read_fingers,
     sigmoid,
     thumb_3d,
+    thumb_across_palm,
     thumb_held_out,
     thumb_index_touch,
 )
@@ -175,8 +176,17 @@ def thumb_cues(
     return max(extended, (extended + extended_3d) / 2.0), max(held_out, (held_out + held_out_3d) / 2.0)
 
 
-def pose_scores(image_px: FloatArray, reading: FingerReading, world_m: FloatArray | None = None) -> dict[Pose, float]:
+def pose_scores(
+    image_px: FloatArray,
+    reading: FingerReading,
+    world_m: FloatArray | None = None,
+    fingers: FingerReading | None = None,
+) -> dict[Pose, float]:
     """The score of every pose (not NONE) for one hand: finger pattern times direction.
+
+    ``fingers``: the reading the finger patterns are matched against (``judged_fingers``: the thumb
+    also judged against the palm in 3-D); default ``reading``. The thumbs poses and the fist's thumb
+    keep ``reading``'s thumb, read with the 3-D one by ``thumb_cues``.
 
     Every finger a pattern wants curled must also be packed against the palm (a fist's, a pointing
     hand's other three, a V sign's last two): a relaxed or closing hand bends its fingers half way, and
@@ -188,8 +198,9 @@ def pose_scores(image_px: FloatArray, reading: FingerReading, world_m: FloatArra
     curled = pattern_probability(reading, _PATTERNS[Pose.FIST][0]) * packing.probability()
     thumb, held_out = thumb_cues(image_px, reading, world_m, curled)
     thumbs_reading = FingerReading(thumb, reading.index, reading.middle, reading.ring, reading.pinky)
+    matched = reading if fingers is None else fingers
     best: dict[Pose, float] = {
-        pose: max(_packed_probability(reading, p, packing) for p in patterns) for pose, patterns in _PATTERNS.items()
+        pose: max(_packed_probability(matched, p, packing) for p in patterns) for pose, patterns in _PATTERNS.items()
     }
     up, down = thumb_up_down(image_px)
     # A thumbs-up or -down thumb must be held out of the fist, not just lie free along its side.
@@ -213,6 +224,18 @@ def pose_scores(image_px: FloatArray, reading: FingerReading, world_m: FloatArra
         sigmoid((OK_TOUCH_MID - to_phalanges) / OK_TOUCH_WIDTH) * (1.0 - reading.index),
     )
     return best
+
+
+def judged_fingers(image_px: FloatArray, reading: FingerReading, world_m: FloatArray | None) -> FingerReading:
+    """``reading`` with the thumb judged against the palm in 3-D: a thumb folded across the palm is not extended.
+
+    A V sign's thumb holds the curled fingers in front of the palm; seen side-on the image spreads it
+    away from them and it reads extended (a V read as a three). In the hand's own axes it still lies
+    across the palm (``geometry.thumb_across_palm``, where MediaPipe's 3-D thumb agrees with the image).
+    """
+    if world_m is None:
+        return reading
+    return replace(reading, thumb=reading.thumb * (1.0 - thumb_across_palm(image_px, world_m)))
 
 
 def decide(scores: dict[Pose, float], min_score: float = MIN_POSE_SCORE) -> tuple[Pose, float]:
@@ -303,17 +326,19 @@ class RuleRecognizer:
         if extent <= 0.0 or palm_width(image_px) < MIN_PALM_FRACTION * extent:
             return PoseEstimate(Pose.NONE, 1.0, reading.states(), palm_center_norm(hand))
         world_m = None if hand.world_m is None else np.asarray(hand.world_m)
-        pose, confidence = decide(pose_scores(image_px, reading, world_m), self.min_score)
+        fingers = reading if self.use_world else judged_fingers(image_px, reading, world_m)
+        pose, confidence = decide(pose_scores(image_px, reading, world_m, fingers), self.min_score)
         if pose == Pose.NONE and self.use_prior:
             pose, confidence = prior_decision(image_px, reading, self.prior_file, world_m) or (pose, confidence)
         if pose == Pose.NONE and self.use_model_fit:
             fit = fit_hand(image_px)
             if fit is not None:
                 fitted = FingerReading(reading.thumb, *fit.extension)
-                fitted_pose, fitted_confidence = decide(pose_scores(image_px, fitted, world_m), self.min_score)
+                judged = replace(fitted, thumb=fingers.thumb)
+                fitted_pose, fitted_confidence = decide(pose_scores(image_px, fitted, world_m, judged), self.min_score)
                 if fitted_pose != Pose.NONE:
-                    pose, confidence, reading = fitted_pose, fitted_confidence, fitted
-        return PoseEstimate(pose, confidence, reading.states(), palm_center_norm(hand))
+                    pose, confidence, fingers = fitted_pose, fitted_confidence, judged
+        return PoseEstimate(pose, confidence, fingers.states(), palm_center_norm(hand))
 
 
 DEFAULT_RECOGNIZER = RuleRecognizer()

@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 import pytest
 
-from controller.gestures.geometry import thumb_3d
-from controller.gestures.poses import classify_hand
+from controller.gestures.geometry import image_points_px, read_fingers, thumb_3d, thumb_crossed
+from controller.gestures.poses import classify_hand, judged_fingers
 from controller.gestures.synthetic_views import turned_view
 from controller.messages import FloatArray, HandObservation, frozen_array
 from controller.perception.landmarker import Landmarker
@@ -112,3 +112,63 @@ def test_that_the_thumbs_3d_reading_is_the_same_from_any_side(sample_thumbs: lis
         for yaw, pitch, roll in ((60.0, 0.0, 0.0), (0.0, 45.0, 0.0), (30.0, -30.0, 150.0)):
             _, turned = turned_view(world, yaw, pitch_deg=pitch, roll_deg=roll)
             assert thumb_3d(turned) == pytest.approx(front, abs=1e-9)
+
+
+@pytest.fixture(scope="module")
+def webcam_worlds() -> dict[int, list[FloatArray]]:
+    """MediaPipe's world landmarks of the first 12 webcam-fingers photos of the 2- and 5-hands (V signs, open palms)."""
+    folder = _shared("webcam-fingers")
+    with (folder / "labels.csv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return {
+        n: _world_landmarks(
+            [folder / row["filename"] for row in rows if row["class"].startswith(str(n))][:12], Profile()
+        )
+        for n in (2, 5)
+    }
+
+
+def _side_on(worlds: list[FloatArray]) -> Counter[str]:
+    """The hands seen side-on (yaw -60 and +60, either hand), as the recogniser names them."""
+    return Counter(
+        classify_hand(_seen(world, yaw, 0.0, 0.0, mirrored), WIDTH_PX, HEIGHT_PX).pose.value
+        for world in worlds
+        for yaw in (-60.0, 60.0)
+        for mirrored in (False, True)
+    )
+
+
+def test_that_a_real_v_sign_seen_side_on_is_still_a_v_sign(webcam_worlds: dict[int, list[FloatArray]]) -> None:
+    # Side-on, the image spreads the thumb resting on the curled fingers away from them: the image-only
+    # thumb read it extended (26 of 48 named V, 2 three, 20 nothing). In 3-D it lies across the palm (34 now).
+    named = _side_on(webcam_worlds[2])
+    assert named["v_sign"] >= 30, named
+    assert named["three"] == 0, named
+
+
+def test_that_a_thumb_across_the_palm_is_told_from_an_extended_one_from_any_side(
+    webcam_worlds: dict[int, list[FloatArray]],
+) -> None:
+    for n, crossed in ((2, True), (5, False)):
+        for world in webcam_worlds[n]:
+            for yaw, pitch, roll in ((0.0, 0.0, 0.0), (60.0, 0.0, 0.0), (-60.0, 30.0, 30.0)):
+                _, turned = turned_view(world, yaw, pitch_deg=pitch, roll_deg=roll)
+                assert (thumb_crossed(turned) > 0.5) == crossed, (n, yaw, pitch, roll)
+    # The open palms keep all five fingers side-on: the thumb held out is not taken for one across the palm.
+    assert _side_on(webcam_worlds[5])["open_palm"] >= 44
+
+
+def test_that_a_3d_thumb_the_image_does_not_show_is_not_used(webcam_worlds: dict[int, list[FloatArray]]) -> None:
+    # The V sign whose thumb the image reads most extended side-on: the 3-D reading says it is across the palm.
+    hand = max(
+        (_seen(world, yaw, 0.0, 0.0, False) for world in webcam_worlds[2] for yaw in (-60.0, 60.0)),
+        key=lambda seen: read_fingers(image_points_px(seen, WIDTH_PX, HEIGHT_PX)).thumb,
+    )
+    image_px = image_points_px(hand, WIDTH_PX, HEIGHT_PX)
+    reading = read_fingers(image_px)
+    assert reading.thumb > 0.5
+    assert judged_fingers(image_px, reading, np.asarray(hand.world_m)).thumb < 0.5
+    # The same image with 3-D landmarks whose thumb lies elsewhere (another guess than the image's): the image stands.
+    elsewhere = np.array(hand.world_m)
+    elsewhere[1:5] += np.array([0.0, 0.08, 0.0])
+    assert judged_fingers(image_px, reading, elsewhere).thumb == pytest.approx(reading.thumb, abs=0.01)
