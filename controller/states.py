@@ -94,9 +94,27 @@ class FlightStateMachine(StateMachine):
 
     def __init__(self) -> None:
         self.history: list[Transition] = []
+        # ``_library_state_id``: the state the library's own copy was last brought to ("" while it places itself).
+        self._state_id = self._library_state_id = ""
         super().__init__()
-        (initial,) = self.configuration
-        self._state_id = str(initial.id)
+        (initial,) = StateMachine.configuration.fget(self)  # type: ignore[attr-defined]
+        self._state_id = self._library_state_id = str(initial.id)
+
+    @property
+    def configuration(self) -> Any:
+        """The library's view of the current state, brought up to date when read.
+
+        ``fire`` leaves the library's copy behind: writing it costs only a few microseconds when the
+        library's code is warm, but about 0.5 ms on a cold transition tick, and only readers need it.
+        """
+        if self._library_state_id != self._state_id:
+            StateMachine.current_state_value.fset(self, self._state_id)  # type: ignore[attr-defined]
+            self._library_state_id = self._state_id
+        return StateMachine.configuration.fget(self)  # type: ignore[attr-defined]
+
+    @configuration.setter
+    def configuration(self, value: Any) -> None:
+        StateMachine.configuration.fset(self, value)  # type: ignore[attr-defined]
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         """A subclass may add neither the library's callbacks nor states or transitions: ``fire`` takes
@@ -143,8 +161,7 @@ class FlightStateMachine(StateMachine):
         else:
             raise TransitionNotAllowed(getattr(type(self), event, None), self.configuration)
         transition = Transition(event=event, source=self._state_id, target=way.target, cause=cause)
-        self.current_state_value = way.target  # the library's configuration stays true for its readers
-        self._state_id = way.target
+        self._state_id = way.target  # the library's own copy follows when read (``configuration``)
         self.history.append(transition)
         return transition
 

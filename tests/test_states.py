@@ -57,7 +57,7 @@ def test_that_a_callback_or_a_transition_the_table_would_ignore_is_refused() -> 
 def _at(state: str) -> FlightStateMachine:
     m = FlightStateMachine()
     m.current_state_value = state
-    m._state_id = state
+    m._state_id = m._library_state_id = state
     return m
 
 
@@ -133,3 +133,13 @@ def test_that_every_way_out_of_a_capture_aloft_but_a_new_flight_or_landing_is_ba
         for event in state_events:
             m.fire(event, event, Facts(plan_ready=True))
         assert m.fire("trip", "battery").target == "failsafe"
+
+
+def test_that_the_library_reads_the_state_that_fire_left_it_in() -> None:
+    machine = FlightStateMachine()
+    machine.fire("start_capture", "hand seen")
+    machine.fire("finish_capture", "ok held", Facts(plan_ready=True))
+    assert [str(s.id) for s in machine.configuration] == ["confirm"]  # the library's copy, brought up to date
+    assert {str(e.id) for e in machine.allowed_events} >= {"confirm_plan", "cancel", "confirm_timeout"}
+    machine.send("cancel", cause="")  # the library's own engine goes on from there
+    assert [str(s.id) for s in machine.configuration] == ["idle"]
