@@ -50,6 +50,10 @@ class ChromiumError(RuntimeError):
     pass
 
 
+PROFILE_REMOVAL_TRIES = 10
+PROFILE_REMOVAL_PAUSE_S = 0.2
+
+
 class Chromium:
     """One headless browser with one page, in a fresh empty profile that is deleted on close."""
 
@@ -174,7 +178,18 @@ class Chromium:
         os.close(self._to_browser)
         self._reader.join(timeout=5)
         os.close(self._from_browser)
-        self._profile.cleanup()
+        self._remove_profile()
+
+    def _remove_profile(self) -> None:
+        """Delete the profile; Chromium's helper processes may write into it for a moment after the browser exits
+        (seen: "Directory not empty" from the cleanup), so try again shortly, then delete what can be deleted."""
+        for _ in range(PROFILE_REMOVAL_TRIES):
+            try:
+                self._profile.cleanup()
+                return
+            except OSError:
+                time.sleep(PROFILE_REMOVAL_PAUSE_S)
+        shutil.rmtree(self._profile.name, ignore_errors=True)
 
     def __enter__(self) -> Chromium:
         return self
