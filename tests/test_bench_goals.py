@@ -34,3 +34,17 @@ def test_that_every_bench_script_judges_its_goals() -> None:
     for script in scripts:
         text = script.read_text(encoding="utf-8")
         assert "judge.verdict()" in text and "add_goal_arguments(parser)" in text, f"{script.name} does not judge"
+
+
+def test_that_a_bench_without_the_shared_data_stops_with_exit_2_and_says_why(tmp_path: Path) -> None:
+    # goals.py beside the benches, with the shared data's folder moved to one that does not exist
+    script = (
+        "import sys; sys.path.insert(0, sys.argv[1]); from pathlib import Path; import goals;"
+        "goals.shared_data_missing = lambda: f'{Path(sys.argv[2])} not found'; goals.stop_without_shared_data('demo')"
+    )
+    stopped = subprocess.run(
+        [sys.executable, "-c", script, str(BENCH), str(tmp_path / "absent")],
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert stopped.returncode == 2, stopped.stderr
+    assert "demo:" in stopped.stderr and "absent not found; nothing to measure" in stopped.stderr

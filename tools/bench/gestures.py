@@ -52,7 +52,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import yaml
-from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
+from goals import Judge, add_goal_arguments, stop_without_shared_data  # tools/bench/goals.py, beside this script
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
@@ -65,7 +65,7 @@ from controller.gestures.prior import PRIOR_PATH  # noqa: E402
 from controller.messages import FloatArray, HandObservation, frozen_array  # noqa: E402
 from controller.profile import PerceptionProfile  # noqa: E402
 from controller.report.plots import save_figure  # noqa: E402
-from controller.shared_data import SHARED_DATA, shared_data_missing  # noqa: E402
+from controller.shared_data import SHARED_DATA  # noqa: E402
 from tools.gesture_figures import draw_skeleton  # noqa: E402
 
 KAZUHITO = SHARED_DATA / "landmarks" / "kazuhito00" / "keypoint.csv"
@@ -423,10 +423,7 @@ def main() -> int:
         perception = PerceptionProfile.model_validate(settings)
     except ValueError as exc:  # pydantic's ValidationError is a ValueError
         parser.error(f"--perception: {exc}")
-    missing = shared_data_missing()
-    if missing:
-        print(missing, file=sys.stderr)
-        return 2
+    stop_without_shared_data("gestures")
     rules = RuleRecognizer(
         use_world=args.world, use_prior=not args.no_prior, prior_file=args.prior, use_model_fit=args.model_fit
     )

@@ -13,6 +13,8 @@ import math
 import sys
 from dataclasses import dataclass
 
+from controller.shared_data import shared_data_missing
+
 
 @dataclass(frozen=True, slots=True)
 class Verdict:
@@ -32,6 +34,14 @@ class Verdict:
         relation = "<=" if self.at_most else ">="
         mark = "ok" if self.met else "MISSED"
         return f"goal {self.name}: {self.value:.4g}{self.unit} (goal {relation} {self.limit:g}{self.unit}) {mark}"
+
+
+def stop_without_shared_data(bench: str) -> None:
+    """End the run with exit 2 when ../shared/data is absent: a bench that reads it has nothing to measure."""
+    missing = shared_data_missing()
+    if missing:
+        print(f"{bench}: {missing}; nothing to measure", file=sys.stderr)
+        raise SystemExit(2)
 
 
 def add_goal_arguments(parser: argparse.ArgumentParser) -> None:

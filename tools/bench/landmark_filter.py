@@ -20,7 +20,7 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
+from goals import Judge, add_goal_arguments, stop_without_shared_data  # tools/bench/goals.py, beside this script
 
 from controller.messages import HandFrame
 from controller.perception.filter import LandmarkFilter
@@ -28,7 +28,7 @@ from controller.perception.landmarker import Landmarker
 from controller.perception.quiet import native_stderr_silenced
 from controller.perception.sources import VideoFileSource
 from controller.profile import LandmarkFilterProfile, load_profile
-from controller.shared_data import SHARED_DATA, shared_data_missing
+from controller.shared_data import SHARED_DATA
 
 VIDEOS = ("open_hand_moving_640x360.mp4", "raise_fist_thumbsup_1280x720.mp4", "selfie_palm_fist_wave_720x1280_hevc.mp4")
 STILL_SPEED_PX_PER_S = 25.0
@@ -80,9 +80,7 @@ def main() -> int:
     add_goal_arguments(parser)
     args = parser.parse_args()
     judge = Judge("landmark_filter", args.goal)
-    missing = shared_data_missing()
-    if missing:
-        raise SystemExit(missing)
+    stop_without_shared_data("landmark_filter")
     profile = load_profile()
     settings = [profile.perception.filter]
     if args.sweep:

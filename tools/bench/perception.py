@@ -28,7 +28,7 @@ from typing import Any
 
 import cv2
 import numpy as np
-from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
+from goals import Judge, add_goal_arguments, stop_without_shared_data  # tools/bench/goals.py, beside this script
 
 from controller.clock import MonotonicClock
 from controller.perception.filter import LandmarkFilter
@@ -38,7 +38,7 @@ from controller.perception.model import resolve_model_path
 from controller.perception.quiet import native_stderr_silenced
 from controller.perception.sources import VideoFileSource
 from controller.profile import Profile, load_profile
-from controller.shared_data import SHARED_DATA, shared_data_missing
+from controller.shared_data import SHARED_DATA
 from controller.trajectory.hand_reader import HandReader
 
 VIDEOS = ("open_hand_moving_640x360.mp4", "raise_fist_thumbsup_1280x720.mp4", "selfie_palm_fist_wave_720x1280_hevc.mp4")
@@ -181,9 +181,7 @@ def main() -> int:
     add_goal_arguments(parser)
     args = parser.parse_args()
     judge = Judge("perception", args.goal)
-    missing = shared_data_missing()
-    if missing:
-        raise SystemExit(missing)
+    stop_without_shared_data("perception")
     profile = load_profile()
     with native_stderr_silenced():
         cost_ratio(profile, args.rounds, judge)

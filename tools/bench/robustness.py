@@ -84,7 +84,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
+from goals import Judge, add_goal_arguments, stop_without_shared_data  # tools/bench/goals.py, beside this script
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
@@ -96,7 +96,7 @@ from controller.gestures.synthetic_views import turned_view  # noqa: E402
 from controller.gestures.tasks import AUGMENT_VIEWS  # noqa: E402
 from controller.messages import HandObservation, frozen_array  # noqa: E402
 from controller.profile import PerceptionProfile  # noqa: E402
-from controller.shared_data import SHARED_DATA, shared_data_missing  # noqa: E402
+from controller.shared_data import SHARED_DATA  # noqa: E402
 from tools.bench.gestures import VIDEO_LABELS, shown  # noqa: E402
 
 WEBCAM = SHARED_DATA / "images" / "webcam-fingers"
@@ -636,10 +636,7 @@ def main() -> int:
                         help="judge the single read (classify --no-augment) and skip the augmented read, classify's default")  # fmt: skip
     add_goal_arguments(parser)
     args = parser.parse_args()
-    missing = shared_data_missing()
-    if missing:
-        print(f"robustness: {missing}; nothing to measure", file=sys.stderr)
-        return 2
+    stop_without_shared_data("robustness")
     known = [*PERTURBATIONS, *TURNS_DEG]
     chosen = [p for p in args.only.split(",") if p] or known
     unknown = sorted(set(chosen) - set(known))

@@ -38,7 +38,7 @@ from itertools import product
 from pathlib import Path
 
 import numpy as np
-from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
+from goals import Judge, add_goal_arguments, stop_without_shared_data  # tools/bench/goals.py, beside this script
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
@@ -48,7 +48,6 @@ from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRe
 from controller.gestures.synthetic_views import turned_view  # noqa: E402
 from controller.messages import HandObservation, frozen_array  # noqa: E402
 from controller.profile import PerceptionProfile  # noqa: E402
-from controller.shared_data import shared_data_missing  # noqa: E402
 from tools.bench.robustness import items, landmarks, pose_group  # noqa: E402
 
 YAWS_DEG = (-60.0, -30.0, 0.0, 30.0, 60.0)
@@ -138,10 +137,7 @@ def main() -> int:
                         help="the hands' 3-D shape: the image reading lifted by the world depth (default), or the world reading")  # fmt: skip
     add_goal_arguments(parser)
     args = parser.parse_args()
-    missing = shared_data_missing()
-    if missing:
-        print(f"turned_hands: {missing}; nothing to measure", file=sys.stderr)
-        return 2
+    stop_without_shared_data("turned_hands")
     judge = Judge("turned_hands", args.goal)
     recognizer: PoseRecognizer = RuleRecognizer(use_prior=False) if args.no_prior else DEFAULT_RECOGNIZER
     rng = np.random.default_rng(SEED)

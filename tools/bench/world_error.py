@@ -24,13 +24,12 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
+from goals import Judge, add_goal_arguments, stop_without_shared_data  # tools/bench/goals.py, beside this script
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from controller.profile import PerceptionProfile  # noqa: E402
-from controller.shared_data import shared_data_missing  # noqa: E402
 from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR  # noqa: E402
 from tools.bench.gestures import video_landmarks, webcam_landmarks  # noqa: E402
 
@@ -52,10 +51,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_goal_arguments(parser)
     args = parser.parse_args()
-    missing = shared_data_missing()
-    if missing:
-        print(f"world_error: {missing}; nothing to measure", file=sys.stderr)
-        return 2
+    stop_without_shared_data("world_error")
     judge = Judge("world_error", args.goal)
     perception = PerceptionProfile()
     length_spreads, ratio_spreads, residuals = [], [], []
