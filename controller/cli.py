@@ -16,9 +16,9 @@ import math
 import os
 import sys
 import textwrap
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from controller.errors import HandpilotError, ProfileError, UsageError, check_outputs, refuse_to_replace
 
@@ -29,7 +29,26 @@ Handler = Callable[[argparse.Namespace], int]
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that exits 2 with a one-line error (its own default) and never a traceback."""
+    """argparse that exits 2 with a one-line error (its own default) and never a traceback.
+
+    A command whose JSON flag promises one object on every exit (``fly --json``, ``run --json-summary``) names
+    that flag and the object of a refusal in ``json_on_every_exit``: arguments it refuses print that object too.
+    """
+
+    json_on_every_exit: tuple[str, Callable[[str], dict[str, Any]]] | None = None
+    _arguments: tuple[str, ...] = ()
+
+    def parse_known_args(self, args: Iterable[str] | None = None, namespace: Any = None) -> Any:
+        self._arguments = tuple(sys.argv[1:] if args is None else args)  # a subcommand's parser gets its own
+        return super().parse_known_args(self._arguments, namespace)
+
+    def error(self, message: str) -> NoReturn:
+        if self.json_on_every_exit is not None:
+            flag, refusal = self.json_on_every_exit
+            if any(len(a) > 2 and a.startswith("--") and flag.startswith(a) for a in self._arguments):  # or abbreviated
+                with contextlib.suppress(OSError):
+                    _print_json(refusal(f"{message}\n  hint: `{self.prog} --help` lists every argument"))
+        super().error(message)
 
 
 def _print_json(obj: Any) -> None:
@@ -246,7 +265,16 @@ def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
                         help="after the run, draw no flight.png and no report.html (seconds of CPU each run; "
                         "`handpilot report DIR` writes the report later)")  # fmt: skip
     _add_view_flags(parser)
+    parser.json_on_every_exit = ("--json-summary", _run_refused)
     parser.set_defaults(handler=_cmd_run)
+
+
+def _run_refused(error: str) -> dict[str, Any]:
+    """The ``--json-summary`` line of a run whose arguments were refused (exit 2)."""
+    from controller.flight.daemon import RunSummary
+    from controller.flight.outcome import BAD_USAGE, failed
+
+    return failed(RunSummary(), BAD_USAGE, UsageError.exit_code, error).as_json()
 
 
 def _add_view_flags(parser: argparse.ArgumentParser) -> None:
@@ -827,48 +855,58 @@ def _add_fly(sub: argparse._SubParsersAction[_Parser]) -> None:
     reports.add_argument("--no-report", dest="no_report", action="store_true",
                          help="write no HTML report (seconds of CPU each flight)")  # fmt: skip
     parser.add_argument("--log", type=Path, default=None, help="write the flight log to DIR/flight.jsonl")
-    parser.add_argument("--json", dest="json_summary", action="store_true", help="print the score as JSON")
+    parser.add_argument("--json", dest="json_summary", action="store_true",
+                        help="print the score as JSON (one object on every exit, with `error` when it failed)")  # fmt: skip
+    parser.json_on_every_exit = ("--json", _fly_refused)
     parser.set_defaults(handler=_cmd_fly)
 
 
-def _cmd_fly(args: argparse.Namespace) -> int:
-    from controller.flight.fly import run_fly
-    from controller.planning.plan_io import load_plan
-    from controller.profile import load_profile
-    from controller.report.flightlog import flight_log_file, refuse_earlier_log
+def _fly_refused(error: str) -> dict[str, Any]:
+    """The ``--json`` object of a flight whose arguments were refused (exit 2)."""
+    from controller.flight.daemon import RunSummary
+    from controller.flight.fly import fly_figures
+    from controller.flight.outcome import BAD_USAGE, failed
 
-    report = None if args.no_report else args.report or args.plan.with_name(f"{args.plan.stem}.report.html")
-    check_outputs(
-        {"plan": args.plan, "--profile": args.profile},
-        {"--plot": args.plot, "--error-plot": args.error_plot, "--report": report,
-         "--log": None if args.log is None else flight_log_file(args.log)},
-    )  # fmt: skip
-    if args.log is not None:
-        refuse_earlier_log(args.log)
-    figures, exit_code = run_fly(
-        load_plan(args.plan),
-        load_profile(args.profile),
-        args.backend,
-        args.controller,
-        args.plot,
-        args.error_plot,
-        report,
-        args.log,
-        plan_name=str(args.plan),
-    )
-    if args.json_summary:
-        _print_json(figures)
-    else:
-        rmse = figures["tracking_rmse_m"]
-        worst = figures["max_error_m"]
-        print(
-            f"handpilot fly: {figures['exit_reason'] or 'ended'} (exit {exit_code}); {figures['duration_s']} s tracked, "
-            f"tracking rmse {'--' if rmse is None else f'{100 * rmse:.1f}'} cm, "
-            f"max {'--' if worst is None else f'{100 * worst:.1f}'} cm, {figures['limit_violations']} limit "
-            f"violations, {figures['geofence_breaches']} geofence breaches"
-            + (f"; failsafe: {figures['failsafe_reason']}" if figures["failsafe_reason"] else "")
-            + (f"; wrote {report}" if report is not None else "")
+    return fly_figures(failed(RunSummary(), BAD_USAGE, UsageError.exit_code, error))
+
+
+def _cmd_fly(args: argparse.Namespace) -> int:
+    from controller.flight.signals import InterruptCounter, stop_signals_heard
+
+    # Heard from the start, as for `run`: a stop signal at any stage ends in the JSON object.
+    with stop_signals_heard(InterruptCounter()) as interrupts:
+        interrupts.stage = "starting"
+        from controller.flight.fly import fly_command
+
+        figures, exit_code = fly_command(
+            args.plan,
+            profile_path=args.profile,
+            backend_uri=args.backend,
+            controller=args.controller,
+            plot_png=args.plot,
+            error_png=args.error_plot,
+            report_html=args.report,
+            write_report=not args.no_report,
+            log_dir=args.log,
+            interrupts=interrupts,
         )
+        with contextlib.suppress(OSError):  # the terminal may be gone (SIGHUP): the exit code still tells
+            if figures["error"] is not None:
+                print(f"handpilot fly: error: {figures['error']}", file=sys.stderr)
+            if args.json_summary:
+                _print_json(figures)
+            elif figures["error"] is None:
+                rmse = figures["tracking_rmse_m"]
+                worst = figures["max_error_m"]
+                print(
+                    f"handpilot fly: {figures['exit_reason'] or 'ended'} (exit {exit_code}); "
+                    f"{figures['duration_s']} s tracked, "
+                    f"tracking rmse {'--' if rmse is None else f'{100 * rmse:.1f}'} cm, "
+                    f"max {'--' if worst is None else f'{100 * worst:.1f}'} cm, {figures['limit_violations']} limit "
+                    f"violations, {figures['geofence_breaches']} geofence breaches"
+                    + (f"; failsafe: {figures['failsafe_reason']}" if figures["failsafe_reason"] else "")
+                    + (f"; wrote {figures['report']}" if figures["report"] is not None else "")
+                )
     return exit_code
 
 

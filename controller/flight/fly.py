@@ -17,13 +17,17 @@ import numpy as np
 
 from controller.backends.registry import open_backend
 from controller.clock import Clock, FakeClock, MonotonicClock
+from controller.errors import UsageError, check_outputs
 from controller.flight.daemon import RunSummary, StatusLine, TickObserver, run_daemon
 from controller.flight.flight_score import FlightScore
+from controller.flight.outcome import summary_on_every_path
 from controller.flight.signals import InterruptCounter, stop_signals_heard
 from controller.messages import FlightPlan, HandFrame, HandReading
 from controller.perception.camera import CameraModel
+from controller.planning.plan_io import MAKE_PLAN_HINT, load_plan
 from controller.planning.planner import verify_plan
-from controller.profile import Profile
+from controller.profile import Profile, load_profile
+from controller.report.flightlog import flight_log_file, refuse_earlier_log
 from controller.report.run_report import TickRecords, write_fly_report
 
 NO_SCORE = FlightScore(
@@ -81,8 +85,11 @@ def fly_saved_plan(
     interrupts: InterruptCounter | None = None,
     status: StatusLine | None = None,
     observer: TickObserver | None = None,
+    summary: RunSummary | None = None,
 ) -> RunSummary:
-    """Fly ``plan`` through the daemon's loop (verified first: never a plan that leaves the box or the limits)."""
+    """Fly ``plan`` through the daemon's loop (verified first: never a plan that leaves the box or the limits).
+
+    ``summary`` is filled in even when an exception ends the flight."""
     verify_plan(plan, profile)
     simulated = backend_uri.partition(":")[0].strip().lower() == "sim"
     clock = clock or (FakeClock() if simulated else MonotonicClock())
@@ -100,6 +107,7 @@ def fly_saved_plan(
         tracker_kind=controller,
         realtime_priority=priority,
         observer=observer,
+        summary=summary,
     )
 
 
@@ -113,12 +121,16 @@ def run_fly(
     report_html: Path | None = None,
     log_dir: Path | None = None,
     plan_name: str = "",
+    *,
+    interrupts: InterruptCounter | None = None,
+    summary: RunSummary | None = None,
 ) -> tuple[dict[str, Any], int]:
-    """``handpilot fly``: the plan flown and scored; returns the JSON-ready figures and the exit code.
+    """The plan flown and scored; returns the JSON-ready figures and the exit code (raises for a bad plan).
 
     ``report_html``: also write the flight's HTML report there (controller/report/run_report.py).
+    ``summary`` is filled in even when an exception ends the flight (``fly_command`` reports it).
     """
-    counter = InterruptCounter()
+    counter = interrupts or InterruptCounter()
     ticks = TickRecords()  # for the report: every tick's flight-log record, kept in memory
     with stop_signals_heard(counter):
         summary = fly_saved_plan(
@@ -130,27 +142,10 @@ def run_fly(
             interrupts=counter,
             status=StatusLine(sys.stderr, enabled=False),
             observer=ticks if report_html is not None else None,
+            summary=summary,
         )
+    figures = fly_figures(summary, None if report_html is None or not ticks.records else str(report_html))
     score = summary.score or NO_SCORE
-    figures = score.as_json()
-    figures.update(
-        {
-            "exit_code": summary.exit_code,
-            "exit_reason": summary.exit_reason,
-            "failsafe_reason": summary.failsafe_reason,
-            "landed": summary.landed,
-            "took_off": summary.took_off,
-            "states_visited": summary.states_visited,
-            "ticks": summary.ticks,
-            "overruns": summary.overruns,
-            "tick_compute_p99_ms": round(summary.tick_compute_p99_ms, 3),
-            "realtime_priority": summary.realtime_priority,
-            "cpus_awake": summary.cpus_awake,
-            "flight_log": summary.flight_log,
-            "report": None if report_html is None or not ticks.records else str(report_html),
-            "identified": summary.identified,
-        }
-    )
     flown = summary.flown
     title = controller or profile.control.controller
     if plot_png is not None and flown is not None:
@@ -176,4 +171,87 @@ def run_fly(
     if report_html is not None and ticks.records:  # no ticks: nothing was tried, nothing to report
         title = f"handpilot fly: {plan_name or 'a saved plan'} ({title})"
         write_fly_report(ticks.records, profile, report_html, title=title, summary=figures)
+    return figures, summary.exit_code
+
+
+def fly_figures(summary: RunSummary, report: str | None = None) -> dict[str, Any]:
+    """The ``fly --json`` object of a flight, or of a command that ended before (or while) flying.
+
+    Every field is there on every path: the score's (``null`` when nothing was tracked), then the run's,
+    then ``error`` (why the command could not start or go on, with its hint; ``null`` when it flew).
+    """
+    figures = (summary.score or NO_SCORE).as_json()
+    figures.update(
+        {
+            "exit_code": summary.exit_code,
+            "exit_reason": summary.exit_reason,
+            "failsafe_reason": summary.failsafe_reason,
+            "landed": summary.landed,
+            "took_off": summary.took_off,
+            "states_visited": summary.states_visited,
+            "ticks": summary.ticks,
+            "overruns": summary.overruns,
+            "tick_compute_p99_ms": round(summary.tick_compute_p99_ms, 3),
+            "realtime_priority": summary.realtime_priority,
+            "cpus_awake": summary.cpus_awake,
+            "flight_log": summary.flight_log,
+            "report": report,
+            "identified": summary.identified,
+            "signals": summary.signals,
+            "error": summary.error,
+        }
+    )
+    return figures
+
+
+def default_report_path(plan_path: Path) -> Path:
+    """``PLAN.report.html`` beside ``PLAN.json`` (UsageError for a path with no file name, such as ``.``)."""
+    if not plan_path.name:
+        raise UsageError(f"{plan_path}: is a folder, not a JSON flight plan", MAKE_PLAN_HINT)
+    return plan_path.with_name(f"{plan_path.stem}.report.html")
+
+
+def fly_command(
+    plan_path: Path,
+    *,
+    profile_path: str | None,
+    backend_uri: str,
+    controller: str | None,
+    plot_png: Path | None,
+    error_png: Path | None,
+    report_html: Path | None,
+    write_report: bool,
+    log_dir: Path | None,
+    interrupts: InterruptCounter,
+) -> tuple[dict[str, Any], int]:
+    """``handpilot fly``: the figures and the exit code on every path (a bad plan, profile or output, a failed
+    connect, a stop signal before the loop, an internal error), so that ``--json`` always has its object.
+
+    ``report_html`` None with ``write_report``: ``PLAN.report.html`` beside the plan. Nothing is written before
+    every input is read and every output checked (exit 2).
+    """
+    summary = RunSummary()
+    flown: list[dict[str, Any]] = []
+
+    def fly() -> None:
+        interrupts.stage = "loading the plan"
+        plan = load_plan(plan_path)
+        interrupts.stage = "loading the profile"
+        profile = load_profile(profile_path)
+        report = (report_html or default_report_path(plan_path)) if write_report else None
+        interrupts.stage = "checking the inputs"
+        check_outputs(
+            {"plan": plan_path, "--profile": profile_path},
+            {"--plot": plot_png, "--error-plot": error_png, "--report": report,
+             "--log": None if log_dir is None else flight_log_file(log_dir)},
+        )  # fmt: skip
+        if log_dir is not None:
+            refuse_earlier_log(log_dir)
+        figures, _ = run_fly(plan, profile, backend_uri, controller, plot_png, error_png, report, log_dir,
+                             plan_name=str(plan_path), interrupts=interrupts, summary=summary)  # fmt: skip
+        flown.append(figures)
+
+    summary_on_every_path(summary, interrupts, fly)
+    figures = flown[0] if flown else fly_figures(summary)  # an error after the flight keeps its figures
+    figures["signals"] = summary.signals  # complete only now
     return figures, summary.exit_code

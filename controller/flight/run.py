@@ -7,7 +7,6 @@ startup, an internal error): the caller prints it, so ``--json-summary`` always 
 from __future__ import annotations
 
 import contextlib
-import os
 import sys
 from collections.abc import Callable
 from datetime import UTC, datetime
@@ -16,9 +15,10 @@ from pathlib import Path
 from controller.backends.base import Backend
 from controller.backends.registry import open_backend
 from controller.clock import Clock, FakeClock, MonotonicClock
-from controller.errors import HandpilotError, ProfileError, UsageError, check_outputs, refuse_to_replace
-from controller.flight.daemon import EXIT_FAILURE, EXIT_OK, RunSummary, StatusLine, TickObservers, run_daemon
-from controller.flight.signals import InterruptCounter, RunInterrupted
+from controller.errors import HandpilotError, UsageError, check_outputs, refuse_to_replace
+from controller.flight.daemon import RunSummary, StatusLine, TickObservers, run_daemon
+from controller.flight.outcome import CAMERA_STAGE, summary_on_every_path
+from controller.flight.signals import InterruptCounter
 from controller.flight.watchdog import TickStall
 from controller.perception.live_feed import LiveFeed
 from controller.perception.model import resolve_model_path
@@ -43,7 +43,6 @@ from controller.view.launch import open_view
 from controller.view.server import PREVIEW_WIDTH_PX, parse_view_address
 
 DEFAULT_LOG_ROOT = Path("handpilot-logs")
-CAMERA_STAGE = "starting the drone's camera"
 
 
 def choose_clock(clock_kind: str, source: str, backend_uri: str) -> Clock:
@@ -104,43 +103,12 @@ def run_command(
     """
     counter = interrupts or InterruptCounter()
     summary = RunSummary()
-    try:
-        counter.raise_until_loop()
-        _run(summary, counter, profile_path, source, backend_uri, record_dir, log_dir, clock_kind,
-             max_duration_s, status, view, view_public, report)  # fmt: skip
-    except RunInterrupted as exc:  # nothing flew yet: the run just ends
-        summary.exit_reason = str(exc)
-        summary.exit_code = EXIT_OK
-    except ProfileError as exc:
-        _failed(summary, exc, "bad profile", str(exc))
-    except HandpilotError as exc:
-        _failed(summary, exc, _failure_reason(counter.stage), str(exc))
-    except Exception as exc:  # the drone is down (run_daemon closed the backend): report, do not crash
-        if os.environ.get("HANDPILOT_DEBUG"):
-            raise
-        summary.exit_reason = "internal error"
-        summary.exit_code = EXIT_FAILURE
-        summary.error = (
-            f"internal error: {type(exc).__name__}: {exc}\n"
-            "  hint: this is a bug; rerun with HANDPILOT_DEBUG=1 for the traceback and report it"
-        )
-    summary.signals = list(counter.received)
-    return summary
-
-
-def _failure_reason(stage: str) -> str:
-    """The ``exit_reason`` of an error raised while ``stage``: the connect, the drone's camera, or anything else."""
-    if stage.startswith("connecting"):
-        return "connect failed"
-    if stage == CAMERA_STAGE:
-        return "camera refused"
-    return "error"
-
-
-def _failed(summary: RunSummary, exc: HandpilotError, reason: str, message: str) -> None:
-    summary.exit_reason = reason
-    summary.exit_code = exc.exit_code
-    summary.error = message
+    return summary_on_every_path(
+        summary,
+        counter,
+        lambda: _run(summary, counter, profile_path, source, backend_uri, record_dir, log_dir, clock_kind,
+                     max_duration_s, status, view, view_public, report),
+    )  # fmt: skip
 
 
 def _run(

@@ -65,4 +65,6 @@ def test_that_fly_refuses_a_plan_that_leaves_the_volume(tmp_path: Path, capsys: 
     capsys.readouterr()
     assert main(["fly", str(tmp_path / "plan.json"), "--json"]) == 2
     captured = capsys.readouterr()
-    assert "leaves the flight volume" in captured.err and "up above" in captured.err and captured.out == ""
+    assert "leaves the flight volume" in captured.err and "up above" in captured.err
+    refused = json.loads(captured.out)  # --json: the one object, with the reason (nothing flew)
+    assert refused["exit_code"] == 2 and refused["ticks"] == 0 and "leaves the flight volume" in refused["error"]

@@ -1,0 +1,157 @@
+"""`fly --json` and `run --json-summary` print one JSON object on every exit: a bad plan, profile or argument, busy
+Tello ports, a backend that cannot connect; with every field of a flight, the exit code and an `error` with a hint."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from controller import port_lock
+from controller.cli import main
+from controller.port_lock import HELD_ENV, tello_ports
+
+
+@pytest.fixture(scope="module")
+def plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from controller.messages import Trajectory, frozen_array
+    from controller.planning.plan_io import save_plan
+    from controller.planning.planner import make_plan
+    from controller.profile import Profile
+    from controller.sim.synthetic_hand import shape_path
+
+    t_s, path_m = shape_path("line", duration_s=2.0, rate_hz=30.0)
+    file = tmp_path_factory.mktemp("plan") / "plan.json"
+    save_plan(file, make_plan(Trajectory(frozen_array(t_s), frozen_array(path_m)), Profile()))
+    return file
+
+
+@pytest.fixture(scope="module")
+def flown_keys(plan: Path) -> set[str]:
+    """The fields of a flight that went well (the contract every other exit keeps)."""
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["fly", str(plan), "--no-report", "--json"]) == 0
+    figures = json.loads(out.getvalue())
+    assert figures["error"] is None and figures["exit_code"] == 0 and figures["landed"] is True
+    return set(figures)
+
+
+def one_object(argv: list[str], capfd: pytest.CaptureFixture[str]) -> tuple[int, dict[str, Any], str]:
+    """Exit code, the one JSON object on standard output, and standard error of ``handpilot ARGV``."""
+    capfd.readouterr()
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse
+        code = int(exc.code or 0)
+    out, err = capfd.readouterr()
+    lines = out.splitlines()
+    assert len(lines) == 1, out
+    assert "Traceback" not in err and "internal error" not in err, err
+    return code, json.loads(lines[0]), err
+
+
+def refused_with(
+    argv: list[str], exit_code: int, keys: set[str], capfd: pytest.CaptureFixture[str]
+) -> tuple[dict[str, Any], str]:
+    code, figures, err = one_object(argv, capfd)
+    assert code == exit_code == figures["exit_code"], (code, figures)
+    assert set(figures) == keys  # every field of a flight, none renamed or dropped
+    assert figures["error"] and "hint:" in figures["error"], figures
+    assert figures["ticks"] == 0 and figures["took_off"] is False and figures["tracking_rmse_m"] is None
+    assert figures["error"].splitlines()[0] in err  # the message for a person still goes to standard error
+    return figures, err
+
+
+def test_that_fly_json_names_a_bad_plan_a_missing_one_and_a_folder(
+    tmp_path: Path, flown_keys: set[str], capfd: pytest.CaptureFixture[str]
+) -> None:
+    not_a_plan = tmp_path / "p.json"
+    not_a_plan.write_text("{}\n", encoding="utf-8")
+    figures, _ = refused_with(["fly", str(not_a_plan), "--json"], 2, flown_keys, capfd)
+    assert figures["error"].startswith(f"{not_a_plan}: not a handpilot flight plan")
+    figures, _ = refused_with(["fly", str(tmp_path / "nope.json"), "--json"], 2, flown_keys, capfd)
+    assert "file not found" in figures["error"]
+    figures, _ = refused_with(["fly", ".", "--json"], 2, flown_keys, capfd)  # was an internal error: no file name
+    assert figures["error"].startswith(".: is a folder, not a JSON flight plan")
+    assert not list(tmp_path.glob("*.html"))
+
+
+def test_that_fly_json_names_an_odd_profile_and_a_bad_backend(
+    tmp_path: Path, plan: Path, flown_keys: set[str], capfd: pytest.CaptureFixture[str]
+) -> None:
+    profile = tmp_path / "odd.yaml"
+    profile.write_text("safety:\n  battery_takeoff_min_pct: -5\n", encoding="utf-8")
+    figures, _ = refused_with(["fly", str(plan), "--profile", str(profile), "--json"], 2, flown_keys, capfd)
+    assert figures["exit_reason"] == "bad profile" and "battery_takeoff_min_pct" in figures["error"]
+    figures, _ = refused_with(["fly", str(plan), "--backend", "nope", "--json"], 2, flown_keys, capfd)
+    assert "no backend owns 'nope'" in figures["error"]
+
+
+def test_that_fly_json_names_arguments_argparse_refuses(
+    plan: Path, flown_keys: set[str], capfd: pytest.CaptureFixture[str]
+) -> None:
+    figures, err = refused_with(["fly", str(plan), "--json", "--controller", "bogus"], 2, flown_keys, capfd)
+    assert figures["exit_reason"] == "bad usage" and "invalid choice: 'bogus'" in figures["error"]
+    assert "`handpilot fly --help`" in figures["error"] and err.startswith("usage: handpilot fly")
+    figures, _ = refused_with(["fly", "--js"], 2, flown_keys, capfd)  # abbreviated, as argparse allows
+    assert "the following arguments are required: plan" in figures["error"]
+    capfd.readouterr()
+    with pytest.raises(SystemExit):
+        main(["fly", str(plan), "--controller", "bogus"])
+    assert capfd.readouterr().out == ""  # without --json: no JSON
+
+
+def test_that_fly_json_names_the_process_holding_the_tello_ports(
+    tmp_path: Path, plan: Path, flown_keys: set[str], capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    lock = tmp_path / "ports.lock"
+    monkeypatch.setattr(port_lock, "lock_path", lambda namespace=None: lock)
+    monkeypatch.setattr("controller.backends.tello.TELLO_PORTS_WAIT_S", 0.2)
+    monkeypatch.delenv(HELD_ENV, raising=False)
+    with tello_ports(0.0, "another Tello client", path=lock):
+        argv = ["fly", str(plan), "--backend", "tello:127.0.0.1:9", "--no-report", "--json"]
+        figures, _ = refused_with(argv, 1, flown_keys, capfd)
+    assert figures["exit_reason"] == "connect failed" and "another Tello client" in figures["error"]
+
+
+def test_that_fly_json_names_a_backend_that_cannot_connect(
+    plan: Path, flown_keys: set[str], capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    pytest.importorskip("rospy")
+    monkeypatch.setenv("ROS_MASTER_URI", "http://127.0.0.1:9")  # nothing listens there
+    figures, _ = refused_with(["fly", str(plan), "--backend", "ros", "--no-report", "--json"], 1, flown_keys, capfd)
+    assert figures["exit_reason"] == "connect failed" and "no ROS master at http://127.0.0.1:9" in figures["error"]
+
+
+def test_that_run_json_summary_names_arguments_argparse_refuses(tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    from controller.flight.daemon import RunSummary
+
+    code, summary, err = one_object(["run", "--json-summary", "--source", "webcam:0", "--clock", "soon"], capfd)
+    assert code == 2 == summary["exit_code"] and summary["exit_reason"] == "bad usage"
+    assert set(summary) == set(RunSummary().as_json())
+    assert "argument --clock: invalid choice: 'soon'" in summary["error"] and "hint:" in summary["error"]
+    assert "handpilot run: error: argument --clock" in err
+
+
+def test_that_fly_json_reports_a_stop_signal_before_the_loop_and_flies_nothing(
+    plan: Path, flown_keys: set[str], capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import signal
+
+    from controller.flight import fly
+
+    def load_then_terminated(path: Path) -> object:
+        signal.raise_signal(signal.SIGTERM)  # as a service manager would, while the plan loads
+        raise AssertionError("the signal should have ended the command")
+
+    monkeypatch.setattr(fly, "load_plan", load_then_terminated)
+    code, figures, _ = one_object(["fly", str(plan), "--no-report", "--json"], capfd)
+    assert code == 0 == figures["exit_code"] and set(figures) == flown_keys
+    assert figures["exit_reason"] == "interrupted by SIGTERM while loading the plan" and figures["signals"] == ["SIGTERM"]
+    assert figures["ticks"] == 0 and figures["took_off"] is False and figures["error"] is None
