@@ -7,7 +7,11 @@ second cannot bind, or steals the first one's state packets). Whatever binds tho
 flight) holds ``tello_ports`` first. It is an ``fcntl.flock`` on a file named after the network namespace
 (the ports' own scope: flights in namespaces of their own never wait for each other), so it serialises
 separate processes and pytest runs alike, and the kernel drops it when its holder exits, even killed: a
-lock is never left stale. A waiter says who holds it; a wait that times out is an error naming the holder.
+file a killed holder left never blocks. A waiter says who holds it; a wait that times out is an error naming
+the holder.
+
+The file lives in one fixed folder, /tmp (``LOCK_FOLDER``), never the per-user or per-session TMPDIR: two users,
+a root and a non-root run, or two shells with different TMPDIRs all hold the same file, as the ports are the same.
 
 A holder's child processes (the flight a test or the suite starts) run under their parent's lock: the
 holder names itself in ``HANDPILOT_TELLO_PORTS_HELD`` for them.
@@ -27,7 +31,6 @@ import contextlib
 import fcntl
 import os
 import pwd
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -38,6 +41,7 @@ TELLO_COMMAND_PORT = 8889  # the drone listens here; djitellopy binds it (and 88
 HELD_ENV = "HANDPILOT_TELLO_PORTS_HELD"  # "NAMESPACE:PID" of the ancestor that holds the lock for its children
 POLL_S = 0.2
 LOCK_MODE = 0o666  # every user's Tello clients and mocks take the same lock
+LOCK_FOLDER = Path("/tmp")  # world-writable and sticky on every POSIX system, whatever TMPDIR says
 
 
 class PortsBusy(HandpilotError):
@@ -55,9 +59,9 @@ def network_namespace() -> str:
 
 
 def lock_path(namespace: str | None = None) -> Path:
-    """The lock file of a network namespace's Tello ports, in the system's temporary folder."""
+    """The lock file of a network namespace's Tello ports: the same path for every user and every TMPDIR."""
     digits = "".join(c for c in (namespace or network_namespace()) if c.isdigit())
-    return Path(tempfile.gettempdir()) / f"handpilot-tello-udp-8889.net-{digits or 'host'}.lock"
+    return LOCK_FOLDER / f"handpilot-tello-udp-8889.net-{digits or 'host'}.lock"
 
 
 def _ancestors() -> set[int]:
@@ -106,8 +110,8 @@ def _open_lock(path: Path) -> tuple[int, bool]:
             except OSError as exc:
                 raise HandpilotError(
                     f"cannot make the Tello ports' lock {path} ({exc.strerror or exc})",
-                    f"make {path.parent} writable for this user, or point TMPDIR at a folder that is "
-                    "(the same one for every Tello client on this machine)",
+                    f"{path.parent} must be writable by every user, sticky, as /tmp is (`sudo chmod 1777 "
+                    f"{path.parent}`)",
                 ) from None
             os.fchmod(fd, LOCK_MODE)  # the umask took bits off: another user's flight must open it too
             return fd, True

@@ -250,3 +250,63 @@ def test_that_letting_go_frees_the_lock_while_a_forked_child_still_has_it_open(t
         os.close(read)
         os.close(write)
         folder.chmod(0o755)
+
+
+HOLDER_OF_A_NAMESPACE = """
+import sys, time
+from controller.port_lock import lock_path, tello_ports
+with tello_ports(5.0, "the holder test", path=lock_path(sys.argv[1])):
+    print(lock_path(sys.argv[1]), flush=True)
+    time.sleep(60)
+"""
+TAKER_OF_A_NAMESPACE = """
+import sys
+from controller.port_lock import lock_path, tello_ports
+with tello_ports(0.0, "a flight", path=lock_path(sys.argv[1])):
+    print("flew", lock_path(sys.argv[1]))
+"""
+
+
+def test_that_processes_with_different_tmpdirs_share_one_lock_and_a_sigkilled_holder_never_blocks(
+    tmp_path: Path,
+) -> None:
+    namespace = f"net:[{9_000_000_000 + os.getpid()}]"  # a namespace of the test's own: real flights never wait
+    path = port_lock.lock_path(namespace)
+    environments = []
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()  # TMPDIR must exist, or Python falls back to /tmp by itself
+        environments.append({k: v for k, v in os.environ.items() if k != HELD_ENV} | {"TMPDIR": str(tmp_path / name)})
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLDER_OF_A_NAMESPACE, namespace],
+        stdout=subprocess.PIPE, text=True, cwd=Path.cwd(), env=environments[0],
+    )  # fmt: skip
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == str(path)
+        assert path.parent == Path("/tmp")
+        taker = [sys.executable, "-c", TAKER_OF_A_NAMESPACE, namespace]
+        refused = subprocess.run(taker, capture_output=True, text=True, env=environments[1], check=False)
+        assert refused.returncode != 0 and "PortsBusy" in refused.stderr and f"pid {holder.pid}" in refused.stderr
+        os.kill(holder.pid, signal.SIGKILL)  # no clean-up: its file stays
+        holder.wait(timeout=10)
+        assert path.exists() and f"pid {holder.pid}" in path.read_text()
+        taken = subprocess.run(taker, capture_output=True, text=True, env=environments[1], check=False)
+        assert taken.returncode == 0 and taken.stdout.split() == ["flew", str(path)], taken.stderr
+        assert not path.exists()  # the next holder removed the stale file as it let go
+    finally:
+        holder.kill()
+        holder.wait(timeout=10)
+        path.unlink(missing_ok=True)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="another user is only to be had as root")
+def test_that_root_and_another_user_exclude_each_other_in_the_shared_folder() -> None:
+    namespace = f"net:[{9_100_000_000 + os.getpid()}]"
+    path = port_lock.lock_path(namespace)
+    try:
+        with tello_ports(0.0, "root's flight", path=path):
+            seen = _take_as_another_user(path, 0.3)
+            assert seen.startswith("busy: ") and f"pid {os.getpid()}" in seen, seen
+        assert _take_as_another_user(path, 0.0) == "held"  # and nobody can take it (and make the file) after root
+        assert not path.exists()
+    finally:
+        path.unlink(missing_ok=True)
