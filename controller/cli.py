@@ -208,6 +208,13 @@ def _positive_seconds(text: str) -> float:
     return value
 
 
+def _seed(text: str) -> int:
+    """An argparse type: a random seed, a whole number from 0 (numpy's generators take no negative seed)."""
+    if not text.strip().isdigit():
+        raise argparse.ArgumentTypeError(f"expected a whole number from 0, got {text!r}")
+    return int(text)
+
+
 # What `handpilot run` exits with; its --help prints this table and the README's table says the same words.
 RUN_EXIT_CODES: tuple[tuple[int, str], ...] = (
     (0, "normal end: the flight complete, the source ended, or a stop signal (landed first)"),
@@ -427,7 +434,7 @@ def _add_synth(sub: argparse._SubParsersAction[_Parser]) -> None:
     parser.add_argument("--noise-px", type=float, default=0.0, help="landmark noise sigma, pixels")
     parser.add_argument("--dropout", type=float, default=0.0, help="probability a frame misses the hand")
     parser.add_argument("--outliers", type=float, default=0.0, help="probability a frame's landmarks are grossly wrong")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (same seed, same bytes)")
+    parser.add_argument("--seed", type=_seed, default=0, help="random seed (same seed, same bytes)")
     parser.add_argument("--fov-deg", type=float, default=60.0, help="horizontal field of view, degrees")
     parser.add_argument("--size", type=_size, default=(640, 480), help="image size WxH (default 640x480)")
     parser.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
@@ -617,7 +624,7 @@ def _add_gestures(sub: argparse._SubParsersAction[_Parser]) -> None:
     tr.add_argument("data", type=Path, metavar="DATA.csv", help="rows written by `gestures record`")
     tr.add_argument("--out", type=Path, required=True, metavar="MODEL", help="the model file to write (JSON)")
     tr.add_argument("--hidden", default="64,32", help="hidden layer sizes (default 64,32)")
-    tr.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    tr.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
     tr.set_defaults(handler=_cmd_gestures_train)
     ev = gsub.add_parser("eval", help="per-class precision/recall/F1, confusion matrix and mistakes")
     ev.add_argument("data", metavar="INPUT",
@@ -718,9 +725,9 @@ def _add_mock_tello(sub: argparse._SubParsersAction[_Parser]) -> None:
         help="e.g. drop=0.1,duplicate=0.05,delay-ms=300,error-rate=0.05,state-stop-after-s=20,garbage=1,"
         "battery-sag=0.5 (docs/tello.md lists every key)",
     )
-    parser.add_argument("--seed", type=int, default=None, help="seed for the physics noise and the faults")
+    parser.add_argument("--seed", type=_seed, default=None, help="seed for the physics noise and the faults")
     parser.add_argument("--profile", default=None, help="profile whose backend.sim section drives the physics")
-    parser.add_argument("--duration-s", type=float, default=None, help="stop after this long (default: Ctrl-C)")
+    parser.add_argument("--duration-s", type=_positive_seconds, default=None, help="stop after this long (default: Ctrl-C)")
     parser.add_argument("--trace", type=Path, default=None, help="write the flown path to this CSV on exit")
     parser.set_defaults(handler=_cmd_mock_tello)
 
@@ -771,7 +778,7 @@ def _add_ros_sim(sub: argparse._SubParsersAction[_Parser]) -> None:
     parser.add_argument(
         "--namespace", default=None, help="topic namespace (default: the profile's backend.ros.namespace)"
     )
-    parser.add_argument("--seed", type=int, default=None, help="seed for the physics noise (default: the profile's)")
+    parser.add_argument("--seed", type=_seed, default=None, help="seed for the physics noise (default: the profile's)")
     parser.add_argument("--profile", default=None, help="profile whose backend.sim and backend.ros sections apply")
     parser.add_argument("--duration-s", type=_positive_seconds, default=None, help="stop after this long")
     parser.set_defaults(handler=_cmd_ros_sim)

@@ -62,6 +62,30 @@ def output_error(path: object, exc: OSError) -> UsageError:
     return UsageError(f"cannot write {path}: {reason}", "give a path in a folder you can write to")
 
 
+def check_writable(outputs: dict[str, PathLike | None]) -> None:
+    """Every output can be written: checked before work that cannot be taken back (a flight) rather than after.
+
+    A missing folder is made; a path that does not exist yet is created and removed again (the one sure test);
+    one that exists must be a writable file. UsageError (exit 2) naming the first that cannot be written.
+    """
+    for path in outputs.values():
+        if path is None or str(path) == "":
+            continue
+        target = Path(path).expanduser()
+        try:
+            if target.is_dir():
+                raise IsADirectoryError(str(target))
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if target.exists():
+                with target.open("a"):  # opened for writing, nothing written
+                    pass
+            else:
+                target.touch(exist_ok=False)
+                target.unlink()
+        except OSError as exc:
+            raise output_error(target, exc) from None
+
+
 def warn_on_stderr(message: str) -> None:
     """Where a damaged file's warnings go by default (a torn last line dropped): one line on standard error."""
     with contextlib.suppress(OSError):

@@ -308,7 +308,7 @@ class SimProfile(Section):
     takeoff_duration_s: NonNegative = 3.0
     land_duration_s: NonNegative = 2.5
     auto_land_after_s: Positive = 15.0
-    seed: int = 0
+    seed: Annotated[int, Field(ge=0)] = 0  # numpy's generators take no negative seed
     takeoff_height_m: Positive = 0.8  # where the drone hovers after its own takeoff
     drift_time_constant_s: Positive = 10.0  # correlation time of the slow drift
     height_noise_m: NonNegative = 0.005  # noise on the reported height (h, tof)

@@ -162,3 +162,135 @@ def test_that_a_text_file_given_as_a_video_gets_our_message_alone_with_a_hint(
         f"handpilot calibrate: error: {video}: cannot be decoded as a video (corrupt, or a codec FFmpeg lacks)",
         "  hint: check that it plays, or convert it: ffmpeg -i IN -c:v libx264 OUT.mp4",
     ]  # before: FFmpeg's "moov atom not found" and OpenCV's warning came first
+
+
+def refused_arguments(argv: list[str], capfd: pytest.CaptureFixture[str]) -> str:
+    """``handpilot ARGV`` refused by its argument parser: exit 2, its one-line error; returns standard error."""
+    capfd.readouterr()
+    with pytest.raises(SystemExit) as exited:
+        main(argv)
+    assert exited.value.code == 2
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "internal error" not in err, err
+    return err
+
+
+def _plan(tmp_path: Path) -> Path:
+    from controller.messages import Trajectory, frozen_array
+    from controller.planning.plan_io import save_plan
+    from controller.planning.planner import make_plan
+    from controller.profile import Profile
+    from controller.sim.synthetic_hand import shape_path
+
+    t_s, path_m = shape_path("line", duration_s=2.0, rate_hz=30.0)
+    plan = tmp_path / "plan.json"
+    save_plan(plan, make_plan(Trajectory(frozen_array(t_s), frozen_array(path_m)), Profile()))
+    return plan
+
+
+def test_that_a_negative_seed_is_refused_wherever_a_seed_is_given(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    # numpy's generators raise on a negative seed: each of these was an "internal error" (exit 1)
+    synth = ["synth", "--shape", "line", "--out", str(tmp_path / "s.jsonl"), "--truth", str(tmp_path / "t.csv")]
+    assert "argument --seed: expected a whole number from 0, got '-1'" in refused_arguments([*synth, "--seed", "-1"], capfd)
+    mock = ["mock-tello", "--seed", "-2", "--duration-s", "1", "--port", "19889"]
+    assert "argument --seed: expected a whole number from 0" in refused_arguments(mock, capfd)
+    plan = _plan(tmp_path)
+    err = refused(["fly", str(plan), "--backend", "sim:-1", "--no-report"], capfd)
+    assert "'sim:-1': the seed must be an integer, 0 or more" in err
+    profile = tmp_path / "p.yaml"
+    profile.write_text("backend:\n  sim:\n    seed: -1\n", encoding="utf-8")
+    assert f"{profile}: backend.sim.seed: Input should be greater than or equal to 0" in refused(
+        ["profile", "check", str(profile)], capfd
+    )
+    assert not (tmp_path / "s.jsonl").exists()
+
+
+def test_that_fly_refuses_a_plot_or_report_it_cannot_write_before_it_flies(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    plan = _plan(tmp_path)
+    folder = tmp_path / "a-folder"
+    folder.mkdir()
+    blocker = tmp_path / "a-file"
+    blocker.write_text("keep me\n", encoding="utf-8")
+    log = tmp_path / "log"
+    for option, target, problem in (
+        ("--plot", folder, "it is a folder, not a file"),
+        ("--error-plot", blocker / "e.png", "is a file where a folder is needed"),
+        ("--report", folder, "it is a folder, not a file"),
+    ):
+        err = refused(["fly", str(plan), option, str(target), "--log", str(log)], capfd)
+        assert f"cannot write {target}" in err and problem in err, err
+        assert not (log / "flight.jsonl").exists()  # refused before the flight, not after it (it was after)
+    assert blocker.read_text(encoding="utf-8") == "keep me\n" and list(folder.iterdir()) == []
+    assert not (tmp_path / "plan.report.html").exists()
+
+
+def test_that_nonsense_counts_and_durations_are_refused_not_run(
+    tmp_path: Path, recording: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "g.csv"
+    record = ["gestures", "record", "--label", "fist", "--source", str(recording), "--out", str(out)]
+    for rows in ("0", "-1"):  # both ran and wrote an empty data set (exit 0)
+        assert f"--max-rows must be at least 1, got {rows}" in refused([*record, "--max-rows", rows], capfd)
+    assert not out.exists()
+    for duration in ("-1", "nan"):  # both served for no time and exited 0
+        mock = ["mock-tello", "--duration-s", duration, "--port", "19889"]
+        assert "argument --duration-s: must be a positive number of seconds" in refused_arguments(mock, capfd)
+
+
+def test_that_calibrate_refuses_a_square_size_that_is_not_a_number_at_once(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    import time
+
+    import cv2
+    import numpy as np
+
+    video = tmp_path / "board.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    for _ in range(10):
+        writer.write(np.zeros((48, 64, 3), np.uint8))
+    writer.release()
+    start_s = time.monotonic()
+    err = refused(["calibrate", str(video), "--board", "9x6", "--square-mm", "nan"], capfd)
+    assert "a positive square size" in err and "--square-mm is the side of one square" in err
+    assert time.monotonic() - start_s < 5.0  # before: every frame searched for the board, then "found in 0"
+
+
+def test_that_report_reads_a_file_given_by_any_name_as_the_log(tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "flight.log"
+    log.write_bytes(bytes(range(256)) * 4)
+    err = refused(["report", str(log), "--out", str(tmp_path / "r.html")], capfd)
+    assert f"{log}: line 1: not JSON" in err and "flight.log/flight.jsonl" not in err  # was "... not found" inside it
+    assert not (tmp_path / "r.html").exists()
+
+
+def test_that_a_bad_landmarker_named_on_the_command_line_is_not_blamed_on_a_flag_the_command_lacks(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    import cv2
+    import numpy as np
+
+    image = tmp_path / "hand.png"
+    assert cv2.imwrite(str(image), np.zeros((48, 64, 3), np.uint8))
+    bundle = tmp_path / "hand_landmarker.task"
+    bundle.write_bytes(b"not a zip archive")
+    err = refused(["classify", str(image), "--landmarker", str(bundle)], capfd)
+    assert f"hand landmarker model {bundle} (from the command line or perception.model_path)" in err
+    assert "--model" not in err.splitlines()[0]  # classify's flag is --landmarker; --model is its gesture model
+
+
+def test_that_gestures_eval_says_how_to_fix_a_missing_labels_file_and_missing_images(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "images").mkdir()
+    eval_ = ["gestures", "eval", str(tmp_path / "images"), "--png", str(tmp_path / "c.png")]
+    assert "no such labels file" in refused([*eval_, "--labels", str(tmp_path / "nope.csv")], capfd)
+    labels = tmp_path / "labels.csv"
+    labels.write_text("file,label\nnope.jpg,fist\n", encoding="utf-8")
+    assert "nope.jpg: no such image (1 of 1 missing)" in refused(["gestures", "eval", str(labels), "--png",
+                                                                   str(tmp_path / "c.png")], capfd)  # fmt: skip
+    assert not (tmp_path / "c.png").exists()

@@ -23,12 +23,11 @@ def _sim_seed(uri: str) -> int | None:
     _, _, rest = uri.partition(":")
     if not rest:
         return None
-    try:
-        return int(rest)
-    except ValueError:
+    if not rest.strip().isdigit():  # numpy's generators take no negative seed
         raise BackendError(
-            BackendResult.BAD_URI, "open_backend()", f"{uri!r}: the seed must be an integer", "e.g. sim or sim:7"
-        ) from None
+            BackendResult.BAD_URI, "open_backend()", f"{uri!r}: the seed must be an integer, 0 or more", "e.g. sim or sim:7"
+        )
+    return int(rest)
 
 
 def _open_sim(uri: str, profile: Profile, clock: Clock) -> Backend:

@@ -17,7 +17,7 @@ import numpy as np
 
 from controller.backends.registry import open_backend
 from controller.clock import Clock, FakeClock, MonotonicClock
-from controller.errors import UsageError, check_outputs
+from controller.errors import UsageError, check_outputs, check_writable
 from controller.flight.daemon import RunSummary, StatusLine, TickObserver, run_daemon
 from controller.flight.flight_score import FlightScore
 from controller.flight.outcome import summary_on_every_path
@@ -247,6 +247,7 @@ def fly_command(
         )  # fmt: skip
         if log_dir is not None:
             refuse_earlier_log(log_dir)
+        check_writable({"--plot": plot_png, "--error-plot": error_png, "--report": report})  # not after the flight
         figures, _ = run_fly(plan, profile, backend_uri, controller, plot_png, error_png, report, log_dir,
                              plan_name=str(plan_path), interrupts=interrupts, summary=summary)  # fmt: skip
         flown.append(figures)

@@ -114,6 +114,8 @@ def record(
     pose = parse_label(label)
     if every < 1:
         raise UsageError("--every must be at least 1")
+    if max_rows is not None and max_rows < 1:
+        raise UsageError(f"--max-rows must be at least 1, got {max_rows}", "leave it out to keep a row of every frame")
     frames = 0
     with RowWriter(out) as writer, native_stderr_silenced():
         for frame in landmark_frames(sources, profile, landmarker_model, progress=progress):
@@ -204,7 +206,7 @@ def _checked_labels(items: list[tuple[Path, str]], where: str) -> LabelledImages
 def _read_labels_csv(file: Path, root: Path) -> list[tuple[Path, str]]:
     """(image, label) rows of a CSV with a ``file`` (or ``filename``) and a ``label`` column; paths from ``root``."""
     if not file.is_file():
-        raise UsageError(f"{file}: no such labels file")
+        raise UsageError(f"{file}: no such labels file", "give a CSV with columns file,label")
     try:
         text = file.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -262,7 +264,11 @@ def eval_images(
     """
     missing = [path for path, _ in labelled.items if not path.is_file()]
     if missing:
-        raise UsageError(f"{missing[0]}: no such image ({len(missing)} of {len(labelled)} missing)")
+        raise UsageError(
+            f"{missing[0]}: no such image ({len(missing)} of {len(labelled)} missing)",
+            "a labels CSV names each file from the image folder (from its own folder when given alone): fix or "
+            "drop those rows",
+        )
     truth, predicted, items = [], [], []
     with native_stderr_silenced():
         frames = landmark_frames([f"images:{path}" for path, _ in labelled.items], profile, landmarker_model)

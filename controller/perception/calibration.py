@@ -6,12 +6,14 @@ The board size counts inner corners (where four squares meet), columns x rows, a
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from controller.errors import UsageError
 from controller.perception.camera import CameraModel
+from controller.perception.quiet import native_stderr_silenced
 from controller.perception.sources import open_source, parse_source
 
 MIN_VIEWS = 5
@@ -64,8 +66,11 @@ def calibrate(
     """
     import cv2
 
-    if columns < 2 or rows < 2 or square_m <= 0:
-        raise UsageError("the board needs at least 2x2 inner corners and a positive square size")
+    if columns < 2 or rows < 2 or not (math.isfinite(square_m) and square_m > 0):  # nan is no size either
+        raise UsageError(
+            "the board needs at least 2x2 inner corners and a positive square size",
+            "--board counts inner corners (e.g. 9x6), --square-mm is the side of one square (e.g. 25)",
+        )
     spec = parse_source(source_spec)
     if spec.kind not in ("video", "images"):
         raise UsageError(f"{source_spec}: calibrate reads a video or a folder of images", "e.g. chessboard.mp4")
@@ -73,7 +78,7 @@ def calibrate(
     size: tuple[int, int] | None = None
     frames_read = 0
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 1e-3)
-    with open_source(spec) as source:
+    with native_stderr_silenced(), open_source(spec) as source:  # FFmpeg's own words on a damaged file: ours say it
         for frame in source:
             frames_read += 1
             gray = cv2.cvtColor(frame.image_bgr, cv2.COLOR_BGR2GRAY)

@@ -89,7 +89,7 @@ def resolve_model_path(model_path: str | None) -> Path:
     Raises HandpilotError saying how to fix it when the bundle is missing or corrupt.
     """
     if model_path:
-        path, origin = Path(model_path).expanduser(), "--model / perception.model_path"
+        path, origin = Path(model_path).expanduser(), "the command line or perception.model_path"
     elif os.environ.get(MODEL_ENV_VAR):
         path, origin = Path(os.environ[MODEL_ENV_VAR]).expanduser(), f"${MODEL_ENV_VAR}"
     else:

@@ -205,7 +205,13 @@ def write_run_report(
     log: Path, out_html: Path | None = None, *, profile_path: str | None = None, summary: dict[str, Any] | None = None
 ) -> Path:
     """Write the report of the run logged at ``log`` (a folder or a .jsonl); returns where it went."""
-    log_file = flight_log_file(log) if not Path(log).is_dir() else Path(log) / FLIGHT_LOG_NAME
+    given = Path(log)
+    if given.is_file():  # the log whatever its name: one not named .jsonl is not looked for inside itself
+        log_file = given
+    elif given.is_dir():
+        log_file = given / FLIGHT_LOG_NAME
+    else:
+        log_file = flight_log_file(given)
     records = read_flight_log(log_file)
     if not records:
         raise UsageError(
