@@ -94,11 +94,12 @@ class FlightStateMachine(StateMachine):
 
     def __init__(self) -> None:
         self.history: list[Transition] = []
-        # ``_library_state_id``: the state the library's own copy was last brought to ("" while it places itself).
-        self._state_id = self._library_state_id = ""
+        # ``state_id``: the current state, written by ``fire`` only (a plain attribute: the tick reads it three
+        # times); ``_library_state_id``: the state the library's own copy was last brought to ("" while it places itself).
+        self.state_id = self._library_state_id = ""
         super().__init__()
         (initial,) = StateMachine.configuration.fget(self)  # type: ignore[attr-defined]
-        self._state_id = self._library_state_id = str(initial.id)
+        self.state_id = self._library_state_id = str(initial.id)
 
     @property
     def configuration(self) -> Any:
@@ -107,9 +108,9 @@ class FlightStateMachine(StateMachine):
         ``fire`` leaves the library's copy behind: writing it costs only a few microseconds when the
         library's code is warm, but about 0.5 ms on a cold transition tick, and only readers need it.
         """
-        if self._library_state_id != self._state_id:
-            StateMachine.current_state_value.fset(self, self._state_id)  # type: ignore[attr-defined]
-            self._library_state_id = self._state_id
+        if self._library_state_id != self.state_id:
+            StateMachine.current_state_value.fset(self, self.state_id)  # type: ignore[attr-defined]
+            self._library_state_id = self.state_id
         return StateMachine.configuration.fget(self)  # type: ignore[attr-defined]
 
     @configuration.setter
@@ -140,12 +141,8 @@ class FlightStateMachine(StateMachine):
         return facts.flight_allowed
 
     @property
-    def state_id(self) -> str:
-        return self._state_id
-
-    @property
     def traits(self) -> StateTraits:
-        return STATE_TRAITS[self._state_id]
+        return STATE_TRAITS[self.state_id]
 
     def fire(self, event: str, cause: str, facts: Facts | None = None) -> Transition:
         """Take ``event``'s transition from here (strict: ``TransitionNotAllowed`` when it has none) and return it.
@@ -155,19 +152,19 @@ class FlightStateMachine(StateMachine):
         the tick that takes it (tests/test_states.py checks the two agree on every state, event and facts).
         """
         facts = facts or NO_FACTS
-        for way in WAYS.get((self._state_id, event), ()):
+        for way in WAYS.get((self.state_id, event), ()):
             if all(getattr(self, guard)(facts) for guard in way.guards):
                 break
         else:
             raise TransitionNotAllowed(getattr(type(self), event, None), self.configuration)
-        transition = Transition(event=event, source=self._state_id, target=way.target, cause=cause)
-        self._state_id = way.target  # the library's own copy follows when read (``configuration``)
+        transition = Transition(event=event, source=self.state_id, target=way.target, cause=cause)
+        self.state_id = way.target  # the library's own copy follows when read (``configuration``)
         self.history.append(transition)
         return transition
 
     def can(self, event: str) -> bool:
         """Whether ``event`` has a transition from the current state (guards not evaluated)."""
-        return (self._state_id, event) in WAYS
+        return (self.state_id, event) in WAYS
 
 
 @dataclass(frozen=True, slots=True)

@@ -57,7 +57,7 @@ def test_that_a_callback_or_a_transition_the_table_would_ignore_is_refused() -> 
 def _at(state: str) -> FlightStateMachine:
     m = FlightStateMachine()
     m.current_state_value = state
-    m._state_id = m._library_state_id = state
+    m.state_id = m._library_state_id = state
     return m
 
 

@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from controller.backends.base import Backend
 from controller.backends.errors import BackendError, BackendResult
 from controller.backends.tello_units import rc_from_setpoint, setpoint_from_rc, telemetry_from_state
 from controller.clock import Clock
-from controller.messages import FlightPhase, FloatArray, Telemetry, VelocitySetpoint
+from controller.messages import FlightPhase, FloatArray, Telemetry, Vector3, VelocitySetpoint
 from controller.profile import SimProfile
 from controller.sim.tello_physics import TelloPhysics
 
@@ -123,15 +125,16 @@ class SimBackend(Backend):
     def phase(self) -> FlightPhase:
         return self.physics.phase if self._connected else FlightPhase.DISCONNECTED
 
-    def truth(self) -> tuple[FloatArray, FloatArray]:
-        """The true position and velocity now, both at one instant (the daemon keeps them with each tick)."""
+    def truth(self) -> tuple[Vector3, Vector3]:
+        """The true position and velocity now, both at one instant, as plain floats (the daemon keeps them with
+        each tick)."""
         self._now()
-        return self.physics.position_m, self.physics.velocity_mps
+        return self.physics.truth()
 
     @property
     def truth_position_m(self) -> FloatArray:
-        return self.truth()[0]
+        return np.array(self.truth()[0])
 
     @property
     def truth_velocity_mps(self) -> FloatArray:
-        return self.truth()[1]
+        return np.array(self.truth()[1])

@@ -19,31 +19,63 @@ from controller.scheduling import set_realtime_priority, started
 
 P = ParamSpec("P")
 T = TypeVar("T")
-_Job = tuple[Future[Any], Callable[..., Any], tuple[Any, ...], dict[str, Any]]
+_Job = tuple[Future[Any] | None, Callable[..., Any], tuple[Any, ...], dict[str, Any]]  # no future: ``post``ed
 
 
 class AfterTick(Executor):
-    """Queues jobs during a tick; ``end_tick`` runs them, in the order queued, on ``worker``."""
+    """Queues jobs during a tick; ``end_tick`` runs them, in the order queued, on ``worker``.
+
+    ``submit`` gives each job its Future; ``post`` queues one whose result no one reads without it (a Future
+    costs the tick a handful of calls: its lock and condition), and a posted job's failure is raised on the
+    loop by the next ``end_tick``, as it would have been on the tick itself.
+    """
 
     def __init__(self, worker: Executor) -> None:
         self._worker = worker
         self._queued: list[_Job] = []
         self._last: Future[None] | None = None
+        self._failure: BaseException | None = None  # the first posted job's failure, not yet raised
 
     def submit(self, fn: Callable[P, T], /, *args: P.args, **kwargs: P.kwargs) -> Future[T]:
         future: Future[T] = Future()
         self._queued.append((future, fn, args, kwargs))
         return future
 
+    def post(self, fn: Callable[..., object], /, *args: Any) -> None:
+        """Queue ``fn(*args)``, whose result no one reads (see the class docstring)."""
+        self._queued.append((None, fn, args, {}))
+
     def end_tick(self) -> None:
-        """The tick is over: hand everything it queued to the worker."""
+        """The tick is over: hand everything it queued to the worker (first raising a posted job's failure)."""
+        if self._failure is not None:
+            failure, self._failure = self._failure, None
+            raise failure
+        self._hand_over()
+
+    def _hand_over(self) -> None:
         if self._queued:
             jobs, self._queued = self._queued, []
-            self._last = self._worker.submit(_run_in_order, jobs)
+            self._last = self._worker.submit(self._run_in_order, jobs)
+
+    def _run_in_order(self, jobs: list[_Job]) -> None:
+        """On the worker: each job in turn; a failure fails its own future (a posted job's is kept for the loop)."""
+        for future, fn, args, kwargs in jobs:
+            if future is None:
+                try:
+                    fn(*args)
+                except BaseException as exc:
+                    self._failure = self._failure or exc
+                continue
+            if not future.set_running_or_notify_cancel():
+                continue
+            try:
+                future.set_result(fn(*args, **kwargs))
+            except BaseException as exc:  # the job's own future carries it to whoever asked
+                future.set_exception(exc)
 
     def drain(self, timeout_s: float) -> None:
         """Hand over what is queued and wait until every job handed over has run."""
-        self.end_tick()
+        self._hand_over()
         if self._last is not None:
             self._last.result(timeout=timeout_s)
 
@@ -77,16 +109,6 @@ def collect_garbage_due() -> None:
         gc.collect(1)
     elif young >= young_limit:
         gc.collect(0)
-
-
-def _run_in_order(jobs: list[_Job]) -> None:
-    for future, fn, args, kwargs in jobs:
-        if not future.set_running_or_notify_cancel():
-            continue
-        try:
-            future.set_result(fn(*args, **kwargs))
-        except BaseException as exc:  # the job's own future carries it to whoever asked
-            future.set_exception(exc)
 
 
 def off_tick_worker(loop_priority: int) -> ThreadPoolExecutor:

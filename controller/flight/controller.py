@@ -41,7 +41,7 @@ from controller.messages import (
     as_vector3,
 )
 from controller.planning.estimator import PositionEstimator, flight_estimator, prior_model
-from controller.planning.identifier import PlantIdentifier, PlantModel, with_identification_hop
+from controller.planning.identifier import PlantIdentifier, PlantModel, Worker, with_identification_hop
 from controller.planning.planner import make_plan
 from controller.planning.tracker import Tracker, make_tracker
 from controller.profile import Profile
@@ -202,7 +202,7 @@ class FlightController:
         *,
         saved_plan: FlightPlan | None = None,
         planner: Executor | None = None,
-        identification: Executor | None = None,
+        identification: Worker | None = None,
         tracker_kind: str | None = None,
     ) -> None:
         self.profile = profile
@@ -250,8 +250,12 @@ class FlightController:
         source_finished: bool = False,
     ) -> TickOutput:
         reading = self.gestures.update(now_s, hand)
-        estimate = self._estimate(now_s, telemetry)
-        estimator = self.estimator  # the one ``estimate`` is of
+        estimator = self.estimator  # the one position estimate: it starts at the first telemetry, on the ground
+        if estimator is None and telemetry is not None:
+            estimator = self.estimator = flight_estimator(
+                self.profile, np.array([0.0, 0.0, telemetry.height_m]), now_s, self.identifier
+            )
+        estimate = None if estimator is None else estimator.observe(now_s, telemetry)  # updated to ``now_s``
         run = self._run
         if telemetry is not None and not (run.took_off and run.rose_since_takeoff) and telemetry.off_the_ground:
             run.took_off = run.rose_since_takeoff = True
@@ -293,8 +297,9 @@ class FlightController:
             self._run.land_owed = False
         state = self.machine.state_id  # where this tick's work left the machine
         on_ground = self.on_ground(now_s, telemetry)
-        finished = self._finished(state, on_ground, source_finished, interrupts)
-        tracking = self._tracking(state)
+        finished = state == IDLE and self._finished(on_ground, source_finished, interrupts)
+        tracking = self._flight if state == EXECUTING else None  # the flight, while its tracker flies the plan
+        tracking = None if tracking is None or tracking.tracker is None else tracking
         if (None if tracking is None else tracking.tracker) is not tracker:  # this tick started or ended the tracking
             tracker = None if tracking is None else tracking.tracker
             reference_m = None if tracker is None else tracker.reference_m(now_s)
@@ -304,7 +309,7 @@ class FlightController:
             reading=reading,
             command=command,
             verdict=verdict,
-            transitions=self._take_transitions(),
+            transitions=self._take_transitions() if len(self.machine.history) > self._transitions_reported else (),
             # The tick's estimate, unless the tick made a new estimator (a takeoff): nothing else moves it in between.
             estimate_m=estimate
             if self.estimator is estimator or self.estimator is None
@@ -312,8 +317,8 @@ class FlightController:
             reference_m=reference_m,
             plan_elapsed_s=None if tracking is None else now_s - tracking.started_s,
             frame_age_s=None if hand is None else now_s - hand.frame.t_s,
-            messages=self._take_messages(),
-            identified=self.identified,
+            messages=self._take_messages() if self._run.messages else (),
+            identified=self.identifier.model if self._run.tracked else None,  # ``identified``, without its call
             finished=finished,
             exit_reason=self._run.ended_by if finished else "",
             on_ground=on_ground,
@@ -328,24 +333,7 @@ class FlightController:
         else:
             return
         if self.estimator is not None:
-            self.estimator.command_sent(now_s, self._sent_mps)
-
-    def _estimate(self, now_s: float, telemetry: Telemetry | None) -> Vector3 | None:
-        """The one position estimate, updated to ``now_s``; it starts at the first telemetry, on the ground."""
-        if self.estimator is None:
-            if telemetry is None:
-                return None
-            self.estimator = flight_estimator(
-                self.profile, np.array([0.0, 0.0, telemetry.height_m]), now_s, self.identifier
-            )
-        return self.estimator.observe(now_s, telemetry)
-
-    def _tracking(self, state: str) -> _Flight | None:
-        """The flight, while its tracker flies the plan (``state``: the machine's now)."""
-        flight = self._flight
-        if flight is None or flight.tracker is None or state != EXECUTING:
-            return None
-        return flight
+            self.estimator.propagate(now_s, self._sent_mps)  # the model flies it from one delay on
 
     @property
     def identified(self) -> PlantModel | None:
@@ -362,15 +350,15 @@ class FlightController:
         return self._run.took_off
 
     def _take_transitions(self) -> tuple[Transition, ...]:
-        """The transitions taken since the last tick's output (between ticks too: a backend failure)."""
+        """The transitions taken since the last tick's output (between ticks too: a backend failure); the tick
+        calls it when there are some."""
         taken = tuple(self.machine.history[self._transitions_reported :])
         self._transitions_reported = len(self.machine.history)
         return taken
 
     def _take_messages(self) -> tuple[str, ...]:
-        """What to tell the user this tick, including what happened since the last one."""
-        if not self._run.messages:
-            return ()
+        """What to tell the user this tick, including what happened since the last one (the tick calls it when
+        there is something)."""
         messages = tuple(self._run.messages)
         self._run.messages.clear()
         return messages
@@ -700,10 +688,10 @@ class FlightController:
             return True
         return self.machine.state_id == IDLE and not self.supervisor.fresh(now_s, telemetry)
 
-    def _finished(self, state: str, on_ground: bool, source_finished: bool, interrupts: int) -> bool:
-        """The run is over (``state``: the machine's now; ``on_ground``: ``on_ground`` now): landed, or never
-        flew, with nothing left to do."""
-        if state != IDLE or self._saved_plan is not None or not on_ground:
+    def _finished(self, on_ground: bool, source_finished: bool, interrupts: int) -> bool:
+        """In idle, the run is over (``on_ground``: ``on_ground`` now): landed, or never flew, with nothing left
+        to do."""
+        if self._saved_plan is not None or not on_ground:
             return False
         if self._run.ended_by == "failsafe" and self._takeoff_never_rose():
             self._run.ended_by = TAKEOFF_REFUSED

@@ -18,7 +18,7 @@ import math
 import sys
 import threading
 from collections.abc import Callable
-from concurrent.futures import Executor, Future, ThreadPoolExecutor
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, TextIO
@@ -42,7 +42,7 @@ from controller.flight.flight_score import FlightScore, FlownPath, TrackingRecor
 from controller.flight.signals import InterruptCounter
 from controller.flight.ticker import Tick, Ticker, TickStats
 from controller.flight.watchdog import LoopWatchdog, TickStall
-from controller.messages import FlightPhase, FlightPlan, FloatArray, HandReading, Telemetry, VelocitySetpoint
+from controller.messages import FlightPhase, FlightPlan, FloatArray, HandReading, Telemetry, Vector3, VelocitySetpoint
 from controller.perception.camera import CameraModel
 from controller.perception.feed import HandFeed
 from controller.perception.recording import RecordingWriter, recording_file
@@ -379,11 +379,12 @@ def run_daemon(
                         now_s, hand, telemetry, interrupts=counter.count, source_finished=source_finished
                     )
                     sent: VelocitySetpoint | None = None
-                    try:
-                        sent = execute(backend, out.command)
-                    except HandpilotError as exc:
-                        controller.backend_failed(out.command.action, exc)  # reported with the next tick
-                    controller.command_sent(now_s, out.command, sent)
+                    if out.command.action is not Action.NONE:  # (most ticks on the ground send nothing)
+                        try:
+                            sent = execute(backend, out.command)
+                        except HandpilotError as exc:
+                            controller.backend_failed(out.command.action, exc)  # reported with the next tick
+                        controller.command_sent(now_s, out.command, sent)
                     if out.command.action is Action.EMERGENCY and not summary.emergency_stop:
                         summary.emergency_stop = True
                         summary.emergency_height_m = None if telemetry is None else round(telemetry.height_m, 3)
@@ -395,9 +396,10 @@ def run_daemon(
                     if out.transitions:
                         visited.extend(t.target for t in out.transitions if t.target not in visited)
                     books.keep(_TickFacts(out, tick, telemetry, sent, hand, controller.plan, source_finished))
-                    status.show(out, telemetry, 1.0 / ticker.period_s)
+                    if out.messages or status.enabled:  # (else the status line has nothing to do)
+                        status.show(out, telemetry, 1.0 / ticker.period_s)
                     if off_tick is not None:
-                        off_tick.submit(collect_garbage_due)
+                        off_tick.post(collect_garbage_due)
                         off_tick.end_tick()
                     summary.ticks += 1
                     if out.finished:
@@ -491,20 +493,23 @@ class _TickFacts:
     source_finished: bool
 
 
+Truth = FloatArray | Vector3  # a backend's true position or velocity: the simulator's plain floats, ROS's arrays
+
+
 class _TickBooks:
     """What each tick leaves on record: its tracking sample, its frame's age, its flight-log line and the
     live view's update, kept on ``worker`` in tick order once the tick is over (at once without one).
 
-    A job that failed there (the log's disk full) is raised on the next tick, as it would have been on
-    the tick itself.
+    A job that failed there (the log's disk full) is raised on the loop as the next tick ends (``AfterTick.post``),
+    as it would have been on the tick itself.
     """
 
     def __init__(
         self,
         log: FlightLogWriter | None,
         observer: TickObserver | None,
-        worker: Executor | None,
-        read_truth: Callable[[], tuple[FloatArray, FloatArray] | None] | None,
+        worker: AfterTick | None,
+        read_truth: Callable[[], tuple[Truth, Truth] | None] | None,
     ) -> None:
         self.tracking = TrackingRecorder()
         self._read_truth = read_truth  # the backend's truth, position and velocity at one instant (None: a real drone)
@@ -512,13 +517,10 @@ class _TickBooks:
         self._log = log
         self._observer = observer
         self._worker = worker
-        self._error: BaseException | None = None
 
     def keep(self, facts: _TickFacts) -> None:
         """Keep this tick's facts, with the backend's truth (a simulator's, for evaluation only; None for a real
         drone) read now, and only when something keeps it: the tracking sample, the log's line, the view."""
-        if self._error is not None:
-            raise self._error
         tracking = facts.out.plan_elapsed_s is not None
         keeps_truth = tracking or self._log is not None or self._observer is not None
         pair = self._read_truth() if keeps_truth and self._read_truth is not None else None  # one instant
@@ -527,9 +529,9 @@ class _TickBooks:
         if self._worker is None:
             self._keep(facts, truth, truth_velocity)
         else:
-            self._worker.submit(self._keep, facts, truth, truth_velocity).add_done_callback(self._hold_error)
+            self._worker.post(self._keep, facts, truth, truth_velocity)
 
-    def _keep(self, facts: _TickFacts, truth: FloatArray | None, truth_velocity: FloatArray | None) -> None:
+    def _keep(self, facts: _TickFacts, truth: Truth | None, truth_velocity: Truth | None) -> None:
         out = facts.out
         if out.plan_elapsed_s is not None:  # a plan is being tracked: its row
             self.tracking.add(out.plan_elapsed_s, out.reference_m, truth, truth_velocity, out.estimate_m, facts.sent)
@@ -542,10 +544,6 @@ class _TickBooks:
             self._log.write(record)
         if self._observer is not None:
             self._observer.offer(record, facts.hand, facts.plan)
-
-    def _hold_error(self, done: Future[None]) -> None:
-        if not done.cancelled() and done.exception() is not None and self._error is None:
-            self._error = done.exception()
 
 
 def _record_new_frames(

@@ -107,7 +107,7 @@ class TrackingRecorder:
     """Collects one row per tick while a plan is tracked (the truth is NaN on a drone that cannot give it).
 
     A row keeps the tick's values as they came (each tick's are its own: tuples, and the backend's fresh truth
-    arrays); ``path`` makes the arrays, once, for the whole flight.
+    arrays or floats); ``path`` makes the arrays, once, for the whole flight.
     """
 
     def __init__(self) -> None:
@@ -117,8 +117,8 @@ class TrackingRecorder:
         self,
         plan_elapsed_s: float | None,
         reference_m: Vector3 | None,
-        truth_m: FloatArray | None,
-        truth_velocity_mps: FloatArray | None,
+        truth_m: FloatArray | Vector3 | None,
+        truth_velocity_mps: FloatArray | Vector3 | None,
         estimate_m: Vector3 | None,
         sent: VelocitySetpoint | None,
     ) -> None:

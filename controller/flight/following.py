@@ -46,6 +46,7 @@ Response = Callable[[float], Vector3]  # the velocity the commands sent should p
 LINK_MEMORY_S = 2.0  # a gap in the state stream widens the judged response for this long (telemetry time)
 LATE_STEP_S = 0.05  # the response is read this often across the late span (a first-order lag between)
 REGULAR_GAPS = 20  # the state stream's usual period: the median of this many recent gaps
+_NO_SUMS = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,6 +76,7 @@ class FollowingGuard:
         # the link's included, do not read as a wrong sign
         self._nearest_response: tuple[float, ...] | None = None
         self._samples: deque[_Sample] = deque()
+        self._sums = _NO_SUMS  # per axis, over the window's samples: expected^2, measured^2, expected x measured
         self._last_telemetry_s: float | None = None
         self._wrong_sign_reason: str | None = None  # the verdict on the window as it is (None: not judged)
 
@@ -85,6 +87,7 @@ class FollowingGuard:
         self._reason = ""
         self._wrong_sign_reason = None
         self._samples.clear()
+        self._sums = _NO_SUMS
         self._gaps_s.clear()
         self._late.clear()
 
@@ -146,6 +149,7 @@ class FollowingGuard:
         if commanded_mps is None:
             self._still_since_s = None
             self._samples.clear()
+            self._sums = _NO_SUMS
             self._wrong_sign_reason = None
             return ""
         commanded = commanded_mps
@@ -191,12 +195,7 @@ class FollowingGuard:
         self._judged_s = t_s
         late_s = max(late for _, late in self._late) if self._late else 0.0
         low, high = _span(response, t_s, late_s)
-        (near_x, beyond_x), (near_y, beyond_y), (near_z, beyond_z) = (
-            _against_span(reported[0], low[0], high[0]),
-            _against_span(reported[1], low[1], high[1]),
-            _against_span(reported[2], low[2], high[2]),
-        )
-        self._nearest_response = (near_x, near_y, near_z)
+        self._nearest_response, (beyond_x, beyond_y, beyond_z) = _against_span(reported, low, high)
         # the first axis furthest beyond, as beyond.index(max(beyond)) would find it
         axis, worst = 0, beyond_x
         if beyond_y > worst:
@@ -230,16 +229,21 @@ class FollowingGuard:
     def _wrong_sign(
         self, now_s: float, telemetry: Telemetry, commanded: tuple[float, ...], measured: tuple[float, ...]
     ) -> str:
-        """Anti-correlated commanded and measured velocity on a commanded axis, over the window."""
+        """Anti-correlated commanded and measured velocity on a commanded axis, over the window.
+
+        The window's sums are kept as samples come and go (``_tally``), not summed again each tick; the rms
+        thresholds are compared squared (the same test, without a square root per axis)."""
         s = self.safety
         changed = False
         if telemetry.t_s != self._last_telemetry_s:  # one sample per state packet, not per tick
             self._last_telemetry_s = telemetry.t_s
             expected = commanded if self._nearest_response is None else self._nearest_response
-            self._samples.append(_Sample(now_s, expected, measured))
+            sample = _Sample(now_s, expected, measured)
+            self._samples.append(sample)
+            self._tally(sample, 1.0)
             changed = True
         while self._samples and now_s - self._samples[0].t_s > s.following_window_s:
-            self._samples.popleft()
+            self._tally(self._samples.popleft(), -1.0)
             changed = True
         count = len(self._samples)
         if count < 5 or now_s - self._samples[0].t_s < 0.8 * s.following_window_s:
@@ -248,18 +252,14 @@ class FollowingGuard:
         if not changed and self._wrong_sign_reason is not None:
             return self._wrong_sign_reason  # the same window: the same verdict (and no work on this tick)
         reason = ""
-        for axis, name in enumerate(AXES):
-            cc = mm = cm = 0.0
-            for sample in self._samples:
-                c, m = sample.expected_mps[axis], sample.measured_mps[axis]
-                cc, mm, cm = cc + c * c, mm + m * m, cm + c * m
-            c_rms = math.sqrt(cc / count)
-            if c_rms < s.following_min_command_mps:
+        min_command_ms, min_measured_ms = s.following_min_command_mps**2, s.following_min_measured_mps**2
+        for (cc, mm, cm), name in zip(self._sums, AXES, strict=True):
+            c_ms, m_ms = cc / count, mm / count  # mean squares
+            if c_ms < min_command_ms:
                 continue  # not really commanded: nothing to judge on this axis
-            m_rms = math.sqrt(mm / count)
-            if m_rms < s.following_min_measured_mps:
+            if m_ms < min_measured_ms:
                 continue  # not measured moving: nothing to judge either
-            correlation = (cm / count) / (c_rms * m_rms)
+            correlation = (cm / count) / math.sqrt(c_ms * m_ms)
             if correlation <= s.following_anticorrelation:
                 reason = (
                     f"measured {name} velocity opposes the command (correlation {correlation:.2f} over "
@@ -268,6 +268,16 @@ class FollowingGuard:
                 break
         self._wrong_sign_reason = reason
         return reason
+
+    def _tally(self, sample: _Sample, sign: float) -> None:
+        """Add (``sign`` 1) or take out (-1) one sample's products from the window's sums, per axis."""
+        (c_x, c_y, c_z), (m_x, m_y, m_z) = sample.expected_mps, sample.measured_mps
+        (cc_x, mm_x, cm_x), (cc_y, mm_y, cm_y), (cc_z, mm_z, cm_z) = self._sums
+        self._sums = (
+            (cc_x + sign * c_x * c_x, mm_x + sign * m_x * m_x, cm_x + sign * c_x * m_x),
+            (cc_y + sign * c_y * c_y, mm_y + sign * m_y * m_y, cm_y + sign * c_y * m_y),
+            (cc_z + sign * c_z * c_z, mm_z + sign * m_z * m_z, cm_z + sign * c_z * m_z),
+        )
 
 
 def _span(response: Response, t_s: float, late_s: float) -> tuple[Vector3, Vector3]:
@@ -283,12 +293,16 @@ def _span(response: Response, t_s: float, late_s: float) -> tuple[Vector3, Vecto
     return (low[0], low[1], low[2]), (high[0], high[1], high[2])
 
 
-def _against_span(reported: float, low: float, high: float) -> tuple[float, float]:
-    """The response in [low, high] nearest ``reported``, and how far the span lies beyond the report's cell
-    (0 where they meet): ``min(max(reported, low), high)`` and ``max(low - (reported + half a cell), (reported -
-    half a cell) - high, 0.0)`` by comparisons that pick as min() and max() pick (the same values)."""
-    nearest = low if low > reported else reported
-    nearest = high if high < nearest else nearest
-    below, above = low - (reported + HALF_CELL_MPS), (reported - HALF_CELL_MPS) - high
-    beyond = above if above > below else below
-    return nearest, 0.0 if beyond < 0.0 else beyond
+def _against_span(reported: Vector3, low: Vector3, high: Vector3) -> tuple[Vector3, Vector3]:
+    """Per axis, the response in [low, high] nearest ``reported``, and how far the span lies beyond the report's
+    cell (0 where they meet): ``min(max(reported, low), high)`` and ``max(low - (reported + half a cell),
+    (reported - half a cell) - high, 0.0)`` by comparisons that pick as min() and max() pick (the same values)."""
+    nearest, beyond = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    for axis in range(3):
+        value, bottom, top = reported[axis], low[axis], high[axis]
+        near = bottom if bottom > value else value
+        nearest[axis] = top if top < near else near
+        below, above = bottom - (value + HALF_CELL_MPS), (value - HALF_CELL_MPS) - top
+        far = above if above > below else below
+        beyond[axis] = 0.0 if far < 0.0 else far
+    return (nearest[0], nearest[1], nearest[2]), (beyond[0], beyond[1], beyond[2])

@@ -390,11 +390,12 @@ class SafetySupervisor:
         if telemetry is None:
             found.append(self._finding(Guard.NO_TELEMETRY, "no telemetry while airborne"))
         else:
-            age_s = now_s - telemetry.t_s
-            if not is_fresh(telemetry, now_s, s.telemetry_land_after_s):
-                found.append(self._finding(Guard.LINK_LOST, f"telemetry lost for {age_s:.1f} s"))
-            elif not fresh:
-                found.append(self._finding(Guard.LINK_STALE, f"telemetry stale for {age_s * 1e3:.0f} ms"))
+            if not fresh:  # (fresh is never lost: the profile keeps the timeout below telemetry_land_after_s)
+                age_s = now_s - telemetry.t_s
+                if not is_fresh(telemetry, now_s, s.telemetry_land_after_s):
+                    found.append(self._finding(Guard.LINK_LOST, f"telemetry lost for {age_s:.1f} s"))
+                else:
+                    found.append(self._finding(Guard.LINK_STALE, f"telemetry stale for {age_s * 1e3:.0f} ms"))
             if telemetry.battery_pct < s.battery_land_pct:
                 found.append(
                     self._finding(
@@ -492,15 +493,16 @@ class SafetySupervisor:
         return self._breach_m(*as_vector3(position_m))
 
     def _breach_m(self, x: float, y: float, z: float) -> float:
-        """``geofence_breach_m`` of plain floats, with comparisons for max(d, 0.0) (the same value): it runs twice
-        a tick, where calls are the cost."""
+        """``geofence_breach_m`` of plain floats, with comparisons for max(d, 0.0) (the same value), and no hypot
+        inside the walls (it would give 0.0 there): it runs twice a tick, where calls are the cost."""
         (low_x, low_y, _), (high_x, high_y, high_z) = self._walls_m
         below_x, above_x, below_y, above_y, above_z = low_x - x, x - high_x, low_y - y, y - high_y, z - high_z
-        return math.hypot(
-            (0.0 if below_x < 0.0 else below_x) + (0.0 if above_x < 0.0 else above_x),
-            (0.0 if below_y < 0.0 else below_y) + (0.0 if above_y < 0.0 else above_y),
-            0.0 if above_z < 0.0 else above_z,
-        )
+        out_x = (0.0 if below_x < 0.0 else below_x) + (0.0 if above_x < 0.0 else above_x)
+        out_y = (0.0 if below_y < 0.0 else below_y) + (0.0 if above_y < 0.0 else above_y)
+        out_z = 0.0 if above_z < 0.0 else above_z
+        if out_x == 0.0 and out_y == 0.0 and out_z == 0.0:
+            return 0.0
+        return math.hypot(out_x, out_y, out_z)
 
 
 def failsafe_table() -> str:

@@ -73,9 +73,9 @@ class GestureReader:
         if lost:
             self._estimate = None
             self._handedness = None
-        before = self.held_pose
+        before = Pose.NONE if self._held is None else self._held.pose  # ``held_pose``, read without its call
         self._advance(t_s, self._estimate if fresh else None, lost)
-        held = self.held_pose
+        held = Pose.NONE if self._held is None else self._held.pose
         command = self.gestures.command_map.get(held)
         started = command is not None and held != before
         estimate = self._estimate

@@ -45,7 +45,7 @@ class PositionEstimator:
     """Position from sent commands through the identified drone model, corrected by telemetry.
 
     The controller keeps one for the whole flight, from the takeoff point (the drone frame's origin):
-    ``observe`` each tick with the newest telemetry, ``command_sent`` with what the backend really sent.
+    ``observe`` each tick with the newest telemetry, ``propagate`` with what the backend really sent.
 
     x, y: position = start + gain * (displacement of the unit-gain model) + (the drift filter's offset).
     The unit-gain displacement is the integral of the commands flown so far less time
@@ -76,7 +76,7 @@ class PositionEstimator:
         height_weight: float = 0.3,
     ) -> None:
         self.identifier = identifier
-        self._model = identifier.model
+        self.model = identifier.model  # the drone model in use this tick (the identifier's, bounded and rate-limited)
         self._start_m = as_vector3(start_m)
         self._t_s = t_s
         # Command history (at rest before the first): start times, values, the integral of the commands
@@ -105,29 +105,28 @@ class PositionEstimator:
         self._worker = identifier.worker
         self._last_reading = (-math.inf, 0.0, 0.0)  # the last report read: time, response right and forward
 
-    @property
-    def model(self) -> PlantModel:
-        """The drone model in use this tick (the identifier's, bounded and rate-limited)."""
-        return self._model
-
     def _refresh_model(self) -> None:
-        """Take up the identifier's latest model; a new time constant re-lags the recent commands."""
-        model = self.identifier.model
-        if model is self._model or model == self._model:  # mostly the same object: no field compared
-            return
-        if model.time_constant_s != self._model.time_constant_s:
-            oldest_flown_s = self._t_s - max(model.delay_s, self._model.delay_s) - RELAGGED_S
-            first = max(bisect.bisect_left(self._sent_s, oldest_flown_s), 1)
+        """Take up the identifier's latest model (callers call it only when it is not the object in use);
+        a new time constant re-lags the recent commands. (max() written as comparisons, and no field-by-field
+        equality first: a new model comes most telemetry ticks while the drone is identified.)"""
+        model, was = self.identifier.model, self.model
+        if model.time_constant_s != was.time_constant_s:
+            oldest_flown_s = self._t_s - (model.delay_s if model.delay_s > was.delay_s else was.delay_s) - RELAGGED_S
+            first = bisect.bisect_left(self._sent_s, oldest_flown_s)
+            first = 1 if first < 1 else first
             # ``_lag_at(i - 1, sent_s[i], tau)`` written out along the chain (each start's lag is the last one's
-            # carried on): a new time constant comes most ticks while the drone is identified.
+            # carried on).
             sent_s, sent_mps, lag_mps, tau_s = self._sent_s, self._sent_mps, self._lag_mps, model.time_constant_s
             lx, ly, lz = lag_mps[first - 1]
+            last_gap_s = decay = math.nan
             for i in range(first, len(sent_s)):
                 cx, cy, cz = sent_mps[i - 1]
-                decay = math.exp(-(sent_s[i] - sent_s[i - 1]) / tau_s)
+                gap_s = sent_s[i] - sent_s[i - 1]
+                if gap_s != last_gap_s:  # commands a tick apart mostly are exactly as far apart: the same decay
+                    last_gap_s, decay = gap_s, math.exp(-gap_s / tau_s)
                 lx, ly, lz = cx + (lx - cx) * decay, cy + (ly - cy) * decay, cz + (lz - cz) * decay
                 lag_mps[i] = (lx, ly, lz)
-        self._model = model
+        self.model = model
         self._cache.clear()
 
     def _lag_at(self, i: int, t_s: float, time_constant_s: float) -> Vector3:
@@ -144,7 +143,8 @@ class PositionEstimator:
     def observe(self, now_s: float, telemetry: Telemetry | None) -> Vector3:
         """The tick's update: carry the model to the telemetry's time, fold it in, carry on to ``now_s``;
         returns the position then, as plain floats (``position_m`` as the tick's stages read it)."""
-        self._refresh_model()
+        if self.identifier.model is not self.model:  # mostly the same object: nothing to take up
+            self._refresh_model()
         if len(self._cache) > 8:  # the memo of unit-model values (pure: what it holds changes no result) stays small
             self._cache.clear()
         # A sample already taken (the off ticks of a 10 Hz stream) moves nothing, and ``correct`` ignores it.
@@ -154,27 +154,25 @@ class PositionEstimator:
             sampled_s = self._t_s if self._t_s > telemetry.t_s else telemetry.t_s
             self.propagate(now_s if now_s < sampled_s else sampled_s)
             self.correct(telemetry)
-        self.propagate(now_s)
+        if now_s > self._t_s:  # (not when the sample was taken at ``now_s``: nothing to carry on)
+            self.propagate(now_s)
         return self._position()
-
-    def command_sent(self, t_s: float, command_mps: Vector3) -> None:
-        """The backend sent ``command_mps`` at ``t_s``; the model flies it from one delay on."""
-        self.propagate(t_s, command_mps)
 
     def _unit_model(self, t_s: float) -> tuple[Vector3, Vector3]:
         """The unit-gain model's velocity and displacement since the start at ``t_s`` (commands held after now)."""
         cached = self._cache.get(t_s)
         if cached is not None:
             return cached
-        model = self._model
+        model = self.model
         flown_s = t_s - model.delay_s  # the drone flies now what was sent this long ago
         i = bisect.bisect_right(self._sent_s, flown_s + TIME_TOLERANCE_S) - 1  # a command flown from now has started
         if i < 0:  # before the first command: at rest where it started
             result = (_ZERO, _ZERO)
-        else:
-            velocity = self._lag_at(i, flown_s, model.time_constant_s)
+        else:  # the lag's velocity as ``_lag_at(i, flown_s, tau)`` gives it, written out: several times a tick
             since_s, tau_s = flown_s - self._sent_s[i], model.time_constant_s
-            (ix, iy, iz), (cx, cy, cz) = self._integral_m[i], self._sent_mps[i]
+            (ix, iy, iz), (cx, cy, cz), (lx, ly, lz) = self._integral_m[i], self._sent_mps[i], self._lag_mps[i]
+            decay = math.exp(-since_s / tau_s)
+            velocity = cx + (lx - cx) * decay, cy + (ly - cy) * decay, cz + (lz - cz) * decay
             integral = ix + since_s * cx, iy + since_s * cy, iz + since_s * cz
             displacement = (
                 integral[0] - tau_s * velocity[0],
@@ -193,7 +191,7 @@ class PositionEstimator:
         """The position now; ``displacement``: the unit-gain model's now, when the caller has it already."""
         if displacement is None:
             _, displacement = self._unit_model(self._t_s)
-        gain, start, pushed = self._model.velocity_gain, self._start_m, self._pushed_m
+        gain, start, pushed = self.model.velocity_gain, self._start_m, self._pushed_m
         at_s, offset_x, offset_y, drift_x, drift_y = self.drift.published  # (``offset_m`` written out: every tick)
         ahead_s = self._t_s - at_s
         return (
@@ -206,7 +204,7 @@ class PositionEstimator:
         """Where the commands already sent take the drone ``horizon_s`` from now (no new command), as plain floats."""
         _, now = self._unit_model(self._t_s)
         _, ahead = self._unit_model(self._t_s + horizon_s)
-        gain, here, (_, _, _, drift_x, drift_y) = self._model.velocity_gain, self._position(now), self.drift.published
+        gain, here, (_, _, _, drift_x, drift_y) = self.model.velocity_gain, self._position(now), self.drift.published
         return (
             here[0] + gain * (ahead[0] - now[0]) + drift_x * horizon_s,
             here[1] + gain * (ahead[1] - now[1]) + drift_y * horizon_s,
@@ -216,7 +214,7 @@ class PositionEstimator:
     def modelled_velocity_mps(self, t_s: float) -> Vector3:
         """The velocity the commands sent should produce at ``t_s`` (the identified model, the learnt drift)."""
         model_mps, _ = self._unit_model(t_s)
-        gain, (_, _, _, drift_x, drift_y) = self._model.velocity_gain, self.drift.published
+        gain, (_, _, _, drift_x, drift_y) = self.model.velocity_gain, self.drift.published
         return gain * model_mps[0] + drift_x, gain * model_mps[1] + drift_y, gain * model_mps[2]
 
     def command_bounds(
@@ -228,7 +226,7 @@ class PositionEstimator:
         The command sent now is flown from ``lead_s`` ahead (the delay) for ``dt_s``; through the lag
         a command may exceed the speed it produces: this bounds the speed, not the command.
         """
-        model = self._model
+        model = self.model
         alpha = 1.0 - math.exp(-dt_s / model.time_constant_s)
         start, _ = self._unit_model(self._t_s + lead_s)
         gain = model.velocity_gain
@@ -249,7 +247,7 @@ class PositionEstimator:
         dt_s = t_s - self._t_s
         if dt_s > 0.0:
             _, displacement = self._unit_model(t_s)
-            gain, before, reported = self._model.velocity_gain, self._last_displacement_m, self._reported_mps
+            gain, before, reported = self.model.velocity_gain, self._last_displacement_m, self._reported_mps
             moved_x = gain * (displacement[0] - before[0])
             moved_y = gain * (displacement[1] - before[1])
             moved_z = gain * (displacement[2] - before[2])
@@ -270,17 +268,19 @@ class PositionEstimator:
             self.identifier.command(self._t_s, command_mps)
             if self._sent_s[-1] >= self._t_s:
                 self._sent_mps[-1] = command_mps  # a second command at the same instant replaces the first
-            elif command_mps != self._sent_mps[-1]:
-                last, since_s = len(self._sent_s) - 1, self._t_s - self._sent_s[-1]
-                (ix, iy, iz), (cx, cy, cz) = self._integral_m[last], self._sent_mps[last]
+                self._cache.clear()
+            elif command_mps != self._sent_mps[-1]:  # (the same command held changes nothing the memo holds)
+                since_s = self._t_s - self._sent_s[-1]
+                (ix, iy, iz), (cx, cy, cz) = self._integral_m[-1], self._sent_mps[-1]
                 self._integral_m.append((ix + since_s * cx, iy + since_s * cy, iz + since_s * cz))
-                self._lag_mps.append(self._lag_at(last, self._t_s, self._model.time_constant_s))
+                self._lag_mps.append(self._lag_at(-1, self._t_s, self.model.time_constant_s))
                 self._sent_s.append(self._t_s)
                 self._sent_mps.append(command_mps)
-            self._cache.clear()
-            if len(self._sent_s) > HISTORY_SEGMENTS:
-                del self._sent_s[0], self._sent_mps[0], self._integral_m[0], self._lag_mps[0]
-            self._refresh_model()
+                self._cache.clear()
+                if len(self._sent_s) > HISTORY_SEGMENTS:
+                    del self._sent_s[0], self._sent_mps[0], self._integral_m[0], self._lag_mps[0]
+            if self.identifier.model is not self.model:
+                self._refresh_model()
 
     def correct(self, telemetry: Telemetry) -> None:
         """Identify the plant and learn the drift from the reported velocity; pull z to the height."""
@@ -337,7 +337,7 @@ class PositionEstimator:
         if self._worker is None:
             self.drift.read(batch)
         else:
-            self._worker.submit(self.drift.read_guarded, batch)
+            self._worker.post(self.drift.read_guarded, batch)
 
     def _drift_reading(self, t_s: float, reported: Vector3, distrusted: tuple[bool, bool, bool]) -> DriftReading | None:
         """What the filter reads a report against: the horizontal velocity the commands alone should produce at
@@ -347,7 +347,7 @@ class PositionEstimator:
         report read). A distrusted axis (``correct``) says nothing; None: a report of rest while the model is at
         rest, which says nothing of a drift."""
         model_mps, _ = self._unit_model(t_s)
-        gain = self._model.velocity_gain
+        gain = self.model.velocity_gain
         x, y = gain * model_mps[0], gain * model_mps[1]
         last_s, last_x, last_y = self._last_reading
         self._last_reading = (t_s, x, y)

@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from concurrent.futures import Executor
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -65,6 +66,13 @@ PRIOR_LOG_TIME_CONSTANT_STD = 0.7  # about a factor of 2
 PRIOR_DELAY_STD_S = 0.1
 GRAVITY_MPS2 = 9.81
 ATTITUDE_WEIGHT = 0.1  # a tilt report (whole degrees: 0.05 m/s^2 rms) against a velocity report (0.029 m/s rms)
+
+
+class Worker(Protocol):
+    """Where the fit runs off the tick (the daemon's ``AfterTick`` on the real clock): ``post`` queues a job
+    whose result no one reads (each job here guards its own failures)."""
+
+    def post(self, fn: Callable[..., object], /, *args: Any) -> None: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -182,12 +190,13 @@ class PlantIdentifier:
     on the caller's thread); a fault there freezes the model where it was (``fault`` says why).
     """
 
-    def __init__(self, prior: PlantModel, worker: Executor | None = None) -> None:
+    def __init__(self, prior: PlantModel, worker: Worker | None = None) -> None:
         self._worker = worker
-        self._inbox: list[tuple[float, FloatArray] | Telemetry] = []  # queued on the tick, fitted on the worker
+        # queued on the tick, fitted on the worker
+        self._inbox: list[tuple[float, FloatArray | Vector3] | Telemetry] = []
         self.fault = ""
         self.prior = prior.bounded()
-        self._model = self.prior
+        self.model = self.prior  # what to fly with now (bounded, rate-limited): read at any time, written by the fit
         self._taus_s = np.geomspace(*TIME_CONSTANT_RANGE_S, TIME_CONSTANT_COUNT)
         self._delays_s = np.arange(DELAY_RANGE_S[0] - NEGATIVE_DELAYS_S, DELAY_RANGE_S[1] + 1e-9, DELAY_STEP_S)
         taus, delays = len(self._taus_s), len(self._delays_s)
@@ -215,11 +224,7 @@ class PlantIdentifier:
         self.reports_used = 0
 
     @property
-    def model(self) -> PlantModel:
-        return self._model
-
-    @property
-    def worker(self) -> Executor | None:
+    def worker(self) -> Worker | None:
         """Where the fit runs (None: at once, on the caller's thread); the estimator's drift filter reads there too."""
         return self._worker
 
@@ -238,16 +243,19 @@ class PlantIdentifier:
         """The flown model is the identified one now (not on its way to a refinement): its residuals are
         the drone's, not the model's own movement."""
         target = self._identified
-        return target is not None and (self._model is target or self._model == target)
+        return target is not None and (self.model is target or self.model == target)
 
     def command(self, t_s: float, command_mps: FloatArray | Vector3) -> None:
-        """The command sent at ``t_s``; hands everything queued since the last one to the fit."""
-        self._inbox.append((t_s, np.array(command_mps, dtype=np.float64)))
+        """The command sent at ``t_s``; hands everything queued since the last one to the fit.
+
+        ``command_mps`` is read by the fit, possibly later on its worker: pass one that does not change
+        afterwards (the estimator's are tuples)."""
+        self._inbox.append((t_s, command_mps))  # made an array by the fit (``_process``), off the tick
         events, self._inbox = self._inbox, []
         if self._worker is None:
             self._process(events)
         else:
-            self._worker.submit(self._process_guarded, events)
+            self._worker.post(self._process_guarded, events)
 
     def observe(self, telemetry: Telemetry) -> None:
         """A velocity report; it is learnt from once the command of its own tick is known (``command``)."""
@@ -258,7 +266,7 @@ class PlantIdentifier:
         self._last_report_s = telemetry.t_s
         self._inbox.append(telemetry)
 
-    def _process_guarded(self, events: list[tuple[float, FloatArray] | Telemetry]) -> None:
+    def _process_guarded(self, events: list[tuple[float, FloatArray | Vector3] | Telemetry]) -> None:
         """On the worker: a fault stops the identification and leaves the flown model where it was."""
         if self.fault:
             return
@@ -267,7 +275,7 @@ class PlantIdentifier:
         except Exception as exc:  # nothing on the worker may reach the loop; the model stays
             self.fault = f"{type(exc).__name__}: {exc}"
 
-    def _process(self, events: list[tuple[float, FloatArray] | Telemetry]) -> None:
+    def _process(self, events: list[tuple[float, FloatArray | Vector3] | Telemetry]) -> None:
         for event in events:
             if isinstance(event, Telemetry):
                 while self._pending:  # an earlier report whose tick sent no command: learn from it as it is
@@ -276,7 +284,7 @@ class PlantIdentifier:
                 self._pending.append((event.t_s, velocity, _tilt_acceleration(event)))
                 continue
             t_s, command = event
-            self._record(t_s, command)
+            self._record(t_s, np.array(command, dtype=np.float64))  # a copy: the caller's array may change
             while self._pending and self._pending[0][0] <= t_s + 1e-9:
                 self._learn(*self._pending.popleft())
 
@@ -372,14 +380,14 @@ class PlantIdentifier:
         target = self._identified
         if target is None:
             return
-        current = self._model
+        current = self.model
         scale = REFINE_RATE * dt_s if self._reached else dt_s
-        self._model = PlantModel(
+        self.model = PlantModel(
             velocity_gain=_toward(current.velocity_gain, target.velocity_gain, GAIN_RATE_PER_S * scale),
             time_constant_s=_toward(current.time_constant_s, target.time_constant_s, TIME_CONSTANT_RATE * scale),
             delay_s=_toward(current.delay_s, target.delay_s, DELAY_RATE * scale),
         ).bounded()
-        self._reached = self._reached or self._model == target
+        self._reached = self._reached or self.model == target
 
 
 def identification_hop(start_m: FloatArray, profile: Profile) -> FlightPlan | None:

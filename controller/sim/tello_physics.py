@@ -58,6 +58,15 @@ def _smoothstep(u: float) -> tuple[float, float]:
     return 3.0 * u * u - 2.0 * u**3, 6.0 * u * (1.0 - u)
 
 
+def _cos_sin(yaw_deg: float) -> tuple[float, float]:
+    """Cosine and sine of the heading; at heading 0 (the loop never turns the drone) without the three calls,
+    the same values."""
+    if yaw_deg == 0.0:
+        return 1.0, 0.0
+    yaw_rad = math.radians(yaw_deg)
+    return math.cos(yaw_rad), math.sin(yaw_rad)
+
+
 def format_state(fields: dict[str, StateValue]) -> str:
     """The Tello state string for ``fields`` (from ``state_fields``), byte for byte as the drone sends it."""
     f = fields
@@ -130,6 +139,11 @@ class TelloPhysics:
     def velocity_mps(self) -> FloatArray:
         """True ground velocity: the commanded response plus drift."""
         return np.array(self._ground_velocity_list())
+
+    def truth(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """``position_m`` and ``velocity_mps`` as plain floats (the loop keeps them every tick: no arrays made)."""
+        (x, y, z), (vx, vy, vz) = self._position_m, self._ground_velocity_list()
+        return (x, y, z), (vx, vy, vz)
 
     @property
     def battery_pct(self) -> float:
@@ -205,15 +219,18 @@ class TelloPhysics:
 
         It takes effect ``command_delay_s`` later, and only if the drone is flying then.
         """
-        self.note_command(t_s)
-        # Clamped by comparisons, not max(min()): the same values, and an rc comes every tick, where calls are the cost.
-        values = [
-            RC_LIMIT if v > RC_LIMIT else -RC_LIMIT if v < -RC_LIMIT else v
-            for v in (int(lr_cm_s), int(fb_cm_s), int(ud_cm_s), int(yaw_dps))
-        ]
-        body = (values[0] / 100.0, values[1] / 100.0, values[2] / 100.0)
-        self._rc_in_flight.append((t_s + self.sim.command_delay_s, body, float(values[3])))
-        self._apply_arrived_rc()
+        self.advance(t_s)  # ``note_command``, written out (as the clamps below: an rc comes every tick, where calls
+        self._last_command_s = t_s  # are the cost)
+        # Clamped by comparisons, not max(min()): the same values.
+        lr, fb, ud, yaw = int(lr_cm_s), int(fb_cm_s), int(ud_cm_s), int(yaw_dps)
+        lr = RC_LIMIT if lr > RC_LIMIT else -RC_LIMIT if lr < -RC_LIMIT else lr
+        fb = RC_LIMIT if fb > RC_LIMIT else -RC_LIMIT if fb < -RC_LIMIT else fb
+        ud = RC_LIMIT if ud > RC_LIMIT else -RC_LIMIT if ud < -RC_LIMIT else ud
+        yaw = RC_LIMIT if yaw > RC_LIMIT else -RC_LIMIT if yaw < -RC_LIMIT else yaw
+        arrival_s = t_s + self.sim.command_delay_s
+        self._rc_in_flight.append((arrival_s, (lr / 100.0, fb / 100.0, ud / 100.0), float(yaw)))
+        if arrival_s <= self._t_s + 1e-12:  # no delay: it arrives now (``_apply_arrived_rc``'s test)
+            self._apply_arrived_rc()
 
     # --- time ------------------------------------------------------------------------------------
 
@@ -251,13 +268,14 @@ class TelloPhysics:
         velocity = [ground[0] + noise[0], ground[1] + noise[1], ground[2] + noise[2]]
         height_cm = 100.0 * (self._position_m[2] + (0.0 + self.sim.height_noise_m * height))
         height_whole_cm = round(height_cm)
-        yaw_rad = math.radians(self._yaw_deg)
-        forward, right = math.cos(yaw_rad), math.sin(yaw_rad)
+        forward, right = _cos_sin(self._yaw_deg)
         accel = self._acceleration_mps2
         a_fwd = accel[1] * forward + accel[0] * right  # into the body frame
         a_right = accel[0] * forward - accel[1] * right
         motors_on = self._phase in _AIRBORNE
-        temperature_c = 60 + min(25, int(self._flight_time_s / 20.0))
+        battery_pct = math.ceil(self._battery_pct - 1e-9)
+        warming_c = int(self._flight_time_s / 20.0)
+        temperature_c = 60 + (25 if warming_c > 25 else warming_c)  # min(25, ...), without the call
         return {
             "mid": -2,
             "x": -200,
@@ -274,7 +292,7 @@ class TelloPhysics:
             "temph": temperature_c + 3,
             "tof": height_whole_cm if height_whole_cm > 10 else 10,  # max(10, ...), without the call
             "h": (height_whole_cm if height_whole_cm > 0 else 0) if motors_on else 0,
-            "bat": max(0, math.ceil(self._battery_pct - 1e-9)),
+            "bat": battery_pct if battery_pct > 0 else 0,  # max(0, ...), without the call
             "baro": round(BARO_GROUND_M + height_cm / 100.0, 2),
             "time": int(self._flight_time_s),
             "agx": round(1000.0 * a_fwd / GRAVITY_MPS2, 2),
@@ -317,8 +335,7 @@ class TelloPhysics:
                 self._yaw_rate_dps = yaw_dps
                 arrived = True
         if arrived:
-            yaw_rad = math.radians(self._yaw_deg)
-            cos_y, sin_y = math.cos(yaw_rad), math.sin(yaw_rad)
+            cos_y, sin_y = _cos_sin(self._yaw_deg)
             tau_s = self.sim.velocity_time_constant_s
             (target_x, target_y, target_z), velocity = self._target_mps(cos_y, sin_y), self._air_velocity_mps
             self._acceleration_mps2 = [
@@ -385,9 +402,8 @@ class TelloPhysics:
         if not airborne:
             return
         self._flight_time_s += dt_s
-        yaw_mid_rad = math.radians(self._yaw_deg + 0.5 * self._yaw_rate_dps * dt_s)
+        cos_y, sin_y = _cos_sin(self._yaw_deg + 0.5 * self._yaw_rate_dps * dt_s)  # the heading mid-step
         self._yaw_deg += self._yaw_rate_dps * dt_s
-        cos_y, sin_y = math.cos(yaw_mid_rad), math.sin(yaw_mid_rad)
         # Takeoff and landing ignore rc; the vertical ramp is added on top.
         target = self._target_mps(cos_y, sin_y) if self._phase == FlightPhase.FLYING else (0.0, 0.0, 0.0)
         tau_s = self.sim.velocity_time_constant_s

@@ -47,6 +47,26 @@ def test_that_a_failed_job_fails_its_own_future_and_the_jobs_after_it_still_run(
         after.shutdown()
 
 
+def test_that_a_posted_job_that_fails_is_raised_on_the_loop_by_the_next_end_of_tick_once() -> None:
+    ran: list[str] = []
+
+    def fail() -> None:
+        raise OSError("disk full")
+
+    after = AfterTick(ThreadPoolExecutor(1))
+    try:
+        after.post(fail)
+        after.post(ran.append, "later")
+        after.end_tick()
+        after.drain(timeout_s=5.0)  # (waits; it raises nothing itself)
+        assert ran == ["later"]  # the jobs after it still ran
+        with pytest.raises(OSError, match="disk full"):
+            after.end_tick()
+        after.end_tick()  # raised once
+    finally:
+        after.shutdown()
+
+
 def test_that_a_started_executor_has_its_thread_before_its_first_job() -> None:
     executor = started(ThreadPoolExecutor(1, thread_name_prefix="warm-test"))
     try:

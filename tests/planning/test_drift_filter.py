@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from concurrent.futures import Executor, Future
 
 import numpy as np
 import pytest
@@ -117,15 +116,14 @@ def test_that_one_long_step_carries_the_offset_as_many_short_ones_do() -> None:
     assert long.offset_m(40.0)[0] == pytest.approx(short.offset_m(40.0)[0], rel=0.05)
 
 
-class _Queued(Executor):
-    """An executor that runs what it is given only when told (a worker thread that has not got to it yet)."""
+class _Queued:
+    """A worker that runs what it is given only when told (a worker thread that has not got to it yet)."""
 
     def __init__(self) -> None:
         self.waiting: list[tuple[Callable[..., object], tuple[object, ...]]] = []
 
-    def submit(self, fn: Callable[..., object], /, *args: object, **kwargs: object) -> Future[object]:
+    def post(self, fn: Callable[..., object], /, *args: object) -> None:
         self.waiting.append((fn, args))
-        return Future()
 
     def run_all(self) -> None:
         waiting, self.waiting = self.waiting, []

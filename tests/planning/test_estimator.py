@@ -31,8 +31,8 @@ def test_that_a_repeated_telemetry_sample_is_counted_once() -> None:
     thrice = _estimator(np.array([0.0, 0.0, 0.8]), gain=1.0)
     for k in range(1, 30):
         telemetry = Telemetry(t_s=0.1 * k, phase=FlightPhase.FLYING, velocity_mps=(0.4, 0.0, 0.0), height_m=0.8)
-        once.command_sent(0.1 * k - 0.05, (0.3, 0.0, 0.0))
-        thrice.command_sent(0.1 * k - 0.05, (0.3, 0.0, 0.0))
+        once.propagate(0.1 * k - 0.05, (0.3, 0.0, 0.0))
+        thrice.propagate(0.1 * k - 0.05, (0.3, 0.0, 0.0))
         once.observe(0.1 * k, telemetry)
         for _ in range(3):
             thrice.observe(0.1 * k, telemetry)

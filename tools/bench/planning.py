@@ -108,7 +108,7 @@ def bench_step_cost(judge: Judge) -> None:
         setpoint = tracker.step(clock.now_s(), estimator)
         costs_ms.append(1e3 * (time.perf_counter() - start))
         sent = backend.send_velocity(setpoint)
-        estimator.command_sent(clock.now_s(), (sent.right_mps, sent.forward_mps, sent.up_mps))
+        estimator.propagate(clock.now_s(), (sent.right_mps, sent.forward_mps, sent.up_mps))
         clock.advance(plan.dt_s)
     print(f"\nClosed-loop estimator update + tracker.step over a {plan.duration_s:.0f} s plan ({len(costs_ms)} ticks): "
           f"median {statistics.median(costs_ms):.3f} ms, p99 {np.percentile(costs_ms, 99):.3f} ms, "

@@ -60,6 +60,8 @@ class TickCounter:
         self._off_tick_depth = 0
 
     def profile(self, frame: FrameType, event: str, arg: Any) -> None:
+        if frame.f_code.co_filename == __file__:  # the counter's own wrappers' calls are not the tick's
+            return
         if event == "call":
             code = frame.f_code
             if (Path(code.co_filename).name, code.co_name) in OFF_THE_TICK:
