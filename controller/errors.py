@@ -131,6 +131,24 @@ def refuse_to_replace(target: PathLike, what: str, hint: str) -> None:
         raise UsageError(f"{file} already holds {what}", hint)
 
 
+def refuse_to_replace_another_kind(target: PathLike, signature: bytes, kind: str) -> None:
+    """A computed output is written over, but only a file of its own kind: one that exists, holds data and does not
+    start with ``signature`` (a flight log, a recording or a plan named by mistake) stops the command (exit 2)."""
+    file = Path(target)
+    if not file.is_file() or file.stat().st_size == 0:
+        return
+    try:
+        with file.open("rb") as existing:
+            head = existing.read(len(signature))
+    except OSError:
+        return  # unreadable: writing will say why
+    if head != signature:
+        raise UsageError(
+            f"{file} holds something other than {kind}: writing there would destroy it",
+            "give the output a new path, or move that file away",
+        )
+
+
 def _identities(path: PathLike | None) -> list[object]:
     """What makes two paths the same file: the resolved path, and (dev, inode) when it exists."""
     if path is None or str(path) == "":

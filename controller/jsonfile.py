@@ -34,10 +34,32 @@ def check_format(data: Any, name: str, version: int, label: str, what: str, hint
 
 
 def write_json_file(path: str | Path, obj: Any) -> None:
-    """Write ``obj`` as one line of JSON, making the folder if needed; UsageError when it cannot."""
+    """Write ``obj`` as one line of JSON, making the folder if needed; UsageError when it cannot.
+
+    A handpilot file (``obj["format"]``: a plan, a trajectory, a model) is written over one of its format only.
+    """
     target = Path(path)
+    if isinstance(obj, dict) and isinstance(obj.get("format"), str):
+        _refuse_another_format(target, obj["format"])
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         target.write_text(json.dumps(obj) + "\n", encoding="utf-8")
     except OSError as exc:
         raise output_error(target, exc) from None
+
+
+def _refuse_another_format(target: Path, name: str) -> None:
+    """UsageError (exit 2) when ``target`` holds data that is not a ``name`` file (a log, a recording, a CSV)."""
+    if not target.is_file() or target.stat().st_size == 0:
+        return
+    try:
+        existing = json.loads(target.read_text(encoding="utf-8"))
+    except OSError:
+        return  # unreadable: writing will say why
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        existing = None
+    if not isinstance(existing, dict) or existing.get("format") != name:
+        raise UsageError(
+            f"{target} holds something other than a {name} file: writing there would destroy it",
+            "give the output a new path, or move that file away",
+        )

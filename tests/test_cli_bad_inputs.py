@@ -294,3 +294,51 @@ def test_that_gestures_eval_says_how_to_fix_a_missing_labels_file_and_missing_im
     assert "nope.jpg: no such image (1 of 1 missing)" in refused(["gestures", "eval", str(labels), "--png",
                                                                    str(tmp_path / "c.png")], capfd)  # fmt: skip
     assert not (tmp_path / "c.png").exists()
+
+
+@pytest.fixture
+def run_folder(tmp_path: Path, recording: Path) -> Path:
+    """A run's --log and --record folder: flight.jsonl, profile.json and recording.jsonl (recorded data)."""
+    folder = tmp_path / "run"
+    argv = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report"]
+    assert main([*argv, "--log", str(folder), "--record", str(folder)]) == 0
+    return folder
+
+
+def test_that_no_computed_output_is_written_over_a_runs_log_recording_or_profile(
+    tmp_path: Path, recording: Path, run_folder: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    kept = {file: file.read_bytes() for file in run_folder.iterdir()}
+    log, profile, recorded = (run_folder / name for name in ("flight.jsonl", "profile.json", "recording.jsonl"))
+    assert set(kept) == {log, profile, recorded}
+    assert "--out" in refused(["report", str(run_folder), "--out", str(log)], capfd)  # was written over, exit 0
+    assert "is the run's profile being read" in refused(["report", str(run_folder), "--out", str(profile)], capfd)
+    err = refused(["report", str(run_folder), "--out", str(recorded)], capfd)
+    assert f"{recorded} holds something other than an HTML report" in err
+    plan = _plan(tmp_path)
+    assert "other than an HTML report" in refused(["fly", str(plan), "--report", str(recorded)], capfd)
+    assert "other than a PNG picture" in refused(["fly", str(plan), "--plot", str(log), "--no-report"], capfd)
+    trajectory = tmp_path / "traj.json"
+    assert main(["trajectory", str(recording), "--drawing-frames", "all", "--out", str(trajectory)]) == 0
+    err = refused(["plan", str(trajectory), "--out", str(log)], capfd)
+    assert f"{log} holds something other than a handpilot-plan file" in err
+    err = refused(["trajectory", str(recording), "--drawing-frames", "all", "--out", str(log)], capfd)
+    assert "other than a handpilot-trajectory file" in err
+    assert {file: file.read_bytes() for file in run_folder.iterdir()} == kept
+    # what a command computes is still written over its own earlier output
+    for _ in range(2):
+        assert main(["plan", str(trajectory), "--out", str(tmp_path / "plan2.json")]) == 0
+        assert main(["report", str(run_folder), "--out", str(tmp_path / "r.html")]) == 0
+
+
+def test_that_demo_rewrites_its_own_folder_but_never_a_runs(
+    run_folder: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    kept = {file: file.read_bytes() for file in run_folder.iterdir()}
+    err = refused(["demo", "--out", str(run_folder)], capfd)
+    assert f"{run_folder / 'recording.jsonl'} already holds a recording that is not the demo's" in err
+    (run_folder / "recording.jsonl").unlink()
+    kept.pop(run_folder / "recording.jsonl")
+    err = refused(["demo", "--out", str(run_folder)], capfd)
+    assert f"{run_folder / 'flight.jsonl'} already holds a flight log that is not the demo's" in err
+    assert {file: file.read_bytes() for file in run_folder.iterdir()} == kept

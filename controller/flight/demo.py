@@ -16,15 +16,15 @@ import numpy as np
 
 from controller.backends.sim import SimBackend
 from controller.clock import Clock, FakeClock, MonotonicClock
-from controller.errors import output_error
+from controller.errors import HandpilotError, output_error, refuse_to_replace
 from controller.flight.daemon import RunSummary, StatusLine, run_daemon
 from controller.flight.signals import InterruptCounter, stop_signals_heard
 from controller.perception.camera import CameraModel
-from controller.perception.recording import RecordingWriter
+from controller.perception.recording import RecordingWriter, read_header
 from controller.perception.replay_feed import ReplayFeed
 from controller.profile import Profile
 from controller.report.flight_picture import draw_flights, flights, path_length_m
-from controller.report.flightlog import read_flight_log
+from controller.report.flightlog import FLIGHT_LOG_NAME, read_flight_log
 from controller.report.run_report import save_run_profile, write_run_report
 from controller.sim.synthetic_hand import shape_path, synthesize
 from controller.trajectory.hand_reader import HandReader
@@ -33,6 +33,7 @@ from controller.view.server import parse_view_address
 
 DEMO_SHAPE = "figure8"
 DEMO_SEED = 7
+DEMO_SOURCE = f"synthetic:{DEMO_SHAPE}"  # the source its recording's header names: how a demo's folder is known
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,6 +57,7 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
     With ``view`` ([HOST:]PORT) the demo runs in real time with its live view served there.
     """
     view_address = parse_view_address(view, view_public) if view is not None else None
+    refuse_a_folder_not_the_demos(out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -73,7 +75,7 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
         fps=profile.camera.fps,
     )
     recording_path = out_dir / "recording.jsonl"
-    with RecordingWriter(recording_path, camera, source=f"synthetic:{DEMO_SHAPE}", extra={"phases": synth.phases}) as w:
+    with RecordingWriter(recording_path, camera, source=DEMO_SOURCE, extra={"phases": synth.phases}) as w:
         for frame in synth.frames:
             w.write(frame)
     clock: Clock = FakeClock() if view_address is None else MonotonicClock()
@@ -115,6 +117,20 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
         max_speed_mps=float(max(speeds, default=0.0)),
         tracking_rmse_m=_tracking_rmse(records),
     )
+
+
+def refuse_a_folder_not_the_demos(out_dir: Path) -> None:
+    """``demo --out`` rewrites a demo's own folder only: a run's ``--log`` or ``--record`` folder (a flight log, or
+    a recording the demo did not make) stops it before it writes (exit 2): nothing recorded is lost."""
+    hint = "give --out a new folder (the demo rewrites only its own), or move that one away"
+    recording = out_dir / "recording.jsonl"
+    try:
+        demos = read_header(recording).source == DEMO_SOURCE if recording.is_file() else False
+    except HandpilotError:  # not a recording at all: data of some other kind
+        demos = False
+    if not demos:
+        refuse_to_replace(recording, "a recording that is not the demo's", hint)
+        refuse_to_replace(out_dir / FLIGHT_LOG_NAME, "a flight log that is not the demo's", hint)
 
 
 def _tracking_rmse(records: list[dict[str, object]]) -> float | None:

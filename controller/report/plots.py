@@ -11,9 +11,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from controller.errors import UsageError, output_error
+from controller.errors import UsageError, output_error, refuse_to_replace_another_kind
 from controller.messages import FloatArray
 
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"  # the first bytes of every PNG file
 SPEED_SCALE_PERCENTILE = 99.0  # the speed at the top of the colour scale
 LINESTYLES: tuple[Literal["-", "--", ":", "-."], ...] = ("-", "--", ":", "-.")
 
@@ -26,6 +27,7 @@ def save_figure(figure: Any, out_png: str | Path, dpi: int = 100) -> Path:
     try:
         if target.is_dir():
             raise IsADirectoryError(21, "Is a directory", str(target))
+        refuse_to_replace_another_kind(target, PNG_SIGNATURE, "a PNG picture")
         target.parent.mkdir(parents=True, exist_ok=True)
         figure.savefig(target, dpi=dpi, format="png")  # the format given: no ".png" appended to the name
     except OSError as exc:

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from controller.errors import UsageError, output_error
+from controller.errors import UsageError, check_outputs, output_error, refuse_to_replace_another_kind
 from controller.messages import FloatArray
 from controller.profile import Profile, load_profile, validate_profile
 from controller.report.flight_events import FlightEvent, shown_states
@@ -31,6 +31,7 @@ from controller.states import TAKEOFF_REFUSED
 
 REPORT_NAME = "report.html"
 PROFILE_NAME = "profile.json"
+HTML_SIGNATURE = b"<!doctype html>"  # how every report begins: the only kind of file a report is written over
 
 
 def beside(log_file: Path, name: str) -> Path:
@@ -181,7 +182,7 @@ def render_report(
         else "<p>Nothing flew in this run.</p>"
     )
     low, high = volume.low_m, volume.high_m
-    return f"""<!doctype html>
+    return f"""{HTML_SIGNATURE.decode()}
 <html lang="en"><head><meta charset="utf-8"><title>{esc(title)}</title><style>{STYLE}</style></head><body>
 <h1>{esc(title)}</h1>
 <p class="sub">written {datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")}; profile {esc(profile_from)};
@@ -212,6 +213,11 @@ def write_run_report(
         log_file = given / FLIGHT_LOG_NAME
     else:
         log_file = flight_log_file(given)
+    if out_html is not None:  # the log and the run's profile beside it are read: the report goes elsewhere
+        check_outputs({"flight log": log_file, "run's profile": beside(log_file, PROFILE_NAME),
+                       "--profile": profile_path}, {"--out": out_html})  # fmt: skip
+    target = out_html or beside(log_file, REPORT_NAME)
+    check_report_target(target)
     records = read_flight_log(log_file)
     if not records:
         raise UsageError(
@@ -222,10 +228,16 @@ def write_run_report(
     profile, profile_from = run_profile(log_file, profile_path)
     text = render_report(records, profile, title=f"handpilot run: {log_file}", profile_from=profile_from,
                          summary=summary)  # fmt: skip
-    return _write(out_html or beside(log_file, REPORT_NAME), text)
+    return _write(target, text)
+
+
+def check_report_target(target: Path) -> None:
+    """A report is written over an earlier report only, never over a log, a recording or a plan (exit 2)."""
+    refuse_to_replace_another_kind(target, HTML_SIGNATURE, "an HTML report")
 
 
 def _write(target: Path, text: str) -> Path:
+    check_report_target(target)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         target.write_text(text, encoding="utf-8")
