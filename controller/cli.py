@@ -676,6 +676,8 @@ def _cmd_gestures_eval(args: argparse.Namespace) -> int:
     from controller.gestures.model import load_recognizer
     from controller.gestures.tasks import eval_csv, eval_images, image_labels, is_labels_csv
 
+    if args.max_mistakes < 0:
+        raise UsageError(f"--max-mistakes must be 0 or more, got {args.max_mistakes}", "0 lists none, 50 the default")
     check_outputs(
         {"data": args.data if Path(args.data).is_file() else None, "--labels": args.labels, "--model": args.model,
          "--profile": args.profile},

@@ -342,3 +342,28 @@ def test_that_demo_rewrites_its_own_folder_but_never_a_runs(
     err = refused(["demo", "--out", str(run_folder)], capfd)
     assert f"{run_folder / 'flight.jsonl'} already holds a flight log that is not the demo's" in err
     assert {file: file.read_bytes() for file in run_folder.iterdir()} == kept
+
+
+def test_that_gestures_eval_refuses_a_negative_number_of_mistakes(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    data = tmp_path / "rows.csv"
+    data.write_text("label," + ",".join(f"x{i},y{i}" for i in range(21)) + "\n", encoding="utf-8")
+    # it listed all but the last mistakes and then "... and N+1 more"
+    err = refused(["gestures", "eval", str(data), "--max-mistakes", "-1", "--png", str(tmp_path / "c.png")], capfd)
+    assert "--max-mistakes must be 0 or more, got -1" in err and not (tmp_path / "c.png").exists()
+
+
+@pytest.mark.parametrize(
+    ("rows", "problem"),
+    [("0,0,0,nan\n0.1,0,0,0.6\n", "not a finite number"), ("0,0,0,0.6\n", "at least 2 rows"),
+     ("1,0,0,0.6\n0,0,0,0.6\n", "t_s must increase"), ("0,0,0\n", "expected 4 columns")],
+)  # fmt: skip
+def test_that_a_path_csv_that_cannot_be_drawn_says_what_a_path_csv_is(
+    tmp_path: Path, rows: str, problem: str, capfd: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "path.csv"
+    path.write_text("t_s,x_m,y_m,z_m\n" + rows, encoding="utf-8")
+    synth = ["synth", "--path", str(path), "--out", str(tmp_path / "s.jsonl"), "--truth", str(tmp_path / "t.csv")]
+    err = refused(synth, capfd)
+    assert problem in err and "columns t_s,x_m,y_m,z_m" in err

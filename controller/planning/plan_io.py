@@ -56,9 +56,9 @@ def plan_from_json(data: Any, label: str = "plan") -> FlightPlan:
         raise UsageError(f"{label}: malformed flight plan: {exc}", MAKE_PLAN_HINT) from None
     arrays = (plan.t_s, plan.position_m, plan.velocity_mps, plan.acceleration_mps2)
     if n < 2 or plan.dt_s <= 0 or not all(np.all(np.isfinite(a)) for a in arrays):
-        raise UsageError(f"{label}: a flight plan needs at least 2 finite samples and a positive dt_s")
+        raise UsageError(f"{label}: a flight plan needs at least 2 finite samples and a positive dt_s", MAKE_PLAN_HINT)
     if not np.allclose(np.diff(plan.t_s), plan.dt_s, atol=1e-4):
-        raise UsageError(f"{label}: samples must be exactly dt_s = {plan.dt_s:g} s apart")
+        raise UsageError(f"{label}: samples must be exactly dt_s = {plan.dt_s:g} s apart", MAKE_PLAN_HINT)
     return plan
 
 

@@ -53,14 +53,14 @@ def load_path_csv(path: str | Path) -> tuple[FloatArray, FloatArray]:
         try:
             values.append([float(v) for v in row])
         except ValueError:
-            raise UsageError(f"{file}: line {number}: not four numbers: {','.join(row)}") from None
+            raise UsageError(f"{file}: line {number}: not four numbers: {','.join(row)}", _CSV_HINT) from None
         if len(values[-1]) != 4:
-            raise UsageError(f"{file}: line {number}: expected 4 columns, got {len(values[-1])}")
+            raise UsageError(f"{file}: line {number}: expected 4 columns, got {len(values[-1])}", _CSV_HINT)
     data = np.asarray(values, dtype=np.float64).reshape(-1, 4)
     if len(data) < 2:
-        raise UsageError(f"{file}: a path needs at least 2 rows")
+        raise UsageError(f"{file}: a path needs at least 2 rows", _CSV_HINT)
     if not np.all(np.isfinite(data)):
-        raise UsageError(f"{file}: holds a value that is not a finite number")
+        raise UsageError(f"{file}: holds a value that is not a finite number", _CSV_HINT)
     if not np.all(np.diff(data[:, 0]) > 0):
-        raise UsageError(f"{file}: t_s must increase from row to row")
+        raise UsageError(f"{file}: t_s must increase from row to row", _CSV_HINT)
     return data[:, 0].copy(), data[:, 1:4].copy()

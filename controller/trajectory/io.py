@@ -53,7 +53,10 @@ def trajectory_from_json(data: Any, label: str = "trajectory") -> Trajectory:
     except (TypeError, ValueError) as exc:
         raise UsageError(f"{label}: malformed trajectory: {exc}", MAKE_TRAJECTORY_HINT) from None
     if len(t_s) < 2 or not np.all(np.diff(t_s) > 0) or not np.all(np.isfinite(position)):
-        raise UsageError(f"{label}: a trajectory needs at least 2 samples with increasing times and finite positions")
+        raise UsageError(
+            f"{label}: a trajectory needs at least 2 samples with increasing times and finite positions",
+            MAKE_TRAJECTORY_HINT,
+        )
     if not np.all(np.isfinite(t_s)) or np.abs(position).max() > MAX_COORDINATE_M or t_s[-1] - t_s[0] > MAX_DURATION_S:
         raise UsageError(
             f"{label}: a coordinate beyond {MAX_COORDINATE_M:g} m or a duration beyond {MAX_DURATION_S:g} s: "
