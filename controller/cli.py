@@ -467,7 +467,7 @@ def _add_synth(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 
 def _cmd_synth(args: argparse.Namespace) -> int:
-    from controller.perception.recording import recording_target
+    from controller.perception.recording import recording_target, refuse_to_replace_unless_synthetic
     from controller.sim.synthetic_hand import SynthOptions, synth_to_files
 
     check_outputs({"--path": args.path}, {"--out": recording_target(args.out), "--truth": args.truth})
@@ -475,6 +475,8 @@ def _cmd_synth(args: argparse.Namespace) -> int:
         hint = "give {} a new path, move that file away, or add --force to write over it"
         refuse_to_replace(recording_target(args.out), "a recording", hint.format("--out"))
         refuse_to_replace(args.truth, "data", hint.format("--truth"))
+    else:
+        refuse_to_replace_unless_synthetic(recording_target(args.out), "give --out a new path, or move that file away")
 
     options = SynthOptions(
         path_csv=args.path, shape=args.shape, script=args.script, hand_scale=args.hand_scale,

@@ -367,3 +367,22 @@ def test_that_a_path_csv_that_cannot_be_drawn_says_what_a_path_csv_is(
     synth = ["synth", "--path", str(path), "--out", str(tmp_path / "s.jsonl"), "--truth", str(tmp_path / "t.csv")]
     err = refused(synth, capfd)
     assert problem in err and "columns t_s,x_m,y_m,z_m" in err
+
+
+def test_that_synth_force_writes_over_synthetic_recordings_only(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    from controller.perception.camera import CameraModel
+    from controller.perception.recording import RecordingWriter
+
+    real = tmp_path / "webcam.jsonl"
+    with RecordingWriter(real, CameraModel(640, 480, 554.0, 554.0, 320.0, 240.0), source="webcam:0"):
+        pass
+    other = tmp_path / "notes.jsonl"
+    other.write_text("my notes\n", encoding="utf-8")
+    kept = {path: path.read_bytes() for path in (real, other)}
+    synth = ["synth", "--shape", "line", "--duration-s", "1", "--truth", str(tmp_path / "t.csv"), "--force"]
+    err = refused([*synth, "--out", str(real)], capfd)  # before: written over, exit 0
+    assert f"{real} holds a recording of webcam:0: --force writes over synthetic recordings only" in err
+    assert f"{other} holds data that is not a recording" in refused([*synth, "--out", str(other)], capfd)
+    assert {path: path.read_bytes() for path in kept} == kept

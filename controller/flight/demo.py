@@ -20,7 +20,7 @@ from controller.errors import HandpilotError, output_error, refuse_to_replace
 from controller.flight.daemon import RunSummary, StatusLine, run_daemon
 from controller.flight.signals import InterruptCounter, stop_signals_heard
 from controller.perception.camera import CameraModel
-from controller.perception.recording import RecordingWriter, read_header
+from controller.perception.recording import SYNTHETIC_PREFIX, RecordingWriter, read_header
 from controller.perception.replay_feed import ReplayFeed
 from controller.profile import Profile
 from controller.report.flight_picture import draw_flights, flights, path_length_m
@@ -33,7 +33,7 @@ from controller.view.server import parse_view_address
 
 DEMO_SHAPE = "figure8"
 DEMO_SEED = 7
-DEMO_SOURCE = f"synthetic:{DEMO_SHAPE}"  # the source its recording's header names: how a demo's folder is known
+DEMO_SOURCE = f"{SYNTHETIC_PREFIX}{DEMO_SHAPE}"  # the source its recording's header names: how a demo's folder is known
 
 
 @dataclass(frozen=True, slots=True)

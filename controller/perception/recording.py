@@ -25,7 +25,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from controller.errors import RecordingError, output_error, warn_on_stderr
+from controller.errors import HandpilotError, RecordingError, UsageError, output_error, warn_on_stderr
 from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
 from controller.perception.camera import CameraModel
 
@@ -170,6 +170,23 @@ def recording_file(path: str | Path) -> Path:
     if not os.access(target.parent, os.W_OK):
         raise output_error(path, PermissionError(13, "Permission denied"))
     return target
+
+
+SYNTHETIC_PREFIX = "synthetic:"  # the source a synthetic hand's recording names (``synthetic:SHAPE``)
+
+
+def refuse_to_replace_unless_synthetic(target: Path, hint: str) -> None:
+    """``synth --force`` makes its own recordings again: a recording of a real hand, or a file that is no
+    recording, is never written over (UsageError, exit 2), --force or not."""
+    if not target.is_file() or target.stat().st_size == 0:
+        return
+    try:
+        source: str | None = read_header(target).source
+    except HandpilotError:
+        source = None
+    if source is None or not source.startswith(SYNTHETIC_PREFIX):
+        held = "data that is not a recording" if source is None else f"a recording of {source or 'a real hand'}"
+        raise UsageError(f"{target} holds {held}: --force writes over synthetic recordings only", hint)
 
 
 class RecordingWriter:

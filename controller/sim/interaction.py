@@ -12,7 +12,7 @@ import zlib
 from pathlib import Path
 
 from controller.perception.camera import CameraModel
-from controller.perception.recording import RecordingWriter
+from controller.perception.recording import SYNTHETIC_PREFIX, RecordingWriter
 from controller.sim.synthetic_hand import shape_path, synthesize
 
 
@@ -20,7 +20,7 @@ def write_interaction(path: Path, camera: CameraModel, shape: str = "figure8", l
     """Write the scripted interaction drawing ``shape`` to ``path``; the hand appears ``lead_s`` after the start."""
     t_s, path_m = shape_path(shape)
     synth = synthesize(t_s, path_m, script="full", camera=camera, noise_px=1.0, dropout=0.02, seed=7)
-    with RecordingWriter(path, camera, source=f"synthetic:{shape}") as writer:
+    with RecordingWriter(path, camera, source=f"{SYNTHETIC_PREFIX}{shape}") as writer:
         for frame in synth.frames:
             writer.write(frame if lead_s == 0.0 else dataclasses.replace(frame, t_s=frame.t_s + lead_s))
     return path

@@ -24,7 +24,7 @@ from controller.hands.hand_model import FINGERS, HandShape
 from controller.hands.hand_vocabulary import HandPosture, blend, closing, named_posture, opening, relaxed_shape
 from controller.messages import LANDMARK_COUNT, FloatArray, HandFrame, HandObservation, Pose, frozen_array
 from controller.perception.camera import CameraModel
-from controller.perception.recording import RecordingWriter
+from controller.perception.recording import SYNTHETIC_PREFIX, RecordingWriter
 from controller.sim.path_csv import save_path_csv
 from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR, WorldError, draw_track
 
@@ -444,10 +444,10 @@ def synth_to_files(options: SynthOptions, recording_path: str | Path, truth_path
     camera = CameraModel.from_fov(options.size[0], options.size[1], options.fov_deg)
     if options.path_csv is not None:
         path_t_s, path_m = load_path_csv(options.path_csv)
-        source = f"synthetic:{options.path_csv.name}"
+        source = f"{SYNTHETIC_PREFIX}{options.path_csv.name}"
     elif options.shape is not None:
         path_t_s, path_m = shape_path(options.shape, options.duration_s, options.depth_m, options.size_m)
-        source = f"synthetic:{options.shape}"
+        source = f"{SYNTHETIC_PREFIX}{options.shape}"
     else:
         raise UsageError("give --path CSV or --shape NAME")
     result = synthesize(
