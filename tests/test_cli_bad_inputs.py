@@ -386,3 +386,13 @@ def test_that_synth_force_writes_over_synthetic_recordings_only(
     assert f"{real} holds a recording of webcam:0: --force writes over synthetic recordings only" in err
     assert f"{other} holds data that is not a recording" in refused([*synth, "--out", str(other)], capfd)
     assert {path: path.read_bytes() for path in kept} == kept
+
+
+def test_that_view_public_without_a_view_is_refused_not_ignored(
+    tmp_path: Path, recording: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(tmp_path / "log"), "--view-public"]
+    assert "--view-public without --view" in refused(run, capfd)  # before: flown without a view, exit 0
+    assert not (tmp_path / "log" / "flight.jsonl").exists()
+    assert "--view-public without --view" in refused(["demo", "--out", str(tmp_path / "d"), "--view-public"], capfd)
+    assert not (tmp_path / "d").exists()

@@ -56,7 +56,7 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
 
     With ``view`` ([HOST:]PORT) the demo runs in real time with its live view served there.
     """
-    view_address = parse_view_address(view, view_public) if view is not None else None
+    view_address = parse_view_address(view, view_public)
     refuse_a_folder_not_the_demos(out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -131,7 +131,7 @@ def _run(
     if backend_uri is not None and not backend_uri.strip():
         raise UsageError("--backend is empty", "give sim, sim:SEED or tello[:HOST[:PORT]], or leave it out")
     uri = backend_uri or profile.backend.uri
-    view_address = parse_view_address(view, view_public) if view is not None else None
+    view_address = parse_view_address(view, view_public)
     # A view wants to be watched: a replay then runs on the real clock unless simulated time is asked for.
     clock = choose_clock("real" if view is not None and clock_kind == "auto" else clock_kind, source, uri)
     counter.stage = "checking the inputs"

@@ -29,8 +29,13 @@ KEEPALIVE_S = 10.0
 PREVIEW_WIDTH_PX = 480  # the camera image on the page, encoded as JPEG beside perception
 
 
-def parse_view_address(text: str, public: bool) -> tuple[str, int]:
-    """``[HOST:]PORT`` -> (host, port); anything but loopback needs ``public`` (``--view-public``)."""
+def parse_view_address(text: str | None, public: bool) -> tuple[str, int] | None:
+    """``[HOST:]PORT`` -> (host, port), None without ``--view``; anything but loopback needs ``public``
+    (``--view-public``), which means nothing without ``--view`` (UsageError: it was silently ignored)."""
+    if text is None:
+        if public:
+            raise UsageError("--view-public without --view: there is no view to serve", "add --view [HOST:]PORT")
+        return None
     host, _, port_text = text.rpartition(":")
     host = host.strip("[]") or "127.0.0.1"
     try:
