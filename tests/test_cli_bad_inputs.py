@@ -396,3 +396,11 @@ def test_that_view_public_without_a_view_is_refused_not_ignored(
     assert not (tmp_path / "log" / "flight.jsonl").exists()
     assert "--view-public without --view" in refused(["demo", "--out", str(tmp_path / "d"), "--view-public"], capfd)
     assert not (tmp_path / "d").exists()
+
+
+def test_that_calibrate_hand_refuses_a_ruler_and_a_recording_at_once(
+    recording: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    both = ["calibrate-hand", str(recording), "--distance-m", "0.6", "--hand-length-m", "0.19"]
+    assert "not both (one would be ignored)" in refused(both, capfd)  # before: the recording was ignored, exit 0
+    assert "not both" in refused(["calibrate-hand", "--distance-m", "0.6", "--hand-length-m", "0.19"], capfd)

@@ -55,7 +55,12 @@ def scale_from_recording(recording: Path, distance_m: float) -> tuple[float, int
 
 
 def calibrate_hand(recording: Path | None, *, distance_m: float | None, hand_length_m: float | None) -> dict[str, Any]:
-    """{"hand_size_scale", "from", ...} by ruler or by recording; UsageError when neither is given."""
+    """{"hand_size_scale", "from", ...} by ruler or by recording; UsageError when neither, or both, are given."""
+    if hand_length_m is not None and (recording is not None or distance_m is not None):
+        raise UsageError(
+            "give --hand-length-m L, or a RECORDING and its --distance-m D, not both (one would be ignored)",
+            "e.g. handpilot calibrate-hand --hand-length-m 0.19",
+        )
     if hand_length_m is not None:
         return {"hand_size_scale": scale_from_length(hand_length_m), "from": "hand length", "hand_length_m": hand_length_m,
                 "model_hand_length_m": model_hand_length_m()}  # fmt: skip
