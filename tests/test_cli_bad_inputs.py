@@ -404,3 +404,15 @@ def test_that_calibrate_hand_refuses_a_ruler_and_a_recording_at_once(
     both = ["calibrate-hand", str(recording), "--distance-m", "0.6", "--hand-length-m", "0.19"]
     assert "not both (one would be ignored)" in refused(both, capfd)  # before: the recording was ignored, exit 0
     assert "not both" in refused(["calibrate-hand", "--distance-m", "0.6", "--hand-length-m", "0.19"], capfd)
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "named"),
+    [("--fps", "0", "--hand-scale and --fps"), ("--dropout", "1", "--dropout"), ("--noise-px", "nan", "--noise-px"),
+     ("--size-m", "-1", "--duration-s, --depth-m and --size-m"), ("--size-m", "100", "in front of the camera")],
+)  # fmt: skip
+def test_that_synth_names_the_flag_whose_value_it_refuses(
+    tmp_path: Path, flag: str, value: str, named: str, capfd: pytest.CaptureFixture[str]
+) -> None:
+    synth = ["synth", "--shape", "circle", "--out", str(tmp_path / "s.jsonl"), "--truth", str(tmp_path / "t.csv")]
+    assert named in refused([*synth, flag, value], capfd)  # before: the Python names (hand_scale, noise_px), no hint

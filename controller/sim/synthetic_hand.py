@@ -88,7 +88,8 @@ def shape_path(
         raise UsageError(f"unknown shape {shape!r}", f"choose one of {', '.join(SHAPES)}")
     if not all(math.isfinite(v) and v > 0 for v in (duration_s, depth_m, size_m)):
         raise UsageError(
-            f"duration_s, depth_m and size_m must be positive numbers, got {duration_s}, {depth_m}, {size_m}"
+            f"--duration-s, --depth-m and --size-m must be positive numbers, got {duration_s}, {depth_m}, {size_m}",
+            "e.g. 6, 0.6 and 0.25 (the defaults)",
         )
     half = size_m / 2.0
     if shape in ("star", "zigzag", "line"):
@@ -245,14 +246,17 @@ def synthesize(
     if not np.all(np.diff(path_t_s) > 0):
         raise UsageError("path times must increase")
     if np.any(path_m[:, 2] <= 0.1):
-        raise UsageError("the path must stay more than 0.1 m in front of the camera (z_m > 0.1)")
-    for name, value in (("dropout", dropout), ("outliers", outliers)):
+        raise UsageError(
+            "the path must stay more than 0.1 m in front of the camera (z_m > 0.1)",
+            "a shape: a smaller --size-m or a larger --depth-m; a --path CSV: z_m above 0.1 on every row",
+        )
+    for name, value in (("--dropout", dropout), ("--outliers", outliers)):
         if not 0.0 <= value < 1.0:
-            raise UsageError(f"{name} must be a probability in [0, 1), got {value}")
+            raise UsageError(f"{name} must be a probability in [0, 1), got {value}", "e.g. 0.05 for 5 % of the frames")
     if not (math.isfinite(hand_scale) and hand_scale > 0 and math.isfinite(fps) and fps > 0):
-        raise UsageError(f"hand_scale and fps must be positive numbers, got {hand_scale}, {fps}")
+        raise UsageError(f"--hand-scale and --fps must be positive numbers, got {hand_scale}, {fps}", "e.g. 1.0 and 30")
     if not (math.isfinite(noise_px) and noise_px >= 0):
-        raise UsageError(f"noise_px must be a number not below 0, got {noise_px}")
+        raise UsageError(f"--noise-px must be a number not below 0, got {noise_px}", "e.g. 1.5 (0: exact landmarks)")
     world_sigma_m = 0.001 * noise_px if world_noise_m is None else world_noise_m
     if hand_variation:
         if body is not None:
