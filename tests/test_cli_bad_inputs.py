@@ -416,3 +416,24 @@ def test_that_synth_names_the_flag_whose_value_it_refuses(
 ) -> None:
     synth = ["synth", "--shape", "circle", "--out", str(tmp_path / "s.jsonl"), "--truth", str(tmp_path / "t.csv")]
     assert named in refused([*synth, flag, value], capfd)  # before: the Python names (hand_scale, noise_px), no hint
+
+
+def test_that_a_video_cut_short_is_read_as_far_as_it_goes_and_said_to_be(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    import cv2
+    import numpy as np
+
+    whole, cut = tmp_path / "whole.avi", tmp_path / "cut.avi"
+    writer = cv2.VideoWriter(str(whole), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        writer.write(rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
+    writer.release()
+    cut.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])  # a download cut off half-way
+    calibrate = ["calibrate", "--board", "9x6", "--square-mm", "25"]
+    err = refused([*calibrate, str(cut)], capfd)  # no board in noise: refused, but it says why the frames are few
+    decoded = int(err.split("the video ended after ")[1].split()[0])
+    assert 0 < decoded < 27 and "of the 30 frames its container announces (truncated or damaged?)" in err
+    assert f"found in 0 of {decoded} frames" in err
+    assert "the video ended" not in refused([*calibrate, str(whole)], capfd)  # a whole video: no such words

@@ -19,12 +19,15 @@ from typing import Any, Literal
 
 import numpy as np
 
-from controller.errors import UsageError
+from controller.errors import UsageError, warn_on_stderr
 from controller.perception.quiet import native_stderr_silenced
 
 IMAGE_SUFFIXES = frozenset({".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff"})
 VIDEO_SUFFIXES = frozenset({".mp4", ".mov", ".mkv", ".avi", ".webm", ".m4v", ".hevc", ".h264", ".h265", ".ts"})
 RECORDING_SUFFIXES = frozenset({".jsonl"})
+# A video that decodes to fewer than this share of the frames its container announces ended early: said so
+# (containers' counts are estimates, a few frames off; a cut-off download is short by far more)
+TRUNCATED_FRACTION = 0.9
 
 SourceKind = Literal["webcam", "video", "images", "tello", "replay"]
 TELLO_VIDEO_PORT = 11111  # where a Tello streams its camera after ``streamon``
@@ -181,6 +184,11 @@ class VideoFileSource(FrameSource):
                     raise SourceError(
                         f"{self.path}: no frame could be decoded",
                         "check that it plays, or convert it: ffmpeg -i IN -c:v libx264 OUT.mp4",
+                    )
+                if self.expected_frames is not None and index < TRUNCATED_FRACTION * self.expected_frames:
+                    warn_on_stderr(
+                        f"{self.path}: the video ended after {index} of the {self.expected_frames} frames its "
+                        "container announces (truncated or damaged?); the frames decoded are used"
                     )
                 return
             position_ms = float(self._capture.get(cv2.CAP_PROP_POS_MSEC))
