@@ -437,3 +437,7 @@ def test_that_a_video_cut_short_is_read_as_far_as_it_goes_and_said_to_be(
     assert 0 < decoded < 27 and "of the 30 frames its container announces (truncated or damaged?)" in err
     assert f"found in 0 of {decoded} frames" in err
     assert "the video ended" not in refused([*calibrate, str(whole)], capfd)  # a whole video: no such words
+    capfd.readouterr()  # the run's feed decodes in a worker process, which hands the warning to the run
+    run = ["run", "--source", f"video:{cut}", "--backend", "sim", "--no-report", "--status", "off"]
+    assert main([*run, "--log", str(tmp_path / "log")]) == 0
+    assert f"the video ended after {decoded} of the 30 frames" in capfd.readouterr().err

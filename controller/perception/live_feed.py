@@ -23,7 +23,7 @@ from collections.abc import Callable
 from typing import Any
 
 from controller.clock import Clock
-from controller.errors import HandpilotError
+from controller.errors import HandpilotError, warn_on_stderr
 from controller.messages import HandFrame, HandReading
 from controller.perception.camera import CameraModel
 from controller.perception.feed import FrameReader, Stats, freeze_in_place, retimed
@@ -144,8 +144,11 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
     from controller.perception.sources import open_source
 
     camera = config.profile.camera
+    notes: list[str] = []  # the capture thread's warnings (a video that ended early), sent from this thread
     try:
-        source = open_source(config.spec, fps=camera.fps, width_px=camera.width_px, height_px=camera.height_px)
+        source = open_source(
+            config.spec, fps=camera.fps, width_px=camera.width_px, height_px=camera.height_px, warn=notes.append
+        )
     except HandpilotError as exc:
         emit(("error", _one_line(exc)))
         return
@@ -189,6 +192,8 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
                 now_mono_s = time.monotonic()
                 if frame is None:
                     if slot.done:
+                        for note in notes:
+                            emit(("warning", note))
                         emit(("error", slot.error) if slot.error else ("end", stats()))
                         return
                     if now_mono_s - slot.last_progress_mono_s > config.stall_timeout_s:
@@ -556,5 +561,7 @@ class LiveFeed:
             with self._lock:
                 self._worker_stats = message[1]
                 self._done = True
+        elif kind == "warning":
+            warn_on_stderr(str(message[1]))
         elif kind == "error":
             self._fail(str(message[1]))

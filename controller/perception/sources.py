@@ -152,9 +152,10 @@ class ImageSource(FrameSource):
 class VideoFileSource(FrameSource):
     """A video file decoded by OpenCV's FFmpeg backend (H.264, HEVC, ...), stamped by its container."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, warn: Callable[[str], None] = warn_on_stderr) -> None:
         import cv2
 
+        self.warn = warn  # where "the video ended early" goes (the live feed's worker hands it to the run)
         self.path = Path(path)
         self.name = str(path)
         if not self.path.is_file():
@@ -186,7 +187,7 @@ class VideoFileSource(FrameSource):
                         "check that it plays, or convert it: ffmpeg -i IN -c:v libx264 OUT.mp4",
                     )
                 if self.expected_frames is not None and index < TRUNCATED_FRACTION * self.expected_frames:
-                    warn_on_stderr(
+                    self.warn(
                         f"{self.path}: the video ended after {index} of the {self.expected_frames} frames its "
                         "container announces (truncated or damaged?); the frames decoded are used"
                     )
@@ -266,13 +267,18 @@ class WebcamSource(FrameSource):
 
 
 def open_source(
-    spec: SourceSpec, fps: float = 30.0, width_px: int | None = None, height_px: int | None = None
+    spec: SourceSpec,
+    fps: float = 30.0,
+    width_px: int | None = None,
+    height_px: int | None = None,
+    warn: Callable[[str], None] = warn_on_stderr,
 ) -> FrameSource:
-    """The frame source for a parsed spec; ``fps`` paces still images, sizes go to a webcam."""
+    """The frame source for a parsed spec; ``fps`` paces still images, sizes go to a webcam; ``warn`` says that
+    a video ended early."""
     if spec.kind == "webcam":
         return WebcamSource(int(spec.target), width_px, height_px, fps)
     if spec.kind == "video":
-        return VideoFileSource(spec.target)
+        return VideoFileSource(spec.target, warn)
     if spec.kind == "images":
         return ImageSource(spec.target, fps)
     if spec.kind == "tello":
