@@ -4,49 +4,50 @@ What a tick leaves behind once its command is out (the plant identification's fi
 line, the tracking sample, the live view's update, the garbage collection) must not cost the tick. Waking a worker in the
 middle of a tick would let it contend for the GIL while the tick still has work to do, so jobs are only
 queued then, and ``end_tick`` hands them over together, in order, when the tick is done: one wake-up a
-tick, while the loop sleeps. ``off_tick_worker`` is the thread they run on.
+tick, while the loop sleeps. ``off_tick_jobs`` makes the one the loop uses.
 """
 
 from __future__ import annotations
 
 import contextlib
 import gc
+import queue
+import threading
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, Future, ThreadPoolExecutor
-from typing import Any, ParamSpec, TypeVar
+from typing import Any
 
-from controller.scheduling import set_realtime_priority, started
+from controller.scheduling import set_realtime_priority
 
-P = ParamSpec("P")
-T = TypeVar("T")
-_Job = tuple[Future[Any] | None, Callable[..., Any], tuple[Any, ...], dict[str, Any]]  # no future: ``post``ed
+_Job = tuple[Callable[..., object], tuple[Any, ...]]
 
 
-class AfterTick(Executor):
-    """Queues jobs during a tick; ``end_tick`` runs them, in the order queued, on ``worker``.
+class AfterTick:
+    """Queues jobs during a tick (``post``); ``end_tick`` hands them, in the order queued, to its own thread.
 
-    ``submit`` gives each job its Future; ``post`` queues one whose result no one reads without it (a Future
-    costs the tick a handful of calls: its lock and condition), and a posted job's failure is raised on the
-    loop by the next ``end_tick``, as it would have been on the tick itself.
+    No one reads a job's result, so a job gets no Future, and the thread is its own, waiting on a queue, not
+    a ThreadPoolExecutor: a Future per job and the pool's hand-over cost the tick about 40 calls (each
+    Future's condition and locks, the pool's work item and bookkeeping), a queue's put is one. A job's
+    failure is raised on the loop by the next ``end_tick``, as it would have been on the tick itself; the
+    jobs after it still run. ``on_start`` runs first on the thread (its priority); the thread is running
+    before ``__init__`` returns (a thread started on a tick cost that tick ~10 ms).
     """
 
-    def __init__(self, worker: Executor) -> None:
-        self._worker = worker
+    def __init__(self, on_start: Callable[[], object] | None = None, name: str = "off-tick") -> None:
         self._queued: list[_Job] = []
-        self._last: Future[None] | None = None
-        self._failure: BaseException | None = None  # the first posted job's failure, not yet raised
-
-    def submit(self, fn: Callable[P, T], /, *args: P.args, **kwargs: P.kwargs) -> Future[T]:
-        future: Future[T] = Future()
-        self._queued.append((future, fn, args, kwargs))
-        return future
+        self._batches: queue.SimpleQueue[list[_Job] | None] = queue.SimpleQueue()
+        self._failure: BaseException | None = None  # the first failure, not yet raised
+        self._dropping = False  # shut down with what is left dropped
+        running = threading.Event()
+        self._thread = threading.Thread(target=self._serve, args=(on_start, running), name=name, daemon=True)
+        self._thread.start()
+        running.wait()
 
     def post(self, fn: Callable[..., object], /, *args: Any) -> None:
-        """Queue ``fn(*args)``, whose result no one reads (see the class docstring)."""
-        self._queued.append((None, fn, args, {}))
+        """Queue ``fn(*args)`` until the tick ends."""
+        self._queued.append((fn, args))
 
     def end_tick(self) -> None:
-        """The tick is over: hand everything it queued to the worker (first raising a posted job's failure)."""
+        """The tick is over: hand everything it queued to the thread (first raising a job's failure)."""
         if self._failure is not None:
             failure, self._failure = self._failure, None
             raise failure
@@ -55,32 +56,36 @@ class AfterTick(Executor):
     def _hand_over(self) -> None:
         if self._queued:
             jobs, self._queued = self._queued, []
-            self._last = self._worker.submit(self._run_in_order, jobs)
+            self._batches.put(jobs)
 
-    def _run_in_order(self, jobs: list[_Job]) -> None:
-        """On the worker: each job in turn; a failure fails its own future (a posted job's is kept for the loop)."""
-        for future, fn, args, kwargs in jobs:
-            if future is None:
+    def _serve(self, on_start: Callable[[], object] | None, running: threading.Event) -> None:
+        """The thread: each batch in turn, each job in the order queued."""
+        if on_start is not None:
+            on_start()
+        running.set()
+        while (jobs := self._batches.get()) is not None:
+            for fn, args in jobs:
+                if self._dropping:
+                    break
                 try:
                     fn(*args)
-                except BaseException as exc:
+                except BaseException as exc:  # nothing on the thread may end it; the loop hears of it
                     self._failure = self._failure or exc
-                continue
-            if not future.set_running_or_notify_cancel():
-                continue
-            try:
-                future.set_result(fn(*args, **kwargs))
-            except BaseException as exc:  # the job's own future carries it to whoever asked
-                future.set_exception(exc)
 
     def drain(self, timeout_s: float) -> None:
-        """Hand over what is queued and wait until every job handed over has run."""
+        """Hand over what is queued and wait until every job handed over has run (TimeoutError after ``timeout_s``)."""
+        done = threading.Event()
+        self.post(done.set)
         self._hand_over()
-        if self._last is not None:
-            self._last.result(timeout=timeout_s)
+        if not done.wait(timeout_s):
+            raise TimeoutError(f"the tick's leftovers did not finish within {timeout_s:g} s")
 
-    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
-        self._worker.shutdown(wait=wait, cancel_futures=cancel_futures)
+    def shutdown(self, wait: bool = True, *, drop: bool = False) -> None:
+        """Stop the thread once what was handed over has run (``drop``: without running what is left)."""
+        self._dropping = drop
+        self._batches.put(None)
+        if wait:
+            self._thread.join()
 
 
 @contextlib.contextmanager
@@ -100,7 +105,7 @@ def collector_off_the_tick() -> Iterator[None]:
 
 
 def collect_garbage_due() -> None:
-    """The collection the collector's own thresholds call for now, if any (on the off-tick worker, after a tick)."""
+    """The collection the collector's own thresholds call for now, if any (on the off-tick thread, after a tick)."""
     young, young_collections, middle_collections = gc.get_count()
     young_limit, middle_limit, old_limit = gc.get_threshold()
     if middle_collections >= old_limit:
@@ -111,8 +116,8 @@ def collect_garbage_due() -> None:
         gc.collect(0)
 
 
-def off_tick_worker(loop_priority: int) -> ThreadPoolExecutor:
-    """The thread for the tick's leftovers, at SCHED_FIFO two below the loop when the loop has one.
+def off_tick_jobs(loop_priority: int) -> AfterTick:
+    """The tick's leftovers on a thread at SCHED_FIFO two below the loop when the loop has one.
 
     Its jobs (well under a millisecond a tick) start as the tick ends. At normal priority other
     processes could preempt it while it holds the GIL, and the next tick would wait for it (priority
@@ -123,4 +128,4 @@ def off_tick_worker(loop_priority: int) -> ThreadPoolExecutor:
         if loop_priority > 2:
             set_realtime_priority(loop_priority - 2)  # refused like the loop's own: it runs at normal priority
 
-    return started(ThreadPoolExecutor(1, thread_name_prefix="off-tick", initializer=prioritise))
+    return AfterTick(prioritise)

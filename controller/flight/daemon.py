@@ -29,7 +29,7 @@ from controller.backends.base import Backend
 from controller.backends.errors import BackendResult
 from controller.clock import Clock, FakeClock
 from controller.errors import HandpilotError
-from controller.flight.after_tick import AfterTick, collect_garbage_due, collector_off_the_tick, off_tick_worker
+from controller.flight.after_tick import AfterTick, collect_garbage_due, collector_off_the_tick, off_tick_jobs
 from controller.flight.controller import (
     Action,
     DroneCommand,
@@ -303,7 +303,7 @@ def run_daemon(
     planner = planner or (
         InlineExecutor() if isinstance(clock, FakeClock) else started(ThreadPoolExecutor(1, thread_name_prefix="planner"))
     )
-    off_tick = None if isinstance(clock, FakeClock) else AfterTick(off_tick_worker(realtime_priority))
+    off_tick = None if isinstance(clock, FakeClock) else off_tick_jobs(realtime_priority)
     controller = FlightController(
         profile,
         gestures,
@@ -449,7 +449,7 @@ def run_daemon(
         if off_tick is not None:
             with contextlib.suppress(Exception):  # a job's own failure was raised on the tick after it
                 off_tick.drain(timeout_s=10.0)  # every line and sample queued is kept before the log closes
-            off_tick.shutdown(wait=False, cancel_futures=True)
+            off_tick.shutdown(wait=False, drop=True)
         # Landed only on evidence: after the link closed (a land owed went out), the backend says who
         # brought the drone down, from a state that showed the ground; None: it never flew.
         summary.landed_by = backend.landed_by

@@ -15,45 +15,27 @@ from controller.scheduling import LOOP_GIL_SWITCH_INTERVAL_S, prompt_gil_handove
 
 def test_that_jobs_wait_for_the_tick_to_end_and_then_run_in_the_order_queued() -> None:
     ran: list[tuple[int, str]] = []
-    after = AfterTick(ThreadPoolExecutor(1))
+    after = AfterTick(name="after-test")
     try:
+        assert any(thread.name == "after-test" for thread in threading.enumerate())  # running before any job
         for index in range(3):
-            after.submit(lambda i=index: ran.append((i, threading.current_thread().name)))
+            after.post(lambda i=index: ran.append((i, threading.current_thread().name)))
         time.sleep(0.05)
         assert ran == []  # nothing runs while the tick is still going
         after.end_tick()
         after.drain(timeout_s=5.0)
-        assert [index for index, _ in ran] == [0, 1, 2]
-        assert all(name != threading.current_thread().name for _, name in ran)  # on the worker, not the loop
+        assert ran == [(0, "after-test"), (1, "after-test"), (2, "after-test")]  # on its thread, not the loop
     finally:
         after.shutdown()
 
 
-def test_that_a_failed_job_fails_its_own_future_and_the_jobs_after_it_still_run() -> None:
+def test_that_a_job_that_fails_is_raised_on_the_loop_by_the_next_end_of_tick_once() -> None:
     ran: list[str] = []
 
     def fail() -> None:
         raise OSError("disk full")
 
-    after = AfterTick(ThreadPoolExecutor(1))
-    try:
-        failed = after.submit(fail)
-        later = after.submit(ran.append, "later")
-        after.drain(timeout_s=5.0)
-        with pytest.raises(OSError, match="disk full"):
-            failed.result(timeout=1.0)
-        assert later.result(timeout=1.0) is None and ran == ["later"]
-    finally:
-        after.shutdown()
-
-
-def test_that_a_posted_job_that_fails_is_raised_on_the_loop_by_the_next_end_of_tick_once() -> None:
-    ran: list[str] = []
-
-    def fail() -> None:
-        raise OSError("disk full")
-
-    after = AfterTick(ThreadPoolExecutor(1))
+    after = AfterTick()
     try:
         after.post(fail)
         after.post(ran.append, "later")
@@ -65,6 +47,19 @@ def test_that_a_posted_job_that_fails_is_raised_on_the_loop_by_the_next_end_of_t
         after.end_tick()  # raised once
     finally:
         after.shutdown()
+
+
+def test_that_a_drain_that_cannot_finish_in_time_says_so_and_a_dropping_shutdown_runs_nothing_more() -> None:
+    release, ran = threading.Event(), []
+    after = AfterTick()
+    after.post(release.wait)
+    after.post(ran.append, "late")
+    with pytest.raises(TimeoutError, match=r"did not finish within 0\.05 s"):
+        after.drain(timeout_s=0.05)
+    after.shutdown(wait=False, drop=True)  # (the loop's way out: it does not wait for a stuck job)
+    release.set()
+    after.shutdown(drop=True)  # joins the thread
+    assert ran == []
 
 
 def test_that_a_started_executor_has_its_thread_before_its_first_job() -> None:
