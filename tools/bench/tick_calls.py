@@ -6,10 +6,13 @@ what lowered it (docs/realtime.md). Timing needs a quiet machine (tools/bench/da
 calls does not: this replays the scripted figure-8 interaction (capture, confirm, flight, landing) through
 ``run_daemon`` on a FakeClock against the simulated Tello and counts, with ``sys.setprofile``, every call
 made between one tick's start and the next (Python functions and C builtins alike), per state the tick ended
-in. What runs off the tick on the real clock is left out: the plant identifier's fit, the planner's jobs.
+in. What runs off the tick on the real clock is left out: the plant identifier's fit, the planner's jobs; so are
+the counter's own wrappers. What the replay runs inline but the real clock hands over to the off-tick thread (a
+flying tick's four jobs: the identifier's fit, the books, the garbage collection, the drift filter's reading) is
+counted apart, as the loop hands them over (``handover``).
 
-Goals (judged; exit 1 when one is missed, tools/bench/goals.py): executing <= 200 calls per tick, idle and
-detecting <= 80.
+Goals (judged; exit 1 when one is missed, tools/bench/goals.py): executing <= 160 calls per tick, idle <= 60,
+detecting <= 73; the hand-over <= 12 calls.
 
 Run: uv run python tools/bench/tick_calls.py [--top N] [--goal NAME=LIMIT]
 """
@@ -30,6 +33,7 @@ from controller.backends.sim import SimBackend
 from controller.clock import FakeClock
 from controller.flight import controller as flight_controller
 from controller.flight import ticker
+from controller.flight.after_tick import collect_garbage_due, off_tick_jobs
 from controller.flight.daemon import run_daemon
 from controller.perception.camera import CameraModel
 from controller.perception.replay_feed import ReplayFeed
@@ -37,7 +41,8 @@ from controller.profile import load_profile
 from controller.sim.interaction import write_interaction
 from controller.trajectory.hand_reader import HandReader
 
-GOALS = {"executing": 200.0, "idle": 80.0, "detecting": 80.0}  # calls per tick
+GOALS = {"executing": 160.0, "idle": 60.0, "detecting": 73.0}  # calls per tick (about 5 % above the sixth round's)
+HANDOVER_GOAL = 12.0  # calls to hand a flying tick's leftovers over on the real clock
 OFF_THE_TICK = {  # (file, function): run on a worker or the planner on the real clock
     ("identifier.py", "_process"),
     ("drift_filter.py", "read"),
@@ -122,6 +127,38 @@ def count_replay() -> TickCounter:
     return counter  # (the last tick is not filed: its calls run into the end of the run)
 
 
+def count_handover() -> int:
+    """The calls the loop makes on the real clock to queue a flying tick's four off-tick jobs and hand them over."""
+    after = off_tick_jobs(0)
+    calls = 0
+
+    def job(*_: object) -> None: ...
+
+    def count(frame: FrameType, event: str, arg: Any) -> None:
+        nonlocal calls
+        if event in ("call", "c_call") and frame.f_code.co_filename != __file__:
+            calls += 1
+
+    def one_tick() -> None:  # the identifier's fit, the books, the garbage collection, the drift filter's reading
+        after.post(job, 1)
+        after.post(job, 2)
+        after.post(collect_garbage_due)
+        after.post(job, 3)
+        after.end_tick()
+
+    try:
+        one_tick()  # warm
+        after.drain(timeout_s=5.0)
+        sys.setprofile(count)
+        one_tick()
+        sys.setprofile(None)
+        after.drain(timeout_s=5.0)
+    finally:
+        sys.setprofile(None)
+        after.shutdown()
+    return calls
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--top", type=int, default=0, help="also list the N functions called most per executing tick")
@@ -136,9 +173,12 @@ def main() -> None:
     for name, count in counter.functions["executing"].most_common(args.top):
         print(f"{count / counter.ticks['executing']:7.2f} {name}")
     print()
+    handover = count_handover()
+    print(f"handing a flying tick's four off-tick jobs over on the real clock: {handover} calls\n")
     for state, limit in GOALS.items():
         ticks = counter.ticks[state]
         judge.at_most(f"{state}_calls_per_tick", counter.calls[state] / ticks if ticks else float("nan"), limit)
+    judge.at_most("handover_calls", handover, HANDOVER_GOAL)
     raise SystemExit(judge.verdict())
 
 
