@@ -141,6 +141,7 @@ class _Capture:
     last_frame_index: int = -1
     paused: bool = False
     planning: Future[FlightPlan] | None = None
+    hop: Future[FlightPlan] | None = None  # the plan's identification hop, asked for by the planning job itself
 
 
 @dataclass(slots=True)
@@ -216,6 +217,11 @@ class FlightController:
         self.plans_flown: list[FlightPlan] = []  # every plan that went to executing, in order
         self._saved_plan = saved_plan
         self._planner = planner or InlineExecutor()
+        # The next plan's identification hop, asked for as soon as the plan is known (made by the planner while
+        # the plan waits for its ok), so that the takeoff tick asks the planner for nothing.
+        self._hop: tuple[FlightPlan, Future[FlightPlan]] | None = None
+        if saved_plan is not None:
+            self._hop = (saved_plan, self._planner.submit(with_identification_hop, saved_plan, profile))
         self._tracker_kind = tracker_kind
         self._capture: _Capture | None = None
         self._flight: _Flight | None = None
@@ -502,7 +508,7 @@ class FlightController:
             self._submit_plan(capture)
         if capture.planning is not None:
             if capture.planning.done():
-                self._finish_capture(tick.now_s, capture.planning)
+                self._finish_capture(tick.now_s, capture)
             return self._holding()  # the plan is being made off the tick: nothing to add meanwhile
         if tick.reading.hand_present:
             capture.paused = False
@@ -534,18 +540,22 @@ class FlightController:
                 failed.set_exception(HandpilotError("no position estimate to start the plan from"))
                 capture.planning = failed
                 return
-        profile = self.profile
+        profile, planner = self.profile, self._planner
 
         def plan_the_path() -> FlightPlan:
             raw = capture.recorder.finish(profile.trajectory)
-            return make_plan(smooth(raw, profile.trajectory), profile, start_m)
+            plan = make_plan(smooth(raw, profile.trajectory), profile, start_m)
+            capture.hop = planner.submit(with_identification_hop, plan, profile)  # asked off the tick
+            return plan
 
         capture.planning = self._planner.submit(plan_the_path)
 
-    def _finish_capture(self, now_s: float, planning: Future[FlightPlan]) -> None:
+    def _finish_capture(self, now_s: float, capture: _Capture) -> None:
+        assert capture.planning is not None
         facts = Facts(plan_ready=False)
         try:
-            self.plan = planning.result()
+            self.plan = capture.planning.result()
+            self._hop = None if capture.hop is None else (self.plan, capture.hop)
             facts = Facts(plan_ready=True)
             cause = f"ok held: plan of {self.plan.duration_s:.1f} s, {self.plan.length_m:.2f} m"
             self._run.messages.append(plan_summary(self.plan))
@@ -593,7 +603,10 @@ class FlightController:
 
     def _start_flight(self, now_s: float, plan: FlightPlan, aloft: bool) -> DroneCommand:
         """Executing begins: aloft the tracker starts now; on the ground a takeoff first, from a new origin."""
-        hopped = self._planner.submit(with_identification_hop, plan, self.profile)
+        hop, self._hop = self._hop, None
+        hopped = (
+            hop[1] if hop is not None and hop[0] is plan else self._planner.submit(with_identification_hop, plan, self.profile)
+        )
         self._flight = _Flight(plan=plan, takeoff_sent_s=now_s, hopped=hopped, from_the_ground=not aloft)
         self.plans_flown.append(plan)
         self._run.flew = True
