@@ -59,6 +59,7 @@ class TickCounter:
         self.calls: collections.Counter[str] = collections.Counter()
         self.python_calls: collections.Counter[str] = collections.Counter()
         self.functions: dict[str, collections.Counter[str]] = collections.defaultdict(collections.Counter)
+        self.first_calls: dict[str, int] = {}  # each state's first tick (executing: the takeoff tick)
         self.state: str | None = None  # the state the current tick ended in (None before the first)
         self._tick_calls = self._tick_python = 0
         self._tick_functions: collections.Counter[str] = collections.Counter()
@@ -87,6 +88,7 @@ class TickCounter:
         """File the tick just over under its state, and start the next one."""
         if self.state is not None:
             self.ticks[self.state] += 1
+            self.first_calls.setdefault(self.state, self._tick_calls)
             self.calls[self.state] += self._tick_calls
             self.python_calls[self.state] += self._tick_python
             self.functions[self.state].update(self._tick_functions)
@@ -173,6 +175,9 @@ def main() -> None:
     for name, count in counter.functions["executing"].most_common(args.top):
         print(f"{count / counter.ticks['executing']:7.2f} {name}")
     print()
+    print("first tick of each state (executing's: the takeoff tick): " + ", ".join(
+        f"{state} {calls}" for state, calls in counter.first_calls.items()
+    ))
     handover = count_handover()
     print(f"handing a flying tick's four off-tick jobs over on the real clock: {handover} calls\n")
     for state, limit in GOALS.items():
