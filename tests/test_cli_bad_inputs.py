@@ -441,3 +441,8 @@ def test_that_a_video_cut_short_is_read_as_far_as_it_goes_and_said_to_be(
     run = ["run", "--source", f"video:{cut}", "--backend", "sim", "--no-report", "--status", "off"]
     assert main([*run, "--log", str(tmp_path / "log")]) == 0
     assert f"the video ended after {decoded} of the 30 frames" in capfd.readouterr().err
+
+
+def test_that_a_source_with_nothing_after_its_colon_says_what_to_write(capfd: pytest.CaptureFixture[str]) -> None:
+    assert "e.g. replay:PATH" in refused(["landmarks", "replay:", "--max-frames", "1"], capfd)
+    assert "e.g. webcam:0" in refused(["landmarks", "webcam:", "--max-frames", "1"], capfd)

@@ -67,7 +67,10 @@ def parse_source(spec: str) -> SourceSpec:
         return SourceSpec("tello", rest or str(TELLO_VIDEO_PORT))
     if sep and prefix in ("webcam", "video", "images", "replay"):
         if not rest:
-            raise SourceError(f"source {spec!r} names no {'camera index' if prefix == 'webcam' else 'path'}")
+            raise SourceError(
+                f"source {spec!r} names no {'camera index' if prefix == 'webcam' else 'path'}",
+                f"e.g. {prefix}:0" if prefix == "webcam" else f"e.g. {prefix}:PATH, with no space after the colon",
+            )
         if prefix == "webcam" and not rest.isdigit():
             raise SourceError(f"source {spec!r}: the webcam index must be a number", "e.g. webcam:0")
         return SourceSpec(prefix, rest)  # type: ignore[arg-type]
