@@ -38,6 +38,19 @@ class _Parser(argparse.ArgumentParser):
     json_on_every_exit: tuple[str, Callable[[str], dict[str, Any]]] | None = None
     _arguments: tuple[str, ...] = ()
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.set_defaults(command_parser=self)  # the innermost parser's wins: the command's own
+
+    def parse_args(self, args: Iterable[str] | None = None, namespace: Any = None) -> Any:
+        """As argparse's, but arguments no parser knows are refused by the command's own parser (its usage, and
+        the JSON object its flag promises), not by ``handpilot``'s."""
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:
+            owner: argparse.ArgumentParser = getattr(parsed, "command_parser", self)
+            owner.error(f"unrecognized arguments: {' '.join(extras)}")
+        return parsed
+
     def parse_known_args(self, args: Iterable[str] | None = None, namespace: Any = None) -> Any:
         self._arguments = tuple(sys.argv[1:] if args is None else args)  # a subcommand's parser gets its own
         return super().parse_known_args(self._arguments, namespace)

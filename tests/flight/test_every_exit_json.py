@@ -101,6 +101,8 @@ def test_that_fly_json_names_arguments_argparse_refuses(
     assert "`handpilot fly --help`" in figures["error"] and err.startswith("usage: handpilot fly")
     figures, _ = refused_with(["fly", "--js"], 2, flown_keys, capfd)  # abbreviated, as argparse allows
     assert "the following arguments are required: plan" in figures["error"]
+    figures, err = refused_with(["fly", str(plan), "--json", "--bogus"], 2, flown_keys, capfd)  # handpilot's own parser
+    assert "unrecognized arguments: --bogus" in figures["error"] and err.startswith("usage: handpilot fly")
     capfd.readouterr()
     with pytest.raises(SystemExit):
         main(["fly", str(plan), "--controller", "bogus"])
@@ -137,6 +139,8 @@ def test_that_run_json_summary_names_arguments_argparse_refuses(tmp_path: Path, 
     assert set(summary) == set(RunSummary().as_json())
     assert "argument --clock: invalid choice: 'soon'" in summary["error"] and "hint:" in summary["error"]
     assert "handpilot run: error: argument --clock" in err
+    code, summary, err = one_object(["run", "--source", "webcam:0", "--json-summary", "--bogus", "1"], capfd)
+    assert code == 2 and "unrecognized arguments: --bogus 1" in summary["error"] and "handpilot run: error" in err
 
 
 def test_that_fly_json_reports_a_stop_signal_before_the_loop_and_flies_nothing(
