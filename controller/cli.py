@@ -599,8 +599,8 @@ def _add_classify(sub: argparse._SubParsersAction[_Parser]) -> None:
                         help="image, folder, video, webcam:N or recording (.jsonl); see docs/gestures.md")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="one JSON object per image or frame")
     parser.add_argument("--augment", action=argparse.BooleanOptionalAction, default=True,
-                        help="stills: also read each hand turned upright and cropped square, and name the pose the "
-                        "readings' confidences favour (default; about 3x the time; JSON adds read, reads). "
+                        help="stills: also read each hand cropped square and squeezed to 3/4 of its height, and name the pose "
+                        "the readings' confidences favour (default; about 2x the time; JSON adds read, reads). "
                         "--no-augment: one reading")  # fmt: skip
     _add_gesture_common(parser)
     parser.set_defaults(handler=_cmd_classify)

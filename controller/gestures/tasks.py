@@ -29,7 +29,7 @@ from controller.profile import GesturesProfile, Profile
 from controller.report.progress import with_progress
 
 # The views ``classify --augment`` reads a still in besides the image itself (docs/gesture-eval.md).
-AUGMENT_VIEWS: tuple[View, ...] = ("upright", "crop")
+AUGMENT_VIEWS: tuple[View, ...] = ("wide",)
 NO_HAND = "no_hand"  # the prediction for a labelled image in which MediaPipe finds no hand
 
 

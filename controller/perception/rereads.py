@@ -5,8 +5,9 @@ is unsure of (a thumb drawn as the index, a fist drawn open) another view someti
 Each view is an affine copy of the image built from the first reading's hand: ``upright`` turns the
 image about the hand's centre so that the wrist -> middle-knuckle axis points up; ``crop`` is a
 square about the hand (``CROP_SIDE`` times its landmarks' longer extent) scaled to ``CROP_PX``;
-``upright-crop`` does both. The hand found in a view is mapped back to the original image (image
-points by the inverse affine, MediaPipe's z by its scale, world points turned back), so that what
+``upright-crop`` does both; ``wide`` is the crop squeezed along the image's y axis (``ASPECT_SQUEEZE``),
+the hand seen wider than the photo shows it. The hand found in a view is mapped back to the original image (image
+points by the inverse affine, MediaPipe's z by its scale, world points turned and stretched back), so that what
 reads it (direction-bound poses included) sees the original image's hand. Video and the live daemon
 never use this: it costs a landmarker pass (two with the mirror ensemble) per view.
 """
@@ -22,11 +23,15 @@ import numpy as np
 from controller.messages import HandObservation, frozen_array
 from controller.perception.landmarker import Landmarker
 
-View = Literal["upright", "crop", "upright-crop"]  # classify --augment reads "upright" and "crop"
-VIEWS: tuple[View, ...] = ("upright", "crop", "upright-crop")
+View = Literal["upright", "crop", "upright-crop", "wide"]  # classify --augment reads "wide" (AUGMENT_VIEWS)
+VIEWS: tuple[View, ...] = ("upright", "crop", "upright-crop", "wide")
 CROP_SIDE = 2.0  # the crop's side, in the hand's longer landmark extent (MediaPipe's own ROI is about 2x)
 CROP_PX = 256  # the crop's side in pixels (the landmark model reads 224 px)
 WRIST, MIDDLE_MCP = 0, 9
+# ``wide``: the crop with the image squeezed along its y axis by this factor (a 4:3 photo squeezed
+# square, or 16:9 shown 4:3, undone): MediaPipe draws a hand that looks too tall (a raised thumb drawn
+# as a pointing index) right when it looks wider (docs/gesture-eval.md; 0.65 and 0.85 read the same).
+ASPECT_SQUEEZE = 0.75
 
 
 @dataclass(frozen=True)
@@ -39,6 +44,12 @@ class ViewTransform:
     @property
     def scale(self) -> float:
         return float(math.hypot(self.matrix[0, 0], self.matrix[1, 0]))
+
+    def world_back(self) -> np.ndarray:
+        """The (2, 2) map of a world landmark's x, y from the view's axes back to the image's (the turn, and any squeeze, undone)."""
+        linear = self.matrix[:, :2]
+        inverse: np.ndarray = np.linalg.inv(linear) * math.sqrt(abs(float(np.linalg.det(linear))))
+        return inverse
 
     @property
     def angle_rad(self) -> float:
@@ -55,7 +66,7 @@ def view_transform(view: View, hand: HandObservation, width_px: int, height_px: 
         axis = points[MIDDLE_MCP] - points[WRIST]
         if float(np.hypot(*axis)) > 0.0:
             angle = -math.pi / 2.0 - math.atan2(float(axis[1]), float(axis[0]))  # axis to (0, -1): up
-    if view in ("crop", "upright-crop"):
+    if view != "upright":
         side = CROP_SIDE * float(max(high - low))
         scale = CROP_PX / max(side, 1.0)
         size = (CROP_PX, CROP_PX)
@@ -64,6 +75,8 @@ def view_transform(view: View, hand: HandObservation, width_px: int, height_px: 
         size = (width_px, height_px)
     cos, sin = math.cos(angle) * scale, math.sin(angle) * scale
     rotation = np.array([[cos, -sin], [sin, cos]])
+    if view == "wide":  # no turn: the squeeze undoes a stretch along the image's own axis
+        rotation = np.diag((1.0, ASPECT_SQUEEZE)) @ rotation
     target = np.array(size, dtype=float) / 2.0 if view != "upright" else centre
     offset = target - rotation @ centre
     return ViewTransform(np.column_stack((rotation, offset)), size)
@@ -94,8 +107,7 @@ def mapped_back(hand: HandObservation, transform: ViewTransform, width_px: int, 
     world = None
     if hand.world_m is not None:
         world = np.array(hand.world_m)
-        cos, sin = math.cos(-transform.angle_rad), math.sin(-transform.angle_rad)
-        world[:, :2] = world[:, :2] @ np.array([[cos, -sin], [sin, cos]]).T
+        world[:, :2] = world[:, :2] @ transform.world_back().T
     return HandObservation(
         hand.handedness, hand.score, frozen_array(image), None if world is None else frozen_array(world)
     )

@@ -200,9 +200,43 @@ def test_that_classify_reads_a_photo_in_every_view_unless_told_not_to(capsys: py
     images = mediapipe_samples()
     assert main(["classify", str(images / "thumbs-up.png"), "--json"]) == 0
     hand = json.loads(capsys.readouterr().out)["hands"][0]
-    assert [r["view"] for r in hand["reads"]] == ["direct", "upright", "crop"]
+    assert [r["view"] for r in hand["reads"]] == ["direct", "wide"]
     assert hand["pose"] == "thumbs_up" and all(r["pose"] == "thumbs_up" for r in hand["reads"])
-    assert hand["read"] in {"direct", "upright", "crop"}
+    assert hand["read"] in {"direct", "wide"}
     assert main(["classify", str(images / "thumbs-up.png"), "--json", "--no-augment"]) == 0
     once = json.loads(capsys.readouterr().out)["hands"][0]
     assert "reads" not in once and "read" not in once and once["pose"] == "thumbs_up"
+
+
+STRETCHED = {  # shared photos whose hand MediaPipe misdraws when the photo is stretched 4/3 upright
+    "images/webcam-fingers/1528664299.56_pic00088.jpg": "fist",  # drawn with the index up
+    "images/webcam-fingers/1528664299.56_pic00096.jpg": "fist",
+    "images/webcam-fingers/55_pic00043.jpg": "point_up",  # drawn as a fist
+    "video/raise_fist_thumbsup_1280x720.mp4#64": "thumbs_up",  # the thumb drawn as a pointing index
+}
+
+
+@needs_landmarker
+def test_that_classify_reads_photos_stretched_upright(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import cv2
+
+    webcam, video = SHARED_DATA / "images" / "webcam-fingers", SHARED_DATA / "video"
+    missing = shared_data_missing(webcam) or shared_data_missing(video)
+    if missing:
+        pytest.skip(missing)
+    for number, (name, _) in enumerate(STRETCHED.items()):
+        path, _, frame_index = name.partition("#")
+        if frame_index:
+            capture = cv2.VideoCapture(str(SHARED_DATA / path))
+            for _ in range(int(frame_index) + 1):  # decoded in order, as the robustness bench takes its stills
+                ok, image = capture.read()
+                assert ok
+            capture.release()
+        else:
+            image = cv2.imread(str(SHARED_DATA / path))
+        stretched = cv2.resize(image, (image.shape[1], round(image.shape[0] * 4 / 3)), interpolation=cv2.INTER_LINEAR)
+        cv2.imwrite(str(tmp_path / f"{number}.png"), stretched)
+    assert main(["classify", str(tmp_path), "--json"]) == 0
+    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    read = {Path(line["source"]).name: line["hands"][0]["pose"] for line in lines}
+    assert read == {f"{number}.png": pose for number, pose in enumerate(STRETCHED.values())}

@@ -9,6 +9,7 @@ import pytest
 
 from controller.messages import HandObservation, frozen_array
 from controller.perception.rereads import (
+    ASPECT_SQUEEZE,
     CROP_PX,
     CROP_SIDE,
     MIDDLE_MCP,
@@ -36,7 +37,10 @@ def _as_seen_in(hand: HandObservation, view: View) -> tuple[HandObservation, np.
     z = np.asarray(hand.image)[:, 2] * WIDTH_PX * transform.scale / width
     angle = transform.angle_rad
     world = np.array(hand.world_m)
-    world[:, :2] = world[:, :2] @ np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]]).T
+    turn = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+    if view == "wide":  # the view squeezes the hand along y: so does the world reading of it
+        turn = np.diag((1.0, ASPECT_SQUEEZE)) @ turn / math.sqrt(ASPECT_SQUEEZE)
+    world[:, :2] = world[:, :2] @ turn.T
     seen = HandObservation(
         "Right", 0.9, frozen_array(np.column_stack((view_px / (width, height), z))), frozen_array(world)
     )
@@ -63,3 +67,13 @@ def test_that_upright_turns_the_wrist_to_knuckle_axis_up_and_crop_frames_the_han
         extent = np.ptp(crop_px, axis=0)
         assert max(extent) == pytest.approx(CROP_PX / CROP_SIDE)  # the hand fills 1 / CROP_SIDE of the crop
         assert np.allclose((crop_px.min(axis=0) + crop_px.max(axis=0)) / 2, CROP_PX / 2)  # centred
+
+
+def test_that_wide_squeezes_the_hand_to_three_quarters_of_its_height_and_frames_it() -> None:
+    for seed in range(5):
+        hand = _hand(seed)
+        _, crop_px = _as_seen_in(hand, "crop")
+        _, wide_px = _as_seen_in(hand, "wide")
+        assert np.ptp(wide_px[:, 0]) == pytest.approx(np.ptp(crop_px[:, 0]))
+        assert np.ptp(wide_px[:, 1]) == pytest.approx(ASPECT_SQUEEZE * np.ptp(crop_px[:, 1]))
+        assert np.allclose((wide_px.min(axis=0) + wide_px.max(axis=0)) / 2, CROP_PX / 2)  # centred

@@ -47,9 +47,10 @@ hand does not need them: an extended finger would show beyond it.
 
 The judged read is the one ``handpilot classify`` gives by default (``--augment``), the one the held-out
 photos are measured with: each detected hand read again in transformed copies of the still
-(controller/perception/rereads.py: turned upright, cropped square; the pose the readings'
-confidences favour, gestures/combined_reads.py). The single read (``classify --no-augment``) is
-printed beside it; ``--single`` skips the augmented read and judges the single read instead.
+(controller/perception/rereads.py, ``AUGMENT_VIEWS``: cropped square and squeezed wider; the pose the
+readings' confidences favour, gestures/combined_reads.py). The single read (``classify --no-augment``) is
+printed beside it; ``--single`` skips the augmented read and judges the single read instead. A wrong
+pose is split into another pose named (a command could come of it) and ``none`` (none could).
 
 Turned views (``turn0``, ``turn±30``, ``turn±60``, reported, not judged): no camera takes them.
 MediaPipe's 3-D world landmarks of each unperturbed image, turned about the vertical axis and seen
@@ -542,6 +543,7 @@ class Scores:
     pose_total: int = 0
     count_right: int = 0
     count_total: int = 0
+    pose_none: int = 0  # judged poses read as no pose: wrong, but no command comes of them
     poses: list[tuple[str, str]] = field(default_factory=list)  # (truth, read) of every judged pose
 
 
@@ -613,6 +615,7 @@ def score(
     counts = evaluate(count_truth, count_read, count_names)
     scores.pose_right, scores.pose_total = int(np.trace(poses.confusion)), poses.total
     scores.poses = list(zip(truth, predicted, strict=True))
+    scores.pose_none = predicted.count("none")
     scores.count_right, scores.count_total = int(np.trace(counts.confusion)), counts.total
     title = title or perturbation
     print(f"== {title}: hand found in {scores.detected} of {scores.total}")
@@ -700,20 +703,27 @@ def main() -> int:
 
 
 def _add(into: Scores, s: Scores) -> None:
-    for name in ("detected", "total", "pose_right", "pose_total", "count_right", "count_total"):
+    for name in ("detected", "total", "pose_right", "pose_total", "count_right", "count_total", "pose_none"):
         setattr(into, name, getattr(into, name) + getattr(s, name))
     into.poses.extend(s.poses)
 
 
 def _print_side_by_side(rows: list[tuple[str, Scores, Scores]]) -> None:
     """The single read (``classify --no-augment``; reported) beside the augmented one (``classify``'s default; judged)."""
-    print("\nsingle read (reported) -> augmented read (classify's default; judged): pose right, finger count right")
+    print("\nsingle read (reported) -> augmented read (classify's default; judged): pose right, finger count right;"
+          "\n  wrong = named another pose (a wrong command could come of it) + none (no pose named)")  # fmt: skip
     for name, single, augmented in rows:
         pose = f"{single.pose_right / max(single.pose_total, 1):.3f} -> {augmented.pose_right / max(augmented.pose_total, 1):.3f}"
         count = (f"{single.count_right / max(single.count_total, 1):.3f} -> "
                  f"{augmented.count_right / max(augmented.count_total, 1):.3f}")  # fmt: skip
-        wrong = f"{single.pose_total - single.pose_right} -> {augmented.pose_total - augmented.pose_right} wrong"
+        wrong = f"{_wrong(single)} -> {_wrong(augmented)} wrong"
         print(f"  {name:12s} pose {pose} ({wrong} of {single.pose_total})   count {count}")
+
+
+def _wrong(s: Scores) -> str:
+    """The judged poses read wrong: named another pose + read as none."""
+    named = s.pose_total - s.pose_right - s.pose_none
+    return f"{named}+{s.pose_none}"
 
 
 if __name__ == "__main__":
