@@ -56,7 +56,8 @@ class _PlanClock:
     """The plan's reference at a given time after ``start``: linear between samples, held at the end.
 
     The samples are kept as plain floats: they are read several times a tick, where numpy's cost per
-    call on three numbers is most of the work.
+    call on three numbers is most of the work; two samples are mixed linearly, ``(1 - w) * before + w * after``,
+    written out where they are read (a helper's call each time was a fifth of the tracker's calls).
     """
 
     def __init__(self, plan: FlightPlan, settle_s: float) -> None:
@@ -91,7 +92,8 @@ class _PlanClock:
             x, y, z = self._position_m[-1]
             return x, y, z
         k, w = at
-        return _between(self._position_m[k], self._position_m[k + 1], w)
+        (x0, y0, z0), (x1, y1, z1), v = self._position_m[k], self._position_m[k + 1], 1.0 - w
+        return v * x0 + w * x1, v * y0 + w * y1, v * z0 + w * z1
 
     def motion(self, t_s: float) -> tuple[Vector3, Vector3]:
         """The velocity and acceleration the plan wants at ``t_s`` (at rest after the end)."""
@@ -99,8 +101,14 @@ class _PlanClock:
         if at is None:
             return _AT_REST, _AT_REST
         k, w = at
-        velocity, acceleration = self._velocity_mps, self._acceleration_mps2
-        return _between(velocity[k], velocity[k + 1], w), _between(acceleration[k], acceleration[k + 1], w)
+        (vx0, vy0, vz0), (vx1, vy1, vz1) = self._velocity_mps[k], self._velocity_mps[k + 1]
+        (ax0, ay0, az0), (ax1, ay1, az1) = self._acceleration_mps2[k], self._acceleration_mps2[k + 1]
+        v = 1.0 - w
+        return (v * vx0 + w * vx1, v * vy0 + w * vy1, v * vz0 + w * vz1), (
+            v * ax0 + w * ax1,
+            v * ay0 + w * ay1,
+            v * az0 + w * az1,
+        )
 
     def finished(self, t_s: float) -> bool:
         return self.start_s is not None and t_s - self.start_s >= self._t_s[-1] + self.settle_s - 1e-9
@@ -181,15 +189,6 @@ class OpenLoopTracker:
 
     def reference_m(self, t_s: float) -> Vector3:
         return self._clock.position(t_s)
-
-
-def _between(before: list[float], after: list[float], w: float) -> Vector3:
-    """``before`` and ``after`` mixed linearly: w = 0 gives ``before``, 1 ``after``."""
-    return (
-        (1.0 - w) * before[0] + w * after[0],
-        (1.0 - w) * before[1] + w * after[1],
-        (1.0 - w) * before[2] + w * after[2],
-    )
 
 
 def make_tracker(

@@ -11,7 +11,7 @@ the counter's own wrappers. What the replay runs inline but the real clock hands
 flying tick's four jobs: the identifier's fit, the books, the garbage collection, the drift filter's reading) is
 counted apart, as the loop hands them over (``handover``).
 
-Goals (judged; exit 1 when one is missed, tools/bench/goals.py): executing <= 160 calls per tick, idle <= 60,
+Goals (judged; exit 1 when one is missed, tools/bench/goals.py): executing <= 157 calls per tick, idle <= 60,
 detecting <= 73; the hand-over <= 12 calls.
 
 Run: uv run python tools/bench/tick_calls.py [--top N] [--goal NAME=LIMIT]
@@ -41,7 +41,7 @@ from controller.profile import load_profile
 from controller.sim.interaction import write_interaction
 from controller.trajectory.hand_reader import HandReader
 
-GOALS = {"executing": 160.0, "idle": 60.0, "detecting": 73.0}  # calls per tick (about 5 % above the sixth round's)
+GOALS = {"executing": 157.0, "idle": 60.0, "detecting": 73.0}  # calls per tick (about 5 % above the sixth round's)
 HANDOVER_GOAL = 12.0  # calls to hand a flying tick's leftovers over on the real clock
 OFF_THE_TICK = {  # (file, function): run on a worker or the planner on the real clock
     ("identifier.py", "_process"),
