@@ -60,8 +60,11 @@ class AfterTick:
 
     def _serve(self, on_start: Callable[[], object] | None, running: threading.Event) -> None:
         """The thread: each batch in turn, each job in the order queued."""
-        if on_start is not None:
-            on_start()
+        try:
+            if on_start is not None:
+                on_start()
+        except BaseException as exc:  # raised on the loop by the first end of tick; the jobs still run here
+            self._failure = exc
         running.set()
         while (jobs := self._batches.get()) is not None:
             for fn, args in jobs:

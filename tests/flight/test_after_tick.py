@@ -49,6 +49,21 @@ def test_that_a_job_that_fails_is_raised_on_the_loop_by_the_next_end_of_tick_onc
         after.shutdown()
 
 
+def test_that_a_failing_start_never_hangs_the_loop_and_is_raised_by_the_first_end_of_tick() -> None:
+    def refuse() -> None:
+        raise OSError("no priority")
+
+    after, ran = AfterTick(refuse), []
+    try:
+        after.post(ran.append, "job")
+        with pytest.raises(OSError, match="no priority"):
+            after.end_tick()
+        after.drain(timeout_s=5.0)
+        assert ran == ["job"]
+    finally:
+        after.shutdown()
+
+
 def test_that_a_drain_that_cannot_finish_in_time_says_so_and_a_dropping_shutdown_runs_nothing_more() -> None:
     release, ran = threading.Event(), []
     after = AfterTick()
