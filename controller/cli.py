@@ -286,7 +286,7 @@ def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
                         "`handpilot report DIR` writes the report later)")  # fmt: skip
     _add_view_flags(parser)
     parser.json_on_every_exit = ("--json-summary", _run_refused)
-    parser.set_defaults(handler=_cmd_run)
+    parser.set_defaults(handler=_cmd_run, hears_stop_signals=True)
 
 
 def _run_refused(error: str) -> dict[str, Any]:
@@ -315,44 +315,42 @@ def _add_view_flags(parser: argparse.ArgumentParser) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from controller.flight.signals import InterruptCounter, stop_signals_heard
+    # main hears the stop signals from its first line to the last printed one (args.interrupts): every one, at
+    # every stage, ends in a summary. One that comes while the libraries load ends the run once they are in.
+    interrupts = args.interrupts
+    interrupts.stage = "starting"
+    from controller.flight.run import run_command
 
-    # Heard from here to the last printed line, so that every stop signal at every stage ends in a
-    # summary. One that comes while the libraries load (seconds) ends the run as soon as they are in.
-    with stop_signals_heard(InterruptCounter()) as interrupts:
-        interrupts.stage = "starting"
-        from controller.flight.run import run_command
-
-        summary = run_command(
-            profile_path=args.profile,
-            source=args.source,
-            backend_uri=args.backend,
-            record_dir=args.record,
-            log_dir=args.log,
-            clock_kind=args.clock,
-            max_duration_s=args.max_duration_s,
-            status=args.status,
-            view=args.view,
-            view_public=args.view_public,
-            interrupts=interrupts,
-            report=args.report,
-        )
-        with contextlib.suppress(OSError):  # the terminal may be gone (SIGHUP): the exit code still tells
-            if summary.error is not None:
-                print(f"handpilot run: error: {summary.error}", file=sys.stderr)
-            if summary.emergency_stop:
-                height = "?" if summary.emergency_height_m is None else f"{summary.emergency_height_m:.2f}"
-                landed = f"EMERGENCY STOP at {height} m, not landed"
-            elif not summary.took_off and summary.landed:
-                landed = "never took off"
-            else:
-                by = f" by {summary.landed_by}" if summary.landed_by not in (None, "unknown") else ""
-                landed = f"landed{by}" if summary.landed else "NOT confirmed landed"
-            written = ", ".join(p for p in (summary.flight_log, summary.flight_picture, summary.report) if p)
-            print(f"handpilot run: {summary.exit_reason or 'ended'} ({landed}, exit {summary.exit_code}); "
-                  f"wrote {written or 'nothing'}", file=sys.stderr)  # fmt: skip
-            if args.json_summary:
-                _print_json(summary.as_json())
+    summary = run_command(
+        profile_path=args.profile,
+        source=args.source,
+        backend_uri=args.backend,
+        record_dir=args.record,
+        log_dir=args.log,
+        clock_kind=args.clock,
+        max_duration_s=args.max_duration_s,
+        status=args.status,
+        view=args.view,
+        view_public=args.view_public,
+        interrupts=interrupts,
+        report=args.report,
+    )
+    with contextlib.suppress(OSError):  # the terminal may be gone (SIGHUP): the exit code still tells
+        if summary.error is not None:
+            print(f"handpilot run: error: {summary.error}", file=sys.stderr)
+        if summary.emergency_stop:
+            height = "?" if summary.emergency_height_m is None else f"{summary.emergency_height_m:.2f}"
+            landed = f"EMERGENCY STOP at {height} m, not landed"
+        elif not summary.took_off and summary.landed:
+            landed = "never took off"
+        else:
+            by = f" by {summary.landed_by}" if summary.landed_by not in (None, "unknown") else ""
+            landed = f"landed{by}" if summary.landed else "NOT confirmed landed"
+        written = ", ".join(p for p in (summary.flight_log, summary.flight_picture, summary.report) if p)
+        print(f"handpilot run: {summary.exit_reason or 'ended'} ({landed}, exit {summary.exit_code}); "
+              f"wrote {written or 'nothing'}", file=sys.stderr)  # fmt: skip
+        if args.json_summary:
+            _print_json(summary.as_json())
     return summary.exit_code
 
 
@@ -882,7 +880,7 @@ def _add_fly(sub: argparse._SubParsersAction[_Parser]) -> None:
     parser.add_argument("--json", dest="json_summary", action="store_true",
                         help="print the score as JSON (one object on every exit, with `error` when it failed)")  # fmt: skip
     parser.json_on_every_exit = ("--json", _fly_refused)
-    parser.set_defaults(handler=_cmd_fly)
+    parser.set_defaults(handler=_cmd_fly, hears_stop_signals=True)
 
 
 def _fly_refused(error: str) -> dict[str, Any]:
@@ -895,42 +893,41 @@ def _fly_refused(error: str) -> dict[str, Any]:
 
 
 def _cmd_fly(args: argparse.Namespace) -> int:
-    from controller.flight.signals import InterruptCounter, stop_signals_heard
+    # Heard by main from its first line (args.interrupts), as for `run`: a stop signal at any stage ends in the
+    # JSON object.
+    interrupts = args.interrupts
+    interrupts.stage = "starting"
+    from controller.flight.fly import fly_command
 
-    # Heard from the start, as for `run`: a stop signal at any stage ends in the JSON object.
-    with stop_signals_heard(InterruptCounter()) as interrupts:
-        interrupts.stage = "starting"
-        from controller.flight.fly import fly_command
-
-        figures, exit_code = fly_command(
-            args.plan,
-            profile_path=args.profile,
-            backend_uri=args.backend,
-            controller=args.controller,
-            plot_png=args.plot,
-            error_png=args.error_plot,
-            report_html=args.report,
-            write_report=not args.no_report,
-            log_dir=args.log,
-            interrupts=interrupts,
-        )
-        with contextlib.suppress(OSError):  # the terminal may be gone (SIGHUP): the exit code still tells
-            if figures["error"] is not None:
-                print(f"handpilot fly: error: {figures['error']}", file=sys.stderr)
-            if args.json_summary:
-                _print_json(figures)
-            elif figures["error"] is None:
-                rmse = figures["tracking_rmse_m"]
-                worst = figures["max_error_m"]
-                print(
-                    f"handpilot fly: {figures['exit_reason'] or 'ended'} (exit {exit_code}); "
-                    f"{figures['duration_s']} s tracked, "
-                    f"tracking rmse {'--' if rmse is None else f'{100 * rmse:.1f}'} cm, "
-                    f"max {'--' if worst is None else f'{100 * worst:.1f}'} cm, {figures['limit_violations']} limit "
-                    f"violations, {figures['geofence_breaches']} geofence breaches"
-                    + (f"; failsafe: {figures['failsafe_reason']}" if figures["failsafe_reason"] else "")
-                    + (f"; wrote {figures['report']}" if figures["report"] is not None else "")
-                )
+    figures, exit_code = fly_command(
+        args.plan,
+        profile_path=args.profile,
+        backend_uri=args.backend,
+        controller=args.controller,
+        plot_png=args.plot,
+        error_png=args.error_plot,
+        report_html=args.report,
+        write_report=not args.no_report,
+        log_dir=args.log,
+        interrupts=interrupts,
+    )
+    with contextlib.suppress(OSError):  # the terminal may be gone (SIGHUP): the exit code still tells
+        if figures["error"] is not None:
+            print(f"handpilot fly: error: {figures['error']}", file=sys.stderr)
+        if args.json_summary:
+            _print_json(figures)
+        elif figures["error"] is None:
+            rmse = figures["tracking_rmse_m"]
+            worst = figures["max_error_m"]
+            print(
+                f"handpilot fly: {figures['exit_reason'] or 'ended'} (exit {exit_code}); "
+                f"{figures['duration_s']} s tracked, "
+                f"tracking rmse {'--' if rmse is None else f'{100 * rmse:.1f}'} cm, "
+                f"max {'--' if worst is None else f'{100 * worst:.1f}'} cm, {figures['limit_violations']} limit "
+                f"violations, {figures['geofence_breaches']} geofence breaches"
+                + (f"; failsafe: {figures['failsafe_reason']}" if figures["failsafe_reason"] else "")
+                + (f"; wrote {figures['report']}" if figures["report"] is not None else "")
+            )
     return exit_code
 
 
@@ -968,31 +965,48 @@ def build_parser() -> _Parser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    handler: Handler = args.handler
-    try:
-        return handler(args)
-    except ProfileError as exc:
-        print(exc, file=sys.stderr)
-        return exc.exit_code
-    except HandpilotError as exc:
-        print(f"handpilot {args.command}: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print("handpilot: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:
-        return 0
-    except Exception as exc:  # the last line of defence: a message, not a traceback
-        if os.environ.get("HANDPILOT_DEBUG"):
-            raise
-        print(
-            f"handpilot {args.command}: internal error: {type(exc).__name__}: {exc}\n"
-            "  hint: this is a bug; rerun with HANDPILOT_DEBUG=1 for the traceback and report it",
-            file=sys.stderr,
-        )
-        return 1
+    """Parse ``argv`` and run its command; the exit code.
+
+    The stop signals are heard from the first line, before the parser is built (a tenth of a second): a command
+    that declares ``hears_stop_signals`` (run, fly) gets them in ``args.interrupts`` and ends in its summary even
+    when one came while parsing. Every other command gets Python's handling back, and a signal that came is
+    delivered again.
+    """
+    from controller.flight.signals import InterruptCounter, stop_signals_heard
+
+    interrupts = InterruptCounter()
+    with contextlib.ExitStack() as heard:
+        heard.enter_context(stop_signals_heard(interrupts))
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        handler: Handler = args.handler
+        try:
+            if getattr(args, "hears_stop_signals", False):
+                args.interrupts = interrupts
+            else:
+                heard.close()
+                interrupts.deliver_again()
+            return handler(args)
+        except ProfileError as exc:
+            print(exc, file=sys.stderr)
+            return exc.exit_code
+        except HandpilotError as exc:
+            print(f"handpilot {args.command}: error: {exc}", file=sys.stderr)
+            return exc.exit_code
+        except KeyboardInterrupt:
+            print("handpilot: interrupted", file=sys.stderr)
+            return 130
+        except BrokenPipeError:
+            return 0
+        except Exception as exc:  # the last line of defence: a message, not a traceback
+            if os.environ.get("HANDPILOT_DEBUG"):
+                raise
+            print(
+                f"handpilot {args.command}: internal error: {type(exc).__name__}: {exc}\n"
+                "  hint: this is a bug; rerun with HANDPILOT_DEBUG=1 for the traceback and report it",
+                file=sys.stderr,
+            )
+            return 1
 
 
 def program() -> None:

@@ -85,6 +85,12 @@ class InterruptCounter:
         if first is not None:
             raise RunInterrupted(first, self.stage)
 
+    def deliver_again(self) -> None:
+        """Send the first stop signal that came to this process again, once its handlers are gone: a command
+        that does not land on stop signals then ends as it would have without them (Ctrl-C: KeyboardInterrupt)."""
+        if self.received:
+            signal.raise_signal(signal.Signals[self.received[0]])
+
     def loop_started(self) -> None:
         """From now on signals are only counted: the loop lands the drone and exits."""
         self.stage = "flying"

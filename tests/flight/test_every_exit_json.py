@@ -159,3 +159,71 @@ def test_that_fly_json_reports_a_stop_signal_before_the_loop_and_flies_nothing(
     assert code == 0 == figures["exit_code"] and set(figures) == flown_keys
     assert figures["exit_reason"] == "interrupted by SIGTERM while loading the plan" and figures["signals"] == ["SIGTERM"]
     assert figures["ticks"] == 0 and figures["took_off"] is False and figures["error"] is None
+
+
+def _signal_while_parsing(monkeypatch: pytest.MonkeyPatch, signum: int) -> None:
+    """The stop signal ``signum`` comes while ``handpilot`` builds its parser (before any command runs)."""
+    import signal
+
+    from controller import cli
+
+    real = cli.build_parser
+
+    def interrupted() -> Any:
+        signal.raise_signal(signum)
+        return real()
+
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+
+
+def test_that_a_ctrl_c_while_parsing_still_ends_fly_json_in_its_object(
+    plan: Path, flown_keys: set[str], capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import signal
+
+    before = signal.getsignal(signal.SIGINT)
+    _signal_while_parsing(monkeypatch, signal.SIGINT)
+    try:
+        code, figures, _ = one_object(["fly", str(plan), "--no-report", "--json"], capfd)
+    except KeyboardInterrupt:
+        pytest.fail("a Ctrl-C before fly's handlers: no JSON object")
+    assert code == 0 == figures["exit_code"] and set(figures) == flown_keys  # the README's 0: a stop signal
+    assert figures["exit_reason"] == "interrupted by SIGINT while starting" and figures["signals"] == ["SIGINT"]
+    assert figures["ticks"] == 0 and figures["took_off"] is False and figures["error"] is None
+    assert signal.getsignal(signal.SIGINT) is before  # Python's handling is back after the command
+
+
+def test_that_a_sigterm_while_parsing_still_ends_run_json_summary_in_its_object(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from controller.flight.daemon import RunSummary
+
+    script = (
+        "import signal, controller.cli as cli\n"
+        "real = cli.build_parser\n"
+        "cli.build_parser = lambda: (signal.raise_signal(signal.SIGTERM), real())[1]\n"
+        "raise SystemExit(cli.main(['run', '--source', 'webcam:0', '--json-summary', '--no-report']))\n"
+    )  # a process of its own: without a handler SIGTERM ends the process, here pytest's
+    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, (done.returncode, done.stderr)
+    summary = json.loads(done.stdout)
+    assert set(summary) == set(RunSummary().as_json()) and summary["exit_code"] == 0
+    assert summary["exit_reason"] == "interrupted by SIGTERM while starting" and summary["signals"] == ["SIGTERM"]
+    assert not list(tmp_path.iterdir())  # no log folder: nothing ran
+
+
+def test_that_other_commands_end_on_a_ctrl_c_while_parsing_as_before(
+    capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import signal
+
+    _signal_while_parsing(monkeypatch, signal.SIGINT)
+    capfd.readouterr()
+    try:
+        code = main(["profile", "check", "default.yaml"])
+    except KeyboardInterrupt:
+        pytest.fail("a Ctrl-C while parsing: a traceback, not a message")
+    assert code == 130  # neither counted nor ignored: Ctrl-C still stops the command
+    out, err = capfd.readouterr()
+    assert out == "" and err == "handpilot: interrupted\n"
