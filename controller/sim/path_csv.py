@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,13 @@ def save_path_csv(path: str | Path, t_s: FloatArray, position_m: FloatArray) -> 
         for t, (x, y, z) in zip(t_s.tolist(), position_m.tolist(), strict=True):
             writer.writerow([repr(t), repr(x), repr(y), repr(z)])
     return target
+
+
+def path_sha256(t_s: FloatArray, position_m: FloatArray) -> str:
+    """The samples' fingerprint (hex SHA-256 of the float64 values): the same for a path and its CSV read back,
+    whatever the file's line endings, so a recording can name the truth it was made with."""
+    samples = np.column_stack([np.asarray(t_s, dtype="<f8"), np.asarray(position_m, dtype="<f8")])
+    return hashlib.sha256(np.ascontiguousarray(samples).tobytes()).hexdigest()
 
 
 _CSV_HINT = "give a CSV with columns t_s,x_m,y_m,z_m (as `handpilot synth --truth` writes it)"

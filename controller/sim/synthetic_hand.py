@@ -25,7 +25,7 @@ from controller.hands.hand_vocabulary import HandPosture, blend, closing, named_
 from controller.messages import LANDMARK_COUNT, FloatArray, HandFrame, HandObservation, Pose, frozen_array
 from controller.perception.camera import CameraModel
 from controller.perception.recording import SYNTHETIC_PREFIX, RecordingWriter
-from controller.sim.path_csv import save_path_csv
+from controller.sim.path_csv import path_sha256, save_path_csv
 from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR, WorldError, draw_track
 
 Script = Literal["path", "full", "stop"]
@@ -401,12 +401,14 @@ def write_synthetic(
     """Write ``result`` as a normal recording plus TRUTH.csv; the header's ``extra`` carries the phases.
 
     ``extra`` = {"synthetic": settings, "phases": [[name, start_s, end_s]...], "pose_intervals":
-    [[pose, start_s, end_s]...]}. Returns the recording file written.
+    [[pose, start_s, end_s]...], "truth_sha256": the truth's ``path_sha256``} (`trajectory --truth` refuses a
+    truth that is not this one). Returns the recording file written.
     """
     extra = {
         "synthetic": settings or {},
         "phases": [[name, start, end] for name, start, end in result.phases],
         "pose_intervals": [[pose, start, end] for pose, start, end in result.pose_intervals],
+        "truth_sha256": path_sha256(result.truth_t_s, result.truth_m),
     }
     with RecordingWriter(recording_path, camera, source=source, extra=extra) as writer:
         for frame in result.frames:

@@ -29,6 +29,7 @@ from controller.trajectory.io import save_trajectory, trajectory_to_json
 from controller.trajectory.path import PathRecorder
 from controller.trajectory.seed_method import SeedPoseEstimator
 from controller.trajectory.smoothing import smooth
+from controller.trajectory.truth_match import refuse_foreign_truth
 
 Method = Literal["pnp", "seed"]
 DetectTest = Callable[[HandReading], bool]
@@ -220,6 +221,8 @@ def run_trajectory(
     truth = load_path_csv(truth_csv) if truth_csv is not None else None
     reader = HandReader(profile.model_copy(update={"trajectory": settings}))
     result = trajectory_from_frames(header, frames, settings, truth=truth, detect_source=detect_source, reader=reader)
+    if truth_csv is not None and truth is not None:
+        refuse_foreign_truth(resolve_recording_path(recording), header, truth_csv, truth, np.asarray(result.raw.t_s))
     summary = result.summary()
     if out_json is not None:
         save_trajectory(out_json, result.smoothed, {"raw": trajectory_to_json(result.raw), "summary": summary})

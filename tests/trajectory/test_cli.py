@@ -121,3 +121,37 @@ def test_that_calibrate_hand_fits_the_hand_a_drawn_path_is_finally_fitted_agains
 def test_that_calibrate_hand_without_a_measure_says_what_to_give(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["calibrate-hand"]) == 2
     assert "--hand-length-m" in capsys.readouterr().err
+
+
+def test_that_a_truth_from_another_recording_is_refused_naming_both_files(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    recording, truth = _synth(tmp_path / "circle", shape="circle")
+    _, other = _synth(tmp_path / "figure8")  # the same length and frame times: only its samples differ
+    capfd.readouterr()
+    assert main(["trajectory", str(recording), "--truth", str(other), "--out", str(tmp_path / "T.json")]) == 2
+    err = capfd.readouterr().err
+    assert f"--truth {other} is not the truth of {recording / 'recording.jsonl'}" in err and "hint:" in err
+    assert "Traceback" not in err and not (tmp_path / "T.json").exists()
+    crlf = tmp_path / "crlf.csv"  # the same samples in another file's layout still belong
+    crlf.write_bytes(truth.read_bytes().replace(b"\r\n", b"\n").replace(b"\n", b"\r\n"))
+    assert main(["trajectory", str(recording), "--truth", str(crlf)]) == 0
+
+
+def test_that_a_truth_that_does_not_span_the_drawing_is_refused(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    recording, truth = _synth(tmp_path, shape="circle")
+    file = recording / "recording.jsonl"
+    lines = file.read_text(encoding="utf-8").splitlines(keepends=True)
+    header = json.loads(lines[0])
+    del header["extra"]["truth_sha256"]  # as a recording of a real hand, or one synth wrote before it named it
+    file.write_text(json.dumps(header) + "\n" + "".join(lines[1:]), encoding="utf-8")
+    rows = truth.read_text(encoding="utf-8").splitlines()
+    short = tmp_path / "first-second.csv"
+    short.write_text("\n".join(rows[:32]) + "\n", encoding="utf-8")  # the header and the first second
+    capfd.readouterr()
+    assert main(["trajectory", str(recording), "--truth", str(short)]) == 2
+    err = capfd.readouterr().err
+    assert f"--truth {short} does not span {file}: it runs 0.00-1.00 s, the path is drawn 0.00-" in err
+    assert main(["trajectory", str(recording), "--truth", str(truth)]) == 0  # its own truth still measures
