@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections.abc import Iterator
 from datetime import UTC, datetime, tzinfo
 from pathlib import Path
 
@@ -14,6 +15,22 @@ import pytest
 from controller.cli import main
 from controller.errors import UsageError
 from controller.report.flightlog import new_run_folder, read_flight_log
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _no_logs_where_pytest_runs() -> Iterator[None]:
+    """No test here leaves a run's folder in ./handpilot-logs of the folder pytest was started in."""
+    root = Path.cwd() / "handpilot-logs"
+    before = set(root.iterdir()) if root.is_dir() else set()
+    yield
+    left = (set(root.iterdir()) if root.is_dir() else set()) - before
+    assert not left, f"runs without --log left {sorted(map(str, left))}"
+
+
+@pytest.fixture(autouse=True)
+def _in_tmp_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each test runs in its tmp_path: a run given no --log (or refused) makes ./handpilot-logs/STAMP there."""
+    monkeypatch.chdir(tmp_path)
 
 
 def full_script_recording(tmp_path: Path) -> Path:
@@ -238,7 +255,6 @@ def test_that_two_runs_started_in_the_same_second_without_log_get_a_folder_each(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     recording = full_script_recording(tmp_path)
-    monkeypatch.chdir(tmp_path)
     frozen = datetime(2026, 5, 4, 3, 2, 1, tzinfo=UTC)
 
     class FrozenClock(datetime):
