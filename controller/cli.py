@@ -161,7 +161,7 @@ def _cmd_landmarks(args: argparse.Namespace) -> int:
     from controller.profile import load_profile
 
     if args.max_frames is not None and args.max_frames < 1:
-        raise UsageError("--max-frames must be at least 1")
+        raise UsageError(f"--max-frames must be at least 1, got {args.max_frames}", "leave it out to read every frame")
     profile = load_profile(args.profile)
     with native_stderr_silenced():
         progress = not sys.stdout.isatty()  # on a terminal the printed frames show the progress themselves
@@ -195,7 +195,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from controller.perception.calibration import calibrate
 
     if args.max_views < 3:
-        raise UsageError("--max-views must be at least 3")
+        raise UsageError(f"--max-views must be at least 3, got {args.max_views}", "leave it out for 30 (the default)")
     columns, rows = args.board
     result = calibrate(args.input, columns, rows, args.square_mm / 1000.0, max_views=args.max_views)
     if args.json:
@@ -667,6 +667,9 @@ def _cmd_gestures_record(args: argparse.Namespace) -> int:
     return 0
 
 
+_HIDDEN_HINT = "give the hidden layer sizes, comma-separated, such as 64,32 (the default)"
+
+
 def _cmd_gestures_train(args: argparse.Namespace) -> int:
     from controller.gestures.evaluate import report_text
     from controller.gestures.tasks import train
@@ -674,9 +677,9 @@ def _cmd_gestures_train(args: argparse.Namespace) -> int:
     try:
         hidden = tuple(int(v) for v in args.hidden.split(",") if v.strip())
     except ValueError:
-        raise UsageError(f"--hidden {args.hidden!r}: expected sizes such as 64,32") from None
+        raise UsageError(f"--hidden {args.hidden!r}: expected sizes such as 64,32", _HIDDEN_HINT) from None
     if not hidden or min(hidden) < 1:
-        raise UsageError("--hidden needs at least one positive layer size")
+        raise UsageError(f"--hidden {args.hidden!r}: needs at least one layer, each of size 1 or more", _HIDDEN_HINT)
     summary = train(args.data, args.out, hidden, args.seed)
     print(f"handpilot gestures train: {summary.rows} rows, labels {', '.join(summary.labels)} -> {summary.out}")
     if summary.holdout is not None:

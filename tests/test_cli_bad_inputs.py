@@ -446,3 +446,29 @@ def test_that_a_video_cut_short_is_read_as_far_as_it_goes_and_said_to_be(
 def test_that_a_source_with_nothing_after_its_colon_says_what_to_write(capfd: pytest.CaptureFixture[str]) -> None:
     assert "e.g. replay:PATH" in refused(["landmarks", "replay:", "--max-frames", "1"], capfd)
     assert "e.g. webcam:0" in refused(["landmarks", "webcam:", "--max-frames", "1"], capfd)
+
+
+def test_that_refusals_of_a_bad_number_say_how_to_fix_it(
+    tmp_path: Path, recording: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    synth = ["synth", "--shape", "circle", "--out", str(tmp_path / "s.jsonl"), "--truth", str(tmp_path / "s.csv")]
+    replay = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(tmp_path / "log")]
+    cases = {  # each had the message alone, no hint
+        "leave it out to read every frame": ["landmarks", str(tmp_path / "x.png"), "--max-frames", "0"],
+        "leave it out for 30": ["calibrate", str(tmp_path / "x.mp4"), "--board", "9x6", "--square-mm", "25",
+                                "--max-views", "1"],
+        "such as 64,32 (the default)": ["gestures", "train", str(tmp_path / "d.csv"), "--out", "m.json", "--hidden", "0"],
+        "1 keeps every frame": ["gestures", "record", "--label", "fist", "--source", str(recording), "--out",
+                                str(tmp_path / "g.csv"), "--every", "0"],
+        "e.g. 60 (the default)": [*synth, "--fov-deg", "0"],
+        "e.g. 0.15 for hands as varied": [*synth, "--hand-variation", "5"],
+        "`handpilot calibrate-hand` measures yours": ["trajectory", str(recording), "--hand-size-scale", "0"],
+        "distance from the camera in metres": ["calibrate-hand", str(recording), "--distance-m", "0"],
+        "--view alone for 127.0.0.1:8765": [*replay, "--view", "99999"],
+    }  # fmt: skip
+    for hint, argv in cases.items():
+        assert hint in refused(argv, capfd), argv
+    future = tmp_path / "future.jsonl"
+    future.write_text('{"format": "handpilot-recording", "version": 99}\n', encoding="utf-8")
+    assert "read it with the handpilot that wrote it" in refused(["trajectory", str(future)], capfd)
+    assert not any((tmp_path / name).exists() for name in ("log", "g.csv", "s.jsonl", "s.csv"))

@@ -138,7 +138,7 @@ def read_rows(path: str | Path) -> LabelledRows:
                 labels.append(parse_label(row[LABEL_COLUMN] or ""))
                 features.append(np.array([float(row[c] or "nan") for c in FEATURE_NAMES]))
             except (UsageError, ValueError, TypeError) as exc:
-                raise UsageError(f"{file}, line {line}: bad row ({exc})") from None
+                raise UsageError(f"{file}, line {line}: bad row ({exc})", "fix or delete that line") from None
             if not np.all(np.isfinite(features[-1])):
                 raise UsageError(
                     f"{file}, line {line}: a feature is empty or not a finite number",
@@ -148,5 +148,7 @@ def read_rows(path: str | Path) -> LabelledRows:
             frames.append(int(row.get("frame") or 0))
             hands.append(row.get("handedness") or "")
     if not labels:
-        raise UsageError(f"{file}: holds no rows")
+        raise UsageError(
+            f"{file}: holds no rows", "record some with `handpilot gestures record --label POSE --source ...`"
+        )
     return LabelledRows(np.array(features), tuple(labels), tuple(sources), tuple(frames), tuple(hands))

@@ -113,7 +113,7 @@ def record(
     """Append one row per detected hand (the first in each frame, every ``every``-th frame) to ``out``."""
     pose = parse_label(label)
     if every < 1:
-        raise UsageError("--every must be at least 1")
+        raise UsageError(f"--every must be at least 1, got {every}", "1 keeps every frame, 5 every fifth")
     if max_rows is not None and max_rows < 1:
         raise UsageError(f"--max-rows must be at least 1, got {max_rows}", "leave it out to keep a row of every frame")
     frames = 0
@@ -216,7 +216,9 @@ def _read_labels_csv(file: Path, root: Path) -> list[tuple[Path, str]]:
         columns = set(reader.fieldnames or [])
         name = "file" if "file" in columns else "filename"
         if not {name, "label"} <= columns:
-            raise UsageError(f"{file}: needs the columns file (or filename) and label")
+            raise UsageError(
+                f"{file}: needs the columns file (or filename) and label", "make line 1 file,label (or filename,label)"
+            )
         return [(root / row[name], row["label"] or "") for row in reader]
 
 
@@ -242,7 +244,10 @@ def image_labels(folder: str | Path, labels_csv: str | Path | None = None) -> La
     if root.is_file() and labels_csv is None:
         return _checked_labels(_read_labels_csv(root, root.parent), str(root))
     if not root.is_dir():
-        raise UsageError(f"{root}: not a folder of images")
+        raise UsageError(
+            f"{root}: not a folder of images",
+            "give a folder with a sub-folder per pose (LABEL/*.jpg), a CSV of file,label, or a data set CSV",
+        )
     if labels_csv is not None:
         return _checked_labels(_read_labels_csv(Path(labels_csv), root), str(labels_csv))
     labelled: list[tuple[Path, str]] = []

@@ -167,7 +167,10 @@ def varied_body(spread: float, rng: np.random.Generator) -> HandBody:
     Draws are clipped at two standard deviations.
     """
     if not (math.isfinite(spread) and 0.0 <= spread <= MAX_SPREAD):
-        raise UsageError(f"--hand-variation must be between 0 and {MAX_SPREAD}, got {spread:g}")
+        raise UsageError(
+            f"--hand-variation must be between 0 and {MAX_SPREAD}, got {spread:g}",
+            "e.g. 0.15 for hands as varied as people's (0: the model hand)",
+        )
 
     def factor(sigma: float, size: int | None = None) -> FloatArray:
         return np.asarray(1.0 + sigma * np.clip(rng.standard_normal(size), -2.0, 2.0), dtype=np.float64)
@@ -195,7 +198,10 @@ def body_from_landmarks(world_m: FloatArray, handedness: str, name: str = "landm
     """
     points = np.asarray(world_m, dtype=np.float64)
     if points.shape != (LANDMARK_COUNT, 3) or not np.all(np.isfinite(points)):
-        raise UsageError("a hand needs 21 finite world landmarks (x, y, z in metres)")
+        raise UsageError(
+            "a hand needs 21 finite world landmarks (x, y, z in metres)",
+            "give `handpilot landmarks --json PHOTO` output of a photo with the whole hand in view",
+        )
     points = points - points[0]
     y = points[9]
     across = points[5] - points[17]  # little -> index knuckle: the thumb side of a right hand
@@ -221,7 +227,10 @@ def body_from_landmarks(world_m: FloatArray, handedness: str, name: str = "landm
         real = float(np.linalg.norm(local[index] - local[parent]))
         scale[index] = real / float(np.linalg.norm(model[index] - model[parent]))
     if not np.all((scale[scale != 1.0] > 0.3) & (scale[scale != 1.0] < 3.0)):
-        raise UsageError(f"{name}: the landmarks are no hand (a bone is under 0.3 or over 3 times the model's)")
+        raise UsageError(
+            f"{name}: the landmarks are no hand (a bone is under 0.3 or over 3 times the model's)",
+            "take a photo of the open hand, fingers spread and all in view",
+        )
     return HandBody(local[list(PALM_POINTS)].copy(), scale, name)
 
 

@@ -87,7 +87,8 @@ def calibrate(
                 size = (width, height)
             elif size != (width, height):
                 raise UsageError(
-                    f"{frame.source}: image size {width}x{height} differs from the first {size[0]}x{size[1]}"
+                    f"{frame.source}: image size {width}x{height} differs from the first {size[0]}x{size[1]}",
+                    "calibrate one camera at one resolution at a time",
                 )
             scale = min(1.0, detect_width_px / width)
             small = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) if scale < 1.0 else gray

@@ -268,12 +268,17 @@ def _parse_header(line: str, file: Path) -> RecordingHeader:
         raise RecordingError(
             f"{file}: line 1: recording format version {data.get('version')!r} is not supported "
             f"(this handpilot reads version {FORMAT_VERSION})",
+            "read it with the handpilot that wrote it, or record it again",
             line_number=1,
         )
     try:
         camera = CameraModel.from_json(data["camera"])
     except (KeyError, TypeError, ValueError) as exc:
-        raise RecordingError(f"{file}: line 1: bad camera in header: {exc}", line_number=1) from None
+        raise RecordingError(
+            f"{file}: line 1: bad camera in header: {exc}",
+            "fix the header's camera (width_px, height_px, fx_px, fy_px, cx_px, cy_px, distortion), or record it again",
+            line_number=1,
+        ) from None
     intrinsics = (camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px)
     if (
         not all(math.isfinite(v) and abs(v) < 1e6 for v in intrinsics)

@@ -26,6 +26,8 @@ from controller.errors import UsageError
 from controller.messages import FloatArray
 from controller.profile import LimitsProfile
 
+_LIMITS_HINT = "try the other retiming (`handpilot plan --retiming`, the profile's control.retiming)"
+
 Retiming = Literal["keep-speed", "time-optimal"]
 
 VELOCITY_MARGIN = 0.95  # the speed profile stays this fraction under the velocity limit
@@ -77,7 +79,7 @@ def speed_profile(position_m: FloatArray, t_s: FloatArray, limits: LimitsProfile
     s_raw, p_raw, t_raw = s_all[keep], position_m[keep], t_s[keep]
     length_m = float(s_raw[-1])
     if len(s_raw) < 2 or length_m <= 1e-4:
-        raise UsageError("the path is too short to fly (under 0.1 mm)")
+        raise UsageError("the path is too short to fly (under 0.1 mm)", "draw a longer path")
     count = int(np.clip(np.ceil(length_m / KNOT_SPACING_M) + 1, 20, MAX_KNOTS))
     s = np.linspace(0.0, length_m, count)
     ds = s[1] - s[0]
@@ -230,7 +232,7 @@ def approach(start_m: FloatArray, end_m: FloatArray, limits: LimitsProfile, rate
     dt_s = 1.0 / rate_hz
     segment = _join(otg, inp, np.asarray(end_m, dtype=np.float64), zero, zero, 0.0)
     if segment is None:
-        raise UsageError("ruckig could not plan the approach to the path's start")
+        raise UsageError("ruckig could not plan the approach to the path's start", _LIMITS_HINT)
     periods = max(int(np.ceil(segment.duration / dt_s - 1e-9)), 1)
     grid = np.arange(periods + 1, dtype=np.float64) * dt_s
     slow = segment.duration / (periods * dt_s)  # <= 1: velocity x slow, acceleration x slow^2
@@ -290,7 +292,7 @@ def _chain(
             if stretch <= STRETCH_ACCEPTED:
                 break
         if best is None:
-            raise UsageError(f"ruckig could not join waypoint {waypoints[at + 1]} of the path")
+            raise UsageError(f"ruckig could not join waypoint {waypoints[at + 1]} of the path", _LIMITS_HINT)
         _, at, trajectory = best
         segments.append(trajectory)
         index = waypoints[at]

@@ -23,6 +23,8 @@ import numpy as np
 from controller.errors import UsageError
 from controller.messages import Trajectory, frozen_array
 
+_SEED_HINT = "give one of the seed thesis's data.csv files: 8 rows of numbers, one column per sample"
+
 # The thesis's four captured motions as ../shared/data/trajectories/seed-thesis holds them.
 SEED_THESIS_FILES = (
     "10_original.csv",
@@ -38,9 +40,11 @@ def load_seed_trajectory(path: str | Path) -> Trajectory:
     try:
         rows = np.loadtxt(file, delimiter=",", ndmin=2)
     except (OSError, ValueError) as exc:
-        raise UsageError(f"{file}: not a readable seed trajectory CSV: {exc}") from None
+        raise UsageError(f"{file}: not a readable seed trajectory CSV: {exc}", _SEED_HINT) from None
     if rows.shape[0] != 8 or rows.shape[1] < 2:
-        raise UsageError(f"{file}: expected 8 rows (x, y, z, roll, yaw, pitch, time, speed), got {rows.shape[0]}")
+        raise UsageError(
+            f"{file}: expected 8 rows (x, y, z, roll, yaw, pitch, time, speed), got {rows.shape[0]}", _SEED_HINT
+        )
     t_s = rows[6]
     keep = np.concatenate([[True], np.diff(t_s) > 0])
     keep &= np.maximum.accumulate(t_s) == t_s

@@ -67,7 +67,10 @@ def plot_paths_3d(
 
     usable = [(label, np.asarray(t), np.asarray(p)) for label, t, p in paths if len(t) >= 2]
     if not usable:
-        raise UsageError("nothing to plot: every path has fewer than 2 samples")
+        raise UsageError(
+            "nothing to plot: every path has fewer than 2 samples",
+            "leave --plot (and --error-plot) out: there is no path to draw",
+        )
     speeds = [path_speed_mps(t, p) for _, t, p in usable]
     every = np.concatenate(speeds)
     # The top percent saturates: a few noisy steps (a dead-reckoned height jump) must not wash out the scale.
@@ -120,7 +123,10 @@ def plot_errors_vs_time(
 
     usable = [(label, np.asarray(t), np.asarray(e)) for label, t, e in series if len(t) >= 2]
     if not usable:
-        raise UsageError("nothing to plot: every series has fewer than 2 samples")
+        raise UsageError(
+            "nothing to plot: every series has fewer than 2 samples",
+            "leave --plot (and --error-plot) out: there is no path to draw",
+        )
     figure, axes = plt.subplots(figsize=(6.4, 2.8), dpi=100)
     for number, (label, t_s, error_m) in enumerate(usable):
         axes.plot(t_s, 100.0 * error_m, linestyle=LINESTYLES[number % len(LINESTYLES)], linewidth=1.2, label=label)

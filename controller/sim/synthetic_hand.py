@@ -244,7 +244,7 @@ def synthesize(
     if path_m.ndim != 2 or path_m.shape != (len(path_t_s), 3) or len(path_t_s) < 2:
         raise UsageError("a path needs at least 2 samples of (t_s, x_m, y_m, z_m)")
     if not np.all(np.diff(path_t_s) > 0):
-        raise UsageError("path times must increase")
+        raise UsageError("path times must increase", "sort the path by t_s; no two samples at the same time")
     if np.any(path_m[:, 2] <= 0.1):
         raise UsageError(
             "the path must stay more than 0.1 m in front of the camera (z_m > 0.1)",
@@ -446,7 +446,9 @@ def synth_to_files(options: SynthOptions, recording_path: str | Path, truth_path
     from controller.sim.path_csv import load_path_csv
 
     if not 10.0 < options.fov_deg < 170.0:
-        raise UsageError(f"--fov-deg must be between 10 and 170, got {options.fov_deg:g}")
+        raise UsageError(
+            f"--fov-deg must be between 10 and 170, got {options.fov_deg:g}", "e.g. 60 (the default), a webcam's"
+        )
     camera = CameraModel.from_fov(options.size[0], options.size[1], options.fov_deg)
     if options.path_csv is not None:
         path_t_s, path_m = load_path_csv(options.path_csv)

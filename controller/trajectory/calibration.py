@@ -33,7 +33,10 @@ def scale_from_length(hand_length_m: float) -> float:
 def scale_from_recording(recording: Path, distance_m: float) -> tuple[float, int, float]:
     """(scale, frames used, spread of the per-frame estimates as a fraction) from a still open palm."""
     if not 0.1 <= distance_m <= 3.0:
-        raise UsageError(f"--distance-m {distance_m:g} is outside 0.1-3 m")
+        raise UsageError(
+            f"--distance-m {distance_m:g} is outside 0.1-3 m",
+            "measure the palm's distance from the camera in metres, e.g. 0.5",
+        )
     header, frames = load_recording(recording)
     hands = [(frame.t_s, frame.hand) for frame in frames if frame.hand is not None]
     # The hand a drawn path is finally fitted against (path.py): learned from all the open palm's frames at once.

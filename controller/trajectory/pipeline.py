@@ -63,7 +63,10 @@ def detect_test(header: RecordingHeader, source: str = "auto") -> tuple[str, Det
     if source == "header":
         test = _declared(header)
         if test is None:
-            raise UsageError("the recording's header declares no open_palm pose intervals")
+            raise UsageError(
+                "the recording's header declares no open_palm pose intervals",
+                "leave --drawing-frames out: the recogniser finds the open palm (`header` is for synth's recordings)",
+            )
         return "header", test
     if source == "all":
         return "all", lambda reading: True
@@ -210,7 +213,10 @@ def run_trajectory(
         overrides["smoothing"] = smoothing
     if hand_size_scale is not None:
         if not (math.isfinite(hand_size_scale) and hand_size_scale > 0):
-            raise UsageError(f"--hand-size-scale must be positive, got {hand_size_scale:g}")
+            raise UsageError(
+                f"--hand-size-scale must be positive, got {hand_size_scale:g}",
+                "1.0 is the model hand; `handpilot calibrate-hand` measures yours",
+            )
         overrides["hand_size_scale"] = hand_size_scale
     settings = profile.trajectory.model_copy(update=overrides)
     check_outputs(

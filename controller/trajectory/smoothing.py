@@ -225,7 +225,10 @@ def smooth_positions(
     and y.
     """
     if len(t_s) < profile.min_points or len(t_s) < 8:
-        raise UsageError(f"cannot smooth a path of {len(t_s)} samples (at least {max(profile.min_points, 8)} needed)")
+        raise UsageError(
+            f"cannot smooth a path of {len(t_s)} samples (at least {max(profile.min_points, 8)} needed)",
+            "draw with the open palm for longer (a second or more)",
+        )
     with single_thread_blas():
         if profile.smoothing == "ridge":
             return smooth_ridge(t_s, position_m, profile.ridge_degree, profile.ridge_lambda)

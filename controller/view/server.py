@@ -24,6 +24,7 @@ from urllib.parse import parse_qs, urlsplit
 from controller.errors import UsageError
 
 DEFAULT_VIEW_ADDRESS = "127.0.0.1:8765"
+_VIEW_HINT = "give a port from 1 to 65535, or HOST:PORT, or --view alone for 127.0.0.1:8765"
 SEND_TIMEOUT_S = 5.0  # a browser that has not taken a message for this long is dropped
 KEEPALIVE_S = 10.0
 PREVIEW_WIDTH_PX = 480  # the camera image on the page, encoded as JPEG beside perception
@@ -41,9 +42,9 @@ def parse_view_address(text: str | None, public: bool) -> tuple[str, int] | None
     try:
         port = int(port_text)
     except ValueError:
-        raise UsageError(f"--view {text!r}: expected [HOST:]PORT such as 8765 or 127.0.0.1:8765") from None
+        raise UsageError(f"--view {text!r}: expected [HOST:]PORT such as 8765 or 127.0.0.1:8765", _VIEW_HINT) from None
     if not 0 <= port <= 65535:
-        raise UsageError(f"--view {text!r}: port {port} is not in 0..65535")
+        raise UsageError(f"--view {text!r}: port {port} is not in 0..65535", _VIEW_HINT)
     if not public and not is_loopback(host):
         raise UsageError(
             f"--view {text!r} would serve the view beyond this machine",
