@@ -154,7 +154,6 @@ def _run(
         )
     if log_dir is not None:
         refuse_earlier_log(log_dir)
-    log_dir = log_dir or new_run_folder(DEFAULT_LOG_ROOT, datetime.now(UTC).strftime("%Y%m%d-%H%M%S"))
     # Placed when the loop starts (after connecting); each frame's pose and PnP are done off the loop.
     real_clock = isinstance(clock, MonotonicClock)
     priority = profile.control.realtime_priority if real_clock else 0
@@ -171,6 +170,8 @@ def _run(
     if isinstance(feed, LiveFeed):
         keep_loop_off_the_perception_core()
     backend = open_backend(uri, profile, clock)
+    # Made once the source and the backend are accepted: a run refused before leaves no empty folder behind.
+    log_dir = log_dir or new_run_folder(DEFAULT_LOG_ROOT, datetime.now(UTC).strftime("%Y%m%d-%H%M%S"))
     status_line = StatusLine(sys.stderr, enabled=None if status == "auto" else status == "on")
     with contextlib.ExitStack() as stack:
         hub = None

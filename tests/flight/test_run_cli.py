@@ -93,6 +93,7 @@ def test_that_run_refuses_a_missing_recording_and_a_bad_backend(
     assert main(["run", "--source", f"replay:{recording}", "--backend", "warp-drive"]) == 2
     err = capsys.readouterr().err
     assert "warp-drive" in err and "Traceback" not in err
+    assert not Path("handpilot-logs").exists()  # neither refused run made a log folder (it left an empty one each)
 
 
 def test_that_the_demo_writes_its_log_and_picture_from_a_fresh_process(tmp_path: Path) -> None:
