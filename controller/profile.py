@@ -240,6 +240,10 @@ class ControlProfile(Section):
     # what the estimator assumes of the slow horizontal drift (a Gauss-Markov velocity; drift_filter.py)
     drift_std_mps: NonNegative = 0.002
     drift_time_constant_s: Positive = 10.0
+    # active sensing of the drift (excitation.py): where the plan holds a speed mid-cell on a horizontal axis, a
+    # zero-mean wobble in velocity up to this amplitude (0: none) at this frequency makes the reports fall on edges
+    excitation_max_mps: Annotated[float, Field(ge=0, le=0.1)] = 0.06
+    excitation_hz: Annotated[float, Field(gt=0, le=5)] = 1.5
     jog_speed_mps: Positive = 0.2
     confirm_timeout_s: Positive = 10.0
     # SCHED_FIFO priority of the loop's thread on the real clock (controller/scheduling.py); 0: normal

@@ -41,9 +41,9 @@ from controller.messages import (
     as_vector3,
 )
 from controller.planning.estimator import PositionEstimator, flight_estimator, prior_model
-from controller.planning.identifier import PlantIdentifier, PlantModel, Worker, with_identification_hop
+from controller.planning.identifier import PlantIdentifier, PlantModel, Worker
 from controller.planning.planner import make_plan
-from controller.planning.tracker import Tracker, make_tracker
+from controller.planning.tracker import TrackedPlans, Tracker, make_tracker, tracked_plans
 from controller.profile import Profile
 from controller.states import (
     STATE_TRAITS,
@@ -141,7 +141,7 @@ class _Capture:
     last_frame_index: int = -1
     paused: bool = False
     planning: Future[FlightPlan] | None = None
-    hop: Future[FlightPlan] | None = None  # the plan's identification hop, asked for by the planning job itself
+    hop: Future[TrackedPlans] | None = None  # the plan's identification hop and wobbles, asked for by the planning job
 
 
 @dataclass(slots=True)
@@ -150,7 +150,7 @@ class _Flight:
 
     plan: FlightPlan
     takeoff_sent_s: float
-    hopped: Future[FlightPlan]  # the plan after its identification hop, made by the planner (off the tick)
+    prepared: Future[TrackedPlans]  # its identification hop and excitation wobble, made by the planner (off the tick)
     from_the_ground: bool  # it began with a takeoff (else it began aloft, hovering where the last one ended)
     tracker: Tracker | None = None
     started_s: float = 0.0
@@ -217,11 +217,11 @@ class FlightController:
         self.plans_flown: list[FlightPlan] = []  # every plan that went to executing, in order
         self._saved_plan = saved_plan
         self._planner = planner or InlineExecutor()
-        # The next plan's identification hop, asked for as soon as the plan is known (made by the planner while
-        # the plan waits for its ok), so that the takeoff tick asks the planner for nothing.
-        self._hop: tuple[FlightPlan, Future[FlightPlan]] | None = None
+        # The next plan's identification hop and wobbles, asked for as soon as the plan is known (made by the planner
+        # while the plan waits for its ok), so that the takeoff tick asks the planner for nothing.
+        self._hop: tuple[FlightPlan, Future[TrackedPlans]] | None = None
         if saved_plan is not None:
-            self._hop = (saved_plan, self._planner.submit(with_identification_hop, saved_plan, profile))
+            self._hop = (saved_plan, self._planner.submit(tracked_plans, saved_plan, profile))
         self._tracker_kind = tracker_kind
         self._capture: _Capture | None = None
         self._flight: _Flight | None = None
@@ -545,7 +545,7 @@ class FlightController:
         def plan_the_path() -> FlightPlan:
             raw = capture.recorder.finish(profile.trajectory)
             plan = make_plan(smooth(raw, profile.trajectory), profile, start_m)
-            capture.hop = planner.submit(with_identification_hop, plan, profile)  # asked off the tick
+            capture.hop = planner.submit(tracked_plans, plan, profile)  # asked off the tick
             return plan
 
         capture.planning = self._planner.submit(plan_the_path)
@@ -604,14 +604,12 @@ class FlightController:
     def _start_flight(self, now_s: float, plan: FlightPlan, aloft: bool) -> DroneCommand:
         """Executing begins: aloft the tracker starts now; on the ground a takeoff first, from a new origin."""
         hop, self._hop = self._hop, None
-        hopped = (
-            hop[1] if hop is not None and hop[0] is plan else self._planner.submit(with_identification_hop, plan, self.profile)
-        )
-        self._flight = _Flight(plan=plan, takeoff_sent_s=now_s, hopped=hopped, from_the_ground=not aloft)
+        prepared = hop[1] if hop is not None and hop[0] is plan else self._planner.submit(tracked_plans, plan, self.profile)
+        self._flight = _Flight(plan=plan, takeoff_sent_s=now_s, prepared=prepared, from_the_ground=not aloft)
         self.plans_flown.append(plan)
         self._run.flew = True
         if aloft:
-            if hopped.done():  # else the tracker starts on the tick that finds it made
+            if prepared.done():  # else the tracker starts on the tick that finds it made
                 self._start_tracker(now_s, self._flight)
             return HOVER
         self._run.rose_since_takeoff = self._run.takeoff_failed = False
@@ -623,9 +621,10 @@ class FlightController:
         return DroneCommand(Action.TAKEOFF)
 
     def _start_tracker(self, now_s: float, flight: _Flight) -> None:
-        # A planner fault in the hop leaves the tracker to make it itself: a slow tick, not a flight on the prior.
-        hopped = flight.hopped.result() if flight.hopped.exception() is None else None
-        flight.tracker = make_tracker(flight.plan, self.profile, self._tracker_kind, self.identifier, hopped)
+        # A planner fault in the hop or the wobble leaves the tracker to make them itself: a slow tick, not a flight on
+        # the prior.
+        prepared = flight.prepared.result() if flight.prepared.exception() is None else None
+        flight.tracker = make_tracker(flight.plan, self.profile, self._tracker_kind, self.identifier, prepared)
         self._run.tracked = True
         flight.tracker.start(now_s)
         flight.started_s = now_s
@@ -644,8 +643,8 @@ class FlightController:
         if flight.tracker is None:
             if flight.from_the_ground and not self._hover_reached(tick.telemetry):
                 return NOTHING  # the takeoff is still climbing (the supervisor watches it does)
-            if not flight.hopped.done():
-                return HOVER  # aloft, the plan's identification hop still being made off the tick
+            if not flight.prepared.done():
+                return HOVER  # aloft, the plan's identification hop and wobble still being made off the tick
             self._start_tracker(tick.now_s, flight)
         assert flight.tracker is not None and self.estimator is not None
         setpoint = flight.tracker.step(tick.now_s, self.estimator)

@@ -19,6 +19,7 @@ Open loop (``--controller open-loop``) is the seed's law: velocity = distance to
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -26,6 +27,7 @@ import numpy as np
 from controller.errors import UsageError
 from controller.messages import FlightPlan, Vector3, VelocitySetpoint
 from controller.planning.estimator import PositionEstimator
+from controller.planning.excitation import with_excitation
 from controller.planning.identifier import PlantIdentifier, with_identification_hop
 from controller.profile import Profile
 
@@ -111,7 +113,28 @@ class _PlanClock:
         )
 
     def finished(self, t_s: float) -> bool:
-        return self.start_s is not None and t_s - self.start_s >= self._t_s[-1] + self.settle_s - 1e-9
+        return self.start_s is not None and t_s - self.start_s >= self.end_s
+
+    @property
+    def end_s(self) -> float:
+        """When, after ``start``, the plan and its settling are over (less a nanosecond of rounding)."""
+        return self._t_s[-1] + self.settle_s - 1e-9
+
+
+@dataclass(frozen=True, slots=True)
+class TrackedPlans:
+    """What the closed-loop tracker flies a plan by: the plan after its identification hop (a drone not yet
+    identified), and each with the drift's excitation wobble (``excitation.with_excitation``: what it aims at)."""
+
+    hopped: FlightPlan
+    hopped_aim: FlightPlan
+    aim: FlightPlan
+
+
+def tracked_plans(plan: FlightPlan, profile: Profile) -> TrackedPlans:
+    """The hop and the wobbles of ``plan``: planning, made off the tick by the flight loop's planner."""
+    hopped = with_identification_hop(plan, profile)
+    return TrackedPlans(hopped, with_excitation(hopped, profile), with_excitation(plan, profile))
 
 
 class ClosedLoopTracker:
@@ -122,13 +145,17 @@ class ClosedLoopTracker:
         plan: FlightPlan,
         profile: Profile,
         identifier: PlantIdentifier | None = None,
-        hopped: FlightPlan | None = None,
+        prepared: TrackedPlans | None = None,
     ) -> None:
-        """``hopped``: ``plan`` after its identification hop, made beforehand (else made here, when it is flown)."""
+        """``prepared``: ``tracked_plans(plan, profile)``, made beforehand (else made here, when it is flown)."""
         control = profile.control
+        prepared = prepared if prepared is not None else tracked_plans(plan, profile)
+        aim = prepared.aim
         if identifier is None or not identifier.settled:  # a drone not yet identified first hops to show who it is
-            plan = hopped if hopped is not None else with_identification_hop(plan, profile)
-        self._clock = _PlanClock(plan, control.settle_s)
+            plan, aim = prepared.hopped, prepared.hopped_aim
+        self._clock = _PlanClock(aim, control.settle_s)  # what it aims at: the plan and the wobble
+        self._reference = _PlanClock(plan, control.settle_s)  # what it is judged against: the plan itself
+        self._end_s = self._clock.end_s
         self._plan = plan
         self._gain_per_s = control.position_gain_per_s
         self._max_correction_mps = control.max_correction_mps
@@ -138,7 +165,7 @@ class ClosedLoopTracker:
         self._max_velocity_mps: Vector3 = (x, y, z)
 
     def start(self, t_s: float) -> None:
-        self._clock.start_s = t_s
+        self._clock.start_s = self._reference.start_s = t_s
 
     def step(self, t_s: float, estimator: PositionEstimator) -> VelocitySetpoint:
         model = estimator.model
@@ -162,10 +189,12 @@ class ClosedLoopTracker:
         return VelocitySetpoint(command[0], command[1], command[2])
 
     def finished(self, t_s: float) -> bool:
-        return self._clock.finished(t_s)
+        # ``_PlanClock.finished`` written out: the loop asks every tick, where calls are the cost
+        start_s = self._clock.start_s
+        return start_s is not None and t_s - start_s >= self._end_s
 
     def reference_m(self, t_s: float) -> Vector3:
-        return self._clock.position(t_s)
+        return self._reference.position(t_s)
 
 
 class OpenLoopTracker:
@@ -196,16 +225,16 @@ def make_tracker(
     profile: Profile,
     kind: str | None = None,
     identifier: PlantIdentifier | None = None,
-    hopped: FlightPlan | None = None,
+    prepared: TrackedPlans | None = None,
 ) -> ClosedLoopTracker | OpenLoopTracker:
     """The tracker ``kind`` ("closed-loop" or "open-loop"; default: the profile's control.controller).
 
     ``identifier``: what is known of this drone so far (closed loop; an identified drone needs no hop).
-    ``hopped``: ``plan`` after its identification hop, if it was made beforehand (``with_identification_hop``).
+    ``prepared``: ``tracked_plans(plan, profile)``, if it was made beforehand (off the tick).
     """
     chosen = kind or profile.control.controller
     if chosen == "closed-loop":
-        return ClosedLoopTracker(plan, profile, identifier, hopped)
+        return ClosedLoopTracker(plan, profile, identifier, prepared)
     if chosen == "open-loop":
         return OpenLoopTracker(plan, profile)
     raise UsageError(f"unknown controller {chosen!r}", f"choose one of {', '.join(KINDS)}")

@@ -46,7 +46,7 @@ HANDOVER_GOAL = 12.0  # calls to hand a flying tick's leftovers over on the real
 OFF_THE_TICK = {  # (file, function): run on a worker or the planner on the real clock
     ("identifier.py", "_process"),
     ("drift_filter.py", "read"),
-    ("identifier.py", "with_identification_hop"),
+    ("tracker.py", "tracked_plans"),  # the hop and the wobbles
     ("controller.py", "plan_the_path"),
 }
 

@@ -1,0 +1,121 @@
+"""Active sensing of the drift: the wobble where a plan's reports would say nothing, and what it buys."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controller.messages import FlightPlan, frozen_array
+from controller.planning.drift_filter import DriftFilter
+from controller.planning.estimator import flight_estimator
+from controller.planning.excitation import edge_distance_mps, excitation_amplitude_mps, with_excitation
+from controller.planning.tracker import make_tracker
+from controller.profile import ControlProfile, Profile
+
+DT_S = 0.05
+
+
+def cruise(velocity_mps: tuple[float, float], seconds: float = 8.0) -> FlightPlan:
+    """A plan flying a constant horizontal velocity (0, 0: a hover) from (0, 0, 0.8)."""
+    t_s = np.arange(round(seconds / DT_S) + 1) * DT_S
+    velocity = np.column_stack([np.full_like(t_s, velocity_mps[0]), np.full_like(t_s, velocity_mps[1]), 0.0 * t_s])
+    position = np.array([0.0, 0.0, 0.8]) + velocity * t_s[:, None]
+    return FlightPlan(DT_S, frozen_array(t_s), frozen_array(position), frozen_array(velocity), frozen_array(0 * velocity))
+
+
+def test_that_the_edge_distance_is_zero_on_an_edge_and_half_a_step_mid_cell() -> None:
+    distance = edge_distance_mps(np.array([0.0, 0.05, -0.05, 0.12, -0.27, 0.3]))
+    assert distance == pytest.approx([0.05, 0.0, 0.0, 0.03, 0.02, 0.05], abs=1e-12)
+
+
+def test_that_a_hover_gets_a_zero_mean_wobble_whose_peaks_reach_the_cell_edges() -> None:
+    profile = Profile()
+    plan = cruise((0.0, 0.0))
+    aimed = with_excitation(plan, profile)
+    middle = slice(len(plan.t_s) // 4, 3 * len(plan.t_s) // 4)
+    for axis in (0, 1):
+        peak = np.abs(aimed.velocity_mps[middle, axis]).max()
+        assert 0.05 < peak <= profile.control.excitation_max_mps + 1e-9  # past the edge at +-0.05 m/s
+        offset = aimed.position_m[:, axis] - plan.position_m[:, axis]
+        reach_m = profile.control.excitation_max_mps / (2 * math.pi * profile.control.excitation_hz)
+        assert np.abs(offset).max() <= reach_m + 1e-9 and abs(offset.mean()) < 0.1 * reach_m
+        assert offset[0] == pytest.approx(0.0, abs=1e-12) and offset[-1] == pytest.approx(0.0, abs=1e-12)
+        # the velocity and acceleration are the position's own derivatives (what the feed-forward flies)
+        assert np.gradient(aimed.position_m[:, axis], DT_S)[2:-2] == pytest.approx(
+            aimed.velocity_mps[2:-2, axis], abs=0.004
+        )
+        assert np.gradient(aimed.velocity_mps[:, axis], DT_S)[2:-2] == pytest.approx(
+            aimed.acceleration_mps2[2:-2, axis], abs=0.08  # (central differences: a few per cent)
+        )
+    assert np.array_equal(aimed.position_m[:, 2], plan.position_m[:, 2])  # the height is measured: no wobble
+
+
+def test_that_a_plan_crossing_cell_edges_or_at_the_limit_gets_none() -> None:
+    profile = Profile()
+    t_s = np.arange(161) * DT_S
+    sweep = np.column_stack([-0.45 + 0.1125 * t_s, 0.0 * t_s, 0.0 * t_s])  # right: an edge crossed every 0.9 s
+    plan = FlightPlan(DT_S, frozen_array(t_s), frozen_array(0 * sweep), frozen_array(sweep), frozen_array(0 * sweep))
+    crossing = excitation_amplitude_mps(plan, profile)
+    assert crossing[:, 0].max() == 0.0  # its reports say what they can by themselves
+    assert crossing[80, 1] > 0.05  # forward, at rest: wobbled
+    fast = excitation_amplitude_mps(cruise((0.5, 0.3)), profile)  # mid-cell both, right at the 0.5 m/s limit
+    assert fast[:, 0].max() == 0.0  # no room left under the limit
+    assert 0.5 - 0.3 > fast[:, 1].max() > 0.05  # forward 0.3 m/s: room, wobbled, within the limit's share
+
+
+def test_that_no_excitation_leaves_the_plan_itself() -> None:
+    profile = Profile().model_copy(update={"control": ControlProfile(excitation_max_mps=0.0)})
+    plan = cruise((0.0, 0.0))
+    assert with_excitation(plan, profile) is plan
+
+
+def test_that_the_wobble_makes_a_hover_s_reports_tell_the_drift() -> None:
+    """The premise: hovering, every report is 0 and says nothing of a drift of mm/s; wobbling to the cells'
+    edges, the reports tell it (the drift filter's own reading of them): its offset after 12 s is nearer the truth."""
+    profile = Profile()
+    plan = cruise((0.0, 0.0), seconds=12.0)
+    truth_mps, flown_s = 0.003, float(plan.t_s[-1])  # a steady drift of 1.5 prior standard deviations
+    missed: dict[str, list[float]] = {"hover": [], "wobble": []}
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        for name, flown in (("hover", plan), ("wobble", with_excitation(plan, profile))):
+            drift = DriftFilter(0.0, 0.002, 10.0)
+            for _ in range(300):  # 30 s aloft first: the drift's prior spread is its stationary 2 mm/s
+                drift.advance(drift.published[0] + 0.1)
+            start_s = drift.published[0]
+            before = np.array(drift.offset_m(start_s))
+            for k in range(0, len(plan.t_s), 2):  # 10 Hz reports
+                modelled = flown.velocity_mps[k, :2]
+                reported = np.round(10.0 * (modelled + truth_mps + rng.normal(0.0, 0.01, 2))) / 10.0
+                drift.advance(start_s + plan.t_s[k])
+                drift.update(modelled.tolist(), reported.tolist(), (0.01, 0.01))
+            learnt = np.array(drift.offset_m(start_s + flown_s)) - before
+            missed[name] += (learnt - truth_mps * flown_s).tolist()
+    hover, wobble = (float(np.sqrt(np.mean(np.square(missed[name])))) for name in ("hover", "wobble"))
+    assert hover == pytest.approx(truth_mps * flown_s, rel=0.05)  # hovering: nothing learnt
+    assert wobble < 0.6 * hover
+
+
+def test_that_the_tracker_aims_at_the_wobble_but_is_judged_against_the_plan() -> None:
+    """Hovering, the commands wobble (the aim) while the reference the flight is scored against stays put."""
+    peaks = {}
+    for amplitude_mps in (0.0, 0.06):
+        control = ControlProfile(identification_hop_m=0.0, excitation_max_mps=amplitude_mps)
+        profile = Profile().model_copy(update={"control": control})
+        plan = cruise((0.0, 0.0))
+        tracker = make_tracker(plan, profile)
+        estimator = flight_estimator(profile, plan.position_m[0], 0.0)
+        tracker.start(0.0)
+        commands = []
+        for k in range(len(plan.t_s)):
+            t_s = DT_S * k
+            estimator.observe(t_s, None)
+            assert tracker.reference_m(t_s) == tuple(plan.position_m[0])
+            command = tracker.step(t_s, estimator).as_array()
+            estimator.propagate(t_s, (float(command[0]), float(command[1]), float(command[2])))  # as sent
+            commands.append(command)
+        peaks[amplitude_mps] = np.abs(np.array(commands)[:, :2]).max()
+    assert peaks[0.0] < 1e-9
+    assert peaks[0.06] > 0.05 / 0.78  # at least the wobble's flown peak, through the drone's gain
