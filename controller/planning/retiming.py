@@ -26,7 +26,14 @@ from controller.errors import UsageError
 from controller.messages import FloatArray
 from controller.profile import LimitsProfile
 
-_LIMITS_HINT = "try the other retiming (`handpilot plan --retiming`, the profile's control.retiming)"
+_LIMITS_HINT = (
+    "the profile's limits (limits.max_velocity_mps, max_acceleration_mps2, max_jerk_mps3) may be too small for this"
+    " path: raise them, or try the other retiming (`handpilot plan --retiming`, the profile's control.retiming)"
+)
+_APPROACH_HINT = (
+    "check the profile's limits (limits.max_velocity_mps, max_acceleration_mps2, max_jerk_mps3) and that the path's"
+    " start lies inside the flight volume"
+)
 
 Retiming = Literal["keep-speed", "time-optimal"]
 
@@ -232,7 +239,7 @@ def approach(start_m: FloatArray, end_m: FloatArray, limits: LimitsProfile, rate
     dt_s = 1.0 / rate_hz
     segment = _join(otg, inp, np.asarray(end_m, dtype=np.float64), zero, zero, 0.0)
     if segment is None:
-        raise UsageError("ruckig could not plan the approach to the path's start", _LIMITS_HINT)
+        raise UsageError("ruckig could not plan the approach to the path's start", _APPROACH_HINT)
     periods = max(int(np.ceil(segment.duration / dt_s - 1e-9)), 1)
     grid = np.arange(periods + 1, dtype=np.float64) * dt_s
     slow = segment.duration / (periods * dt_s)  # <= 1: velocity x slow, acceleration x slow^2
