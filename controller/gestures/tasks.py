@@ -24,12 +24,10 @@ from controller.gestures.poses import PoseRecognizer
 from controller.messages import HandFrame
 from controller.perception.offline import Rereads, landmark_frames, landmark_frames_reread
 from controller.perception.quiet import native_stderr_silenced
-from controller.perception.rereads import View
+from controller.perception.rereads import WIDE
 from controller.profile import GesturesProfile, Profile
 from controller.report.progress import with_progress
 
-# The views ``classify --augment`` reads a still in besides the image itself (docs/gesture-eval.md).
-AUGMENT_VIEWS: tuple[View, ...] = ("wide",)
 NO_HAND = "no_hand"  # the prediction for a labelled image in which MediaPipe finds no hand
 
 
@@ -38,15 +36,15 @@ def frame_json(
 ) -> dict[str, Any]:
     """One frame as ``classify --json`` prints it; ``command`` is what the pose maps to when held.
 
-    ``rereads`` (``--augment``, stills only): per hand, its readings in the transformed views; the pose
-    is then the readings' combination (gestures/combined_reads.py), and the hand also carries ``reads``
+    ``rereads`` (``--augment``, stills only): per hand, its reading in the ``wide`` view; the pose is
+    then the readings' combination (gestures/combined_reads.py), and the hand also carries ``reads``
     (every reading's view, pose and confidence) and ``read`` (the view whose reading is reported).
     """
     hands = []
     for number, hand in enumerate(frame.hands):
-        readings = read_all(
-            [(DIRECT, hand), *(rereads[number] if rereads is not None else ())], recognizer, frame.width_px, frame.height_px
-        )
+        wide = rereads[number] if rereads is not None else None
+        views = [(DIRECT, hand), *([(WIDE, wide)] if wide is not None else [])]
+        readings = read_all(views, recognizer, frame.width_px, frame.height_px)
         chosen = combine(readings)
         estimate = chosen.estimate
         command = gestures.command_map.get(estimate.pose)
@@ -79,14 +77,13 @@ def classify_inputs(
     """``frame_json`` for every frame of every input, in order (``progress``: see ``landmark_frames``).
 
     ``gestures`` is the profile's section with any command-line model applied. ``augment`` (the
-    default): every hand of a still image is also read in the ``AUGMENT_VIEWS`` and the readings
-    combined (about three times the landmarker's work per image); videos, webcams and recordings are
-    read once as ever.
+    default): every hand of a still image is also read in the ``wide`` view and the readings combined
+    (about twice the landmarker's work per image); videos, webcams and recordings are read once as ever.
     """
     recognizer = load_recognizer(gestures)
     with native_stderr_silenced():
         if augment:
-            for frame, rereads in landmark_frames_reread(inputs, profile, AUGMENT_VIEWS, landmarker_model, progress):
+            for frame, rereads in landmark_frames_reread(inputs, profile, landmarker_model, progress):
                 yield frame_json(frame, recognizer, gestures, rereads)
             return
         for frame in landmark_frames(inputs, profile, landmarker_model, progress=progress):

@@ -14,7 +14,7 @@ from controller.messages import HandFrame, HandObservation
 from controller.perception.filter import LandmarkFilter
 from controller.perception.landmarker import Landmarker
 from controller.perception.recording import frame_to_json, iter_frames
-from controller.perception.rereads import View, reread
+from controller.perception.rereads import reread
 from controller.perception.sources import CapturedFrame, FrameSource, open_source, parse_source
 from controller.profile import Profile
 from controller.report.progress import with_progress
@@ -48,18 +48,17 @@ def _frames_of(
         yield frame
 
 
-# Per hand of a still: the (view, hand) readings of it in the transformed views; None for a frame that is no still.
-Rereads = tuple[tuple[tuple[str, HandObservation], ...], ...] | None
+# Per hand of a still: its reading in the ``wide`` view (None where the view lost it); None for a frame that is no still.
+Rereads = tuple[HandObservation | None, ...] | None
 
 
 def landmark_frames_reread(
     inputs: Sequence[str],
     profile: Profile,
-    views: tuple[View, ...],
     model_path: str | None = None,
     progress: bool = False,
 ) -> Iterator[tuple[HandFrame, Rereads]]:
-    """``landmark_frames`` with every hand of a still image read again in ``views`` (perception/rereads.py).
+    """``landmark_frames`` with every hand of a still image read again in the ``wide`` view (perception/rereads.py).
 
     Frames of videos, webcams and recordings come with None: only stills are read more than once.
     """
@@ -76,7 +75,7 @@ def landmark_frames_reread(
                 landmarker = Landmarker(profile.perception, mode="image", model_path=model_path)
             with open_source(spec, fps=camera.fps, width_px=camera.width_px, height_px=camera.height_px) as source:
                 for captured, frame in _read_frames(source, landmarker, None, progress):
-                    yield frame, tuple(tuple(reread(landmarker, captured.image_bgr, h, views)) for h in frame.hands)
+                    yield frame, tuple(reread(landmarker, captured.image_bgr, h) for h in frame.hands)
     finally:
         if landmarker is not None:
             landmarker.close()

@@ -46,9 +46,9 @@ curled fingers it cut off at their knuckles, read ``open_palm``, as thumbs-ups).
 hand does not need them: an extended finger would show beyond it.
 
 The judged read is the one ``handpilot classify`` gives by default (``--augment``), the one the held-out
-photos are measured with: each detected hand read again in transformed copies of the still
-(controller/perception/rereads.py, ``AUGMENT_VIEWS``: cropped square and squeezed wider; the pose the
-readings' confidences favour, gestures/combined_reads.py). The single read (``classify --no-augment``) is
+photos are measured with: each detected hand read again in a copy of the still cropped square about
+it and squeezed wider (``wide``, controller/perception/rereads.py; the pose the readings'
+confidences favour, gestures/combined_reads.py). The single read (``classify --no-augment``) is
 printed beside it; ``--single`` skips the augmented read and judges the single read instead. A wrong
 pose is split into another pose named (a command could come of it) and ``none`` (none could).
 
@@ -94,7 +94,6 @@ from controller.gestures.combined_reads import DIRECT, combine, read_all  # noqa
 from controller.gestures.evaluate import evaluate, report_text  # noqa: E402
 from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer  # noqa: E402
 from controller.gestures.synthetic_views import turned_view  # noqa: E402
-from controller.gestures.tasks import AUGMENT_VIEWS  # noqa: E402
 from controller.messages import HandObservation, frozen_array  # noqa: E402
 from controller.profile import PerceptionProfile  # noqa: E402
 from controller.shared_data import SHARED_DATA  # noqa: E402
@@ -381,7 +380,6 @@ def _cache_path(perturbation: str, perception: PerceptionProfile, kind: str = "r
     digest.update((REPO / "controller" / "perception" / "landmarker.py").read_bytes())
     if kind == "reread":
         digest.update((REPO / "controller" / "perception" / "rereads.py").read_bytes())
-        digest.update(repr(AUGMENT_VIEWS).encode())
     perturb = PERTURBATIONS[perturbation]
     hides = isinstance(perturb, Cut | Occluder)
     source = inspect.getsource(type(perturb)) + repr(perturb) if hides else inspect.getsource(perturb)
@@ -456,7 +454,7 @@ def rereadings(
     perturbation: str, all_items: list[Item], boxes: dict[str, Box], single: dict[str, dict[str, object]],
     perception: PerceptionProfile,
 ) -> dict[str, list[dict[str, object]]]:  # fmt: skip
-    """Each detected hand of ``single`` read again in ``AUGMENT_VIEWS`` (as ``classify --augment`` does), cached.
+    """Each detected hand of ``single`` read again in the ``wide`` view (as ``classify --augment`` does), cached.
 
     Item name -> the views that found the hand again (view, handedness, image, world), mapped back.
     """
@@ -466,7 +464,7 @@ def rereadings(
         return cached
     from controller.perception.landmarker import Landmarker
     from controller.perception.quiet import native_stderr_silenced
-    from controller.perception.rereads import reread
+    from controller.perception.rereads import WIDE, reread
 
     perturb = PERTURBATIONS[perturbation]
     out: dict[str, list[dict[str, object]]] = {}
@@ -478,10 +476,8 @@ def rereadings(
             hands = entry["hands"]
             assert isinstance(hands, list)
             image = perturb(item.load(), item.box or boxes.get(item.name) or (0.0, 0.0, 1.0, 1.0))
-            out[item.name] = [
-                {"view": view, **_hand_json_of(hand)}
-                for view, hand in reread(landmarker, image, _observation(hands[0]), AUGMENT_VIEWS)
-            ]
+            again = reread(landmarker, image, _observation(hands[0]))
+            out[item.name] = [] if again is None else [{"view": WIDE, **_hand_json_of(again)}]
     cache.parent.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps(out))
     return out
