@@ -167,7 +167,8 @@ class FingerReading:
         return FingerStates(*(p >= 0.5 for p in self.as_tuple()))
 
 
-def _finger_extension(points: FloatArray, chain: tuple[int, int, int, int]) -> float:
+def finger_extension(points: FloatArray, chain: tuple[int, int, int, int]) -> float:
+    """Probability that one of index..pinky is extended: straight, continuing the palm outward, in proportion."""
     mcp, _, _, tip = chain
     straight = straightness(points, chain)
     outward = _cos(points[tip] - points[mcp], points[mcp] - points[WRIST])
@@ -413,18 +414,22 @@ def world_image_gap(image_px: FloatArray, world_m: FloatArray, chain: tuple[int,
     return float(np.linalg.norm(scale * world[rows] - image[rows], axis=1).max()) / size
 
 
+def world_agreement(image_px: FloatArray, world_m: FloatArray, chain: tuple[int, ...]) -> float:
+    """Probability that a finger's 3-D landmarks and the image's draw the same finger (``world_image_gap`` within ``WORLD_GAP_MID``)."""
+    return sigmoid((WORLD_GAP_MID - world_image_gap(image_px, world_m, chain)) / WORLD_GAP_WIDTH)
+
+
 def thumb_across_palm(image_px: FloatArray, world_m: FloatArray) -> float:
     """Probability that the thumb is folded across the palm: ``thumb_crossed``, where the 3-D thumb agrees with the image."""
-    agreement = sigmoid((WORLD_GAP_MID - world_image_gap(image_px, world_m, THUMB)) / WORLD_GAP_WIDTH)
-    return agreement * thumb_crossed(world_m)
+    return world_agreement(image_px, world_m, THUMB) * thumb_crossed(world_m)
 
 
 def read_fingers(points: FloatArray) -> FingerReading:
     """Extension probabilities of the five fingers from 21 landmark positions (2-D or 3-D)."""
     return FingerReading(
         thumb=_thumb_extension(points),
-        index=_finger_extension(points, INDEX),
-        middle=_finger_extension(points, MIDDLE),
-        ring=_finger_extension(points, RING),
-        pinky=_finger_extension(points, PINKY),
+        index=finger_extension(points, INDEX),
+        middle=finger_extension(points, MIDDLE),
+        ring=finger_extension(points, RING),
+        pinky=finger_extension(points, PINKY),
     )

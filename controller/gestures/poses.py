@@ -23,11 +23,13 @@ from typing import Protocol
 import numpy as np
 
 from controller.gestures.geometry import (
+    FOUR,
     INDEX,
     PINKY,
     THUMB,
     FingerReading,
     Packing,
+    finger_extension,
     fist_packing,
     image_points_px,
     palm_center_norm,
@@ -39,6 +41,7 @@ from controller.gestures.geometry import (
     thumb_across_palm,
     thumb_held_out,
     thumb_index_touch,
+    world_agreement,
 )
 from controller.gestures.model_fit import fit_hand
 from controller.gestures.prior import PRIOR_PATH, load_prior
@@ -60,6 +63,11 @@ THUMB_DIRECTION_DEG = (45.0, 55.0, 70.0)  # full, half, zero
 # OK: the thumb and index tips touch; their distance in palm sizes (geometry.palm_size).
 OK_TOUCH_MID = 0.45
 OK_TOUCH_WIDTH = 0.08
+# ... its index curled towards the thumb: read in 3-D, the index tip's reach beyond its knuckle along the
+# palm (geometry.fingertip_reaches, palm sizes) is ~0 for the OK photos' rings (median -0.02), ~1.2 for
+# an extended index (the shared photos' pointing hands, V signs and palms: lowest 0.68; the palms' 5th percentile 0.93).
+OK_INDEX_REACH_MID = 0.5
+OK_INDEX_REACH_WIDTH = 0.08
 # The prior names a family only when it gives it at least this probability (the reader's default
 # min_confidence), so an in-between hand the rules cannot read stays NONE unless the prior is sure.
 PRIOR_MIN_PROBABILITY = 0.6
@@ -215,15 +223,53 @@ def pose_scores(
     pointing = best.pop(Pose.POINT_UP)
     for pose, target in _POINTS.items():
         best[pose] = pointing * direction_confidence(index, target)
-    # The ring's touch is measured in palm sizes, which a palm turned edge-on (an OK seen from the side)
-    # does not shrink as it shrinks the palm's width. The ring closes at the index tip, or (seen from
-    # the side, the tip drawn short) against its last phalanges, when the index is not extended.
-    to_tip, to_phalanges = thumb_index_touch(image_px)
-    best[Pose.OK] *= max(
-        sigmoid((OK_TOUCH_MID - to_tip) / OK_TOUCH_WIDTH),
-        sigmoid((OK_TOUCH_MID - to_phalanges) / OK_TOUCH_WIDTH) * (1.0 - reading.index),
-    )
+    best[Pose.OK] = ok_score(image_px, matched, world_m, best[Pose.OK], packing)
     return best
+
+
+def ring_touch(points: FloatArray, index_extended: float) -> float:
+    """Probability that the thumb and index close an OK's ring (2-D or 3-D points).
+
+    The touch is measured in palm sizes, which a palm turned edge-on (an OK seen from the side) does
+    not shrink as it shrinks the palm's width. The ring closes at the index tip, or (seen from the
+    side, the tip drawn short) against its last phalanges, when the index is not extended.
+    """
+    to_tip, to_phalanges = thumb_index_touch(points)
+    return max(
+        sigmoid((OK_TOUCH_MID - to_tip) / OK_TOUCH_WIDTH),
+        sigmoid((OK_TOUCH_MID - to_phalanges) / OK_TOUCH_WIDTH) * (1.0 - index_extended),
+    )
+
+
+def ok_score(
+    image_px: FloatArray, reading: FingerReading, world_m: FloatArray | None, pattern: float, packing: Packing
+) -> float:
+    """The OK's score: its finger pattern (``pattern``) and ring in the image, or the hand's 3-D reading of both if surer.
+
+    Seen edge-on or partly hidden, the image draws the middle, ring and little fingers behind each
+    other (drawn short, they read half extended) and the index foreshortened (it reads straight).
+    MediaPipe's metric world landmarks keep the hand's shape, whatever the view: the three fingers'
+    extension, the ring's touch relative to the palm's 3-D size, and the index curled towards the
+    thumb (its tip short of ``OK_INDEX_REACH_MID`` beyond its knuckle, ``packing``'s reach: an extended
+    index reaches ~1.2 palm sizes, the OK's ~0). The 3-D reading counts only where MediaPipe's 3-D
+    fingers, seen from the camera, lie where the image draws them (``geometry.world_agreement``), and it
+    is read whole (no image cue mixed in): an open palm seen edge-on, its thumb drawn over the index
+    tip, is far from it in 3-D, and a hand whose 3-D fingers are curled is no OK whatever the image.
+    """
+    image_ok = pattern * ring_touch(image_px, reading.index)
+    if world_m is None:
+        return image_ok
+    ok_3d = sigmoid((OK_INDEX_REACH_MID - packing.reaches[0]) / OK_INDEX_REACH_WIDTH)  # the index curled
+    if ok_3d < MIN_POSE_SCORE or ok_3d <= image_ok:  # (each factor below only lowers it)
+        return image_ok
+    for chain in FOUR[1:]:  # middle, ring and little finger extended (a fist's stop here)
+        ok_3d *= finger_extension(world_m, chain)
+    if ok_3d <= image_ok:
+        return image_ok
+    ok_3d *= ring_touch(world_m, finger_extension(world_m, INDEX))
+    if ok_3d <= image_ok:
+        return image_ok
+    return max(image_ok, ok_3d * world_agreement(image_px, world_m, THUMB + sum(FOUR, ())))
 
 
 def judged_fingers(image_px: FloatArray, reading: FingerReading, world_m: FloatArray | None) -> FingerReading:

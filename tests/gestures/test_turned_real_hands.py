@@ -1,7 +1,8 @@
 """Real hands turned in 3-D (issue 17): MediaPipe's world landmarks of shared photos, seen from other sides.
 
 A thumbs-up pitched away from the camera keeps its thumb held out in 3-D while the image lays it over
-the fist; the recogniser reads the thumb from both (poses.thumb_cues). The fists stay fists.
+the fist; the recogniser reads the thumb from both (poses.thumb_cues). The fists stay fists. An OK seen
+edge-on keeps its ring and its three raised fingers in 3-D (poses.ok_score); open palms do not become OKs.
 """
 
 from __future__ import annotations
@@ -15,9 +16,9 @@ import numpy as np
 import pytest
 
 from controller.gestures.geometry import image_points_px, read_fingers, thumb_3d, thumb_crossed
-from controller.gestures.poses import classify_hand, judged_fingers
+from controller.gestures.poses import classify_hand, judged_fingers, pose_scores
 from controller.gestures.synthetic_views import turned_view
-from controller.messages import FloatArray, HandObservation, frozen_array
+from controller.messages import FloatArray, HandObservation, Pose, frozen_array
 from controller.perception.landmarker import Landmarker
 from controller.perception.model import bundle_problem, cached_model_path
 from controller.profile import Profile
@@ -172,3 +173,59 @@ def test_that_a_3d_thumb_the_image_does_not_show_is_not_used(webcam_worlds: dict
     elsewhere = np.array(hand.world_m)
     elsewhere[1:5] += np.array([0.0, 0.08, 0.0])
     assert judged_fingers(image_px, reading, elsewhere).thumb == pytest.approx(reading.thumb, abs=0.01)
+
+
+# Webcam-fingers photos of the OK sign (by eye: the thumb's tip meets the curled index's in a ring), the
+# ones MediaPipe draws with a ring.
+OK_PHOTOS = (
+    "1528664299.56_pic00058", "1528664299.56_pic00060", "1528664299.56_pic00150", "2_pic00219", "2_pic00222",
+    "2_pic00223", "2_pic00235", "2_pic00238", "3_1528505750.77_pic00023", "3_1528505750.77_pic00034",
+    "3_pic00024", "996_pic00052",
+)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def ok_worlds() -> list[FloatArray]:
+    folder = _shared("webcam-fingers")
+    worlds = _world_landmarks([folder / f"{name}.jpg" for name in OK_PHOTOS], Profile())
+    assert len(worlds) == len(OK_PHOTOS)
+    return worlds
+
+
+def test_that_a_real_ok_sign_seen_edge_on_is_still_ok(ok_worlds: list[FloatArray]) -> None:
+    # Side-on the image draws the middle, ring and little fingers behind each other (half extended):
+    # the image alone named 30 of 48 OK, and 18 of 48 pitched 30 degrees away. In 3-D they stay raised.
+    assert _side_on(ok_worlds)["ok"] >= 46
+    pitched = Counter(
+        classify_hand(_seen(world, yaw, -30.0, 0.0, mirrored), WIDTH_PX, HEIGHT_PX).pose.value
+        for world in ok_worlds
+        for yaw in (-60.0, 60.0)
+        for mirrored in (False, True)
+    )
+    assert pitched["ok"] >= 36, pitched
+
+
+def test_that_real_open_palms_turned_any_way_are_no_ok(webcam_worlds: dict[int, list[FloatArray]]) -> None:
+    # Edge-on the image may lay the thumb tip over the index's; in 3-D they are a palm size apart.
+    named: Counter[str] = Counter()
+    for pitch_deg in (-30.0, 0.0, 30.0):
+        for roll_deg in (-30.0, 30.0):
+            named += _poses(webcam_worlds[5], pitch_deg, roll_deg) + _side_on(webcam_worlds[5])
+    assert named["ok"] == 0, named
+
+
+def test_that_an_ok_read_from_3d_landmarks_the_image_does_not_show_is_not_used(ok_worlds: list[FloatArray]) -> None:
+    # The side-on OK whose fingers the image reads least extended: named OK from its 3-D reading.
+    hand = min(
+        (_seen(world, yaw, 0.0, 0.0, False) for world in ok_worlds for yaw in (-60.0, 60.0)),
+        key=lambda seen: read_fingers(image_points_px(seen, WIDTH_PX, HEIGHT_PX)).pinky,
+    )
+    image_px = image_points_px(hand, WIDTH_PX, HEIGHT_PX)
+    reading = read_fingers(image_px)
+    world = np.asarray(hand.world_m)
+    assert pose_scores(image_px, reading)[Pose.OK] < 0.5  # the image alone: no OK
+    assert pose_scores(image_px, reading, world)[Pose.OK] >= 0.5
+    # The same image with 3-D landmarks whose little finger lies elsewhere (another guess than the image's): the image stands.
+    elsewhere = np.array(world)
+    elsewhere[17:21] += np.array([0.0, 0.08, 0.0])
+    assert pose_scores(image_px, reading, elsewhere)[Pose.OK] == pytest.approx(pose_scores(image_px, reading)[Pose.OK])
