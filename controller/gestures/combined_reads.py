@@ -5,17 +5,25 @@ is classified; the pose whose readings' confidences sum highest wins. Readings t
 (``none``) do not vote: a view that loses the hand's shape should not outvote the ones that see it.
 A tie, or no reading naming a pose, keeps the image's own reading. Of the winning pose's readings the
 surest one is reported (its finger states and centre), so the output stays one reading, not a blend.
+Two readings that draw different hands (named poses ``CONFLICT_FINGERS`` or more finger states apart,
+their landmarks ``CONFLICT_JUMP`` of the hand's size apart: a bar over the palm, its hidden fingers drawn
+curled in one and extended in the other) name no pose: MediaPipe is guessing, and a wrong pose is worse
+than none (docs/gesture-eval.md).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+import numpy as np
 
 from controller.gestures.poses import PoseRecognizer
 from controller.messages import HandObservation, Pose, PoseEstimate
 
 DIRECT = "direct"  # the name of the image's own reading
+CONFLICT_FINGERS = 4  # of the 5 finger states: two named poses this far apart draw different hands ...
+CONFLICT_JUMP = 0.3  # ... when their landmarks lie this far apart on average, in the hand's longer extent
 
 
 @dataclass(frozen=True)
@@ -34,16 +42,36 @@ def read_all(
     return [Reading(view, hand, recognizer.classify(hand, width_px, height_px)) for view, hand in views]
 
 
-def combine(readings: Sequence[Reading]) -> Reading:
-    """The reading whose pose has the highest summed confidence over the readings (the first reading is the image's own)."""
+def combine(readings: Sequence[Reading], width_px: int, height_px: int) -> Reading:
+    """The reading whose pose has the highest summed confidence over the readings (the first reading is the image's own).
+
+    Named ``none`` (its fingers and centre kept) when two readings draw different hands (``conflict``).
+    """
     if not readings:
         raise ValueError("combine needs at least one reading")
     votes: dict[Pose, float] = {}
     for reading in readings:
         if reading.estimate.pose != Pose.NONE:
             votes[reading.estimate.pose] = votes.get(reading.estimate.pose, 0.0) + reading.estimate.confidence
-    own = readings[0]
-    if not votes or votes.get(own.estimate.pose, -1.0) >= max(votes.values()):
-        return own
-    winner = max(votes, key=lambda pose: votes[pose])
-    return max((r for r in readings if r.estimate.pose == winner), key=lambda r: r.estimate.confidence)
+    chosen = readings[0]
+    if votes and votes.get(chosen.estimate.pose, -1.0) < max(votes.values()):
+        winner = max(votes, key=lambda pose: votes[pose])
+        chosen = max((r for r in readings if r.estimate.pose == winner), key=lambda r: r.estimate.confidence)
+    rivals = [r for r in readings if conflict(chosen, r, width_px, height_px)]
+    if not rivals:
+        return chosen
+    confidence = min(chosen.estimate.confidence, *(r.estimate.confidence for r in rivals))  # both that sure
+    return replace(chosen, estimate=replace(chosen.estimate, pose=Pose.NONE, confidence=confidence))
+
+
+def conflict(a: Reading, b: Reading, width_px: int, height_px: int) -> bool:
+    """Whether ``a`` and ``b`` name poses of different hands: ``CONFLICT_FINGERS`` fingers and ``CONFLICT_JUMP`` apart."""
+    if Pose.NONE in (a.estimate.pose, b.estimate.pose) or a.estimate.pose == b.estimate.pose:
+        return False
+    states = zip(a.estimate.fingers.as_dict().values(), b.estimate.fingers.as_dict().values(), strict=True)
+    fingers = sum(x != y for x, y in states)
+    points_a = np.asarray(a.hand.image)[:, :2] * (width_px, height_px)
+    points_b = np.asarray(b.hand.image)[:, :2] * (width_px, height_px)
+    extent = max(float(max(np.ptp(points_a, axis=0))), 1e-9)
+    jump = float(np.linalg.norm(points_a - points_b, axis=1).mean()) / extent
+    return fingers >= CONFLICT_FINGERS and jump >= CONFLICT_JUMP

@@ -45,7 +45,7 @@ def frame_json(
         wide = rereads[number] if rereads is not None else None
         views = [(DIRECT, hand), *([(WIDE, wide)] if wide is not None else [])]
         readings = read_all(views, recognizer, frame.width_px, frame.height_px)
-        chosen = combine(readings)
+        chosen = combine(readings, frame.width_px, frame.height_px)
         estimate = chosen.estimate
         command = gestures.command_map.get(estimate.pose)
         item: dict[str, Any] = {

@@ -48,7 +48,7 @@ hand does not need them: an extended finger would show beyond it.
 The judged read is the one ``handpilot classify`` gives by default (``--augment``), the one the held-out
 photos are measured with: each detected hand read again in a copy of the still cropped square about
 it and squeezed wider (``wide``, controller/perception/rereads.py; the pose the readings'
-confidences favour, gestures/combined_reads.py). The single read (``classify --no-augment``) is
+confidences favour, or none when they draw different hands, gestures/combined_reads.py). The single read (``classify --no-augment``) is
 printed beside it; ``--single`` skips the augmented read and judges the single read instead. A wrong
 pose is split into another pose named (a command could come of it) and ``none`` (none could).
 
@@ -94,7 +94,7 @@ from controller.gestures.combined_reads import DIRECT, combine, read_all  # noqa
 from controller.gestures.evaluate import evaluate, report_text  # noqa: E402
 from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer  # noqa: E402
 from controller.gestures.synthetic_views import turned_view  # noqa: E402
-from controller.messages import HandObservation, frozen_array  # noqa: E402
+from controller.messages import HandObservation, PoseEstimate, frozen_array  # noqa: E402
 from controller.profile import PerceptionProfile  # noqa: E402
 from controller.shared_data import SHARED_DATA  # noqa: E402
 from tools.bench.gestures import VIDEO_LABELS, shown  # noqa: E402
@@ -490,18 +490,22 @@ def _hand_json_of(hand: HandObservation) -> dict[str, object]:
 
 def augmented_readings(
     single: dict[str, dict[str, object]], rereads: dict[str, list[dict[str, object]]], recognizer: PoseRecognizer
-) -> dict[str, dict[str, object]]:
-    """``single`` with each first hand replaced by the combination of its readings (gestures/combined_reads.py)."""
-    out = dict(single)
+) -> tuple[dict[str, dict[str, object]], dict[str, PoseEstimate]]:
+    """``single`` with each first hand replaced by the combination of its readings (gestures/combined_reads.py).
+
+    And the combination's estimate per item: it may name no pose where each reading names one.
+    """
+    out, estimates = dict(single), {}
     for name, views in rereads.items():
         entry = single[name]
         hands = entry["hands"]
         assert isinstance(hands, list)
         width, height = int(str(entry["w"])), int(str(entry["h"]))
         readings = [(DIRECT, _observation(hands[0])), *((str(v["view"]), _observation(v)) for v in views)]
-        chosen = combine(read_all(readings, recognizer, width, height)).hand
-        out[name] = {**entry, "hands": [_hand_json_of(chosen), *hands[1:]]}
-    return out
+        chosen = combine(read_all(readings, recognizer, width, height), width, height)
+        out[name] = {**entry, "hands": [_hand_json_of(chosen.hand), *hands[1:]]}
+        estimates[name] = chosen.estimate
+    return out, estimates
 
 
 def turned_readings(original: dict[str, dict[str, object]], yaw_deg: float) -> dict[str, dict[str, object]]:
@@ -573,8 +577,11 @@ def cut_away(
 def score(
     perturbation: str, readings: dict[str, dict[str, object]], all_items: list[Item], recognizer: PoseRecognizer,
     verbose: bool, cut: tuple[set[str], set[str]] = (set(), set()), title: str = "",
+    estimates: dict[str, PoseEstimate] | None = None,
 ) -> Scores:  # fmt: skip
-    """Pose and count right of the detected hands; ``cut``: items whose pose / count the image no longer shows."""
+    """Pose and count right of the detected hands; ``cut``: items whose pose / count the image no longer shows.
+
+    ``estimates``: per item, the first hand's reading as combined (augmented read) instead of its classification."""
     truth, predicted, names = [], [], []
     count_truth, count_read, count_names = [], [], []
     scores = Scores()
@@ -592,7 +599,7 @@ def score(
         scores.detected += 1
         h = hands[0]
         hand = _observation(h)
-        estimate = recognizer.classify(hand, int(str(entry["w"])), int(str(entry["h"])))
+        estimate = (estimates or {}).get(item.name) or recognizer.classify(hand, int(str(entry["w"])), int(str(entry["h"])))
         read = pose_group(estimate.pose.value)
         if item.pose is not None and item.name in cut_poses:
             unjudged[f"{item.pose} cut away -> {read}"] += 1
@@ -670,8 +677,8 @@ def main() -> int:
         if perturbation not in TURNS_DEG and not args.single:  # a turned view has no image to read again
             rereads = rereadings(perturbation, all_items, boxes, readings, perception)
             title = f"{perturbation}, augmented (classify --augment)"
-            judged = score(perturbation, augmented_readings(readings, rereads, recognizer), all_items, recognizer,
-                           args.verbose, cut, title)  # fmt: skip
+            combined, estimates = augmented_readings(readings, rereads, recognizer)
+            judged = score(perturbation, combined, all_items, recognizer, args.verbose, cut, title, estimates)
             _add(augmented, judged)
             side_by_side.append((perturbation, s, judged))
         if perturbation in TURNS_DEG:
