@@ -745,7 +745,9 @@ def _add_mock_tello(sub: argparse._SubParsersAction[_Parser]) -> None:
     )
     parser.add_argument("--seed", type=_seed, default=None, help="seed for the physics noise and the faults")
     parser.add_argument("--profile", default=None, help="profile whose backend.sim section drives the physics")
-    parser.add_argument("--duration-s", type=_positive_seconds, default=None, help="stop after this long (default: Ctrl-C)")
+    parser.add_argument(
+        "--duration-s", type=_positive_seconds, default=None, help="stop after this long (default: Ctrl-C)"
+    )
     parser.add_argument("--trace", type=Path, default=None, help="write the flown path to this CSV on exit")
     parser.set_defaults(handler=_cmd_mock_tello)
 

@@ -193,7 +193,9 @@ def test_that_a_negative_seed_is_refused_wherever_a_seed_is_given(
 ) -> None:
     # numpy's generators raise on a negative seed: each of these was an "internal error" (exit 1)
     synth = ["synth", "--shape", "line", "--out", str(tmp_path / "s.jsonl"), "--truth", str(tmp_path / "t.csv")]
-    assert "argument --seed: expected a whole number from 0, got '-1'" in refused_arguments([*synth, "--seed", "-1"], capfd)
+    assert "argument --seed: expected a whole number from 0, got '-1'" in refused_arguments(
+        [*synth, "--seed", "-1"], capfd
+    )
     mock = ["mock-tello", "--seed", "-2", "--duration-s", "1", "--port", "19889"]
     assert "argument --seed: expected a whole number from 0" in refused_arguments(mock, capfd)
     plan = _plan(tmp_path)
@@ -260,7 +262,9 @@ def test_that_calibrate_refuses_a_square_size_that_is_not_a_number_at_once(
     assert time.monotonic() - start_s < 5.0  # before: every frame searched for the board, then "found in 0"
 
 
-def test_that_report_reads_a_file_given_by_any_name_as_the_log(tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+def test_that_report_reads_a_file_given_by_any_name_as_the_log(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
     log = tmp_path / "flight.log"
     log.write_bytes(bytes(range(256)) * 4)
     err = refused(["report", str(log), "--out", str(tmp_path / "r.html")], capfd)
@@ -391,7 +395,16 @@ def test_that_synth_force_writes_over_synthetic_recordings_only(
 def test_that_view_public_without_a_view_is_refused_not_ignored(
     tmp_path: Path, recording: Path, capfd: pytest.CaptureFixture[str]
 ) -> None:
-    run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(tmp_path / "log"), "--view-public"]
+    run = [
+        "run",
+        "--source",
+        f"replay:{recording}",
+        "--backend",
+        "sim",
+        "--log",
+        str(tmp_path / "log"),
+        "--view-public",
+    ]
     assert "--view-public without --view" in refused(run, capfd)  # before: flown without a view, exit 0
     assert not (tmp_path / "log" / "flight.jsonl").exists()
     assert "--view-public without --view" in refused(["demo", "--out", str(tmp_path / "d"), "--view-public"], capfd)

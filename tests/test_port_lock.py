@@ -216,7 +216,11 @@ def test_that_a_forked_child_leaving_the_block_leaves_its_parents_lock_alone(pri
             assert private_lock.exists() and f"pid {os.getpid()}" in private_lock.read_text()
             stranger = {**os.environ, HELD_ENV: f"{port_lock.network_namespace()}:1"}
             refused = subprocess.run(
-                [sys.executable, "-c", CHILD, str(private_lock)], capture_output=True, text=True, env=stranger, check=False
+                [sys.executable, "-c", CHILD, str(private_lock)],
+                capture_output=True,
+                text=True,
+                env=stranger,
+                check=False,
             )
             assert refused.returncode != 0 and "PortsBusy" in refused.stderr  # still the parent's alone
     if child == 0:  # the child, out of the block as its parent's copy: never back into pytest

@@ -25,7 +25,10 @@ def _sim_seed(uri: str) -> int | None:
         return None
     if not rest.strip().isdigit():  # numpy's generators take no negative seed
         raise BackendError(
-            BackendResult.BAD_URI, "open_backend()", f"{uri!r}: the seed must be an integer, 0 or more", "e.g. sim or sim:7"
+            BackendResult.BAD_URI,
+            "open_backend()",
+            f"{uri!r}: the seed must be an integer, 0 or more",
+            "e.g. sim or sim:7",
         )
     return int(rest)
 

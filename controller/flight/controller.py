@@ -604,7 +604,9 @@ class FlightController:
     def _start_flight(self, now_s: float, plan: FlightPlan, aloft: bool) -> DroneCommand:
         """Executing begins: aloft the tracker starts now; on the ground a takeoff first, from a new origin."""
         hop, self._hop = self._hop, None
-        prepared = hop[1] if hop is not None and hop[0] is plan else self._planner.submit(tracked_plans, plan, self.profile)
+        prepared = (
+            hop[1] if hop is not None and hop[0] is plan else self._planner.submit(tracked_plans, plan, self.profile)
+        )
         self._flight = _Flight(plan=plan, takeoff_sent_s=now_s, prepared=prepared, from_the_ground=not aloft)
         self.plans_flown.append(plan)
         self._run.flew = True

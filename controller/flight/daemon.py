@@ -301,7 +301,9 @@ def run_daemon(
     counter = interrupts or InterruptCounter()
     own_planner = planner is None
     planner = planner or (
-        InlineExecutor() if isinstance(clock, FakeClock) else started(ThreadPoolExecutor(1, thread_name_prefix="planner"))
+        InlineExecutor()
+        if isinstance(clock, FakeClock)
+        else started(ThreadPoolExecutor(1, thread_name_prefix="planner"))
     )
     off_tick = None if isinstance(clock, FakeClock) else off_tick_jobs(realtime_priority)
     controller = FlightController(
@@ -323,7 +325,9 @@ def run_daemon(
     watchdog = (
         None
         if watchdog_timeout_s is None
-        else LoopWatchdog(backend, watchdog_timeout_s, on_fire=lambda reason: status.show_message(f"FAILSAFE: {reason}"))
+        else LoopWatchdog(
+            backend, watchdog_timeout_s, on_fire=lambda reason: status.show_message(f"FAILSAFE: {reason}")
+        )
     )
     visited: list[str] = [controller.machine.state_id]
     recorded_until_s = float("-inf")
@@ -568,4 +572,3 @@ def _record_new_frames(
     for new_frame in new_frames:
         recorder.write(new_frame)
     return recorder, new_frames[-1].t_s
-

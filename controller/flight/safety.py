@@ -384,7 +384,9 @@ class SafetySupervisor:
         """Every guard of a drone that is, or may be, in the air: its findings onto ``found``."""
         s = self.safety
         telemetry = inputs.telemetry
-        fresh = is_fresh(telemetry, now_s, s.telemetry_timeout_s)  # once a tick: the link, the geofence and the following guard read it
+        fresh = is_fresh(
+            telemetry, now_s, s.telemetry_timeout_s
+        )  # once a tick: the link, the geofence and the following guard read it
         if inputs.takeoff_sent_s is not None:
             found.extend(self._takeoff_checks(now_s, inputs.takeoff_sent_s, telemetry))
         if telemetry is None:

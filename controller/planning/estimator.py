@@ -217,9 +217,7 @@ class PositionEstimator:
         gain, (_, _, _, drift_x, drift_y) = self.model.velocity_gain, self.drift.published
         return gain * model_mps[0] + drift_x, gain * model_mps[1] + drift_y, gain * model_mps[2]
 
-    def command_bounds(
-        self, dt_s: float, max_velocity_mps: Vector3, lead_s: float = 0.0
-    ) -> tuple[Vector3, Vector3]:
+    def command_bounds(self, dt_s: float, max_velocity_mps: Vector3, lead_s: float = 0.0) -> tuple[Vector3, Vector3]:
         """The command range (per axis, lowest and highest, plain floats) whose modelled response stays within
         +-max_velocity.
 
@@ -363,6 +361,7 @@ class PositionEstimator:
             math.inf if distrusted[1] else (floor + timing_y * timing_y + speed_y * speed_y) ** 0.5,
         )
         return t_s, (x, y), reported, noise
+
 
 def prior_model(profile: Profile) -> PlantModel:
     """What the flight assumes of a drone it has not yet identified (the profile's ``control`` section)."""

@@ -16,7 +16,9 @@ from controller.messages import FloatArray
 from controller.perception.recording import RecordingHeader
 from controller.sim.path_csv import path_sha256
 
-_HINT = "give the TRUTH.csv written with this recording (the same `handpilot synth` run's --truth), or leave --truth out"
+_HINT = (
+    "give the TRUTH.csv written with this recording (the same `handpilot synth` run's --truth), or leave --truth out"
+)
 
 
 def refuse_foreign_truth(

@@ -131,7 +131,9 @@ def test_that_fly_json_names_a_backend_that_cannot_connect(
     assert figures["exit_reason"] == "connect failed" and "no ROS master at http://127.0.0.1:9" in figures["error"]
 
 
-def test_that_run_json_summary_names_arguments_argparse_refuses(tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+def test_that_run_json_summary_names_arguments_argparse_refuses(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
     from controller.flight.daemon import RunSummary
 
     code, summary, err = one_object(["run", "--json-summary", "--source", "webcam:0", "--clock", "soon"], capfd)
@@ -157,7 +159,9 @@ def test_that_fly_json_reports_a_stop_signal_before_the_loop_and_flies_nothing(
     monkeypatch.setattr(fly, "load_plan", load_then_terminated)
     code, figures, _ = one_object(["fly", str(plan), "--no-report", "--json"], capfd)
     assert code == 0 == figures["exit_code"] and set(figures) == flown_keys
-    assert figures["exit_reason"] == "interrupted by SIGTERM while loading the plan" and figures["signals"] == ["SIGTERM"]
+    assert figures["exit_reason"] == "interrupted by SIGTERM while loading the plan" and figures["signals"] == [
+        "SIGTERM"
+    ]
     assert figures["ticks"] == 0 and figures["took_off"] is False and figures["error"] is None
 
 

@@ -53,7 +53,9 @@ def test_that_readings_naming_no_pose_do_not_vote() -> None:
     assert combine(readings, WIDTH_PX, HEIGHT_PX).estimate.pose == Pose.V_SIGN
     nothing = [reading(DIRECT, Pose.NONE, 0.4), reading("wide", Pose.NONE, 0.9)]
     assert combine(nothing, WIDTH_PX, HEIGHT_PX).view == DIRECT
-    assert combine([reading(DIRECT, Pose.NONE, 0.4), reading("wide", Pose.FIST, 0.6)], WIDTH_PX, HEIGHT_PX).view == "wide"
+    assert (
+        combine([reading(DIRECT, Pose.NONE, 0.4), reading("wide", Pose.FIST, 0.6)], WIDTH_PX, HEIGHT_PX).view == "wide"
+    )
 
 
 CLOSED = FingerStates(False, False, False, False, False)

@@ -145,7 +145,9 @@ def test_that_once_identified_a_leap_of_the_fit_moves_the_flown_gain_only_at_the
     converged_per_s = max(abs(b[2] - a[2]) / (b[0] - a[0]) for a, b in itertools.pairwise(first))
     assert converged_per_s > 2 * REFINE_RATE * GAIN_RATE_PER_S  # the first convergence was quick
     real_fit = PlantIdentifier._best_fit
-    monkeypatch.setattr(PlantIdentifier, "_best_fit", lambda self: dataclasses.replace(real_fit(self), velocity_gain=1.6))
+    monkeypatch.setattr(
+        PlantIdentifier, "_best_fit", lambda self: dataclasses.replace(real_fit(self), velocity_gain=1.6)
+    )
     before = identifier.model.velocity_gain
     leapt = _fly_identifier(identifier, 0.6, end_s=3.0, start_s=first[-1][0])
     assert leapt[-1][1] == 1.6  # the fit says 1.6 ...

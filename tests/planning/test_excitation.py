@@ -22,7 +22,9 @@ def cruise(velocity_mps: tuple[float, float], seconds: float = 8.0) -> FlightPla
     t_s = np.arange(round(seconds / DT_S) + 1) * DT_S
     velocity = np.column_stack([np.full_like(t_s, velocity_mps[0]), np.full_like(t_s, velocity_mps[1]), 0.0 * t_s])
     position = np.array([0.0, 0.0, 0.8]) + velocity * t_s[:, None]
-    return FlightPlan(DT_S, frozen_array(t_s), frozen_array(position), frozen_array(velocity), frozen_array(0 * velocity))
+    return FlightPlan(
+        DT_S, frozen_array(t_s), frozen_array(position), frozen_array(velocity), frozen_array(0 * velocity)
+    )
 
 
 def test_that_the_edge_distance_is_zero_on_an_edge_and_half_a_step_mid_cell() -> None:
@@ -47,7 +49,8 @@ def test_that_a_hover_gets_a_zero_mean_wobble_whose_peaks_reach_the_cell_edges()
             aimed.velocity_mps[2:-2, axis], abs=0.004
         )
         assert np.gradient(aimed.velocity_mps[:, axis], DT_S)[2:-2] == pytest.approx(
-            aimed.acceleration_mps2[2:-2, axis], abs=0.08  # (central differences: a few per cent)
+            aimed.acceleration_mps2[2:-2, axis],
+            abs=0.08,  # (central differences: a few per cent)
         )
     assert np.array_equal(aimed.position_m[:, 2], plan.position_m[:, 2])  # the height is measured: no wobble
 

@@ -405,7 +405,9 @@ def _hand_json(frame: object) -> dict[str, object]:
 
 def _observation(hand: dict[str, object]) -> HandObservation:
     world = hand["world"]
-    return HandObservation(str(hand["handedness"]), 1.0, frozen_array(hand["image"]), None if world is None else frozen_array(world))
+    return HandObservation(
+        str(hand["handedness"]), 1.0, frozen_array(hand["image"]), None if world is None else frozen_array(world)
+    )
 
 
 def _landmark_box(entry: dict[str, object]) -> Box | None:
@@ -599,7 +601,9 @@ def score(
         scores.detected += 1
         h = hands[0]
         hand = _observation(h)
-        estimate = (estimates or {}).get(item.name) or recognizer.classify(hand, int(str(entry["w"])), int(str(entry["h"])))
+        estimate = (estimates or {}).get(item.name) or recognizer.classify(
+            hand, int(str(entry["w"])), int(str(entry["h"]))
+        )
         read = pose_group(estimate.pose.value)
         if item.pose is not None and item.name in cut_poses:
             unjudged[f"{item.pose} cut away -> {read}"] += 1

@@ -175,9 +175,10 @@ def main() -> None:
     for name, count in counter.functions["executing"].most_common(args.top):
         print(f"{count / counter.ticks['executing']:7.2f} {name}")
     print()
-    print("first tick of each state (executing's: the takeoff tick): " + ", ".join(
-        f"{state} {calls}" for state, calls in counter.first_calls.items()
-    ))
+    print(
+        "first tick of each state (executing's: the takeoff tick): "
+        + ", ".join(f"{state} {calls}" for state, calls in counter.first_calls.items())
+    )
     handover = count_handover()
     print(f"handing a flying tick's four off-tick jobs over on the real clock: {handover} calls\n")
     for state, limit in GOALS.items():

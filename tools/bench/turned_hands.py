@@ -178,7 +178,9 @@ def main() -> int:
         print(f"  {'degrees':>8s} " + " ".join(f"{label:>11s}" for label in labels))
         for angle in angles:
             cells = [
-                f"{right[label, axis, angle] / seen[label, axis, angle]:11.3f}" if seen[label, axis, angle] else f"{'-':>11s}"
+                f"{right[label, axis, angle] / seen[label, axis, angle]:11.3f}"
+                if seen[label, axis, angle]
+                else f"{'-':>11s}"
                 for label in labels
             ]
             print(f"  {angle:+8.0f} " + " ".join(cells))
