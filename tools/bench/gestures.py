@@ -52,10 +52,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import yaml
-from goals import Judge, add_goal_arguments, stop_without_shared_data  # tools/bench/goals.py, beside this script
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
+
+from goals import Judge, add_goal_arguments, stop_without_shared_data  # noqa: E402  tools/bench/goals.py, beside this script
 
 from controller.gestures.evaluate import Evaluation, evaluate, report_text, save_confusion_png  # noqa: E402
 from controller.gestures.geometry import INDEX, OUTWARD_MID, straightness  # noqa: E402

@@ -32,10 +32,10 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
-
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
+
+from goals import Judge, add_goal_arguments  # noqa: E402  tools/bench/goals.py, beside this script
 
 from controller.flight.run import run_command  # noqa: E402
 from controller.gestures.reader import GestureReader  # noqa: E402

@@ -27,9 +27,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from goals import Judge, add_goal_arguments
 
 from controller.gestures.features import features_from_points
 from controller.gestures.model import train_model

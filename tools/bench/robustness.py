@@ -85,10 +85,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from goals import Judge, add_goal_arguments, stop_without_shared_data  # tools/bench/goals.py, beside this script
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
+
+from goals import Judge, add_goal_arguments, stop_without_shared_data  # noqa: E402  tools/bench/goals.py, beside this script
 
 from controller.gestures.combined_reads import DIRECT, combine, read_all  # noqa: E402
 from controller.gestures.evaluate import evaluate, report_text  # noqa: E402

@@ -38,10 +38,11 @@ from itertools import product
 from pathlib import Path
 
 import numpy as np
-from goals import Judge, add_goal_arguments, stop_without_shared_data  # tools/bench/goals.py, beside this script
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
+
+from goals import Judge, add_goal_arguments, stop_without_shared_data  # noqa: E402  tools/bench/goals.py, beside this script
 
 from controller.gestures.geometry import THUMB  # noqa: E402
 from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer  # noqa: E402

@@ -24,10 +24,11 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from goals import Judge, add_goal_arguments, stop_without_shared_data  # tools/bench/goals.py, beside this script
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
+
+from goals import Judge, add_goal_arguments, stop_without_shared_data  # noqa: E402  tools/bench/goals.py, beside this script
 
 from controller.profile import PerceptionProfile  # noqa: E402
 from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR  # noqa: E402
