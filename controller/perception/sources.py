@@ -269,6 +269,49 @@ class WebcamSource(FrameSource):
             self._capture = None
 
 
+class TelloVideoSource(FrameSource):
+    """Frames from a Tello's H.264 stream (after ``streamon``), opened as djitellopy's frame reader does
+    (``udp://@0.0.0.0:PORT``, PyAV) but stamped on arrival; ``open_timeout_s`` bounds the wait for the first picture."""
+
+    def __init__(
+        self, port: int = TELLO_VIDEO_PORT, open_timeout_s: float = 5.0, now_s: Callable[[], float] = time.monotonic
+    ) -> None:
+        import av
+
+        self.name = f"tello-video:{port}"
+        self.fps = 30.0
+        self._now_s = now_s
+        try:
+            self._container: Any = av.open(f"udp://@0.0.0.0:{port}", timeout=(open_timeout_s, 1.0))
+        except (av.error.FFmpegError, OSError) as exc:
+            raise SourceError(
+                f"no video from the Tello on UDP port {port}: {exc}",
+                "the drone streams only after 'streamon' (TelloBackend.start_video()); check that nothing else reads "
+                f"UDP {port}",
+            ) from None
+        stream = self._container.streams.video[0]
+        if stream.average_rate:
+            self.fps = float(stream.average_rate)
+
+    def __iter__(self) -> Iterator[CapturedFrame]:
+        import av
+
+        if self._container is None:
+            return
+        index = 0
+        try:
+            for frame in self._container.decode(video=0):
+                yield CapturedFrame(frame.to_ndarray(format="bgr24"), self._now_s(), index, self.name)
+                index += 1
+        except av.error.FFmpegError as exc:  # the stream stopped (timeout) or broke
+            raise SourceError(f"the Tello's video stopped: {exc}", "is the drone still on and streaming?") from None
+
+    def close(self) -> None:
+        if self._container is not None:
+            self._container.close()
+            self._container = None
+
+
 def open_source(
     spec: SourceSpec,
     fps: float = 30.0,
@@ -285,7 +328,5 @@ def open_source(
     if spec.kind == "images":
         return ImageSource(spec.target, fps)
     if spec.kind == "tello":
-        from controller.perception.tello_video import TelloVideoSource
-
         return TelloVideoSource(int(spec.target))
     raise SourceError(f"{spec}: a recording holds landmarks, not images", "replay it with replay:PATH in a feed")

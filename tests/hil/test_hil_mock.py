@@ -218,7 +218,7 @@ def test_that_battery_sag_reads_low_under_load_and_low_battery_refuses_takeoff(c
 
 
 def test_that_streamon_sends_h264_that_the_tello_video_source_decodes() -> None:
-    from controller.perception.tello_video import TelloVideoSource
+    from controller.perception.sources import TelloVideoSource
 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
