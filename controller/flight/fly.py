@@ -17,7 +17,7 @@ import numpy as np
 
 from controller.backends.registry import open_backend
 from controller.clock import Clock, FakeClock, MonotonicClock
-from controller.errors import UsageError, check_outputs, check_writable, refuse_to_replace_another_kind
+from controller.errors import UsageError, check_outputs, check_writable
 from controller.flight.daemon import RunSummary, StatusLine, TickObserver, run_daemon
 from controller.flight.flight_score import FlightScore
 from controller.flight.outcome import summary_on_every_path
@@ -28,7 +28,7 @@ from controller.planning.plan_io import MAKE_PLAN_HINT, load_plan
 from controller.planning.planner import verify_plan
 from controller.profile import Profile, load_profile
 from controller.report.flightlog import flight_log_file, refuse_earlier_log
-from controller.report.plots import PNG_SIGNATURE
+from controller.report.plots import check_picture_target
 from controller.report.run_report import TickRecords, check_report_target, write_fly_report
 
 NO_SCORE = FlightScore(
@@ -251,7 +251,7 @@ def fly_command(
         check_writable({"--plot": plot_png, "--error-plot": error_png, "--report": report})  # not after the flight
         for picture in (plot_png, error_png):
             if picture is not None:
-                refuse_to_replace_another_kind(picture, PNG_SIGNATURE, "a PNG picture")
+                check_picture_target(picture)
         if report is not None:
             check_report_target(report)
         figures, _ = run_fly(plan, profile, backend_uri, controller, plot_png, error_png, report, log_dir,

@@ -19,6 +19,11 @@ SPEED_SCALE_PERCENTILE = 99.0  # the speed at the top of the colour scale
 LINESTYLES: tuple[Literal["-", "--", ":", "-."], ...] = ("-", "--", ":", "-.")
 
 
+def check_picture_target(target: Path) -> None:
+    """A picture is written over an earlier PNG only, never over a log, a recording or a plan (exit 2)."""
+    refuse_to_replace_another_kind(target, PNG_SIGNATURE, "a PNG picture")
+
+
 def save_figure(figure: Any, out_png: str | Path, dpi: int = 100) -> Path:
     """Write a matplotlib figure to exactly ``out_png`` as PNG (folder made) and close it; UsageError if it cannot."""
     import matplotlib.pyplot as plt
@@ -27,7 +32,7 @@ def save_figure(figure: Any, out_png: str | Path, dpi: int = 100) -> Path:
     try:
         if target.is_dir():
             raise IsADirectoryError(21, "Is a directory", str(target))
-        refuse_to_replace_another_kind(target, PNG_SIGNATURE, "a PNG picture")
+        check_picture_target(target)
         target.parent.mkdir(parents=True, exist_ok=True)
         figure.savefig(target, dpi=dpi, format="png")  # the format given: no ".png" appended to the name
     except OSError as exc:
