@@ -11,6 +11,7 @@ import typing
 from typing import Any
 
 from pydantic import BaseModel
+from pydantic.fields import FieldInfo
 
 from controller.flight.safety import failsafe_table
 from controller.profile import Profile
@@ -87,8 +88,13 @@ def _type_name(annotation: Any) -> str:
     if origin is typing.Annotated:
         base, *meta = typing.get_args(annotation)
         symbols = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
+        # A bound given as Field(ge=...) inside a tuple stays a FieldInfo holding its constraints as metadata.
+        constraints = [c for m in meta for c in (m.metadata if isinstance(m, FieldInfo) else [m])]
         limits = [
-            f"{symbols[key]} {getattr(m, key)}" for m in meta for key in symbols if getattr(m, key, None) is not None
+            f"{symbols[key]} {getattr(c, key)}"
+            for c in constraints
+            for key in symbols
+            if getattr(c, key, None) is not None
         ]
         return _type_name(base) + (f" ({', '.join(limits)})" if limits else "")
     if origin in (types.UnionType, typing.Union):
@@ -162,7 +168,8 @@ def profile_schema_markdown() -> str:
         "`HANDPILOT_BACKEND__SIM__SEED=3`), the value parsed as YAML. Check a file with",
         "`handpilot profile check FILE`: exit 2 listing every problem, one line each, and also the model files",
         "`perception.model_path` and `gestures.model_path` name when they are not there or not models.",
-        "The `what` column is the comment the key carries in `controller/profile.py` (blank: its name says it).",
+        "The `what` column is the comment the key carries in `controller/profile.py` (a test fails when a key has",
+        "none).",
     ]
     _section_rows(Profile, "", out)
     return "\n".join(out) + "\n"

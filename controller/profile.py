@@ -66,14 +66,20 @@ class Section(BaseModel):
 class CameraProfile(Section):
     """The camera's image size and pinhole model (intrinsics win over the field of view)."""
 
+    # image width asked of a webcam, and the one the intrinsics are for, px
     width_px: Annotated[int, Field(gt=0, le=16384)] = 640
+    # image height asked of a webcam, and the one the intrinsics are for, px
     height_px: Annotated[int, Field(gt=0, le=16384)] = 480
+    # horizontal field of view, deg: the intrinsics when fx_px..cy_px are not given
     horizontal_fov_deg: Annotated[float, Field(gt=10, lt=170)] = 60.0
+    # focal length along x, px at width_px (`handpilot calibrate` prints it); null: from the fov
     fx_px: Positive | None = None
-    fy_px: Positive | None = None
-    cx_px: float | None = None
-    cy_px: float | None = None
+    fy_px: Positive | None = None  # focal length along y, px at height_px; null: from the fov
+    cx_px: float | None = None  # principal point x, px; null: the image centre
+    cy_px: float | None = None  # principal point y, px; null: the image centre
+    # OpenCV distortion coefficients (k1, k2, p1, p2[, k3...]), taken out of the landmarks before PnP; []: none
     distortion: tuple[float, ...] = ()
+    # frames per second asked of a webcam; still images and the demo's synthetic hand are paced at it, Hz
     fps: Positive = 30.0
 
     @model_validator(mode="after")
@@ -87,12 +93,14 @@ class CameraProfile(Section):
 class LandmarkFilterProfile(Section):
     """Constant-velocity Kalman filter over the 21 image landmarks."""
 
-    enabled: StrictBool = True
+    enabled: StrictBool = True  # false: the landmarks go on unfiltered
     process_noise_px_per_s2: Positive = 1000.0  # std of the landmarks' acceleration, px/s^2
     measurement_noise_px: Positive = 3.0  # std of MediaPipe's landmark noise, px
     gate_hand_sizes: Positive = 1.0  # a jump of more than this many hand sizes in one frame is an outlier
     gate_reset_frames: Annotated[int, Field(ge=1)] = 2  # this many rejected frames in a row restart the track
+    # a missed hand is reported as predicted for this long after its last measurement, s
     max_prediction_s: NonNegative = 0.2
+    # no measurement for this long: the track is forgotten and the next hand starts a new one, s
     drop_after_s: Positive = 0.5
 
 
@@ -100,9 +108,11 @@ class PerceptionProfile(Section):
     """MediaPipe hand landmarker settings and the landmark filter."""
 
     model_path: str | None = None  # None: $HANDPILOT_MODEL, else the bundle `handpilot setup` caches
-    num_hands: Annotated[int, Field(ge=1, le=4)] = 1
-    min_detection_confidence: Fraction = 0.5
+    num_hands: Annotated[int, Field(ge=1, le=4)] = 1  # most hands MediaPipe looks for in a frame
+    min_detection_confidence: Fraction = 0.5  # MediaPipe's palm detection score needed to find a hand (0-1)
+    # MediaPipe's hand presence score under which video mode detects the hand afresh (0-1)
     min_presence_confidence: Fraction = 0.5
+    # MediaPipe's tracking score under which video mode detects the hand afresh (0-1)
     min_tracking_confidence: Fraction = 0.5
     # A frame with no hand is tried again, in this order until one finds it: "pad" (the image shrunk
     # inside a black border, for hands that fill or leave the frame) and "flip" (mirrored, since the
@@ -137,11 +147,12 @@ class GesturesProfile(Section):
     model_config = ConfigDict(frozen=True, extra="forbid", strict=False, allow_inf_nan=False)
 
     model_path: str | None = None  # None: the shipped rule-based recogniser
-    min_confidence: Fraction = 0.6
+    min_confidence: Fraction = 0.6  # a pose counts towards its hold only at this confidence or more (0-1)
     release_confidence: Fraction = 0.4  # hysteresis: a held pose drops only below this
-    hold_s: NonNegative = 0.4
+    hold_s: NonNegative = 0.4  # a pose seen this long at min_confidence becomes held and its command starts, s
     release_s: NonNegative = 0.25  # a flicker shorter than this does not drop a held pose
-    lost_timeout_s: NonNegative = 0.3
+    lost_timeout_s: NonNegative = 0.3  # no hand for this long: the held pose ends (none), s
+    # pose: command; a command at most once, a pose left out commands nothing (docs/gestures.md)
     command_map: dict[Pose, Command] = Field(default_factory=_default_command_map)
 
     @model_validator(mode="after")
@@ -161,29 +172,32 @@ class GesturesProfile(Section):
 class TrajectoryProfile(Section):
     """Hand pose estimation and smoothing of the drawn path."""
 
+    # pnp: the metric hand pose (PnP, docs/trajectory.md); seed: the thesis' heuristic, for comparison
     method: Literal["pnp", "seed"] = "pnp"
     smoothing: Literal["ridge", "spline", "rts"] = "rts"  # ridge: the seed's global fit (docs/trajectory.md)
+    # ridge: polynomial degree in normalised arc length (the seed's 7)
     ridge_degree: Annotated[int, Field(ge=1, le=15)] = 7
-    ridge_lambda: NonNegative = 1e-10
-    spline_smoothing: NonNegative = 1.0
+    ridge_lambda: NonNegative = 1e-10  # ridge: the fit's penalty, dimensionless (the seed's 1e-10)
+    spline_smoothing: NonNegative = 1.0  # spline: s = this x samples x measured noise variance, dimensionless
     rts_process_noise_mps3: Positive = 3.0  # RMS jerk the RTS smoother expects of the hand
     hand_size_scale: Positive = 1.0  # the user's hand relative to the model hand
-    min_points: Annotated[int, Field(ge=3)] = 15
-    min_duration_s: Positive = 0.5
-    min_length_m: Positive = 0.05
-    max_gap_s: Positive = 0.5
+    min_points: Annotated[int, Field(ge=3)] = 15  # a drawn path with fewer samples is refused
+    min_duration_s: Positive = 0.5  # a path drawn in less time is refused, s
+    min_length_m: Positive = 0.05  # a path whose bounding box diagonal is shorter is refused, m
+    max_gap_s: Positive = 0.5  # the hand lost longer than this cuts the path; its longest piece is kept, s
 
 
 class FlightVolumeProfile(Section):
     """The box the drone may fly in, drone frame, metres from the takeoff point."""
 
-    right_m: tuple[float, float] = (-1.0, 1.0)
-    forward_m: tuple[float, float] = (-1.0, 1.0)
-    up_m: tuple[float, float] = (0.5, 2.0)
-    min_altitude_m: Positive = 0.3
-    takeoff_height_m: Positive = 0.8
+    right_m: tuple[float, float] = (-1.0, 1.0)  # the box's (low, high) to the drone's right of the takeoff point, m
+    forward_m: tuple[float, float] = (-1.0, 1.0)  # the box's (low, high) ahead of the takeoff point, m
+    up_m: tuple[float, float] = (0.5, 2.0)  # the box's (low, high) above the takeoff point, m
+    min_altitude_m: Positive = 0.3  # the lowest the box's floor (up_m's low) may be set, m
+    takeoff_height_m: Positive = 0.8  # the hover point's height after takeoff, where plans start, m
     target_size_m: Positive = 1.0  # the drawn path's largest extent is scaled to this
     axis_map: tuple[str, str, str] = ("-x", "-z", "-y")  # drone right/forward/up from camera axes
+    # a path larger than the box: scale it down about the hover point, or refuse it
     on_violation: Literal["scale", "refuse"] = "scale"
     margin_m: NonNegative = 0.1  # plans keep this far inside the box, room for tracking error
 
@@ -218,20 +232,26 @@ class FlightVolumeProfile(Section):
 class LimitsProfile(Section):
     """The drone's kinematic limits per drone axis (right, forward, up)."""
 
+    # per axis (right, forward, up), the most speed a plan or the tracker may ask, m/s
     max_velocity_mps: VelocityVec3 = (0.5, 0.5, 0.4)
+    # per axis, the most acceleration a retimed plan may ask, m/s^2
     max_acceleration_mps2: AccelerationVec3 = (1.0, 1.0, 0.8)
-    max_jerk_mps3: JerkVec3 = (4.0, 4.0, 3.0)
+    max_jerk_mps3: JerkVec3 = (4.0, 4.0, 3.0)  # per axis, the most jerk a retimed plan may ask, m/s^3
+    # read by no code yet: nothing turns the drone (every yaw rate sent is 0), deg/s
     max_yaw_rate_dps: Annotated[float, Field(gt=0, le=360)] = 60.0
 
 
 class ControlProfile(Section):
     """The control loop and the tracker."""
 
+    # control loop ticks per second, and the plans' sample rate, Hz
     rate_hz: Annotated[float, Field(ge=1, le=100)] = 20.0
+    # closed-loop: feed-forward plus position feedback; open-loop: the seed's law, nothing fed back
     controller: Literal["closed-loop", "open-loop"] = "closed-loop"
+    # keep-speed: the speed the hand drew, within the limits; time-optimal: as fast as they allow
     retiming: Literal["keep-speed", "time-optimal"] = "keep-speed"
-    position_gain_per_s: NonNegative = 1.5
-    max_correction_mps: NonNegative = 0.3
+    position_gain_per_s: NonNegative = 1.5  # closed loop: velocity per metre of position error, 1/s
+    max_correction_mps: NonNegative = 0.3  # closed loop: cap of the position feedback per axis, m/s
     response_lag_s: Positive = 0.25  # the first-order velocity lag assumed until identified in flight
     initial_velocity_gain: Positive = 0.78  # flown/commanded speed before it is learned (the seed measured 0.78)
     command_delay_s: Annotated[float, Field(ge=0, le=0.7)] = 0.1  # assumed rc delay until identified in flight
@@ -239,13 +259,13 @@ class ControlProfile(Section):
     settle_s: NonNegative = 1.0  # the tracker holds the final point this long after the plan ends
     # what the estimator assumes of the slow horizontal drift (a Gauss-Markov velocity; drift_filter.py)
     drift_std_mps: NonNegative = 0.002
-    drift_time_constant_s: Positive = 10.0
+    drift_time_constant_s: Positive = 10.0  # the drift's correlation time, s (docs/planning.md)
     # active sensing of the drift (excitation.py): where the plan holds a speed mid-cell on a horizontal axis, a
     # zero-mean wobble in velocity up to this amplitude (0: none) at this frequency makes the reports fall on edges
     excitation_max_mps: Annotated[float, Field(ge=0, le=0.1)] = 0.06
-    excitation_hz: Annotated[float, Field(gt=0, le=5)] = 1.5
-    jog_speed_mps: Positive = 0.2
-    confirm_timeout_s: Positive = 10.0
+    excitation_hz: Annotated[float, Field(gt=0, le=5)] = 1.5  # the wobble's frequency, Hz
+    jog_speed_mps: Positive = 0.2  # speed of a jog while a direction pose is held, m/s
+    confirm_timeout_s: Positive = 10.0  # no second OK this long after a capture ends: the plan is discarded, s
     # SCHED_FIFO priority of the loop's thread on the real clock (controller/scheduling.py); 0: normal
     realtime_priority: Annotated[int, Field(ge=0, le=99)] = 10
     # While the loop runs on the real clock, idle CPUs poll instead of halting (controller/scheduling.py,
@@ -256,13 +276,17 @@ class ControlProfile(Section):
 class SafetyProfile(Section):
     """Guards that always win over the plan."""
 
+    # takeoff, or a plan flown aloft, refused under this charge, %
     battery_takeoff_min_pct: Annotated[float, Field(ge=0, le=100)] = 30.0
+    # airborne under this charge: land (failsafe); a warning within 5 % above it, %
     battery_land_pct: Annotated[float, Field(ge=0, le=100)] = 15.0
-    telemetry_timeout_s: Positive = 0.5
-    telemetry_land_after_s: Positive = 3.0
+    telemetry_timeout_s: Positive = 0.5  # telemetry older than this is stale: hover until it is fresh, s
+    telemetry_land_after_s: Positive = 3.0  # airborne with telemetry older than this: the link is lost, land, s
+    # airborne with no command sent this long: warn, s (under the Tello's 15 s auto-land)
     keepalive_period_s: Positive = 5.0
-    hand_lost_pause_s: Positive = 1.0
-    hand_lost_discard_s: Positive = 5.0
+    hand_lost_pause_s: Positive = 1.0  # capturing with no hand this long: the capture pauses until the hand is back, s
+    hand_lost_discard_s: Positive = 5.0  # capturing with no hand this long: the capture is discarded, s
+    # airborne this long: land (failsafe); a plan longer than the time left is refused, s
     max_flight_time_s: Positive = 300.0
     land_timeout_s: Positive = 10.0  # after a land command with no telemetry to confirm it, assume the drone is down
     # land when the estimate carried on this long at the reported velocity leaves the volume (the drone's lag)
@@ -301,17 +325,17 @@ class SafetyProfile(Section):
 class SimProfile(Section):
     """The simulated Tello's physics and faults (also used by the mock Tello)."""
 
-    velocity_gain: Positive = 0.78
-    velocity_time_constant_s: Positive = 0.25
+    velocity_gain: Positive = 0.78  # flown / commanded speed once settled (the seed measured 0.78 on a Tello)
+    velocity_time_constant_s: Positive = 0.25  # first-order lag of the flown velocity behind gain x command, s
     command_delay_s: Annotated[float, Field(ge=0, le=2)] = 0.1  # rc sent -> rc flown (Wi-Fi + drone), docs/simulator.md
-    telemetry_rate_hz: Positive = 10.0
-    velocity_noise_mps: NonNegative = 0.01
+    telemetry_rate_hz: Positive = 10.0  # state packets per second, Hz
+    velocity_noise_mps: NonNegative = 0.01  # std of the white noise on the reported velocities, m/s
     drift_mps: NonNegative = 0.002  # std of the slow drift the telemetry cannot see (docs/simulator.md)
-    battery_pct: Annotated[float, Field(ge=0, le=100)] = 90.0
-    battery_drain_pct_per_min: NonNegative = 8.0
-    takeoff_duration_s: NonNegative = 3.0
-    land_duration_s: NonNegative = 2.5
-    auto_land_after_s: Positive = 15.0
+    battery_pct: Annotated[float, Field(ge=0, le=100)] = 90.0  # the charge at the start, %
+    battery_drain_pct_per_min: NonNegative = 8.0  # drain with the motors on, %/min
+    takeoff_duration_s: NonNegative = 3.0  # a takeoff climbs to takeoff_height_m in this, s
+    land_duration_s: NonNegative = 2.5  # a landing descends to the floor in this, s
+    auto_land_after_s: Positive = 15.0  # airborne with no command this long, the drone lands itself (a Tello: 15 s), s
     seed: Annotated[int, Field(ge=0)] = 0  # numpy's generators take no negative seed
     takeoff_height_m: Positive = 0.8  # where the drone hovers after its own takeoff
     drift_time_constant_s: Positive = 10.0  # correlation time of the slow drift
@@ -350,7 +374,7 @@ class RosProfile(Section):
     a name that starts with ``/`` is used as it is.
     """
 
-    namespace: str = "tello"
+    namespace: str = "tello"  # topics are /NAMESPACE/NAME; the ros:NAMESPACE URI wins over it
     cmd_vel_topic: str = "cmd_vel"  # geometry_msgs/Twist, m/s and rad/s, base frame (REP 103)
     # cmd_vel's linear parts are rounded to this step, the robot's own command resolution (a Tello's rc:
     # 1 cm/s), so what the backend reports as sent is what the robot flies; 0 sends them unrounded
@@ -387,8 +411,9 @@ class RosProfile(Section):
 class BackendProfile(Section):
     """Which drone to fly and how to reach it."""
 
-    uri: str = "sim"
-    connect_timeout_s: Positive = 5.0
+    uri: str = "sim"  # the drone when `run` has no --backend: sim[:SEED], tello[:HOST[:PORT]] or ros[:NAMESPACE]
+    connect_timeout_s: Positive = 5.0  # a Tello must answer and send its state within this when connecting, s
+    # a Tello command refused or unanswered is sent again up to this many times
     command_retries: Annotated[int, Field(ge=0, le=10)] = 3
     sim: SimProfile = SimProfile()
     tello: TelloProfile = TelloProfile()
@@ -398,8 +423,8 @@ class BackendProfile(Section):
 class Profile(Section):
     """A whole flight profile."""
 
-    name: str = "default"
-    description: str = ""
+    name: str = "default"  # the profile's name, which `profile check` prints
+    description: str = ""  # free words on the room, drone and camera it is for (read by no code)
     camera: CameraProfile = CameraProfile()
     perception: PerceptionProfile = PerceptionProfile()
     gestures: GesturesProfile = GesturesProfile()

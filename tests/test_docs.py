@@ -62,3 +62,34 @@ def test_that_every_schema_row_has_its_four_cells() -> None:
     assert len(rows) > 100
     for row in rows:
         assert len(re.split(r"(?<!\\)\|", row)) == 6, row  # 4 cells between 5 bars
+
+
+def _sections(model: type[BaseModel], prefix: str = "") -> list[tuple[str, type[BaseModel]]]:
+    """Every section of the profile, nested ones too, with its dotted name."""
+    found = [(prefix or "(top level)", model)]
+    for name, info in model.model_fields.items():
+        child = info.annotation
+        if isinstance(child, type) and issubclass(child, BaseModel):
+            found += _sections(child, f"{prefix}.{name}" if prefix else name)
+    return found
+
+
+def test_that_every_profile_key_says_what_it_is() -> None:
+    """The schema page's `what` column comes from the key's comment: a key without one leaves it blank."""
+    from controller.profile import Profile
+
+    blank = [
+        f"{section}.{name}"
+        for section, model in _sections(Profile)
+        for name, info in model.model_fields.items()
+        if not (isinstance(info.annotation, type) and issubclass(info.annotation, BaseModel))
+        and name not in field_comments(model)
+    ]
+    assert {"perception.filter", "backend.sim"} <= {section for section, _ in _sections(Profile)}  # nested ones too
+    assert blank == [], f"profile keys with no comment in controller/profile.py (what it is, its unit): {blank}"
+
+
+def test_that_the_schema_gives_the_bounds_of_each_element_of_a_limit() -> None:
+    """`limits.max_velocity_mps` is three bounded speeds: the page says the bounds, not a bare float."""
+    row = next(line for line in profile_schema_markdown().splitlines() if line.startswith("| `max_velocity_mps`"))
+    assert "float (>= 0.05, <= 8.0)" in row, row
