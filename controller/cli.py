@@ -412,9 +412,13 @@ def _add_report(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    from controller.flight.demo import is_demos_folder
+    from controller.report.flightlog import FLIGHT_LOG_NAME
     from controller.report.run_report import write_run_report
 
-    written = write_run_report(args.log, args.out, profile_path=args.profile)
+    folder = args.log if args.log.is_dir() else args.log.parent if args.log.name == FLIGHT_LOG_NAME else None
+    made_by = "demo" if folder is not None and is_demos_folder(folder) else None  # else as the log tells: run or fly
+    written = write_run_report(args.log, args.out, profile_path=args.profile, made_by=made_by)
     print(f"handpilot report: wrote {written}")
     return 0
 

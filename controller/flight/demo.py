@@ -33,6 +33,7 @@ from controller.view.server import parse_view_address
 
 DEMO_SHAPE = "figure8"
 DEMO_SEED = 7
+RECORDING_NAME = "recording.jsonl"
 DEMO_SOURCE = f"{SYNTHETIC_PREFIX}{DEMO_SHAPE}"  # the source its recording's header names: how a demo's folder is known
 
 
@@ -74,7 +75,7 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
         seed=DEMO_SEED,
         fps=profile.camera.fps,
     )
-    recording_path = out_dir / "recording.jsonl"
+    recording_path = out_dir / RECORDING_NAME
     with RecordingWriter(recording_path, camera, source=DEMO_SOURCE, extra={"phases": synth.phases}) as w:
         for frame in synth.frames:
             w.write(frame)
@@ -100,7 +101,7 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
         records, plot_path, title="handpilot demo: the drawn path (the plan) and the flown one", profile=profile
     )
     save_run_profile(log_path, profile)
-    report_path = write_run_report(log_path, summary=summary.as_json())
+    report_path = write_run_report(log_path, summary=summary.as_json(), made_by="demo")
     flown = flights(records)
     tracked = np.array([r["truth_m"] for r in records if r.get("reference_m") is not None and r.get("truth_m")])
     speeds = [  # while tracking the plan, as the flown length: the drone's own landing descends faster
@@ -127,14 +128,18 @@ def refuse_a_folder_not_the_demos(out_dir: Path) -> None:
     """``demo --out`` rewrites a demo's own folder only: a run's ``--log`` or ``--record`` folder (a flight log, or
     a recording the demo did not make) stops it before it writes (exit 2): nothing recorded is lost."""
     hint = "give --out a new folder (the demo rewrites only its own), or move that one away"
-    recording = out_dir / "recording.jsonl"
-    try:
-        demos = read_header(recording).source == DEMO_SOURCE if recording.is_file() else False
-    except HandpilotError:  # not a recording at all: data of some other kind
-        demos = False
-    if not demos:
-        refuse_to_replace(recording, "a recording that is not the demo's", hint)
+    if not is_demos_folder(out_dir):
+        refuse_to_replace(out_dir / RECORDING_NAME, "a recording that is not the demo's", hint)
         refuse_to_replace(out_dir / FLIGHT_LOG_NAME, "a flight log that is not the demo's", hint)
+
+
+def is_demos_folder(folder: Path) -> bool:
+    """True when ``folder`` holds the demo's own recording (its header names the demo's synthetic source)."""
+    recording = folder / RECORDING_NAME
+    try:
+        return read_header(recording).source == DEMO_SOURCE if recording.is_file() else False
+    except HandpilotError:  # not a recording at all: data of some other kind
+        return False
 
 
 def _tracking_rmse(records: list[dict[str, object]]) -> float | None:

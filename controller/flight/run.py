@@ -256,7 +256,7 @@ def draw_run_picture(log_file: Path, status: StatusLine, profile: Profile | None
 def write_report_after_run(log_file: Path, status: StatusLine, summary: RunSummary) -> str | None:
     """The run's HTML report next to its flight log; a report that cannot be written is reported, never fatal."""
     try:
-        return str(write_run_report(log_file, summary=summary.as_json()))
+        return str(write_run_report(log_file, summary=summary.as_json(), made_by="run"))
     except (HandpilotError, OSError, ValueError) as exc:
         status.show_message(f"report not written: {exc}")
         return None

@@ -198,7 +198,7 @@ def render_report(
     paths = (
         svg_text(figure_projections(found, volume)) + svg_text(figure_3d(found, volume, "the run in 3-D"))
         if flew
-        else "<p>Nothing flew in this run.</p>"
+        else "<p>Nothing flew.</p>"
     )
     low, high = volume.low_m, volume.high_m
     return f"""{HTML_SIGNATURE.decode()}
@@ -221,10 +221,27 @@ grey box: the flight volume, dashed: its margin.</p>
 """
 
 
+MAKERS = ("run", "demo", "fly")  # the commands whose flight logs a report is made of: its title names which
+
+
+def log_maker(records: Sequence[dict[str, Any]]) -> str:
+    """Which command flew a log, as its ticks tell: ``fly`` (its saved plan's ``fly_saved_plan``), else ``run``.
+    A demo's ticks are a run's: the demo, or ``handpilot report`` on a demo's folder, says so itself."""
+    saved_plan = any(t.get("event") == "fly_saved_plan" for r in records for t in r.get("transitions") or ())
+    return "fly" if saved_plan else "run"
+
+
 def write_run_report(
-    log: Path, out_html: Path | None = None, *, profile_path: str | None = None, summary: dict[str, Any] | None = None
+    log: Path,
+    out_html: Path | None = None,
+    *,
+    profile_path: str | None = None,
+    summary: dict[str, Any] | None = None,
+    made_by: str | None = None,
 ) -> Path:
-    """Write the report of the run logged at ``log`` (a folder or a .jsonl); returns where it went."""
+    """Write the report of the run logged at ``log`` (a folder or a .jsonl); returns where it went.
+
+    Its title names the command that flew it, ``made_by`` (one of ``MAKERS``; default: as the log tells)."""
     given = Path(log)
     if given.is_file():  # the log whatever its name: one not named .jsonl is not looked for inside itself
         log_file = given
@@ -245,7 +262,10 @@ def write_run_report(
             "give the log of a run that ran",
         )
     profile, profile_from = run_profile(log_file, profile_path)
-    text = render_report(records, profile, title=f"handpilot run: {log_file}", profile_from=profile_from,
+    maker = made_by or log_maker(records)
+    if maker not in MAKERS:
+        raise ValueError(f"made_by {maker!r} is none of {MAKERS}")
+    text = render_report(records, profile, title=f"handpilot {maker}: {log_file}", profile_from=profile_from,
                          summary=summary)  # fmt: skip
     return _write(target, text)
 

@@ -75,3 +75,5 @@ def test_that_fly_with_a_battery_dying_in_flight_lands_by_the_battery_guard_and_
     records = [json.loads(line) for line in (tmp_path / "log" / "flight.jsonl").read_text().splitlines()]
     tripped = [r for r in records for t in r["transitions"] if t["event"] == "trip"]
     assert tripped and tripped[0]["action"] == "land"  # the land went out on the trip's own tick
+    assert main(["report", str(tmp_path / "log")]) == 0  # its report later says fly flew it, not run
+    assert "<title>handpilot fly: " in (tmp_path / "log" / "report.html").read_text()

@@ -115,6 +115,10 @@ def test_that_the_demo_writes_its_log_and_picture_from_a_fresh_process(tmp_path:
     assert f"{len(records)} ticks at 20 Hz" in done.stdout
     picture = (out / "trajectory.png").read_bytes()
     assert picture[:8] == b"\x89PNG\r\n\x1a\n" and len(picture) > 10_000
+    # Its report is titled by what made it, then and when `handpilot report` draws the folder again.
+    assert f"<title>handpilot demo: {out / 'flight.jsonl'}</title>" in (out / "report.html").read_text()
+    assert main(["report", str(out), "--out", str(tmp_path / "again.html")]) == 0
+    assert "<title>handpilot demo: " in (tmp_path / "again.html").read_text()
 
 
 def test_that_run_records_every_frame_it_sees_and_the_recording_replays_identically(

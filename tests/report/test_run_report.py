@@ -64,6 +64,7 @@ def test_that_the_report_is_one_offline_file_marking_the_failsafe_where_and_why(
     log, summary = failsafe_run
     report = write_run_report(log, tmp_path / "report.html")
     text = report.read_text()
+    assert f"<title>handpilot run: {log / 'flight.jsonl'}</title>" in text  # what made it: a run
     assert not re.search(r"""(src|href)\s*=\s*["']?(https?:|//)""", text)  # opens offline: nothing fetched
     assert "<script" not in text
     assert "FAILSAFE at" in text and summary.failsafe_reason in text
@@ -122,7 +123,7 @@ def test_that_a_run_that_never_flew_gets_a_report_saying_so(
     on_the_ground = [r for r in read_flight_log(log) if r["state"] in ("idle", "detecting")][:60]
     (tmp_path / "flight.jsonl").write_text("".join(json.dumps(r) + "\n" for r in on_the_ground))
     text = write_run_report(tmp_path).read_text()
-    assert "Nothing flew in this run." in text and "FAILSAFE" not in text
+    assert "Nothing flew." in text and "FAILSAFE" not in text
     assert "config/default.yaml (the run saved no profile" in text
 
 
@@ -223,7 +224,7 @@ def test_that_a_takeoff_the_drone_refused_is_reported_as_refused_not_as_a_failsa
     assert "failsafe" not in shown and "executing" not in shown and "takeoff refused" in shown
     assert shown[-1] == records[-1]["state"] == "idle"
     assert "<td>idle → detecting → confirm → takeoff refused</td>" in text
-    assert "Nothing flew in this run." in text
+    assert "Nothing flew." in text
     assert draw_flights(records, tmp_path / "refused.png", title="refused") is None
 
 
