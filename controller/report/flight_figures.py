@@ -17,6 +17,7 @@ import numpy as np
 
 from controller.messages import FloatArray
 from controller.report.flight_events import FlightEvent
+from controller.report.plots import LEGEND_SAMPLE_LENGTH
 from controller.states import TAKEOFF_REFUSED
 
 PLAN_STYLE: dict[str, Any] = {"color": "#1f6fd1", "linestyle": (0, (6, 3)), "linewidth": 2.0, "label": "plan"}
@@ -118,7 +119,7 @@ def figure_3d(traces: Traces, volume: Volume | None, title: str) -> Any:
     axes.set_ylabel(AXES[1])
     axes.set_zlabel(AXES[2])
     axes.set_title(title, fontsize=10)
-    axes.legend(loc="upper left", fontsize=7.5)
+    axes.legend(loc="upper left", fontsize=7.5, handlelength=LEGEND_SAMPLE_LENGTH)  # the plan's dashes show
     figure.tight_layout()
     return figure
 
@@ -157,7 +158,8 @@ def figure_projections(traces: Traces, volume: Volume | None) -> Any:
         axes.set_title(name, fontsize=10)
         axes.grid(alpha=0.25)
     handles, labels = panes[0].get_legend_handles_labels()
-    figure.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    figure.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False,
+                  handlelength=LEGEND_SAMPLE_LENGTH)  # fmt: skip
     figure.tight_layout(rect=(0, 0.07, 1, 1))
     return figure
 

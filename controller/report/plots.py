@@ -1,4 +1,5 @@
-"""Small 3-D path pictures: paths coloured by speed on one shared scale, optional arrows (palm normals).
+"""Small 3-D path pictures: paths coloured by speed on one shared scale, told apart by line style (the legend
+draws each entry as its path looks), optional arrows (palm normals).
 
 matplotlib's Agg backend only (headless); PNGs at ~100 dpi stay small enough for docs and reports.
 """
@@ -48,19 +49,86 @@ def path_speed_mps(t_s: FloatArray, position_m: FloatArray) -> FloatArray:
     return np.asarray(steps / np.maximum(np.diff(t_s), 1e-9), dtype=np.float64)
 
 
-def plot_paths_3d(
+# Where along a path each line style draws, as (period in dash lengths, the "on" pieces as fractions of the
+# period): dashes measured along the path itself, so a densely sampled path (one short segment a tick) still
+# shows them; matplotlib's own dashes start again at every segment of a collection and read as solid.
+DASH_PATTERNS: dict[str, tuple[float, tuple[tuple[float, float], ...]]] = {
+    "-": (1.0, ((0.0, 1.0),)),
+    "--": (1.0, ((0.0, 0.6),)),
+    ":": (0.4, ((0.0, 0.3),)),
+    "-.": (1.4, ((0.0, 0.5), (0.68, 0.76))),
+}
+DASH_LENGTHS_PER_EXTENT = 30.0  # a dash pattern's period is the picture's largest extent over this
+SPEED_COLOURS = "viridis"
+LEGEND_SAMPLE_SEGMENTS = 4  # a path's legend sample: its line style in this many speed colours, slow to fast
+LEGEND_SAMPLE_LENGTH = 4.0  # legend samples this many font sizes long: long enough to show a dash pattern
+
+
+def dashed_segments(
+    position_m: FloatArray, speed_mps: FloatArray, style: str, dash_m: float
+) -> tuple[FloatArray, FloatArray]:
+    """The path's segments (K, 2, 3) that ``style`` draws, and their speeds (K,), dashed along the path's length.
+
+    Segments are first cut to at most a quarter of the pattern's shortest piece, so every dash and gap shows."""
+    period_m, pieces = DASH_PATTERNS[style]
+    if pieces == ((0.0, 1.0),):  # solid: every segment as it is
+        return np.stack([position_m[:-1], position_m[1:]], axis=1), speed_mps
+    period_m *= dash_m
+    shortest_m = min(min(high - low for low, high in pieces), 1.0 - sum(high - low for low, high in pieces) or 1.0)
+    steps_m = np.linalg.norm(np.diff(position_m, axis=0), axis=1)
+    cuts = np.maximum(1, np.ceil(steps_m / (0.25 * shortest_m * period_m))).astype(int)
+    fractions = np.concatenate([np.arange(n) / n for n in cuts])
+    first = np.repeat(np.arange(len(steps_m)), cuts)
+    ends_fraction = fractions + np.concatenate([np.full(n, 1.0 / n) for n in cuts])
+    starts = position_m[first] + fractions[:, None] * (position_m[first + 1] - position_m[first])
+    ends = position_m[first] + ends_fraction[:, None] * (position_m[first + 1] - position_m[first])
+    lengths_m = np.linalg.norm(ends - starts, axis=1)
+    middle_m = np.cumsum(lengths_m) - 0.5 * lengths_m
+    phase = (middle_m / period_m) % 1.0
+    on = np.zeros(len(phase), dtype=bool)
+    for low, high in pieces:
+        on |= (phase >= low) & (phase < high)
+    return np.stack([starts[on], ends[on]], axis=1), speed_mps[first][on]
+
+
+def speed_line_handler() -> Any:
+    """A legend handler drawing a speed-coloured path's entry as the path looks: its line style in the speed
+    colours from slow to fast (one colour, as a plain line would have, is none a path has)."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.legend_handler import HandlerBase
+
+    class SpeedLine(HandlerBase):
+        def create_artists(self, legend: Any, orig_handle: Any, xdescent: float, ydescent: float, width: float,
+                           height: float, fontsize: float, trans: Any) -> list[Any]:  # fmt: skip
+            x = np.linspace(-xdescent, width - xdescent, LEGEND_SAMPLE_SEGMENTS + 1)
+            points = np.column_stack([x, np.full_like(x, height / 2.0 - ydescent)])
+            sample = LineCollection(
+                list(np.stack([points[:-1], points[1:]], axis=1)),  # one (2, 2) array per segment
+                cmap=SPEED_COLOURS,
+                linestyles=orig_handle.get_linestyle(),
+                linewidths=orig_handle.get_linewidth(),
+                transform=trans,
+            )
+            sample.set_array(np.linspace(0.0, 1.0, LEGEND_SAMPLE_SEGMENTS))
+            sample.set_clim(0.0, 1.0)
+            return [sample]
+
+    return SpeedLine()
+
+
+def figure_paths_3d(
     paths: Sequence[tuple[str, FloatArray, FloatArray]],
-    out_png: Path,
     *,
     title: str = "",
     normals: tuple[FloatArray, FloatArray] | None = None,
     axis_labels: tuple[str, str, str] = ("x (m)", "y (m)", "z (m)"),
     speed_label: str = "speed (m/s)",
-) -> Path:
-    """Draw each (label, t_s (N,), position_m (N, 3)) path in 3-D, coloured by speed; returns ``out_png``.
+) -> Any:
+    """Each (label, t_s (N,), position_m (N, 3)) path in 3-D, coloured by speed on one colour bar; the figure.
 
-    Paths are told apart by line style in the legend; samples with a NaN position are left out; ``normals`` = (positions (M, 3), vectors (M, 3))
-    draws arrows, e.g. palm normals, scaled to a tenth of the largest extent.
+    Paths are told apart by line style, their legend entries drawn in that style and the speed colours; samples
+    with a NaN position are left out; ``normals`` = (positions (M, 3), vectors (M, 3)) draws arrows, e.g. palm
+    normals, scaled to a tenth of the largest extent.
     """
     import matplotlib
 
@@ -87,23 +155,26 @@ def plot_paths_3d(
     norm = Normalize(vmin=float(every.min()), vmax=max(top, float(every.min()) + 1e-9))
     figure = plt.figure(figsize=(6.4, 5.0), dpi=100)
     axes = figure.add_subplot(projection="3d")
-    handles = []
-    for number, ((label, _, position), speed) in enumerate(zip(usable, speeds, strict=True)):
-        style = LINESTYLES[number % len(LINESTYLES)]
-        segments = np.stack([position[:-1], position[1:]], axis=1)
-        collection = Line3DCollection(segments, cmap="viridis", norm=norm, linestyles=style, linewidths=1.6)
-        collection.set_array(speed)
-        axes.add_collection3d(collection)
-        handles.append(Line2D([0], [0], color="0.25", linestyle=style, label=label))
+    handles: list[Any] = []
+    handler = speed_line_handler()
+    handler_map: dict[Any, Any] = {}
     points = np.vstack([p for _, _, p in usable])
     low, high = points.min(axis=0), points.max(axis=0)
     centre, half = (low + high) / 2.0, max(float((high - low).max()) / 2.0, 1e-3)
+    for number, ((label, _, position), speed) in enumerate(zip(usable, speeds, strict=True)):
+        style = LINESTYLES[number % len(LINESTYLES)]
+        segments, segment_speed = dashed_segments(position, speed, style, 2.0 * half / DASH_LENGTHS_PER_EXTENT)
+        collection = Line3DCollection(segments, cmap=SPEED_COLOURS, norm=norm, linewidths=1.6, label=label)
+        collection.set_array(segment_speed)
+        axes.add_collection3d(collection)
+        handles.append(Line2D([0], [0], linestyle=style, linewidth=1.6, label=label))
+        handler_map[handles[-1]] = handler
     if normals is not None and len(normals[0]):
         at, vectors = np.asarray(normals[0]), np.asarray(normals[1])
         lengths = np.linalg.norm(vectors, axis=1, keepdims=True)
         unit = vectors / np.where(lengths > 0, lengths, 1.0) * (0.2 * half)
         axes.quiver(at[:, 0], at[:, 1], at[:, 2], unit[:, 0], unit[:, 1], unit[:, 2], color="tab:red", linewidth=0.8)
-        handles.append(Line2D([0], [0], color="tab:red", label="palm normal"))
+        handles.append(Line2D([0], [0], color="tab:red", linewidth=0.8, label="palm normal"))
     for setter, middle in zip((axes.set_xlim, axes.set_ylim, axes.set_zlim), centre, strict=True):
         setter(middle - half, middle + half)
     axes.set_xlabel(axis_labels[0])
@@ -111,9 +182,24 @@ def plot_paths_3d(
     axes.set_zlabel(axis_labels[2])
     if title:
         axes.set_title(title, fontsize=10)
-    axes.legend(handles=handles, loc="upper left", fontsize=8)
-    colourbar = figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=axes, shrink=0.6, pad=0.1)
-    colourbar.set_label(speed_label)
+    axes.legend(handles=handles, handler_map=handler_map, loc="upper left", fontsize=8,
+                handlelength=LEGEND_SAMPLE_LENGTH)  # fmt: skip
+    colourbar = figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=SPEED_COLOURS), ax=axes, shrink=0.6, pad=0.1)
+    colourbar.set_label(f"line colour: {speed_label}")
+    return figure
+
+
+def plot_paths_3d(
+    paths: Sequence[tuple[str, FloatArray, FloatArray]],
+    out_png: Path,
+    *,
+    title: str = "",
+    normals: tuple[FloatArray, FloatArray] | None = None,
+    axis_labels: tuple[str, str, str] = ("x (m)", "y (m)", "z (m)"),
+    speed_label: str = "speed (m/s)",
+) -> Path:
+    """``figure_paths_3d`` written to ``out_png``; returns it."""
+    figure = figure_paths_3d(paths, title=title, normals=normals, axis_labels=axis_labels, speed_label=speed_label)
     return save_figure(figure, out_png)
 
 

@@ -54,3 +54,22 @@ def test_that_a_picture_is_drawn_only_when_something_flew(tmp_path: Path) -> Non
     assert not (tmp_path / "none.png").exists()
     drawn = draw_flights(_run(with_truth=True), tmp_path / "flight.png", "t")
     assert drawn == tmp_path / "flight.png" and drawn.read_bytes().startswith(b"\x89PNG")
+
+
+def test_that_the_plan_s_legend_sample_is_long_enough_to_show_its_dashes() -> None:
+    """A legend sample shorter than one dash and its gap draws the dashed plan as a solid line."""
+    import matplotlib.pyplot as plt
+
+    from controller.report.flight_figures import PLAN_STYLE, figure_3d, figure_projections
+    from controller.report.flight_picture import traces
+
+    found = traces(_run(with_truth=True))
+    on_pt, off_pt = PLAN_STYLE["linestyle"][1]
+    dash_and_gap_pt = (on_pt + off_pt) * PLAN_STYLE["linewidth"]  # matplotlib scales dashes by the line width
+    for figure in (figure_3d(found, None, "t"), figure_projections(found, None)):
+        try:
+            legend = figure.legends[0] if figure.legends else figure.axes[0].get_legend()
+            sample_pt = legend.handlelength * legend.prop.get_size_in_points()
+            assert sample_pt >= dash_and_gap_pt + on_pt * PLAN_STYLE["linewidth"], (sample_pt, dash_and_gap_pt)
+        finally:
+            plt.close(figure)

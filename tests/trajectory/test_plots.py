@@ -42,3 +42,56 @@ def test_that_samples_without_a_position_are_left_out(tmp_path: Path) -> None:
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(UsageError):
         plot_paths_3d([("no truth", t_s, np.full((40, 3), np.nan))], tmp_path / "q.png")
+
+
+def test_that_each_legend_entry_looks_like_its_speed_coloured_path() -> None:
+    """The legend draws a path as the path is drawn, its line style in the speed colours (not one grey line
+    matching no path), and the colour bar says that the colour is the speed."""
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    from controller.report.plots import SPEED_COLOURS, figure_paths_3d
+
+    t_s = np.linspace(0.0, 3.0, 90)
+    a = np.column_stack([np.cos(t_s), np.sin(t_s), 0.1 * t_s])
+    figure = figure_paths_3d([("planned", t_s, a), ("flown", t_s, a + 0.05)],
+                             normals=(a[::10], np.tile([0.0, 0.0, 1.0], (9, 1))))  # fmt: skip
+    try:
+        figure.canvas.draw()  # colours are mapped from the speeds when drawn
+        axes = figure.axes[0]
+        paths = [c for c in axes.collections if isinstance(c, LineCollection) and c.get_array() is not None]
+        legend = axes.get_legend()
+        labels = [text.get_text() for text in legend.get_texts()]
+        assert labels == ["planned", "flown", "palm normal"]
+        speed_colours = plt.get_cmap(SPEED_COLOURS)(np.linspace(0.0, 1.0, 256))[:, :3]
+        for sample in legend.legend_handles[:2]:
+            colours = np.asarray(sample.get_colors())[:, :3]
+            assert len({tuple(c) for c in colours.round(3)}) > 1  # slow to fast, as the path's own colours
+            assert all(np.abs(speed_colours - c).sum(axis=1).min() < 0.02 for c in colours)  # from the speed scale
+        assert legend.legend_handles[0].get_linestyle() != legend.legend_handles[1].get_linestyle()
+        assert len(paths[1].get_segments()) > len(t_s)  # the second path's dashes, cut along it
+        assert "speed" in figure.axes[-1].get_ylabel()  # the colour bar
+    finally:
+        plt.close(figure)
+
+
+@pytest.mark.parametrize("samples", [60, 6000])
+def test_that_a_dashed_path_shows_its_gaps_however_densely_it_is_sampled(samples: int) -> None:
+    """Dashes are laid along the path's length: a path of one short segment per tick is still drawn dashed
+    (matplotlib's dashes start again at each segment and would draw it solid), a solid one whole."""
+    from controller.report.plots import DASH_PATTERNS, dashed_segments
+
+    t_s = np.linspace(0.0, 2.0 * np.pi, samples)
+    circle = np.column_stack([np.cos(t_s), np.sin(t_s), np.zeros_like(t_s)])
+    speed = path_speed_mps(t_s, circle)
+    length_m = float(np.linalg.norm(np.diff(circle, axis=0), axis=1).sum())
+
+    def drawn_m(style: str) -> float:
+        segments, speeds = dashed_segments(circle, speed, style, dash_m=0.1)
+        assert len(speeds) == len(segments) and np.allclose(speeds, 1.0, atol=0.01)  # each keeps its speed
+        return float(np.linalg.norm(segments[:, 1] - segments[:, 0], axis=1).sum())
+
+    assert drawn_m("-") == pytest.approx(length_m)
+    for style, (_, pieces) in DASH_PATTERNS.items():
+        share = sum(high - low for low, high in pieces)
+        assert drawn_m(style) == pytest.approx(share * length_m, rel=0.05), style
