@@ -209,10 +209,11 @@ class FlightController:
         self.profile = profile
         self.gestures = gestures or GestureReader(profile.gestures)
         self.machine = FlightStateMachine()
-        self.supervisor = SafetySupervisor(profile.safety, profile.flight_volume)
-        self.estimator: PositionEstimator | None = None  # from the first telemetry; anew at each takeoff
         # What is learnt of the drone, for the whole run; fitted on ``identification`` (None: inline).
         self.identifier = PlantIdentifier(prior_model(profile), identification)
+        # The reports the following guard doubts are not learnt (queued this tick, handed on by its command).
+        self.supervisor = SafetySupervisor(profile.safety, profile.flight_volume, self.identifier.withhold)
+        self.estimator: PositionEstimator | None = None  # from the first telemetry; anew at each takeoff
         self.plan: FlightPlan | None = None
         self.plans_flown: list[FlightPlan] = []  # every plan that went to executing, in order
         self._saved_plan = saved_plan

@@ -24,11 +24,19 @@ sign question: DJITelloPy #96). The guard watches, on fresh telemetry only:
   instant from the gap's lateness ago to now: a late drone is not a disobedient one. Until the model's
   delay is identified it is the prior's, and the drone's (a busy link's round trip in it) may be any up to
   the identifier's bound: the response may run that far ahead of the drone (``response_lead_max_s``), and
-  the report is judged against the response at any instant that long ago to now. "It opposes them"
-  (the axis convention) is said only when every report of the hold opposed the expected response.
+  the report is judged against the response at any instant that long ago to now. A report at rest where
+  that response reaches motion does not end a hold (it agrees only where the span passes near rest, which
+  a frozen drone's reports do whenever the commands change sign). "It opposes them" (the axis convention)
+  is said only when every report of the hold opposed the expected response.
 
 Once one trips, the verdict is HOVER for ``following_hover_s`` and then LAND, latched until the
 drone is on the ground, so the reason stays in the log however the readings change after the hover.
+
+What the guard doubts is not learnt: each report off the commands' response, and every report once tripped,
+is handed to ``doubt`` (the plant identifier's ``withhold``). A drone that stops following looks, to a fit
+of gain and lag, like a weak, slow drone: learnt, its reports would lower the gain, shrink the response the
+next reports are judged against (a report within the shrunken response ends the hold) and have the tracker
+command harder. Not learnt, the model stays the drone's as it was while it followed.
 """
 
 from __future__ import annotations
@@ -62,8 +70,9 @@ class _Sample:
 class FollowingGuard:
     """Latches the first sign that the drone does not follow; ``check`` gives the (level name, reason) to apply."""
 
-    def __init__(self, safety: SafetyProfile) -> None:
+    def __init__(self, safety: SafetyProfile, doubt: Callable[[float], None] | None = None) -> None:
         self.safety = safety
+        self._doubt = doubt  # told the telemetry time of each report doubted (None: no one learns from them)
         self._tripped_s: float | None = None
         self._reason = ""
         self._off_plan_since_s: float | None = None
@@ -117,6 +126,10 @@ class FollowingGuard:
             )
             if reason:
                 self._tripped_s, self._reason = now_s, reason
+        elif telemetry is not None and telemetry.t_s != self._judged_s:  # tripped: no report is the drone's
+            self._judged_s = telemetry.t_s
+            if self._doubt is not None:
+                self._doubt(telemetry.t_s)
         if self._tripped_s is None:
             return None
         if now_s - self._tripped_s < self.safety.following_hover_s:
@@ -196,8 +209,11 @@ class FollowingGuard:
         """The ``reported`` velocity (telemetry time ``t_s``) far outside its cell from the commands' response.
 
         Judged once per state packet, against the response at any instant from the link's lateness ago, or the
-        response's possible lead (``lead_max_s``) if longer, to now; off for ``following_velocity_hold_s`` of
-        telemetry time trips it."""
+        response's possible lead (``lead_max_s``) if longer, to now. A hold starts at a report off the response
+        and trips at ``following_velocity_hold_s`` of telemetry time; a report within the response ends it,
+        unless it reports rest where the response, at some instant of its span, expects motion (a drone at rest
+        agrees with a span that passes near rest, which says nothing of whether it follows: a frozen drone's
+        every report does so whenever the commands change sign). Every report of a hold is doubted."""
         s = self.safety
         if response is None:
             self._off_response_since_s = self._judged_s = self._nearest_response = None
@@ -216,18 +232,29 @@ class FollowingGuard:
         if beyond_z > worst:
             axis, worst = 2, beyond_z
         if worst <= s.following_velocity_error_mps:
-            self._off_response_since_s = None
-            return ""
-        opposed = abs(reported[axis]) > HALF_CELL_MPS and (
-            (reported[axis] < 0.0 < low[axis]) or (high[axis] < 0.0 < reported[axis])
-        )
+            if self._off_response_since_s is None:
+                return ""  # most reports: within the response, no hold running
+            axis = _motion_at_rest(reported, low, high, HALF_CELL_MPS + s.following_velocity_error_mps)
+            if axis < 0:
+                self._off_response_since_s = None
+                return ""
+            opposed = False  # at rest: it opposes nothing
+        else:
+            opposed = abs(reported[axis]) > HALF_CELL_MPS and (
+                (reported[axis] < 0.0 < low[axis]) or (high[axis] < 0.0 < reported[axis])
+            )
+        if self._doubt is not None:
+            self._doubt(t_s)
         if self._off_response_since_s is None:
             self._off_response_since_s, self._opposed_throughout = t_s, opposed
         self._opposed_throughout = self._opposed_throughout and opposed
         held_s = t_s - self._off_response_since_s
         if held_s < s.following_velocity_hold_s - 1e-9:
             return ""
-        expected = high[axis] if reported[axis] > high[axis] else low[axis]
+        if worst > s.following_velocity_error_mps:  # off: the span's end nearest the report
+            expected = high[axis] if reported[axis] > high[axis] else low[axis]
+        else:  # at rest against motion: the span's end furthest from rest
+            expected = high[axis] if high[axis] > -low[axis] else low[axis]
         if late_s <= 0.0:
             late = ""
         elif late_s > link_late_s:
@@ -335,3 +362,17 @@ def _against_span(reported: Vector3, low: Vector3, high: Vector3) -> tuple[Vecto
         far = above if above > below else below
         beyond[axis] = 0.0 if far < 0.0 else far
     return (nearest[0], nearest[1], nearest[2]), (beyond[0], beyond[1], beyond[2])
+
+
+def _motion_at_rest(reported: Vector3, low: Vector3, high: Vector3, reach_mps: float) -> int:
+    """The axis on which the response's span reaches furthest past ``reach_mps`` from rest, for a report at rest
+    on every axis; -1 if the report shows motion or the span stays within ``reach_mps`` of rest on every axis."""
+    half = HALF_CELL_MPS
+    if not (-half < reported[0] < half and -half < reported[1] < half and -half < reported[2] < half):
+        return -1
+    axis, furthest = -1, reach_mps
+    for index in range(3):
+        far = high[index] if high[index] > -low[index] else -low[index]
+        if far > furthest:
+            axis, furthest = index, far
+    return axis

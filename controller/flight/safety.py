@@ -15,7 +15,7 @@ drone reports the ground or, with no telemetry to say so, after ``safety.land_ti
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 
@@ -148,7 +148,9 @@ GUARDS: tuple[GuardSpec, ...] = (
         "`safety.following_velocity_error_mps` beyond its cell from what the commands sent should produce, for "
         "`safety.following_velocity_hold_s` of the telemetry's own time (after a gap in the state stream, "
         "judged against that response at any instant the gap may have delayed it by; until the model's delay is "
-        "identified, at any instant up to the identifier's delay bound, 0.7 s, less the prior's delay)",
+        "identified, at any instant up to the identifier's delay bound, 0.7 s, less the prior's delay; a report "
+        "at rest where that response reaches motion does not end the hold). The reports it doubts (off the "
+        "response, or after a trip) are not learnt by the plant identifier once its model has settled",
         "hover for `safety.following_hover_s`, then failsafe: land, end the run (exit 3); latched until on the ground",
     ),
     GuardSpec(
@@ -266,14 +268,17 @@ class TakeoffCheck:
 class SafetySupervisor:
     """Turns the drone's state into the most severe failsafe action that applies now."""
 
-    def __init__(self, safety: SafetyProfile, volume: FlightVolumeProfile) -> None:
+    def __init__(
+        self, safety: SafetyProfile, volume: FlightVolumeProfile, doubt: Callable[[float], None] | None = None
+    ) -> None:
+        """``doubt``: told the telemetry time of each report the following guard doubts (``FollowingGuard``)."""
         self.safety = safety
         self.volume = volume
         self._emergency_reason: str | None = None
         self._airborne_since_s: float | None = None
         self._low_m, self._high_m = box_bounds(volume)
         self._walls_m = (tuple(self._low_m.tolist()), tuple(self._high_m.tolist()))
-        self._following = FollowingGuard(safety)
+        self._following = FollowingGuard(safety, doubt)
 
     def fresh(self, now_s: float, telemetry: Telemetry | None) -> bool:
         """Telemetry recent enough (``safety.telemetry_timeout_s``) to say what the drone is doing now."""

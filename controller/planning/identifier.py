@@ -299,6 +299,7 @@ class PlantIdentifier:
         self._reached = False  # the flown model has reached the identified one once (refining from then on)
         self._identified: PlantModel | None = None
         self.reports_used = 0
+        self.reports_withheld = 0  # reports the following guard doubted, not learnt (``withhold``)
         self.rounding_log_factor = 0.0  # log Bayes factor of truncation toward zero over rounding to the nearest
 
     @property
@@ -343,6 +344,24 @@ class PlantIdentifier:
             return
         self._last_report_s = telemetry.t_s
         self._inbox.append(telemetry)
+
+    def withhold(self, report_s: float) -> None:
+        """The report of telemetry time ``report_s``, still queued, is not learnt: the following guard doubts it
+        (off the response the commands should produce, or the drone judged not to follow). A drone that stopped
+        following is not a weak one: learning its reports would lower the gain towards it, shrink the response
+        it is judged against and have the tracker command harder. Until the model is ``settled`` a report off it
+        is the model's error, not the drone's, and is learnt (it is what corrects the model). Call before the
+        next ``command`` (the controller does, in the tick that queued the report); a report already handed to
+        the fit is learnt."""
+        if not self._reached:
+            return  # until the model has reached the identified one, its residuals are its own error: learnt
+        inbox = self._inbox
+        for index in range(len(inbox) - 1, -1, -1):
+            event = inbox[index]
+            if isinstance(event, Telemetry) and event.t_s == report_s:
+                del inbox[index]
+                self.reports_withheld += 1
+                return
 
     def _process_guarded(self, events: list[tuple[float, FloatArray | Vector3] | Telemetry]) -> None:
         """On the worker: a fault stops the identification and leaves the flown model where it was."""

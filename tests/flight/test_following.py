@@ -225,18 +225,20 @@ def test_that_one_opposed_report_in_a_hold_does_not_blame_the_axis_convention() 
 
 def fly_behind_a_busy_link(
     seed: int, follows: Callable[[float], float] = lambda _: 1.0, duration_s: float = 20.0, late_s=(0.1, 0.3)
-) -> tuple[float, str] | None:
+) -> tuple[float, str, float] | None:
     """The guard judging, against the estimator's identified model, a drone behind a busy Wi-Fi link: the
     simulator's drone (gain 0.78, lag 0.25 s, 0.1 s of its own delay) flying ``follows(t)`` x what reaches it,
     every rc and every 10 Hz report 0.1-0.3 s late at random, in order (so bunched behind a late one): a round
     trip of 0.5 s on average, as hil_fault_suite's BUSY_WIFI without its stalls. The commands: random levels up
-    to 0.8 m/s a side, every 0.4 s (as sharp as the tracker's on late state). Returns the first trip, if any."""
+    to 0.8 m/s a side, every 0.4 s (as sharp as the tracker's on late state). The reports the guard doubts are
+    withheld from the identifier, as the controller has them. Returns the first trip (time, reason, the flown
+    gain then), if any."""
     from controller.flight.following import FollowingGuard
     from controller.planning.estimator import PositionEstimator
     from controller.planning.identifier import PlantIdentifier, PlantModel
 
     estimator = PositionEstimator(np.array([0.0, 0.0, 0.8]), 0.0, PlantIdentifier(PlantModel(0.78, 0.25, 0.1)))
-    guard, rng = FollowingGuard(S), np.random.default_rng(seed)
+    guard, rng = FollowingGuard(S, estimator.identifier.withhold), np.random.default_rng(seed)
     velocity, command = np.zeros(3), np.zeros(3)
     arrived: list[tuple[float, np.ndarray]] = [(0.0, np.zeros(3))]  # (when the drone flies it, rc)
     in_flight: list[tuple[float, tuple[float, float, float]]] = []  # reports on their way: (arrival, velocity)
@@ -262,7 +264,7 @@ def fly_behind_a_busy_link(
             verdict = guard.check(t_s, telemetry, True, (0.0, 0.0, 0.8), (0.0, 0.0, 0.8), as_vector3(command),
                                   estimator.modelled_velocity_mps, estimator.response_lead_max_s)  # fmt: skip
             if verdict is not None:
-                return t_s, verdict[1]
+                return t_s, verdict[1], estimator.identifier.model.velocity_gain
         estimator.propagate(t_s, as_vector3(command))
         last_up_s = max(t_s + rng.uniform(*late_s), last_up_s)
         arrived.append((last_up_s + 0.1, command.copy()))
@@ -278,13 +280,48 @@ def test_that_a_busy_link_does_not_read_as_a_drone_not_following(seed: int) -> N
     assert fly_behind_a_busy_link(seed) is None
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", range(12))
 def test_that_a_drone_that_stops_following_behind_a_busy_link_is_caught(seed: int) -> None:
     """Half-way through (the model identified and settled) the drone stops following (frozen-after-s): caught
-    within 2.5 s (0.7-0.8 s through a clean link; here the hold, the link's lateness of the response and the
-    commands' own passes near 0)."""
+    by the response within 1.6 s (0.9-1.5 s: the reports' lateness, the drone's own lag, the hold), its gain
+    still the drone's. Before, the identifier learnt the frozen drone's reports as a weak drone's (0.78 ->
+    0.65-0.73 by the trip) and each report at rest that a span near rest admitted ended the hold: seeds 5, 6
+    and 10 were caught only by the no-motion check or late, 2.0-2.25 s after the freeze."""
     tripped = fly_behind_a_busy_link(seed, lambda t_s: 1.0 if t_s < 10.0 else 0.0)
     assert tripped is not None
-    tripped_s, why = tripped
-    assert 10.0 + S.following_velocity_hold_s < tripped_s < 12.5, tripped
+    tripped_s, why, gain = tripped
+    assert 10.0 + S.following_velocity_hold_s < tripped_s < 11.6, tripped
     assert "not following the commands" in why and "0.00 m/s reported" in why
+    assert gain == pytest.approx(0.78, abs=0.1)
+
+
+def test_that_reports_at_rest_against_a_response_passing_near_rest_do_not_end_the_hold() -> None:
+    """A frozen drone (every report at rest) against commands that reverse every 0.6 s, its response judged over
+    0.3 s (a delay not yet identified): each report near a reversal agrees with the span, which passes rest,
+    and so ended the hold; the drone was caught only by the no-motion check, at 1.5 s. Such a report says
+    nothing of whether the drone follows: the hold goes on, and the response catches it one hold in."""
+    reverse = lambda t_s: (0.0, 0.0, 0.3 if t_s % 1.2 < 0.6 else -0.3)  # noqa: E731
+    s, levels, doubted = SafetySupervisor(S, PROFILE.flight_volume, lambda t_s: doubted.append(t_s)), [], []
+    for k in range(round(3.0 / TICK_S)):
+        t_s = k * TICK_S
+        telemetry = Telemetry(t_s=math.floor(t_s * 10 + 1e-9) / 10, phase=FlightPhase.FLYING, height_m=1.0,
+                              velocity_mps=(0.0, 0.0, 0.0), battery_pct=80.0)  # fmt: skip
+        verdict = s.update(
+            t_s,
+            SafetyInputs(airborne=True, telemetry=telemetry, estimate_m=(0.0, 0.0, 1.0), last_command_s=t_s,
+                         reference_m=(0.0, 0.0, 1.0), commanded_mps=reverse(t_s), response_mps=reverse,
+                         response_lead_max_s=0.3),
+        )  # fmt: skip
+        levels.append((t_s, verdict.level, verdict.reason))
+    hover_s, why = first(levels, Failsafe.HOVER)
+    assert hover_s < S.following_hold_s - 0.3, (hover_s, why)
+    assert "not following the commands" in why and "0.00 m/s reported" in why and "opposes" not in why
+    # every report from the hold's first on was doubted (not learnt), the ones after the trip too
+    assert doubted and doubted == sorted(set(doubted)) and doubted[-1] == levels[-1][0] // 0.1 / 10
+
+
+def test_that_reports_within_the_response_are_not_doubted() -> None:
+    doubted: list[float] = []
+    s = SafetySupervisor(S, PROFILE.flight_volume, doubted.append)
+    levels = fly(s, hop, (0.0, 0.156, 0.0), 0.9, response=hop_response)  # 0.78 x 0.2, the hop's way out
+    assert all(level is Failsafe.NONE for _, level, _ in levels) and doubted == []

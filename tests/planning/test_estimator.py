@@ -230,3 +230,42 @@ def test_that_once_identified_a_leap_of_the_fit_moves_the_flown_gain_only_at_the
     flown = [g for _, _, g in leapt]
     for g0, g1 in itertools.pairwise(flown):  # it moves at each report (0.1 s apart)
         assert abs(g1 - g0) <= refine_per_s * 0.1 + 1e-9
+
+
+def _frozen_reports(identifier: PlantIdentifier, start_s: float, duration_s: float, withhold: bool) -> None:
+    """Commands as ``_fly_identifier``'s, reports of a drone that stopped following (at rest), each withheld
+    as the following guard would (``withhold``) or not."""
+    rng = np.random.default_rng(2)
+    level = np.zeros(3)
+    for k in range(1, int(duration_s / 0.05) + 1):
+        t = start_s + 0.05 * k
+        if k % 12 == 1:
+            level = np.round(rng.uniform(-0.4, 0.4, 3), 2)
+        if k % 2 == 0:
+            identifier.observe(Telemetry(t_s=t, phase=FlightPhase.FLYING, velocity_mps=(0.0, 0.0, 0.0), height_m=0.8))
+            if withhold:
+                identifier.withhold(t)
+        identifier.command(t, level)
+
+
+@pytest.mark.parametrize("withhold", [False, True])
+def test_that_reports_the_following_guard_doubts_do_not_teach_the_identifier_a_weak_drone(withhold: bool) -> None:
+    """A drone of gain 0.6, identified and settled, stops following: learnt, 3 s of its reports at rest pull
+    the flown gain down (the tracker would then command harder); withheld, the gain stays the drone's."""
+    identifier = PlantIdentifier(PlantModel(0.78, 0.25, 0.1))
+    first = _fly_identifier(identifier, 0.6, end_s=8.0)
+    assert identifier.settled
+    before = identifier.model.velocity_gain
+    _frozen_reports(identifier, first[-1][0], 3.0, withhold)
+    if withhold:
+        assert identifier.model.velocity_gain == pytest.approx(before, abs=0.01)
+        assert identifier.reports_withheld == 30
+    else:
+        assert identifier.model.velocity_gain < before - 0.1
+
+
+def test_that_before_the_model_settles_a_doubted_report_is_still_learnt() -> None:
+    """Until settled, a report off the model is the model's error (the prior's): it is what corrects it."""
+    identifier = PlantIdentifier(PlantModel(0.78, 0.25, 0.1))
+    _frozen_reports(identifier, 0.0, 1.0, withhold=True)
+    assert not identifier.settled and identifier.reports_withheld == 0
