@@ -353,7 +353,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         else:
             by = f" by {summary.landed_by}" if summary.landed_by not in (None, "unknown") else ""
             landed = f"landed{by}" if summary.landed else "NOT confirmed landed"
-        written = ", ".join(p for p in (summary.flight_log, summary.flight_picture, summary.report) if p)
+        written = ", ".join(p for p in (summary.flight_log, *summary.plans, summary.flight_picture, summary.report,
+                                        _run_profile_file(summary.flight_log)) if p)  # fmt: skip
         print(f"handpilot run: {summary.exit_reason or 'ended'} ({landed}, exit {summary.exit_code}); "
               f"wrote {written or 'nothing'}", file=sys.stderr)  # fmt: skip
         if args.json_summary:
@@ -389,7 +390,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
                 f"the drift wobble the tracker adds), flown {result.flown_length_m:.2f} m (while tracking the plan)",
                 f"  max speed   {result.max_speed_mps:.2f} m/s (reported, while tracking the plan)",
                 f"  tracking    rmse {rmse} (flown against the plan)",
-                f"  wrote       {result.log_path}, {result.plot_path}, {result.report_path}, {result.recording_path}",
+                f"  wrote       {result.log_path}, {result.plot_path}, {result.report_path}, {result.recording_path}, "
+                f"{result.profile_path}",
             ]
         )
     )
@@ -409,6 +411,14 @@ def _add_report(sub: argparse._SubParsersAction[_Parser]) -> None:
         "--profile", default=None, help="draw with this profile (default: the run's, else default.yaml)"
     )
     parser.set_defaults(handler=_cmd_report)
+
+
+def _run_profile_file(flight_log: str | None) -> str | None:
+    """The profile a run kept beside its flight log (``profile.json``), if it wrote one."""
+    from controller.report.run_report import PROFILE_NAME, beside
+
+    saved = None if flight_log is None else beside(Path(flight_log), PROFILE_NAME)
+    return str(saved) if saved is not None and saved.is_file() else None
 
 
 def _cmd_report(args: argparse.Namespace) -> int:

@@ -168,6 +168,8 @@ def profile_schema_markdown() -> str:
         "`HANDPILOT_BACKEND__SIM__SEED=3`), the value parsed as YAML. Check a file with",
         "`handpilot profile check FILE`: exit 2 listing every problem, one line each, and also the model files",
         "`perception.model_path` and `gestures.model_path` name when they are not there or not models.",
+        "A file that sets no key (empty, or comments only) is refused, not flown as the default: leave `--profile`",
+        "out for that.",
         "The `what` column is the comment the key carries in `controller/profile.py` (a test fails when a key has",
         "none).",
     ]

@@ -206,11 +206,16 @@ class FlightVolumeProfile(Section):
         for name in ("right_m", "forward_m", "up_m"):
             low, high = getattr(self, name)
             if not low < high:
-                raise ValueError(f"{name} must be (low, high) with low < high")
+                raise ValueError(f"{name} must be (low, high) with low < high, got ({low:g}, {high:g})")
         if self.up_m[0] < self.min_altitude_m:
-            raise ValueError("up_m lower bound is below min_altitude_m")
+            raise ValueError(
+                f"up_m's lower bound {self.up_m[0]:g} m is below min_altitude_m {self.min_altitude_m:g} m: raise it"
+            )
         if not self.up_m[0] <= self.takeoff_height_m <= self.up_m[1]:
-            raise ValueError("takeoff_height_m must lie inside up_m")
+            raise ValueError(
+                f"takeoff_height_m {self.takeoff_height_m:g} m must lie inside up_m ({self.up_m[0]:g} to "
+                f"{self.up_m[1]:g} m){_in_metres_hint(self)}"
+            )
         for name in ("right_m", "forward_m", "up_m"):
             low, high = getattr(self, name)
             usable_m = high - low - 2 * self.margin_m
@@ -221,7 +226,9 @@ class FlightVolumeProfile(Section):
                 )
         if not self.up_m[0] + self.margin_m <= self.takeoff_height_m <= self.up_m[1] - self.margin_m:
             raise ValueError(
-                "takeoff_height_m must lie inside up_m shrunk by margin_m (plans start at the hover point)"
+                f"takeoff_height_m {self.takeoff_height_m:g} m must lie inside up_m shrunk by margin_m "
+                f"({self.up_m[0] + self.margin_m:g} to {self.up_m[1] - self.margin_m:g} m: plans start at the hover "
+                "point)"
             )
         valid = {"x", "-x", "y", "-y", "z", "-z"}
         if any(a not in valid for a in self.axis_map) or len({a.lstrip("-") for a in self.axis_map}) != 3:
@@ -229,10 +236,19 @@ class FlightVolumeProfile(Section):
         return self
 
 
+ROOM_SIZE_M = 50.0  # a flight volume wider or higher than this is, most likely, one written in centimetres
+
+
+def _in_metres_hint(volume: FlightVolumeProfile) -> str:
+    """``: every value is in metres ...`` when the box looks written in another unit, else nothing."""
+    largest_m = max(abs(v) for name in ("right_m", "forward_m", "up_m") for v in getattr(volume, name))
+    return f"; every value is in metres (a box {largest_m:g} m out: centimetres?)" if largest_m > ROOM_SIZE_M else ""
+
+
 class LimitsProfile(Section):
     """The drone's kinematic limits per drone axis (right, forward, up)."""
 
-    # per axis (right, forward, up), the most speed a plan or the tracker may ask, m/s
+    # per axis (right, forward, up), the most speed a plan, the tracker or a jog may ask, m/s
     max_velocity_mps: VelocityVec3 = (0.5, 0.5, 0.4)
     # per axis, the most acceleration a retimed plan may ask, m/s^2
     max_acceleration_mps2: AccelerationVec3 = (1.0, 1.0, 0.8)
@@ -264,7 +280,8 @@ class ControlProfile(Section):
     # zero-mean wobble in velocity up to this amplitude (0: none) at this frequency makes the reports fall on edges
     excitation_max_mps: Annotated[float, Field(ge=0, le=0.1)] = 0.06
     excitation_hz: Annotated[float, Field(gt=0, le=5)] = 1.5  # the wobble's frequency, Hz
-    jog_speed_mps: Positive = 0.2  # speed of a jog while a direction pose is held, m/s
+    # speed of a jog while a direction pose is held, m/s; at most the slowest axis of limits.max_velocity_mps
+    jog_speed_mps: Positive = 0.2
     confirm_timeout_s: Positive = 10.0  # no second OK this long after a capture ends: the plan is discarded, s
     # SCHED_FIFO priority of the loop's thread on the real clock (controller/scheduling.py); 0: normal
     realtime_priority: Annotated[int, Field(ge=0, le=99)] = 10
@@ -434,6 +451,17 @@ class Profile(Section):
     control: ControlProfile = ControlProfile()
     safety: SafetyProfile = SafetyProfile()
     backend: BackendProfile = BackendProfile()
+
+    @model_validator(mode="after")
+    def _jogs_within_the_limits(self) -> Profile:
+        slowest_mps = min(self.limits.max_velocity_mps)  # a jog flies one axis at a time, any of the three
+        if self.control.jog_speed_mps > slowest_mps:
+            raise ValueError(
+                f"control.jog_speed_mps {self.control.jog_speed_mps:g} is above limits.max_velocity_mps "
+                f"({fmt3(self.limits.max_velocity_mps)} m/s): a jog must keep within the limits; "
+                f"lower control.jog_speed_mps to {slowest_mps:g} or less"
+            )
+        return self
 
 
 # --- YAML 1.2 scalars on top of PyYAML's safe loader -----------------------------------------------
@@ -638,8 +666,13 @@ def load_profile(path: str | Path | None = None, environ: Mapping[str, str] | No
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise ProfileError([f"{label}: invalid YAML: {where}{problem}"]) from None
-    if data is None:
-        data = {}
+    if data is None or data == {}:
+        raise ProfileError(
+            [
+                f"{label}: the profile is empty (no key set): a file cut short, or the wrong one? Give a profile such "
+                "as config/default.yaml, or leave --profile out to fly the default one"
+            ]
+        )
     if not isinstance(data, dict):
         raise ProfileError([f"{label}: a profile must be a mapping of sections, got {type(data).__name__}"])
     overrides, problems, origins = _env_overrides(os.environ if environ is None else environ)
@@ -669,16 +702,46 @@ def validate_profile(
     except ValidationError as exc:
         lines = []
         for error in exc.errors():
-            got = error.get("input")
+            got, loc = error.get("input"), error["loc"]
+            if error["type"] == "missing" and loc and isinstance(loc[-1], int):
+                loc = loc[:-1]  # a list with too few values: the list is what is wrong, not its missing entry
             # A whole section (a check across its keys, or an unknown section) is not repeated back.
-            got_text = "" if error["type"] == "missing" or isinstance(got, dict) else f" (got {_shortened(got)})"
-            if error["type"] == "extra_forbidden":
-                message = "unknown key (check its spelling and section in docs/profile-schema.md)"
-            else:  # a check of ours says it in its own words, without pydantic's "Value error, " before them
-                message = error["msg"].removeprefix("Value error, ")
-            where = _origin(error["loc"], origins or {}) or label
-            lines.append(f"{where}: {_format_location(error['loc'])}: {message}{got_text}")
+            got_text = (
+                ""
+                if (error["type"] == "missing" and loc == error["loc"]) or isinstance(got, dict)
+                else f" (got {_shortened(got)})"
+            )
+            where = _origin(loc, origins or {}) or label
+            lines.append(f"{where}: {_format_location(loc)}: {_message(error, loc)}{got_text}")
         raise ProfileError(lines) from None
+
+
+def _message(error: Any, loc: tuple[int | str, ...]) -> str:
+    """What is wrong at ``loc``, in the profile's words: a list's length and an example from the defaults."""
+    kind = error["type"]
+    if kind == "extra_forbidden":
+        return "unknown key (check its spelling and section in docs/profile-schema.md)"
+    if kind == "model_type":
+        return "a section: write its keys indented below it (docs/profile-schema.md)"
+    example = _default_at(loc)
+    if example == () and kind == "tuple_type":
+        return "a list of numbers ([] for none)"
+    if isinstance(example, tuple) and example and kind in ("missing", "too_long", "too_short", "tuple_type"):
+        count = (
+            "too few values" if kind in ("missing", "too_short") else "too many values" if kind == "too_long" else ""
+        )
+        return f"{count + ': ' if count else ''}a list of {len(example)} values, such as {list(example)}"
+    return str(error["msg"]).removeprefix("Value error, ")  # a check of ours, in its own words
+
+
+def _default_at(loc: tuple[int | str, ...]) -> Any:
+    """The default profile's value at ``loc`` (a key path), or None when there is none there."""
+    value: Any = Profile()
+    for part in loc:
+        if not isinstance(part, str) or not isinstance(value, BaseModel):
+            return None
+        value = getattr(value, part, None)
+    return value
 
 
 def _origin(loc: tuple[int | str, ...], origins: Mapping[tuple[str, ...], str]) -> str | None:

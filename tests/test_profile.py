@@ -43,8 +43,8 @@ def test_that_profiles_are_frozen() -> None:
 
 
 def test_that_a_partial_profile_keeps_defaults_for_the_rest(tmp_path: Path) -> None:
-    profile = load_profile(write(tmp_path, "limits:\n  max_velocity_mps: [0.2, 0.3, 0.1]\n"), {})
-    assert profile.limits.max_velocity_mps == (0.2, 0.3, 0.1)
+    profile = load_profile(write(tmp_path, "limits:\n  max_velocity_mps: [0.2, 0.3, 0.25]\n"), {})
+    assert profile.limits.max_velocity_mps == (0.2, 0.3, 0.25)
     assert profile.control.rate_hz == 20.0
 
 
@@ -91,7 +91,7 @@ def test_that_a_quoted_number_is_not_silently_converted(tmp_path: Path) -> None:
 
 
 def test_that_environment_overrides_apply_and_are_validated(tmp_path: Path) -> None:
-    path = write(tmp_path, "")
+    path = write(tmp_path, "name: overridden\n")
     profile = load_profile(path, {"HANDPILOT_CONTROL__RATE_HZ": "25", "HANDPILOT_FLIGHT_VOLUME__UP_M": "[0.5, 1.5]"})
     assert profile.control.rate_hz == 25.0
     assert profile.flight_volume.up_m == (0.5, 1.5)
@@ -126,7 +126,10 @@ UNSAFE = {
     "nan gain": ("control:\n  position_gain_per_s: .nan\n", "control.position_gain_per_s"),
     "vanishing acceleration": ("limits:\n  max_acceleration_mps2: [1.0e-9, 1.0e-9, 1.0e-9]\n", "greater than or equal"),
     "margin eats the box": ("flight_volume:\n  margin_m: 5.0\n", "margin_m 5 leaves 0.00 m of right_m"),
-    "takeoff in the margin": ("flight_volume:\n  takeoff_height_m: 0.55\n", "takeoff_height_m must lie inside up_m"),
+    "takeoff in the margin": (
+        "flight_volume:\n  takeoff_height_m: 0.55\n",
+        "takeoff_height_m 0.55 m must lie inside up_m shrunk by margin_m",
+    ),
     "release above start": ("gestures:\n  min_confidence: 0.3\n", "release_confidence must be below min_confidence"),
     "stale after landing": ("safety:\n  telemetry_timeout_s: 5.0\n", "telemetry_timeout_s must be below"),
     "23-digit width": ("camera:\n  width_px: 12345678901234567890123\n", "camera.width_px"),
@@ -165,7 +168,7 @@ def test_that_alias_loops_and_bombs_are_refused_at_once(tmp_path: Path, text: st
 
 
 def test_that_an_error_in_an_environment_override_names_the_variable(tmp_path: Path) -> None:
-    path = write(tmp_path, "")
+    path = write(tmp_path, "name: overridden\n")
     (problem,) = problems_of(path, {"HANDPILOT_LIMITS__MAX_VELOCITY_MPS": "[.inf, 0.5, 0.4]"})
     assert problem.startswith("$HANDPILOT_LIMITS__MAX_VELOCITY_MPS (environment): limits.max_velocity_mps.0")
     (problem,) = problems_of(path, {"HANDPILOT_GESTURES__RELEASE_CONFIDENCE": "0.9"})
@@ -188,3 +191,47 @@ def test_that_profile_check_parses_the_backend_uri(
     assert main(["profile", "check", str(path)]) == 2
     err = capsys.readouterr().err
     assert f"{path}: backend.uri: bad backend URI: " in err and expected in err and "()" not in err
+
+
+# --- a new user's mistakes (docs/profile-schema.md) ------------------------------------------------
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n", "{}\n"], ids=["empty", "comments", "empty-mapping"])
+def test_that_an_empty_profile_is_refused_not_flown_as_the_default(tmp_path: Path, text: str) -> None:
+    """A file cut short (or the wrong one) would otherwise fly the default volume, maybe larger than the room."""
+    (problem,) = problems_of(write(tmp_path, text))
+    assert problem.startswith(f"{tmp_path / 'p.yaml'}: the profile is empty") and "leave --profile out" in problem
+
+
+def test_that_a_jog_faster_than_the_limits_is_refused_naming_both_keys(tmp_path: Path) -> None:
+    (problem,) = problems_of(write(tmp_path, "control:\n  jog_speed_mps: 3.0\n"))
+    assert "control.jog_speed_mps 3 is above limits.max_velocity_mps (0.5 / 0.5 / 0.4 m/s)" in problem
+    assert "to 0.4 or less" in problem
+    assert load_profile(write(tmp_path, "control:\n  jog_speed_mps: 0.4\n"), {}).control.jog_speed_mps == 0.4
+
+
+def test_that_a_volume_written_in_centimetres_is_told_so(tmp_path: Path) -> None:
+    (problem,) = problems_of(write(tmp_path, "flight_volume:\n  up_m: [50, 200]\n"))
+    assert "takeoff_height_m 0.8 m must lie inside up_m (50 to 200 m)" in problem and "centimetres?" in problem
+    (problem,) = problems_of(write(tmp_path, "flight_volume:\n  takeoff_height_m: 2.5\n"))
+    assert "must lie inside up_m (0.5 to 2 m)" in problem and "centimetres" not in problem  # metres, just wrong
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (
+            "flight_volume:\n  up_m: [0.5]\n",
+            "flight_volume.up_m: too few values: a list of 2 values, such as [0.5, 2.0]",
+        ),
+        ("flight_volume:\n  up_m: [0.5, 1, 2]\n", "flight_volume.up_m: too many values: a list of 2 values"),
+        ("limits:\n  max_velocity_mps: 0.5\n", "limits.max_velocity_mps: a list of 3 values, such as [0.5, 0.5, 0.4]"),
+        ("limits: 3\n", "limits: a section: write its keys indented below it"),
+        ("camera:\n  distortion: 3\n", "camera.distortion: a list of numbers ([] for none)"),
+    ],
+    ids=["short-list", "long-list", "scalar-for-a-list", "scalar-for-a-section", "scalar-for-distortion"],
+)
+def test_that_a_wrongly_shaped_value_is_told_the_shape_it_needs(tmp_path: Path, text: str, expected: str) -> None:
+    (problem,) = problems_of(write(tmp_path, text))
+    assert expected in problem, problem
+    assert "Field required" not in problem and "instance of" not in problem  # not pydantic's own words

@@ -45,6 +45,7 @@ class DemoResult:
     plot_path: Path
     recording_path: Path
     report_path: Path
+    profile_path: Path
     flown_duration_s: float
     reference_length_m: float
     flown_length_m: float
@@ -100,7 +101,7 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
     draw_flights(
         records, plot_path, title="handpilot demo: the drawn path (the plan) and the flown one", profile=profile
     )
-    save_run_profile(log_path, profile)
+    profile_path = save_run_profile(log_path, profile)
     report_path = write_run_report(log_path, summary=summary.as_json(), made_by="demo")
     flown = flights(records)
     tracked = np.array([r["truth_m"] for r in records if r.get("reference_m") is not None and r.get("truth_m")])
@@ -116,6 +117,7 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
         plot_path=plot_path,
         recording_path=recording_path,
         report_path=report_path,
+        profile_path=profile_path,
         flown_duration_s=sum(float(f.flown_t_s[-1] - f.flown_t_s[0]) for f in flown if len(f.flown_t_s) > 1),
         reference_length_m=sum(f.plan_length_m for f in flown),
         flown_length_m=path_length_m(tracked.reshape(-1, 3)),  # while tracking the plan

@@ -258,6 +258,18 @@ def _parse_header(line: str, file: Path) -> RecordingHeader:
         data = json.loads(line)
     except json.JSONDecodeError:
         data = None
+    if not line:
+        raise RecordingError(
+            f"{file}: the file is empty: no header, no frame (a recording that was never written)",
+            "record it again, or give another recording",
+            line_number=1,
+        )
+    if data is None and not line.endswith("\n") and f'"{FORMAT_NAME}"' in line:
+        raise RecordingError(
+            f"{file}: line 1: the header is cut off (the file ends inside it): nothing was recorded after it",
+            "record it again, or give another recording",
+            line_number=1,
+        )
     if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
         raise RecordingError(
             f"{file}: line 1: not a handpilot recording (no header)",

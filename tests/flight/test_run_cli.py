@@ -62,8 +62,11 @@ def test_that_a_synthetic_full_script_replays_through_all_five_states_and_lands(
     code = main(
         ["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(tmp_path / "log"), "--json-summary"]
     )
-    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out.strip().splitlines()[-1])
     assert code == 0
+    wrote = captured.err.strip().splitlines()[-1].partition("; wrote ")[2].split(", ")
+    assert sorted(wrote) == sorted(str(p) for p in (tmp_path / "log").iterdir())  # every file it made, named
     for key in (
         "ticks",
         "overruns",
@@ -115,6 +118,8 @@ def test_that_the_demo_writes_its_log_and_picture_from_a_fresh_process(tmp_path:
     assert f"{len(records)} ticks at 20 Hz" in done.stdout
     picture = (out / "trajectory.png").read_bytes()
     assert picture[:8] == b"\x89PNG\r\n\x1a\n" and len(picture) > 10_000
+    wrote = re.search(r"wrote\s+(.+)", done.stdout)
+    assert wrote is not None and sorted(wrote.group(1).split(", ")) == sorted(str(p) for p in out.iterdir())
     # Its report is titled by what made it, then and when `handpilot report` draws the folder again.
     assert f"<title>handpilot demo: {out / 'flight.jsonl'}</title>" in (out / "report.html").read_text()
     assert main(["report", str(out), "--out", str(tmp_path / "again.html")]) == 0

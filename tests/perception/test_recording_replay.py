@@ -145,6 +145,26 @@ def test_that_a_torn_last_line_is_dropped_with_a_warning_and_the_frames_before_k
 
 
 @pytest.mark.parametrize(
+    ("keep", "expected"),
+    [
+        (0, "the file is empty: no header, no frame"),
+        (60, "line 1: the header is cut off (the file ends inside it)"),
+    ],
+    ids=["empty", "header-cut"],
+)
+def test_that_a_recording_cut_short_before_its_first_frame_says_so(
+    real_frames: list[HandFrame], tmp_path: Path, profile: Profile, keep: int, expected: str
+) -> None:
+    """A recording cut off in its header (or never written) is named as that, not as some other kind of file."""
+    path = _record(real_frames, tmp_path, profile)
+    path.write_text(path.read_text()[:keep])
+    with pytest.raises(RecordingError) as caught:
+        read_header(path)
+    assert str(caught.value).startswith(f"{path}: {expected}"), caught.value
+    assert "record it again" in str(caught.value)
+
+
+@pytest.mark.parametrize(
     "damage",
     ["garbage", "nan", "twenty-landmarks", "nul", "one-point", "huge", "score"],
 )

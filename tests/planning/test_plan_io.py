@@ -28,8 +28,11 @@ def test_that_a_missing_or_foreign_file_is_a_usage_error(tmp_path: Path) -> None
     with pytest.raises(UsageError, match="not found"):
         load_plan(tmp_path / "missing.json")
     (tmp_path / "other.json").write_text('{"format": "handpilot-trajectory"}')
-    with pytest.raises(UsageError, match="not a handpilot flight plan"):
-        load_plan(tmp_path / "other.json")
+    with pytest.raises(UsageError, match="not a handpilot flight plan: it is a handpilot-trajectory file"):
+        load_plan(tmp_path / "other.json")  # the step before: the hint says how to make the plan from it
+    (tmp_path / "mission.plan").write_text('{"fileType": "Plan", "groundStation": "QGroundControl", "version": 1}')
+    with pytest.raises(UsageError, match="a file of another tool"):
+        load_plan(tmp_path / "mission.plan")
 
 
 def test_that_unevenly_spaced_samples_are_refused(tmp_path: Path) -> None:
