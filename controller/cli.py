@@ -29,6 +29,7 @@ from controller.errors import (
 )
 
 if TYPE_CHECKING:
+    from controller.flight.daemon import RunSummary
     from controller.flight.signals import StopSignalsHeard
     from controller.profile import Profile
 
@@ -345,14 +346,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     with contextlib.suppress(OSError):  # the terminal may be gone (SIGHUP): the exit code still tells
         if summary.error is not None:
             print(f"handpilot run: error: {summary.error}", file=sys.stderr)
-        if summary.emergency_stop:
-            height = "?" if summary.emergency_height_m is None else f"{summary.emergency_height_m:.2f}"
-            landed = f"EMERGENCY STOP at {height} m, not landed"
-        elif not summary.took_off and summary.landed:
-            landed = "never took off"
-        else:
-            by = f" by {summary.landed_by}" if summary.landed_by not in (None, "unknown") else ""
-            landed = f"landed{by}" if summary.landed else "NOT confirmed landed"
+        landed = _how_it_landed(summary)
         written = ", ".join(p for p in (summary.flight_log, *summary.plans, summary.flight_picture, summary.report,
                                         _run_profile_file(summary.flight_log)) if p)  # fmt: skip
         print(f"handpilot run: {summary.exit_reason or 'ended'} ({landed}, exit {summary.exit_code}); "
@@ -383,15 +377,29 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(
         "\n".join(
             [
-                f"handpilot demo: {' -> '.join(s.states_visited)}  ({s.exit_reason}, landed: {s.landed})",
-                f"  flight      {result.flown_duration_s:.1f} s simulated from takeoff to landed "
-                f"(the run {s.duration_s:.1f} s, {s.ticks} ticks at 20 Hz)",
+                f"handpilot demo: {' -> '.join(s.states_visited)}  ({s.exit_reason}, {_how_it_landed(s)})",
+                (
+                    f"  flight      {result.flown_duration_s:.1f} s simulated from takeoff to landed"
+                    if s.took_off
+                    else "  flight      none: the drone never took off, as the lines above say"
+                )
+                + f" (the run {s.duration_s:.1f} s, {s.ticks} ticks at 20 Hz)",
                 f"  path        reference {result.reference_length_m:.2f} m (the plan with the identification hop and "
                 f"the drift wobble the tracker adds), flown {result.flown_length_m:.2f} m (while tracking the plan)",
                 f"  max speed   {result.max_speed_mps:.2f} m/s (reported, while tracking the plan)",
                 f"  tracking    rmse {rmse} (flown against the plan)",
-                f"  wrote       {result.log_path}, {result.plot_path}, {result.report_path}, {result.recording_path}, "
-                f"{result.profile_path}",
+                "  wrote       "
+                + ", ".join(
+                    str(p)
+                    for p in (
+                        result.log_path,
+                        result.plot_path,
+                        result.report_path,
+                        result.recording_path,
+                        result.profile_path,
+                    )
+                    if p is not None
+                ),
             ]
         )
     )
@@ -411,6 +419,17 @@ def _add_report(sub: argparse._SubParsersAction[_Parser]) -> None:
         "--profile", default=None, help="draw with this profile (default: the run's, else default.yaml)"
     )
     parser.set_defaults(handler=_cmd_report)
+
+
+def _how_it_landed(summary: RunSummary) -> str:
+    """How a run (or the demo) ended for the drone, on its telemetry's evidence: the words its last line says."""
+    if summary.emergency_stop:
+        height = "?" if summary.emergency_height_m is None else f"{summary.emergency_height_m:.2f}"
+        return f"EMERGENCY STOP at {height} m, not landed"
+    if not summary.took_off and summary.landed:
+        return "never took off"
+    by = f" by {summary.landed_by}" if summary.landed_by not in (None, "unknown") else ""
+    return f"landed{by}" if summary.landed else "NOT confirmed landed"
 
 
 def _run_profile_file(flight_log: str | None) -> str | None:

@@ -220,9 +220,12 @@ class FlightVolumeProfile(Section):
             low, high = getattr(self, name)
             usable_m = high - low - 2 * self.margin_m
             if usable_m < MIN_USABLE_EXTENT_M:
+                widest_m = MIN_USABLE_EXTENT_M + 2 * self.margin_m
+                cure = f"lower margin_m or widen {name}" if self.margin_m > 0 else f"widen {name}"
                 raise ValueError(
                     f"margin_m {self.margin_m:g} leaves {max(usable_m, 0.0):.2f} m of {name} ({low:g} to {high:g}); "
-                    f"plans need at least {MIN_USABLE_EXTENT_M:g} m inside the margins: lower margin_m or widen {name}"
+                    f"plans need at least {MIN_USABLE_EXTENT_M:g} m inside the margins: {cure} "
+                    f"(to {widest_m:g} m or more)"
                 )
         if not self.up_m[0] + self.margin_m <= self.takeoff_height_m <= self.up_m[1] - self.margin_m:
             raise ValueError(

@@ -235,3 +235,11 @@ def test_that_a_wrongly_shaped_value_is_told_the_shape_it_needs(tmp_path: Path, 
     (problem,) = problems_of(write(tmp_path, text))
     assert expected in problem, problem
     assert "Field required" not in problem and "instance of" not in problem  # not pydantic's own words
+
+
+def test_that_a_box_too_small_to_fly_in_says_how_wide_it_must_be(tmp_path: Path) -> None:
+    (problem,) = problems_of(write(tmp_path, "flight_volume:\n  right_m: [-0.05, 0.05]\n  margin_m: 0\n"))
+    assert "leaves 0.10 m of right_m" in problem and problem.endswith("widen right_m (to 0.2 m or more)")
+    assert "lower margin_m" not in problem  # it is 0 already
+    (problem,) = problems_of(write(tmp_path, "flight_volume:\n  right_m: [-0.15, 0.15]\n"))
+    assert problem.endswith("lower margin_m or widen right_m (to 0.4 m or more)")

@@ -565,7 +565,7 @@ class FlightController:
             self._run.messages.append(plan_summary(self.plan))
         except HandpilotError as exc:
             cause = f"path rejected: {exc.message}"
-            self._run.messages.append(cause)
+            self._run.messages.append(f"{cause}; {exc.hint}" if exc.hint else cause)  # the user is told what to do
         except Exception as exc:  # a planner fault refuses this plan; it never escapes the tick
             cause = f"path rejected: the planner failed ({type(exc).__name__}: {exc}); draw it again"
             self._run.messages.append(cause)

@@ -25,6 +25,7 @@ from controller.perception.replay_feed import ReplayFeed
 from controller.profile import Profile
 from controller.report.flight_picture import draw_flights, flights, path_length_m
 from controller.report.flightlog import FLIGHT_LOG_NAME, read_flight_log
+from controller.report.plots import check_picture_target
 from controller.report.run_report import save_run_profile, write_run_report
 from controller.sim.synthetic_hand import shape_path, synthesize
 from controller.trajectory.hand_reader import HandReader
@@ -34,6 +35,7 @@ from controller.view.server import parse_view_address
 DEMO_SHAPE = "figure8"
 DEMO_SEED = 7
 RECORDING_NAME = "recording.jsonl"
+PICTURE_NAME = "trajectory.png"
 DEMO_SOURCE = f"{SYNTHETIC_PREFIX}{DEMO_SHAPE}"  # the source its recording's header names: how a demo's folder is known
 
 
@@ -42,7 +44,7 @@ class DemoResult:
     summary: RunSummary
     out_dir: Path
     log_path: Path
-    plot_path: Path
+    plot_path: Path | None  # None: nothing flew, nothing drawn
     recording_path: Path
     report_path: Path
     profile_path: Path
@@ -97,10 +99,13 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
             hub.finish(summary.as_json())
     log_path = out_dir / "flight.jsonl"
     records = read_flight_log(log_path)
-    plot_path = out_dir / "trajectory.png"
-    draw_flights(
-        records, plot_path, title="handpilot demo: the drawn path (the plan) and the flown one", profile=profile
-    )
+    plot_path = draw_flights(
+        records, out_dir / PICTURE_NAME, title="handpilot demo: the drawn path (the plan) and the flown one",
+        profile=profile,
+    )  # fmt: skip
+    if plot_path is None:  # nothing flew: an earlier demo's picture would show a flight this one did not make
+        check_picture_target(out_dir / PICTURE_NAME)
+        (out_dir / PICTURE_NAME).unlink(missing_ok=True)
     profile_path = save_run_profile(log_path, profile)
     report_path = write_run_report(log_path, summary=summary.as_json(), made_by="demo")
     flown = flights(records)

@@ -106,7 +106,7 @@ def test_that_the_demo_writes_its_log_and_picture_from_a_fresh_process(tmp_path:
         [sys.executable, "-m", "controller", "demo", "--out", str(out)], capture_output=True, text=True, timeout=120
     )
     assert done.returncode == 0, done.stderr
-    assert "tracking" in done.stdout and "landed: True" in done.stdout
+    assert "tracking" in done.stdout and "(flight complete, landed by command)" in done.stdout
     records = read_flight_log(out / "flight.jsonl")
     assert len(records) >= 40
     assert {"idle", "detecting", "confirm", "executing", "landing"} <= {r["state"] for r in records}
@@ -297,3 +297,27 @@ def test_that_a_file_where_the_log_root_belongs_is_a_clear_error(tmp_path: Path)
     (tmp_path / "handpilot-logs").write_text("not a folder", encoding="utf-8")
     with pytest.raises(UsageError, match=r"cannot write .*handpilot-logs"):
         new_run_folder(tmp_path / "handpilot-logs", "20260504-030201")
+
+
+def test_that_a_demo_that_never_took_off_says_so_and_keeps_no_earlier_picture(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A profile whose box the figure eight cannot fit (on_violation: refuse): no flight, no 'landed', and an
+    earlier demo's picture in the folder is not left to show a flight this demo did not make."""
+    from controller.flight.demo import DEMO_SOURCE
+    from controller.perception.camera import CameraModel
+    from controller.perception.recording import RecordingWriter
+    from controller.profile import Profile
+
+    out = tmp_path / "demo"
+    out.mkdir()
+    with RecordingWriter(out / "recording.jsonl", CameraModel.from_profile(Profile().camera), source=DEMO_SOURCE):
+        pass  # an earlier demo's folder ...
+    (out / "trajectory.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))  # ... with its picture
+    profile = tmp_path / "small.yaml"
+    profile.write_text("flight_volume:\n  right_m: [-0.3, 0.3]\n  on_violation: refuse\n")
+    assert main(["demo", "--out", str(out), "--profile", str(profile)]) == 0
+    printed = capsys.readouterr().out
+    assert "(source ended, never took off)" in printed and "landed" not in printed.splitlines()[0]
+    assert "flight      none: the drone never took off" in printed
+    assert not (out / "trajectory.png").exists() and "trajectory.png" not in printed

@@ -532,6 +532,9 @@ def test_that_a_plan_that_does_not_fit_the_volume_is_refused_with_the_reason_and
     finished = [t for r in records for t in r["transitions"] if t["event"] == "finish_capture"]  # type: ignore[attr-defined]
     assert len(finished) == 1 and finished[0]["to"] == "idle"
     assert "does not fit the flight volume" in finished[0]["cause"]
+    told = [m for r in records for m in r["messages"] if m.startswith("path rejected")]  # type: ignore[attr-defined]
+    assert told == [f"{finished[0]['cause']}; set flight_volume.on_violation: scale, lower target_size_m, or widen "
+                    "flight_volume"]  # fmt: skip  # and what to do about it
     assert "executing" not in summary.states_visited and all(r["action"] != "takeoff" for r in records)
     assert summary.exit_code == EXIT_OK and summary.landed
 
