@@ -616,8 +616,20 @@ def _env_overrides(environ: Mapping[str, str]) -> tuple[dict[str, Any], list[str
     overrides: dict[str, Any] = {}
     problems: list[str] = []
     origins: dict[tuple[str, ...], str] = {}
+    sections = [n for n, info in Profile.model_fields.items() if isinstance(info.annotation, type)
+                and issubclass(info.annotation, BaseModel)]  # fmt: skip
     for name, raw in sorted(environ.items()):
-        if not name.startswith(ENV_PREFIX) or "__" not in name:
+        if not name.startswith(ENV_PREFIX):
+            continue
+        if "__" not in name:  # HANDPILOT_MODEL and the like; HANDPILOT_CONTROL_RATE_HZ is a section's key misspelt
+            rest = name[len(ENV_PREFIX) :].lower()
+            section = next((s for s in sections if rest.startswith(f"{s}_") and len(rest) > len(s) + 1), None)
+            if section is not None:
+                key = rest[len(section) + 1 :].upper()
+                problems.append(
+                    f"{name}: one underscore between the section and the key sets nothing: write "
+                    f"{ENV_PREFIX}{section.upper()}__{key} (two underscores)"
+                )
             continue
         path = [part.lower() for part in name[len(ENV_PREFIX) :].split("__")]
         try:

@@ -243,3 +243,13 @@ def test_that_a_box_too_small_to_fly_in_says_how_wide_it_must_be(tmp_path: Path)
     assert "lower margin_m" not in problem  # it is 0 already
     (problem,) = problems_of(write(tmp_path, "flight_volume:\n  right_m: [-0.15, 0.15]\n"))
     assert problem.endswith("lower margin_m or widen right_m (to 0.4 m or more)")
+
+
+def test_that_an_override_with_one_underscore_after_its_section_is_named_not_ignored(tmp_path: Path) -> None:
+    path = write(tmp_path, "name: t\n")
+    (problem,) = problems_of(path, {"HANDPILOT_CONTROL_RATE_HZ": "25"})
+    assert problem == (
+        "environment: HANDPILOT_CONTROL_RATE_HZ: one underscore between the section and the key sets nothing: "
+        "write HANDPILOT_CONTROL__RATE_HZ (two underscores)"
+    )
+    assert load_profile(path, {"HANDPILOT_MODEL": "m.task", "HANDPILOT_DEBUG": "1"}).name == "t"  # not overrides

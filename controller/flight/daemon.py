@@ -340,6 +340,8 @@ def run_daemon(
     numerics.start()
     try:
         counter.stage = f"connecting to {backend.uri}"
+        if status is not None and not backend.uri.startswith("sim"):  # a drone may take seconds to answer, or none
+            status.show_message(f"connecting to {backend.uri} ...")
         with backend:  # connects; leaving closes the link, which lands a drone still in the air
             try:
                 if on_connected is not None:  # e.g. the Tello's ``streamon`` before its camera's feed starts

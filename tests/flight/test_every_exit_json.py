@@ -127,8 +127,10 @@ def test_that_fly_json_names_the_process_holding_the_tello_ports(
     monkeypatch.delenv(HELD_ENV, raising=False)
     with tello_ports(0.0, "another Tello client", path=lock):
         argv = ["fly", str(plan), "--backend", "tello:127.0.0.1:9", "--no-report", "--json"]
-        figures, _ = refused_with(argv, 1, flown_keys, capfd)
+        figures, err = refused_with(argv, 1, flown_keys, capfd)
     assert figures["exit_reason"] == "connect failed" and "another Tello client" in figures["error"]
+    # A drone can take seconds to answer, or never: the user is told at once what it waits for.
+    assert err.index("connecting to tello:127.0.0.1:9 ...\n") < err.index("another Tello client")
 
 
 def test_that_fly_json_names_a_backend_that_cannot_connect(
