@@ -306,7 +306,7 @@ class SafetyProfile(Section):
     keepalive_period_s: Positive = 5.0
     hand_lost_pause_s: Positive = 1.0  # capturing with no hand this long: the capture pauses until the hand is back, s
     hand_lost_discard_s: Positive = 5.0  # capturing with no hand this long: the capture is discarded, s
-    # airborne this long: land (failsafe); aloft, a new plan longer than the time left is refused, s
+    # airborne this long: land (failsafe); a plan longer is refused, and aloft one longer than the time left, s
     max_flight_time_s: Positive = 300.0
     land_timeout_s: Positive = 10.0  # after a land command with no telemetry to confirm it, assume the drone is down
     # land when the estimate carried on this long at the reported velocity leaves the volume (the drone's lag)

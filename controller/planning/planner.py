@@ -145,11 +145,19 @@ def verify_plan(plan: FlightPlan, profile: Profile, start_m: FloatArray | None =
     """Refuse (PlanRefused, with the reason) a plan that is not safe to fly with ``profile``.
 
     Every sample inside the flight volume and above the minimum altitude, velocity and acceleration
-    within the limits, the control period matching the profile's rate, and the start where the
-    drone is (``start_m``, by default the hover point): ``make_plan`` output always passes; a
-    hand-made or foreign PLAN.json may not.
+    within the limits, the control period matching the profile's rate, the start where the
+    drone is (``start_m``, by default the hover point), and the whole plan within the flight time
+    (``safety.max_flight_time_s``: the flight-time guard would land it halfway): ``make_plan`` refuses
+    only a path too long to fly in that time; a hand-made or foreign PLAN.json may fail any check.
     """
     volume, limits = profile.flight_volume, profile.limits
+    if plan.duration_s > profile.safety.max_flight_time_s:
+        raise PlanRefused(
+            f"the plan takes {plan.duration_s:.1f} s, longer than safety.max_flight_time_s "
+            f"{profile.safety.max_flight_time_s:g} s: the flight-time guard would land it halfway",
+            "draw a shorter or faster path (limits.max_velocity_mps, control.retiming: time-optimal), or raise "
+            "safety.max_flight_time_s",
+        )
     if outside_box(plan.position_m, volume).any():
         raise PlanRefused(
             f"the plan leaves the flight volume ({describe_breach(plan.position_m, volume)})",

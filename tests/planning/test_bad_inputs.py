@@ -86,3 +86,22 @@ def test_that_plan_never_writes_over_its_trajectory(tmp_path: Path, capsys: pyte
     assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "traj.json")]) == 2
     assert "is the trajectory being read" in _error(capsys)
     assert (tmp_path / "traj.json").read_bytes() == before
+
+
+def test_that_a_plan_longer_than_the_flight_time_is_refused_before_it_flies(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """From the ground nothing else checks it: the flight-time guard would land the drone halfway through."""
+    save_trajectory(tmp_path / "traj.json", shape("circle"))
+    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json")]) == 0
+    capsys.readouterr()
+    short = tmp_path / "short.yaml"
+    short.write_text("safety:\n  max_flight_time_s: 2.0\n")
+    for argv in (
+        ["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "p2.json")],
+        ["fly", str(tmp_path / "plan.json")],
+    ):
+        assert main([*argv, "--profile", str(short)]) == 2
+        err = _error(capsys)
+        assert "longer than safety.max_flight_time_s 2 s: the flight-time guard would land it halfway" in err, err
+        assert "raise safety.max_flight_time_s" in err
