@@ -325,6 +325,10 @@ class SafetyProfile(Section):
     # rounding cell from what the commands sent should produce (the identified model's response) ...
     following_velocity_error_mps: Positive = 0.1
     following_velocity_hold_s: Positive = 0.5  # ... for this long
+    # flying a plan (its identification hop included) with a drone model whose velocity gain (flown/commanded
+    # speed, identified in flight) is under this ... (a heavy payload, a failing motor; docs/failsafe.md); 0: off
+    min_velocity_gain: Annotated[float, Field(ge=0, le=2)] = 0.4
+    min_velocity_gain_hold_s: NonNegative = 2.5  # ... for this long: land, s (an early fit may read a drone low)
 
     @model_validator(mode="after")
     def _thresholds_ordered(self) -> SafetyProfile:

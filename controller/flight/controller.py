@@ -296,6 +296,10 @@ class FlightController:
                 response_lead_max_s=0.0
                 if self.estimator is None or reference_m is None
                 else self.estimator.response_lead_max_s,
+                velocity_gain=None if reference_m is None else self.identifier.model.velocity_gain,
+                identified_gain=None
+                if reference_m is None or self.identifier.identified is None
+                else self.identifier.identified.velocity_gain,
             ),
         )
         self._run.command_failed = ""  # handed to the supervisor once

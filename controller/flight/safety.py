@@ -57,6 +57,7 @@ class Guard(StrEnum):
     GEOFENCE = "geofence"
     GEOFENCE_AHEAD = "geofence_ahead"
     NOT_FOLLOWING = "not_following"
+    WEAK_RESPONSE = "weak_response"
     INTERRUPT = "interrupt"
     LAND_NOT_TAKEN = "land_not_taken"
     LINK_STALE = "link_stale"
@@ -154,6 +155,15 @@ GUARDS: tuple[GuardSpec, ...] = (
         "hover for `safety.following_hover_s`, then failsafe: land, end the run (exit 3); latched until on the ground",
     ),
     GuardSpec(
+        Guard.WEAK_RESPONSE,
+        Failsafe.LAND,
+        "flying a plan (its identification hop included) with a drone model whose velocity gain, as identified in "
+        "flight, has been under `safety.min_velocity_gain` for `safety.min_velocity_gain_hold_s` (a heavy "
+        "payload, a failing motor: under the gains the tracker is measured on, 0.55-1.0); once it has, a drone "
+        "known weak starts no later plan",
+        "failsafe: land, end the run (exit 3)",
+    ),
+    GuardSpec(
         Guard.INTERRUPT,
         Failsafe.LAND,
         "a first SIGINT/SIGTERM",
@@ -224,6 +234,8 @@ class SafetyInputs:
     commanded_mps: Vector3 | None = None  # the last velocity the backend sent
     response_mps: Response | None = None  # the velocity the commands sent should produce, at a given time
     response_lead_max_s: float = 0.0  # how far that response may run ahead of the drone (its delay not yet measured)
+    velocity_gain: float | None = None  # flying a plan: the velocity gain of the drone model flown (rate-limited)
+    identified_gain: float | None = None  # ... and of the identifier's latest fit, which that model moves towards
 
 
 @dataclass(frozen=True, slots=True)
@@ -279,6 +291,7 @@ class SafetySupervisor:
         self._low_m, self._high_m = box_bounds(volume)
         self._walls_m = (tuple(self._low_m.tolist()), tuple(self._high_m.tolist()))
         self._following = FollowingGuard(safety, doubt)
+        self._weak_since_s: float | None = None  # since when the drone model flown is under the minimum gain
 
     def fresh(self, now_s: float, telemetry: Telemetry | None) -> bool:
         """Telemetry recent enough (``safety.telemetry_timeout_s``) to say what the drone is doing now."""
@@ -434,8 +447,27 @@ class SafetySupervisor:
             found.append(
                 self._finding(Guard.NOT_FOLLOWING, reason, Failsafe.LAND if then == "land" else Failsafe.HOVER)
             )
+        gain = inputs.velocity_gain
+        if gain is not None:
+            if gain >= s.min_velocity_gain:
+                self._weak_since_s = None
+            else:  # (kept across plans and landings: a drone known weak starts no path)
+                since_s = self._weak_since_s
+                if since_s is None:
+                    self._weak_since_s = since_s = now_s
+                if now_s - since_s >= s.min_velocity_gain_hold_s:
+                    found.append(self._finding(Guard.WEAK_RESPONSE, self._weak_reason(gain, inputs.identified_gain)))
         if inputs.last_command_s is not None and now_s - inputs.last_command_s > s.keepalive_period_s:
             found.append(self._finding(Guard.KEEPALIVE, f"no command for {now_s - inputs.last_command_s:.1f} s"))
+
+    def _weak_reason(self, flown_gain: float, identified_gain: float | None) -> str:
+        """Why a drone flown with ``flown_gain`` (under the minimum) is landed: the gain the fit says, and the key."""
+        gain = flown_gain if identified_gain is None or identified_gain > flown_gain else identified_gain
+        return (
+            f"the drone responds weakly: velocity gain {gain:.2f} identified (flown / commanded speed), under the "
+            f"minimum {self.safety.min_velocity_gain:g} (safety.min_velocity_gain): a heavy payload or a failing "
+            "motor? landing"
+        )
 
     def _takeoff_checks(self, now_s: float, sent_s: float, telemetry: Telemetry | None) -> list[Finding]:
         """The takeoff has failed: the drone, reporting well after the command, is still on the ground,

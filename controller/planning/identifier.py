@@ -297,7 +297,8 @@ class PlantIdentifier:
         self._tilt_seen = False
         self._last_model_s: float | None = None
         self._reached = False  # the flown model has reached the identified one once (refining from then on)
-        self._identified: PlantModel | None = None
+        # the raw best fit (None until the data carry enough excitation): a plain attribute, read on the tick for free
+        self.identified: PlantModel | None = None
         self.reports_used = 0
         self.reports_withheld = 0  # reports the following guard doubted, not learnt (``withhold``)
         self.rounding_log_factor = 0.0  # log Bayes factor of truncation toward zero over rounding to the nearest
@@ -306,10 +307,6 @@ class PlantIdentifier:
     def worker(self) -> Worker | None:
         """Where the fit runs (None: at once, on the caller's thread); the estimator's drift filter reads there too."""
         return self._worker
-
-    @property
-    def identified(self) -> PlantModel | None:
-        return self._identified
 
     @property
     def settled(self) -> bool:
@@ -321,7 +318,7 @@ class PlantIdentifier:
     def at_target(self) -> bool:
         """The flown model is the identified one now (not on its way to a refinement): its residuals are
         the drone's, not the model's own movement."""
-        target = self._identified
+        target = self.identified
         return target is not None and (self.model is target or self.model == target)
 
     def command(self, t_s: float, command_mps: FloatArray | Vector3) -> None:
@@ -484,7 +481,7 @@ class PlantIdentifier:
         self._kept_y[slot] = y
         self._kept += 1
         self.reports_used += 1
-        self._identified = self._best_fit()
+        self.identified = self._best_fit()
         self._advance_model(t_s)
 
     def _best_fit(self) -> PlantModel | None:
@@ -535,7 +532,7 @@ class PlantIdentifier:
         """Move the flown model towards the identified one, no faster than the rate limits."""
         dt_s = 0.0 if self._last_model_s is None else max(t_s - self._last_model_s, 0.0)
         self._last_model_s = t_s
-        target = self._identified
+        target = self.identified
         if target is None:
             return
         current = self.model

@@ -140,3 +140,35 @@ def test_that_within_one_action_the_table_order_decides_and_the_generated_table_
     actions = [row.split("|")[3].strip() for row in rows]
     order = [a.name.lower() for a in sorted(Failsafe, reverse=True) if a is not Failsafe.NONE]
     assert actions == sorted(actions, key=order.index) and len(rows) == len(GUARDS)
+
+
+def test_that_a_plan_flown_with_a_gain_under_the_minimum_lands_after_the_hold_naming_the_gain_and_the_key() -> None:
+    s, hold_s = supervisor(), PROFILE.safety.min_velocity_gain_hold_s
+    weak = PROFILE.safety.min_velocity_gain - 0.05
+
+    def at(t_s: float, flown: float | None, identified: float | None = None) -> Failsafe:
+        inputs = SafetyInputs(airborne=True, telemetry=flying(t_s), last_command_s=t_s, velocity_gain=flown,
+                              identified_gain=identified)  # fmt: skip
+        verdict = s.update(t_s, inputs)
+        assert verdict.level is Failsafe.NONE or verdict.holds(Guard.WEAK_RESPONSE), verdict.reason
+        return verdict.level
+
+    assert at(1.0, weak) is Failsafe.NONE  # an early fit may read a drone low: not yet
+    assert at(1.0 + hold_s - 0.1, weak) is Failsafe.NONE
+    assert at(1.0 + hold_s - 0.05, 0.6) is Failsafe.NONE  # back over it: the hold starts again
+    assert at(2.0 + hold_s, weak) is Failsafe.NONE
+    assert at(2.0 + 2 * hold_s, weak, identified=0.31) is Failsafe.LAND
+    reason = s.update(2.0 + 2 * hold_s, SafetyInputs(airborne=True, telemetry=flying(5.0), velocity_gain=weak,
+                                                     identified_gain=0.31)).reason  # fmt: skip
+    assert "velocity gain 0.31 identified" in reason and "safety.min_velocity_gain" in reason
+    assert at(9.0 + 2 * hold_s, None) is Failsafe.NONE  # no plan flown: nothing judged
+
+
+def test_that_a_minimum_gain_of_zero_never_lands_a_drone_for_its_gain() -> None:
+    safety = PROFILE.safety.model_copy(update={"min_velocity_gain": 0.0})
+    s = SafetySupervisor(safety, PROFILE.flight_volume)
+    for t_s in (1.0, 10.0):
+        verdict = s.update(
+            t_s, SafetyInputs(airborne=True, telemetry=flying(t_s), last_command_s=t_s, velocity_gain=0.3)
+        )
+        assert verdict.level is Failsafe.NONE

@@ -15,7 +15,7 @@ from planning_paths import seed_file, shape
 from controller.backends.sim import SimBackend
 from controller.clock import FakeClock
 from controller.errors import UsageError
-from controller.flight.daemon import run_daemon
+from controller.flight.daemon import EXIT_FAILSAFE, run_daemon
 from controller.flight.flight_score import FlightScore, FlownPath
 from controller.flight.fly import NoHandFeed
 from controller.messages import FlightPhase, FlightPlan, Telemetry
@@ -213,3 +213,25 @@ def test_that_the_geofence_lookahead_never_trips_on_a_planned_flight(name: str) 
     shrunk = profile.flight_volume.model_copy(update={"right_m": (-0.95, 0.95), "forward_m": (-0.95, 0.95)})
     tighter = SafetySupervisor(profile.safety, shrunk)  # and not by a hair: 5 cm less room still holds
     assert max(tighter.geofence_breach_m(p) for p in ahead_m) == 0.0
+
+
+@pytest.mark.parametrize("rounding", ["nearest", "toward_zero"])
+def test_that_a_drone_weak_from_takeoff_is_landed_with_its_identified_gain_and_the_key(rounding: str) -> None:
+    """Gain 0.3 (a heavy payload, a failing motor): before, the identifier's bounds took it and the plan was flown
+    to its end; now the drone model it identifies stays under ``safety.min_velocity_gain`` for the hold and the
+    flight lands (exit 3) about a second into the path, the identified gain and the key in the reason."""
+    sim = SimProfile(velocity_gain=0.3, drift_mps=0.0, speed_report_rounding=rounding)
+    profile, clock, plan = Profile(), FakeClock(), shape_plan("star")
+    summary = run_daemon(profile, NoHandFeed(), SimBackend(sim, clock, seed=1), clock, saved_plan=plan)
+    assert summary.exit_code == EXIT_FAILSAFE and summary.landed, summary.exit_reason
+    assert "responds weakly" in summary.failsafe_reason and "safety.min_velocity_gain" in summary.failsafe_reason
+    assert "velocity gain 0.3" in summary.failsafe_reason
+    assert summary.score is not None and summary.score.duration_s < plan.duration_s / 2
+
+
+def test_that_the_weakest_drone_the_tracker_is_measured_on_is_not_landed_for_its_gain() -> None:
+    """Gain 0.55, lag 0.45 s, delay 0.15 s: its first fits read it 0.43-0.47 for 1.5 s (the family's lowest),
+    over the minimum and under the hold: it flies the plan to the end (the slow-drone test above, too)."""
+    sim = SimProfile(velocity_gain=0.55, velocity_time_constant_s=0.45, command_delay_s=0.15, drift_mps=0.0)
+    score, identified = fly_identified(shape_plan("figure8"), sim)
+    assert identified["velocity_gain"] == pytest.approx(0.55, rel=0.05) and score.limit_violations == 0
