@@ -152,7 +152,8 @@ class GesturesProfile(Section):
     hold_s: NonNegative = 0.4  # a pose seen this long at min_confidence becomes held and its command starts, s
     release_s: NonNegative = 0.25  # a flicker shorter than this does not drop a held pose
     lost_timeout_s: NonNegative = 0.3  # no hand for this long: the held pose ends (none), s
-    # pose: command; a command at most once, a pose left out commands nothing (docs/gestures.md)
+    # pose: command, each command exactly once (the map replaces the default whole; a pose left out commands
+    # nothing, 'none' cannot command; docs/gestures.md)
     command_map: dict[Pose, Command] = Field(default_factory=_default_command_map)
 
     @model_validator(mode="after")
@@ -162,10 +163,18 @@ class GesturesProfile(Section):
                 "release_confidence must be below min_confidence (a held pose drops below release_confidence, "
                 "so it must be lower than the confidence that starts it)"
             )
+        if Pose.NONE in self.command_map:  # held whenever no pose is: it would command with no hand in view
+            raise ValueError("command_map: 'none' (no hand, or no pose held) cannot give a command: map a pose")
         commands = list(self.command_map.values())
         doubled = sorted({c.value for c in commands if commands.count(c) > 1})
         if doubled:
             raise ValueError(f"each command needs exactly one pose; mapped more than once: {doubled}")
+        missing = [c.value for c in Command if c not in commands]
+        if missing:  # stop and land above all: a flight must be stoppable by hand
+            raise ValueError(
+                f"each command needs exactly one pose; no pose for {missing}: a command_map replaces the default "
+                "one whole, so write every pose: command pair (docs/gestures.md)"
+            )
         return self
 
 

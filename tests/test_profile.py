@@ -253,3 +253,20 @@ def test_that_an_override_with_one_underscore_after_its_section_is_named_not_ign
         "write HANDPILOT_CONTROL__RATE_HZ (two underscores)"
     )
     assert load_profile(path, {"HANDPILOT_MODEL": "m.task", "HANDPILOT_DEBUG": "1"}).name == "t"  # not overrides
+
+
+def test_that_a_command_map_missing_a_command_is_refused_stop_and_land_above_all(tmp_path: Path) -> None:
+    """A map written to add one pose replaces the whole default: no pose would stop or land the drone."""
+    (problem,) = problems_of(write(tmp_path, "gestures:\n  command_map:\n    thumbs_up: up\n"))
+    assert "no pose for ['detect', 'ok', 'stop', 'land', 'down'" in problem and "replaces the default" in problem
+    swapped = "".join(f"    {p}: {c}\n" for p, c in [("open_palm", "detect"), ("ok", "ok"), ("thumbs_up", "stop"),
+        ("thumbs_down", "land"), ("point_up", "up"), ("point_down", "down"), ("point_left", "left"),
+        ("point_right", "right"), ("v_sign", "forward"), ("three", "backward")])  # fmt: skip
+    assert load_profile(write(tmp_path, f"gestures:\n  command_map:\n{swapped}"), {}).gestures.command_map
+
+
+def test_that_no_hand_cannot_be_mapped_to_a_command(tmp_path: Path) -> None:
+    """'none' is held whenever no pose is: mapped, it would jog the drone with no hand in view."""
+    text = "gestures:\n  command_map:\n    none: backward\n    open_palm: detect\n"
+    (problem,) = problems_of(write(tmp_path, text))
+    assert "'none' (no hand, or no pose held) cannot give a command" in problem
