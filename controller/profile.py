@@ -203,7 +203,8 @@ class FlightVolumeProfile(Section):
     forward_m: tuple[float, float] = (-1.0, 1.0)  # the box's (low, high) ahead of the takeoff point, m
     up_m: tuple[float, float] = (0.5, 2.0)  # the box's (low, high) above the takeoff point, m
     min_altitude_m: Positive = 0.3  # the lowest the box's floor (up_m's low) may be set, m
-    takeoff_height_m: Positive = 0.8  # the hover point's height after takeoff, where plans start, m
+    # the hover point's height after takeoff, where plans start (a takeoff that stops lower is climbed on), m
+    takeoff_height_m: Positive = 0.8
     target_size_m: Positive = 1.0  # the drawn path's largest extent is scaled to this
     axis_map: tuple[str, str, str] = ("-x", "-z", "-y")  # drone right/forward/up from camera axes
     # a path larger than the box: scale it down about the hover point, or refuse it

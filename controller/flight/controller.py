@@ -70,6 +70,7 @@ EXECUTING = str(FlightStateMachine.executing.id)  # the state ids the tick compa
 IDLE = str(FlightStateMachine.idle.id)
 AT_REST: Vector3 = (0.0, 0.0, 0.0)
 HOVER_REACHED_FRACTION = 0.8  # of the takeoff height: when the tracker may start after takeoff
+CLIMB_TOLERANCE_M = 0.03  # a climb to the hover point ends this short of it (the drone carries on a little)
 
 
 class GestureSource(Protocol):
@@ -154,6 +155,7 @@ class _Flight:
     from_the_ground: bool  # it began with a takeoff (else it began aloft, hovering where the last one ended)
     tracker: Tracker | None = None
     started_s: float = 0.0
+    climbing: bool = False  # its takeoff ended short of the hover point: we climb it there
 
 
 @dataclass(slots=True)
@@ -224,6 +226,9 @@ class FlightController:
         if saved_plan is not None:
             self._hop = (saved_plan, self._planner.submit(tracked_plans, saved_plan, profile))
         self._tracker_kind = tracker_kind
+        # A drone whose own takeoff stops below the hover point (a Tello's ~0.8 m under a higher takeoff_height_m)
+        # climbs on at the jog speed, which the profile keeps within the limits.
+        self._climb = DroneCommand(Action.VELOCITY, VelocitySetpoint(up_mps=profile.control.jog_speed_mps))
         self._capture: _Capture | None = None
         self._flight: _Flight | None = None
         self._confirm_entered_s = 0.0
@@ -651,8 +656,14 @@ class FlightController:
             m.fire("halt", "stop held: hovering")
             return HOVER
         if flight.tracker is None:
-            if flight.from_the_ground and not self._hover_reached(tick.telemetry):
-                return NOTHING  # the takeoff is still climbing (the supervisor watches it does)
+            if flight.from_the_ground and not self._hover_reached(tick.telemetry, flight.climbing):
+                telemetry = tick.telemetry  # the supervisor watches the climb happens
+                if telemetry is None or telemetry.phase is not FlightPhase.FLYING:
+                    return NOTHING  # the drone's own takeoff still climbing
+                # Its takeoff over, short of the hover point: climb on to it (and a Tello never goes 15 s without
+                # a command: it lands itself)
+                flight.climbing = True
+                return self._climb
             if not flight.prepared.done():
                 return HOVER  # aloft, the plan's identification hop and wobble still being made off the tick
             self._start_tracker(tick.now_s, flight)
@@ -665,10 +676,13 @@ class FlightController:
             setpoint = VelocitySetpoint.hover()
         return DroneCommand(Action.VELOCITY, setpoint)
 
-    def _hover_reached(self, telemetry: Telemetry | None) -> bool:
+    def _hover_reached(self, telemetry: Telemetry | None, climbing: bool) -> bool:
+        """The drone flies at the hover point's height: most of it after its own takeoff, all of it (less
+        ``CLIMB_TOLERANCE_M``) once we climb it there."""
         if telemetry is None or telemetry.phase is not FlightPhase.FLYING:
             return False
-        return telemetry.height_m >= HOVER_REACHED_FRACTION * self.profile.flight_volume.takeoff_height_m
+        target_m = self.profile.flight_volume.takeoff_height_m
+        return telemetry.height_m >= (target_m - CLIMB_TOLERANCE_M if climbing else HOVER_REACHED_FRACTION * target_m)
 
     def _hover(self, tick: _Tick) -> DroneCommand:
         m = self.machine

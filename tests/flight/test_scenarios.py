@@ -1115,3 +1115,21 @@ def test_that_a_stop_while_the_plan_is_being_made_cancels_it(tmp_path: Path, ful
     assert ("cancel", "idle") in transitions(records) and "confirm" not in summary.states_visited
     assert planner.futures and planner.futures[0].cancelled()
     assert all(r["action"] != "takeoff" for r in records) and summary.landed
+
+
+def test_that_a_takeoff_ending_below_the_hover_point_is_climbed_on_and_never_left_without_commands(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    """A Tello's own takeoff stops near 0.8 m: under a higher takeoff_height_m the loop waited for a height that
+    never came, sent nothing, and the drone landed itself 15 s later (a failsafe). Now it climbs on, then flies."""
+    volume = PROFILE.flight_volume.model_copy(update={"takeoff_height_m": 1.4})
+    profile = PROFILE.model_copy(update={"flight_volume": volume})
+    assert profile.backend.sim.takeoff_height_m == 0.8  # where the simulated drone's own takeoff ends
+    summary, records = fly(tmp_path, full_script.frames, profile=profile)
+    assert summary.exit_code == EXIT_OK and summary.landed_by == "command" and not trips(records)
+    flying = [r for r in records if r["state"] == "executing" and (r["telemetry"] or {}).get("phase") == "flying"]  # type: ignore[union-attr]
+    assert flying and all(r["action"] == "velocity" for r in flying)  # every tick of it commands the drone
+    climb = [r for r in flying if r["reference_m"] is None]
+    assert climb and all(r["setpoint"]["up_mps"] == profile.control.jog_speed_mps for r in climb)  # type: ignore[index]
+    tracked = next(r for r in flying if r["reference_m"] is not None)
+    assert tracked["truth_m"][2] >= 1.4 - 0.05  # type: ignore[index]  # the plan starts at the hover point
