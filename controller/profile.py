@@ -197,7 +197,9 @@ class TrajectoryProfile(Section):
 
 
 class FlightVolumeProfile(Section):
-    """The box the drone may fly in, drone frame, metres from the takeoff point."""
+    """The box the drone's centre may fly in, drone frame, metres from the takeoff point (a Tello reaches 5 cm beyond).
+
+    Its walls are where the geofence lands the drone: keep them 5 cm and more from anything it must not touch."""
 
     right_m: tuple[float, float] = (-1.0, 1.0)  # the box's (low, high) to the drone's right of the takeoff point, m
     forward_m: tuple[float, float] = (-1.0, 1.0)  # the box's (low, high) ahead of the takeoff point, m
