@@ -76,4 +76,6 @@ def test_that_fly_with_a_battery_dying_in_flight_lands_by_the_battery_guard_and_
     tripped = [r for r in records for t in r["transitions"] if t["event"] == "trip"]
     assert tripped and tripped[0]["action"] == "land"  # the land went out on the trip's own tick
     assert main(["report", str(tmp_path / "log")]) == 0  # its report later says fly flew it, not run
-    assert "<title>handpilot fly: " in (tmp_path / "log" / "report.html").read_text()
+    report = (tmp_path / "log" / "report.html").read_text()
+    assert "<title>handpilot fly: " in report
+    assert "profile.json (the run&#x27;s own)" in report  # drawn in the profile it flew with, kept beside the log
