@@ -15,7 +15,7 @@ from controller.clock import FakeClock
 from controller.flight.daemon import EXIT_FAILSAFE, RunSummary, run_daemon
 from controller.perception.camera import CameraModel
 from controller.perception.replay_feed import ReplayFeed
-from controller.profile import Profile
+from controller.profile import REPO_CONFIG_DIR, Profile
 from controller.report.flight_events import flight_events, shown_states
 from controller.report.flight_picture import draw_flights, traces
 from controller.report.flightlog import read_flight_log
@@ -263,3 +263,21 @@ def test_that_the_timelines_legends_cover_no_pane(failsafe_run: tuple[Path, RunS
     covering = [legend for _, legend in legends if any(legend.get_window_extent(renderer).overlaps(p) for p in panes)]
     figure.clf()
     assert not covering
+
+
+def test_that_a_run_profile_todays_checks_refuse_says_how_to_draw_the_report_anyway(
+    failsafe_run: tuple[Path, RunSummary], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An older run's profile.json may fail checks added since (a partial command_map): the log is still good."""
+    log, _ = failsafe_run
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "flight.jsonl").write_text((log / "flight.jsonl").read_text())
+    saved = json.loads((log / "profile.json").read_text())
+    saved["gestures"]["command_map"] = {"thumbs_up": "up"}
+    (old / "profile.json").write_text(json.dumps(saved))
+    assert main(["report", str(old)]) == 2
+    err = capsys.readouterr().err
+    assert f"{old / 'profile.json'}: the run's own profile is refused by this handpilot's checks" in err
+    assert "no pose for ['detect'" in err and "handpilot report DIR --profile FILE" in err
+    assert main(["report", str(old), "--profile", str(REPO_CONFIG_DIR / "default.yaml")]) == 0
