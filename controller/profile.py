@@ -472,13 +472,18 @@ class Profile(Section):
     backend: BackendProfile = BackendProfile()
 
     @model_validator(mode="after")
-    def _jogs_within_the_limits(self) -> Profile:
+    def _sections_agree(self) -> Profile:
         slowest_mps = min(self.limits.max_velocity_mps)  # a jog flies one axis at a time, any of the three
         if self.control.jog_speed_mps > slowest_mps:
             raise ValueError(
                 f"control.jog_speed_mps {self.control.jog_speed_mps:g} is above limits.max_velocity_mps "
                 f"({fmt3(self.limits.max_velocity_mps)} m/s): a jog must keep within the limits; "
                 f"lower control.jog_speed_mps to {slowest_mps:g} or less"
+            )
+        if self.control.confirm_timeout_s <= self.gestures.hold_s:
+            raise ValueError(
+                f"control.confirm_timeout_s {self.control.confirm_timeout_s:g} is not longer than gestures.hold_s "
+                f"{self.gestures.hold_s:g}: the second OK could never be held in time; raise it (the default is 10)"
             )
         return self
 

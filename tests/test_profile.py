@@ -270,3 +270,8 @@ def test_that_no_hand_cannot_be_mapped_to_a_command(tmp_path: Path) -> None:
     text = "gestures:\n  command_map:\n    none: backward\n    open_palm: detect\n"
     (problem,) = problems_of(write(tmp_path, text))
     assert "'none' (no hand, or no pose held) cannot give a command" in problem
+
+
+def test_that_a_confirm_window_shorter_than_the_hold_is_refused(tmp_path: Path) -> None:
+    (problem,) = problems_of(write(tmp_path, "control:\n  confirm_timeout_s: 0.3\n"))
+    assert "control.confirm_timeout_s 0.3 is not longer than gestures.hold_s 0.4" in problem
