@@ -172,7 +172,9 @@ def profile_schema_markdown() -> str:
         "`handpilot profile check FILE`: exit 2 listing every problem, one line each, and also the model files",
         "`perception.model_path` and `gestures.model_path` name when they are not there or not models.",
         "A file that sets no key (empty, or comments only) is refused, not flown as the default: leave `--profile`",
-        "out for that.",
+        "out for that. Besides each key's own range, sections must agree: `control.jog_speed_mps` at most the",
+        "slowest `limits.max_velocity_mps`, `control.confirm_timeout_s` longer than `gestures.hold_s`, every command",
+        "in `gestures.command_map` once; a plan longer than `safety.max_flight_time_s` is refused when it is made.",
         "The `what` column is the comment the key carries in `controller/profile.py` (a test fails when a key has",
         "none).",
     ]
