@@ -95,3 +95,23 @@ def test_that_a_dashed_path_shows_its_gaps_however_densely_it_is_sampled(samples
     for style, (_, pieces) in DASH_PATTERNS.items():
         share = sum(high - low for low, high in pieces)
         assert drawn_m(style) == pytest.approx(share * length_m, rel=0.05), style
+
+
+def test_that_the_colour_bar_shows_when_its_top_colour_stands_for_faster_steps_too() -> None:
+    """The scale tops out at the 99th percentile of speed: a faster step (a height jump) gets the top colour, and the
+    bar says so with its arrow; a path with no such step has a plain bar."""
+    import matplotlib.pyplot as plt
+
+    from controller.report.plots import figure_paths_3d
+
+    t_s = np.linspace(0.0, 3.0, 300)
+    steady = np.column_stack([t_s, np.zeros_like(t_s), np.ones_like(t_s)])  # 1 m/s throughout
+    jumped = steady.copy()
+    jumped[150:, 2] += 0.5  # one step of 0.5 m in 0.01 s
+    for path, extend in ((steady, "neither"), (jumped, "max")):
+        figure = figure_paths_3d([("path", t_s, path)])
+        try:
+            assert figure.axes[-1].get_ylabel().startswith("line colour")
+            assert figure.axes[-1]._colorbar.extend == extend  # the bar its axes draws
+        finally:
+            plt.close(figure)
