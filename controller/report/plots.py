@@ -184,7 +184,7 @@ def figure_paths_3d(
         axes.set_title(title, fontsize=10)
     axes.legend(handles=handles, handler_map=handler_map, loc="upper left", fontsize=8,
                 handlelength=LEGEND_SAMPLE_LENGTH)  # fmt: skip
-    saturated = "max" if float(every.max()) > norm.vmax else "neither"  # the bar's arrow: faster steps drawn as its top
+    saturated = "max" if float(every.max()) > top else "neither"  # the bar's arrow: faster steps drawn as its top
     colourbar = figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=SPEED_COLOURS), ax=axes, shrink=0.6, pad=0.1,
                                 extend=saturated)  # fmt: skip
     colourbar.set_label(f"line colour: {speed_label}")
