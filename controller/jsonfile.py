@@ -25,7 +25,7 @@ def read_json_file(path: str | Path, what: str, hint: str | None = None) -> Any:
 def check_format(data: Any, name: str, version: int, label: str, what: str, hint: str) -> dict[str, Any]:
     """``data`` as a dict if it is a ``name`` file of ``version``; UsageError naming ``label`` otherwise."""
     if not isinstance(data, dict) or data.get("format") != name:
-        raise UsageError(f"{label}: not a handpilot {what}{_what_it_is(data)}", hint)
+        raise UsageError(f"{label}: not a handpilot {what}{what_it_is(data)}", hint)
     if data.get("version") != version:
         raise UsageError(
             f"{label}: {what} version {data.get('version')!r}; this handpilot reads version {version}", hint
@@ -33,13 +33,17 @@ def check_format(data: Any, name: str, version: int, label: str, what: str, hint
     return data
 
 
-def _what_it_is(data: Any) -> str:
+def handpilot_kind(data: Any) -> str | None:
+    """The ``format`` a handpilot file names (``handpilot-trajectory``, ...), or None for anything else."""
+    kind = data.get("format") if isinstance(data, dict) else None
+    return kind if isinstance(kind, str) and kind.startswith("handpilot-") else None
+
+
+def what_it_is(data: Any) -> str:
     """What a JSON file that is not the one asked for holds, as far as it says: another handpilot file's kind, or
     a file with no handpilot format at all (another tool's)."""
-    kind = data.get("format") if isinstance(data, dict) else None
-    if isinstance(kind, str) and kind.startswith("handpilot-"):
-        return f": it is a {kind} file"
-    return ' (no "format": "handpilot-..." in it: a file of another tool?)'
+    kind = handpilot_kind(data)
+    return f": it is a {kind} file" if kind else ' (no "format": "handpilot-..." in it: a file of another tool?)'
 
 
 def write_json_file(path: str | Path, obj: Any) -> None:

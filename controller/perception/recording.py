@@ -26,6 +26,7 @@ from typing import IO, Any
 import numpy as np
 
 from controller.errors import HandpilotError, RecordingError, UsageError, output_error, warn_on_stderr
+from controller.jsonfile import handpilot_kind
 from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
 from controller.perception.camera import CameraModel
 
@@ -272,7 +273,8 @@ def _parse_header(line: str, file: Path) -> RecordingHeader:
         )
     if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
         raise RecordingError(
-            f"{file}: line 1: not a handpilot recording (no header)",
+            f"{file}: line 1: not a handpilot recording (no header)"
+            + (f": it is a {kind} file" if (kind := handpilot_kind(data)) else ""),
             "record one with `handpilot run ... --record DIR` or `handpilot synth`",
             line_number=1,
         )

@@ -164,6 +164,14 @@ def test_that_a_recording_cut_short_before_its_first_frame_says_so(
     assert "record it again" in str(caught.value)
 
 
+def test_that_another_handpilot_file_given_as_a_recording_is_named(tmp_path: Path) -> None:
+    """The steps mixed up (a plan given to `trajectory`): the file is named as what it is."""
+    plan = tmp_path / "plan.json"
+    plan.write_text('{"format": "handpilot-plan", "version": 1}\n')
+    with pytest.raises(RecordingError, match="not a handpilot recording \\(no header\\): it is a handpilot-plan file"):
+        read_header(plan)
+
+
 @pytest.mark.parametrize(
     "damage",
     ["garbage", "nan", "twenty-landmarks", "nul", "one-point", "huge", "score"],
