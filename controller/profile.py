@@ -767,7 +767,24 @@ def _message(error: Any, loc: tuple[int | str, ...]) -> str:
             "too few values" if kind in ("missing", "too_short") else "too many values" if kind == "too_long" else ""
         )
         return f"{count + ': ' if count else ''}a list of {len(example)} values, such as {list(example)}"
-    return str(error["msg"]).removeprefix("Value error, ")  # a check of ours, in its own words
+    message = str(error["msg"]).removeprefix("Value error, ")  # a check of ours, in its own words
+    return message + _unit_hint(error, loc)
+
+
+# A number 5x or more over its key's bound was most likely written in a smaller unit: which, by the key's unit.
+SMALLER_UNITS = {"_m": ("m", "cm"), "_mps": ("m/s", "cm/s"), "_mps2": ("m/s^2", "cm/s^2"), "_s": ("s", "ms")}
+
+
+def _unit_hint(error: Any, loc: tuple[int | str, ...]) -> str:
+    """``; the key's unit is m/s: written in cm/s?`` for a number far over its bound, else nothing."""
+    bound = (error.get("ctx") or {}).get("le", (error.get("ctx") or {}).get("lt"))
+    got, key = error.get("input"), next((part for part in reversed(loc) if isinstance(part, str)), "")
+    if not isinstance(bound, (int, float)) or not isinstance(got, (int, float)) or bound <= 0 or got < 5 * bound:
+        return ""
+    for suffix, (unit, smaller) in SMALLER_UNITS.items():
+        if key.endswith(suffix):
+            return f"; the key's unit is {unit}: written in {smaller}?"
+    return ""
 
 
 def _default_at(loc: tuple[int | str, ...]) -> Any:

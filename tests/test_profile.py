@@ -275,3 +275,16 @@ def test_that_no_hand_cannot_be_mapped_to_a_command(tmp_path: Path) -> None:
 def test_that_a_confirm_window_shorter_than_the_hold_is_refused(tmp_path: Path) -> None:
     (problem,) = problems_of(write(tmp_path, "control:\n  confirm_timeout_s: 0.3\n"))
     assert "control.confirm_timeout_s 0.3 is not longer than gestures.hold_s 0.4" in problem
+
+
+def test_that_a_number_far_over_its_bound_asks_about_its_unit(tmp_path: Path) -> None:
+    text = (
+        "limits:\n  max_velocity_mps: [50, 0.5, 0.4]\nsafety:\n  watchdog_timeout_s: 1000\ncontrol:\n  rate_hz: 200\n"
+    )
+    problems = problems_of(write(tmp_path, text))
+    assert any("max_velocity_mps.0" in p and "the key's unit is m/s: written in cm/s? (got 50)" in p for p in problems)
+    assert any("watchdog_timeout_s" in p and "the key's unit is s: written in ms?" in p for p in problems)
+    (rate,) = [p for p in problems if "rate_hz" in p]
+    assert "unit" not in rate  # Hz has no smaller unit a user writes by mistake
+    (speed,) = problems_of(write(tmp_path, "limits:\n  max_velocity_mps: [9, 0.5, 0.4]\n"))
+    assert "unit" not in speed  # just over the bound: a value too high, not a unit
