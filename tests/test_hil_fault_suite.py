@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
+
+import pytest
 
 TOOLS = Path(__file__).resolve().parents[1] / "tools"
 if str(TOOLS) not in sys.path:
@@ -45,3 +48,13 @@ def test_that_an_ending_is_met_only_by_its_exit_code_and_its_words() -> None:
     assert suite.CAUGHT_REVERSED.met_by(3, reversed_vgx) and suite.CAUGHT_REVERSED.met_by(3, frozen)  # either guard
     assert not suite.CAUGHT_FROZEN.met_by(0, complete) and not suite.CAUGHT_FROZEN.met_by(1, frozen)
     assert not suite.COMPLETES.met_by(0, {})  # no summary at all is no ending
+
+
+def test_that_a_frozen_drone_is_timed_from_the_mocks_freeze_to_the_guards_first_tick(tmp_path: Path) -> None:
+    log = tmp_path / "flight.jsonl"
+    rows = [(101.0, []), (101.5, ["battery low (20%)"]), (102.25, ["not following the commands: ...: hovering"])]
+    log.write_text("".join(json.dumps({"t_s": t, "safety": {"reasons": r}}) + "\n" for t, r in rows))
+    report = {"events": ["3.00 takeoff", "20.50 frozen: rc ignored from now on", "22.00 land"]}
+    assert suite.caught_after_s(report, 81.0, log) == pytest.approx(0.75)  # the freeze at 81 + 20.5 = 101.5
+    assert suite.caught_after_s({"events": ["3.00 takeoff"]}, 81.0, log) is None  # no freeze: nothing timed
+    assert suite.caught_after_s(report, None, log) is None  # no clock to put the two on one line

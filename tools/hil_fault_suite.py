@@ -112,6 +112,7 @@ class Flight:
     path_error_m: tuple[float, float] | None = None  # max and RMS distance flown vs planned, while executing
     stderr_tail: str = ""
     netns: bool = False
+    caught_after_s: float | None = None  # a frozen drone: from the freeze to the daemon's first not-following tick
 
     @property
     def landed_by(self) -> str | None:
@@ -238,7 +239,8 @@ def fly(spec: str, seed: int, recording: Path, work: Path, netns: bool) -> Fligh
         finally:
             mock.stop()
     path = [(s.t_s + mock.clock_offset_s, s.position_m) for s in mock.path]
-    return _flight(spec, seed, done.returncode, done.stdout, done.stderr, mock.summary(), path, log_dir, start_s, False)
+    return _flight(spec, seed, done.returncode, done.stdout, done.stderr, mock.summary(), path, log_dir, start_s, False,
+                   mock.clock_offset_s)  # fmt: skip
 
 
 def _run_argv(recording: Path, log_dir: Path, backend: str) -> list[str]:
@@ -276,8 +278,8 @@ def _fly_in_namespaces(spec: str, seed: int, recording: Path, log_dir: Path) -> 
             mock_out, _ = mock.communicate(timeout=20)
     lines = [line for line in mock_out.splitlines() if line.startswith("{")]
     report = json.loads(lines[-1]) if lines else {}
-    path = _trace(trace)
-    return _flight(spec, seed, daemon.returncode, out, err, report, path, log_dir, start_s, True)
+    path, clock_offset_s = _trace(trace)
+    return _flight(spec, seed, daemon.returncode, out, err, report, path, log_dir, start_s, True, clock_offset_s)
 
 
 def _cut_link_once_executing(link: DroneLink, log_file: Path, down_s: float, daemon: subprocess.Popen[str]) -> None:
@@ -301,20 +303,23 @@ def _executing(line: str) -> bool:
         return False
 
 
-def _trace(csv_file: Path) -> list[tuple[float, Any]]:
-    """The mock's flown path from its --trace CSV: (monotonic clock time, position)."""
+def _trace(csv_file: Path) -> tuple[list[tuple[float, Any]], float | None]:
+    """The mock's flown path from its --trace CSV: (monotonic clock time, position), and the offset from its own
+    time to that clock (None without a row)."""
     if not csv_file.exists():
-        return []
+        return [], None
     rows = csv_file.read_text().splitlines()[1:]
-    out = []
+    out, offset_s = [], None
     for row in rows:
         cells = row.split(",")
         out.append((float(cells[1]), (float(cells[3]), float(cells[4]), float(cells[5]))))
-    return out
+        offset_s = float(cells[1]) - float(cells[0]) if offset_s is None else offset_s
+    return out, offset_s
 
 
 def _flight(spec: str, seed: int, code: int, stdout: str, stderr: str, report: dict[str, Any],
-            path: list[tuple[float, Any]], log_dir: Path, start_s: float, netns: bool) -> Flight:  # fmt: skip
+            path: list[tuple[float, Any]], log_dir: Path, start_s: float, netns: bool,
+            clock_offset_s: float | None) -> Flight:  # fmt: skip
     lines = [line for line in stdout.splitlines() if line.startswith("{")]
     summary = json.loads(lines[-1]) if lines else {}
     crashed = not summary or code not in (0, 1, 3) or "Traceback" in stderr or "internal error" in stderr
@@ -322,7 +327,27 @@ def _flight(spec: str, seed: int, code: int, stdout: str, stderr: str, report: d
     return Flight(
         spec, seed, code, summary, report, max_telemetry_age_s(log_file), time.monotonic() - start_s, crashed,
         path_error_m(path, log_file), stderr[-400:] if code not in (0, 3) else "", netns,
+        caught_after_s(report, clock_offset_s, log_file),
     )  # fmt: skip
+
+
+def caught_after_s(report: dict[str, Any], clock_offset_s: float | None, log_file: Path) -> float | None:
+    """How long after the mock froze (``frozen-after-s``: rc ignored from then on) the daemon's following guard
+    first held (its first tick with a "not following" reason), on the monotonic time line both share; None
+    when the mock never froze or the guard never held."""
+    frozen_s = next((float(e.split()[0]) for e in report.get("events", []) if "frozen" in e), None)
+    if frozen_s is None or clock_offset_s is None or not log_file.exists():
+        return None
+    for line in log_file.read_text().splitlines():
+        row = json.loads(line)
+        if any("not following" in reason for reason in row.get("safety", {}).get("reasons", [])):
+            return float(row["t_s"]) - (frozen_s + clock_offset_s)
+    return None
+
+
+def caught_text(flights: list[Flight]) -> str:
+    caught = [f.caught_after_s for f in flights if f.caught_after_s is not None]
+    return "-" if not caught else " / ".join(f"{c:.2f}" for c in caught)
 
 
 def lost_data(flights: list[Flight]) -> dict[str, int]:
@@ -355,8 +380,8 @@ def table(flights: list[Flight]) -> str:
         "| faults (SPEC) | runs | faults injected | took off | completed | safe landings | "
         "failsafe exits | crashes | left flying | left flying without commands | landed by (daemon) | "
         "attributed right | expected ending | as expected | lost cmd / reply / state | max telemetry age s | "
-        "path error max / RMS m |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "path error max / RMS m | frozen: caught after s |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     rows = []
     for spec in dict.fromkeys(f.spec for f in flights):
@@ -370,7 +395,7 @@ def table(flights: list[Flight]) -> str:
             f"{sum(f.attributed_right for f in group)}/{len(group)} | {group[0].expected or '-'} | "
             f"{sum(f.as_expected for f in group)}/{len(group)} | "
             f"{lost['commands']} / {lost['replies']} / {lost['state packets']} | "
-            f"{max(f.max_telemetry_age_s for f in group):.2f} | {path_text(group)} |"
+            f"{max(f.max_telemetry_age_s for f in group):.2f} | {path_text(group)} | {caught_text(group)} |"
         )
     lost = lost_data(flights)
     total = (
@@ -381,7 +406,7 @@ def table(flights: list[Flight]) -> str:
         f"{landed_by_text(flights)} | {sum(f.attributed_right for f in flights)}/{len(flights)} | | "
         f"{sum(f.as_expected for f in flights)}/{len(flights)} | "
         f"{lost['commands']} / {lost['replies']} / {lost['state packets']} | "
-        f"{max(f.max_telemetry_age_s for f in flights):.2f} | {path_text(flights)} |"
+        f"{max(f.max_telemetry_age_s for f in flights):.2f} | {path_text(flights)} | {caught_text(flights)} |"
     )
     return header + "\n".join([*rows, total]) + "\n"
 
@@ -415,7 +440,7 @@ def main() -> int:
                 print(
                     f"{spec:<60} seed {seed}: exit {flight.exit_code} {flight.summary.get('exit_reason', '?')!r} "
                     f"landed={flight.landed_safely} by={flight.landed_by} right={flight.attributed_right} "
-                    f"expected={flight.as_expected} "
+                    f"expected={flight.as_expected} caught_after_s={flight.caught_after_s} "
                     f"injected={flight.mock.get('faults_injected')} {flight.wall_s:.0f} s",
                     file=sys.stderr,
                     flush=True,
@@ -438,6 +463,7 @@ def main() -> int:
                     "path_error_m": f.path_error_m,
                     "expected": None if f.expected is None else str(f.expected),
                     "as_expected": f.as_expected,
+                    "caught_after_s": f.caught_after_s,
                 }
                 for f in flights
             ]
