@@ -49,7 +49,8 @@ from controller.messages import FloatArray, HandObservation, Pose, PoseEstimate
 
 MIN_POSE_SCORE = 0.5  # a pose is named only when more likely than not; below: Pose.NONE
 # A palm narrower than this fraction of the hand's extent is seen exactly edge-on (or the landmarks
-# have collapsed): its fingers cannot be read, so the answer is NONE.
+# have collapsed): the image cannot read its fingers, so only the hand's 3-D reading of an OK
+# (``edge_on_decision``) may name a pose; otherwise the answer is NONE.
 MIN_PALM_FRACTION = 0.05
 # A direction counts fully within DIRECTION_FULL_DEG of its axis, half at DIRECTION_HALF_DEG, and
 # not at all from DIRECTION_ZERO_DEG: pointing diagonally is ambiguous, so it is never confident.
@@ -301,6 +302,23 @@ def judged_fingers(image_px: FloatArray, reading: FingerReading, world_m: FloatA
     return replace(reading, thumb=judged_thumb(image_px, world_m, reading.thumb))
 
 
+def edge_on_decision(
+    image_px: FloatArray, reading: FingerReading, world_m: FloatArray | None, min_score: float = MIN_POSE_SCORE
+) -> tuple[Pose, float]:
+    """The pose of a hand whose palm the image sees exactly edge-on (``MIN_PALM_FRACTION``): OK or NONE.
+
+    The image stacks the fingers behind each other and cannot read them, but an OK is read whole from
+    MediaPipe's 3-D landmarks where they lie where the image draws the hand (``ok_score`` with no image
+    pattern): an OK held in profile to the camera, its ring seen exactly edge-on (the real OK photos
+    turned 90 degrees: 16 % of the views NONE before, issue 17). No other pose has a 3-D reading, so
+    nothing else is named from a view the image cannot read.
+    """
+    if world_m is None:
+        return Pose.NONE, 1.0
+    ok = ok_score(image_px, reading, world_m, 0.0, Packing.of(image_px, world_m))
+    return (Pose.OK, ok) if ok >= min_score else (Pose.NONE, 1.0 - ok)
+
+
 def decide(scores: dict[Pose, float], min_score: float = MIN_POSE_SCORE) -> tuple[Pose, float]:
     """The best-scoring pose and its score, or (NONE, 1 - best) when nothing reaches ``min_score``."""
     pose = max(scores, key=lambda p: scores[p])
@@ -385,9 +403,12 @@ class RuleRecognizer:
     def classify(self, hand: HandObservation, width_px: int, height_px: int) -> PoseEstimate:
         image_px, reading = self.reading(hand, width_px, height_px)
         extent = float(np.ptp(image_px, axis=0).max())
-        if extent <= 0.0 or palm_width(image_px) < MIN_PALM_FRACTION * extent:
+        if extent <= 0.0:  # collapsed landmarks: no hand to read
             return PoseEstimate(Pose.NONE, 1.0, reading.states(), palm_center_norm(hand))
         world_m = None if hand.world_m is None else np.asarray(hand.world_m)
+        if palm_width(image_px) < MIN_PALM_FRACTION * extent:
+            pose, confidence = edge_on_decision(image_px, reading, world_m, self.min_score)
+            return PoseEstimate(pose, confidence, reading.states(), palm_center_norm(hand))
         fingers = reading if self.use_world else judged_fingers(image_px, reading, world_m)
         pose, confidence = decide(pose_scores(image_px, reading, world_m, fingers), self.min_score)
         if pose == Pose.NONE and self.use_prior:

@@ -235,6 +235,30 @@ def test_that_a_real_ok_sign_seen_edge_on_is_still_ok(ok_worlds: list[FloatArray
     assert pitched["ok"] >= 36, pitched
 
 
+EDGE_ON_YAWS_DEG = (-90.0, 90.0)  # the palm seen exactly edge-on: the OK held in profile to the camera
+
+
+def test_that_a_real_ok_sign_seen_exactly_edge_on_is_read_from_3d(ok_worlds: list[FloatArray]) -> None:
+    # Exactly edge-on the palm's width all but vanishes in the image (MIN_PALM_FRACTION), which cannot
+    # read the fingers: the recogniser said none (362 of 432 OK, 70 none). In 3-D the ring and raised fingers stay.
+    named = Counter[str]()
+    for pitch_deg in (-30.0, 0.0, 30.0):
+        for roll_deg in (-30.0, 0.0, 30.0):
+            named += _poses(ok_worlds, pitch_deg, roll_deg, EDGE_ON_YAWS_DEG)
+    assert named["ok"] >= 420, named
+
+
+def test_that_real_open_palms_and_v_signs_seen_exactly_edge_on_are_no_ok(
+    webcam_worlds: dict[int, list[FloatArray]],
+) -> None:
+    # Only the OK is read from 3-D where the image cannot read the palm: an edge-on palm or V names no OK.
+    named = Counter[str]()
+    for pitch_deg in (-30.0, 0.0, 30.0):
+        for roll_deg in (-30.0, 0.0, 30.0):
+            named += _poses(webcam_worlds[5] + webcam_worlds[2], pitch_deg, roll_deg, EDGE_ON_YAWS_DEG)
+    assert named["ok"] == 0, named
+
+
 def test_that_real_open_palms_turned_any_way_are_no_ok(webcam_worlds: dict[int, list[FloatArray]]) -> None:
     # Edge-on the image may lay the thumb tip over the index's; in 3-D they are a palm size apart.
     named: Counter[str] = Counter()
