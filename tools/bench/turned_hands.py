@@ -3,6 +3,7 @@
     uv run python tools/bench/turned_hands.py                # judged (exit 1 on a miss), ~30 s once cached
     uv run python tools/bench/turned_hands.py --shape world  # the hands' shape: MediaPipe's world reading alone
     uv run python tools/bench/turned_hands.py --verbose      # also every view's figures per pose
+    uv run python tools/bench/turned_hands.py --edge-on      # also the palm seen from its side (yaw ±75, ±90), reported
 
 Why: strangers hold a thumbs-up, an OK or an open palm turned every way, and the held-out photos'
 errors (thumbs-ups read as fists, palms side-on read as nothing) come from views the shared photos
@@ -23,6 +24,10 @@ A turn can take the label away: a thumb turned past ``THUMB_VALID_DEG`` from str
 no turn is printed as its baseline (lifted, it is the photo's reading but for the noise; with
 ``--shape world`` it is not: MediaPipe's world reading draws other finger proportions, robustness.py's
 ``turn0``).
+
+``--edge-on`` also turns every hand to yaw ±75 and ±90 degrees (the palm seen from its side: an OK held
+in profile to the camera, its ring edge-on or hidden behind the raised fingers), over the same pitches,
+rolls and hands, and reports each pose's figure there, not judged.
 
 Goals (judged): over the views users show (yaw up to 60 degrees, pitch and roll up to 30, either hand),
 each pose right in at least ``GOAL`` of its judged views, and no fist, open palm or OK read as a
@@ -61,6 +66,7 @@ THUMB_VALID_DEG = 55.0  # a thumb further than this from straight up (down) in 3
 GOAL = 0.9
 FALSE_THUMBS_GOAL = 0.01
 SEED = 17
+EDGE_ON_YAWS_DEG = (-90.0, -75.0, 75.0, 90.0)  # --edge-on: reported, not judged
 Views = list[tuple[str, tuple[float, float, float], bool]]  # label, (yaw, pitch, roll), mirrored
 
 
@@ -134,6 +140,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--verbose", action="store_true", help="every view's figures per pose")
     parser.add_argument("--no-prior", action="store_true", help="the rules alone")
+    parser.add_argument("--edge-on", action="store_true", help="also report the palm seen from its side (yaw ±75, ±90)")
     parser.add_argument("--shape", choices=("lifted", "world"), default="lifted",
                         help="the hands' 3-D shape: the image reading lifted by the world depth (default), or the world reading")  # fmt: skip
     add_goal_arguments(parser)
@@ -152,13 +159,9 @@ def main() -> int:
     unjudged: Counter[str] = Counter()
     baseline: Counter[str] = Counter()
     baseline_total: Counter[str] = Counter()
-    width, height = IMAGE_PX
     for (_, label, world, handedness), turn, mirrored in product(hands, turns, (False, True)):
-        over = label == "thumbs_down"
-        yaw, pitch, roll = turn
-        observation, turned = observe(world, handedness, (yaw, pitch, roll + (180.0 if over else 0.0)), mirrored, rng)
-        read = pose_group(recognizer.classify(observation, width, height).pose.value)
-        if label.startswith("thumbs") and thumb_off_deg(turned, over) > THUMB_VALID_DEG:
+        read, valid = read_view(recognizer, label, world, handedness, turn, mirrored, rng)
+        if not valid:
             unjudged[f"{label} -> {read}"] += 1
             continue
         ok = read == label
@@ -200,7 +203,50 @@ def main() -> int:
     if args.verbose:
         for label in labels:
             print(label, {k: v for k, v in right.items() if k[0] == label})
+    if args.edge_on:
+        print_edge_on(recognizer, hands, rng)
     return judge.verdict()
+
+
+def read_view(
+    recognizer: PoseRecognizer, label: str, world: np.ndarray, handedness: str, turn: tuple[float, float, float],
+    mirrored: bool, rng: np.random.Generator,
+) -> tuple[str, bool]:  # fmt: skip
+    """The pose group read of one real hand turned (a thumbs-down: turned over), and whether the view still shows its label."""
+    over = label == "thumbs_down"
+    yaw, pitch, roll = turn
+    observation, turned = observe(world, handedness, (yaw, pitch, roll + (180.0 if over else 0.0)), mirrored, rng)
+    read = pose_group(recognizer.classify(observation, *IMAGE_PX).pose.value)
+    return read, not (label.startswith("thumbs") and thumb_off_deg(turned, over) > THUMB_VALID_DEG)
+
+
+def print_edge_on(recognizer: PoseRecognizer, hands: list[tuple[str, str, np.ndarray, str]],
+                  rng: np.random.Generator) -> None:  # fmt: skip
+    """Each pose's figure with the palm seen from its side (``EDGE_ON_YAWS_DEG``, over the pitches, rolls and hands)."""
+    right: Counter[tuple[str, float]] = Counter()
+    seen: Counter[tuple[str, float]] = Counter()
+    mistakes: dict[str, Counter[str]] = defaultdict(Counter)
+    for (_, label, world, handedness), yaw, pitch, roll, mirrored in product(
+        hands, EDGE_ON_YAWS_DEG, PITCHES_DEG, ROLLS_DEG, (False, True)
+    ):
+        read, valid = read_view(recognizer, label, world, handedness, (yaw, pitch, roll), mirrored, rng)
+        if valid:
+            seen[label, yaw] += 1
+            right[label, yaw] += read == label
+            if read != label:
+                mistakes[label][read] += 1
+    labels = sorted({label for label, _ in seen})
+    print("\nedge-on (reported, not judged): pose right against yaw (over pitch, roll and both hands)")
+    print(f"  {'degrees':>8s} " + " ".join(f"{label:>11s}" for label in labels))
+    for yaw in EDGE_ON_YAWS_DEG:
+        cells = [
+            f"{right[label, yaw] / seen[label, yaw]:11.3f}" if seen[label, yaw] else f"{'-':>11s}" for label in labels
+        ]
+        print(f"  {yaw:+8.0f} " + " ".join(cells))
+    for label in labels:
+        judged = sum(seen[label, yaw] for yaw in EDGE_ON_YAWS_DEG)
+        good = sum(right[label, yaw] for yaw in EDGE_ON_YAWS_DEG)
+        print(f"  {label:12s} {good / judged:.3f} of {judged:5d} {dict(mistakes[label].most_common(4))}")
 
 
 if __name__ == "__main__":
