@@ -159,8 +159,9 @@ GUARDS: tuple[GuardSpec, ...] = (
         Failsafe.LAND,
         "flying a plan (its identification hop included) with a drone model whose velocity gain, as identified in "
         "flight, has been under `safety.min_velocity_gain` for `safety.min_velocity_gain_hold_s` (a heavy "
-        "payload, a failing motor: under the gains the tracker is measured on, 0.55-1.0); once it has, a drone "
-        "known weak starts no later plan",
+        "payload, a failing motor: under the gains the tracker is measured on, 0.55-1.0); not judged once the "
+        "following guard has tripped (a drone that does not follow is fitted a low gain too); once it has held, "
+        "a drone known weak starts no later plan",
         "failsafe: land, end the run (exit 3)",
     ),
     GuardSpec(
@@ -447,7 +448,9 @@ class SafetySupervisor:
             found.append(
                 self._finding(Guard.NOT_FOLLOWING, reason, Failsafe.LAND if then == "land" else Failsafe.HOVER)
             )
-        gain = inputs.velocity_gain
+        # A drone that does not follow (frozen, a reversed axis) is fitted a low gain too: the following guard's
+        # reason is the one that says what is wrong, so the gain is not judged once it has tripped.
+        gain = inputs.velocity_gain if following is None else None
         if gain is not None:
             if gain >= s.min_velocity_gain:
                 self._weak_since_s = None

@@ -172,3 +172,17 @@ def test_that_a_minimum_gain_of_zero_never_lands_a_drone_for_its_gain() -> None:
             t_s, SafetyInputs(airborne=True, telemetry=flying(t_s), last_command_s=t_s, velocity_gain=0.3)
         )
         assert verdict.level is Failsafe.NONE
+
+
+def test_that_a_drone_not_following_is_not_also_called_weak() -> None:
+    """A reversed axis or a frozen drone is fitted a low gain: once the following guard has tripped its reason
+    stands alone (the busy-link reversed-vgx flights of the fault suite read "responds weakly" first)."""
+    s, weak = supervisor(), PROFILE.safety.min_velocity_gain - 0.1
+    verdict = None
+    for k in range(round((PROFILE.safety.min_velocity_gain_hold_s + 3.0) / 0.05)):
+        t_s = 0.05 * k
+        telemetry = Telemetry(t_s=round(t_s, 1), phase=FlightPhase.FLYING, height_m=1.0, velocity_mps=(0.0, 0.0, 0.0),
+                              battery_pct=80.0)  # fmt: skip
+        verdict = s.update(t_s, SafetyInputs(airborne=True, telemetry=telemetry, last_command_s=t_s,
+                                             commanded_mps=(0.0, 0.5, 0.0), velocity_gain=weak))  # fmt: skip
+    assert verdict is not None and verdict.holds(Guard.NOT_FOLLOWING) and not verdict.holds(Guard.WEAK_RESPONSE)
