@@ -202,6 +202,9 @@ def test_that_a_drone_that_stops_following_is_hovered_and_landed_with_the_reason
     code, summary, stderr = fly_daemon(hil_run, recording, mock, tmp_path)
     assert code == 3, stderr[-3000:]
     assert summary["exit_reason"] == "failsafe" and "not following" in summary["failsafe_reason"]
+    # The frozen drone's reports are not learnt as a weak drone's: the gain flown stays near the mock's 0.78
+    # (when they were, the run ended at 0.59-0.62: docs/hil-faults.md)
+    assert summary["identified"]["velocity_gain"] > 0.67, summary["identified"]
     assert summary["landed_by"] == "command" and summary["landed"] is True
     report = mock.summary()
     assert report["faults_injected"] == {"frozen": 1}
