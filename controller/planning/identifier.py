@@ -32,12 +32,13 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
 import numpy as np
 
 from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, Vector3, frozen_array
+from controller.planning.height_evidence import HeightEvidence
 from controller.planning.quantised import RULES, VELOCITY_STEP_MPS, cell_ends, cell_moments, log_cell_mass
 from controller.planning.retiming import approach
 from controller.planning.volume import box_bounds
@@ -302,6 +303,7 @@ class PlantIdentifier:
         self.reports_used = 0
         self.reports_withheld = 0  # reports the following guard doubted, not learnt (``withhold``)
         self.rounding_log_factor = 0.0  # log Bayes factor of truncation toward zero over rounding to the nearest
+        self._heights = HeightEvidence()  # the same factor read off the heights (the takeoff's climb above all)
 
     @property
     def worker(self) -> Worker | None:
@@ -334,8 +336,9 @@ class PlantIdentifier:
             self._worker.post(self._process_guarded, events)
 
     def observe(self, telemetry: Telemetry) -> None:
-        """A velocity report, queued: the next ``command`` hands it to the fit."""
-        if telemetry.phase is not FlightPhase.FLYING:
+        """A velocity report, queued: the next ``command`` hands it to the fit (the takeoff's only to the rounding
+        rule's height evidence: the climb is the drone's own, not a response to commands)."""
+        if telemetry.phase is not FlightPhase.FLYING and telemetry.phase is not FlightPhase.TAKING_OFF:
             return
         if self._last_report_s is not None and telemetry.t_s <= self._last_report_s:
             return
@@ -372,7 +375,11 @@ class PlantIdentifier:
     def _process(self, events: list[tuple[float, FloatArray | Vector3] | Telemetry]) -> None:
         for event in events:
             if isinstance(event, Telemetry):  # learnt at once: no command sent at or after it is in it
-                self._learn(event.t_s, np.asarray(event.velocity_mps, dtype=np.float64), _tilt_acceleration(event))
+                self._heights.read(event.t_s, event.height_m, event.velocity_mps[2], event.phase)
+                if event.phase is FlightPhase.FLYING:
+                    self._learn(event.t_s, np.asarray(event.velocity_mps, dtype=np.float64), _tilt_acceleration(event))
+                else:
+                    self._advance_model(event.t_s)
                 continue
             t_s, command = event
             self._record(t_s, np.array(command, dtype=np.float64))  # a copy: the caller's array may change
@@ -488,13 +495,20 @@ class PlantIdentifier:
         """The bank's winner and its gain under each rounding rule; truncation toward zero only when the reports'
         log Bayes factor for it (the two rules' maxima, each with its own lag, delay and gain) is strong."""
         nearest = self._fit_by_rule("nearest")
-        if nearest is None or nearest[1] is None:
-            return None if nearest is None else nearest[0]
+        if nearest is None:
+            return None
         truncated = self._fit_by_rule("toward_zero")
-        if truncated is None or truncated[1] is None:
-            return nearest[0]
-        self.rounding_log_factor = truncated[1] - nearest[1]
-        return truncated[0] if self.rounding_log_factor > ROUNDING_SWITCH_LOG_FACTOR else nearest[0]
+        bank = 0.0  # the two rules' maxima, each with its own lag, delay and gain (once both have the cells' gain)
+        if truncated is not None and truncated[1] is not None and nearest[1] is not None:
+            bank = truncated[1] - nearest[1]
+        self.rounding_log_factor = bank + self._heights.log_factor
+        if self._believed_rule() == RULES[1]:  # (None while its bank lacks excitation: the nearest's fit misreads)
+            return None if truncated is None else truncated[0]
+        return nearest[0]
+
+    def _believed_rule(self) -> str:
+        """Truncation toward zero once the reports' log Bayes factor for it (the bank's and the heights') is strong."""
+        return RULES[1] if self.rounding_log_factor > ROUNDING_SWITCH_LOG_FACTOR else RULES[0]
 
     def _fit_by_rule(self, rule: str) -> tuple[PlantModel, float | None] | None:
         """The bank's winner with the reports read by ``rule`` and its cell-likelihood gain, with that gain's log
@@ -533,7 +547,11 @@ class PlantIdentifier:
         dt_s = 0.0 if self._last_model_s is None else max(t_s - self._last_model_s, 0.0)
         self._last_model_s = t_s
         target = self.identified
-        if target is None:
+        if target is None:  # not yet identified: the prior, read by the rule the heights say (the takeoff's)
+            self.rounding_log_factor = self._heights.log_factor
+            rule = self._believed_rule()
+            if rule != self.model.speed_report_rounding:
+                self.model = replace(self.model, speed_report_rounding=rule)
             return
         current = self.model
         if target.speed_report_rounding != current.speed_report_rounding:
