@@ -554,8 +554,10 @@ class PlantIdentifier:
                 self.model = replace(self.model, speed_report_rounding=rule)
             return
         current = self.model
-        if target.speed_report_rounding != current.speed_report_rounding:
-            self._reached = False  # the reports read anew: the model moves at the first rates to what they say
+        if target.speed_report_rounding != current.speed_report_rounding or (target.deadband_mps > 0.0) != (
+            current.deadband_mps > 0.0
+        ):  # the reports read anew, or a deadband found (the gain it hid is higher): the first rates to what they say
+            self._reached = False
         scale = REFINE_RATE * dt_s if self._reached else dt_s
         self.model = PlantModel(
             velocity_gain=_toward(current.velocity_gain, target.velocity_gain, GAIN_RATE_PER_S * scale),

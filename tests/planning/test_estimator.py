@@ -232,6 +232,28 @@ def test_that_once_identified_a_leap_of_the_fit_moves_the_flown_gain_only_at_the
         assert abs(g1 - g0) <= refine_per_s * 0.1 + 1e-9
 
 
+def test_that_a_deadband_found_once_settled_moves_the_flown_gain_at_the_first_rate_to_the_one_it_hid(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A deadband is believed only once its evidence is in, often after the model settled on the lower gain it
+    looks like: the gain it hid (0.55 read, 0.95 behind a 4 cm/s deadband) is then taken up at the first rates,
+    as a new rounding rule is, not crept towards at the refinement rate (the family's 6 cm/s deadband flights
+    flew the low gain for seconds after it was found)."""
+    identifier = PlantIdentifier(PlantModel(0.78, 0.25, 0.1))
+    first = _fly_identifier(identifier, 0.55, end_s=8.0)
+    assert identifier.settled
+    real_fit = PlantIdentifier._best_fit
+    monkeypatch.setattr(
+        PlantIdentifier,
+        "_best_fit",
+        lambda self: dataclasses.replace(real_fit(self), velocity_gain=0.95, deadband_mps=0.04),
+    )
+    before = identifier.model.velocity_gain
+    found = _fly_identifier(identifier, 0.55, end_s=0.5, start_s=first[-1][0])
+    assert found[-1][1] == 0.95
+    assert found[-1][2] - before > 2 * REFINE_RATE * GAIN_RATE_PER_S * 0.5  # faster than any refinement
+
+
 def _frozen_reports(identifier: PlantIdentifier, start_s: float, duration_s: float, withhold: bool) -> None:
     """Commands as ``_fly_identifier``'s, reports of a drone that stopped following (at rest), each withheld
     as the following guard would (``withhold``) or not."""
