@@ -1,0 +1,67 @@
+"""The tracking-error split: its parts partition the error it splits, its oracle pins what it says and no more."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "tools" / "bench"
+if str(BENCH) not in sys.path:
+    sys.path.insert(0, str(BENCH))
+
+import tracking_split  # noqa: E402  (tools/bench/tracking_split.py, beside goals.py)
+
+from controller.planning import identifier  # noqa: E402
+from controller.planning.identifier import PlantIdentifier, PlantModel  # noqa: E402
+from controller.profile import Profile  # noqa: E402
+
+
+def test_that_the_phases_and_the_axes_each_partition_the_flown_error() -> None:
+    flight = tracking_split._flight("flown", "line", 91, 0.0)
+    squares = flight["squares"]
+    assert squares["total"] > 0.0 and flight["ticks"] > 100
+    assert squares["hop"] > 0.0 and squares["plan"] > 0.0  # the first plan is flown after its hop
+    assert squares["hop"] + squares["plan"] + squares["settle"] == pytest.approx(squares["total"])
+    assert squares["x"] + squares["y"] + squares["z"] == pytest.approx(squares["total"])
+    assert squares["wobble"] > 0.0  # the line holds speeds mid-cell: the loop aims at a wobble there
+    assert flight["rmse_m"] == pytest.approx((squares["total"] / flight["ticks"]) ** 0.5, rel=1e-6)
+
+
+def _moved(prior: PlantModel) -> PlantModel:
+    """The flown model after a report has moved it (the fit's target set by hand: what the pin acts on)."""
+    found = PlantIdentifier(prior)
+    found._identified = PlantModel(0.9, 0.3, 0.2)
+    found._advance_model(0.0)
+    found._advance_model(0.1)
+    return found.model
+
+
+def test_that_the_oracle_pins_only_its_fields_and_a_later_flight_flies_the_identifier_again(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(PlantIdentifier, "_advance_model", PlantIdentifier._advance_model)  # restored after
+    profile = tracking_split._with(Profile(), "sim", velocity_gain=0.6, velocity_time_constant_s=0.4)
+    prior = PlantModel(0.78, 0.25, 0.1)
+    own = _moved(prior)
+    tracking_split._pin(profile, ("velocity_gain",))
+    gain_pinned = _moved(prior)
+    assert gain_pinned.velocity_gain == 0.6
+    assert (gain_pinned.time_constant_s, gain_pinned.delay_s) == (own.time_constant_s, own.delay_s)
+    tracking_split._pin(profile, ("time_constant_s", "delay_s"))  # a worker's next part: not the gain's pin too
+    timing_pinned = _moved(prior)
+    assert (timing_pinned.velocity_gain, timing_pinned.time_constant_s) == (own.velocity_gain, 0.4)
+    tracking_split._pin(profile, ())
+    assert _moved(prior) == own
+    assert identifier.PlantIdentifier._advance_model is tracking_split._ADVANCE
+
+
+def test_that_an_unknown_part_is_named_before_anything_flies(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(sys, "argv", ["tracking_split.py", "--parts", "flown,wobbly"])
+    with pytest.raises(SystemExit) as stopped:
+        tracking_split.main()
+    assert stopped.value.code == 2
+    assert "wobbly" in capsys.readouterr().err
