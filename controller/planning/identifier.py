@@ -16,6 +16,8 @@ candidate also predicts the lag of the commands' signs, and the sums fit ``deadb
 ``DEADBAND_RANGE_MPS``) with the gain. (Commands inside the deadband are what this misreads; the
 tracker's compensation sends none but 0 once the deadband is known.) Quantisation acts as
 noise of 0.029 m/s rms per report, the same for every candidate, so it does not bias the choice.
+How the reports are rounded (quantised.RULES) is a choice between the two rules' fits, by their log Bayes factor
+plus the heights' (height_evidence.py: the takeoff's climb tells it before a command is fitted).
 
 The tracker flies what ``model`` says. That is the prior (the profile's ``control`` section) until
 the data carry enough excitation, then it moves towards the identified values at a bounded rate,
@@ -302,7 +304,8 @@ class PlantIdentifier:
         self.identified: PlantModel | None = None
         self.reports_used = 0
         self.reports_withheld = 0  # reports the following guard doubted, not learnt (``withhold``)
-        self.rounding_log_factor = 0.0  # log Bayes factor of truncation toward zero over rounding to the nearest
+        self.rounding_log_factor = 0.0  # log Bayes factor of truncation toward zero over rounding to the nearest (the
+        # bank's two maxima and the heights')
         self._heights = HeightEvidence()  # the same factor read off the heights (the takeoff's climb above all)
 
     @property
