@@ -118,6 +118,23 @@ THUMB_OUT_MID = 0.25  # palm widths beyond the index knuckle
 # 3-D ones seen from the camera, within a finger's width of the image's (``world_image_gap``).
 WORLD_GAP_MID = 0.3  # palm sizes
 WORLD_GAP_WIDTH = 0.05
+# A finger whose image is foreshortened (its bones drawn under 0.6 of their 3-D length at the hand's image
+# scale) points along the line of sight: the image cannot tell a straight finger from a folded one (a ring
+# finger raised part bent between curled neighbours, its outer phalanges towards the camera, reads folded:
+# the finger_counts bench's missed fingers 0.40-0.58, 5th-75th percentile; those read right: median 1.0).
+FORESHORTENED_MID = 0.6
+FORESHORTENED_WIDTH = 0.05
+# ... and the 3-D reading raises it only when the finger reaches beyond a relaxed one's (its tip +0.4 palm
+# sizes beyond its knuckle, ``fingertip_reaches``): the bench's raised part-bent fingers reach 0.43-0.85
+# (5th-95th percentile), where MediaPipe's 3-D draws a real fist's index (seen end on, a shared video) straight
+# but reaching only 0.16-0.23, and a webcam three's curled index 0.39.
+RAISED_REACH_MID = 0.4  # palm sizes
+RAISED_REACH_WIDTH = 0.05
+# ... and not when the thumb's tip holds the finger's tip down (within 0.3 palm sizes in 3-D: the shared webcam
+# three-hands whose thumb holds the little finger, 0.20-0.22; MediaPipe's 3-D draws that finger straight; the
+# raised fingers it read right 0.47 or more from the thumb).
+THUMB_HOLD_MID = 0.3  # palm sizes
+THUMB_HOLD_WIDTH = 0.05
 
 
 # Plain-float arithmetic (math, not numpy, for these scalars) keeps a hand's reading well under the
@@ -217,16 +234,20 @@ def fingertip_reaches(points: FloatArray) -> tuple[float, float, float, float]:
     About +1.35 for an extended finger, +0.4 for a relaxed one, -0.4 for a fist's, whose tip folds back.
     """
     size = palm_size(points)
-    wrist = points[WRIST]
-    reaches = []
-    for chain in FOUR:
-        knuckle = points[chain[0]]
-        axis = knuckle - wrist
-        length = _norm(axis)
-        if size < _EPS or length < _EPS:
-            return (math.inf, math.inf, math.inf, math.inf)
-        reaches.append(float((points[chain[3]] - knuckle) @ axis) / (length * size))
-    return (reaches[0], reaches[1], reaches[2], reaches[3])
+    index, middle, ring, pinky = (_fingertip_reach(points, chain, size) for chain in FOUR)
+    if math.inf in (index, middle, ring, pinky):
+        return (math.inf, math.inf, math.inf, math.inf)
+    return (index, middle, ring, pinky)
+
+
+def _fingertip_reach(points: FloatArray, chain: tuple[int, ...], size: float) -> float:
+    """How far one finger's tip reaches beyond its knuckle along the wrist -> knuckle axis, in units of ``size``; inf if collapsed."""
+    knuckle = points[chain[0]]
+    axis = knuckle - points[WRIST]
+    length = _norm(axis)
+    if size < _EPS or length < _EPS:
+        return math.inf
+    return float((points[chain[3]] - knuckle) @ axis) / (length * size)
 
 
 @dataclass(frozen=True, slots=True)
@@ -460,16 +481,60 @@ def world_image_gap(image_px: FloatArray, world_m: FloatArray, chain: tuple[int,
     worst landmark is 0.11-0.14 palm sizes off (median; 0.24 at the 95th percentile). A finger the two
     readings place a finger's width or more apart is two different guesses, and the 3-D one is not to be used.
     """
+    world, image, scale = _world_onto_image(image_px, world_m)
+    size = palm_size(image_px)
+    if size < _EPS or scale == 0.0:
+        return math.inf
+    rows = list(chain)
+    return float(np.linalg.norm(scale * world[rows] - image[rows], axis=1).max()) / size
+
+
+def _world_onto_image(image_px: FloatArray, world_m: FloatArray) -> tuple[FloatArray, FloatArray, float]:
+    """The 3-D landmarks' x, y and the image's, each centred, and the scale (px per m) fitting the first onto the second.
+
+    Least squares over the whole hand; 0 when the landmarks have collapsed.
+    """
     world = np.asarray(world_m, dtype=np.float64)[:, :2]
     world = world - world.mean(axis=0)
     image = image_px[:, :2] - image_px[:, :2].mean(axis=0)
-    size = palm_size(image_px)
     denominator = float((world * world).sum())
-    if size < _EPS or denominator < _EPS:
-        return math.inf
-    scale = float((world * image).sum()) / denominator
-    rows = list(chain)
-    return float(np.linalg.norm(scale * world[rows] - image[rows], axis=1).max()) / size
+    scale = float((world * image).sum()) / denominator if denominator >= _EPS else 0.0
+    return world, image, scale
+
+
+def _bone_length(points: FloatArray, chain: tuple[int, ...]) -> float:
+    """The sum of a chain's bone lengths."""
+    return float(np.linalg.norm(np.diff(points[list(chain)], axis=0), axis=1).sum())
+
+
+def judged_finger(
+    image_px: FloatArray, world_m: FloatArray, chain: tuple[int, int, int, int], extension: float
+) -> float:
+    """The image's extension of one of index..pinky, raised to the 3-D reading's where the image sees the finger end on.
+
+    Foreshortened (``FORESHORTENED_MID``: pointing along the line of sight), a straight finger and a
+    folded one draw alike, and the image reads a raised finger part bent towards the camera as folded;
+    MediaPipe's metric 3-D landmarks keep its straightness and direction (``finger_extension``, not
+    projected). It is raised only if it also reaches beyond a relaxed finger (``RAISED_REACH_MID``) and
+    the thumb does not hold its tip (``THUMB_HOLD_MID``), where the 3-D finger lies where the image draws
+    it (``world_agreement``); the 3-D reading only raises the image's (as ``judged_thumb``), and a finger
+    seen broadside is read by the image alone.
+    """
+    if extension >= 0.5:
+        return extension
+    world = np.asarray(world_m, dtype=np.float64)
+    extension_3d = finger_extension(world, chain, projected=False)
+    if extension_3d <= extension:
+        return extension
+    _, _, scale = _world_onto_image(image_px, world)
+    length_3d = _bone_length(world, chain) * abs(scale)
+    size = palm_size(world)
+    if length_3d < _EPS or size < _EPS:
+        return extension
+    seen_end_on = sigmoid((FORESHORTENED_MID - _bone_length(image_px[:, :2], chain) / length_3d) / FORESHORTENED_WIDTH)
+    raised = sigmoid((_fingertip_reach(world, chain, size) - RAISED_REACH_MID) / RAISED_REACH_WIDTH)
+    free = sigmoid((_norm(world[chain[3]] - world[THUMB[3]]) / size - THUMB_HOLD_MID) / THUMB_HOLD_WIDTH)
+    return max(extension, extension_3d * seen_end_on * raised * free * world_agreement(image_px, world, chain))
 
 
 def world_agreement(image_px: FloatArray, world_m: FloatArray, chain: tuple[int, ...]) -> float:

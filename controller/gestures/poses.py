@@ -32,6 +32,7 @@ from controller.gestures.geometry import (
     finger_extension,
     fist_packing,
     image_points_px,
+    judged_finger,
     judged_thumb,
     palm_center_norm,
     palm_size,
@@ -69,6 +70,8 @@ OK_TOUCH_WIDTH = 0.08
 # an extended index (the shared photos' pointing hands, V signs and palms: lowest 0.68; the palms' 5th percentile 0.93).
 OK_INDEX_REACH_MID = 0.5
 OK_INDEX_REACH_WIDTH = 0.08
+# ... and an index reaching out as far as an open palm's (its 5th percentile 0.93) closes no ring in any image.
+OK_INDEX_OUT_MID = 0.85
 # The prior names a family only when it gives it at least this probability (the reader's default
 # min_confidence), so an in-between hand the rules cannot read stays NONE unless the prior is sure.
 PRIOR_MIN_PROBABILITY = 0.6
@@ -267,11 +270,16 @@ def ok_score(
     fingers, seen from the camera, lie where the image draws them (``geometry.world_agreement``), and it
     is read whole (no image cue mixed in): an open palm seen edge-on, its thumb drawn over the index
     tip, is far from it in 3-D, and a hand whose 3-D fingers are curled is no OK whatever the image.
+    Nor is a hand whose 3-D index reaches out extended, whatever ring the image draws.
     """
     image_ok = pattern * ring_touch(image_px, reading.index)
     if world_m is None:
         return image_ok
     curled = sigmoid((OK_INDEX_REACH_MID - packing.reaches[0]) / OK_INDEX_REACH_WIDTH)  # the index curled
+    # An index reaching out as a palm's closes no ring, wherever the image draws the thumb's tip (an open palm
+    # turned so that its fingers point towards the camera, its tips crowded: issue 17), where the 3-D agrees.
+    out = sigmoid((packing.reaches[0] - OK_INDEX_OUT_MID) / OK_INDEX_REACH_WIDTH)
+    image_ok *= 1.0 - out * world_agreement(image_px, world_m, INDEX)
     ok_3d = curled
     if ok_3d < MIN_POSE_SCORE or ok_3d <= image_ok:  # (each factor below only lowers it)
         return image_ok
@@ -296,10 +304,16 @@ def judged_fingers(image_px: FloatArray, reading: FingerReading, world_m: FloatA
     knuckle (``geometry.judged_thumb``), which no folded thumb reaches. The 3-D reading only raises the
     image's thumb to its own (MediaPipe's 3-D draws some tucked thumbs extended, but hardly ever out of the palm:
     once in the robustness bench's ~3600 readings, a blurred four; docs/gesture-eval.md).
+    Index..pinky: a finger the image sees end on (a raised ring finger part bent towards the camera between
+    curled neighbours reads folded) is raised to its 3-D reading (``geometry.judged_finger``).
     """
     if world_m is None:
         return reading
-    return replace(reading, thumb=judged_thumb(image_px, world_m, reading.thumb))
+    index, middle, ring, pinky = (
+        judged_finger(image_px, world_m, chain, extension)
+        for chain, extension in zip(FOUR, reading.as_tuple()[1:], strict=True)
+    )
+    return FingerReading(judged_thumb(image_px, world_m, reading.thumb), index, middle, ring, pinky)
 
 
 def edge_on_decision(

@@ -282,7 +282,10 @@ def test_that_an_ok_read_from_3d_landmarks_the_image_does_not_show_is_not_used(o
     # The same image with 3-D landmarks whose little finger lies elsewhere (another guess than the image's): the image stands.
     elsewhere = np.array(world)
     elsewhere[17:21] += np.array([0.0, 0.08, 0.0])
-    assert pose_scores(image_px, reading, elsewhere)[Pose.OK] == pytest.approx(pose_scores(image_px, reading)[Pose.OK])
+    # (to 1e-4: the curled 3-D index's reach still weighs, by ~1e-6, against an index reaching out as a palm's)
+    assert pose_scores(image_px, reading, elsewhere)[Pose.OK] == pytest.approx(
+        pose_scores(image_px, reading)[Pose.OK], abs=1e-4
+    )
 
 
 def test_that_a_real_ok_closed_by_the_thumbs_pad_is_ok_from_any_side() -> None:
