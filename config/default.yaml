@@ -90,6 +90,8 @@ control:
   settle_s: 1.0                 # s, the tracker holds the final point this long after the plan ends
   drift_std_mps: 0.002          # m/s, the slow horizontal drift the estimator expects (Gauss-Markov, from rest at takeoff)
   drift_time_constant_s: 10.0   # s, its correlation time (docs/planning.md, the estimate)
+  drift_std_sizes_mps: []       # m/s, stds to weigh in flight, prior mean drift_std_mps (empty: that std alone; docs/planning.md)
+  drift_time_constant_factors: [1.0]  # x drift_time_constant_s, the correlation times weighed
   excitation_max_mps: 0.06      # m/s, a wobble's most where the plan holds a speed mid-cell (active sensing of the drift; 0: none)
   excitation_hz: 1.5            # Hz, its frequency (docs/planning.md, active sensing)
   jog_speed_mps: 0.2

@@ -37,6 +37,9 @@ Velocity = Annotated[float, Field(ge=0.05, le=8.0)]
 Acceleration = Annotated[float, Field(ge=0.05, le=20.0)]
 Jerk = Annotated[float, Field(ge=0.1, le=200.0)]
 VelocityVec3 = tuple[Velocity, Velocity, Velocity]
+# The drift's sizes the estimator weighs (drift_mixture.py): each is a grid filter run at every report, so a few
+DriftSizes = Annotated[tuple[Annotated[float, Field(gt=0, le=0.05)], ...], Field(max_length=8)]
+DriftFactors = Annotated[tuple[Annotated[float, Field(ge=0.1, le=10)], ...], Field(min_length=1, max_length=4)]
 AccelerationVec3 = tuple[Acceleration, Acceleration, Acceleration]
 JerkVec3 = tuple[Jerk, Jerk, Jerk]
 MIN_USABLE_EXTENT_M = 0.2  # the flight volume per axis after both margins
@@ -288,9 +291,14 @@ class ControlProfile(Section):
     command_delay_s: Annotated[float, Field(ge=0, le=0.7)] = 0.1  # assumed rc delay until identified in flight
     identification_hop_m: Annotated[float, Field(ge=0, le=0.3)] = 0.1  # out and back per axis before a plan; 0: none
     settle_s: NonNegative = 1.0  # the tracker holds the final point this long after the plan ends
-    # what the estimator assumes of the slow horizontal drift (a Gauss-Markov velocity; drift_filter.py)
+    # what the estimator assumes of the slow horizontal drift (a Gauss-Markov velocity; drift_filter.py), its std, m/s;
+    # 0: no drift estimated
     drift_std_mps: NonNegative = 0.002
     drift_time_constant_s: Positive = 10.0  # the drift's correlation time, s (docs/planning.md)
+    # the drift's size learnt in flight (drift_mixture.py): the stds weighed, m/s, under an exponential prior of mean
+    # drift_std_mps (empty: drift_std_mps alone), and the correlation times, x drift_time_constant_s (equally likely)
+    drift_std_sizes_mps: DriftSizes = ()
+    drift_time_constant_factors: DriftFactors = (1.0,)  # x drift_time_constant_s: the correlation times weighed
     # active sensing of the drift (excitation.py): where the plan holds a speed mid-cell on a horizontal axis, a
     # zero-mean wobble in velocity up to this amplitude (0: none) at this frequency makes the reports fall on edges
     excitation_max_mps: Annotated[float, Field(ge=0, le=0.1)] = 0.06
@@ -303,6 +311,14 @@ class ControlProfile(Section):
     # While the loop runs on the real clock, idle CPUs poll instead of halting (controller/scheduling.py,
     # docs/realtime.md): faster ticks for more power drawn; false: let them sleep
     keep_cpus_awake: bool = True
+
+    @model_validator(mode="after")
+    def _drift_hypotheses_distinct(self) -> ControlProfile:
+        for key in ("drift_std_sizes_mps", "drift_time_constant_factors"):
+            values = getattr(self, key)
+            if len(set(values)) != len(values):
+                raise ValueError(f"{key} {list(values)} names a value twice: give each once")
+        return self
 
 
 class SafetyProfile(Section):

@@ -116,6 +116,7 @@ class TickOutput:
     frame_age_s: float | None = None  # how old the hand frame this tick acted on was (capture to command)
     messages: tuple[str, ...] = ()
     identified: PlantModel | None = None  # the drone's identified response (None before it first flew a plan)
+    drift_std_mps: float | None = None  # the drift's std the estimate believes now (None as ``identified``)
     finished: bool = False  # the run is over: landed (or never flew) with nothing left to do
     exit_reason: str = ""
     on_ground: bool = True  # on the ground as far as anyone can know at the tick's end (``FlightController.on_ground``)
@@ -338,6 +339,9 @@ class FlightController:
             frame_age_s=None if hand is None else now_s - hand.frame.t_s,
             messages=self._take_messages() if self._run.messages else (),
             identified=self.identifier.model if self._run.tracked else None,  # ``identified``, without its call
+            drift_std_mps=self.estimator.drift.believed_std_mps  # (``drift_std_mps``, the same)
+            if self._run.tracked and self.estimator is not None
+            else None,
             finished=finished,
             exit_reason=self._run.ended_by if finished else "",
             on_ground=on_ground,
@@ -358,6 +362,11 @@ class FlightController:
     def identified(self) -> PlantModel | None:
         """The drone's response as flown now (the prior until identified); None before any plan flew."""
         return self.identifier.model if self._run.tracked else None
+
+    @property
+    def drift_std_mps(self) -> float | None:
+        """The drift's std the estimate believes now (learnt in flight: drift_mixture.py); None as ``identified``."""
+        return self.estimator.drift.believed_std_mps if self._run.tracked and self.estimator is not None else None
 
     @property
     def failsafe_reason(self) -> str:

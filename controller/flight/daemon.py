@@ -46,6 +46,7 @@ from controller.messages import FlightPhase, FlightPlan, FloatArray, HandReading
 from controller.perception.camera import CameraModel
 from controller.perception.feed import HandFeed
 from controller.perception.recording import RecordingWriter, recording_file
+from controller.planning.identifier import PlantModel
 from controller.profile import Profile
 from controller.report.flightlog import FlightLogWriter
 from controller.scheduling import cpus_awake, prompt_gil_handover, started
@@ -103,7 +104,7 @@ class RunSummary:
     cpus_awake: bool = False  # idle CPUs polled instead of halting while the loop ran (control.keep_cpus_awake)
     flight_log: str | None = None  # where the tick records went
     flight_picture: str | None = None  # the plans and flown paths drawn after the run (None: nothing flew)
-    identified: dict[str, float | str] | None = None  # the drone's identified response at the end (None: never flew)
+    identified: dict[str, float | str | None] | None = None  # the drone's response and drift (None: never flew)
     report: str | None = None  # the post-flight HTML report (controller/report/run_report.py)
     frame_age_p99_ms: float | None = None  # the hand frame each tick acted on, capture to command
     flown: FlownPath | None = None  # every tick tracked against a plan (None: no plan was tracked)
@@ -156,6 +157,12 @@ class RunSummary:
         }
 
 
+def identified_json(model: PlantModel, drift_std_mps: float | None) -> dict[str, float | str | None]:
+    """``identified`` in the flight log and the summaries: the drone's response (``PlantModel.as_json``) and,
+    added, ``drift_std_mps``: the drift's std the estimate believes (the one filter's own; learnt: the posterior mean)."""
+    return {**model.as_json(), "drift_std_mps": drift_std_mps}
+
+
 def tick_record(
     out: TickOutput, index: int, telemetry: Telemetry | None, truth: Any = None, skipped: int = 0
 ) -> dict[str, Any]:
@@ -197,7 +204,7 @@ def tick_record(
         "estimate_m": None if out.estimate_m is None else [float(x) for x in out.estimate_m],
         "reference_m": None if out.reference_m is None else [float(x) for x in out.reference_m],
         "truth_m": None if truth is None else [float(x) for x in truth],
-        "identified": None if out.identified is None else out.identified.as_json(),
+        "identified": None if out.identified is None else identified_json(out.identified, out.drift_std_mps),
         "safety": {"level": out.verdict.level.name.lower(), "reasons": list(out.verdict.reasons)},
         "transitions": [
             {"event": t.event, "from": t.source, "to": t.target, "cause": t.cause} for t in out.transitions
@@ -430,7 +437,9 @@ def run_daemon(
                 if summary.exit_reason == TAKEOFF_REFUSED and refusal and refusal.result is BackendResult.LOW_BATTERY:
                     summary.exit_reason = TAKEOFF_REFUSED_BATTERY_LOW
                 identified = controller.identified
-                summary.identified = None if identified is None else identified.as_json()
+                summary.identified = (
+                    None if identified is None else identified_json(identified, controller.drift_std_mps)
+                )
                 if summary.exit_reason == "failsafe":
                     summary.exit_code = EXIT_FAILSAFE
                 elif summary.exit_reason == "emergency" or summary.exit_reason.startswith(TAKEOFF_REFUSED):

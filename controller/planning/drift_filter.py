@@ -35,39 +35,33 @@ TIME_TOLERANCE_S = 1e-9
 Reading = tuple[float, Sequence[float], Sequence[float], Sequence[float], str]  # time, modelled, report, noise, rule
 
 
-class DriftFilter:
-    """Posterior of the horizontal drift and of its integral, from the reports' cells.
+class DriftEstimate:
+    """What the estimator reads of a drift posterior, and how it hands it reports (``DriftFilter``, one prior;
+    ``drift_mixture.DriftMixture``, a prior over the drift's size). ``published`` is what the estimator adds
+    to the model, one tuple replaced whole (so a tick never reads half an update): (time, offset right,
+    offset forward, drift right, drift forward); ``offset_m(t_s)`` and ``drift_mps`` read it.
+    ``believed_std_mps``: the drift's std the estimate believes now (rounded to 0.01 mm/s: the flight log's
+    ``identified.drift_std_mps``). ``fault`` says why reading stopped. A subclass gives ``advance``, ``update``
+    and ``restarted``."""
 
-    ``advance(t_s)`` carries it to ``t_s`` (the drift's own motion); ``update(modelled, reported,
-    noise, rule)`` folds in one report per axis (``modelled``: the velocity the commands should produce,
-    ``noise``: the std of report and model error before the rounding, ``rule``: how the report was rounded,
-    quantised.RULES); ``read(reports)`` does both for
-    each report of a batch, and runs off the tick (the identifier's worker on the real clock: numpy on 81
-    points is too many calls for it). ``published`` is what the estimator adds to the model, one tuple
-    replaced whole (so a tick never reads half an update): (time, offset right, offset forward, drift
-    right, drift forward); ``offset_m(t_s)`` and ``drift_mps`` read it. ``fault`` says why reading stopped.
-    """
+    published: tuple[float, float, float, float, float]
+    believed_std_mps: float
+    fault: str
 
-    def __init__(self, t_s: float, drift_std_mps: float, drift_time_constant_s: float) -> None:
-        self._std_mps = drift_std_mps
-        self._time_constant_s = drift_time_constant_s
-        middle = GRID_POINTS // 2
-        step = GRID_SPAN_STD * max(drift_std_mps, 1e-6) / middle
-        self._grid_mps = step * (np.arange(GRID_POINTS, dtype=np.float64) - middle)  # -span .. span
-        # It starts where the drone stands on the floor, before its takeoff: no drift yet (it grows in flight).
-        self._p = np.zeros((AXES, GRID_POINTS))  # (axes, grid): the drift's distribution
-        self._p[:, middle] = 1.0
-        self._o = np.zeros((AXES, GRID_POINTS))  # the mean offset given each drift
-        self._t_s = t_s
-        self._kernel_dt_s = math.nan
-        self._kernel = self._o  # (made by the first step: see _transition)
-        self.published: tuple[float, float, float, float, float] = (t_s, 0.0, 0.0, 0.0, 0.0)
-        self.fault = ""
+    def advance(self, t_s: float) -> None:
+        raise NotImplementedError
 
-    def restarted(self, t_s: float) -> DriftFilter:
-        """A new filter of the same prior from ``t_s``, as at the start (the reports read before forgotten); a new
-        object, so a batch still being read on the worker goes to the old filter, not to it."""
-        return DriftFilter(t_s, self._std_mps, self._time_constant_s)
+    def update(
+        self,
+        modelled_mps: Sequence[float],
+        reported_mps: Sequence[float],
+        noise_mps: Sequence[float],
+        rule: str = RULES[0],
+    ) -> float:
+        raise NotImplementedError
+
+    def restarted(self, t_s: float) -> DriftEstimate:
+        raise NotImplementedError
 
     @property
     def drift_mps(self) -> tuple[float, float]:
@@ -97,6 +91,40 @@ class DriftFilter:
         except Exception as exc:  # nothing on the worker may reach the loop; the estimate stays as it was
             self.published = before  # (a batch half read is not published; nothing is read after a fault)
             self.fault = f"{type(exc).__name__}: {exc}"
+
+
+class DriftFilter(DriftEstimate):
+    """Posterior of the horizontal drift and of its integral, from the reports' cells, under one prior.
+
+    ``advance(t_s)`` carries it to ``t_s`` (the drift's own motion); ``update(modelled, reported,
+    noise, rule)`` folds in one report per axis (``modelled``: the velocity the commands should produce,
+    ``noise``: the std of report and model error before the rounding, ``rule``: how the report was rounded,
+    quantised.RULES) and returns how likely the prior made that report (its log evidence: what
+    ``drift_mixture`` weighs priors by); ``read(reports)`` does both for each report of a batch, and runs off
+    the tick (the identifier's worker on the real clock: numpy on 81 points is too many calls for it).
+    """
+
+    def __init__(self, t_s: float, drift_std_mps: float, drift_time_constant_s: float) -> None:
+        self._std_mps = drift_std_mps
+        self._time_constant_s = drift_time_constant_s
+        middle = GRID_POINTS // 2
+        step = GRID_SPAN_STD * max(drift_std_mps, 1e-6) / middle
+        self._grid_mps = step * (np.arange(GRID_POINTS, dtype=np.float64) - middle)  # -span .. span
+        # It starts where the drone stands on the floor, before its takeoff: no drift yet (it grows in flight).
+        self._p = np.zeros((AXES, GRID_POINTS))  # (axes, grid): the drift's distribution
+        self._p[:, middle] = 1.0
+        self._o = np.zeros((AXES, GRID_POINTS))  # the mean offset given each drift
+        self._t_s = t_s
+        self._kernel_dt_s = math.nan
+        self._kernel = self._o  # (made by the first step: see _transition)
+        self.published: tuple[float, float, float, float, float] = (t_s, 0.0, 0.0, 0.0, 0.0)
+        self.believed_std_mps = round(drift_std_mps, 5)  # (one prior: its own std, whatever the reports say)
+        self.fault = ""
+
+    def restarted(self, t_s: float) -> DriftFilter:
+        """A new filter of the same prior from ``t_s``, as at the start (the reports read before forgotten); a new
+        object, so a batch still being read on the worker goes to the old filter, not to it."""
+        return DriftFilter(t_s, self._std_mps, self._time_constant_s)
 
     def std_mps(self) -> tuple[float, float]:
         """The posterior std of the drift, per horizontal axis (how much the reports have said)."""
@@ -130,20 +158,24 @@ class DriftFilter:
         reported_mps: Sequence[float],
         noise_mps: Sequence[float],
         rule: str = RULES[0],
-    ) -> None:
-        """One report per horizontal axis; an axis whose ``noise_mps`` is not finite is left as it is."""
+    ) -> float:
+        """One report per horizontal axis; an axis whose ``noise_mps`` is not finite is left as it is. Returns
+        the log of the report's probability before it was read (the normalising mass, over the axes read)."""
         used = [axis for axis in range(AXES) if math.isfinite(noise_mps[axis]) and noise_mps[axis] > 0.0]
         if not used:
-            return
+            return 0.0
         noise = np.array([noise_mps[axis] for axis in used])[:, None]
         mean = np.array([modelled_mps[axis] for axis in used])[:, None] + self._grid_mps[None, :]
         reported = np.array([reported_mps[axis] for axis in used])[:, None]
         cell_lower, cell_upper = cell_ends(reported, rule)
         upper, lower = (cell_upper - mean) / noise, (cell_lower - mean) / noise
         log_likelihood = log_cell_mass(upper, lower)
-        weights = self._p[used] * np.exp(log_likelihood - log_likelihood.max(axis=1, keepdims=True))
-        self._p[used] = weights / weights.sum(axis=1, keepdims=True)
+        most = log_likelihood.max(axis=1, keepdims=True)
+        weights = self._p[used] * np.exp(log_likelihood - most)
+        mass = weights.sum(axis=1, keepdims=True)
+        self._p[used] = weights / mass
         self._publish()
+        return float(np.sum(np.log(mass) + most))
 
     def _transition(self, dt_s: float) -> FloatArray:
         """P(drift moves from grid point i to j in ``dt_s``), columns summing to 1 (cached by step)."""

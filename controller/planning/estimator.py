@@ -5,8 +5,9 @@ velocities (dead reckoning) would integrate every 0.1 m/s quantum of rounding in
 ``PositionEstimator`` uses what the controller knows as well, the commands it sent: the drone's velocity
 is modelled as ``gain * lag(command sent delay ago)`` (a first-order lag; gain, time constant and delay
 identified in flight by ``identifier.PlantIdentifier``), and the reported velocities tell the slow drift
-beside it (``drift_filter.DriftFilter``: each report's cell as the likelihood it is). The model carries
-the motion, so the rounding is not integrated sample by sample.
+beside it (``drift_filter.DriftFilter``: each report's cell as the likelihood it is; its size learnt too where
+the profile names sizes, ``drift_mixture``). The model carries the motion, so the rounding is not integrated
+sample by sample.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from collections import deque
 import numpy as np
 
 from controller.messages import FloatArray, Telemetry, Vector3, as_vector3
-from controller.planning.drift_filter import DriftFilter
+from controller.planning.drift_filter import DriftEstimate
+from controller.planning.drift_mixture import flight_drift
 from controller.planning.identifier import DELAY_RANGE_S, TIME_TOLERANCE_S, PlantIdentifier, PlantModel
 from controller.planning.quantised import VELOCITY_STEP_MPS, beyond_cells, report_cells
 from controller.profile import ControlProfile, Profile
@@ -73,7 +75,7 @@ class PositionEstimator:
         t_s: float,
         identifier: PlantIdentifier,
         *,
-        drift: DriftFilter | None = None,
+        drift: DriftEstimate | None = None,
         height_weight: float = 0.3,
     ) -> None:
         self.identifier = identifier
@@ -93,10 +95,7 @@ class PositionEstimator:
         self._sign_integral_m: list[Vector3] = [_ZERO]
         self._sign_lag: list[Vector3] = [_ZERO]
         self._cache: dict[float, tuple[Vector3, Vector3]] = {}
-        if drift is None:
-            defaults = ControlProfile()
-            drift = DriftFilter(t_s, defaults.drift_std_mps, defaults.drift_time_constant_s)
-        self.drift = drift
+        self.drift = drift or profile_drift(ControlProfile(), t_s)
         self._pushed_m: Vector3 = _ZERO  # where the reports carried the estimate (a drone far from its model)
         self._z_m = float(start_m[2])
         self._last_displacement_m: Vector3 = _ZERO  # the model's displacement when the estimate last moved
@@ -422,6 +421,16 @@ def flight_estimator(
     profile: Profile, start_m: FloatArray, t_s: float, identifier: PlantIdentifier | None = None
 ) -> PositionEstimator:
     """The estimator a flight starts with; ``identifier`` carries what is known of the drone (default: the prior)."""
-    control = profile.control
-    drift = DriftFilter(t_s, control.drift_std_mps, control.drift_time_constant_s)
+    drift = profile_drift(profile.control, t_s)
     return PositionEstimator(start_m, t_s, identifier or PlantIdentifier(prior_model(profile)), drift=drift)
+
+
+def profile_drift(control: ControlProfile, t_s: float) -> DriftEstimate:
+    """The drift estimate the profile's ``control.drift_*`` describe, from ``t_s``."""
+    return flight_drift(
+        t_s,
+        control.drift_std_mps,
+        control.drift_time_constant_s,
+        control.drift_std_sizes_mps,
+        control.drift_time_constant_factors,
+    )

@@ -14,7 +14,7 @@ from controller.clock import FakeClock
 from controller.flight.daemon import run_daemon
 from controller.flight.fly import NoHandFeed
 from controller.messages import FlightPhase, Telemetry
-from controller.planning.drift_filter import DriftFilter
+from controller.planning.drift_filter import DriftEstimate, DriftFilter
 from controller.planning.estimator import PositionEstimator
 from controller.planning.identifier import PlantIdentifier, PlantModel
 from controller.planning.planner import make_plan
@@ -233,9 +233,9 @@ def test_that_with_the_plant_known_every_report_is_read_against_the_drone_s_true
 
     monkeypatch.setattr(TelloPhysics, "state_fields", sampled)
     reads: list[tuple[float, tuple[float, float]]] = []
-    read = DriftFilter.read
+    read = DriftEstimate.read
     monkeypatch.setattr(
-        DriftFilter, "read", lambda self, batch: (reads.extend((r[0], r[1]) for r in batch), read(self, batch))
+        DriftEstimate, "read", lambda self, batch: (reads.extend((r[0], r[1]) for r in batch), read(self, batch))
     )
     clock = FakeClock()
     summary = run_daemon(

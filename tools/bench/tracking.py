@@ -8,6 +8,9 @@
     uv run python tools/bench/tracking.py --only family --speed-report-rounding toward_zero   # truncating reports
     uv run python tools/bench/tracking.py --only family --deadband-mps 0.04   # a Tello with an rc deadband
     uv run python tools/bench/tracking.py --only mismatch  # drifts unlike the filter's prior, filter on and off
+    uv run python tools/bench/tracking.py --only drift --estimate-drift-std-mps 0.001 \
+        --estimate-drift-sizes-mps 0.00025,0.0005,0.001,0.002,0.004,0.008 --estimate-drift-time-factors 0.3,1,3
+                                                           # the drift's size learnt in flight (docs/planning.md)
     uv run python tools/bench/tracking.py --only synth     # scripted synthetic-hand runs, 48 runs
     uv run python tools/bench/tracking.py --quick          # one plan per part, fewer seeds: while developing
 
@@ -28,8 +31,8 @@
    ``--deadband-mps`` gives the simulator an rc deadband (``backend.sim.deadband_mps``: each velocity channel
    flies its first cm/s as nothing) in the family and the drift part alike; the drift part's rmse goals then
    do not judge either.
-2b. mismatch: the drift part over drifts the filter's prior (``control.drift_std_mps`` 2 mm/s,
-   ``control.drift_time_constant_s`` 10 s) does not describe: drift std {1, 2, 4, 6} mm/s x correlation
+2b. mismatch: the drift part over drifts unlike the simulator's default (the estimate's prior, ``control.drift_*``,
+   was one filter of 2 mm/s and 10 s until it learnt the drift's size, drift_mixture.py): drift std {1, 2, 4, 6} mm/s x correlation
    time {3, 10, 30} s, and a steady bias of 2 and 4 mm/s, seeds 1..N (default 4), each flown with the drift
    estimate (filter and wobble) and without it (``control.drift_std_mps`` 0, ``control.excitation_max_mps``
    0): mean / worst rmse and flights above 4 cm of both, and what the estimate buys (off minus on). Judged:
@@ -184,6 +187,21 @@ def _fly_all(flights: list[tuple[FlightPlan, Profile, int]], jobs: int, label: s
         return [f.result() for f in with_progress(futures, len(futures), label)]
 
 
+def _prior_text(profile: Profile) -> str:
+    """What the drift estimate assumes before a flight (``control.drift_*``, drift_mixture.flight_drift)."""
+    control = profile.control
+    sizes, times = control.drift_std_sizes_mps, control.drift_time_constant_factors
+    if control.drift_std_mps <= 0.0:
+        return "no drift estimate"
+    if len(sizes) == len(times) == 1:
+        return f"the drift filter's prior {sizes[0]} m/s, {times[0] * control.drift_time_constant_s:g} s"
+    return (
+        f"the drift estimate's prior: std among {', '.join(f'{1000 * s:g}' for s in sizes)} mm/s (exponential, mean "
+        f"{1000 * control.drift_std_mps:g} mm/s) x correlation time among "
+        f"{', '.join(f'{f * control.drift_time_constant_s:g}' for f in times)} s"
+    )
+
+
 def _drift_text(sim: SimProfile) -> str:
     bias = f", steady bias {sim.drift_bias_mps} m/s" if sim.drift_bias_mps else ""
     deadband = f", rc deadband {sim.deadband_mps:g} m/s" if sim.deadband_mps else ""
@@ -201,8 +219,7 @@ def bench_drift(found: dict[str, FlightPlan], profile: Profile, seeds: list[int]
     print(f"\n{'Default' if judged else 'Drift-set'} simulator: gain {sim.velocity_gain}, time constant "
           f"{sim.velocity_time_constant_s} s, delay {sim.command_delay_s} s, {_drift_text(sim)}, speed reports "
           f"{sim.speed_report_rounding}; seeds "
-          f"{seeds[0]}-{seeds[-1]}; the filter's prior {profile.control.drift_std_mps} m/s, "
-          f"{profile.control.drift_time_constant_s:g} s.\n")  # fmt: skip
+          f"{seeds[0]}-{seeds[-1]}; {_prior_text(profile)}.\n")  # fmt: skip
     flights = list(itertools.product(found, seeds))
     scores = _fly_all([(found[name], profile, seed) for name, seed in flights], jobs, "drift")
     by_flight = dict(zip(flights, scores, strict=True))
@@ -258,11 +275,10 @@ def _cell_text(values_m: list[float]) -> str:
 
 
 def bench_mismatch(found: dict[str, FlightPlan], profile: Profile, seeds: list[int], jobs: int, judge: Judge) -> None:
-    """Drifts unlike the filter's prior, flown with the drift estimate and without it, flight for flight."""
-    control = profile.control
+    """Drifts unlike the simulator's default, flown with the drift estimate and without it, flight for flight."""
     estimates = {"on": profile, "off": _without_drift_estimate(profile)}
     cells = _mismatch_cells()
-    print(f"\nDrift mismatch: the filter's prior {control.drift_std_mps} m/s, {control.drift_time_constant_s:g} s; "
+    print(f"\nDrift mismatch: {_prior_text(profile)}; "
           f"the simulator's drift per row; {len(found)} paths x seeds {seeds[0]}-{seeds[-1]} per cell, each flown "
           "with the drift estimate (filter and wobble) and without it (control.drift_std_mps 0, "
           "control.excitation_max_mps 0).\n")  # fmt: skip
@@ -361,6 +377,16 @@ def _spread_cm(values_m: list[float]) -> str:
     return " / ".join(f"{100 * v:.2f}" for v in (min(values_m), statistics.median(values_m), max(values_m)))
 
 
+def _floats(text: str) -> tuple[float, ...]:
+    """A comma-separated list of numbers (empty: none), for argparse."""
+    try:
+        return tuple(float(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a comma-separated list of numbers (e.g. 0.001,0.002)"
+        ) from None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", choices=("family", "drift", "mismatch", "synth"), default=None)
@@ -383,21 +409,41 @@ def main() -> None:
                              "(backend.sim.speed_report_rounding)")  # fmt: skip
     parser.add_argument("--deadband-mps", type=float, default=default_sim.deadband_mps,
                         help="the simulator's rc deadband, m/s, family and drift parts (backend.sim.deadband_mps)")  # fmt: skip
+    default_control = Profile().control
+    parser.add_argument("--estimate-drift-std-mps", type=float, default=default_control.drift_std_mps,
+                        help="the drift estimate's std, m/s, or with sizes their prior mean (control.drift_std_mps)")  # fmt: skip
+    parser.add_argument("--estimate-drift-sizes-mps", type=_floats, default=default_control.drift_std_sizes_mps,
+                        help="the drift stds the estimate weighs in flight, m/s, comma-separated "
+                             "(control.drift_std_sizes_mps; empty: the std alone)")  # fmt: skip
+    parser.add_argument("--estimate-drift-time-factors", type=_floats,
+                        default=default_control.drift_time_constant_factors,
+                        help="x control.drift_time_constant_s: the correlation times it weighs, comma-separated "
+                             "(control.drift_time_constant_factors)")  # fmt: skip
     add_goal_arguments(parser)
     args = parser.parse_args()
     for flag, value in (("--seeds", args.seeds), ("--jobs", args.jobs)):
         if value is not None and value < 1:
             parser.error(f"{flag}: {value} is not a count; give 1 or more (see --help)")
     judge = Judge("tracking", args.goal)
+    try:  # the drift estimate, as control.drift_* would set it
+        estimating = _with_control(Profile(), drift_std_mps=args.estimate_drift_std_mps,
+                                   drift_std_sizes_mps=args.estimate_drift_sizes_mps,
+                                   drift_time_constant_factors=args.estimate_drift_time_factors)  # fmt: skip
+        estimating = Profile.model_validate(estimating.model_dump())
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        flag = {"drift_std_mps": "--estimate-drift-std-mps", "drift_std_sizes_mps": "--estimate-drift-sizes-mps",
+                "drift_time_constant_factors": "--estimate-drift-time-factors"}.get(str(first["loc"][1]) if len(first["loc"]) > 1 else "", "the drift estimate")  # fmt: skip
+        parser.error(f"{flag}: {first['msg']} (see --help)")
     try:
-        drifted = _with_sim(Profile(), drift_mps=args.drift_mps, drift_time_constant_s=args.drift_time_constant_s,
+        drifted = _with_sim(estimating, drift_mps=args.drift_mps, drift_time_constant_s=args.drift_time_constant_s,
                             drift_bias_mps=args.drift_bias_mps, deadband_mps=args.deadband_mps,
                             speed_report_rounding=args.speed_report_rounding)  # fmt: skip
         drifted = Profile.model_validate(drifted.model_dump())  # the flags checked as the profile checks them
     except ValidationError as exc:
         first = exc.errors()[0]
         parser.error(f"--{str(first['loc'][-1]).replace('_', '-')}: {first['msg']} (see --help)")
-    profile = _with_sim(Profile(), speed_report_rounding=args.speed_report_rounding)
+    profile = _with_sim(estimating, speed_report_rounding=args.speed_report_rounding)
     if args.only in (None, "family"):
         names = FAMILY_PLANS[:1] if args.quick else FAMILY_PLANS
         family = _with_sim(profile, deadband_mps=drifted.backend.sim.deadband_mps)
