@@ -20,11 +20,12 @@ from controller.gestures.geometry import (
     RING,
     finger_extension,
     image_points_px,
+    palm_width,
     read_fingers,
     thumb_3d,
     thumb_crossed,
 )
-from controller.gestures.poses import classify_hand, judged_fingers, pose_scores
+from controller.gestures.poses import MIN_PALM_FRACTION, classify_hand, judged_fingers, pose_scores
 from controller.gestures.synthetic_views import turned_view
 from controller.messages import FloatArray, HandObservation, Pose, frozen_array
 from controller.perception.landmarker import Landmarker
@@ -257,6 +258,38 @@ def test_that_real_open_palms_and_v_signs_seen_exactly_edge_on_are_no_ok(
         for roll_deg in (-30.0, 0.0, 30.0):
             named += _poses(webcam_worlds[5] + webcam_worlds[2], pitch_deg, roll_deg, EDGE_ON_YAWS_DEG)
     assert named["ok"] == 0, named
+
+
+def _edge_on(world: FloatArray, side_deg: float, pitch_deg: float, mirrored: bool) -> HandObservation:
+    """The hand pitched, then turned about the vertical axis to where the image draws its palm narrowest (+-90 +- 30 degrees)."""
+    views = (_seen(world, side_deg + offset, pitch_deg, 0.0, mirrored) for offset in np.arange(-30.0, 30.5, 0.5))
+    return min(views, key=lambda seen: palm_width(image_points_px(seen, WIDTH_PX, HEIGHT_PX)))
+
+
+def _palm_unseen(view: HandObservation) -> bool:
+    """Whether the image draws the palm narrower than ``MIN_PALM_FRACTION`` of the hand (the recogniser's edge-on guard)."""
+    image_px = image_points_px(view, WIDTH_PX, HEIGHT_PX)
+    return palm_width(image_px) < MIN_PALM_FRACTION * float(np.ptp(image_px, axis=0).max())
+
+
+def test_that_a_real_open_palm_seen_exactly_edge_on_is_read_from_3d(webcam_worlds: dict[int, list[FloatArray]]) -> None:
+    # Turned until its palm's width all but vanishes (MIN_PALM_FRACTION), the image cannot read the fingers
+    # and the recogniser said none. In 3-D the four fingers stay straight and reach out as a palm's; the V
+    # signs (two fingers curled) stay no open palm.
+    named: dict[int, Counter[str]] = {}
+    for n in (5, 2):
+        views = [
+            _edge_on(world, side, pitch, mirrored)
+            for world in webcam_worlds[n]
+            for side in (-90.0, 90.0)
+            for pitch in (-30.0, 0.0, 30.0)
+            for mirrored in (False, True)
+        ]
+        views = [view for view in views if _palm_unseen(view)]  # some palms keep a width, turned about one axis
+        named[n] = Counter(classify_hand(view, WIDTH_PX, HEIGHT_PX).pose.value for view in views)
+    # 20 palm and 18 V views meet the guard: 8 palms named (none before; the others' 3-D fingers fall short), no V.
+    assert named[5]["open_palm"] >= 8, named
+    assert named[2]["open_palm"] == 0, named
 
 
 def test_that_real_open_palms_turned_any_way_are_no_ok(webcam_worlds: dict[int, list[FloatArray]]) -> None:
