@@ -356,7 +356,7 @@ class SafetyProfile(Section):
     # flying a plan (its identification hop included) with a drone model whose velocity gain (flown/commanded
     # speed, identified in flight) is under this ... (a heavy payload, a failing motor; docs/failsafe.md); 0: off
     min_velocity_gain: Annotated[float, Field(ge=0, le=2)] = 0.4
-    min_velocity_gain_hold_s: NonNegative = 1.0  # ... for this long: land, s (an early fit may read a drone low)
+    min_velocity_gain_hold_s: NonNegative = 2.5  # ... for this long: land, s (early fits read a drone low)
 
     @model_validator(mode="after")
     def _thresholds_ordered(self) -> SafetyProfile:

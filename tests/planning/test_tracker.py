@@ -20,7 +20,7 @@ from controller.flight.flight_score import FlightScore, FlownPath
 from controller.flight.fly import NoHandFeed
 from controller.messages import FlightPhase, FlightPlan, Telemetry
 from controller.planning.estimator import flight_estimator
-from controller.planning.identifier import PlantModel, identification_hop
+from controller.planning.identifier import PlantModel
 from controller.planning.planner import make_plan
 from controller.planning.seed_paths import SEED_THESIS_FILES, load_seed_trajectory
 from controller.planning.tracker import ClosedLoopTracker, make_tracker
@@ -219,17 +219,15 @@ def test_that_the_geofence_lookahead_never_trips_on_a_planned_flight(name: str) 
 def test_that_a_drone_weak_from_takeoff_is_landed_with_its_identified_gain_and_the_key(rounding: str) -> None:
     """Gain 0.3 (a heavy payload, a failing motor): before, the identifier's bounds took it and the plan was flown
     to its end; now the drone model it identifies stays under ``safety.min_velocity_gain`` for the hold and the
-    flight lands (exit 3), the identified gain and the key in the reason: during the identification hop (1.9 s
-    into the plan, the hop 2.6 s) with reports rounded to the nearest, 0.4 s after it with truncated ones."""
+    flight lands (exit 3) early in the plan (3.4 s in, the hop 2.6 s), the identified gain and the key in the
+    reason."""
     sim = SimProfile(velocity_gain=0.3, drift_mps=0.0, speed_report_rounding=rounding)
     profile, clock, plan = Profile(), FakeClock(), shape_plan("star")
     summary = run_daemon(profile, NoHandFeed(), SimBackend(sim, clock, seed=1), clock, saved_plan=plan)
     assert summary.exit_code == EXIT_FAILSAFE and summary.landed, summary.exit_reason
     assert "responds weakly" in summary.failsafe_reason and "safety.min_velocity_gain" in summary.failsafe_reason
     assert "velocity gain 0.3" in summary.failsafe_reason
-    hop = identification_hop(plan.position_m[0], profile)
-    assert summary.score is not None and hop is not None
-    assert summary.score.duration_s < hop.duration_s + (0.0 if rounding == "nearest" else 0.6)
+    assert summary.score is not None and summary.score.duration_s < plan.duration_s / 3
 
 
 def test_that_the_weakest_drone_the_tracker_is_measured_on_is_not_landed_for_its_gain() -> None:
