@@ -186,11 +186,7 @@ class _Tick:
     reading: GestureReading
     verdict: SafetyVerdict
     source_finished: bool
-
-    @property
-    def started(self) -> Command | None:
-        """The command that begins this tick, if any."""
-        return self.reading.command if self.reading.command_started else None
+    started: Command | None  # the command that begins this tick, if any (read once: every state's work asks)
 
 
 StateWork = Callable[[_Tick], DroneCommand]
@@ -443,7 +439,8 @@ class FlightController:
             event = "discard_capture" if top.guard is Guard.HAND_LOST and m.traits.capturing else "cancel"
             m.fire(event, top.reason)
             return self._holding()
-        return self._work[state](_Tick(now_s, hand, telemetry, reading, verdict, source_finished))
+        started = reading.command if reading.command_started else None
+        return self._work[state](_Tick(now_s, hand, telemetry, reading, verdict, source_finished, started))
 
     def _trips_landing(self, top: Finding) -> bool:
         """A failed command trips a landing under way into the failsafe too (its land may not have gone out)."""

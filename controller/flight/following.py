@@ -153,12 +153,13 @@ class FollowingGuard:
             return ""
         flying_a_plan = reference_m is not None and telemetry.phase is FlightPhase.FLYING
         measured = telemetry.velocity_mps  # plain floats already
-        self._note_arrival(telemetry.t_s)
-        off_response = self._off_response(
-            telemetry.t_s, measured, response if flying_a_plan else None, response_lead_max_s
-        )
-        if off_response:
-            return off_response
+        if self._arrival_s is None or telemetry.t_s > self._arrival_s:  # a state packet not seen before
+            self._note_arrival(telemetry.t_s)
+        response = response if flying_a_plan else None
+        if response is None or telemetry.t_s != self._judged_s:  # (a report already judged is no new evidence)
+            off_response = self._off_response(telemetry.t_s, measured, response, response_lead_max_s)
+            if off_response:
+                return off_response
         if estimate_m is not None and reference_m is not None:
             error_m = math.dist(estimate_m, reference_m)
             if error_m > s.following_error_max_m:
@@ -176,8 +177,12 @@ class FollowingGuard:
             self._wrong_sign_reason = None
             return ""
         commanded = commanded_mps
-        commanded_speed, measured_speed = math.hypot(*commanded), math.hypot(*measured)
-        if commanded_speed >= s.following_min_command_mps and measured_speed < s.following_min_measured_mps:
+        # The measured speed first: a drone seen moving is not still, whatever it was told (no commanded speed then).
+        measured_speed = math.hypot(*measured)
+        if (
+            measured_speed < s.following_min_measured_mps
+            and (commanded_speed := math.hypot(*commanded)) >= s.following_min_command_mps
+        ):
             self._still_since_s = self._still_since_s if self._still_since_s is not None else now_s
             if now_s - self._still_since_s >= s.following_hold_s:
                 return (
@@ -189,11 +194,9 @@ class FollowingGuard:
         return self._wrong_sign(now_s, telemetry, commanded, measured)
 
     def _note_arrival(self, t_s: float) -> None:
-        """Each new state packet: its gap after the one before, and how late a gap longer than usual made it."""
-        last_s = self._arrival_s
-        if last_s is not None and t_s <= last_s:
-            return  # the same packet again
-        self._arrival_s = t_s
+        """Each new state packet (the caller skips one seen before, on every tick that re-reads it): its gap after
+        the one before, and how late a gap longer than usual made it."""
+        last_s, self._arrival_s = self._arrival_s, t_s
         if last_s is None:
             return
         gap_s = t_s - last_s
@@ -218,9 +221,7 @@ class FollowingGuard:
         if response is None:
             self._off_response_since_s = self._judged_s = self._nearest_response = None
             return ""
-        if t_s == self._judged_s:
-            return ""  # the same report again: no new evidence either way
-        self._judged_s = t_s
+        self._judged_s = t_s  # (the caller skips the same report again: no new evidence either way)
         link_late_s = max(late for _, late in self._late) if self._late else 0.0
         late_s = lead_max_s if lead_max_s > link_late_s else link_late_s
         low, high = _span(response, t_s, late_s)
@@ -304,6 +305,8 @@ class FollowingGuard:
                 continue  # not really commanded: nothing to judge on this axis
             if m_ms < min_measured_ms:
                 continue  # not measured moving: nothing to judge either
+            if cm > 0.0:
+                continue  # measured with the command: a positive correlation, never at or under the bound (<= 0)
             correlation = (cm / count) / math.sqrt(c_ms * m_ms)
             if correlation <= s.following_anticorrelation:
                 reason = (

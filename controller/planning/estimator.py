@@ -121,18 +121,21 @@ class PositionEstimator:
             first = bisect.bisect_left(self._sent_s, oldest_flown_s)
             first = 1 if first < 1 else first
             # Command i - 1's lag carried to sent_s[i], written out along the chain (each start's lag is the last one's
-            # carried on).
+            # carried on): the commands' lag and their signs' in one pass, one decay for both (as ``propagate``).
             sent_s, tau_s = self._sent_s, model.time_constant_s
-            for sent_mps, lag_mps in ((self._sent_mps, self._lag_mps), (self._sent_sign, self._sign_lag)):
-                lx, ly, lz = lag_mps[first - 1]
-                last_gap_s = decay = math.nan
-                for i in range(first, len(sent_s)):
-                    cx, cy, cz = sent_mps[i - 1]
-                    gap_s = sent_s[i] - sent_s[i - 1]
-                    if gap_s != last_gap_s:  # commands a tick apart mostly are exactly as far apart: the same decay
-                        last_gap_s, decay = gap_s, math.exp(-gap_s / tau_s)
-                    lx, ly, lz = cx + (lx - cx) * decay, cy + (ly - cy) * decay, cz + (lz - cz) * decay
-                    lag_mps[i] = (lx, ly, lz)
+            sent_mps, lag_mps, sent_sign, sign_lag = self._sent_mps, self._lag_mps, self._sent_sign, self._sign_lag
+            (lx, ly, lz), (sx, sy, sz) = lag_mps[first - 1], sign_lag[first - 1]
+            last_gap_s = decay = math.nan
+            for i in range(first, len(sent_s)):
+                gap_s = sent_s[i] - sent_s[i - 1]
+                if gap_s != last_gap_s:  # commands a tick apart mostly are exactly as far apart: the same decay
+                    last_gap_s, decay = gap_s, math.exp(-gap_s / tau_s)
+                cx, cy, cz = sent_mps[i - 1]
+                lx, ly, lz = cx + (lx - cx) * decay, cy + (ly - cy) * decay, cz + (lz - cz) * decay
+                lag_mps[i] = (lx, ly, lz)
+                cx, cy, cz = sent_sign[i - 1]
+                sx, sy, sz = cx + (sx - cx) * decay, cy + (sy - cy) * decay, cz + (sz - cz) * decay
+                sign_lag[i] = (sx, sy, sz)
         if model.speed_report_rounding != was.speed_report_rounding:
             # The reports read so far were read by the other rule: the drift they taught is theirs, not the drone's.
             self.drift = self.drift.restarted(self._t_s)

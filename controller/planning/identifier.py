@@ -299,7 +299,9 @@ class PlantIdentifier:
         self._last_learnt_s: float | None = None
         self._tilt_seen = False
         self._last_model_s: float | None = None
-        self._reached = False  # the flown model has reached the identified one once (refining from then on)
+        # The flown model has reached the identified one (until then, residuals are model error); it is refined from
+        # then on, at ``REFINE_RATE`` of the first rates. A plain attribute, like ``identified``: the tick reads it.
+        self.settled = False
         # the raw best fit (None until the data carry enough excitation): a plain attribute, read on the tick for free
         self.identified: PlantModel | None = None
         self.reports_used = 0
@@ -312,12 +314,6 @@ class PlantIdentifier:
     def worker(self) -> Worker | None:
         """Where the fit runs (None: at once, on the caller's thread); the estimator's drift filter reads there too."""
         return self._worker
-
-    @property
-    def settled(self) -> bool:
-        """The flown model has reached the identified one (until then, residuals are model error); it is
-        refined from then on, at ``REFINE_RATE`` of the first rates."""
-        return self._reached
 
     @property
     def at_target(self) -> bool:
@@ -356,7 +352,7 @@ class PlantIdentifier:
         is the model's error, not the drone's, and is learnt (it is what corrects the model). Call before the
         next ``command`` (the controller does, in the tick that queued the report); a report already handed to
         the fit is learnt."""
-        if not self._reached:
+        if not self.settled:
             return  # until the model has reached the identified one, its residuals are its own error: learnt
         inbox = self._inbox
         for index in range(len(inbox) - 1, -1, -1):
@@ -560,8 +556,8 @@ class PlantIdentifier:
         if target.speed_report_rounding != current.speed_report_rounding or (target.deadband_mps > 0.0) != (
             current.deadband_mps > 0.0
         ):  # the reports read anew, or a deadband found (the gain it hid is higher): the first rates to what they say
-            self._reached = False
-        scale = REFINE_RATE * dt_s if self._reached else dt_s
+            self.settled = False
+        scale = REFINE_RATE * dt_s if self.settled else dt_s
         self.model = PlantModel(
             velocity_gain=_toward(current.velocity_gain, target.velocity_gain, GAIN_RATE_PER_S * scale),
             time_constant_s=_toward(current.time_constant_s, target.time_constant_s, TIME_CONSTANT_RATE * scale),
@@ -570,7 +566,7 @@ class PlantIdentifier:
             # (not slowed once settled: a deadband is believed only once its evidence is in, often after that)
             deadband_mps=_toward(current.deadband_mps, target.deadband_mps, DEADBAND_RATE_MPS * dt_s),
         ).bounded()
-        self._reached = self._reached or self.model == target
+        self.settled = self.settled or self.model == target
 
 
 def identification_hop(start_m: FloatArray, profile: Profile) -> FlightPlan | None:

@@ -21,6 +21,7 @@ Open loop (``--controller open-loop``) is the seed's law: velocity = distance to
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -157,6 +158,8 @@ class ClosedLoopTracker:
             plan, aim = prepared.hopped, prepared.hopped_aim
         self._clock = _PlanClock(aim, control.settle_s)  # what it aims at: the plan and the wobble
         self._reference = _PlanClock(plan, control.settle_s)  # what it is judged against: the plan itself
+        # ``reference_m`` is the plan's own position, bound once (no wrapper's call: the tick reads it every tick)
+        self.reference_m: Callable[[float], Vector3] = self._reference.position
         self._end_s = self._clock.end_s
         self._plan = plan
         self._gain_per_s = control.position_gain_per_s
@@ -198,9 +201,6 @@ class ClosedLoopTracker:
         # ``_PlanClock.finished`` written out: the loop asks every tick, where calls are the cost
         start_s = self._clock.start_s
         return start_s is not None and t_s - start_s >= self._end_s
-
-    def reference_m(self, t_s: float) -> Vector3:
-        return self._reference.position(t_s)
 
 
 class OpenLoopTracker:

@@ -91,7 +91,7 @@ def _edge_flight(report_early: bool) -> PositionEstimator:
         t_s = 0.1 * k
         if k == 41:
             assert estimator.drift.drift_mps == (0.0, 0.0)  # nothing read: the drone is not identified
-            identifier._reached = True  # identified (the identifier's own tests cover how it gets there)
+            identifier.settled = True  # identified (the identifier's own tests cover how it gets there)
         estimator.propagate(t_s, (0.052, 0.0, 0.0))
         if report_early or k > 40:
             report = Telemetry(t_s=t_s, phase=FlightPhase.FLYING, velocity_mps=(0.1, 0.0, 0.0), height_m=0.8)
@@ -144,7 +144,7 @@ def test_that_the_filter_reads_on_the_identifier_s_worker_not_on_the_tick() -> N
     worker has read them, and a filter whose reading fails keeps its estimate and says why."""
     worker = _Queued()
     identifier = PlantIdentifier(PlantModel(1.0, 0.1, 0.0), worker)
-    identifier._reached = True  # identified (the identifier's own tests cover how it gets there)
+    identifier.settled = True  # identified (the identifier's own tests cover how it gets there)
     estimator = PositionEstimator(np.zeros(3), 0.0, identifier)
     for k in range(1, 41):  # 4 s at 0.052 m/s commanded, reported as the next cell up: a drift beyond the edge
         estimator.propagate(0.1 * k, (0.052, 0.0, 0.0))
