@@ -18,6 +18,13 @@ def _error(capsys: pytest.CaptureFixture[str]) -> str:
     return err
 
 
+def _circle_planned(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A circle's trajectory (traj.json) and its plan (plan.json) in ``tmp_path``, made by the CLI; its output read."""
+    save_trajectory(tmp_path / "traj.json", shape("circle"))
+    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json")]) == 0
+    capsys.readouterr()
+
+
 def test_that_plan_and_fly_refuse_outputs_they_cannot_write(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     save_trajectory(tmp_path / "traj.json", shape("circle"))
     blocker = tmp_path / "a-file"
@@ -33,9 +40,7 @@ def test_that_plan_and_fly_refuse_outputs_they_cannot_write(tmp_path: Path, caps
 
 
 def test_that_fly_names_a_backend_nobody_owns_once(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    save_trajectory(tmp_path / "traj.json", shape("circle"))
-    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json")]) == 0
-    capsys.readouterr()
+    _circle_planned(tmp_path, capsys)
     assert main(["fly", str(tmp_path / "plan.json"), "--backend", "drone"]) == 2
     err = _error(capsys)
     assert err.count("handpilot fly") == 1 and "sim" in err and "tello" in err
@@ -44,9 +49,7 @@ def test_that_fly_names_a_backend_nobody_owns_once(tmp_path: Path, capsys: pytes
 def test_that_a_cut_or_incomplete_plan_or_trajectory_says_how_to_make_a_good_one(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    save_trajectory(tmp_path / "traj.json", shape("circle"))
-    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json")]) == 0
-    capsys.readouterr()
+    _circle_planned(tmp_path, capsys)
     for name, command, how in (("traj.json", "plan", "handpilot trajectory"), ("plan.json", "fly", "handpilot plan")):
         text = (tmp_path / name).read_text(encoding="utf-8")
         cut = tmp_path / f"cut-{name}"
@@ -67,9 +70,7 @@ def test_that_a_cut_or_incomplete_plan_or_trajectory_says_how_to_make_a_good_one
 def test_that_plan_and_trajectory_files_of_another_version_are_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    save_trajectory(tmp_path / "traj.json", shape("circle"))
-    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json")]) == 0
-    capsys.readouterr()
+    _circle_planned(tmp_path, capsys)
     for name, command in (("traj.json", "plan"), ("plan.json", "fly")):
         data = json.loads((tmp_path / name).read_text(encoding="utf-8"))
         data["version"] = 99
@@ -92,9 +93,7 @@ def test_that_a_plan_longer_than_the_flight_time_is_refused_before_it_flies(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """From the ground nothing else checks it: the flight-time guard would land the drone halfway through."""
-    save_trajectory(tmp_path / "traj.json", shape("circle"))
-    assert main(["plan", str(tmp_path / "traj.json"), "--out", str(tmp_path / "plan.json")]) == 0
-    capsys.readouterr()
+    _circle_planned(tmp_path, capsys)
     short = tmp_path / "short.yaml"
     short.write_text("safety:\n  max_flight_time_s: 2.0\n")
     for argv in (
