@@ -43,6 +43,7 @@ from controller.messages import (
 from controller.planning.estimator import PositionEstimator, flight_estimator, prior_model
 from controller.planning.identifier import PlantIdentifier, PlantModel, Worker
 from controller.planning.planner import make_plan
+from controller.planning.quantised import RULES
 from controller.planning.tracker import TrackedPlans, Tracker, make_tracker, tracked_plans
 from controller.profile import Profile
 from controller.states import (
@@ -298,6 +299,9 @@ class FlightController:
                 response_lead_max_s=0.0
                 if self.estimator is None or reference_m is None
                 else self.estimator.response_lead_max_s,
+                speed_report_rounding=RULES[0]
+                if self.estimator is None
+                else self.estimator.model.speed_report_rounding,
                 velocity_gain=None if reference_m is None else self.identifier.model.velocity_gain,
                 identified_gain=None
                 if reference_m is None or self.identifier.identified is None

@@ -14,8 +14,9 @@ sign question: DJITelloPy #96). The guard watches, on fresh telemetry only:
   read as a sign) and measured velocity at or under ``following_anticorrelation``;
 - off its response: while a plan is flown (the identification hop included, whose out-and-back
   commands hide a drone flying off from the three checks above for seconds), the reported velocity
-  more than ``following_velocity_error_mps`` beyond its rounding cell from the velocity the commands
-  sent should produce (the identified model's response, the estimator's), for
+  more than ``following_velocity_error_mps`` beyond its cell, by the rounding rule believed (``quantised.RULES``:
+  +- half a dm/s step to the nearest; truncated toward zero, the step above a report over 0, below one under it,
+  and both sides of 0), from the velocity the commands sent should produce (the identified model's response, the estimator's), for
   ``following_velocity_hold_s``. The commands are known, so what the drone should be doing is too.
   A Wi-Fi link delays, bunches and holds datagrams both ways (docs/tello.md): a state packet after a gap
   in the stream may have been measured up to that gap ago, and the rc sent in it may have reached the
@@ -47,7 +48,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from controller.messages import FlightPhase, Telemetry, Vector3
-from controller.planning.quantised import HALF_CELL_MPS
+from controller.planning.quantised import HALF_CELL_MPS, RULES, report_cells
 from controller.profile import SafetyProfile
 
 AXES = ("right", "forward", "up")
@@ -113,17 +114,20 @@ class FollowingGuard:
         commanded_mps: Vector3 | None,
         response: Response | None = None,
         response_lead_max_s: float = 0.0,
+        speed_report_rounding: str = RULES[0],
     ) -> tuple[str, str] | None:
         """``("hover" | "land", reason)`` once tripped, else None. Call every tick while airborne.
 
         ``fresh``: the telemetry is recent enough to judge by (the supervisor's ``fresh``); ``response``:
         the velocity the commands sent should produce at a given time (None: unknown), which may run up to
-        ``response_lead_max_s`` ahead of the drone (a delay not yet identified).
+        ``response_lead_max_s`` ahead of the drone (a delay not yet identified); ``speed_report_rounding``: how
+        the reports reach whole dm/s, as the model flown believes (``quantised.RULES``), which sets each one's cell.
         """
         if self._tripped_s is None:
             reason = self._look(
-                now_s, telemetry, fresh, estimate_m, reference_m, commanded_mps, response, response_lead_max_s
-            )
+                now_s, telemetry, fresh, estimate_m, reference_m, commanded_mps, response, response_lead_max_s,
+                speed_report_rounding,
+            )  # fmt: skip
             if reason:
                 self._tripped_s, self._reason = now_s, reason
         elif telemetry is not None and telemetry.t_s != self._judged_s:  # tripped: no report is the drone's
@@ -146,6 +150,7 @@ class FollowingGuard:
         commanded_mps: Vector3 | None,
         response: Response | None,
         response_lead_max_s: float,
+        rule: str,
     ) -> str:
         s = self.safety
         if telemetry is None or not fresh:
@@ -157,7 +162,7 @@ class FollowingGuard:
             self._note_arrival(telemetry.t_s)
         response = response if flying_a_plan else None
         if response is None or telemetry.t_s != self._judged_s:  # (a report already judged is no new evidence)
-            off_response = self._off_response(telemetry.t_s, measured, response, response_lead_max_s)
+            off_response = self._off_response(telemetry.t_s, measured, response, response_lead_max_s, rule)
             if off_response:
                 return off_response
         if estimate_m is not None and reference_m is not None:
@@ -208,8 +213,11 @@ class FollowingGuard:
         while self._late and t_s - self._late[0][0] > LINK_MEMORY_S:
             self._late.popleft()
 
-    def _off_response(self, t_s: float, reported: Vector3, response: Response | None, lead_max_s: float) -> str:
-        """The ``reported`` velocity (telemetry time ``t_s``) far outside its cell from the commands' response.
+    def _off_response(
+        self, t_s: float, reported: Vector3, response: Response | None, lead_max_s: float, rule: str
+    ) -> str:
+        """The ``reported`` velocity (telemetry time ``t_s``) far outside its cell (by ``rule``) from the commands'
+        response.
 
         Judged once per state packet, against the response at any instant from the link's lateness ago, or the
         response's possible lead (``lead_max_s``) if longer, to now. A hold starts at a report off the response
@@ -225,7 +233,8 @@ class FollowingGuard:
         link_late_s = max(late for _, late in self._late) if self._late else 0.0
         late_s = lead_max_s if lead_max_s > link_late_s else link_late_s
         low, high = _span(response, t_s, late_s)
-        self._nearest_response, (beyond_x, beyond_y, beyond_z) = _against_span(reported, low, high)
+        middle, half = report_cells(reported, rule)
+        self._nearest_response, (beyond_x, beyond_y, beyond_z) = _against_span(reported, middle, half, low, high)
         # the first axis furthest beyond, as beyond.index(max(beyond)) would find it
         axis, worst = 0, beyond_x
         if beyond_y > worst:
@@ -235,7 +244,8 @@ class FollowingGuard:
         if worst <= s.following_velocity_error_mps:
             if self._off_response_since_s is None:
                 return ""  # most reports: within the response, no hold running
-            axis = _motion_at_rest(reported, low, high, HALF_CELL_MPS + s.following_velocity_error_mps)
+            # (at rest on every axis, each axis's half is the cell of 0's: a step under truncation)
+            axis = _motion_at_rest(reported, low, high, half[0] + s.following_velocity_error_mps)
             if axis < 0:
                 self._off_response_since_s = None
                 return ""
@@ -352,16 +362,19 @@ def _span(response: Response, t_s: float, late_s: float) -> tuple[Vector3, Vecto
     return (low_x, low_y, low_z), (high_x, high_y, high_z)
 
 
-def _against_span(reported: Vector3, low: Vector3, high: Vector3) -> tuple[Vector3, Vector3]:
+def _against_span(
+    reported: Vector3, middle: Vector3, half: Vector3, low: Vector3, high: Vector3
+) -> tuple[Vector3, Vector3]:
     """Per axis, the response in [low, high] nearest ``reported``, and how far the span lies beyond the report's
-    cell (0 where they meet): ``min(max(reported, low), high)`` and ``max(low - (reported + half a cell),
-    (reported - half a cell) - high, 0.0)`` by comparisons that pick as min() and max() pick (the same values)."""
+    cell (``middle`` +- ``half``, ``quantised.report_cells``; 0 where they meet): ``min(max(reported, low), high)``
+    and ``max(low - (middle + half), (middle - half) - high, 0.0)`` by comparisons that pick as min() and max()
+    pick (the same values)."""
     nearest, beyond = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
     for axis in range(3):
         value, bottom, top = reported[axis], low[axis], high[axis]
         near = bottom if bottom > value else value
         nearest[axis] = top if top < near else near
-        below, above = bottom - (value + HALF_CELL_MPS), (value - HALF_CELL_MPS) - top
+        below, above = bottom - (middle[axis] + half[axis]), (middle[axis] - half[axis]) - top
         far = above if above > below else below
         beyond[axis] = 0.0 if far < 0.0 else far
     return (nearest[0], nearest[1], nearest[2]), (beyond[0], beyond[1], beyond[2])

@@ -24,6 +24,7 @@ import numpy as np
 from controller.flight.following import FollowingGuard, Response
 from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, Vector3, as_vector3, is_fresh
 from controller.planning.planner import START_TOLERANCE_M
+from controller.planning.quantised import RULES
 from controller.planning.volume import box_bounds
 from controller.profile import FlightVolumeProfile, SafetyProfile
 
@@ -146,7 +147,9 @@ GUARDS: tuple[GuardSpec, ...] = (
         "measured, for `safety.following_hold_s`; or commanded and measured velocity anti-correlated (at or under "
         "`safety.following_anticorrelation` over `safety.following_window_s`: a wrong axis sign); or, flying a "
         "plan (its identification hop included), the reported velocity more than "
-        "`safety.following_velocity_error_mps` beyond its cell from what the commands sent should produce, for "
+        "`safety.following_velocity_error_mps` beyond its cell (by the rounding rule the model flown believes: "
+        "+- half a dm/s step to the nearest; truncated toward zero, the step above a report over 0, below one "
+        "under it, both sides of 0) from what the commands sent should produce, for "
         "`safety.following_velocity_hold_s` of the telemetry's own time (after a gap in the state stream, "
         "judged against that response at any instant the gap may have delayed it by; until the model's delay is "
         "identified, at any instant up to the identifier's delay bound, 0.7 s, less the prior's delay; a report "
@@ -235,6 +238,7 @@ class SafetyInputs:
     commanded_mps: Vector3 | None = None  # the last velocity the backend sent
     response_mps: Response | None = None  # the velocity the commands sent should produce, at a given time
     response_lead_max_s: float = 0.0  # how far that response may run ahead of the drone (its delay not yet measured)
+    speed_report_rounding: str = RULES[0]  # how the model flown believes the speed reports reach whole dm/s
     velocity_gain: float | None = None  # flying a plan: the velocity gain of the drone model flown (rate-limited)
     identified_gain: float | None = None  # ... and of the identifier's latest fit, which that model moves towards
 
@@ -442,6 +446,7 @@ class SafetySupervisor:
             inputs.commanded_mps,
             inputs.response_mps,
             inputs.response_lead_max_s,
+            inputs.speed_report_rounding,
         )
         if following is not None:
             then, reason = following

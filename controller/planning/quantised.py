@@ -5,7 +5,7 @@ drone rounds to the nearest, [y, y + step) above 0 and (y - step, y] below when 
 (then the cell of 0 is two steps wide). No source says which a real Tello does (docs/simulator.md): the
 identifier tells them apart in flight (``RULES``). Its gain (``identifier.cell_likelihood_gain``) reads the
 reports through this likelihood (an interval-censored Gaussian); the estimator's residual and the drift filter
-read the cells' ends; the following guard reads +- half a step.
+read the cells' ends; the following guard reads each report's cell (``report_cells``) by the rule believed.
 """
 
 from __future__ import annotations

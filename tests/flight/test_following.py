@@ -150,6 +150,39 @@ def test_that_a_response_of_the_wrong_sign_names_the_axis_setting() -> None:
     assert "it opposes them" in why and "velocity_signs" in why
 
 
+def judged_by_rule(reported: tuple[float, float, float], rule: str) -> list[tuple[float, Failsafe, str]]:
+    """Reports of ``reported`` at 10 Hz against a response of 0.28 m/s forward, the guard believing ``rule``."""
+    s, out = supervisor(), []
+    for k in range(round(2.0 / TICK_S)):
+        t_s = k * TICK_S
+        telemetry = Telemetry(t_s=math.floor(t_s * 10 + 1e-9) / 10, phase=FlightPhase.FLYING, height_m=1.0,
+                              velocity_mps=reported, battery_pct=80.0)  # fmt: skip
+        verdict = s.update(
+            t_s,
+            SafetyInputs(airborne=True, telemetry=telemetry, estimate_m=(0.0, 0.0, 1.0), last_command_s=t_s,
+                         reference_m=(0.0, 0.0, 1.0), commanded_mps=(0.0, 0.36, 0.0),
+                         response_mps=lambda _: (0.0, 0.28, 0.0), speed_report_rounding=rule),
+        )  # fmt: skip
+        out.append((t_s, verdict.level, verdict.reason))
+    return out
+
+
+def test_that_a_truncated_report_is_judged_against_its_own_cell() -> None:
+    """A drone at 0.19 m/s, 0.09 under the 0.28 expected (inside the error allowed), truncating its reports
+    reports 0.1: its cell is [0.1, 0.2), 0.08 from the response. Read as +- half a step, [0.05, 0.15), it was 0.13
+    off, and the guard landed a drone that followed."""
+    assert all(level is Failsafe.NONE for _, level, _ in judged_by_rule((0.0, 0.1, 0.0), "toward_zero"))
+    hover_s, why = first(judged_by_rule((0.0, 0.1, 0.0), "nearest"), Failsafe.HOVER)  # rounded: 0.1 is off
+    assert hover_s == pytest.approx(S.following_velocity_hold_s, abs=0.1) and "0.10 m/s reported" in why
+
+
+@pytest.mark.parametrize("rule", ["nearest", "toward_zero"])
+def test_that_a_frozen_drone_is_caught_as_fast_whatever_the_rounding(rule: str) -> None:
+    hover_s, why = first(judged_by_rule((0.0, 0.0, 0.0), rule), Failsafe.HOVER)
+    assert hover_s == pytest.approx(S.following_velocity_hold_s, abs=0.1)
+    assert "forward velocity 0.00 m/s reported, 0.28 m/s expected" in why
+
+
 def judged(
     reports: Callable[[float], tuple[float, tuple[float, float, float]]],
     response: Callable[[float], tuple[float, float, float]],
@@ -224,20 +257,28 @@ def test_that_one_opposed_report_in_a_hold_does_not_blame_the_axis_convention() 
 
 
 def fly_behind_a_busy_link(
-    seed: int, follows: Callable[[float], float] = lambda _: 1.0, duration_s: float = 20.0, late_s=(0.1, 0.3)
+    seed: int,
+    follows: Callable[[float], float] = lambda _: 1.0,
+    duration_s: float = 20.0,
+    late_s=(0.1, 0.3),
+    rounding: str = "nearest",
+    believed: str | None = None,
 ) -> tuple[float, str, float] | None:
     """The guard judging, against the estimator's identified model, a drone behind a busy Wi-Fi link: the
     simulator's drone (gain 0.78, lag 0.25 s, 0.1 s of its own delay) flying ``follows(t)`` x what reaches it,
     every rc and every 10 Hz report 0.1-0.3 s late at random, in order (so bunched behind a late one): a round
     trip of 0.5 s on average, as hil_fault_suite's BUSY_WIFI without its stalls. The commands: random levels up
     to 0.8 m/s a side, every 0.4 s (as sharp as the tracker's on late state). The reports the guard doubts are
-    withheld from the identifier, as the controller has them. Returns the first trip (time, reason, the flown
-    gain then), if any."""
+    withheld from the identifier, as the controller has them. ``rounding``: how the drone reports its speeds in
+    whole dm/s (``quantised.RULES``), ``believed``: the rule the model flies with (the identifier's, in flight; by
+    default the drone's). Returns the first trip (time, reason, the flown gain then), if any."""
     from controller.flight.following import FollowingGuard
     from controller.planning.estimator import PositionEstimator
     from controller.planning.identifier import PlantIdentifier, PlantModel
 
-    estimator = PositionEstimator(np.array([0.0, 0.0, 0.8]), 0.0, PlantIdentifier(PlantModel(0.78, 0.25, 0.1)))
+    model = PlantModel(0.78, 0.25, 0.1, speed_report_rounding=rounding if believed is None else believed)
+    estimator = PositionEstimator(np.array([0.0, 0.0, 0.8]), 0.0, PlantIdentifier(model))
+    to_whole_dm_s = np.trunc if rounding == "toward_zero" else np.round
     guard, rng = FollowingGuard(S, estimator.identifier.withhold), np.random.default_rng(seed)
     velocity, command = np.zeros(3), np.zeros(3)
     arrived: list[tuple[float, np.ndarray]] = [(0.0, np.zeros(3))]  # (when the drone flies it, rc)
@@ -252,7 +293,7 @@ def fly_behind_a_busy_link(
             velocity += (1 - math.exp(-TICK_S / 10 / 0.25)) * (0.78 * follows(at_s) * flown - velocity)
         if k % 2 == 0:  # a state packet leaves the drone
             last_down_s = max(t_s + rng.uniform(*late_s), last_down_s)
-            in_flight.append((last_down_s, as_vector3(np.round((velocity + rng.normal(0, 0.01, 3)) * 10) / 10)))
+            in_flight.append((last_down_s, as_vector3(to_whole_dm_s((velocity + rng.normal(0, 0.01, 3)) * 10) / 10)))
         while in_flight and in_flight[0][0] <= t_s:
             newest = in_flight.pop(0)
         if k % 8 == 1:
@@ -262,7 +303,8 @@ def fly_behind_a_busy_link(
             telemetry = Telemetry(t_s=newest[0], phase=FlightPhase.FLYING, height_m=0.8, velocity_mps=newest[1])
             estimator.correct(telemetry)
             verdict = guard.check(t_s, telemetry, True, (0.0, 0.0, 0.8), (0.0, 0.0, 0.8), as_vector3(command),
-                                  estimator.modelled_velocity_mps, estimator.response_lead_max_s)  # fmt: skip
+                                  estimator.modelled_velocity_mps, estimator.response_lead_max_s,
+                                  estimator.model.speed_report_rounding)  # fmt: skip
             if verdict is not None:
                 return t_s, verdict[1], estimator.identifier.model.velocity_gain
         estimator.propagate(t_s, as_vector3(command))
@@ -293,6 +335,20 @@ def test_that_a_drone_that_stops_following_behind_a_busy_link_is_caught(seed: in
     assert 10.0 + S.following_velocity_hold_s < tripped_s < 11.6, tripped
     assert "not following the commands" in why and "0.00 m/s reported" in why
     assert gain == pytest.approx(0.78, abs=0.1)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_that_a_drone_truncating_its_reports_is_caught_as_fast_when_it_stops_following(seed: int) -> None:
+    """Truncated toward zero, the cell of 0 is two steps wide: a frozen drone's reports of 0 agree with more of
+    the response. Judged against those cells it is still caught when it was read as rounded: seeds 0-11 trip on
+    the same tick either way (10.9-11.5 s); and a truncating drone that follows trips nothing."""
+    frozen = lambda t_s: 1.0 if t_s < 10.0 else 0.0  # noqa: E731
+    tripped = fly_behind_a_busy_link(seed, frozen, rounding="toward_zero")
+    assert tripped is not None
+    assert tripped[0] == fly_behind_a_busy_link(seed, frozen, rounding="toward_zero", believed="nearest")[0]  # type: ignore[index]
+    assert 10.0 + S.following_velocity_hold_s < tripped[0] < 11.6, tripped
+    if seed < 6:
+        assert fly_behind_a_busy_link(seed, rounding="toward_zero") is None
 
 
 def test_that_reports_at_rest_against_a_response_passing_near_rest_do_not_end_the_hold() -> None:
