@@ -118,6 +118,7 @@ class TickOutput:
     messages: tuple[str, ...] = ()
     identified: PlantModel | None = None  # the drone's identified response (None before it first flew a plan)
     drift_std_mps: float | None = None  # the drift's std the estimate believes now (None as ``identified``)
+    fit_velocity_gain: float | None = None  # the latest fit's gain, which ``identified``'s moves towards (None: none)
     finished: bool = False  # the run is over: landed (or never flew) with nothing left to do
     exit_reason: str = ""
     on_ground: bool = True  # on the ground as far as anyone can know at the tick's end (``FlightController.on_ground``)
@@ -342,6 +343,9 @@ class FlightController:
             drift_std_mps=self.estimator.drift.believed_std_mps  # (``drift_std_mps``, the same)
             if self._run.tracked and self.estimator is not None
             else None,
+            fit_velocity_gain=self.identifier.identified.velocity_gain  # (``fit_velocity_gain``, the same)
+            if self._run.tracked and self.identifier.identified is not None
+            else None,
             finished=finished,
             exit_reason=self._run.ended_by if finished else "",
             on_ground=on_ground,
@@ -367,6 +371,13 @@ class FlightController:
     def drift_std_mps(self) -> float | None:
         """The drift's std the estimate believes now (learnt in flight: drift_mixture.py); None as ``identified``."""
         return self.estimator.drift.believed_std_mps if self._run.tracked and self.estimator is not None else None
+
+    @property
+    def fit_velocity_gain(self) -> float | None:
+        """The gain of the identifier's latest fit, which the flown model (``identified``) moves towards at a bounded
+        rate; None before a fit or as ``identified``."""
+        fit = self.identifier.identified
+        return fit.velocity_gain if self._run.tracked and fit is not None else None
 
     @property
     def failsafe_reason(self) -> str:

@@ -157,10 +157,15 @@ class RunSummary:
         }
 
 
-def identified_json(model: PlantModel, drift_std_mps: float | None) -> dict[str, float | str | None]:
-    """``identified`` in the flight log and the summaries: the drone's response (``PlantModel.as_json``) and,
-    added, ``drift_std_mps``: the drift's std the estimate believes (the one filter's own; learnt: the posterior mean)."""
-    return {**model.as_json(), "drift_std_mps": drift_std_mps}
+def identified_json(
+    model: PlantModel, drift_std_mps: float | None, fit_velocity_gain: float | None
+) -> dict[str, float | str | None]:
+    """``identified`` in the flight log and the summaries: the drone's response as flown (``PlantModel.as_json``)
+    and, added, ``drift_std_mps``: the drift's std the estimate believes (the one filter's own; learnt: the posterior
+    mean), and ``fit_velocity_gain``: the identifier's latest fit's gain, which the flown ``velocity_gain`` moves
+    towards at a bounded rate (None before the first fit; the weak-response guard's reason names both)."""
+    fit = None if fit_velocity_gain is None else round(fit_velocity_gain, 4)
+    return {**model.as_json(), "drift_std_mps": drift_std_mps, "fit_velocity_gain": fit}
 
 
 def tick_record(
@@ -204,7 +209,9 @@ def tick_record(
         "estimate_m": None if out.estimate_m is None else [float(x) for x in out.estimate_m],
         "reference_m": None if out.reference_m is None else [float(x) for x in out.reference_m],
         "truth_m": None if truth is None else [float(x) for x in truth],
-        "identified": None if out.identified is None else identified_json(out.identified, out.drift_std_mps),
+        "identified": None
+        if out.identified is None
+        else identified_json(out.identified, out.drift_std_mps, out.fit_velocity_gain),
         "safety": {"level": out.verdict.level.name.lower(), "reasons": list(out.verdict.reasons)},
         "transitions": [
             {"event": t.event, "from": t.source, "to": t.target, "cause": t.cause} for t in out.transitions
@@ -438,7 +445,9 @@ def run_daemon(
                     summary.exit_reason = TAKEOFF_REFUSED_BATTERY_LOW
                 identified = controller.identified
                 summary.identified = (
-                    None if identified is None else identified_json(identified, controller.drift_std_mps)
+                    None
+                    if identified is None
+                    else identified_json(identified, controller.drift_std_mps, controller.fit_velocity_gain)
                 )
                 if summary.exit_reason == "failsafe":
                     summary.exit_code = EXIT_FAILSAFE

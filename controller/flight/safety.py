@@ -469,12 +469,19 @@ class SafetySupervisor:
             found.append(self._finding(Guard.KEEPALIVE, f"no command for {now_s - inputs.last_command_s:.1f} s"))
 
     def _weak_reason(self, flown_gain: float, identified_gain: float | None) -> str:
-        """Why a drone flown with ``flown_gain`` (under the minimum) is landed: the gain the fit says, and the key."""
-        gain = flown_gain if identified_gain is None or identified_gain > flown_gain else identified_gain
+        """Why a drone flown with ``flown_gain`` (under the minimum) is landed: that gain and the latest fit's, each
+        named by its key in ``identified`` (the flight log's, the summary's), and the setting. Three decimals: a
+        gain of 0.397 is not printed "0.40, under the minimum 0.4"."""
+        fit = (
+            ""
+            if identified_gain is None
+            else f", {identified_gain:.3f} in the latest fit it moves towards (identified.fit_velocity_gain)"
+        )
         return (
-            f"the drone responds weakly: velocity gain {gain:.2f} identified (flown / commanded speed), under the "
-            f"minimum {self.safety.min_velocity_gain:g} (safety.min_velocity_gain): a heavy payload or a failing "
-            "motor? landing"
+            f"the drone responds weakly: velocity gain {flown_gain:.3f} in the model flown (identified.velocity_gain; "
+            f"flown / commanded speed){fit}, under the minimum {self.safety.min_velocity_gain:g} "
+            f"(safety.min_velocity_gain) for {self.safety.min_velocity_gain_hold_s:g} s: a heavy payload or a "
+            "failing motor? landing"
         )
 
     def _takeoff_checks(self, now_s: float, sent_s: float, telemetry: Telemetry | None) -> list[Finding]:

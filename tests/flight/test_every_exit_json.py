@@ -51,6 +51,29 @@ def flown_keys(plan: Path) -> set[str]:
     return set(figures)
 
 
+def test_that_fly_json_names_a_weak_drone_s_gains_as_its_identified_fields_name_them(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """A drone of gain 0.3 lands "responds weakly": the reason gives the flown model's gain and the latest fit's,
+    each under the key of ``identified`` that holds it, and the flight log's tick of the trip holds those figures
+    (before, the reason gave the fit's alone as "identified", beside an ``identified.velocity_gain`` that is the
+    flown model's)."""
+    profile = tmp_path / "weak.yaml"
+    profile.write_text("backend:\n  sim:\n    velocity_gain: 0.3\n", encoding="utf-8")
+    plan = _line_plan(tmp_path, 6.0)
+    argv = ["fly", str(plan), "--profile", str(profile), "--log", str(tmp_path / "log"), "--no-report", "--json"]
+    code, figures, _ = one_object(argv, capfd)
+    reason = figures["failsafe_reason"]
+    assert code == 3 and "responds weakly" in reason, figures
+    assert set(figures["identified"]) >= {"velocity_gain", "fit_velocity_gain"}  # added, none dropped
+    from controller.report.flightlog import read_flight_log
+
+    trip = next(r for r in read_flight_log(tmp_path / "log") if "responds weakly" in " ".join(r["safety"]["reasons"]))
+    flown, fit = trip["identified"]["velocity_gain"], trip["identified"]["fit_velocity_gain"]
+    assert f"velocity gain {flown:.3f} in the model flown (identified.velocity_gain;" in reason
+    assert f"{fit:.3f} in the latest fit it moves towards (identified.fit_velocity_gain)" in reason
+
+
 def one_object(argv: list[str], capfd: pytest.CaptureFixture[str]) -> tuple[int, dict[str, Any], str]:
     """Exit code, the one JSON object on standard output, and standard error of ``handpilot ARGV``."""
     capfd.readouterr()

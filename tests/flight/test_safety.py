@@ -160,7 +160,9 @@ def test_that_a_plan_flown_with_a_gain_under_the_minimum_lands_after_the_hold_na
     assert at(2.0 + 2 * hold_s, weak, identified=0.31) is Failsafe.LAND
     reason = s.update(2.0 + 2 * hold_s, SafetyInputs(airborne=True, telemetry=flying(5.0), velocity_gain=weak,
                                                      identified_gain=0.31)).reason  # fmt: skip
-    assert "velocity gain 0.31 identified" in reason and "safety.min_velocity_gain" in reason
+    assert f"velocity gain {weak:.3f} in the model flown (identified.velocity_gain; flown / commanded speed)" in reason
+    assert "0.310 in the latest fit it moves towards (identified.fit_velocity_gain)" in reason
+    assert "safety.min_velocity_gain" in reason
     assert at(9.0 + 2 * hold_s, None) is Failsafe.NONE  # no plan flown: nothing judged
 
 
