@@ -94,6 +94,7 @@ class RunSummary:
     # command | drone_auto_land | emergency | unknown (no telemetry after the land); None: never flew
     landed_by: str | None = None
     took_off: bool = False  # telemetry showed the drone off the ground (False: it never flew)
+    connected: bool = False  # the backend connected (False: a failed connect, or a run ended before it: nothing sent)
     exit_reason: str = ""
     exit_code: int = EXIT_OK
     failsafe_reason: str = ""
@@ -136,6 +137,7 @@ class RunSummary:
             "emergency_height_m": self.emergency_height_m,
             "landed_by": self.landed_by,
             "took_off": self.took_off,
+            "connected": self.connected,
             "exit_reason": self.exit_reason,
             "exit_code": self.exit_code,
             "failsafe_reason": self.failsafe_reason,
@@ -357,6 +359,7 @@ def run_daemon(
         if status is not None and not backend.uri.startswith("sim"):  # a drone may take seconds to answer, or none
             status.show_message(f"connecting to {backend.uri} ...")
         with backend:  # connects; leaving closes the link, which lands a drone still in the air
+            summary.connected = True
             try:
                 if on_connected is not None:  # e.g. the Tello's ``streamon`` before its camera's feed starts
                     on_connected()

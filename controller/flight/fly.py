@@ -208,6 +208,8 @@ def fly_figures(summary: RunSummary, report: str | None = None) -> dict[str, Any
             "failsafe_reason": summary.failsafe_reason,
             "landed": summary.landed,
             "took_off": summary.took_off,
+            "connected": summary.connected,
+            "landed_by": summary.landed_by,
             "states_visited": summary.states_visited,
             "ticks": summary.ticks,
             "overruns": summary.overruns,

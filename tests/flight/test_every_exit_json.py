@@ -152,8 +152,27 @@ def test_that_fly_json_names_the_process_holding_the_tello_ports(
         argv = ["fly", str(plan), "--backend", "tello:127.0.0.1:9", "--no-report", "--json"]
         figures, err = refused_with(argv, 1, flown_keys, capfd)
     assert figures["exit_reason"] == "connect failed" and "another Tello client" in figures["error"]
+    assert figures["connected"] is False and figures["took_off"] is False and figures["landed_by"] is None
     # A drone can take seconds to answer, or never: the user is told at once what it waits for.
     assert err.index("connecting to tello:127.0.0.1:9 ...\n") < err.index("another Tello client")
+
+
+def test_that_fly_json_says_a_drone_that_never_answered_was_never_connected_nor_airborne(
+    tmp_path: Path, plan: Path, flown_keys: set[str], capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No Tello (nor mock) at the address: ``landed`` stays true (on the ground, as it always was) and the fields
+    added say why: never connected, never took off, landed by no one; a flight says the opposite."""
+    monkeypatch.setattr(port_lock, "lock_path", lambda namespace=None: tmp_path / "ports.lock")
+    monkeypatch.delenv(HELD_ENV, raising=False)
+    profile = tmp_path / "quick.yaml"
+    profile.write_text("backend:\n  connect_timeout_s: 0.5\n  command_retries: 1\n", encoding="utf-8")
+    argv = ["fly", str(plan), "--backend", "tello:127.0.0.1:9", "--profile", str(profile), "--no-report", "--json"]
+    figures, _ = refused_with(argv, 1, flown_keys, capfd)
+    assert figures["exit_reason"] == "connect failed" and "no 'ok' to 'command'" in figures["error"]
+    assert figures["landed"] is True
+    assert figures["connected"] is False and figures["took_off"] is False and figures["landed_by"] is None
+    _, flown, _ = one_object(["fly", str(plan), "--no-report", "--json"], capfd)
+    assert flown["connected"] is True and flown["took_off"] is True and flown["landed_by"] == "command"
 
 
 def test_that_fly_json_names_a_backend_that_cannot_connect(
