@@ -8,6 +8,7 @@ name the field instead of silent surprises. docs/profile-schema.md documents eve
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from collections.abc import Mapping
@@ -635,13 +636,20 @@ def parse_yaml(text: str) -> Any:
 
 
 def _shortened(value: Any, limit: int = 60) -> str:
-    """``repr(value)``, cut to ``limit`` characters: an error line stays one line."""
-    text = repr(value)
+    """``value`` as YAML writes it (``_as_written``), cut to ``limit`` characters: an error line stays one line."""
+    text = _as_written(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _format_location(loc: tuple[int | str, ...]) -> str:
-    return ".".join(str(part) for part in loc) or "(top level)"
+def _as_written(value: Any) -> str:
+    """A value as the profile's YAML writes it: ``[]`` for the models' tuples, ``null``, ``true``, ``.nan``."""
+    if isinstance(value, tuple):
+        return f"[{', '.join(_as_written(v) for v in value)}]"
+    if value is None or isinstance(value, bool):
+        return {None: "null", True: "true", False: "false"}[value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return ".nan" if math.isnan(value) else ".inf" if value > 0 else "-.inf"
+    return repr(value)
 
 
 def _env_overrides(environ: Mapping[str, str]) -> tuple[dict[str, Any], list[str], dict[tuple[str, ...], str]]:
@@ -753,8 +761,13 @@ def validate_profile(
         return Profile.model_validate(_tuplify(dict(data)))
     except ValidationError as exc:
         lines = []
-        for error in exc.errors():
+        errors = exc.errors()
+        items_wrong = {e["loc"][:-1] for e in errors if e["loc"] and isinstance(e["loc"][-1], int)}
+        for error in errors:
             got, loc = error.get("input"), error["loc"]
+            if error["type"] == "too_short" and loc in items_wrong:
+                continue  # counted without its wrong values, which have their own lines: not too few
+
             if error["type"] == "missing" and loc and isinstance(loc[-1], int):
                 loc = loc[:-1]  # a list with too few values: the list is what is wrong, not its missing entry
             # A whole section (a check across its keys, or an unknown section) is not repeated back.
@@ -764,7 +777,8 @@ def validate_profile(
                 else f" (got {_shortened(got)})"
             )
             where = _origin(loc, origins or {}) or label
-            lines.append(f"{where}: {_format_location(loc)}: {_message(error, loc)}{got_text}")
+            key = ".".join(str(part) for part in loc)  # none for a check across sections: it names its keys
+            lines.append(f"{where}: {key + ': ' if key else ''}{_message(error, loc)}{got_text}")
         raise ProfileError(lines) from None
 
 
@@ -778,11 +792,16 @@ def _message(error: Any, loc: tuple[int | str, ...]) -> str:
     example = _default_at(loc)
     if example == () and kind == "tuple_type":
         return "a list of numbers ([] for none)"
-    if isinstance(example, tuple) and example and kind in ("missing", "too_long", "too_short", "tuple_type"):
-        count = (
-            "too few values" if kind in ("missing", "too_short") else "too many values" if kind == "too_long" else ""
-        )
+    bounds = error.get("ctx") or {}
+    if kind == "too_short":  # a list of any length from a minimum (a fixed one misses an entry instead)
+        return f"too few values: at least {bounds['min_length']}, such as {_as_written(example)}"
+    if kind == "too_long" and bounds.get("max_length") != len(example):  # any length up to a maximum
+        return f"too many values: at most {bounds['max_length']}"
+    if isinstance(example, tuple) and example and kind in ("missing", "too_long", "tuple_type"):
+        count = "too few values" if kind == "missing" else "too many values" if kind == "too_long" else ""
         return f"{count + ': ' if count else ''}a list of {len(example)} values, such as {list(example)}"
+    if kind == "bool_type":  # YAML 1.2: yes, no, on and off are words, not booleans
+        return "true or false (yes, no, on and off are words in YAML 1.2)"
     message = str(error["msg"]).removeprefix("Value error, ")  # a check of ours, in its own words
     return message + _unit_hint(error, loc)
 

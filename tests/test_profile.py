@@ -207,6 +207,7 @@ def test_that_a_jog_faster_than_the_limits_is_refused_naming_both_keys(tmp_path:
     (problem,) = problems_of(write(tmp_path, "control:\n  jog_speed_mps: 3.0\n"))
     assert "control.jog_speed_mps 3 is above limits.max_velocity_mps (0.5 / 0.5 / 0.4 m/s)" in problem
     assert "to 0.4 or less" in problem
+    assert problem.startswith(f"{tmp_path / 'p.yaml'}: control.jog_speed_mps 3 is above")  # no "(top level):"
     assert load_profile(write(tmp_path, "control:\n  jog_speed_mps: 0.4\n"), {}).control.jog_speed_mps == 0.4
 
 
@@ -228,9 +229,21 @@ def test_that_a_volume_written_in_centimetres_is_told_so(tmp_path: Path) -> None
         ("limits:\n  max_velocity_mps: 0.5\n", "limits.max_velocity_mps: a list of 3 values, such as [0.5, 0.5, 0.4]"),
         ("limits: 3\n", "limits: a section: write its keys indented below it"),
         ("camera:\n  distortion: 3\n", "camera.distortion: a list of numbers ([] for none)"),
+        (
+            "control:\n  drift_time_constant_factors: []\n",
+            "control.drift_time_constant_factors: too few values: at least 1, such as [1.0] (got [])",
+        ),
+        ("control:\n  drift_time_constant_factors: [0]\n", "drift_time_constant_factors.0: Input should be greater"),
+        (
+            "control:\n  drift_time_constant_factors: [1, 2, 3, 4, 5]\n",
+            "control.drift_time_constant_factors: too many values: at most 4 (got [1, 2, 3, 4, 5])",
+        ),
+        ("control:\n  keep_cpus_awake: yes\n", "control.keep_cpus_awake: true or false (yes, no, on and off are words"),
+        ("control:\n  jog_speed_mps: null\n", "control.jog_speed_mps: Input should be a valid number (got null)"),
     ],
-    ids=["short-list", "long-list", "scalar-for-a-list", "scalar-for-a-section", "scalar-for-distortion"],
-)
+    ids=["short-list", "long-list", "scalar-for-a-list", "scalar-for-a-section", "scalar-for-distortion",
+         "empty-any-length-list", "wrong-value-in-it", "long-any-length-list", "yes-for-a-boolean", "null"],
+)  # fmt: skip
 def test_that_a_wrongly_shaped_value_is_told_the_shape_it_needs(tmp_path: Path, text: str, expected: str) -> None:
     (problem,) = problems_of(write(tmp_path, text))
     assert expected in problem, problem
