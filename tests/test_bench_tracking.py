@@ -73,3 +73,19 @@ def test_that_the_mismatch_part_s_flights_without_the_estimate_learn_no_drift_an
         assert (profile.control.excitation_max_mps > 0.0) == (which == "on")
     assert min(learnt["on"][:2]) > 0.001
     assert max(abs(value) for value in learnt["off"]) < 1e-5
+
+
+def test_that_the_drift_prior_in_the_header_names_the_one_std_when_no_sizes_are_weighed() -> None:
+    """``control.drift_std_sizes_mps`` empty (the default) is the one std, ``control.drift_std_mps``: the header
+    printed "std among  mm/s" for it."""
+    profile = Profile()
+    control = profile.control
+    assert control.drift_std_sizes_mps == () and len(control.drift_time_constant_factors) == 1
+    assert tracking._prior_text(profile) == (
+        f"the drift filter's prior {control.drift_std_mps:g} m/s, "
+        f"{control.drift_time_constant_factors[0] * control.drift_time_constant_s:g} s"
+    )
+    times = tracking._with_control(profile, drift_time_constant_factors=(0.5, 2.0))  # type: ignore[arg-type]
+    assert f"std {1000 * control.drift_std_mps:g} mm/s x correlation time among" in tracking._prior_text(times)
+    sizes = tracking._with_control(profile, drift_std_sizes_mps=(0.001, 0.004))  # type: ignore[arg-type]
+    assert "std among 1, 4 mm/s (exponential, mean" in tracking._prior_text(sizes)

@@ -190,14 +190,21 @@ def _fly_all(flights: list[tuple[FlightPlan, Profile, int]], jobs: int, label: s
 def _prior_text(profile: Profile) -> str:
     """What the drift estimate assumes before a flight (``control.drift_*``, drift_mixture.flight_drift)."""
     control = profile.control
-    sizes, times = control.drift_std_sizes_mps, control.drift_time_constant_factors
+    # no sizes: the one std, control.drift_std_mps (as flight_drift reads them)
+    sizes, times = control.drift_std_sizes_mps or (control.drift_std_mps,), control.drift_time_constant_factors
     if control.drift_std_mps <= 0.0:
         return "no drift estimate"
     if len(sizes) == len(times) == 1:
-        return f"the drift filter's prior {sizes[0]} m/s, {times[0] * control.drift_time_constant_s:g} s"
+        return f"the drift filter's prior {sizes[0]:g} m/s, {times[0] * control.drift_time_constant_s:g} s"
+    std = (
+        f"std {1000 * sizes[0]:g} mm/s"
+        if len(sizes) == 1
+        else f"std among {', '.join(f'{1000 * s:g}' for s in sizes)} mm/s (exponential, mean "
+        f"{1000 * control.drift_std_mps:g} mm/s)"
+    )
+    among = "" if len(times) == 1 else " among"
     return (
-        f"the drift estimate's prior: std among {', '.join(f'{1000 * s:g}' for s in sizes)} mm/s (exponential, mean "
-        f"{1000 * control.drift_std_mps:g} mm/s) x correlation time among "
+        f"the drift estimate's prior: {std} x correlation time{among} "
         f"{', '.join(f'{f * control.drift_time_constant_s:g}' for f in times)} s"
     )
 
