@@ -3,8 +3,11 @@
 Each reading (the image's own and those of its transformed copies, controller/perception/rereads.py)
 is classified; the pose whose readings' confidences sum highest wins. Readings that name no pose
 (``none``) do not vote: a view that loses the hand's shape should not outvote the ones that see it.
-A tie, or no reading naming a pose, keeps the image's own reading. Of the winning pose's readings the
-surest one is reported (its finger states and centre), so the output stays one reading, not a blend.
+A tie, or no reading naming a pose, keeps the image's own reading. A fist against a thumbs pose is the
+thumbs pose (``THUMB_SEEN``): the two differ only in the thumb, and MediaPipe draws a raised thumb curled
+onto the fist (blurred, stretched, cut at the image's edge) but, in the shared photos, never drew a fist's
+thumb held out in any reading. Of the winning pose's readings the surest one is reported (its finger states
+and centre), so the output stays one reading, not a blend.
 Two readings that draw different hands (named poses ``CONFLICT_FINGERS`` or more finger states apart,
 their landmarks ``CONFLICT_JUMP`` of the hand's size apart: a bar over the palm, its hidden fingers drawn
 curled in one and extended in the other) name no pose: MediaPipe is guessing, and a wrong pose is worse
@@ -24,6 +27,9 @@ from controller.messages import HandObservation, Pose, PoseEstimate
 DIRECT = "direct"  # the name of the image's own reading
 CONFLICT_FINGERS = 4  # of the 5 finger states: two named poses this far apart draw different hands ...
 CONFLICT_JUMP = 0.3  # ... when their landmarks lie this far apart on average, in the hand's longer extent
+# A fist read in one view and a thumbs pose in another: the thumb one view sees held out is out (it may be
+# hidden by a view, not made up by one), so the thumbs pose wins whatever the fist's confidence.
+THUMB_SEEN: dict[Pose, frozenset[Pose]] = {Pose.FIST: frozenset((Pose.THUMBS_UP, Pose.THUMBS_DOWN))}
 
 
 @dataclass(frozen=True)
@@ -54,9 +60,12 @@ def combine(readings: Sequence[Reading], width_px: int, height_px: int) -> Readi
         if reading.estimate.pose != Pose.NONE:
             votes[reading.estimate.pose] = votes.get(reading.estimate.pose, 0.0) + reading.estimate.confidence
     chosen = readings[0]
-    if votes and votes.get(chosen.estimate.pose, -1.0) < max(votes.values()):
-        winner = max(votes, key=lambda pose: votes[pose])
-        chosen = max((r for r in readings if r.estimate.pose == winner), key=lambda r: r.estimate.confidence)
+    if votes:
+        thumbs = [pose for pose in THUMB_SEEN.get(max(votes, key=votes.__getitem__), ()) if pose in votes]
+        contenders = {pose: votes[pose] for pose in thumbs} if thumbs else votes
+        if contenders.get(chosen.estimate.pose, -1.0) < max(contenders.values()):
+            winner = max(contenders, key=contenders.__getitem__)
+            chosen = max((r for r in readings if r.estimate.pose == winner), key=lambda r: r.estimate.confidence)
     rivals = [r for r in readings if conflict(chosen, r, width_px, height_px)]
     if not rivals:
         return chosen

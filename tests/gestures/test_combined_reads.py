@@ -80,3 +80,18 @@ def test_that_two_readings_drawing_different_hands_name_no_pose() -> None:
 def test_that_no_reading_is_an_error() -> None:
     with pytest.raises(ValueError, match="at least one reading"):
         combine([], WIDTH_PX, HEIGHT_PX)
+
+
+def test_that_a_thumb_one_reading_sees_held_out_beats_a_surer_fist() -> None:
+    hidden = [reading(DIRECT, Pose.FIST, 0.95), reading("wide", Pose.THUMBS_UP, 0.6, thumb=True)]
+    chosen = combine(hidden, WIDTH_PX, HEIGHT_PX)
+    assert chosen.view == "wide" and chosen.estimate.pose == Pose.THUMBS_UP and chosen.estimate.fingers.thumb
+    down = [reading(DIRECT, Pose.THUMBS_DOWN, 0.55, thumb=True), reading("wide", Pose.FIST, 0.9)]
+    assert combine(down, WIDTH_PX, HEIGHT_PX).estimate.pose == Pose.THUMBS_DOWN
+    both = [*hidden, reading("other", Pose.THUMBS_DOWN, 0.7, thumb=True)]
+    assert combine(both, WIDTH_PX, HEIGHT_PX).estimate.pose == Pose.THUMBS_DOWN  # the surer thumbs pose
+    # only a fist gives way to a thumb: a pointing hand drawn with its thumb out is not a thumbs-up
+    pointing = [reading(DIRECT, Pose.POINT_UP, 0.9), reading("wide", Pose.THUMBS_UP, 0.6, thumb=True)]
+    assert combine(pointing, WIDTH_PX, HEIGHT_PX).estimate.pose == Pose.POINT_UP
+    fist = [reading(DIRECT, Pose.FIST, 0.9), reading("wide", Pose.OPEN_PALM, 0.6)]
+    assert combine(fist, WIDTH_PX, HEIGHT_PX).estimate.pose == Pose.FIST
