@@ -690,6 +690,9 @@ def _add_gestures(sub: argparse._SubParsersAction[_Parser]) -> None:
     ev.add_argument("--png", type=Path, default=Path("gesture-confusion.png"),
                     help="where to draw the confusion matrix (default gesture-confusion.png)")  # fmt: skip
     ev.add_argument("--max-mistakes", type=int, default=50, help="how many mistakes to list (default 50)")
+    ev.add_argument("--augment", action=argparse.BooleanOptionalAction, default=True,
+                    help="images: read each hand as classify does, also cropped square and squeezed (default; "
+                         "about 2x the time); --no-augment: one reading, as classify --no-augment")  # fmt: skip
     _add_gesture_common(ev)
     ev.set_defaults(handler=_cmd_gestures_eval)
 
@@ -749,10 +752,12 @@ def _cmd_gestures_eval(args: argparse.Namespace) -> int:
     recognizer = load_recognizer(gestures)
     if Path(args.data).is_dir() or is_labels_csv(args.data):
         labelled = image_labels(args.data, args.labels)
-        result = eval_images(labelled, recognizer, profile, args.landmarker, progress=True)
+        result = eval_images(labelled, recognizer, profile, args.landmarker, progress=True, augment=args.augment)
+        read = ", read as classify reads it" if args.augment else ", read once (classify --no-augment)"
     else:
         result = eval_csv(args.data, recognizer)
-    title = f"{args.data} with the {recognizer.name} recogniser"
+        read = ""
+    title = f"{args.data} with the {recognizer.name} recogniser{read}"
     print(report_text(result, title, args.max_mistakes))
     save_confusion_png(result, args.png, title)
     print(f"confusion matrix drawn in {args.png}")

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from controller.errors import UsageError, check_outputs
-from controller.gestures.combined_reads import DIRECT, combine, read_all
+from controller.gestures.combined_reads import DIRECT, Reading, combine, read_all
 from controller.gestures.dataset import RowWriter, parse_label, read_rows
 from controller.gestures.evaluate import Evaluation, evaluate
 from controller.gestures.features import hand_features, observation_from_features
@@ -31,21 +31,32 @@ from controller.report.progress import with_progress
 NO_HAND = "no_hand"  # the prediction for a labelled image in which MediaPipe finds no hand
 
 
+def hand_reading(
+    frame: HandFrame, number: int, recognizer: PoseRecognizer, rereads: Rereads = None
+) -> tuple[Reading, list[Reading]]:
+    """The reading of ``frame``'s hand ``number`` as ``classify`` reports it, and every reading it was chosen from.
+
+    ``rereads`` (``--augment``, stills only): per hand, its reading in the ``wide`` view; the reported one
+    is then the readings' combination (gestures/combined_reads.py).
+    """
+    hand = frame.hands[number]
+    wide = rereads[number] if rereads is not None else None
+    views = [(DIRECT, hand), *([(WIDE, wide)] if wide is not None else [])]
+    readings = read_all(views, recognizer, frame.width_px, frame.height_px)
+    return combine(readings, frame.width_px, frame.height_px), readings
+
+
 def frame_json(
     frame: HandFrame, recognizer: PoseRecognizer, gestures: GesturesProfile, rereads: Rereads = None
 ) -> dict[str, Any]:
     """One frame as ``classify --json`` prints it; ``command`` is what the pose maps to when held.
 
-    ``rereads`` (``--augment``, stills only): per hand, its reading in the ``wide`` view; the pose is
-    then the readings' combination (gestures/combined_reads.py), and the hand also carries ``reads``
-    (every reading's view, pose and confidence) and ``read`` (the view whose reading is reported).
+    ``rereads``: as for ``hand_reading``; with them each hand also carries ``reads`` (every reading's view,
+    pose and confidence) and ``read`` (the view whose reading is reported).
     """
     hands = []
-    for number, hand in enumerate(frame.hands):
-        wide = rereads[number] if rereads is not None else None
-        views = [(DIRECT, hand), *([(WIDE, wide)] if wide is not None else [])]
-        readings = read_all(views, recognizer, frame.width_px, frame.height_px)
-        chosen = combine(readings, frame.width_px, frame.height_px)
+    for number in range(len(frame.hands)):
+        chosen, readings = hand_reading(frame, number, recognizer, rereads)
         estimate = chosen.estimate
         command = gestures.command_map.get(estimate.pose)
         item: dict[str, Any] = {
@@ -265,10 +276,13 @@ def eval_images(
     profile: Profile,
     landmarker_model: str | None = None,
     progress: bool = False,
+    augment: bool = True,
 ) -> Evaluation:
     """Score a recogniser on labelled images: the pose, or the number of extended fingers for count labels.
 
-    An image without a detected hand counts as ``no_hand``; a missing image file is a UsageError.
+    Each image's first hand is read as ``classify`` reads it (``augment``, the default: also in the ``wide``
+    view, the readings combined; ``hand_reading``), so the figures are classify's. An image without a
+    detected hand counts as ``no_hand``; a missing image file is a UsageError.
     """
     missing = [path for path, _ in labelled.items if not path.is_file()]
     if missing:
@@ -279,15 +293,19 @@ def eval_images(
         )
     truth, predicted, items = [], [], []
     with native_stderr_silenced():
-        frames = landmark_frames([f"images:{path}" for path, _ in labelled.items], profile, landmarker_model)
+        sources = [f"images:{path}" for path, _ in labelled.items]
+        frames: Iterator[tuple[HandFrame, Rereads]] = (
+            landmark_frames_reread(sources, profile, landmarker_model)
+            if augment
+            else ((frame, None) for frame in landmark_frames(sources, profile, landmarker_model))
+        )
         if progress:
             frames = with_progress(frames, len(labelled), "labelled images")
-        for frame, (path, label) in zip(frames, labelled.items, strict=True):
-            hand = frame.hand
-            if hand is None:
+        for (frame, rereads), (path, label) in zip(frames, labelled.items, strict=True):
+            if not frame.hands:
                 guess = NO_HAND
             else:
-                estimate = recognizer.classify(hand, frame.width_px, frame.height_px)
+                estimate = hand_reading(frame, 0, recognizer, rereads)[0].estimate
                 guess = str(estimate.fingers.count()) if labelled.counts else estimate.pose.value
             truth.append(f"{label} fingers" if labelled.counts else label)
             predicted.append(f"{guess} fingers" if labelled.counts and guess != NO_HAND else guess)

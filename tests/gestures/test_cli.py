@@ -216,8 +216,8 @@ STRETCHED = {  # shared photos whose hand MediaPipe misdraws when the photo is s
 }
 
 
-@needs_landmarker
-def test_that_classify_reads_photos_stretched_upright(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def _stretched_photos(folder: Path) -> None:
+    """``STRETCHED``'s photos stretched 4/3 upright, written to ``folder`` as 0.png, 1.png, ... (skips without them)."""
     import cv2
 
     webcam, video = SHARED_DATA / "images" / "webcam-fingers", SHARED_DATA / "video"
@@ -235,8 +235,29 @@ def test_that_classify_reads_photos_stretched_upright(tmp_path: Path, capsys: py
         else:
             image = cv2.imread(str(SHARED_DATA / path))
         stretched = cv2.resize(image, (image.shape[1], round(image.shape[0] * 4 / 3)), interpolation=cv2.INTER_LINEAR)
-        cv2.imwrite(str(tmp_path / f"{number}.png"), stretched)
+        cv2.imwrite(str(folder / f"{number}.png"), stretched)
+
+
+@needs_landmarker
+def test_that_classify_reads_photos_stretched_upright(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    _stretched_photos(tmp_path)
     assert main(["classify", str(tmp_path), "--json"]) == 0
     lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     read = {Path(line["source"]).name: line["hands"][0]["pose"] for line in lines}
     assert read == {f"{number}.png": pose for number, pose in enumerate(STRETCHED.values())}
+
+
+@needs_landmarker
+def test_that_gestures_eval_scores_photos_as_classify_reads_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _stretched_photos(tmp_path)
+    labels = tmp_path / "labels.csv"
+    labels.write_text("file,label\n" + "".join(f"{n}.png,{pose}\n" for n, pose in enumerate(STRETCHED.values())))
+    png = tmp_path / "confusion.png"
+    assert main(["gestures", "eval", str(labels), "--png", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert f"{len(STRETCHED)} items, accuracy 1.000" in out and "read as classify reads it" in out
+    assert main(["gestures", "eval", str(labels), "--png", str(png), "--no-augment"]) == 0
+    once = capsys.readouterr().out  # the single read misses what the wide view mends (classify --no-augment's)
+    assert "read once" in once and f"{len(STRETCHED)} items, accuracy 1.000" not in once
