@@ -48,3 +48,26 @@ def test_that_a_bar_over_the_curled_fingers_still_judges_the_pose_beyond_it() ->
     assert not _unjudged(bar, "thumbs_up", hidden)  # an extended finger would show beyond the bar
     thumb_hidden = _hand({4: (50.0, 65.0)})
     assert _unjudged(bar, "thumbs_up", thumb_hidden)  # the thumb's tip defines the pose
+
+
+def test_that_a_thumbs_up_turned_upside_down_is_judged_as_a_thumbs_down() -> None:
+    from controller.messages import FingerStates, Pose, PoseEstimate
+
+    class Reads:
+        name = "fixed"
+
+        def __init__(self, pose: Pose) -> None:
+            self.pose = pose
+
+        def classify(self, hand: object, width_px: int, height_px: int) -> PoseEstimate:
+            return PoseEstimate(self.pose, 0.9, FingerStates(True, False, False, False, False), (0.5, 0.5))
+
+    image = np.zeros((100, 100, 3), np.uint8)
+    turned = robustness.upside_down(image, BOX)
+    assert turned.shape == image.shape
+    item = robustness.Item("test/hand", lambda: image, "thumbs_up", 1, BOX)  # its thumb: one finger
+    readings = {item.name: _hand({})}
+    for pose, right in ((Pose.THUMBS_DOWN, 1), (Pose.THUMBS_UP, 0)):
+        scores = robustness.score("upside-down", readings, [item], Reads(pose), verbose=False)
+        assert (scores.pose_right, scores.pose_total) == (right, 1)
+    assert robustness.score("original", readings, [item], Reads(Pose.THUMBS_UP), verbose=False).pose_right == 1

@@ -30,7 +30,9 @@ data set's image), ``stretch-x``/``stretch-y`` (x4/3 along one axis: a 4:3 photo
 one), ``cut-wrist`` / ``cut-left`` / ``cut-right`` (the image ends inside the hand: its lowest 30 %, or
 the 20 % on the image's left or right of the box, is cut away), ``blur-jpeg`` (Gaussian blur sigma
 2 px, then JPEG quality 20), ``occlude`` (something in front of the hand: a grey bar across 55-75 % of
-its box's height, over the palm, where an OK's ring usually closes).
+its box's height, over the palm, where an OK's ring usually closes); ``upside-down`` (the image turned
+half a turn, reported, not judged nor counted in the totals: ``REPORTED``; the thumbs-up stills then show
+thumbs-downs, the only real-image thumbs-downs the bench has).
 
 A cut or a bar that takes away what defines the label no longer shows that label: an image is not
 judged for its pose when a landmark defining it (``DEFINING_LANDMARKS``: a thumbs pose's thumb tip
@@ -273,6 +275,11 @@ def rotate(degrees: float) -> Callable[[np.ndarray, Box], np.ndarray]:
     return perturb
 
 
+def upside_down(image: np.ndarray, box: Box) -> np.ndarray:
+    """The image turned half a turn: a thumbs-up shows a thumbs-down, the arm coming from above (reported)."""
+    return np.ascontiguousarray(image[::-1, ::-1])
+
+
 def mirror(image: np.ndarray, box: Box) -> np.ndarray:
     return np.ascontiguousarray(image[:, ::-1])
 
@@ -363,8 +370,13 @@ PERTURBATIONS: dict[str, Callable[[np.ndarray, Box], np.ndarray]] = {
     "cut-right": Cut("right", 0.2),
     "blur-jpeg": blur_jpeg,
     "occlude": Occluder(0.55, 0.75),
+    "upside-down": upside_down,
 }
 UNJUDGED_DIRECTIONS = {"rotate+45", "rotate-45"}
+# Reported, not judged nor in the totals: no real thumbs-down photo is shared, so the thumbs-up stills turned
+# half a turn stand in for them (MediaPipe reads the turned image, unlike the turned views below); the other
+# poses are shown upside down, which people seldom do, so they are there only to see what the turn costs.
+REPORTED = {"upside-down": {"thumbs_up": "thumbs_down"}}  # perturbation -> how its labels change
 # Views no camera took: MediaPipe's 3-D world landmarks of each unperturbed image turned about the
 # vertical axis (synthetic_views.turned_view), the hand seen from its side: an OK ring edge-on, a palm
 # side-on. The hand's shape is MediaPipe's reading of a real photo, not the model hand's.
@@ -606,13 +618,14 @@ def score(
             hand, int(str(entry["w"])), int(str(entry["h"]))
         )
         read = pose_group(estimate.pose.value)
-        if item.pose is not None and item.name in cut_poses:
-            unjudged[f"{item.pose} cut away -> {read}"] += 1
-        elif item.pose is not None:
-            if perturbation in UNJUDGED_DIRECTIONS and item.pose in DIRECTION_BOUND:
-                unjudged[f"{item.pose} -> {read}"] += 1
+        label = REPORTED.get(perturbation, {}).get(item.pose or "", item.pose)
+        if label is not None and item.name in cut_poses:
+            unjudged[f"{label} cut away -> {read}"] += 1
+        elif label is not None:
+            if perturbation in UNJUDGED_DIRECTIONS and label in DIRECTION_BOUND:
+                unjudged[f"{label} -> {read}"] += 1
             else:
-                truth.append(item.pose)
+                truth.append(label)
                 predicted.append(read)
                 names.append(item.name)
         if item.fingers is not None and item.name not in cut_counts:
@@ -677,16 +690,21 @@ def main() -> int:
             if isinstance(perturb, Cut | Occluder):
                 cut = cut_away(perturb, all_items, original, boxes)
         s = score(perturbation, readings, all_items, recognizer, args.verbose, cut)
-        _add(turned if perturbation in TURNS_DEG else total, s)
+        if perturbation not in REPORTED:
+            _add(turned if perturbation in TURNS_DEG else total, s)
         judged = s
         if perturbation not in TURNS_DEG and not args.single:  # a turned view has no image to read again
             rereads = rereadings(perturbation, all_items, boxes, readings, perception)
             title = f"{perturbation}, augmented (classify --augment)"
             combined, estimates = augmented_readings(readings, rereads, recognizer)
             judged = score(perturbation, combined, all_items, recognizer, args.verbose, cut, title, estimates)
-            _add(augmented, judged)
+            if perturbation not in REPORTED:
+                _add(augmented, judged)
             side_by_side.append((perturbation, s, judged))
-        if perturbation in TURNS_DEG:
+        if perturbation in REPORTED:
+            print(f"{perturbation} (reported, not judged): pose {judged.pose_right / max(judged.pose_total, 1):.3f}, "
+                  f"count {judged.count_right / max(judged.count_total, 1):.3f}")  # fmt: skip
+        elif perturbation in TURNS_DEG:
             print(f"turned view {perturbation} (reported): pose {s.pose_right / max(s.pose_total, 1):.3f}, "
                   f"count {s.count_right / max(s.count_total, 1):.3f}")  # fmt: skip
         else:
@@ -719,7 +737,8 @@ def _add(into: Scores, s: Scores) -> None:
 def _print_side_by_side(rows: list[tuple[str, Scores, Scores]]) -> None:
     """The single read (``classify --no-augment``; reported) beside the augmented one (``classify``'s default; judged)."""
     print("\nsingle read (reported) -> augmented read (classify's default; judged): pose right, finger count right;"
-          "\n  wrong = named another pose (a wrong command could come of it) + none (no pose named)")  # fmt: skip
+          "\n  wrong = named another pose (a wrong command could come of it) + none (no pose named);"
+          f"\n  {', '.join(REPORTED)}: reported only, not in all")  # fmt: skip
     for name, single, augmented in rows:
         pose = f"{single.pose_right / max(single.pose_total, 1):.3f} -> {augmented.pose_right / max(augmented.pose_total, 1):.3f}"
         count = (f"{single.count_right / max(single.count_total, 1):.3f} -> "
