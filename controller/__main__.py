@@ -2,12 +2,23 @@
 
 The handlers go in before anything heavy is imported: ``controller.cli`` and its libraries take 0.1 s and more to
 load, and a SIGTERM then would end the process without the JSON object ``fly --json`` and ``run --json-summary``
-promise on every exit. Only the interpreter's own start comes before (docs/signals.md).
+promise on every exit. The first ones are the C module's, on the first line: ``signal`` (its enum) and
+``controller.flight.signals`` (threading) took 10-30 ms more to import on a busy machine. They only note what came;
+``program`` counts it once the real ones are in. Only the interpreter's own start comes before (docs/signals.md).
 """
 
-import gc
+import _signal  # built into the interpreter: nothing to load
 
-from controller.flight.signals import InterruptCounter, StopSignalsHeard
+_HEARD_EARLY: list[int] = []  # stop signals that came before the real handlers were in, in order
+# STOP_SIGNALS' four (controller.flight.signals), each noted, and the handling the interpreter had given them
+_BEFORE = {
+    signum: _signal.signal(signum, lambda signum, frame: _HEARD_EARLY.append(signum))
+    for signum in (_signal.SIGINT, _signal.SIGTERM, _signal.SIGHUP, _signal.SIGQUIT)
+}
+
+import gc  # noqa: E402  (after the handlers: every import here is time a signal could end the process in)
+
+from controller.flight.signals import InterruptCounter, StopSignalsHeard  # noqa: E402
 
 
 def program() -> None:
@@ -18,8 +29,10 @@ def program() -> None:
     while connecting was heard at once but the program ended a second later. A dying process frees nothing
     worth that walk; files and streams are still flushed and closed.
     """
-    heard = StopSignalsHeard(InterruptCounter())
+    heard = StopSignalsHeard(InterruptCounter(), before=_BEFORE)
     with heard:
+        for signum in _HEARD_EARLY:  # (those from now on reach the real handlers)
+            heard.hear(signum)
         from controller.cli import main
 
         code = main(heard=heard)

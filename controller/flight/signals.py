@@ -120,16 +120,24 @@ class StopSignalsHeard:
     land on stop signals gets Python's own back once it is known.
     """
 
-    def __init__(self, counter: InterruptCounter) -> None:
+    def __init__(self, counter: InterruptCounter, before: dict[int, signal._HANDLER] | None = None) -> None:
+        """``before``: the handling to give back on ``release`` when the one found on ``with`` is not it (the
+        program's first line put in handlers of its own that only note signals: controller/__main__.py)."""
         self.counter = counter
-        self._previous: dict[signal.Signals, signal._HANDLER] = {}  # typeshed's name; no typing import here
+        self._before = before
+        self._previous: dict[int, signal._HANDLER] = {}  # typeshed's name; no typing import here
 
     def __enter__(self) -> InterruptCounter:
         def handler(signum: int, frame: FrameType | None) -> None:
-            self.counter.interrupt(signum, from_terminal=signum == signal.SIGINT and sigint_from_terminal())
+            self.hear(signum)
 
-        self._previous = {sig: signal.signal(sig, handler) for sig in STOP_SIGNALS}
+        found = {int(sig): signal.signal(sig, handler) for sig in STOP_SIGNALS}
+        self._previous = found if self._before is None else {sig: self._before.get(sig, found[sig]) for sig in found}
         return self.counter
+
+    def hear(self, signum: int) -> None:
+        """Count one stop signal, as the handler does (one noted before the handlers were in, too)."""
+        self.counter.interrupt(signum, from_terminal=signum == signal.SIGINT and sigint_from_terminal())
 
     def __exit__(self, *exc: object) -> None:
         self.release()

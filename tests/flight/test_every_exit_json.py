@@ -275,6 +275,32 @@ def test_that_other_commands_end_on_a_ctrl_c_while_parsing_as_before(
     assert out == "" and err == "handpilot: interrupted\n"
 
 
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_that_a_stop_signal_before_the_real_handlers_are_in_is_heard_once_they_are(
+    signum: signal.Signals, plan: Path, tmp_path: Path
+) -> None:
+    """controller/__main__.py's first line notes the stop signals (the C module's handlers), before ``signal``,
+    threading and controller.flight.signals load (10-30 ms on a busy machine, in which a SIGTERM ended the process
+    with nothing printed): one that comes then ends ``fly --json`` in its object. Another command gets Python's own
+    handling back, as before: Ctrl-C there still interrupts it (exit 130)."""
+    script = (
+        "import os, sys, controller.__main__ as entry\n"
+        f"os.kill(os.getpid(), {int(signum)})\n"  # delivered to the handlers of the first line
+        "sys.argv = ['handpilot', *sys.argv[1:]]\n"
+        "entry.program()\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script, "fly", str(plan), "--no-report", "--json"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 0, (done.returncode, done.stderr)
+    figures = json.loads(done.stdout)
+    assert figures["exit_reason"] == f"interrupted by {signum.name} while starting", figures
+    assert figures["signals"] == [signum.name] and figures["ticks"] == 0 and figures["took_off"] is False
+    if signum is signal.SIGINT:
+        other = subprocess.run([sys.executable, "-c", script, "profile", "check", "default.yaml"], cwd=tmp_path,
+                               capture_output=True, text=True, timeout=120)  # fmt: skip
+        assert other.returncode == 130 and other.stderr.endswith("handpilot: interrupted\n"), other
+
+
 # The console entry point (the ``handpilot`` script) and ``python -m controller``: both hear the stop signals from
 # the first line of controller/__main__.py, before controller.cli and its libraries load.
 ENTRY_POINTS = {
