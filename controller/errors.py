@@ -168,3 +168,41 @@ def _identities(path: PathLike | None) -> list[object]:
     except OSError:
         pass
     return keys
+
+
+# How the binary files a user may give by mistake begin (a picture for a plan, a video for a recording)
+BINARY_SIGNATURES = (
+    (b"\x89PNG", "a PNG image"),
+    (b"\xff\xd8\xff", "a JPEG image"),
+    (b"GIF8", "a GIF image"),
+    (b"PK\x03\x04", "a zip archive (a .task model is one)"),
+    (b"\x1aE\xdf\xa3", "a Matroska or WebM video"),
+    (b"RIFF", "a RIFF file (an AVI video, a WAV sound)"),
+)
+
+
+def binary_kind(path: PathLike, named_only: bool = False) -> str | None:
+    """What a file that is not text is, as far as its first bytes tell ("a PNG image", "binary data"); None for a
+    text file (UTF-8 with no NUL in its first 4 KiB) or one that cannot be read (reading it will say why).
+    ``named_only``: only a kind its signature names (a damaged text file may hold stray bytes: not "binary")."""
+    try:
+        with Path(path).open("rb") as file:
+            head = file.read(4096)
+    except OSError:
+        return None
+    named = next((kind for signature, kind in BINARY_SIGNATURES if head.startswith(signature)), None)
+    if named is None and head[4:8] == b"ftyp":
+        named = "an MP4 or MOV video"
+    if named is not None or named_only:
+        return named
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if exc.start < len(head) - 3:  # not a character cut at the 4 KiB boundary
+            return "binary data"
+    return "binary data" if b"\x00" in head else None
+
+
+def not_text(path: PathLike) -> str:
+    """The reason a file read as UTF-8 text failed to decode: what it is instead, for its message."""
+    return f"it is {binary_kind(path) or 'binary data'}, not text"

@@ -18,7 +18,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, model_validator
 
-from controller.errors import ProfileError
+from controller.errors import ProfileError, not_text
 from controller.messages import Command, Pose
 
 ENV_PREFIX = "HANDPILOT_"
@@ -717,7 +717,9 @@ def load_profile(path: str | Path | None = None, environ: Mapping[str, str] | No
         raise ProfileError([f"{label}: is a folder, not a YAML profile"])
     try:
         text = file.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError:
+        raise ProfileError([f"{label}: cannot be read: {not_text(file)}"]) from None
+    except OSError as exc:
         raise ProfileError([f"{label}: cannot be read: {exc}"]) from None
     try:
         data = parse_yaml(text)

@@ -626,3 +626,23 @@ def test_that_landmarks_and_classify_refuse_non_images_and_a_jpeg_cut_short_afte
     _jpeg(labelled / "fist" / "a.jpg")
     err = refused(["classify", str(labelled)], capfd)
     assert f"{labelled}: the folder holds no images" in err and "its sub-folders are not read: give them " in err
+
+
+def test_that_a_picture_given_as_a_plan_trajectory_profile_log_or_recording_is_named_a_picture(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """A PNG for any of the text files a command reads: said to be a PNG image (it read "'utf-8' codec can't decode
+    byte 0x89 in position 0: invalid start byte", or "not JSON" / "no header")."""
+    picture = tmp_path / "drawing.png"
+    picture.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)))
+    for argv, what in (
+        (["fly", str(picture), "--no-report"], "not a readable JSON flight plan"),
+        (["plan", str(picture), "--out", str(tmp_path / "plan.json")], "not a readable JSON trajectory"),
+        (["profile", "check", str(picture)], "cannot be read"),
+        (["report", str(picture), "--out", str(tmp_path / "r.html")], "not a flight log"),
+        (["trajectory", str(picture)], "line 1: not a handpilot recording (no header)"),
+    ):
+        err = refused(argv, capfd)
+        assert f"{picture}: {what}: it is a PNG image, not text" in err, (argv, err)
+        assert "codec" not in err and "0x89" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["drawing.png"]  # nothing written

@@ -25,7 +25,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from controller.errors import HandpilotError, RecordingError, UsageError, output_error, warn_on_stderr
+from controller.errors import HandpilotError, RecordingError, UsageError, binary_kind, output_error, warn_on_stderr
 from controller.jsonfile import handpilot_kind
 from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
 from controller.perception.camera import CameraModel
@@ -274,7 +274,8 @@ def _parse_header(line: str, file: Path) -> RecordingHeader:
     if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
         raise RecordingError(
             f"{file}: line 1: not a handpilot recording (no header)"
-            + (f": it is a {kind} file" if (kind := handpilot_kind(data)) else ""),
+            + (f": it is a {kind} file" if (kind := handpilot_kind(data)) else "")
+            + (f": it is {binary}, not text" if (binary := binary_kind(file, named_only=True)) else ""),
             "record one with `handpilot run ... --record DIR` or `handpilot synth`",
             line_number=1,
         )

@@ -14,7 +14,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
-from controller.errors import UsageError, output_error, refuse_to_replace, warn_on_stderr
+from controller.errors import UsageError, binary_kind, output_error, refuse_to_replace, warn_on_stderr
 
 FLIGHT_LOG_NAME = "flight.jsonl"
 
@@ -100,6 +100,9 @@ def read_flight_log(path: str | Path, warn: Callable[[str], None] = warn_on_stde
         file = file / FLIGHT_LOG_NAME
     if not file.exists():
         raise UsageError(f"{file}: flight log not found", _LOG_HINT)
+    binary = binary_kind(file, named_only=True)  # (a log torn by a crash may hold stray bytes: its lines say)
+    if binary is not None:
+        raise UsageError(f"{file}: not a flight log: it is {binary}, not text", _LOG_HINT)
     records: list[dict[str, Any]] = []
     with file.open("r", encoding="utf-8", errors="replace") as handle:
         for number, line in enumerate(handle, start=1):
