@@ -17,6 +17,7 @@ from controller.perception.quiet import native_stderr_silenced
 from controller.perception.sources import open_source, parse_source
 
 MIN_VIEWS = 5
+MIN_SQUARE_PX = 6  # a square narrower than this is found by no detector (OpenCV's asserts under about 3)
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,6 +86,13 @@ def calibrate(
             height, width = gray.shape
             if size is None:
                 size = (width, height)
+                short, long = sorted((columns + 1, rows + 1))  # squares along the board's sides, either way up
+                if min(width, height) < MIN_SQUARE_PX * short or max(width, height) < MIN_SQUARE_PX * long:
+                    raise UsageError(
+                        f"{frame.source}: {width}x{height} px is too small to hold a {columns}x{rows} board "
+                        f"(at least {MIN_SQUARE_PX * long}x{MIN_SQUARE_PX * short} px: {MIN_SQUARE_PX} px a square)",
+                        "film the board so that it fills much of the picture, at the camera's own resolution",
+                    )
             elif size != (width, height):
                 raise UsageError(
                     f"{frame.source}: image size {width}x{height} differs from the first {size[0]}x{size[1]}",

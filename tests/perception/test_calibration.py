@@ -75,3 +75,16 @@ def test_that_calibrate_prints_a_camera_section_and_refuses_a_wrong_board(
         main(["calibrate", str(tmp_path), "--board", "nine", "--square-mm", "30"])
     assert exited.value.code == 2
     assert "COLUMNSxROWS" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("size_px", [(1, 1), (8, 8), (41, 300)])
+def test_that_a_picture_too_small_to_hold_the_board_is_refused_by_its_size(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], size_px: tuple[int, int]
+) -> None:
+    """A 1x1 PNG was an internal error: OpenCV's adaptiveThreshold asserts on a picture a few pixels wide."""
+    width, height = size_px
+    assert cv2.imwrite(str(tmp_path / "tiny.png"), np.full((height, width, 3), 128, np.uint8))
+    assert main(["calibrate", str(tmp_path / "tiny.png"), "--board", "9x6", "--square-mm", "25"]) == 2
+    err = capsys.readouterr().err
+    assert f"{width}x{height} px is too small to hold a 9x6 board (at least 60x42 px" in err, err
+    assert "internal error" not in err and "hint:" in err
