@@ -646,3 +646,14 @@ def test_that_a_picture_given_as_a_plan_trajectory_profile_log_or_recording_is_n
         assert f"{picture}: {what}: it is a PNG image, not text" in err, (argv, err)
         assert "codec" not in err and "0x89" not in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["drawing.png"]  # nothing written
+
+
+def test_that_a_flight_log_given_as_a_recording_is_named_a_flight_log(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "flight.jsonl"
+    log.write_text('{"tick": 0, "t_s": 0.0, "state": "idle"}\n', encoding="utf-8")
+    for argv in (["trajectory", str(log)], ["run", "--source", f"replay:{log}", "--backend", "sim", "--no-report"]):
+        err = refused(argv, capfd)
+        assert f"{log}: line 1: not a handpilot recording (no header): it is a flight log" in err, err
+        assert "handpilot report" in err

@@ -88,6 +88,11 @@ class FlightLogWriter:
 _LOG_HINT = "give the --log folder of a run (it holds flight.jsonl), or that flight.jsonl itself"
 
 
+def is_tick_record(data: Any) -> bool:
+    """One line of a flight log (docs/flight-log.md): a JSON object with its tick's ``t_s`` and ``state``."""
+    return isinstance(data, dict) and "t_s" in data and "state" in data
+
+
 def read_flight_log(path: str | Path, warn: Callable[[str], None] = warn_on_stderr) -> list[dict[str, Any]]:
     """All tick records of a flight log, by the rule recordings follow (docs/flight-log.md).
 
@@ -113,8 +118,7 @@ def read_flight_log(path: str | Path, warn: Callable[[str], None] = warn_on_stde
             except json.JSONDecodeError as exc:
                 record, problem = None, f"not JSON ({exc.msg})"
             else:
-                is_tick = isinstance(record, dict) and "t_s" in record and "state" in record
-                problem = "" if is_tick else "not a flight log's tick record (no t_s and state)"
+                problem = "" if is_tick_record(record) else "not a flight log's tick record (no t_s and state)"
             if isinstance(record, dict) and record.get("format") == "handpilot-recording":
                 raise UsageError(f"{file}: a hand recording, not a flight log", _LOG_HINT)
             if problem and not line.endswith("\n"):  # only the last line of a file can lack its newline

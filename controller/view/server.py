@@ -24,7 +24,7 @@ from urllib.parse import parse_qs, urlsplit
 from controller.errors import UsageError
 
 DEFAULT_VIEW_ADDRESS = "127.0.0.1:8765"
-_VIEW_HINT = "give a port from 1 to 65535, or HOST:PORT, or --view alone for 127.0.0.1:8765"
+_VIEW_HINT = "give a port from 1 to 65535 (0: any free one), or HOST:PORT, or --view alone for 127.0.0.1:8765"
 SEND_TIMEOUT_S = 5.0  # a browser that has not taken a message for this long is dropped
 KEEPALIVE_S = 10.0
 PREVIEW_WIDTH_PX = 480  # the camera image on the page, encoded as JPEG beside perception
