@@ -418,6 +418,16 @@ def test_that_calibrate_hand_refuses_a_ruler_and_a_recording_at_once(
     assert "not both" in refused(["calibrate-hand", "--distance-m", "0.6", "--hand-length-m", "0.19"], capfd)
 
 
+def test_that_calibrate_hand_asks_whether_a_length_or_distance_was_written_in_centimetres(
+    recording: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    err = refused(["calibrate-hand", "--hand-length-m", "19"], capfd)
+    assert "--hand-length-m 19 is not a hand length (0.08-0.3 m): written in cm? that is 0.19 m" in err
+    assert "written in cm" not in refused(["calibrate-hand", "--hand-length-m", "2"], capfd)  # metres, just wrong
+    err = refused(["calibrate-hand", str(recording), "--distance-m", "50"], capfd)
+    assert "--distance-m 50 is outside 0.1-3 m: written in cm? that is 0.5 m" in err
+
+
 @pytest.mark.parametrize(
     ("flag", "value", "named"),
     [("--fps", "0", "--hand-scale and --fps"), ("--dropout", "1", "--dropout"), ("--noise-px", "nan", "--noise-px"),

@@ -23,9 +23,11 @@ MIN_FRAMES = 10
 
 def scale_from_length(hand_length_m: float) -> float:
     if not 0.08 <= hand_length_m <= 0.3:
+        centimetres = 8 <= hand_length_m <= 30  # the unit a ruler reads in
         raise UsageError(
-            f"--hand-length-m {hand_length_m:g} is not a hand length",
-            "measure wrist crease to middle fingertip, e.g. 0.19",
+            f"--hand-length-m {hand_length_m:g} is not a hand length (0.08-0.3 m)"
+            + (f": written in cm? that is {hand_length_m / 100:g} m" if centimetres else ""),
+            "measure wrist crease to middle fingertip, in metres, e.g. 0.19",
         )
     return hand_length_m / model_hand_length_m()
 
@@ -34,7 +36,8 @@ def scale_from_recording(recording: Path, distance_m: float) -> tuple[float, int
     """(scale, frames used, spread of the per-frame estimates as a fraction) from a still open palm."""
     if not 0.1 <= distance_m <= 3.0:
         raise UsageError(
-            f"--distance-m {distance_m:g} is outside 0.1-3 m",
+            f"--distance-m {distance_m:g} is outside 0.1-3 m"
+            + (f": written in cm? that is {distance_m / 100:g} m" if 10 <= distance_m <= 300 else ""),
             "measure the palm's distance from the camera in metres, e.g. 0.5",
         )
     header, frames = load_recording(recording)
