@@ -31,13 +31,15 @@ class UsageError(HandpilotError):
 
 
 PROFILE_HINT = "docs/profile-schema.md gives every key with its type, unit and range; fix each line above"
+PROFILE_FILE_HINT = "give the path of a YAML profile, such as config/default.yaml (leave --profile out to use that one)"
 
 
 class ProfileError(UsageError):
-    """A flight profile that does not load; ``problems`` holds one line per error, ``hint`` says where to look."""
+    """A flight profile that does not load; ``problems`` holds one line per error, ``hint`` says where to look
+    (``PROFILE_FILE_HINT`` when there is no profile to fix: a file not found, a folder, a picture)."""
 
-    def __init__(self, problems: list[str]) -> None:
-        super().__init__("\n".join(problems), PROFILE_HINT)
+    def __init__(self, problems: list[str], hint: str = PROFILE_HINT) -> None:
+        super().__init__("\n".join(problems), hint)
         self.problems = problems
 
 

@@ -18,7 +18,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, model_validator
 
-from controller.errors import ProfileError, not_text
+from controller.errors import PROFILE_FILE_HINT, ProfileError, not_text
 from controller.messages import Command, Pose
 
 ENV_PREFIX = "HANDPILOT_"
@@ -712,13 +712,13 @@ def load_profile(path: str | Path | None = None, environ: Mapping[str, str] | No
     file = Path(path) if path is not None else DEFAULT_PROFILE_PATH
     label = str(file)
     if not file.exists():
-        raise ProfileError([f"{label}: file not found (give a profile such as config/default.yaml)"])
+        raise ProfileError([f"{label}: file not found"], PROFILE_FILE_HINT)
     if file.is_dir():
-        raise ProfileError([f"{label}: is a folder, not a YAML profile"])
+        raise ProfileError([f"{label}: is a folder, not a YAML profile"], PROFILE_FILE_HINT)
     try:
         text = file.read_text(encoding="utf-8")
     except UnicodeDecodeError:
-        raise ProfileError([f"{label}: cannot be read: {not_text(file)}"]) from None
+        raise ProfileError([f"{label}: cannot be read: {not_text(file)}"], PROFILE_FILE_HINT) from None
     except OSError as exc:
         raise ProfileError([f"{label}: cannot be read: {exc}"]) from None
     try:

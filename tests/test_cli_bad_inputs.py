@@ -41,7 +41,13 @@ def test_that_report_refuses_a_recording_and_a_binary_file_as_flight_logs(
     assert "not JSON" in refused(["report", str(binary), "--out", str(tmp_path / "r.html")], capfd)
     not_ticks = tmp_path / "ticks.jsonl"
     not_ticks.write_text('{"t_s": 0.0}\n', encoding="utf-8")
-    assert "line 1: not a flight log's tick record" in refused(["report", str(not_ticks)], capfd)
+    assert "not a flight log: line 1 is not a tick record (no t_s and state)" in refused(
+        ["report", str(not_ticks)], capfd
+    )
+    html = tmp_path / "report.html"  # the report given for its log
+    html.write_text("<!DOCTYPE html>\n<html></html>\n", encoding="utf-8")
+    err = refused(["report", str(html)], capfd)
+    assert f"{html}: not a flight log: line 1 is not JSON" in err and "delete or repair" not in err
     assert not (tmp_path / "r.html").exists()
 
 
@@ -267,7 +273,9 @@ def test_that_report_reads_a_file_given_by_any_name_as_the_log(
     log = tmp_path / "flight.log"
     log.write_bytes(bytes(range(256)) * 4)
     err = refused(["report", str(log), "--out", str(tmp_path / "r.html")], capfd)
-    assert f"{log}: line 1: not JSON" in err and "flight.log/flight.jsonl" not in err  # was "... not found" inside it
+    assert (
+        f"{log}: not a flight log: line 1 is not JSON" in err and "flight.log/flight.jsonl" not in err
+    )  # was "... not found" inside it
     assert not (tmp_path / "r.html").exists()
 
 

@@ -58,6 +58,11 @@ def test_that_a_wrong_type_and_an_unknown_key_are_both_named(tmp_path: Path) -> 
 def test_that_a_missing_file_is_a_clear_error(tmp_path: Path) -> None:
     (problem,) = problems_of(tmp_path / "nope.yaml")
     assert "file not found" in problem
+    for not_a_profile in (tmp_path / "nope.yaml", tmp_path):  # nothing to fix line by line: what to give instead
+        with pytest.raises(ProfileError) as refused:
+            load_profile(not_a_profile, {})
+        assert refused.value.hint is not None and "config/default.yaml" in refused.value.hint
+        assert "fix each line above" not in refused.value.hint
 
 
 def test_that_invalid_yaml_names_the_line(tmp_path: Path) -> None:

@@ -118,13 +118,15 @@ def read_flight_log(path: str | Path, warn: Callable[[str], None] = warn_on_stde
             except json.JSONDecodeError as exc:
                 record, problem = None, f"not JSON ({exc.msg})"
             else:
-                problem = "" if is_tick_record(record) else "not a flight log's tick record (no t_s and state)"
+                problem = "" if is_tick_record(record) else "not a tick record (no t_s and state)"
             if isinstance(record, dict) and record.get("format") == "handpilot-recording":
                 raise UsageError(f"{file}: a hand recording, not a flight log", _LOG_HINT)
             if problem and not line.endswith("\n"):  # only the last line of a file can lack its newline
                 warn(f"{file}: line {number}: a torn last line (cut off while being written) was dropped; "
                      f"the {len(records)} tick records before it are used")  # fmt: skip
                 break
+            if problem and not records:  # nothing of a flight log before it: the file is another
+                raise UsageError(f"{file}: not a flight log: line {number} is {problem}", _LOG_HINT)
             if problem:
                 raise UsageError(
                     f"{file}: line {number}: {problem}; the {number - 1} lines before it are intact",
