@@ -81,7 +81,8 @@ def _print_json(obj: Any) -> None:
 
 def _add_profile(sub: argparse._SubParsersAction[_Parser]) -> None:
     parser = sub.add_parser("profile", help="check flight profiles")
-    profile_sub = parser.add_subparsers(dest="profile_command", required=True, parser_class=_Parser)
+    # (the metavar names the choices where a missing one is refused: not the namespace's "profile_command")
+    profile_sub = parser.add_subparsers(dest="profile_command", required=True, parser_class=_Parser, metavar="{check}")
     check = profile_sub.add_parser("check", help="validate a profile and print a one-screen summary")
     check.add_argument("file", help="the YAML profile, e.g. config/default.yaml")
     check.set_defaults(handler=_cmd_profile_check)
@@ -665,7 +666,9 @@ def _cmd_classify(args: argparse.Namespace) -> int:
 
 def _add_gestures(sub: argparse._SubParsersAction[_Parser]) -> None:
     parser = sub.add_parser("gestures", help="record labelled landmark rows, train and evaluate pose models")
-    gsub = parser.add_subparsers(dest="gestures_command", required=True, parser_class=_Parser)
+    gsub = parser.add_subparsers(
+        dest="gestures_command", required=True, parser_class=_Parser, metavar="{record,train,eval}"
+    )  # (the metavar names the choices where a missing one is refused: not the namespace's "gestures_command")
     rec = gsub.add_parser("record", help="append one labelled row (42 features) per detected hand to a CSV")
     rec.add_argument("--label", required=True, help="the pose shown, e.g. open_palm, fist, point_up")
     rec.add_argument("--source", nargs="+", required=True, help="webcam:N, video, images, folder or recording")
@@ -1016,11 +1019,25 @@ _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction[_Parser]], None]] = [
 ]
 
 
+class _Version(argparse.Action):
+    """``--version``: the installed package's version, read only when asked (every other run skips the metadata)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help="print the version and exit")
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: Any, **kwargs: Any) -> None:
+        from importlib.metadata import version
+
+        print(f"handpilot {version('handpilot')}")  # on standard output, as argparse's own version action
+        parser.exit()
+
+
 def build_parser() -> _Parser:
     parser = _Parser(
         prog="handpilot",
         description="Direct a drone with a bare hand: gestures and drawn paths from a webcam.",
     )
+    parser.add_argument("--version", action=_Version)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
     for add in _SUBCOMMANDS:
         add(sub)

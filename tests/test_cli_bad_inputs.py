@@ -675,3 +675,20 @@ def test_that_a_flight_log_given_as_a_recording_is_named_a_flight_log(
         err = refused(argv, capfd)
         assert f"{log}: line 1: not a handpilot recording (no header): it is a flight log" in err, err
         assert "handpilot report" in err
+
+
+def test_that_a_command_given_without_its_subcommand_names_the_choices(capfd: pytest.CaptureFixture[str]) -> None:
+    for command, choices in (("profile", "{check}"), ("gestures", "{record,train,eval}")):
+        with pytest.raises(SystemExit) as exited:
+            main([command])
+        err = capfd.readouterr().err
+        assert exited.value.code == 2 and f"the following arguments are required: {choices}" in err, err
+        assert f"{command}_command" not in err  # the namespace's name, which meant nothing to a user
+
+
+def test_that_version_prints_the_installed_version(capfd: pytest.CaptureFixture[str]) -> None:
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as exited:
+        main(["--version"])
+    assert exited.value.code == 0 and capfd.readouterr().out == f"handpilot {version('handpilot')}\n"
