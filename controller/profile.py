@@ -788,7 +788,7 @@ def _message(error: Any, loc: tuple[int | str, ...]) -> str:
     """What is wrong at ``loc``, in the profile's words: a list's length and an example from the defaults."""
     kind = error["type"]
     if kind == "extra_forbidden":
-        return "unknown key (check its spelling and section in docs/profile-schema.md)"
+        return "unknown key" + _nearest_key(loc) + " (check its spelling and section in docs/profile-schema.md)"
     if kind == "model_type":
         return "a section: write its keys indented below it (docs/profile-schema.md)"
     example = _default_at(loc)
@@ -822,6 +822,25 @@ def _unit_hint(error: Any, loc: tuple[int | str, ...]) -> str:
         if key.endswith(suffix):
             return f"; the key's unit is {unit}: written in {smaller}?"
     return ""
+
+
+def _nearest_key(loc: tuple[int | str, ...]) -> str:
+    """``: did you mean control.jog_speed_mps?`` for a misspelt key: the closest in its section, if one is close;
+    for a key misplaced in another section, the section that has it."""
+    import difflib
+
+    section, key = _default_at(loc[:-1]), str(loc[-1])
+    if not isinstance(section, BaseModel):
+        return ""
+    prefix = ".".join(str(part) for part in loc[:-1])
+    close = difflib.get_close_matches(key, list(type(section).model_fields), n=1, cutoff=0.75)
+    if close:
+        return f": did you mean {prefix + '.' if prefix else ''}{close[0]}?"
+    default = Profile()
+    sections = [getattr(default, name) for name in Profile.model_fields]
+    homes = [name for name, value in zip(Profile.model_fields, sections, strict=True)
+             if isinstance(value, BaseModel) and key in type(value).model_fields]  # fmt: skip
+    return f": it is a key of {homes[0]}" if len(homes) == 1 and prefix != homes[0] else ""
 
 
 def _default_at(loc: tuple[int | str, ...]) -> Any:

@@ -55,6 +55,23 @@ def test_that_a_wrong_type_and_an_unknown_key_are_both_named(tmp_path: Path) -> 
     assert any(p.startswith(f"{path}: control.bogus_key: unknown key") for p in problems)
 
 
+@pytest.mark.parametrize(
+    ("text", "said"),
+    [
+        ("control:\n  jog_sped_mps: 0.1\n", "control.jog_sped_mps: unknown key: did you mean control.jog_speed_mps?"),
+        ("contrl:\n  jog_speed_mps: 0.1\n", "contrl: unknown key: did you mean control?"),
+        ("safety:\n  jog_speed_mps: 0.1\n", "safety.jog_speed_mps: unknown key: it is a key of control"),
+        ("backend:\n  sim:\n    velocity_gian: 0.3\n", "did you mean backend.sim.velocity_gain?"),
+    ],
+    ids=["typo", "section-typo", "wrong-section", "nested"],
+)
+def test_that_a_misspelt_or_misplaced_key_is_told_the_key_meant(tmp_path: Path, text: str, said: str) -> None:
+    (problem,) = problems_of(write(tmp_path, text))
+    assert said in problem and "docs/profile-schema.md" in problem, problem
+    (problem,) = problems_of(write(tmp_path, "control:\n  xyz: 1\n"))
+    assert "unknown key (check its spelling" in problem  # nothing close: no guess
+
+
 def test_that_a_missing_file_is_a_clear_error(tmp_path: Path) -> None:
     (problem,) = problems_of(tmp_path / "nope.yaml")
     assert "file not found" in problem
