@@ -421,6 +421,7 @@ def test_that_a_failed_connect_still_prints_the_summary(recording: Path, tmp_pat
     assert outcome.code == 1
     s = outcome.summary
     assert s["exit_reason"] == "connect failed" and "no 'ok' to 'command'" in s["error"] and s["landed"] is True
+    assert s["connected"] is False and s["took_off"] is False and s["landed_by"] is None  # what happened: nothing
 
 
 @pytest.mark.usefixtures("udp_8889_lock")
