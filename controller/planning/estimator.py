@@ -136,8 +136,12 @@ class PositionEstimator:
                 cx, cy, cz = sent_sign[i - 1]
                 sx, sy, sz = cx + (sx - cx) * decay, cy + (sy - cy) * decay, cz + (sz - cz) * decay
                 sign_lag[i] = (sx, sy, sz)
-        if model.speed_report_rounding != was.speed_report_rounding:
-            # The reports read so far were read by the other rule: the drift they taught is theirs, not the drone's.
+        if model.speed_report_rounding != was.speed_report_rounding or (model.deadband_mps > 0.0) != (
+            was.deadband_mps > 0.0
+        ):
+            # The reports read so far were read by the other rule, or against a model without the deadband found
+            # (or lost): the drift they taught is the model's error, not the drone's, and the new model corrects
+            # the past itself (kept, the two count it twice: docs/planning.md, "a deadband found restarts the drift").
             self.drift = self.drift.restarted(self._t_s)
         self.model = model
         self._cache.clear()
