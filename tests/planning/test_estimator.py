@@ -291,3 +291,25 @@ def test_that_before_the_model_settles_a_doubted_report_is_still_learnt() -> Non
     identifier = PlantIdentifier(PlantModel(0.78, 0.25, 0.1))
     _frozen_reports(identifier, 0.0, 1.0, withhold=True)
     assert not identifier.settled and identifier.reports_withheld == 0
+
+
+def test_that_a_deadband_found_or_lost_restarts_the_drift_and_a_refined_model_keeps_it() -> None:
+    """What the drift estimate read against a model without the deadband is that model's error, and the model with
+    it corrects the past itself: kept, the two counted it twice (the fastest drone's spiral behind 4 cm/s of
+    deadband flew 4.11 cm, 3.04 cm restarted: docs/planning.md). A gain or a deadband refined keeps what it learnt."""
+    identifier = PlantIdentifier(PlantModel(0.78, 0.25, 0.1))
+    estimator = PositionEstimator(np.zeros(3), 0.0, identifier)
+    steps = iter(range(1, 100))
+
+    def flown_with(**changes: float) -> object:
+        identifier.model = dataclasses.replace(identifier.model, **changes)
+        estimator.propagate(0.05 * next(steps), (0.1, 0.0, 0.0))
+        return estimator.drift
+
+    kept = estimator.drift
+    assert flown_with(velocity_gain=0.7) is kept  # a refined gain: the drift stays
+    found = flown_with(deadband_mps=0.03)
+    assert found is not kept  # a deadband found: a new drift estimate, from now
+    assert found.published[0] == pytest.approx(estimator.t_s)
+    assert flown_with(deadband_mps=0.035) is found  # refined: kept
+    assert flown_with(deadband_mps=0.0) is not found  # lost: restarted
