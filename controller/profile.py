@@ -778,9 +778,10 @@ def validate_profile(
                 if (error["type"] == "missing" and loc == error["loc"]) or isinstance(got, dict)
                 else f" (got {_shortened(got)})"
             )
-            where = _origin(loc, origins or {}) or label
+            message = _message(error, loc)
+            where = _origin(loc, origins or {}, message) or label
             key = ".".join(str(part) for part in loc)  # none for a check across sections: it names its keys
-            lines.append(f"{where}: {key + ': ' if key else ''}{_message(error, loc)}{got_text}")
+            lines.append(f"{where}: {key + ': ' if key else ''}{message}{got_text}")
         raise ProfileError(lines) from None
 
 
@@ -853,9 +854,12 @@ def _default_at(loc: tuple[int | str, ...]) -> Any:
     return value
 
 
-def _origin(loc: tuple[int | str, ...], origins: Mapping[tuple[str, ...], str]) -> str | None:
-    """``$VARIABLE (environment)`` when an override set the field at ``loc`` or a section above it."""
+def _origin(loc: tuple[int | str, ...], origins: Mapping[tuple[str, ...], str], message: str = "") -> str | None:
+    """``$VARIABLE (environment)`` when an override set the field at ``loc`` or a section above it, or, for a check
+    across sections (no ``loc``), a key its ``message`` names."""
     path = tuple(str(part) for part in loc)
+    if not path:
+        return next((f"${name} (environment)" for key, name in origins.items() if ".".join(key) in message), None)
     for length in range(len(path), 0, -1):
         name = origins.get(path[:length])
         if name is not None:

@@ -197,6 +197,9 @@ def test_that_an_error_in_an_environment_override_names_the_variable(tmp_path: P
     assert problem.startswith("$HANDPILOT_GESTURES__RELEASE_CONFIDENCE (environment): gestures")
     (problem,) = problems_of(path, {"HANDPILOT_LIMITS__MAX_VELOCITY_MPS": "&a [*a]"})
     assert problem.startswith("$HANDPILOT_LIMITS__MAX_VELOCITY_MPS (environment)")
+    # a check across sections blames the variable that set a key it names, not the file (which set nothing wrong)
+    (problem,) = problems_of(path, {"HANDPILOT_CONTROL__JOG_SPEED_MPS": "5"})
+    assert problem.startswith("$HANDPILOT_CONTROL__JOG_SPEED_MPS (environment): control.jog_speed_mps 5 is above")
 
 
 @pytest.mark.parametrize(
