@@ -31,3 +31,9 @@ forks:
     poses: {OK: ok, PEACE: v_sign}
     left_out: {Open: the file opens with Kazuhito00's own rows (measured by tools/bench/gestures.py), Close: the same,
                Pointer: the same}
+  DemonicAK/Hand_gesture_detection:  # held out: its rows were copied only after the clearance variant was chosen
+    commit: 4599db4c82ed638b2fcb8a8fa3347f23d9bf7ee8
+    labels: [Open (HI), Close, Pointer (move), perfect ( all ok), Peace Sign (Victory), Thumbs Up(all good)]
+    poses: {Thumbs Up(all good): thumbs_up, Peace Sign (Victory): v_sign}
+    left_out: {perfect ( all ok): "'perfect' names no one shape", Open (HI): not fetched, Close: not fetched,
+               Pointer (move): not fetched}
