@@ -208,3 +208,9 @@ def binary_kind(path: PathLike, named_only: bool = False) -> str | None:
 def not_text(path: PathLike) -> str:
     """The reason a file read as UTF-8 text failed to decode: what it is instead, for its message."""
     return f"it is {binary_kind(path) or 'binary data'}, not text"
+
+
+def unreadable(path: PathLike, exc: Exception) -> str:
+    """Why reading ``path`` as text failed, in a user's words: what a binary file is (``not_text``: "it is a PNG
+    image, not text", not the codec's "can't decode byte 0x89 in position 0"), else the error's own."""
+    return not_text(path) if isinstance(exc, UnicodeDecodeError) else str(exc)

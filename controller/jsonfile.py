@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from controller.errors import UsageError, not_text, output_error
+from controller.errors import UsageError, output_error, unreadable
 
 
 def read_json_file(path: str | Path, what: str, hint: str | None = None) -> Any:
@@ -18,10 +18,8 @@ def read_json_file(path: str | Path, what: str, hint: str | None = None) -> Any:
         raise UsageError(f"{file}: file not found", hint) from None
     except IsADirectoryError:
         raise UsageError(f"{file}: is a folder, not a JSON {what}", hint) from None
-    except UnicodeDecodeError:
-        raise UsageError(f"{file}: not a readable JSON {what}: {not_text(file)}", hint) from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise UsageError(f"{file}: not a readable JSON {what}: {exc}", hint) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise UsageError(f"{file}: not a readable JSON {what}: {unreadable(file, exc)}", hint) from None
 
 
 def check_format(data: Any, name: str, version: int, label: str, what: str, hint: str) -> dict[str, Any]:

@@ -659,9 +659,15 @@ def test_that_a_picture_given_as_a_plan_trajectory_profile_log_or_recording_is_n
         (["profile", "check", str(picture)], "cannot be read"),
         (["report", str(picture), "--out", str(tmp_path / "r.html")], "not a flight log"),
         (["trajectory", str(picture)], "line 1: not a handpilot recording (no header)"),
+        (
+            ["synth", "--path", str(picture), "--out", str(tmp_path / "s.jsonl"), "--truth", str(tmp_path / "t.csv")],
+            "cannot be read",
+        ),
+        (["gestures", "train", str(picture), "--out", str(tmp_path / "m.json")], "not a readable gesture data set CSV"),
+        (["classify", str(picture), "--model", str(picture)], "cannot be read as a model"),
     ):
         err = refused(argv, capfd)
-        assert f"{picture}: {what}: it is a PNG image, not text" in err, (argv, err)
+        assert f"{picture}: {what}" in err and "it is a PNG image, not text" in err, (argv, err)
         assert "codec" not in err and "0x89" not in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["drawing.png"]  # nothing written
 

@@ -18,7 +18,7 @@ from typing import IO
 
 import numpy as np
 
-from controller.errors import UsageError, output_error
+from controller.errors import UsageError, output_error, unreadable
 from controller.gestures.features import FEATURE_COUNT, FEATURE_NAMES
 from controller.messages import FloatArray, Pose
 
@@ -122,7 +122,7 @@ def read_rows(path: str | Path) -> LabelledRows:
         text = file.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise UsageError(
-            f"{file}: not a readable gesture data set CSV ({exc})",
+            f"{file}: not a readable gesture data set CSV ({unreadable(file, exc)})",
             "give the CSV that `handpilot gestures record --out` writes",
         ) from None
     with io.StringIO(text, newline="") as handle:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from controller.errors import UsageError
+from controller.errors import UsageError, unreadable
 from controller.gestures.features import FEATURE_COUNT, hand_features
 from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer
 from controller.jsonfile import write_json_file
@@ -151,7 +151,9 @@ def load_model(path: str | Path) -> MlpModel:
     except FileNotFoundError:
         raise UsageError(f"gesture model {file}: file not found", MODEL_HINT) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UsageError(f"gesture model {file}: cannot be read as a model ({exc})", MODEL_HINT) from None
+        raise UsageError(
+            f"gesture model {file}: cannot be read as a model ({unreadable(file, exc)})", MODEL_HINT
+        ) from None
     try:
         return MlpModel.from_json(data)
     except (ValueError, KeyError, TypeError) as exc:

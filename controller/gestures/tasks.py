@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from controller.errors import UsageError, check_outputs
+from controller.errors import UsageError, check_outputs, unreadable
 from controller.gestures.combined_reads import DIRECT, Reading, combine, read_all
 from controller.gestures.dataset import RowWriter, parse_label, read_rows
 from controller.gestures.evaluate import Evaluation, evaluate
@@ -224,7 +224,9 @@ def _read_labels_csv(file: Path, root: Path) -> list[tuple[Path, str]]:
     try:
         text = file.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"{file}: not a readable labels CSV ({exc})", "give a CSV with columns file,label") from None
+        raise UsageError(
+            f"{file}: not a readable labels CSV ({unreadable(file, exc)})", "give a CSV with columns file,label"
+        ) from None
     with io.StringIO(text, newline="") as handle:
         reader = csv.DictReader(handle)
         columns = set(reader.fieldnames or [])

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.errors import UsageError
+from controller.errors import UsageError, unreadable
 from controller.hands.hand_model import OPEN_PALM, PALM_CENTRE_INDICES, HandShape, hand_landmarks_m
 from controller.messages import LANDMARK_COUNT, FloatArray
 
@@ -249,7 +249,8 @@ def load_hand_file(path: str | Path) -> HandBody:
         text = file.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise UsageError(
-            f"--hand {file}: cannot be read ({exc})", "give the output of `handpilot landmarks --json`"
+            f"--hand {file}: cannot be read ({unreadable(file, exc)})",
+            "give the output of `handpilot landmarks --json`",
         ) from None
     for number, line in enumerate(text.splitlines(), start=1):
         if not line.strip():

@@ -20,7 +20,14 @@ from typing import Any
 
 import numpy as np
 
-from controller.errors import ProfileError, UsageError, check_outputs, output_error, refuse_to_replace_another_kind
+from controller.errors import (
+    ProfileError,
+    UsageError,
+    check_outputs,
+    output_error,
+    refuse_to_replace_another_kind,
+    unreadable,
+)
 from controller.messages import FlightPhase, FloatArray
 from controller.profile import Profile, load_profile, validate_profile
 from controller.report.flight_events import FlightEvent, shown_states
@@ -59,7 +66,9 @@ def run_profile(log_file: Path, profile_path: str | None) -> tuple[Profile, str]
         try:
             data = json.loads(saved.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise UsageError(f"{saved}: the run's profile cannot be read ({exc})", "pass --profile FILE") from None
+            raise UsageError(
+                f"{saved}: the run's profile cannot be read ({unreadable(saved, exc)})", "pass --profile FILE"
+            ) from None
         try:
             return validate_profile(data, str(saved)), f"{saved} (the run's own)"
         except ProfileError as exc:  # kept by an older handpilot whose checks were fewer: the log is still good

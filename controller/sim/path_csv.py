@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.errors import UsageError, not_text, output_error
+from controller.errors import UsageError, output_error, unreadable
 from controller.messages import FloatArray
 
 HEADER = ("t_s", "x_m", "y_m", "z_m")
@@ -50,10 +50,8 @@ def load_path_csv(path: str | Path) -> tuple[FloatArray, FloatArray]:
         raise UsageError(f"{file}: file not found", _CSV_HINT) from None
     except IsADirectoryError:
         raise UsageError(f"{file}: is a folder, not a path CSV", _CSV_HINT) from None
-    except UnicodeDecodeError:
-        raise UsageError(f"{file}: cannot be read: {not_text(file)}", _CSV_HINT) from None
-    except OSError as exc:
-        raise UsageError(f"{file}: cannot be read: {exc}", _CSV_HINT) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"{file}: cannot be read: {unreadable(file, exc)}", _CSV_HINT) from None
     if not rows or tuple(c.strip() for c in rows[0]) != HEADER:
         raise UsageError(f"{file}: line 1 must be the header {','.join(HEADER)}", _CSV_HINT)
     values = []
