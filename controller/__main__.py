@@ -5,6 +5,7 @@ load, and a SIGTERM then would end the process without the JSON object ``fly --j
 promise on every exit. The first ones are the C module's, on the first line: ``signal`` (its enum) and
 ``controller.flight.signals`` (threading) took 10-30 ms more to import on a busy machine. They only note what came;
 ``program`` counts it once the real ones are in. Only the interpreter's own start comes before (docs/signals.md).
+Importing this module puts them in: it is the program's entry point, never a library to import.
 """
 
 import _signal  # built into the interpreter: nothing to load
