@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable
 
@@ -381,3 +382,37 @@ def test_that_reports_within_the_response_are_not_doubted() -> None:
     s = SafetySupervisor(S, PROFILE.flight_volume, doubted.append)
     levels = fly(s, hop, (0.0, 0.156, 0.0), 0.9, response=hop_response)  # 0.78 x 0.2, the hop's way out
     assert all(level is Failsafe.NONE for _, level, _ in levels) and doubted == []
+
+
+def test_that_the_loop_hands_the_guard_the_rounding_rule_its_model_believes() -> None:
+    """Flown through the daemon's loop on a simulated Tello that truncates its reports: the guard judges by the
+    rule the identifier tells from the reports (nearest, the prior, until it does), and no guard trips."""
+    from controller.backends.sim import SimBackend
+    from controller.clock import FakeClock
+    from controller.flight.daemon import run_daemon
+    from controller.flight.fly import NoHandFeed
+    from controller.flight.following import FollowingGuard
+    from controller.planning.planner import make_plan
+    from controller.profile import SimProfile
+    from controller.sim.synthetic_hand import shape_path
+
+    from controller.messages import Trajectory, frozen_array
+
+    rules: list[str] = []
+    check = FollowingGuard.check
+
+    def noted(*args: object, **kwargs: object):  # type: ignore[no-untyped-def]
+        bound = inspect.signature(check).bind(*args, **kwargs)
+        bound.apply_defaults()
+        rules.append(str(bound.arguments["speed_report_rounding"]))
+        return check(*args, **kwargs)  # type: ignore[arg-type]
+
+    t_s, path_m = shape_path("circle", duration_s=6.0, rate_hz=30.0)
+    plan = make_plan(Trajectory(frozen_array(t_s), frozen_array(path_m)), PROFILE)
+    clock, sim = FakeClock(), SimProfile(speed_report_rounding="toward_zero", drift_mps=0.0)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(FollowingGuard, "check", noted)
+        summary = run_daemon(PROFILE, NoHandFeed(), SimBackend(sim, clock, seed=1), clock, saved_plan=plan)
+    assert summary.exit_code == 0 and summary.failsafe_reason == "", summary.failsafe_reason
+    assert summary.identified is not None and summary.identified["speed_report_rounding"] == "toward_zero"
+    assert "toward_zero" in rules and rules[-1] == "toward_zero"
