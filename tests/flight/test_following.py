@@ -392,11 +392,10 @@ def test_that_the_loop_hands_the_guard_the_rounding_rule_its_model_believes() ->
     from controller.flight.daemon import run_daemon
     from controller.flight.fly import NoHandFeed
     from controller.flight.following import FollowingGuard
+    from controller.messages import Trajectory, frozen_array
     from controller.planning.planner import make_plan
     from controller.profile import SimProfile
     from controller.sim.synthetic_hand import shape_path
-
-    from controller.messages import Trajectory, frozen_array
 
     rules: list[str] = []
     check = FollowingGuard.check
