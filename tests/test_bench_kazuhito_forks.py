@@ -96,6 +96,9 @@ def test_that_a_point_label_takes_any_pointing_direction() -> None:
         ([",".join(["0"] * 43)], MAPPING, "nounderscores", "name the file OWNER__REPO.csv"),
         ([",".join(["0"] * 43)], MAPPING.replace("fist}", "punch}"), "someone__their-gestures", "use one of"),
         ([",".join(["0"] * 43)], "forks: []", "someone__their-gestures", "wants a 'forks:' mapping"),
+        ([",".join(["nan"] + ["0"] * 42)], MAPPING, "someone__their-gestures", ":1: a value is not finite"),
+        ([",".join(["inf"] + ["0"] * 42)], MAPPING, "someone__their-gestures", ":1: a value is not finite"),
+        ([",".join(["0"] * 43)], MAPPING.replace("fist}", "[fist]}"), "someone__their-gestures", "use one of"),
     ],
 )
 def test_that_bad_input_is_named_with_its_fix(
@@ -104,3 +107,17 @@ def test_that_bad_input_is_named_with_its_fix(
     folder = _write(tmp_path, rows, mapping, name)
     assert kazuhito_forks.main([str(folder), "--mapping", str(tmp_path / "mapping.yaml")]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_that_a_binary_mapping_a_missing_folder_and_a_file_to_draw_into_are_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = _write(tmp_path, [",".join(["0"] * 43)])
+    mapping = tmp_path / "mapping.yaml"
+    assert kazuhito_forks.main([str(tmp_path / "nowhere"), "--mapping", str(mapping)]) == 2
+    assert "nowhere: not a folder" in capsys.readouterr().err
+    assert kazuhito_forks.main([str(folder), "--mapping", str(mapping), "--draw", str(mapping)]) == 2
+    assert "--draw" in capsys.readouterr().err
+    mapping.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(128, 256)))
+    assert kazuhito_forks.main([str(folder), "--mapping", str(mapping)]) == 2
+    assert "PNG image, not text" in capsys.readouterr().err

@@ -39,6 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from goals import Judge, add_goal_arguments
 
+from controller.errors import unreadable
 from controller.gestures.evaluate import Evaluation, evaluate, report_text
 from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer
 from controller.messages import FloatArray, HandObservation, Pose, frozen_array
@@ -80,8 +81,8 @@ def load_mapping(path: Path) -> dict[str, ForkLabels]:
     """The mapping file's forks by ``owner/repo``; a clear ForkDataError for anything malformed."""
     try:
         document = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ForkDataError(f"{path}: cannot read the mapping file ({exc.strerror})") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ForkDataError(f"{path}: cannot read the mapping file ({unreadable(path, exc)})") from exc
     except yaml.YAMLError as exc:
         raise ForkDataError(f"{path}: not YAML ({exc})") from exc
     forks = document.get("forks") if isinstance(document, dict) else None
@@ -97,7 +98,7 @@ def load_mapping(path: Path) -> dict[str, ForkLabels]:
         for label, pose in poses.items():
             if str(label) not in labels:
                 raise ForkDataError(f"{path}: fork {repo!r} maps {label!r}, which is not among its labels {labels}")
-            if pose not in MAPPABLE:
+            if not isinstance(pose, str) or pose not in MAPPABLE:
                 raise ForkDataError(
                     f"{path}: fork {repo!r} maps {label!r} to {pose!r}; use one of {', '.join(sorted(MAPPABLE))}"
                 )
@@ -119,7 +120,7 @@ def read_fork_rows(csv_path: Path, fork: ForkLabels) -> list[tuple[int, str, Flo
     try:
         lines = csv_path.read_text(encoding="utf-8").splitlines()
     except (OSError, UnicodeDecodeError) as exc:
-        raise ForkDataError(f"{csv_path}: cannot read it as text ({exc})") from exc
+        raise ForkDataError(f"{csv_path}: cannot read it as text ({unreadable(csv_path, exc)})") from exc
     for number, line in enumerate(lines, start=1):
         if not line.strip():
             continue
@@ -132,11 +133,13 @@ def read_fork_rows(csv_path: Path, fork: ForkLabels) -> list[tuple[int, str, Flo
             values = np.array([float(v) for v in fields])
         except ValueError as exc:
             raise ForkDataError(f"{csv_path}:{number}: not a number ({exc})") from exc
+        if not np.all(np.isfinite(values)):
+            raise ForkDataError(f"{csv_path}:{number}: a value is not finite (nan or inf); a row is 43 plain numbers")
         class_id = int(values[0])
-        if class_id != values[0] or not 0 <= class_id < len(fork.labels) or not np.all(np.isfinite(values)):
+        if class_id != values[0] or not 0 <= class_id < len(fork.labels):
             raise ForkDataError(
                 f"{csv_path}:{number}: class id {fields[0]!r} is not one of the {len(fork.labels)} labels of "
-                f"{fork.repo} in the mapping file (0-{len(fork.labels) - 1}), or a value is not finite"
+                f"{fork.repo} in the mapping file (0-{len(fork.labels) - 1})"
             )
         pose = fork.poses.get(fork.labels[class_id])
         if pose is not None:
@@ -151,6 +154,8 @@ def reading_group(pose: str, truth: str) -> str:
 
 def read_folder(folder: Path, mapping: dict[str, ForkLabels], recognizer: PoseRecognizer) -> list[Reading]:
     """Every mapped row of every ``OWNER__REPO.csv`` in ``folder``, classified."""
+    if not folder.is_dir():
+        raise ForkDataError(f"{folder}: not a folder; give the folder that holds the OWNER__REPO.csv files")
     paths = sorted(folder.glob("*.csv"))
     if not paths:
         raise ForkDataError(f"{folder}: no OWNER__REPO.csv files to read")
@@ -219,6 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     add_goal_arguments(parser)
     args = parser.parse_args(argv)
     judge = Judge("kazuhito_forks", args.goal)
+    if args.draw is not None and args.draw.exists() and not args.draw.is_dir():
+        print(f"kazuhito_forks: --draw {args.draw}: not a folder; give a folder for the drawings", file=sys.stderr)
+        return 2
     try:
         readings = read_folder(args.folder, load_mapping(args.mapping), DEFAULT_RECOGNIZER)
     except ForkDataError as exc:
