@@ -134,6 +134,12 @@ def read_rows(path: str | Path) -> LabelledRows:
                 "the header must be label, x0, y0 ... x20, y20 as `handpilot gestures record` writes it",
             )
         for line, row in enumerate(reader, start=2):
+            if None in row:  # DictReader's key for the fields past the header's
+                raise UsageError(
+                    f"{file}, line {line}: {len(reader.fieldnames or []) + len(row[None])} fields, the header has "
+                    f"{len(reader.fieldnames or [])}",
+                    "fix or delete that line (two rows run together, or a comma too many)",
+                )
             try:
                 labels.append(parse_label(row[LABEL_COLUMN] or ""))
             except UsageError as exc:
@@ -148,7 +154,13 @@ def read_rows(path: str | Path) -> LabelledRows:
                     "fix or delete that line (an interrupted record can leave its last row cut off)",
                 )
             sources.append(row.get("source") or "")
-            frames.append(int(row.get("frame") or 0))
+            try:
+                frames.append(int(row.get("frame") or 0))
+            except ValueError:
+                raise UsageError(
+                    f"{file}, line {line}: frame {row.get('frame')!r} is not a whole number",
+                    "fix or delete that line (the frame column holds the frame's index, or nothing)",
+                ) from None
             hands.append(row.get("handedness") or "")
     if not labels:
         raise UsageError(

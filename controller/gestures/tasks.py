@@ -235,7 +235,15 @@ def _read_labels_csv(file: Path, root: Path) -> list[tuple[Path, str]]:
             raise UsageError(
                 f"{file}: needs the columns file (or filename) and label", "make line 1 file,label (or filename,label)"
             )
-        return [(root / row[name], row["label"] or "") for row in reader]
+        rows = []
+        for line, row in enumerate(reader, start=2):
+            if None in row:  # DictReader's key for the fields past the header's
+                raise UsageError(
+                    f"{file}, line {line}: more fields than the header's {len(reader.fieldnames or [])}",
+                    "quote a file name that holds a comma, or drop the extra field",
+                )
+            rows.append((root / row[name], row["label"] or ""))
+        return rows
 
 
 def is_labels_csv(path: str | Path) -> bool:

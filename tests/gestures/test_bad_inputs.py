@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -77,3 +78,30 @@ def test_that_train_never_writes_its_model_over_the_data_set(
     assert main(["gestures", "train", str(rows), "--out", str(rows), "--hidden", "8"]) == 2
     assert "is the data set being read" in _error(capsys)
     assert rows.read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda fields: [*fields, "0.5"], "line 3: 47 fields, the header has 46"),
+        (lambda fields: [*fields[:-1], "x"], "line 3: frame 'x' is not a whole number"),
+    ],
+)
+def test_that_a_data_set_row_of_the_wrong_width_or_frame_is_named_by_its_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], change: Callable[[list[str]], list[str]], message: str
+) -> None:
+    rows = _rows(tmp_path / "rows.csv")
+    lines = rows.read_text(encoding="utf-8").splitlines()
+    lines[2] = ",".join(change(lines[2].split(",")))
+    rows.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    assert main(["gestures", "eval", str(rows), "--png", str(tmp_path / "c.png")]) == 2
+    assert message in _error(capsys)
+
+
+def test_that_a_labels_csv_row_with_a_field_too_many_is_named_by_its_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    labels = tmp_path / "labels.csv"
+    labels.write_text("file,label\nfist, a.jpg,fist\n", encoding="utf-8")
+    assert main(["gestures", "eval", str(labels), "--png", str(tmp_path / "c.png")]) == 2
+    assert "labels.csv, line 2: more fields than the header's 2" in _error(capsys)
