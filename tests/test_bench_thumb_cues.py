@@ -41,9 +41,17 @@ def test_a_thumb_bent_square_at_its_ip_joint_reads_ninety_degrees() -> None:
 def test_a_candidate_is_scored_by_the_at_risk_fists_inside_the_missed_thumbs_ups_range() -> None:
     def hand(clearance: float) -> thumb_cues.Hand:
         image = dict.fromkeys(thumb_cues.CUES, 0.0) | {"clearance": clearance}
-        return thumb_cues.Hand("x", True, image, None)
+        return thumb_cues.Hand("x", True, "fist", image, None)
 
     misses = [hand(0.6), hand(0.7)]
     assert thumb_cues.fists_inside(misses, [hand(0.4), hand(0.5)])[0] == 0
     inside, candidate = thumb_cues.fists_inside(misses, [hand(0.4), hand(0.65)])
     assert inside == 1 and "clearance" in candidate
+
+
+def test_that_the_goal_counts_the_fists_read_as_either_thumbs_pose() -> None:
+    image = dict.fromkeys(thumb_cues.CUES, 0.0)
+    fists = [
+        thumb_cues.Hand("video fist", True, read, image, None) for read in ("fist", "thumbs_up", "thumbs_down", "none")
+    ]
+    assert [h.read_as for h in thumb_cues.read_as_thumbs(fists)] == ["thumbs_up", "thumbs_down"]

@@ -20,8 +20,13 @@ Kazuhito00's Close rows, the shared videos' fist frames, the webcam 0-finger pho
 labelled fist, robustness.py's perturbed and turned fists (single read; cached landmarks, computed on
 the first run).
 
-Goal (judged, exit 1 on a miss; tools/bench/goals.py): a candidate (one cue, or two together) whose range
-over the missed thumbs-ups holds no at-risk fist, the bar for adding it (no fist read as a thumbs pose).
+The answer is reported, not judged: the candidate (one cue, or two together) whose range over the missed
+thumbs-ups holds fewest at-risk fists; one holding none would be the bar for adding it to the recogniser. A
+research answer cannot be a goal (on these rows it is fixed, and "no cue separates" is no fault to mend).
+
+Goal (judged, exit 1 on a miss; tools/bench/goals.py): what the study guards, and the shipped recogniser can
+keep: at most 1 % of these fists read as a thumbs pose (turned_hands.FALSE_THUMBS_GOAL, the bar for the same
+fault there: ``land`` / ``up`` from a hand that did not ask).
 Exit 2 on unreadable fork input.
 """
 
@@ -44,6 +49,7 @@ import gestures as shared_bench
 import kazuhito_forks as forks
 import robustness
 from goals import Judge, add_goal_arguments, stop_without_shared_data
+from turned_hands import FALSE_THUMBS_GOAL
 
 from controller.gestures import geometry
 from controller.gestures.poses import _PATTERNS, DEFAULT_RECOGNIZER, _packed_probability, thumb_cues, thumb_up_down
@@ -57,10 +63,12 @@ FIST_SOURCES = ("fork fist", "Kazuhito00 Close", "video fist", "webcam 0-finger"
 
 @dataclass(frozen=True)
 class Hand:
-    """One hand's group, whether a thumbs pose is only the held-out cue away, and its cues (3-D: None without world)."""
+    """One hand's group, whether a thumbs pose is only the held-out cue away, what the shipped recogniser reads it as,
+    and its cues (3-D: None without world)."""
 
     group: str
     at_risk: bool
+    read_as: str
     image: dict[str, float]
     world: dict[str, float] | None
 
@@ -99,7 +107,8 @@ def measure(group: str, hand: HandObservation, width_px: int, height_px: int) ->
     up, down = thumb_up_down(image_px)
     at_risk = min(curled, extended, max(up, down)) >= AT_RISK
     framed = None if world is None else thumb_candidates(geometry.hand_frame(world))
-    return Hand(group, at_risk, thumb_candidates(image_px), framed)
+    read_as = DEFAULT_RECOGNIZER.classify(hand, width_px, height_px).pose.value
+    return Hand(group, at_risk, read_as, thumb_candidates(image_px), framed)
 
 
 def _flat(points: FloatArray) -> HandObservation:
@@ -192,6 +201,11 @@ def fists_inside(misses: list[Hand], fists: list[Hand]) -> tuple[int, str]:
     return best
 
 
+def read_as_thumbs(fists: list[Hand]) -> list[Hand]:
+    """The fists the shipped recogniser reads as a thumbs pose."""
+    return [h for h in fists if h.read_as in (Pose.THUMBS_UP.value, Pose.THUMBS_DOWN.value)]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -207,16 +221,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"thumb_cues: {exc}", file=sys.stderr)
         return 2
     misses = [h for h in hands if h.group.startswith("fork thumbs_up read") and " read right " not in h.group]
-    if not misses:
-        print("thumb_cues: no fork thumbs-up is misread; nothing to separate", file=sys.stderr)
-        return 2
     hands += shared_hands()
     print_table(hands, world=False)
     print_table(hands, world=True)
     fists = [h for h in hands if h.is_fist and h.at_risk]
-    inside, candidate = fists_inside(misses, fists)
-    print(f"\n{len(misses)} missed thumbs-ups, {len(fists)} at-risk fists; fewest fists inside: {candidate}")
-    judge.at_most("at_risk_fists_inside_best_candidate", inside, 0)
+    if misses:
+        inside, candidate = fists_inside(misses, fists)
+        print(
+            f"\n{len(misses)} missed thumbs-ups, {len(fists)} at-risk fists; fewest fists inside ({inside}): {candidate}"
+        )
+    else:
+        print(f"\nno fork thumbs-up is misread: nothing to separate ({len(fists)} at-risk fists)")
+    print("(reported, not judged: a candidate holding no at-risk fist would be the bar for adding it)")
+    every_fist = [h for h in hands if h.is_fist]
+    thumbs = read_as_thumbs(every_fist)
+    print(f"fists read as a thumbs pose: {len(thumbs)} of {len(every_fist)} ({sum(h.at_risk for h in thumbs)} at risk)")
+    judge.at_most("fists_read_as_thumbs", len(thumbs) / max(len(every_fist), 1), FALSE_THUMBS_GOAL)
     return judge.verdict()
 
 
