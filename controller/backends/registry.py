@@ -92,8 +92,14 @@ def check_uri(uri: str, profile: Profile) -> None:
     CHECKS[_scheme(uri)](uri, profile)
 
 
+def scheme_of(uri: str) -> str:
+    """A backend URI's scheme as every reader of it takes it: before the first ':', stripped, lower case ("SIM:3"
+    is the simulator's, as its factory takes it)."""
+    return uri.partition(":")[0].strip().lower()
+
+
 def _scheme(uri: str) -> str:
-    scheme = uri.partition(":")[0].strip().lower()
+    scheme = scheme_of(uri)
     if scheme not in FACTORIES:
         raise BackendError(
             BackendResult.BAD_URI,

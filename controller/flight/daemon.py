@@ -27,6 +27,7 @@ import numpy as np
 
 from controller.backends.base import Backend
 from controller.backends.errors import BackendResult
+from controller.backends.registry import scheme_of
 from controller.clock import Clock, FakeClock
 from controller.errors import HandpilotError
 from controller.flight.after_tick import AfterTick, collect_garbage_due, collector_off_the_tick, off_tick_jobs
@@ -356,7 +357,7 @@ def run_daemon(
     numerics.start()
     try:
         counter.stage = f"connecting to {backend.uri}"
-        if status is not None and not backend.uri.startswith("sim"):  # a drone may take seconds to answer, or none
+        if status is not None and scheme_of(backend.uri) != "sim":  # a drone may take seconds to answer, or none
             status.show_message(f"connecting to {backend.uri} ...")
         with backend:  # connects; leaving closes the link, which lands a drone still in the air
             summary.connected = True

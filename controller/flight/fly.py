@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from controller.backends.registry import open_backend
+from controller.backends.registry import open_backend, scheme_of
 from controller.clock import Clock, FakeClock, MonotonicClock
 from controller.errors import UsageError, check_outputs, check_writable
 from controller.flight.daemon import RunSummary, StatusLine, TickObserver, run_daemon
@@ -92,7 +92,7 @@ def fly_saved_plan(
 
     ``summary`` is filled in even when an exception ends the flight."""
     verify_plan(plan, profile)
-    simulated = backend_uri.partition(":")[0].strip().lower() == "sim"
+    simulated = scheme_of(backend_uri) == "sim"
     clock = clock or (FakeClock() if simulated else MonotonicClock())
     backend = open_backend(backend_uri, profile, clock)
     priority = profile.control.realtime_priority if isinstance(clock, MonotonicClock) else 0

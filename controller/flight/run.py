@@ -13,7 +13,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from controller.backends.base import Backend
-from controller.backends.registry import open_backend
+from controller.backends.registry import open_backend, scheme_of
 from controller.clock import Clock, FakeClock, MonotonicClock
 from controller.errors import HandpilotError, UsageError, check_outputs, refuse_to_replace
 from controller.flight.daemon import RunSummary, StatusLine, TickObservers, run_daemon
@@ -47,7 +47,7 @@ DEFAULT_LOG_ROOT = Path("handpilot-logs")
 
 def choose_clock(clock_kind: str, source: str, backend_uri: str) -> Clock:
     """Simulated time only where nothing real is involved: a replay flown in the simulator."""
-    simulated_ok = source.startswith("replay:") and backend_uri.split(":", 1)[0] == "sim"
+    simulated_ok = source.startswith("replay:") and scheme_of(backend_uri) == "sim"
     if clock_kind == "simulated" and not simulated_ok:
         raise UsageError(
             "--clock simulated needs a replay: source and the sim backend",

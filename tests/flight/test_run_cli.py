@@ -321,3 +321,19 @@ def test_that_a_demo_that_never_took_off_says_so_and_keeps_no_earlier_picture(
     assert "(source ended, never took off)" in printed and "landed" not in printed.splitlines()[0]
     assert "flight      none: the drone never took off" in printed
     assert not (out / "trajectory.png").exists() and "trajectory.png" not in printed
+
+
+def test_that_the_backend_s_scheme_is_read_alike_everywhere_whatever_its_case(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """The registry opens "SIM" as the simulator: the clock choice read "sim" only (a replay flown on "SIM" ran on
+    the real clock) and the status line said "connecting to SIM ..." as for a drone."""
+    from controller.clock import FakeClock
+    from controller.flight.run import choose_clock
+
+    assert isinstance(choose_clock("auto", "replay:rec.jsonl", "SIM:3"), FakeClock)
+    recording = full_script_recording(tmp_path)
+    capfd.readouterr()
+    argv = ["run", "--source", f"replay:{recording}", "--backend", "SIM", "--log", str(tmp_path / "log"), "--no-report"]
+    assert main(argv) == 0
+    assert "connecting to" not in capfd.readouterr().err
