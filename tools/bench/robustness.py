@@ -416,14 +416,16 @@ def _hand_json(frame: object) -> dict[str, object]:
     return {"w": frame.width_px, "h": frame.height_px, "hands": hands}  # type: ignore[attr-defined]
 
 
-def _observation(hand: dict[str, object]) -> HandObservation:
+def cached_hand(hand: dict[str, object]) -> HandObservation:
+    """One hand of a cached reading (``landmarks``' entries) as the recogniser takes it."""
     world = hand["world"]
     return HandObservation(
         str(hand["handedness"]), 1.0, frozen_array(hand["image"]), None if world is None else frozen_array(world)
     )
 
 
-def _landmark_box(entry: dict[str, object]) -> Box | None:
+def landmark_box(entry: dict[str, object]) -> Box | None:
+    """The first hand's landmarks' bounding box in pixels (x0, y0, x1, y1); None for no hand."""
     hands = entry["hands"]
     assert isinstance(hands, list)
     if not hands:
@@ -491,7 +493,7 @@ def rereadings(
             hands = entry["hands"]
             assert isinstance(hands, list)
             image = perturb(item.load(), item.box or boxes.get(item.name) or (0.0, 0.0, 1.0, 1.0))
-            again = reread(landmarker, image, _observation(hands[0]))
+            again = reread(landmarker, image, cached_hand(hands[0]))
             out[item.name] = [] if again is None else [{"view": WIDE, **_hand_json_of(again)}]
     cache.parent.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps(out))
@@ -516,7 +518,7 @@ def augmented_readings(
         hands = entry["hands"]
         assert isinstance(hands, list)
         width, height = int(str(entry["w"])), int(str(entry["h"]))
-        readings = [(DIRECT, _observation(hands[0])), *((str(v["view"]), _observation(v)) for v in views)]
+        readings = [(DIRECT, cached_hand(hands[0])), *((str(v["view"]), cached_hand(v)) for v in views)]
         chosen = combine(read_all(readings, recognizer, width, height), width, height)
         out[name] = {**entry, "hands": [_hand_json_of(chosen.hand), *hands[1:]]}
         estimates[name] = chosen.estimate
@@ -613,7 +615,7 @@ def score(
             continue
         scores.detected += 1
         h = hands[0]
-        hand = _observation(h)
+        hand = cached_hand(h)
         estimate = (estimates or {}).get(item.name) or recognizer.classify(
             hand, int(str(entry["w"])), int(str(entry["h"]))
         )
@@ -675,7 +677,7 @@ def main() -> int:
     perception = PerceptionProfile()
     all_items = items()
     original = landmarks("original", all_items, {}, perception, args.write_samples)
-    boxes = {name: box for name, entry in original.items() if (box := _landmark_box(entry)) is not None}
+    boxes = {name: box for name, entry in original.items() if (box := landmark_box(entry)) is not None}
     total, turned, augmented = Scores(), Scores(), Scores()
     side_by_side: list[tuple[str, Scores, Scores]] = []
     for perturbation in chosen:

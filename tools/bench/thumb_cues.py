@@ -145,12 +145,12 @@ def shared_hands() -> list[Hand]:
         hands = item["hands"]
         assert isinstance(hands, list)
         if item["fingers"] == 0 and hands:
-            hand = robustness._observation(hands[0])
+            hand = robustness.cached_hand(hands[0])
             out.append(measure("webcam 0-finger", hand, int(str(item["w"])), int(str(item["h"]))))
     all_items = robustness.items()
     labels = {item.name: item.pose for item in all_items}
     original = robustness.landmarks("original", all_items, {}, perception)
-    boxes = {name: box for name, entry in original.items() if (box := robustness._landmark_box(entry)) is not None}
+    boxes = {name: box for name, entry in original.items() if (box := robustness.landmark_box(entry)) is not None}
     views = {p: robustness.landmarks(p, all_items, boxes, perception) for p in robustness.PERTURBATIONS}
     views |= {t: robustness.turned_readings(original, yaw) for t, yaw in robustness.TURNS_DEG.items()}
     for view, readings in views.items():
@@ -159,7 +159,7 @@ def shared_hands() -> list[Hand]:
             hands = entry["hands"]
             assert isinstance(hands, list)
             if label in ("fist", "thumbs_up") and hands:
-                hand = robustness._observation(hands[0])
+                hand = robustness.cached_hand(hands[0])
                 out.append(measure(f"robustness {label}", hand, int(str(entry["w"])), int(str(entry["h"]))))
     return out
 
