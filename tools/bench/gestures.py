@@ -136,7 +136,7 @@ def bench_kazuhito(recognizer: PoseRecognizer, judge: Judge) -> Evaluation:
         points = kazuhito_points(row)
         if index_turned_back(points):
             turned_back[KAZUHITO_CLASSES[int(row[0])]] += 1
-        hand = HandObservation("", 1.0, frozen_array(np.column_stack((points, np.zeros(21)))))
+        hand = flat_hand(points)
         start_s = time.perf_counter()
         pose = recognizer.classify(hand, 1, 1).pose.value
         durations_s.append(time.perf_counter() - start_s)
@@ -165,6 +165,11 @@ def kazuhito_points(row: FloatArray) -> FloatArray:
     return points
 
 
+def flat_hand(points: FloatArray) -> HandObservation:
+    """21 2-D points (a keypoint.csv row's, a synthetic view's) as a hand the recogniser reads with a 1x1 image."""
+    return HandObservation("", 1.0, frozen_array(np.column_stack((points, np.zeros(len(points))))))
+
+
 def index_turned_back(points: FloatArray) -> bool:
     """A straight index turned back over the palm past the outward veto: the shape of the big failures."""
     index_direction = points[INDEX[3]] - points[INDEX[0]]
@@ -187,7 +192,7 @@ def save_turned_back_png(path: Path, per_class: int = 6) -> None:
         rows = [i for i, row in enumerate(data) if int(row[0]) == label and index_turned_back(kazuhito_points(row))]
         for ax, i in zip(axes_row, np.array(rows)[np.linspace(0, len(rows) - 1, per_class).astype(int)], strict=True):
             points = kazuhito_points(data[i])
-            hand = HandObservation("", 1.0, frozen_array(np.column_stack((points, np.zeros(21)))))
+            hand = flat_hand(points)
             estimate = DEFAULT_RECOGNIZER.classify(hand, 1, 1)
             draw_skeleton(ax, points, estimate.fingers)
             ax.set_title(f"{KAZUHITO_CLASSES[label]} row {i + 1}\nread: {estimate.pose.value}", fontsize=8)
@@ -387,7 +392,7 @@ def bench_in_between(recognizer: PoseRecognizer, count: int = 400) -> float:
 
     named = 0
     for points in in_between_views(count, seed=5):
-        hand = HandObservation("", 1.0, frozen_array(np.column_stack((points, np.zeros(21)))))
+        hand = flat_hand(points)
         estimate = recognizer.classify(hand, 1, 1)
         named += estimate.pose.value != "none" and estimate.confidence >= 0.6
     share = named / count

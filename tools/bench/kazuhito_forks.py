@@ -42,9 +42,9 @@ from goals import Judge, add_goal_arguments
 from controller.errors import unreadable
 from controller.gestures.evaluate import Evaluation, evaluate, report_text
 from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer
-from controller.messages import FloatArray, HandObservation, Pose, frozen_array
+from controller.messages import FloatArray, Pose
 from controller.report.plots import save_figure
-from tools.bench.gestures import kazuhito_points
+from tools.bench.gestures import flat_hand, kazuhito_points
 from tools.gesture_figures import draw_skeleton
 
 MAPPING = Path(__file__).with_name("kazuhito_forks.yaml")
@@ -165,7 +165,7 @@ def read_folder(folder: Path, mapping: dict[str, ForkLabels], recognizer: PoseRe
         if repo not in mapping:
             raise ForkDataError(f"{path}: {repo} is not in the mapping file; add its labels and poses there")
         for line, truth, points in read_fork_rows(path, mapping[repo]):
-            hand = HandObservation("", 1.0, frozen_array(np.column_stack((points, np.zeros(21)))))
+            hand = flat_hand(points)
             pose = recognizer.classify(hand, 1, 1).pose.value
             readings.append(Reading(repo, line, truth, reading_group(pose, truth), points))
     return readings
@@ -182,7 +182,7 @@ def save_rows_png(rows: list[Reading], path: Path, title: str, recognizer: PoseR
     shown = [rows[i] for i in np.linspace(0, len(rows) - 1, min(count, len(rows))).astype(int)]
     fig, axes = plt.subplots(1, len(shown), figsize=(1.8 * len(shown), 2.3), squeeze=False)
     for ax, r in zip(axes[0], shown, strict=True):
-        hand = HandObservation("", 1.0, frozen_array(np.column_stack((r.points, np.zeros(21)))))
+        hand = flat_hand(r.points)
         fingers = recognizer.classify(hand, 1, 1).fingers
         if fingers is not None:
             draw_skeleton(ax, r.points, fingers)

@@ -53,7 +53,7 @@ from turned_hands import FALSE_THUMBS_GOAL
 
 from controller.gestures import geometry
 from controller.gestures.poses import _PATTERNS, DEFAULT_RECOGNIZER, _packed_probability, thumb_cues, thumb_up_down
-from controller.messages import FloatArray, HandObservation, Pose, frozen_array
+from controller.messages import FloatArray, HandObservation, Pose
 from controller.profile import PerceptionProfile
 
 CUES = ("ip_bend_deg", "mcp_bend_deg", "along_cos", "beyond_index", "clearance", "standout")
@@ -111,10 +111,6 @@ def measure(group: str, hand: HandObservation, width_px: int, height_px: int) ->
     return Hand(group, at_risk, read_as, thumb_candidates(image_px), framed)
 
 
-def _flat(points: FloatArray) -> HandObservation:
-    return HandObservation("", 1.0, frozen_array(np.column_stack((points, np.zeros(len(points))))))
-
-
 def fork_hands(folders: list[Path]) -> list[Hand]:
     """The fork rows labelled thumbs_up, thumbs_down or fist, grouped by label and by what they were read as."""
     mapping = forks.load_mapping(forks.MAPPING)
@@ -122,10 +118,12 @@ def fork_hands(folders: list[Path]) -> list[Hand]:
     for folder in folders:
         for row in forks.read_folder(folder, mapping, DEFAULT_RECOGNIZER):
             if row.truth == "fist":
-                out.append(measure(f"fork fist ({folder.name})", _flat(row.points), 1, 1))
+                out.append(measure(f"fork fist ({folder.name})", shared_bench.flat_hand(row.points), 1, 1))
             elif row.truth in ("thumbs_up", "thumbs_down"):
                 read = "right" if row.predicted == row.truth else row.predicted
-                out.append(measure(f"fork {row.truth} read {read} ({folder.name})", _flat(row.points), 1, 1))
+                out.append(
+                    measure(f"fork {row.truth} read {read} ({folder.name})", shared_bench.flat_hand(row.points), 1, 1)
+                )
     return out
 
 
@@ -134,7 +132,7 @@ def shared_hands() -> list[Hand]:
     out = []
     for row in np.loadtxt(shared_bench.KAZUHITO, delimiter=","):
         if shared_bench.KAZUHITO_CLASSES[int(row[0])] == "close":
-            out.append(measure("Kazuhito00 Close", _flat(shared_bench.kazuhito_points(row)), 1, 1))
+            out.append(measure("Kazuhito00 Close", shared_bench.flat_hand(shared_bench.kazuhito_points(row)), 1, 1))
     perception = PerceptionProfile()
     for name, frames in shared_bench.video_landmarks(perception).items():
         for item in frames:
