@@ -837,11 +837,19 @@ def _nearest_key(loc: tuple[int | str, ...]) -> str:
     close = difflib.get_close_matches(key, list(type(section).model_fields), n=1, cutoff=0.75)
     if close:
         return f": did you mean {prefix + '.' if prefix else ''}{close[0]}?"
-    default = Profile()
-    sections = [getattr(default, name) for name in Profile.model_fields]
-    homes = [name for name, value in zip(Profile.model_fields, sections, strict=True)
-             if isinstance(value, BaseModel) and key in type(value).model_fields]  # fmt: skip
+    homes = [path for path, model in _sections(Profile(), "") if key in type(model).model_fields]
     return f": it is a key of {homes[0]}" if len(homes) == 1 and prefix != homes[0] else ""
+
+
+def _sections(model: BaseModel, prefix: str) -> list[tuple[str, BaseModel]]:
+    """Every section below ``model`` (``backend.sim`` too) by its dotted path."""
+    found = []
+    for name in type(model).model_fields:
+        value = getattr(model, name)
+        if isinstance(value, BaseModel):
+            path = f"{prefix}.{name}" if prefix else name
+            found += [(path, value), *_sections(value, path)]
+    return found
 
 
 def _default_at(loc: tuple[int | str, ...]) -> Any:

@@ -62,8 +62,12 @@ def test_that_a_wrong_type_and_an_unknown_key_are_both_named(tmp_path: Path) -> 
         ("contrl:\n  jog_speed_mps: 0.1\n", "contrl: unknown key: did you mean control?"),
         ("safety:\n  jog_speed_mps: 0.1\n", "safety.jog_speed_mps: unknown key: it is a key of control"),
         ("backend:\n  sim:\n    velocity_gian: 0.3\n", "did you mean backend.sim.velocity_gain?"),
+        (
+            "backend:\n  velocity_noise_mps: 0.01\n",
+            "backend.velocity_noise_mps: unknown key: it is a key of backend.sim",
+        ),
     ],
-    ids=["typo", "section-typo", "wrong-section", "nested"],
+    ids=["typo", "section-typo", "wrong-section", "nested", "wrong-nested-section"],
 )
 def test_that_a_misspelt_or_misplaced_key_is_told_the_key_meant(tmp_path: Path, text: str, said: str) -> None:
     (problem,) = problems_of(write(tmp_path, text))
