@@ -53,3 +53,17 @@ def test_that_an_unknown_path_is_named_before_anything_flies(
         drift_calibration.main()
     assert stopped.value.code == 2
     assert "wiggle" in capsys.readouterr().err
+
+
+def test_that_the_modelled_speed_s_rate_is_taken_flight_by_flight() -> None:
+    """Two flights' reports one after the other, the modelled speed rising 0.1 m/s a second in each (the second from
+    0.5 m/s more): the rate is 0.1 at every report, the first flight's last and the second's first too."""
+    t_s = np.arange(2.0, 12.0, 0.5)
+    first, second = np.zeros((len(t_s), 13)), np.zeros((len(t_s), 13))
+    first[:, 0], first[:, 1], first[:, 2] = t_s, 0.1 * t_s, -0.2 * t_s
+    second[:, 0], second[:, 1], second[:, 2] = t_s, 0.1 * t_s + 0.5, -0.2 * t_s
+    rows = np.concatenate([first, second])
+    assert np.allclose(drift_calibration.modelled_rate(rows, 0), 0.1)
+    assert np.allclose(drift_calibration.modelled_rate(rows, 1), -0.2)
+    across = np.gradient(rows[:, 1], rows[:, 0])  # differenced across the flights, as before
+    assert not np.allclose(across, 0.1)

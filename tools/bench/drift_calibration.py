@@ -98,6 +98,15 @@ def _recorded_flight(name: str, seed: int) -> dict[str, Any]:
     }
 
 
+def modelled_rate(rows: np.ndarray, axis: int) -> np.ndarray:
+    """The modelled speed's rate of change on ``axis`` at each report, flight by flight (``rows`` holds one flight's
+    reports after another's; a flight starts where the time goes back), so no flight's end is differenced with the
+    next one's start."""
+    starts = np.flatnonzero(np.diff(rows[:, 0]) < 0.0) + 1
+    return np.concatenate([np.gradient(flight[:, 1 + axis], flight[:, 0]) if len(flight) > 1 else np.zeros(len(flight))
+                           for flight in np.split(rows, starts)])  # fmt: skip
+
+
 def _table(rows: np.ndarray, starts_s: np.ndarray, noise_mps: float) -> tuple[float, list[str]]:
     """The calibration's lines and its rms over every report and axis."""
     lines = ["| reports | count | drift z rms | share beyond 2 | (model error^2 + noise^2) / variance read |",
@@ -117,7 +126,7 @@ def _table(rows: np.ndarray, starts_s: np.ndarray, noise_mps: float) -> tuple[fl
         if chosen.any():
             lines.append(f"| {label} | {int(chosen.sum())} | {np.sqrt(np.mean(z[chosen] ** 2)):.2f} | "
                          f"{np.mean(np.abs(z[chosen]) > 2):.3f} | {np.mean(ratio[chosen]):.2f} |")  # fmt: skip
-    rate = np.concatenate([np.gradient(rows[:, 1 + a], rows[:, 0]) for a in (0, 1)])
+    rate = np.concatenate([modelled_rate(rows, a) for a in (0, 1)])
     design = np.column_stack([speed * np.sign(np.concatenate([rows[:, 1 + a] for a in (0, 1)])), rate])
     late = read & (flown_s >= EARLY_S)
     (gain_share, lead_s), *_ = np.linalg.lstsq(design[late], error[late], rcond=None)
