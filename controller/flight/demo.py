@@ -86,7 +86,7 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
     backend = SimBackend(profile.backend.sim, clock)
     # Simulated time starts the hand now; real time when the loop starts (after the view is up).
     start_s = clock.now_s() if view_address is None else None
-    feed = ReplayFeed(recording_path, start_s=start_s, clock=clock, reader=HandReader(profile))
+    feed = ReplayFeed(recording_path, start_s=start_s, reader=HandReader(profile))
     status = StatusLine(sys.stderr)
     counter = InterruptCounter()
     with contextlib.ExitStack() as stack:

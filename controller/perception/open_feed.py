@@ -27,7 +27,7 @@ def open_feed(
     """
     spec = parse_source(source_spec)
     if spec.kind == "replay":
-        return ReplayFeed(spec.target, start_s, clock, reader=reader)
+        return ReplayFeed(spec.target, start_s, reader=reader)
     return LiveFeed(
         source_spec,
         profile,

@@ -242,7 +242,7 @@ def test_that_a_replay_is_read_as_it_loads_and_the_loop_never_reads_a_frame_agai
         for frame in full_script.frames:
             writer.write(frame)
     clock = FakeClock()
-    feed = ReplayFeed(recording, start_s=full_script.frames[0].t_s, clock=clock, reader=HandReader(PROFILE))
+    feed = ReplayFeed(recording, start_s=full_script.frames[0].t_s, reader=HandReader(PROFILE))
 
     def read_again(*args: object) -> None:
         raise AssertionError("a frame was read again after the replay loaded")
@@ -256,6 +256,35 @@ def test_that_a_replay_is_read_as_it_loads_and_the_loop_never_reads_a_frame_agai
     assert [(r["state"], r["action"], r["setpoint"]) for r in in_memory] == [
         (r["state"], r["action"], r["setpoint"]) for r in replayed
     ]
+
+
+def test_that_a_replay_placed_when_started_keeps_its_first_gesture_however_slow_the_setup(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    """A replay's first frame is placed at the loop's first read: seconds of setup between the feed's start and
+    the first tick (libraries loading on a loaded machine) cost none of the recording's gestures."""
+    _, in_memory = fly(tmp_path / "memory", full_script.frames)
+    recording = tmp_path / "recording.jsonl"
+    with RecordingWriter(recording, CAMERA) as writer:
+        for frame in full_script.frames:
+            writer.write(frame)
+    clock = FakeClock()
+    setup_s = 8.0  # longer than the recording's palm is held before it draws
+    assert setup_s > phase(full_script, "palm_hold")[1] - full_script.frames[0].t_s
+
+    class SlowSetupAfterStart(ReplayFeed):
+        def start(self) -> None:
+            super().start()
+            clock.advance(setup_s)  # what the daemon does between the feed's start and its first tick, slowly
+
+    feed = SlowSetupAfterStart(recording, start_s=None, reader=HandReader(PROFILE))
+    summary = run_daemon(
+        PROFILE, feed, SimBackend(PROFILE.backend.sim, clock), clock, log_dir=tmp_path / "slow", max_duration_s=600.0
+    )
+    replayed = read_flight_log(tmp_path / "slow")
+    assert replayed[0]["t_s"] == setup_s  # the setup did take that long before the first tick
+    assert summary.exit_code == EXIT_OK and summary.exit_reason == "flight complete"
+    assert [(r["state"], r["action"]) for r in in_memory] == [(r["state"], r["action"]) for r in replayed]
 
 
 def scripted(script: SynthResult, extra: list[Hold], *, drop_after: str | None = None) -> ScriptedGestures:

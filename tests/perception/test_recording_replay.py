@@ -240,7 +240,7 @@ def test_that_frames_after_gives_every_frame_in_a_window(
     assert window and feed.frames_after(0.3, 0.3) == []
 
 
-def test_that_a_replay_opened_without_a_start_is_placed_when_started(tmp_path: Path) -> None:
+def test_that_a_replay_opened_without_a_start_is_placed_at_the_loops_first_read(tmp_path: Path) -> None:
     from controller.clock import FakeClock
     from controller.messages import HandFrame
     from controller.perception.camera import CameraModel
@@ -251,11 +251,13 @@ def test_that_a_replay_opened_without_a_start_is_placed_when_started(tmp_path: P
         for k in range(5):
             writer.write(HandFrame(t_s=100.0 + k / 30, frame_index=k, width_px=640, height_px=480))
     clock = FakeClock(3.0)
-    feed = ReplayFeed(path, start_s=None, clock=clock, reader=HandReader(Profile()))
-    clock.advance(8.0)  # a slow connect to the drone before the loop starts
+    feed = ReplayFeed(path, start_s=None, reader=HandReader(Profile()))
+    clock.advance(8.0)  # a slow connect to the drone before the feed starts
     feed.start()
+    clock.advance(2.0)  # libraries loading, on a loaded machine, before the loop's first tick
     first = feed.latest(clock.now_s())
-    assert first is not None and first.frame.frame_index == 0 and first.t_s == 11.0
+    assert first is not None and first.frame.frame_index == 0 and first.t_s == 13.0
+    assert [f.frame_index for f in feed.frames_after(13.0, 13.0 + 2.5 / 30)] == [1, 2]
 
 
 def test_that_a_replay_reads_every_hand_once_with_the_recordings_camera(

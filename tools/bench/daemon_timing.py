@@ -348,9 +348,7 @@ def main() -> int:
     try:
         while time.monotonic() - started < args.minutes * 60.0:
             clock = MonotonicClock()
-            feed: ReplayFeed | ReadOnTheLoop = ReplayFeed(
-                recording, start_s=None, clock=clock, reader=HandReader(profile)
-            )
+            feed: ReplayFeed | ReadOnTheLoop = ReplayFeed(recording, start_s=None, reader=HandReader(profile))
             if args.analysis_on_loop:  # placed when the loop starts; read again on the loop's thread
                 feed = ReadOnTheLoop(feed, HandReader(profile))
             viewed = args.view and replays % 2 == 0

@@ -103,7 +103,7 @@ def count_replay() -> TickCounter:
         Path(tempfile.mkdtemp()) / "figure8.jsonl", CameraModel.from_profile(profile.camera), "figure8"
     )
     clock = FakeClock()
-    feed = ReplayFeed(recording, start_s=None, clock=clock, reader=HandReader(profile))
+    feed = ReplayFeed(recording, start_s=None, reader=HandReader(profile))
     counter = TickCounter()
     next_tick, controller_tick = ticker.Ticker.next, flight_controller.FlightController.tick
 
