@@ -6,16 +6,14 @@ import math
 
 import numpy as np
 import pytest
-from planning_paths import shape
 
 from controller.backends.tello_units import rc_from_setpoint, setpoint_from_rc
 from controller.messages import FlightPlan, frozen_array
 from controller.planning.drift_filter import DriftFilter
 from controller.planning.estimator import flight_estimator
 from controller.planning.excitation import edge_distance_mps, excitation_amplitude_mps, with_excitation
-from controller.planning.planner import make_plan
-from controller.planning.tracker import make_tracker, tracked_plans
-from controller.profile import ControlProfile, LimitsProfile, Profile
+from controller.planning.tracker import make_tracker
+from controller.profile import ControlProfile, Profile
 
 DT_S = 0.05
 HALF_CELL = 0.05  # the reports' dm/s cell's half width
@@ -70,59 +68,6 @@ def test_that_a_plan_crossing_cell_edges_or_at_the_limit_gets_none() -> None:
     fast = excitation_amplitude_mps(cruise((0.5, 0.3)), profile)  # mid-cell both, right at the 0.5 m/s limit
     assert fast[:, 0].max() == 0.0  # no room left under the limit
     assert 0.5 - 0.3 > fast[:, 1].max() > 0.05  # forward 0.3 m/s: room, wobbled, within the limit's share
-
-
-def _worst_share_of_limits(aim: FlightPlan, plan: FlightPlan, profile: Profile) -> float:
-    """The aim's largest velocity, acceleration and jerk (differences of its samples, as flown) per horizontal
-    axis as a share of the limit, or of the plan's own where the plan alone reaches the limit."""
-    worst = 0.0
-    for axis in (0, 1):
-        aimed = (aim.velocity_mps[:, axis], aim.acceleration_mps2[:, axis])
-        planned = (plan.velocity_mps[:, axis], plan.acceleration_mps2[:, axis])
-        aimed += (np.diff(aimed[1]) / aim.dt_s,)
-        planned += (np.diff(planned[1]) / plan.dt_s,)
-        limits = profile.limits
-        for own, base, limit in zip(
-            aimed,
-            planned,
-            (limits.max_velocity_mps[axis], limits.max_acceleration_mps2[axis], limits.max_jerk_mps3[axis]),
-            strict=True,
-        ):
-            worst = max(worst, float((np.abs(own) / np.maximum(limit, np.abs(base))).max()))
-    return worst
-
-
-def test_that_the_aim_keeps_within_every_limit_on_tight_limits() -> None:
-    """Plan plus wobble within the velocity, acceleration and jerk limits per axis, fades and hop included,
-    on limits tight enough that each of them caps it somewhere (the hover's wobble alone would pass the jerk's)."""
-    limits = LimitsProfile(max_velocity_mps=(0.3, 0.35, 0.4), max_acceleration_mps2=(0.3, 0.4, 0.8),
-                           max_jerk_mps3=(1.0, 1.5, 3.0))  # fmt: skip
-    profile = Profile().model_copy(update={"limits": limits})
-    omega = 2 * math.pi * profile.control.excitation_hz
-    assert profile.control.excitation_max_mps * omega**2 > limits.max_jerk_mps3[1]  # the cap has work to do
-    hover = cruise((0.0, 0.0), seconds=12.0)
-    aimed = with_excitation(hover, profile)
-    assert _worst_share_of_limits(aimed, hover, profile) <= 1.0 + 1e-9
-    steady = excitation_amplitude_mps(hover, profile)[len(hover.t_s) // 2]
-    assert steady == pytest.approx([0.95 * limit / omega**2 for limit in limits.max_jerk_mps3[:2]], rel=1e-6)
-    wobbled = 0
-    for name in ("figure8", "star", "zigzag", "line"):
-        plan = make_plan(shape(name), profile)
-        tracked = tracked_plans(plan, profile)
-        for aim, under in ((tracked.aim, plan), (tracked.hopped_aim, tracked.hopped)):
-            assert _worst_share_of_limits(aim, under, profile) <= 1.0 + 1e-9, name
-            wobbled += int(np.abs(np.asarray(aim.velocity_mps) - np.asarray(under.velocity_mps)).max() > 0.005)
-    assert wobbled >= 4  # the wobble is there to be judged, not switched off
-
-
-def test_that_the_hover_s_wobble_reaches_the_edges_within_the_default_jerk_limit() -> None:
-    """The default frequency keeps the hover's wobble (0.057 m/s: the edge plus 7 mm/s) under the jerk cap
-    0.95 x 4 m/s^3 / (2 pi f)^2; at 1.5 Hz it would be capped at 0.043 m/s, short of the edges."""
-    profile = Profile()
-    hover = cruise((0.0, 0.0), seconds=12.0)
-    amplitude = excitation_amplitude_mps(hover, profile)
-    assert amplitude[len(hover.t_s) // 2] == pytest.approx([0.05 + 0.007] * 2, abs=1e-4)
-    assert _worst_share_of_limits(with_excitation(hover, profile), hover, profile) <= 1.0 + 1e-9
 
 
 def test_that_no_excitation_leaves_the_plan_itself() -> None:

@@ -123,9 +123,7 @@ def test_that_an_rc_deadband_is_identified_and_flown_through(deadband_mps: float
     assert score.tracking_rmse_m <= 0.03 and score.limit_violations == 0 and score.geofence_breaches == 0
     assert identified["deadband_mps"] == pytest.approx(deadband_mps, abs=0.008)
     assert identified["velocity_gain"] == pytest.approx(1.0, rel=0.05)
-    # within 10 % while the wobble ignored the jerk limit; within it (less wobble beside the star's curves) the
-    # 0.06 deadband's lag is read 0.123 s (docs/planning.md, "Within every limit")
-    assert identified["time_constant_s"] == pytest.approx(0.1, rel=0.25)
+    assert identified["time_constant_s"] == pytest.approx(0.1, rel=0.1)
 
 
 def test_that_a_drone_without_a_deadband_is_flown_without_one() -> None:
