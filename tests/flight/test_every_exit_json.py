@@ -4,6 +4,7 @@ Tello ports, a backend that cannot connect; with every field of a flight, the ex
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -161,13 +162,21 @@ def test_that_fly_json_says_a_drone_that_never_answered_was_never_connected_nor_
     tmp_path: Path, plan: Path, flown_keys: set[str], capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """No Tello (nor mock) at the address: ``landed`` stays true (on the ground, as it always was) and the fields
-    added say why: never connected, never took off, landed by no one; a flight says the opposite."""
-    monkeypatch.setattr(port_lock, "lock_path", lambda namespace=None: tmp_path / "ports.lock")
-    monkeypatch.delenv(HELD_ENV, raising=False)
+    added say why: never connected, never took off, landed by no one; a flight says the opposite.
+
+    The Tello run is its own process, as a user's is: djitellopy binds the Tello's UDP ports 8889 and 8890 once
+    per process and never lets them go, so in this one they would be held for every later test (the HIL tests
+    start their own Tello clients and could no longer bind)."""
     profile = tmp_path / "quick.yaml"
     profile.write_text("backend:\n  connect_timeout_s: 0.5\n  command_retries: 1\n", encoding="utf-8")
     argv = ["fly", str(plan), "--backend", "tello:127.0.0.1:9", "--profile", str(profile), "--no-report", "--json"]
-    figures, _ = refused_with(argv, 1, flown_keys, capfd)
+    env = {key: value for key, value in os.environ.items() if key != HELD_ENV}
+    done = subprocess.run(
+        [sys.executable, "-m", "controller", *argv], capture_output=True, text=True, timeout=60, env=env, check=False
+    )
+    assert done.returncode == 1, done.stderr
+    figures = json.loads(done.stdout)
+    assert set(figures) == flown_keys and figures["exit_code"] == 1 and "hint:" in figures["error"]
     assert figures["exit_reason"] == "connect failed" and "no 'ok' to 'command'" in figures["error"]
     assert figures["landed"] is True
     assert figures["connected"] is False and figures["took_off"] is False and figures["landed_by"] is None
