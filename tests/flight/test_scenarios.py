@@ -227,6 +227,14 @@ def test_that_capture_confirm_fly_land_visits_the_five_main_states(tmp_path: Pat
     assert float(np.sqrt(np.mean(np.square(errors)))) < 0.05
 
 
+def recorded(path: Path, script: SynthResult) -> Path:
+    """``script``'s frames written as a recording at ``path`` (what ``handpilot run --record`` writes)."""
+    with RecordingWriter(path, CAMERA) as writer:
+        for frame in script.frames:
+            writer.write(frame)
+    return path
+
+
 def test_that_the_same_recording_gives_the_same_command_stream(tmp_path: Path, full_script: SynthResult) -> None:
     _, first = fly(tmp_path / "a", full_script.frames)
     _, second = fly(tmp_path / "b", full_script.frames)
@@ -237,10 +245,7 @@ def test_that_a_replay_is_read_as_it_loads_and_the_loop_never_reads_a_frame_agai
     tmp_path: Path, full_script: SynthResult, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     _, in_memory = fly(tmp_path / "memory", full_script.frames)
-    recording = tmp_path / "recording.jsonl"
-    with RecordingWriter(recording, CAMERA) as writer:
-        for frame in full_script.frames:
-            writer.write(frame)
+    recording = recorded(tmp_path / "recording.jsonl", full_script)
     clock = FakeClock()
     feed = ReplayFeed(recording, start_s=full_script.frames[0].t_s, reader=HandReader(PROFILE))
 
@@ -264,10 +269,7 @@ def test_that_a_replay_placed_when_started_keeps_its_first_gesture_however_slow_
     """A replay's first frame is placed at the loop's first read: seconds of setup between the feed's start and
     the first tick (libraries loading on a loaded machine) cost none of the recording's gestures."""
     _, in_memory = fly(tmp_path / "memory", full_script.frames)
-    recording = tmp_path / "recording.jsonl"
-    with RecordingWriter(recording, CAMERA) as writer:
-        for frame in full_script.frames:
-            writer.write(frame)
+    recording = recorded(tmp_path / "recording.jsonl", full_script)
     clock = FakeClock()
     setup_s = 8.0  # longer than the recording's palm is held before it draws
     assert setup_s > phase(full_script, "palm_hold")[1] - full_script.frames[0].t_s
