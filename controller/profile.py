@@ -182,12 +182,16 @@ class GesturesProfile(Section):
         return self
 
 
+PoseMethod = Literal["pnp", "seed"]  # how a frame's hand pose is found (TrajectoryProfile.method)
+Smoothing = Literal["ridge", "spline", "rts"]  # how the drawn path is smoothed (TrajectoryProfile.smoothing)
+
+
 class TrajectoryProfile(Section):
     """Hand pose estimation and smoothing of the drawn path."""
 
     # pnp: the metric hand pose (PnP, docs/trajectory.md); seed: the thesis' heuristic, for comparison
-    method: Literal["pnp", "seed"] = "pnp"
-    smoothing: Literal["ridge", "spline", "rts"] = "rts"  # ridge: the seed's global fit (docs/trajectory.md)
+    method: PoseMethod = "pnp"
+    smoothing: Smoothing = "rts"  # ridge: the seed's global fit (docs/trajectory.md)
     # ridge: polynomial degree in normalised arc length (the seed's 7)
     ridge_degree: Annotated[int, Field(ge=1, le=15)] = 7
     ridge_lambda: NonNegative = 1e-10  # ridge: the fit's penalty, dimensionless (the seed's 1e-10)

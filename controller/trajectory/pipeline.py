@@ -13,7 +13,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
@@ -21,7 +21,7 @@ from controller.errors import UsageError, check_outputs
 from controller.messages import FloatArray, HandFrame, HandReading, Pose, Trajectory
 from controller.perception.camera import CameraModel
 from controller.perception.recording import RecordingHeader, load_recording, resolve_recording_path
-from controller.profile import Profile, TrajectoryProfile
+from controller.profile import PoseMethod, Profile, TrajectoryProfile
 from controller.sim.path_csv import load_path_csv
 from controller.trajectory.diagnostics import ridge_degree_table, smoothing_residuals, truth_errors
 from controller.trajectory.hand_reader import HandReader
@@ -31,7 +31,6 @@ from controller.trajectory.seed_method import SeedPoseEstimator
 from controller.trajectory.smoothing import smooth
 from controller.trajectory.truth_match import refuse_foreign_truth
 
-Method = Literal["pnp", "seed"]
 DetectTest = Callable[[HandReading], bool]
 
 
@@ -111,7 +110,7 @@ def poses_to_path(
     frames: Sequence[HandFrame],
     camera: CameraModel,
     is_drawing: DetectTest,
-    method: Method,
+    method: PoseMethod,
     reader: HandReader,
 ) -> tuple[PathRecorder, int]:
     """A PathRecorder fed with one pose per drawing frame; also the number of frames that gave a pose.

@@ -348,9 +348,9 @@ def main() -> int:
     try:
         while time.monotonic() - started < args.minutes * 60.0:
             clock = MonotonicClock()
-            feed: ReplayFeed | ReadOnTheLoop = ReplayFeed(recording, start_s=None, reader=HandReader(profile))
-            if args.analysis_on_loop:  # placed when the loop starts; read again on the loop's thread
-                feed = ReadOnTheLoop(feed, HandReader(profile))
+            replay = ReplayFeed(recording, start_s=None, reader=HandReader(profile))
+            # --analysis-on-loop: placed when the loop starts; read again on the loop's thread
+            feed = ReadOnTheLoop(replay, HandReader(profile)) if args.analysis_on_loop else replay
             viewed = args.view and replays % 2 == 0
             with (
                 drone(args.backend, profile, clock, args.mock_port, worker_cpu) as backend,

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -35,8 +36,10 @@ from goals import Judge, add_goal_arguments
 from planning import paths
 
 from controller.flight.fly import fly_saved_plan
+from controller.messages import Vector3
 from controller.planning import drift_filter, estimator
 from controller.planning.planner import make_plan
+from controller.planning.quantised import RULES
 from controller.profile import Profile
 from controller.report.progress import with_progress
 from controller.sim import tello_physics
@@ -51,18 +54,20 @@ def _recorded_flight(name: str, seed: int) -> dict[str, Any]:
     truth: dict[float, tuple[float, float, float, float]] = {}
     sample = tello_physics.TelloPhysics.state_fields
 
-    def sampled(physics: tello_physics.TelloPhysics, t_s: float) -> dict[str, tello_physics.StateValue]:
-        fields = sample(physics, t_s)
-        (_, _, _), (vx, vy, _) = physics.truth()
-        drift = physics._drift_mps  # the simulator's own drift: the truth this instrument reads
+    def sampled(self: tello_physics.TelloPhysics, t_s: float) -> dict[str, tello_physics.StateValue]:
+        fields = sample(self, t_s)
+        (_, _, _), (vx, vy, _) = self.truth()
+        drift = self._drift_mps  # the simulator's own drift: the truth this instrument reads
         truth[round(t_s, 6)] = (vx, vy, drift[0], drift[1])
         return fields
 
     reads: list[tuple[float, tuple[float, float], tuple[float, float]]] = []
     reading = estimator.PositionEstimator._drift_reading
 
-    def recorded(self: estimator.PositionEstimator, *args: Any) -> Any:
-        found = reading(self, *args)
+    def recorded(
+        self: estimator.PositionEstimator, t_s: float, reported: Vector3, distrusted: tuple[bool, bool, bool]
+    ) -> estimator.DriftReading | None:
+        found = reading(self, t_s, reported, distrusted)
         if found is not None:
             reads.append((found[0], found[1], found[3]))
         return found
@@ -70,22 +75,28 @@ def _recorded_flight(name: str, seed: int) -> dict[str, Any]:
     posterior: list[tuple[float, float, float, float]] = []
     update = drift_filter.DriftFilter.update
 
-    def updated(self: drift_filter.DriftFilter, *args: Any) -> float:
-        evidence = update(self, *args)
+    def updated(
+        self: drift_filter.DriftFilter,
+        modelled_mps: Sequence[float],
+        reported_mps: Sequence[float],
+        noise_mps: Sequence[float],
+        rule: str = RULES[0],
+    ) -> float:
+        evidence = update(self, modelled_mps, reported_mps, noise_mps, rule)
         _, _, _, mean_x, mean_y = self.published
         posterior.append((mean_x, mean_y, *self.std_mps()))
         return evidence
 
-    tello_physics.TelloPhysics.state_fields = sampled  # type: ignore[method-assign]
-    estimator.PositionEstimator._drift_reading = recorded  # type: ignore[method-assign]
-    drift_filter.DriftFilter.update = updated  # type: ignore[method-assign]
+    tello_physics.TelloPhysics.state_fields = sampled  # type: ignore[method-assign]  # instrumented for this flight
+    estimator.PositionEstimator._drift_reading = recorded  # type: ignore[method-assign]  # instrumented for this flight
+    drift_filter.DriftFilter.update = updated  # type: ignore[method-assign]  # instrumented for this flight
     try:
         profile = Profile()
         summary = fly_saved_plan(make_plan(paths()[name], profile), profile, f"sim:{seed}")
     finally:
-        tello_physics.TelloPhysics.state_fields = sample  # type: ignore[method-assign]
-        estimator.PositionEstimator._drift_reading = reading  # type: ignore[method-assign]
-        drift_filter.DriftFilter.update = update  # type: ignore[method-assign]
+        tello_physics.TelloPhysics.state_fields = sample  # type: ignore[method-assign]  # put back
+        estimator.PositionEstimator._drift_reading = reading  # type: ignore[method-assign]  # put back
+        drift_filter.DriftFilter.update = update  # type: ignore[method-assign]  # put back
     score = summary.score
     if score is None:
         raise SystemExit(f"{name} seed {seed} flew no plan ({summary.exit_reason or summary.failsafe_reason})")

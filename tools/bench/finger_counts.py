@@ -28,24 +28,18 @@ each subset's figure and the confusion of count truth -> count read.
 from __future__ import annotations
 
 import argparse
-import sys
 from collections import Counter, defaultdict
 from itertools import product
-from pathlib import Path
 
 import numpy as np
+from goals import Judge, add_goal_arguments, stop_without_shared_data
+from turned_hands import observe as observe_turned
+from turned_hands import real_hands
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO))
-
-from goals import Judge, add_goal_arguments, stop_without_shared_data  # noqa: E402  tools/bench/goals.py, beside this script
-
-from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer  # noqa: E402
-from controller.hands.hand_body import HandBody, body_from_landmarks, body_landmarks_m, varied_body  # noqa: E402
-from controller.hands.hand_model import FINGERS, HandShape  # noqa: E402
-from controller.messages import FloatArray, HandObservation  # noqa: E402
-from tools.bench.turned_hands import observe as observe_turned  # noqa: E402
-from tools.bench.turned_hands import real_hands  # noqa: E402
+from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer
+from controller.hands.hand_body import HandBody, body_from_landmarks, body_landmarks_m, varied_body
+from controller.hands.hand_model import FINGERS, HandShape
+from controller.messages import FloatArray, HandObservation
 
 NAMES = ("thumb", "index", "middle", "ring", "pinky")
 SUBSETS = tuple(product((False, True), repeat=5))  # thumb..pinky extended

@@ -45,6 +45,7 @@ import tempfile
 import time
 from collections import Counter
 from pathlib import Path
+from typing import TypedDict
 
 import matplotlib
 
@@ -54,8 +55,9 @@ import numpy as np
 import yaml
 
 REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tools"))  # gesture_figures.py, one folder up
 
+from gesture_figures import draw_skeleton  # noqa: E402
 from goals import Judge, add_goal_arguments, stop_without_shared_data  # noqa: E402  tools/bench/goals.py, beside this script
 
 from controller.gestures.evaluate import Evaluation, evaluate, report_text, save_confusion_png  # noqa: E402
@@ -67,7 +69,6 @@ from controller.messages import FloatArray, HandObservation, frozen_array  # noq
 from controller.profile import PerceptionProfile  # noqa: E402
 from controller.report.plots import save_figure  # noqa: E402
 from controller.shared_data import SHARED_DATA  # noqa: E402
-from tools.gesture_figures import draw_skeleton  # noqa: E402
 
 KAZUHITO = SHARED_DATA / "landmarks" / "kazuhito00" / "keypoint.csv"
 WEBCAM = SHARED_DATA / "images" / "webcam-fingers"
@@ -101,11 +102,55 @@ VIDEO_SHAPES: dict[str, tuple[tuple[int, int, str], ...]] = {
 
 
 BOUNDARY_GUARD_S = 0.05  # scored frames keep this far from any change of what the hand shows (1-2 frames)
+Landmarks = list[list[float]]  # 21 landmarks as JSON keeps them: (x, y, z) each
 
 
-def video_fps(frames: list[dict[str, object]]) -> float:
+class HandJSON(TypedDict):
+    """One hand of a landmark cache: MediaPipe's handedness, its image landmarks (normalised), its world ones (m)."""
+
+    handedness: str
+    image: Landmarks
+    world: Landmarks | None
+
+
+class WebcamFrame(TypedDict):
+    """One labelled webcam-fingers image of ``webcam_landmarks``: its file, the fingers shown, size (px), hands."""
+
+    file: str
+    fingers: int
+    w: int
+    h: int
+    hands: list[HandJSON]
+
+
+class VideoFrame(TypedDict):
+    """One frame of ``video_landmarks``: index, time (s), size (px), the one hand's landmarks (None: no hand)."""
+
+    frame: int
+    t_s: float
+    w: int
+    h: int
+    image: Landmarks | None
+    world: Landmarks | None
+
+
+def hand_json(hand: HandObservation) -> HandJSON:
+    """A hand as the landmark caches keep it."""
+    world = None if hand.world_m is None else hand.world_m.tolist()
+    return {"handedness": hand.handedness, "image": hand.image.tolist(), "world": world}
+
+
+def cached_hand(hand: HandJSON) -> HandObservation:
+    """A cached hand as the recogniser takes it."""
+    world = hand["world"]
+    return HandObservation(
+        hand["handedness"], 1.0, frozen_array(hand["image"]), None if world is None else frozen_array(world)
+    )
+
+
+def video_fps(frames: list[VideoFrame]) -> float:
     """The frame rate of a cached video (frames per second, from its first and last time stamps)."""
-    return (len(frames) - 1) / max(float(str(frames[-1]["t_s"])) - float(str(frames[0]["t_s"])), 1e-9)
+    return (len(frames) - 1) / max(frames[-1]["t_s"] - frames[0]["t_s"], 1e-9)
 
 
 def shown(name: str, index: int) -> str:
@@ -209,11 +254,11 @@ def landmark_cache(name: str, perception: PerceptionProfile) -> Path:
     return folder / f"{name}-{digest.hexdigest()[:12]}.json"
 
 
-def webcam_landmarks(perception: PerceptionProfile) -> list[dict[str, object]]:
+def webcam_landmarks(perception: PerceptionProfile) -> list[WebcamFrame]:
     """MediaPipe's landmarks for every labelled frame, from the cache when it is there."""
     cache = landmark_cache("webcam-fingers", perception)
     if cache.is_file():
-        cached: list[dict[str, object]] = json.loads(cache.read_text())
+        cached: list[WebcamFrame] = json.loads(cache.read_text())
         return cached
     import cv2
 
@@ -222,20 +267,15 @@ def webcam_landmarks(perception: PerceptionProfile) -> list[dict[str, object]]:
 
     with (WEBCAM / "labels.csv").open(newline="") as handle:
         rows = list(csv.DictReader(handle))
-    out: list[dict[str, object]] = []
+    out: list[WebcamFrame] = []
     with native_stderr_silenced(), Landmarker(perception, mode="image") as landmarker:
         for index, row in enumerate(rows):
             image = cv2.imread(str(WEBCAM / row["filename"]))
             if image is None:
                 raise SystemExit(f"{WEBCAM / row['filename']}: not a readable image")
             frame = landmarker.detect(image, 0.0, index, row["filename"])
-            hands = [
-                {"handedness": h.handedness, "image": h.image.tolist(),
-                 "world": None if h.world_m is None else h.world_m.tolist()}
-                for h in frame.hands
-            ]  # fmt: skip
             out.append({"file": row["filename"], "fingers": int(row["class"][0]), "w": frame.width_px,
-                        "h": frame.height_px, "hands": hands})  # fmt: skip
+                        "h": frame.height_px, "hands": [hand_json(h) for h in frame.hands]})  # fmt: skip
     cache.parent.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps(out))
     return out
@@ -251,23 +291,19 @@ def bench_webcam(
     missed = 0
     for item in frames:
         hands = item["hands"]
-        assert isinstance(hands, list)
         if not hands:
             missed += 1
             continue
-        h = hands[0]
-        world = frozen_array(h["world"]) if h["world"] is not None else None
-        hand = HandObservation(h["handedness"], 1.0, frozen_array(h["image"]), world)
-        estimate = recognizer.classify(hand, int(str(item["w"])), int(str(item["h"])))
-        n = int(str(item["fingers"]))
+        estimate = recognizer.classify(cached_hand(hands[0]), item["w"], item["h"])
+        n = item["fingers"]
         truth.append(f"{n} fingers")
         counted.append(f"{estimate.fingers.count()} fingers")
-        items.append(str(item["file"]))
+        items.append(item["file"])
         poses_by_class[n][estimate.pose.value] += 1
         if n in (0, 1, 5):
             pose_truth.append({0: "fist", 1: "point_*", 5: "open_palm"}[n])
             pose_predicted.append("point_*" if estimate.pose.value.startswith("point_") else estimate.pose.value)
-            pose_items.append(str(item["file"]))
+            pose_items.append(item["file"])
     counts = evaluate(truth, counted, items)
     poses = evaluate(pose_truth, pose_predicted, pose_items)
     print(f"webcam-fingers: {len(frames)} frames, hand detected in {len(frames) - missed}")
@@ -283,17 +319,17 @@ def bench_webcam(
     return counts, poses
 
 
-def video_landmarks(perception: PerceptionProfile) -> dict[str, list[dict[str, object]]]:
+def video_landmarks(perception: PerceptionProfile) -> dict[str, list[VideoFrame]]:
     """MediaPipe's landmarks (video mode) for every frame of the labelled videos, cached."""
     cache = landmark_cache("videos-world", perception)
     if cache.is_file():
-        cached: dict[str, list[dict[str, object]]] = json.loads(cache.read_text())
+        cached: dict[str, list[VideoFrame]] = json.loads(cache.read_text())
         return cached
     from controller.perception.offline import landmark_frames
     from controller.perception.quiet import native_stderr_silenced
     from controller.profile import Profile
 
-    out: dict[str, list[dict[str, object]]] = {}
+    out: dict[str, list[VideoFrame]] = {}
     with native_stderr_silenced():
         for name in VIDEO_LABELS:
             out[name] = [
@@ -315,7 +351,7 @@ def bench_videos(recognizer: PoseRecognizer, perception: PerceptionProfile) -> E
     for name, frames in video_landmarks(perception).items():
         guard_frames = round(BOUNDARY_GUARD_S * video_fps(frames))
         for item in frames:
-            index = int(str(item["frame"]))
+            index = item["frame"]
             label = next((pose for first, last, pose in VIDEO_LABELS[name] if first <= index <= last), None)
             if label is None:
                 continue
@@ -323,10 +359,7 @@ def bench_videos(recognizer: PoseRecognizer, perception: PerceptionProfile) -> E
                 guarded += 1
                 continue
             hand = video_hand(item)
-            if hand is None:
-                guess = "no_hand"
-            else:
-                guess = recognizer.classify(hand, int(str(item["w"])), int(str(item["h"]))).pose.value
+            guess = "no_hand" if hand is None else recognizer.classify(hand, item["w"], item["h"]).pose.value
             truth.append(label)
             predicted.append(guess)
             items.append(f"{name}#{index}")
@@ -336,9 +369,9 @@ def bench_videos(recognizer: PoseRecognizer, perception: PerceptionProfile) -> E
     return result
 
 
-def video_hand(item: dict[str, object]) -> HandObservation | None:
+def video_hand(item: VideoFrame) -> HandObservation | None:
     """The hand of one cached video frame, with its world landmarks (as the daemon sees it)."""
-    image, world = item["image"], item.get("world")
+    image, world = item["image"], item["world"]
     if image is None:
         return None
     return HandObservation("", 1.0, frozen_array(image), None if world is None else frozen_array(world))
@@ -366,8 +399,7 @@ def bench_video_commands(recognizer: PoseRecognizer, perception: PerceptionProfi
         fired = []
         for item in frames:
             hand = video_hand(item)
-            frame = HandFrame(float(str(item["t_s"])), int(str(item["frame"])), int(str(item["w"])), int(str(item["h"])),
-                              () if hand is None else (hand,), name)  # fmt: skip
+            frame = HandFrame(item["t_s"], item["frame"], item["w"], item["h"], () if hand is None else (hand,), name)
             camera = CameraModel.from_profile(profile.camera, frame.width_px, frame.height_px)
             reading = reader.update(frame.t_s, hand_reader(frame, camera))
             if reading.command_started and reading.command is not None:

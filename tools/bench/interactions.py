@@ -31,6 +31,7 @@ import tempfile
 import time
 from collections import Counter
 from pathlib import Path
+from typing import NotRequired, TypedDict
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
@@ -43,25 +44,54 @@ from controller.messages import Command, Pose  # noqa: E402
 from controller.perception.camera import CameraModel  # noqa: E402
 from controller.profile import GesturesProfile, Profile, load_profile  # noqa: E402
 from controller.sim.interaction import simulator_seed  # noqa: E402
-from controller.sim.synthetic_hand import SHAPES, SynthResult, shape_path, synthesize, write_synthetic  # noqa: E402
+from controller.sim.synthetic_hand import SHAPES, Script, SynthResult, shape_path, synthesize, write_synthetic  # noqa: E402
 from controller.trajectory.hand_reader import HandReader  # noqa: E402
 
 HAND_SCALES = (0.85, 1.0, 1.15)
 CAMERA = CameraModel.from_fov(640, 480, 60.0)
 RELAXED_PHASES = ("relax", "to_ok_confirm", "closing", "opening", "lower")
+Started = tuple[float, str, str]  # a command the reader started: (t_s, command, the script's phase then)
 
 
-def make(shape: str, seed: int, script: str, noise_px: float, dropout: float, variation: float) -> SynthResult:
+class Flown(TypedDict):
+    """One interaction's replay through the daemon, as its run summary tells it."""
+
+    landed: bool
+    exit_reason: str
+    states: list[str]
+    failsafe_reason: str
+    tracking_rmse_m: float | None
+
+
+class Interaction(TypedDict):
+    """One interaction's figures (a row of ``--json``); the flight's only when it was flown."""
+
+    shape: str
+    seed: int
+    hand_scale: float
+    relaxed_frames: int
+    relaxed_named: int
+    commands: list[Started]
+    stray_commands: list[Started]
+    landed: NotRequired[bool]
+    exit_reason: NotRequired[str]
+    states: NotRequired[list[str]]
+    failsafe_reason: NotRequired[str]
+    tracking_rmse_m: NotRequired[float | None]
+    sim_seed: NotRequired[int]
+
+
+def make(shape: str, seed: int, script: Script, noise_px: float, dropout: float, variation: float) -> SynthResult:
     t_s, path_m = shape_path(shape)
-    return synthesize(t_s, path_m, script=script, camera=CAMERA, hand_scale=HAND_SCALES[seed % 3],  # type: ignore[arg-type]
+    return synthesize(t_s, path_m, script=script, camera=CAMERA, hand_scale=HAND_SCALES[seed % 3],
                       noise_px=noise_px, dropout=dropout, seed=seed, hand_variation=variation)  # fmt: skip
 
 
-def read_gestures(result: SynthResult, gestures: GesturesProfile) -> tuple[int, int, list[tuple[float, str, str]]]:
+def read_gestures(result: SynthResult, gestures: GesturesProfile) -> tuple[int, int, list[Started]]:
     """(frames in relaxed phases, of those named a pose at min_confidence, commands started: (t_s, command, phase))."""
     reader, hand_reader = GestureReader(gestures), HandReader(Profile(gestures=gestures))
     relaxed = named = 0
-    started: list[tuple[float, str, str]] = []
+    started: list[Started] = []
     tick_s = 0.05
     frames = iter(result.frames)
     frame = next(frames, None)
@@ -85,7 +115,7 @@ def read_gestures(result: SynthResult, gestures: GesturesProfile) -> tuple[int, 
     return relaxed, named, started
 
 
-def fly(result: SynthResult, folder: Path, sim_seed: int) -> dict[str, object]:
+def fly(result: SynthResult, folder: Path, sim_seed: int) -> Flown:
     recording = write_synthetic(result, folder / "rec.jsonl", folder / "truth.csv", CAMERA)
     summary = run_command(profile_path=None, source=f"replay:{recording}", backend_uri=f"sim:{sim_seed}",
                           record_dir=None, log_dir=folder / "log", status="off")  # fmt: skip
@@ -107,7 +137,7 @@ def main() -> int:
     args = parser.parse_args()
     judge = Judge("interactions", args.goal)
     gestures = load_profile(None).gestures
-    rows = []
+    rows: list[Interaction] = []
     failures: list[str] = []
     started_s = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="handpilot-interactions-") as tmp:
@@ -116,9 +146,9 @@ def main() -> int:
                 result = make(shape, seed, "full", args.noise_px, args.dropout, args.hand_variation)
                 relaxed, named, started = read_gestures(result, gestures)
                 stray = [s for s in started if s[2] in RELAXED_PHASES]
-                row: dict[str, object] = {"shape": shape, "seed": seed, "hand_scale": HAND_SCALES[seed % 3],
-                                          "relaxed_frames": relaxed, "relaxed_named": named,
-                                          "commands": started, "stray_commands": stray}  # fmt: skip
+                row: Interaction = {"shape": shape, "seed": seed, "hand_scale": HAND_SCALES[seed % 3],
+                                    "relaxed_frames": relaxed, "relaxed_named": named,
+                                    "commands": started, "stray_commands": stray}  # fmt: skip
                 if stray:
                     failures.append(f"{shape} seed {seed}: {stray} from a relaxed hand")
                 if not args.no_fly:
@@ -126,17 +156,17 @@ def main() -> int:
                     folder.mkdir()
                     sim_seed = simulator_seed(shape, seed)
                     flown = fly(result, folder, sim_seed)
-                    row.update(flown, sim_seed=sim_seed)
+                    row = {**row, **flown, "sim_seed": sim_seed}
                     if not (
                         flown["landed"] and flown["exit_reason"] == "flight complete" and "executing" in flown["states"]
-                    ):  # type: ignore[operator]
+                    ):
                         failures.append(f"{shape} seed {seed} (sim:{sim_seed}): {flown['exit_reason']} "
                                         f"{flown['failsafe_reason']} (states {flown['states']})")  # fmt: skip
                 rows.append(row)
                 rmse = row.get("tracking_rmse_m")
                 flown_text = "" if args.no_fly else (
                     f", sim:{row['sim_seed']}, {row['exit_reason']}, landed {row['landed']}, tracking rmse "
-                    + ("-" if rmse is None else f"{100 * float(str(rmse)):.2f} cm")
+                    + ("-" if rmse is None else f"{100 * rmse:.2f} cm")
                 )  # fmt: skip
                 print(f"{shape:8s} seed {seed} size {HAND_SCALES[seed % 3]:.2f}: relaxed frames named {named}/{relaxed}, "
                       f"commands {[c for _, c, _ in started]}{flown_text}", flush=True)  # fmt: skip
@@ -153,8 +183,8 @@ def main() -> int:
                 if delay is None or delay > gestures.hold_s + 0.15 or other:
                     failures.append(f"stop script {shape} seed {seed}: stop after {delay} s, other commands {other}")
     elapsed_s = time.perf_counter() - started_s
-    total_named = sum(int(str(r["relaxed_named"])) for r in rows)
-    total_relaxed = sum(int(str(r["relaxed_frames"])) for r in rows)
+    total_named = sum(r["relaxed_named"] for r in rows)
+    total_relaxed = sum(r["relaxed_frames"] for r in rows)
     print()
     print(f"{len(rows)} interactions, {elapsed_s:.0f} s")
     print(f"relaxed/transition frames named a pose at confidence >= {gestures.min_confidence}: "
@@ -163,12 +193,12 @@ def main() -> int:
         args.json.write_text(json.dumps(rows, indent=1))
     for failure in failures:
         print(f"missed: {failure}")
-    judge.at_most("commands_from_a_relaxed_hand", sum(len(r["stray_commands"]) for r in rows), 0)  # type: ignore[arg-type,misc]
+    judge.at_most("commands_from_a_relaxed_hand", sum(len(r["stray_commands"]) for r in rows), 0)
     if not args.no_fly:
-        reasons = Counter(str(r["exit_reason"]) for r in rows)
+        reasons = Counter(r["exit_reason"] for r in rows)
         flew = sum(1 for r in rows if r["landed"] and r["exit_reason"] == "flight complete")
         print(f"exit reasons: {dict(reasons)}")
-        spread = sorted(float(str(r["tracking_rmse_m"])) for r in rows if r.get("tracking_rmse_m") is not None)
+        spread = sorted(rmse for r in rows if (rmse := r.get("tracking_rmse_m")) is not None)
         if spread:
             print(f"tracking rmse over {len(spread)} flights, each on its own simulator seed: min "
                   f"{100 * spread[0]:.2f}, median {100 * statistics.median(spread):.2f}, max {100 * spread[-1]:.2f} cm "

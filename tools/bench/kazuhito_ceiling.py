@@ -24,12 +24,9 @@ from __future__ import annotations
 import argparse
 import itertools
 import sys
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-
+from gestures import KAZUHITO, KAZUHITO_CLASSES, index_turned_back, kazuhito_points
 from goals import Judge, add_goal_arguments
 
 from controller.gestures.features import features_from_points
@@ -37,7 +34,6 @@ from controller.gestures.model import train_model
 from controller.gestures.prior import canonical_features
 from controller.messages import Pose
 from controller.shared_data import shared_data_missing
-from tools.bench.gestures import KAZUHITO, KAZUHITO_CLASSES, index_turned_back, kazuhito_points
 
 FOLDS = 10
 CLASS_POSES = (Pose.OPEN_PALM, Pose.FIST, Pose.POINT_UP)  # open, close, pointer

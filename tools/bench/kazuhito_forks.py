@@ -34,9 +34,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # gesture_figures.py, one folder up
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from gesture_figures import draw_skeleton
+from gestures import flat_hand, kazuhito_points
 from goals import Judge, add_goal_arguments
 
 from controller.errors import unreadable
@@ -44,8 +46,6 @@ from controller.gestures.evaluate import Evaluation, evaluate, report_text
 from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer
 from controller.messages import FloatArray, Pose
 from controller.report.plots import save_figure
-from tools.bench.gestures import flat_hand, kazuhito_points
-from tools.gesture_figures import draw_skeleton
 
 MAPPING = Path(__file__).with_name("kazuhito_forks.yaml")
 POINT = "point"  # a mapped pose: any point_* reading is right

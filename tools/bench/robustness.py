@@ -79,29 +79,26 @@ import hashlib
 import inspect
 import json
 import os
-import sys
 import tempfile
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
+from gestures import VIDEO_LABELS, HandJSON, cached_hand, hand_json, shown
+from goals import Judge, add_goal_arguments, stop_without_shared_data
+
+from controller.gestures.combined_reads import DIRECT, combine, read_all
+from controller.gestures.evaluate import evaluate, report_text
+from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer
+from controller.gestures.synthetic_views import turned_view
+from controller.messages import HandFrame, PoseEstimate
+from controller.profile import PerceptionProfile
+from controller.shared_data import SHARED_DATA
 
 REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO))
-
-from goals import Judge, add_goal_arguments, stop_without_shared_data  # noqa: E402  tools/bench/goals.py, beside this script
-
-from controller.gestures.combined_reads import DIRECT, combine, read_all  # noqa: E402
-from controller.gestures.evaluate import evaluate, report_text  # noqa: E402
-from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer  # noqa: E402
-from controller.gestures.synthetic_views import turned_view  # noqa: E402
-from controller.messages import HandObservation, PoseEstimate, frozen_array  # noqa: E402
-from controller.profile import PerceptionProfile  # noqa: E402
-from controller.shared_data import SHARED_DATA  # noqa: E402
-from tools.bench.gestures import VIDEO_LABELS, shown  # noqa: E402
-
 WEBCAM = SHARED_DATA / "images" / "webcam-fingers"
 SAMPLES = SHARED_DATA / "images" / "mediapipe-samples"
 VIDEOS = SHARED_DATA / "video"
@@ -351,7 +348,9 @@ def blur_jpeg(image: np.ndarray, box: Box) -> np.ndarray:
     blurred = cv2.GaussianBlur(image, (0, 0), 2.0)
     ok, encoded = cv2.imencode(".jpg", blurred, [cv2.IMWRITE_JPEG_QUALITY, 20])
     assert ok
-    return cv2.imdecode(encoded, cv2.IMREAD_COLOR)
+    decoded = cv2.imdecode(encoded, cv2.IMREAD_COLOR)
+    assert decoded is not None  # the bytes cv2.imencode just wrote
+    return decoded
 
 
 PERTURBATIONS: dict[str, Callable[[np.ndarray, Box], np.ndarray]] = {
@@ -404,33 +403,30 @@ def _cache_path(perturbation: str, perception: PerceptionProfile, kind: str = "r
     return folder / f"{kind}-{perturbation}-{digest.hexdigest()[:12]}.json"
 
 
-def _hand_json(frame: object) -> dict[str, object]:
-    hands = [
-        {
-            "handedness": h.handedness,
-            "image": h.image.tolist(),
-            "world": None if h.world_m is None else h.world_m.tolist(),
-        }
-        for h in frame.hands  # type: ignore[attr-defined]
-    ]
-    return {"w": frame.width_px, "h": frame.height_px, "hands": hands}  # type: ignore[attr-defined]
+class Reading(TypedDict):
+    """MediaPipe's reading of one image as ``landmarks`` caches it: the image's size (px) and the hands found."""
+
+    w: int
+    h: int
+    hands: list[HandJSON]
 
 
-def cached_hand(hand: dict[str, object]) -> HandObservation:
-    """One hand of a cached reading (``landmarks``' entries) as the recogniser takes it."""
-    world = hand["world"]
-    return HandObservation(
-        str(hand["handedness"]), 1.0, frozen_array(hand["image"]), None if world is None else frozen_array(world)
-    )
+class View(HandJSON):
+    """A hand read again in another view of its image (``rereadings``), mapped back to the image."""
+
+    view: str
 
 
-def landmark_box(entry: dict[str, object]) -> Box | None:
+def _reading(frame: HandFrame) -> Reading:
+    return {"w": frame.width_px, "h": frame.height_px, "hands": [hand_json(h) for h in frame.hands]}
+
+
+def landmark_box(entry: Reading) -> Box | None:
     """The first hand's landmarks' bounding box in pixels (x0, y0, x1, y1); None for no hand."""
     hands = entry["hands"]
-    assert isinstance(hands, list)
     if not hands:
         return None
-    points = np.asarray(hands[0]["image"])[:, :2] * (float(str(entry["w"])), float(str(entry["h"])))
+    points = np.asarray(hands[0]["image"])[:, :2] * (entry["w"], entry["h"])
     (x0, y0), (x1, y1) = points.min(axis=0), points.max(axis=0)
     return float(x0), float(y0), float(x1), float(y1)
 
@@ -438,11 +434,11 @@ def landmark_box(entry: dict[str, object]) -> Box | None:
 def landmarks(
     perturbation: str, all_items: list[Item], boxes: dict[str, Box], perception: PerceptionProfile,
     samples: Path | None = None,
-) -> dict[str, dict[str, object]]:  # fmt: skip
+) -> dict[str, Reading]:  # fmt: skip
     """MediaPipe's reading of every item under ``perturbation`` (item name -> w, h, hands), cached."""
     cache = _cache_path(perturbation, perception)
     if cache.is_file() and samples is None:
-        cached: dict[str, dict[str, object]] = json.loads(cache.read_text())
+        cached: dict[str, Reading] = json.loads(cache.read_text())
         return cached
     import cv2
 
@@ -450,7 +446,7 @@ def landmarks(
     from controller.perception.quiet import native_stderr_silenced
 
     perturb = PERTURBATIONS[perturbation]
-    out: dict[str, dict[str, object]] = {}
+    out: dict[str, Reading] = {}
     with native_stderr_silenced(), Landmarker(perception, mode="image") as landmarker:
         for index, item in enumerate(all_items):
             box = item.box or boxes.get(item.name)
@@ -461,53 +457,47 @@ def landmarks(
                 target = samples / perturbation / (item.name.replace("/", "_").replace("#", "_") + ".png")
                 target.parent.mkdir(parents=True, exist_ok=True)
                 cv2.imwrite(str(target), image)
-            out[item.name] = _hand_json(landmarker.detect(image, 0.0, index, item.name))
+            out[item.name] = _reading(landmarker.detect(image, 0.0, index, item.name))
     cache.parent.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps(out))
     return out
 
 
 def rereadings(
-    perturbation: str, all_items: list[Item], boxes: dict[str, Box], single: dict[str, dict[str, object]],
+    perturbation: str, all_items: list[Item], boxes: dict[str, Box], single: dict[str, Reading],
     perception: PerceptionProfile,
-) -> dict[str, list[dict[str, object]]]:  # fmt: skip
+) -> dict[str, list[View]]:  # fmt: skip
     """Each detected hand of ``single`` read again in the ``wide`` view (as ``classify --augment`` does), cached.
 
     Item name -> the views that found the hand again (view, handedness, image, world), mapped back.
     """
     cache = _cache_path(perturbation, perception, "reread")
     if cache.is_file():
-        cached: dict[str, list[dict[str, object]]] = json.loads(cache.read_text())
+        cached: dict[str, list[View]] = json.loads(cache.read_text())
         return cached
     from controller.perception.landmarker import Landmarker
     from controller.perception.quiet import native_stderr_silenced
     from controller.perception.rereads import WIDE, reread
 
     perturb = PERTURBATIONS[perturbation]
-    out: dict[str, list[dict[str, object]]] = {}
+    out: dict[str, list[View]] = {}
     with native_stderr_silenced(), Landmarker(perception, mode="image") as landmarker:
         for item in all_items:
             entry = single.get(item.name)
             if entry is None or not entry["hands"]:
                 continue
             hands = entry["hands"]
-            assert isinstance(hands, list)
             image = perturb(item.load(), item.box or boxes.get(item.name) or (0.0, 0.0, 1.0, 1.0))
             again = reread(landmarker, image, cached_hand(hands[0]))
-            out[item.name] = [] if again is None else [{"view": WIDE, **_hand_json_of(again)}]
+            out[item.name] = [] if again is None else [{"view": WIDE, **hand_json(again)}]
     cache.parent.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps(out))
     return out
 
 
-def _hand_json_of(hand: HandObservation) -> dict[str, object]:
-    world = None if hand.world_m is None else hand.world_m.tolist()
-    return {"handedness": hand.handedness, "image": hand.image.tolist(), "world": world}
-
-
 def augmented_readings(
-    single: dict[str, dict[str, object]], rereads: dict[str, list[dict[str, object]]], recognizer: PoseRecognizer
-) -> tuple[dict[str, dict[str, object]], dict[str, PoseEstimate]]:
+    single: dict[str, Reading], rereads: dict[str, list[View]], recognizer: PoseRecognizer
+) -> tuple[dict[str, Reading], dict[str, PoseEstimate]]:
     """``single`` with each first hand replaced by the combination of its readings (gestures/combined_reads.py).
 
     And the combination's estimate per item: it may name no pose where each reading names one.
@@ -516,27 +506,25 @@ def augmented_readings(
     for name, views in rereads.items():
         entry = single[name]
         hands = entry["hands"]
-        assert isinstance(hands, list)
-        width, height = int(str(entry["w"])), int(str(entry["h"]))
-        readings = [(DIRECT, cached_hand(hands[0])), *((str(v["view"]), cached_hand(v)) for v in views)]
+        width, height = entry["w"], entry["h"]
+        readings = [(DIRECT, cached_hand(hands[0])), *((v["view"], cached_hand(v)) for v in views)]
         chosen = combine(read_all(readings, recognizer, width, height), width, height)
-        out[name] = {**entry, "hands": [_hand_json_of(chosen.hand), *hands[1:]]}
+        out[name] = {**entry, "hands": [hand_json(chosen.hand), *hands[1:]]}
         estimates[name] = chosen.estimate
     return out, estimates
 
 
-def turned_readings(original: dict[str, dict[str, object]], yaw_deg: float) -> dict[str, dict[str, object]]:
+def turned_readings(original: dict[str, Reading], yaw_deg: float) -> dict[str, Reading]:
     """Every detected hand of ``original`` seen turned ``yaw_deg`` about the vertical axis, in the readings' format."""
     width, height = TURN_IMAGE_PX
-    out: dict[str, dict[str, object]] = {}
+    out: dict[str, Reading] = {}
     for name, entry in original.items():
         hands = entry["hands"]
-        assert isinstance(hands, list)
         if not hands or hands[0]["world"] is None:
             continue
         image_px, world_m = turned_view(np.asarray(hands[0]["world"]), yaw_deg)
         image = np.column_stack(((image_px[:, 0] + width / 2) / width, (image_px[:, 1] + height / 2) / height))
-        hand = {
+        hand: HandJSON = {
             "handedness": hands[0]["handedness"],
             "image": np.column_stack((image, np.zeros(len(image)))).tolist(),
             "world": world_m.tolist(),
@@ -565,7 +553,7 @@ class Scores:
 
 
 def cut_away(
-    cut: Cut | Occluder, all_items: list[Item], original: dict[str, dict[str, object]], boxes: dict[str, Box]
+    cut: Cut | Occluder, all_items: list[Item], original: dict[str, Reading], boxes: dict[str, Box]
 ) -> tuple[set[str], set[str]]:
     """The items whose pose, and those whose finger count, ``cut`` takes away (``DEFINING_LANDMARKS``).
 
@@ -579,8 +567,7 @@ def cut_away(
         if box is None or entry is None or not entry["hands"]:
             continue
         hands = entry["hands"]
-        assert isinstance(hands, list)
-        points = np.asarray(hands[0]["image"])[:, :2] * (float(str(entry["w"])), float(str(entry["h"])))
+        points = np.asarray(hands[0]["image"])[:, :2] * (entry["w"], entry["h"])
         kept = cut.kept(points, box)
         if item.pose is not None:
             bends = list(CURLED_BENDS[item.pose])
@@ -592,7 +579,7 @@ def cut_away(
 
 
 def score(
-    perturbation: str, readings: dict[str, dict[str, object]], all_items: list[Item], recognizer: PoseRecognizer,
+    perturbation: str, readings: dict[str, Reading], all_items: list[Item], recognizer: PoseRecognizer,
     verbose: bool, cut: tuple[set[str], set[str]] = (set(), set()), title: str = "",
     estimates: dict[str, PoseEstimate] | None = None,
 ) -> Scores:  # fmt: skip
@@ -610,15 +597,12 @@ def score(
             continue
         scores.total += 1
         hands = entry["hands"]
-        assert isinstance(hands, list)
         if not hands:
             continue
         scores.detected += 1
         h = hands[0]
         hand = cached_hand(h)
-        estimate = (estimates or {}).get(item.name) or recognizer.classify(
-            hand, int(str(entry["w"])), int(str(entry["h"]))
-        )
+        estimate = (estimates or {}).get(item.name) or recognizer.classify(hand, entry["w"], entry["h"])
         read = pose_group(estimate.pose.value)
         label = REPORTED.get(perturbation, {}).get(item.pose or "", item.pose)
         if label is not None and item.name in cut_poses:

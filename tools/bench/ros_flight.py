@@ -177,7 +177,7 @@ def main() -> int:
                            check=True, capture_output=True)  # fmt: skip
             flights: dict[str, tuple[float, np.ndarray, np.ndarray, np.ndarray]] = {}
             results: dict[str, dict[str, Any]] = {}
-            plan = [("sim", f"sim:{seed}", [])]
+            plan: list[tuple[str, str, list[str]]] = [("sim", f"sim:{seed}", [])]  # (name, backend, extra flags)
             plan += [("sim-real", f"sim:{seed}", ["--clock", "real"])] if args.real_clock_sim else []
             for name, backend, extra in [*plan, ("ros", f"ros:bench{number}", [])]:
                 log = workdir / f"{shape}-{seed}-{name}"

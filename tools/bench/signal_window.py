@@ -57,7 +57,10 @@ def _launch_to_handlers_ms(argv: list[str], cwd: Path) -> float:
 
 def _spread(values_ms: list[float]) -> str:
     ordered = sorted(values_ms)
-    quartile = lambda f: ordered[round(f * (len(ordered) - 1))]  # noqa: E731
+
+    def quartile(fraction: float) -> float:
+        return ordered[round(fraction * (len(ordered) - 1))]
+
     return (f"median {statistics.median(ordered):.1f} ms (p25-p75 {quartile(0.25):.1f}-{quartile(0.75):.1f}, "
             f"{ordered[0]:.1f}-{ordered[-1]:.1f})")  # fmt: skip
 

@@ -42,7 +42,6 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import gestures as shared_bench
@@ -135,16 +134,14 @@ def shared_hands() -> list[Hand]:
             out.append(measure("Kazuhito00 Close", shared_bench.flat_hand(shared_bench.kazuhito_points(row)), 1, 1))
     perception = PerceptionProfile()
     for name, frames in shared_bench.video_landmarks(perception).items():
-        for item in frames:
-            shown, hand = shared_bench.shown(name, int(str(item["frame"]))), shared_bench.video_hand(item)
+        for frame in frames:
+            shown, hand = shared_bench.shown(name, frame["frame"]), shared_bench.video_hand(frame)
             if shown in ("fist", "thumbs_up") and hand is not None:
-                out.append(measure(f"video {shown}", hand, int(str(item["w"])), int(str(item["h"]))))
+                out.append(measure(f"video {shown}", hand, frame["w"], frame["h"]))
     for item in shared_bench.webcam_landmarks(perception):
         hands = item["hands"]
-        assert isinstance(hands, list)
         if item["fingers"] == 0 and hands:
-            hand = robustness.cached_hand(hands[0])
-            out.append(measure("webcam 0-finger", hand, int(str(item["w"])), int(str(item["h"]))))
+            out.append(measure("webcam 0-finger", shared_bench.cached_hand(hands[0]), item["w"], item["h"]))
     all_items = robustness.items()
     labels = {item.name: item.pose for item in all_items}
     original = robustness.landmarks("original", all_items, {}, perception)
@@ -155,10 +152,9 @@ def shared_hands() -> list[Hand]:
         for name, entry in readings.items():
             label = robustness.REPORTED.get(view, {}).get(str(labels.get(name)), labels.get(name))
             hands = entry["hands"]
-            assert isinstance(hands, list)
             if label in ("fist", "thumbs_up") and hands:
-                hand = robustness.cached_hand(hands[0])
-                out.append(measure(f"robustness {label}", hand, int(str(entry["w"])), int(str(entry["h"]))))
+                hand = shared_bench.cached_hand(hands[0])
+                out.append(measure(f"robustness {label}", hand, entry["w"], entry["h"]))
     return out
 
 

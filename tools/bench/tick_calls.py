@@ -119,13 +119,13 @@ def count_replay() -> TickCounter:
         counter.state = out.state
         return out
 
-    ticker.Ticker.next = counted_next  # type: ignore[method-assign]
-    flight_controller.FlightController.tick = noted_tick  # type: ignore[method-assign]
+    ticker.Ticker.next = counted_next  # type: ignore[method-assign]  # counted for this run
+    flight_controller.FlightController.tick = noted_tick  # type: ignore[method-assign]  # counted for this run
     try:
         run_daemon(profile, feed, SimBackend(profile.backend.sim, clock), clock)
     finally:
         sys.setprofile(None)
-        ticker.Ticker.next, flight_controller.FlightController.tick = next_tick, controller_tick  # type: ignore[method-assign]
+        ticker.Ticker.next, flight_controller.FlightController.tick = next_tick, controller_tick  # type: ignore[method-assign]  # put back
     return counter  # (the last tick is not filed: its calls run into the end of the run)
 
 

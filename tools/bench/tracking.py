@@ -47,6 +47,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import itertools
 import json
 import statistics
@@ -125,7 +126,7 @@ def _misses(score: dict[str, Any], gain: float, tau_s: float, delay_s: float) ->
 
 def _relative_miss(score: dict[str, Any], gain: float, tau_s: float) -> float:
     found = score["identified"]
-    return max(abs(found["velocity_gain"] / gain - 1.0), abs(found["time_constant_s"] / tau_s - 1.0))
+    return max(abs(float(found["velocity_gain"]) / gain - 1.0), abs(float(found["time_constant_s"]) / tau_s - 1.0))
 
 
 def bench_family(plans: dict[str, FlightPlan], profile: Profile, judge: Judge) -> None:
@@ -160,7 +161,7 @@ def bench_family(plans: dict[str, FlightPlan], profile: Profile, judge: Judge) -
             worst_delay_s = max(worst_delay_s, abs(found.get("delay_s", -1.0) - delay_s))
             worst_deadband_mps = max(worst_deadband_mps, abs(found.get("deadband_mps", -1.0) - deadband_mps))
 
-        worst = max(scores.values(), key=lambda s, g=gain, t=tau_s: _relative_miss(s, g, t))["identified"]
+        worst = max(scores.values(), key=functools.partial(_relative_miss, gain=gain, tau_s=tau_s))["identified"]
         verdict = "; ".join(f"{name}: {', '.join(p)}" for name, p in problems.items() if p) or "pass"
         print(f"| {gain:g} | {tau_s:g} | {delay_s:g} | "
               + " | ".join(f"{100 * s['tracking_rmse_m']:.2f}" for s in scores.values())

@@ -93,15 +93,16 @@ def _pin(profile: Profile, fields: tuple[str, ...]) -> None:
     """In this worker process, for the flights that follow: the identifier's flown model, each time it moves, gets
     the simulator's ``fields`` (none: the identifier's own)."""
     sim = profile.backend.sim
-    truth = {"velocity_gain": sim.velocity_gain, "time_constant_s": sim.velocity_time_constant_s,
-             "delay_s": sim.command_delay_s, "deadband_mps": sim.deadband_mps,
-             "speed_report_rounding": sim.speed_report_rounding}  # fmt: skip
+    # PlantModel field -> the simulator's value for it
+    truth: dict[str, Any] = {"velocity_gain": sim.velocity_gain, "time_constant_s": sim.velocity_time_constant_s,
+                             "delay_s": sim.command_delay_s, "deadband_mps": sim.deadband_mps,
+                             "speed_report_rounding": sim.speed_report_rounding}  # fmt: skip
 
     def pinned(self: identifier.PlantIdentifier, t_s: float) -> None:
         _ADVANCE(self, t_s)
         self.model = dataclasses.replace(self.model, **{name: truth[name] for name in fields})
 
-    identifier.PlantIdentifier._advance_model = pinned if fields else _ADVANCE  # type: ignore[method-assign]
+    identifier.PlantIdentifier._advance_model = pinned if fields else _ADVANCE  # type: ignore[method-assign]  # this worker's flights
 
 
 def _at(plan: FlightPlan, t_s: FloatArray) -> FloatArray:

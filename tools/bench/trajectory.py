@@ -34,6 +34,7 @@ import time
 from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
@@ -43,7 +44,7 @@ from controller.hands.hand_model import OPEN_PALM, hand_landmarks_m
 from controller.messages import FloatArray, HandFrame, Trajectory, frozen_array
 from controller.perception.camera import CameraModel
 from controller.perception.recording import RecordingHeader
-from controller.profile import Profile, TrajectoryProfile
+from controller.profile import PoseMethod, Profile, Smoothing, TrajectoryProfile
 from controller.shared_data import SHARED_DATA
 from controller.sim.synthetic_hand import SHAPES, shape_path, synthesize
 from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR
@@ -57,7 +58,8 @@ from controller.trajectory.smoothing import smooth, smooth_positions
 
 CAMERA = CameraModel.from_fov(640, 480, 60.0)
 DEPTHS = ((0.4, 0.15), (0.6, 0.25), (0.8, 0.30))  # (distance from the camera, path size) in metres
-SMOOTHERS = ("ridge", "spline", "rts")
+METHODS: tuple[PoseMethod, ...] = get_args(PoseMethod)  # ours (pnp), the seed's
+SMOOTHERS: tuple[Smoothing, ...] = get_args(Smoothing)
 PROFILE = Profile()  # the matched hand (hand_size_scale 1); each recording read by its own HandReader, as in flight
 
 
@@ -82,11 +84,11 @@ def bench_poses(seeds: list[int], shapes: tuple[str, ...], judge: Judge) -> None
                     )
                     _, test = detect_test(header, "header")
                     cell = rows.setdefault((shape, hand_scale), {})
-                    for method in ("pnp", "seed"):
-                        recorder, _ = poses_to_path(result.frames, CAMERA, test, method, HandReader(PROFILE))  # type: ignore[arg-type]
-                        raw = recorder.finish(TrajectoryProfile(method=method))  # type: ignore[arg-type]
+                    for method in METHODS:
+                        recorder, _ = poses_to_path(result.frames, CAMERA, test, method, HandReader(PROFILE))
+                        raw = recorder.finish(TrajectoryProfile(method=method))
                         for smoothing in SMOOTHERS:
-                            profile = TrajectoryProfile(method=method, smoothing=smoothing)  # type: ignore[arg-type]
+                            profile = TrajectoryProfile(method=method, smoothing=smoothing)
                             smoothed = smooth(raw, profile, ray=False if method == "seed" else None)
                             errors = truth_errors(
                                 np.asarray(smoothed.t_s),
@@ -137,7 +139,9 @@ def bench_parameters(seeds: list[int], shapes: tuple[str, ...]) -> None:
                 _, test = detect_test(header, "header")
                 recorder, _ = poses_to_path(result.frames, CAMERA, test, "pnp", HandReader(PROFILE))
                 cases.append((recorder.finish(TrajectoryProfile()), result))
-    settings = [("rts", {"rts_process_noise_mps3": q}) for q in (0.3, 1.0, 3.0, 10.0, 30.0, 100.0)]
+    settings: list[tuple[Smoothing, dict[str, float]]] = [
+        ("rts", {"rts_process_noise_mps3": q}) for q in (0.3, 1.0, 3.0, 10.0, 30.0, 100.0)
+    ]
     settings += [("spline", {"spline_smoothing": f}) for f in (0.5, 1.0, 2.0)]
     print("\n### Smoothing parameters on the pose benchmark's paths (rmse cm, mean / max; matched hand)\n")
     sharp = []
@@ -149,7 +153,7 @@ def bench_parameters(seeds: list[int], shapes: tuple[str, ...]) -> None:
     print("| smoothing | parameter | rmse mean / max | star | spiral | zigzag-sharp (true path + 1/1/6 mm noise) |")
     print("|---|---|---|---|---|---|")
     for smoothing, values in settings:
-        profile = TrajectoryProfile(smoothing=smoothing, **values)  # type: ignore[arg-type]
+        profile = TrajectoryProfile.model_validate({"smoothing": smoothing, **values})
         errors: dict[str, list[float]] = {}
         for (raw, result), shape in zip(
             cases, [c for c in shapes for _ in range(len(DEPTHS) * len(seeds))], strict=True
@@ -206,7 +210,7 @@ def bench_smoothers(seeds: list[int], shapes: tuple[str, ...]) -> None:
                     noise = np.random.default_rng(seed).normal(0.0, 1.0, truth.shape) * sigma_m if noisy else 0.0
                     observed = truth + noise
                     for smoothing in SMOOTHERS:
-                        fitted = smooth_positions(t_s, observed, TrajectoryProfile(smoothing=smoothing))  # type: ignore[arg-type]
+                        fitted = smooth_positions(t_s, observed, TrajectoryProfile(smoothing=smoothing))
                         errors[smoothing].append(float(np.sqrt(np.mean(np.sum((fitted - truth) ** 2, axis=1)))))
             label = "1/1/6 mm" if noisy else "none"
             print(f"| {shape} | {label} | " + " | ".join(_cm(errors[s]) for s in SMOOTHERS) + " |")
@@ -222,7 +226,7 @@ def bench_timing(repeats: int, judge: Judge) -> None:
     print("| smoothing | smooth | + diagnostics (ridge degrees 2-9, residuals) | total |")
     print("|---|---|---|---|")
     for smoothing in SMOOTHERS:
-        profile = TrajectoryProfile(smoothing=smoothing)  # type: ignore[arg-type]
+        profile = TrajectoryProfile(smoothing=smoothing)
         smooth_ms, total_ms = [], []
         for _ in range(repeats):
             start = time.perf_counter()
@@ -397,15 +401,16 @@ def write_figures(folder: Path) -> None:
     result = synthesize(t_s, points, camera=CAMERA, noise_px=1.5, dropout=0.05, seed=1)
     header = RecordingHeader(camera=CAMERA, extra={"pose_intervals": [list(p) for p in result.pose_intervals]})
     truth = (result.truth_t_s, result.truth_m)
-    for method in ("pnp", "seed"):
-        smoothing = "ridge" if method == "seed" else "rts"  # the seed's whole pipeline beside ours
-        profile = TrajectoryProfile(method=method, smoothing=smoothing)  # type: ignore[arg-type]
+    for method in METHODS:
+        smoothing: Smoothing = "ridge" if method == "seed" else "rts"  # the seed's whole pipeline beside ours
+        profile = TrajectoryProfile(method=method, smoothing=smoothing)
         run = trajectory_from_frames(header, result.frames, profile, truth=truth, detect_source="header")
         print(f"wrote {plot_result(run, folder / f'trajectory-spiral-{method}.png', truth)}")
     t_s, truth_m = _sampled("star", 0.6, 0.25)
     paths = [("truth", t_s, truth_m)]
-    for smoothing in ("ridge", "rts"):
-        fitted = smooth_positions(t_s, truth_m, TrajectoryProfile(smoothing=smoothing))  # type: ignore[arg-type]
+    clean_smoothers: tuple[Smoothing, ...] = ("ridge", "rts")
+    for smoothing in clean_smoothers:
+        fitted = smooth_positions(t_s, truth_m, TrajectoryProfile(smoothing=smoothing))
         paths.append((f"{smoothing} of the clean path", t_s, fitted))
     out = plot_paths_3d(paths, folder / "trajectory-star-smoothers.png", title="clean star: seed ridge vs rts")
     print(f"wrote {out}")

@@ -37,24 +37,18 @@ thumbs pose (``land`` / ``up`` from a hand that did not ask) in more than ``FALS
 from __future__ import annotations
 
 import argparse
-import sys
 from collections import Counter, defaultdict
 from itertools import product
-from pathlib import Path
 
 import numpy as np
+from goals import Judge, add_goal_arguments, stop_without_shared_data
+from robustness import items, landmarks, pose_group
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO))
-
-from goals import Judge, add_goal_arguments, stop_without_shared_data  # noqa: E402  tools/bench/goals.py, beside this script
-
-from controller.gestures.geometry import THUMB  # noqa: E402
-from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer  # noqa: E402
-from controller.gestures.synthetic_views import turned_view  # noqa: E402
-from controller.messages import HandObservation, frozen_array  # noqa: E402
-from controller.profile import PerceptionProfile  # noqa: E402
-from tools.bench.robustness import items, landmarks, pose_group  # noqa: E402
+from controller.gestures.geometry import THUMB
+from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer
+from controller.gestures.synthetic_views import turned_view
+from controller.messages import HandObservation, frozen_array
+from controller.profile import PerceptionProfile
 
 YAWS_DEG = (-60.0, -30.0, 0.0, 30.0, 60.0)
 PITCHES_DEG = (-30.0, 0.0, 30.0)
@@ -128,11 +122,11 @@ def real_hands(shape: str = "lifted") -> list[tuple[str, str, np.ndarray, str]]:
             continue
         world = np.asarray(hand["world"], dtype=np.float64)
         if shape == "lifted":
-            image_px = np.asarray(hand["image"], dtype=np.float64)[:, :2] * (float(entry["w"]), float(entry["h"]))
+            image_px = np.asarray(hand["image"], dtype=np.float64)[:, :2] * (entry["w"], entry["h"])
             world = lifted(image_px, world)
-        out.append((item.name, item.pose, world, str(hand["handedness"])))
+        out.append((item.name, item.pose, world, hand["handedness"]))
         if item.pose == "thumbs_up":  # the same real hand turned over: a thumbs-down
-            out.append((item.name + " (turned over)", "thumbs_down", world, str(hand["handedness"])))
+            out.append((item.name + " (turned over)", "thumbs_down", world, hand["handedness"]))
     return out
 
 

@@ -19,20 +19,14 @@ within their median alignment residuals (x sqrt 3 axes).
 from __future__ import annotations
 
 import math
-import sys
 from collections import defaultdict
-from pathlib import Path
 
 import numpy as np
+from gestures import video_landmarks, webcam_landmarks
+from goals import Judge, add_goal_arguments, stop_without_shared_data
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO))
-
-from goals import Judge, add_goal_arguments, stop_without_shared_data  # noqa: E402  tools/bench/goals.py, beside this script
-
-from controller.profile import PerceptionProfile  # noqa: E402
-from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR  # noqa: E402
-from tools.bench.gestures import video_landmarks, webcam_landmarks  # noqa: E402
+from controller.profile import PerceptionProfile
+from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR
 
 RIGID = [0, 1, 5, 9, 13, 17]
 LAG_FRAMES = 10  # 0.4 s at 25 fps, 0.33 s at 30
@@ -60,7 +54,7 @@ def main() -> int:
           "aligned residual mm median / 90th pct |")  # fmt: skip
     print("|---|---|---|---|---|---|---|")
     for name, frames in video_landmarks(perception).items():
-        worlds = np.array([item["world"] for item in frames if item.get("world") is not None], dtype=np.float64)
+        worlds = np.array([item["world"] for item in frames if item["world"] is not None], dtype=np.float64)
         length = np.linalg.norm(worlds[:, 9] - worlds[:, 0], axis=1)
         width = np.linalg.norm(worlds[:, 5] - worlds[:, 17], axis=1)
         relative = length / length.mean() - 1.0
@@ -78,10 +72,9 @@ def main() -> int:
     sessions: dict[str, list[float]] = defaultdict(list)
     for item in webcam_landmarks(perception):
         hands = item["hands"]
-        assert isinstance(hands, list)
         if hands and hands[0]["world"] is not None:
             world = np.asarray(hands[0]["world"], dtype=np.float64)
-            file = str(item["file"])
+            file = item["file"]
             sessions[file.split("_")[0] if "_" in file else "-"].append(float(np.linalg.norm(world[9] - world[0])))
     means = [float(np.mean(v)) for v in sessions.values() if len(v) >= 5]
     print(f"\nwebcam-fingers: {len(means)} sessions with >= 5 hands, mean palm length "
