@@ -148,7 +148,8 @@ def _norm(v: FloatArray) -> float:
     return math.sqrt(float(v @ v))
 
 
-def _cos(a: FloatArray, b: FloatArray) -> float:
+def cosine(a: FloatArray, b: FloatArray) -> float:
+    """The cosine of the angle between ``a`` and ``b``; 0 when either has no length."""
     na, nb = _norm(a), _norm(b)
     if na < _EPS or nb < _EPS:
         return 0.0
@@ -202,7 +203,7 @@ def finger_extension(points: FloatArray, chain: tuple[int, int, int, int], proje
     """
     mcp, _, _, tip = chain
     straight = straightness(points, chain)
-    outward = _cos(points[tip] - points[mcp], points[mcp] - points[WRIST])
+    outward = cosine(points[tip] - points[mcp], points[mcp] - points[WRIST])
     if not projected:
         return sigmoid((straight - STRAIGHT_MID) / STRAIGHT_WIDTH) * sigmoid((outward - OUTWARD_MID) / OUTWARD_WIDTH)
     proximal = _norm(points[chain[1]] - points[mcp])

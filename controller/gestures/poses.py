@@ -167,6 +167,12 @@ def _packed_probability(reading: FingerReading, pattern: Pattern, packing: Packi
     return pattern_probability(reading, pattern) * packing.probability(curled)
 
 
+def four_fingers_curled(reading: FingerReading, packing: Packing) -> float:
+    """How surely the four fingers are curled and packed against the palm, the thumb anywhere (the fist's
+    pattern): the factor the fist and both thumbs poses share (``pose_scores``)."""
+    return _packed_probability(reading, _PATTERNS[Pose.FIST][0], packing)
+
+
 def thumb_cues(
     image_px: FloatArray, reading: FingerReading, world_m: FloatArray | None, curled: float = 1.0
 ) -> tuple[float, float]:
@@ -217,7 +223,7 @@ def pose_scores(
     packing = Packing.of(image_px, world_m)
     # The thumbs poses (and the fist, which is no thumbs pose) read the thumb from the image and 3-D together;
     # ``curled``: the four fingers curled and packed, the thumb anywhere.
-    curled = _packed_probability(reading, _PATTERNS[Pose.FIST][0], packing)
+    curled = four_fingers_curled(reading, packing)
     thumb, thumb_out = thumb_cues(image_px, reading, world_m, curled)
     matched = reading if fingers is None else fingers
     best: dict[Pose, float] = {

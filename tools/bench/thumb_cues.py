@@ -51,7 +51,7 @@ from goals import Judge, add_goal_arguments, stop_without_shared_data
 from turned_hands import FALSE_THUMBS_GOAL
 
 from controller.gestures import geometry
-from controller.gestures.poses import _PATTERNS, DEFAULT_RECOGNIZER, _packed_probability, thumb_cues, thumb_up_down
+from controller.gestures.poses import DEFAULT_RECOGNIZER, four_fingers_curled, thumb_cues, thumb_up_down
 from controller.messages import FloatArray, HandObservation, Pose
 from controller.profile import PerceptionProfile
 
@@ -77,7 +77,7 @@ class Hand:
 
 
 def _bend_deg(a: FloatArray, b: FloatArray) -> float:
-    return math.degrees(math.acos(min(max(geometry._cos(a, b), -1.0), 1.0)))
+    return math.degrees(math.acos(min(max(geometry.cosine(a, b), -1.0), 1.0)))
 
 
 def thumb_candidates(points: FloatArray) -> dict[str, float]:
@@ -90,7 +90,7 @@ def thumb_candidates(points: FloatArray) -> dict[str, float]:
     return {
         "ip_bend_deg": _bend_deg(ip - mcp, tip - ip),
         "mcp_bend_deg": _bend_deg(mcp - cmc, ip - mcp),
-        "along_cos": geometry._cos(tip - mcp, axis),
+        "along_cos": geometry.cosine(tip - mcp, axis),
         "beyond_index": beyond,
         "clearance": geometry.thumb_clearance(points),
         "standout": geometry.thumb_standout(points),
@@ -101,7 +101,7 @@ def measure(group: str, hand: HandObservation, width_px: int, height_px: int) ->
     """One hand's cues, and whether only the held-out cue keeps it from a thumbs pose (as ``pose_scores`` reads it)."""
     image_px, reading = DEFAULT_RECOGNIZER.reading(hand, width_px, height_px)
     world = None if hand.world_m is None else np.asarray(hand.world_m)
-    curled = _packed_probability(reading, _PATTERNS[Pose.FIST][0], geometry.Packing.of(image_px, world))
+    curled = four_fingers_curled(reading, geometry.Packing.of(image_px, world))
     extended, _ = thumb_cues(image_px, reading, world, curled)
     up, down = thumb_up_down(image_px)
     at_risk = min(curled, extended, max(up, down)) >= AT_RISK
