@@ -188,8 +188,9 @@ class HandReading:
     """One frame as the hand-reading stage read it, once: the frame, its first hand's pose, that palm's pose.
 
     Made by ``controller/trajectory/hand_reader.py`` where frames are made (the perception worker for a live
-    source, the loading of a recording for a replay), never on the 20 Hz loop, which only reads it; a replay
-    re-stamps each reading on the caller's clock as it hands it out (``ReplayFeed.latest``), one copy a frame.
+    source, the loading of a recording for a replay), never on the 20 Hz loop, which only reads it. A replay
+    stamps its readings on the caller's clock off the loop too, once its first read places it (on the daemon's
+    off-tick thread, ``ReplayFeed``): the loop copies none but the frame that first read hands out.
     ``pose`` is None exactly when the frame holds no hand; ``palm`` is None also when PnP finds no
     plausible pose.
     """

@@ -17,9 +17,10 @@ import contextlib
 import os
 import struct
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any, Protocol
 
 # CPython makes a thread that wants the GIL wait this long before the holder must give it up (its
 # default is 5 ms): a tick woken while the live view encodes its JSON or the receiver unpickles a frame
@@ -29,6 +30,13 @@ LOOP_GIL_SWITCH_INTERVAL_S = 0.0005
 # The kernel's PM QoS CPU latency request: held while the file is open, dropped when it is closed or the
 # process ends (however it ends), so an idle state is never left forbidden behind a crashed daemon.
 CPU_LATENCY_DEVICE = Path("/dev/cpu_dma_latency")
+
+
+class Worker(Protocol):
+    """Where work the tick leaves runs, off the tick (the daemon's ``AfterTick`` on the real clock): ``post``
+    queues a job whose result no one reads (each job guards its own failures, or the loop hears of them)."""
+
+    def post(self, fn: Callable[..., object], /, *args: Any) -> None: ...
 
 
 def keep_loop_off_the_perception_core() -> None:

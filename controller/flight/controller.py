@@ -41,11 +41,12 @@ from controller.messages import (
     as_vector3,
 )
 from controller.planning.estimator import PositionEstimator, flight_estimator, prior_model
-from controller.planning.identifier import PlantIdentifier, PlantModel, Worker
+from controller.planning.identifier import PlantIdentifier, PlantModel
 from controller.planning.planner import make_plan
 from controller.planning.quantised import RULES
 from controller.planning.tracker import TrackedPlans, Tracker, make_tracker, tracked_plans
 from controller.profile import Profile
+from controller.scheduling import Worker
 from controller.states import (
     STATE_TRAITS,
     TAKEOFF_REFUSED,

@@ -365,7 +365,7 @@ def run_daemon(
                 if on_connected is not None:  # e.g. the Tello's ``streamon`` before its camera's feed starts
                     on_connected()
                 counter.stage = "starting the hand feed"
-                feed.start()
+                feed.start(off_tick)  # a replay stamps its frames there, once placed by the first read
                 # Everything alive now (libraries, models, a replay's frames) moves out of the collector's
                 # reach: a full collection over it would stall one tick by several milliseconds.
                 numerics.join()

@@ -30,6 +30,7 @@ from controller.profile import Profile, load_profile
 from controller.report.flightlog import flight_log_file, refuse_earlier_log
 from controller.report.plots import check_picture_target
 from controller.report.run_report import TickRecords, check_report_target, save_run_profile, write_fly_report
+from controller.scheduling import Worker
 
 NO_SCORE = FlightScore(
     duration_s=0.0,
@@ -47,7 +48,7 @@ class NoHandFeed:
 
     error: str | None = None
 
-    def start(self) -> None:
+    def start(self, worker: Worker | None = None) -> None:
         pass
 
     def latest(self, now_s: float) -> HandReading | None:

@@ -19,6 +19,7 @@ from typing import Protocol, runtime_checkable
 
 from controller.messages import HandFrame, HandPose, HandReading
 from controller.perception.camera import CameraModel
+from controller.scheduling import Worker
 
 Stats = dict[str, float | int]
 
@@ -29,7 +30,10 @@ class HandFeed(Protocol):
 
     error: str | None
 
-    def start(self) -> None: ...
+    def start(self, worker: Worker | None = None) -> None:
+        """Start the source; what the feed has to do once the loop reads it goes to ``worker`` (the daemon's
+        off-tick thread on the real clock; None: at once): a replay's stamping of its frames on the caller's clock."""
+        ...
 
     def latest(self, now_s: float) -> HandReading | None:
         """The newest frame's reading with ``t_s <= now_s`` (caller's clock), or None; never blocks."""

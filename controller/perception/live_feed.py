@@ -29,7 +29,7 @@ from controller.perception.camera import CameraModel
 from controller.perception.feed import FrameReader, Stats, freeze_in_place, retimed
 from controller.perception.sources import SourceSpec, parse_source
 from controller.profile import Profile
-from controller.scheduling import set_realtime_priority
+from controller.scheduling import Worker, set_realtime_priority
 
 _FIRST_FRAME_ALLOWANCE_S = 7.0  # on top of stall_timeout_s, for the first frame of a source
 PREVIEW_RATE_HZ = 10.0  # camera previews for the live view, at most (encoded in the worker)
@@ -350,8 +350,9 @@ class LiveFeed:
 
     # The caller's side -----------------------------------------------------------------------------
 
-    def start(self) -> None:
-        """Start the worker; returns at once (frames appear once the model is loaded, ~1-2 s)."""
+    def start(self, worker: Worker | None = None) -> None:
+        """Start the worker; returns at once (frames appear once the model is loaded, ~1-2 s). A live feed
+        leaves nothing for ``worker``: its frames come stamped on the caller's clock."""
         if self._worker is not None:
             return
         now_s = self.clock.now_s()

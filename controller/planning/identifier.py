@@ -33,9 +33,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any, Protocol
 
 import numpy as np
 
@@ -45,6 +43,7 @@ from controller.planning.quantised import RULES, VELOCITY_STEP_MPS, cell_ends, c
 from controller.planning.retiming import approach
 from controller.planning.volume import box_bounds
 from controller.profile import Profile
+from controller.scheduling import Worker
 
 TIME_CONSTANT_RANGE_S = (0.05, 0.7)  # the candidates' range, and the model's bounds
 DELAY_RANGE_S = (0.0, 0.7)  # a busy Wi-Fi link: 0.5 s round trips (docs/planning.md)
@@ -84,13 +83,6 @@ ATTITUDE_WEIGHT = 0.1  # a tilt report (whole degrees: 0.05 m/s^2 rms) against a
 ROUNDING_PRIOR_ODDS = 10.0
 ROUNDING_SWITCH_ODDS = 100.0
 ROUNDING_SWITCH_LOG_FACTOR = math.log(ROUNDING_PRIOR_ODDS * ROUNDING_SWITCH_ODDS)
-
-
-class Worker(Protocol):
-    """Where the fit runs off the tick (the daemon's ``AfterTick`` on the real clock): ``post`` queues a job
-    whose result no one reads (each job here guards its own failures)."""
-
-    def post(self, fn: Callable[..., object], /, *args: Any) -> None: ...
 
 
 @dataclass(frozen=True, slots=True)

@@ -36,6 +36,7 @@ from controller.perception.replay_feed import ReplayFeed
 from controller.planning.estimator import VELOCITY_STEP_MPS
 from controller.profile import Profile
 from controller.report.flightlog import read_flight_log
+from controller.scheduling import Worker
 from controller.sim.synthetic_hand import SynthResult, shape_path, synthesize
 from controller.trajectory.hand_reader import HandReader
 
@@ -67,7 +68,7 @@ class ListFeed:
         self._read: list[HandReading] = []
         self._reader = HandReader(PROFILE)
 
-    def start(self) -> None:
+    def start(self, worker: Worker | None = None) -> None:
         pass
 
     def latest(self, now_s: float) -> HandReading | None:
@@ -275,8 +276,8 @@ def test_that_a_replay_placed_when_started_keeps_its_first_gesture_however_slow_
     assert setup_s > phase(full_script, "palm_hold")[1] - full_script.frames[0].t_s
 
     class SlowSetupAfterStart(ReplayFeed):
-        def start(self) -> None:
-            super().start()
+        def start(self, worker: Worker | None = None) -> None:
+            super().start(worker)
             clock.advance(setup_s)  # what the daemon does between the feed's start and its first tick, slowly
 
     feed = SlowSetupAfterStart(recording, start_s=None, reader=HandReader(PROFILE))

@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import json
+import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from controller.clock import FakeClock
 from controller.errors import RecordingError
-from controller.messages import HandFrame
+from controller.messages import HandFrame, HandReading
 from controller.perception.camera import CameraModel
-from controller.perception.feed import HandFeed
+from controller.perception.feed import HandFeed, retimed
 from controller.perception.filter import LandmarkFilter
 from controller.perception.landmarker import Landmarker
 from controller.perception.open_feed import open_feed
@@ -258,6 +261,93 @@ def test_that_a_replay_opened_without_a_start_is_placed_at_the_loops_first_read(
     first = feed.latest(clock.now_s())
     assert first is not None and first.frame.frame_index == 0 and first.t_s == 13.0
     assert [f.frame_index for f in feed.frames_after(13.0, 13.0 + 2.5 / 30)] == [1, 2]
+
+
+def _blank_recording(path: Path, count: int) -> Path:
+    """``count`` frames with no hand, 30 a second, stamped as a machine's monotonic clock would (100 s on)."""
+    with RecordingWriter(path, CameraModel.from_fov(640, 480, 60.0)) as writer:
+        for k in range(count):
+            writer.write(HandFrame(t_s=100.0 + k / 30, frame_index=k, width_px=640, height_px=480))
+    return path
+
+
+class _Jobs:
+    """A worker that keeps what is posted until ``run`` (the daemon's off-tick thread, after the tick)."""
+
+    def __init__(self) -> None:
+        self.jobs: list[tuple[Callable[..., object], tuple[Any, ...]]] = []
+
+    def post(self, fn: Callable[..., object], /, *args: Any) -> None:
+        self.jobs.append((fn, args))
+
+    def run(self) -> None:
+        while self.jobs:
+            fn, args = self.jobs.pop(0)
+            fn(*args)
+
+
+def test_that_a_replay_placed_at_the_first_read_stamps_its_frames_on_the_worker_not_the_loop(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The first read fixes the offset and stamps only the frame it hands out; every other frame is stamped once,
+    on the worker, a slice after each tick, so that no later read copies a frame on the loop."""
+    from controller.perception import replay_feed
+
+    count = 300
+    feed = ReplayFeed(_blank_recording(tmp_path / "rec.jsonl", count), start_s=None, reader=HandReader(Profile()))
+    stamped: list[float] = []
+
+    def counted(reading: HandReading, t_s: float) -> HandReading:
+        stamped.append(t_s)
+        return retimed(reading, t_s)
+
+    monkeypatch.setattr(replay_feed, "retimed", counted)
+    monkeypatch.setattr(replay_feed, "STAMP_SLICE_FRAMES", 120)
+    jobs = _Jobs()
+    feed.start(jobs)
+    first = feed.latest(13.0)
+    assert first is not None and first.frame.frame_index == 0 and first.t_s == 13.0
+    assert stamped == [13.0] and len(jobs.jobs) == 1  # the first read's own frame; the rest is the worker's
+    jobs.run()  # the tick is over
+    assert len(stamped) == 120
+    for tick in (1, 2):
+        reading = feed.latest(13.0 + tick / 20)
+        assert reading is not None and len(jobs.jobs) == 1 and len(stamped) == 120 * tick  # read, not stamped
+        jobs.run()
+    assert len(stamped) == count  # each frame once: the first read's is not stamped again
+    assert feed.latest(13.2) is not None and not jobs.jobs  # nothing more to post
+
+    def copied_on_the_loop(reading: HandReading, t_s: float) -> HandReading:
+        raise AssertionError("a frame was stamped on the loop after the worker stamped them all")
+
+    monkeypatch.setattr(replay_feed, "retimed", copied_on_the_loop)
+    offset_s = 13.0 - 100.0
+    for k in range(count):
+        reading = feed.latest(100.0 + k / 30 + offset_s)
+        assert reading is not None and reading.frame.frame_index == k
+    assert [r.t_s for r in feed.frames] == [100.0 + k / 30 + offset_s for k in range(count)]
+    assert [f.frame_index for f in feed.frames_after(13.0, 14.0)] == list(range(1, 31))
+    assert feed.finished and not jobs.jobs
+
+
+def test_that_a_replay_hands_out_a_frame_exactly_from_its_stamp_on_the_callers_clock(tmp_path: Path) -> None:
+    """A frame is the newest from the instant its stamp (recording time + offset, as rounded) says, never an
+    instant early or late: read at its stamp it is handed out, read one float before it the frame before it is."""
+    count = 600
+    feed = ReplayFeed(_blank_recording(tmp_path / "rec.jsonl", count), start_s=None, reader=HandReader(Profile()))
+    feed.start()
+    assert feed.latest(73_456.789) is not None  # placed (a real clock's reading, far from the recording's)
+    stamps_s = [reading.t_s for reading in feed.frames]
+    for k, stamp_s in enumerate(stamps_s):
+        at = feed.latest(stamp_s)
+        assert at is not None and at.frame.frame_index == k
+    feed = ReplayFeed(
+        _blank_recording(tmp_path / "again.jsonl", count), start_s=73_456.789, reader=HandReader(Profile())
+    )
+    for k, stamp_s in enumerate(stamps_s):
+        before = feed.latest(math.nextafter(stamp_s, -math.inf))
+        assert (before is None) if k == 0 else (before is not None and before.frame.frame_index == k - 1)
+        assert [f.frame_index for f in feed.frames_after(math.nextafter(stamp_s, -math.inf), stamp_s)] == [k]
 
 
 def test_that_a_replay_reads_every_hand_once_with_the_recordings_camera(

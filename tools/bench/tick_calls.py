@@ -6,8 +6,10 @@ what lowered it (docs/realtime.md). Timing needs a quiet machine (tools/bench/da
 calls does not: this replays the scripted figure-8 interaction (capture, confirm, flight, landing) through
 ``run_daemon`` on a FakeClock against the simulated Tello and counts, with ``sys.setprofile``, every call
 made between one tick's start and the next (Python functions and C builtins alike), per state the tick ended
-in. What runs off the tick on the real clock is left out: the plant identifier's fit, the planner's jobs; so are
-the counter's own wrappers. What the replay runs inline but the real clock hands over to the off-tick thread (a
+in. What runs off the tick on the real clock is left out: the plant identifier's fit, the planner's jobs, the
+replay's stamping of its frames once the first read places it; so are the counter's own wrappers. The simulated
+clock starts off the recording's zero, as the real clock does, so that the replay's frames are stamped as they
+are on the real clock. What the replay runs inline but the real clock hands over to the off-tick thread (a
 flying tick's four jobs: the identifier's fit, the books, the garbage collection, the drift filter's reading) is
 counted apart, as the loop hands them over (``handover``).
 
@@ -48,7 +50,13 @@ OFF_THE_TICK = {  # (file, function): run on a worker or the planner on the real
     ("drift_filter.py", "read"),
     ("tracker.py", "tracked_plans"),  # the hop and the wobbles
     ("controller.py", "plan_the_path"),
+    ("replay_feed.py", "_stamp_range"),  # a replay's frames stamped on the caller's clock, once placed
 }
+# Where the simulated clock starts: off the recording's 0, as the real clock always is, so that the replay placed at
+# the loop's first read stamps its frames (at 0.0 it hands out the recorded frames as they are: a replay that copied
+# a frame on the loop as it handed it out counted 81 calls an idle tick here at 0.0, 103 at 0.5). Not far off: at
+# 1000.0 the simulated Tello's events, rounded apart, cost an executing tick 5 calls more.
+CLOCK_START_S = 0.5
 
 
 class TickCounter:
@@ -102,7 +110,7 @@ def count_replay() -> TickCounter:
     recording = write_interaction(
         Path(tempfile.mkdtemp()) / "figure8.jsonl", CameraModel.from_profile(profile.camera), "figure8"
     )
-    clock = FakeClock()
+    clock = FakeClock(CLOCK_START_S)
     feed = ReplayFeed(recording, start_s=None, reader=HandReader(profile))
     counter = TickCounter()
     next_tick, controller_tick = ticker.Ticker.next, flight_controller.FlightController.tick
