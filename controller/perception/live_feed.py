@@ -14,6 +14,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import dataclasses
+import math
 import multiprocessing
 import os
 import signal
@@ -32,6 +33,8 @@ from controller.profile import Profile
 from controller.scheduling import Worker, set_realtime_priority
 
 _FIRST_FRAME_ALLOWANCE_S = 7.0  # on top of stall_timeout_s, for the first frame of a source
+_FIRST_READ_POLL_S = 0.002  # how often a paced source waiting for the caller's first read looks for it
+_HEARTBEAT_S = 0.5  # a worker with nothing to send says it is alive this often (stats)
 PREVIEW_RATE_HZ = 10.0  # camera previews for the live view, at most (encoded in the worker)
 PREVIEW_JPEG_QUALITY = 70
 
@@ -56,13 +59,16 @@ class _WorkerConfig:
     spec: SourceSpec
     profile: Profile
     model_path: str | None
-    start_mono_s: float  # where a video's t=0 falls on time.monotonic()
+    start_mono_s: float  # where a video's t=0 falls on time.monotonic(), unless it waits for the first read
     realtime: bool
     stall_timeout_s: float
     worker_cpu: int | None
     silence_native_logs: bool
     reader: FrameReader
     preview_width_px: int = 0  # > 0: also send a JPEG of the image this wide, at most PREVIEW_RATE_HZ
+    # A paced source placed at the caller's first read: a shared double, NaN until that read writes its
+    # time.monotonic() (a plain memory write on the caller's side, polled here: no pipe, no lock on the loop).
+    first_read_mono_s: Any = None
 
 
 class _LatestSlot:
@@ -137,6 +143,19 @@ def _capture_loop(
     slot.finish()
 
 
+def _await_first_read(first_read_mono_s: Any, stop: threading.Event, heartbeat: Callable[[], None]) -> float | None:
+    """The caller's first read on time.monotonic(), once it has read (None: stopped before); ``heartbeat`` meanwhile."""
+    last_heartbeat_mono_s = time.monotonic()
+    while not stop.wait(_FIRST_READ_POLL_S):
+        read_mono_s = float(first_read_mono_s.value)
+        if not math.isnan(read_mono_s):
+            return read_mono_s
+        if time.monotonic() - last_heartbeat_mono_s > _HEARTBEAT_S:
+            heartbeat()
+            last_heartbeat_mono_s = time.monotonic()
+    return None
+
+
 def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], stop: threading.Event) -> None:
     """Open the source and the landmarker, then process the newest image until the source ends."""
     from controller.perception.filter import LandmarkFilter
@@ -161,16 +180,7 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
         mode: RunMode = "image" if config.spec.kind == "images" else "video"
         with Landmarker(config.profile.perception, mode=mode, model_path=config.model_path) as landmarker:
             landmark_filter = LandmarkFilter(config.profile.perception.filter)
-            # A paced video starts when asked, or once the model is loaded if that is later: no frame is lost to startup.
-            start_mono_s = max(config.start_mono_s, time.monotonic()) if config.realtime else config.start_mono_s
-            emit(("ready", {"fps": source.fps, "start_mono_s": start_mono_s}))
-            capture = threading.Thread(
-                target=_capture_loop, args=(config, source, slot, stop, start_mono_s), daemon=True
-            )
-            slot.expect_by(time.monotonic() + _FIRST_FRAME_ALLOWANCE_S)  # a webcam may take a moment to wake
-            capture.start()
-            last_stats_mono_s = time.monotonic()
-            last_preview_mono_s = float("-inf")
+            loaded_mono_s = time.monotonic()
 
             def stats() -> Stats:
                 return {
@@ -187,6 +197,25 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
                     "frames_predicted": landmark_filter.stats.predicted,
                 }
 
+            emit(("ready", {"fps": source.fps}))
+            start_mono_s = config.start_mono_s
+            if config.first_read_mono_s is not None:  # placed at the caller's first read
+                first_read_mono_s = _await_first_read(config.first_read_mono_s, stop, lambda: emit(("stats", stats())))
+                if first_read_mono_s is None:
+                    return
+                start_mono_s = first_read_mono_s
+            # A paced video starts when asked, or once the model is loaded if that is later: no frame is lost to startup.
+            if config.realtime:
+                start_mono_s = max(start_mono_s, loaded_mono_s)
+            emit(("start", start_mono_s))
+            capture = threading.Thread(
+                target=_capture_loop, args=(config, source, slot, stop, start_mono_s), daemon=True
+            )
+            slot.expect_by(time.monotonic() + _FIRST_FRAME_ALLOWANCE_S)  # a webcam may take a moment to wake
+            capture.start()
+            last_stats_mono_s = time.monotonic()
+            last_preview_mono_s = float("-inf")
+
             while not stop.is_set():
                 frame = slot.take(timeout_s=0.1)
                 now_mono_s = time.monotonic()
@@ -199,7 +228,7 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
                     if now_mono_s - slot.last_progress_mono_s > config.stall_timeout_s:
                         emit(("error", f"{config.spec}: no frame for {config.stall_timeout_s:g} s (camera unplugged?)"))
                         return
-                    if now_mono_s - last_stats_mono_s > 0.5:
+                    if now_mono_s - last_stats_mono_s > _HEARTBEAT_S:
                         emit(("stats", stats()))
                         last_stats_mono_s = now_mono_s
                     continue
@@ -283,8 +312,10 @@ class LiveFeed:
     """Capture + MediaPipe + filter off the caller's thread, newest frame wins.
 
     ``source_spec``: ``webcam:N``, ``video:PATH``, ``images:PATH`` or a bare path. A video's first
-    frame is placed at ``start_s`` on ``clock`` (default: when ``start`` is called), or when the model
-    has loaded if that is later, so that no frame is lost to startup. With
+    frame is placed at ``start_s`` on ``clock`` (default: at the first ``latest`` after ``start``, the loop's
+    first read, as a replay is), or when the model has loaded if that is later, so that no frame is lost to
+    startup, however long the caller's own setup takes after ``start``: played as if live, a video file starts
+    where the loop starts reading (until then its worker waits, the model loaded). With
     ``realtime=False`` every frame is processed in order as fast as possible (no pacing, no drops).
     ``use_process=False`` runs the worker in a thread instead of a process. ``reader`` analyses each
     frame with a hand in the worker, beside MediaPipe. ``receiver_priority`` > 0: the thread that
@@ -337,6 +368,7 @@ class LiveFeed:
         self._offset_s = 0.0  # caller's clock minus time.monotonic()
         self._video_start_s = 0.0
         self._requested_start_mono_s = 0.0
+        self._first_read: Any = None  # a shared double the first read writes, for a paced source placed there
         self._stop_event: Any = None
         self._worker: Any = None
         self._receiver: threading.Thread | None = None
@@ -359,6 +391,9 @@ class LiveFeed:
         self._offset_s = now_s - time.monotonic()
         self._video_start_s = now_s if self._start_s is None else self._start_s
         self._requested_start_mono_s = self._video_start_s - self._offset_s
+        context = multiprocessing.get_context("spawn")  # fork is unsafe beside MediaPipe's threads
+        if self._start_s is None and self._realtime and self.spec.kind in ("video", "images"):
+            self._first_read = context.RawValue("d", math.nan)  # placed at the first read (``latest``)
         config = _WorkerConfig(
             spec=self.spec,
             profile=self.profile,
@@ -370,10 +405,10 @@ class LiveFeed:
             silence_native_logs=not os.environ.get("HANDPILOT_DEBUG"),
             reader=self._reader,
             preview_width_px=self._preview_width_px,
+            first_read_mono_s=self._first_read,
         )
         self._started_mono_s = time.monotonic()
         if self._use_process:
-            context = multiprocessing.get_context("spawn")  # fork is unsafe beside MediaPipe's threads
             receive_end, send_end = context.Pipe(duplex=False)
             control_receive, control_send = context.Pipe(duplex=False)
             self._worker = context.Process(
@@ -395,6 +430,8 @@ class LiveFeed:
 
     def latest(self, now_s: float) -> HandReading | None:
         with self._lock:
+            if self._first_read is not None:  # a video played as live starts here, where the loop starts reading
+                self._place_at_first_read(now_s)
             if now_s > self._last_now_s:  # max() without its call: every tick
                 self._last_now_s = now_s
             for index in range(len(self._frames) - 1, -1, -1):
@@ -405,6 +442,13 @@ class LiveFeed:
                         self._last_returned_index = reading.frame.frame_index
                     return reading
             return None
+
+    def _place_at_first_read(self, now_s: float) -> None:
+        """Tell the worker to start the video at ``now_s`` (or once its model is loaded, if later); under the lock."""
+        self._video_start_s = now_s
+        self._requested_start_mono_s = now_s - self._offset_s
+        self._first_read.value = self._requested_start_mono_s  # the worker polls it: a memory write, no wait
+        self._first_read = None
 
     def frames_after(self, after_s: float, now_s: float) -> list[HandFrame]:
         """Every buffered frame with ``after_s < t_s <= now_s``, oldest first; never blocks.
@@ -534,10 +578,11 @@ class LiveFeed:
     def _handle(self, message: tuple[Any, ...]) -> None:
         kind = message[0]
         if kind == "ready":
-            if message[1]["start_mono_s"] != self._requested_start_mono_s:  # the model loaded after start_s
-                self._video_start_s = message[1]["start_mono_s"] + self._offset_s
             self._startup_s = time.monotonic() - self._started_mono_s
             self._ready = True
+        elif kind == "start":  # a video's t=0, before its first frame
+            if message[1] != self._requested_start_mono_s:  # the model loaded after the start asked for
+                self._video_start_s = message[1] + self._offset_s
         elif kind == "frame":
             # The worker's own HandFrame, pickled whole: no parsing or checking here, where the loop may be
             # waiting for the GIL (the landmarks' JSON form cost this thread 4x as long a frame).

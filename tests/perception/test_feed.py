@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Iterator
@@ -89,6 +90,35 @@ def test_that_a_paced_process_feed_delivers_frames_on_the_callers_clock(
     # The reader crossed into the worker process and its readings came back with the frames.
     assert all((r.pose is not None) == bool(r.frame.hands) for r in readings)
     assert any(r.pose is not None for r in readings)
+
+
+@pytest.mark.parametrize("use_process", [False, True])
+def test_that_a_live_video_starts_where_the_loop_starts_reading_however_long_the_setup(
+    shared_data: Path, model_path: Path, profile: Profile, use_process: bool
+) -> None:
+    """A video played as if live starts at the caller's first read: the daemon's setup after the feed starts
+    (libraries joining, the heap frozen: seconds on a loaded machine) outlasting the model's loading costs it none of
+    its opening frames. Before, it started once the model had loaded, and 1.5 s more of setup lost frames 0-34."""
+    clock = MonotonicClock()
+    video = str(shared_data / "video" / "open_hand_moving_640x360.mp4")
+    feed = LiveFeed(video, profile, clock, use_process=use_process, reader=HandReader(profile))
+    feed.start()
+    deadline = time.monotonic() + 60.0
+    while not feed.ready and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert feed.ready and feed.error is None
+    time.sleep(1.5)  # the caller's setup goes on, the model loaded
+    first_read_s = clock.now_s()
+    assert feed.latest(first_read_s) is None  # nothing was played while nobody read
+    while len(feed.frames_after(-math.inf, clock.now_s())) < 3 and time.monotonic() < deadline:
+        feed.latest(clock.now_s())
+        time.sleep(0.02)
+    feed.stop()
+    # Every frame that came (a loaded machine's worker may drop some later ones, as a camera's): the first is the
+    # video's first, its t=0 at the first read.
+    received = feed.frames_after(-math.inf, clock.now_s())
+    assert feed.error is None and len(received) >= 3
+    assert received[0].frame_index == 0 and received[0].t_s == first_read_s
 
 
 @pytest.mark.parametrize("use_process", [False, True])
