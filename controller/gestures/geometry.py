@@ -511,19 +511,20 @@ def _bone_length(points: FloatArray, chain: tuple[int, ...]) -> float:
 def judged_finger(
     image_px: FloatArray, world_m: FloatArray, chain: tuple[int, int, int, int], extension: float
 ) -> float:
-    """The image's extension of one of index..pinky, raised to the 3-D reading's where the image sees the finger end on.
+    """The image's extension of one of index..pinky, raised to the 3-D reading's where the image sees the finger end on,
+    lowered towards it where the 3-D finger is curled and packed (``_lowered_finger``).
 
     Foreshortened (``FORESHORTENED_MID``: pointing along the line of sight), a straight finger and a
     folded one draw alike, and the image reads a raised finger part bent towards the camera as folded;
     MediaPipe's metric 3-D landmarks keep its straightness and direction (``finger_extension``, not
     projected). It is raised only if it also reaches beyond a relaxed finger (``RAISED_REACH_MID``) and
     the thumb does not hold its tip (``THUMB_HOLD_MID``), where the 3-D finger lies where the image draws
-    it (``world_agreement``); the 3-D reading only raises the image's (as ``judged_thumb``), and a finger
-    seen broadside is read by the image alone.
+    it (``world_agreement``); a raised finger seen broadside is read by the image alone.
     """
-    if extension >= 0.5:
-        return extension
     world = np.asarray(world_m, dtype=np.float64)
+    lowered = _lowered_finger(image_px, world, chain, extension)
+    if lowered < extension or extension >= 0.5:
+        return lowered
     extension_3d = finger_extension(world, chain, projected=False)
     if extension_3d <= extension:
         return extension
@@ -536,6 +537,28 @@ def judged_finger(
     raised = sigmoid((_fingertip_reach(world, chain, size) - RAISED_REACH_MID) / RAISED_REACH_WIDTH)
     free = sigmoid((_norm(world[chain[3]] - world[THUMB[3]]) / size - THUMB_HOLD_MID) / THUMB_HOLD_WIDTH)
     return max(extension, extension_3d * seen_end_on * raised * free * world_agreement(image_px, world, chain))
+
+
+def _lowered_finger(
+    image_px: FloatArray, world: FloatArray, chain: tuple[int, int, int, int], extension: float
+) -> float:
+    """The image's extension lowered towards the 3-D reading's where the 3-D finger is curled and packed against the palm.
+
+    A curled finger whose fold runs along the line of sight draws half straight in the image (a V's ring and little
+    finger with the hand's top towards the camera); its 3-D tip folds back to its knuckle (``PACKED_REACH_MID``),
+    which no extended or relaxed finger's does, where the 3-D finger lies where the image draws it.
+    """
+    size = palm_size(world)
+    if size < _EPS:
+        return extension
+    packed = sigmoid((PACKED_REACH_MID - _fingertip_reach(world, chain, size)) / PACKED_REACH_WIDTH)
+    if packed < 0.01:  # not packed: left as read, without the 3-D finger's reading (most fingers: the tick's budget)
+        return extension
+    extension_3d = finger_extension(world, chain, projected=False)
+    if extension_3d >= extension:
+        return extension
+    weight = packed * world_agreement(image_px, world, chain)
+    return extension - weight * (extension - extension_3d)
 
 
 def world_agreement(image_px: FloatArray, world_m: FloatArray, chain: tuple[int, ...]) -> float:

@@ -2,8 +2,9 @@
 
 A ring finger raised between curled neighbours stays part bent (its tendons are joined to theirs); with the
 hand pitched towards the camera its outer phalanges point at the lens and the image draws it folded. The
-3-D landmarks keep it straight (geometry.judged_finger). Only then, only raising, and never a finger
+3-D landmarks keep it straight (geometry.judged_finger). Only then is it raised, and never a finger
 whose tip the thumb holds, that hardly reaches beyond its knuckle, or whose 3-D landmarks the image does not show.
+(The other way, a finger curled and packed in 3-D: tests/gestures/test_turned_real_hands.py.)
 """
 
 from __future__ import annotations

@@ -178,6 +178,35 @@ def test_that_a_real_v_sign_seen_side_on_is_still_a_v_sign(webcam_worlds: dict[i
     assert named["three"] == 0, named
 
 
+def test_that_a_real_v_signs_curled_fingers_stay_curled_with_its_top_towards_the_camera(
+    webcam_worlds: dict[int, list[FloatArray]],
+) -> None:
+    # Pitched -30 degrees, the curled ring and little fingers fold along the line of sight and the image draws
+    # them half straight: 60 of 96 views named V (34 none). In 3-D their tips fold back to their knuckles (76 now).
+    yaws = (-60.0, -30.0, 30.0, 60.0)
+    assert _poses(webcam_worlds[2], -30.0, 0.0, yaws)["v_sign"] >= 72
+    # No raised finger is taken for a curled one: the open palms keep all four, from the same views.
+    assert _poses(webcam_worlds[5], -30.0, 0.0, yaws)["open_palm"] == 96
+
+
+def test_that_a_curled_3d_finger_the_image_does_not_show_is_not_used(
+    webcam_worlds: dict[int, list[FloatArray]],
+) -> None:
+    # The pitched V whose ring finger the image reads most extended: lowered by its 3-D reading, curled and packed.
+    hand = max(
+        (_seen(world, yaw, -30.0, 0.0, False) for world in webcam_worlds[2] for yaw in (-60.0, -30.0, 30.0, 60.0)),
+        key=lambda seen: read_fingers(image_points_px(seen, WIDTH_PX, HEIGHT_PX)).ring,
+    )
+    image_px = image_points_px(hand, WIDTH_PX, HEIGHT_PX)
+    reading = read_fingers(image_px)
+    assert reading.ring > 0.5
+    assert judged_fingers(image_px, reading, np.asarray(hand.world_m)).ring < 0.5
+    # The same image with 3-D landmarks whose ring finger lies elsewhere (another guess than the image's): the image stands.
+    elsewhere = np.array(hand.world_m)
+    elsewhere[RING[0] : RING[3] + 1] += np.array([0.0, 0.12, 0.0])
+    assert judged_fingers(image_px, reading, elsewhere).ring == pytest.approx(reading.ring, abs=0.01)
+
+
 def test_that_a_thumb_across_the_palm_is_told_from_an_extended_one_from_any_side(
     webcam_worlds: dict[int, list[FloatArray]],
 ) -> None:
