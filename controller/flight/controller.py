@@ -117,9 +117,9 @@ class TickOutput:
     plan_elapsed_s: float | None = None  # time since the plan being tracked started (executing only)
     frame_age_s: float | None = None  # how old the hand frame this tick acted on was (capture to command)
     messages: tuple[str, ...] = ()
-    identified: PlantModel | None = None  # the drone's identified response (None before it first flew a plan)
+    identified: PlantModel | None = None  # the response as flown now (the prior until identified; None: no plan yet)
     drift_std_mps: float | None = None  # the drift's std the estimate believes now (None as ``identified``)
-    fit_velocity_gain: float | None = None  # the latest fit's gain, which ``identified``'s moves towards (None: none)
+    fit_velocity_gain: float | None = None  # the latest fit's gain, which ``identified`` moves towards (None: no fit)
     finished: bool = False  # the run is over: landed (or never flew) with nothing left to do
     exit_reason: str = ""
     on_ground: bool = True  # on the ground as far as anyone can know at the tick's end (``FlightController.on_ground``)
@@ -340,11 +340,11 @@ class FlightController:
             plan_elapsed_s=None if tracking is None else now_s - tracking.started_s,
             frame_age_s=None if hand is None else now_s - hand.frame.t_s,
             messages=self._take_messages() if self._run.messages else (),
-            identified=self.identifier.model if self._run.tracked else None,  # ``identified``, without its call
-            drift_std_mps=self.estimator.drift.believed_std_mps  # (``drift_std_mps``, the same)
+            identified=self.identifier.model if self._run.tracked else None,
+            drift_std_mps=self.estimator.drift.believed_std_mps
             if self._run.tracked and self.estimator is not None
             else None,
-            fit_velocity_gain=self.identifier.identified.velocity_gain  # (``fit_velocity_gain``, the same)
+            fit_velocity_gain=self.identifier.identified.velocity_gain
             if self._run.tracked and self.identifier.identified is not None
             else None,
             finished=finished,
@@ -362,23 +362,6 @@ class FlightController:
             return
         if self.estimator is not None:
             self.estimator.propagate(now_s, self._sent_mps)  # the model flies it from one delay on
-
-    @property
-    def identified(self) -> PlantModel | None:
-        """The drone's response as flown now (the prior until identified); None before any plan flew."""
-        return self.identifier.model if self._run.tracked else None
-
-    @property
-    def drift_std_mps(self) -> float | None:
-        """The drift's std the estimate believes now (learnt in flight: drift_mixture.py); None as ``identified``."""
-        return self.estimator.drift.believed_std_mps if self._run.tracked and self.estimator is not None else None
-
-    @property
-    def fit_velocity_gain(self) -> float | None:
-        """The gain of the identifier's latest fit, which the flown model (``identified``) moves towards at a bounded
-        rate; None before a fit or as ``identified``."""
-        fit = self.identifier.identified
-        return fit.velocity_gain if self._run.tracked and fit is not None else None
 
     @property
     def failsafe_reason(self) -> str:

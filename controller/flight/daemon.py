@@ -47,7 +47,6 @@ from controller.messages import FlightPhase, FlightPlan, FloatArray, HandReading
 from controller.perception.camera import CameraModel
 from controller.perception.feed import HandFeed
 from controller.perception.recording import RecordingWriter, recording_file
-from controller.planning.identifier import PlantModel
 from controller.profile import Profile
 from controller.report.flightlog import FlightLogWriter
 from controller.scheduling import cpus_awake, prompt_gil_handover, started
@@ -160,15 +159,16 @@ class RunSummary:
         }
 
 
-def identified_json(
-    model: PlantModel, drift_std_mps: float | None, fit_velocity_gain: float | None
-) -> dict[str, float | str | None]:
-    """``identified`` in the flight log and the summaries: the drone's response as flown (``PlantModel.as_json``)
-    and, added, ``drift_std_mps``: the drift's std the estimate believes (the one filter's own; learnt: the posterior
-    mean), and ``fit_velocity_gain``: the identifier's latest fit's gain, which the flown ``velocity_gain`` moves
-    towards at a bounded rate (None before the first fit; the weak-response guard's reason names both)."""
-    fit = None if fit_velocity_gain is None else round(fit_velocity_gain, 4)
-    return {**model.as_json(), "drift_std_mps": drift_std_mps, "fit_velocity_gain": fit}
+def identified_json(out: TickOutput) -> dict[str, float | str | None] | None:
+    """``identified`` in the flight log and the summaries, as the tick ``out`` left it: the drone's response as flown
+    (``PlantModel.as_json``) and, added, ``drift_std_mps``: the drift's std the estimate believes (the one filter's
+    own; learnt: the posterior mean), and ``fit_velocity_gain``: the identifier's latest fit's gain, which the flown
+    ``velocity_gain`` moves towards at a bounded rate (None before the first fit; the weak-response guard's reason
+    names both). None before any plan flew."""
+    if out.identified is None:
+        return None
+    fit = None if out.fit_velocity_gain is None else round(out.fit_velocity_gain, 4)
+    return {**out.identified.as_json(), "drift_std_mps": out.drift_std_mps, "fit_velocity_gain": fit}
 
 
 def tick_record(
@@ -212,9 +212,7 @@ def tick_record(
         "estimate_m": None if out.estimate_m is None else [float(x) for x in out.estimate_m],
         "reference_m": None if out.reference_m is None else [float(x) for x in out.reference_m],
         "truth_m": None if truth is None else [float(x) for x in truth],
-        "identified": None
-        if out.identified is None
-        else identified_json(out.identified, out.drift_std_mps, out.fit_velocity_gain),
+        "identified": identified_json(out),
         "safety": {"level": out.verdict.level.name.lower(), "reasons": list(out.verdict.reasons)},
         "transitions": [
             {"event": t.event, "from": t.source, "to": t.target, "cause": t.cause} for t in out.transitions
@@ -386,6 +384,7 @@ def run_daemon(
                 counter.loop_started()
                 if watchdog is not None:
                     watchdog.start()
+                out: TickOutput | None = None  # the latest tick's
                 while True:
                     tick = ticker.next()
                     now_s = tick.deadline_s  # the tick's logical time: replays stay exact
@@ -447,12 +446,7 @@ def run_daemon(
                 refusal = backend.takeoff_refusal()  # the drone's own battery minimum ends it as ours would
                 if summary.exit_reason == TAKEOFF_REFUSED and refusal and refusal.result is BackendResult.LOW_BATTERY:
                     summary.exit_reason = TAKEOFF_REFUSED_BATTERY_LOW
-                identified = controller.identified
-                summary.identified = (
-                    None
-                    if identified is None
-                    else identified_json(identified, controller.drift_std_mps, controller.fit_velocity_gain)
-                )
+                summary.identified = None if out is None else identified_json(out)  # as the last tick left it
                 if summary.exit_reason == "failsafe":
                     summary.exit_code = EXIT_FAILSAFE
                 elif summary.exit_reason == "emergency" or summary.exit_reason.startswith(TAKEOFF_REFUSED):
