@@ -182,6 +182,7 @@ class GesturesProfile(Section):
         return self
 
 
+SpeedReportRounding = Literal["nearest", "toward_zero"]  # how speed reports reach whole dm/s (quantised.RULES)
 PoseMethod = Literal["pnp", "seed"]  # how a frame's hand pose is found (TrajectoryProfile.method)
 Smoothing = Literal["ridge", "spline", "rts"]  # how the drawn path is smoothed (TrajectoryProfile.smoothing)
 
@@ -405,7 +406,7 @@ class SimProfile(Section):
     auto_land_battery_pct: Annotated[float, Field(ge=0, le=100)] = 5.0  # the drone lands itself below this
     # how vgx/vgy/vgz reach whole dm/s: to the nearest, or truncated toward zero (no source says which a real
     # Tello does; docs/simulator.md)
-    speed_report_rounding: Literal["nearest", "toward_zero"] = "nearest"
+    speed_report_rounding: SpeedReportRounding = "nearest"
 
 
 class TelloProfile(Section):

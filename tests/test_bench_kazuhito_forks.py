@@ -13,6 +13,7 @@ if str(BENCH) not in sys.path:
     sys.path.insert(0, str(BENCH))
 
 import kazuhito_forks  # noqa: E402  (tools/bench/kazuhito_forks.py, beside goals.py)
+from gestures import kazuhito_points  # noqa: E402  (tools/bench/gestures.py)
 
 from controller.gestures.poses import DEFAULT_RECOGNIZER  # noqa: E402
 from controller.gestures.synthetic_views import sample_views  # noqa: E402
@@ -42,7 +43,7 @@ def _hand_read_as(pose: str) -> FloatArray:
     """The first synthetic hand the recogniser reads as ``pose`` (written and read back as a keypoint row)."""
     for points in sample_views(400, seed=3)[1]:
         row = np.array([float(v) for v in _keypoint_row(0, points).split(",")])
-        if _read_as(kazuhito_forks.kazuhito_points(row)) == pose:
+        if _read_as(kazuhito_points(row)) == pose:
             return points
     raise AssertionError(f"no synthetic hand read as {pose}")
 

@@ -17,7 +17,7 @@ BOX = (0.0, 0.0, 100.0, 100.0)  # the hand's box, pixels of a 100 x 100 image
 PIPS = (6, 10, 14, 18)
 
 
-def _hand(moved: dict[int, tuple[float, float]]) -> dict[str, object]:
+def _hand(moved: dict[int, tuple[float, float]]) -> robustness.Reading:
     """A reading of a 100 x 100 image: every landmark at (50, 30) but those ``moved`` (pixels)."""
     points = np.tile([50.0, 30.0, 0.0], (21, 1))
     for index, (x, y) in moved.items():
@@ -26,7 +26,7 @@ def _hand(moved: dict[int, tuple[float, float]]) -> dict[str, object]:
     return {"w": 100, "h": 100, "hands": [{"handedness": "Right", "image": image.tolist(), "world": None}]}
 
 
-def _unjudged(perturbation: robustness.Cut | robustness.Occluder, pose: str, hand: dict[str, object]) -> bool:
+def _unjudged(perturbation: robustness.Cut | robustness.Occluder, pose: str, hand: robustness.Reading) -> bool:
     item = robustness.Item("test/hand", lambda: np.zeros((100, 100, 3), np.uint8), pose, None, BOX)
     poses, _ = robustness.cut_away(perturbation, [item], {item.name: hand}, {})
     return item.name in poses

@@ -85,7 +85,7 @@ def test_that_the_drift_prior_in_the_header_names_the_one_std_when_no_sizes_are_
         f"the drift filter's prior {control.drift_std_mps:g} m/s, "
         f"{control.drift_time_constant_factors[0] * control.drift_time_constant_s:g} s"
     )
-    times = tracking._with_control(profile, drift_time_constant_factors=(0.5, 2.0))  # type: ignore[arg-type]
+    times = tracking._with_control(profile, drift_time_constant_factors=(0.5, 2.0))
     assert f"std {1000 * control.drift_std_mps:g} mm/s x correlation time among" in tracking._prior_text(times)
-    sizes = tracking._with_control(profile, drift_std_sizes_mps=(0.001, 0.004))  # type: ignore[arg-type]
+    sizes = tracking._with_control(profile, drift_std_sizes_mps=(0.001, 0.004))
     assert "std among 1, 4 mm/s (exponential, mean" in tracking._prior_text(sizes)

@@ -32,7 +32,7 @@ def test_that_the_phases_and_the_axes_each_partition_the_flown_error() -> None:
 def _moved(prior: PlantModel) -> PlantModel:
     """The flown model after a report has moved it (the fit's target set by hand: what the pin acts on)."""
     found = PlantIdentifier(prior)
-    found._identified = PlantModel(0.9, 0.3, 0.2)
+    found.identified = PlantModel(0.9, 0.3, 0.2)
     found._advance_model(0.0)
     found._advance_model(0.1)
     return found.model
@@ -45,6 +45,7 @@ def test_that_the_oracle_pins_only_its_fields_and_a_later_flight_flies_the_ident
     profile = tracking_split._with(Profile(), "sim", velocity_gain=0.6, velocity_time_constant_s=0.4)
     prior = PlantModel(0.78, 0.25, 0.1)
     own = _moved(prior)
+    assert own.velocity_gain != prior.velocity_gain and own.time_constant_s != prior.time_constant_s  # it moved
     tracking_split._pin(profile, ("velocity_gain",))
     gain_pinned = _moved(prior)
     assert gain_pinned.velocity_gain == 0.6

@@ -256,12 +256,17 @@ def test_that_calibrate_refuses_a_square_size_that_is_not_a_number_at_once(
     import numpy as np
 
     video = tmp_path / "board.avi"
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter.fourcc(*"MJPG"), 10.0, (64, 48))
     for _ in range(10):
         writer.write(np.zeros((48, 64, 3), np.uint8))
     writer.release()
     searched: list[object] = []
-    monkeypatch.setattr(cv2, "findChessboardCorners", lambda *args, **kwargs: searched.append(args) or (False, None))
+
+    def search(*args: object, **kwargs: object) -> tuple[bool, None]:
+        searched.append(args)
+        return False, None
+
+    monkeypatch.setattr(cv2, "findChessboardCorners", search)
     err = refused(["calibrate", str(video), "--board", "9x6", "--square-mm", "nan"], capfd)
     assert "a positive square size" in err and "--square-mm is the side of one square" in err
     assert searched == []  # before: every frame searched for the board, then "found in 0" (no clock: CI is busy)
@@ -455,7 +460,7 @@ def test_that_a_video_cut_short_is_read_as_far_as_it_goes_and_said_to_be(
     import numpy as np
 
     whole, cut = tmp_path / "whole.avi", tmp_path / "cut.avi"
-    writer = cv2.VideoWriter(str(whole), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    writer = cv2.VideoWriter(str(whole), cv2.VideoWriter.fourcc(*"MJPG"), 10.0, (64, 48))
     rng = np.random.default_rng(0)
     for _ in range(30):
         writer.write(rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))

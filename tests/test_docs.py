@@ -33,7 +33,7 @@ def test_that_the_readme_s_exit_code_table_says_what_run_s_help_prints() -> None
     readme = (DOCS.parent / "README.md").read_text(encoding="utf-8")
     rows = re.findall(r"^\| (\d) \| (.+) \|$", readme, flags=re.MULTILINE)
     assert [(int(code), meaning) for code, meaning in rows] == list(RUN_EXIT_CODES)
-    run = build_parser()._subparsers._group_actions[0].choices["run"]  # type: ignore[union-attr]
+    run = build_parser()._subparsers._group_actions[0].choices["run"]  # type: ignore[index, union-attr]  # argparse keeps its subcommands private
     assert exit_code_table(RUN_EXIT_CODES) in run.format_help()
 
 

@@ -39,7 +39,7 @@ def test_that_the_default_file_matches_the_model_defaults() -> None:
 def test_that_profiles_are_frozen() -> None:
     profile = load_profile(None, {})
     with pytest.raises(Exception):  # noqa: B017 - pydantic raises ValidationError on assignment
-        profile.control.rate_hz = 50.0  # type: ignore[misc]
+        profile.control.rate_hz = 50.0
 
 
 def test_that_a_partial_profile_keeps_defaults_for_the_rest(tmp_path: Path) -> None:

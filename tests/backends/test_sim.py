@@ -8,7 +8,8 @@ import pytest
 from controller.backends.base import Backend
 from controller.backends.errors import BackendError, BackendResult
 from controller.backends.registry import open_backend
-from controller.backends.sim import SimBackend, rc_from_setpoint
+from controller.backends.sim import SimBackend
+from controller.backends.tello_units import rc_from_setpoint
 from controller.clock import FakeClock
 from controller.messages import FlightPhase, VelocitySetpoint
 from controller.profile import Profile, SimProfile

@@ -6,7 +6,8 @@ import pytest
 
 from controller.backends.errors import BackendError, BackendResult
 from controller.backends.registry import open_backend
-from controller.backends.tello import TelloAddress, TelloBackend, classify_reply, parse_tello_uri
+from controller.backends.tello import TelloAddress, TelloBackend, parse_tello_uri
+from controller.backends.tello_replies import classify_reply
 from controller.clock import FakeClock
 from controller.messages import FlightPhase
 from controller.profile import load_profile

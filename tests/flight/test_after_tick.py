@@ -53,7 +53,7 @@ def test_that_a_failing_start_never_hangs_the_loop_and_is_raised_by_the_first_en
     def refuse() -> None:
         raise OSError("no priority")
 
-    after, ran = AfterTick(refuse), []
+    after, ran = AfterTick(refuse), list[str]()
     try:
         after.post(ran.append, "job")
         with pytest.raises(OSError, match="no priority"):
@@ -65,7 +65,7 @@ def test_that_a_failing_start_never_hangs_the_loop_and_is_raised_by_the_first_en
 
 
 def test_that_a_drain_that_cannot_finish_in_time_says_so_and_a_dropping_shutdown_runs_nothing_more() -> None:
-    release, ran = threading.Event(), []
+    release, ran = threading.Event(), list[str]()
     after = AfterTick()
     after.post(release.wait)
     after.post(ran.append, "late")

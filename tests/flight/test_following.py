@@ -5,13 +5,14 @@ from __future__ import annotations
 import inspect
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
 
 from controller.flight.safety import Failsafe, SafetyInputs, SafetySupervisor
-from controller.messages import FlightPhase, Telemetry, as_vector3
-from controller.profile import Profile
+from controller.messages import FlightPhase, Telemetry, Vector3, as_vector3
+from controller.profile import Profile, SpeedReportRounding
 
 PROFILE = Profile()
 S = PROFILE.safety
@@ -35,6 +36,11 @@ def fly(
     """
     out = []
     estimate = np.array([0.0, 0.0, 1.0])
+
+    def expected_mps(t: float) -> Vector3:
+        assert response is not None
+        return as_vector3(response(t - t0_s))
+
     for k in range(round(duration_s / TICK_S)):
         t_s = t0_s + k * TICK_S
         telemetry_s = round(t_s, 1) if round(t_s, 1) <= t_s else t_s - 0.05
@@ -47,7 +53,7 @@ def fly(
             t_s,
             SafetyInputs(airborne=True, telemetry=telemetry, estimate_m=as_vector3(estimate), last_command_s=t_s,
                          reference_m=as_vector3(reference) if tracking else None, commanded_mps=as_vector3(command),
-                         response_mps=None if response is None else lambda t, r=response: as_vector3(r(t - t0_s))),
+                         response_mps=None if response is None else expected_mps),
         )  # fmt: skip
         out.append((t_s, verdict.level, verdict.reason))
     return out
@@ -110,7 +116,13 @@ def hop(t_s: float) -> tuple[float, float, float]:
 
 
 def hop_response(t_s: float) -> tuple[float, float, float]:
-    return tuple(0.78 * v for v in hop(t_s))  # type: ignore[return-value]
+    right, forward, up = hop(t_s)
+    return 0.78 * right, 0.78 * forward, 0.78 * up
+
+
+def held_response(t_s: float) -> Callable[[float], tuple[float, float, float]]:
+    """The response at ``t_s``, whatever time it is asked for."""
+    return lambda _: hop_response(t_s)
 
 
 def test_that_a_drone_flying_off_during_the_identification_hop_is_judged_by_its_commands_response() -> None:
@@ -128,12 +140,12 @@ def test_that_a_drone_flying_off_during_the_identification_hop_is_judged_by_its_
 
 
 def test_that_a_drone_flying_its_commands_response_is_not_judged_off_it() -> None:
-    reported = lambda t_s: tuple(round(10 * v) / 10 for v in hop_response(t_s))  # noqa: E731
     levels = []
     s = supervisor()
     for k in range(60):  # the reports' own rounding (0.16 reported 0.2) is no fault
         t_s = 0.05 * k
-        levels += fly(s, hop, reported(t_s), TICK_S, t0_s=t_s, response=lambda _, t=t_s: hop_response(t))
+        reported = as_vector3([round(10 * v) / 10 for v in hop_response(t_s)])
+        levels += fly(s, hop, reported, TICK_S, t0_s=t_s, response=held_response(t_s))
     assert all(level is Failsafe.NONE for _, level, _ in levels)
 
 
@@ -211,7 +223,9 @@ def up_hop(t_s: float) -> tuple[float, float, float]:
     return (0.0, 0.0, -0.2 if t_s < 2.0 else 0.2)
 
 
-def stalled_link(stall_from_s: float, stall_s: float, drone: Callable[[float], tuple[float, float, float]]):  # type: ignore[no-untyped-def]
+def stalled_link(
+    stall_from_s: float, stall_s: float, drone: Callable[[float], tuple[float, float, float]]
+) -> Callable[[float], tuple[float, tuple[float, float, float]]]:
     """State packets every 0.1 s, none through from ``stall_from_s`` for ``stall_s``; then the newest, measured
     just before the stall ends, by a drone that got the rc sent in the stall only when it ended."""
 
@@ -250,9 +264,12 @@ def test_that_a_disobedient_drone_is_caught_through_a_late_link() -> None:
 
 def test_that_one_opposed_report_in_a_hold_does_not_blame_the_axis_convention() -> None:
     """Off the response for the hold, but opposed only once (a hiccup): not the axis setting's fault."""
-    drone = lambda t_s: (0.0, 0.0, -0.2) if abs(t_s - 2.3) < 0.05 else (0.0, 0.0, 0.45)  # noqa: E731
-    levels = judged(lambda t_s: (math.floor(t_s * 10 + 1e-9) / 10, drone(math.floor(t_s * 10 + 1e-9) / 10)),
-                    lambda t_s: (0.0, 0.0, 0.2), 4.0)  # fmt: skip
+
+    def reports(t_s: float) -> tuple[float, tuple[float, float, float]]:
+        sent_s = math.floor(t_s * 10 + 1e-9) / 10
+        return sent_s, (0.0, 0.0, -0.2) if abs(sent_s - 2.3) < 0.05 else (0.0, 0.0, 0.45)
+
+    levels = judged(reports, lambda t_s: (0.0, 0.0, 0.2), 4.0)
     _, why = first(levels, Failsafe.HOVER)
     assert "not following the commands" in why and "opposes" not in why
 
@@ -261,9 +278,9 @@ def fly_behind_a_busy_link(
     seed: int,
     follows: Callable[[float], float] = lambda _: 1.0,
     duration_s: float = 20.0,
-    late_s=(0.1, 0.3),
-    rounding: str = "nearest",
-    believed: str | None = None,
+    late_s: tuple[float, float] = (0.1, 0.3),
+    rounding: SpeedReportRounding = "nearest",
+    believed: SpeedReportRounding | None = None,
 ) -> tuple[float, str, float] | None:
     """The guard judging, against the estimator's identified model, a drone behind a busy Wi-Fi link: the
     simulator's drone (gain 0.78, lag 0.25 s, 0.1 s of its own delay) flying ``follows(t)`` x what reaches it,
@@ -346,7 +363,8 @@ def test_that_a_drone_truncating_its_reports_is_caught_as_fast_when_it_stops_fol
     frozen = lambda t_s: 1.0 if t_s < 10.0 else 0.0  # noqa: E731
     tripped = fly_behind_a_busy_link(seed, frozen, rounding="toward_zero")
     assert tripped is not None
-    assert tripped[0] == fly_behind_a_busy_link(seed, frozen, rounding="toward_zero", believed="nearest")[0]  # type: ignore[index]
+    believed_rounded = fly_behind_a_busy_link(seed, frozen, rounding="toward_zero", believed="nearest")
+    assert believed_rounded is not None and tripped[0] == believed_rounded[0]
     assert 10.0 + S.following_velocity_hold_s < tripped[0] < 11.6, tripped
     if seed < 6:
         assert fly_behind_a_busy_link(seed, rounding="toward_zero") is None
@@ -357,8 +375,12 @@ def test_that_reports_at_rest_against_a_response_passing_near_rest_do_not_end_th
     0.3 s (a delay not yet identified): each report near a reversal agrees with the span, which passes rest,
     and so ended the hold; the drone was caught only by the no-motion check, at 1.5 s. Such a report says
     nothing of whether the drone follows: the hold goes on, and the response catches it one hold in."""
-    reverse = lambda t_s: (0.0, 0.0, 0.3 if t_s % 1.2 < 0.6 else -0.3)  # noqa: E731
-    s, levels, doubted = SafetySupervisor(S, PROFILE.flight_volume, lambda t_s: doubted.append(t_s)), [], []
+
+    def reverse(t_s: float) -> tuple[float, float, float]:
+        return (0.0, 0.0, 0.3 if t_s % 1.2 < 0.6 else -0.3)
+
+    doubted: list[float] = []
+    s, levels = SafetySupervisor(S, PROFILE.flight_volume, doubted.append), []
     for k in range(round(3.0 / TICK_S)):
         t_s = k * TICK_S
         telemetry = Telemetry(t_s=math.floor(t_s * 10 + 1e-9) / 10, phase=FlightPhase.FLYING, height_m=1.0,
@@ -400,11 +422,11 @@ def test_that_the_loop_hands_the_guard_the_rounding_rule_its_model_believes() ->
     rules: list[str] = []
     check = FollowingGuard.check
 
-    def noted(*args: object, **kwargs: object):  # type: ignore[no-untyped-def]
+    def noted(*args: Any, **kwargs: Any) -> Any:  # FollowingGuard.check's, passed through
         bound = inspect.signature(check).bind(*args, **kwargs)
         bound.apply_defaults()
         rules.append(str(bound.arguments["speed_report_rounding"]))
-        return check(*args, **kwargs)  # type: ignore[arg-type]
+        return check(*args, **kwargs)
 
     t_s, path_m = shape_path("circle", duration_s=6.0, rate_hz=30.0)
     plan = make_plan(Trajectory(frozen_array(t_s), frozen_array(path_m)), PROFILE)

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from controller.cli import main
 
 
-def _last_json(capsys: pytest.CaptureFixture[str]) -> dict[str, object]:
+def _last_json(capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:  # the command's JSON
     lines = [line for line in capsys.readouterr().out.splitlines() if line.strip()]
     data: dict[str, object] = json.loads(lines[-1])
     return data
@@ -45,12 +46,12 @@ def test_that_a_plan_drawn_in_run_flies_again_in_fly_with_the_same_tracking_erro
     run = _last_json(capsys)
     assert run["plans"] == [str(log / "plan-1.json")] and run["exit_reason"] == "flight complete"
     assert isinstance(run["tracking_rmse_m"], float) and 0.0 < run["tracking_rmse_m"] < 0.03
-    assert run["frame_age_p99_ms"] is not None and 0.0 <= float(run["frame_age_p99_ms"]) <= 1000.0 / 30 + 1e-6  # type: ignore[arg-type]
+    assert run["frame_age_p99_ms"] is not None and 0.0 <= float(run["frame_age_p99_ms"]) <= 1000.0 / 30 + 1e-6
     assert main(["fly", str(log / "plan-1.json"), "--backend", "sim", "--json"]) == 0
     fly = _last_json(capsys)
     assert fly["exit_reason"] == "flight complete" and fly["landed"] is True
     # One loop, one plan: the same error (the plan file's 1e-6 m rounding aside; 0.0 cm apart measured).
-    assert abs(float(fly["tracking_rmse_m"]) - run["tracking_rmse_m"]) <= 0.003  # type: ignore[arg-type]
+    assert abs(float(fly["tracking_rmse_m"]) - run["tracking_rmse_m"]) <= 0.003
 
 
 def test_that_fly_with_a_battery_dying_in_flight_lands_by_the_battery_guard_and_exits_3(
@@ -71,7 +72,7 @@ def test_that_fly_with_a_battery_dying_in_flight_lands_by_the_battery_guard_and_
     assert code == 3 and fly["exit_code"] == 3, fly
     assert fly["exit_reason"] == "failsafe" and "battery" in str(fly["failsafe_reason"]) and fly["landed"] is True
     assert fly["geofence_breaches"] == 0 and fly["limit_violations"] == 0
-    assert "failsafe" in fly["states_visited"]  # type: ignore[operator]
+    assert "failsafe" in fly["states_visited"]
     records = [json.loads(line) for line in (tmp_path / "log" / "flight.jsonl").read_text().splitlines()]
     tripped = [r for r in records for t in r["transitions"] if t["event"] == "trip"]
     assert tripped and tripped[0]["action"] == "land"  # the land went out on the trip's own tick

@@ -276,7 +276,7 @@ def test_that_two_runs_started_in_the_same_second_without_log_get_a_folder_each(
 
     class FrozenClock(datetime):
         @classmethod
-        def now(cls, tz: tzinfo | None = None) -> datetime:
+        def now(cls, tz: tzinfo | None = None) -> datetime:  # type: ignore[override]  # the frozen instant, a datetime
             return frozen
 
     monkeypatch.setattr("controller.flight.run.datetime", FrozenClock)

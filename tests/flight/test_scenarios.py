@@ -12,6 +12,7 @@ from collections.abc import Callable
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, ParamSpec, TypeVar
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ from controller.flight.daemon import EXIT_FAILSAFE, EXIT_FAILURE, EXIT_OK, RunSu
 from controller.flight.signals import InterruptCounter
 from controller.messages import (
     Command,
+    FingerStates,
     GestureReading,
     HandFrame,
     HandReading,
@@ -139,9 +141,7 @@ class ScriptedGestures:
         )
 
 
-def _any_fingers():  # type: ignore[no-untyped-def]
-    from controller.messages import FingerStates
-
+def _any_fingers() -> FingerStates:
     return FingerStates(True, True, True, True, True)
 
 
@@ -150,15 +150,15 @@ class Wrapping:
 
     inner: SimBackend
 
-    def __getattr__(self, name: str) -> object:
+    def __getattr__(self, name: str) -> Any:  # everything else is the inner backend's
         return getattr(self.inner, name)
 
     def __enter__(self) -> Wrapping:
-        self.connect()  # type: ignore[attr-defined]
+        self.connect()
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self.close()  # type: ignore[attr-defined]
+        self.close()
 
 
 def phase(script: SynthResult, name: str) -> tuple[float, float]:
@@ -172,11 +172,11 @@ def fly(
     *,
     profile: Profile = PROFILE,
     gestures: GestureSource | None = None,
-    backend_wrapper: Callable[[SimBackend], object] | None = None,
+    backend_wrapper: Callable[[SimBackend], Any] | None = None,  # a Wrapping: a Backend by delegation
     interrupts_at: tuple[float, ...] = (),
     end_s: float | None = None,
     planner: Executor | None = None,
-) -> tuple[RunSummary, list[dict[str, object]]]:
+) -> tuple[RunSummary, list[dict[str, Any]]]:
     clock = FakeClock()
     sim = SimBackend(profile.backend.sim, clock)
     backend = backend_wrapper(sim) if backend_wrapper else sim
@@ -188,7 +188,7 @@ def fly(
         backend,
         clock,
         log_dir=tmp_path,
-        interrupts=counter,  # type: ignore[arg-type]
+        interrupts=counter,
         gestures=gestures,
         max_duration_s=600.0,
         planner=planner,
@@ -211,8 +211,8 @@ class _InterruptingFeed(ListFeed):
         return super().latest(now_s)
 
 
-def transitions(records: list[dict[str, object]]) -> list[tuple[str, str]]:
-    return [(t["event"], t["to"]) for r in records for t in r["transitions"]]  # type: ignore[index, union-attr]
+def transitions(records: list[dict[str, Any]]) -> list[tuple[str, str]]:
+    return [(t["event"], t["to"]) for r in records for t in r["transitions"]]
 
 
 def test_that_capture_confirm_fly_land_visits_the_five_main_states(tmp_path: Path, full_script: SynthResult) -> None:
@@ -223,7 +223,7 @@ def test_that_capture_confirm_fly_land_visits_the_five_main_states(tmp_path: Pat
         assert state in summary.states_visited
     assert summary.overruns == 0
     flown = [r for r in records if r["state"] == "executing" and r["reference_m"] is not None]
-    errors = [np.linalg.norm(np.subtract(r["reference_m"], r["truth_m"])) for r in flown]  # type: ignore[arg-type]
+    errors = [np.linalg.norm(np.subtract(r["reference_m"], r["truth_m"])) for r in flown]
     assert len(flown) > 40
     assert float(np.sqrt(np.mean(np.square(errors)))) < 0.05
 
@@ -343,7 +343,7 @@ def test_that_stop_during_execution_hovers_then_the_end_of_the_source_lands(
     summary, records = fly(tmp_path, full_script.frames, gestures=gestures, end_s=stop_at + 3.0)
     assert ("halt", "hover") in transitions(records)
     hovering = [r for r in records if r["state"] == "hover" and r["action"] == "velocity"]
-    assert hovering and all(r["setpoint"]["right_mps"] == 0.0 for r in hovering)  # type: ignore[index]
+    assert hovering and all(r["setpoint"]["right_mps"] == 0.0 for r in hovering)
     assert summary.landed and summary.exit_code == EXIT_OK
 
 
@@ -353,7 +353,7 @@ def test_that_land_during_execution_lands_at_once(tmp_path: Path, full_script: S
     gestures = scripted(full_script, [Hold(Command.LAND, land_at, land_at + 0.5)])
     summary, records = fly(tmp_path, full_script.frames, gestures=gestures)
     land_ticks = [r for r in records if r["action"] == "land"]
-    assert land_ticks and abs(float(land_ticks[0]["t_s"]) - land_at) < 0.06  # type: ignore[arg-type]
+    assert land_ticks and abs(float(land_ticks[0]["t_s"]) - land_at) < 0.06
     assert summary.landed and summary.exit_code == EXIT_OK
 
 
@@ -389,7 +389,7 @@ def test_that_telemetry_loss_hovers_then_lands(tmp_path: Path, full_script: Synt
         full_script.frames,
         backend_wrapper=lambda sim: TelemetryCut(sim, sim.clock.now_s, cut_s),
     )
-    levels = [r["safety"]["level"] for r in records if float(r["t_s"]) > cut_s]  # type: ignore[index, arg-type]
+    levels = [r["safety"]["level"] for r in records if float(r["t_s"]) > cut_s]
     assert "hover" in levels and "land" in levels
     assert levels.index("hover") < levels.index("land")
     assert ("trip", "failsafe") in transitions(records)
@@ -412,7 +412,7 @@ def test_that_a_second_interrupt_stops_the_motors(tmp_path: Path, full_script: S
     # The summary says the motors were cut and where, never that the drone landed.
     cut = next(r for r in records if r["action"] == "emergency")
     assert summary.emergency_stop and not summary.landed and not summary.landing_confirmed
-    assert summary.emergency_height_m == pytest.approx(cut["telemetry"]["height_m"], abs=1e-3)  # type: ignore[index]
+    assert summary.emergency_height_m == pytest.approx(cut["telemetry"]["height_m"], abs=1e-3)
     assert summary.emergency_height_m is not None and summary.emergency_height_m > 0.3
 
 
@@ -424,11 +424,11 @@ def test_that_direction_commands_jog_while_hovering_and_never_leave_the_volume(
     gestures = scripted(full_script, [Hold(Command.STOP, stop_at, stop_at + 0.5), jog_up])
     summary, records = fly(tmp_path, full_script.frames, gestures=gestures, end_s=stop_at + 32.0)
     jogging = [r for r in records if r["state"] == "hover" and jog_up.start_s + 0.2 < float(r["t_s"]) < jog_up.end_s]
-    ups = [r["setpoint"]["up_mps"] for r in jogging]  # type: ignore[index]
+    ups = [r["setpoint"]["up_mps"] for r in jogging]
     assert ups[0] == pytest.approx(PROFILE.control.jog_speed_mps)
     assert ups[-1] == 0.0  # the ceiling stopped the jog
     ceiling = PROFILE.flight_volume.up_m[1]
-    assert max(r["truth_m"][2] for r in records if r["truth_m"]) <= ceiling  # type: ignore[index]
+    assert max(r["truth_m"][2] for r in records if r["truth_m"]) <= ceiling
     assert summary.landed
 
 
@@ -440,8 +440,8 @@ def test_that_a_hand_lost_while_detecting_pauses_then_discards_the_capture(
     gestures = scripted(full_script, [], drop_after="detect")
     gestures.holds[0] = Hold(Command.DETECT, gestures.holds[0].start_s, lost_at)  # then no hand at all
     summary, records = fly(tmp_path, full_script.frames, gestures=gestures, end_s=lost_at + 10.0)
-    paused = [float(r["t_s"]) for r in records if "capture paused: hand lost" in r["messages"]]  # type: ignore[operator, arg-type]
-    discarded = [float(r["t_s"]) for r in records for t in r["transitions"] if t["event"] == "discard_capture"]  # type: ignore[index, union-attr]
+    paused = [float(r["t_s"]) for r in records if "capture paused: hand lost" in r["messages"]]
+    discarded = [float(r["t_s"]) for r in records for t in r["transitions"] if t["event"] == "discard_capture"]
     assert paused and paused[0] - lost_at == pytest.approx(PROFILE.safety.hand_lost_pause_s, abs=0.1)
     assert discarded and discarded[0] - lost_at == pytest.approx(PROFILE.safety.hand_lost_discard_s, abs=0.1)
     assert "confirm" not in summary.states_visited
@@ -465,12 +465,12 @@ def test_that_a_takeoff_that_never_happens_is_landed_by_the_failsafe_and_ends_as
     assert ("trip", "failsafe") in transitions(records)  # the land goes out all the same
     assert any(r["action"] == "land" for r in records)
     assert "still on the ground" in summary.failsafe_reason
-    told = [m for r in records for m in r["messages"]]  # type: ignore[attr-defined]
+    told = [m for r in records for m in r["messages"]]
     assert "takeoff refused: the drone is still on the ground" in told  # what happened, not a FAILSAFE
     assert not any(m.startswith("FAILSAFE") for m in told)
     assert summary.exit_code == EXIT_FAILURE and summary.exit_reason == "takeoff refused"  # it never flew
     assert summary.landed and not summary.took_off
-    assert not any(r["truth_m"] and r["truth_m"][2] > 0.01 for r in records)  # type: ignore[index]
+    assert not any(r["truth_m"] and r["truth_m"][2] > 0.01 for r in records)
 
 
 def test_that_a_takeoff_the_drone_refuses_for_its_battery_ends_as_our_own_battery_refusal_does(
@@ -482,10 +482,10 @@ def test_that_a_takeoff_the_drone_refuses_for_its_battery_ends_as_our_own_batter
     summary, records = fly(tmp_path, full_script.frames, profile=profile)
     assert ("trip", "failsafe") in transitions(records)
     assert "takeoff failed" in summary.failsafe_reason and "low_battery" in summary.failsafe_reason
-    told = [m for r in records for m in r["messages"]]  # type: ignore[attr-defined]
+    told = [m for r in records for m in r["messages"]]
     assert "takeoff refused: takeoff(): low_battery: error motor stop" in told  # what happened, not a FAILSAFE
     assert not any(m.startswith("FAILSAFE") for m in told)
-    trip = next(t for r in records for t in r["transitions"] if t["event"] == "trip")  # type: ignore[attr-defined]
+    trip = next(t for r in records for t in r["transitions"] if t["event"] == "trip")
     assert "takeoff failed" in trip["cause"]  # the log keeps the guard's finding
     assert summary.exit_code == EXIT_FAILURE and summary.exit_reason == "takeoff refused: battery low"
     assert summary.landed and not summary.took_off and summary.landed_by is None
@@ -517,7 +517,7 @@ def test_that_a_failsafe_during_a_climb_that_left_the_floor_is_a_failsafe_landin
     assert ("trip", "failsafe") in transitions(records)
     assert summary.took_off  # the last telemetry showed it rising
     assert summary.exit_code == EXIT_FAILSAFE and summary.exit_reason == "failsafe"
-    told = [m for r in records for m in r["messages"]]  # type: ignore[attr-defined]
+    told = [m for r in records for m in r["messages"]]
     assert any(m.startswith("FAILSAFE: ") for m in told) and not any(m.startswith("takeoff refused") for m in told)
 
 
@@ -529,14 +529,14 @@ def test_that_a_battery_under_the_takeoff_minimum_never_takes_off_and_ends_the_r
     profile = PROFILE.model_copy(update={"backend": PROFILE.backend.model_copy(update={"sim": sim})})
     assert sim.takeoff_min_battery_pct < 25.0 < profile.safety.battery_takeoff_min_pct
     summary, records = fly(tmp_path, full_script.frames, profile=profile)
-    refused = [(r, t) for r in records for t in r["transitions"] if t["event"] == "confirm_plan"]  # type: ignore[attr-defined]
+    refused = [(r, t) for r in records for t in r["transitions"] if t["event"] == "confirm_plan"]
     assert len(refused) == 1 and refused[0][1]["to"] == "idle"
     why = "battery 25 % is below the takeoff minimum 30 % (safety.battery_takeoff_min_pct): charge it"
     assert refused[0][1]["cause"] == f"takeoff refused: {why}"
-    assert f"takeoff refused: {why}" in refused[0][0]["messages"]  # type: ignore[operator]  # shown to the user
+    assert f"takeoff refused: {why}" in refused[0][0]["messages"]  # shown to the user
     assert records[-1] is refused[0][0]  # the run ends on the refusal's tick: waiting cannot charge a battery
     assert all(r["action"] != "takeoff" for r in records)
-    assert not any(r["truth_m"] and r["truth_m"][2] > 0.01 for r in records)  # type: ignore[index]
+    assert not any(r["truth_m"] and r["truth_m"][2] > 0.01 for r in records)
     assert summary.exit_code == EXIT_FAILURE and summary.exit_reason == "takeoff refused: battery low"
     assert summary.landed and summary.landed_by is None  # it never flew
 
@@ -549,7 +549,7 @@ def test_that_stale_telemetry_at_the_second_ok_refuses_the_takeoff_but_the_run_g
     summary, records = fly(
         tmp_path, full_script.frames, backend_wrapper=lambda sim: TelemetryCut(sim, sim.clock.now_s, cut_s)
     )
-    refused = [(r, t) for r in records for t in r["transitions"] if t["event"] == "confirm_plan"]  # type: ignore[attr-defined]
+    refused = [(r, t) for r in records for t in r["transitions"] if t["event"] == "confirm_plan"]
     assert len(refused) == 1 and refused[0][1]["to"] == "idle" and "telemetry is" in refused[0][1]["cause"]
     assert records[-1] is not refused[0][0]
     assert summary.exit_code == EXIT_OK and summary.exit_reason == "source ended"
@@ -561,10 +561,10 @@ def test_that_a_plan_that_does_not_fit_the_volume_is_refused_with_the_reason_and
     volume = PROFILE.flight_volume.model_copy(update={"target_size_m": 3.0, "on_violation": "refuse"})
     profile = PROFILE.model_copy(update={"flight_volume": volume})
     summary, records = fly(tmp_path, full_script.frames, profile=profile)
-    finished = [t for r in records for t in r["transitions"] if t["event"] == "finish_capture"]  # type: ignore[attr-defined]
+    finished = [t for r in records for t in r["transitions"] if t["event"] == "finish_capture"]
     assert len(finished) == 1 and finished[0]["to"] == "idle"
     assert "does not fit the flight volume" in finished[0]["cause"]
-    told = [m for r in records for m in r["messages"] if m.startswith("path rejected")]  # type: ignore[attr-defined]
+    told = [m for r in records for m in r["messages"] if m.startswith("path rejected")]
     assert told == [f"{finished[0]['cause']}; set flight_volume.on_violation: scale, lower target_size_m, or widen "
                     "flight_volume"]  # fmt: skip  # and what to do about it
     assert "executing" not in summary.states_visited and all(r["action"] != "takeoff" for r in records)
@@ -577,7 +577,7 @@ class DriftingAway(Wrapping):
     def __init__(self, sim: SimBackend) -> None:
         self.sim = sim
 
-    def __getattr__(self, name: str) -> object:
+    def __getattr__(self, name: str) -> Any:  # everything else is the inner backend's
         return getattr(self.sim, name)
 
     def send_velocity(self, setpoint: VelocitySetpoint) -> VelocitySetpoint:
@@ -605,15 +605,15 @@ def test_that_a_drone_leaving_the_volume_is_landed_by_the_geofence(tmp_path: Pat
     summary, records = fly(tmp_path, full_script.frames, profile=NO_FOLLOWING_GUARD, backend_wrapper=DriftingAway)
     assert ("trip", "failsafe") in transitions(records)
     assert "volume" in summary.failsafe_reason
-    tripped = next(i for i, r in enumerate(records) if any(t["event"] == "trip" for t in r["transitions"]))  # type: ignore[attr-defined]
+    tripped = next(i for i, r in enumerate(records) if any(t["event"] == "trip" for t in r["transitions"]))
     assert records[tripped]["action"] == "land"
     wall_m = PROFILE.flight_volume.forward_m[1]
-    assert wall_m - 0.2 < records[tripped]["estimate_m"][1] < wall_m  # type: ignore[index]  # landed before the wall
-    furthest_m = max(r["truth_m"][1] for r in records if r["truth_m"])  # type: ignore[index]
+    assert wall_m - 0.2 < records[tripped]["estimate_m"][1] < wall_m  # landed before the wall
+    furthest_m = max(r["truth_m"][1] for r in records if r["truth_m"])
     # What the lag carries it on is a few cm beyond where it truly was at the trip; the geofence sees the
     # estimate, which may trail the truth by a few cm more depending on when the reports' steps fall
     # (2.5-5 cm here as the scripted hand's timing shifts by a tick or two).
-    behind_m = max(records[tripped]["truth_m"][1] - records[tripped]["estimate_m"][1], 0.0)  # type: ignore[index]
+    behind_m = max(records[tripped]["truth_m"][1] - records[tripped]["estimate_m"][1], 0.0)
     assert furthest_m < wall_m + 0.05 + behind_m
     assert summary.exit_code == EXIT_FAILSAFE and summary.landed
 
@@ -624,14 +624,14 @@ def test_that_a_drone_flying_off_whatever_it_is_told_is_caught_by_the_following_
     summary, records = fly(tmp_path, full_script.frames, backend_wrapper=DriftingAway)
     assert summary.exit_code == EXIT_FAILSAFE and summary.landed and summary.landed_by == "command"
     assert "not following the commands" in summary.failsafe_reason  # during the identification hop, by its response
-    hovered = next(i for i, r in enumerate(records) if r["safety"]["level"] == "hover")  # type: ignore[index]
-    tripped = next(i for i, r in enumerate(records) if any(t["event"] == "trip" for t in r["transitions"]))  # type: ignore[attr-defined]
+    hovered = next(i for i, r in enumerate(records) if r["safety"]["level"] == "hover")
+    tripped = next(i for i, r in enumerate(records) if any(t["event"] == "trip" for t in r["transitions"]))
     assert hovered < tripped and records[tripped]["action"] == "land"  # hover first, then land
     wall_m = PROFILE.flight_volume.forward_m[1]
     # Well before the geofence would: the hop's out-and-back commands neither anticorrelate with a steady flight
     # forward nor leave the plan's reference for seconds, but the response they should produce is known (the
     # guard judges it while a plan, hop included, is flown): hovering from 0.18 m, landing from 0.49 m.
-    assert records[tripped]["estimate_m"][1] < wall_m - 0.2  # type: ignore[index]
+    assert records[tripped]["estimate_m"][1] < wall_m - 0.2
 
 
 def drawn_twice(script: SynthResult) -> tuple[list[HandFrame], float]:
@@ -662,7 +662,7 @@ def test_that_a_path_drawn_while_hovering_is_flown_without_landing(tmp_path: Pat
     )
     confirmed = next(r for r in records[second_start:] if r["state"] == "executing")
     first_reference = next(r["reference_m"] for r in records[second_start:] if r["reference_m"] is not None)
-    assert np.linalg.norm(np.subtract(first_reference, confirmed["estimate_m"])) < 0.05  # type: ignore[arg-type]
+    assert np.linalg.norm(np.subtract(first_reference, confirmed["estimate_m"])) < 0.05
     low = [PROFILE.flight_volume.right_m[0], PROFILE.flight_volume.forward_m[0], PROFILE.flight_volume.up_m[0]]
     high = [PROFILE.flight_volume.right_m[1], PROFILE.flight_volume.forward_m[1], PROFILE.flight_volume.up_m[1]]
     flying = ("executing", "hover", "capture_aloft", "confirm_aloft")
@@ -686,7 +686,7 @@ def test_that_stop_cancels_a_capture_aloft_into_hover_and_land_then_lands(
     assert taken.count(("start_capture", "capture_aloft")) == 2
     assert ("cancel", "hover") in taken and ("land", "landing") in taken
     land_ticks = [r for r in records if r["action"] == "land"]
-    assert land_ticks and abs(float(land_ticks[0]["t_s"]) - (stop_at + 5.0)) < 0.06  # type: ignore[arg-type]
+    assert land_ticks and abs(float(land_ticks[0]["t_s"]) - (stop_at + 5.0)) < 0.06
     assert summary.landed and summary.exit_code == EXIT_OK
 
 
@@ -700,7 +700,7 @@ def test_that_an_interrupt_during_a_capture_aloft_lands(tmp_path: Path, full_scr
     assert ("start_capture", "capture_aloft") in transitions(records)
     land_ticks = [r for r in records if r["action"] == "land"]
     assert land_ticks and land_ticks[0]["state"] == "landing"
-    assert abs(float(land_ticks[0]["t_s"]) - (stop_at + 2.0)) < 0.06  # type: ignore[arg-type]
+    assert abs(float(land_ticks[0]["t_s"]) - (stop_at + 2.0)) < 0.06
     assert summary.landed and summary.exit_reason == "interrupted"
 
 
@@ -710,7 +710,7 @@ class PushedRight(Wrapping):
     def __init__(self, sim: SimBackend, start_s: float, end_s: float) -> None:
         self.sim, self.start_s, self.end_s = sim, start_s, end_s
 
-    def __getattr__(self, name: str) -> object:
+    def __getattr__(self, name: str) -> Any:  # everything else is the inner backend's
         return getattr(self.sim, name)
 
     def send_velocity(self, setpoint: VelocitySetpoint) -> VelocitySetpoint:
@@ -725,7 +725,7 @@ def test_that_a_drone_that_moved_after_the_plan_was_made_aloft_does_not_fly_it(
     frames, offset_s = drawn_twice(full_script)
     ok_end, confirm_start = phase(full_script, "ok")[1] + offset_s, phase(full_script, "ok_confirm")[0] + offset_s
     summary, records = fly(tmp_path, frames, backend_wrapper=lambda sim: PushedRight(sim, ok_end, confirm_start))
-    refused = [t for r in records for t in r["transitions"] if t["event"] == "confirm_plan" and t["to"] == "hover"]  # type: ignore[attr-defined, index]
+    refused = [t for r in records for t in r["transitions"] if t["event"] == "confirm_plan" and t["to"] == "hover"]
     assert refused and "moved" in refused[0]["cause"] and "draw the path again" in refused[0]["cause"]
     assert transitions(records).count(("confirm_plan", "executing")) == 1  # only the first plan flew
     assert summary.landed and summary.exit_code == EXIT_OK
@@ -746,19 +746,19 @@ def aloft_windows(script: SynthResult, offset_s: float) -> tuple[tuple[float, fl
     )
 
 
-def trips(records: list[dict[str, object]]) -> list[tuple[int, dict[str, object]]]:
+def trips(records: list[dict[str, Any]]) -> list[tuple[int, dict[str, Any]]]:
     """(record index, transition) of every trip into the failsafe."""
-    return [(i, t) for i, r in enumerate(records) for t in r["transitions"] if t["event"] == "trip"]  # type: ignore[attr-defined, index]
+    return [(i, t) for i, r in enumerate(records) for t in r["transitions"] if t["event"] == "trip"]
 
 
-def assert_every_tick_aloft_holds(records: list[dict[str, object]]) -> None:
+def assert_every_tick_aloft_holds(records: list[dict[str, Any]]) -> None:
     """A tick that ends in capture_aloft or confirm_aloft sends a hover: the link never goes quiet aloft."""
     aloft = [r for r in records if r["state"] in ALOFT_STATES]
     assert aloft, "never drew aloft"
     assert all(r["action"] == "velocity" and r["setpoint"] == HOVER_SETPOINT for r in aloft)
 
 
-def assert_commanded_while_airborne(records: list[dict[str, object]]) -> None:
+def assert_commanded_while_airborne(records: list[dict[str, Any]]) -> None:
     """No stretch of ticks without a command while the drone is under our control in the air."""
     flying = ("hover", *ALOFT_STATES)
     assert all(r["action"] != "none" for r in records if r["state"] in flying)
@@ -770,7 +770,7 @@ class BatteryDrop(Wrapping):
     def __init__(self, sim: SimBackend, at_s: float, pct: float) -> None:
         self.sim, self.at_s, self.pct = sim, at_s, pct
 
-    def __getattr__(self, name: str) -> object:
+    def __getattr__(self, name: str) -> Any:  # everything else is the inner backend's
         return getattr(self.sim, name)
 
     def telemetry(self) -> Telemetry | None:
@@ -791,7 +791,7 @@ def test_that_a_low_battery_while_drawing_aloft_lands_and_exits_3(
     summary, records = fly(tmp_path, frames, backend_wrapper=lambda sim: BatteryDrop(sim, at_s, under))
     (index, trip), *_ = trips(records)
     assert trip["from"] == window and "battery" in trip["cause"]
-    assert records[index]["action"] == "land" and abs(float(records[index]["t_s"]) - at_s) < 0.06  # type: ignore[arg-type]
+    assert records[index]["action"] == "land" and abs(float(records[index]["t_s"]) - at_s) < 0.06
     assert transitions(records).count(("confirm_plan", "executing")) == 1  # the second plan never flew
     assert_every_tick_aloft_holds(records)
     assert "battery" in summary.failsafe_reason
@@ -806,12 +806,12 @@ def test_that_telemetry_lost_while_drawing_aloft_hovers_then_lands(
     capture, confirm = aloft_windows(full_script, offset_s)
     cut_s = {"capture_aloft": capture[0] + 1.0, "confirm_aloft": confirm[0] + 0.2}[window]
     summary, records = fly(tmp_path, frames, backend_wrapper=lambda sim: TelemetryCut(sim, sim.clock.now_s, cut_s))
-    after = [r for r in records if float(r["t_s"]) > cut_s]  # type: ignore[arg-type]
-    levels = [r["safety"]["level"] for r in after]  # type: ignore[index]
+    after = [r for r in records if float(r["t_s"]) > cut_s]
+    levels = [r["safety"]["level"] for r in after]
     assert "hover" in levels and "land" in levels and levels.index("hover") < levels.index("land")
     (index, trip), *_ = trips(records)
     assert trip["from"] in ("hover", *ALOFT_STATES) and "telemetry" in trip["cause"]
-    tripped_s = float(records[index]["t_s"])  # type: ignore[arg-type]
+    tripped_s = float(records[index]["t_s"])
     assert tripped_s - cut_s == pytest.approx(PROFILE.safety.telemetry_land_after_s, abs=0.25)
     assert records[index]["action"] == "land"
     # stale telemetry: the second ok must not fly the plan (no takeoff check passes on old telemetry)
@@ -833,12 +833,12 @@ def test_that_a_drone_drifting_out_while_drawing_aloft_is_landed_by_the_geofence
     assert trip["from"] in ALOFT_STATES and "volume" in trip["cause"]
     assert records[index]["action"] == "land"
     wall_m = PROFILE.flight_volume.right_m[1]
-    assert wall_m - 0.2 < records[index]["estimate_m"][0] < wall_m  # type: ignore[index]
+    assert wall_m - 0.2 < records[index]["estimate_m"][0] < wall_m
     # An unmodelled push is seen only in the dm/s reports: the truth (0.23 m/s here) may run ahead of the
     # estimate by up to half a report step for as long as the push lasts, plus the few cm the lag carries.
-    pushed_s = float(records[index]["t_s"]) - push[0]  # type: ignore[arg-type]
+    pushed_s = float(records[index]["t_s"]) - push[0]
     overshoot_m = 0.05 + 0.5 * VELOCITY_STEP_MPS * pushed_s
-    assert max(r["truth_m"][0] for r in records if r["truth_m"]) < wall_m + overshoot_m  # type: ignore[index]
+    assert max(r["truth_m"][0] for r in records if r["truth_m"]) < wall_m + overshoot_m
     assert transitions(records).count(("confirm_plan", "executing")) == 1
     assert_every_tick_aloft_holds(records)
     assert summary.exit_code == EXIT_FAILSAFE and summary.landed
@@ -867,12 +867,12 @@ def test_that_a_second_interrupt_while_drawing_aloft_stops_the_motors(
     capture, confirm = aloft_windows(full_script, offset_s)
     at_s = {"capture_aloft": sum(capture) / 2, "confirm_aloft": confirm[0] + 0.2}[window]
     summary, records = fly(tmp_path, frames, interrupts_at=(at_s, at_s + 0.2))
-    first = next(r for r in records if r["action"] != "velocity" and float(r["t_s"]) >= at_s)  # type: ignore[arg-type]
-    assert first["action"] == "land" and abs(float(first["t_s"]) - at_s) < 0.06  # type: ignore[arg-type]
-    assert [t["from"] for t in first["transitions"]] == [window]  # type: ignore[attr-defined, index]
+    first = next(r for r in records if r["action"] != "velocity" and float(r["t_s"]) >= at_s)
+    assert first["action"] == "land" and abs(float(first["t_s"]) - at_s) < 0.06
+    assert [t["from"] for t in first["transitions"]] == [window]
     assert [r["action"] for r in records].count("emergency") == 1
     emergency = next(r for r in records if r["action"] == "emergency")
-    assert abs(float(emergency["t_s"]) - (at_s + 0.2)) < 0.06  # type: ignore[arg-type]
+    assert abs(float(emergency["t_s"]) - (at_s + 0.2)) < 0.06
     assert summary.exit_reason == "emergency" and summary.exit_code == 1
 
 
@@ -882,7 +882,7 @@ def test_that_both_interrupts_in_one_tick_aloft_stop_the_motors(tmp_path: Path, 
     at_s = sum(capture) / 2
     summary, records = fly(tmp_path, frames, interrupts_at=(at_s, at_s))
     emergency = [r for r in records if r["action"] == "emergency"]
-    assert len(emergency) == 1 and abs(float(emergency[0]["t_s"]) - at_s) < 0.06  # type: ignore[arg-type]
+    assert len(emergency) == 1 and abs(float(emergency[0]["t_s"]) - at_s) < 0.06
     assert summary.exit_reason == "emergency" and summary.exit_code == 1
 
 
@@ -902,15 +902,10 @@ def test_that_confirm_aloft_times_out_into_hover_and_keeps_sending_hover_command
     summary, records = fly(tmp_path, frames, gestures=gestures, end_s=end_s)
     taken = transitions(records)
     assert ("finish_capture", "confirm_aloft") in taken and ("confirm_timeout", "hover") in taken
-    entered = next(float(r["t_s"]) for r in records if r["state"] == "confirm_aloft")  # type: ignore[arg-type]
-    timed_out = next(
-        float(r["t_s"])  # type: ignore[arg-type]
-        for r in records
-        for t in r["transitions"]  # type: ignore[attr-defined]
-        if t["event"] == "confirm_timeout"  # type: ignore[index]
-    )
+    entered = next(float(r["t_s"]) for r in records if r["state"] == "confirm_aloft")
+    timed_out = next(float(r["t_s"]) for r in records for t in r["transitions"] if t["event"] == "confirm_timeout")
     assert timed_out - entered == pytest.approx(PROFILE.control.confirm_timeout_s, abs=0.1)
-    hovering = [r for r in records if r["state"] == "hover" and float(r["t_s"]) > timed_out]  # type: ignore[arg-type]
+    hovering = [r for r in records if r["state"] == "hover" and float(r["t_s"]) > timed_out]
     assert len(hovering) > 10 * PROFILE.control.rate_hz  # 10 s and more of hover after the timeout
     assert all(r["action"] == "velocity" and r["setpoint"] == HOVER_SETPOINT for r in hovering)
     assert taken.count(("confirm_plan", "executing")) == 1 and ("land", "landing") in taken
@@ -925,8 +920,8 @@ def test_that_land_in_confirm_aloft_lands_at_once(tmp_path: Path, full_script: S
     gestures = scripted_twice(full_script, offset_s, [Hold(Command.LAND, land_at, land_at + 0.5)], second="ok")
     summary, records = fly(tmp_path, frames, gestures=gestures)
     land_ticks = [r for r in records if r["action"] == "land"]
-    assert land_ticks and abs(float(land_ticks[0]["t_s"]) - land_at) < 0.06  # type: ignore[arg-type]
-    assert [(t["event"], t["from"], t["to"]) for t in land_ticks[0]["transitions"]] == [  # type: ignore[attr-defined, index]
+    assert land_ticks and abs(float(land_ticks[0]["t_s"]) - land_at) < 0.06
+    assert [(t["event"], t["from"], t["to"]) for t in land_ticks[0]["transitions"]] == [
         ("land", "confirm_aloft", "landing")
     ]
     assert transitions(records).count(("confirm_plan", "executing")) == 1
@@ -969,9 +964,9 @@ def test_that_a_path_drawn_aloft_in_a_corner_of_the_volume_stays_inside_it(
         )
     )
     drawn_from = next(r["estimate_m"] for r in records if r["state"] == "capture_aloft")
-    assert drawn_from[0] > 0.6 and drawn_from[1] > 0.6  # type: ignore[index]  # near the right-forward corner
+    assert drawn_from[0] > 0.6 and drawn_from[1] > 0.6  # near the right-forward corner
     taken = transitions(records)
-    assert taken.count(("confirm_plan", "executing")) == 2, [t for r in records for t in r["transitions"]]  # type: ignore[attr-defined]
+    assert taken.count(("confirm_plan", "executing")) == 2, [t for r in records for t in r["transitions"]]
     second = records[next(i for i, r in enumerate(records) if r["state"] == "confirm_aloft") :]
     reference = np.array([r["reference_m"] for r in second if r["reference_m"] is not None])
     assert len(reference) > 20
@@ -989,7 +984,7 @@ class FailsOnce(Wrapping):
     def __init__(self, sim: SimBackend, at_s: float) -> None:
         self.sim, self.at_s, self.failed = sim, at_s, False
 
-    def __getattr__(self, name: str) -> object:
+    def __getattr__(self, name: str) -> Any:  # everything else is the inner backend's
         return getattr(self.sim, name)
 
     def send_velocity(self, setpoint: VelocitySetpoint) -> VelocitySetpoint:
@@ -1010,8 +1005,8 @@ def test_that_a_failed_command_while_drawing_aloft_lands_the_drone_at_once(
     assert trip["from"] == "capture_aloft" and "velocity failed" in trip["cause"]
     # the failsafe lands the drone on the next tick; it is not left hanging until the Tello's own 15 s auto-land
     assert records[index]["action"] == "land"
-    assert float(records[index]["t_s"]) - at_s < 0.11  # type: ignore[arg-type]
-    down_s = next(float(r["t_s"]) for r in records[index:] if r["truth_m"] and r["truth_m"][2] < 0.01)  # type: ignore[arg-type, index]
+    assert float(records[index]["t_s"]) - at_s < 0.11
+    down_s = next(float(r["t_s"]) for r in records[index:] if r["truth_m"] and r["truth_m"][2] < 0.01)
     assert down_s - at_s < PROFILE.backend.sim.land_duration_s + 1.0
     assert summary.exit_code == EXIT_FAILSAFE and summary.landed
 
@@ -1024,16 +1019,16 @@ def test_that_the_source_ending_in_confirm_aloft_lands_and_stop_there_goes_back_
     stop_at = confirm[0] + 0.3
     gestures = scripted_twice(full_script, offset_s, [Hold(Command.STOP, stop_at, stop_at + 0.5)], second="ok")
     summary, records = fly(tmp_path / "stop", frames, gestures=gestures, end_s=stop_at + 3.0)
-    stopped = next(r for r in records if float(r["t_s"]) >= stop_at)  # type: ignore[arg-type]
-    assert [(t["event"], t["from"], t["to"]) for t in stopped["transitions"]] == [("cancel", "confirm_aloft", "hover")]  # type: ignore[attr-defined, index]
+    stopped = next(r for r in records if float(r["t_s"]) >= stop_at)
+    assert [(t["event"], t["from"], t["to"]) for t in stopped["transitions"]] == [("cancel", "confirm_aloft", "hover")]
     assert stopped["action"] == "velocity" and stopped["setpoint"] == HOVER_SETPOINT
     assert ("land", "landing") in transitions(records) and summary.landed and summary.exit_code == EXIT_OK
     ended_at = confirm[0] + 0.3
     gestures = scripted_twice(full_script, offset_s, [], second="ok")
     summary, records = fly(tmp_path / "ended", frames, gestures=gestures, end_s=ended_at)
     land_ticks = [r for r in records if r["action"] == "land"]
-    assert land_ticks and [t["from"] for t in land_ticks[0]["transitions"]] == ["confirm_aloft"]  # type: ignore[attr-defined, index]
-    assert float(land_ticks[0]["t_s"]) - ended_at < 0.11  # type: ignore[arg-type]
+    assert land_ticks and [t["from"] for t in land_ticks[0]["transitions"]] == ["confirm_aloft"]
+    assert float(land_ticks[0]["t_s"]) - ended_at < 0.11
     assert_every_tick_aloft_holds(records)
     assert summary.landed and summary.exit_code == EXIT_OK
 
@@ -1047,7 +1042,7 @@ def test_that_a_plan_aloft_longer_than_the_flight_time_left_is_not_flown(
     max_s = (confirm[1] + 1.0) - airborne_from_s + 5.0  # 5 s left at the second ok: the plan takes longer
     profile = PROFILE.model_copy(update={"safety": PROFILE.safety.model_copy(update={"max_flight_time_s": max_s})})
     summary, records = fly(tmp_path, frames, profile=profile)
-    refused = [t for r in records for t in r["transitions"] if t["event"] == "confirm_plan" and t["to"] == "hover"]  # type: ignore[attr-defined, index]
+    refused = [t for r in records for t in r["transitions"] if t["event"] == "confirm_plan" and t["to"] == "hover"]
     assert refused and "flight time" in refused[0]["cause"] and "land first" in refused[0]["cause"]
     assert transitions(records).count(("confirm_plan", "executing")) == 1  # the second plan never started
     assert_every_tick_aloft_holds(records)
@@ -1061,7 +1056,7 @@ class IgnoresFirstLand(Wrapping):
         self.sim = sim
         self.lands = 0
 
-    def __getattr__(self, name: str) -> object:
+    def __getattr__(self, name: str) -> Any:  # everything else is the inner backend's
         return getattr(self.sim, name)
 
     def land(self) -> None:
@@ -1076,16 +1071,20 @@ def test_that_a_land_the_drone_did_not_take_is_sent_again_until_it_lands(
     land_at = phase(full_script, "ok_confirm")[1] + 6.0
     gestures = scripted(full_script, [Hold(Command.LAND, land_at, land_at + 0.5)])
     summary, records = fly(tmp_path, full_script.frames, gestures=gestures, backend_wrapper=IgnoresFirstLand)
-    lands = [float(r["t_s"]) for r in records if r["action"] == "land"]  # type: ignore[arg-type]
+    lands = [float(r["t_s"]) for r in records if r["action"] == "land"]
     assert len(lands) == 2 and abs(lands[0] - land_at) < 0.06
     assert 3.0 < lands[1] - lands[0] < 3.2  # LAND_RETRY_S after the first, while the drone reports flying
     assert summary.landed and summary.exit_code == EXIT_OK
 
 
-class _SlowFuture(Future[object]):
+P = ParamSpec("P")
+T = TypeVar("T")
+
+
+class _SlowFuture(Future[T]):
     """A plan that is ready only once the loop has asked for it ``polls`` times (a planner taking that many ticks)."""
 
-    def __init__(self, job: Callable[[], object], polls: int) -> None:
+    def __init__(self, job: Callable[[], T], polls: int) -> None:
         super().__init__()
         self.job, self.polls_left, self.polled = job, polls, 0
 
@@ -1102,9 +1101,9 @@ class SlowPlanner(Executor):
 
     def __init__(self, polls: int) -> None:
         self.polls = polls
-        self.futures: list[_SlowFuture] = []
+        self.futures: list[_SlowFuture[Any]] = []
 
-    def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def, override]
+    def submit(self, fn: Callable[P, T], /, *args: P.args, **kwargs: P.kwargs) -> Future[T]:
         future = _SlowFuture(lambda: fn(*args, **kwargs), self.polls)
         self.futures.append(future)
         return future
@@ -1116,10 +1115,10 @@ def test_that_the_tick_never_waits_for_the_planner_and_picks_the_plan_up_when_it
     planner = SlowPlanner(polls=12)  # 0.6 s of ticks
     summary, records = fly(tmp_path, full_script.frames, planner=planner)
     assert summary.exit_code == EXIT_OK and summary.landed and "executing" in summary.states_visited
-    ok_s = next(float(r["t_s"]) for r in records if r["gesture"]["started"] and r["gesture"]["command"] == "ok")  # type: ignore[index]
-    finished = next(r for r in records for t in r["transitions"] if t["event"] == "finish_capture")  # type: ignore[attr-defined, index]
-    assert float(finished["t_s"]) - ok_s == pytest.approx(11 * PROFILE.control.rate_hz**-1, abs=1e-6)  # type: ignore[arg-type]
-    waiting = [r for r in records if ok_s <= float(r["t_s"]) < float(finished["t_s"])]  # type: ignore[arg-type]
+    ok_s = next(float(r["t_s"]) for r in records if r["gesture"]["started"] and r["gesture"]["command"] == "ok")
+    finished = next(r for r in records for t in r["transitions"] if t["event"] == "finish_capture")
+    assert float(finished["t_s"]) - ok_s == pytest.approx(11 * PROFILE.control.rate_hz**-1, abs=1e-6)
+    waiting = [r for r in records if ok_s <= float(r["t_s"]) < float(finished["t_s"])]
     assert len(waiting) == 11 and all(r["state"] == "detecting" and r["action"] == "none" for r in waiting)
     assert summary.overruns == 0 and planner.futures[0].polled == 12
 
@@ -1159,9 +1158,9 @@ def test_that_a_takeoff_ending_below_the_hover_point_is_climbed_on_and_never_lef
     assert profile.backend.sim.takeoff_height_m == 0.8  # where the simulated drone's own takeoff ends
     summary, records = fly(tmp_path, full_script.frames, profile=profile)
     assert summary.exit_code == EXIT_OK and summary.landed_by == "command" and not trips(records)
-    flying = [r for r in records if r["state"] == "executing" and (r["telemetry"] or {}).get("phase") == "flying"]  # type: ignore[union-attr]
+    flying = [r for r in records if r["state"] == "executing" and (r["telemetry"] or {}).get("phase") == "flying"]
     assert flying and all(r["action"] == "velocity" for r in flying)  # every tick of it commands the drone
     climb = [r for r in flying if r["reference_m"] is None]
-    assert climb and all(r["setpoint"]["up_mps"] == profile.control.jog_speed_mps for r in climb)  # type: ignore[index]
+    assert climb and all(r["setpoint"]["up_mps"] == profile.control.jog_speed_mps for r in climb)
     tracked = next(r for r in flying if r["reference_m"] is not None)
-    assert tracked["truth_m"][2] >= 1.4 - 0.05  # type: ignore[index]  # the plan starts at the hover point
+    assert tracked["truth_m"][2] >= 1.4 - 0.05  # the plan starts at the hover point

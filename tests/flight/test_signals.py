@@ -9,7 +9,6 @@ import time
 
 import pytest
 
-from controller.flight import watchdog as watchdog_module
 from controller.flight.signals import (
     EMERGENCY,
     LAND,
@@ -94,7 +93,7 @@ class _Drone:
 
 def test_that_the_watchdog_lands_a_stalled_airborne_loop_once_per_stall() -> None:
     drone = _Drone()
-    watchdog = LoopWatchdog(drone, timeout_s=0.3)  # type: ignore[arg-type]
+    watchdog = LoopWatchdog(drone, timeout_s=0.3)  # type: ignore[arg-type]  # a drone that only lands: all the watchdog calls
     watchdog.start()
     try:
         for _ in range(10):  # a loop ticking at 20 Hz: nothing happens
@@ -113,7 +112,7 @@ def test_that_the_watchdog_lands_a_stalled_airborne_loop_once_per_stall() -> Non
 
 def test_that_the_watchdog_leaves_a_drone_on_the_ground_alone() -> None:
     drone = _Drone()
-    watchdog = LoopWatchdog(drone, timeout_s=0.2)  # type: ignore[arg-type]
+    watchdog = LoopWatchdog(drone, timeout_s=0.2)  # type: ignore[arg-type]  # a drone that only lands: all the watchdog calls
     watchdog.start()
     try:
         watchdog.beat(airborne=False)
@@ -129,7 +128,7 @@ def test_that_the_stall_hook_blocks_once_and_only_airborne_in_its_state(monkeypa
     assert stall is not None
 
     blocks: list[float] = []  # the sleeps asked for, not timed: a busy machine's late wake-up is no second block
-    monkeypatch.setattr(watchdog_module.time, "sleep", blocks.append)
+    monkeypatch.setattr(time, "sleep", blocks.append)  # the watchdog's time module is this one
     stall.maybe_block("executing", flying=False)
     stall.maybe_block("hover", flying=True)
     assert blocks == []

@@ -233,7 +233,9 @@ def _stretched_photos(folder: Path) -> None:
                 assert ok
             capture.release()
         else:
-            image = cv2.imread(str(SHARED_DATA / path))
+            read = cv2.imread(str(SHARED_DATA / path))
+            assert read is not None, path
+            image = read
         stretched = cv2.resize(image, (image.shape[1], round(image.shape[0] * 4 / 3)), interpolation=cv2.INTER_LINEAR)
         cv2.imwrite(str(folder / f"{number}.png"), stretched)
 

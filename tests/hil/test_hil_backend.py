@@ -21,7 +21,7 @@ Fly = Callable[..., dict[str, Any]]
 
 
 @pytest.fixture
-def fly(hil_run: Any, free_port: Callable[[], int]) -> Fly:
+def fly(hil_run: Callable[..., tuple[int, dict[str, Any], str]], free_port: Callable[[], int]) -> Fly:
     """``fly(scenario, *args)``: one scenario flight in a fresh process; its JSON result."""
 
     def run(scenario: str, *extra: str) -> dict[str, Any]:

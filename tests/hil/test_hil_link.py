@@ -41,7 +41,7 @@ def wait_for_log(log_file: Path, predicate: Any, timeout_s: float) -> dict[str, 
         if log_file.exists():
             for line in log_file.read_text().splitlines():
                 try:
-                    record = json.loads(line)
+                    record: dict[str, Any] = json.loads(line)
                 except json.JSONDecodeError:
                     continue  # a line being written
                 if predicate(record):

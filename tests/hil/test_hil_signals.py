@@ -15,6 +15,7 @@ what is checked: after the terminal closed and after an emergency stop.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import pty
@@ -23,7 +24,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -213,7 +214,7 @@ def assert_landed_on_interrupt(outcome: Outcome, signals: list[str]) -> None:
     assert last["state"] == "idle" and last["telemetry"]["phase"] == "landed"
 
 
-def parallel(cases: list[Callable[[], Outcome]], at_once: int = SIM_RUNS_AT_ONCE) -> list[Outcome]:
+def parallel(cases: Sequence[Callable[[], Outcome]], at_once: int = SIM_RUNS_AT_ONCE) -> list[Outcome]:
     """Simulator runs share nothing: fly a few at once."""
     with ThreadPoolExecutor(max_workers=at_once) as pool:
         return list(pool.map(lambda case: case(), cases))
@@ -226,8 +227,8 @@ def test_that_every_signal_in_the_air_lands_the_simulator(recording: Path, tmp_p
     cases = [[n] for n in STOP] + [["TERM", "TERM"], ["HUP", "HUP"], ["INT", "INT"], ["QUIT", "TERM", "HUP"]]
     outcomes = parallel(
         [
-            lambda sigs=sigs, i=i: run_and_signal(  # type: ignore[misc]
-                recording, "sim", tmp_path / f"air{i}", lambda rows, *_: airborne(rows), sigs
+            functools.partial(
+                run_and_signal, recording, "sim", tmp_path / f"air{i}", lambda rows, *_: airborne(rows), sigs
             )
             for i, sigs in enumerate(cases)
         ]
@@ -240,13 +241,12 @@ def test_that_every_signal_in_the_air_lands_the_simulator(recording: Path, tmp_p
 
 def test_that_every_signal_on_the_ground_and_during_startup_just_exits(recording: Path, tmp_path: Path) -> None:
     ground = [
-        (lambda sigs=[n], i=i: run_and_signal(  # type: ignore[misc]
-            recording, "sim", tmp_path / f"ground{i}", lambda rows, *_: on_ground_in_loop(rows), sigs))
+        functools.partial(
+            run_and_signal, recording, "sim", tmp_path / f"ground{i}", lambda rows, *_: on_ground_in_loop(rows), [n])
         for i, n in enumerate(STOP)
     ]  # fmt: skip
     startup = [
-        (lambda sigs=[n], i=i: run_and_signal(  # type: ignore[misc]
-            recording, "sim", tmp_path / f"start{i}", starting, sigs))
+        functools.partial(run_and_signal, recording, "sim", tmp_path / f"start{i}", starting, [n])
         for i, n in enumerate(STOP)
     ]  # fmt: skip
     outcomes = parallel(ground + startup, CPU_BOUND_RUNS_AT_ONCE)

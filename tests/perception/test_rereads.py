@@ -39,6 +39,7 @@ def test_that_a_hand_read_in_the_wide_view_maps_back_to_where_it_is() -> None:
         seen, _ = _as_seen_in_wide(hand)
         back = mapped_back(seen, wide_transform(hand, WIDTH_PX, HEIGHT_PX), WIDTH_PX, HEIGHT_PX)
         np.testing.assert_allclose(back.image, hand.image, atol=1e-9)
+        assert back.world_m is not None and hand.world_m is not None
         np.testing.assert_allclose(back.world_m, hand.world_m, atol=1e-9)
 
 

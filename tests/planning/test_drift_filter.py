@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pytest
@@ -14,7 +14,7 @@ from controller.clock import FakeClock
 from controller.flight.daemon import run_daemon
 from controller.flight.fly import NoHandFeed
 from controller.messages import FlightPhase, Telemetry
-from controller.planning.drift_filter import DriftEstimate, DriftFilter
+from controller.planning.drift_filter import DriftEstimate, DriftFilter, Reading
 from controller.planning.estimator import PositionEstimator
 from controller.planning.identifier import PlantIdentifier, PlantModel
 from controller.planning.planner import make_plan
@@ -70,8 +70,7 @@ def _rounded_flight(drift_mps: float, seed: int) -> tuple[float, float]:
         drift.update((modelled, 0.0), (reported, 0.0), (0.01, math.inf))
         errors.append(drift.offset_m(t_s)[0] - drift_mps * t_s)
         offsets.append(drift_mps * t_s)
-    rms = lambda values: math.sqrt(float(np.mean(np.square(values))))  # noqa: E731
-    return rms(errors), rms(offsets)
+    return math.sqrt(float(np.mean(np.square(errors)))), math.sqrt(float(np.mean(np.square(offsets))))
 
 
 def test_that_a_drift_hidden_in_the_rounding_is_learnt_and_corrects_the_past() -> None:
@@ -153,7 +152,8 @@ def test_that_the_filter_reads_on_the_identifier_s_worker_not_on_the_tick() -> N
     worker.run_all()
     assert estimator.drift.drift_mps[0] > 0.002
     learnt = estimator.drift.published
-    estimator.drift.read_guarded([(5.0, (float("nan"),), (0.1, 0.0), (0.01, 0.01))])  # a malformed reading
+    malformed = [(5.0, (float("nan"),), (0.1, 0.0), (0.01, 0.01))]  # one axis, no rounding rule
+    estimator.drift.read_guarded(malformed)  # type: ignore[arg-type]  # malformed on purpose: what the guard is for
     assert estimator.drift.fault and estimator.drift.published == learnt
 
 
@@ -232,11 +232,14 @@ def test_that_with_the_plant_known_every_report_is_read_against_the_drone_s_true
         return fields
 
     monkeypatch.setattr(TelloPhysics, "state_fields", sampled)
-    reads: list[tuple[float, tuple[float, float]]] = []
+    reads: list[tuple[float, Sequence[float]]] = []
     read = DriftEstimate.read
-    monkeypatch.setattr(
-        DriftEstimate, "read", lambda self, batch: (reads.extend((r[0], r[1]) for r in batch), read(self, batch))
-    )
+
+    def noted(self: DriftEstimate, batch: Sequence[Reading]) -> None:
+        reads.extend((r[0], r[1]) for r in batch)
+        read(self, batch)
+
+    monkeypatch.setattr(DriftEstimate, "read", noted)
     clock = FakeClock()
     summary = run_daemon(
         Profile(), NoHandFeed(), SimBackend(sim, clock, seed=2), clock, saved_plan=make_plan(shape("zigzag"), Profile())

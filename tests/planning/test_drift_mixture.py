@@ -17,7 +17,7 @@ from controller.errors import ProfileError
 from controller.flight.daemon import run_daemon
 from controller.flight.fly import NoHandFeed
 from controller.messages import FlightPlan
-from controller.planning.drift_filter import DriftFilter
+from controller.planning.drift_filter import DriftFilter, Reading
 from controller.planning.drift_mixture import DriftMixture, flight_drift, size_prior
 from controller.planning.estimator import flight_estimator
 from controller.planning.planner import make_plan
@@ -38,12 +38,12 @@ def _plan() -> FlightPlan:
     return make_plan(shape("spiral"), Profile())
 
 
-def _reports(drift_std_mps: float, seed: int, seconds: float = 60.0) -> list[tuple]:
+def _reports(drift_std_mps: float, seed: int, seconds: float = 60.0) -> list[Reading]:
     """A drone sweeping through the cells on both axes over a Gauss-Markov drift of ``drift_std_mps`` (10 s),
     reported in whole dm/s at 10 Hz with 0.01 m/s noise: the readings a filter is handed."""
     rng = np.random.default_rng(seed)
     keep, drift = math.exp(-0.1 / TIME_CONSTANT_S), np.zeros(2)
-    readings = []
+    readings: list[Reading] = []
     for k in range(1, round(10 * seconds) + 1):
         t_s = 0.1 * k
         drift = keep * drift + drift_std_mps * math.sqrt(1.0 - keep * keep) * rng.normal(size=2)
@@ -167,6 +167,8 @@ def test_that_the_flight_log_and_the_summary_say_what_size_of_drift_the_estimate
         lines = [json.loads(line) for line in Path(summary.flight_log).read_text().splitlines()]
         flown = [line["identified"]["drift_std_mps"] for line in lines if line.get("identified")]
         assert flown and flown[-1] == summary.identified["drift_std_mps"]
-        believed[bias_mps] = summary.identified["drift_std_mps"]
+        believed_mps = summary.identified["drift_std_mps"]
+        assert isinstance(believed_mps, float)
+        believed[bias_mps] = believed_mps
     prior_mps = flight_drift(0.0, PRIOR_MEAN_MPS, TIME_CONSTANT_S, SIZES_MPS, FACTORS).believed_std_mps
     assert believed[0.006] > 2.0 * prior_mps and believed[0.0] < 1.5 * prior_mps

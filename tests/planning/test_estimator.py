@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+from typing import Any
 
 import numpy as np
 import pytest
 
 from controller.messages import FlightPhase, Telemetry, as_vector3
+from controller.planning.drift_filter import DriftEstimate
 from controller.planning.estimator import PositionEstimator
 from controller.planning.identifier import DELAY_RANGE_S, GAIN_RATE_PER_S, REFINE_RATE, PlantIdentifier, PlantModel
 
@@ -218,9 +220,12 @@ def test_that_once_identified_a_leap_of_the_fit_moves_the_flown_gain_only_at_the
     converged_per_s = max(abs(b[2] - a[2]) / (b[0] - a[0]) for a, b in itertools.pairwise(first))
     assert converged_per_s > 2 * REFINE_RATE * GAIN_RATE_PER_S  # the first convergence was quick
     real_fit = PlantIdentifier._best_fit
-    monkeypatch.setattr(
-        PlantIdentifier, "_best_fit", lambda self: dataclasses.replace(real_fit(self), velocity_gain=1.6)
-    )
+
+    def leaping_fit(self: PlantIdentifier) -> PlantModel | None:
+        fit = real_fit(self)
+        return None if fit is None else dataclasses.replace(fit, velocity_gain=1.6)
+
+    monkeypatch.setattr(PlantIdentifier, "_best_fit", leaping_fit)
     before = identifier.model.velocity_gain
     leapt = _fly_identifier(identifier, 0.6, end_s=3.0, start_s=first[-1][0])
     assert leapt[-1][1] == 1.6  # the fit says 1.6 ...
@@ -243,11 +248,12 @@ def test_that_a_deadband_found_once_settled_moves_the_flown_gain_at_the_first_ra
     first = _fly_identifier(identifier, 0.55, end_s=8.0)
     assert identifier.settled
     real_fit = PlantIdentifier._best_fit
-    monkeypatch.setattr(
-        PlantIdentifier,
-        "_best_fit",
-        lambda self: dataclasses.replace(real_fit(self), velocity_gain=0.95, deadband_mps=0.04),
-    )
+
+    def deadband_fit(self: PlantIdentifier) -> PlantModel | None:
+        fit = real_fit(self)
+        return None if fit is None else dataclasses.replace(fit, velocity_gain=0.95, deadband_mps=0.04)
+
+    monkeypatch.setattr(PlantIdentifier, "_best_fit", deadband_fit)
     before = identifier.model.velocity_gain
     found = _fly_identifier(identifier, 0.55, end_s=0.5, start_s=first[-1][0])
     assert found[-1][1] == 0.95
@@ -301,7 +307,7 @@ def test_that_a_deadband_found_or_lost_restarts_the_drift_and_a_refined_model_ke
     estimator = PositionEstimator(np.zeros(3), 0.0, identifier)
     steps = iter(range(1, 100))
 
-    def flown_with(**changes: float) -> object:
+    def flown_with(**changes: Any) -> DriftEstimate:  # PlantModel fields
         identifier.model = dataclasses.replace(identifier.model, **changes)
         estimator.propagate(0.05 * next(steps), (0.1, 0.0, 0.0))
         return estimator.drift

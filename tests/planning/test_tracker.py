@@ -7,6 +7,7 @@ against the simulator's truth, never the tracker's estimate.
 from __future__ import annotations
 
 from functools import cache
+from typing import Any
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ from controller.planning.identifier import PlantModel
 from controller.planning.planner import make_plan
 from controller.planning.seed_paths import SEED_THESIS_FILES, load_seed_trajectory
 from controller.planning.tracker import ClosedLoopTracker, make_tracker
-from controller.profile import ControlProfile, Profile, SimProfile
+from controller.profile import ControlProfile, Profile, SimProfile, SpeedReportRounding
 
 
 def fly(
@@ -39,7 +40,7 @@ def fly(
     return summary.flown, summary.score
 
 
-def fly_identified(plan: FlightPlan, sim: SimProfile) -> tuple[FlightScore, dict[str, float]]:
+def fly_identified(plan: FlightPlan, sim: SimProfile) -> tuple[FlightScore, dict[str, Any]]:
     """A closed-loop flight's score and the plant it identified (``run --json-summary``'s ``identified``)."""
     profile = Profile()
     clock = FakeClock()
@@ -216,7 +217,9 @@ def test_that_the_geofence_lookahead_never_trips_on_a_planned_flight(name: str) 
 
 
 @pytest.mark.parametrize("rounding", ["nearest", "toward_zero"])
-def test_that_a_drone_weak_from_takeoff_is_landed_with_its_identified_gain_and_the_key(rounding: str) -> None:
+def test_that_a_drone_weak_from_takeoff_is_landed_with_its_identified_gain_and_the_key(
+    rounding: SpeedReportRounding,
+) -> None:
     """Gain 0.3 (a heavy payload, a failing motor): before, the identifier's bounds took it and the plan was flown
     to its end; now the drone model it identifies stays under ``safety.min_velocity_gain`` for the hold and the
     flight lands (exit 3) early in the plan (3.4 s in, the hop 2.6 s), the identified gain and the key in the

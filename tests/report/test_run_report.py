@@ -167,7 +167,8 @@ def test_that_a_log_cut_off_mid_line_is_reported_with_every_whole_tick_and_a_war
     kept = 200
     torn = tmp_path / "flight.jsonl"
     torn.write_text("".join(lines[:kept]) + lines[kept][: len(lines[kept]) // 2])  # killed while writing tick 201
-    records = read_flight_log(torn, warn=(warnings := []).append)
+    warnings: list[str] = []
+    records = read_flight_log(torn, warn=warnings.append)
     assert records == [json.loads(line) for line in lines[:kept]]
     assert warnings and f"{torn}: line {kept + 1}: a torn last line" in warnings[0]
     assert main(["report", str(tmp_path), "--out", str(tmp_path / "r.html")]) == 0
@@ -236,7 +237,7 @@ def test_that_peak_speed_is_the_commanded_flight_and_the_drones_own_landing_is_t
     records = read_flight_log(log)
 
     def fastest(phase: str) -> float:
-        return max(abs(r["telemetry"]["velocity_mps"][2]) for r in records
+        return max(abs(float(r["telemetry"]["velocity_mps"][2])) for r in records
                    if r.get("telemetry") and r["telemetry"]["phase"] == phase)  # fmt: skip
 
     flying_mps, landing_mps = fastest("flying"), fastest("landing")

@@ -62,7 +62,7 @@ def test_that_the_backend_takes_off_flies_in_the_drone_frame_and_lands(
     backend, node = simulated
     assert backend.phase is FlightPhase.LANDED
     backend.takeoff()
-    assert backend.phase is FlightPhase.TAKING_OFF  # at once, before the status says so
+    assert backend.phase is FlightPhase.TAKING_OFF  # type: ignore[comparison-overlap]  # at once, before the status says so (moved by takeoff(); mypy keeps the narrowing)
     assert wait_for(lambda: backend.phase is FlightPhase.FLYING)
     assert backend.takeoff_refusal() is None
     start = backend.truth_position_m

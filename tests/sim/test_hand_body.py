@@ -95,8 +95,8 @@ def test_that_synth_takes_a_varied_hand_and_a_hand_file(tmp_path: Path, capsys: 
         out = tmp_path / f"{name}.jsonl"
         args = ["synth", "--shape", "line", "--seed", "2", "--out", str(out), "--truth", str(tmp_path / f"{name}.csv")]
         assert main([*args, *extra]) == 0
-        frames = [f for f in load_recording(out)[1] if f.hand is not None]
-        return np.array([f.hand.world_m for f in frames[:3]])  # type: ignore[union-attr]
+        hands = [f.hand for f in load_recording(out)[1] if f.hand is not None]
+        return np.array([hand.world_m for hand in hands[:3]])
 
     model = synth("model")
     varied = synth("varied", "--hand-variation", "0.15")

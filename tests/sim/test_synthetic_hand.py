@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -154,10 +155,10 @@ def test_that_synth_to_files_is_byte_for_byte_repeatable(tmp_path: Path) -> None
     "kwargs",
     [{"dropout": 1.0}, {"outliers": -0.1}, {"hand_scale": 0.0}, {"noise_px": -1.0}],
 )
-def test_that_bad_settings_are_refused_with_a_usage_error(kwargs: dict[str, float]) -> None:
+def test_that_bad_settings_are_refused_with_a_usage_error(kwargs: dict[str, Any]) -> None:  # one setting each
     t_s, points = _circle()
     with pytest.raises(UsageError):
-        synthesize(t_s, points, camera=CAMERA, **kwargs)  # type: ignore[arg-type]
+        synthesize(t_s, points, camera=CAMERA, **kwargs)
 
 
 def test_that_a_path_behind_the_camera_is_refused() -> None:

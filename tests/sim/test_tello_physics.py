@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from controller.messages import FlightPhase
-from controller.profile import SimProfile
+from controller.profile import SimProfile, SpeedReportRounding
 from controller.sim.tello_physics import TelloPhysics, format_state
 
 TELLO_FIELDS = [
@@ -117,7 +117,9 @@ def test_that_the_state_has_exactly_the_tello_fields_in_device_units() -> None:
     ("rounding", "reported"),
     [("nearest", (4, -2, -3)), ("toward_zero", (3, -1, -2))],  # (vgx, vgy, vgz): 0.37 forward, 0.17 left, 0.27 up
 )
-def test_that_the_speeds_reach_whole_dm_s_by_the_profiles_rounding(rounding: str, reported: tuple[int, ...]) -> None:
+def test_that_the_speeds_reach_whole_dm_s_by_the_profiles_rounding(
+    rounding: SpeedReportRounding, reported: tuple[int, ...]
+) -> None:
     sim = SimProfile(drift_mps=0.0, velocity_noise_mps=0.0, velocity_gain=1.0, speed_report_rounding=rounding)
     drone = flying(sim)
     t0 = drone.t_s
@@ -144,7 +146,7 @@ def test_that_the_drone_lands_itself_after_15_s_without_any_command() -> None:
     drone.advance(last_s + 14.9)
     assert drone.phase is FlightPhase.FLYING
     drone.advance(last_s + 15.05)
-    assert drone.phase is FlightPhase.LANDING
+    assert drone.phase is FlightPhase.LANDING  # type: ignore[comparison-overlap]  # moved by the call before; mypy keeps the narrowing
     assert any("auto-land" in what for _, what in drone.events)
 
 
@@ -203,7 +205,7 @@ def test_that_takeoff_and_landing_take_their_configured_times() -> None:
     drone.advance(1.0)
     assert drone.phase is FlightPhase.TAKING_OFF and 0.0 < drone.height_m < 0.7
     drone.advance(2.01)
-    assert drone.phase is FlightPhase.FLYING and drone.height_m == pytest.approx(0.7)
+    assert drone.phase is FlightPhase.FLYING and drone.height_m == pytest.approx(0.7)  # type: ignore[comparison-overlap]  # moved by the call before; mypy keeps the narrowing
     drone.land(3.0)
     drone.advance(4.4)
     assert drone.phase is FlightPhase.LANDING

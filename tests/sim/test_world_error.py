@@ -5,18 +5,18 @@ from __future__ import annotations
 import numpy as np
 
 from controller.perception.camera import CameraModel
-from controller.sim.synthetic_hand import shape_path, synthesize
+from controller.sim.synthetic_hand import SynthResult, shape_path, synthesize
 from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR, WorldError
 
 CAMERA = CameraModel.from_fov(640, 480, 60.0)
 
 
-def _synth(world_error: WorldError | None, seed: int = 2):  # type: ignore[no-untyped-def]
+def _synth(world_error: WorldError | None, seed: int = 2) -> SynthResult:
     t_s, path_m = shape_path("star", duration_s=6.0, depth_m=0.6, size_m=0.25)
     return synthesize(t_s, path_m, camera=CAMERA, noise_px=1.5, dropout=0.05, seed=seed, world_error=world_error)
 
 
-def _palm_lengths(result) -> np.ndarray:  # type: ignore[no-untyped-def]
+def _palm_lengths(result: SynthResult) -> np.ndarray:
     worlds = [np.asarray(f.hands[0].world_m) for f in result.frames if f.hands]
     return np.array([np.linalg.norm(w[9] - w[0]) for w in worlds])
 
@@ -43,5 +43,6 @@ def test_that_the_world_error_changes_nothing_but_the_world_landmarks() -> None:
         assert len(a.hands) == len(b.hands)
         for ha, hb in zip(a.hands, b.hands, strict=True):
             assert np.array_equal(ha.image, hb.image)
+            assert ha.world_m is not None and hb.world_m is not None
             assert not np.allclose(ha.world_m, hb.world_m)
     assert np.array_equal(plain.truth_m, erring.truth_m)

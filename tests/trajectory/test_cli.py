@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -23,7 +24,7 @@ def _synth(tmp_path: Path, *extra: str, shape: str = "figure8") -> tuple[Path, P
     return recording, truth
 
 
-def _summary(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict[str, object]:
+def _summary(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict[str, Any]:  # a command's JSON
     capsys.readouterr()
     assert main(argv) == 0
     return dict(json.loads(capsys.readouterr().out))
@@ -110,7 +111,7 @@ def test_that_calibrate_hand_fits_the_hand_a_drawn_path_is_finally_fitted_agains
             "--hand-variation", "0.15", "--world-error", "mediapipe", "--noise-px", "1.0", "--seed", "5"]  # fmt: skip
     assert main(argv) == 0
     result = _summary(capsys, ["calibrate-hand", str(recording), "--distance-m", "0.5", "--json"])
-    estimated_m = 0.5 / float(result["hand_size_scale"])  # type: ignore[arg-type]
+    estimated_m = 0.5 / float(result["hand_size_scale"])
     out = tmp_path / "TRAJ.json"
     _summary(capsys, ["trajectory", str(recording), "--out", str(out), "--json"])
     raw = json.loads(out.read_text())["raw"]

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from controller.perception.camera import CameraModel
-from controller.sim.synthetic_hand import shape_path, synthesize
+from controller.sim.synthetic_hand import SynthResult, shape_path, synthesize
 from controller.trajectory.handpose import estimate_hand_pose
 from controller.trajectory.seed_method import SeedPoseEstimator, _squash
 
 CAMERA = CameraModel.from_fov(640, 480, 60.0)
 
 
-def _frames(hand_scale: float = 1.0, handedness: str = "Right", noise_px: float = 0.0):  # type: ignore[no-untyped-def]
+def _frames(hand_scale: float = 1.0, handedness: str = "Right", noise_px: float = 0.0) -> SynthResult:
     t_s, points = shape_path("spiral", duration_s=2.0, depth_m=0.6, size_m=0.2)
     return synthesize(
         t_s, points, camera=CAMERA, hand_scale=hand_scale, handedness=handedness, noise_px=noise_px, seed=1
@@ -73,7 +73,8 @@ def test_that_the_seed_method_measures_depth_from_the_first_hand() -> None:
     depths = [estimator.estimate(f.hand, f.t_s).position_m[2] for f in result.frames if f.hand is not None]
     assert depths[0] == pytest.approx(0.0, abs=1e-3)  # the first hand is its own reference (up to its tilt)
     assert depths[-1] > depths[0] + 0.01  # farther away reads as positive depth
-    assert estimator.estimate(result.frames[0].hand, 0.0).method == "seed"  # type: ignore[arg-type]
+    first_hand = result.frames[0].hand
+    assert first_hand is not None and estimator.estimate(first_hand, 0.0).method == "seed"
 
 
 def test_that_the_seed_squash_cuts_the_excess_beyond_90_degrees_to_a_tenth() -> None:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from controller.messages import Trajectory, frozen_array
-from controller.profile import TrajectoryProfile
+from controller.profile import Smoothing, TrajectoryProfile
 from controller.trajectory.smoothing import (
     _rts_axis,
     from_ray_coordinates,
@@ -30,21 +30,21 @@ def _star(count: int = 240) -> tuple[np.ndarray, np.ndarray]:
 
 
 @pytest.mark.parametrize("smoothing", ["ridge", "spline", "rts"])
-def test_that_smoothing_keeps_every_sample_time(smoothing: str) -> None:
+def test_that_smoothing_keeps_every_sample_time(smoothing: Smoothing) -> None:
     t_s, points = _star()
     raw = Trajectory(
         frozen_array(t_s), frozen_array(points), normal=frozen_array(np.tile([0.0, 0.0, -1.0], (len(t_s), 1)))
     )
-    smoothed = smooth(raw, TrajectoryProfile(smoothing=smoothing))  # type: ignore[arg-type]
+    smoothed = smooth(raw, TrajectoryProfile(smoothing=smoothing))
     assert np.array_equal(smoothed.t_s, raw.t_s)
     assert smoothed.position_m.shape == raw.position_m.shape
     assert smoothed.normal is not None and np.allclose(np.linalg.norm(smoothed.normal, axis=1), 1.0)
 
 
 @pytest.mark.parametrize("smoothing", ["spline", "rts"])
-def test_that_a_clean_sharp_star_is_followed_closely(smoothing: str) -> None:
+def test_that_a_clean_sharp_star_is_followed_closely(smoothing: Smoothing) -> None:
     t_s, points = _star()
-    fitted = smooth_positions(t_s, points, TrajectoryProfile(smoothing=smoothing))  # type: ignore[arg-type]
+    fitted = smooth_positions(t_s, points, TrajectoryProfile(smoothing=smoothing))
     assert np.abs(fitted - points).max() < 1e-3
 
 
@@ -55,10 +55,10 @@ def test_that_the_seeds_global_ridge_cannot_hold_a_star() -> None:
 
 
 @pytest.mark.parametrize("smoothing", ["spline", "rts"])
-def test_that_noise_is_reduced(smoothing: str) -> None:
+def test_that_noise_is_reduced(smoothing: Smoothing) -> None:
     t_s, points = _star(300)
     noisy = points + np.random.default_rng(1).normal(0.0, [0.001, 0.001, 0.006], points.shape)
-    fitted = smooth_positions(t_s, noisy, TrajectoryProfile(smoothing=smoothing))  # type: ignore[arg-type]
+    fitted = smooth_positions(t_s, noisy, TrajectoryProfile(smoothing=smoothing))
     raw_error = np.sqrt(np.mean(np.sum((noisy - points) ** 2, axis=1)))
     fitted_error = np.sqrt(np.mean(np.sum((fitted - points) ** 2, axis=1)))
     assert fitted_error < 0.6 * raw_error

@@ -16,6 +16,7 @@ import time
 import urllib.error
 import urllib.request
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -59,7 +60,7 @@ class Run:
             time.sleep(0.05)
         raise AssertionError("no view line on stderr:\n" + "".join(self.lines))
 
-    def finish(self, timeout_s: float = 60.0) -> tuple[int, dict[str, object]]:
+    def finish(self, timeout_s: float = 60.0) -> tuple[int, dict[str, Any]]:
         out, _ = self.process.communicate(timeout=timeout_s)
         self._reader.join(timeout=5)
         return self.process.returncode, json.loads(out.strip().splitlines()[-1])

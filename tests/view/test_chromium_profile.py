@@ -25,7 +25,7 @@ def test_that_a_profile_still_being_written_is_removed_after_a_retry(
             raise failures.pop()
         really_clean()
 
-    profile.cleanup = cleanup_while_helpers_write  # type: ignore[method-assign]
+    profile.cleanup = cleanup_while_helpers_write  # type: ignore[method-assign]  # this profile's own, failing twice
     browser = Chromium.__new__(Chromium)  # the profile's removal alone: no browser is started
     browser._profile = profile
     browser._remove_profile()

@@ -94,7 +94,7 @@ def _with_sim(profile: Profile, **sim: float | str) -> Profile:
     return profile.model_copy(update={"backend": backend})
 
 
-def _with_control(profile: Profile, **control: float) -> Profile:
+def _with_control(profile: Profile, **control: float | tuple[float, ...]) -> Profile:
     """The profile with ``control`` overridden, as HANDPILOT_CONTROL__* would."""
     return profile.model_copy(update={"control": profile.control.model_copy(update=control)})
 
