@@ -512,7 +512,7 @@ def judged_finger(
     image_px: FloatArray, world_m: FloatArray, chain: tuple[int, int, int, int], extension: float
 ) -> float:
     """The image's extension of one of index..pinky, raised to the 3-D reading's where the image sees the finger end on,
-    lowered towards it where the 3-D finger is curled and packed (``_lowered_finger``).
+    lowered towards it where the 3-D finger reaches no further than a relaxed one (``_lowered_finger``).
 
     Foreshortened (``FORESHORTENED_MID``: pointing along the line of sight), a straight finger and a
     folded one draw alike, and the image reads a raised finger part bent towards the camera as folded;
@@ -542,22 +542,24 @@ def judged_finger(
 def _lowered_finger(
     image_px: FloatArray, world: FloatArray, chain: tuple[int, int, int, int], extension: float
 ) -> float:
-    """The image's extension lowered towards the 3-D reading's where the 3-D finger is curled and packed against the palm.
+    """The image's extension lowered towards the 3-D reading's where the 3-D finger reaches no further than a relaxed one.
 
-    A curled finger whose fold runs along the line of sight draws half straight in the image (a V's ring and little
-    finger with the hand's top towards the camera); its 3-D tip folds back to its knuckle (``PACKED_REACH_MID``),
-    which no extended or relaxed finger's does, where the 3-D finger lies where the image draws it.
+    A bent finger whose fold runs along the line of sight draws half straight, or straight, in the image (a V's
+    ring and little finger with the hand's top towards the camera, a pointing hand's middle finger); its 3-D tip
+    stays short of a relaxed finger's reach beyond its knuckle (``RAISED_REACH_MID``, 0.4 palm sizes), which no
+    extended finger's is (~1.35), where the 3-D finger lies where the image draws it. The fist and every finger a
+    pose wants curled still have to be packed (``Packing``): a relaxed finger lowered is no curled one for them.
     """
     size = palm_size(world)
     if size < _EPS:
         return extension
-    packed = sigmoid((PACKED_REACH_MID - _fingertip_reach(world, chain, size)) / PACKED_REACH_WIDTH)
-    if packed < 0.01:  # not packed: left as read, without the 3-D finger's reading (most fingers: the tick's budget)
+    short = sigmoid((RAISED_REACH_MID - _fingertip_reach(world, chain, size)) / RAISED_REACH_WIDTH)
+    if short < 0.01:  # reaching out: left as read, without the 3-D finger's reading (most fingers: the tick's budget)
         return extension
     extension_3d = finger_extension(world, chain, projected=False)
     if extension_3d >= extension:
         return extension
-    weight = packed * world_agreement(image_px, world, chain)
+    weight = short * world_agreement(image_px, world, chain)
     return extension - weight * (extension - extension_3d)
 
 

@@ -311,8 +311,9 @@ def judged_fingers(image_px: FloatArray, reading: FingerReading, world_m: FloatA
     image's thumb to its own (MediaPipe's 3-D draws some tucked thumbs extended, but hardly ever out of the palm:
     once in the robustness bench's ~3600 readings, a blurred four; docs/gesture-eval.md).
     Index..pinky: a finger the image sees end on (a raised ring finger part bent towards the camera between
-    curled neighbours reads folded) is raised to its 3-D reading, and a finger curled and packed in 3-D (a V's
-    ring finger whose fold runs along the line of sight, drawn half straight) is lowered to it (``geometry.judged_finger``).
+    curled neighbours reads folded) is raised to its 3-D reading, and a finger whose 3-D tip reaches no further than
+    a relaxed finger's (a V's ring finger whose fold runs along the line of sight, drawn half straight) is lowered
+    to it (``geometry.judged_finger``).
     """
     if world_m is None:
         return reading

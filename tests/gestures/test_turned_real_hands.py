@@ -148,7 +148,7 @@ def test_that_the_thumbs_3d_reading_is_the_same_from_any_side(sample_thumbs: lis
 
 @pytest.fixture(scope="module")
 def webcam_worlds() -> dict[int, list[FloatArray]]:
-    """MediaPipe's world landmarks of the first 12 webcam-fingers photos of the 2- and 5-hands (V signs, open palms)."""
+    """MediaPipe's world landmarks of the first 12 webcam-fingers photos of the 1-, 2- and 5-hands (pointing, V, palms)."""
     folder = _shared("webcam-fingers")
     with (folder / "labels.csv").open(newline="") as handle:
         rows = list(csv.DictReader(handle))
@@ -156,7 +156,7 @@ def webcam_worlds() -> dict[int, list[FloatArray]]:
         n: _world_landmarks(
             [folder / row["filename"] for row in rows if row["class"].startswith(str(n))][:12], Profile()
         )
-        for n in (2, 5)
+        for n in (1, 2, 5)
     }
 
 
@@ -182,11 +182,23 @@ def test_that_a_real_v_signs_curled_fingers_stay_curled_with_its_top_towards_the
     webcam_worlds: dict[int, list[FloatArray]],
 ) -> None:
     # Pitched -30 degrees, the curled ring and little fingers fold along the line of sight and the image draws
-    # them half straight: 60 of 96 views named V (34 none). In 3-D their tips fold back to their knuckles (76 now).
+    # them half straight: 60 of 96 views named V (34 none). In 3-D their tips fall short of a relaxed finger's (76 now).
     yaws = (-60.0, -30.0, 30.0, 60.0)
     assert _poses(webcam_worlds[2], -30.0, 0.0, yaws)["v_sign"] >= 72
     # No raised finger is taken for a curled one: the open palms keep all four, from the same views.
     assert _poses(webcam_worlds[5], -30.0, 0.0, yaws)["open_palm"] == 96
+
+
+def test_that_a_real_pointing_hands_bent_middle_finger_drawn_straight_is_no_v_sign(
+    webcam_worlds: dict[int, list[FloatArray]],
+) -> None:
+    # Pitched 30 degrees either way, the image draws some pointing hands' bent middle finger straight: 6 of 192
+    # views named V (4 with only curled and packed fingers lowered). In 3-D its tip reaches no further than a
+    # relaxed finger's.
+    yaws = (-60.0, -30.0, 30.0, 60.0)
+    named = _poses(webcam_worlds[1], -30.0, 0.0, yaws) + _poses(webcam_worlds[1], 30.0, 0.0, yaws)
+    assert named["v_sign"] == 0, named
+    assert sum(n for pose, n in named.items() if pose.startswith("point_")) >= 184, named
 
 
 def test_that_a_curled_3d_finger_the_image_does_not_show_is_not_used(
