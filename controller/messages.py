@@ -31,7 +31,7 @@ def as_vector3(values: FloatArray | Sequence[float]) -> Vector3:
     """A three-vector as plain floats (a tuple of them passes as it is): for per-tick code, where numpy's
     cost per call on three numbers would be most of the work."""
     if isinstance(values, tuple):
-        return values  # type: ignore[return-value]  # (not cast(): a call, on a path taken every tick)
+        return values
     if isinstance(values, np.ndarray):
         x, y, z = values.tolist()  # float64 elements come out as floats
         return x, y, z

@@ -531,7 +531,7 @@ class _Yaml12Loader(yaml.SafeLoader):
         self._composing: set[str] = set()
 
     def compose_node(self, parent: yaml.Node | None, index: int) -> yaml.Node | None:
-        event = self.peek_event()  # type: ignore[no-untyped-call]
+        event = self.peek_event()  # type: ignore[no-untyped-call]  # the stubs leave Parser.peek_event untyped
         if isinstance(event, yaml.AliasEvent):
             self._aliases += 1
             if self._aliases > MAX_ALIASES:
@@ -539,21 +539,21 @@ class _Yaml12Loader(yaml.SafeLoader):
                     None,
                     None,
                     f"more than {MAX_ALIASES} aliases (*name): write the values out",
-                    event.start_mark,  # type: ignore[arg-type]
+                    event.start_mark,  # type: ignore[arg-type]  # the stubs' Mark union (C and Python parser) vs the error's
                 )
             if event.anchor in self._composing:
                 raise yaml.composer.ComposerError(
                     None,
                     None,
                     f"alias *{event.anchor} is inside the node it names (a loop)",
-                    event.start_mark,  # type: ignore[arg-type]
+                    event.start_mark,  # type: ignore[arg-type]  # the stubs' Mark union (C and Python parser) vs the error's
                 )
-            return super().compose_node(parent, index)  # type: ignore[no-any-return]
+            return super().compose_node(parent, index)
         anchor = getattr(event, "anchor", None)
         if anchor is not None:
             self._composing.add(anchor)
         try:
-            return super().compose_node(parent, index)  # type: ignore[no-any-return]
+            return super().compose_node(parent, index)
         finally:
             if anchor is not None:
                 self._composing.discard(anchor)
@@ -572,7 +572,7 @@ class _Yaml12Loader(yaml.SafeLoader):
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: set[Any] = set()
         for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)  # type: ignore[no-untyped-call]
+            key = self.construct_object(key_node, deep=deep)
             if not isinstance(key, (str, int, float, bool)):
                 continue  # unhashable keys are refused by the profile's validation
             if key in seen:
@@ -621,7 +621,7 @@ _Yaml12Loader.add_implicit_resolver(
 
 
 def _construct_int12(loader: yaml.SafeLoader, node: yaml.Node) -> int:
-    text = str(loader.construct_scalar(node))  # type: ignore[arg-type]
+    text = str(loader.construct_scalar(node))  # type: ignore[arg-type]  # the int tag only ever names a scalar
     if text.startswith("0o"):
         return int(text[2:], 8)
     if text.startswith("0x"):

@@ -98,7 +98,7 @@ class FlightStateMachine(StateMachine):
         # times); ``_library_state_id``: the state the library's own copy was last brought to ("" while it places itself).
         self.state_id = self._library_state_id = ""
         super().__init__()
-        (initial,) = StateMachine.configuration.fget(self)  # type: ignore[attr-defined]
+        (initial,) = StateMachine.configuration.fget(self)  # type: ignore[attr-defined]  # a property (mypy: overloads)
         self.state_id = self._library_state_id = str(initial.id)
 
     @property
@@ -109,13 +109,13 @@ class FlightStateMachine(StateMachine):
         library's code is warm, but about 0.5 ms on a cold transition tick, and only readers need it.
         """
         if self._library_state_id != self.state_id:
-            StateMachine.current_state_value.fset(self, self.state_id)  # type: ignore[attr-defined]
+            StateMachine.current_state_value.fset(self, self.state_id)  # type: ignore[attr-defined]  # a property
             self._library_state_id = self.state_id
-        return StateMachine.configuration.fget(self)  # type: ignore[attr-defined]
+        return StateMachine.configuration.fget(self)  # type: ignore[attr-defined]  # a property (mypy: overloads)
 
     @configuration.setter
     def configuration(self, value: Any) -> None:
-        StateMachine.configuration.fset(self, value)  # type: ignore[attr-defined]
+        StateMachine.configuration.fset(self, value)  # type: ignore[attr-defined]  # a property (mypy: overloads)
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         """A subclass may add neither the library's callbacks nor states or transitions: ``fire`` takes

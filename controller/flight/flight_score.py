@@ -93,7 +93,7 @@ def score_flight(path: FlownPath, profile: Profile) -> FlightScore:
         tracking_rmse_m=_rms(error[truth]),
         max_error_m=float(error[truth].max()) if truth.any() else float("nan"),
         final_error_m=float(error[last]) if len(error) else float("nan"),
-        max_speed_mps=tuple(float(speed[truth, k].max()) if truth.any() else float("nan") for k in range(3)),  # type: ignore[arg-type]
+        max_speed_mps=tuple(float(speed[truth, k].max()) if truth.any() else float("nan") for k in range(3)),  # type: ignore[arg-type]  # three axes
         limit_violations=int(np.any(over[truth], axis=1).sum()),
         geofence_breaches=int(outside_box(path.flown_m[truth], profile.flight_volume).sum()),
         estimate_tracking_rmse_m=_rms(estimate_error),

@@ -73,7 +73,7 @@ def parse_source(spec: str) -> SourceSpec:
             )
         if prefix == "webcam" and not rest.isdigit():
             raise SourceError(f"source {spec!r}: the webcam index must be a number", "e.g. webcam:0")
-        return SourceSpec(prefix, rest)  # type: ignore[arg-type]
+        return SourceSpec(prefix, rest)  # type: ignore[arg-type]  # prefix is one of the kinds (checked above)
     path = Path(spec)
     if path.is_dir():
         return SourceSpec("replay", spec) if (path / "recording.jsonl").is_file() else SourceSpec("images", spec)

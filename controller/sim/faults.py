@@ -124,7 +124,7 @@ def parse_fault_spec(spec: str | None) -> FaultSpec:
             "fault SPEC: a stall needs both stall-every-s (how often) and stall-ms (how long)",
             "e.g. stall-every-s=5,stall-ms=300",
         )
-    return FaultSpec(**values)  # type: ignore[arg-type]
+    return FaultSpec(**values)  # type: ignore[arg-type]  # each value checked above for its field's type
 
 
 class FaultDice:
