@@ -45,3 +45,10 @@ def test_that_the_recorder_sees_a_collection_and_an_import_on_a_tick_and_not_bet
     assert [(event.generation, tick.index) for event, tick in found] == [(1, 0)]
     assert recorder.imports == {"first_use_on_a_tick": 1}
     assert len(recorder.collections) >= 3 and recorder.ticks[0].cpu_ms > 0.0
+
+
+def test_that_the_bare_spinner_reports_each_kept_spins_worst_gap() -> None:
+    refused, spins, gaps = tick_events.platform_stalls(0.25, 0)  # normal priority: nothing to be refused
+    assert refused == "" and 2 <= spins <= 3  # 50 ms spins 50 ms apart
+    assert len(gaps) <= spins and gaps == sorted(gaps)  # those kept through without a switch (none on a busy machine)
+    assert all(0.0 < gap < tick_events.SPIN_S for gap in gaps)

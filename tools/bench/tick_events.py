@@ -11,12 +11,16 @@ every module imported on the loop's thread while a tick runs (``sys.addaudithook
 CPU time, the minor page faults and the voluntary (a wait: the GIL, a lock) and involuntary (preempted) context
 switches of the loop's thread (``getrusage(RUSAGE_THREAD)``), the tracked objects allocated net, and the time of
 each stage (the feed, the telemetry, the controller, the command, the books, the hand-over). It prints the
-counts and the slowest ticks with their stages, to tell the tick's own work from what landed in it.
+counts and the slowest ticks with their stages, to tell the tick's own work from what landed in it. Before the
+replays, ``--spin-s`` seconds of a bare loop reading the clock at the loop's priority (50 ms spinning, 50 ms asleep,
+no tick code at all) give the platform's own stalls to compare with: each spin's worst gap between two reads, for
+the spins its thread kept the core through (no context switch), reported, not judged.
 
 Timing figures need a quiet machine; the counts do not. Goals (judged; exit 1 when one is missed,
 tools/bench/goals.py): no collection and no import inside a tick.
 
-Run: uv run python tools/bench/tick_events.py [--replays N] [--slowest N] [--goal NAME=LIMIT]
+Run: uv run python tools/bench/tick_events.py [--replays N] [--perception] [--view] [--spin-s S] [--slowest N]
+     [--goal NAME=LIMIT]
 """
 
 from __future__ import annotations
@@ -46,11 +50,12 @@ from controller.flight import controller as flight_controller
 from controller.perception.camera import CameraModel
 from controller.perception.replay_feed import ReplayFeed
 from controller.profile import Profile, load_profile
-from controller.scheduling import keep_loop_off_the_perception_core
+from controller.scheduling import keep_loop_off_the_perception_core, set_realtime_priority
 from controller.sim.interaction import write_interaction
 from controller.trajectory.hand_reader import HandReader
 
 GOALS = {"collections_inside_ticks": 0.0, "imports_on_ticks": 0.0}
+SPIN_S, SPIN_REST_S = 0.05, 0.05  # the bare loop's spin and its sleep between spins, as a tick and the loop's wait
 
 
 @dataclass(slots=True)
@@ -213,6 +218,38 @@ def installed(recorder: Recorder) -> Iterator[None]:
             setattr(owner, name, original)
 
 
+def platform_stalls(seconds: float, priority: int) -> tuple[str, int, list[float]]:
+    """Why ``priority`` was refused (or ""), the spins made over ``seconds``, and the worst gap between two clock reads
+    of each spin a bare thread at that priority kept its core through: time the machine took from a running thread."""
+    gaps: list[float] = []
+    refused: list[str] = []
+    spins = 0
+
+    def spin() -> None:
+        nonlocal spins
+        refused.append(set_realtime_priority(priority) if priority > 0 else "")
+        until_s = time.monotonic() + seconds
+        while time.monotonic() < until_s:
+            before = resource.getrusage(resource.RUSAGE_THREAD)
+            last_s = time.perf_counter()
+            end_s, worst_s = last_s + SPIN_S, 0.0
+            while last_s < end_s:
+                now_s = time.perf_counter()
+                if now_s - last_s > worst_s:
+                    worst_s = now_s - last_s
+                last_s = now_s
+            after = resource.getrusage(resource.RUSAGE_THREAD)
+            spins += 1
+            if after.ru_nvcsw == before.ru_nvcsw and after.ru_nivcsw == before.ru_nivcsw:
+                gaps.append(worst_s)
+            time.sleep(SPIN_REST_S)
+
+    spinner = threading.Thread(target=spin, name="bare-spinner")
+    spinner.start()
+    spinner.join()
+    return refused[0], spins, sorted(gaps)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--replays", type=int, default=3, help="replays of the interaction (default 3, ~35 s each)")
@@ -221,6 +258,9 @@ def main() -> None:
         "--perception", action="store_true", help="MediaPipe on a video beside the loop, as daemon_timing"
     )
     parser.add_argument("--view", action="store_true", help="the live view served, its page open, every replay")
+    parser.add_argument(
+        "--spin-s", type=float, default=10.0, help="seconds of the bare clock-reading loop first (0: none; default 10)"
+    )
     add_goal_arguments(parser)
     args = parser.parse_args()
     judge = Judge("tick_events", args.goal)
@@ -230,6 +270,16 @@ def main() -> None:
     )
     recorder = Recorder()
     priority = profile.control.realtime_priority
+    if args.spin_s > 0:
+        refused, spins, gaps = platform_stalls(args.spin_s, priority)
+        if gaps:
+            print(
+                f"the platform, a bare loop reading the clock{'' if refused else f' at SCHED_FIFO {priority}'}: "
+                f"{len(gaps)} of {spins} spins of {1e3 * SPIN_S:g} ms kept the core through; their worst gap between two reads "
+                f"median {1e3 * gaps[len(gaps) // 2]:.3f} ms, p99 {1e3 * gaps[int(0.99 * (len(gaps) - 1))]:.3f} ms, "
+                f"max {1e3 * gaps[-1]:.3f} ms; spins with a gap over 1 ms: {sum(g > 1e-3 for g in gaps)}",
+                flush=True,
+            )
     with contextlib.ExitStack() as beside:
         if args.perception:
             stop_without_shared_data("tick_events")
