@@ -28,6 +28,27 @@ def test_that_a_goal_naming_nothing_measured_is_a_miss_not_a_silent_pass() -> No
     assert typo.returncode == 1 and "names nothing this run measured" in typo.stderr
 
 
+def test_that_a_bench_part_without_goals_says_so_and_exits_0_but_a_goal_given_to_it_is_a_miss() -> None:
+    command = [sys.executable, str(BENCH / "trajectory.py"), "--only", "smoothers", "--quick"]
+    tables = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
+    assert tables.returncode == 0, tables.stdout + tables.stderr
+    assert "| shape | noise |" in tables.stdout and "trajectory: tables only, no goals in this run" in tables.stdout
+    goal = subprocess.run(
+        [*command, "--goal", "smooth_and_diagnose_60s_ms=1e9"], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert goal.returncode == 1 and "names nothing this run measured" in goal.stderr
+
+
+def test_that_a_run_expecting_goals_that_judged_none_exits_1_and_says_so() -> None:
+    script = (
+        "import sys; sys.path.insert(0, sys.argv[1]); import goals; raise SystemExit(goals.Judge('demo').verdict())"
+    )
+    judged = subprocess.run(
+        [sys.executable, "-c", script, str(BENCH)], capture_output=True, text=True, timeout=60, check=False
+    )
+    assert judged.returncode == 1 and "demo: no goal was measured, nothing judged" in judged.stdout
+
+
 def test_that_every_bench_script_judges_its_goals() -> None:
     scripts = sorted(p for p in BENCH.glob("*.py") if p.name != "goals.py")
     assert len(scripts) >= 8

@@ -57,8 +57,11 @@ def add_goal_arguments(parser: argparse.ArgumentParser) -> None:
 class Judge:
     """Collects each figure against its goal; ``verdict()`` prints the summary and returns the exit code."""
 
-    def __init__(self, bench: str, overrides: list[str] | None = None) -> None:
+    def __init__(self, bench: str, overrides: list[str] | None = None, expects_goals: bool = True) -> None:
+        """``expects_goals=False`` for a run that only prints tables (a bench's diagnosis part alone): judging
+        nothing is then its verdict, exit 0; otherwise a run that judged nothing failed to measure, exit 1."""
         self.bench = bench
+        self.expects_goals = expects_goals
         self.verdicts: list[Verdict] = []
         self._overrides: dict[str, float] = {}
         for item in overrides or []:
@@ -82,12 +85,18 @@ class Judge:
         return verdict.met
 
     def verdict(self) -> int:
-        """0 when every goal was met, 1 otherwise (a goal overridden but never measured is a miss too)."""
+        """0 when every goal was met, 1 otherwise (a goal overridden but never measured is a miss too, and so is
+        a run that expected goals and judged none)."""
         unknown = sorted(set(self._overrides) - {v.name for v in self.verdicts})
         missed = [v for v in self.verdicts if not v.met]
-        print(f"\n{self.bench}: {len(self.verdicts) - len(missed)} of {len(self.verdicts)} goals met", flush=True)
+        if self.verdicts:
+            print(f"\n{self.bench}: {len(self.verdicts) - len(missed)} of {len(self.verdicts)} goals met", flush=True)
+        elif self.expects_goals:
+            print(f"\n{self.bench}: no goal was measured, nothing judged", flush=True)
+        else:
+            print(f"\n{self.bench}: tables only, no goals in this run", flush=True)
         for v in missed:
             print(f"  MISSED {v.line()}", file=sys.stderr)
         if unknown:
             print(f"  --goal names nothing this run measured: {', '.join(unknown)}", file=sys.stderr)
-        return 1 if missed or unknown or not self.verdicts else 0
+        return 1 if missed or unknown or (self.expects_goals and not self.verdicts) else 0

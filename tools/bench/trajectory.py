@@ -23,7 +23,8 @@ Six parts, each printed as a markdown table (docs/trajectory.md quotes them):
 
 Goals (judged, exit 1 on a miss; tools/bench/goals.py): our shape error at most half the seed's (median
 ratio, matched hand); the profile's smoothing plus diagnostics of 60 s within the 20 ms budget; varied
-hands' shape rmse median <= 0.8 cm and 90th percentile <= 1.2 cm (part 5).
+hands' shape rmse median <= 0.8 cm and 90th percentile <= 1.2 cm (part 5). ``--only smoothers``, ``parameters``
+or ``hands`` prints its table and judges nothing: it says so and exits 0.
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ CAMERA = CameraModel.from_fov(640, 480, 60.0)
 DEPTHS = ((0.4, 0.15), (0.6, 0.25), (0.8, 0.30))  # (distance from the camera, path size) in metres
 METHODS: tuple[PoseMethod, ...] = get_args(PoseMethod)  # ours (pnp), the seed's
 SMOOTHERS: tuple[Smoothing, ...] = get_args(Smoothing)
+JUDGED_PARTS = ("poses", "timing", "varied")  # the parts with goals; smoothers, parameters and hands print tables
 PROFILE = Profile()  # the matched hand (hand_size_scale 1); each recording read by its own HandReader, as in flight
 
 
@@ -429,7 +431,7 @@ def main() -> int:
     )  # fmt: skip
     add_goal_arguments(parser)
     args = parser.parse_args()
-    judge = Judge("trajectory", args.goal)
+    judge = Judge("trajectory", args.goal, expects_goals=args.only in (None, *JUDGED_PARTS))
     if args.figures is not None:
         write_figures(args.figures)
         return 0
