@@ -17,8 +17,9 @@ import sys
 import textwrap
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn, get_args
 
+from controller.choices import PoseMethod, Smoothing
 from controller.errors import (
     HandpilotError,
     ProfileError,
@@ -549,10 +550,10 @@ def _add_trajectory(sub: argparse._SubParsersAction[_Parser]) -> None:
     parser = sub.add_parser("trajectory", help="the smoothed metric 3-D path drawn in a recording, with diagnostics")
     parser.add_argument("recording", type=Path, help="a recording (.jsonl file or folder)")
     parser.add_argument("--profile", default=None, help="flight profile YAML (default: config/default.yaml)")
-    parser.add_argument("--method", choices=("pnp", "seed"), default=None, help="hand pose method (default: profile)")
     parser.add_argument(
-        "--smoothing", choices=("ridge", "spline", "rts"), default=None, help="smoother (default: profile)"
+        "--method", choices=get_args(PoseMethod), default=None, help="hand pose method (default: profile)"
     )
+    parser.add_argument("--smoothing", choices=get_args(Smoothing), default=None, help="smoother (default: profile)")
     parser.add_argument("--hand-size-scale", type=float, default=None, help="your hand relative to the model hand")
     parser.add_argument("--truth", type=Path, default=None, help="TRUTH.csv to measure the error against")
     parser.add_argument("--drawing-frames", choices=("auto", "classifier", "header", "all"), default="auto",

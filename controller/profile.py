@@ -18,6 +18,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, model_validator
 
+from controller.choices import PoseMethod, Smoothing, SpeedReportRounding
 from controller.errors import PROFILE_FILE_HINT, ProfileError, not_text
 from controller.messages import Command, Pose
 
@@ -180,11 +181,6 @@ class GesturesProfile(Section):
                 "one whole, so write every pose: command pair (docs/gestures.md)"
             )
         return self
-
-
-SpeedReportRounding = Literal["nearest", "toward_zero"]  # how speed reports reach whole dm/s (quantised.RULES)
-PoseMethod = Literal["pnp", "seed"]  # how a frame's hand pose is found (TrajectoryProfile.method)
-Smoothing = Literal["ridge", "spline", "rts"]  # how the drawn path is smoothed (TrajectoryProfile.smoothing)
 
 
 class TrajectoryProfile(Section):

@@ -11,14 +11,17 @@ read the cells' ends; the following guard reads each report's cell (``report_cel
 from __future__ import annotations
 
 import math
+from typing import get_args
 
 import numpy as np
 
+from controller.choices import SpeedReportRounding
 from controller.messages import FloatArray, Vector3
 
 VELOCITY_STEP_MPS = 0.1  # the Tello reports vgx/vgy/vgz in whole dm/s
 HALF_CELL_MPS = 0.5 * VELOCITY_STEP_MPS
-RULES = ("nearest", "toward_zero")  # backend.sim.speed_report_rounding's values, the first the default
+# backend.sim.speed_report_rounding's values, the first the default
+RULES: tuple[SpeedReportRounding, ...] = get_args(SpeedReportRounding)
 ZERO_TOLERANCE_MPS = 1e-9  # a report this near 0 is the cell of 0 (reports are whole dm/s, in floats)
 
 

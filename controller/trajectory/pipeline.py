@@ -17,11 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from controller.choices import PoseMethod
 from controller.errors import UsageError, check_outputs
 from controller.messages import FloatArray, HandFrame, HandReading, Pose, Trajectory
 from controller.perception.camera import CameraModel
 from controller.perception.recording import RecordingHeader, load_recording, resolve_recording_path
-from controller.profile import PoseMethod, Profile, TrajectoryProfile
+from controller.profile import Profile, TrajectoryProfile
 from controller.sim.path_csv import load_path_csv
 from controller.trajectory.diagnostics import ridge_degree_table, smoothing_residuals, truth_errors
 from controller.trajectory.hand_reader import HandReader

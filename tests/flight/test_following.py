@@ -10,9 +10,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from controller.choices import SpeedReportRounding
 from controller.flight.safety import Failsafe, SafetyInputs, SafetySupervisor
 from controller.messages import FlightPhase, Telemetry, Vector3, as_vector3
-from controller.profile import Profile, SpeedReportRounding
+from controller.profile import Profile
 
 PROFILE = Profile()
 S = PROFILE.safety

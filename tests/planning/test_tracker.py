@@ -14,6 +14,7 @@ import pytest
 from planning_paths import seed_file, shape
 
 from controller.backends.sim import SimBackend
+from controller.choices import SpeedReportRounding
 from controller.clock import FakeClock
 from controller.errors import UsageError
 from controller.flight.daemon import EXIT_FAILSAFE, run_daemon
@@ -25,7 +26,7 @@ from controller.planning.identifier import PlantModel
 from controller.planning.planner import make_plan
 from controller.planning.seed_paths import SEED_THESIS_FILES, load_seed_trajectory
 from controller.planning.tracker import ClosedLoopTracker, make_tracker
-from controller.profile import ControlProfile, Profile, SimProfile, SpeedReportRounding
+from controller.profile import ControlProfile, Profile, SimProfile
 
 
 def fly(

@@ -8,8 +8,9 @@ import re
 import numpy as np
 import pytest
 
+from controller.choices import SpeedReportRounding
 from controller.messages import FlightPhase
-from controller.profile import SimProfile, SpeedReportRounding
+from controller.profile import SimProfile
 from controller.sim.tello_physics import TelloPhysics, format_state
 
 TELLO_FIELDS = [

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from controller.choices import Smoothing
 from controller.messages import Trajectory, frozen_array
-from controller.profile import Smoothing, TrajectoryProfile
+from controller.profile import TrajectoryProfile
 from controller.trajectory.smoothing import (
     _rts_axis,
     from_ray_coordinates,

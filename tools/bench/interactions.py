@@ -26,26 +26,22 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import tempfile
 import time
 from collections import Counter
 from pathlib import Path
 from typing import NotRequired, TypedDict
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO))
+from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
 
-from goals import Judge, add_goal_arguments  # noqa: E402  tools/bench/goals.py, beside this script
-
-from controller.flight.run import run_command  # noqa: E402
-from controller.gestures.reader import GestureReader  # noqa: E402
-from controller.messages import Command, Pose  # noqa: E402
-from controller.perception.camera import CameraModel  # noqa: E402
-from controller.profile import GesturesProfile, Profile, load_profile  # noqa: E402
-from controller.sim.interaction import simulator_seed  # noqa: E402
-from controller.sim.synthetic_hand import SHAPES, Script, SynthResult, shape_path, synthesize, write_synthetic  # noqa: E402
-from controller.trajectory.hand_reader import HandReader  # noqa: E402
+from controller.flight.run import run_command
+from controller.gestures.reader import GestureReader
+from controller.messages import Command, Pose
+from controller.perception.camera import CameraModel
+from controller.profile import GesturesProfile, Profile, load_profile
+from controller.sim.interaction import simulator_seed
+from controller.sim.synthetic_hand import SHAPES, Script, SynthResult, shape_path, synthesize, write_synthetic
+from controller.trajectory.hand_reader import HandReader
 
 HAND_SCALES = (0.85, 1.0, 1.15)
 CAMERA = CameraModel.from_fov(640, 480, 60.0)

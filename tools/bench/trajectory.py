@@ -40,12 +40,13 @@ from typing import get_args
 import numpy as np
 from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
 
+from controller.choices import PoseMethod, Smoothing
 from controller.hands.hand_body import body_landmarks_m, varied_body
 from controller.hands.hand_model import OPEN_PALM, hand_landmarks_m
 from controller.messages import FloatArray, HandFrame, Trajectory, frozen_array
 from controller.perception.camera import CameraModel
 from controller.perception.recording import RecordingHeader
-from controller.profile import PoseMethod, Profile, Smoothing, TrajectoryProfile
+from controller.profile import Profile, TrajectoryProfile
 from controller.shared_data import SHARED_DATA
 from controller.sim.synthetic_hand import SHAPES, shape_path, synthesize
 from controller.sim.world_error import MEDIAPIPE_WORLD_ERROR
