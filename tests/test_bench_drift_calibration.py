@@ -21,13 +21,13 @@ from controller.sim import tello_physics  # noqa: E402
 def test_that_a_recorded_flight_holds_each_report_read_with_the_truth_and_restores_the_loop() -> None:
     before = (
         tello_physics.TelloPhysics.state_fields,
-        estimator.PositionEstimator._drift_reading,
+        estimator.PositionEstimator.drift_reading,
         drift_filter.DriftFilter.update,
     )
     flight = drift_calibration._recorded_flight("line", 91)
     after = (
         tello_physics.TelloPhysics.state_fields,
-        estimator.PositionEstimator._drift_reading,
+        estimator.PositionEstimator.drift_reading,
         drift_filter.DriftFilter.update,
     )
     assert after == before  # the instrument's hooks are gone once the flight is recorded

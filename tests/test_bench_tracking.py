@@ -31,7 +31,7 @@ def _mean_rmse_cm(printed: str) -> float:
 def test_that_a_moved_drift_reaches_the_flights_and_leaves_only_the_safety_goals_to_judge(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    plans = {"line": make_plan(planning._shape("line"), Profile())}
+    plans = {"line": make_plan(planning.shape_trajectory("line"), Profile())}
     default, moved = Judge("tracking"), Judge("tracking")
     tracking.bench_drift(plans, Profile(), [1], 1, default)
     default_cm = _mean_rmse_cm(capsys.readouterr().out)

@@ -33,15 +33,15 @@ def _moved(prior: PlantModel) -> PlantModel:
     """The flown model after a report has moved it (the fit's target set by hand: what the pin acts on)."""
     found = PlantIdentifier(prior)
     found.identified = PlantModel(0.9, 0.3, 0.2)
-    found._advance_model(0.0)
-    found._advance_model(0.1)
+    found.advance_model(0.0)
+    found.advance_model(0.1)
     return found.model
 
 
 def test_that_the_oracle_pins_only_its_fields_and_a_later_flight_flies_the_identifier_again(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    monkeypatch.setattr(PlantIdentifier, "_advance_model", PlantIdentifier._advance_model)  # restored after
+    monkeypatch.setattr(PlantIdentifier, "advance_model", PlantIdentifier.advance_model)  # restored after
     profile = tracking_split._with(Profile(), "sim", velocity_gain=0.6, velocity_time_constant_s=0.4)
     prior = PlantModel(0.78, 0.25, 0.1)
     own = _moved(prior)
@@ -55,7 +55,7 @@ def test_that_the_oracle_pins_only_its_fields_and_a_later_flight_flies_the_ident
     assert (timing_pinned.velocity_gain, timing_pinned.time_constant_s) == (own.velocity_gain, 0.4)
     tracking_split._pin(profile, ())
     assert _moved(prior) == own
-    assert identifier.PlantIdentifier._advance_model is tracking_split._ADVANCE
+    assert identifier.PlantIdentifier.advance_model is tracking_split._ADVANCE
 
 
 def test_that_an_unknown_part_is_named_before_anything_flies(

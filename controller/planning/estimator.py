@@ -371,7 +371,7 @@ class PositionEstimator:
                 return
             self._identified = True
         elif not self._unread:  # caught up: this report alone, without the queue
-            reading = self._drift_reading(t_s, measured, self._distrusted)
+            reading = self.drift_reading(t_s, measured, self._distrusted)
             if reading is not None:
                 self._hand_to_filter([reading])
             return
@@ -379,7 +379,7 @@ class PositionEstimator:
             self._unread.append((t_s, measured, self._distrusted))
         batch: list[DriftReading] = []
         while self._unread and len(batch) < DRIFT_CATCH_UP:
-            reading = self._drift_reading(*self._unread.popleft())
+            reading = self.drift_reading(*self._unread.popleft())
             if reading is not None:
                 batch.append(reading)
         if batch:
@@ -392,13 +392,16 @@ class PositionEstimator:
         else:
             self._worker.post(self.drift.read_guarded, batch)
 
-    def _drift_reading(self, t_s: float, reported: Vector3, distrusted: tuple[bool, bool, bool]) -> DriftReading | None:
+    def drift_reading(self, t_s: float, reported: Vector3, distrusted: tuple[bool, bool, bool]) -> DriftReading | None:
         """What the filter reads a report against: the horizontal velocity the commands alone should produce at
         ``t_s`` (no drift), and per axis the std of the report about it before its rounding: the report's own
         noise and the model's error, the identified gain a little off (``GAIN_ERROR`` of the speed) and the lag
         and delay a little off (the response's change over ``TIMING_ERROR_S``, from its change since the last
         report read). A distrusted axis (``correct``) says nothing; None: a report of rest while the model is at
-        rest, which says nothing of a drift."""
+        rest, which says nothing of a drift.
+
+        Public as the one place a report's reading is made, for an instrument to record by wrapping the method
+        (tools/bench/drift_calibration.py); only the estimator calls it (each call moves the last reading on)."""
         model_mps, _ = self._unit_model(t_s)
         gain = self.model.velocity_gain
         x, y = gain * model_mps[0], gain * model_mps[1]

@@ -370,7 +370,7 @@ class PlantIdentifier:
                 if event.phase is FlightPhase.FLYING:
                     self._learn(event.t_s, np.asarray(event.velocity_mps, dtype=np.float64), _tilt_acceleration(event))
                 else:
-                    self._advance_model(event.t_s)
+                    self.advance_model(event.t_s)
                 continue
             t_s, command = event
             self._record(t_s, np.array(command, dtype=np.float64))  # a copy: the caller's array may change
@@ -433,7 +433,7 @@ class PlantIdentifier:
         self._last_learnt_s = t_s
         m, a, sm, sa = self._responses(t_s)
         if np.abs(m).max() < MIN_SPEED_MPS and np.abs(y).max() < 0.1:
-            self._advance_model(t_s)
+            self.advance_model(t_s)
             return  # at rest and reported at rest: nothing to learn, nothing to forget
         if tilt_mps2 is not None and np.abs(tilt_mps2).max() > 0.0:
             self._tilt_seen = True  # a drone that reports its attitude (a backend that does not reports 0)
@@ -480,7 +480,7 @@ class PlantIdentifier:
         self._kept += 1
         self.reports_used += 1
         self.identified = self._best_fit()
-        self._advance_model(t_s)
+        self.advance_model(t_s)
 
     def _best_fit(self) -> PlantModel | None:
         """The bank's winner and its gain under each rounding rule; truncation toward zero only when the reports'
@@ -533,8 +533,11 @@ class PlantIdentifier:
                             speed_report_rounding=rule, deadband_mps=deadband).bounded()  # fmt: skip
         return fitted, value
 
-    def _advance_model(self, t_s: float) -> None:
-        """Move the flown model towards the identified one, no faster than the rate limits."""
+    def advance_model(self, t_s: float) -> None:
+        """Move the flown model towards the identified one, no faster than the rate limits.
+
+        Public as the one place the flown model moves, for an instrument to wrap (tools/bench/tracking_split.py pins
+        fields of it to the simulator's); only the identifier calls it in flight."""
         dt_s = 0.0 if self._last_model_s is None else max(t_s - self._last_model_s, 0.0)
         self._last_model_s = t_s
         target = self.identified

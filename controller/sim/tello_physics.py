@@ -157,6 +157,13 @@ class TelloPhysics:
         """True ground velocity: the commanded response plus drift."""
         return np.array(self._ground_velocity_list())
 
+    @property
+    def drift_velocity_mps(self) -> tuple[float, float, float]:
+        """The drift in ``velocity_mps`` now (horizontal; z 0): the truth an instrument holds a drift estimate
+        against (tools/bench/drift_calibration.py). Read off the loop: a tuple made per call."""
+        x, y, z = self._drift_mps
+        return x, y, z
+
     def truth(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """``position_m`` and ``velocity_mps`` as plain floats (the loop keeps them every tick: no arrays made)."""
         (x, y, z), (vx, vy, vz) = self._position_m, self._ground_velocity_list()

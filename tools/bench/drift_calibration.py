@@ -57,12 +57,12 @@ def _recorded_flight(name: str, seed: int) -> dict[str, Any]:
     def sampled(self: tello_physics.TelloPhysics, t_s: float) -> dict[str, tello_physics.StateValue]:
         fields = sample(self, t_s)
         (_, _, _), (vx, vy, _) = self.truth()
-        drift = self._drift_mps  # the simulator's own drift: the truth this instrument reads
+        drift = self.drift_velocity_mps  # the simulator's own drift: the truth this instrument reads
         truth[round(t_s, 6)] = (vx, vy, drift[0], drift[1])
         return fields
 
     reads: list[tuple[float, tuple[float, float], tuple[float, float]]] = []
-    reading = estimator.PositionEstimator._drift_reading
+    reading = estimator.PositionEstimator.drift_reading
 
     def recorded(
         self: estimator.PositionEstimator, t_s: float, reported: Vector3, distrusted: tuple[bool, bool, bool]
@@ -88,14 +88,14 @@ def _recorded_flight(name: str, seed: int) -> dict[str, Any]:
         return evidence
 
     tello_physics.TelloPhysics.state_fields = sampled  # type: ignore[method-assign]  # instrumented for this flight
-    estimator.PositionEstimator._drift_reading = recorded  # type: ignore[method-assign]  # instrumented for this flight
+    estimator.PositionEstimator.drift_reading = recorded  # type: ignore[method-assign]  # instrumented for this flight
     drift_filter.DriftFilter.update = updated  # type: ignore[method-assign]  # instrumented for this flight
     try:
         profile = Profile()
         summary = fly_saved_plan(make_plan(paths()[name], profile), profile, f"sim:{seed}")
     finally:
         tello_physics.TelloPhysics.state_fields = sample  # type: ignore[method-assign]  # put back
-        estimator.PositionEstimator._drift_reading = reading  # type: ignore[method-assign]  # put back
+        estimator.PositionEstimator.drift_reading = reading  # type: ignore[method-assign]  # put back
         drift_filter.DriftFilter.update = update  # type: ignore[method-assign]  # put back
     score = summary.score
     if score is None:

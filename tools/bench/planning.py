@@ -54,13 +54,14 @@ WORST_RMSE_CM = {0.0: 3.0, 0.002: 4.0}
 MEAN_RMSE_CM = {0.0: 3.0, 0.002: 2.0}
 
 
-def _shape(name: str, duration_s: float = 6.0) -> Trajectory:
+def shape_trajectory(name: str, duration_s: float = 6.0) -> Trajectory:
+    """The synthetic shape ``name`` as a camera-frame drawing sampled at 30 Hz (what the planning benches plan)."""
     t_s, position_m = shape_path(name, duration_s=duration_s, rate_hz=30.0)
     return Trajectory(frozen_array(t_s), frozen_array(position_m))
 
 
 def paths() -> dict[str, Trajectory]:
-    found = {name: _shape(name) for name in SHAPES}
+    found = {name: shape_trajectory(name) for name in SHAPES}
     for file in SEED_THESIS_FILES:
         if (SEED_DIR / file).exists():
             found["seed " + file.removesuffix(".csv").removesuffix("_data")] = load_seed_trajectory(SEED_DIR / file)
@@ -72,7 +73,7 @@ def bench_timing(judge: Judge) -> None:
     print("|---|---|---|---|---|")
     medians_ms: list[float] = []
     for name in ("spiral", "figure8", "zigzag"):
-        drawing = _shape(name, duration_s=60.0)
+        drawing = shape_trajectory(name, duration_s=60.0)
         for retiming in ("keep-speed", "time-optimal"):
             profile = Profile().model_copy(update={"control": ControlProfile(retiming=retiming)})
             make_plan(drawing, profile)  # warm ruckig's first call
@@ -91,7 +92,7 @@ def bench_timing(judge: Judge) -> None:
 def bench_step_cost(judge: Judge) -> None:
     """The closed-loop tracker's compute per tick over a 30 s plan, with the estimator update it needs."""
     profile = Profile()
-    plan = make_plan(_shape("figure8", duration_s=30.0), profile)
+    plan = make_plan(shape_trajectory("figure8", duration_s=30.0), profile)
     clock = FakeClock()
     backend = SimBackend(profile.backend.sim, clock)
     backend.connect()
@@ -225,7 +226,7 @@ def bench_tracking(found: dict[str, Trajectory], seeds: list[int], judge: Judge)
 def bench_gain_prior(judge: Judge) -> None:
     """A drone whose gain differs from the prior (0.78): the six shapes, seeds 1 and 2, no drift."""
     profile = Profile()
-    plans = {name: make_plan(_shape(name), profile) for name in SHAPES}
+    plans = {name: make_plan(shape_trajectory(name), profile) for name in SHAPES}
     print("| drone gain | closed rmse (cm) mean | worst | violations |")
     print("|---|---|---|---|")
     worst_cm = 0.0

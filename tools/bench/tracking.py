@@ -59,7 +59,7 @@ from pathlib import Path
 from typing import Any
 
 from goals import Judge, add_goal_arguments
-from planning import _shape, paths
+from planning import paths, shape_trajectory
 from pydantic import ValidationError
 
 from controller.flight.fly import run_fly
@@ -455,7 +455,7 @@ def main() -> None:
     if args.only in (None, "family"):
         names = FAMILY_PLANS[:1] if args.quick else FAMILY_PLANS
         family = _with_sim(profile, deadband_mps=drifted.backend.sim.deadband_mps)
-        bench_family({name: make_plan(_shape(name), profile) for name in names}, family, judge)
+        bench_family({name: make_plan(shape_trajectory(name), profile) for name in names}, family, judge)
     if args.only in (None, "drift"):
         found = {name: make_plan(trajectory, profile) for name, trajectory in paths().items()}
         if args.quick:

@@ -86,7 +86,7 @@ def _with(profile: Profile, section: str, **values: float) -> Profile:
     return profile.model_copy(update={"control": profile.control.model_copy(update=values)})
 
 
-_ADVANCE = identifier.PlantIdentifier._advance_model  # the identifier's own (a worker flies many parts in turn)
+_ADVANCE = identifier.PlantIdentifier.advance_model  # the identifier's own (a worker flies many parts in turn)
 
 
 def _pin(profile: Profile, fields: tuple[str, ...]) -> None:
@@ -102,7 +102,7 @@ def _pin(profile: Profile, fields: tuple[str, ...]) -> None:
         _ADVANCE(self, t_s)
         self.model = dataclasses.replace(self.model, **{name: truth[name] for name in fields})
 
-    identifier.PlantIdentifier._advance_model = pinned if fields else _ADVANCE  # type: ignore[method-assign]  # this worker's flights
+    identifier.PlantIdentifier.advance_model = pinned if fields else _ADVANCE  # type: ignore[method-assign]  # this worker's flights
 
 
 def _at(plan: FlightPlan, t_s: FloatArray) -> FloatArray:
