@@ -330,7 +330,7 @@ def run_daemon(
         tracker_kind=tracker_kind,
     )
     log = FlightLogWriter(log_dir) if log_dir is not None else None
-    books = _TickBooks(log, observer, off_tick, getattr(backend, "truth", None))
+    books = TickBooks(log, observer, off_tick, getattr(backend, "truth", None))
     # Checked now, not at the first frame: a bad --record must stop the run before take-off.
     record_path = recording_file(record_path) if record_path is not None else None
     recorder: RecordingWriter | None = None
@@ -518,12 +518,13 @@ class _TickFacts:
 Truth = FloatArray | Vector3  # a backend's true position or velocity: the simulator's plain floats, ROS's arrays
 
 
-class _TickBooks:
+class TickBooks:
     """What each tick leaves on record: its tracking sample, its frame's age, its flight-log line and the
     live view's update, kept on ``worker`` in tick order once the tick is over (at once without one).
 
     A job that failed there (the log's disk full) is raised on the loop as the next tick ends (``AfterTick.post``),
-    as it would have been on the tick itself.
+    as it would have been on the tick itself. Public for the instrument that times ``keep`` as one of a tick's
+    stages (tools/bench/tick_events.py).
     """
 
     def __init__(

@@ -111,7 +111,7 @@ class Recorder:
         ("feed", ReplayFeed, "latest"),
         ("telemetry", SimBackend, "telemetry"),
         ("controller", flight_controller.FlightController, "tick"),
-        ("books", daemon._TickBooks, "keep"),
+        ("books", daemon.TickBooks, "keep"),
         ("hand-over", after_tick.AfterTick, "end_tick"),
     )
 
