@@ -40,9 +40,12 @@ def test_that_a_moved_drift_reaches_the_flights_and_leaves_only_the_safety_goals
     moved_cm = _mean_rmse_cm(capsys.readouterr().out)
     assert moved_cm > default_cm + 0.3
     assert {v.name for v in default.verdicts} == {
-        "drift_mean_rmse_cm", "drift_worst_rmse_cm", "drift_violations_and_breaches", "drift_failsafes"
+        "drift_mean_rmse_cm", "drift_worst_rmse_cm", "drift_aim_past_limits", "drift_violations_and_breaches",
+        "drift_failsafes"
     }  # fmt: skip
-    assert {v.name for v in moved.verdicts} == {"drift_violations_and_breaches", "drift_failsafes"}
+    assert {v.name for v in moved.verdicts} == {
+        "drift_aim_past_limits", "drift_violations_and_breaches", "drift_failsafes"
+    }  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -89,3 +92,16 @@ def test_that_the_drift_prior_in_the_header_names_the_one_std_when_no_sizes_are_
     assert f"std {1000 * control.drift_std_mps:g} mm/s x correlation time among" in tracking._prior_text(times)
     sizes = tracking._with_control(profile, drift_std_sizes_mps=(0.001, 0.004))
     assert "std among 1, 4 mm/s (exponential, mean" in tracking._prior_text(sizes)
+
+
+def test_that_the_aim_s_shares_are_the_plan_s_own_without_the_wobble_and_count_only_what_passes() -> None:
+    """With no wobble the aim is the plan (and the hop), read within every limit; the goal counts each flight of a
+    plan whose aim passes one."""
+    quiet = tracking._with_control(Profile(), excitation_max_mps=0.0)
+    plan = make_plan(planning.shape_trajectory("star"), quiet)
+    shares = tracking._aim_shares(plan, quiet)
+    assert max(shares) <= 1.0 + tracking.AIM_SLACK and shares[2] > 0.9  # ruckig uses its jerk, within it
+    judge = Judge("tracking")
+    tracking._judge_aims(judge, "drift", {"star": shares, "past": (0.5, 0.9, 1.2)}, 3)
+    (verdict,) = judge.verdicts
+    assert (verdict.name, verdict.value) == ("drift_aim_past_limits", 3.0)  # the three flights of the one past

@@ -64,7 +64,9 @@ from pydantic import ValidationError
 
 from controller.flight.fly import run_fly
 from controller.messages import FlightPlan
+from controller.planning.limit_use import limit_use
 from controller.planning.planner import make_plan
+from controller.planning.tracker import tracked_plans
 from controller.profile import Profile, SimProfile
 from controller.report.progress import with_progress
 from controller.sim.interaction import simulator_seed
@@ -85,6 +87,7 @@ MISMATCH_DRIFTS_MPS = (0.001, 0.002, 0.004, 0.006)
 MISMATCH_TIME_CONSTANTS_S = (3.0, 10.0, 30.0)
 MISMATCH_BIASES_MPS = (0.002, 0.004)  # a steady drift (drift std 0), direction drawn per flight
 MISMATCH_SEEDS = 4
+AIM_SLACK = 1e-6  # relative: ruckig's own numerical slack on a limit (planner.LIMIT_TOLERANCE)
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -102,6 +105,34 @@ def _with_control(profile: Profile, **control: float | tuple[float, ...]) -> Pro
 def _without_drift_estimate(profile: Profile) -> Profile:
     """The drift not estimated at all: the filter's prior 0 (it reads nothing) and no wobble to sense it with."""
     return _with_control(profile, drift_std_mps=0.0, excitation_max_mps=0.0)
+
+
+def _aim_shares(plan: FlightPlan, profile: Profile) -> tuple[float, float, float]:
+    """What the tracker aims at when it flies ``plan`` (the plan plus the drift's wobble, after the identification
+    hop or without it: whichever it flies, both are read), its peak velocity, acceleration and jerk as shares of the
+    limits, worst axis (``limit_use``: from the samples alone; 1.0 is at the limit). It depends on the plan and the
+    profile only, so it is each flight's of that plan."""
+    tracked = tracked_plans(plan, profile)
+    uses = [limit_use(aim, profile.limits) for aim in (tracked.aim, tracked.hopped_aim)]
+    return (
+        max(float(u.velocity.max()) for u in uses),
+        max(float(u.acceleration.max()) for u in uses),
+        max(float(u.jerk.max()) for u in uses),
+    )
+
+
+def _shares_text(shares: tuple[float, float, float]) -> str:
+    return " / ".join(f"{share:.2f}" for share in shares)
+
+
+def _judge_aims(judge: Judge, part: str, shares: dict[str, tuple[float, float, float]], flights_each: int) -> None:
+    """The aims' line and goal: no flight's aim past a limit (a share above 1 beyond ruckig's numerical slack)."""
+    past = [name for name, share in shares.items() if max(share) > 1.0 + AIM_SLACK]
+    worst = tuple(max(share[k] for share in shares.values()) for k in range(3))
+    print(f"The aim (plan + wobble) past a limit on {flights_each * len(past)} of {flights_each * len(shares)} "
+          f"flights ({', '.join(past) or 'none'}); its worst velocity / acceleration / jerk "
+          f"{_shares_text(worst)} x the limit (goal: none past 1).")  # fmt: skip
+    judge.at_most(f"{part}_aim_past_limits", flights_each * len(past), 0)
 
 
 def _misses(score: dict[str, Any], gain: float, tau_s: float, delay_s: float) -> list[str]:
@@ -167,11 +198,15 @@ def bench_family(plans: dict[str, FlightPlan], profile: Profile, judge: Judge) -
               + " | ".join(f"{100 * s['tracking_rmse_m']:.2f}" for s in scores.values())
               + f" | {worst['velocity_gain']:.3f} / {worst['time_constant_s']:.3f} / {worst['delay_s']:.3f} | {verdict} |")  # fmt: skip
     total = len(plants) * len(plans)
-    print(f"\nFamily: {total - missed} of {total} flights pass (worst rmse {100 * worst_rmse:.2f} cm, mean "
+    shares = {name: _aim_shares(plan, profile) for name, plan in plans.items()}
+    print("\nThe aim of each plan (the same on every plant), peak velocity / acceleration / jerk x the limit: "
+          + ", ".join(f"{name} {_shares_text(share)}" for name, share in shares.items()))  # fmt: skip
+    print(f"Family: {total - missed} of {total} flights pass (worst rmse {100 * worst_rmse:.2f} cm, mean "
           f"{100 * statistics.mean(every_rmse):.2f} cm; worst error at any tick {100 * worst_max_error_m:.1f} cm); "
           f"goal: all. Identified on every flight within {100 * worst_gain:.1f} % (gain), {100 * worst_tau:.1f} % "
           f"(time constant), {worst_delay_s:.3f} s (delay), {worst_deadband_mps:.3f} m/s (deadband, "
           f"{deadband_mps:g} flown).")  # fmt: skip
+    _judge_aims(judge, "family", shares, len(plants))
     judge.at_most("family_worst_rmse_cm", 100 * worst_rmse, 100 * RMSE_GOAL_M, " cm")
     judge.at_most("family_flights_missed", missed, 0)
 
@@ -231,8 +266,10 @@ def bench_drift(found: dict[str, FlightPlan], profile: Profile, seeds: list[int]
     flights = list(itertools.product(found, seeds))
     scores = _fly_all([(found[name], profile, seed) for name, seed in flights], jobs, "drift")
     by_flight = dict(zip(flights, scores, strict=True))
-    print("| path | rmse (cm) mean | worst (seed) | violations | breaches | failsafes |")
-    print("|---|---|---|---|---|---|")
+    shares = {name: _aim_shares(plan, profile) for name, plan in found.items()}
+    print("| path | rmse (cm) mean | worst (seed) | violations | breaches | failsafes | aim: velocity / acceleration / "
+          "jerk (x limit) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
     for name in found:
         mine = {seed: by_flight[name, seed] for seed in seeds}
         rmse = {seed: s["tracking_rmse_m"] for seed, s in mine.items()}
@@ -240,7 +277,7 @@ def bench_drift(found: dict[str, FlightPlan], profile: Profile, seeds: list[int]
         print(f"| {name} | {100 * statistics.mean(rmse.values()):.2f} | {100 * rmse[worst_seed]:.2f} ({worst_seed}) | "
               f"{sum(s['limit_violations'] for s in mine.values())} | "
               f"{sum(s['geofence_breaches'] for s in mine.values())} | "
-              f"{sum(bool(s['failsafe_reason']) for s in mine.values())} |")  # fmt: skip
+              f"{sum(bool(s['failsafe_reason']) for s in mine.values())} | {_shares_text(shares[name])} |")  # fmt: skip
     every = [s["tracking_rmse_m"] for s in scores]
     bad = sum(s["limit_violations"] + s["geofence_breaches"] for s in scores)
     failsafes = sum(bool(s["failsafe_reason"]) for s in scores)
@@ -258,6 +295,7 @@ def bench_drift(found: dict[str, FlightPlan], profile: Profile, seeds: list[int]
     print(f"All {len(every)} flights: mean rmse {100 * mean_m:.2f} cm (goal <= {100 * DRIFT_MEAN_GOAL_M:g}), worst "
           f"{100 * worst_m:.2f} cm, {over} above {100 * DRIFT_WORST_GOAL_M:g} cm (goal: none); "
           f"{bad} violations or breaches (goal: none); {failsafes} failsafes ({'; '.join(reasons) or '-'}; goal: none).")  # fmt: skip
+    _judge_aims(judge, "drift", shares, len(seeds))
     if judged:
         judge.at_most("drift_mean_rmse_cm", 100 * mean_m, 100 * DRIFT_MEAN_GOAL_M, " cm")
         judge.at_most("drift_worst_rmse_cm", 100 * worst_m, 100 * DRIFT_WORST_GOAL_M, " cm")
