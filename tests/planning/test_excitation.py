@@ -6,14 +6,17 @@ import math
 
 import numpy as np
 import pytest
+from planning_paths import shape
 
 from controller.backends.tello_units import rc_from_setpoint, setpoint_from_rc
 from controller.messages import FlightPlan, frozen_array
 from controller.planning.drift_filter import DriftFilter
 from controller.planning.estimator import flight_estimator
 from controller.planning.excitation import edge_distance_mps, excitation_amplitude_mps, with_excitation
-from controller.planning.tracker import make_tracker
-from controller.profile import ControlProfile, Profile
+from controller.planning.limit_use import limit_use
+from controller.planning.planner import make_plan
+from controller.planning.tracker import make_tracker, tracked_plans
+from controller.profile import ControlProfile, LimitsProfile, Profile
 
 DT_S = 0.05
 HALF_CELL = 0.05  # the reports' dm/s cell's half width
@@ -68,6 +71,47 @@ def test_that_a_plan_crossing_cell_edges_or_at_the_limit_gets_none() -> None:
     fast = excitation_amplitude_mps(cruise((0.5, 0.3)), profile)  # mid-cell both, right at the 0.5 m/s limit
     assert fast[:, 0].max() == 0.0  # no room left under the limit
     assert 0.5 - 0.3 > fast[:, 1].max() > 0.05  # forward 0.3 m/s: room, wobbled, within the limit's share
+
+
+def test_that_the_hover_s_wobble_keeps_the_acceleration_and_jerk_limits_too() -> None:
+    """Plan plus wobble within every limit, fades included (read from the aim's samples alone: limit_use); at
+    1.5 Hz the hover's 0.057 m/s asked A (2 pi f)^2 = 5.1 m/s^3 of a 4 m/s^3 limit, and its fades more."""
+    profile = Profile()
+    hover = cruise((0.0, 0.0), seconds=12.0)
+    aimed = with_excitation(hover, profile)
+    assert np.abs(np.asarray(aimed.velocity_mps)[:, :2]).max(axis=0).min() > HALF_CELL  # wobbled past the edges
+    use = limit_use(aimed, profile.limits)
+    assert use.worst <= 1.0 + 1e-9, (use.velocity, use.acceleration, use.jerk)
+
+
+@pytest.mark.parametrize("tight", [False, True])
+def test_that_the_aim_keeps_every_limit_on_drawn_plans_hop_included(tight: bool) -> None:
+    """Drawn plans use their jerk wherever they curve (ruckig's chain chatters even where it holds a speed): the
+    aim, with the hop and without, stays within every limit; on the default limits the wobble is still there, on
+    tight ones (a jerk limit the hover's wobble cannot reach the edges within) it is dropped, not flown short."""
+    profile = Profile()
+    if tight:
+        limits = LimitsProfile(max_velocity_mps=(0.3, 0.35, 0.4), max_acceleration_mps2=(0.3, 0.4, 0.8),
+                               max_jerk_mps3=(1.0, 1.5, 3.0))  # fmt: skip
+        profile = profile.model_copy(update={"limits": limits})
+    wobbled = 0
+    for name in ("figure8", "star", "zigzag", "line"):
+        plan = make_plan(shape(name), profile)
+        tracked = tracked_plans(plan, profile)
+        for aim, under in ((tracked.aim, plan), (tracked.hopped_aim, tracked.hopped)):
+            assert limit_use(aim, profile.limits).worst <= 1.0 + 1e-6, name
+            wobbled += int(excitation_amplitude_mps(under, profile).max() > HALF_CELL)
+    assert wobbled == (0 if tight else 8)
+
+
+def test_that_a_wobble_that_cannot_reach_an_edge_within_the_limits_is_not_flown() -> None:
+    """Short of the edge the reports say nothing, so a wobble capped below it would only cost: on a jerk limit
+    that leaves the right axis short (its steady A (2 pi f)^2 within 0.95 of it) only the forward one wobbles."""
+    limits = LimitsProfile(max_jerk_mps3=(2.5, 4.0, 3.0))
+    profile = Profile().model_copy(update={"limits": limits})
+    amplitude = excitation_amplitude_mps(cruise((0.0, 0.0), seconds=12.0), profile)
+    assert amplitude[:, 0].max() == 0.0
+    assert amplitude[:, 1].max() == pytest.approx(HALF_CELL + 0.007)
 
 
 def test_that_no_excitation_leaves_the_plan_itself() -> None:
@@ -155,14 +199,14 @@ def _fly_hover_wobble(gain: float, tau_s: float, through_rc: bool) -> tuple[np.n
 @pytest.mark.parametrize(("gain", "tau_s"), [(1.0, 0.1), (0.78, 0.25), (2.0, 0.1)])
 def test_that_the_wobble_survives_the_tello_s_whole_cm_s_rc(gain: float, tau_s: float) -> None:
     """The rc takes whole cm/s (tello_units, as the Tello backend sends it). The wobble is aimed at the flown
-    speed, so the command carries it through the lag enlarged by |1 + j w tau| / gain (7.8 cm/s at gain 1.0,
-    lag 0.10 s; 3.9 at the identifier's largest gain, 2.0): rounded to whole cm/s it is flown within a few mm/s
+    speed, so the command carries it through the lag enlarged by |1 + j w tau| / gain (6.7 cm/s at gain 1.0,
+    lag 0.10 s; 3.4 at the identifier's largest gain, 2.0): rounded to whole cm/s it is flown within a few mm/s
     of the unrounded, and still reaches past the cell edges at +-0.05 m/s."""
     exact, _ = _fly_hover_wobble(gain, tau_s, through_rc=False)
     rounded, largest_rc = _fly_hover_wobble(gain, tau_s, through_rc=True)
     assert largest_rc >= 3  # commanded in a few rc steps at least ...
-    # ... and flown as without the rounding within under half the report's own noise (0.01 m/s): 0.5, 1.9 and
-    # 3.3 mm/s rms here, the rc peaking at 20, 8 and 4 cm/s
+    # ... and flown as without the rounding within under half the report's own noise (0.01 m/s): 0.55, 2.1 and
+    # 3.6 mm/s rms here, the rc peaking at 14, 7 and 3 cm/s
     assert np.sqrt(np.mean((rounded - exact) ** 2)) < 0.004
     assert np.all(np.abs(exact).max(axis=0) > HALF_CELL + 0.004)  # the aim: past the edges on both axes
     assert np.all(np.abs(rounded).max(axis=0) > HALF_CELL + 0.004)  # and so it is through the rc

@@ -19,7 +19,9 @@
    ``handpilot fly PLAN --backend sim:1 --json`` runs) with the simulator set as the
    ``HANDPILOT_BACKEND__SIM__*`` overrides set it. A flight passes with tracking rmse <= 3 cm, no limit
    violation, no geofence breach, and the identified gain and time constant within 20 % and the delay
-   within 0.05 s of the simulator's.
+   within 0.05 s of the simulator's. Judged with it, in this part and the next: no flight's aim (what the tracker
+   aims at: the plan plus the drift's wobble, hop or not) past a velocity, acceleration or jerk limit, read from
+   its samples (``limit_use``; the shares are printed per plan and per path).
 2. drift: the default simulator (drift 0.002 m/s, delay 0.1 s) on the six synthetic shapes and the
    seed's four trajectories, simulator seeds 1..N (``--first-seed``, ``--seeds``): mean rmse <= 2 cm, none above 4 cm, no failsafe; the
    flights run in two worker processes (``--jobs``) and the worst five are listed with their seeds.
@@ -128,10 +130,10 @@ def _shares_text(shares: tuple[float, float, float]) -> str:
 def _judge_aims(judge: Judge, part: str, shares: dict[str, tuple[float, float, float]], flights_each: int) -> None:
     """The aims' line and goal: no flight's aim past a limit (a share above 1 beyond ruckig's numerical slack)."""
     past = [name for name, share in shares.items() if max(share) > 1.0 + AIM_SLACK]
-    worst = tuple(max(share[k] for share in shares.values()) for k in range(3))
+    velocity, acceleration, jerk = (max(share[k] for share in shares.values()) for k in range(3))
     print(f"The aim (plan + wobble) past a limit on {flights_each * len(past)} of {flights_each * len(shares)} "
           f"flights ({', '.join(past) or 'none'}); its worst velocity / acceleration / jerk "
-          f"{_shares_text(worst)} x the limit (goal: none past 1).")  # fmt: skip
+          f"{_shares_text((velocity, acceleration, jerk))} x the limit (goal: none past 1).")  # fmt: skip
     judge.at_most(f"{part}_aim_past_limits", flights_each * len(past), 0)
 
 
