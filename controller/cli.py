@@ -90,18 +90,14 @@ def _add_profile(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 
 def _cmd_profile_check(args: argparse.Namespace) -> int:
-    from controller.backends.errors import BackendError
-    from controller.backends.registry import check_uri
-    from controller.profile import load_profile, profile_summary
+    from controller.backends.registry import check_chosen_uri
+    from controller.profile import field_origin, load_profile, profile_summary
 
     try:
         profile = load_profile(args.file)
-        check_uri(profile.backend.uri, profile)
-    except ProfileError as exc:
+        check_chosen_uri(profile.backend.uri, profile, f"{field_origin(('backend', 'uri'), args.file)}: backend.uri")
+    except UsageError as exc:
         print(exc, file=sys.stderr)
-        return 2
-    except BackendError as exc:
-        print(f"{args.file}: backend.uri: {exc}", file=sys.stderr)
         return 2
     missing = _profile_model_problems(profile, args.file)
     for line in missing:

@@ -696,6 +696,13 @@ def _env_overrides(environ: Mapping[str, str]) -> tuple[dict[str, Any], list[str
     return overrides, problems, origins
 
 
+def field_origin(field_path: tuple[str, ...], label: str, environ: Mapping[str, str] | None = None) -> str:
+    """Where a loaded profile's field came from, as its errors name it: ``$VARIABLE (environment)`` when an
+    override set it (or its section), else ``label`` (the file)."""
+    _, _, origins = _env_overrides(os.environ if environ is None else environ)
+    return _origin(field_path, origins) or label
+
+
 def _merge(base: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
     merged = dict(base)
     for key, value in overrides.items():

@@ -222,6 +222,19 @@ def test_that_profile_check_parses_the_backend_uri(
     assert f"{path}: backend.uri: bad backend URI: " in err and expected in err and "()" not in err
 
 
+def test_that_profile_check_blames_the_variable_that_set_a_bad_backend_uri(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from controller.cli import main
+
+    monkeypatch.setenv("HANDPILOT_BACKEND__URI", "drone")
+    path = write(tmp_path, "name: fine\n")
+    assert main(["profile", "check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("$HANDPILOT_BACKEND__URI (environment): backend.uri: bad backend URI: no backend owns")
+    assert str(path) not in err
+
+
 # --- a new user's mistakes (docs/profile-schema.md) ------------------------------------------------
 
 

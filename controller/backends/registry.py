@@ -13,6 +13,7 @@ from controller.backends.base import Backend
 from controller.backends.errors import BackendError, BackendResult
 from controller.backends.sim import SimBackend
 from controller.clock import Clock
+from controller.errors import UsageError
 from controller.profile import Profile
 
 Factory = Callable[[str, Profile, Clock], Backend]
@@ -90,6 +91,15 @@ def open_backend(uri: str, profile: Profile, clock: Clock) -> Backend:
 def check_uri(uri: str, profile: Profile) -> None:
     """BackendError(BAD_URI) naming the problem when no backend could open ``uri``; opens nothing."""
     CHECKS[_scheme(uri)](uri, profile)
+
+
+def check_chosen_uri(uri: str, profile: Profile, where: str) -> None:
+    """``check_uri``, its refusal a UsageError naming ``where`` the URI was given (``--backend``, or the
+    profile's ``FILE: backend.uri``): a typo is found before a camera or a model is opened, and where to fix it."""
+    try:
+        check_uri(uri, profile)
+    except BackendError as exc:
+        raise UsageError(f"{where}: {exc.message}", exc.hint) from None
 
 
 def scheme_of(uri: str) -> str:

@@ -13,7 +13,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from controller.backends.base import Backend
-from controller.backends.registry import open_backend, scheme_of
+from controller.backends.registry import check_chosen_uri, open_backend, scheme_of
 from controller.clock import Clock, FakeClock, MonotonicClock
 from controller.errors import HandpilotError, UsageError, check_outputs, refuse_to_replace
 from controller.flight.daemon import RunSummary, StatusLine, TickObservers, run_daemon
@@ -26,7 +26,7 @@ from controller.perception.open_feed import open_feed
 from controller.perception.recording import recording_file, recording_target, resolve_recording_path
 from controller.perception.sources import SourceError, open_source, parse_source
 from controller.planning.plan_io import save_plan
-from controller.profile import Profile, load_profile
+from controller.profile import DEFAULT_PROFILE_PATH, Profile, field_origin, load_profile
 from controller.report.flight_picture import FLIGHT_PICTURE_NAME, draw_flights
 from controller.report.flightlog import (
     FLIGHT_LOG_NAME,
@@ -129,8 +129,14 @@ def _run(
     counter.stage = "loading the profile"
     profile = load_profile(profile_path)
     if backend_uri is not None and not backend_uri.strip():
-        raise UsageError("--backend is empty", "give sim, sim:SEED or tello[:HOST[:PORT]], or leave it out")
+        raise UsageError(
+            "--backend is empty", "give sim, sim:SEED, tello[:HOST[:PORT]] or ros[:NAMESPACE], or leave it out"
+        )
     uri = backend_uri or profile.backend.uri
+    profile_label = str(profile_path or DEFAULT_PROFILE_PATH)
+    check_chosen_uri(
+        uri, profile, "--backend" if backend_uri else f"{field_origin(('backend', 'uri'), profile_label)}: backend.uri"
+    )
     view_address = parse_view_address(view, view_public)
     # A view wants to be watched: a replay then runs on the real clock unless simulated time is asked for.
     clock = choose_clock("real" if view is not None and clock_kind == "auto" else clock_kind, source, uri)

@@ -112,3 +112,21 @@ def test_that_run_refuses_a_max_duration_that_is_not_a_positive_number(
         main(["run", "--source", f"replay:{_recording(tmp_path)}", "--backend", "sim", "--max-duration-s", value])
     assert exited.value.code == 2
     assert "--max-duration-s" in _error(capsys)
+
+
+@pytest.mark.parametrize("given", ["--backend", "profile", "environment"])
+def test_that_run_names_where_a_bad_backend_uri_came_from_before_opening_the_source(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, given: str
+) -> None:
+    """A typo in the profile's backend.uri (or its variable) said only "bad backend URI", as a bad --backend does,
+    and only once the camera and the model were open: the user could not tell which to fix."""
+    profile = tmp_path / "profile.yaml"
+    profile.write_text("backend:\n  uri: drone\n" if given == "profile" else "name: mine\n", encoding="utf-8")
+    if given == "environment":
+        monkeypatch.setenv("HANDPILOT_BACKEND__URI", "drone")
+    argv = ["run", "--source", f"video:{tmp_path / 'nope.mp4'}", "--profile", str(profile)]
+    assert main([*argv, *(["--backend", "drone"] if given == "--backend" else [])]) == 2
+    err = _error(capsys)
+    where = {"--backend": "--backend", "profile": f"{profile}: backend.uri",
+             "environment": "$HANDPILOT_BACKEND__URI (environment): backend.uri"}[given]  # fmt: skip
+    assert f"error: {where}: bad backend URI: no backend owns 'drone'" in err and "no such video file" not in err
