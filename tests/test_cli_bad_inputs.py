@@ -703,3 +703,19 @@ def test_that_version_prints_the_installed_version(capfd: pytest.CaptureFixture[
     with pytest.raises(SystemExit) as exited:
         main(["--version"])
     assert exited.value.code == 0 and capfd.readouterr().out == f"handpilot {version('handpilot')}\n"
+
+
+@pytest.mark.parametrize("command", ["classify", "landmarks"])
+def test_that_a_recording_with_a_header_and_no_frame_is_named_not_read_in_silence(
+    tmp_path: Path, recording: Path, capfd: pytest.CaptureFixture[str], command: str
+) -> None:
+    """The recorder stopped before its first frame: classify and landmarks printed nothing and exited 0."""
+    header_only = tmp_path / "header-only.jsonl"
+    header_only.write_text(recording.read_text(encoding="utf-8").splitlines(keepends=True)[0], encoding="utf-8")
+    capfd.readouterr()
+    argv = [command, str(header_only)] if command == "classify" else [command, f"replay:{header_only}"]
+    assert main(argv) == 0
+    err = capfd.readouterr().err
+    assert f"{header_only}: the recording holds its header and no frame" in err and "Traceback" not in err
+    assert main([command, str(recording)] if command == "classify" else [command, f"replay:{recording}"]) == 0
+    assert "no frame" not in capfd.readouterr().err  # a recording with frames says nothing of the kind

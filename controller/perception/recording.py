@@ -326,12 +326,14 @@ def iter_frames(path: str | Path, warn: Callable[[str], None] = warn_on_stderr) 
     A torn last line (no newline at the end and not a frame: the writer was cut off mid-line, the
     crash case) is dropped with a warning: every frame before it is whole. Damage anywhere else (a
     line that is not a frame, values that cannot be a hand, a frame earlier than the one before it)
-    raises RecordingError naming the line (exit 2), before anything uses the file.
+    raises RecordingError naming the line (exit 2), before anything uses the file. A header with no
+    frame is warned about.
     """
     file = resolve_recording_path(path)
     header = read_header(file)
     source = header.source or str(file)
     last_t_s = -math.inf
+    frames = 0
     with file.open("r", encoding="utf-8", errors="replace") as handle:
         handle.readline()
         for number, line in enumerate(handle, start=2):
@@ -357,7 +359,10 @@ def iter_frames(path: str | Path, warn: Callable[[str], None] = warn_on_stderr) 
                     line_number=number,
                 )
             last_t_s = frame.t_s
+            frames += 1
             yield frame
+    if frames == 0:  # else a command reads nothing and says nothing (classify, landmarks) or blames the hand
+        warn(f"{file}: the recording holds its header and no frame (the recorder stopped before the first frame)")
 
 
 def load_recording(path: str | Path) -> tuple[RecordingHeader, list[HandFrame]]:
