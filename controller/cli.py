@@ -345,8 +345,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if summary.error is not None:
             print(f"handpilot run: error: {summary.error}", file=sys.stderr)
         landed = _how_it_landed(summary)
-        written = ", ".join(p for p in (summary.flight_log, *summary.plans, summary.flight_picture, summary.report,
-                                        _run_profile_file(summary.flight_log)) if p)  # fmt: skip
+        written = ", ".join(p for p in (summary.recording, summary.flight_log, *summary.plans, summary.flight_picture,
+                                        summary.report, _run_profile_file(summary.flight_log)) if p)  # fmt: skip
         print(f"handpilot run: {summary.exit_reason or 'ended'} ({landed}, exit {summary.exit_code}); "
               f"wrote {written or 'nothing'}", file=sys.stderr)  # fmt: skip
         if args.json_summary:

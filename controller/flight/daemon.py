@@ -104,6 +104,7 @@ class RunSummary:
     realtime_priority: int = 0  # the loop's SCHED_FIFO priority while it ran (0: normal priority)
     cpus_awake: bool = False  # idle CPUs polled instead of halting while the loop ran (control.keep_cpus_awake)
     flight_log: str | None = None  # where the tick records went
+    recording: str | None = None  # where --record wrote the hand frames (None: not asked, or no frame came)
     flight_picture: str | None = None  # the plans and flown paths drawn after the run (None: nothing flew)
     identified: dict[str, float | str | None] | None = None  # the drone's response and drift (None: never flew)
     report: str | None = None  # the post-flight HTML report (controller/report/run_report.py)
@@ -147,6 +148,7 @@ class RunSummary:
             "realtime_priority": self.realtime_priority,
             "cpus_awake": self.cpus_awake,
             "flight_log": self.flight_log,
+            "recording": self.recording,
             "flight_picture": self.flight_picture,
             "report": self.report,
             "plans": self.plans,
@@ -479,6 +481,7 @@ def run_daemon(
             summary.landed = summary.landed_by in LANDED_ON_EVIDENCE and not summary.emergency_stop
         if recorder is not None:
             recorder.close()
+            summary.recording = str(record_path)
         if log is not None:
             log.close()
         status.close()

@@ -168,6 +168,8 @@ def test_that_run_records_every_frame_it_sees_and_the_recording_replays_identica
         )
         == 0
     )
+    # the summary line names the recording among what it wrote (it named the log only)
+    assert f"wrote {copy / 'recording.jsonl'}, {tmp_path / 'log' / 'flight.jsonl'}" in capsys.readouterr().err
     header_in, frames_in = load_recording(source)
     header_out, frames_out = load_recording(copy)
     assert header_out.camera == header_in.camera  # the camera that saw the frames, not the profile's 640x480
