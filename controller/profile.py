@@ -8,6 +8,7 @@ name the field instead of silent surprises. docs/profile-schema.md documents eve
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -20,7 +21,9 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, mode
 
 from controller.choices import PoseMethod, Smoothing, SpeedReportRounding
 from controller.errors import PROFILE_FILE_HINT, ProfileError, not_text
+from controller.jsonfile import handpilot_kind
 from controller.messages import Command, Pose
+from controller.report.flightlog import is_tick_record
 
 ENV_PREFIX = "HANDPILOT_"
 REPO_CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
@@ -730,6 +733,9 @@ def load_profile(path: str | Path | None = None, environ: Mapping[str, str] | No
         raise ProfileError([f"{label}: cannot be read: {not_text(file)}"], PROFILE_FILE_HINT) from None
     except OSError as exc:
         raise ProfileError([f"{label}: cannot be read: {exc}"]) from None
+    other = _another_handpilot_file(text)
+    if other is not None:  # else its keys were listed as unknown, one line each, or its lines as bad YAML
+        raise ProfileError([f"{label}: not a flight profile: it is {other}"], PROFILE_FILE_HINT)
     try:
         data = parse_yaml(text)
     except yaml.YAMLError as exc:
@@ -750,6 +756,20 @@ def load_profile(path: str | Path | None = None, environ: Mapping[str, str] | No
     if problems:
         raise ProfileError([f"environment: {p}" for p in problems])
     return validate_profile(_merge(data, overrides), label, origins)
+
+
+def _another_handpilot_file(text: str) -> str | None:
+    """What a handpilot file given as a profile is (a plan, a trajectory, a recording, a flight log), else None."""
+    for candidate in (text, text.partition("\n")[0]):  # a JSON file, or a JSON-lines file's first line
+        try:
+            data = json.loads(candidate)
+        except json.JSONDecodeError:
+            continue
+        if kind := handpilot_kind(data):
+            return f"a {kind} file"
+        if is_tick_record(data):
+            return "a flight log (read it with `handpilot report`)"
+    return None
 
 
 def _tuplify(value: Any) -> Any:

@@ -235,6 +235,26 @@ def test_that_profile_check_blames_the_variable_that_set_a_bad_backend_uri(
     assert str(path) not in err
 
 
+@pytest.mark.parametrize(
+    ("text", "kind"),
+    [('{"format": "handpilot-plan", "version": 1, "t_s": [0.0], "position_m": [[0, 0, 1]]}\n', "a handpilot-plan file"),
+     ('{"format": "handpilot-recording", "version": 1}\n{"t_s": 0.0, "frame": 0, "hands": []}\n',
+      "a handpilot-recording file"),
+     ('{"tick": 0, "t_s": 0.0, "state": "idle"}\n{"tick": 1, "t_s": 0.05, "state": "idle"}\n', "a flight log")],
+    ids=["plan", "recording", "flight-log"],
+)  # fmt: skip
+def test_that_another_handpilot_file_given_as_a_profile_is_named_as_what_it_is(
+    tmp_path: Path, text: str, kind: str
+) -> None:
+    """A plan given as --profile listed each of its keys as an unknown profile key; a recording or a log, bad YAML."""
+    path = write(tmp_path, text, "other.json")
+    with pytest.raises(ProfileError) as caught:
+        load_profile(path, {})
+    (problem,) = caught.value.problems
+    assert problem.startswith(f"{path}: not a flight profile: it is {kind}")
+    assert caught.value.hint is not None and "config/default.yaml" in caught.value.hint
+
+
 # --- a new user's mistakes (docs/profile-schema.md) ------------------------------------------------
 
 
