@@ -126,6 +126,10 @@ class TelloPhysics:
         self._acceleration_mps2 = [0.0, 0.0, 0.0]
         self._drift_mps = [0.0, 0.0, 0.0]  # horizontal only; z stays 0: the wander plus the bias
         self._wander_mps = (0.0, 0.0)  # the Ornstein-Uhlenbeck part
+        # The drift's steps taken; the next is due at (steps + 1) * DRIFT_STEP_S, a product, not a running sum: a
+        # sum wanders off the grid (2 ns after an hour, 0.3 us after eleven), off the telemetry's instants with it,
+        # and each sample then costs the loop an integration step more.
+        self._drift_steps = 0
         self._next_drift_s = DRIFT_STEP_S
         self._rc_body_mps = (0.0, 0.0, 0.0)  # commanded right, forward, up in the body frame
         self._yaw_rate_dps = 0.0
@@ -476,7 +480,8 @@ class TelloPhysics:
         else:
             self._wander_mps = (0.0, 0.0)
             self._drift_mps = [0.0, 0.0, 0.0]
-        self._next_drift_s += DRIFT_STEP_S
+        self._drift_steps += 1
+        self._next_drift_s = (self._drift_steps + 1) * DRIFT_STEP_S
 
     def _handle_events(self) -> None:
         t = self._t_s

@@ -277,3 +277,35 @@ def test_that_yaw_turns_the_body_frame() -> None:
     hold_rc(drone, drone.t_s, drone.t_s + 3.0, (0, 50, 0, 0))  # body forward is now drone-frame right
     moved = drone.position_m - start
     assert moved[0] > 0.5 and abs(moved[1]) < 0.01
+
+
+def test_that_a_flight_takes_as_many_integration_steps_after_an_hour_on_the_floor(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The drift's 0.1 s grid stays on the telemetry's instants however long the drone has been on: a grid
+    summed step by step wandered off them (2 ns after an hour), and each sample then cost a step more."""
+    steps = 0
+    integrate = TelloPhysics._integrate
+
+    def counted(self: TelloPhysics, dt_s: float) -> None:
+        nonlocal steps
+        steps += dt_s > 0.0
+        integrate(self, dt_s)
+
+    monkeypatch.setattr(TelloPhysics, "_integrate", counted)
+
+    def steps_of_a_flight(on_floor_s: float) -> int:
+        nonlocal steps
+        drone = TelloPhysics(SimProfile(), seed=2)
+        assert drone.takeoff(on_floor_s) is None
+        first = round(on_floor_s / 0.1) + 40  # after the takeoff
+        drone.advance(first * 0.1)
+        assert drone.phase is FlightPhase.FLYING
+        steps, jitter = 0, np.random.default_rng(0)
+        for k in range(first, first + 100):
+            drone.state_fields(k * 0.1)  # the backend samples at index * period
+            for tick_s in (k * 0.1, k * 0.1 + 0.05):  # the real clock wakes a little after each deadline
+                drone.rc(tick_s + jitter.uniform(20e-6, 300e-6), 20, -10, 0, 0)
+        return steps
+
+    assert steps_of_a_flight(3600.0) == steps_of_a_flight(0.0)

@@ -16,19 +16,21 @@ counted apart, as the loop hands them over (``handover``).
 Goals (judged; exit 1 when one is missed, tools/bench/goals.py): executing <= 157 calls per tick, idle <= 60,
 detecting <= 73; the hand-over <= 12 calls.
 
-Run: uv run python tools/bench/tick_calls.py [--top N] [--goal NAME=LIMIT]
+Run: uv run python tools/bench/tick_calls.py [--top N] [--clock-start-s S] [--wake-late-us US] [--goal NAME=LIMIT]
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import math
 import sys
 import tempfile
 from pathlib import Path
 from types import FrameType
 from typing import Any
 
+import numpy as np
 from goals import Judge, add_goal_arguments  # tools/bench/goals.py, beside this script
 
 from controller.backends.sim import SimBackend
@@ -54,9 +56,23 @@ OFF_THE_TICK = {  # (file, function): run on a worker or the planner on the real
 }
 # Where the simulated clock starts: off the recording's 0, as the real clock always is, so that the replay placed at
 # the loop's first read stamps its frames (at 0.0 it hands out the recorded frames as they are: a replay that copied
-# a frame on the loop as it handed it out counted 81 calls an idle tick here at 0.0, 103 at 0.5). Not far off: at
-# 1000.0 the simulated Tello's events, rounded apart, cost an executing tick 5 calls more.
+# a frame on the loop as it handed it out counted 81 calls an idle tick here at 0.0, 103 at 0.5). Not far off: the
+# clock's rounding at 1000.0 splits instants the simulated Tello shares with the ticks (a telemetry sample, an rc's
+# arrival), an integration step each, 5 calls more an executing tick. Woken late (``--wake-late-us``), as the real
+# clock is, no instant is shared at any clock time (docs/realtime.md).
 CLOCK_START_S = 0.5
+
+
+class LateClock(FakeClock):
+    """A FakeClock that wakes a seeded 0..``max_late_s`` after each deadline, as a real sleep wakes a little late."""
+
+    def __init__(self, start_s: float, max_late_s: float) -> None:
+        super().__init__(start_s)
+        self._max_late_s = max_late_s
+        self._rng = np.random.default_rng(0)
+
+    def sleep_until(self, deadline_s: float) -> None:
+        super().sleep_until(deadline_s + self._rng.uniform(0.0, self._max_late_s))
 
 
 class TickCounter:
@@ -104,13 +120,14 @@ class TickCounter:
         self._tick_functions.clear()
 
 
-def count_replay() -> TickCounter:
-    """Fly the scripted figure-8 interaction once on a FakeClock, counting every tick's calls."""
+def count_replay(clock_start_s: float = CLOCK_START_S, max_late_s: float = 0.0) -> TickCounter:
+    """Fly the scripted figure-8 interaction once on a FakeClock from ``clock_start_s``, waking up to ``max_late_s``
+    after each deadline, counting every tick's calls."""
     profile = load_profile(None)
     recording = write_interaction(
         Path(tempfile.mkdtemp()) / "figure8.jsonl", CameraModel.from_profile(profile.camera), "figure8"
     )
-    clock = FakeClock(CLOCK_START_S)
+    clock = LateClock(clock_start_s, max_late_s) if max_late_s > 0.0 else FakeClock(clock_start_s)
     feed = ReplayFeed(recording, start_s=None, reader=HandReader(profile))
     counter = TickCounter()
     next_tick, controller_tick = ticker.Ticker.next, flight_controller.FlightController.tick
@@ -172,10 +189,26 @@ def count_handover() -> int:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--top", type=int, default=0, help="also list the N functions called most per executing tick")
+    parser.add_argument(
+        "--clock-start-s",
+        type=float,
+        default=CLOCK_START_S,
+        help=f"where the simulated clock starts (default {CLOCK_START_S})",
+    )
+    parser.add_argument(
+        "--wake-late-us",
+        type=float,
+        default=0.0,
+        help="wake each tick a seeded 0..this many microseconds after its deadline, as the real clock (default 0: on it)",
+    )
     add_goal_arguments(parser)
     args = parser.parse_args()
+    if not math.isfinite(args.clock_start_s) or args.clock_start_s < 0.0:
+        parser.error(f"--clock-start-s must be a time >= 0 s, got {args.clock_start_s}")
+    if not 0.0 <= args.wake_late_us < 1000.0:
+        parser.error(f"--wake-late-us must be 0 or more and under 1000 (a tick is 50 ms), got {args.wake_late_us}")
     judge = Judge("tick_calls", args.goal)
-    counter = count_replay()
+    counter = count_replay(args.clock_start_s, args.wake_late_us * 1e-6)
     print("| state | ticks | calls per tick | of them Python functions |\n|---|---|---|---|")
     for state, ticks in counter.ticks.items():
         calls, python = counter.calls[state] / ticks, counter.python_calls[state] / ticks
