@@ -326,14 +326,20 @@ def iter_frames(path: str | Path, warn: Callable[[str], None] = warn_on_stderr) 
     A torn last line (no newline at the end and not a frame: the writer was cut off mid-line, the
     crash case) is dropped with a warning: every frame before it is whole. Damage anywhere else (a
     line that is not a frame, values that cannot be a hand, a frame earlier than the one before it)
-    raises RecordingError naming the line (exit 2), before anything uses the file. A header with no
-    frame is warned about.
+    raises RecordingError naming the line (exit 2), before anything uses the file: the whole file is
+    read before the first frame is given (``gestures record`` appended the rows before the damage to
+    its data set, then stopped). A header with no frame is warned about.
     """
+    yield from _whole_frames(path, warn)
+
+
+def _whole_frames(path: str | Path, warn: Callable[[str], None]) -> list[HandFrame]:
+    """Every frame of a recording, or RecordingError at its first damaged line (``iter_frames``'s rule)."""
     file = resolve_recording_path(path)
     header = read_header(file)
     source = header.source or str(file)
     last_t_s = -math.inf
-    frames = 0
+    frames: list[HandFrame] = []
     with file.open("r", encoding="utf-8", errors="replace") as handle:
         handle.readline()
         for number, line in enumerate(handle, start=2):
@@ -345,7 +351,7 @@ def iter_frames(path: str | Path, warn: Callable[[str], None] = warn_on_stderr) 
                 if not line.endswith("\n"):  # only the last line of a file can lack its newline
                     warn(f"{file}: line {number}: a torn last line (cut off while being written) was dropped; "
                          f"the {number - 2} frames before it are used")  # fmt: skip
-                    return
+                    return frames
                 raise RecordingError(
                     f"{file}: line {number}: damaged frame ({exc}); the {number - 2} frames before it are intact",
                     f"delete or repair line {number} (a torn last line alone would be dropped with a warning)",
@@ -359,10 +365,10 @@ def iter_frames(path: str | Path, warn: Callable[[str], None] = warn_on_stderr) 
                     line_number=number,
                 )
             last_t_s = frame.t_s
-            frames += 1
-            yield frame
-    if frames == 0:  # else a command reads nothing and says nothing (classify, landmarks) or blames the hand
+            frames.append(frame)
+    if not frames:  # else a command reads nothing and says nothing (classify, landmarks) or blames the hand
         warn(f"{file}: the recording holds its header and no frame (the recorder stopped before the first frame)")
+    return frames
 
 
 def load_recording(path: str | Path) -> tuple[RecordingHeader, list[HandFrame]]:

@@ -263,3 +263,21 @@ def test_that_gestures_eval_scores_photos_as_classify_reads_them(
     assert main(["gestures", "eval", str(labels), "--png", str(png), "--no-augment"]) == 0
     once = capsys.readouterr().out  # the single read misses what the wide view mends (classify --no-augment's)
     assert "read once" in once and f"{len(STRETCHED)} items, accuracy 1.000" not in once
+
+
+def test_that_record_from_a_recording_damaged_in_the_middle_appends_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The frames before the damage went into the data set, then the command stopped with exit 2: fixing the
+    line and recording again doubled them. The damage is found before any row is written."""
+    recording = _recording(tmp_path / "hands.jsonl")
+    rows = tmp_path / "rows.csv"
+    assert main(["gestures", "record", "--label", "open_palm", "--source", str(recording), "--out", str(rows)]) == 0
+    kept = rows.read_bytes()
+    lines = recording.read_text(encoding="utf-8").splitlines(keepends=True)
+    recording.write_text("".join([*lines[:3], "{oops\n", *lines[3:]]), encoding="utf-8")  # after two frames
+    capsys.readouterr()
+    assert main(["gestures", "record", "--label", "open_palm", "--source", str(recording), "--out", str(rows)]) == 2
+    err = capsys.readouterr().err
+    assert "line 4: damaged frame" in err and "Traceback" not in err
+    assert rows.read_bytes() == kept
