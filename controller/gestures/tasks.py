@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from controller.errors import UsageError, check_outputs, unreadable
+from controller.errors import HandpilotError, UsageError, check_outputs, unreadable
 from controller.gestures.combined_reads import DIRECT, Reading, combine, read_all
 from controller.gestures.dataset import RowWriter, parse_label, read_rows
 from controller.gestures.evaluate import Evaluation, evaluate
@@ -126,15 +126,21 @@ def record(
         raise UsageError(f"--max-rows must be at least 1, got {max_rows}", "leave it out to keep a row of every frame")
     frames = 0
     with RowWriter(out) as writer, native_stderr_silenced():
-        for frame in landmark_frames(sources, profile, landmarker_model, progress=progress):
-            frames += 1
-            hand = frame.hand
-            if hand is None or (frame.frame_index % every):
-                continue
-            features = hand_features(hand, frame.width_px, frame.height_px)
-            writer.write(pose, features, hand.handedness, frame.source, frame.frame_index)
-            if max_rows is not None and writer.rows_written >= max_rows:
-                break
+        try:
+            for frame in landmark_frames(sources, profile, landmarker_model, progress=progress):
+                frames += 1
+                hand = frame.hand
+                if hand is None or (frame.frame_index % every):
+                    continue
+                features = hand_features(hand, frame.width_px, frame.height_px)
+                writer.write(pose, features, hand.handedness, frame.source, frame.frame_index)
+                if max_rows is not None and writer.rows_written >= max_rows:
+                    break
+        except HandpilotError as exc:  # a bad image or video after good ones: say what is in the data set now
+            if writer.rows_written:
+                exc.message += (f" ({writer.rows_written} rows of {pose.value} from the frames before it are in "
+                                f"{writer.path}: record only the rest, else they are there twice)")  # fmt: skip
+            raise
         return RecordSummary(frames, writer.rows_written, writer.path)
 
 

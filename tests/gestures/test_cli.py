@@ -281,3 +281,26 @@ def test_that_record_from_a_recording_damaged_in_the_middle_appends_nothing(
     err = capsys.readouterr().err
     assert "line 4: damaged frame" in err and "Traceback" not in err
     assert rows.read_bytes() == kept
+
+
+@needs_landmarker
+def test_that_record_stopped_by_a_bad_image_says_which_rows_it_kept(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Rows of the images before a corrupt one are appended (each is synced): the error said only what was wrong
+    with the image, so recording the folder again once it was fixed put those rows in the data set twice."""
+    webcam = SHARED_DATA / "images" / "webcam-fingers"
+    missing = shared_data_missing(webcam)
+    if missing:
+        pytest.skip(missing)
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    (photos / "a.jpg").symlink_to(webcam / "1528664299.56_pic00002.jpg")  # an open palm MediaPipe finds
+    (photos / "b.png").write_bytes(np.random.default_rng(0).bytes(2048))
+    rows = tmp_path / "rows.csv"
+    argv = ["gestures", "record", "--label", "open_palm", "--source", str(photos), "--out", str(rows)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"{photos / 'b.png'}: not a readable image" in err and "Traceback" not in err
+    assert f"(1 rows of open_palm from the frames before it are in {rows}: record only the rest" in err
+    assert len(read_rows(rows)) == 1
