@@ -309,7 +309,11 @@ class SafetySupervisor:
         if telemetry is None:
             return TakeoffCheck(False, "no telemetry from the drone yet")
         if not self.fresh(now_s, telemetry):
-            return TakeoffCheck(False, f"telemetry is {now_s - telemetry.t_s:.1f} s old")
+            why = (
+                f"telemetry is {now_s - telemetry.t_s:.1f} s old, over safety.telemetry_timeout_s "
+                f"{self.safety.telemetry_timeout_s:g} s: the drone's state is not arriving (link, or its rate)"
+            )
+            return TakeoffCheck(False, why)
         if telemetry.battery_pct < self.safety.battery_takeoff_min_pct:
             why = (
                 f"battery {telemetry.battery_pct:.0f} % is below the takeoff minimum "

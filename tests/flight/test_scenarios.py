@@ -551,6 +551,7 @@ def test_that_stale_telemetry_at_the_second_ok_refuses_the_takeoff_but_the_run_g
     )
     refused = [(r, t) for r in records for t in r["transitions"] if t["event"] == "confirm_plan"]
     assert len(refused) == 1 and refused[0][1]["to"] == "idle" and "telemetry is" in refused[0][1]["cause"]
+    assert "over safety.telemetry_timeout_s 0.5 s: the drone's state is not arriving" in refused[0][1]["cause"]
     assert records[-1] is not refused[0][0]
     assert summary.exit_code == EXIT_OK and summary.exit_reason == "source ended"
 
