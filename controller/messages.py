@@ -189,8 +189,9 @@ class HandReading:
 
     Made by ``controller/trajectory/hand_reader.py`` where frames are made (the perception worker for a live
     source, the loading of a recording for a replay), never on the 20 Hz loop, which only reads it. A replay
-    stamps its readings on the caller's clock off the loop too, once its first read places it (on the daemon's
-    off-tick thread, ``ReplayFeed``): the loop copies none but the frame that first read hands out.
+    stamps its readings on the caller's clock once its first read places it: on the real clock off the loop (the
+    daemon's off-tick thread, ``ReplayFeed``), the loop copying only a frame it needs before that thread has stamped
+    it; on a simulated clock, without that thread, all at the first read.
     ``pose`` is None exactly when the frame holds no hand; ``palm`` is None also when PnP finds no
     plausible pose.
     """

@@ -554,7 +554,9 @@ def _lowered_finger(
     if size < _EPS:
         return extension
     short = sigmoid((RAISED_REACH_MID - _fingertip_reach(world, chain, size)) / RAISED_REACH_WIDTH)
-    if short < 0.01:  # reaching out: left as read, without the 3-D finger's reading (most fingers: the tick's budget)
+    if (
+        short < 0.01
+    ):  # reaching out: left as read, without the 3-D finger's reading (most fingers: the per-frame budget)
         return extension
     extension_3d = finger_extension(world, chain, projected=False)
     if extension_3d >= extension:

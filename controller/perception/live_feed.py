@@ -368,7 +368,10 @@ class LiveFeed:
         self._offset_s = 0.0  # caller's clock minus time.monotonic()
         self._video_start_s = 0.0
         self._requested_start_mono_s = 0.0
-        self._first_read: Any = None  # a shared double the first read writes, for a paced source placed there
+        # a shared double the first read writes, for a paced source placed there; kept for the feed's life: freed,
+        # its block would go to the next shared value made and be reset under the waiting worker
+        self._first_read: Any = None
+        self._awaiting_first_read = False
         self._stop_event: Any = None
         self._worker: Any = None
         self._receiver: threading.Thread | None = None
@@ -394,6 +397,7 @@ class LiveFeed:
         context = multiprocessing.get_context("spawn")  # fork is unsafe beside MediaPipe's threads
         if self._start_s is None and self._realtime and self.spec.kind in ("video", "images"):
             self._first_read = context.RawValue("d", math.nan)  # placed at the first read (``latest``)
+            self._awaiting_first_read = True
         config = _WorkerConfig(
             spec=self.spec,
             profile=self.profile,
@@ -430,7 +434,7 @@ class LiveFeed:
 
     def latest(self, now_s: float) -> HandReading | None:
         with self._lock:
-            if self._first_read is not None:  # a video played as live starts here, where the loop starts reading
+            if self._awaiting_first_read:  # a video played as live starts here, where the loop starts reading
                 self._place_at_first_read(now_s)
             if now_s > self._last_now_s:  # max() without its call: every tick
                 self._last_now_s = now_s
@@ -448,7 +452,7 @@ class LiveFeed:
         self._video_start_s = now_s
         self._requested_start_mono_s = now_s - self._offset_s
         self._first_read.value = self._requested_start_mono_s  # the worker polls it: a memory write, no wait
-        self._first_read = None
+        self._awaiting_first_read = False
 
     def frames_after(self, after_s: float, now_s: float) -> list[HandFrame]:
         """Every buffered frame with ``after_s < t_s <= now_s``, oldest first; never blocks.

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import gc
 import math
+import multiprocessing
 import threading
 import time
 from collections.abc import Iterator
@@ -119,6 +121,28 @@ def test_that_a_live_video_starts_where_the_loop_starts_reading_however_long_the
     received = feed.frames_after(-math.inf, clock.now_s())
     assert feed.error is None and len(received) >= 3
     assert received[0].frame_index == 0 and received[0].t_s == first_read_s
+
+
+def test_that_a_live_video_read_before_its_model_loads_starts_whatever_shared_values_come_after(
+    shared_data: Path, model_path: Path, profile: Profile
+) -> None:
+    """The start the first read writes for the worker process stays the feed's: were its shared block freed at that
+    read, the next shared value made (a second feed's, say) would take the block and reset it under the waiting
+    worker, and the video would never start, with no error."""
+    clock = MonotonicClock()
+    video = str(shared_data / "video" / "open_hand_moving_640x360.mp4")
+    feed = LiveFeed(video, profile, clock, use_process=True, reader=HandReader(profile))
+    feed.start()
+    assert feed.latest(clock.now_s()) is None  # read at once, long before the model has loaded
+    gc.collect()
+    later = [multiprocessing.get_context("spawn").RawValue("d", math.nan) for _ in range(4)]
+    deadline = time.monotonic() + 60.0
+    while not feed.frames_after(-math.inf, clock.now_s()) and time.monotonic() < deadline and feed.error is None:
+        feed.latest(clock.now_s())
+        time.sleep(0.02)
+    feed.stop()
+    assert feed.error is None and feed.frames_after(-math.inf, clock.now_s()), "the video never started"
+    assert all(math.isnan(value.value) for value in later)
 
 
 @pytest.mark.parametrize("use_process", [False, True])
