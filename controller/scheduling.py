@@ -9,6 +9,7 @@ the GIL the loop waits for), and while the loop runs a thread holding the GIL gi
 ``LOOP_GIL_SWITCH_INTERVAL_S`` of the woken loop asking for it. That priority needs CAP_SYS_NICE or an rtprio limit (``ulimit -r``);
 without it the loop runs at normal priority and says so. And while the loop runs, idle CPUs poll instead of
 halting (``cpus_awake``): a core that halted through the loop's sleep wakes slowly and with cold caches.
+``Worker`` names the off-tick thread work the tick leaves goes to, here at the bottom so that any layer may post.
 """
 
 from __future__ import annotations

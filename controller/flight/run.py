@@ -143,7 +143,7 @@ def _run(
     counter.stage = "checking the inputs"
     check_live_inputs(source, profile)
     spec = parse_source(source)
-    if spec.kind == "tello" and uri.partition(":")[0].strip().lower() != "tello":
+    if spec.kind == "tello" and scheme_of(uri) != "tello":
         raise UsageError(
             f"--source {source} is the drone's camera, but --backend is {uri!r}",
             "fly a Tello with it (--backend tello[:HOST[:PORT]]), or take the hand from webcam:N, a video or a replay",
