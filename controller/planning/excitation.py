@@ -12,8 +12,9 @@ fades in and out over ``FADE_S`` and is zero where the plan crosses edges by its
 The aim keeps every limit, velocity, acceleration and jerk, as the plan does: the plan under the wobble is eased
 (averaged over a few samples: ruckig's chain of segments chatters in jerk even where it holds a speed), the
 wobble's own acceleration and jerk (its fades' included) are capped within ``LIMIT_SHARE`` of the limits, what
-still passes a limit on the aim's samples is cut back around it, and a wobble the limits leave short of the edge
-is not flown (it would say nothing). The score and the guards keep the plan itself
+still passes a limit on the aim's samples, or takes the aim past the box the plan keeps to (the flight volume less
+``volume.wall_margin_m``: a planned flight never trips the geofence), is cut back around it, and a wobble the
+limits leave short of the edge is not flown (it would say nothing). The score and the guards keep the plan itself
 (``ClosedLoopTracker.reference_m``): the wobble's position cost, at most
 ``excitation_max_mps / (2 pi excitation_hz)``, is counted as tracking error.
 """
@@ -29,6 +30,7 @@ from numpy.typing import NDArray
 
 from controller.messages import FlightPlan, FloatArray, frozen_array
 from controller.planning.quantised import HALF_CELL_MPS, VELOCITY_STEP_MPS
+from controller.planning.volume import box_bounds, wall_margin_m
 from controller.profile import Profile
 
 EXCITED_AXES = 2  # right, forward: the height is measured outright
@@ -129,13 +131,18 @@ def _passes(aimed: FloatArray, base: FloatArray, limit: float) -> Flags:
     return np.asarray(np.abs(aimed) > np.maximum(LIMIT_SHARE * limit, np.abs(base)) + 1e-9)
 
 
-def _over_limits(base: Motion, wobble: Motion, limits: tuple[float, float, float], dt_s: float) -> Flags:
-    """Per sample of one axis, True where base + wobble passes a limit (velocity, acceleration, jerk): each read
-    from its samples and from the differences of the samples one order below, as the tracker flies them."""
+def _over_limits(
+    base: Motion, wobble: Motion, limits: tuple[float, float, float], bounds_m: tuple[float, float], dt_s: float
+) -> Flags:
+    """Per sample of one axis, True where base + wobble passes a limit (velocity, acceleration, jerk), each read
+    from its samples and from the differences of the samples one order below, as the tracker flies them, or
+    leaves ``bounds_m`` (low, high) farther than the base itself does."""
     p, v, a = base
     aim_p, aim_v, aim_a = p + wobble[0], v + wobble[1], a + wobble[2]
     v_limit, a_limit, j_limit = limits
-    over = _passes(aim_v, v, v_limit) | _passes(aim_a, a, a_limit)
+    low_m, high_m = bounds_m
+    outside = (aim_p < np.minimum(low_m, p) - 1e-9) | (aim_p > np.maximum(high_m, p) + 1e-9)
+    over = outside | _passes(aim_v, v, v_limit) | _passes(aim_a, a, a_limit)
     between = (
         _passes(np.diff(aim_p) / dt_s, np.diff(p) / dt_s, v_limit)
         | _passes(np.diff(aim_v) / dt_s, np.diff(v) / dt_s, a_limit)
@@ -163,6 +170,7 @@ def _excitation(plan: FlightPlan, profile: Profile) -> tuple[Motion, FloatArray]
     fade = max(round(FADE_S / plan.dt_s), 1)
     reach = fade + DERIVATIVE_REACH  # the samples of ``wanted`` a sample's aim depends on, either side
     phase: FloatArray = omega * np.asarray(plan.t_s, dtype=np.float64)
+    low_m, high_m = box_bounds(profile.flight_volume, wall_margin_m(profile))  # the box the plan keeps to
     # the wobble's own acceleration and jerk within the limits' share, its fades' included
     fades = _fade_factor(omega, plan.dt_s, fade)
     own = [
@@ -179,10 +187,11 @@ def _excitation(plan: FlightPlan, profile: Profile) -> tuple[Motion, FloatArray]
         wanted[: 2 * fade] = wanted[-2 * fade :] = 0.0  # zero, and still, at both ends of the plan
         axis_base = (base[0][:, axis], base[1][:, axis], base[2][:, axis])
         axis_limits = (limits.max_velocity_mps[axis], limits.max_acceleration_mps2[axis], limits.max_jerk_mps3[axis])
+        bounds_m = (float(low_m[axis]), float(high_m[axis]))
         for _ in range(CUT_BACK_PASSES):
             amplitude[:, axis] = _smoothed(wanted, fade)
             wobble = _wobble(amplitude[:, axis], phase + PHASE_RAD[axis], omega, plan.dt_s)
-            over = _over_limits(axis_base, wobble, axis_limits, plan.dt_s)
+            over = _over_limits(axis_base, wobble, axis_limits, bounds_m, plan.dt_s)
             if not over.any():
                 break
             wanted[_windowed_max(over.astype(np.float64), 2 * reach + 1) > 0.0] = 0.0  # and what it reaches
@@ -195,7 +204,8 @@ def _excitation(plan: FlightPlan, profile: Profile) -> tuple[Motion, FloatArray]
 
 
 def excitation_amplitude_mps(plan: FlightPlan, profile: Profile) -> FloatArray:
-    """The wobble's velocity amplitude per sample and horizontal axis, (N, 2)."""
+    """The wobble's velocity amplitude per sample and horizontal axis, (N, 2): the tests' view of it (the tracker
+    flies ``with_excitation``, which adds the wobble of this amplitude)."""
     return _excitation(plan, profile)[1]
 
 

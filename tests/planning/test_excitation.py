@@ -16,17 +16,20 @@ from controller.planning.excitation import edge_distance_mps, excitation_amplitu
 from controller.planning.limit_use import limit_use
 from controller.planning.planner import make_plan
 from controller.planning.tracker import make_tracker, tracked_plans
-from controller.profile import ControlProfile, LimitsProfile, Profile
+from controller.planning.volume import box_bounds, describe_breach, outside_box, wall_margin_m
+from controller.profile import ControlProfile, FlightVolumeProfile, LimitsProfile, Profile, SafetyProfile
 
 DT_S = 0.05
 HALF_CELL = 0.05  # the reports' dm/s cell's half width
 
 
-def cruise(velocity_mps: tuple[float, float], seconds: float = 8.0) -> FlightPlan:
-    """A plan flying a constant horizontal velocity (0, 0: a hover) from (0, 0, 0.8)."""
+def cruise(
+    velocity_mps: tuple[float, float], seconds: float = 8.0, start_m: tuple[float, float, float] = (0.0, 0.0, 0.8)
+) -> FlightPlan:
+    """A plan flying a constant horizontal velocity (0, 0: a hover) from ``start_m``."""
     t_s = np.arange(round(seconds / DT_S) + 1) * DT_S
     velocity = np.column_stack([np.full_like(t_s, velocity_mps[0]), np.full_like(t_s, velocity_mps[1]), 0.0 * t_s])
-    position = np.array([0.0, 0.0, 0.8]) + velocity * t_s[:, None]
+    position = np.array(start_m) + velocity * t_s[:, None]
     return FlightPlan(
         DT_S, frozen_array(t_s), frozen_array(position), frozen_array(velocity), frozen_array(0 * velocity)
     )
@@ -112,6 +115,28 @@ def test_that_a_wobble_that_cannot_reach_an_edge_within_the_limits_is_not_flown(
     amplitude = excitation_amplitude_mps(cruise((0.0, 0.0), seconds=12.0), profile)
     assert amplitude[:, 0].max() == 0.0
     assert amplitude[:, 1].max() == pytest.approx(HALF_CELL + 0.007)
+
+
+@pytest.mark.parametrize("margin_m", [0.1, 0.001])
+def test_that_the_wobble_never_takes_the_aim_past_the_box_the_plan_keeps_to(margin_m: float) -> None:
+    """A slow wobble (0.2 Hz: 4.5 cm of position at 0.057 m/s) on a hover at the corner of the box the plan keeps
+    to (the volume less ``wall_margin_m``) is cut back where it would pass it: with a near-zero margin and no
+    lookahead it would otherwise leave the volume itself, and the geofence would land the drone. Away from the
+    walls the same profile still wobbles."""
+    control = ControlProfile(excitation_hz=0.2)
+    volume = FlightVolumeProfile(margin_m=margin_m)
+    profile = Profile().model_copy(
+        update={"control": control, "flight_volume": volume, "safety": SafetyProfile(geofence_lookahead_s=0.0)}
+    )
+    wall_m = wall_margin_m(profile)
+    low, high = box_bounds(volume, wall_m)
+    for corner in ((low[0], low[1]), (high[0], high[1]), (low[0], high[1])):
+        aimed = with_excitation(cruise((0.0, 0.0), seconds=20.0, start_m=(*corner, 0.8)), profile)
+        aim_m = np.asarray(aimed.position_m)
+        assert not outside_box(aim_m, volume, wall_m).any(), describe_breach(aim_m, volume, wall_m)
+        assert limit_use(aimed, profile.limits).worst <= 1.0 + 1e-9
+    middle = excitation_amplitude_mps(cruise((0.0, 0.0), seconds=20.0), profile)
+    assert np.all(middle.max(axis=0) > HALF_CELL)
 
 
 def test_that_no_excitation_leaves_the_plan_itself() -> None:
