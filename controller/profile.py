@@ -742,7 +742,8 @@ def load_profile(path: str | Path | None = None, environ: Mapping[str, str] | No
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)
-        raise ProfileError([f"{label}: invalid YAML: {where}{problem}"]) from None
+        tabs = " (indent with spaces: YAML takes no tabs)" if "'\\t'" in problem else ""
+        raise ProfileError([f"{label}: invalid YAML: {where}{problem}{tabs}"]) from None
     if data is None or data == {}:
         raise ProfileError(
             [
@@ -796,6 +797,8 @@ def validate_profile(
         items_wrong = {e["loc"][:-1] for e in errors if e["loc"] and isinstance(e["loc"][-1], int)}
         for error in errors:
             got, loc = error.get("input"), error["loc"]
+            of_key = bool(loc) and loc[-1] == "[key]"  # pydantic's mark of a mapping's key (command_map's poses)
+            loc = loc[:-1] if of_key else loc
             if error["type"] == "too_short" and loc in items_wrong:
                 continue  # counted without its wrong values, which have their own lines: not too few
 
@@ -807,7 +810,7 @@ def validate_profile(
                 if (error["type"] == "missing" and loc == error["loc"]) or isinstance(got, dict)
                 else f" (got {_shortened(got)})"
             )
-            message = _message(error, loc)
+            message = ("the key is wrong: " if of_key else "") + _message(error, loc)
             where = _origin(loc, origins or {}, message) or label
             key = ".".join(str(part) for part in loc)  # none for a check across sections: it names its keys
             lines.append(f"{where}: {key + ': ' if key else ''}{message}{got_text}")
@@ -832,10 +835,20 @@ def _message(error: Any, loc: tuple[int | str, ...]) -> str:
     if isinstance(example, tuple) and example and kind in ("missing", "too_long", "tuple_type"):
         count = "too few values" if kind == "missing" else "too many values" if kind == "too_long" else ""
         return f"{count + ': ' if count else ''}a list of {len(example)} values, such as {list(example)}"
+    if kind in ("float_type", "int_type") and isinstance(error.get("input"), str) and _is_number(error["input"]):
+        return "a number, not text: write it without quotes"
     if kind == "bool_type":  # YAML 1.2: yes, no, on and off are words, not booleans
         return "true or false (yes, no, on and off are words in YAML 1.2)"
     message = str(error["msg"]).removeprefix("Value error, ")  # a check of ours, in its own words
     return message + _unit_hint(error, loc)
+
+
+def _is_number(text: str) -> bool:
+    """``text`` reads as a finite number (``"20"``; not ``"nan"``, which is no value for any key)."""
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
 
 
 # A number 5x or more over its key's bound was most likely written in a smaller unit: which, by the key's unit.

@@ -255,6 +255,24 @@ def test_that_another_handpilot_file_given_as_a_profile_is_named_as_what_it_is(
     assert caught.value.hint is not None and "config/default.yaml" in caught.value.hint
 
 
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [('control:\n  rate_hz: "20"\n', "control.rate_hz: a number, not text: write it without quotes (got '20')"),
+     ("control:\n\trate_hz: 20\n", "(indent with spaces: YAML takes no tabs)"),
+     ("gestures:\n  command_map:\n    wave: land\n", "gestures.command_map.wave: the key is wrong: Input should be 'open_palm'")],
+    ids=["quoted-number", "tab", "unknown-pose"],
+)  # fmt: skip
+def test_that_a_new_user_s_yaml_slips_are_named_in_the_profile_s_words(
+    tmp_path: Path, text: str, expected: str
+) -> None:
+    """A quoted number read "Input should be a valid number (got '20')", a tab only as a YAML token error, and a pose
+    misspelt in command_map as "gestures.command_map.wave.[key]" (pydantic's own mark)."""
+    (problem,) = problems_of(write(tmp_path, text))
+    assert expected in problem and "[key]" not in problem
+    (problem,) = problems_of(write(tmp_path, "name: x\n"), {"HANDPILOT_CONTROL__RATE_HZ": "nan"})
+    assert "without quotes" not in problem  # nan is no number for any key, quoted or not
+
+
 # --- a new user's mistakes (docs/profile-schema.md) ------------------------------------------------
 
 
