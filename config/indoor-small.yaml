@@ -18,6 +18,9 @@ limits:
 
 control:
   jog_speed_mps: 0.15
+  # no drift-sensing wobble: within a 2 m/s^3 jerk limit a hover's cannot reach the report cells' edges at any
+  # frequency (`handpilot profile check` says so), and one short of them says nothing of the drift
+  excitation_max_mps: 0.0
 
 safety:
   battery_takeoff_min_pct: 40.0

@@ -91,10 +91,12 @@ def _add_profile(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 def _cmd_profile_check(args: argparse.Namespace) -> int:
     from controller.backends.registry import check_chosen_uri
+    from controller.planning.excitation_reach import check_excitation
     from controller.profile import field_origin, load_profile, profile_summary
 
     try:
         profile = load_profile(args.file)
+        check_excitation(profile, args.file)
         check_chosen_uri(profile.backend.uri, profile, f"{field_origin(('backend', 'uri'), args.file)}: backend.uri")
     except UsageError as exc:
         print(exc, file=sys.stderr)
@@ -367,9 +369,12 @@ def _add_demo(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from controller.flight.demo import run_demo
-    from controller.profile import load_profile
+    from controller.planning.excitation_reach import check_excitation
+    from controller.profile import DEFAULT_PROFILE_PATH, load_profile
 
-    result = run_demo(load_profile(args.profile), args.out, view=args.view, view_public=args.view_public)
+    profile = load_profile(args.profile)
+    check_excitation(profile, str(args.profile or DEFAULT_PROFILE_PATH))
+    result = run_demo(profile, args.out, view=args.view, view_public=args.view_public)
     s = result.summary
     rmse = "n/a" if result.tracking_rmse_m is None else f"{result.tracking_rmse_m * 100:.1f} cm"
     print(

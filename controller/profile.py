@@ -307,7 +307,8 @@ class ControlProfile(Section):
     # active sensing of the drift (excitation.py): where the plan holds a speed mid-cell on a horizontal axis, a
     # zero-mean wobble in velocity up to this amplitude (0: none) at this frequency makes the reports fall on edges
     excitation_max_mps: Annotated[float, Field(ge=0, le=0.1)] = 0.06
-    # the wobble's frequency, Hz: at most 1.2 for a hover's to reach the cells' edges within a 4 m/s^3 jerk limit
+    # the wobble's frequency, Hz: `profile check`, run, fly and demo refuse one at which a hover's cannot reach the
+    # cells' edges within the limits (0.19 to 1.28 on the defaults; controller/planning/excitation_reach.py)
     excitation_hz: Annotated[float, Field(gt=0, le=5)] = 1.0
     # speed of a jog while a direction pose is held, m/s; at most the slowest axis of limits.max_velocity_mps
     jog_speed_mps: Positive = 0.2

@@ -24,9 +24,10 @@ from controller.flight.outcome import summary_on_every_path
 from controller.flight.signals import InterruptCounter, StopSignalsHeard
 from controller.messages import FlightPlan, FloatArray, HandFrame, HandReading
 from controller.perception.camera import CameraModel
+from controller.planning.excitation_reach import check_excitation
 from controller.planning.plan_io import MAKE_PLAN_HINT, load_plan
 from controller.planning.planner import verify_plan
-from controller.profile import Profile, load_profile
+from controller.profile import DEFAULT_PROFILE_PATH, Profile, load_profile
 from controller.report.flightlog import flight_log_file, refuse_earlier_log
 from controller.report.plots import check_picture_target
 from controller.report.run_report import TickRecords, check_report_target, save_run_profile, write_fly_report
@@ -261,6 +262,7 @@ def fly_command(
         plan = load_plan(plan_path)
         interrupts.stage = "loading the profile"
         profile = load_profile(profile_path)
+        check_excitation(profile, str(profile_path or DEFAULT_PROFILE_PATH))
         report = (report_html or default_report_path(plan_path)) if write_report else None
         interrupts.stage = "checking the inputs"
         check_outputs(

@@ -25,6 +25,7 @@ from controller.perception.model import resolve_model_path
 from controller.perception.open_feed import open_feed
 from controller.perception.recording import recording_file, recording_target, resolve_recording_path
 from controller.perception.sources import SourceError, open_source, parse_source
+from controller.planning.excitation_reach import check_excitation
 from controller.planning.plan_io import save_plan
 from controller.profile import DEFAULT_PROFILE_PATH, Profile, field_origin, load_profile
 from controller.report.flight_picture import FLIGHT_PICTURE_NAME, draw_flights
@@ -134,6 +135,7 @@ def _run(
         )
     uri = backend_uri or profile.backend.uri
     profile_label = str(profile_path or DEFAULT_PROFILE_PATH)
+    check_excitation(profile, profile_label)
     check_chosen_uri(
         uri, profile, "--backend" if backend_uri else f"{field_origin(('backend', 'uri'), profile_label)}: backend.uri"
     )
