@@ -41,7 +41,7 @@ from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, 
 from controller.planning.height_evidence import HeightEvidence
 from controller.planning.quantised import RULES, VELOCITY_STEP_MPS, cell_ends, cell_moments, log_cell_mass
 from controller.planning.retiming import approach
-from controller.planning.volume import box_bounds
+from controller.planning.volume import box_bounds, wall_margin_m
 from controller.profile import Profile
 from controller.scheduling import Worker
 
@@ -566,8 +566,9 @@ class PlantIdentifier:
 
 def identification_hop(start_m: FloatArray, profile: Profile) -> FlightPlan | None:
     """The excitation the identifier needs before a plan: out and back, ``control.identification_hop_m``
-    along every axis towards the middle of the flight volume, each leg a ruckig approach (within the
-    approach's share of the limits). It starts and ends at ``start_m`` at rest; None when disabled.
+    along every axis towards the middle of the flight volume (short of the walls' margin, as plans keep), each
+    leg a ruckig approach (within the approach's share of the limits). It starts and ends at ``start_m`` at rest;
+    None when disabled.
 
     A plan may begin straight at speed from the hover point; without a hop the first second of it
     would be flown on the prior alone (a drone of gain 0.55 and lag 0.45 s then strays 10 cm).
@@ -576,9 +577,12 @@ def identification_hop(start_m: FloatArray, profile: Profile) -> FlightPlan | No
     if amplitude_m <= 0.0:
         return None
     start = np.asarray(start_m, dtype=np.float64)
-    low, high = box_bounds(profile.flight_volume)
-    towards_middle = np.where(0.5 * (low + high) >= start, 1.0, -1.0)
-    far_m = start + towards_middle * amplitude_m
+    low, high = box_bounds(profile.flight_volume, wall_margin_m(profile))
+    middle = 0.5 * (low + high)
+    towards_middle = np.where(middle >= start, 1.0, -1.0)
+    # no further than the walls' margin, as a plan keeps (a small volume, a long hop), nor past the start's side
+    reach_low, reach_high = np.minimum(np.minimum(low, middle), start), np.maximum(np.maximum(high, middle), start)
+    far_m = np.clip(start + towards_middle * amplitude_m, reach_low, reach_high)
     rate_hz = profile.control.rate_hz
     legs = [approach(a, b, profile.limits, rate_hz) for a, b in ((start, far_m), (far_m, start))]
     out, back = (

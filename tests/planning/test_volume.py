@@ -7,6 +7,7 @@ import pytest
 from planning_paths import circle_from
 
 from controller.messages import Trajectory, frozen_array
+from controller.planning.identifier import identification_hop
 from controller.planning.planner import make_plan, verify_plan
 from controller.planning.volume import (
     PlanRefused,
@@ -15,6 +16,7 @@ from controller.planning.volume import (
     camera_to_drone,
     fit_into_volume,
     outside_box,
+    wall_margin_m,
 )
 from controller.profile import FlightVolumeProfile, Profile
 
@@ -114,3 +116,20 @@ def _line_trajectory() -> Trajectory:
     t_s = np.linspace(0.0, 3.0, 61)
     position = np.column_stack([-0.1 * t_s, -0.02 * t_s, 0.6 + 0.0 * t_s])
     return Trajectory(frozen_array(t_s), frozen_array(position))
+
+
+def test_that_the_identification_hop_keeps_the_walls_margin_in_a_small_volume() -> None:
+    """The hop before a plan flies out and back towards the volume's middle; a long hop in a narrow volume (both
+    allowed) went past the wall itself (0.3 m out in a box 0.25 m either side), where the geofence lands the drone."""
+    base = Profile()
+    volume = base.flight_volume.model_copy(update={"right_m": (-0.25, 0.25), "forward_m": (-0.25, 0.25)})
+    profile = base.model_copy(
+        update={"flight_volume": volume, "control": base.control.model_copy(update={"identification_hop_m": 0.3})}
+    )
+    for start in ([0.0, 0.0, 0.8], [0.01, -0.012, 1.2], [-0.012, 0.0125, 1.0]):
+        hop = identification_hop(np.array(start), profile)
+        assert hop is not None
+        position = np.asarray(hop.position_m)
+        assert np.allclose(position[0], start) and np.allclose(position[-1], start)
+        assert not outside_box(position, volume, wall_margin_m(profile) - 1e-6).any()
+        assert np.ptp(position[:, 2]) >= 0.29  # the height's hop, with room, is flown whole
