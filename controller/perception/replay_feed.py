@@ -7,6 +7,7 @@ returns the newest frame stamped at or before ``now_s``.
 from __future__ import annotations
 
 import bisect
+import gc
 from pathlib import Path
 
 from controller.messages import HandFrame, HandReading
@@ -32,7 +33,8 @@ class ReplayFeed:
     Placing costs the read next to nothing: it fixes the offset from the recording's time to the caller's
     clock, and every frame is stamped on that clock once, on the ``worker`` given to ``start`` (the daemon's
     off-tick thread on the real clock: a slice of frames after each tick from the one that placed it; at once
-    without a worker). The loop itself stamps only a frame it needs before the worker has (the first read's own).
+    without a worker), and the last slice freezes them with the heap the daemon froze. The loop itself stamps only a
+    frame it needs before the worker has (the first read's own).
     """
 
     def __init__(
@@ -74,10 +76,15 @@ class ReplayFeed:
         worker.post(self._stamp_range, start, end)
 
     def _stamp_range(self, start: int, end: int) -> None:
-        """Frames ``start`` to ``end`` (not included) that are not stamped yet, stamped."""
+        """Frames ``start`` to ``end`` (not included) that are not stamped yet, stamped. The worker's last slice
+        then collects and freezes the heap again when it was frozen (the daemon freezes it before the first tick,
+        before these copies were made): else every later full collection walks them (docs/realtime.md)."""
         for index in range(start, end):
             if self._stamped[index] is None:
                 self._stamp(index)
+        if end == self._count and self._worker is not None and gc.get_freeze_count():
+            gc.collect()
+            gc.freeze()
 
     def _stamp(self, index: int) -> HandReading:
         """Frame ``index`` on the caller's clock, kept; an offset of exactly 0.0 leaves it as recorded."""

@@ -402,3 +402,31 @@ def test_that_a_recording_whose_frames_carry_an_old_analysis_replays_read_afresh
         for reading in replayed:
             writer.write(reading.frame)
     assert all("analysis" not in json.loads(line) for line in writer.path.read_text().splitlines()[1:])
+
+
+def test_that_a_replay_stamped_on_the_worker_joins_the_heap_the_daemon_froze(tmp_path: Path) -> None:
+    """The daemon freezes the heap before the first tick, before the worker stamps the frames: once the last slice
+    is stamped they are frozen too (out of every later full collection's walk); unfrozen, nothing is frozen."""
+    import gc
+
+    feed = ReplayFeed(_blank_recording(tmp_path / "rec.jsonl", 300), start_s=None, reader=HandReader(Profile()))
+    jobs = _Jobs()
+    feed.start(jobs)
+    gc.collect()
+    gc.freeze()  # as the daemon does before the first tick
+    try:
+        frozen = gc.get_freeze_count()
+        assert feed.latest(13.0) is not None
+        jobs.run()  # the first slice of 1000: every frame, the last slice
+        stamped = feed.frames
+        assert stamped[-1].t_s == pytest.approx(100.0 + 299 / 30 - 87.0)
+        assert gc.get_freeze_count() >= frozen + len(stamped)  # each stamped reading, at least
+        young = {id(item) for item in gc.get_objects()}  # the collector's generations: the frozen are not in them
+        assert not any(id(reading) in young or id(reading.frame) in young for reading in stamped)
+    finally:
+        gc.unfreeze()
+    unfrozen = ReplayFeed(_blank_recording(tmp_path / "two.jsonl", 300), start_s=None, reader=HandReader(Profile()))
+    unfrozen.start(jobs)
+    assert unfrozen.latest(13.0) is not None
+    jobs.run()
+    assert gc.get_freeze_count() == 0  # no daemon froze it: nothing to join (and no one to unfreeze it)
