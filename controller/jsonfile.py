@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from controller.errors import UsageError, output_error, unreadable
+from controller.file_kinds import handpilot_kind
 
 
 def read_json_file(path: str | Path, what: str, hint: str | None = None) -> Any:
@@ -31,12 +32,6 @@ def check_format(data: Any, name: str, version: int, label: str, what: str, hint
             f"{label}: {what} version {data.get('version')!r}; this handpilot reads version {version}", hint
         )
     return data
-
-
-def handpilot_kind(data: Any) -> str | None:
-    """The ``format`` a handpilot file names (``handpilot-trajectory``, ...), or None for anything else."""
-    kind = data.get("format") if isinstance(data, dict) else None
-    return kind if isinstance(kind, str) and kind.startswith("handpilot-") else None
 
 
 def what_it_is(data: Any) -> str:

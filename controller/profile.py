@@ -21,9 +21,8 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, mode
 
 from controller.choices import PoseMethod, Smoothing, SpeedReportRounding
 from controller.errors import PROFILE_FILE_HINT, ProfileError, not_text
-from controller.jsonfile import handpilot_kind
+from controller.file_kinds import another_handpilot_file
 from controller.messages import Command, Pose
-from controller.report.flightlog import is_tick_record
 
 ENV_PREFIX = "HANDPILOT_"
 REPO_CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
@@ -767,10 +766,8 @@ def _another_handpilot_file(text: str) -> str | None:
             data = json.loads(candidate)
         except json.JSONDecodeError:
             continue
-        if kind := handpilot_kind(data):
-            return f"a {kind} file"
-        if is_tick_record(data):
-            return "a flight log (read it with `handpilot report`)"
+        if what := another_handpilot_file(data):
+            return what
     return None
 
 

@@ -26,10 +26,9 @@ from typing import IO, Any
 import numpy as np
 
 from controller.errors import HandpilotError, RecordingError, UsageError, binary_kind, output_error, warn_on_stderr
-from controller.jsonfile import handpilot_kind
+from controller.file_kinds import another_handpilot_file
 from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
 from controller.perception.camera import CameraModel
-from controller.report.flightlog import is_tick_record
 
 FORMAT_NAME = "handpilot-recording"
 FORMAT_VERSION = 1
@@ -275,9 +274,8 @@ def _parse_header(line: str, file: Path) -> RecordingHeader:
     if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
         raise RecordingError(
             f"{file}: line 1: not a handpilot recording (no header)"
-            + (f": it is a {kind} file" if (kind := handpilot_kind(data)) else "")
-            + (f": it is {binary}, not text" if (binary := binary_kind(file, named_only=True)) else "")
-            + (": it is a flight log (read it with `handpilot report`)" if is_tick_record(data) else ""),
+            + (f": it is {other}" if (other := another_handpilot_file(data)) else "")
+            + (f": it is {binary}, not text" if (binary := binary_kind(file, named_only=True)) else ""),
             "record one with `handpilot run ... --record DIR` or `handpilot synth`",
             line_number=1,
         )

@@ -15,6 +15,7 @@ from types import TracebackType
 from typing import IO, Any
 
 from controller.errors import UsageError, binary_kind, output_error, refuse_to_replace, warn_on_stderr
+from controller.file_kinds import is_tick_record
 
 FLIGHT_LOG_NAME = "flight.jsonl"
 
@@ -86,11 +87,6 @@ class FlightLogWriter:
 
 
 _LOG_HINT = "give the --log folder of a run (it holds flight.jsonl), or that flight.jsonl itself"
-
-
-def is_tick_record(data: Any) -> bool:
-    """One line of a flight log (docs/flight-log.md): a JSON object with its tick's ``t_s`` and ``state``."""
-    return isinstance(data, dict) and "t_s" in data and "state" in data
 
 
 def read_flight_log(path: str | Path, warn: Callable[[str], None] = warn_on_stderr) -> list[dict[str, Any]]:
