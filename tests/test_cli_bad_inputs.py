@@ -65,6 +65,13 @@ def test_that_mock_tello_refuses_a_trace_it_cannot_write_before_it_serves(
     assert "listening" not in capfd.readouterr().out and blocker.read_text(encoding="utf-8") == "keep me\n"
 
 
+def test_that_mock_tello_names_a_host_it_cannot_bind_with_one_prefix(capfd: pytest.CaptureFixture[str]) -> None:
+    """192.0.2.1 is TEST-NET-1 (RFC 5737): no machine's own address, so the bind fails and nothing listens."""
+    err = refused(["mock-tello", "--host", "192.0.2.1", "--port", "19879", "--duration-s", "1"], capfd)
+    assert "handpilot mock-tello: error: cannot bind 192.0.2.1:19879: " in err, err
+    assert err.count("mock-tello") == 1, err
+
+
 def test_that_synth_never_writes_over_a_recording_or_its_truth_without_force(
     tmp_path: Path, recording: Path, capfd: pytest.CaptureFixture[str]
 ) -> None:

@@ -169,7 +169,7 @@ class MockTello:
             command_socket.close()
             self._ports.close()
             raise UsageError(
-                f"mock-tello: cannot bind {self.host}:{self.port}: {exc}",
+                f"cannot bind {self.host}:{self.port}: {exc}",
                 "pick a free port other than 8889 (djitellopy binds 8889 on every address) and a 127.0.0.x host",
             ) from None
         command_socket.settimeout(0.2)
