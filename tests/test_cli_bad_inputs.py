@@ -4,6 +4,7 @@ message naming what is wrong with a hint, never a traceback, an "internal error"
 from __future__ import annotations
 
 import socket
+import sys
 from pathlib import Path
 
 import pytest
@@ -70,6 +71,20 @@ def test_that_mock_tello_names_a_host_it_cannot_bind_with_one_prefix(capfd: pyte
     err = refused(["mock-tello", "--host", "192.0.2.1", "--port", "19879", "--duration-s", "1"], capfd)
     assert "handpilot mock-tello: error: cannot bind 192.0.2.1:19879: " in err, err
     assert err.count("mock-tello") == 1, err
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or Path("/dev/video99").exists(), reason="needs Linux")
+def test_that_every_command_says_a_missing_webcam_is_not_there_in_the_same_words(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    for argv in (
+        ["classify", "webcam:99"],
+        ["landmarks", "webcam:99", "--max-frames", "1"],
+        ["run", "--source", "webcam:99", "--backend", "sim", "--log", str(tmp_path / "log")],
+    ):
+        err = refused(argv, capfd)
+        assert "webcam 99 cannot be opened: there is no /dev/video99" in err, (argv, err)
+        assert "hint: check that it is plugged in (ls /dev/video*)" in err, (argv, err)
 
 
 def test_that_synth_never_writes_over_a_recording_or_its_truth_without_force(

@@ -24,7 +24,7 @@ from controller.perception.live_feed import LiveFeed
 from controller.perception.model import resolve_model_path
 from controller.perception.open_feed import open_feed
 from controller.perception.recording import recording_file, recording_target, resolve_recording_path
-from controller.perception.sources import SourceError, open_source, parse_source
+from controller.perception.sources import check_webcam_present, open_source, parse_source
 from controller.planning.excitation_reach import check_excitation
 from controller.planning.plan_io import save_plan
 from controller.profile import DEFAULT_PROFILE_PATH, Profile, field_origin, load_profile
@@ -69,12 +69,8 @@ def check_live_inputs(source: str, profile: Profile) -> None:
     spec = parse_source(source)
     if spec.kind in ("replay", "tello"):  # a Tello streams only once the run has connected and sent streamon
         return
-    device = Path(f"/dev/video{spec.target}")
-    if spec.kind == "webcam" and sys.platform.startswith("linux") and not device.exists():
-        raise SourceError(
-            f"webcam {spec.target} cannot be opened: there is no {device}",
-            "check that it is plugged in (ls /dev/video*)",
-        )
+    if spec.kind == "webcam":
+        check_webcam_present(int(spec.target))
     if spec.kind in ("video", "images"):
         with open_source(spec) as frames:
             next(iter(frames), None)

@@ -10,6 +10,7 @@ arrived, or ``index / fps`` for a sequence of still images (stills carry no capt
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -256,6 +257,8 @@ class WebcamSource(FrameSource):
         self.name = f"webcam:{index}"
         self._now_s = now_s
         self._max_failed_reads = max_failed_reads
+        if capture_factory is None:
+            check_webcam_present(index)
         self._capture: Any = capture_factory(index) if capture_factory else cv2.VideoCapture(index)
         if not self._capture.isOpened():
             self._capture.release()
@@ -332,6 +335,16 @@ class TelloVideoSource(FrameSource):
         if self._container is not None:
             self._container.close()
             self._container = None
+
+
+def check_webcam_present(index: int) -> None:
+    """Raise SourceError when webcam ``index`` has no device node (Linux): every command says so, at once, in
+    the same words (OpenCV says only that it cannot open it, after probing each of its backends)."""
+    device = Path(f"/dev/video{index}")
+    if sys.platform.startswith("linux") and not device.exists():
+        raise SourceError(
+            f"webcam {index} cannot be opened: there is no {device}", "check that it is plugged in (ls /dev/video*)"
+        )
 
 
 def open_source(
