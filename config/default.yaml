@@ -92,7 +92,7 @@ control:
   drift_time_constant_s: 10.0   # s, its correlation time (docs/planning.md, the estimate)
   drift_std_sizes_mps: []       # m/s, stds to weigh in flight, prior mean drift_std_mps (empty: that std alone; docs/planning.md)
   drift_time_constant_factors: [1.0]  # x drift_time_constant_s, the correlation times weighed
-  excitation_max_mps: 0.06      # m/s, a wobble's most where the plan holds a speed mid-cell (active sensing of the drift; 0: none)
+  excitation_max_mps: 0.06      # m/s, a wobble's most where the plan holds a speed mid-cell (active sensing of the drift; 0: none, else at least 0.05)
   excitation_hz: 1.0            # Hz, its frequency (docs/planning.md, active sensing)
   jog_speed_mps: 0.2
   confirm_timeout_s: 10.0

@@ -282,7 +282,9 @@ class LimitsProfile(Section):
 class ControlProfile(Section):
     """The control loop and the tracker."""
 
-    # control loop ticks per second, and the plans' sample rate, Hz
+    # control loop ticks per second, and the plans' sample rate, Hz; the drift-sensing wobble's fades ask more jerk
+    # as it rises: `profile check`, run, fly and demo refuse a rate at which a hover's no longer fits (at 1 Hz on the
+    # default limits it fits from 3 to 56)
     rate_hz: Annotated[float, Field(ge=1, le=100)] = 20.0
     # closed-loop: feed-forward plus position feedback; open-loop: the seed's law, nothing fed back
     controller: Literal["closed-loop", "open-loop"] = "closed-loop"
@@ -304,7 +306,9 @@ class ControlProfile(Section):
     drift_std_sizes_mps: DriftSizes = ()
     drift_time_constant_factors: DriftFactors = (1.0,)  # x drift_time_constant_s: the correlation times weighed
     # active sensing of the drift (excitation.py): where the plan holds a speed mid-cell on a horizontal axis, a
-    # zero-mean wobble in velocity up to this amplitude (0: none) at this frequency makes the reports fall on edges
+    # zero-mean wobble in velocity up to this amplitude (0: none) at this frequency makes the reports fall on edges;
+    # at least 0.05 (a hover's distance to the edge) unless 0: one short of it is flown short there, saying nothing,
+    # and `profile check`, run, fly and demo refuse it
     excitation_max_mps: Annotated[float, Field(ge=0, le=0.1)] = 0.06
     # the wobble's frequency, Hz: `profile check`, run, fly and demo refuse one at which a hover's cannot reach the
     # cells' edges within the limits (0.19 to 1.28 on the defaults; controller/planning/excitation_reach.py)
