@@ -6,6 +6,7 @@ what it was given instead, without reaching up into the readers of those other f
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 
@@ -26,4 +27,17 @@ def another_handpilot_file(data: Any) -> str | None:
         return f"a {kind} file"
     if is_tick_record(data):
         return "a flight log (read it with `handpilot report`)"
+    return None
+
+
+def another_handpilot_text(text: str) -> str | None:
+    """What a file's text is when it is another handpilot file (a plan, a trajectory, a recording, a flight log),
+    else None: read as one JSON document, or as a JSON-lines file by its first line."""
+    for candidate in (text, text.partition("\n")[0]):
+        try:
+            data = json.loads(candidate)
+        except json.JSONDecodeError:
+            continue
+        if what := another_handpilot_file(data):
+            return what
     return None

@@ -8,7 +8,6 @@ name the field instead of silent surprises. docs/profile-schema.md documents eve
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import re
@@ -21,7 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, mode
 
 from controller.choices import PoseMethod, Smoothing, SpeedReportRounding
 from controller.errors import PROFILE_FILE_HINT, ProfileError, not_text
-from controller.file_kinds import another_handpilot_file
+from controller.file_kinds import another_handpilot_text
 from controller.messages import Command, Pose
 
 ENV_PREFIX = "HANDPILOT_"
@@ -514,6 +513,13 @@ class Profile(Section):
         return self
 
 
+# The profile's sections (camera, ..., backend): what the environment overrides and looks_like_profile look for
+PROFILE_SECTIONS = tuple(
+    name for name, info in Profile.model_fields.items()
+    if isinstance(info.annotation, type) and issubclass(info.annotation, BaseModel)
+)  # fmt: skip
+
+
 # --- YAML 1.2 scalars on top of PyYAML's safe loader -----------------------------------------------
 
 
@@ -641,6 +647,19 @@ def parse_yaml(text: str) -> Any:
     return yaml.load(text, Loader=_Yaml12Loader)
 
 
+def looks_like_profile(text: str) -> bool:
+    """Whether ``text`` parses as a YAML mapping with a profile section (``limits:``, ``safety:``, ...): what a
+    reader of another kind of file says it was given instead. Texts over 1 MB are not parsed (a profile is a few
+    kB; parsing a big file of something else as YAML would only be slow)."""
+    if len(text) > 1_000_000:
+        return False
+    try:
+        data = parse_yaml(text)
+    except yaml.YAMLError:
+        return False
+    return isinstance(data, dict) and any(section in data for section in PROFILE_SECTIONS)
+
+
 # --- loading --------------------------------------------------------------------------------------
 
 
@@ -670,14 +689,12 @@ def _env_overrides(environ: Mapping[str, str]) -> tuple[dict[str, Any], list[str
     overrides: dict[str, Any] = {}
     problems: list[str] = []
     origins: dict[tuple[str, ...], str] = {}
-    sections = [n for n, info in Profile.model_fields.items() if isinstance(info.annotation, type)
-                and issubclass(info.annotation, BaseModel)]  # fmt: skip
     for name, raw in sorted(environ.items()):
         if not name.startswith(ENV_PREFIX):
             continue
         if "__" not in name:  # HANDPILOT_MODEL and the like; HANDPILOT_CONTROL_RATE_HZ is a section's key misspelt
             rest = name[len(ENV_PREFIX) :].lower()
-            section = next((s for s in sections if rest.startswith(f"{s}_") and len(rest) > len(s) + 1), None)
+            section = next((s for s in PROFILE_SECTIONS if rest.startswith(f"{s}_") and len(rest) > len(s) + 1), None)
             if section is not None:
                 key = rest[len(section) + 1 :].upper()
                 problems.append(
@@ -737,7 +754,7 @@ def load_profile(path: str | Path | None = None, environ: Mapping[str, str] | No
         raise ProfileError([f"{label}: cannot be read: {not_text(file)}"], PROFILE_FILE_HINT) from None
     except OSError as exc:
         raise ProfileError([f"{label}: cannot be read: {exc}"]) from None
-    other = _another_handpilot_file(text)
+    other = another_handpilot_text(text)
     if other is not None:  # else its keys were listed as unknown, one line each, or its lines as bad YAML
         raise ProfileError([f"{label}: not a flight profile: it is {other}"], PROFILE_FILE_HINT)
     try:
@@ -761,18 +778,6 @@ def load_profile(path: str | Path | None = None, environ: Mapping[str, str] | No
     if problems:
         raise ProfileError([f"environment: {p}" for p in problems])
     return validate_profile(_merge(data, overrides), label, origins)
-
-
-def _another_handpilot_file(text: str) -> str | None:
-    """What a handpilot file given as a profile is (a plan, a trajectory, a recording, a flight log), else None."""
-    for candidate in (text, text.partition("\n")[0]):  # a JSON file, or a JSON-lines file's first line
-        try:
-            data = json.loads(candidate)
-        except json.JSONDecodeError:
-            continue
-        if what := another_handpilot_file(data):
-            return what
-    return None
 
 
 def _tuplify(value: Any) -> Any:

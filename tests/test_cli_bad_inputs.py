@@ -52,6 +52,34 @@ def test_that_report_refuses_a_recording_and_a_binary_file_as_flight_logs(
     assert not (tmp_path / "r.html").exists()
 
 
+def test_that_report_names_a_profile_plan_or_trajectory_given_as_the_flight_log(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """Each read "line 1 is not JSON" (a YAML or pretty-printed profile) or "line 1 is not a tick record"."""
+    from controller.messages import Trajectory, frozen_array
+    from controller.profile import DEFAULT_PROFILE_PATH
+    from controller.sim.synthetic_hand import shape_path
+    from controller.trajectory.io import save_trajectory
+
+    yaml_profile = tmp_path / "profile.yaml"
+    yaml_profile.write_text(DEFAULT_PROFILE_PATH.read_text(encoding="utf-8"), encoding="utf-8")
+    json_profile = tmp_path / "profile.json"
+    json_profile.write_text('{\n  "name": "lab",\n  "limits": {"max_velocity_mps": [0.5, 0.5, 0.5]}\n}\n', "utf-8")
+    trajectory = tmp_path / "traj.json"
+    t_s, path_m = shape_path("line", duration_s=1.0)
+    save_trajectory(trajectory, Trajectory(frozen_array(t_s), frozen_array(path_m)))
+    out = ["--out", str(tmp_path / "r.html")]
+    for given in (yaml_profile, json_profile):
+        err = refused(["report", str(given), *out], capfd)
+        assert f"{given}: not a flight log: it looks like a YAML profile" in err and "profile check" in err, err
+    for given, kind in ((_plan(tmp_path), "handpilot-plan"), (trajectory, "handpilot-trajectory")):
+        assert f"{given}: not a flight log: it is a {kind} file" in refused(["report", str(given), *out], capfd)
+    other_yaml = tmp_path / "notes.yaml"  # a mapping, but of no profile section: the plain message stays
+    other_yaml.write_text("title: the lab\nlimits_note: none\n", encoding="utf-8")
+    assert f"{other_yaml}: not a flight log: line 1 is not JSON" in refused(["report", str(other_yaml), *out], capfd)
+    assert not (tmp_path / "r.html").exists()
+
+
 def test_that_mock_tello_refuses_a_trace_it_cannot_write_before_it_serves(
     tmp_path: Path, capfd: pytest.CaptureFixture[str]
 ) -> None:

@@ -15,7 +15,8 @@ from types import TracebackType
 from typing import IO, Any
 
 from controller.errors import UsageError, binary_kind, output_error, refuse_to_replace, warn_on_stderr
-from controller.file_kinds import is_tick_record
+from controller.file_kinds import another_handpilot_text, is_tick_record
+from controller.profile import looks_like_profile
 
 FLIGHT_LOG_NAME = "flight.jsonl"
 
@@ -117,6 +118,8 @@ def read_flight_log(path: str | Path, warn: Callable[[str], None] = warn_on_stde
                 problem = "" if is_tick_record(record) else "not a tick record (no t_s and state)"
             if isinstance(record, dict) and record.get("format") == "handpilot-recording":
                 raise UsageError(f"{file}: a hand recording, not a flight log", _LOG_HINT)
+            if problem and not records and (other := _another_kind(file)):
+                raise UsageError(f"{file}: not a flight log: {other}", _LOG_HINT)
             if problem and not line.endswith("\n"):  # only the last line of a file can lack its newline
                 warn(f"{file}: line {number}: a torn last line (cut off while being written) was dropped; "
                      f"the {len(records)} tick records before it are used")  # fmt: skip
@@ -131,3 +134,13 @@ def read_flight_log(path: str | Path, warn: Callable[[str], None] = warn_on_stde
                 )
             records.append(record)
     return records
+
+
+def _another_kind(file: Path) -> str | None:
+    """What a file whose first line is no tick record is instead (another handpilot file, a profile), else None."""
+    text = file.read_text(encoding="utf-8", errors="replace")
+    if other := another_handpilot_text(text):
+        return f"it is {other}"
+    if looks_like_profile(text):
+        return "it looks like a YAML profile (check one with `handpilot profile check FILE`)"
+    return None
