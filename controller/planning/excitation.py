@@ -111,7 +111,7 @@ def _wobble(amplitude: FloatArray, phase_rad: FloatArray, omega: float, dt_s: fl
 
 
 @lru_cache(maxsize=8)
-def _fade_factor(omega: float, dt_s: float, fade: int) -> float:
+def fade_factor(omega: float, dt_s: float, fade: int) -> float:
     """How much more jerk than a steady wobble's ``A omega^2`` one of amplitude ``A`` asks while it fades in or out
     (a step smoothed as every amplitude is, at a few phases): the speed of the fade adds to it."""
     step = np.concatenate([np.zeros(3 * fade), np.ones(6 * fade), np.zeros(3 * fade)])  # in and out
@@ -172,7 +172,7 @@ def _excitation(plan: FlightPlan, profile: Profile) -> tuple[Motion, FloatArray]
     phase: FloatArray = omega * np.asarray(plan.t_s, dtype=np.float64)
     low_m, high_m = box_bounds(profile.flight_volume, wall_margin_m(profile))  # the box the plan keeps to
     # the wobble's own acceleration and jerk within the limits' share, its fades' included
-    fades = _fade_factor(omega, plan.dt_s, fade)
+    fades = fade_factor(omega, plan.dt_s, fade)
     own = [
         LIMIT_SHARE * min(limits.max_acceleration_mps2[axis] / omega, limits.max_jerk_mps3[axis] / (fades * omega**2))
         for axis in range(EXCITED_AXES)

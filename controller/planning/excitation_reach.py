@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from controller.errors import ProfileError
-from controller.planning.excitation import EXCITED_AXES, FADE_S, LIMIT_SHARE, _fade_factor, edge_distance_mps
+from controller.planning.excitation import EXCITED_AXES, FADE_S, LIMIT_SHARE, edge_distance_mps, fade_factor
 from controller.profile import ControlProfile, LimitsProfile, Profile, field_origin
 
 AXIS_NAMES = ("right", "forward")  # the excited axes, as the limits' triples order them
@@ -49,7 +49,7 @@ def hover_reach_mps(
     by the limit's profile key), as excitation.py caps it."""
     omega = 2.0 * math.pi * excitation_hz
     dt_s = 1.0 / control.rate_hz  # the plans' sample time
-    fades = _fade_factor(omega, dt_s, max(round(FADE_S / dt_s), 1))
+    fades = fade_factor(omega, dt_s, max(round(FADE_S / dt_s), 1))
     return {
         "limits.max_velocity_mps": LIMIT_SHARE * limits.max_velocity_mps[axis],
         "limits.max_acceleration_mps2": LIMIT_SHARE * limits.max_acceleration_mps2[axis] / omega,
