@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
+from queued_worker import QueuedWorker
 
 from controller.clock import FakeClock
 from controller.errors import RecordingError
@@ -271,21 +270,6 @@ def _blank_recording(path: Path, count: int) -> Path:
     return path
 
 
-class _Jobs:
-    """A worker that keeps what is posted until ``run`` (the daemon's off-tick thread, after the tick)."""
-
-    def __init__(self) -> None:
-        self.jobs: list[tuple[Callable[..., object], tuple[Any, ...]]] = []
-
-    def post(self, fn: Callable[..., object], /, *args: Any) -> None:
-        self.jobs.append((fn, args))
-
-    def run(self) -> None:
-        while self.jobs:
-            fn, args = self.jobs.pop(0)
-            fn(*args)
-
-
 def test_that_a_replay_placed_at_the_first_read_stamps_its_frames_on_the_worker_not_the_loop(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -303,19 +287,19 @@ def test_that_a_replay_placed_at_the_first_read_stamps_its_frames_on_the_worker_
 
     monkeypatch.setattr(replay_feed, "retimed", counted)
     monkeypatch.setattr(replay_feed, "STAMP_SLICE_FRAMES", 120)
-    jobs = _Jobs()
+    jobs = QueuedWorker()
     feed.start(jobs)
     first = feed.latest(13.0)
     assert first is not None and first.frame.frame_index == 0 and first.t_s == 13.0
-    assert stamped == [13.0] and len(jobs.jobs) == 1  # the first read's own frame; the rest is the worker's
-    jobs.run()  # the tick is over
+    assert stamped == [13.0] and len(jobs.waiting) == 1  # the first read's own frame; the rest is the worker's
+    jobs.run_all()  # the tick is over
     assert len(stamped) == 120
     for tick in (1, 2):
         reading = feed.latest(13.0 + tick / 20)
-        assert reading is not None and len(jobs.jobs) == 1 and len(stamped) == 120 * tick  # read, not stamped
-        jobs.run()
+        assert reading is not None and len(jobs.waiting) == 1 and len(stamped) == 120 * tick  # read, not stamped
+        jobs.run_all()
     assert len(stamped) == count  # each frame once: the first read's is not stamped again
-    assert feed.latest(13.2) is not None and not jobs.jobs  # nothing more to post
+    assert feed.latest(13.2) is not None and not jobs.waiting  # nothing more to post
 
     def copied_on_the_loop(reading: HandReading, t_s: float) -> HandReading:
         raise AssertionError("a frame was stamped on the loop after the worker stamped them all")
@@ -327,7 +311,7 @@ def test_that_a_replay_placed_at_the_first_read_stamps_its_frames_on_the_worker_
         assert reading is not None and reading.frame.frame_index == k
     assert [r.t_s for r in feed.frames] == [100.0 + k / 30 + offset_s for k in range(count)]
     assert [f.frame_index for f in feed.frames_after(13.0, 14.0)] == list(range(1, 31))
-    assert feed.finished and not jobs.jobs
+    assert feed.finished and not jobs.waiting
 
 
 def test_that_a_replay_hands_out_a_frame_exactly_from_its_stamp_on_the_callers_clock(tmp_path: Path) -> None:
@@ -410,14 +394,14 @@ def test_that_a_replay_stamped_on_the_worker_joins_the_heap_the_daemon_froze(tmp
     import gc
 
     feed = ReplayFeed(_blank_recording(tmp_path / "rec.jsonl", 300), start_s=None, reader=HandReader(Profile()))
-    jobs = _Jobs()
+    jobs = QueuedWorker()
     feed.start(jobs)
     gc.collect()
     gc.freeze()  # as the daemon does before the first tick
     try:
         frozen = gc.get_freeze_count()
         assert feed.latest(13.0) is not None
-        jobs.run()  # the first slice of 1000: every frame, the last slice
+        jobs.run_all()  # the first slice of 1000: every frame, the last slice
         stamped = feed.frames
         assert stamped[-1].t_s == pytest.approx(100.0 + 299 / 30 - 87.0)
         assert gc.get_freeze_count() >= frozen + len(stamped)  # each stamped reading, at least
@@ -428,5 +412,5 @@ def test_that_a_replay_stamped_on_the_worker_joins_the_heap_the_daemon_froze(tmp
     unfrozen = ReplayFeed(_blank_recording(tmp_path / "two.jsonl", 300), start_s=None, reader=HandReader(Profile()))
     unfrozen.start(jobs)
     assert unfrozen.latest(13.0) is not None
-    jobs.run()
+    jobs.run_all()
     assert gc.get_freeze_count() == 0  # no daemon froze it: nothing to join (and no one to unfreeze it)

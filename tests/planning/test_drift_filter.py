@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
 from planning_paths import shape
+from queued_worker import QueuedWorker
 
 from controller.backends.sim import SimBackend
 from controller.clock import FakeClock
@@ -123,25 +124,10 @@ def test_that_one_long_step_carries_the_offset_as_many_short_ones_do() -> None:
     assert long.offset_m(40.0)[0] == pytest.approx(short.offset_m(40.0)[0], rel=0.05)
 
 
-class _Queued:
-    """A worker that runs what it is given only when told (a worker thread that has not got to it yet)."""
-
-    def __init__(self) -> None:
-        self.waiting: list[tuple[Callable[..., object], tuple[object, ...]]] = []
-
-    def post(self, fn: Callable[..., object], /, *args: object) -> None:
-        self.waiting.append((fn, args))
-
-    def run_all(self) -> None:
-        waiting, self.waiting = self.waiting, []
-        for fn, args in waiting:
-            fn(*args)
-
-
 def test_that_the_filter_reads_on_the_identifier_s_worker_not_on_the_tick() -> None:
     """With a worker (the real clock's), the tick only hands the reports over: the estimate moves once the
     worker has read them, and a filter whose reading fails keeps its estimate and says why."""
-    worker = _Queued()
+    worker = QueuedWorker()
     identifier = PlantIdentifier(PlantModel(1.0, 0.1, 0.0), worker)
     identifier.settled = True  # identified (the identifier's own tests cover how it gets there)
     estimator = PositionEstimator(np.zeros(3), 0.0, identifier)
