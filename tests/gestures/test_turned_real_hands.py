@@ -201,22 +201,36 @@ def test_that_a_real_pointing_hands_bent_middle_finger_drawn_straight_is_no_v_si
     assert sum(n for pose, n in named.items() if pose.startswith("point_")) >= 184, named
 
 
-def test_that_a_curled_3d_finger_the_image_does_not_show_is_not_used(
+# The pitched V whose ring finger the image reads most extended: its 3-D reading has it curled and packed; the V
+# sign whose thumb the image reads most extended side-on: its 3-D reading has it across the palm.
+@pytest.mark.parametrize(
+    ("finger", "landmarks", "yaws_deg", "pitch_deg", "shift_m"),
+    [("ring", slice(RING[0], RING[3] + 1), (-60.0, -30.0, 30.0, 60.0), -30.0, 0.12),
+     ("thumb", slice(1, 5), (-60.0, 60.0), 0.0, 0.08)],
+    ids=["ring", "thumb"],
+)  # fmt: skip
+def test_that_a_3d_finger_the_image_does_not_show_is_not_used(
     webcam_worlds: dict[int, list[FloatArray]],
+    finger: str,
+    landmarks: slice,
+    yaws_deg: tuple[float, ...],
+    pitch_deg: float,
+    shift_m: float,
 ) -> None:
-    # The pitched V whose ring finger the image reads most extended: lowered by its 3-D reading, curled and packed.
     hand = max(
-        (_seen(world, yaw, -30.0, 0.0, False) for world in webcam_worlds[2] for yaw in (-60.0, -30.0, 30.0, 60.0)),
-        key=lambda seen: read_fingers(image_points_px(seen, WIDTH_PX, HEIGHT_PX)).ring,
+        (_seen(world, yaw, pitch_deg, 0.0, False) for world in webcam_worlds[2] for yaw in yaws_deg),
+        key=lambda seen: getattr(read_fingers(image_points_px(seen, WIDTH_PX, HEIGHT_PX)), finger),
     )
     image_px = image_points_px(hand, WIDTH_PX, HEIGHT_PX)
     reading = read_fingers(image_px)
-    assert reading.ring > 0.5
-    assert judged_fingers(image_px, reading, np.asarray(hand.world_m)).ring < 0.5
-    # The same image with 3-D landmarks whose ring finger lies elsewhere (another guess than the image's): the image stands.
+    assert getattr(reading, finger) > 0.5
+    assert getattr(judged_fingers(image_px, reading, np.asarray(hand.world_m)), finger) < 0.5
+    # The same image with 3-D landmarks whose finger lies elsewhere (another guess than the image's): the image stands.
     elsewhere = np.array(hand.world_m)
-    elsewhere[RING[0] : RING[3] + 1] += np.array([0.0, 0.12, 0.0])
-    assert judged_fingers(image_px, reading, elsewhere).ring == pytest.approx(reading.ring, abs=0.01)
+    elsewhere[landmarks] += np.array([0.0, shift_m, 0.0])
+    assert getattr(judged_fingers(image_px, reading, elsewhere), finger) == pytest.approx(
+        getattr(reading, finger), abs=0.01
+    )
 
 
 def test_that_a_thumb_across_the_palm_is_told_from_an_extended_one_from_any_side(
@@ -229,22 +243,6 @@ def test_that_a_thumb_across_the_palm_is_told_from_an_extended_one_from_any_side
                 assert (thumb_crossed(turned) > 0.5) == crossed, (n, yaw, pitch, roll)
     # The open palms keep all five fingers side-on: the thumb held out is not taken for one across the palm.
     assert _side_on(webcam_worlds[5])["open_palm"] >= 44
-
-
-def test_that_a_3d_thumb_the_image_does_not_show_is_not_used(webcam_worlds: dict[int, list[FloatArray]]) -> None:
-    # The V sign whose thumb the image reads most extended side-on: the 3-D reading says it is across the palm.
-    hand = max(
-        (_seen(world, yaw, 0.0, 0.0, False) for world in webcam_worlds[2] for yaw in (-60.0, 60.0)),
-        key=lambda seen: read_fingers(image_points_px(seen, WIDTH_PX, HEIGHT_PX)).thumb,
-    )
-    image_px = image_points_px(hand, WIDTH_PX, HEIGHT_PX)
-    reading = read_fingers(image_px)
-    assert reading.thumb > 0.5
-    assert judged_fingers(image_px, reading, np.asarray(hand.world_m)).thumb < 0.5
-    # The same image with 3-D landmarks whose thumb lies elsewhere (another guess than the image's): the image stands.
-    elsewhere = np.array(hand.world_m)
-    elsewhere[1:5] += np.array([0.0, 0.08, 0.0])
-    assert judged_fingers(image_px, reading, elsewhere).thumb == pytest.approx(reading.thumb, abs=0.01)
 
 
 # Webcam-fingers photos of the OK sign (by eye: the thumb's tip meets the curled index's in a ring), the
