@@ -10,11 +10,13 @@ the GIL the loop waits for), and while the loop runs a thread holding the GIL gi
 without it the loop runs at normal priority and says so. And while the loop runs, idle CPUs poll instead of
 halting (``cpus_awake``): a core that halted through the loop's sleep wakes slowly and with cold caches.
 ``Worker`` names the off-tick thread work the tick leaves goes to, here at the bottom so that any layer may post.
+``freeze_the_heap`` keeps what lives before the loop (and a replay's frames) out of the collector's walks.
 """
 
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import struct
 import sys
@@ -31,6 +33,14 @@ LOOP_GIL_SWITCH_INTERVAL_S = 0.0005
 # The kernel's PM QoS CPU latency request: held while the file is open, dropped when it is closed or the
 # process ends (however it ends), so an idle state is never left forbidden behind a crashed daemon.
 CPU_LATENCY_DEVICE = Path("/dev/cpu_dma_latency")
+
+
+def freeze_the_heap() -> None:
+    """Collect, then move everything alive out of the collector's reach (``gc.freeze``): a full collection then
+    walks only what was made since, where over libraries, models and a replay's frames it would stall a tick by
+    milliseconds."""
+    gc.collect()
+    gc.freeze()
 
 
 class Worker(Protocol):

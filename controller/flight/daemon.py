@@ -49,7 +49,7 @@ from controller.perception.feed import HandFeed
 from controller.perception.recording import RecordingWriter, recording_file
 from controller.profile import Profile
 from controller.report.flightlog import FlightLogWriter
-from controller.scheduling import cpus_awake, prompt_gil_handover, started
+from controller.scheduling import cpus_awake, freeze_the_heap, prompt_gil_handover, started
 from controller.scheduling import realtime_priority as realtime_priority_of_loop
 from controller.states import TAKEOFF_REFUSED, TAKEOFF_REFUSED_BATTERY_LOW
 from controller.trajectory.smoothing import load_numerics
@@ -369,8 +369,7 @@ def run_daemon(
                 # Everything alive now (libraries, models, a replay's frames) moves out of the collector's
                 # reach: a full collection over it would stall one tick by several milliseconds.
                 numerics.join()
-                gc.collect()
-                gc.freeze()
+                freeze_the_heap()
                 refused = loop_priority.enter_context(realtime_priority_of_loop(realtime_priority))
                 awake_refused = ""
                 if off_tick is not None:  # the real clock: timing matters

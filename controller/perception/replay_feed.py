@@ -14,7 +14,7 @@ from controller.messages import HandFrame, HandReading
 from controller.perception.camera import CameraModel
 from controller.perception.feed import FrameReader, Stats, retimed
 from controller.perception.recording import RecordingHeader, iter_frames, read_header
-from controller.scheduling import Worker
+from controller.scheduling import Worker, freeze_the_heap
 
 # Frames stamped on the worker after one tick: ~6 ms at 6 us a frame on this project's VM, inside the loop's 49 ms
 # sleep, so a long recording (9000 frames in 5 minutes) is stamped over a few ticks, never while one computes.
@@ -83,8 +83,7 @@ class ReplayFeed:
             if self._stamped[index] is None:
                 self._stamp(index)
         if end == self._count and self._worker is not None and gc.get_freeze_count():
-            gc.collect()
-            gc.freeze()
+            freeze_the_heap()
 
     def _stamp(self, index: int) -> HandReading:
         """Frame ``index`` on the caller's clock, kept; an offset of exactly 0.0 leaves it as recorded."""
