@@ -29,6 +29,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
 from controller.messages import FlightPlan, FloatArray, frozen_array
+from controller.planning.limit_use import derivative_readings
 from controller.planning.quantised import HALF_CELL_MPS, VELOCITY_STEP_MPS
 from controller.planning.volume import box_bounds, wall_margin_m
 from controller.profile import Profile
@@ -139,20 +140,15 @@ def _over_limits(
     leaves ``bounds_m`` (low, high) farther than the base itself does."""
     p, v, a = base
     aim_p, aim_v, aim_a = p + wobble[0], v + wobble[1], a + wobble[2]
-    v_limit, a_limit, j_limit = limits
     low_m, high_m = bounds_m
-    outside = (aim_p < np.minimum(low_m, p) - 1e-9) | (aim_p > np.maximum(high_m, p) + 1e-9)
-    over = outside | _passes(aim_v, v, v_limit) | _passes(aim_a, a, a_limit)
-    between = (
-        _passes(np.diff(aim_p) / dt_s, np.diff(p) / dt_s, v_limit)
-        | _passes(np.diff(aim_v) / dt_s, np.diff(v) / dt_s, a_limit)
-        | _passes(np.diff(aim_a) / dt_s, np.diff(a) / dt_s, j_limit)
-    )
-    over[:-1] |= between
-    over[1:] |= between
-    around = _passes(np.diff(aim_v, n=2) / dt_s**2, np.diff(v, n=2) / dt_s**2, j_limit)
-    for shift in range(3):
-        over[shift : len(over) - 2 + shift] |= around
+    over = (aim_p < np.minimum(low_m, p) - 1e-9) | (aim_p > np.maximum(high_m, p) + 1e-9)
+    aimed_readings = derivative_readings(aim_p, aim_v, aim_a, dt_s)
+    for limit, aimed_order, base_order in zip(limits, aimed_readings, derivative_readings(p, v, a, dt_s), strict=True):
+        for aimed, base_reading in zip(aimed_order, base_order, strict=True):
+            passes = _passes(aimed, base_reading, limit)
+            span = len(over) - len(passes)  # a reading k values short spans k + 1 samples: each is marked
+            for shift in range(span + 1):
+                over[shift : shift + len(passes)] |= passes
     return over
 
 

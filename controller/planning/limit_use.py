@@ -37,13 +37,26 @@ def _peak(*readings: FloatArray) -> FloatArray:
     return np.asarray(np.max([np.abs(r).max(axis=0) if len(r) else np.zeros(3) for r in readings], axis=0))
 
 
+Readings = tuple[FloatArray, ...]
+
+
+def derivative_readings(
+    position: FloatArray, velocity: FloatArray, acceleration: FloatArray, dt_s: float
+) -> tuple[Readings, Readings, Readings]:
+    """The velocity, acceleration and jerk as the tracker flies them, along the first axis: each from its own
+    samples and from the differences of the samples one order below (the jerk from the accelerations' differences
+    and the velocities' second differences). A reading of k fewer values than the samples spans k + 1 of them."""
+    return (
+        (velocity, np.diff(position, axis=0) / dt_s),
+        (acceleration, np.diff(velocity, axis=0) / dt_s),
+        (np.diff(acceleration, axis=0) / dt_s, np.diff(velocity, n=2, axis=0) / dt_s**2),
+    )
+
+
 def limit_use(plan: FlightPlan, limits: LimitsProfile) -> LimitUse:
     """The peaks of ``plan``'s velocity, acceleration and jerk per axis as shares of ``limits``."""
-    dt_s = plan.dt_s
-    position, velocity, acceleration = plan.position_m, plan.velocity_mps, plan.acceleration_mps2
-    peak_velocity = _peak(velocity, np.diff(position, axis=0) / dt_s)
-    peak_acceleration = _peak(acceleration, np.diff(velocity, axis=0) / dt_s)
-    peak_jerk = _peak(np.diff(acceleration, axis=0) / dt_s, np.diff(velocity, n=2, axis=0) / dt_s**2)
+    readings = derivative_readings(plan.position_m, plan.velocity_mps, plan.acceleration_mps2, plan.dt_s)
+    peak_velocity, peak_acceleration, peak_jerk = (_peak(*order) for order in readings)
     return LimitUse(
         velocity=peak_velocity / np.array(limits.max_velocity_mps),
         acceleration=peak_acceleration / np.array(limits.max_acceleration_mps2),
