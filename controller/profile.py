@@ -680,6 +680,13 @@ def _as_written(value: Any) -> str:
     return repr(value)
 
 
+def _first_key(section: str) -> str:
+    """The first key of a profile section, for a message that shows how one of its keys is set."""
+    model = Profile.model_fields[section].annotation
+    assert isinstance(model, type) and issubclass(model, BaseModel)
+    return next(iter(model.model_fields))
+
+
 def _env_overrides(environ: Mapping[str, str]) -> tuple[dict[str, Any], list[str], dict[tuple[str, ...], str]]:
     """Nested overrides from ``HANDPILOT_SECTION__KEY=value`` variables (values parsed as YAML).
 
@@ -694,6 +701,12 @@ def _env_overrides(environ: Mapping[str, str]) -> tuple[dict[str, Any], list[str
             continue
         if "__" not in name:  # HANDPILOT_MODEL and the like; HANDPILOT_CONTROL_RATE_HZ is a section's key misspelt
             rest = name[len(ENV_PREFIX) :].lower()
+            if rest in PROFILE_SECTIONS:
+                problems.append(
+                    f"{name}: a whole section is not set from one variable: set its keys, one variable each, "
+                    f"e.g. {ENV_PREFIX}{rest.upper()}__{_first_key(rest).upper()}"
+                )
+                continue
             section = next((s for s in PROFILE_SECTIONS if rest.startswith(f"{s}_") and len(rest) > len(s) + 1), None)
             if section is not None:
                 key = rest[len(section) + 1 :].upper()

@@ -348,6 +348,14 @@ def test_that_an_override_with_one_underscore_after_its_section_is_named_not_ign
     assert load_profile(path, {"HANDPILOT_MODEL": "m.task", "HANDPILOT_DEBUG": "1"}).name == "t"  # not overrides
 
 
+def test_that_an_override_naming_a_whole_section_is_named_not_ignored(tmp_path: Path) -> None:
+    (problem,) = problems_of(write(tmp_path, "name: t\n"), {"HANDPILOT_CONTROL": "3"})
+    assert problem == (
+        "environment: HANDPILOT_CONTROL: a whole section is not set from one variable: set its keys, one variable "
+        "each, e.g. HANDPILOT_CONTROL__RATE_HZ"
+    )
+
+
 def test_that_a_command_map_missing_a_command_is_refused_stop_and_land_above_all(tmp_path: Path) -> None:
     """A map written to add one pose replaces the whole default: no pose would stop or land the drone."""
     (problem,) = problems_of(write(tmp_path, "gestures:\n  command_map:\n    thumbs_up: up\n"))
