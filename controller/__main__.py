@@ -11,10 +11,10 @@ Importing this module puts them in: it is the program's entry point, never a lib
 import _signal  # built into the interpreter: nothing to load
 
 _HEARD_EARLY: list[int] = []  # stop signals that came before the real handlers were in, in order
-# STOP_SIGNALS' four (controller.flight.signals), each noted, and the handling the interpreter had given them
+# STOP_SIGNALS' five (controller.flight.signals), each noted, and the handling the interpreter had given them
 _BEFORE = {
     signum: _signal.signal(signum, lambda signum, frame: _HEARD_EARLY.append(signum))
-    for signum in (_signal.SIGINT, _signal.SIGTERM, _signal.SIGHUP, _signal.SIGQUIT)
+    for signum in (_signal.SIGINT, _signal.SIGTERM, _signal.SIGHUP, _signal.SIGQUIT, _signal.SIGTSTP)
 }
 
 import gc  # noqa: E402  (after the handlers: every import here is time a signal could end the process in)

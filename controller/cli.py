@@ -259,8 +259,9 @@ def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
         "run",
         help="the headless daemon: watch a hand and fly",
         description=textwrap.fill(
-            "Watch one hand and fly the drone it commands. Ctrl-C, SIGTERM, SIGHUP and SIGQUIT land "
-            "and exit (on the ground: exit), at every stage, however often they come; only a second Ctrl-C typed "
+            "Watch one hand and fly the drone it commands. Ctrl-C, SIGTERM, SIGHUP, SIGQUIT and Ctrl-Z "
+            "(SIGTSTP: a flying drone cannot be paused) land and exit (on the ground: exit), at every stage, however "
+            "often they come; only a second Ctrl-C typed "
             "at the terminal stops the motors (the drone falls). A watchdog lands the drone if the loop stops "
             "ticking.",
             79,

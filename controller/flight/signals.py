@@ -1,6 +1,8 @@
 """What a stop signal means to a run: land and exit; only a deliberate double Ctrl-C stops the motors.
 
-SIGINT, SIGTERM, SIGHUP and SIGQUIT all ask for "land and exit" while airborne and "exit" on the ground.
+SIGINT, SIGTERM, SIGHUP, SIGQUIT and SIGTSTP all ask for "land and exit" while airborne and "exit" on the ground.
+A drone cannot be paused: Ctrl-Z (SIGTSTP) left to stop the process would stop the loop and the watchdog with
+it, and the drone would fly on at its last rc until its own 15 s auto-land, out of the volume.
 Repeating them changes nothing: a service manager, a supervisor script or a closing terminal may send
 several, and none of them means "cut the motors". The one escalation is a second SIGINT that comes from
 the terminal the run is the foreground job of (a person pressed Ctrl-C twice, as the help says): that
@@ -23,7 +25,9 @@ import sys
 import threading
 from types import FrameType
 
-STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
+STOP_SIGNALS: tuple[signal.Signals, ...] = (
+    signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGTSTP,
+)  # fmt: skip
 LAND = 1  # ``count``: land (airborne) and exit
 EMERGENCY = 2  # ``count``: stop the motors now
 
@@ -113,7 +117,7 @@ def sigint_from_terminal() -> bool:
 
 
 class StopSignalsHeard:
-    """SIGINT, SIGTERM, SIGHUP and SIGQUIT routed to ``counter`` from ``with`` until ``release`` or its end.
+    """STOP_SIGNALS (SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGTSTP) routed to ``counter`` from ``with`` until ``release`` or its end.
 
     Main thread only. Signals are counted; the run's code asks for them to raise while it starts
     (``raise_until_loop``). ``release`` gives back the handling there was before, early: a command that does not

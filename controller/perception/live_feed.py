@@ -268,8 +268,9 @@ def _process_main(config: _WorkerConfig, connection: Any, control: Any) -> None:
     dead process was waiting on blocks forever.
     """
     # Stop signals are the daemon's to handle (it lands first, then stops us through ``control``): a
-    # Ctrl-C or a service manager's SIGTERM reaches the whole process group, and must not end the feed.
-    for stop_signal in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):
+    # Ctrl-C or a service manager's SIGTERM reaches the whole process group, and must not end the feed; nor may a
+    # Ctrl-Z stop it (the daemon lands on it: controller.flight.signals.STOP_SIGNALS).
+    for stop_signal in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGTSTP):
         signal.signal(stop_signal, signal.SIG_IGN)
     if config.worker_cpu is not None and hasattr(os, "sched_setaffinity"):
         with contextlib.suppress(OSError):

@@ -42,6 +42,7 @@ from .conftest import REPO_ROOT, free_udp_port
 pytestmark = [pytest.mark.hil]
 
 STOP = {"INT": signal.SIGINT, "TERM": signal.SIGTERM, "HUP": signal.SIGHUP, "QUIT": signal.SIGQUIT}
+TYPED = {"INT": b"\x03", "TSTP": b"\x1a"}  # what a terminal sends its foreground job for Ctrl-C and Ctrl-Z
 RUN_TIMEOUT_S = 90.0
 AIRBORNE_M = 0.5
 # The double Ctrl-C cases: typed at the top of the climb (takeoff 0.8 m), so that the second one, 0.5 s into
@@ -147,7 +148,7 @@ def run_and_signal(
 ) -> Outcome:
     """Launch ``handpilot run``, send ``signals`` (``gap_s`` apart) once ``when(rows, elapsed_s, pid)`` holds.
 
-    ``terminal``: run as the foreground job of a pty and send SIGINT by typing Ctrl-C into it.
+    ``terminal``: run as the foreground job of a pty and send SIGINT and SIGTSTP by typing Ctrl-C and Ctrl-Z into it.
     ``report``: draw the picture and the report after the run, as a user's run does.
     """
     argv = [
@@ -179,8 +180,8 @@ def run_and_signal(
                 for i, name in enumerate(signals):
                     if i:
                         time.sleep(gap_s)
-                    if terminal and name == "INT":
-                        os.write(master, b"\x03")  # Ctrl-C typed: the tty signals its foreground job
+                    if terminal and name in TYPED:
+                        os.write(master, TYPED[name])  # typed: the tty signals its foreground job
                     else:
                         process.send_signal(STOP[name])
                 break
@@ -334,6 +335,21 @@ def test_that_a_double_ctrl_c_at_the_terminal_is_the_one_emergency_stop_of_the_m
     s = outcome.summary
     assert s["emergency_stop"] is True and s["landed"] is False and s["emergency_height_m"] > CUT_IN_THE_AIR_M, s
     assert mock_tello.summary()["emergencies"] >= 1
+
+
+@pytest.mark.usefixtures("udp_8889_lock")
+def test_that_a_ctrl_z_typed_in_flight_lands_the_mock_tello_instead_of_leaving_it_on_its_last_rc(
+    recording: Path, tmp_path: Path, mock_tello: MockTello
+) -> None:
+    """A stopped process stops the loop and the watchdog: the drone flew on at its last rc (4.3 m up, 2.1 m out of
+    the volume) until its own auto-land. Ctrl-Z lands and exits, as Ctrl-C does."""
+    host, port = mock_tello.address
+    outcome = run_and_signal(
+        recording, f"tello:{host}:{port}", tmp_path, lambda rows, *_: airborne(rows), ["TSTP"], terminal=True
+    )
+    assert_landed_on_interrupt(outcome, ["TSTP"])
+    report = mock_tello.summary()
+    assert report["landings"] == 1 and report["auto_landings"] == 0 and report["emergencies"] == 0, report
 
 
 @pytest.mark.usefixtures("udp_8889_lock")
