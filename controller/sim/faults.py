@@ -34,6 +34,7 @@ fault), so a seed reproduces the same faults for the same sequence of events.
 
 from __future__ import annotations
 
+import math
 import random
 import threading
 from dataclasses import dataclass, fields
@@ -101,12 +102,14 @@ def parse_fault_spec(spec: str | None) -> FaultSpec:
         if not sep or name not in known:
             valid = ", ".join(n.replace("_", "-") for n in known)
             raise UsageError(f"fault SPEC: unknown or malformed item {part!r} (known keys: {valid})", _HINT)
+        if name in values:
+            raise UsageError(f"fault SPEC: {key.strip()} is given twice", "give each key once")
         try:
             number = float(raw)
         except ValueError:
             raise UsageError(f"fault SPEC: {key.strip()} needs a number, got {raw.strip()!r}", _HINT) from None
-        if number != number or number < 0:
-            raise UsageError(f"fault SPEC: {key.strip()} must be a number >= 0, got {raw.strip()!r}", _HINT)
+        if not math.isfinite(number) or number < 0:  # (inf: a count or a time no fault can be made of)
+            raise UsageError(f"fault SPEC: {key.strip()} must be a finite number >= 0, got {raw.strip()!r}", _HINT)
         if name in _PROBABILITIES and number > 1:
             raise UsageError(f"fault SPEC: {key.strip()} is a probability in [0, 1], got {number:g}", _HINT)
         if name == "battery_pct" and number > 100:

@@ -34,6 +34,10 @@ def test_that_an_empty_spec_injects_nothing(text: str | None) -> None:
         ("garbage=1.5", "packet count"),
         ("battery-pct=150", "percentage"),
         ("drop=nan", ">= 0"),
+        ("garbage=inf", "finite"),  # was an internal error (OverflowError)
+        ("stall-every-s=inf,stall-ms=inf", "finite"),  # was an internal error (ZeroDivisionError)
+        ("link-delay-ms=inf", "finite"),
+        ("drop=0.1,drop=0.2", "drop is given twice"),  # was the last one, silently
     ],
 )
 def test_that_a_bad_spec_is_a_usage_error_naming_the_problem(text: str, needle: str) -> None:
