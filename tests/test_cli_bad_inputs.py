@@ -12,6 +12,13 @@ import pytest
 from controller.cli import main
 
 
+def free_udp_port() -> int:
+    """A UDP port nobody holds on 127.0.0.1 right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
 def refused(argv: list[str], capfd: pytest.CaptureFixture[str]) -> str:
     """``handpilot ARGV`` exits 2 with a message and a hint; returns standard error (the file descriptor's)."""
     capfd.readouterr()
@@ -85,9 +92,7 @@ def test_that_mock_tello_refuses_a_trace_it_cannot_write_before_it_serves(
 ) -> None:
     blocker = tmp_path / "a-file"
     blocker.write_text("keep me\n", encoding="utf-8")
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
+    port = free_udp_port()
     mock = ["mock-tello", "--duration-s", "30", "--port", str(port), "--video-port", str(port + 1)]
     err = refused([*mock, "--trace", str(blocker / "t.csv")], capfd)
     assert f"cannot write {blocker / 't.csv'}" in err
@@ -99,6 +104,20 @@ def test_that_mock_tello_names_a_host_it_cannot_bind_with_one_prefix(capfd: pyte
     err = refused(["mock-tello", "--host", "192.0.2.1", "--port", "19879", "--duration-s", "1"], capfd)
     assert "handpilot mock-tello: error: cannot bind 192.0.2.1:19879: " in err, err
     assert err.count("mock-tello") == 1, err
+
+
+def test_that_mock_tello_on_localhost_says_to_fly_it_at_an_address_the_backend_takes(
+    capfd: pytest.CaptureFixture[str],
+) -> None:
+    """It printed `--backend tello:localhost:PORT`, which the backend refuses (not a literal IPv4 address)."""
+    from controller.backends.tello import parse_tello_uri
+
+    port = free_udp_port()
+    assert main(["mock-tello", "--host", "localhost", "--port", str(port), "--duration-s", "0.2"]) == 0
+    out = capfd.readouterr().out
+    uri = out.split("fly it with: handpilot run --backend ", 1)[1].split()[0]
+    assert uri == f"tello:127.0.0.1:{port}", out
+    parse_tello_uri(uri)  # raises for an address the backend cannot fly
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux") or Path("/dev/video99").exists(), reason="needs Linux")
@@ -152,9 +171,7 @@ def test_that_fly_never_logs_over_an_earlier_flight_log(tmp_path: Path, capfd: p
 def test_that_mock_tello_never_writes_over_an_earlier_trace(tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
     trace = tmp_path / "trace.csv"
     trace.write_text("t_s,phase,right_m,forward_m,up_m,yaw_deg,battery_pct\n0.0,landed,0,0,0,0,100\n")
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
+    port = free_udp_port()
     mock = ["mock-tello", "--duration-s", "30", "--port", str(port), "--video-port", str(port + 1)]
     err = refused([*mock, "--trace", str(trace)], capfd)
     assert f"{trace} already holds data" in err

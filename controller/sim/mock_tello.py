@@ -152,7 +152,7 @@ class MockTello:
 
     @property
     def address(self) -> tuple[str, int]:
-        """The (host, port) the mock listens on (the real port once started, if 0 was asked)."""
+        """The (host, port) the mock listens on (once started: the literal address and the real port, if 0 was asked)."""
         return self.host, self.port
 
     def start(self) -> None:
@@ -173,7 +173,9 @@ class MockTello:
                 "pick a free port other than 8889 (djitellopy binds 8889 on every address) and a 127.0.0.x host",
             ) from None
         command_socket.settimeout(0.2)
-        self.port = command_socket.getsockname()[1]
+        # The address bound, as a literal (``localhost`` -> 127.0.0.1): djitellopy matches replies by source IP, so
+        # `--backend tello:HOST:PORT` takes only a literal IPv4 address, the one the mock says to fly it with.
+        self.host, self.port = command_socket.getsockname()
         state_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         state_socket.bind(("" if self.host == "0.0.0.0" else self.host, 0))
         self._command_socket, self._state_socket = command_socket, state_socket
