@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import contextlib
+import fcntl
+import os
 import sys
 from pathlib import Path
+from typing import IO
 
 
 class HandpilotError(Exception):
@@ -137,6 +140,27 @@ def refuse_to_replace(target: PathLike, what: str, hint: str) -> None:
     file = Path(target)
     if file.is_file() and file.stat().st_size > 0:
         raise UsageError(f"{file} already holds {what}", hint)
+
+
+def open_record(target: PathLike, hint: str) -> IO[str]:
+    """A record (a flight log, a recording) opened to write from its start, by this run alone while it is open.
+
+    Two runs given the same ``--log`` or ``--record`` both passed ``refuse_to_replace`` when they started, before
+    either had written, and then wrote one file: a run's record was lost. An exclusive lock (flock, held while the
+    file is open, let go when the process ends however it ends) refuses the second: UsageError, exit 2.
+    """
+    file = Path(target)
+    try:
+        fd = os.open(file, os.O_WRONLY | os.O_CREAT, 0o666)  # (not truncated before the lock is ours)
+    except OSError as exc:
+        raise output_error(file, exc) from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise UsageError(f"{file} is being written by another run right now", hint) from None
+    os.ftruncate(fd, 0)
+    return open(fd, "w", encoding="utf-8")
 
 
 def refuse_to_replace_another_kind(target: PathLike, signature: bytes, kind: str) -> None:

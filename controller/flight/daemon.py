@@ -49,6 +49,7 @@ from controller.perception.feed import HandFeed
 from controller.perception.recording import RecordingWriter, recording_file
 from controller.profile import Profile
 from controller.report.flightlog import FlightLogWriter
+from controller.report.run_report import save_run_profile
 from controller.scheduling import cpus_awake, freeze_the_heap, prompt_gil_handover, started
 from controller.scheduling import realtime_priority as realtime_priority_of_loop
 from controller.states import TAKEOFF_REFUSED, TAKEOFF_REFUSED_BATTERY_LOW
@@ -332,6 +333,8 @@ def run_daemon(
         tracker_kind=tracker_kind,
     )
     log = FlightLogWriter(log_dir) if log_dir is not None else None
+    if log is not None:  # once the log is this run's: `handpilot report` draws it in the volume and limits flown
+        save_run_profile(log.path, profile)
     books = TickBooks(log, observer, off_tick, getattr(backend, "truth", None))
     # Checked now, not at the first frame: a bad --record must stop the run before take-off.
     record_path = recording_file(record_path) if record_path is not None else None

@@ -26,7 +26,7 @@ from controller.profile import Profile
 from controller.report.flight_picture import draw_flights, flights, path_length_m
 from controller.report.flightlog import FLIGHT_LOG_NAME, read_flight_log
 from controller.report.plots import check_picture_target
-from controller.report.run_report import save_run_profile, write_run_report
+from controller.report.run_report import PROFILE_NAME, beside, write_run_report
 from controller.sim.synthetic_hand import shape_path, synthesize
 from controller.trajectory.hand_reader import HandReader
 from controller.view.launch import open_view
@@ -106,7 +106,7 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
     if plot_path is None:  # nothing flew: an earlier demo's picture would show a flight this one did not make
         check_picture_target(out_dir / PICTURE_NAME)
         (out_dir / PICTURE_NAME).unlink(missing_ok=True)
-    profile_path = save_run_profile(log_path, profile)
+    profile_path = beside(log_path, PROFILE_NAME)  # the daemon kept it beside the log
     report_path = write_run_report(log_path, summary=summary.as_json(), made_by="demo")
     flown = flights(records)
     tracked = np.array([r["truth_m"] for r in records if r.get("reference_m") is not None and r.get("truth_m")])

@@ -30,7 +30,7 @@ from controller.planning.planner import verify_plan
 from controller.profile import DEFAULT_PROFILE_PATH, Profile, load_profile
 from controller.report.flightlog import flight_log_file, refuse_earlier_log
 from controller.report.plots import check_picture_target
-from controller.report.run_report import TickRecords, check_report_target, save_run_profile, write_fly_report
+from controller.report.run_report import TickRecords, check_report_target, write_fly_report
 from controller.scheduling import Worker
 
 NO_SCORE = FlightScore(
@@ -98,8 +98,6 @@ def fly_saved_plan(
     clock = clock or (FakeClock() if simulated else MonotonicClock())
     backend = open_backend(backend_uri, profile, clock)
     priority = profile.control.realtime_priority if isinstance(clock, MonotonicClock) else 0
-    if log_dir is not None:  # as a run's: `handpilot report` draws the log later in the volume and limits flown
-        save_run_profile(flight_log_file(log_dir), profile)
     return run_daemon(
         profile,
         NoHandFeed(),

@@ -36,7 +36,7 @@ from controller.report.flightlog import (
     read_flight_log,
     refuse_earlier_log,
 )
-from controller.report.run_report import save_run_profile, write_run_report
+from controller.report.run_report import write_run_report
 from controller.ros.viz import rviz_view
 from controller.scheduling import keep_loop_off_the_perception_core
 from controller.trajectory.hand_reader import HandReader
@@ -181,7 +181,6 @@ def _run(
         hub = None
         if view_address is not None:
             hub = stack.enter_context(open_view(profile, view_address, counter, feed, status_line.show_message))
-        save_run_profile(flight_log_file(log_dir), profile)  # the report draws the volume and limits flown in
         rviz = stack.enter_context(rviz_view(backend, profile))  # None unless the backend is ROS
         observers = [observer for observer in (hub, rviz) if observer is not None]
         run_daemon(

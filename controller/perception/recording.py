@@ -25,7 +25,15 @@ from typing import IO, Any
 
 import numpy as np
 
-from controller.errors import HandpilotError, RecordingError, UsageError, binary_kind, output_error, warn_on_stderr
+from controller.errors import (
+    HandpilotError,
+    RecordingError,
+    UsageError,
+    binary_kind,
+    open_record,
+    output_error,
+    warn_on_stderr,
+)
 from controller.file_kinds import another_handpilot_file
 from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
 from controller.perception.camera import CameraModel
@@ -211,10 +219,7 @@ class RecordingWriter:
             handpilot_version=_version(),
             extra=extra or {},
         )
-        try:
-            self._file: IO[str] | None = target.open("w", encoding="utf-8")
-        except OSError as exc:
-            raise output_error(target, exc) from None
+        self._file: IO[str] | None = open_record(target, "give this run a --record folder of its own")
         self._write(self.header.to_json())
         self.frames_written = 0
 

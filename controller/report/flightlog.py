@@ -14,7 +14,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
-from controller.errors import UsageError, binary_kind, output_error, refuse_to_replace, warn_on_stderr
+from controller.errors import UsageError, binary_kind, open_record, output_error, refuse_to_replace, warn_on_stderr
 from controller.file_kinds import another_handpilot_text, is_tick_record
 from controller.profile import looks_like_profile
 
@@ -60,9 +60,9 @@ class FlightLogWriter:
         target = flight_log_file(path)
         try:
             target.parent.mkdir(parents=True, exist_ok=True)
-            self._file: IO[str] | None = target.open("w", encoding="utf-8")
         except OSError as exc:
             raise output_error(path, exc) from None
+        self._file: IO[str] | None = open_record(target, "give this run a --log folder of its own")
         self.path = target
         self.records_written = 0
 

@@ -130,3 +130,23 @@ def test_that_run_names_where_a_bad_backend_uri_came_from_before_opening_the_sou
     where = {"--backend": "--backend", "profile": f"{profile}: backend.uri",
              "environment": "$HANDPILOT_BACKEND__URI (environment): backend.uri"}[given]  # fmt: skip
     assert f"error: {where}: bad backend URI: no backend owns 'drone'" in err and "no such video file" not in err
+
+
+def test_that_a_run_given_the_log_another_run_is_writing_is_refused_and_leaves_it_and_its_profile_be(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Two runs given one --log both passed the start's check, neither having written yet, and then wrote one
+    file: the first run's log was lost (measured: two runs 0.5 s apart, one 8 s log left, both exit 0)."""
+    from controller.report.flightlog import FlightLogWriter
+
+    recording = _recording(tmp_path)
+    first_log = FlightLogWriter(tmp_path / "log")  # the first run, started, its loop not yet ticking
+    (tmp_path / "log" / "profile.json").write_text("{}\n")  # the first run's profile, kept beside its log
+    capsys.readouterr()
+    argv = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report", "--log", str(tmp_path / "log")]
+    assert main(argv) == 2
+    assert f"{tmp_path / 'log' / 'flight.jsonl'} is being written by another run right now" in _error(capsys)
+    first_log.write({"tick": 0})
+    first_log.close()
+    assert (tmp_path / "log" / "flight.jsonl").read_text() == '{"tick":0}\n'
+    assert (tmp_path / "log" / "profile.json").read_text() == "{}\n"  # not replaced by the refused run's

@@ -11,7 +11,7 @@ import pytest
 from queued_worker import QueuedWorker
 
 from controller.clock import FakeClock
-from controller.errors import RecordingError
+from controller.errors import RecordingError, UsageError
 from controller.messages import HandFrame, HandReading
 from controller.perception.camera import CameraModel
 from controller.perception.feed import HandFeed, retimed
@@ -164,6 +164,20 @@ def test_that_a_recording_cut_short_before_its_first_frame_says_so(
         read_header(path)
     assert str(caught.value).startswith(f"{path}: {expected}"), caught.value
     assert "record it again" in str(caught.value)
+
+
+def test_that_a_recording_another_run_is_writing_is_refused_and_kept(
+    real_frames: list[HandFrame], tmp_path: Path, profile: Profile
+) -> None:
+    """Two runs given one --record, neither with a frame when they started: the second one's writer, opened at its
+    first frame, truncated the first's recording and wrote over it."""
+    camera = CameraModel.from_profile(profile.camera, 640, 360)
+    with RecordingWriter(tmp_path, camera, source=SOURCE) as first:
+        with pytest.raises(UsageError, match="is being written by another run right now"):
+            RecordingWriter(tmp_path, camera, source=SOURCE)
+        for frame in real_frames:
+            first.write(frame)
+    assert_same_frames(list(iter_frames(first.path)), real_frames)
 
 
 def test_that_another_handpilot_file_given_as_a_recording_is_named(tmp_path: Path) -> None:
