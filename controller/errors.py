@@ -156,10 +156,13 @@ def open_record(target: PathLike, hint: str) -> IO[str]:
         raise output_error(file, exc) from None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
+        if os.fstat(fd).st_size:
+            os.ftruncate(fd, 0)
+    except BlockingIOError:
         os.close(fd)
         raise UsageError(f"{file} is being written by another run right now", hint) from None
-    os.ftruncate(fd, 0)
+    except OSError:
+        pass  # a file system without locks (or a device such as /dev/null): written as before, unlocked
     return open(fd, "w", encoding="utf-8")
 
 

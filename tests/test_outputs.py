@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from controller.errors import UsageError, check_outputs
+from controller.errors import UsageError, check_outputs, open_record
 
 
 def test_that_an_output_over_an_input_is_refused_by_path_symlink_and_hard_link(tmp_path: Path) -> None:
@@ -31,3 +31,11 @@ def test_that_two_outputs_on_one_file_are_refused_even_before_it_exists(tmp_path
 
 def test_that_distinct_files_and_missing_options_pass(tmp_path: Path) -> None:
     check_outputs({"plan": tmp_path / "p.json", "--profile": None}, {"--plot": tmp_path / "a.png", "--out": None})
+
+
+def test_that_a_record_sent_to_dev_null_is_written_there_not_refused(tmp_path: Path) -> None:
+    """`--record` to /dev/null (or a link to it): a device takes no truncation (EINVAL), and needs none."""
+    link = tmp_path / "nothing.jsonl"
+    link.symlink_to(os.devnull)
+    with open_record(link, "give another path") as record:
+        record.write("{}\n")
