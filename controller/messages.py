@@ -175,12 +175,18 @@ class HandPose:
 
 @dataclass(frozen=True, slots=True)
 class PoseEstimate:
-    """One hand's pose in one frame: the pose, how sure, the finger states and the palm centre."""
+    """One hand's pose in one frame: the pose, how sure, the finger states and the palm centre.
+
+    ``extension``: how surely each finger is extended, thumb to pinky, that ``fingers`` are the states of
+    (at 0.5); None from a recogniser that gives none. Readings of one still are combined by it
+    (gestures/combined_reads.py).
+    """
 
     pose: Pose
     confidence: float
     fingers: FingerStates
     center_norm: tuple[float, float]
+    extension: tuple[float, float, float, float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -6,8 +6,10 @@ is classified; the pose whose readings' confidences sum highest wins. Readings t
 A tie, or no reading naming a pose, keeps the image's own reading. A fist against a thumbs pose is the
 thumbs pose (``THUMB_SEEN``): the two differ only in the thumb, and MediaPipe draws a raised thumb curled
 onto the fist (blurred, stretched, cut at the image's edge) but, in the shared photos, never drew a fist's
-thumb held out in any reading. Of the winning pose's readings the surest one is reported (its finger states
-and centre), so the output stays one reading, not a blend.
+thumb held out in any reading. Of the winning pose's readings the surest one is reported (its landmarks and
+centre), so the output stays one reading, not a blend; its finger states are those of the mean extension over
+the winning pose's readings (``shared_fingers``): the pose's confidence says nothing of a finger its pattern
+leaves free (an open palm's, a pointing hand's or a fist's thumb), which the readings draw either way.
 Two readings that draw different hands (named poses ``CONFLICT_FINGERS`` or more finger states apart,
 their landmarks ``CONFLICT_JUMP`` of the hand's size apart: a bar over the palm, its hidden fingers drawn
 curled in one and extended in the other) name no pose: MediaPipe is guessing, and a wrong pose is worse
@@ -22,7 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from controller.gestures.poses import PoseRecognizer
-from controller.messages import HandObservation, Pose, PoseEstimate
+from controller.messages import FingerStates, HandObservation, Pose, PoseEstimate
 
 DIRECT = "direct"  # the name of the image's own reading
 CONFLICT_FINGERS = 4  # of the 5 finger states: two named poses this far apart draw different hands ...
@@ -67,10 +69,29 @@ def combine(readings: Sequence[Reading], width_px: int, height_px: int) -> Readi
             winner = max(contenders, key=contenders.__getitem__)
             chosen = max((r for r in readings if r.estimate.pose == winner), key=lambda r: r.estimate.confidence)
     rivals = [r for r in readings if conflict(chosen, r, width_px, height_px)]
+    if chosen.estimate.pose != Pose.NONE:
+        chosen = shared_fingers(chosen, [r for r in readings if r.estimate.pose == chosen.estimate.pose])
     if not rivals:
         return chosen
     confidence = min(chosen.estimate.confidence, *(r.estimate.confidence for r in rivals))  # both that sure
     return replace(chosen, estimate=replace(chosen.estimate, pose=Pose.NONE, confidence=confidence))
+
+
+def shared_fingers(chosen: Reading, same_pose: Sequence[Reading]) -> Reading:
+    """``chosen`` with the finger states of the mean extension over ``same_pose`` (the readings naming its pose).
+
+    A pose the rules name has the fingers its pattern fixes on the same side of 0.5 in each of its readings, so
+    those keep their state; the free ones (a palm's, a pointing hand's or a fist's thumb, which MediaPipe's
+    readings of a still draw either way) follow the readings together instead of the one whose pose is surer.
+    Unchanged when a reading has no extensions (a recogniser that gives none) or only one names the pose.
+    """
+    extensions = [r.estimate.extension for r in same_pose]
+    if len(extensions) < 2 or any(e is None for e in extensions):
+        return chosen
+    thumb, index, middle, ring, pinky = (float(x) for x in np.mean(np.asarray(extensions, dtype=np.float64), axis=0))
+    mean = (thumb, index, middle, ring, pinky)
+    fingers = FingerStates(*(p >= 0.5 for p in mean))
+    return replace(chosen, estimate=replace(chosen.estimate, fingers=fingers, extension=mean))
 
 
 def conflict(a: Reading, b: Reading, width_px: int, height_px: int) -> bool:

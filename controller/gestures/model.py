@@ -171,7 +171,7 @@ class TrainedRecognizer:
     def classify(self, hand: HandObservation, width_px: int, height_px: int) -> PoseEstimate:
         rules = self.fingers_from.classify(hand, width_px, height_px)
         poses, confidence = self.model.predict(hand_features(hand, width_px, height_px))
-        return PoseEstimate(poses[0], float(confidence[0]), rules.fingers, rules.center_norm)
+        return PoseEstimate(poses[0], float(confidence[0]), rules.fingers, rules.center_norm, rules.extension)
 
 
 def load_recognizer(gestures: GesturesProfile) -> PoseRecognizer:

@@ -447,11 +447,11 @@ class RuleRecognizer:
         image_px, reading = self.reading(hand, width_px, height_px)
         extent = float(np.ptp(image_px, axis=0).max())
         if extent <= 0.0:  # collapsed landmarks: no hand to read
-            return PoseEstimate(Pose.NONE, 1.0, reading.states(), palm_center_norm(hand))
+            return PoseEstimate(Pose.NONE, 1.0, reading.states(), palm_center_norm(hand), reading.as_tuple())
         world_m = None if hand.world_m is None else np.asarray(hand.world_m)
         if palm_width(image_px) < MIN_PALM_FRACTION * extent:
             pose, confidence = edge_on_decision(image_px, reading, world_m, self.min_score)
-            return PoseEstimate(pose, confidence, reading.states(), palm_center_norm(hand))
+            return PoseEstimate(pose, confidence, reading.states(), palm_center_norm(hand), reading.as_tuple())
         fingers = reading if self.use_world else judged_fingers(image_px, reading, world_m)
         pose, confidence = decide(pose_scores(image_px, reading, world_m, fingers), self.min_score)
         if pose == Pose.NONE and self.use_prior:
@@ -464,7 +464,7 @@ class RuleRecognizer:
                 fitted_pose, fitted_confidence = decide(pose_scores(image_px, fitted, world_m, judged), self.min_score)
                 if fitted_pose != Pose.NONE:
                     pose, confidence, fingers = fitted_pose, fitted_confidence, judged
-        return PoseEstimate(pose, confidence, fingers.states(), palm_center_norm(hand))
+        return PoseEstimate(pose, confidence, fingers.states(), palm_center_norm(hand), fingers.as_tuple())
 
 
 DEFAULT_RECOGNIZER = RuleRecognizer()

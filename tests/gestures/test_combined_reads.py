@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from controller.gestures.combined_reads import CONFLICT_JUMP, DIRECT, Reading, combine
+from controller.gestures.poses import classify_hand
+from controller.hands.hand_body import body_landmarks_m, varied_body
+from controller.hands.hand_model import OK_SIGN, OPEN_PALM, HandShape
 from controller.messages import FingerStates, HandObservation, Pose, PoseEstimate, frozen_array
 
 HAND = HandObservation("Right", 0.9, frozen_array(np.zeros((21, 3))))
@@ -14,10 +18,10 @@ WIDTH_PX, HEIGHT_PX = 640, 480
 
 def reading(
     view: str, pose: Pose, confidence: float, thumb: bool = False, fingers: FingerStates | None = None,
-    hand: HandObservation = HAND,
+    hand: HandObservation = HAND, extension: tuple[float, float, float, float, float] | None = None,
 ) -> Reading:  # fmt: skip
-    states = fingers or FingerStates(thumb, False, False, False, False)
-    return Reading(view, hand, PoseEstimate(pose, confidence, states, (0.5, 0.5)))
+    states = fingers or FingerStates(*(p >= 0.5 for p in extension or (float(thumb), 0.0, 0.0, 0.0, 0.0)))
+    return Reading(view, hand, PoseEstimate(pose, confidence, states, (0.5, 0.5), extension))
 
 
 def _hand_moved_by(fraction_of_size: float) -> HandObservation:
@@ -95,3 +99,41 @@ def test_that_a_thumb_one_reading_sees_held_out_beats_a_surer_fist() -> None:
     assert combine(pointing, WIDTH_PX, HEIGHT_PX).estimate.pose == Pose.POINT_UP
     fist = [reading(DIRECT, Pose.FIST, 0.9), reading("wide", Pose.OPEN_PALM, 0.6)]
     assert combine(fist, WIDTH_PX, HEIGHT_PX).estimate.pose == Pose.FIST
+
+
+def test_that_a_finger_the_pose_leaves_free_is_read_from_every_reading_of_the_pose() -> None:
+    # an open palm's thumb, drawn out in the surer reading (0.6) and tucked in the other (0.05): tucked, on the mean
+    palm = [
+        reading(DIRECT, Pose.OPEN_PALM, 0.95, extension=(0.6, 0.99, 0.99, 0.99, 0.99)),
+        reading("wide", Pose.OPEN_PALM, 0.94, extension=(0.05, 0.98, 0.99, 0.99, 0.97)),
+    ]
+    chosen = combine(palm, WIDTH_PX, HEIGHT_PX)
+    assert chosen.view == DIRECT  # the surer reading's hand is still the one reported ...
+    assert chosen.estimate.fingers == FingerStates(False, True, True, True, True)  # ... with the readings' thumb
+    assert chosen.estimate.fingers.count() == 4 and chosen.estimate.extension == pytest.approx(
+        (0.325, 0.985, 0.99, 0.99, 0.98)
+    )
+    # a reading of another pose has no say, and a reading without extensions keeps its own states
+    rival = reading("other", Pose.FIST, 0.5, extension=(0.0, 0.0, 0.0, 0.0, 0.0))
+    assert combine([*palm, rival], WIDTH_PX, HEIGHT_PX).estimate.fingers.count() == 4
+    bare = [reading(DIRECT, Pose.OPEN_PALM, 0.95, fingers=OPEN), palm[1]]
+    assert combine(bare, WIDTH_PX, HEIGHT_PX).estimate.fingers == OPEN
+
+
+@pytest.mark.parametrize("shape", [OPEN_PALM, OK_SIGN], ids=["open_palm", "ok"])
+def test_that_the_recogniser_reports_the_extensions_its_finger_states_are_read_from(shape: HandShape) -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(20):  # varied hands, either side to the camera, tilted: the shared mean needs each reading's own
+        points = body_landmarks_m(varied_body(0.12, rng), shape, 1.0, "Right")
+        facing = Rotation.from_matrix(np.diag([1.0, -1.0, -1.0])) * Rotation.from_euler(
+            "xy", rng.uniform(-40, 40, 2), degrees=True
+        )
+        camera = points @ facing.as_matrix().T + (0.0, 0.0, 0.5)
+        pixels = 550.0 * camera[:, :2] / camera[:, 2:3] + (WIDTH_PX / 2, HEIGHT_PX / 2) + rng.normal(0.0, 1.5, (21, 2))
+        image = np.column_stack((pixels / (WIDTH_PX, HEIGHT_PX), np.zeros(21)))
+        world = (points - points.mean(axis=0)) @ facing.as_matrix().T
+        estimate = classify_hand(
+            HandObservation("Right", 0.9, frozen_array(image), frozen_array(world)), WIDTH_PX, HEIGHT_PX
+        )
+        assert estimate.extension is not None
+        assert estimate.fingers == FingerStates(*(p >= 0.5 for p in estimate.extension))
