@@ -254,6 +254,11 @@ def read_header(path: str | Path) -> RecordingHeader:
         raise RecordingError(
             f"{file}: recording not found", "give a .jsonl recording or a folder holding recording.jsonl"
         )
+    if file.is_fifo():  # (its header read here, the frames' read found the rest: "no header")
+        raise RecordingError(
+            f"{file}: a pipe, not a file: a recording is read more than once (its header, then its frames)",
+            "save it to a file first (e.g. zcat rec.jsonl.gz > rec.jsonl) and give that",
+        )
     with file.open("r", encoding="utf-8", errors="replace") as handle:
         first = handle.readline()
     return _parse_header(first, file)

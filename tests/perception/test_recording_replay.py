@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -178,6 +179,26 @@ def test_that_a_recording_another_run_is_writing_is_refused_and_kept(
         for frame in real_frames:
             first.write(frame)
     assert_same_frames(list(iter_frames(first.path)), real_frames)
+
+
+def test_that_a_recording_given_through_a_pipe_is_named_a_pipe_not_said_to_have_no_header(
+    tmp_path: Path, profile: Profile
+) -> None:
+    """`trajectory <(zcat rec.jsonl.gz)`: the header's read took the pipe's first line, the frames' read then found
+    the second and said "line 1: not a handpilot recording (no header)" of a recording."""
+    camera = CameraModel.from_profile(profile.camera, 640, 360)
+    with RecordingWriter(tmp_path, camera, source=SOURCE) as writer:
+        pass
+    for read in (read_header, lambda path: list(iter_frames(path))):
+        out, into = os.pipe()
+        os.write(into, writer.path.read_bytes())
+        os.close(into)
+        try:
+            with pytest.raises(RecordingError, match="a pipe, not a file") as caught:
+                read(f"/dev/fd/{out}")
+        finally:
+            os.close(out)
+        assert "save it to a file first" in str(caught.value.hint)
 
 
 def test_that_another_handpilot_file_given_as_a_recording_is_named(tmp_path: Path) -> None:
