@@ -7,19 +7,26 @@ from pathlib import Path
 from typing import Any
 
 from controller.errors import UsageError, output_error, unreadable
-from controller.file_kinds import handpilot_kind
+from controller.file_kinds import another_handpilot_text, handpilot_kind
 
 
 def read_json_file(path: str | Path, what: str, hint: str | None = None) -> Any:
     """The parsed JSON of ``path``; UsageError naming the file (and ``hint``) when it is missing or not ``what``."""
     file = Path(path)
     try:
-        return json.loads(file.read_text(encoding="utf-8"))
+        text = file.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise UsageError(f"{file}: file not found", hint) from None
     except IsADirectoryError:
         raise UsageError(f"{file}: is a folder, not a JSON {what}", hint) from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"{file}: not a readable JSON {what}: {unreadable(file, exc)}", hint) from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        # A JSON-lines file (a recording, a flight log) is no JSON document: say what it is, not where it fails.
+        if other := another_handpilot_text(text):
+            raise UsageError(f"{file}: not a JSON {what}: it is {other}", hint) from None
         raise UsageError(f"{file}: not a readable JSON {what}: {unreadable(file, exc)}", hint) from None
 
 

@@ -15,6 +15,7 @@ from controller.errors import UsageError
 from controller.perception.camera import CameraModel
 from controller.perception.quiet import native_stderr_silenced
 from controller.perception.sources import open_source, parse_source
+from controller.report.progress import with_progress
 
 MIN_VIEWS = 5
 MIN_SQUARE_PX = 6  # a square narrower than this is found by no detector (OpenCV's asserts under about 3)
@@ -80,7 +81,8 @@ def calibrate(
     frames_read = 0
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 1e-3)
     with native_stderr_silenced(), open_source(spec) as source:  # FFmpeg's own words on a damaged file: ours say it
-        for frame in source:
+        # The board search takes about 0.1 s a frame where none is found: a minute's video, minutes.
+        for frame in with_progress(source, source.expected_frames, source.name):
             frames_read += 1
             gray = cv2.cvtColor(frame.image_bgr, cv2.COLOR_BGR2GRAY)
             height, width = gray.shape

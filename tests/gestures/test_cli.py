@@ -3,16 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
-import pty
-import select
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from gesture_hands import HEIGHT_PX, WIDTH_PX, frame, observe
+from terminal import run_on_a_terminal
 
 from controller.cli import main
 from controller.gestures.dataset import RowWriter, read_rows
@@ -164,22 +160,7 @@ def test_that_classify_shows_its_progress_on_a_terminal_while_json_goes_to_a_pip
     folder.mkdir()
     for name in ("thumbs-up.png", "hand_thumb_up.jpg"):
         (folder / name).symlink_to(images / name)
-    terminal, terminal_side = pty.openpty()
-    done = subprocess.run(
-        [sys.executable, "-m", "controller", "classify", str(folder), "--json"],
-        stdout=subprocess.PIPE, stderr=terminal_side, timeout=120, check=False,
-    )  # fmt: skip
-    os.close(terminal_side)
-    shown = b""
-    while select.select([terminal], [], [], 0.5)[0]:
-        try:
-            chunk = os.read(terminal, 4096)
-        except OSError:  # the terminal's other end is closed
-            break
-        if not chunk:
-            break
-        shown += chunk
-    os.close(terminal)
+    done, shown = run_on_a_terminal(["classify", str(folder), "--json"])
     assert done.returncode == 0
     assert [json.loads(line)["frame"] for line in done.stdout.decode().splitlines()] == [0, 1]
     assert f"{folder}: 2/2 (100%)".encode() in shown

@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from terminal import run_on_a_terminal
 
 from controller.cli import main
 from controller.errors import UsageError
@@ -88,3 +89,11 @@ def test_that_a_picture_too_small_to_hold_the_board_is_refused_by_its_size(
     err = capsys.readouterr().err
     assert f"{width}x{height} px is too small to hold a 9x6 board (at least 60x42 px" in err, err
     assert "internal error" not in err and "hint:" in err
+
+
+def test_that_calibrate_shows_its_progress_on_a_terminal(tmp_path: Path) -> None:
+    """The board search costs about 0.1 s a frame without a board: a minute's video ran for minutes, silent."""
+    _film_board(tmp_path)
+    done, shown = run_on_a_terminal(["calibrate", str(tmp_path), "--board", f"{COLUMNS}x{ROWS}", "--square-mm", "30"])
+    assert done.returncode == 0 and b"camera:" in done.stdout
+    assert f"{tmp_path}: 10/10 (100%)".encode() in shown, shown

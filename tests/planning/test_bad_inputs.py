@@ -67,6 +67,30 @@ def test_that_a_cut_or_incomplete_plan_or_trajectory_says_how_to_make_a_good_one
         assert "no 't_s' key" in err and f"hint: make one with `{how}" in err
 
 
+def test_that_a_recording_or_flight_log_given_as_a_trajectory_or_plan_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """JSON-lines files are no JSON document: the error says what the file is, not "Extra data: line 2"."""
+    recording = tmp_path / "rec.jsonl"
+    truth = str(tmp_path / "t.csv")
+    assert main(["synth", "--shape", "line", "--duration-s", "1", "--out", str(recording), "--truth", truth]) == 0
+    log = tmp_path / "flight.jsonl"
+    log.write_text('{"t_s": 0.0, "state": "idle"}\n{"t_s": 0.05, "state": "idle"}\n', encoding="utf-8")
+    for command, extra, how in (
+        ("plan", ["--out", str(tmp_path / "p.json")], "handpilot trajectory"),
+        ("fly", ["--backend", "sim", "--no-report"], "handpilot plan"),
+    ):
+        capsys.readouterr()
+        assert main([command, str(recording), *extra]) == 2
+        err = _error(capsys)
+        assert "it is a handpilot-recording file" in err and "Extra data" not in err, err
+        assert f"hint: make one with `{how}" in err
+        assert main([command, str(log), *extra]) == 2
+        err = _error(capsys)
+        assert "it is a flight log (read it with `handpilot report`)" in err and "Extra data" not in err, err
+    assert not (tmp_path / "p.json").exists()
+
+
 def test_that_plan_and_trajectory_files_of_another_version_are_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
