@@ -732,8 +732,11 @@ def serve(
     mock = MockTello(sim, faults, host=host, port=port, seed=seed, video_port=video_port)
     mock.start()
     done = threading.Event()
-    if threading.current_thread() is threading.main_thread():  # SIGTERM ends it as cleanly as Ctrl-C
-        signal.signal(signal.SIGTERM, lambda *_: done.set())
+    if threading.current_thread() is threading.main_thread():
+        # SIGTERM, SIGHUP (its terminal closed) and SIGQUIT end it as cleanly as Ctrl-C: the trace written, the
+        # summary printed (SIGHUP and SIGQUIT killed it with an empty trace)
+        for stop in (signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):
+            signal.signal(stop, lambda *_: done.set())
     try:
         if on_ready is not None:
             on_ready(mock)

@@ -7,10 +7,15 @@ shared port and run anywhere.
 from __future__ import annotations
 
 import itertools
+import json
 import re
+import signal
 import socket
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
 from djitellopy import Tello
@@ -18,6 +23,8 @@ from djitellopy import Tello
 from controller.profile import SimProfile, load_profile
 from controller.sim.faults import parse_fault_spec
 from controller.sim.mock_tello import MockTello
+
+from .conftest import REPO_ROOT, free_udp_port
 
 
 class Client:
@@ -336,3 +343,24 @@ def test_that_the_state_reports_speeds_by_the_profiles_rounding(connect: Connect
         time.sleep(0.1)
     fields = Tello.parse_state(client.state_packets(0.3)[-1][0].decode("ascii"))
     assert int(fields["vgx"]) == vgx
+
+
+@pytest.mark.parametrize("stop", [signal.SIGHUP, signal.SIGQUIT, signal.SIGTERM], ids=lambda s: s.name)
+def test_that_mock_tello_writes_its_trace_and_summary_when_its_terminal_closes_or_it_is_stopped(
+    tmp_path: Path, stop: signal.Signals
+) -> None:
+    """SIGHUP (the terminal closed) and SIGQUIT killed it as Python's default does: no summary, an empty trace."""
+    trace = tmp_path / "trace.csv"
+    argv = [sys.executable, "-m", "controller", "mock-tello", "--port", str(free_udp_port()), "--trace", str(trace)]
+    mock = subprocess.Popen(argv, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert mock.stdout is not None and "listening on" in mock.stdout.readline()
+        mock.send_signal(stop)
+        out, err = mock.communicate(timeout=30)
+    finally:
+        if mock.poll() is None:
+            mock.kill()
+            mock.communicate()
+    assert mock.returncode == 0, err
+    assert json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
+    assert trace.read_text().startswith("t_s,clock_s,phase,")
