@@ -18,7 +18,7 @@ from controller.errors import HandpilotError, UsageError, check_outputs, unreada
 from controller.gestures.combined_reads import DIRECT, Reading, combine, read_all
 from controller.gestures.dataset import RowWriter, parse_label, read_rows
 from controller.gestures.evaluate import Evaluation, evaluate
-from controller.gestures.features import hand_features, observation_from_features
+from controller.gestures.features import FEATURE_NAMES, hand_features, observation_from_features
 from controller.gestures.model import load_recognizer, save_model, train_model
 from controller.gestures.poses import PoseRecognizer
 from controller.messages import HandFrame
@@ -178,6 +178,15 @@ def train(
 
 def eval_csv(data_csv: str | Path, recognizer: PoseRecognizer) -> Evaluation:
     """Score a recogniser on a recorded data set (rows rebuilt as hands from their 42 features)."""
+    header = _csv_header(Path(data_csv)) if Path(data_csv).is_file() else None
+    if header is not None and FEATURE_NAMES[0] not in header:  # eval reads either CSV: say both, not one
+        line = ",".join(header)
+        shown = f"{line[:60]}..." if len(line) > 60 else line or "none"
+        raise UsageError(
+            f"{data_csv}: neither a labels CSV nor a gesture data set (its line 1: {shown})",
+            "photos: make line 1 file,label (each file from the CSV's folder); landmark rows: label, x0, y0 ... y20, "
+            "as `handpilot gestures record` writes them",
+        )
     rows = read_rows(data_csv)
     predicted = []
     for features, handedness in zip(rows.features, rows.handedness, strict=True):
@@ -223,18 +232,24 @@ def _checked_labels(items: list[tuple[Path, str]], where: str) -> LabelledImages
     return LabelledImages(tuple(poses), counts=False)
 
 
+# A labels CSV is often typed by hand ("file, label") or saved by a spreadsheet, which starts it with a BOM.
+LABELS_ENCODING = "utf-8-sig"
+
+
 def _read_labels_csv(file: Path, root: Path) -> list[tuple[Path, str]]:
-    """(image, label) rows of a CSV with a ``file`` (or ``filename``) and a ``label`` column; paths from ``root``."""
+    """(image, label) rows of a CSV with a ``file`` (or ``filename``) and a ``label`` column; paths from ``root``.
+
+    Blanks after a comma are dropped (``skipinitialspace``), as is a BOM (``LABELS_ENCODING``)."""
     if not file.is_file():
         raise UsageError(f"{file}: no such labels file", "give a CSV with columns file,label")
     try:
-        text = file.read_text(encoding="utf-8")
+        text = file.read_text(encoding=LABELS_ENCODING)
     except (OSError, UnicodeDecodeError) as exc:
         raise UsageError(
             f"{file}: not a readable labels CSV ({unreadable(file, exc)})", "give a CSV with columns file,label"
         ) from None
     with io.StringIO(text, newline="") as handle:
-        reader = csv.DictReader(handle)
+        reader = csv.DictReader(handle, skipinitialspace=True)
         columns = set(reader.fieldnames or [])
         name = "file" if "file" in columns else "filename"
         if not {name, "label"} <= columns:
@@ -252,16 +267,21 @@ def _read_labels_csv(file: Path, root: Path) -> list[tuple[Path, str]]:
         return rows
 
 
+def _csv_header(file: Path) -> list[str] | None:
+    """The first row of a CSV file (empty for an empty file), or None when it is no readable text file."""
+    try:
+        with file.open(encoding=LABELS_ENCODING, newline="") as handle:
+            return next(csv.reader(handle, skipinitialspace=True), [])
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return None
+
+
 def is_labels_csv(path: str | Path) -> bool:
     """True for a CSV of image file names and labels (columns file/filename and label), not a landmark data set."""
     file = Path(path)
     if file.suffix.lower() != ".csv" or not file.is_file():
         return False
-    try:
-        with file.open(encoding="utf-8", newline="") as handle:
-            header = next(csv.reader(handle), [])
-    except (OSError, UnicodeDecodeError):
-        return False
+    header = _csv_header(file) or []
     return "label" in header and ("file" in header or "filename" in header)
 
 

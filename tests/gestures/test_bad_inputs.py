@@ -105,3 +105,30 @@ def test_that_a_labels_csv_row_with_a_field_too_many_is_named_by_its_line(
     labels.write_text("file,label\nfist, a.jpg,fist\n", encoding="utf-8")
     assert main(["gestures", "eval", str(labels), "--png", str(tmp_path / "c.png")]) == 2
     assert "labels.csv, line 2: more fields than the header's 2" in _error(capsys)
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["\ufefffile,label\r\na.jpg,fist\r\n", "file, label\na.jpg, fist\n"],
+    ids=["spreadsheet-bom", "blank-after-comma"],
+)
+def test_that_a_labels_csv_saved_by_a_spreadsheet_or_typed_with_blanks_is_read(text: str, tmp_path: Path) -> None:
+    """Both were taken for a landmark data set and refused as one ("missing columns x0, y0...")."""
+    from controller.gestures.tasks import image_labels, is_labels_csv
+
+    labels = tmp_path / "labels.csv"
+    labels.write_text(text, encoding="utf-8")
+    assert is_labels_csv(labels)
+    assert image_labels(labels).items == ((tmp_path / "a.jpg", "fist"),)
+
+
+def test_that_eval_given_a_csv_of_neither_kind_says_what_both_need(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A photos CSV with other column names was refused as a data set only ("the header must be label, x0...")."""
+    labels = tmp_path / "labels.csv"
+    labels.write_text("path,pose\na.jpg,fist\n", encoding="utf-8")
+    assert main(["gestures", "eval", str(labels), "--png", str(tmp_path / "c.png")]) == 2
+    err = _error(capsys)
+    assert "neither a labels CSV nor a gesture data set (its line 1: path,pose)" in err, err
+    assert "make line 1 file,label" in err and "label, x0, y0" in err
