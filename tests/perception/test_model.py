@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from controller.cli import main
 from controller.errors import HandpilotError, UsageError
 from controller.perception import model
 from controller.perception.model import (
@@ -94,6 +95,26 @@ def test_that_a_corrupt_cached_bundle_is_rebuilt(tmp_path: Path, monkeypatch: py
     monkeypatch.setattr(model, "download_wheel", local_download)
     assert bundle_problem(provision_model()) is None
     assert len(downloads) == 1
+
+
+def test_that_setup_says_it_downloads_before_it_does_and_not_when_cached(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """pip downloads quietly: `handpilot setup` sat silent for the whole download of the wheel."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    wheel = tmp_path / "mediapipe.whl"
+    _fake_wheel(wheel)
+    said_before: list[str] = []
+
+    def local_download(target_dir: Path, timeout_s: float = 300.0) -> Path:
+        said_before.append(capsys.readouterr().err)
+        return Path(shutil.copy(wheel, target_dir / wheel.name))
+
+    monkeypatch.setattr(model, "download_wheel", local_download)
+    assert main(["setup"]) == 0
+    assert len(said_before) == 1 and "downloading mediapipe==0.10.21 from the package index" in said_before[0]
+    assert main(["setup"]) == 0  # cached: nothing downloaded, nothing said of it
+    assert len(said_before) == 1 and "downloading" not in capsys.readouterr().err
 
 
 def test_that_a_missing_cache_says_to_run_setup(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
