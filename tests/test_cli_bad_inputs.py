@@ -106,6 +106,15 @@ def test_that_mock_tello_names_a_host_it_cannot_bind_with_one_prefix(capfd: pyte
     assert err.count("mock-tello") == 1, err
 
 
+@pytest.mark.parametrize("taken", ["8889", "8890"])
+def test_that_mock_tello_refuses_to_send_its_video_to_the_clients_command_or_state_port(
+    capfd: pytest.CaptureFixture[str], taken: str
+) -> None:
+    err = refused(["mock-tello", "--port", str(free_udp_port()), "--video-port", taken, "--duration-s", "1"], capfd)
+    assert f"--video-port {taken} is the client's" in err and "leave it at 11111" in err, err
+    assert "listening" not in capfd.readouterr().out
+
+
 def test_that_mock_tello_on_localhost_says_to_fly_it_at_an_address_the_backend_takes(
     capfd: pytest.CaptureFixture[str],
 ) -> None:

@@ -728,6 +728,12 @@ def serve(
     ``trace_path`` receives the flown path as CSV (t_s, phase, right_m, forward_m, up_m, yaw_deg, battery_pct);
     it is created first, so that a path that cannot be written is refused (UsageError) before anything flies.
     """
+    if video_port in (TELLO_COMMAND_PORT, CLIENT_STATE_PORT):  # (the video would land in djitellopy's other sockets)
+        raise UsageError(
+            f"--video-port {video_port} is the client's {'state' if video_port == CLIENT_STATE_PORT else 'command'} "
+            "port, not its video's",
+            f"leave it at {CLIENT_VIDEO_PORT}, the Tello's video port",
+        )
     trace = None if trace_path is None else open_path_csv(trace_path)
     mock = MockTello(sim, faults, host=host, port=port, seed=seed, video_port=video_port)
     mock.start()
