@@ -436,6 +436,21 @@ def test_that_demo_rewrites_its_own_folder_but_never_a_runs(
     assert {file: file.read_bytes() for file in run_folder.iterdir()} == kept
 
 
+def test_that_demo_never_rewrites_a_synth_recording_of_its_own_shape(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """`synth --shape figure8` names the demo's source: the demo took its folder for its own and wrote over it."""
+    folder = tmp_path / "mine"
+    truth = folder / "TRUTH.csv"
+    assert main(["synth", "--shape", "figure8", "--noise-px", "1.5", "--out", str(folder), "--truth", str(truth)]) == 0
+    kept = {file: file.read_bytes() for file in folder.iterdir()}
+    err = refused(["demo", "--out", str(folder)], capfd)
+    assert f"{folder / 'recording.jsonl'} already holds a recording that is not the demo's" in err
+    assert {file: file.read_bytes() for file in folder.iterdir()} == kept
+    assert main(["demo", "--out", str(tmp_path / "demo")]) == 0  # the demo's own folder, rewritten
+    assert main(["demo", "--out", str(tmp_path / "demo")]) == 0
+
+
 def test_that_gestures_eval_refuses_a_negative_number_of_mistakes(
     tmp_path: Path, capfd: pytest.CaptureFixture[str]
 ) -> None:

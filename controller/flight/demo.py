@@ -27,7 +27,7 @@ from controller.report.flight_picture import draw_flights, flights, path_length_
 from controller.report.flightlog import FLIGHT_LOG_NAME, read_flight_log
 from controller.report.plots import check_picture_target
 from controller.report.run_report import PROFILE_NAME, beside, write_run_report
-from controller.sim.synthetic_hand import shape_path, synthesize
+from controller.sim.synthetic_hand import SYNTH_OPTIONS_KEY, shape_path, synthesize
 from controller.trajectory.hand_reader import HandReader
 from controller.view.launch import open_view
 from controller.view.server import parse_view_address
@@ -141,12 +141,18 @@ def refuse_a_folder_not_the_demos(out_dir: Path) -> None:
 
 
 def is_demos_folder(folder: Path) -> bool:
-    """True when ``folder`` holds the demo's own recording (its header names the demo's synthetic source)."""
+    """True when ``folder`` holds the demo's own recording: its header names the demo's synthetic source, and neither
+    `synth`'s options nor a run's profile. The source alone is not enough: `synth --shape figure8` names the same
+    one (and its header its options, ``SYNTH_OPTIONS_KEY``), and so does a run's ``--record`` of a replayed demo (with the
+    run's profile)."""
     recording = folder / RECORDING_NAME
     try:
-        return read_header(recording).source == DEMO_SOURCE if recording.is_file() else False
+        header = read_header(recording) if recording.is_file() else None
     except HandpilotError:  # not a recording at all: data of some other kind
         return False
+    if header is None or header.source != DEMO_SOURCE:
+        return False
+    return header.profile is None and SYNTH_OPTIONS_KEY not in header.extra
 
 
 def _tracking_rmse(records: list[dict[str, object]]) -> float | None:

@@ -389,6 +389,9 @@ def _observe(
     return HandFrame(t_s, index, camera.width_px, camera.height_px, (hand,), "synthetic")
 
 
+SYNTH_OPTIONS_KEY = "synthetic"  # the header's ``extra`` key of what `synth` was asked for (the demo's has none)
+
+
 def write_synthetic(
     result: SynthResult,
     recording_path: str | Path,
@@ -405,7 +408,7 @@ def write_synthetic(
     truth that is not this one). Returns the recording file written.
     """
     extra = {
-        "synthetic": settings or {},
+        SYNTH_OPTIONS_KEY: settings or {},
         "phases": [[name, start, end] for name, start, end in result.phases],
         "pose_intervals": [[pose, start, end] for pose, start, end in result.pose_intervals],
         "truth_sha256": path_sha256(result.truth_t_s, result.truth_m),
