@@ -260,6 +260,17 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
         source.close()
 
 
+def _how_it_ended(worker: Any) -> str:
+    """How the worker process ended, once reaped: its pipe closes a moment before its exit code is known."""
+    if worker is not None:
+        worker.join(timeout=1.0)
+    code = getattr(worker, "exitcode", None)
+    if code is not None and code < 0:
+        with contextlib.suppress(ValueError):
+            return f"was killed by {signal.Signals(-code).name} (out of memory, or another program killed it)"
+    return f"exited unexpectedly (exit code {code})"
+
+
 def _process_main(config: _WorkerConfig, connection: Any, control: Any) -> None:
     """Entry point of the worker process: pin to a core, silence native logs, run, report.
 
@@ -555,10 +566,8 @@ class LiveFeed:
                 message = self._connection.recv() if has_data else None
             except (EOFError, OSError):
                 message = None
-                if not self._done:
-                    code = self._worker.exitcode if self._worker is not None else None
-                    if not self._stopping:
-                        self._fail(f"the perception worker exited unexpectedly (exit code {code})")
+                if not self._done and not self._stopping:
+                    self._fail(f"the perception worker {_how_it_ended(self._worker)}")
                 with self._lock:
                     self._done = True
                 return

@@ -5,6 +5,8 @@ from __future__ import annotations
 import gc
 import math
 import multiprocessing
+import os
+import signal
 import threading
 import time
 from collections.abc import Iterator
@@ -159,6 +161,27 @@ def test_that_an_unreadable_video_ends_the_feed_with_an_error_not_a_hang(
     assert feed.finished
     assert feed.error is not None and "cannot be decoded" in feed.error
     assert feed.latest(clock.now_s()) is None
+
+
+def test_that_a_perception_worker_killed_ends_the_feed_saying_it_was_killed(
+    shared_data: Path, model_path: Path, profile: Profile
+) -> None:
+    """It said "exited unexpectedly (exit code None)": the code was read before the process was reaped."""
+    clock = MonotonicClock()
+    video = str(shared_data / "video" / "selfie_palm_fist_wave_720x1280_hevc.mp4")
+    feed = LiveFeed(video, profile, clock, use_process=True, reader=HandReader(profile))
+    feed.start()
+    try:
+        deadline = time.monotonic() + 60.0
+        while feed._worker.pid is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        os.kill(feed._worker.pid, signal.SIGKILL)
+        _run_until_finished(feed, clock, timeout_s=30.0)
+    finally:
+        feed.stop()
+    assert feed.finished and feed.error == (
+        "the perception worker was killed by SIGKILL (out of memory, or another program killed it)"
+    )
 
 
 def test_that_a_missing_model_ends_the_feed_with_the_setup_hint(
