@@ -116,9 +116,9 @@ class RosSimProcess:
             time.sleep(0.1)
         pytest.fail(f"ros-sim did not publish {topic} within {timeout_s:g} s")
 
-    def stop(self) -> tuple[int, str, str]:
+    def stop(self, signum: signal.Signals = signal.SIGINT) -> tuple[int, str, str]:
         if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
+            self.process.send_signal(signum)
         try:
             out, err = self.process.communicate(timeout=15)
         except subprocess.TimeoutExpired:

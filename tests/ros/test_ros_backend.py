@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -204,3 +205,13 @@ def test_that_a_foreign_drivers_odometry_and_cmd_vel_are_converted_between_frame
         publisher.join(timeout=2.0)
         backend._release()
         driver.close()
+
+
+@pytest.mark.parametrize("stop", [signal.SIGHUP, signal.SIGQUIT, signal.SIGTERM], ids=lambda s: s.name)
+def test_that_ros_sim_prints_its_summary_when_its_terminal_closes_or_it_is_stopped(
+    ros_sim: Callable[..., Any], namespace: str, stop: signal.Signals
+) -> None:
+    """SIGHUP (the terminal closed) and SIGQUIT killed it as Python's default does: no summary."""
+    code, out, err = ros_sim(namespace).stop(stop)
+    assert code == 0, err
+    assert json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
