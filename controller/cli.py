@@ -27,6 +27,7 @@ from controller.errors import (
     check_outputs,
     check_writable,
     refuse_to_replace,
+    refuse_to_replace_another_kind,
 )
 
 if TYPE_CHECKING:
@@ -524,6 +525,7 @@ def _add_synth(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 def _cmd_synth(args: argparse.Namespace) -> int:
     from controller.perception.recording import recording_target, refuse_to_replace_unless_synthetic
+    from controller.sim.path_csv import HEADER as PATH_CSV_HEADER
     from controller.sim.synthetic_hand import SynthOptions, synth_to_files
 
     check_outputs(
@@ -535,6 +537,8 @@ def _cmd_synth(args: argparse.Namespace) -> int:
         refuse_to_replace(args.truth, "data", hint.format("--truth"))
     else:
         refuse_to_replace_unless_synthetic(recording_target(args.out), "give --out a new path, or move that file away")
+        # --force rewrites a truth, never the flight log, data set or plan a mistyped --truth names
+        refuse_to_replace_another_kind(args.truth, ",".join(PATH_CSV_HEADER).encode(), "a path CSV (a TRUTH.csv)")
 
     options = SynthOptions(
         path_csv=args.path, shape=args.shape, script=args.script, hand_scale=args.hand_scale,

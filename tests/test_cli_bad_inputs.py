@@ -495,6 +495,21 @@ def test_that_synth_force_writes_over_synthetic_recordings_only(
     assert {path: path.read_bytes() for path in kept} == kept
 
 
+def test_that_synth_force_writes_its_truth_over_a_path_csv_only(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """--force wrote --truth over anything: a mistyped --truth took a run's flight log with it, exit 0."""
+    log = tmp_path / "flight.jsonl"
+    log.write_text('{"t_s": 0.0, "state": "idle"}\n', encoding="utf-8")
+    kept = log.read_bytes()
+    synth = ["synth", "--shape", "line", "--duration-s", "1", "--out", str(tmp_path / "rec.jsonl"), "--force"]
+    err = refused([*synth, "--truth", str(log)], capfd)
+    assert f"{log} holds something other than a path CSV (a TRUTH.csv)" in err
+    assert log.read_bytes() == kept and not (tmp_path / "rec.jsonl").exists()
+    for _ in range(2):  # its own truth, rewritten
+        assert main([*synth, "--truth", str(tmp_path / "t.csv")]) == 0
+
+
 def test_that_view_public_without_a_view_is_refused_not_ignored(
     tmp_path: Path, recording: Path, capfd: pytest.CaptureFixture[str]
 ) -> None:
