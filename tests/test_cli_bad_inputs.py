@@ -360,6 +360,26 @@ def test_that_report_reads_a_file_given_by_any_name_as_the_log(
     assert not (tmp_path / "r.html").exists()
 
 
+def test_that_a_missing_landmarker_is_not_fixed_by_a_flag_the_command_lacks(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Before `handpilot setup`: the hint said "or pass --model PATH", which `run` has not and which is `classify`'s
+    gesture model."""
+    import cv2
+    import numpy as np
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "empty-cache"))
+    monkeypatch.delenv("HANDPILOT_MODEL", raising=False)
+    image = tmp_path / "hand.png"
+    assert cv2.imwrite(str(image), np.zeros((48, 64, 3), np.uint8))
+    for argv in (["classify", str(image)], ["run", "--source", str(image), "--backend", "sim"]):
+        capfd.readouterr()
+        assert main(argv) == 1
+        err = capfd.readouterr().err
+        assert "hand landmarker model" in err and "not found" in err, err
+        assert "--model" not in err and "set $HANDPILOT_MODEL" in err, err
+
+
 def test_that_a_bad_landmarker_named_on_the_command_line_is_not_blamed_on_a_flag_the_command_lacks(
     tmp_path: Path, capfd: pytest.CaptureFixture[str]
 ) -> None:

@@ -19,7 +19,7 @@ import numpy as np
 
 from controller.errors import HandpilotError
 from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
-from controller.perception.model import resolve_model_path
+from controller.perception.model import OTHER_MODEL_HINT, resolve_model_path
 from controller.profile import PerceptionProfile
 
 RunMode = Literal["image", "video"]
@@ -146,7 +146,7 @@ class Landmarker:
         except (RuntimeError, ValueError) as exc:
             raise HandpilotError(
                 f"MediaPipe cannot load the hand landmarker model {self.model_path}: {exc}",
-                "run `uv run handpilot setup --force`, or pass --model PATH to a hand_landmarker.task",
+                f"run `uv run handpilot setup --force`, {OTHER_MODEL_HINT}",
             ) from None
 
     def detect(self, image_bgr: np.ndarray, t_s: float, frame_index: int = 0, source: str = "") -> HandFrame:

@@ -34,9 +34,10 @@ WHEEL_MEMBERS = {
     "mediapipe/modules/hand_landmark/hand_landmark_full.tflite": LANDMARKS_MEMBER,
 }
 
-SETUP_HINT = (
-    "run `uv run handpilot setup` (needs the package index once), or pass --model PATH to a hand_landmarker.task"
-)
+# Every command reads $HANDPILOT_MODEL; no one flag names the landmarker in all of them (`run` has none, and
+# `classify`'s --model is its gesture model), so the hint names none.
+OTHER_MODEL_HINT = "or set $HANDPILOT_MODEL (or the profile's perception.model_path) to a hand_landmarker.task"
+SETUP_HINT = f"run `uv run handpilot setup` (needs the package index once), {OTHER_MODEL_HINT}"
 _TFLITE_MAGIC = b"TFL3"  # the FlatBuffer file identifier at bytes 4..8 of every TFLite model
 _MIN_MODEL_BYTES = 100_000
 
