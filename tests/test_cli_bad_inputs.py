@@ -714,6 +714,8 @@ def test_that_synth_names_a_hand_file_that_is_no_hand_and_never_writes_over_it(
     listed.write_text("[1, 2, 3]\n", encoding="utf-8")
     nan = [row[:] for row in world]
     nan[8][1] = float("nan")
+    plan = tmp_path / "plan.json"
+    plan.write_text('{"format": "handpilot-plan", "version": 1}\n', encoding="utf-8")
     cases = {
         not_json: f"--hand {not_json}: line 1 is not JSON",
         listed: f"--hand {listed}: no hand with world landmarks in it",
@@ -721,10 +723,13 @@ def test_that_synth_names_a_hand_file_that_is_no_hand_and_never_writes_over_it(
         "points",
         _hand_file(tmp_path / "nan.json", nan): "this has a coordinate that is not a finite number",
         _hand_file(tmp_path / "flat.json", [[0.0, 0.0]] * 21): "this has points that are not (x, y, z)",
+        # every point on one line: numpy's "invalid value encountered in divide" came first, then a bone's ratio
+        _hand_file(tmp_path / "line.json", [[0.01 * i, 0.0, 0.0] for i in range(21)]): "the hand's palm has no size",
+        plan: "no hand with world landmarks in it: it is a handpilot-plan file",
     }
     for hand, problem in cases.items():
         err = refused([*synth, "--hand", str(hand)], capfd)
-        assert problem in err and f"--hand {hand}" in err, err
+        assert problem in err and f"--hand {hand}" in err and "Warning" not in err, err
     assert not (tmp_path / "s.jsonl").exists() and not (tmp_path / "t.csv").exists()
     good = _hand_file(tmp_path / "hand.json", world)
     kept = good.read_bytes()

@@ -14,13 +14,16 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from controller.errors import UsageError, unreadable
+from controller.file_kinds import another_handpilot_text
 from controller.hands.hand_model import OPEN_PALM, PALM_CENTRE_INDICES, HandShape, hand_landmarks_m
 from controller.messages import LANDMARK_COUNT, FloatArray
 
@@ -211,12 +214,15 @@ def body_from_landmarks(world_m: FloatArray, handedness: str, name: str = "landm
     points = points - points[0]
     y = points[9]
     across = points[5] - points[17]  # little -> index knuckle: the thumb side of a right hand
-    if np.linalg.norm(y) < 1e-4 or np.linalg.norm(across) < 1e-4:
-        raise UsageError(
-            f"{name}: the hand's palm has no size in its world landmarks", "take a photo with the palm in view"
-        )
+    no_size = UsageError(
+        f"{name}: the hand's palm has no size in its world landmarks", "take a photo with the palm in view"
+    )
+    if np.linalg.norm(y) < 1e-4:
+        raise no_size
     y = y / np.linalg.norm(y)
     x = across - (across @ y) * y
+    if np.linalg.norm(x) < 1e-4:  # the knuckles in line with the palm's length (or together): no width
+        raise no_size
     x = x / np.linalg.norm(x)
     z = np.cross(x, y)
     frame = np.vstack([x, y, z])  # rows: the hand frame's axes
@@ -242,6 +248,27 @@ def body_from_landmarks(world_m: FloatArray, handedness: str, name: str = "landm
     return HandBody(local[list(PALM_POINTS)].copy(), scale, name)
 
 
+def _json_frames(text: str, file: Path) -> Iterator[Any]:
+    """The frames of ``landmarks --json`` output: one JSON object a line, or the file as one JSON document (a
+    frame, or a list of them: the output pretty-printed or collected by a tool such as jq)."""
+    try:
+        whole = json.loads(text)
+    except json.JSONDecodeError:
+        pass
+    else:
+        yield from whole if isinstance(whole, list) else [whole]
+        return
+    for number, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            yield json.loads(line)
+        except json.JSONDecodeError:
+            raise UsageError(
+                f"--hand {file}: line {number} is not JSON", "give the output of `handpilot landmarks --json IMAGE`"
+            ) from None
+
+
 def load_hand_file(path: str | Path) -> HandBody:
     """The hand in a ``handpilot landmarks --json`` output file: the first hand with world landmarks."""
     file = Path(path)
@@ -252,15 +279,7 @@ def load_hand_file(path: str | Path) -> HandBody:
             f"--hand {file}: cannot be read ({unreadable(file, exc)})",
             "give the output of `handpilot landmarks --json`",
         ) from None
-    for number, line in enumerate(text.splitlines(), start=1):
-        if not line.strip():
-            continue
-        try:
-            frame = json.loads(line)
-        except json.JSONDecodeError:
-            raise UsageError(
-                f"--hand {file}: line {number} is not JSON", "give the output of `handpilot landmarks --json IMAGE`"
-            ) from None
+    for frame in _json_frames(text, file):
         hands = frame.get("hands") if isinstance(frame, dict) else None
         for hand in hands if isinstance(hands, list) else []:
             world = hand.get("world_m") if isinstance(hand, dict) else None
@@ -270,7 +289,8 @@ def load_hand_file(path: str | Path) -> HandBody:
                 except (TypeError, ValueError):
                     continue
                 return body_from_landmarks(world_m, str(hand.get("handedness", "Right")), f"--hand {file}")
+    other = another_handpilot_text(text)
     raise UsageError(
-        f"--hand {file}: no hand with world landmarks in it",
+        f"--hand {file}: no hand with world landmarks in it" + (f": it is {other}" if other else ""),
         "run `handpilot landmarks --json PHOTO > hand.jsonl` on a photo in which a hand is found",
     )

@@ -90,6 +90,19 @@ def test_that_bad_spreads_and_bad_hand_files_are_refused(tmp_path: Path) -> None
         body_from_landmarks(np.zeros((21, 3)), "Right")
 
 
+def test_that_a_hand_file_pretty_printed_or_collected_into_a_list_is_read(tmp_path: Path) -> None:
+    """`jq . hand.jsonl` or `python -m json.tool` output was refused: "line 1 is not JSON"."""
+    world = body_landmarks_m(varied_body(0.2, np.random.default_rng(5)), RELAXED)
+    frame = {"source": "photo.jpg", "frame": 0, "hands": [{"handedness": "Right", "world_m": world.tolist()}]}
+    one_line = tmp_path / "hand.jsonl"
+    one_line.write_text(json.dumps(frame) + "\n")
+    expected = load_hand_file(one_line)
+    for name, text in (("pretty.json", json.dumps(frame, indent=2)), ("list.json", json.dumps([frame], indent=1))):
+        (tmp_path / name).write_text(text + "\n")
+        body = load_hand_file(tmp_path / name)
+        assert np.array_equal(body.palm_m, expected.palm_m) and np.array_equal(body.bone_scale, expected.bone_scale)
+
+
 def test_that_synth_takes_a_varied_hand_and_a_hand_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     def synth(name: str, *extra: str) -> np.ndarray:
         out = tmp_path / f"{name}.jsonl"
