@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from controller.errors import UsageError, unreadable
+from controller.file_kinds import another_handpilot_text
 from controller.gestures.features import FEATURE_COUNT, hand_features
 from controller.gestures.poses import DEFAULT_RECOGNIZER, PoseRecognizer, RuleRecognizer
 from controller.jsonfile import write_json_file
@@ -147,10 +148,13 @@ def load_model(path: str | Path) -> MlpModel:
     """Read a model file, or raise UsageError naming the file, the problem and a fix."""
     file = Path(path)
     try:
-        data = json.loads(file.read_text(encoding="utf-8"))
+        text = file.read_text(encoding="utf-8")
+        data = json.loads(text)
     except FileNotFoundError:
         raise UsageError(f"gesture model {file}: file not found", MODEL_HINT) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        if isinstance(exc, json.JSONDecodeError) and (other := another_handpilot_text(text)):  # a flight log, ...
+            raise UsageError(f"gesture model {file}: not a model: it is {other}", MODEL_HINT) from None
         raise UsageError(
             f"gesture model {file}: cannot be read as a model ({unreadable(file, exc)})", MODEL_HINT
         ) from None

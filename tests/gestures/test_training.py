@@ -133,6 +133,8 @@ def test_that_an_unsure_model_answers_none() -> None:
         ("not json at all", "cannot be read as a model"),
         ('{"format": "something-else"}', "not a handpilot-gesture-mlp file"),
         ('{"format": "handpilot-gesture-mlp", "version": 99}', "version 99"),
+        # a flight log (JSON lines) was "cannot be read as a model (Extra data: line 2 column 1 (char 30))"
+        ('{"t_s": 0.0, "state": "idle"}\n{"t_s": 0.05, "state": "idle"}\n', "not a model: it is a flight log"),
     ],
 )
 def test_that_a_model_file_that_does_not_load_is_a_usage_error(tmp_path: Path, content: str, message: str) -> None:
