@@ -294,6 +294,9 @@ class WebcamSource(FrameSource):
             self._capture = None
 
 
+TELLO_VIDEO_GAP_S = 1.0  # s, no video datagram this long once streaming: the Tello's video has stopped
+
+
 class TelloVideoSource(FrameSource):
     """Frames from a Tello's H.264 stream (after ``streamon``), opened as djitellopy's frame reader does
     (``udp://@0.0.0.0:PORT``, PyAV) but stamped on arrival; ``open_timeout_s`` bounds the wait for the first picture."""
@@ -307,7 +310,7 @@ class TelloVideoSource(FrameSource):
         self.fps = 30.0
         self._now_s = now_s
         try:
-            self._container: Any = av.open(f"udp://@0.0.0.0:{port}", timeout=(open_timeout_s, 1.0))
+            self._container: Any = av.open(f"udp://@0.0.0.0:{port}", timeout=(open_timeout_s, TELLO_VIDEO_GAP_S))
         except (av.error.FFmpegError, OSError) as exc:
             raise SourceError(
                 f"no video from the Tello on UDP port {port}: {exc}",
@@ -328,7 +331,12 @@ class TelloVideoSource(FrameSource):
             for frame in self._container.decode(video=0):
                 yield CapturedFrame(frame.to_ndarray(format="bgr24"), self._now_s(), index, self.name)
                 index += 1
-        except av.error.FFmpegError as exc:  # the stream stopped (timeout) or broke
+        except av.error.ExitError:  # FFmpeg's read timeout: "[Errno 1414092869] Immediate exit requested"
+            raise SourceError(
+                f"the Tello's video stopped: no picture for {TELLO_VIDEO_GAP_S:g} s",
+                "is the drone still on, in Wi-Fi range and streaming?",
+            ) from None
+        except av.error.FFmpegError as exc:  # the stream broke
             raise SourceError(f"the Tello's video stopped: {exc}", "is the drone still on and streaming?") from None
 
     def close(self) -> None:

@@ -273,6 +273,31 @@ def test_that_streamon_sends_h264_that_the_tello_video_source_decodes() -> None:
     assert abs(int(frames[-1].image_bgr.mean()) - 90) < 30  # the mock's grey picture, decoded
 
 
+def test_that_a_tello_video_that_stops_is_said_to_have_stopped_in_plain_words() -> None:
+    """It said "the Tello's video stopped: [Errno 1414092869] Immediate exit requested: 'udp://@0.0.0.0:PORT'"."""
+    from controller.perception.sources import SourceError, TelloVideoSource
+
+    video_port = free_udp_port()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as state_sink:
+        state_sink.bind(("127.0.0.1", 0))
+        sim = load_profile(None).backend.sim
+        mock = MockTello(sim, host="127.0.0.2", port=0, state_port=state_sink.getsockname()[1], video_port=video_port)
+        with mock, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.settimeout(2.0)
+            for command in ("command", "streamon"):
+                sock.sendto(command.encode(), mock.address)
+                assert sock.recvfrom(64)[0] == b"ok"
+            source = TelloVideoSource(video_port, open_timeout_s=5.0)
+            try:
+                with pytest.raises(SourceError) as caught:
+                    for frame in source:
+                        if frame.index == 2:
+                            sock.sendto(b"streamoff", mock.address)  # the camera vanishes
+            finally:
+                source.close()
+    assert caught.value.message == "the Tello's video stopped: no picture for 1 s", caught.value
+
+
 def test_that_reversed_vgx_reports_forward_flight_as_negative_and_is_counted_once(connect: Connect) -> None:
     client = connect("reversed-vgx=1")
     client.ask("command")
