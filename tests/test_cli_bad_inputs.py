@@ -530,6 +530,22 @@ def test_that_synth_force_writes_its_truth_over_a_path_csv_only(
         assert main([*synth, "--truth", str(tmp_path / "t.csv")]) == 0
 
 
+def test_that_synth_with_a_truth_it_cannot_write_writes_no_recording(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """The recording was written first, then the truth refused (exit 2): a recording without its truth was left, and
+    the same command again was refused as "already holds a recording"."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("", encoding="utf-8")
+    synth = ["synth", "--shape", "line", "--duration-s", "1", "--out", str(tmp_path / "rec")]
+    assert f"cannot write {blocker / 't.csv'}" in refused([*synth, "--truth", str(blocker / "t.csv")], capfd)
+    assert not (tmp_path / "rec").exists()
+    # a recording's folder named with a dot in it and its truth inside: both written (the truth's folder came first)
+    dotted = tmp_path / "take.2"
+    assert main(["synth", "--shape", "line", "--out", str(dotted), "--truth", str(dotted / "T.csv")]) == 0
+    assert sorted(p.name for p in dotted.iterdir()) == ["T.csv", "recording.jsonl"]
+
+
 def test_that_view_public_without_a_view_is_refused_not_ignored(
     tmp_path: Path, recording: Path, capfd: pytest.CaptureFixture[str]
 ) -> None:
