@@ -18,11 +18,12 @@ from typing import Any
 import numpy as np
 
 from controller.choices import PoseMethod
-from controller.errors import UsageError, check_outputs
+from controller.errors import UsageError, check_outputs, check_writable
 from controller.messages import FloatArray, HandFrame, HandReading, Pose, Trajectory
 from controller.perception.camera import CameraModel
 from controller.perception.recording import RecordingHeader, load_recording, resolve_recording_path
 from controller.profile import Profile, TrajectoryProfile
+from controller.report.plots import check_picture_target
 from controller.sim.path_csv import load_path_csv
 from controller.trajectory.diagnostics import ridge_degree_table, smoothing_residuals, truth_errors
 from controller.trajectory.hand_reader import HandReader
@@ -223,6 +224,9 @@ def run_trajectory(
         {"recording": resolve_recording_path(recording), "truth CSV": truth_csv},
         {"--out": out_json, "--plot": plot_png},
     )
+    check_writable({"--out": out_json, "--plot": plot_png})  # both before either is written: never one alone, exit 2
+    if plot_png is not None:
+        check_picture_target(plot_png)
     header, frames = load_recording(recording)
     truth = load_path_csv(truth_csv) if truth_csv is not None else None
     reader = HandReader(profile.model_copy(update={"trajectory": settings}))

@@ -41,6 +41,21 @@ def test_that_trajectory_refuses_a_nan_hand_size_and_unwritable_outputs(
     assert f"cannot write {blocker / 't.csv'}" in _error(capsys)
 
 
+def test_that_trajectory_writes_neither_output_when_one_cannot_be_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--out was written, then --plot refused (exit 2): a half-done command's output was left behind."""
+    recording = tmp_path / "rec.jsonl"
+    assert main(["synth", "--shape", "line", "--out", str(recording), "--truth", str(tmp_path / "t.csv")]) == 0
+    blocker = tmp_path / "a-file"
+    blocker.write_text("", encoding="utf-8")
+    for plot, problem in ((blocker / "x.png", "cannot write"), (tmp_path / "t.csv", "other than a PNG picture")):
+        capsys.readouterr()
+        assert main(["trajectory", str(recording), "--out", str(tmp_path / "traj.json"), "--plot", str(plot)]) == 2
+        assert problem in _error(capsys)
+        assert not (tmp_path / "traj.json").exists()
+
+
 def test_that_trajectory_never_writes_over_its_recording_or_truth(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
