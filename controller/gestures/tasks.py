@@ -25,6 +25,7 @@ from controller.messages import HandFrame
 from controller.perception.offline import Rereads, landmark_frames, landmark_frames_reread
 from controller.perception.quiet import native_stderr_silenced
 from controller.perception.rereads import WIDE
+from controller.perception.sources import parse_source
 from controller.profile import GesturesProfile, Profile
 from controller.report.progress import with_progress
 
@@ -124,6 +125,8 @@ def record(
         raise UsageError(f"--every must be at least 1, got {every}", "1 keeps every frame, 5 every fifth")
     if max_rows is not None and max_rows < 1:
         raise UsageError(f"--max-rows must be at least 1, got {max_rows}", "leave it out to keep a row of every frame")
+    for source in sources:  # a mistyped source is refused before the data set is made (it was left, header only)
+        parse_source(source)
     frames = 0
     with RowWriter(out) as writer, native_stderr_silenced():
         try:

@@ -132,3 +132,14 @@ def test_that_eval_given_a_csv_of_neither_kind_says_what_both_need(
     err = _error(capsys)
     assert "neither a labels CSV nor a gesture data set (its line 1: path,pose)" in err, err
     assert "make line 1 file,label" in err and "label, x0, y0" in err
+
+
+def test_that_record_from_a_mistyped_source_makes_no_data_set(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The data set was made (its header only) before the source was found missing: exit 2, and a file left."""
+    out = tmp_path / "gestures.csv"
+    argv = ["gestures", "record", "--label", "fist", "--source", str(tmp_path / "no-such-folder"), "--out", str(out)]
+    assert main(argv) == 2
+    assert "no such file or folder" in _error(capsys)
+    assert not out.exists()
