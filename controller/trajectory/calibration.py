@@ -12,13 +12,17 @@ from typing import Any
 
 import numpy as np
 
-from controller.errors import UsageError
+from controller.errors import UsageError, warn_on_stderr
 from controller.hands.hand_model import model_hand_length_m
 from controller.perception.recording import load_recording
 from controller.trajectory.handpose import estimate_hand_pose
 from controller.trajectory.palm_shape import OpenHandEstimator
 
 MIN_FRAMES = 10
+# Above this spread of the per-frame distances (10th to 90th percentile over the median) the palm was not held
+# still (or not open throughout): said as a warning, not refused, as no real still palm has been measured here.
+# Synthetic still palms read 0.2-0.8 %; the shared open_hand_moving video (a hand coming into view) 94 %.
+STILL_SPREAD_MAX = 0.15
 
 
 def scale_from_length(hand_length_m: float) -> float:
@@ -57,6 +61,12 @@ def scale_from_recording(recording: Path, distance_m: float) -> tuple[float, int
         )
     estimate = float(np.median(depths))
     spread = float((np.percentile(depths, 90) - np.percentile(depths, 10)) / estimate)
+    if spread > STILL_SPREAD_MAX:
+        warn_on_stderr(
+            f"{recording}: the palm's distance varied by {100 * spread:.0f} % over the recording (10th to 90th "
+            "percentile): if it moved, or was not an open palm throughout, the scale is off; record the open palm "
+            "held still at the measured distance"
+        )
     return distance_m / estimate, len(depths), spread
 
 

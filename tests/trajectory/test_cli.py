@@ -119,6 +119,23 @@ def test_that_calibrate_hand_fits_the_hand_a_drawn_path_is_finally_fitted_agains
     assert path_m == pytest.approx(estimated_m, rel=0.003)
 
 
+def test_that_calibrate_hand_warns_when_the_palm_was_not_held_still(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A palm coming from 0.8 to 0.4 m gave a confident scale, off by a third, without a word."""
+    for name, start_m, end_m in (("moving", 0.8, 0.4), ("still", 0.5, 0.5)):
+        path = tmp_path / f"{name}.csv"
+        save_path_csv(path, np.array([0.0, 3.0]), np.array([[0.0, 0.0, start_m], [0.0, 0.0, end_m]]))
+        argv = ["synth", "--path", str(path), "--out", str(tmp_path / name), "--truth", str(tmp_path / f"{name}.t")]
+        assert main([*argv, "--noise-px", "1.0"]) == 0
+        capsys.readouterr()
+        assert main(["calibrate-hand", str(tmp_path / name), "--distance-m", "0.5"]) == 0
+        captured = capsys.readouterr()
+        assert "hand_size_scale = " in captured.out
+        warned = "the palm's distance varied by" in captured.err and "held still" in captured.err
+        assert warned == (name == "moving"), captured.err
+
+
 def test_that_calibrate_hand_without_a_measure_says_what_to_give(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["calibrate-hand"]) == 2
     assert "--hand-length-m" in capsys.readouterr().err
