@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import os
 import sys
@@ -70,6 +71,8 @@ def output_error(path: object, exc: OSError) -> UsageError:
         reason = f"{exc.filename or path} is a file where a folder is needed"
     else:
         reason = exc.strerror or str(exc)
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return UsageError(f"cannot write {path}: {reason}", "free some space on that disk, or give a path on another")
     return UsageError(f"cannot write {path}: {reason}", "give a path in a folder you can write to")
 
 

@@ -29,7 +29,7 @@ from controller.backends.base import Backend
 from controller.backends.errors import BackendResult
 from controller.backends.registry import scheme_of
 from controller.clock import Clock, FakeClock
-from controller.errors import HandpilotError
+from controller.errors import HandpilotError, output_error
 from controller.flight.after_tick import AfterTick, collect_garbage_due, collector_off_the_tick, off_tick_jobs
 from controller.flight.controller import (
     Action,
@@ -396,7 +396,7 @@ def run_daemon(
                     source_finished = feed.finished
                     if record_path is not None:
                         recorder, recorded_until_s = _record_new_frames(
-                            feed, recorder, record_path, recorded_until_s, now_s, profile
+                            feed, recorder, record_path, recorded_until_s, now_s, profile, books.failures
                         )
                     telemetry = backend.telemetry()
                     for reason in watchdog.take_fired() if watchdog is not None else ():
@@ -463,7 +463,7 @@ def run_daemon(
                 feed.stop()
                 if record_path is not None:  # frames that came in after the last tick are recorded too
                     recorder, recorded_until_s = _record_new_frames(
-                        feed, recorder, record_path, recorded_until_s, clock.now_s(), profile
+                        feed, recorder, record_path, recorded_until_s, clock.now_s(), profile, books.failures
                     )
                 final = backend.telemetry()
                 summary.landed = controller.on_ground(clock.now_s(), final) and not summary.emergency_stop
@@ -487,6 +487,10 @@ def run_daemon(
         if log is not None:
             log.close()
         status.close()
+    if books.failures:  # the flight went on (a record is no reason to crash a flying loop); the run says so now
+        summary.error = "\n".join(str(failure) for failure in books.failures)
+        if summary.exit_code == EXIT_OK:
+            summary.exit_code = EXIT_FAILURE
     summary.states_visited = visited
     summary.took_off = controller.took_off
     summary.duration_s = clock.now_s() - start_s
@@ -527,9 +531,11 @@ class TickBooks:
     """What each tick leaves on record: its tracking sample, its frame's age, its flight-log line and the
     live view's update, kept on ``worker`` in tick order once the tick is over (at once without one).
 
-    A job that failed there (the log's disk full) is raised on the loop as the next tick ends (``AfterTick.post``),
-    as it would have been on the tick itself. Public for the instrument that times ``keep`` as one of a tick's
-    stages (tools/bench/tick_events.py).
+    A job that failed there is raised on the loop as the next tick ends (``AfterTick.post``), as it would have been
+    on the tick itself; but a flight log that cannot be written (its disk full) ends the log, not the flight: the
+    loop flies and lands as it would, and ``failures`` says why the log stops where it does (ending the loop in the
+    air had left the drone to the link's close, its landing unwatched). Public for the instrument that times
+    ``keep`` as one of a tick's stages (tools/bench/tick_events.py).
     """
 
     def __init__(
@@ -545,6 +551,7 @@ class TickBooks:
         self._log = log
         self._observer = observer
         self._worker = worker
+        self.failures: list[HandpilotError] = []  # records that could not be written: the flight log, the recording
 
     def keep(self, facts: _TickFacts) -> None:
         """Keep this tick's facts, with the backend's truth (a simulator's, for evaluation only; None for a real
@@ -569,7 +576,13 @@ class TickBooks:
             return
         record = tick_record(out, facts.tick.index, facts.telemetry, truth, facts.tick.skipped)
         if self._log is not None:
-            self._log.write(record)
+            try:
+                self._log.write(record)
+            except OSError as exc:
+                self.failures.append(output_error(self._log.path, exc))
+                with contextlib.suppress(OSError):  # (the line it could not write is still in its buffer)
+                    self._log.close()
+                self._log = None
         if self._observer is not None:
             self._observer.offer(record, facts.hand, facts.plan)
 
@@ -581,18 +594,27 @@ def _record_new_frames(
     recorded_until_s: float,
     now_s: float,
     profile: Profile,
+    failures: list[HandpilotError],
 ) -> tuple[RecordingWriter | None, float]:
     """Append every frame the feed took in since ``recorded_until_s``; opens the recording at the first one.
 
-    The header names the camera that saw the frames: the feed's, or the profile's for a feed that knows none.
+    The header names the camera that saw the frames: the feed's, or the profile's for a feed that knows none. A
+    recording that cannot be written (its disk full) ends there, noted in ``failures``; the flight goes on.
     """
     new_frames = feed.frames_after(recorded_until_s, now_s)
     if not new_frames:
         return recorder, recorded_until_s
     camera = feed.camera or CameraModel.from_profile(profile.camera)
-    recorder = recorder or RecordingWriter(
-        record_path, camera, source=new_frames[0].source, profile=profile.model_dump(mode="json")
-    )
-    for new_frame in new_frames:
-        recorder.write(new_frame)
+    try:
+        recorder = recorder or RecordingWriter(
+            record_path, camera, source=new_frames[0].source, profile=profile.model_dump(mode="json")
+        )
+        for new_frame in new_frames:
+            recorder.write(new_frame)
+    except OSError as exc:
+        failures.append(output_error(record_path, exc))
+        if recorder is not None:
+            with contextlib.suppress(OSError):  # (the line it could not write is still in its buffer)
+                recorder.close()
+        return recorder, math.inf  # no frame is after it: recorded no further
     return recorder, new_frames[-1].t_s

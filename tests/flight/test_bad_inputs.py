@@ -150,3 +150,38 @@ def test_that_a_run_given_the_log_another_run_is_writing_is_refused_and_leaves_i
     first_log.close()
     assert (tmp_path / "log" / "flight.jsonl").read_text() == '{"tick":0}\n'
     assert (tmp_path / "log" / "profile.json").read_text() == "{}\n"  # not replaced by the refused run's
+
+
+def test_that_a_flight_log_or_recording_whose_disk_fills_in_flight_ends_the_record_not_the_flight(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A full disk (measured on a 150 kB tmpfs) ended the loop in the air with an internal error, the drone left to
+    the link's close, "NOT confirmed landed". Now the record ends there and the flight lands as it would; exit 1."""
+    import errno
+    import json
+
+    from controller.report.flightlog import FlightLogWriter
+
+    recording = tmp_path / "rec.jsonl"
+    argv = ["synth", "--shape", "line", "--script", "full", "--duration-s", "1", "--size-m", "0.2", "--seed", "1"]
+    assert main([*argv, "--out", str(recording), "--truth", str(tmp_path / "t.csv")]) == 0
+    write = FlightLogWriter.write
+
+    def fills_up(self: FlightLogWriter, record: dict[str, object]) -> None:
+        if self.records_written == 250:  # in the air: flying the plan at 0.8 m then, on this recording
+            raise OSError(errno.ENOSPC, "No space left on device")
+        write(self, record)
+
+    monkeypatch.setattr(FlightLogWriter, "write", fills_up)
+    (tmp_path / "full.jsonl").symlink_to("/dev/full")  # every write: ENOSPC
+    capsys.readouterr()
+    run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report", "--json-summary"]
+    assert main([*run, "--log", str(tmp_path / "log"), "--record", str(tmp_path / "full.jsonl")]) == 1
+    out, err = capsys.readouterr()
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["landed"] is True and summary["exit_reason"] == "flight complete", summary
+    assert "landing" in summary["states_visited"] and "internal error" not in err
+    assert f"cannot write {tmp_path / 'log' / 'flight.jsonl'}: No space left on device" in summary["error"]
+    assert f"cannot write {tmp_path / 'full.jsonl'}: No space left on device" in summary["error"]
+    assert "hint: free some space on that disk, or give a path on another" in summary["error"]
+    assert len((tmp_path / "log" / "flight.jsonl").read_text().splitlines()) == 250  # kept up to the full disk
