@@ -23,6 +23,10 @@ from controller.perception.model import OTHER_MODEL_HINT, resolve_model_path
 from controller.profile import PerceptionProfile
 
 RunMode = Literal["image", "video"]
+# A larger image is read downscaled to this longer side (INTER_AREA): MediaPipe reads palms at 192 px and hands at
+# 224 px, so the landmarks move by about 0.001 of the image (a 7680x6252 photo: 0.0010), while each pass over a
+# 12000x12000 photo copied it four times over (3.9 GB and 20 s for one image, now 4096 px: a fraction of both).
+MAX_SIDE_PX = 4096
 
 
 def _observations(result: Any) -> list[HandObservation]:
@@ -158,6 +162,9 @@ class Landmarker:
         import cv2
 
         height, width = image_bgr.shape[:2]
+        if max(height, width) > MAX_SIDE_PX:  # the landmarks are normalised: the same image, read smaller
+            factor = MAX_SIDE_PX / max(height, width)
+            image_bgr = cv2.resize(image_bgr, None, fx=factor, fy=factor, interpolation=cv2.INTER_AREA)
         rgb = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2RGB)  # 10x faster than a reversed-axis copy on HD frames
         if self.mode == "video":
             # VIDEO mode wants strictly increasing integer milliseconds; equal stamps would be refused.

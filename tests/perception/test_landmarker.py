@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from controller.messages import HandFrame
+from controller.messages import HandFrame, HandObservation
 from controller.perception.landmarker import Landmarker
 from controller.perception.sources import VideoFileSource
 from controller.profile import Profile
@@ -130,3 +130,31 @@ def test_that_an_empty_image_has_no_hand(model_path: Path, profile: Profile) -> 
         frame = landmarker.detect(np.full((240, 320, 3), 127, dtype=np.uint8), 2.5, 7, "grey")
     assert frame.hands == () and frame.t_s == 2.5 and frame.frame_index == 7 and frame.source == "grey"
     assert landmarker.retries_attempted == 1 and landmarker.retries_succeeded == 0
+
+
+def test_that_a_huge_photo_is_read_downscaled_with_its_landmarks_where_they_were(
+    shared_data: Path, model_path: Path, profile: Profile, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A 12000x12000 photo took 3.9 GB and 20 s: every pass copied it whole. The landmarks are normalised, so the
+    photo read at MAX_SIDE_PX gives the same hand, in the original's coordinates and size."""
+    from controller.perception import landmarker as module
+
+    photo = _image(shared_data, "thumbs-up.png")  # 1920x1280
+    monkeypatch.setattr(module, "MAX_SIDE_PX", 960)  # the rule at a size this test can afford
+    with Landmarker(profile.perception, mode="image") as landmarker:
+        read_sides: list[int] = []
+        run_image = landmarker._run_image
+
+        def recording_sides(rgb: np.ndarray) -> list[HandObservation]:
+            read_sides.append(max(rgb.shape[:2]))
+            return run_image(rgb)
+
+        monkeypatch.setattr(landmarker, "_run_image", recording_sides)
+        frame = landmarker.detect(photo, 0.0)
+        smaller = cv2.resize(photo, (960, 640), interpolation=cv2.INTER_AREA)
+        monkeypatch.undo()
+        expected = landmarker.detect(smaller, 0.0)
+    assert read_sides and max(read_sides) <= 960 * 1.2  # (a retry pads the image by its fraction)
+    assert (frame.width_px, frame.height_px) == (1920, 1280)
+    assert len(frame.hands) == len(expected.hands) == 1
+    assert np.abs(frame.hands[0].image[:, :2] - expected.hands[0].image[:, :2]).max() < 1e-6
