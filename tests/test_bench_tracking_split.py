@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -27,6 +28,21 @@ def test_that_the_phases_and_the_axes_each_partition_the_flown_error() -> None:
     assert squares["x"] + squares["y"] + squares["z"] == pytest.approx(squares["total"])
     assert squares["wobble"] > 0.0  # the line holds speeds mid-cell: the loop aims at a wobble there
     assert flight["rmse_m"] == pytest.approx((squares["total"] / flight["ticks"]) ** 0.5, rel=1e-6)
+
+
+def test_that_the_drift_s_part_is_the_simulator_s_drift_integral_less_the_filter_s_offset() -> None:
+    still = tracking_split._flight("no-filter", "line", 91, 0.0)  # no drift flown, none estimated: the part is 0
+    assert still["squares"]["drift"] == 0.0 and still["squares"]["model"] == still["squares"]["estimate"]
+    drifted = tracking_split._flight("flown", "line", 91, 0.002)
+    assert (drifted["squares"]["drift"] / drifted["ticks"]) ** 0.5 > 1e-3  # over 1 mm rms: the reports left some
+
+
+def test_that_chosen_flights_are_read_by_name_and_a_wrong_one_is_named() -> None:
+    assert tracking_split._flights("star:71, seed data_trajectory_3:5") == [("star", 71),
+                                                                           ("seed data_trajectory_3", 5)]  # fmt: skip
+    for wrong in ("star", "stars:71", "star:x"):
+        with pytest.raises(argparse.ArgumentTypeError, match="path:seed"):
+            tracking_split._flights(wrong)
 
 
 def _moved(prior: PlantModel) -> PlantModel:

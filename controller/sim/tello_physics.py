@@ -125,6 +125,7 @@ class TelloPhysics:
         self._air_velocity_mps = [0.0, 0.0, 0.0]  # the lagged response to commands, drone frame
         self._acceleration_mps2 = [0.0, 0.0, 0.0]
         self._drift_mps = [0.0, 0.0, 0.0]  # horizontal only; z stays 0: the wander plus the bias
+        self._drift_integral_m = [0.0, 0.0]  # the drift's share of the position since this flight's takeoff
         self._wander_mps = (0.0, 0.0)  # the Ornstein-Uhlenbeck part
         # The drift's steps taken; the next is due at (steps + 1) * DRIFT_STEP_S, a product, not a running sum: a
         # sum wanders off the grid (2 ns after an hour, 0.3 us after eleven), off the telemetry's instants with it,
@@ -168,6 +169,13 @@ class TelloPhysics:
         x, y, z = self._drift_mps
         return x, y, z
 
+    @property
+    def drift_integral_m(self) -> tuple[float, float]:
+        """How far the drift has carried the drone since this flight's takeoff (right, forward): the truth an
+        instrument holds the drift filter's offset against (tools/bench/tracking_split.py)."""
+        x, y = self._drift_integral_m
+        return x, y
+
     def truth(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """``position_m`` and ``velocity_mps`` as plain floats (the loop keeps them every tick: no arrays made)."""
         (x, y, z), (vx, vy, vz) = self._position_m, self._ground_velocity_list()
@@ -210,6 +218,7 @@ class TelloPhysics:
         self._begin(FlightPhase.TAKING_OFF)
         self._yaw_deg = 0.0
         self._flights += 1
+        self._drift_integral_m = [0.0, 0.0]
         self._draw_streams()
         return None
 
@@ -453,6 +462,8 @@ class TelloPhysics:
             velocity[axis] = aim + (start_v - aim) * decay
             acceleration[axis] = (aim - velocity[axis]) / tau_s
             position[axis] += displacement + drift[axis] * dt_s
+        self._drift_integral_m[0] += drift[0] * dt_s
+        self._drift_integral_m[1] += drift[1] * dt_s
         self._air_velocity_mps, self._acceleration_mps2 = velocity, acceleration
         if self._phase in (FlightPhase.TAKING_OFF, FlightPhase.LANDING):
             self._position_m[2] = self._ramp_height(self._t_s + dt_s)

@@ -254,6 +254,22 @@ def test_that_a_steady_drift_bias_adds_a_constant_velocity_and_leaves_the_wander
     assert not np.allclose(elsewhere[0], difference[0], atol=1e-4)  # each flight draws its own direction
 
 
+def test_that_the_drift_integral_is_the_drift_s_share_of_the_position_and_starts_again_at_each_takeoff() -> None:
+    drone = flying(SimProfile(drift_mps=0.004, velocity_noise_mps=0.0, command_delay_s=0.0), seed=2)
+    start_m = drone.position_m[:2].copy()  # what the drift carried it during the takeoff: the integral's start
+    taken_off_m = np.array(drone.drift_integral_m)
+    hold_rc(drone, drone.t_s, drone.t_s + 6.0, (20, -10, 0, 0))
+    hold_rc(drone, drone.t_s, drone.t_s + 4.0, (0, 0, 0, 0))  # the lag settles: the commands' share is known
+    commanded_m = drone.sim.velocity_gain * np.array([0.2, -0.1]) * 6.0
+    carried_m = drone.position_m[:2] - start_m - commanded_m
+    assert np.abs(taken_off_m).max() > 1e-5 and np.abs(carried_m).max() > 1e-3  # it drifted, in the air as well
+    assert np.allclose(np.array(drone.drift_integral_m) - taken_off_m, carried_m, atol=1e-9)
+    assert drone.land(drone.t_s) is None
+    drone.advance(drone.t_s + drone.sim.land_duration_s + 0.5)
+    assert drone.takeoff(drone.t_s) is None
+    assert drone.drift_integral_m == (0.0, 0.0)  # a new flight: nothing carried yet
+
+
 def test_that_the_flown_path_does_not_depend_on_how_often_it_is_advanced() -> None:
     coarse, fine = flying(seed=5), flying(seed=5)
     t0 = coarse.t_s
