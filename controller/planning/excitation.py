@@ -7,7 +7,9 @@ says nothing of the drift. There the tracker aims at the plan plus a zero-mean w
 axis, a sinusoid in velocity whose peaks reach the nearest cell edge (``amplitude = distance to the
 edge + EDGE_REACH_MPS``, at most ``control.excitation_max_mps``, at ``control.excitation_hz``): the
 reports then fall on the edges, where each says several times what an average one does. The wobble
-fades in and out over ``FADE_S`` and is zero where the plan crosses edges by itself and at the plan's ends.
+fades in and out over ``FADE_S`` and is zero where the plan's speed comes near an edge by itself (within
+``WINDOW_S`` around an instant: a quarter second, so a plan crossing cells slowly is wobbled between the crossings)
+and at the plan's ends.
 
 The aim keeps every limit, velocity, acceleration and jerk, as the plan does: the plan under the wobble is eased
 (averaged over a few samples: ruckig's chain of segments chatters in jerk even where it holds a speed), the
@@ -37,7 +39,7 @@ from controller.profile import Profile
 EXCITED_AXES = 2  # right, forward: the height is measured outright
 EDGE_REACH_MPS = 0.007  # the wobble's peak passes the edge by this much (the report's noise: 0.01 m/s)
 QUIET_EDGE_MPS = 0.015  # a plan speed nearer an edge than this within the window says enough by itself
-WINDOW_S = 1.0  # ... judged over this window around each instant
+WINDOW_S = 0.25  # ... judged over this window around each instant (the reports' information peaks at about it)
 FADE_S = 0.5  # the wobble's amplitude is smoothed over this long (none is wanted within twice it of the ends)
 LIMIT_SHARE = 0.95  # the aim stays within this share of each limit (or within the eased plan's own, past it)
 DERIVATIVE_REACH = 3  # samples either side that a sample's aim reads the amplitude at (two gradients, a difference)

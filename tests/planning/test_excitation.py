@@ -63,17 +63,25 @@ def test_that_a_hover_gets_a_zero_mean_wobble_whose_peaks_reach_the_cell_edges()
     assert np.array_equal(aimed.position_m[:, 2], plan.position_m[:, 2])  # the height is measured: no wobble
 
 
+def _sweep(seconds: float) -> FlightPlan:
+    """Right: 3 s at -0.45 m/s, a steady sweep to +0.45 m/s in ``seconds``, 3 s at +0.45; forward: at rest."""
+    t_s = np.arange(round((6.0 + seconds) / DT_S) + 1) * DT_S
+    right = np.clip(-0.45 + 0.9 * (t_s - 3.0) / seconds, -0.45, 0.45)
+    sweep = np.column_stack([right, 0.0 * t_s, 0.0 * t_s])
+    return FlightPlan(DT_S, frozen_array(t_s), frozen_array(0 * sweep), frozen_array(sweep), frozen_array(0 * sweep))
+
+
 def test_that_a_plan_crossing_cell_edges_or_at_the_limit_gets_none() -> None:
     profile = Profile()
-    t_s = np.arange(161) * DT_S
-    sweep = np.column_stack([-0.45 + 0.1125 * t_s, 0.0 * t_s, 0.0 * t_s])  # right: an edge crossed every 0.9 s
-    plan = FlightPlan(DT_S, frozen_array(t_s), frozen_array(0 * sweep), frozen_array(sweep), frozen_array(0 * sweep))
-    crossing = excitation_amplitude_mps(plan, profile)
-    assert crossing[:, 0].max() == 0.0  # its reports say what they can by themselves
-    assert crossing[80, 1] > 0.05  # forward, at rest: wobbled
-    fast = excitation_amplitude_mps(cruise((0.5, 0.3)), profile)  # mid-cell both, right at the 0.5 m/s limit
-    assert fast[:, 0].max() == 0.0  # no room left under the limit
-    assert 0.5 - 0.3 > fast[:, 1].max() > 0.05  # forward 0.3 m/s: room, wobbled, within the limit's share
+    fast = _sweep(2.0)  # an edge crossed every 0.22 s: an edge is always near
+    crossing = excitation_amplitude_mps(fast, profile)
+    assert crossing[:, 0].max() == 0.0  # its reports say what they can by themselves; at 0.45 m/s no room is left
+    assert crossing[len(fast.t_s) // 2, 1] > 0.05  # forward, at rest: wobbled
+    slow = excitation_amplitude_mps(_sweep(8.0), profile)  # an edge every 0.9 s: mid-cell between them for 0.6 s
+    assert slow[:, 0].max() > 0.01  # there the reports would say nothing: a wobble between the crossings
+    at_limit = excitation_amplitude_mps(cruise((0.5, 0.3)), profile)  # mid-cell both, right at the 0.5 m/s limit
+    assert at_limit[:, 0].max() == 0.0  # no room left under the limit
+    assert 0.5 - 0.3 > at_limit[:, 1].max() > 0.05  # forward 0.3 m/s: room, wobbled, within the limit's share
 
 
 def test_that_the_hover_s_wobble_keeps_the_acceleration_and_jerk_limits_too() -> None:

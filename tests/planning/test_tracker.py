@@ -25,7 +25,7 @@ from controller.planning.estimator import flight_estimator
 from controller.planning.identifier import PlantModel
 from controller.planning.planner import make_plan
 from controller.planning.seed_paths import SEED_THESIS_FILES, load_seed_trajectory
-from controller.planning.tracker import ClosedLoopTracker, make_tracker
+from controller.planning.tracker import ClosedLoopTracker, make_tracker, tracked_plans
 from controller.profile import ControlProfile, Profile, SimProfile
 
 
@@ -67,10 +67,14 @@ def test_that_closed_loop_tracks_the_demo_figure8_within_3_cm_with_the_default_s
 
 def test_that_under_drift_the_closed_loop_keeps_its_estimate_on_the_plan() -> None:
     """The drift the telemetry cannot see is all that separates truth from plan (docs/planning.md)."""
-    path, closed = fly(shape_plan("star"), "closed-loop")  # a 19 s plan: 2-3.4 cm rmse, seed to seed
+    plan = shape_plan("star")  # a 19 s plan: 2-3.4 cm rmse, seed to seed
+    path, closed = fly(plan, "closed-loop")
     missed = np.sqrt(np.mean(np.sum((path.estimate_m - path.flown_m) ** 2, axis=1)))
-    assert closed.estimate_tracking_rmse_m <= 0.015  # the tracker holds its estimate on the plan ...
-    assert missed > 2.0 * closed.estimate_tracking_rmse_m  # ... and what is left is the estimate's unseen drift
+    aim = tracked_plans(plan, Profile()).hopped_aim  # what it aims at: the plan and the drift's wobble, after the hop
+    aimed_m = np.column_stack([np.interp(path.t_s, aim.t_s, aim.position_m[:, axis]) for axis in range(3)])
+    held = np.sqrt(np.mean(np.sum((path.estimate_m - aimed_m) ** 2, axis=1)))
+    assert closed.estimate_tracking_rmse_m <= 0.015  # the tracker holds its estimate on the plan (wobble and all),
+    assert missed > 2.0 * held  # on what it aims at closer still, and what is left is the estimate's unseen drift
     assert closed.estimate_error_final_m > 0.01
     assert closed.limit_violations == 0 and closed.geofence_breaches == 0
 
