@@ -874,7 +874,14 @@ def _cmd_ros_sim(args: argparse.Namespace) -> int:
 
     backend = load_profile(args.profile).backend
     uri = "ros" if args.namespace is None else f"ros:{args.namespace}"
-    namespace = parse_namespace(uri, backend.ros)
+    try:
+        namespace = parse_namespace(uri, backend.ros)
+    except HandpilotError as exc:  # said as the backend URI it becomes: say it of --namespace, as it was given
+        raise UsageError(
+            f"--namespace {args.namespace!r} is not a ROS namespace" if args.namespace is not None else exc.message,
+            "names of letters, digits and _ (each starting with a letter or _) joined by single slashes, e.g. "
+            "tello or /drone1; / for the root",
+        ) from None
     require_ros()
 
     def ready(node: RosSimNode) -> None:

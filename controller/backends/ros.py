@@ -75,8 +75,10 @@ def parse_namespace(uri: str, settings: RosProfile) -> str:
     namespace = rest if sep else settings.namespace
     probe = resolve(namespace, "x")
     parts = [p for p in probe.split("/") if p]
-    if not all(p[0].isalpha() or p[0] == "_" for p in parts) or not all(
-        c.isalnum() or c == "_" for p in parts for c in p
+    if (
+        "//" in probe  # an empty name between two slashes: rospy warns of an illegal graph name, and goes on
+        or not all(p[0].isalpha() or p[0] == "_" for p in parts)
+        or not all(c.isalnum() or c == "_" for p in parts for c in p)
     ):
         raise BackendError(
             BackendResult.BAD_URI, "parse_namespace()", f"{namespace!r} is not a ROS namespace", _URI_HINT

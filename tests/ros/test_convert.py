@@ -54,7 +54,7 @@ def test_that_namespaces_and_topics_resolve_as_ros_names() -> None:
     assert resolve("/", "cmd_vel") == "/cmd_vel" and resolve("", "odom") == "/odom"
     assert resolve("a/b/", "ground_truth/state") == "/a/b/ground_truth/state"
     assert resolve("tello", "/global/odom") == "/global/odom"
-    for bad in ("ros:9lives", "ros:has space", "ros:a-b", "rosx"):
+    for bad in ("ros:9lives", "ros:has space", "ros:a-b", "rosx", "ros:a//b"):  # a//b: rospy's warnings, then on
         with pytest.raises(BackendError) as caught:
             parse_namespace(bad, settings)
         assert caught.value.exit_code == 2
@@ -72,3 +72,13 @@ def test_that_the_status_names_what_is_wrong() -> None:
     ]:
         with pytest.raises(ValueError, match=problem):
             status_sample(text, 0.0)
+
+
+def test_that_ros_sim_says_a_bad_namespace_of_its_namespace_option(capsys: pytest.CaptureFixture[str]) -> None:
+    """It was "bad backend URI: ..." with the hint of `run --backend ros:NAMESPACE`, an option ros-sim has not."""
+    from controller.cli import main
+
+    assert main(["ros-sim", "--namespace", "a//b"]) == 2
+    err = capsys.readouterr().err
+    assert "--namespace 'a//b' is not a ROS namespace" in err and "backend URI" not in err, err
+    assert "joined by single slashes" in err
