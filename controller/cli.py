@@ -1077,6 +1077,8 @@ def main(argv: Sequence[str] | None = None, heard: StopSignalsHeard | None = Non
         parser = build_parser()
         args = parser.parse_args(argv)
         handler: Handler = args.handler
+        # "gestures record", as argparse's own errors and the command's own lines name it, not "gestures"
+        command = " ".join(filter(None, (args.command, getattr(args, "gestures_command", None))))
         try:
             if getattr(args, "hears_stop_signals", False):
                 args.interrupts = heard.counter
@@ -1088,7 +1090,7 @@ def main(argv: Sequence[str] | None = None, heard: StopSignalsHeard | None = Non
             print(exc, file=sys.stderr)
             return exc.exit_code
         except HandpilotError as exc:
-            print(f"handpilot {args.command}: error: {exc}", file=sys.stderr)
+            print(f"handpilot {command}: error: {exc}", file=sys.stderr)
             return exc.exit_code
         except KeyboardInterrupt:
             print("handpilot: interrupted", file=sys.stderr)
@@ -1099,7 +1101,7 @@ def main(argv: Sequence[str] | None = None, heard: StopSignalsHeard | None = Non
             if os.environ.get("HANDPILOT_DEBUG"):
                 raise
             print(
-                f"handpilot {args.command}: internal error: {type(exc).__name__}: {exc}\n"
+                f"handpilot {command}: internal error: {type(exc).__name__}: {exc}\n"
                 "  hint: this is a bug; rerun with HANDPILOT_DEBUG=1 for the traceback and report it",
                 file=sys.stderr,
             )

@@ -143,3 +143,12 @@ def test_that_record_from_a_mistyped_source_makes_no_data_set(
     assert main(argv) == 2
     assert "no such file or folder" in _error(capsys)
     assert not out.exists()
+
+
+def test_that_an_error_names_the_gestures_subcommand_as_argparse_does(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Ours said "handpilot gestures: error:", argparse's own "handpilot gestures record: error:"."""
+    argv = ["gestures", "record", "--label", "wave", "--source", str(tmp_path), "--out", str(tmp_path / "g.csv")]
+    assert main(argv) == 2
+    assert "handpilot gestures record: error: unknown pose label 'wave'" in _error(capsys)
