@@ -25,7 +25,7 @@ from controller.messages import HandFrame
 from controller.perception.offline import Rereads, landmark_frames, landmark_frames_reread
 from controller.perception.quiet import native_stderr_silenced
 from controller.perception.rereads import WIDE
-from controller.perception.sources import parse_source
+from controller.perception.sources import image_format_known, parse_source
 from controller.profile import GesturesProfile, Profile
 from controller.report.progress import with_progress
 
@@ -329,6 +329,15 @@ def eval_images(
             f"{missing[0]}: no such image ({len(missing)} of {len(labelled)} missing)",
             "a labels CSV names each file from the image folder (from its own folder when given alone): fix or "
             "drop those rows",
+        )
+    # Found by their headers before any is read, all at once: one among a thousand stopped the evaluation there,
+    # its minutes of work lost, and the next run found the next one.
+    unreadable = [path for path, _ in labelled.items if not image_format_known(path)]
+    if unreadable:
+        listed = ", ".join(str(path) for path in unreadable[:5]) + (", ..." if len(unreadable) > 5 else "")
+        raise UsageError(
+            f"{unreadable[0]}: not a readable image ({len(unreadable)} of {len(labelled)} are not: {listed})",
+            "save them again as PNG or JPEG, or leave them out",
         )
     truth, predicted, items = [], [], []
     with native_stderr_silenced():

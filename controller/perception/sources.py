@@ -140,6 +140,13 @@ class FrameSource:
         self.close()
 
 
+def image_format_known(path: str | Path) -> bool:
+    """Whether OpenCV knows the image format ``path`` starts with (its header only: fast, nothing decoded)."""
+    import cv2
+
+    return bool(cv2.haveImageReader(str(path)))
+
+
 class ImageSource(FrameSource):
     """Still images (a file or a folder), as a sequence at ``fps`` frames per second."""
 

@@ -152,3 +152,19 @@ def test_that_an_error_names_the_gestures_subcommand_as_argparse_does(
     argv = ["gestures", "record", "--label", "wave", "--source", str(tmp_path), "--out", str(tmp_path / "g.csv")]
     assert main(argv) == 2
     assert "handpilot gestures record: error: unknown pose label 'wave'" in _error(capsys)
+
+
+def test_that_eval_names_every_unreadable_image_before_it_reads_any(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """One unreadable photo stopped the evaluation where it came, the work before it lost, and named only itself."""
+    import cv2
+
+    fist = tmp_path / "photos" / "fist"
+    fist.mkdir(parents=True)
+    assert cv2.imwrite(str(fist / "a.png"), np.zeros((8, 8, 3), np.uint8))
+    (fist / "b.jpg").write_text("notes, not a photo\n", encoding="utf-8")
+    (fist / "c.jpg").write_bytes(b"")
+    assert main(["gestures", "eval", str(tmp_path / "photos"), "--png", str(tmp_path / "c.png")]) == 2
+    err = _error(capsys)
+    assert f"not a readable image (2 of 3 are not: {fist / 'b.jpg'}, {fist / 'c.jpg'})" in err, err
