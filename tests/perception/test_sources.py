@@ -113,3 +113,15 @@ def test_that_an_unplugged_webcam_ends_with_a_clear_error() -> None:
     assert [f.t_s for f in received] == [1.0, 1.5, 2.0]
     source.close()
     assert camera.released
+
+
+def test_that_a_photo_saved_without_its_suffix_is_read_as_a_still(tmp_path: Path) -> None:
+    """It was read as a one-frame video: the video-mode landmarker, no mirror ensemble, none of classify's rereads."""
+    photo = tmp_path / "photo"  # e.g. saved from a browser without its .jpg
+    assert cv2.imwrite(str(tmp_path / "photo.png"), np.zeros((8, 8, 3), np.uint8))
+    (tmp_path / "photo.png").rename(photo)
+    assert parse_source(str(photo)) == SourceSpec("images", str(photo))
+    notes = tmp_path / "notes.txt"
+    notes.write_text("not a picture\n", encoding="utf-8")
+    assert parse_source(str(notes)) == SourceSpec("video", str(notes))  # the decoder judges it, and says so
+    assert parse_source(str(tmp_path / "wave.gif")) == SourceSpec("video", str(tmp_path / "wave.gif"))  # a clip
