@@ -44,6 +44,7 @@ from pathlib import Path
 from controller.errors import HandpilotError, warn_on_stderr
 
 TELLO_COMMAND_PORT = 8889  # the drone listens here; djitellopy binds it (and 8890, state) on every address
+TELLO_STATE_PORT = 8890  # the drone's state comes here; djitellopy binds it in a thread of its own
 HELD_ENV = "HANDPILOT_TELLO_PORTS_HELD"  # "NAMESPACE:PID" of the ancestor that holds the lock for its children
 POLL_S = 0.2
 LOCK_MODE = 0o666  # every user's Tello clients and mocks take the same lock

@@ -29,6 +29,7 @@ import functools
 import ipaddress
 import logging
 import queue
+import socket
 import threading
 import time
 from collections.abc import Callable
@@ -51,7 +52,7 @@ from controller.backends.tello_replies import (
 from controller.backends.tello_units import rc_from_setpoint, setpoint_from_rc, telemetry_from_state
 from controller.clock import Clock
 from controller.messages import ON_GROUND_HEIGHT_M, FlightPhase, Telemetry, VelocitySetpoint, is_fresh
-from controller.port_lock import FOR_THIS_PROCESS, TELLO_COMMAND_PORT, PortsBusy
+from controller.port_lock import FOR_THIS_PROCESS, TELLO_COMMAND_PORT, TELLO_STATE_PORT, PortsBusy
 from controller.profile import Profile, TelloProfile
 
 TELLO_HOST = "192.168.10.1"
@@ -172,6 +173,14 @@ class TelloBackend(Backend):
             FOR_THIS_PROCESS.take(TELLO_PORTS_WAIT_S, f"the Tello backend for {self.address.host}")
         except PortsBusy as exc:
             raise BackendError(BackendResult.CONNECTION_FAILED, "connect()", exc.message, exc.hint) from None
+        held = _state_port_held()
+        if held is not None:
+            raise BackendError(
+                BackendResult.CONNECTION_FAILED,
+                "connect()",
+                f"cannot bind UDP port {TELLO_STATE_PORT}, where the Tello's state comes: {held}",
+                f"another program holds it (`ss -ulpn | grep {TELLO_STATE_PORT}` names it): stop it, then retry",
+            )
         try:
             self._tello = Tello(self.address.host, retry_count=max(1, self.command_retries))
         except OSError as exc:
@@ -630,6 +639,22 @@ def _drones() -> dict[str, Any]:
 
     drones: dict[str, Any] | None = tello_module.drones
     return drones if drones is not None else {}
+
+
+def _state_port_held() -> str | None:
+    """Why UDP 8890 cannot be bound (another program holds it), or None: djitellopy binds it in a thread of its own,
+    whose failure was a traceback on the terminal (three, with the restarts) and then "no state packet". None too
+    once djitellopy holds it itself (its threads start once a process)."""
+    import djitellopy.tello as tello_module
+
+    if tello_module.threads_initialized:
+        return None
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind(("", TELLO_STATE_PORT))
+        except OSError as exc:
+            return exc.strerror or str(exc)
+    return None
 
 
 def _find_state_thread() -> threading.Thread | None:

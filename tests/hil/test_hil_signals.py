@@ -441,6 +441,20 @@ def test_that_a_failed_connect_still_prints_the_summary(recording: Path, tmp_pat
 
 
 @pytest.mark.usefixtures("udp_8889_lock")
+def test_that_a_state_port_another_program_holds_is_named_with_no_traceback(recording: Path, tmp_path: Path) -> None:
+    """djitellopy binds 8890 in a thread of its own: its failure was three tracebacks, then "no state packet"."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other_program:
+        other_program.bind(("", 8890))
+        outcome = run_and_signal(recording, f"tello:127.0.0.1:{free_udp_port()}", tmp_path, lambda *_: False, [])
+    assert outcome.code == 1 and outcome.summary["exit_reason"] == "connect failed", outcome.stderr[-2000:]
+    assert (
+        "cannot bind UDP port 8890, where the Tello's state comes: Address already in use" in outcome.summary["error"]
+    )
+    assert "ss -ulpn | grep 8890" in outcome.summary["error"]
+    assert "Traceback" not in outcome.stderr, outcome.stderr[-2000:]
+
+
+@pytest.mark.usefixtures("udp_8889_lock")
 def test_that_the_watchdog_lands_the_mock_tello_when_the_loop_stalls_for_3_s(
     recording: Path, tmp_path: Path, mock_tello: MockTello
 ) -> None:
