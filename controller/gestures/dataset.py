@@ -3,7 +3,8 @@
 One header line, then one row per hand: ``label``, the 42 seed features (``x0, y0 ... x20, y20``,
 see features.py), then ``handedness``, ``source`` and ``frame`` for tracing a row back to its
 picture. Rows are appended and flushed to disk one at a time, so a crash loses nothing already
-written, and recording again into the same file adds to it.
+written, and recording again into the same file adds to it. A BOM before the header (a spreadsheet's
+re-save) is read past, not taken for part of the header.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from controller.messages import FloatArray, Pose
 LABEL_COLUMN = "label"
 META_COLUMNS = ("handedness", "source", "frame")
 HEADER = (LABEL_COLUMN, *FEATURE_NAMES, *META_COLUMNS)
+# How a CSV is read: a CSV re-saved by a spreadsheet starts with a BOM, which is not content (nor its first column's).
+CSV_ENCODING = "utf-8-sig"
 
 
 def parse_label(text: str) -> Pose:
@@ -59,7 +62,7 @@ class RowWriter:
         existing = self.path.exists() and self.path.stat().st_size > 0
         cut_off = False  # the last row was cut off mid-line (an interrupted record): start a new line
         if existing:
-            with self.path.open("r", encoding="utf-8", errors="replace", newline="") as handle:
+            with self.path.open("r", encoding=CSV_ENCODING, errors="replace", newline="") as handle:
                 first = next(csv.reader(handle), [])
             with self.path.open("rb") as raw:
                 raw.seek(-1, os.SEEK_END)
@@ -119,7 +122,7 @@ def read_rows(path: str | Path) -> LabelledRows:
     frames: list[int] = []
     hands: list[str] = []
     try:
-        text = file.read_text(encoding="utf-8")
+        text = file.read_text(encoding=CSV_ENCODING)
     except (OSError, UnicodeDecodeError) as exc:
         raise UsageError(
             f"{file}: not a readable gesture data set CSV ({unreadable(file, exc)})",

@@ -16,7 +16,7 @@ import numpy as np
 
 from controller.errors import HandpilotError, UsageError, check_outputs, unreadable
 from controller.gestures.combined_reads import DIRECT, Reading, combine, read_all
-from controller.gestures.dataset import RowWriter, parse_label, read_rows
+from controller.gestures.dataset import CSV_ENCODING, RowWriter, parse_label, read_rows
 from controller.gestures.evaluate import Evaluation, evaluate
 from controller.gestures.features import FEATURE_NAMES, hand_features, observation_from_features
 from controller.gestures.model import load_recognizer, save_model, train_model
@@ -235,18 +235,14 @@ def _checked_labels(items: list[tuple[Path, str]], where: str) -> LabelledImages
     return LabelledImages(tuple(poses), counts=False)
 
 
-# A labels CSV is often typed by hand ("file, label") or saved by a spreadsheet, which starts it with a BOM.
-LABELS_ENCODING = "utf-8-sig"
-
-
 def _read_labels_csv(file: Path, root: Path) -> list[tuple[Path, str]]:
     """(image, label) rows of a CSV with a ``file`` (or ``filename``) and a ``label`` column; paths from ``root``.
 
-    Blanks after a comma are dropped (``skipinitialspace``), as is a BOM (``LABELS_ENCODING``)."""
+    Blanks after a comma are dropped (``skipinitialspace``), as is a BOM (``CSV_ENCODING``)."""
     if not file.is_file():
         raise UsageError(f"{file}: no such labels file", "give a CSV with columns file,label")
     try:
-        text = file.read_text(encoding=LABELS_ENCODING)
+        text = file.read_text(encoding=CSV_ENCODING)
     except (OSError, UnicodeDecodeError) as exc:
         raise UsageError(
             f"{file}: not a readable labels CSV ({unreadable(file, exc)})", "give a CSV with columns file,label"
@@ -273,7 +269,7 @@ def _read_labels_csv(file: Path, root: Path) -> list[tuple[Path, str]]:
 def _csv_header(file: Path) -> list[str] | None:
     """The first row of a CSV file (empty for an empty file), or None when it is no readable text file."""
     try:
-        with file.open(encoding=LABELS_ENCODING, newline="") as handle:
+        with file.open(encoding=CSV_ENCODING, newline="") as handle:
             return next(csv.reader(handle, skipinitialspace=True), [])
     except (OSError, UnicodeDecodeError, csv.Error):
         return None

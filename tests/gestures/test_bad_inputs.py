@@ -122,6 +122,22 @@ def test_that_a_labels_csv_saved_by_a_spreadsheet_or_typed_with_blanks_is_read(t
     assert image_labels(labels).items == ((tmp_path / "a.jpg", "fist"),)
 
 
+def test_that_a_data_set_resaved_by_a_spreadsheet_is_read_and_appended_to(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A BOM before the header was taken for part of its first column: "missing columns label", and record refused
+    to append ("exists but is not a handpilot gesture data set")."""
+    rows = _rows(tmp_path / "rows.csv", each=2)
+    before = read_rows(rows)
+    rows.write_bytes(b"\xef\xbb\xbf" + rows.read_bytes())  # as a spreadsheet saves "CSV UTF-8"
+    again = read_rows(rows)
+    assert again.labels == before.labels and np.array_equal(again.features, before.features)
+    _rows(rows, poses=("v_sign",), each=1)
+    assert read_rows(rows).labels == (*before.labels, Pose.V_SIGN)
+    assert main(["gestures", "eval", str(rows), "--png", str(tmp_path / "c.png")]) == 0
+    assert "5 items" in capsys.readouterr().out
+
+
 def test_that_eval_given_a_csv_of_neither_kind_says_what_both_need(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
