@@ -21,7 +21,7 @@ from controller.gestures.evaluate import Evaluation, evaluate
 from controller.gestures.features import FEATURE_NAMES, hand_features, observation_from_features
 from controller.gestures.model import load_recognizer, save_model, train_model
 from controller.gestures.poses import PoseRecognizer
-from controller.messages import HandFrame
+from controller.messages import HandFrame, Pose
 from controller.perception.offline import Rereads, landmark_frames, landmark_frames_reread
 from controller.perception.quiet import native_stderr_silenced
 from controller.perception.rereads import WIDE
@@ -213,6 +213,33 @@ class LabelledImages:
         return len(self.items)
 
 
+# The names MediaPipe's canned gesture recognizer gives, as the poses they mean (its Open_Palm and None are ours
+# already, case aside); ILoveYou (thumb, index and pinky out) is none of ours, so it is a hand that must not fire.
+MEDIAPIPE_GESTURES = {
+    "Closed_Fist": Pose.FIST,
+    "Open_Palm": Pose.OPEN_PALM,
+    "Pointing_Up": Pose.POINT_UP,
+    "Thumb_Down": Pose.THUMBS_DOWN,
+    "Thumb_Up": Pose.THUMBS_UP,
+    "Victory": Pose.V_SIGN,
+    "ILoveYou": Pose.NONE,
+    "None": Pose.NONE,
+}
+_MEDIAPIPE_BY_LOWER_CASE = {name.lower(): pose for name, pose in MEDIAPIPE_GESTURES.items()}
+
+
+def image_pose(label: str) -> Pose:
+    """An image's pose label: one of ours, or a name of MediaPipe's gesture recognizer (``MEDIAPIPE_GESTURES``)."""
+    pose = _MEDIAPIPE_BY_LOWER_CASE.get(label.strip().lower())
+    if pose is not None:
+        return pose
+    try:
+        return parse_label(label)
+    except UsageError as exc:
+        names = ", ".join(MEDIAPIPE_GESTURES)
+        raise UsageError(exc.message, f"{exc.hint}; or one of MediaPipe's gesture names: {names}") from None
+
+
 def _checked_labels(items: list[tuple[Path, str]], where: str) -> LabelledImages:
     """Pose names (checked) or finger counts, not a mix; UsageError names the problem."""
     if not items:
@@ -229,7 +256,7 @@ def _checked_labels(items: list[tuple[Path, str]], where: str) -> LabelledImages
     poses = []
     for path, label in items:
         try:
-            poses.append((path, parse_label(label).value))
+            poses.append((path, image_pose(label).value))
         except UsageError as exc:
             raise UsageError(f"{where}: {exc.message} (the label of {path})", exc.hint) from None
     return LabelledImages(tuple(poses), counts=False)

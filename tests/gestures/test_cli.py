@@ -114,6 +114,25 @@ def test_that_labelled_image_folders_are_scored(tmp_path: Path, capsys: pytest.C
     assert "2 items" in out and "v_sign -> no_hand" in out  # MediaPipe finds no hand in that close-up
 
 
+def test_that_folders_named_as_mediapipe_names_its_gestures_are_read_as_our_poses(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Thumb_Up/, Victory/, ... (MediaPipe's gesture recognizer's names) were refused: "unknown pose label"."""
+    from controller.gestures.tasks import image_labels
+
+    meant = {"Thumb_Up": "thumbs_up", "Thumb_Down": "thumbs_down", "Victory": "v_sign", "Open_Palm": "open_palm",
+             "Closed_Fist": "fist", "Pointing_Up": "point_up", "ILoveYou": "none", "None": "none"}  # fmt: skip
+    for name in meant:
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "a.jpg").write_bytes(b"")  # read only once scored: the labels are what is tested
+    assert dict((path.parent.name, label) for path, label in image_labels(tmp_path).items) == meant
+    (tmp_path / "Thumbs_Sideways").mkdir()
+    (tmp_path / "Thumbs_Sideways" / "b.jpg").write_bytes(b"")
+    assert main(["gestures", "eval", str(tmp_path), "--png", str(tmp_path / "c.png")]) == 2
+    err = capsys.readouterr().err
+    assert "unknown pose label 'Thumbs_Sideways'" in err and "MediaPipe's gesture names: Closed_Fist" in err, err
+
+
 @needs_landmarker
 def test_that_a_csv_of_files_and_labels_and_finger_count_folders_are_scored(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
