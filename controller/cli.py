@@ -666,7 +666,8 @@ def _cmd_classify(args: argparse.Namespace) -> int:
             _print_json(item)
             continue
         hands = "; ".join(
-            f"{h['handedness']} {h['pose']} {h['confidence']:.2f} -> {h['command'] or '-'}" for h in item["hands"]
+            f"{h['handedness']} {h['pose']} {h['confidence']:.2f} -> {h['command'] or 'no command'}"
+            for h in item["hands"]
         )
         print(f"{item['source']} #{item['frame']}: {hands or 'no hand'}", flush=True)
     return 0

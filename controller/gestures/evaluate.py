@@ -75,7 +75,7 @@ def evaluate(truth: Sequence[str], predicted: Sequence[str], items: Sequence[str
 def report_text(result: Evaluation, title: str = "", max_mistakes: int = 50) -> str:
     """A plain-text report: accuracy, the per-class table, the confusion matrix and the mistakes."""
     lines = [title] if title else []
-    lines.append(f"{result.total} items, accuracy {result.accuracy:.3f}")
+    lines.append(f"{result.total} {'item' if result.total == 1 else 'items'}, accuracy {result.accuracy:.3f}")
     width = max(12, *(len(c) for c in result.classes))
     lines.append(f"{'class':<{width}} precision recall    f1  support")
     for s in result.scores:

@@ -55,6 +55,20 @@ def test_that_classify_prints_one_json_object_per_frame(tmp_path: Path, capsys: 
     assert lines[2]["hands"][0]["pose"] == "point_right" and lines[2]["hands"][0]["command"] == "right"
 
 
+def test_that_classify_says_a_hand_that_commands_nothing_has_no_command(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The text output showed "-> -" for a pose the command map leaves out (or none)."""
+    recording = tmp_path / "hands.jsonl"
+    with RecordingWriter(recording, CameraModel.from_fov(WIDTH_PX, HEIGHT_PX, 60.0), source="test") as writer:
+        writer.write(frame(observe("shaka"), 0.0, 0))  # thumb and little finger out: none of our poses
+        writer.write(frame(observe("open_palm"), 0.033, 1))
+    assert main(["classify", str(recording)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("test #0: Right none ") and lines[0].endswith(" -> no command"), lines
+    assert lines[1].startswith("test #1: Right open_palm ") and lines[1].endswith(" -> detect"), lines
+
+
 def test_that_a_broken_model_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     recording = _recording(tmp_path / "hands.jsonl")
     (tmp_path / "model.json").write_text('{"format": "handpilot-gesture-mlp", "version": 1}')

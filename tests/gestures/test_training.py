@@ -181,6 +181,11 @@ def test_that_the_scores_are_precision_recall_and_f1() -> None:
     assert "accuracy 0.600" in text and "c: fist -> ok" in text
 
 
+def test_that_a_report_of_one_item_says_item() -> None:
+    assert report_text(evaluate(["fist"], ["fist"])).startswith("1 item, accuracy 1.000\n")
+    assert report_text(evaluate(["fist", "ok"], ["fist", "ok"])).startswith("2 items, accuracy 1.000\n")
+
+
 def test_that_the_confusion_matrix_is_drawn(tmp_path: Path) -> None:
     result = evaluate(["fist", "ok", "ok"], ["fist", "ok", "fist"])
     save_confusion_png(result, tmp_path / "c.png")
