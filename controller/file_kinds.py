@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
+RECORDING_FORMAT = "handpilot-recording"  # a hand recording's (perception/recording.py), which report tells apart
+
 
 def handpilot_kind(data: Any) -> str | None:
     """The ``format`` a handpilot file names (``handpilot-trajectory``, ...), or None for anything else."""

@@ -59,6 +59,25 @@ def test_that_report_refuses_a_recording_and_a_binary_file_as_flight_logs(
     assert not (tmp_path / "r.html").exists()
 
 
+def test_that_report_on_a_folder_without_a_flight_log_says_what_it_holds(
+    tmp_path: Path, recording: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """It said "flight log not found" alone of a recording's folder (or a log under another name)."""
+    folder = tmp_path / "rec"
+    folder.mkdir()
+    kept = recording.rename(folder / "recording.jsonl")
+    err = refused(["report", str(folder)], capfd)
+    assert f"{folder}: holds no flight log (flight.jsonl) but recording.jsonl, a hand recording" in err, err
+    assert f"handpilot run --source replay:{kept} --backend sim --log DIR" in err and "report DIR" in err, err
+    assert f"replay:{kept} --backend sim" in refused(["report", str(kept)], capfd)  # the file: how to fly it too
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    (logs / "morning.jsonl").write_text('{"tick": 0, "t_s": 0.0, "state": "idle"}\n', encoding="utf-8")
+    err = refused(["report", str(logs)], capfd)
+    assert "but morning.jsonl, a flight log under another name" in err and f"report {logs / 'morning.jsonl'}" in err
+    assert "flight log not found" in refused(["report", str(tmp_path / "empty")], capfd)
+
+
 def test_that_report_names_a_profile_plan_or_trajectory_given_as_the_flight_log(
     tmp_path: Path, capfd: pytest.CaptureFixture[str]
 ) -> None:

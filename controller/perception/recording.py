@@ -34,11 +34,11 @@ from controller.errors import (
     output_error,
     warn_on_stderr,
 )
-from controller.file_kinds import another_handpilot_file
+from controller.file_kinds import RECORDING_FORMAT, another_handpilot_file
 from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
 from controller.perception.camera import CameraModel
 
-FORMAT_NAME = "handpilot-recording"
+FORMAT_NAME = RECORDING_FORMAT
 FORMAT_VERSION = 1
 RECORDING_FILE_NAME = "recording.jsonl"
 

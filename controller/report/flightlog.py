@@ -15,7 +15,7 @@ from types import TracebackType
 from typing import IO, Any
 
 from controller.errors import UsageError, binary_kind, open_record, output_error, refuse_to_replace, warn_on_stderr
-from controller.file_kinds import another_handpilot_text, is_tick_record
+from controller.file_kinds import RECORDING_FORMAT, another_handpilot_text, handpilot_kind, is_tick_record
 from controller.profile import looks_like_profile
 
 FLIGHT_LOG_NAME = "flight.jsonl"
@@ -101,6 +101,9 @@ def read_flight_log(path: str | Path, warn: Callable[[str], None] = warn_on_stde
     if file.is_dir():
         file = file / FLIGHT_LOG_NAME
     if not file.exists():
+        if held := _held_instead(file.parent):
+            name, what, hint = held
+            raise UsageError(f"{file.parent}: holds no flight log ({file.name}) but {name}, {what}", hint)
         raise UsageError(f"{file}: flight log not found", _LOG_HINT)
     binary = binary_kind(file, named_only=True)  # (a log torn by a crash may hold stray bytes: its lines say)
     if binary is not None:
@@ -116,8 +119,8 @@ def read_flight_log(path: str | Path, warn: Callable[[str], None] = warn_on_stde
                 record, problem = None, f"not JSON ({exc.msg})"
             else:
                 problem = "" if is_tick_record(record) else "not a tick record (no t_s and state)"
-            if isinstance(record, dict) and record.get("format") == "handpilot-recording":
-                raise UsageError(f"{file}: a hand recording, not a flight log", _LOG_HINT)
+            if handpilot_kind(record) == RECORDING_FORMAT:
+                raise UsageError(f"{file}: a hand recording, not a flight log", _recording_hint(file))
             if problem and not records and (other := _another_kind(file)):
                 raise UsageError(f"{file}: not a flight log: {other}", _LOG_HINT)
             if problem and not line.endswith("\n"):  # only the last line of a file can lack its newline
@@ -134,6 +137,30 @@ def read_flight_log(path: str | Path, warn: Callable[[str], None] = warn_on_stde
                 )
             records.append(record)
     return records
+
+
+def _recording_hint(recording: Path) -> str:
+    """What to give ``report`` instead of a hand recording: the log of a run that flew it."""
+    return (f"report wants the --log folder of a run (it holds flight.jsonl), or that file: fly the recording first, "
+            f"`handpilot run --source replay:{recording} --backend sim --log DIR`, then `handpilot report DIR`")  # fmt: skip
+
+
+def _held_instead(folder: Path, looked_at: int = 20) -> tuple[str, str, str] | None:
+    """A folder without flight.jsonl: the name of a JSON-lines file in it that is a recording or a flight log under
+    another name, what it is and what to give ``report``; None when it holds neither (of its first ``looked_at``)."""
+    if not folder.is_dir():
+        return None
+    for candidate in [c for c in sorted(folder.glob("*.jsonl")) if c.is_file()][:looked_at]:
+        try:
+            with candidate.open(encoding="utf-8", errors="replace") as handle:
+                first = json.loads(handle.readline(1 << 20))
+        except (OSError, json.JSONDecodeError):
+            continue
+        if handpilot_kind(first) == RECORDING_FORMAT:
+            return candidate.name, "a hand recording", _recording_hint(candidate)
+        if is_tick_record(first):
+            return candidate.name, "a flight log under another name", f"give that file: `handpilot report {candidate}`"
+    return None
 
 
 def _another_kind(file: Path) -> str | None:
