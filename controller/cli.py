@@ -22,7 +22,6 @@ from typing import TYPE_CHECKING, Any, NoReturn, get_args
 from controller.choices import PoseMethod, Smoothing
 from controller.errors import (
     HandpilotError,
-    ProfileError,
     UsageError,
     check_outputs,
     check_writable,
@@ -1087,10 +1086,7 @@ def main(argv: Sequence[str] | None = None, heard: StopSignalsHeard | None = Non
                 heard.release()
                 heard.counter.deliver_again()
             return handler(args)
-        except ProfileError as exc:
-            print(exc, file=sys.stderr)
-            return exc.exit_code
-        except HandpilotError as exc:
+        except HandpilotError as exc:  # a profile's problems too, one a line, the first after this prefix
             print(f"handpilot {command}: error: {exc}", file=sys.stderr)
             return exc.exit_code
         except KeyboardInterrupt:

@@ -235,6 +235,22 @@ def test_that_profile_check_blames_the_variable_that_set_a_bad_backend_uri(
     assert str(path) not in err
 
 
+def test_that_a_command_refusing_its_profile_names_itself_as_its_other_errors_do(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Profile problems had no "handpilot CMD: error:" before them, every other refusal has; `profile check`, the
+    profile's own checker, keeps printing its problems alone, one a line."""
+    from controller.cli import main
+
+    path = write(tmp_path, "control:\n  rate_hz: fast\n  bogus: 1\n")
+    assert main(["classify", str(tmp_path / "a.png"), "--profile", str(path)]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0].startswith(f"handpilot classify: error: {path}: control.rate_hz: "), lines
+    assert lines[1].startswith(f"{path}: control.bogus: unknown key") and lines[2].startswith("  hint: "), lines
+    assert main(["profile", "check", str(path)]) == 2
+    assert capsys.readouterr().err.startswith(f"{path}: control.rate_hz: ")
+
+
 @pytest.mark.parametrize(
     ("text", "kind"),
     [('{"format": "handpilot-plan", "version": 1, "t_s": [0.0], "position_m": [[0, 0, 1]]}\n', "a handpilot-plan file"),
