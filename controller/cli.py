@@ -547,7 +547,7 @@ def _cmd_synth(args: argparse.Namespace) -> int:
         depth_m=args.depth_m, size_m=args.size_m, hand_variation=args.hand_variation, hand_file=args.hand,
         world_error=args.world_error,
     )  # fmt: skip
-    recording, frames, with_hand = synth_to_files(options, args.out, args.truth)
+    recording, frames, with_hand = synth_to_files(options, args.out, args.truth, replace=args.force)
     print(f"handpilot synth: wrote {recording} ({frames} frames, hand in {with_hand}) and {args.truth}")
     return 0
 

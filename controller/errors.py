@@ -8,6 +8,7 @@ import fcntl
 import os
 import sys
 from pathlib import Path
+from stat import S_ISREG
 from typing import IO
 
 
@@ -145,12 +146,14 @@ def refuse_to_replace(target: PathLike, what: str, hint: str) -> None:
         raise UsageError(f"{file} already holds {what}", hint)
 
 
-def open_record(target: PathLike, hint: str) -> IO[str]:
+def open_record(target: PathLike, hint: str, replace: bool = False) -> IO[str]:
     """A record (a flight log, a recording) opened to write from its start, by this run alone while it is open.
 
     Two runs given the same ``--log`` or ``--record`` both passed ``refuse_to_replace`` when they started, before
     either had written, and then wrote one file: a run's record was lost. An exclusive lock (flock, held while the
-    file is open, let go when the process ends however it ends) refuses the second: UsageError, exit 2.
+    file is open, let go when the process ends however it ends) refuses the second: UsageError, exit 2. A regular
+    file that holds data is refused too (another run wrote and closed it since this one's check), unless the caller
+    said it may be replaced (``replace``: ``synth --force``); then it is truncated, locks or not.
     """
     file = Path(target)
     try:
@@ -159,13 +162,22 @@ def open_record(target: PathLike, hint: str) -> IO[str]:
         raise output_error(file, exc) from None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        if os.fstat(fd).st_size:
-            os.ftruncate(fd, 0)
     except BlockingIOError:
         os.close(fd)
         raise UsageError(f"{file} is being written by another run right now", hint) from None
     except OSError:
-        pass  # a file system without locks (or a device such as /dev/null): written as before, unlocked
+        pass  # a file system without locks (ENOLCK): written unlocked
+    try:
+        held = os.fstat(fd)
+        holds_data = S_ISREG(held.st_mode) and held.st_size > 0  # (a device such as /dev/null takes no truncation)
+        if holds_data and replace:
+            os.ftruncate(fd, 0)
+    except OSError as exc:
+        os.close(fd)
+        raise output_error(file, exc) from None
+    if holds_data and not replace:
+        os.close(fd)
+        raise UsageError(f"{file} already holds data, written since this run started (by another run?)", hint)
     return open(fd, "w", encoding="utf-8")
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import os
 from pathlib import Path
 
@@ -39,3 +41,42 @@ def test_that_a_record_sent_to_dev_null_is_written_there_not_refused(tmp_path: P
     link.symlink_to(os.devnull)
     with open_record(link, "give another path") as record:
         record.write("{}\n")
+
+
+def _no_locks(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A file system without locks (an NFS mount without lockd): flock fails with ENOLCK."""
+
+    def flock(fd: int, operation: int) -> None:
+        raise OSError(errno.ENOLCK, os.strerror(errno.ENOLCK))
+
+    monkeypatch.setattr(fcntl, "flock", flock)
+
+
+def test_that_a_record_replaced_on_a_file_system_without_locks_is_truncated_not_left_with_the_old_tail(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """ENOLCK skipped the truncation with the lock: `synth --force` over a longer recording left its tail (92 lines,
+    then "line 33: damaged frame")."""
+    _no_locks(monkeypatch)
+    record = tmp_path / "rec.jsonl"
+    record.write_text("old line\n" * 50)
+    with open_record(record, "give another path", replace=True) as file:
+        file.write("new\n")
+    assert record.read_text() == "new\n"
+
+
+def test_that_a_record_holding_data_is_refused_unless_the_caller_said_it_may_be_replaced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A run whose first frame came after another run had closed the same --record truncated that one unsaid."""
+    record = tmp_path / "rec.jsonl"
+    record.write_text("another run's\n")
+    for locks in (True, False):
+        if not locks:
+            _no_locks(monkeypatch)
+        with pytest.raises(UsageError, match="already holds data, written since this run started") as caught:
+            open_record(record, "give this run a --record folder of its own")
+        assert caught.value.hint == "give this run a --record folder of its own"
+        assert record.read_text() == "another run's\n"
+    with open_record(tmp_path / "empty.jsonl", "give another path") as file:  # an empty one is this run's to write
+        file.write("{}\n")

@@ -599,7 +599,8 @@ def _record_new_frames(
     """Append every frame the feed took in since ``recorded_until_s``; opens the recording at the first one.
 
     The header names the camera that saw the frames: the feed's, or the profile's for a feed that knows none. A
-    recording that cannot be written (its disk full) ends there, noted in ``failures``; the flight goes on.
+    recording that cannot be written (its disk full, or another run's file since this one started) ends there, noted
+    in ``failures``; the flight goes on.
     """
     new_frames = feed.frames_after(recorded_until_s, now_s)
     if not new_frames:
@@ -611,8 +612,8 @@ def _record_new_frames(
         )
         for new_frame in new_frames:
             recorder.write(new_frame)
-    except OSError as exc:
-        failures.append(output_error(record_path, exc))
+    except (OSError, HandpilotError) as exc:  # (HandpilotError: another run took or wrote the file since the start)
+        failures.append(output_error(record_path, exc) if isinstance(exc, OSError) else exc)
         if recorder is not None:
             with contextlib.suppress(OSError):  # (the line it could not write is still in its buffer)
                 recorder.close()

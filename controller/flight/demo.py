@@ -64,6 +64,8 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
     refuse_a_folder_not_the_demos(out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
+        for earlier in (RECORDING_NAME, FLIGHT_LOG_NAME):  # the demo's own, checked above: records refuse data
+            (out_dir / earlier).unlink(missing_ok=True)
     except OSError as exc:
         raise output_error(out_dir, exc) from None
     camera = CameraModel.from_profile(profile.camera)

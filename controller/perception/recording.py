@@ -208,6 +208,7 @@ class RecordingWriter:
         source: str = "",
         profile: dict[str, Any] | None = None,
         extra: dict[str, Any] | None = None,
+        replace: bool = False,
     ) -> None:
         target = recording_file(path)
         self.path = target
@@ -219,7 +220,7 @@ class RecordingWriter:
             handpilot_version=_version(),
             extra=extra or {},
         )
-        self._file: IO[str] | None = open_record(target, "give this run a --record folder of its own")
+        self._file: IO[str] | None = open_record(target, "give this run a --record folder of its own", replace)
         self._write(self.header.to_json())
         self.frames_written = 0
 

@@ -400,12 +400,14 @@ def write_synthetic(
     *,
     source: str = "synthetic",
     settings: dict[str, Any] | None = None,
+    replace: bool = False,
 ) -> Path:
     """Write ``result`` as a normal recording plus TRUTH.csv; the header's ``extra`` carries the phases.
 
     ``extra`` = {"synthetic": settings, "phases": [[name, start_s, end_s]...], "pose_intervals":
     [[pose, start_s, end_s]...], "truth_sha256": the truth's ``path_sha256``} (`trajectory --truth` refuses a
-    truth that is not this one). Returns the recording file written.
+    truth that is not this one). A recording that holds data is written over only with ``replace`` (``--force``).
+    Returns the recording file written.
     """
     extra = {
         SYNTH_OPTIONS_KEY: settings or {},
@@ -413,7 +415,7 @@ def write_synthetic(
         "pose_intervals": [[pose, start, end] for pose, start, end in result.pose_intervals],
         "truth_sha256": path_sha256(result.truth_t_s, result.truth_m),
     }
-    with RecordingWriter(recording_path, camera, source=source, extra=extra) as writer:
+    with RecordingWriter(recording_path, camera, source=source, extra=extra, replace=replace) as writer:
         for frame in result.frames:
             writer.write(frame)
         written = writer.path
@@ -444,8 +446,12 @@ class SynthOptions:
     world_error: Literal["none", "mediapipe"] = "none"
 
 
-def synth_to_files(options: SynthOptions, recording_path: str | Path, truth_path: str | Path) -> tuple[Path, int, int]:
-    """Synthesize per ``options`` and write recording + TRUTH.csv: (recording file, frames, frames with a hand)."""
+def synth_to_files(
+    options: SynthOptions, recording_path: str | Path, truth_path: str | Path, replace: bool = False
+) -> tuple[Path, int, int]:
+    """Synthesize per ``options`` and write recording + TRUTH.csv: (recording file, frames, frames with a hand).
+
+    ``replace``: ``synth --force``, whose check let a synthetic recording be written over."""
     from controller.sim.path_csv import load_path_csv
 
     if not 10.0 < options.fov_deg < 170.0:
@@ -490,5 +496,7 @@ def synth_to_files(options: SynthOptions, recording_path: str | Path, truth_path
         "hand_file": None if options.hand_file is None else str(options.hand_file),
         "world_error": options.world_error,
     }
-    written = write_synthetic(result, recording_path, truth_path, camera, source=source, settings=settings)
+    written = write_synthetic(
+        result, recording_path, truth_path, camera, source=source, settings=settings, replace=replace
+    )
     return written, len(result.frames), sum(1 for frame in result.frames if frame.hands)

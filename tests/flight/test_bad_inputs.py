@@ -152,6 +152,34 @@ def test_that_a_run_given_the_log_another_run_is_writing_is_refused_and_leaves_i
     assert (tmp_path / "log" / "profile.json").read_text() == "{}\n"  # not replaced by the refused run's
 
 
+def test_that_a_recording_another_run_wrote_after_this_one_started_is_kept_and_the_flight_goes_on(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The recording is opened at the first frame: one another run wrote and closed since this run's check was
+    truncated without a word. Now it is kept, the run says why it recorded nothing, and the flight lands; exit 1."""
+    import json
+
+    import controller.flight.run as run_module
+    from controller.errors import refuse_to_replace
+
+    recording = _recording(tmp_path)
+    record = tmp_path / "rec" / "recording.jsonl"
+
+    def another_run_writes_after_the_check(target: Path, what: str, hint: str) -> None:
+        refuse_to_replace(target, what, hint)
+        record.parent.mkdir(exist_ok=True)
+        record.write_text("another run's recording\n")
+
+    monkeypatch.setattr(run_module, "refuse_to_replace", another_run_writes_after_the_check)
+    capsys.readouterr()
+    run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report", "--json-summary"]
+    assert main([*run, "--record", str(tmp_path / "rec")]) == 1
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["landed"] is True, summary
+    assert f"{record} already holds data, written since this run started" in summary["error"]
+    assert record.read_text() == "another run's recording\n"
+
+
 def test_that_a_flight_log_or_recording_whose_disk_fills_in_flight_ends_the_record_not_the_flight(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
