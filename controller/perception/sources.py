@@ -25,7 +25,10 @@ from controller.perception.quiet import native_stderr_silenced
 
 IMAGE_SUFFIXES = frozenset({".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff"})
 # (.gif: an animation, read frame by frame as FFmpeg decodes it, as it always was; OpenCV would read its first only)
-VIDEO_SUFFIXES = frozenset({".mp4", ".mov", ".mkv", ".avi", ".webm", ".m4v", ".hevc", ".h264", ".h265", ".ts", ".gif"})
+# (.mjpeg/.mjpg: concatenated JPEGs, as IP cameras and `ffmpeg -f mjpeg` write them: its header is a JPEG's)
+VIDEO_SUFFIXES = frozenset(
+    {".mp4", ".mov", ".mkv", ".avi", ".webm", ".m4v", ".hevc", ".h264", ".h265", ".ts", ".gif", ".mjpeg", ".mjpg"}
+)
 RECORDING_SUFFIXES = frozenset({".jsonl"})
 # A video that decodes to fewer than this share of the frames its container announces ended early: said so
 # (containers' counts are estimates, a few frames off; a cut-off download is short by far more)
@@ -91,7 +94,9 @@ def parse_source(spec: str) -> SourceSpec:
             f"source {spec!r}: no such file or folder",
             "give webcam:N, video:PATH, images:PATH, tello, replay:PATH or a path",
         )
-    if image_format_known(path):  # a photo saved without its suffix (or another's): read as a still, as classify's
+    # a photo saved without its suffix (or another's): read as a still, as classify's; a file only (a FIFO with no
+    # writer would hang the header's read)
+    if path.is_file() and image_format_known(path):
         return SourceSpec("images", spec)
     return SourceSpec("video", spec)  # an unknown extension: let the decoder judge it
 

@@ -125,3 +125,28 @@ def test_that_a_photo_saved_without_its_suffix_is_read_as_a_still(tmp_path: Path
     notes.write_text("not a picture\n", encoding="utf-8")
     assert parse_source(str(notes)) == SourceSpec("video", str(notes))  # the decoder judges it, and says so
     assert parse_source(str(tmp_path / "wave.gif")) == SourceSpec("video", str(tmp_path / "wave.gif"))  # a clip
+
+
+def test_that_an_mjpeg_stream_is_a_video_and_a_fifo_is_not_read_to_judge_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A raw MJPEG stream starts with a JPEG's header: it was read as one still (1 frame of 20). A FIFO with no
+    writer would hang the header's read."""
+    import os
+
+    import controller.perception.sources as sources
+
+    frames = [cv2.imencode(".jpg", np.full((16, 16, 3), 40 * i, np.uint8))[1].tobytes() for i in range(3)]
+    for name in ("cam.mjpeg", "cam.MJPG"):
+        (tmp_path / name).write_bytes(b"".join(frames))
+        assert parse_source(str(tmp_path / name)) == SourceSpec("video", str(tmp_path / name))
+    with VideoFileSource(tmp_path / "cam.mjpeg") as source:
+        assert len(list(source)) == 3
+    fifo = tmp_path / "camera"
+    os.mkfifo(fifo)
+
+    def opened(path: object) -> bool:
+        raise AssertionError(f"{path} was opened to read its header")
+
+    monkeypatch.setattr(sources, "image_format_known", opened)
+    assert parse_source(str(fifo)) == SourceSpec("video", str(fifo))
