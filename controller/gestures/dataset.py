@@ -53,13 +53,18 @@ class LabelledRows:
 
 
 class RowWriter:
-    """Appends labelled rows to a CSV, each one flushed and synced before the next."""
+    """Appends labelled rows to a CSV, each one flushed and synced before the next.
+
+    Used as a context manager, a file it made is removed again when the block fails before any row is written (a
+    source that cannot be read left a header-only data set behind); a file that was there before is always kept.
+    """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         if self.path.is_dir():
             raise UsageError(f"{self.path} is a folder", "give a CSV file name, e.g. data/gestures.csv")
-        existing = self.path.exists() and self.path.stat().st_size > 0
+        self.created = not self.path.exists()  # made by this writer: removed again if it fails before any row
+        existing = not self.created and self.path.stat().st_size > 0
         cut_off = False  # the last row was cut off mid-line (an interrupted record): start a new line
         if existing:
             with self.path.open("r", encoding=CSV_ENCODING, errors="replace", newline="") as handle:
@@ -107,6 +112,8 @@ class RowWriter:
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
         self.close()
+        if exc_type is not None and self.created and not self.rows_written:
+            self.path.unlink(missing_ok=True)
 
 
 def read_rows(path: str | Path) -> LabelledRows:

@@ -25,7 +25,7 @@ from controller.messages import HandFrame, Pose
 from controller.perception.offline import Rereads, landmark_frames, landmark_frames_reread
 from controller.perception.quiet import native_stderr_silenced
 from controller.perception.rereads import WIDE
-from controller.perception.sources import image_format_known, parse_source
+from controller.perception.sources import image_format_known
 from controller.profile import GesturesProfile, Profile
 from controller.report.progress import with_progress
 
@@ -119,14 +119,14 @@ def record(
     landmarker_model: str | None = None,
     progress: bool = False,
 ) -> RecordSummary:
-    """Append one row per detected hand (the first in each frame, every ``every``-th frame) to ``out``."""
+    """Append one row per detected hand (the first in each frame, every ``every``-th frame) to ``out``.
+
+    A source that fails before any row is written leaves no data set behind (``RowWriter``)."""
     pose = parse_label(label)
     if every < 1:
         raise UsageError(f"--every must be at least 1, got {every}", "1 keeps every frame, 5 every fifth")
     if max_rows is not None and max_rows < 1:
         raise UsageError(f"--max-rows must be at least 1, got {max_rows}", "leave it out to keep a row of every frame")
-    for source in sources:  # a mistyped source is refused before the data set is made (it was left, header only)
-        parse_source(source)
     frames = 0
     with RowWriter(out) as writer, native_stderr_silenced():
         try:

@@ -161,6 +161,24 @@ def test_that_record_from_a_mistyped_source_makes_no_data_set(
     assert not out.exists()
 
 
+@pytest.mark.parametrize(
+    "source", ["images:{tmp}/nope", "video:{tmp}/nope.mp4", "replay:{tmp}/nope.jsonl", "webcam:99"]
+)
+def test_that_record_from_a_prefixed_source_that_fails_makes_no_data_set_and_keeps_an_old_one(
+    source: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Only a bare mistyped path was refused before the data set was made: these left a header-only file behind."""
+    out = tmp_path / "gestures.csv"
+    argv = ["gestures", "record", "--label", "fist", "--source", source.format(tmp=tmp_path), "--out", str(out)]
+    assert main(argv) == 2
+    _error(capsys)
+    assert not out.exists()
+    out.write_bytes(b"")  # there before the call (empty): kept, though the call wrote only its header
+    assert main(argv) == 2
+    _error(capsys)
+    assert out.exists()
+
+
 def test_that_an_error_names_the_gestures_subcommand_as_argparse_does(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
