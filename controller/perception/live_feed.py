@@ -260,14 +260,28 @@ def _run_worker(config: _WorkerConfig, emit: Callable[[tuple[Any, ...]], None], 
         source.close()
 
 
+# The signals a process raises on itself when its native code fails (a bad pointer, an abort()), not another's kill
+CRASH_SIGNALS = frozenset({signal.SIGSEGV, signal.SIGABRT, signal.SIGBUS, signal.SIGILL, signal.SIGFPE})
+
+
 def _how_it_ended(worker: Any) -> str:
     """How the worker process ended, once reaped: its pipe closes a moment before its exit code is known."""
     if worker is not None:
         worker.join(timeout=1.0)
     code = getattr(worker, "exitcode", None)
     if code is not None and code < 0:
-        with contextlib.suppress(ValueError):
-            return f"was killed by {signal.Signals(-code).name} (out of memory, or another program killed it)"
+        try:
+            ended_by = signal.Signals(-code)
+        except ValueError:
+            return f"was killed by signal {-code}"
+        if ended_by in CRASH_SIGNALS:  # (the native logs it printed are silenced unless HANDPILOT_DEBUG is set)
+            return (
+                f"crashed in native code (MediaPipe or OpenCV: {ended_by.name}); "
+                "rerun with HANDPILOT_DEBUG=1 to see their logs, and report it"
+            )
+        if ended_by is signal.SIGKILL:
+            return f"was killed by {ended_by.name} (out of memory, or another program killed it)"
+        return f"was killed by {ended_by.name} (another program sent it)"
     return f"exited unexpectedly (exit code {code})"
 
 

@@ -20,7 +20,7 @@ from controller.clock import FakeClock, MonotonicClock
 from controller.messages import HandReading
 from controller.perception import sources
 from controller.perception.feed import HandFeed
-from controller.perception.live_feed import LiveFeed, _LatestSlot
+from controller.perception.live_feed import LiveFeed, _how_it_ended, _LatestSlot
 from controller.perception.open_feed import open_feed
 from controller.perception.sources import CapturedFrame, FrameSource, SourceError
 from controller.profile import Profile
@@ -181,6 +181,27 @@ def test_that_a_perception_worker_killed_ends_the_feed_saying_it_was_killed(
         feed.stop()
     assert feed.finished and feed.error == (
         "the perception worker was killed by SIGKILL (out of memory, or another program killed it)"
+    )
+
+
+def _ends_by(number: int) -> None:
+    """A worker that ends by this signal, raised on itself (as a crash in native code does)."""
+    import faulthandler
+
+    faulthandler.disable()  # (pytest's, inherited: its traceback would only clutter the test's output)
+    os.kill(os.getpid(), number)
+
+
+@pytest.mark.parametrize("ended_by", [signal.SIGSEGV, signal.SIGABRT, signal.SIGBUS, signal.SIGILL])
+def test_that_a_worker_that_crashed_is_said_to_have_crashed_not_to_have_been_killed(ended_by: signal.Signals) -> None:
+    """Every signal was "killed by ... (out of memory, or another program killed it)": a crash sent one looking for
+    another program."""
+    worker = multiprocessing.get_context("fork").Process(target=_ends_by, args=(ended_by,))
+    worker.start()
+    said = _how_it_ended(worker)
+    assert said == (
+        f"crashed in native code (MediaPipe or OpenCV: {ended_by.name}); "
+        "rerun with HANDPILOT_DEBUG=1 to see their logs, and report it"
     )
 
 
