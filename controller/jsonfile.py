@@ -1,8 +1,11 @@
-"""Reading a user's JSON file with an error that names the file and what is wrong, never a traceback."""
+"""Reading a user's JSON file (and writing one whole) with an error that names the file and what is wrong, never a traceback."""
 
 from __future__ import annotations
 
+import errno
 import json
+import os
+import secrets
 from pathlib import Path
 from typing import Any
 
@@ -58,9 +61,37 @@ def write_json_file(path: str | Path, obj: Any) -> None:
         _refuse_another_format(target, obj["format"])
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_text(json.dumps(obj) + "\n", encoding="utf-8")
+        _write_whole(target, json.dumps(obj) + "\n")
     except OSError as exc:
         raise output_error(target, exc) from None
+
+
+def _write_whole(target: Path, text: str) -> None:
+    """Write ``text`` to ``target`` whole or not at all: into a temporary file beside it, renamed over it once
+    written (a full disk leaves the old file, or none, never an empty or cut one). A link is followed (the file it
+    names is replaced); a device (/dev/null) is written as it is: it cannot be replaced.
+    """
+    final = Path(os.path.realpath(target))
+    if final.exists() and not final.is_file():
+        if final.is_dir():
+            raise IsADirectoryError(errno.EISDIR, "Is a directory", str(target))
+        final.write_text(text, encoding="utf-8")
+        return
+    temporary = final.with_name(f".{final.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    # created as any new file is (0o666 less the umask); one written over keeps the mode it had
+    try:
+        handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        with os.fdopen(handle, "w", encoding="utf-8") as file:
+            file.write(text)
+            file.flush()
+            os.fsync(file.fileno())
+        if final.exists():
+            os.chmod(temporary, final.stat().st_mode & 0o7777)
+        os.replace(temporary, final)
+    except OSError as exc:  # named by the file asked for, not the temporary one
+        raise type(exc)(exc.errno, exc.strerror, str(target)) from None
+    finally:
+        temporary.unlink(missing_ok=True)
 
 
 def _refuse_another_format(target: Path, name: str) -> None:

@@ -14,13 +14,14 @@ from controller.messages import FlightPlan, frozen_array
 FORMAT_NAME = "handpilot-plan"
 FORMAT_VERSION = 1
 MAKE_PLAN_HINT = "make one with `handpilot plan TRAJ.json --out PLAN.json`"
+PLAN_FRAME = "drone"  # the one frame a plan is flown in: right, forward, up from the takeoff point
 
 
 def plan_to_json(plan: FlightPlan, extra: dict[str, Any] | None = None) -> dict[str, Any]:
     return {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
-        "frame": "drone",
+        "frame": PLAN_FRAME,
         "dt_s": plan.dt_s,
         "scale": plan.scale,
         "notes": list(plan.notes),
@@ -38,6 +39,13 @@ def save_plan(path: str | Path, plan: FlightPlan, extra: dict[str, Any] | None =
 
 def plan_from_json(data: Any, label: str = "plan") -> FlightPlan:
     data = check_format(data, FORMAT_NAME, FORMAT_VERSION, label, "flight plan", MAKE_PLAN_HINT)
+    frame = data.get("frame", PLAN_FRAME)
+    if frame != PLAN_FRAME:  # a "camera" plan flown as the drone's axes would fly another path
+        raise UsageError(
+            f"{label}: a flight plan in frame {frame!r}; handpilot flies plans in the {PLAN_FRAME!r} frame only"
+            " (right, forward, up from the takeoff point)",
+            f"a camera-frame path is a trajectory: {MAKE_PLAN_HINT}",
+        )
     try:
         t_s = frozen_array(data["t_s"], (-1,))
         n = len(t_s)

@@ -29,6 +29,12 @@ MAX_SHRINKS = 5
 LIMIT_TOLERANCE = 1e-6  # relative: ruckig's own numerical slack
 START_TOLERANCE_M = 0.05  # a plan must start this close to where the drone is
 APPROACH_MIN_M = 1e-3  # a path starting closer than this to the drone is flown without an approach
+# How far a plan's velocity may stray from its positions' change, and its acceleration from its velocity's, per
+# axis, between two samples (each compared with the mean of the two samples' derivative): this floor plus twice
+# what the trapezoid rule misses on a path within limits.max_jerk_mps3 (jerk dt^2 / 12 and jerk dt / 4, which
+# ruckig's samples reach: tools/bench/planning.py --only retiming measures it).
+VELOCITY_AGREEMENT_MPS = 0.05
+ACCELERATION_AGREEMENT_MPS2 = 0.2
 
 
 def make_plan(trajectory: Trajectory, profile: Profile, start_m: FloatArray | None = None) -> FlightPlan:
@@ -144,7 +150,8 @@ def _start_of(volume: FlightVolumeProfile, start_m: FloatArray | None) -> FloatA
 def verify_plan(plan: FlightPlan, profile: Profile, start_m: FloatArray | None = None) -> None:
     """Refuse (PlanRefused, with the reason) a plan that is not safe to fly with ``profile``.
 
-    Every sample inside the flight volume and above the minimum altitude, velocity and acceleration
+    Every sample inside the flight volume and above the minimum altitude, the velocity the positions' rate of
+    change and the acceleration the velocity's (within ``derivative_tolerances``), velocity and acceleration
     within the limits, the control period matching the profile's rate, the start where the
     drone is (``start_m``, by default the hover point), and the whole plan within the flight time
     (``safety.max_flight_time_s``: the flight-time guard would land it halfway): ``make_plan`` refuses
@@ -163,6 +170,7 @@ def verify_plan(plan: FlightPlan, profile: Profile, start_m: FloatArray | None =
             f"the plan leaves the flight volume ({describe_breach(plan.position_m, volume)})",
             "re-plan it with this profile: handpilot plan TRAJ.json --profile ...",
         )
+    _check_derivatives(plan, np.array(limits.max_jerk_mps3))  # before the limits: a doubled velocity is no speed
     for name, values, bound in (
         ("velocity", plan.velocity_mps, limits.max_velocity_mps),
         ("acceleration", plan.acceleration_mps2, limits.max_acceleration_mps2),
@@ -195,6 +203,41 @@ def verify_plan(plan: FlightPlan, profile: Profile, start_m: FloatArray | None =
         where = "the hover point" if start_m is None else "where the drone is"
         raise PlanRefused(f"the plan does not start at {where} {np.round(start, 3).tolist()} (it starts at "
                           f"{np.round(plan.position_m[0], 3).tolist()})")  # fmt: skip
+
+
+def derivative_tolerances(dt_s: float, max_jerk_mps3: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Per axis, how far the velocity may stray from the positions' change (m/s) and the acceleration from the
+    velocity's (m/s^2) between two samples ``dt_s`` apart (``VELOCITY_AGREEMENT_MPS``)."""
+    return (
+        VELOCITY_AGREEMENT_MPS + max_jerk_mps3 * dt_s**2 / 6.0,
+        ACCELERATION_AGREEMENT_MPS2 + max_jerk_mps3 * dt_s / 2.0,
+    )
+
+
+def _check_derivatives(plan: FlightPlan, max_jerk_mps3: FloatArray) -> None:
+    """Refuse a plan whose velocity is not its positions' rate of change, or whose acceleration is not its
+    velocity's: the tracker flies the velocity (fed forward) towards the positions, and the two would part (a
+    hand-made plan of positions with velocities 0 drifted 0.74 m before the following guard landed it)."""
+    velocity_tolerance, acceleration_tolerance = derivative_tolerances(plan.dt_s, max_jerk_mps3)
+    for value, unit, integral, moves, rate, derivative, tolerance in (
+        ("velocity_mps", "m/s", "positions", "move", plan.position_m, plan.velocity_mps, velocity_tolerance),
+        ("acceleration_mps2", "m/s^2", "velocities", "change", plan.velocity_mps, plan.acceleration_mps2,
+         acceleration_tolerance),
+    ):  # fmt: skip
+        change = np.diff(rate, axis=0) / plan.dt_s
+        mean = 0.5 * (derivative[1:] + derivative[:-1])
+        off = np.abs(change - mean)
+        bad = np.argwhere(off > tolerance)
+        if len(bad):
+            k, axis = (int(i) for i in bad[0])
+            raise PlanRefused(
+                f"the plan's {value} disagrees with its {integral} between samples {k} and {k + 1}"
+                f" (t {plan.t_s[k]:.3f} s) on {('right', 'forward', 'up')[axis]}: the {integral} {moves} at"
+                f" {change[k, axis]:.3f} {unit}, {value} says {mean[k, axis]:.3f} (the two samples' mean),"
+                f" off by {off[k, axis]:.3f} {unit}, over the tolerance {tolerance[axis]:.3f} {unit}",
+                f"{value} must be the {integral}' rate of change, sample by sample (docs/planning.md, PLAN.json):"
+                " re-plan it with handpilot plan TRAJ.json --out PLAN.json",
+            )
 
 
 def plan_summary(plan: FlightPlan, profile: Profile | None = None) -> dict[str, object]:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import itertools
 import json
+import re
 from pathlib import Path
+from typing import Any
 
 import pytest
 from planning_paths import shape
@@ -128,3 +131,52 @@ def test_that_a_plan_longer_than_the_flight_time_is_refused_before_it_flies(
         err = _error(capsys)
         assert "longer than safety.max_flight_time_s 2 s: the flight-time guard would land it halfway" in err, err
         assert "raise safety.max_flight_time_s" in err
+
+
+def _fly_edited(tmp_path: Path, capsys: pytest.CaptureFixture[str], key: str, edit: str) -> tuple[str, dict[str, Any]]:
+    """``handpilot fly --json`` of the circle's plan with ``key`` edited by hand (``edit``: "still" sets every
+    sample to 0, "twice" doubles it): its standard error and its JSON object."""
+    _circle_planned(tmp_path, capsys)
+    data = json.loads((tmp_path / "plan.json").read_text(encoding="utf-8"))
+    data[key] = [[(0.0 if edit == "still" else 2.0 * v) for v in row] for row in data[key]]
+    (tmp_path / "edited.json").write_text(json.dumps(data), encoding="utf-8")
+    code = main(["fly", str(tmp_path / "edited.json"), "--backend", "sim", "--no-report", "--json"])
+    captured = capsys.readouterr()
+    assert "internal error" not in captured.err and "Traceback" not in captured.err
+    figures = json.loads(captured.out)
+    assert code == 2 == figures["exit_code"] and figures["ticks"] == 0 and figures["took_off"] is False, figures
+    assert figures["exit_reason"] == "error" and figures["error"].splitlines()[0] in captured.err
+    return captured.err, figures
+
+
+@pytest.mark.parametrize("edit", ["still", "twice"])
+def test_that_a_plan_whose_velocities_disagree_with_its_positions_is_refused_before_takeoff(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], edit: str
+) -> None:
+    """Flown, the tracker fed the velocities forward and the positions back: the drone drifted 0.74 m before the
+    following guard landed it (exit 3). Now nothing flies; the first sample that disagrees is named, by how much."""
+    err, _ = _fly_edited(tmp_path, capsys, "velocity_mps", edit)
+    assert "the plan's velocity_mps disagrees with its positions between samples" in err, err
+    first = re.search(r"between samples (\d+) and (\d+) \(t ([\d.]+) s\) on (\w+): the positions move at ([-\d.]+) m/s,"
+                      r" velocity_mps says ([-\d.]+) \(the two samples' mean\), off by ([\d.]+) m/s, over the tolerance"
+                      r" ([\d.]+) m/s", err)  # fmt: skip
+    assert first is not None, err
+    k, moves_mps, says_mps, off_mps, tolerance_mps = (
+        int(first[1]), float(first[5]), float(first[6]), float(first[7]), float(first[8])
+    )  # fmt: skip
+    plan = json.loads((tmp_path / "plan.json").read_text(encoding="utf-8"))
+    axis = ("right", "forward", "up").index(first[4])
+    rate = [(b[axis] - a[axis]) / plan["dt_s"] for a, b in itertools.pairwise(plan["position_m"])]
+    assert all(abs(r) <= tolerance_mps for r in rate[:k]) and abs(rate[k]) > tolerance_mps  # the first named
+    assert moves_mps == pytest.approx(rate[k], abs=1e-3) and off_mps > tolerance_mps
+    assert says_mps == (0.0 if edit == "still" else pytest.approx(2.0 * rate[k], abs=0.01))
+    assert "hint: velocity_mps must be the positions' rate of change" in err
+
+
+def test_that_a_plan_whose_accelerations_disagree_with_its_velocities_is_refused_before_takeoff(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    err, figures = _fly_edited(tmp_path, capsys, "acceleration_mps2", "still")
+    assert "the plan's acceleration_mps2 disagrees with its velocities between samples" in err, err
+    assert "m/s^2, over the tolerance" in figures["error"]
+    assert "hint: acceleration_mps2 must be the velocities' rate of change" in figures["error"]

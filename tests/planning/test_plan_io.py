@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -41,3 +43,58 @@ def test_that_unevenly_spaced_samples_are_refused(tmp_path: Path) -> None:
     (tmp_path / "plan.json").write_text(json.dumps(data))
     with pytest.raises(UsageError, match="dt_s"):
         load_plan(tmp_path / "plan.json")
+
+
+def test_that_a_plan_in_a_frame_handpilot_does_not_fly_is_refused(tmp_path: Path) -> None:
+    """A "camera" plan was flown as the drone's axes (right, forward, up): another path than the one drawn."""
+    data = plan_to_json(make_plan(shape("line"), Profile()))
+    for frame in ("camera", "Drone", None, 3):
+        data["frame"] = frame
+        (tmp_path / "plan.json").write_text(json.dumps(data))
+        with pytest.raises(UsageError, match=f"a flight plan in frame {frame!r}; handpilot flies plans in the 'drone'"):
+            load_plan(tmp_path / "plan.json")
+    del data["frame"]  # a hand-made plan that says none is in the one frame plans are in
+    (tmp_path / "plan.json").write_text(json.dumps(data))
+    assert len(load_plan(tmp_path / "plan.json").t_s) == len(data["t_s"])
+
+
+_WRITE_ON_A_FULL_DISK = """
+import resource, signal, sys
+from controller.errors import UsageError
+from controller.planning.plan_io import load_plan, save_plan
+plan = load_plan(sys.argv[2])
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails (EFBIG), as on a full disk
+resource.setrlimit(resource.RLIMIT_FSIZE, (16384, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+try:
+    save_plan(sys.argv[1], plan)
+except UsageError as exc:
+    print(exc)
+"""
+
+
+def test_that_a_plan_whose_write_fails_leaves_the_old_file_or_none_never_a_cut_one(tmp_path: Path) -> None:
+    """After a full disk the run's plan-1.json was left empty (and a plan written over was lost): now the plan goes
+    to a temporary file beside it, renamed over it once whole. Run in a process of its own (its file size limit)."""
+    source = tmp_path / "source.json"
+    save_plan(source, make_plan(shape("star"), Profile()))
+    assert source.stat().st_size > 16384
+    old = tmp_path / "old.json"
+    save_plan(old, make_plan(shape("line", size_m=0.1, duration_s=1.0), Profile()))
+    before = old.read_bytes()
+    for target in (tmp_path / "log" / "plan-1.json", old):
+        done = subprocess.run([sys.executable, "-c", _WRITE_ON_A_FULL_DISK, str(target), str(source)],
+                              capture_output=True, text=True, timeout=120, check=True)  # fmt: skip
+        assert f"cannot write {target}: File too large" in done.stdout, done
+    assert not (tmp_path / "log" / "plan-1.json").exists() and old.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["log", "old.json", "source.json"]  # no temporary left
+
+
+def test_that_a_plan_written_over_keeps_its_mode_and_one_through_a_link_replaces_the_file(tmp_path: Path) -> None:
+    plan = make_plan(shape("line"), Profile())
+    target = tmp_path / "plan.json"
+    save_plan(target, plan)
+    target.chmod(0o640)
+    (tmp_path / "link.json").symlink_to(target)
+    save_plan(tmp_path / "link.json", plan)
+    assert (tmp_path / "link.json").is_symlink() and target.stat().st_mode & 0o777 == 0o640
+    assert len(load_plan(tmp_path / "link.json").t_s) == len(plan.t_s)

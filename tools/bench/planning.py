@@ -10,7 +10,8 @@ Three parts, each printed as a markdown table (docs/planning.md quotes them):
 1. timing: make_plan on 60 s drawings (the issue's budget: 50 ms), median of 7 runs, both retimings;
    and the closed-loop tracker's compute per control tick.
 2. retiming: per path, drawn and planned duration, the plan's peak speed per axis against the limit,
-   and its largest distance from the fitted geometric path.
+   and its largest distance from the fitted geometric path; then how far every plan's velocity strays from its
+   positions' change and its acceleration from its velocity's, against the tolerance ``fly`` refuses past.
 3. tracking: each plan flown on the simulated Tello (gain 0.78, lag 0.25 s, dm/s telemetry, noise),
    closed loop and the seed's open loop side by side, truth against plan, for simulator seeds 1-3,
    without drift and with 0.002 and 0.005 m/s of (unobservable) drift.
@@ -37,7 +38,9 @@ from controller.flight.flight_score import FlightScore
 from controller.flight.fly import NoHandFeed
 from controller.messages import FlightPlan, FloatArray, Trajectory, frozen_array
 from controller.planning.estimator import flight_estimator
-from controller.planning.planner import make_plan
+from controller.planning.plan_io import plan_from_json, plan_to_json
+from controller.planning.planner import derivative_tolerances, make_plan
+from controller.planning.retiming import Retiming
 from controller.planning.seed_paths import SEED_THESIS_FILES, load_seed_trajectory
 from controller.planning.tracker import make_tracker
 from controller.planning.volume import fit_into_volume, hover_point, wall_margin_m
@@ -166,6 +169,39 @@ def bench_retiming(found: dict[str, Trajectory], judge: Judge) -> None:
     judge.at_most("plan_peak_speed_over_limit", worst_ratio, 1.0 + 1e-6)
 
 
+def bench_derivative_agreement(found: dict[str, Trajectory], judge: Judge) -> None:
+    """How far each plan handpilot writes (through its file: 6 decimals) strays from the check ``fly`` makes
+    (``verify_plan``): its velocity from its positions' change, its acceleration from its velocity's, between
+    two samples (against the two samples' mean), as a share of the tolerance. Both retimings, with the approach
+    where the fit needs it and always (a path drawn aloft, from 0.3 m right and 0.2 m forward of the hover point),
+    at the default rate; then keep-speed at other control rates (the tolerance's jerk term grows as dt^2)."""
+    print("\n| retiming | control rate (Hz) | approach | velocity off, worst (m/s) | its share of the tolerance |"
+          " acceleration off, worst (m/s2) | its share of the tolerance |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
+    default_hz = ControlProfile().rate_hz
+    retimings: tuple[Retiming, ...] = ("keep-speed", "time-optimal")
+    cases = [(retiming, default_hz, aloft) for retiming in retimings for aloft in (False, True)]
+    cases += [(retimings[0], rate_hz, False) for rate_hz in (5.0, 10.0, 50.0, 100.0)]
+    shares: list[float] = []
+    for retiming, rate_hz, aloft in cases:
+        profile = Profile().model_copy(update={"control": ControlProfile(retiming=retiming, rate_hz=rate_hz)})
+        jerk = np.array(profile.limits.max_jerk_mps3)
+        start = hover_point(profile.flight_volume) + np.array([0.3, 0.2, 0.0]) if aloft else None
+        off, share = np.zeros(2), np.zeros(2)  # velocity, acceleration
+        for trajectory in found.values():
+            plan = plan_from_json(plan_to_json(make_plan(trajectory, profile, start)))
+            tolerances = derivative_tolerances(plan.dt_s, jerk)
+            pairs = ((plan.position_m, plan.velocity_mps), (plan.velocity_mps, plan.acceleration_mps2))
+            for kind, ((integral, rate), tolerance) in enumerate(zip(pairs, tolerances, strict=True)):
+                miss = np.abs(np.diff(integral, axis=0) / plan.dt_s - 0.5 * (rate[1:] + rate[:-1]))
+                off[kind] = max(off[kind], float(miss.max()))
+                share[kind] = max(share[kind], float((miss / tolerance).max()))
+        print(f"| {retiming} | {rate_hz:g} | {'always' if aloft else 'where needed'} | {off[0]:.5f} | {share[0]:.3f} | "
+              f"{off[1]:.4f} | {share[1]:.3f} |")  # fmt: skip
+        shares.extend(share.tolist())
+    judge.at_most("plan_derivative_off_over_tolerance", max(shares), 0.5)
+
+
 def _fly(plan: FlightPlan, controller: str, sim: SimProfile, seed: int) -> FlightScore:
     """One flight through the daemon's loop; a flight that ends in a failsafe or tracks nothing scores NaN."""
     profile = Profile()
@@ -256,6 +292,7 @@ def main() -> int:
     if args.only in (None, "retiming"):
         print("\n## Retiming\n")
         bench_retiming(found, judge)
+        bench_derivative_agreement(found, judge)
     if args.only in (None, "tracking"):
         print("\n## Tracking")
         bench_tracking(found, [1] if args.quick else list(range(1, args.seeds + 1)), judge)
