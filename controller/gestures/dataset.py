@@ -38,6 +38,21 @@ def parse_label(text: str) -> Pose:
         raise UsageError(f"unknown pose label {text!r}", f"use one of: {', '.join(p.value for p in Pose)}") from None
 
 
+def csv_reader(handle: IO[str]) -> csv.DictReader[str]:
+    """The rows of a data set or labels CSV by its header, read one way by every reader: blanks after a comma are
+    dropped (``label, x0, ...`` as typed or saved by some tools is ``label,x0,...``)."""
+    return csv.DictReader(handle, skipinitialspace=True)
+
+
+def csv_header(path: Path) -> list[str] | None:
+    """A CSV file's header as ``csv_reader`` reads it (empty for an empty file), or None when it is no readable text."""
+    try:
+        with path.open(encoding=CSV_ENCODING, newline="") as handle:
+            return list(csv_reader(handle).fieldnames or [])
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return None
+
+
 @dataclass(frozen=True)
 class LabelledRows:
     """Rows read from a data set: features (N, 42), labels, and where each row came from."""
@@ -67,12 +82,10 @@ class RowWriter:
         existing = not self.created and self.path.stat().st_size > 0
         cut_off = False  # the last row was cut off mid-line (an interrupted record): start a new line
         if existing:
-            with self.path.open("r", encoding=CSV_ENCODING, errors="replace", newline="") as handle:
-                first = next(csv.reader(handle), [])
             with self.path.open("rb") as raw:
                 raw.seek(-1, os.SEEK_END)
                 cut_off = raw.read(1) not in (b"\n", b"\r")
-            if tuple(first) != HEADER:
+            if tuple(csv_header(self.path) or ()) != HEADER:
                 raise UsageError(
                     f"{self.path} exists but is not a handpilot gesture data set", "record into a new file"
                 )
@@ -136,7 +149,7 @@ def read_rows(path: str | Path) -> LabelledRows:
             "give the CSV that `handpilot gestures record --out` writes",
         ) from None
     with io.StringIO(text, newline="") as handle:
-        reader = csv.DictReader(handle)
+        reader = csv_reader(handle)
         missing = [c for c in (LABEL_COLUMN, *FEATURE_NAMES) if c not in (reader.fieldnames or [])]
         if missing:
             raise UsageError(

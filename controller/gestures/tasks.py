@@ -5,7 +5,6 @@ The CLI only parses arguments and prints; everything it calls lives here so it c
 
 from __future__ import annotations
 
-import csv
 import io
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -16,7 +15,7 @@ import numpy as np
 
 from controller.errors import HandpilotError, UsageError, check_outputs, unreadable
 from controller.gestures.combined_reads import DIRECT, Reading, combine, read_all
-from controller.gestures.dataset import CSV_ENCODING, RowWriter, parse_label, read_rows
+from controller.gestures.dataset import CSV_ENCODING, RowWriter, csv_header, csv_reader, parse_label, read_rows
 from controller.gestures.evaluate import Evaluation, evaluate
 from controller.gestures.features import FEATURE_NAMES, hand_features, observation_from_features
 from controller.gestures.model import load_recognizer, save_model, train_model
@@ -181,7 +180,7 @@ def train(
 
 def eval_csv(data_csv: str | Path, recognizer: PoseRecognizer) -> Evaluation:
     """Score a recogniser on a recorded data set (rows rebuilt as hands from their 42 features)."""
-    header = _csv_header(Path(data_csv)) if Path(data_csv).is_file() else None
+    header = csv_header(Path(data_csv)) if Path(data_csv).is_file() else None
     if header is not None and FEATURE_NAMES[0] not in header:  # eval reads either CSV: say both, not one
         line = ",".join(header)
         shown = f"{line[:60]}..." if len(line) > 60 else line or "none"
@@ -265,7 +264,7 @@ def _checked_labels(items: list[tuple[Path, str]], where: str) -> LabelledImages
 def _read_labels_csv(file: Path, root: Path) -> list[tuple[Path, str]]:
     """(image, label) rows of a CSV with a ``file`` (or ``filename``) and a ``label`` column; paths from ``root``.
 
-    Blanks after a comma are dropped (``skipinitialspace``), as is a BOM (``CSV_ENCODING``)."""
+    Blanks after a comma are dropped (``csv_reader``), as is a BOM (``CSV_ENCODING``)."""
     if not file.is_file():
         raise UsageError(f"{file}: no such labels file", "give a CSV with columns file,label")
     try:
@@ -275,7 +274,7 @@ def _read_labels_csv(file: Path, root: Path) -> list[tuple[Path, str]]:
             f"{file}: not a readable labels CSV ({unreadable(file, exc)})", "give a CSV with columns file,label"
         ) from None
     with io.StringIO(text, newline="") as handle:
-        reader = csv.DictReader(handle, skipinitialspace=True)
+        reader = csv_reader(handle)
         columns = set(reader.fieldnames or [])
         name = "file" if "file" in columns else "filename"
         if not {name, "label"} <= columns:
@@ -293,21 +292,14 @@ def _read_labels_csv(file: Path, root: Path) -> list[tuple[Path, str]]:
         return rows
 
 
-def _csv_header(file: Path) -> list[str] | None:
-    """The first row of a CSV file (empty for an empty file), or None when it is no readable text file."""
-    try:
-        with file.open(encoding=CSV_ENCODING, newline="") as handle:
-            return next(csv.reader(handle, skipinitialspace=True), [])
-    except (OSError, UnicodeDecodeError, csv.Error):
-        return None
-
-
 def is_labels_csv(path: str | Path) -> bool:
-    """True for a CSV of image file names and labels (columns file/filename and label), not a landmark data set."""
+    """True for a CSV of image file names and labels (columns file/filename and label), not a landmark data set.
+
+    Told by its header, whatever the file's name (``labels.txt`` holding ``file,label`` was refused as neither)."""
     file = Path(path)
-    if file.suffix.lower() != ".csv" or not file.is_file():
+    if not file.is_file():
         return False
-    header = _csv_header(file) or []
+    header = csv_header(file) or []
     return "label" in header and ("file" in header or "filename" in header)
 
 

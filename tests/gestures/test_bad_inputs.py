@@ -150,6 +150,31 @@ def test_that_eval_given_a_csv_of_neither_kind_says_what_both_need(
     assert "make line 1 file,label" in err and "label, x0, y0" in err
 
 
+def test_that_a_labels_csv_not_named_csv_is_read_by_its_header(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """labels.txt holding file,label was "neither a labels CSV nor a gesture data set", hint "make line 1 file,label"."""
+    labels = tmp_path / "labels.txt"
+    labels.write_text("file,label\na.jpg,fist\n", encoding="utf-8")
+    assert main(["gestures", "eval", str(labels), "--png", str(tmp_path / "c.png")]) == 2
+    err = _error(capsys)
+    assert f"{tmp_path / 'a.jpg'}: no such image (1 of 1 missing)" in err, err  # read as a labels CSV: its photo sought
+
+
+def test_that_a_data_set_with_blanks_after_its_commas_is_read_by_eval_and_appended_to_by_record(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The pre-check read the header without the blanks, the reader with them: "missing columns x0, y0...";
+    record refused to append ("exists but is not a handpilot gesture data set")."""
+    rows = _rows(tmp_path / "rows.csv", each=2)
+    lines = rows.read_text(encoding="utf-8").splitlines(keepends=True)
+    rows.write_text(lines[0].replace(",", ", ") + "".join(lines[1:]), encoding="utf-8")
+    assert main(["gestures", "eval", str(rows), "--png", str(tmp_path / "c.png")]) == 0
+    assert "4 items" in capsys.readouterr().out
+    _rows(rows, poses=("v_sign",), each=1)
+    assert read_rows(rows).labels == (Pose.FIST, Pose.FIST, Pose.OPEN_PALM, Pose.OPEN_PALM, Pose.V_SIGN)
+
+
 def test_that_record_from_a_mistyped_source_makes_no_data_set(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
