@@ -81,12 +81,16 @@ def check_writable(outputs: dict[str, PathLike | None]) -> None:
     """Every output can be written: checked before work that cannot be taken back (a flight) rather than after.
 
     A missing folder is made; a path that does not exist yet is created and removed again (the one sure test);
-    one that exists must be a writable file. UsageError (exit 2) naming the first that cannot be written.
+    one that exists must be a writable file; a symbolic link is the file it names (written through, dangling or
+    not). UsageError (exit 2) naming the first that cannot be written.
     """
     for path in outputs.values():
         if path is None or str(path) == "":
             continue
-        target = Path(path).expanduser()
+        given = Path(path).expanduser()
+        target = Path(os.path.realpath(given)) if given.is_symlink() else given
+        if target.is_symlink():  # links in a loop: they name no file
+            raise output_error(given, OSError(errno.ELOOP, os.strerror(errno.ELOOP)))
         try:
             if target.is_dir():
                 raise IsADirectoryError(str(target))
@@ -204,7 +208,7 @@ def _identities(path: PathLike | None) -> list[object]:
     if path is None or str(path) == "":
         return []
     file = Path(path).expanduser()
-    keys: list[object] = [file.resolve()]
+    keys: list[object] = [Path(os.path.realpath(file))]  # (not resolve(): links in a loop raise RuntimeError)
     try:
         stat = file.stat()
         if file.is_file():

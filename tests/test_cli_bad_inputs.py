@@ -565,6 +565,22 @@ def test_that_synth_with_a_truth_it_cannot_write_writes_no_recording(
     assert sorted(p.name for p in dotted.iterdir()) == ["T.csv", "recording.jsonl"]
 
 
+def test_that_synth_writes_its_truth_through_a_symlink_even_one_naming_no_file_yet(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """A dangling link was refused as "link.csv is a file where a folder is needed" (the check created the path
+    exclusively); synth writes through the link, as it did before the check. Links in a loop are named so."""
+    (tmp_path / "link.csv").symlink_to(tmp_path / "truths" / "real.csv")
+    synth = ["synth", "--shape", "line", "--duration-s", "1", "--out", str(tmp_path / "rec")]
+    assert main([*synth, "--truth", str(tmp_path / "link.csv")]) == 0
+    assert (tmp_path / "link.csv").is_symlink()
+    assert (tmp_path / "truths" / "real.csv").read_text().startswith("t_s,")
+    (tmp_path / "a.csv").symlink_to(tmp_path / "b.csv")
+    (tmp_path / "b.csv").symlink_to(tmp_path / "a.csv")
+    loop = ["synth", "--shape", "line", "--out", str(tmp_path / "rec2"), "--truth", str(tmp_path / "a.csv")]
+    assert f"cannot write {tmp_path / 'a.csv'}: Too many levels of symbolic links" in refused(loop, capfd)
+
+
 def test_that_view_public_without_a_view_is_refused_not_ignored(
     tmp_path: Path, recording: Path, capfd: pytest.CaptureFixture[str]
 ) -> None:
