@@ -7,9 +7,10 @@ A tie, or no reading naming a pose, keeps the image's own reading. A fist agains
 thumbs pose (``THUMB_SEEN``): the two differ only in the thumb, and MediaPipe draws a raised thumb curled
 onto the fist (blurred, stretched, cut at the image's edge) but, in the shared photos, never drew a fist's
 thumb held out in any reading. Of the winning pose's readings the surest one is reported (its landmarks and
-centre), so the output stays one reading, not a blend; its finger states are those of the mean extension over
-the winning pose's readings (``shared_fingers``): the pose's confidence says nothing of a finger its pattern
-leaves free (an open palm's, a pointing hand's or a fist's thumb), which the readings draw either way.
+centre), so the output stays one reading, not a blend, but for the fingers the winning pose leaves free (an open
+palm's, a pointing hand's or a fist's thumb; ``free_fingers``), read from the mean extension over the pose's
+readings (``shared_fingers``): the pose's confidence says nothing of a free finger, which the readings draw
+either way. The fingers the pose fixes stay the surer reading's.
 Two readings that draw different hands (named poses ``CONFLICT_FINGERS`` or more finger states apart,
 their landmarks ``CONFLICT_JUMP`` of the hand's size apart: a bar over the palm, its hidden fingers drawn
 curled in one and extended in the other) name no pose: MediaPipe is guessing, and a wrong pose is worse
@@ -23,7 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from controller.gestures.poses import PoseRecognizer
+from controller.gestures.poses import PoseRecognizer, free_fingers
 from controller.messages import FingerStates, HandObservation, Pose, PoseEstimate
 
 DIRECT = "direct"  # the name of the image's own reading
@@ -51,7 +52,8 @@ def read_all(
 
 
 def combine(readings: Sequence[Reading], width_px: int, height_px: int) -> Reading:
-    """The reading whose pose has the highest summed confidence over the readings (the first reading is the image's own).
+    """The surest reading of the pose with the highest summed confidence over the readings (the first reading is
+    the image's own; a fist gives way to a thumbs pose, ``THUMB_SEEN``), its free fingers shared (``shared_fingers``).
 
     Named ``none`` (its fingers and centre kept) when two readings draw different hands (``conflict``).
     """
@@ -78,20 +80,26 @@ def combine(readings: Sequence[Reading], width_px: int, height_px: int) -> Readi
 
 
 def shared_fingers(chosen: Reading, same_pose: Sequence[Reading]) -> Reading:
-    """``chosen`` with the finger states of the mean extension over ``same_pose`` (the readings naming its pose).
+    """``chosen`` with the fingers its pose leaves free (``free_fingers``) read from the mean extension over
+    ``same_pose`` (the readings naming its pose); the fingers the pose fixes keep ``chosen``'s states and extensions.
 
-    A pose the rules name has the fingers its pattern fixes on the same side of 0.5 in each of its readings, so
-    those keep their state; the free ones (a palm's, a pointing hand's or a fist's thumb, which MediaPipe's
-    readings of a still draw either way) follow the readings together instead of the one whose pose is surer.
-    Unchanged when a reading has no extensions (a recogniser that gives none) or only one names the pose.
+    The free ones (a palm's, a pointing hand's or a fist's thumb, which MediaPipe's readings of a still draw either
+    way) follow the readings together instead of the one whose pose is surer. The fixed ones are not averaged: a
+    trained recogniser names the pose but not the extensions (the rules' are reported), so nothing says every
+    reading of its pose has them on the same side of 0.5. Unchanged when a reading has no extensions (a recogniser
+    that gives none), only one names the pose, or the pose leaves no finger free.
     """
     extensions = [r.estimate.extension for r in same_pose]
-    if len(extensions) < 2 or any(e is None for e in extensions):
+    own = chosen.estimate.extension
+    free = free_fingers(chosen.estimate.pose)
+    if own is None or len(extensions) < 2 or any(e is None for e in extensions) or not any(free):
         return chosen
-    thumb, index, middle, ring, pinky = (float(x) for x in np.mean(np.asarray(extensions, dtype=np.float64), axis=0))
-    mean = (thumb, index, middle, ring, pinky)
-    fingers = FingerStates(*(p >= 0.5 for p in mean))
-    return replace(chosen, estimate=replace(chosen.estimate, fingers=fingers, extension=mean))
+    mean = np.mean(np.asarray(extensions, dtype=np.float64), axis=0)
+    thumb, index, middle, ring, pinky = (float(mean[f]) if free[f] else float(own[f]) for f in range(5))
+    shared = (thumb, index, middle, ring, pinky)
+    states = tuple(chosen.estimate.fingers.as_dict().values())
+    fingers = FingerStates(*(shared[f] >= 0.5 if free[f] else states[f] for f in range(5)))
+    return replace(chosen, estimate=replace(chosen.estimate, fingers=fingers, extension=shared))
 
 
 def conflict(a: Reading, b: Reading, width_px: int, height_px: int) -> bool:

@@ -108,6 +108,14 @@ class PoseRecognizer(Protocol):
     def classify(self, hand: HandObservation, width_px: int, height_px: int) -> PoseEstimate: ...
 
 
+def free_fingers(pose: Pose) -> tuple[bool, bool, bool, bool, bool]:
+    """Which fingers, thumb to pinky, ``pose`` leaves free: None in every one of its patterns (a pointing pose has
+    the pointing hand's; a pose of no pattern, ``none``, fixes them all)."""
+    patterns = _PATTERNS.get(Pose.POINT_UP if pose in _POINTS else pose, ((False,) * 5,))
+    thumb, index, middle, ring, pinky = (all(p[finger] is None for p in patterns) for finger in range(5))
+    return (thumb, index, middle, ring, pinky)
+
+
 def pattern_probability(reading: FingerReading, pattern: Pattern) -> float:
     """Probability that the fingers match ``pattern`` (fingers marked None are not counted)."""
     probability = 1.0

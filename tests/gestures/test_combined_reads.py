@@ -111,7 +111,7 @@ def test_that_a_finger_the_pose_leaves_free_is_read_from_every_reading_of_the_po
     assert chosen.view == DIRECT  # the surer reading's hand is still the one reported ...
     assert chosen.estimate.fingers == FingerStates(False, True, True, True, True)  # ... with the readings' thumb
     assert chosen.estimate.fingers.count() == 4 and chosen.estimate.extension == pytest.approx(
-        (0.325, 0.985, 0.99, 0.99, 0.98)
+        (0.325, 0.99, 0.99, 0.99, 0.99)  # the thumb the readings' mean, the fingers the pose fixes the surer one's
     )
     # a reading of another pose has no say, and a reading without extensions keeps its own states
     rival = reading("other", Pose.FIST, 0.5, extension=(0.0, 0.0, 0.0, 0.0, 0.0))
@@ -137,3 +137,28 @@ def test_that_the_recogniser_reports_the_extensions_its_finger_states_are_read_f
         )
         assert estimate.extension is not None
         assert estimate.fingers == FingerStates(*(p >= 0.5 for p in estimate.extension))
+
+
+def test_that_a_finger_the_pose_fixes_stays_the_surer_reading_s_whatever_the_others_draw() -> None:
+    """A trained recogniser names the pose, the rules the extensions: a palm it named over an index the rules read
+    curled (0.05) averaged that index to curled (0.475), a palm of three fingers."""
+    palm = [
+        reading(DIRECT, Pose.OPEN_PALM, 0.95, extension=(0.2, 0.9, 0.99, 0.99, 0.99)),
+        reading("wide", Pose.OPEN_PALM, 0.9, extension=(0.9, 0.05, 0.99, 0.99, 0.99)),
+    ]
+    chosen = combine(palm, WIDTH_PX, HEIGHT_PX)
+    assert chosen.estimate.fingers == FingerStates(True, True, True, True, True)  # the thumb shared, the index kept
+    assert chosen.estimate.extension == pytest.approx((0.55, 0.9, 0.99, 0.99, 0.99))
+    # a pointing hand, whichever way: its thumb alone is free
+    down = [
+        reading(DIRECT, Pose.POINT_DOWN, 0.9, extension=(0.7, 0.9, 0.1, 0.1, 0.1)),
+        reading("wide", Pose.POINT_DOWN, 0.8, extension=(0.1, 0.3, 0.6, 0.1, 0.1)),
+    ]
+    assert combine(down, WIDTH_PX, HEIGHT_PX).estimate.extension == pytest.approx((0.4, 0.9, 0.1, 0.1, 0.1))
+    # a pose that leaves no finger free (thumbs, V, three) is the surer reading's alone
+    thumbs = [
+        reading(DIRECT, Pose.THUMBS_UP, 0.9, extension=(0.6, 0.1, 0.1, 0.1, 0.1)),
+        reading("wide", Pose.THUMBS_UP, 0.8, extension=(0.2, 0.1, 0.1, 0.1, 0.1)),
+    ]
+    kept = combine(thumbs, WIDTH_PX, HEIGHT_PX).estimate
+    assert kept.extension == (0.6, 0.1, 0.1, 0.1, 0.1) and kept.fingers.thumb
