@@ -37,6 +37,17 @@ def test_that_the_drift_s_part_is_the_simulator_s_drift_integral_less_the_filter
     assert (drifted["squares"]["drift"] / drifted["ticks"]) ** 0.5 > 1e-3  # over 1 mm rms: the reports left some
 
 
+def test_that_the_drift_s_truth_is_matched_to_the_tracked_ticks_by_time_not_by_count() -> None:
+    """Rows were matched by sort order, the tracked times used for their count alone: a truth read at a tick not
+    tracked (and one tracked tick unread) shifted every row after it unsaid."""
+    integrated = {10.0: (0.1, 0.0), 10.05: (0.2, 0.0), 10.1: (0.3, 0.0)}
+    offsets = {t: (0.0, 0.0) for t in integrated}
+    error = tracking_split._drift_error([0.0, 0.05, 0.1], integrated, offsets)  # the plan started at 10 s
+    assert error[:, 0] == pytest.approx([0.1, 0.2, 0.3])
+    with pytest.raises(SystemExit, match=r"part at tick 2: read at 10\.100000 s, tracked at 0\.150000 s"):
+        tracking_split._drift_error([0.0, 0.05, 0.15], integrated, offsets)
+
+
 def test_that_chosen_flights_are_read_by_name_and_a_wrong_one_is_named() -> None:
     assert tracking_split._flights("star:71, seed data_trajectory_3:5") == [("star", 71),
                                                                            ("seed data_trajectory_3", 5)]  # fmt: skip

@@ -153,10 +153,19 @@ def _flown_with_drift_truth(
 def _drift_error(
     t_tracked: list[float], integrated: dict[float, tuple[float, float]], offsets: dict[float, tuple[float, float]]
 ) -> FloatArray:
-    """Per tracked tick (times in order): the drift's integral less the filter's offset, (N, 3) (z: 0)."""
+    """Per tracked tick (times since the plan started, in order): the drift's integral less the filter's offset,
+    (N, 3) (z: 0). The truth's instants (clock times) are the tracked ticks' once shifted by the plan's start: the
+    rows are matched by time, not by count alone (a tick read but not tracked would shift every row after it)."""
     ticks = [t for t in sorted(integrated) if t in offsets]
     if len(ticks) != len(t_tracked):
         raise SystemExit(f"the drift's truth was read at {len(ticks)} ticks, the flight tracked {len(t_tracked)}")
+    shift_s = np.asarray(ticks) - np.asarray(t_tracked)
+    if len(ticks) and not np.allclose(shift_s, shift_s[0], rtol=0.0, atol=1e-5):
+        off = int(np.argmax(np.abs(shift_s - shift_s[0]) > 1e-5))
+        raise SystemExit(
+            f"the drift's truth and the flight's tracked ticks part at tick {off}: read at {ticks[off]:.6f} s, "
+            f"tracked at {t_tracked[off]:.6f} s into the plan (the plan started at {shift_s[0]:.6f} s)"
+        )
     error = np.zeros((len(ticks), 3))
     for row, t in enumerate(ticks):
         (true_x, true_y), (offset_x, offset_y) = integrated[t], offsets[t]
