@@ -21,10 +21,11 @@ from controller.gestures.features import FEATURE_NAMES, hand_features, observati
 from controller.gestures.model import load_recognizer, save_model, train_model
 from controller.gestures.poses import PoseRecognizer
 from controller.messages import HandFrame, Pose
+from controller.perception.jpeg import jpeg_cut_short
 from controller.perception.offline import Rereads, landmark_frames, landmark_frames_reread
 from controller.perception.quiet import native_stderr_silenced
 from controller.perception.rereads import WIDE
-from controller.perception.sources import image_format_known
+from controller.perception.sources import SourceError, image_format_known
 from controller.profile import GesturesProfile, Profile
 from controller.report.progress import with_progress
 
@@ -336,7 +337,8 @@ def eval_images(
 
     Each image's first hand is read as ``classify`` reads it (``augment``, the default: also in the ``wide``
     view, the readings combined; ``hand_reading``), so the figures are classify's. An image without a
-    detected hand counts as ``no_hand``; a missing image file is a UsageError.
+    detected hand counts as ``no_hand``. Missing photos, and ones OpenCV cannot read, are a UsageError naming
+    them all: those found by the pre-checks before any is read, those that fail to decode once all are read.
     """
     missing = [path for path, _ in labelled.items if not path.is_file()]
     if missing:
@@ -345,26 +347,24 @@ def eval_images(
             "a labels CSV names each file from the image folder (from its own folder when given alone): fix or "
             "drop those rows",
         )
-    # Found by their headers before any is read, all at once: one among a thousand stopped the evaluation there,
-    # its minutes of work lost, and the next run found the next one.
-    unreadable = [path for path, _ in labelled.items if not image_format_known(path)]
-    if unreadable:
-        listed = ", ".join(str(path) for path in unreadable[:5]) + (", ..." if len(unreadable) > 5 else "")
-        raise UsageError(
-            f"{unreadable[0]}: not a readable image ({len(unreadable)} of {len(labelled)} are not: {listed})",
-            "save them again as PNG or JPEG, or leave them out",
-        )
+    # Found before any is read, all at once (a header OpenCV does not know, a JPEG cut short): one among a thousand
+    # stopped the evaluation there, its minutes of work lost, and the next run found the next one.
+    not_images: list[tuple[Path, str]] = []
+    for path, _ in labelled.items:
+        if not image_format_known(path):
+            not_images.append((path, ""))
+        elif jpeg_cut_short(path):
+            not_images.append((path, "cut short"))
+    if not_images:
+        raise _not_readable(not_images, len(labelled))
     truth, predicted, items = [], [], []
+    undecoded: list[tuple[Path, str]] = []  # what no pre-check can know (a PNG cut short): named at the end
     with native_stderr_silenced():
-        sources = [f"images:{path}" for path, _ in labelled.items]
-        frames: Iterator[tuple[HandFrame, Rereads]] = (
-            landmark_frames_reread(sources, profile, landmarker_model)
-            if augment
-            else ((frame, None) for frame in landmark_frames(sources, profile, landmarker_model))
-        )
+        frames = _image_frames([path for path, _ in labelled.items], profile, landmarker_model, augment, undecoded)
         if progress:
             frames = with_progress(frames, len(labelled), "labelled images")
-        for (frame, rereads), (path, label) in zip(frames, labelled.items, strict=True):
+        for number, frame, rereads in frames:
+            path, label = labelled.items[number]
             if not frame.hands:
                 guess = NO_HAND
             else:
@@ -373,4 +373,42 @@ def eval_images(
             truth.append(f"{label} fingers" if labelled.counts else label)
             predicted.append(f"{guess} fingers" if labelled.counts and guess != NO_HAND else guess)
             items.append(str(path))
+    if undecoded:
+        raise _not_readable(undecoded, len(labelled))
     return evaluate(truth, predicted, items)
+
+
+def _image_frames(
+    paths: Sequence[Path],
+    profile: Profile,
+    landmarker_model: str | None,
+    augment: bool,
+    undecoded: list[tuple[Path, str]],
+) -> Iterator[tuple[int, HandFrame, Rereads]]:
+    """Each photo's number in ``paths``, its frame and its rereads (``augment``), in order; one that cannot be
+    decoded is added to ``undecoded`` and the photos after it are read on (a fresh landmarker: tenths of a second)."""
+    start = 0
+    while start < len(paths):
+        sources = [f"images:{path}" for path in paths[start:]]
+        frames: Iterator[tuple[HandFrame, Rereads]] = (
+            landmark_frames_reread(sources, profile, landmarker_model)
+            if augment
+            else ((frame, None) for frame in landmark_frames(sources, profile, landmarker_model))
+        )
+        try:
+            for frame, rereads in frames:  # one frame per photo
+                yield start, frame, rereads
+                start += 1
+        except SourceError:
+            undecoded.append((paths[start], "cannot be decoded"))
+            start += 1
+
+
+def _not_readable(photos: Sequence[tuple[Path, str]], total: int) -> UsageError:
+    """One error naming every photo (path, and why where it is more than its format) that cannot be scored."""
+    listed = ", ".join(f"{path} ({why})" if why else str(path) for path, why in photos[:5])
+    return UsageError(
+        f"{photos[0][0]}: not a readable image ({len(photos)} of {total} are not: "
+        f"{listed}{', ...' if len(photos) > 5 else ''})",
+        "save them again as PNG or JPEG (one cut short: copy it again from where it came), or leave them out",
+    )

@@ -224,6 +224,34 @@ def test_that_eval_names_every_unreadable_image_before_it_reads_any(
     assert cv2.imwrite(str(fist / "a.png"), np.zeros((8, 8, 3), np.uint8))
     (fist / "b.jpg").write_text("notes, not a photo\n", encoding="utf-8")
     (fist / "c.jpg").write_bytes(b"")
+    (fist / "d.jpg").write_bytes(_encoded(".jpg")[:-200])  # its header is whole: the pre-check passed it
     assert main(["gestures", "eval", str(tmp_path / "photos"), "--png", str(tmp_path / "c.png")]) == 2
     err = _error(capsys)
-    assert f"not a readable image (2 of 3 are not: {fist / 'b.jpg'}, {fist / 'c.jpg'})" in err, err
+    listed = f"{fist / 'b.jpg'}, {fist / 'c.jpg'}, {fist / 'd.jpg'} (cut short)"
+    assert f"not a readable image (3 of 4 are not: {listed})" in err, err
+
+
+def test_that_eval_reads_on_past_a_photo_it_cannot_decode_and_names_them_all_at_the_end(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A PNG cut short passes every pre-check (its header is whole): the first one stopped the evaluation."""
+    fist = tmp_path / "photos" / "fist"
+    fist.mkdir(parents=True)
+    for name in ("a.png", "c.png", "e.png"):
+        (fist / name).write_bytes(_encoded(".png"))
+    for name in ("b.png", "d.png"):
+        (fist / name).write_bytes(_encoded(".png")[:-2000])
+    argv = ["gestures", "eval", str(tmp_path / "photos"), "--png", str(tmp_path / "c.png"), "--no-augment"]
+    assert main(argv) == 2
+    err = _error(capsys)
+    listed = f"{fist / 'b.png'} (cannot be decoded), {fist / 'd.png'} (cannot be decoded)"
+    assert f"{fist / 'b.png'}: not a readable image (2 of 5 are not: {listed})" in err, err
+
+
+def _encoded(suffix: str) -> bytes:
+    """A photo of noise (no hand) as ``suffix`` (.png, .jpg) encodes it."""
+    import cv2
+
+    ok, data = cv2.imencode(suffix, np.random.default_rng(0).integers(0, 256, (64, 64, 3), dtype=np.uint8))
+    assert ok
+    return data.tobytes()
