@@ -19,7 +19,7 @@ import numpy as np
 
 from controller.errors import HandpilotError
 from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
-from controller.perception.model import OTHER_MODEL_HINT, resolve_model_path
+from controller.perception.model import model_origin, resolve_model_path, unloadable_model_hint
 from controller.profile import PerceptionProfile
 
 RunMode = Literal["image", "video"]
@@ -121,6 +121,7 @@ class Landmarker:
         self.mode: RunMode = mode
         self.perception = perception
         self.model_path = resolve_model_path(model_path or perception.model_path)
+        _, origin = model_origin(model_path or perception.model_path)
         self.retries_attempted = 0
         self.retries_succeeded = 0
         self._last_timestamp_ms = -1
@@ -149,8 +150,8 @@ class Landmarker:
                 self._image_landmarker = self._landmarker if wants_retry else None
         except (RuntimeError, ValueError) as exc:
             raise HandpilotError(
-                f"MediaPipe cannot load the hand landmarker model {self.model_path}: {exc}",
-                f"run `uv run handpilot setup --force`, {OTHER_MODEL_HINT}",
+                f"MediaPipe cannot load the hand landmarker model {self.model_path} (from {origin}): {exc}",
+                unloadable_model_hint(origin),
             ) from None
 
     def detect(self, image_bgr: np.ndarray, t_s: float, frame_index: int = 0, source: str = "") -> HandFrame:

@@ -84,17 +84,29 @@ def bundle_problem(path: Path) -> str | None:
     return None
 
 
+def model_origin(model_path: str | None) -> tuple[Path, str]:
+    """The model bundle to load and where its path came from: ``model_path`` (``--landmarker``/``--model`` or
+    ``perception.model_path``, which override the variable), else ``$HANDPILOT_MODEL``, else the cached bundle."""
+    if model_path:
+        return Path(model_path).expanduser(), "the command line or perception.model_path"
+    if os.environ.get(MODEL_ENV_VAR):
+        return Path(os.environ[MODEL_ENV_VAR]).expanduser(), f"${MODEL_ENV_VAR}"
+    return cached_model_path(), "the model cache"
+
+
+def unloadable_model_hint(origin: str) -> str:
+    """How to fix a bundle MediaPipe cannot load, by where its path came from (``model_origin``)."""
+    if origin == "the model cache":
+        return f"run `uv run handpilot setup --force`, {OTHER_MODEL_HINT}"
+    return f"give {origin} a hand_landmarker.task bundle, or drop it to use `handpilot setup`'s"
+
+
 def resolve_model_path(model_path: str | None) -> Path:
-    """The model bundle to load: ``model_path``, else ``$HANDPILOT_MODEL``, else the cached bundle.
+    """The model bundle to load (``model_origin``).
 
     Raises HandpilotError saying how to fix it when the bundle is missing or corrupt.
     """
-    if model_path:
-        path, origin = Path(model_path).expanduser(), "the command line or perception.model_path"
-    elif os.environ.get(MODEL_ENV_VAR):
-        path, origin = Path(os.environ[MODEL_ENV_VAR]).expanduser(), f"${MODEL_ENV_VAR}"
-    else:
-        path, origin = cached_model_path(), "the model cache"
+    path, origin = model_origin(model_path)
     problem = bundle_problem(path)
     if problem is None:
         return path

@@ -166,3 +166,28 @@ def test_that_setup_finds_the_uv_that_runs_it_when_uv_is_not_on_path(
     monkeypatch.setenv("UV", str(tmp_path / "gone" / "uv"))
     with pytest.raises(HandpilotError, match="neither pip nor uv"):
         model._pip_command()
+
+
+def test_that_a_bundle_mediapipe_cannot_load_is_hinted_by_where_its_path_came_from(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The hint said "or set $HANDPILOT_MODEL" also of a bundle named by --landmarker or perception.model_path,
+    which override the variable: setting it would change nothing."""
+    from controller.perception.landmarker import Landmarker
+    from controller.profile import Profile
+
+    _fake_wheel(tmp_path / "fake.whl")
+    bundle = build_bundle(tmp_path / "fake.whl", tmp_path / "fake.task")
+    assert bundle_problem(bundle) is None  # a bundle by its layout, not a model MediaPipe loads
+    monkeypatch.setenv("HANDPILOT_MODEL", str(bundle))
+    perception = Profile().perception
+    with pytest.raises(HandpilotError) as named:
+        Landmarker(perception, mode="image", model_path=str(bundle))
+    assert "(from the command line or perception.model_path)" in str(named.value)
+    assert "HANDPILOT_MODEL" not in str(named.value.hint)
+    with pytest.raises(HandpilotError) as from_variable:
+        Landmarker(perception, mode="image")
+    assert f"{bundle} (from $HANDPILOT_MODEL)" in str(from_variable.value)
+    assert from_variable.value.hint == (
+        "give $HANDPILOT_MODEL a hand_landmarker.task bundle, or drop it to use `handpilot setup`'s"
+    )
