@@ -709,6 +709,7 @@ def _add_gestures(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 
 def _cmd_gestures_record(args: argparse.Namespace) -> int:
+    from controller.gestures.evaluate import counted
     from controller.gestures.tasks import record
 
     sources: dict[str, str | Path | None] = {f"source {s}": s for s in args.source if Path(s).is_file()}
@@ -719,7 +720,8 @@ def _cmd_gestures_record(args: argparse.Namespace) -> int:
         args.label, args.source, args.out, profile, args.every, args.max_rows, args.landmarker, progress=True
     )
     print(
-        f"handpilot gestures record: {summary.rows} rows of {args.label} from {summary.frames} frames -> {summary.out}"
+        f"handpilot gestures record: {counted(summary.rows, 'row')} of {args.label} from "
+        f"{counted(summary.frames, 'frame')} -> {summary.out}"
     )
     return 0
 

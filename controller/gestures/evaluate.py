@@ -72,10 +72,15 @@ def evaluate(truth: Sequence[str], predicted: Sequence[str], items: Sequence[str
     return Evaluation(classes, confusion, tuple(scores), mistakes)
 
 
+def counted(number: int, noun: str) -> str:
+    """``number`` and ``noun``, plural but for one: "1 item", "2 items", "0 rows"."""
+    return f"{number} {noun}" if number == 1 else f"{number} {noun}s"
+
+
 def report_text(result: Evaluation, title: str = "", max_mistakes: int = 50) -> str:
     """A plain-text report: accuracy, the per-class table, the confusion matrix and the mistakes."""
     lines = [title] if title else []
-    lines.append(f"{result.total} {'item' if result.total == 1 else 'items'}, accuracy {result.accuracy:.3f}")
+    lines.append(f"{counted(result.total, 'item')}, accuracy {result.accuracy:.3f}")
     width = max(12, *(len(c) for c in result.classes))
     lines.append(f"{'class':<{width}} precision recall    f1  support")
     for s in result.scores:

@@ -16,7 +16,7 @@ import numpy as np
 from controller.errors import HandpilotError, UsageError, check_outputs, unreadable
 from controller.gestures.combined_reads import DIRECT, Reading, combine, read_all
 from controller.gestures.dataset import CSV_ENCODING, RowWriter, csv_header, csv_reader, parse_label, read_rows
-from controller.gestures.evaluate import Evaluation, evaluate
+from controller.gestures.evaluate import Evaluation, counted, evaluate
 from controller.gestures.features import FEATURE_NAMES, hand_features, observation_from_features
 from controller.gestures.model import load_recognizer, save_model, train_model
 from controller.gestures.poses import PoseRecognizer
@@ -141,8 +141,9 @@ def record(
                     break
         except HandpilotError as exc:  # a bad image or video after good ones: say what is in the data set now
             if writer.rows_written:
-                exc.message += (f" ({writer.rows_written} rows of {pose.value} from the frames before it are in "
-                                f"{writer.path}: record only the rest, else they are there twice)")  # fmt: skip
+                kept = counted(writer.rows_written, "row")
+                exc.message += (f" ({kept} of {pose.value} from the frames before it are in {writer.path}: record "
+                                "only the rest, else they are there twice)")  # fmt: skip
             raise
         return RecordSummary(frames, writer.rows_written, writer.path)
 

@@ -69,6 +69,15 @@ def test_that_classify_says_a_hand_that_commands_nothing_has_no_command(
     assert lines[1].startswith("test #1: Right open_palm ") and lines[1].endswith(" -> detect"), lines
 
 
+def test_that_record_says_one_row_of_one_frame_in_the_singular(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """It printed "1 rows of open_palm from 1 frames"."""
+    argv = ["gestures", "record", "--label", "open_palm", "--source", str(_recording(tmp_path / "hands.jsonl"))]
+    assert main([*argv, "--out", str(tmp_path / "rows.csv"), "--max-rows", "1"]) == 0
+    assert "handpilot gestures record: 1 row of open_palm from 1 frame -> " in capsys.readouterr().out
+
+
 def test_that_a_broken_model_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     recording = _recording(tmp_path / "hands.jsonl")
     (tmp_path / "model.json").write_text('{"format": "handpilot-gesture-mlp", "version": 1}')
@@ -84,6 +93,7 @@ def test_that_record_from_a_recording_then_train_then_eval_work(
     rows = tmp_path / "rows.csv"
     assert main(["gestures", "record", "--label", "open_palm", "--source", str(recording), "--out", str(rows)]) == 0
     assert read_rows(rows).labels == (Pose.OPEN_PALM, Pose.OPEN_PALM)  # two frames have a hand
+    assert "2 rows of open_palm from 3 frames" in capsys.readouterr().out
     rng = np.random.default_rng(0)
     with RowWriter(rows) as writer:
         for name, pose in (("fist", Pose.FIST), ("v_sign", Pose.V_SIGN), ("open_palm", Pose.OPEN_PALM)):
@@ -316,5 +326,5 @@ def test_that_record_stopped_by_a_bad_image_says_which_rows_it_kept(
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert f"{photos / 'b.png'}: not a readable image" in err and "Traceback" not in err
-    assert f"(1 rows of open_palm from the frames before it are in {rows}: record only the rest" in err
+    assert f"(1 row of open_palm from the frames before it are in {rows}: record only the rest" in err
     assert len(read_rows(rows)) == 1
