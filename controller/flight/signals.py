@@ -28,6 +28,10 @@ from types import FrameType
 STOP_SIGNALS: tuple[signal.Signals, ...] = (
     signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGTSTP,
 )  # fmt: skip
+# Ignored while stop signals are heard: under ``uv run`` Ctrl-Z stops uv, which leaves this process a background
+# job; with ``stty tostop`` its next status-line write would then stop it (SIGTTOU) airborne, its loop and watchdog
+# with it. Ignored, not caught: a caught SIGTTOU restarts the write, which signals again, in a loop.
+TERMINAL_STOPS: tuple[signal.Signals, ...] = (signal.SIGTTOU, signal.SIGTTIN)
 LAND = 1  # ``count``: land (airborne) and exit
 EMERGENCY = 2  # ``count``: stop the motors now
 
@@ -117,7 +121,7 @@ def sigint_from_terminal() -> bool:
 
 
 class StopSignalsHeard:
-    """STOP_SIGNALS (SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGTSTP) routed to ``counter`` from ``with`` until ``release`` or its end.
+    """STOP_SIGNALS routed to ``counter``, TERMINAL_STOPS ignored, from ``with`` until ``release`` or its end.
 
     Main thread only. Signals are counted; the run's code asks for them to raise while it starts
     (``raise_until_loop``). ``release`` gives back the handling there was before, early: a command that does not
@@ -137,6 +141,7 @@ class StopSignalsHeard:
 
         found = {int(sig): signal.signal(sig, handler) for sig in STOP_SIGNALS}
         self._previous = found if self._before is None else {sig: self._before.get(sig, found[sig]) for sig in found}
+        self._previous.update({int(sig): signal.signal(sig, signal.SIG_IGN) for sig in TERMINAL_STOPS})
         return self.counter
 
     def hear(self, signum: int) -> None:

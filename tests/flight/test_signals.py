@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import os
+import pty
 import signal
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -13,11 +17,14 @@ from controller.flight.signals import (
     EMERGENCY,
     LAND,
     STOP_SIGNALS,
+    TERMINAL_STOPS,
     InterruptCounter,
     RunInterrupted,
     StopSignalsHeard,
 )
 from controller.flight.watchdog import LoopWatchdog, TickStall
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT])
@@ -136,3 +143,51 @@ def test_that_the_stall_hook_blocks_once_and_only_airborne_in_its_state(monkeypa
     assert blocks == [0.2]
     stall.maybe_block("executing", flying=True)
     assert blocks == [0.2]  # once only
+
+
+# A background job of a terminal with ``tostop`` writes to it (what the status line does after Ctrl-Z under uv
+# stopped uv): it prints "wrote" when the write went through, "stopped" when SIGTTOU stopped it.
+_BACKGROUND_WRITE = """
+import fcntl, os, signal, sys, termios
+from controller.flight.signals import InterruptCounter, StopSignalsHeard
+fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+attrs = termios.tcgetattr(0)
+attrs[3] |= termios.TOSTOP
+termios.tcsetattr(0, termios.TCSANOW, attrs)
+child = os.fork()
+if child == 0:
+    os.setpgid(0, 0)  # a process group that is not the terminal's foreground one: a background job
+    if sys.argv[1] == "heard":
+        with StopSignalsHeard(InterruptCounter()):
+            os.write(0, b"status line")
+    else:
+        os.write(0, b"status line")
+    os._exit(0)
+_, status = os.waitpid(child, os.WUNTRACED)
+if os.WIFSTOPPED(status):
+    os.kill(child, signal.SIGKILL)
+    os.waitpid(child, 0)
+print("stopped" if os.WIFSTOPPED(status) else "wrote")
+"""
+
+
+@pytest.mark.parametrize(("heard", "outcome"), [("heard", "wrote"), ("bare", "stopped")])
+def test_that_a_background_run_writing_to_a_tostop_terminal_is_not_stopped(heard: str, outcome: str) -> None:
+    terminal, terminal_side = pty.openpty()
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", _BACKGROUND_WRITE, heard], stdin=terminal_side, stdout=subprocess.PIPE,
+            start_new_session=True, timeout=60, check=True, cwd=REPO_ROOT,
+        )  # fmt: skip
+    finally:
+        os.close(terminal_side)
+        os.close(terminal)
+    assert done.stdout.decode().strip() == outcome  # "bare": the test can see a stopped writer
+
+
+def test_that_terminal_stops_are_ignored_while_heard_and_given_back_after() -> None:
+    for sig in TERMINAL_STOPS:
+        signal.signal(sig, signal.SIG_DFL)
+    with StopSignalsHeard(InterruptCounter()):
+        assert [signal.getsignal(s) for s in TERMINAL_STOPS] == [signal.SIG_IGN] * len(TERMINAL_STOPS)
+    assert [signal.getsignal(s) for s in TERMINAL_STOPS] == [signal.SIG_DFL] * len(TERMINAL_STOPS)
