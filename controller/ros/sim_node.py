@@ -325,15 +325,17 @@ def serve(
     duration_s: float | None = None,
     on_ready: Callable[[RosSimNode], None] | None = None,
 ) -> dict[str, Any]:
-    """Run the node until ``duration_s`` passes, SIGINT/SIGTERM/SIGHUP/SIGQUIT, or ROS replaces it; returns its summary.
+    """Run the node until ``duration_s`` passes, a stop signal, or ROS replaces it; returns its summary.
 
-    SIGHUP (its terminal closed) and SIGQUIT killed it as Python's default does, with no summary."""
+    SIGINT, SIGTERM, SIGHUP and SIGQUIT stop it (SIGHUP, its terminal closed, and SIGQUIT killed it as Python's
+    default does, with no summary); one it was started ignoring (``nohup``: SIGHUP) stays ignored."""
     import signal
 
     node = RosSimNode(sim, ros, namespace, seed=seed)
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):
-            signal.signal(sig, lambda *_: node.request_stop())
+            if signal.getsignal(sig) is not signal.SIG_IGN:  # one it was started ignoring (``nohup``) stays so
+                signal.signal(sig, lambda *_: node.request_stop())
     node.start()
     try:
         if on_ready is not None:

@@ -740,9 +740,11 @@ def serve(
     done = threading.Event()
     if threading.current_thread() is threading.main_thread():
         # SIGTERM, SIGHUP (its terminal closed) and SIGQUIT end it as cleanly as Ctrl-C: the trace written, the
-        # summary printed (SIGHUP and SIGQUIT killed it with an empty trace)
+        # summary printed (SIGHUP and SIGQUIT killed it with an empty trace). One it was started ignoring stays
+        # ignored: ``nohup`` ignores SIGHUP so that the mock outlives its terminal.
         for stop in (signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):
-            signal.signal(stop, lambda *_: done.set())
+            if signal.getsignal(stop) is not signal.SIG_IGN:
+                signal.signal(stop, lambda *_: done.set())
     try:
         if on_ready is not None:
             on_ready(mock)

@@ -389,3 +389,25 @@ def test_that_mock_tello_writes_its_trace_and_summary_when_its_terminal_closes_o
     assert mock.returncode == 0, err
     assert json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
     assert trace.read_text().startswith("t_s,clock_s,phase,")
+
+
+def test_that_mock_tello_started_by_nohup_outlives_a_hangup() -> None:
+    """It put its own SIGHUP handler over the one nohup ignores: ``nohup mock-tello &`` then ``kill -HUP`` ended it."""
+    argv = [sys.executable, "-m", "controller", "mock-tello", "--port", str(free_udp_port())]
+    mock = subprocess.Popen(
+        argv, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN),  # what nohup does before it execs
+    )  # fmt: skip
+    try:
+        assert mock.stdout is not None and "listening on" in mock.stdout.readline()
+        mock.send_signal(signal.SIGHUP)
+        time.sleep(1.0)  # a handler would have ended it at once
+        assert mock.poll() is None
+        mock.send_signal(signal.SIGTERM)
+        out, err = mock.communicate(timeout=30)
+    finally:
+        if mock.poll() is None:
+            mock.kill()
+            mock.communicate()
+    assert mock.returncode == 0, err
+    assert json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"

@@ -85,17 +85,24 @@ def namespace() -> str:
 class RosSimProcess:
     """``handpilot ros-sim`` in a subprocess; ``stop()`` ends it with SIGINT and returns its JSON summary."""
 
-    def __init__(self, namespace: str, seed: int | None = None) -> None:
+    def __init__(self, namespace: str, seed: int | None = None, nohup: bool = False) -> None:
+        """``nohup``: started ignoring SIGHUP, as ``nohup`` starts it."""
         command = [sys.executable, "-m", "controller", "ros-sim", "--namespace", namespace]
         if seed is not None:
             command += ["--seed", str(seed)]
+
+        def before_exec() -> None:
+            die_with_parent()
+            if nohup:
+                signal.signal(signal.SIGHUP, signal.SIG_IGN)
+
         self.process = subprocess.Popen(
             command,
             cwd=REPO_ROOT,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
-            preexec_fn=die_with_parent,  # ends with pytest, however pytest ends
+            preexec_fn=before_exec,  # ends with pytest, however pytest ends
         )
         self.namespace = namespace
 
@@ -129,11 +136,11 @@ class RosSimProcess:
 
 @pytest.fixture
 def ros_sim(ros_master: str) -> Iterator[Callable[..., RosSimProcess]]:
-    """``ros_sim(namespace, seed=None)``: a running ros-sim (stopped after the test)."""
+    """``ros_sim(namespace, seed=None, nohup=False)``: a running ros-sim (stopped after the test)."""
     started: list[RosSimProcess] = []
 
-    def start(namespace: str, seed: int | None = None) -> RosSimProcess:
-        sim = RosSimProcess(namespace, seed)
+    def start(namespace: str, seed: int | None = None, nohup: bool = False) -> RosSimProcess:
+        sim = RosSimProcess(namespace, seed, nohup)
         started.append(sim)
         sim.wait_ready()
         return sim

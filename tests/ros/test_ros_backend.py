@@ -215,3 +215,14 @@ def test_that_ros_sim_prints_its_summary_when_its_terminal_closes_or_it_is_stopp
     code, out, err = ros_sim(namespace).stop(stop)
     assert code == 0, err
     assert json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
+
+
+def test_that_ros_sim_started_by_nohup_outlives_a_hangup(ros_sim: Callable[..., Any], namespace: str) -> None:
+    """It put its own SIGHUP handler over the one nohup ignores: ``kill -HUP`` ended it."""
+    sim = ros_sim(namespace, nohup=True)
+    sim.process.send_signal(signal.SIGHUP)
+    time.sleep(1.0)  # a handler would have stopped it at once
+    assert sim.process.poll() is None, sim.stop()
+    code, out, err = sim.stop(signal.SIGTERM)
+    assert code == 0, err
+    assert json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
