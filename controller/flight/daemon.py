@@ -21,7 +21,7 @@ from collections.abc import Callable
 from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, TextIO
+from typing import IO, Any, Protocol, TextIO
 
 import numpy as np
 
@@ -46,7 +46,7 @@ from controller.flight.watchdog import LoopWatchdog, TickStall
 from controller.messages import FlightPhase, FlightPlan, FloatArray, HandReading, Telemetry, Vector3, VelocitySetpoint
 from controller.perception.camera import CameraModel
 from controller.perception.feed import HandFeed
-from controller.perception.recording import RecordingWriter, recording_file
+from controller.perception.recording import RecordingWriter, open_recording, recording_file
 from controller.profile import Profile
 from controller.report.flightlog import FlightLogWriter
 from controller.report.run_report import save_run_profile
@@ -333,13 +333,20 @@ def run_daemon(
         tracker_kind=tracker_kind,
     )
     log = FlightLogWriter(log_dir) if log_dir is not None else None
+    # Taken now, as the log is, not at the first frame (where its header is written): a bad --record, or one another
+    # run holds, stops the run before it connects.
+    record_path = recording_file(record_path) if record_path is not None else None
+    try:
+        record_file = open_recording(record_path) if record_path is not None else None
+    except HandpilotError:
+        if log is not None:
+            log.close()
+        raise
     if log is not None:  # once the log is this run's: `handpilot report` draws it in the volume and limits flown
         save_run_profile(log.path, profile)
-    books = TickBooks(log, observer, off_tick, getattr(backend, "truth", None))
-    # Checked now, not at the first frame: a bad --record must stop the run before take-off.
-    record_path = recording_file(record_path) if record_path is not None else None
-    recorder: RecordingWriter | None = None
     status = status or StatusLine(sys.stderr, enabled=False)
+    books = TickBooks(log, observer, off_tick, getattr(backend, "truth", None), status.show_message)
+    recorder: RecordingWriter | None = None
     summary = summary or RunSummary()
     summary.flight_log = None if log is None else str(log.path)
     watchdog = (
@@ -396,7 +403,7 @@ def run_daemon(
                     source_finished = feed.finished
                     if record_path is not None:
                         recorder, recorded_until_s = _record_new_frames(
-                            feed, recorder, record_path, recorded_until_s, now_s, profile, books.failures
+                            feed, recorder, record_path, record_file, recorded_until_s, now_s, profile, books.fail
                         )
                     telemetry = backend.telemetry()
                     for reason in watchdog.take_fired() if watchdog is not None else ():
@@ -463,7 +470,7 @@ def run_daemon(
                 feed.stop()
                 if record_path is not None:  # frames that came in after the last tick are recorded too
                     recorder, recorded_until_s = _record_new_frames(
-                        feed, recorder, record_path, recorded_until_s, clock.now_s(), profile, books.failures
+                        feed, recorder, record_path, record_file, recorded_until_s, clock.now_s(), profile, books.fail
                     )
                 final = backend.telemetry()
                 summary.landed = controller.on_ground(clock.now_s(), final) and not summary.emergency_stop
@@ -484,6 +491,9 @@ def run_daemon(
         if recorder is not None:
             recorder.close()
             summary.recording = str(record_path)
+        if record_file is not None:
+            with contextlib.suppress(OSError):  # (a header it could not write is still in its buffer)
+                record_file.close()
         if log is not None:
             log.close()
         status.close()
@@ -544,7 +554,9 @@ class TickBooks:
         observer: TickObserver | None,
         worker: AfterTick | None,
         read_truth: Callable[[], tuple[Truth, Truth] | None] | None,
+        show: Callable[[str], None],
     ) -> None:
+        """``show``: the status line's, to say at once that a record stopped (the flight goes on)."""
         self.tracking = TrackingRecorder()
         self._read_truth = read_truth  # the backend's truth, position and velocity at one instant (None: a real drone)
         self.frame_ages_s: list[float] = []
@@ -552,6 +564,12 @@ class TickBooks:
         self._observer = observer
         self._worker = worker
         self.failures: list[HandpilotError] = []  # records that could not be written: the flight log, the recording
+        self._show = show
+
+    def fail(self, failure: HandpilotError) -> None:
+        """A record that cannot be written from here on (each fails once): noted for the summary, and said now."""
+        self.failures.append(failure)
+        self._show(f"not recorded from here on (the flight goes on; exit 1 after it): {failure}")
 
     def keep(self, facts: _TickFacts) -> None:
         """Keep this tick's facts, with the backend's truth (a simulator's, for evaluation only; None for a real
@@ -579,7 +597,7 @@ class TickBooks:
             try:
                 self._log.write(record)
             except OSError as exc:
-                self.failures.append(output_error(self._log.path, exc))
+                self.fail(output_error(self._log.path, exc))
                 with contextlib.suppress(OSError):  # (the line it could not write is still in its buffer)
                     self._log.close()
                 self._log = None
@@ -591,16 +609,17 @@ def _record_new_frames(
     feed: HandFeed,
     recorder: RecordingWriter | None,
     record_path: Path,
+    record_file: IO[str] | None,
     recorded_until_s: float,
     now_s: float,
     profile: Profile,
-    failures: list[HandpilotError],
+    fail: Callable[[HandpilotError], None],
 ) -> tuple[RecordingWriter | None, float]:
-    """Append every frame the feed took in since ``recorded_until_s``; opens the recording at the first one.
+    """Append every frame the feed took in since ``recorded_until_s``; writes the header of ``record_file`` (opened
+    when the run started) at the first one.
 
     The header names the camera that saw the frames: the feed's, or the profile's for a feed that knows none. A
-    recording that cannot be written (its disk full, or another run's file since this one started) ends there, noted
-    in ``failures``; the flight goes on.
+    recording that cannot be written (its disk full) ends there, told to ``fail``; the flight goes on.
     """
     new_frames = feed.frames_after(recorded_until_s, now_s)
     if not new_frames:
@@ -608,12 +627,12 @@ def _record_new_frames(
     camera = feed.camera or CameraModel.from_profile(profile.camera)
     try:
         recorder = recorder or RecordingWriter(
-            record_path, camera, source=new_frames[0].source, profile=profile.model_dump(mode="json")
+            record_path, camera, source=new_frames[0].source, profile=profile.model_dump(mode="json"), file=record_file
         )
         for new_frame in new_frames:
             recorder.write(new_frame)
-    except (OSError, HandpilotError) as exc:  # (HandpilotError: another run took or wrote the file since the start)
-        failures.append(output_error(record_path, exc) if isinstance(exc, OSError) else exc)
+    except (OSError, HandpilotError) as exc:  # (HandpilotError: its folder made unwritable since the start)
+        fail(output_error(record_path, exc) if isinstance(exc, OSError) else exc)
         if recorder is not None:
             with contextlib.suppress(OSError):  # (the line it could not write is still in its buffer)
                 recorder.close()

@@ -198,6 +198,11 @@ def refuse_to_replace_unless_synthetic(target: Path, hint: str) -> None:
         raise UsageError(f"{target} holds {held}: --force writes over synthetic recordings only", hint)
 
 
+def open_recording(path: str | Path, replace: bool = False) -> IO[str]:
+    """The recording at ``path`` opened to write, by this run alone while it is open (errors.open_record)."""
+    return open_record(recording_file(path), "give this run a --record folder of its own", replace)
+
+
 class RecordingWriter:
     """Writes a recording line by line, flushing each, so nothing written is lost on a crash."""
 
@@ -209,7 +214,10 @@ class RecordingWriter:
         profile: dict[str, Any] | None = None,
         extra: dict[str, Any] | None = None,
         replace: bool = False,
+        file: IO[str] | None = None,
     ) -> None:
+        """``file``: the recording at ``path`` already opened by ``open_recording`` (a run takes it when it starts
+        and writes the header at its first frame, when the camera and the source are known)."""
         target = recording_file(path)
         self.path = target
         self.header = RecordingHeader(
@@ -220,7 +228,7 @@ class RecordingWriter:
             handpilot_version=_version(),
             extra=extra or {},
         )
-        self._file: IO[str] | None = open_record(target, "give this run a --record folder of its own", replace)
+        self._file: IO[str] | None = file or open_recording(target, replace)
         self._write(self.header.to_json())
         self.frames_written = 0
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from controller.cli import main
+from controller.flight.daemon import StatusLine
 
 
 def _recording(tmp_path: Path) -> Path:
@@ -152,11 +153,11 @@ def test_that_a_run_given_the_log_another_run_is_writing_is_refused_and_leaves_i
     assert (tmp_path / "log" / "profile.json").read_text() == "{}\n"  # not replaced by the refused run's
 
 
-def test_that_a_recording_another_run_wrote_after_this_one_started_is_kept_and_the_flight_goes_on(
+def test_that_a_recording_another_run_wrote_after_this_one_started_is_kept_and_the_run_refused_before_it_connects(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The recording is opened at the first frame: one another run wrote and closed since this run's check was
-    truncated without a word. Now it is kept, the run says why it recorded nothing, and the flight lands; exit 1."""
+    """The recording was opened at the first frame: one another run wrote and closed since this run's check was
+    found only in flight, and the run flew unrecorded. Now it is taken when the run starts, as the log is: exit 2."""
     import json
 
     import controller.flight.run as run_module
@@ -173,11 +174,31 @@ def test_that_a_recording_another_run_wrote_after_this_one_started_is_kept_and_t
     monkeypatch.setattr(run_module, "refuse_to_replace", another_run_writes_after_the_check)
     capsys.readouterr()
     run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report", "--json-summary"]
-    assert main([*run, "--record", str(tmp_path / "rec")]) == 1
+    assert main([*run, "--record", str(tmp_path / "rec")]) == 2
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert summary["landed"] is True, summary
+    assert summary["connected"] is False and summary["took_off"] is False, summary
     assert f"{record} already holds data, written since this run started" in summary["error"]
     assert record.read_text() == "another run's recording\n"
+
+
+def test_that_a_run_given_the_recording_another_run_is_writing_is_refused_before_it_connects(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """It was found at the first frame, after connecting: the run flew the whole flight unrecorded (exit 1)."""
+    import json
+
+    from controller.errors import open_record
+
+    recording = _recording(tmp_path)
+    (tmp_path / "rec").mkdir()
+    with open_record(tmp_path / "rec" / "recording.jsonl", "its own"):  # the first run, started, no frame yet
+        capsys.readouterr()
+        run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report", "--json-summary"]
+        assert main([*run, "--record", str(tmp_path / "rec")]) == 2
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["connected"] is False and summary["took_off"] is False, summary
+    assert f"{tmp_path / 'rec' / 'recording.jsonl'} is being written by another run right now" in summary["error"]
+    assert (tmp_path / "rec" / "recording.jsonl").read_text() == ""
 
 
 def test_that_a_flight_log_or_recording_whose_disk_fills_in_flight_ends_the_record_not_the_flight(
@@ -194,13 +215,23 @@ def test_that_a_flight_log_or_recording_whose_disk_fills_in_flight_ends_the_reco
     argv = ["synth", "--shape", "line", "--script", "full", "--duration-s", "1", "--size-m", "0.2", "--seed", "1"]
     assert main([*argv, "--out", str(recording), "--truth", str(tmp_path / "t.csv")]) == 0
     write = FlightLogWriter.write
+    written = [0]
 
     def fills_up(self: FlightLogWriter, record: dict[str, object]) -> None:
         if self.records_written == 250:  # in the air: flying the plan at 0.8 m then, on this recording
             raise OSError(errno.ENOSPC, "No space left on device")
         write(self, record)
+        written[0] = self.records_written
 
     monkeypatch.setattr(FlightLogWriter, "write", fills_up)
+    shown: list[tuple[int, str]] = []  # what the status line said, each with the number of log lines written by then
+    show_message = StatusLine.show_message
+
+    def said(self: StatusLine, text: str) -> None:
+        shown.append((written[0], text))
+        show_message(self, text)
+
+    monkeypatch.setattr(StatusLine, "show_message", said)
     (tmp_path / "full.jsonl").symlink_to("/dev/full")  # every write: ENOSPC
     capsys.readouterr()
     run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report", "--json-summary"]
@@ -213,3 +244,7 @@ def test_that_a_flight_log_or_recording_whose_disk_fills_in_flight_ends_the_reco
     assert f"cannot write {tmp_path / 'full.jsonl'}: No space left on device" in summary["error"]
     assert "hint: free some space on that disk, or give a path on another" in summary["error"]
     assert len((tmp_path / "log" / "flight.jsonl").read_text().splitlines()) == 250  # kept up to the full disk
+    # Each said on the status line when it stopped, not only in the summary after landing:
+    stopped = {lines: text for lines, text in shown if text.startswith("not recorded from here on")}
+    assert f"cannot write {tmp_path / 'full.jsonl'}: No space left on device" in stopped[0], shown  # (first frame)
+    assert f"cannot write {tmp_path / 'log' / 'flight.jsonl'}: No space left on device" in stopped[250], shown
