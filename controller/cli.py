@@ -348,7 +348,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if summary.error is not None:
             print(f"handpilot run: error: {summary.error}", file=sys.stderr)
         landed = _how_it_landed(summary)
-        written = ", ".join(p for p in (summary.recording, summary.flight_log, *summary.plans, summary.flight_picture,
+        log = summary.flight_log if summary.flight_log_records else None  # (one nothing went to was not written)
+        written = ", ".join(p for p in (summary.recording, log, *summary.plans, summary.flight_picture,
                                         summary.report, _run_profile_file(summary.flight_log)) if p)  # fmt: skip
         print(f"handpilot run: {summary.exit_reason or 'ended'} ({landed}, exit {summary.exit_code}); "
               f"wrote {written or 'nothing'}", file=sys.stderr)  # fmt: skip

@@ -105,6 +105,7 @@ class RunSummary:
     realtime_priority: int = 0  # the loop's SCHED_FIFO priority while it ran (0: normal priority)
     cpus_awake: bool = False  # idle CPUs polled instead of halting while the loop ran (control.keep_cpus_awake)
     flight_log: str | None = None  # where the tick records went
+    flight_log_records: int = 0  # how many were written there (the run's "wrote" line names a log only with some)
     recording: str | None = None  # where --record wrote the hand frames (None: not asked, or no frame came)
     flight_picture: str | None = None  # the plans and flown paths drawn after the run (None: nothing flew)
     identified: dict[str, float | str | None] | None = None  # the drone's response and drift (None: never flew)
@@ -495,6 +496,7 @@ def run_daemon(
             with contextlib.suppress(OSError):  # (a header it could not write is still in its buffer)
                 record_file.close()
         if log is not None:
+            summary.flight_log_records = log.records_written
             log.close()
         status.close()
     if books.failures:  # the flight went on (a record is no reason to crash a flying loop); the run says so now

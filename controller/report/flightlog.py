@@ -105,6 +105,8 @@ def read_flight_log(path: str | Path, warn: Callable[[str], None] = warn_on_stde
             name, what, hint = held
             raise UsageError(f"{file.parent}: holds no flight log ({file.name}) but {name}, {what}", hint)
         raise UsageError(f"{file}: flight log not found", _LOG_HINT)
+    if not file.is_file():  # (read line by line, a device such as /dev/zero never ends; a pipe is read once)
+        raise UsageError(f"{file}: not a flight log: a device, a pipe or a socket, not a file", _LOG_HINT)
     binary = binary_kind(file, named_only=True)  # (a log torn by a crash may hold stray bytes: its lines say)
     if binary is not None:
         raise UsageError(f"{file}: not a flight log: it is {binary}, not text", _LOG_HINT)

@@ -248,3 +248,16 @@ def test_that_a_flight_log_or_recording_whose_disk_fills_in_flight_ends_the_reco
     stopped = {lines: text for lines, text in shown if text.startswith("not recorded from here on")}
     assert f"cannot write {tmp_path / 'full.jsonl'}: No space left on device" in stopped[0], shown  # (first frame)
     assert f"cannot write {tmp_path / 'log' / 'flight.jsonl'}: No space left on device" in stopped[250], shown
+
+
+def test_that_a_run_whose_log_took_no_line_does_not_say_it_wrote_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """With --log on /dev/full the run's last line said "wrote .../full.jsonl", of which nothing was written."""
+    recording = _recording(tmp_path)
+    (tmp_path / "full.jsonl").symlink_to("/dev/full")  # every write: ENOSPC
+    capsys.readouterr()
+    run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report"]
+    assert main([*run, "--log", str(tmp_path / "full.jsonl")]) == 1
+    wrote = _error(capsys).splitlines()[-1]
+    assert "handpilot run: " in wrote and "; wrote " in wrote and "full.jsonl" not in wrote, wrote

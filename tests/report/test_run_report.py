@@ -191,6 +191,22 @@ def test_that_a_damaged_line_inside_the_log_stays_an_error_naming_file_and_line(
         assert not (tmp_path / "r.html").exists()
 
 
+def test_that_a_log_that_is_a_device_or_a_pipe_is_refused_before_it_is_read(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A log that is a link to /dev/full was read line by line without end (24 GB before the OOM killer)."""
+    import os
+
+    (tmp_path / "device").mkdir()
+    (tmp_path / "device" / "flight.jsonl").symlink_to("/dev/null")  # (one that ends: this test must end without it)
+    os.mkfifo(tmp_path / "pipe.jsonl")
+    for log in (tmp_path / "device" / "flight.jsonl", tmp_path / "pipe.jsonl"):
+        assert main(["report", str(log), "--out", str(tmp_path / "r.html")]) == 2
+        err = capsys.readouterr().err
+        assert f"{log}: not a flight log: a device, a pipe or a socket, not a file" in err and "hint:" in err, err
+        assert not (tmp_path / "r.html").exists()
+
+
 def test_that_a_log_without_ticks_is_refused_naming_the_file(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
