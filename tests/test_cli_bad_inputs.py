@@ -134,6 +134,19 @@ def test_that_mock_tello_refuses_to_send_its_video_to_the_clients_command_or_sta
     assert "listening" not in capfd.readouterr().out
 
 
+def test_that_mock_tello_refuses_the_clients_state_port_and_its_own_port_for_the_video(
+    capfd: pytest.CaptureFixture[str],
+) -> None:
+    """--port 8890 was accepted (djitellopy then cannot bind its state port: never flyable), and so was a
+    --video-port equal to --port (the video sent to the mock's own command socket)."""
+    err = refused(["mock-tello", "--port", "8890", "--duration-s", "1"], capfd)
+    assert "--port 8890 is the client's state port" in err and "leave it at 9889" in err, err
+    port = str(free_udp_port())
+    err = refused(["mock-tello", "--port", port, "--video-port", port, "--duration-s", "1"], capfd)
+    assert f"--video-port {port} is --port too" in err and "leave --video-port at 11111" in err, err
+    assert "listening" not in capfd.readouterr().out
+
+
 def test_that_mock_tello_on_localhost_says_to_fly_it_at_an_address_the_backend_takes(
     capfd: pytest.CaptureFixture[str],
 ) -> None:

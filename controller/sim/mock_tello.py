@@ -734,6 +734,16 @@ def serve(
             "port, not its video's",
             f"leave it at {CLIENT_VIDEO_PORT}, the Tello's video port",
         )
+    if port == CLIENT_STATE_PORT:  # (held by the mock, djitellopy beside it cannot bind it: never flyable)
+        raise UsageError(
+            f"--port {port} is the client's state port, where djitellopy takes the drone's state, not a command port",
+            "leave it at 9889 (or 8889 with --host 0.0.0.0 inside a network namespace)",
+        )
+    if video_port == port:
+        raise UsageError(
+            f"--video-port {video_port} is --port too: the video would go to the mock's own command port",
+            f"leave --video-port at {CLIENT_VIDEO_PORT}, the Tello's video port, and give --port another",
+        )
     trace = None if trace_path is None else open_path_csv(trace_path)
     mock = MockTello(sim, faults, host=host, port=port, seed=seed, video_port=video_port)
     mock.start()
