@@ -11,7 +11,8 @@ Importing this module puts them in: it is the program's entry point, never a lib
 import _signal  # built into the interpreter: nothing to load
 
 _HEARD_EARLY: list[int] = []  # stop signals that came before the real handlers were in, in order
-# STOP_SIGNALS' five (controller.flight.signals), each noted, and the handling the interpreter had given them
+# STOP_SIGNALS' five (controller.stop_signals, written out: imported, it would come later; a test ties them),
+# each noted, and the handling the interpreter had given them
 _BEFORE = {
     signum: _signal.signal(signum, lambda signum, frame: _HEARD_EARLY.append(signum))
     for signum in (_signal.SIGINT, _signal.SIGTERM, _signal.SIGHUP, _signal.SIGQUIT, _signal.SIGTSTP)

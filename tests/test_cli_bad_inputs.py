@@ -3,20 +3,13 @@ message naming what is wrong with a hint, never a traceback, an "internal error"
 
 from __future__ import annotations
 
-import socket
 import sys
 from pathlib import Path
 
 import pytest
+from ports import free_udp_port
 
 from controller.cli import main
-
-
-def free_udp_port() -> int:
-    """A UDP port nobody holds on 127.0.0.1 right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
 
 
 def refused(argv: list[str], capfd: pytest.CaptureFixture[str]) -> str:

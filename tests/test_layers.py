@@ -26,7 +26,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("perception",),  # sources, MediaPipe, the feeds, recordings, the camera model
     ("report",),  # flight logs, plots, the post-flight report and picture, the progress line
     ("planning", "hands"),  # the volume, retiming, planner, estimator, tracker; models of the human hand
-    ("profile", "jsonfile", "scheduling", "clock", "states", "port_lock"),
+    ("profile", "jsonfile", "scheduling", "clock", "states", "port_lock", "stop_signals"),
     ("messages", "errors", "shared_data", "choices", "file_kinds"),
 )
 RANK = {name: rank for rank, layer in enumerate(LAYERS) for name in layer}

@@ -145,8 +145,8 @@ def refuse_a_folder_not_the_demos(out_dir: Path) -> None:
 def is_demos_folder(folder: Path) -> bool:
     """True when ``folder`` holds the demo's own recording: its header names the demo's synthetic source, and neither
     `synth`'s options nor a run's profile. The source alone is not enough: `synth --shape figure8` names the same
-    one (and its header its options, ``SYNTH_OPTIONS_KEY``), and so does a run's ``--record`` of a replayed demo (with the
-    run's profile)."""
+    one (and its header its options, ``SYNTH_OPTIONS_KEY``), and so does a run's ``--record`` of a replayed demo
+    (with the run's profile)."""
     recording = folder / RECORDING_NAME
     try:
         header = read_header(recording) if recording.is_file() else None

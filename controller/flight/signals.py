@@ -25,9 +25,8 @@ import sys
 import threading
 from types import FrameType
 
-STOP_SIGNALS: tuple[signal.Signals, ...] = (
-    signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGTSTP,
-)  # fmt: skip
+from controller.stop_signals import STOP_SIGNALS
+
 # Ignored while stop signals are heard: under ``uv run`` Ctrl-Z stops uv, which leaves this process a background
 # job; with ``stty tostop`` its next status-line write would then stop it (SIGTTOU) airborne, its loop and watchdog
 # with it. Ignored, not caught: a caught SIGTTOU restarts the write, which signals again, in a loop.

@@ -31,6 +31,7 @@ from controller.perception.feed import FrameReader, Stats, freeze_in_place, reti
 from controller.perception.sources import SourceSpec, parse_source
 from controller.profile import Profile
 from controller.scheduling import Worker, set_realtime_priority
+from controller.stop_signals import STOP_SIGNALS
 
 _FIRST_FRAME_ALLOWANCE_S = 7.0  # on top of stall_timeout_s, for the first frame of a source
 _FIRST_READ_POLL_S = 0.002  # how often a paced source waiting for the caller's first read looks for it
@@ -294,8 +295,8 @@ def _process_main(config: _WorkerConfig, connection: Any, control: Any) -> None:
     """
     # Stop signals are the daemon's to handle (it lands first, then stops us through ``control``): a
     # Ctrl-C or a service manager's SIGTERM reaches the whole process group, and must not end the feed; nor may a
-    # Ctrl-Z stop it (the daemon lands on it: controller.flight.signals.STOP_SIGNALS).
-    for stop_signal in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGTSTP):
+    # Ctrl-Z stop it (the daemon lands on it).
+    for stop_signal in STOP_SIGNALS:
         signal.signal(stop_signal, signal.SIG_IGN)
     if config.worker_cpu is not None and hasattr(os, "sched_setaffinity"):
         with contextlib.suppress(OSError):

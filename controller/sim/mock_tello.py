@@ -152,7 +152,8 @@ class MockTello:
 
     @property
     def address(self) -> tuple[str, int]:
-        """The (host, port) the mock listens on (once started: the literal address and the real port, if 0 was asked)."""
+        """The (host, port) the mock listens on (once started: the literal address, and the real port if 0 was
+        asked)."""
         return self.host, self.port
 
     def start(self) -> None:

@@ -16,13 +16,13 @@ import pytest
 from controller.flight.signals import (
     EMERGENCY,
     LAND,
-    STOP_SIGNALS,
     TERMINAL_STOPS,
     InterruptCounter,
     RunInterrupted,
     StopSignalsHeard,
 )
 from controller.flight.watchdog import LoopWatchdog, TickStall
+from controller.stop_signals import STOP_SIGNALS
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -191,3 +191,10 @@ def test_that_terminal_stops_are_ignored_while_heard_and_given_back_after() -> N
     with StopSignalsHeard(InterruptCounter()):
         assert [signal.getsignal(s) for s in TERMINAL_STOPS] == [signal.SIG_IGN] * len(TERMINAL_STOPS)
     assert [signal.getsignal(s) for s in TERMINAL_STOPS] == [signal.SIG_DFL] * len(TERMINAL_STOPS)
+
+
+def test_that_the_programs_first_line_hears_the_stop_signals() -> None:
+    """controller/__main__.py writes STOP_SIGNALS out (importing them would cost the time it is first to save)."""
+    probe = "import controller.__main__ as m; print(sorted(m._BEFORE))"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60, check=True)
+    assert done.stdout.strip() == str(sorted(int(s) for s in STOP_SIGNALS))

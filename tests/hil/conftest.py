@@ -15,7 +15,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import socket
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -23,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from ports import free_udp_port
 
 from controller.port_lock import PortsBusy, tello_ports
 from controller.profile import load_profile
@@ -32,16 +32,6 @@ from controller.sim.netns import DroneLink, netns_unavailable
 
 LOCK_WAIT_S = 240.0
 REPO_ROOT = Path(__file__).resolve().parents[2]
-
-
-def free_udp_port(host: str = "127.0.0.1") -> int:
-    """A UDP port nobody holds on ``host`` right now (never 8889/8890)."""
-    while True:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-            sock.bind((host, 0))
-            port = int(sock.getsockname()[1])
-        if port not in (8889, 8890):
-            return port
 
 
 def run_json(

@@ -19,12 +19,13 @@ from pathlib import Path
 
 import pytest
 from djitellopy import Tello
+from ports import free_udp_port
 
 from controller.profile import SimProfile, load_profile
 from controller.sim.faults import parse_fault_spec
 from controller.sim.mock_tello import MockTello
 
-from .conftest import REPO_ROOT, free_udp_port
+from .conftest import REPO_ROOT
 
 
 class Client:

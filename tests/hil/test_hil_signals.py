@@ -31,13 +31,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from ports import free_udp_port
 
 from controller.messages import FlightPhase
 from controller.profile import load_profile
 from controller.sim.faults import parse_fault_spec
 from controller.sim.mock_tello import MockTello
 
-from .conftest import REPO_ROOT, free_udp_port
+from .conftest import REPO_ROOT
 
 pytestmark = [pytest.mark.hil]
 
