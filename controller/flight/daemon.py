@@ -117,7 +117,7 @@ class RunSummary:
     score: FlightScore | None = None  # truth against plan over every plan flown (None: nothing tracked)
     signals: list[str] = field(default_factory=list)  # stop signals received, in order (SIGINT, SIGTERM, ...)
     watchdog_landings: int = 0  # landings sent by the watchdog because the loop stopped ticking aloft
-    error: str | None = None  # why the run could not start or went on (with its hint); None when it ran
+    error: str | None = None  # why the run could not start, or the records it could not write (with hints); None: ran
     timing: TickStats = field(default_factory=TickStats)  # every tick's lateness and compute time
 
     @property
@@ -312,9 +312,9 @@ def run_daemon(
     loop's thread (``planner``; by default a worker thread, or inline on a simulated clock so that
     a replay stays exact), and so is what each tick leaves once its command is out: the plant
     identification's fit, the tracking sample, the flight log's line, the view's update (``AfterTick``,
-    handed over as the tick ends; inline on a simulated clock). ``watchdog_timeout_s`` starts the loop watchdog (real
-    clock only, for the same reason as the priority: a simulated drone waits for its loop). ``stall`` is the test hook that
-    blocks one tick. ``summary`` is filled in even when an exception ends the run (the caller still
+    handed over as the tick ends; inline on a simulated clock). ``watchdog_timeout_s`` starts the loop watchdog
+    (real clock only, for the same reason as the priority: a simulated drone waits for its loop). ``stall`` is the
+    test hook that blocks one tick. ``summary`` is filled in even when an exception ends the run (the caller still
     reports where the drone is). ``on_connected`` runs once the backend is connected, before the feed starts.
     """
     counter = interrupts or InterruptCounter()

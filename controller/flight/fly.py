@@ -198,7 +198,8 @@ def fly_figures(summary: RunSummary, report: str | None = None) -> dict[str, Any
     """The ``fly --json`` object of a flight, or of a command that ended before (or while) flying.
 
     Every field is there on every path: the score's (``null`` when nothing was tracked), then the run's,
-    then ``error`` (why the command could not start or go on, with its hint; ``null`` when it flew).
+    then ``error`` (why the command could not start or go on, or the flight log it could not write while it flew
+    on, with its hint; ``null`` when it flew with nothing wrong).
     """
     figures = (summary.score or NO_SCORE).as_json()
     figures.update(
