@@ -276,7 +276,7 @@ def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
         help="webcam:N, video:PATH, tello[:PORT] (the drone's camera), replay:RECORDING, or a video/image/recording path",
     )
     parser.add_argument("--backend", default=None,
-                        help="sim, tello[:HOST[:PORT]] or ros[:NAMESPACE] (default: the profile's)")  # fmt: skip
+                        help="sim, sim:SEED, tello[:HOST[:PORT]] or ros[:NAMESPACE] (default: the profile's)")  # fmt: skip
     parser.add_argument("--record", type=Path, default=None, help="write the hand frames seen to DIR/recording.jsonl")
     parser.add_argument("--log", type=Path, default=None, help="write the flight log to DIR/flight.jsonl")
     parser.add_argument("--json-summary", action="store_true", help="print a JSON summary as the last line")

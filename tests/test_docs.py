@@ -93,3 +93,14 @@ def test_that_the_schema_gives_the_bounds_of_each_element_of_a_limit() -> None:
     """`limits.max_velocity_mps` is three bounded speeds: the page says the bounds, not a bare float."""
     row = next(line for line in profile_schema_markdown().splitlines() if line.startswith("| `max_velocity_mps`"))
     assert "float (>= 0.05, <= 8.0)" in row, row
+
+
+def test_that_run_s_help_names_the_seeded_simulator_it_accepts() -> None:
+    """`run --backend sim:SEED` reproduces a scripted run on its own drift draw (docs/planning.md); run's --help
+    named only `sim`, fly's `sim:SEED` too."""
+    from controller.cli import build_parser
+
+    subcommands = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]  # argparse keeps its subcommands private
+    for name in ("run", "fly"):
+        backend = next(a for a in subcommands[name]._actions if a.dest == "backend")  # type: ignore[index]
+        assert "sim:SEED" in (backend.help or ""), name
