@@ -52,7 +52,7 @@ def what_it_is(data: Any) -> str:
 
 
 def write_json_file(path: str | Path, obj: Any) -> None:
-    """Write ``obj`` as one line of JSON, making the folder if needed; UsageError when it cannot.
+    """Write ``obj`` as one line of JSON (whole, see _write_whole), making the folder if needed; UsageError when it cannot.
 
     A handpilot file (``obj["format"]``: a plan, a trajectory, a model) is written over one of its format only.
     """
@@ -60,7 +60,6 @@ def write_json_file(path: str | Path, obj: Any) -> None:
     if isinstance(obj, dict) and isinstance(obj.get("format"), str):
         _refuse_another_format(target, obj["format"])
     try:
-        target.parent.mkdir(parents=True, exist_ok=True)
         _write_whole(target, json.dumps(obj) + "\n")
     except OSError as exc:
         raise output_error(target, exc) from None
@@ -69,15 +68,25 @@ def write_json_file(path: str | Path, obj: Any) -> None:
 def _write_whole(target: Path, text: str) -> None:
     """Write ``text`` to ``target`` whole or not at all: into a temporary file beside it, renamed over it once
     written (a full disk leaves the old file, or none, never an empty or cut one). A link is followed (the file it
-    names is replaced); a device (/dev/null) is written as it is: it cannot be replaced.
+    names is replaced, its folder made as check_writable makes it); links in a loop are refused. A file the user
+    may not write is refused, as an open for writing refuses it. Written in place, as an open for writing does
+    (not whole): a device (/dev/null: it cannot be replaced) and a file in a folder the user cannot write (no
+    temporary file can be made there). A hard link is not kept: the file is a new one, the other link keeps the
+    old content.
     """
     final = Path(os.path.realpath(target))
-    if final.exists() and not final.is_file():
-        if final.is_dir():
-            raise IsADirectoryError(errno.EISDIR, "Is a directory", str(target))
-        final.write_text(text, encoding="utf-8")
-        return
-    temporary = final.with_name(f".{final.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    if final.is_symlink():  # links in a loop: they name no file
+        raise OSError(errno.ELOOP, os.strerror(errno.ELOOP), str(target))
+    if final.is_dir():
+        raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(target))
+    final.parent.mkdir(parents=True, exist_ok=True)
+    if final.exists():
+        if not os.access(final, os.W_OK):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(target))
+        if not final.is_file() or not os.access(final.parent, os.W_OK | os.X_OK):
+            final.write_text(text, encoding="utf-8")
+            return
+    temporary = final.with_name(f".handpilot-{secrets.token_hex(8)}.tmp")  # short: any name fits the 255 bytes
     # created as any new file is (0o666 less the umask); one written over keeps the mode it had
     try:
         handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import codecs
 import os
 import signal
 import stat
@@ -14,6 +13,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from users import as_nobody
 
 from controller import port_lock
 from controller.backends.errors import BackendError
@@ -167,27 +167,13 @@ def test_that_a_taker_whose_lock_file_was_removed_under_it_holds_the_new_one_alo
 
 
 def _as_nobody(answer: Callable[[], str]) -> str:
-    """``answer()`` given by the user nobody (when root) in a forked child, or what it raised."""
-    read, write = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the child: never returns into pytest
-        try:
-            os.close(read)
-            os.environ.pop(HELD_ENV, None)  # another user's flight, not one run under the test's hold
-            if os.geteuid() == 0:
-                codecs.lookup("ascii")  # loaded now: the interpreter's own folder may be out of nobody's reach
-                os.setgid(65534)
-                os.setuid(65534)  # nobody
-            seen = answer()
-        except BaseException as exc:  # reported to the test, whatever it is
-            seen = f"{type(exc).__name__}: {exc}"
-        os.write(write, seen.encode())
-        os._exit(0)
-    os.close(write)
-    with os.fdopen(read, "rb") as pipe:
-        seen = pipe.read().decode()
-    os.waitpid(pid, 0)
-    return seen
+    """``answer()`` given by the user nobody (when root), outside any hold this test run has taken."""
+
+    def outside_the_hold() -> str:
+        os.environ.pop(HELD_ENV, None)  # another user's flight, not one run under the test's hold
+        return answer()
+
+    return as_nobody(outside_the_hold)
 
 
 def _take_as_another_user(path: Path, wait_s: float) -> str:

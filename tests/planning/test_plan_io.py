@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 from planning_paths import shape
+from users import NOBODY, as_nobody
 
 from controller.errors import UsageError
+from controller.messages import FlightPlan
 from controller.planning.plan_io import load_plan, plan_to_json, save_plan
 from controller.planning.planner import make_plan
 from controller.profile import Profile
@@ -61,6 +65,7 @@ def test_that_a_plan_in_a_frame_handpilot_does_not_fly_is_refused(tmp_path: Path
 _WRITE_ON_A_FULL_DISK = """
 import resource, signal, sys
 from controller.errors import UsageError
+from controller.messages import FlightPlan
 from controller.planning.plan_io import load_plan, save_plan
 plan = load_plan(sys.argv[2])
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails (EFBIG), as on a full disk
@@ -98,3 +103,67 @@ def test_that_a_plan_written_over_keeps_its_mode_and_one_through_a_link_replaces
     save_plan(tmp_path / "link.json", plan)
     assert (tmp_path / "link.json").is_symlink() and target.stat().st_mode & 0o777 == 0o640
     assert len(load_plan(tmp_path / "link.json").t_s) == len(plan.t_s)
+
+
+def _small_plan() -> FlightPlan:
+    return make_plan(shape("line", size_m=0.1, duration_s=1.0), Profile())
+
+
+def test_that_a_plan_over_a_read_only_file_is_refused_and_one_in_a_read_only_folder_written_in_place() -> None:
+    """The atomic write renamed over a 0444 file (an open for writing refuses it) and refused a writable file in a
+    folder the user cannot write (an open writes it): now both as before. Tried by a user other than root (nobody,
+    when the tests run as root), in a folder tree that user can enter."""
+    plan = _small_plan()
+    with tempfile.TemporaryDirectory() as top:
+        os.chmod(top, 0o755)
+        own, locked = Path(top) / "own", Path(top) / "locked"
+        for folder in (own, locked):
+            folder.mkdir(mode=0o755)
+            save_plan(folder / "plan.json", plan)
+            if os.geteuid() == 0:
+                os.chown(folder / "plan.json", NOBODY, NOBODY)
+        if os.geteuid() == 0:
+            os.chown(own, NOBODY, NOBODY)
+        (own / "plan.json").chmod(0o444)
+        locked.chmod(0o555)
+        before = (own / "plan.json").read_bytes()
+        other = make_plan(shape("line", size_m=0.2, duration_s=1.0), Profile())
+
+        def save(target: Path) -> str:
+            try:
+                save_plan(target, other)
+            except UsageError as exc:
+                return str(exc)
+            return "written"
+
+        try:
+            seen = as_nobody(lambda: f"{save(own / 'plan.json')}|{save(locked / 'plan.json')}")
+            refused, in_place = seen.split("|")
+            assert refused.startswith(f"cannot write {own / 'plan.json'}: Permission denied"), seen
+            assert (own / "plan.json").read_bytes() == before and not (own / "plan.json").is_symlink()
+            assert in_place == "written", seen
+            assert np.allclose(load_plan(locked / "plan.json").position_m, other.position_m, atol=1e-5)
+            assert sorted(p.name for p in Path(top).rglob("*")) == ["locked", "own", "plan.json", "plan.json"]
+        finally:
+            locked.chmod(0o755)
+
+
+def test_that_links_in_a_loop_are_refused_and_a_dangling_link_into_a_missing_folder_is_written_through(
+    tmp_path: Path,
+) -> None:
+    plan = _small_plan()
+    (tmp_path / "a.json").symlink_to(tmp_path / "b.json")
+    (tmp_path / "b.json").symlink_to(tmp_path / "a.json")
+    with pytest.raises(UsageError, match="Too many levels of symbolic links"):
+        save_plan(tmp_path / "a.json", plan)
+    assert (tmp_path / "a.json").is_symlink() and (tmp_path / "b.json").is_symlink()
+    (tmp_path / "link.json").symlink_to(tmp_path / "missing" / "plan.json")
+    save_plan(tmp_path / "link.json", plan)
+    assert (tmp_path / "link.json").is_symlink() and (tmp_path / "missing" / "plan.json").is_file()
+
+
+def test_that_a_plan_with_a_name_near_the_length_limit_is_written(tmp_path: Path) -> None:
+    """The temporary file's name was the target's with more added: over 255 bytes for a long one."""
+    target = tmp_path / ("p" * 245 + ".json")
+    save_plan(target, _small_plan())
+    assert len(load_plan(target).t_s) > 0 and [p.name for p in tmp_path.iterdir()] == [target.name]
