@@ -9,6 +9,7 @@ re-save) is read past, not taken for part of the header.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import os
@@ -70,16 +71,20 @@ class LabelledRows:
 class RowWriter:
     """Appends labelled rows to a CSV, each one flushed and synced before the next.
 
-    Used as a context manager, a file it made is removed again when the block fails before any row is written (a
-    source that cannot be read left a header-only data set behind); a file that was there before is always kept.
+    Used as a context manager, a file it made is removed again when the block fails while it holds the header
+    only (a source that cannot be read left a header-only data set behind); a file that was there before is always
+    kept, and so is a link to a file it made (the made file, the one the link names, is what is removed).
     """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         if self.path.is_dir():
             raise UsageError(f"{self.path} is a folder", "give a CSV file name, e.g. data/gestures.csv")
-        self.created = not self.path.exists()  # made by this writer: removed again if it fails before any row
-        existing = not self.created and self.path.stat().st_size > 0
+        resolved = Path(os.path.realpath(self.path))  # a link's file: the one made and written
+        # made by this writer: removed again if it fails while holding only the header (a link to it is kept)
+        self._made: Path | None = None if os.path.lexists(resolved) else resolved
+        self._header_bytes = 0
+        existing = self._made is None and resolved.is_file() and resolved.stat().st_size > 0
         cut_off = False  # the last row was cut off mid-line (an interrupted record): start a new line
         if existing:
             with self.path.open("rb") as raw:
@@ -100,6 +105,7 @@ class RowWriter:
         self.rows_written = 0
         if not existing:
             self._emit(HEADER)
+            self._header_bytes = os.fstat(self._handle.fileno()).st_size
 
     def _emit(self, row: tuple[object, ...] | list[object]) -> None:
         self._writer.writerow(row)
@@ -125,8 +131,10 @@ class RowWriter:
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
         self.close()
-        if exc_type is not None and self.created and not self.rows_written:
-            self.path.unlink(missing_ok=True)
+        if exc_type is not None and self._made is not None:
+            with contextlib.suppress(OSError):  # never in place of the error that ended the block
+                if self._made.stat().st_size == self._header_bytes:
+                    self._made.unlink()
 
 
 def read_rows(path: str | Path) -> LabelledRows:

@@ -204,6 +204,38 @@ def test_that_record_from_a_prefixed_source_that_fails_makes_no_data_set_and_kee
     assert out.exists()
 
 
+def test_that_record_through_a_dangling_link_that_fails_keeps_the_link_and_makes_no_data_set(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A failed record removed the user's link (it did not exist, so it was taken for made) and left the header-only
+    file it named: now the file made, the one the link names, is removed and the link kept."""
+    (tmp_path / "data").mkdir()
+    link = tmp_path / "link.csv"
+    link.symlink_to(tmp_path / "data" / "ds.csv")
+    argv = ["gestures", "record", "--label", "fist", "--source", f"images:{tmp_path}/nope", "--out", str(link)]
+    assert main(argv) == 2
+    _error(capsys)
+    assert link.is_symlink() and not (tmp_path / "data" / "ds.csv").exists()
+
+
+def test_that_a_failed_block_keeps_a_made_data_set_holding_rows_and_raises_its_own_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Removal is for a file holding the header only; one that cannot be removed does not hide the block's error."""
+    path = tmp_path / "rows.csv"
+    with pytest.raises(RuntimeError, match="the source failed"), RowWriter(path) as writer:
+        writer.write(Pose.FIST, hand_features(observe("fist"), WIDTH_PX, HEIGHT_PX))
+        raise RuntimeError("the source failed")
+    assert len(read_rows(path)) == 1
+
+    def refuse(self: Path, missing_ok: bool = False) -> None:
+        raise PermissionError(13, "Permission denied", str(self))
+
+    monkeypatch.setattr(Path, "unlink", refuse)
+    with pytest.raises(RuntimeError, match="the source failed"), RowWriter(tmp_path / "other.csv"):
+        raise RuntimeError("the source failed")
+
+
 def test_that_an_error_names_the_gestures_subcommand_as_argparse_does(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
