@@ -25,7 +25,7 @@ from controller.perception.jpeg import jpeg_cut_short
 from controller.perception.offline import Rereads, landmark_frames, landmark_frames_reread
 from controller.perception.quiet import native_stderr_silenced
 from controller.perception.rereads import WIDE
-from controller.perception.sources import SourceError, image_format_known
+from controller.perception.sources import SourceError, image_format_known, parse_source
 from controller.profile import GesturesProfile, Profile
 from controller.report.progress import with_progress
 
@@ -387,10 +387,14 @@ def _image_frames(
     undecoded: list[tuple[Path, str]],
 ) -> Iterator[tuple[int, HandFrame, Rereads]]:
     """Each photo's number in ``paths``, its frame and its rereads (``augment``), in order; one that cannot be
-    decoded is added to ``undecoded`` and the photos after it are read on (a fresh landmarker: tenths of a second)."""
+    decoded is added to ``undecoded`` and the photos after it are read on (a fresh landmarker: tenths of a second).
+
+    The specs are parsed once, here, before any photo is read: a SourceError after that is one reading the photo at
+    ``start``, never one parsing a later photo's spec at a restart (which charged good photos as undecodable)."""
+    specs = [str(parse_source(f"images:{path}")) for path in paths]
     start = 0
     while start < len(paths):
-        sources = [f"images:{path}" for path in paths[start:]]
+        sources = specs[start:]
         frames: Iterator[tuple[HandFrame, Rereads]] = (
             landmark_frames_reread(sources, profile, landmarker_model)
             if augment

@@ -11,9 +11,11 @@ from gesture_hands import HEIGHT_PX, WIDTH_PX, observe
 
 from controller.cli import main
 from controller.errors import UsageError
+from controller.gestures import tasks
 from controller.gestures.dataset import RowWriter, read_rows
 from controller.gestures.features import hand_features
 from controller.messages import Pose
+from controller.perception import offline, sources
 
 
 def _error(capsys: pytest.CaptureFixture[str]) -> str:
@@ -278,6 +280,30 @@ def test_that_eval_reads_on_past_a_photo_it_cannot_decode_and_names_them_all_at_
     err = _error(capsys)
     listed = f"{fist / 'b.png'} (cannot be decoded), {fist / 'd.png'} (cannot be decoded)"
     assert f"{fist / 'b.png'}: not a readable image (2 of 5 are not: {listed})" in err, err
+
+
+def test_that_eval_names_a_later_photo_spec_it_cannot_parse_as_itself_not_good_photos_as_undecodable(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every SourceError was charged to the photo being read, one that parsing a later photo's spec raised at a
+    restart too: good photos were named "(cannot be decoded)". A spec that cannot be parsed is its own error."""
+    fist = tmp_path / "photos" / "fist"
+    fist.mkdir(parents=True)
+    for name in ("a.png", "b.png", "c.png"):
+        (fist / name).write_bytes(_encoded(".png"))
+    parse = sources.parse_source
+
+    def refusing_c(spec: str) -> sources.SourceSpec:
+        if spec.endswith("c.png"):
+            raise sources.SourceError(f"source {spec!r}: refused", "this test refuses it")
+        return parse(spec)
+
+    monkeypatch.setattr(offline, "parse_source", refusing_c)
+    monkeypatch.setattr(tasks, "parse_source", refusing_c, raising=False)  # not imported there before the fix
+    argv = ["gestures", "eval", str(tmp_path / "photos"), "--png", str(tmp_path / "c.png"), "--no-augment"]
+    assert main(argv) == 2
+    err = _error(capsys)
+    assert "cannot be decoded" not in err and f"source 'images:{fist / 'c.png'}': refused" in err, err
 
 
 def _encoded(suffix: str) -> bytes:
