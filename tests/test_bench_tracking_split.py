@@ -37,7 +37,7 @@ def test_that_the_drift_s_part_is_the_simulator_s_drift_integral_less_the_filter
     assert (drifted["squares"]["drift"] / drifted["ticks"]) ** 0.5 > 1e-3  # over 1 mm rms: the reports left some
 
 
-def test_that_the_drift_s_truth_is_matched_to_the_tracked_ticks_by_time_not_by_count() -> None:
+def test_that_the_drift_s_truth_is_paired_with_the_tracked_ticks_in_order_and_refused_where_their_times_part() -> None:
     """Rows were matched by sort order, the tracked times used for their count alone: a truth read at a tick not
     tracked (and one tracked tick unread) shifted every row after it unsaid."""
     integrated = {10.0: (0.1, 0.0), 10.05: (0.2, 0.0), 10.1: (0.3, 0.0)}

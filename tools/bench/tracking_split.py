@@ -154,8 +154,10 @@ def _drift_error(
     t_tracked: list[float], integrated: dict[float, tuple[float, float]], offsets: dict[float, tuple[float, float]]
 ) -> FloatArray:
     """Per tracked tick (times since the plan started, in order): the drift's integral less the filter's offset,
-    (N, 3) (z: 0). The truth's instants (clock times) are the tracked ticks' once shifted by the plan's start: the
-    rows are matched by time, not by count alone (a tick read but not tracked would shift every row after it)."""
+    (N, 3) (z: 0). The rows are paired in order, the n-th instant the truth was read with the n-th tracked tick,
+    and the pairing is checked: the counts must agree, and every pair lie one shift apart (the plan's start on the
+    clock, not known here: the first pair's), else SystemExit naming the tick where they part (a tick read but not
+    tracked shifts every row after it)."""
     ticks = [t for t in sorted(integrated) if t in offsets]
     if len(ticks) != len(t_tracked):
         raise SystemExit(f"the drift's truth was read at {len(ticks)} ticks, the flight tracked {len(t_tracked)}")
