@@ -236,7 +236,9 @@ def _check_derivatives(plan: FlightPlan, max_jerk_mps3: FloatArray) -> None:
                 f" {change[k, axis]:.3f} {unit}, {value} says {mean[k, axis]:.3f} (the two samples' mean),"
                 f" off by {off[k, axis]:.3f} {unit}, over the tolerance {tolerance[axis]:.3f} {unit}",
                 f"{value} must be the {integral}' rate of change, sample by sample (docs/planning.md, PLAN.json):"
-                " re-plan it with handpilot plan TRAJ.json --out PLAN.json",
+                " re-plan it with handpilot plan TRAJ.json --out PLAN.json; the tolerance allows for the flying"
+                f" profile's limits.max_jerk_mps3 {[round(float(v), 6) for v in max_jerk_mps3]} m/s^3: a plan made"
+                " with a higher jerk limit is flown with a profile of that limit",
             )
 
 

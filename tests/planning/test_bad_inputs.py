@@ -12,6 +12,9 @@ import pytest
 from planning_paths import shape
 
 from controller.cli import main
+from controller.planning.planner import make_plan, verify_plan
+from controller.planning.volume import PlanRefused
+from controller.profile import Profile
 from controller.trajectory.io import save_trajectory
 
 
@@ -180,3 +183,17 @@ def test_that_a_plan_whose_accelerations_disagree_with_its_velocities_is_refused
     assert "the plan's acceleration_mps2 disagrees with its velocities between samples" in err, err
     assert "m/s^2, over the tolerance" in figures["error"]
     assert "hint: acceleration_mps2 must be the velocities' rate of change" in figures["error"]
+
+
+def test_that_a_plan_made_with_a_higher_jerk_limit_is_refused_with_the_jerk_limit_its_tolerance_came_from() -> None:
+    """The tolerance comes from the flying profile's jerk limit, not the plan's: such a plan was refused as
+    disagreeing with its positions, the hint pointing only at re-planning. Now it names the jerk limit used."""
+    profile = Profile()
+    jerky = profile.model_copy(
+        update={"limits": profile.limits.model_copy(update={"max_jerk_mps3": (40.0, 40.0, 30.0)})}
+    )
+    plan = make_plan(shape("line"), jerky)
+    verify_plan(plan, jerky)  # flown with the profile it was made with: it agrees
+    with pytest.raises(PlanRefused, match="disagrees with its") as refused:
+        verify_plan(plan, profile)
+    assert "the flying profile's limits.max_jerk_mps3 [4.0, 4.0, 3.0] m/s^3" in str(refused.value.hint)
