@@ -288,6 +288,7 @@ def run_daemon(
     clock: Clock,
     *,
     log_dir: Path | None = None,
+    replace_log: bool = False,
     record_path: Path | None = None,
     interrupts: InterruptCounter | None = None,
     status: StatusLine | None = None,
@@ -316,6 +317,7 @@ def run_daemon(
     (real clock only, for the same reason as the priority: a simulated drone waits for its loop). ``stall`` is the
     test hook that blocks one tick. ``summary`` is filled in even when an exception ends the run (the caller still
     reports where the drone is). ``on_connected`` runs once the backend is connected, before the feed starts.
+    ``replace_log``: a flight log in ``log_dir`` that holds data is written over (the demo's own), not refused.
     """
     counter = interrupts or InterruptCounter()
     own_planner = planner is None
@@ -333,7 +335,7 @@ def run_daemon(
         identification=off_tick,
         tracker_kind=tracker_kind,
     )
-    log = FlightLogWriter(log_dir) if log_dir is not None else None
+    log = FlightLogWriter(log_dir, replace_log) if log_dir is not None else None
     # Taken now, as the log is, not at the first frame (where its header is written): a bad --record, or one another
     # run holds, stops the run before it connects.
     record_path = recording_file(record_path) if record_path is not None else None

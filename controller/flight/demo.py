@@ -11,12 +11,13 @@ import contextlib
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 
 from controller.backends.sim import SimBackend
 from controller.clock import Clock, FakeClock, MonotonicClock
-from controller.errors import HandpilotError, output_error, refuse_to_replace
+from controller.errors import HandpilotError, open_record, output_error, refuse_to_replace
 from controller.flight.daemon import RunSummary, StatusLine, run_daemon
 from controller.flight.signals import InterruptCounter, StopSignalsHeard
 from controller.perception.camera import CameraModel
@@ -64,10 +65,26 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
     refuse_a_folder_not_the_demos(out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
-        for earlier in (RECORDING_NAME, FLIGHT_LOG_NAME):  # the demo's own, checked above: records refuse data
-            (out_dir / earlier).unlink(missing_ok=True)
     except OSError as exc:
         raise output_error(out_dir, exc) from None
+    # The demo's own records (checked above) are replaced, each under its lock: the recording's held until the demo is
+    # done, so a second demo --out this folder is refused, not let in to delete the files this one writes and reads.
+    recording_path = out_dir / RECORDING_NAME
+    with open_record(recording_path, _BUSY_HINT, replace=True) as recording_file:
+        return _fly_demo(profile, out_dir, recording_path, recording_file, view_address)
+
+
+_BUSY_HINT = "another demo is writing that folder: give --out a folder of its own, or wait for it to end"
+
+
+def _fly_demo(
+    profile: Profile,
+    out_dir: Path,
+    recording_path: Path,
+    recording_file: IO[str],
+    view_address: tuple[str, int] | None,
+) -> DemoResult:
+    """The demo in ``out_dir`` once its recording is taken (``recording_file``, locked): record, fly, report."""
     camera = CameraModel.from_profile(profile.camera)
     path_t_s, path_m = shape_path(DEMO_SHAPE)
     synth = synthesize(
@@ -80,10 +97,11 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
         seed=DEMO_SEED,
         fps=profile.camera.fps,
     )
-    recording_path = out_dir / RECORDING_NAME
-    with RecordingWriter(recording_path, camera, source=DEMO_SOURCE, extra={"phases": synth.phases}) as w:
-        for frame in synth.frames:
-            w.write(frame)
+    writer = RecordingWriter(
+        recording_path, camera, source=DEMO_SOURCE, extra={"phases": synth.phases}, file=recording_file
+    )  # not closed here: closing the file would let its lock go (the caller closes it)
+    for frame in synth.frames:
+        writer.write(frame)
     clock: Clock = FakeClock() if view_address is None else MonotonicClock()
     backend = SimBackend(profile.backend.sim, clock)
     # Simulated time starts the hand now; real time when the loop starts (after the view is up).
@@ -96,7 +114,9 @@ def run_demo(profile: Profile, out_dir: Path, view: str | None = None, view_publ
         if view_address is not None:
             hub = stack.enter_context(open_view(profile, view_address, counter, feed, status.show_message))
             stack.enter_context(StopSignalsHeard(counter))
-        summary = run_daemon(profile, feed, backend, clock, log_dir=out_dir, interrupts=counter, observer=hub)
+        summary = run_daemon(
+            profile, feed, backend, clock, log_dir=out_dir, replace_log=True, interrupts=counter, observer=hub
+        )
         if hub is not None:
             hub.finish(summary.as_json())
     log_path = out_dir / "flight.jsonl"

@@ -56,13 +56,14 @@ def new_run_folder(root: Path, stamp: str, attempts: int = 1000) -> Path:
 class FlightLogWriter:
     """Appends tick records to ``DIR/flight.jsonl`` (or the given .jsonl path)."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, replace: bool = False) -> None:
+        """``replace``: a log that holds data is written over (``demo --out``, its own folder), not refused."""
         target = flight_log_file(path)
         try:
             target.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise output_error(path, exc) from None
-        self._file: IO[str] | None = open_record(target, "give this run a --log folder of its own")
+        self._file: IO[str] | None = open_record(target, "give this run a --log folder of its own", replace)
         self.path = target
         self.records_written = 0
 

@@ -71,6 +71,34 @@ def test_that_demo_refuses_an_output_folder_that_is_a_file(tmp_path: Path, capsy
     assert "is a file where a folder is needed" in _error(capsys)
 
 
+@pytest.mark.parametrize("held", ["recording.jsonl", "flight.jsonl"])
+def test_that_a_demo_into_the_folder_another_demo_is_writing_is_refused_and_leaves_its_files_be(
+    held: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The demo deleted its folder's recording and flight log before opening them, past the records' lock: two
+    ``demo --out D`` at once each deleted the other's live files. Now both are opened under the lock."""
+    from controller.flight.demo import DEMO_SOURCE
+    from controller.perception.camera import CameraModel
+    from controller.perception.recording import RecordingWriter
+    from controller.profile import Profile
+    from controller.report.flightlog import FlightLogWriter
+
+    out = tmp_path / "demo"
+    out.mkdir()
+    first = RecordingWriter(out / "recording.jsonl", CameraModel.from_profile(Profile().camera), source=DEMO_SOURCE)
+    first_log = FlightLogWriter(out)  # the first demo, its recording written, its flight under way
+    first_log.write({"tick": 0})
+    (first.close if held == "flight.jsonl" else first_log.close)()  # the one it holds now
+    before = {name: (out / name).stat().st_ino for name in ("recording.jsonl", "flight.jsonl")}
+    capsys.readouterr()
+    assert main(["demo", "--out", str(out)]) == 2
+    assert f"{out / held} is being written by another run right now" in _error(capsys)
+    assert (out / held).stat().st_ino == before[held]  # not deleted (and made again) under the first demo
+    first.close()
+    first_log.close()
+    assert (out / "flight.jsonl").read_text() == '{"tick":0}\n'  # the first demo's log, whole
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux") or Path("/dev/video99").exists(), reason="needs Linux")
 def test_that_run_refuses_a_webcam_with_no_device_before_starting(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
