@@ -81,8 +81,8 @@ def _write_whole(target: Path, text: str) -> None:
         raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(target))
     final.parent.mkdir(parents=True, exist_ok=True)
     if final.exists():
-        if not os.access(final, os.W_OK):
-            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(target))
+        with final.open("a"):  # opened for writing, nothing written: refused as a write would be (0o444, EROFS)
+            pass
         if not final.is_file() or not os.access(final.parent, os.W_OK | os.X_OK):
             final.write_text(text, encoding="utf-8")
             return
