@@ -12,9 +12,11 @@ escapes the loop, leaving it closes the link, which lands a drone that is still 
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import gc
 import math
+import queue
 import sys
 import threading
 from collections.abc import Callable
@@ -226,36 +228,109 @@ def tick_record(
 
 
 class StatusLine:
-    """A one-line live status on a terminal (state, pose, battery, loop rate); silent elsewhere."""
+    """A one-line live status on a terminal (state, pose, battery, loop rate) and the run's messages; silent elsewhere.
+
+    Its callers never write: ``show`` and ``show_message`` only post to the line's own writer thread, so a terminal
+    that stops reading (paused by Ctrl-S, in a copy mode) or a stderr pipe nobody reads blocks that thread, never the
+    loop. While it is blocked the live line is replaced by the newest and up to MAX_PENDING_MESSAGES messages wait,
+    the oldest dropped beyond that and counted in one line once the terminal reads again. ``close`` hands over what
+    it can within CLOSE_TIMEOUT_S; once the writer is done, messages are written on the caller's thread (the run's
+    end: the drone is down), in order after the rest.
+    """
+
+    MAX_PENDING_MESSAGES = 100
+    CLOSE_TIMEOUT_S = 0.5
 
     def __init__(self, stream: TextIO, enabled: bool | None = None) -> None:
         self.stream = stream
         self.enabled = stream.isatty() if enabled is None else enabled
         self._last_s = -1.0
         self._gone = False  # the terminal went away (SIGHUP, a closed pipe): the run goes on without it
+        self._lock = threading.Lock()  # over what waits for the writer, and its state
+        self._messages: collections.deque[str] = collections.deque()
+        self._dropped = 0  # messages dropped since the writer last took them
+        self._live: str | None = None  # the newest live line not written yet
+        self._drawn = False  # a live line was shown: ``close`` ends it
+        self._woken = False  # a wake-up is in ``_wake`` (one at most)
+        self._closed = False
+        self._writer_done = False
+        self._wake: queue.SimpleQueue[None] = queue.SimpleQueue()
+        # Started here, before any loop: no thread starts on a tick (docs/realtime.md).
+        self._writer = threading.Thread(target=self._write_posted, name="status-line", daemon=True)
+        self._writer.start()
 
     def show(self, out: TickOutput, telemetry: Telemetry | None, rate_hz: float) -> None:
         for message in out.messages:
-            self._print_line(message)
+            self._post(self._line(message))
         if not self.enabled or out.t_s - self._last_s < 0.2:
             return
         self._last_s = out.t_s
         battery = "--" if telemetry is None else f"{telemetry.battery_pct:.0f}%"
         phase = "--" if telemetry is None else telemetry.phase.value
-        self._write(
+        live = (
             f"\r{out.state:<10} pose {out.reading.pose.value:<11} held {out.reading.held_pose.value:<11} "
             f"drone {phase:<10} battery {battery:>4}  {rate_hz:4.1f} Hz \x1b[K"
         )
+        self._drawn = True
+        with self._lock:
+            self._live = live  # only the newest matters
+            self._wake_writer()
 
     def show_message(self, text: str) -> None:
-        self._print_line(text)
-
-    def _print_line(self, text: str) -> None:
-        self._write(("\r\x1b[K" if self.enabled else "") + text + "\n")
+        self._post(self._line(text))
 
     def close(self) -> None:
-        if self.enabled:
-            self._write("\n")
+        """End the live line and let the writer finish what waits, for at most CLOSE_TIMEOUT_S (never hangs)."""
+        if self._drawn:
+            self._post("\n")
+        with self._lock:
+            self._closed = True
+            self._wake_writer()
+        self._writer.join(self.CLOSE_TIMEOUT_S)
+
+    def _line(self, text: str) -> str:
+        return ("\r\x1b[K" if self.enabled else "") + text + "\n"
+
+    def _post(self, text: str) -> None:
+        """Queue ``text`` for the writer (never blocks); written here once the writer is done (after ``close``)."""
+        with self._lock:
+            now = self._writer_done
+            if not now:
+                if len(self._messages) >= self.MAX_PENDING_MESSAGES:
+                    self._messages.popleft()
+                    self._dropped += 1
+                self._messages.append(text)
+                self._wake_writer()
+        if now:
+            self._write(text)
+
+    def _wake_writer(self) -> None:
+        """With the lock held: one wake-up waits for the writer, however many posts came."""
+        if not self._woken:
+            self._woken = True
+            self._wake.put(None)
+
+    def _write_posted(self) -> None:
+        """The writer thread: what was posted, in order, then the newest live line; until closed and drained."""
+        while True:
+            self._wake.get()
+            while True:
+                with self._lock:
+                    self._woken = False
+                    messages, dropped, live = list(self._messages), self._dropped, self._live
+                    self._messages.clear()
+                    self._dropped, self._live = 0, None
+                    if not messages and live is None and self._closed:
+                        self._writer_done = True
+                        return
+                if not messages and live is None:
+                    break
+                if dropped:
+                    self._write(self._line(f"({dropped} messages dropped: the terminal was not reading)"))
+                for text in messages:
+                    self._write(text)
+                if live is not None:
+                    self._write(live)
 
     def _write(self, text: str) -> None:
         """Write and flush; a terminal that is gone (EIO after a hangup, a closed pipe) silences the line."""

@@ -119,6 +119,7 @@ def _fly_demo(
         )
         if hub is not None:
             hub.finish(summary.as_json())
+    status.close()  # the view's messages written (its writer thread ends)
     log_path = out_dir / "flight.jsonl"
     records = read_flight_log(log_path)
     plot_path = draw_flights(

@@ -1,0 +1,161 @@
+"""The status line never blocks the loop: a terminal paused by Ctrl-S, or a stderr pipe nobody reads, stops only its
+writer thread; the run flies on at its rate and lands, and what it said comes out in order once the terminal reads."""
+
+from __future__ import annotations
+
+import io
+import re
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+from controller.backends.sim import SimBackend
+from controller.cli import main
+from controller.clock import Clock, FakeClock, MonotonicClock
+from controller.flight.daemon import RunSummary, StatusLine, run_daemon
+from controller.perception.replay_feed import ReplayFeed
+from controller.profile import load_profile
+from controller.report.flightlog import read_flight_log
+from controller.trajectory.hand_reader import HandReader
+
+
+class PausedTerminal(io.StringIO):
+    """A terminal whose output is paused (Ctrl-S): every write waits until ``resume``; then it keeps what came."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.reading = threading.Event()
+        self.writes = 0  # writes begun, the one blocked included
+
+    def isatty(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        self.writes += 1
+        self.reading.wait()
+        return super().write(text)
+
+    def resume(self) -> None:
+        self.reading.set()
+
+
+def _said(terminal: PausedTerminal) -> list[str]:
+    """The messages written, in order (the live line's redraws left out)."""
+    return re.findall(r"\r\x1b\[K([^\n]*)\n", terminal.getvalue())
+
+
+def _wait_for(predicate: Callable[[], bool], timeout_s: float = 10.0) -> None:
+    deadline_s = time.monotonic() + timeout_s
+    while not predicate() and time.monotonic() < deadline_s:
+        time.sleep(0.01)
+
+
+def _returns_within(timeout_s: float, job: Callable[[], object]) -> None:
+    """Run ``job`` in a thread and fail (not hang) if it has not returned within ``timeout_s``."""
+    thread = threading.Thread(target=job, daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    assert not thread.is_alive(), f"{job} still waits for the paused terminal after {timeout_s} s"
+
+
+@pytest.fixture
+def recording(tmp_path: Path) -> Path:
+    out = tmp_path / "short.jsonl"
+    argv = ["synth", "--shape", "line", "--script", "full", "--duration-s", "1", "--size-m", "0.2", "--seed", "1"]
+    assert main([*argv, "--out", str(out), "--truth", str(tmp_path / "truth.csv")]) == 0
+    return out
+
+
+def _fly_with(status: StatusLine, recording: Path, clock: Clock, log_dir: Path) -> RunSummary:
+    """Fly the recording through the daemon in a thread: a run still going after 90 s has hung on the status line."""
+    profile = load_profile(None)
+    feed = ReplayFeed(recording, start_s=None, reader=HandReader(profile))
+    backend = SimBackend(profile.backend.sim, clock)
+    summary = RunSummary()
+    real = isinstance(clock, MonotonicClock)
+    run = threading.Thread(
+        target=run_daemon,
+        args=(profile, feed, backend, clock),
+        kwargs={
+            "log_dir": log_dir,
+            "status": status,
+            "summary": summary,
+            "watchdog_timeout_s": profile.safety.watchdog_timeout_s if real else None,
+        },
+        daemon=True,
+    )
+    run.start()
+    run.join(90.0)
+    assert not run.is_alive(), "the loop hung on a status line nobody reads"
+    return summary
+
+
+def test_that_a_posted_line_never_waits_for_a_paused_terminal_and_comes_out_in_order_when_it_reads() -> None:
+    terminal = PausedTerminal()
+    status = StatusLine(terminal)
+    try:
+        _returns_within(1.0, lambda: status.show_message("first"))
+        _wait_for(lambda: terminal.writes == 1)  # the writer is stuck in its first write
+
+        def post() -> None:
+            for number in range(StatusLine.MAX_PENDING_MESSAGES + 4):  # with the one after the run: 5 too many
+                status.show_message(f"message {number}")
+
+        _returns_within(1.0, post)
+        assert terminal.writes == 1
+        _returns_within(2.0, status.close)  # gives up on the paused terminal: never hangs the exit
+        status.show_message("after the run")  # the writer still holds what waits: after it, in order
+    finally:
+        terminal.resume()
+    _wait_for(lambda: "after the run" in _said(terminal))
+    kept = [f"message {number}" for number in range(5, StatusLine.MAX_PENDING_MESSAGES + 4)]  # the oldest dropped
+    dropped = "(5 messages dropped: the terminal was not reading)"
+    assert _said(terminal) == ["first", dropped, *kept, "after the run"]
+
+
+def test_that_only_the_newest_live_line_waits_for_a_paused_terminal() -> None:
+    terminal = PausedTerminal()
+    status = StatusLine(terminal)
+    reading = SimpleNamespace(pose=SimpleNamespace(value="open"), held_pose=SimpleNamespace(value="open"))
+
+    def show_three() -> None:
+        for t_s in (1.0, 2.0, 3.0):
+            status.show(SimpleNamespace(messages=(), t_s=t_s, state=f"state{t_s:.0f}", reading=reading), None, 20.0)  # type: ignore[arg-type]
+            _wait_for(lambda: terminal.writes == 1)  # the first blocks the writer
+
+    try:
+        _returns_within(1.0, show_three)
+    finally:
+        terminal.resume()
+    status.close()
+    written = terminal.getvalue()
+    assert "state1" in written and "state2" not in written and "state3" in written, written
+
+
+@pytest.mark.parametrize("clock_kind", ["simulated", "real"])
+def test_that_a_run_whose_terminal_stopped_reading_flies_on_and_lands_then_says_it_all_in_order(
+    clock_kind: str, recording: Path, tmp_path: Path
+) -> None:
+    clock: Clock = FakeClock(0.5) if clock_kind == "simulated" else MonotonicClock()
+    terminal = PausedTerminal()  # Ctrl-S before the run: every write of the run waits
+    status = StatusLine(terminal)
+    try:
+        summary = _fly_with(status, recording, clock, tmp_path / "log")
+        writes_while_paused = terminal.writes
+    finally:
+        terminal.resume()
+    assert writes_while_paused == 1  # the writer waited in its first write all flight: the terminal never read
+    assert summary.exit_reason == "flight complete" and summary.landed and summary.took_off, summary
+    assert "executing" in summary.states_visited and "landing" in summary.states_visited
+    if clock_kind == "real":  # at its rate: a tick blocked in a write would have stopped it at the first
+        assert summary.ticks >= 0.8 * 20.0 * summary.duration_s - 2, (summary.ticks, summary.duration_s)
+        assert summary.watchdog_landings == 0
+    status.show_message("done")
+    _wait_for(lambda: "done" in _said(terminal))
+    messages = [m for record in read_flight_log(tmp_path / "log" / "flight.jsonl") for m in record["messages"]]
+    assert messages and len(messages) < StatusLine.MAX_PENDING_MESSAGES  # (none dropped: each one is there)
+    assert _said(terminal) == [*messages, "done"]
