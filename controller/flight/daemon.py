@@ -281,9 +281,10 @@ class StatusLine:
 
     def close(self) -> None:
         """End the live line and let the writer finish what waits, for at most CLOSE_TIMEOUT_S (never hangs)."""
-        if self._drawn:
-            self._post("\n")
         with self._lock:
+            if self._drawn and not self._writer_done:  # the newest live line, ended: after what came before it
+                self._queue((self._live or "") + "\n")
+                self._live = None
             self._closed = True
             self._wake_writer()
         self._writer.join(self.CLOSE_TIMEOUT_S)
@@ -296,13 +297,17 @@ class StatusLine:
         with self._lock:
             now = self._writer_done
             if not now:
-                if len(self._messages) >= self.MAX_PENDING_MESSAGES:
-                    self._messages.popleft()
-                    self._dropped += 1
-                self._messages.append(text)
+                self._queue(text)
                 self._wake_writer()
         if now:
             self._write(text)
+
+    def _queue(self, text: str) -> None:
+        """With the lock held: ``text`` waits for the writer; beyond MAX_PENDING_MESSAGES the oldest is dropped."""
+        if len(self._messages) >= self.MAX_PENDING_MESSAGES:
+            self._messages.popleft()
+            self._dropped += 1
+        self._messages.append(text)
 
     def _wake_writer(self) -> None:
         """With the lock held: one wake-up waits for the writer, however many posts came."""

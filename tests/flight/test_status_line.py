@@ -3,8 +3,13 @@ writer thread; the run flies on at its rate and lands, and what it said comes ou
 
 from __future__ import annotations
 
+import contextlib
 import io
+import json
+import os
 import re
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -21,6 +26,8 @@ from controller.perception.replay_feed import ReplayFeed
 from controller.profile import load_profile
 from controller.report.flightlog import read_flight_log
 from controller.trajectory.hand_reader import HandReader
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 class PausedTerminal(io.StringIO):
@@ -159,3 +166,46 @@ def test_that_a_run_whose_terminal_stopped_reading_flies_on_and_lands_then_says_
     messages = [m for record in read_flight_log(tmp_path / "log" / "flight.jsonl") for m in record["messages"]]
     assert messages and len(messages) < StatusLine.MAX_PENDING_MESSAGES  # (none dropped: each one is there)
     assert _said(terminal) == [*messages, "done"]
+    assert terminal.getvalue().endswith(" Hz \x1b[K\n\r\x1b[Kdone\n")  # the last live line ended, then the rest
+
+
+def _full_pipe() -> tuple[int, int]:
+    """A pipe filled to the last byte: every write to it blocks until its reader reads."""
+    read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)
+    for chunk in (b"." * 4096, b"."):
+        with contextlib.suppress(BlockingIOError):
+            while True:
+                os.write(write_end, chunk)
+    os.set_blocking(write_end, True)
+    return read_end, write_end
+
+
+def _landed_after_flying(log: Path) -> bool:
+    phases = [r["telemetry"]["phase"] for r in read_flight_log(log, warn=lambda _: None) if r.get("telemetry")]
+    return "flying" in phases and phases[-1] == "landed"
+
+
+def test_that_a_run_whose_stderr_is_a_full_pipe_nobody_reads_lands_and_says_it_all_once_read(
+    recording: Path, tmp_path: Path
+) -> None:
+    log = tmp_path / "log"
+    read_end, write_end = _full_pipe()
+    argv = [sys.executable, "-m", "controller", "run", "--source", f"replay:{recording}", "--backend", "sim",
+            "--no-report", "--log", str(log), "--status", "on", "--json-summary"]  # fmt: skip
+    process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=write_end, cwd=REPO_ROOT)
+    os.close(write_end)
+    try:  # the whole flight, landed, while nothing reads its stderr (before: the loop hung in its first write)
+        _wait_for(lambda: (log / "flight.jsonl").exists() and _landed_after_flying(log / "flight.jsonl"), 90.0)
+        landed_unread = _landed_after_flying(log / "flight.jsonl")
+    finally:
+        with os.fdopen(read_end, "rb") as reader:  # now it reads: the run can say its last lines and exit
+            stderr = reader.read().decode().lstrip(".")
+        out, _ = process.communicate(timeout=60)
+    assert landed_unread, "the run did not fly and land while its stderr was not read"
+    summary = json.loads(out.decode().strip().splitlines()[-1])
+    assert process.returncode == 0 and summary["landed"] and summary["exit_reason"] == "flight complete", summary
+    messages = [m for record in read_flight_log(log / "flight.jsonl") for m in record["messages"]]
+    said = re.findall(r"\r\x1b\[K([^\n]*)\n", stderr)
+    assert messages and said == messages, (said, messages)
+    assert "handpilot run: flight complete" in stderr.splitlines()[-1]
