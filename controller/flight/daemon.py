@@ -284,7 +284,7 @@ class StatusLine:
         with self._lock:
             if self._drawn and not self._writer_done:  # the newest live line, ended: after what came before it
                 self._queue((self._live or "") + "\n")
-                self._live = None
+                self._live, self._drawn = None, False
             self._closed = True
             self._wake_writer()
         self._writer.join(self.CLOSE_TIMEOUT_S)
