@@ -6,6 +6,7 @@ shared port and run anywhere.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import re
@@ -239,45 +240,9 @@ def test_that_battery_sag_reads_low_under_load_and_low_battery_refuses_takeoff(c
     assert empty.ask("takeoff", 2.0) == "error"  # as a real EDU at bat:5 answered (DJITelloPy #60)
 
 
-def test_that_streamon_sends_h264_that_the_tello_video_source_decodes() -> None:
-    from controller.perception.sources import TelloVideoSource
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        video_port = probe.getsockname()[1]
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as state_sink:
-        state_sink.bind(("127.0.0.1", 0))
-        mock = MockTello(
-            load_profile(None).backend.sim,
-            host="127.0.0.2",
-            port=0,
-            state_port=state_sink.getsockname()[1],
-            video_port=video_port,
-        )
-        with mock, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-            sock.settimeout(2.0)
-            for command in ("command", "streamon"):
-                sock.sendto(command.encode(), mock.address)
-                assert sock.recvfrom(64)[0] == b"ok"
-            source = TelloVideoSource(video_port, open_timeout_s=5.0)
-            try:
-                frames = []
-                for frame in source:
-                    frames.append(frame)
-                    if len(frames) == 5:
-                        break
-            finally:
-                source.close()
-    assert [f.index for f in frames] == [0, 1, 2, 3, 4]
-    assert frames[0].image_bgr.shape == (720, 960, 3)  # as a Tello streams
-    assert all(b.t_s >= a.t_s for a, b in itertools.pairwise(frames))
-    assert abs(int(frames[-1].image_bgr.mean()) - 90) < 30  # the mock's grey picture, decoded
-
-
-def test_that_a_tello_video_that_stops_is_said_to_have_stopped_in_plain_words() -> None:
-    """It said "the Tello's video stopped: [Errno 1414092869] Immediate exit requested: 'udp://@0.0.0.0:PORT'"."""
-    from controller.perception.sources import SourceError, TelloVideoSource
-
+@contextlib.contextmanager
+def _streaming_mock() -> Iterator[tuple[MockTello, socket.socket, int]]:
+    """A mock Tello told `command` and `streamon` over UDP, streaming to a free port: (mock, client socket, port)."""
     video_port = free_udp_port()
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as state_sink:
         state_sink.bind(("127.0.0.1", 0))
@@ -288,14 +253,41 @@ def test_that_a_tello_video_that_stops_is_said_to_have_stopped_in_plain_words() 
             for command in ("command", "streamon"):
                 sock.sendto(command.encode(), mock.address)
                 assert sock.recvfrom(64)[0] == b"ok"
-            source = TelloVideoSource(video_port, open_timeout_s=5.0)
-            try:
-                with pytest.raises(SourceError) as caught:
-                    for frame in source:
-                        if frame.index == 2:
-                            sock.sendto(b"streamoff", mock.address)  # the camera vanishes
-            finally:
-                source.close()
+            yield mock, sock, video_port
+
+
+def test_that_streamon_sends_h264_that_the_tello_video_source_decodes() -> None:
+    from controller.perception.sources import TelloVideoSource
+
+    with _streaming_mock() as (_, _, video_port):
+        source = TelloVideoSource(video_port, open_timeout_s=5.0)
+        try:
+            frames = []
+            for frame in source:
+                frames.append(frame)
+                if len(frames) == 5:
+                    break
+        finally:
+            source.close()
+    assert [f.index for f in frames] == [0, 1, 2, 3, 4]
+    assert frames[0].image_bgr.shape == (720, 960, 3)  # as a Tello streams
+    assert all(b.t_s >= a.t_s for a, b in itertools.pairwise(frames))
+    assert abs(int(frames[-1].image_bgr.mean()) - 90) < 30  # the mock's grey picture, decoded
+
+
+def test_that_a_tello_video_that_stops_is_said_to_have_stopped_in_plain_words() -> None:
+    """It said "the Tello's video stopped: [Errno 1414092869] Immediate exit requested: 'udp://@0.0.0.0:PORT'"."""
+    from controller.perception.sources import SourceError, TelloVideoSource
+
+    with _streaming_mock() as (mock, sock, video_port):
+        source = TelloVideoSource(video_port, open_timeout_s=5.0)
+        try:
+            with pytest.raises(SourceError) as caught:
+                for frame in source:
+                    if frame.index == 2:
+                        sock.sendto(b"streamoff", mock.address)  # the camera vanishes
+        finally:
+            source.close()
     assert caught.value.message == "the Tello's video stopped: no picture for 1 s", caught.value
 
 
