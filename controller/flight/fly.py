@@ -22,6 +22,7 @@ from controller.flight.daemon import RunSummary, StatusLine, TickObserver, run_d
 from controller.flight.flight_score import FlightScore, FlownPath
 from controller.flight.outcome import summary_on_every_path
 from controller.flight.signals import InterruptCounter, StopSignalsHeard
+from controller.flight.watchdog import TickStall
 from controller.messages import FlightPlan, FloatArray, HandFrame, HandReading
 from controller.perception.camera import CameraModel
 from controller.planning.excitation_reach import check_excitation
@@ -97,7 +98,8 @@ def fly_saved_plan(
     simulated = scheme_of(backend_uri) == "sim"
     clock = clock or (FakeClock() if simulated else MonotonicClock())
     backend = open_backend(backend_uri, profile, clock)
-    priority = profile.control.realtime_priority if isinstance(clock, MonotonicClock) else 0
+    real_clock = isinstance(clock, MonotonicClock)
+    priority = profile.control.realtime_priority if real_clock else 0
     return run_daemon(
         profile,
         NoHandFeed(),
@@ -110,6 +112,8 @@ def fly_saved_plan(
         tracker_kind=controller,
         realtime_priority=priority,
         observer=observer,
+        watchdog_timeout_s=profile.safety.watchdog_timeout_s if real_clock else None,  # as `run`: a stall lands
+        stall=TickStall.from_env(),
         summary=summary,
     )
 

@@ -198,3 +198,23 @@ def test_that_the_programs_first_line_hears_the_stop_signals() -> None:
     probe = "import controller.__main__ as m; print(sorted(m._BEFORE))"
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60, check=True)
     assert done.stdout.strip() == str(sorted(int(s) for s in STOP_SIGNALS))
+
+
+def test_that_fly_on_the_real_clock_lands_a_stalled_loop_through_the_watchdog(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``handpilot fly`` runs the watchdog as ``run`` does: a loop stalled 3 s in the air is landed by it."""
+    from controller.clock import MonotonicClock
+    from controller.flight.fly import fly_saved_plan
+    from controller.messages import Trajectory, frozen_array
+    from controller.planning.planner import make_plan
+    from controller.profile import Profile
+    from controller.sim.synthetic_hand import shape_path
+
+    monkeypatch.setenv("HANDPILOT_TEST_STALL_TICK", "executing:3")
+    profile = Profile()
+    t_s, path_m = shape_path("line", duration_s=2.0, rate_hz=30.0)
+    plan = make_plan(Trajectory(frozen_array(t_s), frozen_array(path_m)), profile)
+    summary = fly_saved_plan(plan, profile, "sim", clock=MonotonicClock())
+    assert summary.watchdog_landings == 1, summary.failsafe_reason
+    assert summary.landed is True and "watchdog" in summary.failsafe_reason
