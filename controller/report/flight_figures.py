@@ -9,6 +9,7 @@ with a red cross and its reason. matplotlib's Agg backend only; never beside the
 from __future__ import annotations
 
 import io
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -38,6 +39,7 @@ EVENT_STYLE: dict[str, dict[str, Any]] = {
     "landed": {"marker": "s", "color": "#555555", "s": 45},
 }
 AXES = ("right (m)", "forward (m)", "up (m)")
+FAILSAFE_LABEL_CHARS = 24  # a failsafe's reason in a view, wrapped to lines this long (from the centre it fits)
 
 
 @dataclass(frozen=True, slots=True)
@@ -149,9 +151,11 @@ def figure_projections(traces: Traces, volume: Volume | None) -> Any:
             shown.add(event.kind)
             axes.scatter(event.position_m[i], event.position_m[j], zorder=5, label=label, **EVENT_STYLE[event.kind])
             if event.kind == "failsafe":
-                axes.annotate(f"FAILSAFE: {event.detail}", (event.position_m[i], event.position_m[j]),
-                              xytext=(8, 8), textcoords="offset points", color=EVENT_STYLE["failsafe"]["color"],
-                              fontsize=8, fontweight="bold")  # fmt: skip
+                # Wrapped, and out of the layout: a long reason laid out as part of the pane shrank it to a sliver.
+                label_text = textwrap.fill(f"FAILSAFE: {event.detail}", FAILSAFE_LABEL_CHARS)
+                axes.annotate(label_text, (event.position_m[i], event.position_m[j]), xytext=(8, 8),
+                              textcoords="offset points", color=EVENT_STYLE["failsafe"]["color"], fontsize=8,
+                              fontweight="bold").set_in_layout(False)  # fmt: skip
         axes.set_aspect("equal", adjustable="datalim")
         axes.set_xlabel(AXES[i])
         axes.set_ylabel(AXES[j])

@@ -73,3 +73,26 @@ def test_that_the_plan_s_legend_sample_is_long_enough_to_show_its_dashes() -> No
             assert sample_pt >= dash_and_gap_pt + on_pt * PLAN_STYLE["linewidth"], (sample_pt, dash_and_gap_pt)
         finally:
             plt.close(figure)
+
+
+def test_that_a_long_failsafe_reason_leaves_each_view_the_size_of_the_volume() -> None:
+    """A double Ctrl-C's reason ("second interrupt: emergency stop; interrupt: exiting once landed") was laid out
+    as part of its pane: the pane shrank to a sliver and, drawn to equal scale, spanned 32 m for a 2 m volume."""
+    import matplotlib.pyplot as plt
+
+    from controller.report.flight_events import FlightEvent
+    from controller.report.flight_figures import Traces, Volume, figure_projections
+
+    volume = Volume(np.array([-1.0, -1.0, 0.5]), np.array([1.0, 1.0, 2.0]), 0.1)
+    reason = "second interrupt: emergency stop; interrupt: exiting once landed"
+    flown = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.22]])
+    found = Traces((), flown, None, (FlightEvent("failsafe", 1.0, (0.0, 0.0, 0.22), reason),))
+    figure = figure_projections(found, volume)
+    try:
+        figure.canvas.draw()
+        spans_m = [max(np.ptp(axes.get_xlim()), np.ptp(axes.get_ylim())) for axes in figure.axes]
+        texts = [t.get_text() for axes in figure.axes for t in axes.texts]
+    finally:
+        plt.close(figure)
+    assert all(span_m < 3.0 for span_m in spans_m), spans_m  # the volume and the takeoff point: 2 m x 2 m
+    assert all(reason.replace(" ", "") in text.replace("\n", "").replace(" ", "") for text in texts) and texts
