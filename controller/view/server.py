@@ -104,6 +104,15 @@ class Latest:
             return self.messages.get(kind)
 
 
+class _QuietServer(ThreadingHTTPServer):
+    """The standard server, but a request whose handling fails (a browser gone mid-reply, a request it cannot
+    answer) ends only its own connection, silently: its traceback went to the run's terminal, over the
+    status line."""
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        pass
+
+
 def _page() -> bytes:
     return resources.files("controller.view").joinpath("page.html").read_bytes()
 
@@ -118,7 +127,7 @@ class ViewServer:
         self._page = _page()
         handler = _handler_class(self)
         try:
-            self._httpd = ThreadingHTTPServer((host, port), handler)
+            self._httpd = _QuietServer((host, port), handler)
         except OSError as exc:
             raise UsageError(
                 f"--view {host}:{port}: cannot serve there ({exc.strerror or exc})",
@@ -197,7 +206,12 @@ def _handler_class(server: ViewServer) -> type[BaseHTTPRequestHandler]:
             if parts.path != "/land":
                 self._send(HTTPStatus.NOT_FOUND, b"not found\n", "text/plain")
                 return
-            length = min(int(self.headers.get("Content-Length") or 0), 4096)
+            length_text = (self.headers.get("Content-Length") or "0").strip()
+            if not length_text.isdigit():
+                refusal = f"Content-Length {length_text!r} is not a byte count: send the token as a header or form\n"
+                self._send(HTTPStatus.BAD_REQUEST, refusal.encode(), "text/plain")
+                return
+            length = min(int(length_text), 4096)
             form = parse_qs(self.rfile.read(length).decode("utf-8", "replace")) if length else {}
             query = parse_qs(parts.query)
             token = self.headers.get("X-Handpilot-Token") or (form.get("token") or query.get("token") or [""])[0]

@@ -166,3 +166,25 @@ def test_that_a_loopback_view_answers_no_request_addressed_to_another_name() -> 
             assert status == expected, host
     finally:
         hub.close()
+
+
+@pytest.mark.parametrize("length", ["abc", "-5", "1e3"])
+def test_that_a_land_with_a_bad_content_length_is_answered_400_and_prints_nothing(
+    length: str, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """A malformed request was a traceback on the run's terminal (over the status line) and got no answer."""
+    asked: list[str] = []
+    hub = ViewHub(PROFILE, "127.0.0.1", 0, on_land=LandOnce(lambda: asked.append("interrupt")))
+    hub.start()
+    try:
+        with socket.create_connection(("127.0.0.1", hub.server.port), timeout=5) as client:
+            client.sendall(f"POST /land HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: {length}\r\n\r\n".encode())
+            client.shutdown(socket.SHUT_WR)
+            reply = b""
+            while chunk := client.recv(4096):
+                reply += chunk
+    finally:
+        hub.close()
+    assert reply.startswith(b"HTTP/1.0 400") and b"Content-Length" in reply.split(b"\r\n\r\n", 1)[1], reply
+    assert asked == []
+    assert capfd.readouterr().err == ""
