@@ -36,6 +36,9 @@ SILENT_SPEED_MPS = 0.01  # a modelled speed this far inside the rest cell, repor
 UNREAD_REPORTS = 300  # kept for it until the drone is identified (30 s at 10 Hz)
 TIMING_ERROR_S = 0.01  # the identified lag's and delay's error assumed by the drift filter (docs/planning.md)
 GAIN_ERROR = 0.01  # ... and the identified gain's (relative)
+REPORT_CARRIES_S = 0.5  # a report carries the estimate (where the model is not believed) this long after it was
+# sampled, no longer: past it the link guard hovers (safety.telemetry_timeout_s' default), and a silent link says
+# nothing of now (carried on, a takeoff's climb went on without end)
 RELAGGED_S = 0.5  # a new time constant recomputes the lag of the commands sent this long before the oldest flown now
 
 
@@ -287,16 +290,19 @@ class PositionEstimator:
             moved_z = gain * (displacement[2] - before[2])
             self._last_displacement_m = displacement
             # Where the model is not believed (see ``correct``), the reported velocity carries the estimate
-            # (less the drift, which the filter's offset carries on at its mean).
+            # (less the drift, which the filter's offset carries on at its mean), up to REPORT_CARRIES_S after
+            # the report: a silent link leaves the estimate where the last report took it.
             (distrust_x, distrust_y, distrust_z), pushed = self._distrusted, self._pushed_m
+            carried_until_s = self._last_telemetry_s + REPORT_CARRIES_S
+            carried_s = dt_s if t_s <= carried_until_s else max(carried_until_s - self._t_s, 0.0)
             if distrust_x or distrust_y:
                 _, _, _, drift_x, drift_y = self.drift.published
                 self._pushed_m = (
-                    pushed[0] + ((reported[0] - drift_x) * dt_s - moved_x if distrust_x else 0.0),
-                    pushed[1] + ((reported[1] - drift_y) * dt_s - moved_y if distrust_y else 0.0),
+                    pushed[0] + ((reported[0] - drift_x) * carried_s - moved_x if distrust_x else 0.0),
+                    pushed[1] + ((reported[1] - drift_y) * carried_s - moved_y if distrust_y else 0.0),
                     pushed[2] + 0.0 * dt_s,  # z: see below
                 )
-            self._z_m += reported[2] * dt_s if distrust_z else moved_z
+            self._z_m += reported[2] * carried_s if distrust_z else moved_z
             self._t_s = t_s
         if command_mps is not None:
             self.identifier.command(self._t_s, command_mps)
