@@ -30,11 +30,13 @@ from controller.backends.base import Backend
 from controller.backends.errors import BackendError, BackendResult
 from controller.backends.ros_runtime import init_node, resolve
 from controller.clock import Clock
+from controller.errors import warn_on_stderr
 from controller.messages import FlightPhase, FloatArray, Telemetry, VelocitySetpoint
 from controller.profile import Profile, RosProfile
 
 NODE_NAME = "handpilot"
 CLOSE_WAIT_S = 12.0  # close(): how long to wait for a landing the status reports
+EMERGENCY_GRACE_S = 1.0  # connect(): how long after the other topics to wait for a subscriber on emergency
 TRUTH_MAX_AGE_S = 0.5  # a ground truth older than this is not extrapolated to now
 _AIRBORNE = (FlightPhase.TAKING_OFF, FlightPhase.FLYING, FlightPhase.LANDING)
 _ACKNOWLEDGED_BY = {
@@ -205,8 +207,20 @@ class RosBackend(Backend):
                 "on the same ROS master, or fix the topic names in the profile's backend.ros; "
                 "`rostopic list` shows what is there",
             )
+        grace_deadline_s = self.clock.now_s() + EMERGENCY_GRACE_S  # its connection may come a moment later
+        while not self._emergency_heard() and self.clock.now_s() < grace_deadline_s:
+            threading.Event().wait(0.02)
+        if not self._emergency_heard():
+            warn_on_stderr(
+                f"nothing subscribes to {self._publishers['emergency'].resolved_name}: an emergency stop (a second "
+                "Ctrl-C) cannot stop the robot's motors, it lands instead; fix backend.ros.emergency_topic if the "
+                "driver serves another"
+            )
         with self._lock:
             self._connected = True
+
+    def _emergency_heard(self) -> bool:
+        return bool(self._publishers["emergency"].get_num_connections())
 
     def takeoff(self) -> None:
         """Publish ``takeoff`` (only when landed); the phase shows TAKING_OFF from now."""
@@ -236,8 +250,21 @@ class RosBackend(Backend):
         self._publish("land", self._messages[1]())
 
     def emergency(self) -> None:
-        """Motors off now: ``emergency`` twice (a lost message must not leave the motors on)."""
+        """Motors off now: ``emergency`` twice (a lost message must not leave the motors on); with nobody
+        subscribed to it (connect warned), a stop and ``land``."""
         if not self._connected:
+            return
+        if not self._emergency_heard():  # nobody would stop the motors: stop and land, the most there is
+            self.last_error = BackendError(
+                BackendResult.COMMAND_REFUSED,
+                "emergency()",
+                f"nothing subscribes to {self._publishers['emergency'].resolved_name}: landed instead",
+                "fix backend.ros.emergency_topic to the driver's",
+            )
+            with self._lock:
+                self._pending = (FlightPhase.LANDING, self.clock.now_s())
+            self._publish("cmd_vel", self._messages[0]())
+            self._publish("land", self._messages[1]())
             return
         with self._lock:
             self._pending = (FlightPhase.EMERGENCY, self.clock.now_s())

@@ -226,3 +226,34 @@ def test_that_ros_sim_started_by_nohup_outlives_a_hangup(ros_sim: Callable[..., 
     code, out, err = sim.stop(signal.SIGTERM)
     assert code == 0, err
     assert json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
+
+
+def test_that_an_emergency_nobody_hears_is_said_at_connect_and_lands_the_robot(
+    rospy: Any, namespace: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A profile's emergency_topic that no driver serves (a typo): connect said nothing, and a double Ctrl-C's
+    emergency went to nobody while the run said EMERGENCY STOP; the robot flew on at its last cmd_vel."""
+    node = RosSimNode(QUICK_SIM, RosProfile(), namespace)
+    node.start()
+    settings = RosProfile(emergency_topic="emergency_typo")
+    backend = RosBackend(settings, namespace, MonotonicClock(), connect_timeout_s=10.0)
+    try:
+        backend.connect()
+        warning = capsys.readouterr().err
+        assert f"/{namespace}/emergency_typo" in warning and "lands instead" in warning
+        backend.takeoff()
+        assert wait_for(lambda: backend.phase is FlightPhase.FLYING)
+        backend.send_velocity(VelocitySetpoint(right_mps=0.2))
+        backend.emergency()
+        assert wait_for(lambda: node.counts["land"] == 1)
+        assert backend.last_error is not None and "emergency_typo" in str(backend.last_error)
+        assert wait_for(lambda: node.summary()["final_phase"] == "landed")
+    finally:
+        backend.close()
+        node.stop()
+
+
+def test_that_a_driver_serving_the_emergency_topic_gets_no_warning(
+    simulated: tuple[RosBackend, RosSimNode], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert "emergency" not in capsys.readouterr().err
