@@ -13,6 +13,7 @@ from __future__ import annotations
 import ipaddress
 import json
 import secrets
+import socket
 import threading
 from collections.abc import Callable
 from http import HTTPStatus
@@ -61,6 +62,11 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+def _bracketed(host: str) -> str:
+    """A host as a URL writes it: an IPv6 address in brackets."""
+    return f"[{host}]" if ":" in host else host
 
 
 def host_name(header: str) -> str:
@@ -113,6 +119,12 @@ class _QuietServer(ThreadingHTTPServer):
         pass
 
 
+class _QuietServer6(_QuietServer):
+    """The same on an IPv6 address (``--view [::1]:8765``)."""
+
+    address_family = socket.AF_INET6
+
+
 def _page() -> bytes:
     return resources.files("controller.view").joinpath("page.html").read_bytes()
 
@@ -126,11 +138,12 @@ class ViewServer:
         self._on_land = on_land
         self._page = _page()
         handler = _handler_class(self)
+        server_class = _QuietServer6 if ":" in host else _QuietServer
         try:
-            self._httpd = _QuietServer((host, port), handler)
+            self._httpd = server_class((host, port), handler)
         except OSError as exc:
             raise UsageError(
-                f"--view {host}:{port}: cannot serve there ({exc.strerror or exc})",
+                f"--view {_bracketed(host)}:{port}: cannot serve there ({exc.strerror or exc})",
                 "choose another port, e.g. --view 8766 (or 0 for any free one)",
             ) from None
         self._httpd.daemon_threads = True
@@ -140,8 +153,7 @@ class ViewServer:
 
     @property
     def url(self) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}/"
+        return f"http://{_bracketed(self.host)}:{self.port}/"
 
     def start(self) -> None:
         self._thread.start()

@@ -188,3 +188,27 @@ def test_that_a_land_with_a_bad_content_length_is_answered_400_and_prints_nothin
     assert reply.startswith(b"HTTP/1.0 400") and b"Content-Length" in reply.split(b"\r\n\r\n", 1)[1], reply
     assert asked == []
     assert capfd.readouterr().err == ""
+
+
+def _ipv6_loopback() -> bool:
+    try:
+        with socket.socket(socket.AF_INET6) as probe:
+            probe.bind(("::1", 0))
+    except OSError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(not _ipv6_loopback(), reason="this machine has no IPv6 loopback")
+def test_that_an_ipv6_loopback_address_is_served() -> None:
+    """--view [::1]:PORT parsed as loopback, then failed: 'cannot serve there (Address family for hostname not
+    supported)', the server being IPv4 only."""
+    address = parse_view_address("[::1]:0", public=False)
+    assert address == ("::1", 0)
+    hub = ViewHub(PROFILE, *address)
+    hub.start()
+    try:
+        assert hub.url.startswith("http://[::1]:")
+        assert json.loads(get(hub.url + "status")[1])["state"] == "starting"
+    finally:
+        hub.close()
