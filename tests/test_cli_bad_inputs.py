@@ -140,6 +140,18 @@ def test_that_mock_tello_refuses_the_clients_state_port_and_its_own_port_for_the
     assert "listening" not in capfd.readouterr().out
 
 
+@pytest.mark.parametrize("video_port", [None, "11112"])
+def test_that_mock_tello_refuses_the_clients_video_port_as_its_command_port(
+    capfd: pytest.CaptureFixture[str], video_port: str | None
+) -> None:
+    """--port 11111 with another --video-port was accepted (djitellopy reads the drone's video on 11111 of every
+    address: streaming, it can never fly that mock), and with the default one the refusal blamed --video-port."""
+    extra = [] if video_port is None else ["--video-port", video_port]
+    err = refused(["mock-tello", "--port", "11111", *extra, "--duration-s", "1"], capfd)
+    assert "--port 11111 is the client's video port" in err and "leave it at 9889" in err, err
+    assert "listening" not in capfd.readouterr().out
+
+
 def test_that_mock_tello_on_localhost_says_to_fly_it_at_an_address_the_backend_takes(
     capfd: pytest.CaptureFixture[str],
 ) -> None:

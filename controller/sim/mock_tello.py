@@ -740,6 +740,12 @@ def serve(
             f"--port {port} is the client's state port, where djitellopy takes the drone's state, not a command port",
             "leave it at 9889 (or 8889 with --host 0.0.0.0 inside a network namespace)",
         )
+    if port == CLIENT_VIDEO_PORT:  # (djitellopy reads the video on 11111 of every address: streaming, never flyable)
+        raise UsageError(
+            f"--port {port} is the client's video port, where djitellopy reads the drone's video while it streams, "
+            "not a command port",
+            "leave it at 9889 (or 8889 with --host 0.0.0.0 inside a network namespace)",
+        )
     if video_port == port:
         raise UsageError(
             f"--video-port {video_port} is --port too: the video would go to the mock's own command port",
