@@ -13,16 +13,17 @@ SPEC is ``key=value`` pairs joined by commas, e.g. ``drop=0.1,duplicate=0.05,del
 - ``battery-pct=PCT``      the battery starts at PCT percent (below 10 ``takeoff`` answers a plain ``error``, as a
                            real EDU did at bat:5, DJITelloPy #60; older firmware said ``error motor stop``, #15)
 - ``emergency-reply=P``    probability that ``emergency`` gets an ``ok`` (real drones mostly stay silent)
-- ``state-sdk=V``          the firmware's state string: 1.3 (no mission-pad prefix), 2.0 (default: pads off,
-                           ``mid:-1;x:0;y:0;z:0``) or 3.0 (``mid:-2;x:-200...``)
+- ``state-sdk=V``          the firmware: 1.3 (no mission-pad prefix), 2.0 (default: no pad seen,
+                           ``mid:-1;x:0;y:0;z:0``) or 3.0 (``mid:-2;x:-200...``, -1/-100 after ``mon``; the
+                           SDK 3.0 commands known, ``sdk?`` 30)
 - ``garbage-reply=P``      before a reply, with probability P, a 32-byte junk datagram (as a real drone sent
                            after ``command``): every later reply is one behind for a client that never drains
 - ``reversed-vgx=1``        vgx reported with the opposite sign (forward flight reads negative, as the
                            drone of DJITelloPy #96 reported it)
 - ``frozen-after-s=S``     S seconds after SDK mode the drone stops following: replies and state go on,
                            ``rc`` is ignored and it holds still where it is (a drone that does not follow)
-- ``link-delay-ms=MS``     every command reaching the drone (rc included) and every state packet leaving it
-                           arrives MS milliseconds late (a busy Wi-Fi link, ``controller.sim.link``)
+- ``link-delay-ms=MS``     every command reaching the drone (rc included) and every reply and state packet
+                           leaving it arrives MS milliseconds late (a busy Wi-Fi link, ``controller.sim.link``)
 - ``jitter-ms=MS``         on top, each of those datagrams a further 0..MS ms late (uniform), in order: a
                            late one holds up the ones behind it, which then arrive bunched
 - ``stall-every-s=S``      the link stalls at random, on average every S seconds, for ``stall-ms``: what is

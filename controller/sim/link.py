@@ -4,9 +4,9 @@ A real Tello's link is an access point on the drone; on a busy channel (other ne
 scans, a loaded host that reads its socket late) datagrams are not only lost but late: a steady
 latency, jitter on top, and stalls of a few hundred milliseconds after which everything held arrives
 at once (802.11 retries each frame in order, so a late datagram holds up the ones behind it; UDP on one
-hop is not reordered). ``Link`` is one direction of that (commands to the drone, or state packets from
-it): ``pass_on(deliver)`` runs ``deliver`` when the datagram arrives. Both directions share one
-``StallSchedule``, since a stall is the channel's, not one direction's.
+hop is not reordered). ``Link`` is one direction of that (commands to the drone, or replies and state
+packets from it, in the order they were sent): ``pass_on(deliver)`` runs ``deliver`` when the datagram
+arrives. Both directions share one ``StallSchedule``, since a stall is the channel's, not one direction's.
 
 The faults (``controller.sim.faults``): ``link-delay-ms``, ``jitter-ms``, ``stall-every-s`` with
 ``stall-ms``. Times are on the real clock (the link's thread waits in real time).

@@ -57,7 +57,17 @@ FLIP_DURATION_S = 1.2
 FLIP_MIN_BATTERY_PCT = 50.0  # a Tello refuses flips on a half-empty battery
 ROTATE_RATE_DPS = 100  # cw/ccw turn at full yaw stick
 BARO_FLOOR_M = 118.26  # the absolute pressure altitude of the room's floor (a real drone's baro is absolute)
-SET_COMMANDS = {"wifi", "ap", "mon", "moff", "mdirection"}  # accepted, nothing to simulate
+SET_COMMANDS = {"wifi", "ap"}  # accepted, nothing to simulate
+# Mission pads (SDK 2.0/3.0 guides): 'go'/'curve' end in one pad, 'jump' in two; m1-m8, m-1 (the first seen), m-2
+# (the nearest). The mock's room has no pads: such a move hovers and answers as a real drone did with its pad out of
+# sight, "error No valid marker" (robagar/tello-asyncio #4, a raw log).
+_PAD_IDS = frozenset({*(f"m{n}" for n in range(1, 9)), "m-1", "m-2"})
+_PAD_MOVES = {"go": (4, 1), "curve": (7, 1), "jump": (5, 2)}  # verb: (integers, pad ids)
+NO_PAD_REPLY = "error No valid marker"
+# SDK 3.0 (Tello EDU firmware 02.05+ and Tello Talent): set commands a 2.0 drone does not know, with their values.
+SDK3_CHOICES = {"setfps": ("low", "middle", "high"), "setresolution": ("low", "high"),
+                "setbitrate": tuple(str(n) for n in range(6)), "downvision": ("0", "1")}  # fmt: skip
+_TEXT_ARGUMENTS = {"flip", "wifi", "ap", *SDK3_CHOICES}
 _SERIAL_NUMBER = "0TQZMOCK000001"
 
 
@@ -118,7 +128,7 @@ class MockTello:
         self._dice = FaultDice(self.faults, seed)
         stalls = StallSchedule(self.faults, self._dice, seed, self._clock.now_s())
         self._uplink = Link("up", self.faults, self._dice, stalls, self._clock)  # commands to the drone
-        self._downlink = Link("down", self.faults, self._dice, stalls, self._clock)  # state packets from it
+        self._downlink = Link("down", self.faults, self._dice, stalls, self._clock)  # replies and state from it
         self._physics = TelloPhysics(sim, seed=seed)
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -141,7 +151,12 @@ class MockTello:
             "keepalive": self._c_ok, "speed": self._c_speed, "cw": self._c_rotate, "ccw": self._c_rotate,
             "flip": self._c_flip, "go": self._c_go, "curve": self._c_curve,
             **{move: self._c_move for move in _MOVES}, **{name: self._c_ok for name in SET_COMMANDS},
+            "mon": self._c_pads, "moff": self._c_pads, "mdirection": self._c_pads, "jump": self._c_pad_move,
         }  # fmt: skip
+        if self.faults.state_sdk >= 3.0:  # the commands SDK 3.0 added; a 2.0 drone answers 'unknown command'
+            self._control.update({name: self._c_sdk3 for name in SDK3_CHOICES})
+            self._control.update({"motoron": self._c_motors, "motoroff": self._c_motors, "port": self._c_port})
+        self._pads_on = False  # 'mon' / 'moff'
         self._last_command_s = 0.0
         self._flying_since_s: float | None = None
         self._speed_cm_s = 100
@@ -365,8 +380,11 @@ class MockTello:
         handler = self._control.get(verb)
         if handler is None:
             return f"unknown command: {text}"
+        pad_move = verb in _PAD_MOVES and bool(args) and args[-1].startswith("m")
+        if pad_move:
+            handler = self._c_pad_move  # relative to a mission pad: it parses its own arguments
         numbers = _integers(args)
-        if verb not in ("flip", "wifi", "ap") and (numbers is None or len(numbers) != len(args)):
+        if not (pad_move or verb in _TEXT_ARGUMENTS) and (numbers is None or len(numbers) != len(args)):
             return "error"  # arguments that are not integers
         if self._dice.refuse_command():
             return self._dice.choice(_REFUSALS)
@@ -444,6 +462,57 @@ class MockTello:
                 return reply
         return "ok"
 
+    def _c_pads(self, verb: str, args: list[str], numbers: list[int]) -> str:
+        """``mon``, ``moff``, ``mdirection 0|1|2`` (down, forward, both): what the state's pad fields say."""
+        if verb == "mdirection":
+            return "ok" if len(numbers) == 1 and 0 <= numbers[0] <= 2 else "error"
+        if numbers:
+            return "error"
+        with self._lock:
+            self._pads_on = verb == "mon"
+        return "ok"
+
+    def _c_pad_move(self, verb: str, args: list[str], numbers: list[int]) -> str:
+        """``go x y z speed mid``, ``curve x1 y1 z1 x2 y2 z2 speed mid``, ``jump x y z speed yaw mid1 mid2``.
+
+        Checked as the SDK guides say; then the pad is looked for and, the room having none, not found."""
+        count, pads = _PAD_MOVES[verb]
+        values = _integers(args[:count])
+        if len(args) != count + pads or values is None or not set(args[count:]) <= _PAD_IDS:
+            return "error"
+        speed_max = 60 if verb == "curve" else 100
+        points = values[:6] if verb == "curve" else values[:3]
+        speed = values[6] if verb == "curve" else values[3]
+        if not all(-500 <= v <= 500 for v in points) or not 10 <= speed <= speed_max:
+            return "out of range"
+        if verb == "jump" and not -360 <= values[4] <= 360:
+            return "out of range"
+        with self._lock:
+            if self._physics.phase is not FlightPhase.FLYING:
+                return "error"
+            self._physics.rc(self._now_s(), 0, 0, 0, 0)  # it hovers where it is
+        return NO_PAD_REPLY
+
+    def _c_sdk3(self, verb: str, args: list[str], numbers: list[int]) -> str:
+        """``setfps``, ``setresolution``, ``setbitrate``, ``downvision`` (SDK 3.0): a value from its list, or
+        ``error``. The stream itself stays 960x720 at 30 fps (nothing here re-encodes it)."""
+        return "ok" if len(args) == 1 and args[0] in SDK3_CHOICES[verb] else "error"
+
+    def _c_motors(self, verb: str, args: list[str], numbers: list[int]) -> str:
+        """``motoron`` (the propellers idling, to cool a standing drone) only on the ground, as the SDK 3.0 guide
+        says ("only when the drone is in static standby status"); ``motoroff``. Neither moves the drone."""
+        with self._lock:
+            landed = self._physics.phase is FlightPhase.LANDED
+        return "ok" if not args and (landed or verb == "motoroff") else "error"
+
+    def _c_port(self, verb: str, args: list[str], numbers: list[int]) -> str:
+        """``port STATE VIDEO`` (SDK 3.0): the client's state and video ports from now on (1025-65535)."""
+        if len(numbers) != 2 or not all(1025 <= n <= 65535 for n in numbers):
+            return "error"
+        with self._lock:
+            self.state_port, self.video_port = numbers
+        return "ok"
+
     def _stop_now(self) -> str:
         """``stop``: hover where it is, now, whatever is running (the SDK 2.0 guide: works at any time)."""
         self._interrupt.set()
@@ -471,7 +540,7 @@ class MockTello:
                 "acceleration?": f"agx:{float(fields.get('agx', 0)):.2f};agy:{float(fields.get('agy', 0)):.2f};"
                 f"agz:{float(fields.get('agz', -1000)):.2f};",
                 "wifi?": "90",
-                "sdk?": "20" if self.faults.state_sdk >= 2.0 else "unknown command: sdk?",
+                "sdk?": {1.3: "unknown command: sdk?", 2.0: "20"}.get(self.faults.state_sdk, "30"),
                 "sn?": _SERIAL_NUMBER,
             }
         return values.get(verb, f"unknown command: {verb}")
@@ -634,6 +703,10 @@ class MockTello:
             self._send(payload, sender, copies)
 
     def _send(self, payload: bytes, sender: tuple[str, int], copies: int) -> None:
+        """A reply leaves the drone through the same Wi-Fi link as its state: late, bunched, in order with it."""
+        self._downlink.pass_on(functools.partial(self._transmit, payload, sender, copies))
+
+    def _transmit(self, payload: bytes, sender: tuple[str, int], copies: int) -> None:
         sock = self._command_socket
         if sock is None or self._stop.is_set():
             return
@@ -702,8 +775,9 @@ class MockTello:
                 fields["vgx"] = -int(fields["vgx"])
             if self.faults.battery_sag > 0 and "bat" in fields:
                 fields["bat"] = max(0, math.ceil(self._reported_battery_pct() - 1e-9))
+            pads_on = self._pads_on
         fields["baro"] = round(BARO_FLOOR_M + float(fields["baro"]), 2)  # absolute, as a real drone's
-        return _state_string(fields, self.faults.state_sdk).encode("ascii")
+        return _state_string(fields, self.faults.state_sdk, pads_on).encode("ascii")
 
     def _garbage_due(self, now_s: float) -> bool:
         if self._garbage_sent >= self.faults.garbage or self._first_takeoff_s is None:
@@ -813,13 +887,17 @@ def _circle_radius_m(a: Any, b: Any, c: Any) -> float:
     return math.inf if area2 < 1e-9 else ab * bc * ca / (2.0 * area2) / 100.0
 
 
-def _state_string(fields: dict[str, Any], sdk: float) -> str:
-    """The state string as the drone's firmware writes it: SDK 1.3 has no mission-pad prefix; 2.0 with
-    pads off sends ``mid:-1;x:0;y:0;z:0;mpry:0,0,0;``; 3.0 (EDU) ``mid:-2;x:-200;y:-200;z:-200;...``."""
+def _state_string(fields: dict[str, Any], sdk: float, pads_on: bool = False) -> str:
+    """The state string as the drone's firmware writes it, no pad in sight: SDK 1.3 has no mission-pad prefix;
+    2.0 sends ``mid:-1;x:0;y:0;z:0;mpry:0,0,0;`` (its guide: -1 and 0 when no pad is detected); 3.0 (EDU) sends
+    ``mid:-2;x:-200;y:-200;z:-200;...`` with detection off and ``mid:-1;x:-100;y:-100;z:-100;`` after ``mon``
+    (its guide: -2/-200 not enabled, -1/-100 enabled with no pad detected; a real drone's capture)."""
     text = format_state(fields)
     rest = text[text.index("pitch:") :]
     if sdk < 2.0:
         return rest
     if sdk < 3.0:
         return "mid:-1;x:0;y:0;z:0;mpry:0,0,0;" + rest
+    if pads_on:
+        return "mid:-1;x:-100;y:-100;z:-100;mpry:0,0,0;" + rest
     return text

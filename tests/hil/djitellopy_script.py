@@ -10,6 +10,8 @@ Prints one JSON line of what it saw; exits 0 only if every call it expects to wo
 - ``busy``: a command sent while ``forward 200`` runs gets the drone's busy reply at once; the
   manoeuvre runs on to its end; reads are answered meanwhile.
 - ``stop``: ``stop`` sent 1 s into a slow ``forward 200`` ends it at once (SDK 2.0: works at any time).
+- ``pads``: against ``state-sdk=3.0``, mission pads on and off, a move relative to a pad out of sight, the SDK 3.0
+  video settings and motors.
 """
 
 from __future__ import annotations
@@ -114,8 +116,38 @@ def stop(tello: Tello, out: dict[str, object]) -> None:
     tello.land()
 
 
+def pads(tello: Tello, out: dict[str, object]) -> None:
+    """An EDU on SDK 3.0, as djitellopy's mission-pad and video-setting calls use it: pad detection on and off in
+    the state, a move relative to a pad that is not there, the camera settings, the motors idling on the ground."""
+    tello.connect()
+    out["sdk"] = tello.query_sdk_version()
+    out["mid_off"] = tello.get_mission_pad_id()
+    tello.enable_mission_pads()
+    tello.set_mission_pad_detection_direction(1)  # forward only
+    time.sleep(0.5)  # a state packet sent after 'mon'
+    out["mid_on"] = tello.get_mission_pad_id()
+    out["pad_x_on"] = tello.get_mission_pad_distance_x()
+    tello.set_video_fps(Tello.FPS_30)
+    tello.set_video_resolution(Tello.RESOLUTION_720P)
+    tello.set_video_bitrate(Tello.BITRATE_AUTO)
+    tello.set_video_direction(Tello.CAMERA_FORWARD)
+    tello.turn_motor_on()
+    tello.turn_motor_off()
+    tello.takeoff()
+    try:
+        tello.go_xyz_speed_mid(0, 0, 100, 25, 1)
+        out["go_mid_raised"] = None
+    except TelloException as exc:
+        out["go_mid_raised"] = str(exc)
+    out["height_after_cm"] = tello.get_height()
+    tello.disable_mission_pads()
+    time.sleep(0.5)
+    out["mid_after"] = tello.get_mission_pad_id()
+    tello.land()
+
+
 CASES: dict[str, Callable[[Tello, dict[str, object]], None]] = {
-    "tour": tour, "desync": desync, "busy": busy, "stop": stop,
+    "tour": tour, "desync": desync, "busy": busy, "stop": stop, "pads": pads,
 }  # fmt: skip
 
 

@@ -125,6 +125,66 @@ def test_that_replies_come_from_the_drones_address_and_read_commands_answer_as_r
     assert client.ask("flyaway") == "unknown command: flyaway"
 
 
+def test_that_a_move_relative_to_a_mission_pad_finds_none_and_hovers_as_a_real_drone_answers(
+    connect: Connect,
+) -> None:
+    """'go ... m1' was refused as 'error' (its pad id read as a bad integer) and 'jump' was an unknown command; a
+    real drone whose pad is out of sight answers "error No valid marker" (robagar/tello-asyncio #4)."""
+    client = connect()
+    client.ask("command")
+    assert client.ask("go 0 0 100 25 m1") == "error"  # on the ground
+    assert client.ask("takeoff", 3.0) == "ok"
+    for command in ("go 0 0 100 25 m1", "curve 50 0 50 100 0 0 30 m-2", "jump 100 100 100 40 90 m1 m2"):
+        assert client.ask(command, 2.0) == "error No valid marker", command
+    assert client.ask("go 0 0 100 25 m9") == "error"  # no such pad
+    assert client.ask("go 0 0 100 200 m1") == "out of range"
+    assert client.ask("land", 3.0) == "ok"
+
+
+def test_that_sdk_3_firmware_reports_pad_detection_off_and_on_in_its_state(connect: Connect) -> None:
+    """The SDK 3.0 guide: mid -2 and x/y/z -200 with detection off, -1 and -100 on with no pad detected; 'mon' and
+    'moff' changed nothing before."""
+    client = connect("state-sdk=3.0")
+    client.ask("command")
+
+    def prefix() -> str:
+        client.state_packets(0.25)  # past any packet sent before the command was answered
+        packet = client.state_packets(0.3)[-1][0].decode("ascii")
+        return packet[: packet.index("pitch:")]
+
+    assert prefix() == "mid:-2;x:-200;y:-200;z:-200;mpry:0,0,0;"
+    assert client.ask("mon") == "ok"
+    assert prefix() == "mid:-1;x:-100;y:-100;z:-100;mpry:0,0,0;"
+    assert client.ask("mdirection 2") == "ok" and client.ask("mdirection 3") == "error"
+    assert client.ask("moff") == "ok"
+    assert prefix() == "mid:-2;x:-200;y:-200;z:-200;mpry:0,0,0;"
+
+
+@pytest.mark.parametrize("sdk", ["2.0", "3.0"])
+def test_that_the_sdk_3_commands_are_known_to_sdk_3_firmware_only(connect: Connect, sdk: str) -> None:
+    """setfps, setbitrate, setresolution, downvision, motoron/motoroff and port came with SDK 3.0 (djitellopy's
+    set_video_* and turn_motor_*): they were 'unknown command' whatever the firmware, and 'sdk?' said 20."""
+    client = connect(f"state-sdk={sdk}")
+    client.ask("command")
+    commands = ("setfps high", "setbitrate 5", "setresolution low", "downvision 1", "motoron", "motoroff")
+    if sdk == "2.0":
+        assert client.ask("sdk?") == "20"
+        for command in commands:
+            assert client.ask(command) == f"unknown command: {command}"
+        return
+    assert client.ask("sdk?") == "30"
+    for command in commands:
+        assert client.ask(command) == "ok", command
+    for command in ("setfps 60", "setbitrate 9", "setresolution 4k", "downvision 2", "port 80 11111"):
+        assert client.ask(command) == "error", command
+    assert client.ask("takeoff", 3.0) == "ok"
+    assert client.ask("motoron") == "error"  # only standing on the ground
+    assert client.ask("land", 3.0) == "ok"
+    state_port = client.state.getsockname()[1]
+    assert client.ask(f"port {state_port} {free_udp_port()}") == "ok"
+    assert client.state_packets(0.5)  # the state still comes where it was told to
+
+
 def test_that_rc_and_emergency_get_no_reply(connect: Connect) -> None:
     client = connect()
     client.ask("command")
@@ -326,6 +386,18 @@ def test_that_a_jittery_link_delivers_state_late_in_order_and_bunched(connect: C
     assert max(gaps) > 0.2 and min(gaps) < 0.03  # late ones, and the ones held up behind them arriving at once
     late = client.mock.faults_injected
     assert late["late_down"] >= len(times) and late["late_up"] >= 1
+
+
+def test_that_a_slow_link_makes_the_replies_late_too_not_only_the_commands_and_the_state(connect: Connect) -> None:
+    """A Wi-Fi link delays every datagram on it: the replies went out at once while the state beside them
+    was late, so an answer could overtake the state packets sent before it (and a round trip was one way)."""
+    client = connect("link-delay-ms=300")
+    client.send("command")
+    assert client.replies(0.5) == []  # 300 ms to the drone, 300 ms back
+    assert [data for data, _ in client.replies(2.0)] == [b"ok"]
+    before = client.mock.faults_injected["late_down"]
+    assert client.ask("battery?", 2.0) is not None
+    assert client.mock.faults_injected["late_down"] > before  # the reply went through the link
 
 
 def test_that_a_stall_holds_the_link_both_ways_and_releases_it_at_once(connect: Connect) -> None:

@@ -131,3 +131,18 @@ def test_that_stop_ends_a_forward_200_at_once(link: DroneLink, drone_mock: Start
     report = mock.report()
     assert report["landings"] == 1 and report["final_phase"] == "landed", report
     assert forward_flown_m(trace) < 0.8  # of the 2 m asked
+
+
+def test_that_djitellopys_mission_pad_and_sdk_3_calls_meet_an_edu_as_its_guide_and_real_replies_say(
+    link: DroneLink, drone_mock: StartMock
+) -> None:
+    """djitellopy's mission-pad example loops on get_mission_pad_id(): the mock's 'mon' changed no state field,
+    'go ... m1' was refused as a bad argument and set_video_fps / turn_motor_on raised 'unknown command'."""
+    mock = drone_mock("state-sdk=3.0", 7)
+    seen = djitellopy_case(link, "pads", timeout_s=150)
+    assert seen["sdk"] == "30", seen
+    assert (seen["mid_off"], seen["mid_on"], seen["pad_x_on"], seen["mid_after"]) == (-2, -1, -100, -2), seen
+    assert seen["go_mid_raised"] is not None and "No valid marker" in seen["go_mid_raised"], seen
+    assert 50 <= seen["height_after_cm"] <= 120, seen  # it hovered where it took off to (0.8 m), no 1 m climb
+    report = mock.report()
+    assert report["takeoffs"] == 1 and report["landings"] == 1 and report["final_phase"] == "landed", report
