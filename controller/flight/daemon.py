@@ -545,7 +545,12 @@ def run_daemon(
                     summary.exit_code = EXIT_FAILSAFE
                 elif summary.exit_reason == "emergency" or summary.exit_reason.startswith(TAKEOFF_REFUSED):
                     summary.exit_code = EXIT_FAILURE  # motors stopped in the air, or the saved plan never flew
+            except BaseException:
+                if not summary.emergency_stop:  # land first: the clean-up below (the feed, the recording) takes seconds
+                    _land_now(backend, status)
+                raise
             finally:
+                summary.plans_flown = list(controller.plans_flown)  # kept however the loop ended (saved beside the log)
                 if watchdog is not None:
                     watchdog.stop()  # from here leaving ``with backend`` lands whatever is still airborne
                 loop_priority.close()
@@ -590,7 +595,6 @@ def run_daemon(
     summary.duration_s = clock.now_s() - start_s
     summary.feed = feed.stats()
     summary.flown = books.tracking.path()
-    summary.plans_flown = list(controller.plans_flown)
     summary.score = None if summary.flown is None else score_flight(summary.flown, profile)
     frame_ages_s = books.frame_ages_s
     summary.frame_age_p99_ms = 1e3 * float(np.percentile(frame_ages_s, 99)) if frame_ages_s else None
@@ -603,6 +607,15 @@ def run_daemon(
     if summary.exit_code == EXIT_FAILSAFE and not summary.landed:
         summary.exit_code = EXIT_FAILURE
     return summary
+
+
+def _land_now(backend: Backend, status: StatusLine) -> None:
+    """Land (a hover rc first) as an exception leaves the loop: a drone in the air must not fly its last rc through
+    the clean-up. Safe on the ground (``land`` is ignored there); a failure is said and the exception goes on."""
+    try:
+        backend.land()
+    except Exception as exc:  # the loop's own exception is the one to raise; ``with backend`` still lands on close
+        status.show_message(f"FAILSAFE: land after the loop's error failed: {exc}")
 
 
 @dataclass(frozen=True, slots=True)

@@ -177,32 +177,34 @@ def _run(
     # Made once the source and the backend are accepted: a run refused before leaves no empty folder behind.
     log_dir = log_dir or new_run_folder(DEFAULT_LOG_ROOT, datetime.now(UTC).strftime("%Y%m%d-%H%M%S"))
     status_line = StatusLine(sys.stderr, enabled=None if status == "auto" else status == "on")
-    with contextlib.ExitStack() as stack:
-        hub = None
-        if view_address is not None:
-            hub = stack.enter_context(open_view(profile, view_address, counter, feed, status_line.show_message))
-        rviz = stack.enter_context(rviz_view(backend, profile))  # None unless the backend is ROS
-        observers = [observer for observer in (hub, rviz) if observer is not None]
-        run_daemon(
-            profile,
-            feed,
-            backend,
-            clock,
-            log_dir=log_dir,
-            record_path=record_dir,
-            interrupts=counter,
-            status=status_line,
-            max_duration_s=max_duration_s,
-            realtime_priority=priority,
-            observer=TickObservers(*observers) if len(observers) > 1 else next(iter(observers), None),
-            watchdog_timeout_s=profile.safety.watchdog_timeout_s if real_clock else None,
-            stall=TickStall.from_env(),
-            summary=summary,
-            on_connected=_start_video(backend, counter) if spec.kind == "tello" else None,
-        )
-        if hub is not None:
-            hub.finish(summary.as_json())
-    summary.plans = save_plans_flown(flight_log_file(log_dir), summary, status_line)
+    try:
+        with contextlib.ExitStack() as stack:
+            hub = None
+            if view_address is not None:
+                hub = stack.enter_context(open_view(profile, view_address, counter, feed, status_line.show_message))
+            rviz = stack.enter_context(rviz_view(backend, profile))  # None unless the backend is ROS
+            observers = [observer for observer in (hub, rviz) if observer is not None]
+            run_daemon(
+                profile,
+                feed,
+                backend,
+                clock,
+                log_dir=log_dir,
+                record_path=record_dir,
+                interrupts=counter,
+                status=status_line,
+                max_duration_s=max_duration_s,
+                realtime_priority=priority,
+                observer=TickObservers(*observers) if len(observers) > 1 else next(iter(observers), None),
+                watchdog_timeout_s=profile.safety.watchdog_timeout_s if real_clock else None,
+                stall=TickStall.from_env(),
+                summary=summary,
+                on_connected=_start_video(backend, counter) if spec.kind == "tello" else None,
+            )
+            if hub is not None:
+                hub.finish(summary.as_json())
+    finally:  # a run that crashed keeps the plans it flew too
+        summary.plans = save_plans_flown(flight_log_file(log_dir), summary, status_line)
     if report:
         summary.flight_picture = draw_run_picture(flight_log_file(log_dir), status_line, profile)
         summary.report = write_report_after_run(flight_log_file(log_dir), status_line, summary)

@@ -80,3 +80,32 @@ def test_that_fly_with_a_battery_dying_in_flight_lands_by_the_battery_guard_and_
     report = (tmp_path / "log" / "report.html").read_text()
     assert "<title>handpilot fly: " in report
     assert "profile.json (the run&#x27;s own)" in report  # drawn in the profile it flew with, kept beside the log
+
+
+def test_that_a_run_that_crashed_in_the_air_still_saves_the_plans_it_flew_beside_its_log(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import controller.flight.daemon as daemon
+    from controller.flight.controller import Action
+
+    rec, truth = tmp_path / "rec.jsonl", tmp_path / "truth.csv"
+    synth = ["synth", "--shape", "line", "--script", "full", "--duration-s", "1", "--seed", "1"]
+    assert main([*synth, "--out", str(rec), "--truth", str(truth)]) == 0
+    capsys.readouterr()
+    real_execute = daemon.execute
+    velocities = [0]
+
+    def execute_then_fail(backend: Any, command: Any) -> Any:
+        velocities[0] += command.action is Action.VELOCITY
+        if velocities[0] > 60:  # well into the plan: a bug raised out of the loop in the air
+            raise RuntimeError("a bug on the loop")
+        return real_execute(backend, command)
+
+    monkeypatch.setattr(daemon, "execute", execute_then_fail)
+    log = tmp_path / "run"
+    argv = ["run", "--source", f"replay:{rec}", "--backend", "sim", "--log", str(log), "--json-summary",
+            "--status", "off", "--no-report"]  # fmt: skip
+    assert main(argv) == 1
+    run = _last_json(capsys)
+    assert run["exit_reason"] == "internal error" and "a bug on the loop" in run["error"], run
+    assert run["plans"] == [str(log / "plan-1.json")] and (log / "plan-1.json").is_file()

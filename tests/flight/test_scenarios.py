@@ -1165,3 +1165,35 @@ def test_that_a_takeoff_ending_below_the_hover_point_is_climbed_on_and_never_lef
     assert climb and all(r["setpoint"]["up_mps"] == profile.control.jog_speed_mps for r in climb)
     tracked = next(r for r in flying if r["reference_m"] is not None)
     assert tracked["truth_m"][2] >= 1.4 - 0.05  # the plan starts at the hover point
+
+
+def test_that_an_exception_in_the_air_lands_before_the_clean_up_and_keeps_the_plans_flown() -> None:
+    """A bug raised out of the loop mid-flight: the land goes out before the feed is stopped (which can take
+    seconds), not after it; and the plan flown is still in the summary (``run`` saves it beside the log)."""
+    from controller.flight.fly import NoHandFeed
+    from controller.messages import FlightPhase, Trajectory, frozen_array
+    from controller.planning.planner import make_plan
+
+    clock = FakeClock()
+    backend = SimBackend(PROFILE.backend.sim, clock, seed=1)
+    t_s, path_m = shape_path("circle")
+    plan = make_plan(Trajectory(frozen_array(t_s), frozen_array(path_m)), PROFILE)
+    at_stop: list[FlightPhase] = []
+
+    class BrokenFeed(NoHandFeed):
+        reads = 0
+
+        def latest(self, now_s: float) -> HandReading | None:
+            self.reads += 1
+            if backend.physics.phase is FlightPhase.FLYING and self.reads > 200:
+                raise RuntimeError("a bug in the feed")
+            return None
+
+        def stop(self) -> None:
+            at_stop.append(backend.physics.phase)
+
+    summary = RunSummary()
+    with pytest.raises(RuntimeError, match="a bug in the feed"):
+        run_daemon(PROFILE, BrokenFeed(), backend, clock, saved_plan=plan, summary=summary)
+    assert at_stop == [FlightPhase.LANDING]  # was FLYING: its last rc until close() after the clean-up
+    assert summary.plans_flown == [plan]
