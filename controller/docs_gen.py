@@ -57,6 +57,11 @@ no transition from the current state raises, and a subclass may not add callback
   answered) lands all the same, but the drone never flew: the run ends as a refused takeoff (exit 1,
   `takeoff refused`; `takeoff refused: battery low` when the drone refused for its battery, as our own
   minimum would).
+- `found_airborne`: from idle, detecting or confirm into failsafe when fresh telemetry shows the drone in the
+  air although the machine is on the ground (connected to a drone already flying, or a landing judged over
+  with no state that was not: the backend then reports `flying` again). The land goes out at once; a capture,
+  a plan waiting for its ok or a saved plan is dropped; the run ends once it is down (exit 3, or 0 after an
+  interrupt).
 - `fly_saved_plan` (``handpilot fly``): a saved plan, confirmed on the command line, takes off from idle
   (guard `takeoff_allowed`, as a second `ok` would) or is refused and the run ends (exit 1, `takeoff refused`;
   `takeoff refused: battery low` for the battery).

@@ -91,6 +91,9 @@ class FlightStateMachine(StateMachine):
         | confirm_aloft.to(failsafe)
         | landing.to(failsafe)
     )
+    # Fresh telemetry shows the drone in the air while the machine is on the ground (connected to a drone already
+    # flying, or a landing judged over that was not): the failsafe lands it from there.
+    found_airborne = idle.to(failsafe) | detecting.to(failsafe) | confirm.to(failsafe)
 
     def __init__(self) -> None:
         self.history: list[Transition] = []

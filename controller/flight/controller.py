@@ -288,6 +288,7 @@ class FlightController:
                 interrupts=interrupts,
                 last_command_s=self._last_command_s,
                 flying=traits.flying,
+                grounded=not traits.airborne,
                 hand_lost_s=None if capture is None or capture.planning else now_s - capture.last_hand_s,
                 takeoff_sent_s=flight.takeoff_sent_s if flight is not None and flight.tracker is None else None,
                 land_sent_s=self._run.land_sent_s if traits.landing else None,
@@ -427,6 +428,13 @@ class FlightController:
                 self._run.emergency_sent = True
                 self._run.ended_by = "emergency"
                 return DroneCommand(Action.EMERGENCY)
+        elif verdict.level is Failsafe.LAND and top is not None and top.guard is Guard.FOUND_AIRBORNE:
+            self._abandon_capture()  # nothing drawn or saved is flown from here: it is landed first
+            if self._saved_plan is not None:
+                self._saved_plan = None
+                self._run.messages.append("saved plan not flown: the drone was found in the air")
+            self._trip(verdict, "found_airborne")
+            return LAND
         elif verdict.level is Failsafe.LAND and top is not None and (m.traits.flying or self._trips_landing(top)):
             if top.guard is Guard.INTERRUPT:
                 m.fire("land", top.reason)
@@ -445,11 +453,12 @@ class FlightController:
         """A failed command trips a landing under way into the failsafe too (its land may not have gone out)."""
         return top.guard is Guard.COMMAND_FAILED and self.machine.can("trip")
 
-    def _trip(self, verdict: SafetyVerdict) -> None:
+    def _trip(self, verdict: SafetyVerdict, event: str = "trip") -> None:
+        """Into the failsafe by ``event`` (``found_airborne`` from the ground), for the verdict's reason."""
         reason = verdict.reason
         self._run.failsafe_reason = reason
         self._run.ended_by = self._run.ended_by or "failsafe"
-        self.machine.fire("trip", reason)
+        self.machine.fire(event, reason)
         # The user reads what happened: a takeoff refused or never carried out left the drone on the ground
         # (the land goes out all the same; the log's transition and verdict keep the guard's finding).
         stayed_down = self._takeoff_never_rose() and (

@@ -49,6 +49,7 @@ class Failsafe(IntEnum):
 class Guard(StrEnum):
     EMERGENCY_STOP = "emergency_stop"
     COMMAND_FAILED = "command_failed"
+    FOUND_AIRBORNE = "found_airborne"
     TAKEOFF_STILL_GROUNDED = "takeoff_still_grounded"
     TAKEOFF_TIMEOUT = "takeoff_timeout"
     NO_TELEMETRY = "no_telemetry"
@@ -90,6 +91,14 @@ GUARDS: tuple[GuardSpec, ...] = (
         Failsafe.LAND,
         "the backend refused or failed a command while the drone was in the air (reported between ticks)",
         "failsafe: land (also from a landing under way), end the run (exit 3)",
+    ),
+    GuardSpec(
+        Guard.FOUND_AIRBORNE,
+        Failsafe.LAND,
+        "on the ground as far as the state machine knows (idle, detecting, confirm), yet fresh telemetry shows the "
+        "drone in the air: connected to a drone already flying, or a landing judged over (no state for "
+        "`safety.land_timeout_s`) that was not",
+        "failsafe: land from there (a saved plan is not flown), end the run (exit 3; exit 0 after an interrupt)",
     ),
     GuardSpec(
         Guard.TAKEOFF_STILL_GROUNDED,
@@ -229,6 +238,7 @@ class SafetyInputs:
     interrupts: int = 0  # SIGINT/SIGTERM received so far
     last_command_s: float | None = None  # when the backend last got any command
     flying: bool = False  # in the air under our control: a land can still be commanded
+    grounded: bool = False  # the state machine believes the drone on the ground (idle, detecting, confirm)
     hand_lost_s: float | None = None  # capturing: how long since the hand was last seen
     takeoff_sent_s: float | None = None  # a takeoff was sent and the climb to hover height is not over
     land_sent_s: float | None = None  # landing (or failsafe): when the land or emergency was sent
@@ -418,6 +428,14 @@ class SafetySupervisor:
         )  # once a tick: the link, the geofence and the following guard read it
         if inputs.takeoff_sent_s is not None:
             found.extend(self._takeoff_checks(now_s, inputs.takeoff_sent_s, telemetry))
+        if inputs.grounded and fresh and telemetry is not None and telemetry.airborne:
+            found.append(
+                self._finding(
+                    Guard.FOUND_AIRBORNE,
+                    f"the drone is {telemetry.phase.value} at {telemetry.height_m:.2f} m although the run believed it "
+                    "on the ground: landing it",
+                )
+            )
         if telemetry is None:
             found.append(self._finding(Guard.NO_TELEMETRY, "no telemetry while airborne"))
         else:
