@@ -650,9 +650,17 @@ class FlightController:
         return DroneCommand(Action.TAKEOFF)
 
     def _start_tracker(self, now_s: float, flight: _Flight) -> None:
-        # A planner fault in the hop or the wobble leaves the tracker to make them itself: a slow tick, not a flight on
-        # the prior.
-        prepared = flight.prepared.result() if flight.prepared.exception() is None else None
+        # Never planned on the tick: the hop and the wobble are a pure function of the plan, so a planner fault in them
+        # would come back here, in the air. The plan is flown as drawn instead (no hop, no wobble), and the log says so.
+        fault = flight.prepared.exception()
+        if fault is None:
+            prepared = flight.prepared.result()
+        else:
+            prepared = TrackedPlans(flight.plan, flight.plan, flight.plan)
+            self._run.messages.append(
+                f"identification hop and excitation wobble not made ({type(fault).__name__}: {fault}): "
+                "flying the plan as drawn"
+            )
         flight.tracker = make_tracker(flight.plan, self.profile, self._tracker_kind, self.identifier, prepared)
         self._run.tracked = True
         flight.tracker.start(now_s)

@@ -1197,3 +1197,29 @@ def test_that_an_exception_in_the_air_lands_before_the_clean_up_and_keeps_the_pl
         run_daemon(PROFILE, BrokenFeed(), backend, clock, saved_plan=plan, summary=summary)
     assert at_stop == [FlightPhase.LANDING]  # was FLYING: its last rc until close() after the clean-up
     assert summary.plans_flown == [plan]
+
+
+def test_that_a_planner_fault_in_the_hop_flies_the_plan_as_drawn_and_never_plans_on_the_tick(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The hop and the wobble failed off the tick: the same fault must not be raised again on the tick, in the air."""
+    import controller.flight.controller as controller_module
+    import controller.planning.tracker as tracker_module
+    from controller.flight.fly import NoHandFeed
+    from controller.messages import Trajectory, frozen_array
+    from controller.planning.planner import make_plan
+
+    def faulty(plan: object, profile: object) -> None:
+        raise ValueError("a numerical edge in the hop")
+
+    monkeypatch.setattr(tracker_module, "tracked_plans", faulty)
+    monkeypatch.setattr(controller_module, "tracked_plans", faulty)
+    clock = FakeClock()
+    backend = SimBackend(PROFILE.backend.sim, clock, seed=1)
+    t_s, path_m = shape_path("circle")
+    plan = make_plan(Trajectory(frozen_array(t_s), frozen_array(path_m)), PROFILE)
+    summary = run_daemon(PROFILE, NoHandFeed(), backend, clock, saved_plan=plan, log_dir=tmp_path)
+    assert summary.exit_reason == "flight complete" and summary.exit_code == EXIT_OK and summary.landed, summary
+    assert summary.score is not None and summary.score.tracking_rmse_m < 0.1
+    said = [m for r in read_flight_log(tmp_path) for m in r["messages"] if "a numerical edge in the hop" in m]
+    assert len(said) == 1 and "flying the plan as drawn" in said[0], said
