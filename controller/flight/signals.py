@@ -48,7 +48,9 @@ class InterruptCounter:
     """The stop signals of one run, as the loop reads them (``count``), thread-safe and signal-safe."""
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
+        # Re-entrant: CPython runs a signal's handler between any two bytecodes of the main thread, so a second stop
+        # signal can run inside the first one's handler, on the same thread (a plain Lock deadlocked the loop there).
+        self._lock = threading.RLock()
         self._land = False
         self._terminal_interrupts = 0
         self._raise_before_loop = False

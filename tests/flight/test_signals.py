@@ -218,3 +218,43 @@ def test_that_fly_on_the_real_clock_lands_a_stalled_loop_through_the_watchdog(
     summary = fly_saved_plan(plan, profile, "sim", clock=MonotonicClock())
     assert summary.watchdog_landings == 1, summary.failsafe_reason
     assert summary.landed is True and "watchdog" in summary.failsafe_reason
+
+
+# A second stop signal whose handler runs inside the first one's (CPython runs a pending handler between any two
+# bytecodes of the main thread): injected at the worst moment, while the first holds the counter's lock.
+_NESTED_SIGNAL = """
+import os, signal, threading, time
+from controller.flight.signals import InterruptCounter, StopSignalsHeard
+
+counter = InterruptCounter()
+
+class Received(list):
+    sent = False
+
+    def append(self, item):
+        if not Received.sent:  # SIGTERM now, inside the SIGHUP handler's ``with self._lock``
+            Received.sent = True
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(1000):  # a few bytecodes: the pending handler runs here
+                pass
+        super().append(item)
+
+counter.received = Received()
+threading.Timer(10.0, lambda: (print("deadlock", flush=True), os._exit(7))).start()
+with StopSignalsHeard(counter):
+    counter.loop_started()
+    os.kill(os.getpid(), signal.SIGHUP)
+    for _ in range(100000):
+        pass
+    time.sleep(0.2)
+print(counter.count, sorted(counter.received), flush=True)
+os._exit(0)
+"""
+
+
+def test_that_a_stop_signal_inside_the_first_ones_handler_is_counted_and_never_deadlocks_the_loop() -> None:
+    done = subprocess.run(
+        [sys.executable, "-c", _NESTED_SIGNAL], capture_output=True, text=True, timeout=120, cwd=REPO_ROOT
+    )
+    assert done.returncode == 0, (done.stdout, done.stderr[-2000:])
+    assert done.stdout.strip() == f"{LAND} ['SIGHUP', 'SIGTERM']"
