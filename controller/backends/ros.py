@@ -207,6 +207,18 @@ class RosBackend(Backend):
                 "on the same ROS master, or fix the topic names in the profile's backend.ros; "
                 "`rostopic list` shows what is there",
             )
+        with self._lock:
+            found = None if self._status is None else self._status.phase
+        if found in _AIRBORNE:  # another controller's flight (or a driver left flying): never a second controller
+            self._release()
+            raise BackendError(
+                BackendResult.CONNECTION_FAILED,
+                "connect()",
+                f"the robot under {resolve(self.namespace, '')} is already {found.value.replace('_', ' ')} (its "
+                "status says so): another controller may be flying it",
+                f"land it with that controller (or `rostopic pub -1 {self.topic(self.settings.land_topic)} "
+                "std_msgs/Empty`), then connect again",
+            )
         grace_deadline_s = self.clock.now_s() + EMERGENCY_GRACE_S  # its connection may come a moment later
         while not self._emergency_heard() and self.clock.now_s() < grace_deadline_s:
             threading.Event().wait(0.02)

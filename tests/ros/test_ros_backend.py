@@ -142,7 +142,7 @@ class TurnedDriver:
             rospy.Subscriber(f"/{namespace}/takeoff", Empty, lambda _: None),
             rospy.Subscriber(f"/{namespace}/land", Empty, lambda _: None),
         ]
-        self.phase = "flying"
+        self.phase = "landed"  # a robot already flying is refused at connect
         self.status_text: str | None = None
 
     def publish(self) -> None:
@@ -180,6 +180,8 @@ def test_that_a_foreign_drivers_odometry_and_cmd_vel_are_converted_between_frame
     publisher.start()
     try:
         backend.connect()
+        driver.phase = "flying"  # taken off (by its own remote: the conversions are what is checked here)
+        assert wait_for(lambda: backend.phase is FlightPhase.FLYING)
         telemetry = backend.telemetry()
         assert telemetry is not None and telemetry.phase is FlightPhase.FLYING
         # Facing left (yaw 90 degrees counter-clockwise = -90 in handpilot's clockwise yaw), moving forward
@@ -257,3 +259,20 @@ def test_that_a_driver_serving_the_emergency_topic_gets_no_warning(
     simulated: tuple[RosBackend, RosSimNode], capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert "emergency" not in capsys.readouterr().err
+
+
+def test_that_a_robot_already_flying_is_refused_at_connect(simulated: tuple[RosBackend, RosSimNode]) -> None:
+    """A second run on a namespace whose robot another run flies: it connected, idled beside the flight and, at its
+    own second OK, sent velocities to the other run's drone from a position it never knew (two controllers for
+    2.5 s, until a guard saw the drone not following)."""
+    first, node = simulated
+    first.takeoff()
+    assert wait_for(lambda: first.phase is FlightPhase.FLYING)
+    second = RosBackend(RosProfile(), first.namespace, MonotonicClock(), connect_timeout_s=10.0)
+    with pytest.raises(BackendError) as caught:
+        second.connect()
+    assert caught.value.result is BackendResult.CONNECTION_FAILED
+    assert "already flying" in str(caught.value) and f"/{first.namespace}/land" in str(caught.value)
+    assert second.phase is FlightPhase.DISCONNECTED and node.counts["takeoff"] == 1
+    first.send_velocity(VelocitySetpoint(right_mps=0.1))  # the first run still flies it
+    assert node.counts["cmd_vel"] >= 1
