@@ -209,15 +209,18 @@ class RosBackend(Backend):
             )
         with self._lock:
             found = None if self._status is None else self._status.phase
-        if found in _AIRBORNE:  # another controller's flight (or a driver left flying): never a second controller
+        if found in _AIRBORNE:  # another controller's flight, or one left flying: landed, never flown by two
+            if found is not FlightPhase.LANDING:
+                self._publish("cmd_vel", self._messages[0]())
+                self._publish("land", self._messages[1]())
             self._release()
             raise BackendError(
                 BackendResult.CONNECTION_FAILED,
                 "connect()",
-                f"the robot under {resolve(self.namespace, '')} is already {found.value.replace('_', ' ')} (its "
-                "status says so): another controller may be flying it",
-                f"land it with that controller (or `rostopic pub -1 {self.topic(self.settings.land_topic)} "
-                "std_msgs/Empty`), then connect again",
+                f"the robot under {resolve(self.namespace, '')} was already {found.value.replace('_', ' ')} (its "
+                "status said so; another controller may be flying it): told it to land, and not flown from here",
+                f"connect again once it is down (`rostopic echo -n 1 {self.topic(self.settings.status_topic)}` shows "
+                "its phase)",
             )
         grace_deadline_s = self.clock.now_s() + EMERGENCY_GRACE_S  # its connection may come a moment later
         while not self._emergency_heard() and self.clock.now_s() < grace_deadline_s:

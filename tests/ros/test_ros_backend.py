@@ -261,10 +261,11 @@ def test_that_a_driver_serving_the_emergency_topic_gets_no_warning(
     assert "emergency" not in capsys.readouterr().err
 
 
-def test_that_a_robot_already_flying_is_refused_at_connect(simulated: tuple[RosBackend, RosSimNode]) -> None:
+def test_that_a_robot_already_flying_is_landed_and_refused_at_connect(simulated: tuple[RosBackend, RosSimNode]) -> None:
     """A second run on a namespace whose robot another run flies: it connected, idled beside the flight and, at its
     own second OK, sent velocities to the other run's drone from a position it never knew (two controllers for
-    2.5 s, until a guard saw the drone not following)."""
+    2.5 s, until a guard saw the drone not following). Now it lands it (a drone found flying is never left in the
+    air: the found_airborne guard's promise) and never flies it."""
     first, node = simulated
     first.takeoff()
     assert wait_for(lambda: first.phase is FlightPhase.FLYING)
@@ -272,7 +273,6 @@ def test_that_a_robot_already_flying_is_refused_at_connect(simulated: tuple[RosB
     with pytest.raises(BackendError) as caught:
         second.connect()
     assert caught.value.result is BackendResult.CONNECTION_FAILED
-    assert "already flying" in str(caught.value) and f"/{first.namespace}/land" in str(caught.value)
+    assert "already flying" in str(caught.value) and "told it to land" in str(caught.value)
     assert second.phase is FlightPhase.DISCONNECTED and node.counts["takeoff"] == 1
-    first.send_velocity(VelocitySetpoint(right_mps=0.1))  # the first run still flies it
-    assert node.counts["cmd_vel"] >= 1
+    assert wait_for(lambda: node.counts["land"] == 1) and wait_for(lambda: first.phase is FlightPhase.LANDED)
