@@ -45,7 +45,16 @@ from controller.flight.flight_score import FlightScore, FlownPath, TrackingRecor
 from controller.flight.signals import InterruptCounter
 from controller.flight.ticker import Tick, Ticker, TickStats
 from controller.flight.watchdog import LoopWatchdog, TickStall
-from controller.messages import FlightPhase, FlightPlan, FloatArray, HandReading, Telemetry, Vector3, VelocitySetpoint
+from controller.messages import (
+    FlightPhase,
+    FlightPlan,
+    FloatArray,
+    HandFrame,
+    HandReading,
+    Telemetry,
+    Vector3,
+    VelocitySetpoint,
+)
 from controller.perception.camera import CameraModel
 from controller.perception.feed import HandFeed
 from controller.perception.recording import RecordingWriter, open_recording, recording_file
@@ -429,7 +438,7 @@ def run_daemon(
         save_run_profile(log.path, profile)
     status = status or StatusLine(sys.stderr, enabled=False)
     books = TickBooks(log, observer, off_tick, getattr(backend, "truth", None), status.show_message)
-    recorder: RecordingWriter | None = None
+    recording = None if record_path is None else FrameRecording(record_path, record_file, profile, off_tick, books.fail)
     summary = summary or RunSummary()
     summary.flight_log = None if log is None else str(log.path)
     watchdog = (
@@ -440,7 +449,6 @@ def run_daemon(
         )
     )
     visited: list[str] = [controller.machine.state_id]
-    recorded_until_s = float("-inf")
     start_s = clock.now_s()
     feed_ready_s: float | None = None  # --max-duration-s counts from here: a camera and a model can take seconds
     airborne = False
@@ -484,10 +492,8 @@ def run_daemon(
                     now_s = tick.deadline_s  # the tick's logical time: replays stay exact
                     hand = feed.latest(now_s)
                     source_finished = feed.finished
-                    if record_path is not None:
-                        recorder, recorded_until_s = _record_new_frames(
-                            feed, recorder, record_path, record_file, recorded_until_s, now_s, profile, books.fail
-                        )
+                    if recording is not None:
+                        recording.take(feed, now_s)
                     telemetry = backend.telemetry()
                     for reason in watchdog.take_fired() if watchdog is not None else ():
                         summary.watchdog_landings += 1
@@ -556,10 +562,8 @@ def run_daemon(
                 loop_priority.close()
                 gc.unfreeze()
                 feed.stop()
-                if record_path is not None:  # frames that came in after the last tick are recorded too
-                    recorder, recorded_until_s = _record_new_frames(
-                        feed, recorder, record_path, record_file, recorded_until_s, clock.now_s(), profile, books.fail
-                    )
+                if recording is not None:  # frames that came in after the last tick are recorded too
+                    recording.take(feed, clock.now_s())
                 final = backend.telemetry()
                 summary.landed = controller.on_ground(clock.now_s(), final) and not summary.emergency_stop
                 summary.landing_confirmed = (final is None or not final.airborne) and not summary.emergency_stop
@@ -576,12 +580,8 @@ def run_daemon(
         summary.landed_by = backend.landed_by
         if summary.landed_by is not None:
             summary.landed = summary.landed_by in LANDED_ON_EVIDENCE and not summary.emergency_stop
-        if recorder is not None:
-            recorder.close()
-            summary.recording = str(record_path)
-        if record_file is not None:
-            with contextlib.suppress(OSError):  # (a header it could not write is still in its buffer)
-                record_file.close()
+        if recording is not None and recording.close():  # (after the drain: every frame handed over is written)
+            summary.recording = str(recording.path)
         if log is not None:
             summary.flight_log_records = log.records_written
             log.close()
@@ -702,36 +702,79 @@ class TickBooks:
             self._observer.offer(record, facts.hand, facts.plan)
 
 
-def _record_new_frames(
-    feed: HandFeed,
-    recorder: RecordingWriter | None,
-    record_path: Path,
-    record_file: IO[str] | None,
-    recorded_until_s: float,
-    now_s: float,
-    profile: Profile,
-    fail: Callable[[HandpilotError], None],
-) -> tuple[RecordingWriter | None, float]:
-    """Append every frame the feed took in since ``recorded_until_s``; writes the header of ``record_file`` (opened
-    when the run started) at the first one.
+class FrameRecording:
+    """``--record``: every frame the feed took in, appended to the recording on ``worker`` (at once without one).
 
-    The header names the camera that saw the frames: the feed's, or the profile's for a feed that knows none. A
-    recording that cannot be written (its disk full) ends there, told to ``fail``; the flight goes on.
+    The loop only takes the new frames from the feed (``take``, a list); the header (the camera and the profile),
+    each frame's JSON and the flush run on the off-tick worker with the flight log's line, in the order taken: a
+    slow or stalled disk delays the recording, never the tick. A recording that cannot be written (its disk full)
+    ends there, told to ``fail``; the flight goes on.
     """
-    new_frames = feed.frames_after(recorded_until_s, now_s)
-    if not new_frames:
-        return recorder, recorded_until_s
-    camera = feed.camera or CameraModel.from_profile(profile.camera)
-    try:
-        recorder = recorder or RecordingWriter(
-            record_path, camera, source=new_frames[0].source, profile=profile.model_dump(mode="json"), file=record_file
-        )
-        for new_frame in new_frames:
-            recorder.write(new_frame)
-    except (OSError, HandpilotError) as exc:  # (HandpilotError: its folder made unwritable since the start)
-        fail(output_error(record_path, exc) if isinstance(exc, OSError) else exc)
-        if recorder is not None:
-            with contextlib.suppress(OSError):  # (the line it could not write is still in its buffer)
-                recorder.close()
-        return recorder, math.inf  # no frame is after it: recorded no further
-    return recorder, new_frames[-1].t_s
+
+    def __init__(
+        self,
+        path: Path,
+        file: IO[str] | None,
+        profile: Profile,
+        worker: AfterTick | None,
+        fail: Callable[[HandpilotError], None],
+    ) -> None:
+        """``file``: the recording opened when the run started (its header is written at the first frame)."""
+        self.path = path
+        self._file = file
+        self._profile = profile
+        self._worker = worker
+        self._fail = fail
+        self._writer: RecordingWriter | None = None  # the worker's, from the first frame on
+        self._taken_until_s = float("-inf")  # the loop's: the newest frame handed over
+        self._camera_taken = False  # the loop's: the header's camera went with the first frames
+        self._ended = False  # set by the worker once the recording could not be written: nothing more taken
+
+    def take(self, feed: HandFeed, now_s: float) -> None:
+        """Hand every frame the feed took in since the last call (up to ``now_s``) to the worker to write."""
+        if self._ended:
+            return
+        new_frames = feed.frames_after(self._taken_until_s, now_s)
+        if not new_frames:
+            return
+        self._taken_until_s = new_frames[-1].t_s
+        camera = None
+        if not self._camera_taken:  # the camera that saw the frames: the feed's, or the profile's for one with none
+            camera = feed.camera or CameraModel.from_profile(self._profile.camera)
+            self._camera_taken = True
+        if self._worker is None:
+            self._write(new_frames, camera)
+        else:
+            self._worker.post(self._write, new_frames, camera)
+
+    def _write(self, new_frames: list[HandFrame], camera: CameraModel | None) -> None:
+        if self._ended:
+            return
+        try:
+            if self._writer is None:
+                assert camera is not None  # (taken with the first frames)
+                self._writer = RecordingWriter(
+                    self.path,
+                    camera,
+                    source=new_frames[0].source,
+                    profile=self._profile.model_dump(mode="json"),
+                    file=self._file,
+                )
+            for new_frame in new_frames:
+                self._writer.write(new_frame)
+        except (OSError, HandpilotError) as exc:  # (HandpilotError: its folder made unwritable since the start)
+            self._ended = True
+            self._fail(output_error(self.path, exc) if isinstance(exc, OSError) else exc)
+            if self._writer is not None:
+                with contextlib.suppress(OSError):  # (the line it could not write is still in its buffer)
+                    self._writer.close()
+
+    def close(self) -> bool:
+        """Close the recording once the worker has written what it was handed; True if it holds a header."""
+        if self._writer is not None:
+            with contextlib.suppress(OSError):  # (closed already when it could not be written)
+                self._writer.close()
+        if self._file is not None:
+            with contextlib.suppress(OSError):  # (a header it could not write is still in its buffer)
+                self._file.close()
+        return self._writer is not None

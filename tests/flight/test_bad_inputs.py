@@ -278,6 +278,51 @@ def test_that_a_flight_log_or_recording_whose_disk_fills_in_flight_ends_the_reco
     assert f"cannot write {tmp_path / 'log' / 'flight.jsonl'}: No space left on device" in stopped[250], shown
 
 
+def test_that_a_recording_is_written_off_the_loop_thread_every_frame_in_order(tmp_path: Path) -> None:
+    """--record json-dumped and flushed each frame on the loop's thread (R2's F1: p99 4 ms a frame on /tmp, a stalled
+    disk stalled the tick); now every write (the header's too) runs on the off-tick worker, and the recording still
+    holds every frame the feed took in, in order. Test fails before: the writes ran on the loop's thread."""
+    import threading
+
+    from controller.backends.sim import SimBackend
+    from controller.clock import MonotonicClock
+    from controller.flight.daemon import run_daemon
+    from controller.perception.recording import RecordingWriter, load_recording
+    from controller.perception.replay_feed import ReplayFeed
+    from controller.profile import load_profile
+    from controller.trajectory.hand_reader import HandReader
+
+    source = tmp_path / "rec.jsonl"
+    argv = ["synth", "--shape", "line", "--script", "full", "--duration-s", "1", "--size-m", "0.2", "--seed", "1"]
+    assert main([*argv, "--out", str(source), "--truth", str(tmp_path / "t.csv")]) == 0
+    writers: list[str] = []  # the thread of each write, the header's first
+    write, start = RecordingWriter.write, RecordingWriter.__init__
+
+    def written(self: RecordingWriter, *args: object, **kwargs: object) -> None:
+        writers.append(threading.current_thread().name)
+        start(self, *args, **kwargs)  # type: ignore[arg-type]
+
+    def wrote(self: RecordingWriter, frame: object) -> None:
+        writers.append(threading.current_thread().name)
+        write(self, frame)  # type: ignore[arg-type]
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(RecordingWriter, "__init__", written)
+        patch.setattr(RecordingWriter, "write", wrote)
+        profile = load_profile(None)
+        clock = MonotonicClock()  # the real clock: the loop hands its leftovers to the off-tick worker
+        feed = ReplayFeed(source, start_s=None, reader=HandReader(profile))
+        summary = run_daemon(profile, feed, SimBackend(profile.backend.sim, clock), clock, record_path=tmp_path / "out")
+    assert summary.exit_reason == "flight complete" and summary.recording is not None, summary
+    loop = threading.current_thread().name
+    assert writers and loop not in writers, (loop, set(writers))
+    _, frames = load_recording(source)
+    _, recorded = load_recording(summary.recording)
+    assert len(writers) == len(recorded) + 1  # the header, then each frame once
+    assert [f.frame_index for f in recorded] == [f.frame_index for f in frames]  # every frame, in order
+    assert all(np.array_equal(a.hand.image, b.hand.image) for a, b in zip(recorded, frames, strict=True) if a.hand)
+
+
 def test_that_a_run_whose_log_took_no_line_does_not_say_it_wrote_it(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
