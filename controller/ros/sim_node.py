@@ -16,17 +16,20 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import sys
 import threading
 from collections.abc import Callable
 from typing import Any
 
 from controller.backends import ros_convert as convert
-from controller.backends.ros_runtime import init_node, resolve
+from controller.backends.ros_runtime import init_node, master_uri, resolve
 from controller.backends.tello_units import rc_from_setpoint, telemetry_from_state
 from controller.clock import Clock, MonotonicClock
 from controller.messages import FlightPhase, Telemetry, as_vector3
 from controller.profile import RosProfile, SimProfile
 from controller.sim.tello_physics import TelloPhysics
+
+MASTER_CHECK_S = 2.0  # how often ros-sim asks its master whether it still knows it
 
 
 def _next_instant(previous_s: float, period_s: float, now_s: float) -> float:
@@ -337,6 +340,8 @@ def serve(
             if signal.getsignal(sig) is not signal.SIG_IGN:  # one it was started ignoring (``nohup``) stays so
                 signal.signal(sig, lambda *_: node.request_stop())
     node.start()
+    watcher = threading.Thread(target=_watch_master, args=(node,), name="ros-sim-master", daemon=True)
+    watcher.start()
     try:
         if on_ready is not None:
             on_ready(node)
@@ -344,3 +349,30 @@ def serve(
     finally:
         node.stop()
     return node.summary()
+
+
+def _watch_master(node: RosSimNode) -> None:
+    """Say once on standard error when the master no longer knows this node (it stopped, or restarted and lost the
+    registrations): no new controller can find it then, though a flight under way goes on (its connections are
+    its own). On a thread of its own: a master gone from the network may hold a call for minutes."""
+    import rosgraph
+    import rospy
+
+    name = rospy.get_name()
+    said = False
+    while not node.wait(MASTER_CHECK_S):
+        try:
+            rosgraph.Master(name).lookupNode(name)
+            known = True
+        except Exception:  # refused, unknown node, a broken reply: not known either way
+            known = False
+        if not known and not said:
+            with contextlib.suppress(OSError):
+                print(
+                    f"ros-sim: the ROS master at {master_uri()} no longer knows this ros-sim (it stopped or restarted): "
+                    f"no new controller can find {resolve(node.namespace, '')} (a flight under way goes on); "
+                    "restart ros-sim once a master runs",
+                    file=sys.stderr,
+                    flush=True,
+                )
+        said = said or not known

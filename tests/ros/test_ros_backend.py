@@ -234,7 +234,7 @@ def test_that_an_emergency_nobody_hears_is_said_at_connect_and_lands_the_robot(
     rospy: Any, namespace: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """A profile's emergency_topic that no driver serves (a typo): connect said nothing, and a double Ctrl-C's
-    emergency went to nobody while the run said EMERGENCY STOP; the robot flew on at its last cmd_vel."""
+    emergency went to nobody while the run said EMERGENCY STOP, and nothing else was sent."""
     node = RosSimNode(QUICK_SIM, RosProfile(), namespace)
     node.start()
     settings = RosProfile(emergency_topic="emergency_typo")
@@ -276,3 +276,26 @@ def test_that_a_robot_already_flying_is_landed_and_refused_at_connect(simulated:
     assert "already flying" in str(caught.value) and "told it to land" in str(caught.value)
     assert second.phase is FlightPhase.DISCONNECTED and node.counts["takeoff"] == 1
     assert wait_for(lambda: node.counts["land"] == 1) and wait_for(lambda: first.phase is FlightPhase.LANDED)
+
+
+def test_that_ros_sim_says_when_its_master_no_longer_knows_it(
+    ros_sim: Callable[..., Any], namespace: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """roscore stopped (or restarted) under a running ros-sim: it went on silently, unreachable for any new
+    controller, whose connect then told the user to start the ros-sim that was running."""
+    from controller.ros.master_process import RosCore, free_tcp_port
+    from controller.ros.sim_node import MASTER_CHECK_S
+
+    port = free_tcp_port()
+    monkeypatch.setenv("ROS_MASTER_URI", f"http://127.0.0.1:{port}")  # ros-sim's own master, stopped below
+    core = RosCore(port)
+    try:
+        assert core.wait_online(30.0)
+        sim = ros_sim(namespace)
+    finally:
+        core.stop()
+    time.sleep(2 * MASTER_CHECK_S + 0.5)
+    code, out, err = sim.stop()
+    assert code == 0 and json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
+    assert err.count(f"http://127.0.0.1:{port} no longer knows this ros-sim") == 1, err
+    assert "restart ros-sim" in err
