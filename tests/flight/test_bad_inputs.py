@@ -320,7 +320,8 @@ def test_that_a_recording_is_written_off_the_loop_thread_every_frame_in_order(tm
     _, recorded = load_recording(summary.recording)
     assert len(writers) == len(recorded) + 1  # the header, then each frame once
     assert [f.frame_index for f in recorded] == [f.frame_index for f in frames]  # every frame, in order
-    assert all(np.array_equal(a.hand.image, b.hand.image) for a, b in zip(recorded, frames, strict=True) if a.hand)
+    for kept, drawn in zip(recorded, frames, strict=True):
+        assert [h.image.tolist() for h in kept.hands] == [h.image.tolist() for h in drawn.hands]
 
 
 def test_that_a_run_whose_log_took_no_line_does_not_say_it_wrote_it(
