@@ -58,6 +58,9 @@ from controller.profile import Profile, TelloProfile
 TELLO_HOST = "192.168.10.1"
 TELLO_PORTS_WAIT_S = 10.0  # connect() waits this long for another Tello client on this machine to end
 REQUIRED_STATE_FIELDS = ("vgx", "vgy", "vgz", "h", "bat", "yaw", "pitch", "roll", "time", "tof", "baro")
+# What a packet must carry itself (as numbers) to count as a fresh state: the height and the velocities that the phase,
+# the climb, the geofence and the following guard read. Others missing (real drones sometimes omit `bat`) keep theirs.
+FRESH_STATE_FIELDS = ("h", "vgx", "vgy", "vgz")
 CLIMB_DONE_SPEED_MPS = 0.1  # a takeoff whose climb has slowed below this is over
 WATCH_PERIOD_S = 0.01
 REPLY_POLL_S = 0.01
@@ -588,13 +591,17 @@ class TelloBackend(Backend):
             self._closing.wait(WATCH_PERIOD_S)
 
     def _on_state(self, now_s: float, raw: dict[str, Any]) -> None:
-        merged = {**self._fields, **{k: v for k, v in raw.items() if isinstance(v, int | float)}}
+        """A state packet merged into the last one and stamped fresh, unless it lacks a number for a field of
+        ``FRESH_STATE_FIELDS``: then the last state keeps its own stamp (a height kept from an older packet with a
+        fresh stamp would look like a drone that stopped climbing)."""
+        numbers = {k: v for k, v in raw.items() if isinstance(v, int | float)}
+        merged = {**self._fields, **numbers}
         complete = all(name in merged for name in REQUIRED_STATE_FIELDS)
         with self._lock:
             self._counters["state_packets"] += 1
-            if not all(name in raw for name in REQUIRED_STATE_FIELDS):
+            if not all(name in numbers for name in REQUIRED_STATE_FIELDS):  # missing, or not a number
                 self._counters["incomplete_state_packets"] += 1
-            if not complete:
+            if not complete or not all(name in numbers for name in FRESH_STATE_FIELDS):
                 return
             self._fields = merged
             self._state_t_s = now_s

@@ -16,6 +16,7 @@ a replay stays exact); the tick never waits for one.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass, field
@@ -25,7 +26,15 @@ from typing import ParamSpec, Protocol, TypeVar
 import numpy as np
 
 from controller.errors import HandpilotError
-from controller.flight.safety import Failsafe, Finding, Guard, SafetyInputs, SafetySupervisor, SafetyVerdict
+from controller.flight.safety import (
+    ClimbProgress,
+    Failsafe,
+    Finding,
+    Guard,
+    SafetyInputs,
+    SafetySupervisor,
+    SafetyVerdict,
+)
 from controller.gestures.reader import GestureReader
 from controller.messages import (
     Command,
@@ -159,7 +168,8 @@ class _Flight:
     from_the_ground: bool  # it began with a takeoff (else it began aloft, hovering where the last one ended)
     tracker: Tracker | None = None
     started_s: float = 0.0
-    climbing: bool = False  # its takeoff ended short of the hover point: we climb it there
+    climb: ClimbProgress | None = None  # its takeoff ended short of the hover point: we climb it there
+    climb_seen_t_s: float = 0.0  # the telemetry time the climb's reported vertical speed is summed to
 
 
 @dataclass(slots=True)
@@ -291,6 +301,9 @@ class FlightController:
                 grounded=not traits.airborne,
                 hand_lost_s=None if capture is None or capture.planning else now_s - capture.last_hand_s,
                 takeoff_sent_s=flight.takeoff_sent_s if flight is not None and flight.tracker is None else None,
+                climb=None
+                if flight is None or flight.climb is None or flight.tracker is not None
+                else self._climbed(flight, telemetry),
                 land_sent_s=self._run.land_sent_s if traits.landing else None,
                 land_owed=self._run.land_owed,
                 command_failed=self._run.command_failed,
@@ -678,13 +691,21 @@ class FlightController:
             m.fire("halt", "stop held: hovering")
             return HOVER
         if flight.tracker is None:
-            if flight.from_the_ground and not self._hover_reached(tick.telemetry, flight.climbing):
+            climbing = flight.climb is not None
+            if flight.from_the_ground and not self._hover_reached(tick.telemetry, climbing):
                 telemetry = tick.telemetry  # the supervisor watches the climb happens
                 if telemetry is None or telemetry.phase is not FlightPhase.FLYING:
                     return NOTHING  # the drone's own takeoff still climbing
                 # Its takeoff over, short of the hover point: climb on to it (and a Tello never goes 15 s without
                 # a command: it lands itself)
-                flight.climbing = True
+                if not climbing:
+                    flight.climb = ClimbProgress(
+                        started_s=tick.now_s,
+                        from_m=telemetry.height_m,
+                        to_m=self.profile.flight_volume.takeoff_height_m - CLIMB_TOLERANCE_M,
+                        speed_mps=self.profile.control.jog_speed_mps,
+                    )
+                    flight.climb_seen_t_s = telemetry.t_s
                 return self._climb
             if not flight.prepared.done():
                 return HOVER  # aloft, the plan's identification hop and wobble still being made off the tick
@@ -697,6 +718,15 @@ class FlightController:
         if tick.verdict.level is Failsafe.HOVER:
             setpoint = VelocitySetpoint.hover()
         return DroneCommand(Action.VELOCITY, setpoint)
+
+    def _climbed(self, flight: _Flight, telemetry: Telemetry | None) -> ClimbProgress | None:
+        """The climb with the reported vertical speed of each new telemetry since the last summed onto it."""
+        climb = flight.climb
+        if climb is not None and telemetry is not None and telemetry.t_s > flight.climb_seen_t_s:
+            climbed_m = climb.climbed_m + telemetry.velocity_mps[2] * (telemetry.t_s - flight.climb_seen_t_s)
+            flight.climb = climb = dataclasses.replace(climb, climbed_m=climbed_m)
+            flight.climb_seen_t_s = telemetry.t_s
+        return climb
 
     def _hover_reached(self, telemetry: Telemetry | None, climbing: bool) -> bool:
         """The drone flies at the hover point's height: most of it after its own takeoff, all of it (less

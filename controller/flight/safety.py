@@ -33,6 +33,12 @@ TAKEOFF_STATE_GRACE_S = 1.0  # a state this long after the takeoff command must 
 TAKEOFF_GIVE_UP_S = 25.0  # djitellopy allows a takeoff 20 s
 LAND_RETRY_S = 3.0  # a drone still reported flying this long after a land command is told again
 JOG_LOOKAHEAD_S = 0.5  # a jog must keep this much travel inside the volume
+# The climb to the hover point after a takeoff that stopped short of it must show in the height report: within
+# twice its distance's time at the climb speed (plus the drone's lag), and before the reported vertical speed
+# says the drone has climbed the distance and this much more.
+CLIMB_TIME_FACTOR = 2.0
+CLIMB_LAG_S = 1.0
+CLIMB_SLACK_M = 0.15
 
 
 class Failsafe(IntEnum):
@@ -52,6 +58,7 @@ class Guard(StrEnum):
     FOUND_AIRBORNE = "found_airborne"
     TAKEOFF_STILL_GROUNDED = "takeoff_still_grounded"
     TAKEOFF_TIMEOUT = "takeoff_timeout"
+    CLIMB_NOT_SEEN = "climb_not_seen"
     NO_TELEMETRY = "no_telemetry"
     LINK_LOST = "link_lost"
     BATTERY = "battery"
@@ -110,6 +117,15 @@ GUARDS: tuple[GuardSpec, ...] = (
         Guard.TAKEOFF_TIMEOUT,
         Failsafe.LAND,
         f"takeoff sent, hover height not reached in {TAKEOFF_GIVE_UP_S:g} s",
+        "failsafe: land, end the run (exit 3)",
+    ),
+    GuardSpec(
+        Guard.CLIMB_NOT_SEEN,
+        Failsafe.LAND,
+        "climbing to the hover point after a takeoff that stopped short of it, the height report has not got there "
+        f"{CLIMB_TIME_FACTOR:g} x the distance's time at `control.jog_speed_mps` + {CLIMB_LAG_S:g} s after the climb "
+        f"began, or after the reported vertical speed shows the distance climbed + {CLIMB_SLACK_M:g} m (a height "
+        "sensor that cannot see the floor, a height field the state stopped carrying)",
         "failsafe: land, end the run (exit 3)",
     ),
     GuardSpec(
@@ -229,6 +245,21 @@ class Finding:
 
 
 @dataclass(frozen=True, slots=True)
+class ClimbProgress:
+    """The climb to the hover point after a takeoff that stopped short of it, as far as it has gone."""
+
+    started_s: float
+    from_m: float  # the height report when it began
+    to_m: float  # the height it climbs to
+    speed_mps: float  # commanded up
+    climbed_m: float = 0.0  # by the reported vertical speed since it began
+
+    def budget_s(self) -> float:
+        """How long the climb may take before its height report is doubted."""
+        return CLIMB_TIME_FACTOR * max(self.to_m - self.from_m, 0.0) / self.speed_mps + CLIMB_LAG_S
+
+
+@dataclass(frozen=True, slots=True)
 class SafetyInputs:
     """What the supervisor looks at each tick (all from the controller; time comes separately)."""
 
@@ -241,6 +272,7 @@ class SafetyInputs:
     grounded: bool = False  # the state machine believes the drone on the ground (idle, detecting, confirm)
     hand_lost_s: float | None = None  # capturing: how long since the hand was last seen
     takeoff_sent_s: float | None = None  # a takeoff was sent and the climb to hover height is not over
+    climb: ClimbProgress | None = None  # ... and we climb it on to the hover point
     land_sent_s: float | None = None  # landing (or failsafe): when the land or emergency was sent
     land_owed: bool = False  # a failed command between ticks sent no land of its own
     command_failed: str = ""  # why the backend failed a command since the last tick ("" if it did not)
@@ -428,6 +460,10 @@ class SafetySupervisor:
         )  # once a tick: the link, the geofence and the following guard read it
         if inputs.takeoff_sent_s is not None:
             found.extend(self._takeoff_checks(now_s, inputs.takeoff_sent_s, telemetry))
+        if inputs.climb is not None:
+            climb_finding = self._climb_check(now_s, inputs.climb, telemetry)
+            if climb_finding is not None:
+                found.append(climb_finding)
         if inputs.grounded and fresh and telemetry is not None and telemetry.airborne:
             found.append(
                 self._finding(
@@ -517,6 +553,21 @@ class SafetySupervisor:
                 self._finding(Guard.TAKEOFF_TIMEOUT, f"takeoff failed: no hover height after {TAKEOFF_GIVE_UP_S:g} s")
             ]
         return []
+
+    def _climb_check(self, now_s: float, climb: ClimbProgress, telemetry: Telemetry | None) -> Finding | None:
+        """The climb to the hover point does not show in the height report: it took too long, or the reported
+        vertical speed says the drone climbed past the hover point while the height report stayed under it."""
+        distance_m = max(climb.to_m - climb.from_m, 0.0)
+        elapsed_s, budget_s = now_s - climb.started_s, climb.budget_s()
+        if elapsed_s <= budget_s and climb.climbed_m <= distance_m + CLIMB_SLACK_M:
+            return None
+        height = "no height report" if telemetry is None else f"the height report {telemetry.height_m:.2f} m"
+        return self._finding(
+            Guard.CLIMB_NOT_SEEN,
+            f"climb not seen: {elapsed_s:.1f} s and {climb.climbed_m:.2f} m (by the reported vertical speed) into a "
+            f"{distance_m:.2f} m climb to {climb.to_m:.2f} m, {height} (a height sensor that cannot see the floor, "
+            "or a stuck state field?)",
+        )
 
     def _land_not_taken(self, now_s: float, inputs: SafetyInputs) -> str:
         """Why the land must be sent again ("" if not): landing, yet the drone is flying with no land taken.

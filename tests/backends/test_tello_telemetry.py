@@ -57,3 +57,18 @@ def test_that_the_state_receivers_health_follows_the_thread_that_runs_now(monkey
         stop.set()
         receiver.join()
         assert alive() == 0.0
+
+
+def test_that_a_state_packet_without_the_height_or_a_velocity_keeps_the_last_states_age() -> None:
+    """The merge kept the last `h` (or vgx/vgy/vgz) of a packet that lacked it, stamped fresh: a height frozen with
+    fresh telemetry, which kept the post-takeoff climb going. Such a packet is not a fresh state now."""
+    backend = _backend()
+    for missing in ("h", "vgx", "vgy", "vgz"):
+        backend._on_state(5.0, {k: v for k, v in STATE.items() if k != missing})
+        backend._on_state(5.1, {**STATE, missing: "junk"})
+        telemetry = backend.telemetry()
+        assert telemetry is not None and telemetry.t_s == 4.0, missing
+    backend._on_state(6.0, {k: v for k, v in STATE.items() if k != "bat"})  # others missing keep their last value
+    telemetry = backend.telemetry()
+    assert telemetry is not None and telemetry.t_s == 6.0 and telemetry.battery_pct == 76.0
+    assert telemetry.extra["incomplete_state_packets"] == 9.0  # "junk" counts as missing

@@ -6,10 +6,13 @@ stale telemetry, its target); a takeoff after an interrupt; a second takeoff's f
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 from planning_paths import shape
 
 from controller.flight.controller import Action, FlightController, TickOutput
-from controller.flight.safety import Guard
+from controller.flight.safety import CLIMB_LAG_S, CLIMB_TIME_FACTOR, Guard
 from controller.messages import Command, FlightPhase, GestureReading, HandReading, Telemetry
 from controller.planning.planner import make_plan
 from controller.profile import Profile
@@ -97,3 +100,82 @@ def test_that_a_saved_plan_is_not_flown_when_the_drone_is_found_in_the_air() -> 
         if out.finished:
             break
     assert Action.TAKEOFF not in actions and out.finished and out.exit_reason == "failsafe"
+
+
+@dataclass
+class Flown:
+    """One tick of a fake flight: what the controller decided, and where the drone really was after it."""
+
+    out: TickOutput
+    true_height_m: float
+
+
+def fly_from_the_ground(
+    profile: Profile,
+    takeoff_stops_m: float,
+    *,
+    reported_height: Callable[[float], float] = lambda true_m: true_m,
+    reports_vertical_speed: bool = True,
+    frozen_after_s: float | None = None,
+    seconds: float = 30.0,
+    interrupts: Callable[[int], int] = lambda k: 0,
+) -> list[Flown]:
+    """A saved plan flown from the ground by a drone that does what it is told: its own takeoff stops at
+    ``takeoff_stops_m``, then it climbs at the commanded up speed. Until the first land (or ``seconds``)."""
+    c = FlightController(profile, saved_plan=make_plan(shape("circle"), profile))
+    true_m, phase, up_mps = 0.0, FlightPhase.LANDED, 0.0
+    last: Telemetry | None = None
+    flown: list[Flown] = []
+    for k in range(round(seconds / DT_S)):
+        t_s = k * DT_S
+        if last is None or frozen_after_s is None or t_s < frozen_after_s:
+            vz_mps = round(up_mps, 1) if reports_vertical_speed else 0.0
+            last = Telemetry(t_s=t_s, phase=phase, height_m=reported_height(true_m), velocity_mps=(0.0, 0.0, vz_mps),
+                             battery_pct=90.0)  # fmt: skip
+        out = c.tick(t_s, None, last, interrupts=interrupts(k))
+        c.command_sent(t_s, out.command, out.command.setpoint)
+        up_mps = 0.0
+        if out.command.action is Action.TAKEOFF:
+            phase = FlightPhase.TAKING_OFF
+        elif phase is FlightPhase.TAKING_OFF:
+            true_m = min(takeoff_stops_m, true_m + 0.05)
+            phase = FlightPhase.FLYING if true_m >= takeoff_stops_m else phase
+        elif out.command.action is Action.VELOCITY and out.command.setpoint is not None:
+            up_mps = out.command.setpoint.up_mps
+            true_m += up_mps * DT_S
+        flown.append(Flown(out, true_m))
+        if out.command.action is Action.LAND:
+            break
+    return flown
+
+
+def test_that_a_climb_the_height_report_never_shows_lands_before_the_ceiling() -> None:
+    """The backend believes the takeoff (`error Already flying`, a climb once seen) while `h` reads 0: the climb
+    went on for 25 s (0.8 to 5.8 m) and the estimate, pulled to `h`, never met the ceiling."""
+    flown = fly_from_the_ground(PROFILE, 0.8, reported_height=lambda true_m: 0.0)
+    last = flown[-1]
+    assert last.out.command.action is Action.LAND and last.out.verdict.holds(Guard.CLIMB_NOT_SEEN), last.out.verdict
+    assert last.out.t_s < 10.0 and max(f.true_height_m for f in flown) < PROFILE.flight_volume.up_m[1]
+    assert "climb not seen" in last.out.verdict.reason and last.out.state == "failsafe"
+
+
+def test_that_a_climb_with_no_height_nor_vertical_speed_change_lands_after_its_time() -> None:
+    """A height frozen at 0.4 m (a stuck field) and no vertical speed reported, with the following guard not judging
+    a climb this slow (else it lands first: commanded, not measured): the time bound ends it."""
+    safety = PROFILE.safety.model_copy(update={"following_min_command_mps": 1.0})
+    profile = PROFILE.model_copy(update={"safety": safety})
+    flown = fly_from_the_ground(profile, 0.4, reported_height=lambda true_m: min(true_m, 0.4),
+                                reports_vertical_speed=False)  # fmt: skip
+    last = flown[-1]
+    climbing = [f for f in flown if f.out.command.action is Action.VELOCITY]
+    started_s = climbing[0].out.t_s
+    budget_s = CLIMB_TIME_FACTOR * (PROFILE.flight_volume.takeoff_height_m - 0.03 - 0.4) / 0.2 + CLIMB_LAG_S
+    assert last.out.verdict.holds(Guard.CLIMB_NOT_SEEN) and last.out.command.action is Action.LAND
+    assert budget_s < last.out.t_s - started_s <= budget_s + 2 * DT_S
+
+
+def test_that_a_climb_the_height_report_follows_reaches_the_plan_without_a_failsafe() -> None:
+    flown = fly_from_the_ground(PROFILE, 0.5, seconds=4.0)
+    assert not any(f.out.verdict.holds(Guard.CLIMB_NOT_SEEN) for f in flown)
+    tracking = next(f for f in flown if f.out.plan_elapsed_s is not None)
+    assert tracking.true_height_m >= PROFILE.flight_volume.takeoff_height_m - 0.03 - 0.01
