@@ -109,6 +109,8 @@ def test_that_the_page_follows_a_replay_from_idle_to_executing_with_the_plan_sho
             assert post_land(url, token)[1]["result"] == "landing was already asked for"  # never a motor stop
             browser.wait_for("window.handpilot.statesSeen.includes('landing')", 20.0)
             exit_code, summary = run.finish()
+            # The run is over and its server gone: the page says so, not "disconnected: retrying" for ever.
+            browser.wait_for("document.getElementById('conn').textContent.startsWith('run over')", 10.0)
         finally:
             run.kill()
     assert exit_code == 0, "".join(run.lines)
