@@ -143,6 +143,7 @@ class TelloBackend(Backend):
         self._watcher: threading.Thread | None = None
         self._closing = threading.Event()
         self._abort = threading.Event()  # set by emergency(): the worker stops what it is doing
+        self._land_wanted = threading.Event()  # set by land() during a takeoff: no takeoff is sent again, the land runs
         self._last_raw_state: object = None
         self._state_thread: threading.Thread | None = None  # djitellopy's state receiver, once found
         self._fields: dict[str, Any] = {}
@@ -251,6 +252,7 @@ class TelloBackend(Backend):
                 return
             self._phase = FlightPhase.TAKING_OFF
             self._takeoff_refusal = None
+            self._land_wanted.clear()
             self._abort.clear()
         self._jobs.put("takeoff")
 
@@ -258,7 +260,7 @@ class TelloBackend(Backend):
         return self._takeoff_refusal
 
     def land(self) -> None:
-        """Start landing on the worker thread; safe in any phase (a takeoff in progress lands after it)."""
+        """Start landing on the worker thread; safe in any phase (a takeoff in progress is sent no more: it lands)."""
         if self._tello is None:
             return
         with self._lock:
@@ -267,6 +269,8 @@ class TelloBackend(Backend):
             was_flying = self._phase is FlightPhase.FLYING
             if was_flying:
                 self._phase = FlightPhase.LANDING
+            else:  # taking off: the takeoff job ends at once (no takeoff is sent again) and the land behind it runs
+                self._land_wanted.set()
         if was_flying:  # an rc holds until the next one: stop the last velocity now, not after a queue
             with contextlib.suppress(OSError):
                 self._tello.send_rc_control(0, 0, 0, 0)
@@ -463,7 +467,7 @@ class TelloBackend(Backend):
             return StateEvidence(float(self._fields.get("h", 0.0)) / 100.0, float(self._fields.get("bat", 100.0)))
 
     def _takeoff_wait_over(self) -> bool:
-        return self._abort.is_set() or self.phase is not FlightPhase.TAKING_OFF
+        return self._abort.is_set() or self._land_wanted.is_set() or self.phase is not FlightPhase.TAKING_OFF
 
     def _land_wait_over(self) -> bool:
         """Landing is over (or aborted); meanwhile re-send a hover rc so a lost 'land' leaves the drone still."""

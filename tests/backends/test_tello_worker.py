@@ -1,0 +1,100 @@
+"""The Tello backend's worker (takeoff, land, emergency) against djitellopy faked: what goes out after what was asked."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import pytest
+
+from controller.backends.tello import TelloAddress, TelloBackend
+from controller.clock import MonotonicClock
+from controller.messages import FlightPhase
+from controller.profile import TelloProfile
+
+WAIT_S = 20.0  # a bound for what must happen, never a speed asked of it
+
+
+class _FakeTello:
+    """djitellopy's client with a drone that answers nothing: what the backend sends is only recorded."""
+
+    def __init__(self) -> None:
+        self.sent: list[str] = []
+        self.udp: dict[str, object] = {"responses": [], "state": None}
+        self.address = ("192.168.10.1", 8889)
+
+    def get_own_udp_object(self) -> dict[str, object]:
+        return self.udp
+
+    def send_command_without_return(self, command: str) -> None:
+        self.sent.append(command)
+
+    def send_rc_control(self, lr: int, fb: int, ud: int, yaw: int) -> None:
+        self.sent.append(f"rc {lr} {fb} {ud} {yaw}")
+
+    def end(self) -> None:
+        pass
+
+
+def _wait_for(predicate: Callable[[], bool]) -> bool:
+    deadline_s = time.monotonic() + WAIT_S
+    while time.monotonic() < deadline_s:
+        if predicate():
+            return True
+        time.sleep(0.02)
+    return predicate()
+
+
+class _Drone:
+    """A backend on the fake client, its worker running, with fresh state at ``height_cm`` every 0.1 s."""
+
+    def __init__(self, height_cm: int, phase: FlightPhase) -> None:
+        self.fake = _FakeTello()
+        self.height_cm = height_cm
+        settings = TelloProfile(
+            takeoff_timeout_s=0.4, land_timeout_s=0.4, no_motion_retry_s=0.3, retry_pause_s=0.05, phase_from_state_s=0.2
+        )
+        self.backend = TelloBackend(TelloAddress(), settings, MonotonicClock(), command_retries=3)
+        self.backend._tello = self.fake
+        self._stop = threading.Event()
+        self._feeder = threading.Thread(target=self._feed, daemon=True)
+        self._feeder.start()
+        assert _wait_for(lambda: self.backend.telemetry() is not None)
+        self.backend._phase = phase
+        self.backend._worker = threading.Thread(target=self.backend._work, daemon=True)
+        self.backend._worker.start()
+
+    def _feed(self) -> None:
+        fields = {"vgx": 0, "vgy": 0, "vgz": 0, "bat": 80, "yaw": 0, "pitch": 0, "roll": 0, "time": 0, "tof": 10}
+        while not self._stop.is_set():
+            self.backend._on_state(self.backend.clock.now_s(), {**fields, "h": self.height_cm, "baro": 0.0})
+            time.sleep(0.1)
+
+    def commands(self) -> list[str]:
+        return [c for c in self.fake.sent if not c.startswith("rc ")]
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.backend._shutdown_threads()
+
+
+@pytest.fixture
+def drones() -> Iterator[list[_Drone]]:
+    made: list[_Drone] = []
+    yield made
+    for drone in made:
+        drone.stop()
+
+
+def test_that_a_land_asked_during_a_takeoff_stops_the_takeoff_retries_at_once(drones: list[_Drone]) -> None:
+    """The drone does not act on the takeoff (no reply, no climb); the user asks to land: no takeoff goes out after."""
+    drone = _Drone(height_cm=0, phase=FlightPhase.LANDED)
+    drones.append(drone)
+    drone.backend.takeoff()
+    assert _wait_for(lambda: "takeoff" in drone.commands())
+    drone.backend.land()
+    asked = len(drone.commands())
+    assert _wait_for(lambda: drone.backend.phase is FlightPhase.LANDED), drone.backend.phase
+    assert "takeoff" not in drone.commands()[asked:], drone.commands()  # was: 3 more, every 0.3-0.4 s
+    assert "land" in drone.commands()[asked:]  # the land went out instead (the state shows the ground: it ends)
