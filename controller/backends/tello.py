@@ -67,6 +67,10 @@ REPLY_POLL_S = 0.01
 HOVER_RC_PERIOD_S = 0.5  # while landing, a hover rc this often (stops a lost 'land' from drifting on)
 MOTION_SEEN_M = 0.05  # a climb or descent of this much shows the drone acted on takeoff/land
 STATE_FRESH_S = 1.0  # a state packet this recent says what the drone is doing now
+# A drone whose motors stopped has fallen from any height it flies at by then: state received this long after an
+# emergency that still shows it up says the emergency was not taken (both datagrams lost).
+EMERGENCY_FALL_S = 0.6
+EMERGENCY_RESENDS = 2  # the emergency sent again this many times while the state shows the drone up, then a land
 STATE_THREAD_NAME = "udp_state_receiver"
 _AIRBORNE = (FlightPhase.TAKING_OFF, FlightPhase.FLYING, FlightPhase.LANDING)
 # Why a land is still owed, by its reply's kind (anything else the drone said is a refusal).
@@ -143,6 +147,8 @@ class TelloBackend(Backend):
         self._watcher: threading.Thread | None = None
         self._closing = threading.Event()
         self._abort = threading.Event()  # set by emergency(): the worker stops what it is doing
+        self._emergency_judged = threading.Event()  # no emergency sent, or the state has said whether it was taken
+        self._emergency_judged.set()
         self._land_wanted = threading.Event()  # set by land() during a takeoff: no takeoff is sent again, the land runs
         self._last_raw_state: object = None
         self._state_thread: threading.Thread | None = None  # djitellopy's state receiver, once found
@@ -164,6 +170,7 @@ class TelloBackend(Backend):
             "worker_errors": 0,
             "rc_sent": 0,
             "rc_skipped": 0,
+            "emergency_resends": 0,
         }
 
     # --- the Backend interface ------------------------------------------------------------------
@@ -277,16 +284,24 @@ class TelloBackend(Backend):
         self._jobs.put("land")
 
     def emergency(self) -> None:
-        """Motors off now. Sent twice without waiting (a real Tello rarely answers it)."""
+        """Motors off now: the last rc stopped, then ``emergency`` twice without waiting (a real Tello rarely answers
+        it). The worker then watches the state: a drone still up after it is sent it again, then landed."""
         if self._tello is None:
             return
         self._abort.set()
-        for _ in range(2):
-            with contextlib.suppress(OSError):
-                self._tello.send_command_without_return("emergency")
+        self._emergency_judged.clear()
+        self._send_emergency()
         with self._lock:
             self._phase = FlightPhase.EMERGENCY
             self._witness.emergency()
+        self._jobs.put("emergency")
+
+    def _send_emergency(self) -> None:
+        with contextlib.suppress(OSError):  # an rc holds until the next one: a drone that missed the emergency hovers
+            self._tello.send_rc_control(0, 0, 0, 0)
+        for _ in range(2):
+            with contextlib.suppress(OSError):
+                self._tello.send_command_without_return("emergency")
 
     def send_velocity(self, setpoint: VelocitySetpoint) -> VelocitySetpoint:
         """``rc`` with integer cm/s (and deg/s yaw), only while flying; it also keeps the drone from auto-landing.
@@ -327,6 +342,8 @@ class TelloBackend(Backend):
         """Land if airborne (bounded wait), stop the threads, and end djitellopy's client cleanly."""
         if self._tello is None:
             return
+        # An emergency is judged first (a drone still up after it is landed): at most its re-sends and their waits.
+        self._emergency_judged.wait((EMERGENCY_RESENDS + 1) * (EMERGENCY_FALL_S + STATE_FRESH_S))
         self.land()
         limit_s = self.settings.takeoff_timeout_s + self.settings.land_timeout_s * (1 + self.command_retries)
         deadline_s = self.clock.now_s() + limit_s
@@ -375,6 +392,8 @@ class TelloBackend(Backend):
                     self._do_takeoff()
                 elif job == "land":
                     self._do_land()
+                elif job == "emergency":
+                    self._judge_emergency()
             except Exception as exc:  # the worker must outlive anything one command does
                 self._counters["worker_errors"] += 1
                 self.last_error = BackendError(BackendResult.LINK_LOST, f"{job}()", f"{type(exc).__name__}: {exc}")
@@ -414,6 +433,44 @@ class TelloBackend(Backend):
                 return
             attempt += 1
             self._closing.wait(self.settings.retry_pause_s)
+
+    def _judge_emergency(self) -> None:
+        """An emergency is believed only once the state stops showing the drone up (or shows nothing): while fresh
+        state received ``EMERGENCY_FALL_S`` after it still shows the drone in the air, it is sent again, and after
+        ``EMERGENCY_RESENDS`` the motors are known to run: the drone is landed as any landing, never left flying."""
+        try:
+            for resend in range(EMERGENCY_RESENDS + 1):
+                sent_s = self.clock.now_s()
+                if self._closing.wait(EMERGENCY_FALL_S) or not self._still_up_since(sent_s):
+                    return
+                if resend < EMERGENCY_RESENDS:
+                    self._counters["emergency_resends"] += 1
+                    self._send_emergency()
+            with self._lock:
+                self._phase = FlightPhase.LANDING  # the motors run: what follows is a land, as any other
+                self._abort.clear()
+            self.last_error = BackendError(
+                BackendResult.COMMAND_REFUSED,
+                "emergency()",
+                f"the drone still flies after {1 + EMERGENCY_RESENDS} emergency commands: landing it instead",
+                _WIFI_HINT,
+            )
+        finally:
+            self._emergency_judged.set()
+        self._do_land()
+
+    def _still_up_since(self, sent_s: float) -> bool:
+        """State received after ``sent_s`` plus the fall's time shows the drone in the air (waits up to
+        ``STATE_FRESH_S`` for such a packet; none: no evidence, the emergency is believed)."""
+        deadline_s = time.monotonic() + STATE_FRESH_S  # a link timeout: the wall clock, as the commands' are
+        while True:
+            with self._lock:
+                t_s = self._state_t_s
+                height_m = float(self._fields.get("h", 0.0)) / 100.0
+            if t_s is not None and t_s >= sent_s + EMERGENCY_FALL_S:
+                return height_m > AIRBORNE_HEIGHT_M
+            if time.monotonic() >= deadline_s or self._closing.wait(0.02):
+                return False
 
     def _do_land(self) -> None:
         """Send land until the drone is down: a land is never given up while the state shows it in the air.

@@ -10,7 +10,7 @@ import pytest
 
 from controller.backends.tello import TelloAddress, TelloBackend
 from controller.clock import MonotonicClock
-from controller.messages import FlightPhase
+from controller.messages import FlightPhase, VelocitySetpoint
 from controller.profile import TelloProfile
 
 WAIT_S = 20.0  # a bound for what must happen, never a speed asked of it
@@ -98,3 +98,32 @@ def test_that_a_land_asked_during_a_takeoff_stops_the_takeoff_retries_at_once(dr
     assert _wait_for(lambda: drone.backend.phase is FlightPhase.LANDED), drone.backend.phase
     assert "takeoff" not in drone.commands()[asked:], drone.commands()  # was: 3 more, every 0.3-0.4 s
     assert "land" in drone.commands()[asked:]  # the land went out instead (the state shows the ground: it ends)
+
+
+def test_that_an_emergency_the_state_shows_not_taken_is_sent_again_then_landed(drones: list[_Drone]) -> None:
+    """Both emergency datagrams lost: fresh state still shows the drone up, so it is not left on its last rc."""
+    drone = _Drone(height_cm=100, phase=FlightPhase.FLYING)
+    drones.append(drone)
+    drone.backend.send_velocity(VelocitySetpoint(0.3, 0.0, 0.0))
+    before = len(drone.fake.sent)
+    drone.backend.emergency()
+    sent = drone.fake.sent[before:]
+    assert sent[:3] == ["rc 0 0 0 0", "emergency", "emergency"]  # the last rc stopped first
+    assert _wait_for(lambda: "land" in drone.commands()), drone.fake.sent[before:]
+    after = drone.fake.sent[before:]
+    assert after.count("emergency") > 2  # sent again while the state showed it up, before the land
+    assert drone.backend.phase is FlightPhase.LANDING
+    assert "still flies after" in str(drone.backend.last_error)
+    drone.height_cm = 0  # the land taken: the state shows the ground
+    assert _wait_for(lambda: drone.backend.phase is FlightPhase.LANDED), drone.backend.phase
+    assert drone.backend.landed_by == "command"
+
+
+def test_that_an_emergency_the_state_shows_taken_is_sent_no_more(drones: list[_Drone]) -> None:
+    drone = _Drone(height_cm=100, phase=FlightPhase.FLYING)
+    drones.append(drone)
+    drone.backend.emergency()
+    drone.height_cm = 0  # the motors stopped: it fell
+    drone.backend.close()  # waits for the state to judge the emergency
+    assert drone.commands() == ["emergency", "emergency"]
+    assert drone.backend.landed_by == "emergency"
