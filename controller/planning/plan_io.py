@@ -15,6 +15,7 @@ FORMAT_NAME = "handpilot-plan"
 FORMAT_VERSION = 1
 MAKE_PLAN_HINT = "make one with `handpilot plan TRAJ.json --out PLAN.json`"
 PLAN_FRAME = "drone"  # the one frame a plan is flown in: right, forward, up from the takeoff point
+START_TIME_TOLERANCE_S = 1e-4  # t_s[0] this close to 0 (a plan's times are rounded when saved)
 
 
 def plan_to_json(plan: FlightPlan, extra: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -67,6 +68,8 @@ def plan_from_json(data: Any, label: str = "plan") -> FlightPlan:
         raise UsageError(f"{label}: a flight plan needs at least 2 finite samples and a positive dt_s", MAKE_PLAN_HINT)
     if not np.allclose(np.diff(plan.t_s), plan.dt_s, atol=1e-4):
         raise UsageError(f"{label}: samples must be exactly dt_s = {plan.dt_s:g} s apart", MAKE_PLAN_HINT)
+    if abs(plan.t_s[0]) > START_TIME_TOLERANCE_S:  # the tracker's clock counts from the plan's first sample at 0
+        raise UsageError(f"{label}: t_s must start at 0 (it starts at {plan.t_s[0]:g} s)", MAKE_PLAN_HINT)
     return plan
 
 

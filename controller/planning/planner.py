@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller.messages import FlightPlan, FloatArray, Trajectory, frozen_array
+from controller.planning.plan_io import START_TIME_TOLERANCE_S
 from controller.planning.retiming import RetimedPath, approach, retime
 from controller.planning.volume import (
     PlanRefused,
@@ -152,12 +153,16 @@ def verify_plan(plan: FlightPlan, profile: Profile, start_m: FloatArray | None =
 
     Every sample inside the flight volume and above the minimum altitude, the velocity the positions' rate of
     change and the acceleration the velocity's (within ``derivative_tolerances``), velocity and acceleration
-    within the limits, the control period matching the profile's rate, the start where the
+    within the limits, the control period matching the profile's rate, the times starting at 0, the start where the
     drone is (``start_m``, by default the hover point), and the whole plan within the flight time
     (``safety.max_flight_time_s``: the flight-time guard would land it halfway): ``make_plan`` refuses
     only a path too long to fly in that time; a hand-made or foreign PLAN.json may fail any check.
     """
     volume, limits = profile.flight_volume, profile.limits
+    if abs(plan.t_s[0]) > START_TIME_TOLERANCE_S:  # the tracker's clock counts from the first sample at 0
+        raise PlanRefused(
+            f"the plan's t_s must start at 0 (it starts at {plan.t_s[0]:g} s)", "re-plan it: handpilot plan TRAJ.json"
+        )
     if plan.duration_s > profile.safety.max_flight_time_s:
         raise PlanRefused(
             f"the plan takes {plan.duration_s:.1f} s, longer than safety.max_flight_time_s "

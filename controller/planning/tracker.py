@@ -88,7 +88,8 @@ class _PlanClock:
         tau = 0.0 if tau < 0.0 else tau
         k = int(tau / self.plan.dt_s)
         k = self._last_k if self._last_k < k else k
-        return k, (tau - self._t_s[k]) / self.plan.dt_s
+        w = (tau - self._t_s[k]) / self.plan.dt_s
+        return k, 0.0 if w < 0.0 else 1.0 if w > 1.0 else w  # between the two samples, never beyond them
 
     def position(self, t_s: float) -> Vector3:
         """Where the plan wants the drone at ``t_s`` (held at the end)."""

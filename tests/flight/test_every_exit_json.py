@@ -401,3 +401,15 @@ def test_that_a_stop_signal_from_the_first_instant_ends_fly_and_run_in_their_jso
         # --no-report and no --log: fly writes nothing; a run that got going keeps the log folder it claimed
         written = {path.name for path in folder.iterdir()}
         assert written <= ({"handpilot-logs"} if command == "run" else set()), (case, written)
+
+
+def test_that_fly_json_refuses_a_plan_whose_times_do_not_start_at_0(
+    tmp_path: Path, plan: Path, flown_keys: set[str], capfd: pytest.CaptureFixture[str]
+) -> None:
+    """Its clock assumed t_s[0] == 0: a plan starting at 3 s flew a reference extrapolated down to z 0.05 m."""
+    data = json.loads(plan.read_text())
+    data["t_s"] = [t + 3.0 for t in data["t_s"]]
+    late = tmp_path / "late.json"
+    late.write_text(json.dumps(data))
+    figures, _ = refused_with(["fly", str(late), "--no-report", "--json"], 2, flown_keys, capfd)
+    assert "t_s must start at 0 (it starts at 3 s)" in figures["error"], figures

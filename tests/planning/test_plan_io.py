@@ -167,3 +167,18 @@ def test_that_a_plan_with_a_name_near_the_length_limit_is_written(tmp_path: Path
     target = tmp_path / ("p" * 245 + ".json")
     save_plan(target, _small_plan())
     assert len(load_plan(target).t_s) > 0 and [p.name for p in tmp_path.iterdir()] == [target.name]
+
+
+def test_that_a_plan_whose_times_do_not_start_at_0_is_refused_by_load_and_by_verify(tmp_path: Path) -> None:
+    from controller.planning.planner import verify_plan
+    from controller.planning.volume import PlanRefused
+
+    plan = make_plan(shape("line"), Profile())
+    data = plan_to_json(plan)
+    data["t_s"] = [t + 3.0 for t in data["t_s"]]
+    (tmp_path / "plan.json").write_text(json.dumps(data))
+    with pytest.raises(UsageError, match=r"t_s must start at 0 \(it starts at 3 s\)"):
+        load_plan(tmp_path / "plan.json")
+    late = FlightPlan(plan.dt_s, plan.t_s + 3.0, plan.position_m, plan.velocity_mps, plan.acceleration_mps2)
+    with pytest.raises(PlanRefused, match="t_s must start at 0"):
+        verify_plan(late, Profile())

@@ -246,3 +246,18 @@ def test_that_the_weakest_drone_the_tracker_is_measured_on_is_not_landed_for_its
     sim = SimProfile(velocity_gain=0.55, velocity_time_constant_s=0.45, command_delay_s=0.15, drift_mps=0.0)
     score, identified = fly_identified(shape_plan("figure8"), sim)
     assert identified["velocity_gain"] == pytest.approx(0.55, rel=0.05) and score.limit_violations == 0
+
+
+def test_that_the_plan_clock_never_extrapolates_beyond_two_samples() -> None:
+    """A plan whose t_s does not start at 0 (verify_plan refuses it; the clock must not make it worse): each
+    reference lies between the samples it mixes, never outside the plan's own positions."""
+    from controller.planning.tracker import _PlanClock
+
+    plan = make_plan(shape("circle"), Profile())
+    late = FlightPlan(plan.dt_s, plan.t_s + 3.0, plan.position_m, plan.velocity_mps, plan.acceleration_mps2)
+    clock = _PlanClock(late, settle_s=1.0)
+    clock.start_s = 0.0
+    low, high = plan.position_m.min(axis=0) - 1e-9, plan.position_m.max(axis=0) + 1e-9
+    for tau_s in np.arange(0.0, 6.0, 0.05):
+        reference = np.array(clock.position(float(tau_s)))
+        assert np.all(reference >= low) and np.all(reference <= high), (tau_s, reference)
