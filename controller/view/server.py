@@ -15,6 +15,7 @@ import json
 import secrets
 import socket
 import threading
+import time
 from collections.abc import Callable
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -28,6 +29,7 @@ DEFAULT_VIEW_ADDRESS = "127.0.0.1:8765"
 _VIEW_HINT = "give a port from 1 to 65535 (0: any free one), or HOST:PORT, or --view alone for 127.0.0.1:8765"
 SEND_TIMEOUT_S = 5.0  # a browser that has not taken a message for this long is dropped
 KEEPALIVE_S = 10.0
+FINAL_SEND_S = 1.0  # close(): how long the streams may take to send the run's last state
 PREVIEW_WIDTH_PX = 480  # the camera image on the page, encoded as JPEG beside perception
 
 
@@ -137,6 +139,7 @@ class ViewServer:
         self.token = secrets.token_urlsafe(9)
         self._on_land = on_land
         self._page = _page()
+        self.streams: set[threading.Thread] = set()  # the threads serving /events now
         handler = _handler_class(self)
         server_class = _QuietServer6 if ":" in host else _QuietServer
         try:
@@ -159,7 +162,12 @@ class ViewServer:
         self._thread.start()
 
     def close(self) -> None:
+        """Stop serving; the streams send what was published last (the run's final state), for up to
+        ``FINAL_SEND_S`` in all (a browser that stopped reading is not waited for longer)."""
         self.latest.close()
+        deadline_s = time.monotonic() + FINAL_SEND_S
+        for stream in list(self.streams):
+            stream.join(timeout=max(0.0, deadline_s - time.monotonic()))
         if self._thread.is_alive():
             self._httpd.shutdown()  # waits for serve_forever: only when it runs
             self._thread.join(timeout=5)
@@ -236,13 +244,18 @@ def _handler_class(server: ViewServer) -> type[BaseHTTPRequestHandler]:
             self.send_header("Cache-Control", "no-store")
             self.end_headers()
             seen = 0
+            server.streams.add(threading.current_thread())
             try:
-                while not server.latest.closed:
+                while True:  # what was published before the close is sent before the stream ends (the last state)
                     seen, fresh = server.latest.wait_newer(seen, KEEPALIVE_S)
+                    if not fresh and server.latest.closed:
+                        return
                     chunk = b"".join(b"event: " + kind.encode() + b"\ndata: " + data + b"\n\n" for kind, data in fresh)
                     self.wfile.write(chunk or b": keepalive\n\n")
                     self.wfile.flush()
             except (OSError, ValueError):
                 return  # the browser went away or stopped reading: only this stream ends
+            finally:
+                server.streams.discard(threading.current_thread())
 
     return Handler

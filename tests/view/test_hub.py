@@ -212,3 +212,24 @@ def test_that_an_ipv6_loopback_address_is_served() -> None:
         assert json.loads(get(hub.url + "status")[1])["state"] == "starting"
     finally:
         hub.close()
+
+
+def test_that_a_stream_gets_the_runs_final_state_before_the_server_closes() -> None:
+    """The stream stopped at the close, its last message unsent: a page kept an unfinished run's state and said
+    "disconnected: retrying" for ever (the browser test saw it one run in two)."""
+    finals = 0
+    for _ in range(5):  # the stream may be anywhere in its loop when the run ends
+        hub = ViewHub(PROFILE, "127.0.0.1", 0)
+        hub.start()
+        with socket.create_connection(("127.0.0.1", hub.server.port), timeout=5) as client:
+            client.sendall(b"GET /events HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+            received = b""
+            while b"event: state" not in received:  # the stream is up and has sent the first state
+                received += client.recv(65536)
+            hub.finish({"exit_code": 0})
+            hub.close()
+            while chunk := client.recv(65536):
+                received += chunk
+        last = received.rsplit(b"event: state\ndata: ", 1)[-1].split(b"\n", 1)[0]
+        finals += json.loads(last)["finished"] is True
+    assert finals == 5
