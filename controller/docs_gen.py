@@ -38,7 +38,8 @@ no transition from the current state raises, and a subclass may not add callback
 - **executing**: takeoff (or, for a plan made aloft, straight on from where the drone hovers), then the
   tracker flies the plan at `control.rate_hz`. A takeoff that ends short of the hover point
   (`flight_volume.takeoff_height_m`; a Tello's own stops near 0.8 m) is climbed on at `control.jog_speed_mps`
-  to within 3 cm of it first. `stop` halts into hover, `land` lands. A lost hand does
+  to within 3 cm of it first (holding still while the telemetry is stale; landed by the `climb_not_seen` failsafe
+  when the height report does not show the climb). `stop` halts into hover, `land` lands. A lost hand does
   not matter here: the recorded plan continues.
 - **hover**: airborne and still; direction commands jog the drone at `control.jog_speed_mps` while held
   (never out of the volume); the detect pose starts drawing the next path without landing; `land` lands;

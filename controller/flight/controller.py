@@ -696,6 +696,8 @@ class FlightController:
                 telemetry = tick.telemetry  # the supervisor watches the climb happens
                 if telemetry is None or telemetry.phase is not FlightPhase.FLYING:
                     return NOTHING  # the drone's own takeoff still climbing
+                if tick.verdict.level is Failsafe.HOVER:
+                    return HOVER  # no jog under a hover verdict: stale telemetry cannot say where the climb is
                 # Its takeoff over, short of the hover point: climb on to it (and a Tello never goes 15 s without
                 # a command: it lands itself)
                 if not climbing:
