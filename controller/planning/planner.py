@@ -23,7 +23,7 @@ from controller.planning.volume import (
     outside_box,
     wall_margin_m,
 )
-from controller.profile import FlightVolumeProfile, Profile
+from controller.profile import FlightVolumeProfile, LimitsProfile, Profile
 
 SHRINK_STEP = 0.9  # when ruckig's chain grazes the box, the path is shrunk by this and retimed
 MAX_SHRINKS = 5
@@ -36,6 +36,11 @@ APPROACH_MIN_M = 1e-3  # a path starting closer than this to the drone is flown 
 # ruckig's samples reach: tools/bench/planning.py --only retiming measures it).
 VELOCITY_AGREEMENT_MPS = 0.05
 ACCELERATION_AGREEMENT_MPS2 = 0.2
+# The retimed path may stray from the drawn (fitted) path by half the tracking margin (flight_volume.margin_m), and
+# never less than this: ruckig's segments between the chain's waypoints swing wide where the jerk limit is low for
+# the path's turns (R2's F5: 14 cm off a star at max_jerk_mps3 0.5), and nothing else checks the shape flown.
+PATH_TOLERANCE_FLOOR_M = 0.02
+DENSIFY_STEP_M = 0.002  # the drawn path is measured against its points this far apart (at most half of it over)
 
 
 def make_plan(trajectory: Trajectory, profile: Profile, start_m: FloatArray | None = None) -> FlightPlan:
@@ -87,9 +92,24 @@ def make_plan(trajectory: Trajectory, profile: Profile, start_m: FloatArray | No
                 "the retimed plan leaves the flight volume less its wall margin ("
                 + describe_breach(retimed.position_m, volume, chain_m)
                 + ")",
-                "lower limits.max_velocity_mps or flight_volume.target_size_m",
+                "lower limits.max_velocity_mps or flight_volume.target_size_m; a low limits.max_jerk_mps3 or"
+                " max_acceleration_mps2 swings the plan wide of the path's turns: raise them",
             )
+    off_path_m = float(distance_from_path_m(retimed.position_m, fitted.position_m).max())
+    tolerance_m = path_tolerance_m(volume)
+    if off_path_m > tolerance_m:
+        raise PlanRefused(
+            f"the retimed plan strays {100 * off_path_m:.1f} cm from the drawn path (at most"
+            f" {100 * tolerance_m:.1f} cm: half flight_volume.margin_m): limits.max_jerk_mps3"
+            f" {list(limits.max_jerk_mps3)} m/s^3 is too low to turn where the path turns (ruckig swings wide)",
+            f"raise limits.max_jerk_mps3 (the default is {list(LimitsProfile().max_jerk_mps3)}), or try the other"
+            " retiming (control.retiming, `handpilot plan --retiming`)",
+        )
     notes = list(fitted.notes)
+    notes.append(
+        f"within {100 * off_path_m:.1f} cm of the drawn path (at most {100 * tolerance_m:.1f} cm: half the"
+        " tracking margin)"
+    )
     notes.append(
         "wall margin " + " / ".join(f"{m:.3f}" for m in wall_m) + " m (right / forward / up): tracking"
         f" {volume.margin_m:g} m + geofence lookahead {profile.safety.geofence_lookahead_s:g} s at the top speed"
@@ -124,6 +144,27 @@ def make_plan(trajectory: Trajectory, profile: Profile, start_m: FloatArray | No
     )
     verify_plan(plan, profile, start_m)
     return plan
+
+
+def path_tolerance_m(volume: FlightVolumeProfile) -> float:
+    """How far a plan may stray from the drawn path: half the tracking margin, at least ``PATH_TOLERANCE_FLOOR_M``."""
+    return max(0.5 * volume.margin_m, PATH_TOLERANCE_FLOOR_M)
+
+
+def distance_from_path_m(points_m: FloatArray, path_m: FloatArray) -> FloatArray:
+    """Each point's distance from the polyline ``path_m`` (N, 3), to within ``DENSIFY_STEP_M`` / 2 over.
+
+    The polyline is resampled every ``DENSIFY_STEP_M`` along its length and each point is matched to the nearest
+    sample by a k-d tree: a 60 s drawing costs about a millisecond, where all point-segment pairs cost tens.
+    """
+    from scipy.spatial import cKDTree  # here, not with the module: the daemon imports the planner early
+
+    arc_m = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path_m, axis=0), axis=1))])
+    count = max(int(np.ceil(arc_m[-1] / DENSIFY_STEP_M)) + 1, 2)
+    along_m = np.linspace(0.0, float(arc_m[-1]), count)
+    dense = np.stack([np.interp(along_m, arc_m, path_m[:, k]) for k in range(3)], axis=1)
+    distance, _ = cKDTree(dense).query(points_m)
+    return np.asarray(distance, dtype=np.float64)
 
 
 def _joined(lead_in: RetimedPath | None, path: RetimedPath) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:

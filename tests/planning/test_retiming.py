@@ -7,7 +7,7 @@ import pytest
 from planning_paths import circle_from, distance_to_polyline, shape
 
 from controller.planning.planner import make_plan
-from controller.planning.volume import fit_into_volume, hover_point, outside_box, wall_margin_m
+from controller.planning.volume import PlanRefused, fit_into_volume, hover_point, outside_box, wall_margin_m
 from controller.profile import ControlProfile, Profile
 from controller.sim.synthetic_hand import SHAPES
 
@@ -63,3 +63,30 @@ def test_that_a_drawing_faster_than_the_limits_is_slowed_only_as_needed() -> Non
     plan = make_plan(quick, profile)
     assert plan.duration_s > 1.5
     assert np.abs(plan.velocity_mps).max(axis=0).max() > 0.8 * max(profile.limits.max_velocity_mps)
+
+
+def test_that_a_plan_swinging_off_the_drawn_path_under_a_low_jerk_limit_is_refused_naming_the_jerk_limit() -> None:
+    """At max_jerk_mps3 0.5 (allowed; the excitation check off) ruckig's segments swung a star's plan up to 14 cm
+    off the drawn path, unchecked, the notes silent (R2's F5). Now a plan further off than half the tracking margin
+    is refused, naming the jerk limit. Test fails before: the plan was made."""
+    profile = Profile()
+    soft = profile.model_copy(update={"limits": profile.limits.model_copy(update={"max_jerk_mps3": (0.5,) * 3})})
+    trajectory = shape("star")
+    with pytest.raises(PlanRefused, match=r"strays [0-9.]+ cm from the drawn path") as refused:
+        make_plan(trajectory, soft)
+    assert "limits.max_jerk_mps3 [0.5, 0.5, 0.5]" in str(refused.value) and "max_jerk_mps3" in str(refused.value.hint)
+
+
+@pytest.mark.parametrize("name", SHAPES)
+def test_that_a_plan_says_how_far_it_strays_from_the_drawn_path(name: str) -> None:
+    profile = Profile()
+    trajectory = shape(name)
+    plan = make_plan(trajectory, profile)
+    volume = profile.flight_volume
+    shrink = plan.scale / fit_into_volume(trajectory.position_m, volume, margin_m=wall_margin_m(profile)).scale
+    fitted = fit_into_volume(trajectory.position_m, volume, shrink, wall_margin_m(profile)).position_m
+    path = plan.position_m[np.flatnonzero(np.linalg.norm(plan.position_m - fitted[0], axis=1) < 1e-9)[0] :]
+    said = [note for note in plan.notes if "of the drawn path" in note]
+    off_cm = float(said[0].split(" cm ")[0].removeprefix("within "))
+    assert off_cm == pytest.approx(100 * distance_to_polyline(path, fitted).max(), abs=0.15), said
+    assert "at most 5.0 cm" in said[0]
