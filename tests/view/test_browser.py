@@ -144,3 +144,39 @@ def test_that_a_live_source_shows_its_camera_image_under_the_skeleton(tmp_path: 
         finally:
             run.kill()
     assert exit_code == 0, "".join(run.lines)
+
+
+def _set_hidden(browser: Chromium, hidden: bool) -> None:
+    """What a browser does to a tab put behind another: visibilityState and the visibilitychange event."""
+    state = "hidden" if hidden else "visible"
+    browser.evaluate(
+        f"Object.defineProperty(document, 'visibilityState', {{value: '{state}', configurable: true}}); "
+        f"Object.defineProperty(document, 'hidden', {{value: {str(hidden).lower()}, configurable: true}}); "
+        "document.dispatchEvent(new Event('visibilitychange')); 1"
+    )
+
+
+def test_that_a_hidden_tab_gives_its_stream_back_and_takes_one_again_when_shown() -> None:
+    """Each tab held its event stream open: a browser keeps six connections to one address, so a seventh tab of
+    the view never loaded (Chromium: Page.navigate unanswered); a tab behind another now closes its stream."""
+    from controller.profile import Profile
+    from controller.view.hub import ViewHub
+
+    hub = ViewHub(Profile(), "127.0.0.1", 0)
+    hub.start()
+    try:
+        with Chromium(CHROMIUM or "") as browser:
+            browser.open(hub.url)
+            browser.wait_for("document.getElementById('conn').textContent === 'live'", 20.0)
+            assert len(hub.server.streams) == 1
+            _set_hidden(browser, True)
+            deadline_s = time.monotonic() + 5.0
+            while hub.server.streams and time.monotonic() < deadline_s:
+                time.sleep(0.05)
+            assert not hub.server.streams
+            assert browser.evaluate("document.getElementById('conn').textContent").startswith("paused")
+            _set_hidden(browser, False)
+            browser.wait_for("document.getElementById('conn').textContent === 'live'", 20.0)
+            assert len(hub.server.streams) == 1
+    finally:
+        hub.close()
