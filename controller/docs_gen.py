@@ -65,7 +65,8 @@ no transition from the current state raises, and a subclass may not add callback
   interrupt).
 - `fly_saved_plan` (``handpilot fly``): a saved plan, confirmed on the command line, takes off from idle
   (guard `takeoff_allowed`, as a second `ok` would) or is refused and the run ends (exit 1, `takeoff refused`;
-  `takeoff refused: battery low` for the battery).
+  `takeoff refused: battery low` for the battery). After an interrupt nothing starts from the ground: a saved
+  plan not yet flown is dropped, no capture begins, and the run exits (exit 0, `interrupted`).
 
 Failsafes are decided in one place, the safety supervisor (controller/flight/safety.py), and only carried
 out here: the most severe action wins. Its table, generated from the code: docs/failsafe.md.

@@ -459,6 +459,11 @@ class FlightController:
             event = "discard_capture" if top.guard is Guard.HAND_LOST and m.traits.capturing else "cancel"
             m.fire(event, top.reason)
             return self._holding()
+        if self._run.interrupted and not m.traits.airborne:  # the run exits from the ground: nothing new starts
+            if self._saved_plan is not None:
+                self._saved_plan = None
+                self._run.messages.append("saved plan not flown: interrupted")
+            return NOTHING
         started = reading.command if reading.command_started else None
         return self._work[state](_Tick(now_s, hand, telemetry, reading, verdict, source_finished, started))
 

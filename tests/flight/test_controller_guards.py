@@ -188,3 +188,20 @@ def test_that_the_climb_hovers_while_the_telemetry_is_stale() -> None:
     assert stale and all(f.out.command.setpoint is not None and f.out.command.setpoint.up_mps == 0.0 for f in stale)
     assert flown[-1].out.verdict.holds(Guard.LINK_LOST) and flown[-1].out.command.action is Action.LAND
     assert max(f.true_height_m for f in flown) < PROFILE.flight_volume.takeoff_height_m
+
+
+def test_that_nothing_takes_off_once_an_interrupt_was_counted() -> None:
+    """`handpilot fly` with a stop signal counted before its first tick: the tick said "interrupt: exiting" and sent
+    the takeoff all the same (the land came on the next tick, after a Tello's whole takeoff)."""
+    flown = fly_from_the_ground(PROFILE, 0.8, seconds=1.0, interrupts=lambda k: 1)
+    first = flown[0].out
+    assert first.verdict.reasons == ("interrupt: exiting",) and first.command.action is Action.NONE
+    assert "saved plan not flown: interrupted" in first.messages and first.finished
+    assert first.exit_reason == "interrupted" and first.state == "idle"
+
+
+def test_that_an_interrupt_in_idle_starts_no_capture() -> None:
+    c = FlightController(PROFILE, DetectAt(0.1))
+    c.tick(0.0, None, landed(0.0), interrupts=1)
+    out = c.tick(0.1, None, landed(0.1), interrupts=1)
+    assert out.state == "idle" and not out.transitions and out.command.action is Action.NONE
