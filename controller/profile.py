@@ -199,7 +199,7 @@ class TrajectoryProfile(Section):
     min_points: Annotated[int, Field(ge=3)] = 15  # a drawn path with fewer samples is refused
     min_duration_s: Positive = 0.5  # a path drawn in less time is refused, s
     min_length_m: Positive = 0.05  # a path whose bounding box diagonal is shorter is refused, m
-    max_gap_s: Positive = 0.5  # the hand lost longer than this cuts the path; its longest piece is kept, s
+    max_gap_s: Positive = 0.5  # the hand lost longer cuts the path: its longest piece kept, refused under 80 %, s
 
 
 class FlightVolumeProfile(Section):

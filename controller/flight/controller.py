@@ -589,7 +589,7 @@ class FlightController:
 
         def plan_the_path() -> FlightPlan:
             raw = capture.recorder.finish(profile.trajectory)
-            plan = make_plan(smooth(raw, profile.trajectory), profile, start_m)
+            plan = make_plan(smooth(raw, profile.trajectory), profile, start_m, capture.recorder.notes)
             capture.hop = planner.submit(tracked_plans, plan, profile)  # asked off the tick
             return plan
 

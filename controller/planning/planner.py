@@ -9,6 +9,8 @@ it is never flown.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from controller.messages import FlightPlan, FloatArray, Trajectory, frozen_array
@@ -43,8 +45,13 @@ PATH_TOLERANCE_FLOOR_M = 0.02
 DENSIFY_STEP_M = 0.002  # the drawn path is measured against its points this far apart (at most half of it over)
 
 
-def make_plan(trajectory: Trajectory, profile: Profile, start_m: FloatArray | None = None) -> FlightPlan:
+def make_plan(
+    trajectory: Trajectory, profile: Profile, start_m: FloatArray | None = None, capture_notes: Sequence[str] = ()
+) -> FlightPlan:
     """Plan ``trajectory`` (frame "camera") for ``profile``; the plan starts at ``start_m`` at rest.
+
+    ``capture_notes``: what the path's recorder did to the drawing (a cut at a gap, ends or outliers dropped:
+    ``PathRecorder.notes``), kept first in the plan's notes, so the confirm line says it.
 
     ``start_m`` is where the drone is (drone frame): by default the hover point after takeoff, or,
     for a path drawn while the drone hovers, its estimated position (which must be in the volume).
@@ -105,7 +112,7 @@ def make_plan(trajectory: Trajectory, profile: Profile, start_m: FloatArray | No
             f"raise limits.max_jerk_mps3 (the default is {list(LimitsProfile().max_jerk_mps3)}), or try the other"
             " retiming (control.retiming, `handpilot plan --retiming`)",
         )
-    notes = list(fitted.notes)
+    notes = [*capture_notes, *fitted.notes]
     notes.append(
         f"within {100 * off_path_m:.1f} cm of the drawn path (at most {100 * tolerance_m:.1f} cm: half the"
         " tracking margin)"

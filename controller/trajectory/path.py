@@ -7,7 +7,8 @@ against the hand known when it came, which for a first drawing is little more th
 breathing world landmarks), and a hand of the wrong shape reads depth wrongly as the palm turns; the
 drawing's own open-palm frames teach the user's hand far better, and one hand for every sample keeps the
 path from bending. Then it bridges short gaps (samples keep their own times; the smoother spans the gap),
-cuts the path at a gap longer than ``max_gap_s`` and keeps its longest piece, drops gross outliers (a sample
+cuts the path at a gap longer than ``max_gap_s`` and keeps its longest piece (refused when that leaves under
+``MIN_KEPT_SHARE`` of the drawing: a fragment of it would be flown), drops gross outliers (a sample
 far from the running median of its neighbours), and refuses with a clear message a path that is too short,
 too brief or too sparse to fly.
 """
@@ -26,6 +27,7 @@ from controller.trajectory.handpose import solve_palm_pose
 from controller.trajectory.palm_shape import OpenHandEstimator, not_yet_open_ends
 from controller.trajectory.smoothing import noise_sigma
 
+MIN_KEPT_SHARE = 0.8  # a path cut at a gap must keep this share of the drawing's time, or it is refused
 OUTLIER_NEIGHBOURS = 3  # samples either side a sample is predicted from (a quadratic in time)
 OUTLIER_SIGMA = 6.0  # a prediction error beyond this many noise sigmas (of its axis) is an outlier ...
 OUTLIER_STEPS = (
@@ -174,15 +176,28 @@ class PathRecorder:
         return t_s[kept], [pose for pose in solved if pose is not None]
 
     def _longest_piece(self, t_s: FloatArray, max_gap_s: float) -> slice:
+        """The longest piece between gaps over ``max_gap_s`` (a note says so); UsageError when it keeps less than
+        ``MIN_KEPT_SHARE`` of the drawing's time: the flight would fly a fragment of what was drawn."""
         breaks = np.flatnonzero(np.diff(t_s) > max_gap_s) + 1
         if len(breaks) == 0:
             return slice(0, len(t_s))
         edges = [0, *breaks.tolist(), len(t_s)]
         pieces = [(t_s[b - 1] - t_s[a], a, b) for a, b in itertools.pairwise(edges)]
-        _, start, stop = max(pieces)
+        kept_s, start, stop = max(pieces)
+        drawn_s = float(t_s[-1] - t_s[0])
+        gaps_s = t_s[breaks] - t_s[breaks - 1]
+        longest = int(np.argmax(gaps_s))
+        lost = f"{gaps_s[longest]:.1f} s at {t_s[breaks[longest] - 1] - t_s[0]:.1f} s into the drawing"
+        piece = f"{t_s[start] - t_s[0]:.2f}-{t_s[stop - 1] - t_s[0]:.2f} s of the drawing's {drawn_s:.2f} s"
+        if kept_s < MIN_KEPT_SHARE * drawn_s:
+            raise UsageError(
+                f"the hand was lost for {lost} ({len(breaks)} gap(s) over trajectory.max_gap_s {max_gap_s:g} s):"
+                f" the longest piece left, {piece}, is {100 * kept_s / max(drawn_s, 1e-9):.0f} % of the drawing"
+                f" (at least {100 * MIN_KEPT_SHARE:.0f} % must be kept to fly it)",
+                "draw it again with the open palm in view all the way (light it evenly, keep it in the image)",
+            )
         self.notes.append(
-            f"the hand was lost for more than {max_gap_s:g} s {len(breaks)} time(s); kept the longest piece, "
-            f"{t_s[start]:.2f}-{t_s[stop - 1]:.2f} s"
+            f"the hand was lost for {lost} ({len(breaks)} gap(s) over {max_gap_s:g} s); kept the longest piece, {piece}"
         )
         return slice(start, stop)
 

@@ -335,3 +335,40 @@ def test_that_a_run_whose_log_took_no_line_does_not_say_it_wrote_it(
     assert main([*run, "--log", str(tmp_path / "full.jsonl")]) == 1
     wrote = _error(capsys).splitlines()[-1]
     assert "handpilot run: " in wrote and "; wrote " in wrote and "full.jsonl" not in wrote, wrote
+
+
+@pytest.mark.parametrize(("lost_from_s", "flies"), [(7.3, True), (3.0, False)])
+def test_that_a_drawing_cut_at_a_gap_is_said_on_the_confirm_line_or_refused_when_a_fragment_is_left(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], lost_from_s: float, flies: bool
+) -> None:
+    """The hand lost 0.6-0.7 s while drawing cut the path; the longest piece was flown and nothing said so (R2's F6:
+    the recorder's notes never reached the plan). Now the cut is in the plan's notes, on the confirm line, and a cut
+    that leaves a fragment (62 % of the drawing here) is refused, saying where the hand was lost. Test fails before:
+    no line mentioned it, and the fragment flew."""
+    import json
+
+    full = tmp_path / "full.jsonl"
+    synth = ["synth", "--shape", "circle", "--script", "full", "--out", str(full), "--truth", str(tmp_path / "t.csv")]
+    assert main(synth) == 0
+    header, *frames = full.read_text().splitlines()
+    cut = []
+    for line in frames:
+        frame = json.loads(line)
+        if lost_from_s <= frame["t_s"] < lost_from_s + 0.7:
+            frame["hands"] = []
+        cut.append(json.dumps(frame))
+    gap = tmp_path / "gap.jsonl"
+    gap.write_text("\n".join([header, *cut]) + "\n")
+    capsys.readouterr()
+    run = ["run", "--source", f"replay:{gap}", "--backend", "sim", "--no-report", "--json-summary"]
+    assert main([*run, "--log", str(tmp_path / "log")]) == 0
+    out, err = capsys.readouterr()
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["took_off"] is flies, summary
+    if flies:
+        plan_line = next(line for line in err.splitlines() if line.startswith("plan: "))
+        assert "the hand was lost for 0.8 s at 6.2 s into the drawing" in plan_line, plan_line
+        assert "kept the longest piece, 0.00-6.23 s of the drawing's 7.13 s" in plan_line, plan_line
+    else:
+        assert "path rejected: the hand was lost for 0.8 s at 1.9 s into the drawing" in err, err
+        assert "is 62 % of the drawing" in err and "draw it again" in err

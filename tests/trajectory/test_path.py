@@ -42,11 +42,24 @@ def test_that_short_gaps_are_bridged_keeping_every_sample_time() -> None:
 
 
 def test_that_a_long_gap_cuts_the_path_and_the_longest_piece_is_kept() -> None:
-    t_s = np.concatenate([np.arange(30) / 30.0, 2.0 + np.arange(60) / 30.0])
+    t_s = np.concatenate([np.arange(10) / 30.0, 1.0 + np.arange(150) / 30.0])  # 0.3 s, 0.7 s lost, 5 s
     recorder = _recorder(t_s, _circle(t_s))
     trajectory = recorder.finish(PROFILE)
-    assert trajectory.t_s[0] == pytest.approx(2.0) and len(trajectory.t_s) == 60
-    assert any("lost" in note for note in recorder.notes)
+    assert trajectory.t_s[0] == pytest.approx(1.0) and len(trajectory.t_s) == 150
+    assert recorder.notes == [
+        "the hand was lost for 0.7 s at 0.3 s into the drawing (1 gap(s) over 0.5 s); kept the longest piece,"
+        " 1.00-5.97 s of the drawing's 5.97 s"
+    ]
+
+
+def test_that_a_gap_that_leaves_a_fragment_of_the_drawing_is_refused_saying_where_the_hand_was_lost() -> None:
+    """A 0.7 s loss 1.9 s into a 7 s drawing cut it to its longest piece, 62 %, and the flight flew that fragment,
+    said nowhere (R2's F6). Now a cut keeping under 80 % of the drawing's time is refused. Test fails before."""
+    t_s = np.concatenate([np.arange(60) / 30.0, 2.7 + np.arange(120) / 30.0])
+    with pytest.raises(UsageError, match=r"the hand was lost for 0\.7 s at 2\.0 s into the drawing") as refused:
+        _recorder(t_s, _circle(t_s)).finish(PROFILE)
+    assert "the longest piece left, 2.70-6.67 s of the drawing's 6.67 s, is 60 % of the drawing" in str(refused.value)
+    assert "draw it again" in str(refused.value.hint)
 
 
 def test_that_a_gross_outlier_is_dropped_and_its_neighbours_kept() -> None:
