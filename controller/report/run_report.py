@@ -172,7 +172,10 @@ def _facts(records: Sequence[dict[str, Any]], series: Series, summary: dict[str,
     if summary:
         for key in ("exit_reason", "exit_code", "landed", "overruns", "period_jitter_p99_ms", "tick_compute_p99_ms"):
             if key in summary:
-                facts.append((key.replace("_", " "), str(summary[key])))
+                value = summary[key]
+                facts.append(
+                    (key.replace("_", " "), ("yes" if value else "no") if isinstance(value, bool) else str(value))
+                )
     return facts
 
 
@@ -206,6 +209,11 @@ def render_report(
         f"<td>{esc(e.detail)}</td></tr>"
         for e in found.events
     )
+    events = (
+        f"<table><tr><th>time</th><th>event</th><th>where (right, forward, up m)</th><th>why</th></tr>{rows}</table>"
+        if rows
+        else "<p>Nothing to mark: no takeoff, plan, failsafe or landing.</p>"
+    )
     failsafes = [e for e in series.events if e.kind == "failsafe"]
     flag = "".join(f'<p class="flag">FAILSAFE at {e.t_s:.1f} s: {esc(e.detail)}</p>' for e in failsafes)
     facts = "".join(f"<tr><th>{esc(k)}</th><td>{esc(v)}</td></tr>" for k, v in _facts(records, series, summary))
@@ -225,7 +233,7 @@ flight volume right {low[0]:g}..{high[0]:g}, forward {low[1]:g}..{high[1]:g}, up
 {flag}
 <table>{facts}</table>
 <h2>Events</h2>
-<table><tr><th>time</th><th>event</th><th>where (right, forward, up m)</th><th>why</th></tr>{rows}</table>
+{events}
 <h2>Plan and flown path, inside the flight volume</h2>
 <p class="sub">plan: blue dashed; flown as estimated: orange solid; flown in truth (simulator): green dotted;
 grey box: the flight volume, dashed: its margin.</p>

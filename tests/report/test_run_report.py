@@ -127,6 +127,22 @@ def test_that_a_run_that_never_flew_gets_a_report_saying_so(
     assert "config/default.yaml (the run saved no profile" in text
 
 
+def test_that_a_run_without_events_says_so_and_its_summary_reads_as_words(
+    failsafe_run: tuple[Path, RunSummary], tmp_path: Path
+) -> None:
+    """A run that never took off showed an Events table of headers alone, and its summary as Python wrote it
+    ('landed True')."""
+    log, _ = failsafe_run
+    on_the_ground = [r for r in read_flight_log(log) if r["state"] in ("idle", "detecting")][:60]
+    (tmp_path / "flight.jsonl").write_text("".join(json.dumps(r) + "\n" for r in on_the_ground))
+    text = write_run_report(
+        tmp_path, summary={"exit_reason": "source ended", "exit_code": 0, "landed": True}
+    ).read_text()
+    assert "<th>landed</th><td>yes</td>" in text and "True" not in text
+    assert "<p>Nothing to mark: no takeoff, plan, failsafe or landing.</p>" in text
+    assert "<th>where (right, forward, up m)</th>" not in text
+
+
 def test_that_a_real_drones_report_draws_the_estimate_alone(
     failsafe_run: tuple[Path, RunSummary], tmp_path: Path
 ) -> None:
