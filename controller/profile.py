@@ -49,6 +49,11 @@ MIN_USABLE_EXTENT_M = 0.2  # the flight volume per axis after both margins
 
 
 MAX_MAGNITUDE = 1e6  # every key carries its unit (m, s, Hz, %, px): a number beyond this is a typo
+DISTORTION_COUNTS = (4, 5, 8, 12, 14)  # how many coefficients OpenCV's distortion model takes
+# A real lens's radial distortion scales a ray by about 0.6-1.6 at the image's corners; past these (or folding
+# back on itself) the coefficients are a typo, and undistorting with them reads the hand's size wrong or not at all.
+DISTORTION_STRETCH_RANGE = (0.5, 2.0)
+MAX_TANGENTIAL_DISTORTION = 0.1  # |p1|, |p2|: a calibrated lens's are about 1e-3
 UNBOUNDED_FIELDS = frozenset({"seed"})
 
 
@@ -69,6 +74,48 @@ class Section(BaseModel):
         return self
 
 
+def distortion_problem(
+    distortion: tuple[float, ...], width_px: int, height_px: int, fx_px: float, fy_px: float, cx_px: float, cy_px: float
+) -> str | None:
+    """Why OpenCV distortion coefficients make no sense for this camera (None: they do, or there are none).
+
+    The coefficients must be a count OpenCV takes, and their radial part (k1, k2, k3 over k4, k5, k6) must keep
+    every ray out to the image's corners within ``DISTORTION_STRETCH_RANGE`` of its length and in order (the
+    distorted radius growing with the true one), the tangential part under ``MAX_TANGENTIAL_DISTORTION``.
+    """
+    if not distortion:
+        return None
+    if len(distortion) not in DISTORTION_COUNTS:
+        return (
+            f"distortion has {len(distortion)} coefficient(s): OpenCV takes 4, 5, 8, 12 or 14"
+            " (k1, k2, p1, p2[, k3[, k4, k5, k6[, s1-s4[, tx, ty]]]])"
+        )
+    k1, k2, p1, p2, k3, k4, k5, k6 = (*distortion, 0.0, 0.0, 0.0, 0.0)[:8]
+    corner = math.hypot(max(cx_px, width_px - cx_px) / fx_px, max(cy_px, height_px - cy_px) / fy_px)
+    low, high = DISTORTION_STRETCH_RANGE
+    fix = "give the coefficients `handpilot calibrate` printed, or [] for none"
+    previous_r = 0.0
+    for step in range(1, 257):  # out from the centre to the image's corner
+        r2 = (corner * step / 256) ** 2
+        below = 1.0 + k4 * r2 + k5 * r2**2 + k6 * r2**3
+        stretch = (1.0 + k1 * r2 + k2 * r2**2 + k3 * r2**3) / below if below > 0 else math.inf
+        where = f"{100 * step / 256:.0f} % of the way to the image's corner"
+        if not low <= stretch <= high:
+            return (
+                f"distortion {list(distortion)} scales a ray by x{stretch:.3g} at {where} (a real lens: about"
+                f" 0.6-1.6, allowed {low:g}-{high:g}): {fix}"
+            )
+        if math.sqrt(r2) * stretch <= previous_r:
+            return f"distortion {list(distortion)} folds the image back on itself at {where}: {fix}"
+        previous_r = math.sqrt(r2) * stretch
+    if max(abs(p1), abs(p2)) > MAX_TANGENTIAL_DISTORTION:
+        return (
+            f"distortion {list(distortion)}: tangential p1 {p1:g}, p2 {p2:g} (a lens's are about 0.001, at most"
+            f" {MAX_TANGENTIAL_DISTORTION:g}): {fix}"
+        )
+    return None
+
+
 class CameraProfile(Section):
     """The camera's image size and pinhole model (intrinsics win over the field of view)."""
 
@@ -83,7 +130,8 @@ class CameraProfile(Section):
     fy_px: Positive | None = None  # focal length along y, px at height_px; null: from the fov
     cx_px: float | None = None  # principal point x, px; null: the image centre
     cy_px: float | None = None  # principal point y, px; null: the image centre
-    # OpenCV distortion coefficients (k1, k2, p1, p2[, k3...]), taken out of the landmarks before PnP; []: none
+    # OpenCV distortion coefficients (k1, k2, p1, p2[, k3...]: 4, 5, 8, 12 or 14), taken out of the landmarks
+    # before PnP; refused when they scale a ray past x0.5-2 in the image or fold it back; []: none
     distortion: tuple[float, ...] = ()
     # frames per second asked of a webcam; still images and the demo's synthetic hand are paced at it, Hz
     fps: Positive = 30.0
@@ -93,6 +141,13 @@ class CameraProfile(Section):
         given = [v is not None for v in (self.fx_px, self.fy_px, self.cx_px, self.cy_px)]
         if any(given) and not all(given):
             raise ValueError("give all of fx_px, fy_px, cx_px, cy_px, or none (then horizontal_fov_deg is used)")
+        fx_px = (self.width_px / 2.0) / math.tan(math.radians(self.horizontal_fov_deg) / 2.0)
+        fx_px, fy_px = (self.fx_px or fx_px, self.fy_px or fx_px)
+        cx_px = self.width_px / 2.0 if self.cx_px is None else self.cx_px
+        cy_px = self.height_px / 2.0 if self.cy_px is None else self.cy_px
+        problem = distortion_problem(self.distortion, self.width_px, self.height_px, fx_px, fy_px, cx_px, cy_px)
+        if problem:
+            raise ValueError(problem)
         return self
 
 

@@ -159,6 +159,14 @@ UNSAFE = {
     "release above start": ("gestures:\n  min_confidence: 0.3\n", "release_confidence must be below min_confidence"),
     "stale after landing": ("safety:\n  telemetry_timeout_s: 5.0\n", "telemetry_timeout_s must be below"),
     "23-digit width": ("camera:\n  width_px: 12345678901234567890123\n", "camera.width_px"),
+    # R2's F4: passed `profile check`; undistorting with them gave a hand too small for SQPnP (or doubled its depth)
+    "absurd distortion": (
+        "camera:\n  fx_px: 554.26\n  fy_px: 554.26\n  cx_px: 320.0\n  cy_px: 240.0\n  distortion: [1.0e+5, 0, 0, 0]\n",
+        "camera: distortion [100000.0, 0.0, 0.0, 0.0] scales a ray by x4.18 at 1 % of the way to the image's corner",
+    ),
+    "distortion doubling the depth": ("camera:\n  distortion: [50, 0, 0, 0]\n", "scales a ray by x2.0"),
+    "distortion folding back": ("camera:\n  distortion: [-2, 0, 0, 0]\n", "folds the image back on itself"),
+    "three distortion coefficients": ("camera:\n  distortion: [0.1, 0, 0]\n", "OpenCV takes 4, 5, 8, 12 or 14"),
 }
 
 

@@ -59,17 +59,27 @@ def solve_palm_pose(
     rays: FloatArray, object_m: FloatArray, t_s: float, hand_size_scale: float = 1.0
 ) -> HandPose | None:
     """PnP of the metric hand ``object_m`` (21 landmarks, or the 6 rigid palm points) against the 21
-    landmarks' rays (``image_rays``); None when no plausible pose fits. The pose keeps the rays."""
+    landmarks' rays (``image_rays``); None when no plausible pose fits. The pose keeps the rays.
+
+    Rays that are not finite (undistorted with absurd coefficients) or span too little for OpenCV's SQPnP (a hand
+    under about a pixel across, which it refuses with an assertion) give None too: no pose for that frame, never
+    an error out of the reader (it ended a live feed, or ``handpilot trajectory`` with an internal error).
+    """
+    if not np.isfinite(rays).all():
+        return None
     indices = list(range(len(rays))) if len(object_m) == len(rays) else list(RIGID_PALM_INDICES)
     image = np.ascontiguousarray(rays[indices], dtype=np.float64)
     scaled_m = np.ascontiguousarray(object_m * hand_size_scale, dtype=np.float64)
-    ok, rvec, tvec = cv2.solvePnP(scaled_m, image, _IDENTITY, None, flags=cv2.SOLVEPNP_SQPNP)
-    if not ok:
+    try:
+        ok, rvec, tvec = cv2.solvePnP(scaled_m, image, _IDENTITY, None, flags=cv2.SOLVEPNP_SQPNP)
+        if not ok:
+            return None
+        rvec, tvec = cv2.solvePnPRefineLM(scaled_m, image, _IDENTITY, None, rvec, tvec)
+        projected, _ = cv2.projectPoints(scaled_m, rvec, tvec, _IDENTITY, None)
+    except cv2.error:  # (-215) point_coordinate_variance >= POINT_VARIANCE_THRESHOLD: a degenerate hand
         return None
-    rvec, tvec = cv2.solvePnPRefineLM(scaled_m, image, _IDENTITY, None, rvec, tvec)
     rotation = np.asarray(cv2.Rodrigues(rvec)[0], dtype=np.float64)
     centre_m = tvec.reshape(3)  # the object has the palm centre at its origin
-    projected, _ = cv2.projectPoints(scaled_m, rvec, tvec, _IDENTITY, None)
     residual = float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - image) ** 2, axis=1))))
     span = float(np.linalg.norm(rays.max(axis=0) - rays.min(axis=0)))
     if centre_m[2] <= 0 or residual > MAX_REPROJECTION_FRACTION * span:

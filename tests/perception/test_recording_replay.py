@@ -265,6 +265,10 @@ def test_that_an_impossible_camera_in_the_header_is_refused(
     path.write_text(json.dumps(header) + "\n" + "".join(lines[1:]))
     with pytest.raises(RecordingError, match="line 1: impossible camera"):
         list(iter_frames(path))
+    header["camera"].update(fx_px=554.26, distortion=[1e5, 0, 0, 0])  # R2's F4: undistorted, no hand reads
+    path.write_text(json.dumps(header) + "\n" + "".join(lines[1:]))
+    with pytest.raises(RecordingError, match=r"line 1: impossible camera in header: distortion \[100000.0"):
+        list(iter_frames(path))
 
 
 def test_that_frames_after_gives_every_frame_in_a_window(

@@ -109,3 +109,17 @@ def test_that_a_distorted_image_is_undistorted_before_pnp_and_the_pose_keeps_its
     assert ignored is None or np.linalg.norm(ignored.position_m - truth) > 1e-3
     again = solve_palm_pose(np.asarray(pose.rays), model_palm_m("Right"), frame.t_s)
     assert again is not None and np.allclose(again.position_m, pose.position_m)
+
+
+@pytest.mark.parametrize("span", [1e-4, 1e-6])
+def test_that_a_hand_too_small_for_pnp_or_rays_not_finite_give_no_pose_not_an_error(span: float) -> None:
+    """OpenCV's SQPnP asserts (cv2.error, -215) on rays spanning under ~1e-3 (a hand of a pixel): `handpilot
+    trajectory` said "internal error" and a live feed ended on that one frame (R2's F4); NaN rays came from absurd
+    distortion. Now either is no pose for that frame. Test fails before: cv2.error raised."""
+    from controller.hands.hand_model import model_palm_m
+    from controller.trajectory.handpose import solve_palm_pose
+
+    rays = np.random.default_rng(0).random((21, 2)) * span + 0.1
+    assert solve_palm_pose(rays, model_palm_m("Right"), 0.0) is None
+    rays[3] = np.nan
+    assert solve_palm_pose(rays, model_palm_m("Right"), 0.0) is None
