@@ -48,7 +48,8 @@ no transition from the current state raises, and a subclass may not add callback
   air (a hover command every tick). The plan starts where the drone is (its estimated position, which
   must be in the volume) with an approach to the path. The second `ok` flies it at once (guard
   `flight_allowed`: the same battery minimum and fresh telemetry as a takeoff, the drone still within
-  5 cm of the plan's start, and the whole plan within the flight time left). `stop`, a lost hand, a
+  5 cm of the plan's start, and the whole plan within the flight time left, with the identification hop
+  an unidentified drone flies first and the settle after it). `stop`, a lost hand, a
   rejected path or the timeout go back to hover; `land`, the end of the source or an interrupt land.
 - **landing**: waiting for the drone to report it is on the ground. A drone that fresh telemetry still
   shows in plain flight 3 s after the land command (a lost datagram) is told to land again.

@@ -51,7 +51,7 @@ from controller.messages import (
 )
 from controller.planning.estimator import PositionEstimator, flight_estimator, prior_model
 from controller.planning.identifier import PlantIdentifier, PlantModel
-from controller.planning.planner import make_plan
+from controller.planning.planner import flight_time_needed_s, longest_hop_s, make_plan
 from controller.planning.quantised import RULES
 from controller.planning.tracker import TrackedPlans, Tracker, make_tracker, tracked_plans
 from controller.profile import Profile
@@ -225,6 +225,8 @@ class FlightController:
         self.identifier = PlantIdentifier(prior_model(profile), identification)
         # The reports the following guard doubts are not learnt (queued this tick, handed on by its command).
         self.supervisor = SafetySupervisor(profile.safety, profile.flight_volume, self.identifier.withhold)
+        # What the hop before a plan costs of the flight time at most (the closed loop's; made here, off the tick).
+        self._hop_s = longest_hop_s(profile) if (tracker_kind or profile.control.controller) == "closed-loop" else 0.0
         self.estimator: PositionEstimator | None = None  # from the first telemetry; anew at each takeoff
         self.plan: FlightPlan | None = None
         self.plans_flown: list[FlightPlan] = []  # every plan that went to executing, in order
@@ -624,7 +626,9 @@ class FlightController:
             allowed, why = check.allowed, check.why
             if allowed and aloft:
                 here_m = None if self.estimator is None else self.estimator.position_m
-                allowed, why = self.supervisor.aloft_plan_check(tick.now_s, self.plan, here_m)
+                hop_s = 0.0 if self.identifier.settled else self._hop_s  # the tracker hops an unidentified drone
+                flight_s = flight_time_needed_s(self.plan.duration_s, self.profile, hop_s=hop_s, from_the_ground=False)
+                allowed, why = self.supervisor.aloft_plan_check(tick.now_s, self.plan, here_m, flight_s)
             doing = "flying the new plan" if aloft else "taking off"
             cause = (
                 f"second ok held: {doing}" if allowed else f"{'flight refused' if aloft else TAKEOFF_REFUSED}: {why}"

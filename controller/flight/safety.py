@@ -366,19 +366,22 @@ class SafetySupervisor:
             return TakeoffCheck(False, f"emergency latched: {self._emergency_reason}")
         return TakeoffCheck(True)
 
-    def aloft_plan_check(self, now_s: float, plan: FlightPlan, here_m: FloatArray | None) -> tuple[bool, str]:
+    def aloft_plan_check(
+        self, now_s: float, plan: FlightPlan, here_m: FloatArray | None, flight_s: float
+    ) -> tuple[bool, str]:
         """Aloft, a plan starts where the drone was when it was made, so it must still be there, and the
-        whole plan must fit in the flight time left (else the flight-time guard would land it halfway)."""
+        whole flight (``flight_s``: the plan with its hop and settle, ``flight_time_needed_s``) must fit in the flight
+        time left (else the flight-time guard would land it halfway)."""
         if here_m is None:
             return False, "no position estimate"
         moved_m = float(np.linalg.norm(here_m - plan.position_m[0]))
         if moved_m > START_TOLERANCE_M:
             return False, f"the drone moved {moved_m:.2f} m since the plan was made; draw the path again"
         left_s = self.flight_time_left_s(now_s)
-        if plan.duration_s > left_s:
+        if flight_s > left_s:
             return False, (
-                f"the plan takes {plan.duration_s:.1f} s and only {max(left_s, 0.0):.1f} s of flight time"
-                f" (safety.max_flight_time_s) is left; land first"
+                f"the plan takes {plan.duration_s:.1f} s ({flight_s:.1f} s with its hop and settle) and only"
+                f" {max(left_s, 0.0):.1f} s of flight time (safety.max_flight_time_s) is left; land first"
             )
         return True, "ok"
 

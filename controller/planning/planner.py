@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from controller.messages import FlightPlan, FloatArray, Trajectory, frozen_array
+from controller.planning.identifier import identification_hop
 from controller.planning.plan_io import START_TIME_TOLERANCE_S
 from controller.planning.retiming import RetimedPath, approach, retime
 from controller.planning.volume import (
@@ -196,14 +197,29 @@ def _start_of(volume: FlightVolumeProfile, start_m: FloatArray | None) -> FloatA
     return hover_point(volume) if start_m is None else np.asarray(start_m, dtype=np.float64)
 
 
+def flight_time_needed_s(plan_s: float, profile: Profile, *, hop_s: float, from_the_ground: bool) -> float:
+    """How much of ``safety.max_flight_time_s`` flying a plan of ``plan_s`` takes: ``hop_s`` of identification hop
+    before it (0 for a drone already identified), the tracker's ``control.settle_s`` after it, and from the ground the
+    climb to the hover point (at ``control.jog_speed_mps``, as a takeoff that stops short is climbed on)."""
+    climb_s = profile.flight_volume.takeoff_height_m / profile.control.jog_speed_mps if from_the_ground else 0.0
+    return plan_s + hop_s + profile.control.settle_s + climb_s
+
+
+def longest_hop_s(profile: Profile) -> float:
+    """How long the identification hop flies at most (0: none): from the hover point, the whole hop on every axis
+    (one near a wall is cut shorter). Planning (ruckig): made off the tick."""
+    hop = identification_hop(hover_point(profile.flight_volume), profile)
+    return 0.0 if hop is None else hop.duration_s
+
+
 def verify_plan(plan: FlightPlan, profile: Profile, start_m: FloatArray | None = None) -> None:
     """Refuse (PlanRefused, with the reason) a plan that is not safe to fly with ``profile``.
 
     Every sample inside the flight volume and above the minimum altitude, the velocity the positions' rate of
     change and the acceleration the velocity's (within ``derivative_tolerances``), velocity and acceleration
     within the limits, the control period matching the profile's rate, the times starting at 0, the start where the
-    drone is (``start_m``, by default the hover point), and the whole plan within the flight time
-    (``safety.max_flight_time_s``: the flight-time guard would land it halfway): ``make_plan`` refuses
+    drone is (``start_m``, by default the hover point), and the whole flight within the flight time
+    (``safety.max_flight_time_s``, ``flight_time_needed_s``: the flight-time guard would land it halfway): ``make_plan`` refuses
     only a path too long to fly in that time; a hand-made or foreign PLAN.json may fail any check.
     """
     volume, limits = profile.flight_volume, profile.limits
@@ -211,9 +227,13 @@ def verify_plan(plan: FlightPlan, profile: Profile, start_m: FloatArray | None =
         raise PlanRefused(
             f"the plan's t_s must start at 0 (it starts at {plan.t_s[0]:g} s)", "re-plan it: handpilot plan TRAJ.json"
         )
-    if plan.duration_s > profile.safety.max_flight_time_s:
+    needed_s = flight_time_needed_s(
+        plan.duration_s, profile, hop_s=longest_hop_s(profile), from_the_ground=start_m is None
+    )  # a drone not yet identified hops first: a saved plan always is, a first drawn one too
+    if needed_s > profile.safety.max_flight_time_s:
         raise PlanRefused(
-            f"the plan takes {plan.duration_s:.1f} s, longer than safety.max_flight_time_s "
+            f"the plan takes {plan.duration_s:.1f} s, {needed_s:.1f} s with the identification hop, the settle and"
+            f"{' the takeoff' if start_m is None else ''}, longer than safety.max_flight_time_s "
             f"{profile.safety.max_flight_time_s:g} s: the flight-time guard would land it halfway",
             "draw a shorter or faster path (limits.max_velocity_mps, control.retiming: time-optimal), or raise "
             "safety.max_flight_time_s",

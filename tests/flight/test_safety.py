@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import pytest
+from planning_paths import shape
+
 from controller.flight.safety import GUARDS, Failsafe, Guard, SafetyInputs, SafetySupervisor, failsafe_table
 from controller.messages import FlightPhase, Telemetry
+from controller.planning.planner import flight_time_needed_s, longest_hop_s, make_plan, verify_plan
+from controller.planning.volume import PlanRefused
 from controller.profile import Profile
 
 PROFILE = Profile()
@@ -188,3 +193,30 @@ def test_that_a_drone_not_following_is_not_also_called_weak() -> None:
         verdict = s.update(t_s, SafetyInputs(airborne=True, telemetry=telemetry, last_command_s=t_s,
                                              commanded_mps=(0.0, 0.5, 0.0), velocity_gain=weak))  # fmt: skip
     assert verdict is not None and verdict.holds(Guard.NOT_FOLLOWING) and not verdict.holds(Guard.WEAK_RESPONSE)
+
+
+def test_that_the_flight_time_checks_count_the_hop_the_settle_and_the_takeoff() -> None:
+    """A plan just under the time left was accepted, then landed by the flight-time guard before its end: the hop
+    (a drone not yet identified) and the settle are flown too, and from the ground the takeoff's climb."""
+    plan = make_plan(shape("circle"), PROFILE)
+    hop_s = longest_hop_s(PROFILE)
+    assert hop_s > 1.0  # the default profile hops before the first plan
+    aloft = flight_time_needed_s(plan.duration_s, PROFILE, hop_s=hop_s, from_the_ground=False)
+    assert aloft == pytest.approx(plan.duration_s + hop_s + PROFILE.control.settle_s)
+    climb_s = PROFILE.flight_volume.takeoff_height_m / PROFILE.control.jog_speed_mps
+    assert flight_time_needed_s(plan.duration_s, PROFILE, hop_s=0.0, from_the_ground=True) == pytest.approx(
+        plan.duration_s + PROFILE.control.settle_s + climb_s
+    )
+    s = supervisor()
+    s._airborne_since_s = 0.0
+    now_s = PROFILE.safety.max_flight_time_s - plan.duration_s - 0.01  # the plan alone would just fit
+    allowed, why = s.aloft_plan_check(now_s, plan, plan.position_m[0].copy(), aloft)
+    assert not allowed and "flight time" in why and "land first" in why, why
+    early_s = PROFILE.safety.max_flight_time_s - aloft - 0.01
+    assert s.aloft_plan_check(early_s, plan, plan.position_m[0].copy(), aloft) == (True, "ok")
+    # Saved or drawn on the ground: verify_plan counts the hop, the settle and the climb too.
+    short = PROFILE.model_copy(
+        update={"safety": PROFILE.safety.model_copy(update={"max_flight_time_s": plan.duration_s + 0.5})}
+    )
+    with pytest.raises(PlanRefused, match=r"longer than safety\.max_flight_time_s"):
+        verify_plan(plan, short)
