@@ -8,8 +8,11 @@ from typing import Any
 
 import numpy as np
 
+from controller.errors import UsageError
 from controller.messages import FloatArray
 from controller.profile import CameraProfile
+
+MAX_ASPECT_CHANGE = 0.01  # calibrated intrinsics scale to an image of their aspect ratio, within this share
 
 
 @dataclass(frozen=True, slots=True)
@@ -31,12 +34,27 @@ class CameraModel:
 
     @staticmethod
     def from_profile(camera: CameraProfile, width_px: int | None = None, height_px: int | None = None) -> CameraModel:
-        """The profile's camera, optionally for another image size (intrinsics scale with it)."""
+        """The profile's camera, optionally for another image size (intrinsics scale with it).
+
+        Calibrated intrinsics (fx_px..cy_px) scale only to a size of their own aspect ratio (within
+        ``MAX_ASPECT_CHANGE``); another one is refused (UsageError): a camera that changes its aspect crops or bins its
+        sensor, it does not stretch it, and the intrinsics scaled per axis read every ray 4/3 too long on y for a 4:3
+        calibration on 16:9 frames (R2's F8). The field of view form (fx = fy from the width) has no such problem.
+        """
         width = width_px or camera.width_px
         height = height_px or camera.height_px
         if camera.fx_px is None or camera.fy_px is None or camera.cx_px is None or camera.cy_px is None:
             return CameraModel.from_fov(width, height, camera.horizontal_fov_deg)
         sx, sy = width / camera.width_px, height / camera.height_px
+        if abs(sx / sy - 1.0) > MAX_ASPECT_CHANGE:
+            raise UsageError(
+                f"the camera delivers {width}x{height} images, the profile's calibrated intrinsics (camera.fx_px,"
+                f" fy_px, cx_px, cy_px) are for {camera.width_px}x{camera.height_px}, another aspect ratio: scaled to"
+                " it they would read every path "
+                + (f"x{sx / sy:.2f} too tall for its width" if sx > sy else f"x{sy / sx:.2f} too wide for its height"),
+                f"calibrate at {width}x{height} (handpilot calibrate) and set camera.width_px {width}, height_px"
+                f" {height}; or drop fx_px..cy_px to use camera.horizontal_fov_deg",
+            )
         return CameraModel(
             width,
             height,
