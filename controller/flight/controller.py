@@ -80,8 +80,7 @@ T = TypeVar("T")
 EXECUTING = str(FlightStateMachine.executing.id)  # the state ids the tick compares with, read once
 IDLE = str(FlightStateMachine.idle.id)
 AT_REST: Vector3 = (0.0, 0.0, 0.0)
-HOVER_REACHED_FRACTION = 0.8  # of the takeoff height: when the tracker may start after takeoff
-CLIMB_TOLERANCE_M = 0.03  # a climb to the hover point ends this short of it (the drone carries on a little)
+CLIMB_TOLERANCE_M = 0.03  # the tracker starts this short of the hover point (a climb there: the drone carries on)
 
 
 class GestureSource(Protocol):
@@ -700,8 +699,7 @@ class FlightController:
             m.fire("halt", "stop held: hovering")
             return HOVER
         if flight.tracker is None:
-            climbing = flight.climb is not None
-            if flight.from_the_ground and not self._hover_reached(tick.telemetry, climbing):
+            if flight.from_the_ground and not self._hover_reached(tick.telemetry):
                 telemetry = tick.telemetry  # the supervisor watches the climb happens
                 if telemetry is None or telemetry.phase is not FlightPhase.FLYING:
                     return NOTHING  # the drone's own takeoff still climbing
@@ -709,7 +707,7 @@ class FlightController:
                     return HOVER  # no jog under a hover verdict: stale telemetry cannot say where the climb is
                 # Its takeoff over, short of the hover point: climb on to it (and a Tello never goes 15 s without
                 # a command: it lands itself)
-                if not climbing:
+                if flight.climb is None:
                     flight.climb = ClimbProgress(
                         started_s=tick.now_s,
                         from_m=telemetry.height_m,
@@ -739,13 +737,12 @@ class FlightController:
             flight.climb_seen_t_s = telemetry.t_s
         return climb
 
-    def _hover_reached(self, telemetry: Telemetry | None, climbing: bool) -> bool:
-        """The drone flies at the hover point's height: most of it after its own takeoff, all of it (less
-        ``CLIMB_TOLERANCE_M``) once we climb it there."""
+    def _hover_reached(self, telemetry: Telemetry | None) -> bool:
+        """The drone's own takeoff is over (it reports flight) at the hover point's height, less
+        ``CLIMB_TOLERANCE_M``: the tracker may start (short of it, we climb it there first)."""
         if telemetry is None or telemetry.phase is not FlightPhase.FLYING:
             return False
-        target_m = self.profile.flight_volume.takeoff_height_m
-        return telemetry.height_m >= (target_m - CLIMB_TOLERANCE_M if climbing else HOVER_REACHED_FRACTION * target_m)
+        return telemetry.height_m >= self.profile.flight_volume.takeoff_height_m - CLIMB_TOLERANCE_M
 
     def _hover(self, tick: _Tick) -> DroneCommand:
         m = self.machine

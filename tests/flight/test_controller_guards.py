@@ -205,3 +205,15 @@ def test_that_an_interrupt_in_idle_starts_no_capture() -> None:
     c.tick(0.0, None, landed(0.0), interrupts=1)
     out = c.tick(0.1, None, landed(0.1), interrupts=1)
     assert out.state == "idle" and not out.transitions and out.command.action is Action.NONE
+
+
+def test_that_a_takeoff_ending_at_80_percent_of_the_hover_point_is_climbed_to_within_3_cm_first() -> None:
+    """takeoff_height_m 1.0 and a Tello's own takeoff ending at 0.80 m: the tracker started at once, 20 cm under the
+    plan's first point (docs/state-machine.md: climbed on to within 3 cm first)."""
+    volume = PROFILE.flight_volume.model_copy(update={"takeoff_height_m": 1.0})
+    profile = PROFILE.model_copy(update={"flight_volume": volume})
+    flown = fly_from_the_ground(profile, 0.80, seconds=8.0)
+    tracking = next(f for f in flown if f.out.plan_elapsed_s is not None)
+    climb = [f for f in flown if f.out.plan_elapsed_s is None and f.out.command.action is Action.VELOCITY]
+    assert climb and all(f.out.command.setpoint is not None and f.out.command.setpoint.up_mps == 0.2 for f in climb)
+    assert tracking.true_height_m >= 1.0 - 0.03 - 0.01 and not tracking.out.verdict.findings
