@@ -890,8 +890,9 @@ def _circle_radius_m(a: Any, b: Any, c: Any) -> float:
 def _state_string(fields: dict[str, Any], sdk: float, pads_on: bool = False) -> str:
     """The state string as the drone's firmware writes it, no pad in sight: SDK 1.3 has no mission-pad prefix;
     2.0 sends ``mid:-1;x:0;y:0;z:0;mpry:0,0,0;`` (its guide: -1 and 0 when no pad is detected); 3.0 (EDU) sends
-    ``mid:-2;x:-200;y:-200;z:-200;...`` with detection off and ``mid:-1;x:-100;y:-100;z:-100;`` after ``mon``
-    (its guide: -2/-200 not enabled, -1/-100 enabled with no pad detected; a real drone's capture)."""
+    ``mid:-2;x:-200;y:-200;z:-200;...`` with detection off and ``mid:-1;x:-100;y:-100;z:-100;mpry:-1,-1,-1;``
+    after ``mon`` (its guide: -2/-200 not enabled, -1/-100 enabled with no pad detected; a real EDU's state in
+    DJITelloPy #60)."""
     text = format_state(fields)
     rest = text[text.index("pitch:") :]
     if sdk < 2.0:
@@ -899,5 +900,5 @@ def _state_string(fields: dict[str, Any], sdk: float, pads_on: bool = False) -> 
     if sdk < 3.0:
         return "mid:-1;x:0;y:0;z:0;mpry:0,0,0;" + rest
     if pads_on:
-        return "mid:-1;x:-100;y:-100;z:-100;mpry:0,0,0;" + rest
+        return "mid:-1;x:-100;y:-100;z:-100;mpry:-1,-1,-1;" + rest
     return text

@@ -154,7 +154,7 @@ def test_that_sdk_3_firmware_reports_pad_detection_off_and_on_in_its_state(conne
 
     assert prefix() == "mid:-2;x:-200;y:-200;z:-200;mpry:0,0,0;"
     assert client.ask("mon") == "ok"
-    assert prefix() == "mid:-1;x:-100;y:-100;z:-100;mpry:0,0,0;"
+    assert prefix() == "mid:-1;x:-100;y:-100;z:-100;mpry:-1,-1,-1;"
     assert client.ask("mdirection 2") == "ok" and client.ask("mdirection 3") == "error"
     assert client.ask("moff") == "ok"
     assert prefix() == "mid:-2;x:-200;y:-200;z:-200;mpry:0,0,0;"
