@@ -133,11 +133,11 @@ def link() -> Iterator[DroneLink]:
 class DroneMock:
     """``handpilot mock-tello --host 0.0.0.0 --port 8889`` in the drone's namespace; ``report()`` stops it."""
 
-    def __init__(self, link: DroneLink, faults: str, seed: int, extra: tuple[str, ...]) -> None:
+    def __init__(self, link: DroneLink, faults: str, seed: int, extra: tuple[str, ...], drone: int = 0) -> None:
         argv = [sys.executable, "-m", "controller", "mock-tello", "--host", "0.0.0.0", "--port", "8889",
                 "--seed", str(seed), "--duration-s", "300", *(["--faults", faults] if faults else []), *extra]  # fmt: skip
         self.process = subprocess.Popen(
-            link.in_drone(argv), cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+            link.in_drone(argv, drone), cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
         )
         assert self.process.stdout is not None
         assert "listening" in self.process.stdout.readline()  # bound and serving
@@ -154,12 +154,24 @@ class DroneMock:
 
 
 @pytest.fixture
-def drone_mock(link: DroneLink) -> Iterator[Callable[..., DroneMock]]:
-    """``drone_mock(faults="", seed=1, *extra_args)``: a started mock Tello at 192.168.10.1:8889."""
+def swarm_link() -> Iterator[DroneLink]:
+    """Two drones (192.168.10.1 and .11), each in its own namespace, on one bridge with the laptop's."""
+    why = netns_unavailable()
+    if why:
+        pytest.skip(f"no network namespaces here: {why}")
+    with DroneLink(drones=2) as made:
+        yield made
+
+
+@pytest.fixture
+def drone_mock(request: pytest.FixtureRequest) -> Iterator[Callable[..., DroneMock]]:
+    """``drone_mock(faults="", seed=1, *extra_args, drone=0)``: a started mock Tello at a drone's address, port 8889
+    (192.168.10.1 on the test's ``link``; on its ``swarm_link`` drone 1 is 192.168.10.11)."""
+    link: DroneLink = request.getfixturevalue("swarm_link" if "swarm_link" in request.fixturenames else "link")
     started: list[DroneMock] = []
 
-    def start(faults: str = "", seed: int = 1, *extra: str) -> DroneMock:
-        mock = DroneMock(link, faults, seed, extra)
+    def start(faults: str = "", seed: int = 1, *extra: str, drone: int = 0) -> DroneMock:
+        mock = DroneMock(link, faults, seed, extra, drone)
         started.append(mock)
         return mock
 

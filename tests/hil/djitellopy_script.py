@@ -10,6 +10,8 @@ Prints one JSON line of what it saw; exits 0 only if every call it expects to wo
 - ``busy``: a command sent while ``forward 200`` runs gets the drone's busy reply at once; the
   manoeuvre runs on to its end; reads are answered meanwhile.
 - ``stop``: ``stop`` sent 1 s into a slow ``forward 200`` ends it at once (SDK 2.0: works at any time).
+- ``swarm HOST HOST ...``: a TelloSwarm of the drones at those addresses: connect, takeoff, moves all at once,
+  one after the other and in parallel, land.
 - ``pads``: against ``state-sdk=3.0``, mission pads on and off, a move relative to a pad out of sight, the SDK 3.0
   video settings and motors.
 """
@@ -21,7 +23,7 @@ import sys
 import time
 from collections.abc import Callable
 
-from djitellopy import Tello, TelloException
+from djitellopy import Tello, TelloException, TelloSwarm
 
 
 def tour(tello: Tello, out: dict[str, object]) -> None:
@@ -151,12 +153,31 @@ CASES: dict[str, Callable[[Tello, dict[str, object]], None]] = {
 }  # fmt: skip
 
 
+def swarm(hosts: list[str], out: dict[str, object]) -> None:
+    """djitellopy's TelloSwarm over several drones: each one's state and replies kept apart by its address."""
+    drones = TelloSwarm.fromIps(hosts)
+    drones.connect()
+    out["batteries"] = [tello.get_battery() for tello in drones]
+    drones.takeoff()
+    drones.move_up(30)  # all at once
+    drones.sequential(lambda i, tello: tello.move_forward(30 * (i + 1)))  # one after the other, each its own
+    before = [tello.get_yaw() for tello in drones]
+    drones.parallel(lambda i, tello: tello.rotate_clockwise(45 * (i + 1)))
+    time.sleep(0.5)  # the state after the turn
+    out["turned_deg"] = [(tello.get_yaw() - yaw + 180) % 360 - 180 for tello, yaw in zip(drones, before, strict=True)]
+    drones.land()
+    drones.end()
+
+
 def main() -> None:
     case = sys.argv[1] if len(sys.argv) > 1 else "tour"
     out: dict[str, object] = {"case": case}
-    tello = Tello()  # no host, no port: exactly as on a real drone's Wi-Fi
-    CASES[case](tello, out)
-    tello.end()
+    if case == "swarm":  # python djitellopy_script.py swarm HOST HOST ...
+        swarm(sys.argv[2:], out)
+    else:
+        tello = Tello()  # no host, no port: exactly as on a real drone's Wi-Fi
+        CASES[case](tello, out)
+        tello.end()
     print(json.dumps(out))
 
 

@@ -146,3 +146,23 @@ def test_that_djitellopys_mission_pad_and_sdk_3_calls_meet_an_edu_as_its_guide_a
     assert 50 <= seen["height_after_cm"] <= 120, seen  # it hovered where it took off to (0.8 m), no 1 m climb
     report = mock.report()
     assert report["takeoffs"] == 1 and report["landings"] == 1 and report["final_phase"] == "landed", report
+
+
+def test_that_a_tello_swarm_flies_two_mocks_each_at_its_own_address_on_one_wi_fi(
+    swarm_link: DroneLink, drone_mock: StartMock, tmp_path: Path
+) -> None:
+    """djitellopy's swarm example, with moves each drone can fly: two drones on one Wi-Fi, each its own device."""
+    traces = [tmp_path / "first.csv", tmp_path / "second.csv"]
+    mocks = [drone_mock(f"battery-pct={pct}", 8 + i, "--trace", str(traces[i]), drone=i)
+             for i, pct in enumerate((80, 60))]  # fmt: skip
+    done = in_laptop(swarm_link, [sys.executable, str(DJITELLOPY_SCRIPT), "swarm", *swarm_link.drone_ips], 150)
+    assert done.returncode == 0, done.stderr[-3000:]
+    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    first, second = seen["batteries"]
+    assert 75 <= first <= 80 and 55 <= second <= 60, seen  # each drone's own state, not the other's
+    assert [round(turned / 45) for turned in seen["turned_deg"]] == [1, 2], seen  # each turned its own turn
+    for mock in mocks:
+        report = mock.report()  # (its trace is written as it stops)
+        assert report["takeoffs"] == 1 and report["landings"] == 1 and report["final_phase"] == "landed", report
+    flown_m = [forward_flown_m(trace) for trace in traces]
+    assert flown_m[0] >= 0.25 and flown_m[1] - flown_m[0] >= 0.2, flown_m  # 30 cm, then 60 cm
