@@ -203,7 +203,7 @@ class RosBackend(Backend):
                 BackendResult.CONNECTION_FAILED,
                 "connect()",
                 f"after {self.connect_timeout_s:g} s still waiting for: {'; '.join(waiting)}",
-                f"start the robot's node (`handpilot ros-sim --namespace {self.namespace}` for the simulator) "
+                f"start the robot's node (`handpilot ros-sim --namespace {self.namespace or '/'}` for the simulator) "
                 "on the same ROS master, or fix the topic names in the profile's backend.ros; "
                 "`rostopic list` shows what is there",
             )

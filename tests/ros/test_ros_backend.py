@@ -299,3 +299,13 @@ def test_that_ros_sim_says_when_its_master_no_longer_knows_it(
     assert code == 0 and json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
     assert err.count(f"http://127.0.0.1:{port} no longer knows this ros-sim") == 1, err
     assert "restart ros-sim" in err
+
+
+def test_that_connect_s_hint_for_the_root_namespace_is_a_command_that_runs(rospy: Any) -> None:
+    """``ros:`` (the root) hinted `handpilot ros-sim --namespace ` with nothing after it."""
+    backend = RosBackend(
+        RosProfile(odom_topic=f"odom_{time.monotonic_ns()}"), "", MonotonicClock(), connect_timeout_s=0.5
+    )
+    with pytest.raises(BackendError) as caught:
+        backend.connect()
+    assert "`handpilot ros-sim --namespace /`" in str(caught.value)
