@@ -102,8 +102,9 @@ def test_that_the_aim_keeps_every_limit_on_drawn_plans_hop_included(tight: bool)
     tight ones (a jerk limit the hover's wobble cannot reach the edges within) it is dropped, not flown short."""
     profile = Profile()
     if tight:
+        # (right's jerk 1.0 swung the figure eight's plan 5.1 cm off the drawn path: refused by the planner now)
         limits = LimitsProfile(max_velocity_mps=(0.3, 0.35, 0.4), max_acceleration_mps2=(0.3, 0.4, 0.8),
-                               max_jerk_mps3=(1.0, 1.5, 3.0))  # fmt: skip
+                               max_jerk_mps3=(1.5, 1.5, 3.0))  # fmt: skip
         profile = profile.model_copy(update={"limits": limits})
     wobbled = 0
     for name in ("figure8", "star", "zigzag", "line"):
