@@ -48,6 +48,7 @@ JerkVec3 = tuple[Jerk, Jerk, Jerk]
 MIN_USABLE_EXTENT_M = 0.2  # the flight volume per axis after both margins
 
 
+REPORT_HALF_STEP_MPS = 0.05  # the geofence looks ahead at the REPORTED velocity: whole dm/s, rounded
 MAX_MAGNITUDE = 1e6  # every key carries its unit (m, s, Hz, %, px): a number beyond this is a typo
 DISTORTION_COUNTS = (4, 5, 8, 12, 14)  # how many coefficients OpenCV's distortion model takes
 # A real lens's radial distortion scales a ray by about 0.6-1.6 at the image's corners; past these (or folding
@@ -560,12 +561,50 @@ class Profile(Section):
                 f"({fmt3(self.limits.max_velocity_mps)} m/s): a jog must keep within the limits; "
                 f"lower control.jog_speed_mps to {slowest_mps:g} or less"
             )
+        self._hover_point_keeps_the_wall_margin()
         if self.control.confirm_timeout_s <= self.gestures.hold_s:
             raise ValueError(
                 f"control.confirm_timeout_s {self.control.confirm_timeout_s:g} is not longer than gestures.hold_s "
                 f"{self.gestures.hold_s:g}: the second OK could never be held in time; raise it (the default is 10)"
             )
         return self
+
+    def _hover_point_keeps_the_wall_margin(self) -> None:
+        """Every plan starts at the hover point and keeps ``plan_wall_margin_m`` from each wall (the planner refuses
+        a hover point outside the box less it): a profile under which no plan can be made is refused here, not
+        after takeoff and a drawing (R2's F3)."""
+        volume = self.flight_volume
+        hover_m = (0.0, 0.0, volume.takeoff_height_m)
+        for axis, name, wall_m, hover in zip(range(3), ("right_m", "forward_m", "up_m"), plan_wall_margin_m(self),
+                                            hover_m, strict=True):  # fmt: skip
+            low, high = getattr(volume, name)
+            if low + wall_m <= hover <= high - wall_m:
+                continue
+            where = "the takeoff point 0 m" if axis < 2 else f"takeoff_height_m {hover:g} m"
+            move = ""
+            if axis == 2 and low + wall_m <= high - wall_m:
+                move = f", or set takeoff_height_m within {low + wall_m:.2f} to {high - wall_m:.2f} m"
+            raise ValueError(
+                f"the wall margin plans keep on {name[:-2]}, {wall_m:.3f} m (flight_volume.margin_m"
+                f" {volume.margin_m:g} + safety.geofence_lookahead_s {self.safety.geofence_lookahead_s:g} s x"
+                f" (limits.max_velocity_mps {self.limits.max_velocity_mps[axis]:g} + {REPORT_HALF_STEP_MPS:g} m/s)),"
+                f" leaves {where} outside flight_volume.{name} ({low:g} to {high:g} m) less it"
+                f" ({low + wall_m:.3f} to {high - wall_m:.3f} m): no plan could start there; widen {name}, or lower"
+                f" margin_m, geofence_lookahead_s or that axis's max_velocity_mps{move}"
+            )
+
+
+def plan_wall_margin_m(profile: Profile) -> tuple[float, float, float]:
+    """How far (per axis: right, forward, up) a plan keeps from every wall of the flight volume.
+
+    The expected tracking error (``flight_volume.margin_m``) plus the distance the geofence looks
+    ahead (``safety.geofence_lookahead_s``) at the fastest the plan may fly on that axis, as the
+    drone reports it (``limits.max_velocity_mps`` plus half a report step): a plan flown within
+    its tracking error then never trips the geofence, and a drone that really runs away still does.
+    """
+    margin_m, lookahead_s = profile.flight_volume.margin_m, profile.safety.geofence_lookahead_s
+    right, forward, up = (margin_m + lookahead_s * (v + REPORT_HALF_STEP_MPS) for v in profile.limits.max_velocity_mps)
+    return right, forward, up
 
 
 # The profile's sections (camera, ..., backend): what the environment overrides and looks_like_profile look for

@@ -166,6 +166,21 @@ UNSAFE = {
     ),
     "distortion doubling the depth": ("camera:\n  distortion: [50, 0, 0, 0]\n", "scales a ray by x2.0"),
     "distortion folding back": ("camera:\n  distortion: [-2, 0, 0, 0]\n", "folds the image back on itself"),
+    # R2's F3: passed `profile check`, then every plan was refused after takeoff (the wall margin is the planner's)
+    "wall margin over the hover point": (
+        "flight_volume:\n  up_m: [0.5, 0.9]\n  takeoff_height_m: 0.7\n",
+        "the wall margin plans keep on up, 0.213 m (flight_volume.margin_m 0.1 + safety.geofence_lookahead_s 0.25 s x"
+        " (limits.max_velocity_mps 0.4 + 0.05 m/s)), leaves takeoff_height_m 0.7 m outside flight_volume.up_m",
+    ),
+    "fast limits' wall margin": (
+        "limits:\n  max_velocity_mps: [2.0, 2.0, 2.0]\n",
+        "(1.112 to 1.388 m): no plan could start there; widen up_m, or lower margin_m, geofence_lookahead_s or that"
+        " axis's max_velocity_mps, or set takeoff_height_m within 1.11 to 1.39 m",
+    ),
+    "long geofence lookahead": (
+        "safety:\n  geofence_lookahead_s: 5.0\n",
+        "the wall margin plans keep on right, 2.850 m",
+    ),
     "three distortion coefficients": ("camera:\n  distortion: [0.1, 0, 0]\n", "OpenCV takes 4, 5, 8, 12 or 14"),
 }
 

@@ -22,10 +22,9 @@ import numpy as np
 
 from controller.errors import UsageError
 from controller.messages import FloatArray
-from controller.profile import FlightVolumeProfile, Profile
+from controller.profile import FlightVolumeProfile, Profile, plan_wall_margin_m
 
 MIN_FITTED_EXTENT_M = 0.05  # a path the box squeezes below this is refused, not flown as a dot
-REPORT_HALF_STEP_MPS = 0.05  # the geofence looks ahead at the REPORTED velocity: whole dm/s, rounded
 
 
 class PlanRefused(UsageError):
@@ -46,15 +45,8 @@ def camera_to_drone(position_m: FloatArray, axis_map: tuple[str, str, str]) -> F
 
 
 def wall_margin_m(profile: Profile) -> FloatArray:
-    """How far (per axis: right, forward, up) a plan keeps from every wall of the flight volume.
-
-    The expected tracking error (``flight_volume.margin_m``) plus the distance the geofence looks
-    ahead (``safety.geofence_lookahead_s``) at the fastest the plan may fly on that axis, as the
-    drone reports it (``limits.max_velocity_mps`` plus half a report step): a plan flown within
-    its tracking error then never trips the geofence, and a drone that really runs away still does.
-    """
-    speed_mps = np.asarray(profile.limits.max_velocity_mps, dtype=np.float64) + REPORT_HALF_STEP_MPS
-    return profile.flight_volume.margin_m + profile.safety.geofence_lookahead_s * speed_mps
+    """How far (per axis: right, forward, up) a plan keeps from every wall (``profile.plan_wall_margin_m``)."""
+    return np.asarray(plan_wall_margin_m(profile), dtype=np.float64)
 
 
 def box_bounds(volume: FlightVolumeProfile, margin_m: float | FloatArray = 0.0) -> tuple[FloatArray, FloatArray]:
