@@ -184,7 +184,10 @@ def profile_schema_markdown() -> str:
         "A file that sets no key (empty, or comments only) is refused, not flown as the default: leave `--profile`",
         "out for that. Besides each key's own range, sections must agree: `control.jog_speed_mps` at most the",
         "slowest `limits.max_velocity_mps`, `control.confirm_timeout_s` longer than `gestures.hold_s`, every command",
-        "in `gestures.command_map` once; a plan longer than `safety.max_flight_time_s` is refused when it is made.",
+        "in `gestures.command_map` once, `flight_volume.right_m` and `forward_m` holding the takeoff point (0, 0)",
+        "`margin_m` inside, and the hover point (0, 0, `takeoff_height_m`) inside the box less the wall margin plans",
+        "keep (`margin_m` + `safety.geofence_lookahead_s` x (`limits.max_velocity_mps` + 0.05 m/s), per axis); a plan",
+        "longer than `safety.max_flight_time_s` is refused when it is made.",
         "The `what` column is the comment the key carries in `controller/profile.py` (a test fails when a key has",
         "none).",
     ]

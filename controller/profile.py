@@ -301,6 +301,15 @@ class FlightVolumeProfile(Section):
                     f"plans need at least {MIN_USABLE_EXTENT_M:g} m inside the margins: {cure} "
                     f"(to {widest_m:g} m or more)"
                 )
+        for name in ("right_m", "forward_m"):  # the hover point is above the takeoff point: (0, 0, takeoff_height_m)
+            low, high = getattr(self, name)
+            if not low + self.margin_m <= 0.0 <= high - self.margin_m:
+                low_m, high_m = min(low, -self.margin_m - 0.5), max(high, self.margin_m + 0.5)
+                raise ValueError(
+                    f"{name} ({low:g} to {high:g} m) must hold the takeoff point (0, 0) at least margin_m"
+                    f" {self.margin_m:g} m inside: every plan starts above it (the hover point, 0, 0, takeoff_height_m),"
+                    f" and the box is measured from it; e.g. {name}: [{low_m:g}, {high_m:g}]"
+                )
         if not self.up_m[0] + self.margin_m <= self.takeoff_height_m <= self.up_m[1] - self.margin_m:
             raise ValueError(
                 f"takeoff_height_m {self.takeoff_height_m:g} m must lie inside up_m shrunk by margin_m "

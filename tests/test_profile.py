@@ -181,6 +181,17 @@ UNSAFE = {
         "safety:\n  geofence_lookahead_s: 5.0\n",
         "the wall margin plans keep on right, 2.850 m",
     ),
+    # R2's F2: passed `profile check`; every plan was refused with "jog it back inside", the drone on the ground
+    "box beside the takeoff point": (
+        "flight_volume:\n  right_m: [0.5, 2.5]\n",
+        "flight_volume: right_m (0.5 to 2.5 m) must hold the takeoff point (0, 0) at least margin_m 0.1 m inside: every"
+        " plan starts above it (the hover point, 0, 0, takeoff_height_m), and the box is measured from it; e.g."
+        " right_m: [-0.6, 2.5]",
+    ),
+    "takeoff point on the back wall": (
+        "flight_volume:\n  forward_m: [-0.05, 2.0]\n",
+        "forward_m (-0.05 to 2 m) must hold",
+    ),
     "three distortion coefficients": ("camera:\n  distortion: [0.1, 0, 0]\n", "OpenCV takes 4, 5, 8, 12 or 14"),
 }
 
