@@ -189,7 +189,7 @@ GUARDS: tuple[GuardSpec, ...] = (
         "flight, has been under `safety.min_velocity_gain` for `safety.min_velocity_gain_hold_s` (a heavy "
         "payload, a failing motor: under the gains the tracker is measured on, 0.55-1.0); not judged once the "
         "following guard has tripped (a drone that does not follow is fitted a low gain too); once it has held, "
-        "a drone known weak starts no later plan",
+        "a drone known weak starts no later plan (the takeoff, or aloft the new plan, is refused with the reason)",
         "failsafe: land, end the run (exit 3)",
     ),
     GuardSpec(
@@ -339,6 +339,7 @@ class SafetySupervisor:
         self._walls_m = (tuple(self._low_m.tolist()), tuple(self._high_m.tolist()))
         self._following = FollowingGuard(safety, doubt)
         self._weak_since_s: float | None = None  # since when the drone model flown is under the minimum gain
+        self._weak_gains: tuple[float, float | None] = (0.0, None)  # the latest weak gain flown, and the fit's
 
     def fresh(self, now_s: float, telemetry: Telemetry | None) -> bool:
         """Telemetry recent enough (``safety.telemetry_timeout_s``) to say what the drone is doing now."""
@@ -364,6 +365,9 @@ class SafetySupervisor:
             return TakeoffCheck(False, why, battery_low=True)
         if self._emergency_reason is not None:
             return TakeoffCheck(False, f"emergency latched: {self._emergency_reason}")
+        since_s = self._weak_since_s  # as the weak_response guard judges it: the first tracked tick would land it
+        if since_s is not None and now_s - since_s >= self.safety.min_velocity_gain_hold_s:
+            return TakeoffCheck(False, self._weak_reason(*self._weak_gains, then="no new flight starts"))
         return TakeoffCheck(True)
 
     def aloft_plan_check(
@@ -520,16 +524,17 @@ class SafetySupervisor:
         if gain is not None:
             if gain >= s.min_velocity_gain:
                 self._weak_since_s = None
-            else:  # (kept across plans and landings: a drone known weak starts no path)
+            else:  # (kept across plans and landings: a drone known weak starts no path, takeoff_check)
                 since_s = self._weak_since_s
                 if since_s is None:
                     self._weak_since_s = since_s = now_s
+                self._weak_gains = (gain, inputs.identified_gain)
                 if now_s - since_s >= s.min_velocity_gain_hold_s:
                     found.append(self._finding(Guard.WEAK_RESPONSE, self._weak_reason(gain, inputs.identified_gain)))
         if inputs.last_command_s is not None and now_s - inputs.last_command_s > s.keepalive_period_s:
             found.append(self._finding(Guard.KEEPALIVE, f"no command for {now_s - inputs.last_command_s:.1f} s"))
 
-    def _weak_reason(self, flown_gain: float, identified_gain: float | None) -> str:
+    def _weak_reason(self, flown_gain: float, identified_gain: float | None, then: str = "landing") -> str:
         """Why a drone flown with ``flown_gain`` (under the minimum) is landed: that gain and the latest fit's, each
         named by its key in ``identified`` (the flight log's, the summary's), and the setting. Three decimals: a
         gain of 0.397 is not printed "0.40, under the minimum 0.4"."""
@@ -542,7 +547,7 @@ class SafetySupervisor:
             f"the drone responds weakly: velocity gain {flown_gain:.3f} in the model flown (identified.velocity_gain; "
             f"flown / commanded speed){fit}, under the minimum {self.safety.min_velocity_gain:g} "
             f"(safety.min_velocity_gain) for {self.safety.min_velocity_gain_hold_s:g} s: a heavy payload or a "
-            "failing motor? landing"
+            f"failing motor? {then}"
         )
 
     def _takeoff_checks(self, now_s: float, sent_s: float, telemetry: Telemetry | None) -> list[Finding]:

@@ -220,3 +220,22 @@ def test_that_the_flight_time_checks_count_the_hop_the_settle_and_the_takeoff() 
     )
     with pytest.raises(PlanRefused, match=r"longer than safety\.max_flight_time_s"):
         verify_plan(plan, short)
+
+
+def test_that_a_drone_known_weak_is_refused_a_new_flight_with_the_reason() -> None:
+    """The gain went under the minimum in a short plan that ended before the hold: once the hold has run, a takeoff
+    (or, aloft, a new plan) is refused with the reason, not flown up to its first tracked tick and landed there."""
+    s, hold_s = supervisor(), PROFILE.safety.min_velocity_gain_hold_s
+    weak = PROFILE.safety.min_velocity_gain - 0.05
+    for t_s in (1.0, 1.5):  # tracked with a weak gain for less than the hold
+        verdict = s.update(t_s, SafetyInputs(airborne=True, telemetry=flying(t_s), last_command_s=t_s,
+                                             velocity_gain=weak, identified_gain=0.31))  # fmt: skip
+        assert verdict.level is Failsafe.NONE
+    landed = Telemetry(t_s=1.9, phase=FlightPhase.LANDED, battery_pct=80.0)
+    s.update(2.0, SafetyInputs(airborne=False, telemetry=landed))
+    assert s.takeoff_check(2.0, landed).allowed  # the hold has not run: the fit may still be early
+    later = 1.0 + hold_s + 0.5
+    check = s.takeoff_check(later, Telemetry(t_s=later - 0.05, phase=FlightPhase.LANDED, battery_pct=80.0))
+    assert not check.allowed and not check.battery_low
+    assert f"velocity gain {weak:.3f} in the model flown" in check.why and "safety.min_velocity_gain" in check.why
+    assert "no new flight" in check.why, check.why
