@@ -8,6 +8,7 @@ as before and only ``--backend ros`` and ``handpilot ros-sim`` ask for it.
 
 from __future__ import annotations
 
+import logging
 import os
 import socket
 import threading
@@ -77,6 +78,15 @@ def check_master(timeout_s: float) -> str:
     return uri
 
 
+class _MasterGoneFilter(logging.Filter):
+    """Drops rospy's "unable to communicate with ROS Master, registrations are now out of sync", printed on the
+    terminal once per topic as a node leaves a master that is gone: ros-sim says that once, in its own words, and a
+    run needs no master once connected (its topics' connections are its own)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "registrations are now out of sync" not in record.getMessage()
+
+
 def init_node(name: str, master_timeout_s: float, anonymous: bool = True) -> Any:
     """rospy after this process's one node is up (made on the first call; later calls reuse it).
 
@@ -88,6 +98,7 @@ def init_node(name: str, master_timeout_s: float, anonymous: bool = True) -> Any
             return rospy
         check_master(master_timeout_s)
         rospy.init_node(name, anonymous=anonymous, disable_signals=True)
+        logging.getLogger("rosout").addFilter(_MasterGoneFilter())
     return rospy
 
 

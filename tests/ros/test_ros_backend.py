@@ -299,6 +299,8 @@ def test_that_ros_sim_says_when_its_master_no_longer_knows_it(
     assert code == 0 and json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
     assert err.count(f"http://127.0.0.1:{port} no longer knows this ros-sim") == 1, err
     assert "restart ros-sim" in err
+    # rospy's own warning, once per topic as a node leaves a master that is gone: said once, above
+    assert "out of sync" not in err
 
 
 def test_that_connect_s_hint_for_the_root_namespace_is_a_command_that_runs(rospy: Any) -> None:
