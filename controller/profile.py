@@ -54,6 +54,8 @@ DISTORTION_COUNTS = (4, 5, 8, 12, 14)  # how many coefficients OpenCV's distorti
 # A real lens's radial distortion scales a ray by about 0.6-1.6 at the image's corners; past these (or folding
 # back on itself) the coefficients are a typo, and undistorting with them reads the hand's size wrong or not at all.
 DISTORTION_STRETCH_RANGE = (0.5, 2.0)
+HORIZONTAL_FOV_RANGE_DEG = (10.0, 170.0)  # what fx_px may imply across width_px (horizontal_fov_deg's range)
+VERTICAL_FOV_RANGE_DEG = (5.0, 170.0)  # what fy_px may imply across height_px (a narrow lens on a wide image)
 MAX_TANGENTIAL_DISTORTION = 0.1  # |p1|, |p2|: a calibrated lens's are about 1e-3
 UNBOUNDED_FIELDS = frozenset({"seed"})
 
@@ -73,6 +75,34 @@ class Section(BaseModel):
                 if isinstance(number, (int, float)) and not isinstance(number, bool) and abs(number) > MAX_MAGNITUDE:
                     raise ValueError(f"{name} = {number:g} is beyond {MAX_MAGNITUDE:g}: check the value and its unit")
         return self
+
+
+def intrinsics_problem(
+    width_px: int, height_px: int, fx_px: float, fy_px: float, cx_px: float, cy_px: float
+) -> str | None:
+    """Why pinhole intrinsics make no sense for this image size (None: they do): the focal lengths must be a real
+    lens's at this size (``HORIZONTAL_FOV_RANGE_DEG``, ``VERTICAL_FOV_RANGE_DEG``) and the principal point inside the
+    image. Intrinsics written in normalised units (fx_px 0.9, cx_px 0.5) passed, and no palm was ever read (R2's F9).
+    """
+    for name, focal_px, side_px, side, (low_deg, high_deg) in (
+        ("fx_px", fx_px, width_px, "width_px", HORIZONTAL_FOV_RANGE_DEG),
+        ("fy_px", fy_px, height_px, "height_px", VERTICAL_FOV_RANGE_DEG),
+    ):
+        fov_deg = math.degrees(2.0 * math.atan(side_px / 2.0 / focal_px))
+        if not low_deg <= fov_deg <= high_deg:
+            return (
+                f"{name} {focal_px:g} is a {fov_deg:.1f} deg field of view across {side} {side_px} px (a lens:"
+                f" {low_deg:g}-{high_deg:g} deg): focal lengths are in pixels of that image, not normalised units"
+                " (`handpilot calibrate` prints them)"
+            )
+    for name, centre_px, side_px, side in (("cx_px", cx_px, width_px, "width_px"),
+                                           ("cy_px", cy_px, height_px, "height_px")):  # fmt: skip
+        if not 1.0 <= centre_px <= side_px - 1.0:
+            return (
+                f"{name} {centre_px:g} is not inside the image (0 to {side} {side_px} px): the principal point is in"
+                " pixels of that image, near its centre, not normalised units"
+            )
+    return None
 
 
 def distortion_problem(
@@ -126,11 +156,11 @@ class CameraProfile(Section):
     height_px: Annotated[int, Field(gt=0, le=16384)] = 480
     # horizontal field of view, deg: the intrinsics when fx_px..cy_px are not given
     horizontal_fov_deg: Annotated[float, Field(gt=10, lt=170)] = 60.0
-    # focal length along x, px at width_px (`handpilot calibrate` prints it); null: from the fov
+    # focal length along x, px at width_px (`handpilot calibrate` prints it; a 10-170 deg view); null: from the fov
     fx_px: Positive | None = None
-    fy_px: Positive | None = None  # focal length along y, px at height_px; null: from the fov
-    cx_px: float | None = None  # principal point x, px; null: the image centre
-    cy_px: float | None = None  # principal point y, px; null: the image centre
+    fy_px: Positive | None = None  # focal length along y, px at height_px (a 5-170 deg view); null: from the fov
+    cx_px: float | None = None  # principal point x, px, inside the image; null: the image centre
+    cy_px: float | None = None  # principal point y, px, inside the image; null: the image centre
     # OpenCV distortion coefficients (k1, k2, p1, p2[, k3...]: 4, 5, 8, 12 or 14), taken out of the landmarks
     # before PnP; refused when they scale a ray past x0.5-2 in the image or fold it back; []: none
     distortion: tuple[float, ...] = ()
@@ -142,6 +172,10 @@ class CameraProfile(Section):
         given = [v is not None for v in (self.fx_px, self.fy_px, self.cx_px, self.cy_px)]
         if any(given) and not all(given):
             raise ValueError("give all of fx_px, fy_px, cx_px, cy_px, or none (then horizontal_fov_deg is used)")
+        if self.fx_px is not None and self.fy_px is not None and self.cx_px is not None and self.cy_px is not None:
+            problem = intrinsics_problem(self.width_px, self.height_px, self.fx_px, self.fy_px, self.cx_px, self.cy_px)
+            if problem:
+                raise ValueError(problem)
         fx_px = (self.width_px / 2.0) / math.tan(math.radians(self.horizontal_fov_deg) / 2.0)
         fx_px, fy_px = (self.fx_px or fx_px, self.fy_px or fx_px)
         cx_px = self.width_px / 2.0 if self.cx_px is None else self.cx_px

@@ -192,6 +192,16 @@ UNSAFE = {
         "flight_volume:\n  forward_m: [-0.05, 2.0]\n",
         "forward_m (-0.05 to 2 m) must hold",
     ),
+    # R2's F9: passed `profile check` (fx 0.9 at 640 px: 179.7 deg), then "hold the open palm" for every drawing
+    "normalised intrinsics": (
+        "camera:\n  fx_px: 0.9\n  fy_px: 0.9\n  cx_px: 0.5\n  cy_px: 0.5\n",
+        "camera: fx_px 0.9 is a 179.7 deg field of view across width_px 640 px (a lens: 10-170 deg): focal lengths are"
+        " in pixels of that image, not normalised units",
+    ),
+    "principal point outside the image": (
+        "camera:\n  fx_px: 554.0\n  fy_px: 554.0\n  cx_px: 700.0\n  cy_px: 240.0\n",
+        "camera: cx_px 700 is not inside the image (0 to width_px 640 px)",
+    ),
     "three distortion coefficients": ("camera:\n  distortion: [0.1, 0, 0]\n", "OpenCV takes 4, 5, 8, 12 or 14"),
 }
 

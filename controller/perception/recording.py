@@ -37,7 +37,7 @@ from controller.errors import (
 from controller.file_kinds import RECORDING_FORMAT, another_handpilot_file
 from controller.messages import LANDMARK_COUNT, HandFrame, HandObservation, frozen_array
 from controller.perception.camera import CameraModel
-from controller.profile import distortion_problem
+from controller.profile import distortion_problem, intrinsics_problem
 
 FORMAT_NAME = RECORDING_FORMAT
 FORMAT_VERSION = 1
@@ -328,9 +328,8 @@ def _parse_header(line: str, file: Path) -> RecordingHeader:
             "fix the header's camera (handpilot calibrate prints one) or record again",
             line_number=1,
         )
-    problem = distortion_problem(
-        camera.distortion, camera.width_px, camera.height_px, camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px
-    )
+    pinhole = (camera.width_px, camera.height_px, camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px)
+    problem = intrinsics_problem(*pinhole) or distortion_problem(camera.distortion, *pinhole)
     if problem:
         raise RecordingError(
             f"{file}: line 1: impossible camera in header: {problem}",

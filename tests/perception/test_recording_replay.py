@@ -269,6 +269,10 @@ def test_that_an_impossible_camera_in_the_header_is_refused(
     path.write_text(json.dumps(header) + "\n" + "".join(lines[1:]))
     with pytest.raises(RecordingError, match=r"line 1: impossible camera in header: distortion \[100000.0"):
         list(iter_frames(path))
+    header["camera"].update(fx_px=0.9, fy_px=0.9, cx_px=0.5, cy_px=0.5, distortion=[])  # R2's F9: normalised units
+    path.write_text(json.dumps(header) + "\n" + "".join(lines[1:]))
+    with pytest.raises(RecordingError, match=r"line 1: impossible camera in header: fx_px 0.9 is a 179.\d deg field"):
+        list(iter_frames(path))
 
 
 def test_that_frames_after_gives_every_frame_in_a_window(
