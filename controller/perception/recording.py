@@ -102,6 +102,7 @@ def frame_to_json(frame: HandFrame) -> dict[str, Any]:
 
 
 MAX_IMAGE_COORDINATE = 10.0  # normalised image units: MediaPipe strays a little outside [0, 1], never this far
+MAX_IMAGE_SIDE_PX = 100_000  # a frame's width and height are under this (as the header's camera is)
 MAX_WORLD_COORDINATE_M = 5.0  # world landmarks are metres about the hand's centre
 
 
@@ -131,6 +132,16 @@ def frame_from_json(data: Any, source: str = "") -> HandFrame:
         raise ValueError(f"missing or bad field {exc}") from None
     if not math.isfinite(t_s):
         raise ValueError("t_s is not a finite number")
+    size_px = []
+    for key in ("width", "height"):  # the frame's own image size: every pose is read from its pixels
+        value = data.get(key)
+        number = value if isinstance(value, (int, float)) and not isinstance(value, bool) else math.nan
+        if not float(number).is_integer() or not 0 < number < MAX_IMAGE_SIDE_PX:
+            said = "missing" if value is None else f"{value!r}"
+            raise ValueError(
+                f"{key} {said}: each frame needs its image's {key} in pixels (1 to {MAX_IMAGE_SIDE_PX - 1})"
+            )
+        size_px.append(int(number))
     hands = []
     for number, hand in enumerate(hands_data):
         world = hand.get("world_m")
@@ -150,8 +161,8 @@ def frame_from_json(data: Any, source: str = "") -> HandFrame:
     return HandFrame(
         t_s=t_s,
         frame_index=index,
-        width_px=int(data.get("width", 0)),
-        height_px=int(data.get("height", 0)),
+        width_px=size_px[0],
+        height_px=size_px[1],
         hands=tuple(hands),
         source=source,
     )

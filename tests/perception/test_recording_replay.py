@@ -275,6 +275,24 @@ def test_that_an_impossible_camera_in_the_header_is_refused(
         list(iter_frames(path))
 
 
+@pytest.mark.parametrize(("edit", "said"), [("drop", "width missing"), (-640, "width -640"), (0, "width 0")])
+def test_that_a_frame_without_a_positive_size_is_refused_naming_its_line(
+    real_frames: list[HandFrame], tmp_path: Path, profile: Profile, edit: object, said: str
+) -> None:
+    """A frame line without width/height was read as 0x0 (no pose read, "hold the open palm" blamed the hand), a
+    negative one rescaled the camera by it, silently (R2's F7). Now refused, naming the line. Test fails before."""
+    path = _record(real_frames, tmp_path, profile)
+    lines = path.read_text().splitlines(keepends=True)
+    frame = json.loads(lines[2])
+    if edit == "drop":
+        del frame["width"]
+    else:
+        frame["width"] = edit
+    path.write_text("".join([*lines[:2], json.dumps(frame) + "\n", *lines[3:]]))
+    with pytest.raises(RecordingError, match=rf"line 3: damaged frame \({said}: each frame needs its image's width"):
+        list(iter_frames(path))
+
+
 def test_that_frames_after_gives_every_frame_in_a_window(
     real_frames: list[HandFrame], tmp_path: Path, profile: Profile
 ) -> None:
