@@ -156,12 +156,18 @@ class LandmarkFilter:
         return [hands[i] for i in ranked]
 
     def _miss(self, frame: HandFrame, others: list[HandObservation] | None = None) -> HandFrame:
-        """No usable measurement: report the predicted hand within max_prediction_s, else none."""
+        """No usable measurement: report the predicted hand within max_prediction_s, else none.
+
+        Past max_prediction_s the frame has no hand at all, the others too: hands[0] is the followed hand, and
+        promoting another (never matched to the track, and farther from it than the one gated) would hand the loop
+        someone else's hand as the user's (R2's F10). Only a new track (the gate's reset, or the track dropped)
+        follows another hand.
+        """
         rest = [] if others is None else others[1:]  # hands other than the rejected one pass unfiltered
         if self._position_px is None or self._last_hand is None:
             return _with_hands(frame, [])
         if frame.t_s - self._last_measured_t_s > self.settings.max_prediction_s:
-            return _with_hands(frame, rest)
+            return _with_hands(frame, [])
         self._predict_to(frame.t_s)
         self.stats.predicted += 1
         return self._emit(frame, self._last_hand, rest)

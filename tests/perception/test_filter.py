@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from controller.messages import HandFrame, HandObservation, frozen_array
@@ -96,6 +98,24 @@ def test_that_a_short_miss_is_predicted_and_a_long_one_drops_the_track() -> None
     fresh = landmark_filter.step(_frame(last_t_s + 0.7, 33, np.array([400.0, 100.0])))
     assert np.abs(_px(fresh) - (_hand_shape()[:, :2] + [400.0, 100.0])).max() < 1e-6
     assert landmark_filter.stats.tracks_started == 2 and landmark_filter.stats.tracks_dropped == 1
+
+
+def test_that_a_gated_hand_past_the_prediction_never_promotes_another_hand_to_the_followed_one() -> None:
+    """num_hands >= 2: the nearest hand gated 0.3 s after the last measurement (past max_prediction_s 0.2, before
+    drop_after_s 0.5) left the other, farther hand as hands[0], the followed one, never matched to the track (R2's
+    F10). Now that frame has no hand; the gate's reset starts a track on the nearest. Test fails before."""
+    settings = LandmarkFilterProfile(max_prediction_s=0.2, drop_after_s=0.5, gate_reset_frames=2)
+    landmark_filter = LandmarkFilter(settings)
+    home = np.array([350.0, 240.0])
+    for index in range(10):
+        landmark_filter.step(_frame(index / FPS, index, home))
+    near, far = (_frame(0.0, 0, home + np.array([dx, 0.0])).hands[0] for dx in (-220.0, 290.0))
+    two = HandFrame(t_s=9 / FPS + 0.3, frame_index=19, width_px=WIDTH_PX, height_px=HEIGHT_PX, hands=(far, near))
+    assert landmark_filter.step(two).hands == ()
+    assert landmark_filter.stats.gated == 1 and landmark_filter.tracking
+    again = landmark_filter.step(dataclasses.replace(two, t_s=two.t_s + 1 / FPS, frame_index=20))
+    assert np.abs(_px(again).mean(axis=0) - (_hand_shape()[:, :2].mean(axis=0) + home - [220.0, 0.0])).max() < 1.0
+    assert landmark_filter.stats.tracks_started == 2  # the nearest, once the gate gave up on the old track
 
 
 def test_that_a_disabled_filter_passes_frames_through() -> None:
