@@ -64,10 +64,12 @@ def check_live_inputs(source: str, profile: Profile) -> None:
 
     Checked: a missing or undecodable video or image (its first frame is decoded), a webcam with no
     device node (Linux; a camera that exists is opened by the worker only, opening it twice is slow) and
-    a bad landmarker model. A replay is read here anyway.
+    a bad landmarker model, the Tello's camera's too (its stream is not opened: it comes only once the run has
+    connected and sent streamon; a bad model was found only then, the drone connected). A replay is read here
+    anyway.
     """
     spec = parse_source(source)
-    if spec.kind in ("replay", "tello"):  # a Tello streams only once the run has connected and sent streamon
+    if spec.kind == "replay":
         return
     if spec.kind == "webcam":
         check_webcam_present(int(spec.target))

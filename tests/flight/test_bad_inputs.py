@@ -372,3 +372,15 @@ def test_that_a_drawing_cut_at_a_gap_is_said_on_the_confirm_line_or_refused_when
     else:
         assert "path rejected: the hand was lost for 0.8 s at 1.9 s into the drawing" in err, err
         assert "is 62 % of the drawing" in err and "draw it again" in err
+
+
+def test_that_a_bad_model_for_the_tello_s_camera_is_refused_before_connecting(tmp_path: Path) -> None:
+    """check_live_inputs returned for --source tello before the model check, so a missing landmarker model was
+    found only after connecting and streamon (R2's M3). Test fails before: nothing raised."""
+    from controller.errors import UsageError
+    from controller.flight.run import check_live_inputs
+    from controller.profile import PerceptionProfile, Profile
+
+    profile = Profile(perception=PerceptionProfile(model_path=str(tmp_path / "nope.task")))
+    with pytest.raises(UsageError, match=r"nope\.task"):
+        check_live_inputs("tello", profile)
