@@ -920,7 +920,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if args.retiming is not None:
         profile = profile.model_copy(update={"control": profile.control.model_copy(update={"retiming": args.retiming})})
     check_outputs({"trajectory": args.trajectory, "--profile": args.profile}, {"--out": args.out})
-    plan = make_plan(load_trajectory(args.trajectory), profile)
+    plan = make_plan(load_trajectory(args.trajectory, metric=True), profile)
     save_plan(args.out, plan)
     summary = plan_summary(plan, profile)
     if args.json_summary:

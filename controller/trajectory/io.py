@@ -66,6 +66,20 @@ def trajectory_from_json(data: Any, label: str = "trajectory") -> Trajectory:
     return trajectory
 
 
-def load_trajectory(path: str | Path) -> Trajectory:
+def load_trajectory(path: str | Path, *, metric: bool = False) -> Trajectory:
+    """The trajectory in ``path``; ``metric``: refused (UsageError) when its summary says the seed method made it.
+
+    ``trajectory --method seed`` writes x and y in image widths and depth in image widths of the hand's size
+    change: no unit at all, let alone metres; a planner given it flew it as metres without a word (R2's M7).
+    """
     data = read_json_file(path, "trajectory", MAKE_TRAJECTORY_HINT)
-    return trajectory_from_json(data, str(path))
+    trajectory = trajectory_from_json(data, str(path))
+    summary = data.get("summary") if isinstance(data, dict) else None
+    method = summary.get("method") if isinstance(summary, dict) else None
+    if metric and method == "seed":
+        raise UsageError(
+            f"{path}: made by `trajectory --method seed`: its x and y are in image widths and its depth is the"
+            " hand's size change, not metres, and this needs metres",
+            "make it with the default method: handpilot trajectory REC.jsonl --out TRAJ.json (--method pnp)",
+        )
+    return trajectory

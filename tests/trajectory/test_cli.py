@@ -173,3 +173,18 @@ def test_that_a_truth_that_does_not_span_the_drawing_is_refused(
     err = capfd.readouterr().err
     assert f"--truth {short} does not span {file}: it runs 0.00-1.00 s, the path is drawn 0.00-" in err
     assert main(["trajectory", str(recording), "--truth", str(truth)]) == 0  # its own truth still measures
+
+
+def test_that_plan_refuses_a_seed_method_trajectory_as_not_metres(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`trajectory --method seed` writes image widths and a relative depth; `plan` flew it as metres, no word
+    (R2's M7). Now refused, saying how to make a metric one. Test fails before: the plan was written."""
+    recording, _ = _synth(tmp_path)
+    seed, plan = tmp_path / "seed.json", tmp_path / "plan.json"
+    assert main(["trajectory", str(recording), "--method", "seed", "--out", str(seed)]) == 0
+    capsys.readouterr()
+    assert main(["plan", str(seed), "--out", str(plan)]) == 2
+    err = capsys.readouterr().err
+    assert "made by `trajectory --method seed`" in err and "not metres" in err and "--method pnp" in err, err
+    assert not plan.exists()
