@@ -39,7 +39,9 @@ no transition from the current state raises, and a subclass may not add callback
   tracker flies the plan at `control.rate_hz`. A takeoff that ends short of the hover point
   (`flight_volume.takeoff_height_m`; a Tello's own stops near 0.8 m) is climbed on at `control.jog_speed_mps`
   to within 3 cm of it first (holding still while the telemetry is stale; landed by the `climb_not_seen` failsafe
-  when the height report does not show the climb). `stop` halts into hover, `land` lands. A lost hand does
+  when the height report does not show the climb). A later takeoff in the same run keeps the first one's origin
+  and flight volume: its plan starts at the hover point above where the drone landed, with an approach to the
+  path (drawn on the ground too near the volume's edge, it is refused with the reason). `stop` halts into hover, `land` lands. A lost hand does
   not matter here: the recorded plan continues.
 - **hover**: airborne and still; direction commands jog the drone at `control.jog_speed_mps` while held
   (never out of the volume); the detect pose starts drawing the next path without landing; `land` lands;

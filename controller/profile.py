@@ -293,9 +293,10 @@ class TrajectoryProfile(Section):
 
 
 class FlightVolumeProfile(Section):
-    """The box the drone's centre may fly in, drone frame, metres from the takeoff point (a Tello reaches 5 cm beyond).
+    """The box the drone's centre may fly in, drone frame, metres from the first takeoff point (a Tello reaches 5 cm beyond).
 
-    Its walls are where the geofence lands the drone: keep them 5 cm and more from anything it must not touch."""
+    Its walls are where the geofence lands the drone: keep them 5 cm and more from anything
+    it must not touch. A later takeoff in the same run starts from where the drone landed, in this same box."""
 
     right_m: tuple[float, float] = (-1.0, 1.0)  # the box's (low, high) to the drone's right of the takeoff point, m
     forward_m: tuple[float, float] = (-1.0, 1.0)  # the box's (low, high) ahead of the takeoff point, m

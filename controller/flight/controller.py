@@ -54,6 +54,7 @@ from controller.planning.identifier import PlantIdentifier, PlantModel
 from controller.planning.planner import flight_time_needed_s, longest_hop_s, make_plan
 from controller.planning.quantised import RULES
 from controller.planning.tracker import TrackedPlans, Tracker, make_tracker, tracked_plans
+from controller.planning.volume import describe_breach, outside_box
 from controller.profile import Profile
 from controller.scheduling import Worker
 from controller.states import (
@@ -578,14 +579,25 @@ class FlightController:
 
     def _submit_plan(self, capture: _Capture) -> None:
         """Hand the drawn path to the planner, off the tick (it starts where the drone is when aloft)."""
-        start_m: FloatArray | None = None  # on the ground: the plan starts at the hover point after takeoff
+        refused: HandpilotError | None = None
         if self.machine.traits.flying:
             start_m = None if self.estimator is None else self.estimator.position_m
             if start_m is None:
-                failed: Future[FlightPlan] = Future()
-                failed.set_exception(HandpilotError("no position estimate to start the plan from"))
-                capture.planning = failed
-                return
+                refused = HandpilotError("no position estimate to start the plan from")
+        else:  # on the ground: the plan starts at the hover point after takeoff
+            start_m = self._hover_point_above_m()
+            volume = self.profile.flight_volume
+            if start_m is not None and outside_box(start_m, volume, 0.5 * volume.margin_m).any():
+                refused = HandpilotError(
+                    "the drone is on the ground too near the edge of the flight volume (or outside it), which stays "
+                    f"where the run's first takeoff put it ({describe_breach(start_m, volume, 0.5 * volume.margin_m)})",
+                    "carry it back towards where it first took off, or start a new run where it is",
+                )
+        if refused is not None:
+            failed: Future[FlightPlan] = Future()
+            failed.set_exception(refused)
+            capture.planning = failed
+            return
         profile, planner = self.profile, self._planner
 
         def plan_the_path() -> FlightPlan:
@@ -657,18 +669,28 @@ class FlightController:
         )
         self._flight = _Flight(plan=plan, takeoff_sent_s=now_s, prepared=prepared, from_the_ground=not aloft)
         self.plans_flown.append(plan)
+        first_takeoff = not self._run.flew
         self._run.flew = True
         if aloft:
             if prepared.done():  # else the tracker starts on the tick that finds it made
                 self._start_tracker(now_s, self._flight)
             return HOVER
         self._run.rose_since_takeoff = self._run.takeoff_failed = False
-        # The drone frame's origin is the takeoff point: the estimate starts there for every flight.
-        telemetry_height_m = 0.0 if self.estimator is None else float(self.estimator.position_m[2])
-        self.estimator = flight_estimator(
-            self.profile, np.array([0.0, 0.0, telemetry_height_m]), now_s, self.identifier
-        )
+        # The drone frame's origin is the run's first takeoff point, and the flight volume with it: a later takeoff
+        # starts where the last flight left the drone (its plan starts at the hover point above that).
+        start_m = np.zeros(3) if self.estimator is None else self.estimator.position_m.copy()
+        if first_takeoff:
+            start_m[:2] = 0.0
+        self.estimator = flight_estimator(self.profile, start_m, now_s, self.identifier)
         return DroneCommand(Action.TAKEOFF)
+
+    def _hover_point_above_m(self) -> FloatArray | None:
+        """Where a plan made on the ground starts: the hover point above the drone. None (the profile's hover point,
+        over the origin) before the run's first flight; after one, above where the estimate left the drone (it landed
+        there: the volume stays where the first takeoff put it)."""
+        if not self._run.flew or self.estimator is None:
+            return None
+        return np.array([*self.estimator.position_m[:2], self.profile.flight_volume.takeoff_height_m])
 
     def _start_tracker(self, now_s: float, flight: _Flight) -> None:
         # Never planned on the tick: the hop and the wobble are a pure function of the plan, so a planner fault in them

@@ -1223,3 +1223,30 @@ def test_that_a_planner_fault_in_the_hop_flies_the_plan_as_drawn_and_never_plans
     assert summary.score is not None and summary.score.tracking_rmse_m < 0.1
     said = [m for r in read_flight_log(tmp_path) for m in r["messages"] if "a numerical edge in the hop" in m]
     assert len(said) == 1 and "flying the plan as drawn" in said[0], said
+
+
+def test_that_a_second_takeoff_from_where_the_first_flight_landed_keeps_the_first_flights_volume(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    """Land away from the takeoff point, draw again on the ground, fly: the volume stayed where it was in the room.
+    Each takeoff made a new origin: the second flight's box, hover point and plan had all moved by the landing's
+    offset (the reference and the truth apart by it)."""
+    frames, offset_s = drawn_twice(full_script)
+    first = scripted(full_script, []).holds
+    again = [dataclasses.replace(h, start_s=h.start_s + offset_s, end_s=h.end_s + offset_s) for h in first]
+    jog = Hold(Command.RIGHT, offset_s - 10.5, offset_s - 7.5)  # hovering after the first plan: 0.6 m right
+    land = Hold(Command.LAND, offset_s - 7.0, offset_s - 6.5)
+    summary, records = fly(tmp_path, frames, gestures=ScriptedGestures([*first, jog, land, *again]))
+    assert [r["action"] for r in records].count("takeoff") == 2, transitions(records)
+    second = next(k for k, r in enumerate(records) if r["action"] == "takeoff" and r["t_s"] > offset_s)
+    landed_at = np.array(records[second - 1]["truth_m"][:2])
+    assert np.linalg.norm(landed_at) > 0.2  # the first flight ended away from its takeoff point
+    tracked = [r for r in records[second:] if r["reference_m"] is not None and r["truth_m"]]
+    apart = np.array([np.subtract(r["reference_m"], r["truth_m"]) for r in tracked])
+    assert tracked and float(np.abs(apart).max()) < 0.1  # the plan is flown in the first flight's frame
+    assert np.linalg.norm(np.subtract(tracked[0]["reference_m"][:2], landed_at)) < 0.05  # from above the landing
+    low = [PROFILE.flight_volume.right_m[0], PROFILE.flight_volume.forward_m[0], PROFILE.flight_volume.up_m[0]]
+    high = [PROFILE.flight_volume.right_m[1], PROFILE.flight_volume.forward_m[1], PROFILE.flight_volume.up_m[1]]
+    truth = np.array([r["truth_m"] for r in tracked])
+    assert (truth >= np.array(low) - 0.05).all() and (truth <= np.array(high) + 0.05).all()
+    assert summary.exit_code == EXIT_OK and summary.landed, summary
