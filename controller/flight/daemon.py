@@ -449,6 +449,7 @@ def run_daemon(
         )
     )
     visited: list[str] = [controller.machine.state_id]
+    source_error_said = False  # the source's error is said on the tick it ends the source, once
     start_s = clock.now_s()
     feed_ready_s: float | None = None  # --max-duration-s counts from here: a camera and a model can take seconds
     airborne = False
@@ -492,6 +493,9 @@ def run_daemon(
                     now_s = tick.deadline_s  # the tick's logical time: replays stay exact
                     hand = feed.latest(now_s)
                     source_finished = feed.finished
+                    if source_finished and not source_error_said and feed.error:  # said now, in the air too
+                        source_error_said = True
+                        status.show_message(f"source: {feed.error}")
                     if recording is not None:
                         recording.take(feed, now_s)
                     telemetry = backend.telemetry()
@@ -600,7 +604,8 @@ def run_daemon(
     summary.frame_age_p99_ms = 1e3 * float(np.percentile(frame_ages_s, 99)) if frame_ages_s else None
     if feed.error:
         summary.source_error = feed.error
-        status.show_message(f"source: {feed.error}")
+        if not source_error_said:
+            status.show_message(f"source: {feed.error}")
         if summary.exit_code == EXIT_OK and visited == [visited[0]]:
             summary.exit_code = EXIT_FAILURE  # nothing happened because the source failed
             summary.exit_reason = "source failed"

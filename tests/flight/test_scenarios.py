@@ -1199,6 +1199,38 @@ def test_that_an_exception_in_the_air_lands_before_the_clean_up_and_keeps_the_pl
     assert summary.plans_flown == [plan]
 
 
+def test_that_the_source_s_error_is_said_on_the_tick_it_ends_the_source_in_the_air_too(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The source's error (camera unplugged) reached the user only after the run; in the air the transition said
+    "source ended: landing" with no cause (R2's M5). Now said on the tick it comes, once. Test fails before."""
+    from controller.flight.daemon import StatusLine
+    from controller.flight.fly import NoHandFeed
+    from controller.messages import FlightPhase, Trajectory, frozen_array
+    from controller.planning.planner import make_plan
+
+    clock = FakeClock()
+    backend = SimBackend(PROFILE.backend.sim, clock, seed=1)
+    t_s, path_m = shape_path("circle")
+    plan = make_plan(Trajectory(frozen_array(t_s), frozen_array(path_m)), PROFILE)
+    said: list[tuple[str, FlightPhase]] = []
+    monkeypatch.setattr(StatusLine, "show_message", lambda self, text: said.append((text, backend.physics.phase)))
+
+    class UnpluggedFeed(NoHandFeed):
+        reads = 0
+
+        def latest(self, now_s: float) -> HandReading | None:
+            self.reads += 1
+            if backend.physics.phase is FlightPhase.FLYING and self.reads > 200:
+                self.error = "webcam:0: no frame for 3 s (camera unplugged?)"
+            return None
+
+    summary = run_daemon(PROFILE, UnpluggedFeed(), backend, clock, saved_plan=plan)
+    assert summary.source_error == "webcam:0: no frame for 3 s (camera unplugged?)", summary
+    sources = [(text, phase) for text, phase in said if text.startswith("source: ")]
+    assert sources == [("source: webcam:0: no frame for 3 s (camera unplugged?)", FlightPhase.FLYING)], said
+
+
 def test_that_a_planner_fault_in_the_hop_flies_the_plan_as_drawn_and_never_plans_on_the_tick(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
