@@ -122,7 +122,7 @@ GUARDS: tuple[GuardSpec, ...] = (
     GuardSpec(
         Guard.CLIMB_NOT_SEEN,
         Failsafe.LAND,
-        "climbing to the hover point after a takeoff that stopped short of it, the height report has not got there "
+        "climbing to the hover point after a takeoff that stopped short of it, fresh telemetry's height has not got there "
         f"{CLIMB_TIME_FACTOR:g} x the distance's time at `control.jog_speed_mps` + {CLIMB_LAG_S:g} s after the climb "
         f"began, or after the reported vertical speed shows the distance climbed + {CLIMB_SLACK_M:g} m (a height "
         "sensor that cannot see the floor, a height field the state stopped carrying)",
@@ -467,7 +467,7 @@ class SafetySupervisor:
         )  # once a tick: the link, the geofence and the following guard read it
         if inputs.takeoff_sent_s is not None:
             found.extend(self._takeoff_checks(now_s, inputs.takeoff_sent_s, telemetry))
-        if inputs.climb is not None:
+        if inputs.climb is not None and fresh:  # stale telemetry says nothing of the climb (the link guards judge it)
             climb_finding = self._climb_check(now_s, inputs.climb, telemetry)
             if climb_finding is not None:
                 found.append(climb_finding)

@@ -187,6 +187,7 @@ def test_that_the_climb_hovers_while_the_telemetry_is_stale() -> None:
     stale = [f for f in flown if f.out.verdict.holds(Guard.LINK_STALE)]
     assert stale and all(f.out.command.setpoint is not None and f.out.command.setpoint.up_mps == 0.0 for f in stale)
     assert flown[-1].out.verdict.holds(Guard.LINK_LOST) and flown[-1].out.command.action is Action.LAND
+    assert not any(f.out.verdict.holds(Guard.CLIMB_NOT_SEEN) for f in flown)  # the link's fault, not the height's
     assert max(f.true_height_m for f in flown) < PROFILE.flight_volume.takeoff_height_m
 
 
