@@ -183,7 +183,7 @@ def test_that_a_climb_the_height_report_follows_reaches_the_plan_without_a_fails
 
 def test_that_the_climb_hovers_while_the_telemetry_is_stale() -> None:
     """The climb went on under the link_stale hover (0.5 m past the hover point before link_lost landed it)."""
-    flown = fly_from_the_ground(PROFILE, 0.5, frozen_after_s=0.8)
+    flown = fly_from_the_ground(PROFILE, 0.5, frozen_after_s=1.5)  # the climb's time runs out while stale
     stale = [f for f in flown if f.out.verdict.holds(Guard.LINK_STALE)]
     assert stale and all(f.out.command.setpoint is not None and f.out.command.setpoint.up_mps == 0.0 for f in stale)
     assert flown[-1].out.verdict.holds(Guard.LINK_LOST) and flown[-1].out.command.action is Action.LAND
