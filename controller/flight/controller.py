@@ -324,6 +324,7 @@ class FlightController:
                 identified_gain=None
                 if reference_m is None or self.identifier.identified is None
                 else self.identifier.identified.velocity_gain,
+                identified_explained=None if reference_m is None else self.identifier.explained,
             ),
         )
         self._run.command_failed = ""  # handed to the supervisor once

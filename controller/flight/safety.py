@@ -23,6 +23,7 @@ import numpy as np
 
 from controller.flight.following import FollowingGuard, Response
 from controller.messages import FlightPhase, FlightPlan, FloatArray, Telemetry, Vector3, as_vector3, is_fresh
+from controller.planning.identifier import DELAY_RANGE_S, MIN_EXPLAINED
 from controller.planning.planner import START_TOLERANCE_M
 from controller.planning.quantised import RULES
 from controller.planning.volume import box_bounds
@@ -189,7 +190,12 @@ GUARDS: tuple[GuardSpec, ...] = (
         "flight, has been under `safety.min_velocity_gain` for `safety.min_velocity_gain_hold_s` (a heavy "
         "payload, a failing motor: under the gains the tracker is measured on, 0.55-1.0); not judged once the "
         "following guard has tripped (a drone that does not follow is fitted a low gain too); once it has held, "
-        "a drone known weak starts no later plan (the takeoff, or aloft the new plan, is refused with the reason)",
+        "a drone known weak starts no later plan (the takeoff, or aloft the new plan, is refused with the reason). "
+        'The reason says what the identifier found: a weak drone ("the '
+        'drone responds weakly", both gains: a payload or a failing motor?) or, when its best fit explains under '
+        "60 % of the speed reports (a weak drone's: 87-91 %), one that answers later than any command delay it "
+        'tries, up to 0.7 s ("the drone answers the commands later than the identifier can measure": a busy '
+        "Wi-Fi link, the drone's processing)",
         "failsafe: land, end the run (exit 3)",
     ),
     GuardSpec(
@@ -283,6 +289,7 @@ class SafetyInputs:
     speed_report_rounding: str = RULES[0]  # how the model flown believes the speed reports reach whole dm/s
     velocity_gain: float | None = None  # flying a plan: the velocity gain of the drone model flown (rate-limited)
     identified_gain: float | None = None  # ... and of the identifier's latest fit, which that model moves towards
+    identified_explained: float | None = None  # the share of the speed reports that fit explains (1 = all)
 
 
 @dataclass(frozen=True, slots=True)
@@ -339,7 +346,8 @@ class SafetySupervisor:
         self._walls_m = (tuple(self._low_m.tolist()), tuple(self._high_m.tolist()))
         self._following = FollowingGuard(safety, doubt)
         self._weak_since_s: float | None = None  # since when the drone model flown is under the minimum gain
-        self._weak_gains: tuple[float, float | None] = (0.0, None)  # the latest weak gain flown, and the fit's
+        # the latest weak gain flown, the fit's, and how much of the reports that fit explains
+        self._weak_gains: tuple[float, float | None, float | None] = (0.0, None, None)
 
     def fresh(self, now_s: float, telemetry: Telemetry | None) -> bool:
         """Telemetry recent enough (``safety.telemetry_timeout_s``) to say what the drone is doing now."""
@@ -528,16 +536,33 @@ class SafetySupervisor:
                 since_s = self._weak_since_s
                 if since_s is None:
                     self._weak_since_s = since_s = now_s
-                self._weak_gains = (gain, inputs.identified_gain)
+                self._weak_gains = (gain, inputs.identified_gain, inputs.identified_explained)
                 if now_s - since_s >= s.min_velocity_gain_hold_s:
-                    found.append(self._finding(Guard.WEAK_RESPONSE, self._weak_reason(gain, inputs.identified_gain)))
+                    found.append(self._finding(Guard.WEAK_RESPONSE, self._weak_reason(*self._weak_gains)))
         if inputs.last_command_s is not None and now_s - inputs.last_command_s > s.keepalive_period_s:
             found.append(self._finding(Guard.KEEPALIVE, f"no command for {now_s - inputs.last_command_s:.1f} s"))
 
-    def _weak_reason(self, flown_gain: float, identified_gain: float | None, then: str = "landing") -> str:
+    def _weak_reason(
+        self, flown_gain: float, identified_gain: float | None, explained: float | None, then: str = "landing"
+    ) -> str:
         """Why a drone flown with ``flown_gain`` (under the minimum) is landed: that gain and the latest fit's, each
         named by its key in ``identified`` (the flight log's, the summary's), and the setting. Three decimals: a
-        gain of 0.397 is not printed "0.40, under the minimum 0.4"."""
+        gain of 0.397 is not printed "0.40, under the minimum 0.4". A fit that explains little of the reports
+        (under ``MIN_EXPLAINED``) is no weak drone's: the drone answers later than any delay the identifier tries
+        (its low gain is what a fit of an unrelated response reads), and the reason says so."""
+        held = (
+            f"under the minimum {self.safety.min_velocity_gain:g} (safety.min_velocity_gain) for "
+            f"{self.safety.min_velocity_gain_hold_s:g} s"
+        )
+        if explained is not None and explained < MIN_EXPLAINED:
+            return (
+                f"the drone answers the commands later than the identifier can measure: its best fit, at any "
+                f"command delay up to {DELAY_RANGE_S[1]:g} s, explains {explained:.0%} of the speed reports (a "
+                f"drone that answers in time: over {MIN_EXPLAINED:.0%}) and reads velocity gain {flown_gain:.3f} "
+                f"(identified.velocity_gain), {held}: a command delay past {DELAY_RANGE_S[1]:g} s? a busy Wi-Fi "
+                "link (fly nearer the drone, away from other networks) or the drone's processing (restart it); in "
+                f"the simulator, backend.sim.command_delay_s; {then}"
+            )
         fit = (
             ""
             if identified_gain is None
@@ -545,9 +570,7 @@ class SafetySupervisor:
         )
         return (
             f"the drone responds weakly: velocity gain {flown_gain:.3f} in the model flown (identified.velocity_gain; "
-            f"flown / commanded speed){fit}, under the minimum {self.safety.min_velocity_gain:g} "
-            f"(safety.min_velocity_gain) for {self.safety.min_velocity_gain_hold_s:g} s: a heavy payload or a "
-            f"failing motor? {then}"
+            f"flown / commanded speed){fit}, {held}: a heavy payload or a failing motor? {then}"
         )
 
     def _takeoff_checks(self, now_s: float, sent_s: float, telemetry: Telemetry | None) -> list[Finding]:

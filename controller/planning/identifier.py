@@ -56,6 +56,8 @@ DEADBAND_EVIDENCE_M2PS2 = 0.025  # the residual a deadband must take away (a dro
 DEADBAND_MIN_MPS = 0.01  # a deadband read below this (one rc step, the rounding's own size) is flown as none
 TIME_CONSTANT_COUNT = 25  # geometric grid: about 11 % apart
 DELAY_STEP_S = 0.025
+MIN_EXPLAINED = 0.6  # a fit explaining less of the reports than this is no plant's: a weak drone's explains 0.87-0.91,
+# one whose commands arrive 2 s late (past DELAY_RANGE_S) 0.32-0.34 (docs/failsafe.md)
 MIN_EXCITATION_M2PS2 = 0.4  # sum of squared modelled unit-gain speeds before the data may be believed
 MIN_SPEED_MPS = 0.05  # a report whose every prediction is slower than this carries no information
 FORGET_S = 40.0  # the sums forget with this time constant (a battery that sags changes the gain)
@@ -296,6 +298,9 @@ class PlantIdentifier:
         self.settled = False
         # the raw best fit (None until the data carry enough excitation): a plain attribute, read on the tick for free
         self.identified: PlantModel | None = None
+        # the share of the reports' squares the latest fit explains (1 - residual / total; None with ``identified``):
+        # under ``MIN_EXPLAINED`` the drone answers at no delay the bank tries, and its low gain says nothing
+        self.explained: float | None = None
         self.reports_used = 0
         self.reports_withheld = 0  # reports the following guard doubted, not learnt (``withhold``)
         self.rounding_log_factor = 0.0  # log Bayes factor of truncation toward zero over rounding to the nearest (the
@@ -487,26 +492,29 @@ class PlantIdentifier:
         log Bayes factor for it (the two rules' maxima, each with its own lag, delay and gain) is strong."""
         nearest = self._fit_by_rule("nearest")
         if nearest is None:
+            self.explained = None
             return None
         truncated = self._fit_by_rule("toward_zero")
         bank = 0.0  # the two rules' maxima, each with its own lag, delay and gain (once both have the cells' gain)
         if truncated is not None and truncated[1] is not None and nearest[1] is not None:
             bank = truncated[1] - nearest[1]
         self.rounding_log_factor = bank + self._heights.log_factor
-        if self._believed_rule() == RULES[1]:  # (None while its bank lacks excitation: the nearest's fit misreads)
-            return None if truncated is None else truncated[0]
-        return nearest[0]
+        chosen = truncated if self._believed_rule() == RULES[1] else nearest
+        # (None while the truncated bank lacks excitation: the nearest's fit misreads)
+        self.explained = None if chosen is None else chosen[2]
+        return None if chosen is None else chosen[0]
 
     def _believed_rule(self) -> str:
         """Truncation toward zero once the reports' log Bayes factor for it (the bank's and the heights') is strong."""
         return RULES[1] if self.rounding_log_factor > ROUNDING_SWITCH_LOG_FACTOR else RULES[0]
 
-    def _fit_by_rule(self, rule: str) -> tuple[PlantModel, float | None] | None:
+    def _fit_by_rule(self, rule: str) -> tuple[PlantModel, float | None, float] | None:
         """The bank's winner with the reports read by ``rule`` and its cell-likelihood gain, with that gain's log
-        posterior (None: too few fast reports for the cells' gain); None before the data carry enough excitation."""
+        posterior (None: too few fast reports for the cells' gain) and the share of the reports' squares the winner
+        explains; None before the data carry enough excitation."""
         truncated = rule == "toward_zero"
         sums = self._sums_truncated if truncated else self._sums
-        sum_mm, sum_ms, sum_ss, sum_my, sum_sy, _ = sums
+        sum_mm, sum_ms, sum_ss, sum_my, sum_sy, sum_yy = sums
         prior_weight = math.exp(-self.reports_used / PRIOR_FADE_REPORTS)
         deadbands, residual = _deadband_fits(*sums)
         cost = residual + prior_weight * self._prior_cost
@@ -531,7 +539,8 @@ class PlantIdentifier:
         deadband = deadband if deadband >= DEADBAND_MIN_MPS else 0.0  # (a drone without one reads a few mm/s)
         fitted = PlantModel(velocity_gain=gain, time_constant_s=math.exp(log_tau), delay_s=delay_s,
                             speed_report_rounding=rule, deadband_mps=deadband).bounded()  # fmt: skip
-        return fitted, value
+        explained = 1.0 - float(residual[row, col]) / sum_yy if sum_yy > 0.0 else 1.0
+        return fitted, value, explained
 
     def advance_model(self, t_s: float) -> None:
         """Move the flown model towards the identified one, no faster than the rate limits.

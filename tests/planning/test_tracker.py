@@ -240,6 +240,20 @@ def test_that_a_drone_weak_from_takeoff_is_landed_with_its_identified_gain_and_t
     assert summary.score is not None and summary.score.duration_s < plan.duration_s / 3
 
 
+def test_that_a_drone_whose_commands_arrive_2_s_late_is_landed_for_the_delay_not_for_a_payload() -> None:
+    """A command delay of 2 s (far past the identifier's 0.7 s bound) leaves a fit of gain 0.3 that explains a third
+    of the reports (a weak drone's: 0.87-0.91): before, the landing blamed a heavy payload or a failing motor; the
+    reason now names what the fit found, a response no delay up to the bound explains, and what to check."""
+    sim = SimProfile(command_delay_s=2.0, drift_mps=0.0)
+    profile, clock, plan = Profile(), FakeClock(), shape_plan("star")
+    summary = run_daemon(profile, NoHandFeed(), SimBackend(sim, clock, seed=1), clock, saved_plan=plan)
+    reason = summary.failsafe_reason
+    assert summary.exit_code == EXIT_FAILSAFE and summary.landed, summary.exit_reason
+    assert "payload" not in reason and "responds weakly" not in reason, reason
+    assert "delay" in reason and "0.7 s" in reason and "Wi-Fi" in reason, reason
+    assert "safety.min_velocity_gain" in reason, reason  # the guard that tripped is still named
+
+
 def test_that_the_weakest_drone_the_tracker_is_measured_on_is_not_landed_for_its_gain() -> None:
     """Gain 0.55, lag 0.45 s, delay 0.15 s: its first fits read it 0.43-0.47 for 1.5 s (the family's lowest),
     over the minimum and under the hold: it flies the plan to the end (the slow-drone test above, too)."""
