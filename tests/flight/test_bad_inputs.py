@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from command_json import last_json
 
 from controller.cli import main
 from controller.flight.daemon import StatusLine
@@ -186,8 +187,6 @@ def test_that_a_recording_another_run_wrote_after_this_one_started_is_kept_and_t
 ) -> None:
     """The recording was opened at the first frame: one another run wrote and closed since this run's check was
     found only in flight, and the run flew unrecorded. Now it is taken when the run starts, as the log is: exit 2."""
-    import json
-
     import controller.flight.run as run_module
     from controller.errors import refuse_to_replace
 
@@ -203,7 +202,7 @@ def test_that_a_recording_another_run_wrote_after_this_one_started_is_kept_and_t
     capsys.readouterr()
     run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report", "--json-summary"]
     assert main([*run, "--record", str(tmp_path / "rec")]) == 2
-    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    summary = last_json(*capsys.readouterr())
     assert summary["connected"] is False and summary["took_off"] is False, summary
     assert f"{record} already holds data, written since this run started" in summary["error"]
     assert record.read_text() == "another run's recording\n"
@@ -213,8 +212,6 @@ def test_that_a_run_given_the_recording_another_run_is_writing_is_refused_before
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """It was found at the first frame, after connecting: the run flew the whole flight unrecorded (exit 1)."""
-    import json
-
     from controller.errors import open_record
 
     recording = _recording(tmp_path)
@@ -223,7 +220,7 @@ def test_that_a_run_given_the_recording_another_run_is_writing_is_refused_before
         capsys.readouterr()
         run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report", "--json-summary"]
         assert main([*run, "--record", str(tmp_path / "rec")]) == 2
-    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    summary = last_json(*capsys.readouterr())
     assert summary["connected"] is False and summary["took_off"] is False, summary
     assert f"{tmp_path / 'rec' / 'recording.jsonl'} is being written by another run right now" in summary["error"]
     assert (tmp_path / "rec" / "recording.jsonl").read_text() == ""
@@ -235,7 +232,6 @@ def test_that_a_flight_log_or_recording_whose_disk_fills_in_flight_ends_the_reco
     """A full disk (measured on a 150 kB tmpfs) ended the loop in the air with an internal error, the drone left to
     the link's close, "NOT confirmed landed". Now the record ends there and the flight lands as it would; exit 1."""
     import errno
-    import json
 
     from controller.report.flightlog import FlightLogWriter
 
@@ -265,7 +261,7 @@ def test_that_a_flight_log_or_recording_whose_disk_fills_in_flight_ends_the_reco
     run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report", "--json-summary"]
     assert main([*run, "--log", str(tmp_path / "log"), "--record", str(tmp_path / "full.jsonl")]) == 1
     out, err = capsys.readouterr()
-    summary = json.loads(out.strip().splitlines()[-1])
+    summary = last_json(out, err)
     assert summary["landed"] is True and summary["exit_reason"] == "flight complete", summary
     assert "landing" in summary["states_visited"] and "internal error" not in err
     assert f"cannot write {tmp_path / 'log' / 'flight.jsonl'}: No space left on device" in summary["error"]
@@ -363,7 +359,7 @@ def test_that_a_drawing_cut_at_a_gap_is_said_on_the_confirm_line_or_refused_when
     run = ["run", "--source", f"replay:{gap}", "--backend", "sim", "--no-report", "--json-summary"]
     assert main([*run, "--log", str(tmp_path / "log")]) == 0
     out, err = capsys.readouterr()
-    summary = json.loads(out.strip().splitlines()[-1])
+    summary = last_json(out, err)
     assert summary["took_off"] is flies, summary
     if flies:
         plan_line = next(line for line in err.splitlines() if line.startswith("plan: "))

@@ -7,14 +7,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from command_json import last_json
 
 from controller.cli import main
-
-
-def _last_json(capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:  # the command's JSON
-    lines = [line for line in capsys.readouterr().out.splitlines() if line.strip()]
-    data: dict[str, object] = json.loads(lines[-1])
-    return data
 
 
 def test_that_a_plan_drawn_in_run_flies_again_in_fly_with_the_same_tracking_error(
@@ -43,12 +38,12 @@ def test_that_a_plan_drawn_in_run_flies_again_in_fly_with_the_same_tracking_erro
         "off",
     ]
     assert main(argv) == 0
-    run = _last_json(capsys)
+    run = last_json(*capsys.readouterr())
     assert run["plans"] == [str(log / "plan-1.json")] and run["exit_reason"] == "flight complete"
     assert isinstance(run["tracking_rmse_m"], float) and 0.0 < run["tracking_rmse_m"] < 0.03
     assert run["frame_age_p99_ms"] is not None and 0.0 <= float(run["frame_age_p99_ms"]) <= 1000.0 / 30 + 1e-6
     assert main(["fly", str(log / "plan-1.json"), "--backend", "sim", "--json"]) == 0
-    fly = _last_json(capsys)
+    fly = last_json(*capsys.readouterr())
     assert fly["exit_reason"] == "flight complete" and fly["landed"] is True
     # One loop, one plan: the same error (the plan file's 1e-6 m rounding aside; 0.0 cm apart measured).
     assert abs(float(fly["tracking_rmse_m"]) - run["tracking_rmse_m"]) <= 0.003
@@ -68,7 +63,7 @@ def test_that_fly_with_a_battery_dying_in_flight_lands_by_the_battery_guard_and_
     monkeypatch.setenv("HANDPILOT_BACKEND__SIM__BATTERY_PCT", "30")
     monkeypatch.setenv("HANDPILOT_BACKEND__SIM__BATTERY_DRAIN_PCT_PER_MIN", "120")
     code = main(["fly", str(tmp_path / "plan.json"), "--backend", "sim", "--json", "--log", str(tmp_path / "log")])
-    fly = _last_json(capsys)
+    fly = last_json(*capsys.readouterr())
     assert code == 3 and fly["exit_code"] == 3, fly
     assert fly["exit_reason"] == "failsafe" and "battery" in str(fly["failsafe_reason"]) and fly["landed"] is True
     assert fly["geofence_breaches"] == 0 and fly["limit_violations"] == 0
@@ -106,6 +101,6 @@ def test_that_a_run_that_crashed_in_the_air_still_saves_the_plans_it_flew_beside
     argv = ["run", "--source", f"replay:{rec}", "--backend", "sim", "--log", str(log), "--json-summary",
             "--status", "off", "--no-report"]  # fmt: skip
     assert main(argv) == 1
-    run = _last_json(capsys)
+    run = last_json(*capsys.readouterr())
     assert run["exit_reason"] == "internal error" and "a bug on the loop" in run["error"], run
     assert run["plans"] == [str(log / "plan-1.json")] and (log / "plan-1.json").is_file()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import re
 import subprocess
 import sys
@@ -12,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from command_json import last_json
 
 from controller.cli import main
 from controller.errors import UsageError
@@ -63,7 +63,7 @@ def test_that_a_synthetic_full_script_replays_through_all_five_states_and_lands(
         ["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(tmp_path / "log"), "--json-summary"]
     )
     captured = capsys.readouterr()
-    summary = json.loads(captured.out.strip().splitlines()[-1])
+    summary = last_json(captured.out, captured.err)
     assert code == 0
     wrote = captured.err.strip().splitlines()[-1].partition("; wrote ")[2].split(", ")
     assert sorted(wrote) == sorted(str(p) for p in (tmp_path / "log").iterdir())  # every file it made, named
@@ -202,7 +202,7 @@ def test_that_a_torn_recording_flies_what_it_holds_and_warns_where_it_broke(
     ]
     code = main([*argv, "--no-report"])
     captured = capsys.readouterr()
-    summary = json.loads(captured.out.strip().splitlines()[-1])
+    summary = last_json(captured.out, captured.err)
     assert code == 0 and summary["landed"]
     assert "executing" in summary["states_visited"]  # the frames before the cut still flew
     assert f"line {len(lines) - 29}: a torn last line" in captured.err and "warning" in captured.err
@@ -219,7 +219,7 @@ def test_that_a_recording_damaged_in_the_middle_is_refused_before_anything_flies
     code = main(["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(tmp_path / "log"),
                  "--json-summary"])  # fmt: skip
     captured = capsys.readouterr()
-    summary = json.loads(captured.out.strip().splitlines()[-1])
+    summary = last_json(captured.out, captured.err)
     assert code == 2 and summary["ticks"] == 0 and summary["landed"]
     assert "line 101: damaged frame" in summary["error"] and "line 101" in captured.err
 
@@ -231,7 +231,7 @@ def test_that_a_log_named_as_a_file_gets_its_picture_beside_it(
     assert (
         main(["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(log), "--json-summary"]) == 0
     )
-    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    summary = last_json(*capsys.readouterr())
     assert summary["flight_log"] == str(log) and summary["flight_picture"] == str(log.with_suffix(".png"))
     assert log.with_suffix(".png").read_bytes().startswith(b"\x89PNG")
 
@@ -242,7 +242,7 @@ def test_that_no_report_skips_the_picture_and_the_report_and_report_draws_it_lat
     recording, log = full_script_recording(tmp_path), tmp_path / "log"
     argv = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--log", str(log), "--json-summary"]
     assert main([*argv, "--no-report"]) == 0
-    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    summary = last_json(*capsys.readouterr())
     assert summary["landed"] is True and "executing" in summary["states_visited"]  # it flew: there was a path to draw
     assert summary["flight_picture"] is None and summary["report"] is None
     assert sorted(p.name for p in log.iterdir()) == ["flight.jsonl", "plan-1.json", "profile.json"]
@@ -259,14 +259,14 @@ def test_that_the_summary_line_says_never_took_off_for_a_refused_takeoff_and_lan
     run = ["run", "--source", f"replay:{recording}", "--backend", "sim", "--no-report", "--json-summary"]
     assert main([*run, "--log", str(tmp_path / "refused")]) == 1
     captured = capsys.readouterr()
-    summary = json.loads(captured.out.strip().splitlines()[-1])
+    summary = last_json(captured.out, captured.err)
     assert summary["took_off"] is False and summary["exit_reason"] == "takeoff refused: battery low"
     assert "handpilot run: takeoff refused: battery low (never took off, exit 1)" in captured.err
     assert "landed" not in captured.err.splitlines()[-1]
     monkeypatch.delenv("HANDPILOT_BACKEND__SIM__BATTERY_PCT")
     assert main([*run, "--log", str(tmp_path / "flown")]) == 0
     captured = capsys.readouterr()
-    assert json.loads(captured.out.strip().splitlines()[-1])["took_off"] is True
+    assert last_json(captured.out, captured.err)["took_off"] is True
     assert "(landed by command, exit 0)" in captured.err
 
 
@@ -287,7 +287,7 @@ def test_that_two_runs_started_in_the_same_second_without_log_get_a_folder_each(
     for _ in range(3):
         capsys.readouterr()
         assert main(run) == 0
-        logs.append(json.loads(capsys.readouterr().out.strip().splitlines()[-1])["flight_log"])
+        logs.append(last_json(*capsys.readouterr())["flight_log"])
     root = Path("handpilot-logs")
     assert logs == [str(root / name / "flight.jsonl") for name in ("20260504-030201", "20260504-030201-2",
                                                                   "20260504-030201-3")]  # fmt: skip

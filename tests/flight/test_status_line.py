@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import json
 import os
 import re
 import subprocess
@@ -17,6 +16,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+from command_json import last_json
 
 from controller.backends.sim import SimBackend
 from controller.cli import main
@@ -203,7 +203,7 @@ def test_that_a_run_whose_stderr_is_a_full_pipe_nobody_reads_lands_and_says_it_a
             stderr = reader.read().decode().lstrip(".")
         out, _ = process.communicate(timeout=60)
     assert landed_unread, "the run did not fly and land while its stderr was not read"
-    summary = json.loads(out.decode().strip().splitlines()[-1])
+    summary = last_json(out, stderr)
     assert process.returncode == 0 and summary["landed"] and summary["exit_reason"] == "flight complete", summary
     messages = [m for record in read_flight_log(log / "flight.jsonl") for m in record["messages"]]
     said = re.findall(r"\r\x1b\[K([^\n]*)\n", stderr)

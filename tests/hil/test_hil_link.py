@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from command_json import last_json
 
 from controller.sim.netns import DroneLink, netns_unavailable
 
@@ -27,11 +28,6 @@ LINK_LOST_S = 8.0
 def run_argv(recording: Path, log_dir: Path) -> list[str]:
     return [sys.executable, "-m", "controller", "run", "--source", f"replay:{recording}", "--backend", "tello",
             "--log", str(log_dir), "--json-summary", "--status", "off"]  # fmt: skip
-
-
-def last_json(stdout: str) -> dict[str, Any]:
-    lines = [line for line in stdout.splitlines() if line.startswith("{")]
-    return json.loads(lines[-1]) if lines else {}
 
 
 def wait_for_log(log_file: Path, predicate: Any, timeout_s: float) -> dict[str, Any]:
@@ -84,7 +80,7 @@ def test_that_a_link_lost_for_8_s_in_flight_is_landed_by_our_land_once_it_answer
                 daemon.kill()
     finally:
         report = mock.report()
-    summary = last_json(out)
+    summary = last_json(out, err)
     assert "Traceback" not in err and "internal error" not in err, err[-3000:]
     assert report["takeoffs"] == 1 and report["landings"] >= 1 and report["auto_landings"] == 0, report
     assert report["final_phase"] == "landed"

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import itertools
-import json
 import re
 import signal
 import socket
@@ -19,6 +18,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from command_json import last_json
 from djitellopy import Tello
 from ports import free_udp_port
 
@@ -452,7 +452,7 @@ def test_that_mock_tello_writes_its_trace_and_summary_when_its_terminal_closes_o
             mock.kill()
             mock.communicate()
     assert mock.returncode == 0, err
-    assert json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
+    assert last_json(out, err)["final_phase"] == "landed"
     assert trace.read_text().startswith("t_s,clock_s,phase,")
 
 
@@ -475,4 +475,4 @@ def test_that_mock_tello_started_by_nohup_outlives_a_hangup() -> None:
             mock.kill()
             mock.communicate()
     assert mock.returncode == 0, err
-    assert json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
+    assert last_json(out, err)["final_phase"] == "landed"

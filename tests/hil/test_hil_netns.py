@@ -8,7 +8,6 @@ the two namespaces. Everything on the laptop's side is djitellopy's public API o
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from collections.abc import Callable
@@ -16,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from command_json import last_json
 
 from controller.sim.netns import DroneLink
 
@@ -34,7 +34,7 @@ def djitellopy_case(link: DroneLink, case: str, timeout_s: float = 120) -> dict[
     """Run one case of tests/hil/djitellopy_script.py in the laptop's namespace; its JSON line."""
     done = in_laptop(link, [sys.executable, str(DJITELLOPY_SCRIPT), case], timeout_s)
     assert done.returncode == 0, done.stderr[-3000:]
-    result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    result: dict[str, Any] = last_json(done.stdout, done.stderr)
     return result
 
 
@@ -92,7 +92,7 @@ def test_that_a_junk_reply_puts_djitellopy_one_reply_behind_and_the_backend_stil
     # Our backend on the same djitellopy skips junk and drains stale replies: it connects, flies and lands.
     backend = in_laptop(link, [sys.executable, str(FLY_BACKEND), "hop", "--uri", "tello"], timeout_s=90)
     assert backend.returncode == 0, backend.stderr[-2000:]
-    flown = json.loads(backend.stdout.strip().splitlines()[-1])
+    flown = last_json(backend.stdout, backend.stderr)
     assert flown["took_off"] and flown["landed"], flown
     assert flown["backend_counters"]["junk_replies_skipped"] >= 3, flown  # command, takeoff, land
     report = mock.report()
@@ -157,7 +157,7 @@ def test_that_a_tello_swarm_flies_two_mocks_each_at_its_own_address_on_one_wi_fi
              for i, pct in enumerate((80, 60))]  # fmt: skip
     done = in_laptop(swarm_link, [sys.executable, str(DJITELLOPY_SCRIPT), "swarm", *swarm_link.drone_ips], 150)
     assert done.returncode == 0, done.stderr[-3000:]
-    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    seen = last_json(done.stdout, done.stderr)
     first, second = seen["batteries"]
     assert 75 <= first <= 80 and 55 <= second <= 60, seen  # each drone's own state, not the other's
     assert [round(turned / 45) for turned in seen["turned_deg"]] == [1, 2], seen  # each turned its own turn

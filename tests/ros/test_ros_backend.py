@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from command_json import last_json
 
 from controller.backends.errors import BackendError, BackendResult
 from controller.backends.ros import RosBackend
@@ -216,7 +217,7 @@ def test_that_ros_sim_prints_its_summary_when_its_terminal_closes_or_it_is_stopp
     """SIGHUP (the terminal closed) and SIGQUIT killed it as Python's default does: no summary."""
     code, out, err = ros_sim(namespace).stop(stop)
     assert code == 0, err
-    assert json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
+    assert last_json(out, err)["final_phase"] == "landed"
 
 
 def test_that_ros_sim_started_by_nohup_outlives_a_hangup(ros_sim: Callable[..., Any], namespace: str) -> None:
@@ -227,7 +228,7 @@ def test_that_ros_sim_started_by_nohup_outlives_a_hangup(ros_sim: Callable[..., 
     assert sim.process.poll() is None, sim.stop()
     code, out, err = sim.stop(signal.SIGTERM)
     assert code == 0, err
-    assert json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
+    assert last_json(out, err)["final_phase"] == "landed"
 
 
 def test_that_an_emergency_nobody_hears_is_said_at_connect_and_lands_the_robot(

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from command_json import last_json
 
 from controller.profile import RosProfile, load_profile
 from controller.report.flightlog import read_flight_log
@@ -109,7 +110,7 @@ def test_that_the_scripted_flight_flies_through_ros_and_cmd_vel_carries_m_per_s_
     assert summary["landed"] and summary["landing_confirmed"]
     assert summary["report"] == str(tmp_path / "log" / "report.html")  # a ROS run's log draws as any other
     assert summary["states_visited"][:4] == ["idle", "detecting", "confirm", "executing"]
-    sim_summary = json.loads(sim_out.strip().splitlines()[-1])
+    sim_summary = last_json(sim_out)
     assert sim_code == 0 and sim_summary["received"]["takeoff"] == 1 and sim_summary["received"]["land"] >= 1
     assert sim_summary["final_phase"] == "landed"
 

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from command_json import last_json
 
 from controller.cli import main
 from controller.sim.path_csv import save_path_csv
@@ -27,7 +28,7 @@ def _synth(tmp_path: Path, *extra: str, shape: str = "figure8") -> tuple[Path, P
 def _summary(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict[str, Any]:  # a command's JSON
     capsys.readouterr()
     assert main(argv) == 0
-    return dict(json.loads(capsys.readouterr().out))
+    return last_json(*capsys.readouterr())
 
 
 def test_that_a_synthetic_path_comes_back_in_metres_within_a_centimetre(

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from command_json import last_json
 
 from controller.shared_data import SHARED_DATA, shared_data_missing
 from controller.view.chromium import Chromium, find_chromium
@@ -63,7 +64,7 @@ class Run:
     def finish(self, timeout_s: float = 60.0) -> tuple[int, dict[str, Any]]:
         out, _ = self.process.communicate(timeout=timeout_s)
         self._reader.join(timeout=5)
-        return self.process.returncode, json.loads(out.strip().splitlines()[-1])
+        return self.process.returncode, last_json(out, "".join(self.lines))
 
     def kill(self) -> None:
         if self.process.poll() is None:
