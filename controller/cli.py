@@ -351,8 +351,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         log = summary.flight_log if summary.flight_log_records else None  # (one nothing went to was not written)
         written = ", ".join(p for p in (summary.recording, log, *summary.plans, summary.flight_picture,
                                         summary.report, _run_profile_file(summary.flight_log)) if p)  # fmt: skip
+        removed = "".join(f"; removed the empty {path} (nothing came to it)" for path in summary.removed)
         print(f"handpilot run: {summary.exit_reason or 'ended'} ({landed}, exit {summary.exit_code}); "
-              f"wrote {written or 'nothing'}", file=sys.stderr)  # fmt: skip
+              f"wrote {written or 'nothing'}{removed}", file=sys.stderr)  # fmt: skip
         if args.json_summary:
             _print_json(summary.as_json())
     return summary.exit_code

@@ -185,6 +185,27 @@ def open_record(target: PathLike, hint: str, replace: bool = False) -> IO[str]:
     return open(fd, "w", encoding="utf-8")
 
 
+def discard_unwritten(file: IO[str], path: PathLike) -> bool:
+    """Close a record this run made and wrote nothing to, removing it first (while its lock is still held, so no
+    other run has begun to write it): a run that ended before its first frame or tick leaves no 0-byte file that
+    ``trajectory`` or ``report`` would refuse. Only a regular file still empty and still the one open here is
+    removed; True if it was. The caller knows the run made it (it did not exist before the run opened it)."""
+    target = Path(path)
+    removed = False
+    try:
+        file.flush()
+        held, there = os.fstat(file.fileno()), os.lstat(target)
+        if S_ISREG(held.st_mode) and held.st_size == 0 and (held.st_dev, held.st_ino) == (there.st_dev, there.st_ino):
+            target.unlink()
+            removed = True
+    except OSError:
+        pass  # (gone already, or its folder unwritable now: left as it is)
+    finally:
+        with contextlib.suppress(OSError):
+            file.close()
+    return removed
+
+
 def refuse_to_replace_another_kind(target: PathLike, signature: bytes, kind: str) -> None:
     """A computed output is written over, but only a file of its own kind: one that exists, holds data and does not
     start with ``signature`` (a flight log, a recording or a plan named by mistake) stops the command (exit 2)."""

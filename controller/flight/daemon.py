@@ -16,6 +16,7 @@ import collections
 import contextlib
 import gc
 import math
+import os
 import queue
 import sys
 import threading
@@ -31,7 +32,7 @@ from controller.backends.base import Backend
 from controller.backends.errors import BackendResult
 from controller.backends.registry import scheme_of
 from controller.clock import Clock, FakeClock
-from controller.errors import HandpilotError, output_error
+from controller.errors import HandpilotError, discard_unwritten, output_error
 from controller.flight.after_tick import AfterTick, collect_garbage_due, collector_off_the_tick, off_tick_jobs
 from controller.flight.controller import (
     Action,
@@ -60,7 +61,7 @@ from controller.perception.feed import HandFeed
 from controller.perception.recording import RecordingWriter, open_recording, recording_file
 from controller.profile import Profile
 from controller.report.flightlog import FlightLogWriter
-from controller.report.run_report import save_run_profile
+from controller.report.run_report import PROFILE_NAME, beside, save_run_profile
 from controller.scheduling import cpus_awake, freeze_the_heap, prompt_gil_handover, started
 from controller.scheduling import realtime_priority as realtime_priority_of_loop
 from controller.states import TAKEOFF_REFUSED, TAKEOFF_REFUSED_BATTERY_LOW
@@ -118,6 +119,7 @@ class RunSummary:
     flight_log: str | None = None  # where the tick records went
     flight_log_records: int = 0  # how many were written there (the run's "wrote" line names a log only with some)
     recording: str | None = None  # where --record wrote the hand frames (None: not asked, or no frame came)
+    removed: list[str] = field(default_factory=list)  # records the run made and wrote nothing to, removed at its end
     flight_picture: str | None = None  # the plans and flown paths drawn after the run (None: nothing flew)
     identified: dict[str, float | str | None] | None = None  # the drone's response and drift (None: never flew)
     report: str | None = None  # the post-flight HTML report (controller/report/run_report.py)
@@ -162,6 +164,7 @@ class RunSummary:
             "cpus_awake": self.cpus_awake,
             "flight_log": self.flight_log,
             "recording": self.recording,
+            "removed": self.removed,
             "flight_picture": self.flight_picture,
             "report": self.report,
             "plans": self.plans,
@@ -428,6 +431,7 @@ def run_daemon(
     # Taken now, as the log is, not at the first frame (where its header is written): a bad --record, or one another
     # run holds, stops the run before it connects.
     record_path = recording_file(record_path) if record_path is not None else None
+    record_made = record_path is not None and not os.path.lexists(record_path)  # (an empty file there is the user's)
     try:
         record_file = open_recording(record_path) if record_path is not None else None
     except HandpilotError:
@@ -438,7 +442,11 @@ def run_daemon(
         save_run_profile(log.path, profile)
     status = status or StatusLine(sys.stderr, enabled=False)
     books = TickBooks(log, observer, off_tick, getattr(backend, "truth", None), status.show_message)
-    recording = None if record_path is None else FrameRecording(record_path, record_file, profile, off_tick, books.fail)
+    recording = (
+        None
+        if record_path is None
+        else FrameRecording(record_path, record_file, profile, off_tick, books.fail, made=record_made)
+    )
     summary = summary or RunSummary()
     summary.flight_log = None if log is None else str(log.path)
     watchdog = (
@@ -586,9 +594,15 @@ def run_daemon(
             summary.landed = summary.landed_by in LANDED_ON_EVIDENCE and not summary.emergency_stop
         if recording is not None and recording.close():  # (after the drain: every frame handed over is written)
             summary.recording = str(recording.path)
+        elif recording is not None and recording.removed:  # no frame came: no 0-byte recording is left behind
+            summary.removed.append(str(recording.path))
         if log is not None:
             summary.flight_log_records = log.records_written
-            log.close()
+            if log.close_or_discard():  # no tick ran (a failed connect): the log goes, and the profile saved with it
+                summary.removed.append(str(log.path))
+                summary.flight_log = None
+                with contextlib.suppress(OSError):
+                    beside(log.path, PROFILE_NAME).unlink(missing_ok=True)
         status.close()
     if books.failures:  # the flight went on (a record is no reason to crash a flying loop); the run says so now
         summary.error = "\n".join(str(failure) for failure in books.failures)
@@ -723,10 +737,14 @@ class FrameRecording:
         profile: Profile,
         worker: AfterTick | None,
         fail: Callable[[HandpilotError], None],
+        made: bool = False,
     ) -> None:
-        """``file``: the recording opened when the run started (its header is written at the first frame)."""
+        """``file``: the recording opened when the run started (its header is written at the first frame); ``made``:
+        the run made that file (there was none before it), so one no frame came to is removed at the end."""
         self.path = path
         self._file = file
+        self._made = made
+        self.removed = False  # ``close`` removed it: the run made it and no frame came
         self._profile = profile
         self._worker = worker
         self._fail = fail
@@ -775,10 +793,13 @@ class FrameRecording:
                     self._writer.close()
 
     def close(self) -> bool:
-        """Close the recording once the worker has written what it was handed; True if it holds a header."""
+        """Close the recording once the worker has written what it was handed; True if it holds a header. One the run
+        made and no frame came to is removed while its lock is held (``removed``): no 0-byte recording stays."""
         if self._writer is not None:
             with contextlib.suppress(OSError):  # (closed already when it could not be written)
                 self._writer.close()
+        elif self._file is not None and self._made:
+            self.removed = discard_unwritten(self._file, self.path)
         if self._file is not None:
             with contextlib.suppress(OSError):  # (a header it could not write is still in its buffer)
                 self._file.close()

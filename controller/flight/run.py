@@ -177,10 +177,13 @@ def _run(
         keep_loop_off_the_perception_core()
     backend = open_backend(uri, profile, clock)
     # Made once the source and the backend are accepted: a run refused before leaves no empty folder behind.
+    made_log_dir = log_dir is None
     log_dir = log_dir or new_run_folder(DEFAULT_LOG_ROOT, datetime.now(UTC).strftime("%Y%m%d-%H%M%S"))
     status_line = StatusLine(sys.stderr, enabled=None if status == "auto" else status == "on")
     try:
         with contextlib.ExitStack() as stack:
+            if made_log_dir:  # a log removed unwritten (no tick ran: a failed connect) takes the folder made for it
+                stack.callback(_remove_if_empty, log_dir)
             hub = None
             if view_address is not None:
                 hub = stack.enter_context(open_view(profile, view_address, counter, feed, status_line.show_message))
@@ -207,9 +210,17 @@ def _run(
                 hub.finish(summary.as_json())
     finally:  # a run that crashed keeps the plans it flew too
         summary.plans = save_plans_flown(flight_log_file(log_dir), summary, status_line)
+    if summary.flight_log is None:  # removed (no tick ran): nothing flew, nothing to draw
+        return
     if report:
         summary.flight_picture = draw_run_picture(flight_log_file(log_dir), status_line, profile)
         summary.report = write_report_after_run(flight_log_file(log_dir), status_line, summary)
+
+
+def _remove_if_empty(folder: Path) -> None:
+    """The log folder a run made for itself, once the run removed the log it never wrote to (else it holds files)."""
+    with contextlib.suppress(OSError):
+        folder.rmdir()
 
 
 def _start_video(backend: Backend, counter: InterruptCounter) -> Callable[[], None]:

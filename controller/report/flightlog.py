@@ -9,12 +9,21 @@ every tick and every transition. docs/flight-log.md describes the fields.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
-from controller.errors import UsageError, binary_kind, open_record, output_error, refuse_to_replace, warn_on_stderr
+from controller.errors import (
+    UsageError,
+    binary_kind,
+    discard_unwritten,
+    open_record,
+    output_error,
+    refuse_to_replace,
+    warn_on_stderr,
+)
 from controller.file_kinds import RECORDING_FORMAT, another_handpilot_text, handpilot_kind, is_tick_record
 from controller.profile import looks_like_profile
 
@@ -63,6 +72,7 @@ class FlightLogWriter:
             target.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise output_error(path, exc) from None
+        self._created = not os.path.lexists(target)  # (an empty file there before is the user's: kept)
         self._file: IO[str] | None = open_record(target, "give this run a --log folder of its own", replace)
         self.path = target
         self.records_written = 0
@@ -78,6 +88,17 @@ class FlightLogWriter:
         if self._file is not None:
             self._file.close()
             self._file = None
+
+    def close_or_discard(self) -> bool:
+        """``close``, but a log this writer made and wrote no record to is removed (True): a run that ended before
+        its first tick (a failed connect, a stop while connecting) leaves no empty flight.jsonl."""
+        file, self._file = self._file, None
+        if file is None:
+            return False
+        if self._created and self.records_written == 0:
+            return discard_unwritten(file, self.path)
+        file.close()
+        return False
 
     def __enter__(self) -> FlightLogWriter:
         return self

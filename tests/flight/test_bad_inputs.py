@@ -380,3 +380,96 @@ def test_that_a_bad_model_for_the_tello_s_camera_is_refused_before_connecting(tm
     profile = Profile(perception=PerceptionProfile(model_path=str(tmp_path / "nope.task")))
     with pytest.raises(UsageError, match=r"nope\.task"):
         check_live_inputs("tello", profile)
+
+
+def _header_only(tmp_path: Path) -> Path:
+    """A recording whose recorder stopped before its first frame: a source that gives no frame."""
+    header_only = tmp_path / "header-only.jsonl"
+    header_only.write_text(_recording(tmp_path).read_text().splitlines()[0] + "\n")
+    return header_only
+
+
+def test_that_a_run_that_saw_no_frame_leaves_no_empty_recording_and_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Before, ``--record`` left a 0-byte recording.jsonl (made when the run started, its header written at the first
+    frame) that ``trajectory`` and ``report`` then refused; now a recording the run made and wrote nothing to is
+    removed, and the run says so (the flight log, which has its ticks, stays)."""
+
+    source = _header_only(tmp_path)
+    capsys.readouterr()
+    argv = ["run", "--source", f"replay:{source}", "--backend", "sim", "--no-report", "--json-summary"]
+    assert main([*argv, "--record", str(tmp_path / "rec"), "--log", str(tmp_path / "log")]) == 0
+    captured = capsys.readouterr()
+    summary = last_json(captured.out, captured.err)
+    record = tmp_path / "rec" / "recording.jsonl"
+    assert not record.exists(), "an empty recording was left behind"
+    assert summary["recording"] is None and summary["removed"] == [str(record)], summary
+    assert summary["flight_log"] == str(tmp_path / "log" / "flight.jsonl"), summary
+    assert Path(summary["flight_log"]).stat().st_size > 0  # its ticks: kept
+    assert f"removed the empty {record} (nothing came to it)" in captured.err.splitlines()[-1], captured.err
+
+
+def test_that_a_run_that_ends_before_connecting_leaves_neither_an_empty_log_nor_an_empty_recording(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A failed connect (another Tello client holds the ports) left flight.jsonl and recording.jsonl at 0 bytes, the
+    profile.json beside the log, and the summary naming that empty log; now the run removes what it made and never
+    wrote to, the profile with its log, and names them."""
+    from controller import port_lock
+    from controller.port_lock import HELD_ENV, tello_ports
+
+    lock = tmp_path / "ports.lock"
+    monkeypatch.setattr(port_lock, "lock_path", lambda namespace=None: lock)
+    monkeypatch.setattr("controller.backends.tello.TELLO_PORTS_WAIT_S", 0.2)
+    monkeypatch.delenv(HELD_ENV, raising=False)
+    source = _recording(tmp_path)
+    capsys.readouterr()
+    argv = ["run", "--source", f"replay:{source}", "--backend", "tello:127.0.0.1:9", "--no-report", "--json-summary"]
+    with tello_ports(0.0, "another Tello client", path=lock):
+        assert main([*argv, "--record", str(tmp_path / "rec"), "--log", str(tmp_path / "log")]) == 1
+    captured = capsys.readouterr()
+    summary = last_json(captured.out, captured.err)
+    assert summary["exit_reason"] == "connect failed", summary
+    record, log = tmp_path / "rec" / "recording.jsonl", tmp_path / "log" / "flight.jsonl"
+    assert not record.exists() and not log.exists(), "an empty record was left behind"
+    assert not (tmp_path / "log" / "profile.json").exists(), "the profile of a log that is gone was left behind"
+    assert summary["flight_log"] is None and summary["recording"] is None, summary
+    assert sorted(summary["removed"]) == sorted([str(record), str(log)]), summary
+    assert "wrote nothing" in captured.err.splitlines()[-1] and f"removed the empty {log}" in captured.err
+
+
+def test_that_an_empty_file_that_was_there_before_the_run_is_kept(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Only what the run itself made is removed: an empty recording.jsonl made beforehand (``touch``) stays."""
+
+    record = tmp_path / "rec" / "recording.jsonl"
+    record.parent.mkdir()
+    record.touch()
+    source = _header_only(tmp_path)
+    capsys.readouterr()
+    argv = ["run", "--source", f"replay:{source}", "--backend", "sim", "--no-report", "--json-summary"]
+    assert main([*argv, "--record", str(tmp_path / "rec"), "--log", str(tmp_path / "log")]) == 0
+    summary = last_json(*capsys.readouterr())
+    assert record.exists() and summary["removed"] == [], summary
+
+
+def test_that_a_run_given_no_log_that_ends_before_connecting_leaves_no_empty_log_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Without --log a run makes handpilot-logs/<UTC time>/ for itself: a failed connect left it holding an empty
+    flight.jsonl and profile.json; now the folder goes with its unwritten log."""
+    from controller import port_lock
+    from controller.port_lock import HELD_ENV, tello_ports
+
+    lock = tmp_path / "ports.lock"
+    monkeypatch.setattr(port_lock, "lock_path", lambda namespace=None: lock)
+    monkeypatch.setattr("controller.backends.tello.TELLO_PORTS_WAIT_S", 0.2)
+    monkeypatch.delenv(HELD_ENV, raising=False)
+    source = _recording(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    with tello_ports(0.0, "another Tello client", path=lock):
+        assert main(["run", "--source", f"replay:{source}", "--backend", "tello:127.0.0.1:9", "--no-report"]) == 1
+    left = list((tmp_path / "handpilot-logs").iterdir()) if (tmp_path / "handpilot-logs").exists() else []
+    assert left == [], f"a failed connect left {left}"
