@@ -15,6 +15,8 @@ from __future__ import annotations
 import collections
 import contextlib
 import gc
+import io
+import logging
 import math
 import os
 import queue
@@ -291,6 +293,29 @@ class StatusLine:
     def show_message(self, text: str) -> None:
         self._post(self._line(text))
 
+    def route_stderr(self) -> Callable[[], None]:
+        """While a run flies, make this line's writer the only thread that writes to standard error; returns what
+        undoes it. Every other write (``warn_on_stderr``, ``print(file=sys.stderr)``, ``warnings``, a thread's
+        traceback, a logging handler on stderr such as djitellopy's, made before or during the run) becomes a
+        message of the line. A terminal that stops reading then blocks the writer alone: before, it blocked the
+        thread that wrote, and with the writer stuck in a write every other writer waited for the stream's lock
+        (djitellopy's state thread, logging a garbage packet, stopped: telemetry lost, the landing unconfirmed).
+        Nothing is routed when the line writes elsewhere than to ``sys.stderr`` (a test's own stream)."""
+        real = sys.stderr
+        if self.stream is not real:
+            return lambda: None
+        routed = _StderrAsMessages(self, real)
+        sys.stderr = routed
+        _point_stderr_handlers(real, routed)
+
+        def restore() -> None:
+            if sys.stderr is routed:
+                sys.stderr = real
+            _point_stderr_handlers(routed, real)  # (djitellopy's handler, made during the run, too)
+            routed.end()
+
+        return restore
+
     def close(self) -> None:
         """End the live line and let the writer finish what waits, for at most CLOSE_TIMEOUT_S (never hangs)."""
         with self._lock:
@@ -358,6 +383,55 @@ class StatusLine:
             self.stream.flush()
         except (OSError, ValueError):
             self._gone = True
+
+
+class _StderrAsMessages(io.TextIOBase):
+    """``sys.stderr`` while a run flies: each whole line written becomes a status-line message (queued, never
+    blocking); what it is asked about (``fileno``, ``isatty``, ``encoding``) is the real stream's."""
+
+    def __init__(self, status: StatusLine, real: TextIO) -> None:
+        super().__init__()
+        self._status = status
+        self._real = real
+        self._partial = ""
+        self._lock = threading.Lock()  # writers on several threads: whole lines, never halves of two
+
+    def write(self, text: str) -> int:
+        with self._lock:
+            *lines, self._partial = (self._partial + text).split("\n")
+        for line in lines:
+            self._status.show_message(line)
+        return len(text)
+
+    def end(self) -> None:
+        """The run is over: a line left without its newline is said too."""
+        with self._lock:
+            partial, self._partial = self._partial, ""
+        if partial:
+            self._status.show_message(partial)
+
+    def writable(self) -> bool:
+        return True
+
+    def fileno(self) -> int:
+        return self._real.fileno()
+
+    def isatty(self) -> bool:
+        return self._real.isatty()
+
+    @property
+    def encoding(self) -> str:  # type: ignore[override]  # (io.TextIOBase's is None: a stand-in has the real one's)
+        return self._real.encoding
+
+
+def _point_stderr_handlers(before: object, after: io.TextIOBase | TextIO) -> None:
+    """Every logging handler that writes to ``before`` writes to ``after`` instead (set as is: ``setStream`` would
+    flush the old stream, which may be the one that does not take a write)."""
+    loggers = [logging.getLogger(), *logging.Logger.manager.loggerDict.values()]
+    for logger in loggers:
+        for handler in getattr(logger, "handlers", ()):
+            if isinstance(handler, logging.StreamHandler) and handler.stream is before:
+                handler.stream = after
 
 
 def execute(backend: Backend, command: DroneCommand) -> VelocitySetpoint | None:
@@ -465,6 +539,7 @@ def run_daemon(
     # The planner's scipy loads while the backend connects and the feed starts, and is in before the freeze.
     numerics = threading.Thread(target=load_numerics, name="load-numerics", daemon=True)
     numerics.start()
+    restore_stderr = status.route_stderr()  # from here to the end the line's writer alone writes to stderr
     try:
         counter.stage = f"connecting to {backend.uri}"
         if status is not None and scheme_of(backend.uri) != "sim":  # a drone may take seconds to answer, or none
@@ -603,6 +678,7 @@ def run_daemon(
                 summary.flight_log = None
                 with contextlib.suppress(OSError):
                     beside(log.path, PROFILE_NAME).unlink(missing_ok=True)
+        restore_stderr()
         status.close()
     if books.failures:  # the flight went on (a record is no reason to crash a flying loop); the run says so now
         summary.error = "\n".join(str(failure) for failure in books.failures)

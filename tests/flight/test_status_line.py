@@ -3,8 +3,8 @@ writer thread; the run flies on at its rate and lands, and what it said comes ou
 
 from __future__ import annotations
 
-import contextlib
 import io
+import logging
 import os
 import re
 import subprocess
@@ -17,10 +17,12 @@ from types import SimpleNamespace
 
 import pytest
 from command_json import last_json
+from unread_pipe import full_pipe
 
 from controller.backends.sim import SimBackend
 from controller.cli import main
 from controller.clock import Clock, FakeClock, MonotonicClock
+from controller.errors import warn_on_stderr
 from controller.flight.daemon import RunSummary, StatusLine, run_daemon
 from controller.perception.replay_feed import ReplayFeed
 from controller.profile import load_profile
@@ -77,11 +79,13 @@ def recording(tmp_path: Path) -> Path:
     return out
 
 
-def _fly_with(status: StatusLine, recording: Path, clock: Clock, log_dir: Path) -> RunSummary:
+def _fly_with(
+    status: StatusLine, recording: Path, clock: Clock, log_dir: Path, backend: SimBackend | None = None
+) -> RunSummary:
     """Fly the recording through the daemon in a thread: a run still going after 90 s has hung on the status line."""
     profile = load_profile(None)
     feed = ReplayFeed(recording, start_s=None, reader=HandReader(profile))
-    backend = SimBackend(profile.backend.sim, clock)
+    backend = backend or SimBackend(profile.backend.sim, clock)
     summary = RunSummary()
     real = isinstance(clock, MonotonicClock)
     run = threading.Thread(
@@ -169,16 +173,50 @@ def test_that_a_run_whose_terminal_stopped_reading_flies_on_and_lands_then_says_
     assert terminal.getvalue().endswith(" Hz \x1b[K\n\r\x1b[Kdone\n")  # the last live line ended, then the rest
 
 
-def _full_pipe() -> tuple[int, int]:
-    """A pipe filled to the last byte: every write to it blocks until its reader reads."""
-    read_end, write_end = os.pipe()
-    os.set_blocking(write_end, False)
-    for chunk in (b"." * 4096, b"."):
-        with contextlib.suppress(BlockingIOError):
-            while True:
-                os.write(write_end, chunk)
-    os.set_blocking(write_end, True)
-    return read_end, write_end
+class _TakeoffWarns(SimBackend):
+    """A simulated drone whose takeoff makes the loop's thread write to standard error three ways: a handpilot
+    warning, a plain print and a logging handler made before the run (djitellopy's kind, on its own threads)."""
+
+    def __init__(self, clock: Clock, logger: logging.Logger) -> None:
+        super().__init__(load_profile(None).backend.sim, clock)
+        self._logger = logger
+
+    def takeoff(self) -> None:
+        warn_on_stderr("a warning while taking off")
+        print("a print while taking off", file=sys.stderr)
+        self._logger.error("a logged error while taking off")
+        super().takeoff()
+
+
+def test_that_a_write_to_stderr_while_flying_never_waits_for_a_terminal_that_stopped_reading(
+    recording: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The status line's writer, stuck in a write to a paused terminal, held the stream: any other write to stderr
+    from the loop (a warning, a print, a logging handler) waited behind it, and the loop stopped in the air. Now
+    every such write while the run flies is a message of the line: the run flies and lands, and each comes out in
+    order once the terminal reads (test fails before: the loop hung at the takeoff)."""
+    terminal = PausedTerminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    logger = logging.getLogger("handpilot-test-stderr")
+    handler = logging.StreamHandler(sys.stderr)  # made before the run, on the stream the terminal stops reading
+    logger.addHandler(handler)
+    monkeypatch.setattr(logger, "propagate", False)
+    clock = FakeClock(0.5)
+    status = StatusLine(sys.stderr)
+    try:
+        summary = _fly_with(status, recording, clock, tmp_path / "log", _TakeoffWarns(clock, logger))
+        assert terminal.writes == 1  # the writer waited in its first write all flight
+    finally:
+        terminal.resume()
+        logger.removeHandler(handler)
+    assert summary.exit_reason == "flight complete" and summary.landed and summary.took_off, summary
+    assert sys.stderr is terminal and handler.stream is terminal  # given back once the run is over
+    status.show_message("done")
+    _wait_for(lambda: "done" in _said(terminal))
+    said = _said(terminal)
+    routed = ["handpilot: warning: a warning while taking off", "a print while taking off",
+              "a logged error while taking off"]  # fmt: skip
+    assert [line for line in said if "taking off" in line] == routed, said
 
 
 def _landed_after_flying(log: Path) -> bool:
@@ -190,7 +228,7 @@ def test_that_a_run_whose_stderr_is_a_full_pipe_nobody_reads_lands_and_says_it_a
     recording: Path, tmp_path: Path
 ) -> None:
     log = tmp_path / "log"
-    read_end, write_end = _full_pipe()
+    read_end, write_end = full_pipe()
     argv = [sys.executable, "-m", "controller", "run", "--source", f"replay:{recording}", "--backend", "sim",
             "--no-report", "--log", str(log), "--status", "on", "--json-summary"]  # fmt: skip
     process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=write_end, cwd=REPO_ROOT)
