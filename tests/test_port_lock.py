@@ -13,6 +13,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from children import end, reaped, signalled
 from users import as_nobody
 
 from controller import port_lock
@@ -64,10 +65,9 @@ def other_holder(private_lock: Path) -> Iterator[subprocess.Popen[str]]:
     holder = subprocess.Popen(
         [sys.executable, "-c", HOLDER, str(private_lock)], stdout=subprocess.PIPE, text=True, cwd=Path.cwd()
     )
-    assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
-    yield holder
-    holder.kill()
-    holder.wait(timeout=10)
+    with reaped(holder):
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        yield holder
 
 
 def test_that_a_waiter_is_told_who_holds_the_ports_and_times_out_naming_it(
@@ -86,8 +86,7 @@ def test_that_a_waiter_is_told_who_holds_the_ports_and_times_out_naming_it(
 def test_that_the_kernel_frees_the_ports_of_a_killed_holder(
     other_holder: subprocess.Popen[str], private_lock: Path
 ) -> None:
-    os.kill(other_holder.pid, signal.SIGKILL)
-    other_holder.wait(timeout=10)
+    signalled(other_holder, signal.SIGKILL, timeout_s=10)
     with tello_ports(5.0, "the next one", path=private_lock):
         assert f"pid {os.getpid()}" in private_lock.read_text()
     assert not private_lock.exists()  # released: the lock file removed with it
@@ -161,8 +160,7 @@ def test_that_a_taker_whose_lock_file_was_removed_under_it_holds_the_new_one_alo
             )  # fmt: skip
             assert child.returncode != 0 and "PortsBusy" in child.stderr  # held by one process, not two
     finally:
-        holder.kill()
-        holder.wait(timeout=10)
+        end(holder)
     assert holder.returncode == 0
 
 
@@ -286,15 +284,13 @@ def test_that_processes_with_different_tmpdirs_share_one_lock_and_a_sigkilled_ho
         taker = [sys.executable, "-c", TAKER_OF_A_NAMESPACE, namespace]
         refused = subprocess.run(taker, capture_output=True, text=True, env=environments[1], check=False)
         assert refused.returncode != 0 and "PortsBusy" in refused.stderr and f"pid {holder.pid}" in refused.stderr
-        os.kill(holder.pid, signal.SIGKILL)  # no clean-up: its file stays
-        holder.wait(timeout=10)
+        signalled(holder, signal.SIGKILL, timeout_s=10)  # no clean-up: its file stays
         assert path.exists() and f"pid {holder.pid}" in path.read_text()
         taken = subprocess.run(taker, capture_output=True, text=True, env=environments[1], check=False)
         assert taken.returncode == 0 and taken.stdout.split() == ["flew", str(path)], taken.stderr
         assert not path.exists()  # the next holder removed the stale file as it let go
     finally:
-        holder.kill()
-        holder.wait(timeout=10)
+        end(holder)
         path.unlink(missing_ok=True)
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from children import reaped, signalled
 
 from controller import port_lock
 from controller.cli import main
@@ -377,16 +378,11 @@ def test_that_a_stop_signal_from_the_first_instant_ends_fly_and_run_in_their_jso
             text=True,
             start_new_session=True,  # no terminal: a SIGINT is a program's, never a typed one
         )
-        try:
+        with reaped(process):
             time.sleep(delay_s)
             heard = _handlers_in(process.pid)  # looked at first: a signal after this finds them in too
             assert process.poll() is None, "the program ended before its signal: the test would test nothing"
-            process.send_signal(signum)
-            out, err = process.communicate(timeout=120)
-        finally:
-            if process.poll() is None:
-                process.kill()
-                process.communicate()
+            out, err = signalled(process, signum, timeout_s=120)
         case = (entry, command, signum.name, delay_s, process.returncode, err[-500:])
         assert heard or delay_s < 1.0, case  # 1 s is far past the interpreter's start, even on a busy machine
         if not heard and process.returncode == -signum:  # the interpreter's start: nothing of ours ran yet

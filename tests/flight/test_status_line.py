@@ -16,6 +16,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+from children import reaped
 from command_json import last_json
 from unread_pipe import full_pipe
 
@@ -233,12 +234,13 @@ def test_that_a_run_whose_stderr_is_a_full_pipe_nobody_reads_lands_and_says_it_a
             "--no-report", "--log", str(log), "--status", "on", "--json-summary"]  # fmt: skip
     process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=write_end, cwd=REPO_ROOT)
     os.close(write_end)
-    try:  # the whole flight, landed, while nothing reads its stderr (before: the loop hung in its first write)
-        _wait_for(lambda: (log / "flight.jsonl").exists() and _landed_after_flying(log / "flight.jsonl"), 90.0)
-        landed_unread = _landed_after_flying(log / "flight.jsonl")
-    finally:
-        with os.fdopen(read_end, "rb") as reader:  # now it reads: the run can say its last lines and exit
-            stderr = reader.read().decode().lstrip(".")
+    with reaped(process):
+        try:  # the whole flight, landed, while nothing reads its stderr (before: the loop hung in its first write)
+            _wait_for(lambda: (log / "flight.jsonl").exists() and _landed_after_flying(log / "flight.jsonl"), 90.0)
+            landed_unread = _landed_after_flying(log / "flight.jsonl")
+        finally:
+            with os.fdopen(read_end, "rb") as reader:  # now it reads: the run can say its last lines and exit
+                stderr = reader.read().decode().lstrip(".")
         out, _ = process.communicate(timeout=60)
     assert landed_unread, "the run did not fly and land while its stderr was not read"
     summary = last_json(out, stderr)

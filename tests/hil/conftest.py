@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -22,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from children import end, signalled
 from ports import free_udp_port
 
 from controller.port_lock import PortsBusy, tello_ports
@@ -146,8 +148,7 @@ class DroneMock:
     def report(self) -> dict[str, Any]:
         """Switch the mock off (SIGTERM) and return the JSON summary it prints."""
         if self._report is None:
-            self.process.terminate()
-            out, _ = self.process.communicate(timeout=15)
+            out, _ = signalled(self.process, signal.SIGTERM, timeout_s=15)
             lines = [line for line in out.splitlines() if line.startswith("{")]
             self._report = json.loads(lines[-1]) if lines else {}
         return self._report
@@ -177,6 +178,4 @@ def drone_mock(request: pytest.FixtureRequest) -> Iterator[Callable[..., DroneMo
 
     yield start
     for mock in started:
-        if mock.process.poll() is None:
-            mock.process.kill()
-            mock.process.communicate(timeout=15)
+        end(mock.process)

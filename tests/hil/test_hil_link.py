@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from children import end
 from command_json import last_json
 
 from controller.sim.netns import DroneLink, netns_unavailable
@@ -76,8 +77,7 @@ def test_that_a_link_lost_for_8_s_in_flight_is_landed_by_our_land_once_it_answer
             link.link_up()
             out, err = daemon.communicate(timeout=120)
         finally:
-            if daemon.poll() is None:
-                daemon.kill()
+            end(daemon)
     finally:
         report = mock.report()
     summary = last_json(out, err)

@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from children import reaped, signalled
 from command_json import last_json
 from djitellopy import Tello
 from ports import free_udp_port
@@ -443,14 +444,9 @@ def test_that_mock_tello_writes_its_trace_and_summary_when_its_terminal_closes_o
     trace = tmp_path / "trace.csv"
     argv = [sys.executable, "-m", "controller", "mock-tello", "--port", str(free_udp_port()), "--trace", str(trace)]
     mock = subprocess.Popen(argv, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    with reaped(mock):
         assert mock.stdout is not None and "listening on" in mock.stdout.readline()
-        mock.send_signal(stop)
-        out, err = mock.communicate(timeout=30)
-    finally:
-        if mock.poll() is None:
-            mock.kill()
-            mock.communicate()
+        out, err = signalled(mock, stop)
     assert mock.returncode == 0, err
     assert last_json(out, err)["final_phase"] == "landed"
     assert trace.read_text().startswith("t_s,clock_s,phase,")
@@ -463,16 +459,11 @@ def test_that_mock_tello_started_by_nohup_outlives_a_hangup() -> None:
         argv, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN),  # what nohup does before it execs
     )  # fmt: skip
-    try:
+    with reaped(mock):
         assert mock.stdout is not None and "listening on" in mock.stdout.readline()
-        mock.send_signal(signal.SIGHUP)
+        mock.send_signal(signal.SIGHUP)  # (not a stop: it must outlive it)
         time.sleep(1.0)  # a handler would have ended it at once
         assert mock.poll() is None
-        mock.send_signal(signal.SIGTERM)
-        out, err = mock.communicate(timeout=30)
-    finally:
-        if mock.poll() is None:
-            mock.kill()
-            mock.communicate()
+        out, err = signalled(mock, signal.SIGTERM)
     assert mock.returncode == 0, err
     assert last_json(out, err)["final_phase"] == "landed"

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from children import end
 from ports import free_udp_port
 
 from controller.messages import FlightPhase
@@ -192,9 +193,7 @@ def run_and_signal(
         if outcome.signalled_after_s is not None:
             outcome.exited_after_signal_s = time.monotonic() - sent_s
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
+        end(process)
         if terminal:
             os.close(master)
     lines = [line for line in stdout.splitlines() if line.strip()]
@@ -378,9 +377,7 @@ def test_that_closing_the_terminal_in_flight_lands_the_mock_tello(
         os.close(master)  # the window closes: hangup
         process.wait(timeout=RUN_TIMEOUT_S)
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
+        end(process)
     rows = _rows(tmp_path)
     assert rows[-1]["state"] == "idle" and rows[-1]["telemetry"]["phase"] == "landed"
     assert process.returncode == 0

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from children import reaped
 from command_json import last_json
 from unread_pipe import full_pipe
 
@@ -47,13 +48,14 @@ def test_that_a_tello_flight_whose_stderr_nobody_reads_keeps_its_telemetry_throu
     read_end, write_end = full_pipe()
     process = subprocess.Popen(argv, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=write_end)
     os.close(write_end)
-    try:
-        with contextlib.suppress(subprocess.TimeoutExpired):  # the whole flight and the exit, its stderr unread
-            process.wait(timeout=90.0)
-        ended_unread = process.poll() is not None
-    finally:
-        with os.fdopen(read_end, "rb") as reader:  # now it reads: a run still waiting can say its lines and end
-            stderr = reader.read().decode(errors="replace").lstrip(".")
+    with reaped(process):
+        try:
+            with contextlib.suppress(subprocess.TimeoutExpired):  # the whole flight and the exit, its stderr unread
+                process.wait(timeout=90.0)
+            ended_unread = process.poll() is not None
+        finally:
+            with os.fdopen(read_end, "rb") as reader:  # now it reads: a run still waiting can say its lines and end
+                stderr = reader.read().decode(errors="replace").lstrip(".")
         out, _ = process.communicate(timeout=60)
     summary = last_json(out, stderr)
     assert mock.faults_injected.get("garbage", 0) >= 1, mock.faults_injected

@@ -23,6 +23,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from children import signalled
 
 from controller.ros.master_process import RosCore, die_with_parent, free_tcp_port
 
@@ -124,13 +125,7 @@ class RosSimProcess:
         pytest.fail(f"ros-sim did not publish {topic} within {timeout_s:g} s")
 
     def stop(self, signum: signal.Signals = signal.SIGINT) -> tuple[int, str, str]:
-        if self.process.poll() is None:
-            self.process.send_signal(signum)
-        try:
-            out, err = self.process.communicate(timeout=15)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            out, err = self.process.communicate(timeout=5)
+        out, err = signalled(self.process, signum, timeout_s=15)
         return self.process.returncode, out, err
 
 

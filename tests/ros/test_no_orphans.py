@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
+from children import end, signalled
 
 from controller.ros.master_process import live_parents, process_tree
 
@@ -33,8 +34,7 @@ ROS_NODES = ("rosmaster", "rosout")
 
 def assert_gone_after(process: subprocess.Popen[str], sig: signal.Signals, pids: list[int], code: int) -> None:
     """Signal ``process``; it ends with ``code`` and, within GONE_WITHIN_S, none of ``pids`` is alive."""
-    process.send_signal(sig)
-    process.communicate(timeout=30)
+    signalled(process, sig)
     assert process.returncode == code
     deadline_s = time.monotonic() + GONE_WITHIN_S
     while set(pids) & set(live_parents()) and time.monotonic() < deadline_s:
@@ -51,9 +51,7 @@ def command_line(pid: int) -> str:
 
 def clean_up(process: subprocess.Popen[str], pids: list[int]) -> None:
     """A failed run leaves nothing either."""
-    if process.poll() is None:
-        process.kill()
-        process.communicate(timeout=10)
+    end(process)
     for pid in sorted(set(pids) & set(live_parents()), reverse=True):
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGINT)

@@ -6,7 +6,6 @@ Skips where Chromium is absent (.ci/run installs Debian's chromium; docs/view.md
 from __future__ import annotations
 
 import json
-import os
 import re
 import signal
 import subprocess
@@ -19,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from children import end
 from command_json import last_json
 
 from controller.shared_data import SHARED_DATA, shared_data_missing
@@ -67,9 +67,7 @@ class Run:
         return self.process.returncode, last_json(out, "".join(self.lines))
 
     def kill(self) -> None:
-        if self.process.poll() is None:
-            os.kill(self.process.pid, signal.SIGKILL)
-            self.process.wait()
+        end(self.process)
 
 
 def post_land(url: str, token: str) -> tuple[int, dict[str, object]]:
