@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -410,12 +412,10 @@ def test_that_a_run_that_saw_no_frame_leaves_no_empty_recording_and_says_so(
     assert f"removed the empty {record} (nothing came to it)" in captured.err.splitlines()[-1], captured.err
 
 
-def test_that_a_run_that_ends_before_connecting_leaves_neither_an_empty_log_nor_an_empty_recording(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """A failed connect (another Tello client holds the ports) left flight.jsonl and recording.jsonl at 0 bytes, the
-    profile.json beside the log, and the summary naming that empty log; now the run removes what it made and never
-    wrote to, the profile with its log, and names them."""
+@contextlib.contextmanager
+def _tello_ports_held_by_another_client(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """A Tello backend's connect fails at once within the block: another client holds the ports (a lock of the
+    test's own, waited for 0.2 s)."""
     from controller import port_lock
     from controller.port_lock import HELD_ENV, tello_ports
 
@@ -423,10 +423,20 @@ def test_that_a_run_that_ends_before_connecting_leaves_neither_an_empty_log_nor_
     monkeypatch.setattr(port_lock, "lock_path", lambda namespace=None: lock)
     monkeypatch.setattr("controller.backends.tello.TELLO_PORTS_WAIT_S", 0.2)
     monkeypatch.delenv(HELD_ENV, raising=False)
+    with tello_ports(0.0, "another Tello client", path=lock):
+        yield
+
+
+def test_that_a_run_that_ends_before_connecting_leaves_neither_an_empty_log_nor_an_empty_recording(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A failed connect (another Tello client holds the ports) left flight.jsonl and recording.jsonl at 0 bytes, the
+    profile.json beside the log, and the summary naming that empty log; now the run removes what it made and never
+    wrote to, the profile with its log, and names them."""
     source = _recording(tmp_path)
     capsys.readouterr()
     argv = ["run", "--source", f"replay:{source}", "--backend", "tello:127.0.0.1:9", "--no-report", "--json-summary"]
-    with tello_ports(0.0, "another Tello client", path=lock):
+    with _tello_ports_held_by_another_client(tmp_path, monkeypatch):
         assert main([*argv, "--record", str(tmp_path / "rec"), "--log", str(tmp_path / "log")]) == 1
     captured = capsys.readouterr()
     summary = last_json(captured.out, captured.err)
@@ -460,16 +470,9 @@ def test_that_a_run_given_no_log_that_ends_before_connecting_leaves_no_empty_log
 ) -> None:
     """Without --log a run makes handpilot-logs/<UTC time>/ for itself: a failed connect left it holding an empty
     flight.jsonl and profile.json; now the folder goes with its unwritten log."""
-    from controller import port_lock
-    from controller.port_lock import HELD_ENV, tello_ports
-
-    lock = tmp_path / "ports.lock"
-    monkeypatch.setattr(port_lock, "lock_path", lambda namespace=None: lock)
-    monkeypatch.setattr("controller.backends.tello.TELLO_PORTS_WAIT_S", 0.2)
-    monkeypatch.delenv(HELD_ENV, raising=False)
     source = _recording(tmp_path)
     monkeypatch.chdir(tmp_path)
-    with tello_ports(0.0, "another Tello client", path=lock):
+    with _tello_ports_held_by_another_client(tmp_path, monkeypatch):
         assert main(["run", "--source", f"replay:{source}", "--backend", "tello:127.0.0.1:9", "--no-report"]) == 1
     left = list((tmp_path / "handpilot-logs").iterdir()) if (tmp_path / "handpilot-logs").exists() else []
     assert left == [], f"a failed connect left {left}"
