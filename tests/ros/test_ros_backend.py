@@ -297,7 +297,7 @@ def test_that_ros_sim_says_when_its_master_no_longer_knows_it(
         core.stop()
     time.sleep(2 * MASTER_CHECK_S + 0.5)
     code, out, err = sim.stop()
-    assert code == 0 and json.loads(out.strip().splitlines()[-1])["final_phase"] == "landed"
+    assert code == 0 and last_json(out, err)["final_phase"] == "landed"
     assert err.count(f"http://127.0.0.1:{port} no longer knows this ros-sim") == 1, err
     assert "restart ros-sim" in err
     # rospy's own warning, once per topic as a node leaves a master that is gone: said once, above
