@@ -193,7 +193,7 @@ GUARDS: tuple[GuardSpec, ...] = (
         "a drone known weak starts no later plan (the takeoff, or aloft the new plan, is refused with the reason). "
         'The reason says what the identifier found: a weak drone ("the '
         'drone responds weakly", both gains: a payload or a failing motor?) or, when its best fit explains under '
-        "60 % of the speed reports (a weak drone's: 87-91 %), one that answers later than any command delay it "
+        "48 % of the speed reports (weak drones': 53-95 %), one that answers later than any command delay it "
         'tries, up to 0.7 s ("the drone answers the commands later than the identifier can measure": a busy '
         "Wi-Fi link, the drone's processing)",
         "failsafe: land, end the run (exit 3)",
@@ -557,8 +557,8 @@ class SafetySupervisor:
         if explained is not None and explained < MIN_EXPLAINED:
             return (
                 f"the drone answers the commands later than the identifier can measure: its best fit, at any "
-                f"command delay up to {DELAY_RANGE_S[1]:g} s, explains {explained:.0%} of the speed reports (a "
-                f"drone that answers in time: over {MIN_EXPLAINED:.0%}) and reads velocity gain {flown_gain:.3f} "
+                f"command delay up to {DELAY_RANGE_S[1]:g} s, explains {explained:.0%} of the speed reports (under "
+                f"{MIN_EXPLAINED:.0%}: no delay lines them up with the commands) and reads velocity gain {flown_gain:.3f} "
                 f"(identified.velocity_gain), {held}: a command delay past {DELAY_RANGE_S[1]:g} s? a busy Wi-Fi "
                 "link (fly nearer the drone, away from other networks) or the drone's processing (restart it); in "
                 f"the simulator, backend.sim.command_delay_s; {then}"

@@ -56,8 +56,9 @@ DEADBAND_EVIDENCE_M2PS2 = 0.025  # the residual a deadband must take away (a dro
 DEADBAND_MIN_MPS = 0.01  # a deadband read below this (one rc step, the rounding's own size) is flown as none
 TIME_CONSTANT_COUNT = 25  # geometric grid: about 11 % apart
 DELAY_STEP_S = 0.025
-MIN_EXPLAINED = 0.6  # a fit explaining less of the reports than this is no plant's: a weak drone's explains 0.87-0.91,
-# one whose commands arrive 2 s late (past DELAY_RANGE_S) 0.32-0.34 (docs/failsafe.md)
+MIN_EXPLAINED = 0.48  # a fit explaining less of the reports than this is no plant's: weak drones' explain 0.53-0.95
+# (0.53 at every bound: gain 0.3, lag 0.7 s, delay 0.5 s), ones whose commands arrive 2 s late (past DELAY_RANGE_S)
+# 0.32-0.44 at gain 0.78; at gain 0.5, 0.54-0.58, read weak (docs/planning.md)
 MIN_EXCITATION_M2PS2 = 0.4  # sum of squared modelled unit-gain speeds before the data may be believed
 MIN_SPEED_MPS = 0.05  # a report whose every prediction is slower than this carries no information
 FORGET_S = 40.0  # the sums forget with this time constant (a battery that sags changes the gain)

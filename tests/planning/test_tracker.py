@@ -242,7 +242,7 @@ def test_that_a_drone_weak_from_takeoff_is_landed_with_its_identified_gain_and_t
 
 def test_that_a_drone_whose_commands_arrive_2_s_late_is_landed_for_the_delay_not_for_a_payload() -> None:
     """A command delay of 2 s (far past the identifier's 0.7 s bound) leaves a fit of gain 0.3 that explains a third
-    of the reports (a weak drone's: 0.87-0.91): before, the landing blamed a heavy payload or a failing motor; the
+    of the reports (weak drones': 0.53-0.95): before, the landing blamed a heavy payload or a failing motor; the
     reason now names what the fit found, a response no delay up to the bound explains, and what to check."""
     sim = SimProfile(command_delay_s=2.0, drift_mps=0.0)
     profile, clock, plan = Profile(), FakeClock(), shape_plan("star")
@@ -252,6 +252,15 @@ def test_that_a_drone_whose_commands_arrive_2_s_late_is_landed_for_the_delay_not
     assert "payload" not in reason and "responds weakly" not in reason, reason
     assert "delay" in reason and "0.7 s" in reason and "Wi-Fi" in reason, reason
     assert "safety.min_velocity_gain" in reason, reason  # the guard that tripped is still named
+
+
+def test_that_the_slowest_weak_drone_at_every_bound_is_still_said_to_respond_weakly() -> None:
+    """Gain 0.3, lag 0.7 s, delay 0.5 s: its fit explains the least of any weak drone measured (0.53), its reports
+    small beside their rounding; it is landed "responds weakly", never told its commands come late."""
+    sim = SimProfile(velocity_gain=0.3, velocity_time_constant_s=0.7, command_delay_s=0.5, drift_mps=0.0)
+    profile, clock, plan = Profile(), FakeClock(), shape_plan("figure8")
+    summary = run_daemon(profile, NoHandFeed(), SimBackend(sim, clock, seed=0), clock, saved_plan=plan)
+    assert summary.exit_code == EXIT_FAILSAFE and "responds weakly" in summary.failsafe_reason, summary.failsafe_reason
 
 
 def test_that_the_weakest_drone_the_tracker_is_measured_on_is_not_landed_for_its_gain() -> None:
