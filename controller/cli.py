@@ -429,13 +429,18 @@ def _add_report(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 def _how_it_landed(summary: RunSummary) -> str:
     """How a run (or the demo) ended for the drone, on its telemetry's evidence: the words its last line says."""
+    from controller.flight.daemon import EMERGENCY_LANDED
+
+    by = f" by {summary.landed_by}" if summary.landed_by not in (None, "unknown") else ""
+    landing = f"landed{by}" if summary.landed else "NOT confirmed landed"
     if summary.emergency_stop:
         height = "?" if summary.emergency_height_m is None else f"{summary.emergency_height_m:.2f}"
+        if summary.emergency_outcome == EMERGENCY_LANDED:  # the motors ran on (or nothing heard it): a landing
+            return f"EMERGENCY STOP sent at {height} m, motors NOT confirmed stopped: landed instead ({landing})"
         return f"EMERGENCY STOP at {height} m, not landed"
     if not summary.took_off and summary.landed:
         return "never took off"
-    by = f" by {summary.landed_by}" if summary.landed_by not in (None, "unknown") else ""
-    return f"landed{by}" if summary.landed else "NOT confirmed landed"
+    return landing
 
 
 def _run_profile_file(flight_log: str | None) -> str | None:

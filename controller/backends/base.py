@@ -69,3 +69,10 @@ class Backend(Protocol):
         telemetry showed the ground); None if it never flew or keeps no witness (the daemon then goes
         by the last telemetry). Valid after ``close()`` too."""
         return None
+
+    @property
+    def emergency_landed_instead(self) -> bool:
+        """True when the last emergency was not taken as a motor stop and the drone was landed instead: fresh
+        state still showed it up after the emergency was sent again (Tello), or nothing listens for it (ROS).
+        ``landed_by`` then says how that landing ended. Valid after ``close()`` too."""
+        return False

@@ -156,6 +156,7 @@ class RosBackend(Backend):
         self._pending: tuple[FlightPhase, float] | None = None  # commanded phase, when
         self._refusals_seen: int | None = None
         self._takeoff_refusal: BackendError | None = None
+        self._emergency_landed_instead = False  # nothing heard the last emergency: the robot was landed instead
         self._publishers: dict[str, Any] = {}
         self._subscribers: list[Any] = []
         self._messages: Any = None
@@ -278,11 +279,13 @@ class RosBackend(Backend):
             )
             with self._lock:
                 self._pending = (FlightPhase.LANDING, self.clock.now_s())
+                self._emergency_landed_instead = True
             self._publish("cmd_vel", self._messages[0]())
             self._publish("land", self._messages[1]())
             return
         with self._lock:
             self._pending = (FlightPhase.EMERGENCY, self.clock.now_s())
+            self._emergency_landed_instead = False
         for _ in range(2):
             self._publish("emergency", self._messages[1]())
 
@@ -355,6 +358,11 @@ class RosBackend(Backend):
     def phase(self) -> FlightPhase:
         with self._lock:
             return self._phase_locked(self.clock.now_s())
+
+    @property
+    def emergency_landed_instead(self) -> bool:
+        with self._lock:
+            return self._emergency_landed_instead
 
     def truth(self) -> tuple[FloatArray, FloatArray] | None:
         """The simulator's true position now (its ground truth carried on at its velocity) and velocity (its

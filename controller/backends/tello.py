@@ -157,6 +157,7 @@ class TelloBackend(Backend):
         self._low_since_s: float | None = None
         self._high_since_s: float | None = None
         self._witness = LandingWitness()
+        self._emergency_landed_instead = False  # the last emergency was not taken: the drone was landed instead
         self._rc_in_effect = VelocitySetpoint.hover()  # the last rc the drone took: it flies on it until the next
         self._counters = {
             "state_packets": 0,
@@ -290,6 +291,7 @@ class TelloBackend(Backend):
             return
         self._abort.set()
         self._emergency_judged.clear()
+        self._emergency_landed_instead = False
         self._send_emergency()
         with self._lock:
             self._phase = FlightPhase.EMERGENCY
@@ -379,6 +381,11 @@ class TelloBackend(Backend):
         with self._lock:
             return self._witness.landed_by
 
+    @property
+    def emergency_landed_instead(self) -> bool:
+        with self._lock:
+            return self._emergency_landed_instead
+
     # --- the worker: takeoff and land, with retries and the real replies ---------------------------
 
     def _work(self) -> None:
@@ -448,6 +455,7 @@ class TelloBackend(Backend):
                     self._send_emergency()
             with self._lock:
                 self._phase = FlightPhase.LANDING  # the motors run: what follows is a land, as any other
+                self._emergency_landed_instead = True
                 self._abort.clear()
             self.last_error = BackendError(
                 BackendResult.COMMAND_REFUSED,

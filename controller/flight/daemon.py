@@ -74,6 +74,8 @@ EXIT_FAILURE = 1
 EXIT_USAGE = 2
 EXIT_FAILSAFE = 3
 LANDED_ON_EVIDENCE = ("command", "drone_auto_land")
+EMERGENCY_TAKEN = "motors_stopped"  # emergency_outcome: the backend saw nothing that says the motors still run
+EMERGENCY_LANDED = "landed_instead"  # they ran on after it (or nothing heard it): the backend landed the drone
 
 
 class TickObserver(Protocol):
@@ -102,9 +104,11 @@ class RunSummary:
     period_jitter_p99_ms: float = 0.0
     tick_compute_p99_ms: float = 0.0
     states_visited: list[str] = field(default_factory=list)
-    landed: bool = True  # never after an emergency stop: the drone fell
-    emergency_stop: bool = False  # the motors were stopped in the air (a deliberate double Ctrl-C, a failsafe)
-    emergency_height_m: float | None = None  # the height the drone last reported when they were
+    landed: bool = True  # never after an emergency stop the motors took: the drone fell
+    emergency_stop: bool = False  # a motor stop was sent in the air (a deliberate double Ctrl-C, a failsafe)
+    emergency_height_m: float | None = None  # the height the drone last reported when it was
+    # motors_stopped | landed_instead (the backend saw the motors still run, or nothing heard it); None: no emergency
+    emergency_outcome: str | None = None
     landing_confirmed: bool = True  # the drone itself reported the ground (False: assumed after land_timeout_s)
     # command | drone_auto_land | emergency | unknown (no telemetry after the land); None: never flew
     landed_by: str | None = None
@@ -153,6 +157,7 @@ class RunSummary:
             "landing_confirmed": self.landing_confirmed,
             "emergency_stop": self.emergency_stop,
             "emergency_height_m": self.emergency_height_m,
+            "emergency_outcome": self.emergency_outcome,
             "landed_by": self.landed_by,
             "took_off": self.took_off,
             "connected": self.connected,
@@ -652,8 +657,8 @@ def run_daemon(
                 if recording is not None:  # frames that came in after the last tick are recorded too
                     recording.take(feed, clock.now_s())
                 final = backend.telemetry()
-                summary.landed = controller.on_ground(clock.now_s(), final) and not summary.emergency_stop
-                summary.landing_confirmed = (final is None or not final.airborne) and not summary.emergency_stop
+                summary.landed = controller.on_ground(clock.now_s(), final)  # (an emergency's outcome: below)
+                summary.landing_confirmed = final is None or not final.airborne
     finally:
         summary.signals = list(counter.received)
         if own_planner:
@@ -666,7 +671,14 @@ def run_daemon(
         # brought the drone down, from a state that showed the ground; None: it never flew.
         summary.landed_by = backend.landed_by
         if summary.landed_by is not None:
-            summary.landed = summary.landed_by in LANDED_ON_EVIDENCE and not summary.emergency_stop
+            summary.landed = summary.landed_by in LANDED_ON_EVIDENCE
+        if summary.emergency_stop:  # known once the link closed: a Tello judges its emergency from later state
+            landed_instead = backend.emergency_landed_instead
+            summary.emergency_outcome = EMERGENCY_LANDED if landed_instead else EMERGENCY_TAKEN
+            if not landed_instead:  # the motors were cut: the drone fell, it did not land
+                summary.landed = summary.landing_confirmed = False
+            elif summary.landed_by is not None:  # landed as any other landing: confirmed on the witness's evidence
+                summary.landing_confirmed = summary.landed
         if recording is not None and recording.close():  # (after the drain: every frame handed over is written)
             summary.recording = str(recording.path)
         elif recording is not None and recording.removed:  # no frame came: no 0-byte recording is left behind

@@ -215,6 +215,8 @@ def fly_figures(summary: RunSummary, report: str | None = None) -> dict[str, Any
             "took_off": summary.took_off,
             "connected": summary.connected,
             "landed_by": summary.landed_by,
+            "emergency_stop": summary.emergency_stop,
+            "emergency_outcome": summary.emergency_outcome,
             "states_visited": summary.states_visited,
             "ticks": summary.ticks,
             "overruns": summary.overruns,

@@ -117,6 +117,7 @@ def test_that_an_emergency_the_state_shows_not_taken_is_sent_again_then_landed(d
     drone.height_cm = 0  # the land taken: the state shows the ground
     assert _wait_for(lambda: drone.backend.phase is FlightPhase.LANDED), drone.backend.phase
     assert drone.backend.landed_by == "command"
+    assert drone.backend.emergency_landed_instead  # the run's summary says so, not a motor stop (was: no such word)
 
 
 def test_that_an_emergency_the_state_shows_taken_is_sent_no_more(drones: list[_Drone]) -> None:
@@ -127,3 +128,4 @@ def test_that_an_emergency_the_state_shows_taken_is_sent_no_more(drones: list[_D
     drone.backend.close()  # waits for the state to judge the emergency
     assert drone.commands() == ["emergency", "emergency"]
     assert drone.backend.landed_by == "emergency"
+    assert not drone.backend.emergency_landed_instead

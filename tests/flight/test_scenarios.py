@@ -19,13 +19,16 @@ import pytest
 
 from controller.backends.errors import BackendError, BackendResult
 from controller.backends.sim import SimBackend
+from controller.cli import _how_it_landed
 from controller.clock import FakeClock
 from controller.flight.controller import GestureSource
 from controller.flight.daemon import EXIT_FAILSAFE, EXIT_FAILURE, EXIT_OK, RunSummary, run_daemon
+from controller.flight.fly import fly_figures
 from controller.flight.signals import InterruptCounter
 from controller.messages import (
     Command,
     FingerStates,
+    FlightPhase,
     GestureReading,
     HandFrame,
     HandReading,
@@ -412,8 +415,53 @@ def test_that_a_second_interrupt_stops_the_motors(tmp_path: Path, full_script: S
     # The summary says the motors were cut and where, never that the drone landed.
     cut = next(r for r in records if r["action"] == "emergency")
     assert summary.emergency_stop and not summary.landed and not summary.landing_confirmed
+    assert summary.emergency_outcome == "motors_stopped"
+    assert _how_it_landed(summary).startswith("EMERGENCY STOP at")
     assert summary.emergency_height_m == pytest.approx(cut["telemetry"]["height_m"], abs=1e-3)
     assert summary.emergency_height_m is not None and summary.emergency_height_m > 0.3
+
+
+class EmergencyNotTaken(Wrapping):
+    """Wraps a backend whose emergency the drone does not take: the backend lands it instead (as Tello's does after
+    its re-sends, ROS's with nothing subscribed to the emergency topic). ``witness``: what its ``landed_by`` says,
+    ``sim`` the simulator's, ``unknown`` no state after the landing showed the ground (Tello), ``none`` no witness
+    kept (ROS: the run goes by its last telemetry)."""
+
+    def __init__(self, inner: SimBackend, witness: str) -> None:
+        self.inner = inner
+        self.witness = witness
+        self.uri = inner.uri
+        self.emergency_landed_instead = False
+
+    def emergency(self) -> None:
+        self.emergency_landed_instead = True
+        self.inner.land()
+
+    @property
+    def landed_by(self) -> str | None:
+        return {"sim": self.inner.landed_by, "unknown": "unknown", "none": None}[self.witness]
+
+
+@pytest.mark.parametrize(("witness", "landed"), [("sim", True), ("unknown", False), ("none", True)])
+def test_that_an_emergency_the_backend_landed_instead_is_reported_as_a_landing(
+    tmp_path: Path, full_script: SynthResult, witness: str, landed: bool
+) -> None:
+    """Was: "EMERGENCY STOP at 0.6 m, not landed", landed false, for a drone the backend landed."""
+    at = phase(full_script, "ok_confirm")[1] + 6.0
+    summary, records = fly(
+        tmp_path,
+        full_script.frames,
+        interrupts_at=(at, at + 0.2),
+        backend_wrapper=lambda sim: EmergencyNotTaken(sim, witness),
+    )
+    assert [r["action"] for r in records].count("emergency") == 1
+    assert summary.emergency_stop and summary.emergency_outcome == "landed_instead"  # asked, not taken
+    assert summary.exit_reason == "emergency" and summary.exit_code == 1
+    assert summary.landed is landed and summary.landing_confirmed is landed
+    said = _how_it_landed(summary)
+    assert "motors NOT confirmed stopped: landed instead" in said and "not landed" not in said
+    assert ("(landed" in said) is landed and ("NOT confirmed landed" in said) is not landed and "None" not in said
+    assert summary.as_json()["emergency_outcome"] == fly_figures(summary)["emergency_outcome"] == "landed_instead"
 
 
 def test_that_direction_commands_jog_while_hovering_and_never_leave_the_volume(

@@ -250,6 +250,7 @@ def test_that_an_emergency_nobody_hears_is_said_at_connect_and_lands_the_robot(
         backend.emergency()
         assert wait_for(lambda: node.counts["land"] == 1)
         assert backend.last_error is not None and "emergency_typo" in str(backend.last_error)
+        assert backend.emergency_landed_instead  # the run's summary says landed instead, not a motor stop
         assert wait_for(lambda: node.summary()["final_phase"] == "landed")
     finally:
         backend.close()
