@@ -739,6 +739,7 @@ class FlightController:
                     )
                     flight.climb_seen_t_s = telemetry.t_s
                 return self._climb
+            flight.climb = None  # reached: no longer judged while the hop is made (a dip under it starts a new one)
             if not flight.prepared.done():
                 return HOVER  # aloft, the plan's identification hop and wobble still being made off the tick
             self._start_tracker(tick.now_s, flight)

@@ -7,7 +7,9 @@ stale telemetry, its target); a takeoff after an interrupt; a second takeoff's f
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass
+from typing import Any
 
 from planning_paths import shape
 
@@ -119,10 +121,11 @@ def fly_from_the_ground(
     frozen_after_s: float | None = None,
     seconds: float = 30.0,
     interrupts: Callable[[int], int] = lambda k: 0,
+    planner: Executor | None = None,
 ) -> list[Flown]:
     """A saved plan flown from the ground by a drone that does what it is told: its own takeoff stops at
     ``takeoff_stops_m``, then it climbs at the commanded up speed. Until the first land (or ``seconds``)."""
-    c = FlightController(profile, saved_plan=make_plan(shape("circle"), profile))
+    c = FlightController(profile, saved_plan=make_plan(shape("circle"), profile), planner=planner)
     true_m, phase, up_mps = 0.0, FlightPhase.LANDED, 0.0
     last: Telemetry | None = None
     flown: list[Flown] = []
@@ -172,6 +175,39 @@ def test_that_a_climb_with_no_height_nor_vertical_speed_change_lands_after_its_t
     budget_s = CLIMB_TIME_FACTOR * (PROFILE.flight_volume.takeoff_height_m - 0.03 - 0.4) / 0.2 + CLIMB_LAG_S
     assert last.out.verdict.holds(Guard.CLIMB_NOT_SEEN) and last.out.command.action is Action.LAND
     assert budget_s < last.out.t_s - started_s <= budget_s + 2 * DT_S
+
+
+class LatePlanner(Executor):
+    """Makes each job at once but hands its result over only from ``ready_s`` on (a slow, busy planner)."""
+
+    def __init__(self, ready_s: float) -> None:
+        self.ready_s = ready_s
+        self.pending: list[tuple[Future[Any], Any]] = []
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future[Any]:
+        future: Future[Any] = Future()
+        self.pending.append((future, fn(*args, **kwargs)))
+        return future
+
+    def release_at(self, t_s: float) -> None:
+        for future, result in self.pending:
+            if t_s >= self.ready_s and not future.done():
+                future.set_result(result)
+
+
+def test_that_the_climb_is_not_judged_once_at_the_hover_point_while_the_hop_is_still_being_made() -> None:
+    """A takeoff stopping at 0.70 m, the climb at 0.77 m in 0.35 s, and the hop ready only at 4 s: the drone hovered
+    at the hover point until its climb's 1.7 s budget ran out, and climb_not_seen landed it (review R3, finding 2)."""
+    planner = LatePlanner(ready_s=4.0)
+
+    def interrupts(k: int) -> int:  # called once a tick, before it: hands the hop over on time
+        planner.release_at(k * DT_S)
+        return 0
+
+    flown = fly_from_the_ground(PROFILE, 0.70, seconds=6.0, interrupts=interrupts, planner=planner)
+    assert not any(f.out.verdict.holds(Guard.CLIMB_NOT_SEEN) for f in flown), flown[-1].out.verdict
+    tracking = next(f for f in flown if f.out.plan_elapsed_s is not None)
+    assert tracking.out.t_s >= 4.0 and tracking.true_height_m >= PROFILE.flight_volume.takeoff_height_m - 0.03 - 0.01
 
 
 def test_that_a_climb_the_height_report_follows_reaches_the_plan_without_a_failsafe() -> None:
