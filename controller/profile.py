@@ -463,7 +463,8 @@ class SafetyProfile(Section):
     following_velocity_error_mps: Positive = 0.1
     following_velocity_hold_s: Positive = 0.5  # ... for this long
     # flying a plan (its identification hop included) with a drone model whose velocity gain (flown/commanded
-    # speed, identified in flight) is under this ... (a heavy payload, a failing motor; docs/failsafe.md); 0: off
+    # speed, identified in flight) is under this ... (a heavy payload, a failing motor; docs/failsafe.md); 0: off.
+    # The climb after a short takeoff is given the time a drone this weak needs (climb_not_seen)
     min_velocity_gain: Annotated[float, Field(ge=0, le=2)] = 0.4
     min_velocity_gain_hold_s: NonNegative = 2.5  # ... for this long: land, s (early fits read a drone low)
 

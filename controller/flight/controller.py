@@ -736,6 +736,7 @@ class FlightController:
                         from_m=telemetry.height_m,
                         to_m=self.profile.flight_volume.takeoff_height_m - CLIMB_TOLERANCE_M,
                         speed_mps=self.profile.control.jog_speed_mps,
+                        min_gain=self.profile.safety.min_velocity_gain,
                     )
                     flight.climb_seen_t_s = telemetry.t_s
                 return self._climb

@@ -35,9 +35,11 @@ TAKEOFF_GIVE_UP_S = 25.0  # djitellopy allows a takeoff 20 s
 LAND_RETRY_S = 3.0  # a drone still reported flying this long after a land command is told again
 JOG_LOOKAHEAD_S = 0.5  # a jog must keep this much travel inside the volume
 # The climb to the hover point after a takeoff that stopped short of it must show in the height report: within
-# twice its distance's time at the climb speed (plus the drone's lag), and before the reported vertical speed
-# says the drone has climbed the distance and this much more.
+# its distance's time at the climb speed flown by the weakest drone the profile accepts (safety.min_velocity_gain;
+# CLIMB_MIN_GAIN when that is off, and never under CLIMB_TIME_FACTOR x the commanded time), plus the drone's lag,
+# and before the reported vertical speed says the drone has climbed the distance and this much more.
 CLIMB_TIME_FACTOR = 2.0
+CLIMB_MIN_GAIN = 0.2
 CLIMB_LAG_S = 1.0
 CLIMB_SLACK_M = 0.15
 
@@ -124,8 +126,9 @@ GUARDS: tuple[GuardSpec, ...] = (
         Guard.CLIMB_NOT_SEEN,
         Failsafe.LAND,
         "climbing to the hover point after a takeoff that stopped short of it, fresh telemetry's height has not got there "
-        f"{CLIMB_TIME_FACTOR:g} x the distance's time at `control.jog_speed_mps` + {CLIMB_LAG_S:g} s after the climb "
-        f"began, or after the reported vertical speed shows the distance climbed + {CLIMB_SLACK_M:g} m (a height "
+        "in the distance's time at `control.jog_speed_mps` x `safety.min_velocity_gain` (the weakest drone accepted; "
+        f"{CLIMB_MIN_GAIN:g} when that is 0, and at least {CLIMB_TIME_FACTOR:g} x the time at the commanded speed) "
+        f"+ {CLIMB_LAG_S:g} s after the climb began, or after the reported vertical speed shows the distance climbed + {CLIMB_SLACK_M:g} m (a height "
         "sensor that cannot see the floor, a height field the state stopped carrying)",
         "failsafe: land, end the run (exit 3)",
     ),
@@ -258,11 +261,14 @@ class ClimbProgress:
     from_m: float  # the height report when it began
     to_m: float  # the height it climbs to
     speed_mps: float  # commanded up
+    min_gain: float  # the weakest velocity gain the profile accepts (safety.min_velocity_gain; 0: off)
     climbed_m: float = 0.0  # by the reported vertical speed since it began
 
     def budget_s(self) -> float:
-        """How long the climb may take before its height report is doubted."""
-        return CLIMB_TIME_FACTOR * max(self.to_m - self.from_m, 0.0) / self.speed_mps + CLIMB_LAG_S
+        """How long the climb may take before its height report is doubted: as long as the weakest drone the
+        profile accepts needs for it, plus its lag (a drone at gain 0.45 climbing 0.66 m needs 7.3 s + lag)."""
+        factor = max(1.0 / max(self.min_gain, CLIMB_MIN_GAIN), CLIMB_TIME_FACTOR)
+        return factor * max(self.to_m - self.from_m, 0.0) / self.speed_mps + CLIMB_LAG_S
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,7 +14,7 @@ from typing import Any
 from planning_paths import shape
 
 from controller.flight.controller import Action, FlightController, TickOutput
-from controller.flight.safety import CLIMB_LAG_S, CLIMB_TIME_FACTOR, Guard
+from controller.flight.safety import CLIMB_LAG_S, Guard
 from controller.messages import Command, FlightPhase, GestureReading, HandReading, Telemetry
 from controller.planning.planner import make_plan
 from controller.profile import Profile
@@ -122,9 +122,11 @@ def fly_from_the_ground(
     seconds: float = 30.0,
     interrupts: Callable[[int], int] = lambda k: 0,
     planner: Executor | None = None,
+    velocity_gain: float = 1.0,
 ) -> list[Flown]:
     """A saved plan flown from the ground by a drone that does what it is told: its own takeoff stops at
-    ``takeoff_stops_m``, then it climbs at the commanded up speed. Until the first land (or ``seconds``)."""
+    ``takeoff_stops_m``, then it climbs at the commanded up speed x ``velocity_gain``. Until the first land (or
+    ``seconds``)."""
     c = FlightController(profile, saved_plan=make_plan(shape("circle"), profile), planner=planner)
     true_m, phase, up_mps = 0.0, FlightPhase.LANDED, 0.0
     last: Telemetry | None = None
@@ -144,7 +146,7 @@ def fly_from_the_ground(
             true_m = min(takeoff_stops_m, true_m + 0.05)
             phase = FlightPhase.FLYING if true_m >= takeoff_stops_m else phase
         elif out.command.action is Action.VELOCITY and out.command.setpoint is not None:
-            up_mps = out.command.setpoint.up_mps
+            up_mps = velocity_gain * out.command.setpoint.up_mps
             true_m += up_mps * DT_S
         flown.append(Flown(out, true_m))
         if out.command.action is Action.LAND:
@@ -172,7 +174,7 @@ def test_that_a_climb_with_no_height_nor_vertical_speed_change_lands_after_its_t
     last = flown[-1]
     climbing = [f for f in flown if f.out.command.action is Action.VELOCITY]
     started_s = climbing[0].out.t_s
-    budget_s = CLIMB_TIME_FACTOR * (PROFILE.flight_volume.takeoff_height_m - 0.03 - 0.4) / 0.2 + CLIMB_LAG_S
+    budget_s = (PROFILE.flight_volume.takeoff_height_m - 0.03 - 0.4) / (0.4 * 0.2) + CLIMB_LAG_S  # at gain 0.4
     assert last.out.verdict.holds(Guard.CLIMB_NOT_SEEN) and last.out.command.action is Action.LAND
     assert budget_s < last.out.t_s - started_s <= budget_s + 2 * DT_S
 
@@ -208,6 +210,17 @@ def test_that_the_climb_is_not_judged_once_at_the_hover_point_while_the_hop_is_s
     assert not any(f.out.verdict.holds(Guard.CLIMB_NOT_SEEN) for f in flown), flown[-1].out.verdict
     tracking = next(f for f in flown if f.out.plan_elapsed_s is not None)
     assert tracking.out.t_s >= 4.0 and tracking.true_height_m >= PROFILE.flight_volume.takeoff_height_m - 0.03 - 0.01
+
+
+def test_that_a_long_climb_by_a_drone_as_weak_as_the_profile_accepts_reaches_the_plan() -> None:
+    """Gain 0.42 (over safety.min_velocity_gain 0.4) climbing 0.8 to 1.47 m: 8.0 s at 0.084 m/s, and the budget,
+    twice the commanded time + 1 s, was 7.7 s: climb_not_seen landed it (review R3, finding 3)."""
+    volume = PROFILE.flight_volume.model_copy(update={"takeoff_height_m": 1.5})
+    profile = PROFILE.model_copy(update={"flight_volume": volume})
+    flown = fly_from_the_ground(profile, 0.8, seconds=12.0, velocity_gain=0.42)
+    assert not any(f.out.verdict.holds(Guard.CLIMB_NOT_SEEN) for f in flown), flown[-1].out.verdict
+    tracking = next(f for f in flown if f.out.plan_elapsed_s is not None)
+    assert tracking.true_height_m >= 1.5 - 0.03 - 0.01
 
 
 def test_that_a_climb_the_height_report_follows_reaches_the_plan_without_a_failsafe() -> None:
