@@ -65,12 +65,15 @@ class InterruptCounter:
         return LAND if self._land else 0
 
     def interrupt(self, signum: int = signal.SIGINT, from_terminal: bool = True) -> None:
-        """Note one stop signal. The default is an operator's Ctrl-C at the terminal (what tests inject)."""
+        """Note one stop signal. The default is an operator's Ctrl-C at the terminal (what tests inject).
+
+        Its name is noted first, before the lock: a second signal whose handler runs inside this one then comes
+        after it in ``received`` (a few bytecodes at the handler's entry are the only window left)."""
+        self.received.append(signal.Signals(signum).name)
         with self._lock:
             self._land = True
             if signum == signal.SIGINT and from_terminal:
                 self._terminal_interrupts += 1
-            self.received.append(signal.Signals(signum).name)
             raise_now = self._raise_before_loop
             self._raise_before_loop = False  # at most once: a second signal must not cut the clean-up short
         if raise_now:

@@ -232,7 +232,7 @@ class Received(list):
     sent = False
 
     def append(self, item):
-        if not Received.sent:  # SIGTERM now, inside the SIGHUP handler's ``with self._lock``
+        if not Received.sent:  # SIGTERM now, inside the SIGHUP handler (inside its lock: _NESTED_AFTER_THE_FIRST)
             Received.sent = True
             os.kill(os.getpid(), signal.SIGTERM)
             for _ in range(1000):  # a few bytecodes: the pending handler runs here
@@ -255,6 +255,48 @@ os._exit(0)
 def test_that_a_stop_signal_inside_the_first_ones_handler_is_counted_and_never_deadlocks_the_loop() -> None:
     done = subprocess.run(
         [sys.executable, "-c", _NESTED_SIGNAL], capture_output=True, text=True, timeout=120, cwd=REPO_ROOT
+    )
+    assert done.returncode == 0, (done.stdout, done.stderr[-2000:])
+    assert done.stdout.strip() == f"{LAND} ['SIGHUP', 'SIGTERM']"
+
+
+_NESTED_AFTER_THE_FIRST = """
+import os, signal, threading
+from controller.flight.signals import InterruptCounter, StopSignalsHeard
+
+class Counter(InterruptCounter):
+    sent = False
+
+    @property
+    def _land(self):
+        return self.__dict__.get("land", False)
+
+    @_land.setter
+    def _land(self, value):
+        if value and not Counter.sent:  # SIGTERM now, inside the SIGHUP handler, as it sets the land
+            Counter.sent = True
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(1000):  # a few bytecodes: the pending handler runs here
+                pass
+        self.__dict__["land"] = value
+
+counter = Counter()
+threading.Timer(10.0, lambda: (print("deadlock", flush=True), os._exit(7))).start()
+with StopSignalsHeard(counter):
+    counter.loop_started()
+    os.kill(os.getpid(), signal.SIGHUP)
+    for _ in range(100000):
+        pass
+print(counter.count, counter.received, flush=True)
+os._exit(0)
+"""
+
+
+def test_that_the_first_signal_stays_first_when_a_second_comes_inside_its_handler() -> None:
+    """SIGTERM inside SIGHUP's handler, after it set the land: received read SIGTERM first, so deliver_again and
+    summary.signals named the second signal (review R3, finding 7)."""
+    done = subprocess.run(
+        [sys.executable, "-c", _NESTED_AFTER_THE_FIRST], capture_output=True, text=True, timeout=120, cwd=REPO_ROOT
     )
     assert done.returncode == 0, (done.stdout, done.stderr[-2000:])
     assert done.stdout.strip() == f"{LAND} ['SIGHUP', 'SIGTERM']"
