@@ -34,14 +34,15 @@ PREVIEW_WIDTH_PX = 480  # the camera image on the page, encoded as JPEG beside p
 
 
 def parse_view_address(text: str | None, public: bool) -> tuple[str, int] | None:
-    """``[HOST:]PORT`` -> (host, port), None without ``--view``; anything but loopback needs ``public``
-    (``--view-public``), which means nothing without ``--view`` (UsageError: it was silently ignored)."""
+    """``[HOST:]PORT`` or a bare ``HOST`` (the default port) -> (host, port), None without ``--view``; anything but
+    loopback needs ``public`` (``--view-public``), which means nothing without ``--view`` (UsageError: it was silently
+    ignored). An IPv6 address takes a port only in brackets (``[::1]:9000``): bare, ``::1`` is the host."""
     if text is None:
         if public:
             raise UsageError("--view-public without --view: there is no view to serve", "add --view [HOST:]PORT")
         return None
-    host, _, port_text = text.rpartition(":")
-    host = host.strip("[]") or "127.0.0.1"
+    host, port_text = _host_and_port(text.strip())
+    host = host or DEFAULT_VIEW_ADDRESS.rpartition(":")[0]
     try:
         port = int(port_text)
     except ValueError:
@@ -51,9 +52,37 @@ def parse_view_address(text: str | None, public: bool) -> tuple[str, int] | None
     if not public and not is_loopback(host):
         raise UsageError(
             f"--view {text!r} would serve the view beyond this machine",
-            "add --view-public to mean it (anyone who can reach the address sees the camera), or use 127.0.0.1",
+            "add --view-public to mean it (anyone who can reach the address sees the camera), or use 127.0.0.1"
+            + (" (an IPv6 address with a port goes in brackets: [::1]:8765)" if ":" in host else ""),
         )
     return host, port
+
+
+def _host_and_port(text: str) -> tuple[str, str]:
+    """``HOST:PORT``, ``[V6]:PORT``, ``PORT``, or a bare IP address or ``localhost`` (``127.0.0.1``, ``::1``,
+    ``[::1]``), which gets the default port (was: ``::1`` read as host ``:`` port 1, so refused as beyond this
+    machine); any other bare word stays a bad port (a typo is not a host name)."""
+    default_port = DEFAULT_VIEW_ADDRESS.rpartition(":")[2]
+    if text.startswith("["):
+        host, _, rest = text[1:].partition("]")
+        return host, rest.removeprefix(":") if rest else default_port
+    if text.count(":") > 1:  # an IPv6 address without brackets: no port can follow it unambiguously
+        return (text, default_port) if _is_address(text) else ("", text)  # (else: refused as a bad port)
+    host, colon, port_text = text.rpartition(":")
+    if not colon and _is_address(port_text):  # a bare IPv4 address or localhost
+        return port_text, default_port
+    return host, port_text
+
+
+def _is_address(host: str) -> bool:
+    """An IP address or ``localhost``: what a bare ``--view HOST`` may name."""
+    if host == "localhost":
+        return True
+    try:
+        ipaddress.ip_address(host)
+    except ValueError:
+        return False
+    return True
 
 
 def is_loopback(host: str) -> bool:

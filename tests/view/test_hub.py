@@ -113,22 +113,30 @@ def test_that_the_server_is_read_only_but_for_a_land_that_needs_the_token(intera
         hub.close()
 
 
+def test_that_an_ipv6_address_and_port_without_brackets_is_refused_with_the_bracketed_form() -> None:
+    with pytest.raises(UsageError, match=r"\[::1\]:8765"):
+        parse_view_address("::1:9000", public=False)  # (a valid address, not loopback: brackets give the port)
+
+
 @pytest.mark.parametrize(
     ("text", "public", "expected"),
     [("8765", False, ("127.0.0.1", 8765)), ("localhost:80", False, ("localhost", 80)),
-     ("[::1]:9000", False, ("::1", 9000)), ("0.0.0.0:8765", True, ("0.0.0.0", 8765))],
+     ("[::1]:9000", False, ("::1", 9000)), ("0.0.0.0:8765", True, ("0.0.0.0", 8765)),
+     # a bare host gets the default port (was: '::1' refused as beyond this machine, the others not a port)
+     ("::1", False, ("::1", 8765)), ("[::1]", False, ("::1", 8765)), ("127.0.0.1", False, ("127.0.0.1", 8765)),
+     ("localhost", False, ("localhost", 8765)), ("0:0:0:0:0:0:0:1", False, ("0:0:0:0:0:0:0:1", 8765))],
 )  # fmt: skip
 def test_that_view_addresses_parse(text: str, public: bool, expected: tuple[str, int]) -> None:
     assert parse_view_address(text, public) == expected
 
 
-@pytest.mark.parametrize("text", ["0.0.0.0:8765", "192.168.1.5:8765", "laptop.local:8765"])
+@pytest.mark.parametrize("text", ["0.0.0.0:8765", "192.168.1.5:8765", "laptop.local:8765", "::", "192.168.1.5"])
 def test_that_an_address_beyond_this_machine_needs_view_public(text: str) -> None:
     with pytest.raises(UsageError, match="--view-public"):
         parse_view_address(text, public=False)
 
 
-@pytest.mark.parametrize("text", ["http", "1.2.3.4:99999", ":x"])
+@pytest.mark.parametrize("text", ["http", "1.2.3.4:99999", ":x", "[::1]x", "[::1]:", "::1x"])
 def test_that_a_bad_view_address_is_a_usage_error(text: str) -> None:
     with pytest.raises(UsageError, match="--view"):
         parse_view_address(text, public=True)
