@@ -398,13 +398,17 @@ class RosBackend(Backend):
     # --- internals --------------------------------------------------------------------------------
 
     def _phase_locked(self, now_s: float) -> FlightPhase:
-        """The commanded phase until the status acknowledges it (or it lapses), else the status's."""
+        """The commanded phase until the status acknowledges it, else the status's. It lapses only on a status
+        received after the command that still does not show it (after ``command_ack_timeout_s``): with no status
+        since (the link silent) the last one is older than the command and says nothing of it, so the commanded
+        phase stands (was: a failsafe landing showed the status's stale ``taking_off`` 1.5 s after the land)."""
         if not self._connected and self._status is None:
             return FlightPhase.DISCONNECTED
         reported = self._status.phase if self._status is not None else FlightPhase.LANDED
         if self._pending is not None:
             phase, sent_s = self._pending
-            if now_s - sent_s <= self.settings.command_ack_timeout_s:
+            answered = self._status is not None and self._status.received_s > sent_s
+            if now_s - sent_s <= self.settings.command_ack_timeout_s or not answered:
                 return phase
             self._pending = None
             self.last_error = BackendError(

@@ -97,6 +97,22 @@ def test_that_a_stopped_node_ages_the_telemetry(simulated: tuple[RosBackend, Ros
     assert telemetry is not None and time.monotonic() - telemetry.t_s > 0.45  # odom stopped: the guard's input
 
 
+def test_that_a_land_on_a_silent_link_shows_landing_not_the_last_status(
+    simulated: tuple[RosBackend, RosSimNode],
+) -> None:
+    """The robot's node gone mid-flight (the link dead), the failsafe lands: past the ack time the phase stays
+    ``landing`` (was: the last status's ``flying``/``taking_off``, in the flight log, the view and the status line)."""
+    backend, node = simulated
+    backend.takeoff()
+    assert wait_for(lambda: backend.phase is FlightPhase.FLYING)
+    node.stop()  # no status from here on
+    backend.land()
+    time.sleep(backend.settings.command_ack_timeout_s + 0.5)  # past the ack time: not a speed asked, a bound passed
+    telemetry = backend.telemetry()
+    assert backend.phase is FlightPhase.LANDING
+    assert telemetry is not None and telemetry.phase is FlightPhase.LANDING
+
+
 def test_that_a_takeoff_the_drone_refuses_comes_back_as_landed_with_the_reason(rospy: Any, namespace: str) -> None:
     node = RosSimNode(QUICK_SIM.model_copy(update={"battery_pct": 5.0}), RosProfile(), namespace)
     node.start()
