@@ -54,7 +54,7 @@ from controller.planning.identifier import PlantIdentifier, PlantModel
 from controller.planning.planner import flight_time_needed_s, longest_hop_s, make_plan
 from controller.planning.quantised import RULES
 from controller.planning.tracker import TrackedPlans, Tracker, make_tracker, tracked_plans
-from controller.planning.volume import describe_breach, outside_box
+from controller.planning.volume import describe_breach, describe_offset, outside_box
 from controller.profile import Profile
 from controller.scheduling import Worker
 from controller.states import (
@@ -592,7 +592,8 @@ class FlightController:
                 refused = HandpilotError(
                     "the drone is on the ground too near the edge of the flight volume (or outside it), which stays "
                     f"where the run's first takeoff put it ({describe_breach(start_m, volume, 0.5 * volume.margin_m)})",
-                    "carry it back towards where it first took off, or start a new run where it is",
+                    "fly it back towards where it first took off (draw the path while it hovers: a drone moved by "
+                    "hand is not seen), or start a new run where it is",
                 )
         if refused is not None:
             failed: Future[FlightPlan] = Future()
@@ -800,6 +801,13 @@ class FlightController:
             return LAND
         if tick.verdict.landed:
             self.machine.fire("landed", tick.verdict.landed)
+            if self.estimator is not None:  # a later flight of the run takes off from there, in the first one's frame
+                offset = describe_offset(self.estimator.position_m[:2])
+                self._run.messages.append(
+                    f"landed {f'{offset} of' if offset else 'on'} the run's first takeoff point: do not move the "
+                    "drone by hand, a later flight of this run starts from there (moved, it is not seen: start a new "
+                    "run where it is)"
+                )
         return NOTHING
 
     def on_ground(self, now_s: float, telemetry: Telemetry | None) -> bool:

@@ -21,6 +21,7 @@ from controller.planning.volume import (
     PlanRefused,
     box_bounds,
     describe_breach,
+    describe_offset,
     fit_into_volume,
     hover_point,
     outside_box,
@@ -125,13 +126,8 @@ def make_plan(
     if shrink < 1.0:
         notes.append(f"shrunk x{shrink:.3g} more: the retimed plan grazed the box")
     if lead_in is not None:
-        moves = ", ".join(
-            f"{abs(d):.2f} m {names[int(d < 0)]}"
-            for d, names in zip(reach, (("right", "left"), ("forward", "back"), ("up", "down")), strict=True)
-            if abs(d) >= 0.005
-        )
         notes.append(
-            f"approach {float(np.linalg.norm(reach)):.2f} m ({moves}) in {lead_in.t_s[-1]:.2f} s from"
+            f"approach {float(np.linalg.norm(reach)):.2f} m ({describe_offset(reach)}) in {lead_in.t_s[-1]:.2f} s from"
             f" {'the hover point' if start_m is None else 'where the drone hovers'}"
             f" to the path's start {np.round(fitted.position_m[0], 3).tolist()}"
         )

@@ -80,6 +80,13 @@ def describe_breach(position_m: FloatArray, volume: FlightVolumeProfile, margin_
     return f"{worst} by {worst_m:.3f} m" if worst else "inside"
 
 
+def describe_offset(offset_m: FloatArray) -> str:
+    """A move in the drone frame in words ("0.62 m right, 0.05 m back"), the axes under 5 mm left out ("" if all)."""
+    names = (("right", "left"), ("forward", "back"), ("up", "down"))
+    moves = [f"{abs(d):.2f} m {pair[int(d < 0)]}" for d, pair in zip(offset_m, names, strict=False) if abs(d) >= 0.005]
+    return ", ".join(moves)
+
+
 def hover_point(volume: FlightVolumeProfile) -> FloatArray:
     """Where the drone hovers after takeoff, and where every plan starts: (0, 0, takeoff_height_m)."""
     return np.array([0.0, 0.0, volume.takeoff_height_m])

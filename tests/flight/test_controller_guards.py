@@ -11,11 +11,13 @@ from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 from planning_paths import shape
 
 from controller.flight.controller import Action, FlightController, TickOutput
 from controller.flight.safety import CLIMB_LAG_S, Guard
 from controller.messages import Command, FlightPhase, GestureReading, HandReading, Telemetry
+from controller.planning.estimator import flight_estimator
 from controller.planning.planner import make_plan
 from controller.profile import Profile
 
@@ -31,16 +33,18 @@ def landed(t_s: float) -> Telemetry:
     return Telemetry(t_s=t_s, phase=FlightPhase.LANDED, height_m=0.0, battery_pct=80.0)
 
 
-class DetectAt:
-    """Gestures: the detect command starts at ``start_s`` and is held on."""
+class Timeline:
+    """Gestures: each command held from its start time on, until the next one's (edge on its first tick)."""
 
-    def __init__(self, start_s: float) -> None:
-        self.start_s = start_s
+    def __init__(self, *starts: tuple[float, Command]) -> None:
+        self.starts = starts
 
     def update(self, t_s: float, hand: HandReading | None) -> GestureReading:
-        if t_s < self.start_s:
+        held = [(start_s, command) for start_s, command in self.starts if start_s <= t_s + 1e-9]
+        if not held:
             return GestureReading(t_s=t_s)
-        return GestureReading(t_s=t_s, command=Command.DETECT, command_started=abs(t_s - self.start_s) < 1e-9)
+        start_s, command = held[-1]
+        return GestureReading(t_s=t_s, command=command, command_started=abs(t_s - start_s) < 1e-9)
 
 
 def events(out: TickOutput) -> list[tuple[str, str, str]]:
@@ -74,7 +78,7 @@ def test_that_an_interrupt_with_a_drone_found_flying_lands_it_and_exits_as_inter
 def test_that_a_drone_back_in_the_air_after_a_landing_judged_over_is_landed_again_even_while_drawing() -> None:
     """The backend flips to `flying` when fresh state shows the drone up after a late `ok` was taken as the land's:
     the machine has gone to idle (here: on to detecting), and the drone is landed from there."""
-    c = FlightController(PROFILE, DetectAt(0.1))
+    c = FlightController(PROFILE, Timeline((0.1, Command.DETECT)))
     out = c.tick(0.0, None, landed(0.0))
     out = c.tick(0.1, None, landed(0.1))
     assert out.state == "detecting"
@@ -251,7 +255,7 @@ def test_that_nothing_takes_off_once_an_interrupt_was_counted() -> None:
 
 
 def test_that_an_interrupt_in_idle_starts_no_capture() -> None:
-    c = FlightController(PROFILE, DetectAt(0.1))
+    c = FlightController(PROFILE, Timeline((0.1, Command.DETECT)))
     c.tick(0.0, None, landed(0.0), interrupts=1)
     out = c.tick(0.1, None, landed(0.1), interrupts=1)
     assert out.state == "idle" and not out.transitions and out.command.action is Action.NONE
@@ -267,3 +271,16 @@ def test_that_a_takeoff_ending_at_80_percent_of_the_hover_point_is_climbed_to_wi
     climb = [f for f in flown if f.out.plan_elapsed_s is None and f.out.command.action is Action.VELOCITY]
     assert climb and all(f.out.command.setpoint is not None and f.out.command.setpoint.up_mps == 0.2 for f in climb)
     assert tracking.true_height_m >= 1.0 - 0.03 - 0.01 and not tracking.out.verdict.findings
+
+
+def test_that_a_ground_plan_refused_at_the_volumes_edge_says_fly_it_back_never_carry_it() -> None:
+    """After a flight that landed 0.97 m right of the first takeoff point, a path drawn on the ground is refused;
+    the hint said "carry it back", and a drone carried on the ground is not seen (review R3, finding 1)."""
+    c = FlightController(PROFILE, Timeline((0.1, Command.DETECT), (0.3, Command.OK)))
+    c._run.flew = True  # one flight landed there: the estimate is where it left the drone
+    c.estimator = flight_estimator(PROFILE, np.array([0.97, 0.0, 0.0]), 0.0, c.identifier)
+    said: list[str] = []
+    for k in range(10):
+        said += c.tick(k * DT_S * 2, None, landed(k * DT_S * 2)).messages
+    refusal = next(m for m in said if "too near the edge of the flight volume" in m)
+    assert "fly it back" in refusal and "carry" not in refusal, refusal

@@ -8,6 +8,7 @@ over the same synthetic frames, so the path capture still sees real landmarks.
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Callable
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass
@@ -1330,3 +1331,21 @@ def test_that_a_second_takeoff_from_where_the_first_flight_landed_keeps_the_firs
     truth = np.array([r["truth_m"] for r in tracked])
     assert (truth >= np.array(low) - 0.05).all() and (truth <= np.array(high) + 0.05).all()
     assert summary.exit_code == EXIT_OK and summary.landed, summary
+
+
+def test_that_each_landing_says_where_it_landed_from_the_first_takeoff_point(
+    tmp_path: Path, full_script: SynthResult
+) -> None:
+    """A later flight of the run starts from the landing point, and a drone moved by hand is not seen: the landing
+    must say where that is, and not to move it (review R3, finding 1). Nothing said it."""
+    frames, offset_s = drawn_twice(full_script)
+    jog = Hold(Command.RIGHT, offset_s - 10.5, offset_s - 7.5)  # hovering after the first plan: 0.6 m right
+    land = Hold(Command.LAND, offset_s - 7.0, offset_s - 6.5)
+    summary, records = fly(tmp_path, frames, gestures=ScriptedGestures([*scripted(full_script, []).holds, jog, land]))
+    landing = next(k for k, r in enumerate(records) if ("landed", "idle") in transitions([r]))
+    said = [m for m in records[landing]["messages"] if m.startswith("landed ")]
+    right_m = records[landing]["truth_m"][0]
+    assert right_m > 0.2 and len(said) == 1, (right_m, records[landing]["messages"])
+    said_m = re.match(r"landed (\d+\.\d+) m right", said[0])
+    assert said_m is not None and abs(float(said_m[1]) - right_m) < 0.05, (said, right_m)  # the estimate's, near truth
+    assert "do not move the drone by hand" in said[0] and summary.exit_code == EXIT_OK, summary
