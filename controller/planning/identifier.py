@@ -540,6 +540,15 @@ class PlantIdentifier:
         deadband = deadband if deadband >= DEADBAND_MIN_MPS else 0.0  # (a drone without one reads a few mm/s)
         fitted = PlantModel(velocity_gain=gain, time_constant_s=math.exp(log_tau), delay_s=delay_s,
                             speed_report_rounding=rule, deadband_mps=deadband).bounded()  # fmt: skip
+        # A response the reports do not show yet reads as a weak drone: until they cover what was sent the longest
+        # delay the bank allows ago, a late link (a busy Wi-Fi's 0.6-0.9 s) and a weak drone read alike, and the
+        # prior's short delay won the first fits with the gain pinned at the bound (0.300); the flown model went
+        # there at the first rate, and once it had settled the following guard's doubted reports (the drone's own,
+        # off that model) were withheld from the fit that would have corrected it (docs/hil-faults.md). A fit at the
+        # bound is believed only once the reports cover that delay (0.7 s later for a truly weak drone); any other
+        # fit at once, as before.
+        if fitted.velocity_gain <= GAIN_RANGE[0] and sum_mm[-1, col] < MIN_EXCITATION_M2PS2:
+            return None
         explained = 1.0 - float(residual[row, col]) / sum_yy if sum_yy > 0.0 else 1.0
         return fitted, value, explained
 

@@ -12,7 +12,14 @@ import pytest
 from controller.messages import FlightPhase, Telemetry, as_vector3
 from controller.planning.drift_filter import DriftEstimate
 from controller.planning.estimator import REPORT_CARRIES_S, PositionEstimator
-from controller.planning.identifier import DELAY_RANGE_S, GAIN_RATE_PER_S, REFINE_RATE, PlantIdentifier, PlantModel
+from controller.planning.identifier import (
+    DELAY_RANGE_S,
+    GAIN_RANGE,
+    GAIN_RATE_PER_S,
+    REFINE_RATE,
+    PlantIdentifier,
+    PlantModel,
+)
 
 
 def _estimator(start_m: np.ndarray, gain: float = 0.78, tau_s: float = 0.25, delay_s: float = 0.0) -> PositionEstimator:
@@ -92,6 +99,58 @@ def test_that_the_identifier_finds_gain_lag_and_delay_from_quantised_reports(
     assert found.time_constant_s == pytest.approx(tau_s, rel=0.2)
     assert found.delay_s == pytest.approx(delay_s, abs=0.05)
     assert identifier.model == found  # the flown model has caught up, within its bounds
+
+
+def _fly_behind_a_busy_link(
+    identifier: PlantIdentifier, late_s: float, speed_mps: float
+) -> list[tuple[float, float, float]]:
+    """The simulator's drone (gain 0.78, lag 0.25 s, 0.1 s of its own) commanded ``speed_mps`` on every axis for 2 s,
+    then back, over a link that delivers each rc and each 10 Hz report ``late_s`` plus up to 0.2 s late, in order
+    (a late one holds up the ones behind it: bunched); reports stamped with their arrival, each tick seeing only
+    the latest (as the Tello backend's). Returns (t, identified gain, flown gain) per tick once identified."""
+    rng = np.random.default_rng(3)
+    true_v = np.zeros(3)
+    flown: list[tuple[float, np.ndarray]] = []  # (when the rc reaches the drone and flies, the rc)
+    sent: list[tuple[float, np.ndarray]] = []  # (when a report arrives, the report)
+    up_s = down_s = 0.0
+    seen: list[tuple[float, float, float]] = []
+    for k in range(1, 161):
+        t = 0.05 * k
+        for j in range(10):  # the truth over this tick, integrated finely
+            now_s = t - 0.05 + 0.005 * j
+            applied = [u for s, u in flown if s <= now_s]
+            true_v += (1 - np.exp(-0.005 / 0.25)) * (0.78 * (applied[-1] if applied else np.zeros(3)) - true_v)
+        if k % 2 == 0:  # a report leaves the drone
+            down_s = max(down_s, t + late_s + rng.uniform(0.0, 0.2))
+            sent.append((down_s, np.round(true_v * 10) / 10))
+        arrived = [(s, y) for s, y in sent if s <= t]
+        if arrived:
+            s, y = arrived[-1]
+            identifier.observe(Telemetry(t_s=s, phase=FlightPhase.FLYING, velocity_mps=tuple(y), height_m=0.8))
+        command = np.full(3, speed_mps if t < 2.0 else -speed_mps if t < 4.0 else 0.0)
+        identifier.command(t, tuple(command))
+        up_s = max(up_s, t + late_s + rng.uniform(0.0, 0.2))
+        flown.append((up_s + 0.1, command))
+        if identifier.identified is not None:
+            seen.append((t, identifier.identified.velocity_gain, identifier.model.velocity_gain))
+    return seen
+
+
+@pytest.mark.parametrize("late_s", [0.1, 0.2, 0.25])
+def test_that_a_late_bunched_link_is_not_read_as_a_weak_drone_before_its_delay_has_passed(late_s: float) -> None:
+    """Behind a busy Wi-Fi link (reports 0.5-0.9 s after the rc they answer) the first fit came while the reports
+    still showed the drone at rest: the prior's short delay won it, with the gain pinned at the bound (0.300), and
+    the flown gain fell under safety.min_velocity_gain (the HIL jitter-ms=400 test once landed "the drone responds
+    weakly: velocity gain 0.300"). A fit at the bound is not believed before the reports cover the longest delay
+    the bank allows."""
+    identifier = PlantIdentifier(PlantModel(0.78, 0.25, 0.1))
+    seen = _fly_behind_a_busy_link(identifier, late_s, 0.4)
+    assert seen, "never identified"
+    assert min(fit for _, fit, _ in seen) > GAIN_RANGE[0], seen[:5]
+    assert min(flown for _, _, flown in seen) > 0.6, seen[:5]  # far from safety.min_velocity_gain 0.4
+    assert identifier.model.velocity_gain == pytest.approx(0.78, rel=0.15)
+    found = identifier.identified
+    assert found is not None and found.delay_s > 0.4  # the link's delay, not the prior's 0.1 s
 
 
 @pytest.mark.parametrize("rounding", ["nearest", "toward_zero"])
