@@ -60,6 +60,8 @@ MIN_EXPLAINED = 0.48  # a fit explaining less of the reports than this is no pla
 # (0.53 at every bound: gain 0.3, lag 0.7 s, delay 0.5 s), ones whose commands arrive 2 s late (past DELAY_RANGE_S)
 # 0.32-0.44 at gain 0.78; at gain 0.5, 0.54-0.58, read weak (docs/planning.md)
 MIN_EXCITATION_M2PS2 = 0.4  # sum of squared modelled unit-gain speeds before the data may be believed
+LONGEST_DELAY_EXCITATION_M2PS2 = 0.1  # ... and at the longest delay, before a fit at the gain's bound is: the reports
+# have begun to show what was sent that long ago (0.4 there held it until a drone 2 s late tripped the following guard)
 MIN_SPEED_MPS = 0.05  # a report whose every prediction is slower than this carries no information
 FORGET_S = 40.0  # the sums forget with this time constant (a battery that sags changes the gain)
 GAIN_RATE_PER_S = 1.0  # how fast the flown model may move towards the identified one at first ...
@@ -545,9 +547,9 @@ class PlantIdentifier:
         # prior's short delay won the first fits with the gain pinned at the bound (0.300); the flown model went
         # there at the first rate, and once it had settled the following guard's doubted reports (the drone's own,
         # off that model) were withheld from the fit that would have corrected it (docs/hil-faults.md). A fit at the
-        # bound is believed only once the reports cover that delay (0.7 s later for a truly weak drone); any other
-        # fit at once, as before.
-        if fitted.velocity_gain <= GAIN_RANGE[0] and sum_mm[-1, col] < MIN_EXCITATION_M2PS2:
+        # bound is believed only once the reports cover that delay (``LONGEST_DELAY_EXCITATION_M2PS2``: about 0.7 s
+        # later for a truly weak drone); any other fit at once, as before.
+        if fitted.velocity_gain <= GAIN_RANGE[0] and sum_mm[-1, col] < LONGEST_DELAY_EXCITATION_M2PS2:
             return None
         explained = 1.0 - float(residual[row, col]) / sum_yy if sum_yy > 0.0 else 1.0
         return fitted, value, explained
