@@ -36,6 +36,8 @@ class AfterTick:
         self._queued: list[_Job] = []
         self._batches: queue.SimpleQueue[list[_Job] | None] = queue.SimpleQueue()
         self._failure: BaseException | None = None  # the first failure, not yet raised
+        self._handed = 0  # jobs handed to the thread (the loop's count)
+        self._ran = 0  # jobs the thread has run, or failed (its own count)
         self._dropping = False  # shut down with what is left dropped
         running = threading.Event()
         self._thread = threading.Thread(target=self._serve, args=(on_start, running), name=name, daemon=True)
@@ -48,14 +50,25 @@ class AfterTick:
 
     def end_tick(self) -> None:
         """The tick is over: hand everything it queued to the thread (first raising a job's failure)."""
-        if self._failure is not None:
-            failure, self._failure = self._failure, None
+        failure = self.take_failure()
+        if failure is not None:
             raise failure
         self._hand_over()
+
+    def take_failure(self) -> BaseException | None:
+        """The first job failure not yet raised, now cleared (after the last tick, ``drain``'s jobs' too)."""
+        failure, self._failure = self._failure, None
+        return failure
+
+    @property
+    def unfinished(self) -> int:
+        """Jobs handed over that the thread has not yet run (after a ``drain`` that timed out: what is lost)."""
+        return self._handed - self._ran
 
     def _hand_over(self) -> None:
         if self._queued:
             jobs, self._queued = self._queued, []
+            self._handed += len(jobs)
             self._batches.put(jobs)
 
     def _serve(self, on_start: Callable[[], object] | None, running: threading.Event) -> None:
@@ -74,6 +87,7 @@ class AfterTick:
                     fn(*args)
                 except BaseException as exc:  # nothing on the thread may end it; the loop hears of it
                     self._failure = self._failure or exc
+                self._ran += 1
 
     def drain(self, timeout_s: float) -> None:
         """Hand over what is queued and wait until every job handed over has run (TimeoutError after ``timeout_s``)."""

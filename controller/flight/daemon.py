@@ -124,7 +124,7 @@ class RunSummary:
     cpus_awake: bool = False  # idle CPUs polled instead of halting while the loop ran (control.keep_cpus_awake)
     flight_log: str | None = None  # where the tick records went
     flight_log_records: int = 0  # how many were written there (the run's "wrote" line names a log only with some)
-    recording: str | None = None  # where --record wrote the hand frames (None: not asked, or no frame came)
+    recording: str | None = None  # where --record wrote the hand frames (None: not asked, no frame came, not finished)
     removed: list[str] = field(default_factory=list)  # records the run made and wrote nothing to, removed at its end
     flight_picture: str | None = None  # the plans and flown paths drawn after the run (None: nothing flew)
     identified: dict[str, float | str | None] | None = None  # the drone's response and drift (None: never flew)
@@ -663,10 +663,10 @@ def run_daemon(
         summary.signals = list(counter.received)
         if own_planner:
             planner.shutdown(wait=False, cancel_futures=True)
+        if recording is not None:  # the worker's last job, after every frame handed over: never under a write
+            recording.close_after_writes()
         if off_tick is not None:
-            with contextlib.suppress(Exception):  # a job's own failure was raised on the tick after it
-                off_tick.drain(timeout_s=10.0)  # every line and sample queued is kept before the log closes
-            off_tick.shutdown(wait=False, drop=True)
+            books.failures.extend(_drained(off_tick, recording, log))
         # Landed only on evidence: after the link closed (a land owed went out), the backend says who
         # brought the drone down, from a state that showed the ground; None: it never flew.
         summary.landed_by = backend.landed_by
@@ -679,7 +679,7 @@ def run_daemon(
                 summary.landed = summary.landing_confirmed = False
             elif summary.landed_by is not None:  # landed as any other landing: confirmed on the witness's evidence
                 summary.landing_confirmed = summary.landed
-        if recording is not None and recording.close():  # (after the drain: every frame handed over is written)
+        if recording is not None and recording.closed:  # (closed after every frame handed over was written)
             summary.recording = str(recording.path)
         elif recording is not None and recording.removed:  # no frame came: no 0-byte recording is left behind
             summary.removed.append(str(recording.path))
@@ -739,6 +739,40 @@ class _TickFacts:
 
 
 Truth = FloatArray | Vector3  # a backend's true position or velocity: the simulator's plain floats, ROS's arrays
+
+
+DRAIN_TIMEOUT_S = 10.0  # the end of a run waits this long for the off-tick worker's records (a stalled disk)
+
+
+def _drained(
+    off_tick: AfterTick, recording: FrameRecording | None, log: FlightLogWriter | None
+) -> list[HandpilotError]:
+    """Wait for the worker to write what it was handed (the flight log's lines, the recording's frames, its close)
+    and stop it: what could not be written, as the run's failures (a job failing in this last drain included)."""
+    failures: list[HandpilotError] = []
+    try:
+        off_tick.drain(timeout_s=DRAIN_TIMEOUT_S)
+    except TimeoutError:  # (``unfinished`` counts the drain's own marker too)
+        records = " and ".join(str(r.path) for r in (log, recording) if r is not None) or "the run's records"
+        failures.append(
+            HandpilotError(
+                f"{records}: the disk did not answer in {DRAIN_TIMEOUT_S:g} s at the end of the run, "
+                f"{off_tick.unfinished - 1} queued jobs not run (the last lines and frames are lost; the recording "
+                "is not complete)",
+                "check the disk (a network or USB drive that stalls, a full journal) and record to a local one",
+            )
+        )
+    failure = off_tick.take_failure()
+    if failure is not None:
+        failures.append(
+            failure
+            if isinstance(failure, HandpilotError)
+            else HandpilotError(
+                f"a record could not be written at the end of the run ({type(failure).__name__}: {failure})"
+            )
+        )
+    off_tick.shutdown(wait=False, drop=True)
+    return failures
 
 
 class TickBooks:
@@ -832,7 +866,8 @@ class FrameRecording:
         self.path = path
         self._file = file
         self._made = made
-        self.removed = False  # ``close`` removed it: the run made it and no frame came
+        self.removed = False  # closing removed it: the run made it and no frame came
+        self.closed = False  # closed holding a header (False: not yet closed, or removed, or never written)
         self._profile = profile
         self._worker = worker
         self._fail = fail
@@ -880,9 +915,17 @@ class FrameRecording:
                 with contextlib.suppress(OSError):  # (the line it could not write is still in its buffer)
                     self._writer.close()
 
-    def close(self) -> bool:
-        """Close the recording once the worker has written what it was handed; True if it holds a header. One the run
-        made and no frame came to is removed while its lock is held (``removed``): no 0-byte recording stays."""
+    def close_after_writes(self) -> None:
+        """Close the recording as the worker's last job, after every frame handed to it (at once without one): never
+        under a write still running, and one whose header a slow worker has not yet written is not taken for empty."""
+        if self._worker is None:
+            self._close()
+        else:
+            self._worker.post(self._close)
+
+    def _close(self) -> None:
+        """Close the recording; ``closed``: it holds a header. One the run made and no frame came to is removed while
+        its lock is held (``removed``): no 0-byte recording stays."""
         if self._writer is not None:
             with contextlib.suppress(OSError):  # (closed already when it could not be written)
                 self._writer.close()
@@ -891,4 +934,4 @@ class FrameRecording:
         if self._file is not None:
             with contextlib.suppress(OSError):  # (a header it could not write is still in its buffer)
                 self._file.close()
-        return self._writer is not None
+        self.closed = self._writer is not None

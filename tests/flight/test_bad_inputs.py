@@ -322,6 +322,49 @@ def test_that_a_recording_is_written_off_the_loop_thread_every_frame_in_order(tm
         assert [h.image.tolist() for h in kept.hands] == [h.image.tolist() for h in drawn.hands]
 
 
+def test_that_a_recording_the_stalled_worker_has_not_yet_written_is_reported_lost_not_removed_as_empty(
+    tmp_path: Path,
+) -> None:
+    """The off-tick worker stalled in the recording's header (a disk that stops answering) past the end-of-run drain:
+    the timeout was swallowed, the main thread took the recording for one no frame came to, deleted it under the
+    worker and listed it as removed, and nothing said frames were lost (review R3, finding 5)."""
+    import threading
+
+    from controller.backends.sim import SimBackend
+    from controller.clock import MonotonicClock
+    from controller.flight import daemon
+    from controller.perception.recording import RecordingWriter, recording_file
+    from controller.perception.replay_feed import ReplayFeed
+    from controller.profile import load_profile
+    from controller.trajectory.hand_reader import HandReader
+
+    source = tmp_path / "rec.jsonl"
+    argv = ["synth", "--shape", "line", "--script", "full", "--duration-s", "1", "--size-m", "0.2", "--seed", "1"]
+    assert main([*argv, "--out", str(source), "--truth", str(tmp_path / "t.csv")]) == 0
+    disk_back = threading.Event()
+    start = RecordingWriter.__init__
+
+    def stalled(self: RecordingWriter, *args: object, **kwargs: object) -> None:
+        disk_back.wait(60.0)  # the header's write does not return until the test is over
+        start(self, *args, **kwargs)  # type: ignore[arg-type]
+
+    try:
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(RecordingWriter, "__init__", stalled)
+            patch.setattr(daemon, "DRAIN_TIMEOUT_S", 0.5)
+            profile = load_profile(None)
+            clock = MonotonicClock()  # the real clock: the records are written on the off-tick worker
+            feed = ReplayFeed(source, start_s=None, reader=HandReader(profile))
+            backend = SimBackend(profile.backend.sim, clock)
+            summary = daemon.run_daemon(profile, feed, backend, clock, record_path=tmp_path / "out")
+    finally:
+        disk_back.set()
+    recording = str(recording_file(tmp_path / "out"))
+    assert summary.recording is None and recording not in summary.removed, summary
+    assert summary.error is not None and "the disk did not answer in 0.5 s" in summary.error, summary.error
+    assert recording in summary.error and summary.exit_code == 1, summary
+
+
 def test_that_a_run_whose_log_took_no_line_does_not_say_it_wrote_it(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
