@@ -67,9 +67,12 @@ REPLY_POLL_S = 0.01
 HOVER_RC_PERIOD_S = 0.5  # while landing, a hover rc this often (stops a lost 'land' from drifting on)
 MOTION_SEEN_M = 0.05  # a climb or descent of this much shows the drone acted on takeoff/land
 STATE_FRESH_S = 1.0  # a state packet this recent says what the drone is doing now
-# A drone whose motors stopped has fallen from any height it flies at by then: state received this long after an
-# emergency that still shows it up says the emergency was not taken (both datagrams lost).
-EMERGENCY_FALL_S = 0.6
+# A drone whose motors stopped has fallen from any height it flies at by then (2 m: 0.64 s, plus the state's lag):
+# state received this long after an emergency that still shows it up says the emergency may not have been taken.
+EMERGENCY_FALL_S = 1.0
+# ... unless the state's `time` (whole seconds the motors have run) has not counted on in this long since it: the
+# motors stopped, whatever `h` says (a height estimate frozen with the motors, a drone that fell onto a table).
+MOTOR_TIME_STILL_S = 1.5
 EMERGENCY_RESENDS = 2  # the emergency sent again this many times while the state shows the drone up, then a land
 STATE_THREAD_NAME = "udp_state_receiver"
 _AIRBORNE = (FlightPhase.TAKING_OFF, FlightPhase.FLYING, FlightPhase.LANDING)
@@ -345,7 +348,7 @@ class TelloBackend(Backend):
         if self._tello is None:
             return
         # An emergency is judged first (a drone still up after it is landed): at most its re-sends and their waits.
-        self._emergency_judged.wait((EMERGENCY_RESENDS + 1) * (EMERGENCY_FALL_S + STATE_FRESH_S))
+        self._emergency_judged.wait((EMERGENCY_RESENDS + 1) * (MOTOR_TIME_STILL_S + STATE_FRESH_S))
         self.land()
         limit_s = self.settings.takeoff_timeout_s + self.settings.land_timeout_s * (1 + self.command_retries)
         deadline_s = self.clock.now_s() + limit_s
@@ -442,13 +445,14 @@ class TelloBackend(Backend):
             self._closing.wait(self.settings.retry_pause_s)
 
     def _judge_emergency(self) -> None:
-        """An emergency is believed only once the state stops showing the drone up (or shows nothing): while fresh
-        state received ``EMERGENCY_FALL_S`` after it still shows the drone in the air, it is sent again, and after
-        ``EMERGENCY_RESENDS`` the motors are known to run: the drone is landed as any landing, never left flying."""
+        """An emergency is believed only once the state stops showing the drone up with its motors running (or shows
+        nothing): while fresh state received ``EMERGENCY_FALL_S`` after it still shows the drone in the air and its
+        motor time counting, it is sent again, and after ``EMERGENCY_RESENDS`` the motors are known to run: the drone
+        is landed as any landing, never left flying."""
         try:
             for resend in range(EMERGENCY_RESENDS + 1):
-                sent_s = self.clock.now_s()
-                if self._closing.wait(EMERGENCY_FALL_S) or not self._still_up_since(sent_s):
+                sent_s, motor_s = self.clock.now_s(), self._motor_time_s()
+                if self._closing.wait(EMERGENCY_FALL_S) or not self._still_up_since(sent_s, motor_s):
                     return
                 if resend < EMERGENCY_RESENDS:
                     self._counters["emergency_resends"] += 1
@@ -467,18 +471,35 @@ class TelloBackend(Backend):
             self._emergency_judged.set()
         self._do_land()
 
-    def _still_up_since(self, sent_s: float) -> bool:
-        """State received after ``sent_s`` plus the fall's time shows the drone in the air (waits up to
-        ``STATE_FRESH_S`` for such a packet; none: no evidence, the emergency is believed)."""
-        deadline_s = time.monotonic() + STATE_FRESH_S  # a link timeout: the wall clock, as the commands' are
+    def _still_up_since(self, sent_s: float, motor_s: float | None) -> bool:
+        """State received after ``sent_s`` plus the fall's time shows the drone in the air, and its motor time
+        (``motor_s`` at ``sent_s``) has counted on by ``MOTOR_TIME_STILL_S`` after it (no such field: `h` alone).
+        Waits up to ``STATE_FRESH_S`` past that for such a packet; none: no evidence, the emergency is believed."""
+        # A link timeout: the wall clock, as the commands' are.
+        deadline_s = time.monotonic() + STATE_FRESH_S + MOTOR_TIME_STILL_S - EMERGENCY_FALL_S
         while True:
             with self._lock:
                 t_s = self._state_t_s
                 height_m = float(self._fields.get("h", 0.0)) / 100.0
+            motor_now_s = self._motor_time_s()
             if t_s is not None and t_s >= sent_s + EMERGENCY_FALL_S:
-                return height_m > AIRBORNE_HEIGHT_M
+                if height_m <= AIRBORNE_HEIGHT_M:
+                    return False
+                if motor_s is None or motor_now_s is None or motor_now_s > motor_s:
+                    return True  # up, and its motors counting (or no motor time to tell by)
+                if t_s >= sent_s + MOTOR_TIME_STILL_S:
+                    return False  # up by `h`, but the motors have not run since the emergency
             if time.monotonic() >= deadline_s or self._closing.wait(0.02):
                 return False
+
+    def _motor_time_s(self) -> float | None:
+        """The state's `time`: whole seconds the motors have run (None: not a number)."""
+        with self._lock:
+            value = self._fields.get("time")
+        try:
+            return float(value) if value is not None else None
+        except (TypeError, ValueError):
+            return None
 
     def _do_land(self) -> None:
         """Send land until the drone is down: a land is never given up while the state shows it in the air.

@@ -47,11 +47,13 @@ def _wait_for(predicate: Callable[[], bool]) -> bool:
 
 
 class _Drone:
-    """A backend on the fake client, its worker running, with fresh state at ``height_cm`` every 0.1 s."""
+    """A backend on the fake client, its worker running, with fresh state at ``height_cm`` every 0.1 s (its `time`
+    counting the whole seconds its motors ran: while ``motors_on``, from the start in the air)."""
 
     def __init__(self, height_cm: int, phase: FlightPhase) -> None:
         self.fake = _FakeTello()
         self.height_cm = height_cm
+        self.motors_on = phase is FlightPhase.FLYING
         settings = TelloProfile(
             takeoff_timeout_s=0.4, land_timeout_s=0.4, no_motion_retry_s=0.3, retry_pause_s=0.05, phase_from_state_s=0.2
         )
@@ -66,10 +68,13 @@ class _Drone:
         self.backend._worker.start()
 
     def _feed(self) -> None:
-        fields = {"vgx": 0, "vgy": 0, "vgz": 0, "bat": 80, "yaw": 0, "pitch": 0, "roll": 0, "time": 0, "tof": 10}
+        fields = {"vgx": 0, "vgy": 0, "vgz": 0, "bat": 80, "yaw": 0, "pitch": 0, "roll": 0, "tof": 10}
+        motor_s = 5.0 if self.motors_on else 0.0  # in the air: its motors have run a while
         while not self._stop.is_set():
-            self.backend._on_state(self.backend.clock.now_s(), {**fields, "h": self.height_cm, "baro": 0.0})
+            state = {**fields, "h": self.height_cm, "baro": 0.0, "time": int(motor_s)}
+            self.backend._on_state(self.backend.clock.now_s(), state)
             time.sleep(0.1)
+            motor_s += 0.1 if self.motors_on else 0.0
 
     def commands(self) -> list[str]:
         return [c for c in self.fake.sent if not c.startswith("rc ")]
@@ -118,6 +123,18 @@ def test_that_an_emergency_the_state_shows_not_taken_is_sent_again_then_landed(d
     assert _wait_for(lambda: drone.backend.phase is FlightPhase.LANDED), drone.backend.phase
     assert drone.backend.landed_by == "command"
     assert drone.backend.emergency_landed_instead  # the run's summary says so, not a motor stop (was: no such word)
+
+
+def test_that_an_emergency_whose_motor_time_stops_is_believed_though_the_height_stays_up(drones: list[_Drone]) -> None:
+    """The motors stopped, and `h` stays at 1 m (a height estimate frozen with them, a drone fallen onto a table):
+    it was sent again twice, then `land` over and over, with a false "still flies" (review R3, finding 4)."""
+    drone = _Drone(height_cm=100, phase=FlightPhase.FLYING)
+    drones.append(drone)
+    drone.backend.emergency()
+    drone.motors_on = False  # taken: the motor time stops counting, the height does not change
+    drone.backend.close()  # waits for the state to judge the emergency
+    assert drone.commands() == ["emergency", "emergency"], drone.commands()
+    assert not drone.backend.emergency_landed_instead and "still flies" not in str(drone.backend.last_error)
 
 
 def test_that_an_emergency_the_state_shows_taken_is_sent_no_more(drones: list[_Drone]) -> None:
