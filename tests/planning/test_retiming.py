@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from planning_paths import circle_from, distance_to_polyline, shape
 
+from controller.messages import FlightPlan, FloatArray, Trajectory
 from controller.planning.planner import make_plan
 from controller.planning.volume import PlanRefused, fit_into_volume, hover_point, outside_box, wall_margin_m
 from controller.profile import ControlProfile, Profile
@@ -33,8 +34,7 @@ def test_that_the_plan_stays_on_the_approach_and_the_fitted_path(name: str) -> N
     trajectory = shape(name)
     plan = make_plan(trajectory, profile)
     volume = profile.flight_volume
-    shrink = plan.scale / fit_into_volume(trajectory.position_m, volume, margin_m=wall_margin_m(profile)).scale
-    fitted = fit_into_volume(trajectory.position_m, volume, shrink, wall_margin_m(profile)).position_m
+    fitted = _fitted_path_m(trajectory, plan, profile)
     corners = np.concatenate([hover_point(volume)[None, :], fitted])  # the straight approach, then the path
     assert distance_to_polyline(plan.position_m, corners).max() < 0.02
 
@@ -82,11 +82,16 @@ def test_that_a_plan_says_how_far_it_strays_from_the_drawn_path(name: str) -> No
     profile = Profile()
     trajectory = shape(name)
     plan = make_plan(trajectory, profile)
-    volume = profile.flight_volume
-    shrink = plan.scale / fit_into_volume(trajectory.position_m, volume, margin_m=wall_margin_m(profile)).scale
-    fitted = fit_into_volume(trajectory.position_m, volume, shrink, wall_margin_m(profile)).position_m
+    fitted = _fitted_path_m(trajectory, plan, profile)
     path = plan.position_m[np.flatnonzero(np.linalg.norm(plan.position_m - fitted[0], axis=1) < 1e-9)[0] :]
     said = [note for note in plan.notes if "of the drawn path" in note]
     off_cm = float(said[0].split(" cm ")[0].removeprefix("within "))
     assert off_cm == pytest.approx(100 * distance_to_polyline(path, fitted).max(), abs=0.15), said
     assert "at most 5.0 cm" in said[0]
+
+
+def _fitted_path_m(trajectory: Trajectory, plan: FlightPlan, profile: Profile) -> FloatArray:
+    """The drawn path as the planner fitted it into the volume, at the plan's own scale (its shrinks included)."""
+    volume, margin_m = profile.flight_volume, wall_margin_m(profile)
+    shrink = plan.scale / fit_into_volume(trajectory.position_m, volume, margin_m=margin_m).scale
+    return fit_into_volume(trajectory.position_m, volume, shrink, margin_m).position_m
