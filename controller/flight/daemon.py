@@ -660,38 +660,41 @@ def run_daemon(
                 summary.landed = controller.on_ground(clock.now_s(), final)  # (an emergency's outcome: below)
                 summary.landing_confirmed = final is None or not final.airborne
     finally:
-        summary.signals = list(counter.received)
-        if own_planner:
-            planner.shutdown(wait=False, cancel_futures=True)
-        if recording is not None:  # the worker's last job, after every frame handed over: never under a write
-            recording.close_after_writes()
-        if off_tick is not None:
-            books.failures.extend(_drained(off_tick, recording, log))
-        # Landed only on evidence: after the link closed (a land owed went out), the backend says who
-        # brought the drone down, from a state that showed the ground; None: it never flew.
-        summary.landed_by = backend.landed_by
-        if summary.landed_by is not None:
-            summary.landed = summary.landed_by in LANDED_ON_EVIDENCE
-        if summary.emergency_stop:  # known once the link closed: a Tello judges its emergency from later state
-            landed_instead = backend.emergency_landed_instead
-            summary.emergency_outcome = EMERGENCY_LANDED if landed_instead else EMERGENCY_TAKEN
-            if not landed_instead:  # the motors were cut: the drone fell, it did not land
-                summary.landed = summary.landing_confirmed = False
-            elif summary.landed_by is not None:  # landed as any other landing: confirmed on the witness's evidence
-                summary.landing_confirmed = summary.landed
-        if recording is not None and recording.closed:  # (closed after every frame handed over was written)
-            summary.recording = str(recording.path)
-        elif recording is not None and recording.removed:  # no frame came: no 0-byte recording is left behind
-            summary.removed.append(str(recording.path))
-        if log is not None:
-            summary.flight_log_records = log.records_written
-            if log.close_or_discard():  # no tick ran (a failed connect): the log goes, and the profile saved with it
-                summary.removed.append(str(log.path))
-                summary.flight_log = None
-                with contextlib.suppress(OSError):
-                    beside(log.path, PROFILE_NAME).unlink(missing_ok=True)
-        restore_stderr()
-        status.close()
+        try:  # the rest may fail (a log that cannot close): stderr is given back and the line closed whatever
+            summary.signals = list(counter.received)
+            if own_planner:
+                planner.shutdown(wait=False, cancel_futures=True)
+            if recording is not None:  # the worker's last job, after every frame handed over: never under a write
+                recording.close_after_writes()
+            if off_tick is not None:
+                books.failures.extend(_drained(off_tick, recording, log))
+            # Landed only on evidence: after the link closed (a land owed went out), the backend says who
+            # brought the drone down, from a state that showed the ground; None: it never flew.
+            summary.landed_by = backend.landed_by
+            if summary.landed_by is not None:
+                summary.landed = summary.landed_by in LANDED_ON_EVIDENCE
+            if summary.emergency_stop:  # known once the link closed: a Tello judges its emergency from later state
+                landed_instead = backend.emergency_landed_instead
+                summary.emergency_outcome = EMERGENCY_LANDED if landed_instead else EMERGENCY_TAKEN
+                if not landed_instead:  # the motors were cut: the drone fell, it did not land
+                    summary.landed = summary.landing_confirmed = False
+                elif summary.landed_by is not None:  # landed as any other landing: confirmed on the witness's evidence
+                    summary.landing_confirmed = summary.landed
+            if recording is not None and recording.closed:  # (closed after every frame handed over was written)
+                summary.recording = str(recording.path)
+            elif recording is not None and recording.removed:  # no frame came: no 0-byte recording is left behind
+                summary.removed.append(str(recording.path))
+            if log is not None:
+                summary.flight_log_records = log.records_written
+                # no tick ran (a failed connect): the log goes, and the profile saved with it
+                if log.close_or_discard():
+                    summary.removed.append(str(log.path))
+                    summary.flight_log = None
+                    with contextlib.suppress(OSError):
+                        beside(log.path, PROFILE_NAME).unlink(missing_ok=True)
+        finally:
+            restore_stderr()
+            status.close()
     if books.failures:  # the flight went on (a record is no reason to crash a flying loop); the run says so now
         summary.error = "\n".join(str(failure) for failure in books.failures)
         if summary.exit_code == EXIT_OK:

@@ -249,3 +249,30 @@ def test_that_a_run_whose_stderr_is_a_full_pipe_nobody_reads_lands_and_says_it_a
     said = re.findall(r"\r\x1b\[K([^\n]*)\n", stderr)
     assert messages and said == messages, (said, messages)
     assert "handpilot run: flight complete" in stderr.splitlines()[-1]
+
+
+def test_that_stderr_is_given_back_when_the_runs_last_clean_up_fails(
+    recording: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A flight log whose close fails (a disk gone at the end) raised out of the clean-up before stderr was given
+    back: the traceback and the run's last line went only to the status line's queue, lost as Python exited. Now
+    stderr is the terminal again and the line is closed whatever the clean-up raised (test fails before)."""
+    from controller.report.flightlog import FlightLogWriter
+
+    def close_fails(self: FlightLogWriter) -> bool:
+        raise OSError(5, "Input/output error")
+
+    monkeypatch.setattr(FlightLogWriter, "close_or_discard", close_fails)
+    terminal = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    profile = load_profile(None)
+    clock = FakeClock(0.5)
+    status = StatusLine(terminal)
+    feed = ReplayFeed(recording, start_s=None, reader=HandReader(profile))
+    with pytest.raises(OSError, match="Input/output error"):
+        run_daemon(
+            profile, feed, SimBackend(profile.backend.sim, clock), clock, log_dir=tmp_path / "log", status=status
+        )
+    assert sys.stderr is terminal
+    print("after the run", file=sys.stderr)
+    assert "after the run" in terminal.getvalue()
