@@ -220,6 +220,28 @@ def test_that_fly_on_the_real_clock_lands_a_stalled_loop_through_the_watchdog(
     assert summary.landed is True and "watchdog" in summary.failsafe_reason
 
 
+# Both nested-signal scripts end the same way: a SIGHUP to the process, a watchdog that names a deadlock (exit 7),
+# then the count and the signals received ({received}: as the script reads them) on stdout.
+_SIGHUP_THEN_REPORT = """
+threading.Timer(10.0, lambda: (print("deadlock", flush=True), os._exit(7))).start()
+with StopSignalsHeard(counter):
+    counter.loop_started()
+    os.kill(os.getpid(), signal.SIGHUP)
+    for _ in range(100000):
+        pass
+    time.sleep(0.2)
+print(counter.count, {received}, flush=True)
+os._exit(0)
+"""
+
+
+def _run_nested(script: str) -> str:
+    """Run a nested-signal script in a fresh interpreter; its stdout (it must exit 0: 7 is a deadlock)."""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, cwd=REPO_ROOT)
+    assert done.returncode == 0, (done.stdout, done.stderr[-2000:])
+    return done.stdout.strip()
+
+
 # A second stop signal whose handler runs inside the first one's (CPython runs a pending handler between any two
 # bytecodes of the main thread): injected at the worst moment, while the first holds the counter's lock.
 _NESTED_SIGNAL = """
@@ -240,28 +262,15 @@ class Received(list):
         super().append(item)
 
 counter.received = Received()
-threading.Timer(10.0, lambda: (print("deadlock", flush=True), os._exit(7))).start()
-with StopSignalsHeard(counter):
-    counter.loop_started()
-    os.kill(os.getpid(), signal.SIGHUP)
-    for _ in range(100000):
-        pass
-    time.sleep(0.2)
-print(counter.count, sorted(counter.received), flush=True)
-os._exit(0)
-"""
+""" + _SIGHUP_THEN_REPORT.format(received="sorted(counter.received)")
 
 
 def test_that_a_stop_signal_inside_the_first_ones_handler_is_counted_and_never_deadlocks_the_loop() -> None:
-    done = subprocess.run(
-        [sys.executable, "-c", _NESTED_SIGNAL], capture_output=True, text=True, timeout=120, cwd=REPO_ROOT
-    )
-    assert done.returncode == 0, (done.stdout, done.stderr[-2000:])
-    assert done.stdout.strip() == f"{LAND} ['SIGHUP', 'SIGTERM']"
+    assert _run_nested(_NESTED_SIGNAL) == f"{LAND} ['SIGHUP', 'SIGTERM']"
 
 
 _NESTED_AFTER_THE_FIRST = """
-import os, signal, threading
+import os, signal, threading, time
 from controller.flight.signals import InterruptCounter, StopSignalsHeard
 
 class Counter(InterruptCounter):
@@ -281,22 +290,10 @@ class Counter(InterruptCounter):
         self.__dict__["land"] = value
 
 counter = Counter()
-threading.Timer(10.0, lambda: (print("deadlock", flush=True), os._exit(7))).start()
-with StopSignalsHeard(counter):
-    counter.loop_started()
-    os.kill(os.getpid(), signal.SIGHUP)
-    for _ in range(100000):
-        pass
-print(counter.count, counter.received, flush=True)
-os._exit(0)
-"""
+""" + _SIGHUP_THEN_REPORT.format(received="counter.received")
 
 
 def test_that_the_first_signal_stays_first_when_a_second_comes_inside_its_handler() -> None:
     """SIGTERM inside SIGHUP's handler, after it set the land: received read SIGTERM first, so deliver_again and
     summary.signals named the second signal (review R3, finding 7)."""
-    done = subprocess.run(
-        [sys.executable, "-c", _NESTED_AFTER_THE_FIRST], capture_output=True, text=True, timeout=120, cwd=REPO_ROOT
-    )
-    assert done.returncode == 0, (done.stdout, done.stderr[-2000:])
-    assert done.stdout.strip() == f"{LAND} ['SIGHUP', 'SIGTERM']"
+    assert _run_nested(_NESTED_AFTER_THE_FIRST) == f"{LAND} ['SIGHUP', 'SIGTERM']"
