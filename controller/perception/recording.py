@@ -330,8 +330,8 @@ def _parse_header(line: str, file: Path) -> RecordingHeader:
         not all(math.isfinite(v) and abs(v) < 1e6 for v in intrinsics)
         or camera.fx_px <= 0
         or camera.fy_px <= 0
-        or not 0 < camera.width_px < 100_000
-        or not 0 < camera.height_px < 100_000
+        or not 0 < camera.width_px < MAX_IMAGE_SIDE_PX
+        or not 0 < camera.height_px < MAX_IMAGE_SIDE_PX
     ):
         raise RecordingError(
             f"{file}: line 1: impossible camera in header (size {camera.width_px}x{camera.height_px}, "

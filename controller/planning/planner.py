@@ -16,7 +16,7 @@ import numpy as np
 from controller.messages import FlightPlan, FloatArray, Trajectory, frozen_array
 from controller.planning.identifier import identification_hop
 from controller.planning.plan_io import START_TIME_TOLERANCE_S
-from controller.planning.retiming import RetimedPath, approach, retime
+from controller.planning.retiming import RetimedPath, approach, arc_length_m, retime
 from controller.planning.volume import (
     PlanRefused,
     box_bounds,
@@ -163,7 +163,7 @@ def distance_from_path_m(points_m: FloatArray, path_m: FloatArray) -> FloatArray
     """
     from scipy.spatial import cKDTree  # here, not with the module: the daemon imports the planner early
 
-    arc_m = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path_m, axis=0), axis=1))])
+    arc_m = arc_length_m(path_m)
     count = max(int(np.ceil(arc_m[-1] / DENSIFY_STEP_M)) + 1, 2)
     along_m = np.linspace(0.0, float(arc_m[-1]), count)
     dense = np.stack([np.interp(along_m, arc_m, path_m[:, k]) for k in range(3)], axis=1)

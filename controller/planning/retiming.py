@@ -61,7 +61,8 @@ class RetimedPath:
     drawn_duration_s: float
 
 
-def _arc_length(position_m: FloatArray) -> FloatArray:
+def arc_length_m(position_m: FloatArray) -> FloatArray:
+    """The distance along the polyline to each of its points, from 0."""
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(position_m, axis=0), axis=1))])
 
 
@@ -81,7 +82,7 @@ def speed_profile(position_m: FloatArray, t_s: FloatArray, limits: LimitsProfile
     """The speed along the path: drawn (keep-speed) or as fast as allowed, within the limits, rest to rest."""
     from scipy.interpolate import CubicSpline  # here, not with the module: half of the daemon's import time
 
-    s_all = _arc_length(position_m)
+    s_all = arc_length_m(position_m)
     keep = np.concatenate([[True], np.diff(s_all) > 1e-6])
     s_raw, p_raw, t_raw = s_all[keep], position_m[keep], t_s[keep]
     length_m = float(s_raw[-1])
