@@ -446,9 +446,7 @@ class FlightController:
                 return DroneCommand(Action.EMERGENCY)
         elif verdict.level is Failsafe.LAND and top is not None and top.guard is Guard.FOUND_AIRBORNE:
             self._abandon_capture()  # nothing drawn or saved is flown from here: it is landed first
-            if self._saved_plan is not None:
-                self._saved_plan = None
-                self._run.messages.append("saved plan not flown: the drone was found in the air")
+            self._drop_saved_plan("the drone was found in the air")
             self._trip(verdict, "found_airborne")
             return LAND
         elif verdict.level is Failsafe.LAND and top is not None and (m.traits.flying or self._trips_landing(top)):
@@ -463,12 +461,16 @@ class FlightController:
             m.fire(event, top.reason)
             return self._holding()
         if self._run.interrupted and not m.traits.airborne:  # the run exits from the ground: nothing new starts
-            if self._saved_plan is not None:
-                self._saved_plan = None
-                self._run.messages.append("saved plan not flown: interrupted")
+            self._drop_saved_plan("interrupted")
             return NOTHING
         started = reading.command if reading.command_started else None
         return self._work[state](_Tick(now_s, hand, telemetry, reading, verdict, source_finished, started))
+
+    def _drop_saved_plan(self, why: str) -> None:
+        """A saved plan that will not be flown is dropped, and the run says why."""
+        if self._saved_plan is not None:
+            self._saved_plan = None
+            self._run.messages.append(f"saved plan not flown: {why}")
 
     def _trips_landing(self, top: Finding) -> bool:
         """A failed command trips a landing under way into the failsafe too (its land may not have gone out)."""

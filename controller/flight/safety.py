@@ -379,8 +379,7 @@ class SafetySupervisor:
             return TakeoffCheck(False, why, battery_low=True)
         if self._emergency_reason is not None:
             return TakeoffCheck(False, f"emergency latched: {self._emergency_reason}")
-        since_s = self._weak_since_s  # as the weak_response guard judges it: the first tracked tick would land it
-        if since_s is not None and now_s - since_s >= self.safety.min_velocity_gain_hold_s:
+        if self._weak_held(now_s):  # as the weak_response guard judges it: the first tracked tick would land it
             return TakeoffCheck(False, self._weak_reason(*self._weak_gains, then="no new flight starts"))
         return TakeoffCheck(True)
 
@@ -539,14 +538,18 @@ class SafetySupervisor:
             if gain >= s.min_velocity_gain:
                 self._weak_since_s = None
             else:  # (kept across plans and landings: a drone known weak starts no path, takeoff_check)
-                since_s = self._weak_since_s
-                if since_s is None:
-                    self._weak_since_s = since_s = now_s
+                if self._weak_since_s is None:
+                    self._weak_since_s = now_s
                 self._weak_gains = (gain, inputs.identified_gain, inputs.identified_explained)
-                if now_s - since_s >= s.min_velocity_gain_hold_s:
+                if self._weak_held(now_s):
                     found.append(self._finding(Guard.WEAK_RESPONSE, self._weak_reason(*self._weak_gains)))
         if inputs.last_command_s is not None and now_s - inputs.last_command_s > s.keepalive_period_s:
             found.append(self._finding(Guard.KEEPALIVE, f"no command for {now_s - inputs.last_command_s:.1f} s"))
+
+    def _weak_held(self, now_s: float) -> bool:
+        """The drone has read weak for ``safety.min_velocity_gain_hold_s``: the guard lands it, no new flight starts."""
+        since_s = self._weak_since_s
+        return since_s is not None and now_s - since_s >= self.safety.min_velocity_gain_hold_s
 
     def _weak_reason(
         self, flown_gain: float, identified_gain: float | None, explained: float | None, then: str = "landing"
