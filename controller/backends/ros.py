@@ -212,8 +212,7 @@ class RosBackend(Backend):
             found = None if self._status is None else self._status.phase
         if found in _AIRBORNE:  # another controller's flight, or one left flying: landed, never flown by two
             if found is not FlightPhase.LANDING:
-                self._publish("cmd_vel", self._messages[0]())
-                self._publish("land", self._messages[1]())
+                self._stop_and_land()
             self._release()
             raise BackendError(
                 BackendResult.CONNECTION_FAILED,
@@ -262,7 +261,11 @@ class RosBackend(Backend):
             if self._phase_locked(self.clock.now_s()) not in (FlightPhase.TAKING_OFF, FlightPhase.FLYING):
                 return
             self._pending = (FlightPhase.LANDING, self.clock.now_s())
-        self._publish("cmd_vel", self._messages[0]())  # a cmd_vel holds until the next one: stop it now
+        self._stop_and_land()
+
+    def _stop_and_land(self) -> None:
+        """A zero ``cmd_vel`` (one holds until the next: stop it now), then ``land``."""
+        self._publish("cmd_vel", self._messages[0]())
         self._publish("land", self._messages[1]())
 
     def emergency(self) -> None:
@@ -280,8 +283,7 @@ class RosBackend(Backend):
             with self._lock:
                 self._pending = (FlightPhase.LANDING, self.clock.now_s())
                 self._emergency_landed_instead = True
-            self._publish("cmd_vel", self._messages[0]())
-            self._publish("land", self._messages[1]())
+            self._stop_and_land()
             return
         with self._lock:
             self._pending = (FlightPhase.EMERGENCY, self.clock.now_s())
