@@ -493,13 +493,11 @@ class TelloBackend(Backend):
                 return False
 
     def _motor_time_s(self) -> float | None:
-        """The state's `time`: whole seconds the motors have run (None: not a number)."""
+        """The state's `time`: whole seconds the motors have run (None: no state has carried it; `_on_state` keeps
+        numbers only)."""
         with self._lock:
             value = self._fields.get("time")
-        try:
-            return float(value) if value is not None else None
-        except (TypeError, ValueError):
-            return None
+        return None if value is None else float(value)
 
     def _do_land(self) -> None:
         """Send land until the drone is down: a land is never given up while the state shows it in the air.
